@@ -1,0 +1,398 @@
+"""TOML configuration files: scenarios (``vbisi simulate``) and identification (``vbisi identify``).
+
+Loaders reject unknown and missing keys with an :class:`~vbisi.errors.InputError` that names the
+file and the key. A relative path inside a TOML file is relative to that file's folder.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbisi.errors import InputError
+from vbisi.params import GRAVITY, Beam, HalfCar
+
+SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
+VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
+VEHICLE_OPTIONAL = ("inertia",)
+BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
+RUN_KEYS = ("speed", "dt", "x_start", "x_end")
+RUN_OPTIONAL = {
+    "noise_rms": 0.0,
+    "noise_seed": 0,
+    "gravity": GRAVITY,
+    "coupling_tol": 1e-6,
+    "max_iterations": 100,
+}
+ROAD_KINDS = {
+    "iso8608": (("class", "seed"), ("dx", "band", "waviness")),
+    "file": (("path",), ()),
+    "smooth": ((), ()),
+}
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file, turning every failure into an :class:`InputError` naming the file."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise InputError("file not found", source=str(path)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(
+            f"cannot read file ({exc.__class__.__name__}: {exc})", source=str(path)
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML: {exc}", source=str(path)) from None
+
+
+class _Section:
+    """Strict access to one TOML table: every key must be known, required keys present."""
+
+    def __init__(self, data: Any, name: str, source: str):
+        if not isinstance(data, dict):
+            raise InputError("must be a table", source=source, field=f"[{name}]")
+        self.data, self.name, self.source = data, name, source
+
+    def field(self, key: str) -> str:
+        return f"{self.name}.{key}"
+
+    def check_keys(self, required: tuple[str, ...], optional: tuple[str, ...] = ()):
+        for key in self.data:
+            if key not in required and key not in optional:
+                allowed = ", ".join((*required, *optional)) or "none"
+                raise InputError(
+                    f"unknown key (allowed: {allowed})", source=self.source, field=self.field(key)
+                )
+        for key in required:
+            if key not in self.data:
+                raise InputError("missing required key", source=self.source, field=self.field(key))
+
+    def number(
+        self,
+        key: str,
+        *,
+        default: float | None = None,
+        positive: bool = False,
+        nonnegative: bool = False,
+    ) -> float:
+        if key not in self.data:
+            if default is None:
+                raise InputError("missing required key", source=self.source, field=self.field(key))
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(
+                f"must be a number, got {value!r}", source=self.source, field=self.field(key)
+            )
+        value = float(value)
+        if not math.isfinite(value):
+            raise InputError(
+                f"must be finite, got {value!r}", source=self.source, field=self.field(key)
+            )
+        if positive and value <= 0:
+            raise InputError(
+                f"must be > 0, got {value!r}", source=self.source, field=self.field(key)
+            )
+        if nonnegative and value < 0:
+            raise InputError(
+                f"must be >= 0, got {value!r}", source=self.source, field=self.field(key)
+            )
+        return value
+
+    def integer(self, key: str, *, default: int | None = None, minimum: int | None = None) -> int:
+        if key not in self.data:
+            if default is None:
+                raise InputError("missing required key", source=self.source, field=self.field(key))
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(
+                f"must be a whole number, got {value!r}", source=self.source, field=self.field(key)
+            )
+        if minimum is not None and value < minimum:
+            raise InputError(
+                f"must be >= {minimum}, got {value}", source=self.source, field=self.field(key)
+            )
+        return value
+
+    def numbers(
+        self,
+        key: str,
+        length: int | None = None,
+        *,
+        positive: bool = False,
+        nonnegative: bool = False,
+        allow_scalar: bool = True,
+    ) -> tuple[float, ...]:
+        value = self.data.get(key)
+        items = [value] if (allow_scalar and not isinstance(value, list)) else value
+        if not isinstance(items, list) or not items:
+            raise InputError("must be a list of numbers", source=self.source, field=self.field(key))
+        if length is not None and not (len(items) == length or (allow_scalar and len(items) == 1)):
+            raise InputError(
+                f"needs {'one value or ' if allow_scalar else ''}{length} values, got {len(items)}",
+                source=self.source,
+                field=self.field(key),
+            )
+        out = []
+        for v in items:
+            sub = _Section({key: v}, self.name, self.source)
+            out.append(sub.number(key, positive=positive, nonnegative=nonnegative))
+        if length is not None and len(out) == 1 and allow_scalar:
+            out = out * length
+        return tuple(out)
+
+    def string(
+        self, key: str, *, choices: tuple[str, ...] | None = None, default: str | None = None
+    ) -> str:
+        if key not in self.data:
+            if default is None:
+                raise InputError("missing required key", source=self.source, field=self.field(key))
+            return default
+        value = self.data[key]
+        if not isinstance(value, str):
+            raise InputError(
+                f"must be a string, got {value!r}", source=self.source, field=self.field(key)
+            )
+        if choices is not None and value not in choices:
+            raise InputError(
+                f"must be one of {', '.join(choices)}; got {value!r}",
+                source=self.source,
+                field=self.field(key),
+            )
+        return value
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self.data.get(key, default)
+        if not isinstance(value, bool):
+            raise InputError(
+                f"must be true or false, got {value!r}", source=self.source, field=self.field(key)
+            )
+        return value
+
+
+def _sections(data: dict, source: str, required: tuple[str, ...], optional: tuple[str, ...] = ()):
+    top = _Section(data, "file", source)
+    for key in data:
+        if key not in required and key not in optional:
+            raise InputError(
+                f"unknown section [{key}] (allowed: {', '.join(required + optional)})",
+                source=source,
+            )
+    for key in required:
+        if key not in data:
+            raise InputError(f"missing section [{key}]", source=source)
+    return {k: _Section(v, k, source) for k, v in data.items()} | {"_top": top}
+
+
+@dataclass(frozen=True)
+class RoadSpec:
+    """How the scenario's road is made.
+
+    Attributes
+    ----------
+    kind : {"iso8608", "file", "smooth"}
+    road_class : str
+        ISO 8608 class A..H (``kind = "iso8608"``).
+    seed : int
+        Seed of the random profile.
+    path : Path or None
+        Measured profile file (``kind = "file"``), resolved against the scenario's folder.
+    options : dict
+        ``dx`` (m), ``band`` (cycles/m, two values), ``waviness`` for generated profiles.
+    """
+
+    kind: str
+    road_class: str = "A"
+    seed: int = 0
+    path: Path | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The road table as written to truth.json."""
+        if self.kind == "iso8608":
+            return {"kind": self.kind, "class": self.road_class, "seed": self.seed, **self.options}
+        if self.kind == "file":
+            return {"kind": self.kind, "path": str(self.path)}
+        return {"kind": self.kind}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """The ``[run]`` table: constant-speed crossing and measurement noise (SI units).
+
+    Attributes
+    ----------
+    speed : float
+        m/s.
+    dt : float
+        Time step, s.
+    x_start : float
+        Front axle position at t = 0, m.
+    x_end : float
+        The run ends when the rear axle reaches this position, m.
+    noise_rms : tuple of float
+        White noise standard deviation on (acc_s1, acc_s2, acc_u1, acc_u2), m/s^2.
+    noise_seed : int
+    gravity : float
+        m/s^2.
+    coupling_tol : float
+        Eq. 54's threshold.
+    max_iterations : int
+        Most coupling iterations.
+    """
+
+    speed: float
+    dt: float
+    x_start: float
+    x_end: float
+    noise_rms: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    noise_seed: int = 0
+    gravity: float = GRAVITY
+    coupling_tol: float = 1e-6
+    max_iterations: int = 100
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A resolved scenario file."""
+
+    vehicle: HalfCar
+    beam: Beam
+    road: RoadSpec
+    run: RunSpec
+    source: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every value as resolved (defaults filled in)."""
+        run = dict(self.run.__dict__)
+        run["noise_rms"] = list(run["noise_rms"])
+        return {
+            "vehicle": self.vehicle.to_dict(),
+            "bridge": self.beam.to_dict(),
+            "road": self.road.to_dict(),
+            "run": run,
+        }
+
+
+def _wrap(source: str, name: str, build):
+    try:
+        return build()
+    except InputError as exc:
+        if exc.source:
+            raise
+        raise InputError(
+            exc.reason, source=source, field=f"{name}.{exc.field}" if exc.field else name
+        ) from None
+
+
+def parse_scenario(
+    data: dict[str, Any], source: str = "<scenario>", base: Path | None = None
+) -> Scenario:
+    """Validate a parsed scenario table (see INTERFACE.md) into a :class:`Scenario`."""
+    base = Path(".") if base is None else base
+    s = _sections(data, source, SCENARIO_SECTIONS)
+    v = s["vehicle"]
+    v.check_keys(VEHICLE_KEYS, VEHICLE_OPTIONAL)
+    vals = {
+        k: v.number(k, nonnegative=k in ("cs1", "cs2"), positive=k not in ("cs1", "cs2"))
+        for k in VEHICLE_KEYS
+    }
+    inertia = v.number("inertia", positive=True) if "inertia" in v.data else None
+    vehicle = _wrap(source, "vehicle", lambda: HalfCar(inertia=inertia, **vals))
+
+    b = s["bridge"]
+    b.check_keys(BRIDGE_KEYS)
+    n_el = b.integer("elements", minimum=1)
+    beam = _wrap(
+        source,
+        "bridge",
+        lambda: Beam(
+            length=b.number("length", positive=True),
+            n_elements=n_el,
+            EI=b.numbers("EI", n_el, positive=True),
+            rhoA=b.number("rhoA", positive=True),
+            alpha=b.number("alpha", nonnegative=True),
+            beta=b.number("beta", nonnegative=True),
+        ),
+    )
+
+    r = s["road"]
+    kind = r.string("kind", choices=tuple(ROAD_KINDS))
+    req, opt = ROAD_KINDS[kind]
+    r.check_keys(("kind", *req), opt)
+    if kind == "iso8608":
+        cls = r.string("class", choices=tuple("ABCDEFGH"))
+        options: dict[str, Any] = {}
+        if "dx" in r.data:
+            options["dx"] = r.number("dx", positive=True)
+        if "waviness" in r.data:
+            options["waviness"] = r.number("waviness", positive=True)
+        if "band" in r.data:
+            band = r.numbers("band", 2, positive=True, allow_scalar=False)
+            if not band[0] < band[1]:
+                raise InputError(
+                    "must be [n_min, n_max] with n_min < n_max", source=source, field="road.band"
+                )
+            options["band"] = list(band)
+        road = RoadSpec(kind, cls, r.integer("seed", minimum=0), options=options)
+    elif kind == "file":
+        p = Path(r.string("path"))
+        road = RoadSpec(kind, path=p if p.is_absolute() else base / p)
+    else:
+        road = RoadSpec(kind)
+
+    u = s["run"]
+    u.check_keys(RUN_KEYS, tuple(RUN_OPTIONAL))
+    run = RunSpec(
+        speed=u.number("speed", positive=True),
+        dt=u.number("dt", positive=True),
+        x_start=u.number("x_start"),
+        x_end=u.number("x_end"),
+        noise_rms=u.numbers("noise_rms", 4, nonnegative=True)
+        if "noise_rms" in u.data
+        else (0.0,) * 4,
+        noise_seed=u.integer("noise_seed", default=0, minimum=0),
+        gravity=u.number("gravity", default=GRAVITY, positive=True),
+        coupling_tol=u.number("coupling_tol", default=1e-6, positive=True),
+        max_iterations=u.integer("max_iterations", default=100, minimum=1),
+    )
+    if run.x_end <= run.x_start - vehicle.wheelbase:
+        raise InputError(
+            f"must lie ahead of the rear axle's start ({run.x_start - vehicle.wheelbase:g} m)",
+            source=source,
+            field="run.x_end",
+        )
+    if run.dt > 0.05:
+        raise InputError(
+            f"must be <= 0.05 s for a meaningful simulation, got {run.dt}",
+            source=source,
+            field="run.dt",
+        )
+    n_steps = (run.x_end + vehicle.wheelbase - run.x_start) / (run.speed * run.dt)
+    if n_steps > 5e6:
+        raise InputError(
+            f"the run would take {n_steps:.3g} time steps (more than 5e6)",
+            source=source,
+            field="run",
+        )
+    return Scenario(vehicle, beam, road, run, source)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file."""
+    path = Path(path)
+    return parse_scenario(read_toml(path), str(path), path.parent)
+
+
+def resolve_noise(values: tuple[float, ...], n: int) -> np.ndarray:
+    """Noise standard deviations broadcast to ``n`` channels."""
+    return np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy()

@@ -1,0 +1,374 @@
+"""VBISI identification: optimizers, starts and budgets (paper Sec. 4.5.3; METHOD.md).
+
+One front door, :func:`identify`, dispatching on ``optimizer``:
+
+- ``"least-squares"`` (default): :func:`scipy.optimize.least_squares` (trust-region reflective)
+  on the residual vector ``F(R1 - R2)`` in log-parameters relative to the prior, with bounds
+  that keep theta feasible. It uses the sum-of-squares structure that Nelder-Mead ignores.
+- ``"nelder-mead"``: the paper's adaptive Nelder-Mead (Gao & Han 2012) on theta / prior, as
+  :func:`scipy.optimize.minimize` implements it.
+- ``"multistart"``: ``starts`` least-squares runs from starts drawn in prior x (1 +- spread),
+  spread over ``workers`` processes; the best is kept.
+- ``"differential-evolution"``: :func:`scipy.optimize.differential_evolution` over
+  prior x [1 - spread, 1 + spread] (log-scaled), polished by least squares.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from vbisi.bridge import natural_frequencies
+from vbisi.errors import InputError
+from vbisi.objective import BridgeEstimate, Objective, RoadEstimate
+from vbisi.params import Beam, HalfCar, Known, is_feasible, unpack
+
+OPTIMIZERS = ("least-squares", "nelder-mead", "multistart", "differential-evolution")
+DEFAULT_OPTIMIZER = "least-squares"
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """The outcome of :func:`identify` (SciPy's result vocabulary).
+
+    Attributes
+    ----------
+    x : ndarray, shape (12 + Ne,)
+        Identified theta (order of :func:`vbisi.params.parameter_names`).
+    names : tuple of str
+    vehicle : HalfCar
+    beam : Beam
+    fun : float
+        J at ``x``.
+    nfev : int
+        Objective evaluations (residual vectors) used.
+    nit : int
+        Optimizer iterations.
+    success : bool
+    message : str
+    start : ndarray
+        The start theta.
+    road : RoadEstimate
+    bridge : BridgeEstimate
+    frequencies_hz : ndarray
+        The identified bridge's first natural frequencies, Hz.
+    wall_s : float
+    optimizer : str
+    input : str
+    extra : dict
+        Optimizer-specific details (e.g. every start of a multistart).
+    """
+
+    x: np.ndarray
+    names: tuple[str, ...]
+    vehicle: HalfCar
+    beam: Beam
+    fun: float
+    nfev: int
+    nit: int
+    success: bool
+    message: str
+    start: np.ndarray
+    road: RoadEstimate
+    bridge: BridgeEstimate
+    frequencies_hz: np.ndarray
+    wall_s: float
+    optimizer: str
+    input: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def params(self) -> dict[str, float]:
+        """Identified parameters by name, plus the derived ``ms`` and ``d2``."""
+        out = dict(zip(self.names, self.x.tolist(), strict=True))
+        out["ms"] = self.vehicle.ms
+        out["d2"] = self.vehicle.d2
+        return out
+
+
+def draw_start(
+    prior: np.ndarray, spread: float, rng: np.random.Generator, known: Known
+) -> np.ndarray:
+    """A start drawn uniformly in ``prior * (1 +- spread)`` (paper: 0.8-1.2), kept feasible."""
+    if not 0 <= spread < 1:
+        raise InputError(f"must be in [0, 1), got {spread!r}", field="method.start_spread")
+    for _ in range(1000):
+        start = prior * rng.uniform(1 - spread, 1 + spread, size=prior.size)
+        if is_feasible(start, known):
+            return start
+    raise InputError("no feasible start found around the prior", field="prior")
+
+
+def _log_bounds(prior: np.ndarray, known: Known, width: float = np.log(1e3)):
+    lo = np.full(prior.size, -width)
+    hi = np.full(prior.size, width)
+    # d1 < D and mu1 + mu2 < M: keep each mass below M/2 and d1 below D.
+    hi[0] = min(hi[0], np.log(known.D * (1 - 1e-9) / prior[0]))
+    for i in (5, 6):
+        hi[i] = min(hi[i], np.log(0.5 * known.M * (1 - 1e-9) / prior[i]))
+    return lo, hi
+
+
+class _Counter:
+    """Wraps an objective function: counts, tracks the best value, reports to a callback."""
+
+    def __init__(self, objective: Objective, callback, budget: int | None):
+        self.objective = objective
+        self.callback = callback
+        self.budget = budget
+        self.best = np.inf
+        self.best_x: np.ndarray | None = None
+        self.nfev = 0
+
+    def residual(self, theta: np.ndarray) -> np.ndarray:
+        res = self.objective.residual(theta)
+        self._track(theta, float(res @ res) if np.all(np.isfinite(res)) else np.inf)
+        return res
+
+    def value(self, theta: np.ndarray) -> float:
+        j = self.objective(theta)
+        self._track(theta, j)
+        return j
+
+    def _track(self, theta, j):
+        self.nfev += 1
+        if j < self.best:
+            self.best, self.best_x = j, np.array(theta, dtype=float)
+        if self.callback is not None:
+            self.callback(self.nfev, self.best)
+
+
+def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, tight=True):
+    lo, hi = _log_bounds(prior, known)
+    p0 = np.clip(np.log(start / prior), lo + 1e-12, hi - 1e-12)
+    big = 1e3
+
+    def fun(p):
+        res = counter.residual(prior * np.exp(p))
+        if not np.all(np.isfinite(res)):
+            return np.full(res.size, big)
+        return res
+
+    n = prior.size
+    # least_squares counts only function calls for max_nfev with a finite-difference Jacobian:
+    # each Jacobian costs n more evaluations, so convert the evaluation budget.
+    max_nfev = max(1, int(max_evaluations // (n + 1)))
+    sol = scipy.optimize.least_squares(
+        fun,
+        p0,
+        bounds=(lo, hi),
+        method="trf",
+        x_scale=1.0,
+        ftol=1e-15 if tight else 1e-10,
+        xtol=1e-15 if tight else 1e-10,
+        gtol=1e-15 if tight else 1e-10,
+        max_nfev=max_nfev,
+        diff_step=1e-5,
+    )
+    theta = prior * np.exp(sol.x)
+    return theta, float(2 * sol.cost), sol.nfev, sol.status > 0, sol.message, {"njev": sol.njev}
+
+
+def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations):
+    def fun(s):
+        return counter.value(prior * s)
+
+    sol = scipy.optimize.minimize(
+        fun,
+        start / prior,
+        method="Nelder-Mead",
+        options={"adaptive": True, "maxfev": int(max_evaluations), "xatol": 1e-10, "fatol": 0.0},
+    )
+    theta = prior * sol.x
+    return theta, float(sol.fun), sol.nit, bool(sol.success), str(sol.message), {}
+
+
+def _ls_worker(args):
+    objective, prior, start, known, budget = args
+    counter = _Counter(objective, None, None)
+    theta, fun, nit, ok, msg, _ = _least_squares(counter, prior, start, known, budget)
+    return theta, fun, counter.nfev, nit, ok, msg
+
+
+def identify(
+    objective: Objective,
+    prior: np.ndarray,
+    *,
+    optimizer: str = DEFAULT_OPTIMIZER,
+    start: np.ndarray | None = None,
+    start_spread: float = 0.2,
+    rng: np.random.Generator | int | None = None,
+    max_evaluations: int = 20000,
+    starts: int = 8,
+    workers: int = 1,
+    callback: Callable[[int, float], None] | None = None,
+) -> IdentificationResult:
+    """Identify the vehicle and bridge parameters of one crossing.
+
+    Parameters
+    ----------
+    objective : Objective
+        J(theta) of the measured crossing.
+    prior : ndarray, shape (12 + Ne,)
+        The prior guess of every unknown (order of :func:`vbisi.params.parameter_names`).
+    optimizer : str
+        One of :data:`OPTIMIZERS`.
+    start : ndarray, optional
+        The start; by default drawn in ``prior * (1 +- start_spread)`` with ``rng``.
+    start_spread : float
+        Half-width of the start draw (paper: 0.2).
+    rng : numpy.random.Generator or int, optional
+    max_evaluations : int
+        Budget of objective evaluations (per start for ``multistart``).
+    starts : int
+        Number of starts for ``multistart``.
+    workers : int
+        Processes for ``multistart``.
+    callback : callable, optional
+        ``callback(nfev, best_J)`` after each evaluation (in this process).
+
+    Returns
+    -------
+    IdentificationResult
+    """
+    t0 = time.perf_counter()
+    if optimizer not in OPTIMIZERS:
+        raise InputError(
+            f"must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}", field="method.optimizer"
+        )
+    if max_evaluations < 1:
+        raise InputError("must be >= 1", field="method.max_evaluations")
+    known = objective.known
+    prior = np.asarray(prior, dtype=float)
+    if not is_feasible(prior, known):
+        raise InputError(
+            "the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior"
+        )
+    rng = np.random.default_rng(rng)
+    start = (
+        draw_start(prior, start_spread, rng, known) if start is None else np.asarray(start, float)
+    )
+    if not is_feasible(start, known):
+        raise InputError("the start is infeasible", field="start")
+    counter = _Counter(objective, callback, max_evaluations)
+    extra: dict[str, Any] = {}
+    if optimizer == "least-squares":
+        theta, fun, nit, ok, msg, extra = _least_squares(
+            counter, prior, start, known, max_evaluations
+        )
+    elif optimizer == "nelder-mead":
+        theta, fun, nit, ok, msg, extra = _nelder_mead(
+            counter, prior, start, known, max_evaluations
+        )
+    elif optimizer == "multistart":
+        theta, fun, nit, ok, msg, extra = _multistart(
+            objective,
+            counter,
+            prior,
+            start,
+            known,
+            max_evaluations,
+            starts,
+            start_spread,
+            rng,
+            workers,
+        )
+    else:
+        theta, fun, nit, ok, msg, extra = _differential_evolution(
+            counter, prior, start, known, max_evaluations, start_spread, rng, workers
+        )
+    # Never report worse than the best point evaluated.
+    if counter.best_x is not None and counter.best < fun:
+        theta, fun = counter.best_x, counter.best
+    vehicle, beam = unpack(theta, known)
+    return IdentificationResult(
+        x=theta,
+        names=objective.names,
+        vehicle=vehicle,
+        beam=beam,
+        fun=fun,
+        nfev=counter.nfev,
+        nit=int(nit),
+        success=bool(ok),
+        message=str(msg),
+        start=start,
+        road=objective.road(theta),
+        bridge=objective.bridge(theta),
+        frequencies_hz=natural_frequencies(beam, 5),
+        wall_s=time.perf_counter() - t0,
+        optimizer=optimizer,
+        input=objective.input,
+        extra=extra,
+    )
+
+
+def _multistart(objective, counter, prior, start, known, budget, starts, spread, rng, workers):
+    if starts < 1:
+        raise InputError("must be >= 1", field="method.starts")
+    all_starts = [start] + [draw_start(prior, spread, rng, known) for _ in range(starts - 1)]
+    jobs = [(objective, prior, s, known, budget) for s in all_starts]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(_ls_worker, jobs))
+    else:
+        results = [_ls_worker(j) for j in jobs]
+    for theta, fun, nfev, *_ in results:
+        counter.nfev += nfev
+        if fun < counter.best:
+            counter.best, counter.best_x = fun, theta
+        if counter.callback is not None:
+            counter.callback(counter.nfev, counter.best)
+    best = int(np.argmin([r[1] for r in results]))
+    theta, fun, _, nit, ok, msg = results[best]
+    extra = {
+        "starts": [
+            {"start": s.tolist(), "fun": r[1], "nfev": r[2]}
+            for s, r in zip(all_starts, results, strict=True)
+        ]
+    }
+    return theta, fun, nit, ok, f"best of {starts} starts: {msg}", extra
+
+
+def _differential_evolution(counter, prior, start, known, budget, spread, rng, workers):
+    lo = np.log(np.full(prior.size, 1 - spread))
+    hi = np.log(np.full(prior.size, 1 + spread))
+    _, hi_b = _log_bounds(prior, known)
+    hi = np.minimum(hi, hi_b)
+    lo = np.minimum(lo, hi - 1e-6)
+
+    def fun(p):
+        return counter.value(prior * np.exp(p))
+
+    popsize = 10
+    n = prior.size
+    de_budget = max(1, int(0.5 * budget))
+    maxiter = max(1, de_budget // (popsize * n) - 1)
+    sol = scipy.optimize.differential_evolution(
+        fun,
+        list(zip(lo, hi, strict=True)),
+        popsize=popsize,
+        maxiter=maxiter,
+        polish=False,
+        rng=rng,
+        x0=np.clip(np.log(start / prior), lo, hi),
+        tol=1e-12,
+        init="sobol",
+    )
+    theta0 = prior * np.exp(sol.x)
+    remaining = max(n + 1, budget - counter.nfev)
+    theta, fun_ls, nit, ok, msg, _ = _least_squares(counter, prior, theta0, known, remaining)
+    return (
+        theta,
+        fun_ls,
+        sol.nit + nit,
+        ok,
+        f"DE ({sol.nit} generations) + least squares: {msg}",
+        {},
+    )

@@ -1,0 +1,447 @@
+"""The VBISI objective J(theta) (paper Sec. 4.5, Eq. 46; METHOD.md "Identification").
+
+For trial parameters theta (the 19 unknowns of :func:`vbisi.params.parameter_names`):
+
+1. input profile under each axle, either *direct* (rows 3-4 of Eq. 1 solved for u) or from
+   the Kalman filter on the extended state (:mod:`vbisi.kalman`);
+2. contact forces from the measured accelerations (Eq. 25);
+3. bridge response under those moving forces (modal Newmark, no coupling iteration);
+4. road under each axle r_i = u_i - N(x_i) . y, resampled onto one x grid over the stretch both
+   axles covered;
+5. J = sum(F(R1 - R2)^2), with F the linear :class:`~vbisi.signals.ResidualFilter`.
+
+Everything that does not depend on theta is computed once in :class:`Objective`: integrated
+velocities and displacements, the shape functions at the axle positions, the interpolation
+operators, and the filtered vehicle-part basis signals (u is linear in four fixed signals per
+axle with theta-dependent coefficients, and F and the interpolation are linear).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse
+
+from vbisi.bridge import modal_basis, shape_matrix
+from vbisi.errors import InputError
+from vbisi.newmark import integrate_acceleration, newmark_modal
+from vbisi.params import GRAVITY, Known, is_feasible, parameter_names, unpack
+from vbisi.signals import ResidualFilter, interpolation_matrix, uniform_grid
+from vbisi.vehicle import half_car
+
+INPUT_METHODS = ("direct", "kalman")
+
+KALMAN_Q = (
+    1.35e-4,
+    1.47e-4,
+    1.84e-4,
+    1.85e-4,
+    5.11e-4,
+    5.73e-4,
+    1.2e-3,
+    1.2e-3,
+    1e-9,
+    1e-9,
+    1.0,
+    1.0,
+)
+"""Paper Table 3: initial diagonal of the process noise covariance Q (12 states)."""
+KALMAN_R = (4.5e-3, 5.2e-3, 3.34e-3, 3.34e-3, 1.25e-4, 1.37e-4, 1.74e-4, 1.75e-4)
+"""Paper Table 3: initial diagonal of the observation noise covariance R (8 observations)."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One crossing as measured: time, axle positions and four vehicle accelerations.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_steps,)
+        Time, s, uniformly sampled.
+    x : ndarray, shape (n_steps, 2)
+        Front and rear axle positions, m (bridge entrance at 0).
+    acc : ndarray, shape (n_steps, 4)
+        Accelerations ``[acc_s1, acc_s2, acc_u1, acc_u2]``, m/s^2.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    acc: np.ndarray
+    source: str = ""
+
+    def __post_init__(self):
+        src = self.source or None
+        t = np.asarray(self.t, dtype=float)
+        x = np.asarray(self.x, dtype=float)
+        acc = np.asarray(self.acc, dtype=float)
+        if t.ndim != 1 or t.size < 8:
+            raise InputError("needs at least 8 samples", source=src, field="t")
+        if x.shape != (t.size, 2):
+            raise InputError(
+                f"axle positions must have shape ({t.size}, 2)", source=src, field="x1"
+            )
+        if acc.shape != (t.size, 4):
+            raise InputError(
+                f"accelerations must have shape ({t.size}, 4)", source=src, field="acc_s1"
+            )
+        for name, arr in (("t", t), ("x1", x[:, 0]), ("x2", x[:, 1])):
+            if not np.all(np.isfinite(arr)):
+                raise InputError(
+                    f"NaN or infinite value at row {int(np.argmin(np.isfinite(arr)))}",
+                    source=src,
+                    field=name,
+                )
+        for i, name in enumerate(("acc_s1", "acc_s2", "acc_u1", "acc_u2")):
+            if not np.all(np.isfinite(acc[:, i])):
+                raise InputError(
+                    f"NaN or infinite value at row {int(np.argmin(np.isfinite(acc[:, i])))}",
+                    source=src,
+                    field=name,
+                )
+        dt = np.diff(t)
+        if np.any(dt <= 0):
+            raise InputError(
+                f"time must increase strictly (row {int(np.argmax(dt <= 0)) + 1})",
+                source=src,
+                field="t",
+            )
+        if np.max(np.abs(dt - dt.mean())) > 1e-6 * dt.mean() + 1e-12:
+            raise InputError(
+                "time must be uniformly sampled (resample first, e.g. with `vbisi preprocess`)",
+                source=src,
+                field="t",
+            )
+        for i, name in enumerate(("x1", "x2")):
+            if np.any(np.diff(x[:, i]) <= 0):
+                raise InputError(
+                    "axle positions must increase strictly (the vehicle must move forward)",
+                    source=src,
+                    field=name,
+                )
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "acc", acc)
+
+    @property
+    def dt(self) -> float:
+        """Sample interval, s."""
+        return float((self.t[-1] - self.t[0]) / (self.t.size - 1))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of samples."""
+        return self.t.size
+
+
+@dataclass(frozen=True)
+class KalmanOptions:
+    """Settings of the Kalman-filter input estimate (paper Table 3 by default).
+
+    Attributes
+    ----------
+    q : tuple of float
+        Initial diagonal of Q (12).
+    r : tuple of float
+        Initial diagonal of R (8).
+    adaptive : bool
+        Robbins-Monro adaptation of Q and R (Eqs. 44-45).
+    smoother : bool
+        Rauch-Tung-Striebel smoothing after the filter.
+    """
+
+    q: tuple[float, ...] = KALMAN_Q
+    r: tuple[float, ...] = KALMAN_R
+    adaptive: bool = True
+    smoother: bool = True
+
+    def __post_init__(self):
+        if len(self.q) != 12:
+            raise InputError(f"needs 12 values, got {len(self.q)}", field="kalman.q")
+        if len(self.r) != 8:
+            raise InputError(f"needs 8 values, got {len(self.r)}", field="kalman.r")
+        for name, vals in (("kalman.q", self.q), ("kalman.r", self.r)):
+            if any((not np.isfinite(v)) or v <= 0 for v in vals):
+                raise InputError("every value must be finite and > 0", field=name)
+
+
+@dataclass(frozen=True)
+class RoadEstimate:
+    """Road under both axles on the common grid.
+
+    Attributes
+    ----------
+    x : ndarray, shape (m,)
+        Grid positions, m.
+    R1, R2 : ndarray, shape (m,)
+        Road estimated from the front / rear axle, m (integration constants removed as the
+        residual filter's trend removal does: each with its mean removed).
+    """
+
+    x: np.ndarray
+    R1: np.ndarray
+    R2: np.ndarray
+
+
+@dataclass(frozen=True)
+class BridgeEstimate:
+    """Bridge response under the measured axle forces.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_steps,)
+    y_mid : ndarray, shape (n_steps,)
+        Mid-span deflection, m, up positive.
+    profile : ndarray, shape (n_steps, 2)
+        Bridge deflection under each axle, m.
+    acc_mid : ndarray, shape (n_steps,)
+        Mid-span acceleration, m/s^2.
+    """
+
+    t: np.ndarray
+    y_mid: np.ndarray
+    profile: np.ndarray
+    acc_mid: np.ndarray
+
+
+@dataclass
+class _Evaluation:
+    u: np.ndarray
+    r: np.ndarray
+    profile: np.ndarray
+    q: object
+    modes: object
+    residual: np.ndarray
+
+
+@dataclass
+class Objective:
+    """J(theta) of one crossing: a callable that precomputes all that does not depend on theta.
+
+    Parameters
+    ----------
+    measurement : Measurement
+    known : Known
+        Total mass, wheelbase, span and element count.
+    input : {"direct", "kalman"}
+        How the input profile is estimated.
+    kalman : KalmanOptions, optional
+        Settings for ``input="kalman"``.
+    highpass_hz : float or None
+        High-pass of the residual, given as a time frequency (Hz) and converted to
+        cycles/m with the mean speed (paper Sec. 5.1's 0.1 Hz). None: trend removal only.
+    lowpass_per_m : float or None
+        Optional low-pass of the residual, cycles/m (band-limiting to the road's band).
+    detrend_degree : int or None
+        Degree of the polynomial trend removed from the residual.
+    gravity : float
+        m/s^2.
+
+    Notes
+    -----
+    ``J(theta) = inf`` (and :meth:`residual` is all ``inf``) for an infeasible theta (paper
+    Sec. 4.5.3). ``nfev`` counts evaluations.
+    """
+
+    measurement: Measurement
+    known: Known
+    input: str = "direct"
+    kalman: KalmanOptions | None = None
+    highpass_hz: float | None = 0.1
+    lowpass_per_m: float | None = None
+    detrend_degree: int | None = 1
+    gravity: float = GRAVITY
+    nfev: int = field(default=0, init=False)
+
+    def __post_init__(self):
+        if self.input not in INPUT_METHODS:
+            raise InputError(
+                f"must be one of {', '.join(INPUT_METHODS)}, got {self.input!r}",
+                field="method.input",
+            )
+        if self.input == "kalman" and self.kalman is None:
+            self.kalman = KalmanOptions()
+        m, k = self.measurement, self.known
+        self.names = parameter_names(k.n_elements)
+        self.dt = m.dt
+        acc = m.acc
+        vel, disp = integrate_acceleration(acc, self.dt)
+        self._acc, self._vel, self._disp = acc, vel, disp
+        x1, x2 = m.x[:, 0], m.x[:, 1]
+        lo, hi = max(x1[0], x2[0]), min(x1[-1], x2[-1])
+        if hi - lo < 1.0:
+            raise InputError(
+                f"the front and rear axle cover less than 1 m of common road "
+                f"({lo:.3g}..{hi:.3g} m)",
+                source=m.source or None,
+                field="x2",
+            )
+        on = ((x1 >= 0) & (x1 <= k.length)) | ((x2 >= 0) & (x2 <= k.length))
+        if not on.any():
+            raise InputError(
+                f"no axle is ever on the bridge (0..{k.length:g} m)",
+                source=m.source or None,
+                field="x1",
+            )
+        step = float(np.median(np.diff(x1)))
+        self.grid = uniform_grid(lo, hi, step)
+        self._interp = [interpolation_matrix(x1, self.grid), interpolation_matrix(x2, self.grid)]
+        speed = float(np.mean(np.diff(x1)) / self.dt)
+        self.filter = ResidualFilter(
+            step=step,
+            detrend_degree=self.detrend_degree,
+            highpass_per_m=None if self.highpass_hz is None else self.highpass_hz / speed,
+            lowpass_per_m=self.lowpass_per_m,
+        )
+        # Shape functions at the axles, fixed for the run: (n_steps, 2 Ne) per axle.
+        # Sparse (4 entries a row): a dense BLAS product here is slow and thread-contended.
+        self._S = [
+            scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements)) for xa in (x1, x2)
+        ]
+        self._S_mid = shape_matrix(np.array([k.length / 2]), k.length, k.n_elements)[0]
+        # Direct input: u_i = z_ui + (mu/ku) a_ui + (cs/ku)(v_ui - v_si) + (ks/ku)(z_ui - z_si).
+        basis = []
+        for i in range(2):
+            s, a = i, 2 + i
+            basis.append(
+                np.column_stack(
+                    [
+                        disp[:, a],
+                        acc[:, a],
+                        vel[:, a] - vel[:, s],
+                        disp[:, a] - disp[:, s],
+                    ]
+                )
+            )
+        self._u_basis = basis
+        self._u_basis_f = [self.filter(self._interp[i] @ basis[i]) for i in range(2)]
+
+    # ------------------------------------------------------------------ evaluation
+
+    def feasible(self, theta: np.ndarray) -> bool:
+        """Whether theta is feasible (Sec. 4.5.3)."""
+        return is_feasible(theta, self.known)
+
+    def _input(self, vehicle) -> np.ndarray:
+        if self.input == "direct":
+            out = np.empty((self.measurement.n_steps, 2))
+            for i, (mu, cs, ks, ku) in enumerate(
+                (
+                    (vehicle.mu1, vehicle.cs1, vehicle.ks1, vehicle.ku1),
+                    (vehicle.mu2, vehicle.cs2, vehicle.ks2, vehicle.ku2),
+                )
+            ):
+                out[:, i] = self._u_basis[i] @ np.array([1.0, mu / ku, cs / ku, ks / ku])
+            return out
+        from vbisi.kalman import estimate_input
+
+        vm = half_car(vehicle, self.gravity)
+        opts = self.kalman
+        est = estimate_input(
+            vm.M,
+            vm.C,
+            vm.K,
+            vm.Ku,
+            self._acc,
+            self._disp,
+            self.dt,
+            np.asarray(opts.q),
+            np.asarray(opts.r),
+            adaptive=opts.adaptive,
+            smoother=opts.smoother,
+        )
+        return np.asarray(est.u)
+
+    def _bridge(self, vehicle, beam):
+        vm = half_car(vehicle, self.gravity)
+        V = vm.contact_forces(self._acc)
+        modes = modal_basis(beam)
+        phi = [S @ modes.Phi for S in self._S]
+        f = phi[0] * V[:, :1] + phi[1] * V[:, 1:]
+        q = newmark_modal(modes.w2, modes.cm, f, self.dt)
+        profile = np.column_stack([np.einsum("km,km->k", p, q.x) for p in phi])
+        return profile, q, modes
+
+    def _evaluate(self, theta: np.ndarray) -> _Evaluation | None:
+        self.nfev += 1
+        theta = np.asarray(theta, dtype=float)
+        if not self.feasible(theta):
+            return None
+        vehicle, beam = unpack(theta, self.known)
+        profile, q, modes = self._bridge(vehicle, beam)
+        if self.input == "direct":
+            # Linear combination of the pre-filtered basis: only the bridge part is filtered here.
+            coef = [
+                np.array(
+                    [
+                        1.0,
+                        vehicle.mu1 / vehicle.ku1,
+                        vehicle.cs1 / vehicle.ku1,
+                        vehicle.ks1 / vehicle.ku1,
+                    ]
+                ),
+                np.array(
+                    [
+                        1.0,
+                        vehicle.mu2 / vehicle.ku2,
+                        vehicle.cs2 / vehicle.ku2,
+                        vehicle.ks2 / vehicle.ku2,
+                    ]
+                ),
+            ]
+            veh_part = self._u_basis_f[0] @ coef[0] - self._u_basis_f[1] @ coef[1]
+            br = self._interp[0] @ profile[:, 0] - self._interp[1] @ profile[:, 1]
+            residual = veh_part - self.filter(br)
+            u = np.column_stack([self._u_basis[i] @ coef[i] for i in range(2)])
+        else:
+            u = self._input(vehicle)
+            r = u - profile
+            residual = self.filter(self._interp[0] @ r[:, 0] - self._interp[1] @ r[:, 1])
+        return _Evaluation(u, u - profile, profile, q, modes, residual)
+
+    def residual(self, theta: np.ndarray) -> np.ndarray:
+        """The filtered residual ``F(R1 - R2)`` on the grid, shape (m,); all inf if infeasible."""
+        ev = self._evaluate(theta)
+        if ev is None:
+            return np.full(self.grid.size, np.inf)
+        return ev.residual
+
+    def __call__(self, theta: np.ndarray) -> float:
+        """J(theta) = sum of squared filtered residual (Eq. 46); inf if infeasible."""
+        ev = self._evaluate(theta)
+        if ev is None:
+            return np.inf
+        return float(ev.residual @ ev.residual)
+
+    # ------------------------------------------------------------------ estimates
+
+    def road(self, theta: np.ndarray) -> RoadEstimate:
+        """Road under the front and rear axle on the grid, for parameters theta.
+
+        Integration constants are unknown, so each road is returned with its trend of the
+        residual filter's degree removed (its mean when ``detrend_degree`` is 0 or None).
+        """
+        ev = self._evaluate(theta)
+        if ev is None:
+            raise InputError("infeasible parameter vector", field="theta")
+        deg = 0 if not self.detrend_degree else self.detrend_degree
+        from vbisi.signals import _detrend
+
+        R = [_detrend(self._interp[i] @ ev.r[:, i], deg) for i in range(2)]
+        return RoadEstimate(self.grid.copy(), R[0], R[1])
+
+    def bridge(self, theta: np.ndarray) -> BridgeEstimate:
+        """Bridge response (mid-span and under each axle) for parameters theta."""
+        ev = self._evaluate(theta)
+        if ev is None:
+            raise InputError("infeasible parameter vector", field="theta")
+        Phi = ev.modes.Phi
+        phi_mid = self._S_mid @ Phi
+        return BridgeEstimate(self.measurement.t, ev.q.x @ phi_mid, ev.profile, ev.q.a @ phi_mid)
+
+    def input_profile(self, theta: np.ndarray) -> np.ndarray:
+        """Estimated input profile under each axle, shape (n_steps, 2), m (up to a constant)."""
+        ev = self._evaluate(theta)
+        if ev is None:
+            raise InputError("infeasible parameter vector", field="theta")
+        return ev.u

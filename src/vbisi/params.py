@@ -1,0 +1,384 @@
+"""Parameter sets (frozen, validated), presets, and the 19-unknown pack/unpack.
+
+All values are SI: m, s, kg, N. The identification unknowns map to and from the parameter
+objects here and nowhere else (:func:`parameter_names`, :func:`pack`, :func:`unpack`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+from vbisi.errors import InputError
+
+GRAVITY = 9.80665
+"""Standard gravity, m/s^2."""
+
+
+def _check_positive(obj: object, names: tuple[str, ...], *, allow_zero: tuple[str, ...] = ()):
+    for name in names:
+        value = getattr(obj, name)
+        if value is None:
+            continue
+        if not isinstance(value, int | float | np.floating | np.integer) or isinstance(value, bool):
+            raise InputError(f"must be a number, got {value!r}", field=name)
+        if not math.isfinite(value):
+            raise InputError(f"must be finite, got {value!r}", field=name)
+        if name in allow_zero:
+            if value < 0:
+                raise InputError(f"must be >= 0, got {value!r}", field=name)
+        elif value <= 0:
+            raise InputError(f"must be > 0, got {value!r}", field=name)
+
+
+@dataclass(frozen=True)
+class HalfCar:
+    """Two-axle half-car (paper Fig. 2, Eqs. 1-7).
+
+    Attributes
+    ----------
+    ms : float
+        Sprung (body) mass, kg.
+    d1, d2 : float
+        Distance from the centre of gravity to the front / rear axle, m.
+    mu1, mu2 : float
+        Unsprung (axle) masses, front / rear, kg.
+    cs1, cs2 : float
+        Suspension damping, N s/m (zero allowed).
+    ks1, ks2 : float
+        Suspension stiffness, N/m.
+    ku1, ku2 : float
+        Tyre stiffness, N/m.
+    inertia : float or None
+        Pitch moment of inertia of the body, kg m^2; ``None`` means ``ms * d1 * d2`` (Eq. 7).
+    """
+
+    ms: float
+    d1: float
+    d2: float
+    mu1: float
+    mu2: float
+    cs1: float
+    cs2: float
+    ks1: float
+    ks2: float
+    ku1: float
+    ku2: float
+    inertia: float | None = None
+
+    def __post_init__(self):
+        _check_positive(
+            self,
+            ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2", "inertia"),
+            allow_zero=("cs1", "cs2"),
+        )
+
+    @property
+    def wheelbase(self) -> float:
+        """Axle spacing D = d1 + d2, m."""
+        return self.d1 + self.d2
+
+    @property
+    def total_mass(self) -> float:
+        """M = ms + mu1 + mu2, kg."""
+        return self.ms + self.mu1 + self.mu2
+
+    @property
+    def pitch_inertia(self) -> float:
+        """I, kg m^2 (``ms d1 d2`` unless given)."""
+        return self.ms * self.d1 * self.d2 if self.inertia is None else self.inertia
+
+    def to_dict(self) -> dict[str, float]:
+        """All fields with the default inertia resolved."""
+        d = asdict(self)
+        d["inertia"] = self.pitch_inertia
+        return d
+
+
+@dataclass(frozen=True)
+class SprungMass:
+    """1-DOF sprung mass on a spring (and damper) to the contact point (VBI-2D's vehicle).
+
+    Attributes
+    ----------
+    m : float
+        Mass, kg.
+    k : float
+        Spring stiffness, N/m.
+    c : float
+        Damping, N s/m (zero allowed).
+    """
+
+    m: float
+    k: float
+    c: float = 0.0
+
+    def __post_init__(self):
+        _check_positive(self, ("m", "k", "c"), allow_zero=("c",))
+
+
+@dataclass(frozen=True)
+class QuarterCar:
+    """2-DOF quarter car: body mass on a suspension, axle mass on a tyre.
+
+    Attributes
+    ----------
+    ms, mu : float
+        Sprung / unsprung mass, kg.
+    ks, cs : float
+        Suspension stiffness (N/m) and damping (N s/m).
+    ku : float
+        Tyre stiffness, N/m.
+    cu : float
+        Tyre damping, N s/m (zero allowed).
+    """
+
+    ms: float
+    mu: float
+    ks: float
+    cs: float
+    ku: float
+    cu: float = 0.0
+
+    def __post_init__(self):
+        _check_positive(self, ("ms", "mu", "ks", "cs", "ku", "cu"), allow_zero=("cs", "cu"))
+
+
+@dataclass(frozen=True)
+class Beam:
+    """Simply supported Euler-Bernoulli beam (paper Eqs. 8-20).
+
+    Attributes
+    ----------
+    length : float
+        Span L, m.
+    n_elements : int
+        Number of equal cubic Hermite elements.
+    EI : tuple of float
+        Bending stiffness of each element, N m^2 (length ``n_elements``); a scalar is broadcast.
+    rhoA : float
+        Mass per unit length, kg/m.
+    alpha, beta : float
+        Rayleigh damping, C = alpha M + beta K (1/s and s); zero allowed.
+    """
+
+    length: float
+    n_elements: int
+    EI: tuple[float, ...] | float
+    rhoA: float
+    alpha: float = 0.0
+    beta: float = 0.0
+
+    def __post_init__(self):
+        if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int | np.integer):
+            raise InputError(f"must be a whole number, got {self.n_elements!r}", field="elements")
+        if self.n_elements < 1:
+            raise InputError(f"must be >= 1, got {self.n_elements}", field="elements")
+        ei = self.EI
+        if np.ndim(ei) == 0:
+            ei = (float(ei),) * int(self.n_elements)
+        else:
+            ei = tuple(float(v) for v in np.asarray(ei, dtype=float).ravel())
+        if len(ei) != self.n_elements:
+            raise InputError(
+                f"needs one value or {self.n_elements} (one per element), got {len(ei)}", field="EI"
+            )
+        for v in ei:
+            if not math.isfinite(v) or v <= 0:
+                raise InputError(f"must be finite and > 0, got {v!r}", field="EI")
+        object.__setattr__(self, "EI", ei)
+        object.__setattr__(self, "n_elements", int(self.n_elements))
+        _check_positive(self, ("length", "rhoA", "alpha", "beta"), allow_zero=("alpha", "beta"))
+
+    def to_dict(self) -> dict[str, object]:
+        """Fields as plain Python values (EI as a list)."""
+        return {
+            "length": self.length,
+            "elements": self.n_elements,
+            "EI": list(self.EI),
+            "rhoA": self.rhoA,
+            "alpha": self.alpha,
+            "beta": self.beta,
+        }
+
+
+# --------------------------------------------------------------------------------------------
+# Presets
+# --------------------------------------------------------------------------------------------
+
+PAPER_VEHICLE = HalfCar(
+    ms=13060.0,
+    d1=2.18,
+    d2=2.67,
+    mu1=320.0,
+    mu2=320.0,
+    cs1=3.0e4,
+    cs2=3.0e4,
+    ks1=4.0e3,
+    ks2=4.0e3,
+    ku1=4.0e5,
+    ku2=4.0e5,
+)
+"""The paper's Table 2 vehicle (m_u = 320 kg: the table's 3.20e3 is a typo, METHOD.md)."""
+
+PAPER_BEAM = Beam(length=30.0, n_elements=7, EI=5.5e10, rhoA=1.8e4, alpha=0.7024, beta=0.0052)
+"""The paper's Table 2 bridge."""
+
+# A two-axle rigid truck of about the paper's mass with realistic suspension and tyres.
+# Sources for the orders of magnitude: Cebon, "Handbook of Vehicle-Road Interaction" (1999),
+# Table 3.1 (heavy-vehicle body bounce 1.5-4 Hz, axle hop 8-15 Hz); Harris, OBrien & González,
+# "Reduction of bridge dynamic amplification through adjustment of vehicle suspension damping",
+# J. Sound Vib. 302 (2007) (two-axle truck: sprung 1-2 Hz, axle 10-15 Hz; suspension
+# ~0.4-1.0 MN/m per axle, tyres ~1.5-3.5 MN/m per axle). Values chosen here give body bounce
+# and pitch at ~1.4 Hz and axle hop at ~11.7-11.9 Hz (tests/test_vehicle.py checks the bands).
+TRUCK_VEHICLE = HalfCar(
+    ms=12400.0,
+    d1=2.18,
+    d2=2.67,
+    mu1=650.0,
+    mu2=650.0,
+    cs1=2.0e4,
+    cs2=2.5e4,
+    ks1=6.0e5,
+    ks2=5.0e5,
+    ku1=3.0e6,
+    ku2=3.0e6,
+)
+"""A realistic two-axle 13.7 t truck (body ~1.4 Hz, axle hop ~12 Hz)."""
+
+
+# --------------------------------------------------------------------------------------------
+# The identification unknowns
+# --------------------------------------------------------------------------------------------
+
+VEHICLE_UNKNOWNS = ("d1", "cs1", "cs2", "ks1", "ks2", "mu1", "mu2", "ku1", "ku2")
+BRIDGE_UNKNOWNS = ("rhoA", "alpha", "beta")
+
+
+@dataclass(frozen=True)
+class Known:
+    """What identification takes as known (paper Sec. 4.5.2).
+
+    Attributes
+    ----------
+    M : float
+        Total vehicle mass ms + mu1 + mu2, kg.
+    D : float
+        Wheelbase d1 + d2, m.
+    length : float
+        Bridge span, m.
+    n_elements : int
+        Number of beam elements (one EI unknown each).
+    inertia_factor : float
+        Pitch inertia as ``inertia_factor * ms d1 d2`` (1.0: Eq. 7).
+    """
+
+    M: float
+    D: float
+    length: float
+    n_elements: int
+    inertia_factor: float = 1.0
+
+    def __post_init__(self):
+        _check_positive(self, ("M", "D", "length", "inertia_factor"))
+        if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int | np.integer):
+            raise InputError(f"must be a whole number, got {self.n_elements!r}", field="elements")
+        if self.n_elements < 1:
+            raise InputError("must be >= 1", field="elements")
+
+    @classmethod
+    def from_truth(cls, vehicle: HalfCar, beam: Beam) -> Known:
+        """The knowns of a simulated case."""
+        factor = 1.0
+        if vehicle.inertia is not None:
+            factor = vehicle.inertia / (vehicle.ms * vehicle.d1 * vehicle.d2)
+        return cls(vehicle.total_mass, vehicle.wheelbase, beam.length, beam.n_elements, factor)
+
+
+def parameter_names(n_elements: int) -> tuple[str, ...]:
+    """Names of the identification unknowns, in the order of the vector ``theta``.
+
+    >>> parameter_names(3)
+    ('d1', 'cs1', 'cs2', 'ks1', 'ks2', 'mu1', 'mu2', 'ku1', 'ku2', 'rhoA', 'alpha', 'beta', \
+'EI_1', 'EI_2', 'EI_3')
+    """
+    return VEHICLE_UNKNOWNS + BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(n_elements))
+
+
+def pack(vehicle: HalfCar, beam: Beam) -> np.ndarray:
+    """The unknowns of a vehicle and beam as the vector ``theta`` (see :func:`parameter_names`)."""
+    v = [getattr(vehicle, n) for n in VEHICLE_UNKNOWNS]
+    b = [beam.rhoA, beam.alpha, beam.beta]
+    return np.array(v + b + list(beam.EI), dtype=float)
+
+
+def is_feasible(theta: np.ndarray, known: Known) -> bool:
+    """Paper Sec. 4.5.3: every value non-negative, mu1 + mu2 < M, d1 < D (and all finite)."""
+    theta = np.asarray(theta, dtype=float)
+    if theta.shape != (12 + known.n_elements,) or not np.all(np.isfinite(theta)):
+        return False
+    if np.any(theta < 0):
+        return False
+    d1, mu1, mu2 = theta[0], theta[5], theta[6]
+    # Strictly positive where a zero makes the model singular (masses, stiffnesses, d1, rhoA, EI).
+    positive = np.r_[theta[[0, 3, 4, 5, 6, 7, 8, 9]], theta[12:]]
+    if np.any(positive <= 0):
+        return False
+    return bool(mu1 + mu2 < known.M and d1 < known.D)
+
+
+def unpack(theta: np.ndarray, known: Known) -> tuple[HalfCar, Beam]:
+    """Vehicle and beam from ``theta`` and the knowns (ms = M - mu1 - mu2, d2 = D - d1).
+
+    Raises
+    ------
+    InputError
+        If ``theta`` is infeasible (see :func:`is_feasible`).
+    """
+    theta = np.asarray(theta, dtype=float)
+    if not is_feasible(theta, known):
+        raise InputError("infeasible parameter vector", field="theta")
+    vals = dict(zip(VEHICLE_UNKNOWNS, theta[:9].tolist(), strict=True))
+    ms = known.M - vals["mu1"] - vals["mu2"]
+    d2 = known.D - vals["d1"]
+    inertia = None
+    if known.inertia_factor != 1.0:
+        inertia = known.inertia_factor * ms * vals["d1"] * d2
+    vehicle = HalfCar(ms=ms, d2=d2, inertia=inertia, **vals)
+    beam = Beam(
+        length=known.length,
+        n_elements=known.n_elements,
+        EI=tuple(theta[12:].tolist()),
+        rhoA=float(theta[9]),
+        alpha=float(theta[10]),
+        beta=float(theta[11]),
+    )
+    return vehicle, beam
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """White measurement noise on the acceleration channels.
+
+    Attributes
+    ----------
+    rms : tuple of float
+        Standard deviation per channel, m/s^2 (one per vehicle DOF).
+    seed : int
+        Seed of the noise generator.
+    """
+
+    rms: tuple[float, ...] = field(default=(0.0,))
+    seed: int = 0
+
+    def __post_init__(self):
+        for v in self.rms:
+            if not math.isfinite(v) or v < 0:
+                raise InputError(f"must be finite and >= 0, got {v!r}", field="noise_rms")
+
+
+def dataclass_fields(cls) -> tuple[str, ...]:
+    """Field names of a parameter dataclass (used by the config loaders)."""
+    return tuple(f.name for f in fields(cls))

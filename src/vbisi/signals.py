@@ -1,0 +1,149 @@
+"""Signal processing for identification: integration, filters, resampling onto a path grid.
+
+Everything here is linear in the signal, so it can be applied to basis signals once and
+combined afterwards (which is how :mod:`vbisi.objective` gets its speed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.signal
+import scipy.sparse
+
+from vbisi.errors import InputError
+from vbisi.newmark import integrate_acceleration
+
+__all__ = [
+    "ResidualFilter",
+    "highpass",
+    "integrate_acceleration",
+    "interpolation_matrix",
+    "uniform_grid",
+]
+
+
+def highpass(x: np.ndarray, cutoff: float, fs: float, order: int = 2, axis: int = 0) -> np.ndarray:
+    """Zero-phase Butterworth high-pass (forward-backward, so the order doubles).
+
+    Parameters
+    ----------
+    x : ndarray
+        Signal, sampled along ``axis``.
+    cutoff : float
+        Cut-off in the units of ``fs`` (Hz for time signals, cycles/m on a path grid).
+    fs : float
+        Sampling rate.
+    order : int
+        Order of the one-way filter.
+    """
+    sos = scipy.signal.butter(order, cutoff, btype="highpass", fs=fs, output="sos")
+    return scipy.signal.sosfiltfilt(sos, x, axis=axis)
+
+
+def uniform_grid(start: float, stop: float, step: float) -> np.ndarray:
+    """``start, start + step, ...`` up to ``stop`` (inclusive within 1e-9 step)."""
+    n = int(np.floor((stop - start) / step + 1e-9)) + 1
+    return start + step * np.arange(n)
+
+
+def interpolation_matrix(
+    xs: np.ndarray, grid: np.ndarray, points: int = 6
+) -> scipy.sparse.csr_matrix:
+    """Sparse Lagrange interpolation from samples at ``xs`` onto ``grid``.
+
+    ``f(grid) ~= A @ f(xs)``, using the ``points`` samples around each grid point: exact for
+    polynomials of degree ``points - 1``, and exact (a single weight 1) at a grid point that
+    coincides with a sample. Six points (quintic) keep the interpolation error of a rough road
+    sampled every ~8 mm far below what the identification resolves; four (cubic) do not.
+
+    Parameters
+    ----------
+    xs : ndarray, shape (n,)
+        Strictly increasing sample positions (n >= points).
+    grid : ndarray, shape (m,)
+        Target positions inside ``[xs[0], xs[-1]]``.
+    points : int
+        Even number of interpolation points (2: linear, 4: cubic, 6: quintic, ...).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (m, n)
+    """
+    xs = np.asarray(xs, dtype=float)
+    grid = np.asarray(grid, dtype=float)
+    if points < 2 or points % 2:
+        raise ValueError("points must be even and >= 2")
+    if xs.size < points:
+        raise InputError(f"needs at least {points} samples to interpolate", field="x")
+    if np.any(np.diff(xs) <= 0):
+        raise InputError(
+            "axle positions must increase strictly (the vehicle must move forward)", field="x"
+        )
+    tol = 1e-9 * max(1.0, abs(xs[-1]))
+    if grid.size and (grid[0] < xs[0] - tol or grid[-1] > xs[-1] + tol):
+        raise InputError("grid outside the sampled range", field="x")
+    half = points // 2
+    j = np.clip(np.searchsorted(xs, grid, side="right") - 1, half - 1, xs.size - half - 1)
+    idx = j[:, None] + np.arange(1 - half, half + 1)[None, :]  # (m, points)
+    nodes = xs[idx]
+    w = np.ones((grid.size, points))
+    for a in range(points):
+        for b in range(points):
+            if a != b:
+                w[:, a] *= (grid - nodes[:, b]) / (nodes[:, a] - nodes[:, b])
+    rows = np.repeat(np.arange(grid.size), points)
+    return scipy.sparse.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(grid.size, xs.size))
+
+
+@dataclass(frozen=True)
+class ResidualFilter:
+    """The linear operator applied to ``R1 - R2`` on the path grid before it is squared.
+
+    Removing a polynomial trend and (optionally) a zero-phase high-pass treat both axles'
+    roads alike, so integration constants (unknown initial displacement and velocity of each
+    channel) cancel exactly instead of biasing the minimum.
+
+    Attributes
+    ----------
+    step : float
+        Grid spacing, m.
+    detrend_degree : int or None
+        Degree of the least-squares polynomial removed (None: none).
+    highpass_per_m : float or None
+        High-pass cut-off, cycles/m (None: none).
+    lowpass_per_m : float or None
+        Low-pass cut-off, cycles/m (None: none), to band-limit the residual.
+    """
+
+    step: float
+    detrend_degree: int | None = 1
+    highpass_per_m: float | None = None
+    lowpass_per_m: float | None = None
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """Apply to ``r`` of shape (m,) or (m, k) (grid on axis 0)."""
+        out = np.asarray(r, dtype=float)
+        if self.detrend_degree is not None:
+            out = _detrend(out, self.detrend_degree)
+        fs = 1.0 / self.step
+        if self.highpass_per_m is not None and self.lowpass_per_m is not None:
+            sos = scipy.signal.butter(
+                2, [self.highpass_per_m, self.lowpass_per_m], btype="bandpass", fs=fs, output="sos"
+            )
+            out = scipy.signal.sosfiltfilt(sos, out, axis=0)
+        elif self.highpass_per_m is not None:
+            out = highpass(out, self.highpass_per_m, fs)
+        elif self.lowpass_per_m is not None:
+            sos = scipy.signal.butter(2, self.lowpass_per_m, btype="lowpass", fs=fs, output="sos")
+            out = scipy.signal.sosfiltfilt(sos, out, axis=0)
+        return out
+
+
+def _detrend(r: np.ndarray, degree: int) -> np.ndarray:
+    m = r.shape[0]
+    s = np.linspace(-1.0, 1.0, m)
+    V = np.polynomial.legendre.legvander(s, degree)
+    Q, _ = np.linalg.qr(V)
+    return r - Q @ (Q.T @ r)
