@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from vbisi.errors import ConvergenceError, InputError
 
 PRESETS = ("paper", "truck")
@@ -86,6 +88,203 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    from vbisi.config import load_identification
+    from vbisi.io import prepare_out_dir
+    from vbisi.workflows import read_measurement, run_identification, write_identification
+
+    config = load_identification(args.config)
+    if args.optimizer is not None:
+        config.method["optimizer"] = args.optimizer
+    if args.input is not None:
+        config.method["input"] = args.input
+    if args.max_evaluations is not None:
+        if args.max_evaluations < 1:
+            raise InputError("must be >= 1", field="--max-evaluations")
+        config.method["max_evaluations"] = args.max_evaluations
+    measurement = read_measurement(args.run)
+    from vbisi.workflows import make_objective
+
+    make_objective(measurement, config)  # validates the run against the knowns before any work
+    bar = _progress(args, config.method["max_evaluations"], "identify", "eval")
+
+    def callback(nfev, best):
+        if bar is not None:
+            bar.n = min(nfev, bar.total)
+            bar.set_postfix_str(f"best J {best:.3e}", refresh=False)
+            bar.refresh()
+
+    try:
+        result = run_identification(measurement, config, callback=callback)
+    finally:
+        if bar is not None:
+            bar.close()
+    out = prepare_out_dir(args.out)
+    write_identification(out, result, config, str(args.run))
+    f1 = result.frequencies_hz[0]
+    _info(
+        args,
+        f"identified in {result.wall_s:.2f} s ({result.nfev} evaluations, J = {result.fun:.3e}, "
+        f"{'converged' if result.success else 'NOT converged'}); first bridge frequency "
+        f"{f1:.3f} Hz; wrote {out}/result.json, road.csv, bridge.csv",
+    )
+    if args.diagnose:
+        from vbisi.diagnose import diagnose_text
+
+        print(diagnose_text(make_objective(measurement, config), result.x))
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from vbisi import validate as V
+    from vbisi.io import prepare_out_dir, write_rows
+
+    if args.seeds < 1:
+        raise InputError("must be >= 1", field="--seeds")
+    cases = [c for c in V.CASES if (args.kalman or not c[0])] if not args.only else []
+    if args.only:
+        for name in args.only:
+            match = [c for c in V.CASES if V.case_name(*c) == name]
+            if not match:
+                raise InputError(
+                    f"unknown case {name!r} (cases: {', '.join(V.case_name(*c) for c in V.CASES)})",
+                    field="--only",
+                )
+            cases += match
+    out = prepare_out_dir(args.out)
+    results = []
+    total = len(cases) * args.seeds
+    bar = _progress(args, total, "validate", "case")
+    crossings = {}
+    for kf, noise in cases:
+        for seed in range(args.seeds):
+            key = (noise, seed)
+            if key not in crossings:
+                from vbisi.workflows import simulate_scenario
+
+                crossings[key] = simulate_scenario(V.paper_scenario(noise, noise_seed=seed))
+            c = V.run_case(
+                kf,
+                noise,
+                seed,
+                optimizer=args.optimizer,
+                max_evaluations=args.max_evaluations,
+                crossing=crossings[key],
+            )
+            results.append(c)
+            if bar is not None:
+                bar.update(1)
+            _info(
+                args,
+                f"{V.case_name(kf, noise):>18} seed {seed}: max|ratio-1| "
+                f"{np.max(np.abs(c.ratios - 1)):.3g}, median {np.median(np.abs(c.ratios - 1)):.3g}, "
+                f"f1 ratio {c.f1_ratio:.4f}, road error {100 * c.road_error:.2f} %, "
+                f"{c.nfev} evaluations, {c.wall_s:.1f} s",
+            )
+    if bar is not None:
+        bar.close()
+    write_rows(out / "table4.csv", V.table_rows(results))
+    _validate_figures(out, results)
+    _info(args, f"wrote {out}/table4.csv and figures")
+    return 0
+
+
+def _validate_figures(out: Path, results) -> None:
+    from vbisi import plots
+    from vbisi import validate as V
+    from vbisi.params import parameter_names
+
+    for kf in (False, True):
+        for c in [c for c in results if c.kalman == kf and c.seed == 0]:
+            r = c.result.road
+            fig = plots.figure_roads(
+                r.x,
+                r.R1,
+                r.R2,
+                x_true=r.x,
+                R_true=c.true_road,
+                title=f"Road under front and rear axle: {V.case_name(c.kalman, c.noise)}",
+                bridge_length=30.0,
+            )
+            plots.save_figure(fig, out / f"road_{V.case_name(c.kalman, c.noise)}.png")
+    by_case = {V.case_name(c.kalman, c.noise): c.ratios for c in results if c.seed == 0}
+    fig = plots.figure_parameter_ratios(
+        list(parameter_names(7)), by_case, title="Identified / true (paper Table 4 cases)"
+    )
+    plots.save_figure(fig, out / "table4.png")
+
+
+def cmd_demo(args) -> int:
+    import tomllib
+
+    from vbisi.config import identification_template, parse_identification
+    from vbisi.io import atomic_write_text, prepare_out_dir
+    from vbisi.params import pack
+    from vbisi.validate import paper_scenario
+    from vbisi.workflows import (
+        read_measurement,
+        run_identification,
+        simulate_scenario,
+        write_crossing,
+        write_identification,
+    )
+
+    t0 = time.perf_counter()
+    out = prepare_out_dir(args.out)
+    scenario = paper_scenario(args.noise, noise_seed=args.seed)
+    crossing = simulate_scenario(scenario)
+    write_crossing(out, crossing)
+    _info(
+        args,
+        f"[1/3] simulated the paper's case ({crossing.result.t.size} steps, "
+        f"{crossing.result.wall_s * 1e3:.0f} ms){' with sensor noise' if args.noise else ''}: "
+        f"{out}/run.csv, truth.json",
+    )
+    id_text = identification_template(scenario.vehicle, scenario.beam)
+    id_text = id_text.replace("seed = 0", f"seed = {args.seed}")
+    atomic_write_text(out / "identification.toml", id_text)
+    config = parse_identification(tomllib.loads(id_text), str(out / "identification.toml"))
+    measurement = read_measurement(out / "run.csv")
+    bar = _progress(args, config.method["max_evaluations"], "identify", "eval")
+
+    def callback(nfev, best):
+        if bar is not None:
+            bar.n = min(nfev, bar.total)
+            bar.set_postfix_str(f"best J {best:.3e}", refresh=False)
+            bar.refresh()
+
+    try:
+        result = run_identification(measurement, config, callback=callback)
+    finally:
+        if bar is not None:
+            bar.close()
+    write_identification(out, result, config, str(out / "run.csv"))
+    _info(
+        args,
+        f"[2/3] identified 19 parameters with {result.optimizer} in {result.wall_s:.2f} s "
+        f"({result.nfev} evaluations): {out}/result.json, road.csv, bridge.csv",
+    )
+    from vbisi.report import write_report
+
+    write_report(out, out / "report.html", run_csv=out / "run.csv", truth_json=out / "truth.json")
+    _info(args, f"[3/3] report: {out}/report.html")
+    truth = pack(scenario.vehicle, scenario.beam)
+    lines = [f"{'parameter':>10} {'true':>12} {'identified':>12} {'ratio':>8}"]
+    for name, t, x in zip(result.names, truth, result.x, strict=True):
+        lines.append(f"{name:>10} {t:12.5g} {x:12.5g} {x / t:8.4f}")
+    from vbisi.bridge import natural_frequencies
+
+    f_true = natural_frequencies(scenario.beam, 1)[0]
+    lines.append(
+        f"{'f1 [Hz]':>10} {f_true:12.5g} {result.frequencies_hz[0]:12.5g} "
+        f"{result.frequencies_hz[0] / f_true:8.4f}"
+    )
+    if not args.quiet:
+        print("\n".join(lines))
+        print(f"demo finished in {time.perf_counter() - t0:.1f} s; open {out}/report.html")
+    return 0
+
+
 # ---------------------------------------------------------------------------------------------
 # parser
 # ---------------------------------------------------------------------------------------------
@@ -129,6 +328,84 @@ def build_parser() -> argparse.ArgumentParser:
         help="paper: the paper's Table 2 case; truck: a realistic two-axle truck",
     )
     p.set_defaults(func=cmd_scenario)
+
+    p = sub.add_parser(
+        "identify",
+        help="identify vehicle, bridge and road from one crossing",
+        description="Identify the 19 vehicle and bridge parameters and the road under both axles "
+        "from a run CSV (t, x1, x2, acc_s1, acc_s2, acc_u1, acc_u2) and an identification TOML "
+        "([known], [prior], optional [method] and [kalman]). Writes DIR/result.json, "
+        "DIR/road.csv and DIR/bridge.csv.",
+    )
+    p.add_argument("run", type=Path, help="run CSV (as written by `vbisi simulate` or `vbisi preprocess`)")
+    p.add_argument("--config", required=True, type=Path, help="identification TOML file")
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
+    p.add_argument(
+        "--optimizer",
+        choices=("least-squares", "nelder-mead", "multistart", "differential-evolution"),
+        help="override [method] optimizer",
+    )
+    p.add_argument("--input", choices=("direct", "kalman"), help="override [method] input")
+    p.add_argument("--max-evaluations", type=int, help="override [method] max_evaluations")
+    p.add_argument(
+        "--diagnose",
+        action="store_true",
+        help="print the identifiability report (Jacobian singular values, weakest combinations)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser(
+        "validate",
+        help="rerun the paper's numerical validation (Table 4)",
+        description="Rerun the paper's Sec. 5 validation end to end: the Table 2 case at 8.1 m/s, "
+        "~5 s, identified without and with the Kalman filter, without and with noise "
+        "(sqrt of Table 3's R for the acceleration channels). Starts at truth x U(0.8, 1.2). "
+        "Writes DIR/table4.csv (identified / true per parameter and case, with the paper's own "
+        "row beside each) and PNG figures of the road under both axles.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
+    p.add_argument("--seeds", type=int, default=1, help="noise and start seeds per case (default 1)")
+    p.add_argument(
+        "--optimizer",
+        default="least-squares",
+        choices=("least-squares", "nelder-mead", "multistart", "differential-evolution"),
+        help="optimizer (default: vbisi's least-squares; the paper used nelder-mead with 1000 updates)",
+    )
+    p.add_argument("--max-evaluations", type=int, default=20000, help="evaluation budget per case")
+    p.add_argument(
+        "--no-kalman",
+        dest="kalman",
+        action="store_false",
+        help="skip the two (slower) Kalman-filter cases",
+    )
+    p.add_argument(
+        "--only",
+        nargs="+",
+        metavar="CASE",
+        help="run only these cases: direct-noise-free, direct-noise, kalman-noise-free, kalman-noise",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser(
+        "demo",
+        help="simulate the paper's case, identify it, write a report",
+        description="The main job in one command: simulate the paper's numerical case, identify "
+        "its 19 parameters and the road with vbisi's default method, and write a report "
+        "(DIR/report.html with the parameter table against the truth, road profiles and bridge "
+        "frequency; plus run.csv, truth.json, identification.toml, result.json, road.csv, "
+        "bridge.csv).",
+    )
+    p.add_argument("--out", type=Path, default=Path("vbisi-demo"), help="output folder (default vbisi-demo)")
+    p.add_argument(
+        "--noise",
+        action="store_true",
+        help="add the paper's sensor noise (sqrt of Table 3's R) to the accelerations",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the start (and noise)")
+    p.add_argument("--quiet", action="store_true", help="print nothing")
+    p.set_defaults(func=cmd_demo)
     return parser
 
 

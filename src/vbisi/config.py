@@ -396,3 +396,217 @@ def load_scenario(path: str | Path) -> Scenario:
 def resolve_noise(values: tuple[float, ...], n: int) -> np.ndarray:
     """Noise standard deviations broadcast to ``n`` channels."""
     return np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy()
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification files
+# ---------------------------------------------------------------------------------------------
+
+PRIOR_KEYS = (
+    "d1",
+    "cs1",
+    "cs2",
+    "ks1",
+    "ks2",
+    "mu1",
+    "mu2",
+    "ku1",
+    "ku2",
+    "rhoA",
+    "alpha",
+    "beta",
+    "EI",
+)
+METHOD_DEFAULTS: dict[str, Any] = {
+    "input": "direct",
+    "optimizer": "least-squares",
+    "max_evaluations": 20000,
+    "start_spread": 0.2,
+    "seed": 0,
+    "starts": 8,
+    "workers": 1,
+    "highpass_hz": 0.1,
+    "lowpass_per_m": None,
+    "detrend_degree": 1,
+}
+
+
+@dataclass(frozen=True)
+class IdentificationConfig:
+    """A resolved identification file (INTERFACE.md ``vbisi identify``).
+
+    Attributes
+    ----------
+    known : Known
+    prior : ndarray
+        Prior guess of the unknowns, order of :func:`vbisi.params.parameter_names`.
+    method : dict
+        ``input``, ``optimizer``, ``max_evaluations``, ``start_spread``, ``seed``, ``starts``,
+        ``workers``, ``highpass_hz``, ``lowpass_per_m``, ``detrend_degree``.
+    kalman : KalmanOptions
+    gravity : float
+    source : str
+    """
+
+    known: Any
+    prior: np.ndarray
+    method: dict[str, Any]
+    kalman: Any
+    gravity: float = GRAVITY
+    source: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved file as written beside results."""
+        from vbisi.params import parameter_names
+
+        names = parameter_names(self.known.n_elements)
+        return {
+            "known": {
+                "M": self.known.M,
+                "D": self.known.D,
+                "length": self.known.length,
+                "elements": self.known.n_elements,
+            },
+            "prior": dict(zip(names, self.prior.tolist(), strict=True)),
+            "method": dict(self.method),
+            "kalman": {
+                "q": list(self.kalman.q),
+                "r": list(self.kalman.r),
+                "adaptive": self.kalman.adaptive,
+                "smoother": self.kalman.smoother,
+            },
+        }
+
+
+def parse_identification(
+    data: dict[str, Any], source: str = "<identification>"
+) -> IdentificationConfig:
+    """Validate a parsed identification table into an :class:`IdentificationConfig`."""
+    from vbisi.identify import OPTIMIZERS
+    from vbisi.objective import INPUT_METHODS, KALMAN_Q, KALMAN_R, KalmanOptions
+    from vbisi.params import Known
+
+    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics"))
+    k = s["known"]
+    k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
+    n_el = k.integer("elements", minimum=1)
+    known = _wrap(
+        source,
+        "known",
+        lambda: Known(
+            M=k.number("M", positive=True),
+            D=k.number("D", positive=True),
+            length=k.number("length", positive=True),
+            n_elements=n_el,
+            inertia_factor=k.number("inertia_factor", default=1.0, positive=True),
+        ),
+    )
+    p = s["prior"]
+    p.check_keys(PRIOR_KEYS)
+    prior = [
+        p.number(key, positive=key not in ("cs1", "cs2", "alpha", "beta"))
+        for key in PRIOR_KEYS[:-1]
+    ]
+    for key in ("cs1", "cs2", "alpha", "beta"):
+        if p.number(key) <= 0:
+            raise InputError(
+                "must be > 0 (identification works on log-parameters)",
+                source=source,
+                field=f"prior.{key}",
+            )
+    prior += list(p.numbers("EI", n_el, positive=True))
+    prior_arr = np.array(prior, dtype=float)
+    if prior_arr[0] >= known.D:
+        raise InputError(
+            f"must be < the wheelbase D = {known.D:g}", source=source, field="prior.d1"
+        )
+    if prior_arr[5] + prior_arr[6] >= known.M:
+        raise InputError(f"mu1 + mu2 must be < M = {known.M:g}", source=source, field="prior.mu1")
+
+    method = dict(METHOD_DEFAULTS)
+    if "method" in s:
+        m = s["method"]
+        m.check_keys((), tuple(METHOD_DEFAULTS))
+        if "input" in m.data:
+            method["input"] = m.string("input", choices=INPUT_METHODS)
+        if "optimizer" in m.data:
+            method["optimizer"] = m.string("optimizer", choices=OPTIMIZERS)
+        if "max_evaluations" in m.data:
+            method["max_evaluations"] = m.integer("max_evaluations", minimum=1)
+        if "start_spread" in m.data:
+            spread = m.number("start_spread", nonnegative=True)
+            if spread >= 1:
+                raise InputError("must be < 1", source=source, field="method.start_spread")
+            method["start_spread"] = spread
+        for key in ("seed", "starts", "workers"):
+            if key in m.data:
+                method[key] = m.integer(key, minimum=0 if key == "seed" else 1)
+        for key in ("highpass_hz", "lowpass_per_m"):
+            if key in m.data:
+                value = m.data[key]
+                method[key] = None if value in (False, "none") else m.number(key, positive=True)
+        if "detrend_degree" in m.data:
+            method["detrend_degree"] = m.integer("detrend_degree", minimum=0)
+
+    kalman = KalmanOptions()
+    if "kalman" in s:
+        kk = s["kalman"]
+        kk.check_keys((), ("q", "r", "adaptive", "smoother"))
+        kalman = KalmanOptions(
+            q=kk.numbers("q", 12, positive=True, allow_scalar=False)
+            if "q" in kk.data
+            else KALMAN_Q,
+            r=kk.numbers("r", 8, positive=True, allow_scalar=False) if "r" in kk.data else KALMAN_R,
+            adaptive=kk.boolean("adaptive", True),
+            smoother=kk.boolean("smoother", True),
+        )
+    gravity = GRAVITY
+    if "physics" in s:
+        ph = s["physics"]
+        ph.check_keys((), ("gravity",))
+        gravity = ph.number("gravity", default=GRAVITY, positive=True)
+    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source)
+
+
+def load_identification(path: str | Path) -> IdentificationConfig:
+    """Read and validate an identification TOML file."""
+    path = Path(path)
+    return parse_identification(read_toml(path), str(path))
+
+
+def identification_template(vehicle: HalfCar, beam: Beam, *, prior_factor: float = 1.0) -> str:
+    """A commented identification TOML for a known vehicle and bridge (the prior at the values)."""
+    f = prior_factor
+    ei = [v * f for v in beam.EI]
+    ei_text = (
+        f"{ei[0]:.6g}" if len(set(beam.EI)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
+    )
+    return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
+[known]              # what identification takes as given (paper Sec. 4.5.2)
+M = {vehicle.total_mass:.6g}          # kg, total vehicle mass ms + mu1 + mu2
+D = {vehicle.wheelbase:.6g}            # m, wheelbase d1 + d2
+length = {beam.length:.6g}       # m, bridge span
+elements = {beam.n_elements}         # beam elements, one EI unknown each
+
+[prior]              # the prior guess of every unknown
+d1 = {vehicle.d1 * f:.6g}           # m
+cs1 = {vehicle.cs1 * f:.6g}        # N s/m
+cs2 = {vehicle.cs2 * f:.6g}
+ks1 = {vehicle.ks1 * f:.6g}         # N/m
+ks2 = {vehicle.ks2 * f:.6g}
+mu1 = {vehicle.mu1 * f:.6g}          # kg
+mu2 = {vehicle.mu2 * f:.6g}
+ku1 = {vehicle.ku1 * f:.6g}        # N/m
+ku2 = {vehicle.ku2 * f:.6g}
+rhoA = {beam.rhoA * f:.6g}       # kg/m
+alpha = {beam.alpha * f:.6g}      # 1/s, Rayleigh C = alpha M + beta K
+beta = {beam.beta * f:.6g}       # s
+EI = {ei_text}         # N m^2: one value, or one per element
+
+[method]             # every key optional; these are the defaults
+input = "direct"             # or "kalman"
+optimizer = "least-squares"  # or "nelder-mead" (the paper's), "multistart", "differential-evolution"
+max_evaluations = 20000
+start_spread = 0.2           # start drawn uniformly in prior * (1 +- spread), as in the paper
+seed = 0
+"""

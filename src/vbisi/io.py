@@ -172,3 +172,29 @@ def prepare_out_dir(path: str | Path) -> Path:
             f"cannot create folder ({exc.strerror})", source=str(path), field="--out"
         ) from None
     return path
+
+
+def write_rows(path: str | Path, rows: list[Mapping[str, Any]]) -> None:
+    """Write dict rows (mixed text and numbers) as CSV with a header, atomically.
+
+    The header is the union of the rows' keys in first-seen order; floats at full precision;
+    NaN as an empty cell.
+    """
+    names: list[str] = []
+    for row in rows:
+        for key in row:
+            if key not in names:
+                names.append(key)
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(names)
+    for row in rows:
+        out = []
+        for key in names:
+            v = row.get(key, "")
+            if isinstance(v, float | np.floating):
+                out.append("" if not math.isfinite(v) else repr(float(v)))
+            else:
+                out.append(v)
+        writer.writerow(out)
+    atomic_write_text(path, buf.getvalue())

@@ -125,3 +125,102 @@ def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
     write_csv(run_csv, crossing.columns())
     write_json(truth_json, crossing.truth())
     return [run_csv, truth_json]
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification
+# ---------------------------------------------------------------------------------------------
+
+
+def read_measurement(path: str | Path):
+    """A run CSV (INTERFACE.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
+    from vbisi.io import RUN_REQUIRED, read_csv_columns
+    from vbisi.objective import Measurement
+
+    cols = read_csv_columns(path, RUN_REQUIRED)
+    acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
+    x = np.column_stack([cols["x1"], cols["x2"]])
+    return Measurement(cols["t"], x, acc, source=str(path))
+
+
+def make_objective(measurement, config):
+    """The :class:`~vbisi.objective.Objective` an identification file asks for."""
+    from vbisi.objective import Objective
+
+    m = config.method
+    return Objective(
+        measurement,
+        config.known,
+        input=m["input"],
+        kalman=config.kalman,
+        highpass_hz=m["highpass_hz"],
+        lowpass_per_m=m["lowpass_per_m"],
+        detrend_degree=m["detrend_degree"],
+        gravity=config.gravity,
+    )
+
+
+def run_identification(measurement, config, callback=None, *, start=None):
+    """Identify one measured crossing with the settings of an identification file."""
+    from vbisi.identify import identify
+
+    objective = make_objective(measurement, config)
+    m = config.method
+    return identify(
+        objective,
+        config.prior,
+        optimizer=m["optimizer"],
+        start=start,
+        start_spread=m["start_spread"],
+        rng=np.random.default_rng(m["seed"]),
+        max_evaluations=m["max_evaluations"],
+        starts=m["starts"],
+        workers=m["workers"],
+        callback=callback,
+    )
+
+
+def result_document(result, config=None, source: str | None = None) -> dict[str, Any]:
+    """The result.json document (INTERFACE.md), with vbisi's extra keys."""
+    vm = half_car(result.vehicle)
+    doc: dict[str, Any] = {
+        "parameters": result.params,
+        "objective": result.fun,
+        "evaluations": result.nfev,
+        "wall_s": result.wall_s,
+        "bridge_frequencies_hz": np.asarray(result.frequencies_hz).tolist(),
+        "converged": bool(result.success),
+        "message": result.message,
+        "iterations": result.nit,
+        "optimizer": result.optimizer,
+        "input": result.input,
+        "start": dict(zip(result.names, np.asarray(result.start).tolist(), strict=True)),
+        "vehicle_frequencies_hz": vm.natural_frequencies().tolist(),
+    }
+    if getattr(result, "uncertainty", None) is not None:
+        doc["uncertainty"] = result.uncertainty
+    if source is not None:
+        doc["run"] = source
+    if config is not None:
+        doc["config"] = config.to_dict()
+    return doc
+
+
+def write_identification(out: Path, result, config=None, source: str | None = None) -> list[Path]:
+    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically)."""
+    files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
+    write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
+    b = result.bridge
+    write_csv(
+        files[1],
+        {
+            "t": b.t,
+            "y_mid": b.y_mid,
+            "y1": b.profile[:, 0],
+            "y2": b.profile[:, 1],
+            "acc_mid": b.acc_mid,
+        },
+    )
+    # result.json last: its presence marks a finished identification (used by batches to resume).
+    write_json(files[2], result_document(result, config, source))
+    return files
