@@ -355,6 +355,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_identify)
 
+    from vbisi.cli_report import add_commands as add_report_commands
+
+    add_report_commands(sub)
+
     p = sub.add_parser(
         "validate",
         help="rerun the paper's numerical validation (Table 4)",

@@ -44,9 +44,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     except FileNotFoundError:
         raise InputError("file not found", source=str(path)) from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(
-            f"cannot read file ({exc.__class__.__name__}: {exc})", source=str(path)
-        ) from None
+        raise InputError(f"cannot read file ({exc.__class__.__name__}: {exc})", source=str(path)) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -89,22 +87,14 @@ class _Section:
             return default
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(
-                f"must be a number, got {value!r}", source=self.source, field=self.field(key)
-            )
+            raise InputError(f"must be a number, got {value!r}", source=self.source, field=self.field(key))
         value = float(value)
         if not math.isfinite(value):
-            raise InputError(
-                f"must be finite, got {value!r}", source=self.source, field=self.field(key)
-            )
+            raise InputError(f"must be finite, got {value!r}", source=self.source, field=self.field(key))
         if positive and value <= 0:
-            raise InputError(
-                f"must be > 0, got {value!r}", source=self.source, field=self.field(key)
-            )
+            raise InputError(f"must be > 0, got {value!r}", source=self.source, field=self.field(key))
         if nonnegative and value < 0:
-            raise InputError(
-                f"must be >= 0, got {value!r}", source=self.source, field=self.field(key)
-            )
+            raise InputError(f"must be >= 0, got {value!r}", source=self.source, field=self.field(key))
         return value
 
     def integer(self, key: str, *, default: int | None = None, minimum: int | None = None) -> int:
@@ -118,9 +108,7 @@ class _Section:
                 f"must be a whole number, got {value!r}", source=self.source, field=self.field(key)
             )
         if minimum is not None and value < minimum:
-            raise InputError(
-                f"must be >= {minimum}, got {value}", source=self.source, field=self.field(key)
-            )
+            raise InputError(f"must be >= {minimum}, got {value}", source=self.source, field=self.field(key))
         return value
 
     def numbers(
@@ -150,18 +138,14 @@ class _Section:
             out = out * length
         return tuple(out)
 
-    def string(
-        self, key: str, *, choices: tuple[str, ...] | None = None, default: str | None = None
-    ) -> str:
+    def string(self, key: str, *, choices: tuple[str, ...] | None = None, default: str | None = None) -> str:
         if key not in self.data:
             if default is None:
                 raise InputError("missing required key", source=self.source, field=self.field(key))
             return default
         value = self.data[key]
         if not isinstance(value, str):
-            raise InputError(
-                f"must be a string, got {value!r}", source=self.source, field=self.field(key)
-            )
+            raise InputError(f"must be a string, got {value!r}", source=self.source, field=self.field(key))
         if choices is not None and value not in choices:
             raise InputError(
                 f"must be one of {', '.join(choices)}; got {value!r}",
@@ -294,9 +278,7 @@ def _wrap(source: str, name: str, build):
         ) from None
 
 
-def parse_scenario(
-    data: dict[str, Any], source: str = "<scenario>", base: Path | None = None
-) -> Scenario:
+def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path | None = None) -> Scenario:
     """Validate a parsed scenario table (see INTERFACE.md) into a :class:`Scenario`."""
     base = Path(".") if base is None else base
     s = _sections(data, source, SCENARIO_SECTIONS)
@@ -357,9 +339,7 @@ def parse_scenario(
         dt=u.number("dt", positive=True),
         x_start=u.number("x_start"),
         x_end=u.number("x_end"),
-        noise_rms=u.numbers("noise_rms", 4, nonnegative=True)
-        if "noise_rms" in u.data
-        else (0.0,) * 4,
+        noise_rms=u.numbers("noise_rms", 4, nonnegative=True) if "noise_rms" in u.data else (0.0,) * 4,
         noise_seed=u.integer("noise_seed", default=0, minimum=0),
         gravity=u.number("gravity", default=GRAVITY, positive=True),
         coupling_tol=u.number("coupling_tol", default=1e-6, positive=True),
@@ -425,9 +405,11 @@ METHOD_DEFAULTS: dict[str, Any] = {
     "seed": 0,
     "starts": 8,
     "workers": 1,
-    "highpass_hz": 0.1,
-    "lowpass_per_m": None,
+    "highpass_hz": 2.0,
+    "lowpass_per_m": 3.0,
     "detrend_degree": 1,
+    "prior_sigma": 0.12,
+    "noise_rms": "auto",
 }
 
 
@@ -442,7 +424,8 @@ class IdentificationConfig:
         Prior guess of the unknowns, order of :func:`vbisi.params.parameter_names`.
     method : dict
         ``input``, ``optimizer``, ``max_evaluations``, ``start_spread``, ``seed``, ``starts``,
-        ``workers``, ``highpass_hz``, ``lowpass_per_m``, ``detrend_degree``.
+        ``workers``, ``highpass_hz``, ``lowpass_per_m``, ``detrend_degree``, ``prior_sigma``,
+        ``noise_rms``.
     kalman : KalmanOptions
     gravity : float
     source : str
@@ -478,9 +461,7 @@ class IdentificationConfig:
         }
 
 
-def parse_identification(
-    data: dict[str, Any], source: str = "<identification>"
-) -> IdentificationConfig:
+def parse_identification(data: dict[str, Any], source: str = "<identification>") -> IdentificationConfig:
     """Validate a parsed identification table into an :class:`IdentificationConfig`."""
     from vbisi.identify import OPTIMIZERS
     from vbisi.objective import INPUT_METHODS, KALMAN_Q, KALMAN_R, KalmanOptions
@@ -503,10 +484,7 @@ def parse_identification(
     )
     p = s["prior"]
     p.check_keys(PRIOR_KEYS)
-    prior = [
-        p.number(key, positive=key not in ("cs1", "cs2", "alpha", "beta"))
-        for key in PRIOR_KEYS[:-1]
-    ]
+    prior = [p.number(key, positive=key not in ("cs1", "cs2", "alpha", "beta")) for key in PRIOR_KEYS[:-1]]
     for key in ("cs1", "cs2", "alpha", "beta"):
         if p.number(key) <= 0:
             raise InputError(
@@ -517,9 +495,7 @@ def parse_identification(
     prior += list(p.numbers("EI", n_el, positive=True))
     prior_arr = np.array(prior, dtype=float)
     if prior_arr[0] >= known.D:
-        raise InputError(
-            f"must be < the wheelbase D = {known.D:g}", source=source, field="prior.d1"
-        )
+        raise InputError(f"must be < the wheelbase D = {known.D:g}", source=source, field="prior.d1")
     if prior_arr[5] + prior_arr[6] >= known.M:
         raise InputError(f"mu1 + mu2 must be < M = {known.M:g}", source=source, field="prior.mu1")
 
@@ -547,15 +523,26 @@ def parse_identification(
                 method[key] = None if value in (False, "none") else m.number(key, positive=True)
         if "detrend_degree" in m.data:
             method["detrend_degree"] = m.integer("detrend_degree", minimum=0)
+        if "prior_sigma" in m.data:
+            value = m.data["prior_sigma"]
+            method["prior_sigma"] = (
+                None if value in (False, "none", 0, 0.0) else m.number("prior_sigma", positive=True)
+            )
+        if "noise_rms" in m.data:
+            value = m.data["noise_rms"]
+            if value == "auto":
+                method["noise_rms"] = "auto"
+            elif value in (False, "none"):
+                method["noise_rms"] = None
+            else:
+                method["noise_rms"] = list(m.numbers("noise_rms", 4, nonnegative=True))
 
     kalman = KalmanOptions()
     if "kalman" in s:
         kk = s["kalman"]
         kk.check_keys((), ("q", "r", "adaptive", "smoother"))
         kalman = KalmanOptions(
-            q=kk.numbers("q", 12, positive=True, allow_scalar=False)
-            if "q" in kk.data
-            else KALMAN_Q,
+            q=kk.numbers("q", 12, positive=True, allow_scalar=False) if "q" in kk.data else KALMAN_Q,
             r=kk.numbers("r", 8, positive=True, allow_scalar=False) if "r" in kk.data else KALMAN_R,
             adaptive=kk.boolean("adaptive", True),
             smoother=kk.boolean("smoother", True),
@@ -578,9 +565,7 @@ def identification_template(vehicle: HalfCar, beam: Beam, *, prior_factor: float
     """A commented identification TOML for a known vehicle and bridge (the prior at the values)."""
     f = prior_factor
     ei = [v * f for v in beam.EI]
-    ei_text = (
-        f"{ei[0]:.6g}" if len(set(beam.EI)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
-    )
+    ei_text = f"{ei[0]:.6g}" if len(set(beam.EI)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
     return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
 [known]              # what identification takes as given (paper Sec. 4.5.2)
 M = {vehicle.total_mass:.6g}          # kg, total vehicle mass ms + mu1 + mu2
@@ -603,10 +588,15 @@ alpha = {beam.alpha * f:.6g}      # 1/s, Rayleigh C = alpha M + beta K
 beta = {beam.beta * f:.6g}       # s
 EI = {ei_text}         # N m^2: one value, or one per element
 
-[method]             # every key optional; these are the defaults
+[method]             # every key optional; these are the defaults (docs/identification.md)
 input = "direct"             # or "kalman"
 optimizer = "least-squares"  # or "nelder-mead" (the paper's), "multistart", "differential-evolution"
 max_evaluations = 20000
 start_spread = 0.2           # start drawn uniformly in prior * (1 +- spread), as in the paper
 seed = 0
+prior_sigma = 0.12           # log-normal prior width around [prior] (0.12 ~ known within +-20 %);
+                             # "none" for plain least squares (the paper's estimator)
+noise_rms = "auto"           # m/s^2 per channel (4 values), "auto" (from the spectrum) or "none"
+highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) ...
+lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either
 """

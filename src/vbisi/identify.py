@@ -61,7 +61,9 @@ class IdentificationResult:
     optimizer : str
     input : str
     extra : dict
-        Optimizer-specific details (e.g. every start of a multistart).
+        Optimizer-specific details (e.g. every start of a multistart) and the noise model.
+    uncertainty : dict or None
+        Standard errors and 95 % intervals (see :func:`identify`), when a noise level is known.
     """
 
     x: np.ndarray
@@ -81,6 +83,7 @@ class IdentificationResult:
     optimizer: str
     input: str
     extra: dict[str, Any] = field(default_factory=dict)
+    uncertainty: dict[str, Any] | None = None
 
     @property
     def params(self) -> dict[str, float]:
@@ -91,9 +94,7 @@ class IdentificationResult:
         return out
 
 
-def draw_start(
-    prior: np.ndarray, spread: float, rng: np.random.Generator, known: Known
-) -> np.ndarray:
+def draw_start(prior: np.ndarray, spread: float, rng: np.random.Generator, known: Known) -> np.ndarray:
     """A start drawn uniformly in ``prior * (1 +- spread)`` (paper: 0.8-1.2), kept feasible."""
     if not 0 <= spread < 1:
         raise InputError(f"must be in [0, 1), got {spread!r}", field="method.start_spread")
@@ -143,40 +144,68 @@ class _Counter:
             self.callback(self.nfev, self.best)
 
 
-def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, tight=True):
+def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0):
+    """TRF least squares in p = log(theta / prior); a MAP estimate when ``prior_sigma`` is set.
+
+    The MAP residual is ``[r(theta) / sqrt(s2), p / prior_sigma]``: a log-normal prior centred
+    on the prior guess, and the data term scaled so that its noise part has the expectation
+    ``n_eff`` of a chi-square (see :mod:`vbisi.noise`).
+    """
     lo, hi = _log_bounds(prior, known)
     p0 = np.clip(np.log(start / prior), lo + 1e-12, hi - 1e-12)
     big = 1e3
+    use_prior = prior_sigma is not None and s2 > 0
+    scale = 1.0 / np.sqrt(s2) if use_prior else 1.0
+    w = np.broadcast_to(np.asarray(prior_sigma if use_prior else 1.0, dtype=float), prior.shape)
 
     def fun(p):
         res = counter.residual(prior * np.exp(p))
         if not np.all(np.isfinite(res)):
-            return np.full(res.size, big)
+            res = np.full(res.size, big / scale)
+        if use_prior:
+            return np.concatenate([res * scale, p / w])
         return res
 
     n = prior.size
     # least_squares counts only function calls for max_nfev with a finite-difference Jacobian:
     # each Jacobian costs n more evaluations, so convert the evaluation budget.
     max_nfev = max(1, int(max_evaluations // (n + 1)))
+    tol = 1e-15
     sol = scipy.optimize.least_squares(
         fun,
         p0,
         bounds=(lo, hi),
         method="trf",
         x_scale=1.0,
-        ftol=1e-15 if tight else 1e-10,
-        xtol=1e-15 if tight else 1e-10,
-        gtol=1e-15 if tight else 1e-10,
+        ftol=tol,
+        xtol=tol,
+        gtol=tol,
         max_nfev=max_nfev,
         diff_step=1e-5,
     )
     theta = prior * np.exp(sol.x)
-    return theta, float(2 * sol.cost), sol.nfev, sol.status > 0, sol.message, {"njev": sol.njev}
+    m = counter.objective.grid.size
+    data = sol.fun[:m] / scale
+    extra = {"njev": sol.njev, "jac": np.asarray(sol.jac), "map": use_prior, "scale": scale, "p": sol.x}
+    return theta, float(data @ data), sol.nfev, sol.status > 0, sol.message, extra
 
 
-def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations):
-    def fun(s):
-        return counter.value(prior * s)
+def _penalty(prior, theta, prior_sigma, s2):
+    """The MAP prior term and data scale for the scalar optimizers (1, 0 without a prior)."""
+    if prior_sigma is None or s2 <= 0:
+        return 1.0, 0.0
+    p = np.log(theta / prior)
+    return 1.0 / s2, float(np.sum((p / prior_sigma) ** 2))
+
+
+def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0):
+    def fun(x):
+        theta = prior * x
+        j = counter.value(theta)
+        if not np.isfinite(j):
+            return j
+        scale, pen = _penalty(prior, theta, prior_sigma, s2)
+        return j * scale + pen
 
     sol = scipy.optimize.minimize(
         fun,
@@ -185,13 +214,15 @@ def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations):
         options={"adaptive": True, "maxfev": int(max_evaluations), "xatol": 1e-10, "fatol": 0.0},
     )
     theta = prior * sol.x
-    return theta, float(sol.fun), sol.nit, bool(sol.success), str(sol.message), {}
+    return theta, float(counter.objective(theta)), sol.nit, bool(sol.success), str(sol.message), {}
 
 
 def _ls_worker(args):
-    objective, prior, start, known, budget = args
+    objective, prior, start, known, budget, prior_sigma, s2 = args
     counter = _Counter(objective, None, None)
-    theta, fun, nit, ok, msg, _ = _least_squares(counter, prior, start, known, budget)
+    theta, fun, nit, ok, msg, _ = _least_squares(
+        counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2
+    )
     return theta, fun, counter.nfev, nit, ok, msg
 
 
@@ -204,8 +235,12 @@ def identify(
     start_spread: float = 0.2,
     rng: np.random.Generator | int | None = None,
     max_evaluations: int = 20000,
+    prior_sigma: float | np.ndarray | None = None,
+    noise_rms: str | np.ndarray | None = "auto",
+    noise_samples: int = 16,
     starts: int = 8,
     workers: int = 1,
+    uncertainty: bool = True,
     callback: Callable[[int, float], None] | None = None,
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
@@ -225,10 +260,20 @@ def identify(
     rng : numpy.random.Generator or int, optional
     max_evaluations : int
         Budget of objective evaluations (per start for ``multistart``).
-    starts : int
-        Number of starts for ``multistart``.
-    workers : int
-        Processes for ``multistart``.
+    prior_sigma : float or ndarray, optional
+        Standard deviation of a log-normal prior on each parameter around ``prior`` (0.12 is
+        a prior known within about +-20 %). None: no prior (plain least squares, the paper's
+        estimator).
+    noise_rms : "auto", ndarray of shape (4,), or None
+        Acceleration noise standard deviations (m/s^2) for the data weight of the MAP
+        estimate and the uncertainty; "auto" estimates them from the accelerations'
+        high-frequency floor (:func:`vbisi.noise.estimate_noise_rms`); None: noise-free.
+    noise_samples : int
+        Monte-Carlo samples of the propagated noise.
+    starts, workers : int
+        Starts and processes for ``multistart``.
+    uncertainty : bool
+        Compute standard errors and 95 % intervals (Laplace approximation at the estimate).
     callback : callable, optional
         ``callback(nfev, best_J)`` after each evaluation (in this process).
 
@@ -236,6 +281,8 @@ def identify(
     -------
     IdentificationResult
     """
+    from vbisi.noise import NoiseModel, estimate_noise_rms, propagated_noise
+
     t0 = time.perf_counter()
     if optimizer not in OPTIMIZERS:
         raise InputError(
@@ -246,25 +293,34 @@ def identify(
     known = objective.known
     prior = np.asarray(prior, dtype=float)
     if not is_feasible(prior, known):
-        raise InputError(
-            "the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior"
-        )
+        raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
+    if prior_sigma is not None:
+        ps = np.broadcast_to(np.asarray(prior_sigma, dtype=float), prior.shape)
+        if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
+            raise InputError("must be > 0", field="method.prior_sigma")
     rng = np.random.default_rng(rng)
-    start = (
-        draw_start(prior, start_spread, rng, known) if start is None else np.asarray(start, float)
-    )
+    start = draw_start(prior, start_spread, rng, known) if start is None else np.asarray(start, float)
     if not is_feasible(start, known):
         raise InputError("the start is infeasible", field="start")
+    if isinstance(noise_rms, str):
+        if noise_rms != "auto":
+            raise InputError(f"must be 'auto' or four numbers, got {noise_rms!r}", field="method.noise_rms")
+        noise_rms = estimate_noise_rms(objective.measurement.acc, objective.dt)
+    noise = (
+        NoiseModel(np.zeros(4), 0.0, 0.0, 0)
+        if noise_rms is None
+        else propagated_noise(
+            objective, prior, noise_rms, np.random.default_rng(rng.integers(2**32)), noise_samples
+        )
+    )
+    s2 = noise.s2
     counter = _Counter(objective, callback, max_evaluations)
     extra: dict[str, Any] = {}
+    kw = {"prior_sigma": prior_sigma, "s2": s2}
     if optimizer == "least-squares":
-        theta, fun, nit, ok, msg, extra = _least_squares(
-            counter, prior, start, known, max_evaluations
-        )
+        theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, max_evaluations, **kw)
     elif optimizer == "nelder-mead":
-        theta, fun, nit, ok, msg, extra = _nelder_mead(
-            counter, prior, start, known, max_evaluations
-        )
+        theta, fun, nit, ok, msg, extra = _nelder_mead(counter, prior, start, known, max_evaluations, **kw)
     elif optimizer == "multistart":
         theta, fun, nit, ok, msg, extra = _multistart(
             objective,
@@ -277,15 +333,28 @@ def identify(
             start_spread,
             rng,
             workers,
+            **kw,
         )
     else:
         theta, fun, nit, ok, msg, extra = _differential_evolution(
-            counter, prior, start, known, max_evaluations, start_spread, rng, workers
+            counter, prior, start, known, max_evaluations, start_spread, rng, **kw
         )
-    # Never report worse than the best point evaluated.
-    if counter.best_x is not None and counter.best < fun:
-        theta, fun = counter.best_x, counter.best
+    if prior_sigma is None or s2 <= 0:
+        # Plain least squares: never report worse than the best point evaluated.
+        if counter.best_x is not None and counter.best < fun:
+            theta, fun = counter.best_x, counter.best
     vehicle, beam = unpack(theta, known)
+    unc = None
+    if uncertainty and noise.n_eff > 0:
+        unc = _uncertainty(objective, theta, prior, prior_sigma, noise)
+    extra["noise"] = {
+        "noise_rms": noise.noise_rms.tolist(),
+        "expected_J": noise.expected_J,
+        "n_eff": noise.n_eff,
+        "s2": s2,
+    }
+    extra.pop("jac", None)
+    extra.pop("p", None)
     return IdentificationResult(
         x=theta,
         names=objective.names,
@@ -304,14 +373,58 @@ def identify(
         optimizer=optimizer,
         input=objective.input,
         extra=extra,
+        uncertainty=unc,
     )
 
 
-def _multistart(objective, counter, prior, start, known, budget, starts, spread, rng, workers):
+def _log_f1(theta: np.ndarray, known: Known) -> float:
+    return float(np.log(natural_frequencies(unpack(theta, known)[1], 1)[0]))
+
+
+def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict[str, Any]:
+    """Laplace approximation of the posterior of log(theta) at the estimate.
+
+    Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
+    in log-parameters (:func:`vbisi.diagnose.log_jacobian`); without a prior the pseudo-inverse
+    of the data term (directions the data do not determine get huge intervals, honestly).
+    """
+    from vbisi.diagnose import log_jacobian
+
+    known = objective.known
+    jac = log_jacobian(objective, theta)
+    info = jac.T @ jac / noise.s2
+    if prior_sigma is not None:
+        info = info + np.diag(1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2)
+    cov = np.linalg.pinv(info, rcond=1e-14, hermitian=True)
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2}
+    params = {}
+    for name, value, s in zip(objective.names, theta, sd, strict=True):
+        params[name] = {
+            "value": float(value),
+            "std_log": float(s),
+            "rel_std": float(np.expm1(s)),
+            "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
+        }
+    out["parameters"] = params
+    # Derived: the first bridge frequency, by the delta method in log space.
+    h = 1e-5
+    lf = _log_f1(theta, known)
+    g = np.array([(_log_f1(theta * np.exp(h * e), known) - lf) / h for e in np.eye(theta.size)])
+    s_f = float(np.sqrt(max(g @ cov @ g, 0.0)))
+    f1 = float(np.exp(lf))
+    out["f1_hz"] = {"value": f1, "std_log": s_f, "ci95": [f1 * np.exp(-1.96 * s_f), f1 * np.exp(1.96 * s_f)]}
+    out["covariance_log"] = cov.tolist()
+    return out
+
+
+def _multistart(
+    objective, counter, prior, start, known, budget, starts, spread, rng, workers, *, prior_sigma=None, s2=0.0
+):
     if starts < 1:
         raise InputError("must be >= 1", field="method.starts")
     all_starts = [start] + [draw_start(prior, spread, rng, known) for _ in range(starts - 1)]
-    jobs = [(objective, prior, s, known, budget) for s in all_starts]
+    jobs = [(objective, prior, s, known, budget, prior_sigma, s2) for s in all_starts]
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -329,14 +442,13 @@ def _multistart(objective, counter, prior, start, known, budget, starts, spread,
     theta, fun, _, nit, ok, msg = results[best]
     extra = {
         "starts": [
-            {"start": s.tolist(), "fun": r[1], "nfev": r[2]}
-            for s, r in zip(all_starts, results, strict=True)
+            {"start": s.tolist(), "fun": r[1], "nfev": r[2]} for s, r in zip(all_starts, results, strict=True)
         ]
     }
     return theta, fun, nit, ok, f"best of {starts} starts: {msg}", extra
 
 
-def _differential_evolution(counter, prior, start, known, budget, spread, rng, workers):
+def _differential_evolution(counter, prior, start, known, budget, spread, rng, *, prior_sigma=None, s2=0.0):
     lo = np.log(np.full(prior.size, 1 - spread))
     hi = np.log(np.full(prior.size, 1 + spread))
     _, hi_b = _log_bounds(prior, known)
@@ -344,7 +456,12 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, w
     lo = np.minimum(lo, hi - 1e-6)
 
     def fun(p):
-        return counter.value(prior * np.exp(p))
+        theta = prior * np.exp(p)
+        j = counter.value(theta)
+        if not np.isfinite(j):
+            return 1e300
+        scale, pen = _penalty(prior, theta, prior_sigma, s2)
+        return j * scale + pen
 
     popsize = 10
     n = prior.size
@@ -363,7 +480,9 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, w
     )
     theta0 = prior * np.exp(sol.x)
     remaining = max(n + 1, budget - counter.nfev)
-    theta, fun_ls, nit, ok, msg, _ = _least_squares(counter, prior, theta0, known, remaining)
+    theta, fun_ls, nit, ok, msg, _ = _least_squares(
+        counter, prior, theta0, known, remaining, prior_sigma=prior_sigma, s2=s2
+    )
     return (
         theta,
         fun_ls,

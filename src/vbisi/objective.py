@@ -174,8 +174,9 @@ class RoadEstimate:
     x : ndarray, shape (m,)
         Grid positions, m.
     R1, R2 : ndarray, shape (m,)
-        Road estimated from the front / rear axle, m (integration constants removed as the
-        residual filter's trend removal does: each with its mean removed).
+        Road estimated from the front / rear axle, m. Integration constants are unknown, so
+        each has the residual filter's polynomial trend (degree ``detrend_degree``, at least
+        the mean) removed.
     """
 
     x: np.ndarray

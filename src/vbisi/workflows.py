@@ -88,9 +88,7 @@ class Crossing:
                 "elements": self.scenario.beam.n_elements,
             },
             "bridge_frequencies_hz": natural_frequencies(self.scenario.beam, 5).tolist(),
-            "vehicle_frequencies_hz": half_car(self.scenario.vehicle)
-            .natural_frequencies()
-            .tolist(),
+            "vehicle_frequencies_hz": half_car(self.scenario.vehicle).natural_frequencies().tolist(),
             "coupling_iterations": res.iterations,
             "coupling_residuals": list(res.residuals),
             "n_steps": int(res.t.size),
@@ -176,6 +174,10 @@ def run_identification(measurement, config, callback=None, *, start=None):
         max_evaluations=m["max_evaluations"],
         starts=m["starts"],
         workers=m["workers"],
+        prior_sigma=m["prior_sigma"],
+        noise_rms=None
+        if m["noise_rms"] is None
+        else (m["noise_rms"] if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
     )
 

@@ -1,0 +1,921 @@
+"""One self-contained HTML page summarising an identification (an edge module).
+
+:func:`build_report` reads what ``vbisi identify`` wrote (``result.json``, ``road.csv``,
+``bridge.csv``), the run it identified (when found), the simulation's ``truth.json`` (when
+found) and optionally a profiler's road profile, and returns one HTML document: inline CSS,
+figures embedded as base64 PNG, no scripts and no external resources, so that it can be mailed
+or archived as a single file. :func:`write_report` writes it atomically.
+
+Where the inputs are looked for
+-------------------------------
+* the run CSV: ``run_csv`` if given, else the ``run`` key of ``result.json`` (as written, i.e.
+  relative to the folder ``vbisi identify`` was run from, then relative to the result folder);
+  a run that cannot be found leaves the vehicle-acceleration section empty (with a note);
+* ``truth.json``: ``truth_json`` if given, else the file of that name beside the run CSV;
+* the profiler: only ``profiler`` (a CSV ``x, elevation`` read by
+  :func:`vbisi.io_profiles.read_profile_csv`).
+
+A file that is given but missing, or any input that cannot be parsed, raises
+:class:`~vbisi.errors.InputError` naming the file (and the field).
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbisi.errors import InputError
+
+__all__ = ["IRI_SEGMENT_M", "SECTIONS", "build_report", "write_report"]
+
+#: The report's sections as ``(anchor, heading)``, in page order. Every section is always
+#: present; one whose data is missing says so.
+SECTIONS: tuple[tuple[str, str], ...] = (
+    ("summary", "Identification summary"),
+    ("vehicle", "Vehicle accelerations"),
+    ("bridge", "Estimated bridge vibration"),
+    ("road", "Road under both axles"),
+    ("psd", "Road PSD against ISO 8608"),
+    ("iri", "Road roughness (IRI)"),
+    ("parameters", "Identified parameters"),
+    ("frequencies", "Natural frequencies"),
+)
+
+#: IRI segment length (m). A crossing gives some 35 m of road, so a 100 m IRI segment is out
+#: of reach; 10 m segments from the bridge entrance split a 30 m span into thirds.
+IRI_SEGMENT_M = 10.0
+
+#: Resolution (dots per inch) of the embedded figures.
+_DPI = 100
+
+_UNITS = {
+    "d1": "m",
+    "d2": "m",
+    "ms": "kg",
+    "cs1": "N s/m",
+    "cs2": "N s/m",
+    "ks1": "N/m",
+    "ks2": "N/m",
+    "mu1": "kg",
+    "mu2": "kg",
+    "ku1": "N/m",
+    "ku2": "N/m",
+    "rhoA": "kg/m",
+    "alpha": "1/s",
+    "beta": "s",
+}
+_HTML_NAMES = {
+    "d1": "d<sub>1</sub>",
+    "d2": "d<sub>2</sub>",
+    "ms": "m<sub>s</sub>",
+    "cs1": "c<sub>s1</sub>",
+    "cs2": "c<sub>s2</sub>",
+    "ks1": "k<sub>s1</sub>",
+    "ks2": "k<sub>s2</sub>",
+    "mu1": "m<sub>u1</sub>",
+    "mu2": "m<sub>u2</sub>",
+    "ku1": "k<sub>u1</sub>",
+    "ku2": "k<sub>u2</sub>",
+    "rhoA": "ρA",
+    "alpha": "α",
+    "beta": "β",
+}
+_DERIVED = ("ms", "d2")
+_MEANING = {
+    "d1": "front axle to centre of gravity",
+    "d2": "rear axle to centre of gravity (D − d1)",
+    "ms": "sprung mass (M − mu1 − mu2)",
+    "cs1": "front suspension damping",
+    "cs2": "rear suspension damping",
+    "ks1": "front suspension stiffness",
+    "ks2": "rear suspension stiffness",
+    "mu1": "front unsprung mass",
+    "mu2": "rear unsprung mass",
+    "ku1": "front tyre stiffness",
+    "ku2": "rear tyre stiffness",
+    "rhoA": "bridge mass per length",
+    "alpha": "Rayleigh mass coefficient",
+    "beta": "Rayleigh stiffness coefficient",
+}
+
+_CSS = """
+:root { --fg: #1d2330; --muted: #5b6473; --line: #d9dde4; --head: #f3f5f8; --accent: #1f5fa8; }
+* { box-sizing: border-box; }
+body { margin: 0; background: #fafbfc; color: var(--fg);
+  font: 15px/1.5 -apple-system, "Segoe UI", Roboto, "Helvetica Neue", Arial, sans-serif; }
+main { max-width: 1080px; margin: 0 auto; padding: 24px 28px 48px; background: #fff;
+  border-left: 1px solid var(--line); border-right: 1px solid var(--line); }
+h1 { font-size: 26px; margin: 8px 0 4px; }
+h2 { font-size: 20px; margin: 36px 0 10px; padding-bottom: 4px;
+  border-bottom: 2px solid var(--accent); }
+h3 { font-size: 16px; margin: 20px 0 6px; }
+p.sub { color: var(--muted); margin: 0 0 16px; }
+nav { background: var(--head); border: 1px solid var(--line); border-radius: 6px;
+  padding: 8px 14px; margin: 12px 0 8px; }
+nav ol { margin: 4px 0; padding-left: 22px; columns: 2; }
+a { color: var(--accent); text-decoration: none; }
+a:hover { text-decoration: underline; }
+table { border-collapse: collapse; margin: 8px 0 14px; font-size: 14px; }
+th, td { border: 1px solid var(--line); padding: 4px 10px; text-align: left;
+  vertical-align: top; }
+th { background: var(--head); font-weight: 600; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+table.kv th { width: 230px; }
+tr.derived td { color: var(--muted); font-style: italic; }
+td.ok { background: #e7f5ea; }
+td.off { background: #fdecea; }
+figure { margin: 10px 0 18px; }
+figure img { display: block; max-width: 100%; height: auto; border: 1px solid var(--line); }
+figcaption { color: var(--muted); font-size: 13.5px; margin-top: 6px; }
+.note { color: var(--muted); font-size: 14px; background: var(--head);
+  border-left: 3px solid var(--line); padding: 6px 10px; margin: 8px 0; }
+.badge { display: inline-block; padding: 1px 8px; border-radius: 10px; font-size: 13px;
+  font-weight: 600; }
+.badge.yes { background: #e7f5ea; color: #1e6b34; }
+.badge.no { background: #fdecea; color: #9b1c1c; }
+footer { color: var(--muted); font-size: 12.5px; margin-top: 40px;
+  border-top: 1px solid var(--line); padding-top: 8px; }
+"""
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+# --------------------------------------------------------------------------------------------
+@dataclass
+class _Inputs:
+    result_dir: Path
+    result_path: Path
+    doc: dict[str, Any]
+    road: dict[str, np.ndarray]
+    bridge: dict[str, np.ndarray]
+    run_path: Path | None
+    run: dict[str, np.ndarray] | None
+    run_note: str
+    truth_path: Path | None
+    truth: dict[str, Any] | None
+    profiler_path: Path | None
+    profiler: Any
+
+
+def _number(value: Any, source: Path, field: str, *, allow_null: bool = True) -> float:
+    """A JSON number as float (``null`` -> NaN when allowed); anything else is an InputError."""
+    if value is None and allow_null:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"expected a number, got {value!r}", source=str(source), field=field)
+    return float(value)
+
+
+def _numbers(value: Any, source: Path, field: str) -> list[float]:
+    if not isinstance(value, list):
+        raise InputError("expected a list of numbers", source=str(source), field=field)
+    return [_number(v, source, f"{field}[{i}]") for i, v in enumerate(value)]
+
+
+def _mapping(value: Any, source: Path, field: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise InputError("expected a JSON object", source=str(source), field=field)
+    return value
+
+
+def _check_result(doc: dict[str, Any], path: Path) -> None:
+    if "parameters" not in doc:
+        raise InputError("missing key", source=str(path), field="parameters")
+    params = _mapping(doc["parameters"], path, "parameters")
+    if not params:
+        raise InputError("no parameters", source=str(path), field="parameters")
+    for name, value in params.items():
+        _number(value, path, f"parameters.{name}")
+    for key in ("objective", "wall_s"):
+        if key in doc:
+            _number(doc[key], path, key)
+    if "evaluations" in doc:
+        _number(doc["evaluations"], path, "evaluations", allow_null=False)
+    for key in ("bridge_frequencies_hz", "vehicle_frequencies_hz"):
+        if key in doc:
+            _numbers(doc[key], path, key)
+    for key in ("start", "config"):
+        if key in doc:
+            _mapping(doc[key], path, key)
+    for name, value in _mapping(doc.get("start", {}), path, "start").items():
+        _number(value, path, f"start.{name}")
+    if "uncertainty" in doc and doc["uncertainty"] is not None:
+        unc = _mapping(doc["uncertainty"], path, "uncertainty")
+        unc = _mapping(unc.get("parameters", {}), path, "uncertainty.parameters")
+        for name, entry in unc.items():
+            entry = _mapping(entry, path, f"uncertainty.parameters.{name}")
+            if "rel_std" in entry:
+                _number(entry["rel_std"], path, f"uncertainty.parameters.{name}.rel_std")
+            if "ci95" in entry and entry["ci95"] is not None:
+                ci = _numbers(entry["ci95"], path, f"uncertainty.parameters.{name}.ci95")
+                if len(ci) != 2:
+                    raise InputError(
+                        "expected [low, high]", source=str(path), field=f"uncertainty.parameters.{name}.ci95"
+                    )
+    if "run" in doc and doc["run"] is not None and not isinstance(doc["run"], str):
+        raise InputError("expected a path (string)", source=str(path), field="run")
+
+
+def _check_truth(doc: dict[str, Any], path: Path) -> None:
+    scenario = _mapping(doc.get("scenario"), path, "scenario")
+    for part in ("vehicle", "bridge"):
+        values = _mapping(scenario.get(part), path, f"scenario.{part}")
+        for name, value in values.items():
+            if name == "EI" and isinstance(value, list):
+                _numbers(value, path, "scenario.bridge.EI")
+            elif isinstance(value, int | float) or value is None:
+                _number(value, path, f"scenario.{part}.{name}")
+    for key in ("bridge_frequencies_hz", "vehicle_frequencies_hz"):
+        if key in doc:
+            _numbers(doc[key], path, key)
+
+
+def _existing_file(path: Path, what: str) -> Path:
+    if not path.is_file():
+        reason = "file not found" if not path.exists() else "not a file"
+        raise InputError(f"{reason} ({what})", source=str(path))
+    return path
+
+
+def _find_run(result_dir: Path, doc: dict[str, Any], run_csv: Path | None):
+    if run_csv is not None:
+        return _existing_file(Path(run_csv), "run CSV"), ""
+    ref = doc.get("run")
+    if not ref:
+        return None, "result.json names no run CSV (pass one with --run)."
+    given = Path(ref)
+    candidates = [given] if given.is_absolute() else [given, result_dir / given]
+    for cand in candidates:
+        if cand.is_file():
+            return cand, ""
+    looked = ", ".join(str(c) for c in candidates)
+    return None, f"the run CSV named in result.json was not found (looked at {looked}); pass --run."
+
+
+def _load(result_dir, run_csv, truth_json, profiler) -> _Inputs:
+    from vbisi.io import RUN_REQUIRED, read_csv_columns, read_json
+
+    result_dir = Path(result_dir)
+    if not result_dir.is_dir():
+        raise InputError("not a folder (expected the output of `vbisi identify`)", source=str(result_dir))
+    result_path = result_dir / "result.json"
+    doc = read_json(result_path)
+    _check_result(doc, result_path)
+    road = read_csv_columns(result_dir / "road.csv", ("x", "R1", "R2"))
+    if np.any(np.diff(road["x"]) <= 0):
+        raise InputError("must increase strictly", source=str(result_dir / "road.csv"), field="x")
+    bridge = read_csv_columns(result_dir / "bridge.csv", ("t", "y_mid"))
+    if "acc_mid" in bridge and not np.all(np.isfinite(bridge["acc_mid"])):
+        raise InputError("NaN or infinite value", source=str(result_dir / "bridge.csv"), field="acc_mid")
+    if np.any(np.diff(bridge["t"]) <= 0):
+        raise InputError("must increase strictly", source=str(result_dir / "bridge.csv"), field="t")
+
+    run_path, run_note = _find_run(result_dir, doc, run_csv)
+    run = read_csv_columns(run_path, RUN_REQUIRED) if run_path is not None else None
+
+    truth = None
+    truth_path = None
+    if truth_json is not None:
+        truth_path = _existing_file(Path(truth_json), "truth.json")
+    elif run_path is not None and (run_path.parent / "truth.json").is_file():
+        truth_path = run_path.parent / "truth.json"
+    if truth_path is not None:
+        truth = read_json(truth_path)
+        _check_truth(truth, truth_path)
+
+    prof = None
+    profiler_path = None
+    if profiler is not None:
+        from vbisi.io_profiles import read_profile_csv
+
+        profiler_path = _existing_file(Path(profiler), "profiler CSV")
+        prof = read_profile_csv(profiler_path)
+    return _Inputs(
+        result_dir,
+        result_path,
+        doc,
+        road,
+        bridge,
+        run_path,
+        run,
+        run_note,
+        truth_path,
+        truth,
+        profiler_path,
+        prof,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# formatting
+# --------------------------------------------------------------------------------------------
+def _e(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    """A number as HTML: ``5.5e+10`` -> ``5.5 × 10<sup>10</sup>``; NaN/None -> an en dash."""
+    if value is None:
+        return "–"
+    v = float(value)
+    if not math.isfinite(v):
+        return "–"
+    if v == 0:
+        return "0"
+    mant, exp = f"{v:.{digits - 1}e}".split("e")
+    e = int(exp)
+    if -3 <= e < digits:
+        return _e(f"{v:.{digits}g}").replace("-", "−")
+    mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
+    return f"{_e(mant)} × 10<sup>{e}</sup>".replace("-", "−")
+
+
+def _param_html(name: str) -> str:
+    if name in _HTML_NAMES:
+        return _HTML_NAMES[name]
+    if name.startswith("EI_") and name[3:].isdigit():
+        return f"EI<sub>{_e(name[3:])}</sub>"
+    return _e(name)
+
+
+def _unit(name: str) -> str:
+    if name.startswith("EI_"):
+        return "N m²"
+    return _UNITS.get(name, "")
+
+
+def _meaning(name: str) -> str:
+    if name.startswith("EI_") and name[3:].isdigit():
+        return f"bending stiffness of element {int(name[3:])}"
+    return _MEANING.get(name, "")
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]], *, row_classes=None, cls="") -> str:
+    """An HTML table from already-escaped cells; a cell ``(html, css_class)`` sets its class."""
+    out = [f'<table class="{cls}">' if cls else "<table>", "<thead><tr>"]
+    out += [f"<th>{h}</th>" for h in header]
+    out.append("</tr></thead><tbody>")
+    for i, row in enumerate(rows):
+        rc = row_classes[i] if row_classes else ""
+        out.append(f'<tr class="{rc}">' if rc else "<tr>")
+        for cell in row:
+            if isinstance(cell, tuple):
+                out.append(f'<td class="{cell[1]}">{cell[0]}</td>')
+            else:
+                out.append(f"<td>{cell}</td>")
+        out.append("</tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _kv(rows: Sequence[tuple[str, str]]) -> str:
+    body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
+    return f'<table class="kv"><tbody>{body}</tbody></table>'
+
+
+def _note(text: str) -> str:
+    return f'<p class="note">{text}</p>'
+
+
+def _figure(fig, alt: str, caption: str) -> str:
+    from vbisi.plots import figure_png_base64
+
+    data = figure_png_base64(fig, dpi=_DPI)
+    return (
+        f'<figure><img src="data:image/png;base64,{data}" alt="{_e(alt)}">'
+        f"<figcaption>{caption}</figcaption></figure>"
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# derived quantities
+# --------------------------------------------------------------------------------------------
+def _config(inp: _Inputs, *keys: str, default: Any = None) -> Any:
+    node: Any = inp.doc.get("config")
+    for key in keys:
+        if not isinstance(node, dict) or key not in node:
+            return default
+        node = node[key]
+    return node
+
+
+def _bridge_length(inp: _Inputs) -> float | None:
+    length = _config(inp, "known", "length")
+    if isinstance(length, int | float) and length > 0:
+        return float(length)
+    if inp.truth is not None:
+        length = inp.truth["scenario"]["bridge"].get("length")
+        if isinstance(length, int | float) and length > 0:
+            return float(length)
+    return None
+
+
+def _detrend_degree(inp: _Inputs) -> int:
+    """The trend degree removed from the estimated roads (``objective.Objective.road``)."""
+    deg = _config(inp, "method", "detrend_degree", default=1)
+    return int(deg) if isinstance(deg, int) and deg > 0 else 0
+
+
+def _true_front_road(inp: _Inputs) -> tuple[np.ndarray, np.ndarray] | None:
+    """The run's true road under the front axle on the estimate's grid, trend removed alike."""
+    run = inp.run
+    if run is None or "r1" not in run or not np.all(np.isfinite(run["r1"])):
+        return None
+    x = inp.road["x"]
+    x1, r1 = run["x1"], run["r1"]
+    on = (x >= x1.min()) & (x <= x1.max())
+    if on.sum() < 2:
+        return None
+    order = np.argsort(x1)
+    xs = x[on]
+    rt = np.interp(xs, x1[order], r1[order])
+    deg = min(_detrend_degree(inp), xs.size - 1)
+    rt = rt - np.polyval(np.polyfit(xs, rt, deg), xs)
+    return xs, rt
+
+
+def _true_value(name: str, truth: Mapping[str, Any] | None) -> float:
+    if truth is None:
+        return math.nan
+    vehicle = truth["scenario"]["vehicle"]
+    bridge = truth["scenario"]["bridge"]
+    if name in vehicle and isinstance(vehicle[name], int | float):
+        return float(vehicle[name])
+    if name.startswith("EI_") and name[3:].isdigit() and "EI" in bridge:
+        ei = bridge["EI"]
+        i = int(name[3:]) - 1
+        if isinstance(ei, list):
+            return float(ei[i]) if 0 <= i < len(ei) and ei[i] is not None else math.nan
+        return float(ei) if isinstance(ei, int | float) else math.nan
+    if name in bridge and isinstance(bridge[name], int | float):
+        return float(bridge[name])
+    if name == "ms" and "ms" in vehicle:
+        return float(vehicle["ms"])
+    return math.nan
+
+
+def _unknown_names(inp: _Inputs) -> list[str]:
+    start = inp.doc.get("start")
+    if isinstance(start, dict) and start:
+        return [n for n in start if n in inp.doc["parameters"]]
+    return [n for n in inp.doc["parameters"] if n not in _DERIVED]
+
+
+# --------------------------------------------------------------------------------------------
+# sections
+# --------------------------------------------------------------------------------------------
+def _section(anchor: str, body: str) -> str:
+    heading = dict(SECTIONS)[anchor]
+    return f'<section id="{anchor}"><h2>{_e(heading)}</h2>{body}</section>'
+
+
+def _summary(inp: _Inputs) -> str:
+    d = inp.doc
+    converged = d.get("converged")
+    if converged is None:
+        badge = "–"
+    else:
+        badge = (
+            '<span class="badge yes">converged</span>'
+            if converged
+            else '<span class="badge no">not converged</span>'
+        )
+    msg = d.get("message")
+    rows = [
+        ("Result folder", f"<code>{_e(inp.result_dir)}</code>"),
+        (
+            "Run identified",
+            f"<code>{_e(inp.run_path)}</code>" if inp.run_path else _e(inp.run_note),
+        ),
+        (
+            "Truth",
+            f"<code>{_e(inp.truth_path)}</code>"
+            if inp.truth_path
+            else "none found (a measured run; for a simulated one pass --truth)",
+        ),
+        ("Input profile method", _e(d.get("input", "–"))),
+        ("Optimizer", _e(d.get("optimizer", "–"))),
+        ("Objective J (Eq. 46)", _fmt(d.get("objective"))),
+        ("Objective evaluations", _e(d.get("evaluations", "–"))),
+        ("Optimizer iterations", _e(d.get("iterations", "–"))),
+        (
+            "Wall time",
+            f"{float(d['wall_s']):.2f} s" if isinstance(d.get("wall_s"), int | float) else "–",
+        ),
+        ("Outcome", badge + (f" &nbsp;{_e(msg)}" if msg else "")),
+    ]
+    method = _config(inp, "method")
+    if isinstance(method, dict):
+        keys = ("max_evaluations", "start_spread", "seed", "starts", "highpass_hz", "detrend_degree")
+        settings = ", ".join(f"{k} = {method[k]}" for k in keys if k in method)
+        rows.append(("Method settings", _e(settings)))
+    known = _config(inp, "known")
+    if isinstance(known, dict):
+        parts = []
+        for key, unit in (("M", "kg"), ("D", "m"), ("length", "m"), ("elements", "")):
+            if key in known:
+                parts.append(f"{key} = {known[key]:g}{' ' + unit if unit else ''}")
+        rows.append(("Known (given)", _e(", ".join(parts))))
+    if inp.profiler_path is not None:
+        rows.append(("Road profiler", f"<code>{_e(inp.profiler_path)}</code>"))
+    return _kv(rows)
+
+
+def _vehicle(inp: _Inputs) -> str:
+    from vbisi.plots import CHANNELS, figure_vehicle_acc
+
+    if inp.run is None:
+        return _note("Not shown: " + _e(inp.run_note))
+    run = inp.run
+    acc = np.column_stack([run[c] for c in CHANNELS])
+    freqs = inp.doc.get("vehicle_frequencies_hz")
+    fig = figure_vehicle_acc(run["t"], acc, frequencies_hz=freqs)
+    caption = (
+        "Measured vertical accelerations of the body (sprung mass) and axles (unsprung masses) "
+        "at the front and rear, in time and as one-sided amplitude spectra (Hann window); cf. "
+        "the paper's Fig. 8. Dotted lines: natural frequencies of the identified vehicle."
+    )
+    return _figure(fig, "vehicle accelerations", _e(caption))
+
+
+def _bridge(inp: _Inputs) -> str:
+    from vbisi.plots import figure_bridge
+
+    b = inp.bridge
+    if "acc_mid" in b:
+        acc = b["acc_mid"]
+        acc_note = ""
+    else:
+        acc = np.gradient(np.gradient(b["y_mid"], b["t"]), b["t"])
+        acc_note = " bridge.csv has no acc_mid column: the acceleration is y_mid differentiated twice."
+    y_true = None
+    if inp.run is not None and "y_mid" in inp.run and inp.run["y_mid"].size == b["t"].size:
+        y_true = inp.run["y_mid"]
+    freqs = inp.doc.get("bridge_frequencies_hz")
+    fig = figure_bridge(b["t"], b["y_mid"], acc, frequencies_hz=freqs, y_true=y_true)
+    caption = (
+        "Bridge mid-span response under the axle forces estimated from the vehicle (Eq. 25), "
+        "with the identified bridge; cf. the paper's Fig. 9a. Dotted lines: natural "
+        "frequencies of the identified bridge."
+        + (" Dashed: the simulation's true deflection." if y_true is not None else "")
+        + acc_note
+    )
+    return _figure(fig, "estimated bridge vibration", _e(caption))
+
+
+def _road(inp: _Inputs) -> str:
+    from vbisi.plots import figure_roads
+
+    r = inp.road
+    truth = _true_front_road(inp)
+    deg = _detrend_degree(inp)
+    trend = "mean" if deg == 0 else f"trend of degree {deg}"
+    kw: dict[str, Any] = {"bridge_length": _bridge_length(inp)}
+    if truth is not None:
+        kw.update(x_true=truth[0], R_true=truth[1], true_label="true road, front axle")
+    fig = figure_roads(r["x"], r["R1"], r["R2"], **kw)
+    caption = (
+        "Road elevation estimated under the front (R1) and rear (R2) axle, r = u − N(x)·y, on "
+        f"the stretch both axles covered; cf. the paper's Figs. 3–4. Integration constants are "
+        f"unknown, so each estimate has its {trend} removed."
+    )
+    if truth is not None:
+        caption += (
+            f" Dashed: the run's true road under the front axle (r1 against x1) with its {trend} "
+            "removed over the same stretch."
+        )
+    elif inp.run is not None:
+        caption += " The run has no true road (r1 column)."
+    return _figure(fig, "road under both axles", _e(caption))
+
+
+def _psd_nperseg(n: int) -> int:
+    """Welch segment for a crossing's road: about a quarter of it (a power of two, >= 256)."""
+    return max(min(n, 256), 1 << max(0, math.floor(math.log2(max(n / 4.0, 1.0)))))
+
+
+def _psd(inp: _Inputs) -> str:
+    from vbisi.plots import figure_road_psd
+
+    r = inp.road
+    extra = {}
+    truth = _true_front_road(inp)
+    if truth is not None:
+        extra["true road (front axle)"] = truth
+    measured = None
+    if inp.profiler is not None:
+        measured = (inp.profiler.x, inp.profiler.elevation)
+    seg = _psd_nperseg(r["x"].size)
+    fig = figure_road_psd(r["x"], r["R1"], measured=measured, extra=extra, nperseg=seg)
+    length = float(r["x"][-1] - r["x"][0])
+    seg_m = seg * length / max(r["x"].size - 1, 1)
+    caption = (
+        "One-sided displacement PSD of the road estimated under the front axle (as in the "
+        "paper's Fig. 10) by Welch's method (Hann window, 50 % overlap, segments of "
+        f"{seg_m:.1f} m of the {length:.1f} m estimate), against the ISO 8608 class means "
+        "G<sub>d</sub>(n) = G<sub>d</sub>(n<sub>0</sub>) (n/n<sub>0</sub>)<sup>−2</sup>, "
+        "n<sub>0</sub> = 0.1 cycle/m."
+    )
+    if measured is not None:
+        caption += " Green: the profiler's measured profile (its whole length)."
+    return _figure(fig, "road PSD", caption)
+
+
+def _iri_rows(x, profiles: Mapping[str, np.ndarray], start: float, seg: float | None):
+    from vbisi.road import iri
+
+    results = {name: iri(x, e, seg, start=start) for name, e in profiles.items()}
+    first = next(iter(results.values()))
+    rows = []
+    for k in range(first.iri.size):
+        cells = [(f"{first.start[k]:.1f} – {first.end[k]:.1f}", "num")]
+        cells += [(f"{res.iri[k]:.2f}", "num") for res in results.values()]
+        rows.append(cells)
+    return rows, first
+
+
+def _iri(inp: _Inputs) -> str:
+    r = inp.road
+    x = r["x"]
+    length = float(x[-1] - x[0])
+    init = 11.0
+    if length < init:
+        return _note(
+            f"Not computed: the estimated road covers {length:.1f} m, less than the 11 m the "
+            "ASTM E1926 quarter car needs for its initialisation."
+        )
+    profiles = {"estimated, front axle R1": r["R1"], "estimated, rear axle R2": r["R2"]}
+    truth = _true_front_road(inp)
+    if truth is not None and truth[0].size == x.size:
+        profiles["true road (front axle)"] = truth[1]
+    header = ["Stretch x (m)"] + [f"IRI {_e(n)} (m/km)" for n in profiles]
+    parts = []
+    # 10 m segments from the bridge entrance when the road reaches 11 m beyond it, else from
+    # the start of the estimate; an incomplete last segment is dropped.
+    start = 0.0 if x[0] <= 0.0 and x[-1] - 0.0 >= init else float(x[0])
+    if x[-1] - start >= max(init, IRI_SEGMENT_M):
+        rows, _ = _iri_rows(x, profiles, start, IRI_SEGMENT_M)
+        parts.append(f"<h3>Per {IRI_SEGMENT_M:g} m segment</h3>")
+        parts.append(_table(header, rows))
+    rows, whole = _iri_rows(x, profiles, float(x[0]), None)
+    parts.append("<h3>Whole estimated road</h3>")
+    parts.append(_table(header, rows))
+    where = "the bridge entrance (x = 0)" if start == 0.0 else f"x = {start:.1f} m"
+    parts.append(
+        _note(
+            "International Roughness Index (ASTM E1926 Golden Car at 80 km/h, Sayers' "
+            f"algorithm) of the estimated road. A crossing yields only {length:.1f} m of road, "
+            f"far short of the usual 100 m segment: the table gives {IRI_SEGMENT_M:g} m segments "
+            f"from {where} (an incomplete last segment is dropped) and one value over the whole "
+            "estimate. The quarter car starts at rest on the mean slope of the first 11 m of "
+            "each run; over such short stretches its start-up transient weighs on the values, "
+            "so compare them with each other (front/rear, estimate/truth), not with network "
+            f"thresholds. Profile resampled to {1000 * whole.dx:.1f} mm "
+            f"(slope base {1000 * whole.base_length:.0f} mm)."
+        )
+    )
+    return "".join(parts)
+
+
+def _parameters(inp: _Inputs) -> str:
+    from vbisi.plots import figure_parameter_ratios
+
+    d = inp.doc
+    params: dict[str, Any] = d["parameters"]
+    start = d.get("start") or {}
+    unc = (d.get("uncertainty") or {}).get("parameters") or {}
+    prior = _config(inp, "prior", default={}) or {}
+    has_truth = inp.truth is not None
+    has_unc = bool(unc)
+    header = ["Parameter", "Meaning", "Unit", "Identified"]
+    if has_unc:
+        header += ["Rel. std", "95 % interval"]
+    header += ["Start"]
+    if prior:
+        header += ["Prior"]
+    if has_truth:
+        header += ["True", "Identified / true"]
+    rows, classes = [], []
+    for name, value in params.items():
+        v = float("nan") if value is None else float(value)
+        row: list[Any] = [
+            _param_html(name),
+            _e(_meaning(name)),
+            _e(_unit(name)),
+            (_fmt(v), "num"),
+        ]
+        if has_unc:
+            entry = unc.get(name) or {}
+            ci = entry.get("ci95")
+            rel = entry.get("rel_std")
+            row.append(((f"{100 * rel:.2g} %" if rel is not None else "–"), "num"))
+            row.append(((f"{_fmt(ci[0])} … {_fmt(ci[1])}" if ci else "–"), "num"))
+        row.append((_fmt(start.get(name)), "num"))
+        if prior:
+            row.append((_fmt(prior.get(name)), "num"))
+        if has_truth:
+            tv = _true_value(name, inp.truth)
+            ratio = v / tv if math.isfinite(tv) and tv != 0 else math.nan
+            cls = "num"
+            if math.isfinite(ratio):
+                cls += " ok" if abs(ratio - 1.0) <= 0.05 else " off"
+            row.append((_fmt(tv), "num"))
+            row.append((f"{ratio:.3f}" if math.isfinite(ratio) else "–", cls))
+        rows.append(row)
+        classes.append("derived" if name in _DERIVED else "")
+    parts = [_table(header, rows, row_classes=classes)]
+    notes = ["Italic rows are derived from the knowns (M, D), not identified."]
+    if has_truth:
+        notes.append("Identified / true within ±5 % is shaded green, outside it red.")
+    if has_unc:
+        notes.append(
+            "Relative standard error and 95 % interval from the Laplace approximation of the "
+            "posterior (result.json key `uncertainty`): a wide interval means this crossing does "
+            "not determine that parameter, and the estimate there rests on the prior."
+        )
+    else:
+        notes.append("result.json gives no uncertainties.")
+    parts.append(_note(_e(" ".join(notes))))
+    if has_truth:
+        names = _unknown_names(inp)
+        true = np.array([_true_value(n, inp.truth) for n in names])
+        ident = np.array([np.nan if params[n] is None else float(params[n]) for n in names])
+        cases = {}
+        if all(n in start for n in names):
+            st = np.array([np.nan if start[n] is None else float(start[n]) for n in names])
+            cases["start"] = st / true
+        cases["identified"] = ident / true
+        fig = figure_parameter_ratios(names, cases)
+        parts.append(
+            _figure(
+                fig,
+                "identified over true parameters",
+                _e(
+                    "Identified / true value of each unknown (the paper's Table 4 as a picture), "
+                    "with the optimizer's start for comparison; grey band ±5 %."
+                ),
+            )
+        )
+    return "".join(parts)
+
+
+def _freq_table(label: str, ident: Sequence[float] | None, true: Sequence[float] | None) -> str:
+    if not ident:
+        return _note(_e(f"result.json gives no {label} frequencies."))
+    header = ["Mode", "Identified (Hz)"]
+    if true:
+        header += ["True (Hz)", "Identified / true"]
+    rows = []
+    for k, f in enumerate(ident):
+        row: list[Any] = [str(k + 1), (_fmt(f), "num")]
+        if true:
+            t = true[k] if k < len(true) else None
+            ok = t is not None and f is not None and t > 0
+            ratio = f / t if ok else math.nan
+            row += [(_fmt(t), "num"), (f"{ratio:.4f}" if ok else "–", "num")]
+        rows.append(row)
+    return _table(header, rows)
+
+
+def _frequencies(inp: _Inputs) -> str:
+    d = inp.doc
+    t = inp.truth or {}
+    return "".join(
+        [
+            "<h3>Bridge (from the identified EI, ρA)</h3>",
+            _freq_table("bridge", d.get("bridge_frequencies_hz"), t.get("bridge_frequencies_hz")),
+            "<h3>Vehicle (from the identified half-car)</h3>",
+            _freq_table("vehicle", d.get("vehicle_frequencies_hz"), t.get("vehicle_frequencies_hz")),
+            _note(
+                "Undamped natural frequencies of the identified models (Hermite beam FE with "
+                "the identified stiffness and mass; half-car with the identified suspension)."
+            ),
+        ]
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------------------------
+def build_report(
+    result_dir: Path,
+    *,
+    run_csv: Path | None = None,
+    truth_json: Path | None = None,
+    profiler: Path | None = None,
+) -> str:
+    """Build one self-contained HTML page summarising an identification.
+
+    Parameters
+    ----------
+    result_dir : Path
+        The output folder of ``vbisi identify`` (``result.json``, ``road.csv``, ``bridge.csv``).
+    run_csv : Path, optional
+        The run CSV that was identified. Default: the ``run`` key of ``result.json`` (as
+        written, then relative to ``result_dir``); if it cannot be found the vehicle section
+        says so.
+    truth_json : Path, optional
+        A simulation's ``truth.json`` (its ``scenario.vehicle``, ``scenario.bridge`` and
+        frequencies). Default: ``truth.json`` beside the run CSV, if there.
+    profiler : Path, optional
+        A measured road profile (CSV ``x, elevation``, m) whose PSD is added.
+
+    Returns
+    -------
+    str
+        The HTML document: the sections of :data:`SECTIONS`, inline CSS, figures as base64
+        PNG ``data:`` URIs, no scripts and no external resources.
+
+    Raises
+    ------
+    InputError
+        Naming the file (and field): a result folder or file that is missing, unreadable or
+        malformed; a ``run_csv``, ``truth_json`` or ``profiler`` that is given but missing or
+        malformed; a run CSV found through ``result.json`` that is malformed.
+
+    Notes
+    -----
+    With a truth (a simulated run), the parameter table gives identified / true ratios
+    (shaded within / outside ±5 %) and a ratio figure; the road figure and PSD add the run's
+    true road under the front axle (``r1`` against ``x1``) with the same trend removed as from
+    the estimates (``config.method.detrend_degree`` of ``result.json``, default 1). The IRI is
+    computed with :func:`vbisi.road.iri` on 10 m segments from the bridge entrance and over the
+    whole estimated road (see :data:`IRI_SEGMENT_M`).
+    """
+    from vbisi import __version__
+
+    inp = _load(result_dir, run_csv, truth_json, profiler)
+    body = {
+        "summary": _summary(inp),
+        "vehicle": _vehicle(inp),
+        "bridge": _bridge(inp),
+        "road": _road(inp),
+        "psd": _psd(inp),
+        "iri": _iri(inp),
+        "parameters": _parameters(inp),
+        "frequencies": _frequencies(inp),
+    }
+    toc = "".join(f'<li><a href="#{a}">{_e(h)}</a></li>' for a, h in SECTIONS)
+    name = inp.result_dir.resolve().name or str(inp.result_dir)
+    kind = "simulated run (truth available)" if inp.truth is not None else "no truth available"
+    sections = "\n".join(_section(a, body[a]) for a, _ in SECTIONS)
+    return (
+        "<!DOCTYPE html>\n"
+        '<html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f'<meta name="generator" content="vbisi {_e(__version__)}">'
+        f"<title>vbisi identification report: {_e(name)}</title>"
+        f"<style>{_CSS}</style></head>\n<body><main>"
+        f"<h1>VBISI identification report</h1>"
+        f'<p class="sub">{_e(name)} · {_e(kind)} · generated by vbisi {_e(__version__)}</p>'
+        f"<nav><strong>Contents</strong><ol>{toc}</ol></nav>\n"
+        f"{sections}\n"
+        "<footer>Vehicle–bridge interaction system identification (VBISI): vehicle, bridge and "
+        "road identified from the vehicle's accelerations alone. SI units throughout; "
+        "displacements positive up; x along the path with the bridge entrance at 0.</footer>"
+        "</main></body></html>\n"
+    )
+
+
+def write_report(result_dir: Path, out_html: Path, **kw: Any) -> Path:
+    """Build the report (:func:`build_report`) and write it atomically.
+
+    Parameters
+    ----------
+    result_dir : Path
+        The output folder of ``vbisi identify``.
+    out_html : Path
+        The HTML file to write (its folder must exist); whole or absent, never half-written.
+    **kw
+        ``run_csv``, ``truth_json``, ``profiler``: see :func:`build_report`.
+
+    Returns
+    -------
+    Path
+        ``out_html``.
+
+    Raises
+    ------
+    InputError
+        As :func:`build_report`; also when the folder of ``out_html`` does not exist or
+        ``out_html`` is a folder.
+    """
+    from vbisi.io import atomic_write_text
+
+    result_dir = Path(result_dir)
+    if not result_dir.is_dir():  # before --out, which defaults to a file inside it
+        raise InputError("not a folder (expected the output of `vbisi identify`)", source=str(result_dir))
+    out = Path(out_html)
+    if out.is_dir():
+        raise InputError("is a folder (expected an .html file)", source=str(out), field="--out")
+    if not out.parent.is_dir():
+        raise InputError("the folder does not exist", source=str(out.parent), field="--out")
+    text = build_report(result_dir, **kw)
+    atomic_write_text(out, text)
+    return out
