@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from vbisi._blas import single_threaded
 from vbisi.params import Beam
 
 
@@ -224,6 +225,7 @@ class ModalBasis:
         return phi, np.einsum("...k,...km->...m", dN, rows)
 
 
+@single_threaded
 def modal_basis(beam: Beam) -> ModalBasis:
     """Solve the generalised eigenproblem ``K phi = w^2 M phi`` of the assembled beam."""
     mats = beam_matrices(beam)
@@ -231,6 +233,7 @@ def modal_basis(beam: Beam) -> ModalBasis:
     return ModalBasis(w2, beam.alpha + beam.beta * w2, Phi, beam.length, beam.n_elements)
 
 
+@single_threaded
 def natural_frequencies(beam: Beam, n: int | None = None) -> np.ndarray:
     """The beam's first ``n`` natural frequencies, Hz (all ``2 Ne`` when ``n`` is None)."""
     mats = beam_matrices(beam)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
-from vbisi.params import GRAVITY, Beam, HalfCar
+from vbisi.params import GRAVITY, MAX_ELEMENTS, Beam, HalfCar
 
 SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
 VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
@@ -294,6 +294,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
     b = s["bridge"]
     b.check_keys(BRIDGE_KEYS)
     n_el = b.integer("elements", minimum=1)
+    if n_el > MAX_ELEMENTS:
+        raise InputError(f"must be <= {MAX_ELEMENTS}, got {n_el}", source=source, field="bridge.elements")
     beam = _wrap(
         source,
         "bridge",
@@ -471,6 +473,8 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     k = s["known"]
     k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
     n_el = k.integer("elements", minimum=1)
+    if n_el > MAX_ELEMENTS:
+        raise InputError(f"must be <= {MAX_ELEMENTS}, got {n_el}", source=source, field="known.elements")
     known = _wrap(
         source,
         "known",

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from vbisi._blas import single_threaded
 from vbisi.bridge import natural_frequencies
 from vbisi.errors import InputError
 from vbisi.objective import BridgeEstimate, Objective, RoadEstimate
@@ -226,6 +227,7 @@ def _ls_worker(args):
     return theta, fun, counter.nfev, nit, ok, msg
 
 
+@single_threaded
 def identify(
     objective: Objective,
     prior: np.ndarray,

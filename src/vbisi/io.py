@@ -21,6 +21,7 @@ import numpy as np
 
 from vbisi.errors import InputError
 
+
 def _current_umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

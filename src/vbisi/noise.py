@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
+from vbisi._blas import single_threaded
 from vbisi.errors import InputError
 
 
@@ -82,6 +83,7 @@ class NoiseModel:
         return self.expected_J / self.n_eff if self.n_eff > 0 else 0.0
 
 
+@single_threaded
 def propagated_noise(
     objective, theta: np.ndarray, noise_rms: np.ndarray, rng: np.random.Generator, samples: int = 16
 ) -> NoiseModel:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse
 
+from vbisi._blas import single_threaded
 from vbisi.bridge import modal_basis, shape_matrix
 from vbisi.errors import InputError
 from vbisi.newmark import integrate_acceleration, newmark_modal
@@ -78,13 +79,9 @@ class Measurement:
         if t.ndim != 1 or t.size < 8:
             raise InputError("needs at least 8 samples", source=src, field="t")
         if x.shape != (t.size, 2):
-            raise InputError(
-                f"axle positions must have shape ({t.size}, 2)", source=src, field="x1"
-            )
+            raise InputError(f"axle positions must have shape ({t.size}, 2)", source=src, field="x1")
         if acc.shape != (t.size, 4):
-            raise InputError(
-                f"accelerations must have shape ({t.size}, 4)", source=src, field="acc_s1"
-            )
+            raise InputError(f"accelerations must have shape ({t.size}, 4)", source=src, field="acc_s1")
         for name, arr in (("t", t), ("x1", x[:, 0]), ("x2", x[:, 1])):
             if not np.all(np.isfinite(arr)):
                 raise InputError(
@@ -254,6 +251,7 @@ class Objective:
     gravity: float = GRAVITY
     nfev: int = field(default=0, init=False)
 
+    @single_threaded
     def __post_init__(self):
         if self.input not in INPUT_METHODS:
             raise InputError(
@@ -272,8 +270,7 @@ class Objective:
         lo, hi = max(x1[0], x2[0]), min(x1[-1], x2[-1])
         if hi - lo < 1.0:
             raise InputError(
-                f"the front and rear axle cover less than 1 m of common road "
-                f"({lo:.3g}..{hi:.3g} m)",
+                f"the front and rear axle cover less than 1 m of common road ({lo:.3g}..{hi:.3g} m)",
                 source=m.source or None,
                 field="x2",
             )
@@ -296,9 +293,7 @@ class Objective:
         )
         # Shape functions at the axles, fixed for the run: (n_steps, 2 Ne) per axle.
         # Sparse (4 entries a row): a dense BLAS product here is slow and thread-contended.
-        self._S = [
-            scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements)) for xa in (x1, x2)
-        ]
+        self._S = [scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements)) for xa in (x1, x2)]
         self._S_mid = shape_matrix(np.array([k.length / 2]), k.length, k.n_elements)[0]
         # Direct input: u_i = z_ui + (mu/ku) a_ui + (cs/ku)(v_ui - v_si) + (ks/ku)(z_ui - z_si).
         basis = []
@@ -363,6 +358,7 @@ class Objective:
         profile = np.column_stack([np.einsum("km,km->k", p, q.x) for p in phi])
         return profile, q, modes
 
+    @single_threaded
     def _evaluate(self, theta: np.ndarray) -> _Evaluation | None:
         self.nfev += 1
         theta = np.asarray(theta, dtype=float)

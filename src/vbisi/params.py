@@ -16,11 +16,20 @@ from vbisi.errors import InputError
 GRAVITY = 9.80665
 """Standard gravity, m/s^2."""
 
+MAX_ELEMENTS = 2000
+"""Most beam elements accepted (the FE matrices are dense)."""
 
-def _check_positive(obj: object, names: tuple[str, ...], *, allow_zero: tuple[str, ...] = ()):
+
+def _check_positive(
+    obj: object,
+    names: tuple[str, ...],
+    *,
+    allow_zero: tuple[str, ...] = (),
+    optional: tuple[str, ...] = ("inertia",),
+):
     for name in names:
         value = getattr(obj, name)
-        if value is None:
+        if value is None and name in optional:
             continue
         if not isinstance(value, int | float | np.floating | np.integer) or isinstance(value, bool):
             raise InputError(f"must be a number, got {value!r}", field=name)
@@ -174,8 +183,8 @@ class Beam:
     def __post_init__(self):
         if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int | np.integer):
             raise InputError(f"must be a whole number, got {self.n_elements!r}", field="elements")
-        if self.n_elements < 1:
-            raise InputError(f"must be >= 1, got {self.n_elements}", field="elements")
+        if not 1 <= self.n_elements <= MAX_ELEMENTS:
+            raise InputError(f"must be 1..{MAX_ELEMENTS}, got {self.n_elements}", field="elements")
         ei = self.EI
         if np.ndim(ei) == 0:
             ei = (float(ei),) * int(self.n_elements)
@@ -285,8 +294,8 @@ class Known:
         _check_positive(self, ("M", "D", "length", "inertia_factor"))
         if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int | np.integer):
             raise InputError(f"must be a whole number, got {self.n_elements!r}", field="elements")
-        if self.n_elements < 1:
-            raise InputError("must be >= 1", field="elements")
+        if not 1 <= self.n_elements <= MAX_ELEMENTS:
+            raise InputError(f"must be 1..{MAX_ELEMENTS}", field="elements")
 
     @classmethod
     def from_truth(cls, vehicle: HalfCar, beam: Beam) -> Known:

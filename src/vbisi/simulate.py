@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vbisi._blas import single_threaded
 from vbisi.bridge import ModalBasis, modal_basis
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.newmark import newmark, newmark_modal
@@ -84,9 +85,7 @@ def constant_speed_path(
     return Path(t, x_start + speed * t, np.full(n_steps, float(speed)))
 
 
-def accelerating_path(
-    speed0: float, acceleration: float, dt: float, x_start: float, n_steps: int
-) -> Path:
+def accelerating_path(speed0: float, acceleration: float, dt: float, x_start: float, n_steps: int) -> Path:
     """Constant acceleration from ``speed0`` at ``x_start`` for ``n_steps`` steps."""
     t = np.arange(n_steps) * dt
     return Path(t, x_start + speed0 * t + 0.5 * acceleration * t * t, speed0 + acceleration * t)
@@ -184,6 +183,7 @@ def bridge_modal_response(
     return q, profile
 
 
+@single_threaded
 def simulate(
     vehicle: VehicleMatrices,
     beam: Beam,
