@@ -141,6 +141,8 @@ def cmd_validate(args) -> int:
 
     if args.seeds < 1:
         raise InputError("must be >= 1", field="--seeds")
+    if args.noise_sweep:
+        return _noise_sweep(args)
     cases = [c for c in V.CASES if (args.kalman or not c[0])] if not args.only else []
     if args.only:
         for name in args.only:
@@ -187,6 +189,85 @@ def cmd_validate(args) -> int:
     _validate_figures(out, results)
     _info(args, f"wrote {out}/table4.csv and figures")
     return 0
+
+
+def _noise_sweep(args) -> int:
+    from vbisi import sweep as S
+    from vbisi.io import atomic_write_text, prepare_out_dir, write_rows
+
+    estimators = args.estimators or list(S.ESTIMATORS)
+    for name in estimators:
+        if name not in S.ESTIMATORS:
+            raise InputError(
+                f"unknown estimator {name!r} (estimators: {', '.join(S.ESTIMATORS)})", field="--estimators"
+            )
+    levels = S.LEVELS
+    if args.levels:
+        levels = tuple("paper" if v == "paper" else _fraction(v) for v in args.levels)
+    out = prepare_out_dir(args.out)
+    total = len(levels) * args.seeds * len(estimators)
+    bar = _progress(args, total, "noise sweep", "fit")
+
+    def callback(row):
+        if bar is not None:
+            bar.update(1)
+        else:
+            _info(
+                args,
+                f"{row['estimator']:>13} {row['level']:>14} seed {row['seed']}: median |ratio-1| "
+                f"{row['median_abs_error']:.3f}, f1 error {100 * row['f1_error']:+.2f} %",
+            )
+
+    try:
+        rows = S.run_sweep(
+            estimators, levels, args.seeds, max_evaluations=args.max_evaluations, callback=callback
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = S.summarise(rows)
+    write_rows(out / "noise_sweep.csv", rows)
+    write_rows(out / "noise_sweep_summary.csv", summary)
+    table = S.format_table(summary)
+    atomic_write_text(out / "noise_sweep.md", table + "\n")
+    from vbisi import plots
+
+    numeric = [lv for lv in levels if lv != "paper" and float(lv) > 0]
+    for key, ylabel, fname in (
+        ("median_abs_error", "median |identified/true - 1|", "noise_sweep_params.png"),
+        ("f1_abs_error_median", "|f1 error| (median over seeds)", "noise_sweep_f1.png"),
+    ):
+        series = {}
+        for est in estimators:
+            series[est] = [
+                next(e[key] for e in summary if e["estimator"] == est and e["level"] == S.level_label(lv))
+                for lv in numeric
+            ]
+        if numeric:
+            fig = plots.figure_error_vs_noise(
+                [100 * float(v) for v in numeric],
+                series,
+                ylabel=ylabel,
+                xlabel="acceleration noise, % of each channel's RMS",
+                title="Paper case, one crossing, prior at truth x U(0.8, 1.2)",
+            )
+            plots.save_figure(fig, out / fname)
+    if not args.quiet:
+        print(table)
+    _info(args, f"wrote {out}/noise_sweep.csv, noise_sweep_summary.csv, noise_sweep.md and figures")
+    return 0
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text.rstrip("%")) / (100.0 if text.endswith("%") else 1.0)
+    except ValueError:
+        raise InputError(
+            f"not a noise level: {text!r} (a fraction like 0.05, '5%' or 'paper')", field="--levels"
+        ) from None
+    if not 0 <= value < 10:
+        raise InputError(f"must be in [0, 10), got {value}", field="--levels")
+    return value
 
 
 def _validate_figures(out: Path, results) -> None:
@@ -388,6 +469,24 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         metavar="CASE",
         help="run only these cases: direct-noise-free, direct-noise, kalman-noise-free, kalman-noise",
+    )
+    p.add_argument(
+        "--noise-sweep",
+        action="store_true",
+        help="instead of Table 4: every estimator at noise levels 0, 0.1, 1, 5, 20 %% of each "
+        "channel's RMS and the paper's absolute level; writes noise_sweep.csv/.md and figures",
+    )
+    p.add_argument(
+        "--estimators",
+        nargs="+",
+        metavar="NAME",
+        help="with --noise-sweep: paper-direct, paper-kalman, map-direct, map-kalman, prior",
+    )
+    p.add_argument(
+        "--levels",
+        nargs="+",
+        metavar="LEVEL",
+        help="with --noise-sweep: noise levels (fractions, 'N%%' or 'paper')",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_validate)

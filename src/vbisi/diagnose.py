@@ -31,12 +31,22 @@ def log_jacobian(objective: Objective, theta: np.ndarray, rel_step: float = 1e-5
         ``d residual / d log(theta_j)``.
     """
     theta = np.asarray(theta, dtype=float)
+    r0 = objective.residual(theta)
     cols = []
     for j in range(theta.size):
         up, dn = theta.copy(), theta.copy()
         up[j] *= np.exp(rel_step)
         dn[j] *= np.exp(-rel_step)
-        cols.append((objective.residual(up) - objective.residual(dn)) / (2 * rel_step))
+        r_up, r_dn = objective.residual(up), objective.residual(dn)
+        ok_up, ok_dn = bool(np.all(np.isfinite(r_up))), bool(np.all(np.isfinite(r_dn)))
+        if ok_up and ok_dn:
+            cols.append((r_up - r_dn) / (2 * rel_step))
+        elif ok_up:  # at a feasibility bound (d1 -> D, masses -> M/2): one-sided
+            cols.append((r_up - r0) / rel_step)
+        elif ok_dn:
+            cols.append((r0 - r_dn) / rel_step)
+        else:
+            cols.append(np.full(r0.shape, np.nan))
     return np.column_stack(cols)
 
 

@@ -383,7 +383,7 @@ def _log_f1(theta: np.ndarray, known: Known) -> float:
     return float(np.log(natural_frequencies(unpack(theta, known)[1], 1)[0]))
 
 
-def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict[str, Any]:
+def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict[str, Any] | None:
     """Laplace approximation of the posterior of log(theta) at the estimate.
 
     Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
@@ -393,12 +393,17 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
     from vbisi.diagnose import log_jacobian
 
     known = objective.known
+    if not np.all(np.isfinite(objective.residual(theta))):
+        return None
     jac = log_jacobian(objective, theta)
+    jac = np.where(np.isfinite(jac), jac, 0.0)  # a column with no finite difference: no information
     info = jac.T @ jac / noise.s2
     if prior_sigma is not None:
         info = info + np.diag(1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2)
     cov = np.linalg.pinv(info, rcond=1e-14, hermitian=True)
-    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
+    # (a factor e^10 either way), which reads as "not determined" without overflowing.
+    sd = np.minimum(np.sqrt(np.clip(np.diag(cov), 0, None)), 10.0)
     out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2}
     params = {}
     for name, value, s in zip(objective.names, theta, sd, strict=True):
@@ -412,8 +417,12 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
     # Derived: the first bridge frequency, by the delta method in log space.
     h = 1e-5
     lf = _log_f1(theta, known)
-    g = np.array([(_log_f1(theta * np.exp(h * e), known) - lf) / h for e in np.eye(theta.size)])
-    s_f = float(np.sqrt(max(g @ cov @ g, 0.0)))
+    g = np.zeros(theta.size)
+    for j in range(9, theta.size):  # only rhoA and EI change f1 (alpha, beta give zero)
+        e = np.zeros(theta.size)
+        e[j] = h
+        g[j] = (_log_f1(theta * np.exp(e), known) - lf) / h
+    s_f = float(min(np.sqrt(max(g @ cov @ g, 0.0)), 10.0))
     f1 = float(np.exp(lf))
     out["f1_hz"] = {"value": f1, "std_log": s_f, "ci95": [f1 * np.exp(-1.96 * s_f), f1 * np.exp(1.96 * s_f)]}
     out["covariance_log"] = cov.tolist()

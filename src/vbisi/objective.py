@@ -345,6 +345,9 @@ class Objective:
             np.asarray(opts.r),
             adaptive=opts.adaptive,
             smoother=opts.smoother,
+            # Without adaptation the gain converges within ~0.2 s: the steady-state filter is
+            # ~30x faster and differs only in that transient.
+            gain="exact" if opts.adaptive else "steady",
         )
         return np.asarray(est.u)
 

@@ -1,0 +1,60 @@
+"""Noise level estimation and the propagated-noise model of the residual."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vbisi.errors import InputError
+from vbisi.noise import estimate_noise_rms, propagated_noise
+from vbisi.objective import Measurement, Objective
+
+
+@pytest.mark.parametrize("level", [0.01, 0.05])
+def test_noise_level_recovered_from_the_spectrum(paper_case, level):
+    res = paper_case.crossing.result
+    rng = np.random.default_rng(2)
+    std = level * res.zdd.std(axis=0)
+    acc = res.zdd + rng.standard_normal(res.zdd.shape) * std
+    est = estimate_noise_rms(acc, 1e-3)
+    # Welch's median over ~180 lines: a few per cent scatter (and the median of a chi-square
+    # with 2*8 degrees of freedom sits ~4 % below its mean).
+    assert np.all(np.abs(est / std - 1) < 0.1)
+
+
+def test_noise_free_floor_is_tiny(paper_case):
+    res = paper_case.crossing.result
+    est = estimate_noise_rms(res.zdd, 1e-3)
+    assert np.all(est < 1e-3 * res.zdd.std(axis=0))
+    with pytest.raises(InputError, match="noise band"):
+        estimate_noise_rms(res.zdd, 1e-3, band_hz=(100, 900))
+
+
+def test_propagated_noise_predicts_J_at_the_truth(paper_case):
+    # J at the truth on noisy data is the noise part alone (the residual is linear in the
+    # data): its mean over realisations must match the model's expectation.
+    c = paper_case
+    res = c.crossing.result
+    std = 0.05 * res.zdd.std(axis=0)
+    base = Objective(c.measurement, c.known, highpass_hz=2.0, lowpass_per_m=3.0)
+    model = propagated_noise(base, c.truth, std, np.random.default_rng(0), samples=16)
+    rng = np.random.default_rng(9)
+    Js = []
+    for _ in range(12):
+        acc = res.zdd + rng.standard_normal(res.zdd.shape) * std
+        obj = Objective(Measurement(res.t, res.x_axles, acc), c.known, highpass_hz=2.0, lowpass_per_m=3.0)
+        Js.append(obj(c.truth))
+    Js = np.array(Js)
+    assert np.mean(Js) == pytest.approx(model.expected_J, rel=0.35)
+    # Few effective degrees of freedom (the k^-4 spectrum), far fewer than grid points; and
+    # the spread of J across realisations matches a chi-square with n_eff degrees of freedom.
+    assert 5 < model.n_eff < 0.1 * base.grid.size
+    cv = np.std(Js) / np.mean(Js)
+    assert cv == pytest.approx(np.sqrt(2 / model.n_eff), rel=0.6)
+
+
+def test_zero_noise_model(paper_case):
+    c = paper_case
+    obj = Objective(c.measurement, c.known)
+    m = propagated_noise(obj, c.truth, np.zeros(4), np.random.default_rng(0))
+    assert m.n_eff == 0 and m.s2 == 0
