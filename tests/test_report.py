@@ -202,7 +202,8 @@ def test_report_explicit_truth_uncertainty_and_profiler(identified, tmp_path):
     unc = {
         "method": "laplace",
         "parameters": {
-            n: {"value": v, "rel_std": 0.01, "ci95": [0.98 * v, 1.02 * v]} for n, v in doc["parameters"].items()
+            n: {"value": v, "rel_std": 0.01, "ci95": [0.98 * v, 1.02 * v]}
+            for n, v in doc["parameters"].items()
         },
     }
     out = _copy_result(identified["out"], tmp_path / "unc", uncertainty=unc, run=None)
