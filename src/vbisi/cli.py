@@ -79,6 +79,10 @@ def cmd_simulate(args) -> int:
             bar.close()
     out = prepare_out_dir(args.out)
     files = write_crossing(out, crossing)
+    if args.raw:
+        from vbisi.cli_field import write_raw
+
+        files += write_raw(out, crossing, args.raw_seed)
     res = crossing.result
     _info(
         args,
@@ -394,6 +398,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file")
     p.add_argument("--preset", choices=PRESETS, help="use a built-in scenario instead of a file")
     p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
+    p.add_argument(
+        "--raw",
+        action="store_true",
+        help="also write the raw field-logger layout (tilted tri-axial sensors at their own "
+        "rates, engine harmonic, GPS, bridge accelerometer, profiler, session.toml) for "
+        "`vbisi preprocess`",
+    )
+    p.add_argument("--raw-seed", type=int, default=0, help="seed of the raw-log synthesis (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
     p.set_defaults(func=cmd_simulate)
 
@@ -439,6 +451,10 @@ def build_parser() -> argparse.ArgumentParser:
     from vbisi.cli_report import add_commands as add_report_commands
 
     add_report_commands(sub)
+
+    from vbisi.cli_field import add_commands as add_field_commands
+
+    add_field_commands(sub)
 
     p = sub.add_parser(
         "validate",

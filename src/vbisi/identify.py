@@ -379,8 +379,35 @@ def identify(
     )
 
 
-def _log_f1(theta: np.ndarray, known: Known) -> float:
-    return float(np.log(natural_frequencies(unpack(theta, known)[1], 1)[0]))
+def _log_modal(theta: np.ndarray, known: Known) -> tuple[float, float]:
+    """log f1 (Hz) and log zeta1 (first mode's damping ratio) of theta's bridge."""
+    from vbisi.bridge import modal_basis
+
+    modes = modal_basis(unpack(theta, known)[1])
+    return float(np.log(modes.frequencies_hz[0])), float(np.log(modes.damping_ratios[0]))
+
+
+def _derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[float, np.ndarray]]:
+    """Value and d log(q) / d log(theta) of the quantities reported beside the parameters."""
+    n = theta.size
+    out: dict[str, tuple[float, np.ndarray]] = {}
+    lf, lz = _log_modal(theta, known)
+    gf, gz = np.zeros(n), np.zeros(n)
+    h = 1e-5
+    for j in range(9, n):  # only rhoA, alpha, beta and EI change the bridge's modes
+        e = np.zeros(n)
+        e[j] = h
+        f, z = _log_modal(theta * np.exp(e), known)
+        gf[j], gz[j] = (f - lf) / h, (z - lz) / h
+    out["f1_hz"] = (float(np.exp(lf)), gf)
+    out["zeta1"] = (float(np.exp(lz)), gz)
+    idx = {name: i for i, name in enumerate(("d1", "cs1", "cs2", "ks1", "ks2", "mu1", "mu2", "ku1", "ku2"))}
+    for axle in ("1", "2"):
+        for num in ("cs", "mu"):
+            g = np.zeros(n)
+            g[idx[num + axle]], g[idx["ku" + axle]] = 1.0, -1.0
+            out[f"{num}{axle}/ku{axle}"] = (float(theta[idx[num + axle]] / theta[idx["ku" + axle]]), g)
+    return out
 
 
 def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict[str, Any] | None:
@@ -414,17 +441,18 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
             "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
         }
     out["parameters"] = params
-    # Derived: the first bridge frequency, by the delta method in log space.
-    h = 1e-5
-    lf = _log_f1(theta, known)
-    g = np.zeros(theta.size)
-    for j in range(9, theta.size):  # only rhoA and EI change f1 (alpha, beta give zero)
-        e = np.zeros(theta.size)
-        e[j] = h
-        g[j] = (_log_f1(theta * np.exp(e), known) - lf) / h
-    s_f = float(min(np.sqrt(max(g @ cov @ g, 0.0)), 10.0))
-    f1 = float(np.exp(lf))
-    out["f1_hz"] = {"value": f1, "std_log": s_f, "ci95": [f1 * np.exp(-1.96 * s_f), f1 * np.exp(1.96 * s_f)]}
+    # Derived quantities the data determine best (METHOD.md), by the delta method in log space.
+    derived = _derived_log_gradients(theta, known)
+    out["derived"] = {}
+    for name, (value, g) in derived.items():
+        s_q = float(min(np.sqrt(max(g @ cov @ g, 0.0)), 10.0))
+        out["derived"][name] = {
+            "value": value,
+            "std_log": s_q,
+            "rel_std": float(np.expm1(s_q)),
+            "ci95": [value * float(np.exp(-1.96 * s_q)), value * float(np.exp(1.96 * s_q))],
+        }
+    out["f1_hz"] = out["derived"]["f1_hz"]
     out["covariance_log"] = cov.tolist()
     return out
 

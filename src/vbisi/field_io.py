@@ -1,0 +1,415 @@
+"""Field session folders: read ``session.toml`` and its logs, write sessions and runs (an edge).
+
+The layout (INTERFACE.md, "Raw field data -- vbisi preprocess"):
+
+- ``session.toml`` with ``[sensors]`` (file of each role and ``gps``; optional ``bridge`` and
+  ``profiler``), ``[vehicle]`` (``M``, ``D``, optional ``gps_offset``), ``[bridge]``
+  (``start``, ``end``, ``length``) and an optional ``[preprocess]``;
+- one CSV per accelerometer (``t, ax, ay, az``), ``gps.csv`` (``t, lat, lon``, optional
+  ``alt, speed``), optional ``bridge_acc.csv`` (``t, az``) and ``profiler.csv``
+  (``x, elevation``). Files named ``bridge_acc.csv`` / ``profiler.csv`` beside the session
+  file are used when ``[sensors]`` does not name them.
+
+Every reader raises :class:`~vbisi.errors.InputError` naming the file and the key or column;
+every writer writes each file atomically (:mod:`vbisi.io`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbisi.config import _sections, read_toml
+from vbisi.errors import InputError
+from vbisi.field import (
+    ROLES,
+    BridgeLog,
+    BridgeSite,
+    GpsLog,
+    PreprocessOptions,
+    PreprocessResult,
+    RawSession,
+    SensorLog,
+    VehicleSpec,
+)
+from vbisi.io import atomic_write_text, read_csv_columns, write_csv, write_json
+
+__all__ = [
+    "PREPROCESS_KEYS",
+    "SENSOR_KEYS",
+    "SessionSpec",
+    "load_session_spec",
+    "parse_session",
+    "read_bridge_acc",
+    "read_gps",
+    "read_sensor",
+    "read_session",
+    "session_toml",
+    "write_preprocess",
+    "write_session",
+]
+
+SENSOR_KEYS = (*ROLES, "gps")
+SENSOR_OPTIONAL = ("bridge", "profiler")
+PREPROCESS_KEYS = (
+    "rate",
+    "stationary",
+    "lead",
+    "demean",
+    "lowpass_hz",
+    "min_speed",
+    "accel_psd",
+    "gravity",
+    "axle_delay",
+    "notch_hz",
+)
+DEFAULT_FILES = {
+    "body_front": "acc_body_front.csv",
+    "body_rear": "acc_body_rear.csv",
+    "axle_front": "acc_axle_front.csv",
+    "axle_rear": "acc_axle_rear.csv",
+    "gps": "gps.csv",
+    "bridge": "bridge_acc.csv",
+    "profiler": "profiler.csv",
+}
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    """A validated ``session.toml``.
+
+    Attributes
+    ----------
+    files : dict
+        Key of ``[sensors]`` -> resolved path (``bridge`` and ``profiler`` only when given or
+        present beside the file).
+    vehicle : VehicleSpec
+    bridge : BridgeSite
+    options : PreprocessOptions
+    source : str
+    """
+
+    files: dict[str, Path]
+    vehicle: VehicleSpec
+    bridge: BridgeSite
+    options: PreprocessOptions
+    source: str
+
+
+def _path(sec, key: str, base: Path) -> Path:
+    value = sec.string(key)
+    if not value.strip() or "\x00" in value:
+        raise InputError(f"not a usable file name: {value!r}", source=sec.source, field=sec.field(key))
+    p = Path(value)
+    return p if p.is_absolute() else base / p
+
+
+def _with_source(source: str, build):
+    """Call ``build()``; an InputError without a file gets ``source``."""
+    try:
+        return build()
+    except InputError as exc:
+        if exc.source:
+            raise
+        raise InputError(exc.reason, source=source, field=exc.field) from None
+
+
+def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | None = None) -> SessionSpec:
+    """Validate a parsed ``session.toml`` (unknown and missing keys are errors).
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    source : str
+        The file, for messages.
+    base : Path, optional
+        Folder that relative file names are relative to.
+
+    Returns
+    -------
+    SessionSpec
+    """
+    base = Path(".") if base is None else base
+    s = _sections(data, source, ("sensors", "vehicle", "bridge"), ("preprocess",))
+    sen = s["sensors"]
+    sen.check_keys(SENSOR_KEYS, SENSOR_OPTIONAL)
+    files: dict[str, Path] = {}
+    for key in (*SENSOR_KEYS, *SENSOR_OPTIONAL):
+        if key in sen.data:
+            files[key] = _path(sen, key, base)
+        elif key in SENSOR_OPTIONAL and (base / DEFAULT_FILES[key]).is_file():
+            files[key] = base / DEFAULT_FILES[key]
+    seen: dict[Path, str] = {}
+    for key, p in files.items():
+        if p in seen:
+            raise InputError(f"the same file as sensors.{seen[p]}", source=source, field=f"sensors.{key}")
+        seen[p] = key
+
+    v = s["vehicle"]
+    v.check_keys(("M", "D"), ("gps_offset",))
+    vehicle = _with_source(
+        source,
+        lambda: VehicleSpec(
+            M=v.number("M", positive=True),
+            D=v.number("D", positive=True),
+            gps_offset=v.number("gps_offset", default=0.0),
+        ),
+    )
+
+    b = s["bridge"]
+    b.check_keys(("start", "end", "length"))
+    start = b.numbers("start", 2, allow_scalar=False)
+    end = b.numbers("end", 2, allow_scalar=False)
+    bridge = BridgeSite(start, end, b.number("length", positive=True), source=source)
+
+    kwargs: dict[str, Any] = {}
+    if "preprocess" in s:
+        p = s["preprocess"]
+        p.check_keys((), PREPROCESS_KEYS)
+        for key in ("rate", "min_speed", "accel_psd", "gravity", "lowpass_hz"):
+            if key in p.data:
+                kwargs[key] = p.number(key, positive=True)
+        if "lead" in p.data:
+            kwargs["lead"] = p.number("lead", nonnegative=True)
+        for key in ("demean", "axle_delay"):
+            if key in p.data:
+                kwargs[key] = p.boolean(key, True)
+        if "notch_hz" in p.data:
+            kwargs["notch_hz"] = p.numbers("notch_hz", positive=True)
+        if "stationary" in p.data:
+            a, bb = p.numbers("stationary", 2, allow_scalar=False)
+            if not a < bb:
+                raise InputError(
+                    f"must be [t0, t1] with t0 < t1, got [{a:g}, {bb:g}]",
+                    source=source,
+                    field="preprocess.stationary",
+                )
+            kwargs["stationary"] = (a, bb)
+        if "rate" in kwargs and kwargs["rate"] > 1e5:
+            raise InputError(
+                f"must be <= 100000 Hz, got {kwargs['rate']:g}", source=source, field="preprocess.rate"
+            )
+    options = _with_source(source, lambda: PreprocessOptions(**kwargs))
+    return SessionSpec(files, vehicle, bridge, options, source)
+
+
+def load_session_spec(path: str | Path) -> SessionSpec:
+    """Read and validate a ``session.toml`` (without reading its logs)."""
+    path = Path(path)
+    return parse_session(read_toml(path), str(path), path.parent)
+
+
+def read_sensor(path: str | Path) -> SensorLog:
+    """Read one accelerometer CSV (``t, ax, ay, az``; s, m/s^2)."""
+    cols = read_csv_columns(path, ("t", "ax", "ay", "az"))
+    acc = np.column_stack([cols["ax"], cols["ay"], cols["az"]])
+    return SensorLog(cols["t"], acc, source=str(path))
+
+
+def read_gps(path: str | Path) -> GpsLog:
+    """Read ``gps.csv`` (``t, lat, lon``, optional ``alt, speed``; s, degrees, m, m/s)."""
+    cols = read_csv_columns(path, ("t", "lat", "lon"))
+    return GpsLog(cols["t"], cols["lat"], cols["lon"], cols.get("alt"), cols.get("speed"), source=str(path))
+
+
+def read_bridge_acc(path: str | Path) -> BridgeLog:
+    """Read ``bridge_acc.csv`` (``t, az``; s, m/s^2)."""
+    cols = read_csv_columns(path, ("t", "az"))
+    return BridgeLog(cols["t"], cols["az"], source=str(path))
+
+
+def read_session(path: str | Path) -> RawSession:
+    """Read a session folder through its ``session.toml``.
+
+    Raises
+    ------
+    InputError
+        Any problem with the session file or a log (missing file, missing column, NaN, time
+        not increasing, a time gap, latitude or longitude out of range), naming the file.
+    """
+    spec = load_session_spec(path)
+    sensors = {role: read_sensor(spec.files[role]) for role in ROLES}
+    gps = read_gps(spec.files["gps"])
+    bridge_acc = read_bridge_acc(spec.files["bridge"]) if "bridge" in spec.files else None
+    profiler = None
+    if "profiler" in spec.files:
+        from vbisi.io_profiles import read_profile_csv
+
+        prof = read_profile_csv(spec.files["profiler"])
+        profiler = (np.asarray(prof.x), np.asarray(prof.elevation))
+    return RawSession(
+        sensors=sensors,
+        gps=gps,
+        vehicle=spec.vehicle,
+        bridge=spec.bridge,
+        options=spec.options,
+        bridge_acc=bridge_acc,
+        profiler=profiler,
+        source=spec.source,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Writers
+# ---------------------------------------------------------------------------------------------
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if math.isfinite(float(v)) else "nan"
+
+
+def session_toml(session: RawSession, files: dict[str, str]) -> str:
+    """The ``session.toml`` text of a session whose logs are in ``files`` (key -> name)."""
+    o = session.options
+    lines = [
+        "# vbisi field session (see `vbisi preprocess --help`). SI units; times on the GPS clock.",
+        "[sensors]                    # file of each role; sensors may run at different rates",
+    ]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in files.items()]
+    lines += [
+        "",
+        "[vehicle]",
+        f"M = {_toml_value(session.vehicle.M)}          # kg, total mass",
+        f"D = {_toml_value(session.vehicle.D)}          # m, wheelbase",
+        f"gps_offset = {_toml_value(session.vehicle.gps_offset)}   # m, antenna ahead (+) of the front axle",
+        "",
+        "[bridge]",
+        f"start = {_toml_value(session.bridge.start)}   # lat, lon of the entrance (x = 0)",
+        f"end = {_toml_value(session.bridge.end)}     # lat, lon of the exit (x = length)",
+        f"length = {_toml_value(session.bridge.length)}   # m",
+        "",
+        "[preprocess]                 # all optional",
+        f"rate = {_toml_value(o.rate)}   # Hz, the common clock",
+    ]
+    if o.stationary is not None:
+        lines.append(f"stationary = {_toml_value(o.stationary)}   # s, standing still")
+    lines += [
+        f"lead = {_toml_value(o.lead)}   # m of road kept before and after the bridge",
+        f"demean = {_toml_value(o.demean)}   # also remove each run's mean (paper Sec. 6.2)",
+        f"axle_delay = {_toml_value(o.axle_delay)}   # refine positions with the axle delay",
+        f"min_speed = {_toml_value(o.min_speed)}   # m/s",
+        f"accel_psd = {_toml_value(o.accel_psd)}   # m^2/s^3, GPS smoother's acceleration prior",
+        f"gravity = {_toml_value(o.gravity)}   # m/s^2",
+    ]
+    if o.lowpass_hz is not None:
+        lines.append(f"lowpass_hz = {_toml_value(o.lowpass_hz)}")
+    if o.notch_hz:
+        lines.append(f"notch_hz = {_toml_value(list(o.notch_hz))}   # Hz, lines removed")
+    return "\n".join(lines) + "\n"
+
+
+def write_session(out: str | Path, session: RawSession) -> list[Path]:
+    """Write a session folder (the raw layout), each file atomically.
+
+    Parameters
+    ----------
+    out : Path
+        Folder (created if needed).
+    session : RawSession
+
+    Returns
+    -------
+    list of Path
+        The files written; ``session.toml`` last (its presence marks a whole session), and
+        ``synthesis.json`` (what :func:`vbisi.field.synthesize_raw` put in) when the session
+        carries a truth.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    names: dict[str, str] = {}
+    for role in ROLES:
+        log = session.sensors[role]
+        p = out / DEFAULT_FILES[role]
+        write_csv(p, {"t": log.t, "ax": log.acc[:, 0], "ay": log.acc[:, 1], "az": log.acc[:, 2]})
+        names[role] = p.name
+        written.append(p)
+    g = session.gps
+    cols = {"t": g.t, "lat": g.lat, "lon": g.lon}
+    if g.alt is not None:
+        cols["alt"] = g.alt
+    if g.speed is not None:
+        cols["speed"] = g.speed
+    p = out / DEFAULT_FILES["gps"]
+    write_csv(p, cols)
+    names["gps"] = p.name
+    written.append(p)
+    if session.bridge_acc is not None:
+        p = out / DEFAULT_FILES["bridge"]
+        write_csv(p, {"t": session.bridge_acc.t, "az": session.bridge_acc.az})
+        names["bridge"] = p.name
+        written.append(p)
+    if session.profiler is not None:
+        p = out / DEFAULT_FILES["profiler"]
+        write_csv(p, {"x": session.profiler[0], "elevation": session.profiler[1]})
+        names["profiler"] = p.name
+        written.append(p)
+    if session.truth is not None:
+        p = out / "synthesis.json"
+        write_json(p, session.truth.to_dict())
+        written.append(p)
+    p = out / "session.toml"
+    atomic_write_text(p, session_toml(session, names))
+    written.append(p)
+    return written
+
+
+def write_preprocess(
+    out: str | Path,
+    result: PreprocessResult,
+    session: RawSession,
+    extra: dict[str, Any] | None = None,
+) -> list[Path]:
+    """Write ``crossing_NN/run.csv`` per crossing and ``summary.json`` (last).
+
+    Parameters
+    ----------
+    out : Path
+        An existing folder.
+    result : PreprocessResult
+    session : RawSession
+        For the summary's file names.
+    extra : dict, optional
+        More keys for ``summary.json`` (e.g. the bridge frequency).
+
+    Returns
+    -------
+    list of Path
+    """
+    out = Path(out)
+    files: list[Path] = []
+    doc = result.summary()
+    for i, run in enumerate(result.runs, start=1):
+        folder = out / f"crossing_{i:02d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        p = folder / "run.csv"
+        write_csv(p, run.columns())
+        files.append(p)
+        doc["crossings"][i - 1]["run"] = str(p.relative_to(out))
+    doc = {
+        "session": session.source,
+        "vehicle": {"M": session.vehicle.M, "D": session.vehicle.D, "gps_offset": session.vehicle.gps_offset},
+        "bridge": {
+            "start": list(session.bridge.start),
+            "end": list(session.bridge.end),
+            "length": session.bridge.length,
+        },
+        "options": session.options.to_dict(),
+        **doc,
+        **(extra or {}),
+    }
+    p = out / "summary.json"
+    write_json(p, doc)
+    files.append(p)
+    return files
