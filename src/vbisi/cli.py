@@ -44,6 +44,14 @@ def _info(args, message: str) -> None:
 
 
 def cmd_scenario(args) -> int:
+    if args.identification:
+        import tomllib
+
+        from vbisi.config import identification_template, parse_scenario
+
+        sc = parse_scenario(tomllib.loads(_preset_text(args.preset)), f"preset:{args.preset}")
+        sys.stdout.write(identification_template(sc.vehicle, sc.beam))
+        return 0
     sys.stdout.write(_preset_text(args.preset))
     return 0
 
@@ -419,6 +427,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=PRESETS,
         default="paper",
         help="paper: the paper's Table 2 case; truck: a realistic two-axle truck",
+    )
+    p.add_argument(
+        "--identification",
+        action="store_true",
+        help="print an identification TOML for `vbisi identify` instead, with the preset's values "
+        "as the prior",
     )
     p.set_defaults(func=cmd_scenario)
 
