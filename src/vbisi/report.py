@@ -796,8 +796,44 @@ def _frequencies(inp: _Inputs) -> str:
                 "Undamped natural frequencies of the identified models (Hermite beam FE with "
                 "the identified stiffness and mass; half-car with the identified suspension)."
             ),
+            _derived(d),
         ]
     )
+
+
+_DERIVED_LABELS = {
+    "f1_hz": ("first bridge frequency", "Hz"),
+    "zeta1": ("damping ratio of the first bridge mode", "–"),
+    "cs1/ku1": ("front suspension damping / tyre stiffness", "s"),
+    "cs2/ku2": ("rear suspension damping / tyre stiffness", "s"),
+    "mu1/ku1": ("front axle mass / tyre stiffness", "s²"),
+    "mu2/ku2": ("rear axle mass / tyre stiffness", "s²"),
+}
+
+
+def _derived(d: Mapping[str, Any]) -> str:
+    """What the data determine best, with intervals (result.json ``uncertainty.derived``)."""
+    derived = (d.get("uncertainty") or {}).get("derived") or {}
+    if not derived:
+        return ""
+    rows = []
+    for name, entry in derived.items():
+        if not isinstance(entry, Mapping):
+            continue
+        label, unit = _DERIVED_LABELS.get(name, (name, ""))
+        ci = entry.get("ci95") or [math.nan, math.nan]
+        rel = entry.get("rel_std")
+        rows.append([
+            _e(name), _e(label), _e(unit), (_fmt(entry.get("value")), "num"),
+            ((f"{100 * rel:.2g} %" if rel is not None else "–"), "num"),
+            (f"{_fmt(ci[0])} … {_fmt(ci[1])}", "num"),
+        ])  # fmt: skip
+    return "".join([
+        "<h3>Quantities the data determine best</h3>",
+        _table(["Quantity", "Meaning", "Unit", "Identified", "Rel. std", "95 % interval"], rows),
+        _note("Combinations that one crossing determines better than the individual parameters "
+              "(METHOD.md): their intervals are the honest summary of what was identified."),
+    ])  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
