@@ -470,6 +470,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_field_commands(sub)
 
+    from vbisi.cli_batch import add_commands as add_batch_commands
+
+    add_batch_commands(sub)
+
     p = sub.add_parser(
         "validate",
         help="rerun the paper's numerical validation (Table 4)",

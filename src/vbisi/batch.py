@@ -1,0 +1,635 @@
+"""Batches of crossings identified in parallel on a Dask cluster (an edge module).
+
+:func:`run_batch` identifies every run of a list as one Dask task and writes each run's
+``result.json``, ``road.csv`` and ``bridge.csv`` into ``DIR/<run stem>/`` as soon as that run is
+done, then ``DIR/summary.csv`` and ``DIR/summary.json`` over all runs; with ``joint=True`` also
+``DIR/joint/`` (:mod:`vbisi.joint`: one identification of the shared bridge from all runs).
+
+Who does what
+-------------
+- The **client** (the process calling :func:`run_batch`) submits the runs and writes every
+  output file: results are written by the client, atomically (:mod:`vbisi.io`),
+  ``result.json`` last. With a remote scheduler (``scheduler="tcp://host:8786"``) or a joint
+  run, the client also reads each run CSV and sends the arrays, so workers need no access to
+  the input or output folders (no shared file system; they need vbisi installed).
+- A **worker** reads its run (on the local cluster, where it shares the file system), builds
+  the run's objective and identifies it: one task per run, one thread per worker; the
+  optimizer's own ``workers`` setting is forced to 1 inside a task, since the parallelism is
+  across runs.
+
+Resuming
+--------
+``DIR/<stem>/result.json`` marks a finished run: a rerun skips it (status as recorded, marked
+``resumed``) and identifies only the rest, so a batch stopped by a crash or Ctrl-C is finished
+by running the same command again, each result present once. A failed run leaves no
+``result.json`` and is retried by a rerun. ``DIR/joint/`` is reused only when it was computed
+from the same set of runs.
+
+Failures
+--------
+A run that cannot be read (missing file, bad CSV), whose data do not fit the identification
+file (:class:`~vbisi.errors.InputError`), or whose task fails on the worker is recorded as
+``failed`` with its reason, and the batch goes on. A run whose optimizer stopped before its
+convergence test (``converged: false`` in its ``result.json``, e.g. out of evaluations) is
+written and recorded as ``not_converged`` with the optimizer's message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import io as _io
+import logging
+import math
+import os
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbisi.config import IdentificationConfig, load_identification
+from vbisi.errors import ConvergenceError, InputError
+from vbisi.io import atomic_write_text, prepare_out_dir, read_json, write_json
+from vbisi.params import parameter_names
+
+__all__ = ["BatchSummary", "RunRecord", "default_workers", "local_cluster", "run_batch"]
+
+STATUSES = ("ok", "not_converged", "failed")
+JOINT_STEM = "joint"
+CONNECT_TIMEOUT_S = 30.0
+"""Seconds to wait for a remote scheduler to answer and to have a worker."""
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run of a batch, as in a row of ``summary.csv``.
+
+    Attributes
+    ----------
+    stem : str
+        The run file's name without its suffix; its results are in ``DIR/<stem>/``.
+    path : str
+        The run file.
+    status : {"ok", "not_converged", "failed"}
+    reason : str
+        Why a run failed or did not converge ("" when ok).
+    objective : float
+        J at the identified parameters (NaN when failed).
+    evaluations : int
+        Objective evaluations used (0 when failed).
+    wall_s : float
+        Seconds the identification took on its worker (NaN when failed).
+    cpu_s : float
+        CPU seconds of the task's thread on its worker (NaN when failed or resumed); well below
+        ``wall_s`` when the worker did not get a whole core.
+    f1_hz : float
+        First natural frequency of the identified bridge, Hz (NaN when failed).
+    parameters : dict
+        Identified parameters by name (empty when failed).
+    resumed : bool
+        True when the result was found from an earlier batch and not recomputed.
+    """
+
+    stem: str
+    path: str
+    status: str
+    reason: str = ""
+    objective: float = math.nan
+    evaluations: int = 0
+    wall_s: float = math.nan
+    cpu_s: float = math.nan
+    f1_hz: float = math.nan
+    parameters: dict[str, float] = field(default_factory=dict)
+    resumed: bool = False
+
+    @classmethod
+    def from_document(cls, stem: str, path: str, doc: dict[str, Any], *, resumed: bool = False) -> RunRecord:
+        """The record of a ``result.json`` document (:func:`vbisi.workflows.result_document`)."""
+        converged = bool(doc.get("converged", False))
+        freqs = doc.get("bridge_frequencies_hz") or [math.nan]
+        return cls(
+            stem=stem,
+            path=path,
+            status="ok" if converged else "not_converged",
+            reason="" if converged else str(doc.get("message", "")),
+            objective=_float(doc.get("objective")),
+            evaluations=int(doc.get("evaluations") or 0),
+            wall_s=_float(doc.get("wall_s")),
+            f1_hz=_float(freqs[0]),
+            parameters={k: _float(v) for k, v in dict(doc.get("parameters") or {}).items()},
+            resumed=resumed,
+        )
+
+    @property
+    def has_estimate(self) -> bool:
+        """Whether the run produced parameters (ok or not converged)."""
+        return self.status != "failed"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record as plain values (for ``summary.json``)."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class BatchSummary:
+    """The outcome of :func:`run_batch`.
+
+    Attributes
+    ----------
+    out_dir : Path
+    runs : tuple of RunRecord
+        One per run, in the order given.
+    statistics : dict
+        :func:`vbisi.joint.run_statistics` over the runs with an estimate (ok or not
+        converged), with ``f1_hz``.
+    joint : RunRecord or None
+        The joint identification (stem ``"joint"``) when asked for.
+    wall_s : float
+        Seconds the batch took, cluster start included.
+    scheduler : str
+        Address of the scheduler used ("" when no task was needed).
+    n_workers : int
+        Workers the cluster had when the tasks were submitted (0 when none was needed).
+    """
+
+    out_dir: Path
+    runs: tuple[RunRecord, ...]
+    statistics: dict[str, dict[str, Any]]
+    joint: RunRecord | None
+    wall_s: float
+    scheduler: str = ""
+    n_workers: int = 0
+
+    def count(self, status: str) -> int:
+        """Number of runs with ``status``."""
+        return sum(r.status == status for r in self.runs)
+
+
+def default_workers() -> int:
+    """The cores this process may use (the default number of local workers)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tasks (run on the workers; module-level so that they pickle by reference)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Failed:
+    """What a task returns for an expected failure (bad input, no convergence)."""
+
+    reason: str
+
+
+def _reason(exc: BaseException) -> str:
+    return f"{exc.__class__.__name__}: {exc}"
+
+
+def _identify_task(run, config: IdentificationConfig):
+    from vbisi.workflows import read_measurement, run_identification
+
+    cpu0 = time.thread_time()
+    try:
+        measurement = read_measurement(run) if isinstance(run, Path) else run
+        return run_identification(measurement, config), time.thread_time() - cpu0
+    except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
+        return _Failed(_reason(exc))
+
+
+def _identify_joint_task(measurements: list, config: IdentificationConfig):
+    from vbisi.joint import JOINT_OPTIMIZERS, JointObjective, identify_joint
+    from vbisi.workflows import make_objective
+
+    m = config.method
+    optimizer = m["optimizer"] if m["optimizer"] in JOINT_OPTIMIZERS else "least-squares"
+    cpu0 = time.thread_time()
+    try:
+        joint = JointObjective([make_objective(x, config) for x in measurements])
+        result = identify_joint(
+            joint,
+            config.prior,
+            optimizer=optimizer,
+            start_spread=m["start_spread"],
+            rng=np.random.default_rng(m["seed"]),
+            max_evaluations=m["max_evaluations"],
+            prior_sigma=m.get("prior_sigma"),
+            noise_rms=m.get("noise_rms", "auto"),
+        )
+    except (InputError, ConvergenceError) as exc:
+        return _Failed(_reason(exc))
+    return result, time.thread_time() - cpu0
+
+
+# ---------------------------------------------------------------------------------------------
+# The batch
+# ---------------------------------------------------------------------------------------------
+
+
+def run_batch(
+    run_paths: Sequence[str | Path],
+    config: IdentificationConfig | str | Path,
+    out_dir: str | Path,
+    *,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    joint: bool = False,
+    callback: Callable[[RunRecord, int, int], None] | None = None,
+) -> BatchSummary:
+    """Identify many runs in parallel, one Dask task each, resuming an earlier batch.
+
+    Parameters
+    ----------
+    run_paths : sequence of path
+        Run CSVs (as ``vbisi identify`` reads them). Their stems (file names without suffix)
+        name the output folders and must differ.
+    config : IdentificationConfig or path
+        The identification settings (one file for every run: one vehicle, one bridge).
+    out_dir : path
+        Output folder, created if needed.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``"tcp://host:8786"``). By default an in-process
+        :class:`dask.distributed.LocalCluster` is started on 127.0.0.1 (no dashboard), with
+        ``n_workers`` single-threaded worker processes, and closed at the end.
+    n_workers : int, optional
+        Local worker processes (default: :func:`default_workers`); with ``scheduler``, the
+        number of workers to wait for (default 1) before submitting.
+    joint : bool
+        Also identify the shared vehicle and bridge from all runs together
+        (:func:`vbisi.joint.identify_joint`, one more task) into ``DIR/joint/``.
+    callback : callable, optional
+        ``callback(record, done, total)`` after each run (and the joint run) is finished,
+        failed or found from an earlier batch; ``total`` counts the joint run.
+
+    Returns
+    -------
+    BatchSummary
+
+    Raises
+    ------
+    InputError
+        No runs, two runs with the same stem, a bad identification file or ``n_workers``, an
+        unusable output folder, or a scheduler that cannot be reached or has no worker; all
+        before any identification. A bad run is not an error: it is recorded as failed.
+
+    Notes
+    -----
+    Outputs: ``DIR/<stem>/{road.csv, bridge.csv, result.json}`` per run (written by the client
+    as each task finishes, ``result.json`` last), ``DIR/summary.csv`` (one row per run: stem,
+    status, objective, evaluations, wall_s, f1_hz, every parameter, ms, d2, cpu_s, resumed,
+    reason),
+    ``DIR/summary.json`` (the rows, the statistics, the counts, the configuration) and, with
+    ``joint``, ``DIR/joint/{joint.json, road.csv, bridge.csv, result.json}``: the single-run
+    keys (for the first run's vehicle, road and bridge) plus ``joint.json`` with the runs used
+    and each run's objective. Summaries are written when every task is done: after an
+    interruption, rerun to get them.
+    """
+    t0 = time.perf_counter()
+    paths = [Path(p) for p in run_paths]
+    if not paths:
+        raise InputError("no run files given", field="RUN")
+    stems = _unique_stems(paths)
+    if not isinstance(config, IdentificationConfig):
+        config = load_identification(config)
+    if n_workers is not None and (isinstance(n_workers, bool) or n_workers < 1):
+        raise InputError(f"must be >= 1, got {n_workers!r}", field="--workers")
+    # The parallelism is across runs: a task's optimizer runs in its worker's single thread.
+    task_config = dataclasses.replace(config, method={**config.method, "workers": 1})
+    out = prepare_out_dir(out_dir)
+    total = len(paths) + int(joint)
+    done = 0
+
+    def report(record: RunRecord) -> None:
+        nonlocal done
+        done += 1
+        if callback is not None:
+            callback(record, done, total)
+
+    records: dict[str, RunRecord] = {}
+    for stem, path in zip(stems, paths, strict=True):
+        doc = _finished(out / stem)
+        if doc is not None:
+            records[stem] = RunRecord.from_document(stem, str(path), doc, resumed=True)
+            report(records[stem])
+    todo = [(s, p) for s, p in zip(stems, paths, strict=True) if s not in records]
+
+    # A local cluster's workers read their runs themselves (in parallel); otherwise the client
+    # reads them (a bad file then fails here, without a task) and sends the arrays.
+    measurements: dict[str, Any] = {}
+    if scheduler is None and not joint:
+        measurements = {s: p for s, p in todo}
+    for stem, path in todo if not joint else zip(stems, paths, strict=True):
+        if stem in measurements:
+            continue
+        try:
+            measurements[stem] = _read_run(path, config if joint else None)
+        except InputError as exc:
+            if stem not in records:
+                records[stem] = RunRecord(stem, str(path), "failed", reason=_reason(exc))
+                report(records[stem])
+    joint_stems = [s for s in stems if s in measurements]
+    joint_record: RunRecord | None = None
+    if joint:
+        joint_record = _finished_joint(out / JOINT_STEM, joint_stems)
+        if joint_record is not None:
+            report(joint_record)
+        elif not joint_stems:
+            joint_record = RunRecord(
+                JOINT_STEM, "", "failed", reason="no run could be read for the joint run"
+            )
+            report(joint_record)
+    submit = [(s, p) for s, p in todo if s in measurements]
+    want_joint = joint and joint_record is None
+    address, workers_seen = "", 0
+    if submit or want_joint:
+        with _client(scheduler, n_workers) as client:
+            from dask.distributed import as_completed
+
+            address = str(client.scheduler.address)
+            workers_seen = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+            tag = uuid.uuid4().hex[:8]
+            futures = []
+            meta: dict[str, tuple[str, Path | None]] = {}
+            if want_joint:  # the longest task first, so that it is not left to the end
+                f = client.submit(
+                    _identify_joint_task,
+                    [measurements[s] for s in joint_stems],
+                    task_config,
+                    key=f"vbisi-joint-{tag}",
+                    priority=10,
+                    pure=False,
+                )
+                futures.append(f)
+                meta[f.key] = (JOINT_STEM, None)
+            for stem, path in submit:
+                f = client.submit(
+                    _identify_task,
+                    measurements[stem],
+                    task_config,
+                    key=f"vbisi-identify-{stem}-{tag}",
+                    pure=False,
+                )
+                futures.append(f)
+                meta[f.key] = (stem, path)
+            paths_by_stem = dict(zip(stems, paths, strict=True))
+            for future in as_completed(futures):
+                stem, path = meta[future.key]
+                try:
+                    result = future.result()
+                except Exception as exc:  # any failure of one run is recorded, not raised
+                    result = _Failed(_reason(exc))
+                if isinstance(result, _Failed):
+                    where = "" if path is None else str(path)
+                    record = RunRecord(stem, where, "failed", reason=result.reason)
+                else:
+                    result, cpu_s = result
+                    if path is None:
+                        record = _write_joint(
+                            out / JOINT_STEM,
+                            result,
+                            config,
+                            joint_stems,
+                            [paths_by_stem[s] for s in joint_stems],
+                        )
+                    else:
+                        record = _write_run(out / stem, stem, path, result, config)
+                    record = dataclasses.replace(record, cpu_s=cpu_s)
+                future.release()
+                if path is None:
+                    joint_record = record
+                else:
+                    records[stem] = record
+                report(record)
+
+    runs = tuple(records[s] for s in stems)
+    from vbisi.joint import run_statistics
+
+    stats = run_statistics([_stat_row(r) for r in runs if r.has_estimate])
+    summary = BatchSummary(out, runs, stats, joint_record, time.perf_counter() - t0, address, workers_seen)
+    _write_summaries(out, summary, parameter_names(config.known.n_elements), config)
+    return summary
+
+
+def _unique_stems(paths: list[Path]) -> list[str]:
+    """Result folder names: the file's stem, or ``<folder>-<stem>`` where stems repeat.
+
+    ``vbisi simulate`` and ``vbisi preprocess`` name every run ``run.csv`` in its own folder
+    (``crossing_01/run.csv``, ...), so a repeated stem is qualified by its parent folder's name;
+    only names that still collide are an error.
+    """
+    counts: dict[str, int] = {}
+    for p in paths:
+        counts[p.stem] = counts.get(p.stem, 0) + 1
+    seen: dict[str, Path] = {}
+    for p in paths:
+        stem = p.stem if counts[p.stem] == 1 else f"{p.resolve().parent.name}-{p.stem}"
+        if stem in seen:
+            raise InputError(
+                f"two runs would share the result folder DIR/{stem}/ ({seen[stem]} and {p}): "
+                "rename one",
+                source=str(p),
+                field="RUN",
+            )
+        if stem == JOINT_STEM:
+            raise InputError(
+                f"a run may not be named {JOINT_STEM!r} (DIR/{JOINT_STEM}/ holds the joint "
+                "result): rename it",
+                source=str(p),
+                field="RUN",
+            )
+        seen[stem] = p
+    return list(seen)
+
+
+def _read_run(path: Path, config: IdentificationConfig | None):
+    from vbisi.workflows import make_objective, read_measurement
+
+    measurement = read_measurement(path)
+    if config is not None:
+        make_objective(measurement, config)  # the joint run needs every run to fit the knowns
+    return measurement
+
+
+def _finished(folder: Path) -> dict[str, Any] | None:
+    """The ``result.json`` of a finished run, or None (absent or unreadable: redo it)."""
+    marker = folder / "result.json"
+    if not marker.is_file():
+        return None
+    try:
+        return read_json(marker)
+    except InputError:
+        return None
+
+
+def _finished_joint(folder: Path, stems: list[str]) -> RunRecord | None:
+    doc = _finished(folder)
+    if doc is None:
+        return None
+    try:
+        info = read_json(folder / "joint.json")
+    except InputError:
+        return None
+    if [r.get("stem") for r in info.get("runs", [])] != stems:
+        return None  # computed from other runs: redo
+    return RunRecord.from_document(JOINT_STEM, "", doc, resumed=True)
+
+
+def _write_run(folder: Path, stem: str, path: Path, result, config) -> RunRecord:
+    from vbisi.workflows import result_document, write_identification
+
+    folder.mkdir(exist_ok=True)
+    write_identification(folder, result, config, str(path))
+    return RunRecord.from_document(stem, str(path), result_document(result, config, str(path)))
+
+
+def _write_joint(folder: Path, result, config, stems: list[str], paths: list[Path]) -> RunRecord:
+    from vbisi.workflows import result_document, write_identification
+
+    folder.mkdir(exist_ok=True)
+    names = result.names
+    info = {
+        "share_vehicle": result.share_vehicle,
+        "share_road": result.share_road,
+        "parameters": result.joint_params,
+        "runs": [
+            {
+                "stem": s,
+                "run": str(p),
+                "weight": w,
+                "objective": j,
+                "parameters": dict(zip(names, x.tolist(), strict=True)),
+            }
+            for s, p, w, j, x in zip(stems, paths, result.weights, result.run_fun, result.run_x, strict=True)
+        ],
+    }
+    write_json(folder / "joint.json", info)  # before result.json, the marker of a finished run
+    source = "; ".join(str(p) for p in paths)
+    write_identification(folder, result, config, source)
+    return RunRecord.from_document(JOINT_STEM, source, result_document(result, config, source))
+
+
+def _stat_row(record: RunRecord) -> dict[str, float]:
+    return {**record.parameters, "f1_hz": record.f1_hz}
+
+
+SUMMARY_FIXED = ("stem", "status", "objective", "evaluations", "wall_s", "f1_hz")
+SUMMARY_TAIL = ("ms", "d2", "cpu_s", "resumed", "reason")
+
+
+def _write_summaries(out: Path, summary: BatchSummary, names, config) -> None:
+    columns = [*SUMMARY_FIXED, *names, *SUMMARY_TAIL]
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for r in summary.runs:
+        values = {
+            "stem": r.stem,
+            "status": r.status,
+            "objective": _fmt(r.objective),
+            "evaluations": str(r.evaluations),
+            "wall_s": _fmt(r.wall_s),
+            "f1_hz": _fmt(r.f1_hz),
+            "cpu_s": _fmt(r.cpu_s),
+            "resumed": str(r.resumed).lower(),
+            "reason": r.reason,
+        }
+        values |= {n: _fmt(r.parameters.get(n, math.nan)) for n in (*names, "ms", "d2")}
+        writer.writerow([values[c] for c in columns])
+    atomic_write_text(out / "summary.csv", buf.getvalue())
+    doc = {
+        "runs": [r.to_dict() for r in summary.runs],
+        "counts": {s: summary.count(s) for s in STATUSES}
+        | {"resumed": sum(r.resumed for r in summary.runs), "total": len(summary.runs)},
+        "statistics": summary.statistics,
+        "joint": None if summary.joint is None else summary.joint.to_dict(),
+        "wall_s": summary.wall_s,
+        "scheduler": summary.scheduler,
+        "n_workers": summary.n_workers,
+        "config": config.to_dict(),
+    }
+    write_json(out / "summary.json", doc)
+
+
+def _fmt(v: float) -> str:
+    return "" if v is None or not math.isfinite(v) else repr(float(v))
+
+
+def _float(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int | None = None) -> Iterator[Any]:
+    """A :class:`dask.distributed.LocalCluster` as :func:`run_batch` starts it.
+
+    ``n_workers`` single-threaded worker processes (default :func:`default_workers`), every
+    server on 127.0.0.1, no dashboard (the scheduler's HTTP endpoint on a free loopback port),
+    Dask's logging at ERROR.
+
+    Notes
+    -----
+    Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` in the workers' environment (and its
+    own) by default. Setting it switches off glibc's dynamic mmap threshold, so every array
+    above 128 KiB is mapped and unmapped again: it made an identification cost 1.5x the CPU
+    time of the same identification in a plain process. The cluster is started without it
+    (a value the user has set in the environment is still passed on), and without the
+    workers' statistical profiler (a thread sampling the task's stack every 10 ms), which cost
+    another few per cent.
+    """
+    import dask
+    from dask.distributed import LocalCluster
+
+    with (
+        dask.config.set(
+            {
+                "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                "distributed.worker.profile.enabled": False,
+            }
+        ),
+        LocalCluster(
+            n_workers=n_workers or default_workers(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.ERROR,
+        ) as cluster,
+    ):
+        yield cluster
+
+
+@contextlib.contextmanager
+def _client(scheduler: str | None, n_workers: int | None) -> Iterator[Any]:
+    from dask.distributed import Client
+
+    if scheduler is None:
+        with local_cluster(n_workers) as cluster, Client(cluster) as client:
+            yield client
+        return
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, ValueError, TypeError) as exc:
+        raise InputError(
+            f"cannot connect to a Dask scheduler ({exc.__class__.__name__}: {exc})",
+            source=scheduler,
+            field="--scheduler",
+        ) from None
+    with client:
+        try:
+            client.wait_for_workers(n_workers or 1, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError):
+            raise InputError(
+                f"the scheduler has fewer than {n_workers or 1} worker(s) after {CONNECT_TIMEOUT_S:g} s",
+                source=scheduler,
+                field="--scheduler",
+            ) from None
+        yield client

@@ -1,0 +1,110 @@
+"""The ``vbisi batch`` command: many runs identified in parallel on Dask (see :mod:`vbisi.batch`).
+
+Registered on the ``vbisi`` parser by :func:`add_commands`; like every command it loads, calls
+the library and writes, and its errors reach :func:`vbisi.cli.main`, which maps an
+:class:`~vbisi.errors.InputError` to exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from vbisi.errors import InputError
+
+__all__ = ["add_commands", "cmd_batch"]
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    """Run ``vbisi batch``; returns the exit status (0 even when some runs failed)."""
+    from vbisi.batch import run_batch
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"must be >= 1, got {args.workers}", field="--workers")
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        total = len(args.runs) + int(args.joint)
+        bar = tqdm(total=total, desc="batch", unit="run", leave=False, file=sys.stderr)
+
+    def callback(record, done, total):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{record.stem}: {record.status}", refresh=True)
+
+    try:
+        summary = run_batch(
+            args.runs,
+            args.config,
+            args.out,
+            scheduler=args.scheduler,
+            n_workers=args.workers,
+            joint=args.joint,
+            callback=callback,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    if not args.quiet:
+        n = len(summary.runs)
+        parts = [f"{summary.count(s)} {s.replace('_', ' ')}" for s in ("ok", "not_converged")]
+        parts.append(f"{summary.count('failed')} failed")
+        resumed = sum(r.resumed for r in summary.runs)
+        print(
+            f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({', '.join(parts)}; "
+            f"{resumed} from an earlier batch); wrote {summary.out_dir}/summary.csv, summary.json",
+            file=sys.stderr,
+        )
+        for r in summary.runs:
+            if r.status == "failed":
+                print(f"  {r.stem}: failed: {r.reason}", file=sys.stderr)
+        if summary.joint is not None:
+            j = summary.joint
+            detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
+            print(f"  joint: {j.status} ({detail})", file=sys.stderr)
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    """Register ``vbisi batch`` on the ``vbisi`` parser's subparsers.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        What ``parser.add_subparsers()`` returned in :func:`vbisi.cli.build_parser`.
+    """
+    p = subparsers.add_parser(
+        "batch",
+        help="identify many runs in parallel (Dask), resumable",
+        description="Identify each run CSV with one identification TOML, one Dask task per run, "
+        "on a local cluster of worker processes (default) or on a running scheduler. Writes "
+        "DIR/<run stem>/{result.json, road.csv, bridge.csv} as each run finishes, then "
+        "DIR/summary.csv and DIR/summary.json (statistics across runs); with --joint also "
+        "DIR/joint/ (one identification of the shared vehicle and bridge from all runs). A rerun "
+        "skips runs whose DIR/<stem>/result.json exists, so an interrupted batch is finished by "
+        "running it again. A run that fails is reported with its reason; the others go on.",
+    )
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN.csv", help="run CSV files")
+    p.add_argument("--config", required=True, type=Path, help="identification TOML file")
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="address of a running Dask scheduler (e.g. tcp://host:8786); default: start a "
+        "local cluster on 127.0.0.1",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local worker processes (default: one per core); with --scheduler, the workers to wait for",
+    )
+    p.add_argument(
+        "--joint",
+        action="store_true",
+        help="also identify the shared vehicle and bridge from all runs together",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=cmd_batch)

@@ -1,0 +1,648 @@
+"""Joint identification from several crossings of one bridge, and statistics across runs.
+
+Each crossing has its own :class:`~vbisi.objective.Objective` (its residual ``F(R1 - R2)``).
+Several crossings of the same bridge share its parameters (``rhoA``, ``alpha``, ``beta``,
+``EI_1 .. EI_Ne``); the vehicle parameters are shared too when every run is the same truck
+(``share_vehicle=True``), or free per run. :class:`JointObjective` stacks the runs' residuals
+into one least-squares problem in the joint vector ``theta_joint``; :func:`identify_joint`
+solves it with :mod:`vbisi.identify`'s optimizers. The measurement noise of different crossings
+is independent, so the shared parameters average it out (METHOD.md, "What is known about
+noise": sixteen crossings tighten the Fisher information ~4x).
+
+:func:`run_statistics` summarises separately identified runs instead: mean, standard deviation
+and a t-based 95 % interval of every parameter.
+
+A pure core module: NumPy arrays and parameter objects in, results out; no files, no printing.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from vbisi.bridge import natural_frequencies
+from vbisi.errors import InputError
+from vbisi.identify import (
+    DEFAULT_OPTIMIZER,
+    IdentificationResult,
+    _Counter,
+    _least_squares,
+    _nelder_mead,
+    _uncertainty,
+    draw_start,
+)
+from vbisi.noise import NoiseModel, estimate_noise_rms, propagated_noise
+from vbisi.objective import BridgeEstimate, Objective, RoadEstimate
+from vbisi.params import BRIDGE_UNKNOWNS, VEHICLE_UNKNOWNS, is_feasible, parameter_names, unpack
+from vbisi.signals import ResidualFilter, interpolation_matrix, uniform_grid
+
+__all__ = ["JointObjective", "JointResult", "identify_joint", "run_statistics"]
+
+N_VEHICLE = len(VEHICLE_UNKNOWNS)
+JOINT_OPTIMIZERS = ("least-squares", "nelder-mead")
+"""Optimizers :func:`identify_joint` offers (those of :mod:`vbisi.identify` for one problem)."""
+
+
+class JointObjective:
+    """The stacked residual of several crossings of one bridge.
+
+    Parameters
+    ----------
+    objectives : list of Objective
+        One per crossing, all for the same bridge (same span and element count). The first
+        run's road and bridge estimates stand for the joint result.
+    share_vehicle : bool
+        True: every run is the same vehicle, so the 9 vehicle unknowns are shared and
+        ``theta_joint`` has the single-run layout (:func:`vbisi.params.parameter_names`), 12 + Ne
+        values; the runs must then agree on the known mass, wheelbase and inertia factor.
+        False: each run has its own vehicle unknowns; ``theta_joint`` is
+        ``[vehicle of run 0 (9), ..., vehicle of run N-1 (9), rhoA, alpha, beta, EI_1..EI_Ne]``,
+        9 N + 3 + Ne values, named ``d1[0]``, ..., ``ku2[N-1]``, then the bridge names.
+    share_road : bool
+        True: all runs drove the same lane, so the road under the front axle is one profile.
+        The residual then also holds, on a grid common to all runs, each run's front-axle road
+        ``R1`` minus the mean of all runs' ``R1`` (through the same kind of filter as the
+        per-run residual). See Notes for when this helps.
+    weights : sequence of float, optional
+        Weight of each run's squared residual. By default ``mean(m) / m_i`` with ``m_i`` the
+        length of run i's residual, so that every run counts equally whatever its length.
+
+    Attributes
+    ----------
+    objectives : tuple of Objective
+    known : Known
+        The first run's knowns (the bridge knowns are common to all runs).
+    names : tuple of str
+        Names of the entries of ``theta_joint``.
+    n_runs : int
+    weights : ndarray, shape (N,)
+        Each run's weight.
+    grid : ndarray, shape (size,)
+        Position (m) of each entry of the stacked residual: the runs' grids one after the
+        other (then the common grid once per run for the shared-road block).
+    size : int
+        Length of the stacked residual.
+    input : str
+        The runs' input method (``"mixed"`` when they differ).
+    nfev : int
+        Joint evaluations so far (each evaluates every run once, twice with ``share_road``).
+
+    Notes
+    -----
+    The stacked residual is ``[sqrt(w_0) r_0(theta_0), ..., sqrt(w_{N-1}) r_{N-1}(theta_{N-1})]``
+    (then the shared-road block), with ``r_i`` run i's filtered residual ``F(R1 - R2)``, so
+    ``J(theta_joint) = sum_i w_i J_i(theta_i)``: with the default weights and runs of equal
+    length, the plain sum of the runs' objectives (Eq. 46 of each). Any infeasible run makes the
+    whole vector infinite, as :meth:`vbisi.objective.Objective.residual` does.
+
+    The shared-road block compares estimated roads at the same x, so it needs positions that
+    agree between runs to well under the road's shortest wavelength of interest (a few cm for
+    the default band), which field GPS does not give (METHOD.md; align runs first). For runs at
+    the same speed with the same vehicle, the bridge part of each R1 is the same in every run
+    and cancels in the block: it then adds noise but no information on the bridge; it informs
+    the bridge when the runs' speeds or vehicles differ. Each evaluation computes each run's
+    road in a second pass (:meth:`vbisi.objective.Objective.road`), so it doubles the cost.
+    """
+
+    def __init__(
+        self,
+        objectives: Sequence[Objective],
+        *,
+        share_vehicle: bool = True,
+        share_road: bool = False,
+        weights: Sequence[float] | None = None,
+    ):
+        objectives = tuple(objectives)
+        if not objectives:
+            raise InputError("needs at least one run", field="runs")
+        k0 = objectives[0].known
+        for i, obj in enumerate(objectives[1:], start=1):
+            k = obj.known
+            if k.n_elements != k0.n_elements or not math.isclose(k.length, k0.length):
+                raise InputError(
+                    f"run {i} has a {k.length:g} m bridge of {k.n_elements} elements, run 0 a "
+                    f"{k0.length:g} m bridge of {k0.n_elements}: a joint identification needs "
+                    "one bridge",
+                    source=_label(obj, i),
+                    field="known",
+                )
+            if share_vehicle:
+                for name in ("M", "D", "inertia_factor"):
+                    a, b = getattr(k, name), getattr(k0, name)
+                    if not math.isclose(a, b, rel_tol=1e-12):
+                        raise InputError(
+                            f"run {i} has {name} = {a:g}, run 0 {b:g}: a shared vehicle needs "
+                            "the same knowns (use share_vehicle=False for different vehicles)",
+                            source=_label(obj, i),
+                            field=f"known.{name}",
+                        )
+        self.objectives = objectives
+        self.known = k0
+        self.n_runs = len(objectives)
+        self.share_vehicle = bool(share_vehicle)
+        self.share_road = bool(share_road)
+        self.n_elements = k0.n_elements
+        self._single_names = parameter_names(self.n_elements)
+        bridge_names = BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(self.n_elements))
+        if self.share_vehicle:
+            self.names = self._single_names
+        else:
+            self.names = (
+                tuple(f"{n}[{i}]" for i in range(self.n_runs) for n in VEHICLE_UNKNOWNS) + bridge_names
+            )
+        lengths = np.array([obj.grid.size for obj in objectives], dtype=float)
+        if weights is None:
+            w = lengths.mean() / lengths
+        else:
+            w = np.asarray(weights, dtype=float)
+            if w.shape != (self.n_runs,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+                raise InputError(f"needs {self.n_runs} finite values > 0 (one per run)", field="weights")
+        self.weights = w
+        self._sqrt_w = np.sqrt(w)
+        inputs = {obj.input for obj in objectives}
+        self.input = inputs.pop() if len(inputs) == 1 else "mixed"
+        self._road = _SharedRoad(objectives) if self.share_road else None
+        grids = [obj.grid for obj in objectives]
+        if self._road is not None:
+            grids += [self._road.grid] * self.n_runs
+        self.grid = np.concatenate(grids)
+        self.size = self.grid.size
+        self.nfev = 0
+
+    def reweighted(self, weights: Sequence[float]) -> JointObjective:
+        """The same runs with other weights (nothing is recomputed per run)."""
+        return JointObjective(
+            self.objectives,
+            share_vehicle=self.share_vehicle,
+            share_road=self.share_road,
+            weights=weights,
+        )
+
+    # ------------------------------------------------------------------ parameter maps
+
+    @property
+    def n_parameters(self) -> int:
+        """Length of ``theta_joint``."""
+        return len(self.names)
+
+    def split(self, theta_joint: np.ndarray) -> list[np.ndarray]:
+        """Per-run parameter vectors from the joint one.
+
+        Parameters
+        ----------
+        theta_joint : ndarray, shape (n_parameters,)
+
+        Returns
+        -------
+        list of ndarray, each shape (12 + Ne,)
+            Run i's ``theta`` in the single-run order of :func:`vbisi.params.parameter_names`.
+        """
+        theta_joint = np.asarray(theta_joint, dtype=float)
+        if theta_joint.shape != (self.n_parameters,):
+            raise InputError(
+                f"needs {self.n_parameters} values, got shape {theta_joint.shape}", field="theta"
+            )
+        if self.share_vehicle:
+            return [theta_joint.copy() for _ in range(self.n_runs)]
+        bridge = theta_joint[N_VEHICLE * self.n_runs :]
+        return [
+            np.concatenate([theta_joint[N_VEHICLE * i : N_VEHICLE * (i + 1)], bridge])
+            for i in range(self.n_runs)
+        ]
+
+    def combine(self, thetas: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
+        """The joint vector from per-run vectors (the inverse of :meth:`split`).
+
+        Parameters
+        ----------
+        thetas : sequence of ndarray, each shape (12 + Ne,); or one ndarray of that shape
+            Per-run parameter vectors; a single vector stands for every run (e.g. a prior).
+
+        Returns
+        -------
+        ndarray, shape (n_parameters,)
+            A parameter shared by the runs takes the geometric mean of their values (every
+            unknown is positive), so ``combine(split(t)) == t`` and a single vector maps to
+            itself for the shared entries.
+        """
+        single = len(self._single_names)
+        arr = np.asarray(thetas, dtype=float)
+        if arr.shape == (single,):
+            if np.any(arr <= 0):
+                raise InputError("every value must be > 0", field="theta")
+            if self.share_vehicle:
+                return arr.copy()
+            return np.concatenate([np.tile(arr[:N_VEHICLE], self.n_runs), arr[N_VEHICLE:]])
+        if arr.shape != (self.n_runs, single):
+            raise InputError(
+                f"needs one vector of {single} values or {self.n_runs} of them, got shape {arr.shape}",
+                field="theta",
+            )
+        if np.any(arr <= 0):
+            raise InputError("every value must be > 0", field="theta")
+        bridge = _geomean(arr[:, N_VEHICLE:])
+        if self.share_vehicle:
+            return np.concatenate([_geomean(arr[:, :N_VEHICLE]), bridge])
+        return np.concatenate([arr[:, :N_VEHICLE].ravel(), bridge])
+
+    def feasible(self, theta_joint: np.ndarray) -> bool:
+        """Whether every run's parameters are feasible (paper Sec. 4.5.3)."""
+        theta_joint = np.asarray(theta_joint, dtype=float)
+        if theta_joint.shape != (self.n_parameters,):
+            return False
+        return all(
+            is_feasible(t, obj.known) for t, obj in zip(self.split(theta_joint), self.objectives, strict=True)
+        )
+
+    # ------------------------------------------------------------------ evaluation
+
+    def residual(self, theta_joint: np.ndarray) -> np.ndarray:
+        """The stacked, weighted residual, shape (size,); all inf if any run is infeasible."""
+        self.nfev += 1
+        if not self.feasible(theta_joint):
+            return np.full(self.size, np.inf)
+        thetas = self.split(theta_joint)
+        parts = [s * obj.residual(t) for s, obj, t in zip(self._sqrt_w, self.objectives, thetas, strict=True)]
+        if self._road is not None:
+            parts.append(self._road.residual(thetas, self._sqrt_w))
+        return np.concatenate(parts)
+
+    def __call__(self, theta_joint: np.ndarray) -> float:
+        """J(theta_joint) = sum of the squared stacked residual; inf if infeasible."""
+        r = self.residual(theta_joint)
+        if not np.all(np.isfinite(r)):
+            return np.inf
+        return float(r @ r)
+
+    def run_values(self, theta_joint: np.ndarray) -> np.ndarray:
+        """Each run's own (unweighted) objective J_i at its part of ``theta_joint``, shape (N,)."""
+        if not self.feasible(theta_joint):
+            return np.full(self.n_runs, np.inf)
+        return np.array([obj(t) for obj, t in zip(self.objectives, self.split(theta_joint), strict=True)])
+
+    def road(self, theta_joint: np.ndarray) -> RoadEstimate:
+        """The first run's road estimate at its part of ``theta_joint``."""
+        return self.objectives[0].road(self.split(theta_joint)[0])
+
+    def bridge(self, theta_joint: np.ndarray) -> BridgeEstimate:
+        """The first run's bridge estimate at its part of ``theta_joint``."""
+        return self.objectives[0].bridge(self.split(theta_joint)[0])
+
+
+class _SharedRoad:
+    """The shared-road block: each run's R1 minus the runs' mean R1, on a common grid."""
+
+    def __init__(self, objectives: tuple[Objective, ...]):
+        lo = max(float(obj.grid[0]) for obj in objectives)
+        hi = min(float(obj.grid[-1]) for obj in objectives)
+        if hi - lo < 1.0:
+            raise InputError(
+                f"the runs' roads overlap on less than 1 m ({lo:.3g}..{hi:.3g} m): a shared road "
+                "needs runs over the same stretch",
+                field="share_road",
+            )
+        step = max(obj.filter.step for obj in objectives)
+        self.grid = uniform_grid(lo, hi, step)
+        self._interp = [interpolation_matrix(obj.grid, self.grid) for obj in objectives]
+        cutoffs = [obj.filter.highpass_per_m for obj in objectives]
+        f0 = objectives[0].filter
+        self.filter = ResidualFilter(
+            step=step,
+            detrend_degree=f0.detrend_degree,
+            highpass_per_m=None if any(c is None for c in cutoffs) else max(cutoffs),
+            lowpass_per_m=f0.lowpass_per_m,
+        )
+        self._objectives = objectives
+        self.size = self.grid.size * len(objectives)
+
+    def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray) -> np.ndarray:
+        R = np.column_stack(
+            [A @ obj.road(t).R1 for A, obj, t in zip(self._interp, self._objectives, thetas, strict=True)]
+        )
+        dev = self.filter(R - R.mean(axis=1, keepdims=True))
+        return (dev * sqrt_w[None, :]).ravel(order="F")
+
+
+def _geomean(a: np.ndarray) -> np.ndarray:
+    """Column-wise geometric mean; exactly the common value where a column's values agree."""
+    same = np.all(a == a[:1], axis=0)
+    return np.where(same, a[0], np.exp(np.mean(np.log(a), axis=0)))
+
+
+def _label(obj: Objective, i: int) -> str:
+    return obj.measurement.source or f"run {i}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JointResult(IdentificationResult):
+    """The outcome of :func:`identify_joint`.
+
+    The inherited fields describe the first run, exactly as a single-run
+    :class:`~vbisi.identify.IdentificationResult` would (``x`` is run 0's ``theta`` of 12 + Ne
+    values in :func:`~vbisi.params.parameter_names` order, ``vehicle`` its vehicle, ``road`` and
+    ``bridge`` its estimates), except that ``fun`` is the joint objective and ``nfev`` counts
+    joint evaluations (each evaluates every run).
+
+    Attributes
+    ----------
+    theta_joint : ndarray, shape (n_parameters,)
+        The identified joint vector (:attr:`JointObjective.names` order).
+    joint_names : tuple of str
+    run_x : tuple of ndarray
+        Each run's identified ``theta`` (12 + Ne values).
+    run_fun : tuple of float
+        Each run's own objective J_i at ``run_x[i]`` (unweighted).
+    runs : tuple of str
+        Each run's source (its file, when it was read from one).
+    share_vehicle, share_road : bool
+        How the joint problem was posed.
+    weights : tuple of float
+        Each run's weight in the joint objective.
+    """
+
+    theta_joint: np.ndarray = field(default_factory=lambda: np.empty(0))
+    joint_names: tuple[str, ...] = ()
+    run_x: tuple[np.ndarray, ...] = ()
+    run_fun: tuple[float, ...] = ()
+    runs: tuple[str, ...] = ()
+    share_vehicle: bool = True
+    share_road: bool = False
+    weights: tuple[float, ...] = ()
+
+    @property
+    def joint_params(self) -> dict[str, float]:
+        """The joint vector by name (:attr:`joint_names`)."""
+        return dict(zip(self.joint_names, self.theta_joint.tolist(), strict=True))
+
+
+def identify_joint(
+    joint: JointObjective,
+    prior: np.ndarray,
+    *,
+    optimizer: str = DEFAULT_OPTIMIZER,
+    start: np.ndarray | None = None,
+    start_spread: float = 0.2,
+    rng: np.random.Generator | int | None = None,
+    max_evaluations: int = 20000,
+    prior_sigma: float | np.ndarray | None = None,
+    noise_rms: str | np.ndarray | None = None,
+    noise_samples: int = 16,
+    uncertainty: bool = True,
+    callback: Callable[[int, float], None] | None = None,
+) -> JointResult:
+    """Identify the shared bridge (and vehicle) parameters of several crossings at once.
+
+    Parameters
+    ----------
+    joint : JointObjective
+    prior : ndarray, shape (12 + Ne,) or (n_parameters,)
+        The prior guess: one single-run vector (used for every run) or a joint vector.
+    optimizer : {"least-squares", "nelder-mead"}
+        As in :func:`vbisi.identify.identify` (:data:`JOINT_OPTIMIZERS`).
+    start : ndarray, shape (n_parameters,), optional
+        The start; by default drawn in ``prior * (1 +- start_spread)`` with ``rng`` (the
+        shared entries once, each run's vehicle entries per run).
+    start_spread : float
+    rng : numpy.random.Generator or int, optional
+    max_evaluations : int
+        Budget of joint evaluations (each evaluates every run).
+    prior_sigma : float or ndarray, optional
+        Standard deviation of a log-normal prior around ``prior`` on every entry of
+        ``theta_joint`` (a scalar, or one value per entry); needs ``noise_rms``. None: plain
+        least squares.
+    noise_rms : "auto", ndarray of shape (4,) or (N, 4), or None
+        Acceleration noise (m/s^2) of every run or of each run; "auto" estimates it from each
+        run's accelerations (:func:`vbisi.noise.estimate_noise_rms`). When given, each run's
+        residual is weighted by the inverse of its propagated noise scale ``s2_i``
+        (:func:`vbisi.noise.propagated_noise`), replacing ``joint.weights``, so that the data
+        term is ``sum_i J_i / s2_i``: each run counts by the information it carries.
+    noise_samples : int
+        Monte-Carlo samples of each run's propagated noise.
+    uncertainty : bool
+        With a shared vehicle and a noise model, standard errors and 95 % intervals of the
+        joint estimate (the Laplace approximation of :func:`vbisi.identify.identify`, with the
+        stacked residual's Jacobian, so that the information is the sum of the runs').
+    callback : callable, optional
+        ``callback(nfev, best_J)`` after each joint evaluation.
+
+    Returns
+    -------
+    JointResult
+
+    Notes
+    -----
+    The optimizers are :mod:`vbisi.identify`'s (least squares in log-parameters relative to the
+    prior, with its bounds; the MAP form when ``prior_sigma`` and the noise are set). With
+    per-run vehicles those bounds hold only run 0's ``d1 < D`` and ``mu1, mu2 < M / 2``; another
+    run leaving its feasible set makes the residual a large constant, which the trust region
+    steps back from. A finite-difference Jacobian costs ``n_parameters + 1`` joint evaluations,
+    so per-run vehicles cost O(N^2) run evaluations per iteration (shared: O(N)).
+    """
+    t0 = time.perf_counter()
+    if optimizer not in JOINT_OPTIMIZERS:
+        raise InputError(
+            f"must be one of {', '.join(JOINT_OPTIMIZERS)} for a joint identification; got {optimizer!r}",
+            field="method.optimizer",
+        )
+    if max_evaluations < 1:
+        raise InputError("must be >= 1", field="method.max_evaluations")
+    prior = np.asarray(prior, dtype=float)
+    if prior.shape == (len(joint._single_names),):
+        prior = joint.combine(prior)
+    if prior.shape != (joint.n_parameters,):
+        raise InputError(
+            f"needs {len(joint._single_names)} or {joint.n_parameters} values, got shape {prior.shape}",
+            field="prior",
+        )
+    if not joint.feasible(prior):
+        raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
+    if prior_sigma is not None:
+        ps = np.broadcast_to(np.asarray(prior_sigma, dtype=float), prior.shape)
+        if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
+            raise InputError("must be > 0", field="method.prior_sigma")
+    rng = np.random.default_rng(rng)
+    if start is None:
+        start = _draw_joint_start(joint, prior, start_spread, rng)
+    start = np.asarray(start, dtype=float)
+    if not joint.feasible(start):
+        raise InputError("the start is infeasible", field="start")
+    s2, n_eff = 0.0, 0.0
+    noise_info: list[dict[str, Any]] = []
+    if noise_rms is not None:
+        joint, s2, noise_info = _noise_weighted(joint, prior, noise_rms, rng, noise_samples)
+        n_eff = float(sum(r["n_eff"] for r in noise_info))
+    counter = _Counter(joint, callback, max_evaluations)  # type: ignore[arg-type]
+    solve = _least_squares if optimizer == "least-squares" else _nelder_mead
+    theta, fun, nit, ok, msg, extra = solve(
+        counter, prior, start, joint.known, max_evaluations, prior_sigma=prior_sigma, s2=s2
+    )
+    if prior_sigma is None or s2 <= 0:
+        # Plain least squares: never report worse than the best point evaluated.
+        if counter.best_x is not None and counter.best < fun:
+            theta, fun = counter.best_x, counter.best
+    extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
+    if noise_info:
+        extra["noise"] = {"runs": noise_info, "s2": s2}
+    run_x = tuple(joint.split(theta))
+    vehicle, beam = unpack(run_x[0], joint.known)
+    unc = None
+    if uncertainty and joint.share_vehicle and s2 > 0:
+        model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, noise_samples)
+        unc = _uncertainty(joint, theta, prior, prior_sigma, model)  # type: ignore[arg-type]
+    return JointResult(
+        x=run_x[0],
+        names=joint._single_names,
+        vehicle=vehicle,
+        beam=beam,
+        fun=float(fun),
+        nfev=counter.nfev,
+        nit=int(nit),
+        success=bool(ok),
+        message=str(msg),
+        start=joint.split(start)[0],
+        road=joint.road(theta),
+        bridge=joint.bridge(theta),
+        frequencies_hz=natural_frequencies(beam, 5),
+        wall_s=time.perf_counter() - t0,
+        optimizer=optimizer,
+        input=joint.input,
+        extra=extra,
+        uncertainty=unc,
+        theta_joint=np.asarray(theta, dtype=float).copy(),
+        joint_names=joint.names,
+        run_x=run_x,
+        run_fun=tuple(float(v) for v in joint.run_values(theta)),
+        runs=tuple(_label(o, i) for i, o in enumerate(joint.objectives)),
+        share_vehicle=joint.share_vehicle,
+        share_road=joint.share_road,
+        weights=tuple(float(w) for w in joint.weights),
+    )
+
+
+def _draw_joint_start(joint, prior, spread, rng) -> np.ndarray:
+    parts = joint.split(prior)
+    first = draw_start(parts[0], spread, rng, joint.known)
+    if joint.share_vehicle:
+        return first
+    vehicles = [first[:N_VEHICLE]] + [
+        draw_start(p, spread, rng, o.known)[:N_VEHICLE]
+        for p, o in zip(parts[1:], joint.objectives[1:], strict=True)
+    ]
+    return np.concatenate([*vehicles, first[N_VEHICLE:]])
+
+
+def _noise_weighted(joint, prior, noise_rms, rng, samples):
+    """The joint objective re-weighted by each run's propagated noise, and its data scale."""
+    if isinstance(noise_rms, str):
+        if noise_rms != "auto":
+            raise InputError(
+                f"must be 'auto' or one set of four numbers per run, got {noise_rms!r}",
+                field="method.noise_rms",
+            )
+        rms = [estimate_noise_rms(o.measurement.acc, o.dt) for o in joint.objectives]
+    else:
+        arr = np.asarray(noise_rms, dtype=float)
+        if arr.shape in ((4,), ()):
+            arr = np.tile(np.broadcast_to(arr, (4,)), (joint.n_runs, 1))
+        if arr.shape != (joint.n_runs, 4) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+            raise InputError(
+                f"needs four finite values >= 0, or four per run ({joint.n_runs} runs)",
+                field="method.noise_rms",
+            )
+        rms = list(arr)
+    models = [
+        propagated_noise(o, t, r, rng, samples)
+        for o, t, r in zip(joint.objectives, joint.split(prior), rms, strict=True)
+    ]
+    s2_runs = np.array([m.s2 for m in models])
+    info = [
+        {"noise_rms": m.noise_rms.tolist(), "s2": m.s2, "n_eff": m.n_eff, "expected_J": m.expected_J}
+        for m in models
+    ]
+    if np.any(s2_runs <= 0):
+        return joint, 0.0, info  # a noise-free run: no data scale, keep the given weights
+    # w_i = s2 / s2_i with s2 their harmonic mean: mean(w) = 1 and J_joint / s2 = sum J_i / s2_i.
+    s2 = float(joint.n_runs / np.sum(1.0 / s2_runs))
+    return joint.reweighted(s2 / s2_runs), s2, info
+
+
+# ---------------------------------------------------------------------------------------------
+# Statistics across runs
+# ---------------------------------------------------------------------------------------------
+
+
+def run_statistics(
+    results: Sequence[IdentificationResult | Mapping[str, float]], confidence: float = 0.95
+) -> dict[str, dict[str, Any]]:
+    """Mean, spread and a t-based interval of every parameter across separately identified runs.
+
+    Parameters
+    ----------
+    results : sequence of IdentificationResult or mapping
+        Per-run results, or per-run ``{name: value}`` mappings (e.g. ``result.json``'s
+        ``parameters``). A result contributes :attr:`~IdentificationResult.params` and
+        ``f1_hz``, its first bridge frequency (Hz).
+    confidence : float
+        Coverage of the interval, in (0, 1).
+
+    Returns
+    -------
+    dict
+        ``{name: {"n", "mean", "median", "std", "ci_low", "ci_high"}}`` for every name (in
+        first-seen order), over the runs with a finite value. ``std`` has ``n - 1`` degrees of
+        freedom; ``[ci_low, ci_high]`` is the interval for the mean,
+        ``mean -+ t_{(1 + confidence) / 2, n - 1} std / sqrt(n)``. With ``n < 2``, ``std`` and
+        the interval are NaN.
+
+    Notes
+    -----
+    The interval assumes independent, roughly normal per-run estimates. Single-run estimates of
+    what one crossing does not determine (the end elements' EI, the per-axle scale, METHOD.md)
+    scatter by orders of magnitude; compare ``median`` with ``mean`` before trusting either.
+
+    Examples
+    --------
+    >>> s = run_statistics([{"EI_1": 1.0}, {"EI_1": 3.0}])
+    >>> s["EI_1"]["mean"], s["EI_1"]["n"]
+    (2.0, 2)
+    """
+    if not 0 < confidence < 1:
+        raise InputError(f"must be in (0, 1), got {confidence!r}", field="confidence")
+    rows: list[Mapping[str, float]] = []
+    for r in results:
+        if isinstance(r, IdentificationResult):
+            row = dict(r.params)
+            row["f1_hz"] = float(np.asarray(r.frequencies_hz)[0])
+            rows.append(row)
+        else:
+            rows.append(r)
+    names: dict[str, None] = {}
+    for row in rows:
+        names.update(dict.fromkeys(row))
+    out: dict[str, dict[str, Any]] = {}
+    for name in names:
+        v = np.array([row[name] for row in rows if name in row], dtype=float)
+        v = v[np.isfinite(v)]
+        n = int(v.size)
+        stats: dict[str, Any] = {"n": n, "mean": math.nan, "median": math.nan, "std": math.nan}
+        stats |= {"ci_low": math.nan, "ci_high": math.nan}
+        if n >= 1:
+            stats["mean"] = float(v.mean())
+            stats["median"] = float(np.median(v))
+        if n >= 2:
+            std = float(v.std(ddof=1))
+            half = float(scipy.stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
+            stats |= {"std": std, "ci_low": stats["mean"] - half, "ci_high": stats["mean"] + half}
+        out[name] = stats
+    return out
