@@ -433,8 +433,7 @@ def _unique_stems(paths: list[Path]) -> list[str]:
         stem = p.stem if counts[p.stem] == 1 else f"{p.resolve().parent.name}-{p.stem}"
         if stem in seen:
             raise InputError(
-                f"two runs would share the result folder DIR/{stem}/ ({seen[stem]} and {p}): "
-                "rename one",
+                f"two runs would share the result folder DIR/{stem}/ ({seen[stem]} and {p}): rename one",
                 source=str(p),
                 field="RUN",
             )
