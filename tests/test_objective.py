@@ -162,3 +162,25 @@ def test_a_common_scale_of_all_masses_and_stiffnesses_is_invisible(paper_case):
     scaled_off = scaled * _unit(15, c.truth.size, 1.05)
     r_s = Objective(c.measurement, known_s).residual(scaled_off)
     assert np.abs(r_s - r).max() < 1e-9 * np.abs(r).max()
+
+
+@pytest.mark.parametrize("input_method", ["direct", "kalman"])
+def test_compiled_backend_equals_the_plain_path(paper_case, input_method):
+    c = paper_case
+    rng = np.random.default_rng(4)
+    acc = c.measurement.acc + rng.standard_normal(c.measurement.acc.shape) * 0.01
+    meas = Measurement(c.measurement.t, c.measurement.x, acc)
+    kw = {"input": input_method, "highpass_hz": 2.0, "lowpass_per_m": 3.0}
+    if input_method == "kalman":
+        kw["kalman"] = dataclasses.replace(KalmanOptions(), adaptive=False)
+    fast = Objective(meas, c.known, backend="numba", **kw)
+    plain = Objective(meas, c.known, backend="numpy", **kw)
+    for theta in (c.truth, c.truth * rng.uniform(0.9, 1.1, c.truth.size)):
+        a, b = fast.residual(theta), plain.residual(theta)
+        assert np.abs(a - b).max() < 1e-9 * np.abs(b).max()
+    bad = c.truth.copy()
+    bad[0] = -1
+    assert fast(bad) == np.inf and np.all(fast.residual(bad) == np.inf)
+    assert np.all(fast.residual(c.truth[:5]) == np.inf)
+    batch = fast.residuals(np.stack([c.truth, c.truth * 1.01]))
+    assert np.abs(batch[1] - plain.residual(c.truth * 1.01)).max() < 1e-9 * np.abs(batch[1]).max()

@@ -307,6 +307,12 @@ def _validate_figures(out: Path, results) -> None:
     plots.save_figure(fig, out / "table4.png")
 
 
+def cmd_bench(args) -> int:
+    from vbisi import bench
+
+    return bench.run(args)
+
+
 def cmd_demo(args) -> int:
     import tomllib
 
@@ -543,6 +549,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the start (and noise)")
     p.add_argument("--quiet", action="store_true", help="print nothing")
     p.set_defaults(func=cmd_demo)
+
+    from vbisi import bench
+
+    p = sub.add_parser(
+        "bench",
+        help="benchmark the objective, the simulator and identify",
+        description="Print a table on this machine: objective evaluations/s (plain NumPy, compiled, "
+        "several theta per call; direct and Kalman input) against a plain per-step reference loop, "
+        "scaling over element count and record length, simulation and identify wall times, peak "
+        "memory. Medians of several repeats.",
+    )
+    bench.add_arguments(p)
+    p.set_defaults(func=cmd_bench)
     return parser
 
 

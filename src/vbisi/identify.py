@@ -172,9 +172,24 @@ def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, p
     # each Jacobian costs n more evaluations, so convert the evaluation budget.
     max_nfev = max(1, int(max_evaluations // (n + 1)))
     tol = 1e-15
+    diff_step = 1e-5
+    jac: Any = "2-point"
+    objective = counter.objective
+    if getattr(objective, "backend", None) == "numba" and objective.input == "direct":
+        # The same forward differences as "2-point", all n + 1 residuals in one parallel call.
+        fast_jac = objective.fast.least_squares_jac(
+            prior, (lo, hi), diff_step, scale=scale, fill=big / scale,
+            extra=(lambda p: p / w) if use_prior else None,
+        )  # fmt: skip
+
+        def jac(p, *args, **kwargs):
+            counter.nfev += n + 1
+            return fast_jac(p)
+
     sol = scipy.optimize.least_squares(
         fun,
         p0,
+        jac=jac,
         bounds=(lo, hi),
         method="trf",
         x_scale=1.0,
@@ -182,7 +197,7 @@ def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, p
         xtol=tol,
         gtol=tol,
         max_nfev=max_nfev,
-        diff_step=1e-5,
+        diff_step=diff_step,
     )
     theta = prior * np.exp(sol.x)
     m = counter.objective.grid.size

@@ -18,6 +18,7 @@ axle with theta-dependent coefficients, and F and the interpolation are linear).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -234,6 +235,10 @@ class Objective:
         Degree of the polynomial trend removed from the residual.
     gravity : float
         m/s^2.
+    backend : {"numba", "numpy"}
+        ``"numba"`` (default) evaluates the residual with the compiled
+        :class:`vbisi.fast.FastResidual` (equal to the plain path to rounding, ~10x faster);
+        ``"numpy"`` with the plain NumPy path, the reference the fast one is tested against.
 
     Notes
     -----
@@ -249,6 +254,7 @@ class Objective:
     lowpass_per_m: float | None = None
     detrend_degree: int | None = 1
     gravity: float = GRAVITY
+    backend: str = "numba"
     nfev: int = field(default=0, init=False)
 
     @single_threaded
@@ -260,6 +266,9 @@ class Objective:
             )
         if self.input == "kalman" and self.kalman is None:
             self.kalman = KalmanOptions()
+        if self.backend not in ("numba", "numpy"):
+            raise InputError(f"must be 'numba' or 'numpy', got {self.backend!r}", field="backend")
+        self._fast = None
         m, k = self.measurement, self.known
         self.names = parameter_names(k.n_elements)
         self.dt = m.dt
@@ -399,19 +408,51 @@ class Objective:
             residual = self.filter(self._interp[0] @ r[:, 0] - self._interp[1] @ r[:, 1])
         return _Evaluation(u, u - profile, profile, q, modes, residual)
 
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_fast"] = None  # compiled state is rebuilt where the objective is unpickled
+        return state
+
+    @property
+    def fast(self):
+        """The compiled :class:`vbisi.fast.FastResidual` of this objective (built on first use)."""
+        if self._fast is None:
+            from vbisi.fast import FastResidual
+
+            base = self if self.input == "direct" else dataclasses.replace(self, input="direct")
+            self._fast = FastResidual(base)
+        return self._fast
+
     def residual(self, theta: np.ndarray) -> np.ndarray:
         """The filtered residual ``F(R1 - R2)`` on the grid, shape (m,); all inf if infeasible."""
+        if self.backend == "numba":
+            theta = np.asarray(theta, dtype=float)
+            self.nfev += 1
+            if theta.shape != (len(self.names),) or not self.feasible(theta):
+                return np.full(self.grid.size, np.inf)
+            if self.input == "direct":
+                return self.fast.residual(theta)
+            vehicle, _ = unpack(theta, self.known)
+            return self.fast.input_part(self._input(vehicle)) - self.fast.bridge_part(theta)
         ev = self._evaluate(theta)
         if ev is None:
             return np.full(self.grid.size, np.inf)
         return ev.residual
 
+    def residuals(self, thetas: np.ndarray) -> np.ndarray:
+        """Residuals of several theta at once, shape (k, m) (in parallel for the direct input)."""
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        if self.backend == "numba" and self.input == "direct" and thetas.shape[1] == len(self.names):
+            self.nfev += thetas.shape[0]
+            return self.fast.residuals(thetas)
+        return np.array([self.residual(t) for t in thetas])
+
     def __call__(self, theta: np.ndarray) -> float:
         """J(theta) = sum of squared filtered residual (Eq. 46); inf if infeasible."""
-        ev = self._evaluate(theta)
-        if ev is None:
+        r = self.residual(theta)
+        if not np.all(np.isfinite(r)):
             return np.inf
-        return float(ev.residual @ ev.residual)
+        return float(r @ r)
 
     # ------------------------------------------------------------------ estimates
 

@@ -1,0 +1,14 @@
+"""Benchmark of the VBISI objective and its workflows: ``python benchmarks/bench_objective.py``.
+
+A thin script around :mod:`vbisi.bench` (also ``vbisi bench``); see there for what is measured.
+Options: ``--repeats N``, ``--quick``, ``--cold``, ``--batch K``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from vbisi.bench import main
+
+if __name__ == "__main__":
+    sys.exit(main())
