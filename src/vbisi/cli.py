@@ -100,10 +100,29 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _identify_with_progress(args, measurement, config):
+    """Run one identification, with a progress bar (evaluations, best J) on a terminal."""
+    from vbisi.workflows import run_identification
+
+    bar = _progress(args, config.method["max_evaluations"], "identify", "eval")
+
+    def callback(nfev, best):
+        if bar is not None:
+            bar.n = min(nfev, bar.total)
+            bar.set_postfix_str(f"best J {best:.3e}", refresh=False)
+            bar.refresh()
+
+    try:
+        return run_identification(measurement, config, callback=callback)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
 def cmd_identify(args) -> int:
     from vbisi.config import load_identification
     from vbisi.io import prepare_out_dir
-    from vbisi.workflows import read_measurement, run_identification, write_identification
+    from vbisi.workflows import read_measurement, write_identification
 
     config = load_identification(args.config)
     if args.optimizer is not None:
@@ -118,19 +137,7 @@ def cmd_identify(args) -> int:
     from vbisi.workflows import make_objective
 
     make_objective(measurement, config)  # validates the run against the knowns before any work
-    bar = _progress(args, config.method["max_evaluations"], "identify", "eval")
-
-    def callback(nfev, best):
-        if bar is not None:
-            bar.n = min(nfev, bar.total)
-            bar.set_postfix_str(f"best J {best:.3e}", refresh=False)
-            bar.refresh()
-
-    try:
-        result = run_identification(measurement, config, callback=callback)
-    finally:
-        if bar is not None:
-            bar.close()
+    result = _identify_with_progress(args, measurement, config)
     out = prepare_out_dir(args.out)
     write_identification(out, result, config, str(args.run))
     f1 = result.frequencies_hz[0]
@@ -322,7 +329,6 @@ def cmd_demo(args) -> int:
     from vbisi.validate import paper_scenario
     from vbisi.workflows import (
         read_measurement,
-        run_identification,
         simulate_scenario,
         write_crossing,
         write_identification,
@@ -344,19 +350,7 @@ def cmd_demo(args) -> int:
     atomic_write_text(out / "identification.toml", id_text)
     config = parse_identification(tomllib.loads(id_text), str(out / "identification.toml"))
     measurement = read_measurement(out / "run.csv")
-    bar = _progress(args, config.method["max_evaluations"], "identify", "eval")
-
-    def callback(nfev, best):
-        if bar is not None:
-            bar.n = min(nfev, bar.total)
-            bar.set_postfix_str(f"best J {best:.3e}", refresh=False)
-            bar.refresh()
-
-    try:
-        result = run_identification(measurement, config, callback=callback)
-    finally:
-        if bar is not None:
-            bar.close()
+    result = _identify_with_progress(args, measurement, config)
     write_identification(out, result, config, str(out / "run.csv"))
     _info(
         args,
