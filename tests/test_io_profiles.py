@@ -178,9 +178,7 @@ _tokens = st.sampled_from(
         '"x"',
     ]
 )
-_garbage_lines = st.lists(st.lists(_tokens, max_size=5).map(lambda t: " ".join(t)), max_size=8).map(
-    "\n".join
-)
+_garbage_lines = st.lists(st.lists(_tokens, max_size=5).map(lambda t: " ".join(t)), max_size=8).map("\n".join)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -354,9 +354,7 @@ def quarter_car_sinusoid_iri(wavelength: float, amplitude: float, base: float) -
     v = 80.0 / 3.6
     w = 2.0 * np.pi * v / wavelength
     s = 1j * w
-    m = np.array(
-        [[s * s + c * s + k2, -(c * s + k2)], [-(c * s + k2), mu * s * s + c * s + k1 + k2]]
-    )
+    m = np.array([[s * s + c * s + k2, -(c * s + k2)], [-(c * s + k2), mu * s * s + c * s + k1 + k2]])
     zs, zu = np.linalg.solve(m, np.array([0.0, k1]))
     a_eff = amplitude * abs(np.sinc(base / wavelength))
     return 1000.0 * 2.0 * w * abs(zs - zu) * a_eff / (np.pi * v)
@@ -434,7 +432,5 @@ def test_core_imports_no_plotting():
     src = str(Path(__file__).resolve().parents[1] / "src")
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (src, env.get("PYTHONPATH", "")) if p)
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
-    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert out.stdout.strip() == "False"

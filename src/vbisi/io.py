@@ -124,9 +124,7 @@ def read_csv_columns(path: str | Path, required: tuple[str, ...] = ()) -> dict[s
         if not row or all(not c.strip() for c in row):
             continue
         if len(row) != len(header):
-            raise InputError(
-                f"line {lineno} has {len(row)} values, the header {len(header)}", source=src
-            )
+            raise InputError(f"line {lineno} has {len(row)} values, the header {len(header)}", source=src)
         try:
             values = [float(c) for c in row]
         except ValueError:
@@ -177,9 +175,7 @@ def prepare_out_dir(path: str | Path) -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError(
-            f"cannot create folder ({exc.strerror})", source=str(path), field="--out"
-        ) from None
+        raise InputError(f"cannot create folder ({exc.strerror})", source=str(path), field="--out") from None
     return path
 
 

@@ -206,9 +206,7 @@ def _unit_factor(name: str, *, source: str, field: str) -> float:
 _KEYWORDS = ("UNITSNAME", "UNITSNAM", "SHORTNAME", "SHORTNAM", "XUNITS", "TITLE")
 
 
-def read_erd(
-    path, *, x_unit: str | None = None, elevation_unit: str | None = None
-) -> list[RoadProfile]:
+def read_erd(path, *, x_unit: str | None = None, elevation_unit: str | None = None) -> list[RoadProfile]:
     """Read the profiles of a UMTRI/ProVAL ERD file (text data).
 
     Parameters
@@ -331,14 +329,10 @@ def read_erd(
         if len(units) == 1:
             units = units * nchan
         if len(units) != nchan:
-            raise InputError(
-                f"{len(units)} units for {nchan} channels", source=source, field="UNITSNAM"
-            )
+            raise InputError(f"{len(units)} units for {nchan} channels", source=source, field="UNITSNAM")
         fe = np.array([_unit_factor(u, source=source, field="UNITSNAM") for u in units])
     else:
-        raise InputError(
-            "no UNITSNAM line; pass elevation_unit=...", source=source, field="UNITSNAM"
-        )
+        raise InputError("no UNITSNAM line; pass elevation_unit=...", source=source, field="UNITSNAM")
     names = keys.get("SHORTNAM", "").split()
     if len(names) != nchan:
         names = [f"{Path(source).stem}[{i}]" for i in range(nchan)]

@@ -73,24 +73,19 @@ def _xy_arrays(x, elevation, *, x_field: str = "x", e_field: str = "elevation"):
     if ea.ndim != 1:
         raise InputError(f"must be 1-D, got shape {ea.shape}", field=e_field)
     if xa.size != ea.size:
-        raise InputError(
-            f"length {ea.size} differs from the length of {x_field} ({xa.size})", field=e_field
-        )
+        raise InputError(f"length {ea.size} differs from the length of {x_field} ({xa.size})", field=e_field)
     if xa.size < 2:
         raise InputError(f"needs at least 2 samples, got {xa.size}", field=x_field)
     for arr, name in ((xa, x_field), (ea, e_field)):
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
-            raise InputError(
-                f"non-finite value {float(arr[bad[0]])!r} at index {bad[0]}", field=name
-            )
+            raise InputError(f"non-finite value {float(arr[bad[0]])!r} at index {bad[0]}", field=name)
     steps = np.diff(xa)
     bad = np.flatnonzero(~(steps > 0))
     if bad.size:
         i = bad[0] + 1
         raise InputError(
-            f"must be strictly increasing: x[{i}] = {float(xa[i])!r} <= "
-            f"x[{i - 1}] = {float(xa[i - 1])!r}",
+            f"must be strictly increasing: x[{i}] = {float(xa[i])!r} <= x[{i - 1}] = {float(xa[i - 1])!r}",
             field=x_field,
         )
     return xa, ea
@@ -297,9 +292,7 @@ def smooth_road(x_min: float, x_max: float) -> RoadProfile:
 def _gd0(road_class: str) -> float:
     key = road_class.strip().upper() if isinstance(road_class, str) else None
     if key not in ISO8608_GD0:
-        raise InputError(
-            f"unknown ISO 8608 road class {road_class!r}; use one of A..H", field="class"
-        )
+        raise InputError(f"unknown ISO 8608 road class {road_class!r}; use one of A..H", field="class")
     return ISO8608_GD0[key]
 
 
@@ -663,9 +656,7 @@ def iri(
     init = _positive(init_length, "init_length")
     x_start = float(xa[0]) if start is None else float(start)
     if not (math.isfinite(x_start) and xa[0] - COVERAGE_TOL <= x_start < xa[-1]):
-        raise InputError(
-            f"must lie inside the profile {xa[0]:g}..{xa[-1]:g} m, got {start!r}", field="start"
-        )
+        raise InputError(f"must lie inside the profile {xa[0]:g}..{xa[-1]:g} m, got {start!r}", field="start")
     x_start = max(x_start, float(xa[0]))
     available = float(xa[-1]) - x_start
     if segment_length is None:
@@ -674,8 +665,7 @@ def iri(
         seg_len = _positive(segment_length, "segment_length")
         if seg_len > available * (1 + 1e-12):
             raise InputError(
-                f"the profile after start covers {available:g} m, less than one segment "
-                f"({seg_len:g} m)",
+                f"the profile after start covers {available:g} m, less than one segment ({seg_len:g} m)",
                 field="segment_length",
             )
 
@@ -685,9 +675,9 @@ def iri(
     if h_in is not None:
         offset = (x_start - xa[0]) / h_in
         steps_per_seg = seg_len / h_in
-        if abs(offset - round(offset)) <= 1e-6 and abs(
-            steps_per_seg - round(steps_per_seg)
-        ) <= 1e-6 * max(1.0, steps_per_seg):
+        if abs(offset - round(offset)) <= 1e-6 and abs(steps_per_seg - round(steps_per_seg)) <= 1e-6 * max(
+            1.0, steps_per_seg
+        ):
             h = h_in
             y = ea[round(offset) :]
             m = round(steps_per_seg)

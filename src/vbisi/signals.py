@@ -48,9 +48,7 @@ def uniform_grid(start: float, stop: float, step: float) -> np.ndarray:
     return start + step * np.arange(n)
 
 
-def interpolation_matrix(
-    xs: np.ndarray, grid: np.ndarray, points: int = 6
-) -> scipy.sparse.csr_matrix:
+def interpolation_matrix(xs: np.ndarray, grid: np.ndarray, points: int = 6) -> scipy.sparse.csr_matrix:
     """Sparse Lagrange interpolation from samples at ``xs`` onto ``grid``.
 
     ``f(grid) ~= A @ f(xs)``, using the ``points`` samples around each grid point: exact for
@@ -78,9 +76,7 @@ def interpolation_matrix(
     if xs.size < points:
         raise InputError(f"needs at least {points} samples to interpolate", field="x")
     if np.any(np.diff(xs) <= 0):
-        raise InputError(
-            "axle positions must increase strictly (the vehicle must move forward)", field="x"
-        )
+        raise InputError("axle positions must increase strictly (the vehicle must move forward)", field="x")
     tol = 1e-9 * max(1.0, abs(xs[-1]))
     if grid.size and (grid[0] < xs[0] - tol or grid[-1] > xs[-1] + tol):
         raise InputError("grid outside the sampled range", field="x")

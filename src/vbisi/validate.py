@@ -114,9 +114,7 @@ def run_case(
     result = identify(objective, truth, optimizer=optimizer, rng=np.random.default_rng(seed),
                       max_evaluations=max_evaluations, callback=callback)  # fmt: skip
     r_true = true_road_on_grid(objective, res.x_axles[:, 0], res.r[:, 0])
-    road_error = float(
-        np.sqrt(np.mean((result.road.R1 - r_true) ** 2)) / np.sqrt(np.mean(r_true**2))
-    )
+    road_error = float(np.sqrt(np.mean((result.road.R1 - r_true) ** 2)) / np.sqrt(np.mean(r_true**2)))
     f1 = natural_frequencies(sc.beam, 1)[0]
     return CaseResult(kalman, noise, seed, result.x / truth, float(result.frequencies_hz[0] / f1),
                       road_error, result.fun, result.nfev, result.wall_s, result, r_true)  # fmt: skip

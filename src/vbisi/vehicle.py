@@ -190,9 +190,7 @@ def quarter_car(v: QuarterCar, gravity: float = GRAVITY) -> VehicleMatrices:
     )
 
 
-def vehicle_matrices(
-    vehicle: HalfCar | SprungMass | QuarterCar, gravity: float = GRAVITY
-) -> VehicleMatrices:
+def vehicle_matrices(vehicle: HalfCar | SprungMass | QuarterCar, gravity: float = GRAVITY) -> VehicleMatrices:
     """The :class:`VehicleMatrices` of any supported vehicle parameter set."""
     if isinstance(vehicle, HalfCar):
         return half_car(vehicle, gravity)
@@ -220,12 +218,9 @@ def direct_input(v: HalfCar, disp: np.ndarray, vel: np.ndarray, acc: np.ndarray)
         ``[u1, u2]``, m.
     """
     u = np.empty((disp.shape[0], 2))
-    for i, (mu, cs, ks, ku) in enumerate(
-        ((v.mu1, v.cs1, v.ks1, v.ku1), (v.mu2, v.cs2, v.ks2, v.ku2))
-    ):
+    for i, (mu, cs, ks, ku) in enumerate(((v.mu1, v.cs1, v.ks1, v.ku1), (v.mu2, v.cs2, v.ks2, v.ku2))):
         s, a = i, 2 + i
         u[:, i] = (
-            disp[:, a]
-            + (mu * acc[:, a] + cs * (vel[:, a] - vel[:, s]) + ks * (disp[:, a] - disp[:, s])) / ku
+            disp[:, a] + (mu * acc[:, a] + cs * (vel[:, a] - vel[:, s]) + ks * (disp[:, a] - disp[:, s])) / ku
         )
     return u
