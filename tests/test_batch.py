@@ -106,7 +106,11 @@ def test_interrupted_batch_resumes_and_the_joint_estimate_beats_single_runs(data
     with pytest.raises(Stop):
         run_batch(paths, data["config"], out, n_workers=2, callback=stop_after_three)
     written = sorted(p.parent.name for p in out.glob("*/result.json"))
-    assert written == sorted(finished)  # each result written as soon as it was done
+    # Each result is written as soon as it is done (on a local cluster by the worker itself, so
+    # runs finished after the interruption may be there too), and only whole.
+    assert set(finished) <= set(written)
+    for s in written:
+        assert sorted(p.name for p in (out / s).iterdir()) == ["bridge.csv", "result.json", "road.csv"]
     assert not (out / "summary.csv").exists()
     first = {s: (out / s / "result.json").stat().st_mtime_ns for s in written}
 

@@ -184,3 +184,17 @@ def test_compiled_backend_equals_the_plain_path(paper_case, input_method):
     assert np.all(fast.residual(c.truth[:5]) == np.inf)
     batch = fast.residuals(np.stack([c.truth, c.truth * 1.01]))
     assert np.abs(batch[1] - plain.residual(c.truth * 1.01)).max() < 1e-9 * np.abs(batch[1]).max()
+
+
+def test_with_accelerations_equals_a_new_objective(paper_case):
+    c = paper_case
+    rng = np.random.default_rng(8)
+    acc = c.measurement.acc + rng.standard_normal(c.measurement.acc.shape) * 0.02
+    base = Objective(c.measurement, c.known, highpass_hz=2.0, lowpass_per_m=3.0)
+    fresh = Objective(Measurement(c.measurement.t, c.measurement.x, acc), c.known, highpass_hz=2.0,
+                      lowpass_per_m=3.0, gravity=0.0, backend="numpy")  # fmt: skip
+    copied = base.with_accelerations(acc, gravity=0.0)
+    theta = c.truth * 1.02
+    assert np.array_equal(copied.residual(theta), fresh.residual(theta))
+    # The original is untouched.
+    assert base.gravity != 0.0 and base.measurement.acc is c.measurement.acc

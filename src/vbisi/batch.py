@@ -62,6 +62,8 @@ __all__ = ["BatchSummary", "RunRecord", "default_workers", "local_cluster", "run
 STATUSES = ("ok", "not_converged", "failed")
 JOINT_STEM = "joint"
 CONNECT_TIMEOUT_S = 30.0
+CHUNKS_PER_WORKER = 4
+"""Runs are sent to the workers in about this many tasks per worker."""
 """Seconds to wait for a remote scheduler to answer and to have a worker."""
 
 
@@ -194,15 +196,44 @@ def _reason(exc: BaseException) -> str:
     return f"{exc.__class__.__name__}: {exc}"
 
 
-def _identify_task(run, config: IdentificationConfig):
-    from vbisi.workflows import read_measurement, run_identification
+@dataclasses.dataclass(frozen=True)
+class _Written:
+    """A run that the worker identified and wrote itself: its result.json document."""
 
+    document: dict[str, Any]
+
+
+def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str] | None = None):
+    """Identify one run; with ``write_to = (folder, source)`` also write its files there.
+
+    On a local cluster the workers share the file system, and writing there keeps the
+    client, which competes with the workers for the cores, nearly idle.
+    """
+    from vbisi.workflows import read_measurement, result_document, run_identification, write_identification
+
+    import numba
+
+    # One core per worker: the batch's parallelism is across runs, so the compiled Jacobian's
+    # own threads would only oversubscribe the cores the other workers use.
+    numba.set_num_threads(1)
     cpu0 = time.thread_time()
     try:
         measurement = read_measurement(run) if isinstance(run, Path) else run
-        return run_identification(measurement, config), time.thread_time() - cpu0
+        result = run_identification(measurement, config)
     except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
         return _Failed(_reason(exc))
+    if write_to is None:
+        return result, time.thread_time() - cpu0
+    folder, source = write_to
+    folder.mkdir(exist_ok=True)
+    write_identification(folder, result, config, source)  # result.json last
+    return _Written(result_document(result, config, source)), time.thread_time() - cpu0
+
+
+def _identify_chunk(runs: list, config: IdentificationConfig, write_to: list | None = None) -> list:
+    """:func:`_identify_task` for each of a few runs (one Dask task)."""
+    targets = write_to if write_to is not None else [None] * len(runs)
+    return [_identify_task(run, config, w) for run, w in zip(runs, targets, strict=True)]
 
 
 def _identify_joint_task(measurements: list, config: IdentificationConfig):
@@ -369,45 +400,61 @@ def run_batch(
                 )
                 futures.append(f)
                 meta[f.key] = (JOINT_STEM, None)
-            for stem, path in submit:
+            # Runs go out in chunks of a few: a task's scheduling and transfer overhead is then
+            # paid a few times per worker instead of once per run (identifications take well
+            # under a second), while the chunks stay small enough to balance the load.
+            n_chunks = max(1, min(len(submit), CHUNKS_PER_WORKER * max(1, workers_seen)))
+            for c, chunk in enumerate(np.array_split(np.arange(len(submit)), n_chunks)):
+                if chunk.size == 0:
+                    continue
+                items = [submit[i] for i in chunk]
+                runs_in = [measurements[stem] for stem, _ in items]
+                # Workers that read their runs from disk share the file system: they write too.
+                shared = all(isinstance(r, Path) for r in runs_in)
                 f = client.submit(
-                    _identify_task,
-                    measurements[stem],
+                    _identify_chunk,
+                    runs_in,
                     task_config,
-                    key=f"vbisi-identify-{stem}-{tag}",
+                    [(out / stem, str(path)) for stem, path in items] if shared else None,
+                    key=f"vbisi-identify-{c}-{tag}",
                     pure=False,
                 )
                 futures.append(f)
-                meta[f.key] = (stem, path)
+                meta[f.key] = items
             paths_by_stem = dict(zip(stems, paths, strict=True))
             for future in as_completed(futures):
-                stem, path = meta[future.key]
+                items = meta[future.key]
+                joint_task = isinstance(items, tuple)
                 try:
-                    result = future.result()
-                except Exception as exc:  # any failure of one run is recorded, not raised
-                    result = _Failed(_reason(exc))
-                if isinstance(result, _Failed):
-                    where = "" if path is None else str(path)
-                    record = RunRecord(stem, where, "failed", reason=result.reason)
-                else:
-                    result, cpu_s = result
-                    if path is None:
-                        record = _write_joint(
-                            out / JOINT_STEM,
-                            result,
-                            config,
-                            joint_stems,
-                            [paths_by_stem[s] for s in joint_stems],
-                        )
+                    outcome = future.result()
+                except Exception as exc:  # any failure is recorded, not raised
+                    outcome = _Failed(_reason(exc)) if joint_task else [_Failed(_reason(exc))] * len(items)
+                pairs = [(items, outcome)] if joint_task else list(zip(items, outcome, strict=True))
+                for (stem, path), result in pairs:
+                    if isinstance(result, _Failed):
+                        where = "" if path is None else str(path)
+                        record = RunRecord(stem, where, "failed", reason=result.reason)
                     else:
-                        record = _write_run(out / stem, stem, path, result, config)
-                    record = dataclasses.replace(record, cpu_s=cpu_s)
+                        result, cpu_s = result
+                        if isinstance(result, _Written):
+                            record = RunRecord.from_document(stem, str(path), result.document)
+                        elif path is None:
+                            record = _write_joint(
+                                out / JOINT_STEM,
+                                result,
+                                config,
+                                joint_stems,
+                                [paths_by_stem[s] for s in joint_stems],
+                            )
+                        else:
+                            record = _write_run(out / stem, stem, path, result, config)
+                        record = dataclasses.replace(record, cpu_s=cpu_s)
+                    if path is None:
+                        joint_record = record
+                    else:
+                        records[stem] = record
+                    report(record)
                 future.release()
-                if path is None:
-                    joint_record = record
-                else:
-                    records[stem] = record
-                report(record)
 
     runs = tuple(records[s] for s in stems)
     from vbisi.joint import run_statistics

@@ -12,7 +12,6 @@ chi-square with ``n_eff`` degrees of freedom.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,9 +107,7 @@ def propagated_noise(
     E = []
     for _ in range(samples):
         n = rng.standard_normal(m.acc.shape) * noise_rms
-        noise_meas = dataclasses.replace(m, acc=n)
-        noise_obj = dataclasses.replace(objective, measurement=noise_meas, gravity=0.0)
-        E.append(noise_obj.residual(theta))
+        E.append(objective.with_accelerations(n, gravity=0.0).residual(theta))
     E = np.array(E)
     expected = float(np.mean(np.sum(E**2, axis=1)))
     S = np.mean(np.abs(np.fft.rfft(E, axis=1)) ** 2, axis=0)

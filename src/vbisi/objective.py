@@ -18,6 +18,7 @@ axle with theta-dependent coefficients, and F and the interpolation are linear).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -272,9 +273,6 @@ class Objective:
         m, k = self.measurement, self.known
         self.names = parameter_names(k.n_elements)
         self.dt = m.dt
-        acc = m.acc
-        vel, disp = integrate_acceleration(acc, self.dt)
-        self._acc, self._vel, self._disp = acc, vel, disp
         x1, x2 = m.x[:, 0], m.x[:, 1]
         lo, hi = max(x1[0], x2[0]), min(x1[-1], x2[-1])
         if hi - lo < 1.0:
@@ -304,6 +302,12 @@ class Objective:
         # Sparse (4 entries a row): a dense BLAS product here is slow and thread-contended.
         self._S = [scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements)) for xa in (x1, x2)]
         self._S_mid = shape_matrix(np.array([k.length / 2]), k.length, k.n_elements)[0]
+        self._prepare_data(m.acc)
+
+    def _prepare_data(self, acc: np.ndarray) -> None:
+        """Everything that depends on the measured accelerations (not on the axle positions)."""
+        vel, disp = integrate_acceleration(acc, self.dt)
+        self._acc, self._vel, self._disp = acc, vel, disp
         # Direct input: u_i = z_ui + (mu/ku) a_ui + (cs/ku)(v_ui - v_si) + (ks/ku)(z_ui - z_si).
         basis = []
         for i in range(2):
@@ -407,6 +411,24 @@ class Objective:
             r = u - profile
             residual = self.filter(self._interp[0] @ r[:, 0] - self._interp[1] @ r[:, 1])
         return _Evaluation(u, u - profile, profile, q, modes, residual)
+
+    @single_threaded
+    def with_accelerations(self, acc: np.ndarray, *, gravity: float | None = None) -> Objective:
+        """The same objective on other accelerations (same axle positions, grid and filter).
+
+        Reuses every operator that depends only on the positions, so it is much cheaper than a
+        new :class:`Objective`; used to propagate noise realisations (:mod:`vbisi.noise`). The
+        copy evaluates on the plain path (a compiled path would cost more to build than one
+        evaluation saves).
+        """
+        new = copy.copy(self)
+        new.measurement = dataclasses.replace(self.measurement, acc=acc)
+        new.gravity = self.gravity if gravity is None else float(gravity)
+        new.backend = "numpy"
+        new._fast = None
+        new.nfev = 0
+        new._prepare_data(new.measurement.acc)
+        return new
 
     def __getstate__(self):
         state = dict(self.__dict__)
