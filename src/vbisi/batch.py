@@ -209,9 +209,9 @@ def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str]
     On a local cluster the workers share the file system, and writing there keeps the
     client, which competes with the workers for the cores, nearly idle.
     """
-    from vbisi.workflows import read_measurement, result_document, run_identification, write_identification
-
     import numba
+
+    from vbisi.workflows import read_measurement, result_document, run_identification, write_identification
 
     # One core per worker: the batch's parallelism is across runs, so the compiled Jacobian's
     # own threads would only oversubscribe the cores the other workers use.
