@@ -22,7 +22,7 @@ from scipy.optimize._numdiff import approx_derivative
 
 from vbisi.bridge import element_matrices, modal_basis
 from vbisi.errors import InputError
-from vbisi.fast import FastResidual, _element_patterns, _filter_sos, _modes, _sosfiltfilt
+from vbisi.fast import FastResidual, _element_patterns, _modes, _sosfiltfilt
 from vbisi.objective import Measurement, Objective
 from vbisi.params import Known, pack, unpack
 from vbisi.validate import paper_scenario
@@ -299,7 +299,7 @@ def test_sosfiltfilt_is_scipys(band):
     from vbisi.signals import ResidualFilter
 
     filt = ResidualFilter(step=0.0081, detrend_degree=None, highpass_per_m=band[0], lowpass_per_m=band[1])
-    sos = _filter_sos(filt)
+    sos = filt.sos
     x = np.random.default_rng(6).standard_normal(777)
     ntaps = 2 * sos.shape[0] + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
     out = np.empty_like(x)

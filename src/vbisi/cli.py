@@ -292,24 +292,23 @@ def _fraction(text: str) -> float:
 def _validate_figures(out: Path, results) -> None:
     from vbisi import plots
     from vbisi import validate as V
-    from vbisi.params import parameter_names
 
-    for kf in (False, True):
-        for c in [c for c in results if c.kalman == kf and c.seed == 0]:
-            r = c.result.road
-            fig = plots.figure_roads(
-                r.x,
-                r.R1,
-                r.R2,
-                x_true=r.x,
-                R_true=c.true_road,
-                title=f"Road under front and rear axle: {V.case_name(c.kalman, c.noise)}",
-                bridge_length=30.0,
-            )
-            plots.save_figure(fig, out / f"road_{V.case_name(c.kalman, c.noise)}.png")
-    by_case = {V.case_name(c.kalman, c.noise): c.ratios for c in results if c.seed == 0}
+    first = [c for c in results if c.seed == 0]
+    for c in first:
+        r = c.result.road
+        fig = plots.figure_roads(
+            r.x,
+            r.R1,
+            r.R2,
+            x_true=r.x,
+            R_true=c.true_road,
+            title=f"Road under front and rear axle: {V.case_name(c.kalman, c.noise)}",
+            bridge_length=c.result.beam.length,
+        )
+        plots.save_figure(fig, out / f"road_{V.case_name(c.kalman, c.noise)}.png")
+    by_case = {V.case_name(c.kalman, c.noise): c.ratios for c in first}
     fig = plots.figure_parameter_ratios(
-        list(parameter_names(7)), by_case, title="Identified / true (paper Table 4 cases)"
+        list(first[0].result.names), by_case, title="Identified / true (paper Table 4 cases)"
     )
     plots.save_figure(fig, out / "table4.png")
 

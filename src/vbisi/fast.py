@@ -50,6 +50,7 @@ from numba.extending import get_cython_function_address
 from vbisi._blas import single_threaded
 from vbisi.bridge import _free_dofs, shape_values
 from vbisi.errors import InputError
+from vbisi.signals import detrend_basis
 
 if TYPE_CHECKING:  # objective.py may import this module
     from vbisi.objective import Objective
@@ -555,19 +556,6 @@ def _thread_pool(n: int) -> ThreadPoolExecutor:
 # ----------------------------------------------------------------------------------- class
 
 
-def _filter_sos(filt) -> np.ndarray | None:
-    """The second-order sections :class:`vbisi.signals.ResidualFilter` applies (None: none)."""
-    fs = 1.0 / filt.step
-    hp, lp = filt.highpass_per_m, filt.lowpass_per_m
-    if hp is not None and lp is not None:
-        return scipy.signal.butter(2, [hp, lp], btype="bandpass", fs=fs, output="sos")
-    if hp is not None:
-        return scipy.signal.butter(2, hp, btype="highpass", fs=fs, output="sos")
-    if lp is not None:
-        return scipy.signal.butter(2, lp, btype="lowpass", fs=fs, output="sos")
-    return None
-
-
 def _banded(A, n_cols: int) -> tuple[np.ndarray, np.ndarray]:
     """A sparse interpolation operator as ``(start, W)``: row g is ``W[g] @ p[start[g]:][:w]``.
 
@@ -686,11 +674,10 @@ class FastResidual:
             interp += list(_banded(A, meas.n_steps))
         filt = objective.filter
         if filt.detrend_degree is not None:
-            s = np.linspace(-1.0, 1.0, self.size)
-            Q, _ = np.linalg.qr(np.polynomial.legendre.legvander(s, filt.detrend_degree))
+            Q = detrend_basis(self.size, filt.detrend_degree)
         else:
             Q = np.zeros((self.size, 0))
-        sos = _filter_sos(filt)
+        sos = filt.sos
         if sos is None:
             sos, zi, edge = np.zeros((0, 6)), np.zeros((0, 2)), 0
         else:

@@ -119,10 +119,9 @@ def _log_bounds(prior: np.ndarray, known: Known, width: float = np.log(1e3)):
 class _Counter:
     """Wraps an objective function: counts, tracks the best value, reports to a callback."""
 
-    def __init__(self, objective: Objective, callback, budget: int | None):
+    def __init__(self, objective: Objective, callback=None):
         self.objective = objective
         self.callback = callback
-        self.budget = budget
         self.best = np.inf
         self.best_x: np.ndarray | None = None
         self.nfev = 0
@@ -235,7 +234,7 @@ def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations, *, pri
 
 def _ls_worker(args):
     objective, prior, start, known, budget, prior_sigma, s2 = args
-    counter = _Counter(objective, None, None)
+    counter = _Counter(objective)
     theta, fun, nit, ok, msg, _ = _least_squares(
         counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2
     )
@@ -331,7 +330,7 @@ def identify(
         )
     )
     s2 = noise.s2
-    counter = _Counter(objective, callback, max_evaluations)
+    counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
     kw = {"prior_sigma": prior_sigma, "s2": s2}
     if optimizer == "least-squares":

@@ -482,7 +482,7 @@ def identify_joint(
     if noise_rms is not None:
         joint, s2, noise_info = _noise_weighted(joint, prior, noise_rms, rng, noise_samples)
         n_eff = float(sum(r["n_eff"] for r in noise_info))
-    counter = _Counter(joint, callback, max_evaluations)  # type: ignore[arg-type]
+    counter = _Counter(joint, callback)  # type: ignore[arg-type]
     solve = _least_squares if optimizer == "least-squares" else _nelder_mead
     theta, fun, nit, ok, msg, extra = solve(
         counter, prior, start, joint.known, max_evaluations, prior_sigma=prior_sigma, s2=s2

@@ -30,7 +30,7 @@ from vbisi.bridge import modal_basis, shape_matrix
 from vbisi.errors import InputError
 from vbisi.newmark import integrate_acceleration, newmark_modal
 from vbisi.params import GRAVITY, Known, is_feasible, parameter_names, unpack
-from vbisi.signals import ResidualFilter, interpolation_matrix, uniform_grid
+from vbisi.signals import ResidualFilter, detrend, interpolation_matrix, uniform_grid
 from vbisi.vehicle import half_car
 
 INPUT_METHODS = ("direct", "kalman")
@@ -488,9 +488,7 @@ class Objective:
         if ev is None:
             raise InputError("infeasible parameter vector", field="theta")
         deg = 0 if not self.detrend_degree else self.detrend_degree
-        from vbisi.signals import _detrend
-
-        R = [_detrend(self._interp[i] @ ev.r[:, i], deg) for i in range(2)]
+        R = [detrend(self._interp[i] @ ev.r[:, i], deg) for i in range(2)]
         return RoadEstimate(self.grid.copy(), R[0], R[1])
 
     def bridge(self, theta: np.ndarray) -> BridgeEstimate:

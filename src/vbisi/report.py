@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.signals import detrend
 
 __all__ = ["IRI_SEGMENT_M", "SECTIONS", "build_report", "write_report"]
 
@@ -435,8 +436,7 @@ def _true_front_road(inp: _Inputs) -> tuple[np.ndarray, np.ndarray] | None:
     order = np.argsort(x1)
     xs = x[on]
     rt = np.interp(xs, x1[order], r1[order])
-    deg = min(_detrend_degree(inp), xs.size - 1)
-    rt = rt - np.polyval(np.polyfit(xs, rt, deg), xs)
+    rt = detrend(rt, min(_detrend_degree(inp), xs.size - 1))  # the estimate's grid is uniform
     return xs, rt
 
 

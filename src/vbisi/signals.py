@@ -6,6 +6,7 @@ combined afterwards (which is how :mod:`vbisi.objective` gets its speed).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,8 @@ from vbisi.newmark import integrate_acceleration
 
 __all__ = [
     "ResidualFilter",
+    "detrend",
+    "detrend_basis",
     "highpass",
     "integrate_acceleration",
     "interpolation_matrix",
@@ -118,28 +121,46 @@ class ResidualFilter:
     highpass_per_m: float | None = None
     lowpass_per_m: float | None = None
 
+    def __post_init__(self):
+        # Designed once: the filter is applied at every objective evaluation.
+        object.__setattr__(self, "_sos", self._design())
+
+    def _design(self) -> np.ndarray | None:
+        fs = 1.0 / self.step
+        hp, lp = self.highpass_per_m, self.lowpass_per_m
+        if hp is not None and lp is not None:
+            return scipy.signal.butter(2, [hp, lp], btype="bandpass", fs=fs, output="sos")
+        if hp is not None:
+            return scipy.signal.butter(2, hp, btype="highpass", fs=fs, output="sos")
+        if lp is not None:
+            return scipy.signal.butter(2, lp, btype="lowpass", fs=fs, output="sos")
+        return None
+
+    @property
+    def sos(self) -> np.ndarray | None:
+        """Second-order sections of the zero-phase filter (None: trend removal only)."""
+        return self._sos
+
     def __call__(self, r: np.ndarray) -> np.ndarray:
         """Apply to ``r`` of shape (m,) or (m, k) (grid on axis 0)."""
         out = np.asarray(r, dtype=float)
         if self.detrend_degree is not None:
-            out = _detrend(out, self.detrend_degree)
-        fs = 1.0 / self.step
-        if self.highpass_per_m is not None and self.lowpass_per_m is not None:
-            sos = scipy.signal.butter(
-                2, [self.highpass_per_m, self.lowpass_per_m], btype="bandpass", fs=fs, output="sos"
-            )
-            out = scipy.signal.sosfiltfilt(sos, out, axis=0)
-        elif self.highpass_per_m is not None:
-            out = highpass(out, self.highpass_per_m, fs)
-        elif self.lowpass_per_m is not None:
-            sos = scipy.signal.butter(2, self.lowpass_per_m, btype="lowpass", fs=fs, output="sos")
-            out = scipy.signal.sosfiltfilt(sos, out, axis=0)
+            out = detrend(out, self.detrend_degree)
+        if self._sos is not None:
+            out = scipy.signal.sosfiltfilt(self._sos, out, axis=0)
         return out
 
 
-def _detrend(r: np.ndarray, degree: int) -> np.ndarray:
-    m = r.shape[0]
+@functools.lru_cache(maxsize=32)
+def detrend_basis(m: int, degree: int) -> np.ndarray:
+    """Orthonormal basis (m, degree + 1) of polynomials up to ``degree`` on ``m`` uniform points."""
     s = np.linspace(-1.0, 1.0, m)
-    V = np.polynomial.legendre.legvander(s, degree)
-    Q, _ = np.linalg.qr(V)
+    Q, _ = np.linalg.qr(np.polynomial.legendre.legvander(s, degree))
+    Q.flags.writeable = False
+    return Q
+
+
+def detrend(r: np.ndarray, degree: int) -> np.ndarray:
+    """``r`` (uniformly sampled along axis 0) less its least-squares polynomial of ``degree``."""
+    Q = detrend_basis(r.shape[0], degree)
     return r - Q @ (Q.T @ r)

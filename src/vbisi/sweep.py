@@ -21,7 +21,7 @@ import numpy as np
 from vbisi.bridge import natural_frequencies
 from vbisi.identify import identify
 from vbisi.objective import KalmanOptions, Measurement, Objective
-from vbisi.params import Known, pack
+from vbisi.params import Known, pack, unpack
 from vbisi.validate import NOISE_FREE_KALMAN, PAPER_NOISE, paper_scenario, true_road_on_grid
 
 LEVELS: tuple[float | str, ...] = (0.0, 0.001, 0.01, 0.05, 0.2, "paper")
@@ -104,9 +104,7 @@ def run_one(
     r_true = true_road_on_grid(objective, res.x_axles[:, 0], res.r[:, 0])
     row: dict[str, Any] = {"estimator": estimator.name, "level": level_label(level), "seed": seed}
     if estimator.name == "prior":
-        theta, f1, cover, road_err, nfev, wall = prior, None, np.nan, np.nan, 0, 0.0
-        from vbisi.params import unpack
-
+        theta, cover, road_err, nfev, wall = prior, np.nan, np.nan, 0, 0.0
         f1 = natural_frequencies(unpack(prior, known)[1], 1)[0]
     else:
         result = identify(objective, prior, rng=rng, max_evaluations=max_evaluations,

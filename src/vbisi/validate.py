@@ -78,10 +78,10 @@ class CaseResult:
 
 def true_road_on_grid(objective: Objective, x1: np.ndarray, r1: np.ndarray) -> np.ndarray:
     """The true road under the front axle on the objective's grid, trend removed alike."""
-    from vbisi.signals import _detrend, interpolation_matrix
+    from vbisi.signals import detrend, interpolation_matrix
 
     deg = objective.detrend_degree or 0
-    return _detrend(interpolation_matrix(x1, objective.grid) @ r1, deg)
+    return detrend(interpolation_matrix(x1, objective.grid) @ r1, deg)
 
 
 def run_case(
@@ -126,39 +126,43 @@ def table_rows(cases: list[CaseResult], n_elements: int = 7) -> list[dict[str, A
     rows = []
     for kf, noise in CASES:
         mine = [c for c in cases if c.kalman == kf and c.noise == noise]
+
         for c in mine:
-            row = {"case": _case_name(kf, noise), "kalman": int(kf), "noise": int(noise),
-                   "source": "vbisi", "seed": c.seed}  # fmt: skip
-            row.update(dict(zip(names, c.ratios.tolist(), strict=True)))
-            row.update({"f1": c.f1_ratio, "road_rms_error": c.road_error, "objective": c.fun,
-                        "evaluations": c.nfev, "wall_s": c.wall_s})  # fmt: skip
-            rows.append(row)
+            r = _row(kf, noise, "vbisi", c.seed)
+            r.update(dict(zip(names, c.ratios.tolist(), strict=True)))
+            r.update({"f1": c.f1_ratio, "road_rms_error": c.road_error, "objective": c.fun,
+                      "evaluations": c.nfev, "wall_s": c.wall_s})  # fmt: skip
+            rows.append(r)
         if len(mine) > 1:
-            row = {"case": _case_name(kf, noise), "kalman": int(kf), "noise": int(noise),
-                   "source": "vbisi-median", "seed": -1}  # fmt: skip
+            r = _row(kf, noise, "vbisi-median", -1)
             med = np.median([c.ratios for c in mine], axis=0)
-            row.update(dict(zip(names, med.tolist(), strict=True)))
-            row.update({"f1": float(np.median([c.f1_ratio for c in mine])),
-                        "road_rms_error": float(np.median([c.road_error for c in mine])),
-                        "objective": float(np.median([c.fun for c in mine])),
-                        "evaluations": int(np.median([c.nfev for c in mine])),
-                        "wall_s": float(np.median([c.wall_s for c in mine]))})  # fmt: skip
-            rows.append(row)
+            r.update(dict(zip(names, med.tolist(), strict=True)))
+            r.update({"f1": float(np.median([c.f1_ratio for c in mine])),
+                      "road_rms_error": float(np.median([c.road_error for c in mine])),
+                      "objective": float(np.median([c.fun for c in mine])),
+                      "evaluations": int(np.median([c.nfev for c in mine])),
+                      "wall_s": float(np.median([c.wall_s for c in mine]))})  # fmt: skip
+            rows.append(r)
         if mine:
-            row = {"case": _case_name(kf, noise), "kalman": int(kf), "noise": int(noise),
-                   "source": "paper", "seed": -1}  # fmt: skip
-            row.update({n: np.nan for n in names})
-            row.update(dict(zip(PAPER_TABLE4_COLUMNS, PAPER_TABLE4[(kf, noise)], strict=True)))
-            row.update({"f1": np.nan, "road_rms_error": np.nan, "objective": np.nan,
-                        "evaluations": 1000, "wall_s": np.nan})  # fmt: skip
-            rows.append(row)
+            r = _row(kf, noise, "paper", -1)
+            r.update({n: np.nan for n in names})
+            r.update(dict(zip(PAPER_TABLE4_COLUMNS, PAPER_TABLE4[(kf, noise)], strict=True)))
+            r.update({"f1": np.nan, "road_rms_error": np.nan, "objective": np.nan,
+                      "evaluations": 1000, "wall_s": np.nan})  # fmt: skip
+            rows.append(r)
     return rows
 
 
-def _case_name(kf: bool, noise: bool) -> str:
-    return f"{'kalman' if kf else 'direct'}-{'noise' if noise else 'noise-free'}"
+def _row(kf: bool, noise: bool, source: str, seed: int) -> dict[str, Any]:
+    return {
+        "case": case_name(kf, noise),
+        "kalman": int(kf),
+        "noise": int(noise),
+        "source": source,
+        "seed": seed,
+    }
 
 
 def case_name(kf: bool, noise: bool) -> str:
     """``direct-noise-free``, ``kalman-noise`` ..."""
-    return _case_name(kf, noise)
+    return f"{'kalman' if kf else 'direct'}-{'noise' if noise else 'noise-free'}"
