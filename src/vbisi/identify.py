@@ -304,16 +304,11 @@ def identify(
         raise InputError(
             f"must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}", field="method.optimizer"
         )
-    if max_evaluations < 1:
-        raise InputError("must be >= 1", field="method.max_evaluations")
     known = objective.known
     prior = np.asarray(prior, dtype=float)
     if not is_feasible(prior, known):
         raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
-    if prior_sigma is not None:
-        ps = np.broadcast_to(np.asarray(prior_sigma, dtype=float), prior.shape)
-        if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
-            raise InputError("must be > 0", field="method.prior_sigma")
+    _check_budget_and_prior_width(max_evaluations, prior_sigma, prior.shape)
     rng = np.random.default_rng(rng)
     start = draw_start(prior, start_spread, rng, known) if start is None else np.asarray(start, float)
     if not is_feasible(start, known):
@@ -355,10 +350,7 @@ def identify(
         theta, fun, nit, ok, msg, extra = _differential_evolution(
             counter, prior, start, known, max_evaluations, start_spread, rng, **kw
         )
-    if prior_sigma is None or s2 <= 0:
-        # Plain least squares: never report worse than the best point evaluated.
-        if counter.best_x is not None and counter.best < fun:
-            theta, fun = counter.best_x, counter.best
+    theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
     vehicle, beam = unpack(theta, known)
     unc = None
     if uncertainty and noise.n_eff > 0:
@@ -391,6 +383,23 @@ def identify(
         extra=extra,
         uncertainty=unc,
     )
+
+
+def _check_budget_and_prior_width(max_evaluations: int, prior_sigma, shape) -> None:
+    """Validate the evaluation budget and the prior's log-width (shared with joint fits)."""
+    if max_evaluations < 1:
+        raise InputError("must be >= 1", field="method.max_evaluations")
+    if prior_sigma is not None:
+        ps = np.broadcast_to(np.asarray(prior_sigma, dtype=float), shape)
+        if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
+            raise InputError("must be > 0", field="method.prior_sigma")
+
+
+def _never_worse_than_seen(counter: _Counter, theta, fun, prior_sigma, s2):
+    """Plain least squares reports the best point it evaluated (a MAP fit its own optimum)."""
+    if (prior_sigma is None or s2 <= 0) and counter.best_x is not None and counter.best < fun:
+        return counter.best_x, counter.best
+    return theta, fun
 
 
 def _log_modal(theta: np.ndarray, known: Known) -> tuple[float, float]:

@@ -31,9 +31,11 @@ from vbisi.errors import InputError
 from vbisi.identify import (
     DEFAULT_OPTIMIZER,
     IdentificationResult,
+    _check_budget_and_prior_width,
     _Counter,
     _least_squares,
     _nelder_mead,
+    _never_worse_than_seen,
     _uncertainty,
     draw_start,
 )
@@ -455,8 +457,6 @@ def identify_joint(
             f"must be one of {', '.join(JOINT_OPTIMIZERS)} for a joint identification; got {optimizer!r}",
             field="method.optimizer",
         )
-    if max_evaluations < 1:
-        raise InputError("must be >= 1", field="method.max_evaluations")
     prior = np.asarray(prior, dtype=float)
     if prior.shape == (len(joint._single_names),):
         prior = joint.combine(prior)
@@ -467,10 +467,7 @@ def identify_joint(
         )
     if not joint.feasible(prior):
         raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
-    if prior_sigma is not None:
-        ps = np.broadcast_to(np.asarray(prior_sigma, dtype=float), prior.shape)
-        if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
-            raise InputError("must be > 0", field="method.prior_sigma")
+    _check_budget_and_prior_width(max_evaluations, prior_sigma, prior.shape)
     rng = np.random.default_rng(rng)
     if start is None:
         start = _draw_joint_start(joint, prior, start_spread, rng)
@@ -487,10 +484,7 @@ def identify_joint(
     theta, fun, nit, ok, msg, extra = solve(
         counter, prior, start, joint.known, max_evaluations, prior_sigma=prior_sigma, s2=s2
     )
-    if prior_sigma is None or s2 <= 0:
-        # Plain least squares: never report worse than the best point evaluated.
-        if counter.best_x is not None and counter.best < fun:
-            theta, fun = counter.best_x, counter.best
+    theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if noise_info:
         extra["noise"] = {"runs": noise_info, "s2": s2}
