@@ -22,7 +22,7 @@ from scipy.optimize._numdiff import approx_derivative
 
 from vbisi.bridge import element_matrices, modal_basis
 from vbisi.errors import InputError
-from vbisi.fast import FastResidual, _element_patterns, _modes, _sosfiltfilt
+from vbisi.fast import FastResidual, _element_patterns, _modes, _sosfiltfilt, _steady_gains
 from vbisi.objective import Measurement, Objective
 from vbisi.params import Known, pack, unpack
 from vbisi.validate import paper_scenario
@@ -295,17 +295,36 @@ def test_element_patterns_match_bridge():
 
 
 @pytest.mark.parametrize("band", [(0.25, 3.0), (0.25, None), (None, 3.0)])
-def test_sosfiltfilt_is_scipys(band):
+@pytest.mark.parametrize("offset", [0.0, 40.0])
+def test_sosfiltfilt_is_scipys(band, offset):
+    """Direct form I with steady-state starts is scipy's sosfiltfilt to rounding."""
     from vbisi.signals import ResidualFilter
 
     filt = ResidualFilter(step=0.0081, detrend_degree=None, highpass_per_m=band[0], lowpass_per_m=band[1])
     sos = filt.sos
-    x = np.random.default_rng(6).standard_normal(777)
+    # A large offset and a trend make the steady-state initial conditions matter.
+    x = np.random.default_rng(6).standard_normal(777) + offset * (1.0 + np.linspace(0.0, 1.0, 777))
     ntaps = 2 * sos.shape[0] + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
     out = np.empty_like(x)
-    _sosfiltfilt(sos, scipy.signal.sosfilt_zi(sos), 3 * ntaps, x, out)
-    assert np.array_equal(out, scipy.signal.sosfiltfilt(sos, x))
-    np.testing.assert_allclose(out, filt(x), rtol=0, atol=0)
+    _sosfiltfilt(sos, _steady_gains(sos), 3 * ntaps, x, out)
+    ref = scipy.signal.sosfiltfilt(sos, x)
+    assert np.abs(out - ref).max() <= 1e-12 * np.abs(x).max()
+    assert np.abs(filt(x) - ref).max() == 0.0  # the plain path is scipy's
+
+
+@pytest.mark.parametrize("order", [1, 3, 5])
+def test_direct_form_one_any_sections(order):
+    """Odd orders (a first-order section) and more than two sections (the general loop)."""
+    sos = scipy.signal.butter(order, [0.02, 0.3], btype="bandpass", output="sos")
+    x = np.random.default_rng(order).standard_normal(900) + 3.0
+    ntaps = 2 * sos.shape[0] + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
+    out = np.empty_like(x)
+    _sosfiltfilt(sos, _steady_gains(sos), 3 * ntaps, x, out)
+    ref = scipy.signal.sosfiltfilt(sos, x)
+    assert np.abs(out - ref).max() <= 1e-11 * np.abs(x).max()
+    hp = scipy.signal.butter(3, 0.1, btype="highpass", output="sos")  # 2 sections, one first-order
+    _sosfiltfilt(hp, _steady_gains(hp), 3 * (2 * 2 + 1 - 1), x, out)
+    assert np.abs(out - scipy.signal.sosfiltfilt(hp, x)).max() <= 1e-12 * np.abs(x).max()
 
 
 def test_parts_give_the_kalman_objective(clean):

@@ -595,3 +595,27 @@ def test_docstring_examples():
 
     failures, _ = doctest.testmod(kf, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert failures == 0
+
+
+@pytest.mark.parametrize("n", [4, 5, 12])
+def test_steady_closed_loop_equals_plain_loop(n):
+    """The compiled closed-loop filter/smoother (stack work vectors for n = 4, 12; the general
+    kernel for n = 5) gives the predict / update / RTS loop's states and innovations."""
+    rng = np.random.default_rng(n)
+    m = max(1, n - 2)
+    F = scipy.linalg.expm(DT * 50.0 * (rng.standard_normal((n, n)) - 2.0 * np.eye(n)))
+    H = rng.standard_normal((m, n))
+    Q = np.diag(rng.uniform(0.1, 1.0, n)) * 1e-3
+    R = np.diag(rng.uniform(0.1, 1.0, m)) * 1e-2
+    s = rng.standard_normal((700, m))
+    x0 = rng.standard_normal(n)
+    G, P = kf.steady_state_gain(F, H, Q, R)
+    L = np.eye(n) - G @ H
+    J = np.linalg.solve(P, F @ (L @ P @ L.T + G @ R @ G.T)).T
+    for smooth in (True, False):
+        got = kf._steady_closed_loop(F, H, G, J, s, x0, smooth)
+        ref = kf._steady_numpy(F, H, G, J, s, x0, smooth)
+        for a, b in zip(got, ref, strict=True):
+            assert a.shape == b.shape
+            if b.size:
+                assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()

@@ -14,9 +14,10 @@ theta-dependent step inside one numba kernel:
    recursion of :func:`vbisi.newmark.newmark_modal` (same arithmetic), fused per time step
    with the bridge profile under each axle ``N(x_i) . y`` (Eq. 24);
 5. the profile interpolated onto the common grid (the objective's sparse 6-point Lagrange
-   weights), the polynomial trend removed and the zero-phase Butterworth filter applied exactly
-   as :func:`scipy.signal.sosfiltfilt` does it (odd padding of its default length, initial
-   conditions from :func:`scipy.signal.sosfilt_zi`);
+   weights), the polynomial trend removed and the zero-phase Butterworth filter of
+   :func:`scipy.signal.sosfiltfilt` applied (odd padding of its default length, the initial
+   conditions of :func:`scipy.signal.sosfilt_zi`; each section in direct form I, the same
+   filter to rounding);
 6. the vehicle part ``F(U1) - F(U2)`` as a combination of the objective's pre-filtered basis
    signals.
 
@@ -43,7 +44,6 @@ from typing import TYPE_CHECKING
 import llvmlite.binding
 import numba
 import numpy as np
-import scipy.signal
 from numba import types
 from numba.extending import get_cython_function_address
 
@@ -56,6 +56,9 @@ if TYPE_CHECKING:  # objective.py may import this module
     from vbisi.objective import Objective
 
 __all__ = ["FastResidual"]
+
+_FM = {"contract"}
+"""numba fastmath flags of the time loops: fused multiply-adds (rounding-level changes only)."""
 
 _EPS_2POINT = float(np.finfo(float).eps ** 0.5)
 """scipy's default relative step of a 2-point difference (where the requested one is zero)."""
@@ -181,26 +184,65 @@ def _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat):  # pragma
     return w2, cm, phi_ext, ints[4]
 
 
-@numba.njit(cache=True, fastmath=False)
-def _sosfilt_inplace(sos, zi, scale, x):  # pragma: no cover - compiled
-    """scipy's ``_sosfilt`` on ``x`` in place, starting from the state ``zi * scale``."""
+@numba.njit(cache=True, fastmath=_FM)
+def _sosfilt_inplace(sos, gain, scale, x):  # pragma: no cover - compiled
+    """``scipy.signal.sosfilt(sos, x, zi=sosfilt_zi(sos) * scale)`` in place, in direct form I.
+
+    scipy runs each section in transposed direct form II, whose state update puts two
+    dependent multiply-adds per sample on the critical path; direct form I
+    (``y_k = b0 x_k + b1 x_k-1 + b2 x_k-2 - a2 y_k-2 - a1 y_k-1``) puts one there, so the
+    recursion runs about twice as fast. The same filter to rounding (tests/test_fast.py:
+    1e-12 of the signal). scipy's initial state is the steady state of a constant input
+    ``scale``; here that is the past inputs and outputs of section ``s`` at ``gain[s] * scale``
+    and ``gain[s + 1] * scale`` (``gain`` of :func:`_steady_gains`).
+    """
     ns = sos.shape[0]
-    z = np.empty((ns, 2))
+    if ns == 2:  # the residual filter: both sections in one pass, their recursions overlap
+        b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+        b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+        u1 = u2 = gain[0] * scale
+        v1 = v2 = gain[1] * scale
+        y1 = y2 = gain[2] * scale
+        for k in range(x.size):
+            u = x[k]
+            v = (b00 * u + b01 * u1 + b02 * u2 - a02 * v2) - a01 * v1
+            y = (b10 * v + b11 * v1 + b12 * v2 - a12 * y2) - a11 * y1
+            u2 = u1
+            u1 = u
+            v2 = v1
+            v1 = v
+            y2 = y1
+            y1 = y
+            x[k] = y
+        return
     for s in range(ns):
-        z[s, 0] = zi[s, 0] * scale
-        z[s, 1] = zi[s, 1] * scale
-    for k in range(x.size):
-        x_cur = x[k]
-        for s in range(ns):
-            x_new = sos[s, 0] * x_cur + z[s, 0]
-            z[s, 0] = sos[s, 1] * x_cur - sos[s, 4] * x_new + z[s, 1]
-            z[s, 1] = sos[s, 2] * x_cur - sos[s, 5] * x_new
-            x_cur = x_new
-        x[k] = x_cur
+        b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+        u1 = u2 = gain[s] * scale
+        y1 = y2 = gain[s + 1] * scale
+        for k in range(x.size):
+            u = x[k]
+            y = (b0 * u + b1 * u1 + b2 * u2 - a2 * y2) - a1 * y1
+            u2 = u1
+            u1 = u
+            y2 = y1
+            y1 = y
+            x[k] = y
 
 
-@numba.njit(cache=True, fastmath=False)
-def _sosfiltfilt(sos, zi, edge, x, out):  # pragma: no cover - compiled
+def _steady_gains(sos: np.ndarray) -> np.ndarray:
+    """DC gain of the first ``s`` sections of ``sos``, ``s = 0 ... n_sections`` (``gain[0] = 1``).
+
+    For a constant input ``c`` section ``s`` sees ``gain[s] * c`` and puts out
+    ``gain[s + 1] * c``: the state :func:`scipy.signal.sosfilt_zi` starts ``sosfiltfilt`` from.
+    """
+    g = np.ones(sos.shape[0] + 1)
+    for s, (b0, b1, b2, _, a1, a2) in enumerate(sos):
+        g[s + 1] = g[s] * (b0 + b1 + b2) / (1.0 + a1 + a2)
+    return g
+
+
+@numba.njit(cache=True, fastmath=_FM)
+def _sosfiltfilt(sos, gain, edge, x, out):  # pragma: no cover - compiled
     """``scipy.signal.sosfiltfilt(sos, x, padtype="odd", padlen=edge)`` into ``out``."""
     m = x.size
     ext = np.empty(m + 2 * edge)
@@ -210,17 +252,17 @@ def _sosfiltfilt(sos, zi, edge, x, out):  # pragma: no cover - compiled
         ext[edge + m + j] = 2.0 * xl - x[m - 2 - j]
     for j in range(m):
         ext[edge + j] = x[j]
-    _sosfilt_inplace(sos, zi, ext[0], ext)
+    _sosfilt_inplace(sos, gain, ext[0], ext)
     n = ext.size
     rev = np.empty(n)
     for j in range(n):
         rev[j] = ext[n - 1 - j]
-    _sosfilt_inplace(sos, zi, rev[0], rev)
+    _sosfilt_inplace(sos, gain, rev[0], rev)
     for j in range(m):
         out[j] = rev[n - 1 - edge - j]
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile(
     phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
 ):  # pragma: no cover - compiled
@@ -307,7 +349,7 @@ def _bridge_profile(
     return p0, p1
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=_FM)
 def _interp_diff(start0, W0, p0, start1, W1, p1, out):  # pragma: no cover - compiled
     """``out = A0 @ p0 - A1 @ p1`` for banded interpolation operators (row g: weights
     ``W[g, :]`` on samples ``start[g], start[g] + 1, ...``)."""
@@ -341,7 +383,7 @@ def _interp_diff(start0, W0, p0, start1, W1, p1, out):  # pragma: no cover - com
         out[g] = s0 - s1
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=_FM)
 def _detrend_inplace(QT, r):  # pragma: no cover - compiled
     """``r - Q (Q^T r)`` for orthonormal columns ``Q = QT.T`` (four partial sums per dot)."""
     nq, m = QT.shape
@@ -400,7 +442,7 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
     """``F(A0 @ p0 - A1 @ p1)`` into ``out`` (m,); False (and ``out`` untouched) if infeasible."""
     (total_mass, wheelbase, inertia_factor, gravity, dt, n_elements, n_pad, dof_map, l3, ml,
      ke_pat, me_pat, acc, elem0, N0, elem1, N1, dof_table, k_start, k_stop, start0, W0,
-     start1, W1, _ut0, _ut1, QT, sos, zi, edge) = c  # fmt: skip
+     start1, W1, _ut0, _ut1, QT, sos, gain, edge) = c  # fmt: skip
     if not _feasible(theta, total_mass, wheelbase):
         return False
     w2, cm, phi, info = _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat)
@@ -413,21 +455,21 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
     _interp_diff(start0, W0, p0, start1, W1, p1, out)
     _detrend_inplace(QT, out)
     if sos.shape[0]:
-        _sosfiltfilt(sos, zi, edge, out, out)
+        _sosfiltfilt(sos, gain, edge, out, out)
     return True
 
 
 @numba.njit(cache=True, fastmath=False)
 def _input_part(u, c, m):  # pragma: no cover - compiled
     """``F(A0 @ u[:, 0] - A1 @ u[:, 1])``: the filtered input-profile part on the grid."""
-    start0, W0, start1, W1, QT, sos, zi, edge = c[20], c[21], c[22], c[23], c[26], c[27], c[28], c[29]
+    start0, W0, start1, W1, QT, sos, gain, edge = c[20], c[21], c[22], c[23], c[26], c[27], c[28], c[29]
     out = np.empty(m)
     u0 = np.ascontiguousarray(u[:, 0])
     u1 = np.ascontiguousarray(u[:, 1])
     _interp_diff(start0, W0, u0, start1, W1, u1, out)
     _detrend_inplace(QT, out)
     if sos.shape[0]:
-        _sosfiltfilt(sos, zi, edge, out, out)
+        _sosfiltfilt(sos, gain, edge, out, out)
     return out
 
 
@@ -446,7 +488,7 @@ def _bridge_part(theta, c, out):  # pragma: no cover - compiled
     return _bridge_part_into(theta, c, out, ())
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=_FM)
 def _vehicle_into(theta, c, bridge, out):  # pragma: no cover - compiled
     """``out = F(U1) - F(U2) - bridge`` from the pre-filtered basis signals (Eq. 1 rows 3-4)."""
     UT0, UT1 = c[24], c[25]
@@ -679,7 +721,7 @@ class FastResidual:
             Q = np.zeros((self.size, 0))
         sos = filt.sos
         if sos is None:
-            sos, zi, edge = np.zeros((0, 6)), np.zeros((0, 2)), 0
+            sos, gain, edge = np.zeros((0, 6)), np.ones(1), 0
         else:
             # scipy.signal.sosfiltfilt's defaults: odd extension of 3 * ntaps samples.
             ntaps = 2 * sos.shape[0] + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
@@ -689,7 +731,7 @@ class FastResidual:
                     f"the residual grid has {self.size} points; its filter needs more than {edge}",
                     field="x",
                 )
-            zi = scipy.signal.sosfilt_zi(sos)
+            gain = _steady_gains(sos)
         self._consts = (
             float(known.M),
             float(known.D),
@@ -716,7 +758,7 @@ class FastResidual:
             np.ascontiguousarray(objective._u_basis_f[1].T, dtype=float),
             np.ascontiguousarray(Q.T, dtype=float),
             np.ascontiguousarray(sos, dtype=float),
-            np.ascontiguousarray(zi, dtype=float),
+            np.ascontiguousarray(gain, dtype=float),
             int(edge),
         )
         # Columns a bridge part depends on: d1, mu1, mu2 (contact forces) and the beam.

@@ -37,6 +37,7 @@ import numba
 import numpy as np
 import scipy.linalg
 
+from vbisi._stack import stack_empty
 from vbisi.errors import ConvergenceError, InputError
 
 __all__ = [
@@ -702,53 +703,93 @@ def _rts_numba(F, x_filt, P_filt, x_pred, P_pred, want_cov):
     return xs, Ps, -1
 
 
-@numba.njit(cache=True)
-def _steady_numba(Ft, Ht, Gt, Jt, s, x0, smooth):
-    # Transposed (column-major) operands so every inner loop is a contiguous axpy.
-    n_steps, m = s.shape
-    n = Ft.shape[0]
-    x_filt = np.empty((n_steps, n))
-    x_pred = np.empty((n_steps, n))
-    innov = np.empty((n_steps, m))
-    xs = np.empty((n_steps, n)) if smooth else np.empty((0, n))
-    x = x0.copy()
-    xf = np.empty(n)
-    d = np.empty(m)
-    dx = np.empty(n)
-    for k in range(n_steps):
-        if k > 0:  # x = F x_filt[k-1]
-            for i in range(n):
-                x[i] = 0.0
-            for j in range(n):
-                xj = xf[j]
-                for i in range(n):
-                    x[i] += Ft[j, i] * xj
-        x_pred[k] = x
-        for i in range(m):  # d = s_k - H x
-            d[i] = s[k, i]
+@numba.njit(cache=True, fastmath={"contract"})
+def _affine_recursion(At, b, y0, reverse, width):  # pragma: no cover - compiled
+    """``y_k = A y_(k-1) + b_k`` from ``y_(-1) = y0`` (``reverse``: from the last row back).
+
+    ``At`` is ``A`` transposed, so the inner loop is a contiguous axpy. ``width`` is a tuple of
+    length n: the state size as a compile-time constant, so that the work vectors live on the
+    stack (:func:`_affine_recursion_any` takes any n).
+    """
+    n_steps = b.shape[0]
+    n = len(width)
+    y = np.empty((n_steps, n))
+    prev = stack_empty(len(width), np.float64)
+    cur = stack_empty(len(width), np.float64)
+    for i in range(n):
+        prev[i] = y0[i]
+    for t in range(n_steps):
+        k = n_steps - 1 - t if reverse else t
+        for i in range(n):
+            cur[i] = b[k, i]
         for j in range(n):
-            xj = x[j]
-            for i in range(m):
-                d[i] -= Ht[j, i] * xj
-        innov[k] = d
-        for i in range(n):  # x_filt = x + G d
-            xf[i] = x[i]
-        for j in range(m):
-            dj = d[j]
+            pj = prev[j]
             for i in range(n):
-                xf[i] += Gt[j, i] * dj
-        x_filt[k] = xf
-    if smooth:
-        xs[n_steps - 1] = x_filt[n_steps - 1]
-        for k in range(n_steps - 2, -1, -1):
+                cur[i] += At[j, i] * pj
+        for i in range(n):
+            prev[i] = cur[i]
+            y[k, i] = cur[i]
+    return y
+
+
+@numba.njit(cache=True, fastmath={"contract"})
+def _affine_recursion_any(At, b, y0, reverse):  # pragma: no cover - compiled
+    """:func:`_affine_recursion` for a state size not known at compile time."""
+    n_steps, n = b.shape
+    y = np.empty((n_steps, n))
+    prev = y0.copy()
+    cur = np.empty(n)
+    for t in range(n_steps):
+        k = n_steps - 1 - t if reverse else t
+        for i in range(n):
+            cur[i] = b[k, i]
+        for j in range(n):
+            pj = prev[j]
             for i in range(n):
-                dx[i] = xs[k + 1, i] - x_pred[k + 1, i]
-                xf[i] = x_filt[k, i]
-            for j in range(n):
-                dj = dx[j]
-                for i in range(n):
-                    xf[i] += Jt[j, i] * dj
-            xs[k] = xf
+                cur[i] += At[j, i] * pj
+        for i in range(n):
+            prev[i] = cur[i]
+            y[k, i] = cur[i]
+    return y
+
+
+_WIDTHS = {n: (0,) * n for n in (4, 6, 12)}
+"""Extended-state sizes ``2 n_dof + 2 n_input`` compiled with stack work vectors: sprung mass
+(4), quarter car (6), half car (12)."""
+
+
+def _recursion(At: np.ndarray, b: np.ndarray, y0: np.ndarray, reverse: bool) -> np.ndarray:
+    width = _WIDTHS.get(b.shape[1])
+    if width is None:
+        return _affine_recursion_any(At, b, y0, reverse)
+    return _affine_recursion(At, b, y0, reverse, width)
+
+
+def _steady_closed_loop(F, H, G, J, s, x0, smooth):
+    """:func:`_steady_numpy` in closed-loop form: two compiled recursions and BLAS products.
+
+    ``x_filt[k] = (I - G H) F x_filt[k-1] + G s_k`` needs one n x n product per step instead
+    of the three of predict / innovation / update, and the smoother
+    ``xs[k] = J xs[k+1] + (I - J F) x_filt[k]`` one instead of two; ``G s_k``, ``x_pred``, the
+    innovations and ``(I - J F) x_filt`` are whole-record matrix products. The same values to
+    rounding (tests/test_kalman.py holds it to the plain loop).
+    """
+    n = F.shape[0]
+    eye = np.eye(n)
+    L = eye - G @ H
+    ct = np.ascontiguousarray
+    b = s @ G.T
+    b[0] += L @ x0  # x_filt[0] = x0 + G (s_0 - H x0)
+    x_filt = _recursion(ct((L @ F).T), b, np.zeros(n), False)
+    x_pred = np.empty_like(x_filt)
+    x_pred[0] = x0
+    x_pred[1:] = x_filt[:-1] @ F.T
+    innov = s - x_pred @ H.T
+    if not smooth:
+        return x_filt, x_pred, innov, np.empty((0, n))
+    c = x_filt @ (eye - J @ F).T
+    c[-1] = x_filt[-1]
+    xs = _recursion(ct(J.T), c, np.zeros(n), True)
     return x_filt, x_pred, innov, xs
 
 
@@ -1095,8 +1136,7 @@ def _steady_filter_smoother(F, H, Q, R, s, x0, smooth, backend):
     Pf = L @ P @ L.T + G @ R @ G.T  # steady filtered covariance (Joseph form)
     J = scipy.linalg.solve(P, F @ Pf, assume_a="pos").T  # steady smoother gain
     if backend == "numba":
-        ct = np.ascontiguousarray
-        x_filt, x_pred, innov, xs = _steady_numba(ct(F.T), ct(H.T), ct(G.T), ct(J.T), s, x0, smooth)
+        x_filt, x_pred, innov, xs = _steady_closed_loop(F, H, G, J, s, x0, smooth)
     else:
         x_filt, x_pred, innov, xs = _steady_numpy(F, H, G, J, s, x0, smooth)
     # sum_k d_k^T S^-1 d_k = <S^-1, sum_k d_k d_k^T>

@@ -445,6 +445,12 @@ class Objective:
             self._fast = FastResidual(base)
         return self._fast
 
+    @single_threaded
+    def _kalman_residual(self, theta: np.ndarray) -> np.ndarray:
+        # The filter's whole-record products are small: threaded BLAS would only add waits.
+        vehicle, _ = unpack(theta, self.known)
+        return self.fast.input_part(self._input(vehicle)) - self.fast.bridge_part(theta)
+
     def residual(self, theta: np.ndarray) -> np.ndarray:
         """The filtered residual ``F(R1 - R2)`` on the grid, shape (m,); all inf if infeasible."""
         if self.backend == "numba":
@@ -454,8 +460,7 @@ class Objective:
                 return np.full(self.grid.size, np.inf)
             if self.input == "direct":
                 return self.fast.residual(theta)
-            vehicle, _ = unpack(theta, self.known)
-            return self.fast.input_part(self._input(vehicle)) - self.fast.bridge_part(theta)
+            return self._kalman_residual(theta)
         ev = self._evaluate(theta)
         if ev is None:
             return np.full(self.grid.size, np.inf)
