@@ -619,3 +619,25 @@ def test_steady_closed_loop_equals_plain_loop(n):
             assert a.shape == b.shape
             if b.size:
                 assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+
+
+@pytest.mark.parametrize("smoother", [True, False])
+def test_steady_input_equals_estimate_input(half_car_response, smoother):
+    """SteadyInput (the objective's hot path) is estimate_input(gain="steady") for any vehicle."""
+    (M, C, K, Fu), acc, z, _ = half_car_response
+    rng = np.random.default_rng(21)
+    acc = acc + 0.05 * rng.normal(size=acc.shape)
+    z = z + 1e-3 * rng.normal(size=z.shape)
+    steady = kf.SteadyInput(acc, z, DT, kf.TABLE3_Q, kf.TABLE3_R, tyre_rows=[2, 3], smoother=smoother)
+    for scale in (1.0, 1.3):  # the same record, another vehicle
+        Ks = K * scale
+        ref = kf.estimate_input(
+            M, C, Ks, Fu * scale, acc, z, DT, adaptive=False, gain="steady", smoother=smoother
+        )
+        got = steady(M, C, Ks, Fu * scale)
+        assert got.shape == ref.u.shape
+        assert np.abs(got - ref.u).max() <= 1e-12 * np.abs(ref.u).max()
+    with pytest.raises(InputError, match="r"):
+        kf.SteadyInput(acc, z, DT, kf.TABLE3_Q, -kf.TABLE3_R, tyre_rows=[2, 3])
+    with pytest.raises(InputError):
+        kf.SteadyInput(acc, z[:, :3], DT, kf.TABLE3_Q, kf.TABLE3_R, tyre_rows=[2, 3])

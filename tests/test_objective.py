@@ -119,6 +119,17 @@ def test_kalman_input_agrees_with_direct_on_noise_free_data(paper_case):
         np.abs((us - ud)[c.measurement.t > 1.0] - (us - ud)[c.measurement.t > 1.0].mean(0)).max()
         < 1e-3 * np.abs(ud).max()
     )
+    # Its record-dependent set-up is cached; other Kalman settings on the same objective are
+    # honoured (not the cached ones), and the compiled residual equals the plain one.
+    assert np.array_equal(kf_steady.input_profile(c.truth), us)
+    kf_steady.kalman = dataclasses.replace(kf_steady.kalman, smoother=False)
+    assert np.abs(kf_steady.input_profile(c.truth) - us).max() > 1e-9 * np.abs(us).max()
+    kf_steady.kalman = dataclasses.replace(kf_steady.kalman, smoother=True)
+    assert np.array_equal(kf_steady.input_profile(c.truth), us)
+    plain = Objective(c.measurement, c.known, input="kalman", backend="numpy", kalman=kf_steady.kalman)
+    theta = c.truth * 1.01
+    ref = plain.residual(theta)
+    assert np.abs(kf_steady.residual(theta) - ref).max() <= 1e-9 * np.abs(ref).max()
 
 
 def test_bad_measurements_are_input_errors(paper_case):

@@ -15,7 +15,8 @@ residual filter (:data:`vbisi.config.METHOD_DEFAULTS`: 2 Hz high-pass, 3 cycles/
    speed);
 4. forward simulation (:func:`vbisi.simulate.simulate`), paper case and 40 elements;
 5. :func:`vbisi.identify.identify` on the noise-free paper case with the identification
-   defaults, plain and with FastResidual's residual swapped in;
+   defaults, plain and with FastResidual's residual swapped in, and with the paper's
+   Nelder-Mead at a budget of 10,000 evaluations;
 6. peak traced memory (tracemalloc: NumPy and Python allocations; numba's own allocations are
    not traced).
 
@@ -53,6 +54,7 @@ TARGETS = {
     "kalman_one": 500.0,  # evals/s, one core
     "simulate_paper_ms": 20.0,
     "simulate_40_ms": 100.0,
+    "identify_s": 1.0,  # wall, paper case noise-free, default method
 }
 
 
@@ -440,16 +442,22 @@ def run(args: argparse.Namespace, file=None) -> int:
     # 5. identify -----------------------------------------------------------------------------
     if not args.quick:
         table.section("identify, paper case noise-free, identification defaults (wall per run)")
-        for label, backend in (
-            ("plain Objective (backend numpy)", "numpy"),
-            ("compiled FastResidual (backend numba, the default)", "numba"),
+        n_id = max(1, min(3, repeats // 2))
+        for label, backend, optimizer, budget in (
+            ("plain Objective (backend numpy)", "numpy", None, None),
+            ("compiled FastResidual (backend numba, the default)", "numba", None, None),
+            ("Nelder-Mead, 10,000 evaluations (compiled)", "numba", "nelder-mead", 10000),
         ):
-            t, res = _time_identify(case, backend, max(1, min(3, repeats // 2)))
+            t, res = _time_identify(case, backend, n_id, optimizer=optimizer, max_evaluations=budget)
             ratio = np.abs(res.x / case.truth - 1).max()
+            verdict = ""
+            if optimizer is None and backend == "numba":
+                verdict = _verdict(t.wall <= TARGETS["identify_s"], f"<= {TARGETS['identify_s']:.0f} s")
             table.add(
                 label,
                 f"{t.wall:.2f} s",
                 f"cpu {t.cpu:.2f} s, {res.nfev} evaluations, max |theta/true - 1| {ratio:.1e}",
+                verdict,
             )
 
     # 6. memory -------------------------------------------------------------------------------
@@ -507,7 +515,16 @@ def _time_simulation(n_elements: int | None, repeats: int) -> tuple[Timing, int]
     return time_call(once, repeats), out["res"].iterations
 
 
-def _time_identify(case: _Case, backend: str, repeats: int):
+def _time_identify(
+    case: _Case,
+    backend: str,
+    repeats: int,
+    *,
+    optimizer: str | None = None,
+    max_evaluations: int | None = None,
+):
+    """Wall time of :func:`vbisi.identify.identify` with the identification defaults (objective
+    construction included), optionally another optimizer or budget."""
     from vbisi.identify import identify
 
     md = METHOD_DEFAULTS
@@ -518,8 +535,9 @@ def _time_identify(case: _Case, backend: str, repeats: int):
                         lowpass_per_m=md["lowpass_per_m"], detrend_degree=md["detrend_degree"],
                         backend=backend)  # fmt: skip
         out["res"] = identify(
-            obj, case.truth, optimizer=md["optimizer"], start_spread=md["start_spread"],
-            rng=np.random.default_rng(md["seed"]), max_evaluations=md["max_evaluations"],
+            obj, case.truth, optimizer=optimizer or md["optimizer"], start_spread=md["start_spread"],
+            rng=np.random.default_rng(md["seed"]),
+            max_evaluations=max_evaluations or md["max_evaluations"],
             prior_sigma=md["prior_sigma"], noise_rms=md["noise_rms"],
         )  # fmt: skip
 

@@ -50,6 +50,7 @@ __all__ = [
     "ExtendedModel",
     "InputEstimate",
     "KalmanResult",
+    "SteadyInput",
     "estimate_input",
     "extended_model",
     "kalman_filter",
@@ -765,14 +766,15 @@ def _recursion(At: np.ndarray, b: np.ndarray, y0: np.ndarray, reverse: bool) -> 
     return _affine_recursion(At, b, y0, reverse, width)
 
 
-def _steady_closed_loop(F, H, G, J, s, x0, smooth):
+def _steady_closed_loop(F, H, G, J, s, x0, smooth, innovations=True):
     """:func:`_steady_numpy` in closed-loop form: two compiled recursions and BLAS products.
 
     ``x_filt[k] = (I - G H) F x_filt[k-1] + G s_k`` needs one n x n product per step instead
     of the three of predict / innovation / update, and the smoother
     ``xs[k] = J xs[k+1] + (I - J F) x_filt[k]`` one instead of two; ``G s_k``, ``x_pred``, the
     innovations and ``(I - J F) x_filt`` are whole-record matrix products. The same values to
-    rounding (tests/test_kalman.py holds it to the plain loop).
+    rounding (tests/test_kalman.py holds it to the plain loop). ``innovations=False`` returns
+    empty ``x_pred`` and ``innov``.
     """
     n = F.shape[0]
     eye = np.eye(n)
@@ -781,10 +783,13 @@ def _steady_closed_loop(F, H, G, J, s, x0, smooth):
     b = s @ G.T
     b[0] += L @ x0  # x_filt[0] = x0 + G (s_0 - H x0)
     x_filt = _recursion(ct((L @ F).T), b, np.zeros(n), False)
-    x_pred = np.empty_like(x_filt)
-    x_pred[0] = x0
-    x_pred[1:] = x_filt[:-1] @ F.T
-    innov = s - x_pred @ H.T
+    if innovations:
+        x_pred = np.empty_like(x_filt)
+        x_pred[0] = x0
+        x_pred[1:] = x_filt[:-1] @ F.T
+        innov = s - x_pred @ H.T
+    else:  # not wanted (the objective's hot path): skip two whole-record products
+        x_pred = innov = np.empty((0, n))
     if not smooth:
         return x_filt, x_pred, innov, np.empty((0, n))
     c = x_filt @ (eye - J @ F).T
@@ -1108,6 +1113,11 @@ def steady_state_gain(
     m = H.shape[0]
     Q = _check_symmetric(_as_matrix(Q, "Q", (n, n)), "Q")
     R = _check_symmetric(_as_matrix(R, "R", (m, m)), "R")
+    return _steady_state_gain(F, H, Q, R, method)
+
+
+def _steady_state_gain(F, H, Q, R, method):
+    """:func:`steady_state_gain` on checked float arrays."""
     P = None
     if method == "doubling":
         try:
@@ -1128,13 +1138,19 @@ def steady_state_gain(
     return G, P
 
 
-def _steady_filter_smoother(F, H, Q, R, s, x0, smooth, backend):
-    """Constant-gain filter (+ smoother); returns x_filt, x_pred, innov, x_smooth, loglik."""
-    G, P = steady_state_gain(F, H, Q, R, method="doubling")
-    n_steps, m = s.shape
+def _steady_gains(F, H, Q, R):
+    """Steady filter gain ``G``, predicted covariance ``P`` and RTS smoother gain ``J``."""
+    G, P = _steady_state_gain(F, H, Q, R, "doubling")
     L = np.eye(F.shape[0]) - G @ H
     Pf = L @ P @ L.T + G @ R @ G.T  # steady filtered covariance (Joseph form)
     J = scipy.linalg.solve(P, F @ Pf, assume_a="pos").T  # steady smoother gain
+    return G, P, J
+
+
+def _steady_filter_smoother(F, H, Q, R, s, x0, smooth, backend):
+    """Constant-gain filter (+ smoother); returns x_filt, x_pred, innov, x_smooth, loglik."""
+    G, P, J = _steady_gains(F, H, Q, R)
+    n_steps, m = s.shape
     if backend == "numba":
         x_filt, x_pred, innov, xs = _steady_closed_loop(F, H, G, J, s, x0, smooth)
     else:
@@ -1146,6 +1162,56 @@ def _steady_filter_smoother(F, H, Q, R, s, x0, smooth, backend):
     logdet = 2.0 * np.sum(np.log(np.diag(cS[0])))
     loglik = -0.5 * (n_steps * (m * _LOG_2PI + logdet) + quad)
     return x_filt, x_pred, innov, xs, float(loglik)
+
+
+class SteadyInput:
+    """The steady-gain smoothed input of :func:`estimate_input` for many vehicles, one record.
+
+    ``estimate_input(M, C, K, Fu, acc, disp, dt, q, r, adaptive=False, gain="steady").u`` with
+    the record-dependent work (observation vector, initial state, ``Q``, ``R``, checks) done once
+    at construction, for an objective that calls it with thousands of parameter sets. The same
+    values to rounding (tests/test_kalman.py).
+
+    Parameters
+    ----------
+    acc, disp : ndarray, shape (n_steps, n)
+        Measured accelerations (m/s²) and integrated displacements (m), as for
+        :func:`estimate_input`.
+    dt : float
+        Time step (s).
+    q, r : ndarray
+        Diagonals of ``Q`` (2n + 2m,) and ``R`` (2n,); fixed (no adaptation).
+    tyre_rows : sequence of int
+        Per input, the DOF it acts on (its initial value is that DOF's displacement).
+    smoother : bool
+        Apply the steady RTS smoother (default, as :func:`estimate_input`).
+    """
+
+    def __init__(self, acc, disp, dt, q, r, tyre_rows, smoother=True):
+        acc = _as_matrix(acc, "acc", (None, None))
+        n = acc.shape[1]
+        disp = _as_matrix(disp, "disp", acc.shape)
+        tyre_rows = np.asarray(tyre_rows, dtype=int)
+        m = tyre_rows.size
+        q = _as_matrix(q, "q", (2 * n + 2 * m,))
+        r = _as_matrix(r, "r", (2 * n,))
+        if np.any(q < 0) or np.any(r < 0):
+            raise InputError("variances must be >= 0", field="q" if np.any(q < 0) else "r")
+        self.n, self.m, self.dt, self.smoother = n, m, float(dt), bool(smoother)
+        self.Q, self.R = np.diag(q), np.diag(r)
+        self.s = np.ascontiguousarray(np.hstack([acc, disp]))
+        self.x0 = np.zeros(2 * n + 2 * m)
+        self.x0[:n] = disp[0]
+        self.x0[2 * n : 2 * n + m] = disp[0, tyre_rows]
+
+    def __call__(self, M, C, K, Fu) -> np.ndarray:
+        """Input profile ``u`` (n_steps, m), m, for the vehicle matrices ``M, C, K, Fu``."""
+        model = extended_model(M, C, K, Fu, self.dt)
+        F = model.F.copy()
+        G, _, J = _steady_gains(F, model.H, self.Q, self.R)
+        x_filt, _, _, xs = _steady_closed_loop(F, model.H, G, J, self.s, self.x0, self.smoother, False)
+        x = xs if self.smoother else x_filt
+        return x[:, 2 * self.n : 2 * self.n + self.m]
 
 
 def estimate_input(

@@ -308,6 +308,7 @@ class Objective:
         """Everything that depends on the measured accelerations (not on the axle positions)."""
         vel, disp = integrate_acceleration(acc, self.dt)
         self._acc, self._vel, self._disp = acc, vel, disp
+        self._steady = None  # the steady-gain Kalman input of these data (built on first use)
         # Direct input: u_i = z_ui + (mu/ku) a_ui + (cs/ku)(v_ui - v_si) + (ks/ku)(z_ui - z_si).
         basis = []
         for i in range(2):
@@ -346,6 +347,19 @@ class Objective:
 
         vm = half_car(vehicle, self.gravity)
         opts = self.kalman
+        if not opts.adaptive:
+            # Without adaptation the gain converges within ~0.2 s: the steady-state filter is
+            # ~30x faster and differs only in that transient. The record's part is set up once.
+            if self._steady is None or self._steady[0] != opts:
+                from vbisi.kalman import SteadyInput
+
+                tyre_rows = np.argmax(np.abs(vm.Ku), axis=0)
+                steady = SteadyInput(
+                    self._acc, self._disp, self.dt, np.asarray(opts.q), np.asarray(opts.r), tyre_rows,
+                    smoother=opts.smoother,
+                )  # fmt: skip
+                self._steady = (opts, steady)
+            return self._steady[1](vm.M, vm.C, vm.K, vm.Ku)
         est = estimate_input(
             vm.M,
             vm.C,
@@ -356,11 +370,9 @@ class Objective:
             self.dt,
             np.asarray(opts.q),
             np.asarray(opts.r),
-            adaptive=opts.adaptive,
+            adaptive=True,
             smoother=opts.smoother,
-            # Without adaptation the gain converges within ~0.2 s: the steady-state filter is
-            # ~30x faster and differs only in that transient.
-            gain="exact" if opts.adaptive else "steady",
+            gain="exact",
         )
         return np.asarray(est.u)
 
