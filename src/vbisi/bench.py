@@ -402,12 +402,14 @@ def run(args: argparse.Namespace, file=None) -> int:
             with _Threads(1):
                 t = time_call(lambda f=f, th=th: f.residual(th), repeats, 20)
             tp = time_call(lambda o=o, th=th: o.residual(th), max(3, repeats // 2), 3)
-            base = base or (t.wall, ne)
-            ratio = (t.wall / base[0]) / (ne / base[1])
+            # Ratios from the fastest repeat: on a shared machine the median can catch a
+            # neighbour's burst, the minimum is the cost of the work itself.
+            base = base or (t.wall_min, ne)
+            ratio = (t.wall_min / base[0]) / (ne / base[1])
             table.add(
                 f"{ne:>2} elements ({2 * ne} modes)",
                 f"{t.wall * 1e6:,.0f} us",
-                f"cpu {t.cpu * 1e6:,.0f} us; time ratio / element ratio {ratio:.2f}; "
+                f"min {t.wall_min * 1e6:,.0f} us; min time ratio / element ratio {ratio:.2f}; "
                 f"plain Objective {tp.wall * 1e3:.1f} ms",
             )
         base = None
@@ -419,12 +421,13 @@ def run(args: argparse.Namespace, file=None) -> int:
             with _Threads(1):
                 t = time_call(lambda f=f, th=th: f.residual(th), repeats, 20)
             n = c.measurement.n_steps
-            base = base or (t.wall, n)
-            ratio = (t.wall / base[0]) / (n / base[1])
+            base = base or (t.wall_min, n)
+            ratio = (t.wall_min / base[0]) / (n / base[1])
             table.add(
                 f"{dur:>4.0f} s record ({n} steps)",
                 f"{t.wall * 1e6:,.0f} us",
-                f"{t.wall / n * 1e9:.0f} ns/step; time ratio / length ratio {ratio:.2f}",
+                f"min {t.wall_min * 1e6:,.0f} us, {t.wall_min / n * 1e9:.0f} ns/step; "
+                f"min time ratio / length ratio {ratio:.2f}",
             )
 
     # 4. forward simulation -------------------------------------------------------------------

@@ -658,8 +658,9 @@ class FastResidual:
     of the residual's magnitude). A theta of the wrong length raises :class:`InputError`
     (the plain objective returns inf). The modal time loop costs O(n_steps * n_elements) (all
     ``2 Ne`` modes, padded with zero modes to 16, 32 or a multiple of 8 for vector code); the
-    eigenproblem O(n_elements^3), below the loop up to ~100 elements. The kernels are
-    compiled on first use and cached on disk (numba ``cache=True``).
+    eigenproblem O(n_elements^3): on the paper's 5,000 steps it is below the loop up to ~40
+    elements and dominates beyond (docs/speed.md). The kernels are compiled on first use and
+    cached on disk (numba ``cache=True``).
 
     Examples
     --------
