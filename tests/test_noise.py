@@ -58,3 +58,32 @@ def test_zero_noise_model(paper_case):
     obj = Objective(c.measurement, c.known)
     m = propagated_noise(obj, c.truth, np.zeros(4), np.random.default_rng(0))
     assert m.n_eff == 0 and m.s2 == 0
+
+
+@pytest.mark.parametrize("input_method", ["direct", "kalman"])
+def test_noise_residuals_are_those_of_noise_only_data(paper_case, input_method):
+    """Batched noise propagation = a new objective on each noise realisation (no gravity)."""
+    c = paper_case
+    kw = dict(highpass_hz=2.0, lowpass_per_m=3.0)
+    if input_method == "kalman":
+        from vbisi.objective import KalmanOptions
+
+        kw.update(input="kalman", kalman=KalmanOptions(adaptive=False))
+    obj = Objective(c.measurement, c.known, **kw)
+    theta = c.truth * 1.03
+    noise = np.random.default_rng(4).standard_normal((3, *c.measurement.acc.shape)) * 0.05
+    got = obj.noise_residuals(theta, noise)
+    plain = Objective(c.measurement, c.known, backend="numpy", **kw)
+    for k in range(3):
+        ref = plain.with_accelerations(noise[k], gravity=0.0).residual(theta)
+        assert np.abs(got[k] - ref).max() <= 1e-9 * np.abs(ref).max()
+    with pytest.raises(InputError, match="noise"):
+        obj.noise_residuals(theta, noise[0])
+
+
+def test_one_draw_of_all_realisations_is_one_draw_each():
+    """propagated_noise draws all realisations at once: the numbers of one draw each."""
+    a = np.random.default_rng(9).standard_normal((4, 50, 4))
+    rng = np.random.default_rng(9)
+    b = np.array([rng.standard_normal((50, 4)) for _ in range(4)])
+    assert np.array_equal(a, b)

@@ -867,6 +867,32 @@ class FastResidual:
         _combine_rows(thetas, group, ok, c, bridge, out)
         return out
 
+    def bridge_part_on(self, theta: np.ndarray, acc: np.ndarray, gravity: float) -> np.ndarray:
+        """:meth:`bridge_part` under other measured accelerations (same axle positions).
+
+        Parameters
+        ----------
+        theta : ndarray, shape (12 + Ne,)
+        acc : ndarray, shape (n_steps, 4)
+            Accelerations ``[z_s1, z_s2, z_u1, z_u2]``, m/s^2, whose contact forces load the
+            bridge.
+        gravity : float
+            m/s^2; 0 for noise-only accelerations (no static axle loads).
+
+        Returns
+        -------
+        ndarray, shape (m,)
+            m; all inf if theta is infeasible.
+        """
+        theta = self._check(np.reshape(theta, (1, -1)))[0]
+        acc = np.ascontiguousarray(acc, dtype=float)
+        if acc.shape != self._consts[12].shape:
+            raise InputError(f"acc must have shape {self._consts[12].shape}, got {acc.shape}", field="acc")
+        c = list(self._consts)
+        c[3] = float(gravity)
+        c[12] = acc
+        return self._bridge(theta, tuple(c), self.size)
+
     def __call__(self, theta: np.ndarray) -> float:
         """J(theta), the sum of squares of :meth:`residual` (Eq. 46); inf if infeasible."""
         r = self.residual(theta)

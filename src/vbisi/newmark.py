@@ -227,29 +227,45 @@ def integrate_acceleration(
     x0: np.ndarray | float = 0.0,
     gamma: float = GAMMA,
     beta: float = BETA,
+    axis: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Velocity and displacement from a measured acceleration by Newmark's kinematic relations.
 
     Parameters
     ----------
     acc : ndarray, shape (n_steps, ...)
-        Acceleration, time on axis 0, m/s^2.
+        Acceleration, time on axis 0 (or ``axis``), m/s^2.
     dt : float
         Time step, s.
     v0, x0 : float or ndarray
-        Initial velocity (m/s) and displacement (m).
+        Initial velocity (m/s) and displacement (m), broadcast against ``acc`` without its time
+        axis.
+    axis : int
+        The time axis. Many signals integrate fastest with time on the last axis of a
+        C-ordered array (NumPy's running sums are then contiguous); the values are the same.
 
     Returns
     -------
     vel, disp : ndarray, same shape as ``acc``
     """
     acc = np.asarray(acc, dtype=float)
-    dv = dt * ((1 - gamma) * acc[:-1] + gamma * acc[1:])
+    axis = axis % acc.ndim
+
+    def at(part):
+        idx = [slice(None)] * acc.ndim
+        idx[axis] = part
+        return tuple(idx)
+
+    def along(value):  # an initial value (shape of acc without its time axis) against a slab
+        return np.expand_dims(value, axis) if np.ndim(value) else value
+
+    head, tail, first = at(slice(None, -1)), at(slice(1, None)), at(0)
+    dv = dt * ((1 - gamma) * acc[head] + gamma * acc[tail])
     vel = np.empty_like(acc)
-    vel[0] = v0
-    vel[1:] = v0 + np.cumsum(dv, axis=0)
-    dx = dt * vel[:-1] + dt * dt * ((0.5 - beta) * acc[:-1] + beta * acc[1:])
+    vel[first] = v0
+    vel[tail] = along(v0) + np.cumsum(dv, axis=axis)
+    dx = dt * vel[head] + dt * dt * ((0.5 - beta) * acc[head] + beta * acc[tail])
     disp = np.empty_like(acc)
-    disp[0] = x0
-    disp[1:] = x0 + np.cumsum(dx, axis=0)
+    disp[first] = x0
+    disp[tail] = along(x0) + np.cumsum(dx, axis=axis)
     return vel, disp

@@ -104,11 +104,8 @@ def propagated_noise(
     if np.all(noise_rms == 0):
         return NoiseModel(noise_rms, 0.0, 0.0, 0)
     m = objective.measurement
-    E = []
-    for _ in range(samples):
-        n = rng.standard_normal(m.acc.shape) * noise_rms
-        E.append(objective.with_accelerations(n, gravity=0.0).residual(theta))
-    E = np.array(E)
+    # One draw of all realisations: the same numbers as one draw per realisation.
+    E = objective.noise_residuals(theta, rng.standard_normal((samples, *m.acc.shape)) * noise_rms)
     expected = float(np.mean(np.sum(E**2, axis=1)))
     S = np.mean(np.abs(np.fft.rfft(E, axis=1)) ** 2, axis=0)
     n_eff = float(S.sum() ** 2 / np.sum(S**2))

@@ -214,6 +214,34 @@ class _Evaluation:
     residual: np.ndarray
 
 
+def _input_basis(acc: np.ndarray, vel: np.ndarray, disp: np.ndarray, axis: int = 1) -> list[np.ndarray]:
+    """Per axle, the signals whose combination is the direct input profile (Eq. 1 rows 3-4).
+
+    ``u_i = z_ui + (mu/ku) a_ui + (cs/ku)(v_ui - v_si) + (ks/ku)(z_ui - z_si)``: the four
+    signals ``[z_ui, a_ui, v_ui - v_si, z_ui - z_si]`` stacked on ``axis``, for accelerations
+    with the channels ``[z_s1, z_s2, z_u1, z_u2]`` on ``axis`` (shape (n_steps, 4) by default;
+    (K, 4, n_steps) with ``axis=1`` too).
+    """
+
+    def ch(a, j):
+        return np.take(a, j, axis=axis)
+
+    out = []
+    for i in range(2):
+        s, a = i, 2 + i
+        sig = [ch(disp, a), ch(acc, a), ch(vel, a) - ch(vel, s), ch(disp, a) - ch(disp, s)]
+        out.append(np.stack(sig, axis=axis))
+    return out
+
+
+def _input_coefficients(vehicle) -> list[np.ndarray]:
+    """Per axle, the weights of :func:`_input_basis`: ``[1, mu/ku, cs/ku, ks/ku]``."""
+    return [
+        np.array([1.0, vehicle.mu1 / vehicle.ku1, vehicle.cs1 / vehicle.ku1, vehicle.ks1 / vehicle.ku1]),
+        np.array([1.0, vehicle.mu2 / vehicle.ku2, vehicle.cs2 / vehicle.ku2, vehicle.ks2 / vehicle.ku2]),
+    ]
+
+
 @dataclass
 class Objective:
     """J(theta) of one crossing: a callable that precomputes all that does not depend on theta.
@@ -309,22 +337,8 @@ class Objective:
         vel, disp = integrate_acceleration(acc, self.dt)
         self._acc, self._vel, self._disp = acc, vel, disp
         self._steady = None  # the steady-gain Kalman input of these data (built on first use)
-        # Direct input: u_i = z_ui + (mu/ku) a_ui + (cs/ku)(v_ui - v_si) + (ks/ku)(z_ui - z_si).
-        basis = []
-        for i in range(2):
-            s, a = i, 2 + i
-            basis.append(
-                np.column_stack(
-                    [
-                        disp[:, a],
-                        acc[:, a],
-                        vel[:, a] - vel[:, s],
-                        disp[:, a] - disp[:, s],
-                    ]
-                )
-            )
-        self._u_basis = basis
-        self._u_basis_f = [self.filter(self._interp[i] @ basis[i]) for i in range(2)]
+        self._u_basis = _input_basis(acc, vel, disp)
+        self._u_basis_f = [self.filter(self._interp[i] @ self._u_basis[i]) for i in range(2)]
 
     # ------------------------------------------------------------------ evaluation
 
@@ -334,15 +348,8 @@ class Objective:
 
     def _input(self, vehicle) -> np.ndarray:
         if self.input == "direct":
-            out = np.empty((self.measurement.n_steps, 2))
-            for i, (mu, cs, ks, ku) in enumerate(
-                (
-                    (vehicle.mu1, vehicle.cs1, vehicle.ks1, vehicle.ku1),
-                    (vehicle.mu2, vehicle.cs2, vehicle.ks2, vehicle.ku2),
-                )
-            ):
-                out[:, i] = self._u_basis[i] @ np.array([1.0, mu / ku, cs / ku, ks / ku])
-            return out
+            coef = _input_coefficients(vehicle)
+            return np.column_stack([self._u_basis[i] @ coef[i] for i in range(2)])
         from vbisi.kalman import estimate_input
 
         vm = half_car(vehicle, self.gravity)
@@ -396,24 +403,7 @@ class Objective:
         profile, q, modes = self._bridge(vehicle, beam)
         if self.input == "direct":
             # Linear combination of the pre-filtered basis: only the bridge part is filtered here.
-            coef = [
-                np.array(
-                    [
-                        1.0,
-                        vehicle.mu1 / vehicle.ku1,
-                        vehicle.cs1 / vehicle.ku1,
-                        vehicle.ks1 / vehicle.ku1,
-                    ]
-                ),
-                np.array(
-                    [
-                        1.0,
-                        vehicle.mu2 / vehicle.ku2,
-                        vehicle.cs2 / vehicle.ku2,
-                        vehicle.ks2 / vehicle.ku2,
-                    ]
-                ),
-            ]
+            coef = _input_coefficients(vehicle)
             veh_part = self._u_basis_f[0] @ coef[0] - self._u_basis_f[1] @ coef[1]
             br = self._interp[0] @ profile[:, 0] - self._interp[1] @ profile[:, 1]
             residual = veh_part - self.filter(br)
@@ -441,6 +431,49 @@ class Objective:
         new.nfev = 0
         new._prepare_data(new.measurement.acc)
         return new
+
+    def noise_residuals(self, theta: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """Residuals at ``theta`` of noise-only accelerations (no gravity), one per realisation.
+
+        Row ``k`` is ``with_accelerations(noise[k], gravity=0.0).residual(theta)``: the part of
+        the residual that measurement noise ``noise[k]`` adds (the residual is linear in the
+        accelerations). For the direct input on the compiled backend all realisations are
+        integrated, interpolated and filtered together and the residuals are compiled ones.
+
+        Parameters
+        ----------
+        theta : ndarray, shape (12 + Ne,)
+        noise : ndarray, shape (K, n_steps, 4)
+            Acceleration noise realisations, m/s^2.
+
+        Returns
+        -------
+        ndarray, shape (K, m)
+        """
+        noise = np.asarray(noise, dtype=float)
+        if noise.ndim != 3 or noise.shape[1:] != self.measurement.acc.shape:
+            raise InputError(
+                f"noise must have shape (K, {self.measurement.n_steps}, 4), got {noise.shape}", field="noise"
+            )
+        if self.backend != "numba" or self.input != "direct":
+            return np.array([self.with_accelerations(n, gravity=0.0).residual(theta) for n in noise])
+        if not self.feasible(theta):
+            return np.full((noise.shape[0], self.grid.size), np.inf)
+        # Time on the last axis: the running sums of the integration are contiguous there.
+        acc_t = np.ascontiguousarray(np.swapaxes(noise, 1, 2))  # (K, 4, n_steps)
+        vel_t, disp_t = integrate_acceleration(acc_t, self.dt, axis=-1)
+        basis = _input_basis(acc_t, vel_t, disp_t, axis=1)  # per axle (K, 4, n_steps)
+        coef = _input_coefficients(unpack(theta, self.known)[0])
+        # Interpolation and filter are linear: combine the basis first, filter once per axle pair.
+        u = np.stack([np.einsum("kcn,c->nk", basis[i], coef[i]) for i in range(2)], axis=1)
+        fast = self.fast
+        return np.array(
+            [
+                fast.input_part(np.ascontiguousarray(u[:, :, j]))
+                - fast.bridge_part_on(theta, np.ascontiguousarray(noise[j]), gravity=0.0)
+                for j in range(noise.shape[0])
+            ]
+        )
 
     def __getstate__(self):
         state = dict(self.__dict__)
