@@ -48,6 +48,7 @@ from numba import types
 from numba.extending import get_cython_function_address
 
 from vbisi._blas import single_threaded
+from vbisi._stack import stack_empty
 from vbisi.bridge import _free_dofs, shape_values
 from vbisi.errors import InputError
 from vbisi.signals import detrend_basis
@@ -262,6 +263,89 @@ def _sosfiltfilt(sos, gain, edge, x, out):  # pragma: no cover - compiled
         out[j] = rev[n - 1 - edge - j]
 
 
+# fmt: off
+@numba.njit(fastmath=_FM, inline="always")
+def _profile_steps(
+    phi, w2, cm, dt, acc, veh, axles, k_start, k_stop, n, p0, p1,
+    C0, C1, C2, X, V, A, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+):  # pragma: no cover - compiled
+    """The time loop of :func:`_bridge_profile` on caller-provided work vectors of length n.
+
+    ``axles = (elem0, N0, elem1, N1, dof_table)``; ``C*``: per-mode constants, ``X, V, A``:
+    modal state, ``R0j, R1j``: mode shapes at DOF j of the element under axle 0 and 1,
+    ``T0, T1``: per-mode terms of the profile. (At most 30 arguments: numba inlines no more.)
+    """
+    # fmt: on
+    elem0, N0, elem1, N1, dof_table = axles
+    w00, w01, w10, w11, st0, st1, mu1, mu2 = veh
+    c1 = dt * dt * (0.5 - 0.25)
+    c2 = dt * (1.0 - 0.5)
+    c3 = 0.25 * dt * dt
+    c4 = 0.5 * dt
+    for i in range(n):
+        C0[i] = cm[i]
+        C1[i] = w2[i]
+        C2[i] = 1.0 / (1.0 + c4 * cm[i] + c3 * w2[i])
+        X[i] = 0.0
+        V[i] = 0.0
+        A[i] = 0.0
+    last0 = -1
+    last1 = -1
+    for k in range(k_start, k_stop):
+        V0 = -(st0 + (acc[k, 0] * w00 + acc[k, 1] * w01 + acc[k, 2] * mu1))
+        V1 = -(st1 + (acc[k, 0] * w10 + acc[k, 1] * w11 + acc[k, 3] * mu2))
+        e = elem0[k]
+        if e != last0:
+            d0, d1, d2, d3 = dof_table[e, 0], dof_table[e, 1], dof_table[e, 2], dof_table[e, 3]
+            for i in range(n):
+                R00[i] = phi[d0, i]
+                R01[i] = phi[d1, i]
+                R02[i] = phi[d2, i]
+                R03[i] = phi[d3, i]
+            last0 = e
+        e = elem1[k]
+        if e != last1:
+            d0, d1, d2, d3 = dof_table[e, 0], dof_table[e, 1], dof_table[e, 2], dof_table[e, 3]
+            for i in range(n):
+                R10[i] = phi[d0, i]
+                R11[i] = phi[d1, i]
+                R12[i] = phi[d2, i]
+                R13[i] = phi[d3, i]
+            last1 = e
+        m0, m1, m2, m3 = N0[k, 0], N0[k, 1], N0[k, 2], N0[k, 3]
+        q0, q1, q2, q3 = N1[k, 0], N1[k, 1], N1[k, 2], N1[k, 3]
+        if k == k_start:
+            # At rest before: the initial acceleration is the modal force (qdd0 = f0).
+            for i in range(n):
+                A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
+                A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
+                A[i] = A0 * V0 + A1 * V1
+            continue
+        for i in range(n):
+            A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
+            A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
+            f = A0 * V0 + A1 * V1
+            xo = X[i]
+            vo = V[i]
+            ao = A[i]
+            xp = xo + dt * vo + c1 * ao
+            vp = vo + c2 * ao
+            ai = (f - C0[i] * vp - C1[i] * xp) * C2[i]
+            xi = xp + c3 * ai
+            X[i] = xi
+            V[i] = vp + c4 * ai
+            A[i] = ai
+            T0[i] = A0 * xi
+            T1[i] = A1 * xi
+        s0 = 0.0
+        s1 = 0.0
+        for i in range(n):
+            s0 += T0[i]
+            s1 += T1[i]
+        p0[k] = s0
+        p1[k] = s1
+
+
 @numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile(
     phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
@@ -271,81 +355,48 @@ def _bridge_profile(
     ``phi`` (n_dof + 1, n) holds the mode shapes per free DOF (last row zero), padded with
     zero modes to a vector-friendly ``n``; ``veh`` holds the contact coefficients. The
     recursion is :func:`vbisi.newmark._modal_kernel`'s, per mode and step. ``width`` is a
-    tuple whose length, a compile-time constant, is ``n`` (an empty tuple: ``n`` at run time);
-    a constant trip count lets the per-step mode loop compile to straight vector code.
+    tuple of length ``n``: a compile-time mode count, so that the per-step mode loops compile
+    to straight vector code and the work vectors live on the stack, where LLVM knows they
+    alias nothing (~11 % faster than on the heap); :func:`_bridge_profile_any` takes any n.
     """
-    w00, w01, w10, w11, st0, st1, mu1, mu2 = veh
-    n = len(width) if len(width) else w2.size
+    n = len(width)
     n_steps = acc.shape[0]
     p0 = np.zeros(n_steps)
     p1 = np.zeros(n_steps)
     if k_stop <= k_start:
         return p0, p1
-    c1 = dt * dt * (0.5 - 0.25)
-    c2 = dt * (1.0 - 0.5)
-    c3 = 0.25 * dt * dt
-    c4 = 0.5 * dt
-    # Per-mode constants and state in a few 2-D blocks (fewer runtime alias checks per step).
-    C = np.empty((3, n))
-    for i in range(n):
-        C[0, i] = cm[i]
-        C[1, i] = w2[i]
-        C[2, i] = 1.0 / (1.0 + c4 * cm[i] + c3 * w2[i])
-    S = np.zeros((3, n))  # x, v, a
-    T = np.zeros((2, n))  # per-mode terms of the profile under each axle
-    R0 = np.zeros((4, n))  # mode shapes at the four DOFs of the element under each axle
-    R1 = np.zeros((4, n))
-    last0 = -1
-    last1 = -1
-    for k in range(k_start, k_stop):
-        V0 = -(st0 + (acc[k, 0] * w00 + acc[k, 1] * w01 + acc[k, 2] * mu1))
-        V1 = -(st1 + (acc[k, 0] * w10 + acc[k, 1] * w11 + acc[k, 3] * mu2))
-        e = elem0[k]
-        if e != last0:
-            for j in range(4):
-                d = dof_table[e, j]
-                for i in range(n):
-                    R0[j, i] = phi[d, i]
-            last0 = e
-        e = elem1[k]
-        if e != last1:
-            for j in range(4):
-                d = dof_table[e, j]
-                for i in range(n):
-                    R1[j, i] = phi[d, i]
-            last1 = e
-        m0, m1, m2, m3 = N0[k, 0], N0[k, 1], N0[k, 2], N0[k, 3]
-        q0, q1, q2, q3 = N1[k, 0], N1[k, 1], N1[k, 2], N1[k, 3]
-        if k == k_start:
-            # At rest before: the initial acceleration is the modal force (qdd0 = f0).
-            for i in range(n):
-                A0 = m0 * R0[0, i] + m1 * R0[1, i] + m2 * R0[2, i] + m3 * R0[3, i]
-                A1 = q0 * R1[0, i] + q1 * R1[1, i] + q2 * R1[2, i] + q3 * R1[3, i]
-                S[2, i] = A0 * V0 + A1 * V1
-            continue
-        for i in range(n):
-            A0 = m0 * R0[0, i] + m1 * R0[1, i] + m2 * R0[2, i] + m3 * R0[3, i]
-            A1 = q0 * R1[0, i] + q1 * R1[1, i] + q2 * R1[2, i] + q3 * R1[3, i]
-            f = A0 * V0 + A1 * V1
-            xo = S[0, i]
-            vo = S[1, i]
-            ao = S[2, i]
-            xp = xo + dt * vo + c1 * ao
-            vp = vo + c2 * ao
-            ai = (f - C[0, i] * vp - C[1, i] * xp) * C[2, i]
-            xi = xp + c3 * ai
-            S[0, i] = xi
-            S[1, i] = vp + c4 * ai
-            S[2, i] = ai
-            T[0, i] = A0 * xi
-            T[1, i] = A1 * xi
-        s0 = 0.0
-        s1 = 0.0
-        for i in range(n):
-            s0 += T[0, i]
-            s1 += T[1, i]
-        p0[k] = s0
-        p1[k] = s1
+    w, f8 = len(width), np.float64
+    C0, C1, C2 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
+    X, V, A = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
+    R00, R01, R02, R03 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
+    R10, R11, R12, R13 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
+    T0, T1 = stack_empty(w, f8), stack_empty(w, f8)
+    _profile_steps(
+        phi, w2, cm, dt, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
+        C0, C1, C2, X, V, A, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+    )  # fmt: skip
+    return p0, p1
+
+
+@numba.njit(cache=True, fastmath=_FM)
+def _bridge_profile_any(
+    phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
+):  # pragma: no cover - compiled
+    """:func:`_bridge_profile` for a mode count known only at run time (heap work vectors)."""
+    n = w2.size
+    n_steps = acc.shape[0]
+    p0 = np.zeros(n_steps)
+    p1 = np.zeros(n_steps)
+    if k_stop <= k_start:
+        return p0, p1
+    # Rows of a few 2-D blocks: fewer base pointers for the loop vectoriser's alias checks.
+    C, S, T = np.empty((3, n)), np.empty((3, n)), np.empty((2, n))
+    R0, R1 = np.empty((4, n)), np.empty((4, n))
+    _profile_steps(
+        phi, w2, cm, dt, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
+        C[0], C[1], C[2], S[0], S[1], S[2], R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3],
+        T[0], T[1],
+    )  # fmt: skip
     return p0, p1
 
 
@@ -449,9 +500,14 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
     if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
         return False
     veh = _contact(theta, total_mass, wheelbase, inertia_factor, gravity)
-    p0, p1 = _bridge_profile(
-        phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
-    )
+    if len(width):
+        p0, p1 = _bridge_profile(
+            phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
+        )
+    else:
+        p0, p1 = _bridge_profile_any(
+            phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
+        )
     _interp_diff(start0, W0, p0, start1, W1, p1, out)
     _detrend_inplace(QT, out)
     if sos.shape[0]:
