@@ -324,20 +324,24 @@ def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, 
         raise InputError("needs at least one input column", field="Fu")
     if not (np.isfinite(dt) and dt > 0):
         raise InputError(f"must be a positive finite time step, got {dt}", field="dt")
+    return _extended_model(M, C, K, Fu, float(dt))
+
+
+def _extended_model(M, C, K, Fu, dt: float) -> ExtendedModel:
+    """:func:`extended_model` on checked float arrays (the objective's hot path)."""
+    n, m = Fu.shape
     with warnings.catch_warnings():  # a singular M warns here; it is reported just below
         warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
         lu = scipy.linalg.lu_factor(M, check_finite=False)
     if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * np.max(np.abs(M)):
         raise InputError("mass matrix is singular", field="M")
-    MiK = scipy.linalg.lu_solve(lu, K, check_finite=False)
-    MiC = scipy.linalg.lu_solve(lu, C, check_finite=False)
-    MiF = scipy.linalg.lu_solve(lu, Fu, check_finite=False)
+    MiKCF = scipy.linalg.lu_solve(lu, np.hstack([K, C, Fu]), check_finite=False)
     N = 2 * n + 2 * m
     Ac = np.zeros((N, N))
     Ac[:n, n : 2 * n] = np.eye(n)
-    Ac[n : 2 * n, :n] = -MiK
-    Ac[n : 2 * n, n : 2 * n] = -MiC
-    Ac[n : 2 * n, 2 * n : 2 * n + m] = MiF
+    Ac[n : 2 * n, :n] = -MiKCF[:, :n]
+    Ac[n : 2 * n, n : 2 * n] = -MiKCF[:, n : 2 * n]
+    Ac[n : 2 * n, 2 * n : 2 * n + m] = MiKCF[:, 2 * n :]
     Ac[2 * n : 2 * n + m, 2 * n + m :] = np.eye(m)
     H = np.zeros((2 * n, N))
     H[:n] = Ac[n : 2 * n]
@@ -346,10 +350,12 @@ def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, 
     # The input rows are autonomous (Ac is block upper triangular), so their exponential is
     # exactly [0, 0, I, dt I; 0, 0, 0, I]; write it so, removing Padé round-off from the zeros.
     F[2 * n :, :] = 0.0
-    F[2 * n :, 2 * n :] = np.block([[np.eye(m), dt * np.eye(m)], [np.zeros((m, m)), np.eye(m)]])
+    rows = np.arange(2 * n, N)
+    F[rows, rows] = 1.0
+    F[rows[:m], rows[m:]] = dt
     for a in (F, H, Ac):
         a.setflags(write=False)
-    return ExtendedModel(F=F, H=H, Ac=Ac, dt=float(dt))
+    return ExtendedModel(F=F, H=H, Ac=Ac, dt=dt)
 
 
 # --------------------------------------------------------------------------------------------
@@ -828,12 +834,14 @@ def _dare_doubling(F, H, Q, R, maxiter, tol):
     return X, -1
 
 
-def _dare_residual(F, H, Q, R, P):
+@numba.njit(cache=True)
+def _dare_residual(F, H, Q, R, P):  # pragma: no cover - compiled
     """Relative residual of the filter Riccati equation at ``P`` (max-norm)."""
-    PHt = P @ H.T
+    PHt = P @ np.ascontiguousarray(H.T)
     FPHt = F @ PHt
-    res = F @ P @ F.T - FPHt @ np.linalg.solve(H @ PHt + R, FPHt.T) + Q - P
-    return float(np.max(np.abs(res)) / max(np.max(np.abs(P)), np.finfo(float).tiny))
+    gain_term = FPHt @ np.linalg.solve(H @ PHt + R, np.ascontiguousarray(FPHt.T))
+    res = F @ P @ np.ascontiguousarray(F.T) - gain_term + Q - P
+    return np.max(np.abs(res)) / max(np.max(np.abs(P)), np.finfo(np.float64).tiny)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1134,7 +1142,7 @@ def _steady_state_gain(F, H, Q, R, method):
     P = 0.5 * (P + P.T)
     PHt = P @ H.T
     S = H @ PHt + R
-    G = scipy.linalg.solve(S, PHt.T, assume_a="pos").T
+    G = np.linalg.solve(S, PHt.T).T  # S is SPD and small: LU costs less call overhead here
     return G, P
 
 
@@ -1143,7 +1151,7 @@ def _steady_gains(F, H, Q, R):
     G, P = _steady_state_gain(F, H, Q, R, "doubling")
     L = np.eye(F.shape[0]) - G @ H
     Pf = L @ P @ L.T + G @ R @ G.T  # steady filtered covariance (Joseph form)
-    J = scipy.linalg.solve(P, F @ Pf, assume_a="pos").T  # steady smoother gain
+    J = np.linalg.solve(P, F @ Pf).T  # steady smoother gain
     return G, P, J
 
 
@@ -1206,7 +1214,7 @@ class SteadyInput:
 
     def __call__(self, M, C, K, Fu) -> np.ndarray:
         """Input profile ``u`` (n_steps, m), m, for the vehicle matrices ``M, C, K, Fu``."""
-        model = extended_model(M, C, K, Fu, self.dt)
+        model = _extended_model(M, C, K, Fu, self.dt)
         F = model.F.copy()
         G, _, J = _steady_gains(F, model.H, self.Q, self.R)
         x_filt, _, _, xs = _steady_closed_loop(F, model.H, G, J, self.s, self.x0, self.smoother, False)
