@@ -263,6 +263,17 @@ def _sosfiltfilt(sos, gain, edge, x, out):  # pragma: no cover - compiled
         out[j] = rev[n - 1 - edge - j]
 
 
+@numba.njit(fastmath=_FM, inline="always")
+def _element_shapes(phi, dof_table, e, n, R0, R1, R2, R3):  # pragma: no cover - compiled
+    """The mode shapes at the four DOFs of element ``e`` into ``R0 ... R3`` (n modes)."""
+    d0, d1, d2, d3 = dof_table[e, 0], dof_table[e, 1], dof_table[e, 2], dof_table[e, 3]
+    for i in range(n):
+        R0[i] = phi[d0, i]
+        R1[i] = phi[d1, i]
+        R2[i] = phi[d2, i]
+        R3[i] = phi[d3, i]
+
+
 # fmt: off
 @numba.njit(fastmath=_FM, inline="always")
 def _profile_steps(
@@ -294,24 +305,12 @@ def _profile_steps(
     for k in range(k_start, k_stop):
         V0 = -(st0 + (acc[k, 0] * w00 + acc[k, 1] * w01 + acc[k, 2] * mu1))
         V1 = -(st1 + (acc[k, 0] * w10 + acc[k, 1] * w11 + acc[k, 3] * mu2))
-        e = elem0[k]
-        if e != last0:
-            d0, d1, d2, d3 = dof_table[e, 0], dof_table[e, 1], dof_table[e, 2], dof_table[e, 3]
-            for i in range(n):
-                R00[i] = phi[d0, i]
-                R01[i] = phi[d1, i]
-                R02[i] = phi[d2, i]
-                R03[i] = phi[d3, i]
-            last0 = e
-        e = elem1[k]
-        if e != last1:
-            d0, d1, d2, d3 = dof_table[e, 0], dof_table[e, 1], dof_table[e, 2], dof_table[e, 3]
-            for i in range(n):
-                R10[i] = phi[d0, i]
-                R11[i] = phi[d1, i]
-                R12[i] = phi[d2, i]
-                R13[i] = phi[d3, i]
-            last1 = e
+        if elem0[k] != last0:
+            last0 = elem0[k]
+            _element_shapes(phi, dof_table, last0, n, R00, R01, R02, R03)
+        if elem1[k] != last1:
+            last1 = elem1[k]
+            _element_shapes(phi, dof_table, last1, n, R10, R11, R12, R13)
         m0, m1, m2, m3 = N0[k, 0], N0[k, 1], N0[k, 2], N0[k, 3]
         q0, q1, q2, q3 = N1[k, 0], N1[k, 1], N1[k, 2], N1[k, 3]
         if k == k_start:

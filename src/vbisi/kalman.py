@@ -710,6 +710,24 @@ def _rts_numba(F, x_filt, P_filt, x_pred, P_pred, want_cov):
     return xs, Ps, -1
 
 
+@numba.njit(fastmath={"contract"}, inline="always")
+def _affine_steps(At, b, y, prev, cur, reverse, n):  # pragma: no cover - compiled
+    """The loop of :func:`_affine_recursion` on caller-provided work vectors (``prev = y0``);
+    ``n``, the state size, a compile-time constant where the caller has one."""
+    n_steps = b.shape[0]
+    for t in range(n_steps):
+        k = n_steps - 1 - t if reverse else t
+        for i in range(n):
+            cur[i] = b[k, i]
+        for j in range(n):
+            pj = prev[j]
+            for i in range(n):
+                cur[i] += At[j, i] * pj
+        for i in range(n):
+            prev[i] = cur[i]
+            y[k, i] = cur[i]
+
+
 @numba.njit(cache=True, fastmath={"contract"})
 def _affine_recursion(At, b, y0, reverse, width):  # pragma: no cover - compiled
     """``y_k = A y_(k-1) + b_k`` from ``y_(-1) = y0`` (``reverse``: from the last row back).
@@ -718,45 +736,20 @@ def _affine_recursion(At, b, y0, reverse, width):  # pragma: no cover - compiled
     length n: the state size as a compile-time constant, so that the work vectors live on the
     stack (:func:`_affine_recursion_any` takes any n).
     """
-    n_steps = b.shape[0]
-    n = len(width)
-    y = np.empty((n_steps, n))
+    y = np.empty(b.shape)
     prev = stack_empty(len(width), np.float64)
     cur = stack_empty(len(width), np.float64)
-    for i in range(n):
+    for i in range(len(width)):
         prev[i] = y0[i]
-    for t in range(n_steps):
-        k = n_steps - 1 - t if reverse else t
-        for i in range(n):
-            cur[i] = b[k, i]
-        for j in range(n):
-            pj = prev[j]
-            for i in range(n):
-                cur[i] += At[j, i] * pj
-        for i in range(n):
-            prev[i] = cur[i]
-            y[k, i] = cur[i]
+    _affine_steps(At, b, y, prev, cur, reverse, len(width))
     return y
 
 
 @numba.njit(cache=True, fastmath={"contract"})
 def _affine_recursion_any(At, b, y0, reverse):  # pragma: no cover - compiled
     """:func:`_affine_recursion` for a state size not known at compile time."""
-    n_steps, n = b.shape
-    y = np.empty((n_steps, n))
-    prev = y0.copy()
-    cur = np.empty(n)
-    for t in range(n_steps):
-        k = n_steps - 1 - t if reverse else t
-        for i in range(n):
-            cur[i] = b[k, i]
-        for j in range(n):
-            pj = prev[j]
-            for i in range(n):
-                cur[i] += At[j, i] * pj
-        for i in range(n):
-            prev[i] = cur[i]
-            y[k, i] = cur[i]
+    y = np.empty(b.shape)
+    _affine_steps(At, b, y, y0.copy(), np.empty(b.shape[1]), reverse, b.shape[1])
     return y
 
 
