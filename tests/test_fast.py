@@ -22,7 +22,7 @@ from scipy.optimize._numdiff import approx_derivative
 
 from vbisi.bridge import element_matrices, modal_basis
 from vbisi.errors import InputError
-from vbisi.fast import FastResidual, _element_patterns, _modes, _sosfiltfilt, _steady_gains
+from vbisi.fast import FastResidual, _element_patterns, _modes, _section_dc_gains, _sosfiltfilt
 from vbisi.objective import Measurement, Objective
 from vbisi.params import Known, pack, unpack
 from vbisi.validate import paper_scenario
@@ -306,7 +306,7 @@ def test_sosfiltfilt_is_scipys(band, offset):
     x = np.random.default_rng(6).standard_normal(777) + offset * (1.0 + np.linspace(0.0, 1.0, 777))
     ntaps = 2 * sos.shape[0] + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
     out = np.empty_like(x)
-    _sosfiltfilt(sos, _steady_gains(sos), 3 * ntaps, x, out)
+    _sosfiltfilt(sos, _section_dc_gains(sos), 3 * ntaps, x, out)
     ref = scipy.signal.sosfiltfilt(sos, x)
     assert np.abs(out - ref).max() <= 1e-12 * np.abs(x).max()
     assert np.abs(filt(x) - ref).max() == 0.0  # the plain path is scipy's
@@ -319,11 +319,11 @@ def test_direct_form_one_any_sections(order):
     x = np.random.default_rng(order).standard_normal(900) + 3.0
     ntaps = 2 * sos.shape[0] + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum())
     out = np.empty_like(x)
-    _sosfiltfilt(sos, _steady_gains(sos), 3 * ntaps, x, out)
+    _sosfiltfilt(sos, _section_dc_gains(sos), 3 * ntaps, x, out)
     ref = scipy.signal.sosfiltfilt(sos, x)
     assert np.abs(out - ref).max() <= 1e-11 * np.abs(x).max()
     hp = scipy.signal.butter(3, 0.1, btype="highpass", output="sos")  # 2 sections, one first-order
-    _sosfiltfilt(hp, _steady_gains(hp), 3 * (2 * 2 + 1 - 1), x, out)
+    _sosfiltfilt(hp, _section_dc_gains(hp), 3 * (2 * 2 + 1 - 1), x, out)
     assert np.abs(out - scipy.signal.sosfiltfilt(hp, x)).max() <= 1e-12 * np.abs(x).max()
 
 

@@ -195,7 +195,7 @@ def _sosfilt_inplace(sos, gain, scale, x):  # pragma: no cover - compiled
     recursion runs about twice as fast. The same filter to rounding (tests/test_fast.py:
     1e-12 of the signal). scipy's initial state is the steady state of a constant input
     ``scale``; here that is the past inputs and outputs of section ``s`` at ``gain[s] * scale``
-    and ``gain[s + 1] * scale`` (``gain`` of :func:`_steady_gains`).
+    and ``gain[s + 1] * scale`` (``gain`` of :func:`_section_dc_gains`).
     """
     ns = sos.shape[0]
     if ns == 2:  # the residual filter: both sections in one pass, their recursions overlap
@@ -230,7 +230,7 @@ def _sosfilt_inplace(sos, gain, scale, x):  # pragma: no cover - compiled
             x[k] = y
 
 
-def _steady_gains(sos: np.ndarray) -> np.ndarray:
+def _section_dc_gains(sos: np.ndarray) -> np.ndarray:
     """DC gain of the first ``s`` sections of ``sos``, ``s = 0 ... n_sections`` (``gain[0] = 1``).
 
     For a constant input ``c`` section ``s`` sees ``gain[s] * c`` and puts out
@@ -787,7 +787,7 @@ class FastResidual:
                     f"the residual grid has {self.size} points; its filter needs more than {edge}",
                     field="x",
                 )
-            gain = _steady_gains(sos)
+            gain = _section_dc_gains(sos)
         self._consts = (
             float(known.M),
             float(known.D),

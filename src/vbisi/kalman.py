@@ -1165,6 +1165,16 @@ def _steady_filter_smoother(F, H, Q, R, s, x0, smooth, backend):
     return x_filt, x_pred, innov, xs, float(loglik)
 
 
+def _initial_state(disp: np.ndarray, tyre_rows: np.ndarray) -> np.ndarray:
+    """Prior mean of the extended state at step 0 (:func:`estimate_input`'s Notes):
+    ``z_0 = disp[0]``, ``ż_0 = 0``, ``u_0`` the displacement of each input's DOF, ``u̇_0 = 0``."""
+    n, m = disp.shape[1], len(tyre_rows)
+    x0 = np.zeros(2 * n + 2 * m)
+    x0[:n] = disp[0]
+    x0[2 * n : 2 * n + m] = disp[0, tyre_rows]
+    return x0
+
+
 class SteadyInput:
     """The steady-gain smoothed input of :func:`estimate_input` for many vehicles, one record.
 
@@ -1201,9 +1211,7 @@ class SteadyInput:
         self.n, self.m, self.dt, self.smoother = n, m, float(dt), bool(smoother)
         self.Q, self.R = np.diag(q), np.diag(r)
         self.s = np.ascontiguousarray(np.hstack([acc, disp]))
-        self.x0 = np.zeros(2 * n + 2 * m)
-        self.x0[:n] = disp[0]
-        self.x0[2 * n : 2 * n + m] = disp[0, tyre_rows]
+        self.x0 = _initial_state(disp, tyre_rows)
 
     def __call__(self, M, C, K, Fu) -> np.ndarray:
         """Input profile ``u`` (n_steps, m), m, for the vehicle matrices ``M, C, K, Fu``."""
@@ -1317,10 +1325,7 @@ def estimate_input(
     R = np.diag(r)
     s = np.ascontiguousarray(np.hstack([acc, disp]))
     F = model.F.copy()  # writeable: the kernels are compiled for writeable arrays
-    tyre_rows = np.argmax(np.abs(np.asarray(Fu, dtype=float)), axis=0)
-    x0 = np.zeros(N)
-    x0[:n] = disp[0]
-    x0[2 * n : 2 * n + m] = disp[0, tyre_rows]
+    x0 = _initial_state(disp, np.argmax(np.abs(np.asarray(Fu, dtype=float)), axis=0))
     if gain == "steady":
         _check_backend(backend)
         x_filt, _, _, xs, loglik = _steady_filter_smoother(F, model.H, Q, R, s, x0, smoother, backend)

@@ -437,8 +437,10 @@ class Objective:
 
         Row ``k`` is ``with_accelerations(noise[k], gravity=0.0).residual(theta)``: the part of
         the residual that measurement noise ``noise[k]`` adds (the residual is linear in the
-        accelerations). For the direct input on the compiled backend all realisations are
-        integrated, interpolated and filtered together and the residuals are compiled ones.
+        accelerations). For the direct input on the compiled backend the realisations are
+        integrated together, each one's input profile is formed at ``theta`` before it is
+        interpolated and filtered (both are linear), and the bridge part is the compiled one
+        under the noise's contact forces.
 
         Parameters
         ----------
@@ -478,6 +480,7 @@ class Objective:
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_fast"] = None  # compiled state is rebuilt where the objective is unpickled
+        state["_steady"] = None  # and so is the Kalman set-up (a copy of the record)
         return state
 
     @property
