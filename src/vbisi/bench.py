@@ -396,11 +396,7 @@ def run(args: argparse.Namespace, file=None) -> int:
         base = None
         for ne in (7, 14, 28, 56):
             c = case if ne == case.known.n_elements else paper_case(ne)
-            o = _objective(c)
-            f = FastResidual(o)
-            th = c.truth * 1.01
-            with _Threads(1):
-                t = time_call(lambda f=f, th=th: f.residual(th), repeats, 20)
+            t, o, th = _time_fast_residual(c, repeats)
             tp = time_call(lambda o=o, th=th: o.residual(th), max(3, repeats // 2), 3)
             # Ratios from the fastest repeat: on a shared machine the median can catch a
             # neighbour's burst, the minimum is the cost of the work itself.
@@ -415,11 +411,7 @@ def run(args: argparse.Namespace, file=None) -> int:
         base = None
         for dur in (5.0, 10.0, 20.0):
             c = paper_case(duration_s=dur)
-            o = _objective(c)
-            f = FastResidual(o)
-            th = c.truth * 1.01
-            with _Threads(1):
-                t = time_call(lambda f=f, th=th: f.residual(th), repeats, 20)
+            t, _, _ = _time_fast_residual(c, repeats)
             n = c.measurement.n_steps
             base = base or (t.wall_min, n)
             ratio = (t.wall_min / base[0]) / (n / base[1])
@@ -491,6 +483,19 @@ def run(args: argparse.Namespace, file=None) -> int:
             table.add("FastResidual.residuals, first call", f"{cold[1]:.1f} s")
     table.print(file=file)
     return 0
+
+
+def _time_fast_residual(case: _Case, repeats: int) -> tuple[Timing, Objective, np.ndarray]:
+    """One-thread time of ``FastResidual.residual`` at 1.01 x the truth of ``case``; also the
+    plain objective and the theta used."""
+    from vbisi.fast import FastResidual
+
+    objective = _objective(case)
+    fast = FastResidual(objective)
+    theta = case.truth * 1.01
+    with _Threads(1):
+        t = time_call(lambda: fast.residual(theta), repeats, 20)
+    return t, objective, theta
 
 
 def _time_simulation(n_elements: int | None, repeats: int) -> tuple[Timing, int]:
