@@ -11,6 +11,8 @@ residual filter (:data:`vbisi.config.METHOD_DEFAULTS`: 2 Hz high-pass, 3 cycles/
 2. the Kalman-input objective: the default exact time-varying filter (adaptive, smoothed), the
    steady-state gain (``estimate_input(gain="steady", adaptive=False)``) in the plain objective,
    and the steady gain with FastResidual's compiled bridge and filter parts;
+2b. where one evaluation's time goes: each stage of the compiled direct residual and of the
+   steady Kalman input timed alone;
 3. FastResidual's cost over element count (7, 14, 28, 56) and record length (5, 10, 20 s, by
    speed);
 4. forward simulation (:func:`vbisi.simulate.simulate`), paper case and 40 elements;
@@ -390,6 +392,13 @@ def run(args: argparse.Namespace, file=None) -> int:
             t_exact = time_call(lambda: kal.residual(theta), max(3, repeats // 2))
             table.add("Objective(kalman), default (exact, adaptive, RTS)", *_fmt_rate(t_exact))
 
+    # 2b. where one evaluation's time goes -----------------------------------------------------
+    if not args.quick:
+        table.section("where one evaluation's time goes (wall per part, one core)")
+        with _Threads(1):
+            for label, t in _part_times(fast, steady, theta, repeats):
+                table.add(label, f"{t.wall * 1e6:,.0f} us", f"min {t.wall_min * 1e6:,.0f} us")
+
     # 3. scaling ------------------------------------------------------------------------------
     if not args.quick:
         table.section("FastResidual.residual cost, 1 thread (wall per evaluation)")
@@ -483,6 +492,61 @@ def run(args: argparse.Namespace, file=None) -> int:
             table.add("FastResidual.residuals, first call", f"{cold[1]:.1f} s")
     table.print(file=file)
     return 0
+
+
+def _part_times(fast, steady: Objective, theta: np.ndarray, repeats: int) -> list[tuple[str, Timing]]:
+    """Times of the compiled residual's stages (:mod:`vbisi.fast`) and of the steady Kalman
+    input's (:class:`vbisi.kalman.SteadyInput`), each alone on the arrays of one evaluation."""
+    from vbisi import fast as F
+    from vbisi import kalman as K
+    from vbisi._blas import single_threaded
+    from vbisi.params import unpack
+    from vbisi.vehicle import half_car
+
+    c = fast._consts
+    mass, wheelbase, inertia, gravity, dt, ne, n_pad, dof_map, l3, ml, ke, me = c[:12]
+    acc, e0, N0, e1, N1, dofs, k0, k1, s0, W0, s1, W1 = c[12:24]
+    QT, sos, gain, edge = c[26:30]
+    width = {16: F._W16, 32: F._W32}.get(n_pad, ())
+    w2, cm, phi, _ = F._modes(theta, ne, n_pad, dof_map, l3, ml, ke, me)
+    veh = F._contact(theta, mass, wheelbase, inertia, gravity)
+    geometry = (phi, w2, cm, dt, acc, veh, e0, N0, e1, N1, dofs, k0, k1)
+
+    def profile():
+        return F._bridge_profile(*geometry, width) if width else F._bridge_profile_any(*geometry)
+
+    p0, p1 = profile()
+    out, scratch = np.empty(fast.size), np.empty(fast.size)
+    F._interp_diff(s0, W0, p0, s1, W1, p1, out)
+    vehicle = unpack(theta, steady.known)[0]
+    vm = half_car(vehicle, steady.gravity)
+    steady._input(vehicle)  # builds the objective's SteadyInput
+    si = steady._steady[1]
+    model = K._extended_model(vm.M, vm.C, vm.K, vm.Ku, si.dt)
+    Fk = model.F.copy()
+    G, _, J = K._steady_gains(Fk, model.H, si.Q, si.R)
+    u = si(vm.M, vm.C, vm.K, vm.Ku)
+    parts = [
+        ("direct: eigenproblem (dsygvd)", lambda: F._modes(theta, ne, n_pad, dof_map, l3, ml, ke, me)),
+        ("direct: modal time loop", profile),
+        ("direct: interpolation onto the grid", lambda: F._interp_diff(s0, W0, p0, s1, W1, p1, out)),
+        ("direct: trend removal", lambda: F._detrend_inplace(QT, out)),
+        (
+            "direct: residual filter (forward + backward)",
+            lambda: F._sosfiltfilt(sos, gain, edge, out, scratch),
+        ),
+        ("direct: vehicle part", lambda: F._vehicle_into(theta, c, out, scratch)),
+        ("Kalman: extended model", lambda: K._extended_model(vm.M, vm.C, vm.K, vm.Ku, si.dt)),
+        ("Kalman: steady gains (Riccati, smoother gain)", lambda: K._steady_gains(Fk, model.H, si.Q, si.R)),
+        (
+            "Kalman: filter + smoother (closed loop)",
+            lambda: K._steady_closed_loop(Fk, model.H, G, J, si.s, si.x0, si.smoother, False),
+        ),
+        ("Kalman: bridge part (compiled)", lambda: fast.bridge_part(theta)),
+        ("Kalman: filtered input part (compiled)", lambda: fast.input_part(u)),
+    ]
+    # One BLAS limit around all timings (entering it costs ~10 us, more than some parts).
+    return single_threaded(lambda: [(label, time_call(fn, repeats, 20)) for label, fn in parts])()
 
 
 def _time_fast_residual(case: _Case, repeats: int) -> tuple[Timing, Objective, np.ndarray]:
