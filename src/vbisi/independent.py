@@ -1,0 +1,791 @@
+"""An independent truth generator: a monolithic full-FE vehicle-bridge simulation.
+
+Made to test the identification on data that vbisi's own model did not make. It shares no
+simulation code with :mod:`vbisi.simulate`, :mod:`vbisi.newmark`, :mod:`vbisi.bridge` or
+:mod:`vbisi.fast`; only the parameter dataclasses of :mod:`vbisi.params` (and, optionally, a
+road profile object with ``elevation_at`` / ``slope_at``) come in from vbisi.
+
+What differs from vbisi's simulation:
+
+- **Monolithic.** Vehicle and bridge DOFs form one system. The contact springs (tyres, or the
+  spring of VBI-2D's sprung mass) tie a vehicle DOF to the beam at the moving contact point, so
+  the coupled damping and stiffness matrices change at every step (no staggered iteration).
+- **Fine mesh.** The beam is re-meshed with at least ``min_elements`` (default 40) Hermite
+  elements built here; an element-wise ``EI`` is kept by splitting each input element evenly.
+- **Another integrator.** HHT-alpha (Hilber, Hughes & Taylor 1977; ``alpha = -0.05`` by default)
+  on the full system at ``substeps`` internal steps per output sample (default 4: a 4 kHz
+  internal rate for a 1 kHz output). Accelerations are reported from the equation of motion
+  at each output step (forces / mass), not from the integrator's weighted average.
+- **Variable speed.** The front axle follows a :class:`SpeedProfile` (smooth speed changes along
+  the path) or a :class:`UniformAccelerationPath` (VBI-2D's constant acceleration over the
+  bridge); the convective term ``c x' N'(x) y`` of a contact damper is kept.
+- **Half-car with independent pitch inertia** (``HalfCar.inertia``), in body DOFs
+  ``[heave, pitch, z_u1, z_u2]`` converted to vbisi's ``[z_s1, z_s2, z_u1, z_u2]`` on output.
+
+Conventions (docs/conventions.md): SI, up positive, vehicle DOFs measured from static
+equilibrium on a flat rigid road, contact forces are the forces on the bridge with gravity
+(downward negative), ``x1`` the front axle, ``x2 = x1 - D``, time on axis 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import scipy.interpolate
+import scipy.linalg
+import threadpoolctl
+
+from vbisi.params import GRAVITY, Beam, HalfCar, SprungMass
+
+# ---------------------------------------------------------------------------------------------
+# Roads
+# ---------------------------------------------------------------------------------------------
+
+
+class Road(Protocol):
+    """What the generator needs of a road: elevation and slope along the path (m, m/m)."""
+
+    def elevation_at(self, x): ...  # pragma: no cover - protocol
+
+    def slope_at(self, x): ...  # pragma: no cover - protocol
+
+
+@dataclass(frozen=True)
+class SineRoad:
+    """A sum of sines ``r(x) = sum_k a_k sin(2 pi x / lambda_k + phi_k)`` (m).
+
+    Attributes
+    ----------
+    amplitudes : tuple of float
+        ``a_k``, m.
+    wavelengths : tuple of float
+        ``lambda_k``, m.
+    phases : tuple of float
+        ``phi_k``, rad.
+    """
+
+    amplitudes: tuple[float, ...] = ()
+    wavelengths: tuple[float, ...] = ()
+    phases: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        if not len(self.amplitudes) == len(self.wavelengths) == len(self.phases):
+            raise ValueError("amplitudes, wavelengths and phases need the same length")
+        if any(w <= 0 for w in self.wavelengths):
+            raise ValueError("wavelengths must be > 0")
+
+    def _terms(self, x):
+        x = np.asarray(x, dtype=float)
+        a = np.asarray(self.amplitudes, dtype=float)
+        k = 2 * np.pi / np.asarray(self.wavelengths, dtype=float)
+        arg = x[..., None] * k + np.asarray(self.phases, dtype=float)
+        return a, k, arg
+
+    def elevation_at(self, x) -> np.ndarray:
+        """Elevation, m, at positions ``x`` (any shape)."""
+        a, _, arg = self._terms(x)
+        return np.sum(a * np.sin(arg), axis=-1)
+
+    def slope_at(self, x) -> np.ndarray:
+        """dr/dx at ``x``."""
+        a, k, arg = self._terms(x)
+        return np.sum(a * k * np.cos(arg), axis=-1)
+
+    @classmethod
+    def random(cls, rng: np.random.Generator, rms: float = 0.003, n: int = 6, band=(0.5, 30.0)) -> SineRoad:
+        """``n`` sines with wavelengths log-uniform in ``band`` (m), amplitudes growing with
+        the wavelength (a roughly ISO 8608-like slope) scaled to an RMS of ``rms`` (m)."""
+        lam = np.exp(rng.uniform(np.log(band[0]), np.log(band[1]), n))
+        amp = lam / np.sqrt(np.sum(lam**2) / 2) * rms
+        phi = rng.uniform(0, 2 * np.pi, n)
+        return cls(tuple(amp.tolist()), tuple(lam.tolist()), tuple(phi.tolist()))
+
+
+@dataclass(frozen=True)
+class FlatRoad:
+    """A smooth road, ``r = 0``."""
+
+    def elevation_at(self, x) -> np.ndarray:
+        return np.zeros(np.shape(x))
+
+    def slope_at(self, x) -> np.ndarray:
+        return np.zeros(np.shape(x))
+
+
+@dataclass(frozen=True)
+class RampRoad:
+    """Piecewise-linear road through ``(x, elevation)`` points, flat outside (m)."""
+
+    x: tuple[float, ...]
+    elevation: tuple[float, ...]
+
+    def elevation_at(self, x) -> np.ndarray:
+        return np.interp(np.asarray(x, dtype=float), self.x, self.elevation)
+
+    def slope_at(self, x) -> np.ndarray:
+        xs, es = np.asarray(self.x), np.asarray(self.elevation)
+        s = np.diff(es) / np.diff(xs)
+        i = np.searchsorted(xs, np.asarray(x, dtype=float), side="right") - 1
+        inside = (i >= 0) & (i < s.size)
+        return np.where(inside, s[np.clip(i, 0, s.size - 1)], 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Paths (front axle kinematics)
+# ---------------------------------------------------------------------------------------------
+
+
+def _smoothstep(s):
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * (3 - 2 * s), 6 * s * (1 - s)
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """Front-axle speed as a smooth function of its position.
+
+    ``v(x) = v0 (1 + sum_k dv_k S((x - a_k) / (b_k - a_k)))`` with the C1 smoothstep
+    ``S(s) = 3 s^2 - 2 s^3`` (zero acceleration at both ends of each change).
+
+    Attributes
+    ----------
+    x0 : float
+        Front-axle position at ``t = 0``, m.
+    v0 : float
+        Speed at ``x0``, m/s.
+    changes : tuple of (float, float, float)
+        ``(a_k, b_k, dv_k)``: between front-axle positions ``a_k < b_k`` (m) the speed changes
+        by ``dv_k v0`` (``+0.1``: 10 % faster; ``-0.2``: 20 % of ``v0`` slower).
+    x_end : float
+        Farthest front-axle position the profile must reach, m.
+    """
+
+    x0: float
+    v0: float
+    changes: tuple[tuple[float, float, float], ...] = ()
+    x_end: float = 200.0
+    _table: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if not self.v0 > 0:
+            raise ValueError("v0 must be > 0")
+        if not self.x_end > self.x0:
+            raise ValueError("x_end must exceed x0")
+        for a, b, _ in self.changes:
+            if not b > a:
+                raise ValueError("each speed change needs a < b")
+        xs = np.linspace(self.x0, self.x_end, max(2001, int((self.x_end - self.x0) / 1e-3) + 1))
+        v, _ = self.speed_at(xs)
+        if np.any(v <= 0):
+            raise ValueError("the speed profile must stay > 0")
+        # t(x) = int dx / v by Simpson on a 1 mm grid, then x(t) as a Hermite spline (dx/dt = v)
+        inv = 1.0 / v
+        h = xs[1] - xs[0]
+        tm = np.empty_like(xs)
+        tm[0] = 0.0
+        xm = 0.5 * (xs[1:] + xs[:-1])
+        vm, _ = self.speed_at(xm)
+        tm[1:] = np.cumsum(h / 6 * (inv[:-1] + 4 / vm + inv[1:]))
+        self._table["t"] = tm
+        self._table["x_of_t"] = scipy.interpolate.CubicHermiteSpline(tm, xs, v)
+
+    def speed_at(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Speed (m/s) and its derivative along the path dv/dx (1/s) at positions ``x``."""
+        x = np.asarray(x, dtype=float)
+        v = np.ones_like(x)
+        dv = np.zeros_like(x)
+        for a, b, d in self.changes:
+            s, ds = _smoothstep((x - a) / (b - a))
+            v = v + d * s
+            dv = dv + d * ds / (b - a)
+        return self.v0 * v, self.v0 * dv
+
+    def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Front-axle position (m), speed (m/s) and acceleration (m/s^2) at times ``t`` (s)."""
+        x = self._table["x_of_t"](np.asarray(t, dtype=float))
+        v, dv = self.speed_at(x)
+        return x, v, v * dv
+
+    def time_at(self, x: float) -> float:
+        """Time (s) at which the front axle reaches ``x`` (m)."""
+        return float(np.interp(x, self._table["x_of_t"](self._table["t"]), self._table["t"]))
+
+    def describe(self) -> dict:
+        return {"kind": "speed_profile", "x0": self.x0, "v0": self.v0, "changes": self.changes}
+
+
+@dataclass(frozen=True)
+class UniformAccelerationPath:
+    """Constant speed ``v0`` until the front axle reaches ``x_on``, then constant acceleration
+    ``accel`` until it reaches ``x_off``, then constant speed again (VBI-2D's ``ACC`` runs).
+
+    Attributes
+    ----------
+    x0, v0 : float
+        Front-axle position (m) and speed (m/s) at ``t = 0``.
+    accel : float
+        m/s^2 (negative: braking).
+    x_on, x_off : float
+        Front-axle positions where the acceleration starts and stops, m (``x_on >= x0``).
+    """
+
+    x0: float
+    v0: float
+    accel: float = 0.0
+    x_on: float = 0.0
+    x_off: float = math.inf
+
+    def __post_init__(self):
+        if not self.v0 > 0 or self.x_on < self.x0 or self.x_off < self.x_on:
+            raise ValueError("needs v0 > 0 and x0 <= x_on <= x_off")
+        d = self.x_off - self.x_on
+        if self.accel < 0 and math.isfinite(d) and self.v0**2 + 2 * self.accel * d <= 0:
+            raise ValueError("the vehicle would stop before x_off")
+
+    def _phases(self):
+        t_on = (self.x_on - self.x0) / self.v0
+        a = self.accel
+        d = self.x_off - self.x_on
+        if a == 0 or not math.isfinite(d):
+            return t_on, math.inf, self.v0
+        v_off = math.sqrt(self.v0**2 + 2 * a * d)
+        return t_on, t_on + (v_off - self.v0) / a, v_off
+
+    def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Front-axle position (m), speed (m/s) and acceleration (m/s^2) at times ``t`` (s)."""
+        t = np.asarray(t, dtype=float)
+        t_on, t_off, v_off = self._phases()
+        tau = np.clip(t - t_on, 0.0, t_off - t_on)
+        x = self.x0 + self.v0 * np.minimum(t, t_on) + self.v0 * tau + 0.5 * self.accel * tau**2
+        v = self.v0 + self.accel * tau
+        after = t > t_off
+        if math.isfinite(t_off):
+            x = np.where(after, self.x_off + v_off * (t - t_off), x)
+        v = np.where(after, v_off, v)
+        a = np.where((t > t_on) & (t <= t_off), self.accel, 0.0)
+        return x, v, a
+
+    def time_at(self, x: float) -> float:
+        """Time (s) at which the front axle reaches ``x`` (m)."""
+        t_on, t_off, v_off = self._phases()
+        if x <= self.x_on:
+            return (x - self.x0) / self.v0
+        if x >= self.x_off:
+            return t_off + (x - self.x_off) / v_off
+        if self.accel == 0:
+            return t_on + (x - self.x_on) / self.v0
+        return t_on + (math.sqrt(self.v0**2 + 2 * self.accel * (x - self.x_on)) - self.v0) / self.accel
+
+    def describe(self) -> dict:
+        return {
+            "kind": "uniform_acceleration",
+            "x0": self.x0,
+            "v0": self.v0,
+            "accel": self.accel,
+            "x_on": self.x_on,
+            "x_off": self.x_off,
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# Vehicles
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """A linear vehicle with contact springs to the road/bridge.
+
+    Attributes
+    ----------
+    M, C, K : ndarray, shape (nv, nv)
+        Mass (kg, kg m^2), damping and stiffness of the vehicle without its contact springs.
+    contact_dof : tuple of int
+        The vehicle DOF each contact spring is attached to (one per axle).
+    contact_k, contact_c : ndarray, shape (na,)
+        Contact spring stiffness (N/m) and damping (N s/m).
+    static_load : ndarray, shape (na,)
+        Weight carried by each contact, N (positive).
+    axle_offsets : ndarray, shape (na,)
+        Distance of each contact behind the front one, m.
+    out : ndarray, shape (n_out, nv)
+        Output channels as combinations of the DOFs (half-car: ``[z_s1, z_s2, z_u1, z_u2]``).
+    """
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    contact_dof: tuple[int, ...]
+    contact_k: np.ndarray
+    contact_c: np.ndarray
+    static_load: np.ndarray
+    axle_offsets: np.ndarray
+    out: np.ndarray
+
+
+def half_car_model(v: HalfCar, gravity: float = GRAVITY) -> VehicleModel:
+    """Half-car in DOFs ``[heave of the centre of gravity, pitch, z_u1, z_u2]``.
+
+    The suspension springs/dampers join the body points ``h + d1 theta`` (front) and
+    ``h - d2 theta`` (rear) to the axles; the pitch inertia is ``v.pitch_inertia``.
+    """
+    b1 = np.array([1.0, v.d1, -1.0, 0.0])
+    b2 = np.array([1.0, -v.d2, 0.0, -1.0])
+    K = v.ks1 * np.outer(b1, b1) + v.ks2 * np.outer(b2, b2)
+    C = v.cs1 * np.outer(b1, b1) + v.cs2 * np.outer(b2, b2)
+    M = np.diag([v.ms, v.pitch_inertia, v.mu1, v.mu2])
+    D = v.wheelbase
+    static = gravity * np.array([v.mu1 + v.ms * v.d2 / D, v.mu2 + v.ms * v.d1 / D])
+    out = np.array([[1.0, v.d1, 0, 0], [1.0, -v.d2, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]], dtype=float)
+    return VehicleModel(
+        M,
+        C,
+        K,
+        (2, 3),
+        np.array([v.ku1, v.ku2]),
+        np.zeros(2),
+        static,
+        np.array([0.0, D]),
+        out,
+    )
+
+
+def sprung_mass_model(v: SprungMass, gravity: float = GRAVITY) -> VehicleModel:
+    """VBI-2D's 1-DOF sprung mass: a mass on a spring and damper to the contact point."""
+    return VehicleModel(
+        np.array([[v.m]]),
+        np.zeros((1, 1)),
+        np.zeros((1, 1)),
+        (0,),
+        np.array([v.k]),
+        np.array([v.c]),
+        np.array([v.m * gravity]),
+        np.array([0.0]),
+        np.eye(1),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Beam (built here: Hermite cubic elements, simply supported)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FineBeam:
+    """The re-meshed beam.
+
+    Attributes
+    ----------
+    length : float
+        Span, m.
+    n_elements : int
+    M, K, C : ndarray, shape (nb, nb)
+        Free-DOF matrices (kg, N/m, N s/m), DOFs per node ``[y, theta]`` with ``y_0`` and
+        ``y_Ne`` removed.
+    """
+
+    length: float
+    n_elements: int
+    M: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+
+    @property
+    def n_dof(self) -> int:
+        return self.M.shape[0]
+
+    def shape(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Free-DOF indices, shape functions and their x-derivatives at one position.
+
+        Returns ``(idx, N, dN)`` with up to 4 entries (empty off the beam).
+        """
+        L, ne = self.length, self.n_elements
+        if not 0.0 <= x <= L:
+            return _EMPTY_I, _EMPTY_F, _EMPTY_F
+        le = L / ne
+        e = min(int(x / le), ne - 1)
+        s = x / le - e
+        N = np.array(
+            [1 - 3 * s**2 + 2 * s**3, le * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, le * (s**3 - s**2)]
+        )
+        dN = np.array(
+            [(6 * s**2 - 6 * s) / le, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / le, 3 * s**2 - 2 * s]
+        )
+        glob = 2 * e + np.arange(4)
+        free = self._free_index[glob]
+        keep = free >= 0
+        return free[keep], N[keep], dN[keep]
+
+    def shapes(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vectorised :meth:`shape`: ``(idx, N, dN)`` of shape ``x.shape + (4,)``.
+
+        ``idx`` is ``-1`` for a support DOF and everywhere off the beam.
+        """
+        x = np.asarray(x, dtype=float)
+        L, ne = self.length, self.n_elements
+        le = L / ne
+        on = (x >= 0.0) & (x <= L)
+        e = np.clip(np.floor(x / le).astype(np.int64), 0, ne - 1)
+        s = np.where(on, x / le - e, 0.0)[..., None]
+        N = np.concatenate(
+            [1 - 3 * s**2 + 2 * s**3, le * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, le * (s**3 - s**2)],
+            axis=-1,
+        )
+        dN = np.concatenate(
+            [(6 * s**2 - 6 * s) / le, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / le, 3 * s**2 - 2 * s],
+            axis=-1,
+        )
+        idx = self._free_index[2 * e[..., None] + np.arange(4)]
+        idx = np.where(on[..., None], idx, -1)
+        return idx, N, dN
+
+    @property
+    def _free_index(self) -> np.ndarray:
+        ne = self.n_elements
+        idx = np.full(2 * ne + 2, -1, dtype=np.int64)
+        keep = np.ones(2 * ne + 2, dtype=bool)
+        keep[[0, 2 * ne]] = False
+        idx[keep] = np.arange(keep.sum())
+        return idx
+
+    def frequencies_hz(self, n: int = 6) -> np.ndarray:
+        """The lowest ``n`` natural frequencies, Hz."""
+        w2 = scipy.linalg.eigh(self.K, self.M, eigvals_only=True, subset_by_index=[0, n - 1])
+        return np.sqrt(np.maximum(w2, 0.0)) / (2 * np.pi)
+
+
+_EMPTY_I = np.zeros(0, dtype=np.int64)
+_EMPTY_F = np.zeros(0)
+
+
+def fine_beam(beam: Beam, min_elements: int = 40) -> FineBeam:
+    """Re-mesh ``beam`` with ``m * beam.n_elements >= min_elements`` Hermite elements.
+
+    Each input element is split into ``m = ceil(min_elements / Ne)`` equal elements with its
+    ``EI``; ``rhoA`` is uniform; Rayleigh damping ``C = alpha M + beta K`` as in ``beam``.
+    """
+    m = max(1, math.ceil(min_elements / beam.n_elements))
+    ne = m * beam.n_elements
+    ei = np.repeat(np.asarray(beam.EI, dtype=float), m)
+    le = beam.length / ne
+    nd = 2 * ne + 2
+    Mg = np.zeros((nd, nd))
+    Kg = np.zeros((nd, nd))
+    k0 = (
+        np.array(
+            [
+                [12, 6 * le, -12, 6 * le],
+                [6 * le, 4 * le**2, -6 * le, 2 * le**2],
+                [-12, -6 * le, 12, -6 * le],
+                [6 * le, 2 * le**2, -6 * le, 4 * le**2],
+            ]
+        )
+        / le**3
+    )
+    m0 = (
+        np.array(
+            [
+                [156, 22 * le, 54, -13 * le],
+                [22 * le, 4 * le**2, 13 * le, -3 * le**2],
+                [54, 13 * le, 156, -22 * le],
+                [-13 * le, -3 * le**2, -22 * le, 4 * le**2],
+            ]
+        )
+        * le
+        / 420.0
+    )
+    for e in range(ne):
+        s = slice(2 * e, 2 * e + 4)
+        Kg[s, s] += ei[e] * k0
+        Mg[s, s] += beam.rhoA * m0
+    keep = np.ones(nd, dtype=bool)
+    keep[[0, 2 * ne]] = False
+    M = Mg[np.ix_(keep, keep)]
+    K = Kg[np.ix_(keep, keep)]
+    return FineBeam(beam.length, ne, M, K, beam.alpha * M + beam.beta * K)
+
+
+# ---------------------------------------------------------------------------------------------
+# The coupled simulation
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CoupledResult:
+    """Output of :func:`simulate_coupled` at the output rate.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Time, s (uniform, from 0).
+    x_axles, v_axles : ndarray, shape (n, na)
+        Axle positions (m) and speeds (m/s), front first.
+    a_long : ndarray, shape (n,)
+        Longitudinal acceleration, m/s^2.
+    z, zd, zdd : ndarray, shape (n, n_out)
+        Output channels (half-car ``[z_s1, z_s2, z_u1, z_u2]``; sprung mass ``[z]``): height
+        from static equilibrium (m), velocity, acceleration (from the equation of motion).
+    contact_force : ndarray, shape (n, na)
+        Force of each contact on the road/bridge, gravity included, downward negative, N.
+    on_bridge : ndarray of bool, shape (n, na)
+    road : ndarray, shape (n, na)
+        Road elevation under each axle, m.
+    contact_height : ndarray, shape (n, na)
+        Road plus bridge deflection under each axle (the input profile), m.
+    y_mid, a_mid : ndarray, shape (n,)
+        Bridge mid-span deflection (m, total, gravity included) and acceleration (m/s^2).
+    bridge_frequencies_hz : ndarray, shape (6,)
+        The fine mesh's lowest natural frequencies, Hz.
+    n_elements, substeps : int
+        Mesh and internal steps per output step.
+    """
+
+    t: np.ndarray
+    x_axles: np.ndarray
+    v_axles: np.ndarray
+    a_long: np.ndarray
+    z: np.ndarray
+    zd: np.ndarray
+    zdd: np.ndarray
+    contact_force: np.ndarray
+    on_bridge: np.ndarray
+    road: np.ndarray
+    contact_height: np.ndarray
+    y_mid: np.ndarray
+    a_mid: np.ndarray
+    bridge_frequencies_hz: np.ndarray
+    n_elements: int
+    substeps: int
+
+
+def simulate_coupled(
+    vehicle: VehicleModel,
+    beam: Beam | FineBeam,
+    road: Road,
+    path,
+    n_steps: int,
+    dt: float = 1e-3,
+    *,
+    substeps: int = 4,
+    alpha: float = -0.05,
+    min_elements: int = 40,
+    tail_s: float = 0.0,
+) -> CoupledResult:
+    """Monolithic HHT-alpha simulation of a vehicle crossing a beam.
+
+    Parameters
+    ----------
+    vehicle : VehicleModel
+        From :func:`half_car_model` or :func:`sprung_mass_model`.
+    beam : vbisi.params.Beam or FineBeam
+        The bridge (re-meshed with :func:`fine_beam` unless already a :class:`FineBeam`).
+    road : Road
+        ``elevation_at(x)``, ``slope_at(x)`` along the path (m); must cover every axle position.
+    path : SpeedProfile or UniformAccelerationPath
+        Front-axle kinematics ``kinematics(t) -> (x, v, a)``.
+    n_steps : int
+        Output samples (``t = k dt``, ``k = 0 .. n_steps - 1``).
+    dt : float
+        Output step, s.
+    substeps : int
+        Internal HHT steps per output step.
+    alpha : float
+        HHT parameter in ``[-1/3, 0]`` (0: Newmark average acceleration).
+    min_elements : int
+        Least number of beam elements.
+    tail_s : float
+        Unused by the integration; kept for symmetry with callers that extend runs.
+
+    Returns
+    -------
+    CoupledResult
+
+    Notes
+    -----
+    Unknowns ``X = [y (beam free DOFs), z (vehicle DOFs)]``. A contact ``i`` at ``x_i`` on the
+    beam with shape functions ``N``, ``N' = dN/dx`` has height ``w = r(x_i) + N.y`` and rate
+    ``w' = r'(x_i) v + N.y' + v N'.y``; its spring pulls the vehicle DOF ``z_j`` with
+    ``k (w - z_j) + c (w' - z_j')`` and loads the beam with ``-(P + k (w - z_j) + c (w' - z_j'))
+    N``. HHT-alpha: ``M a_{n+1} = (1 + alpha) r_{n+1} - alpha r_n`` with
+    ``r = f(t) - C(t) v - K(t) x``, ``gamma = 1/2 - alpha``, ``beta = (1 - alpha)^2 / 4``.
+    The vehicle starts at rest in static equilibrium on the road under its axles, the beam at
+    rest and undeformed.
+    """
+    del tail_s
+    fb = beam if isinstance(beam, FineBeam) else fine_beam(beam, min_elements)
+    with threadpoolctl.threadpool_limits(1):
+        return _integrate(vehicle, fb, road, path, int(n_steps), float(dt), substeps, alpha)
+
+
+def _integrate(vehicle, fb, road, path, n_steps, dt, substeps, alpha) -> CoupledResult:
+    nb = fb.n_dof
+    nv = vehicle.M.shape[0]
+    n = nb + nv
+    na = len(vehicle.contact_dof)
+    zc = np.array([nb + j for j in vehicle.contact_dof])
+    kc, cc, P = vehicle.contact_k, vehicle.contact_c, vehicle.static_load
+    off = vehicle.axle_offsets
+
+    # constant part: beam and vehicle without their contact springs
+    M = np.zeros((n, n))
+    C0 = np.zeros((n, n))
+    K0 = np.zeros((n, n))
+    M[:nb, :nb], C0[:nb, :nb], K0[:nb, :nb] = fb.M, fb.C, fb.K
+    M[nb:, nb:], C0[nb:, nb:], K0[nb:, nb:] = vehicle.M, vehicle.C, vehicle.K
+    h = dt / substeps
+    gam = 0.5 - alpha
+    bet = 0.25 * (1 - alpha) ** 2
+    wC = (1 + alpha) * gam * h
+    wK = (1 + alpha) * bet * h * h
+    # A0 must be invertible: keep the contact springs' own terms (they are always present)
+    A0 = M + wC * C0 + wK * K0
+    for i in range(na):
+        A0[zc[i], zc[i]] += wC * cc[i] + wK * kc[i]
+    G = np.linalg.inv(A0)
+
+    # everything that depends on time only, at every internal step
+    n_int = (n_steps - 1) * substeps
+    t_all = np.arange(n_int + 1) * h
+    xf_all, vf_all, af_all = (np.asarray(q, dtype=float) for q in path.kinematics(t_all))
+    xa_all = xf_all[:, None] - off[None, :]
+    r_all = np.asarray(road.elevation_at(xa_all), dtype=float).reshape(xa_all.shape)
+    rp_all = np.asarray(road.slope_at(xa_all), dtype=float).reshape(xa_all.shape)
+    idx_all, N_all, dN_all = fb.shapes(xa_all)
+    minus_one = np.array([-1.0])
+    zero = np.array([0.0])
+
+    def system(j):
+        """f, the coupling block (indices S, dC_S, dK_S) and diagnostics at internal step j."""
+        vf = vf_all[j]
+        r, rp = r_all[j], rp_all[j]
+        f = np.zeros(n)
+        shapes = []
+        locs = []
+        for i in range(na):
+            idx = idx_all[j, i]
+            keep = idx >= 0
+            shapes.append((idx[keep], N_all[j, i][keep], dN_all[j, i][keep]))
+            locs.append(np.append(idx[keep], zc[i]))
+        S = np.unique(np.concatenate(locs))
+        s = S.size
+        dC = np.zeros((s, s))
+        dK = np.zeros((s, s))
+        for i in range(na):
+            idx, N, dN = shapes[i]
+            loc = np.searchsorted(S, locs[i])
+            nvec = np.concatenate((N, minus_one))
+            mvec = np.concatenate((dN, zero))
+            nn = np.multiply.outer(nvec, nvec)
+            flat = (loc[:, None] * s + loc[None, :]).ravel()
+            np.add.at(dC.reshape(-1), flat, (cc[i] * nn).ravel())
+            np.add.at(
+                dK.reshape(-1),
+                flat,
+                (kc[i] * nn + (cc[i] * vf) * np.multiply.outer(nvec, mvec)).ravel(),
+            )
+            f[locs[i]] -= nvec * (kc[i] * r[i] + cc[i] * rp[i] * vf)
+            f[idx] -= N * P[i]
+        return f, (S, dC, dK), (xa_all[j], vf, af_all[j], r, rp, shapes)
+
+    def residual(f, coup, x, v):
+        S, dC, dK = coup
+        rr = f - C0 @ v - K0 @ x
+        rr[S] -= dC @ v[S] + dK @ x[S]
+        return rr
+
+    # the self terms of the contact springs that A0 already holds, per S position
+    def solve(coup, b):
+        S, dC, dK = coup
+        D = wC * dC + wK * dK
+        for i in range(na):
+            j = np.searchsorted(S, zc[i])
+            D[j, j] -= wC * cc[i] + wK * kc[i]
+        y0 = G @ b
+        GS = G[:, S]
+        u = np.linalg.solve(np.eye(S.size) + GS[S] @ D, y0[S])
+        return y0 - GS @ (D @ u)
+
+    # initial state: vehicle at rest in equilibrium on the road, beam undeformed
+    f, coup, diag = system(0)
+    x = np.zeros(n)
+    kv = vehicle.K.copy()
+    rhs = np.zeros(nv)
+    for i, j in enumerate(vehicle.contact_dof):
+        kv[j, j] += kc[i]
+        rhs[j] += kc[i] * diag[3][i]
+    x[nb:] = np.linalg.solve(kv, rhs)
+    v = np.zeros(n)
+    r_n = residual(f, coup, x, v)
+    a = np.linalg.solve(M, r_n)
+
+    n_out = vehicle.out.shape[0]
+    t_out = np.arange(n_steps) * dt
+    res = {
+        "x": np.empty((n_steps, na)),
+        "v": np.empty((n_steps, na)),
+        "al": np.empty(n_steps),
+        "z": np.empty((n_steps, n_out)),
+        "zd": np.empty((n_steps, n_out)),
+        "zdd": np.empty((n_steps, n_out)),
+        "F": np.empty((n_steps, na)),
+        "on": np.zeros((n_steps, na), dtype=bool),
+        "r": np.empty((n_steps, na)),
+        "w": np.empty((n_steps, na)),
+        "ym": np.empty(n_steps),
+        "am": np.empty(n_steps),
+    }
+    mid_idx, mid_N, _ = fb.shape(0.5 * fb.length)
+    mv_inv = np.linalg.inv(vehicle.M)
+
+    def record(k, x, v, a, r_now, diag):
+        xa, vf, af, r, rp, shapes = diag
+        res["x"][k] = xa
+        res["v"][k] = vf
+        res["al"][k] = af
+        res["z"][k] = vehicle.out @ x[nb:]
+        res["zd"][k] = vehicle.out @ v[nb:]
+        res["zdd"][k] = vehicle.out @ (mv_inv @ r_now[nb:])
+        res["r"][k] = r
+        for i in range(na):
+            idx, N, dN = shapes[i]
+            w = r[i] + N @ x[idx]
+            wd = rp[i] * vf + N @ v[idx] + vf * (dN @ x[idx])
+            res["F"][k, i] = -(P[i] + kc[i] * (w - x[zc[i]]) + cc[i] * (wd - v[zc[i]]))
+            res["w"][k, i] = w
+            res["on"][k, i] = idx.size > 0
+        res["ym"][k] = mid_N @ x[mid_idx]
+        res["am"][k] = mid_N @ a[mid_idx]
+
+    record(0, x, v, a, r_n, diag)
+    for k in range(1, n_steps):
+        for s in range(substeps):
+            f1, coup, diag = system((k - 1) * substeps + s + 1)
+            xp = x + h * v + h * h * (0.5 - bet) * a
+            vp = v + h * (1 - gam) * a
+            a = solve(coup, (1 + alpha) * residual(f1, coup, xp, vp) - alpha * r_n)
+            x = xp + bet * h * h * a
+            v = vp + gam * h * a
+            r_n = residual(f1, coup, x, v)
+        record(k, x, v, a, r_n, diag)
+
+    return CoupledResult(
+        t=t_out,
+        x_axles=res["x"],
+        v_axles=res["v"],
+        a_long=res["al"],
+        z=res["z"],
+        zd=res["zd"],
+        zdd=res["zdd"],
+        contact_force=res["F"],
+        on_bridge=res["on"],
+        road=res["r"],
+        contact_height=res["w"],
+        y_mid=res["ym"],
+        a_mid=res["am"],
+        bridge_frequencies_hz=fb.frequencies_hz(6),
+        n_elements=fb.n_elements,
+        substeps=substeps,
+    )
