@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numba
 import numpy as np
 import scipy.interpolate
 import scipy.linalg
@@ -239,14 +240,16 @@ class UniformAccelerationPath:
     x_off: float = math.inf
 
     def __post_init__(self):
-        if not self.v0 > 0 or self.x_on < self.x0 or self.x_off < self.x_on:
-            raise ValueError("needs v0 > 0 and x0 <= x_on <= x_off")
+        if self.v0 < 0 or self.x_on < self.x0 or self.x_off < self.x_on:
+            raise ValueError("needs v0 >= 0 and x0 <= x_on <= x_off")
+        if self.v0 == 0 and (self.accel != 0 or self.x_on != self.x0):
+            raise ValueError("a parked vehicle (v0 = 0) needs accel = 0 and x_on = x0")
         d = self.x_off - self.x_on
         if self.accel < 0 and math.isfinite(d) and self.v0**2 + 2 * self.accel * d <= 0:
             raise ValueError("the vehicle would stop before x_off")
 
     def _phases(self):
-        t_on = (self.x_on - self.x0) / self.v0
+        t_on = (self.x_on - self.x0) / self.v0 if self.v0 > 0 else 0.0
         a = self.accel
         d = self.x_off - self.x_on
         if a == 0 or not math.isfinite(d):
@@ -572,7 +575,6 @@ def simulate_coupled(
     substeps: int = 4,
     alpha: float = -0.05,
     min_elements: int = 40,
-    tail_s: float = 0.0,
 ) -> CoupledResult:
     """Monolithic HHT-alpha simulation of a vehicle crossing a beam.
 
@@ -596,8 +598,6 @@ def simulate_coupled(
         HHT parameter in ``[-1/3, 0]`` (0: Newmark average acceleration).
     min_elements : int
         Least number of beam elements.
-    tail_s : float
-        Unused by the integration; kept for symmetry with callers that extend runs.
 
     Returns
     -------
@@ -614,7 +614,6 @@ def simulate_coupled(
     The vehicle starts at rest in static equilibrium on the road under its axles, the beam at
     rest and undeformed.
     """
-    del tail_s
     fb = beam if isinstance(beam, FineBeam) else fine_beam(beam, min_elements)
     with threadpoolctl.threadpool_limits(1):
         return _integrate(vehicle, fb, road, path, int(n_steps), float(dt), substeps, alpha)
@@ -654,138 +653,208 @@ def _integrate(vehicle, fb, road, path, n_steps, dt, substeps, alpha) -> Coupled
     r_all = np.asarray(road.elevation_at(xa_all), dtype=float).reshape(xa_all.shape)
     rp_all = np.asarray(road.slope_at(xa_all), dtype=float).reshape(xa_all.shape)
     idx_all, N_all, dN_all = fb.shapes(xa_all)
-    minus_one = np.array([-1.0])
-    zero = np.array([0.0])
-
-    def system(j):
-        """f, the coupling block (indices S, dC_S, dK_S) and diagnostics at internal step j."""
-        vf = vf_all[j]
-        r, rp = r_all[j], rp_all[j]
-        f = np.zeros(n)
-        shapes = []
-        locs = []
-        for i in range(na):
-            idx = idx_all[j, i]
-            keep = idx >= 0
-            shapes.append((idx[keep], N_all[j, i][keep], dN_all[j, i][keep]))
-            locs.append(np.append(idx[keep], zc[i]))
-        S = np.unique(np.concatenate(locs))
-        s = S.size
-        dC = np.zeros((s, s))
-        dK = np.zeros((s, s))
-        for i in range(na):
-            idx, N, dN = shapes[i]
-            loc = np.searchsorted(S, locs[i])
-            nvec = np.concatenate((N, minus_one))
-            mvec = np.concatenate((dN, zero))
-            nn = np.multiply.outer(nvec, nvec)
-            flat = (loc[:, None] * s + loc[None, :]).ravel()
-            np.add.at(dC.reshape(-1), flat, (cc[i] * nn).ravel())
-            np.add.at(
-                dK.reshape(-1),
-                flat,
-                (kc[i] * nn + (cc[i] * vf) * np.multiply.outer(nvec, mvec)).ravel(),
-            )
-            f[locs[i]] -= nvec * (kc[i] * r[i] + cc[i] * rp[i] * vf)
-            f[idx] -= N * P[i]
-        return f, (S, dC, dK), (xa_all[j], vf, af_all[j], r, rp, shapes)
-
-    def residual(f, coup, x, v):
-        S, dC, dK = coup
-        rr = f - C0 @ v - K0 @ x
-        rr[S] -= dC @ v[S] + dK @ x[S]
-        return rr
-
-    # the self terms of the contact springs that A0 already holds, per S position
-    def solve(coup, b):
-        S, dC, dK = coup
-        D = wC * dC + wK * dK
-        for i in range(na):
-            j = np.searchsorted(S, zc[i])
-            D[j, j] -= wC * cc[i] + wK * kc[i]
-        y0 = G @ b
-        GS = G[:, S]
-        u = np.linalg.solve(np.eye(S.size) + GS[S] @ D, y0[S])
-        return y0 - GS @ (D @ u)
-
     # initial state: vehicle at rest in equilibrium on the road, beam undeformed
-    f, coup, diag = system(0)
-    x = np.zeros(n)
+    x0 = np.zeros(n)
     kv = vehicle.K.copy()
     rhs = np.zeros(nv)
     for i, j in enumerate(vehicle.contact_dof):
         kv[j, j] += kc[i]
-        rhs[j] += kc[i] * diag[3][i]
-    x[nb:] = np.linalg.solve(kv, rhs)
-    v = np.zeros(n)
-    r_n = residual(f, coup, x, v)
-    a = np.linalg.solve(M, r_n)
+        rhs[j] += kc[i] * r_all[0, i]
+    x0[nb:] = np.linalg.solve(kv, rhs)
+    X, V, A, R = _hht_kernel(
+        G,
+        np.linalg.inv(M),
+        C0,
+        K0,
+        idx_all,
+        N_all,
+        dN_all,
+        r_all,
+        rp_all,
+        vf_all,
+        zc,
+        np.asarray(kc, dtype=float),
+        np.asarray(cc, dtype=float),
+        np.asarray(P, dtype=float),
+        x0,
+        float(wC),
+        float(wK),
+        float(alpha),
+        float(gam),
+        float(bet),
+        float(h),
+        int(substeps),
+        int(n_steps),
+    )
 
-    n_out = vehicle.out.shape[0]
+    # outputs at the output steps
+    k_int = np.arange(n_steps) * substeps
     t_out = np.arange(n_steps) * dt
-    res = {
-        "x": np.empty((n_steps, na)),
-        "v": np.empty((n_steps, na)),
-        "al": np.empty(n_steps),
-        "z": np.empty((n_steps, n_out)),
-        "zd": np.empty((n_steps, n_out)),
-        "zdd": np.empty((n_steps, n_out)),
-        "F": np.empty((n_steps, na)),
-        "on": np.zeros((n_steps, na), dtype=bool),
-        "r": np.empty((n_steps, na)),
-        "w": np.empty((n_steps, na)),
-        "ym": np.empty(n_steps),
-        "am": np.empty(n_steps),
-    }
+    idx, N, dN = idx_all[k_int], N_all[k_int], dN_all[k_int]
+    valid = idx >= 0
+    safe = np.where(valid, idx, 0)
+    rows = np.arange(n_steps)[:, None, None]
+    xb = np.where(valid, X[rows, safe], 0.0)
+    vb = np.where(valid, V[rows, safe], 0.0)
+    vf = vf_all[k_int]
+    w = r_all[k_int] + np.sum(N * xb, axis=-1)
+    wd = rp_all[k_int] * vf[:, None] + np.sum(N * vb, axis=-1) + vf[:, None] * np.sum(dN * xb, axis=-1)
+    F = -(P + kc * (w - X[:, zc]) + cc * (wd - V[:, zc]))
     mid_idx, mid_N, _ = fb.shape(0.5 * fb.length)
-    mv_inv = np.linalg.inv(vehicle.M)
-
-    def record(k, x, v, a, r_now, diag):
-        xa, vf, af, r, rp, shapes = diag
-        res["x"][k] = xa
-        res["v"][k] = vf
-        res["al"][k] = af
-        res["z"][k] = vehicle.out @ x[nb:]
-        res["zd"][k] = vehicle.out @ v[nb:]
-        res["zdd"][k] = vehicle.out @ (mv_inv @ r_now[nb:])
-        res["r"][k] = r
-        for i in range(na):
-            idx, N, dN = shapes[i]
-            w = r[i] + N @ x[idx]
-            wd = rp[i] * vf + N @ v[idx] + vf * (dN @ x[idx])
-            res["F"][k, i] = -(P[i] + kc[i] * (w - x[zc[i]]) + cc[i] * (wd - v[zc[i]]))
-            res["w"][k, i] = w
-            res["on"][k, i] = idx.size > 0
-        res["ym"][k] = mid_N @ x[mid_idx]
-        res["am"][k] = mid_N @ a[mid_idx]
-
-    record(0, x, v, a, r_n, diag)
-    for k in range(1, n_steps):
-        for s in range(substeps):
-            f1, coup, diag = system((k - 1) * substeps + s + 1)
-            xp = x + h * v + h * h * (0.5 - bet) * a
-            vp = v + h * (1 - gam) * a
-            a = solve(coup, (1 + alpha) * residual(f1, coup, xp, vp) - alpha * r_n)
-            x = xp + bet * h * h * a
-            v = vp + gam * h * a
-            r_n = residual(f1, coup, x, v)
-        record(k, x, v, a, r_n, diag)
-
+    acc_v = R[:, nb:] @ np.linalg.inv(vehicle.M).T
     return CoupledResult(
         t=t_out,
-        x_axles=res["x"],
-        v_axles=res["v"],
-        a_long=res["al"],
-        z=res["z"],
-        zd=res["zd"],
-        zdd=res["zdd"],
-        contact_force=res["F"],
-        on_bridge=res["on"],
-        road=res["r"],
-        contact_height=res["w"],
-        y_mid=res["ym"],
-        a_mid=res["am"],
+        x_axles=xa_all[k_int],
+        v_axles=np.repeat(vf[:, None], na, axis=1),
+        a_long=af_all[k_int],
+        z=X[:, nb:] @ vehicle.out.T,
+        zd=V[:, nb:] @ vehicle.out.T,
+        zdd=acc_v @ vehicle.out.T,
+        contact_force=F,
+        on_bridge=np.any(valid, axis=-1),
+        road=r_all[k_int],
+        contact_height=w,
+        y_mid=X[:, mid_idx] @ mid_N,
+        a_mid=A[:, mid_idx] @ mid_N,
         bridge_frequencies_hz=fb.frequencies_hz(6),
         n_elements=fb.n_elements,
         substeps=substeps,
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# HHT-alpha kernel
+# ---------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _build(j, idx_all, N_all, dN_all, r_all, rp_all, vf_all, zc, kc, cc, P, S, dC, dK, f):
+    """Coupling at internal step j: fills S[:s], dC/dK[:s, :s] and the load f; returns s."""
+    f[:] = 0.0
+    s = 0
+    na = zc.size
+    for i in range(na):
+        for q in range(5):
+            g = idx_all[j, i, q] if q < 4 else zc[i]
+            if g < 0:
+                continue
+            found = False
+            for p in range(s):
+                if S[p] == g:
+                    found = True
+            if not found:
+                S[s] = g
+                s += 1
+    dC[:s, :s] = 0.0
+    dK[:s, :s] = 0.0
+    vf = vf_all[j]
+    loc = np.empty(5, dtype=np.int64)
+    nv_ = np.zeros(5)
+    mv_ = np.zeros(5)
+    for i in range(na):
+        m = 0
+        for q in range(5):
+            g = idx_all[j, i, q] if q < 4 else zc[i]
+            if g < 0:
+                continue
+            for p in range(s):
+                if S[p] == g:
+                    loc[m] = p
+            if q < 4:
+                nv_[m] = N_all[j, i, q]
+                mv_[m] = dN_all[j, i, q]
+            else:
+                nv_[m] = -1.0
+                mv_[m] = 0.0
+            m += 1
+        base = kc[i] * r_all[j, i] + cc[i] * rp_all[j, i] * vf
+        for a in range(m):
+            g = S[loc[a]]
+            f[g] -= nv_[a] * base
+            if a < m - 1:
+                f[g] -= nv_[a] * P[i]
+            for b in range(m):
+                dC[loc[a], loc[b]] += cc[i] * nv_[a] * nv_[b]
+                dK[loc[a], loc[b]] += kc[i] * nv_[a] * nv_[b] + cc[i] * vf * nv_[a] * mv_[b]
+    return s
+
+
+@numba.njit(cache=True)
+def _residual(f, C0, K0, S, s, dC, dK, x, v):
+    r = f - C0 @ v - K0 @ x
+    for a in range(s):
+        acc = 0.0
+        for b in range(s):
+            acc += dC[a, b] * v[S[b]] + dK[a, b] * x[S[b]]
+        r[S[a]] -= acc
+    return r
+
+
+@numba.njit(cache=True)
+def _hht_kernel(
+    G,
+    Minv,
+    C0,
+    K0,
+    idx_all,
+    N_all,
+    dN_all,
+    r_all,
+    rp_all,
+    vf_all,
+    zc,
+    kc,
+    cc,
+    P,
+    x0,
+    wC,
+    wK,
+    alpha,
+    gam,
+    bet,
+    h,
+    substeps,
+    n_steps,
+):
+    n = G.shape[0]
+    X = np.empty((n_steps, n))
+    V = np.empty((n_steps, n))
+    A = np.empty((n_steps, n))
+    R = np.empty((n_steps, n))
+    smax = 5 * zc.size
+    S = np.zeros(smax, dtype=np.int64)
+    dC = np.zeros((smax, smax))
+    dK = np.zeros((smax, smax))
+    f = np.zeros(n)
+    x = x0.copy()
+    v = np.zeros(n)
+    s = _build(0, idx_all, N_all, dN_all, r_all, rp_all, vf_all, zc, kc, cc, P, S, dC, dK, f)
+    r_n = _residual(f, C0, K0, S, s, dC, dK, x, v)
+    a = Minv @ r_n
+    X[0], V[0], A[0], R[0] = x, v, a, r_n
+    for k in range(1, n_steps):
+        for sub in range(substeps):
+            j = (k - 1) * substeps + sub + 1
+            s = _build(j, idx_all, N_all, dN_all, r_all, rp_all, vf_all, zc, kc, cc, P, S, dC, dK, f)
+            xp = x + h * v + h * h * (0.5 - bet) * a
+            vp = v + h * (1 - gam) * a
+            b = (1 + alpha) * _residual(f, C0, K0, S, s, dC, dK, xp, vp) - alpha * r_n
+            # Woodbury: (A0 + E_S D E_S^T)^-1 b with G = A0^-1 (A0 holds the contact springs'
+            # own vehicle terms, which D therefore leaves out)
+            D = wC * dC[:s, :s] + wK * dK[:s, :s]
+            for i in range(zc.size):
+                for p in range(s):
+                    if S[p] == zc[i]:
+                        D[p, p] -= wC * cc[i] + wK * kc[i]
+            y0 = G @ b
+            GS = np.empty((n, s))
+            for p in range(s):
+                GS[:, p] = G[:, S[p]]
+            small = np.eye(s) + GS[S[:s], :] @ D
+            u = np.linalg.solve(small, y0[S[:s]])
+            a = y0 - GS @ (D @ u)
+            x = xp + bet * h * h * a
+            v = vp + gam * h * a
+            r_n = _residual(f, C0, K0, S, s, dC, dK, x, v)
+        X[k], V[k], A[k], R[k] = x, v, a, r_n
+    return X, V, A, R
