@@ -1,0 +1,241 @@
+"""The independent truth generator (vbisi.independent) against peer data and closed forms.
+
+- VBI-2D's published verification curves (tests/data/vbi2d_verification: a 1-DOF sprung mass
+  on a 25 m beam, analytical and FE solutions);
+- two VBI-2D peer runs of a two-axle truck, constant speed and braking
+  (tests/data/vbi2d_runs);
+- closed forms: beam frequencies, static deflection under a parked vehicle, and the
+  moving-force series in the massless-vehicle limit.
+None of the reference numbers come from vbisi.
+"""
+
+from __future__ import annotations
+
+import gzip
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vbisi.independent import (
+    FlatRoad,
+    RampRoad,
+    SineRoad,
+    SpeedProfile,
+    UniformAccelerationPath,
+    fine_beam,
+    half_car_model,
+    simulate_coupled,
+    sprung_mass_model,
+)
+from vbisi.params import Beam, HalfCar, SprungMass
+from vbisi.road import RoadProfile
+
+DATA = Path(__file__).parent / "data"
+
+# ---------------------------------------------------------------------------------------------
+# VBI-2D verification curves
+# ---------------------------------------------------------------------------------------------
+
+VBI_L = 25.0
+VBI_BEAM = Beam(VBI_L, 60, 3.5e10 * 1.3901, 18358.0)
+VBI_CASES = {  # name: (ramp, damping c (N s/m), acceleration (m/s^2))
+    "SprungVeh": (False, 0.0, 0.0),
+    "RampOn": (True, 0.0, 0.0),
+    "DampOn": (True, 4e5, 0.0),
+    "AccOn": (True, 4e5, 10.0),
+}
+# Observed max |difference| / peak (HHT alpha = -0.05, 4 kHz internal, 60 elements):
+#   vs Analytical (100 modes, Newmark 1 ms): SprungVeh 5.4e-4, RampOn 2.1e-3, DampOn 6.7e-3,
+#   AccOn 6.7e-3; vs Numerical (VBI-2D FE, Newmark 1 ms): 5.4e-4, 3.6e-4, 5.8e-3.
+# The README of the data asks for "well under 1 %" of peak. The damped cases differ most: the
+# damper sees the ramp's kinks as a jump of r' v, which this generator applies exactly
+# (VBI-2D differences the sampled road).
+VBI_TOL = {"SprungVeh": 1e-3, "RampOn": 5e-3, "DampOn": 1e-2, "AccOn": 1e-2}
+
+
+def _curve(name):
+    d = np.loadtxt(DATA / "vbi2d_verification" / f"Verification_{name}.csv", delimiter=",", skiprows=1)
+    return d[:, 0], d[:, 1]
+
+
+@pytest.mark.parametrize("case", list(VBI_CASES))
+def test_vbi2d_verification_curves(case):
+    ramp, c, acc = VBI_CASES[case]
+    t_ana, y_ana = _curve(f"Analytical_{case}")
+    vehicle = sprung_mass_model(SprungMass(5750.0, 1595e3, c), gravity=9.81)
+    road = RampRoad((VBI_L / 3, VBI_L / 2), (0.0, 0.01)) if ramp else FlatRoad()
+    path = UniformAccelerationPath(0.0, 25.0, acc, 0.0, 1e6 if acc else math.inf)
+    res = simulate_coupled(vehicle, VBI_BEAM, road, path, t_ana.size, 1e-3)
+    np.testing.assert_allclose(res.t, t_ana, atol=1e-9)
+    peak = np.max(np.abs(y_ana))
+    assert np.max(np.abs(res.y_mid - y_ana)) / peak < VBI_TOL[case]
+    if case != "AccOn":  # the numerical AccOn run starts at x0 = -1 m on another grid
+        _, y_num = _curve(f"Numerical_{case}")
+        assert np.max(np.abs(res.y_mid - y_num)) / peak < VBI_TOL[case]
+    assert np.min(res.y_mid) == pytest.approx(np.min(y_ana), rel=VBI_TOL[case])
+
+
+# ---------------------------------------------------------------------------------------------
+# VBI-2D peer runs: two-axle truck, ISO A road, constant speed and braking
+# ---------------------------------------------------------------------------------------------
+
+E01_TRUCK = HalfCar(
+    ms=10500.0, d1=2.5, d2=2.5, mu1=900.0, mu2=900.0, cs1=1e4, cs2=1e4,
+    ks1=6e6, ks2=6e6, ku1=1.75e6, ku2=1.75e6, inertia=50000.0,
+)  # fmt: skip
+E01_BEAM = Beam(25.0, 40, 3.5e10 * 1.3901, 18358.0, 1.234, 4.668e-4)
+PEER = {
+    "const12": UniformAccelerationPath(-15.0, 12.0),
+    "braking": UniformAccelerationPath(-15.0, 12.0, -0.8, 0.0, 30.0),
+}
+# Observed max |difference| / max |peer| (4 kHz internal): displacements <= 7.1e-4,
+# accelerations <= 6.7e-3 (axles; bodies <= 3.5e-3), contact forces <= 2.6e-4, mid-span
+# deflection 1.6e-4, mid-span acceleration 1.2e-2. With one internal step per VBI-2D step
+# (the same 1 ms grid) they shrink to <= 1.4e-4, 2.8e-3, 1.7e-4, 3.3e-5 and 4.4e-3: what is
+# left at 4 kHz is mostly VBI-2D's own 1 ms discretisation error.
+PEER_TOL = {"disp": 2e-3, "acc": 2e-2, "force": 1e-3, "w_mid": 1e-3, "a_mid": 3e-2}
+
+
+def _peer(name):
+    path = DATA / "vbi2d_runs" / f"e01truck_{name}_isoA_damp3.csv.gz"
+    with gzip.open(path, "rt") as fh:
+        return np.genfromtxt(fh, delimiter=",", names=True)
+
+
+def _peer_road(d) -> RoadProfile:
+    """The road from the heights under both wheels (rear wheel first, where the front never was)."""
+    early = d["x2_rear_m"] < d["x1_front_m"][0]
+    x = np.r_[d["x2_rear_m"][early], d["x1_front_m"]]
+    h = np.r_[d["h2_m"][early], d["h1_m"]]
+    return RoadProfile(x, h, interpolation="linear")
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+@pytest.mark.parametrize("name", list(PEER))
+def test_vbi2d_peer_runs(name):
+    d = _peer(name)
+    t = d["t_s"]
+    dt = float(t[1] - t[0])
+    res = simulate_coupled(half_car_model(E01_TRUCK, 9.81), E01_BEAM, _peer_road(d), PEER[name], t.size, dt)
+    np.testing.assert_allclose(res.t, t, atol=1e-6)
+    np.testing.assert_allclose(res.x_axles[:, 0], d["x1_front_m"], atol=1e-6)
+    np.testing.assert_allclose(res.x_axles[:, 1], d["x2_rear_m"], atol=1e-6)
+    for j, c in enumerate(("zs1", "zs2", "zu1", "zu2")):
+        assert _rel(res.z[:, j], d[f"{c}_m"]) < PEER_TOL["disp"], c
+        assert _rel(res.zdd[:, j], d[f"{c}_acc_m_s2"]) < PEER_TOL["acc"], c
+    x = res.x_axles
+    np.testing.assert_array_equal(res.on_bridge, (x >= 0) & (x <= 25.0))
+    for i, c in enumerate(("F1_N", "F2_N")):  # VBI-2D: finite while any axle is on the beam
+        on = np.isfinite(d[c])
+        assert _rel(res.contact_force[on, i], d[c][on]) < PEER_TOL["force"], c
+    assert _rel(res.y_mid, d["w_mid_m"]) < PEER_TOL["w_mid"]
+    assert _rel(res.a_mid, d["a_mid_m_s2"]) < PEER_TOL["a_mid"]
+    # the README's bridge frequencies
+    np.testing.assert_allclose(res.bridge_frequencies_hz[:3], [4.0915, 16.366, 36.824], rtol=2e-4)
+
+
+# ---------------------------------------------------------------------------------------------
+# Closed forms
+# ---------------------------------------------------------------------------------------------
+
+
+def test_fine_mesh_frequencies_match_euler_bernoulli():
+    beam = Beam(30.0, 7, 5.5e10, 1.8e4)
+    fb = fine_beam(beam)
+    assert fb.n_elements == 42
+    n = np.arange(1, 5)
+    exact = n**2 * np.pi / (2 * 30.0**2) * math.sqrt(5.5e10 / 1.8e4)
+    np.testing.assert_allclose(fb.frequencies_hz(4), exact, rtol=1e-5)  # h^4 FE error
+
+
+def _point_load_deflection(x, a, P, L, EI):
+    """Deflection at x of a simply supported beam under a downward load P at a (up positive)."""
+    b = L - a
+    x = np.asarray(x, dtype=float)
+    left = P * b * x * (L**2 - b**2 - x**2) / (6 * L * EI)
+    xr = L - x
+    right = P * a * xr * (L**2 - a**2 - xr**2) / (6 * L * EI)
+    return -np.where(x <= a, left, right)
+
+
+def test_static_deflection_under_a_parked_half_car():
+    """A half-car parked on a heavily damped beam settles on the two-point-load deflection."""
+    L, EI, rhoA = 30.0, 5.5e10, 1.8e4
+    car = HalfCar(13000.0, 2.0, 3.0, 500.0, 700.0, 4e4, 4e4, 6e5, 5e5, 3e6, 3e6, inertia=4e4)
+    beam = Beam(L, 40, EI, rhoA, alpha=12.0, beta=0.0)
+    x1 = 17.0
+    res = simulate_coupled(
+        half_car_model(car),
+        beam,
+        FlatRoad(),
+        UniformAccelerationPath(x1, 0.0, x_on=x1),
+        2001,
+        2e-3,
+        substeps=1,
+    )
+    g = 9.80665
+    P = g * np.array([car.mu1 + car.ms * car.d2 / 5.0, car.mu2 + car.ms * car.d1 / 5.0])
+    xa = np.array([x1, x1 - 5.0])
+    y_mid = sum(_point_load_deflection(L / 2, a, p, L, EI) for a, p in zip(xa, P, strict=True))
+    y_axle = [sum(_point_load_deflection(xi, a, p, L, EI) for a, p in zip(xa, P, strict=True)) for xi in xa]
+    assert res.y_mid[-1] == pytest.approx(y_mid, rel=1e-5)  # 4 s of decay leave ~1e-6
+    np.testing.assert_allclose(res.contact_force[-1], -P, rtol=1e-5)
+    # every vehicle DOF sinks with the beam under its axle (static equilibrium from a flat road)
+    np.testing.assert_allclose(res.z[-1, 2:], y_axle, rtol=1e-4)
+    np.testing.assert_allclose(res.z[-1, :2], res.z[-1, 2:], rtol=1e-4)
+    assert np.all(np.abs(res.zdd[-1]) < 1e-4)  # at rest (the body modes decay slowest)
+
+
+def _moving_force_series(x, t, P, v, L, EI, rhoA, n_modes=60):
+    """Undamped simply supported beam under a constant downward force P moving at v."""
+    y = np.zeros_like(t)
+    for n in range(1, n_modes + 1):
+        w = (n * np.pi / L) ** 2 * math.sqrt(EI / rhoA)
+        W = n * np.pi * v / L
+        y += np.sin(n * np.pi * x / L) / (w**2 - W**2) * (np.sin(W * t) - W / w * np.sin(w * t))
+    return -2 * P / (rhoA * L) * y
+
+
+def test_massless_vehicle_limit_is_the_moving_force_series():
+    """A 1 kg sprung mass (no inertia against a 540 t beam) loads the beam with m g."""
+    L, EI, rhoA, v = 30.0, 5.5e10, 1.8e4, 20.0
+    veh = sprung_mass_model(SprungMass(1.0, 1e5))
+    n = round(L / v / 1e-3) + 1
+    res = simulate_coupled(veh, Beam(L, 40, EI, rhoA), FlatRoad(), UniformAccelerationPath(0.0, v), n)
+    exact = _moving_force_series(L / 2, res.t, 9.80665, v, L, EI, rhoA)
+    assert np.max(np.abs(res.y_mid - exact)) / np.max(np.abs(exact)) < 2e-3
+
+
+def test_speed_profile_kinematics_are_consistent():
+    """x(t) integrates v(t), v integrates a(t); speeds change by the requested fractions."""
+    p = SpeedProfile(-40.0, 10.0, ((-30.0, -10.0, 0.1), (5.0, 25.0, -0.2)), x_end=80.0)
+    t = np.linspace(0.0, p.time_at(70.0), 20001)
+    x, v, a = p.kinematics(t)
+    np.testing.assert_allclose(np.gradient(x, t), v, rtol=1e-5)
+    np.testing.assert_allclose(np.gradient(v, t)[1:-1], a[1:-1], atol=2e-3)
+    assert v[0] == pytest.approx(10.0)
+    assert p.kinematics(p.time_at(0.0))[1] == pytest.approx(11.0)
+    assert v[-1] == pytest.approx(9.0)
+    assert p.time_at(0.0) == pytest.approx(np.interp(0.0, x, t), abs=1e-6)
+
+
+def test_sine_road_slope_is_the_derivative():
+    road = SineRoad.random(np.random.default_rng(3), rms=0.004)
+    x = np.linspace(-20, 50, 7001)
+    np.testing.assert_allclose(np.gradient(road.elevation_at(x), x)[1:-1], road.slope_at(x)[1:-1], atol=2e-4)
+    assert np.std(road.elevation_at(np.linspace(-500, 500, 200001))) == pytest.approx(0.004, rel=0.3)
+
+
+def test_variable_speed_smooth_road_energy_free_limit():
+    """On a smooth road with the bridge infinitely far (approach only), the vehicle stays at rest
+    whatever the speed profile: nothing excites it (the generator adds no spurious forcing)."""
+    car = HalfCar(12000.0, 2.2, 2.6, 600.0, 600.0, 2e4, 2e4, 5e5, 5e5, 2e6, 2e6)
+    p = SpeedProfile(-200.0, 10.0, ((-190.0, -170.0, 0.1), (-160.0, -150.0, -0.2)), x_end=0.0)
+    res = simulate_coupled(half_car_model(car), Beam(30.0, 40, 5.5e10, 1.8e4), FlatRoad(), p, 3001)
+    assert np.max(np.abs(res.zdd)) < 1e-12
+    assert np.max(np.abs(res.y_mid)) == 0.0
