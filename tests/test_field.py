@@ -451,6 +451,13 @@ def test_rotation_helper_is_a_proper_rotation():
 
 def test_docstring_examples():
     import doctest
+    import importlib
+    import pkgutil
 
-    res = doctest.testmod(field, optionflags=doctest.NORMALIZE_WHITESPACE)
-    assert res.failed == 0 and res.attempted >= 4
+    failed = attempted = 0
+    for info in pkgutil.iter_modules(field.__path__):
+        module = importlib.import_module(f"vbisi.field.{info.name}")
+        res = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
+        failed += res.failed
+        attempted += res.attempted
+    assert failed == 0 and attempted >= 4

@@ -1,0 +1,169 @@
+"""Raw field data -> runs: rotation, clocks, GPS -> axle positions (paper Sec. 6.2).
+
+A field session is what a data logger gives: one tri-axial accelerometer per role (vehicle body
+above each axle, each axle), each in its own tilted axes, at its own rate and start time, and a
+GPS track, all on one shared clock (GPS time). This package turns such a session into runs that
+:class:`vbisi.objective.Measurement` accepts (uniform time, axle positions, four vertical
+accelerations), and goes the other way for testing: :func:`synthesize_raw` turns a simulated
+crossing into raw logs with tilts, gravity, an engine line, noise, clocks and GPS error.
+
+Pure core: NumPy arrays and frozen dataclasses in SI units (s, m, m/s^2; latitude and longitude
+in degrees WGS84); no file access, printing or plotting. Files are read and written by
+:mod:`vbisi.field_io`.
+
+Processing chain (:func:`preprocess`)
+-------------------------------------
+1. **Clocks.** Each sensor's time stamps must increase strictly without gaps (a step of more
+   than :data:`MAX_GAP_FACTOR` times the median step is a gap). All sensors are resampled onto
+   one common clock at ``rate`` (Hz) over the span they all cover, starting at a multiple of
+   ``1 / rate``: zero-phase Butterworth anti-alias low-pass (order 8, at ``0.4 rate``) when the
+   sensor is faster than ``rate``, then a cubic interpolating spline (:func:`resample`).
+2. **GPS -> distance.** Latitude and longitude (WGS84 ellipsoid) are projected onto the local
+   east-north-up tangent plane at the bridge entrance (:func:`geodetic_to_enu`, exact
+   ellipsoidal ECEF differences rotated into ENU). The along-track distance of the antenna is
+   the projection onto the bridge axis (entrance -> exit), the cross-track distance the signed
+   offset from it; the approach within the lead distance is assumed straight and collinear
+   with the bridge (the cross-track residual is reported). Tangent-plane error at 1 km from
+   the entrance: about (d/R)^2 relative, below 1 mm.
+3. **Smoothing** (:func:`fit_track`): a penalised least-squares fit of the antenna's
+   along-track position on a fine grid (step 0.02 s) to the fixes, to the GPS speed (where
+   given, as a derivative observation) and to a white-acceleration prior (penalty
+   ``integral a^2 dt / q``: the maximum a posteriori path of a constant-velocity Kalman model,
+   i.e. what its RTS smoother gives, solved as one sparse system). The noise levels are
+   estimated from the residuals (two passes).
+4. **Stationary segment** (:func:`detect_stationary`), unless given: the longest stretch of
+   at least 2 s where every sensor's rolling standard deviation of ``|a|`` is low (below
+   three times its quietest level and below 0.5 m/s^2) and the smoothed GPS speed, averaged
+   over the window, is below 0.3 m/s.
+5. **Tilt** (:func:`tilt_rotation`): per sensor the rotation that maps the mean specific force
+   in the stationary segment to ``(0, 0, g)`` (minimal rotation,
+   :meth:`scipy.spatial.transform.Rotation.align_vectors`). The vertical acceleration is the
+   rotated z component minus that mean's magnitude (gravity removal, which also absorbs the
+   sensor's z bias); optionally each run's mean is removed as well (the paper's "average
+   zeroing", ``demean``; off by default), and narrow lines can be notched out (``notch_hz``;
+   none by default: an engine line is real vibration).
+6. **Axle delays** (:func:`axle_delays`, ``axle_delay``): in each crossing the rear axle's
+   acceleration is the front's delayed by the time the vehicle takes to cover the wheelbase;
+   windowed cross-correlation measures that delay to a fraction of a millisecond, and the
+   track is fitted again with ``s(t + tau) - s(t) = D`` as observations (the crossings of
+   step 7 are found with the GPS-only track first, then again). GPS speed alone
+   leaves centimetres of error in the distance covered between the two axles' passages of one
+   point, which misaligns the two road estimates that identification compares.
+7. **Crossings** (:func:`detect_crossings`): each stretch of continuous motion (speed above
+   ``min_speed``) in which the front axle passes the entrance and the rear axle the exit, in
+   either direction, cut from the front axle at ``-lead`` to the rear axle at
+   ``length + lead`` (clipped to the stretch). Axle positions from the antenna:
+   ``x1 = xi - gps_offset`` (antenna ahead of the front axle), ``x2 = x1 - D``, with ``xi`` the
+   along-track distance from the entrance in the direction of travel (``length - s`` for a
+   crossing from the exit side).
+
+Modules
+-------
+- :mod:`vbisi.field.geodesy`: WGS84 geodetic <-> ECEF <-> east-north-up.
+- :mod:`vbisi.field.logs`: the session's data containers (sensor, GPS and bridge logs, bridge
+  site, vehicle specification, preprocessing options, synthesis truth, raw session).
+- :mod:`vbisi.field.clock`: common clock and resampling.
+- :mod:`vbisi.field.stationary`: stationary segment detection and tilt.
+- :mod:`vbisi.field.track`: GPS track fit, axle delays, axle positions.
+- :mod:`vbisi.field.crossings`: crossing detection and the preprocessing pipeline.
+- :mod:`vbisi.field.modal`: bridge frequency from accelerations measured on the bridge.
+- :mod:`vbisi.field.synth`: a simulated crossing -> raw logs, and its truth on a run's clock.
+"""
+
+from __future__ import annotations
+
+from vbisi.field.clock import common_clock, resample
+from vbisi.field.crossings import (
+    CrossingWindow,
+    FieldRun,
+    PreprocessResult,
+    detect_crossings,
+    preprocess,
+)
+from vbisi.field.geodesy import (
+    WGS84_A,
+    WGS84_E2,
+    WGS84_F,
+    ecef_to_geodetic,
+    enu_to_geodetic,
+    geodetic_to_ecef,
+    geodetic_to_enu,
+)
+from vbisi.field.logs import (
+    CHANNELS,
+    GPS_GAP_FACTOR,
+    MAX_GAP_FACTOR,
+    ROLES,
+    BridgeLog,
+    BridgeSite,
+    GpsLog,
+    PreprocessOptions,
+    RawSession,
+    SensorLog,
+    SynthesisTruth,
+    VehicleSpec,
+    check_clock,
+)
+from vbisi.field.modal import (
+    BridgeFrequency,
+    bridge_frequency,
+    bridge_midspan_acceleration,
+    free_vibration_segment,
+)
+from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
+from vbisi.field.synth import _random_rotation_with_tilt as _random_rotation_with_tilt  # used by tests
+from vbisi.field.synth import (
+    synthesize_raw,
+    truth_on_clock,
+)
+from vbisi.field.track import (
+    AxleDelays,
+    TrackFit,
+    axle_delays,
+    axle_positions,
+    fit_track,
+)
+
+__all__ = [
+    "CHANNELS",
+    "GPS_GAP_FACTOR",
+    "MAX_GAP_FACTOR",
+    "ROLES",
+    "WGS84_A",
+    "WGS84_E2",
+    "WGS84_F",
+    "AxleDelays",
+    "BridgeFrequency",
+    "BridgeLog",
+    "BridgeSite",
+    "CrossingWindow",
+    "FieldRun",
+    "GpsLog",
+    "PreprocessOptions",
+    "PreprocessResult",
+    "RawSession",
+    "SensorLog",
+    "SynthesisTruth",
+    "TrackFit",
+    "VehicleSpec",
+    "axle_delays",
+    "axle_positions",
+    "bridge_frequency",
+    "bridge_midspan_acceleration",
+    "check_clock",
+    "common_clock",
+    "detect_crossings",
+    "detect_stationary",
+    "ecef_to_geodetic",
+    "enu_to_geodetic",
+    "fit_track",
+    "free_vibration_segment",
+    "geodetic_to_ecef",
+    "geodetic_to_enu",
+    "preprocess",
+    "resample",
+    "synthesize_raw",
+    "tilt_angles",
+    "tilt_rotation",
+    "truth_on_clock",
+]

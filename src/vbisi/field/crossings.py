@@ -1,0 +1,399 @@
+"""Crossings of the bridge and the preprocessing pipeline (raw session -> runs)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.signal
+import scipy.sparse
+import scipy.sparse.linalg
+
+from vbisi.errors import InputError
+from vbisi.field.clock import _runs, common_clock, resample
+from vbisi.field.logs import CHANNELS, ROLES, PreprocessOptions, RawSession
+from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
+from vbisi.field.track import AxleDelays, TrackFit, axle_delays, axle_positions, fit_track
+
+# ---------------------------------------------------------------------------------------------
+# Crossings
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CrossingWindow:
+    """Where one crossing lies on the common clock.
+
+    Attributes
+    ----------
+    i0, i1 : int
+        Half-open cut ``[i0, i1)``.
+    i_enter : int
+        First sample with the front axle on the bridge.
+    i_exit : int
+        First sample with the rear axle past the exit.
+    direction : int
+        +1 entrance -> exit, -1 exit -> entrance.
+    """
+
+    i0: int
+    i1: int
+    i_enter: int
+    i_exit: int
+    direction: int
+
+
+def detect_crossings(
+    s: np.ndarray,
+    v: np.ndarray,
+    *,
+    length: float,
+    wheelbase: float,
+    gps_offset: float = 0.0,
+    lead: float = 10.0,
+    min_speed: float = 1.0,
+) -> list[CrossingWindow]:
+    """Complete crossings in a smoothed track.
+
+    Parameters
+    ----------
+    s, v : ndarray, shape (m,)
+        Antenna along-track position (m) and velocity (m/s) on the common clock (NaN where
+        the GPS does not cover).
+    length, wheelbase, gps_offset, lead : float
+        m.
+    min_speed : float
+        m/s.
+
+    Returns
+    -------
+    list of CrossingWindow
+        In time order.
+    """
+    out = []
+    for d in (1, -1):
+        x = axle_positions(s, direction=d, length=length, gps_offset=gps_offset, wheelbase=wheelbase)
+        moving = np.nan_to_num(d * v, nan=0.0) > min_speed
+        for a, b in _runs(moving):
+            x1, x2 = x[a:b, 0], x[a:b, 1]
+            if not (x1[0] < 0 and x2[-1] >= length):
+                continue
+            i_enter = a + int(np.argmax(x1 >= 0))
+            i_exit = a + int(np.argmax(x2 >= length))
+            i0 = a + int(np.argmax(x1 >= -lead)) if x1[0] < -lead else a
+            i1 = a + int(np.argmax(x2 > length + lead)) if x2[-1] > length + lead else b
+            out.append(CrossingWindow(i0, i1, i_enter, i_exit, d))
+    return sorted(out, key=lambda w: w.i0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Preprocessing
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FieldRun:
+    """One crossing, preprocessed: the columns of a run.csv.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Time from the start of the cut, s (uniform at the common rate).
+    x : ndarray, shape (n, 2)
+        Front and rear axle positions, m (bridge entrance of this direction at 0).
+    acc : ndarray, shape (n, 4)
+        Vertical accelerations ``acc_s1, acc_s2, acc_u1, acc_u2``, m/s^2, gravity removed.
+    speed : ndarray, shape (n,)
+        Smoothed speed, m/s.
+    t_start : float
+        Session time of ``t = 0``, s.
+    t_enter, t_exit : float
+        Session times of the front axle entering and the rear axle leaving, s.
+    direction : int
+        +1 entrance -> exit, -1 exit -> entrance.
+    cross_track_rms : float
+        RMS cross-track offset of the fixes in the cut, m.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    acc: np.ndarray
+    speed: np.ndarray
+    t_start: float
+    t_enter: float
+    t_exit: float
+    direction: int
+    cross_track_rms: float
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The run.csv columns (INTERFACE.md, without truth), plus ``speed``."""
+        cols = {"t": self.t, "x1": self.x[:, 0], "x2": self.x[:, 1]}
+        cols.update({name: self.acc[:, i] for i, name in enumerate(CHANNELS)})
+        cols["speed"] = self.speed
+        return cols
+
+    def summary(self) -> dict[str, Any]:
+        """What summary.json says about this crossing."""
+        return {
+            "direction": "entrance->exit" if self.direction > 0 else "exit->entrance",
+            "t_start": self.t_start,
+            "t_end": self.t_start + float(self.t[-1]),
+            "t_enter": self.t_enter,
+            "t_exit": self.t_exit,
+            "duration_s": float(self.t[-1]),
+            "samples": int(self.t.size),
+            "x1_range": [float(self.x[0, 0]), float(self.x[-1, 0])],
+            "x2_range": [float(self.x[0, 1]), float(self.x[-1, 1])],
+            "speed_mean": float(np.mean(self.speed)),
+            "speed_min": float(np.min(self.speed)),
+            "speed_max": float(np.max(self.speed)),
+            "cross_track_rms_m": self.cross_track_rms,
+        }
+
+
+@dataclass(frozen=True)
+class PreprocessResult:
+    """Outcome of :func:`preprocess`.
+
+    Attributes
+    ----------
+    runs : list of FieldRun
+    stationary : tuple of float
+        Session times of the stationary segment used, s.
+    stationary_detected : bool
+    sensors : dict
+        Role -> rate (Hz), samples, span, tilt angles, measured gravity (m/s^2), rotation
+        vector (deg).
+    gps : dict
+        Fixes, rate, speed given, fit residuals.
+    track : TrackFit
+    t_clock : tuple of float
+        First and last time of the common clock, s.
+    rate : float
+        Hz.
+    """
+
+    runs: list[FieldRun]
+    stationary: tuple[float, float]
+    stationary_detected: bool
+    sensors: dict[str, dict[str, Any]]
+    gps: dict[str, Any]
+    track: TrackFit
+    t_clock: tuple[float, float]
+    rate: float
+
+    def summary(self) -> dict[str, Any]:
+        """The summary.json document (without file names)."""
+        return {
+            "rate_hz": self.rate,
+            "clock": list(self.t_clock),
+            "stationary": {"t": list(self.stationary), "detected": self.stationary_detected},
+            "sensors": self.sensors,
+            "gps": self.gps,
+            "crossings": [run.summary() for run in self.runs],
+        }
+
+
+def _never_reaches(track: TrackFit, length: float, source: str | None) -> InputError:
+    a, c = track.along, track.cross
+    near = (a >= -length) & (a <= 2 * length)
+    lo, hi = float(a.min()), float(a.max())
+    if hi < 0 or lo > length or not near.any():
+        gap = -hi if hi < 0 else lo - length
+        return InputError(
+            f"the GPS track never reaches the bridge: along the bridge axis it covers "
+            f"{lo:.1f}..{hi:.1f} m (bridge 0..{length:g} m), {gap:.1f} m short",
+            source=source,
+            field="lat",
+        )
+    off = float(np.median(np.abs(c[near])))
+    if off > 25.0:
+        return InputError(
+            f"the GPS track never reaches the bridge: it passes {off:.0f} m beside it",
+            source=source,
+            field="lat",
+        )
+    return InputError(
+        "no complete crossing: the vehicle never drives over the whole bridge without "
+        "stopping (front axle before the entrance to rear axle past the exit)",
+        source=source,
+        field="speed",
+    )
+
+
+def preprocess(session: RawSession, options: PreprocessOptions | None = None) -> PreprocessResult:
+    """Turn a raw session into runs (see the module notes for every step).
+
+    Parameters
+    ----------
+    session : RawSession
+    options : PreprocessOptions, optional
+        Default: ``session.options``.
+
+    Returns
+    -------
+    PreprocessResult
+
+    Raises
+    ------
+    InputError
+        Sensors that do not overlap, a sensor that does not read about ``g`` at rest, no
+        stationary segment, a GPS track that never reaches the bridge, no complete crossing.
+    """
+    opts = session.options if options is None else options
+    src = session.source or None
+    logs = [session.sensors[r] for r in ROLES]
+    try:
+        t = common_clock(logs, opts.rate)
+    except InputError as exc:
+        raise InputError(exc.reason, source=src, field="sensors") from None
+    acc = {
+        r: resample(log.t, log.acc, t, rate=opts.rate, lowpass_hz=opts.lowpass_hz)
+        for r, log in zip(ROLES, logs, strict=True)
+    }
+    track = fit_track(session.gps, session.bridge, accel_psd=opts.accel_psd)
+    s, v = track.position_at(t), track.speed_at(t)
+
+    if opts.stationary is None:
+        norms = np.column_stack([np.linalg.norm(acc[r], axis=1) for r in ROLES])
+        try:
+            i0, i1 = detect_stationary(t, norms, v)
+        except InputError as exc:
+            raise InputError(exc.reason, source=src, field=exc.field) from None
+        detected = True
+    else:
+        a, b = opts.stationary
+        i0, i1 = int(np.searchsorted(t, a)), int(np.searchsorted(t, b, side="right"))
+        if i1 - i0 < 10:
+            raise InputError(
+                f"[{a:g}, {b:g}] s lies outside the sensors' common record ({t[0]:.3f}..{t[-1]:.3f} s)",
+                source=src,
+                field="preprocess.stationary",
+            )
+        detected = False
+
+    vertical = np.empty((t.size, 4))
+    sensors: dict[str, dict[str, Any]] = {}
+    for j, (r, log) in enumerate(zip(ROLES, logs, strict=True)):
+        f_mean = acc[r][i0:i1].mean(axis=0)
+        g_read = float(np.linalg.norm(f_mean))
+        if not 0.8 * opts.gravity <= g_read <= 1.2 * opts.gravity:
+            hint = " (are the values in g rather than m/s^2?)" if 0.8 <= g_read <= 1.2 else ""
+            raise InputError(
+                f"reads |a| = {g_read:.4g} m/s^2 while standing still "
+                f"(t = {t[i0]:.2f}..{t[i1 - 1]:.2f} s), expected about g = {opts.gravity:g}{hint}",
+                source=log.source or None,
+                field="az",
+            )
+        rot = tilt_rotation(f_mean)
+        vertical[:, j] = rot.apply(acc[r])[:, 2] - g_read
+        sensors[r] = {
+            "file": log.source,
+            "rate_hz": log.rate,
+            "samples": int(log.t.size),
+            "t_first": float(log.t[0]),
+            "t_last": float(log.t[-1]),
+            "gravity_read": g_read,
+            **tilt_angles(f_mean),
+            "rotation_vector_deg": np.degrees(rot.as_rotvec()).tolist(),
+        }
+
+    for f0 in opts.notch_hz:
+        b, a = scipy.signal.iirnotch(f0, 30.0, fs=opts.rate)
+        vertical = scipy.signal.filtfilt(b, a, vertical, axis=0)
+    veh, br = session.vehicle, session.bridge
+    windows = detect_crossings(
+        s,
+        v,
+        length=br.length,
+        wheelbase=veh.D,
+        gps_offset=veh.gps_offset,
+        lead=opts.lead,
+        min_speed=opts.min_speed,
+    )
+    if not windows:
+        raise _never_reaches(track, br.length, session.gps.source or None)
+    delays = AxleDelays.concatenate([])
+    if opts.axle_delay:
+        delays = AxleDelays.concatenate(
+            [
+                axle_delays(
+                    t[w.i0 : w.i1],
+                    vertical[w.i0 : w.i1, 2],
+                    vertical[w.i0 : w.i1, 3],
+                    v[w.i0 : w.i1],
+                    veh.D,
+                    direction=w.direction,
+                    min_speed=opts.min_speed,
+                )
+                for w in windows
+            ]
+        )
+        if delays.t.size >= 3:
+            track = fit_track(session.gps, br, accel_psd=opts.accel_psd, delays=delays)
+            s, v = track.position_at(t), track.speed_at(t)
+            windows = detect_crossings(
+                s,
+                v,
+                length=br.length,
+                wheelbase=veh.D,
+                gps_offset=veh.gps_offset,
+                lead=opts.lead,
+                min_speed=opts.min_speed,
+            )
+    runs = []
+    for w in windows:
+        sl = slice(w.i0, w.i1)
+        x = axle_positions(
+            s[sl],
+            direction=w.direction,
+            length=br.length,
+            gps_offset=veh.gps_offset,
+            wheelbase=veh.D,
+        )
+        a = vertical[sl].copy()
+        if opts.demean:
+            a -= a.mean(axis=0)
+        in_cut = (session.gps.t >= t[w.i0]) & (session.gps.t <= t[w.i1 - 1])
+        cross = track.cross[in_cut]
+        runs.append(
+            FieldRun(
+                t=t[sl] - t[w.i0],
+                x=x,
+                acc=a,
+                speed=np.abs(v[sl]),
+                t_start=float(t[w.i0]),
+                t_enter=float(t[w.i_enter]),
+                t_exit=float(t[w.i_exit]),
+                direction=w.direction,
+                cross_track_rms=float(np.sqrt(np.mean(cross**2))) if cross.size else float("nan"),
+            )
+        )
+    gps = session.gps
+    gps_doc = {
+        "file": gps.source,
+        "fixes": int(gps.t.size),
+        "rate_hz": gps.rate,
+        "speed_given": gps.speed is not None,
+        "fit_residual_rms_m": float(np.sqrt(np.mean(track.residual**2))),
+        "sigma_position_m": track.sigma_position,
+        "sigma_speed_mps": track.sigma_speed,
+        "cross_track_rms_m": float(np.sqrt(np.mean(track.cross**2))),
+        "bridge_chord_m": br.chord,
+        "axle_delays": int(delays.t.size),
+    }
+    if delays.t.size:
+        miss = track.position_at(delays.t + delays.tau) - track.position_at(delays.t)
+        gps_doc["axle_delay_residual_rms_m"] = float(np.sqrt(np.nanmean((miss - delays.distance) ** 2)))
+        gps_doc["axle_delay_correlation_median"] = float(np.median(delays.corr))
+    return PreprocessResult(
+        runs=runs,
+        stationary=(float(t[i0]), float(t[i1 - 1])),
+        stationary_detected=detected,
+        sensors=sensors,
+        gps=gps_doc,
+        track=track,
+        t_clock=(float(t[0]), float(t[-1])),
+        rate=opts.rate,
+    )

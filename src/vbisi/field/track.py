@@ -1,0 +1,363 @@
+"""GPS track: penalised least-squares fit of the antenna's along-track position, axle delays from
+the cross-correlation of the two axles' accelerations, and the axle positions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.signal
+import scipy.sparse
+import scipy.sparse.linalg
+from scipy.interpolate import make_interp_spline
+
+from vbisi.field.geodesy import geodetic_to_enu
+from vbisi.field.logs import BridgeSite, GpsLog
+
+# ---------------------------------------------------------------------------------------------
+# GPS track
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrackFit:
+    """The smoothed along-track motion of the GPS antenna.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Fine grid, s.
+    s : ndarray, shape (N,)
+        Along-track position of the antenna from the bridge entrance, m.
+    along : ndarray, shape (n_fix,)
+        Raw along-track position of each fix, m.
+    cross : ndarray, shape (n_fix,)
+        Signed cross-track offset of each fix from the bridge axis (left +), m.
+    residual : ndarray, shape (n_fix,)
+        ``along`` minus the fit at the fix times, m.
+    sigma_position : float
+        Estimated along-track error of a fix (robust standard deviation), m.
+    sigma_speed : float or None
+        Estimated speed error, m/s (None without speed).
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    along: np.ndarray
+    cross: np.ndarray
+    residual: np.ndarray
+    sigma_position: float
+    sigma_speed: float | None
+
+    def _spline(self):
+        return make_interp_spline(self.t, self.s, k=3)
+
+    def position_at(self, t: np.ndarray) -> np.ndarray:
+        """Along-track position at times ``t`` (s), m; NaN outside the GPS record."""
+        t = np.asarray(t, dtype=float)
+        out = np.asarray(self._spline()(t))
+        return np.where((t >= self.t[0]) & (t <= self.t[-1]), out, np.nan)
+
+    def speed_at(self, t: np.ndarray) -> np.ndarray:
+        """Along-track velocity at times ``t`` (s), m/s; NaN outside the GPS record."""
+        t = np.asarray(t, dtype=float)
+        out = np.asarray(self._spline().derivative()(t))
+        return np.where((t >= self.t[0]) & (t <= self.t[-1]), out, np.nan)
+
+
+def _robust_sigma(r: np.ndarray) -> float:
+    r = np.asarray(r, dtype=float)
+    return float(1.4826 * np.median(np.abs(r - np.median(r))))
+
+
+def _interp_weights(tg, h, t):
+    n = tg.size
+    j = np.clip(np.floor((t - tg[0]) / h).astype(int), 0, n - 2)
+    return j, (t - tg[j]) / h
+
+
+def _solve_track(tg, h, t, s, v, w_s, w_v, accel_psd, delays=None):
+    """Penalised least squares: fixes, (signed) speeds, axle delays, white-acceleration prior."""
+    n = tg.size
+    rows, cols, vals, rhs = [], [], [], []
+    r = 0
+    # position fixes: linear interpolation between grid nodes
+    j = np.clip(np.floor((t - tg[0]) / h).astype(int), 0, n - 2)
+    w = (t - tg[j]) / h
+    k = np.arange(t.size)
+    rows += [k, k]
+    cols += [j, j + 1]
+    vals += [(1 - w) * w_s, w * w_s]
+    rhs.append(s * w_s)
+    r = t.size
+    if v is not None:
+        # node velocities by central differences, interpolated linearly
+        jj = np.clip(j, 1, n - 3)
+        ww = np.clip((t - tg[jj]) / h, 0.0, 1.0)
+        kk = r + np.arange(t.size)
+        c = w_v / (2 * h)
+        rows += [kk, kk, kk, kk]
+        cols += [jj - 1, jj + 1, jj, jj + 2]
+        vals += [-(1 - ww) * c, (1 - ww) * c, -ww * c, ww * c]
+        rhs.append(v * w_v)
+        r += t.size
+    if delays is not None and delays.t.size:
+        # s(t + tau) - s(t) = distance (the wheelbase, signed by the travel direction)
+        ja, wa = _interp_weights(tg, h, delays.t)
+        jb, wb = _interp_weights(tg, h, delays.t + delays.tau)
+        kk = r + np.arange(delays.t.size)
+        c = 1.0 / delays.sigma
+        rows += [kk, kk, kk, kk]
+        cols += [jb, jb + 1, ja, ja + 1]
+        vals += [(1 - wb) * c, wb * c, -(1 - wa) * c, -wa * c]
+        rhs.append(delays.distance * c)
+        r += delays.t.size
+    # prior: (x_{j+1} - 2 x_j + x_{j-1}) / h^2 * sqrt(h / q)
+    m = np.arange(1, n - 1)
+    kp = r + np.arange(m.size)
+    c = math.sqrt(h / accel_psd) / h**2
+    rows += [kp, kp, kp]
+    cols += [m - 1, m, m + 1]
+    vals += [np.full(m.size, c), np.full(m.size, -2 * c), np.full(m.size, c)]
+    rhs.append(np.zeros(m.size))
+    r += m.size
+    A = scipy.sparse.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, n)
+    )
+    b = np.concatenate(rhs)
+    # Pin the free constant weakly (the fixes already do; this keeps the system regular).
+    N = (A.T @ A + 1e-12 * scipy.sparse.identity(n)).tocsc()
+    return scipy.sparse.linalg.spsolve(N, A.T @ b)
+
+
+def fit_track(
+    gps: GpsLog,
+    bridge: BridgeSite,
+    *,
+    step: float = 0.02,
+    accel_psd: float = 0.05,
+    delays: AxleDelays | None = None,
+) -> TrackFit:
+    """Along-track antenna motion from the GPS fixes (and speed, where given).
+
+    Parameters
+    ----------
+    gps : GpsLog
+    bridge : BridgeSite
+        Its entrance is the origin, its axis (entrance -> exit) the direction of ``s``.
+    step : float
+        Grid step of the fit, s.
+    accel_psd : float
+        White-acceleration spectral density ``q`` of the prior, m^2/s^3.
+    delays : AxleDelays, optional
+        Axle-delay observations (:func:`axle_delays`): ``s(t + tau) - s(t) = distance``.
+
+    Returns
+    -------
+    TrackFit
+
+    Notes
+    -----
+    Minimises ``sum ((s_i - s(t_i)) / sigma_s)^2 + sum ((v_i - s'(t_i)) / sigma_v)^2
+    + integral s''(t)^2 dt / q`` over ``s`` on the grid (linear interpolation for the fixes,
+    central differences for the speed): the MAP estimate of a constant-velocity Kalman model,
+    i.e. its RTS-smoothed mean, solved as one sparse banded system. GPS speed is a magnitude:
+    its sign is taken from a position-only fit where that moves faster than 0.5 m/s; slower
+    epochs enter as an along-track speed of 0 with standard deviation ``hypot(sigma_v, speed)``.
+    ``sigma_s`` and ``sigma_v`` are the residuals' robust standard deviations of a first fit.
+
+    Axle delays, where given, tie the distance travelled in each delay to the wheelbase: GPS
+    speed alone leaves the distance between the times the two axles pass one point uncertain by
+    centimetres, which misaligns the two road estimates of identification.
+    """
+    lat0, lon0 = bridge.start
+    enu = geodetic_to_enu(gps.lat, gps.lon, lat0, lon0)[:, :2]
+    axis = bridge.axis_enu()
+    axis = axis / np.linalg.norm(axis)
+    along = enu @ axis
+    cross = axis[0] * enu[:, 1] - axis[1] * enu[:, 0]
+    t = gps.t
+    n = math.ceil((t[-1] - t[0]) / step - 1e-9) + 1
+    n = max(n, 4)
+    tg = t[0] + step * np.arange(n)
+    tg[-1] = max(tg[-1], t[-1])
+    sig_s, sig_v = 3.0, 0.3
+    x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, accel_psd)
+    sigma_speed = None
+    if gps.speed is not None:
+        v_pos = np.interp(t, tg[1:-1], (x[2:] - x[:-2]) / (2 * step))
+        sign = np.where(np.abs(v_pos) >= 0.5, np.sign(v_pos), 0.0)
+        v_obs = sign * gps.speed
+        for _ in range(2):
+            sd = np.where(sign != 0, sig_v, np.hypot(sig_v, gps.speed))
+            x = _solve_track(tg, step, t, along, v_obs, np.full(t.size, 1 / sig_s), 1 / sd, accel_psd, delays)
+            res = along - np.interp(t, tg, x)
+            vfit = np.interp(t, tg[1:-1], (x[2:] - x[:-2]) / (2 * step))
+            sig_s = max(_robust_sigma(res), 0.05)
+            moving = sign != 0
+            sig_v = max(_robust_sigma((v_obs - vfit)[moving]) if moving.sum() > 5 else 0.1, 0.005)
+        sigma_speed = sig_v
+    else:
+        for _ in range(2):
+            res = along - np.interp(t, tg, x)
+            sig_s = max(_robust_sigma(res), 0.05)
+            x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, accel_psd, delays)
+    res = along - np.interp(t, tg, x)
+    return TrackFit(tg, x, along, cross, res, _robust_sigma(res), sigma_speed)
+
+
+@dataclass(frozen=True)
+class AxleDelays:
+    """Times for the rear axle to reach where the front axle was.
+
+    Attributes
+    ----------
+    t : ndarray, shape (k,)
+        Session time of the front axle's passage (window centre), s.
+    tau : ndarray, shape (k,)
+        Delay, s.
+    distance : ndarray, shape (k,)
+        Signed along-track distance the antenna covers in ``tau`` (``+-D``), m.
+    sigma : ndarray, shape (k,)
+        Standard deviation given to each observation, m.
+    corr : ndarray, shape (k,)
+        Peak normalised cross-correlation.
+    """
+
+    t: np.ndarray
+    tau: np.ndarray
+    distance: np.ndarray
+    sigma: np.ndarray
+    corr: np.ndarray
+
+    @staticmethod
+    def concatenate(parts: list[AxleDelays]) -> AxleDelays:
+        """One set from several."""
+        if not parts:
+            e = np.zeros(0)
+            return AxleDelays(e, e, e, e, e)
+        return AxleDelays(
+            *(
+                np.concatenate([getattr(p, k) for p in parts])
+                for k in ("t", "tau", "distance", "sigma", "corr")
+            )
+        )
+
+
+def axle_delays(
+    t: np.ndarray,
+    a_front: np.ndarray,
+    a_rear: np.ndarray,
+    speed: np.ndarray,
+    wheelbase: float,
+    *,
+    direction: int = 1,
+    window_s: float = 1.0,
+    step_s: float = 0.1,
+    band: tuple[float, float] = (1.0, 40.0),
+    search: float = 0.15,
+    min_corr: float = 0.6,
+    sigma: float = 0.01,
+    min_speed: float = 1.0,
+) -> AxleDelays:
+    """Axle delays by windowed cross-correlation of the two axle accelerations.
+
+    The rear axle rolls over the road the front axle rolled over ``tau = D / v`` earlier, so
+    its acceleration is the front's, delayed (exactly so for equal axles on a rigid road;
+    nearly so otherwise).
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        Uniform clock, s.
+    a_front, a_rear : ndarray, shape (m,)
+        Vertical accelerations of the front and rear axle, m/s^2.
+    speed : ndarray, shape (m,)
+        Approximate speed (GPS), m/s: the search is ``D / |v| (1 +- search)``.
+    wheelbase : float
+        m.
+    direction : {1, -1}
+        Sign of the antenna's along-track motion.
+    window_s, step_s : float
+        Correlation window of the front axle's signal and the step between windows, s.
+    band : tuple of float
+        Zero-phase band-pass applied first, Hz.
+    search : float
+        Relative half-width of the delay search.
+    min_corr : float
+        Windows whose peak normalised correlation is lower are dropped.
+    sigma : float
+        Standard deviation of each observation, m (the windows overlap, so it is kept
+        above the scatter of single delays).
+    min_speed : float
+        m/s.
+
+    Returns
+    -------
+    AxleDelays
+        Sub-sample delays (parabolic interpolation of the correlation peak).
+    """
+    t = np.asarray(t, dtype=float)
+    dt = float(t[1] - t[0])
+    fs = 1.0 / dt
+    sos = scipy.signal.butter(4, [band[0], min(band[1], 0.45 * fs)], "bandpass", fs=fs, output="sos")
+    f = scipy.signal.sosfiltfilt(sos, np.asarray(a_front, dtype=float))
+    r = scipy.signal.sosfiltfilt(sos, np.asarray(a_rear, dtype=float))
+    nw = max(8, round(window_s * fs))
+    out_t, out_tau, out_c = [], [], []
+    for c in range(nw // 2, t.size - nw // 2, max(1, round(step_s * fs))):
+        v = abs(float(speed[c]))
+        if not (np.isfinite(v) and v >= min_speed):
+            continue
+        lag0 = wheelbase / v * fs
+        lo, hi = math.floor((1 - search) * lag0), math.ceil((1 + search) * lag0)
+        i0, i1 = c - nw // 2, c - nw // 2 + nw
+        if i1 + hi + 1 > t.size:
+            break
+        seg = f[i0:i1]
+        win = np.lib.stride_tricks.sliding_window_view(r[i0 + lo : i1 + hi + 1], nw)
+        den = np.linalg.norm(seg) * np.linalg.norm(win, axis=1)
+        cc = (win @ seg) / np.maximum(den, 1e-300)
+        k = int(np.argmax(cc))
+        if not 0 < k < cc.size - 1 or cc[k] < min_corr:
+            continue
+        y0, y1, y2 = cc[k - 1 : k + 2]
+        d = y0 - 2 * y1 + y2
+        frac = 0.5 * (y0 - y2) / d if d < 0 else 0.0
+        out_t.append(t[i0] + 0.5 * (nw - 1) * dt)
+        out_tau.append((lo + k + frac) * dt)
+        out_c.append(cc[k])
+    n = len(out_t)
+    return AxleDelays(
+        np.asarray(out_t),
+        np.asarray(out_tau),
+        np.full(n, direction * wheelbase),
+        np.full(n, sigma),
+        np.asarray(out_c),
+    )
+
+
+def axle_positions(
+    s: np.ndarray, *, direction: int, length: float, gps_offset: float, wheelbase: float
+) -> np.ndarray:
+    """Front and rear axle positions from the antenna's along-track position.
+
+    Parameters
+    ----------
+    s : ndarray, shape (n,)
+        Antenna along-track position from the entrance, m.
+    direction : {1, -1}
+        Travel direction (-1: from the exit, so x runs from the exit).
+    length, gps_offset, wheelbase : float
+        m.
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+        ``x1, x2`` in m, from the bridge end the vehicle enters by.
+    """
+    xi = s if direction > 0 else length - s
+    x1 = xi - gps_offset
+    return np.column_stack([x1, x1 - wheelbase])
