@@ -239,3 +239,65 @@ def test_variable_speed_smooth_road_energy_free_limit():
     res = simulate_coupled(half_car_model(car), Beam(30.0, 40, 5.5e10, 1.8e4), FlatRoad(), p, 3001)
     assert np.max(np.abs(res.zdd)) < 1e-12
     assert np.max(np.abs(res.y_mid)) == 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# A raw field session from the generator, through `vbisi preprocess`
+# ---------------------------------------------------------------------------------------------
+
+
+def test_raw_session_preprocesses(tmp_path):
+    import json
+
+    from vbisi.cli import main
+    from vbisi.field_io import write_session
+    from vbisi.independent import simulate_crossing, vehicle_frequencies_hz
+    from vbisi.independent_raw import synthesize_session
+    from vbisi.io import write_json
+    from vbisi.road import iso8608_profile
+
+    truck = HalfCar(13060.0, 2.18, 2.67, 320.0, 320.0, 3e4, 3e4, 4e5, 4e5, 1.75e6, 1.75e6)
+    beam = Beam(30.0, 7, 5.5e10, 1.8e4, 0.6, 2e-4)
+    rng = np.random.default_rng(5)
+    road = iso8608_profile("A", -60.0, 100.0, rng)
+    res = simulate_crossing(truck, beam, road, 8.1, changes=((-35.0, -15.0, 0.1), (0.0, 30.0, -0.2)))
+    assert res.v_axles[0, 0] == pytest.approx(8.1)
+    assert res.v_axles[-1, 0] == pytest.approx(8.1 * 0.9)
+    assert np.max(res.v_axles) == pytest.approx(8.1 * 1.1)
+    session, truth = synthesize_session(res, truck, beam, rng)
+    raw = tmp_path / "raw"
+    write_session(raw, session)
+    write_json(raw / "truth.json", truth)
+    assert main(["preprocess", str(raw / "session.toml"), "--out", str(tmp_path / "pre")]) == 0
+    summary = json.loads((tmp_path / "pre" / "summary.json").read_text())
+    assert len(summary["crossings"]) == 1
+    for role, st in truth["sensors"].items():  # tilts recovered from the stationary segment
+        assert summary["sensors"][role]["tilt_deg"] == pytest.approx(st["tilt_deg"], abs=0.3)
+        assert summary["sensors"][role]["rate_hz"] == pytest.approx(st["rate_hz"], rel=1e-6)
+    # the preprocessed positions carry the injected GPS bias and latency (nothing else big)
+    c = summary["crossings"][0]
+    run = np.genfromtxt(tmp_path / "pre" / "crossing_01" / "run.csv", delimiter=",", names=True)
+    t_sim = c["t_start"] + run["t"] - truth["timeline"]["t_move"]
+    x_true = np.interp(t_sim, res.t, res.x_axles[:, 0])
+    v_true = np.interp(t_sim, res.t, res.v_axles[:, 0])
+    g = truth["gps"]
+    expected = np.mean(g["bias_range"]) - np.mean(v_true) * g["latency_s"]
+    err = run["x1"] - x_true
+    assert abs(np.mean(err) - expected) < 0.6, (np.mean(err), expected)
+    assert np.std(err) < 0.5
+    # the vertical accelerations are the simulated ones (axle channel, engine lines included)
+    acc_true = np.interp(t_sim, res.t, res.zdd[:, 2])
+    resid = run["acc_u1"] - acc_true
+    assert np.std(resid) < 0.3 * np.std(acc_true)
+    hop = vehicle_frequencies_hz(truck)[2:]
+    assert truth["axle_hop_hz"] == pytest.approx(np.mean(hop))
+    assert [ln["hz"] for ln in truth["sensors"]["axle_front"]["engine_lines"]] == [13.0, truth["axle_hop_hz"]]
+
+
+def test_robustness_grid_is_48_distinct_sessions():
+    from vbisi.robustness import BRIDGES, sessions
+
+    grid = sessions()
+    assert len(grid) == 48 and len({s.name for s in grid}) == 48
+    f1 = [np.pi / (2 * b.length**2) * np.sqrt(b.EI[0] / b.rhoA) for b in BRIDGES.values()]
+    np.testing.assert_allclose(f1, [3.05, 6.0, 18.6], rtol=2e-3)

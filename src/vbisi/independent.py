@@ -858,3 +858,82 @@ def _hht_kernel(
             r_n = _residual(f, C0, K0, S, s, dC, dK, x, v)
         X[k], V[k], A[k], R[k] = x, v, a, r_n
     return X, V, A, R
+
+
+# ---------------------------------------------------------------------------------------------
+# A crossing as the benchmarks use it
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TaperedRoad:
+    """``road`` faded in over ``[x0, x0 + length]`` (zero before): a vehicle that starts at
+    ``x0`` in static equilibrium then meets the roughness gradually.
+
+    Attributes
+    ----------
+    road : Road
+    x0, length : float
+        Start and length of the fade (raised cosine), m.
+    """
+
+    road: object
+    x0: float
+    length: float = 10.0
+
+    def _w(self, x):
+        s = np.clip((np.asarray(x, dtype=float) - self.x0) / self.length, 0.0, 1.0)
+        return 0.5 - 0.5 * np.cos(np.pi * s), 0.5 * np.pi / self.length * np.sin(np.pi * s)
+
+    def elevation_at(self, x) -> np.ndarray:
+        w, _ = self._w(x)
+        xc = np.maximum(np.asarray(x, dtype=float), self.x0)
+        return w * np.asarray(self.road.elevation_at(xc))
+
+    def slope_at(self, x) -> np.ndarray:
+        w, dw = self._w(x)
+        xc = np.maximum(np.asarray(x, dtype=float), self.x0)
+        return dw * np.asarray(self.road.elevation_at(xc)) + w * np.asarray(self.road.slope_at(xc))
+
+
+def vehicle_frequencies_hz(vehicle: HalfCar) -> np.ndarray:
+    """Natural frequencies of the half-car on a rigid road, Hz, ascending (4 values)."""
+    vm = half_car_model(vehicle)
+    K = vm.K.copy()
+    for i, j in enumerate(vm.contact_dof):
+        K[j, j] += vm.contact_k[i]
+    w2 = scipy.linalg.eigh(K, vm.M, eigvals_only=True)
+    return np.sqrt(np.maximum(w2, 0.0)) / (2 * np.pi)
+
+
+def simulate_crossing(
+    vehicle: HalfCar,
+    beam: Beam,
+    road: Road,
+    v0: float,
+    *,
+    changes: tuple[tuple[float, float, float], ...] = (),
+    x_start: float = -40.0,
+    x_after: float = 30.0,
+    gravity: float = GRAVITY,
+    dt: float = 1e-3,
+    substeps: int = 4,
+    min_elements: int = 40,
+) -> CoupledResult:
+    """One crossing: from ``x_start`` (front axle, m) until the rear axle is ``x_after`` beyond
+    the exit, the road faded in over the first 10 m, speed ``v0`` (m/s) changed by
+    ``changes`` (see :class:`SpeedProfile`)."""
+    L, D = beam.length, vehicle.wheelbase
+    x_last = L + D + x_after
+    path = SpeedProfile(x_start, v0, tuple(changes), x_end=x_last + 20.0)
+    n = math.floor(path.time_at(x_last) / dt) + 1
+    return simulate_coupled(
+        half_car_model(vehicle, gravity),
+        beam,
+        TaperedRoad(road, x_start, 10.0),
+        path,
+        n,
+        dt,
+        substeps=substeps,
+        min_elements=min_elements,
+    )
