@@ -160,6 +160,8 @@ def cmd_validate(args) -> int:
 
     if args.seeds < 1:
         raise InputError("must be >= 1", field="--seeds")
+    if args.robustness:
+        return _robustness(args)
     if args.noise_sweep:
         return _noise_sweep(args)
     cases = [c for c in V.CASES if (args.kalman or not c[0])] if not args.only else []
@@ -207,6 +209,32 @@ def cmd_validate(args) -> int:
     write_rows(out / "table4.csv", V.table_rows(results))
     _validate_figures(out, results)
     _info(args, f"wrote {out}/table4.csv and figures")
+    return 0
+
+
+def _robustness(args) -> int:
+    from vbisi import robustness as R
+    from vbisi.io import prepare_out_dir
+
+    if args.workers < 1:
+        raise InputError("must be >= 1", field="--workers")
+    out = prepare_out_dir(args.out)
+    grid = R.sessions(args.quick)
+    bar = _progress(args, len(grid), "robustness", "session")
+
+    def callback(row):
+        if bar is not None:
+            bar.update(1)
+
+    budget = None if args.max_evaluations == 20000 else args.max_evaluations
+    doc = R.run(out, quick=args.quick, workers=args.workers, max_evaluations=budget, callback=callback)
+    if bar is not None:
+        bar.close()
+    if not args.quiet:
+        print(doc["markdown"])
+    _info(
+        args, f"{doc['sessions']} sessions in {doc['wall_s']:.0f} s; wrote {out}/robustness.csv, .json, .md"
+    )
     return 0
 
 
@@ -521,6 +549,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="LEVEL",
         help="with --noise-sweep: noise levels (fractions, 'N%%' or 'paper')",
     )
+    p.add_argument(
+        "--robustness",
+        action="store_true",
+        help="instead of Table 4: the robustness benchmark on data from the independent generator "
+        "(4 vehicles x 3 bridges x 4 perturbation sets, prior within +-20 %%; docs/robustness.md); "
+        "writes robustness.csv/.json/.md and caches the sessions in DIR/sessions",
+    )
+    p.add_argument("--quick", action="store_true", help="with --robustness: 3 sessions (< 1 minute)")
+    p.add_argument("--workers", type=int, default=1, help="with --robustness: processes (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_validate)
 

@@ -1,0 +1,43 @@
+"""Robustness benchmark: identification on sessions from the independent generator.
+
+4 vehicle classes x 3 bridges x 4 perturbation sets (exact; noise; noise + GPS bias/latency
+through preprocess; everything incl. engine lines and variable speed), prior within +-20 %.
+The grid and the scoring live in :mod:`vbisi.robustness` (also ``vbisi validate --robustness``).
+
+    nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2]
+
+Prints the Markdown summary table and writes OUT/robustness.csv, .json, .md; sessions are cached
+in OUT/sessions (a rerun only re-identifies). docs/robustness.md quotes a full run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from vbisi import robustness as R
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("robustness-out"))
+    p.add_argument("--quick", action="store_true", help="3 sessions (< 1 minute)")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--max-evaluations", type=int, default=None, help="override the method's budget")
+    args = p.parse_args(argv)
+
+    def progress(row):
+        f1 = row.get("f1_err")
+        text = "failed: " + row.get("error", "") if f1 is None else f"f1 {100 * f1:+.2f} %"
+        print(f"{row['session']:>28}: {text}, {row.get('identify_s', 0):.1f} s", file=sys.stderr, flush=True)
+
+    doc = R.run(args.out, quick=args.quick, workers=args.workers, max_evaluations=args.max_evaluations,
+                callback=progress)  # fmt: skip
+    print(doc["markdown"])
+    print(f"{doc['sessions']} sessions, {doc['wall_s']:.0f} s, commit {doc['commit']}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
