@@ -208,7 +208,7 @@ def test_massless_vehicle_limit_is_the_moving_force_series():
     n = round(L / v / 1e-3) + 1
     res = simulate_coupled(veh, Beam(L, 40, EI, rhoA), FlatRoad(), UniformAccelerationPath(0.0, v), n)
     exact = _moving_force_series(L / 2, res.t, 9.80665, v, L, EI, rhoA)
-    assert np.max(np.abs(res.y_mid - exact)) / np.max(np.abs(exact)) < 2e-3
+    assert np.max(np.abs(res.y_mid - exact)) / np.max(np.abs(exact)) < 5e-4  # observed 4.9e-5
 
 
 def test_speed_profile_kinematics_are_consistent():
