@@ -301,3 +301,23 @@ def test_robustness_grid_is_48_distinct_sessions():
     assert len(grid) == 48 and len({s.name for s in grid}) == 48
     f1 = [np.pi / (2 * b.length**2) * np.sqrt(b.EI[0] / b.rhoA) for b in BRIDGES.values()]
     np.testing.assert_allclose(f1, [3.05, 6.0, 18.6], rtol=2e-3)
+
+
+@pytest.mark.slow
+def test_validate_robustness_quick(tmp_path, capsys):
+    """`vbisi validate --robustness --quick` runs 3 sessions and writes its tables; a rerun
+    reuses the cached sessions."""
+    import json
+
+    from vbisi.cli import main
+
+    out = tmp_path / "rb"
+    assert main(["validate", "--robustness", "--quick", "--out", str(out), "--quiet"]) == 0
+    doc = json.loads((out / "robustness.json").read_text())
+    assert doc["sessions"] == 3 and all("f1_err" in r for r in doc["rows"])
+    exact = next(r for r in doc["rows"] if r["set"] == "exact")
+    assert abs(exact["f1_err"]) < 5e-3  # exact data from a +-20 % prior
+    assert (out / "robustness.csv").exists() and (out / "robustness.md").exists()
+    stamp = (out / "sessions" / exact["session"] / "truth.json").stat().st_mtime_ns
+    assert main(["validate", "--robustness", "--quick", "--out", str(out), "--quiet"]) == 0
+    assert (out / "sessions" / exact["session"] / "truth.json").stat().st_mtime_ns == stamp
