@@ -29,6 +29,7 @@ equilibrium on a flat rigid road, contact forces are the forces on the bridge wi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -544,6 +545,8 @@ class CoupledResult:
         The fine mesh's lowest natural frequencies, Hz.
     n_elements, substeps : int
         Mesh and internal steps per output step.
+    truth : dict
+        What went in, JSON-able (filled by :func:`simulate_crossing`: vehicle, beam, path).
     """
 
     t: np.ndarray
@@ -562,6 +565,7 @@ class CoupledResult:
     bridge_frequencies_hz: np.ndarray
     n_elements: int
     substeps: int
+    truth: dict = field(default_factory=dict)
 
 
 def simulate_coupled(
@@ -927,7 +931,7 @@ def simulate_crossing(
     x_last = L + D + x_after
     path = SpeedProfile(x_start, v0, tuple(changes), x_end=x_last + 20.0)
     n = math.floor(path.time_at(x_last) / dt) + 1
-    return simulate_coupled(
+    res = simulate_coupled(
         half_car_model(vehicle, gravity),
         beam,
         TaperedRoad(road, x_start, 10.0),
@@ -937,3 +941,16 @@ def simulate_crossing(
         substeps=substeps,
         min_elements=min_elements,
     )
+    truth = {
+        "generator": "vbisi.independent (monolithic full-FE HHT-alpha)",
+        "vehicle": vehicle.to_dict(),
+        "vehicle_frequencies_hz": vehicle_frequencies_hz(vehicle).tolist(),
+        "beam": beam.to_dict(),
+        "bridge_frequencies_hz": res.bridge_frequencies_hz.tolist(),
+        "fine_elements": res.n_elements,
+        "substeps": substeps,
+        "gravity": gravity,
+        "path": {"x0": x_start, "v0": v0, "changes": [list(c) for c in changes]},
+        "road_fade_in": [x_start, x_start + 10.0],
+    }
+    return dataclasses.replace(res, truth=truth)

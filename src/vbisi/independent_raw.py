@@ -267,36 +267,38 @@ def synthesize_session(
         options=PreprocessOptions(rate=1000.0, lead=lead, gravity=g),
         bridge_acc=bridge_log,
     )
-    truth = {
-        "generator": "vbisi.independent (monolithic full-FE HHT-alpha)",
-        "vehicle": vehicle.to_dict(),
-        "vehicle_frequencies_hz": vehicle_frequencies_hz(vehicle).tolist(),
-        "beam": beam.to_dict(),
-        "bridge_frequencies_hz": np.asarray(result.bridge_frequencies_hz).tolist(),
-        "fine_elements": int(result.n_elements),
-        "gravity": g,
-        "timeline": {
-            "t_stand": [float(t0), float(t0 + stand_s)],
-            "t_move": float(t_move),
-            "x_stop": x_stop,
-            "runup_s": float(runup),
-            "v0": v0,
-            "speed_min": float(np.min(result.v_axles[:, 0])),
-            "speed_max": float(np.max(result.v_axles[:, 0])),
-        },
-        "sensors": sens_truth,
-        "axle_hop_hz": f_hop,
-        "horizontal_rms": horizontal_rms,
-        "gps": {
-            "rate_hz": gps_rate,
-            "sigma": gps_sigma,
-            "bias": float(gps_bias),
-            "walk_m_per_sqrt_s": gps_walk,
-            "bias_range": [float(np.min(bias_t)), float(np.max(bias_t))],
-            "latency_s": float(latency_s),
-            "speed_sigma": speed_sigma,
-            "offset": gps_offset,
-            "heading_deg": heading_deg,
-        },
-    }
+    truth = dict(result.truth)
+    truth.update(
+        {
+            "vehicle": vehicle.to_dict(),
+            "vehicle_frequencies_hz": vehicle_frequencies_hz(vehicle).tolist(),
+            "beam": beam.to_dict(),
+            "bridge_frequencies_hz": np.asarray(result.bridge_frequencies_hz).tolist(),
+            "fine_elements": int(result.n_elements),
+            "gravity": g,
+            "timeline": {
+                "t_stand": [float(t0), float(t0 + stand_s)],
+                "t_move": float(t_move),
+                "x_stop": x_stop,
+                "runup_s": float(runup),
+                "v0": v0,
+                "speed_min": float(np.min(result.v_axles[:, 0])),
+                "speed_max": float(np.max(result.v_axles[:, 0])),
+            },
+            "sensors": sens_truth,
+            "axle_hop_hz": f_hop,
+            "horizontal_rms": horizontal_rms,
+            "gps": {
+                "rate_hz": gps_rate,
+                "sigma": gps_sigma,
+                "bias": float(gps_bias),
+                "walk_m_per_sqrt_s": gps_walk,
+                "bias_range": [float(np.min(bias_t)), float(np.max(bias_t))],
+                "latency_s": float(latency_s),
+                "speed_sigma": speed_sigma,
+                "offset": gps_offset,
+                "heading_deg": heading_deg,
+            },
+        }
+    )
     return session, truth

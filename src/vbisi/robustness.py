@@ -138,19 +138,13 @@ def generate(s: Session, root: Path) -> Path:
     if s.set in ("exact", "noise"):
         cols = exact_run(res, beam.length, lead=LEAD, noise_rms=NOISE if s.set == "noise" else None, rng=rng)
         write_csv(run, cols)
-        truth = {
-            "generator": "vbisi.independent (monolithic full-FE HHT-alpha)",
-            "vehicle": vehicle.to_dict(),
-            "beam": beam.to_dict(),
-            "bridge_frequencies_hz": np.asarray(res.bridge_frequencies_hz).tolist(),
-            "fine_elements": int(res.n_elements),
-            "noise_rms": list(NOISE) if s.set == "noise" else [0.0] * 4,
-        }
+        truth = dict(res.truth)
+        truth["noise_rms"] = list(NOISE) if s.set == "noise" else [0.0] * 4
     else:
+        # the raw layout `vbisi preprocess` reads, truth.json beside session.toml
         session, truth = synthesize_session(res, vehicle, beam, rng, engine=s.set == "all")
-        raw = folder / "raw"
-        write_session(raw, session)
-        result = preprocess(read_session(raw / "session.toml"))
+        write_session(folder, session)
+        result = preprocess(read_session(folder / "session.toml"))
         write_preprocess(folder / "pre", result, session)
     truth["session"] = {"name": s.name, "set": s.set, "seed": s.seed}
     write_json(folder / "truth.json", truth)  # last: marks a complete session
