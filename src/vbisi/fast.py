@@ -51,7 +51,6 @@ from vbisi._blas import single_threaded
 from vbisi._stack import stack_empty
 from vbisi.bridge import _free_dofs, shape_values
 from vbisi.errors import InputError
-from vbisi.signals import detrend_basis
 
 if TYPE_CHECKING:  # objective.py may import this module
     from vbisi.objective import Objective
@@ -771,10 +770,7 @@ class FastResidual:
         for A in objective._interp:
             interp += list(_banded(A, meas.n_steps))
         filt = objective.filter
-        if filt.detrend_degree is not None:
-            Q = detrend_basis(self.size, filt.detrend_degree)
-        else:
-            Q = np.zeros((self.size, 0))
+        Q = filt.trend_basis(self.size)  # polynomials in x and in each axle's time
         sos = filt.sos
         if sos is None:
             sos, gain, edge = np.zeros((0, 6)), np.ones(1), 0

@@ -30,7 +30,7 @@ from vbisi.bridge import modal_basis, shape_matrix
 from vbisi.errors import InputError
 from vbisi.newmark import integrate_acceleration, newmark_modal
 from vbisi.params import GRAVITY, Known, is_feasible, parameter_names, unpack
-from vbisi.signals import ResidualFilter, detrend, interpolation_matrix, uniform_grid
+from vbisi.signals import ResidualFilter, interpolation_matrix, trend_basis, uniform_grid
 from vbisi.vehicle import half_car
 
 INPUT_METHODS = ("direct", "kalman")
@@ -175,7 +175,7 @@ class RoadEstimate:
     R1, R2 : ndarray, shape (m,)
         Road estimated from the front / rear axle, m. Integration constants are unknown, so
         each has the residual filter's polynomial trend (degree ``detrend_degree``, at least
-        the mean) removed.
+        the mean, in x and in the axle's time) removed.
     """
 
     x: np.ndarray
@@ -325,12 +325,29 @@ class Objective:
             detrend_degree=self.detrend_degree,
             highpass_per_m=None if self.highpass_hz is None else self.highpass_hz / speed,
             lowpass_per_m=self.lowpass_per_m,
+            trend=self._time_trend((0, 1)),
         )
         # Shape functions at the axles, fixed for the run: (n_steps, 2 Ne) per axle.
         # Sparse (4 entries a row): a dense BLAS product here is slow and thread-contended.
         self._S = [scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements)) for xa in (x1, x2)]
         self._S_mid = shape_matrix(np.array([k.length / 2]), k.length, k.n_elements)[0]
         self._prepare_data(m.acc)
+
+    def _time_trend(self, axles: tuple[int, ...]) -> np.ndarray | None:
+        """Powers 1..``detrend_degree`` of each axle's time at the grid points, (m, k).
+
+        Integration constants add a polynomial in time to each axle's road, ``c + v0 t_i(x)``
+        (``+ b t_i(x)^2 / 2`` for an acceleration bias), evaluated at the time ``t_i(x)`` at
+        which axle ``i`` is at ``x``: the columns are those polynomials as the residual sees
+        them (sampled in time, interpolated onto the grid by the axle's own operator), so the
+        trend removal cancels them exactly at any speed. Time is centred and scaled to [-1, 1].
+        """
+        if not self.detrend_degree:
+            return None
+        t = self.measurement.t
+        tau = (t - 0.5 * (t[0] + t[-1])) / (0.5 * (t[-1] - t[0]))
+        cols = [self._interp[i] @ tau**k for i in axles for k in range(1, self.detrend_degree + 1)]
+        return np.column_stack(cols)
 
     def _prepare_data(self, acc: np.ndarray) -> None:
         """Everything that depends on the measured accelerations (not on the axle positions)."""
@@ -535,14 +552,28 @@ class Objective:
         """Road under the front and rear axle on the grid, for parameters theta.
 
         Integration constants are unknown, so each road is returned with its trend of the
-        residual filter's degree removed (its mean when ``detrend_degree`` is 0 or None).
+        residual filter's degree removed (its mean when ``detrend_degree`` is 0 or None): the
+        polynomials in x and in the axle's own time ``t_i(x)`` (the same at constant speed).
         """
         ev = self._evaluate(theta)
         if ev is None:
             raise InputError("infeasible parameter vector", field="theta")
-        deg = 0 if not self.detrend_degree else self.detrend_degree
-        R = [detrend(self._interp[i] @ ev.r[:, i], deg) for i in range(2)]
+        R = []
+        for i in range(2):
+            Q = self.road_trend_basis(i)
+            r = self._interp[i] @ ev.r[:, i]
+            R.append(r - Q @ (Q.T @ r))
         return RoadEstimate(self.grid.copy(), R[0], R[1])
+
+    def road_trend_basis(self, axle: int) -> np.ndarray:
+        """Orthonormal columns (m, k) of the trend :meth:`road` removes from axle ``axle``'s road.
+
+        Polynomials in x of degree ``detrend_degree`` (at least the mean) and in the axle's
+        time ``t_i(x)`` (inside the first at constant speed). Remove the same from a true road
+        on the grid to compare it with the estimate.
+        """
+        deg = 0 if not self.detrend_degree else self.detrend_degree
+        return trend_basis(self.grid.size, deg, self._time_trend((axle,)))
 
     def bridge(self, theta: np.ndarray) -> BridgeEstimate:
         """Bridge response (mid-span and under each axle) for parameters theta."""

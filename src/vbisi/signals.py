@@ -7,7 +7,7 @@ combined afterwards (which is how :mod:`vbisi.objective` gets its speed).
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.signal
@@ -20,6 +20,7 @@ __all__ = [
     "ResidualFilter",
     "detrend",
     "detrend_basis",
+    "trend_basis",
     "highpass",
     "integrate_acceleration",
     "interpolation_matrix",
@@ -104,6 +105,14 @@ class ResidualFilter:
     roads alike, so integration constants (unknown initial displacement and velocity of each
     channel) cancel exactly instead of biasing the minimum.
 
+    An integration constant adds a polynomial in *time* to an axle's road: ``c0 + v0 t_i(x)``
+    (and ``b t_i(x)^2 / 2`` for an acceleration bias), with ``t_i(x)`` the time at which axle
+    ``i`` is at ``x``. At constant speed ``t_i`` is linear in ``x`` and polynomials in ``x``
+    remove it; at variable speed they do not, so the objective passes ``trend``, the columns
+    ``t_i(x)^k`` on the grid, and the trend removed is the projection on the span of the
+    polynomials in ``x`` *and* those columns (:func:`trend_basis`). At constant speed the
+    columns lie in the polynomial span and the basis is the polynomial one.
+
     Attributes
     ----------
     step : float
@@ -114,16 +123,40 @@ class ResidualFilter:
         High-pass cut-off, cycles/m (None: none).
     lowpass_per_m : float or None
         Low-pass cut-off, cycles/m (None: none), to band-limit the residual.
+    trend : ndarray, shape (m, k), optional
+        Further trend signals on the grid removed with the polynomials (only when
+        ``detrend_degree`` is not None); the filter then applies to signals of length m only.
     """
 
     step: float
     detrend_degree: int | None = 1
     highpass_per_m: float | None = None
     lowpass_per_m: float | None = None
+    trend: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         # Designed once: the filter is applied at every objective evaluation.
         object.__setattr__(self, "_sos", self._design())
+        basis = None
+        if self.trend is not None and self.detrend_degree is not None:
+            trend = np.asarray(self.trend, dtype=float)
+            if trend.ndim != 2:
+                raise ValueError("trend must have shape (m, k)")
+            basis = trend_basis(trend.shape[0], self.detrend_degree, trend)
+        object.__setattr__(self, "_basis", basis)
+
+    def trend_basis(self, m: int) -> np.ndarray:
+        """Orthonormal columns (m, k) of the trend removed from a signal of length m.
+
+        Empty (m, 0) without trend removal (``detrend_degree`` None).
+        """
+        if self.detrend_degree is None:
+            return np.zeros((m, 0))
+        if self._basis is None:
+            return detrend_basis(m, self.detrend_degree)
+        if m != self._basis.shape[0]:
+            raise ValueError(f"this filter's trend is defined on {self._basis.shape[0]} points, got {m}")
+        return self._basis
 
     def _design(self) -> np.ndarray | None:
         fs = 1.0 / self.step
@@ -145,7 +178,8 @@ class ResidualFilter:
         """Apply to ``r`` of shape (m,) or (m, k) (grid on axis 0)."""
         out = np.asarray(r, dtype=float)
         if self.detrend_degree is not None:
-            out = detrend(out, self.detrend_degree)
+            Q = self.trend_basis(out.shape[0])
+            out = out - Q @ (Q.T @ out)
         if self._sos is not None:
             out = scipy.signal.sosfiltfilt(self._sos, out, axis=0)
         return out
@@ -164,3 +198,52 @@ def detrend(r: np.ndarray, degree: int) -> np.ndarray:
     """``r`` (uniformly sampled along axis 0) less its least-squares polynomial of ``degree``."""
     Q = detrend_basis(r.shape[0], degree)
     return r - Q @ (Q.T @ r)
+
+
+def trend_basis(m: int, degree: int, extra: np.ndarray | None = None, rtol: float = 1e-8) -> np.ndarray:
+    """Orthonormal basis of the polynomials up to ``degree`` on m uniform points and ``extra``.
+
+    The polynomial columns are those of :func:`detrend_basis` (the same array when ``extra``
+    adds nothing); each column of ``extra`` is scaled to unit norm, its projection on them
+    removed (twice, for orthogonality to rounding), and the directions of what is left whose
+    singular value exceeds ``rtol`` appended. Columns inside the polynomial span (a time that
+    is linear in position, at constant speed) add nothing.
+
+    Parameters
+    ----------
+    m : int
+        Number of points.
+    degree : int
+        Polynomial degree (>= 0).
+    extra : ndarray, shape (m, k), optional
+        Further signals to include in the span.
+    rtol : float
+        Relative size below which a direction of ``extra`` counts as inside the span.
+
+    Returns
+    -------
+    ndarray, shape (m, degree + 1 + j)
+        Orthonormal columns, j <= k.
+    """
+    Q = detrend_basis(m, degree)
+    if extra is None or extra.shape[1] == 0:
+        return Q
+    E = np.asarray(extra, dtype=float)
+    if E.shape[0] != m:
+        raise ValueError(f"extra must have {m} rows, got {E.shape[0]}")
+    norms = np.linalg.norm(E, axis=0)
+    E = E[:, norms > 0] / norms[norms > 0]
+    for _ in range(2):
+        E = E - Q @ (Q.T @ E)
+    if E.shape[1] == 0:
+        return Q
+    U, sv, _ = np.linalg.svd(E, full_matrices=False)
+    keep = sv > rtol
+    if not keep.any():
+        return Q
+    U = U[:, keep]
+    U = U - Q @ (Q.T @ U)
+    U, _ = np.linalg.qr(U)
+    out = np.column_stack([Q, U])
+    out.flags.writeable = False
+    return out

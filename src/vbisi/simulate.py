@@ -85,6 +85,153 @@ def constant_speed_path(
     return Path(t, x_start + speed * t, np.full(n_steps, float(speed)))
 
 
+MIN_SPEED = 1.0
+"""Default lowest front-axle speed of a crossing, m/s (a slower truck counts as stopped)."""
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """Front-axle speed as a function of its position, at piecewise constant acceleration.
+
+    Between consecutive knots ``(x[k], v[k])`` the truck brakes or accelerates evenly, so
+    ``v^2`` is linear in ``x`` (acceleration ``(v[k+1]^2 - v[k]^2) / (2 (x[k+1] - x[k]))``);
+    before the first knot and after the last the speed is constant. One knot: constant speed.
+
+    Attributes
+    ----------
+    x : tuple of float
+        Front-axle positions, m, strictly increasing.
+    v : tuple of float
+        Speeds there, m/s (a value <= 0 means the truck stops; paths reject it).
+    """
+
+    x: tuple[float, ...]
+    v: tuple[float, ...]
+
+    def __post_init__(self):
+        x = tuple(float(a) for a in np.atleast_1d(self.x))
+        v = tuple(float(a) for a in np.atleast_1d(self.v))
+        if len(x) != len(v) or not x:
+            raise InputError(f"needs as many positions as speeds, got {len(x)} and {len(v)}", field="speed_at")
+        if not all(np.isfinite(x)) or not all(np.isfinite(v)):
+            raise InputError("every position and speed must be finite", field="speed")
+        if any(b <= a for a, b in zip(x, x[1:])):
+            raise InputError("positions must increase strictly", field="speed_at")
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "v", v)
+
+    @classmethod
+    def constant_acceleration(
+        cls, speed: float, acceleration: float, x_from: float, x_to: float
+    ) -> SpeedProfile:
+        """``speed`` up to ``x_from``, then ``acceleration`` (m/s^2) until ``x_to`` (front axle).
+
+        VBI-2D's law. Where the truck would stop before ``x_to`` the profile ends at the stop
+        with speed 0 (a path rejects it, naming where the speed falls below its minimum).
+        """
+        if not x_to > x_from:
+            raise InputError(f"must lie ahead of accel_from ({x_from:g} m), got {x_to:g}", field="accel_to")
+        v2 = speed * speed + 2.0 * acceleration * (x_to - x_from)
+        if v2 > 0:
+            return cls((x_from, x_to), (speed, float(np.sqrt(v2))))
+        return cls((x_from, x_from + speed * speed / (-2.0 * acceleration)), (speed, 0.0))
+
+    def _segments(self, x_start: float, x_stop: float):
+        """Breakpoints ``xs``, speeds ``vs`` and accelerations ``acc`` over [x_start, x_stop]."""
+        kx, kv = np.asarray(self.x), np.asarray(self.v)
+        xs = np.unique(np.r_[x_start, kx[(kx > x_start) & (kx < x_stop)], x_stop])
+        vs = self.speed_at(xs)
+        acc = np.zeros(xs.size - 1)
+        for j in range(xs.size - 1):
+            mid = 0.5 * (xs[j] + xs[j + 1])
+            k = np.searchsorted(kx, mid) - 1
+            if 0 <= k < kx.size - 1:
+                acc[j] = (kv[k + 1] ** 2 * np.sign(kv[k + 1]) - kv[k] ** 2 * np.sign(kv[k])) / (
+                    2.0 * (kx[k + 1] - kx[k])
+                )
+        return xs, vs, acc
+
+    def speed_at(self, x: np.ndarray) -> np.ndarray:
+        """Speed at front-axle positions ``x``, m/s (``v^2`` interpolated linearly; <= 0: stopped)."""
+        kx, kv = np.asarray(self.x), np.asarray(self.v)
+        v2 = np.interp(np.asarray(x, dtype=float), kx, kv * np.abs(kv))
+        return np.sign(v2) * np.sqrt(np.abs(v2))
+
+
+def profile_path(
+    profile: SpeedProfile,
+    dt: float,
+    x_start: float,
+    x_end: float,
+    wheelbase: float = 0.0,
+    min_speed: float = MIN_SPEED,
+) -> Path:
+    """The front axle's path under a speed profile, from ``x_start`` until the rear axle reaches ``x_end``.
+
+    Exact for the profile's law: on each segment of constant acceleration ``a`` from
+    ``(x_j, v_j)`` at time ``t_j``, ``x = x_j + v_j s + a s^2 / 2`` and ``v = v_j + a s`` with
+    ``s = t - t_j``; the knot times are ``t_{j+1} = t_j + 2 (x_{j+1} - x_j) / (v_j + v_{j+1})``.
+
+    Parameters
+    ----------
+    profile : SpeedProfile
+    dt : float
+        Time step, s.
+    x_start : float
+        Front axle at ``t = 0``, m.
+    x_end : float
+        The run ends at the first step where the rear axle (``wheelbase`` behind) is at or past
+        ``x_end``, m.
+    wheelbase : float
+        Distance from the front to the last axle, m.
+    min_speed : float
+        Lowest speed allowed anywhere on the run, m/s.
+
+    Raises
+    ------
+    InputError
+        If the speed falls below ``min_speed`` (a truck stopping or reversing) before the end,
+        naming the time and the front axle's position where it does.
+    """
+    if not dt > 0:
+        raise InputError(f"must be > 0, got {dt!r}", field="dt")
+    if not min_speed > 0:
+        raise InputError(f"must be > 0, got {min_speed!r}", field="min_speed")
+    x_stop = x_end + wheelbase
+    if not x_stop > x_start:
+        raise InputError(
+            f"x_end ({x_end}) must lie ahead of the rear axle's start ({x_start - wheelbase})",
+            field="x_end",
+        )
+    xs, vs, acc = profile._segments(x_start, x_stop)
+    # Extend by one step's travel at the end speed, so that the last sample lies at/after x_stop.
+    ts = np.zeros(xs.size)
+    for j in range(xs.size - 1):
+        if vs[j] < min_speed or vs[j + 1] < min_speed:
+            a, v0 = acc[j], max(vs[j], 0.0)
+            if vs[j] < min_speed:  # only at the start
+                xc, tc = xs[j], ts[j]
+            else:  # v^2 linear in x: where it reaches min_speed^2, and the time it takes
+                xc = xs[j] + (min_speed**2 - v0**2) / (2.0 * a)
+                tc = ts[j] + 2.0 * (xc - xs[j]) / (v0 + min_speed)
+            stop = "stops" if min(vs[j + 1], vs[j]) <= 0 else "slows down"
+            raise InputError(
+                f"the vehicle {stop}: its speed falls below min_speed = {min_speed:g} m/s at "
+                f"t = {tc:.4g} s, front axle at x = {xc:.4g} m",
+                field="speed",
+            )
+        ts[j + 1] = ts[j] + 2.0 * (xs[j + 1] - xs[j]) / (vs[j] + vs[j + 1])
+    n_steps = int(np.ceil(ts[-1] / dt - 1e-9)) + 1
+    if n_steps > 5_000_000:
+        raise InputError(f"the run would take {n_steps:.3g} time steps (more than 5e6)", field="speed")
+    t = np.arange(n_steps) * dt
+    j = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, xs.size - 1)
+    a = np.r_[acc, 0.0][j]  # beyond the end: constant speed
+    s = t - ts[j]
+    x = xs[j] + vs[j] * s + 0.5 * a * s * s
+    return Path(t, x, vs[j] + a * s)
+
+
 def accelerating_path(speed0: float, acceleration: float, dt: float, x_start: float, n_steps: int) -> Path:
     """Constant acceleration from ``speed0`` at ``x_start`` for ``n_steps`` steps."""
     t = np.arange(n_steps) * dt
@@ -318,9 +465,12 @@ __all__ = [
     "GRAVITY",
     "Path",
     "SimulationResult",
+    "MIN_SPEED",
+    "SpeedProfile",
     "accelerating_path",
     "add_noise",
     "bridge_modal_response",
     "constant_speed_path",
+    "profile_path",
     "simulate",
 ]

@@ -78,10 +78,11 @@ class CaseResult:
 
 def true_road_on_grid(objective: Objective, x1: np.ndarray, r1: np.ndarray) -> np.ndarray:
     """The true road under the front axle on the objective's grid, trend removed alike."""
-    from vbisi.signals import detrend, interpolation_matrix
+    from vbisi.signals import interpolation_matrix
 
-    deg = objective.detrend_degree or 0
-    return detrend(interpolation_matrix(x1, objective.grid) @ r1, deg)
+    Q = objective.road_trend_basis(0)
+    r = interpolation_matrix(x1, objective.grid) @ r1
+    return r - Q @ (Q.T @ r)
 
 
 def run_case(
