@@ -23,6 +23,11 @@ VEHICLE_OPTIONAL = ("inertia",)
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
 RUN_OPTIONAL = {
+    "speed_at": None,
+    "acceleration": None,
+    "accel_from": None,
+    "accel_to": None,
+    "min_speed": 1.0,
     "noise_rms": 0.0,
     "noise_seed": 0,
     "gravity": GRAVITY,
@@ -211,12 +216,22 @@ class RoadSpec:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """The ``[run]`` table: constant-speed crossing and measurement noise (SI units).
+    """The ``[run]`` table: the crossing's speed, time step and extent, measurement noise (SI).
 
     Attributes
     ----------
-    speed : float
-        m/s.
+    speed : float or tuple of float
+        m/s: constant, the speed before ``acceleration`` starts, or the speeds at ``speed_at``.
+    speed_at : tuple of float or None
+        Front-axle positions (m, increasing) of the ``speed`` values: the truck brakes or
+        accelerates evenly between them (``v^2`` linear in x), constant speed outside.
+    acceleration : float or None
+        m/s^2 (negative: braking), from when the front axle reaches ``accel_from`` until the
+        rear axle reaches ``accel_to`` (VBI-2D's ``a``); not with ``speed_at``.
+    accel_from, accel_to : float or None
+        m; defaults ``x_start`` and ``x_end`` (to the end of the run).
+    min_speed : float
+        Lowest speed allowed anywhere on the run, m/s (a slower truck is taken as stopped).
     dt : float
         Time step, s.
     x_start : float
@@ -234,15 +249,60 @@ class RunSpec:
         Most coupling iterations.
     """
 
-    speed: float
+    speed: float | tuple[float, ...]
     dt: float
     x_start: float
     x_end: float
+    speed_at: tuple[float, ...] | None = None
+    acceleration: float | None = None
+    accel_from: float | None = None
+    accel_to: float | None = None
+    min_speed: float = 1.0
     noise_rms: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
     noise_seed: int = 0
     gravity: float = GRAVITY
     coupling_tol: float = 1e-6
     max_iterations: int = 100
+
+    def speed_profile(self, wheelbase: float):
+        """The front axle's :class:`~vbisi.simulate.SpeedProfile` (``wheelbase``: front to rear, m)."""
+        from vbisi.simulate import SpeedProfile
+
+        if self.speed_at is not None:
+            return SpeedProfile(tuple(self.speed_at), tuple(np.atleast_1d(self.speed)))
+        speed = float(np.atleast_1d(self.speed)[0])
+        if self.acceleration is None or self.acceleration == 0:
+            return SpeedProfile((self.x_start,), (speed,))
+        x_from = self.x_start if self.accel_from is None else self.accel_from
+        x_to = (self.x_end if self.accel_to is None else self.accel_to) + wheelbase
+        if x_to <= x_from:
+            raise InputError(
+                f"the rear axle reaches accel_to before the front axle reaches accel_from ({x_from:g} m)",
+                field="accel_to",
+            )
+        return SpeedProfile.constant_acceleration(speed, self.acceleration, x_from, x_to)
+
+    def path(self, wheelbase: float):
+        """The front axle's :class:`~vbisi.simulate.Path` (exact for the profile's law).
+
+        Raises
+        ------
+        InputError
+            If the speed falls below ``min_speed`` (stopping, reversing), naming where and when.
+        """
+        from vbisi.simulate import constant_speed_path, profile_path
+
+        if self.speed_at is None and not self.acceleration and not isinstance(self.speed, tuple):
+            if self.speed < self.min_speed:
+                raise InputError(
+                    f"the speed {self.speed:g} m/s is below min_speed = {self.min_speed:g} m/s "
+                    f"at t = 0 s, front axle at x = {self.x_start:g} m",
+                    field="speed",
+                )
+            return constant_speed_path(self.speed, self.dt, self.x_start, self.x_end, wheelbase)
+        return profile_path(
+            self.speed_profile(wheelbase), self.dt, self.x_start, self.x_end, wheelbase, self.min_speed
+        )
 
 
 @dataclass(frozen=True)
@@ -257,8 +317,11 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """Every value as resolved (defaults filled in)."""
-        run = dict(self.run.__dict__)
+        run = {k: v for k, v in self.run.__dict__.items() if v is not None}
         run["noise_rms"] = list(run["noise_rms"])
+        for key in ("speed", "speed_at"):
+            if isinstance(run.get(key), tuple):
+                run[key] = list(run[key])
         return {
             "vehicle": self.vehicle.to_dict(),
             "bridge": self.beam.to_dict(),
@@ -336,11 +399,39 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
 
     u = s["run"]
     u.check_keys(RUN_KEYS, tuple(RUN_OPTIONAL))
+    speed_at = None
+    if "speed_at" in u.data:
+        if "acceleration" in u.data:
+            raise InputError(
+                "give either speed_at (speeds at positions) or acceleration, not both",
+                source=source,
+                field="run.acceleration",
+            )
+        speed_at = u.numbers("speed_at", allow_scalar=False)
+        if any(b <= a for a, b in zip(speed_at, speed_at[1:], strict=False)):
+            raise InputError("positions must increase strictly", source=source, field="run.speed_at")
+        speed = u.numbers("speed", len(speed_at), allow_scalar=False)
+    elif isinstance(u.data.get("speed"), list):
+        raise InputError(
+            "a list of speeds needs speed_at (the front-axle positions where they apply)",
+            source=source,
+            field="run.speed_at",
+        )
+    else:
+        speed = u.number("speed", positive=True)
+    for key in ("accel_from", "accel_to"):
+        if key in u.data and "acceleration" not in u.data:
+            raise InputError("needs acceleration", source=source, field=f"run.{key}")
     run = RunSpec(
-        speed=u.number("speed", positive=True),
+        speed=speed,
         dt=u.number("dt", positive=True),
         x_start=u.number("x_start"),
         x_end=u.number("x_end"),
+        speed_at=speed_at,
+        acceleration=u.number("acceleration") if "acceleration" in u.data else None,
+        accel_from=u.number("accel_from") if "accel_from" in u.data else None,
+        accel_to=u.number("accel_to") if "accel_to" in u.data else None,
+        min_speed=u.number("min_speed", default=1.0, positive=True),
         noise_rms=u.numbers("noise_rms", 4, nonnegative=True) if "noise_rms" in u.data else (0.0,) * 4,
         noise_seed=u.integer("noise_seed", default=0, minimum=0),
         gravity=u.number("gravity", default=GRAVITY, positive=True),
@@ -359,13 +450,16 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
             source=source,
             field="run.dt",
         )
-    n_steps = (run.x_end + vehicle.wheelbase - run.x_start) / (run.speed * run.dt)
-    if n_steps > 5e6:
-        raise InputError(
-            f"the run would take {n_steps:.3g} time steps (more than 5e6)",
-            source=source,
-            field="run",
-        )
+    if speed_at is None and not run.acceleration:
+        n_steps = (run.x_end + vehicle.wheelbase - run.x_start) / (run.speed * run.dt)
+        if n_steps > 5e6:
+            raise InputError(
+                f"the run would take {n_steps:.3g} time steps (more than 5e6)",
+                source=source,
+                field="run",
+            )
+    # The path is cheap: build it here so that a stop, a reversal or a crawl is bad input.
+    _wrap(source, "run", lambda: run.path(vehicle.wheelbase))
     return Scenario(vehicle, beam, road, run, source)
 
 

@@ -30,6 +30,7 @@ from vbisi.bridge import modal_basis, shape_matrix
 from vbisi.errors import InputError
 from vbisi.newmark import integrate_acceleration, newmark_modal
 from vbisi.params import GRAVITY, Known, is_feasible, parameter_names, unpack
+from vbisi.simulate import MIN_SPEED
 from vbisi.signals import ResidualFilter, interpolation_matrix, trend_basis, uniform_grid
 from vbisi.vehicle import half_car
 
@@ -66,12 +67,18 @@ class Measurement:
         Front and rear axle positions, m (bridge entrance at 0).
     acc : ndarray, shape (n_steps, 4)
         Accelerations ``[acc_s1, acc_s2, acc_u1, acc_u2]``, m/s^2.
+    source : str
+        Where the data came from (named in errors).
+    min_speed : float
+        Lowest axle speed accepted, m/s: a vehicle that stops, reverses or crawls is bad input
+        (the error names the time and position).
     """
 
     t: np.ndarray
     x: np.ndarray
     acc: np.ndarray
     source: str = ""
+    min_speed: float = MIN_SPEED
 
     def __post_init__(self):
         src = self.source or None
@@ -112,9 +119,15 @@ class Measurement:
                 field="t",
             )
         for i, name in enumerate(("x1", "x2")):
-            if np.any(np.diff(x[:, i]) <= 0):
+            speed = np.diff(x[:, i]) / dt
+            slow = speed < self.min_speed
+            if np.any(slow):
+                k = int(np.argmax(slow))
+                what = "reverses" if speed[k] < 0 else "stops" if speed[k] == 0 else "slows down"
                 raise InputError(
-                    "axle positions must increase strictly (the vehicle must move forward)",
+                    f"the vehicle {what}: the axle's speed is {speed[k]:.3g} m/s, below "
+                    f"min_speed = {self.min_speed:g} m/s, at t = {t[k]:.4g} s, x = {x[k, i]:.4g} m "
+                    "(axle positions must increase: the vehicle must keep moving forward)",
                     source=src,
                     field=name,
                 )

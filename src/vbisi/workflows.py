@@ -16,7 +16,7 @@ from vbisi.bridge import natural_frequencies
 from vbisi.config import RoadSpec, Scenario
 from vbisi.errors import InputError
 from vbisi.io import write_csv, write_json
-from vbisi.simulate import SimulationResult, add_noise, constant_speed_path, simulate
+from vbisi.simulate import SimulationResult, add_noise, simulate
 from vbisi.vehicle import half_car
 
 ACC_CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
@@ -100,7 +100,7 @@ def simulate_scenario(scenario: Scenario, callback=None) -> Crossing:
     """Simulate a scenario file's crossing and add its measurement noise."""
     run, vehicle = scenario.run, scenario.vehicle
     D = vehicle.wheelbase
-    path = constant_speed_path(run.speed, run.dt, run.x_start, run.x_end, D)
+    path = run.path(D)
     road = build_road(scenario.road, run.x_start - D, float(path.x[-1]))
     matrices = half_car(vehicle, run.gravity)
     result: SimulationResult = simulate(
