@@ -138,6 +138,24 @@ def test_identification_from_a_20_percent_prior_returns_the_truth(runs, name):
     assert np.median(np.abs(res.x / theta - 1)) < 1e-2
 
 
+@pytest.mark.parametrize("name", ["braking", "const"])
+def test_identification_with_the_default_method_gets_f1(runs, name):
+    """The CLI's default band and MAP estimator: f1 within 0.1 % at both speeds.
+
+    Observed (seeds 0-5): |f1 error| 5e-6 .. 5.6e-4; the median |ratio - 1| is 0.8-3.5 % at
+    both speeds alike (the default band leaves the per-axle scale weakly determined).
+    """
+    ne = 7
+    theta = pack(TRUCK, _beam(ne))
+    prior = theta * np.random.default_rng(0).uniform(0.8, 1.2, theta.size)
+    doc = _identification(prior, ne)
+    del doc["method"]
+    res = run_identification(measurement(runs[name]), parse_identification(doc))
+    f1 = np.sqrt(modal_basis(_beam(40)).w2[0]) / (2 * np.pi)
+    assert abs(res.frequencies_hz[0] / f1 - 1) < 1e-3
+    assert np.median(np.abs(res.x / theta - 1)) < 0.05
+
+
 # ---------------------------------------------------------------------------------------------
 # Paths and bad input
 
