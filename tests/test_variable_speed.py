@@ -308,3 +308,46 @@ def test_simulate_braking_scenario_matches_vbi2d(tmp_path, runs):
         assert errs[ch] < 1e-2, (ch, errs)
     for ch in ("V1", "V2"):
         assert errs[ch] < 1e-3, (ch, errs)
+
+
+# ---------------------------------------------------------------------------------------------
+# Raw field logs of a braking crossing
+
+
+def test_raw_synthesis_follows_the_speed_profile():
+    """simulate --raw's synthesiser: positions and the GPS speed column follow the braking.
+
+    The truck (paper preset) drives 8.1 m/s until its front axle reaches the bridge, then
+    brakes at 0.6 m/s^2 (5.4 m/s at the end); preprocessing recovers the positions over the
+    bridge to the GPS accuracy (0.3 m, as at constant speed) and the run's speed to 0.15 m/s.
+    """
+    import tomllib
+
+    from vbisi import field
+    from vbisi.cli import _preset_text
+    from vbisi.config import parse_scenario
+    from vbisi.workflows import simulate_scenario
+
+    text = _preset_text("paper").replace(
+        "speed = 8.1          # m/s, constant", "speed = 8.1\nacceleration = -0.6\naccel_from = 0.0"
+    ).replace("x_start = -3.0 ", "x_start = -10.0 ")
+    sc = parse_scenario(tomllib.loads(text))
+    crossing = simulate_scenario(sc)
+    res = crossing.result
+    v_end = np.sqrt(8.1**2 - 2 * 0.6 * (33.0 + 4.85))
+    assert res.speed[-1] == pytest.approx(v_end, abs=0.01)
+    raw = field.synthesize_raw(crossing, np.random.default_rng(2))
+    # the GPS speed column: the profile's speed plus its 0.1 m/s noise
+    g = raw.gps
+    tl = raw.truth.timeline
+    v_true = np.interp(g.t - raw.truth.t_move, res.t, res.speed)
+    on = (g.t > raw.truth.t_move) & (g.t < raw.truth.t_move + res.t[-1])
+    assert np.abs(np.mean(g.speed[on] - v_true[on])) < 0.05
+    assert np.std(g.speed[on] - v_true[on]) < 0.15
+    run = field.preprocess(raw).runs[0]
+    tr = field.truth_on_clock(crossing, raw.truth, run.t + run.t_start)
+    bridge = (tr["x"][:, 0] >= 0) & (tr["x"][:, 1] <= 30.0)
+    assert np.abs(run.x - tr["x"])[bridge].max() < 0.3
+    v_run = np.interp(run.t + run.t_start - raw.truth.t_move, res.t, res.speed)
+    assert np.abs(run.speed - v_run)[bridge].max() < 0.3
+    assert np.interp(raw.truth.t_move, tl["t"], tl["x1"]) == pytest.approx(-10.0)

@@ -270,6 +270,8 @@ class SimulationResult:
         Eq. 54's relative change after each iteration.
     wall_s : float
         Wall time of the simulation, s.
+    speed : ndarray, shape (n_steps,) or None
+        Speed of the vehicle (every axle), m/s, from the path.
     """
 
     t: np.ndarray
@@ -287,6 +289,7 @@ class SimulationResult:
     iterations: int
     residuals: tuple[float, ...]
     wall_s: float
+    speed: np.ndarray | None = None
 
     def nodal_displacements(self) -> np.ndarray:
         """Bridge free-DOF displacement history ``y = q Phi^T``, shape (n_steps, 2 Ne)."""
@@ -443,6 +446,7 @@ def simulate(
         iterations=len(residuals),
         residuals=tuple(residuals),
         wall_s=time.perf_counter() - t0,
+        speed=np.asarray(path.speed, dtype=float),
     )
 
 

@@ -161,7 +161,9 @@ def synthesize_raw(
     L = float(sc.beam.length)
     dt = float(res.t[1] - res.t[0])
     x_sim = np.asarray(res.x_axles[:, 0], dtype=float)
-    v0 = float((x_sim[1] - x_sim[0]) / dt)
+    # The path's own speed where the simulation has it (a speed profile: braking, accelerating).
+    v_sim = np.gradient(x_sim, dt) if res.speed is None else np.asarray(res.speed, dtype=float)
+    v0 = float((x_sim[1] - x_sim[0]) / dt) if res.speed is None else float(v_sim[0])
     if noise_rms is None:
         scen = np.asarray(sc.run.noise_rms, dtype=float)
         noise = scen if np.any(scen > 0) else np.full(4, 0.02)
@@ -182,7 +184,7 @@ def synthesize_raw(
     x1[:n_pre] = x_stop + v0 * runup * (0.5 * u**2 + (np.cos(2 * np.pi * u) - 1) / (4 * np.pi**2))
     a_long[:n_pre] = np.where(u > 0, (v0 / runup) * (1 - np.cos(2 * np.pi * u)), 0.0)
     x1[n_pre:] = x_sim
-    a_long[n_pre:] = np.gradient(np.gradient(x_sim, dt), dt)
+    a_long[n_pre:] = np.gradient(v_sim, dt)
     a_vert = np.zeros((tau.size, 4))
     a_vert[n_pre:] = res.zdd
     moving = np.r_[np.zeros(round(stand_s / dt)), np.ones(tau.size - round(stand_s / dt))]
@@ -232,6 +234,7 @@ def synthesize_raw(
     speed = None
     if speed_sigma is not None:
         v_true = np.gradient(x1, dt)
+        v_true[n_pre:] = v_sim  # the profile's speed on the run (braking, accelerating)
         speed = np.maximum(np.interp(tg, tau, v_true) + rng.normal(0, speed_sigma, tg.size), 0.0)
     gps = GpsLog(tg, lat, lon, alt, speed, source="gps.csv")
     end_enu = np.array([[L * direction[0], L * direction[1], 0.0]])
