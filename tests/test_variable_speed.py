@@ -38,7 +38,9 @@ TRUCK = HalfCar(
 
 
 def _beam(n_elements: int) -> Beam:
-    return Beam(length=25.0, n_elements=n_elements, EI=3.5e10 * 1.3901, rhoA=18358.0, alpha=1.234, beta=4.668e-4)
+    return Beam(
+        length=25.0, n_elements=n_elements, EI=3.5e10 * 1.3901, rhoA=18358.0, alpha=1.234, beta=4.668e-4
+    )
 
 
 def _known(n_elements: int) -> Known:
@@ -80,7 +82,9 @@ def test_objective_at_truth_is_as_small_braking_as_at_constant_speed(runs, backe
     known, theta = _known(40), pack(TRUCK, _beam(40))
     J = {}
     for name, run in runs.items():
-        obj = Objective(measurement(run), known, gravity=G, backend=backend, highpass_hz=2.0, lowpass_per_m=3.0)
+        obj = Objective(
+            measurement(run), known, gravity=G, backend=backend, highpass_hz=2.0, lowpass_per_m=3.0
+        )
         J[name] = obj(theta)
     assert J["const"] < 1e-9
     assert J["braking"] < 10 * J["const"]
@@ -118,9 +122,17 @@ def _identification(prior: np.ndarray, n_elements: int) -> dict:
     names = parameter_names(n_elements)
     return {
         "known": {"M": 12300.0, "D": 5.0, "length": 25.0, "elements": n_elements, "inertia_factor": 0.762},
-        "prior": {**{n: float(v) for n, v in zip(names[:12], prior[:12], strict=True)}, "EI": prior[12:].tolist()},
+        "prior": {
+            **{n: float(v) for n, v in zip(names[:12], prior[:12], strict=True)},
+            "EI": prior[12:].tolist(),
+        },
         # Exact data: the whole band, plain least squares (no noise, so no prior weight).
-        "method": {"highpass_hz": "none", "lowpass_per_m": "none", "prior_sigma": "none", "noise_rms": "none"},
+        "method": {
+            "highpass_hz": "none",
+            "lowpass_per_m": "none",
+            "prior_sigma": "none",
+            "noise_rms": "none",
+        },
         "physics": {"gravity": G},
     }
 
@@ -172,7 +184,9 @@ def test_profile_path_is_vbi2d_braking_law(runs):
     assert p.speed[-1] == pytest.approx(v_end, rel=1e-4)
     same = profile_path(SpeedProfile((-15.0, 0.0, 30.0), (12.0, 12.0, v_end)), dt, -15.0, 25.005, 5.0)
     np.testing.assert_allclose(same.x, p.x, atol=1e-12)
-    np.testing.assert_allclose(np.gradient(p.x, p.t)[1:-1], p.speed[1:-1], rtol=1e-4)  # a dt / 4v at the switch
+    np.testing.assert_allclose(
+        np.gradient(p.x, p.t)[1:-1], p.speed[1:-1], rtol=1e-4
+    )  # a dt / 4v at the switch
 
 
 def test_a_single_knot_is_the_constant_speed_path():
@@ -286,7 +300,10 @@ def test_simulate_braking_scenario_matches_vbi2d(tmp_path, runs):
     x, h = np.r_[x[keep], x[-1] + 0.05], np.r_[h[keep], h[-1]]  # beyond the file's 10 digits
     road = tmp_path / "road.csv"
     road.write_text("x,elevation\n" + "".join(f"{a:.17g},{b:.17g}\n" for a, b in zip(x, h, strict=True)))
-    keys = f"speed = 12.0\nacceleration = -0.8\naccel_from = 0.0\naccel_to = 25.0\ndt = {dt!r}\nx_start = -15.0\nx_end = 25.005"
+    keys = (
+        f"speed = 12.0\nacceleration = -0.8\naccel_from = 0.0\naccel_to = 25.0\ndt = {dt!r}\n"
+        "x_start = -15.0\nx_end = 25.005"
+    )
     path = _scenario(tmp_path, keys, f'kind = "file"\npath = "{road}"')
     out = tmp_path / "out"
     assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 0
@@ -296,7 +313,12 @@ def test_simulate_braking_scenario_matches_vbi2d(tmp_path, runs):
     assert sim["t"].size == t.size
     np.testing.assert_allclose(sim["x1"], run["x1_front_m"], atol=1e-8)
     errs = {}
-    for mine, theirs in (("acc_s1", "zs1_acc_m_s2"), ("acc_s2", "zs2_acc_m_s2"), ("acc_u1", "zu1_acc_m_s2"), ("acc_u2", "zu2_acc_m_s2")):
+    for mine, theirs in (
+        ("acc_s1", "zs1_acc_m_s2"),
+        ("acc_s2", "zs2_acc_m_s2"),
+        ("acc_u1", "zu1_acc_m_s2"),
+        ("acc_u2", "zu2_acc_m_s2"),
+    ):
         ref = run[theirs]
         errs[mine] = np.max(np.abs(sim[mine] - ref)) / np.max(np.abs(ref))
     for mine, theirs in (("V1", "F1_N"), ("V2", "F2_N")):
@@ -328,9 +350,11 @@ def test_raw_synthesis_follows_the_speed_profile():
     from vbisi.config import parse_scenario
     from vbisi.workflows import simulate_scenario
 
-    text = _preset_text("paper").replace(
-        "speed = 8.1          # m/s, constant", "speed = 8.1\nacceleration = -0.6\naccel_from = 0.0"
-    ).replace("x_start = -3.0 ", "x_start = -10.0 ")
+    text = (
+        _preset_text("paper")
+        .replace("speed = 8.1          # m/s, constant", "speed = 8.1\nacceleration = -0.6\naccel_from = 0.0")
+        .replace("x_start = -3.0 ", "x_start = -10.0 ")
+    )
     sc = parse_scenario(tomllib.loads(text))
     crossing = simulate_scenario(sc)
     res = crossing.result

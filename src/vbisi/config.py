@@ -6,6 +6,7 @@ file and the key. A relative path inside a TOML file is relative to that file's 
 
 from __future__ import annotations
 
+import itertools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -408,7 +409,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
                 field="run.acceleration",
             )
         speed_at = u.numbers("speed_at", allow_scalar=False)
-        if any(b <= a for a, b in zip(speed_at, speed_at[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(speed_at)):
             raise InputError("positions must increase strictly", source=source, field="run.speed_at")
         speed = u.numbers("speed", len(speed_at), allow_scalar=False)
     elif isinstance(u.data.get("speed"), list):

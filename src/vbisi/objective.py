@@ -30,8 +30,8 @@ from vbisi.bridge import modal_basis, shape_matrix
 from vbisi.errors import InputError
 from vbisi.newmark import integrate_acceleration, newmark_modal
 from vbisi.params import GRAVITY, Known, is_feasible, parameter_names, unpack
-from vbisi.simulate import MIN_SPEED
 from vbisi.signals import ResidualFilter, interpolation_matrix, trend_basis, uniform_grid
+from vbisi.simulate import MIN_SPEED
 from vbisi.vehicle import half_car
 
 INPUT_METHODS = ("direct", "kalman")

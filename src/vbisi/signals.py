@@ -20,10 +20,10 @@ __all__ = [
     "ResidualFilter",
     "detrend",
     "detrend_basis",
-    "trend_basis",
     "highpass",
     "integrate_acceleration",
     "interpolation_matrix",
+    "trend_basis",
     "uniform_grid",
 ]
 

@@ -9,6 +9,7 @@ point is the monolithic Newmark solution of the coupled equations.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -112,10 +113,12 @@ class SpeedProfile:
         x = tuple(float(a) for a in np.atleast_1d(self.x))
         v = tuple(float(a) for a in np.atleast_1d(self.v))
         if len(x) != len(v) or not x:
-            raise InputError(f"needs as many positions as speeds, got {len(x)} and {len(v)}", field="speed_at")
+            raise InputError(
+                f"needs as many positions as speeds, got {len(x)} and {len(v)}", field="speed_at"
+            )
         if not all(np.isfinite(x)) or not all(np.isfinite(v)):
             raise InputError("every position and speed must be finite", field="speed")
-        if any(b <= a for a, b in zip(x, x[1:])):
+        if any(b <= a for a, b in itertools.pairwise(x)):
             raise InputError("positions must increase strictly", field="speed_at")
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "v", v)
@@ -467,9 +470,9 @@ def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator
 
 __all__ = [
     "GRAVITY",
+    "MIN_SPEED",
     "Path",
     "SimulationResult",
-    "MIN_SPEED",
     "SpeedProfile",
     "accelerating_path",
     "add_noise",
