@@ -375,3 +375,16 @@ def test_raw_synthesis_follows_the_speed_profile():
     v_run = np.interp(run.t + run.t_start - raw.truth.t_move, res.t, res.speed)
     assert np.abs(run.speed - v_run)[bridge].max() < 0.3
     assert np.interp(raw.truth.t_move, tl["t"], tl["x1"]) == pytest.approx(-10.0)
+
+
+def test_slow_reference_equals_the_objective_when_braking(runs):
+    """The independent per-step reference (its own trend columns) agrees at variable speed."""
+    from vbisi._reference import ReferenceObjective
+
+    ne = 7
+    theta = pack(TRUCK, _beam(ne)) * 1.05
+    m = measurement(runs["braking"], x_from=-3.0)
+    obj = Objective(m, _known(ne), gravity=G, highpass_hz=2.0, lowpass_per_m=3.0)
+    ref = ReferenceObjective(m, _known(ne), gravity=G, interpolation="lagrange6")
+    r_obj, r_ref = obj.residual(theta), ref.residual(theta)
+    assert np.linalg.norm(r_obj - r_ref) < 1e-6 * np.linalg.norm(r_obj)

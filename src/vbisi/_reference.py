@@ -80,12 +80,27 @@ class ReferenceObjective:
         step = float(np.median(np.diff(x1)))
         self.grid = lo + step * np.arange(int(np.floor((hi - lo) / step + 1e-9)) + 1)
         speed = float(np.mean(np.diff(x1)) / self.dt)
+        # Integration constants drift as polynomials in each axle's time at x (variable speed).
+        trend = None
+        if detrend_degree:
+            tau = (self.t - 0.5 * (self.t[0] + self.t[-1])) / (0.5 * (self.t[-1] - self.t[0]))
+            cols = [self._resample(tau**k, i) for i in range(2) for k in range(1, detrend_degree + 1)]
+            trend = np.column_stack(cols)
         self.filter = ResidualFilter(
             step=step,
             detrend_degree=detrend_degree,
             highpass_per_m=None if highpass_hz is None else highpass_hz / speed,
             lowpass_per_m=lowpass_per_m,
+            trend=trend,
         )
+
+    def _resample(self, f: np.ndarray, axle: int) -> np.ndarray:
+        """Samples ``f`` at axle ``axle``'s positions onto the grid (the chosen interpolation)."""
+        if self.interpolation == "linear":
+            return np.interp(self.grid, self.x[:, axle], f)
+        from vbisi.signals import interpolation_matrix
+
+        return interpolation_matrix(self.x[:, axle], self.grid) @ f
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
         """``F(R1 - R2)`` on the grid, shape (m,), m; all inf if theta is infeasible."""
