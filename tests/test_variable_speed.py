@@ -341,7 +341,8 @@ def test_raw_synthesis_follows_the_speed_profile():
 
     The truck (paper preset) drives 8.1 m/s until its front axle reaches the bridge, then
     brakes at 0.6 m/s^2 (5.4 m/s at the end); preprocessing recovers the positions over the
-    bridge to the GPS accuracy (0.3 m, as at constant speed) and the run's speed to 0.15 m/s.
+    bridge to the GPS accuracy (0.3 m, as at constant speed) and the run's speed to 0.15 m/s
+    (the axle delays correlate the rear axle's time-stretched signal).
     """
     import tomllib
 
@@ -373,7 +374,7 @@ def test_raw_synthesis_follows_the_speed_profile():
     bridge = (tr["x"][:, 0] >= 0) & (tr["x"][:, 1] <= 30.0)
     assert np.abs(run.x - tr["x"])[bridge].max() < 0.3
     v_run = np.interp(run.t + run.t_start - raw.truth.t_move, res.t, res.speed)
-    assert np.abs(run.speed - v_run)[bridge].max() < 0.3
+    assert np.abs(run.speed - v_run)[bridge].max() < 0.15  # 0.09; 0.2 without the stretch
     assert np.interp(raw.truth.t_move, tl["t"], tl["x1"]) == pytest.approx(-10.0)
 
 
