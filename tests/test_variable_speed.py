@@ -389,3 +389,40 @@ def test_slow_reference_equals_the_objective_when_braking(runs):
     ref = ReferenceObjective(m, _known(ne), gravity=G, interpolation="lagrange6")
     r_obj, r_ref = obj.residual(theta), ref.residual(theta)
     assert np.linalg.norm(r_obj - r_ref) < 1e-6 * np.linalg.norm(r_obj)
+
+
+def test_fast_residual_equals_the_plain_one_when_braking(runs):
+    known = _known(40)
+    theta = pack(TRUCK, _beam(40)) * np.random.default_rng(1).uniform(0.95, 1.05, 52)
+    m = measurement(runs["braking"])
+    plain = Objective(m, known, gravity=G, backend="numpy", highpass_hz=2.0, lowpass_per_m=3.0)
+    fast = Objective(m, known, gravity=G, backend="numba", highpass_hz=2.0, lowpass_per_m=3.0)
+    r0, r1 = plain.residual(theta), fast.residual(theta)
+    assert np.linalg.norm(r1 - r0) < 1e-9 * np.linalg.norm(r0)
+    R = fast.residuals(np.stack([theta, theta * 1.01]))
+    np.testing.assert_allclose(R[0], r1, rtol=0, atol=1e-12 * np.abs(r1).max())
+
+
+def test_identify_cli_rejects_a_run_that_stops(runs, tmp_path, capsys):
+    m = measurement(runs["braking"])
+    x = m.x.copy()
+    x[2000:] = x[2000]  # stops for good at row 2000
+    cols = {"t": m.t, "x1": x[:, 0], "x2": x[:, 1]}
+    cols.update({c: m.acc[:, j] for j, c in enumerate(("acc_s1", "acc_s2", "acc_u1", "acc_u2"))})
+    run_csv = tmp_path / "run.csv"
+    with run_csv.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        w.writerows(np.column_stack(list(cols.values())).tolist())
+    theta = pack(TRUCK, _beam(7))
+    doc = _identification(theta, 7)
+    lines = ["[known]", *(f"{k} = {v!r}" for k, v in doc["known"].items()), "[prior]"]
+    lines += [f"{k} = {v!r}" for k, v in doc["prior"].items()]
+    config = tmp_path / "id.toml"
+    config.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    assert main(["identify", str(run_csv), "--config", str(config), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(run_csv) in err and "x1" in err
+    assert f"t = {m.t[2000]:.4g} s" in err and f"x = {x[2000, 0]:.4g} m" in err and "stops" in err
+    assert not out.exists() or not any(out.iterdir())
