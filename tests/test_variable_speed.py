@@ -286,9 +286,18 @@ def test_identify_rejects_a_stopping_run(runs):
 # Simulation against the braking peer run
 
 
-def test_simulate_braking_scenario_matches_vbi2d(tmp_path, runs):
-    """Observed: accelerations within ..% of their peak, contact forces within ..%."""
-    run = runs["braking"]
+@pytest.mark.parametrize(
+    ("name", "speed_keys"),
+    [
+        ("braking", "speed = 12.0\nacceleration = -0.8\naccel_from = 0.0\naccel_to = 25.0\nx_end = 25.005"),
+        ("const", "speed = 12.0\nx_end = 25.0"),
+    ],
+)
+def test_simulate_scenario_matches_vbi2d(tmp_path, runs, name, speed_keys):
+    """Observed (braking / constant): accelerations within 1.9e-5 / 1.4e-5 of their peak,
+    contact forces within 4.9e-6 / 4.1e-6 (VBI-2D's time grid and its road under the wheels).
+    Acceptance: 1 % and 0.1 %."""
+    run = runs[name]
     t = run["t_s"]
     dt = float((t[-1] - t[0]) / (t.size - 1))
     # The road VBI-2D put under the wheels, both axles' samples together.
@@ -300,10 +309,7 @@ def test_simulate_braking_scenario_matches_vbi2d(tmp_path, runs):
     x, h = np.r_[x[keep], x[-1] + 0.05], np.r_[h[keep], h[-1]]  # beyond the file's 10 digits
     road = tmp_path / "road.csv"
     road.write_text("x,elevation\n" + "".join(f"{a:.17g},{b:.17g}\n" for a, b in zip(x, h, strict=True)))
-    keys = (
-        f"speed = 12.0\nacceleration = -0.8\naccel_from = 0.0\naccel_to = 25.0\ndt = {dt!r}\n"
-        "x_start = -15.0\nx_end = 25.005"
-    )
+    keys = f"{speed_keys}\ndt = {dt!r}\nx_start = -15.0"
     path = _scenario(tmp_path, keys, f'kind = "file"\npath = "{road}"')
     out = tmp_path / "out"
     assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 0
@@ -325,7 +331,6 @@ def test_simulate_braking_scenario_matches_vbi2d(tmp_path, runs):
         ref = run[theirs]
         on = np.isfinite(ref)
         errs[mine] = np.max(np.abs(sim[mine][on] - ref[on])) / np.max(np.abs(ref[on]))
-    print(errs)
     for ch in ("acc_s1", "acc_s2", "acc_u1", "acc_u2"):
         assert errs[ch] < 1e-2, (ch, errs)
     for ch in ("V1", "V2"):
