@@ -321,3 +321,49 @@ def test_validate_robustness_quick(tmp_path, capsys):
     stamp = (out / "sessions" / exact["session"] / "truth.json").stat().st_mtime_ns
     assert main(["validate", "--robustness", "--quick", "--out", str(out), "--quiet"]) == 0
     assert (out / "sessions" / exact["session"] / "truth.json").stat().st_mtime_ns == stamp
+
+
+@pytest.mark.parametrize("alpha", [0.0, -0.05])
+def test_energy_of_a_parked_vehicle_on_an_undamped_beam(alpha):
+    """A half-car parked on an undamped beam, gravity applied at t = 0: the mechanical energy
+    (kinetic + strain - work of the constant loads), built here from the FE matrices, is
+    conserved by the trapezoidal rule (alpha = 0) and only lost with HHT."""
+    car = HalfCar(12000.0, 2.0, 3.0, 600.0, 700.0, 0.0, 0.0, 6e5, 5e5, 3e6, 3e6, inertia=3e4)
+    beam = Beam(30.0, 40, 5.5e10, 1.8e4)
+    x1 = 19.0
+    vm = half_car_model(car)
+    res = simulate_coupled(
+        vm,
+        beam,
+        FlatRoad(),
+        UniformAccelerationPath(x1, 0.0, x_on=x1),
+        1501,
+        1e-3,
+        alpha=alpha,
+        keep_state=True,
+    )
+    fb = fine_beam(beam)
+    nb = fb.n_dof
+    n = nb + 4
+    M = np.zeros((n, n))
+    K = np.zeros((n, n))
+    f = np.zeros(n)
+    M[:nb, :nb], K[:nb, :nb] = fb.M, fb.K
+    M[nb:, nb:], K[nb:, nb:] = vm.M, vm.K
+    for i, xa in enumerate((x1, x1 - car.wheelbase)):
+        idx, N, _ = fb.shape(xa)
+        u = np.zeros(n)
+        u[idx] = N
+        u[nb + vm.contact_dof[i]] = -1.0
+        K += vm.contact_k[i] * np.outer(u, u)  # tyre spring on (w - z_u)
+        f[idx] -= N * vm.static_load[i]  # the axle's weight on the beam
+    X, V = res.state
+    E = 0.5 * np.einsum("ki,ij,kj->k", V, M, V) + 0.5 * np.einsum("ki,ij,kj->k", X, K, X) - X @ f
+    scale = np.max(np.abs(X @ f))
+    assert np.max(np.abs(X[:, :nb])) > 1e-4  # it does oscillate (mm)
+    if alpha == 0.0:
+        assert np.max(np.abs(E - E[0])) < 1e-9 * scale
+    else:
+        # HHT damps the high modes the sudden load excites: a small loss, never a gain
+        assert np.max(E - E[0]) < 1e-9 * scale
+        assert 0 < E[0] - E[-1] < 1e-3 * scale

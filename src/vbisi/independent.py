@@ -547,6 +547,9 @@ class CoupledResult:
         Mesh and internal steps per output step.
     truth : dict
         What went in, JSON-able (filled by :func:`simulate_crossing`: vehicle, beam, path).
+    state : tuple of ndarray or None
+        ``(X, V)``, each of shape ``(n, nb + nv)``: beam free DOFs then vehicle DOFs, and their
+        rates (with ``keep_state=True``).
     """
 
     t: np.ndarray
@@ -566,6 +569,7 @@ class CoupledResult:
     n_elements: int
     substeps: int
     truth: dict = field(default_factory=dict)
+    state: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
 
 def simulate_coupled(
@@ -579,6 +583,7 @@ def simulate_coupled(
     substeps: int = 4,
     alpha: float = -0.05,
     min_elements: int = 40,
+    keep_state: bool = False,
 ) -> CoupledResult:
     """Monolithic HHT-alpha simulation of a vehicle crossing a beam.
 
@@ -602,6 +607,9 @@ def simulate_coupled(
         HHT parameter in ``[-1/3, 0]`` (0: Newmark average acceleration).
     min_elements : int
         Least number of beam elements.
+    keep_state : bool
+        Also return the full state ``[y, z]`` and its rate at every output step
+        (``CoupledResult.state``).
 
     Returns
     -------
@@ -620,7 +628,8 @@ def simulate_coupled(
     """
     fb = beam if isinstance(beam, FineBeam) else fine_beam(beam, min_elements)
     with threadpoolctl.threadpool_limits(1):
-        return _integrate(vehicle, fb, road, path, int(n_steps), float(dt), substeps, alpha)
+        res = _integrate(vehicle, fb, road, path, int(n_steps), float(dt), substeps, alpha)
+    return res if keep_state else dataclasses.replace(res, state=None)
 
 
 def _integrate(vehicle, fb, road, path, n_steps, dt, substeps, alpha) -> CoupledResult:
@@ -723,6 +732,7 @@ def _integrate(vehicle, fb, road, path, n_steps, dt, substeps, alpha) -> Coupled
         bridge_frequencies_hz=fb.frequencies_hz(6),
         n_elements=fb.n_elements,
         substeps=substeps,
+        state=(X, V),
     )
 
 
