@@ -188,8 +188,13 @@ def identify_session(s: Session, root: Path, max_evaluations: int | None = None)
     """Generate (cached) and identify one session; the row of the results table."""
     from vbisi.workflows import read_measurement, result_document, run_identification
 
+    row: dict[str, Any] = {"session": s.name, "vehicle": s.vehicle, "bridge": s.bridge, "set": s.set}
     t0 = time.perf_counter()
-    run = generate(s, root)
+    try:
+        run = generate(s, root)
+    except Exception as exc:  # a session that cannot be made is a result too
+        row.update(error=f"generate: {type(exc).__name__}: {exc}", identify_s=0.0)
+        return row
     t_gen = time.perf_counter() - t0
     vehicle, beam = VEHICLES[s.vehicle], BRIDGES[s.bridge]
     truth_theta = pack(vehicle, beam)
@@ -200,7 +205,6 @@ def identify_session(s: Session, root: Path, max_evaluations: int | None = None)
     config = _config(vehicle, beam, prior, max_evaluations)
     truth = json.loads((root / s.name / "truth.json").read_text())
     f1_true = float(truth["bridge_frequencies_hz"][0])
-    row: dict[str, Any] = {"session": s.name, "vehicle": s.vehicle, "bridge": s.bridge, "set": s.set}
     t1 = time.perf_counter()
     try:
         result = run_identification(read_measurement(run), config)
@@ -245,8 +249,14 @@ def identify_session(s: Session, root: Path, max_evaluations: int | None = None)
             f1_far_miss=bool(max(lo - f1_true, f1_true - hi, 0.0) > 2 * width),
         )
     fq = doc.get("fit_quality", getattr(result, "fit_quality", None))
-    if fq is not None:
-        row["fit_quality"] = fq if isinstance(fq, str) else json.dumps(fq, default=str)
+    if fq is not None:  # "consistent", or {"status": "misfit", "ratio": ..., ...}
+        row["fit_flag"] = fq != "consistent"
+        if isinstance(fq, dict):
+            ratio = fq.get("ratio")
+            label = str(fq.get("status", "flagged"))
+            row["fit_quality"] = label if ratio is None else f"{label} {float(ratio):.3g}x"
+        else:
+            row["fit_quality"] = str(fq)
     for k in ("gps", "timeline"):
         if k in truth:
             row[f"truth_{k}"] = json.dumps(truth[k], default=str)
@@ -330,7 +340,7 @@ def _stats(group: list[dict[str, Any]]) -> dict[str, Any]:
     cov = [r["coverage"] for r in ok if "coverage" in r]
     f1c = [r["f1_covered"] for r in ok if "f1_covered" in r]
     far = [r for r in ok if r.get("f1_far_miss") or r.get("n_far_misses", 0) > 0]
-    flagged_far = [r for r in far if r.get("fit_quality") not in (None, "", "consistent")]
+    flagged_far = [r for r in far if r.get("fit_flag")]
     return {
         "n": len(group),
         "failed": len(group) - len(ok),
@@ -344,7 +354,7 @@ def _stats(group: list[dict[str, Any]]) -> dict[str, Any]:
         "coverage_f1": float(np.mean(f1c)) if f1c else None,
         "far_misses": len(far),
         "far_misses_flagged": len(flagged_far),
-        "fit_quality_flags": sum(1 for r in ok if r.get("fit_quality") not in (None, "", "consistent")),
+        "fit_quality_flags": sum(1 for r in ok if r.get("fit_flag")),
         "identify_s_median": float(np.median([r["identify_s"] for r in group])) if group else None,
     }
 
