@@ -66,6 +66,8 @@ PREPROCESS_KEYS = (
     "gravity",
     "axle_delay",
     "notch_hz",
+    "engine_lines",
+    "gps_latency",
 )
 DEFAULT_FILES = {
     "body_front": "acc_body_front.csv",
@@ -176,9 +178,11 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
                 kwargs[key] = p.number(key, positive=True)
         if "lead" in p.data:
             kwargs["lead"] = p.number("lead", nonnegative=True)
-        for key in ("demean", "axle_delay"):
+        for key in ("demean", "axle_delay", "engine_lines"):
             if key in p.data:
                 kwargs[key] = p.boolean(key, True)
+        if "gps_latency" in p.data:
+            kwargs["gps_latency"] = p.number("gps_latency")
         if "notch_hz" in p.data:
             kwargs["notch_hz"] = p.numbers("notch_hz", positive=True)
         if "stationary" in p.data:
@@ -298,12 +302,15 @@ def session_toml(session: RawSession, files: dict[str, str]) -> str:
         f"lead = {_toml_value(o.lead)}   # m of road kept before and after the bridge",
         f"demean = {_toml_value(o.demean)}   # also remove each run's mean (paper Sec. 6.2)",
         f"axle_delay = {_toml_value(o.axle_delay)}   # refine positions with the axle delay",
+        f"engine_lines = {_toml_value(o.engine_lines)}   # subtract the lines measured at standstill",
         f"min_speed = {_toml_value(o.min_speed)}   # m/s",
         f"accel_psd = {_toml_value(o.accel_psd)}   # m^2/s^3, GPS smoother's acceleration prior",
         f"gravity = {_toml_value(o.gravity)}   # m/s^2",
     ]
     if o.lowpass_hz is not None:
         lines.append(f"lowpass_hz = {_toml_value(o.lowpass_hz)}")
+    if o.gps_latency is not None:
+        lines.append(f"gps_latency = {_toml_value(o.gps_latency)}   # s, the GPS receiver's latency")
     if o.notch_hz:
         lines.append(f"notch_hz = {_toml_value(list(o.notch_hz))}   # Hz, lines removed")
     return "\n".join(lines) + "\n"

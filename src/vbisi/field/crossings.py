@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -12,9 +13,17 @@ import scipy.sparse.linalg
 
 from vbisi.errors import InputError
 from vbisi.field.clock import _runs, common_clock, resample
+from vbisi.field.lines import fit_lines
 from vbisi.field.logs import CHANNELS, ROLES, PreprocessOptions, RawSession
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
-from vbisi.field.track import AxleDelays, TrackFit, axle_delays, axle_positions, fit_track
+from vbisi.field.track import (
+    AxleDelays,
+    TrackFit,
+    axle_delays,
+    axle_positions,
+    fit_track,
+    gps_latency,
+)
 
 # ---------------------------------------------------------------------------------------------
 # Crossings
@@ -172,6 +181,9 @@ class PreprocessResult:
         First and last time of the common clock, s.
     rate : float
         Hz.
+    engine_lines : list of dict
+        The lines measured at standstill and subtracted: ``hz``, ``hz_sigma`` (its standard
+        error), ``amplitude`` per role (vertical, m/s^2).
     """
 
     runs: list[FieldRun]
@@ -182,6 +194,7 @@ class PreprocessResult:
     track: TrackFit
     t_clock: tuple[float, float]
     rate: float
+    engine_lines: list[dict[str, Any]] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """The summary.json document (without file names)."""
@@ -190,6 +203,7 @@ class PreprocessResult:
             "clock": list(self.t_clock),
             "stationary": {"t": list(self.stationary), "detected": self.stationary_detected},
             "sensors": self.sensors,
+            "engine_lines": self.engine_lines,
             "gps": self.gps,
             "crossings": [run.summary() for run in self.runs],
         }
@@ -274,6 +288,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         detected = False
 
     vertical = np.empty((t.size, 4))
+    level_still, horizontal = [], []
     sensors: dict[str, dict[str, Any]] = {}
     for j, (r, log) in enumerate(zip(ROLES, logs, strict=True)):
         f_mean = acc[r][i0:i1].mean(axis=0)
@@ -287,7 +302,10 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
                 field="az",
             )
         rot = tilt_rotation(f_mean)
-        vertical[:, j] = rot.apply(acc[r])[:, 2] - g_read
+        level = rot.apply(acc[r])
+        vertical[:, j] = level[:, 2] - g_read
+        level_still.append(level[i0:i1])
+        horizontal.append(level[:, :2])
         sensors[r] = {
             "file": log.source,
             "rate_hz": log.rate,
@@ -299,6 +317,38 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
             "rotation_vector_deg": np.degrees(rot.as_rotvec()).tolist(),
         }
 
+    lines_doc: list[dict[str, Any]] = []
+    if opts.engine_lines:
+        # the lines common to every sensor's three axes while standing still (engine idling),
+        # searched inside every sensor's own band, extrapolated and subtracted
+        top = min(0.35 * min(log.rate for log in logs), 0.45 * opts.rate)
+        lines = fit_lines(t[i0:i1], np.concatenate(level_still, axis=1), band=(1.0, top))
+        if lines.hz.size:
+            vertical -= lines.evaluate(t)[:, 2::3]
+            amp = lines.amplitude()[:, 2::3]
+            lines_doc = [
+                {
+                    "hz": float(lines.hz[k]),
+                    "hz_sigma": float(lines.hz_sigma[k]),
+                    "amplitude": dict(zip(ROLES, amp[k].tolist(), strict=True)),
+                }
+                for k in range(lines.hz.size)
+            ]
+    # the GPS receiver's latency, measured against the accelerometers (or given), is taken
+    # out of the fixes' time stamps
+    gps_used = session.gps
+    latency: dict[str, Any] = {"s": 0.0, "estimated": False}
+    if opts.gps_latency is None:
+        lat = gps_latency(t, np.concatenate(horizontal, axis=1), (i0, i1), session.gps, track.along)
+        if math.isfinite(lat.sigma):
+            latency = {"s": lat.tau, "sigma_s": lat.sigma, "estimated": True, "fixes": lat.fixes}
+    else:
+        latency = {"s": float(opts.gps_latency), "estimated": False}
+    del horizontal
+    if latency["s"] != 0.0:
+        gps_used = replace(session.gps, t=session.gps.t - latency["s"])
+        track = fit_track(gps_used, session.bridge, accel_psd=opts.accel_psd)
+        s, v = track.position_at(t), track.speed_at(t)
     for f0 in opts.notch_hz:
         b, a = scipy.signal.iirnotch(f0, 30.0, fs=opts.rate)
         vertical = scipy.signal.filtfilt(b, a, vertical, axis=0)
@@ -331,7 +381,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
             ]
         )
         if delays.t.size >= 3:
-            track = fit_track(session.gps, br, accel_psd=opts.accel_psd, delays=delays)
+            track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
             s, v = track.position_at(t), track.speed_at(t)
             windows = detect_crossings(
                 s,
@@ -355,7 +405,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         a = vertical[sl].copy()
         if opts.demean:
             a -= a.mean(axis=0)
-        in_cut = (session.gps.t >= t[w.i0]) & (session.gps.t <= t[w.i1 - 1])
+        in_cut = (gps_used.t >= t[w.i0]) & (gps_used.t <= t[w.i1 - 1])
         cross = track.cross[in_cut]
         runs.append(
             FieldRun(
@@ -382,6 +432,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         "cross_track_rms_m": float(np.sqrt(np.mean(track.cross**2))),
         "bridge_chord_m": br.chord,
         "axle_delays": int(delays.t.size),
+        "latency": latency,
     }
     if delays.t.size:
         miss = track.position_at(delays.t + delays.tau) - track.position_at(delays.t)
@@ -393,6 +444,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         stationary_detected=detected,
         sensors=sensors,
         gps=gps_doc,
+        engine_lines=lines_doc,
         track=track,
         t_clock=(float(t[0]), float(t[-1])),
         rate=opts.rate,

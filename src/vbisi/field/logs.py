@@ -346,6 +346,16 @@ class PreprocessOptions:
         Narrow lines (e.g. the engine's) removed from the vertical accelerations by zero-phase
         notch filters (quality factor 30), Hz. None by default: an engine line is real
         vibration of the vehicle.
+    engine_lines : bool
+        Measure the narrow lines present while standing still (the idling engine's) and
+        subtract them, extrapolated as coherent sinusoids, from the whole record
+        (:func:`vbisi.field.lines.fit_lines`). Unlike a notch this keeps the vehicle's own
+        response at the line's frequency (an engine line at the axle-hop frequency); it assumes
+        the line keeps its frequency and phase while driving.
+    gps_latency : float or None
+        The GPS receiver's latency, s (a fix stamped ``t`` describes ``t - latency``), taken
+        out of the fixes' times. None: measured against the accelerometers' speed changes
+        (:func:`vbisi.field.track.gps_latency`); 0 leaves the times as they are.
     """
 
     rate: float = 1000.0
@@ -358,6 +368,8 @@ class PreprocessOptions:
     gravity: float = GRAVITY
     axle_delay: bool = True
     notch_hz: tuple[float, ...] = ()
+    engine_lines: bool = True
+    gps_latency: float | None = None
 
     def __post_init__(self):
         for name in ("rate", "min_speed", "accel_psd", "gravity"):
@@ -375,6 +387,12 @@ class PreprocessOptions:
                 field="preprocess.notch_hz",
             )
         object.__setattr__(self, "notch_hz", notch)
+        if self.gps_latency is not None and not (
+            math.isfinite(self.gps_latency) and abs(self.gps_latency) <= 5.0
+        ):
+            raise InputError(
+                f"must be a latency in [-5, 5] s, got {self.gps_latency!r}", field="preprocess.gps_latency"
+            )
         if self.stationary is not None:
             t0, t1 = (float(v) for v in self.stationary)
             if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
@@ -394,6 +412,8 @@ class PreprocessOptions:
             "gravity": self.gravity,
             "axle_delay": self.axle_delay,
             "notch_hz": list(self.notch_hz),
+            "engine_lines": self.engine_lines,
+            "gps_latency": self.gps_latency,
         }
 
 

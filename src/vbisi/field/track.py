@@ -376,3 +376,118 @@ def axle_positions(
     xi = s if direction > 0 else length - s
     x1 = xi - gps_offset
     return np.column_stack([x1, x1 - wheelbase])
+
+
+# ---------------------------------------------------------------------------------------------
+# GPS latency from the accelerometers
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Latency:
+    """The GPS receiver's latency measured against the accelerometers.
+
+    Attributes
+    ----------
+    tau : float
+        Latency, s: a fix stamped ``t`` describes the vehicle at ``t - tau``.
+    sigma : float
+        Its standard error, s (from the curvature of the misfit).
+    fixes : int
+        Fixes used.
+    residual_rms : float
+        RMS misfit at ``tau`` (m/s with a speed column, else m).
+    """
+
+    tau: float
+    sigma: float
+    fixes: int
+    residual_rms: float
+
+
+def gps_latency(
+    t: np.ndarray,
+    horizontal: np.ndarray,
+    still: tuple[int, int],
+    gps: GpsLog,
+    along: np.ndarray,
+    *,
+    max_latency: float = 1.0,
+    lowpass_hz: float = 1.0,
+    min_speed: float = 0.5,
+) -> Latency:
+    """The delay of the GPS behind the accelerometers, from the speed changes.
+
+    The horizontal specific force of each sensor, levelled at standstill, is low-passed and
+    integrated from the stationary segment (where the vehicle is at rest) into a horizontal
+    velocity ``V(t)`` (2 components in the sensor's unknown heading). The GPS speed (or, without
+    a speed column, the along-track position against the integral of ``V``) is fitted as
+    ``u . V(t_i - tau) + c + d (t_i - t_s)`` per sensor (``u`` takes the heading and the sign,
+    ``c``, ``d`` the integration constant and the drift of a small horizontal bias) for every
+    ``tau`` on a 5 ms grid; the latency minimises the misfit summed over the sensors. It is
+    identified by the speed changes (the run-up from standstill, braking); at constant speed
+    it is confounded with an along-track position bias.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Common clock, s (uniform).
+    horizontal : ndarray, shape (n, 2 k)
+        Levelled horizontal components of ``k`` sensors, m/s^2 (zero mean at standstill).
+    still : (int, int)
+        Stationary segment, half-open index range into ``t``.
+    gps : GpsLog
+    along : ndarray, shape (n_fixes,)
+        Along-track position of each fix, m.
+    max_latency : float
+        Search range ``[-max_latency / 4, max_latency]``, s.
+    lowpass_hz : float
+        Low-pass of the accelerations before integration, Hz.
+    min_speed : float
+        Speed fixes below this (m/s) are not used (the speed is a clipped magnitude there).
+
+    Returns
+    -------
+    Latency
+    """
+    import scipy.integrate
+    import scipy.signal
+
+    t = np.asarray(t, dtype=float)
+    dt = float(t[1] - t[0])
+    sos = scipy.signal.butter(4, lowpass_hz, fs=1.0 / dt, output="sos")
+    a = scipy.signal.sosfiltfilt(sos, np.asarray(horizontal, dtype=float), axis=0)
+    V = scipy.integrate.cumulative_trapezoid(a, dx=dt, axis=0, initial=0.0)
+    mid = (still[0] + still[1]) // 2
+    V -= V[mid]
+    t_s = float(t[mid])
+    if gps.speed is not None:
+        obs, ref, use = gps.speed, V, gps.speed >= min_speed
+    else:
+        S = scipy.integrate.cumulative_trapezoid(V, dx=dt, axis=0, initial=0.0)
+        obs, ref, use = along, S - S[mid], np.ones(gps.t.size, dtype=bool)
+    k = ref.shape[1] // 2
+    taus = np.arange(-0.25 * max_latency, max_latency + 1e-9, 0.005)
+    inside = (gps.t - taus[-1] >= t[0]) & (gps.t - taus[0] <= t[-1]) & use
+    tg, y = gps.t[inside], obs[inside]
+    if tg.size < 10:
+        return Latency(0.0, float("inf"), int(tg.size), float("nan"))
+    cost = np.empty(taus.size)
+    for i, tau in enumerate(taus):
+        r2 = 0.0
+        for j in range(k):
+            cols = [np.interp(tg - tau, t, ref[:, 2 * j + c]) for c in range(2)]
+            A = np.column_stack([*cols, np.ones(tg.size), tg - t_s])
+            c_, *_ = np.linalg.lstsq(A, y, rcond=None)
+            r2 += float(np.sum((y - A @ c_) ** 2))
+        cost[i] = r2 / k
+    i = int(np.argmin(cost))
+    tau, sigma = float(taus[i]), float("inf")
+    if 0 < i < taus.size - 1:
+        c0, c1, c2 = cost[i - 1], cost[i], cost[i + 1]
+        curv = (c0 - 2 * c1 + c2) / 0.005**2
+        if curv > 0:
+            tau += 0.005 * 0.5 * (c0 - c2) / (c0 - 2 * c1 + c2)
+            s2 = c1 / max(tg.size - 4, 1)
+            sigma = math.sqrt(2 * s2 / curv)
+    return Latency(tau, sigma, int(tg.size), math.sqrt(cost[i] / tg.size))
