@@ -123,7 +123,7 @@ def main(argv=None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="pipeacc-"))
     for name in args.sessions:
         t0 = time.perf_counter()
-        cell, session, truth, res, pre = make(name, options)
+        cell, _session, truth, res, pre = make(name, options)
         run = pre.runs[0]
         fs = pre.rate
         x, acc, v = truth_of_run(run, truth, res)
@@ -146,18 +146,20 @@ def main(argv=None) -> int:
         if not args.no_identify:
             base = run.columns()
             f1_true = float(truth["bridge_frequencies_hz"][0])
+            exact_acc = {f"acc_{c}": acc[:, j] for j, c in enumerate(("s1", "s2", "u1", "u2"))}
+            exact_x = {"x1": x[:, 0], "x2": x[:, 1]}
             variants = {
                 "preprocessed": base,
-                "exact x": {**base, "x1": x[:, 0], "x2": x[:, 1]},
-                "exact acc": {**base, **{f"acc_{c}": acc[:, j] for j, c in enumerate(("s1", "s2", "u1", "u2"))}},
+                "exact x": {**base, **exact_x},
+                "exact acc": {**base, **exact_acc},
+                "exact both": {**base, **exact_x, **exact_acc},
             }
-            variants["exact both"] = {**variants["exact x"], **{k: variants["exact acc"][k] for k in variants["exact acc"] if k.startswith("acc_")}}
             errs = []
             for tag, cols in variants.items():
                 try:
                     f1 = identify(cell, cols, tmp, tag.replace(" ", "_"))
                     errs.append(f"{100 * (f1 - f1_true) / f1_true:+.2f}")
-                except Exception as exc:  # noqa: BLE001
+                except Exception as exc:
                     errs.append(f"failed ({type(exc).__name__})")
             id_rows.append(f"| {name} | " + " | ".join(errs) + " |")
         print(f"{name}: {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)

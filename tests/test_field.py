@@ -190,16 +190,21 @@ def test_paper_session_positions_and_accelerations(paper, paper_session):
     assert err.max() < 0.3  # acceptance: within 0.3 m over the bridge
     np.testing.assert_allclose(run.x[:, 0] - run.x[:, 1], 4.85, atol=1e-9)
     assert np.all(np.diff(run.x[:, 0]) > 0)
-    # vertical accelerations: the truth plus the engine line (real vehicle vibration) within
-    # the sensors' white noise (0.02 m/s^2 per axis); no offset left from gravity, tilt or bias
-    ref = tr["acc"] + tr["engine"]
-    d = run.acc - ref
+    # vertical accelerations: the truth within the sensors' white noise (0.02 m/s^2 per axis),
+    # the engine line measured at standstill and subtracted; no offset left from gravity,
+    # tilt or bias
+    d = run.acc - tr["acc"]
     noise = np.array([raw.truth.noise_rms[r] for r in field.ROLES])
     assert np.all(np.sqrt(np.mean(d**2, axis=0)) < 1.1 * noise)
     assert np.all(np.abs(d.mean(axis=0)) < 0.005)
-    # without the engine line the error is the engine line itself
-    d0 = run.acc - tr["acc"]
+    lines = out.summary()["engine_lines"]
+    assert [line["hz"] for line in lines] == [pytest.approx(raw.truth.engine_hz, abs=0.002)]
+    # kept in (engine_lines = false), the engine line is in the run as real vibration
+    kept = field.preprocess(raw, replace(raw.options, engine_lines=False)).runs[0]
+    d0 = kept.acc - tr["acc"]
     assert np.all(np.sqrt(np.mean(d0**2, axis=0)) > noise)
+    d1 = kept.acc - (tr["acc"] + tr["engine"])
+    assert np.all(np.sqrt(np.mean(d1**2, axis=0)) < 1.1 * noise)
     # the paper's "average zeroing" removes each channel's mean over the run
     demeaned = field.preprocess(raw, replace(raw.options, demean=True)).runs[0].acc
     np.testing.assert_allclose(demeaned.mean(axis=0), 0.0, atol=1e-12)
@@ -218,7 +223,7 @@ def test_truck_session_positions(truck, seed):
     # the suggested lead keeps the cut 0.5 m inside the simulated run (truck x_start = -10 m)
     assert raw.options.lead == 9.5
     assert run.x[0, 0] == pytest.approx(-9.5, abs=0.05)
-    d = run.acc - (tr["acc"] + tr["engine"])
+    d = run.acc - tr["acc"]  # the engine line measured at standstill and subtracted
     assert np.all(np.sqrt(np.mean(d**2, axis=0)) < 0.022)
 
 

@@ -341,7 +341,16 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
     if opts.gps_latency is None:
         lat = gps_latency(t, np.concatenate(horizontal, axis=1), (i0, i1), session.gps, track.along)
         if math.isfinite(lat.sigma):
-            latency = {"s": lat.tau, "sigma_s": lat.sigma, "estimated": True, "fixes": lat.fixes}
+            # taken out only where the data tell it from zero (2 standard errors)
+            applied = abs(lat.tau) > 2.0 * lat.sigma
+            latency = {
+                "s": lat.tau if applied else 0.0,
+                "measured_s": lat.tau,
+                "sigma_s": lat.sigma,
+                "estimated": True,
+                "applied": applied,
+                "fixes": lat.fixes,
+            }
     else:
         latency = {"s": float(opts.gps_latency), "estimated": False}
     del horizontal

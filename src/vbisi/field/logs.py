@@ -355,7 +355,8 @@ class PreprocessOptions:
     gps_latency : float or None
         The GPS receiver's latency, s (a fix stamped ``t`` describes ``t - latency``), taken
         out of the fixes' times. None: measured against the accelerometers' speed changes
-        (:func:`vbisi.field.track.gps_latency`); 0 leaves the times as they are.
+        (:func:`vbisi.field.track.gps_latency`) and taken out where it exceeds twice its
+        standard error; 0 leaves the times as they are.
     """
 
     rate: float = 1000.0

@@ -422,9 +422,9 @@ def gps_latency(
     integrated from the stationary segment (where the vehicle is at rest) into a horizontal
     velocity ``V(t)`` (2 components in the sensor's unknown heading). The GPS speed (or, without
     a speed column, the along-track position against the integral of ``V``) is fitted as
-    ``u . V(t_i - tau) + c + d (t_i - t_s)`` per sensor (``u`` takes the heading and the sign,
-    ``c``, ``d`` the integration constant and the drift of a small horizontal bias) for every
-    ``tau`` on a 5 ms grid; the latency minimises the misfit summed over the sensors. It is
+    ``u . V(t_i - tau)`` per sensor (``u`` takes the heading, the sign and a scale; against
+    positions plus a constant, the position at rest) for every ``tau`` on a 5 ms grid; the
+    latency minimises the misfit summed over the sensors. It is
     identified by the speed changes (the run-up from standstill, braking); at constant speed
     it is confounded with an along-track position bias.
 
@@ -460,12 +460,11 @@ def gps_latency(
     V = scipy.integrate.cumulative_trapezoid(a, dx=dt, axis=0, initial=0.0)
     mid = (still[0] + still[1]) // 2
     V -= V[mid]
-    t_s = float(t[mid])
     if gps.speed is not None:
-        obs, ref, use = gps.speed, V, gps.speed >= min_speed
+        obs, ref, use, extra = gps.speed, V, gps.speed >= min_speed, 0
     else:
         S = scipy.integrate.cumulative_trapezoid(V, dx=dt, axis=0, initial=0.0)
-        obs, ref, use = along, S - S[mid], np.ones(gps.t.size, dtype=bool)
+        obs, ref, use, extra = along, S - S[mid], np.ones(gps.t.size, dtype=bool), 1
     k = ref.shape[1] // 2
     taus = np.arange(-0.25 * max_latency, max_latency + 1e-9, 0.005)
     inside = (gps.t - taus[-1] >= t[0]) & (gps.t - taus[0] <= t[-1]) & use
@@ -477,7 +476,7 @@ def gps_latency(
         r2 = 0.0
         for j in range(k):
             cols = [np.interp(tg - tau, t, ref[:, 2 * j + c]) for c in range(2)]
-            A = np.column_stack([*cols, np.ones(tg.size), tg - t_s])
+            A = np.column_stack([*cols, np.ones((tg.size, extra))])
             c_, *_ = np.linalg.lstsq(A, y, rcond=None)
             r2 += float(np.sum((y - A @ c_) ** 2))
         cost[i] = r2 / k
@@ -488,6 +487,6 @@ def gps_latency(
         curv = (c0 - 2 * c1 + c2) / 0.005**2
         if curv > 0:
             tau += 0.005 * 0.5 * (c0 - c2) / (c0 - 2 * c1 + c2)
-            s2 = c1 / max(tg.size - 4, 1)
+            s2 = c1 / max(tg.size - 2 - extra, 1)
             sigma = math.sqrt(2 * s2 / curv)
     return Latency(tau, sigma, int(tg.size), math.sqrt(cost[i] / tg.size))
