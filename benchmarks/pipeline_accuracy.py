@@ -108,6 +108,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sessions", nargs="*", default=list(DEFAULT))
     p.add_argument("--no-identify", action="store_true")
+    p.add_argument("--preprocessed-only", action="store_true", help="identify only the run as preprocessed")
     p.add_argument("--option", action="append", default=[], help="PreprocessOptions field=value")
     args = p.parse_args(argv)
     options = {}
@@ -154,6 +155,8 @@ def main(argv=None) -> int:
                 "exact acc": {**base, **exact_acc},
                 "exact both": {**base, **exact_x, **exact_acc},
             }
+            if args.preprocessed_only:
+                variants = {"preprocessed": base}
             errs = []
             for tag, cols in variants.items():
                 try:
