@@ -29,7 +29,7 @@ class BeamMatrices:
     ----------
     M, K, C : ndarray, shape (2 Ne, 2 Ne)
         Consistent mass (kg), stiffness (N/m) and Rayleigh damping (N s/m) matrices
-        (``rhoA`` and ``EI`` inside the integrals of Eqs. 17-18, METHOD.md).
+        (``rhoA`` and ``EI`` inside the integrals of Eqs. 17-18, docs/method.md).
     element_length : float
         Length of one element, m.
     """

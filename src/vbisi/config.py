@@ -279,7 +279,7 @@ def _wrap(source: str, name: str, build):
 
 
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path | None = None) -> Scenario:
-    """Validate a parsed scenario table (see INTERFACE.md) into a :class:`Scenario`."""
+    """Validate a parsed scenario table (see docs/interface.md) into a :class:`Scenario`."""
     base = Path(".") if base is None else base
     s = _sections(data, source, SCENARIO_SECTIONS)
     v = s["vehicle"]
@@ -417,7 +417,7 @@ METHOD_DEFAULTS: dict[str, Any] = {
 
 @dataclass(frozen=True)
 class IdentificationConfig:
-    """A resolved identification file (INTERFACE.md ``vbisi identify``).
+    """A resolved identification file (docs/interface.md, ``vbisi identify``).
 
     Attributes
     ----------

@@ -1,4 +1,4 @@
-"""Compiled fast path of the direct-input objective residual (paper Eq. 46; METHOD.md).
+"""Compiled fast path of the direct-input objective residual (paper Eq. 46; docs/method.md).
 
 :class:`FastResidual` evaluates ``Objective.residual`` for ``input="direct"`` with every
 theta-dependent step inside one numba kernel:

@@ -1,6 +1,6 @@
 """Field session folders: read ``session.toml`` and its logs, write sessions and runs (an edge).
 
-The layout (INTERFACE.md, "Raw field data -- vbisi preprocess"):
+The layout (docs/interface.md, "Raw field data -- vbisi preprocess"):
 
 - ``session.toml`` with ``[sensors]`` (file of each role and ``gps``; optional ``bridge`` and
   ``profiler``), ``[vehicle]`` (``M``, ``D``, optional ``gps_offset``), ``[bridge]``

@@ -1,4 +1,4 @@
-"""VBISI identification: optimizers, starts and budgets (paper Sec. 4.5.3; METHOD.md).
+"""VBISI identification: optimizers, starts and budgets (paper Sec. 4.5.3; docs/method.md).
 
 One front door, :func:`identify`, dispatching on ``optimizer``:
 
@@ -464,7 +464,7 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
             "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
         }
     out["parameters"] = params
-    # Derived quantities the data determine best (METHOD.md), by the delta method in log space.
+    # Derived quantities the data determine best (docs/method.md), by the delta method in log space.
     derived = _derived_log_gradients(theta, known)
     out["derived"] = {}
     for name, (value, g) in derived.items():

@@ -6,7 +6,7 @@ Several crossings of the same bridge share its parameters (``rhoA``, ``alpha``, 
 (``share_vehicle=True``), or free per run. :class:`JointObjective` stacks the runs' residuals
 into one least-squares problem in the joint vector ``theta_joint``; :func:`identify_joint`
 solves it with :mod:`vbisi.identify`'s optimizers. The measurement noise of different crossings
-is independent, so the shared parameters average it out (METHOD.md, "What is known about
+is independent, so the shared parameters average it out (docs/method.md, "What is known about
 noise": sixteen crossings tighten the Fisher information ~4x).
 
 :func:`run_statistics` summarises separately identified runs instead: mean, standard deviation
@@ -105,7 +105,7 @@ class JointObjective:
 
     The shared-road block compares estimated roads at the same x, so it needs positions that
     agree between runs to well under the road's shortest wavelength of interest (a few cm for
-    the default band), which field GPS does not give (METHOD.md; align runs first). For runs at
+    the default band), which field GPS does not give (docs/method.md; align runs first). For runs at
     the same speed with the same vehicle, the bridge part of each R1 is the same in every run
     and cancels in the block: it then adds noise but no information on the bridge; it informs
     the bridge when the runs' speeds or vehicles differ. Each evaluation computes each run's
@@ -602,7 +602,7 @@ def run_statistics(
     Notes
     -----
     The interval assumes independent, roughly normal per-run estimates. Single-run estimates of
-    what one crossing does not determine (the end elements' EI, the per-axle scale, METHOD.md)
+    what one crossing does not determine (the end elements' EI, the per-axle scale, docs/method.md)
     scatter by orders of magnitude; compare ``median`` with ``mean`` before trusting either.
 
     Examples

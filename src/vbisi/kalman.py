@@ -291,7 +291,7 @@ def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, 
 
     Notes
     -----
-    Paper Eqs. 27–34 with METHOD.md's correction of Eq. 32: the input rows read
+    Paper Eqs. 27–34 with the correction of Eq. 32 (docs/method.md): the input rows read
     ``du/dt = u̇`` and ``du̇/dt = 0`` (``u̇`` is a random walk driven by process noise), so ::
 
         Ac = [[ 0,      I,      0,       0 ],
@@ -1292,7 +1292,7 @@ def estimate_input(
     Notes
     -----
     The observations are ``s_k = [z̈_k, z_k]`` (Eq. 28) and the model is
-    :func:`extended_model` (Eqs. 27–34, with METHOD.md's correction of Eq. 32); filter,
+    :func:`extended_model` (Eqs. 27–34, with the correction of Eq. 32 (docs/method.md)); filter,
     Robbins–Monro and smoother as in :func:`kalman_filter` and :func:`rts_smoother`
     (Eqs. 37–45). ``Q = diag(q)``, ``R = diag(r)`` (off-diagonals zero, Sec. 5).
 

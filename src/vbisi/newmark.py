@@ -1,6 +1,6 @@
 """Newmark-beta time stepping (paper Sec. 4.6.1, Eqs. 47-53), effective matrix factorised once.
 
-Step ``k-1 -> k`` for ``M a + C v + K x = f`` (METHOD.md's correction of Eq. 49):
+Step ``k-1 -> k`` for ``M a + C v + K x = f`` (the correction of Eq. 49, docs/method.md):
 
     x_p = x_{k-1} + dt v_{k-1} + dt^2 (1/2 - beta) a_{k-1}
     v_p = v_{k-1} + dt (1 - gamma) a_{k-1}

@@ -5,7 +5,7 @@ caused by white acceleration noise ``n`` is exactly ``residual(theta)`` of an ob
 on ``n`` alone with gravity off (:func:`propagated_noise`). That part is far from white: it is
 dominated by the double-integrated axle noise, whose spectrum falls like k^-4, so a sum of
 squares of ~4,000 grid values carries only a few dozen effective degrees of freedom. Treating it
-as white overweights the data by two to three orders of magnitude (METHOD.md, "What is known
+as white overweights the data by two to three orders of magnitude (docs/method.md, "What is known
 about noise"); :class:`NoiseModel` carries the scale that makes ``J / s2`` behave like a
 chi-square with ``n_eff`` degrees of freedom.
 """

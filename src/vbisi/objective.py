@@ -1,4 +1,4 @@
-"""The VBISI objective J(theta) (paper Sec. 4.5, Eq. 46; METHOD.md "Identification").
+"""The VBISI objective J(theta) (paper Sec. 4.5, Eq. 46; docs/method.md "Identification").
 
 For trial parameters theta (the 19 unknowns of :func:`vbisi.params.parameter_names`):
 

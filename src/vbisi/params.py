@@ -230,7 +230,7 @@ PAPER_VEHICLE = HalfCar(
     ku1=4.0e5,
     ku2=4.0e5,
 )
-"""The paper's Table 2 vehicle (m_u = 320 kg: the table's 3.20e3 is a typo, METHOD.md)."""
+"""The paper's Table 2 vehicle (m_u = 320 kg: the table's 3.20e3 is a typo, docs/method.md)."""
 
 PAPER_BEAM = Beam(length=30.0, n_elements=7, EI=5.5e10, rhoA=1.8e4, alpha=0.7024, beta=0.0052)
 """The paper's Table 2 bridge."""

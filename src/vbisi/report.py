@@ -164,6 +164,14 @@ class _Inputs:
     profiler: Any
 
 
+#: The paper whose method vbisi implements (also in README.md and CITATION.cff).
+_CITATION = (
+    "Shin, Okada and Yamamoto, &ldquo;Discussion on a Vehicle&ndash;Bridge Interaction System "
+    "Identification in a Field Test&rdquo;, <i>Sensors</i> 23(1), 539 (2023), "
+    '<a href="https://doi.org/10.3390/s23010539">doi:10.3390/s23010539</a>'
+)
+
+
 def _number(value: Any, source: Path, field: str, *, allow_null: bool = True) -> float:
     """A JSON number as float (``null`` -> NaN when allowed); anything else is an InputError."""
     if value is None and allow_null:
@@ -832,7 +840,7 @@ def _derived(d: Mapping[str, Any]) -> str:
         "<h3>Quantities the data determine best</h3>",
         _table(["Quantity", "Meaning", "Unit", "Identified", "Rel. std", "95 % interval"], rows),
         _note("Combinations that one crossing determines better than the individual parameters "
-              "(METHOD.md): their intervals are the honest summary of what was identified."),
+              "(docs/method.md): their intervals are the honest summary of what was identified."),
     ])  # fmt: skip
 
 
@@ -914,7 +922,8 @@ def build_report(
         f"{sections}\n"
         "<footer>Vehicle–bridge interaction system identification (VBISI): vehicle, bridge and "
         "road identified from the vehicle's accelerations alone. SI units throughout; "
-        "displacements positive up; x along the path with the bridge entrance at 0.</footer>"
+        "displacements positive up; x along the path with the bridge entrance at 0. "
+        f"Method: {_CITATION} (model and corrections: docs/method.md of vbisi).</footer>"
         "</main></body></html>\n"
     )
 

@@ -224,7 +224,7 @@ def simulate(
 
     Notes
     -----
-    Initial state (INTERFACE.md): the vehicle at rest in static equilibrium on the input under
+    Initial state (docs/interface.md): the vehicle at rest in static equilibrium on the input under
     its axles at ``t = 0``, ``K z0 = Ku u0``; the bridge at rest and undeformed. Off the bridge
     the shape functions vanish, so an axle there loads nothing and sees no bridge profile.
     """

@@ -67,7 +67,7 @@ class Crossing:
     road: Any
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The run.csv columns (INTERFACE.md)."""
+        """The run.csv columns (docs/interface.md)."""
         res = self.result
         cols: dict[str, np.ndarray] = {"t": res.t, "x1": res.x_axles[:, 0], "x2": res.x_axles[:, 1]}
         cols.update({name: self.acc[:, i] for i, name in enumerate(ACC_CHANNELS)})
@@ -131,7 +131,7 @@ def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
 
 
 def read_measurement(path: str | Path):
-    """A run CSV (INTERFACE.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
+    """A run CSV (docs/interface.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
     from vbisi.io import RUN_REQUIRED, read_csv_columns
     from vbisi.objective import Measurement
 
@@ -183,7 +183,7 @@ def run_identification(measurement, config, callback=None, *, start=None):
 
 
 def result_document(result, config=None, source: str | None = None) -> dict[str, Any]:
-    """The result.json document (INTERFACE.md), with vbisi's extra keys."""
+    """The result.json document (docs/interface.md), with vbisi's extra keys."""
     vm = half_car(result.vehicle)
     doc: dict[str, Any] = {
         "parameters": result.params,
