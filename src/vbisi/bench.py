@@ -40,6 +40,7 @@ import tempfile
 import time
 import tracemalloc
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numba
@@ -204,6 +205,81 @@ def cold_compile_seconds() -> tuple[float, float] | None:
     return float(a), float(b)
 
 
+# ------------------------------------------------------------------------- whole commands
+
+
+def _vbisi_command() -> list[str]:
+    """How to start the ``vbisi`` command in a fresh process (the installed script if found)."""
+    import shutil
+
+    script = Path(sys.executable).with_name("vbisi")
+    if script.is_file():
+        return [str(script)]
+    found = shutil.which("vbisi")
+    return [found] if found else [sys.executable, "-m", "vbisi"]
+
+
+def time_command(argv: Sequence[str], repeats: int, env: dict[str, str] | None = None) -> Timing:
+    """Wall time of ``vbisi ARGV`` in fresh processes (median of ``repeats``); cpu: children's."""
+    walls, cpus = [], []
+    for _ in range(repeats):
+        before = os.times()
+        t0 = time.perf_counter()
+        subprocess.run([*_vbisi_command(), *argv], capture_output=True, env=env, timeout=900, check=False)
+        walls.append(time.perf_counter() - t0)
+        after = os.times()
+        cpus.append(
+            after.children_user + after.children_system - before.children_user - before.children_system
+        )
+    return Timing(statistics.median(walls), min(walls), statistics.median(cpus))
+
+
+def command_times(table: _Table, repeats: int, cold: bool = True) -> None:
+    """Add the whole-command section: each command in a fresh process, as a user starts it.
+
+    ``vbisi --help``, ``vbisi scenario``, an error exit (a missing file), ``vbisi simulate
+    --preset paper``, ``vbisi demo`` (warm cache) and, with ``cold``, the first ``vbisi demo``
+    with an empty compilation cache (``NUMBA_CACHE_DIR`` pointed at a new folder: what a fresh
+    install meets).
+    """
+    table.section("whole commands (fresh process each, wall; the issue-14 targets)")
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = [
+            ("vbisi --help", ["--help"], 0.3, repeats),
+            ("vbisi scenario", ["scenario"], 0.3, repeats),
+            (
+                "error exit (vbisi identify missing.csv)",
+                ["identify", f"{tmp}/missing.csv", "--config", f"{tmp}/missing.toml", "--out", f"{tmp}/x"],
+                0.5,
+                repeats,
+            ),
+            (
+                "vbisi simulate --preset paper",
+                ["simulate", "--preset", "paper", "--out", f"{tmp}/sim"],
+                1.5,
+                repeats,
+            ),
+            (
+                "vbisi demo (later runs)",
+                ["demo", "--out", f"{tmp}/demo", "--quiet"],
+                5.0,
+                max(1, repeats // 2),
+            ),
+        ]
+        time_command(["demo", "--out", f"{tmp}/demo", "--quiet"], 1)  # warm the cache first
+        for label, argv, target, n in rows:
+            t = time_command(argv, n)
+            table.add(label, f"{t.wall:.2f} s", f"min {t.wall_min:.2f} s, cpu {t.cpu:.2f} s",
+                      _verdict(t.wall <= target, f"<= {target:g} s"))  # fmt: skip
+        if cold:
+            cache = Path(tmp) / "numba-cache"
+            cache.mkdir()
+            env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+            t = time_command(["demo", "--out", f"{tmp}/demo-cold", "--quiet"], 1, env=env)
+            table.add("vbisi demo (first run, empty cache)", f"{t.wall:.2f} s", f"cpu {t.cpu:.2f} s",
+                      _verdict(t.wall <= 20.0, "<= 20 s"))  # fmt: skip
+
+
 # ------------------------------------------------------------------------------------ report
 
 
@@ -248,16 +324,10 @@ def _verdict(ok: bool, text: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``vbisi bench`` (for a sub-command parser)."""
-    parser.add_argument("--repeats", type=int, default=7, help="timed repeats per measurement (>= 3)")
-    parser.add_argument(
-        "--quick", action="store_true", help="skip identify, scaling and the Kalman exact path"
-    )
-    parser.add_argument(
-        "--cold", action="store_true", help="also time numba's compilation in a fresh process"
-    )
-    parser.add_argument("--batch", type=int, default=20, help="theta per call for the several-theta rate")
-    return parser
+    """The options of ``vbisi bench`` (see :func:`vbisi.cli.add_bench_arguments`)."""
+    from vbisi.cli import add_bench_arguments
+
+    return add_bench_arguments(parser)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -273,6 +343,10 @@ def run(args: argparse.Namespace, file=None) -> int:
     repeats = max(3, int(args.repeats))
     n_threads = numba.config.NUMBA_NUM_THREADS
     table = _Table()
+    if getattr(args, "commands", False):
+        command_times(table, repeats, cold=not args.quick)
+        table.print(file=file)
+        return 0
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(
         f"vbisi bench: {os.cpu_count()} CPUs, numba {numba.__version__} ({n_threads} threads, "
@@ -490,6 +564,7 @@ def run(args: argparse.Namespace, file=None) -> int:
         else:
             table.add("FastResidual.residual, first call", f"{cold[0]:.1f} s")
             table.add("FastResidual.residuals, first call", f"{cold[1]:.1f} s")
+    command_times(table, repeats, cold=not args.quick)
     table.print(file=file)
     return 0
 

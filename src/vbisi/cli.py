@@ -13,8 +13,6 @@ from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
-
 from vbisi.errors import ConvergenceError, InputError
 
 PRESETS = ("paper", "truck")
@@ -38,19 +36,54 @@ def _info(args, message: str) -> None:
         print(message, file=sys.stderr)
 
 
+def _summary(args, message: str) -> None:
+    """A command's result summary: stdout, or stderr when stdout carries --json."""
+    if not getattr(args, "quiet", False):
+        print(message, file=sys.stderr if getattr(args, "json", False) else sys.stdout)
+
+
+def _json_out(args, doc) -> None:
+    """With --json: one JSON document on stdout."""
+    if getattr(args, "json", False):
+        import json
+
+        from vbisi.io import _jsonable
+
+        sys.stdout.write(json.dumps(_jsonable(doc), indent=2, allow_nan=False) + "\n")
+
+
+#: The compiled modules each command runs (for the first-run message).
+_SIMULATE_KERNELS = ("vbisi.newmark",)
+_IDENTIFY_KERNELS = ("vbisi.newmark", "vbisi.fast", "vbisi.kalman")
+
+
+_said_compiling: list[bool] = []
+
+
+def _say_if_compiling(args, modules) -> None:
+    from vbisi._compile import cache_is_cold
+
+    if not _said_compiling and cache_is_cold(modules):
+        _said_compiling.append(True)
+        _info(args, "vbisi: compiling numba kernels (first run only; later runs load them from the cache)")
+
+
 # ---------------------------------------------------------------------------------------------
 # commands
 # ---------------------------------------------------------------------------------------------
 
 
 def cmd_scenario(args) -> int:
-    if args.identification:
-        import tomllib
+    if args.identification is not None:
+        from vbisi.api import identification_text, load_scenario
 
-        from vbisi.config import identification_template, parse_scenario
-
-        sc = parse_scenario(tomllib.loads(_preset_text(args.preset)), f"preset:{args.preset}")
-        sys.stdout.write(identification_template(sc.vehicle, sc.beam))
+        if args.identification is True:
+            sc = load_scenario(None, preset=args.preset)
+        else:
+            sc = load_scenario(Path(args.identification))
+        sys.stdout.write(
+            identification_text(sc, prior_seed=args.prior_seed, prior_at_truth=args.prior_at_truth)
+        )
         return 0
     sys.stdout.write(_preset_text(args.preset))
     return 0
@@ -69,10 +102,11 @@ def _load_scenario(args):
 
 
 def cmd_simulate(args) -> int:
-    from vbisi.io import prepare_out_dir
-    from vbisi.workflows import simulate_scenario, write_crossing
+    from vbisi.api import write_simulation
+    from vbisi.workflows import simulate_scenario
 
     scenario = _load_scenario(args)
+    _say_if_compiling(args, _SIMULATE_KERNELS)
     bar = _progress(args, None, "coupling iterations")
 
     def callback(it, eps):
@@ -85,30 +119,54 @@ def cmd_simulate(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    out = prepare_out_dir(args.out)
-    files = write_crossing(out, crossing)
+    files = write_simulation(
+        args.out, crossing, prior_seed=args.prior_seed, prior_at_truth=args.prior_at_truth
+    )
+    out = files[0].parent
     if args.raw:
         from vbisi.cli_field import write_raw
 
         files += write_raw(out, crossing, args.raw_seed)
     res = crossing.result
-    _info(
+    prior = (
+        "the prior at the truth (--prior-at-truth)"
+        if args.prior_at_truth
+        else f"the prior drawn within +-20 % of the truth, seed {args.prior_seed}"
+    )
+    _summary(
         args,
         f"simulated {res.t.size} steps ({res.t[-1]:.2f} s) in {res.wall_s * 1e3:.1f} ms, "
-        f"{res.iterations} coupling iterations; wrote {', '.join(str(f) for f in files)}",
+        f"{res.iterations} coupling iterations; wrote {', '.join(str(f) for f in files)} "
+        f"(identification.toml: [known] exact, {prior})",
+    )
+    _json_out(
+        args,
+        {
+            "files": [str(f) for f in files],
+            "n_steps": int(res.t.size),
+            "duration_s": float(res.t[-1]),
+            "coupling_iterations": res.iterations,
+            "wall_s": res.wall_s,
+            "bridge_frequencies_hz": crossing.truth()["bridge_frequencies_hz"],
+        },
     )
     return 0
 
 
 def _identify_with_progress(args, measurement, config):
-    """Run one identification, with a progress bar (evaluations, best J) on a terminal."""
+    """Run one identification, with a progress counter (evaluations, best J) on a terminal.
+
+    The optimizers stop on their own tolerances long before ``max_evaluations`` (the budget),
+    so the counter has no total: it shows the evaluations done, their rate and the best J.
+    """
     from vbisi.workflows import run_identification
 
-    bar = _progress(args, config.method["max_evaluations"], "identify", "eval")
+    _say_if_compiling(args, _IDENTIFY_KERNELS)
+    bar = _progress(args, None, "identify", "eval")
 
     def callback(nfev, best):
         if bar is not None:
-            bar.n = min(nfev, bar.total)
+            bar.n = nfev
             bar.set_postfix_str(f"best J {best:.3e}", refresh=False)
             bar.refresh()
 
@@ -120,10 +178,12 @@ def _identify_with_progress(args, measurement, config):
 
 
 def cmd_identify(args) -> int:
+    from vbisi.api import check_run_fits_known
     from vbisi.config import load_identification
-    from vbisi.io import prepare_out_dir
-    from vbisi.workflows import read_measurement, write_identification
+    from vbisi.io import RUN_REQUIRED, prepare_out_dir, read_csv_columns
+    from vbisi.workflows import read_measurement, result_document, write_identification
 
+    read_csv_columns(args.run, RUN_REQUIRED)  # a bad run fails before the numerical modules load
     config = load_identification(args.config)
     if args.optimizer is not None:
         config.method["optimizer"] = args.optimizer
@@ -134,6 +194,7 @@ def cmd_identify(args) -> int:
             raise InputError("must be >= 1", field="--max-evaluations")
         config.method["max_evaluations"] = args.max_evaluations
     measurement = read_measurement(args.run)
+    check_run_fits_known(measurement, config, args.run)
     from vbisi.workflows import make_objective
 
     make_objective(measurement, config)  # validates the run against the knowns before any work
@@ -141,20 +202,32 @@ def cmd_identify(args) -> int:
     out = prepare_out_dir(args.out)
     write_identification(out, result, config, str(args.run))
     f1 = result.frequencies_hz[0]
-    _info(
+    interval = ""
+    unc = result.uncertainty
+    if unc is not None and "f1_hz" in unc.get("derived", {}):
+        lo, hi = unc["derived"]["f1_hz"]["ci95"]
+        interval = f" (95 % interval {lo:.3f}..{hi:.3f})"
+    _summary(
         args,
         f"identified in {result.wall_s:.2f} s ({result.nfev} evaluations, J = {result.fun:.3e}, "
         f"{'converged' if result.success else 'NOT converged'}); first bridge frequency "
-        f"{f1:.3f} Hz; wrote {out}/result.json, road.csv, bridge.csv",
+        f"{f1:.3f} Hz{interval}; wrote {out}/result.json, road.csv, bridge.csv",
     )
     if args.diagnose:
         from vbisi.diagnose import diagnose_text
 
-        print(diagnose_text(make_objective(measurement, config), result.x))
+        print(diagnose_text(make_objective(measurement, config), result.x), file=_text_stream(args))
+    _json_out(args, result_document(result, config, str(args.run)))
     return 0
 
 
+def _text_stream(args):
+    return sys.stderr if getattr(args, "json", False) else sys.stdout
+
+
 def cmd_validate(args) -> int:
+    import numpy as np
+
     from vbisi import validate as V
     from vbisi.io import prepare_out_dir, write_rows
 
@@ -322,7 +395,8 @@ def cmd_bench(args) -> int:
 def cmd_demo(args) -> int:
     import tomllib
 
-    from vbisi.config import identification_template, parse_identification
+    from vbisi.api import identification_text
+    from vbisi.config import parse_identification
     from vbisi.io import atomic_write_text, prepare_out_dir
     from vbisi.params import pack
     from vbisi.validate import paper_scenario
@@ -335,6 +409,7 @@ def cmd_demo(args) -> int:
 
     t0 = time.perf_counter()
     out = prepare_out_dir(args.out)
+    _say_if_compiling(args, _IDENTIFY_KERNELS)
     scenario = paper_scenario(args.noise, noise_seed=args.seed)
     crossing = simulate_scenario(scenario)
     write_crossing(out, crossing)
@@ -344,35 +419,43 @@ def cmd_demo(args) -> int:
         f"{crossing.result.wall_s * 1e3:.0f} ms){' with sensor noise' if args.noise else ''}: "
         f"{out}/run.csv, truth.json",
     )
-    id_text = identification_template(scenario.vehicle, scenario.beam)
+    id_text = identification_text(scenario, prior_seed=args.seed, prior_at_truth=args.prior_at_truth)
     id_text = id_text.replace("seed = 0", f"seed = {args.seed}")
     atomic_write_text(out / "identification.toml", id_text)
     config = parse_identification(tomllib.loads(id_text), str(out / "identification.toml"))
     measurement = read_measurement(out / "run.csv")
     result = _identify_with_progress(args, measurement, config)
     write_identification(out, result, config, str(out / "run.csv"))
+    prior_note = (
+        "the prior at the truth (--prior-at-truth, the paper's Table 4 setting: optimistic)"
+        if args.prior_at_truth
+        else f"the prior drawn within +-20 % of the truth (seed {args.seed}; --prior-at-truth for "
+        "the paper's Table 4 setting)"
+    )
     _info(
         args,
         f"[2/3] identified 19 parameters with {result.optimizer} in {result.wall_s:.2f} s "
-        f"({result.nfev} evaluations): {out}/result.json, road.csv, bridge.csv",
+        f"({result.nfev} evaluations) from {prior_note}: {out}/result.json, road.csv, bridge.csv",
     )
     from vbisi.report import write_report
 
     write_report(out, out / "report.html", run_csv=out / "run.csv", truth_json=out / "truth.json")
     _info(args, f"[3/3] report: {out}/report.html")
     truth = pack(scenario.vehicle, scenario.beam)
-    lines = [f"{'parameter':>10} {'true':>12} {'identified':>12} {'ratio':>8}"]
-    for name, t, x in zip(result.names, truth, result.x, strict=True):
-        lines.append(f"{name:>10} {t:12.5g} {x:12.5g} {x / t:8.4f}")
+    head = ("parameter", "true", "prior", "identified", "prior/true", "ratio")
+    lines = [" ".join(f"{h:>{w}}" for h, w in zip(head, (10, 12, 12, 12, 10, 8), strict=True))]
+    for name, t, p, x in zip(result.names, truth, config.prior, result.x, strict=True):
+        lines.append(f"{name:>10} {t:12.5g} {p:12.5g} {x:12.5g} {p / t:10.4f} {x / t:8.4f}")
     from vbisi.bridge import natural_frequencies
 
     f_true = natural_frequencies(scenario.beam, 1)[0]
     lines.append(
-        f"{'f1 [Hz]':>10} {f_true:12.5g} {result.frequencies_hz[0]:12.5g} "
+        f"{'f1 [Hz]':>10} {f_true:12.5g} {'':>12} {result.frequencies_hz[0]:12.5g} {'':>10} "
         f"{result.frequencies_hz[0] / f_true:8.4f}"
     )
     if not args.quiet:
         print("\n".join(lines))
+        print(f"(identified from {prior_note})")
         print(f"demo finished in {time.perf_counter() - t0:.1f} s; open {out}/report.html")
     return 0
 
@@ -382,8 +465,38 @@ def cmd_demo(args) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
+def _prior_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--prior-seed", type=int, default=0, help=f"seed of the prior drawn for {what} (default 0)"
+    )
+    p.add_argument(
+        "--prior-at-truth",
+        action="store_true",
+        help=f"put the truth itself as the prior of {what} (the paper's Table 4 setting; optimistic)",
+    )
+
+
+def add_bench_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``vbisi bench`` (here, not in :mod:`vbisi.bench`, which imports numba)."""
+    parser.add_argument("--repeats", type=int, default=7, help="timed repeats per measurement (>= 3)")
+    parser.add_argument(
+        "--quick", action="store_true", help="skip identify, scaling and the Kalman exact path"
+    )
+    parser.add_argument(
+        "--cold", action="store_true", help="also time numba's compilation in a fresh process"
+    )
+    parser.add_argument("--batch", type=int, default=20, help="theta per call for the several-theta rate")
+    parser.add_argument(
+        "--commands",
+        action="store_true",
+        help="only time whole commands (vbisi --help, scenario, an error exit, simulate, demo: "
+        "first run with an empty compilation cache and later runs) in fresh processes",
+    )
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``vbisi`` command."""
+    """The argument parser of the ``vbisi`` command (light: no numerical module is imported)."""
     from vbisi import __version__
 
     parser = argparse.ArgumentParser(
@@ -413,7 +526,11 @@ def build_parser() -> argparse.ArgumentParser:
         "`vbisi preprocess`",
     )
     p.add_argument("--raw-seed", type=int, default=0, help="seed of the raw-log synthesis (default 0)")
-    p.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+    _prior_arguments(p, "DIR/identification.toml")
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON document on stdout (files, steps, time)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
@@ -429,10 +546,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--identification",
-        action="store_true",
-        help="print an identification TOML for `vbisi identify` instead, with the preset's values "
-        "as the prior",
+        nargs="?",
+        const=True,
+        default=None,
+        metavar="SCENARIO.toml",
+        help="print an identification TOML for `vbisi identify` instead, for the preset or for "
+        "SCENARIO.toml: [known] exact, the prior drawn within +-20 %% of the scenario's values",
     )
+    _prior_arguments(p, "the identification TOML")
     p.set_defaults(func=cmd_scenario)
 
     p = sub.add_parser(
@@ -457,6 +578,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--diagnose",
         action="store_true",
         help="print the identifiability report (Jacobian singular values, weakest combinations)",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print result.json's document on stdout (the summary then goes to stderr)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_identify)
@@ -539,11 +665,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="add the paper's sensor noise (sqrt of Table 3's R) to the accelerations",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the start (and noise)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the prior draw, the start (and noise)")
+    p.add_argument(
+        "--prior-at-truth",
+        action="store_true",
+        help="use the truth as the prior (the paper's Table 4 setting; optimistic) instead of a "
+        "prior drawn within +-20 %% of it",
+    )
     p.add_argument("--quiet", action="store_true", help="print nothing")
     p.set_defaults(func=cmd_demo)
-
-    from vbisi import bench
 
     p = sub.add_parser(
         "bench",
@@ -553,7 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
         "scaling over element count and record length, simulation and identify wall times, peak "
         "memory. Medians of several repeats.",
     )
-    bench.add_arguments(p)
+    add_bench_arguments(p)
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -565,11 +565,21 @@ def load_identification(path: str | Path) -> IdentificationConfig:
     return parse_identification(read_toml(path), str(path))
 
 
-def identification_template(vehicle: HalfCar, beam: Beam, *, prior_factor: float = 1.0) -> str:
-    """A commented identification TOML for a known vehicle and bridge (the prior at the values)."""
-    f = prior_factor
-    ei = [v * f for v in beam.EI]
-    ei_text = f"{ei[0]:.6g}" if len(set(beam.EI)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
+def identification_template(
+    vehicle: HalfCar, beam: Beam, *, prior_factor: float = 1.0, prior: np.ndarray | None = None
+) -> str:
+    """A commented identification TOML for a known vehicle and bridge.
+
+    ``[known]`` is exact; ``[prior]`` is ``prior`` (theta, order of
+    :func:`vbisi.params.parameter_names`) when given, else the values times ``prior_factor``.
+    """
+    from vbisi.params import pack, parameter_names
+
+    if prior is None:
+        prior = pack(vehicle, beam) * prior_factor
+    p = dict(zip(parameter_names(beam.n_elements), np.asarray(prior, dtype=float).tolist(), strict=True))
+    ei = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
+    ei_text = f"{ei[0]:.6g}" if len(set(ei)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
     return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
 [known]              # what identification takes as given (paper Sec. 4.5.2)
 M = {vehicle.total_mass:.6g}          # kg, total vehicle mass ms + mu1 + mu2
@@ -578,18 +588,18 @@ length = {beam.length:.6g}       # m, bridge span
 elements = {beam.n_elements}         # beam elements, one EI unknown each
 
 [prior]              # the prior guess of every unknown
-d1 = {vehicle.d1 * f:.6g}           # m
-cs1 = {vehicle.cs1 * f:.6g}        # N s/m
-cs2 = {vehicle.cs2 * f:.6g}
-ks1 = {vehicle.ks1 * f:.6g}         # N/m
-ks2 = {vehicle.ks2 * f:.6g}
-mu1 = {vehicle.mu1 * f:.6g}          # kg
-mu2 = {vehicle.mu2 * f:.6g}
-ku1 = {vehicle.ku1 * f:.6g}        # N/m
-ku2 = {vehicle.ku2 * f:.6g}
-rhoA = {beam.rhoA * f:.6g}       # kg/m
-alpha = {beam.alpha * f:.6g}      # 1/s, Rayleigh C = alpha M + beta K
-beta = {beam.beta * f:.6g}       # s
+d1 = {p["d1"]:.6g}           # m
+cs1 = {p["cs1"]:.6g}        # N s/m
+cs2 = {p["cs2"]:.6g}
+ks1 = {p["ks1"]:.6g}         # N/m
+ks2 = {p["ks2"]:.6g}
+mu1 = {p["mu1"]:.6g}          # kg
+mu2 = {p["mu2"]:.6g}
+ku1 = {p["ku1"]:.6g}        # N/m
+ku2 = {p["ku2"]:.6g}
+rhoA = {p["rhoA"]:.6g}       # kg/m
+alpha = {p["alpha"]:.6g}      # 1/s, Rayleigh C = alpha M + beta K
+beta = {p["beta"]:.6g}       # s
 EI = {ei_text}         # N m^2: one value, or one per element
 
 [method]             # every key optional; these are the defaults (docs/identification.md)

@@ -553,3 +553,8 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, *
         f"DE ({sol.nit} generations) + least squares: {msg}",
         {},
     )
+
+
+from vbisi._callable import make_callable as _make_callable  # noqa: E402
+
+_make_callable(__name__, "identify")

@@ -16,8 +16,6 @@ from types import MappingProxyType
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
-from scipy.interpolate import CubicSpline
 
 from vbisi.errors import InputError
 
@@ -168,6 +166,8 @@ class RoadProfile:
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "elevation", e)
         if self.interpolation == "cubic":
+            from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs ~0.4 s
+
             spline = CubicSpline(x, e, bc_type="not-a-knot", extrapolate=False)
             object.__setattr__(self, "_spline", spline)
             object.__setattr__(self, "_dspline", spline.derivative(1))
@@ -516,6 +516,8 @@ def profile_psd(profile_or_x, elevation=None, *, nperseg: int | None = None):
                 f"must be between 2 and the number of samples ({n_samples}), got {seg}",
                 field="nperseg",
             )
+    import scipy.signal  # here: scipy.signal's import costs ~1 s (it loads scipy.stats)
+
     freq, psd = scipy.signal.welch(
         e, fs=1.0 / h, window="hann", nperseg=seg, detrend="constant", scaling="density"
     )

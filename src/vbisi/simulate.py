@@ -324,3 +324,8 @@ __all__ = [
     "constant_speed_path",
     "simulate",
 ]
+
+
+from vbisi._callable import make_callable as _make_callable  # noqa: E402
+
+_make_callable(__name__, "simulate")

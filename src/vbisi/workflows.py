@@ -8,16 +8,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vbisi.bridge import natural_frequencies
 from vbisi.config import RoadSpec, Scenario
 from vbisi.errors import InputError
 from vbisi.io import write_csv, write_json
-from vbisi.simulate import SimulationResult, add_noise, constant_speed_path, simulate
-from vbisi.vehicle import half_car
+
+if TYPE_CHECKING:
+    from vbisi.simulate import SimulationResult
+
+# The numerical modules (numba, SciPy) are imported inside the functions that use them, so
+# that the command line reads and checks its inputs (and fails on bad ones) without them.
 
 ACC_CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 DOF_NAMES = ("z_s1", "z_s2", "z_u1", "z_u2")
@@ -76,8 +79,18 @@ class Crossing:
         cols.update({"V1": res.V[:, 0], "V2": res.V[:, 1], "y_mid": res.y_mid})
         return cols
 
+    def measurement(self):
+        """What :func:`vbisi.identify` takes: time, axle positions and measured accelerations."""
+        from vbisi.objective import Measurement
+
+        res = self.result
+        return Measurement(res.t, res.x_axles, self.acc, source="<simulated crossing>")
+
     def truth(self) -> dict[str, Any]:
         """The truth.json document."""
+        from vbisi.bridge import natural_frequencies
+        from vbisi.vehicle import half_car
+
         res = self.result
         return {
             "scenario": self.scenario.to_dict(),
@@ -98,12 +111,15 @@ class Crossing:
 
 def simulate_scenario(scenario: Scenario, callback=None) -> Crossing:
     """Simulate a scenario file's crossing and add its measurement noise."""
+    from vbisi.simulate import add_noise, constant_speed_path, simulate
+    from vbisi.vehicle import half_car
+
     run, vehicle = scenario.run, scenario.vehicle
     D = vehicle.wheelbase
     path = constant_speed_path(run.speed, run.dt, run.x_start, run.x_end, D)
     road = build_road(scenario.road, run.x_start - D, float(path.x[-1]))
     matrices = half_car(vehicle, run.gravity)
-    result: SimulationResult = simulate(
+    result = simulate(
         matrices,
         scenario.beam,
         road,
@@ -133,9 +149,10 @@ def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
 def read_measurement(path: str | Path):
     """A run CSV (docs/interface.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
     from vbisi.io import RUN_REQUIRED, read_csv_columns
-    from vbisi.objective import Measurement
 
     cols = read_csv_columns(path, RUN_REQUIRED)
+    from vbisi.objective import Measurement  # after the read: a bad file fails fast
+
     acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
     x = np.column_stack([cols["x1"], cols["x2"]])
     return Measurement(cols["t"], x, acc, source=str(path))
@@ -184,6 +201,8 @@ def run_identification(measurement, config, callback=None, *, start=None):
 
 def result_document(result, config=None, source: str | None = None) -> dict[str, Any]:
     """The result.json document (docs/interface.md), with vbisi's extra keys."""
+    from vbisi.vehicle import half_car
+
     vm = half_car(result.vehicle)
     doc: dict[str, Any] = {
         "parameters": result.params,
