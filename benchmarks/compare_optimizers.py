@@ -26,8 +26,9 @@ def main() -> None:
     sc, res = crossing.scenario, crossing.result
     truth = pack(sc.vehicle, sc.beam)
     objective = Objective(
-        Measurement(res.t, res.x_axles, crossing.acc), Known.from_truth(sc.vehicle, sc.beam)
-    )
+        Measurement(res.t, res.x_axles, crossing.acc), Known.from_truth(sc.vehicle, sc.beam),
+        highpass_hz=0.1, lowpass_per_m=None,
+    )  # fmt: skip
     print(
         f"{'optimizer':<24} {'budget':>7} {'seed':>4} {'evals':>6} {'max err':>9} {'median':>9} {'wall s':>7}"
     )

@@ -251,7 +251,7 @@ def identify(
     start_spread: float = 0.2,
     rng: np.random.Generator | int | None = None,
     max_evaluations: int = 20000,
-    prior_sigma: float | np.ndarray | None = None,
+    prior_sigma: float | np.ndarray | None = 0.12,
     noise_rms: str | np.ndarray | None = "auto",
     noise_samples: int = 16,
     starts: int = 8,
@@ -277,9 +277,9 @@ def identify(
     max_evaluations : int
         Budget of objective evaluations (per start for ``multistart``).
     prior_sigma : float or ndarray, optional
-        Standard deviation of a log-normal prior on each parameter around ``prior`` (0.12 is
-        a prior known within about +-20 %). None: no prior (plain least squares, the paper's
-        estimator).
+        Standard deviation of a log-normal prior on each parameter around ``prior``. Default
+        0.12 (a prior known within about +-20 %), the identification file's default. None: no
+        prior (plain least squares, the paper's estimator).
     noise_rms : "auto", ndarray of shape (4,), or None
         Acceleration noise standard deviations (m/s^2) for the data weight of the MAP
         estimate and the uncertainty; "auto" estimates them from the accelerations'

@@ -257,9 +257,13 @@ class Objective:
         Settings for ``input="kalman"``.
     highpass_hz : float or None
         High-pass of the residual, given as a time frequency (Hz) and converted to
-        cycles/m with the mean speed (paper Sec. 5.1's 0.1 Hz). None: trend removal only.
+        cycles/m with the mean speed. Default 2.0, the identification file's default
+        (:data:`vbisi.config.METHOD_DEFAULTS`); the paper (Sec. 5.1) used 0.1. None: trend
+        removal only.
     lowpass_per_m : float or None
-        Optional low-pass of the residual, cycles/m (band-limiting to the road's band).
+        Low-pass of the residual, cycles/m (band-limiting to where the signal-to-noise ratio
+        is good). Default 3.0, the identification file's default; None: no low-pass (the
+        paper).
     detrend_degree : int or None
         Degree of the polynomial trend removed from the residual.
     gravity : float
@@ -279,8 +283,8 @@ class Objective:
     known: Known
     input: str = "direct"
     kalman: KalmanOptions | None = None
-    highpass_hz: float | None = 0.1
-    lowpass_per_m: float | None = None
+    highpass_hz: float | None = 2.0
+    lowpass_per_m: float | None = 3.0
     detrend_degree: int | None = 1
     gravity: float = GRAVITY
     backend: str = "numba"

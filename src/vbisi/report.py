@@ -168,7 +168,7 @@ class _Inputs:
 _CITATION = (
     "Shin, Okada and Yamamoto, &ldquo;Discussion on a Vehicle&ndash;Bridge Interaction System "
     "Identification in a Field Test&rdquo;, <i>Sensors</i> 23(1), 539 (2023), "
-    '<a href="https://doi.org/10.3390/s23010539">doi:10.3390/s23010539</a>'
+    "doi:10.3390/s23010539"
 )
 
 

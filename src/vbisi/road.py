@@ -351,7 +351,7 @@ def iso8608_profile(
     road_class: str,
     x_min: float,
     x_max: float,
-    rng: np.random.Generator,
+    rng: np.random.Generator | int,
     dx: float = 0.05,
     band: tuple[float, float] = (0.01, 4.0),
     waviness: float = 2.0,
@@ -364,8 +364,8 @@ def iso8608_profile(
         ISO 8608 class.
     x_min, x_max : float
         Stretch to cover (m), ``x_min < x_max``.
-    rng : numpy.random.Generator
-        Source of the random phases.
+    rng : numpy.random.Generator or int
+        Source of the random phases (an int seeds a new generator).
     dx : float, default 0.05
         Largest allowed sample spacing (m); the spacing used is ``(x_max - x_min) / m`` with
         ``m = ceil((x_max - x_min) / dx)`` so that the grid ends exactly at ``x_max``.
@@ -413,8 +413,10 @@ def iso8608_profile(
     if not (math.isfinite(x0) and math.isfinite(x1) and x1 > x0):
         raise InputError(f"need finite x_min < x_max, got {x_min!r}, {x_max!r}", field="x_max")
     dx = _positive(dx, "dx")
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool):
+        rng = np.random.default_rng(int(rng))
     if not isinstance(rng, np.random.Generator):
-        raise InputError("must be a numpy.random.Generator", field="rng")
+        raise InputError("must be a numpy.random.Generator or an int seed", field="rng")
     try:
         n_lo, n_hi = (float(b) for b in band)
     except (TypeError, ValueError):

@@ -299,7 +299,7 @@ def simulate(
     )
 
 
-def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator | int) -> np.ndarray:
     """Measured accelerations: ``acc`` plus white Gaussian noise of standard deviation ``rms``.
 
     Parameters
@@ -308,8 +308,10 @@ def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator
         m/s^2.
     rms : float or ndarray, shape (n_channels,)
         Noise standard deviation per channel, m/s^2.
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or int
+        The noise source (an int seeds a new generator).
     """
+    rng = np.random.default_rng(rng)  # a Generator is returned as it is
     rms = np.broadcast_to(np.asarray(rms, dtype=float), (acc.shape[1],))
     return acc + rng.standard_normal(acc.shape) * rms
 

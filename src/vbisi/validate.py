@@ -110,9 +110,11 @@ def run_case(
     options = None
     if kalman:
         options = KalmanOptions() if noise else NOISE_FREE_KALMAN
-    objective = Objective(meas, known, input="kalman" if kalman else "direct", kalman=options)
+    # The paper's estimator: its 0.1 Hz high-pass, no low-pass, no prior.
+    objective = Objective(meas, known, input="kalman" if kalman else "direct", kalman=options,
+                          highpass_hz=0.1, lowpass_per_m=None)  # fmt: skip
     result = identify(objective, truth, optimizer=optimizer, rng=np.random.default_rng(seed),
-                      max_evaluations=max_evaluations, callback=callback)  # fmt: skip
+                      max_evaluations=max_evaluations, callback=callback, prior_sigma=None)  # fmt: skip
     r_true = true_road_on_grid(objective, res.x_axles[:, 0], res.r[:, 0])
     road_error = float(np.sqrt(np.mean((result.road.R1 - r_true) ** 2)) / np.sqrt(np.mean(r_true**2)))
     f1 = natural_frequencies(sc.beam, 1)[0]

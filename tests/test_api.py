@@ -1,0 +1,229 @@
+"""The package-level API (vbisi.api) against the command line, and quick-command imports.
+
+Issue 14: one public API with the CLI's defaults (the same result from both on the same noisy
+run), everything the package docstring names exported, the callable ``vbisi.simulate`` /
+``vbisi.identify`` next to the submodules of the same name, and a parser that imports no
+numerical module (``vbisi --help`` must not load SciPy, numba or matplotlib).
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import OptimizeResult
+
+import vbisi
+from vbisi.cli import main
+from vbisi.config import METHOD_DEFAULTS
+
+HEAVY = ("scipy", "numba", "matplotlib")
+HEAVY_VBISI = (
+    "vbisi.bench",
+    "vbisi.bridge",
+    "vbisi.fast",
+    "vbisi.identify",
+    "vbisi.kalman",
+    "vbisi.newmark",
+    "vbisi.objective",
+    "vbisi.road",
+    "vbisi.signals",
+    "vbisi.simulate",
+)
+
+
+def _modules_after(code: str) -> set[str]:
+    """sys.modules after running ``code`` in a fresh interpreter."""
+    snippet = f"import contextlib, io, json, sys\n{code}\nprint('@@' + json.dumps(sorted(sys.modules)))\n"
+    out = subprocess.run([sys.executable, "-c", snippet], capture_output=True, text=True, check=True)
+    line = next(x for x in out.stdout.splitlines() if x.startswith("@@"))
+    return set(json.loads(line[2:]))
+
+
+def _heavy(mods: set[str]) -> list[str]:
+    return sorted(m for m in mods if m.split(".")[0] in HEAVY or m in HEAVY_VBISI)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--help"], ["scenario"], ["simulate", "--help"], ["identify", "--help"], ["bench", "--help"]],
+)
+def test_parser_imports_no_numerical_module(argv):
+    code = (
+        "from vbisi.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        f"    rc = main({argv!r})\n"
+        "assert rc == 0, rc\n"
+    )
+    assert _heavy(_modules_after(code)) == []
+
+
+def test_import_vbisi_is_light_and_names_load_on_use():
+    assert _heavy(_modules_after("import vbisi")) == []
+    mods = _modules_after("import vbisi\nvbisi.HalfCar\n")
+    assert "vbisi.params" in mods and "numba" not in mods
+
+
+def test_docstring_names_are_exported():
+    names = set(re.findall(r":(?:func|class):`~?(?:vbisi\.)?([A-Za-z_][A-Za-z_0-9]*)`", vbisi.__doc__))
+    assert {"simulate", "identify", "iso8608_profile", "RoadProfile", "smooth_road"} <= names
+    missing = [n for n in sorted(names) if not hasattr(vbisi, n)]
+    assert missing == []
+    for name in vbisi.__all__:
+        assert getattr(vbisi, name) is not None
+
+
+def test_simulate_and_identify_are_callable_and_submodules_keep_working():
+    import vbisi.simulate as simulate_module
+    from vbisi.identify import identify as core_identify
+    from vbisi.simulate import simulate as core_simulate
+
+    assert vbisi.simulate is simulate_module and callable(vbisi.simulate)
+    assert vbisi.simulate.simulate is core_simulate and callable(core_simulate)
+    assert vbisi.identify.identify is core_identify
+    assert inspect.isfunction(core_simulate) and inspect.isfunction(core_identify)
+    crossing = vbisi.simulate(preset="paper")
+    assert crossing.result.t.size == 5045
+    assert crossing.measurement().acc.shape == (5045, 4)
+
+
+def test_core_defaults_are_the_command_lines():
+    from vbisi.identify import identify
+    from vbisi.objective import Objective
+
+    fields = Objective.__dataclass_fields__
+    assert fields["highpass_hz"].default == METHOD_DEFAULTS["highpass_hz"] == 2.0
+    assert fields["lowpass_per_m"].default == METHOD_DEFAULTS["lowpass_per_m"] == 3.0
+    assert fields["detrend_degree"].default == METHOD_DEFAULTS["detrend_degree"]
+    sig = inspect.signature(identify).parameters
+    assert sig["prior_sigma"].default == METHOD_DEFAULTS["prior_sigma"] == 0.12
+    assert sig["noise_rms"].default == METHOD_DEFAULTS["noise_rms"]
+    assert sig["optimizer"].default == METHOD_DEFAULTS["optimizer"]
+    assert sig["max_evaluations"].default == METHOD_DEFAULTS["max_evaluations"]
+
+
+def _noisy_scenario() -> dict:
+    sc = tomllib.loads((Path(vbisi.__file__).parent / "presets" / "paper.toml").read_text("utf-8"))
+    # the paper's noise: sqrt of Table 3's R for the acceleration channels
+    sc["run"]["noise_rms"] = [float(np.sqrt(r)) for r in (4.5e-3, 5.2e-3, 3.34e-3, 3.34e-3)]
+    sc["run"]["noise_seed"] = 3
+    return sc
+
+
+@pytest.fixture(scope="module")
+def noisy_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("noisy")
+    crossing = vbisi.simulate(_noisy_scenario(), out=out, prior_seed=4)
+    assert crossing.acc.std(axis=0)[2] > 0
+    return out
+
+
+def test_api_and_cli_give_the_same_result_on_a_noisy_run(noisy_run, tmp_path):
+    run, config = noisy_run / "run.csv", noisy_run / "identification.toml"
+    assert (
+        main(["identify", str(run), "--config", str(config), "--out", str(tmp_path / "cli"), "--quiet"]) == 0
+    )
+    cli = json.loads((tmp_path / "cli" / "result.json").read_text())
+    api = vbisi.identify(run, config)
+    assert isinstance(api, OptimizeResult)
+    assert api.success == cli["converged"] and api.nfev == cli["evaluations"]
+    np.testing.assert_allclose([api.params[k] for k in cli["parameters"]], list(cli["parameters"].values()),
+                               rtol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(api.frequencies_hz, cli["bridge_frequencies_hz"], rtol=1e-12)
+    # the same from a dict config and an in-memory measurement read from the same file
+    doc = tomllib.loads(config.read_text())
+    again = vbisi.identify(vbisi.read_measurement(run), doc)
+    np.testing.assert_allclose(again.x, api.x, rtol=1e-12)
+    # the prior was drawn, not the truth: the estimate is honest about its intervals
+    truth = json.loads((noisy_run / "truth.json").read_text())
+    f_true = truth["bridge_frequencies_hz"][0]
+    lo, hi = api.uncertainty["derived"]["f1_hz"]["ci95"]
+    assert lo <= f_true <= hi
+    assert abs(api.frequencies_hz[0] / f_true - 1) < 0.05
+
+
+def test_simulate_writes_a_matching_identification_file(noisy_run):
+    from vbisi.config import load_identification
+    from vbisi.params import pack
+
+    cfg = load_identification(noisy_run / "identification.toml")
+    truth = json.loads((noisy_run / "truth.json").read_text())
+    assert cfg.known.D == pytest.approx(truth["known"]["D"], rel=1e-5)
+    assert cfg.known.length == truth["known"]["length"]
+    sc = vbisi.load_scenario(_noisy_scenario())
+    ratio = cfg.prior / pack(sc.vehicle, sc.beam)
+    assert np.all(np.abs(ratio - 1) <= 0.2 + 1e-5) and np.max(np.abs(ratio - 1)) > 0.05
+    assert "+-20 %" in (noisy_run / "identification.toml").read_text()
+
+
+def _with_known(src: Path, dst: Path, **known) -> Path:
+    text = src.read_text()
+    for key, value in known.items():
+        text = re.sub(rf"(?m)^{key} = [^ ]+", f"{key} = {value}", text)
+    dst.write_text(text)
+    return dst
+
+
+@pytest.mark.parametrize(("key", "value"), [("D", "4.5"), ("length", "40.0")])
+def test_identify_stops_when_the_run_does_not_fit_known(noisy_run, tmp_path, capsys, key, value):
+    config = _with_known(noisy_run / "identification.toml", tmp_path / "id.toml", **{key: value})
+    rc = main(["identify", str(noisy_run / "run.csv"), "--config", str(config), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and f"known.{key}" in err[0] and "id.toml" in err[0]
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(vbisi.InputError, match=f"known.{key}"):
+        vbisi.identify(noisy_run / "run.csv", config)
+
+
+def test_scenario_identification_from_any_scenario_file(tmp_path, capsys):
+    sc = tmp_path / "bridge40.toml"
+    text = (Path(vbisi.__file__).parent / "presets" / "paper.toml").read_text("utf-8")
+    sc.write_text(re.sub(r"(?m)^length = 30\.0", "length = 40.0", text))
+    assert main(["scenario", "--identification", str(sc)]) == 0
+    drawn = tomllib.loads(capsys.readouterr().out)
+    assert drawn["known"]["length"] == 40.0
+    assert main(["scenario", "--identification", str(sc), "--prior-at-truth"]) == 0
+    exact = tomllib.loads(capsys.readouterr().out)
+    assert exact["prior"]["ku1"] == 4.0e5 and drawn["prior"]["ku1"] != 4.0e5
+    assert abs(drawn["prior"]["ku1"] / 4.0e5 - 1) <= 0.2
+    assert main(["scenario", "--identification", str(sc), "--prior-seed", "1"]) == 0
+    assert tomllib.loads(capsys.readouterr().out)["prior"] != drawn["prior"]
+
+
+def test_json_outputs_and_python_m(noisy_run, tmp_path, capsys):
+    assert main(["simulate", "--preset", "paper", "--out", str(tmp_path / "s"), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["n_steps"] == 5045 and any(f.endswith("identification.toml") for f in doc["files"])
+    out = subprocess.run([sys.executable, "-m", "vbisi", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.startswith("vbisi ")
+
+
+def test_identify_json_and_summary_on_stdout(noisy_run, tmp_path, capsys):
+    args = ["identify", str(noisy_run / "run.csv"), "--config", str(noisy_run / "identification.toml")]
+    assert main([*args, "--out", str(tmp_path / "a"), "--json", "--max-evaluations", "40"]) == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)
+    assert set(doc) >= {"parameters", "objective", "evaluations", "converged"}
+    assert "first bridge frequency" in cap.err
+    assert main([*args, "--out", str(tmp_path / "b"), "--max-evaluations", "40"]) == 0
+    assert "first bridge frequency" in capsys.readouterr().out
+
+
+def test_rng_takes_an_int_or_a_generator():
+    from vbisi.simulate import add_noise
+
+    a = vbisi.iso8608_profile("B", 0.0, 20.0, 5)
+    b = vbisi.iso8608_profile("B", 0.0, 20.0, np.random.default_rng(5))
+    np.testing.assert_array_equal(a.elevation, b.elevation)
+    acc = np.zeros((10, 4))
+    np.testing.assert_array_equal(add_noise(acc, 1.0, 2), add_noise(acc, 1.0, np.random.default_rng(2)))
+    with pytest.raises(vbisi.InputError, match="rng"):
+        vbisi.iso8608_profile("B", 0.0, 20.0, "five")
