@@ -127,7 +127,7 @@ class FieldRun:
     cross_track_rms: float
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The run.csv columns (INTERFACE.md, without truth), plus ``speed``."""
+        """The run.csv columns (docs/interface.md, without truth), plus ``speed``."""
         cols = {"t": self.t, "x1": self.x[:, 0], "x2": self.x[:, 1]}
         cols.update({name: self.acc[:, i] for i, name in enumerate(CHANNELS)})
         cols["speed"] = self.speed

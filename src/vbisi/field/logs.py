@@ -19,7 +19,7 @@ from vbisi.params import GRAVITY
 
 #: Sensor roles of a session, in the order of the run channels.
 ROLES = ("body_front", "body_rear", "axle_front", "axle_rear")
-#: Run channels (INTERFACE.md) measured by each role.
+#: Run channels (docs/interface.md) measured by each role.
 CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 
 #: A time step larger than this factor times the median step is a gap (sensors).
@@ -315,7 +315,7 @@ class VehicleSpec:
 
 @dataclass(frozen=True)
 class PreprocessOptions:
-    """The ``[preprocess]`` table (INTERFACE.md; all optional).
+    """The ``[preprocess]`` table (docs/interface.md; all optional).
 
     Attributes
     ----------
