@@ -144,8 +144,10 @@ def test_interrupted_batch_resumes_and_the_joint_estimate_beats_single_runs(data
     doc = json.loads((out / "summary.json").read_text())
     assert doc["counts"]["failed"] == 2 and doc["counts"]["total"] == len(paths)
     stats = doc["statistics"]
-    assert stats["rhoA"]["n"] == N_RUNS
-    assert stats["rhoA"]["ci_low"] < stats["rhoA"]["mean"] < stats["rhoA"]["ci_high"]
+    assert stats["rhoA"]["n_runs"] == N_RUNS
+    low, high = stats["rhoA"]["mean_ci95"]
+    assert low < stats["rhoA"]["mean"] < high
+    assert "mean_ci95" in doc["statistics_note"]
 
     # The joint run: the same keys as a single run's result.json, plus joint.json.
     single = json.loads((out / "crossing0" / "result.json").read_text())
@@ -220,22 +222,23 @@ def test_cli_batch_on_a_given_scheduler(data, cluster, tmp_path, capsys):
 
 
 def test_two_runs_with_one_stem_fail_before_any_work(data, tmp_path):
-    # Repeated stems are qualified by their folder (crossing_01/run.csv -> crossing_01-run);
-    # only names that still collide are refused.
-    a, b = tmp_path / "one" / "same", tmp_path / "two" / "same"
+    # Repeated stems are qualified by their folders (crossing_01/run.csv -> crossing_01-run,
+    # session_1/crossing_01/run.csv -> session_1-crossing_01-run); only the same file twice
+    # is refused.
+    a = tmp_path / "one" / "same"
     a.mkdir(parents=True)
-    b.mkdir(parents=True)
-    first, twin = a / data["runs"][0].name, b / data["runs"][0].name
+    first = a / data["runs"][0].name
     first.write_bytes(data["runs"][0].read_bytes())
-    twin.write_bytes(data["runs"][0].read_bytes())
     out = tmp_path / "out"
-    with pytest.raises(InputError, match=r"share the result folder DIR/same-crossing0/"):
-        run_batch([first, twin], data["config"], out)
+    with pytest.raises(InputError, match=r"share the result folder DIR/crossing0/"):
+        run_batch([first, first], data["config"], out)
     assert not out.exists()
-    argv = ["batch", str(first), str(twin), "--config", str(data["config"])]
+    argv = ["batch", str(first), str(first), "--config", str(data["config"])]
     assert _cli([*argv, "--out", str(out)]) == 2
     from vbisi.batch import _unique_stems
 
+    sessions = [tmp_path / f"session_{i}" / "crossing_01" / "run.csv" for i in (1, 2)]
+    assert _unique_stems(sessions) == ["session_1-crossing_01-run", "session_2-crossing_01-run"]
     names = _unique_stems([tmp_path / "c1" / "run.csv", tmp_path / "c2" / "run.csv", tmp_path / "x.csv"])
     assert names == ["c1-run", "c2-run", "x"]
     with pytest.raises(InputError, match="no run files"):

@@ -143,13 +143,27 @@ def test_report_is_one_self_contained_page(full_report):
     assert "<style>" in full_report
 
 
-def test_report_ratios_against_truth(full_report):
+def test_report_ratios_against_truth(identified, full_report):
     page = _parse(full_report)
-    # 19 unknowns + the derived ms and d2: all identified within 5 % on noise-free data
+    # The 19 unknowns (the derived ms and d2 have no interval): shaded by whether their 95 %
+    # interval contains the truth, not by a fixed tolerance.
     ratio_cells = [c for c in page.td_classes if c.startswith("num ") and c != "num"]
-    assert len(ratio_cells) == 21
-    assert all(c == "num ok" for c in ratio_cells)
+    doc = json.loads((identified["out"] / "result.json").read_text())
+    truth = json.loads(identified["truth"].read_text())["scenario"]
+    true = {
+        **truth["vehicle"],
+        **{k: v for k, v in truth["bridge"].items() if k in ("rhoA", "alpha", "beta")},
+    }
+    ei = truth["bridge"]["EI"]
+    true |= {f"EI_{j + 1}": (ei[j] if isinstance(ei, list) else ei) for j in range(7)}
+    expected = []
+    for name in doc["parameters"]:
+        ci = doc["uncertainty"]["parameters"].get(name, {}).get("ci95")
+        if ci:
+            expected.append("num ok" if ci[0] <= true[name] <= ci[1] else "num off")
+    assert ratio_cells == expected and len(expected) == 19
     assert "simulated run (truth available)" in full_report
+    assert "95 % interval contains the truth" in full_report
 
 
 def test_report_iri_matches_road_iri(identified, full_report):

@@ -466,18 +466,44 @@ def run_batch(
 
 
 def _unique_stems(paths: list[Path]) -> list[str]:
-    """Result folder names: the file's stem, or ``<folder>-<stem>`` where stems repeat.
+    """Result folder names: the file's stem, qualified by as many parent folders as it takes.
 
     ``vbisi simulate`` and ``vbisi preprocess`` name every run ``run.csv`` in its own folder
-    (``crossing_01/run.csv``, ...), so a repeated stem is qualified by its parent folder's name;
-    only names that still collide are an error.
+    (``crossing_01/run.csv``, ...), and sessions repeat the crossing folders
+    (``session_1/crossing_01/run.csv``, ``session_2/crossing_01/run.csv``): a repeated stem is
+    prefixed by its parent folders, nearest first, until the names differ
+    (``crossing_01-run``, or ``session_1-crossing_01-run``). Only the same file named twice is
+    an error.
     """
-    counts: dict[str, int] = {}
-    for p in paths:
-        counts[p.stem] = counts.get(p.stem, 0) + 1
+    resolved = [p.resolve() for p in paths]
+    first: dict[Path, Path] = {}
+    for p, r in zip(paths, resolved, strict=True):
+        if r in first:
+            raise InputError(
+                f"two runs would share the result folder DIR/{r.stem}/ ({first[r]} and {p} are the "
+                "same file): give each run once",
+                source=str(p),
+                field="RUN",
+            )
+        first[r] = p
+    groups: dict[str, list[int]] = {}
+    for i, p in enumerate(resolved):
+        groups.setdefault(p.stem, []).append(i)
+    names = [p.stem for p in resolved]
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        depth = 1
+        deepest = max(len(resolved[i].parent.parts) for i in members)
+        while True:
+            cand = {i: "-".join([*resolved[i].parent.parts[-depth:], resolved[i].stem]) for i in members}
+            if len(set(cand.values())) == len(members) or depth >= deepest:
+                break
+            depth += 1
+        for i, name in cand.items():
+            names[i] = name.lstrip("/").replace("/", "") or resolved[i].stem
     seen: dict[str, Path] = {}
-    for p in paths:
-        stem = p.stem if counts[p.stem] == 1 else f"{p.resolve().parent.name}-{p.stem}"
+    for p, stem in zip(paths, names, strict=True):
         if stem in seen:
             raise InputError(
                 f"two runs would share the result folder DIR/{stem}/ ({seen[stem]} and {p}): rename one",
@@ -557,9 +583,10 @@ def _write_joint(folder: Path, result, config, stems: list[str], paths: list[Pat
         ],
     }
     write_json(folder / "joint.json", info)  # before result.json, the marker of a finished run
-    source = "; ".join(str(p) for p in paths)
-    write_identification(folder, result, config, source)
-    return RunRecord.from_document(JOINT_STEM, source, result_document(result, config, source))
+    sources = [str(p) for p in paths]  # result.json's "run": the list of runs (a joint estimate)
+    write_identification(folder, result, config, sources)
+    doc = result_document(result, config, sources)
+    return RunRecord.from_document(JOINT_STEM, "; ".join(sources), doc)
 
 
 def _stat_row(record: RunRecord) -> dict[str, float]:
@@ -594,7 +621,8 @@ def _write_summaries(out: Path, summary: BatchSummary, names, config) -> None:
         "runs": [r.to_dict() for r in summary.runs],
         "counts": {s: summary.count(s) for s in STATUSES}
         | {"resumed": sum(r.resumed for r in summary.runs), "total": len(summary.runs)},
-        "statistics": summary.statistics,
+        "statistics": _labelled_statistics(summary.statistics),
+        "statistics_note": STATISTICS_NOTE,
         "joint": None if summary.joint is None else summary.joint.to_dict(),
         "wall_s": summary.wall_s,
         "scheduler": summary.scheduler,
@@ -602,6 +630,28 @@ def _write_summaries(out: Path, summary: BatchSummary, names, config) -> None:
         "config": config.to_dict(),
     }
     write_json(out / "summary.json", doc)
+
+
+#: What summary.json's "statistics" hold (written beside them).
+STATISTICS_NOTE = (
+    "per parameter, over the runs with an estimate: n_runs; mean, median and std_between_runs "
+    "(sample standard deviation, n - 1) of the per-run estimates; mean_ci95 = [low, high], the "
+    "Student-t 95 % interval of the mean (independent runs assumed); SI units, f1_hz in Hz"
+)
+
+
+def _labelled_statistics(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """:func:`vbisi.joint.run_statistics` with self-describing keys."""
+    return {
+        name: {
+            "n_runs": s["n"],
+            "mean": s["mean"],
+            "median": s["median"],
+            "std_between_runs": s["std"],
+            "mean_ci95": [s["ci_low"], s["ci_high"]],
+        }
+        for name, s in stats.items()
+    }
 
 
 def _fmt(v: float) -> str:

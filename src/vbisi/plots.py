@@ -332,6 +332,7 @@ def figure_road_psd(
     extra: Mapping[str, tuple] | None = None,
     nperseg: int | None = None,
     n_max: float | None = 10.0,
+    band_edge: float | None = None,
 ) -> Figure:
     """One-sided road PSD against the ISO 8608 class lines (paper Fig. 10).
 
@@ -357,6 +358,9 @@ def figure_road_psd(
         :func:`vbisi.road.profile_psd`; default there).
     n_max : float or None, default 10.0
         Highest wavenumber shown (cycles/m); None for up to the Nyquist wavenumber.
+    band_edge : float, optional
+        Upper band edge of a generated road (cycles/m): marked with a vertical line (the
+        profile has no content above it).
 
     Returns
     -------
@@ -391,7 +395,7 @@ def figure_road_psd(
     for i, (name, (ex, ee)) in enumerate((extra or {}).items()):
         n_e, g_e = _psd(_vector(ex, f"{name} x"), _vector(ee, f"{name} elevation"))
         color = _C["true"] if i == 0 else _C["extra"][(i - 1) % len(_C["extra"])]
-        series.append((name, n_e, g_e, color, 1.3, "--"))
+        series.append((name, n_e, g_e, color, 2.2 if i == 0 else 1.3, "--"))
 
     fig = _new_figure(8.0, 5.0)
     ax = fig.add_subplot()
@@ -403,7 +407,8 @@ def figure_road_psd(
     y_all: list[np.ndarray] = []
     for name, nn, gg, color, lw, ls in series:
         keep = (nn > 0) & (nn <= hi) & (gg > 0)
-        z = 4 if name == label else 3  # the estimate on top
+        # the true road (first extra, dashed, thicker) on top of the estimate, so both show
+        z = 3 if name == label else 5
         ax.loglog(nn[keep], gg[keep], color=color, lw=lw, ls=ls, label=name, zorder=z)
         y_all.append(gg[keep])
     classes = [c for c in iso_classes.upper() if not c.isspace()]
@@ -431,6 +436,9 @@ def figure_road_psd(
         ymin = max(float(finite.min()) / 2.0, floor)
         iso_top = float(iso8608_psd(max(classes), lo)) if classes else 0.0
         ax.set_ylim(ymin, max(float(finite.max()), iso_top) * 3.0)
+    if band_edge is not None and lo < band_edge < hi * 1.15:
+        ax.axvline(band_edge, color="#aa5500", lw=0.9, ls=":", zorder=2,
+                   label=f"generator's band edge ({band_edge:g} cycles/m)")  # fmt: skip
     ax.set_xlim(lo, hi * 1.15)
     ax.set_xlabel("spatial frequency $n$ (cycles/m)")
     ax.set_ylabel("displacement PSD $G_d(n)$ (m$^3$)")
@@ -624,6 +632,7 @@ def figure_parameter_ratios(
     *,
     title: str = "",
     band: float = 0.05,
+    intervals: Mapping[str, np.ndarray] | None = None,
 ) -> Figure:
     """Identified / true value of each parameter for several cases (paper Table 4 as a picture).
 
@@ -637,7 +646,10 @@ def figure_parameter_ratios(
     title : str, optional
         Figure title.
     band : float, default 0.05
-        Half-width of the shaded tolerance band around 1 (-), 5 %.
+        Half-width of the shaded tolerance band around 1 (-), 5 %; 0 for none.
+    intervals : mapping of str to array_like, shape (p, 2), optional
+        Per case, the lower and upper end of each ratio's interval (e.g. the 95 % interval
+        over the truth): drawn as error bars.
 
     Returns
     -------
@@ -668,7 +680,8 @@ def figure_parameter_ratios(
     log = bool(allv.size) and bool((allv > 0).all()) and (allv.max() > 4.0 or allv.min() < 0.25)
     fig = _new_figure(max(7.0, 0.45 * p + 2.5), 4.4)
     ax = fig.add_subplot()
-    ax.axhspan(1.0 - band, 1.0 + band, color=_C["band"], lw=0, zorder=0, label=f"±{100 * band:g} %")
+    if band > 0:
+        ax.axhspan(1.0 - band, 1.0 + band, color=_C["band"], lw=0, zorder=0, label=f"±{100 * band:g} %")
     ax.axhline(1.0, color="#444444", lw=0.9, zorder=1)
     k = len(cases)
     width = min(0.7, 0.18 * k)
@@ -679,6 +692,14 @@ def figure_parameter_ratios(
         ok = np.isfinite(v) & ((v > 0) if log else True)
         xs = pos[ok] + offsets[i]
         ax.vlines(xs, 1.0, v[ok], color=color, lw=1.0, alpha=0.6, zorder=2)
+        iv = None if intervals is None else intervals.get(case)
+        if iv is not None:
+            iv = np.asarray(iv, dtype=float).reshape(p, 2)[ok]
+            good = np.all(np.isfinite(iv), axis=1) & ((iv[:, 0] > 0) if log else True)
+            yerr = np.vstack([v[ok][good] - iv[good, 0], iv[good, 1] - v[ok][good]]).clip(min=0)
+            ax.errorbar(xs[good], v[ok][good], yerr=yerr, ls="none", color=color, lw=1.1, capsize=3,
+                        zorder=3, label=f"{case}: 95 % interval")  # fmt: skip
+        allv = np.concatenate([allv, iv[np.isfinite(iv)].ravel()]) if iv is not None else allv
         ax.plot(
             xs,
             v[ok],

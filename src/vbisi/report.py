@@ -258,7 +258,13 @@ def _find_run(result_dir: Path, doc: dict[str, Any], run_csv: Path | None):
     ref = doc.get("run")
     if not ref:
         return None, "result.json names no run CSV (pass one with --run)."
-    given = Path(ref)
+    if isinstance(ref, list):  # a joint estimate: the first run that is found stands for all
+        for item in ref:
+            found, _ = _find_run(result_dir, {"run": item}, None)
+            if found is not None:
+                return found, ""
+        return None, f"none of the {len(ref)} runs named in result.json was found; pass --run."
+    given = Path(str(ref))
     candidates = [given] if given.is_absolute() else [given, result_dir / given]
     for cand in candidates:
         if cand.is_file():
@@ -495,12 +501,29 @@ def _summary(inp: _Inputs) -> str:
             else '<span class="badge no">not converged</span>'
         )
     msg = d.get("message")
+    runs = d.get("run")
+    joint = isinstance(runs, list)
     rows = [
         ("Result folder", f"<code>{_e(inp.result_dir)}</code>"),
-        (
-            "Run identified",
-            f"<code>{_e(inp.run_path)}</code>" if inp.run_path else _e(inp.run_note),
-        ),
+    ]
+    if joint:
+        listed = "<br>".join(f"<code>{_e(r)}</code>" for r in runs)
+        rows.append(
+            (
+                "Estimate",
+                f"<strong>joint estimate</strong> of the shared vehicle and bridge from "
+                f"{len(runs)} runs (the time histories below are those of "
+                f"<code>{_e(inp.run_path)}</code>):<br>{listed}",
+            )
+        )
+    else:
+        rows.append(
+            (
+                "Run identified",
+                f"<code>{_e(inp.run_path)}</code>" if inp.run_path else _e(inp.run_note),
+            )
+        )
+    rows += [
         (
             "Truth",
             f"<code>{_e(inp.truth_path)}</code>"
@@ -512,17 +535,32 @@ def _summary(inp: _Inputs) -> str:
         ("Objective J (Eq. 46)", _fmt(d.get("objective"))),
         ("Objective evaluations", _e(d.get("evaluations", "–"))),
         ("Optimizer iterations", _e(d.get("iterations", "–"))),
-        (
-            "Wall time",
-            f"{float(d['wall_s']):.2f} s" if isinstance(d.get("wall_s"), int | float) else "–",
-        ),
+        ("Wall time", _wall_text(d)),
         ("Outcome", badge + (f" &nbsp;{_e(msg)}" if msg else "")),
     ]
     method = _config(inp, "method")
     if isinstance(method, dict):
-        keys = ("max_evaluations", "start_spread", "seed", "starts", "highpass_hz", "detrend_degree")
-        settings = ", ".join(f"{k} = {method[k]}" for k in keys if k in method)
-        rows.append(("Method settings", _e(settings)))
+        keys = (
+            "prior_sigma",
+            "noise_rms",
+            "highpass_hz",
+            "lowpass_per_m",
+            "detrend_degree",
+            "max_evaluations",
+            "start_spread",
+            "seed",
+            "starts",
+        )
+        found = (d.get("noise_model") or {}).get("noise_rms")
+        parts = []
+        for k in keys:
+            if k not in method:
+                continue
+            value = method[k]
+            if k == "noise_rms" and value == "auto" and found:
+                value = "auto (found " + ", ".join(f"{v:.3g}" for v in found) + " m/s²)"
+            parts.append(f"{k} = {value}")
+        rows.append(("Method settings", _e(", ".join(parts))))
     known = _config(inp, "known")
     if isinstance(known, dict):
         parts = []
@@ -533,6 +571,40 @@ def _summary(inp: _Inputs) -> str:
     if inp.profiler_path is not None:
         rows.append(("Road profiler", f"<code>{_e(inp.profiler_path)}</code>"))
     return _kv(rows)
+
+
+def _wall_text(d: Mapping[str, Any]) -> str:
+    if not isinstance(d.get("wall_s"), int | float):
+        return "–"
+    text = f"{float(d['wall_s']):.2f} s (the optimization and the intervals)"
+    warm = d.get("warmup_s")
+    if isinstance(warm, int | float) and warm > 0.05:
+        text += f"; before it {float(warm):.1f} s of one-time set-up (numba compilation or cache loading)"
+    return _e(text)
+
+
+def _prior_note(inp: _Inputs) -> str | None:
+    """How far the prior was from the truth (a prior at the truth overstates the accuracy)."""
+    prior = _config(inp, "prior", default={}) or {}
+    if inp.truth is None or not prior:
+        return None
+    ratios = []
+    for name, value in prior.items():
+        tv = _true_value(name, inp.truth)
+        if value is not None and math.isfinite(tv) and tv != 0:
+            ratios.append(float(value) / tv)
+    if not ratios:
+        return None
+    worst = max(abs(r - 1.0) for r in ratios)
+    if worst < 1e-9:
+        return (
+            "The prior is the truth itself (the paper's Table 4 setting): ratios near 1 overstate "
+            "what a real prior (a blueprint, an inspection certificate) gives."
+        )
+    return (
+        f"The prior was within ±{100 * worst:.0f} % of the truth (largest deviation over the "
+        "unknowns): the estimate started from, and was pulled towards, that guess."
+    )
 
 
 def _vehicle(inp: _Inputs) -> str:
@@ -608,8 +680,50 @@ def _psd_nperseg(n: int) -> int:
     return max(min(n, 256), 1 << max(0, math.floor(math.log2(max(n / 4.0, 1.0)))))
 
 
+#: ISO 8608 fit band (cycles/m) for assigning a class: the standard's lower range, capped at
+#: the road estimate's low-pass.
+ISO_FIT_BAND = (0.05, 2.83)
+
+
+def iso8608_class(n: np.ndarray, g: np.ndarray, band: tuple[float, float] = ISO_FIT_BAND):
+    """The ISO 8608 class of a displacement PSD: ``Gd(n0)`` fitted with waviness 2.
+
+    ``Gd(n0) = geometric mean of g(n) (n / n0)^2`` over ``band`` (n0 = 0.1 cycle/m); the class
+    is the one whose range (its mean / 2 .. its mean x 2; A from 0) contains it.
+
+    Returns
+    -------
+    (str, float) or None
+        The class letter and the fitted ``Gd(n0)`` (m^3); None without PSD values in the band.
+    """
+    from vbisi.road import ISO8608_GD0
+
+    n, g = np.asarray(n, dtype=float), np.asarray(g, dtype=float)
+    keep = (n >= band[0]) & (n <= band[1]) & (g > 0) & np.isfinite(g)
+    if keep.sum() < 2:
+        return None
+    gd0 = float(np.exp(np.mean(np.log(g[keep] * (n[keep] / 0.1) ** 2))))
+    for letter, mean in ISO8608_GD0.items():
+        if gd0 < 2.0 * mean:
+            return letter, gd0
+    return "H", gd0
+
+
+def _band_edge(inp: _Inputs) -> float | None:
+    """The upper band edge of a generated (ISO 8608) road, from the truth's scenario."""
+    road = ((inp.truth or {}).get("scenario") or {}).get("road") or {}
+    if road.get("kind") != "iso8608":
+        return None
+    band = road.get("band") or (0.01, 4.0)
+    try:
+        return float(band[1])
+    except (TypeError, ValueError, IndexError):
+        return None
+
+
 def _psd(inp: _Inputs) -> str:
     from vbisi.plots import figure_road_psd
+    from vbisi.road import profile_psd
 
     r = inp.road
     extra = {}
@@ -620,7 +734,8 @@ def _psd(inp: _Inputs) -> str:
     if inp.profiler is not None:
         measured = (inp.profiler.x, inp.profiler.elevation)
     seg = _psd_nperseg(r["x"].size)
-    fig = figure_road_psd(r["x"], r["R1"], measured=measured, extra=extra, nperseg=seg)
+    edge = _band_edge(inp)
+    fig = figure_road_psd(r["x"], r["R1"], measured=measured, extra=extra, nperseg=seg, band_edge=edge)
     length = float(r["x"][-1] - r["x"][0])
     seg_m = seg * length / max(r["x"].size - 1, 1)
     caption = (
@@ -632,7 +747,40 @@ def _psd(inp: _Inputs) -> str:
     )
     if measured is not None:
         caption += " Green: the profiler's measured profile (its whole length)."
-    return _figure(fig, "road PSD", caption)
+    if truth is not None:
+        caption += " The true road is dashed, drawn over the estimate."
+    lowpass = _config(inp, "method", "lowpass_per_m")
+    hi = ISO_FIT_BAND[1]
+    if isinstance(lowpass, int | float):
+        hi = min(hi, float(lowpass))
+    if edge is not None:
+        hi = min(hi, edge)
+    lines = []
+    n, g = profile_psd(r["x"], r["R1"], nperseg=seg)
+    fit = iso8608_class(n, g, (ISO_FIT_BAND[0], hi))
+    if fit is not None:
+        lines.append(
+            f"ISO 8608 class of the estimated road: <strong>{fit[0]}</strong> "
+            f"(G<sub>d</sub>(n<sub>0</sub>) = {fit[1]:.3g} m³ fitted with waviness 2 over "
+            f"{ISO_FIT_BAND[0]:g}–{hi:.3g} cycles/m)."
+        )
+        if truth is not None:
+            nt, gt = profile_psd(*truth, nperseg=min(seg, truth[0].size))
+            fit_t = iso8608_class(nt, gt, (ISO_FIT_BAND[0], hi))
+            if fit_t is not None:
+                lines[-1] = lines[-1][:-1] + f"; the true road: class {fit_t[0]} ({fit_t[1]:.3g} m³)."
+    if edge is not None:
+        lines.append(
+            f"The simulated road was generated with no content above {edge:g} cycles/m (dotted "
+            "line): the drop of both curves there is the generator's band edge, not a failure "
+            "of the estimate."
+        )
+    if isinstance(lowpass, int | float):
+        lines.append(
+            f"The identification's residual low-pass is {float(lowpass):g} cycles/m: above it "
+            "the road estimate is not constrained by the fit."
+        )
+    return _figure(fig, "road PSD", caption) + "".join(_note(x) for x in lines)
 
 
 def _iri_rows(x, profiles: Mapping[str, np.ndarray], start: float, seg: float | None):
@@ -731,16 +879,23 @@ def _parameters(inp: _Inputs) -> str:
             tv = _true_value(name, inp.truth)
             ratio = v / tv if math.isfinite(tv) and tv != 0 else math.nan
             cls = "num"
-            if math.isfinite(ratio):
-                cls += " ok" if abs(ratio - 1.0) <= 0.05 else " off"
+            ci = (unc.get(name) or {}).get("ci95") if has_unc else None
+            if math.isfinite(ratio) and ci and None not in ci:
+                cls += " ok" if float(ci[0]) <= tv <= float(ci[1]) else " off"
             row.append((_fmt(tv), "num"))
             row.append((f"{ratio:.3f}" if math.isfinite(ratio) else "–", cls))
         rows.append(row)
         classes.append("derived" if name in _DERIVED else "")
     parts = [_table(header, rows, row_classes=classes)]
     notes = ["Italic rows are derived from the knowns (M, D), not identified."]
-    if has_truth:
-        notes.append("Identified / true within ±5 % is shaded green, outside it red.")
+    if has_truth and has_unc:
+        notes.append(
+            "Identified / true is shaded green where the 95 % interval contains the truth, red "
+            "where it does not."
+        )
+    prior_note = _prior_note(inp)
+    if prior_note:
+        notes.append(prior_note)
     if has_unc:
         notes.append(
             "Relative standard error and 95 % interval from the Laplace approximation of the "
@@ -759,21 +914,34 @@ def _parameters(inp: _Inputs) -> str:
             st = np.array([np.nan if start[n] is None else float(start[n]) for n in names])
             cases["start"] = st / true
         cases["identified"] = ident / true
-        fig = figure_parameter_ratios(names, cases)
+        intervals = None
+        if has_unc:
+            iv = []
+            for n, tv in zip(names, true, strict=True):
+                ci = (unc.get(n) or {}).get("ci95")
+                iv.append([np.nan, np.nan] if not ci or None in ci else [ci[0] / tv, ci[1] / tv])
+            intervals = {"identified": np.array(iv, dtype=float)}
+        fig = figure_parameter_ratios(names, cases, intervals=intervals)
         parts.append(
             _figure(
                 fig,
                 "identified over true parameters",
                 _e(
                     "Identified / true value of each unknown (the paper's Table 4 as a picture), "
-                    "with the optimizer's start for comparison; grey band ±5 %."
+                    "with the optimizer's start for comparison; bars: the 95 % interval over the "
+                    "truth (where result.json gives one); grey band ±5 %."
                 ),
             )
         )
     return "".join(parts)
 
 
-def _freq_table(label: str, ident: Sequence[float] | None, true: Sequence[float] | None) -> str:
+def _freq_table(
+    label: str,
+    ident: Sequence[float] | None,
+    true: Sequence[float] | None,
+    names: Sequence[str] | None = None,
+) -> str:
     if not ident:
         return _note(_e(f"result.json gives no {label} frequencies."))
     header = ["Mode", "Identified (Hz)"]
@@ -781,7 +949,10 @@ def _freq_table(label: str, ident: Sequence[float] | None, true: Sequence[float]
         header += ["True (Hz)", "Identified / true"]
     rows = []
     for k, f in enumerate(ident):
-        row: list[Any] = [str(k + 1), (_fmt(f), "num")]
+        mode = str(k + 1)
+        if names is not None and k < len(names):
+            mode += f" ({names[k]})"
+        row: list[Any] = [_e(mode), (_fmt(f), "num")]
         if true:
             t = true[k] if k < len(true) else None
             ok = t is not None and f is not None and t > 0
@@ -791,15 +962,48 @@ def _freq_table(label: str, ident: Sequence[float] | None, true: Sequence[float]
     return _table(header, rows)
 
 
+def vehicle_mode_labels(params: Mapping[str, Any]) -> list[str] | None:
+    """Names of the half-car's modes, ascending frequency, from its mode shapes.
+
+    A mode whose kinetic energy is mostly in the body is "body bounce" (both ends in phase) or
+    "body pitch" (in opposition); one mostly in an axle is "front / rear axle hop".
+    """
+    import scipy.linalg
+
+    from vbisi.params import HalfCar
+    from vbisi.vehicle import half_car
+
+    try:
+        keys = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
+        vm = half_car(HalfCar(**{k: float(params[k]) for k in keys}))
+        w2, vecs = scipy.linalg.eig(vm.K, vm.M)
+    except (KeyError, TypeError, ValueError, InputError, np.linalg.LinAlgError):
+        return None
+    order = np.argsort(np.abs(w2.real))
+    labels = []
+    for j in order:
+        v = vecs[:, j].real
+        energy = v * (vm.M @ v)
+        body = abs(energy[0]) + abs(energy[1])
+        if body >= abs(energy[2]) + abs(energy[3]):
+            labels.append("body bounce" if v[0] * v[1] > 0 else "body pitch")
+        else:
+            labels.append("front axle hop" if abs(energy[2]) >= abs(energy[3]) else "rear axle hop")
+    return labels
+
+
 def _frequencies(inp: _Inputs) -> str:
     d = inp.doc
     t = inp.truth or {}
+    labels = vehicle_mode_labels(d.get("parameters") or {})
     return "".join(
         [
             "<h3>Bridge (from the identified EI, ρA)</h3>",
             _freq_table("bridge", d.get("bridge_frequencies_hz"), t.get("bridge_frequencies_hz")),
             "<h3>Vehicle (from the identified half-car)</h3>",
-            _freq_table("vehicle", d.get("vehicle_frequencies_hz"), t.get("vehicle_frequencies_hz")),
+            _freq_table(
+                "vehicle", d.get("vehicle_frequencies_hz"), t.get("vehicle_frequencies_hz"), labels
+            ),
             _note(
                 "Undamped natural frequencies of the identified models (Hermite beam FE with "
                 "the identified stiffness and mass; half-car with the identified suspension)."
@@ -908,6 +1112,8 @@ def build_report(
     toc = "".join(f'<li><a href="#{a}">{_e(h)}</a></li>' for a, h in SECTIONS)
     name = inp.result_dir.resolve().name or str(inp.result_dir)
     kind = "simulated run (truth available)" if inp.truth is not None else "no truth available"
+    if isinstance(inp.doc.get("run"), list):
+        kind = f"joint estimate of {len(inp.doc['run'])} runs · " + kind
     sections = "\n".join(_section(a, body[a]) for a, _ in SECTIONS)
     return (
         "<!DOCTYPE html>\n"

@@ -177,11 +177,24 @@ def make_objective(measurement, config):
 
 def run_identification(measurement, config, callback=None, *, start=None):
     """Identify one measured crossing with the settings of an identification file."""
+    import time
+
     from vbisi.identify import identify
 
     objective = make_objective(measurement, config)
     m = config.method
-    return identify(
+    # One evaluation at the prior first: it compiles (first run) or loads the numba kernels,
+    # so that the result's wall_s is the identification's own time; warmup_s is kept apart.
+    t0 = time.perf_counter()
+    try:
+        objective.residual(config.prior)
+        if hasattr(objective, "residuals"):
+            objective.residuals(np.asarray(config.prior)[None, :])
+    except InputError:
+        pass  # an infeasible prior: identify() says so
+    objective.nfev = 0
+    warmup_s = time.perf_counter() - t0
+    result = identify(
         objective,
         config.prior,
         optimizer=m["optimizer"],
@@ -197,10 +210,16 @@ def run_identification(measurement, config, callback=None, *, start=None):
         else (m["noise_rms"] if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
     )
+    result.extra["warmup_s"] = warmup_s
+    return result
 
 
-def result_document(result, config=None, source: str | None = None) -> dict[str, Any]:
-    """The result.json document (docs/interface.md), with vbisi's extra keys."""
+def result_document(result, config=None, source: str | list[str] | None = None) -> dict[str, Any]:
+    """The result.json document (docs/interface.md), with vbisi's extra keys.
+
+    ``source`` is the run identified, or the list of runs of a joint estimate (then ``run`` is
+    that list and ``joint`` says how many).
+    """
     from vbisi.vehicle import half_car
 
     vm = half_car(result.vehicle)
@@ -218,16 +237,21 @@ def result_document(result, config=None, source: str | None = None) -> dict[str,
         "start": dict(zip(result.names, np.asarray(result.start).tolist(), strict=True)),
         "vehicle_frequencies_hz": vm.natural_frequencies().tolist(),
     }
+    extra = getattr(result, "extra", None) or {}
+    doc["noise_model"] = extra.get("noise")  # the noise level used ("auto": the one found)
+    doc["warmup_s"] = extra.get("warmup_s")  # compilation / cache loading before wall_s
     if getattr(result, "uncertainty", None) is not None:
         doc["uncertainty"] = result.uncertainty
     if source is not None:
-        doc["run"] = source
+        doc["run"] = source if isinstance(source, str) else [str(s) for s in source]
+        if not isinstance(source, str):
+            doc["joint"] = {"n_runs": len(source)}
     if config is not None:
         doc["config"] = config.to_dict()
     return doc
 
 
-def write_identification(out: Path, result, config=None, source: str | None = None) -> list[Path]:
+def write_identification(out: Path, result, config=None, source: str | list[str] | None = None) -> list[Path]:
     """Write result.json, road.csv and bridge.csv into ``out`` (each atomically)."""
     files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
     write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
