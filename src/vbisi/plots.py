@@ -796,6 +796,58 @@ def figure_error_vs_noise(
     return fig
 
 
+def figure_run_estimates(
+    labels: Sequence[str],
+    values,
+    intervals=None,
+    *,
+    joint: tuple[float, Sequence[float] | None] | None = None,
+    ylabel: str = "",
+    title: str = "",
+) -> Figure:
+    """One estimate per run with its interval, and a joint estimate as a line and band.
+
+    Parameters
+    ----------
+    labels : sequence of str, length k
+        Run names.
+    values : array_like, shape (k,)
+        Estimates.
+    intervals : array_like, shape (k, 2), optional
+        Lower and upper ends (NaN where none): error bars.
+    joint : (float, (low, high) or None), optional
+        The joint estimate and its interval.
+    ylabel, title : str
+    """
+    v = _vector(values, "values")
+    k = v.size
+    if len(labels) != k:
+        raise InputError(f"has {len(labels)} labels for {k} values", field="labels")
+    fig = _new_figure(max(6.0, 0.5 * k + 2.5), 3.8)
+    ax = fig.add_subplot()
+    pos = np.arange(k, dtype=float)
+    if joint is not None and np.isfinite(joint[0]):
+        if joint[1] is not None:
+            ax.axhspan(
+                joint[1][0], joint[1][1], color=_C["band"], lw=0, zorder=0, label="joint: 95 % interval"
+            )
+        ax.axhline(joint[0], color="#444444", lw=1.0, zorder=1, label="joint estimate")
+    if intervals is not None:
+        iv = np.asarray(intervals, dtype=float).reshape(k, 2)
+        good = np.all(np.isfinite(iv), axis=1)
+        yerr = np.vstack([v[good] - iv[good, 0], iv[good, 1] - v[good]]).clip(min=0)
+        ax.errorbar(pos[good], v[good], yerr=yerr, ls="none", color=_C["front"], lw=1.1, capsize=3, zorder=2)
+    ax.plot(pos, v, ls="none", marker="o", ms=5.5, color=_C["front"], label="each run", zorder=3)
+    ax.set_xticks(pos, list(labels), rotation=30 if k > 6 else 0, ha="right" if k > 6 else "center")
+    ax.set_xlim(-0.6, k - 0.4)
+    ax.set_ylabel(ylabel)
+    ax.set_xlabel("run")
+    _style_axes(ax, grid="y")
+    _legend(ax, loc="best")
+    _title(fig, title)
+    return fig
+
+
 # --------------------------------------------------------------------------------------------
 # output
 # --------------------------------------------------------------------------------------------

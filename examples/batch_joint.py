@@ -1,0 +1,56 @@
+"""Many crossings: a batch of identifications, a joint estimate, one batch report.
+
+    python examples/batch_joint.py [OUT_DIR] [N_CROSSINGS]
+
+Each crossing is simulated with its own sensor noise into session_1/crossing_NN/run.csv;
+``vbisi batch --joint`` identifies every run (on a local Dask cluster) and then the shared
+vehicle and bridge from all of them together; ``vbisi report BATCH_DIR`` writes one page with
+every run's f1 and key parameters with their intervals, the joint estimate and the failures.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import vbisi
+from vbisi.cli import main as vbisi_command
+
+
+def main(out: Path, n: int = 3) -> dict:
+    scenario = vbisi.load_scenario(None, preset="paper")
+    runs = []
+    for i in range(1, n + 1):
+        doc = scenario.to_dict()  # every value resolved; edit any of them
+        doc["run"]["noise_rms"] = [0.067, 0.072, 0.058, 0.058]  # m/s^2, the paper's sensor noise
+        doc["run"]["noise_seed"] = i  # each crossing its own noise
+        folder = out / "session_1" / f"crossing_{i:02d}"
+        vbisi.simulate(doc, out=folder)  # the same identification.toml in each (prior seed 0)
+        runs.append(str(folder / "run.csv"))
+    config = out / "session_1" / "crossing_01" / "identification.toml"
+    batch = out / "batch"
+    argv = [
+        "batch",
+        *runs,
+        "--config",
+        str(config),
+        "--out",
+        str(batch),
+        "--joint",
+        "--workers",
+        "1",
+        "--quiet",
+    ]
+    assert vbisi_command(argv) == 0
+    assert vbisi_command(["report", str(batch), "--quiet"]) == 0  # the batch page
+    assert vbisi_command(["report", str(batch / "joint"), "--quiet"]) == 0  # the joint estimate's page
+    summary = json.loads((batch / "summary.json").read_text())
+    joint = json.loads((batch / "joint" / "result.json").read_text())
+    f1 = joint["bridge_frequencies_hz"][0]
+    print(f"{summary['counts']}; joint f1 = {f1:.3f} Hz from {len(joint['run'])} runs")
+    print(f"reports: {batch / 'report.html'}, {batch / 'joint' / 'report.html'}")
+    return {"summary": summary, "joint": joint}
+
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("example-batch")
+    main(out, int(sys.argv[2]) if len(sys.argv) > 2 else 3)
