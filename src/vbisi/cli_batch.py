@@ -47,6 +47,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+    if getattr(args, "json", False):  # one JSON document on stdout: summary.json
+        sys.stdout.write((summary.out_dir / "summary.json").read_text("utf-8"))
     if not args.quiet:
         n = len(summary.runs)
         parts = [f"{summary.count(s)} {s.replace('_', ' ')}" for s in ("ok", "not_converged")]
@@ -106,5 +108,6 @@ def add_commands(subparsers) -> None:
         action="store_true",
         help="also identify the shared vehicle and bridge from all runs together",
     )
+    p.add_argument("--json", action="store_true", help="print summary.json's document on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_batch)
