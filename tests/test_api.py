@@ -227,3 +227,17 @@ def test_rng_takes_an_int_or_a_generator():
     np.testing.assert_array_equal(add_noise(acc, 1.0, 2), add_noise(acc, 1.0, np.random.default_rng(2)))
     with pytest.raises(vbisi.InputError, match="rng"):
         vbisi.iso8608_profile("B", 0.0, 20.0, "five")
+
+
+def test_compiling_line_only_when_the_cache_is_cold(tmp_path):
+    # An empty NUMBA_CACHE_DIR is what a fresh installation meets: the first run says it
+    # compiles, the second loads the kernels from that cache and says nothing of it.
+    import os
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    argv = [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", str(tmp_path / "s")]
+    first = subprocess.run(argv, capture_output=True, text=True, env=env, check=True)
+    second = subprocess.run(argv, capture_output=True, text=True, env=env, check=True)
+    assert "compiling numba" in first.stderr and "first run only" in first.stderr
+    assert "compiling numba" not in second.stderr
+    assert any((tmp_path / "cache").rglob("*.nbi"))

@@ -20,7 +20,12 @@ def _index_paths(module) -> list[str]:
 
     paths = []
     for value in vars(module).values():
-        if isinstance(value, CPUDispatcher) and value._cache is not None:
+        if (
+            isinstance(value, CPUDispatcher)
+            and value._cache is not None
+            and getattr(value.py_func, "__module__", None) == module.__name__
+            and value.targetoptions.get("inline", "never") != "always"  # inlined: never cached alone
+        ):
             impl = getattr(value._cache, "_cache_file", None)
             path = getattr(impl, "_index_path", None) or getattr(value._cache, "_index_path", None)
             if path:
