@@ -111,12 +111,12 @@ class Crossing:
 
 def simulate_scenario(scenario: Scenario, callback=None) -> Crossing:
     """Simulate a scenario file's crossing and add its measurement noise."""
-    from vbisi.simulate import add_noise, constant_speed_path, simulate
+    from vbisi.simulate import add_noise, simulate
     from vbisi.vehicle import half_car
 
     run, vehicle = scenario.run, scenario.vehicle
     D = vehicle.wheelbase
-    path = constant_speed_path(run.speed, run.dt, run.x_start, run.x_end, D)
+    path = run.path(D)
     road = build_road(scenario.road, run.x_start - D, float(path.x[-1]))
     matrices = half_car(vehicle, run.gravity)
     result = simulate(
