@@ -137,7 +137,7 @@ def test_iso8608_profile_reproducible_and_band_limited():
         ({"band": (1.0, 0.5)}, "band"),
         ({"dx": 0.2}, "band"),  # Nyquist 2.5 cycles/m < 4 cycles/m
         ({"dx": -1.0}, "dx"),
-        ({"rng": 42}, "rng"),
+        ({"rng": "42"}, "rng"),  # an int is a seed (issue 14); a string is not
     ],
 )
 def test_iso8608_profile_bad_input(kwargs, field):
