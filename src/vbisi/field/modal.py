@@ -889,3 +889,395 @@ def analyse_free_decay(
     if not (np.isfinite(fit.frequency_hz) and abs(fit.frequency_hz - f_ssi) < 0.05 * f_ssi):
         raise InputError(f"the free-decay fit did not converge near SSI's {f_ssi:.4g} Hz", field="segment")
     return ssi, fit
+
+
+# ---------------------------------------------------------------------------------------------
+# One bridge record: segments from the crossing times (or detected), every estimator
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BridgeRecordAnalysis:
+    """Modal analysis of one crossing's bridge acceleration.
+
+    Attributes
+    ----------
+    free_segment : tuple of float
+        ``(t0, t1)`` of the free vibration, s (``t0`` at or after the rear axle's exit when
+        the crossing times are given).
+    forced_segment : tuple of float or None
+        ``(t_enter, t_exit)`` when given, else the detected forced part.
+    segment_source : str
+        ``"crossing times"`` or ``"detected"`` (or ``"assumed"`` when detection found no decay
+        and the segment after the largest response was taken).
+    ssi : SSIResult or None
+    fit : ModalEstimate or None
+        The free-decay fit (the estimate combined across records).
+    peak : BridgeFrequency
+        The spectral peak and half-power damping of the same free segment.
+    forced_frequency_hz : float or None
+        Spectral peak of the forced segment, Hz.
+    notes : tuple of str
+        What was assumed or failed (e.g. ``"no crossing times: segments detected"``).
+    """
+
+    free_segment: tuple[float, float]
+    forced_segment: tuple[float, float] | None
+    segment_source: str
+    ssi: SSIResult | None
+    fit: ModalEstimate | None
+    peak: BridgeFrequency
+    forced_frequency_hz: float | None
+    notes: tuple[str, ...] = ()
+
+    def to_dict(self, diagram: bool = True) -> dict[str, Any]:
+        """JSON-able summary (spectra left out; the stabilisation diagram when ``diagram``)."""
+        doc: dict[str, Any] = {
+            "segment_source": self.segment_source,
+            "free_segment_s": list(self.free_segment),
+            "forced_segment_s": None if self.forced_segment is None else list(self.forced_segment),
+            "free_decay_fit": None if self.fit is None else self.fit.to_dict(),
+            "ssi": None,
+            "half_power": self.peak.to_dict(),
+            "forced_frequency_hz": self.forced_frequency_hz,
+            "notes": list(self.notes),
+        }
+        if self.ssi is not None:
+            doc["ssi"] = {**self.ssi.estimate.to_dict(), "block_rows": self.ssi.block_rows}
+            doc["ssi"]["stable_modes"] = [list(m) for m in self.ssi.modes]
+            if diagram:
+                doc["ssi"]["stabilisation_diagram"] = self.ssi.diagram.to_dict()
+        return doc
+
+
+def _forced_peak(x: np.ndarray, rate: float, fmin: float, fmax: float) -> float | None:
+    if x.size < max(32, round(0.5 * rate)):
+        return None
+    nper = min(x.size, round(2 * rate))
+    f, p = scipy.signal.welch(
+        x - x.mean(),
+        fs=rate,
+        window="hann",
+        nperseg=nper,
+        nfft=max(nper, 1 << math.ceil(math.log2(8 * nper))),
+    )
+    try:
+        return float(f[_peak(f, p, fmin, fmax)])
+    except InputError:
+        return None
+
+
+def analyse_bridge_record(
+    t: np.ndarray,
+    az: np.ndarray,
+    *,
+    t_enter: float | None = None,
+    t_exit: float | None = None,
+    t_end: float | None = None,
+    fmin: float = 1.0,
+    fmax: float | None = None,
+    window_s: float = 0.5,
+    block_rows: int | None = None,
+    max_order: int = 40,
+) -> BridgeRecordAnalysis:
+    """Free and forced segments of one crossing, and every estimator on them.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Time, s (uniform; the clock of ``t_enter``/``t_exit``).
+    az : ndarray, shape (n,)
+        Vertical acceleration on the bridge, m/s^2.
+    t_enter, t_exit : float, optional
+        Front axle entering and rear axle leaving the bridge, s. With ``t_exit`` the free
+        segment starts at the first sample at or after it (never with an axle on the bridge)
+        and the forced one is ``[t_enter, t_exit)``; without, both are detected
+        (:func:`free_vibration_segment`) and a note says so.
+    t_end : float, optional
+        End of the free segment (e.g. the next crossing's entry), s; default the record's end.
+    fmin, fmax : float
+        Band of the first mode, Hz (``fmax`` default ``0.45 rate``).
+    window_s : float
+        Envelope window of the detection, s.
+    block_rows, max_order
+        SSI settings (:func:`ssi_cov`).
+
+    Returns
+    -------
+    BridgeRecordAnalysis
+
+    Raises
+    ------
+    InputError
+        If a time is outside the record, the free segment is shorter than 0.5 s, or no
+        estimator gives a frequency.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(az, dtype=float)
+    rate = 1.0 / check_clock(t)
+    fmax = 0.45 * rate if fmax is None else fmax
+    notes: list[str] = []
+    forced_seg: tuple[float, float] | None = None
+    if t_exit is not None:
+        if not (t[0] <= t_exit < t[-1]):
+            raise InputError(
+                f"exit time {t_exit:.3f} s is outside the record ({t[0]:.3f}..{t[-1]:.3f} s)",
+                field="exit_time",
+            )
+        i0 = int(np.searchsorted(t, t_exit, side="left"))
+        i1 = t.size if t_end is None else int(np.searchsorted(t, t_end, side="left"))
+        source = "crossing times"
+        if t_enter is not None:
+            if not (t_enter < t_exit):
+                raise InputError(
+                    f"entry time {t_enter:g} s is not before the exit time {t_exit:g} s", field="enter_time"
+                )
+            ie = int(np.searchsorted(t, t_enter, side="left"))
+            forced_seg = (float(t[ie]), float(t[i0 - 1])) if i0 - ie >= 2 else None
+            i_forced = ie
+        else:
+            i_forced = None
+    else:
+        notes.append("no crossing times: free and forced segments detected from the signal")
+        source = "detected"
+        xs = x - x.mean()
+        try:
+            i_forced, i0, i1 = None, 0, 0
+            for k, w in enumerate((window_s, window_s / 2, window_s / 4)):
+                try:
+                    i_forced, i0, i1 = free_vibration_segment(xs, rate, window_s=w)
+                    break
+                except InputError:
+                    if k == 2:
+                        raise
+        except InputError:
+            n = max(3, round(window_s * rate))
+            env = _envelope(xs, n)
+            i0 = min(int(np.argmax(env)) + 2 * n, x.size - 1)
+            i1 = x.size
+            i_forced = None
+            source = "assumed"
+            notes.append(
+                f"no decaying tail detected: the record from {t[i0]:.3f} s (two windows after the largest "
+                "response) is assumed free; give the crossing times to be sure"
+            )
+        if i_forced is not None and i0 - i_forced >= 2:
+            forced_seg = (float(t[i_forced]), float(t[i0 - 1]))
+    if i1 - i0 < max(16, round(0.5 * rate)):
+        raise InputError(
+            f"the free segment from {t[min(i0, t.size - 1)]:.3f} s holds {max(i1 - i0, 0)} samples "
+            "(at least 0.5 s needed)",
+            field="exit_time" if t_exit is not None else "segment",
+        )
+    seg_t, seg_x = t[i0:i1], x[i0:i1]
+    peak = bridge_frequency(t, x, fmin=fmin, fmax=fmax, segment=(float(seg_t[0]), float(seg_t[-1])))
+    ssi = fit = None
+    try:
+        ssi, fit = analyse_free_decay(
+            seg_t,
+            seg_x,
+            fmin=fmin,
+            fmax=fmax,
+            f_target=peak.frequency_hz,
+            block_rows=block_rows,
+            max_order=max_order,
+        )
+    except InputError as exc:
+        notes.append(f"parametric estimators failed: {exc.reason}")
+    forced_f = None
+    if forced_seg is not None:
+        ia = int(np.searchsorted(t, forced_seg[0]))
+        forced_f = _forced_peak(x[ia:i0], rate, fmin, fmax)
+    return BridgeRecordAnalysis(
+        free_segment=(float(seg_t[0]), float(seg_t[-1])),
+        forced_segment=forced_seg,
+        segment_source=source,
+        ssi=ssi,
+        fit=fit,
+        peak=peak,
+        forced_frequency_hz=forced_f,
+        notes=tuple(notes),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Forced versus free: the bridge's frequency with the vehicle on it
+# ---------------------------------------------------------------------------------------------
+
+
+def coupled_frequencies(beam, vehicle, x_front: float, *, n: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Undamped frequencies of the bridge with a parked vehicle on it, and the bridge alone.
+
+    Parameters
+    ----------
+    beam : vbisi.params.Beam
+    vehicle : vbisi.params.HalfCar, SprungMass or QuarterCar
+    x_front : float
+        Front axle position from the entrance, m (axles off the span are not coupled).
+    n : int
+        Frequencies returned.
+
+    Returns
+    -------
+    coupled : ndarray, shape (n,)
+        Frequency of the coupled mode that continues each of the bridge's first ``n`` modes,
+        Hz: among the coupled modes whose bridge part is more than half that bridge mode
+        (``M_b``-weighted), the one nearest its frequency; ``coupled[0]`` is the first bridge
+        mode with the vehicle on it.
+    bridge : ndarray, shape (n,)
+        The bridge alone, Hz.
+
+    Notes
+    -----
+    Mass ``diag(M_b, M_v)``; stiffness ``[[K_b + N^T diag(k_t) N, -N^T K_u^T], [-K_u N, K_v]]``
+    with ``N`` the beam's shape rows at the axles (:func:`vbisi.bridge.shape_matrix`), ``K_u``
+    the vehicle's road-input stiffness (:func:`vbisi.vehicle.vehicle_matrices`) and
+    ``k_t`` its column sums (the tyre stiffnesses): the quadratic form of the tyre springs
+    ``(1/2) k_t (z_axle - y(x_axle))^2``. The vehicle's mass lowers the first bridge frequency
+    (what the forced segment shows); its springs decouple it above the vehicle's own modes.
+    """
+    import scipy.linalg
+
+    from vbisi.bridge import beam_matrices, shape_matrix
+    from vbisi.vehicle import vehicle_matrices
+
+    bm = beam_matrices(beam)
+    vm = vehicle_matrices(vehicle)
+    xa = x_front - np.asarray(vm.axle_offsets, dtype=float)
+    on = (xa > 0) & (xa < beam.length)
+    N = shape_matrix(np.clip(xa, 0.0, beam.length), beam.length, beam.n_elements) * on[:, None]
+    ku = np.asarray(vm.Ku, dtype=float)
+    kt = ku.sum(axis=0)
+    nb, nv = bm.M.shape[0], vm.M.shape[0]
+    M = np.zeros((nb + nv, nb + nv))
+    K = np.zeros_like(M)
+    M[:nb, :nb] = bm.M
+    M[nb:, nb:] = vm.M
+    K[:nb, :nb] = bm.K + N.T @ (kt[:, None] * N)
+    K[nb:, nb:] = vm.K
+    K[nb:, :nb] = -ku @ N
+    K[:nb, nb:] = K[nb:, :nb].T
+    w2b, phib = scipy.linalg.eigh(bm.K, bm.M)
+    # the vehicle's rows are force and moment balances (not symmetric): a general eigenproblem
+    w2, phi = scipy.linalg.eig(K, M)
+    w2, phi = w2.real, phi.real
+    ok = np.isfinite(w2) & (w2 > 0)
+    w2, phi = w2[ok], phi[:, ok]
+    f_b = np.sqrt(np.maximum(w2b[:n], 0)) / (2 * np.pi)
+    f_c = np.sqrt(w2) / (2 * np.pi)
+    # bridge part of each coupled mode, M_b-normalised; c[j, k]^2: share of bridge mode j in it
+    pb = phi[:nb, :]
+    pb = pb / np.sqrt(np.maximum(np.einsum("ik,ij,jk->k", pb, bm.M, pb), 1e-300))
+    share = (phib[:, :n].T @ bm.M @ pb) ** 2
+    coupled = np.empty(n)
+    for j in range(n):
+        cand = np.flatnonzero(share[j] > 0.5)
+        if cand.size == 0:
+            cand = np.array([int(np.argmax(share[j]))])
+        coupled[j] = f_c[cand[np.argmin(np.abs(np.log(f_c[cand] / f_b[j])))]]
+    return coupled, f_b
+
+
+def vehicle_frequency_shift(beam, vehicle, *, n_positions: int = 41) -> dict[str, Any]:
+    """How much the vehicle on the bridge lowers (or raises) its first frequency.
+
+    Parameters
+    ----------
+    beam : vbisi.params.Beam
+    vehicle : vbisi.params.HalfCar, SprungMass or QuarterCar
+    n_positions : int
+        Front-axle positions averaged over the crossing (entry to rear-axle exit).
+
+    Returns
+    -------
+    dict
+        ``bridge_alone_hz`` (first frequency of the beam), ``coupled_midspan_hz`` (the
+        vehicle's axles centred on mid-span), ``coupled_crossing_mean_hz`` (mean over the
+        positions with an axle on the span: what a forced segment's spectrum averages),
+        ``ratio_midspan`` and ``ratio_crossing_mean`` (coupled / alone), and ``position_m`` (the
+        mid-span front-axle position).
+    """
+    from vbisi.vehicle import vehicle_matrices
+
+    offsets = np.asarray(vehicle_matrices(vehicle).axle_offsets, dtype=float)
+    x_mid = 0.5 * beam.length + float(offsets.mean())
+    c_mid, f_b = coupled_frequencies(beam, vehicle, x_mid, n=1)
+    xs = np.linspace(0.0, beam.length + float(offsets.max()), n_positions + 2)[1:-1]
+    c_all = np.array([coupled_frequencies(beam, vehicle, x, n=1)[0][0] for x in xs])
+    return {
+        "bridge_alone_hz": float(f_b[0]),
+        "coupled_midspan_hz": float(c_mid[0]),
+        "coupled_crossing_mean_hz": float(c_all.mean()),
+        "ratio_midspan": float(c_mid[0] / f_b[0]),
+        "ratio_crossing_mean": float(c_all.mean() / f_b[0]),
+        "position_m": x_mid,
+    }
+
+
+@dataclass(frozen=True)
+class BridgeModalSummary:
+    """Several records (files or crossings) analysed and combined.
+
+    Attributes
+    ----------
+    records : tuple of BridgeRecordAnalysis
+    labels : tuple of str
+        Where each record came from (file, crossing).
+    frequency, damping : CombinedEstimate or None
+        Random-effects combination of the records' free-decay fits (None if no fit).
+    forced_frequency_hz : float or None
+        Mean of the records' forced-segment peaks, Hz.
+    forced_frequency_std_hz : float or None
+        Its standard error (spread of the records / sqrt(n); None for one record).
+    """
+
+    records: tuple[BridgeRecordAnalysis, ...]
+    labels: tuple[str, ...]
+    frequency: CombinedEstimate | None
+    damping: CombinedEstimate | None
+    forced_frequency_hz: float | None
+    forced_frequency_std_hz: float | None
+
+    def to_dict(self, diagram: bool = True) -> dict[str, Any]:
+        """JSON-able form: ``f1_hz`` and ``std_hz`` are the combined free frequency."""
+        return {
+            "f1_hz": None if self.frequency is None else self.frequency.mean,
+            "std_hz": None if self.frequency is None else self.frequency.std,
+            "damping": None if self.damping is None else self.damping.mean,
+            "damping_std": None if self.damping is None else self.damping.std,
+            "combined_frequency": None if self.frequency is None else self.frequency.to_dict(),
+            "combined_damping": None if self.damping is None else self.damping.to_dict(),
+            "forced_frequency_hz": self.forced_frequency_hz,
+            "forced_frequency_std_hz": self.forced_frequency_std_hz,
+            "records": [
+                {"record": lab, **rec.to_dict(diagram)}
+                for lab, rec in zip(self.labels, self.records, strict=True)
+            ],
+        }
+
+
+def combine_records(records, labels=None) -> BridgeModalSummary:
+    """Combine records' free-decay fits (:func:`combine_estimates`) and forced peaks.
+
+    Parameters
+    ----------
+    records : sequence of BridgeRecordAnalysis
+    labels : sequence of str, optional
+
+    Returns
+    -------
+    BridgeModalSummary
+    """
+    records = tuple(records)
+    labels = tuple(labels) if labels is not None else tuple(f"record {i + 1}" for i in range(len(records)))
+    fits = [r.fit for r in records if r.fit is not None and r.fit.frequency_std_hz > 0]
+    freq = damp = None
+    if fits:
+        freq = combine_estimates([f.frequency_hz for f in fits], [f.frequency_std_hz for f in fits])
+        zs = [f.damping_std for f in fits]
+        if all(np.isfinite(zs)) and all(z > 0 for z in zs):
+            damp = combine_estimates([f.damping_ratio for f in fits], zs)
+    forced = [r.forced_frequency_hz for r in records if r.forced_frequency_hz is not None]
+    f_forced = float(np.mean(forced)) if forced else None
+    f_forced_std = float(np.std(forced, ddof=1) / math.sqrt(len(forced))) if len(forced) > 1 else None
+    return BridgeModalSummary(records, labels, freq, damp, f_forced, f_forced_std)
