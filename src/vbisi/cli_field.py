@@ -11,6 +11,7 @@ raw session folder (see :func:`vbisi.field.synthesize_raw`).
 
 from __future__ import annotations
 
+import dataclasses
 import io as _io
 import json
 import sys
@@ -107,14 +108,14 @@ def cmd_preprocess(args) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
-def _spectrum_png(res, source: str) -> bytes:
+def _spectrum_png(res, source: str, ssi=None) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7.0, 4.0), dpi=110)
-    ax = fig.add_subplot(1, 1, 1)
+    fig = Figure(figsize=(7.0, 6.5 if ssi is not None else 4.0), dpi=110)
+    ax = fig.add_subplot(2 if ssi is not None else 1, 1, 1)
     fmax = min(float(res.f[-1]), 3.0 * res.frequency_hz + 5.0)
     keep = (res.f > 0) & (res.f <= fmax)
     ax.semilogy(res.f[keep], res.psd[keep], label="free vibration")
@@ -133,65 +134,241 @@ def _spectrum_png(res, source: str) -> bytes:
         fontsize=9,
     )
     ax.legend(fontsize=8)
+    if ssi is not None:
+        d = ssi.diagram
+        ax2 = fig.add_subplot(2, 1, 2, sharex=ax)
+        inb = d.frequency_hz <= fmax
+        ax2.plot(
+            d.frequency_hz[inb & ~d.stable], d.order[inb & ~d.stable], "x", ms=3, color="0.6", label="pole"
+        )
+        ax2.plot(
+            d.frequency_hz[inb & d.stable], d.order[inb & d.stable], "o", ms=3, color="C3", label="stable"
+        )
+        ax2.axvline(ssi.estimate.frequency_hz, color="k", lw=0.8, ls="--")
+        ax2.set_xlabel("frequency [Hz]")
+        ax2.set_ylabel("model order")
+        ax2.set_title(f"SSI-cov stabilisation diagram ({ssi.block_rows} block rows)", fontsize=9)
+        ax2.legend(fontsize=8)
     fig.tight_layout()
     buf = _io.BytesIO()
     fig.savefig(buf, format="png")
     return buf.getvalue()
 
 
-def _table(res, source: str) -> str:
+def _fmt(v, spec: str) -> str:
+    return "-" if v is None or not np.isfinite(v) else format(v, spec)
+
+
+def _table(summary, shift: dict | None) -> str:
     rows = [
-        f"bridge-frequency: {source} ({res.rate:g} Hz)",
-        f"{'segment':<15} {'t0 [s]':>10} {'t1 [s]':>10} {'f [Hz]':>9} {'f_n [Hz]':>9} "
-        f"{'width [Hz]':>11} {'damping':>8}",
-        f"{'free vibration':<15} {res.segment[0]:>10.3f} {res.segment[1]:>10.3f} "
-        f"{res.frequency_hz:>9.4f} {res.natural_frequency_hz:>9.4f} "
-        f"{res.half_power_width_hz:>11.4f} {res.damping_ratio:>8.4f}",
+        f"{'record':<28} {'segment':<15} {'t0 [s]':>9} {'t1 [s]':>9} {'f [Hz]':>9} {'+- [Hz]':>8} "
+        f"{'zeta':>8} {'+-':>7} {'method':<15}"
     ]
-    if res.forced_frequency_hz is not None:
+    for lab, rec in zip(summary.labels, summary.records, strict=True):
+        for est in (rec.fit, None if rec.ssi is None else rec.ssi.estimate):
+            if est is None:
+                continue
+            std = est.frequency_std_hz if est.method == "free-decay-fit" else None
+            zstd = est.damping_std if est.method == "free-decay-fit" else None
+            rows.append(
+                f"{lab[-28:]:<28} {'free (' + rec.segment_source.split()[0] + ')':<15} "
+                f"{rec.free_segment[0]:>9.3f} {rec.free_segment[1]:>9.3f} {est.frequency_hz:>9.4f} "
+                f"{_fmt(std, '8.4f'):>8} {est.damping_ratio:>8.4f} {_fmt(zstd, '7.4f'):>7} {est.method:<15}"
+            )
+        pk = rec.peak
         rows.append(
-            f"{'forced':<15} {res.forced_segment[0]:>10.3f} {res.forced_segment[1]:>10.3f} "
-            f"{res.forced_frequency_hz:>9.4f} {'':>9} {'':>11} {'':>8}"
+            f"{lab[-28:]:<28} {'free':<15} {rec.free_segment[0]:>9.3f} {rec.free_segment[1]:>9.3f} "
+            f"{pk.natural_frequency_hz:>9.4f} {'-':>8} {pk.damping_ratio:>8.4f} {'-':>7} {'half-power':<15}"
         )
+        if rec.forced_frequency_hz is not None:
+            rows.append(
+                f"{lab[-28:]:<28} {'forced':<15} {rec.forced_segment[0]:>9.3f} {rec.forced_segment[1]:>9.3f} "
+                f"{rec.forced_frequency_hz:>9.4f} {'-':>8} {'-':>8} {'-':>7} {'spectral peak':<15}"
+            )
+        for note in rec.notes:
+            rows.append(f"  note: {note}")
+    if summary.frequency is not None:
+        fr = summary.frequency
+        lo, hi = fr.interval
+        rows.append(
+            f"free vibration, {fr.n} record(s) combined: f1 = {fr.mean:.4f} +- {fr.std:.4f} Hz "
+            f"(95 % {lo:.4f}..{hi:.4f}, between-record sd {fr.tau:.4f})"
+            + (
+                ""
+                if summary.damping is None
+                else f", damping {summary.damping.mean:.4f} +- {summary.damping.std:.4f}"
+            )
+        )
+    if summary.forced_frequency_hz is not None:
+        rows.append(
+            f"forced (vehicle on the bridge): {summary.forced_frequency_hz:.4f} Hz"
+            + (
+                ""
+                if summary.forced_frequency_std_hz is None
+                else f" +- {summary.forced_frequency_std_hz:.4f}"
+            )
+        )
+    if shift is not None:
+        rows.append(
+            f"vehicle's mass and springs (model): bridge alone {shift['bridge_alone_hz']:.4f} Hz, with the "
+            f"vehicle at mid-span {shift['coupled_midspan_hz']:.4f} Hz (x {shift['ratio_midspan']:.4f}), "
+            f"averaged over the crossing {shift['coupled_crossing_mean_hz']:.4f} Hz"
+        )
+        if "predicted_forced_hz" in shift:
+            rows.append(
+                f"  measured free x model ratio = {shift['predicted_forced_hz']:.4f} Hz expected while forced"
+            )
     return "\n".join(rows)
 
 
+def _crossing_times(session_dir: Path) -> list[tuple[float, float]]:
+    from vbisi.io import read_json
+
+    p = Path(session_dir) / "summary.json"
+    doc = read_json(p)
+    crossings = doc.get("crossings") if isinstance(doc, dict) else None
+    if not isinstance(crossings, list) or not crossings:
+        raise InputError("no crossings listed", source=str(p), field="crossings")
+    out = []
+    for i, c in enumerate(crossings):
+        try:
+            te, tx = float(c["t_enter"]), float(c["t_exit"])
+        except (KeyError, TypeError, ValueError):
+            raise InputError("needs t_enter and t_exit (s)", source=str(p), field=f"crossings[{i}]") from None
+        if not (np.isfinite(te) and np.isfinite(tx) and te < tx):
+            raise InputError(
+                f"t_enter {te} must be before t_exit {tx}", source=str(p), field=f"crossings[{i}]"
+            )
+        out.append((te, tx))
+    return sorted(out)
+
+
 def cmd_bridge_frequency(args) -> int:
-    """``vbisi bridge-frequency BRIDGE_ACC.csv [--out DIR] [--json]``."""
-    from vbisi.field import bridge_frequency
+    """``vbisi bridge-frequency BRIDGE_ACC.csv ... [--session DIR | --exit-time T ...] [--json]``."""
+    from vbisi.field.modal import analyse_bridge_record, combine_records, vehicle_frequency_shift
     from vbisi.field_io import read_bridge_acc
     from vbisi.io import atomic_write_bytes, prepare_out_dir, write_json
 
     if not (np.isfinite(args.window) and args.window > 0):
         raise InputError(f"must be > 0, got {args.window!r}", field="--window")
-    log = read_bridge_acc(args.bridge_acc)
-    src = str(args.bridge_acc)
-    try:
-        res = bridge_frequency(
-            log.t,
-            log.az,
-            fmin=args.fmin,
-            fmax=args.fmax,
-            segment=None if args.segment is None else tuple(args.segment),
-            window_s=args.window,
+    if args.free_duration is not None and not (np.isfinite(args.free_duration) and args.free_duration > 0):
+        raise InputError(f"must be > 0, got {args.free_duration!r}", field="--free-duration")
+    files = list(args.bridge_acc)
+    if args.session is not None and (args.exit_time or args.enter_time):
+        raise InputError("give either --session or --exit-time/--enter-time", field="--session")
+    if args.segment is not None and (args.session is not None or args.exit_time):
+        raise InputError("--segment cannot be combined with crossing times", field="--segment")
+    if args.enter_time and not args.exit_time:
+        raise InputError("--enter-time needs --exit-time", field="--enter-time")
+    scenario = None
+    if args.scenario is not None:
+        from vbisi.config import load_scenario
+
+        scenario = load_scenario(args.scenario)
+    # crossings per file: (t_enter or None, t_exit or None, t_end or None)
+    times: list[list[tuple[float | None, float | None, float | None]]]
+    if args.session is not None:
+        cr = _crossing_times(args.session)
+        per = [(te, tx, cr[i + 1][0] if i + 1 < len(cr) else None) for i, (te, tx) in enumerate(cr)]
+        times = [per for _ in files]
+    elif args.exit_time:
+        ex = list(args.exit_time)
+        en = list(args.enter_time) if args.enter_time else [None] * len(ex)
+        if len(en) != len(ex):
+            raise InputError(f"{len(en)} entry times for {len(ex)} exit times", field="--enter-time")
+        if len(files) == 1:
+            order = np.argsort(ex)
+            ex, en = [ex[i] for i in order], [en[i] for i in order]
+            times = [
+                [
+                    (en[i], ex[i], en[i + 1] if i + 1 < len(ex) and en[i + 1] is not None else None)
+                    for i in range(len(ex))
+                ]
+            ]
+        elif len(ex) == len(files):
+            times = [[(en[i], ex[i], None)] for i in range(len(files))]
+        else:
+            raise InputError(
+                f"{len(ex)} exit times for {len(files)} files: give one per file, or several for one file",
+                field="--exit-time",
+            )
+    else:
+        times = [[(None, None, None)] for _ in files]
+    analyses, labels = [], []
+    for path, crossings in zip(files, times, strict=True):
+        log = read_bridge_acc(path)
+        src = str(path)
+        for k, (te, tx, tend) in enumerate(crossings):
+            if tx is not None and not (log.t[0] <= tx < log.t[-1]):
+                if len(crossings) > 1:
+                    continue  # a crossing of the session outside this record
+            if tx is not None and args.free_duration is not None:
+                tend = min(tend, tx + args.free_duration) if tend is not None else tx + args.free_duration
+            try:
+                if args.segment is not None:
+                    a, b = args.segment
+                    rec = analyse_bridge_record(
+                        log.t, log.az, t_exit=a, t_end=b, fmin=args.fmin, fmax=args.fmax, window_s=args.window
+                    )
+                    rec = dataclasses.replace(rec, segment_source="given")
+                else:
+                    rec = analyse_bridge_record(
+                        log.t,
+                        log.az,
+                        t_enter=te,
+                        t_exit=tx,
+                        t_end=tend,
+                        fmin=args.fmin,
+                        fmax=args.fmax,
+                        window_s=args.window,
+                    )
+            except InputError as exc:
+                if exc.source:
+                    raise
+                field = {
+                    "fmin": "--fmin",
+                    "segment": "--segment",
+                    "exit_time": "--segment"
+                    if args.segment is not None
+                    else ("--session" if args.session is not None else "--exit-time"),
+                    "enter_time": "--enter-time",
+                }.get(exc.field or "", exc.field)
+                raise InputError(exc.reason, source=src, field=field) from None
+            analyses.append(rec)
+            labels.append(src if len(crossings) == 1 else f"{src}#{k + 1}")
+    if not analyses:
+        raise InputError(
+            "no crossing of the session lies inside the bridge record", source=files[0], field="t"
         )
-    except InputError as exc:
-        if exc.source:
-            raise
-        field = {"fmin": "--fmin", "segment": "--segment"}.get(exc.field or "", exc.field)
-        raise InputError(exc.reason, source=src, field=field) from None
-    doc = {"file": src, **res.to_dict()}
+    summary = combine_records(analyses, labels)
+    shift = None
+    if scenario is not None:
+        shift = vehicle_frequency_shift(scenario.beam, scenario.vehicle)
+        if summary.frequency is not None:
+            shift["predicted_forced_hz"] = summary.frequency.mean * shift["ratio_crossing_mean"]
+    first = analyses[0]
+    doc = {
+        "file": str(files[0]),
+        **first.peak.to_dict(),
+        "free_segment_s": list(first.free_segment),
+        "forced_segment_s": None if first.forced_segment is None else list(first.forced_segment),
+        "forced_frequency_hz": first.forced_frequency_hz,
+        **summary.to_dict(),
+        "vehicle_shift": shift,
+    }
     if args.out is not None:
-        png = _spectrum_png(res, src)
+        png = _spectrum_png(first.peak, str(files[0]), first.ssi)
         out = prepare_out_dir(args.out)
         write_json(out / "bridge_frequency.json", doc)
         atomic_write_bytes(out / "bridge_spectrum.png", png)
+    for note in sorted({n for r in analyses for n in r.notes if n.startswith("no crossing times")}):
+        _info(args, f"bridge-frequency: {note}")
     if args.json:
         from vbisi.io import _jsonable
 
         print(json.dumps(_jsonable(doc), indent=2))
     else:
-        print(_table(res, src))
+        print(_table(summary, shift))
     return 0
 
 
@@ -221,22 +398,45 @@ def add_commands(subparsers) -> None:
     p = subparsers.add_parser(
         "bridge-frequency",
         help="first natural frequency and damping from accelerations measured on a bridge",
-        description="Find the free-vibration tail after a crossing in BRIDGE_ACC.csv (t, az) "
-        "and report the first natural frequency (spectral peak), its half-power width and the "
-        "damping ratio; also the peak of the forced part. Prints a table (or JSON); --out DIR "
-        "writes DIR/bridge_frequency.json and DIR/bridge_spectrum.png.",
+        description="Estimate the bridge's first natural frequency and damping from the free "
+        "vibration after each crossing in BRIDGE_ACC.csv (t, az): covariance-driven SSI "
+        "(stabilisation diagram), a damped-sinusoid least-squares fit of the free decay "
+        "(frequency and damping with standard errors) and the spectral peak with its half-power "
+        "width; the forced segment's peak while the vehicle is on the bridge. The free segment "
+        "starts when the rear axle has left (--session DIR reads the crossing times of a "
+        "preprocessed session's summary.json; --exit-time gives them); without times the "
+        "segments are detected from the signal, and a note says so. Several files or crossings "
+        "are combined into one estimate with its interval (random-effects mean). --scenario "
+        "adds the frequency the vehicle's mass and springs give with it on the bridge. Prints "
+        "a table (or JSON); --out DIR writes DIR/bridge_frequency.json and "
+        "DIR/bridge_spectrum.png.",
     )
-    p.add_argument("bridge_acc", type=Path, help="CSV with columns t (s), az (m/s^2)")
+    p.add_argument("bridge_acc", type=Path, nargs="+", help="CSV file(s) with columns t (s), az (m/s^2)")
     p.add_argument("--out", type=Path, help="write bridge_frequency.json and bridge_spectrum.png")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.add_argument("--fmin", type=float, default=1.0, help="lowest frequency searched, Hz (1)")
     p.add_argument("--fmax", type=float, help="highest frequency searched, Hz (0.45 fs)")
     p.add_argument(
+        "--session", type=Path, help="preprocessed session folder: crossing times from summary.json"
+    )
+    p.add_argument(
+        "--exit-time",
+        type=float,
+        nargs="+",
+        metavar="T",
+        help="time(s) the rear axle left the bridge, s (one per file, or several crossings of one file)",
+    )
+    p.add_argument(
+        "--enter-time", type=float, nargs="+", metavar="T", help="time(s) the front axle entered, s"
+    )
+    p.add_argument("--free-duration", type=float, help="use at most this many seconds of free vibration")
+    p.add_argument("--scenario", type=Path, help="scenario TOML: the vehicle-on-bridge frequency shift")
+    p.add_argument(
         "--segment",
         type=float,
         nargs=2,
         metavar=("T0", "T1"),
-        help="use this free-vibration segment (s) instead of detecting it",
+        help="use this free-vibration segment (s) instead of crossing times or detection",
     )
     p.add_argument("--window", type=float, default=0.5, help="envelope window of the tail detection, s (0.5)")
     p.set_defaults(func=cmd_bridge_frequency)

@@ -1016,6 +1016,11 @@ def analyse_bridge_record(
     x = np.asarray(az, dtype=float)
     rate = 1.0 / check_clock(t)
     fmax = 0.45 * rate if fmax is None else fmax
+    if not (0 <= fmin < fmax <= 0.5 * rate):
+        raise InputError(
+            f"need 0 <= fmin < fmax <= {0.5 * rate:g} Hz (half the sample rate), got {fmin:g}..{fmax:g}",
+            field="fmin",
+        )
     notes: list[str] = []
     forced_seg: tuple[float, float] | None = None
     if t_exit is not None:
