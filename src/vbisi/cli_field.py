@@ -277,6 +277,12 @@ def cmd_bridge_frequency(args) -> int:
         if len(en) != len(ex):
             raise InputError(f"{len(en)} entry times for {len(ex)} exit times", field="--enter-time")
         if len(files) == 1:
+            if len(ex) > 1 and not args.enter_time:
+                raise InputError(
+                    "several crossings of one record need their entry times too (each free segment ends "
+                    "when the next vehicle enters)",
+                    field="--enter-time",
+                )
             order = np.argsort(ex)
             ex, en = [ex[i] for i in order], [en[i] for i in order]
             times = [

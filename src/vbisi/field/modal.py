@@ -11,6 +11,7 @@ import scipy.signal
 import scipy.sparse
 import scipy.sparse.linalg
 
+from vbisi._blas import single_threaded
 from vbisi.errors import InputError
 from vbisi.field.logs import check_clock
 
@@ -499,6 +500,7 @@ def _default_block_rows(n: int, rate: float, f_target: float) -> int:
     return int(max(4, min(max(br, 20), n // 4, 200)))
 
 
+@single_threaded
 def ssi_cov(
     y: np.ndarray,
     rate: float,
@@ -643,6 +645,7 @@ def _decay_model(theta: np.ndarray, tau: np.ndarray, k: int) -> tuple[np.ndarray
     return y, jac
 
 
+@single_threaded
 def free_decay_fit(
     t: np.ndarray,
     y: np.ndarray,
@@ -806,6 +809,7 @@ def combine_estimates(values, stds) -> CombinedEstimate:
     return CombinedEstimate(mean, std, math.sqrt(tau2), m, z95)
 
 
+@single_threaded
 def significant_modes(
     t: np.ndarray, y: np.ndarray, modes, *, keep: float | None = None, rel: float = 0.02, max_modes: int = 6
 ) -> tuple[tuple[float, float], ...]:
@@ -967,6 +971,7 @@ def _forced_peak(x: np.ndarray, rate: float, fmin: float, fmax: float) -> float 
         return None
 
 
+@single_threaded
 def analyse_bridge_record(
     t: np.ndarray,
     az: np.ndarray,
@@ -1058,13 +1063,16 @@ def analyse_bridge_record(
         except InputError:
             n = max(3, round(window_s * rate))
             env = _envelope(xs, n)
-            i0 = min(int(np.argmax(env)) + 2 * n, x.size - 1)
+            tail = float(np.median(env[-max(n, x.size // 5) :]))
+            loud = np.flatnonzero(env > 1.5 * tail)
+            i0 = min((int(loud[-1]) if loud.size else int(np.argmax(env))) + n, x.size - 1)
             i1 = x.size
             i_forced = None
             source = "assumed"
             notes.append(
-                f"no decaying tail detected: the record from {t[i0]:.3f} s (two windows after the largest "
-                "response) is assumed free; give the crossing times to be sure"
+                f"no decaying tail detected: the record from {t[i0]:.3f} s (a window after the response "
+                "last exceeded 1.5 times its final level) is assumed free; give the crossing times "
+                "to be sure"
             )
         if i_forced is not None and i0 - i_forced >= 2:
             forced_seg = (float(t[i_forced]), float(t[i0 - 1]))
@@ -1110,6 +1118,7 @@ def analyse_bridge_record(
 # ---------------------------------------------------------------------------------------------
 
 
+@single_threaded
 def coupled_frequencies(beam, vehicle, x_front: float, *, n: int = 6) -> tuple[np.ndarray, np.ndarray]:
     """Undamped frequencies of the bridge with a parked vehicle on it, and the bridge alone.
 
@@ -1183,6 +1192,7 @@ def coupled_frequencies(beam, vehicle, x_front: float, *, n: int = 6) -> tuple[n
     return coupled, f_b
 
 
+@single_threaded
 def vehicle_frequency_shift(beam, vehicle, *, n_positions: int = 41) -> dict[str, Any]:
     """How much the vehicle on the bridge lowers (or raises) its first frequency.
 
