@@ -431,6 +431,9 @@ class IdentificationConfig:
     kalman : KalmanOptions
     gravity : float
     source : str
+    bridge_measurement : dict or None
+        ``[bridge_measurement]``: ``f1_hz`` and ``std_hz`` (Hz), the bridge's first frequency
+        measured on the bridge (``file``: where they were read from, or None).
     """
 
     known: Any
@@ -439,6 +442,7 @@ class IdentificationConfig:
     kalman: Any
     gravity: float = GRAVITY
     source: str = ""
+    bridge_measurement: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved file as written beside results."""
@@ -460,6 +464,11 @@ class IdentificationConfig:
                 "adaptive": self.kalman.adaptive,
                 "smoother": self.kalman.smoother,
             },
+            **(
+                {}
+                if self.bridge_measurement is None
+                else {"bridge_measurement": dict(self.bridge_measurement)}
+            ),
         }
 
 
@@ -469,7 +478,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     from vbisi.objective import INPUT_METHODS, KALMAN_Q, KALMAN_R, KalmanOptions
     from vbisi.params import Known
 
-    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics"))
+    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics", "bridge_measurement"))
     k = s["known"]
     k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
     n_el = k.integer("elements", minimum=1)
@@ -556,7 +565,46 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         ph = s["physics"]
         ph.check_keys((), ("gravity",))
         gravity = ph.number("gravity", default=GRAVITY, positive=True)
-    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source)
+    bridge = _bridge_measurement(s["bridge_measurement"], source) if "bridge_measurement" in s else None
+    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source, bridge)
+
+
+def _bridge_measurement(sec, source: str) -> dict[str, Any]:
+    """``[bridge_measurement]``: ``f1_hz`` and ``std_hz``, or ``file`` (a bridge-frequency JSON)."""
+    import json
+
+    sec.check_keys((), ("f1_hz", "std_hz", "file"))
+    if "file" in sec.data:
+        if "f1_hz" in sec.data or "std_hz" in sec.data:
+            raise InputError(
+                "give either file or f1_hz and std_hz", source=source, field="bridge_measurement.file"
+            )
+        name = sec.string("file")
+        path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise InputError("file not found", source=str(path)) from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"not a bridge-frequency JSON file ({exc})", source=str(path)) from None
+        values = {}
+        for key in ("f1_hz", "std_hz"):
+            v = doc.get(key) if isinstance(doc, dict) else None
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+                raise InputError(
+                    f"needs a positive number (from `vbisi bridge-frequency --json`), got {v!r}",
+                    source=str(path),
+                    field=key,
+                )
+            values[key] = float(v)
+        return {**values, "file": str(path)}
+    if "f1_hz" not in sec.data or "std_hz" not in sec.data:
+        raise InputError("needs f1_hz and std_hz (Hz), or file", source=source, field="bridge_measurement")
+    return {
+        "f1_hz": sec.number("f1_hz", positive=True),
+        "std_hz": sec.number("std_hz", positive=True),
+        "file": None,
+    }
 
 
 def load_identification(path: str | Path) -> IdentificationConfig:

@@ -144,26 +144,36 @@ class _Counter:
             self.callback(self.nfev, self.best)
 
 
-def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0):
+def _least_squares(
+    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None
+):
     """TRF least squares in p = log(theta / prior); a MAP estimate when ``prior_sigma`` is set.
 
     The MAP residual is ``[r(theta) / sqrt(s2), p / prior_sigma]``: a log-normal prior centred
     on the prior guess, and the data term scaled so that its noise part has the expectation
-    ``n_eff`` of a chi-square (see :mod:`vbisi.noise`).
+    ``n_eff`` of a chi-square (see :mod:`vbisi.noise`). A measured bridge frequency ``freq``
+    appends :func:`_frequency_row` (the data term then scaled the same way, prior or not).
     """
     lo, hi = _log_bounds(prior, known)
     p0 = np.clip(np.log(start / prior), lo + 1e-12, hi - 1e-12)
     big = 1e3
     use_prior = prior_sigma is not None and s2 > 0
-    scale = 1.0 / np.sqrt(s2) if use_prior else 1.0
+    use_freq = freq is not None and s2 > 0
+    scale = 1.0 / np.sqrt(s2) if use_prior or use_freq else 1.0
     w = np.broadcast_to(np.asarray(prior_sigma if use_prior else 1.0, dtype=float), prior.shape)
+
+    def rows(p):
+        prior_rows = p / w if use_prior else np.zeros(0)
+        return np.concatenate(
+            [prior_rows, _frequency_row(prior * np.exp(p), known, freq if use_freq else None)]
+        )
 
     def fun(p):
         res = counter.residual(prior * np.exp(p))
         if not np.all(np.isfinite(res)):
             res = np.full(res.size, big / scale)
-        if use_prior:
-            return np.concatenate([res * scale, p / w])
+        if use_prior or use_freq:
+            return np.concatenate([res * scale, rows(p)])
         return res
 
     n = prior.size
@@ -178,7 +188,7 @@ def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, p
         # The same forward differences as "2-point", all n + 1 residuals in one parallel call.
         fast_jac = objective.fast.least_squares_jac(
             prior, (lo, hi), diff_step, scale=scale, fill=big / scale,
-            extra=(lambda p: p / w) if use_prior else None,
+            extra=rows if use_prior or use_freq else None,
         )  # fmt: skip
 
         def jac(p, *args, **kwargs):
@@ -205,21 +215,38 @@ def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, p
     return theta, float(data @ data), sol.nfev, sol.status > 0, sol.message, extra
 
 
-def _penalty(prior, theta, prior_sigma, s2):
-    """The MAP prior term and data scale for the scalar optimizers (1, 0 without a prior)."""
-    if prior_sigma is None or s2 <= 0:
+def _penalty(prior, theta, prior_sigma, s2, freq=None, known=None):
+    """The MAP prior term and data scale for the scalar optimizers (1, 0 without a prior).
+
+    A measured bridge frequency ``freq`` adds the square of :func:`_frequency_row`.
+    """
+    if (prior_sigma is None and freq is None) or s2 <= 0:
         return 1.0, 0.0
-    p = np.log(theta / prior)
-    return 1.0 / s2, float(np.sum((p / prior_sigma) ** 2))
+    pen = 0.0 if prior_sigma is None else float(np.sum((np.log(theta / prior) / prior_sigma) ** 2))
+    return 1.0 / s2, pen + float(np.sum(_frequency_row(theta, known, freq) ** 2))
 
 
-def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0):
+def _frequency_row(theta, known, freq) -> np.ndarray:
+    """A measured first bridge frequency as one residual row (none when ``freq`` is None).
+
+    ``freq = (f_meas, std)`` in Hz gives ``(log f1(theta) - log f_meas) / (std / f_meas)``:
+    a log-normal likelihood of the measurement (:mod:`vbisi.field.modal` measures it).
+    """
+    if freq is None:
+        return np.zeros(0)
+    f_meas, std = freq
+    return np.array([(_log_modal(theta, known)[0] - np.log(f_meas)) / (std / f_meas)])
+
+
+def _nelder_mead(
+    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None
+):
     def fun(x):
         theta = prior * x
         j = counter.value(theta)
         if not np.isfinite(j):
             return j
-        scale, pen = _penalty(prior, theta, prior_sigma, s2)
+        scale, pen = _penalty(prior, theta, prior_sigma, s2, freq, known)
         return j * scale + pen
 
     sol = scipy.optimize.minimize(
@@ -233,10 +260,10 @@ def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations, *, pri
 
 
 def _ls_worker(args):
-    objective, prior, start, known, budget, prior_sigma, s2 = args
+    objective, prior, start, known, budget, prior_sigma, s2, freq = args
     counter = _Counter(objective)
     theta, fun, nit, ok, msg, _ = _least_squares(
-        counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2
+        counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq
     )
     return theta, fun, counter.nfev, nit, ok, msg
 
@@ -258,6 +285,7 @@ def identify(
     workers: int = 1,
     uncertainty: bool = True,
     callback: Callable[[int, float], None] | None = None,
+    frequency_measurement: tuple[float, float] | None = None,
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
 
@@ -292,6 +320,11 @@ def identify(
         Compute standard errors and 95 % intervals (Laplace approximation at the estimate).
     callback : callable, optional
         ``callback(nfev, best_J)`` after each evaluation (in this process).
+    frequency_measurement : (float, float), optional
+        The bridge's first frequency measured on the bridge and its standard error, Hz
+        (``[bridge_measurement]``): one more residual row
+        ``(log f1(theta) - log f_meas) / (std / f_meas)`` in every optimizer and in the
+        uncertainty; needs a noise level (the data term's weight).
 
     Returns
     -------
@@ -325,9 +358,10 @@ def identify(
         )
     )
     s2 = noise.s2
+    freq = _check_frequency_measurement(frequency_measurement, s2)
     counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
-    kw = {"prior_sigma": prior_sigma, "s2": s2}
+    kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
     if optimizer == "least-squares":
         theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, max_evaluations, **kw)
     elif optimizer == "nelder-mead":
@@ -350,11 +384,19 @@ def identify(
         theta, fun, nit, ok, msg, extra = _differential_evolution(
             counter, prior, start, known, max_evaluations, start_spread, rng, **kw
         )
-    theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
+    if freq is None:
+        theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
     vehicle, beam = unpack(theta, known)
     unc = None
     if uncertainty and noise.n_eff > 0:
-        unc = _uncertainty(objective, theta, prior, prior_sigma, noise)
+        unc = _uncertainty(objective, theta, prior, prior_sigma, noise, freq)
+    if freq is not None:
+        extra["bridge_measurement"] = {
+            "measured_f1_hz": freq[0],
+            "measured_std_hz": freq[1],
+            "identified_f1_hz": float(natural_frequencies(beam, 1)[0]),
+            "residual": float(_frequency_row(theta, known, freq)[0]),
+        }
     extra["noise"] = {
         "noise_rms": noise.noise_rms.tolist(),
         "expected_J": noise.expected_J,
@@ -383,6 +425,21 @@ def identify(
         extra=extra,
         uncertainty=unc,
     )
+
+
+def _check_frequency_measurement(freq, s2: float):
+    """``(f_hz, std_hz)`` as floats, or None; it needs a noise level to be weighed against."""
+    if freq is None:
+        return None
+    f, s = (float(v) for v in freq)
+    if not (np.isfinite(f) and np.isfinite(s) and f > 0 and s > 0):
+        raise InputError(f"needs f1_hz > 0 and std_hz > 0, got {f!r}, {s!r}", field="bridge_measurement")
+    if s2 <= 0:
+        raise InputError(
+            "a measured frequency is weighed against the data's noise: set method.noise_rms",
+            field="bridge_measurement",
+        )
+    return f, s
 
 
 def _check_budget_and_prior_width(max_evaluations: int, prior_sigma, shape) -> None:
@@ -433,7 +490,7 @@ def _derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[f
     return out
 
 
-def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict[str, Any] | None:
+def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, freq=None) -> dict[str, Any] | None:
     """Laplace approximation of the posterior of log(theta) at the estimate.
 
     Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
@@ -450,6 +507,10 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
     info = jac.T @ jac / noise.s2
     if prior_sigma is not None:
         info = info + np.diag(1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2)
+    derived = _derived_log_gradients(theta, known)
+    if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
+        g = derived["f1_hz"][1] / (freq[1] / freq[0])
+        info = info + np.outer(g, g)
     cov = np.linalg.pinv(info, rcond=1e-14, hermitian=True)
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
@@ -465,7 +526,6 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
         }
     out["parameters"] = params
     # Derived quantities the data determine best (METHOD.md), by the delta method in log space.
-    derived = _derived_log_gradients(theta, known)
     out["derived"] = {}
     for name, (value, g) in derived.items():
         s_q = float(min(np.sqrt(max(g @ cov @ g, 0.0)), 10.0))
@@ -481,12 +541,25 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
 
 
 def _multistart(
-    objective, counter, prior, start, known, budget, starts, spread, rng, workers, *, prior_sigma=None, s2=0.0
+    objective,
+    counter,
+    prior,
+    start,
+    known,
+    budget,
+    starts,
+    spread,
+    rng,
+    workers,
+    *,
+    prior_sigma=None,
+    s2=0.0,
+    freq=None,
 ):
     if starts < 1:
         raise InputError("must be >= 1", field="method.starts")
     all_starts = [start] + [draw_start(prior, spread, rng, known) for _ in range(starts - 1)]
-    jobs = [(objective, prior, s, known, budget, prior_sigma, s2) for s in all_starts]
+    jobs = [(objective, prior, s, known, budget, prior_sigma, s2, freq) for s in all_starts]
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -510,7 +583,9 @@ def _multistart(
     return theta, fun, nit, ok, f"best of {starts} starts: {msg}", extra
 
 
-def _differential_evolution(counter, prior, start, known, budget, spread, rng, *, prior_sigma=None, s2=0.0):
+def _differential_evolution(
+    counter, prior, start, known, budget, spread, rng, *, prior_sigma=None, s2=0.0, freq=None
+):
     lo = np.log(np.full(prior.size, 1 - spread))
     hi = np.log(np.full(prior.size, 1 + spread))
     _, hi_b = _log_bounds(prior, known)
@@ -522,7 +597,7 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, *
         j = counter.value(theta)
         if not np.isfinite(j):
             return 1e300
-        scale, pen = _penalty(prior, theta, prior_sigma, s2)
+        scale, pen = _penalty(prior, theta, prior_sigma, s2, freq, known)
         return j * scale + pen
 
     popsize = 10
@@ -543,7 +618,7 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, *
     theta0 = prior * np.exp(sol.x)
     remaining = max(n + 1, budget - counter.nfev)
     theta, fun_ls, nit, ok, msg, _ = _least_squares(
-        counter, prior, theta0, known, remaining, prior_sigma=prior_sigma, s2=s2
+        counter, prior, theta0, known, remaining, prior_sigma=prior_sigma, s2=s2, freq=freq
     )
     return (
         theta,

@@ -179,6 +179,9 @@ def run_identification(measurement, config, callback=None, *, start=None):
         if m["noise_rms"] is None
         else (m["noise_rms"] if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
+        frequency_measurement=None
+        if getattr(config, "bridge_measurement", None) is None
+        else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
     )
 
 
@@ -201,6 +204,14 @@ def result_document(result, config=None, source: str | None = None) -> dict[str,
     }
     if getattr(result, "uncertainty", None) is not None:
         doc["uncertainty"] = result.uncertainty
+    bm = (getattr(result, "extra", None) or {}).get("bridge_measurement")
+    if bm is not None:  # measured and identified f1 side by side
+        ident = (doc.get("uncertainty") or {}).get("f1_hz") or {}
+        doc["bridge_measurement"] = {
+            **bm,
+            "identified_ci95_hz": ident.get("ci95"),
+            "difference_sigma": (bm["identified_f1_hz"] - bm["measured_f1_hz"]) / bm["measured_std_hz"],
+        }
     if source is not None:
         doc["run"] = source
     if config is not None:
