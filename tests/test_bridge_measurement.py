@@ -43,6 +43,17 @@ def test_measured_frequency_pulls_f1_to_within_half_a_percent(paper_case, optimi
     bm = with_f.extra["bridge_measurement"]
     assert bm["measured_f1_hz"] == f_meas[0] and bm["identified_f1_hz"] == pytest.approx(f_with)
     assert abs(bm["residual"]) < 3
+    # result.json and the report show both side by side
+    from vbisi.report import _bridge_measurement
+    from vbisi.workflows import result_document
+
+    doc = json.loads(json.dumps(result_document(with_f)))
+    side = doc["bridge_measurement"]
+    assert side["measured_f1_hz"] == f_meas[0] and side["identified_f1_hz"] == pytest.approx(f_with)
+    lo, hi = side["identified_ci95_hz"]
+    assert lo < f_with < hi
+    html = _bridge_measurement(doc)
+    assert "Measured on the bridge" in html and f"{f_meas[0]:.4g}" in html
     if optimizer == "least-squares":
         without = identify(obj, prior, **kw)
         # the measurement can only help: closer to the truth and a narrower f1 interval

@@ -145,7 +145,14 @@ def cmd_identify(args) -> int:
         args,
         f"identified in {result.wall_s:.2f} s ({result.nfev} evaluations, J = {result.fun:.3e}, "
         f"{'converged' if result.success else 'NOT converged'}); first bridge frequency "
-        f"{f1:.3f} Hz; wrote {out}/result.json, road.csv, bridge.csv",
+        f"{f1:.3f} Hz"
+        + (
+            ""
+            if config.bridge_measurement is None
+            else f" (measured on the bridge {config.bridge_measurement['f1_hz']:.3f} "
+            f"+- {config.bridge_measurement['std_hz']:.3f} Hz)"
+        )
+        + f"; wrote {out}/result.json, road.csv, bridge.csv",
     )
     if args.diagnose:
         from vbisi.diagnose import diagnose_text

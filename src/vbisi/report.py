@@ -790,6 +790,7 @@ def _frequencies(inp: _Inputs) -> str:
         [
             "<h3>Bridge (from the identified EI, ρA)</h3>",
             _freq_table("bridge", d.get("bridge_frequencies_hz"), t.get("bridge_frequencies_hz")),
+            _bridge_measurement(d),
             "<h3>Vehicle (from the identified half-car)</h3>",
             _freq_table("vehicle", d.get("vehicle_frequencies_hz"), t.get("vehicle_frequencies_hz")),
             _note(
@@ -798,6 +799,29 @@ def _frequencies(inp: _Inputs) -> str:
             ),
             _derived(d),
         ]
+    )
+
+
+def _bridge_measurement(d: Mapping[str, Any]) -> str:
+    """Measured (on the bridge, ``[bridge_measurement]``) and identified f1 side by side."""
+    bm = d.get("bridge_measurement")
+    if not isinstance(bm, Mapping):
+        return ""
+    ci = bm.get("identified_ci95_hz") or [math.nan, math.nan]
+    rows = [
+        [
+            "first bridge frequency (Hz)",
+            (f"{_fmt(bm.get('measured_f1_hz'))} ± {_fmt(bm.get('measured_std_hz'))}", "num"),
+            (_fmt(bm.get("identified_f1_hz")), "num"),
+            (f"{_fmt(ci[0])} … {_fmt(ci[1])}", "num"),
+            (_fmt(bm.get("difference_sigma")), "num"),
+        ]
+    ]
+    return _table(
+        ["", "Measured on the bridge", "Identified", "Identified 95 %", "Difference / std"], rows
+    ) + _note(
+        "The measured frequency (vbisi bridge-frequency) entered the identification as one more "
+        "residual, (log f1 − log f_meas) / (std / f_meas)."
     )
 
 
