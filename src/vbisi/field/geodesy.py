@@ -1,13 +1,15 @@
 """Geodesy (WGS84): geodetic <-> ECEF <-> local east-north-up coordinates.
 
 Pure core: NumPy arrays; latitude and longitude in degrees WGS84, heights and coordinates in m.
+The conversions are pymap3d's (``geodetic2ecef``, ``ecef2geodetic``, ``geodetic2enu``,
+``enu2geodetic`` on its default WGS84 ellipsoid); ``tests/test_geodesy.py`` checks them against
+the closed-form formulas to a few ulps (5e-9 m). These wrappers keep vbisi's array shapes.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+import pymap3d
 
 WGS84_A = 6378137.0
 """WGS84 semi-major axis, m."""
@@ -15,11 +17,6 @@ WGS84_F = 1.0 / 298.257223563
 """WGS84 flattening."""
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 """WGS84 first eccentricity squared."""
-
-
-# ---------------------------------------------------------------------------------------------
-# Geodesy (WGS84)
-# ---------------------------------------------------------------------------------------------
 
 
 def geodetic_to_ecef(lat: np.ndarray, lon: np.ndarray, h: np.ndarray | float = 0.0) -> np.ndarray:
@@ -37,18 +34,10 @@ def geodetic_to_ecef(lat: np.ndarray, lon: np.ndarray, h: np.ndarray | float = 0
     ndarray, shape (n, 3)
         ECEF x, y, z, m.
     """
-    phi = np.radians(np.asarray(lat, dtype=float))
-    lam = np.radians(np.asarray(lon, dtype=float))
-    h = np.asarray(h, dtype=float)
-    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(phi) ** 2)
-    return np.stack(
-        [
-            (n + h) * np.cos(phi) * np.cos(lam),
-            (n + h) * np.cos(phi) * np.sin(lam),
-            (n * (1.0 - WGS84_E2) + h) * np.sin(phi),
-        ],
-        axis=-1,
-    )
+    lat = np.asarray(lat, dtype=float)
+    lon = np.asarray(lon, dtype=float)
+    h = np.broadcast_to(np.asarray(h, dtype=float), np.broadcast_shapes(lat.shape, lon.shape))
+    return np.stack(pymap3d.geodetic2ecef(lat, lon, h), axis=-1)
 
 
 def ecef_to_geodetic(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -62,39 +51,10 @@ def ecef_to_geodetic(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     Returns
     -------
     lat, lon, h : ndarray, shape (n,)
-
-    Notes
-    -----
-    Fixed-point iteration on the latitude (converges to 1e-12 rad in a few steps away from
-    the poles, which is all field data needs).
     """
     xyz = np.atleast_2d(np.asarray(xyz, dtype=float))
-    x, y, z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    p = np.hypot(x, y)
-    lam = np.arctan2(y, x)
-    phi = np.arctan2(z, p * (1.0 - WGS84_E2))
-    for _ in range(10):
-        n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(phi) ** 2)
-        h = p / np.cos(phi) - n
-        phi_new = np.arctan2(z, p * (1.0 - WGS84_E2 * n / (n + h)))
-        if np.max(np.abs(phi_new - phi)) < 1e-14:
-            phi = phi_new
-            break
-        phi = phi_new
-    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(phi) ** 2)
-    h = p / np.cos(phi) - n
-    return np.degrees(phi), np.degrees(lam), h
-
-
-def _enu_matrix(lat0: float, lon0: float) -> np.ndarray:
-    phi, lam = math.radians(lat0), math.radians(lon0)
-    return np.array(
-        [
-            [-math.sin(lam), math.cos(lam), 0.0],
-            [-math.sin(phi) * math.cos(lam), -math.sin(phi) * math.sin(lam), math.cos(phi)],
-            [math.cos(phi) * math.cos(lam), math.cos(phi) * math.sin(lam), math.sin(phi)],
-        ]
-    )
+    lat, lon, h = pymap3d.ecef2geodetic(xyz[:, 0], xyz[:, 1], xyz[:, 2])
+    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), np.asarray(h, dtype=float)
 
 
 def geodetic_to_enu(
@@ -119,6 +79,7 @@ def geodetic_to_enu(
     Returns
     -------
     ndarray, shape (n, 3)
+        Exact ellipsoidal ECEF differences rotated into the origin's east-north-up frame.
 
     Examples
     --------
@@ -126,8 +87,10 @@ def geodetic_to_enu(
     >>> round(float(enu[0, 0]), 2), round(float(enu[0, 1]), 2)
     (90.16, 0.0)
     """
-    d = geodetic_to_ecef(lat, lon, h) - geodetic_to_ecef(np.array(lat0), np.array(lon0), h0)
-    return d @ _enu_matrix(lat0, lon0).T
+    lat = np.asarray(lat, dtype=float)
+    lon = np.asarray(lon, dtype=float)
+    h = np.broadcast_to(np.asarray(h, dtype=float), np.broadcast_shapes(lat.shape, lon.shape))
+    return np.stack(pymap3d.geodetic2enu(lat, lon, h, float(lat0), float(lon0), float(h0)), axis=-1)
 
 
 def enu_to_geodetic(
@@ -143,5 +106,5 @@ def enu_to_geodetic(
         Tangent-plane origin (degrees, degrees, m).
     """
     enu = np.atleast_2d(np.asarray(enu, dtype=float))
-    origin = geodetic_to_ecef(np.array(lat0), np.array(lon0), h0)
-    return ecef_to_geodetic(origin + enu @ _enu_matrix(lat0, lon0))
+    lat, lon, h = pymap3d.enu2geodetic(enu[:, 0], enu[:, 1], enu[:, 2], float(lat0), float(lon0), float(h0))
+    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), np.asarray(h, dtype=float)
