@@ -99,6 +99,10 @@ def test_config_table_values_and_file(tmp_path):
     cfg = parse_identification(_id_doc(bridge_measurement={"file": "bridge_frequency.json"}), src)
     assert cfg.bridge_measurement["f1_hz"] == 18.6 and cfg.bridge_measurement["std_hz"] == 0.02
     assert parse_identification(_id_doc(), "id.toml").bridge_measurement is None
+    # a preprocessed session's summary.json holds it under bridge_frequency
+    (tmp_path / "summary.json").write_text(json.dumps({"bridge_frequency": {"f1_hz": 3.1, "std_hz": 0.003}}))
+    cfg = parse_identification(_id_doc(bridge_measurement={"file": "summary.json"}), src)
+    assert cfg.bridge_measurement["f1_hz"] == 3.1
 
 
 @pytest.mark.parametrize(

@@ -60,17 +60,41 @@ def write_raw(out: Path, crossing, seed: int) -> list[Path]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _bridge_summary(session) -> dict[str, Any]:
-    from vbisi.field import bridge_frequency
+def _bridge_summary(session, result=None) -> dict[str, Any]:
+    """summary.json's ``bridge_frequency``: every crossing's free vibration, combined.
+
+    With the preprocessed crossings the segments come from their entry and exit times (the
+    free one never holds an axle); the top-level keys of the first record's half-power estimate
+    are kept, ``f1_hz``/``std_hz`` are the combined free-decay fit.
+    """
+    from vbisi.field.modal import analyse_bridge_record, combine_records
 
     if session.bridge_acc is None:
         return {}
     log = session.bridge_acc
+    crossings = sorted((r.t_enter, r.t_exit) for r in result.runs) if result is not None else []
+    crossings = [c for c in crossings if log.t[0] <= c[1] < log.t[-1]]
+    recs = []
     try:
-        res = bridge_frequency(log.t, log.az)
+        if crossings:
+            for i, (te, tx) in enumerate(crossings):
+                t_end = crossings[i + 1][0] if i + 1 < len(crossings) else None
+                recs.append(analyse_bridge_record(log.t, log.az, t_enter=te, t_exit=tx, t_end=t_end))
+        else:
+            recs.append(analyse_bridge_record(log.t, log.az))
     except InputError as exc:
         return {"bridge_frequency": {"file": log.source, "error": exc.reason}}
-    return {"bridge_frequency": {"file": log.source, **res.to_dict()}}
+    summary = combine_records(recs, [f"crossing {i + 1}" for i in range(len(recs))])
+    first = recs[0]
+    doc = {
+        "file": log.source,
+        **first.peak.to_dict(),
+        "free_segment_s": list(first.free_segment),
+        "forced_segment_s": None if first.forced_segment is None else list(first.forced_segment),
+        "forced_frequency_hz": first.forced_frequency_hz,
+        **summary.to_dict(diagram=False),
+    }
+    return {"bridge_frequency": doc}
 
 
 def cmd_preprocess(args) -> int:
@@ -81,7 +105,7 @@ def cmd_preprocess(args) -> int:
 
     session = read_session(args.session)
     result = preprocess(session)
-    extra = _bridge_summary(session)
+    extra = _bridge_summary(session, result)
     if session.profiler is not None:
         x = session.profiler[0]
         extra["profiler"] = {"x_range": [float(x[0]), float(x[-1])], "samples": int(x.size)}

@@ -587,6 +587,8 @@ def _bridge_measurement(sec, source: str) -> dict[str, Any]:
             raise InputError("file not found", source=str(path)) from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputError(f"not a bridge-frequency JSON file ({exc})", source=str(path)) from None
+        if isinstance(doc, dict) and "f1_hz" not in doc and isinstance(doc.get("bridge_frequency"), dict):
+            doc = doc["bridge_frequency"]  # a preprocessed session's summary.json
         values = {}
         for key in ("f1_hz", "std_hz"):
             v = doc.get(key) if isinstance(doc, dict) else None
