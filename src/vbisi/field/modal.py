@@ -608,6 +608,7 @@ def ssi_cov(
     )
     modes: list[tuple[float, float]] = []
     for _n, fn, zn, st in reversed(per_order):
+        st = st & (zn > -0.005)  # a growing pole is noise, not a mode to fit
         if st.any():
             for fk, zk in zip(fn[st], zn[st], strict=True):
                 if all(abs(fk - m[0]) > 0.02 * fk for m in modes):
@@ -620,7 +621,7 @@ def ssi_cov(
 def _decay_columns(tau: np.ndarray, f: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, ...]:
     wn = 2 * np.pi * f
     wd = wn * np.sqrt(np.maximum(1 - z * z, 1e-12))
-    e = np.exp(-np.outer(tau, z * wn))
+    e = np.exp(np.minimum(-np.outer(tau, z * wn), 700.0))
     ph = np.outer(tau, wd)
     return wn, wd, e, np.cos(ph), np.sin(ph)
 
@@ -842,7 +843,8 @@ def significant_modes(
     k = f0.size
     basis = np.column_stack([e * co, e * si, np.ones_like(tau)])
     lin = np.linalg.lstsq(basis, np.asarray(y, dtype=float), rcond=None)[0]
-    amp = np.hypot(lin[:k], lin[k : 2 * k])
+    # RMS of each mode over the segment (not its start value: a decay's weight is its energy)
+    amp = np.hypot(lin[:k], lin[k : 2 * k]) * np.sqrt(np.mean(e * e, axis=0))
     order = np.argsort(-amp)
     chosen = [i for i in order[:max_modes] if amp[i] >= rel * amp[order[0]]]
     if keep is not None:
@@ -889,8 +891,14 @@ def analyse_free_decay(
     target = int(np.argmin([abs(m[0] - f_ssi) for m in modes]))
     # start the target from SSI's median (more robust than one order's pole)
     modes = tuple((f_ssi, ssi.estimate.damping_ratio) if i == target else m for i, m in enumerate(modes))
+
+    def near(fit):
+        return np.isfinite(fit.frequency_hz) and abs(fit.frequency_hz - f_ssi) < 0.05 * f_ssi
+
     fit = free_decay_fit(t, y, modes, target=target)
-    if not (np.isfinite(fit.frequency_hz) and abs(fit.frequency_hz - f_ssi) < 0.05 * f_ssi):
+    if not near(fit):  # a spurious companion mode can take the fit away: the target alone
+        fit = free_decay_fit(t, y, (modes[target],), target=0)
+    if not near(fit):
         raise InputError(f"the free-decay fit did not converge near SSI's {f_ssi:.4g} Hz", field="segment")
     return ssi, fit
 
