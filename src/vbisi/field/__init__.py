@@ -66,7 +66,8 @@ Modules
 - :mod:`vbisi.field.stationary`: stationary segment detection and tilt.
 - :mod:`vbisi.field.track`: GPS track fit, axle delays, axle positions.
 - :mod:`vbisi.field.crossings`: crossing detection and the preprocessing pipeline.
-- :mod:`vbisi.field.modal`: bridge frequency from accelerations measured on the bridge.
+- :mod:`vbisi.field.modal`: the bridge's modal analysis from accelerations measured on it (SSI,
+  free-decay fit, records combined, coupled bridge-vehicle frequencies; docs/modal.md).
 - :mod:`vbisi.field.synth`: a simulated crossing -> raw logs, and its truth on a run's clock.
 """
 
@@ -106,9 +107,25 @@ from vbisi.field.logs import (
 )
 from vbisi.field.modal import (
     BridgeFrequency,
+    BridgeModalSummary,
+    BridgeRecordAnalysis,
+    CombinedEstimate,
+    ModalEstimate,
+    SSIResult,
+    StabilisationDiagram,
+    analyse_bridge_record,
+    analyse_free_decay,
     bridge_frequency,
     bridge_midspan_acceleration,
+    combine_estimates,
+    combine_records,
+    coupled_frequencies,
+    free_decay_fit,
     free_vibration_segment,
+    significant_modes,
+    ssi_cov,
+    ssi_hankel,
+    vehicle_frequency_shift,
 )
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.synth import _random_rotation_with_tilt as _random_rotation_with_tilt  # used by tests
@@ -135,35 +152,51 @@ __all__ = [
     "AxleDelays",
     "BridgeFrequency",
     "BridgeLog",
+    "BridgeModalSummary",
+    "BridgeRecordAnalysis",
     "BridgeSite",
+    "CombinedEstimate",
     "CrossingWindow",
     "FieldRun",
     "GpsLog",
+    "ModalEstimate",
     "PreprocessOptions",
     "PreprocessResult",
     "RawSession",
+    "SSIResult",
     "SensorLog",
+    "StabilisationDiagram",
     "SynthesisTruth",
     "TrackFit",
     "VehicleSpec",
+    "analyse_bridge_record",
+    "analyse_free_decay",
     "axle_delays",
     "axle_positions",
     "bridge_frequency",
     "bridge_midspan_acceleration",
     "check_clock",
+    "combine_estimates",
+    "combine_records",
     "common_clock",
+    "coupled_frequencies",
     "detect_crossings",
     "detect_stationary",
     "ecef_to_geodetic",
     "enu_to_geodetic",
     "fit_track",
+    "free_decay_fit",
     "free_vibration_segment",
     "geodetic_to_ecef",
     "geodetic_to_enu",
     "preprocess",
     "resample",
+    "significant_modes",
+    "ssi_cov",
+    "ssi_hankel",
     "synthesize_raw",
     "tilt_angles",
     "tilt_rotation",
     "truth_on_clock",
+    "vehicle_frequency_shift",
 ]

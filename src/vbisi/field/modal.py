@@ -1,4 +1,19 @@
-"""Bridge frequency from accelerations measured on the bridge (paper Sec. 6.1)."""
+"""The bridge's modal analysis from accelerations measured on it (paper Sec. 6.1).
+
+- :func:`bridge_frequency`: spectral peak and half-power damping of a free-vibration segment
+  (:func:`free_vibration_segment` detects one from the envelope).
+- :func:`ssi_cov`: covariance-driven stochastic subspace identification with a stabilisation
+  diagram; :func:`free_decay_fit`: least squares of exact damped sinusoids, with standard
+  errors; :func:`analyse_free_decay` chains them.
+- :func:`analyse_bridge_record`: the free and forced segments of one crossing from its entry
+  and exit times (or detected), every estimator on them.
+- :func:`combine_estimates`, :func:`combine_records`: several records -> one estimate with its
+  interval (random-effects mean).
+- :func:`coupled_frequencies`, :func:`vehicle_frequency_shift`: the bridge's frequency with the
+  vehicle on it (forced vs free).
+
+Pure core: arrays in SI units, no I/O. Method and accuracy: docs/modal.md.
+"""
 
 from __future__ import annotations
 
