@@ -121,3 +121,29 @@ def test_config_table_bad_input(tmp_path, table, fragment):
     with pytest.raises(InputError) as e:
         parse_identification(_id_doc(bridge_measurement=table), str(tmp_path / "id.toml"))
     assert fragment in str(e.value)
+
+
+def test_identification_file_wires_the_measurement(paper_case, tmp_path):
+    """identification file -> run_identification -> result.json, as `vbisi identify` does."""
+    import tomllib
+
+    from vbisi.config import identification_template
+    from vbisi.workflows import run_identification, write_identification
+
+    c = paper_case
+    sc = c.crossing.scenario
+    f1 = float(natural_frequencies(sc.beam, 1)[0])
+    (tmp_path / "bf.json").write_text(json.dumps({"f1_hz": f1, "std_hz": 0.002 * f1}))
+    text = identification_template(sc.vehicle, sc.beam, prior_factor=1.1)
+    text += '\n[bridge_measurement]\nfile = "bf.json"\n'
+    data = tomllib.loads(text)
+    data["method"]["max_evaluations"] = 400
+    data["method"]["noise_rms"] = [1e-3] * 4
+    cfg = parse_identification(data, str(tmp_path / "id.toml"))
+    meas, *_ = _field_like(c, 3)
+    result = run_identification(meas, cfg)
+    assert result.extra["bridge_measurement"]["measured_f1_hz"] == pytest.approx(f1)
+    write_identification(tmp_path, result, cfg, "run.csv")
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert doc["bridge_measurement"]["identified_f1_hz"] == pytest.approx(result.frequencies_hz[0])
+    assert doc["config"]["bridge_measurement"]["file"].endswith("bf.json")
