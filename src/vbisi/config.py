@@ -343,7 +343,7 @@ def _wrap(source: str, name: str, build):
 
 
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path | None = None) -> Scenario:
-    """Validate a parsed scenario table (see INTERFACE.md) into a :class:`Scenario`."""
+    """Validate a parsed scenario table (see docs/interface.md) into a :class:`Scenario`."""
     base = Path(".") if base is None else base
     s = _sections(data, source, SCENARIO_SECTIONS)
     v = s["vehicle"]
@@ -512,7 +512,7 @@ METHOD_DEFAULTS: dict[str, Any] = {
 
 @dataclass(frozen=True)
 class IdentificationConfig:
-    """A resolved identification file (INTERFACE.md ``vbisi identify``).
+    """A resolved identification file (docs/interface.md, ``vbisi identify``).
 
     Attributes
     ----------
@@ -526,6 +526,9 @@ class IdentificationConfig:
     kalman : KalmanOptions
     gravity : float
     source : str
+    bridge_measurement : dict or None
+        ``[bridge_measurement]``: ``f1_hz`` and ``std_hz`` (Hz), the bridge's first frequency
+        measured on the bridge (``file``: where they were read from, or None).
     """
 
     known: Any
@@ -534,6 +537,7 @@ class IdentificationConfig:
     kalman: Any
     gravity: float = GRAVITY
     source: str = ""
+    bridge_measurement: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved file as written beside results."""
@@ -555,6 +559,11 @@ class IdentificationConfig:
                 "adaptive": self.kalman.adaptive,
                 "smoother": self.kalman.smoother,
             },
+            **(
+                {}
+                if self.bridge_measurement is None
+                else {"bridge_measurement": dict(self.bridge_measurement)}
+            ),
         }
 
 
@@ -564,7 +573,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     from vbisi.objective import INPUT_METHODS, KALMAN_Q, KALMAN_R, KalmanOptions
     from vbisi.params import Known
 
-    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics"))
+    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics", "bridge_measurement"))
     k = s["known"]
     k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
     n_el = k.integer("elements", minimum=1)
@@ -651,7 +660,48 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         ph = s["physics"]
         ph.check_keys((), ("gravity",))
         gravity = ph.number("gravity", default=GRAVITY, positive=True)
-    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source)
+    bridge = _bridge_measurement(s["bridge_measurement"], source) if "bridge_measurement" in s else None
+    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source, bridge)
+
+
+def _bridge_measurement(sec, source: str) -> dict[str, Any]:
+    """``[bridge_measurement]``: ``f1_hz`` and ``std_hz``, or ``file`` (a bridge-frequency JSON)."""
+    import json
+
+    sec.check_keys((), ("f1_hz", "std_hz", "file"))
+    if "file" in sec.data:
+        if "f1_hz" in sec.data or "std_hz" in sec.data:
+            raise InputError(
+                "give either file or f1_hz and std_hz", source=source, field="bridge_measurement.file"
+            )
+        name = sec.string("file")
+        path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise InputError("file not found", source=str(path)) from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"not a bridge-frequency JSON file ({exc})", source=str(path)) from None
+        if isinstance(doc, dict) and "f1_hz" not in doc and isinstance(doc.get("bridge_frequency"), dict):
+            doc = doc["bridge_frequency"]  # a preprocessed session's summary.json
+        values = {}
+        for key in ("f1_hz", "std_hz"):
+            v = doc.get(key) if isinstance(doc, dict) else None
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+                raise InputError(
+                    f"needs a positive number (from `vbisi bridge-frequency --json`), got {v!r}",
+                    source=str(path),
+                    field=key,
+                )
+            values[key] = float(v)
+        return {**values, "file": str(path)}
+    if "f1_hz" not in sec.data or "std_hz" not in sec.data:
+        raise InputError("needs f1_hz and std_hz (Hz), or file", source=source, field="bridge_measurement")
+    return {
+        "f1_hz": sec.number("f1_hz", positive=True),
+        "std_hz": sec.number("std_hz", positive=True),
+        "file": None,
+    }
 
 
 def load_identification(path: str | Path) -> IdentificationConfig:
@@ -660,11 +710,21 @@ def load_identification(path: str | Path) -> IdentificationConfig:
     return parse_identification(read_toml(path), str(path))
 
 
-def identification_template(vehicle: HalfCar, beam: Beam, *, prior_factor: float = 1.0) -> str:
-    """A commented identification TOML for a known vehicle and bridge (the prior at the values)."""
-    f = prior_factor
-    ei = [v * f for v in beam.EI]
-    ei_text = f"{ei[0]:.6g}" if len(set(beam.EI)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
+def identification_template(
+    vehicle: HalfCar, beam: Beam, *, prior_factor: float = 1.0, prior: np.ndarray | None = None
+) -> str:
+    """A commented identification TOML for a known vehicle and bridge.
+
+    ``[known]`` is exact; ``[prior]`` is ``prior`` (theta, order of
+    :func:`vbisi.params.parameter_names`) when given, else the values times ``prior_factor``.
+    """
+    from vbisi.params import pack, parameter_names
+
+    if prior is None:
+        prior = pack(vehicle, beam) * prior_factor
+    p = dict(zip(parameter_names(beam.n_elements), np.asarray(prior, dtype=float).tolist(), strict=True))
+    ei = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
+    ei_text = f"{ei[0]:.6g}" if len(set(ei)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
     return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
 [known]              # what identification takes as given (paper Sec. 4.5.2)
 M = {vehicle.total_mass:.6g}          # kg, total vehicle mass ms + mu1 + mu2
@@ -673,18 +733,18 @@ length = {beam.length:.6g}       # m, bridge span
 elements = {beam.n_elements}         # beam elements, one EI unknown each
 
 [prior]              # the prior guess of every unknown
-d1 = {vehicle.d1 * f:.6g}           # m
-cs1 = {vehicle.cs1 * f:.6g}        # N s/m
-cs2 = {vehicle.cs2 * f:.6g}
-ks1 = {vehicle.ks1 * f:.6g}         # N/m
-ks2 = {vehicle.ks2 * f:.6g}
-mu1 = {vehicle.mu1 * f:.6g}          # kg
-mu2 = {vehicle.mu2 * f:.6g}
-ku1 = {vehicle.ku1 * f:.6g}        # N/m
-ku2 = {vehicle.ku2 * f:.6g}
-rhoA = {beam.rhoA * f:.6g}       # kg/m
-alpha = {beam.alpha * f:.6g}      # 1/s, Rayleigh C = alpha M + beta K
-beta = {beam.beta * f:.6g}       # s
+d1 = {p["d1"]:.6g}           # m
+cs1 = {p["cs1"]:.6g}        # N s/m
+cs2 = {p["cs2"]:.6g}
+ks1 = {p["ks1"]:.6g}         # N/m
+ks2 = {p["ks2"]:.6g}
+mu1 = {p["mu1"]:.6g}          # kg
+mu2 = {p["mu2"]:.6g}
+ku1 = {p["ku1"]:.6g}        # N/m
+ku2 = {p["ku2"]:.6g}
+rhoA = {p["rhoA"]:.6g}       # kg/m
+alpha = {p["alpha"]:.6g}      # 1/s, Rayleigh C = alpha M + beta K
+beta = {p["beta"]:.6g}       # s
 EI = {ei_text}         # N m^2: one value, or one per element
 
 [method]             # every key optional; these are the defaults (docs/identification.md)

@@ -8,16 +8,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vbisi.bridge import natural_frequencies
 from vbisi.config import RoadSpec, Scenario
 from vbisi.errors import InputError
 from vbisi.io import write_csv, write_json
-from vbisi.simulate import SimulationResult, add_noise, simulate
-from vbisi.vehicle import half_car
+
+if TYPE_CHECKING:
+    from vbisi.simulate import SimulationResult
+
+# The numerical modules (numba, SciPy) are imported inside the functions that use them, so
+# that the command line reads and checks its inputs (and fails on bad ones) without them.
 
 ACC_CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 DOF_NAMES = ("z_s1", "z_s2", "z_u1", "z_u2")
@@ -67,7 +70,7 @@ class Crossing:
     road: Any
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The run.csv columns (INTERFACE.md)."""
+        """The run.csv columns (docs/interface.md)."""
         res = self.result
         cols: dict[str, np.ndarray] = {"t": res.t, "x1": res.x_axles[:, 0], "x2": res.x_axles[:, 1]}
         cols.update({name: self.acc[:, i] for i, name in enumerate(ACC_CHANNELS)})
@@ -76,8 +79,18 @@ class Crossing:
         cols.update({"V1": res.V[:, 0], "V2": res.V[:, 1], "y_mid": res.y_mid})
         return cols
 
+    def measurement(self):
+        """What :func:`vbisi.identify` takes: time, axle positions and measured accelerations."""
+        from vbisi.objective import Measurement
+
+        res = self.result
+        return Measurement(res.t, res.x_axles, self.acc, source="<simulated crossing>")
+
     def truth(self) -> dict[str, Any]:
         """The truth.json document."""
+        from vbisi.bridge import natural_frequencies
+        from vbisi.vehicle import half_car
+
         res = self.result
         return {
             "scenario": self.scenario.to_dict(),
@@ -98,12 +111,15 @@ class Crossing:
 
 def simulate_scenario(scenario: Scenario, callback=None) -> Crossing:
     """Simulate a scenario file's crossing and add its measurement noise."""
+    from vbisi.simulate import add_noise, simulate
+    from vbisi.vehicle import half_car
+
     run, vehicle = scenario.run, scenario.vehicle
     D = vehicle.wheelbase
     path = run.path(D)
     road = build_road(scenario.road, run.x_start - D, float(path.x[-1]))
     matrices = half_car(vehicle, run.gravity)
-    result: SimulationResult = simulate(
+    result = simulate(
         matrices,
         scenario.beam,
         road,
@@ -131,11 +147,12 @@ def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
 
 
 def read_measurement(path: str | Path):
-    """A run CSV (INTERFACE.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
+    """A run CSV (docs/interface.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
     from vbisi.io import RUN_REQUIRED, read_csv_columns
-    from vbisi.objective import Measurement
 
     cols = read_csv_columns(path, RUN_REQUIRED)
+    from vbisi.objective import Measurement  # after the read: a bad file fails fast
+
     acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
     x = np.column_stack([cols["x1"], cols["x2"]])
     return Measurement(cols["t"], x, acc, source=str(path))
@@ -160,11 +177,24 @@ def make_objective(measurement, config):
 
 def run_identification(measurement, config, callback=None, *, start=None):
     """Identify one measured crossing with the settings of an identification file."""
+    import time
+
     from vbisi.identify import identify
 
     objective = make_objective(measurement, config)
     m = config.method
-    return identify(
+    # One evaluation at the prior first: it compiles (first run) or loads the numba kernels,
+    # so that the result's wall_s is the identification's own time; warmup_s is kept apart.
+    t0 = time.perf_counter()
+    try:
+        objective.residual(config.prior)
+        if hasattr(objective, "residuals"):
+            objective.residuals(np.asarray(config.prior)[None, :])
+    except InputError:
+        pass  # an infeasible prior: identify() says so
+    objective.nfev = 0
+    warmup_s = time.perf_counter() - t0
+    result = identify(
         objective,
         config.prior,
         optimizer=m["optimizer"],
@@ -179,11 +209,22 @@ def run_identification(measurement, config, callback=None, *, start=None):
         if m["noise_rms"] is None
         else (m["noise_rms"] if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
+        frequency_measurement=None
+        if getattr(config, "bridge_measurement", None) is None
+        else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
     )
+    result.extra["warmup_s"] = warmup_s
+    return result
 
 
-def result_document(result, config=None, source: str | None = None) -> dict[str, Any]:
-    """The result.json document (INTERFACE.md), with vbisi's extra keys."""
+def result_document(result, config=None, source: str | list[str] | None = None) -> dict[str, Any]:
+    """The result.json document (docs/interface.md), with vbisi's extra keys.
+
+    ``source`` is the run identified, or the list of runs of a joint estimate (then ``run`` is
+    that list and ``joint`` says how many).
+    """
+    from vbisi.vehicle import half_car
+
     vm = half_car(result.vehicle)
     doc: dict[str, Any] = {
         "parameters": result.params,
@@ -199,16 +240,29 @@ def result_document(result, config=None, source: str | None = None) -> dict[str,
         "start": dict(zip(result.names, np.asarray(result.start).tolist(), strict=True)),
         "vehicle_frequencies_hz": vm.natural_frequencies().tolist(),
     }
+    extra = getattr(result, "extra", None) or {}
+    doc["noise_model"] = extra.get("noise")  # the noise level used ("auto": the one found)
+    doc["warmup_s"] = extra.get("warmup_s")  # compilation / cache loading before wall_s
     if getattr(result, "uncertainty", None) is not None:
         doc["uncertainty"] = result.uncertainty
+    bm = (getattr(result, "extra", None) or {}).get("bridge_measurement")
+    if bm is not None:  # measured and identified f1 side by side
+        ident = (doc.get("uncertainty") or {}).get("f1_hz") or {}
+        doc["bridge_measurement"] = {
+            **bm,
+            "identified_ci95_hz": ident.get("ci95"),
+            "difference_sigma": (bm["identified_f1_hz"] - bm["measured_f1_hz"]) / bm["measured_std_hz"],
+        }
     if source is not None:
-        doc["run"] = source
+        doc["run"] = source if isinstance(source, str) else [str(s) for s in source]
+        if not isinstance(source, str):
+            doc["joint"] = {"n_runs": len(source)}
     if config is not None:
         doc["config"] = config.to_dict()
     return doc
 
 
-def write_identification(out: Path, result, config=None, source: str | None = None) -> list[Path]:
+def write_identification(out: Path, result, config=None, source: str | list[str] | None = None) -> list[Path]:
     """Write result.json, road.csv and bridge.csv into ``out`` (each atomically)."""
     files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
     write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
