@@ -289,12 +289,6 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
 
     vertical = np.empty((t.size, 4))
     level_still, horizontal = [], []
-    # the lines are fitted clear of the segment's ends: a vehicle that starts gently (or
-    # stops) already excites its axle hop while the detector still reads it as standing
-    # (trimmed on a side where the record goes on, by a fifth of the segment)
-    trim, edge = (i1 - i0) // 5, round(1.5 * opts.rate)
-    j0 = i0 if i0 <= edge else i0 + trim
-    j1 = i1 if i1 >= t.size - edge else i1 - trim
     sensors: dict[str, dict[str, Any]] = {}
     for j, (r, log) in enumerate(zip(ROLES, logs, strict=True)):
         f_mean = acc[r][i0:i1].mean(axis=0)
@@ -310,7 +304,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         rot = tilt_rotation(f_mean)
         level = rot.apply(acc[r])
         vertical[:, j] = level[:, 2] - g_read
-        level_still.append(level[j0:j1])
+        level_still.append(level[i0:i1])
         horizontal.append(level[:, :2])
         sensors[r] = {
             "file": log.source,
@@ -328,7 +322,10 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         # the lines common to every sensor's three axes while standing still (engine idling),
         # searched inside every sensor's own band, extrapolated and subtracted
         top = min(0.35 * min(log.rate for log in logs), 0.45 * opts.rate)
-        lines = fit_lines(t[j0:j1], np.concatenate(level_still, axis=1), band=(1.0, top))
+        # (on the whole segment: lines closer than a bin, as an engine line next to the axle
+        # hop, need its length; trimming the segment's end where a gentle start already
+        # excites the axle hop cost more than it gained on the independent generator)
+        lines = fit_lines(t[i0:i1], np.concatenate(level_still, axis=1), band=(1.0, top))
         if lines.hz.size:
             vertical -= lines.evaluate(t)[:, 2::3]
             amp = lines.amplitude()[:, 2::3]
