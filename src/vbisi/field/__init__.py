@@ -40,8 +40,15 @@ Processing chain (:func:`preprocess`)
    :meth:`scipy.spatial.transform.Rotation.align_vectors`). The vertical acceleration is the
    rotated z component minus that mean's magnitude (gravity removal, which also absorbs the
    sensor's z bias); optionally each run's mean is removed as well (the paper's "average
-   zeroing", ``demean``; off by default), and narrow lines can be notched out (``notch_hz``;
-   none by default: an engine line is real vibration).
+   zeroing", ``demean``; off by default). The narrow lines present at standstill (an idling
+   engine's) are measured there in every sensor's three levelled axes and subtracted from the
+   whole record as coherent sinusoids (:func:`fit_lines`, ``engine_lines``; unlike a notch
+   this keeps the vehicle's own response at an engine line at the axle-hop frequency), and
+   lines can also be notched out (``notch_hz``; none by default).
+   **GPS latency** (:func:`gps_latency`, ``gps_latency``): the levelled horizontal
+   accelerations, integrated from standstill, are matched to the GPS speed; the receiver's
+   delay is taken out of the fix times (where it exceeds twice its standard error) and the
+   track fitted again.
 6. **Axle delays** (:func:`axle_delays`, ``axle_delay``): in each crossing the rear axle's
    acceleration is the front's delayed by the time the vehicle takes to cover the wheelbase;
    windowed cross-correlation measures that delay to a fraction of a millisecond, and the
@@ -63,6 +70,7 @@ Modules
 - :mod:`vbisi.field.logs`: the session's data containers (sensor, GPS and bridge logs, bridge
   site, vehicle specification, preprocessing options, synthesis truth, raw session).
 - :mod:`vbisi.field.clock`: common clock and resampling.
+- :mod:`vbisi.field.lines`: engine lines measured at standstill.
 - :mod:`vbisi.field.stationary`: stationary segment detection and tilt.
 - :mod:`vbisi.field.track`: GPS track fit, axle delays, axle positions.
 - :mod:`vbisi.field.crossings`: crossing detection and the preprocessing pipeline.
@@ -90,6 +98,7 @@ from vbisi.field.geodesy import (
     geodetic_to_ecef,
     geodetic_to_enu,
 )
+from vbisi.field.lines import Lines, fit_lines
 from vbisi.field.logs import (
     CHANNELS,
     GPS_GAP_FACTOR,
@@ -135,10 +144,12 @@ from vbisi.field.synth import (
 )
 from vbisi.field.track import (
     AxleDelays,
+    Latency,
     TrackFit,
     axle_delays,
     axle_positions,
     fit_track,
+    gps_latency,
 )
 
 __all__ = [
@@ -159,6 +170,8 @@ __all__ = [
     "CrossingWindow",
     "FieldRun",
     "GpsLog",
+    "Latency",
+    "Lines",
     "ModalEstimate",
     "PreprocessOptions",
     "PreprocessResult",
@@ -184,11 +197,13 @@ __all__ = [
     "detect_stationary",
     "ecef_to_geodetic",
     "enu_to_geodetic",
+    "fit_lines",
     "fit_track",
     "free_decay_fit",
     "free_vibration_segment",
     "geodetic_to_ecef",
     "geodetic_to_enu",
+    "gps_latency",
     "preprocess",
     "resample",
     "significant_modes",

@@ -345,10 +345,10 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         lat = gps_latency(t, np.concatenate(horizontal, axis=1), (i0, i1), session.gps, track.along)
         if math.isfinite(lat.sigma):
             # taken out only where the data tell it from zero (2 standard errors)
-            applied = abs(lat.tau) > 2.0 * lat.sigma
+            applied = bool(abs(lat.tau) > 2.0 * lat.sigma)
             latency = {
-                "s": lat.tau if applied else 0.0,
-                "measured_s": lat.tau,
+                "s": float(lat.tau) if applied else 0.0,
+                "measured_s": float(lat.tau),
                 "sigma_s": lat.sigma,
                 "estimated": True,
                 "applied": applied,

@@ -489,4 +489,4 @@ def gps_latency(
             tau += 0.005 * 0.5 * (c0 - c2) / (c0 - 2 * c1 + c2)
             s2 = c1 / max(tg.size - 2 - extra, 1)
             sigma = math.sqrt(2 * s2 / curv)
-    return Latency(tau, sigma, int(tg.size), math.sqrt(cost[i] / tg.size))
+    return Latency(float(tau), sigma, int(tg.size), math.sqrt(float(cost[i]) / tg.size))
