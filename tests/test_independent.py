@@ -274,14 +274,18 @@ def test_raw_session_preprocesses(tmp_path):
     for role, st in truth["sensors"].items():  # tilts recovered from the stationary segment
         assert summary["sensors"][role]["tilt_deg"] == pytest.approx(st["tilt_deg"], abs=0.3)
         assert summary["sensors"][role]["rate_hz"] == pytest.approx(st["rate_hz"], rel=1e-6)
-    # the preprocessed positions carry the injected GPS bias and latency (nothing else big)
+    # the preprocessed positions carry the injected GPS bias and what is left of the latency
+    # (nothing else big)
     c = summary["crossings"][0]
     run = np.genfromtxt(tmp_path / "pre" / "crossing_01" / "run.csv", delimiter=",", names=True)
     t_sim = c["t_start"] + run["t"] - truth["timeline"]["t_move"]
     x_true = np.interp(t_sim, res.t, res.x_axles[:, 0])
     v_true = np.interp(t_sim, res.t, res.v_axles[:, 0])
     g = truth["gps"]
-    expected = np.mean(g["bias_range"]) - np.mean(v_true) * g["latency_s"]
+    # (preprocess measures the latency against the accelerometers and takes it out)
+    lat = summary["gps"]["latency"]
+    assert lat["measured_s"] == pytest.approx(g["latency_s"], abs=0.06)
+    expected = np.mean(g["bias_range"]) - np.mean(v_true) * (g["latency_s"] - lat["s"])
     err = run["x1"] - x_true
     assert abs(np.mean(err) - expected) < 0.6, (np.mean(err), expected)
     assert np.std(err) < 0.5
