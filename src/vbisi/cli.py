@@ -145,13 +145,21 @@ def cmd_identify(args) -> int:
         args,
         f"identified in {result.wall_s:.2f} s ({result.nfev} evaluations, J = {result.fun:.3e}, "
         f"{'converged' if result.success else 'NOT converged'}); first bridge frequency "
-        f"{f1:.3f} Hz; wrote {out}/result.json, road.csv, bridge.csv",
+        f"{f1:.3f} Hz; {_fit_line(result)}; wrote {out}/result.json, road.csv, bridge.csv",
     )
     if args.diagnose:
         from vbisi.diagnose import diagnose_text
 
         print(diagnose_text(make_objective(measurement, config), result.x))
     return 0
+
+
+def _fit_line(result) -> str:
+    """The fit check's verdict for the summary line (docs/interface.md ``fit_quality``)."""
+    fit = result.extra.get("fit")
+    if fit is None:
+        return "fit not checked (no noise level)"
+    return fit.summary()
 
 
 def cmd_validate(args) -> int:
@@ -448,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
     p.add_argument(
         "--optimizer",
-        choices=("least-squares", "nelder-mead", "multistart", "differential-evolution"),
+        choices=("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution"),
         help="override [method] optimizer",
     )
     p.add_argument("--input", choices=("direct", "kalman"), help="override [method] input")
@@ -487,7 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--optimizer",
         default="least-squares",
-        choices=("least-squares", "nelder-mead", "multistart", "differential-evolution"),
+        choices=("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution"),
         help="optimizer (default: vbisi's least-squares; the paper used nelder-mead with 1000 updates)",
     )
     p.add_argument("--max-evaluations", type=int, default=20000, help="evaluation budget per case")

@@ -2,7 +2,12 @@
 
 One front door, :func:`identify`, dispatching on ``optimizer``:
 
-- ``"least-squares"`` (default): :func:`scipy.optimize.least_squares` (trust-region reflective)
+- ``"robust"`` (default): ``"least-squares"`` from the start; when its misfit is more than the
+  propagated noise explains (or no noise level is known), two more least-squares runs, one
+  from the bridge screen of :mod:`vbisi.projection` (the vehicle by variable projection on a
+  grid of bridge stiffness and mass scales) and one from a second drawn start; the one with the
+  least MAP cost is kept.
+- ``"least-squares"``: :func:`scipy.optimize.least_squares` (trust-region reflective)
   on the residual vector ``F(R1 - R2)`` in log-parameters relative to the prior, with bounds
   that keep theta feasible. It uses the sum-of-squares structure that Nelder-Mead ignores.
 - ``"nelder-mead"``: the paper's adaptive Nelder-Mead (Gao & Han 2012) on theta / prior, as
@@ -29,8 +34,8 @@ from vbisi.errors import InputError
 from vbisi.objective import BridgeEstimate, Objective, RoadEstimate
 from vbisi.params import Beam, HalfCar, Known, is_feasible, unpack
 
-OPTIMIZERS = ("least-squares", "nelder-mead", "multistart", "differential-evolution")
-DEFAULT_OPTIMIZER = "least-squares"
+OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
+DEFAULT_OPTIMIZER = "robust"
 
 
 @dataclass(frozen=True)
@@ -328,7 +333,11 @@ def identify(
     counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
     kw = {"prior_sigma": prior_sigma, "s2": s2}
-    if optimizer == "least-squares":
+    if optimizer == "robust":
+        theta, fun, nit, ok, msg, extra = _robust(
+            counter, prior, start, known, max_evaluations, start_spread, rng, noise, **kw
+        )
+    elif optimizer == "least-squares":
         theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, max_evaluations, **kw)
     elif optimizer == "nelder-mead":
         theta, fun, nit, ok, msg, extra = _nelder_mead(counter, prior, start, known, max_evaluations, **kw)
@@ -353,8 +362,11 @@ def identify(
     theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
     vehicle, beam = unpack(theta, known)
     unc = None
+    fit = None
     if uncertainty and noise.n_eff > 0:
-        unc = _uncertainty(objective, theta, prior, prior_sigma, noise)
+        unc, fit = _uncertainty(objective, theta, prior, prior_sigma, noise)
+    extra["fit_quality"] = None if fit is None else fit.to_json()
+    extra["fit"] = fit
     extra["noise"] = {
         "noise_rms": noise.noise_rms.tolist(),
         "expected_J": noise.expected_J,
@@ -433,28 +445,51 @@ def _derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[f
     return out
 
 
-def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict[str, Any] | None:
-    """Laplace approximation of the posterior of log(theta) at the estimate.
+def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise):
+    """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
 
     Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
     in log-parameters (:func:`vbisi.diagnose.log_jacobian`); without a prior the pseudo-inverse
     of the data term (directions the data do not determine get huge intervals, honestly).
+
+    The residual at the estimate is then tested against the propagated noise
+    (:func:`vbisi.noise.fit_check`, with ``p_eff = tr(J'J / s2 Cov)`` fitted degrees of
+    freedom). When the test rejects, the misfit is not noise: the data term's weight
+    ``1 / s2`` was too large by the Birge ratio ``J / (s2 nu)``, and the posterior is
+    recomputed with ``s2`` scaled by it (the prior's weight unchanged); the intervals widen
+    where the data determined the parameters, not where the prior did.
+
+    Returns
+    -------
+    (dict or None, FitQuality or None)
     """
     from vbisi.diagnose import log_jacobian
+    from vbisi.noise import fit_check
 
     known = objective.known
-    if not np.all(np.isfinite(objective.residual(theta))):
-        return None
+    res = objective.residual(theta)
+    if not np.all(np.isfinite(res)):
+        return None, None
     jac = log_jacobian(objective, theta)
     jac = np.where(np.isfinite(jac), jac, 0.0)  # a column with no finite difference: no information
-    info = jac.T @ jac / noise.s2
+    data_info = jac.T @ jac
+    prior_info = 0.0
     if prior_sigma is not None:
-        info = info + np.diag(1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2)
-    cov = np.linalg.pinv(info, rcond=1e-14, hermitian=True)
+        prior_info = np.diag(1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2)
+    cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
+    p_eff = float(np.trace(data_info @ cov) / noise.s2)
+    fit = None
+    if noise.spectrum is not None:
+        fit = fit_check(res, noise, float(objective.grid[1] - objective.grid[0]), p_eff)
+        if fit.inflation > 1.0:
+            cov = np.linalg.pinv(data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True)
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
     sd = np.minimum(np.sqrt(np.clip(np.diag(cov), 0, None)), 10.0)
-    out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2}
+    out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2, "p_eff": p_eff}
+    if fit is not None:
+        out["fit_quality"] = fit.to_json()
+        out["inflation"] = fit.inflation
     params = {}
     for name, value, s in zip(objective.names, theta, sd, strict=True):
         params[name] = {
@@ -477,7 +512,7 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise) -> dict
         }
     out["f1_hz"] = out["derived"]["f1_hz"]
     out["covariance_log"] = cov.tolist()
-    return out
+    return out, fit
 
 
 def _multistart(
@@ -553,3 +588,51 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, *
         f"DE ({sol.nit} generations) + least squares: {msg}",
         {},
     )
+
+
+def _map_cost(extra: dict, counter: _Counter, theta: np.ndarray, prior, prior_sigma, s2) -> float:
+    """The MAP objective ``J / s2 + |log(theta / prior) / prior_sigma|^2`` (plain J without a prior)."""
+    j = counter.objective(theta)
+    if prior_sigma is None or s2 <= 0:
+        return j
+    p = np.log(theta / prior)
+    return j / s2 + float(np.sum((p / np.broadcast_to(np.asarray(prior_sigma, float), p.shape)) ** 2))
+
+
+def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0):
+    """Least squares from ``start``; when the misfit is not noise, also from two more starts.
+
+    The trigger is the overall chi-square test of :func:`vbisi.noise.fit_check` without the
+    fitted degrees of freedom (``J / s2 > chi2.ppf(0.99, n_eff)``), or no noise level. The
+    extra starts: the bridge screen of :func:`vbisi.projection.screen_bridge` (its vehicle by
+    variable projection) and one more draw around the prior. The least MAP cost wins.
+    """
+    import scipy.stats
+
+    from vbisi.projection import screen_bridge
+
+    kw = {"prior_sigma": prior_sigma, "s2": s2}
+    theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, budget, **kw)
+    runs = [{"start": "given", "fun": fun, "map_cost": _map_cost(extra, counter, theta, prior, prior_sigma, s2)}]
+    best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
+    consistent = s2 > 0 and noise.n_eff > 0 and fun / s2 <= scipy.stats.chi2.ppf(0.99, noise.n_eff)
+    if not consistent:
+        starts = []
+        try:
+            screened, info = screen_bridge(counter.objective, prior)
+            starts.append(("screen", screened))
+        except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
+            info = None
+        starts.append(("drawn", draw_start(prior, spread, rng, known)))
+        for label, s0 in starts:
+            th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, budget, **kw)
+            cost = _map_cost(ex, counter, th, prior, prior_sigma, s2)
+            runs.append({"start": label, "fun": fu, "map_cost": cost})
+            if cost < best[0]:
+                best = (cost, th, fu, ni, o, m, ex)
+        if info is not None:
+            runs[1]["screen"] = info["best"]
+    _, theta, fun, nit, ok, msg, extra = best
+    extra = dict(extra)
+    extra["runs"] = runs
+    return theta, fun, nit, ok, f"robust ({len(runs)} run{'s' * (len(runs) > 1)}): {msg}", extra

@@ -21,12 +21,63 @@ from vbisi._blas import single_threaded
 from vbisi.errors import InputError
 
 
+BAND_EDGE_DROP = 1e3
+"""PSD drop (30 dB) across an edge that marks a channel as band-limited (resampled)."""
+
+MIN_SENSOR_NOISE = 1e-4
+"""m/s^2: the least equivalent white-noise level that counts as a sensor's floor when looking
+for a band edge (MEMS accelerometers of drive-by campaigns have ~1e-3 - 1e-2). A lower floor
+below an apparent edge is the rounding of a simulation, not a resampled sensor."""
+
+MIN_NOISE_BAND_HZ = 60.0
+"""Lowest band edge looked for: below it a vehicle's own response to a band-limited road (which
+ends at the road's top wavenumber times the speed, ~30 Hz at 8 m/s) looks like an edge too."""
+
+
+def band_edge(f: np.ndarray, P: np.ndarray, fs: float) -> float | None:
+    """The frequency above which a channel's PSD falls by more than :data:`BAND_EDGE_DROP`.
+
+    A channel recorded at a lower rate and resampled has no content above its own Nyquist
+    frequency (or above its anti-aliasing filter): its PSD drops there by orders of magnitude.
+    Returns the highest candidate edge (a log grid from :data:`MIN_NOISE_BAND_HZ` to 0.95 Nyquist) where the median
+    PSD over [0.6, 0.9] x edge exceeds the median over everything above 1.05 x edge by the drop
+    while the band below is a floor (its median over [0.3, 0.45] x edge within 3x of that over
+    [0.6, 0.9] x edge; a vehicle response falling into a white floor is no edge); None when the
+    channel has content up to the Nyquist frequency.
+    """
+    nyq = fs / 2
+    best = None
+    if 0.95 * nyq <= MIN_NOISE_BAND_HZ:
+        return None
+    for fe in np.geomspace(MIN_NOISE_BAND_HZ, 0.95 * nyq, 200):
+        below = P[(f >= 0.6 * fe) & (f <= 0.9 * fe)]
+        lower = P[(f >= 0.3 * fe) & (f <= 0.45 * fe)]
+        above = P[(f >= 1.05 * fe) & (f <= 0.98 * nyq)]
+        if below.size < 2 or above.size < 2 or lower.size < 1:
+            continue
+        level = np.median(below)
+        if level > BAND_EDGE_DROP * max(np.median(above), 1e-300) and np.median(lower) < 3 * level:
+            best = float(fe)
+    return best
+
+
 def estimate_noise_rms(acc: np.ndarray, dt: float, band_hz: tuple[float, float] | None = None) -> np.ndarray:
     """White-noise standard deviation of each channel from its high-frequency spectrum.
 
     A vehicle's response has almost no energy far above its axle-hop and the road's
     wavenumbers times speed, so the Welch PSD level there is the sensor noise floor; white
     noise of standard deviation sigma has a one-sided PSD of ``2 sigma^2 dt``.
+
+    A channel resampled from a lower sensor rate (e.g. 200 Hz body sensors on a 1 kHz record)
+    has no floor near the record's Nyquist frequency: its PSD falls off at the sensor's own
+    band edge (:func:`band_edge`). The floor is then read at 30-90 % of that edge, and the value
+    returned is the *equivalent* white noise at the record's rate, ``sqrt(PSD fs / 2)``: the same
+    PSD in the band the objective uses (far below the edge), which is what the propagation of
+    :func:`propagated_noise` needs. (For white noise sigma0 at a sensor rate fs0 that is
+    ``sigma0 sqrt(fs / fs0)``.) A band edge below :data:`MIN_NOISE_BAND_HZ` stops with an
+    :class:`~vbisi.errors.InputError`: the floor can not be told from the vehicle's response
+    there, so the noise level must be given. An edge whose floor is below
+    :data:`MIN_SENSOR_NOISE` is ignored (a simulation's rounding, no sensor).
 
     Parameters
     ----------
@@ -35,23 +86,47 @@ def estimate_noise_rms(acc: np.ndarray, dt: float, band_hz: tuple[float, float] 
     dt : float
         Sample interval, s.
     band_hz : (float, float), optional
-        Frequency band of the estimate; default 30-90 % of the Nyquist frequency.
+        Frequency band of the estimate; default 30-90 % of the Nyquist frequency, or of the
+        channel's band edge.
 
     Returns
     -------
     ndarray, shape (n_channels,)
-        Noise standard deviation, m/s^2 (an upper bound where the band holds real signal).
+        Equivalent white-noise standard deviation at the record's rate, m/s^2 (an upper bound
+        where the band holds real signal).
     """
     acc = np.asarray(acc, dtype=float)
     fs = 1.0 / dt
-    lo, hi = (0.3 * fs / 2, 0.9 * fs / 2) if band_hz is None else band_hz
-    if not 0 < lo < hi <= fs / 2:
-        raise InputError(f"noise band must lie in (0, {fs / 2:g}] Hz, got {lo:g}-{hi:g}", field="noise_band")
     f, P = scipy.signal.welch(acc, fs=fs, nperseg=min(1024, acc.shape[0]), axis=0)
-    sel = (f >= lo) & (f <= hi)
-    if sel.sum() < 2:
-        raise InputError("too few spectral lines in the noise band", field="noise_band")
-    return np.sqrt(np.median(P[sel], axis=0) * fs / 2)
+    if P.ndim == 1:
+        P = P[:, None]
+    out = np.empty(P.shape[1])
+    names = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
+    for j in range(P.shape[1]):
+        if band_hz is None:
+            edge = band_edge(f, P[:, j], fs)
+            if edge is not None:
+                sel = (f >= 0.3 * edge) & (f <= 0.9 * edge)
+                if np.sqrt(np.median(P[sel, j]) * fs / 2) < MIN_SENSOR_NOISE:
+                    edge = None
+            top = fs / 2 if edge is None else edge
+            if top < MIN_NOISE_BAND_HZ:  # pragma: no cover - a record sampled below 120 Hz
+                name = names[j] if j < 4 else f"channel {j}"
+                raise InputError(
+                    f"{name} holds no content above {top:.3g} Hz (resampled from a lower rate?): its "
+                    "noise floor can not be read from the record; give [method] noise_rms",
+                    field="method.noise_rms",
+                )
+            lo, hi = 0.3 * top, 0.9 * top
+        else:
+            lo, hi = band_hz
+        if not 0 < lo < hi <= fs / 2:
+            raise InputError(f"noise band must lie in (0, {fs / 2:g}] Hz, got {lo:g}-{hi:g}", field="noise_band")
+        sel = (f >= lo) & (f <= hi)
+        if sel.sum() < 2:
+            raise InputError("too few spectral lines in the noise band", field="noise_band")
+        out[j] = np.sqrt(np.median(P[sel, j]) * fs / 2)
+    return out
 
 
 @dataclass(frozen=True)
@@ -69,12 +144,16 @@ class NoiseModel:
         periodogram of the samples: a stationary approximation).
     samples : int
         Monte-Carlo samples used.
+    spectrum : ndarray, shape (m // 2 + 1,), optional
+        Averaged periodogram ``E|rfft(e)|^2`` of the noise part of the residual (for
+        :func:`fit_check`).
     """
 
     noise_rms: np.ndarray
     expected_J: float
     n_eff: float
     samples: int
+    spectrum: np.ndarray | None = None
 
     @property
     def s2(self) -> float:
@@ -109,4 +188,141 @@ def propagated_noise(
     expected = float(np.mean(np.sum(E**2, axis=1)))
     S = np.mean(np.abs(np.fft.rfft(E, axis=1)) ** 2, axis=0)
     n_eff = float(S.sum() ** 2 / np.sum(S**2))
-    return NoiseModel(noise_rms, expected, n_eff, samples)
+    return NoiseModel(noise_rms, expected, n_eff, samples, S)
+
+
+FIT_LEVEL = 0.01
+"""Significance level of :func:`fit_check`'s chi-square tests (overall and per band, Bonferroni)."""
+
+
+@dataclass(frozen=True)
+class FitQuality:
+    """Whether the residual at the optimum is what the propagated noise explains.
+
+    Attributes
+    ----------
+    consistent : bool
+        Neither the overall test nor any band's test rejects at :data:`FIT_LEVEL`.
+    ratio : float
+        Birge ratio ``J / (s2 nu)``: the misfit over its noise expectation, ``nu = n_eff - p_eff``
+        degrees of freedom left after the fit (about 1 when the noise explains the misfit).
+    band : tuple of float
+        Wavenumber band (cycles/m, one octave) with the largest misfit ratio.
+    band_ratio : float
+        Residual energy over the noise's expectation in that band.
+    dof : float
+        ``nu``.
+    p_value : float
+        Upper-tail probability of the overall statistic ``J / s2`` under chi-square(nu).
+    bands : list of dict
+        Every band: ``{"band": [lo, hi], "ratio": r, "dof": nu_b, "p_value": p}``.
+    """
+
+    consistent: bool
+    ratio: float
+    band: tuple[float, float]
+    band_ratio: float
+    dof: float
+    p_value: float
+    bands: list
+
+    @property
+    def inflation(self) -> float:
+        """Factor on the posterior covariance: the Birge ratio when the fit is rejected, else 1."""
+        return 1.0 if self.consistent else max(1.0, self.ratio)
+
+    def to_json(self):
+        """``"consistent"``, or ``{status, ratio, band, ...}`` (docs/interface.md, result.json)."""
+        if self.consistent:
+            return "consistent"
+        return {
+            "status": "misfit",
+            "ratio": self.ratio,
+            "band": list(self.band),
+            "band_ratio": self.band_ratio,
+            "dof": self.dof,
+            "p_value": self.p_value,
+            "level": FIT_LEVEL,
+            "intervals_widened_by": float(np.sqrt(self.inflation)),
+        }
+
+    def summary(self) -> str:
+        """One line for the CLI and the report."""
+        if self.consistent:
+            return "fit consistent with the noise"
+        return (
+            f"misfit {self.ratio:.3g}x the noise (worst {self.band[0]:.3g}-{self.band[1]:.3g} cycles/m,"
+            f" {self.band_ratio:.3g}x): intervals widened by {np.sqrt(self.inflation):.3g}"
+        )
+
+
+def fit_check(
+    residual: np.ndarray, noise: NoiseModel, step: float, p_eff: float = 0.0, level: float = FIT_LEVEL
+) -> FitQuality:
+    """Chi-square tests of the residual at the optimum against the propagated noise.
+
+    The overall statistic ``J / s2`` is compared with chi-square(``n_eff - p_eff``) (the fit
+    absorbs about ``p_eff`` of the ``n_eff`` noise degrees of freedom); each octave band of
+    wavenumber with the residual's energy there against the noise's expectation
+    ``sum S_b`` and ``nu_b = (sum S_b)^2 / sum S_b^2`` degrees of freedom, at ``level`` divided
+    by the number of bands.
+
+    Parameters
+    ----------
+    residual : ndarray, shape (m,)
+        The filtered residual at the estimate, m.
+    noise : NoiseModel
+        With its ``spectrum``.
+    step : float
+        Grid step of the residual, m.
+    p_eff : float
+        Effective number of fitted parameters, ``tr(J'J / s2 Cov)``.
+    level : float
+        Significance level.
+
+    Returns
+    -------
+    FitQuality
+    """
+    import scipy.stats
+
+    r = np.asarray(residual, dtype=float)
+    S = noise.spectrum
+    if S is None or S.size != r.size // 2 + 1 or noise.s2 <= 0:
+        raise InputError("the noise model has no spectrum of this residual", field="noise")
+    R = np.abs(np.fft.rfft(r)) ** 2
+    J = float(r @ r)
+    nu = max(noise.n_eff - p_eff, 1.0)
+    stat = J / noise.s2
+    p_all = float(scipy.stats.chi2.sf(stat, nu))
+    k = np.fft.rfftfreq(r.size, step)
+    live = S > 1e-6 * S.max()
+    hi = float(k[live].max()) if live.any() else float(k[-1])
+    lo_live = float(k[live & (k > 0)].min()) if (live & (k > 0)).any() else float(k[1])
+    edges = [hi]
+    while edges[-1] / 2 > lo_live:
+        edges.append(edges[-1] / 2)
+    edges.append(0.0)
+    edges = edges[::-1]
+    bands = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        sel = (k > a) & (k <= b) & live
+        if sel.sum() < 1:
+            continue
+        s_sum = float(S[sel].sum())
+        nu_b = float(s_sum**2 / np.sum(S[sel] ** 2))
+        ratio = float(R[sel].sum() / s_sum)
+        bands.append({"band": [a, b], "ratio": ratio, "dof": nu_b,
+                      "p_value": float(scipy.stats.chi2.sf(ratio * nu_b, nu_b))})  # fmt: skip
+    n_tests = 1 + len(bands)
+    rejected = p_all < level / n_tests or any(bd["p_value"] < level / n_tests for bd in bands)
+    worst = max(bands, key=lambda bd: bd["ratio"]) if bands else {"band": [0.0, hi], "ratio": stat / nu}
+    return FitQuality(
+        consistent=not rejected,
+        ratio=float(stat / nu),
+        band=(float(worst["band"][0]), float(worst["band"][1])),
+        band_ratio=float(worst["ratio"]),
+        dof=float(nu),
+        p_value=p_all,
+        bands=bands,
+    )

@@ -201,6 +201,7 @@ def result_document(result, config=None, source: str | None = None) -> dict[str,
     }
     if getattr(result, "uncertainty", None) is not None:
         doc["uncertainty"] = result.uncertainty
+    doc["fit_quality"] = result.extra.get("fit_quality") if hasattr(result, "extra") else None
     if source is not None:
         doc["run"] = source
     if config is not None:
