@@ -5,7 +5,9 @@ class A road), the identification file's defaults (residual band 2 Hz .. 3 cycle
 prior_sigma 0.12, noise "auto"). Per seed the prior is truth × U(0.75, 1.25) in every parameter
 and the start is drawn around it as ``vbisi identify`` does. Prints per cell the success rate
 (f1 within 0.5 % and the median |identified/true − 1| over the 19 parameters within 1 %) and
-the wall time per identification (one core).
+the wall time per identification (one core). ``--generator independent`` takes the data from
+:mod:`vbisi.independent` (fine mesh, monolithic HHT-alpha, sine road) instead; f1 is then the
+fine mesh's and EI's truth the uniform input value.
 """
 
 from __future__ import annotations
@@ -56,6 +58,18 @@ def crossing(vehicle: HalfCar, beam: Beam, speed: float = 8.1, dt: float = 1e-3,
     return Measurement(res.t, res.x_axles, res.zdd), pack(vehicle, beam)
 
 
+def independent_crossing(vehicle: HalfCar, beam: Beam, speed: float = 8.1, dt: float = 1e-3):
+    """The same crossing from :mod:`vbisi.independent` (monolithic fine-mesh HHT, sine road)."""
+    from vbisi import independent as ind
+
+    road = ind.SineRoad((0.003, 0.0015, 0.0008), (7.3, 2.9, 1.1), (0.3, 1.2, 2.0))
+    x0 = -3.0
+    path = ind.SpeedProfile(x0=x0, v0=speed, x_end=beam.length + vehicle.wheelbase + 10)
+    n = int((beam.length + 3.0 + vehicle.wheelbase - x0) / (speed * dt)) + 1
+    res = ind.simulate_coupled(ind.half_car_model(vehicle), beam, road, path, n, dt)
+    return Measurement(res.t, res.x_axles, res.zdd), pack(vehicle, beam), float(res.bridge_frequencies_hz[0])
+
+
 def objective_for(measurement: Measurement, vehicle: HalfCar, beam: Beam) -> Objective:
     """The identification file's default objective (direct input, 2 Hz .. 3 cycles/m)."""
     return Objective(measurement, Known.from_truth(vehicle, beam), highpass_hz=2.0, lowpass_per_m=3.0)
@@ -75,17 +89,29 @@ def main() -> None:
     parser.add_argument("--bridges", default=",".join(BRIDGES))
     parser.add_argument("--spread", type=float, default=0.25)
     parser.add_argument("--verbose", action="store_true")
+    parser.add_argument(
+        "--generator",
+        choices=("vbisi", "independent"),
+        default="vbisi",
+        help="who simulates the exact data (independent: vbisi.independent, fine mesh)",
+    )
     args = parser.parse_args()
     kw = {} if args.optimizer is None else {"optimizer": args.optimizer}
-    print(f"{'vehicle':<12} {'bridge':<11} {'success':>8} {'f1 err max':>10} {'median max':>10} {'s/crossing':>10}")
+    print(
+        f"{'vehicle':<12} {'bridge':<11} {'success':>8} {'f1 err max':>10} {'median max':>10} "
+        f"{'s/crossing':>10}"
+    )
     for vname in args.vehicles.split(","):
         for bname in args.bridges.split(","):
             vehicle, beam = VEHICLES[vname], BRIDGES[bname]
-            meas, truth = crossing(vehicle, beam)
-            obj = objective_for(meas, vehicle, beam)
-            from vbisi.bridge import natural_frequencies
+            if args.generator == "independent":
+                meas, truth, f1_true = independent_crossing(vehicle, beam)
+            else:
+                from vbisi.bridge import natural_frequencies
 
-            f1_true = natural_frequencies(beam, 1)[0]
+                meas, truth = crossing(vehicle, beam)
+                f1_true = natural_frequencies(beam, 1)[0]
+            obj = objective_for(meas, vehicle, beam)
             ok, efs, meds, walls = 0, [], [], []
             for seed in range(args.seeds):
                 rng = np.random.default_rng(1000 + seed)
@@ -99,7 +125,10 @@ def main() -> None:
                 efs.append(ef)
                 meds.append(med)
                 if args.verbose:
-                    print(f"   seed {seed}: f1 err {ef:.2e} median {med:.2e} nfev {r.nfev} {walls[-1]:.2f} s {r.message[:60]}")
+                    print(
+                        f"   seed {seed}: f1 err {ef:.2e} median {med:.2e} nfev {r.nfev} "
+                        f"{walls[-1]:.2f} s {r.message[:60]}"
+                    )
             print(f"{vname:<12} {bname:<11} {ok:>4}/{args.seeds:<3} {max(efs):>10.2e} {max(meds):>10.2e} "
                   f"{np.median(walls):>10.2f}", flush=True)  # fmt: skip
 

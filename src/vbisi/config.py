@@ -594,7 +594,7 @@ EI = {ei_text}         # N m^2: one value, or one per element
 
 [method]             # every key optional; these are the defaults (docs/identification.md)
 input = "direct"             # or "kalman"
-optimizer = "robust"  # or "least-squares", "nelder-mead" (the paper's), "multistart", "differential-evolution"
+optimizer = "robust"  # or "least-squares", "nelder-mead" (paper), "multistart", "differential-evolution"
 max_evaluations = 20000
 start_spread = 0.2           # start drawn uniformly in prior * (1 +- spread), as in the paper
 seed = 0

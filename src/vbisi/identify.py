@@ -3,10 +3,9 @@
 One front door, :func:`identify`, dispatching on ``optimizer``:
 
 - ``"robust"`` (default): ``"least-squares"`` from the start; when its misfit is more than the
-  propagated noise explains (or no noise level is known), two more least-squares runs, one
-  from the bridge screen of :mod:`vbisi.projection` (the vehicle by variable projection on a
-  grid of bridge stiffness and mass scales) and one from a second drawn start; the one with the
-  least MAP cost is kept.
+  propagated noise explains (or no noise level is known), a second least-squares run from the
+  bridge screen of :mod:`vbisi.projection` (the vehicle by variable projection on a grid of
+  bridge stiffness and mass scales); the one with the least MAP cost is kept.
 - ``"least-squares"``: :func:`scipy.optimize.least_squares` (trust-region reflective)
   on the residual vector ``F(R1 - R2)`` in log-parameters relative to the prior, with bounds
   that keep theta feasible. It uses the sum-of-squares structure that Nelder-Mead ignores.
@@ -482,7 +481,9 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise):
     if noise.spectrum is not None:
         fit = fit_check(res, noise, float(objective.grid[1] - objective.grid[0]), p_eff)
         if fit.inflation > 1.0:
-            cov = np.linalg.pinv(data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True)
+            cov = np.linalg.pinv(
+                data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
+            )
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
     sd = np.minimum(np.sqrt(np.clip(np.diag(cov), 0, None)), 10.0)
@@ -600,12 +601,13 @@ def _map_cost(extra: dict, counter: _Counter, theta: np.ndarray, prior, prior_si
 
 
 def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0):
-    """Least squares from ``start``; when the misfit is not noise, also from two more starts.
+    """Least squares from ``start``; when the misfit is not noise, again from the bridge screen.
 
     The trigger is the overall chi-square test of :func:`vbisi.noise.fit_check` without the
     fitted degrees of freedom (``J / s2 > chi2.ppf(0.99, n_eff)``), or no noise level. The
-    extra starts: the bridge screen of :func:`vbisi.projection.screen_bridge` (its vehicle by
-    variable projection) and one more draw around the prior. The least MAP cost wins.
+    second start is the bridge screen of :func:`vbisi.projection.screen_bridge` (its vehicle by
+    variable projection); the least MAP cost wins. (A third, drawn start was measured not to
+    change any outcome of ``benchmarks/convergence.py`` and cost ~1 s.)
     """
     import scipy.stats
 
@@ -613,7 +615,9 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
 
     kw = {"prior_sigma": prior_sigma, "s2": s2}
     theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, budget, **kw)
-    runs = [{"start": "given", "fun": fun, "map_cost": _map_cost(extra, counter, theta, prior, prior_sigma, s2)}]
+    runs = [
+        {"start": "given", "fun": fun, "map_cost": _map_cost(extra, counter, theta, prior, prior_sigma, s2)}
+    ]
     best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
     consistent = s2 > 0 and noise.n_eff > 0 and fun / s2 <= scipy.stats.chi2.ppf(0.99, noise.n_eff)
     if not consistent:
@@ -623,7 +627,6 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
             starts.append(("screen", screened))
         except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
             info = None
-        starts.append(("drawn", draw_start(prior, spread, rng, known)))
         for label, s0 in starts:
             th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, budget, **kw)
             cost = _map_cost(ex, counter, th, prior, prior_sigma, s2)

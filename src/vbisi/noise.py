@@ -12,6 +12,7 @@ chi-square with ``n_eff`` degrees of freedom.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,6 @@ import scipy.signal
 
 from vbisi._blas import single_threaded
 from vbisi.errors import InputError
-
 
 BAND_EDGE_DROP = 1e3
 """PSD drop (30 dB) across an edge that marks a channel as band-limited (resampled)."""
@@ -38,10 +38,10 @@ def band_edge(f: np.ndarray, P: np.ndarray, fs: float) -> float | None:
     """The frequency above which a channel's PSD falls by more than :data:`BAND_EDGE_DROP`.
 
     A channel recorded at a lower rate and resampled has no content above its own Nyquist
-    frequency (or above its anti-aliasing filter): its PSD drops there by orders of magnitude.
-    Returns the highest candidate edge (a log grid from :data:`MIN_NOISE_BAND_HZ` to 0.95 Nyquist) where the median
-    PSD over [0.6, 0.9] x edge exceeds the median over everything above 1.05 x edge by the drop
-    while the band below is a floor (its median over [0.3, 0.45] x edge within 3x of that over
+    frequency (or its anti-aliasing filter): its PSD drops there by orders of magnitude.
+    Returns the highest candidate edge (a log grid from :data:`MIN_NOISE_BAND_HZ` to 0.95
+    Nyquist) where the median PSD over [0.6, 0.9] x edge exceeds the median over everything
+    above 1.05 x edge by the drop while the band below is a floor (its median over [0.3, 0.45] x edge within 3x of that over
     [0.6, 0.9] x edge; a vehicle response falling into a white floor is no edge); None when the
     channel has content up to the Nyquist frequency.
     """
@@ -70,7 +70,7 @@ def estimate_noise_rms(acc: np.ndarray, dt: float, band_hz: tuple[float, float] 
 
     A channel resampled from a lower sensor rate (e.g. 200 Hz body sensors on a 1 kHz record)
     has no floor near the record's Nyquist frequency: its PSD falls off at the sensor's own
-    band edge (:func:`band_edge`). The floor is then read at 30-90 % of that edge, and the value
+    band edge (:func:`band_edge`). The floor is then read at 30-60 % of that edge, and the value
     returned is the *equivalent* white noise at the record's rate, ``sqrt(PSD fs / 2)``: the same
     PSD in the band the objective uses (far below the edge), which is what the propagation of
     :func:`propagated_noise` needs. (For white noise sigma0 at a sensor rate fs0 that is
@@ -106,7 +106,7 @@ def estimate_noise_rms(acc: np.ndarray, dt: float, band_hz: tuple[float, float] 
         if band_hz is None:
             edge = band_edge(f, P[:, j], fs)
             if edge is not None:
-                sel = (f >= 0.3 * edge) & (f <= 0.9 * edge)
+                sel = (f >= 0.3 * edge) & (f <= 0.6 * edge)
                 if np.sqrt(np.median(P[sel, j]) * fs / 2) < MIN_SENSOR_NOISE:
                     edge = None
             top = fs / 2 if edge is None else edge
@@ -117,11 +117,15 @@ def estimate_noise_rms(acc: np.ndarray, dt: float, band_hz: tuple[float, float] 
                     "noise floor can not be read from the record; give [method] noise_rms",
                     field="method.noise_rms",
                 )
-            lo, hi = 0.3 * top, 0.9 * top
+            # Below a band edge the interpolation that resampled the channel droops towards
+            # the edge (a cubic spline by ~2 dB at 80 % of it): read the floor at 30-60 % there.
+            lo, hi = (0.3 * top, 0.9 * top) if edge is None else (0.3 * top, 0.6 * top)
         else:
             lo, hi = band_hz
         if not 0 < lo < hi <= fs / 2:
-            raise InputError(f"noise band must lie in (0, {fs / 2:g}] Hz, got {lo:g}-{hi:g}", field="noise_band")
+            raise InputError(
+                f"noise band must lie in (0, {fs / 2:g}] Hz, got {lo:g}-{hi:g}", field="noise_band"
+            )
         sel = (f >= lo) & (f <= hi)
         if sel.sum() < 2:
             raise InputError("too few spectral lines in the noise band", field="noise_band")
@@ -305,7 +309,7 @@ def fit_check(
     edges.append(0.0)
     edges = edges[::-1]
     bands = []
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
+    for a, b in itertools.pairwise(edges):
         sel = (k > a) & (k <= b) & live
         if sel.sum() < 1:
             continue

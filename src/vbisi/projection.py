@@ -196,7 +196,8 @@ def screen_bridge(
     -------
     theta : ndarray, shape (12 + Ne,)
         The grid point with the least projected J, its vehicle from the projection (values
-        the data do not fix, or implausible ones, left at the prior).
+        the data do not fix, or implausible ones, left at the prior) or the prior's vehicle,
+        whichever gives the smaller J there.
     info : dict
         ``grid`` (the J of every point, stiffness x mass), ``best`` (its factors), ``J``.
     """
@@ -216,9 +217,12 @@ def screen_bridge(
                 best = (J, veh, (float(ks), float(ms)))
     J, veh, (ks, ms) = best
     theta = prior.copy()
-    theta[:9] = _repair(veh, prior, known)
     theta[9] *= ms
     theta[12:] *= ks
-    if not is_feasible(theta, known):  # pragma: no cover - _repair keeps it feasible
-        theta[:9] = prior[:9]
+    # The projected vehicle where it is plausible, else the prior's; whichever fits better
+    # (values the projection had to repair can leave it worse than the prior's vehicle).
+    projected = theta.copy()
+    projected[:9] = _repair(veh, prior, known)
+    if is_feasible(projected, known) and objective(projected) <= objective(theta):
+        theta = projected
     return theta, {"grid": grid.tolist(), "best": [ks, ms], "J": J}
