@@ -41,9 +41,10 @@ def band_edge(f: np.ndarray, P: np.ndarray, fs: float) -> float | None:
     frequency (or its anti-aliasing filter): its PSD drops there by orders of magnitude.
     Returns the highest candidate edge (a log grid from :data:`MIN_NOISE_BAND_HZ` to 0.95
     Nyquist) where the median PSD over [0.6, 0.9] x edge exceeds the median over everything
-    above 1.05 x edge by the drop while the band below is a floor (its median over [0.3, 0.45] x edge within 3x of that over
-    [0.6, 0.9] x edge; a vehicle response falling into a white floor is no edge); None when the
-    channel has content up to the Nyquist frequency.
+    above 1.05 x edge by the drop while the band below is a floor (its median over
+    [0.3, 0.45] x edge within 3x of that over [0.6, 0.9] x edge; a vehicle response falling
+    into a white floor is no edge); None when the channel has content up to the Nyquist
+    frequency.
     """
     nyq = fs / 2
     best = None
