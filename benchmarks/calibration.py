@@ -37,7 +37,8 @@ def main() -> None:
                 m = dataclasses.replace(meas, acc=meas.acc + rng.standard_normal(meas.acc.shape) * std)
                 prior = truth * rng.uniform(0.8, 1.2, truth.size)
                 prior[0] = min(prior[0], 0.95 * vehicle.wheelbase)
-                r = identify(objective_for(m, vehicle, beam), prior, rng=seed, prior_sigma=0.12, noise_rms=std)
+                obj = objective_for(m, vehicle, beam)
+                r = identify(obj, prior, rng=seed, prior_sigma=0.12, noise_rms=std)
                 u = r.uncertainty
                 flag = r.extra["fit_quality"] != "consistent"
                 flagged += flag
@@ -53,11 +54,16 @@ def main() -> None:
                         far_flagged += flag
                 lo, hi = u["f1_hz"]["ci95"]
                 f1_hits += lo <= f1 <= hi
-                print(f"{vname:<12} {bname:<11} seed {seed}: f1 {r.frequencies_hz[0] / f1 - 1:+.2%} "
-                      f"[{lo / f1 - 1:+.2%}, {hi / f1 - 1:+.2%}] fit {'flag' if flag else 'ok'}", flush=True)  # fmt: skip
-    print(f"noise {args.noise:.0%}: coverage {hits}/{total} = {hits / total:.3f} of (parameter, session) pairs; "
-          f"f1 {f1_hits}/{sessions}; flagged {flagged}/{sessions}; misses > 2 widths {far} "
-          f"({far_flagged} flagged)")  # fmt: skip
+                ef = r.frequencies_hz[0] / f1 - 1
+                band = f"[{lo / f1 - 1:+.2%}, {hi / f1 - 1:+.2%}]"
+                print(
+                    f"{vname:<12} {bname:<11} seed {seed}: f1 {ef:+.2%} {band} fit {'flag' if flag else 'ok'}"
+                )
+    print(
+        f"noise {args.noise:.0%}: coverage {hits}/{total} = {hits / total:.3f} of (parameter, session) "
+        f"pairs; f1 {f1_hits}/{sessions}; flagged {flagged}/{sessions}; misses > 2 widths {far} "
+        f"({far_flagged} flagged)"
+    )
 
 
 if __name__ == "__main__":

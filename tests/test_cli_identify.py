@@ -112,7 +112,7 @@ def test_identify_bad_runs_exit_2_and_write_nothing(run_dir, tmp_path, capsys, h
             "prior.cs2: missing required key",
         ),
         (lambda t: t.replace("[known]", "[known]\nspeed = 3"), "known.speed: unknown key"),
-        (lambda t: t.replace('optimizer = "least-squares"', 'optimizer = "magic"'), "method.optimizer"),
+        (lambda t: t.replace('optimizer = "robust"', 'optimizer = "magic"'), "method.optimizer"),
         (lambda t: t + "\n[extra]\n", "unknown section [extra]"),
     ],
 )

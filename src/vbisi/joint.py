@@ -47,7 +47,8 @@ from vbisi.signals import ResidualFilter, interpolation_matrix, uniform_grid
 __all__ = ["JointObjective", "JointResult", "identify_joint", "run_statistics"]
 
 N_VEHICLE = len(VEHICLE_UNKNOWNS)
-JOINT_OPTIMIZERS = ("least-squares", "nelder-mead")
+JOINT_OPTIMIZERS = ("robust", "least-squares", "nelder-mead")
+"""``"robust"`` is least squares here: the bridge screen of :mod:`vbisi.projection` is per crossing."""
 """Optimizers :func:`identify_joint` offers (those of :mod:`vbisi.identify` for one problem)."""
 
 
@@ -410,8 +411,8 @@ def identify_joint(
     joint : JointObjective
     prior : ndarray, shape (12 + Ne,) or (n_parameters,)
         The prior guess: one single-run vector (used for every run) or a joint vector.
-    optimizer : {"least-squares", "nelder-mead"}
-        As in :func:`vbisi.identify.identify` (:data:`JOINT_OPTIMIZERS`).
+    optimizer : {"robust", "least-squares", "nelder-mead"}
+        As in :func:`vbisi.identify.identify` (:data:`JOINT_OPTIMIZERS`; "robust" is least squares).
     start : ndarray, shape (n_parameters,), optional
         The start; by default drawn in ``prior * (1 +- start_spread)`` with ``rng`` (the
         shared entries once, each run's vehicle entries per run).
@@ -480,7 +481,7 @@ def identify_joint(
         joint, s2, noise_info = _noise_weighted(joint, prior, noise_rms, rng, noise_samples)
         n_eff = float(sum(r["n_eff"] for r in noise_info))
     counter = _Counter(joint, callback)  # type: ignore[arg-type]
-    solve = _least_squares if optimizer == "least-squares" else _nelder_mead
+    solve = _nelder_mead if optimizer == "nelder-mead" else _least_squares
     theta, fun, nit, ok, msg, extra = solve(
         counter, prior, start, joint.known, max_evaluations, prior_sigma=prior_sigma, s2=s2
     )
