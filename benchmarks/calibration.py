@@ -1,10 +1,20 @@
-"""Interval calibration on noisy crossings: ``python benchmarks/calibration.py [--seeds N] [--noise F]``.
+"""Interval calibration and the fit check: ``python benchmarks/calibration.py [--seeds N] [--case C]``.
 
 Four vehicles on the 30 m and 20 m bridges (vbisi's simulation), white noise of ``F`` times each
-channel's RMS (known to the estimator), prior truth × U(0.8, 1.2), the default estimator. Prints
-the share of (parameter, session) pairs and of the f1 values whose 95 % interval holds the
-truth, the fit-quality flags, and every interval that misses the truth by more than two widths
-(with whether it came with a flag).
+channel's RMS (known to the estimator), prior truth × U(0.8, 1.2), the default estimator. Each
+(vehicle, bridge, seed) session draws its own noise and prior (seeded by all three, so sessions
+are independent). ``--case`` adds a misfit the noise cannot explain:
+
+- ``noise`` (default): none (the model is right): every flag is a false alarm;
+- ``bias``: both axle positions 0.36 m ahead of the truth (a GPS bias);
+- ``span``: the identification told a span 2 % longer than the simulated one;
+- ``resample``: the body channels sampled at 200 Hz and linearly interpolated to the record's
+  1 kHz (noise added after, so its level stays right).
+
+Prints per session the f1 error and interval and the verdict, then the share of flagged
+sessions (with its count), the share of (parameter, session) pairs and of the f1 values whose
+95 % interval holds the truth, and the intervals that miss the truth by more than two widths
+(with whether they came with a flag).
 """
 
 from __future__ import annotations
@@ -14,9 +24,30 @@ import dataclasses
 
 import numpy as np
 
-from convergence import BRIDGES, VEHICLES, crossing, objective_for
+from convergence import BRIDGES, VEHICLES, crossing
 from vbisi.bridge import natural_frequencies
 from vbisi.identify import identify
+from vbisi.objective import Measurement, Objective
+from vbisi.params import Known
+
+CASES = ("noise", "bias", "span", "resample")
+
+
+def session(meas: Measurement, vehicle, beam, truth, case: str, noise: float, rng):
+    """The measurement and objective of one session with ``case``'s misfit."""
+    acc = meas.acc.copy()
+    if case == "resample":
+        t = meas.t
+        for j in (0, 1):
+            acc[:, j] = np.interp(t, t[::5], acc[::5, j])
+    std = noise * meas.acc.std(axis=0)
+    acc = acc + rng.standard_normal(acc.shape) * std
+    x = meas.x + 0.36 if case == "bias" else meas.x
+    m = Measurement(meas.t, x, acc)
+    known = Known.from_truth(vehicle, beam)
+    if case == "span":
+        known = dataclasses.replace(known, length=known.length * 1.02)
+    return Objective(m, known, highpass_hz=2.0, lowpass_per_m=3.0), std
 
 
 def main() -> None:
@@ -24,20 +55,19 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--noise", type=float, default=0.03)
     parser.add_argument("--bridges", default="30m-3Hz,20m-6Hz")
+    parser.add_argument("--case", choices=CASES, default="noise")
     args = parser.parse_args()
     hits = total = f1_hits = sessions = flagged = far = far_flagged = 0
-    for vname, vehicle in VEHICLES.items():
-        for bname in args.bridges.split(","):
+    for iv, (vname, vehicle) in enumerate(VEHICLES.items()):
+        for ib, bname in enumerate(args.bridges.split(",")):
             beam = BRIDGES[bname]
             meas, truth = crossing(vehicle, beam)
             f1 = natural_frequencies(beam, 1)[0]
             for seed in range(args.seeds):
-                rng = np.random.default_rng(seed)
-                std = args.noise * meas.acc.std(axis=0)
-                m = dataclasses.replace(meas, acc=meas.acc + rng.standard_normal(meas.acc.shape) * std)
+                rng = np.random.default_rng([seed, iv, ib])
+                obj, std = session(meas, vehicle, beam, truth, args.case, args.noise, rng)
                 prior = truth * rng.uniform(0.8, 1.2, truth.size)
                 prior[0] = min(prior[0], 0.95 * vehicle.wheelbase)
-                obj = objective_for(m, vehicle, beam)
                 r = identify(obj, prior, rng=seed, prior_sigma=0.12, noise_rms=std)
                 u = r.uncertainty
                 flag = r.extra["fit_quality"] != "consistent"
@@ -56,13 +86,16 @@ def main() -> None:
                 f1_hits += lo <= f1 <= hi
                 ef = r.frequencies_hz[0] / f1 - 1
                 band = f"[{lo / f1 - 1:+.2%}, {hi / f1 - 1:+.2%}]"
+                fq = r.extra["fit"]
                 print(
-                    f"{vname:<12} {bname:<11} seed {seed}: f1 {ef:+.2%} {band} fit {'flag' if flag else 'ok'}"
+                    f"{vname:<12} {bname:<11} seed {seed}: f1 {ef:+.2%} {band} misfit {fq.ratio:5.2f} "
+                    f"p {fq.p_value:.3f} {'flag' if flag else 'ok'} {r.wall_s:.2f} s",
+                    flush=True,
                 )
     print(
-        f"noise {args.noise:.0%}: coverage {hits}/{total} = {hits / total:.3f} of (parameter, session) "
-        f"pairs; f1 {f1_hits}/{sessions}; flagged {flagged}/{sessions}; misses > 2 widths {far} "
-        f"({far_flagged} flagged)"
+        f"case {args.case}, noise {args.noise:.0%}: flagged {flagged}/{sessions} = {flagged / sessions:.3f}; "
+        f"coverage {hits}/{total} = {hits / total:.3f} of (parameter, session) pairs; f1 "
+        f"{f1_hits}/{sessions} = {f1_hits / sessions:.3f}; misses > 2 widths {far} ({far_flagged} flagged)"
     )
 
 

@@ -687,6 +687,33 @@ def _padded_modes(n: int) -> int:
     return -(-n // 8) * 8
 
 
+def _axle_shapes(x: np.ndarray, known, dof_table: np.ndarray) -> tuple[list, int, int]:
+    """Element index and shape-function values of each axle, and the on-bridge step window.
+
+    ``x`` (n_steps, 2) are the axle positions the bridge sees, m. Returns
+    ``([elem1, N1, elem2, N2], k_start, k_stop)``.
+    """
+    ne = known.n_elements
+    shapes = []
+    on_any = np.zeros(x.shape[0], dtype=bool)
+    for i in range(2):
+        dofs, N, _ = shape_values(x[:, i], known.length, ne)
+        # Element index from the DOF of its first rotation (free index 2e); zero N off-span.
+        elem = np.where(dofs[:, 1] >= 0, dofs[:, 1], 0) // 2
+        elem = np.clip(elem, 0, ne - 1).astype(np.int64)
+        keep = dofs >= 0
+        if np.any(dof_table[elem][keep] != dofs[keep]):  # pragma: no cover - a bug guard
+            raise AssertionError("shape-function DOFs disagree with the element table")
+        shapes += [np.ascontiguousarray(elem), np.ascontiguousarray(N, dtype=float)]
+        on_any |= np.any(N != 0.0, axis=1)
+    on_idx = np.flatnonzero(on_any)
+    if on_idx.size:
+        # The bridge is at rest until the first axle arrives (zero force, zero state): start
+        # one step before it; once both have left, the profile under them is zero.
+        return shapes, max(int(on_idx[0]) - 1, 0), int(on_idx[-1]) + 1
+    return shapes, 0, 0
+
+
 class FastResidual:
     """Compiled ``Objective.residual`` for ``input="direct"``, one or many theta per call.
 
@@ -744,26 +771,7 @@ class FastResidual:
         dof_table = np.ascontiguousarray(
             dof_map[2 * np.arange(ne)[:, None] + np.arange(4)[None, :]], dtype=np.int64
         )
-        shapes = []
-        on_any = np.zeros(meas.n_steps, dtype=bool)
-        for i in range(2):
-            xa = meas.x[:, i]
-            dofs, N, _ = shape_values(xa, known.length, ne)
-            # Element index from the DOF of its first rotation (free index 2e); zero N off-span.
-            elem = np.where(dofs[:, 1] >= 0, dofs[:, 1], 0) // 2
-            elem = np.clip(elem, 0, ne - 1).astype(np.int64)
-            keep = dofs >= 0
-            if np.any(dof_table[elem][keep] != dofs[keep]):  # pragma: no cover - a bug guard
-                raise AssertionError("shape-function DOFs disagree with the element table")
-            shapes += [np.ascontiguousarray(elem), np.ascontiguousarray(N, dtype=float)]
-            on_any |= np.any(N != 0.0, axis=1)
-        on_idx = np.flatnonzero(on_any)
-        if on_idx.size:
-            # The bridge is at rest until the first axle arrives (zero force, zero state): start
-            # one step before it; once both have left, the profile under them is zero.
-            k_start, k_stop = max(int(on_idx[0]) - 1, 0), int(on_idx[-1]) + 1
-        else:
-            k_start = k_stop = 0
+        shapes, k_start, k_stop = _axle_shapes(meas.x, known, dof_table)
         l = known.length / ne
         ke_pat, me_pat = _element_patterns(l)
         n_pad = _padded_modes(n_dof)
@@ -833,6 +841,28 @@ class FastResidual:
                 field="theta",
             )
         return thetas
+
+    def with_bridge_positions(self, x: np.ndarray) -> FastResidual:
+        """The same residual with the bridge seeing the axles at ``x`` (grid and road unchanged).
+
+        Only the shape functions at the axles and the on-bridge window are rebuilt (O(n_steps));
+        used for a common along-track position offset (:meth:`vbisi.objective.Objective.with_offset`).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_steps, 2)
+            Front and rear axle positions the bridge sees, m.
+        """
+        import copy
+
+        c = list(self._consts)
+        shapes, k_start, k_stop = _axle_shapes(np.asarray(x, dtype=float), self.objective.known, c[17])
+        c[13:17] = shapes
+        c[18], c[19] = int(k_start), int(k_stop)
+        new = copy.copy(self)
+        new._consts = tuple(c)
+        new.nfev = 0
+        return new
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
         """The filtered residual ``F(R1 - R2)`` on the grid, shape (m,); all inf if infeasible.

@@ -2,10 +2,9 @@
 
 One front door, :func:`identify`, dispatching on ``optimizer``:
 
-- ``"robust"`` (default): ``"least-squares"`` from the start; when its misfit is more than the
-  propagated noise explains (or no noise level is known), a second least-squares run from the
-  bridge screen of :mod:`vbisi.projection` (the vehicle by variable projection on a grid of
-  bridge stiffness and mass scales); the one with the least MAP cost is kept.
+- ``"robust"`` (default): ``"least-squares"`` from the start and a second least-squares run
+  from the bridge screen of :mod:`vbisi.projection` (the vehicle by variable projection on a
+  grid of bridge stiffness and mass scales); the one with the least MAP cost is kept.
 - ``"least-squares"``: :func:`scipy.optimize.least_squares` (trust-region reflective)
   on the residual vector ``F(R1 - R2)`` in log-parameters relative to the prior, with bounds
   that keep theta feasible. It uses the sum-of-squares structure that Nelder-Mead ignores.
@@ -32,6 +31,44 @@ from vbisi.bridge import natural_frequencies
 from vbisi.errors import InputError
 from vbisi.objective import BridgeEstimate, Objective, RoadEstimate
 from vbisi.params import Beam, HalfCar, Known, is_feasible, unpack
+
+
+@dataclass(frozen=True)
+class Nuisance:
+    """Nuisance parameters estimated with theta (``[nuisance]`` of the identification file).
+
+    Attributes
+    ----------
+    offset : "free" or float
+        Common along-track offset of both axles, m: the axles were ``offset`` further along
+        than the positions say (a GPS bias). A number fixes it; ``"free"`` estimates it under
+        a Gaussian prior N(0, ``offset_sigma``^2).
+    offset_sigma : float
+        Prior standard deviation of a free offset, m (the crossing's position uncertainty).
+    """
+
+    offset: str | float = 0.0
+    offset_sigma: float = 0.5
+
+    def __post_init__(self):
+        if isinstance(self.offset, str):
+            if self.offset != "free":
+                raise InputError(f"must be 'free' or a number, got {self.offset!r}", field="nuisance.offset")
+        elif not np.isfinite(float(self.offset)):
+            raise InputError("must be finite", field="nuisance.offset")
+        if not (np.isfinite(self.offset_sigma) and self.offset_sigma > 0):
+            raise InputError("must be > 0", field="nuisance.offset_sigma")
+
+    @property
+    def offset_free(self) -> bool:
+        return isinstance(self.offset, str)
+
+
+OFFSET_STEP = 0.01
+"""m: central-difference step of the residual's derivative in the offset (its interval)."""
+
+FIT_SAMPLES = 32
+"""Noise realisations propagated at the estimate for the fit check (~0.1 s on one core)."""
 
 OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
 DEFAULT_OPTIMIZER = "robust"
@@ -262,6 +299,7 @@ def identify(
     workers: int = 1,
     uncertainty: bool = True,
     callback: Callable[[int, float], None] | None = None,
+    nuisance: Nuisance | None = None,
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
 
@@ -296,6 +334,10 @@ def identify(
         Compute standard errors and 95 % intervals (Laplace approximation at the estimate).
     callback : callable, optional
         ``callback(nfev, best_J)`` after each evaluation (in this process).
+    nuisance : Nuisance, optional
+        A common along-track position offset, fixed or free (estimated jointly with theta
+        by profiling, :func:`_profile_offset`; its value and interval in
+        ``uncertainty["nuisance"]`` and ``extra["nuisance"]``). Default: no offset.
 
     Returns
     -------
@@ -329,6 +371,9 @@ def identify(
         )
     )
     s2 = noise.s2
+    nuisance = Nuisance() if nuisance is None else nuisance
+    if not nuisance.offset_free and float(nuisance.offset) != 0.0:
+        objective = objective.with_offset(float(nuisance.offset))
     counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
     kw = {"prior_sigma": prior_sigma, "s2": s2}
@@ -359,11 +404,27 @@ def identify(
             counter, prior, start, known, max_evaluations, start_spread, rng, **kw
         )
     theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
+    cols = ()
+    if nuisance.offset_free:
+        sig = float(nuisance.offset_sigma)
+        d, theta, fun, nit, ok, msg, ex = _profile_offset(
+            objective, counter, prior, theta, known, max_evaluations, sig, **kw
+        )
+        extra = {**extra, **ex}
+        objective = objective.with_offset(d)
+        h = OFFSET_STEP
+        col = (objective.with_offset(h).residual(theta) - objective.with_offset(-h).residual(theta)) / (2 * h)
+        cols = (("offset_m", d, col, sig),)
+        extra["nuisance"] = {"offset_m": {"value": d, "std": None, "ci95": None}}
+    elif float(nuisance.offset) != 0.0:
+        extra["nuisance"] = {"offset_m": {"value": float(nuisance.offset), "std": 0.0, "fixed": True}}
     vehicle, beam = unpack(theta, known)
     unc = None
     fit = None
     if uncertainty and noise.n_eff > 0:
-        unc, fit = _uncertainty(objective, theta, prior, prior_sigma, noise)
+        unc, fit = _uncertainty(objective, theta, prior, prior_sigma, noise, int(rng.integers(2**32)), cols)
+        if unc is not None and "nuisance" in unc:
+            extra["nuisance"] = unc["nuisance"]
     extra["fit_quality"] = None if fit is None else fit.to_json()
     extra["fit"] = fit
     extra["noise"] = {
@@ -444,17 +505,19 @@ def _derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[f
     return out
 
 
-def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise):
+def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_seed=0, nuisance_cols=()):
     """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
 
     Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
     in log-parameters (:func:`vbisi.diagnose.log_jacobian`); without a prior the pseudo-inverse
     of the data term (directions the data do not determine get huge intervals, honestly).
 
-    The residual at the estimate is then tested against the propagated noise
-    (:func:`vbisi.noise.fit_check`, with ``p_eff = tr(J'J / s2 Cov)`` fitted degrees of
-    freedom). When the test rejects, the misfit is not noise: the data term's weight
-    ``1 / s2`` was too large by the Birge ratio ``J / (s2 nu)``, and the posterior is
+    The residual at the estimate is then tested against the null distribution of the fit
+    (:func:`vbisi.noise.fit_check`: :data:`FIT_SAMPLES` noise realisations propagated at the
+    estimate and projected by the MAP fit's hat matrix). ``p_eff = tr(J'J / s2 Cov)`` is
+    reported (the degrees of freedom the fit absorbed). When the test rejects, the misfit is
+    not noise: the data term's weight ``1 / s2`` was too large by the Birge ratio (``J`` over
+    its null mean), and the posterior is
     recomputed with ``s2`` scaled by it (the prior's weight unchanged); the intervals widen
     where the data determined the parameters, not where the prior did.
 
@@ -471,23 +534,44 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise):
         return None, None
     jac = log_jacobian(objective, theta)
     jac = np.where(np.isfinite(jac), jac, 0.0)  # a column with no finite difference: no information
-    data_info = jac.T @ jac
-    prior_info = 0.0
+    n = theta.size
+    lam = np.zeros(n)
     if prior_sigma is not None:
-        prior_info = np.diag(1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2)
+        lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2
+    # Free nuisance parameters (a position offset, ...): their columns beside theta's, their
+    # Gaussian priors beside theta's, so that theta's intervals carry their uncertainty.
+    if nuisance_cols:
+        jac = np.column_stack([jac, *[c[2] for c in nuisance_cols]])
+        lam = np.concatenate([lam, [1.0 / c[3] ** 2 for c in nuisance_cols]])
+    data_info = jac.T @ jac
+    prior_info = np.diag(lam)
     cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
     p_eff = float(np.trace(data_info @ cov) / noise.s2)
     fit = None
-    if noise.spectrum is not None:
-        fit = fit_check(res, noise, float(objective.grid[1] - objective.grid[0]), p_eff)
+    if noise.samples > 0:
+        # The null distribution of the residual at the optimum: noise samples propagated at
+        # the estimate and projected by the fit's hat matrix (noise.fit_check).
+        shape = (FIT_SAMPLES, *objective.measurement.acc.shape)
+        draws = np.random.default_rng(fit_seed).standard_normal(shape)
+        E = objective.noise_residuals(theta, draws * noise.noise_rms)
+        step = float(objective.grid[1] - objective.grid[0])
+        fit = fit_check(res, E, step, jac, noise.s2, lam if np.any(lam > 0) else None, rng=fit_seed)
         if fit.inflation > 1.0:
             cov = np.linalg.pinv(
                 data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
             )
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
-    sd = np.minimum(np.sqrt(np.clip(np.diag(cov), 0, None)), 10.0)
+    sd_all = np.sqrt(np.clip(np.diag(cov), 0, None))
+    nuis = {}
+    for i, (name, value, _, _) in enumerate(nuisance_cols):
+        sd_n = float(sd_all[n + i])
+        nuis[name] = {"value": float(value), "std": sd_n, "ci95": [value - 1.96 * sd_n, value + 1.96 * sd_n]}
+    cov = cov[:n, :n]
+    sd = np.minimum(sd_all[:n], 10.0)
     out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2, "p_eff": p_eff}
+    if nuis:
+        out["nuisance"] = nuis
     if fit is not None:
         out["fit_quality"] = fit.to_json()
         out["inflation"] = fit.inflation
@@ -601,16 +685,16 @@ def _map_cost(extra: dict, counter: _Counter, theta: np.ndarray, prior, prior_si
 
 
 def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0):
-    """Least squares from ``start``; when the misfit is not noise, again from the bridge screen.
+    """Least squares from ``start`` and again from the bridge screen; the least MAP cost wins.
 
-    The trigger is the overall chi-square test of :func:`vbisi.noise.fit_check` without the
-    fitted degrees of freedom (``J / s2 > chi2.ppf(0.99, n_eff)``), or no noise level. The
-    second start is the bridge screen of :func:`vbisi.projection.screen_bridge` (its vehicle by
-    variable projection); the least MAP cost wins. (A third, drawn start was measured not to
-    change any outcome of ``benchmarks/convergence.py`` and cost ~1 s.)
+    The second start is the bridge screen of :func:`vbisi.projection.screen_bridge` (its
+    vehicle by variable projection). It runs always: on noisy crossings a fit whose misfit the
+    noise explains can still sit in a local minimum of the bridge's stiffness-to-mass ratio
+    (``benchmarks/calibration.py``: 2 of 24 sessions on the 20 m bridge, f1 18-20 % off with a
+    "consistent" misfit; the screen's start finds the lower MAP cost and f1 within 0.6 %).
+    (A third, drawn start was measured not to change any outcome of
+    ``benchmarks/convergence.py`` and cost ~1 s.)
     """
-    import scipy.stats
-
     from vbisi.projection import screen_bridge
 
     kw = {"prior_sigma": prior_sigma, "s2": s2}
@@ -619,23 +703,60 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
         {"start": "given", "fun": fun, "map_cost": _map_cost(extra, counter, theta, prior, prior_sigma, s2)}
     ]
     best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
-    consistent = s2 > 0 and noise.n_eff > 0 and fun / s2 <= scipy.stats.chi2.ppf(0.99, noise.n_eff)
-    if not consistent:
-        starts = []
-        try:
-            screened, info = screen_bridge(counter.objective, prior)
-            starts.append(("screen", screened))
-        except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
-            info = None
-        for label, s0 in starts:
-            th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, budget, **kw)
-            cost = _map_cost(ex, counter, th, prior, prior_sigma, s2)
-            runs.append({"start": label, "fun": fu, "map_cost": cost})
-            if cost < best[0]:
-                best = (cost, th, fu, ni, o, m, ex)
-        if info is not None:
-            runs[1]["screen"] = info["best"]
+    starts = []
+    try:
+        screened, info = screen_bridge(counter.objective, prior)
+        starts.append(("screen", screened))
+    except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
+        info = None
+    for label, s0 in starts:
+        th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, budget, **kw)
+        cost = _map_cost(ex, counter, th, prior, prior_sigma, s2)
+        runs.append({"start": label, "fun": fu, "map_cost": cost})
+        if cost < best[0]:
+            best = (cost, th, fu, ni, o, m, ex)
+    if info is not None:
+        runs[1]["screen"] = info["best"]
     _, theta, fun, nit, ok, msg, extra = best
     extra = dict(extra)
     extra["runs"] = runs
     return theta, fun, nit, ok, f"robust ({len(runs)} run{'s' * (len(runs) > 1)}): {msg}", extra
+
+
+def _profile_offset(objective, counter, prior, theta0, known, budget, sigma, *, prior_sigma=None, s2=0.0):
+    """The offset that minimises the profile MAP cost ``min_theta C(theta, d) + (d / sigma)^2``.
+
+    A bounded Brent search over ``d`` in ``+-4 sigma``; each trial refits theta by least
+    squares from the best theta so far on :meth:`Objective.with_offset` (only the bridge's
+    view of the axles changes). Without a noise level (plain least squares) the cost is J.
+    Returns ``(offset, theta, fun, nit, ok, msg, extra)`` of the best trial.
+    """
+    best: dict[str, Any] = {"cost": np.inf, "theta": theta0}
+    trials = []
+
+    def cost(d: float) -> float:
+        obj_d = objective.with_offset(d)
+        c = _Counter(obj_d)
+        th, fun, nit, ok, msg, ex = _least_squares(
+            c, prior, best["theta"], known, budget, prior_sigma=prior_sigma, s2=s2
+        )
+        counter.nfev += c.nfev
+        if s2 <= 0:
+            val = fun
+        elif prior_sigma is None:
+            val = fun / s2 + (d / sigma) ** 2
+        else:
+            val = _map_cost(ex, c, th, prior, prior_sigma, s2) + (d / sigma) ** 2
+        trials.append((float(d), float(val)))
+        if val < best["cost"]:
+            best.update(cost=val, theta=th, d=float(d), out=(th, fun, nit, ok, msg, ex))
+        return val
+
+    cost(0.0)
+    scipy.optimize.minimize_scalar(
+        cost, bounds=(-4 * sigma, 4 * sigma), method="bounded", options={"xatol": 2e-3, "maxiter": 30}
+    )
+    th, fun, nit, ok, msg, ex = best["out"]
+    ex = dict(ex)
+    ex["offset_trials"] = trials
+    return best["d"], th, fun, nit, ok, f"{msg}; offset profiled over {len(trials)} trials", ex

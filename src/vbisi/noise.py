@@ -209,16 +209,16 @@ class FitQuality:
     consistent : bool
         Neither the overall test nor any band's test rejects at :data:`FIT_LEVEL`.
     ratio : float
-        Birge ratio ``J / (s2 nu)``: the misfit over its noise expectation, ``nu = n_eff - p_eff``
-        degrees of freedom left after the fit (about 1 when the noise explains the misfit).
+        Birge ratio: the misfit ``J`` over its expectation under the null (the projected noise
+        samples' mean, :func:`fit_check`; about 1 when the noise explains the misfit).
     band : tuple of float
         Wavenumber band (cycles/m, one octave) with the largest misfit ratio.
     band_ratio : float
         Residual energy over the noise's expectation in that band.
     dof : float
-        ``nu``.
+        ``nu``, the Satterthwaite degrees of freedom of the null distribution of ``J``.
     p_value : float
-        Upper-tail probability of the overall statistic ``J / s2`` under chi-square(nu).
+        Upper-tail probability of ``J`` under that scaled chi-square.
     bands : list of dict
         Every band: ``{"band": [lo, hi], "ratio": r, "dof": nu_b, "p_value": p}``.
     """
@@ -261,29 +261,71 @@ class FitQuality:
         )
 
 
-def fit_check(
-    residual: np.ndarray, noise: NoiseModel, step: float, p_eff: float = 0.0, level: float = FIT_LEVEL
-) -> FitQuality:
-    """Chi-square tests of the residual at the optimum against the propagated noise.
+def _scaled_chi2(samples: np.ndarray, weights: np.ndarray | None = None) -> tuple[float, float]:
+    """Mean and Satterthwaite degrees of freedom of ``|p|^2`` from Gaussian samples of ``p``.
 
-    The overall statistic ``J / s2`` is compared with chi-square(``n_eff - p_eff``) (the fit
-    absorbs about ``p_eff`` of the ``n_eff`` noise degrees of freedom); each octave band of
-    wavenumber with the residual's energy there against the noise's expectation
-    ``sum S_b`` and ``nu_b = (sum S_b)^2 / sum S_b^2`` degrees of freedom, at ``level`` divided
-    by the number of bands.
+    ``|p|^2`` for ``p ~ N(0, C)`` is ``sum lambda_i chi2_1`` (``lambda`` the eigenvalues of
+    ``C``): mean ``tr C``, variance ``2 tr C^2``. Both are read from the ``K`` samples' Gram
+    matrix ``G = P P' / K`` (the nonzero spectrum of the sample covariance), with the Wishart
+    bias of ``tr G^2`` removed (``E tr G^2 = (1 + 1/K) tr C^2 + (tr C)^2 / K``). Returns
+    ``(tr C, nu)`` with ``nu = (tr C)^2 / tr C^2``: ``|p|^2 ~ (tr C / nu) chi2(nu)``.
+
+    ``samples`` are rows in the time domain, or (with ``weights``) complex rfft rows whose
+    squared moduli are summed with those weights.
+    """
+    k = samples.shape[0]
+    if weights is None:
+        g = samples @ samples.T / k
+    else:
+        g = np.real((samples * weights) @ np.conj(samples).T) / k
+    t1 = float(np.trace(g))
+    a = float(np.sum(g * g))
+    t2, _ = np.linalg.solve(np.array([[1 + 1 / k, 1 / k], [2 / k, 1.0]]), [a, t1**2])
+    t2 = max(float(t2), a / (4 * k), 1e-300)  # a noisy estimate never goes to nu -> inf
+    return t1, max(t1**2 / t2, 1.0) if t1 > 0 else 1.0
+
+
+def fit_check(
+    residual: np.ndarray,
+    noise_samples: np.ndarray,
+    step: float,
+    jac: np.ndarray | None = None,
+    s2: float = 1.0,
+    prior_info: np.ndarray | None = None,
+    level: float = FIT_LEVEL,
+    rng: np.random.Generator | int | None = 0,
+) -> FitQuality:
+    """Tests of the residual at the optimum against the exact null distribution of the fit.
+
+    Under the null (model right, noise as propagated) the residual at a (linearised) MAP
+    optimum is ``(I - H) e - J A^-1 Lambda (theta_0 - prior)`` with ``A = J'J / s2 + Lambda``
+    and the hat matrix ``H = J A^-1 J' / s2``: the fit absorbs the part of the noise its
+    Jacobian can follow, and the prior pulls by its own error. Each noise sample ``E_k``
+    (:meth:`vbisi.objective.Objective.noise_residuals` at the optimum) is projected so, with a
+    prior error drawn from the prior (``N(0, Lambda^-1)``); the statistic ``J = |r|^2`` is
+    compared with the projected samples' ``|p|^2``, a scaled chi-square with its mean and
+    Satterthwaite degrees of freedom (:func:`_scaled_chi2`), overall and in each octave band of
+    wavenumber, each at ``level`` divided by the number of tests (Bonferroni).
 
     Parameters
     ----------
     residual : ndarray, shape (m,)
         The filtered residual at the estimate, m.
-    noise : NoiseModel
-        With its ``spectrum``.
+    noise_samples : ndarray, shape (K, m)
+        Propagated noise residuals at the estimate (K >= 8), m.
     step : float
         Grid step of the residual, m.
-    p_eff : float
-        Effective number of fitted parameters, ``tr(J'J / s2 Cov)``.
+    jac : ndarray, shape (m, p), optional
+        The residual's Jacobian at the estimate (in the parameters of ``prior_info``); None:
+        nothing fitted (the samples are the null as they are).
+    s2 : float
+        Data weight ``1 / s2`` of the MAP objective (any positive scale without a prior).
+    prior_info : ndarray, shape (p,) or (p, p), optional
+        The prior's information ``Lambda`` (``1 / prior_sigma^2``); None: no prior.
     level : float
         Significance level.
+    rng : numpy.random.Generator or int, optional
+        For the prior-error draws.
 
     Returns
     -------
@@ -292,15 +334,36 @@ def fit_check(
     import scipy.stats
 
     r = np.asarray(residual, dtype=float)
-    S = noise.spectrum
-    if S is None or S.size != r.size // 2 + 1 or noise.s2 <= 0:
-        raise InputError("the noise model has no spectrum of this residual", field="noise")
-    R = np.abs(np.fft.rfft(r)) ** 2
+    E = np.asarray(noise_samples, dtype=float)
+    if E.ndim != 2 or E.shape[1] != r.size or E.shape[0] < 8:
+        raise InputError("the noise samples do not match this residual (K >= 8 rows)", field="noise")
+    if jac is not None:
+        jac = np.asarray(jac, dtype=float)
+        p = jac.shape[1]
+        lam = np.zeros((p, p)) if prior_info is None else np.asarray(prior_info, dtype=float)
+        lam = np.diag(lam) if lam.ndim == 1 else lam
+        A = jac.T @ jac / s2 + lam
+        Ainv = np.linalg.pinv(A, rcond=1e-12, hermitian=True)
+        P = E - (jac @ (Ainv @ (jac.T @ E.T))).T / s2
+        if prior_info is not None:
+            rng = np.random.default_rng(rng)
+            w, V = np.linalg.eigh(lam)
+            z = rng.standard_normal((E.shape[0], p)) / np.sqrt(np.clip(w, 1e-300, None))
+            P = P - (jac @ (Ainv @ (lam @ (V @ z.T)))).T
+    else:
+        P = E
+    m = r.size
+    R = np.fft.rfft(r)
+    Q = np.fft.rfft(P, axis=1)
+    wts = np.full(R.size, 2.0 / m)
+    wts[0] = 1.0 / m
+    if m % 2 == 0:
+        wts[-1] = 1.0 / m
     J = float(r @ r)
-    nu = max(noise.n_eff - p_eff, 1.0)
-    stat = J / noise.s2
-    p_all = float(scipy.stats.chi2.sf(stat, nu))
-    k = np.fft.rfftfreq(r.size, step)
+    t1, nu = _scaled_chi2(P)
+    p_all = float(scipy.stats.chi2.sf(J / t1 * nu, nu)) if t1 > 0 else 0.0
+    S = np.mean(np.abs(Q) ** 2, axis=0) * wts
+    k = np.fft.rfftfreq(m, step)
     live = S > 1e-6 * S.max()
     hi = float(k[live].max()) if live.any() else float(k[-1])
     lo_live = float(k[live & (k > 0)].min()) if (live & (k > 0)).any() else float(k[1])
@@ -314,17 +377,17 @@ def fit_check(
         sel = (k > a) & (k <= b) & live
         if sel.sum() < 1:
             continue
-        s_sum = float(S[sel].sum())
-        nu_b = float(s_sum**2 / np.sum(S[sel] ** 2))
-        ratio = float(R[sel].sum() / s_sum)
+        tb, nu_b = _scaled_chi2(Q[:, sel], wts[sel])
+        rb = float(np.sum(np.abs(R[sel]) ** 2 * wts[sel]))
+        ratio = rb / tb
         bands.append({"band": [a, b], "ratio": ratio, "dof": nu_b,
                       "p_value": float(scipy.stats.chi2.sf(ratio * nu_b, nu_b))})  # fmt: skip
     n_tests = 1 + len(bands)
     rejected = p_all < level / n_tests or any(bd["p_value"] < level / n_tests for bd in bands)
-    worst = max(bands, key=lambda bd: bd["ratio"]) if bands else {"band": [0.0, hi], "ratio": stat / nu}
+    worst = max(bands, key=lambda bd: bd["ratio"]) if bands else {"band": [0.0, hi], "ratio": J / t1}
     return FitQuality(
         consistent=not rejected,
-        ratio=float(stat / nu),
+        ratio=float(J / t1),
         band=(float(worst["band"][0]), float(worst["band"][1])),
         band_ratio=float(worst["ratio"]),
         dof=float(nu),

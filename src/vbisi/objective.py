@@ -298,6 +298,8 @@ class Objective:
         if self.backend not in ("numba", "numpy"):
             raise InputError(f"must be 'numba' or 'numpy', got {self.backend!r}", field="backend")
         self._fast = None
+        self._base_fast = None
+        self.offset = 0.0
         m, k = self.measurement, self.known
         self.names = parameter_names(k.n_elements)
         self.dt = m.dt
@@ -387,11 +389,20 @@ class Objective:
         vm = half_car(vehicle, self.gravity)
         V = vm.contact_forces(self._acc)
         modes = modal_basis(beam)
-        phi = [S @ modes.Phi for S in self._S]
+        phi = [S @ modes.Phi for S in self._shapes()]
         f = phi[0] * V[:, :1] + phi[1] * V[:, 1:]
         q = newmark_modal(modes.w2, modes.cm, f, self.dt)
         profile = np.column_stack([np.einsum("km,km->k", p, q.x) for p in phi])
         return profile, q, modes
+
+    def _shapes(self) -> list:
+        """Sparse shape-function matrices at the axles as the bridge sees them (x + offset)."""
+        if self._S is None:
+            k, x = self.known, self.measurement.x + self.offset
+            self._S = [
+                scipy.sparse.csr_matrix(shape_matrix(x[:, i], k.length, k.n_elements)) for i in range(2)
+            ]
+        return self._S
 
     @single_threaded
     def _evaluate(self, theta: np.ndarray) -> _Evaluation | None:
@@ -430,6 +441,31 @@ class Objective:
         new._fast = None
         new.nfev = 0
         new._prepare_data(new.measurement.acc)
+        return new
+
+    def with_offset(self, offset: float) -> Objective:
+        """The same objective with both axles ``offset`` metres further along than measured.
+
+        A common along-track position error (a GPS bias) only moves where the bridge is
+        relative to the axles: the shape functions at the axles and the on-bridge window
+        change, the road part is the same on the same grid (shifting the grid with the
+        positions would give the same values at shifted nodes). So only the bridge sees
+        ``x + offset``; the grid, interpolation and vehicle basis are shared with ``self``.
+        Exactly the objective of positions ``x + offset`` up to that relabelling of the grid.
+
+        Parameters
+        ----------
+        offset : float
+            m (positive: the axles were further on the bridge than the positions say).
+        """
+        offset = float(offset)
+        new = copy.copy(self)
+        new.offset = self.offset + offset
+        x = self.measurement.x + new.offset
+        new._S = None  # the plain path's shape matrices, built on first use (_shapes)
+        new._fast = None if self._fast is None else self._fast.with_bridge_positions(x)
+        new._base_fast = self._base_fast if self._base_fast is not None else self._fast
+        new.nfev = 0
         return new
 
     def noise_residuals(self, theta: np.ndarray, noise: np.ndarray) -> np.ndarray:
@@ -480,6 +516,7 @@ class Objective:
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_fast"] = None  # compiled state is rebuilt where the objective is unpickled
+        state["_base_fast"] = None
         state["_steady"] = None  # and so is the Kalman set-up (a copy of the record)
         return state
 
@@ -489,8 +526,13 @@ class Objective:
         if self._fast is None:
             from vbisi.fast import FastResidual
 
-            base = self if self.input == "direct" else dataclasses.replace(self, input="direct")
-            self._fast = FastResidual(base)
+            if self._base_fast is not None:  # an offset copy of an objective that had one
+                self._fast = self._base_fast.with_bridge_positions(self.measurement.x + self.offset)
+            else:
+                base = self if self.input == "direct" else dataclasses.replace(self, input="direct")
+                self._fast = FastResidual(base)
+                if self.offset != 0.0:
+                    self._fast = self._fast.with_bridge_positions(self.measurement.x + self.offset)
         return self._fast
 
     @single_threaded
