@@ -58,3 +58,21 @@ def test_nuisance_options_are_checked():
         Nuisance(offset="loose")
     with pytest.raises(InputError):
         Nuisance(offset="free", offset_sigma=0.0)
+
+
+def test_nuisance_table_of_the_identification_file():
+    from vbisi.config import parse_identification
+
+    base = {
+        "known": {"M": 20000.0, "D": 4.85, "length": 30.0, "elements": 2},
+        "prior": {"d1": 2.0, "cs1": 1e4, "cs2": 1e4, "ks1": 1e5, "ks2": 1e5, "mu1": 500.0, "mu2": 500.0,
+                  "ku1": 1e6, "ku2": 1e6, "rhoA": 1e4, "alpha": 0.5, "beta": 1e-3, "EI": 1e10},
+    }  # fmt: skip
+    assert parse_identification(base).nuisance == {"offset": 0.0, "offset_sigma": 0.5}
+    cfg = parse_identification({**base, "nuisance": {"offset": "free", "offset_sigma": 0.3}})
+    assert cfg.nuisance == {"offset": "free", "offset_sigma": 0.3}
+    assert cfg.to_dict()["nuisance"] == cfg.nuisance
+    for bad in ({"offset": "loose"}, {"offset_sigma": -1.0}, {"latency": 0.1}):
+        with pytest.raises(InputError) as e:
+            parse_identification({**base, "nuisance": bad})
+        assert "nuisance" in str(e.value)

@@ -157,9 +157,11 @@ def cmd_identify(args) -> int:
 def _fit_line(result) -> str:
     """The fit check's verdict for the summary line (docs/interface.md ``fit_quality``)."""
     fit = result.extra.get("fit")
-    if fit is None:
-        return "fit not checked (no noise level)"
-    return fit.summary()
+    line = "fit not checked (no noise level)" if fit is None else fit.summary()
+    off = (result.extra.get("nuisance") or {}).get("offset_m")
+    if off is not None and off.get("std"):
+        line += f"; position offset {off['value']:+.3f} m (+- {1.96 * off['std']:.3f})"
+    return line
 
 
 def cmd_validate(args) -> int:

@@ -399,6 +399,8 @@ PRIOR_KEYS = (
     "beta",
     "EI",
 )
+NUISANCE_DEFAULTS: dict[str, Any] = {"offset": 0.0, "offset_sigma": 0.5}
+"""``[nuisance]`` defaults: no position offset (``offset = "free"`` estimates it)."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
     "optimizer": "robust",
@@ -431,6 +433,9 @@ class IdentificationConfig:
     kalman : KalmanOptions
     gravity : float
     source : str
+    nuisance : dict
+        ``[nuisance]``: ``offset`` ("free" or m) and ``offset_sigma`` (m); see
+        :class:`vbisi.identify.Nuisance`.
     """
 
     known: Any
@@ -439,6 +444,7 @@ class IdentificationConfig:
     kalman: Any
     gravity: float = GRAVITY
     source: str = ""
+    nuisance: dict[str, Any] = field(default_factory=lambda: dict(NUISANCE_DEFAULTS))
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved file as written beside results."""
@@ -454,6 +460,7 @@ class IdentificationConfig:
             },
             "prior": dict(zip(names, self.prior.tolist(), strict=True)),
             "method": dict(self.method),
+            "nuisance": dict(self.nuisance),
             "kalman": {
                 "q": list(self.kalman.q),
                 "r": list(self.kalman.r),
@@ -469,7 +476,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     from vbisi.objective import INPUT_METHODS, KALMAN_Q, KALMAN_R, KalmanOptions
     from vbisi.params import Known
 
-    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics"))
+    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics", "nuisance"))
     k = s["known"]
     k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
     n_el = k.integer("elements", minimum=1)
@@ -556,7 +563,15 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         ph = s["physics"]
         ph.check_keys((), ("gravity",))
         gravity = ph.number("gravity", default=GRAVITY, positive=True)
-    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source)
+    nuisance = dict(NUISANCE_DEFAULTS)
+    if "nuisance" in s:
+        nu = s["nuisance"]
+        nu.check_keys((), tuple(NUISANCE_DEFAULTS))
+        if "offset" in nu.data:
+            nuisance["offset"] = "free" if nu.data["offset"] == "free" else nu.number("offset")
+        if "offset_sigma" in nu.data:
+            nuisance["offset_sigma"] = nu.number("offset_sigma", positive=True)
+    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source, nuisance)
 
 
 def load_identification(path: str | Path) -> IdentificationConfig:
@@ -603,4 +618,8 @@ prior_sigma = 0.12           # log-normal prior width around [prior] (0.12 ~ kno
 noise_rms = "auto"           # m/s^2 per channel (4 values), "auto" (from the spectrum) or "none"
 highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) ...
 lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either
+
+[nuisance]           # every key optional (docs/identification.md)
+offset = 0.0                 # m, common along-track offset of both axles (GPS bias); "free" estimates it
+offset_sigma = 0.5           # m, its prior standard deviation when free
 """

@@ -185,7 +185,9 @@ class _Counter:
             self.callback(self.nfev, self.best)
 
 
-def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0):
+def _least_squares(
+    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, tol=1e-15
+):
     """TRF least squares in p = log(theta / prior); a MAP estimate when ``prior_sigma`` is set.
 
     The MAP residual is ``[r(theta) / sqrt(s2), p / prior_sigma]``: a log-normal prior centred
@@ -211,7 +213,6 @@ def _least_squares(counter: _Counter, prior, start, known, max_evaluations, *, p
     # least_squares counts only function calls for max_nfev with a finite-difference Jacobian:
     # each Jacobian costs n more evaluations, so convert the evaluation budget.
     max_nfev = max(1, int(max_evaluations // (n + 1)))
-    tol = 1e-15
     diff_step = 1e-5
     jac: Any = "2-point"
     objective = counter.objective
@@ -710,12 +711,15 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
     except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
         info = None
     for label, s0 in starts:
-        th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, budget, **kw)
+        left = budget - counter.nfev  # the evaluation budget is the whole strategy's
+        if left < 2 * (prior.size + 1):
+            break
+        th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, left, **kw)
         cost = _map_cost(ex, counter, th, prior, prior_sigma, s2)
         runs.append({"start": label, "fun": fu, "map_cost": cost})
         if cost < best[0]:
             best = (cost, th, fu, ni, o, m, ex)
-    if info is not None:
+    if info is not None and len(runs) > 1:
         runs[1]["screen"] = info["best"]
     _, theta, fun, nit, ok, msg, extra = best
     extra = dict(extra)
@@ -724,39 +728,66 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
 
 
 def _profile_offset(objective, counter, prior, theta0, known, budget, sigma, *, prior_sigma=None, s2=0.0):
-    """The offset that minimises the profile MAP cost ``min_theta C(theta, d) + (d / sigma)^2``.
+    """The offset ``d`` and theta minimising ``C(theta, d) = J_d(theta) / s2 + prior + (d / sigma)^2``.
 
-    A bounded Brent search over ``d`` in ``+-4 sigma``; each trial refits theta by least
-    squares from the best theta so far on :meth:`Objective.with_offset` (only the bridge's
-    view of the axles changes). Without a noise level (plain least squares) the cost is J.
-    Returns ``(offset, theta, fun, nit, ok, msg, extra)`` of the best trial.
+    Gauss-Newton on the profile: at an inner optimum theta(d) (least squares on
+    :meth:`Objective.with_offset`, warm-started), the augmented normal equations of
+    ``(log theta, d)`` (theta's Jacobian from the inner fit, the offset's column by central
+    differences of :data:`OFFSET_STEP`) give the step in ``d`` and the warm start of the next
+    inner fit; a step that does not lower the cost is halved. Stops when the step is below
+    1 mm (3-5 inner fits). Without a noise level (plain least squares) the cost is J and the
+    offset has no prior. Returns ``(offset, theta, fun, nit, ok, msg, extra)`` of the best fit.
     """
-    best: dict[str, Any] = {"cost": np.inf, "theta": theta0}
+    use_prior = prior_sigma is not None and s2 > 0
+    ws = 1.0 / s2 if s2 > 0 else 1.0
+    lam_d = 1.0 / sigma**2 if s2 > 0 else 0.0
+    lam = np.zeros(prior.size)
+    if use_prior:
+        lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), prior.shape) ** 2
     trials = []
 
-    def cost(d: float) -> float:
+    def inner(d, start, tol=1e-10):
         obj_d = objective.with_offset(d)
         c = _Counter(obj_d)
-        th, fun, nit, ok, msg, ex = _least_squares(
-            c, prior, best["theta"], known, budget, prior_sigma=prior_sigma, s2=s2
-        )
+        out = _least_squares(c, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, tol=tol)
         counter.nfev += c.nfev
-        if s2 <= 0:
-            val = fun
-        elif prior_sigma is None:
-            val = fun / s2 + (d / sigma) ** 2
-        else:
-            val = _map_cost(ex, c, th, prior, prior_sigma, s2) + (d / sigma) ** 2
-        trials.append((float(d), float(val)))
-        if val < best["cost"]:
-            best.update(cost=val, theta=th, d=float(d), out=(th, fun, nit, ok, msg, ex))
-        return val
+        th, fun = out[0], out[1]
+        p = np.log(th / prior)
+        cost = fun * ws + float(np.sum(lam * p**2)) + lam_d * d**2
+        trials.append((float(d), float(cost)))
+        return obj_d, cost, out
 
-    cost(0.0)
-    scipy.optimize.minimize_scalar(
-        cost, bounds=(-4 * sigma, 4 * sigma), method="bounded", options={"xatol": 2e-3, "maxiter": 30}
-    )
-    th, fun, nit, ok, msg, ex = best["out"]
+    d = 0.0
+    obj_d, cost, out = inner(d, theta0)
+    h = OFFSET_STEP
+    for _ in range(12):
+        th, ex = out[0], out[5]
+        m = obj_d.grid.size
+        J = np.asarray(ex["jac"])[:m] / ex["scale"]
+        r = obj_d.residual(th)
+        col = (obj_d.with_offset(h).residual(th) - obj_d.with_offset(-h).residual(th)) / (2 * h)
+        A = np.column_stack([J, col])
+        N = A.T @ A * ws + np.diag(np.append(lam, lam_d))
+        g = A.T @ r * ws + np.append(lam * np.log(th / prior), lam_d * d)
+        step = -np.linalg.lstsq(N, g, rcond=1e-12)[0]
+        dd = float(np.clip(step[-1], -sigma, sigma))
+        dp = step[:-1]
+        accepted = False
+        for _ in range(4):
+            start = th * np.exp(np.clip(dp, -0.5, 0.5))
+            start = start if is_feasible(start, known) else th
+            cand = inner(d + dd, start)
+            if cand[1] < cost:
+                d, (obj_d, cost, out), accepted = d + dd, cand, True
+                break
+            dd, dp = dd / 2, dp / 2
+        if not accepted or abs(dd) < 1e-3:
+            break
+    # The search's fits stop at 1e-10; polish the chosen one as the plain optimizers do.
+    polished = inner(d, out[0], tol=1e-15)
+    if polished[1] <= cost:
+        out = polished[2]
+    th, fun, nit, ok, msg, ex = out
     ex = dict(ex)
     ex["offset_trials"] = trials
-    return best["d"], th, fun, nit, ok, f"{msg}; offset profiled over {len(trials)} trials", ex
+    return d, th, fun, nit, ok, f"{msg}; offset by Gauss-Newton over {len(trials)} fits", ex

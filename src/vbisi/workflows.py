@@ -160,10 +160,11 @@ def make_objective(measurement, config):
 
 def run_identification(measurement, config, callback=None, *, start=None):
     """Identify one measured crossing with the settings of an identification file."""
-    from vbisi.identify import identify
+    from vbisi.identify import Nuisance, identify
 
     objective = make_objective(measurement, config)
     m = config.method
+    nu = getattr(config, "nuisance", None) or {}
     return identify(
         objective,
         config.prior,
@@ -179,6 +180,7 @@ def run_identification(measurement, config, callback=None, *, start=None):
         if m["noise_rms"] is None
         else (m["noise_rms"] if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
+        nuisance=Nuisance(**nu) if nu else None,
     )
 
 
@@ -202,6 +204,8 @@ def result_document(result, config=None, source: str | None = None) -> dict[str,
     if getattr(result, "uncertainty", None) is not None:
         doc["uncertainty"] = result.uncertainty
     doc["fit_quality"] = result.extra.get("fit_quality") if hasattr(result, "extra") else None
+    if hasattr(result, "extra") and result.extra.get("nuisance") is not None:
+        doc["nuisance"] = result.extra["nuisance"]
     if source is not None:
         doc["run"] = source
     if config is not None:
