@@ -11,6 +11,8 @@ are independent). ``--case`` adds a misfit the noise cannot explain:
 - ``resample``: the body channels sampled at 200 Hz and linearly interpolated to the record's
   1 kHz (noise added after, so its level stays right).
 
+``--free-offset`` estimates a common position offset with theta (``[nuisance] offset = "free"``).
+
 Prints per session the f1 error and interval and the verdict, then the share of flagged
 sessions (with its count), the share of (parameter, session) pairs and of the f1 values whose
 95 % interval holds the truth, and the intervals that miss the truth by more than two widths
@@ -26,7 +28,7 @@ import numpy as np
 
 from convergence import BRIDGES, VEHICLES, crossing
 from vbisi.bridge import natural_frequencies
-from vbisi.identify import identify
+from vbisi.identify import Nuisance, identify
 from vbisi.objective import Measurement, Objective
 from vbisi.params import Known
 
@@ -56,6 +58,7 @@ def main() -> None:
     parser.add_argument("--noise", type=float, default=0.03)
     parser.add_argument("--bridges", default="30m-3Hz,20m-6Hz")
     parser.add_argument("--case", choices=CASES, default="noise")
+    parser.add_argument("--free-offset", action="store_true", help="estimate a position offset")
     args = parser.parse_args()
     hits = total = f1_hits = sessions = flagged = far = far_flagged = 0
     for iv, (vname, vehicle) in enumerate(VEHICLES.items()):
@@ -68,7 +71,8 @@ def main() -> None:
                 obj, std = session(meas, vehicle, beam, truth, args.case, args.noise, rng)
                 prior = truth * rng.uniform(0.8, 1.2, truth.size)
                 prior[0] = min(prior[0], 0.95 * vehicle.wheelbase)
-                r = identify(obj, prior, rng=seed, prior_sigma=0.12, noise_rms=std)
+                nu = Nuisance(offset="free") if args.free_offset else None
+                r = identify(obj, prior, rng=seed, prior_sigma=0.12, noise_rms=std, nuisance=nu)
                 u = r.uncertainty
                 flag = r.extra["fit_quality"] != "consistent"
                 flagged += flag
@@ -87,13 +91,16 @@ def main() -> None:
                 ef = r.frequencies_hz[0] / f1 - 1
                 band = f"[{lo / f1 - 1:+.2%}, {hi / f1 - 1:+.2%}]"
                 fq = r.extra["fit"]
+                off = (r.extra.get("nuisance") or {}).get("offset_m")
+                offset = "" if off is None else f" offset {off['value']:+.3f} +- {1.96 * off['std']:.3f} m"
                 print(
                     f"{vname:<12} {bname:<11} seed {seed}: f1 {ef:+.2%} {band} misfit {fq.ratio:5.2f} "
-                    f"p {fq.p_value:.3f} {'flag' if flag else 'ok'} {r.wall_s:.2f} s",
+                    f"p {fq.p_value:.3f} {'flag' if flag else 'ok'} {r.wall_s:.2f} s{offset}",
                     flush=True,
                 )
     print(
-        f"case {args.case}, noise {args.noise:.0%}: flagged {flagged}/{sessions} = {flagged / sessions:.3f}; "
+        f"case {args.case}{' (offset free)' * args.free_offset}, noise {args.noise:.1%}: "
+        f"flagged {flagged}/{sessions} = {flagged / sessions:.3f}; "
         f"coverage {hits}/{total} = {hits / total:.3f} of (parameter, session) pairs; f1 "
         f"{f1_hits}/{sessions} = {f1_hits / sessions:.3f}; misses > 2 widths {far} ({far_flagged} flagged)"
     )

@@ -494,8 +494,9 @@ PRIOR_KEYS = (
     "beta",
     "EI",
 )
-NUISANCE_DEFAULTS: dict[str, Any] = {"offset": 0.0, "offset_sigma": 0.5}
-"""``[nuisance]`` defaults: no position offset (``offset = "free"`` estimates it)."""
+NUISANCE_DEFAULTS: dict[str, Any] = {"offset": 0.0, "offset_sigma": None}
+"""``[nuisance]`` defaults: no position offset (``offset = "free"`` estimates it, with the prior
+width ``offset_sigma`` or, when None, the crossing's ``run.json`` position uncertainty, else 0.5 m)."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
     "optimizer": "robust",
@@ -716,5 +717,5 @@ lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables eith
 
 [nuisance]           # every key optional (docs/identification.md)
 offset = 0.0                 # m, common along-track offset of both axles (GPS bias); "free" estimates it
-offset_sigma = 0.5           # m, its prior standard deviation when free
+# offset_sigma = 0.5         # m, its prior sd when free (default: run.json's position_sigma_m, else 0.5)
 """

@@ -365,13 +365,51 @@ def write_session(out: str | Path, session: RawSession) -> list[Path]:
     return written
 
 
+POSITION_SIGMA_FLOOR = 0.25
+"""m: least position uncertainty of a crossing written to run.json (a GPS bias wanders by a few
+decimetres; the fixes' scatter over a crossing says nothing about it)."""
+
+
+def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
+    """The ``crossing_NN/run.json`` document (docs/interface.md): noise levels and GPS error.
+
+    ``noise_rms`` per channel: the level at the sensor's own rate from the stationary segment
+    (``value``, m/s^2, with ``sensor_rate_hz``) and the equivalent white noise at the record's
+    rate, ``value * sqrt(rate / sensor_rate)`` (``record_rate_value``: the same PSD, what
+    ``vbisi identify`` propagates). ``position_sigma_m``: the standard error of the crossing's
+    mean GPS position, ``sigma_fix / sqrt(fixes)``, at least :data:`POSITION_SIGMA_FLOOR`.
+    """
+    from vbisi.field.logs import CHANNELS, ROLES
+
+    noise = {}
+    for role, ch in zip(ROLES, CHANNELS, strict=True):
+        sen = result.sensors[role]
+        value = sen.get("noise_rms")
+        rate = float(sen["rate_hz"])
+        noise[ch] = {
+            "value": value,
+            "sensor_rate_hz": rate,
+            "record_rate_value": None if value is None else float(value * math.sqrt(result.rate / rate)),
+        }
+    fix = float(result.gps["sigma_position_m"])
+    n = max(int(getattr(run, "gps_fixes", 0)), 1)
+    return {
+        "record_rate_hz": float(result.rate),
+        "noise_rms": noise,
+        "gps_fix_sigma_m": fix,
+        "gps_fixes": n,
+        "position_sigma_m": max(fix / math.sqrt(n), POSITION_SIGMA_FLOOR),
+        "stationary": list(result.stationary),
+    }
+
+
 def write_preprocess(
     out: str | Path,
     result: PreprocessResult,
     session: RawSession,
     extra: dict[str, Any] | None = None,
 ) -> list[Path]:
-    """Write ``crossing_NN/run.csv`` per crossing and ``summary.json`` (last).
+    """Write ``crossing_NN/run.csv`` and its ``run.json`` sidecar per crossing, ``summary.json`` (last).
 
     Parameters
     ----------
@@ -396,6 +434,9 @@ def write_preprocess(
         p = folder / "run.csv"
         write_csv(p, run.columns())
         files.append(p)
+        sidecar = folder / "run.json"
+        write_json(sidecar, run_sidecar(result, run))
+        files.append(sidecar)
         doc["crossings"][i - 1]["run"] = str(p.relative_to(out))
     doc = {
         "session": session.source,

@@ -158,13 +158,64 @@ def make_objective(measurement, config):
     )
 
 
+def read_sidecar(measurement) -> dict | None:
+    """The ``run.json`` beside a run CSV that ``vbisi preprocess`` wrote (None if there is none).
+
+    Read from the folder of ``measurement.source``; a sidecar that is not valid JSON or has no
+    usable ``noise_rms`` is bad input (exit 2 naming it).
+    """
+    import json
+
+    if not getattr(measurement, "source", ""):
+        return None
+    path = Path(measurement.source).with_name("run.json")
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"not readable JSON ({exc})", source=str(path)) from None
+    if not isinstance(doc, dict):
+        raise InputError("must hold a JSON object", source=str(path))
+    doc["_path"] = str(path)
+    return doc
+
+
+def sidecar_noise(doc: dict) -> np.ndarray | None:
+    """The four record-rate noise levels of a sidecar (None unless all four are there)."""
+    noise = doc.get("noise_rms")
+    if not isinstance(noise, dict):
+        return None
+    vals = []
+    for ch in ACC_CHANNELS:
+        v = (noise.get(ch) or {}).get("record_rate_value") if isinstance(noise.get(ch), dict) else None
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+            return None
+        vals.append(float(v))
+    return np.array(vals)
+
+
 def run_identification(measurement, config, callback=None, *, start=None):
-    """Identify one measured crossing with the settings of an identification file."""
+    """Identify one measured crossing with the settings of an identification file.
+
+    ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
+    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
+    segment), else estimates them from the record; a free position offset without
+    ``offset_sigma`` takes the sidecar's ``position_sigma_m`` (else 0.5 m).
+    """
     from vbisi.identify import Nuisance, identify
 
     objective = make_objective(measurement, config)
     m = config.method
-    nu = getattr(config, "nuisance", None) or {}
+    nu = dict(getattr(config, "nuisance", None) or {})
+    side = read_sidecar(measurement) if (m["noise_rms"] == "auto" or nu.get("offset") == "free") else None
+    noise_auto = "auto"
+    if side is not None and m["noise_rms"] == "auto":
+        lv = sidecar_noise(side)
+        noise_auto = "auto" if lv is None else lv
+    if nu and nu.get("offset_sigma") is None:
+        ps = None if side is None else side.get("position_sigma_m")
+        nu["offset_sigma"] = float(ps) if isinstance(ps, (int, float)) and ps > 0 else 0.5
     return identify(
         objective,
         config.prior,
@@ -178,7 +229,7 @@ def run_identification(measurement, config, callback=None, *, start=None):
         prior_sigma=m["prior_sigma"],
         noise_rms=None
         if m["noise_rms"] is None
-        else (m["noise_rms"] if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
+        else (noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
         nuisance=Nuisance(**nu) if nu else None,
     )

@@ -114,6 +114,8 @@ class FieldRun:
         +1 entrance -> exit, -1 exit -> entrance.
     cross_track_rms : float
         RMS cross-track offset of the fixes in the cut, m.
+    gps_fixes : int
+        GPS fixes in the cut.
     """
 
     t: np.ndarray
@@ -125,6 +127,7 @@ class FieldRun:
     t_exit: float
     direction: int
     cross_track_rms: float
+    gps_fixes: int = 0
 
     def columns(self) -> dict[str, np.ndarray]:
         """The run.csv columns (INTERFACE.md, without truth), plus ``speed``."""
@@ -222,6 +225,27 @@ def _never_reaches(track: TrackFit, length: float, source: str | None) -> InputE
     )
 
 
+def sensor_noise(
+    t: np.ndarray, acc: np.ndarray, rot, segment: tuple[float, float], rate: float
+) -> float | None:
+    """White-noise level of a sensor's vertical channel at its own rate, m/s^2 (None if too short).
+
+    Read in the stationary segment from the sensor's own samples (before any resampling):
+    the vertical component (``rot``, the tilt correction), the median of its Welch PSD over
+    10-90 % of the sensor's Nyquist frequency (a narrow engine line does not move a median),
+    as ``sqrt(PSD rate / 2)``: the standard deviation of white noise with that PSD at ``rate``.
+    """
+    sel = (t >= segment[0]) & (t <= segment[1])
+    if sel.sum() < 64:
+        return None
+    z = rot.apply(np.asarray(acc, dtype=float)[sel])[:, 2]
+    f, P = scipy.signal.welch(z, fs=rate, nperseg=min(256, z.size), detrend="linear")
+    band = (f >= 0.1 * rate / 2) & (f <= 0.9 * rate / 2)
+    if band.sum() < 2:  # pragma: no cover - nperseg >= 64 gives >= 26 lines
+        return None
+    return float(np.sqrt(np.median(P[band]) * rate / 2))
+
+
 def preprocess(session: RawSession, options: PreprocessOptions | None = None) -> PreprocessResult:
     """Turn a raw session into runs (see the module notes for every step).
 
@@ -297,6 +321,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
             "gravity_read": g_read,
             **tilt_angles(f_mean),
             "rotation_vector_deg": np.degrees(rot.as_rotvec()).tolist(),
+            "noise_rms": sensor_noise(log.t, log.acc, rot, (float(t[i0]), float(t[i1 - 1])), log.rate),
         }
 
     for f0 in opts.notch_hz:
@@ -368,6 +393,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
                 t_exit=float(t[w.i_exit]),
                 direction=w.direction,
                 cross_track_rms=float(np.sqrt(np.mean(cross**2))) if cross.size else float("nan"),
+                gps_fixes=int(in_cut.sum()),
             )
         )
     gps = session.gps

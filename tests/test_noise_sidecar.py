@@ -1,0 +1,64 @@
+"""``vbisi preprocess`` writes each crossing's noise levels and GPS error; ``identify`` uses them.
+
+The raw session is synthesised with known white noise per sensor axis (vbisi.field.synth, at
+200/250/500/500 Hz, an engine line at 13 Hz while standing too): the sidecar must give those
+levels at each sensor's own rate (an independent truth: the synthesis' injected noise).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from vbisi.cli import _preset_text
+from vbisi.config import parse_identification, parse_scenario
+from vbisi.field import preprocess
+from vbisi.field.synth import synthesize_raw
+from vbisi.field_io import write_preprocess
+from vbisi.workflows import read_measurement, read_sidecar, run_identification, simulate_scenario
+
+NOISE = (0.02, 0.03, 0.05, 0.06)
+
+
+@pytest.fixture(scope="module")
+def preprocessed(tmp_path_factory):
+    crossing = simulate_scenario(parse_scenario(tomllib.loads(_preset_text("paper"))))
+    session = synthesize_raw(crossing, np.random.default_rng(11), noise_rms=NOISE)
+    out = tmp_path_factory.mktemp("pre")
+    write_preprocess(out, preprocess(session), session)
+    return out, crossing
+
+
+def test_sidecar_holds_each_sensors_noise_at_its_own_rate(preprocessed):
+    out, _ = preprocessed
+    doc = json.loads((out / "crossing_01" / "run.json").read_text())
+    rates = (200.0, 250.0, 500.0, 500.0)
+    for ch, sigma, rate in zip(("acc_s1", "acc_s2", "acc_u1", "acc_u2"), NOISE, rates, strict=True):
+        n = doc["noise_rms"][ch]
+        assert n["sensor_rate_hz"] == pytest.approx(rate)
+        assert n["value"] == pytest.approx(sigma, rel=0.15)
+        assert n["record_rate_value"] == pytest.approx(n["value"] * math.sqrt(1000.0 / rate), rel=1e-9)
+    assert doc["record_rate_hz"] == pytest.approx(1000.0)
+    # 10 Hz fixes with 1.5 m error over a ~6 s cut: the mean's standard error is below the floor.
+    assert doc["gps_fix_sigma_m"] == pytest.approx(1.5, rel=0.3)
+    assert doc["position_sigma_m"] >= 0.25 and doc["gps_fixes"] > 30
+
+
+def test_identify_auto_takes_the_sidecar_noise(preprocessed):
+    out, crossing = preprocessed
+    m = read_measurement(out / "crossing_01" / "run.csv")
+    side = read_sidecar(m)
+    assert side is not None
+    sc = crossing.scenario
+    from vbisi.config import identification_template
+
+    cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
+    cfg.method["max_evaluations"] = 300
+    cfg.method["optimizer"] = "least-squares"
+    r = run_identification(m, cfg)
+    expect = [side["noise_rms"][c]["record_rate_value"] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")]
+    assert r.extra["noise"]["noise_rms"] == pytest.approx(expect, rel=1e-12)
