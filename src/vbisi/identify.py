@@ -549,7 +549,8 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_see
     cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
     p_eff = float(np.trace(data_info @ cov) / noise.s2)
     fit = None
-    if noise.samples > 0:
+    checkable = hasattr(objective, "noise_residuals") and np.all(np.isfinite(noise.noise_rms))
+    if noise.samples > 0 and checkable:  # (a joint objective has no fit check yet)
         # The null distribution of the residual at the optimum: noise samples propagated at
         # the estimate and projected by the fit's hat matrix (noise.fit_check).
         shape = (FIT_SAMPLES, *objective.measurement.acc.shape)
