@@ -186,27 +186,35 @@ class _Counter:
 
 
 def _least_squares(
-    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, tol=1e-15
+    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None, tol=1e-15
 ):
     """TRF least squares in p = log(theta / prior); a MAP estimate when ``prior_sigma`` is set.
 
     The MAP residual is ``[r(theta) / sqrt(s2), p / prior_sigma]``: a log-normal prior centred
     on the prior guess, and the data term scaled so that its noise part has the expectation
-    ``n_eff`` of a chi-square (see :mod:`vbisi.noise`).
+    ``n_eff`` of a chi-square (see :mod:`vbisi.noise`). A measured bridge frequency ``freq``
+    appends :func:`_frequency_row` (the data term then scaled the same way, prior or not).
     """
     lo, hi = _log_bounds(prior, known)
     p0 = np.clip(np.log(start / prior), lo + 1e-12, hi - 1e-12)
     big = 1e3
     use_prior = prior_sigma is not None and s2 > 0
-    scale = 1.0 / np.sqrt(s2) if use_prior else 1.0
+    use_freq = freq is not None and s2 > 0
+    scale = 1.0 / np.sqrt(s2) if use_prior or use_freq else 1.0
     w = np.broadcast_to(np.asarray(prior_sigma if use_prior else 1.0, dtype=float), prior.shape)
+
+    def rows(p):
+        prior_rows = p / w if use_prior else np.zeros(0)
+        return np.concatenate(
+            [prior_rows, _frequency_row(prior * np.exp(p), known, freq if use_freq else None)]
+        )
 
     def fun(p):
         res = counter.residual(prior * np.exp(p))
         if not np.all(np.isfinite(res)):
             res = np.full(res.size, big / scale)
-        if use_prior:
-            return np.concatenate([res * scale, p / w])
+        if use_prior or use_freq:
+            return np.concatenate([res * scale, rows(p)])
         return res
 
     n = prior.size
@@ -220,7 +228,7 @@ def _least_squares(
         # The same forward differences as "2-point", all n + 1 residuals in one parallel call.
         fast_jac = objective.fast.least_squares_jac(
             prior, (lo, hi), diff_step, scale=scale, fill=big / scale,
-            extra=(lambda p: p / w) if use_prior else None,
+            extra=rows if use_prior or use_freq else None,
         )  # fmt: skip
 
         def jac(p, *args, **kwargs):
@@ -247,21 +255,38 @@ def _least_squares(
     return theta, float(data @ data), sol.nfev, sol.status > 0, sol.message, extra
 
 
-def _penalty(prior, theta, prior_sigma, s2):
-    """The MAP prior term and data scale for the scalar optimizers (1, 0 without a prior)."""
-    if prior_sigma is None or s2 <= 0:
+def _penalty(prior, theta, prior_sigma, s2, freq=None, known=None):
+    """The MAP prior term and data scale for the scalar optimizers (1, 0 without a prior).
+
+    A measured bridge frequency ``freq`` adds the square of :func:`_frequency_row`.
+    """
+    if (prior_sigma is None and freq is None) or s2 <= 0:
         return 1.0, 0.0
-    p = np.log(theta / prior)
-    return 1.0 / s2, float(np.sum((p / prior_sigma) ** 2))
+    pen = 0.0 if prior_sigma is None else float(np.sum((np.log(theta / prior) / prior_sigma) ** 2))
+    return 1.0 / s2, pen + float(np.sum(_frequency_row(theta, known, freq) ** 2))
 
 
-def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0):
+def _frequency_row(theta, known, freq) -> np.ndarray:
+    """A measured first bridge frequency as one residual row (none when ``freq`` is None).
+
+    ``freq = (f_meas, std)`` in Hz gives ``(log f1(theta) - log f_meas) / (std / f_meas)``:
+    a log-normal likelihood of the measurement (:mod:`vbisi.field.modal` measures it).
+    """
+    if freq is None:
+        return np.zeros(0)
+    f_meas, std = freq
+    return np.array([(_log_modal(theta, known)[0] - np.log(f_meas)) / (std / f_meas)])
+
+
+def _nelder_mead(
+    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None
+):
     def fun(x):
         theta = prior * x
         j = counter.value(theta)
         if not np.isfinite(j):
             return j
-        scale, pen = _penalty(prior, theta, prior_sigma, s2)
+        scale, pen = _penalty(prior, theta, prior_sigma, s2, freq, known)
         return j * scale + pen
 
     sol = scipy.optimize.minimize(
@@ -275,10 +300,10 @@ def _nelder_mead(counter: _Counter, prior, start, known, max_evaluations, *, pri
 
 
 def _ls_worker(args):
-    objective, prior, start, known, budget, prior_sigma, s2 = args
+    objective, prior, start, known, budget, prior_sigma, s2, freq = args
     counter = _Counter(objective)
     theta, fun, nit, ok, msg, _ = _least_squares(
-        counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2
+        counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq
     )
     return theta, fun, counter.nfev, nit, ok, msg
 
@@ -301,6 +326,7 @@ def identify(
     uncertainty: bool = True,
     callback: Callable[[int, float], None] | None = None,
     nuisance: Nuisance | None = None,
+    frequency_measurement: tuple[float, float] | None = None,
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
 
@@ -339,6 +365,11 @@ def identify(
         A common along-track position offset, fixed or free (estimated jointly with theta
         by profiling, :func:`_profile_offset`; its value and interval in
         ``uncertainty["nuisance"]`` and ``extra["nuisance"]``). Default: no offset.
+    frequency_measurement : (float, float), optional
+        The bridge's first frequency measured on the bridge and its standard error, Hz
+        (``[bridge_measurement]``): one more residual row
+        ``(log f1(theta) - log f_meas) / (std / f_meas)`` in every optimizer and in the
+        uncertainty; needs a noise level (the data term's weight).
 
     Returns
     -------
@@ -372,12 +403,13 @@ def identify(
         )
     )
     s2 = noise.s2
+    freq = _check_frequency_measurement(frequency_measurement, s2)
     nuisance = Nuisance() if nuisance is None else nuisance
     if not nuisance.offset_free and float(nuisance.offset) != 0.0:
         objective = objective.with_offset(float(nuisance.offset))
     counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
-    kw = {"prior_sigma": prior_sigma, "s2": s2}
+    kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
     if optimizer == "robust":
         theta, fun, nit, ok, msg, extra = _robust(
             counter, prior, start, known, max_evaluations, start_spread, rng, noise, **kw
@@ -404,7 +436,8 @@ def identify(
         theta, fun, nit, ok, msg, extra = _differential_evolution(
             counter, prior, start, known, max_evaluations, start_spread, rng, **kw
         )
-    theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
+    if freq is None:
+        theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
     cols = ()
     if nuisance.offset_free:
         sig = float(nuisance.offset_sigma)
@@ -423,11 +456,20 @@ def identify(
     unc = None
     fit = None
     if uncertainty and noise.n_eff > 0:
-        unc, fit = _uncertainty(objective, theta, prior, prior_sigma, noise, int(rng.integers(2**32)), cols)
+        unc, fit = _uncertainty(
+            objective, theta, prior, prior_sigma, noise, freq, int(rng.integers(2**32)), cols
+        )
         if unc is not None and "nuisance" in unc:
             extra["nuisance"] = unc["nuisance"]
     extra["fit_quality"] = None if fit is None else fit.to_json()
     extra["fit"] = fit
+    if freq is not None:
+        extra["bridge_measurement"] = {
+            "measured_f1_hz": freq[0],
+            "measured_std_hz": freq[1],
+            "identified_f1_hz": float(natural_frequencies(beam, 1)[0]),
+            "residual": float(_frequency_row(theta, known, freq)[0]),
+        }
     extra["noise"] = {
         "noise_rms": noise.noise_rms.tolist(),
         "expected_J": noise.expected_J,
@@ -456,6 +498,21 @@ def identify(
         extra=extra,
         uncertainty=unc,
     )
+
+
+def _check_frequency_measurement(freq, s2: float):
+    """``(f_hz, std_hz)`` as floats, or None; it needs a noise level to be weighed against."""
+    if freq is None:
+        return None
+    f, s = (float(v) for v in freq)
+    if not (np.isfinite(f) and np.isfinite(s) and f > 0 and s > 0):
+        raise InputError(f"needs f1_hz > 0 and std_hz > 0, got {f!r}, {s!r}", field="bridge_measurement")
+    if s2 <= 0:
+        raise InputError(
+            "a measured frequency is weighed against the data's noise: set method.noise_rms",
+            field="bridge_measurement",
+        )
+    return f, s
 
 
 def _check_budget_and_prior_width(max_evaluations: int, prior_sigma, shape) -> None:
@@ -506,7 +563,9 @@ def _derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[f
     return out
 
 
-def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_seed=0, nuisance_cols=()):
+def _uncertainty(
+    objective: Objective, theta, prior, prior_sigma, noise, freq=None, fit_seed=0, nuisance_cols=()
+):
     """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
 
     Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
@@ -539,6 +598,7 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_see
     lam = np.zeros(n)
     if prior_sigma is not None:
         lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2
+    derived = _derived_log_gradients(theta, known)
     # Free nuisance parameters (a position offset, ...): their columns beside theta's, their
     # Gaussian priors beside theta's, so that theta's intervals carry their uncertainty.
     if nuisance_cols:
@@ -546,6 +606,10 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_see
         lam = np.concatenate([lam, [1.0 / c[3] ** 2 for c in nuisance_cols]])
     data_info = jac.T @ jac
     prior_info = np.diag(lam)
+    if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
+        g = np.zeros(lam.size)
+        g[:n] = derived["f1_hz"][1] / (freq[1] / freq[0])
+        prior_info = prior_info + np.outer(g, g)
     cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
     p_eff = float(np.trace(data_info @ cov) / noise.s2)
     fit = None
@@ -557,7 +621,8 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_see
         draws = np.random.default_rng(fit_seed).standard_normal(shape)
         E = objective.noise_residuals(theta, draws * noise.noise_rms)
         step = float(objective.grid[1] - objective.grid[0])
-        fit = fit_check(res, E, step, jac, noise.s2, lam if np.any(lam > 0) else None, rng=fit_seed)
+        info = prior_info if np.any(prior_info != 0) else None
+        fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
         if fit.inflation > 1.0:
             cov = np.linalg.pinv(
                 data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
@@ -587,7 +652,6 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_see
         }
     out["parameters"] = params
     # Derived quantities the data determine best (METHOD.md), by the delta method in log space.
-    derived = _derived_log_gradients(theta, known)
     out["derived"] = {}
     for name, (value, g) in derived.items():
         s_q = float(min(np.sqrt(max(g @ cov @ g, 0.0)), 10.0))
@@ -603,12 +667,25 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, fit_see
 
 
 def _multistart(
-    objective, counter, prior, start, known, budget, starts, spread, rng, workers, *, prior_sigma=None, s2=0.0
+    objective,
+    counter,
+    prior,
+    start,
+    known,
+    budget,
+    starts,
+    spread,
+    rng,
+    workers,
+    *,
+    prior_sigma=None,
+    s2=0.0,
+    freq=None,
 ):
     if starts < 1:
         raise InputError("must be >= 1", field="method.starts")
     all_starts = [start] + [draw_start(prior, spread, rng, known) for _ in range(starts - 1)]
-    jobs = [(objective, prior, s, known, budget, prior_sigma, s2) for s in all_starts]
+    jobs = [(objective, prior, s, known, budget, prior_sigma, s2, freq) for s in all_starts]
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -632,7 +709,9 @@ def _multistart(
     return theta, fun, nit, ok, f"best of {starts} starts: {msg}", extra
 
 
-def _differential_evolution(counter, prior, start, known, budget, spread, rng, *, prior_sigma=None, s2=0.0):
+def _differential_evolution(
+    counter, prior, start, known, budget, spread, rng, *, prior_sigma=None, s2=0.0, freq=None
+):
     lo = np.log(np.full(prior.size, 1 - spread))
     hi = np.log(np.full(prior.size, 1 + spread))
     _, hi_b = _log_bounds(prior, known)
@@ -644,7 +723,7 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, *
         j = counter.value(theta)
         if not np.isfinite(j):
             return 1e300
-        scale, pen = _penalty(prior, theta, prior_sigma, s2)
+        scale, pen = _penalty(prior, theta, prior_sigma, s2, freq, known)
         return j * scale + pen
 
     popsize = 10
@@ -665,7 +744,7 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, *
     theta0 = prior * np.exp(sol.x)
     remaining = max(n + 1, budget - counter.nfev)
     theta, fun_ls, nit, ok, msg, _ = _least_squares(
-        counter, prior, theta0, known, remaining, prior_sigma=prior_sigma, s2=s2
+        counter, prior, theta0, known, remaining, prior_sigma=prior_sigma, s2=s2, freq=freq
     )
     return (
         theta,
@@ -677,16 +756,19 @@ def _differential_evolution(counter, prior, start, known, budget, spread, rng, *
     )
 
 
-def _map_cost(extra: dict, counter: _Counter, theta: np.ndarray, prior, prior_sigma, s2) -> float:
-    """The MAP objective ``J / s2 + |log(theta / prior) / prior_sigma|^2`` (plain J without a prior)."""
+def _map_cost(
+    extra: dict, counter: _Counter, theta: np.ndarray, prior, prior_sigma, s2, freq=None, known=None
+) -> float:
+    """The MAP objective ``J / s2 + |log(theta / prior) / prior_sigma|^2`` (+ the measured
+    frequency's row squared; plain J without a prior or a noise level)."""
     j = counter.objective(theta)
-    if prior_sigma is None or s2 <= 0:
+    if (prior_sigma is None and freq is None) or s2 <= 0:
         return j
-    p = np.log(theta / prior)
-    return j / s2 + float(np.sum((p / np.broadcast_to(np.asarray(prior_sigma, float), p.shape)) ** 2))
+    scale, pen = _penalty(prior, theta, prior_sigma, s2, freq, known)
+    return j * scale + pen
 
 
-def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0):
+def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0, freq=None):
     """Least squares from ``start`` and again from the bridge screen; the least MAP cost wins.
 
     The second start is the bridge screen of :func:`vbisi.projection.screen_bridge` (its
@@ -699,11 +781,10 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
     """
     from vbisi.projection import screen_bridge
 
-    kw = {"prior_sigma": prior_sigma, "s2": s2}
+    kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
     theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, budget, **kw)
-    runs = [
-        {"start": "given", "fun": fun, "map_cost": _map_cost(extra, counter, theta, prior, prior_sigma, s2)}
-    ]
+    cost0 = _map_cost(extra, counter, theta, prior, prior_sigma, s2, freq, known)
+    runs = [{"start": "given", "fun": fun, "map_cost": cost0}]
     best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
     starts = []
     try:
@@ -716,7 +797,7 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
         if left < 2 * (prior.size + 1):
             break
         th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, left, **kw)
-        cost = _map_cost(ex, counter, th, prior, prior_sigma, s2)
+        cost = _map_cost(ex, counter, th, prior, prior_sigma, s2, freq, known)
         runs.append({"start": label, "fun": fu, "map_cost": cost})
         if cost < best[0]:
             best = (cost, th, fu, ni, o, m, ex)
@@ -728,7 +809,9 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
     return theta, fun, nit, ok, f"robust ({len(runs)} run{'s' * (len(runs) > 1)}): {msg}", extra
 
 
-def _profile_offset(objective, counter, prior, theta0, known, budget, sigma, *, prior_sigma=None, s2=0.0):
+def _profile_offset(
+    objective, counter, prior, theta0, known, budget, sigma, *, prior_sigma=None, s2=0.0, freq=None
+):
     """The offset ``d`` and theta minimising ``C(theta, d) = J_d(theta) / s2 + prior + (d / sigma)^2``.
 
     Gauss-Newton on the profile: at an inner optimum theta(d) (least squares on
@@ -750,11 +833,15 @@ def _profile_offset(objective, counter, prior, theta0, known, budget, sigma, *, 
     def inner(d, start, tol=1e-10):
         obj_d = objective.with_offset(d)
         c = _Counter(obj_d)
-        out = _least_squares(c, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, tol=tol)
+        out = _least_squares(
+            c, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq, tol=tol
+        )
         counter.nfev += c.nfev
         th, fun = out[0], out[1]
         p = np.log(th / prior)
         cost = fun * ws + float(np.sum(lam * p**2)) + lam_d * d**2
+        if freq is not None:
+            cost += float(np.sum(_frequency_row(th, known, freq) ** 2))
         trials.append((float(d), float(cost)))
         return obj_d, cost, out
 
@@ -770,6 +857,10 @@ def _profile_offset(objective, counter, prior, theta0, known, budget, sigma, *, 
         A = np.column_stack([J, col])
         N = A.T @ A * ws + np.diag(np.append(lam, lam_d))
         g = A.T @ r * ws + np.append(lam * np.log(th / prior), lam_d * d)
+        if freq is not None:  # the measured frequency's row (it does not depend on d)
+            gf = np.append(_derived_log_gradients(th, known)["f1_hz"][1] / (freq[1] / freq[0]), 0.0)
+            N = N + np.outer(gf, gf)
+            g = g + gf * _frequency_row(th, known, freq)[0]
         step = -np.linalg.lstsq(N, g, rcond=1e-12)[0]
         dd = float(np.clip(step[-1], -sigma, sigma))
         dp = step[:-1]

@@ -347,9 +347,10 @@ def fit_check(
         P = E - (jac @ (Ainv @ (jac.T @ E.T))).T / s2
         if prior_info is not None:
             rng = np.random.default_rng(rng)
+            # Lambda (theta_0 - prior) ~ N(0, Lambda): drawn as V sqrt(w) z (Lambda = V w V').
             w, V = np.linalg.eigh(lam)
-            z = rng.standard_normal((E.shape[0], p)) / np.sqrt(np.clip(w, 1e-300, None))
-            P = P - (jac @ (Ainv @ (lam @ (V @ z.T)))).T
+            z = rng.standard_normal((p, E.shape[0]))
+            P = P - (jac @ (Ainv @ ((V * np.sqrt(np.clip(w, 0, None))) @ z))).T
     else:
         P = E
     m = r.size

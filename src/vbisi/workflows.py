@@ -232,6 +232,9 @@ def run_identification(measurement, config, callback=None, *, start=None):
         else (noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
         nuisance=Nuisance(**nu) if nu else None,
+        frequency_measurement=None
+        if getattr(config, "bridge_measurement", None) is None
+        else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
     )
 
 
@@ -257,6 +260,14 @@ def result_document(result, config=None, source: str | None = None) -> dict[str,
     doc["fit_quality"] = result.extra.get("fit_quality") if hasattr(result, "extra") else None
     if hasattr(result, "extra") and result.extra.get("nuisance") is not None:
         doc["nuisance"] = result.extra["nuisance"]
+    bm = (getattr(result, "extra", None) or {}).get("bridge_measurement")
+    if bm is not None:  # measured and identified f1 side by side
+        ident = (doc.get("uncertainty") or {}).get("f1_hz") or {}
+        doc["bridge_measurement"] = {
+            **bm,
+            "identified_ci95_hz": ident.get("ci95"),
+            "difference_sigma": (bm["identified_f1_hz"] - bm["measured_f1_hz"]) / bm["measured_std_hz"],
+        }
     if source is not None:
         doc["run"] = source
     if config is not None:
