@@ -64,3 +64,40 @@ def test_noise_floor_of_a_channel_resampled_from_200_hz(paper_case):
     # What the fixed band at 30-90 % of the record's Nyquist frequency read (issue 11).
     old = estimate_noise_rms(acc, 1e-3, band_hz=(150.0, 450.0))
     assert np.all(old[:2] < 0.2 * 0.02 * np.sqrt(5.0))
+
+
+def test_fit_check_is_calibrated_on_an_exact_linear_gaussian_null():
+    # A linear MAP fit of coloured Gaussian noise (a red spectrum like the residual's: few
+    # effective degrees of freedom) with a Gaussian prior: the residual at the optimum is
+    # exactly (I - H) e - J A^-1 Lambda (theta0 - prior). fit_check, given only noise samples and
+    # J, must flag about its level under this null, and a misfit the fit cannot absorb.
+    from vbisi.noise import fit_check
+
+    rng = np.random.default_rng(42)
+    m, p, trials = 240, 6, 200
+    kernel = np.exp(-np.arange(60) / 12.0)  # red noise: n_eff of a few tens
+
+    def noise(k):
+        w = rng.standard_normal((k, m + kernel.size))
+        return np.array([np.convolve(row, kernel, mode="valid")[:m] for row in w])
+
+    s2 = float(np.mean(np.sum(noise(64) ** 2, axis=1))) / 30.0
+    lam = np.full(p, 1.0 / 0.12**2)
+    flags = detected = 0
+    x = np.linspace(0, 1, m)
+    for _ in range(trials):
+        J = noise(p).T * 3.0  # columns that follow the noise's band
+        theta0 = rng.standard_normal(p) * 0.12  # truth drawn from the prior around 0
+        e = noise(1)[0]
+        y = J @ theta0 + e
+        A = J.T @ J / s2 + np.diag(lam)
+        est = np.linalg.solve(A, J.T @ y / s2)
+        r = y - J @ est
+        fq = fit_check(r, noise(32), 1.0, J, s2, lam, level=0.01, rng=rng)
+        flags += not fq.consistent
+        bump = 4.0 * np.sqrt(s2) * np.sin(2 * np.pi * 40 * x)  # a misfit outside J's span
+        yb = y + bump
+        rb = yb - J @ np.linalg.solve(A, J.T @ yb / s2)
+        detected += not fit_check(rb, noise(32), 1.0, J, s2, lam, level=0.01, rng=rng).consistent
+    assert flags / trials < 0.035  # level 0.01 (Bonferroni over the bands: at most that)
+    assert detected / trials > 0.9
