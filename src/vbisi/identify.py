@@ -1,4 +1,4 @@
-"""VBISI identification: optimizers, starts and budgets (paper Sec. 4.5.3; METHOD.md).
+"""VBISI identification: optimizers, starts and budgets (paper Sec. 4.5.3; docs/method.md).
 
 One front door, :func:`identify`, dispatching on ``optimizer``:
 
@@ -318,7 +318,7 @@ def identify(
     start_spread: float = 0.2,
     rng: np.random.Generator | int | None = None,
     max_evaluations: int = 20000,
-    prior_sigma: float | np.ndarray | None = None,
+    prior_sigma: float | np.ndarray | None = 0.12,
     noise_rms: str | np.ndarray | None = "auto",
     noise_samples: int = 16,
     starts: int = 8,
@@ -346,9 +346,9 @@ def identify(
     max_evaluations : int
         Budget of objective evaluations (per start for ``multistart``).
     prior_sigma : float or ndarray, optional
-        Standard deviation of a log-normal prior on each parameter around ``prior`` (0.12 is
-        a prior known within about +-20 %). None: no prior (plain least squares, the paper's
-        estimator).
+        Standard deviation of a log-normal prior on each parameter around ``prior``. Default
+        0.12 (a prior known within about +-20 %), the identification file's default. None: no
+        prior (plain least squares, the paper's estimator).
     noise_rms : "auto", ndarray of shape (4,), or None
         Acceleration noise standard deviations (m/s^2) for the data weight of the MAP
         estimate and the uncertainty; "auto" estimates them from the accelerations'
@@ -651,7 +651,7 @@ def _uncertainty(
             "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
         }
     out["parameters"] = params
-    # Derived quantities the data determine best (METHOD.md), by the delta method in log space.
+    # Derived quantities the data determine best (docs/method.md), by the delta method in log space.
     out["derived"] = {}
     for name, (value, g) in derived.items():
         s_q = float(min(np.sqrt(max(g @ cov @ g, 0.0)), 10.0))
@@ -883,3 +883,8 @@ def _profile_offset(
     ex = dict(ex)
     ex["offset_trials"] = trials
     return d, th, fun, nit, ok, f"{msg}; offset by Gauss-Newton over {len(trials)} fits", ex
+
+
+from vbisi._callable import make_callable as _make_callable  # noqa: E402
+
+_make_callable(__name__, "identify")

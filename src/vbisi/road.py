@@ -16,8 +16,6 @@ from types import MappingProxyType
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
-from scipy.interpolate import CubicSpline
 
 from vbisi.errors import InputError
 
@@ -168,6 +166,8 @@ class RoadProfile:
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "elevation", e)
         if self.interpolation == "cubic":
+            from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs ~0.4 s
+
             spline = CubicSpline(x, e, bc_type="not-a-knot", extrapolate=False)
             object.__setattr__(self, "_spline", spline)
             object.__setattr__(self, "_dspline", spline.derivative(1))
@@ -351,7 +351,7 @@ def iso8608_profile(
     road_class: str,
     x_min: float,
     x_max: float,
-    rng: np.random.Generator,
+    rng: np.random.Generator | int,
     dx: float = 0.05,
     band: tuple[float, float] = (0.01, 4.0),
     waviness: float = 2.0,
@@ -364,8 +364,8 @@ def iso8608_profile(
         ISO 8608 class.
     x_min, x_max : float
         Stretch to cover (m), ``x_min < x_max``.
-    rng : numpy.random.Generator
-        Source of the random phases.
+    rng : numpy.random.Generator or int
+        Source of the random phases (an int seeds a new generator).
     dx : float, default 0.05
         Largest allowed sample spacing (m); the spacing used is ``(x_max - x_min) / m`` with
         ``m = ceil((x_max - x_min) / dx)`` so that the grid ends exactly at ``x_max``.
@@ -413,8 +413,10 @@ def iso8608_profile(
     if not (math.isfinite(x0) and math.isfinite(x1) and x1 > x0):
         raise InputError(f"need finite x_min < x_max, got {x_min!r}, {x_max!r}", field="x_max")
     dx = _positive(dx, "dx")
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool):
+        rng = np.random.default_rng(int(rng))
     if not isinstance(rng, np.random.Generator):
-        raise InputError("must be a numpy.random.Generator", field="rng")
+        raise InputError("must be a numpy.random.Generator or an int seed", field="rng")
     try:
         n_lo, n_hi = (float(b) for b in band)
     except (TypeError, ValueError):
@@ -516,6 +518,8 @@ def profile_psd(profile_or_x, elevation=None, *, nperseg: int | None = None):
                 f"must be between 2 and the number of samples ({n_samples}), got {seg}",
                 field="nperseg",
             )
+    import scipy.signal  # here: scipy.signal's import costs ~1 s (it loads scipy.stats)
+
     freq, psd = scipy.signal.welch(
         e, fs=1.0 / h, window="hann", nperseg=seg, detrend="constant", scaling="density"
     )
