@@ -494,7 +494,7 @@ def identify_joint(
     unc = None
     if uncertainty and joint.share_vehicle and s2 > 0:
         model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, noise_samples)
-        unc = _uncertainty(joint, theta, prior, prior_sigma, model)  # type: ignore[arg-type]
+        unc, _ = _uncertainty(joint, theta, prior, prior_sigma, model)  # type: ignore[arg-type]
     return JointResult(
         x=run_x[0],
         names=joint._single_names,
