@@ -1,0 +1,435 @@
+"""Change detection and localisation over a bridge's crossings (pure numerics: arrays in, results out).
+
+The model (docs/monitoring.md). Each crossing i gives an estimate y_i of log f1 (and of each
+log EI_j) with a stated standard deviation s_i (its interval). Over a baseline period
+
+    y_i = x_i' beta + e_i,    e_i ~ N(0, v_i),    x_i = [1, T_i - T_ref]  (T: temperature, optional)
+
+where v_i accounts for both the estimate's interval and the crossing-to-crossing scatter:
+``v_i = s_i^2 + tau^2`` (random effects; tau^2 by the Paule-Mandel moment equation) when the
+stated intervals are no wider than the scatter, else ``v_i = kappa s_i^2`` with kappa < 1 (the
+intervals rescaled to the observed scatter, as happens when a prior dominates an estimate).
+A recent window of crossings is compared with the baseline's prediction: the weighted mean
+offset ``delta`` and its variance (the window's own and the baseline fit's), a two-sided z
+test. Several windows (the last 30, 60, 90 days, ...) are tested and their smallest p-value is
+Bonferroni-adjusted, so the false-alarm rate of a check is at most ``alpha``.
+
+Location: the same test on each log EI_j over the window that decided; elements ranked by
+their z (the most negative first for a loss), with simultaneous (Sidak) 95 % intervals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+__all__ = [
+    "BaselineModel",
+    "ChangeResult",
+    "ElementChange",
+    "Estimates",
+    "detect_change",
+    "ewma_chart",
+    "fit_baseline",
+    "offset_test",
+    "seasonal_test",
+]
+
+YEAR_DAYS = 365.25
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """Per-crossing estimates of one quantity on a log scale.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Crossing times, days (any origin, the same for every series compared).
+    y : ndarray, shape (n,)
+        Logarithm of the estimate (e.g. log f1 with f1 in Hz).
+    s : ndarray, shape (n,)
+        Stated standard deviation of ``y`` (``std_log``); NaN where unknown (then every
+        crossing is weighted alike and the scatter alone sets the variance).
+    temperature : ndarray, shape (n,), optional
+        deg C; None (or all NaN) when not recorded.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    s: np.ndarray
+    temperature: np.ndarray | None = None
+
+    def __post_init__(self):
+        t, y = np.asarray(self.t, float), np.asarray(self.y, float)
+        s = np.broadcast_to(np.asarray(self.s, float), y.shape).copy()
+        if t.shape != y.shape or y.ndim != 1:
+            raise ValueError("t, y and s must be 1-D arrays of one length")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "y", y)
+        object.__setattr__(self, "s", s)
+        if self.temperature is not None:
+            temp = np.asarray(self.temperature, float)
+            object.__setattr__(self, "temperature", None if np.all(np.isnan(temp)) else temp)
+
+    @property
+    def has_temperature(self) -> bool:
+        """Whether every crossing has a temperature."""
+        return self.temperature is not None and bool(np.all(np.isfinite(self.temperature)))
+
+    def select(self, mask: np.ndarray) -> Estimates:
+        """The crossings where ``mask`` is true."""
+        temp = None if self.temperature is None else self.temperature[mask]
+        return Estimates(self.t[mask], self.y[mask], self.s[mask], temp)
+
+
+@dataclass(frozen=True)
+class BaselineModel:
+    """A baseline fit (see the module docstring).
+
+    Attributes
+    ----------
+    beta : ndarray, shape (p,)
+        Intercept (log scale) and, with temperature, the slope per deg C.
+    cov : ndarray, shape (p, p)
+        Covariance of ``beta``.
+    tau2 : float
+        Crossing-to-crossing variance added to the stated ones (0 when kappa < 1).
+    kappa : float
+        Factor on the stated variances (1 unless they overstate the scatter).
+    t_ref : float
+        Reference temperature (the baseline's mean), deg C; NaN without temperature.
+    n : int
+        Baseline crossings.
+    s_fill : float
+        Stated standard deviation used where one is unknown.
+    """
+
+    beta: np.ndarray
+    cov: np.ndarray
+    tau2: float
+    kappa: float
+    t_ref: float
+    n: int
+    s_fill: float
+
+    @property
+    def uses_temperature(self) -> bool:
+        """Whether f1 (or the quantity) is regressed on temperature."""
+        return self.beta.size == 2
+
+    def variances(self, s: np.ndarray) -> np.ndarray:
+        """Total per-crossing variance ``kappa s^2 + tau^2``."""
+        s = np.where(np.isfinite(s), s, self.s_fill)
+        return self.kappa * s**2 + self.tau2
+
+    def design(self, est: Estimates) -> np.ndarray:
+        """Rows ``x_i`` for some crossings."""
+        cols = [np.ones_like(est.y)]
+        if self.uses_temperature:
+            if not est.has_temperature:
+                raise ValueError("the baseline uses temperature but these crossings have none")
+            cols.append(est.temperature - self.t_ref)
+        return np.column_stack(cols)
+
+
+def _fill(s: np.ndarray) -> tuple[np.ndarray, float]:
+    good = np.isfinite(s) & (s > 0)
+    fill = float(np.median(s[good])) if good.any() else 1.0
+    return np.where(good, s, fill), fill
+
+
+def _wls(X, y, v):
+    w = 1.0 / v
+    A = X.T @ (X * w[:, None])
+    cov = np.linalg.inv(A)
+    beta = cov @ (X.T @ (w * y))
+    r = y - X @ beta
+    return beta, cov, float(np.sum(w * r**2))
+
+
+def fit_baseline(est: Estimates, *, use_temperature: bool | None = None) -> BaselineModel:
+    """Fit the baseline model to a period's estimates.
+
+    Parameters
+    ----------
+    est : Estimates
+        At least 3 crossings (4 with temperature).
+    use_temperature : bool, optional
+        Regress on temperature; default: when every crossing has one.
+
+    Returns
+    -------
+    BaselineModel
+    """
+    if use_temperature is None:
+        use_temperature = est.has_temperature
+    if use_temperature and not est.has_temperature:
+        raise ValueError("use_temperature needs a temperature for every baseline crossing")
+    n = est.y.size
+    p = 2 if use_temperature else 1
+    if n < p + 2:
+        raise ValueError(f"the baseline needs at least {p + 2} crossings, got {n}")
+    s, fill = _fill(est.s)
+    t_ref = float(np.mean(est.temperature)) if use_temperature else float("nan")
+    cols = [np.ones(n)]
+    if use_temperature:
+        cols.append(est.temperature - t_ref)
+    X = np.column_stack(cols)
+    df = n - p
+    beta, cov, q0 = _wls(X, est.y, s**2)
+    if q0 <= df:  # the stated intervals are at least as wide as the scatter: rescale them
+        kappa, tau2 = max(q0 / df, 1e-12), 0.0
+    else:  # Paule-Mandel: Q(tau^2) = df
+        kappa = 1.0
+        lo, hi = 0.0, float(np.var(est.y)) * 10 + 1e-30
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            if _wls(X, est.y, s**2 + mid)[2] > df:
+                lo = mid
+            else:
+                hi = mid
+        tau2 = 0.5 * (lo + hi)
+    beta, cov, _ = _wls(X, est.y, kappa * s**2 + tau2)
+    return BaselineModel(beta, cov, float(tau2), float(kappa), t_ref, n, fill)
+
+
+def offset_test(model: BaselineModel, recent: Estimates) -> tuple[float, float, float]:
+    """The recent crossings' mean offset from the baseline's prediction.
+
+    Returns
+    -------
+    delta, se, p : float
+        Weighted mean of ``y - x' beta`` (log scale), its standard error (the window's scatter
+        and the baseline fit's uncertainty) and the two-sided p-value.
+    """
+    X = model.design(recent)
+    w = 1.0 / model.variances(recent.s)
+    r = recent.y - X @ model.beta
+    sw = float(np.sum(w))
+    delta = float(np.sum(w * r) / sw)
+    a = (w @ X) / sw
+    se = float(np.sqrt(1.0 / sw + a @ model.cov @ a))
+    p = float(2.0 * stats.norm.sf(abs(delta) / se))
+    return delta, se, p
+
+
+def seasonal_test(model: BaselineModel, est: Estimates) -> float:
+    """p-value of a yearly sinusoid in the baseline's residuals (F test; NaN if under 90 days).
+
+    A small p-value without temperature means a seasonal swing that a change cannot be told
+    apart from.
+    """
+    if est.t.size < 8 or np.ptp(est.t) < 90.0:
+        return float("nan")
+    X = model.design(est)
+    v = model.variances(est.s)
+    ph = 2 * np.pi * est.t / YEAR_DAYS
+    X2 = np.column_stack([X, np.cos(ph), np.sin(ph)])
+    _, _, q1 = _wls(X, est.y, v)
+    _, _, q2 = _wls(X2, est.y, v)
+    df2 = est.y.size - X2.shape[1]
+    if df2 <= 0:
+        return float("nan")
+    F = ((q1 - q2) / 2.0) / (q2 / df2)
+    return float(stats.f.sf(F, 2, df2))
+
+
+@dataclass(frozen=True)
+class ElementChange:
+    """One element's estimated stiffness change over the deciding window.
+
+    Attributes
+    ----------
+    element : int
+        1-based, in the bridge's frame (x from its entrance).
+    ratio : float
+        exp(delta): recent EI / baseline EI as estimated.
+    lo, hi : float
+        Simultaneous (Sidak over the elements) 95 % interval of the ratio.
+    z : float
+        delta / se.
+    """
+
+    element: int
+    ratio: float
+    lo: float
+    hi: float
+    z: float
+
+
+@dataclass(frozen=True)
+class ChangeResult:
+    """The outcome of :func:`detect_change`.
+
+    Attributes
+    ----------
+    changed : bool
+        ``p_value < alpha``.
+    p_value : float
+        Bonferroni-adjusted over the windows tested.
+    alpha : float
+        False-alarm rate of the check.
+    ratio, lo, hi : float
+        Recent / baseline quantity (e.g. f1) over the deciding window, with its 95 % interval.
+    window_days : float
+        The deciding window.
+    n_baseline, n_recent : int
+        Crossings in the baseline and in the deciding window.
+    baseline : BaselineModel
+    seasonal_p : float
+        p-value of a yearly swing left in the baseline residuals (NaN when not testable).
+    confounded : bool
+        No temperature model and the baseline shows a seasonal swing (``seasonal_p < 0.01``):
+        a change cannot be told apart from the season.
+    elements : tuple of ElementChange
+        Most likely changed first (empty without element series).
+    windows : tuple of (days, delta, se, p)
+        Every window tested.
+    """
+
+    changed: bool
+    p_value: float
+    alpha: float
+    ratio: float
+    lo: float
+    hi: float
+    window_days: float
+    n_baseline: int
+    n_recent: int
+    baseline: BaselineModel
+    seasonal_p: float
+    confounded: bool
+    elements: tuple[ElementChange, ...] = field(default_factory=tuple)
+    windows: tuple[tuple[float, float, float, float], ...] = field(default_factory=tuple)
+
+    @property
+    def likely_elements(self) -> tuple[int, ...]:
+        """The two elements most likely changed (when a change is found)."""
+        return tuple(e.element for e in self.elements[:2]) if self.changed else ()
+
+
+def detect_change(
+    baseline: Estimates,
+    recent: Estimates,
+    *,
+    alpha: float = 0.01,
+    windows_days: tuple[float, ...] = (30.0, 60.0, 90.0),
+    elements_baseline: list[Estimates] | None = None,
+    elements_recent: list[Estimates] | None = None,
+    use_temperature: bool | None = None,
+) -> ChangeResult:
+    """Test whether the recent crossings differ from the baseline period.
+
+    Parameters
+    ----------
+    baseline, recent : Estimates
+        The quantity watched (log f1) over the baseline period and after it.
+    alpha : float
+        False-alarm rate of this check (default 1 %).
+    windows_days : tuple of float
+        Lengths of the recent windows tested, each ending at the last recent crossing; the
+        whole recent period is tested too.
+    elements_baseline, elements_recent : list of Estimates, optional
+        log EI_j per element (same crossings as ``baseline`` / ``recent``), for location.
+    use_temperature : bool, optional
+        Regress on temperature (default: when every baseline and recent crossing has one).
+
+    Returns
+    -------
+    ChangeResult
+    """
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    if recent.y.size == 0:
+        raise ValueError("no recent crossings to test")
+    if use_temperature is None:
+        use_temperature = baseline.has_temperature and recent.has_temperature
+    model = fit_baseline(baseline, use_temperature=use_temperature)
+    t_end = float(np.max(recent.t))
+    masks, lengths = [], []
+    for w in sorted(windows_days):
+        m = recent.t > t_end - w
+        if not any(np.array_equal(m, k) for k in masks):
+            masks.append(m)
+            lengths.append(float(w))
+    whole = np.ones(recent.y.size, bool)
+    if not any(np.array_equal(whole, k) for k in masks):
+        masks.append(whole)
+        lengths.append(float(t_end - np.min(recent.t)))
+    tests = [offset_test(model, recent.select(m)) for m in masks]
+    k = int(np.argmin([p for _, _, p in tests]))
+    delta, se, p_min = tests[k]
+    p_adj = min(1.0, p_min * len(tests))
+    seasonal_p = seasonal_test(model, baseline)
+    confounded = (not model.uses_temperature) and bool(np.isfinite(seasonal_p) and seasonal_p < 0.01)
+    elements: list[ElementChange] = []
+    if elements_baseline and elements_recent:
+        n_el = len(elements_baseline)
+        zc = float(stats.norm.isf((1.0 - 0.95 ** (1.0 / n_el)) / 2.0))
+        for j, (eb, er) in enumerate(zip(elements_baseline, elements_recent, strict=True)):
+            mj = fit_baseline(eb, use_temperature=use_temperature)
+            dj, sj, _ = offset_test(mj, er.select(masks[k]))
+            elements.append(
+                ElementChange(
+                    j + 1,
+                    float(np.exp(dj)),
+                    float(np.exp(dj - zc * sj)),
+                    float(np.exp(dj + zc * sj)),
+                    dj / sj,
+                )
+            )
+        sign = 1.0 if delta < 0 else -1.0  # a loss: the most negative z first
+        elements.sort(key=lambda e: sign * e.z)
+    return ChangeResult(
+        changed=p_adj < alpha,
+        p_value=p_adj,
+        alpha=alpha,
+        ratio=float(np.exp(delta)),
+        lo=float(np.exp(delta - 1.96 * se)),
+        hi=float(np.exp(delta + 1.96 * se)),
+        window_days=lengths[k],
+        n_baseline=model.n,
+        n_recent=int(masks[k].sum()),
+        baseline=model,
+        seasonal_p=seasonal_p,
+        confounded=confounded,
+        elements=tuple(elements),
+        windows=tuple((lengths[i], *tests[i]) for i in range(len(tests))),
+    )
+
+
+def ewma_chart(
+    model: BaselineModel, est: Estimates, *, lam: float = 0.2, alpha: float = 0.01
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An EWMA control chart of the standardised residuals from a baseline model.
+
+    Parameters
+    ----------
+    model : BaselineModel
+    est : Estimates
+        Crossings in time order.
+    lam : float
+        Smoothing weight of the newest residual.
+    alpha : float
+        Two-sided false-alarm probability of each point (exact for independent Gaussian
+        residuals: the limit uses the EWMA's time-varying standard deviation).
+
+    Returns
+    -------
+    z, ewma, limit : ndarray (n,), ndarray (n,), ndarray (n,)
+        Standardised residuals, their EWMA, and the +- control limit at each point.
+    """
+    X = model.design(est)
+    pred_var = np.einsum("ij,jk,ik->i", X, model.cov, X)
+    z = (est.y - X @ model.beta) / np.sqrt(model.variances(est.s) + pred_var)
+    e = np.empty_like(z)
+    acc = 0.0
+    for i, zi in enumerate(z):
+        acc = lam * zi + (1 - lam) * acc
+        e[i] = acc
+    i = np.arange(1, z.size + 1)
+    sd = np.sqrt(lam / (2 - lam) * (1 - (1 - lam) ** (2 * i)))
+    return z, e, float(stats.norm.isf(alpha / 2)) * sd

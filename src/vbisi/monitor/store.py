@@ -1,0 +1,829 @@
+"""The monitoring store: one database of bridges, vehicles, sessions, crossings and results.
+
+SQLite by default (a file path: embedded, nothing to start), or any SQLAlchemy URL (e.g.
+``postgresql+psycopg://user@host/db`` for a shared server a fleet writes to). An edge module:
+it reads result folders and talks to the database; the numerics are in
+:mod:`vbisi.monitor.change`.
+
+Tables (schema version :data:`SCHEMA_VERSION`, see :data:`MIGRATIONS`):
+
+- ``bridges`` (name, length, elements), ``vehicles`` (name, M, D), ``sessions`` (name, bridge),
+- ``crossings``: one identified crossing (or one joint identification of several): its bridge,
+  vehicle and session, ``time`` (UTC), optional ``temperature`` (deg C), ``direction`` (+1: the
+  bridge's x from its entrance, -1: driven the other way), ``kind`` ("single" or "joint"), the
+  content hashes ``run_hash`` and ``config_hash`` (unique together: adding a crossing twice is a
+  no-op), the vbisi version, the source folder, ``converged``, ``objective``, ``evaluations``
+  and ``fit_quality`` (JSON text, when the result has it),
+- ``results``: one row per crossing and quantity (every parameter and derived quantity) with
+  ``value``, the 95 % interval ``lo``..``hi`` and ``std_log`` (the standard deviation of its
+  logarithm) when the result has an uncertainty.
+
+Element stiffnesses are stored in the bridge's frame: a crossing driven in direction -1 has its
+``EI_j`` stored as ``EI_(Ne+1-j)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import hashlib
+import json
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vbisi.errors import InputError
+
+__all__ = [
+    "MIGRATIONS",
+    "SCHEMA_VERSION",
+    "CrossingRecord",
+    "Quantity",
+    "Store",
+    "open_store",
+    "parse_time",
+    "records_from_document",
+    "records_from_path",
+]
+
+SCHEMA_VERSION = 2
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One estimated quantity of a crossing.
+
+    Attributes
+    ----------
+    name : str
+        ``d1`` ... ``EI_7``, ``ms``, ``d2`` (parameters) or ``f1_hz``, ``zeta1``, ... (derived).
+    kind : {"parameter", "derived"}
+    value : float
+        SI units (Hz for ``*_hz``).
+    lo, hi : float
+        95 % interval (NaN when the result has no uncertainty).
+    std_log : float
+        Standard deviation of the quantity's logarithm (NaN when unknown).
+    """
+
+    name: str
+    kind: str
+    value: float
+    lo: float = math.nan
+    hi: float = math.nan
+    std_log: float = math.nan
+
+
+@dataclass(frozen=True)
+class CrossingRecord:
+    """What the store keeps of one identified crossing (one row of ``crossings`` and its results)."""
+
+    bridge: str
+    time: dt.datetime
+    run_hash: str
+    config_hash: str
+    quantities: tuple[Quantity, ...]
+    vehicle: str = ""
+    vehicle_M: float = math.nan
+    vehicle_D: float = math.nan
+    bridge_length: float = math.nan
+    bridge_elements: int = 0
+    session: str = ""
+    temperature: float | None = None
+    direction: int = 1
+    kind: str = "single"
+    vbisi_version: str = ""
+    source: str = ""
+    converged: bool = True
+    objective: float = math.nan
+    evaluations: int = 0
+    fit_quality: str | None = None
+
+
+# ---------------------------------------------------------------------------------------------
+# schema and migrations
+# ---------------------------------------------------------------------------------------------
+
+
+def _tables(version: int):
+    """The SQLAlchemy tables of one schema version (a fresh MetaData)."""
+    from sqlalchemy import (
+        Boolean,
+        Column,
+        DateTime,
+        Float,
+        ForeignKey,
+        Index,
+        Integer,
+        MetaData,
+        String,
+        Table,
+        Text,
+        UniqueConstraint,
+    )
+
+    md = MetaData()
+    Table(
+        "schema_version",
+        md,
+        Column("version", Integer, primary_key=True),
+        Column("applied", DateTime, nullable=False),
+    )
+    Table(
+        "bridges",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column("name", String(200), nullable=False, unique=True),
+        Column("length", Float),
+        Column("elements", Integer),
+    )
+    Table(
+        "vehicles",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column("name", String(200), nullable=False, unique=True),
+        Column("M", Float),
+        Column("D", Float),
+    )
+    Table(
+        "sessions",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column("bridge_id", Integer, ForeignKey("bridges.id"), nullable=False),
+        Column("name", String(400), nullable=False),
+        UniqueConstraint("bridge_id", "name", name="uq_sessions_bridge_name"),
+    )
+    cols = [
+        Column("id", Integer, primary_key=True),
+        Column("bridge_id", Integer, ForeignKey("bridges.id"), nullable=False),
+        Column("vehicle_id", Integer, ForeignKey("vehicles.id"), nullable=False),
+        Column("session_id", Integer, ForeignKey("sessions.id"), nullable=False),
+        Column("time", DateTime, nullable=False),
+        Column("temperature", Float),
+        Column("run_hash", String(64), nullable=False),
+        Column("config_hash", String(64), nullable=False),
+        Column("vbisi_version", String(40), nullable=False),
+        Column("source", Text, nullable=False),
+        Column("converged", Boolean, nullable=False),
+        Column("objective", Float),
+        Column("evaluations", Integer),
+        Column("fit_quality", Text),
+    ]
+    if version >= 2:
+        cols += [
+            Column("direction", Integer, nullable=False, server_default="1"),
+            Column("kind", String(16), nullable=False, server_default="single"),
+        ]
+    Table(
+        "crossings",
+        md,
+        *cols,
+        UniqueConstraint("run_hash", "config_hash", name="uq_crossings_hashes"),
+        Index("ix_crossings_bridge_time", "bridge_id", "time"),
+    )
+    res = Table(
+        "results",
+        md,
+        Column("id", Integer, primary_key=True),
+        Column("crossing_id", Integer, ForeignKey("crossings.id"), nullable=False),
+        Column("quantity", String(40), nullable=False),
+        Column("kind", String(16), nullable=False),
+        Column("value", Float),
+        Column("lo", Float),
+        Column("hi", Float),
+        Column("std_log", Float),
+        UniqueConstraint("crossing_id", "quantity", name="uq_results_crossing_quantity"),
+    )
+    if version >= 2:
+        Index("ix_results_quantity_crossing", res.c.quantity, res.c.crossing_id)
+    return md
+
+
+def _migrate_1(conn) -> None:
+    """Version 1: bridges, vehicles, sessions, crossings, results."""
+    _tables(1).create_all(conn)
+
+
+def _migrate_2(conn) -> None:
+    """Version 2: crossings get ``direction`` and ``kind``; results an index by quantity."""
+    from sqlalchemy import text
+
+    conn.execute(text("ALTER TABLE crossings ADD COLUMN direction INTEGER NOT NULL DEFAULT 1"))
+    conn.execute(text("ALTER TABLE crossings ADD COLUMN kind VARCHAR(16) NOT NULL DEFAULT 'single'"))
+    conn.execute(text("CREATE INDEX ix_results_quantity_crossing ON results (quantity, crossing_id)"))
+
+
+MIGRATIONS: tuple[tuple[int, Callable[[Any], None]], ...] = ((1, _migrate_1), (2, _migrate_2))
+"""Ordered (version, function): each brings the schema from the previous version to its own."""
+
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.UTC).replace(tzinfo=None)
+
+
+# ---------------------------------------------------------------------------------------------
+# the store
+# ---------------------------------------------------------------------------------------------
+
+
+def _url(location: str | Path) -> str:
+    text = str(location)
+    if "://" in text:
+        if text.startswith("postgresql://"):  # the psycopg (v3) driver unless one is named
+            text = "postgresql+psycopg://" + text[len("postgresql://") :]
+        return text
+    path = Path(text)
+    if path.is_dir():
+        raise InputError("is a folder, not a store file (give a file path or a database URL)", source=text)
+    if not path.parent.exists():
+        raise InputError("the store's folder does not exist", source=text)
+    return f"sqlite:///{path}"
+
+
+class Store:
+    """A monitoring store (see the module docstring). Use :func:`open_store`.
+
+    Parameters
+    ----------
+    location : str or Path
+        A file path (SQLite) or an SQLAlchemy URL.
+    create : bool
+        Create (and migrate) the schema when absent; with False a missing store is an error.
+    target_version : int
+        Migrate up to this version (tests use 1 to build an old store).
+    """
+
+    def __init__(self, location: str | Path, *, create: bool = True, target_version: int = SCHEMA_VERSION):
+        from sqlalchemy import create_engine, event
+        from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+        self.location = str(location)
+        if not create and "://" not in self.location and not Path(self.location).is_file():
+            raise InputError("no such store", source=self.location)
+        try:
+            self.engine = create_engine(_url(location), future=True)
+        except (ArgumentError, NoSuchModuleError) as exc:
+            raise InputError(f"not a database URL: {exc}", source=self.location) from None
+        if self.engine.dialect.name == "sqlite":
+
+            @event.listens_for(self.engine, "connect")
+            def _pragmas(dbapi_conn, _record):  # pragma: no cover - trivial
+                cur = dbapi_conn.cursor()
+                cur.execute("PRAGMA foreign_keys=ON")
+                cur.execute("PRAGMA journal_mode=WAL")
+                cur.close()
+
+        self.version = self._migrate(target_version)
+        self.tables = _tables(self.version).tables
+
+    def close(self) -> None:
+        """Release the database connections."""
+        self.engine.dispose()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- schema --------------------------------------------------------------------------------
+
+    def _migrate(self, target: int) -> int:
+        from sqlalchemy import inspect, select
+        from sqlalchemy.exc import OperationalError
+
+        sv = _tables(1).tables["schema_version"]
+        try:
+            with self.engine.begin() as conn:
+                if not inspect(conn).has_table("schema_version"):
+                    sv.create(conn)
+                current = conn.execute(select(sv.c.version).order_by(sv.c.version.desc())).scalar() or 0
+                if current > SCHEMA_VERSION:
+                    raise InputError(
+                        f"schema version {current} is newer than this vbisi's ({SCHEMA_VERSION})",
+                        source=self.location,
+                    )
+                for version, step in MIGRATIONS:
+                    if current < version <= target:
+                        step(conn)
+                        conn.execute(sv.insert().values(version=version, applied=_now()))
+                        current = version
+        except OperationalError as exc:
+            raise InputError(f"cannot open the store: {exc.orig}", source=self.location) from None
+        return current
+
+    # -- writing -------------------------------------------------------------------------------
+
+    def add(self, records: Sequence[CrossingRecord], *, _retry: int = 0) -> tuple[int, int]:
+        """Add crossings in one transaction; those already stored (same hashes) are skipped.
+
+        Returns
+        -------
+        added, skipped : int
+        """
+        from sqlalchemy import insert, select, tuple_
+        from sqlalchemy.exc import IntegrityError
+
+        t = self.tables
+        try:
+            with self.engine.begin() as conn:
+                keys = {(r.run_hash, r.config_hash) for r in records}
+                existing: set[tuple[str, str]] = set()
+                key_list = sorted(keys)
+                for i in range(0, len(key_list), 400):
+                    chunk = key_list[i : i + 400]
+                    q = select(t["crossings"].c.run_hash, t["crossings"].c.config_hash).where(
+                        tuple_(t["crossings"].c.run_hash, t["crossings"].c.config_hash).in_(chunk)
+                    )
+                    existing.update((a, b) for a, b in conn.execute(q))
+                new: list[CrossingRecord] = []
+                seen = set(existing)
+                for r in records:
+                    k = (r.run_hash, r.config_hash)
+                    if k not in seen:
+                        seen.add(k)
+                        new.append(r)
+                if not new:
+                    return 0, len(records)
+                bridge_ids = self._ids(conn, "bridges", {r.bridge: r for r in new}, self._bridge_row)
+                vehicle_ids = self._ids(conn, "vehicles", {r.vehicle: r for r in new}, self._vehicle_row)
+                session_ids = self._session_ids(conn, new, bridge_ids)
+                rows = [self._crossing_row(r, bridge_ids, vehicle_ids, session_ids) for r in new]
+                c = t["crossings"]
+                ret = conn.execute(insert(c).returning(c.c.id, sort_by_parameter_order=True), rows).scalars()
+                ids = list(ret)
+                qrows = [
+                    {
+                        "crossing_id": cid,
+                        "quantity": q.name,
+                        "kind": q.kind,
+                        "value": _nan_to_none(q.value),
+                        "lo": _nan_to_none(q.lo),
+                        "hi": _nan_to_none(q.hi),
+                        "std_log": _nan_to_none(q.std_log),
+                    }
+                    for cid, r in zip(ids, new, strict=True)
+                    for q in r.quantities
+                ]
+                if qrows:
+                    conn.execute(insert(t["results"]), qrows)
+        except IntegrityError:
+            # another writer may have stored some of these crossings meanwhile: the retry's
+            # check sees them; a violation that is not a duplicate fails every time
+            if _retry >= 2:
+                raise
+            return self.add(records, _retry=_retry + 1)
+        return len(new), len(records) - len(new)
+
+    @staticmethod
+    def _bridge_row(r: CrossingRecord) -> dict[str, Any]:
+        return {
+            "name": r.bridge,
+            "length": _nan_to_none(r.bridge_length),
+            "elements": r.bridge_elements or None,
+        }
+
+    @staticmethod
+    def _vehicle_row(r: CrossingRecord) -> dict[str, Any]:
+        return {"name": r.vehicle, "M": _nan_to_none(r.vehicle_M), "D": _nan_to_none(r.vehicle_D)}
+
+    def _ids(self, conn, table: str, by_name: dict[str, CrossingRecord], make_row) -> dict[str, int]:
+        from sqlalchemy import insert, select
+
+        tab = self.tables[table]
+        names = list(by_name)
+        found = dict(conn.execute(select(tab.c.name, tab.c.id).where(tab.c.name.in_(names))).all())
+        missing = [n for n in names if n not in found]
+        for n in missing:
+            found[n] = conn.execute(insert(tab).values(**make_row(by_name[n])).returning(tab.c.id)).scalar()
+        return found
+
+    def _session_ids(self, conn, records, bridge_ids) -> dict[tuple[int, str], int]:
+        from sqlalchemy import insert, select
+
+        tab = self.tables["sessions"]
+        want = {(bridge_ids[r.bridge], r.session) for r in records}
+        found: dict[tuple[int, str], int] = {}
+        for bid, name in want:
+            sid = conn.execute(select(tab.c.id).where(tab.c.bridge_id == bid, tab.c.name == name)).scalar()
+            if sid is None:
+                sid = conn.execute(insert(tab).values(bridge_id=bid, name=name).returning(tab.c.id)).scalar()
+            found[(bid, name)] = sid
+        return found
+
+    def _crossing_row(self, r: CrossingRecord, bridge_ids, vehicle_ids, session_ids) -> dict[str, Any]:
+        bid = bridge_ids[r.bridge]
+        row = {
+            "bridge_id": bid,
+            "vehicle_id": vehicle_ids[r.vehicle],
+            "session_id": session_ids[(bid, r.session)],
+            "time": r.time,
+            "temperature": r.temperature,
+            "run_hash": r.run_hash,
+            "config_hash": r.config_hash,
+            "vbisi_version": r.vbisi_version,
+            "source": r.source,
+            "converged": bool(r.converged),
+            "objective": _nan_to_none(r.objective),
+            "evaluations": int(r.evaluations),
+            "fit_quality": r.fit_quality,
+        }
+        if self.version >= 2:
+            row.update(direction=int(r.direction), kind=r.kind)
+        return row
+
+    # -- reading -------------------------------------------------------------------------------
+
+    def bridges(self) -> list[dict[str, Any]]:
+        """Every bridge with its crossing count, first and last crossing time and sessions."""
+        from sqlalchemy import func, select
+
+        b, c, s = self.tables["bridges"], self.tables["crossings"], self.tables["sessions"]
+        q = (
+            select(
+                b.c.name,
+                b.c.length,
+                b.c.elements,
+                func.count(c.c.id),
+                func.min(c.c.time),
+                func.max(c.c.time),
+                func.count(c.c.temperature),
+            )
+            .select_from(b.outerjoin(c, c.c.bridge_id == b.c.id))
+            .group_by(b.c.id, b.c.name, b.c.length, b.c.elements)
+            .order_by(b.c.name)
+        )
+        with self.engine.connect() as conn:
+            rows = conn.execute(q).all()
+            n_sessions = dict(
+                conn.execute(
+                    select(b.c.name, func.count(s.c.id))
+                    .select_from(b.join(s, s.c.bridge_id == b.c.id))
+                    .group_by(b.c.name)
+                ).all()
+            )
+        return [
+            {
+                "bridge": name,
+                "length": length,
+                "elements": n_el,
+                "crossings": n,
+                "first": first,
+                "last": last,
+                "with_temperature": n_t,
+                "sessions": n_sessions.get(name, 0),
+            }
+            for name, length, n_el, n, first, last, n_t in rows
+        ]
+
+    def bridge(self, name: str) -> dict[str, Any]:
+        """One bridge's row (``InputError`` naming ``--bridge`` when it is not in the store)."""
+        for row in self.bridges():
+            if row["bridge"] == name:
+                return row
+        known = ", ".join(r["bridge"] for r in self.bridges()) or "none"
+        raise InputError(f"no bridge {name!r} in the store (bridges: {known})", field="--bridge")
+
+    def quantities(self, bridge: str) -> list[str]:
+        """Names of the quantities stored for a bridge."""
+        from sqlalchemy import distinct, select
+
+        b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
+        q = (
+            select(distinct(r.c.quantity))
+            .select_from(r.join(c, r.c.crossing_id == c.c.id).join(b, c.c.bridge_id == b.c.id))
+            .where(b.c.name == bridge)
+        )
+        with self.engine.connect() as conn:
+            return sorted(conn.execute(q).scalars())
+
+    def series(
+        self, bridge: str, quantities: Iterable[str], *, converged_only: bool = True
+    ) -> dict[str, Any]:
+        """The time series of some quantities of one bridge, ordered by time.
+
+        Returns
+        -------
+        dict
+            ``time`` (list of datetime), ``temperature`` (ndarray, NaN where absent),
+            ``crossing`` (ndarray of ids), and per quantity a dict of ndarrays ``value``,
+            ``lo``, ``hi``, ``std_log`` (NaN where absent), aligned with ``time``. Crossings
+            that lack one of the quantities are dropped.
+        """
+        import numpy as np
+        from sqlalchemy import select
+
+        names = list(quantities)
+        b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
+        bid_q = select(b.c.id).where(b.c.name == bridge)
+        cond = [c.c.bridge_id == bid_q.scalar_subquery(), r.c.quantity.in_(names)]
+        if converged_only:
+            cond.append(c.c.converged.is_(True))
+        q = (
+            select(c.c.id, c.c.time, c.c.temperature, r.c.quantity, r.c.value, r.c.lo, r.c.hi, r.c.std_log)
+            .select_from(r.join(c, r.c.crossing_id == c.c.id))
+            .where(*cond)
+            .order_by(c.c.time, c.c.id)
+        )
+        with self.engine.connect() as conn:
+            rows = conn.execute(q).all()
+        by_id: dict[int, list] = {}
+        order: list[int] = []
+        for cid, time, temp, qn, v, lo, hi, sl in rows:
+            entry = by_id.get(cid)
+            if entry is None:
+                entry = by_id[cid] = [time, temp, {}]
+                order.append(cid)
+            entry[2][qn] = (v, lo, hi, sl)
+        keep = [cid for cid in order if len(by_id[cid][2]) == len(names)]
+        out: dict[str, Any] = {
+            "time": [by_id[cid][0] for cid in keep],
+            "temperature": np.array(
+                [np.nan if by_id[cid][1] is None else by_id[cid][1] for cid in keep], dtype=float
+            ),
+            "crossing": np.array(keep, dtype=np.int64),
+        }
+        for qn in names:
+            vals = np.array(
+                [[np.nan if x is None else x for x in by_id[cid][2][qn]] for cid in keep], dtype=float
+            ).reshape(-1, 4)
+            out[qn] = {"value": vals[:, 0], "lo": vals[:, 1], "hi": vals[:, 2], "std_log": vals[:, 3]}
+        return out
+
+
+def open_store(location: str | Path, *, create: bool = True) -> Store:
+    """Open (creating and migrating as needed) the store at a file path or SQLAlchemy URL."""
+    return Store(location, create=create)
+
+
+def _nan_to_none(v: float | None) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    return None if math.isnan(v) or math.isinf(v) else v
+
+
+# ---------------------------------------------------------------------------------------------
+# reading result folders
+# ---------------------------------------------------------------------------------------------
+
+SIDECAR = "crossing.json"
+"""Crossing metadata beside a result or its run file: ``time`` (ISO 8601), optional
+``temperature`` (deg C), ``bridge``, ``vehicle``, ``session``, ``direction`` (+1 / -1)."""
+
+SIDECAR_KEYS = ("time", "temperature", "bridge", "vehicle", "session", "direction")
+
+
+def parse_time(text: Any, *, source: str | None = None, field: str = "time") -> dt.datetime:
+    """An ISO 8601 date or date-time as naive UTC (a zone is converted; none means UTC)."""
+    if isinstance(text, dt.datetime):
+        value = text
+    else:
+        try:
+            value = dt.datetime.fromisoformat(str(text).strip())
+        except ValueError:
+            raise InputError(
+                f"not an ISO 8601 date or time (e.g. 2024-05-01T08:30:00Z): {text!r}",
+                source=source,
+                field=field,
+            ) from None
+    if value.tzinfo is not None:
+        value = value.astimezone(dt.UTC).replace(tzinfo=None)
+    return value
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _sha256_json(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _find_run(doc: dict[str, Any], folder: Path) -> Path | None:
+    run = doc.get("run")
+    if not isinstance(run, str) or not run or ";" in run:
+        return None
+    p = Path(run)
+    for cand in [p] if p.is_absolute() else [p, folder / p, folder.parent / p]:
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _hashes(doc: dict[str, Any], folder: Path, run_path: Path | None, joint: dict | None) -> tuple[str, str]:
+    h = doc.get("hashes") if isinstance(doc.get("hashes"), dict) else {}
+    run_hash = h.get("run") or h.get("run_sha256")
+    config_hash = h.get("config") or h.get("config_sha256")
+    if not run_hash:
+        if joint is not None:
+            members = []
+            for entry in joint.get("runs", []):
+                p = _find_run({"run": entry.get("run", "")}, folder)
+                members.append(_sha256_file(p) if p is not None else _sha256_json(entry.get("parameters")))
+            run_hash = _sha256_json(sorted(members))
+        elif run_path is not None:
+            run_hash = _sha256_file(run_path)
+        else:  # the run file is gone: the estimate itself identifies the crossing
+            run_hash = _sha256_json({k: doc.get(k) for k in ("parameters", "objective", "run")})
+    if not config_hash:
+        config_hash = _sha256_json(doc.get("config"))
+    return str(run_hash), str(config_hash)
+
+
+def _sidecar(folder: Path, run_path: Path | None) -> dict[str, Any]:
+    for cand in [folder / SIDECAR] + ([run_path.parent / SIDECAR] if run_path is not None else []):
+        if cand.is_file():
+            from vbisi.io import read_json
+
+            data = read_json(cand)
+            unknown = sorted(set(data) - set(SIDECAR_KEYS))
+            if unknown:
+                raise InputError(f"unknown key(s) {', '.join(unknown)}", source=str(cand), field=unknown[0])
+            return {**data, "_source": str(cand)}
+    return {}
+
+
+def _run_temperature(run_path: Path | None) -> float | None:
+    """Mean of a ``temperature`` column of the run file, when it has one (header read first)."""
+    if run_path is None:
+        return None
+    with open(run_path, encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+    if "temperature" not in header:
+        return None
+    import numpy as np
+
+    from vbisi.io import read_csv_columns
+
+    col = read_csv_columns(run_path, ("temperature",))["temperature"]
+    return float(np.mean(col))
+
+
+def _quantities(doc: dict[str, Any], n_el: int, direction: int) -> tuple[Quantity, ...]:
+    params = dict(doc.get("parameters") or {})
+    unc = doc.get("uncertainty") or {}
+    up = unc.get("parameters") or {}
+    ud = unc.get("derived") or {}
+
+    def frame(name: str) -> str:
+        if direction == -1 and name.startswith("EI_") and n_el:
+            return f"EI_{n_el + 1 - int(name[3:])}"
+        return name
+
+    out: list[Quantity] = []
+    for name, value in params.items():
+        u = up.get(name) or {}
+        ci = u.get("ci95") or [math.nan, math.nan]
+        out.append(
+            Quantity(
+                frame(name),
+                "parameter",
+                float(value),
+                float(ci[0]),
+                float(ci[1]),
+                float(u.get("std_log", math.nan)),
+            )
+        )
+    derived = dict(ud)
+    if "f1_hz" not in derived and doc.get("bridge_frequencies_hz"):
+        derived["f1_hz"] = {"value": doc["bridge_frequencies_hz"][0]}
+    for name, u in derived.items():
+        if not isinstance(u, dict) or "value" not in u:
+            continue
+        ci = u.get("ci95") or [math.nan, math.nan]
+        out.append(
+            Quantity(
+                name,
+                "derived",
+                float(u["value"]),
+                float(ci[0]),
+                float(ci[1]),
+                float(u.get("std_log", math.nan)),
+            )
+        )
+    return tuple(out)
+
+
+def records_from_document(
+    doc: dict[str, Any],
+    folder: Path,
+    *,
+    bridge: str | None = None,
+    vehicle: str | None = None,
+    session: str | None = None,
+    time: dt.datetime | None = None,
+    temperature: float | None = None,
+    joint: dict[str, Any] | None = None,
+) -> CrossingRecord:
+    """The store's record of one ``result.json`` document found in ``folder``.
+
+    Metadata comes from the options given, else the ``crossing.json`` sidecar (in the result
+    folder or beside its run file), else the run file (a ``temperature`` column); a crossing
+    without a time or a bridge name is an :class:`InputError`.
+    """
+    from vbisi import __version__
+
+    source = str(folder / "result.json")
+    run_path = _find_run(doc, folder)
+    meta = _sidecar(folder, run_path)
+    meta_src = meta.get("_source", source)
+    if time is None:
+        if "time" not in meta:
+            raise InputError(
+                "the crossing has no time: give --time or a crossing.json with 'time' beside the result",
+                source=source,
+                field="time",
+            )
+        time = parse_time(meta["time"], source=meta_src)
+    bridge = bridge or meta.get("bridge")
+    if not bridge:
+        raise InputError(
+            "no bridge name: give --bridge NAME or 'bridge' in crossing.json", source=source, field="--bridge"
+        )
+    if temperature is None:
+        t = meta.get("temperature")
+        if t is not None:
+            if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+                raise InputError(f"must be a number, got {t!r}", source=meta_src, field="temperature")
+            temperature = float(t)
+        else:
+            temperature = _run_temperature(run_path)
+    direction = meta.get("direction", 1)
+    if direction not in (1, -1):
+        raise InputError(f"must be 1 or -1, got {direction!r}", source=meta_src, field="direction")
+    known = ((doc.get("config") or {}).get("known")) or {}
+    n_el = int(known.get("elements") or sum(1 for k in (doc.get("parameters") or {}) if k.startswith("EI_")))
+    M, D = known.get("M", math.nan), known.get("D", math.nan)
+    vehicle = vehicle or meta.get("vehicle") or (f"M={M:g} kg, D={D:g} m" if known else "unknown")
+    run_hash, config_hash = _hashes(doc, folder, run_path, joint)
+    fq = doc.get("fit_quality")
+    return CrossingRecord(
+        bridge=str(bridge),
+        time=time,
+        run_hash=run_hash,
+        config_hash=config_hash,
+        quantities=_quantities(doc, n_el, int(direction)),
+        vehicle=str(vehicle),
+        vehicle_M=float(M),
+        vehicle_D=float(D),
+        bridge_length=float(known.get("length", math.nan)),
+        bridge_elements=n_el,
+        session=str(session or meta.get("session") or folder.parent.name or folder.name),
+        temperature=temperature,
+        direction=int(direction),
+        kind="joint" if joint is not None else "single",
+        vbisi_version=str(doc.get("vbisi_version") or __version__),
+        source=str(folder),
+        converged=bool(doc.get("converged", False)),
+        objective=float(doc["objective"]) if isinstance(doc.get("objective"), int | float) else math.nan,
+        evaluations=int(doc.get("evaluations") or 0),
+        fit_quality=None if fq is None else json.dumps(fq, sort_keys=True),
+    )
+
+
+def _result_folders(path: Path) -> list[Path]:
+    if (path / "result.json").is_file():
+        return [path]
+    if path.is_dir():
+        found = sorted(p.parent for p in path.glob("*/result.json"))
+        if found:
+            return found
+    if not path.exists():
+        raise InputError("no such folder", source=str(path))
+    raise InputError(
+        "no result.json here or in its subfolders (give a result, batch or joint folder)", source=str(path)
+    )
+
+
+def records_from_path(path: str | Path, **options: Any) -> list[CrossingRecord]:
+    """Records of a result folder, a batch folder (each ``*/result.json``) or a joint folder.
+
+    ``options`` are those of :func:`records_from_document` (bridge, vehicle, session, time,
+    temperature); in a batch folder the session defaults to the batch folder's name.
+    """
+    from vbisi.io import read_json
+
+    path = Path(path)
+    out = []
+    for folder in _result_folders(path):
+        doc = read_json(folder / "result.json")
+        if not isinstance(doc, dict) or "parameters" not in doc:
+            raise InputError("not a vbisi result (no 'parameters')", source=str(folder / "result.json"))
+        joint = read_json(folder / "joint.json") if (folder / "joint.json").is_file() else None
+        opts = dict(options)
+        if folder != path and not opts.get("session"):
+            opts["session"] = path.name
+        out.append(records_from_document(doc, folder, joint=joint, **opts))
+    return out
+
+
+def with_time(record: CrossingRecord, time: dt.datetime) -> CrossingRecord:
+    """A copy of a record at another time (used by tests and the life generator)."""
+    return dataclasses.replace(record, time=time)

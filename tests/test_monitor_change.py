@@ -1,0 +1,134 @@
+"""Change detection: calibration of the false-alarm rate, power, temperature and season (synthetic truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from vbisi.monitor.change import Estimates, detect_change, ewma_chart, fit_baseline, offset_test
+
+LOG3 = float(np.log(3.0))
+
+
+def _series(rng, n, t0, days, *, mu=LOG3, s=0.02, tau=0.01, shift=0.0, temp=None, slope=0.0):
+    t = np.sort(rng.uniform(t0, t0 + days, n))
+    si = s * rng.uniform(0.7, 1.3, n)
+    T = None if temp is None else temp(t) + rng.normal(0, 0.5, n)
+    y = mu + shift + rng.normal(0, tau, n) + rng.normal(0, 1, n) * si
+    if T is not None:
+        y = y + slope * (T - 10.0)
+    return Estimates(t, y, si, T)
+
+
+def test_random_effects_recovers_the_scatter():
+    # tau^2 from the Paule-Mandel equation against the known truth (n = 4000: within 10 %)
+    rng = np.random.default_rng(1)
+    est = _series(rng, 4000, 0, 365, s=0.02, tau=0.015)
+    m = fit_baseline(est)
+    assert m.kappa == 1.0
+    assert np.sqrt(m.tau2) == pytest.approx(0.015, rel=0.1)
+    assert m.beta[0] == pytest.approx(np.log(3.0), abs=4 * np.sqrt(m.cov[0, 0]))
+
+
+def test_overstated_intervals_are_rescaled_to_the_scatter():
+    rng = np.random.default_rng(2)
+    t = np.arange(500.0)
+    y = np.log(3.0) + rng.normal(0, 0.005, 500)
+    m = fit_baseline(Estimates(t, y, np.full(500, 0.05)))  # stated 10x the real scatter
+    assert m.tau2 == 0.0
+    assert np.sqrt(m.kappa) * 0.05 == pytest.approx(0.005, rel=0.1)
+
+
+def test_false_alarm_rate_is_at_most_alpha():
+    # 2000 healthy checks: the alarm count is binomial; reject calibration when it exceeds the
+    # 99.9 % quantile of Binomial(2000, alpha)
+    rng = np.random.default_rng(3)
+    alpha, n_checks, alarms = 0.01, 2000, 0
+    for _ in range(n_checks):
+        base = _series(rng, 120, 0, 180)
+        rec = _series(rng, 60, 181, 90)
+        alarms += detect_change(base, rec, alpha=alpha).changed
+    assert alarms <= stats.binom.ppf(0.999, n_checks, alpha)
+
+
+def test_a_shift_of_four_standard_errors_is_found_with_its_size():
+    rng = np.random.default_rng(4)
+    found, ratios = 0, []
+    for _ in range(200):
+        base = _series(rng, 240, 0, 365)
+        rec = _series(rng, 20, 366, 29, shift=-0.02)  # se of a 20-crossing mean ~0.005
+        r = detect_change(base, rec)
+        found += r.changed
+        ratios.append(r.ratio)
+        assert r.lo < r.ratio < r.hi
+    assert found >= 150  # power of a 4-sigma shift at alpha/3 two-sided is ~0.93
+    assert np.median(ratios) == pytest.approx(np.exp(-0.02), abs=0.002)
+
+
+def test_the_deciding_window_is_the_one_after_the_change():
+    rng = np.random.default_rng(5)
+    base = _series(rng, 240, 0, 365)
+    before = _series(rng, 60, 366, 89)
+    after = _series(rng, 30, 456, 30, shift=-0.03)
+    rec = Estimates(np.r_[before.t, after.t], np.r_[before.y, after.y], np.r_[before.s, after.s])
+    r = detect_change(base, rec)
+    assert r.changed and r.window_days == 30.0 and r.n_recent == 30
+
+
+def test_temperature_regression_removes_a_seasonal_swing():
+    rng = np.random.default_rng(6)
+
+    def season(t):
+        return 10.0 + 12.0 * np.sin(2 * np.pi * t / 365.25)
+
+    slope = -0.0025  # log f1 per deg C: +-3 % over +-12 deg C
+    alarms_t = alarms_no = confounded = 0
+    for _ in range(100):
+        base = _series(rng, 240, 0, 365, temp=season, slope=slope)
+        rec = _series(rng, 20, 365 + 60, 30, temp=season, slope=slope)  # a warm month
+        with_t = detect_change(base, rec)
+        assert with_t.baseline.uses_temperature
+        assert with_t.baseline.beta[1] == pytest.approx(slope, abs=6 * np.sqrt(with_t.baseline.cov[1, 1]))
+        alarms_t += with_t.changed
+        blind = detect_change(Estimates(base.t, base.y, base.s), Estimates(rec.t, rec.y, rec.s))
+        alarms_no += blind.changed
+        confounded += blind.confounded
+        assert not with_t.confounded
+    assert alarms_t <= 5
+    assert alarms_no >= 50  # the swing alone raises alarms without temperature ...
+    assert confounded >= 95  # ... and the result says the season is confounded
+
+
+def test_elements_are_ranked_by_their_change():
+    rng = np.random.default_rng(7)
+    n_el, base_n, rec_n = 7, 240, 20
+    tb = np.sort(rng.uniform(0, 365, base_n))
+    tr = np.sort(rng.uniform(366, 395, rec_n))
+    eb, er = [], []
+    for j in range(n_el):
+        shift = -0.01 if j == 3 else 0.0
+        eb.append(Estimates(tb, rng.normal(0, 0.004, base_n), np.full(base_n, 0.1)))
+        er.append(Estimates(tr, shift + rng.normal(0, 0.004, rec_n), np.full(rec_n, 0.1)))
+    base = Estimates(tb, rng.normal(0, 0.01, base_n), np.full(base_n, 0.01))
+    rec = Estimates(tr, -0.02 + rng.normal(0, 0.01, rec_n), np.full(rec_n, 0.01))
+    r = detect_change(base, rec, elements_baseline=eb, elements_recent=er)
+    assert r.changed and r.likely_elements[0] == 4
+    e4 = r.elements[0]
+    assert e4.lo < np.exp(-0.01) < e4.hi
+
+
+def test_offset_and_ewma_against_closed_forms():
+    # equal variances, no temperature: delta is the plain mean difference and its se the
+    # textbook sqrt(v/n_r + v/n_b); the EWMA limit tends to z * sqrt(lam / (2 - lam))
+    t = np.arange(10.0)
+    yb = np.array([0.0, 1, 2, 3, 4, 5, 6, 7, 8, 9]) * 0.001
+    m = fit_baseline(Estimates(t, yb, np.full(10, 1.0)))
+    v = m.variances(np.array([1.0]))[0]
+    assert v == pytest.approx(np.var(yb, ddof=1))
+    yr = np.array([0.01, 0.02, 0.03])
+    d, se, _ = offset_test(m, Estimates(np.arange(3.0), yr, np.ones(3)))
+    assert d == pytest.approx(yr.mean() - yb.mean())
+    assert se == pytest.approx(np.sqrt(v / 3 + v / 10))
+    _, _, lim = ewma_chart(m, Estimates(np.arange(200.0), np.zeros(200), np.ones(200)), lam=0.2, alpha=0.01)
+    assert lim[-1] == pytest.approx(stats.norm.isf(0.005) * np.sqrt(0.2 / 1.8))
