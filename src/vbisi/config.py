@@ -21,6 +21,7 @@ SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
 VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
 VEHICLE_OPTIONAL = ("inertia",)
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
+BRIDGE_OPTIONAL = ("damage",)  # named damage (vbisi.monitor.damage, docs/monitoring.md)
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
 RUN_OPTIONAL = {
     "noise_rms": 0.0,
@@ -278,6 +279,25 @@ def _wrap(source: str, name: str, build):
         ) from None
 
 
+def _damaged(b: _Section, n_el: int) -> tuple[float, ...]:
+    """``[bridge] EI`` with the optional ``damage`` list applied (docs/monitoring.md)."""
+    ei = b.numbers("EI", n_el, positive=True)
+    if "damage" not in b.data:
+        return ei
+    from vbisi.monitor.damage import damage_factors
+
+    if not isinstance(b.data["damage"], list):
+        raise InputError(
+            "must be a list such as [{element = 4, factor = 0.9}]", source=b.source, field="bridge.damage"
+        )
+    length = b.number("length", positive=True)
+    try:
+        factors = damage_factors(b.data["damage"], length, n_el)
+    except InputError as exc:
+        raise InputError(exc.reason, source=b.source, field=exc.field) from None
+    return tuple(float(v) for v in np.asarray(ei) * factors)
+
+
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path | None = None) -> Scenario:
     """Validate a parsed scenario table (see INTERFACE.md) into a :class:`Scenario`."""
     base = Path(".") if base is None else base
@@ -292,7 +312,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
     vehicle = _wrap(source, "vehicle", lambda: HalfCar(inertia=inertia, **vals))
 
     b = s["bridge"]
-    b.check_keys(BRIDGE_KEYS)
+    b.check_keys(BRIDGE_KEYS, BRIDGE_OPTIONAL)
     n_el = b.integer("elements", minimum=1)
     if n_el > MAX_ELEMENTS:
         raise InputError(f"must be <= {MAX_ELEMENTS}, got {n_el}", source=source, field="bridge.elements")
@@ -302,7 +322,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
         lambda: Beam(
             length=b.number("length", positive=True),
             n_elements=n_el,
-            EI=b.numbers("EI", n_el, positive=True),
+            EI=_damaged(b, n_el),
             rhoA=b.number("rhoA", positive=True),
             alpha=b.number("alpha", nonnegative=True),
             beta=b.number("beta", nonnegative=True),
