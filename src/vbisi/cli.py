@@ -473,6 +473,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_batch_commands(sub)
 
+    from vbisi.cli_monitor import add_commands as add_monitor_commands
+
+    add_monitor_commands(sub)
+
     p = sub.add_parser(
         "validate",
         help="rerun the paper's numerical validation (Table 4)",

@@ -29,7 +29,15 @@ def cmd_batch(args: argparse.Namespace) -> int:
         total = len(args.runs) + int(args.joint)
         bar = tqdm(total=total, desc="batch", unit="run", leave=False, file=sys.stderr)
 
+    store_cb = None
+    if args.store is not None:  # vbisi monitor: each result goes into the store as it lands
+        from vbisi.cli_monitor import store_callback
+
+        store_cb = store_callback(args.store, bridge=args.bridge)
+
     def callback(record, done, total):
+        if store_cb is not None:
+            store_cb(record, Path(args.out) / record.stem)
         if bar is not None:
             bar.update(1)
             bar.set_postfix_str(f"{record.stem}: {record.status}", refresh=True)
@@ -105,6 +113,14 @@ def add_commands(subparsers) -> None:
         "--joint",
         action="store_true",
         help="also identify the shared vehicle and bridge from all runs together",
+    )
+    p.add_argument(
+        "--store",
+        metavar="STORE",
+        help="also add each result to this monitoring store as it lands (vbisi monitor add)",
+    )
+    p.add_argument(
+        "--bridge", metavar="NAME", help="with --store: the bridge's name (default: crossing.json)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_batch)

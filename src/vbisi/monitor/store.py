@@ -488,11 +488,11 @@ class Store:
 
     def quantities(self, bridge: str) -> list[str]:
         """Names of the quantities stored for a bridge."""
-        from sqlalchemy import distinct, select
+        from sqlalchemy import select
 
         b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
         q = (
-            select(distinct(r.c.quantity))
+            select(r.c.quantity).distinct()
             .select_from(r.join(c, r.c.crossing_id == c.c.id).join(b, c.c.bridge_id == b.c.id))
             .where(b.c.name == bridge)
         )

@@ -1,0 +1,257 @@
+"""The ``vbisi monitor`` commands: a bridge's history, trends and change checks (docs/monitoring.md).
+
+Registered on the ``vbisi`` parser by :func:`add_commands`; like every command they load, call
+the library and write, and their errors reach :func:`vbisi.cli.main`, which maps an
+:class:`~vbisi.errors.InputError` to exit status 2.
+
+- ``vbisi monitor add STORE RESULT_DIR... [--bridge NAME] [--vehicle NAME] [--session NAME]
+  [--time ISO] [--temperature C]``
+- ``vbisi monitor list STORE [--json]``
+- ``vbisi monitor trend STORE --bridge NAME [--quantity f1_hz] [--json] [--out DIR]``
+- ``vbisi monitor check STORE --bridge NAME --baseline DATE..DATE [--recent DATE..DATE]
+  [--alpha 0.01] [--quantity f1_hz] [--json]``
+- ``vbisi monitor page STORE --bridge NAME --out FILE.html [--baseline DATE..DATE] [--alpha A]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from vbisi.errors import InputError
+
+__all__ = ["add_commands", "store_callback"]
+
+
+def _open(args, *, create: bool = False):
+    from vbisi.monitor.store import Store
+
+    return Store(args.store, create=create)
+
+
+def _finite(value: float, field: str) -> float:
+    if not math.isfinite(value):
+        raise InputError(f"must be a finite number, got {value}", field=field)
+    return value
+
+
+def cmd_add(args: argparse.Namespace) -> int:
+    """``vbisi monitor add``: store each result found (single, batch or joint folders)."""
+    from vbisi.monitor.store import parse_time, records_from_path
+
+    options = {
+        "bridge": args.bridge,
+        "vehicle": args.vehicle,
+        "session": args.session,
+        "time": None if args.time is None else parse_time(args.time, field="--time"),
+        "temperature": None if args.temperature is None else _finite(args.temperature, "--temperature"),
+    }
+    records = []
+    for path in args.results:  # everything is read (and checked) before the store is touched
+        records += records_from_path(path, **options)
+    if args.time is not None and len(records) > 1:
+        raise InputError(f"one time for {len(records)} crossings: give each a crossing.json", field="--time")
+    with _open(args, create=True) as store:
+        added, skipped = store.add(records)
+    if not args.quiet:
+        print(
+            f"vbisi monitor: {added} crossings added, {skipped} already stored ({args.store})",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """``vbisi monitor list``: the bridges in a store."""
+    with _open(args) as store:
+        rows = store.bridges()
+    if args.json:
+        print(json.dumps([{**r, "first": _iso(r["first"]), "last": _iso(r["last"])} for r in rows], indent=1))
+        return 0
+    print(f"{'bridge':<24} {'crossings':>9} {'sessions':>8} {'temp.':>6}  first .. last")
+    for r in rows:
+        span = f"{_iso(r['first'])} .. {_iso(r['last'])}" if r["crossings"] else "-"
+        print(f"{r['bridge']:<24} {r['crossings']:>9} {r['sessions']:>8} {r['with_temperature']:>6}  {span}")
+    return 0
+
+
+def _iso(t) -> str | None:
+    return None if t is None else t.isoformat() + "Z"
+
+
+def cmd_trend(args: argparse.Namespace) -> int:
+    """``vbisi monitor trend``: one quantity over time (table, JSON, PNG figure)."""
+    from vbisi.monitor.page import figure_trend, trend_rows
+
+    with _open(args) as store:
+        rows = trend_rows(store, args.bridge, args.quantity)
+    if args.out is not None:
+        from vbisi.io import prepare_out_dir, write_json
+        from vbisi.plots import save_figure
+
+        out = prepare_out_dir(args.out)
+        write_json(out / "trend.json", {"bridge": args.bridge, "quantity": args.quantity, "crossings": rows})
+        save_figure(figure_trend(rows, args.quantity), out / "trend.png")
+    if args.json:
+        print(json.dumps({"bridge": args.bridge, "quantity": args.quantity, "crossings": rows}, indent=1))
+        return 0
+    print(f"{'time (UTC)':<21} {args.quantity:>12} {'95 % interval':>27} {'temp.':>6}")
+    for r in rows:
+        ci = "-" if r["lo"] is None else f"{r['lo']:.6g} .. {r['hi']:.6g}"
+        temp = "-" if r["temperature"] is None else f"{r['temperature']:.1f}"
+        print(f"{r['time'][:19]:<21} {r['value']:>12.6g} {ci:>27} {temp:>6}")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """``vbisi monitor check``: has the bridge changed since its baseline period?"""
+    from vbisi.monitor.page import check_bridge, check_document, check_text, parse_period
+
+    baseline = parse_period(args.baseline, "--baseline")
+    recent = None if args.recent is None else parse_period(args.recent, "--recent")
+    with _open(args) as store:
+        result, info = check_bridge(
+            store, args.bridge, baseline, recent=recent, alpha=args.alpha, quantity=args.quantity
+        )
+    if args.json:
+        print(json.dumps(check_document(result, info), indent=1))
+    else:
+        print("\n".join(check_text(result, info)))
+    return 0
+
+
+def cmd_page(args: argparse.Namespace) -> int:
+    """``vbisi monitor page``: the bridge's HTML page."""
+    from vbisi.io import atomic_write_text
+    from vbisi.monitor.page import build_page, parse_period
+
+    baseline = None if args.baseline is None else parse_period(args.baseline, "--baseline")
+    if not Path(args.out).parent.is_dir():
+        raise InputError("the folder does not exist", source=str(Path(args.out).parent), field="--out")
+    with _open(args) as store:
+        html = build_page(store, args.bridge, baseline=baseline, alpha=args.alpha, quantity=args.quantity)
+    atomic_write_text(args.out, html)
+    if not args.quiet:
+        print(f"vbisi monitor: wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def store_callback(store_location: str | Path, *, bridge: str | None = None):
+    """A ``vbisi batch`` callback that adds each finished run's result to a store as it lands.
+
+    Parameters
+    ----------
+    store_location : str or Path
+        File path or SQLAlchemy URL.
+    bridge : str, optional
+        Bridge name (else each result's ``crossing.json``).
+
+    Returns
+    -------
+    callable
+        ``callback(record, out_dir)``: adds ``out_dir/<record.stem>`` (nothing for a failed run).
+    """
+    from vbisi.monitor.store import Store, records_from_path
+
+    store = Store(store_location, create=True)
+
+    def callback(record, folder: Path) -> None:
+        if record.status == "failed" or not (folder / "result.json").is_file():
+            return
+        store.add(records_from_path(folder, bridge=bridge, session=folder.parent.name))
+
+    callback.store = store  # type: ignore[attr-defined]
+    return callback
+
+
+def _add_alpha(p) -> None:
+    p.add_argument("--alpha", type=float, default=0.01, help="false-alarm rate of the check (default 0.01)")
+
+
+def add_commands(subparsers) -> None:
+    """Register ``vbisi monitor`` and its subcommands on the ``vbisi`` parser's subparsers."""
+    mon = subparsers.add_parser(
+        "monitor",
+        help="a bridge's history: store crossings, trends, change checks",
+        description="Long-term monitoring (docs/monitoring.md). STORE is an SQLite file (created by "
+        "'add') or an SQLAlchemy URL such as postgresql://user@host/db.",
+    )
+    sub = mon.add_subparsers(dest="monitor_command", required=True, metavar="SUBCOMMAND")
+
+    p = sub.add_parser(
+        "add",
+        help="add results to a store (a no-op for those already there)",
+        description="Add identification results: a result folder (result.json), a batch folder "
+        "(each */result.json, the joint one included) or a joint folder. Each crossing needs a "
+        "time and a bridge: from the options or a crossing.json beside the result or its run "
+        "file ({'time': ISO 8601, 'temperature': deg C, 'bridge': NAME, 'direction': 1 or -1}). "
+        "All results are added in one transaction; a crossing already stored (same run and "
+        "configuration hashes) is skipped.",
+    )
+    p.add_argument("store", metavar="STORE")
+    p.add_argument("results", nargs="+", type=Path, metavar="RESULT_DIR")
+    p.add_argument("--bridge", metavar="NAME", help="bridge name (default: crossing.json)")
+    p.add_argument("--vehicle", metavar="NAME", help="vehicle name (default: crossing.json, else M and D)")
+    p.add_argument("--session", metavar="NAME", help="session name (default: the batch folder's name)")
+    p.add_argument("--time", metavar="ISO", help="crossing time, for a single result without crossing.json")
+    p.add_argument("--temperature", type=float, metavar="C", help="temperature, deg C")
+    p.add_argument("--quiet", action="store_true", help="no summary line")
+    p.set_defaults(func=cmd_add)
+
+    p = sub.add_parser(
+        "list", help="the bridges in a store", description="Bridges, crossings and time spans."
+    )
+    p.add_argument("store", metavar="STORE")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser(
+        "trend",
+        help="one quantity of a bridge over time",
+        description="Every converged crossing's value and 95 %% interval of one quantity, in time "
+        "order: a table (default), JSON (--json), and with --out DIR the files trend.json and "
+        "trend.png (the figure with intervals over time).",
+    )
+    p.add_argument("store", metavar="STORE")
+    p.add_argument("--bridge", required=True, metavar="NAME")
+    p.add_argument("--quantity", default="f1_hz", help="parameter or derived quantity (default f1_hz)")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.add_argument("--out", type=Path, metavar="DIR", help="also write trend.json and trend.png here")
+    p.set_defaults(func=cmd_trend)
+
+    p = sub.add_parser(
+        "check",
+        help="has the bridge changed since a baseline period?",
+        description="Compare the crossings after a baseline period (or in --recent) with the "
+        "baseline: a random-effects model over crossings (each estimate's interval and the "
+        "crossing-to-crossing scatter), regressed on temperature when every crossing has one; "
+        "windows of the last 30, 60, 90 days and the whole recent period are tested at a joint "
+        "false-alarm rate --alpha. Prints 'no change' or the change's size, p-value and the "
+        "elements most likely changed.",
+    )
+    p.add_argument("store", metavar="STORE")
+    p.add_argument("--bridge", required=True, metavar="NAME")
+    p.add_argument("--baseline", required=True, metavar="DATE..DATE", help="baseline period (UTC)")
+    p.add_argument("--recent", metavar="DATE..DATE", help="period to test (default: after the baseline)")
+    p.add_argument("--quantity", default="f1_hz", help="quantity tested (default f1_hz)")
+    _add_alpha(p)
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser(
+        "page",
+        help="a bridge's HTML page",
+        description="One self-contained HTML page (the report's style): history, trend figure and, "
+        "with --baseline, the change check with its EWMA chart and element ratios.",
+    )
+    p.add_argument("store", metavar="STORE")
+    p.add_argument("--bridge", required=True, metavar="NAME")
+    p.add_argument("--out", required=True, type=Path, metavar="FILE.html")
+    p.add_argument("--baseline", metavar="DATE..DATE", help="baseline period for the change check")
+    p.add_argument("--quantity", default="f1_hz", help="quantity shown and tested (default f1_hz)")
+    _add_alpha(p)
+    p.add_argument("--quiet", action="store_true", help="no summary line")
+    p.set_defaults(func=cmd_page)

@@ -1,0 +1,404 @@
+"""The monitoring edge: trend tables and figures, the change check's text, the per-bridge HTML page.
+
+Reads the store (:mod:`vbisi.monitor.store`), calls :mod:`vbisi.monitor.change`, draws with
+matplotlib (no pyplot) and writes the page in the style of ``vbisi report`` (its CSS and
+figure embedding are reused).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vbisi.errors import InputError
+from vbisi.monitor.change import ChangeResult, Estimates, detect_change, ewma_chart
+from vbisi.monitor.store import Store, parse_time
+
+__all__ = [
+    "Period",
+    "build_page",
+    "check_bridge",
+    "check_document",
+    "check_text",
+    "figure_trend",
+    "parse_period",
+    "trend_rows",
+]
+
+
+@dataclass(frozen=True)
+class Period:
+    """A time range [start, end) in naive UTC."""
+
+    start: dt.datetime
+    end: dt.datetime
+
+    def __str__(self) -> str:
+        return f"{self.start:%Y-%m-%d %H:%M}..{self.end:%Y-%m-%d %H:%M}"
+
+
+def parse_period(text: str, field: str = "--baseline") -> Period:
+    """``DATE..DATE`` (ISO 8601 dates or times); a plain end date includes that whole day."""
+    if not isinstance(text, str) or ".." not in text:
+        raise InputError(f"must be DATE..DATE (e.g. 2024-01-01..2024-12-31), got {text!r}", field=field)
+    a, b = text.split("..", 1)
+    start = parse_time(a, field=field)
+    end = parse_time(b, field=field)
+    if len(b.strip()) == 10:  # a date: the whole day
+        end += dt.timedelta(days=1)
+    if not start < end:
+        raise InputError(f"the start must come before the end, got {text!r}", field=field)
+    return Period(start, end)
+
+
+def _days(times: list[dt.datetime], t0: dt.datetime) -> np.ndarray:
+    return np.array([(t - t0).total_seconds() / 86400.0 for t in times])
+
+
+def _estimates(s: dict[str, Any], name: str, t0: dt.datetime, mask: np.ndarray) -> Estimates:
+    q = s[name]
+    t = _days(s["time"], t0)
+    return Estimates(t[mask], np.log(q["value"][mask]), q["std_log"][mask], s["temperature"][mask])
+
+
+def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]:
+    """One row per crossing: time, value, 95 % interval, temperature."""
+    store.bridge(bridge)
+    if quantity not in store.quantities(bridge):
+        known = ", ".join(store.quantities(bridge))
+        raise InputError(
+            f"no quantity {quantity!r} for bridge {bridge!r} (stored: {known})", field="--quantity"
+        )
+    s = store.series(bridge, [quantity])
+    q = s[quantity]
+    return [
+        {
+            "time": t.isoformat() + "Z",
+            "value": float(q["value"][i]),
+            "lo": _none(q["lo"][i]),
+            "hi": _none(q["hi"][i]),
+            "std_log": _none(q["std_log"][i]),
+            "temperature": _none(s["temperature"][i]),
+        }
+        for i, t in enumerate(s["time"])
+    ]
+
+
+def _none(v: float) -> float | None:
+    return None if not math.isfinite(float(v)) else float(v)
+
+
+def check_bridge(
+    store: Store,
+    bridge: str,
+    baseline: Period,
+    *,
+    recent: Period | None = None,
+    alpha: float = 0.01,
+    quantity: str = "f1_hz",
+) -> tuple[ChangeResult, dict[str, Any]]:
+    """Run the change test on a bridge's stored crossings.
+
+    Returns
+    -------
+    result : ChangeResult
+    info : dict
+        ``n_elements``, the periods, crossing counts and the element names used.
+    """
+    if not 0 < alpha < 0.5:
+        raise InputError(f"must be in (0, 0.5), got {alpha}", field="--alpha")
+    row = store.bridge(bridge)
+    n_el = int(row["elements"] or 0)
+    stored = set(store.quantities(bridge))
+    if quantity not in stored:
+        raise InputError(f"no quantity {quantity!r} for bridge {bridge!r}", field="--quantity")
+    elements = [f"EI_{j + 1}" for j in range(n_el) if f"EI_{j + 1}" in stored]
+    if len(elements) != n_el:
+        elements = []
+    s = store.series(bridge, [quantity, *elements])
+    times = s["time"]
+    if not times:
+        raise InputError(f"bridge {bridge!r} has no converged crossings", field="--bridge")
+    tarr = np.array(times, dtype="datetime64[us]")
+    in_base = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
+    if recent is None:
+        recent = Period(baseline.end, max(times) + dt.timedelta(seconds=1))
+    in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end)) & ~in_base
+    if in_base.sum() < 4:
+        raise InputError(
+            f"the baseline {baseline} holds {int(in_base.sum())} crossings of {bridge!r} (at least 4 needed)",
+            field="--baseline",
+        )
+    if not in_recent.any():
+        raise InputError(
+            f"no crossings of {bridge!r} in {recent} to compare with the baseline", field="--recent"
+        )
+    t0 = times[0]
+    base = _estimates(s, quantity, t0, in_base)
+    rec = _estimates(s, quantity, t0, in_recent)
+    eb = [_estimates(s, e, t0, in_base) for e in elements] or None
+    er = [_estimates(s, e, t0, in_recent) for e in elements] or None
+    result = detect_change(base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er)
+    info = {
+        "bridge": bridge,
+        "quantity": quantity,
+        "baseline": str(baseline),
+        "recent": str(recent),
+        "n_elements": n_el,
+        "n_baseline": int(in_base.sum()),
+        "n_recent_total": int(in_recent.sum()),
+        "with_temperature": bool(base.has_temperature and rec.has_temperature),
+    }
+    return result, info
+
+
+def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]:
+    """The check as plain values (``--json``)."""
+    m = result.baseline
+    return {
+        **info,
+        "changed": result.changed,
+        "p_value": result.p_value,
+        "alpha": result.alpha,
+        "ratio": result.ratio,
+        "ratio_ci95": [result.lo, result.hi],
+        "window_days": result.window_days,
+        "n_window": result.n_recent,
+        "temperature_model": m.uses_temperature,
+        "temperature_slope_per_degC": float(m.beta[1]) if m.uses_temperature else None,
+        "scatter_tau": math.sqrt(m.tau2),
+        "interval_scale_kappa": m.kappa,
+        "seasonal_p": _none(result.seasonal_p),
+        "confounded": result.confounded,
+        "likely_elements": list(result.likely_elements),
+        "elements": [
+            {"element": e.element, "ratio": e.ratio, "ci95_joint": [e.lo, e.hi], "z": e.z}
+            for e in result.elements
+        ],
+        "windows": [{"days": d, "delta_log": a, "se": b, "p": p} for d, a, b, p in result.windows],
+    }
+
+
+def _pct(r: float) -> str:
+    return f"{(r - 1) * 100:+.2f} %"
+
+
+def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
+    """Human-readable lines of a check."""
+    q = info["quantity"]
+    lines = [
+        f"bridge {info['bridge']}: baseline {info['baseline']} ({info['n_baseline']} crossings), "
+        f"recent {info['recent']} ({info['n_recent_total']} crossings)"
+    ]
+    size = f"{q} {_pct(result.ratio)} [{_pct(result.lo)}, {_pct(result.hi)}]"
+    window = f"over the last {result.window_days:.0f} days ({result.n_recent} crossings)"
+    if result.changed:
+        lines.append(f"CHANGE: {size} {window}; p = {result.p_value:.2g} < alpha {result.alpha:g}")
+        if result.elements:
+            parts = [
+                f"element {e.element} (EI x {e.ratio:.4f} [{e.lo:.4f}, {e.hi:.4f}], z {e.z:+.1f})"
+                for e in result.elements[:2]
+            ]
+            lines.append("most likely changed: " + ", ".join(parts))
+    else:
+        lines.append(f"no change: {size} {window}; p = {result.p_value:.2g} >= alpha {result.alpha:g}")
+    m = result.baseline
+    if m.uses_temperature:
+        lines.append(
+            f"temperature: {q} regressed on temperature over the baseline ({m.beta[1] * 100:+.3f} %/degC)"
+        )
+    elif result.confounded:
+        lines.append(
+            f"CONFOUNDED: no temperature recorded and the baseline shows a seasonal swing "
+            f"(p = {result.seasonal_p:.2g}); a change cannot be told apart from the season"
+        )
+    else:
+        lines.append("temperature: none recorded (no seasonal swing seen in the baseline)")
+    return lines
+
+
+# ---------------------------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------------------------
+
+
+def figure_trend(rows: list[dict[str, Any]], quantity: str, *, baseline: Period | None = None, check=None):
+    """Value and 95 % interval of each crossing over time (and the baseline's band)."""
+    from vbisi.plots import _new_figure, _style_axes
+
+    fig = _new_figure(8.0, 3.6)
+    ax = fig.add_subplot(1, 1, 1)
+    t = np.array([parse_time(r["time"]) for r in rows], dtype="datetime64[us]")
+    v = np.array([r["value"] for r in rows])
+    lo = np.array([np.nan if r["lo"] is None else r["lo"] for r in rows])
+    hi = np.array([np.nan if r["hi"] is None else r["hi"] for r in rows])
+    ok = np.isfinite(lo) & np.isfinite(hi)
+    if ok.any():
+        ax.vlines(t[ok], lo[ok], hi[ok], color="#9db7d8", linewidth=0.8, label="95 % interval")
+    ax.plot(t, v, "o", ms=2.5, color="#1f5fa8", label="crossing")
+    if baseline is not None:
+        ax.axvspan(
+            np.datetime64(baseline.start), np.datetime64(baseline.end), color="#e7f5ea", label="baseline"
+        )
+    if check is not None and not check.baseline.uses_temperature:
+        mu = math.exp(check.baseline.beta[0])
+        ax.axhline(mu, color="#1e6b34", linewidth=1.0, label="baseline mean")
+    ax.set_ylabel(quantity)
+    ax.set_xlabel("time (UTC)")
+    _style_axes(ax)
+    ax.legend(fontsize=8, loc="best")
+    fig.autofmt_xdate()
+    return fig
+
+
+def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: str):
+    from vbisi.plots import _new_figure, _style_axes
+
+    s = store.series(bridge, [quantity])
+    t0 = s["time"][0]
+    tarr = np.array(s["time"], dtype="datetime64[us]")
+    model = check.baseline
+    est = _estimates(s, quantity, t0, np.ones(tarr.size, bool))
+    if model.uses_temperature and not est.has_temperature:
+        return None
+    z, e, lim = ewma_chart(model, est, alpha=check.alpha)
+    fig = _new_figure(8.0, 3.0)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.axvspan(np.datetime64(baseline.start), np.datetime64(baseline.end), color="#e7f5ea", label="baseline")
+    ax.plot(tarr, z, ".", ms=2, color="#9db7d8", label="standardised residual")
+    ax.plot(tarr, e, color="#1f5fa8", linewidth=1.2, label="EWMA (lambda 0.2)")
+    ax.plot(tarr, lim, "--", color="#9b1c1c", linewidth=0.8, label=f"limits (alpha {check.alpha:g} a point)")
+    ax.plot(tarr, -lim, "--", color="#9b1c1c", linewidth=0.8)
+    ax.set_ylim(-4, 4)
+    ax.set_ylabel("residual / sd")
+    _style_axes(ax)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.autofmt_xdate()
+    return fig
+
+
+def _figure_elements(check):
+    from vbisi.plots import _new_figure, _style_axes
+
+    el = sorted(check.elements, key=lambda e: e.element)
+    fig = _new_figure(6.0, 3.0)
+    ax = fig.add_subplot(1, 1, 1)
+    x = np.array([e.element for e in el])
+    r = np.array([e.ratio for e in el])
+    ax.errorbar(
+        x,
+        r,
+        yerr=[r - np.array([e.lo for e in el]), np.array([e.hi for e in el]) - r],
+        fmt="o",
+        color="#1f5fa8",
+        capsize=3,
+    )
+    ax.axhline(1.0, color="#5b6473", linewidth=0.8)
+    ax.set_xticks(x)
+    ax.set_xlabel("element (from the bridge entrance)")
+    ax.set_ylabel("EI recent / baseline")
+    _style_axes(ax)
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------
+# the page
+# ---------------------------------------------------------------------------------------------
+
+
+def build_page(
+    store: Store, bridge: str, *, baseline: Period | None = None, alpha: float = 0.01, quantity: str = "f1_hz"
+) -> str:
+    """The per-bridge HTML page: history, trend figure, and the change check when a baseline is given."""
+    from vbisi import __version__
+    from vbisi.report import _CSS, _e, _figure, _fmt, _kv, _note, _table
+
+    row = store.bridge(bridge)
+    rows = trend_rows(store, bridge, quantity)
+    check = info = None
+    if baseline is not None:
+        check, info = check_bridge(store, bridge, baseline, alpha=alpha, quantity=quantity)
+    parts = []
+    parts.append(
+        "<section id='history'><h2>History</h2>"
+        + _kv(
+            [
+                ("crossings", _e(row["crossings"])),
+                ("first / last", _e(f"{row['first']:%Y-%m-%d} / {row['last']:%Y-%m-%d}")),
+                ("sessions", _e(row["sessions"])),
+                ("with temperature", _e(row["with_temperature"])),
+                ("span, elements", f"{_fmt(row['length'])} m, {_e(row['elements'])}"),
+            ]
+        )
+        + "</section>"
+    )
+    fig = figure_trend(rows, quantity, baseline=baseline, check=check)
+    trend = _figure(
+        fig, f"{quantity} over time", f"{_e(quantity)} of each converged crossing with its 95 % interval."
+    )
+    parts.append(f"<section id='trend'><h2>Trend of {_e(quantity)}</h2>{trend}</section>")
+    if check is not None:
+        lines = check_text(check, info)
+        badge = (
+            '<span class="badge no">change</span>'
+            if check.changed
+            else '<span class="badge yes">no change</span>'
+        )
+        body = f"<p>{badge} " + "<br>".join(_e(x) for x in lines) + "</p>"
+        if check.confounded:
+            body += _note(
+                "The change is <strong>confounded</strong> with the season: no temperature was recorded "
+                "and f1 swings over the baseline year. Record a temperature with each crossing "
+                "(crossing.json or a temperature column) so that f1 can be regressed on it."
+            )
+        elif not check.baseline.uses_temperature:
+            body += _note(
+                "No temperature recorded: a seasonal swing of f1 cannot be separated from a change; "
+                "the baseline shows none at the 1 % level."
+            )
+        ew = _figure_ewma(store, bridge, baseline, check, quantity)
+        if ew is not None:
+            body += _figure(
+                ew,
+                "EWMA chart",
+                "Residuals from the baseline model over standard deviation, their exponentially weighted "
+                "moving average and its control limits.",
+            )
+        if check.elements:
+            body += _figure(
+                _figure_elements(check),
+                "element stiffness ratios",
+                "Each element's estimated EI over the deciding window relative to the baseline, with "
+                "simultaneous (Sidak) 95 % intervals.",
+            )
+            body += _table(
+                ["element", "EI ratio", "joint 95 % interval", "z"],
+                [
+                    [
+                        _e(e.element),
+                        (_fmt(e.ratio), "num"),
+                        _e(f"{e.lo:.4f} .. {e.hi:.4f}"),
+                        (f"{e.z:+.2f}", "num"),
+                    ]
+                    for e in check.elements
+                ],
+            )
+        parts.append(f"<section id='check'><h2>Change check</h2>{body}</section>")
+    return (
+        "<!DOCTYPE html>\n"
+        '<html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f'<meta name="generator" content="vbisi {_e(__version__)}">'
+        f"<title>vbisi monitoring: {_e(bridge)}</title>"
+        f"<style>{_CSS}</style></head>\n<body><main>"
+        f"<h1>Bridge monitoring: {_e(bridge)}</h1>"
+        f'<p class="sub">{len(rows)} crossings · generated by vbisi {_e(__version__)}</p>'
+        + "\n".join(parts)
+        + "<footer>Drive-by monitoring with vbisi: each crossing identified from the vehicle's "
+        "accelerations; change test and model in docs/monitoring.md.</footer>"
+        "</main></body></html>\n"
+    )

@@ -1,0 +1,97 @@
+"""``vbisi monitor``: add, list, trend, check, page at the main(argv) level, bad input exits 2."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+
+import numpy as np
+import pytest
+
+from test_monitor_store import write_result
+from vbisi.cli import main
+
+
+@pytest.fixture(scope="module")
+def history(tmp_path_factory):
+    """240 healthy crossings over 2024, then 20 in January 2025 with f1 -3 % and EI_4 -4 %."""
+    root = tmp_path_factory.mktemp("hist")
+    rng = np.random.default_rng(11)
+    batch = root / "batch"
+    t0 = dt.datetime(2024, 1, 1)
+    for i in range(260):
+        damaged = i >= 240
+        day = i * 365 / 240 if not damaged else 366 + (i - 240) * 1.4
+        f1 = 3.05 * np.exp(rng.normal(0, 0.02)) * (0.97 if damaged else 1.0)
+        ei = 5.5e10 * np.exp(rng.normal(0, 0.003, 7))
+        if damaged:
+            ei[3] *= 0.96
+        when = (t0 + dt.timedelta(days=day)).isoformat() + "Z"
+        write_result(batch / f"c{i:03d}", f1=f1, ei=list(ei), time=when, seed=i, bridge="Matsumi")
+    return root, batch
+
+
+def test_add_list_trend_check_page(history, tmp_path, capsys):
+    root, batch = history
+    store = str(tmp_path / "m.sqlite")
+    assert main(["monitor", "add", store, str(batch)]) == 0
+    assert "260 crossings added" in capsys.readouterr().err
+    assert main(["monitor", "add", store, str(batch / "c000")]) == 0
+    assert "0 crossings added, 1 already stored" in capsys.readouterr().err
+
+    assert main(["monitor", "list", store, "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["bridge"] == "Matsumi" and row["crossings"] == 260
+
+    out = tmp_path / "trend"
+    assert main(["monitor", "trend", store, "--bridge", "Matsumi", "--json", "--out", str(out)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    times = [r["time"] for r in doc["crossings"]]
+    assert len(times) == 260 and times == sorted(times)
+    assert (out / "trend.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["monitor", "trend", store, "--bridge", "Matsumi", "--quantity", "EI_4"]) == 0
+    assert len(capsys.readouterr().out.splitlines()) == 261
+
+    base = "2024-01-01..2024-12-31"
+    assert main(["monitor", "check", store, "--bridge", "Matsumi", "--baseline", base, "--json"]) == 0
+    chk = json.loads(capsys.readouterr().out)
+    assert chk["changed"] and chk["p_value"] < 0.01 and chk["n_baseline"] == 240
+    assert chk["ratio_ci95"][0] < 0.97 < chk["ratio_ci95"][1]
+    assert chk["likely_elements"][0] == 4
+    assert main(["monitor", "check", store, "--bridge", "Matsumi", "--baseline", base]) == 0
+    text = capsys.readouterr().out
+    assert "CHANGE" in text and "element 4" in text
+    # the healthy second half of 2024 against its first half: no change
+    args = ["--baseline", "2024-01-01..2024-06-30", "--recent", "2024-07-01..2024-12-31"]
+    assert main(["monitor", "check", store, "--bridge", "Matsumi", *args]) == 0
+    assert "no change" in capsys.readouterr().out
+
+    page = tmp_path / "matsumi.html"
+    assert main(["monitor", "page", store, "--bridge", "Matsumi", "--out", str(page), "--baseline", base]) == 0
+    html = page.read_text()
+    assert "Bridge monitoring: Matsumi" in html and html.count("data:image/png;base64,") == 3
+    assert "change</span>" in html
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["monitor", "list", "{tmp}/none.sqlite"], "no such store"),
+        (["monitor", "add", "{tmp}/s.sqlite", "{tmp}/missing"], "no such folder"),
+        (["monitor", "check", "{store}", "--bridge", "Matsumi", "--baseline", "2024"], "--baseline"),
+        (["monitor", "check", "{store}", "--bridge", "Nowhere", "--baseline", "2024-01-01..2024-02-01"], "--bridge"),
+        (["monitor", "check", "{store}", "--bridge", "Matsumi", "--baseline", "2030-01-01..2030-02-01"], "--baseline"),
+        (["monitor", "trend", "{store}", "--bridge", "Matsumi", "--quantity", "nope"], "--quantity"),
+        (["monitor", "check", "{store}", "--bridge", "Matsumi", "--baseline", "2024-01-01..2024-12-31",
+          "--alpha", "2"], "--alpha"),  # fmt: skip
+    ],
+)
+def test_bad_input_exits_2_with_one_line(history, tmp_path, capsys, argv, needle):
+    _, batch = history
+    store = str(tmp_path / "b.sqlite")
+    assert main(["monitor", "add", store, str(batch / "c000"), str(batch / "c001"), "--quiet"]) == 0
+    argv = [a.replace("{tmp}", str(tmp_path)).replace("{store}", store) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "none.sqlite").exists()
