@@ -32,7 +32,7 @@ def history(tmp_path_factory):
 
 
 def test_add_list_trend_check_page(history, tmp_path, capsys):
-    root, batch = history
+    _, batch = history
     store = str(tmp_path / "m.sqlite")
     assert main(["monitor", "add", store, str(batch)]) == 0
     assert "260 crossings added" in capsys.readouterr().err
@@ -67,10 +67,15 @@ def test_add_list_trend_check_page(history, tmp_path, capsys):
     assert "no change" in capsys.readouterr().out
 
     page = tmp_path / "matsumi.html"
-    assert main(["monitor", "page", store, "--bridge", "Matsumi", "--out", str(page), "--baseline", base]) == 0
+    argv = ["monitor", "page", store, "--bridge", "Matsumi", "--out", str(page), "--baseline", base]
+    assert main(argv) == 0
     html = page.read_text()
     assert "Bridge monitoring: Matsumi" in html and html.count("data:image/png;base64,") == 3
     assert "change</span>" in html
+
+
+CHECK = ["monitor", "check", "{store}", "--bridge"]
+YEAR = "2024-01-01..2024-12-31"
 
 
 @pytest.mark.parametrize(
@@ -78,12 +83,11 @@ def test_add_list_trend_check_page(history, tmp_path, capsys):
     [
         (["monitor", "list", "{tmp}/none.sqlite"], "no such store"),
         (["monitor", "add", "{tmp}/s.sqlite", "{tmp}/missing"], "no such folder"),
-        (["monitor", "check", "{store}", "--bridge", "Matsumi", "--baseline", "2024"], "--baseline"),
-        (["monitor", "check", "{store}", "--bridge", "Nowhere", "--baseline", "2024-01-01..2024-02-01"], "--bridge"),
-        (["monitor", "check", "{store}", "--bridge", "Matsumi", "--baseline", "2030-01-01..2030-02-01"], "--baseline"),
+        ([*CHECK, "Matsumi", "--baseline", "2024"], "--baseline"),
+        ([*CHECK, "Nowhere", "--baseline", YEAR], "--bridge"),
+        ([*CHECK, "Matsumi", "--baseline", "2030-01-01..2030-02-01"], "--baseline"),
         (["monitor", "trend", "{store}", "--bridge", "Matsumi", "--quantity", "nope"], "--quantity"),
-        (["monitor", "check", "{store}", "--bridge", "Matsumi", "--baseline", "2024-01-01..2024-12-31",
-          "--alpha", "2"], "--alpha"),  # fmt: skip
+        ([*CHECK, "Matsumi", "--baseline", YEAR, "--alpha", "2"], "--alpha"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(history, tmp_path, capsys, argv, needle):
