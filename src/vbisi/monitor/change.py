@@ -38,6 +38,8 @@ __all__ = [
 ]
 
 YEAR_DAYS = 365.25
+MIN_TEMPERATURE_SPREAD = 2.0
+"""deg C: a baseline whose temperatures span less is not regressed on temperature."""
 
 
 @dataclass(frozen=True)
@@ -165,7 +167,7 @@ def fit_baseline(est: Estimates, *, use_temperature: bool | None = None) -> Base
     BaselineModel
     """
     if use_temperature is None:
-        use_temperature = est.has_temperature
+        use_temperature = est.has_temperature and np.ptp(est.temperature) >= MIN_TEMPERATURE_SPREAD
     if use_temperature and not est.has_temperature:
         raise ValueError("use_temperature needs a temperature for every baseline crossing")
     n = est.y.size
@@ -346,7 +348,11 @@ def detect_change(
     if recent.y.size == 0:
         raise ValueError("no recent crossings to test")
     if use_temperature is None:
-        use_temperature = baseline.has_temperature and recent.has_temperature
+        use_temperature = (
+            baseline.has_temperature
+            and recent.has_temperature
+            and np.ptp(baseline.temperature) >= MIN_TEMPERATURE_SPREAD
+        )
     model = fit_baseline(baseline, use_temperature=use_temperature)
     t_end = float(np.max(recent.t))
     masks, lengths = [], []

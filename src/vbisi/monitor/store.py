@@ -50,6 +50,9 @@ __all__ = [
 
 SCHEMA_VERSION = 2
 
+QUANTITY_PROBE = 200
+"""Latest crossings of a bridge whose quantities :meth:`Store.quantities` lists."""
+
 
 @dataclass(frozen=True)
 class Quantity:
@@ -487,15 +490,13 @@ class Store:
         raise InputError(f"no bridge {name!r} in the store (bridges: {known})", field="--bridge")
 
     def quantities(self, bridge: str) -> list[str]:
-        """Names of the quantities stored for a bridge."""
+        """Names of the quantities stored for a bridge's latest crossings (:data:`QUANTITY_PROBE`)."""
         from sqlalchemy import select
 
         b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
-        q = (
-            select(r.c.quantity).distinct()
-            .select_from(r.join(c, r.c.crossing_id == c.c.id).join(b, c.c.bridge_id == b.c.id))
-            .where(b.c.name == bridge)
-        )
+        bid = select(b.c.id).where(b.c.name == bridge).scalar_subquery()
+        latest = select(c.c.id).where(c.c.bridge_id == bid).order_by(c.c.time.desc()).limit(QUANTITY_PROBE)
+        q = select(r.c.quantity).distinct().where(r.c.crossing_id.in_(latest.scalar_subquery()))
         with self.engine.connect() as conn:
             return sorted(conn.execute(q).scalars())
 
@@ -517,39 +518,43 @@ class Store:
 
         names = list(quantities)
         b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
-        bid_q = select(b.c.id).where(b.c.name == bridge)
-        cond = [c.c.bridge_id == bid_q.scalar_subquery(), r.c.quantity.in_(names)]
+        bid = select(b.c.id).where(b.c.name == bridge).scalar_subquery()
+        cond = [c.c.bridge_id == bid]
         if converged_only:
             cond.append(c.c.converged.is_(True))
-        q = (
-            select(c.c.id, c.c.time, c.c.temperature, r.c.quantity, r.c.value, r.c.lo, r.c.hi, r.c.std_log)
-            .select_from(r.join(c, r.c.crossing_id == c.c.id))
-            .where(*cond)
-            .order_by(c.c.time, c.c.id)
+        qc = select(c.c.id, c.c.time, c.c.temperature).where(*cond).order_by(c.c.time, c.c.id)
+        qr = select(r.c.crossing_id, r.c.quantity, r.c.value, r.c.lo, r.c.hi, r.c.std_log).where(
+            r.c.crossing_id.in_(select(c.c.id).where(*cond)), r.c.quantity.in_(names)
         )
         with self.engine.connect() as conn:
-            rows = conn.execute(q).all()
-        by_id: dict[int, list] = {}
-        order: list[int] = []
-        for cid, time, temp, qn, v, lo, hi, sl in rows:
-            entry = by_id.get(cid)
-            if entry is None:
-                entry = by_id[cid] = [time, temp, {}]
-                order.append(cid)
-            entry[2][qn] = (v, lo, hi, sl)
-        keep = [cid for cid in order if len(by_id[cid][2]) == len(names)]
+            crossings = conn.execute(qc).all()
+            results = conn.execute(qr).all()
+        ids = np.array([row[0] for row in crossings], dtype=np.int64)
+        pos = {cid: i for i, cid in enumerate(ids.tolist())}
+        k_of = {name: k for k, name in enumerate(names)}
+        vals = np.full((len(names), ids.size, 4), np.nan)
+        have = np.zeros((len(names), ids.size), bool)
+        for cid, qn, v, lo, hi, sl in results:
+            i, k = pos[cid], k_of[qn]
+            have[k, i] = True
+            vals[k, i] = (
+                np.nan if v is None else v,
+                np.nan if lo is None else lo,
+                np.nan if hi is None else hi,
+                np.nan if sl is None else sl,
+            )
+        keep = np.all(have, axis=0) & np.isfinite(vals[:, :, 0]).all(axis=0)
+        idx = np.flatnonzero(keep)
         out: dict[str, Any] = {
-            "time": [by_id[cid][0] for cid in keep],
+            "time": [crossings[i][1] for i in idx],
             "temperature": np.array(
-                [np.nan if by_id[cid][1] is None else by_id[cid][1] for cid in keep], dtype=float
+                [np.nan if crossings[i][2] is None else crossings[i][2] for i in idx], dtype=float
             ),
-            "crossing": np.array(keep, dtype=np.int64),
+            "crossing": ids[idx],
         }
-        for qn in names:
-            vals = np.array(
-                [[np.nan if x is None else x for x in by_id[cid][2][qn]] for cid in keep], dtype=float
-            ).reshape(-1, 4)
-            out[qn] = {"value": vals[:, 0], "lo": vals[:, 1], "hi": vals[:, 2], "std_log": vals[:, 3]}
+        for k, qn in enumerate(names):
+            v = vals[k, idx]
+            out[qn] = {"value": v[:, 0], "lo": v[:, 1], "hi": v[:, 2], "std_log": v[:, 3]}
         return out
 
 
