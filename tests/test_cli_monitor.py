@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from test_monitor_store import write_result
+from test_monitor_store import store_url, write_result  # noqa: F401 - store_url is a fixture
 from vbisi.cli import main
 
 
@@ -99,3 +99,14 @@ def test_bad_input_exits_2_with_one_line(history, tmp_path, capsys, argv, needle
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
     assert not (tmp_path / "none.sqlite").exists()
+
+
+def test_add_and_check_on_any_store(history, store_url, capsys):
+    # the same commands on a PostgreSQL server (skipped unless VBISI_TEST_POSTGRES_URL is set)
+    _, batch = history
+    assert main(["monitor", "add", store_url, str(batch), "--quiet"]) == 0
+    assert main(["monitor", "add", store_url, str(batch)]) == 0
+    assert "0 crossings added, 260 already stored" in capsys.readouterr().err
+    assert main(["monitor", "check", store_url, "--bridge", "Matsumi", "--baseline", YEAR, "--json"]) == 0
+    chk = json.loads(capsys.readouterr().out)
+    assert chk["changed"] and chk["n_baseline"] == 240 and chk["likely_elements"][0] == 4

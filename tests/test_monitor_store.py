@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.monitor.store import SCHEMA_VERSION, Store, records_from_path
+from vbisi.monitor.store import SCHEMA_VERSION, Store, _url, records_from_path
 
 
 def write_result(
@@ -130,7 +130,7 @@ def test_reverse_crossings_are_stored_in_the_bridges_frame(tmp_path):
     assert [q[f"EI_{j + 1}"] for j in range(7)] == ei[::-1]
 
 
-def test_a_failed_write_leaves_nothing(tmp_path):
+def test_a_failed_write_leaves_nothing(tmp_path, store_url):
     good = records_from_path(write_result(tmp_path / "a", bridge="B"))
     bad = records_from_path(write_result(tmp_path / "b", bridge="B", seed=1))
     import dataclasses
@@ -139,25 +139,24 @@ def test_a_failed_write_leaves_nothing(tmp_path):
 
     # two rows for one (crossing, quantity) violate the results' unique key mid-transaction
     dup = dataclasses.replace(bad[0], quantities=(*bad[0].quantities, Quantity("d1", "parameter", 1.0)))
-    path = tmp_path / "s.sqlite"
-    with Store(path) as st:
+    with Store(store_url) as st:
         with pytest.raises(Exception):  # noqa: B017 - the driver's IntegrityError
             st.add([*good, dup])
         assert st.bridges() == []  # the whole batch rolled back, bridges included
         assert st.add(good) == (1, 0)
 
 
-def test_batch_folder_and_upgrade_from_version_1(tmp_path):
+def test_batch_folder_and_upgrade_from_version_1(tmp_path, store_url):
     batch = tmp_path / "batch"
     for i in range(3):
         write_result(batch / f"run{i}", time=f"2024-06-0{i + 1}", seed=i)
-    path = tmp_path / "old.sqlite"
+    path = store_url
     with Store(path, target_version=1) as old:
         assert old.version == 1
         assert old.add(records_from_path(batch, bridge="B")) == (3, 0)
     from sqlalchemy import create_engine, inspect
 
-    eng = create_engine(f"sqlite:///{path}")
+    eng = create_engine(_url(path))
     assert "direction" not in {c["name"] for c in inspect(eng).get_columns("crossings")}
     eng.dispose()
     with Store(path) as st:  # opening migrates to the current version, keeping the rows
