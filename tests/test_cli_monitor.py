@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from test_monitor_store import store_url, write_result  # noqa: F401 - store_url is a fixture
+from test_monitor_store import make_store_url, write_result
 from vbisi.cli import main
 
 
@@ -99,6 +99,11 @@ def test_bad_input_exits_2_with_one_line(history, tmp_path, capsys, argv, needle
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
     assert not (tmp_path / "none.sqlite").exists()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store_url(request, tmp_path):
+    yield from make_store_url(request.param, tmp_path)
 
 
 def test_add_and_check_on_any_store(history, store_url, capsys):

@@ -67,9 +67,9 @@ def write_result(
     return folder
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
-def store_url(request, tmp_path):
-    if request.param == "sqlite":
+def make_store_url(kind: str, tmp_path: Path):
+    """Yield a fresh store location: an SQLite file, or a new schema on the CI's PostgreSQL."""
+    if kind == "sqlite":
         yield str(tmp_path / "store.sqlite")
         return
     url = os.environ.get("VBISI_TEST_POSTGRES_URL")
@@ -89,6 +89,11 @@ def store_url(request, tmp_path):
     with eng.begin() as conn:
         conn.execute(text(f"DROP SCHEMA {schema} CASCADE"))
     eng.dispose()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store_url(request, tmp_path):
+    yield from make_store_url(request.param, tmp_path)
 
 
 def test_round_trip_and_idempotent_add(tmp_path, store_url):
