@@ -98,20 +98,24 @@ def identify_pool(base, state, noise, n, seed, ei_scale=1.0):
     return rows
 
 
-def pools(base, cache: Path, sizes: dict, quick: bool):
+def pools(base, cache: Path, sizes: dict):
+    """Identify (or read from the cache) every pool; a pool is made of chunks (n, seed)."""
     cache.mkdir(parents=True, exist_ok=True)
     out, cpu = {}, 0.0
-    for key, (state, noise, n, seed, scale) in sizes.items():
-        path = cache / f"{key}-n{n}-s{seed}.json"
-        if path.is_file():
-            out[key] = json.loads(path.read_text())
-            continue
-        t0 = time.process_time()
-        out[key] = identify_pool(base, state, noise, n, seed, scale)
-        dt = time.process_time() - t0
-        cpu += dt
-        path.write_text(json.dumps(out[key]))
-        print(f"  pool {key}: {n} crossings identified in {dt:.1f} CPU s", flush=True)
+    for key, (state, noise, chunks, scale) in sizes.items():
+        out[key] = []
+        for n, seed in chunks:
+            path = cache / f"{key}-n{n}-s{seed}.json"
+            if path.is_file():
+                out[key] += json.loads(path.read_text())
+                continue
+            t0 = time.process_time()
+            rows = identify_pool(base, state, noise, n, seed, scale)
+            dt = time.process_time() - t0
+            cpu += dt
+            path.write_text(json.dumps(rows))
+            out[key] += rows
+            print(f"  pool {key}: {n} crossings (seed {seed}) identified in {dt:.1f} CPU s", flush=True)
     return out, cpu
 
 
@@ -132,10 +136,10 @@ class Life:
         self.season = spec_season
         self.use_temperature = use_temperature
 
-    def draw(self, pool, months, m0):
+    def draw(self, pool, idx, m0):
+        """The crossings ``idx`` of a pool at 20 a month from month ``m0``."""
         y, s, ye, se = pool
-        n = 20 * months
-        idx = self.rng.integers(0, y.size, n)
+        months = idx.size // 20
         t = np.concatenate([m0 * MONTH_DAYS + np.sort(self.rng.uniform(0, MONTH_DAYS, 20)) + m * MONTH_DAYS
                             for m in range(months)])  # fmt: skip
         y, ye = y[idx].copy(), ye[idx].copy()
@@ -148,8 +152,20 @@ class Life:
         return t, y, s[idx], ye, se[idx], T
 
     def run(self, damaged_pool, months):
-        tb, yb, sb, yeb, seb, Tb = self.draw(self.base_pool, 12, 0)
-        tr, yr, sr, yer, ser, Tr = self.draw(damaged_pool, months, 12)
+        """Monthly checks of one life; ``damaged_pool`` None: the healthy pool goes on.
+
+        Every crossing of a life is a different identified crossing (drawn without
+        replacement), the baseline's apart from the monitored months'.
+        """
+        nb, nr = 12 * 20, months * 20
+        if damaged_pool is None:
+            perm = self.rng.permutation(self.base_pool[0].size)
+            ib, ir, damaged_pool = perm[:nb], perm[nb : nb + nr], self.base_pool
+        else:
+            ib = self.rng.choice(self.base_pool[0].size, nb, replace=False)
+            ir = self.rng.choice(damaged_pool[0].size, nr, replace=False)
+        tb, yb, sb, yeb, seb, Tb = self.draw(self.base_pool, ib, 0)
+        tr, yr, sr, yer, ser, Tr = self.draw(damaged_pool, ir, 12)
         if not self.use_temperature:
             Tb = Tr = None
         base = Estimates(tb, yb, sb, Tb)
@@ -172,28 +188,32 @@ def main() -> None:
     q = args.quick
     base = base_scenario()
     n = (lambda k: max(3, k // 25)) if q else (lambda k: k)
-    sizes = {"healthy-5": (None, 0.05, n(300), 1, 1.0), "healthy-1": (None, 0.01, n(80), 2, 1.0),
-             "warm-5": (None, 0.05, n(30), 3, 1.03**2)}  # fmt: skip
+
+    def chunks(*pairs):  # (n, seed) chunks: a pool grown later keeps its cached first chunk
+        return [(n(k), seed) for k, seed in pairs]
+
+    sizes = {
+        "healthy-5": (None, 0.05, chunks((300, 1), (300, 101)), 1.0),
+        "healthy-1": (None, 0.01, chunks((80, 2), (160, 102)), 1.0),
+        "warm-5": (None, 0.05, chunks((30, 3), (70, 103)), 1.03**2),
+    }
     for e in range(1, N_EL + 1):
-        mid = e in (3, 4, 5)
-        sizes[f"e{e}-10-5"] = ((e, 0.9), 0.05, n(60 if mid else 30 if e in (2, 6) else 20), 10 + e, 1.0)
-        sizes[f"e{e}-20-5"] = ((e, 0.8), 0.05, n(30 if 2 <= e <= 6 else 20), 20 + e, 1.0)
-        sizes[f"e{e}-20-1"] = ((e, 0.8), 0.01, n(20), 30 + e, 1.0)
-        sizes[f"e{e}-10-1"] = ((e, 0.9), 0.01, n(15), 40 + e, 1.0)
-    print(f"pools: {', '.join(f'{k} ({v[2]})' for k, v in sizes.items())}", flush=True)
-    P, cpu = pools(base, args.cache, sizes, q)
+        if e in (3, 4, 5):
+            c10, c20 = ((60, 10 + e), (140, 110 + e)), ((30, 20 + e), (70, 120 + e))
+        elif e in (2, 6):
+            c10, c20 = ((30, 10 + e), (70, 110 + e)), ((30, 20 + e), (70, 120 + e))
+        else:
+            c10, c20 = ((20, 10 + e), (40, 110 + e)), ((20, 20 + e), (40, 120 + e))
+        sizes[f"e{e}-10-5"] = ((e, 0.9), 0.05, chunks(*c10), 1.0)
+        sizes[f"e{e}-20-5"] = ((e, 0.8), 0.05, chunks(*c20), 1.0)
+        sizes[f"e{e}-20-1"] = ((e, 0.8), 0.01, chunks((20, 30 + e), (40, 130 + e)), 1.0)
+        sizes[f"e{e}-10-1"] = ((e, 0.9), 0.01, chunks((15, 40 + e), (45, 140 + e)), 1.0)
+    print(f"pools: {', '.join(f'{k} ({sum(c[0] for c in v[2])})' for k, v in sizes.items())}", flush=True)
+    P, cpu = pools(base, args.cache, sizes)
     print(f"identification: {cpu:.0f} CPU s this run (cached pools cost nothing)")
     A = {k: arrays(v) for k, v in P.items()}
     conv = {k: np.mean([r["converged"] for r in v]) for k, v in P.items()}
     print(f"converged fraction: min {min(conv.values()):.2f}")
-
-    def split(pool):
-        y, s, ye, se = pool
-        h = y.size // 2 + y.size % 4 // 2
-        return (y[:h], s[:h], ye[:h], se[:h]), (y[h:], s[h:], ye[h:], se[h:])
-
-    base5, mon5 = split(A["healthy-5"])
-    base1, mon1 = split(A["healthy-1"])
     rng = np.random.default_rng(0)
     L = args.lives
     y_h, y_w = A["healthy-5"][0], A["warm-5"][0]
@@ -204,7 +224,7 @@ def main() -> None:
     per = {k: float(np.std(v[0], ddof=1)) for k, v in A.items() if k.startswith("healthy")}
     print(f"per-crossing sd of log f1: 5 % noise {per['healthy-5']:.4f}, 1 % noise {per['healthy-1']:.4f}")
 
-    def rates(noise, mon, basep, season_spec=None, use_t=True, months=3, lives=L):
+    def rates(noise, basep, season_spec=None, use_t=True, months=3, lives=L, healthy=True):
         rows = []
         for e in range(1, N_EL + 1):
             for loss in (10, 20):
@@ -223,12 +243,12 @@ def main() -> None:
                 rows.append((e, loss, within, top1 / lives, top2 / lives, pair / lives, A[key][0].size))
         fa_checks = fa = 0
         confounded = 0
-        for _ in range(lives):
-            res = Life(rng, basep, season_spec, use_t).run(mon, 12)
+        for _ in range(lives if healthy else 0):
+            res = Life(rng, basep, season_spec, use_t).run(None, 12)
             fa += sum(r.changed for r in res)
             fa_checks += len(res)
             confounded += res[-1].confounded
-        return rows, fa / fa_checks, fa_checks, confounded / lives
+        return rows, fa / max(fa_checks, 1), fa_checks, confounded / lives
 
     def table(title, out):
         rows, fa, nchk, conf = out
@@ -238,16 +258,19 @@ def main() -> None:
         for e, loss, w, t1, t2, pr, npool in rows:
             cells = [f"{v:.2f}" for v in (w[1], w[2], w[3], t1, t2, pr)]
             print(f"| {e} | {loss} % | {npool} | " + " | ".join(cells) + " |")
-        print(f"false alarms over 12 healthy months: {fa:.4f} of {nchk} checks; "
-              f"'confounded' said in {conf:.2f} of the healthy lives")  # fmt: skip
+        if nchk:
+            print(f"false alarms over 12 healthy months: {fa:.4f} of {nchk} checks; "
+                  f"'confounded' said in {conf:.2f} of the healthy lives")  # fmt: skip
 
     t0 = time.process_time()
     print(f"\nlives per state: {L}; 12 baseline months, checks monthly, alpha = 0.01")
-    table("5 % sensor noise, no season", rates(5, mon5, base5))
-    table("1 % sensor noise, no season (location)", rates(1, mon1, base1))
+    h5, h1 = A["healthy-5"], A["healthy-1"]
+    table("5 % sensor noise, no season", rates(5, h5))
+    table("1 % sensor noise, no season (location; no healthy lives: the pool holds one baseline)",
+          rates(1, h1, healthy=False))  # fmt: skip
     sp = LifeSpec(seasonal_f1=0.03)
-    table("5 % noise, +-3 % seasonal f1 swing, temperature recorded", rates(5, mon5, base5, sp, True))
-    table("5 % noise, +-3 % seasonal f1 swing, no temperature", rates(5, mon5, base5, sp, False))
+    table("5 % noise, +-3 % seasonal f1 swing, temperature recorded", rates(5, h5, sp, True))
+    table("5 % noise, +-3 % seasonal f1 swing, no temperature", rates(5, h5, sp, False))
     print(f"\nlives: {time.process_time() - t0:.0f} CPU s")
 
 
