@@ -115,3 +115,30 @@ def test_add_and_check_on_any_store(history, store_url, capsys):
     assert main(["monitor", "check", store_url, "--bridge", "Matsumi", "--baseline", YEAR, "--json"]) == 0
     chk = json.loads(capsys.readouterr().out)
     assert chk["changed"] and chk["n_baseline"] == 240 and chk["likely_elements"][0] == 4
+
+
+def test_a_season_without_temperature_is_called_confounded(tmp_path, capsys):
+    # f1 swings +-3 % over the year and no temperature is recorded: the check and the page say
+    # that a change cannot be told apart from the season; with temperatures it is regressed out
+    rng = np.random.default_rng(5)
+    for with_t in (False, True):
+        batch = tmp_path / f"season{with_t}"
+        for i in range(300):
+            day = i * 1.3
+            T = 10 - 12 * np.cos(2 * np.pi * day / 365.25)
+            f1 = 3.05 * (1 - 0.03 * (T - 10) / 12) * np.exp(rng.normal(0, 0.01))
+            when = (dt.datetime(2024, 1, 1) + dt.timedelta(days=day)).isoformat()
+            write_result(batch / f"c{i:03d}", f1=f1, time=when, seed=i, bridge="S",
+                         temperature=round(T + rng.normal(0, 0.5), 2) if with_t else None)  # fmt: skip
+        store = str(tmp_path / f"s{with_t}.sqlite")
+        assert main(["monitor", "add", store, str(batch), "--quiet"]) == 0
+        assert main(["monitor", "check", store, "--bridge", "S", "--baseline", "2024-01-01..2024-12-31"]) == 0
+        text = capsys.readouterr().out
+        assert ("CONFOUNDED" in text) is not with_t
+        assert ("regressed on temperature" in text) is with_t
+        if with_t:
+            assert "no change" in text
+        page = tmp_path / f"s{with_t}.html"
+        argv = ["monitor", "page", store, "--bridge", "S", "--out", str(page), "--baseline", YEAR, "--quiet"]
+        assert main(argv) == 0
+        assert ("<strong>confounded</strong>" in page.read_text()) is not with_t
