@@ -132,3 +132,16 @@ def test_offset_and_ewma_against_closed_forms():
     assert se == pytest.approx(np.sqrt(v / 3 + v / 10))
     _, _, lim = ewma_chart(m, Estimates(np.arange(200.0), np.zeros(200), np.ones(200)), lam=0.2, alpha=0.01)
     assert lim[-1] == pytest.approx(stats.norm.isf(0.005) * np.sqrt(0.2 / 1.8))
+
+
+def test_the_numerics_import_no_plotting_database_or_cli():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, vbisi.monitor.change, vbisi.monitor.damage, vbisi.monitor.life; "
+        "bad = [m for m in ('matplotlib', 'sqlalchemy', 'vbisi.cli') if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
