@@ -82,6 +82,8 @@ YEAR = "2024-01-01..2024-12-31"
     "argv, needle",
     [
         (["monitor", "list", "{tmp}/none.sqlite"], "no such store"),
+        (["monitor", "list", "{tmp}/not-a-db.sqlite"], "cannot open the store"),
+        (["monitor", "list", "postgresql://nobody@127.0.0.1:1/none"], "cannot open the store"),
         (["monitor", "add", "{tmp}/s.sqlite", "{tmp}/missing"], "no such folder"),
         ([*CHECK, "Matsumi", "--baseline", "2024"], "--baseline"),
         ([*CHECK, "Nowhere", "--baseline", YEAR], "--bridge"),
@@ -94,6 +96,7 @@ def test_bad_input_exits_2_with_one_line(history, tmp_path, capsys, argv, needle
     _, batch = history
     store = str(tmp_path / "b.sqlite")
     assert main(["monitor", "add", store, str(batch / "c000"), str(batch / "c001"), "--quiet"]) == 0
+    (tmp_path / "not-a-db.sqlite").write_text("this is not a database\n" * 100)
     argv = [a.replace("{tmp}", str(tmp_path)).replace("{store}", store) for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()

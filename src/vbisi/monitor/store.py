@@ -295,7 +295,7 @@ class Store:
 
     def _migrate(self, target: int) -> int:
         from sqlalchemy import inspect, select
-        from sqlalchemy.exc import OperationalError
+        from sqlalchemy.exc import DatabaseError
 
         sv = _tables(1).tables["schema_version"]
         try:
@@ -313,8 +313,10 @@ class Store:
                         step(conn)
                         conn.execute(sv.insert().values(version=version, applied=_now()))
                         current = version
-        except OperationalError as exc:
-            raise InputError(f"cannot open the store: {exc.orig}", source=self.location) from None
+        except DatabaseError as exc:  # not a database, unreachable server, no rights
+            raise InputError(
+                f"cannot open the store: {str(exc.orig).strip().splitlines()[0]}", source=self.location
+            ) from None
         return current
 
     # -- writing -------------------------------------------------------------------------------
