@@ -22,12 +22,15 @@ def _series(rng, n, t0, days, *, mu=LOG3, s=0.02, tau=0.01, shift=0.0, temp=None
 
 
 def test_random_effects_recovers_the_scatter():
-    # tau^2 from the Paule-Mandel equation against the known truth (n = 4000: within 10 %)
+    # kappa and tau^2 by maximum likelihood against the known truth (n = 4000): the stated
+    # intervals vary 4x, so the two parts of the variance are told apart
     rng = np.random.default_rng(1)
-    est = _series(rng, 4000, 0, 365, s=0.02, tau=0.015)
+    t = np.sort(rng.uniform(0, 365, 4000))
+    si = 0.02 * rng.uniform(0.5, 2.0, 4000)
+    est = Estimates(t, LOG3 + rng.normal(0, 0.015, 4000) + rng.normal(0, 1, 4000) * si, si)
     m = fit_baseline(est)
-    assert m.kappa == 1.0
-    assert np.sqrt(m.tau2) == pytest.approx(0.015, rel=0.1)
+    assert m.kappa == pytest.approx(1.0, abs=0.2)
+    assert np.sqrt(m.tau2) == pytest.approx(0.015, rel=0.15)
     assert m.beta[0] == pytest.approx(np.log(3.0), abs=4 * np.sqrt(m.cov[0, 0]))
 
 
@@ -36,8 +39,18 @@ def test_overstated_intervals_are_rescaled_to_the_scatter():
     t = np.arange(500.0)
     y = np.log(3.0) + rng.normal(0, 0.005, 500)
     m = fit_baseline(Estimates(t, y, np.full(500, 0.05)))  # stated 10x the real scatter
-    assert m.tau2 == 0.0
-    assert np.sqrt(m.kappa) * 0.05 == pytest.approx(0.005, rel=0.1)
+    assert np.sqrt(m.variances(np.array([0.05]))[0]) == pytest.approx(0.005, rel=0.1)
+
+
+def test_intervals_that_do_not_predict_the_error_lose_their_weight():
+    # stated s varies 4x but the actual error does not: weighting by 1/s^2 would understate the
+    # weighted mean's variance; the fit gives the stated part little of the variance
+    rng = np.random.default_rng(8)
+    si = 0.02 * rng.uniform(0.5, 2.0, 3000)
+    y = LOG3 + rng.normal(0, 0.025, 3000)
+    m = fit_baseline(Estimates(np.arange(3000.0), y, si))
+    v = m.variances(si)
+    assert v.max() / v.min() < 1.5
 
 
 def test_false_alarm_rate_is_at_most_alpha():

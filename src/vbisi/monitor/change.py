@@ -6,9 +6,11 @@ log EI_j) with a stated standard deviation s_i (its interval). Over a baseline p
     y_i = x_i' beta + e_i,    e_i ~ N(0, v_i),    x_i = [1, T_i - T_ref]  (T: temperature, optional)
 
 where v_i accounts for both the estimate's interval and the crossing-to-crossing scatter:
-``v_i = s_i^2 + tau^2`` (random effects; tau^2 by the Paule-Mandel moment equation) when the
-stated intervals are no wider than the scatter, else ``v_i = kappa s_i^2`` with kappa < 1 (the
-intervals rescaled to the observed scatter, as happens when a prior dominates an estimate).
+``v_i = kappa s_i^2 + tau^2`` (random effects), kappa >= 0 and tau^2 >= 0 by maximum likelihood
+over the baseline. Stated intervals that explain the scatter get kappa ~ 1; intervals that
+are too wide (a prior dominating an estimate) or that hardly vary with the actual error get
+less weight, the scatter tau^2 more -- weighting by intervals that do not predict the error
+would understate the variance of a weighted mean and raise the false-alarm rate.
 A recent window of crossings is compared with the baseline's prediction: the weighted mean
 offset ``delta`` and its variance (the window's own and the baseline fit's), a two-sided z
 test. Several windows (the last 30, 60, 90 days, ...) are tested and their smallest p-value is
@@ -38,6 +40,8 @@ __all__ = [
 ]
 
 YEAR_DAYS = 365.25
+RHO_GRID = np.linspace(0.0, 1.0, 21)
+"""Shares of the per-crossing variance carried by the stated intervals, tried by :func:`fit_baseline`."""
 MIN_TEMPERATURE_SPREAD = 2.0
 """deg C: a baseline whose temperatures span less is not regressed on temperature."""
 
@@ -98,9 +102,9 @@ class BaselineModel:
     cov : ndarray, shape (p, p)
         Covariance of ``beta``.
     tau2 : float
-        Crossing-to-crossing variance added to the stated ones (0 when kappa < 1).
+        Crossing-to-crossing variance added to the stated ones.
     kappa : float
-        Factor on the stated variances (1 unless they overstate the scatter).
+        Factor on the stated variances (about 1 when they explain the scatter).
     t_ref : float
         Reference temperature (the baseline's mean), deg C; NaN without temperature.
     n : int
@@ -181,19 +185,19 @@ def fit_baseline(est: Estimates, *, use_temperature: bool | None = None) -> Base
         cols.append(est.temperature - t_ref)
     X = np.column_stack(cols)
     df = n - p
-    beta, cov, q0 = _wls(X, est.y, s**2)
-    if q0 <= df:  # the stated intervals are at least as wide as the scatter: rescale them
-        kappa, tau2 = max(q0 / df, 1e-12), 0.0
-    else:  # Paule-Mandel: Q(tau^2) = df
-        kappa = 1.0
-        lo, hi = 0.0, float(np.var(est.y)) * 10 + 1e-30
-        for _ in range(80):
-            mid = 0.5 * (lo + hi)
-            if _wls(X, est.y, s**2 + mid)[2] > df:
-                lo = mid
-            else:
-                hi = mid
-        tau2 = 0.5 * (lo + hi)
+    # v_i = kappa s_i^2 + tau^2 = c (rho s_i^2 / m + 1 - rho): the share rho of the stated
+    # variances by maximum likelihood on a grid, the scale c in closed form (df-corrected)
+    m2 = float(np.mean(s**2))
+    best = None
+    for rho in RHO_GRID:
+        u = rho * s**2 / m2 + (1.0 - rho)
+        _, _, q = _wls(X, est.y, u)
+        c = max(q / df, 1e-300)
+        nll = n * np.log(c) + float(np.sum(np.log(u)))
+        if best is None or nll < best[0] - 1e-9:
+            best = (nll, rho, c)
+    _, rho, c = best
+    kappa, tau2 = c * rho / m2, c * (1.0 - rho)
     beta, cov, _ = _wls(X, est.y, kappa * s**2 + tau2)
     return BaselineModel(beta, cov, float(tau2), float(kappa), t_ref, n, fill)
 
