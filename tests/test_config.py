@@ -103,7 +103,14 @@ def _mutate(section: str, key: str, value):
     return data
 
 
-_DELETE = object()
+class _Delete:
+    """Marks a key to delete; its repr is stable, so test ids agree across xdist workers."""
+
+    def __repr__(self) -> str:
+        return "<delete>"
+
+
+_DELETE = _Delete()
 
 BAD_CASES = [
     # (section, key, value, words expected in the message)

@@ -408,6 +408,9 @@ def _kf_numpy(F, H, Q, R, s, x0, P0, alpha_q, alpha_r, adaptive):
             e = s[k] - H @ xf
             HPH = H @ Pf @ H.T
             R = (1.0 - alpha_r[k]) * R + alpha_r[k] * (np.outer(e, e) + 0.5 * (HPH + HPH.T))
+            # symmetric by construction, not by the rounding of one machine's arithmetic
+            Q = 0.5 * (Q + Q.T)
+            R = 0.5 * (R + R.T)
     return (x_filt, P_filt, x_pred, P_pred, innov, S_all, Q, R, loglik), -1
 
 
@@ -662,6 +665,10 @@ def _kf_numba(F, H, Q0, R0, s, x0, P0, alpha_q, alpha_r, adaptive):
                 for j in range(m):
                     hph = 0.5 * (S[i, j] + S[j, i])
                     R[i, j] = (1.0 - ar) * R[i, j] + ar * (e[i] * e[j] + hph)
+            # symmetric by construction (aq * Gd[i] * Gd[j] rounds differently from
+            # aq * Gd[j] * Gd[i], and a compiler may contract either into an FMA)
+            _symmetrize(Q)
+            _symmetrize(R)
     return x_filt, P_filt, x_pred, P_pred, innov, S_all, Q, R, loglik, -1
 
 
