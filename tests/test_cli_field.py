@@ -234,7 +234,7 @@ def test_nan_in_a_column(session, tmp_path, capsys):
     rows = _rows(p)
     rows[10][2] = "nan"
     _write_rows(p, rows)
-    _run_bad(capsys, session, tmp_path, "acc_body_front.csv", "ay:", "line 11: NaN")
+    _run_bad(capsys, session, tmp_path, "acc_body_front.csv", "ay:", "row 10: NaN")
 
 
 def test_non_monotonic_time(session, tmp_path, capsys):

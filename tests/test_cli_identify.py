@@ -88,7 +88,7 @@ def _bad_run(tmp_path, run_dir, how):
         ("nan", "acc_s1"),
         ("missing_column", "acc_u2: missing column"),
         ("non_monotonic_t", "t: time must increase"),
-        ("never_on_bridge", "ever on the bridge"),
+        ("never_on_bridge", "both axles must cross the whole span"),
     ],
 )
 def test_identify_bad_runs_exit_2_and_write_nothing(run_dir, tmp_path, capsys, how, expect):

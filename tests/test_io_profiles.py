@@ -57,18 +57,18 @@ def test_reads_headerless_comma_file(tmp_path):
 @pytest.mark.parametrize(
     ("text", "field", "needle"),
     [
-        ("x,elevation\n0,0\n1,nan\n", "elevation", "line 3: non-finite value 'nan'"),
-        ("0 0\nNaN 1\n", "x", "line 2: non-finite value 'NaN'"),
-        ("x,elevation\n0,0\n1,inf\n", "elevation", "line 3"),
+        ("x,elevation\n0,0\n1,nan\n", "elevation", "row 2: non-finite value 'nan'"),
+        ("0 0\nNaN 1\n", "x", "row 2: non-finite value 'NaN'"),
+        ("x,elevation\n0,0\n1,inf\n", "elevation", "row 2"),
         ("x,elevation\n0,0\n1,1e999\n", "elevation", "overflows"),
-        ("x,elevation\n0,0\n2,0\n1,0\n", "x", "line 4: x = 1.0 is not greater"),
-        ("0 0\n1 0\n1 0\n", "x", "line 3"),
+        ("x,elevation\n0,0\n2,0\n1,0\n", "x", "row 3: x = 1.0 is not greater"),
+        ("0 0\n1 0\n1 0\n", "x", "row 3"),
         ("x,height\n0,0\n1,0\n", "elevation", "no column 'elevation'"),
         ("position,elevation\n0,0\n1,0\n", "x", "no column 'x'"),
         ("x,elevation,x\n0,0,0\n1,0,1\n", "x", "twice"),
-        ("x,elevation\n0,0\n1\n", "elevation", "line 3: expected 2 fields, found 1"),
-        ("0 0 0\n1 0 0\n", None, "line 1: expected 2 fields, found 3"),
-        ("x,elevation\n0,zero\n1,0\n", "elevation", "line 2: 'zero' is not a number"),
+        ("x,elevation\n0,0\n1\n", "elevation", "row 2: expected 2 fields, found 1"),
+        ("0 0 0\n1 0 0\n", None, "row 1: expected 2 fields, found 3"),
+        ("x,elevation\n0,zero\n1,0\n", "elevation", "row 1: 'zero' is not a number"),
         ("x,elevation\n0,0x10\n1,0\n", "elevation", "not a number"),
         ("x,elevation\n0,1_000\n1,0\n", "elevation", "not a number"),
         ("x,elevation\n0,0\n", "x", "at least 2 data rows"),
@@ -76,7 +76,7 @@ def test_reads_headerless_comma_file(tmp_path):
         ("", None, "no data rows"),
     ],
 )
-def test_bad_csv_is_input_error_naming_file_line_field(tmp_path, text, field, needle):
+def test_bad_csv_is_input_error_naming_file_row_field(tmp_path, text, field, needle):
     path = tmp_path / "bad.csv"
     path.write_text(text)
     with pytest.raises(InputError) as info:

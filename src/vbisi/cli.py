@@ -73,6 +73,11 @@ def cmd_simulate(args) -> int:
     from vbisi.workflows import simulate_scenario, write_crossing
 
     scenario = _load_scenario(args)
+    from vbisi.workflows import scenario_gaps
+
+    gaps = scenario_gaps(scenario)
+    if gaps:  # a warning, not an error: a partial run is still a valid simulation
+        print(f"vbisi: warning: this run will not cross the whole bridge: {'; '.join(gaps)}", file=sys.stderr)
     bar = _progress(args, None, "coupling iterations")
 
     def callback(it, eps):
@@ -382,11 +387,27 @@ def cmd_demo(args) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
+class UsageError(Exception):
+    """A command line argparse rejects (unknown option, bad value): exit status 2, one line."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose errors are one line, not a usage block.
+
+    :meth:`error` raises :class:`UsageError` (mapped to exit status 2 by :func:`main`) instead
+    of printing the usage and exiting; subcommand parsers inherit it (``add_subparsers``
+    makes them of the parser's own class).
+    """
+
+    def error(self, message: str):
+        raise UsageError(f"{self.prog}: {message} (see `{self.prog} --help`)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``vbisi`` command."""
     from vbisi import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="vbisi",
         description="Drive-by bridge monitoring: simulate and identify the vehicle-bridge system "
         "(VBISI) from a vehicle's accelerations.",
@@ -558,21 +579,58 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_OUT_IS_FILE = {"report"}
+"""Commands whose ``--out`` names a file (the others name a folder)."""
+
+
+def _check_output(args) -> None:
+    """Fail before any work when the command's ``--out`` cannot be written (nothing created)."""
+    from vbisi.io import check_writable
+
+    out = getattr(args, "out", None)
+    command = getattr(args, "command", None)
+    if command == "report" and out is None and getattr(args, "result_dir", None) is not None:
+        out = Path(args.result_dir) / "report.html"
+        if not Path(args.result_dir).is_dir():
+            return  # the report names the missing folder itself
+    if out is not None:
+        check_writable(out, is_file=command in _OUT_IS_FILE)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``vbisi`` command; returns the exit status."""
+    """Run the ``vbisi`` command; returns the exit status.
+
+    0 success; 2 bad input (a bad command line, file or value, or an output that cannot be
+    written: one line on stderr, nothing written); 3 a batch in which some runs failed;
+    1 an internal error; 130 interrupted. See docs/guarantees.md.
+    """
+    import warnings
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: 2 on a usage error, 0 for --help
+    except UsageError as exc:
+        print(f"vbisi: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help and --version: 0
         return int(exc.code or 0)
     start = time.perf_counter()
     try:
-        return int(args.func(args) or 0)
+        # No RuntimeWarning (overflow, invalid value) reaches the terminal: bad data are
+        # rejected before the numerical work, and what is left is reported by result.
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            _check_output(args)
+            return int(args.func(args) or 0)
     except InputError as exc:
-        print(f"vbisi: error: {exc}", file=sys.stderr)
+        print(f"vbisi: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output that could not be written (or an input read)
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"vbisi: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except ConvergenceError as exc:
-        print(f"vbisi: error: {exc}", file=sys.stderr)
+        print(f"vbisi: error: {_one_line(str(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"vbisi: interrupted after {time.perf_counter() - start:.1f} s", file=sys.stderr)
@@ -583,6 +641,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         traceback.print_exc()
         print(f"vbisi: internal error: {exc.__class__.__name__}: {exc}", file=sys.stderr)
         return 1
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -164,6 +164,10 @@ def cmd_bridge_frequency(args) -> int:
 
     if not (np.isfinite(args.window) and args.window > 0):
         raise InputError(f"must be > 0, got {args.window!r}", field="--window")
+    if args.segment is not None and not args.segment[0] < args.segment[1]:
+        raise InputError(
+            f"start must be before end, got {args.segment[0]:g} and {args.segment[1]:g} s", field="--segment"
+        )
     log = read_bridge_acc(args.bridge_acc)
     src = str(args.bridge_acc)
     try:

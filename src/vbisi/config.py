@@ -22,6 +22,8 @@ VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1
 VEHICLE_OPTIONAL = ("inertia",)
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
+MIN_RUN_STEPS = 16
+"""Fewest rows a simulated run, and samples its crossing of the span, may have."""
 RUN_OPTIONAL = {
     "noise_rms": 0.0,
     "noise_seed": 0,
@@ -365,6 +367,15 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
             f"the run would take {n_steps:.3g} time steps (more than 5e6)",
             source=source,
             field="run",
+        )
+    on_bridge = beam.length / (run.speed * run.dt)
+    if n_steps + 1 < MIN_RUN_STEPS or on_bridge < MIN_RUN_STEPS:
+        raise InputError(
+            f"{run.speed:g} m/s at dt = {run.dt:g} s outruns the sampling: the run would have "
+            f"{int(n_steps) + 1} rows and {on_bridge:.3g} samples on the {beam.length:g} m span "
+            f"(at least {MIN_RUN_STEPS} of each are needed; lower run.speed or run.dt)",
+            source=source,
+            field="run.speed",
         )
     return Scenario(vehicle, beam, road, run, source)
 

@@ -31,10 +31,41 @@ def _current_umask() -> int:
 _UMASK = _current_umask()
 RUN_REQUIRED = ("t", "x1", "x2", "acc_s1", "acc_s2", "acc_u1", "acc_u2")
 
+STANDARD_GRAVITY = 9.80665  # m/s^2
+ACC_LIMIT_G = 50.0
+"""Largest acceleration magnitude a run may hold, in g: beyond the range of a vehicle's
+accelerometers (typically +-2 to +-16 g), so a larger value is a corrupt sample (docs/guarantees.md)."""
+ACC_LIMIT = ACC_LIMIT_G * STANDARD_GRAVITY
+""":data:`ACC_LIMIT_G` in m/s^2."""
+POSITION_LIMIT_M = 1.0e6
+"""Largest axle position magnitude a run may hold, m (1000 km from the bridge entrance)."""
+RUN_BOUNDS = {
+    "x1": POSITION_LIMIT_M,
+    "x2": POSITION_LIMIT_M,
+    **{name: ACC_LIMIT for name in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")},
+}
+"""Magnitude bounds of the run CSV's columns (see :func:`read_csv_columns`)."""
+
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder, then rename)."""
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder, then rename).
+
+    Raises
+    ------
+    InputError
+        The folder cannot be written (permissions, immutable, read-only, full): the
+        destination is then left as it was.
+    """
     path = Path(path)
+    try:
+        _atomic_write_bytes(path, data)
+    except OSError as exc:
+        raise InputError(
+            f"cannot write ({exc.strerror or exc.__class__.__name__})", source=str(path)
+        ) from None
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file ordinary permissions
@@ -91,28 +122,54 @@ def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def read_csv_columns(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+def read_csv_columns(
+    path: str | Path,
+    required: tuple[str, ...] = (),
+    bounds: Mapping[str, float] | None = None,
+) -> dict[str, np.ndarray]:
     """Read a numeric CSV file with a header row into named float columns.
+
+    Rows are numbered as everywhere in vbisi's messages: "row N" is the N-th data row after
+    the header, counted from 1 (blank lines not counted; file line N + 1 when there are none).
+
+    Parameters
+    ----------
+    path : str or Path
+    required : tuple of str, optional
+        Columns that must be present, with finite values.
+    bounds : mapping, optional
+        Column name -> largest allowed magnitude (same units as the file).
 
     Raises
     ------
     InputError
-        Unreadable file, a missing required column, a non-numeric or non-finite value (with
-        its line and column), rows of unequal length, or fewer than two rows.
+        Unreadable or binary file, a missing required column, a non-numeric or non-finite
+        value or one beyond its bound (naming its row and column), rows of unequal length, or
+        fewer than two rows.
     """
     path = Path(path)
     src = str(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise InputError("file not found", source=src) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read file ({exc.__class__.__name__})", source=src) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, expected a CSV file", source=src) from None
+    except OSError as exc:
+        raise InputError(f"cannot read file ({exc.strerror or exc.__class__.__name__})", source=src) from None
+    if b"\x00" in raw:
+        raise InputError("not a text CSV file (binary data)", source=src)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file", source=src) from None
     reader = csv.reader(_io.StringIO(text))
     try:
         header = next(reader)
     except StopIteration:
         raise InputError("empty file (expected a header row)", source=src) from None
+    except csv.Error as exc:
+        raise InputError(f"not a CSV file ({exc})", source=src) from None
     header = [h.strip() for h in header]
     if len(set(header)) != len(header):
         raise InputError("duplicate column names in the header", source=src)
@@ -120,19 +177,25 @@ def read_csv_columns(path: str | Path, required: tuple[str, ...] = ()) -> dict[s
         if name not in header:
             raise InputError(f"missing column (found: {', '.join(header)})", source=src, field=name)
     rows = []
-    for lineno, row in enumerate(reader, start=2):
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) != len(header):
-            raise InputError(f"line {lineno} has {len(row)} values, the header {len(header)}", source=src)
-        try:
-            values = [float(c) for c in row]
-        except ValueError:
-            bad = next(i for i, c in enumerate(row) if not _is_float(c))
-            raise InputError(
-                f"line {lineno}: not a number: {row[bad]!r}", source=src, field=header[bad]
-            ) from None
-        rows.append(values)
+    numbers = []
+    try:
+        for row in reader:
+            if not row or all(not c.strip() for c in row):
+                continue
+            rowno = len(rows) + 1
+            if len(row) != len(header):
+                raise InputError(f"row {rowno} has {len(row)} values, the header {len(header)}", source=src)
+            try:
+                values = [float(c) for c in row]
+            except ValueError:
+                bad = next(i for i, c in enumerate(row) if not _is_float(c))
+                raise InputError(
+                    f"row {rowno}: not a number: {row[bad][:40]!r}", source=src, field=header[bad]
+                ) from None
+            rows.append(values)
+            numbers.append(rowno)
+    except csv.Error as exc:
+        raise InputError(f"not a CSV file ({exc})", source=src) from None
     if len(rows) < 2:
         raise InputError("needs at least two data rows", source=src)
     data = np.array(rows, dtype=float)
@@ -140,8 +203,18 @@ def read_csv_columns(path: str | Path, required: tuple[str, ...] = ()) -> dict[s
     for name in required:
         bad = ~np.isfinite(cols[name])
         if bad.any():
-            line = int(np.argmax(bad)) + 2
-            raise InputError(f"line {line}: NaN or infinite value", source=src, field=name)
+            k = int(np.argmax(bad))
+            raise InputError(f"row {numbers[k]}: NaN or infinite value", source=src, field=name)
+    for name, limit in (bounds or {}).items():
+        if name not in cols:
+            continue
+        with np.errstate(invalid="ignore"):
+            bad = ~(np.abs(cols[name]) <= limit)
+        if bad.any():
+            k = int(np.argmax(bad))
+            v = cols[name][k]
+            what = "NaN or infinite value" if not np.isfinite(v) else f"|{v:.6g}| exceeds {limit:.6g}"
+            raise InputError(f"row {numbers[k]}: {what}", source=src, field=name)
     return cols
 
 
@@ -167,8 +240,63 @@ def read_json(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def check_writable(path: str | Path, *, is_file: bool = False, field: str = "--out") -> None:
+    """Check, before any work, that an output folder (or file) can be written; write nothing.
+
+    The nearest existing folder on the way to ``path`` (``path`` itself when it exists) must
+    be a folder in which a file can be created: a probe file is created there with
+    :func:`tempfile.mkstemp` and deleted at once, which catches what a permission check would
+    miss (read-only mounts, ``chattr +i``, root's ignoring of mode bits).
+
+    Parameters
+    ----------
+    path : str or Path
+        The output folder (``is_file=False``) or output file (``is_file=True``).
+    is_file : bool, optional
+        Whether ``path`` names a file to write rather than a folder.
+    field : str, optional
+        The option named in the error message.
+
+    Raises
+    ------
+    InputError
+        ``path`` (or a parent) is a file where a folder is needed, ``path`` is a folder where a
+        file is needed, or the folder cannot be written.
+    """
+    path = Path(path)
+    src = str(path)
+    if is_file:
+        if path.is_dir():
+            raise InputError("is a folder (expected a file name)", source=src, field=field)
+        folder = path.parent
+    else:
+        if path.exists() and not path.is_dir():
+            raise InputError("exists and is not a folder", source=src, field=field)
+        folder = path
+    folder = Path(os.path.abspath(folder))
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        raise InputError(f"cannot create the folder: {folder} is not a folder", source=src, field=field)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".vbisi-probe-", dir=folder)
+    except OSError as exc:
+        raise InputError(
+            f"cannot write into {folder} ({exc.strerror or exc.__class__.__name__})", source=src, field=field
+        ) from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
+
+
 def prepare_out_dir(path: str | Path) -> Path:
-    """Create the output folder (and parents); an existing file in its place is an InputError."""
+    """Create the output folder (and parents) and check that it can be written.
+
+    Raises
+    ------
+    InputError
+        A file in its place, or a folder that cannot be created or written.
+    """
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise InputError("exists and is not a folder", source=str(path), field="--out")
@@ -176,6 +304,7 @@ def prepare_out_dir(path: str | Path) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create folder ({exc.strerror})", source=str(path), field="--out") from None
+    check_writable(path)
     return path
 
 

@@ -78,12 +78,12 @@ def _number(token: str, *, source: str, line: int, field: str) -> float:
     """Parse one decimal number; reject NaN, infinities and non-numbers."""
     t = token.strip()
     if _NONFINITE.fullmatch(t):
-        raise InputError(f"line {line}: non-finite value {t!r}", source=source, field=field)
+        raise InputError(f"row {line}: non-finite value {t!r}", source=source, field=field)
     if not _NUMBER.fullmatch(t):
-        raise InputError(f"line {line}: {t!r} is not a number", source=source, field=field)
+        raise InputError(f"row {line}: {t!r} is not a number", source=source, field=field)
     value = float(t)
     if not math.isfinite(value):
-        raise InputError(f"line {line}: {t!r} overflows a float", source=source, field=field)
+        raise InputError(f"row {line}: {t!r} overflows a float", source=source, field=field)
     return value
 
 
@@ -99,9 +99,9 @@ def _check_increasing(x: np.ndarray, lines: list[int], *, source: str) -> None:
     if bad.size:
         i = bad[0] + 1
         raise InputError(
-            f"line {lines[i]}: x = {float(x[i])!r} is not greater than the previous "
+            f"row {lines[i]}: x = {float(x[i])!r} is not greater than the previous "
             f"x = {float(x[i - 1])!r} "
-            f"(line {lines[i - 1]}); x must be strictly increasing",
+            f"(row {lines[i - 1]}); x must be strictly increasing",
             source=source,
             field="x",
         )
@@ -146,20 +146,20 @@ def read_profile_csv(path) -> RoadProfile:
     if not rows:
         raise InputError("no data rows", source=source)
 
-    first_line, first = rows[0]
+    _, first = rows[0]
     is_header = not all(_NUMBER.fullmatch(t) or _NONFINITE.fullmatch(t) for t in first)
     if is_header:
         names = [t.strip().strip('"').strip("'").lower() for t in first]
         for col in ("x", "elevation"):
             if col not in names:
                 raise InputError(
-                    f"line {first_line}: the header {first!r} has no column {col!r}",
+                    f"the header {first!r} has no column {col!r}",
                     source=source,
                     field=col,
                 )
             if names.count(col) > 1:
                 raise InputError(
-                    f"line {first_line}: the header names column {col!r} twice",
+                    f"the header names column {col!r} twice",
                     source=source,
                     field=col,
                 )
@@ -173,10 +173,12 @@ def read_profile_csv(path) -> RoadProfile:
     x = np.empty(len(data))
     e = np.empty(len(data))
     lines = []
-    for k, (number, fields) in enumerate(data):
+    # "row N": the N-th data row (after the header, blank and comment lines not counted)
+    for k, (_, fields) in enumerate(data):
+        number = k + 1
         if len(fields) != n_fields:
             raise InputError(
-                f"line {number}: expected {n_fields} fields, found {len(fields)}",
+                f"row {number}: expected {n_fields} fields, found {len(fields)}",
                 source=source,
                 field="elevation" if len(fields) < n_fields else None,
             )

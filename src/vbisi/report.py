@@ -279,6 +279,14 @@ def _load(result_dir, run_csv, truth_json, profiler) -> _Inputs:
 
     run_path, run_note = _find_run(result_dir, doc, run_csv)
     run = read_csv_columns(run_path, RUN_REQUIRED) if run_path is not None else None
+    if run is not None and bridge["t"].size != run["t"].size:
+        # `vbisi identify` writes one bridge.csv row per run row: a cut or foreign file
+        raise InputError(
+            f"has {bridge['t'].size} rows but the run {run_path} has {run['t'].size}: cut short "
+            "or from another run (rerun `vbisi identify`)",
+            source=str(result_dir / "bridge.csv"),
+            field="t",
+        )
 
     truth = None
     truth_path = None

@@ -37,6 +37,8 @@ def build_road(spec: RoadSpec, x_min: float, x_max: float):
         )
     from vbisi.io_profiles import read_profile_csv
 
+    if not Path(spec.path).is_file():
+        raise InputError("road file not found", source=str(spec.path), field="road.path")
     profile = read_profile_csv(spec.path)
     if profile.x_min > x_min + 1e-9 or profile.x_max < x_max - 1e-9:
         raise InputError(
@@ -132,19 +134,76 @@ def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
 
 def read_measurement(path: str | Path):
     """A run CSV (INTERFACE.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
-    from vbisi.io import RUN_REQUIRED, read_csv_columns
+    from vbisi.io import RUN_BOUNDS, RUN_REQUIRED, read_csv_columns
     from vbisi.objective import Measurement
 
-    cols = read_csv_columns(path, RUN_REQUIRED)
+    cols = read_csv_columns(path, RUN_REQUIRED, RUN_BOUNDS)
     acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
     x = np.column_stack([cols["x1"], cols["x2"]])
     return Measurement(cols["t"], x, acc, source=str(path))
 
 
+def crossing_gaps(x1: tuple[float, float], x2: tuple[float, float], length: float) -> list[str]:
+    """What a run misses of a whole crossing: both axles must cover ``[0, length]``.
+
+    Parameters
+    ----------
+    x1, x2 : tuple of float
+        First and last position of the front (``x1``) and rear (``x2``) axle, m.
+    length : float
+        Bridge span, m (entrance at 0).
+
+    Returns
+    -------
+    list of str
+        One phrase per gap, e.g. ``"x2 starts at 3.2 m, after the bridge entrance (0 m)"``;
+        empty for a whole crossing.
+    """
+    gaps = []
+    for name, (first, last) in (("x1", x1), ("x2", x2)):
+        if first > 0.0:
+            gaps.append(f"{name} starts at {first:.6g} m, after the bridge entrance (0 m)")
+        if last < length:
+            gaps.append(f"{name} ends at {last:.6g} m, before the bridge exit ({length:g} m)")
+    return gaps
+
+
+def scenario_gaps(scenario: Scenario) -> list[str]:
+    """:func:`crossing_gaps` of the run a scenario would simulate (before simulating it)."""
+    run, D = scenario.run, scenario.vehicle.wheelbase
+    return crossing_gaps((run.x_start, run.x_end + D), (run.x_start - D, run.x_end), scenario.beam.length)
+
+
+def check_crossing(measurement, length: float) -> None:
+    """Raise an :class:`InputError` unless both axles of a run cross the whole span.
+
+    A run that never reaches the bridge, or is cut while an axle is on it, carries too
+    little of the bridge's response to identify it: the message says exactly what is missing.
+    """
+    x = np.asarray(measurement.x, dtype=float)
+    gaps = crossing_gaps((x[0, 0], x[-1, 0]), (x[0, 1], x[-1, 1]), length)
+    if gaps:
+        field = gaps[0].split(" ", 1)[0]
+        raise InputError(
+            "both axles must cross the whole span (x1 and x2 both cover 0.."
+            f"{length:g} m): {'; '.join(gaps)}",
+            source=getattr(measurement, "source", "") or None,
+            field=field,
+        )
+
+
 def make_objective(measurement, config):
-    """The :class:`~vbisi.objective.Objective` an identification file asks for."""
+    """The :class:`~vbisi.objective.Objective` an identification file asks for.
+
+    Raises
+    ------
+    InputError
+        The run does not fit the identification file, e.g. it is not a whole crossing of
+        the span of ``[known]`` (:func:`check_crossing`).
+    """
     from vbisi.objective import Objective
 
+    check_crossing(measurement, config.known.length)
     m = config.method
     return Objective(
         measurement,
