@@ -19,11 +19,19 @@ Who does what
 
 Resuming
 --------
-``DIR/<stem>/result.json`` marks a finished run: a rerun skips it (status as recorded, marked
-``resumed``) and identifies only the rest, so a batch stopped by a crash or Ctrl-C is finished
-by running the same command again, each result present once. A failed run leaves no
-``result.json`` and is retried by a rerun. ``DIR/joint/`` is reused only when it was computed
-from the same set of runs.
+``DIR/<stem>/result.json`` marks a finished run and records, under ``"hashes"``, the SHA-256 of
+the run file's bytes (``"run"``) and of the resolved identification configuration
+(``"config"``, :func:`config_hash`). A rerun reuses a result (status as recorded, marked
+``resumed``) only when both hashes match the inputs given now; a result whose run file or
+configuration has changed since (or that has no hashes) is *stale*: its marker is removed and
+the run identified again, and the summary counts it (``stale``). So a batch stopped by a crash,
+a killed worker or Ctrl-C is finished by running the same command again, each result present
+once. A failed run leaves no ``result.json`` and is retried by a rerun. ``DIR/joint/`` is reused
+only when it was computed from the same runs (same stems and run hashes) and configuration.
+
+Exit status (:attr:`BatchSummary.exit_status`): 0 when every run (and the joint run) has a
+result (ok or not converged), 3 when some failed and at least one has a result, 2 when none
+has a result (or for bad input before any work).
 
 Failures
 --------
@@ -39,7 +47,9 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import hashlib
 import io as _io
+import json
 import logging
 import math
 import os
@@ -54,10 +64,18 @@ import numpy as np
 
 from vbisi.config import IdentificationConfig, load_identification
 from vbisi.errors import ConvergenceError, InputError
-from vbisi.io import atomic_write_text, prepare_out_dir, read_json, write_json
+from vbisi.io import _jsonable, atomic_write_text, prepare_out_dir, read_json, write_json
 from vbisi.params import parameter_names
 
-__all__ = ["BatchSummary", "RunRecord", "default_workers", "local_cluster", "run_batch"]
+__all__ = [
+    "BatchSummary",
+    "RunRecord",
+    "config_hash",
+    "default_workers",
+    "file_hash",
+    "local_cluster",
+    "run_batch",
+]
 
 STATUSES = ("ok", "not_converged", "failed")
 JOINT_STEM = "joint"
@@ -157,6 +175,9 @@ class BatchSummary:
         Address of the scheduler used ("" when no task was needed).
     n_workers : int
         Workers the cluster had when the tasks were submitted (0 when none was needed).
+    stale : int
+        Results of an earlier batch found out of date (run file or configuration changed) and
+        recomputed.
     """
 
     out_dir: Path
@@ -166,10 +187,52 @@ class BatchSummary:
     wall_s: float
     scheduler: str = ""
     n_workers: int = 0
+    stale: int = 0
 
     def count(self, status: str) -> int:
         """Number of runs with ``status``."""
         return sum(r.status == status for r in self.runs)
+
+    @property
+    def exit_status(self) -> int:
+        """0 every run (and the joint run) has a result; 3 some failed; 2 none has a result."""
+        records = [*self.runs, *([self.joint] if self.joint is not None else [])]
+        failed = sum(r.status == "failed" for r in records)
+        if failed == 0:
+            return 0
+        return 2 if failed == len(records) else 3
+
+
+def file_hash(path: str | Path) -> str | None:
+    """SHA-256 (hex) of a file's bytes; None when it cannot be read."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def config_hash(config: IdentificationConfig) -> str:
+    """SHA-256 (hex) of the resolved identification configuration (canonical JSON)."""
+    text = json.dumps(_jsonable(config.to_dict()), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _joint_hashes(run_hashes: dict[str, str | None], cfg: str) -> dict[str, Any]:
+    runs = {s: h for s, h in run_hashes.items()}
+    combined = hashlib.sha256(json.dumps(runs, sort_keys=True).encode("utf-8")).hexdigest()
+    return {"run": combined, "runs": runs, "config": cfg}
+
+
+def _clean_temporaries(folder: Path) -> None:
+    """Remove the temporary files of an atomic write that a killed process left behind."""
+    if folder.is_dir():
+        for tmp in folder.glob(".*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
 
 
 def default_workers() -> int:
@@ -203,12 +266,14 @@ class _Written:
     document: dict[str, Any]
 
 
-def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str] | None = None):
-    """Identify one run; with ``write_to = (folder, source)`` also write its files there.
+def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str, dict] | None = None):
+    """Identify one run; with ``write_to = (folder, source, hashes)`` also write its files there.
 
     On a local cluster the workers share the file system, and writing there keeps the
     client, which competes with the workers for the cores, nearly idle.
     """
+    import warnings
+
     import numba
 
     from vbisi.workflows import read_measurement, result_document, run_identification, write_identification
@@ -217,17 +282,23 @@ def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str]
     # own threads would only oversubscribe the cores the other workers use.
     numba.set_num_threads(1)
     cpu0 = time.thread_time()
-    try:
-        measurement = read_measurement(run) if isinstance(run, Path) else run
-        result = run_identification(measurement, config)
-    except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
-        return _Failed(_reason(exc))
+    # a worker's stderr is the user's terminal: no RuntimeWarning there (as in vbisi.cli.main)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            measurement = read_measurement(run) if isinstance(run, Path) else run
+            result = run_identification(measurement, config)
+        except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
+            return _Failed(_reason(exc))
     if write_to is None:
         return result, time.thread_time() - cpu0
-    folder, source = write_to
-    folder.mkdir(exist_ok=True)
-    write_identification(folder, result, config, source)  # result.json last
-    return _Written(result_document(result, config, source)), time.thread_time() - cpu0
+    folder, source, hashes = write_to
+    try:
+        folder.mkdir(exist_ok=True)
+        write_identification(folder, result, config, source, hashes)  # result.json last
+    except (OSError, InputError) as exc:
+        return _Failed(_reason(exc))
+    return _Written(result_document(result, config, source, hashes)), time.thread_time() - cpu0
 
 
 def _identify_chunk(runs: list, config: IdentificationConfig, write_to: list | None = None) -> list:
@@ -345,11 +416,24 @@ def run_batch(
             callback(record, done, total)
 
     records: dict[str, RunRecord] = {}
+    cfg_hash = config_hash(config)
+    run_hashes = {stem: file_hash(path) for stem, path in zip(stems, paths, strict=True)}
+    hashes = {stem: {"run": h, "config": cfg_hash} for stem, h in run_hashes.items()}
+    stale = 0
     for stem, path in zip(stems, paths, strict=True):
         doc = _finished(out / stem)
-        if doc is not None:
+        if doc is None:
+            continue
+        if run_hashes[stem] is not None and doc.get("hashes") == hashes[stem]:
             records[stem] = RunRecord.from_document(stem, str(path), doc, resumed=True)
             report(records[stem])
+        else:  # computed from another run file or configuration: out of date, redo it
+            stale += 1
+            with contextlib.suppress(OSError):
+                (out / stem / "result.json").unlink()
+    for stem in stems:
+        if stem not in records:
+            _clean_temporaries(out / stem)
     todo = [(s, p) for s, p in zip(stems, paths, strict=True) if s not in records]
 
     # A local cluster's workers read their runs themselves (in parallel); otherwise the client
@@ -368,8 +452,12 @@ def run_batch(
                 report(records[stem])
     joint_stems = [s for s in stems if s in measurements]
     joint_record: RunRecord | None = None
+    joint_hashes = _joint_hashes({s: run_hashes[s] for s in joint_stems}, cfg_hash)
     if joint:
-        joint_record = _finished_joint(out / JOINT_STEM, joint_stems)
+        joint_record, joint_stale = _finished_joint(out / JOINT_STEM, joint_stems, joint_hashes)
+        stale += joint_stale
+        if joint_record is None:
+            _clean_temporaries(out / JOINT_STEM)
         if joint_record is not None:
             report(joint_record)
         elif not joint_stems:
@@ -415,7 +503,7 @@ def run_batch(
                     _identify_chunk,
                     runs_in,
                     task_config,
-                    [(out / stem, str(path)) for stem, path in items] if shared else None,
+                    [(out / stem, str(path), hashes[stem]) for stem, path in items] if shared else None,
                     key=f"vbisi-identify-{c}-{tag}",
                     pure=False,
                 )
@@ -445,9 +533,10 @@ def run_batch(
                                 config,
                                 joint_stems,
                                 [paths_by_stem[s] for s in joint_stems],
+                                joint_hashes,
                             )
                         else:
-                            record = _write_run(out / stem, stem, path, result, config)
+                            record = _write_run(out / stem, stem, path, result, config, hashes[stem])
                         record = dataclasses.replace(record, cpu_s=cpu_s)
                     if path is None:
                         joint_record = record
@@ -460,7 +549,9 @@ def run_batch(
     from vbisi.joint import run_statistics
 
     stats = run_statistics([_stat_row(r) for r in runs if r.has_estimate])
-    summary = BatchSummary(out, runs, stats, joint_record, time.perf_counter() - t0, address, workers_seen)
+    summary = BatchSummary(
+        out, runs, stats, joint_record, time.perf_counter() - t0, address, workers_seen, stale
+    )
     _write_summaries(out, summary, parameter_names(config.known.n_elements), config)
     return summary
 
@@ -515,28 +606,34 @@ def _finished(folder: Path) -> dict[str, Any] | None:
         return None
 
 
-def _finished_joint(folder: Path, stems: list[str]) -> RunRecord | None:
+def _finished_joint(folder: Path, stems: list[str], hashes: dict[str, Any]) -> tuple[RunRecord | None, int]:
+    """The joint result of an earlier batch if it is up to date, and 1 if one was stale."""
     doc = _finished(folder)
     if doc is None:
-        return None
+        return None, 0
     try:
         info = read_json(folder / "joint.json")
     except InputError:
-        return None
-    if [r.get("stem") for r in info.get("runs", [])] != stems:
-        return None  # computed from other runs: redo
-    return RunRecord.from_document(JOINT_STEM, "", doc, resumed=True)
+        info = {}
+    same_runs = [r.get("stem") for r in info.get("runs", [])] == stems
+    if same_runs and None not in hashes["runs"].values() and doc.get("hashes") == hashes:
+        return RunRecord.from_document(JOINT_STEM, "", doc, resumed=True), 0
+    with contextlib.suppress(OSError):  # computed from other runs or settings: redo
+        (folder / "result.json").unlink()
+    return None, 1
 
 
-def _write_run(folder: Path, stem: str, path: Path, result, config) -> RunRecord:
+def _write_run(folder: Path, stem: str, path: Path, result, config, hashes: dict[str, Any]) -> RunRecord:
     from vbisi.workflows import result_document, write_identification
 
     folder.mkdir(exist_ok=True)
-    write_identification(folder, result, config, str(path))
-    return RunRecord.from_document(stem, str(path), result_document(result, config, str(path)))
+    write_identification(folder, result, config, str(path), hashes)
+    return RunRecord.from_document(stem, str(path), result_document(result, config, str(path), hashes))
 
 
-def _write_joint(folder: Path, result, config, stems: list[str], paths: list[Path]) -> RunRecord:
+def _write_joint(
+    folder: Path, result, config, stems: list[str], paths: list[Path], hashes: dict[str, Any]
+) -> RunRecord:
     from vbisi.workflows import result_document, write_identification
 
     folder.mkdir(exist_ok=True)
@@ -558,8 +655,8 @@ def _write_joint(folder: Path, result, config, stems: list[str], paths: list[Pat
     }
     write_json(folder / "joint.json", info)  # before result.json, the marker of a finished run
     source = "; ".join(str(p) for p in paths)
-    write_identification(folder, result, config, source)
-    return RunRecord.from_document(JOINT_STEM, source, result_document(result, config, source))
+    write_identification(folder, result, config, source, hashes)
+    return RunRecord.from_document(JOINT_STEM, source, result_document(result, config, source, hashes))
 
 
 def _stat_row(record: RunRecord) -> dict[str, float]:
@@ -593,7 +690,12 @@ def _write_summaries(out: Path, summary: BatchSummary, names, config) -> None:
     doc = {
         "runs": [r.to_dict() for r in summary.runs],
         "counts": {s: summary.count(s) for s in STATUSES}
-        | {"resumed": sum(r.resumed for r in summary.runs), "total": len(summary.runs)},
+        | {
+            "resumed": sum(r.resumed for r in summary.runs),
+            "stale": summary.stale,
+            "total": len(summary.runs),
+        },
+        "exit_status": summary.exit_status,
         "statistics": summary.statistics,
         "joint": None if summary.joint is None else summary.joint.to_dict(),
         "wall_s": summary.wall_s,

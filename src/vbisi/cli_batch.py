@@ -17,7 +17,8 @@ __all__ = ["add_commands", "cmd_batch"]
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    """Run ``vbisi batch``; returns the exit status (0 even when some runs failed)."""
+    """Run ``vbisi batch``; returns the exit status: 0 every run has a result, 3 some failed, 2 none
+    has one (bad input before any work: :class:`InputError`, also 2)."""
     from vbisi.batch import run_batch
 
     if args.workers is not None and args.workers < 1:
@@ -54,7 +55,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         resumed = sum(r.resumed for r in summary.runs)
         print(
             f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({', '.join(parts)}; "
-            f"{resumed} from an earlier batch); wrote {summary.out_dir}/summary.csv, summary.json",
+            f"{resumed} from an earlier batch, {summary.stale} stale recomputed); wrote "
+            f"{summary.out_dir}/summary.csv, summary.json",
             file=sys.stderr,
         )
         for r in summary.runs:
@@ -64,7 +66,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
             j = summary.joint
             detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
             print(f"  joint: {j.status} ({detail})", file=sys.stderr)
-    return 0
+    return summary.exit_status
 
 
 def add_commands(subparsers) -> None:
@@ -84,7 +86,11 @@ def add_commands(subparsers) -> None:
         "DIR/summary.csv and DIR/summary.json (statistics across runs); with --joint also "
         "DIR/joint/ (one identification of the shared vehicle and bridge from all runs). A rerun "
         "skips runs whose DIR/<stem>/result.json exists, so an interrupted batch is finished by "
-        "running it again. A run that fails is reported with its reason; the others go on.",
+        "running it again; a result is reused only when the SHA-256 of its run file and of the resolved "
+        "identification file match those recorded in its result.json (else it is stale and "
+        "recomputed). A run that fails is reported with its reason (summary.csv, column reason); "
+        "the others go on. Exit status: 0 every run (and the joint run) has a result, 3 some "
+        "failed, 2 none has a result or bad input.",
     )
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN.csv", help="run CSV files")
     p.add_argument("--config", required=True, type=Path, help="identification TOML file")

@@ -185,8 +185,7 @@ def check_crossing(measurement, length: float) -> None:
     if gaps:
         field = gaps[0].split(" ", 1)[0]
         raise InputError(
-            "both axles must cross the whole span (x1 and x2 both cover 0.."
-            f"{length:g} m): {'; '.join(gaps)}",
+            f"both axles must cross the whole span (x1 and x2 both cover 0..{length:g} m): {'; '.join(gaps)}",
             source=getattr(measurement, "source", "") or None,
             field=field,
         )
@@ -241,8 +240,13 @@ def run_identification(measurement, config, callback=None, *, start=None):
     )
 
 
-def result_document(result, config=None, source: str | None = None) -> dict[str, Any]:
-    """The result.json document (INTERFACE.md), with vbisi's extra keys."""
+def result_document(
+    result, config=None, source: str | None = None, hashes: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The result.json document (INTERFACE.md), with vbisi's extra keys.
+
+    ``hashes`` (content hashes of the inputs, :mod:`vbisi.batch`) is recorded as it is.
+    """
     vm = half_car(result.vehicle)
     doc: dict[str, Any] = {
         "parameters": result.params,
@@ -264,11 +268,15 @@ def result_document(result, config=None, source: str | None = None) -> dict[str,
         doc["run"] = source
     if config is not None:
         doc["config"] = config.to_dict()
+    if hashes is not None:
+        doc["hashes"] = dict(hashes)
     return doc
 
 
-def write_identification(out: Path, result, config=None, source: str | None = None) -> list[Path]:
-    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically)."""
+def write_identification(
+    out: Path, result, config=None, source: str | None = None, hashes: dict[str, Any] | None = None
+) -> list[Path]:
+    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically, result.json last)."""
     files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
     write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
     b = result.bridge
@@ -283,5 +291,5 @@ def write_identification(out: Path, result, config=None, source: str | None = No
         },
     )
     # result.json last: its presence marks a finished identification (used by batches to resume).
-    write_json(files[2], result_document(result, config, source))
+    write_json(files[2], result_document(result, config, source, hashes))
     return files
