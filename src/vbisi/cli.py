@@ -608,7 +608,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # named by the subcommand's parser, not the top one
+            prog = f"{parser.prog} {args.command}" if getattr(args, "command", None) else parser.prog
+            raise UsageError(f"{prog}: unrecognized arguments: {' '.join(extra)} (see `{prog} --help`)")
     except UsageError as exc:
         print(f"vbisi: error: {exc}", file=sys.stderr)
         return 2
