@@ -22,6 +22,11 @@ VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1
 VEHICLE_OPTIONAL = ("inertia",)
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
+MAX_MAGNITUDE = 1.0e20
+"""Largest magnitude of any number in a TOML file (SI units): beyond every physical value vbisi
+reads (the stiffest bridge's EI is ~1e14 N m^2), so a larger one is a typo or corrupt."""
+MAX_INTEGER = 2**53
+"""Largest whole number in a TOML file (seeds, counts): exactly representable as a float."""
 MIN_RUN_STEPS = 16
 """Fewest rows a simulated run, and samples its crossing of the span, may have."""
 RUN_OPTIONAL = {
@@ -93,6 +98,10 @@ class _Section:
         value = float(value)
         if not math.isfinite(value):
             raise InputError(f"must be finite, got {value!r}", source=self.source, field=self.field(key))
+        if abs(value) > MAX_MAGNITUDE:
+            raise InputError(
+                f"out of range: |{value:.6g}| > {MAX_MAGNITUDE:g}", source=self.source, field=self.field(key)
+            )
         if positive and value <= 0:
             raise InputError(f"must be > 0, got {value!r}", source=self.source, field=self.field(key))
         if nonnegative and value < 0:
@@ -111,6 +120,10 @@ class _Section:
             )
         if minimum is not None and value < minimum:
             raise InputError(f"must be >= {minimum}, got {value}", source=self.source, field=self.field(key))
+        if abs(value) > MAX_INTEGER:
+            raise InputError(
+                f"out of range: {value} > {MAX_INTEGER}", source=self.source, field=self.field(key)
+            )
         return value
 
     def numbers(

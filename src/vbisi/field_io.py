@@ -36,7 +36,7 @@ from vbisi.field import (
     SensorLog,
     VehicleSpec,
 )
-from vbisi.io import atomic_write_text, read_csv_columns, write_csv, write_json
+from vbisi.io import ACC_LIMIT, atomic_write_text, read_csv_columns, write_csv, write_json
 
 __all__ = [
     "PREPROCESS_KEYS",
@@ -206,7 +206,7 @@ def load_session_spec(path: str | Path) -> SessionSpec:
 
 def read_sensor(path: str | Path) -> SensorLog:
     """Read one accelerometer CSV (``t, ax, ay, az``; s, m/s^2)."""
-    cols = read_csv_columns(path, ("t", "ax", "ay", "az"))
+    cols = read_csv_columns(path, ("t", "ax", "ay", "az"), dict.fromkeys(("ax", "ay", "az"), ACC_LIMIT))
     acc = np.column_stack([cols["ax"], cols["ay"], cols["az"]])
     return SensorLog(cols["t"], acc, source=str(path))
 
@@ -219,7 +219,7 @@ def read_gps(path: str | Path) -> GpsLog:
 
 def read_bridge_acc(path: str | Path) -> BridgeLog:
     """Read ``bridge_acc.csv`` (``t, az``; s, m/s^2)."""
-    cols = read_csv_columns(path, ("t", "az"))
+    cols = read_csv_columns(path, ("t", "az"), {"az": ACC_LIMIT})
     return BridgeLog(cols["t"], cols["az"], source=str(path))
 
 
