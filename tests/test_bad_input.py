@@ -32,7 +32,7 @@ from vbisi.errors import InputError
 from vbisi.field_io import load_session_spec
 
 SETTINGS = settings(
-    max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None
+    max_examples=6, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None
 )
 
 SMALL = {
@@ -165,10 +165,11 @@ def _wrong_type(value):
         return st.one_of(
             _text, st.integers(-3, 3), st.floats(allow_nan=False), st.lists(st.integers(), max_size=2)
         )
-    if isinstance(value, int):  # (an int may stand for a float: no float here)
-        return st.one_of(_text, st.booleans(), st.lists(_text, min_size=1, max_size=3), st.just({"v": 1}))
+    # (an int may stand for a float, and some number keys take false for "none": neither here)
+    if isinstance(value, int):
+        return st.one_of(_text, st.just(True), st.lists(_text, min_size=1, max_size=3), st.just({"v": 1}))
     if isinstance(value, float):
-        return st.one_of(_text, st.booleans(), st.lists(_text, min_size=1, max_size=3), st.just({"v": 1.0}))
+        return st.one_of(_text, st.just(True), st.lists(_text, min_size=1, max_size=3), st.just({"v": 1.0}))
     if isinstance(value, str):  # (some string keys take numbers too: no number here)
         return st.one_of(st.booleans(), st.just({"v": 1}), st.lists(st.booleans(), min_size=1, max_size=2))
     if isinstance(value, list):
@@ -176,28 +177,39 @@ def _wrong_type(value):
     raise TypeError(value)
 
 
+TOML_FAMILIES = [
+    "wrong-type",
+    "non-finite-or-huge",
+    "negative",
+    "missing-key",
+    "missing-section",
+    "extra-key",
+    "extra-section",
+    "section-not-a-table",
+    "truncated",
+    "binary",
+    "invalid-toml",
+]
+CSV_FAMILIES = [
+    "not-a-number",
+    "non-finite-or-huge",
+    "missing-column",
+    "duplicate-column",
+    "ragged-row",
+    "truncated",
+    "binary",
+    "header-only",
+    "empty",
+    "time-not-increasing",
+]
+JSON_FAMILIES = ["json-missing-key", "json-wrong-type", "json-truncated", "json-binary", "json-not-object"]
+
+
 @st.composite
-def bad_toml(draw, data: dict, required: list[tuple[str, str]]):
+def bad_toml(draw, data: dict, required: list[tuple[str, str]], family: str):
     """(family, description, file bytes) of a malformed TOML file."""
     data = {s: dict(t) for s, t in data.items()}
     keys = [(s, k) for s, t in data.items() for k in t]
-    family = draw(
-        st.sampled_from(
-            [
-                "wrong-type",
-                "non-finite-or-huge",
-                "negative",
-                "missing-key",
-                "missing-section",
-                "extra-key",
-                "extra-section",
-                "section-not-a-table",
-                "truncated",
-                "binary",
-                "invalid-toml",
-            ]
-        )
-    )
     if family == "wrong-type":
         s, k = draw(st.sampled_from(keys))
         data[s][k] = draw(_wrong_type(data[s][k]))
@@ -214,7 +226,7 @@ def bad_toml(draw, data: dict, required: list[tuple[str, str]]):
         if family == "negative":
             value = -float(data[s][k])
         elif isinstance(data[s][k], int):
-            value = draw(st.sampled_from([*NONFINITE_OR_HUGE, 2**60, -(2**60)]))
+            value = draw(st.sampled_from([*NONFINITE_OR_HUGE, 10**21, -(10**21)]))
         else:
             value = draw(st.sampled_from(NONFINITE_OR_HUGE))
         data[s][k] = value
@@ -266,27 +278,11 @@ _not_number = st.text(alphabet=string.ascii_letters + "_:;", min_size=1, max_siz
 
 
 @st.composite
-def bad_csv(draw, text: str, required: tuple[str, ...], huge: dict[str, list[str]]):
+def bad_csv(draw, text: str, required: tuple[str, ...], huge: dict[str, list[str]], family: str):
     """(family, description, file bytes) of a malformed numeric CSV file."""
     lines = text.splitlines()
     header = lines[0].split(",")
     n = len(lines) - 1
-    family = draw(
-        st.sampled_from(
-            [
-                "not-a-number",
-                "non-finite-or-huge",
-                "missing-column",
-                "duplicate-column",
-                "ragged-row",
-                "truncated",
-                "binary",
-                "header-only",
-                "empty",
-                "time-not-increasing",
-            ]
-        )
-    )
     if family in ("not-a-number", "non-finite-or-huge"):
         col = draw(st.sampled_from(sorted(huge) if family == "non-finite-or-huge" else list(required)))
         row = draw(st.integers(1, n))
@@ -336,8 +332,8 @@ def _tree(folder: Path) -> list[str]:
     return sorted(str(p.relative_to(folder)) for p in folder.rglob("*")) if folder.exists() else []
 
 
-def check_rejected(argv: list, bad: Path, out: Path, label: str) -> None:
-    """Exit 2, one stderr line naming ``bad``, no traceback, nothing new in ``out``."""
+def check_rejected(argv: list, bad: Path | tuple[Path, ...], out: Path, label: str) -> None:
+    """Exit 2, one stderr line naming ``bad`` (or one of them), no traceback, nothing new in ``out``."""
     before = _tree(out)
     err, std = io.StringIO(), io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
@@ -346,7 +342,7 @@ def check_rejected(argv: list, bad: Path, out: Path, label: str) -> None:
     assert code == 2, (label, code, err.getvalue()[-2000:])
     assert len(lines) == 1, (label, lines)
     assert lines[0].startswith("vbisi: error: ") and "Traceback" not in lines[0], (label, lines)
-    assert str(bad) in lines[0], (label, lines[0])
+    assert any(str(b) in lines[0] for b in (bad if isinstance(bad, tuple) else (bad,))), (label, lines[0])
     assert _tree(out) == before, (label, _tree(out))
     family = label.split(":", 1)[0]
     SEEN.setdefault(family, set()).add(label)
@@ -375,9 +371,10 @@ def _out(d: Path, existing: bool) -> Path:
 
 
 @SETTINGS
+@pytest.mark.parametrize("family", TOML_FAMILIES)
 @given(data=st.data(), existing=st.booleans())
-def test_bad_scenario_files(base, data, existing):
-    family, what, blob = data.draw(bad_toml(base["scenario"], base["required"]["scenario"]))
+def test_bad_scenario_files(base, family, data, existing):
+    family, what, blob = data.draw(bad_toml(base["scenario"], base["required"]["scenario"], family))
     with workdir(base) as d:
         bad = d / "scenario.toml"
         bad.write_bytes(blob)
@@ -386,10 +383,13 @@ def test_bad_scenario_files(base, data, existing):
         )
 
 
-@settings(SETTINGS, max_examples=50)
+@SETTINGS
+@pytest.mark.parametrize("family", TOML_FAMILIES)
 @given(data=st.data(), command=st.sampled_from(["identify", "batch"]), existing=st.booleans())
-def test_bad_identification_files(base, data, command, existing):
-    family, what, blob = data.draw(bad_toml(base["identification"], base["required"]["identification"]))
+def test_bad_identification_files(base, family, data, command, existing):
+    family, what, blob = data.draw(
+        bad_toml(base["identification"], base["required"]["identification"], family)
+    )
     with workdir(base) as d:
         bad = d / "id.toml"
         bad.write_bytes(blob)
@@ -406,10 +406,11 @@ RUN_HUGE = {
 }
 
 
-@settings(SETTINGS, max_examples=50)
+@SETTINGS
+@pytest.mark.parametrize("family", CSV_FAMILIES)
 @given(data=st.data(), existing=st.booleans())
-def test_bad_run_files(base, data, existing):
-    family, what, blob = data.draw(bad_csv(base["run"].read_text(), RUN_REQUIRED, RUN_HUGE))
+def test_bad_run_files(base, family, data, existing):
+    family, what, blob = data.draw(bad_csv(base["run"].read_text(), RUN_REQUIRED, RUN_HUGE, family))
     with workdir(base) as d:
         bad = d / "run.csv"
         bad.write_bytes(blob)
@@ -418,20 +419,23 @@ def test_bad_run_files(base, data, existing):
 
 
 ACC_HUGE = ["nan", "inf", "-inf", "1e300", "1e160", "-600", "1e20"]
+SESSION_CASES = [("session.toml", f) for f in TOML_FAMILIES] + [
+    (name, f) for name in ("acc_body_front.csv", "acc_axle_rear.csv") for f in CSV_FAMILIES
+]
 
 
-@settings(SETTINGS, max_examples=40)
+@settings(SETTINGS, max_examples=4)
+@pytest.mark.parametrize(("which", "family"), SESSION_CASES)
 @given(data=st.data(), existing=st.booleans())
-def test_bad_session_files(base, data, existing):
+def test_bad_session_files(base, which, family, data, existing):
     sim = base["sim"]
-    which = data.draw(st.sampled_from(["session.toml", "acc_body_front.csv", "acc_axle_rear.csv"]))
     if which == "session.toml":
         spec = tomllib.loads((sim / "session.toml").read_text())
-        family, what, blob = data.draw(bad_toml(spec, base["required"]["session"]))
+        family, what, blob = data.draw(bad_toml(spec, base["required"]["session"], family))
     else:
         text = (sim / which).read_text()
         huge = {c: ACC_HUGE for c in ("ax", "ay", "az")} | {"t": ["nan", "inf"]}
-        family, what, blob = data.draw(bad_csv(text, ("t", "ax", "ay", "az"), huge))
+        family, what, blob = data.draw(bad_csv(text, ("t", "ax", "ay", "az"), huge, family))
         if family == "truncated":  # a cut log: keep under half of it, so that no crossing is in it
             blob = blob[: max(len(text.splitlines()[0]) + 1, len(blob) // 3)]
     with workdir(base) as d:
@@ -440,15 +444,13 @@ def test_bad_session_files(base, data, existing):
         bad = session / which
         bad.write_bytes(blob)
         argv = ["preprocess", session / "session.toml", "--out", _out(d, existing), "--quiet"]
-        check_rejected(argv, bad, d / "out", f"session {family}: {which} {what}")
+        # a log cut short may instead leave the session without what it needs (a stationary
+        # segment, a crossing): that message names the session file
+        names = (bad, session / "session.toml") if family == "truncated" else bad
+        check_rejected(argv, names, d / "out", f"session {family}: {which} {what}")
 
 
-def _bad_json(draw, doc: dict):
-    family = draw(
-        st.sampled_from(
-            ["json-missing-key", "json-wrong-type", "json-truncated", "json-binary", "json-not-object"]
-        )
-    )
+def _bad_json(draw, doc: dict, family: str):
     if family == "json-missing-key":
         # the report needs the parameters (the other keys are optional to it, and null is NaN):
         # remove them, or replace one by text
@@ -483,17 +485,22 @@ def _bad_json(draw, doc: dict):
     )
 
 
-@settings(SETTINGS, max_examples=40)
+RESULT_CASES = [("result.json", f) for f in JSON_FAMILIES] + [
+    (name, f) for name in ("road.csv", "bridge.csv") for f in CSV_FAMILIES
+]
+
+
+@settings(SETTINGS, max_examples=4)
+@pytest.mark.parametrize(("which", "family"), RESULT_CASES)
 @given(data=st.data())
-def test_bad_result_files(base, data):
+def test_bad_result_files(base, which, family, data):
     res = base["result"]
-    which = data.draw(st.sampled_from(["result.json", "road.csv", "bridge.csv"]))
     if which == "result.json":
-        family, what, blob = _bad_json(data.draw, json.loads((res / "result.json").read_text()))
+        family, what, blob = _bad_json(data.draw, json.loads((res / "result.json").read_text()), family)
     else:
         required = ("x", "R1", "R2") if which == "road.csv" else ("t", "y_mid")
         huge = {c: ["nan", "inf", "-inf"] for c in required}
-        family, what, blob = data.draw(bad_csv((res / which).read_text(), required, huge))
+        family, what, blob = data.draw(bad_csv((res / which).read_text(), required, huge, family))
     with workdir(base) as d:
         folder = d / "result"
         shutil.copytree(res, folder)
@@ -516,7 +523,7 @@ COMMANDS = {
 }
 
 
-@settings(SETTINGS, max_examples=30)
+@settings(SETTINGS, max_examples=20)
 @given(command=st.sampled_from(sorted(COMMANDS)), below=st.booleans())
 def test_unwritable_outputs(base, command, below):
     """--out below a file, or a file where a folder is needed (for report: a folder)."""

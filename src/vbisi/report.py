@@ -279,6 +279,19 @@ def _load(result_dir, run_csv, truth_json, profiler) -> _Inputs:
 
     run_path, run_note = _find_run(result_dir, doc, run_csv)
     run = read_csv_columns(run_path, RUN_REQUIRED) if run_path is not None else None
+    if run is not None:
+        # the road grid spans the road both axles covered (vbisi.objective.uniform_grid)
+        lo = max(run["x1"][0], run["x2"][0])
+        hi = min(run["x1"][-1], run["x2"][-1])
+        step = float(np.median(np.diff(run["x1"]))) if run["x1"].size > 1 else 0.0
+        if road["x"][0] > lo + 2 * step + 1e-9 or road["x"][-1] < hi - 2 * step - 1e-9:
+            raise InputError(
+                f"covers {road['x'][0]:.6g}..{road['x'][-1]:.6g} m but the run {run_path} covers "
+                f"{lo:.6g}..{hi:.6g} m under both axles: cut short or from another run (rerun "
+                "`vbisi identify`)",
+                source=str(result_dir / "road.csv"),
+                field="x",
+            )
     if run is not None and bridge["t"].size != run["t"].size:
         # `vbisi identify` writes one bridge.csv row per run row: a cut or foreign file
         raise InputError(
