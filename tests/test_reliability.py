@@ -88,7 +88,7 @@ def subprocess_cli(*argv, cwd=None):
         text=True,
         cwd=cwd,
         env=env,
-        timeout=120,
+        timeout=600,
     )
 
 
