@@ -308,12 +308,22 @@ def _identify_chunk(runs: list, config: IdentificationConfig, write_to: list | N
 
 
 def _identify_joint_task(measurements: list, config: IdentificationConfig):
-    from vbisi.joint import JOINT_OPTIMIZERS, JointObjective, identify_joint
-    from vbisi.workflows import make_objective
+    import warnings
+
+    from vbisi.joint import JOINT_OPTIMIZERS
 
     m = config.method
     optimizer = m["optimizer"] if m["optimizer"] in JOINT_OPTIMIZERS else "least-squares"
     cpu0 = time.thread_time()
+    with warnings.catch_warnings(), np.errstate(all="ignore"):  # see _identify_task
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _identify_joint(measurements, config, optimizer, m, cpu0)
+
+
+def _identify_joint(measurements, config, optimizer, m, cpu0):
+    from vbisi.joint import JointObjective, identify_joint
+    from vbisi.workflows import make_objective
+
     try:
         joint = JointObjective([make_objective(x, config) for x in measurements])
         result = identify_joint(
