@@ -377,7 +377,7 @@ def simulate(
 
     Notes
     -----
-    Initial state (INTERFACE.md): the vehicle at rest in static equilibrium on the input under
+    Initial state (docs/interface.md): the vehicle at rest in static equilibrium on the input under
     its axles at ``t = 0``, ``K z0 = Ku u0``; the bridge at rest and undeformed. Off the bridge
     the shape functions vanish, so an axle there loads nothing and sees no bridge profile.
     """
@@ -453,7 +453,7 @@ def simulate(
     )
 
 
-def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator | int) -> np.ndarray:
     """Measured accelerations: ``acc`` plus white Gaussian noise of standard deviation ``rms``.
 
     Parameters
@@ -462,8 +462,10 @@ def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator
         m/s^2.
     rms : float or ndarray, shape (n_channels,)
         Noise standard deviation per channel, m/s^2.
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or int
+        The noise source (an int seeds a new generator).
     """
+    rng = np.random.default_rng(rng)  # a Generator is returned as it is
     rms = np.broadcast_to(np.asarray(rms, dtype=float), (acc.shape[1],))
     return acc + rng.standard_normal(acc.shape) * rms
 
@@ -481,3 +483,8 @@ __all__ = [
     "profile_path",
     "simulate",
 ]
+
+
+from vbisi._callable import make_callable as _make_callable  # noqa: E402
+
+_make_callable(__name__, "simulate")
