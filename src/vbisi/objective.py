@@ -94,21 +94,21 @@ class Measurement:
         for name, arr in (("t", t), ("x1", x[:, 0]), ("x2", x[:, 1])):
             if not np.all(np.isfinite(arr)):
                 raise InputError(
-                    f"NaN or infinite value at row {int(np.argmin(np.isfinite(arr)))}",
+                    f"NaN or infinite value at row {int(np.argmin(np.isfinite(arr))) + 1}",
                     source=src,
                     field=name,
                 )
         for i, name in enumerate(("acc_s1", "acc_s2", "acc_u1", "acc_u2")):
             if not np.all(np.isfinite(acc[:, i])):
                 raise InputError(
-                    f"NaN or infinite value at row {int(np.argmin(np.isfinite(acc[:, i])))}",
+                    f"NaN or infinite value at row {int(np.argmin(np.isfinite(acc[:, i]))) + 1}",
                     source=src,
                     field=name,
                 )
         dt = np.diff(t)
         if np.any(dt <= 0):
             raise InputError(
-                f"time must increase strictly (row {int(np.argmax(dt <= 0)) + 1})",
+                f"time must increase strictly (row {int(np.argmax(dt <= 0)) + 2})",
                 source=src,
                 field="t",
             )
