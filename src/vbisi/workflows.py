@@ -40,6 +40,8 @@ def build_road(spec: RoadSpec, x_min: float, x_max: float):
         )
     from vbisi.io_profiles import read_profile_csv
 
+    if not Path(spec.path).is_file():
+        raise InputError("road file not found", source=str(spec.path), field="road.path")
     profile = read_profile_csv(spec.path)
     if profile.x_min > x_min + 1e-9 or profile.x_max < x_max - 1e-9:
         raise InputError(
@@ -148,9 +150,9 @@ def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
 
 def read_measurement(path: str | Path):
     """A run CSV (docs/interface.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
-    from vbisi.io import RUN_REQUIRED, read_csv_columns
+    from vbisi.io import RUN_BOUNDS, RUN_REQUIRED, read_csv_columns
 
-    cols = read_csv_columns(path, RUN_REQUIRED)
+    cols = read_csv_columns(path, RUN_REQUIRED, RUN_BOUNDS)
     from vbisi.objective import Measurement  # after the read: a bad file fails fast
 
     acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
@@ -158,10 +160,66 @@ def read_measurement(path: str | Path):
     return Measurement(cols["t"], x, acc, source=str(path))
 
 
+def crossing_gaps(x1: tuple[float, float], x2: tuple[float, float], length: float) -> list[str]:
+    """What a run misses of a whole crossing: both axles must cover ``[0, length]``.
+
+    Parameters
+    ----------
+    x1, x2 : tuple of float
+        First and last position of the front (``x1``) and rear (``x2``) axle, m.
+    length : float
+        Bridge span, m (entrance at 0).
+
+    Returns
+    -------
+    list of str
+        One phrase per gap, e.g. ``"x2 starts at 3.2 m, after the bridge entrance (0 m)"``;
+        empty for a whole crossing.
+    """
+    gaps = []
+    for name, (first, last) in (("x1", x1), ("x2", x2)):
+        if first > 0.0:
+            gaps.append(f"{name} starts at {first:.6g} m, after the bridge entrance (0 m)")
+        if last < length:
+            gaps.append(f"{name} ends at {last:.6g} m, before the bridge exit ({length:g} m)")
+    return gaps
+
+
+def scenario_gaps(scenario: Scenario) -> list[str]:
+    """:func:`crossing_gaps` of the run a scenario would simulate (before simulating it)."""
+    run, D = scenario.run, scenario.vehicle.wheelbase
+    return crossing_gaps((run.x_start, run.x_end + D), (run.x_start - D, run.x_end), scenario.beam.length)
+
+
+def check_crossing(measurement, length: float) -> None:
+    """Raise an :class:`InputError` unless both axles of a run cross the whole span.
+
+    A run that never reaches the bridge, or is cut while an axle is on it, carries too
+    little of the bridge's response to identify it: the message says exactly what is missing.
+    """
+    x = np.asarray(measurement.x, dtype=float)
+    gaps = crossing_gaps((x[0, 0], x[-1, 0]), (x[0, 1], x[-1, 1]), length)
+    if gaps:
+        field = gaps[0].split(" ", 1)[0]
+        raise InputError(
+            f"both axles must cross the whole span (x1 and x2 both cover 0..{length:g} m): {'; '.join(gaps)}",
+            source=getattr(measurement, "source", "") or None,
+            field=field,
+        )
+
+
 def make_objective(measurement, config):
-    """The :class:`~vbisi.objective.Objective` an identification file asks for."""
+    """The :class:`~vbisi.objective.Objective` an identification file asks for.
+
+    Raises
+    ------
+    InputError
+        The run does not fit the identification file, e.g. it is not a whole crossing of
+        the span of ``[known]`` (:func:`check_crossing`).
+    """
     from vbisi.objective import Objective
 
+    check_crossing(measurement, config.known.length)
     m = config.method
     return Objective(
         measurement,
@@ -217,11 +275,14 @@ def run_identification(measurement, config, callback=None, *, start=None):
     return result
 
 
-def result_document(result, config=None, source: str | list[str] | None = None) -> dict[str, Any]:
+def result_document(
+    result, config=None, source: str | list[str] | None = None, hashes: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The result.json document (docs/interface.md), with vbisi's extra keys.
 
     ``source`` is the run identified, or the list of runs of a joint estimate (then ``run`` is
-    that list and ``joint`` says how many).
+    that list and ``joint`` says how many). ``hashes`` (content hashes of the inputs,
+    :mod:`vbisi.batch`) is recorded as it is.
     """
     from vbisi.vehicle import half_car
 
@@ -259,11 +320,19 @@ def result_document(result, config=None, source: str | list[str] | None = None) 
             doc["joint"] = {"n_runs": len(source)}
     if config is not None:
         doc["config"] = config.to_dict()
+    if hashes is not None:
+        doc["hashes"] = dict(hashes)
     return doc
 
 
-def write_identification(out: Path, result, config=None, source: str | list[str] | None = None) -> list[Path]:
-    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically)."""
+def write_identification(
+    out: Path,
+    result,
+    config=None,
+    source: str | list[str] | None = None,
+    hashes: dict[str, Any] | None = None,
+) -> list[Path]:
+    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically, result.json last)."""
     files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
     write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
     b = result.bridge
@@ -278,5 +347,5 @@ def write_identification(out: Path, result, config=None, source: str | list[str]
         },
     )
     # result.json last: its presence marks a finished identification (used by batches to resume).
-    write_json(files[2], result_document(result, config, source))
+    write_json(files[2], result_document(result, config, source, hashes))
     return files
