@@ -22,7 +22,15 @@ SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
 VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
 VEHICLE_OPTIONAL = ("inertia",)
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
+BRIDGE_OPTIONAL = ("damage",)  # named damage (vbisi.monitor.damage, docs/monitoring.md)
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
+MAX_MAGNITUDE = 1.0e20
+"""Largest magnitude of any number in a TOML file (SI units): beyond every physical value vbisi
+reads (the stiffest bridge's EI is ~1e14 N m^2), so a larger one is a typo or corrupt."""
+MAX_INTEGER = 2**53
+"""Largest whole number in a TOML file (seeds, counts): exactly representable as a float."""
+MIN_RUN_STEPS = 16
+"""Fewest rows a simulated run, and samples its crossing of the span, may have."""
 RUN_OPTIONAL = {
     "speed_at": None,
     "acceleration": None,
@@ -97,6 +105,10 @@ class _Section:
         value = float(value)
         if not math.isfinite(value):
             raise InputError(f"must be finite, got {value!r}", source=self.source, field=self.field(key))
+        if abs(value) > MAX_MAGNITUDE:
+            raise InputError(
+                f"out of range: |{value:.6g}| > {MAX_MAGNITUDE:g}", source=self.source, field=self.field(key)
+            )
         if positive and value <= 0:
             raise InputError(f"must be > 0, got {value!r}", source=self.source, field=self.field(key))
         if nonnegative and value < 0:
@@ -115,6 +127,10 @@ class _Section:
             )
         if minimum is not None and value < minimum:
             raise InputError(f"must be >= {minimum}, got {value}", source=self.source, field=self.field(key))
+        if abs(value) > MAX_INTEGER:
+            raise InputError(
+                f"out of range: {value} > {MAX_INTEGER}", source=self.source, field=self.field(key)
+            )
         return value
 
     def numbers(
@@ -342,6 +358,25 @@ def _wrap(source: str, name: str, build):
         ) from None
 
 
+def _damaged(b: _Section, n_el: int) -> tuple[float, ...]:
+    """``[bridge] EI`` with the optional ``damage`` list applied (docs/monitoring.md)."""
+    ei = b.numbers("EI", n_el, positive=True)
+    if "damage" not in b.data:
+        return ei
+    from vbisi.monitor.damage import damage_factors
+
+    if not isinstance(b.data["damage"], list):
+        raise InputError(
+            "must be a list such as [{element = 4, factor = 0.9}]", source=b.source, field="bridge.damage"
+        )
+    length = b.number("length", positive=True)
+    try:
+        factors = damage_factors(b.data["damage"], length, n_el)
+    except InputError as exc:
+        raise InputError(exc.reason, source=b.source, field=exc.field) from None
+    return tuple(float(v) for v in np.asarray(ei) * factors)
+
+
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path | None = None) -> Scenario:
     """Validate a parsed scenario table (see docs/interface.md) into a :class:`Scenario`."""
     base = Path(".") if base is None else base
@@ -356,7 +391,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
     vehicle = _wrap(source, "vehicle", lambda: HalfCar(inertia=inertia, **vals))
 
     b = s["bridge"]
-    b.check_keys(BRIDGE_KEYS)
+    b.check_keys(BRIDGE_KEYS, BRIDGE_OPTIONAL)
     n_el = b.integer("elements", minimum=1)
     if n_el > MAX_ELEMENTS:
         raise InputError(f"must be <= {MAX_ELEMENTS}, got {n_el}", source=source, field="bridge.elements")
@@ -366,7 +401,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
         lambda: Beam(
             length=b.number("length", positive=True),
             n_elements=n_el,
-            EI=b.numbers("EI", n_el, positive=True),
+            EI=_damaged(b, n_el),
             rhoA=b.number("rhoA", positive=True),
             alpha=b.number("alpha", nonnegative=True),
             beta=b.number("beta", nonnegative=True),
@@ -460,7 +495,18 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
                 field="run",
             )
     # The path is cheap: build it here so that a stop, a reversal or a crawl is bad input.
-    _wrap(source, "run", lambda: run.path(vehicle.wheelbase))
+    path = _wrap(source, "run", lambda: run.path(vehicle.wheelbase))
+    step = float(np.max(np.diff(path.x))) if path.x.size > 1 else math.inf
+    on_bridge = beam.length / step
+    if path.x.size < MIN_RUN_STEPS or on_bridge < MIN_RUN_STEPS:
+        raise InputError(
+            f"{float(np.max(np.atleast_1d(run.speed))):g} m/s at dt = {run.dt:g} s outruns the sampling: "
+            f"the run would have {path.x.size} rows and {on_bridge:.3g} samples on the "
+            f"{beam.length:g} m span (at least {MIN_RUN_STEPS} of each are needed; lower run.speed "
+            "or run.dt)",
+            source=source,
+            field="run.speed",
+        )
     return Scenario(vehicle, beam, road, run, source)
 
 
