@@ -62,3 +62,24 @@ def test_identify_auto_takes_the_sidecar_noise(preprocessed):
     r = run_identification(m, cfg)
     expect = [side["noise_rms"][c]["record_rate_value"] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")]
     assert r.extra["noise"]["noise_rms"] == pytest.approx(expect, rel=1e-12)
+    # offset = "auto" (the template's default): GPS positions, so the offset is estimated.
+    off = r.extra["nuisance"]["offset_m"]
+    assert not off.get("fixed") and off["std"] > 0
+
+
+def test_auto_offset_is_fixed_for_a_run_without_gps_sidecar(preprocessed, tmp_path):
+    import shutil
+
+    out, crossing = preprocessed
+    shutil.copy(out / "crossing_01" / "run.csv", tmp_path / "run.csv")
+    m = read_measurement(tmp_path / "run.csv")
+    assert read_sidecar(m) is None
+    sc = crossing.scenario
+    from vbisi.config import identification_template
+
+    cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
+    assert cfg.nuisance["offset"] == "auto"
+    cfg.method["max_evaluations"] = 300
+    cfg.method["optimizer"] = "least-squares"
+    r = run_identification(m, cfg)
+    assert r.extra.get("nuisance") is None  # fixed at 0: nothing to report

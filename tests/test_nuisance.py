@@ -68,7 +68,8 @@ def test_nuisance_table_of_the_identification_file():
         "prior": {"d1": 2.0, "cs1": 1e4, "cs2": 1e4, "ks1": 1e5, "ks2": 1e5, "mu1": 500.0, "mu2": 500.0,
                   "ku1": 1e6, "ku2": 1e6, "rhoA": 1e4, "alpha": 0.5, "beta": 1e-3, "EI": 1e10},
     }  # fmt: skip
-    assert parse_identification(base).nuisance == {"offset": 0.0, "offset_sigma": None}
+    assert parse_identification(base).nuisance == {"offset": "auto", "offset_sigma": None}
+    assert parse_identification({**base, "nuisance": {"offset": 0.2}}).nuisance["offset"] == 0.2
     cfg = parse_identification({**base, "nuisance": {"offset": "free", "offset_sigma": 0.3}})
     assert cfg.nuisance == {"offset": "free", "offset_sigma": 0.3}
     assert cfg.to_dict()["nuisance"] == cfg.nuisance

@@ -540,9 +540,12 @@ PRIOR_KEYS = (
     "beta",
     "EI",
 )
-NUISANCE_DEFAULTS: dict[str, Any] = {"offset": 0.0, "offset_sigma": None}
-"""``[nuisance]`` defaults: no position offset (``offset = "free"`` estimates it, with the prior
-width ``offset_sigma`` or, when None, the crossing's ``run.json`` position uncertainty, else 0.5 m)."""
+NUISANCE_DEFAULTS: dict[str, Any] = {"offset": "auto", "offset_sigma": None}
+"""``[nuisance]`` defaults: ``offset = "auto"`` estimates a common position offset when the run's
+positions come from GPS (a ``run.json`` sidecar of ``vbisi preprocess`` states their uncertainty) and
+fixes it at 0 otherwise (simulated runs have exact positions); ``"free"`` always estimates it, a number
+fixes it. A free offset's prior width is ``offset_sigma`` or, when None, the crossing's ``run.json``
+position uncertainty, else 0.5 m."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
     "optimizer": "robust",
@@ -721,7 +724,8 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         nu = s["nuisance"]
         nu.check_keys((), tuple(NUISANCE_DEFAULTS))
         if "offset" in nu.data:
-            nuisance["offset"] = "free" if nu.data["offset"] == "free" else nu.number("offset")
+            value = nu.data["offset"]
+            nuisance["offset"] = value if value in ("free", "auto") else nu.number("offset")
         if "offset_sigma" in nu.data:
             nuisance["offset_sigma"] = nu.number("offset_sigma", positive=True)
     bridge = _bridge_measurement(s["bridge_measurement"], source) if "bridge_measurement" in s else None
@@ -826,6 +830,7 @@ highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) .
 lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either
 
 [nuisance]           # every key optional (docs/identification.md)
-offset = 0.0                 # m, common along-track offset of both axles (GPS bias); "free" estimates it
+offset = "auto"              # m, common along-track offset of both axles (GPS bias): "free" estimates it,
+                             # "auto" estimates it for GPS positions (a preprocess run.json), else 0
 # offset_sigma = 0.5         # m, its prior sd when free (default: run.json's position_sigma_m, else 0.5)
 """

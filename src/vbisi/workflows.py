@@ -285,7 +285,15 @@ def run_identification(measurement, config, callback=None, *, start=None):
     objective = make_objective(measurement, config)
     m = config.method
     nu = dict(getattr(config, "nuisance", None) or {})
-    side = read_sidecar(measurement) if (m["noise_rms"] == "auto" or nu.get("offset") == "free") else None
+    side = (
+        read_sidecar(measurement)
+        if (m["noise_rms"] == "auto" or nu.get("offset") in ("free", "auto"))
+        else None
+    )
+    if nu.get("offset") == "auto":
+        # GPS positions carry a bias the estimator must absorb; simulated positions are exact.
+        gps = side is not None and isinstance(side.get("position_sigma_m"), (int, float))
+        nu["offset"] = "free" if gps else 0.0
     noise_auto = "auto"
     if side is not None and m["noise_rms"] == "auto":
         lv = sidecar_noise(side)
