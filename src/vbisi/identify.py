@@ -2,7 +2,10 @@
 
 One front door, :func:`identify`, dispatching on ``optimizer``:
 
-- ``"least-squares"`` (default): :func:`scipy.optimize.least_squares` (trust-region reflective)
+- ``"robust"`` (default): ``"least-squares"`` from the start and a second least-squares run
+  from the bridge screen of :mod:`vbisi.projection` (the vehicle by variable projection on a
+  grid of bridge stiffness and mass scales); the one with the least MAP cost is kept.
+- ``"least-squares"``: :func:`scipy.optimize.least_squares` (trust-region reflective)
   on the residual vector ``F(R1 - R2)`` in log-parameters relative to the prior, with bounds
   that keep theta feasible. It uses the sum-of-squares structure that Nelder-Mead ignores.
 - ``"nelder-mead"``: the paper's adaptive Nelder-Mead (Gao & Han 2012) on theta / prior, as
@@ -29,8 +32,46 @@ from vbisi.errors import InputError
 from vbisi.objective import BridgeEstimate, Objective, RoadEstimate
 from vbisi.params import Beam, HalfCar, Known, is_feasible, unpack
 
-OPTIMIZERS = ("least-squares", "nelder-mead", "multistart", "differential-evolution")
-DEFAULT_OPTIMIZER = "least-squares"
+
+@dataclass(frozen=True)
+class Nuisance:
+    """Nuisance parameters estimated with theta (``[nuisance]`` of the identification file).
+
+    Attributes
+    ----------
+    offset : "free" or float
+        Common along-track offset of both axles, m: the axles were ``offset`` further along
+        than the positions say (a GPS bias). A number fixes it; ``"free"`` estimates it under
+        a Gaussian prior N(0, ``offset_sigma``^2).
+    offset_sigma : float
+        Prior standard deviation of a free offset, m (the crossing's position uncertainty).
+    """
+
+    offset: str | float = 0.0
+    offset_sigma: float = 0.5
+
+    def __post_init__(self):
+        if isinstance(self.offset, str):
+            if self.offset != "free":
+                raise InputError(f"must be 'free' or a number, got {self.offset!r}", field="nuisance.offset")
+        elif not np.isfinite(float(self.offset)):
+            raise InputError("must be finite", field="nuisance.offset")
+        if not (np.isfinite(self.offset_sigma) and self.offset_sigma > 0):
+            raise InputError("must be > 0", field="nuisance.offset_sigma")
+
+    @property
+    def offset_free(self) -> bool:
+        return isinstance(self.offset, str)
+
+
+OFFSET_STEP = 0.01
+"""m: central-difference step of the residual's derivative in the offset (its interval)."""
+
+FIT_SAMPLES = 32
+"""Noise realisations propagated at the estimate for the fit check (~0.1 s on one core)."""
+
+OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
+DEFAULT_OPTIMIZER = "robust"
 
 
 @dataclass(frozen=True)
@@ -145,7 +186,7 @@ class _Counter:
 
 
 def _least_squares(
-    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None
+    counter: _Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None, tol=1e-15
 ):
     """TRF least squares in p = log(theta / prior); a MAP estimate when ``prior_sigma`` is set.
 
@@ -180,7 +221,6 @@ def _least_squares(
     # least_squares counts only function calls for max_nfev with a finite-difference Jacobian:
     # each Jacobian costs n more evaluations, so convert the evaluation budget.
     max_nfev = max(1, int(max_evaluations // (n + 1)))
-    tol = 1e-15
     diff_step = 1e-5
     jac: Any = "2-point"
     objective = counter.objective
@@ -285,6 +325,7 @@ def identify(
     workers: int = 1,
     uncertainty: bool = True,
     callback: Callable[[int, float], None] | None = None,
+    nuisance: Nuisance | None = None,
     frequency_measurement: tuple[float, float] | None = None,
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
@@ -320,6 +361,10 @@ def identify(
         Compute standard errors and 95 % intervals (Laplace approximation at the estimate).
     callback : callable, optional
         ``callback(nfev, best_J)`` after each evaluation (in this process).
+    nuisance : Nuisance, optional
+        A common along-track position offset, fixed or free (estimated jointly with theta
+        by profiling, :func:`_profile_offset`; its value and interval in
+        ``uncertainty["nuisance"]`` and ``extra["nuisance"]``). Default: no offset.
     frequency_measurement : (float, float), optional
         The bridge's first frequency measured on the bridge and its standard error, Hz
         (``[bridge_measurement]``): one more residual row
@@ -359,10 +404,17 @@ def identify(
     )
     s2 = noise.s2
     freq = _check_frequency_measurement(frequency_measurement, s2)
+    nuisance = Nuisance() if nuisance is None else nuisance
+    if not nuisance.offset_free and float(nuisance.offset) != 0.0:
+        objective = objective.with_offset(float(nuisance.offset))
     counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
     kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
-    if optimizer == "least-squares":
+    if optimizer == "robust":
+        theta, fun, nit, ok, msg, extra = _robust(
+            counter, prior, start, known, max_evaluations, start_spread, rng, noise, **kw
+        )
+    elif optimizer == "least-squares":
         theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, max_evaluations, **kw)
     elif optimizer == "nelder-mead":
         theta, fun, nit, ok, msg, extra = _nelder_mead(counter, prior, start, known, max_evaluations, **kw)
@@ -386,10 +438,31 @@ def identify(
         )
     if freq is None:
         theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
+    cols = ()
+    if nuisance.offset_free:
+        sig = float(nuisance.offset_sigma)
+        d, theta, fun, nit, ok, msg, ex = _profile_offset(
+            objective, counter, prior, theta, known, max_evaluations, sig, **kw
+        )
+        extra = {**extra, **ex}
+        objective = objective.with_offset(d)
+        h = OFFSET_STEP
+        col = (objective.with_offset(h).residual(theta) - objective.with_offset(-h).residual(theta)) / (2 * h)
+        cols = (("offset_m", d, col, sig),)
+        extra["nuisance"] = {"offset_m": {"value": d, "std": None, "ci95": None}}
+    elif float(nuisance.offset) != 0.0:
+        extra["nuisance"] = {"offset_m": {"value": float(nuisance.offset), "std": 0.0, "fixed": True}}
     vehicle, beam = unpack(theta, known)
     unc = None
+    fit = None
     if uncertainty and noise.n_eff > 0:
-        unc = _uncertainty(objective, theta, prior, prior_sigma, noise, freq)
+        unc, fit = _uncertainty(
+            objective, theta, prior, prior_sigma, noise, freq, int(rng.integers(2**32)), cols
+        )
+        if unc is not None and "nuisance" in unc:
+            extra["nuisance"] = unc["nuisance"]
+    extra["fit_quality"] = None if fit is None else fit.to_json()
+    extra["fit"] = fit
     if freq is not None:
         extra["bridge_measurement"] = {
             "measured_f1_hz": freq[0],
@@ -490,32 +563,85 @@ def _derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[f
     return out
 
 
-def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, freq=None) -> dict[str, Any] | None:
-    """Laplace approximation of the posterior of log(theta) at the estimate.
+def _uncertainty(
+    objective: Objective, theta, prior, prior_sigma, noise, freq=None, fit_seed=0, nuisance_cols=()
+):
+    """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
 
     Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
     in log-parameters (:func:`vbisi.diagnose.log_jacobian`); without a prior the pseudo-inverse
     of the data term (directions the data do not determine get huge intervals, honestly).
+
+    The residual at the estimate is then tested against the null distribution of the fit
+    (:func:`vbisi.noise.fit_check`: :data:`FIT_SAMPLES` noise realisations propagated at the
+    estimate and projected by the MAP fit's hat matrix). ``p_eff = tr(J'J / s2 Cov)`` is
+    reported (the degrees of freedom the fit absorbed). When the test rejects, the misfit is
+    not noise: the data term's weight ``1 / s2`` was too large by the Birge ratio (``J`` over
+    its null mean), and the posterior is
+    recomputed with ``s2`` scaled by it (the prior's weight unchanged); the intervals widen
+    where the data determined the parameters, not where the prior did.
+
+    Returns
+    -------
+    (dict or None, FitQuality or None)
     """
     from vbisi.diagnose import log_jacobian
+    from vbisi.noise import fit_check
 
     known = objective.known
-    if not np.all(np.isfinite(objective.residual(theta))):
-        return None
+    res = objective.residual(theta)
+    if not np.all(np.isfinite(res)):
+        return None, None
     jac = log_jacobian(objective, theta)
     jac = np.where(np.isfinite(jac), jac, 0.0)  # a column with no finite difference: no information
-    info = jac.T @ jac / noise.s2
+    n = theta.size
+    lam = np.zeros(n)
     if prior_sigma is not None:
-        info = info + np.diag(1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2)
+        lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2
     derived = _derived_log_gradients(theta, known)
+    # Free nuisance parameters (a position offset, ...): their columns beside theta's, their
+    # Gaussian priors beside theta's, so that theta's intervals carry their uncertainty.
+    if nuisance_cols:
+        jac = np.column_stack([jac, *[c[2] for c in nuisance_cols]])
+        lam = np.concatenate([lam, [1.0 / c[3] ** 2 for c in nuisance_cols]])
+    data_info = jac.T @ jac
+    prior_info = np.diag(lam)
     if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
-        g = derived["f1_hz"][1] / (freq[1] / freq[0])
-        info = info + np.outer(g, g)
-    cov = np.linalg.pinv(info, rcond=1e-14, hermitian=True)
+        g = np.zeros(lam.size)
+        g[:n] = derived["f1_hz"][1] / (freq[1] / freq[0])
+        prior_info = prior_info + np.outer(g, g)
+    cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
+    p_eff = float(np.trace(data_info @ cov) / noise.s2)
+    fit = None
+    checkable = hasattr(objective, "noise_residuals") and np.all(np.isfinite(noise.noise_rms))
+    if noise.samples > 0 and checkable:  # (a joint objective has no fit check yet)
+        # The null distribution of the residual at the optimum: noise samples propagated at
+        # the estimate and projected by the fit's hat matrix (noise.fit_check).
+        shape = (FIT_SAMPLES, *objective.measurement.acc.shape)
+        draws = np.random.default_rng(fit_seed).standard_normal(shape)
+        E = objective.noise_residuals(theta, draws * noise.noise_rms)
+        step = float(objective.grid[1] - objective.grid[0])
+        info = prior_info if np.any(prior_info != 0) else None
+        fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
+        if fit.inflation > 1.0:
+            cov = np.linalg.pinv(
+                data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
+            )
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
-    sd = np.minimum(np.sqrt(np.clip(np.diag(cov), 0, None)), 10.0)
-    out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2}
+    sd_all = np.sqrt(np.clip(np.diag(cov), 0, None))
+    nuis = {}
+    for i, (name, value, _, _) in enumerate(nuisance_cols):
+        sd_n = float(sd_all[n + i])
+        nuis[name] = {"value": float(value), "std": sd_n, "ci95": [value - 1.96 * sd_n, value + 1.96 * sd_n]}
+    cov = cov[:n, :n]
+    sd = np.minimum(sd_all[:n], 10.0)
+    out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2, "p_eff": p_eff}
+    if nuis:
+        out["nuisance"] = nuis
+    if fit is not None:
+        out["fit_quality"] = fit.to_json()
+        out["inflation"] = fit.inflation
     params = {}
     for name, value, s in zip(objective.names, theta, sd, strict=True):
         params[name] = {
@@ -537,7 +663,7 @@ def _uncertainty(objective: Objective, theta, prior, prior_sigma, noise, freq=No
         }
     out["f1_hz"] = out["derived"]["f1_hz"]
     out["covariance_log"] = cov.tolist()
-    return out
+    return out, fit
 
 
 def _multistart(
@@ -628,6 +754,135 @@ def _differential_evolution(
         f"DE ({sol.nit} generations) + least squares: {msg}",
         {},
     )
+
+
+def _map_cost(
+    extra: dict, counter: _Counter, theta: np.ndarray, prior, prior_sigma, s2, freq=None, known=None
+) -> float:
+    """The MAP objective ``J / s2 + |log(theta / prior) / prior_sigma|^2`` (+ the measured
+    frequency's row squared; plain J without a prior or a noise level)."""
+    j = counter.objective(theta)
+    if (prior_sigma is None and freq is None) or s2 <= 0:
+        return j
+    scale, pen = _penalty(prior, theta, prior_sigma, s2, freq, known)
+    return j * scale + pen
+
+
+def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0, freq=None):
+    """Least squares from ``start`` and again from the bridge screen; the least MAP cost wins.
+
+    The second start is the bridge screen of :func:`vbisi.projection.screen_bridge` (its
+    vehicle by variable projection). It runs always: on noisy crossings a fit whose misfit the
+    noise explains can still sit in a local minimum of the bridge's stiffness-to-mass ratio
+    (``benchmarks/calibration.py``: 2 of 24 sessions on the 20 m bridge, f1 18-20 % off with a
+    "consistent" misfit; the screen's start finds the lower MAP cost and f1 within 0.6 %).
+    (A third, drawn start was measured not to change any outcome of
+    ``benchmarks/convergence.py`` and cost ~1 s.)
+    """
+    from vbisi.projection import screen_bridge
+
+    kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
+    theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, budget, **kw)
+    cost0 = _map_cost(extra, counter, theta, prior, prior_sigma, s2, freq, known)
+    runs = [{"start": "given", "fun": fun, "map_cost": cost0}]
+    best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
+    starts = []
+    try:
+        screened, info = screen_bridge(counter.objective, prior)
+        starts.append(("screen", screened))
+    except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
+        info = None
+    for label, s0 in starts:
+        left = budget - counter.nfev  # the evaluation budget is the whole strategy's
+        if left < 2 * (prior.size + 1):
+            break
+        th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, left, **kw)
+        cost = _map_cost(ex, counter, th, prior, prior_sigma, s2, freq, known)
+        runs.append({"start": label, "fun": fu, "map_cost": cost})
+        if cost < best[0]:
+            best = (cost, th, fu, ni, o, m, ex)
+    if info is not None and len(runs) > 1:
+        runs[1]["screen"] = info["best"]
+    _, theta, fun, nit, ok, msg, extra = best
+    extra = dict(extra)
+    extra["runs"] = runs
+    return theta, fun, nit, ok, f"robust ({len(runs)} run{'s' * (len(runs) > 1)}): {msg}", extra
+
+
+def _profile_offset(
+    objective, counter, prior, theta0, known, budget, sigma, *, prior_sigma=None, s2=0.0, freq=None
+):
+    """The offset ``d`` and theta minimising ``C(theta, d) = J_d(theta) / s2 + prior + (d / sigma)^2``.
+
+    Gauss-Newton on the profile: at an inner optimum theta(d) (least squares on
+    :meth:`Objective.with_offset`, warm-started), the augmented normal equations of
+    ``(log theta, d)`` (theta's Jacobian from the inner fit, the offset's column by central
+    differences of :data:`OFFSET_STEP`) give the step in ``d`` and the warm start of the next
+    inner fit; a step that does not lower the cost is halved. Stops when the step is below
+    1 mm (3-5 inner fits). Without a noise level (plain least squares) the cost is J and the
+    offset has no prior. Returns ``(offset, theta, fun, nit, ok, msg, extra)`` of the best fit.
+    """
+    use_prior = prior_sigma is not None and s2 > 0
+    ws = 1.0 / s2 if s2 > 0 else 1.0
+    lam_d = 1.0 / sigma**2 if s2 > 0 else 0.0
+    lam = np.zeros(prior.size)
+    if use_prior:
+        lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), prior.shape) ** 2
+    trials = []
+
+    def inner(d, start, tol=1e-10):
+        obj_d = objective.with_offset(d)
+        c = _Counter(obj_d)
+        out = _least_squares(
+            c, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq, tol=tol
+        )
+        counter.nfev += c.nfev
+        th, fun = out[0], out[1]
+        p = np.log(th / prior)
+        cost = fun * ws + float(np.sum(lam * p**2)) + lam_d * d**2
+        if freq is not None:
+            cost += float(np.sum(_frequency_row(th, known, freq) ** 2))
+        trials.append((float(d), float(cost)))
+        return obj_d, cost, out
+
+    d = 0.0
+    obj_d, cost, out = inner(d, theta0)
+    h = OFFSET_STEP
+    for _ in range(12):
+        th, ex = out[0], out[5]
+        m = obj_d.grid.size
+        J = np.asarray(ex["jac"])[:m] / ex["scale"]
+        r = obj_d.residual(th)
+        col = (obj_d.with_offset(h).residual(th) - obj_d.with_offset(-h).residual(th)) / (2 * h)
+        A = np.column_stack([J, col])
+        N = A.T @ A * ws + np.diag(np.append(lam, lam_d))
+        g = A.T @ r * ws + np.append(lam * np.log(th / prior), lam_d * d)
+        if freq is not None:  # the measured frequency's row (it does not depend on d)
+            gf = np.append(_derived_log_gradients(th, known)["f1_hz"][1] / (freq[1] / freq[0]), 0.0)
+            N = N + np.outer(gf, gf)
+            g = g + gf * _frequency_row(th, known, freq)[0]
+        step = -np.linalg.lstsq(N, g, rcond=1e-12)[0]
+        dd = float(np.clip(step[-1], -sigma, sigma))
+        dp = step[:-1]
+        accepted = False
+        for _ in range(4):
+            start = th * np.exp(np.clip(dp, -0.5, 0.5))
+            start = start if is_feasible(start, known) else th
+            cand = inner(d + dd, start)
+            if cand[1] < cost:
+                d, (obj_d, cost, out), accepted = d + dd, cand, True
+                break
+            dd, dp = dd / 2, dp / 2
+        if not accepted or abs(dd) < 1e-3:
+            break
+    # The search's fits stop at 1e-10; polish the chosen one as the plain optimizers do.
+    polished = inner(d, out[0], tol=1e-15)
+    if polished[1] <= cost:
+        out = polished[2]
+    th, fun, nit, ok, msg, ex = out
+    ex = dict(ex)
+    ex["offset_trials"] = trials
+    return d, th, fun, nit, ok, f"{msg}; offset by Gauss-Newton over {len(trials)} fits", ex
 
 
 from vbisi._callable import make_callable as _make_callable  # noqa: E402
