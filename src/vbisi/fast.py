@@ -531,15 +531,13 @@ _W16 = (0,) * 16
 _W32 = (0,) * 32
 
 
-@numba.njit(cache=True, fastmath=False)
-def _bridge_part(theta, c, out):  # pragma: no cover - compiled
-    """:func:`_bridge_part_into` with the mode loop compiled for 16 or 32 modes where it fits."""
-    n_pad = c[6]
-    if n_pad == 16:
-        return _bridge_part_into(theta, c, out, _W16)
-    if n_pad == 32:
-        return _bridge_part_into(theta, c, out, _W32)
-    return _bridge_part_into(theta, c, out, ())
+def _width(n_pad: int) -> tuple:
+    """The compile-time mode count handed to the kernels: 16 or 32 zeros, else ``()`` (any n).
+
+    A Python-level choice, so that a run compiles only the one specialisation of
+    :func:`_bridge_part_into` its beam needs (each costs seconds of compilation).
+    """
+    return {16: _W16, 32: _W32}.get(int(n_pad), ())
 
 
 @numba.njit(cache=True, fastmath=_FM)
@@ -556,20 +554,17 @@ def _vehicle_into(theta, c, bridge, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, fastmath=False)
-def _residual_one(theta, c, m):  # pragma: no cover - compiled
+def _residual_one(theta, c, m, width, vehicle):  # pragma: no cover - compiled
+    """The residual of one theta (``vehicle``) or its bridge part alone; all inf if infeasible.
+
+    One kernel for both (a run-time flag) so that a run compiles the bridge part's tree once.
+    """
     out = np.empty(m)
-    if not _bridge_part(theta, c, out):
+    if not _bridge_part_into(theta, c, out, width):
         out[:] = np.inf
         return out
-    _vehicle_into(theta, c, out, out)
-    return out
-
-
-@numba.njit(cache=True, fastmath=False)
-def _bridge_one(theta, c, m):  # pragma: no cover - compiled
-    out = np.empty(m)
-    if not _bridge_part(theta, c, out):
-        out[:] = np.inf
+    if vehicle:
+        _vehicle_into(theta, c, out, out)
     return out
 
 
@@ -616,10 +611,10 @@ def _bridge_groups(thetas, columns, total_mass, wheelbase):  # pragma: no cover 
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
-def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi):  # pragma: no cover - compiled
+def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi, width):  # pragma: no cover - compiled
     """Bridge parts of ``thetas[rows[i]]`` into ``bridge[i]`` for ``lo <= i < hi`` (no GIL)."""
     for i in range(lo, hi):
-        ok[i] = _bridge_part(thetas[rows[i]], c, bridge[i])
+        ok[i] = _bridge_part_into(thetas[rows[i]], c, bridge[i], width)
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
@@ -677,7 +672,7 @@ def _banded(A, n_cols: int) -> tuple[np.ndarray, np.ndarray]:
 def _padded_modes(n: int) -> int:
     """Mode count padded with zero modes so that the per-step mode loop runs as vector code.
 
-    16 or 32 (the widths :func:`_bridge_part` compiles as constants), else a multiple of 8.
+    16 or 32 (the widths :func:`_width` hands the kernels as constants), else a multiple of 8.
     """
     if n <= 16:
         return 16
@@ -816,8 +811,8 @@ class FastResidual:
         # Columns a bridge part depends on: d1, mu1, mu2 (contact forces) and the beam.
         self._bridge_columns = np.array([0, 5, 6, *range(9, self.n_params)], dtype=np.int64)
         # LAPACK's BLAS may start threads for the eigenproblem of a larger beam; keep it on one.
+        self._width = _width(n_pad)
         self._one = single_threaded(_residual_one) if n_dof > 32 else _residual_one
-        self._bridge = single_threaded(_bridge_one) if n_dof > 32 else _bridge_one
 
     # ------------------------------------------------------------------ evaluation
 
@@ -845,7 +840,7 @@ class FastResidual:
         """
         theta = self._check(np.reshape(theta, (1, -1)))[0]
         self.nfev += 1
-        return self._one(theta, self._consts, self.size)
+        return self._one(theta, self._consts, self.size, self._width, True)
 
     def bridge_part(self, theta: np.ndarray) -> np.ndarray:
         """The filtered bridge part of the residual, ``F(N(x1) . y - N(x2) . y)`` on the grid.
@@ -864,7 +859,7 @@ class FastResidual:
             m; all inf if theta is infeasible.
         """
         theta = self._check(np.reshape(theta, (1, -1)))[0]
-        return self._bridge(theta, self._consts, self.size)
+        return self._one(theta, self._consts, self.size, self._width, False)
 
     @single_threaded
     def residuals(self, thetas: np.ndarray, workers: int | None = None) -> np.ndarray:
@@ -903,15 +898,15 @@ class FastResidual:
         ok = np.zeros(u, dtype=np.bool_)
         n = max(1, min(u, numba.get_num_threads() if workers is None else int(workers)))
         if n == 1:
-            _bridge_rows(thetas, rep, c, bridge, ok, 0, u)
+            _bridge_rows(thetas, rep, c, bridge, ok, 0, u, self._width)
         else:
             edges = [int(e) for e in np.linspace(0, u, n + 1).round()]
             pool = _thread_pool(n - 1)
             jobs = [
-                pool.submit(_bridge_rows, thetas, rep, c, bridge, ok, lo, hi)
+                pool.submit(_bridge_rows, thetas, rep, c, bridge, ok, lo, hi, self._width)
                 for lo, hi in itertools.pairwise(edges[:-1])
             ]
-            _bridge_rows(thetas, rep, c, bridge, ok, edges[-2], edges[-1])  # this thread's share
+            _bridge_rows(thetas, rep, c, bridge, ok, edges[-2], edges[-1], self._width)  # this thread's share
             for job in jobs:
                 job.result()
         out = np.empty((k, self.size))
@@ -942,7 +937,7 @@ class FastResidual:
         c = list(self._consts)
         c[3] = float(gravity)
         c[12] = acc
-        return self._bridge(theta, tuple(c), self.size)
+        return self._one(theta, tuple(c), self.size, self._width, False)
 
     def __call__(self, theta: np.ndarray) -> float:
         """J(theta), the sum of squares of :meth:`residual` (Eq. 46); inf if infeasible."""
