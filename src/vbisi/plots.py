@@ -106,10 +106,38 @@ def parameter_label(name: str) -> str:
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
-def _new_figure(width: float, height: float) -> Figure:
-    """A constrained-layout figure on its own Agg canvas (no pyplot, no global state)."""
-    fig = Figure(figsize=(width, height), dpi=100, layout="constrained", facecolor="white")
+def _new_figure(
+    width: float,
+    height: float,
+    *,
+    grid: tuple[int, int] = (1, 1),
+    left: float = 0.8,
+    right: float = 0.25,
+    bottom: float = 0.55,
+    top: float = 0.35,
+    wgap: float = 0.85,
+    hgap: float = 0.75,
+) -> Figure:
+    """A figure with fixed margins on its own Agg canvas (no pyplot, no global state).
+
+    Margins and the gaps between a ``grid = (rows, cols)`` of axes are in inches (room for
+    tick labels, axis labels and axes titles at this module's font sizes). Fixed margins
+    instead of a layout engine: constrained layout measured every text twice per figure and
+    took ~40 % of the report's drawing time.
+    """
+    fig = Figure(figsize=(width, height), dpi=100, facecolor="white")
     FigureCanvasAgg(fig)
+    rows, cols = grid
+    axes_w = (width - left - right - (cols - 1) * wgap) / cols
+    axes_h = (height - bottom - top - (rows - 1) * hgap) / rows
+    fig.subplots_adjust(
+        left=left / width,
+        right=1.0 - right / width,
+        bottom=bottom / height,
+        top=1.0 - top / height,
+        wspace=wgap / axes_w,
+        hspace=hgap / axes_h,
+    )
     return fig
 
 
@@ -134,7 +162,9 @@ def _legend(ax, **kw) -> None:
 
 def _title(fig: Figure, title: str) -> None:
     if title:
-        fig.suptitle(title, fontsize=_FONT + 2, fontweight="bold")
+        fig.suptitle(title, fontsize=_FONT + 2, fontweight="bold", y=1.0 - 0.06 / fig.get_figheight())
+        h = fig.get_figheight()
+        fig.subplots_adjust(top=fig.subplotpars.top - 0.3 / h)
 
 
 def _vector(a, field: str) -> np.ndarray:
@@ -278,7 +308,7 @@ def figure_roads(
     _same_length(xv, r2, "x", "R2")
     if (x_true is None) != (R_true is None):
         raise InputError("give both x_true and R_true, or neither", field="R_true")
-    fig = _new_figure(10.0, 5.6)
+    fig = _new_figure(10.0, 5.6, grid=(2, 1), hgap=0.15)
     gs = fig.add_gridspec(2, 1, height_ratios=(3.0, 1.3))
     ax = fig.add_subplot(gs[0])
     axd = fig.add_subplot(gs[1], sharex=ax)
@@ -495,7 +525,7 @@ def figure_vehicle_acc(
     if a.shape != (tv.size, 4):
         raise InputError(f"must have shape ({tv.size}, 4), got {a.shape}", field="acc")
     rate = _sample_rate(tv, fs)
-    fig = _new_figure(10.0, 6.0)
+    fig = _new_figure(10.0, 6.0, grid=(2, 2))
     axes = fig.subplots(2, 2, gridspec_kw={"width_ratios": (1.35, 1.0)})
     top = rate / 2.0 if f_max is None else min(f_max, rate / 2.0)
     for row, (side, i_body, i_axle) in enumerate((("front", 0, 2), ("rear", 1, 3))):
@@ -583,7 +613,7 @@ def figure_bridge(
     _same_length(tv, acc, "t", "acc_mid")
     rate = _sample_rate(tv, None)
     top = rate / 2.0 if f_max is None else min(f_max, rate / 2.0)
-    fig = _new_figure(10.0, 5.6)
+    fig = _new_figure(10.0, 5.6, grid=(2, 2))
     axes = fig.subplots(2, 2, gridspec_kw={"width_ratios": (1.35, 1.0)})
     yt = None
     if y_true is not None:
@@ -678,7 +708,7 @@ def figure_parameter_ratios(
     allv = np.concatenate([v for _, v in cases])
     allv = allv[np.isfinite(allv)]
     log = bool(allv.size) and bool((allv > 0).all()) and (allv.max() > 4.0 or allv.min() < 0.25)
-    fig = _new_figure(max(7.0, 0.45 * p + 2.5), 4.4)
+    fig = _new_figure(max(7.0, 0.45 * p + 2.5), 4.4, bottom=0.65)
     ax = fig.add_subplot()
     if band > 0:
         ax.axhspan(1.0 - band, 1.0 + band, color=_C["band"], lw=0, zorder=0, label=f"±{100 * band:g} %")
