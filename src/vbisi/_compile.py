@@ -3,16 +3,75 @@
 The kernels are compiled with ``cache=True``: once per installation (into the package's
 ``__pycache__``, or numba's user-wide cache when that is not writable, or
 ``NUMBA_CACHE_DIR``), then loaded from disk. :func:`cache_is_cold` lets the command line say
-"compiling (first run only)" before the first, slow run.
+"compiling (first run only)" before the first, slow run. :func:`ensure_writable_cache` (called
+by every module with cached kernels before it defines them) points numba at a temporary folder
+when neither of its own places is writable: a read-only install run by a user without a
+writable home, where numba's ``cache=True`` would otherwise fail at import.
 """
 
 from __future__ import annotations
 
 import importlib
 import os
+import tempfile
 from collections.abc import Iterable
 
-__all__ = ["cache_is_cold"]
+__all__ = ["cache_is_cold", "ensure_writable_cache"]
+
+_checked: list[str | None] = []
+
+
+def _writable(folder: str) -> bool:
+    """numba's own test of a cache folder: create it, then a temporary file in it."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return False
+    return True
+
+
+def ensure_writable_cache(package_cache: str | None = None, user_cache: str | None = None) -> str | None:
+    """Give numba a writable cache folder when neither of its own choices is writable.
+
+    numba caches a kernel in the ``__pycache__`` beside its source file, else in the user-wide
+    cache folder (``~/.cache/numba`` on Linux), else nowhere: ``cache=True`` then raises
+    ``RuntimeError`` when the kernel is defined. With both unwritable (and no
+    ``NUMBA_CACHE_DIR``), this sets numba's cache folder to ``<tmp>/vbisi-numba-cache-<uid>``.
+    The check runs once per process (its answer is remembered) unless folders are given.
+
+    Parameters
+    ----------
+    package_cache, user_cache : str, optional
+        The two folders to test; default the package's ``__pycache__`` and numba's user-wide
+        cache folder.
+
+    Returns
+    -------
+    str or None
+        The folder set, or None when numba's own choice (or ``NUMBA_CACHE_DIR``) serves.
+    """
+    explicit = package_cache is not None or user_cache is not None
+    if _checked and not explicit:
+        return _checked[0]
+    from numba.core import config
+
+    found: str | None = None
+    if not config.CACHE_DIR:
+        if package_cache is None:
+            package_cache = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+        if user_cache is None:
+            from numba.misc.appdirs import AppDirs
+
+            user_cache = AppDirs(appname="numba", appauthor=False).user_cache_dir
+        if not _writable(package_cache) and not _writable(user_cache):
+            uid = os.getuid() if hasattr(os, "getuid") else "user"
+            found = os.path.join(tempfile.gettempdir(), f"vbisi-numba-cache-{uid}")
+            os.makedirs(found, exist_ok=True)
+            config.CACHE_DIR = found
+    if not explicit:
+        _checked.append(found)
+    return found
 
 
 def _index_paths(module) -> list[str]:

@@ -14,6 +14,10 @@ from numba import carray, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from vbisi._compile import ensure_writable_cache
+
+ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
+
 __all__ = ["stack_empty"]
 
 

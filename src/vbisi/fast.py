@@ -48,9 +48,12 @@ from numba import types
 from numba.extending import get_cython_function_address
 
 from vbisi._blas import single_threaded
+from vbisi._compile import ensure_writable_cache
 from vbisi._stack import stack_empty
 from vbisi.bridge import _free_dofs, shape_values
 from vbisi.errors import InputError
+
+ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 
 if TYPE_CHECKING:  # objective.py may import this module
     from vbisi.objective import Objective
@@ -513,9 +516,12 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
     return True
 
 
-@numba.njit(cache=True, fastmath=False)
-def _input_part(u, c, m):  # pragma: no cover - compiled
-    """``F(A0 @ u[:, 0] - A1 @ u[:, 1])``: the filtered input-profile part on the grid."""
+def _input_part(u: np.ndarray, c: tuple, m: int) -> np.ndarray:
+    """``F(A0 @ u[:, 0] - A1 @ u[:, 1])``: the filtered input-profile part on the grid.
+
+    Plain Python over the bridge part's own compiled stages (same kernels, same types): one
+    kernel fewer to compile on a first run (a kernel of its own took ~1 s to compile).
+    """
     start0, W0, start1, W1, QT, sos, gain, edge = c[20], c[21], c[22], c[23], c[26], c[27], c[28], c[29]
     out = np.empty(m)
     u0 = np.ascontiguousarray(u[:, 0])

@@ -40,7 +40,10 @@ import scipy.interpolate
 import scipy.linalg
 import threadpoolctl
 
+from vbisi._compile import ensure_writable_cache
 from vbisi.params import GRAVITY, Beam, HalfCar, SprungMass
+
+ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 
 # ---------------------------------------------------------------------------------------------
 # Roads

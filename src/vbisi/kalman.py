@@ -37,8 +37,11 @@ import numba
 import numpy as np
 import scipy.linalg
 
+from vbisi._compile import ensure_writable_cache
 from vbisi._stack import stack_empty
 from vbisi.errors import ConvergenceError, InputError
+
+ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 
 __all__ = [
     "P0_INPUT_RATE_VAR",

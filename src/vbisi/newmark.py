@@ -18,6 +18,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from vbisi._compile import ensure_writable_cache
+
+ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
+
 GAMMA = 0.5
 BETA = 0.25
 

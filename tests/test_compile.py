@@ -1,0 +1,47 @@
+"""numba's cache folder: vbisi gives numba a writable one when neither of numba's own is."""
+
+import os
+import tempfile
+
+import pytest
+from numba.core import config
+
+from vbisi._compile import ensure_writable_cache
+
+
+@pytest.fixture
+def restore_cache_dir():
+    old = config.CACHE_DIR
+    yield
+    config.CACHE_DIR = old
+
+
+def test_unwritable_package_and_user_folders_get_a_temporary_cache(tmp_path, monkeypatch, restore_cache_dir):
+    monkeypatch.setattr(config, "CACHE_DIR", "")
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    # A folder below a regular file cannot be created, not even by root.
+    found = ensure_writable_cache(str(blocker / "pkg" / "__pycache__"), str(blocker / "user"))
+    assert found is not None
+    assert os.path.dirname(found) == tempfile.gettempdir()
+    assert config.CACHE_DIR == found
+    assert os.path.isdir(found)
+
+
+@pytest.mark.parametrize("writable", ["package", "user"])
+def test_a_writable_folder_of_numba_own_is_kept(tmp_path, monkeypatch, restore_cache_dir, writable):
+    monkeypatch.setattr(config, "CACHE_DIR", "")
+    blocked = str((tmp_path / "a-file") / "x")
+    (tmp_path / "a-file").write_text("")
+    ok = str(tmp_path / "ok")
+    pkg, user = (ok, blocked) if writable == "package" else (blocked, ok)
+    assert ensure_writable_cache(pkg, user) is None
+    assert config.CACHE_DIR == ""
+
+
+def test_numba_cache_dir_set_by_the_user_is_kept(tmp_path, monkeypatch, restore_cache_dir):
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "mine"))
+    blocked = str(tmp_path / "f" / "x")
+    (tmp_path / "f").write_text("")
+    assert ensure_writable_cache(blocked, blocked) is None
+    assert config.CACHE_DIR == str(tmp_path / "mine")
