@@ -45,3 +45,22 @@ def test_numba_cache_dir_set_by_the_user_is_kept(tmp_path, monkeypatch, restore_
     (tmp_path / "f").write_text("")
     assert ensure_writable_cache(blocked, blocked) is None
     assert config.CACHE_DIR == str(tmp_path / "mine")
+
+
+def test_cold_check_names_single_kernels(tmp_path):
+    # After a simulation in an empty cache the simulator's kernels read warm, the compiled
+    # residual (never called) cold: what lets `vbisi demo` stay silent on later runs even
+    # though a direct-input run never compiles the Kalman kernels.
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    sim = [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", str(tmp_path / "s")]
+    subprocess.run(sim, capture_output=True, env=env, check=True)
+    code = (
+        "from vbisi._compile import cache_is_cold; from vbisi.cli import _SIMULATE_KERNELS as S; "
+        "print(cache_is_cold(S), cache_is_cold(['vbisi.fast:_residual_one']), "
+        "cache_is_cold(['vbisi.kalman']))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.split() == ["False", "True", "True"]

@@ -74,11 +74,12 @@ def ensure_writable_cache(package_cache: str | None = None, user_cache: str | No
     return found
 
 
-def _index_paths(module) -> list[str]:
+def _index_paths(module, names: Iterable[str] | None = None) -> list[str]:
     from numba.core.registry import CPUDispatcher
 
     paths = []
-    for value in vars(module).values():
+    values = vars(module).values() if names is None else [getattr(module, n) for n in names]
+    for value in values:
         if (
             isinstance(value, CPUDispatcher)
             and value._cache is not None
@@ -98,11 +99,16 @@ def cache_is_cold(modules: Iterable[str]) -> bool:
     Parameters
     ----------
     modules : iterable of str
-        Module names, e.g. ``("vbisi.newmark", "vbisi.fast")``; they are imported.
+        Module names, e.g. ``("vbisi.newmark", "vbisi.fast")`` (every cached kernel of the
+        module), or ``"module:kernel"`` for one kernel (``"vbisi.fast:_residual_one"``): a run
+        compiles only the kernels it calls, so name those (a module's kernels that this run
+        never calls would read "cold" forever). They are imported.
     """
     try:
-        for name in modules:
-            for path in _index_paths(importlib.import_module(name)):
+        for entry in modules:
+            name, _, kernel = entry.partition(":")
+            names = [kernel] if kernel else None
+            for path in _index_paths(importlib.import_module(name), names):
                 if not os.path.exists(path):
                     return True
     except Exception:  # a numba without these internals: say nothing rather than fail

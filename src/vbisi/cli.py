@@ -52,9 +52,11 @@ def _json_out(args, doc) -> None:
         sys.stdout.write(json.dumps(_jsonable(doc), indent=2, allow_nan=False) + "\n")
 
 
-#: The compiled modules each command runs (for the first-run message).
-_SIMULATE_KERNELS = ("vbisi.newmark",)
-_IDENTIFY_KERNELS = ("vbisi.newmark", "vbisi.fast", "vbisi.kalman")
+#: The compiled kernels each command calls first (for the first-run message). Named one by one:
+#: a direct-input run never compiles the Kalman kernels, nor the bridge part for other mode
+#: counts, so whole modules would read "cold" on every run.
+_SIMULATE_KERNELS = ("vbisi.newmark:_modal_kernel", "vbisi.newmark:_dense_kernel")
+_IDENTIFY_KERNELS = ("vbisi.fast:_residual_one", "vbisi.fast:_bridge_rows")
 
 
 _said_compiling: list[bool] = []
@@ -444,7 +446,7 @@ def cmd_demo(args) -> int:
 
     t0 = time.perf_counter()
     out = prepare_out_dir(args.out)
-    _say_if_compiling(args, _IDENTIFY_KERNELS)
+    _say_if_compiling(args, _SIMULATE_KERNELS + _IDENTIFY_KERNELS)
     scenario = paper_scenario(args.noise, noise_seed=args.seed)
     crossing = simulate_scenario(scenario)
     write_crossing(out, crossing)
