@@ -109,6 +109,12 @@ def cmd_simulate(args) -> int:
 
     scenario = _load_scenario(args)
     _say_if_compiling(args, _SIMULATE_KERNELS)
+
+    from vbisi.workflows import scenario_gaps
+
+    gaps = scenario_gaps(scenario)
+    if gaps:  # a warning, not an error: a partial run is still a valid simulation
+        print(f"vbisi: warning: this run will not cross the whole bridge: {'; '.join(gaps)}", file=sys.stderr)
     bar = _progress(args, None, "coupling iterations")
 
     def callback(it, eps):
@@ -220,7 +226,7 @@ def cmd_identify(args) -> int:
             else f" (measured on the bridge {config.bridge_measurement['f1_hz']:.3f} "
             f"+- {config.bridge_measurement['std_hz']:.3f} Hz)"
         )
-        + f"; wrote {out}/result.json, road.csv, bridge.csv",
+        + f"; {_fit_line(result)}; wrote {out}/result.json, road.csv, bridge.csv",
     )
     if args.diagnose:
         from vbisi.diagnose import diagnose_text
@@ -228,6 +234,16 @@ def cmd_identify(args) -> int:
         print(diagnose_text(make_objective(measurement, config), result.x), file=_text_stream(args))
     _json_out(args, result_document(result, config, str(args.run)))
     return 0
+
+
+def _fit_line(result) -> str:
+    """The fit check's verdict for the summary line (docs/interface.md ``fit_quality``)."""
+    fit = result.extra.get("fit")
+    line = "fit not checked (no noise level)" if fit is None else fit.summary()
+    off = (result.extra.get("nuisance") or {}).get("offset_m")
+    if off is not None and off.get("std"):
+        line += f"; position offset {off['value']:+.3f} m (+- {1.96 * off['std']:.3f})"
+    return line
 
 
 def _text_stream(args):
@@ -502,6 +518,22 @@ def cmd_demo(args) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
+class UsageError(Exception):
+    """A command line argparse rejects (unknown option, bad value): exit status 2, one line."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose errors are one line, not a usage block.
+
+    :meth:`error` raises :class:`UsageError` (mapped to exit status 2 by :func:`main`) instead
+    of printing the usage and exiting; subcommand parsers inherit it (``add_subparsers``
+    makes them of the parser's own class).
+    """
+
+    def error(self, message: str):
+        raise UsageError(f"{self.prog}: {message} (see `{self.prog} --help`)")
+
+
 def _prior_arguments(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument(
         "--prior-seed", type=int, default=0, help=f"seed of the prior drawn for {what} (default 0)"
@@ -536,7 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``vbisi`` command (light: no numerical module is imported)."""
     from vbisi import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="vbisi",
         description="Drive-by bridge monitoring: simulate and identify the vehicle-bridge system "
         "(VBISI) from a vehicle's accelerations.",
@@ -606,7 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
     p.add_argument(
         "--optimizer",
-        choices=("least-squares", "nelder-mead", "multistart", "differential-evolution"),
+        choices=("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution"),
         help="override [method] optimizer",
     )
     p.add_argument("--input", choices=("direct", "kalman"), help="override [method] input")
@@ -636,6 +668,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_batch_commands(sub)
 
+    from vbisi.cli_monitor import add_commands as add_monitor_commands
+
+    add_monitor_commands(sub)
+
     p = sub.add_parser(
         "validate",
         help="rerun the paper's numerical validation (Table 4)",
@@ -650,7 +686,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--optimizer",
         default="least-squares",
-        choices=("least-squares", "nelder-mead", "multistart", "differential-evolution"),
+        choices=("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution"),
         help="optimizer (default: vbisi's least-squares; the paper used nelder-mead with 1000 updates)",
     )
     p.add_argument("--max-evaluations", type=int, default=20000, help="evaluation budget per case")
@@ -734,21 +770,61 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_OUT_IS_FILE = {"report"}
+"""Commands whose ``--out`` names a file (the others name a folder)."""
+
+
+def _check_output(args) -> None:
+    """Fail before any work when the command's ``--out`` cannot be written (nothing created)."""
+    from vbisi.io import check_writable
+
+    out = getattr(args, "out", None)
+    command = getattr(args, "command", None)
+    if command == "report" and out is None and getattr(args, "result_dir", None) is not None:
+        out = Path(args.result_dir) / "report.html"
+        if not Path(args.result_dir).is_dir():
+            return  # the report names the missing folder itself
+    if out is not None:
+        check_writable(out, is_file=command in _OUT_IS_FILE)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``vbisi`` command; returns the exit status."""
+    """Run the ``vbisi`` command; returns the exit status.
+
+    0 success; 2 bad input (a bad command line, file or value, or an output that cannot be
+    written: one line on stderr, nothing written); 3 a batch in which some runs failed;
+    1 an internal error; 130 interrupted. See docs/guarantees.md.
+    """
+    import warnings
+
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: 2 on a usage error, 0 for --help
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # named by the subcommand's parser, not the top one
+            prog = f"{parser.prog} {args.command}" if getattr(args, "command", None) else parser.prog
+            raise UsageError(f"{prog}: unrecognized arguments: {' '.join(extra)} (see `{prog} --help`)")
+    except UsageError as exc:
+        print(f"vbisi: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help and --version: 0
         return int(exc.code or 0)
     start = time.perf_counter()
     try:
-        return int(args.func(args) or 0)
+        # No RuntimeWarning (overflow, invalid value) reaches the terminal: bad data are
+        # rejected before the numerical work, and what is left is reported by result.
+        with warnings.catch_warnings():  # (numpy's floating-point warnings are RuntimeWarnings)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            _check_output(args)
+            return int(args.func(args) or 0)
     except InputError as exc:
-        print(f"vbisi: error: {exc}", file=sys.stderr)
+        print(f"vbisi: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output that could not be written (or an input read)
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"vbisi: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except ConvergenceError as exc:
-        print(f"vbisi: error: {exc}", file=sys.stderr)
+        print(f"vbisi: error: {_one_line(str(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"vbisi: interrupted after {time.perf_counter() - start:.1f} s", file=sys.stderr)
@@ -759,6 +835,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         traceback.print_exc()
         print(f"vbisi: internal error: {exc.__class__.__name__}: {exc}", file=sys.stderr)
         return 1
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":  # pragma: no cover

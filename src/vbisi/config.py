@@ -22,7 +22,15 @@ SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
 VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
 VEHICLE_OPTIONAL = ("inertia",)
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
+BRIDGE_OPTIONAL = ("damage",)  # named damage (vbisi.monitor.damage, docs/monitoring.md)
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
+MAX_MAGNITUDE = 1.0e20
+"""Largest magnitude of any number in a TOML file (SI units): beyond every physical value vbisi
+reads (the stiffest bridge's EI is ~1e14 N m^2), so a larger one is a typo or corrupt."""
+MAX_INTEGER = 2**53
+"""Largest whole number in a TOML file (seeds, counts): exactly representable as a float."""
+MIN_RUN_STEPS = 16
+"""Fewest rows a simulated run, and samples its crossing of the span, may have."""
 RUN_OPTIONAL = {
     "speed_at": None,
     "acceleration": None,
@@ -97,6 +105,10 @@ class _Section:
         value = float(value)
         if not math.isfinite(value):
             raise InputError(f"must be finite, got {value!r}", source=self.source, field=self.field(key))
+        if abs(value) > MAX_MAGNITUDE:
+            raise InputError(
+                f"out of range: |{value:.6g}| > {MAX_MAGNITUDE:g}", source=self.source, field=self.field(key)
+            )
         if positive and value <= 0:
             raise InputError(f"must be > 0, got {value!r}", source=self.source, field=self.field(key))
         if nonnegative and value < 0:
@@ -115,6 +127,10 @@ class _Section:
             )
         if minimum is not None and value < minimum:
             raise InputError(f"must be >= {minimum}, got {value}", source=self.source, field=self.field(key))
+        if abs(value) > MAX_INTEGER:
+            raise InputError(
+                f"out of range: {value} > {MAX_INTEGER}", source=self.source, field=self.field(key)
+            )
         return value
 
     def numbers(
@@ -342,6 +358,25 @@ def _wrap(source: str, name: str, build):
         ) from None
 
 
+def _damaged(b: _Section, n_el: int) -> tuple[float, ...]:
+    """``[bridge] EI`` with the optional ``damage`` list applied (docs/monitoring.md)."""
+    ei = b.numbers("EI", n_el, positive=True)
+    if "damage" not in b.data:
+        return ei
+    from vbisi.monitor.damage import damage_factors
+
+    if not isinstance(b.data["damage"], list):
+        raise InputError(
+            "must be a list such as [{element = 4, factor = 0.9}]", source=b.source, field="bridge.damage"
+        )
+    length = b.number("length", positive=True)
+    try:
+        factors = damage_factors(b.data["damage"], length, n_el)
+    except InputError as exc:
+        raise InputError(exc.reason, source=b.source, field=exc.field) from None
+    return tuple(float(v) for v in np.asarray(ei) * factors)
+
+
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path | None = None) -> Scenario:
     """Validate a parsed scenario table (see docs/interface.md) into a :class:`Scenario`."""
     base = Path(".") if base is None else base
@@ -356,7 +391,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
     vehicle = _wrap(source, "vehicle", lambda: HalfCar(inertia=inertia, **vals))
 
     b = s["bridge"]
-    b.check_keys(BRIDGE_KEYS)
+    b.check_keys(BRIDGE_KEYS, BRIDGE_OPTIONAL)
     n_el = b.integer("elements", minimum=1)
     if n_el > MAX_ELEMENTS:
         raise InputError(f"must be <= {MAX_ELEMENTS}, got {n_el}", source=source, field="bridge.elements")
@@ -366,7 +401,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
         lambda: Beam(
             length=b.number("length", positive=True),
             n_elements=n_el,
-            EI=b.numbers("EI", n_el, positive=True),
+            EI=_damaged(b, n_el),
             rhoA=b.number("rhoA", positive=True),
             alpha=b.number("alpha", nonnegative=True),
             beta=b.number("beta", nonnegative=True),
@@ -460,7 +495,18 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
                 field="run",
             )
     # The path is cheap: build it here so that a stop, a reversal or a crawl is bad input.
-    _wrap(source, "run", lambda: run.path(vehicle.wheelbase))
+    path = _wrap(source, "run", lambda: run.path(vehicle.wheelbase))
+    step = float(np.max(np.diff(path.x))) if path.x.size > 1 else math.inf
+    on_bridge = beam.length / step
+    if path.x.size < MIN_RUN_STEPS or on_bridge < MIN_RUN_STEPS:
+        raise InputError(
+            f"{float(np.max(np.atleast_1d(run.speed))):g} m/s at dt = {run.dt:g} s outruns the sampling: "
+            f"the run would have {path.x.size} rows and {on_bridge:.3g} samples on the "
+            f"{beam.length:g} m span (at least {MIN_RUN_STEPS} of each are needed; lower run.speed "
+            "or run.dt)",
+            source=source,
+            field="run.speed",
+        )
     return Scenario(vehicle, beam, road, run, source)
 
 
@@ -494,9 +540,12 @@ PRIOR_KEYS = (
     "beta",
     "EI",
 )
+NUISANCE_DEFAULTS: dict[str, Any] = {"offset": 0.0, "offset_sigma": None}
+"""``[nuisance]`` defaults: no position offset (``offset = "free"`` estimates it, with the prior
+width ``offset_sigma`` or, when None, the crossing's ``run.json`` position uncertainty, else 0.5 m)."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
-    "optimizer": "least-squares",
+    "optimizer": "robust",
     "max_evaluations": 20000,
     "start_spread": 0.2,
     "seed": 0,
@@ -526,6 +575,9 @@ class IdentificationConfig:
     kalman : KalmanOptions
     gravity : float
     source : str
+    nuisance : dict
+        ``[nuisance]``: ``offset`` ("free" or m) and ``offset_sigma`` (m); see
+        :class:`vbisi.identify.Nuisance`.
     bridge_measurement : dict or None
         ``[bridge_measurement]``: ``f1_hz`` and ``std_hz`` (Hz), the bridge's first frequency
         measured on the bridge (``file``: where they were read from, or None).
@@ -537,6 +589,7 @@ class IdentificationConfig:
     kalman: Any
     gravity: float = GRAVITY
     source: str = ""
+    nuisance: dict[str, Any] = field(default_factory=lambda: dict(NUISANCE_DEFAULTS))
     bridge_measurement: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -553,6 +606,7 @@ class IdentificationConfig:
             },
             "prior": dict(zip(names, self.prior.tolist(), strict=True)),
             "method": dict(self.method),
+            "nuisance": dict(self.nuisance),
             "kalman": {
                 "q": list(self.kalman.q),
                 "r": list(self.kalman.r),
@@ -573,7 +627,9 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     from vbisi.objective import INPUT_METHODS, KALMAN_Q, KALMAN_R, KalmanOptions
     from vbisi.params import Known
 
-    s = _sections(data, source, ("known", "prior"), ("method", "kalman", "physics", "bridge_measurement"))
+    s = _sections(
+        data, source, ("known", "prior"), ("method", "kalman", "physics", "nuisance", "bridge_measurement")
+    )
     k = s["known"]
     k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
     n_el = k.integer("elements", minimum=1)
@@ -660,8 +716,18 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         ph = s["physics"]
         ph.check_keys((), ("gravity",))
         gravity = ph.number("gravity", default=GRAVITY, positive=True)
+    nuisance = dict(NUISANCE_DEFAULTS)
+    if "nuisance" in s:
+        nu = s["nuisance"]
+        nu.check_keys((), tuple(NUISANCE_DEFAULTS))
+        if "offset" in nu.data:
+            nuisance["offset"] = "free" if nu.data["offset"] == "free" else nu.number("offset")
+        if "offset_sigma" in nu.data:
+            nuisance["offset_sigma"] = nu.number("offset_sigma", positive=True)
     bridge = _bridge_measurement(s["bridge_measurement"], source) if "bridge_measurement" in s else None
-    return IdentificationConfig(known, prior_arr, method, kalman, gravity, source, bridge)
+    return IdentificationConfig(
+        known, prior_arr, method, kalman, gravity, source, nuisance=nuisance, bridge_measurement=bridge
+    )
 
 
 def _bridge_measurement(sec, source: str) -> dict[str, Any]:
@@ -749,7 +815,7 @@ EI = {ei_text}         # N m^2: one value, or one per element
 
 [method]             # every key optional; these are the defaults (docs/identification.md)
 input = "direct"             # or "kalman"
-optimizer = "least-squares"  # or "nelder-mead" (the paper's), "multistart", "differential-evolution"
+optimizer = "robust"  # or "least-squares", "nelder-mead" (paper), "multistart", "differential-evolution"
 max_evaluations = 20000
 start_spread = 0.2           # start drawn uniformly in prior * (1 +- spread), as in the paper
 seed = 0
@@ -758,4 +824,8 @@ prior_sigma = 0.12           # log-normal prior width around [prior] (0.12 ~ kno
 noise_rms = "auto"           # m/s^2 per channel (4 values), "auto" (from the spectrum) or "none"
 highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) ...
 lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either
+
+[nuisance]           # every key optional (docs/identification.md)
+offset = 0.0                 # m, common along-track offset of both axles (GPS bias); "free" estimates it
+# offset_sigma = 0.5         # m, its prior sd when free (default: run.json's position_sigma_m, else 0.5)
 """

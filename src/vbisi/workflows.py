@@ -40,6 +40,8 @@ def build_road(spec: RoadSpec, x_min: float, x_max: float):
         )
     from vbisi.io_profiles import read_profile_csv
 
+    if not Path(spec.path).is_file():
+        raise InputError("road file not found", source=str(spec.path), field="road.path")
     profile = read_profile_csv(spec.path)
     if profile.x_min > x_min + 1e-9 or profile.x_max < x_max - 1e-9:
         raise InputError(
@@ -148,9 +150,9 @@ def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
 
 def read_measurement(path: str | Path):
     """A run CSV (docs/interface.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
-    from vbisi.io import RUN_REQUIRED, read_csv_columns
+    from vbisi.io import RUN_BOUNDS, RUN_REQUIRED, read_csv_columns
 
-    cols = read_csv_columns(path, RUN_REQUIRED)
+    cols = read_csv_columns(path, RUN_REQUIRED, RUN_BOUNDS)
     from vbisi.objective import Measurement  # after the read: a bad file fails fast
 
     acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
@@ -158,10 +160,66 @@ def read_measurement(path: str | Path):
     return Measurement(cols["t"], x, acc, source=str(path))
 
 
+def crossing_gaps(x1: tuple[float, float], x2: tuple[float, float], length: float) -> list[str]:
+    """What a run misses of a whole crossing: both axles must cover ``[0, length]``.
+
+    Parameters
+    ----------
+    x1, x2 : tuple of float
+        First and last position of the front (``x1``) and rear (``x2``) axle, m.
+    length : float
+        Bridge span, m (entrance at 0).
+
+    Returns
+    -------
+    list of str
+        One phrase per gap, e.g. ``"x2 starts at 3.2 m, after the bridge entrance (0 m)"``;
+        empty for a whole crossing.
+    """
+    gaps = []
+    for name, (first, last) in (("x1", x1), ("x2", x2)):
+        if first > 0.0:
+            gaps.append(f"{name} starts at {first:.6g} m, after the bridge entrance (0 m)")
+        if last < length:
+            gaps.append(f"{name} ends at {last:.6g} m, before the bridge exit ({length:g} m)")
+    return gaps
+
+
+def scenario_gaps(scenario: Scenario) -> list[str]:
+    """:func:`crossing_gaps` of the run a scenario would simulate (before simulating it)."""
+    run, D = scenario.run, scenario.vehicle.wheelbase
+    return crossing_gaps((run.x_start, run.x_end + D), (run.x_start - D, run.x_end), scenario.beam.length)
+
+
+def check_crossing(measurement, length: float) -> None:
+    """Raise an :class:`InputError` unless both axles of a run cross the whole span.
+
+    A run that never reaches the bridge, or is cut while an axle is on it, carries too
+    little of the bridge's response to identify it: the message says exactly what is missing.
+    """
+    x = np.asarray(measurement.x, dtype=float)
+    gaps = crossing_gaps((x[0, 0], x[-1, 0]), (x[0, 1], x[-1, 1]), length)
+    if gaps:
+        field = gaps[0].split(" ", 1)[0]
+        raise InputError(
+            f"both axles must cross the whole span (x1 and x2 both cover 0..{length:g} m): {'; '.join(gaps)}",
+            source=getattr(measurement, "source", "") or None,
+            field=field,
+        )
+
+
 def make_objective(measurement, config):
-    """The :class:`~vbisi.objective.Objective` an identification file asks for."""
+    """The :class:`~vbisi.objective.Objective` an identification file asks for.
+
+    Raises
+    ------
+    InputError
+        The run does not fit the identification file, e.g. it is not a whole crossing of
+        the span of ``[known]`` (:func:`check_crossing`).
+    """
     from vbisi.objective import Objective
 
+    check_crossing(measurement, config.known.length)
     m = config.method
     return Objective(
         measurement,
@@ -175,14 +233,66 @@ def make_objective(measurement, config):
     )
 
 
+def read_sidecar(measurement) -> dict | None:
+    """The ``run.json`` beside a run CSV that ``vbisi preprocess`` wrote (None if there is none).
+
+    Read from the folder of ``measurement.source``; a sidecar that is not valid JSON or has no
+    usable ``noise_rms`` is bad input (exit 2 naming it).
+    """
+    import json
+
+    if not getattr(measurement, "source", ""):
+        return None
+    path = Path(measurement.source).with_name("run.json")
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"not readable JSON ({exc})", source=str(path)) from None
+    if not isinstance(doc, dict):
+        raise InputError("must hold a JSON object", source=str(path))
+    doc["_path"] = str(path)
+    return doc
+
+
+def sidecar_noise(doc: dict) -> np.ndarray | None:
+    """The four record-rate noise levels of a sidecar (None unless all four are there)."""
+    noise = doc.get("noise_rms")
+    if not isinstance(noise, dict):
+        return None
+    vals = []
+    for ch in ACC_CHANNELS:
+        v = (noise.get(ch) or {}).get("record_rate_value") if isinstance(noise.get(ch), dict) else None
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+            return None
+        vals.append(float(v))
+    return np.array(vals)
+
+
 def run_identification(measurement, config, callback=None, *, start=None):
-    """Identify one measured crossing with the settings of an identification file."""
+    """Identify one measured crossing with the settings of an identification file.
+
+    ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
+    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
+    segment), else estimates them from the record; a free position offset without
+    ``offset_sigma`` takes the sidecar's ``position_sigma_m`` (else 0.5 m).
+    """
     import time
 
-    from vbisi.identify import identify
+    from vbisi.identify import Nuisance, identify
 
     objective = make_objective(measurement, config)
     m = config.method
+    nu = dict(getattr(config, "nuisance", None) or {})
+    side = read_sidecar(measurement) if (m["noise_rms"] == "auto" or nu.get("offset") == "free") else None
+    noise_auto = "auto"
+    if side is not None and m["noise_rms"] == "auto":
+        lv = sidecar_noise(side)
+        noise_auto = "auto" if lv is None else lv
+    if nu and nu.get("offset_sigma") is None:
+        ps = None if side is None else side.get("position_sigma_m")
+        nu["offset_sigma"] = float(ps) if isinstance(ps, (int, float)) and ps > 0 else 0.5
     # One evaluation at the prior first: it compiles (first run) or loads the numba kernels,
     # so that the result's wall_s is the identification's own time; warmup_s is kept apart.
     t0 = time.perf_counter()
@@ -207,8 +317,9 @@ def run_identification(measurement, config, callback=None, *, start=None):
         prior_sigma=m["prior_sigma"],
         noise_rms=None
         if m["noise_rms"] is None
-        else (m["noise_rms"] if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
+        else (noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
+        nuisance=Nuisance(**nu) if nu else None,
         frequency_measurement=None
         if getattr(config, "bridge_measurement", None) is None
         else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
@@ -217,11 +328,14 @@ def run_identification(measurement, config, callback=None, *, start=None):
     return result
 
 
-def result_document(result, config=None, source: str | list[str] | None = None) -> dict[str, Any]:
+def result_document(
+    result, config=None, source: str | list[str] | None = None, hashes: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The result.json document (docs/interface.md), with vbisi's extra keys.
 
     ``source`` is the run identified, or the list of runs of a joint estimate (then ``run`` is
-    that list and ``joint`` says how many).
+    that list and ``joint`` says how many). ``hashes`` (content hashes of the inputs,
+    :mod:`vbisi.batch`) is recorded as it is.
     """
     from vbisi.vehicle import half_car
 
@@ -245,6 +359,9 @@ def result_document(result, config=None, source: str | list[str] | None = None) 
     doc["warmup_s"] = extra.get("warmup_s")  # compilation / cache loading before wall_s
     if getattr(result, "uncertainty", None) is not None:
         doc["uncertainty"] = result.uncertainty
+    doc["fit_quality"] = result.extra.get("fit_quality") if hasattr(result, "extra") else None
+    if hasattr(result, "extra") and result.extra.get("nuisance") is not None:
+        doc["nuisance"] = result.extra["nuisance"]
     bm = (getattr(result, "extra", None) or {}).get("bridge_measurement")
     if bm is not None:  # measured and identified f1 side by side
         ident = (doc.get("uncertainty") or {}).get("f1_hz") or {}
@@ -259,11 +376,19 @@ def result_document(result, config=None, source: str | list[str] | None = None) 
             doc["joint"] = {"n_runs": len(source)}
     if config is not None:
         doc["config"] = config.to_dict()
+    if hashes is not None:
+        doc["hashes"] = dict(hashes)
     return doc
 
 
-def write_identification(out: Path, result, config=None, source: str | list[str] | None = None) -> list[Path]:
-    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically)."""
+def write_identification(
+    out: Path,
+    result,
+    config=None,
+    source: str | list[str] | None = None,
+    hashes: dict[str, Any] | None = None,
+) -> list[Path]:
+    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically, result.json last)."""
     files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
     write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
     b = result.bridge
@@ -278,5 +403,5 @@ def write_identification(out: Path, result, config=None, source: str | list[str]
         },
     )
     # result.json last: its presence marks a finished identification (used by batches to resume).
-    write_json(files[2], result_document(result, config, source))
+    write_json(files[2], result_document(result, config, source, hashes))
     return files
