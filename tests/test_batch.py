@@ -261,3 +261,16 @@ def test_batch_help_names_every_option(capsys):
     text = capsys.readouterr().out
     for option in ("--config", "--out", "--scheduler", "--workers", "--joint", "--quiet"):
         assert option in text
+
+
+def test_a_run_that_does_not_fit_known_fails_naming_the_key(data, tmp_path):
+    # As `vbisi identify` does: the axles' spacing in the run (4.85 m) against known.D.
+    text = data["fast"].read_text()
+    assert "D = 4.85" in text
+    wrong = tmp_path / "wrong_D.toml"
+    wrong.write_text(text.replace("D = 4.85", "D = 5.5", 1))
+    out = tmp_path / "out"
+    assert _cli(["batch", str(data["runs"][0]), "--config", str(wrong), "--out", str(out), "--quiet"]) == 2
+    doc = json.loads((out / "summary.json").read_text())
+    (run,) = doc["runs"]
+    assert run["status"] == "failed" and "known.D" in run["reason"]

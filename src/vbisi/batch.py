@@ -287,6 +287,10 @@ def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str,
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
             measurement = read_measurement(run) if isinstance(run, Path) else run
+            if isinstance(run, Path):
+                from vbisi.api import check_run_fits_known
+
+                check_run_fits_known(measurement, config, run)  # as `vbisi identify` does
             result = run_identification(measurement, config)
         except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
             return _Failed(_reason(exc))
@@ -625,8 +629,11 @@ def _unique_stems(paths: list[Path]) -> list[str]:
 def _read_run(path: Path, config: IdentificationConfig | None):
     from vbisi.workflows import make_objective, read_measurement
 
+    from vbisi.api import check_run_fits_known
+
     measurement = read_measurement(path)
     if config is not None:
+        check_run_fits_known(measurement, config, path)  # wheelbase and stated span, as identify does
         make_objective(measurement, config)  # the joint run needs every run to fit the knowns
     return measurement
 

@@ -398,8 +398,8 @@ def identify_joint(
     start_spread: float = 0.2,
     rng: np.random.Generator | int | None = None,
     max_evaluations: int = 20000,
-    prior_sigma: float | np.ndarray | None = None,
-    noise_rms: str | np.ndarray | None = None,
+    prior_sigma: float | np.ndarray | None = 0.12,
+    noise_rms: str | np.ndarray | None = "auto",
     noise_samples: int = 16,
     uncertainty: bool = True,
     callback: Callable[[int, float], None] | None = None,
@@ -422,11 +422,11 @@ def identify_joint(
         Budget of joint evaluations (each evaluates every run).
     prior_sigma : float or ndarray, optional
         Standard deviation of a log-normal prior around ``prior`` on every entry of
-        ``theta_joint`` (a scalar, or one value per entry); needs ``noise_rms``. None: plain
-        least squares.
+        ``theta_joint`` (a scalar, or one value per entry); needs ``noise_rms``. The default,
+        0.12, is the CLI's (a prior known within about +-20 %). None: plain least squares.
     noise_rms : "auto", ndarray of shape (4,) or (N, 4), or None
-        Acceleration noise (m/s^2) of every run or of each run; "auto" estimates it from each
-        run's accelerations (:func:`vbisi.noise.estimate_noise_rms`). When given, each run's
+        Acceleration noise (m/s^2) of every run or of each run; "auto" (the default, as in the
+        CLI) estimates it from each run's accelerations (:func:`vbisi.noise.estimate_noise_rms`). When given, each run's
         residual is weighted by the inverse of its propagated noise scale ``s2_i``
         (:func:`vbisi.noise.propagated_noise`), replacing ``joint.weights``, so that the data
         term is ``sum_i J_i / s2_i``: each run counts by the information it carries.
