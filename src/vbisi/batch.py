@@ -627,9 +627,8 @@ def _unique_stems(paths: list[Path]) -> list[str]:
 
 
 def _read_run(path: Path, config: IdentificationConfig | None):
-    from vbisi.workflows import make_objective, read_measurement
-
     from vbisi.api import check_run_fits_known
+    from vbisi.workflows import make_objective, read_measurement
 
     measurement = read_measurement(path)
     if config is not None:
