@@ -427,7 +427,8 @@ def identify_joint(
     noise_rms : "auto", ndarray of shape (4,) or (N, 4), or None
         Acceleration noise (m/s^2) of every run or of each run; "auto" (the default, as in the
         CLI) estimates it from each run's accelerations
-        (:func:`vbisi.noise.estimate_noise_rms`). When given, each run's residual is weighted by the inverse of its propagated noise scale ``s2_i``
+        (:func:`vbisi.noise.estimate_noise_rms`). When given, each run's residual is weighted
+        by the inverse of its propagated noise scale ``s2_i``
         (:func:`vbisi.noise.propagated_noise`), replacing ``joint.weights``, so that the data
         term is ``sum_i J_i / s2_i``: each run counts by the information it carries.
     noise_samples : int
