@@ -404,8 +404,9 @@ def test_identification_from_a_paper_run_with_the_engine_notched(paper):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the paper vehicle's body signal is swamped by the engine line", strict=False)
 def test_identification_from_the_default_paper_run(paper, paper_session):
+    # Was an expected failure (the engine line swamped the paper vehicle's body channels) until
+    # preprocess measured the line at standstill and subtracted it by default (field/lines.py).
     _, out = paper_session
     res = _identify(paper, out.runs[0])
     f1 = natural_frequencies(paper.scenario.beam, 1)[0]
