@@ -376,3 +376,18 @@ def test_report_renders_in_headless_chromium(identified, full_report, tmp_path):
     assert pixels.std() > 20.0  # not blank
     # the figures rendered: many mid-grey/colour pixels, not only text on white
     assert np.mean(pixels < 200) > 0.03
+
+
+def test_report_states_the_fit_check_and_the_position_offset(identified, tmp_path):
+    misfit = {"status": "misfit", "ratio": 6.26, "band": [1.0, 2.0], "band_ratio": 9.1,
+              "intervals_widened_by": 2.5}  # fmt: skip
+    offset = {"offset_m": {"value": -0.375, "std": 0.01, "ci95": [-0.3946, -0.3554]}}
+    out = _copy_result(identified["out"], tmp_path / "misfit", fit_quality=misfit, nuisance=offset)
+    text = build_report(out)
+    assert "misfit</span> 6.26× what the noise explains, worst in 1–2 cycles/m" in text
+    assert "intervals widened by 2.5" in text
+    assert "Position offset</th><td>-0.375 m &plusmn; 0.020" in text  # its 95 % half-width
+    ok = build_report(_copy_result(identified["out"], tmp_path / "ok", fit_quality="consistent"))
+    assert "consistent</span> the residual is what the noise explains" in ok and "Position offset" not in ok
+    none = build_report(_copy_result(identified["out"], tmp_path / "none", fit_quality=None))
+    assert "not checked (no noise level)" in none

@@ -514,6 +514,29 @@ def _section(anchor: str, body: str) -> str:
     return f'<section id="{anchor}"><h2>{_e(heading)}</h2>{body}</section>'
 
 
+def _fit_text(d: Mapping[str, Any]) -> str:
+    """The fit check of result.json (``fit_quality``) in words."""
+    fit = d.get("fit_quality")
+    if fit is None:
+        return "not checked (no noise level)"
+    if fit == "consistent":
+        return '<span class="badge yes">consistent</span> the residual is what the noise explains'
+    if isinstance(fit, Mapping) and isinstance(fit.get("ratio"), int | float):
+        band = fit.get("band")
+        where = (
+            f", worst in {band[0]:.3g}–{band[1]:.3g} cycles/m"
+            if isinstance(band, list) and len(band) == 2 and all(isinstance(b, int | float) for b in band)
+            else ""
+        )
+        widened = fit.get("intervals_widened_by")
+        wtext = f"; intervals widened by {widened:.3g}" if isinstance(widened, int | float) else ""
+        return (
+            f'<span class="badge no">misfit</span> {fit["ratio"]:.3g}× what the noise explains'
+            f"{_e(where)}{_e(wtext)}: the model does not fully fit these data"
+        )
+    return _e(str(fit))
+
+
 def _summary(inp: _Inputs) -> str:
     d = inp.doc
     converged = d.get("converged")
@@ -562,7 +585,13 @@ def _summary(inp: _Inputs) -> str:
         ("Optimizer iterations", _e(d.get("iterations", "–"))),
         ("Wall time", _wall_text(d)),
         ("Outcome", badge + (f" &nbsp;{_e(msg)}" if msg else "")),
+        ("Fit check", _fit_text(d)),
     ]
+    off = (d.get("nuisance") or {}).get("offset_m") if isinstance(d.get("nuisance"), dict) else None
+    if isinstance(off, dict) and isinstance(off.get("value"), int | float):
+        std = off.get("std")
+        width = f" &plusmn; {1.96 * std:.3f}" if isinstance(std, int | float) and std > 0 else " (fixed)"
+        rows.append(("Position offset", f"{off['value']:+.3f} m{width} (both axles, along the track)"))
     method = _config(inp, "method")
     if isinstance(method, dict):
         keys = (
