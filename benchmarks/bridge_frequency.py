@@ -21,36 +21,12 @@ ratio (expected 1 / sqrt(5) = 0.447) and whether it covers the truth.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import numpy as np
 
 from vbisi.field import modal
-
-
-def bridge_record(
-    fs, f1, zeta, *, free_s, t_enter=2.0, t_exit=6.0, quiet_s=1.0, amp=0.08, seed=0, noise=0.002
-):
-    """Quiet, forced [t_enter, t_exit), free decay for ``free_s`` s (as in tests/test_modal.py)."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(round((t_exit - t_enter + quiet_s + free_s) * fs)) / fs + (t_enter - quiet_s)
-    modes = [(f1, zeta, amp, 0.3), (3.9 * f1, 0.01, 0.3 * amp, 1.1), (8.7 * f1, 0.015, 0.1 * amp, 2.0)]
-    modes = [m for m in modes if m[0] < 0.4 * fs]
-    x = np.zeros_like(t)
-    on = (t >= t_enter) & (t < t_exit)
-    s = (t[on] - t_enter) / (t_exit - t_enter)
-    x[on] = (
-        0.6 * amp * np.sin(np.pi * s)
-        + 1.5 * amp * np.sin(np.pi * s) * np.sin(2 * np.pi * 0.985 * f1 * t[on])
-        + 0.4 * amp * np.sin(2 * np.pi * 2.2 * t[on])
-    )
-    tau = t - t_exit
-    free = tau >= 0
-    for f, z, a, ph in modes:
-        wn = 2 * np.pi * f
-        x[free] += a * np.exp(-z * wn * tau[free]) * np.cos(wn * math.sqrt(1 - z * z) * tau[free] + ph)
-    return t, 9.81 + x + noise * rng.standard_normal(t.size)
+from vbisi.independent import bridge_record
 
 
 def _stats(err):
@@ -68,7 +44,7 @@ def _accuracy_rows(fs, f1, zeta, free_s, seeds):
     }
     failed = 0
     for seed in range(seeds):
-        t, az = bridge_record(fs, f1, zeta, free_s=free_s, seed=10_000 + seed)
+        t, az, _ = bridge_record(fs, f1, zeta, free_s=free_s, seed=10_000 + seed)
         rec = modal.analyse_bridge_record(t, az, t_enter=2.0, t_exit=6.0)
         if rec.fit is None or rec.ssi is None:
             failed += 1
@@ -114,7 +90,7 @@ def main() -> None:
     for fs, f1 in ((300.0, 3.05), (500.0, 18.6)):
         recs = []
         for seed in range(5):
-            t, az = bridge_record(fs, f1, 0.02, free_s=2.0, seed=20_000 + seed)
+            t, az, _ = bridge_record(fs, f1, 0.02, free_s=2.0, seed=20_000 + seed)
             recs.append(modal.analyse_bridge_record(t, az, t_enter=2.0, t_exit=6.0))
         comb = modal.combine_records(recs).frequency
         one = float(np.mean([r.fit.frequency_std_hz for r in recs]))

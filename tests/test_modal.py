@@ -1,7 +1,7 @@
 """Bridge modal analysis (vbisi.field.modal) on records of an independent, closed-form generator.
 
-The generator below is not vbisi's simulator: a bridge record is a forced part while the vehicle
-is on the bridge (a quasi-static bump, the bridge mode shifted by the vehicle's mass and a
+The generator (:func:`vbisi.independent.bridge_record`) is not vbisi's simulator: a bridge
+record is a forced part while the vehicle is on the bridge (a quasi-static bump, the bridge mode shifted by the vehicle's mass and a
 vehicle-bounce line) and, from the exit time on, the exact free decay of a multi-mode damped
 system, ``sum_k A_k exp(-zeta_k w_k tau) cos(w_k sqrt(1 - zeta_k^2) tau + phi_k)``, plus
 gravity and white noise. The truth (f, zeta of every mode, the exit time) is known exactly.
@@ -17,52 +17,10 @@ import pytest
 
 from vbisi.errors import InputError
 from vbisi.field import modal
+from vbisi.independent import bridge_record
 from vbisi.params import Beam, SprungMass
 
 NOISE = 0.002  # m/s^2, white
-
-
-def bridge_record(
-    fs: float,
-    f1: float,
-    zeta: float,
-    *,
-    free_s: float,
-    t_enter: float = 2.0,
-    t_exit: float = 6.0,
-    quiet_s: float = 1.0,
-    amp: float = 0.08,
-    seed: int = 0,
-    noise: float = NOISE,
-    t0: float = 0.0,
-):
-    """One crossing: quiet, forced [t_enter, t_exit), free decay for ``free_s`` s.
-
-    Returns
-    -------
-    t, az : ndarray
-        Time (s, from ``t0``) and acceleration (m/s^2, with gravity).
-    modes : list of (f, zeta, amplitude, phase)
-        The free decay's modes (the first is the target).
-    """
-    rng = np.random.default_rng(seed)
-    t = np.arange(round((t_exit - t_enter + quiet_s + free_s) * fs)) / fs + (t_enter - quiet_s)
-    modes = [(f1, zeta, amp, 0.3), (3.9 * f1, 0.01, 0.3 * amp, 1.1), (8.7 * f1, 0.015, 0.1 * amp, 2.0)]
-    modes = [m for m in modes if m[0] < 0.4 * fs]
-    x = np.zeros_like(t)
-    on = (t >= t_enter) & (t < t_exit)
-    s = (t[on] - t_enter) / (t_exit - t_enter)
-    x[on] = (
-        0.6 * amp * np.sin(np.pi * s)
-        + 1.5 * amp * np.sin(np.pi * s) * np.sin(2 * np.pi * 0.985 * f1 * t[on])
-        + 0.4 * amp * np.sin(2 * np.pi * 2.2 * t[on])
-    )
-    tau = t - t_exit
-    free = tau >= 0
-    for f, z, a, ph in modes:
-        wn = 2 * np.pi * f
-        x[free] += a * np.exp(-z * wn * tau[free]) * np.cos(wn * math.sqrt(1 - z * z) * tau[free] + ph)
-    return t + t0, 9.81 + x + noise * rng.standard_normal(t.size), modes
 
 
 CASES = [(300.0, 3.05), (500.0, 18.6)]

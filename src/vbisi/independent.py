@@ -967,3 +967,75 @@ def simulate_crossing(
         "road_fade_in": [x_start, x_start + 10.0],
     }
     return dataclasses.replace(res, truth=truth)
+
+
+def bridge_record(
+    fs: float,
+    f1: float,
+    zeta: float,
+    *,
+    free_s: float,
+    t_enter: float = 2.0,
+    t_exit: float = 6.0,
+    quiet_s: float = 1.0,
+    amp: float = 0.08,
+    seed: int = 0,
+    noise: float = 0.002,
+    t0: float = 0.0,
+):
+    """One bridge accelerometer record of a crossing, in closed form (no FE, no integrator).
+
+    Quiet, then a forced part while the vehicle is on the bridge ``[t_enter, t_exit)`` (a
+    quasi-static bump, the first mode shifted 1.5 % down by the vehicle's mass and a 2.2 Hz
+    vehicle-bounce line), then from ``t_exit`` on the exact free decay of three damped modes,
+    ``sum_k A_k exp(-zeta_k w_k tau) cos(w_k sqrt(1 - zeta_k^2) tau + phi_k)`` (the first at
+    ``f1`` with damping ``zeta`` and amplitude ``amp``; 3.9 f1 and 8.7 f1 smaller, those below
+    0.4 ``fs`` only), plus gravity (9.81 m/s^2) and white noise. The truth of a modal analysis
+    (every f, zeta, the exit time) is known exactly.
+
+    Parameters
+    ----------
+    fs : float
+        Sampling rate, Hz.
+    f1, zeta : float
+        First bridge frequency (Hz) and damping ratio.
+    free_s : float
+        Free vibration recorded after the exit, s.
+    t_enter, t_exit : float
+        When the vehicle enters and leaves the bridge, s.
+    quiet_s : float
+        Record before the entry, s.
+    amp : float
+        Amplitude of the first mode's free decay, m/s^2.
+    seed : int
+        Seed of the noise.
+    noise : float
+        White noise standard deviation, m/s^2.
+    t0 : float
+        Added to every time, s.
+
+    Returns
+    -------
+    t, az : ndarray
+        Time (s, from ``t0``) and acceleration (m/s^2, with gravity).
+    modes : list of (f, zeta, amplitude, phase)
+        The free decay's modes (the first is the target).
+    """
+    rng = np.random.default_rng(seed)
+    t = np.arange(round((t_exit - t_enter + quiet_s + free_s) * fs)) / fs + (t_enter - quiet_s)
+    modes = [(f1, zeta, amp, 0.3), (3.9 * f1, 0.01, 0.3 * amp, 1.1), (8.7 * f1, 0.015, 0.1 * amp, 2.0)]
+    modes = [m for m in modes if m[0] < 0.4 * fs]
+    x = np.zeros_like(t)
+    on = (t >= t_enter) & (t < t_exit)
+    s = (t[on] - t_enter) / (t_exit - t_enter)
+    x[on] = (
+        0.6 * amp * np.sin(np.pi * s)
+        + 1.5 * amp * np.sin(np.pi * s) * np.sin(2 * np.pi * 0.985 * f1 * t[on])
+        + 0.4 * amp * np.sin(2 * np.pi * 2.2 * t[on])
+    )
+    tau = t - t_exit
+    free = tau >= 0
+    for f, z, a, ph in modes:
+        wn = 2 * np.pi * f
+        x[free] += a * np.exp(-z * wn * tau[free]) * np.cos(wn * math.sqrt(1 - z * z) * tau[free] + ph)
+    return t + t0, 9.81 + x + noise * rng.standard_normal(t.size), modes
