@@ -2,9 +2,10 @@
 
 The generator (:func:`vbisi.independent.bridge_record`) is not vbisi's simulator: a bridge
 record is a forced part while the vehicle is on the bridge (a quasi-static bump, the bridge
-mode shifted by the vehicle's mass and a vehicle-bounce line) and, from the exit time on, the exact free decay of a multi-mode damped
-system, ``sum_k A_k exp(-zeta_k w_k tau) cos(w_k sqrt(1 - zeta_k^2) tau + phi_k)``, plus
-gravity and white noise. The truth (f, zeta of every mode, the exit time) is known exactly.
+mode shifted by the vehicle's mass and a vehicle-bounce line) and, from the exit time on, the
+exact free decay of a multi-mode damped system,
+``sum_k A_k exp(-zeta_k w_k tau) cos(w_k sqrt(1 - zeta_k^2) tau + phi_k)``, plus gravity and
+white noise. The truth (f, zeta of every mode, the exit time) is known exactly.
 """
 
 from __future__ import annotations
