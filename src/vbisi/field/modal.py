@@ -294,20 +294,9 @@ def bridge_frequency(
     fn = fp / math.sqrt(max(1 - 2 * zeta * zeta, 1e-6))
     zeta = width / (2 * fn)
     forced_f = forced_seg = f_forced = p_forced = None
-    forced = x[i_forced:i0]
-    if forced.size >= max(32, round(0.5 * rate)):
-        nper = min(forced.size, round(2 * rate))
-        f_forced, p_forced = scipy.signal.welch(
-            forced - forced.mean(),
-            fs=rate,
-            window="hann",
-            nperseg=nper,
-            nfft=max(nper, 1 << math.ceil(math.log2(8 * nper))),
-        )
-        try:
-            forced_f = float(f_forced[_peak(f_forced, p_forced, fmin, fmax)])
-        except InputError:
-            forced_f = None
+    spectrum = _forced_spectrum(x[i_forced:i0], rate, fmin, fmax)
+    if spectrum is not None:
+        f_forced, p_forced, forced_f = spectrum
         forced_seg = (float(t[i_forced]), float(t[i0 - 1]))
     return BridgeFrequency(
         frequency_hz=fp,
@@ -977,7 +966,11 @@ class BridgeRecordAnalysis:
         return doc
 
 
-def _forced_peak(x: np.ndarray, rate: float, fmin: float, fmax: float) -> float | None:
+def _forced_spectrum(x: np.ndarray, rate: float, fmin: float, fmax: float):
+    """Welch PSD of a forced segment and its peak in ``[fmin, fmax]`` (None: too short).
+
+    Returns ``(f, psd, f_peak)``; ``f_peak`` is None when the band holds no peak.
+    """
     if x.size < max(32, round(0.5 * rate)):
         return None
     nper = min(x.size, round(2 * rate))
@@ -989,9 +982,14 @@ def _forced_peak(x: np.ndarray, rate: float, fmin: float, fmax: float) -> float 
         nfft=max(nper, 1 << math.ceil(math.log2(8 * nper))),
     )
     try:
-        return float(f[_peak(f, p, fmin, fmax)])
+        return f, p, float(f[_peak(f, p, fmin, fmax)])
     except InputError:
-        return None
+        return f, p, None
+
+
+def _forced_peak(x: np.ndarray, rate: float, fmin: float, fmax: float) -> float | None:
+    spectrum = _forced_spectrum(x, rate, fmin, fmax)
+    return None if spectrum is None else spectrum[2]
 
 
 @single_threaded
