@@ -57,3 +57,24 @@ def paper_case():
 def paper_case_aligned():
     """Smooth rigid road and a speed at which the wheelbase is exactly 600 samples."""
     return _case(simulate_paper(speed=4.85 / 600 / 1e-3, road={"kind": "iso8608", "class": "A", "seed": 1}))
+
+
+# A small scenario shared by the reliability and bad-input suites.
+SMALL = {
+    "length = 30.0": "length = 10.0",
+    "elements = 7 ": "elements = 3 ",
+    "x_start = -3.0": "x_start = -6.0",
+    "x_end = 33.0": "x_end = 12.0",
+    "dt = 1.0e-3": "dt = 2.0e-3",
+}
+
+
+def small_scenario_text(**replace: str) -> str:
+    """The paper's vehicle on a 10 m, 3-element bridge: ~1,400 rows at 500 Hz."""
+    from vbisi.cli import _preset_text
+
+    text = _preset_text("paper")
+    for a, b in {**SMALL, **replace}.items():
+        assert a in text, a
+        text = text.replace(a, b)
+    return text

@@ -16,6 +16,7 @@ import contextlib
 import io
 import json
 import math
+import os
 import shutil
 import string
 import tempfile
@@ -26,7 +27,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from vbisi.cli import _preset_text, main
+from conftest import small_scenario_text
+from vbisi.cli import main
 from vbisi.config import identification_template, load_identification, load_scenario
 from vbisi.errors import InputError
 from vbisi.field_io import load_session_spec
@@ -35,13 +37,6 @@ SETTINGS = settings(
     max_examples=6, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None
 )
 
-SMALL = {
-    "length = 30.0": "length = 10.0",
-    "elements = 7 ": "elements = 3 ",
-    "x_start = -3.0": "x_start = -6.0",
-    "x_end = 33.0": "x_end = 12.0",
-    "dt = 1.0e-3": "dt = 2.0e-3",
-}
 # words that are valid values of some string key: never used as "wrong" text
 VALID_WORDS = {
     "auto",
@@ -68,9 +63,7 @@ NONFINITE_OR_HUGE = [math.nan, math.inf, -math.inf, 1e300, -1e300, 1e160, 1e21, 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     root = tmp_path_factory.mktemp("bad_input")
-    text = _preset_text("paper")
-    for a, b in SMALL.items():
-        text = text.replace(a, b)
+    text = small_scenario_text()
     (root / "scenario.toml").write_text(text)
     sim = root / "sim"
     argv = ["simulate", str(root / "scenario.toml"), "--out", str(sim), "--raw", "--quiet"]
@@ -543,6 +536,9 @@ def test_zz_count_the_distinct_bad_inputs():
     """The distinct bad inputs the properties above exercised (printed; >= 150 in a full run)."""
     if not SEEN:
         pytest.skip("run with the properties above")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # xdist spreads the properties over workers: this process saw only some of them.
+        pytest.skip("count in one process: python -m pytest tests/test_bad_input.py -n 0 -s")
     total = sum(len(v) for v in SEEN.values())
     print(f"\n{total} distinct bad inputs in {len(SEEN)} families:")
     for family, labels in sorted(SEEN.items()):

@@ -18,25 +18,17 @@ from pathlib import Path
 
 import pytest
 
+from conftest import small_scenario_text
 from vbisi.batch import config_hash, file_hash
-from vbisi.cli import _preset_text, main
+from vbisi.cli import main
 from vbisi.config import identification_template, load_identification, load_scenario
-
-SMALL = {
-    "length = 30.0": "length = 10.0",
-    "elements = 7 ": "elements = 3 ",
-    "x_start = -3.0": "x_start = -6.0",
-    "x_end = 33.0": "x_end = 12.0",
-    "dt = 1.0e-3": "dt = 2.0e-3",
-}
 
 
 def _scenario(noise_seed: int) -> str:
-    text = _preset_text("paper")
-    for a, b in SMALL.items():
-        text = text.replace(a, b)
-    return text.replace("noise_rms = 0.0", "noise_rms = 0.01").replace(
-        "noise_seed = 0", f"noise_seed = {noise_seed}"
+    return (
+        small_scenario_text()
+        .replace("noise_rms = 0.0", "noise_rms = 0.01")
+        .replace("noise_seed = 0", f"noise_seed = {noise_seed}")
     )
 
 

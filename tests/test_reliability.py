@@ -22,30 +22,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbisi.cli import _preset_text, main
+from conftest import small_scenario_text
+from vbisi.cli import main
 from vbisi.config import identification_template, load_scenario
 from vbisi.io import ACC_LIMIT, ACC_LIMIT_G, read_csv_columns
 
 # --------------------------------------------------------------------------------------------
 # fixtures
 # --------------------------------------------------------------------------------------------
-
-SMALL = {
-    "length = 30.0": "length = 10.0",
-    "elements = 7 ": "elements = 3 ",
-    "x_start = -3.0": "x_start = -6.0",
-    "x_end = 33.0": "x_end = 12.0",
-    "dt = 1.0e-3": "dt = 2.0e-3",
-}
-
-
-def small_scenario_text(**replace: str) -> str:
-    """The paper's vehicle on a 10 m, 3-element bridge: ~1,400 rows at 500 Hz."""
-    text = _preset_text("paper")
-    for a, b in {**SMALL, **replace}.items():
-        assert a in text, a
-        text = text.replace(a, b)
-    return text
 
 
 @pytest.fixture(scope="module")

@@ -390,15 +390,14 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         b, a = scipy.signal.iirnotch(f0, 30.0, fs=opts.rate)
         vertical = scipy.signal.filtfilt(b, a, vertical, axis=0)
     veh, br = session.vehicle, session.bridge
-    windows = detect_crossings(
-        s,
-        v,
-        length=br.length,
-        wheelbase=veh.D,
-        gps_offset=veh.gps_offset,
-        lead=opts.lead,
-        min_speed=opts.min_speed,
-    )
+
+    def crossing_windows(s, v):
+        return detect_crossings(
+            s, v, length=br.length, wheelbase=veh.D, gps_offset=veh.gps_offset, lead=opts.lead,
+            min_speed=opts.min_speed,
+        )  # fmt: skip
+
+    windows = crossing_windows(s, v)
     if not windows:
         raise _never_reaches(track, br.length, session.gps.source or None)
     delays = AxleDelays.concatenate([])
@@ -420,15 +419,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         if delays.t.size >= 3:
             track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
             s, v = track.position_at(t), track.speed_at(t)
-            windows = detect_crossings(
-                s,
-                v,
-                length=br.length,
-                wheelbase=veh.D,
-                gps_offset=veh.gps_offset,
-                lead=opts.lead,
-                min_speed=opts.min_speed,
-            )
+            windows = crossing_windows(s, v)
     runs = []
     for w in windows:
         sl = slice(w.i0, w.i1)
