@@ -240,9 +240,14 @@ def _fit_line(result) -> str:
     """The fit check's verdict for the summary line (docs/interface.md ``fit_quality``)."""
     fit = result.extra.get("fit")
     line = "fit not checked (no noise level)" if fit is None else fit.summary()
-    off = (result.extra.get("nuisance") or {}).get("offset_m")
-    if off is not None and off.get("std"):
-        line += f"; position offset {off['value']:+.3f} m (+- {1.96 * off['std']:.3f})"
+    nuis = result.extra.get("nuisance") or {}
+    labels = {"offset_m": ("position offset", "m", 3), "latency_s": ("GPS latency", "s", 3),
+              "speed_scale": ("speed scale", "", 4)}  # fmt: skip
+    for key, (label, unit, digits) in labels.items():
+        e = nuis.get(key)
+        if e is not None and e.get("std"):
+            u = f" {unit}" if unit else ""
+            line += f"; {label} {e['value']:+.{digits}f}{u} (+- {1.96 * e['std']:.{digits}f})"
     return line
 
 

@@ -540,12 +540,22 @@ PRIOR_KEYS = (
     "beta",
     "EI",
 )
-NUISANCE_DEFAULTS: dict[str, Any] = {"offset": "auto", "offset_sigma": None}
+NUISANCE_DEFAULTS: dict[str, Any] = {
+    "offset": "auto",
+    "offset_sigma": None,
+    "latency": "auto",
+    "latency_sigma": None,
+    "speed_scale": 1.0,
+    "speed_scale_sigma": None,
+}
 """``[nuisance]`` defaults: ``offset = "auto"`` estimates a common position offset when the run's
 positions come from GPS (a ``run.json`` sidecar of ``vbisi preprocess`` states their uncertainty) and
 fixes it at 0 otherwise (simulated runs have exact positions); ``"free"`` always estimates it, a number
 fixes it. A free offset's prior width is ``offset_sigma`` or, when None, the crossing's ``run.json``
-position uncertainty, else 0.5 m."""
+position uncertainty, else 0.5 m. ``latency = "auto"`` (s) estimates the GPS latency that preprocessing
+left when the sidecar states its uncertainty (``latency_sigma_s``) and fixes it at 0 otherwise;
+``latency_sigma`` defaults to that, else 0.2 s. ``speed_scale`` (default 1, fixed) can be ``"free"``
+with ``speed_scale_sigma`` (default the sidecar's ``speed_scale_sigma``, else 0.02)."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
     "optimizer": "robust",
@@ -723,11 +733,26 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     if "nuisance" in s:
         nu = s["nuisance"]
         nu.check_keys((), tuple(NUISANCE_DEFAULTS))
-        if "offset" in nu.data:
-            value = nu.data["offset"]
-            nuisance["offset"] = value if value in ("free", "auto") else nu.number("offset")
-        if "offset_sigma" in nu.data:
-            nuisance["offset_sigma"] = nu.number("offset_sigma", positive=True)
+        words = {"offset": ("free", "auto"), "latency": ("free", "auto"), "speed_scale": ("free",)}
+        for key, allowed in words.items():
+            if key in nu.data:
+                value = nu.data[key]
+                if isinstance(value, str) and value not in allowed:
+                    raise InputError(
+                        f"must be {' or '.join(repr(a) for a in allowed)} or a number, got {value!r}",
+                        source=nu.source,
+                        field=nu.field(key),
+                    )
+                nuisance[key] = (
+                    value if isinstance(value, str) else nu.number(key, positive=key == "speed_scale")
+                )
+            if key + "_sigma" in nu.data:
+                nuisance[key + "_sigma"] = nu.number(key + "_sigma", positive=True)
+        scale = nuisance["speed_scale"]
+        if not isinstance(scale, str) and not 0.5 < scale < 2.0:
+            raise InputError(
+                f"must be in (0.5, 2), got {scale!r}", source=nu.source, field=nu.field("speed_scale")
+            )
     bridge = _bridge_measurement(s["bridge_measurement"], source) if "bridge_measurement" in s else None
     return IdentificationConfig(
         known, prior_arr, method, kalman, gravity, source, nuisance=nuisance, bridge_measurement=bridge
@@ -833,4 +858,9 @@ lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables eith
 offset = "auto"              # m, common along-track offset of both axles (GPS bias): "free" estimates it,
                              # "auto" estimates it for GPS positions (a preprocess run.json), else 0
 # offset_sigma = 0.5         # m, its prior sd when free (default: run.json's position_sigma_m, else 0.5)
+latency = "auto"             # s, GPS fixes stamped this late: "free", "auto" (free when run.json states
+                             # latency_sigma_s, else 0) or a number
+# latency_sigma = 0.2        # s, its prior sd when free (default: run.json's latency_sigma_s, else 0.2)
+speed_scale = 1.0            # distance-travelled scale about mid-span: a number (fixed) or "free"
+# speed_scale_sigma = 0.02   # its prior sd when free (default: run.json's speed_scale_sigma, else 0.02)
 """

@@ -377,6 +377,14 @@ POSITION_SIGMA_FLOOR = 0.25
 decimetres; the fixes' scatter over a crossing says nothing about it)."""
 
 
+LATENCY_SIGMA_FLOOR = 0.03
+"""s: least latency uncertainty written to run.json. On the robustness grid's 24 GPS sessions the
+measured latency missed the truth by an RMS 0.033 s, about twice its stated standard error."""
+
+SPEED_SCALE_SIGMA_FLOOR = 1e-3
+"""Least speed-scale uncertainty written to run.json."""
+
+
 def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     """The ``crossing_NN/run.json`` document (docs/interface.md): noise levels and GPS error.
 
@@ -385,6 +393,12 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     rate, ``value * sqrt(rate / sensor_rate)`` (``record_rate_value``: the same PSD, what
     ``vbisi identify`` propagates). ``position_sigma_m``: the standard error of the crossing's
     mean GPS position, ``sigma_fix / sqrt(fixes)``, at least :data:`POSITION_SIGMA_FLOOR`.
+    ``latency_s`` / ``latency_applied``: the GPS latency preprocessing took out of the fix times
+    (and whether it did); ``latency_sigma_s``, when the latency was measured, the standard
+    error of what is left: its measurement's (when applied) or the measured value and that
+    combined (when not), at least :data:`LATENCY_SIGMA_FLOOR`. ``speed_scale_sigma``, when the
+    GPS speed was fitted: ``sigma_speed / (mean speed sqrt(fixes))``, at least
+    :data:`SPEED_SCALE_SIGMA_FLOOR`.
     """
     from vbisi.field.logs import CHANNELS, ROLES
 
@@ -400,7 +414,7 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
         }
     fix = float(result.gps["sigma_position_m"])
     n = max(int(getattr(run, "gps_fixes", 0)), 1)
-    return {
+    doc: dict[str, Any] = {
         "record_rate_hz": float(result.rate),
         "noise_rms": noise,
         "gps_fix_sigma_m": fix,
@@ -408,6 +422,22 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
         "position_sigma_m": max(fix / math.sqrt(n), POSITION_SIGMA_FLOOR),
         "stationary": list(result.stationary),
     }
+    lat = result.gps.get("latency") or {}
+    doc["latency_s"] = float(lat.get("s", 0.0))
+    doc["latency_applied"] = bool(lat.get("applied", lat.get("s", 0.0) != 0.0))
+    sig = lat.get("sigma_s")
+    if lat.get("estimated") and isinstance(sig, (int, float)) and math.isfinite(sig):
+        left = (
+            float(sig)
+            if doc["latency_applied"]
+            else math.hypot(float(sig), float(lat.get("measured_s", 0.0)))
+        )
+        doc["latency_sigma_s"] = max(left, LATENCY_SIGMA_FLOOR)
+    sv = result.gps.get("sigma_speed_mps")
+    speed = float(np.mean(run.speed)) if hasattr(run, "speed") and np.size(run.speed) else 0.0
+    if isinstance(sv, (int, float)) and math.isfinite(sv) and speed > 0:
+        doc["speed_scale_sigma"] = max(float(sv) / (speed * math.sqrt(n)), SPEED_SCALE_SIGMA_FLOOR)
+    return doc
 
 
 def write_preprocess(

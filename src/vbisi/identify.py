@@ -32,40 +32,128 @@ from vbisi.errors import InputError
 from vbisi.objective import BridgeEstimate, Objective, RoadEstimate
 from vbisi.params import Beam, HalfCar, Known, is_feasible, unpack
 
+NUISANCE_NAMES = ("offset_m", "latency_s", "speed_scale")
+"""The nuisance parameters, in the order of :meth:`Nuisance.values` (result.json's keys)."""
+
+NUISANCE_STEPS = (0.01, 0.002, 1e-3)
+"""Central-difference steps of the residual's derivative in each nuisance (m, s, 1)."""
+
+NUISANCE_TOL = (1e-3, 1e-4, 5e-5)
+"""A nuisance step below these (m, s, 1; ~1 mm of position) ends the Gauss-Newton search."""
+
+OFFSET_STEP = NUISANCE_STEPS[0]
+"""m: central-difference step of the residual's derivative in the offset (its interval)."""
+
 
 @dataclass(frozen=True)
 class Nuisance:
     """Nuisance parameters estimated with theta (``[nuisance]`` of the identification file).
 
+    All three only move where the bridge is relative to the axles
+    (:func:`vbisi.objective.bridge_positions`, :meth:`vbisi.objective.Objective.with_nuisance`).
+    A number fixes one; ``"free"`` estimates it with theta under a Gaussian prior.
+
     Attributes
     ----------
     offset : "free" or float
         Common along-track offset of both axles, m: the axles were ``offset`` further along
-        than the positions say (a GPS bias). A number fixes it; ``"free"`` estimates it under
-        a Gaussian prior N(0, ``offset_sigma``^2).
+        than the positions say (a GPS bias). Prior N(0, ``offset_sigma``^2).
     offset_sigma : float
         Prior standard deviation of a free offset, m (the crossing's position uncertainty).
+    latency : "free" or float
+        GPS-to-accelerometer time offset, s: the fixes were stamped ``latency`` late, so the
+        bridge sees the positions ``latency`` later (``x(t + latency)``). Prior
+        N(0, ``latency_sigma``^2) (what preprocessing left of the receiver latency). At
+        constant speed it is the offset ``v latency``: the priors tell them apart (their
+        correlation is reported).
+    latency_sigma : float
+        s.
+    speed_scale : "free" or float
+        Scale of the distance travelled about mid-span (the axles' mean position
+        ``L/2 + s (xbar - L/2)``); default 1 (fixed). Prior N(1, ``speed_scale_sigma``^2).
+    speed_scale_sigma : float
     """
 
     offset: str | float = 0.0
     offset_sigma: float = 0.5
+    latency: str | float = 0.0
+    latency_sigma: float = 0.2
+    speed_scale: str | float = 1.0
+    speed_scale_sigma: float = 0.02
 
     def __post_init__(self):
-        if isinstance(self.offset, str):
-            if self.offset != "free":
-                raise InputError(f"must be 'free' or a number, got {self.offset!r}", field="nuisance.offset")
-        elif not np.isfinite(float(self.offset)):
-            raise InputError("must be finite", field="nuisance.offset")
-        if not (np.isfinite(self.offset_sigma) and self.offset_sigma > 0):
-            raise InputError("must be > 0", field="nuisance.offset_sigma")
+        for name in ("offset", "latency", "speed_scale"):
+            value = getattr(self, name)
+            if isinstance(value, str):
+                if value != "free":
+                    raise InputError(f"must be 'free' or a number, got {value!r}", field=f"nuisance.{name}")
+            elif isinstance(value, bool) or not np.isfinite(float(value)):
+                raise InputError("must be finite", field=f"nuisance.{name}")
+            sig = getattr(self, name + "_sigma")
+            if isinstance(sig, bool) or not (np.isfinite(float(sig)) and float(sig) > 0):
+                raise InputError("must be > 0", field=f"nuisance.{name}_sigma")
+        if not isinstance(self.speed_scale, str) and not 0.5 < float(self.speed_scale) < 2.0:
+            raise InputError(f"must be in (0.5, 2), got {self.speed_scale!r}", field="nuisance.speed_scale")
 
     @property
     def offset_free(self) -> bool:
         return isinstance(self.offset, str)
 
+    def free(self) -> tuple[int, ...]:
+        """Indices (into :data:`NUISANCE_NAMES`) of the free nuisances."""
+        vals = (self.offset, self.latency, self.speed_scale)
+        return tuple(i for i, v in enumerate(vals) if isinstance(v, str))
 
-OFFSET_STEP = 0.01
-"""m: central-difference step of the residual's derivative in the offset (its interval)."""
+    def values(self) -> np.ndarray:
+        """(offset, latency, speed_scale): the fixed values, the prior means of the free ones."""
+        vals = (self.offset, self.latency, self.speed_scale)
+        return np.array(
+            [m if isinstance(v, str) else float(v) for v, m in zip(vals, (0.0, 0.0, 1.0), strict=True)]
+        )
+
+    def means(self) -> np.ndarray:
+        """Prior means (0 m, 0 s, 1)."""
+        return np.array([0.0, 0.0, 1.0])
+
+    def sigmas(self) -> np.ndarray:
+        return np.array([self.offset_sigma, self.latency_sigma, self.speed_scale_sigma], dtype=float)
+
+    def road(self) -> bool:
+        """Whether a latency or a speed scale is free or fixed away from neutral: then every
+        correction also re-registers the axles' roads (:meth:`Objective.with_nuisance`)."""
+        v = self.values()
+        return bool({1, 2} & set(self.free())) or v[1] != 0.0 or v[2] != 1.0
+
+    def moves(self) -> bool:
+        """Whether any nuisance is free or fixed away from its neutral value."""
+        return bool(self.free()) or bool(np.any(self.values() != self.means()))
+
+
+def nuisance_objective(objective: Objective, values, road: bool = False) -> Objective:
+    """``objective`` (of the measured positions) with the positions corrected by ``values``
+    (offset m, latency s, speed scale; :data:`NUISANCE_NAMES` order); ``road``:
+    :meth:`Nuisance.road` (:meth:`vbisi.objective.Objective.with_nuisance`)."""
+    d, tau, s = (float(v) for v in values)
+    return objective.with_nuisance(d, tau, s, road=road)
+
+
+def nuisance_columns(objective: Objective, theta, values, free, road: bool = False) -> np.ndarray:
+    """d residual / d nuisance at ``theta`` for the free indices (central differences), (m, k).
+
+    ``objective`` is the uncorrected one (its measured positions); ``values`` the full
+    nuisance vector at which to differentiate.
+    """
+    values = np.asarray(values, dtype=float)
+    cols = []
+    for i in free:
+        h = NUISANCE_STEPS[i]
+        e = np.zeros(3)
+        e[i] = h
+        rp = nuisance_objective(objective, values + e, road).residual(theta)
+        rm = nuisance_objective(objective, values - e, road).residual(theta)
+        cols.append((rp - rm) / (2 * h))
+    return np.column_stack(cols) if cols else np.zeros((objective.grid.size, 0))
+
 
 FIT_SAMPLES = 32
 """Noise realisations propagated at the estimate for the fit check (~0.1 s on one core)."""
@@ -327,6 +415,7 @@ def identify(
     callback: Callable[[int, float], None] | None = None,
     nuisance: Nuisance | None = None,
     frequency_measurement: tuple[float, float] | None = None,
+    nuisance_method: str = "profile",
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
 
@@ -362,14 +451,19 @@ def identify(
     callback : callable, optional
         ``callback(nfev, best_J)`` after each evaluation (in this process).
     nuisance : Nuisance, optional
-        A common along-track position offset, fixed or free (estimated jointly with theta
-        by profiling, :func:`_profile_offset`; its value and interval in
-        ``uncertainty["nuisance"]`` and ``extra["nuisance"]``). Default: no offset.
+        A common along-track position offset, a GPS latency and a speed scale, each fixed or
+        free (free ones estimated jointly with theta, :func:`_profile_nuisance`; their values,
+        intervals and correlations in ``uncertainty["nuisance"]`` and ``extra["nuisance"]``,
+        and theta's intervals include their uncertainty). Default: none.
     frequency_measurement : (float, float), optional
         The bridge's first frequency measured on the bridge and its standard error, Hz
         (``[bridge_measurement]``): one more residual row
         ``(log f1(theta) - log f_meas) / (std / f_meas)`` in every optimizer and in the
         uncertainty; needs a noise level (the data term's weight).
+    nuisance_method : {"profile", "joint"}
+        How free nuisances are estimated: Gauss-Newton on the profile over inner theta fits
+        (:func:`_profile_nuisance`, default) or as extra parameters of one least-squares fit
+        (:func:`_joint_nuisance`).
 
     Returns
     -------
@@ -405,8 +499,13 @@ def identify(
     s2 = noise.s2
     freq = _check_frequency_measurement(frequency_measurement, s2)
     nuisance = Nuisance() if nuisance is None else nuisance
-    if not nuisance.offset_free and float(nuisance.offset) != 0.0:
-        objective = objective.with_offset(float(nuisance.offset))
+    if nuisance_method not in NUISANCE_METHODS:
+        raise InputError(f"must be one of {', '.join(NUISANCE_METHODS)}", field="nuisance_method")
+    measured = objective  # the objective of the positions as measured
+    free = nuisance.free()
+    road = nuisance.road()
+    if nuisance.moves():  # fixed values applied; the free ones start at their prior means
+        objective = nuisance_objective(measured, nuisance.values(), road)
     counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
     kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
@@ -439,19 +538,28 @@ def identify(
     if freq is None:
         theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
     cols = ()
-    if nuisance.offset_free:
-        sig = float(nuisance.offset_sigma)
-        d, theta, fun, nit, ok, msg, ex = _profile_offset(
-            objective, counter, prior, theta, known, max_evaluations, sig, **kw
+    fixed = {
+        NUISANCE_NAMES[i]: {"value": float(v), "std": 0.0, "fixed": True}
+        for i, (v, m0) in enumerate(zip(nuisance.values(), nuisance.means(), strict=True))
+        if i not in free and v != m0
+    }
+    if free:
+        values, theta, fun, nit, ok, msg, ex = NUISANCE_METHODS[nuisance_method](
+            measured, counter, prior, theta, known, max_evaluations, nuisance, **kw
         )
-        extra = {**extra, **ex}
-        objective = objective.with_offset(d)
-        h = OFFSET_STEP
-        col = (objective.with_offset(h).residual(theta) - objective.with_offset(-h).residual(theta)) / (2 * h)
-        cols = (("offset_m", d, col, sig),)
-        extra["nuisance"] = {"offset_m": {"value": d, "std": None, "ci95": None}}
-    elif float(nuisance.offset) != 0.0:
-        extra["nuisance"] = {"offset_m": {"value": float(nuisance.offset), "std": 0.0, "fixed": True}}
+        extra = {**extra, **ex, "nuisance_method": nuisance_method}
+        objective = nuisance_objective(measured, values, road)
+        C = nuisance_columns(measured, theta, values, free, road)
+        sig = nuisance.sigmas()
+        cols = tuple(
+            (NUISANCE_NAMES[i], float(values[i]), C[:, a], float(sig[i])) for a, i in enumerate(free)
+        )
+        extra["nuisance"] = {
+            **fixed,
+            **{NUISANCE_NAMES[i]: {"value": float(values[i]), "std": None, "ci95": None} for i in free},
+        }
+    elif fixed:
+        extra["nuisance"] = fixed
     vehicle, beam = unpack(theta, known)
     unc = None
     fit = None
@@ -460,7 +568,7 @@ def identify(
             objective, theta, prior, prior_sigma, noise, freq, int(rng.integers(2**32)), cols
         )
         if unc is not None and "nuisance" in unc:
-            extra["nuisance"] = unc["nuisance"]
+            extra["nuisance"] = {**fixed, **unc["nuisance"]}
     extra["fit_quality"] = None if fit is None else fit.to_json()
     extra["fit"] = fit
     if freq is not None:
@@ -631,9 +739,24 @@ def _uncertainty(
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
     sd_all = np.sqrt(np.clip(np.diag(cov), 0, None))
     nuis = {}
+    gf = derived["f1_hz"][1]
+    sd_f1 = float(np.sqrt(max(gf @ cov[:n, :n] @ gf, 0.0)))
     for i, (name, value, _, _) in enumerate(nuisance_cols):
         sd_n = float(sd_all[n + i])
-        nuis[name] = {"value": float(value), "std": sd_n, "ci95": [value - 1.96 * sd_n, value + 1.96 * sd_n]}
+        entry: dict[str, Any] = {
+            "value": float(value),
+            "std": sd_n,
+            "ci95": [value - 1.96 * sd_n, value + 1.96 * sd_n],
+        }
+        corr = {}  # with the other free nuisances and with (log) f1
+        for j, other in enumerate(nuisance_cols):
+            if j != i and sd_n > 0 and sd_all[n + j] > 0:
+                corr[other[0]] = float(cov[n + i, n + j] / (sd_n * sd_all[n + j]))
+        if sd_n > 0 and sd_f1 > 0:
+            corr["f1_hz"] = float(cov[n + i, :n] @ gf / (sd_n * sd_f1))
+        if corr:
+            entry["correlation"] = corr
+        nuis[name] = entry
     cov = cov[:n, :n]
     sd = np.minimum(sd_all[:n], 10.0)
     out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2, "p_eff": p_eff}
@@ -812,77 +935,231 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
 def _profile_offset(
     objective, counter, prior, theta0, known, budget, sigma, *, prior_sigma=None, s2=0.0, freq=None
 ):
-    """The offset ``d`` and theta minimising ``C(theta, d) = J_d(theta) / s2 + prior + (d / sigma)^2``.
+    """A free offset alone by :func:`_profile_nuisance`.
 
-    Gauss-Newton on the profile: at an inner optimum theta(d) (least squares on
-    :meth:`Objective.with_offset`, warm-started), the augmented normal equations of
-    ``(log theta, d)`` (theta's Jacobian from the inner fit, the offset's column by central
-    differences of :data:`OFFSET_STEP`) give the step in ``d`` and the warm start of the next
-    inner fit; a step that does not lower the cost is halved. Stops when the step is below
-    1 mm (3-5 inner fits). Without a noise level (plain least squares) the cost is J and the
-    offset has no prior. Returns ``(offset, theta, fun, nit, ok, msg, extra)`` of the best fit.
+    Returns ``(offset, theta, fun, nit, ok, msg, extra)``.
     """
-    use_prior = prior_sigma is not None and s2 > 0
-    ws = 1.0 / s2 if s2 > 0 else 1.0
-    lam_d = 1.0 / sigma**2 if s2 > 0 else 0.0
+    values, *rest = _profile_nuisance(
+        objective, counter, prior, theta0, known, budget, Nuisance(offset="free", offset_sigma=sigma),
+        prior_sigma=prior_sigma, s2=s2, freq=freq,
+    )  # fmt: skip
+    return (float(values[0]), *rest)
+
+
+def _nuisance_setup(nuisance: Nuisance, prior, prior_sigma, s2):
+    """Free indices, full-vector builder, prior means / widths / weights of the free nuisances."""
+    free = list(nuisance.free())
+    base = nuisance.values()
+    mean, sig = nuisance.means()[free], nuisance.sigmas()[free]
+    lam_n = 1.0 / sig**2 if s2 > 0 else np.zeros(len(free))
     lam = np.zeros(prior.size)
-    if use_prior:
+    if prior_sigma is not None and s2 > 0:
         lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), prior.shape) ** 2
+
+    def full(u):
+        v = base.copy()
+        v[free] = u
+        return v
+
+    return free, full, mean, sig, lam_n, lam
+
+
+def _profile_nuisance(
+    objective,
+    counter,
+    prior,
+    theta0,
+    known,
+    budget,
+    nuisance: Nuisance,
+    *,
+    prior_sigma=None,
+    s2=0.0,
+    freq=None,
+):
+    """The free nuisances ``u`` and theta minimising
+    ``C(theta, u) = J_u(theta) / s2 + prior(theta) + |(u - u0) / sigma_u|^2``.
+
+    Gauss-Newton on the profile: at an inner optimum theta(u) (least squares on
+    :func:`nuisance_objective`, warm-started), the augmented normal equations of
+    ``(log theta, u)`` (theta's Jacobian from the inner fit, the nuisances' columns by
+    :func:`nuisance_columns`) give the step in ``u`` (each clipped to one prior width) and the
+    warm start of the next inner fit; a step that does not lower the cost is halved. Stops when
+    every step is below :data:`NUISANCE_TOL` (3-5 inner fits). Without a noise level (plain
+    least squares) the cost is J and the nuisances have no prior (a direction the data leave
+    free gets the least-norm step). Returns ``(values, theta, fun, nit, ok, msg, extra)`` of the
+    best fit, ``values`` the full (offset, latency, speed scale) vector.
+    """
+    free, full, mean, sig, lam_n, lam = _nuisance_setup(nuisance, prior, prior_sigma, s2)
+    road = nuisance.road()
+    ws = 1.0 / s2 if s2 > 0 else 1.0
+    tol_u = np.asarray(NUISANCE_TOL)[free]
     trials = []
 
-    def inner(d, start, tol=1e-10):
-        obj_d = objective.with_offset(d)
-        c = _Counter(obj_d)
+    def inner(u, start, tol=1e-10):
+        try:
+            obj_u = nuisance_objective(objective, full(u), road)
+        except InputError:  # corrected positions off the common grid: not a candidate
+            return None, np.inf, None
+        c = _Counter(obj_u)
         out = _least_squares(
             c, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq, tol=tol
         )
         counter.nfev += c.nfev
         th, fun = out[0], out[1]
         p = np.log(th / prior)
-        cost = fun * ws + float(np.sum(lam * p**2)) + lam_d * d**2
+        cost = fun * ws + float(np.sum(lam * p**2)) + float(np.sum(lam_n * (u - mean) ** 2))
         if freq is not None:
             cost += float(np.sum(_frequency_row(th, known, freq) ** 2))
-        trials.append((float(d), float(cost)))
-        return obj_d, cost, out
+        trials.append((full(u).tolist(), float(cost)))
+        return obj_u, cost, out
 
-    d = 0.0
-    obj_d, cost, out = inner(d, theta0)
-    h = OFFSET_STEP
+    u = mean.copy()
+    obj_u, cost, out = inner(u, theta0)
+    k = len(free)
     for _ in range(12):
         th, ex = out[0], out[5]
-        m = obj_d.grid.size
+        m = obj_u.grid.size
         J = np.asarray(ex["jac"])[:m] / ex["scale"]
-        r = obj_d.residual(th)
-        col = (obj_d.with_offset(h).residual(th) - obj_d.with_offset(-h).residual(th)) / (2 * h)
-        A = np.column_stack([J, col])
-        N = A.T @ A * ws + np.diag(np.append(lam, lam_d))
-        g = A.T @ r * ws + np.append(lam * np.log(th / prior), lam_d * d)
-        if freq is not None:  # the measured frequency's row (it does not depend on d)
-            gf = np.append(_derived_log_gradients(th, known)["f1_hz"][1] / (freq[1] / freq[0]), 0.0)
+        r = obj_u.residual(th)
+        counter.nfev += 1 + 2 * k
+        A = np.column_stack([J, nuisance_columns(objective, th, full(u), free, road)])
+        N = A.T @ A * ws + np.diag(np.concatenate([lam, lam_n]))
+        g = A.T @ r * ws + np.concatenate([lam * np.log(th / prior), lam_n * (u - mean)])
+        if freq is not None:  # the measured frequency's row (it does not depend on u)
+            gf = np.concatenate(
+                [_derived_log_gradients(th, known)["f1_hz"][1] / (freq[1] / freq[0]), np.zeros(k)]
+            )
             N = N + np.outer(gf, gf)
             g = g + gf * _frequency_row(th, known, freq)[0]
         step = -np.linalg.lstsq(N, g, rcond=1e-12)[0]
-        dd = float(np.clip(step[-1], -sigma, sigma))
-        dp = step[:-1]
+        # At most one prior width per step, the direction kept (an offset and a latency can be
+        # nearly collinear: clipping each alone would turn the step off their valley).
+        shrink = min(1.0, 1.0 / max(float(np.max(np.abs(step[-k:]) / sig)), 1e-300))
+        du, dp = step[-k:] * shrink, step[:-k] * shrink
         accepted = False
         for _ in range(4):
             start = th * np.exp(np.clip(dp, -0.5, 0.5))
             start = start if is_feasible(start, known) else th
-            cand = inner(d + dd, start)
+            cand = inner(u + du, start)
             if cand[1] < cost:
-                d, (obj_d, cost, out), accepted = d + dd, cand, True
+                u, (obj_u, cost, out), accepted = u + du, cand, True
                 break
-            dd, dp = dd / 2, dp / 2
-        if not accepted or abs(dd) < 1e-3:
+            du, dp = du / 2, dp / 2
+        if not accepted or np.all(np.abs(du) < tol_u):
             break
     # The search's fits stop at 1e-10; polish the chosen one as the plain optimizers do.
-    polished = inner(d, out[0], tol=1e-15)
+    polished = inner(u, out[0], tol=1e-15)
     if polished[1] <= cost:
         out = polished[2]
     th, fun, nit, ok, msg, ex = out
     ex = dict(ex)
-    ex["offset_trials"] = trials
-    return d, th, fun, nit, ok, f"{msg}; offset by Gauss-Newton over {len(trials)} fits", ex
+    ex["nuisance_trials"] = trials
+    if free == [0]:
+        ex["offset_trials"] = [(t[0], c) for t, c in trials]
+    names = "+".join(NUISANCE_NAMES[i] for i in free)
+    return full(u), th, fun, nit, ok, f"{msg}; {names} by Gauss-Newton over {len(trials)} fits", ex
+
+
+def _joint_nuisance(
+    objective,
+    counter,
+    prior,
+    theta0,
+    known,
+    budget,
+    nuisance: Nuisance,
+    *,
+    prior_sigma=None,
+    s2=0.0,
+    freq=None,
+):
+    """The free nuisances as extra parameters of one least-squares fit (the alternative to
+    :func:`_profile_nuisance`; same cost function, same return value).
+
+    Unknowns ``(log(theta / prior), z)`` with ``u = u0 + sigma_u z``; the residual
+    ``[r_u(theta) / sqrt(s2), prior rows, frequency row, z]``. Theta's Jacobian columns come
+    from the compiled forward differences of the objective at the current ``u``
+    (:meth:`vbisi.fast.FastResidual.least_squares_jac`), the nuisances' by
+    :func:`nuisance_columns`.
+    """
+    free, full, mean, sig, _, _ = _nuisance_setup(nuisance, prior, prior_sigma, s2)
+    road = nuisance.road()
+    n, k = prior.size, len(free)
+    lo, hi = _log_bounds(prior, known)
+    zmax = 8.0
+    lo_q, hi_q = np.concatenate([lo, np.full(k, -zmax)]), np.concatenate([hi, np.full(k, zmax)])
+    p0 = np.clip(np.log(theta0 / prior), lo + 1e-12, hi - 1e-12)
+    q0 = np.concatenate([p0, np.zeros(k)])
+    big = 1e3
+    use_prior = prior_sigma is not None and s2 > 0
+    use_freq = freq is not None and s2 > 0
+    scale = 1.0 / np.sqrt(s2) if s2 > 0 else 1.0
+    w = np.broadcast_to(np.asarray(prior_sigma if use_prior else 1.0, dtype=float), prior.shape)
+    z_rows = s2 > 0
+
+    def rows(p):
+        pr = p / w if use_prior else np.zeros(0)
+        return np.concatenate([pr, _frequency_row(prior * np.exp(p), known, freq if use_freq else None)])
+
+    def obj_at(q):
+        return nuisance_objective(objective, full(mean + sig * q[n:]), road)
+
+    def fun(q):
+        counter.nfev += 1
+        try:
+            res = obj_at(q).residual(prior * np.exp(q[:n]))
+        except InputError:  # corrected positions off the common grid
+            res = np.full(m0, np.inf)
+        if not np.all(np.isfinite(res)):
+            res = np.full(res.size, big / scale)
+        return np.concatenate([res * scale, rows(q[:n]), q[n:] if z_rows else np.zeros(0)])
+
+    m0 = obj_at(q0).grid.size
+    fast = getattr(objective, "backend", None) == "numba" and objective.input == "direct"
+
+    def jac(q, *args, **kwargs):
+        obj = obj_at(q)
+        p = q[:n]
+        theta = prior * np.exp(p)
+        if fast:
+            jt = obj.fast.least_squares_jac(prior, (lo, hi), 1e-5, scale=scale, fill=big / scale, extra=rows)(
+                p
+            )
+            counter.nfev += n + 1
+        else:
+            f0 = np.concatenate([obj.residual(theta) * scale, rows(p)])
+            jt = np.empty((f0.size, n))
+            for j in range(n):
+                e = np.zeros(n)
+                e[j] = 1e-6
+                fj = np.concatenate([obj.residual(prior * np.exp(p + e)) * scale, rows(p + e)])
+                jt[:, j] = (fj - f0) / 1e-6
+            counter.nfev += n + 1
+        m = obj.grid.size
+        jn = np.zeros((jt.shape[0], k))
+        jn[:m] = nuisance_columns(objective, theta, full(mean + sig * q[n:]), free, road) * (scale * sig)
+        counter.nfev += 2 * k
+        top = np.column_stack([jt, jn])
+        if not z_rows:
+            return top
+        return np.vstack([top, np.column_stack([np.zeros((k, n)), np.eye(k)])])
+
+    max_nfev = max(1, int(budget // (n + 1 + 2 * k)))
+    sol = scipy.optimize.least_squares(
+        fun, q0, jac=jac, bounds=(lo_q, hi_q), method="trf", x_scale=1.0,
+        ftol=1e-15, xtol=1e-15, gtol=1e-15, max_nfev=max_nfev,
+    )  # fmt: skip
+    theta = prior * np.exp(sol.x[:n])
+    u = mean + sig * sol.x[n:]
+    data = sol.fun[:m0] / scale
+    names = "+".join(NUISANCE_NAMES[i] for i in free)
+    ex = {"njev": sol.njev, "map": use_prior, "scale": scale}
+    msg = f"{sol.message}; {names} jointly with theta"
+    return full(u), theta, float(data @ data), sol.nfev, sol.status > 0, msg, ex
+
+
+NUISANCE_METHODS = {"profile": _profile_nuisance, "joint": _joint_nuisance}
 
 
 from vbisi._callable import make_callable as _make_callable  # noqa: E402

@@ -255,6 +255,58 @@ def _input_coefficients(vehicle) -> list[np.ndarray]:
     ]
 
 
+def bridge_positions(
+    t: np.ndarray,
+    x: np.ndarray,
+    length: float,
+    offset: float = 0.0,
+    latency: float = 0.0,
+    speed_scale: float = 1.0,
+) -> np.ndarray:
+    """Axle positions as the bridge sees them, from the measured ones and the nuisances.
+
+    ``x_b(t) = L/2 + s (xbar(t + tau) - L/2) + (x(t + tau) - xbar(t + tau)) + d``: the
+    positions ``x`` read ``tau = latency`` seconds later (the GPS stamped its fixes ``tau``
+    late, so the measured position at ``t`` is where the axles were at ``t - tau``; the sign
+    of ``vbisi preprocess``'s measured latency), the axles' mean ``xbar`` scaled by
+    ``s = speed_scale`` about mid-span ``L/2`` (a distance or speed scale error; the wheelbase
+    kept), then ``d = offset`` added (the axles were ``d`` further along). ``x(t + tau)`` is
+    interpolated linearly in ``t`` (extrapolated with the end speeds).
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        s, increasing.
+    x : ndarray, shape (n, 2)
+        Measured front and rear axle positions, m.
+    length : float
+        Span, m (the scale's fixed point is mid-span).
+    offset, latency, speed_scale : float
+        m, s, 1.
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if latency != 0.0:
+        tq = t + float(latency)
+        out = np.empty_like(x)
+        for i in range(x.shape[1]):
+            xi = np.interp(tq, t, x[:, i])
+            v0 = (x[1, i] - x[0, i]) / (t[1] - t[0])
+            v1 = (x[-1, i] - x[-2, i]) / (t[-1] - t[-2])
+            xi = np.where(tq < t[0], x[0, i] + v0 * (tq - t[0]), xi)
+            out[:, i] = np.where(tq > t[-1], x[-1, i] + v1 * (tq - t[-1]), xi)
+        x = out
+    if speed_scale != 1.0:
+        mid = 0.5 * float(length)
+        xbar = x.mean(axis=1, keepdims=True)
+        x = mid + float(speed_scale) * (xbar - mid) + (x - xbar)
+    return x + float(offset)
+
+
 @dataclass
 class Objective:
     """J(theta) of one crossing: a callable that precomputes all that does not depend on theta.
@@ -285,6 +337,10 @@ class Objective:
         ``"numba"`` (default) evaluates the residual with the compiled
         :class:`vbisi.fast.FastResidual` (equal to the plain path to rounding, ~10x faster);
         ``"numpy"`` with the plain NumPy path, the reference the fast one is tested against.
+    grid_spec : (float, float, float), optional
+        ``(first, last, step)`` of the road grid, m (default: the axles' common road at the
+        front axle's median step); the positions must cover it. :meth:`with_positions` keeps
+        one grid across corrected positions.
 
     Notes
     -----
@@ -301,6 +357,7 @@ class Objective:
     detrend_degree: int | None = 1
     gravity: float = GRAVITY
     backend: str = "numba"
+    grid_spec: tuple[float, float, float] | None = None
     nfev: int = field(default=0, init=False)
 
     @single_threaded
@@ -317,6 +374,7 @@ class Objective:
         self._fast = None
         self._base_fast = None
         self.offset = 0.0
+        self._xb = None  # the axle positions the bridge sees, when not the measured ones
         m, k = self.measurement, self.known
         self.names = parameter_names(k.n_elements)
         self.dt = m.dt
@@ -336,6 +394,17 @@ class Objective:
                 field="x1",
             )
         step = float(np.median(np.diff(x1)))
+        if self.grid_spec is not None:
+            g0, g1, step = (float(v) for v in self.grid_spec)
+            tol = 1e-9 * max(1.0, abs(g0), abs(g1))
+            if g0 < lo - tol or g1 > hi + tol or not step > 0:
+                raise InputError(
+                    f"the axles' common road {lo:.6g}..{hi:.6g} m does not cover the grid "
+                    f"{g0:.6g}..{g1:.6g} m",
+                    source=m.source or None,
+                    field="x",
+                )
+            lo, hi = g0, g1
         self.grid = uniform_grid(lo, hi, step)
         self._interp = [interpolation_matrix(x1, self.grid), interpolation_matrix(x2, self.grid)]
         speed = float(np.mean(np.diff(x1)) / self.dt)
@@ -429,10 +498,16 @@ class Objective:
         profile = np.column_stack([np.einsum("km,km->k", p, q.x) for p in phi])
         return profile, q, modes
 
+    @property
+    def bridge_x(self) -> np.ndarray:
+        """Axle positions the bridge sees, (n_steps, 2), m: the measured ones unless moved
+        (:meth:`with_offset`, :meth:`with_bridge_positions`, :meth:`with_nuisance`)."""
+        return self.measurement.x + self.offset if self._xb is None else self._xb
+
     def _shapes(self) -> list:
-        """Sparse shape-function matrices at the axles as the bridge sees them (x + offset)."""
+        """Sparse shape-function matrices at the axles as the bridge sees them (:attr:`bridge_x`)."""
         if self._S is None:
-            k, x = self.known, self.measurement.x + self.offset
+            k, x = self.known, self.bridge_x
             self._S = [
                 scipy.sparse.csr_matrix(shape_matrix(x[:, i], k.length, k.n_elements)) for i in range(2)
             ]
@@ -486,6 +561,7 @@ class Objective:
         positions would give the same values at shifted nodes). So only the bridge sees
         ``x + offset``; the grid, interpolation and vehicle basis are shared with ``self``.
         Exactly the objective of positions ``x + offset`` up to that relabelling of the grid.
+        Offsets add up (on top of this objective's :attr:`bridge_x`).
 
         Parameters
         ----------
@@ -493,14 +569,80 @@ class Objective:
             m (positive: the axles were further on the bridge than the positions say).
         """
         offset = float(offset)
-        new = copy.copy(self)
+        new = self.with_bridge_positions(self.bridge_x + offset)
         new.offset = self.offset + offset
-        x = self.measurement.x + new.offset
+        return new
+
+    def with_bridge_positions(self, x: np.ndarray) -> Objective:
+        """The same objective with the bridge seeing the axles at ``x`` (grid and road unchanged).
+
+        The general form of :meth:`with_offset`: any position error that only moves where the
+        bridge is relative to the axles (an offset, a GPS latency, a distance scale; see
+        :func:`bridge_positions`). Only the shape functions at the axles and the on-bridge
+        window are rebuilt (:meth:`vbisi.fast.FastResidual.with_bridge_positions`).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_steps, 2)
+            Front and rear axle positions the bridge sees, m.
+        """
+        x = np.asarray(x, dtype=float)
+        if x.shape != self.measurement.x.shape or not np.all(np.isfinite(x)):
+            raise InputError(
+                f"bridge positions must be finite with shape {self.measurement.x.shape}, got {x.shape}",
+                field="x",
+            )
+        new = copy.copy(self)
+        new._xb = x
         new._S = None  # the plain path's shape matrices, built on first use (_shapes)
         new._fast = None if self._fast is None else self._fast.with_bridge_positions(x)
         new._base_fast = self._base_fast if self._base_fast is not None else self._fast
         new.nfev = 0
         return new
+
+    def with_positions(self, x: np.ndarray, grid_spec: tuple[float, float, float] | None = None) -> Objective:
+        """The objective of axle positions ``x`` on a given road grid (default this one's).
+
+        Unlike :meth:`with_offset` everything is rebuilt (grid interpolation, filter, vehicle
+        basis, compiled residual: ~0.1 s): a position error that is not the same at every
+        point of the road (a GPS latency under a changing speed, a distance scale) also
+        misregisters the front and the rear axle's roads, which only the road part sees.
+        Keeping the grid keeps residuals of different corrections comparable.
+        """
+        if grid_spec is None:
+            grid_spec = (float(self.grid[0]), float(self.grid[-1]), float(self.grid[1] - self.grid[0]))
+        m = dataclasses.replace(self.measurement, x=np.asarray(x, dtype=float))
+        return dataclasses.replace(self, measurement=m, grid_spec=grid_spec)
+
+    def nuisance_grid(self, margin: float = 3.0) -> tuple[float, float, float]:
+        """This grid less ``margin`` metres at each end (on its nodes): a grid that positions
+        corrected by up to ``margin`` still cover (:meth:`with_nuisance`)."""
+        g, step = self.grid, float(self.grid[1] - self.grid[0])
+        k = int(np.ceil(margin / step - 1e-9))
+        if g.size - 2 * k < 8:
+            raise InputError(f"the record's road is too short for a {margin:g} m nuisance margin", field="x")
+        return float(g[k]), float(g[-1 - k]), step
+
+    def with_nuisance(
+        self, offset: float = 0.0, latency: float = 0.0, speed_scale: float = 1.0, *, road: bool = False
+    ) -> Objective:
+        """The objective of the measured positions corrected by :func:`bridge_positions`.
+
+        Relative to the *measured* positions (not to this objective's :attr:`bridge_x`), so
+        that an estimator can try values without composing them. A pure offset with ``road``
+        False moves only the bridge (:meth:`with_offset`, exact relabelling); otherwise (a
+        latency, a speed scale, or ``road``) the whole objective is rebuilt on the corrected
+        positions (:meth:`with_positions`) on :meth:`nuisance_grid` (the same for every
+        correction; :class:`~vbisi.errors.InputError` where a correction moves the axles off
+        it).
+        """
+        m = self.measurement
+        if not road and latency == 0.0 and speed_scale == 1.0:
+            new = self.with_bridge_positions(m.x + float(offset))
+            new.offset = float(offset)
+            return new
+        x = bridge_positions(m.t, m.x, self.known.length, offset, latency, speed_scale)
+        return self.with_positions(x, self.nuisance_grid())
 
     def noise_residuals(self, theta: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """Residuals at ``theta`` of noise-only accelerations (no gravity), one per realisation.
@@ -560,13 +702,13 @@ class Objective:
         if self._fast is None:
             from vbisi.fast import FastResidual
 
-            if self._base_fast is not None:  # an offset copy of an objective that had one
-                self._fast = self._base_fast.with_bridge_positions(self.measurement.x + self.offset)
+            if self._base_fast is not None:  # a moved copy of an objective that had one
+                self._fast = self._base_fast.with_bridge_positions(self.bridge_x)
             else:
                 base = self if self.input == "direct" else dataclasses.replace(self, input="direct")
                 self._fast = FastResidual(base)
-                if self.offset != 0.0:
-                    self._fast = self._fast.with_bridge_positions(self.measurement.x + self.offset)
+                if self._xb is not None or self.offset != 0.0:
+                    self._fast = self._fast.with_bridge_positions(self.bridge_x)
         return self._fast
 
     @single_threaded

@@ -248,6 +248,8 @@ def identify_session(s: Session, root: Path, max_evaluations: int | None = None)
             f1_covered=bool(lo <= f1_true <= hi),
             f1_far_miss=bool(max(lo - f1_true, f1_true - hi, 0.0) > 2 * width),
         )
+    if doc.get("nuisance"):  # the estimated position offset, latency, speed scale
+        row["nuisance"] = json.dumps(doc["nuisance"])
     fq = doc.get("fit_quality", getattr(result, "fit_quality", None))
     if fq is not None:  # "consistent", or {"status": "misfit", "ratio": ..., ...}
         row["fit_flag"] = fq != "consistent"

@@ -270,13 +270,50 @@ def sidecar_noise(doc: dict) -> np.ndarray | None:
     return np.array(vals)
 
 
+def _positive(doc: dict | None, key: str) -> float | None:
+    v = None if doc is None else doc.get(key)
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+    return float(v) if ok else None
+
+
+def resolve_nuisance(nu: dict[str, Any], side: dict | None) -> dict[str, Any]:
+    """``[nuisance]`` settings with "auto" and the unset prior widths resolved against a crossing's
+    ``run.json`` sidecar (None: none), as :class:`vbisi.identify.Nuisance` keywords.
+
+    ``offset = "auto"``: free when the sidecar states ``position_sigma_m`` (GPS positions), else
+    0. ``latency = "auto"``: free when it states ``latency_sigma_s`` (preprocessing measured the
+    receiver latency), else 0. Unset widths: ``position_sigma_m`` (else 0.5 m),
+    ``latency_sigma_s`` (else 0.2 s), ``speed_scale_sigma`` (else 0.02). Per crossing: a joint
+    fit calls it with each crossing's sidecar. An empty ``nu`` stays empty (no nuisances).
+    """
+    nu = dict(nu)
+    if not nu:
+        return nu
+    ps, ls, ss = (
+        _positive(side, "position_sigma_m"),
+        _positive(side, "latency_sigma_s"),
+        _positive(side, "speed_scale_sigma"),
+    )
+    if nu.get("offset") == "auto":
+        # GPS positions carry a bias the estimator must absorb; simulated positions are exact.
+        nu["offset"] = "free" if ps is not None else 0.0
+    if nu.get("latency") == "auto":
+        nu["latency"] = "free" if ls is not None else 0.0
+    defaults = {"offset_sigma": (ps, 0.5), "latency_sigma": (ls, 0.2), "speed_scale_sigma": (ss, 0.02)}
+    for key, (from_side, fallback) in defaults.items():
+        if nu.get(key) is None:
+            nu[key] = from_side if from_side is not None else fallback
+    return nu
+
+
 def run_identification(measurement, config, callback=None, *, start=None):
     """Identify one measured crossing with the settings of an identification file.
 
     ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
     ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
-    segment), else estimates them from the record; a free position offset without
-    ``offset_sigma`` takes the sidecar's ``position_sigma_m`` (else 0.5 m).
+    segment), else estimates them from the record; ``[nuisance]`` is resolved against the
+    sidecar by :func:`resolve_nuisance` (a free position offset without ``offset_sigma`` takes
+    its ``position_sigma_m``, a latency ``"auto"`` is free when it states ``latency_sigma_s``).
     """
     import time
 
@@ -285,22 +322,13 @@ def run_identification(measurement, config, callback=None, *, start=None):
     objective = make_objective(measurement, config)
     m = config.method
     nu = dict(getattr(config, "nuisance", None) or {})
-    side = (
-        read_sidecar(measurement)
-        if (m["noise_rms"] == "auto" or nu.get("offset") in ("free", "auto"))
-        else None
-    )
-    if nu.get("offset") == "auto":
-        # GPS positions carry a bias the estimator must absorb; simulated positions are exact.
-        gps = side is not None and isinstance(side.get("position_sigma_m"), (int, float))
-        nu["offset"] = "free" if gps else 0.0
+    wants = any(nu.get(k) in ("free", "auto") for k in ("offset", "latency", "speed_scale"))
+    side = read_sidecar(measurement) if (m["noise_rms"] == "auto" or wants) else None
     noise_auto = "auto"
     if side is not None and m["noise_rms"] == "auto":
         lv = sidecar_noise(side)
         noise_auto = "auto" if lv is None else lv
-    if nu and nu.get("offset_sigma") is None:
-        ps = None if side is None else side.get("position_sigma_m")
-        nu["offset_sigma"] = float(ps) if isinstance(ps, (int, float)) and ps > 0 else 0.5
+    nu = resolve_nuisance(nu, side)
     # One evaluation at the prior first: it compiles (first run) or loads the numba kernels,
     # so that the result's wall_s is the identification's own time; warmup_s is kept apart.
     t0 = time.perf_counter()
@@ -327,7 +355,7 @@ def run_identification(measurement, config, callback=None, *, start=None):
         if m["noise_rms"] is None
         else (noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
         callback=callback,
-        nuisance=Nuisance(**nu) if nu else None,
+        nuisance=Nuisance(**nu) if nu else None,  # (InputError on a bad value)
         frequency_measurement=None
         if getattr(config, "bridge_measurement", None) is None
         else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
