@@ -9,7 +9,8 @@ sessions, preprocessed here), f1 error and interval coverage with
   latency fixed at 0 / free under a 0.2 s prior.
 
 Usage: ``nice -n 10 python benchmarks/nuisance.py --root DIR [--sessions a,b,...]``. The raw
-sessions are generated (cached) under ``DIR/raw``; one process.
+sessions are generated (cached) under ``DIR/raw`` (or taken from ``--raw``, e.g. a robustness
+run's ``sessions/``); one process.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--root", type=Path, required=True)
     ap.add_argument("--sessions", default=",".join(DEFAULT))
     ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--raw", type=Path, help="generated sessions to reuse (default ROOT/raw)")
     args = ap.parse_args(argv)
     grid = {s.name: s for s in robustness.sessions()}
     chosen = [grid[n] for n in args.sessions.split(",")]
@@ -82,7 +84,7 @@ def main(argv=None) -> int:
         robustness._config = config
         try:
             for s in chosen:
-                _prepare(s, args.root / "raw", root, gps_latency)
+                _prepare(s, args.raw or args.root / "raw", root, gps_latency)
                 t0 = time.perf_counter()
                 row = robustness.identify_session(s, root)
                 row["variant"], row["wall"] = variant, time.perf_counter() - t0

@@ -46,6 +46,13 @@ def test_sidecar_holds_each_sensors_noise_at_its_own_rate(preprocessed):
     # 10 Hz fixes with 1.5 m error over a ~6 s cut: the mean's standard error is below the floor.
     assert doc["gps_fix_sigma_m"] == pytest.approx(1.5, rel=0.3)
     assert doc["position_sigma_m"] >= 0.25 and doc["gps_fixes"] > 30
+    # the GPS latency preprocessing measured (summary.json) and what is left of it
+    lat = json.loads((out / "summary.json").read_text())["gps"]["latency"]
+    assert doc["latency_s"] == lat["s"] and doc["latency_applied"] == lat.get("applied", False)
+    if lat.get("estimated"):
+        expect = lat["sigma_s"] if lat["applied"] else math.hypot(lat["sigma_s"], lat["measured_s"])
+        assert doc["latency_sigma_s"] == pytest.approx(max(expect, 0.03))
+    assert 1e-3 <= doc["speed_scale_sigma"] < 0.05
 
 
 def test_identify_auto_takes_the_sidecar_noise(preprocessed):
@@ -65,6 +72,12 @@ def test_identify_auto_takes_the_sidecar_noise(preprocessed):
     # offset = "auto" (the template's default): GPS positions, so the offset is estimated.
     off = r.extra["nuisance"]["offset_m"]
     assert not off.get("fixed") and off["std"] > 0
+    # latency = "auto": free (with the sidecar's prior) when preprocessing measured it
+    if "latency_sigma_s" in side:
+        lat = r.extra["nuisance"]["latency_s"]
+        assert lat["std"] > 0 and "offset_m" in lat["correlation"]
+    else:
+        assert "latency_s" not in r.extra["nuisance"]
 
 
 def test_auto_offset_is_fixed_for_a_run_without_gps_sidecar(preprocessed, tmp_path):

@@ -68,12 +68,16 @@ def test_nuisance_table_of_the_identification_file():
         "prior": {"d1": 2.0, "cs1": 1e4, "cs2": 1e4, "ks1": 1e5, "ks2": 1e5, "mu1": 500.0, "mu2": 500.0,
                   "ku1": 1e6, "ku2": 1e6, "rhoA": 1e4, "alpha": 0.5, "beta": 1e-3, "EI": 1e10},
     }  # fmt: skip
-    assert parse_identification(base).nuisance == {"offset": "auto", "offset_sigma": None}
+
+    def offset_keys(nu):
+        return {k: nu[k] for k in ("offset", "offset_sigma")}
+
+    assert offset_keys(parse_identification(base).nuisance) == {"offset": "auto", "offset_sigma": None}
     assert parse_identification({**base, "nuisance": {"offset": 0.2}}).nuisance["offset"] == 0.2
     cfg = parse_identification({**base, "nuisance": {"offset": "free", "offset_sigma": 0.3}})
-    assert cfg.nuisance == {"offset": "free", "offset_sigma": 0.3}
+    assert offset_keys(cfg.nuisance) == {"offset": "free", "offset_sigma": 0.3}
     assert cfg.to_dict()["nuisance"] == cfg.nuisance
-    for bad in ({"offset": "loose"}, {"offset_sigma": -1.0}, {"latency": 0.1}):
+    for bad in ({"offset": "loose"}, {"offset_sigma": -1.0}, {"lag": 0.1}):
         with pytest.raises(InputError) as e:
             parse_identification({**base, "nuisance": bad})
         assert "nuisance" in str(e.value)
@@ -99,10 +103,10 @@ def test_bridge_positions_undo_a_latency_and_a_speed_scale():
     measured = L / 2 + (mean - L / 2) / s + (lag - mean)
     got = bridge_positions(t, measured, L, offset=0.0, latency=tau, speed_scale=s)
     # Linear interpolation of a parabola sampled every 1 ms: error below a dt^2 / 8; the last
-    # tau is extrapolated with the end speed (error a tau^2 / 2 there).
+    # tau is extrapolated with the end speed (error s a tau^2 / 2 there, a = 0.8 m/s^2).
     inside = t <= t[-1] - tau
     assert np.max(np.abs(got[inside] - true[inside])) < 1e-6
-    assert np.max(np.abs(got - true)) < 0.4 * tau**2
+    assert np.max(np.abs(got - true)) < 1.01 * s * 0.4 * tau**2
     moved = bridge_positions(t, true, L, offset=0.3)
     assert np.array_equal(moved, true + 0.3)
 
