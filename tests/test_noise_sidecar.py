@@ -66,6 +66,7 @@ def test_identify_auto_takes_the_sidecar_noise(preprocessed):
     cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
     cfg.method["max_evaluations"] = 300
     cfg.method["optimizer"] = "least-squares"
+    cfg.nuisance["latency"] = "auto"
     r = run_identification(m, cfg)
     expect = [side["noise_rms"][c]["record_rate_value"] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")]
     assert r.extra["noise"]["noise_rms"] == pytest.approx(expect, rel=1e-12)

@@ -233,12 +233,14 @@ def test_resolve_nuisance_against_the_sidecar():
     from vbisi.workflows import resolve_nuisance
 
     side = {"position_sigma_m": 0.3, "latency_sigma_s": 0.025, "speed_scale_sigma": 0.002}
-    nu = resolve_nuisance(NUISANCE_DEFAULTS, side)
+    assert NUISANCE_DEFAULTS["latency"] == 0.0  # fixed unless asked for (docs/robustness.md)
+    auto = {**NUISANCE_DEFAULTS, "latency": "auto"}
+    nu = resolve_nuisance(auto, side)
     assert nu["offset"] == "free" and nu["latency"] == "free" and nu["speed_scale"] == 1.0
     assert (nu["offset_sigma"], nu["latency_sigma"], nu["speed_scale_sigma"]) == (0.3, 0.025, 0.002)
-    old = resolve_nuisance(NUISANCE_DEFAULTS, {"position_sigma_m": 0.3})  # a sidecar before latency
+    old = resolve_nuisance(auto, {"position_sigma_m": 0.3})  # a sidecar from before the latency
     assert old["offset"] == "free" and old["latency"] == 0.0
-    none = resolve_nuisance(NUISANCE_DEFAULTS, None)
+    none = resolve_nuisance(auto, None)
     assert none["offset"] == 0.0 and none["latency"] == 0.0 and none["latency_sigma"] == 0.2
     Nuisance(**nu), Nuisance(**old), Nuisance(**none)
 

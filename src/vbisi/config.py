@@ -543,7 +543,7 @@ PRIOR_KEYS = (
 NUISANCE_DEFAULTS: dict[str, Any] = {
     "offset": "auto",
     "offset_sigma": None,
-    "latency": "auto",
+    "latency": 0.0,
     "latency_sigma": None,
     "speed_scale": 1.0,
     "speed_scale_sigma": None,
@@ -552,10 +552,11 @@ NUISANCE_DEFAULTS: dict[str, Any] = {
 positions come from GPS (a ``run.json`` sidecar of ``vbisi preprocess`` states their uncertainty) and
 fixes it at 0 otherwise (simulated runs have exact positions); ``"free"`` always estimates it, a number
 fixes it. A free offset's prior width is ``offset_sigma`` or, when None, the crossing's ``run.json``
-position uncertainty, else 0.5 m. ``latency = "auto"`` (s) estimates the GPS latency that preprocessing
-left when the sidecar states its uncertainty (``latency_sigma_s``) and fixes it at 0 otherwise;
-``latency_sigma`` defaults to that, else 0.2 s. ``speed_scale`` (default 1, fixed) can be ``"free"``
-with ``speed_scale_sigma`` (default the sidecar's ``speed_scale_sigma``, else 0.02)."""
+position uncertainty, else 0.5 m. ``latency`` (s) defaults to 0 (fixed: on preprocessed sessions, whose
+track the axle delays already register, freeing it did not improve f1; docs/robustness.md);
+``"auto"`` estimates it when the sidecar states its uncertainty (``latency_sigma_s``) and fixes it at 0
+otherwise; ``latency_sigma`` defaults to that, else 0.2 s. ``speed_scale`` (default 1, fixed) can be
+``"free"`` with ``speed_scale_sigma`` (default the sidecar's ``speed_scale_sigma``, else 0.02)."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
     "optimizer": "robust",
@@ -858,8 +859,8 @@ lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables eith
 offset = "auto"              # m, common along-track offset of both axles (GPS bias): "free" estimates it,
                              # "auto" estimates it for GPS positions (a preprocess run.json), else 0
 # offset_sigma = 0.5         # m, its prior sd when free (default: run.json's position_sigma_m, else 0.5)
-latency = "auto"             # s, GPS fixes stamped this late: "free", "auto" (free when run.json states
-                             # latency_sigma_s, else 0) or a number
+latency = 0.0                # s, GPS fixes stamped this late: a number (fixed), "free", or "auto" (free
+                             # when run.json states latency_sigma_s, else 0)
 # latency_sigma = 0.2        # s, its prior sd when free (default: run.json's latency_sigma_s, else 0.2)
 speed_scale = 1.0            # distance-travelled scale about mid-span: a number (fixed) or "free"
 # speed_scale_sigma = 0.02   # its prior sd when free (default: run.json's speed_scale_sigma, else 0.02)
