@@ -391,3 +391,36 @@ def test_report_states_the_fit_check_and_the_position_offset(identified, tmp_pat
     assert "consistent</span> the residual is what the noise explains" in ok and "Position offset" not in ok
     none = build_report(_copy_result(identified["out"], tmp_path / "none", fit_quality=None))
     assert "not checked (no noise level)" in none
+
+
+def test_true_road_aligned_like_the_estimate_when_braking(tmp_path):
+    """At variable speed the estimate also loses powers of the axle's time t1(x), which are
+    not polynomials in x: the truth drawn against it must lose the same span (else the two
+    differ by that projection of the true road)."""
+    text = resources.files("vbisi").joinpath("presets", "paper.toml").read_text("utf-8")
+    doc = tomllib.loads(text)
+    doc["run"]["speed"] = [12.0, 12.0, 8.0]
+    doc["run"]["speed_at"] = [-20.0, 0.0, 30.0]
+    scenario = parse_scenario(doc, "braking")
+    sim = tmp_path / "sim"
+    sim.mkdir()
+    write_crossing(sim, simulate_scenario(scenario))
+    id_doc = tomllib.loads(identification_template(scenario.vehicle, scenario.beam))
+    id_doc["method"]["max_evaluations"] = 200
+    config = parse_identification(id_doc, "test-identification")
+    result = run_identification(read_measurement(sim / "run.csv"), config)
+    out = tmp_path / "id"
+    out.mkdir()
+    write_identification(out, result, config, str(sim / "run.csv"))
+    inp = _load(out, None, None, None)
+    xs, rt = _true_front_road(inp)
+    scale = np.ptp(rt)
+    assert scale > 1e-3
+    assert np.max(np.abs(rt - inp.road["R1"])) < 1e-3 * scale
+    # the polynomial-in-x trend alone leaves a visible difference on this run
+    from vbisi.signals import detrend
+
+    x1 = inp.run["x1"]
+    order = np.argsort(x1)
+    old = detrend(np.interp(xs, x1[order], inp.run["r1"][order]), 1)
+    assert np.max(np.abs(old - inp.road["R1"])) > 10 * np.max(np.abs(rt - inp.road["R1"]))

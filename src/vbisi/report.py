@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
-from vbisi.signals import detrend
+from vbisi.signals import detrend, trend_basis
 
 __all__ = ["IRI_SEGMENT_M", "SECTIONS", "build_report", "write_report"]
 
@@ -475,8 +475,16 @@ def _true_front_road(inp: _Inputs) -> tuple[np.ndarray, np.ndarray] | None:
     order = np.argsort(x1)
     xs = x[on]
     rt = np.interp(xs, x1[order], r1[order])
-    rt = detrend(rt, min(_detrend_degree(inp), xs.size - 1))  # the estimate's grid is uniform
-    return xs, rt
+    deg = min(_detrend_degree(inp), xs.size - 1)
+    if deg == 0 or "t" not in run:
+        return xs, detrend(rt, deg)  # the estimate's grid is uniform
+    # The estimate loses polynomials in x and in the axle's own time t1(x) (they differ at
+    # variable speed, Objective.road_trend_basis): remove the same span from the truth.
+    t = run["t"]
+    tau = (t - 0.5 * (t[0] + t[-1])) / (0.5 * (t[-1] - t[0]))
+    tau_x = np.interp(xs, x1[order], tau[order])
+    Q = trend_basis(xs.size, deg, np.column_stack([tau_x**k for k in range(1, deg + 1)]))
+    return xs, rt - Q @ (Q.T @ rt)
 
 
 def _true_value(name: str, truth: Mapping[str, Any] | None) -> float:
