@@ -283,3 +283,19 @@ def test_bad_nuisance_values_exit_2_with_one_line(sim_dir, tmp_path, capsys, lin
     assert expect in err and str(cfg) in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+def test_summary_line_names_each_free_nuisance():
+    from types import SimpleNamespace
+
+    from vbisi.cli import _fit_line
+
+    nuis = {
+        "offset_m": {"value": -0.12, "std": 0.05, "ci95": [-0.218, -0.022]},
+        "latency_s": {"value": 0.031, "std": 0.01, "ci95": [0.0114, 0.0506]},
+        "speed_scale": {"value": 1.0, "std": 0.0, "fixed": True},
+    }
+    line = _fit_line(SimpleNamespace(extra={"fit": None, "nuisance": nuis}))
+    assert "position offset -0.120 m (+- 0.098)" in line
+    assert "GPS latency +0.031 s (+- 0.020)" in line
+    assert "speed scale" not in line  # fixed: nothing estimated
