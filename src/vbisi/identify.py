@@ -489,15 +489,6 @@ def identify(
         if noise_rms != "auto":
             raise InputError(f"must be 'auto' or four numbers, got {noise_rms!r}", field="method.noise_rms")
         noise_rms = estimate_noise_rms(objective.measurement.acc, objective.dt)
-    noise = (
-        NoiseModel(np.zeros(4), 0.0, 0.0, 0)
-        if noise_rms is None
-        else propagated_noise(
-            objective, prior, noise_rms, np.random.default_rng(rng.integers(2**32)), noise_samples
-        )
-    )
-    s2 = noise.s2
-    freq = _check_frequency_measurement(frequency_measurement, s2)
     nuisance = Nuisance() if nuisance is None else nuisance
     if nuisance_method not in NUISANCE_METHODS:
         raise InputError(f"must be one of {', '.join(NUISANCE_METHODS)}", field="nuisance_method")
@@ -506,6 +497,20 @@ def identify(
     road = nuisance.road()
     if nuisance.moves():  # fixed values applied; the free ones start at their prior means
         objective = nuisance_objective(measured, nuisance.values(), road)
+    # (on the grid the residual will have: a latency or scale's shorter one)
+    noise = (
+        NoiseModel(np.zeros(4), 0.0, 0.0, 0)
+        if noise_rms is None
+        else propagated_noise(
+            objective if road else measured,
+            prior,
+            noise_rms,
+            np.random.default_rng(rng.integers(2**32)),
+            noise_samples,
+        )
+    )
+    s2 = noise.s2
+    freq = _check_frequency_measurement(frequency_measurement, s2)
     counter = _Counter(objective, callback)
     extra: dict[str, Any] = {}
     kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
