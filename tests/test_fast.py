@@ -340,17 +340,23 @@ def test_parts_give_the_kalman_objective(clean):
         fast.input_part(np.zeros((3, 2)))
 
 
-def test_equals_independent_reference(clean):
-    """The slow per-step reference (full FE matrices, no modes) with the same interpolation."""
+@pytest.mark.parametrize("bridge", ["exact", "newmark"])
+def test_equals_independent_reference(clean, bridge):
+    """The slow per-step reference (full FE matrices, no modes) with the same interpolation.
+
+    ``exact``: the reference steps the whole FE system by its matrix exponential (no modes);
+    ``newmark``: by a Newmark step on the assembled matrices. Both ~4e-12 apart observed.
+    """
     from vbisi._reference import ReferenceObjective
 
     meas, known, truth = clean
-    obj = Objective(meas, known, highpass_hz=2.0, lowpass_per_m=3.0, backend="numpy")
+    obj = Objective(meas, known, highpass_hz=2.0, lowpass_per_m=3.0, backend="numpy", bridge_integration=bridge)
     fast = FastResidual(obj)
-    ref = ReferenceObjective(meas, known, 2.0, 3.0, interpolation="lagrange6")
+    ref = ReferenceObjective(meas, known, 2.0, 3.0, interpolation="lagrange6", bridge=bridge)
     theta = truth * np.random.default_rng(8).uniform(0.9, 1.1, truth.size)
     expected = ref.residual(theta)
     assert np.abs(fast.residual(theta) - expected).max() <= 1e-8 * np.abs(expected).max()
+    assert np.abs(obj.residual(theta) - expected).max() <= 1e-8 * np.abs(expected).max()
     bad = truth.copy()
     bad[0] = known.D
     assert np.all(np.isinf(ref.residual(bad)))

@@ -74,9 +74,10 @@ def moving_force_series(x, t, P, v, length, EI, rhoA, n_terms=400):
 def test_moving_force_matches_modal_series():
     """40 elements, dt = 1e-4 s: mid-span deflection within 2e-4 of the peak.
 
-    Error budget: FE frequency error of mode 1 ~3e-8 (test_bridge); Newmark's period
-    elongation (w1 dt)^2 / 12 ~ 5e-8 per radian of phase; the modal series truncated at 400
-    terms ~1e-9. Observed: 2.0e-5 of peak (5.8e-4 at dt = 1e-3, falling as dt^2 at first).
+    Error budget: FE frequency error of mode 1 ~3e-8 (test_bridge); the exact modal recurrence
+    (the default) adds no period error, only the linear interpolation of the modal force
+    between samples; the modal series truncated at 400 terms ~1e-9. Observed: 2.4e-6 of peak,
+    the same at dt = 1e-3 (Newmark: 2.0e-5 here, 5.8e-4 at dt = 1e-3).
     """
     L, EI, rhoA = 25.0, 3.5e10 * 1.3901, 18358.0
     v, P, dt = 25.0, -1.0e5, 1e-4
@@ -94,15 +95,40 @@ def test_moving_force_matches_modal_series():
     assert np.max(np.abs(under_load[:, 0] - exact_under)) < 2e-4 * peak
 
 
+def test_moving_force_exact_recurrence_does_not_depend_on_dt():
+    """The exact recurrence at dt = 1e-3 equals itself at dt = 1e-4 to far below Newmark's error.
+
+    What is left against the series is the FE model's own error (the same at any step), so
+    the coarse and the fine step agree to a small fraction of Newmark's 1 ms period error,
+    whose deflection error at 1 ms is ~ (w1 dt)^2 / 12 rad of phase on the dynamic part.
+    """
+    L, EI, rhoA, v, P = 25.0, 3.5e10 * 1.3901, 18358.0, 25.0, -1.0e5
+    modes = modal_basis(Beam(L, 40, EI, rhoA))
+    mid = modes.at(np.array([L / 2]))[0]
+    runs = {}
+    for method, dt in (("exact", 1e-3), ("exact", 1e-4), ("newmark", 1e-3)):
+        n = round(L / v / dt) + 1
+        t = np.arange(n) * dt
+        q, _ = bridge_modal_response(modes, (v * t)[:, None], np.full((n, 1), P), dt, method=method)
+        runs[method, dt] = (t, q.x @ mid)
+    t, coarse = runs["exact", 1e-3]
+    fine = runs["exact", 1e-4][1][::10]
+    newmark = runs["newmark", 1e-3][1]
+    exact = moving_force_series(L / 2, t, P, v, L, EI, rhoA)
+    peak = np.max(np.abs(exact))
+    assert np.max(np.abs(coarse - exact)) < 2e-4 * peak
+    assert np.max(np.abs(coarse - fine)) < 0.01 * np.max(np.abs(newmark - exact))
+
+
 def test_moving_force_error_shrinks_with_dt():
-    """The same comparison at dt = 1e-3 is ~10x worse than at 2e-4 (Newmark is 2nd order)."""
+    """Newmark (2nd order): the comparison at dt = 1e-3 is ~10x worse than at 2e-4."""
     L, EI, rhoA, v, P = 25.0, 3.5e10 * 1.3901, 18358.0, 25.0, -1.0e5
     modes = modal_basis(Beam(L, 20, EI, rhoA))
     errs = []
     for dt in (1e-3, 2e-4):
         n = round(L / v / dt) + 1
         t = np.arange(n) * dt
-        q, _ = bridge_modal_response(modes, (v * t)[:, None], np.full((n, 1), P), dt)
+        q, _ = bridge_modal_response(modes, (v * t)[:, None], np.full((n, 1), P), dt, method="newmark")
         y_mid = q.x @ modes.at(np.array([L / 2]))[0]
         exact = moving_force_series(L / 2, t, P, v, L, EI, rhoA)
         errs.append(np.max(np.abs(y_mid - exact)) / np.max(np.abs(exact)))
@@ -130,6 +156,10 @@ def _load_curve(name: str):
 
 
 def _vbi2d_run(case: str, road_rate: str):
+    """VBI-2D's cases as VBI-2D integrates them: its numerical and its analytical solutions both
+    step the bridge by average-acceleration Newmark at 1 ms, so the bridge here does too (its
+    period error is part of the peer data; the exact recurrence is 4e-4 .. 5.8e-4 of peak
+    off them, the size of that error)."""
     ramp, c, acc = VBI_CASES[case]
     t_ref, _ = _load_curve(f"Analytical_{case}")
     vehicle = vehicle_matrices(SprungMass(5750.0, 1595e3, c), gravity=9.81)
@@ -147,7 +177,9 @@ def _vbi2d_run(case: str, road_rate: str):
         )
     else:
         road = RoadProfile(np.array([-1.0, VBI_L + 5]), np.zeros(2), interpolation="linear")
-    return simulate(vehicle, VBI_BEAM, road, path, road_rate=road_rate, tol=1e-10)
+    return simulate(
+        vehicle, VBI_BEAM, road, path, road_rate=road_rate, tol=1e-10, bridge_integration="newmark"
+    )
 
 
 # Observed max |difference| / peak (road_rate="backward"):
@@ -375,9 +407,10 @@ def _monolithic(vm, beam: Beam, road: RoadProfile, path: Path, gamma=0.5, beta=0
     return z, zdd, y
 
 
-def test_fixed_point_is_the_monolithic_newmark_solution(paper_run):
-    """The converged iteration equals an independent monolithic solver of the coupled system."""
-    vm, road, path, res = paper_run
+def test_fixed_point_is_the_monolithic_newmark_solution():
+    """With a Newmark bridge the converged iteration equals an independent monolithic solver."""
+    vm, road, path = _paper_case()
+    res = simulate(vm, PAPER_BEAM, road, path, tol=1e-12, bridge_integration="newmark")
     z, zdd, y = _monolithic(vm, PAPER_BEAM, road, path)
     for name, mine, ref in (("z", res.z, z), ("zdd", res.zdd, zdd), ("y", res.nodal_displacements(), y)):
         err = np.max(np.abs(mine - ref)) / np.max(np.abs(ref))
@@ -393,7 +426,7 @@ def test_truck_with_inertia_and_varying_EI_matches_monolithic():
     vm = half_car(vehicle)
     path = constant_speed_path(15.0, 1e-3, -1.0, 22.0, vehicle.wheelbase)
     road = _sine_road(-1.0 - vehicle.wheelbase - 1.0, float(path.x[-1]) + 1.0)
-    res = simulate(vm, beam, road, path, tol=1e-12)
+    res = simulate(vm, beam, road, path, tol=1e-12, bridge_integration="newmark")
     z, zdd, y = _monolithic(vm, beam, road, path)
     assert np.max(np.abs(res.z - z)) / np.max(np.abs(z)) < 1e-9
     assert np.max(np.abs(res.zdd - zdd)) / np.max(np.abs(zdd)) < 1e-9

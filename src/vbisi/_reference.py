@@ -4,8 +4,10 @@ This is the straightforward implementation, written independently of :mod:`vbisi
 and :mod:`vbisi.fast`: one Python loop over the time steps that integrates the measured
 accelerations, forms the direct input profile (rows 3-4 of Eq. 1) and the axle forces (the
 half car's momentum balance, Eq. 25), and advances the *full* finite-element bridge (consistent
-mass, Rayleigh damping, Hermite shape functions, Eqs. 8-26) by one Newmark step (average
-acceleration, Eqs. 47-53) on the assembled matrices. The road under each axle is resampled
+mass, Rayleigh damping, Hermite shape functions, Eqs. 8-26) by one step on the assembled
+matrices: the exact state transition for nodal forces linear between samples (``bridge="exact"``,
+from the matrix exponential of the whole system, no modes) or one Newmark step (average
+acceleration, Eqs. 47-53, ``bridge="newmark"``). The road under each axle is resampled
 onto the common grid by *linear* interpolation (or, with ``interpolation="lagrange6"``, by the
 objective's 6-point operator), and the result filtered by the same
 :class:`vbisi.signals.ResidualFilter` as the objective.
@@ -39,6 +41,32 @@ def _hermite(xi: float, l: float) -> np.ndarray:
     )
 
 
+def _exact_transition(M, C, K, dt):
+    """``(Phi, G0, G1)``: ``[y; v]_k = Phi [y; v]_{k-1} + G0 F_{k-1} + G1 F_k`` exactly.
+
+    For ``M y'' + C y' + K y = F`` with F linear between samples: the matrix exponential of the
+    system augmented with its load ``[y, v, M^-1 F, d/dt M^-1 F]`` over one step, taken with
+    the displacements scaled by ``s = max(sqrt(max eig(M^-1 K)), 1/dt)`` and the load rate by
+    ``dt`` so that every block is of order one or below.
+    """
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    s = max(float(np.sqrt(np.max(scipy.linalg.eigvalsh(K, M)))), 1.0 / dt)
+    T = np.zeros((4 * n, 4 * n))
+    eye = np.eye(n)
+    T[:n, n : 2 * n] = s * dt * eye
+    T[n : 2 * n, :n] = -(Minv @ K) * dt / s
+    T[n : 2 * n, n : 2 * n] = -(Minv @ C) * dt
+    T[n : 2 * n, 2 * n : 3 * n] = dt * eye
+    T[2 * n : 3 * n, 3 * n :] = eye
+    # back to the unscaled variables: exp(E dt) = D^-1 exp(T) D with D = diag(s, 1, 1, dt)
+    d = np.concatenate([np.full(n, s), np.ones(n), np.ones(n), np.full(n, dt)])
+    E = (scipy.linalg.expm(T) / d[:, None]) * d[None, :]
+    Phi = E[: 2 * n, : 2 * n]
+    P, Q = E[: 2 * n, 2 * n : 3 * n], E[: 2 * n, 3 * n :] / dt
+    return Phi, (P - Q) @ Minv, Q @ Minv
+
+
 class ReferenceObjective:
     """The plain per-step reference of ``Objective(input="direct").residual`` (slow).
 
@@ -54,6 +82,8 @@ class ReferenceObjective:
         m/s^2.
     interpolation : {"linear", "lagrange6"}
         Resampling of the road under each axle onto the grid.
+    bridge : {"exact", "newmark"}
+        Time stepping of the bridge (the objective's ``bridge_integration``).
     """
 
     def __init__(
@@ -65,9 +95,13 @@ class ReferenceObjective:
         detrend_degree: int | None = 1,
         gravity: float = GRAVITY,
         interpolation: str = "linear",
+        bridge: str = "exact",
     ):
         if interpolation not in ("linear", "lagrange6"):
             raise ValueError(f"interpolation must be 'linear' or 'lagrange6', got {interpolation!r}")
+        if bridge not in ("exact", "newmark"):
+            raise ValueError(f"bridge must be 'exact' or 'newmark', got {bridge!r}")
+        self.bridge = bridge
         self.interpolation = interpolation
         self.t = np.asarray(measurement.t, dtype=float)
         self.x = np.asarray(measurement.x, dtype=float)
@@ -164,6 +198,9 @@ class ReferenceObjective:
         gam, bet = 0.5, 0.25
         lu = scipy.linalg.lu_factor(Mb + gam * dt * Cb + bet * dt * dt * Kb)
         n = free.size
+        if self.bridge == "exact":
+            Phi, G0, G1 = _exact_transition(Mb, Cb, Kb, dt)
+            f_prev = np.zeros(n)
         y = np.zeros(n)
         v = np.zeros(n)
         a = np.zeros(n)
@@ -197,7 +234,12 @@ class ReferenceObjective:
                 dofs, N = load_rows(self.x[step, i])
                 rows.append((dofs, N))
                 force[dofs] += N * -(weight[i] + body[i] + mu[i] * acc[2 + i])
-            if step == 0:
+            if self.bridge == "exact":
+                if step > 0:
+                    state = Phi @ np.concatenate([y, v]) + G0 @ f_prev + G1 @ force
+                    y, v = state[:n], state[n:]
+                f_prev = force
+            elif step == 0:
                 a = np.linalg.solve(Mb, force - Cb @ v - Kb @ y)
             else:
                 yp = y + dt * v + dt * dt * (0.5 - bet) * a

@@ -585,7 +585,8 @@ def _part_times(fast, steady: Objective, theta: np.ndarray, repeats: int) -> lis
     width = {16: F._W16, 32: F._W32}.get(n_pad, ())
     w2, cm, phi, _ = F._modes(theta, ne, n_pad, dof_map, l3, ml, ke, me)
     veh = F._contact(theta, mass, wheelbase, inertia, gravity)
-    geometry = (phi, w2, cm, dt, acc, veh, e0, N0, e1, N1, dofs, k0, k1)
+    coef = F.modal_coefficients(w2, cm, dt, c[30])
+    geometry = (phi, coef, acc, veh, e0, N0, e1, N1, dofs, k0, k1)
 
     def profile():
         return F._bridge_profile(*geometry, width) if width else F._bridge_profile_any(*geometry)

@@ -55,7 +55,7 @@ def _json_out(args, doc) -> None:
 #: The compiled kernels each command calls first (for the first-run message). Named one by one:
 #: a direct-input run never compiles the Kalman kernels, nor the bridge part for other mode
 #: counts, so whole modules would read "cold" on every run.
-_SIMULATE_KERNELS = ("vbisi.newmark:_modal_kernel", "vbisi.newmark:_dense_kernel")
+_SIMULATE_KERNELS = ("vbisi.newmark:_recurrence_kernel", "vbisi.newmark:_dense_kernel")
 _IDENTIFY_KERNELS = ("vbisi.fast:_residual_one", "vbisi.fast:_bridge_rows")
 
 

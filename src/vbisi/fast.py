@@ -10,9 +10,11 @@ theta-dependent step inside one numba kernel:
    as ``M = L L^T``, ``eigh(L^-1 K L^-T)``, ``Phi = L^-T Y`` (mass-normalised) by LAPACK's
    ``dsygvd``, the routine and library :func:`scipy.linalg.eigh` uses, so that the modes are
    those of :func:`vbisi.bridge.modal_basis` bit for bit;
-4. modal forces from the shape-function values at the axles (Eq. 26) and the modal Newmark
-   recursion of :func:`vbisi.newmark.newmark_modal` (same arithmetic), fused per time step
-   with the bridge profile under each axle ``N(x_i) . y`` (Eq. 24);
+4. modal forces from the shape-function values at the axles (Eq. 26) and the modal
+   recursion of the objective's bridge integration (:func:`vbisi.newmark.exact_modal` by
+   default, :func:`vbisi.newmark.newmark_modal` with ``bridge_integration="newmark"``: the
+   same one-step coefficients, :func:`vbisi.newmark.modal_coefficients`), fused per time
+   step with the bridge profile under each axle ``N(x_i) . y`` (Eq. 24);
 5. the profile interpolated onto the common grid (the objective's sparse 6-point Lagrange
    weights), the polynomial trend removed and the zero-phase Butterworth filter of
    :func:`scipy.signal.sosfiltfilt` applied (odd padding of its default length, the initial
@@ -52,6 +54,7 @@ from vbisi._compile import ensure_writable_cache
 from vbisi._stack import stack_empty
 from vbisi.bridge import _free_dofs, shape_values
 from vbisi.errors import InputError
+from vbisi.newmark import modal_coefficients
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 
@@ -279,29 +282,25 @@ def _element_shapes(phi, dof_table, e, n, R0, R1, R2, R3):  # pragma: no cover -
 # fmt: off
 @numba.njit(fastmath=_FM, inline="always")
 def _profile_steps(
-    phi, w2, cm, dt, acc, veh, axles, k_start, k_stop, n, p0, p1,
-    C0, C1, C2, X, V, A, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+    phi, acc, veh, axles, k_start, k_stop, n, p0, p1,
+    K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
 ):  # pragma: no cover - compiled
     """The time loop of :func:`_bridge_profile` on caller-provided work vectors of length n.
 
-    ``axles = (elem0, N0, elem1, N1, dof_table)``; ``C*``: per-mode constants, ``X, V, A``:
-    modal state, ``R0j, R1j``: mode shapes at DOF j of the element under axle 0 and 1,
-    ``T0, T1``: per-mode terms of the profile. (At most 30 arguments: numba inlines no more.)
+    ``axles = (elem0, N0, elem1, N1, dof_table)``; ``K``: the eight per-mode coefficient
+    vectors of the one-step recurrence (:func:`vbisi.newmark.modal_coefficients`), ``X, V``:
+    modal state, ``F``: the previous step's modal force, ``R0j, R1j``: mode shapes at DOF j
+    of the element under axle 0 and 1, ``T0, T1``: per-mode terms of the profile. (At most 30
+    arguments: numba inlines no more.)
     """
     # fmt: on
     elem0, N0, elem1, N1, dof_table = axles
     w00, w01, w10, w11, st0, st1, mu1, mu2 = veh
-    c1 = dt * dt * (0.5 - 0.25)
-    c2 = dt * (1.0 - 0.5)
-    c3 = 0.25 * dt * dt
-    c4 = 0.5 * dt
+    K0, K1, K2, K3, K4, K5, K6, K7 = K
     for i in range(n):
-        C0[i] = cm[i]
-        C1[i] = w2[i]
-        C2[i] = 1.0 / (1.0 + c4 * cm[i] + c3 * w2[i])
         X[i] = 0.0
         V[i] = 0.0
-        A[i] = 0.0
+        F[i] = 0.0
     last0 = -1
     last1 = -1
     for k in range(k_start, k_stop):
@@ -316,11 +315,11 @@ def _profile_steps(
         m0, m1, m2, m3 = N0[k, 0], N0[k, 1], N0[k, 2], N0[k, 3]
         q0, q1, q2, q3 = N1[k, 0], N1[k, 1], N1[k, 2], N1[k, 3]
         if k == k_start:
-            # At rest before: the initial acceleration is the modal force (qdd0 = f0).
+            # At rest before: only the modal force of this step is needed.
             for i in range(n):
                 A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
                 A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
-                A[i] = A0 * V0 + A1 * V1
+                F[i] = A0 * V0 + A1 * V1
             continue
         for i in range(n):
             A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
@@ -328,14 +327,11 @@ def _profile_steps(
             f = A0 * V0 + A1 * V1
             xo = X[i]
             vo = V[i]
-            ao = A[i]
-            xp = xo + dt * vo + c1 * ao
-            vp = vo + c2 * ao
-            ai = (f - C0[i] * vp - C1[i] * xp) * C2[i]
-            xi = xp + c3 * ai
+            fo = F[i]
+            xi = K0[i] * xo + K1[i] * vo + K4[i] * fo + K5[i] * f
+            V[i] = K2[i] * xo + K3[i] * vo + K6[i] * fo + K7[i] * f
             X[i] = xi
-            V[i] = vp + c4 * ai
-            A[i] = ai
+            F[i] = f
             T0[i] = A0 * xi
             T1[i] = A1 * xi
         s0 = 0.0
@@ -349,16 +345,19 @@ def _profile_steps(
 
 @numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile(
-    phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
+    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
 ):  # pragma: no cover - compiled
-    """Modal Newmark under the measured axle forces; the bridge profile under each axle.
+    """The modal bridge response under the measured axle forces; the profile under each axle.
 
     ``phi`` (n_dof + 1, n) holds the mode shapes per free DOF (last row zero), padded with
-    zero modes to a vector-friendly ``n``; ``veh`` holds the contact coefficients. The
-    recursion is :func:`vbisi.newmark._modal_kernel`'s, per mode and step. ``width`` is a
-    tuple of length ``n``: a compile-time mode count, so that the per-step mode loops compile
-    to straight vector code and the work vectors live on the stack, where LLVM knows they
-    alias nothing (~11 % faster than on the heap); :func:`_bridge_profile_any` takes any n.
+    zero modes to a vector-friendly ``n``; ``coef`` (8, n) the one-step recurrence of each
+    mode (:func:`vbisi.newmark.modal_coefficients`, the arithmetic of
+    :func:`vbisi.newmark.exact_modal` or, with Newmark's coefficients, of
+    :func:`vbisi.newmark.newmark_modal` to rounding); ``veh`` holds the contact coefficients.
+    ``width`` is a tuple of length ``n``: a compile-time mode count, so that the per-step mode
+    loops compile to straight vector code and the work vectors live on the stack, where LLVM
+    knows they alias nothing (~11 % faster than on the heap); :func:`_bridge_profile_any`
+    takes any n.
     """
     n = len(width)
     n_steps = acc.shape[0]
@@ -367,36 +366,42 @@ def _bridge_profile(
     if k_stop <= k_start:
         return p0, p1
     w, f8 = len(width), np.float64
-    C0, C1, C2 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
-    X, V, A = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
+    K0, K1, K2, K3 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
+    K4, K5, K6, K7 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
+    for i in range(n):
+        K0[i], K1[i], K2[i], K3[i] = coef[0, i], coef[1, i], coef[2, i], coef[3, i]
+        K4[i], K5[i], K6[i], K7[i] = coef[4, i], coef[5, i], coef[6, i], coef[7, i]
+    X, V, F = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
     R00, R01, R02, R03 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
     R10, R11, R12, R13 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
     T0, T1 = stack_empty(w, f8), stack_empty(w, f8)
     _profile_steps(
-        phi, w2, cm, dt, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
-        C0, C1, C2, X, V, A, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+        phi, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
+        (K0, K1, K2, K3, K4, K5, K6, K7), X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
     )  # fmt: skip
     return p0, p1
 
 
 @numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile_any(
-    phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
+    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
 ):  # pragma: no cover - compiled
     """:func:`_bridge_profile` for a mode count known only at run time (heap work vectors)."""
-    n = w2.size
+    n = coef.shape[1]
     n_steps = acc.shape[0]
     p0 = np.zeros(n_steps)
     p1 = np.zeros(n_steps)
     if k_stop <= k_start:
         return p0, p1
     # Rows of a few 2-D blocks: fewer base pointers for the loop vectoriser's alias checks.
-    C, S, T = np.empty((3, n)), np.empty((3, n)), np.empty((2, n))
+    C = np.empty((8, n))
+    C[:, :] = coef
+    S, T = np.empty((3, n)), np.empty((2, n))
     R0, R1 = np.empty((4, n)), np.empty((4, n))
     _profile_steps(
-        phi, w2, cm, dt, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
-        C[0], C[1], C[2], S[0], S[1], S[2], R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3],
-        T[0], T[1],
+        phi, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
+        (C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7]), S[0], S[1], S[2],
+        R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3], T[0], T[1],
     )  # fmt: skip
     return p0, p1
 
@@ -494,20 +499,21 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
     """``F(A0 @ p0 - A1 @ p1)`` into ``out`` (m,); False (and ``out`` untouched) if infeasible."""
     (total_mass, wheelbase, inertia_factor, gravity, dt, n_elements, n_pad, dof_map, l3, ml,
      ke_pat, me_pat, acc, elem0, N0, elem1, N1, dof_table, k_start, k_stop, start0, W0,
-     start1, W1, _ut0, _ut1, QT, sos, gain, edge) = c  # fmt: skip
+     start1, W1, _ut0, _ut1, QT, sos, gain, edge, exact) = c  # fmt: skip
     if not _feasible(theta, total_mass, wheelbase):
         return False
     w2, cm, phi, info = _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat)
     if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
         return False
     veh = _contact(theta, total_mass, wheelbase, inertia_factor, gravity)
+    coef = modal_coefficients(w2, cm, dt, exact)
     if len(width):
         p0, p1 = _bridge_profile(
-            phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
+            phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
         )
     else:
         p0, p1 = _bridge_profile_any(
-            phi, w2, cm, dt, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
+            phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
         )
     _interp_diff(start0, W0, p0, start1, W1, p1, out)
     _detrend_inplace(QT, out)
@@ -821,6 +827,7 @@ class FastResidual:
             np.ascontiguousarray(sos, dtype=float),
             np.ascontiguousarray(gain, dtype=float),
             int(edge),
+            bool(objective.bridge_integration == "exact"),  # last: the bridge's integration
         )
         # Columns a bridge part depends on: d1, mu1, mu2 (contact forces) and the beam.
         self._bridge_columns = np.array([0, 5, 6, *range(9, self.n_params)], dtype=np.int64)

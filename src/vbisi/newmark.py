@@ -9,6 +9,14 @@ Step ``k-1 -> k`` for ``M a + C v + K x = f`` (the correction of Eq. 49, docs/me
 
 Two implementations of that one step: :func:`newmark_reference` (plain NumPy, the definition) and
 the compiled kernels used by default (dense and modal); tests hold them equal to 1e-12.
+
+Average-acceleration Newmark has no amplitude error but a period error: a mode of circular
+frequency ``w`` oscillates at ``(2/dt) arctan(w dt/2)``, ``(w dt)^2/12`` slow (1.1e-3 at
+18.6 Hz and 1 ms). :func:`exact_modal` integrates decoupled modes without it: the exact
+state transition of each damped modal oscillator over one sample step for a load that is
+linear between samples (Nigam and Jennings' recurrence, here from the matrix exponential of
+the oscillator augmented with its load), so its only error is that of the linear load
+between samples. It is the identification model's bridge integration (:func:`modal_response`).
 """
 
 from __future__ import annotations
@@ -24,6 +32,9 @@ ensure_writable_cache()  # before the kernels: numba needs a writable cache fold
 
 GAMMA = 0.5
 BETA = 0.25
+
+MODAL_METHODS = ("exact", "newmark")
+"""Modal integrations of :func:`modal_response`: the exact recurrence, or Newmark-beta."""
 
 
 @dataclass(frozen=True)
@@ -222,6 +233,194 @@ def newmark_modal(
     qdd[0] = f[0] - cm * qd[0] - w2 * q[0]
     _modal_kernel(w2, cm, f, float(dt), float(gamma), float(beta), q, qd, qdd)
     return Response(q, qd, qdd)
+
+
+# ---------------------------------------------------------------------------------------------
+# Exact modal recurrence (piecewise-linear load)
+# ---------------------------------------------------------------------------------------------
+
+_TAYLOR_ORDER = 14
+"""Terms of the Taylor series of the scaled exponential (its norm is at most 1/4: error < 1e-18)."""
+
+
+@numba.njit(cache=True)
+def _expm4(T):  # pragma: no cover - compiled
+    """``exp(T)`` of a 4 x 4 matrix by scaling and squaring of its Taylor series."""
+    norm = 0.0
+    for j in range(4):
+        col = 0.0
+        for i in range(4):
+            col += abs(T[i, j])
+        norm = max(norm, col)
+    squarings = 0
+    while norm > 0.25:
+        norm *= 0.5
+        squarings += 1
+    scale = 0.5**squarings
+    X = T * scale
+    E = np.eye(4)
+    for m in range(_TAYLOR_ORDER, 0, -1):  # Horner: I + X (I + X/2 (I + X/3 (...)))
+        E = np.eye(4) + (X @ E) / m
+    for _ in range(squarings):
+        E = E @ E
+    return E
+
+
+@numba.njit(cache=True)
+def _exact_coefficients(w2, cm, dt):  # pragma: no cover - compiled
+    """The exact one-step recurrence of ``q'' + cm q' + w2 q = f`` for a load linear in a step.
+
+    Returns ``(8, n)``: per mode ``a11, a12, a21, a22, b10, b11, b20, b21`` of
+
+        q_k  = a11 q_{k-1} + a12 v_{k-1} + b10 f_{k-1} + b11 f_k
+        v_k  = a21 q_{k-1} + a22 v_{k-1} + b20 f_{k-1} + b21 f_k
+
+    from ``exp(E dt)`` of the oscillator augmented with its load ``[q, v, f, f']``
+    (``f' = (f_k - f_{k-1}) / dt``, constant in the step). The exponential is taken of
+    ``D E D^-1 dt`` with ``D = diag(s, 1, 1, dt)``, ``s = max(w, 1/dt)``: its entries are
+    ``w dt``, ``cm dt``, ``dt`` and 1, so it is well scaled for every mode (a zero mode too).
+    """
+    n = w2.size
+    out = np.empty((8, n))
+    T = np.zeros((4, 4))
+    for i in range(n):
+        s = max(np.sqrt(max(w2[i], 0.0)), 1.0 / dt)
+        T[0, 1] = s * dt
+        T[1, 0] = -w2[i] * dt / s
+        T[1, 1] = -cm[i] * dt
+        T[1, 2] = dt
+        T[2, 3] = 1.0
+        e = _expm4(T)
+        out[0, i] = e[0, 0]
+        out[1, i] = e[0, 1] / s
+        out[2, i] = e[1, 0] * s
+        out[3, i] = e[1, 1]
+        out[4, i] = (e[0, 2] - e[0, 3]) / s
+        out[5, i] = e[0, 3] / s
+        out[6, i] = e[1, 2] - e[1, 3]
+        out[7, i] = e[1, 3]
+    return out
+
+
+@numba.njit(cache=True)
+def _newmark_coefficients(w2, cm, dt, gamma, beta):  # pragma: no cover - compiled
+    """Newmark-beta's step as the same two-state recurrence as :func:`_exact_coefficients`.
+
+    With the acceleration from the equation of motion at every step, ``a = f - cm v - w2 q``,
+    one Newmark step is linear in ``(q, v, f_{k-1}, f_k)``: its coefficients are the step
+    applied to each unit input.
+    """
+    n = w2.size
+    out = np.empty((8, n))
+    for i in range(n):
+        inv = 1.0 / (1.0 + gamma * dt * cm[i] + beta * dt * dt * w2[i])
+        for j in range(4):
+            x = 1.0 if j == 0 else 0.0
+            v = 1.0 if j == 1 else 0.0
+            f0 = 1.0 if j == 2 else 0.0
+            f1 = 1.0 if j == 3 else 0.0
+            a = f0 - cm[i] * v - w2[i] * x
+            xp = x + dt * v + dt * dt * (0.5 - beta) * a
+            vp = v + dt * (1.0 - gamma) * a
+            a1 = (f1 - cm[i] * vp - w2[i] * xp) * inv
+            row = (0, 1, 4, 5)[j]
+            out[row, i] = xp + beta * dt * dt * a1
+            out[row + 2, i] = vp + gamma * dt * a1
+    return out
+
+
+@numba.njit(cache=True)
+def modal_coefficients(w2, cm, dt, exact):  # pragma: no cover - compiled
+    """``(8, n)`` one-step coefficients of the exact recurrence (``exact``) or of Newmark.
+
+    Rows ``a11, a12, a21, a22, b10, b11, b20, b21`` (:func:`_exact_coefficients`); compiled, so
+    that the compiled objective (:mod:`vbisi.fast`) takes the same numbers.
+    """
+    if exact:
+        return _exact_coefficients(w2, cm, dt)
+    return _newmark_coefficients(w2, cm, dt, GAMMA, BETA)
+
+
+@numba.njit(cache=True)
+def _recurrence_kernel(coef, w2, cm, f, q, qd, qdd):  # pragma: no cover - compiled
+    n_steps, n = f.shape
+    for i in range(n):
+        a11, a12, a21, a22 = coef[0, i], coef[1, i], coef[2, i], coef[3, i]
+        b10, b11, b20, b21 = coef[4, i], coef[5, i], coef[6, i], coef[7, i]
+        x, v, fp = q[0, i], qd[0, i], f[0, i]
+        for k in range(1, n_steps):
+            fk = f[k, i]
+            xn = a11 * x + a12 * v + b10 * fp + b11 * fk
+            v = a21 * x + a22 * v + b20 * fp + b21 * fk
+            x = xn
+            fp = fk
+            q[k, i] = x
+            qd[k, i] = v
+            qdd[k, i] = fk - cm[i] * v - w2[i] * x  # the equation of motion at the sample
+
+
+def exact_modal(
+    w2: np.ndarray,
+    cm: np.ndarray,
+    f: np.ndarray,
+    dt: float,
+    q0: np.ndarray | None = None,
+    qd0: np.ndarray | None = None,
+) -> Response:
+    """Decoupled unit-mass modes ``q'' + cm q' + w2 q = f`` by their exact one-step recurrence.
+
+    The load is taken linear between its samples; for such a load the result is the exact
+    solution at the samples (no period or amplitude error at any ``w dt``, any damping:
+    under-, critically or over-damped). The acceleration is the equation of motion at each
+    sample, ``f - cm q' - w2 q``. Same arguments and returns as :func:`newmark_modal`.
+
+    Parameters
+    ----------
+    w2 : ndarray, shape (n_modes,)
+        Squared circular frequencies, rad^2/s^2 (>= 0).
+    cm : ndarray, shape (n_modes,)
+        Modal damping ``alpha + beta w2``, 1/s.
+    f : ndarray, shape (n_steps, n_modes)
+        Modal forces (per unit modal mass) at ``t_k = k dt``.
+    dt : float
+        Time step, s.
+    q0, qd0 : ndarray, shape (n_modes,), optional
+        Initial modal displacement and velocity (zero by default).
+
+    Returns
+    -------
+    Response
+    """
+    f = np.ascontiguousarray(f, dtype=float)
+    n_steps, n = f.shape
+    w2 = np.ascontiguousarray(w2, dtype=float)
+    cm = np.ascontiguousarray(cm, dtype=float)
+    q = np.empty((n_steps, n))
+    qd = np.empty((n_steps, n))
+    qdd = np.empty((n_steps, n))
+    q[0] = 0.0 if q0 is None else q0
+    qd[0] = 0.0 if qd0 is None else qd0
+    qdd[0] = f[0] - cm * qd[0] - w2 * q[0]
+    coef = modal_coefficients(w2, cm, float(dt), True)
+    _recurrence_kernel(coef, w2, cm, f, q, qd, qdd)
+    return Response(q, qd, qdd)
+
+
+def modal_response(
+    w2: np.ndarray,
+    cm: np.ndarray,
+    f: np.ndarray,
+    dt: float,
+    method: str = "exact",
+    q0: np.ndarray | None = None,
+    qd0: np.ndarray | None = None,
+) -> Response:
+    """Decoupled modes by :func:`exact_modal` (``method="exact"``) or :func:`newmark_modal`."""
+    if method == "exact":
+        return exact_modal(w2, cm, f, dt, q0, qd0)
+    if method == "newmark":
+        return newmark_modal(w2, cm, f, dt, q0, qd0)
+    raise ValueError(f"method must be one of {MODAL_METHODS}, got {method!r}")
 
 
 def integrate_acceleration(

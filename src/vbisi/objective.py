@@ -5,7 +5,8 @@ For trial parameters theta (the 19 unknowns of :func:`vbisi.params.parameter_nam
 1. input profile under each axle, either *direct* (rows 3-4 of Eq. 1 solved for u) or from
    the Kalman filter on the extended state (:mod:`vbisi.kalman`);
 2. contact forces from the measured accelerations (Eq. 25);
-3. bridge response under those moving forces (modal Newmark, no coupling iteration);
+3. bridge response under those moving forces (the exact modal recurrence of
+   :func:`vbisi.newmark.exact_modal`, no coupling iteration);
 4. road under each axle r_i = u_i - N(x_i) . y, resampled onto one x grid over the stretch both
    axles covered;
 5. J = sum(F(R1 - R2)^2), with F the linear :class:`~vbisi.signals.ResidualFilter`.
@@ -28,7 +29,7 @@ import scipy.sparse
 from vbisi._blas import single_threaded
 from vbisi.bridge import modal_basis, shape_matrix
 from vbisi.errors import InputError
-from vbisi.newmark import integrate_acceleration, newmark_modal
+from vbisi.newmark import MODAL_METHODS, integrate_acceleration, modal_response
 from vbisi.params import GRAVITY, Known, is_feasible, parameter_names, unpack
 from vbisi.signals import ResidualFilter, interpolation_matrix, trend_basis, uniform_grid
 from vbisi.simulate import MIN_SPEED
@@ -285,6 +286,12 @@ class Objective:
         ``"numba"`` (default) evaluates the residual with the compiled
         :class:`vbisi.fast.FastResidual` (equal to the plain path to rounding, ~10x faster);
         ``"numpy"`` with the plain NumPy path, the reference the fast one is tested against.
+    bridge_integration : {"exact", "newmark"}
+        How the bridge's modes are integrated between samples: ``"exact"`` (default) by the
+        exact one-step recurrence of each damped mode for a load linear between samples
+        (:func:`vbisi.newmark.exact_modal`: no period error at any frequency), ``"newmark"`` by
+        average-acceleration Newmark (:func:`vbisi.newmark.newmark_modal`; its period error
+        ``(w dt)^2 / 12``, 1.1e-3 at 18.6 Hz and 1 ms, goes into the identified stiffness).
 
     Notes
     -----
@@ -301,6 +308,7 @@ class Objective:
     detrend_degree: int | None = 1
     gravity: float = GRAVITY
     backend: str = "numba"
+    bridge_integration: str = "exact"
     nfev: int = field(default=0, init=False)
 
     @single_threaded
@@ -314,6 +322,11 @@ class Objective:
             self.kalman = KalmanOptions()
         if self.backend not in ("numba", "numpy"):
             raise InputError(f"must be 'numba' or 'numpy', got {self.backend!r}", field="backend")
+        if self.bridge_integration not in MODAL_METHODS:
+            raise InputError(
+                f"must be one of {', '.join(MODAL_METHODS)}, got {self.bridge_integration!r}",
+                field="bridge_integration",
+            )
         self._fast = None
         self._base_fast = None
         self.offset = 0.0
@@ -425,7 +438,7 @@ class Objective:
         modes = modal_basis(beam)
         phi = [S @ modes.Phi for S in self._shapes()]
         f = phi[0] * V[:, :1] + phi[1] * V[:, 1:]
-        q = newmark_modal(modes.w2, modes.cm, f, self.dt)
+        q = modal_response(modes.w2, modes.cm, f, self.dt, self.bridge_integration)
         profile = np.column_stack([np.einsum("km,km->k", p, q.x) for p in phi])
         return profile, q, modes
 

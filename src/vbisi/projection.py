@@ -30,7 +30,7 @@ import dataclasses
 import numpy as np
 
 from vbisi.bridge import modal_basis
-from vbisi.newmark import newmark_modal
+from vbisi.newmark import modal_response
 from vbisi.params import Known, is_feasible, unpack
 
 
@@ -75,7 +75,8 @@ class VehicleProjection:
 
         On the compiled backend each column is one bridge part of
         :class:`vbisi.fast.FastResidual` (gravity off, the signals as body accelerations of a
-        vehicle whose contact weights are known); otherwise the plain modal Newmark path.
+        vehicle whose contact weights are known); otherwise the plain modal path, integrated
+        as the objective integrates its bridge (``bridge_integration``).
         """
         obj = self.objective
         if getattr(obj, "backend", None) == "numba":
@@ -87,7 +88,8 @@ class VehicleProjection:
         force = np.empty((phi[0].shape[0], k * nm))
         for j, (v1, v2) in enumerate(self._signals):
             force[:, j * nm : (j + 1) * nm] = phi[0] * v1[:, None] + phi[1] * v2[:, None]
-        q = newmark_modal(np.tile(modes.w2, k), np.tile(modes.cm, k), force, obj.dt).x
+        method = getattr(obj, "bridge_integration", "exact")
+        q = modal_response(np.tile(modes.w2, k), np.tile(modes.cm, k), force, obj.dt, method).x
         cols = np.empty((obj.grid.size, k))
         for j in range(k):
             qj = q[:, j * nm : (j + 1) * nm]

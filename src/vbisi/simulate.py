@@ -1,10 +1,13 @@
 """Coupled vehicle-bridge forward simulation (paper Sec. 4.4 and 4.6.2).
 
-The vehicle and the bridge are each integrated by Newmark-beta over the whole run, and the two
-are iterated: vehicle on ``u = r + bridge profile`` -> contact forces (Eq. 25) -> bridge
-(modal Newmark) -> new bridge profile under the axles (Eq. 24) -> vehicle again, until the
-relative change of the vehicle displacement history (Eq. 54) is at most ``tol``. The fixed
-point is the monolithic Newmark solution of the coupled equations.
+The vehicle is integrated by Newmark-beta and the bridge mode by mode over the whole run, and
+the two are iterated: vehicle on ``u = r + bridge profile`` -> contact forces (Eq. 25) ->
+bridge -> new bridge profile under the axles (Eq. 24) -> vehicle again, until the relative
+change of the vehicle displacement history (Eq. 54) is at most ``tol``. The bridge's modes take
+the exact one-step recurrence for contact forces linear between samples
+(:func:`vbisi.newmark.exact_modal`, the identification model's; no period error), or with
+``bridge_integration="newmark"`` modal Newmark, whose fixed point is the monolithic Newmark
+solution of the coupled equations.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 from vbisi._blas import single_threaded
 from vbisi.bridge import ModalBasis, modal_basis
 from vbisi.errors import ConvergenceError, InputError
-from vbisi.newmark import newmark, newmark_modal
+from vbisi.newmark import MODAL_METHODS, modal_response, newmark
 from vbisi.params import GRAVITY, Beam
 
 if TYPE_CHECKING:
@@ -306,8 +309,9 @@ def bridge_modal_response(
     dt: float,
     *,
     phi: np.ndarray | None = None,
+    method: str = "exact",
 ):
-    """Bridge response to moving point forces (no coupling), by modal Newmark.
+    """Bridge response to moving point forces (no coupling), mode by mode.
 
     Parameters
     ----------
@@ -320,6 +324,9 @@ def bridge_modal_response(
         Time step, s.
     phi : ndarray, shape (n_steps, n_axles, n_modes), optional
         ``modes.at(x_axles)``, when already computed.
+    method : {"exact", "newmark"}
+        :func:`vbisi.newmark.modal_response`: the exact one-step recurrence of each mode for a
+        force linear between samples (default), or average-acceleration Newmark.
 
     Returns
     -------
@@ -331,7 +338,7 @@ def bridge_modal_response(
     if phi is None:
         phi = modes.at(x_axles)
     f = np.einsum("kim,ki->km", phi, forces)
-    q = newmark_modal(modes.w2, modes.cm, f, dt)
+    q = modal_response(modes.w2, modes.cm, f, dt, method)
     profile = np.einsum("kim,km->ki", phi, q.x)
     return q, profile
 
@@ -346,6 +353,7 @@ def simulate(
     tol: float = 1e-6,
     max_iter: int = 100,
     road_rate: str = "exact",
+    bridge_integration: str = "exact",
     callback: Callable[[int, float], None] | None = None,
 ) -> SimulationResult:
     """Simulate a vehicle crossing a bridge, with vehicle-bridge interaction.
@@ -368,6 +376,12 @@ def simulate(
         Only for vehicles with a damper to the road (``Cu != 0``): the road's rate under an
         axle as ``R'(x) x'`` ("exact") or as the backward difference of the sampled heights
         ``(r_k - r_{k-1})/dt`` ("backward", VBI-2D's convention).
+    bridge_integration : {"exact", "newmark"}
+        The bridge's modes between samples: the exact one-step recurrence for contact forces
+        linear between samples (default; no period error, the identification model's), or
+        average-acceleration Newmark (period error ``(w dt)^2 / 12``). The vehicle is always
+        integrated by Newmark (the identification integrates its measured accelerations by
+        Newmark's kinematic relations and needs no vehicle model in time).
     callback : callable, optional
         ``callback(iteration, residual)`` after each iteration.
 
@@ -390,6 +404,11 @@ def simulate(
     r = road.elevation_at(x_axles)
     if road_rate not in ("exact", "backward"):
         raise InputError(f"must be 'exact' or 'backward', got {road_rate!r}", field="road_rate")
+    if bridge_integration not in MODAL_METHODS:
+        raise InputError(
+            f"must be one of {', '.join(MODAL_METHODS)}, got {bridge_integration!r}",
+            field="bridge_integration",
+        )
     rd = np.zeros_like(r)
     if vehicle.has_input_rate and road_rate == "exact":
         rd = road.slope_at(x_axles) * speed
@@ -411,7 +430,7 @@ def simulate(
     residuals: list[float] = []
     for it in range(1, max_iter + 1):
         V = vehicle.contact_forces(resp.a)
-        q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi)
+        q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi, method=bridge_integration)
         u = r + profile
         if vehicle.has_input_rate:
             ud = rd + np.einsum("kim,km->ki", phi, q.v)
@@ -431,7 +450,7 @@ def simulate(
             f"(last relative change {residuals[-1]:.3g} > tol {tol:g})"
         )
     V = vehicle.contact_forces(resp.a)
-    q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi)
+    q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi, method=bridge_integration)
     y_mid = q.x @ modes.at(np.array([beam.length / 2]))[0]
     return SimulationResult(
         t=path.t,
