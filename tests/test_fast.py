@@ -350,7 +350,9 @@ def test_equals_independent_reference(clean, bridge):
     from vbisi._reference import ReferenceObjective
 
     meas, known, truth = clean
-    obj = Objective(meas, known, highpass_hz=2.0, lowpass_per_m=3.0, backend="numpy", bridge_integration=bridge)
+    obj = Objective(
+        meas, known, highpass_hz=2.0, lowpass_per_m=3.0, backend="numpy", bridge_integration=bridge
+    )
     fast = FastResidual(obj)
     ref = ReferenceObjective(meas, known, 2.0, 3.0, interpolation="lagrange6", bridge=bridge)
     theta = truth * np.random.default_rng(8).uniform(0.9, 1.1, truth.size)
