@@ -14,9 +14,9 @@ Average-acceleration Newmark has no amplitude error but a period error: a mode o
 frequency ``w`` oscillates at ``(2/dt) arctan(w dt/2)``, ``(w dt)^2/12`` slow (1.1e-3 at
 18.6 Hz and 1 ms). :func:`exact_modal` integrates decoupled modes without it: the exact
 state transition of each damped modal oscillator over one sample step for a load that is
-linear between samples (Nigam and Jennings' recurrence, here from the matrix exponential of
-the oscillator augmented with its load), so its only error is that of the linear load
-between samples. It is the identification model's bridge integration (:func:`modal_response`).
+linear between samples (Nigam and Jennings' recurrence, here from the matrix exponential and
+the phi-functions of each mode's 2 x 2 state matrix), so its only error is that of the linear
+load between samples. It is the identification model's bridge integration (:func:`modal_response`).
 """
 
 from __future__ import annotations
@@ -239,31 +239,56 @@ def newmark_modal(
 # Exact modal recurrence (piecewise-linear load)
 # ---------------------------------------------------------------------------------------------
 
-_TAYLOR_ORDER = 14
-"""Terms of the Taylor series of the scaled exponential (its norm is at most 1/4: error < 1e-18)."""
+_TAYLOR_ORDER = 12
+"""Terms of the Taylor series of phi_2 at a scaled argument of norm <= 1/4 (error < 1e-20)."""
+
+
+@numba.njit(cache=True, inline="always")
+def _mm2(a, b):  # pragma: no cover - compiled
+    """The product of 2 x 2 matrices held as tuples ``(m00, m01, m10, m11)``."""
+    return (
+        a[0] * b[0] + a[1] * b[2],
+        a[0] * b[1] + a[1] * b[3],
+        a[2] * b[0] + a[3] * b[2],
+        a[2] * b[1] + a[3] * b[3],
+    )
 
 
 @numba.njit(cache=True)
-def _expm4(T):  # pragma: no cover - compiled
-    """``exp(T)`` of a 4 x 4 matrix by scaling and squaring of its Taylor series."""
-    norm = 0.0
-    for j in range(4):
-        col = 0.0
-        for i in range(4):
-            col += abs(T[i, j])
-        norm = max(norm, col)
-    squarings = 0
+def _phi_functions(z):  # pragma: no cover - compiled
+    """``exp(Z), phi_1(Z), phi_2(Z)`` of a 2 x 2 matrix ``Z`` (tuple ``(z00, z01, z10, z11)``).
+
+    ``phi_1(Z) = sum Z^k / (k + 1)!`` and ``phi_2(Z) = sum Z^k / (k + 2)!`` (the integrals of
+    ``exp(Z (1 - s))`` against 1 and ``s`` over [0, 1]). ``Z`` is scaled by ``2^-j`` to a
+    1-norm of at most 1/4, ``phi_2`` summed by Horner's rule, ``phi_1 = I + Z phi_2``,
+    ``exp = I + Z phi_1``, then doubled ``j`` times: ``exp(2Z) = exp(Z)^2``,
+    ``phi_1(2Z) = (I + exp(Z)) phi_1(Z) / 2``, ``phi_2(2Z) = (phi_1(Z) + (I + exp(Z)) phi_2(Z)) / 4``.
+    """
+    norm = max(abs(z[0]) + abs(z[2]), abs(z[1]) + abs(z[3]))
+    j = 0
     while norm > 0.25:
         norm *= 0.5
-        squarings += 1
-    scale = 0.5**squarings
-    X = T * scale
-    E = np.eye(4)
-    for m in range(_TAYLOR_ORDER, 0, -1):  # Horner: I + X (I + X/2 (I + X/3 (...)))
-        E = np.eye(4) + (X @ E) / m
-    for _ in range(squarings):
-        E = E @ E
-    return E
+        j += 1
+    c = 0.5**j
+    x = (z[0] * c, z[1] * c, z[2] * c, z[3] * c)
+    r = (1.0, 0.0, 0.0, 1.0)
+    for k in range(_TAYLOR_ORDER, 0, -1):  # r = I + X r / (k + 2)
+        xr = _mm2(x, r)
+        d = 1.0 / (k + 2)
+        r = (1.0 + xr[0] * d, xr[1] * d, xr[2] * d, 1.0 + xr[3] * d)
+    p2 = (0.5 * r[0], 0.5 * r[1], 0.5 * r[2], 0.5 * r[3])
+    xp = _mm2(x, p2)
+    p1 = (1.0 + xp[0], xp[1], xp[2], 1.0 + xp[3])
+    xp = _mm2(x, p1)
+    e = (1.0 + xp[0], xp[1], xp[2], 1.0 + xp[3])
+    for _ in range(j):
+        ie = (1.0 + e[0], e[1], e[2], 1.0 + e[3])
+        a = _mm2(ie, p2)
+        p2 = (0.25 * (p1[0] + a[0]), 0.25 * (p1[1] + a[1]), 0.25 * (p1[2] + a[2]), 0.25 * (p1[3] + a[3]))
+        a = _mm2(ie, p1)
+        p1 = (0.5 * a[0], 0.5 * a[1], 0.5 * a[2], 0.5 * a[3])
+        e = _mm2(e, e)
+    return e, p1, p2
 
 
 @numba.njit(cache=True)
@@ -275,30 +300,25 @@ def _exact_coefficients(w2, cm, dt):  # pragma: no cover - compiled
         q_k  = a11 q_{k-1} + a12 v_{k-1} + b10 f_{k-1} + b11 f_k
         v_k  = a21 q_{k-1} + a22 v_{k-1} + b20 f_{k-1} + b21 f_k
 
-    from ``exp(E dt)`` of the oscillator augmented with its load ``[q, v, f, f']``
-    (``f' = (f_k - f_{k-1}) / dt``, constant in the step). The exponential is taken of
-    ``D E D^-1 dt`` with ``D = diag(s, 1, 1, dt)``, ``s = max(w, 1/dt)``: its entries are
-    ``w dt``, ``cm dt``, ``dt`` and 1, so it is well scaled for every mode (a zero mode too).
+    For the state ``s = [q, v]``, ``s' = A s + e_2 f`` with ``f`` linear in the step,
+    ``s_k = exp(A dt) s_{k-1} + dt phi_1(A dt) e_2 f_{k-1} + dt phi_2(A dt) e_2 (f_k - f_{k-1})``
+    (variation of constants). The matrix functions are taken of ``Z = D A D^-1 dt`` with
+    ``D = diag(s, 1)``, ``s = max(w, 1/dt)``, whose entries are ``w dt`` (or 1 and
+    ``(w dt)^2``) and ``cm dt``: well scaled for every mode, a zero mode too.
     """
     n = w2.size
     out = np.empty((8, n))
-    T = np.zeros((4, 4))
     for i in range(n):
         s = max(np.sqrt(max(w2[i], 0.0)), 1.0 / dt)
-        T[0, 1] = s * dt
-        T[1, 0] = -w2[i] * dt / s
-        T[1, 1] = -cm[i] * dt
-        T[1, 2] = dt
-        T[2, 3] = 1.0
-        e = _expm4(T)
-        out[0, i] = e[0, 0]
-        out[1, i] = e[0, 1] / s
-        out[2, i] = e[1, 0] * s
-        out[3, i] = e[1, 1]
-        out[4, i] = (e[0, 2] - e[0, 3]) / s
-        out[5, i] = e[0, 3] / s
-        out[6, i] = e[1, 2] - e[1, 3]
-        out[7, i] = e[1, 3]
+        e, p1, p2 = _phi_functions((0.0, s * dt, -w2[i] * dt / s, -cm[i] * dt))
+        out[0, i] = e[0]
+        out[1, i] = e[1] / s
+        out[2, i] = e[2] * s
+        out[3, i] = e[3]
+        out[4, i] = dt * (p1[1] - p2[1]) / s
+        out[5, i] = dt * p2[1] / s
+        out[6, i] = dt * (p1[3] - p2[3])
+        out[7, i] = dt * p2[3]
     return out
 
 
