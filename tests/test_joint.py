@@ -285,3 +285,62 @@ def test_the_core_imports_no_edge():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+# ---------------------------------------------------------------------------------------------
+# identify() takes a joint objective (issue 11: one path for single and joint)
+# ---------------------------------------------------------------------------------------------
+
+
+def test_identify_of_a_joint_objective_is_identify_joint(two_speeds):
+    from vbisi.identify import identify
+
+    objs, truth = two_speeds
+    start = truth * np.where(np.arange(truth.size) % 2, 1.04, 0.97)
+    noise = np.array([1e-4, 1e-4, 1e-3, 1e-3])
+    kw = {"start": start, "max_evaluations": 400, "noise_rms": noise, "rng": 3, "optimizer": "least-squares"}
+    a = identify(JointObjective(objs), truth, **kw)
+    b = identify_joint(JointObjective(objs), truth, **kw)
+    assert isinstance(a, JointResult)
+    np.testing.assert_array_equal(a.theta_joint, b.theta_joint)
+    assert a.uncertainty["f1_hz"] == b.uncertainty["f1_hz"]
+    assert a.extra["fit_quality"] == b.extra["fit_quality"] and a.extra["fit_quality"] is not None
+    # each crossing's noise level propagated on its own (the runs' weights are 1 / s2_i)
+    runs = a.extra["noise"]["runs"]
+    assert [r["noise_rms"] for r in runs] == [noise.tolist()] * 2
+    s2 = np.array([r["s2"] for r in runs])
+    np.testing.assert_allclose(np.array(a.weights) * s2, a.extra["noise"]["s2"], rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_a_joint_objective_takes_every_strategy(two_speeds):
+    from vbisi.identify import OPTIMIZERS, identify
+
+    objs, truth = two_speeds
+    joint = JointObjective(objs)
+    noise = np.array([1e-4, 1e-4, 1e-3, 1e-3])
+    for opt in OPTIMIZERS:
+        r = identify(joint, truth, optimizer=opt, start=truth, max_evaluations=120, starts=2,
+                     noise_rms=noise, uncertainty=False, rng=0)  # fmt: skip
+        assert r.optimizer == opt and np.all(np.isfinite(r.x))
+
+
+def test_a_joint_objective_takes_per_run_nuisances(two_speeds):
+    from vbisi.identify import Nuisance, identify
+
+    objs, truth = two_speeds
+    joint = JointObjective(objs)
+    noise = np.array([1e-4, 1e-4, 1e-3, 1e-3])
+    # a fixed offset on run 1 only, a free one on run 0: per-run entries in extra["nuisance"]
+    nu = [Nuisance(offset="free", offset_sigma=0.3), Nuisance(offset=0.2)]
+    r = identify(joint, truth, optimizer="least-squares", start=truth, max_evaluations=150, noise_rms=noise,
+                 nuisance=nu, rng=0)  # fmt: skip
+    assert set(r.extra["nuisance"]) == {"offset_m[0]", "offset_m[1]"}
+    assert r.extra["nuisance"]["offset_m[1]"] == {"value": 0.2, "std": 0.0, "fixed": True}
+    free = r.extra["nuisance"]["offset_m[0]"]
+    assert free["std"] > 0 and free["ci95"][0] < free["value"] < free["ci95"][1]
+    assert r.run_offsets[1] == 0.2 and r.run_offsets[0] == free["value"]
+    with pytest.raises(InputError, match="nuisance"):
+        identify(joint, truth, nuisance=[Nuisance()], max_evaluations=10)
+    with pytest.raises(InputError, match="noise_rms"):
+        identify(joint, truth, noise_rms=["auto"], max_evaluations=10)

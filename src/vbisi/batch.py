@@ -325,21 +325,11 @@ def _identify_joint_task(measurements: list, config: IdentificationConfig):
 
 
 def _identify_joint(measurements, config, optimizer, m, cpu0):
-    from vbisi.joint import JointObjective, identify_joint
-    from vbisi.workflows import make_objective
+    from vbisi.workflows import run_joint_identification
 
     try:
-        joint = JointObjective([make_objective(x, config) for x in measurements])
-        result = identify_joint(
-            joint,
-            config.prior,
-            optimizer=optimizer,
-            start_spread=m["start_spread"],
-            rng=np.random.default_rng(m["seed"]),
-            max_evaluations=m["max_evaluations"],
-            prior_sigma=m.get("prior_sigma"),
-            noise_rms=m.get("noise_rms", "auto"),
-        )
+        # each crossing with its own sidecar noise levels and its own free offset (as alone)
+        result = run_joint_identification(measurements, config, optimizer=optimizer)
     except (InputError, ConvergenceError) as exc:
         return _Failed(_reason(exc))
     return result, time.thread_time() - cpu0
@@ -691,15 +681,27 @@ def _write_joint(
                 "weight": w,
                 "objective": j,
                 "parameters": dict(zip(names, x.tolist(), strict=True)),
+                "nuisance": _run_nuisance(result, i),
             }
-            for s, p, w, j, x in zip(stems, paths, result.weights, result.run_fun, result.run_x, strict=True)
+            for i, (s, p, w, j, x) in enumerate(
+                zip(stems, paths, result.weights, result.run_fun, result.run_x, strict=True)
+            )
         ],
     }
+    if result.extra.get("fit_quality") is not None:
+        info["fit_quality"] = result.extra["fit_quality"]
     write_json(folder / "joint.json", info)  # before result.json, the marker of a finished run
     sources = [str(p) for p in paths]  # result.json's "run": the list of runs (a joint estimate)
     write_identification(folder, result, config, sources, hashes)
     doc = result_document(result, config, sources, hashes)
     return RunRecord.from_document(JOINT_STEM, "; ".join(sources), doc)
+
+
+def _run_nuisance(result, i: int) -> dict[str, Any] | None:
+    """Run i's nuisance parameters of a joint result (``offset_m``: value, std, ci95), or None."""
+    doc = (result.extra or {}).get("nuisance") or {}
+    out = {name[: -len(f"[{i}]")]: v for name, v in doc.items() if name.endswith(f"[{i}]")}
+    return out or None
 
 
 def _stat_row(record: RunRecord) -> dict[str, float]:

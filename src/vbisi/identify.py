@@ -224,9 +224,12 @@ def _least_squares(
     diff_step = 1e-5
     jac: Any = "2-point"
     objective = counter.objective
-    if getattr(objective, "backend", None) == "numba" and objective.input == "direct":
+    own_jac = getattr(objective, "least_squares_jac", None)  # a joint problem's, per crossing
+    if own_jac is not None or (
+        getattr(objective, "backend", None) == "numba" and objective.input == "direct"
+    ):
         # The same forward differences as "2-point", all n + 1 residuals in one parallel call.
-        fast_jac = objective.fast.least_squares_jac(
+        fast_jac = (own_jac or objective.fast.least_squares_jac)(
             prior, (lo, hi), diff_step, scale=scale, fill=big / scale,
             extra=rows if use_prior or use_freq else None,
         )  # fmt: skip
@@ -375,6 +378,15 @@ def identify(
     -------
     IdentificationResult
     """
+    if getattr(objective, "is_joint", False):  # several crossings of one bridge: vbisi.joint
+        from vbisi.joint import _identify_joint
+
+        return _identify_joint(
+            objective, prior, optimizer=optimizer, start=start, start_spread=start_spread, rng=rng,
+            max_evaluations=max_evaluations, prior_sigma=prior_sigma, noise_rms=noise_rms,
+            noise_samples=noise_samples, starts=starts, workers=workers, uncertainty=uncertainty,
+            callback=callback, nuisance=nuisance, frequency_measurement=frequency_measurement,
+        )  # fmt: skip
     from vbisi.noise import NoiseModel, estimate_noise_rms, propagated_noise
 
     t0 = time.perf_counter()
@@ -408,34 +420,21 @@ def identify(
     if not nuisance.offset_free and float(nuisance.offset) != 0.0:
         objective = objective.with_offset(float(nuisance.offset))
     counter = _Counter(objective, callback)
-    extra: dict[str, Any] = {}
     kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
-    if optimizer == "robust":
-        theta, fun, nit, ok, msg, extra = _robust(
-            counter, prior, start, known, max_evaluations, start_spread, rng, noise, **kw
-        )
-    elif optimizer == "least-squares":
-        theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, max_evaluations, **kw)
-    elif optimizer == "nelder-mead":
-        theta, fun, nit, ok, msg, extra = _nelder_mead(counter, prior, start, known, max_evaluations, **kw)
-    elif optimizer == "multistart":
-        theta, fun, nit, ok, msg, extra = _multistart(
-            objective,
-            counter,
-            prior,
-            start,
-            known,
-            max_evaluations,
-            starts,
-            start_spread,
-            rng,
-            workers,
-            **kw,
-        )
-    else:
-        theta, fun, nit, ok, msg, extra = _differential_evolution(
-            counter, prior, start, known, max_evaluations, start_spread, rng, **kw
-        )
+    theta, fun, nit, ok, msg, extra = _strategy(
+        optimizer,
+        counter,
+        prior,
+        start,
+        known,
+        max_evaluations,
+        start_spread,
+        rng,
+        noise,
+        starts,
+        workers,
+        kw,
+    )
     if freq is None:
         theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
     cols = ()
@@ -498,6 +497,42 @@ def identify(
         extra=extra,
         uncertainty=unc,
     )
+
+
+def _strategy(
+    optimizer, counter, prior, start, known, max_evaluations, start_spread, rng, noise, starts, workers, kw
+):
+    """Run ``optimizer``'s strategy on ``counter.objective`` (one crossing or a joint problem).
+
+    Returns ``(theta, fun, nit, ok, msg, extra)``.
+    """
+    if optimizer == "robust":
+        theta, fun, nit, ok, msg, extra = _robust(
+            counter, prior, start, known, max_evaluations, start_spread, rng, noise, **kw
+        )
+    elif optimizer == "least-squares":
+        theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, max_evaluations, **kw)
+    elif optimizer == "nelder-mead":
+        theta, fun, nit, ok, msg, extra = _nelder_mead(counter, prior, start, known, max_evaluations, **kw)
+    elif optimizer == "multistart":
+        theta, fun, nit, ok, msg, extra = _multistart(
+            counter.objective,
+            counter,
+            prior,
+            start,
+            known,
+            max_evaluations,
+            starts,
+            start_spread,
+            rng,
+            workers,
+            **kw,
+        )
+    else:
+        theta, fun, nit, ok, msg, extra = _differential_evolution(
+            counter, prior, start, known, max_evaluations, start_spread, rng, **kw
+        )
+    return theta, fun, nit, ok, msg, extra
 
 
 def _check_frequency_measurement(freq, s2: float):
@@ -613,13 +648,10 @@ def _uncertainty(
     cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
     p_eff = float(np.trace(data_info @ cov) / noise.s2)
     fit = None
-    checkable = hasattr(objective, "noise_residuals") and np.all(np.isfinite(noise.noise_rms))
-    if noise.samples > 0 and checkable:  # (a joint objective has no fit check yet)
+    E = _fit_noise_samples(objective, theta, noise, fit_seed)
+    if E is not None:
         # The null distribution of the residual at the optimum: noise samples propagated at
         # the estimate and projected by the fit's hat matrix (noise.fit_check).
-        shape = (FIT_SAMPLES, *objective.measurement.acc.shape)
-        draws = np.random.default_rng(fit_seed).standard_normal(shape)
-        E = objective.noise_residuals(theta, draws * noise.noise_rms)
         step = float(objective.grid[1] - objective.grid[0])
         info = prior_info if np.any(prior_info != 0) else None
         fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
@@ -664,6 +696,21 @@ def _uncertainty(
     out["f1_hz"] = out["derived"]["f1_hz"]
     out["covariance_log"] = cov.tolist()
     return out, fit
+
+
+def _fit_noise_samples(objective, theta, noise, seed) -> np.ndarray | None:
+    """:data:`FIT_SAMPLES` propagated noise residuals at ``theta`` for the fit check (None: none).
+
+    A joint problem propagates each crossing's own noise (its ``noise_samples``).
+    """
+    if noise.samples <= 0:
+        return None
+    if hasattr(objective, "noise_samples"):
+        return objective.noise_samples(theta, FIT_SAMPLES, seed)
+    if not (hasattr(objective, "noise_residuals") and np.all(np.isfinite(noise.noise_rms))):
+        return None
+    draws = np.random.default_rng(seed).standard_normal((FIT_SAMPLES, *objective.measurement.acc.shape))
+    return objective.noise_residuals(theta, draws * noise.noise_rms)
 
 
 def _multistart(
@@ -787,9 +834,14 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
     runs = [{"start": "given", "fun": fun, "map_cost": cost0}]
     best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
     starts = []
+    own = getattr(counter.objective, "screen_starts", None)  # a joint problem's (vbisi.joint)
     try:
-        screened, info = screen_bridge(counter.objective, prior)
-        starts.append(("screen", screened))
+        if own is not None:
+            more, info = own(prior)
+            starts += more
+        else:
+            screened, info = screen_bridge(counter.objective, prior)
+            starts.append(("screen", screened))
     except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
         info = None
     for label, s0 in starts:

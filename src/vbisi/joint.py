@@ -17,6 +17,8 @@ A pure core module: NumPy arrays and parameter objects in, results out; no files
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -30,12 +32,13 @@ from vbisi.bridge import natural_frequencies
 from vbisi.errors import InputError
 from vbisi.identify import (
     DEFAULT_OPTIMIZER,
+    OPTIMIZERS,
     IdentificationResult,
+    Nuisance,
     _check_budget_and_prior_width,
     _Counter,
-    _least_squares,
-    _nelder_mead,
     _never_worse_than_seen,
+    _strategy,
     _uncertainty,
     draw_start,
 )
@@ -48,8 +51,8 @@ __all__ = ["JointObjective", "JointResult", "identify_joint", "run_statistics"]
 
 N_VEHICLE = len(VEHICLE_UNKNOWNS)
 JOINT_OPTIMIZERS = ("robust", "least-squares", "nelder-mead")
-"""``"robust"`` is least squares here: the bridge screen of :mod:`vbisi.projection` is per crossing."""
-"""Optimizers :func:`identify_joint` offers (those of :mod:`vbisi.identify` for one problem)."""
+"""Optimizers :func:`identify_joint` offers (:func:`vbisi.identify.identify` takes a joint
+objective with every one of :data:`vbisi.identify.OPTIMIZERS`)."""
 
 
 class JointObjective:
@@ -177,15 +180,75 @@ class JointObjective:
         self.grid = np.concatenate(grids)
         self.size = self.grid.size
         self.nfev = 0
+        self.noise_rms: np.ndarray | None = None  # (N, 4) once noise-weighted (identify)
+
+    is_joint = True
+    """:func:`vbisi.identify.identify` dispatches on it."""
 
     def reweighted(self, weights: Sequence[float]) -> JointObjective:
         """The same runs with other weights (nothing is recomputed per run)."""
-        return JointObjective(
-            self.objectives,
+        return self._like(self.objectives, weights)
+
+    def _like(self, objectives, weights=None) -> JointObjective:
+        new = JointObjective(
+            objectives,
             share_vehicle=self.share_vehicle,
             share_road=self.share_road,
-            weights=weights,
+            weights=self.weights if weights is None else weights,
         )
+        new.noise_rms = self.noise_rms
+        return new
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """Each run's along-track position offset, m (:meth:`Objective.with_offset`), shape (N,)."""
+        return np.array([float(getattr(o, "offset", 0.0)) for o in self.objectives])
+
+    def with_offsets(self, offsets: Sequence[float] | np.ndarray) -> JointObjective:
+        """The same runs, run i's axles ``offsets[i]`` m further along than its positions say.
+
+        Each crossing has its own GPS bias: :meth:`vbisi.objective.Objective.with_offset` per
+        run (added to any offset the run already has); the weights are kept.
+        """
+        d = np.asarray(offsets, dtype=float)
+        if d.shape != (self.n_runs,) or not np.all(np.isfinite(d)):
+            raise InputError(f"needs {self.n_runs} finite values (one per run)", field="offsets")
+        objs = [o if v == 0.0 else o.with_offset(float(v)) for o, v in zip(self.objectives, d, strict=True)]
+        return self._like(objs)
+
+    def run_slices(self) -> list[slice]:
+        """Where each run's block lies in the stacked residual."""
+        edges = np.cumsum([0] + [o.grid.size for o in self.objectives])
+        return [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
+
+    def offset_column(self, i: int, theta_joint: np.ndarray, step: float = 0.01) -> np.ndarray:
+        """d residual / d (run i's offset) at ``theta_joint``, central differences of ``step`` m."""
+        theta = self.split(theta_joint)[i]
+        obj = self.objectives[i]
+        col = np.zeros(self.size)
+        diff = obj.with_offset(step).residual(theta) - obj.with_offset(-step).residual(theta)
+        col[self.run_slices()[i]] = self._sqrt_w[i] * diff / (2 * step)
+        return np.where(np.isfinite(col), col, 0.0)
+
+    def noise_samples(self, theta_joint: np.ndarray, samples: int, seed) -> np.ndarray | None:
+        """Propagated noise residuals of the stacked residual at ``theta_joint``, shape (K, size).
+
+        Each run's own noise (:attr:`noise_rms`, set by the noise weighting of
+        :func:`vbisi.identify.identify`) through :meth:`Objective.noise_residuals`, weighted as
+        the run is; None without a noise level per run, or with the shared-road block.
+        """
+        if self.noise_rms is None or self._road is not None:
+            return None
+        rng = np.random.default_rng(seed)
+        parts = []
+        for obj, t, s, rms in zip(
+            self.objectives, self.split(theta_joint), self._sqrt_w, self.noise_rms, strict=True
+        ):
+            if not (hasattr(obj, "noise_residuals") and np.all(np.isfinite(rms))):
+                return None
+            draws = rng.standard_normal((samples, *obj.measurement.acc.shape)) * rms
+            parts.append(s * obj.noise_residuals(t, draws))
+        return np.hstack(parts)
 
     # ------------------------------------------------------------------ parameter maps
 
@@ -324,9 +387,10 @@ class _SharedRoad:
         self._objectives = objectives
         self.size = self.grid.size * len(objectives)
 
-    def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray) -> np.ndarray:
+    def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
+        objectives = self._objectives if objectives is None else objectives
         R = np.column_stack(
-            [A @ obj.road(t).R1 for A, obj, t in zip(self._interp, self._objectives, thetas, strict=True)]
+            [A @ obj.road(t).R1 for A, obj, t in zip(self._interp, objectives, thetas, strict=True)]
         )
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
         return (dev * sqrt_w[None, :]).ravel(order="F")
@@ -372,6 +436,9 @@ class JointResult(IdentificationResult):
         How the joint problem was posed.
     weights : tuple of float
         Each run's weight in the joint objective.
+    run_offsets : tuple of float
+        Each run's along-track offset at the estimate, m (0 unless fixed or free,
+        ``nuisance``); ``extra["nuisance"]`` holds the free ones' intervals.
     """
 
     theta_joint: np.ndarray = field(default_factory=lambda: np.empty(0))
@@ -382,6 +449,7 @@ class JointResult(IdentificationResult):
     share_vehicle: bool = True
     share_road: bool = False
     weights: tuple[float, ...] = ()
+    run_offsets: tuple[float, ...] = ()
 
     @property
     def joint_params(self) -> dict[str, float]:
@@ -403,8 +471,13 @@ def identify_joint(
     noise_samples: int = 16,
     uncertainty: bool = True,
     callback: Callable[[int, float], None] | None = None,
+    nuisance: Nuisance | Sequence[Nuisance] | None = None,
 ) -> JointResult:
     """Identify the shared bridge (and vehicle) parameters of several crossings at once.
+
+    A thin wrapper of :func:`vbisi.identify.identify`, which takes a :class:`JointObjective`
+    as it takes one crossing's objective (the same strategies, noise levels, nuisances, fit
+    check and intervals); this entry point offers :data:`JOINT_OPTIMIZERS`.
 
     Parameters
     ----------
@@ -412,7 +485,8 @@ def identify_joint(
     prior : ndarray, shape (12 + Ne,) or (n_parameters,)
         The prior guess: one single-run vector (used for every run) or a joint vector.
     optimizer : {"robust", "least-squares", "nelder-mead"}
-        As in :func:`vbisi.identify.identify` (:data:`JOINT_OPTIMIZERS`; "robust" is least squares).
+        As in :func:`vbisi.identify.identify` (:data:`JOINT_OPTIMIZERS`; "robust" also starts
+        from the bridge screen of all crossings together, :meth:`_JointProblem.screen_bridge`).
     start : ndarray, shape (n_parameters,), optional
         The start; by default drawn in ``prior * (1 +- start_spread)`` with ``rng`` (the
         shared entries once, each run's vehicle entries per run).
@@ -424,11 +498,11 @@ def identify_joint(
         Standard deviation of a log-normal prior around ``prior`` on every entry of
         ``theta_joint`` (a scalar, or one value per entry); needs ``noise_rms``. The default,
         0.12, is the CLI's (a prior known within about +-20 %). None: plain least squares.
-    noise_rms : "auto", ndarray of shape (4,) or (N, 4), or None
-        Acceleration noise (m/s^2) of every run or of each run; "auto" (the default, as in the
-        CLI) estimates it from each run's accelerations
-        (:func:`vbisi.noise.estimate_noise_rms`). When given, each run's residual is weighted
-        by the inverse of its propagated noise scale ``s2_i``
+    noise_rms : "auto", ndarray of shape (4,) or (N, 4), a sequence of N such entries, or None
+        Acceleration noise (m/s^2) of every run or of each run (an entry "auto": estimated
+        from that run's accelerations, :func:`vbisi.noise.estimate_noise_rms`; a crossing's
+        ``run.json`` levels are passed as its entry, as :mod:`vbisi.batch` does). Each run's
+        residual is weighted by the inverse of its propagated noise scale ``s2_i``
         (:func:`vbisi.noise.propagated_noise`), replacing ``joint.weights``, so that the data
         term is ``sum_i J_i / s2_i``: each run counts by the information it carries.
     noise_samples : int
@@ -436,9 +510,14 @@ def identify_joint(
     uncertainty : bool
         With a shared vehicle and a noise model, standard errors and 95 % intervals of the
         joint estimate (the Laplace approximation of :func:`vbisi.identify.identify`, with the
-        stacked residual's Jacobian, so that the information is the sum of the runs').
+        stacked residual's Jacobian, so that the information is the sum of the runs'), the fit
+        check on the stacked residual and the misfit-widened intervals.
     callback : callable, optional
         ``callback(nfev, best_J)`` after each joint evaluation.
+    nuisance : Nuisance or sequence of Nuisance, optional
+        Each crossing's along-track offset (one for all, or one per run): a free offset is
+        estimated per crossing under its own prior N(0, ``offset_sigma``^2) (each crossing has
+        its own GPS bias); values and intervals in ``extra["nuisance"]`` as ``offset_m[i]``.
 
     Returns
     -------
@@ -450,14 +529,58 @@ def identify_joint(
     prior, with its bounds; the MAP form when ``prior_sigma`` and the noise are set). With
     per-run vehicles those bounds hold only run 0's ``d1 < D`` and ``mu1, mu2 < M / 2``; another
     run leaving its feasible set makes the residual a large constant, which the trust region
-    steps back from. A finite-difference Jacobian costs ``n_parameters + 1`` joint evaluations,
-    so per-run vehicles cost O(N^2) run evaluations per iteration (shared: O(N)).
+    steps back from. The Jacobian is formed per crossing (each run's compiled forward
+    differences of its own parameters, :meth:`_JointProblem.least_squares_jac`).
     """
-    t0 = time.perf_counter()
     if optimizer not in JOINT_OPTIMIZERS:
         raise InputError(
             f"must be one of {', '.join(JOINT_OPTIMIZERS)} for a joint identification; got {optimizer!r}",
             field="method.optimizer",
+        )
+    from vbisi.identify import identify
+
+    return identify(  # type: ignore[return-value]
+        joint, prior, optimizer=optimizer, start=start, start_spread=start_spread, rng=rng,
+        max_evaluations=max_evaluations, prior_sigma=prior_sigma, noise_rms=noise_rms,
+        noise_samples=noise_samples, uncertainty=uncertainty, callback=callback, nuisance=nuisance,
+    )  # fmt: skip
+
+
+def _identify_joint(
+    joint: JointObjective,
+    prior,
+    *,
+    optimizer,
+    start,
+    start_spread,
+    rng,
+    max_evaluations,
+    prior_sigma,
+    noise_rms,
+    noise_samples,
+    starts,
+    workers,
+    uncertainty,
+    callback,
+    nuisance,
+    frequency_measurement,
+) -> JointResult:
+    """:func:`vbisi.identify.identify` of a :class:`JointObjective` (it dispatches here).
+
+    The joint vector and the free per-crossing offsets are one parameter vector of
+    :class:`_JointProblem`, solved by identify's strategies (:func:`vbisi.identify._strategy`);
+    the intervals are identify's Laplace approximation with the offsets as nuisance columns,
+    and its fit check on the stacked residual.
+    """
+    t0 = time.perf_counter()
+    if optimizer not in OPTIMIZERS:
+        raise InputError(
+            f"must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}", field="method.optimizer"
+        )
+    if frequency_measurement is not None:
+        raise InputError(
+            "a measured bridge frequency is not used by a joint identification yet",
+            field="bridge_measurement",
         )
     prior = np.asarray(prior, dtype=float)
     if prior.shape == (len(joint._single_names),):
@@ -476,26 +599,60 @@ def identify_joint(
     start = np.asarray(start, dtype=float)
     if not joint.feasible(start):
         raise InputError("the start is infeasible", field="start")
+    nuis = _run_nuisances(nuisance, joint.n_runs)
+    fixed = np.array([0.0 if n.offset_free else float(n.offset) for n in nuis])
+    if np.any(fixed != 0.0):
+        joint = joint.with_offsets(fixed)
     s2, n_eff = 0.0, 0.0
     noise_info: list[dict[str, Any]] = []
     if noise_rms is not None:
         joint, s2, noise_info = _noise_weighted(joint, prior, noise_rms, rng, noise_samples)
         n_eff = float(sum(r["n_eff"] for r in noise_info))
-    counter = _Counter(joint, callback)  # type: ignore[arg-type]
-    solve = _nelder_mead if optimizer == "nelder-mead" else _least_squares
-    theta, fun, nit, ok, msg, extra = solve(
-        counter, prior, start, joint.known, max_evaluations, prior_sigma=prior_sigma, s2=s2
-    )
-    theta, fun = _never_worse_than_seen(counter, theta, fun, prior_sigma, s2)
+    free = [i for i, n in enumerate(nuis) if n.offset_free]
+    sigmas = np.array([float(nuis[i].offset_sigma) for i in free])
+    problem = _JointProblem(joint, free)
+    prior_x = np.concatenate([prior, np.ones(len(free))])
+    start_x = np.concatenate([start, np.ones(len(free))])
+    ps_x = prior_sigma
+    if free and s2 > 0:  # the offsets' Gaussian priors N(0, sigma^2) as the rows d / sigma
+        ps = np.broadcast_to(np.asarray(1e8 if prior_sigma is None else prior_sigma, float), prior.shape)
+        ps_x = np.concatenate([ps, sigmas])
+    model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, noise_samples if s2 > 0 else 0)
+    counter = _Counter(problem, callback)  # type: ignore[arg-type]
+    kw = {"prior_sigma": ps_x, "s2": s2, "freq": None}
+    theta_x, fun, nit, ok, msg, extra = _strategy(
+        optimizer, counter, prior_x, start_x, joint.known, max_evaluations, start_spread, rng, model,
+        starts, workers, kw,
+    )  # fmt: skip
+    theta_x, fun = _never_worse_than_seen(counter, theta_x, fun, ps_x, s2)
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if noise_info:
         extra["noise"] = {"runs": noise_info, "s2": s2}
-    run_x = tuple(joint.split(theta))
-    vehicle, beam = unpack(run_x[0], joint.known)
-    unc = None
+    theta, d = problem.split(theta_x)
+    joint_d = joint.with_offsets(d)
+    cols = tuple(
+        (f"offset_m[{i}]", float(d[i]), joint_d.offset_column(i, theta), float(sig))
+        for i, sig in zip(free, sigmas, strict=True)
+    )
+    nuisance_doc: dict[str, Any] = {}
+    for i, n in enumerate(nuis):
+        if n.offset_free:
+            nuisance_doc[f"offset_m[{i}]"] = {"value": float(d[i]), "std": None, "ci95": None}
+        elif fixed[i] != 0.0:
+            nuisance_doc[f"offset_m[{i}]"] = {"value": float(fixed[i]), "std": 0.0, "fixed": True}
+    unc, fit = None, None
     if uncertainty and joint.share_vehicle and s2 > 0:
-        model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, noise_samples)
-        unc, _ = _uncertainty(joint, theta, prior, prior_sigma, model)  # type: ignore[arg-type]
+        unc, fit = _uncertainty(
+            joint_d, theta, prior, prior_sigma, model, None, int(rng.integers(2**32)), cols
+        )  # type: ignore[arg-type]
+        if unc is not None and "nuisance" in unc:
+            nuisance_doc.update(unc["nuisance"])
+    if nuisance_doc:
+        extra["nuisance"] = nuisance_doc
+    extra["fit_quality"] = None if fit is None else fit.to_json()
+    extra["fit"] = fit
+    run_x = tuple(joint_d.split(theta))
+    vehicle, beam = unpack(run_x[0], joint.known)
     return JointResult(
         x=run_x[0],
         names=joint._single_names,
@@ -507,8 +664,8 @@ def identify_joint(
         success=bool(ok),
         message=str(msg),
         start=joint.split(start)[0],
-        road=joint.road(theta),
-        bridge=joint.bridge(theta),
+        road=joint_d.road(theta),
+        bridge=joint_d.bridge(theta),
         frequencies_hz=natural_frequencies(beam, 5),
         wall_s=time.perf_counter() - t0,
         optimizer=optimizer,
@@ -518,12 +675,261 @@ def identify_joint(
         theta_joint=np.asarray(theta, dtype=float).copy(),
         joint_names=joint.names,
         run_x=run_x,
-        run_fun=tuple(float(v) for v in joint.run_values(theta)),
+        run_fun=tuple(float(v) for v in joint_d.run_values(theta)),
         runs=tuple(_label(o, i) for i, o in enumerate(joint.objectives)),
         share_vehicle=joint.share_vehicle,
         share_road=joint.share_road,
         weights=tuple(float(w) for w in joint.weights),
+        run_offsets=tuple(float(v) for v in joint_d.offsets),
     )
+
+
+def _run_nuisances(nuisance, n_runs: int) -> list[Nuisance]:
+    """One :class:`Nuisance` per run from None, one for all, or a sequence of N."""
+    if nuisance is None:
+        return [Nuisance()] * n_runs
+    if isinstance(nuisance, Nuisance):
+        return [nuisance] * n_runs
+    out = list(nuisance)
+    if len(out) != n_runs or not all(isinstance(n, Nuisance) for n in out):
+        raise InputError(f"needs one Nuisance or {n_runs} of them (one per run)", field="nuisance")
+    return out
+
+
+STIFFNESS_LADDER = (0.64, 1.5625)
+"""Factors on every EI_j of the prior for the joint ``"robust"`` strategy's further starts."""
+
+
+class _JointProblem:
+    """A joint objective and its free per-crossing offsets as one vector for identify's strategies.
+
+    The vector is ``[theta_joint, exp(d_i) for each free offset]``: with the reference value
+    1 in the prior, the optimizers' log-parameter ``log(x / prior)`` of an offset is ``d_i``
+    itself (m), and their log-normal prior row ``p / sigma`` is the offset's Gaussian prior
+    N(0, ``sigma``^2). Evaluating run i at ``d_i`` uses :meth:`Objective.with_offset` (cached per
+    value: a Jacobian's columns share it).
+    """
+
+    def __init__(self, joint: JointObjective, free: Sequence[int]):
+        self.joint = joint
+        self.free = tuple(int(i) for i in free)
+        self.n_theta = joint.n_parameters
+        self.known = joint.known
+        self.grid = joint.grid
+        self.size = joint.size
+        self.input = joint.input
+        self.names = joint.names + tuple(f"offset_m[{i}]" for i in self.free)
+        self.nfev = 0
+        self._cache: dict[tuple[int, float], Objective] = {}
+        self._index = self._theta_index()
+
+    def _theta_index(self) -> list[np.ndarray]:
+        """For each run, where its 12 + Ne values sit in ``theta_joint``."""
+        j = self.joint
+        single = len(j._single_names)
+        if j.share_vehicle:
+            return [np.arange(single)] * j.n_runs
+        bridge = np.arange(N_VEHICLE * j.n_runs, self.n_theta)
+        return [
+            np.concatenate([np.arange(N_VEHICLE * i, N_VEHICLE * (i + 1)), bridge]) for i in range(j.n_runs)
+        ]
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(theta_joint, d)``: d, shape (N,), the offsets (0 where not free)."""
+        x = np.asarray(x, dtype=float)
+        d = np.zeros(self.joint.n_runs)
+        if self.free:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                d[list(self.free)] = np.log(x[self.n_theta :])
+        return x[: self.n_theta], d
+
+    def _run(self, i: int, d: float) -> Objective:
+        obj = self.joint.objectives[i]
+        if d == 0.0:
+            return obj
+        key = (i, float(d))
+        if key not in self._cache:
+            if len(self._cache) > 8 * self.joint.n_runs:
+                self._cache.clear()
+            self._cache[key] = obj.with_offset(float(d))
+        return self._cache[key]
+
+    def feasible(self, x: np.ndarray) -> bool:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_theta + len(self.free),) or not np.all(np.isfinite(x)) or np.any(x <= 0):
+            return False
+        return self.joint.feasible(x[: self.n_theta])
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        if not self.feasible(x):
+            return np.full(self.size, np.inf)
+        theta, d = self.split(x)
+        j = self.joint
+        objs = [self._run(i, d[i]) for i in range(j.n_runs)]
+        thetas = j.split(theta)
+        parts = [s * o.residual(t) for s, o, t in zip(j._sqrt_w, objs, thetas, strict=True)]
+        if j._road is not None:
+            parts.append(j._road.residual(thetas, j._sqrt_w, objs))
+        return np.concatenate(parts)
+
+    def __call__(self, x: np.ndarray) -> float:
+        r = self.residual(x)
+        if not np.all(np.isfinite(r)):
+            return np.inf
+        return float(r @ r)
+
+    def draw_start(self, prior_x: np.ndarray, spread: float, rng: np.random.Generator) -> np.ndarray:
+        """A start drawn as :func:`vbisi.identify.draw_start` draws one, offsets at their prior."""
+        theta = _draw_joint_start(self.joint, prior_x[: self.n_theta], spread, rng)
+        return np.concatenate([theta, prior_x[self.n_theta :]])
+
+    def least_squares_jac(self, prior, bounds, diff_step=1e-5, *, scale=1.0, fill=None, extra=None):
+        """A ``jac=`` for :func:`scipy.optimize.least_squares` in ``p = log(x / prior)``, per run.
+
+        Each run's block is its own forward differences in its own parameters (the compiled
+        :meth:`vbisi.fast.FastResidual.least_squares_jac` where the run has it), its offset's
+        column a central difference of 1 cm in that run only; zeros elsewhere (a run does not
+        depend on another run's vehicle or offset). The rows of ``extra`` (the prior) by
+        forward differences.
+        """
+        from vbisi.identify import OFFSET_STEP
+
+        prior = np.asarray(prior, dtype=float)
+        lo, hi = (np.asarray(b, dtype=float) for b in bounds)
+        j = self.joint
+        n_x = prior.size
+        slices = j.run_slices()
+        fill_v = np.inf if fill is None else float(fill)
+
+        def jac(p, *args, **kwargs):
+            p = np.asarray(p, dtype=float)
+            x = prior * np.exp(p)
+            theta, d = self.split(x)
+            rows = [np.zeros((j.size, n_x))]
+            feasible = self.feasible(x)
+            if feasible:
+                pri = j.split(prior[: self.n_theta])
+                thetas = j.split(theta)
+                for i in range(j.n_runs):
+                    obj = self._run(i, d[i])
+                    idx = self._index[i]
+                    s = scale * j._sqrt_w[i]
+                    p_i = np.log(thetas[i] / pri[i])
+                    if getattr(obj, "backend", None) == "numba" and obj.input == "direct":
+                        f = obj.fast.least_squares_jac(
+                            pri[i], (lo[idx], hi[idx]), diff_step, scale=s, fill=fill
+                        )
+                        block = f(p_i)
+                    else:
+                        block = _forward_jac(
+                            lambda q, o=obj, pr=pri[i]: o.residual(pr * np.exp(q)), p_i, s, fill_v
+                        )
+                    rows[0][slices[i], idx] += block
+                    if i in self.free:
+                        k = self.n_theta + self.free.index(i)
+                        diff = self._run(i, d[i] + OFFSET_STEP).residual(thetas[i]) - self._run(
+                            i, d[i] - OFFSET_STEP
+                        ).residual(thetas[i])
+                        col = s * diff / (2 * OFFSET_STEP)
+                        rows[0][slices[i], k] = np.where(np.isfinite(col), col, 0.0)
+                if j._road is not None:  # the shared-road block couples the runs: plain differences
+                    rr = _forward_jac(
+                        lambda q: self.residual(prior * np.exp(q))[j.size - j._road.size :], p, scale, fill_v
+                    )
+                    rows[0][j.size - j._road.size :, :] = rr
+                self.nfev += n_x + 1
+            if extra is not None:
+                rows.append(_forward_jac(extra, p, 1.0, 0.0))
+            return np.vstack(rows)
+
+        return jac
+
+    def screen_starts(self, prior_x: np.ndarray) -> tuple[list[tuple[str, np.ndarray]], dict]:
+        """The further starts of the ``"robust"`` strategy for a joint problem.
+
+        The bridge screen of all crossings together (:meth:`screen_bridge`), then the prior
+        with every ``EI_j`` scaled by each factor of :data:`STIFFNESS_LADDER` (f1 x 0.8 and
+        x 1.25, the edges of a prior known to +-20 %). On field-like crossings the screen's grid
+        is nearly flat (engine lines and misfit dominate its projected J) and a fit from the
+        prior can stop in a local minimum of the stiffness-to-mass ratio 17 % off, which a
+        start from the other side of it avoids (benchmarks/joint_robustness.py); the least
+        MAP cost of all runs wins.
+        """
+        screened, info = self.screen_bridge(prior_x)
+        starts = [("screen", screened)]
+        n_single = len(self.joint._single_names)
+        for k in STIFFNESS_LADDER:
+            theta = prior_x.copy()
+            for idx in self._index:
+                theta[idx[12:n_single]] = prior_x[idx[12:n_single]] * k
+            starts.append((f"EI x {k:g}", theta))
+        return starts, info
+
+    def screen_bridge(self, prior_x: np.ndarray) -> tuple[np.ndarray, dict]:
+        """:func:`vbisi.projection.screen_bridge` of all crossings together (offsets at 0).
+
+        On the same grid of bridge stiffness and mass scales, each run's vehicle by its own
+        projection (:class:`vbisi.projection.VehicleProjection`) and the runs' projected J
+        summed with their weights; at the best grid point the vehicle is the prior's or one
+        run's projected vehicle (implausible values repaired), whichever gives the least joint J.
+        """
+        from vbisi.projection import VehicleProjection, _repair
+
+        j = self.joint
+        if any(o.input != "direct" for o in j.objectives):
+            raise ValueError("the bridge screen needs the direct input")
+        theta0 = np.asarray(prior_x[: self.n_theta], dtype=float)
+        pri = j.split(theta0)
+        projs = [VehicleProjection(o, p) for o, p in zip(j.objectives, pri, strict=True)]
+        stiffness, mass = np.geomspace(0.6, 1.6, 9), np.geomspace(0.7, 1.4, 5)
+        _, beam0 = unpack(pri[0], j.known)
+        grid = np.full((stiffness.size, mass.size), np.inf)
+        best: tuple[float, Any, Any] = (np.inf, None, None)
+        for a, ks in enumerate(stiffness):
+            for b, ms in enumerate(mass):
+                beam = dataclasses.replace(beam0, EI=tuple(e * ks for e in beam0.EI), rhoA=beam0.rhoA * ms)
+                sols = [pr.solve(beam) for pr in projs]
+                J = float(sum(w * s[1] for w, s in zip(j.weights, sols, strict=True)))
+                grid[a, b] = J
+                if J < best[0]:
+                    best = (J, [s[0] for s in sols], (float(ks), float(ms)))
+        J, vehicles, (ks, ms) = best
+        n_single = len(j._single_names)
+        scaled = [p.copy() for p in pri]
+        for t in scaled:
+            t[9] *= ms
+            t[12:] *= ks
+        tail = prior_x[self.n_theta :]
+        candidates = [j.combine(np.array(scaled))]
+        repaired = [_repair(v, p, o.known) for v, p, o in zip(vehicles, pri, j.objectives, strict=True)]
+        if j.share_vehicle:
+            candidates += [np.concatenate([v, scaled[0][N_VEHICLE:n_single]]) for v in repaired]
+        else:
+            candidates.append(
+                j.combine(
+                    np.array(
+                        [np.concatenate([v, t[N_VEHICLE:]]) for v, t in zip(repaired, scaled, strict=True)]
+                    )
+                )
+            )
+        xs = [np.concatenate([c, tail]) for c in candidates]
+        values = [self(x) if self.feasible(x) else np.inf for x in xs]
+        return xs[int(np.argmin(values))], {"grid": grid.tolist(), "best": [ks, ms], "J": J}
+
+
+def _forward_jac(fun, p: np.ndarray, scale: float, fill: float, rel: float = 1e-6) -> np.ndarray:
+    """Forward-difference Jacobian of ``scale * fun(p)`` (non-finite values replaced by ``fill``)."""
+    f0 = np.asarray(fun(p), dtype=float) * scale
+    f0 = np.where(np.isfinite(f0), f0, fill)
+    out = np.zeros((f0.size, p.size))
+    for k in range(p.size):
+        h = rel * max(1.0, abs(p[k]))
+        q = p.copy()
+        q[k] += h
+        f1 = np.asarray(fun(q), dtype=float) * scale
+        out[:, k] = (np.where(np.isfinite(f1), f1, fill) - f0) / h
+    return out
 
 
 def _draw_joint_start(joint, prior, spread, rng) -> np.ndarray:
@@ -539,24 +945,48 @@ def _draw_joint_start(joint, prior, spread, rng) -> np.ndarray:
 
 
 def _noise_weighted(joint, prior, noise_rms, rng, samples):
-    """The joint objective re-weighted by each run's propagated noise, and its data scale."""
+    """The joint objective re-weighted by each run's propagated noise, and its data scale.
+
+    ``noise_rms``: "auto", four values for every run, or one entry per run (N x 4 values, or
+    a sequence whose entries are "auto" or four values). The returned objective holds each
+    run's levels (:attr:`JointObjective.noise_rms`, for the fit check).
+    """
+    n = joint.n_runs
+    bad = InputError(
+        f"must be 'auto', four finite values >= 0, or one such entry per run ({n} runs)",
+        field="method.noise_rms",
+    )
     if isinstance(noise_rms, str):
         if noise_rms != "auto":
-            raise InputError(
-                f"must be 'auto' or one set of four numbers per run, got {noise_rms!r}",
-                field="method.noise_rms",
-            )
-        rms = [estimate_noise_rms(o.measurement.acc, o.dt) for o in joint.objectives]
+            raise bad
+        entries: list[Any] = ["auto"] * n
+    elif (
+        isinstance(noise_rms, (list, tuple))
+        and len(noise_rms) == n
+        and any(isinstance(e, str) for e in noise_rms)
+    ):
+        entries = list(noise_rms)
     else:
-        arr = np.asarray(noise_rms, dtype=float)
+        try:
+            arr = np.asarray(noise_rms, dtype=float)
+        except (TypeError, ValueError):
+            raise bad from None
         if arr.shape in ((4,), ()):
-            arr = np.tile(np.broadcast_to(arr, (4,)), (joint.n_runs, 1))
-        if arr.shape != (joint.n_runs, 4) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-            raise InputError(
-                f"needs four finite values >= 0, or four per run ({joint.n_runs} runs)",
-                field="method.noise_rms",
-            )
-        rms = list(arr)
+            arr = np.tile(np.broadcast_to(arr, (4,)), (n, 1))
+        if arr.shape != (n, 4):
+            raise bad
+        entries = list(arr)
+    rms = []
+    for e, o in zip(entries, joint.objectives, strict=True):
+        if isinstance(e, str):
+            if e != "auto":
+                raise bad
+            rms.append(estimate_noise_rms(o.measurement.acc, o.dt))
+            continue
+        a = np.asarray(e, dtype=float)
+        if a.shape != (4,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise bad
+        rms.append(a)
     models = [
         propagated_noise(o, t, r, rng, samples)
         for o, t, r in zip(joint.objectives, joint.split(prior), rms, strict=True)
@@ -569,8 +999,10 @@ def _noise_weighted(joint, prior, noise_rms, rng, samples):
     if np.any(s2_runs <= 0):
         return joint, 0.0, info  # a noise-free run: no data scale, keep the given weights
     # w_i = s2 / s2_i with s2 their harmonic mean: mean(w) = 1 and J_joint / s2 = sum J_i / s2_i.
-    s2 = float(joint.n_runs / np.sum(1.0 / s2_runs))
-    return joint.reweighted(s2 / s2_runs), s2, info
+    s2 = float(n / np.sum(1.0 / s2_runs))
+    out = joint.reweighted(s2 / s2_runs)
+    out.noise_rms = np.array([m.noise_rms for m in models])
+    return out, s2, info
 
 
 # ---------------------------------------------------------------------------------------------

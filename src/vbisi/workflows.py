@@ -270,19 +270,23 @@ def sidecar_noise(doc: dict) -> np.ndarray | None:
     return np.array(vals)
 
 
-def run_identification(measurement, config, callback=None, *, start=None):
-    """Identify one measured crossing with the settings of an identification file.
+def crossing_settings(measurement, config):
+    """A crossing's noise levels and nuisances under an identification file's settings.
 
     ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
     ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
-    segment), else estimates them from the record; a free position offset without
-    ``offset_sigma`` takes the sidecar's ``position_sigma_m`` (else 0.5 m).
+    segment), else stays "auto" (estimated from the record); ``offset = "auto"`` is free for
+    GPS positions (a sidecar stating ``position_sigma_m``), else 0; a free position offset
+    without ``offset_sigma`` takes the sidecar's ``position_sigma_m`` (else 0.5 m).
+
+    Returns
+    -------
+    (noise_rms, nuisance)
+        What :func:`vbisi.identify.identify` takes: "auto", four levels or None; a
+        :class:`~vbisi.identify.Nuisance` or None.
     """
-    import time
+    from vbisi.identify import Nuisance
 
-    from vbisi.identify import Nuisance, identify
-
-    objective = make_objective(measurement, config)
     m = config.method
     nu = dict(getattr(config, "nuisance", None) or {})
     side = (
@@ -301,6 +305,60 @@ def run_identification(measurement, config, callback=None, *, start=None):
     if nu and nu.get("offset_sigma") is None:
         ps = None if side is None else side.get("position_sigma_m")
         nu["offset_sigma"] = float(ps) if isinstance(ps, (int, float)) and ps > 0 else 0.5
+    if m["noise_rms"] is None:
+        noise = None
+    else:
+        noise = noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)
+    return noise, (Nuisance(**nu) if nu else None)
+
+
+def run_joint_identification(measurements, config, callback=None, *, optimizer=None, share_vehicle=True):
+    """Identify several crossings of one bridge together (:class:`vbisi.joint.JointObjective`).
+
+    Each crossing keeps what :func:`run_identification` would give it alone
+    (:func:`crossing_settings`: its own sidecar noise levels and its own free along-track
+    offset under its own position sigma); the bridge, and with ``share_vehicle`` the vehicle,
+    are shared. ``optimizer`` overrides ``[method] optimizer``.
+    """
+    from vbisi.identify import Nuisance, identify
+    from vbisi.joint import JointObjective
+
+    m = config.method
+    joint = JointObjective([make_objective(x, config) for x in measurements], share_vehicle=share_vehicle)
+    settings = [crossing_settings(x, config) for x in measurements]
+    noise = None if m["noise_rms"] is None else [s[0] for s in settings]
+    nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
+    return identify(
+        joint,
+        config.prior,
+        optimizer=optimizer or m["optimizer"],
+        start_spread=m["start_spread"],
+        rng=np.random.default_rng(m["seed"]),
+        max_evaluations=m["max_evaluations"],
+        starts=m["starts"],
+        workers=m["workers"],
+        prior_sigma=m["prior_sigma"],
+        noise_rms=noise,
+        callback=callback,
+        nuisance=nuisance,
+    )
+
+
+def run_identification(measurement, config, callback=None, *, start=None):
+    """Identify one measured crossing with the settings of an identification file.
+
+    ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
+    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
+    segment), else estimates them from the record; a free position offset without
+    ``offset_sigma`` takes the sidecar's ``position_sigma_m`` (else 0.5 m).
+    """
+    import time
+
+    from vbisi.identify import identify
+
+    objective = make_objective(measurement, config)
+    m = config.method
+    noise, nuisance = crossing_settings(measurement, config)
     # One evaluation at the prior first: it compiles (first run) or loads the numba kernels,
     # so that the result's wall_s is the identification's own time; warmup_s is kept apart.
     t0 = time.perf_counter()
@@ -323,11 +381,9 @@ def run_identification(measurement, config, callback=None, *, start=None):
         starts=m["starts"],
         workers=m["workers"],
         prior_sigma=m["prior_sigma"],
-        noise_rms=None
-        if m["noise_rms"] is None
-        else (noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
+        noise_rms=noise,
         callback=callback,
-        nuisance=Nuisance(**nu) if nu else None,
+        nuisance=nuisance,
         frequency_measurement=None
         if getattr(config, "bridge_measurement", None) is None
         else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
