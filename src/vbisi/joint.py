@@ -221,15 +221,6 @@ class JointObjective:
         edges = np.cumsum([0] + [o.grid.size for o in self.objectives])
         return [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
 
-    def offset_column(self, i: int, theta_joint: np.ndarray, step: float = 0.01) -> np.ndarray:
-        """d residual / d (run i's offset) at ``theta_joint``, central differences of ``step`` m."""
-        theta = self.split(theta_joint)[i]
-        obj = self.objectives[i]
-        col = np.zeros(self.size)
-        diff = obj.with_offset(step).residual(theta) - obj.with_offset(-step).residual(theta)
-        col[self.run_slices()[i]] = self._sqrt_w[i] * diff / (2 * step)
-        return np.where(np.isfinite(col), col, 0.0)
-
     def noise_samples(self, theta_joint: np.ndarray, samples: int, seed) -> np.ndarray | None:
         """Propagated noise residuals of the stacked residual at ``theta_joint``, shape (K, size).
 
@@ -599,24 +590,25 @@ def _identify_joint(
     start = np.asarray(start, dtype=float)
     if not joint.feasible(start):
         raise InputError("the start is infeasible", field="start")
-    nuis = _run_nuisances(nuisance, joint.n_runs)
-    fixed = np.array([0.0 if n.offset_free else float(n.offset) for n in nuis])
-    if np.any(fixed != 0.0):
-        joint = joint.with_offsets(fixed)
+    runs = [
+        _RunNuisance(o, n)
+        for o, n in zip(joint.objectives, _run_nuisances(nuisance, joint.n_runs), strict=True)
+    ]
+    if any(r.moves for r in runs):  # fixed values applied; the free ones start at their prior means
+        joint = joint._like([r.objective(r.values()) for r in runs])
     s2, n_eff = 0.0, 0.0
     noise_info: list[dict[str, Any]] = []
     if noise_rms is not None:
         joint, s2, noise_info = _noise_weighted(joint, prior, noise_rms, rng, noise_samples)
         n_eff = float(sum(r["n_eff"] for r in noise_info))
-    free = [i for i, n in enumerate(nuis) if n.offset_free]
-    sigmas = np.array([float(nuis[i].offset_sigma) for i in free])
-    problem = _JointProblem(joint, free)
-    prior_x = np.concatenate([prior, np.ones(len(free))])
-    start_x = np.concatenate([start, np.ones(len(free))])
+    problem = _JointProblem(joint, runs)
+    k = problem.n_nuisance
+    prior_x = np.concatenate([prior, np.ones(k)])
+    start_x = np.concatenate([start, np.ones(k)])
     ps_x = prior_sigma
-    if free and s2 > 0:  # the offsets' Gaussian priors N(0, sigma^2) as the rows d / sigma
+    if k and s2 > 0:  # the nuisances' Gaussian priors N(mean, sigma^2) as the rows (u - mean) / sigma
         ps = np.broadcast_to(np.asarray(1e8 if prior_sigma is None else prior_sigma, float), prior.shape)
-        ps_x = np.concatenate([ps, sigmas])
+        ps_x = np.concatenate([ps, np.concatenate([r.sigma[r.free] for r in runs])])
     model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, noise_samples if s2 > 0 else 0)
     counter = _Counter(problem, callback)  # type: ignore[arg-type]
     kw = {"prior_sigma": ps_x, "s2": s2, "freq": None}
@@ -628,18 +620,16 @@ def _identify_joint(
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if noise_info:
         extra["noise"] = {"runs": noise_info, "s2": s2}
-    theta, d = problem.split(theta_x)
-    joint_d = joint.with_offsets(d)
-    cols = tuple(
-        (f"offset_m[{i}]", float(d[i]), joint_d.offset_column(i, theta), float(sig))
-        for i, sig in zip(free, sigmas, strict=True)
-    )
+    theta, values = problem.split(theta_x)
+    joint_d = problem.at(values)
+    cols = problem.columns(theta, values)
     nuisance_doc: dict[str, Any] = {}
-    for i, n in enumerate(nuis):
-        if n.offset_free:
-            nuisance_doc[f"offset_m[{i}]"] = {"value": float(d[i]), "std": None, "ci95": None}
-        elif fixed[i] != 0.0:
-            nuisance_doc[f"offset_m[{i}]"] = {"value": float(fixed[i]), "std": 0.0, "fixed": True}
+    for i, (r, v) in enumerate(zip(runs, values, strict=True)):
+        for j, name in enumerate(r.names):
+            if j in r.free:
+                nuisance_doc[f"{name}[{i}]"] = {"value": float(v[j]), "std": None, "ci95": None}
+            elif v[j] != r.mean[j]:
+                nuisance_doc[f"{name}[{i}]"] = {"value": float(v[j]), "std": 0.0, "fixed": True}
     unc, fit = None, None
     if uncertainty and joint.share_vehicle and s2 > 0:
         unc, fit = _uncertainty(
@@ -680,7 +670,7 @@ def _identify_joint(
         share_vehicle=joint.share_vehicle,
         share_road=joint.share_road,
         weights=tuple(float(w) for w in joint.weights),
-        run_offsets=tuple(float(v) for v in joint_d.offsets),
+        run_offsets=tuple(float(v[0]) for v in values),
     )
 
 
@@ -700,28 +690,79 @@ STIFFNESS_LADDER = (0.64, 1.5625)
 """Factors on every EI_j of the prior for the joint ``"robust"`` strategy's further starts."""
 
 
-class _JointProblem:
-    """A joint objective and its free per-crossing offsets as one vector for identify's strategies.
+class _RunNuisance:
+    """One crossing's nuisance parameters (:class:`vbisi.identify.Nuisance`) in a joint fit.
 
-    The vector is ``[theta_joint, exp(d_i) for each free offset]``: with the reference value
-    1 in the prior, the optimizers' log-parameter ``log(x / prior)`` of an offset is ``d_i``
-    itself (m), and their log-normal prior row ``p / sigma`` is the offset's Gaussian prior
-    N(0, ``sigma``^2). Evaluating run i at ``d_i`` uses :meth:`Objective.with_offset` (cached per
-    value: a Jacobian's columns share it).
+    ``values`` are the full vector (the along-track offset, and the GPS latency and speed scale
+    where :class:`~vbisi.identify.Nuisance` has them, :data:`vbisi.identify.NUISANCE_NAMES`
+    order); ``free`` the indices estimated; each crossing's objective at ``values`` is built
+    from its measured positions (:func:`vbisi.identify.nuisance_objective` where it exists,
+    else :meth:`Objective.with_offset`).
     """
 
-    def __init__(self, joint: JointObjective, free: Sequence[int]):
+    def __init__(self, measured: Objective, nuisance: Nuisance):
+        from vbisi import identify as I
+
+        self.measured = measured
+        if hasattr(nuisance, "free"):  # offset, latency, speed scale
+            self.names = tuple(I.NUISANCE_NAMES)
+            self.steps = np.asarray(I.NUISANCE_STEPS, dtype=float)
+            self.free = list(nuisance.free())
+            self.base = np.asarray(nuisance.values(), dtype=float)
+            self.mean = np.asarray(nuisance.means(), dtype=float)
+            self.sigma = np.asarray(nuisance.sigmas(), dtype=float)
+            self.road = bool(nuisance.road())
+            self.moves = bool(nuisance.moves())
+            self._build = lambda v: I.nuisance_objective(measured, v, self.road)
+        else:  # the along-track offset alone
+            self.names = ("offset_m",)
+            self.steps = np.array([I.OFFSET_STEP])
+            self.free = [0] if nuisance.offset_free else []
+            self.base = np.array([0.0 if nuisance.offset_free else float(nuisance.offset)])
+            self.mean = np.zeros(1)
+            self.sigma = np.array([float(nuisance.offset_sigma)])
+            self.road = False
+            self.moves = bool(self.free) or self.base[0] != 0.0
+            self._build = lambda v: measured if v[0] == 0.0 else measured.with_offset(float(v[0]))
+
+    def values(self, u: np.ndarray | None = None) -> np.ndarray:
+        """The full vector with the free entries at ``u`` (default: their prior means)."""
+        v = self.base.copy()
+        v[self.free] = self.mean[self.free] if u is None else u
+        return v
+
+    def objective(self, values: np.ndarray) -> Objective:
+        return self._build(np.asarray(values, dtype=float)) if self.moves else self.measured
+
+
+class _JointProblem:
+    """A joint objective and its free per-crossing nuisances as one vector for identify's strategies.
+
+    The vector is ``[theta_joint, exp(u - u0) for each crossing's free nuisances]`` (u0 their
+    prior means): with the reference value 1 in the prior, the optimizers' log-parameter
+    ``log(x / prior)`` of a nuisance is ``u - u0`` itself (m, s or 1), and their log-normal
+    prior row ``p / sigma`` is its Gaussian prior N(u0, ``sigma``^2). Each crossing's objective
+    at its nuisance values is cached per value (a Jacobian's columns share it).
+    """
+
+    def __init__(self, joint: JointObjective, runs: Sequence[_RunNuisance] | None = None):
         self.joint = joint
-        self.free = tuple(int(i) for i in free)
+        if runs is None:
+            runs = [_RunNuisance(o, Nuisance()) for o in joint.objectives]
+        self.runs = list(runs)
         self.n_theta = joint.n_parameters
+        self.n_nuisance = sum(len(r.free) for r in self.runs)
         self.known = joint.known
         self.grid = joint.grid
         self.size = joint.size
         self.input = joint.input
-        self.names = joint.names + tuple(f"offset_m[{i}]" for i in self.free)
+        self.names = joint.names + tuple(
+            f"{r.names[k]}[{i}]" for i, r in enumerate(self.runs) for k in r.free
+        )
         self.nfev = 0
-        self._cache: dict[tuple[int, float], Objective] = {}
+        self._cache: dict[tuple, Objective] = {}
         self._index = self._theta_index()
+        self._base = [r.values() for r in self.runs]
 
     def _theta_index(self) -> list[np.ndarray]:
         """For each run, where its 12 + Ne values sit in ``theta_joint``."""
@@ -734,29 +775,62 @@ class _JointProblem:
             np.concatenate([np.arange(N_VEHICLE * i, N_VEHICLE * (i + 1)), bridge]) for i in range(j.n_runs)
         ]
 
-    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(theta_joint, d)``: d, shape (N,), the offsets (0 where not free)."""
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """``(theta_joint, values)``: each run's full nuisance vector."""
         x = np.asarray(x, dtype=float)
-        d = np.zeros(self.joint.n_runs)
-        if self.free:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                d[list(self.free)] = np.log(x[self.n_theta :])
-        return x[: self.n_theta], d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = np.log(x[self.n_theta :])
+        values, a = [], 0
+        for r in self.runs:
+            k = len(r.free)
+            values.append(r.values(r.mean[r.free] + p[a : a + k]))
+            a += k
+        return x[: self.n_theta], values
 
-    def _run(self, i: int, d: float) -> Objective:
-        obj = self.joint.objectives[i]
-        if d == 0.0:
-            return obj
-        key = (i, float(d))
+    def _run(self, i: int, values: np.ndarray) -> Objective:
+        if np.array_equal(values, self._base[i]):
+            return self.joint.objectives[i]
+        key = (i, *map(float, values))
         if key not in self._cache:
             if len(self._cache) > 8 * self.joint.n_runs:
                 self._cache.clear()
-            self._cache[key] = obj.with_offset(float(d))
+            self._cache[key] = self.runs[i].objective(values)
         return self._cache[key]
+
+    def at(self, values: Sequence[np.ndarray]) -> JointObjective:
+        """The joint objective with every crossing at its nuisance values (weights kept)."""
+        return self.joint._like([self._run(i, v) for i, v in enumerate(values)])
+
+    def _nuisance_block(self, i: int, theta_i: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """d (run i's residual) / d (its free nuisances), central differences, shape (m_i, k_i)."""
+        r = self.runs[i]
+        cols = []
+        for k in r.free:
+            e = np.zeros(values.size)
+            e[k] = r.steps[k]
+            try:
+                diff = self._run(i, values + e).residual(theta_i) - self._run(i, values - e).residual(theta_i)
+            except InputError:  # corrected positions off the crossing's grid: no information
+                diff = np.zeros(self.joint.objectives[i].grid.size)
+            cols.append(np.where(np.isfinite(diff), diff / (2 * r.steps[k]), 0.0))
+        return np.column_stack(cols) if cols else np.zeros((self.joint.objectives[i].grid.size, 0))
+
+    def columns(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple:
+        """The free nuisances as :func:`vbisi.identify._uncertainty`'s columns of the stacked residual."""
+        j = self.joint
+        slices = j.run_slices()
+        out = []
+        for i, (r, v, t) in enumerate(zip(self.runs, values, j.split(theta), strict=True)):
+            block = self._nuisance_block(i, t, v)
+            for a, k in enumerate(r.free):
+                col = np.zeros(j.size)
+                col[slices[i]] = j._sqrt_w[i] * block[:, a]
+                out.append((f"{r.names[k]}[{i}]", float(v[k]), col, float(r.sigma[k])))
+        return tuple(out)
 
     def feasible(self, x: np.ndarray) -> bool:
         x = np.asarray(x, dtype=float)
-        if x.shape != (self.n_theta + len(self.free),) or not np.all(np.isfinite(x)) or np.any(x <= 0):
+        if x.shape != (self.n_theta + self.n_nuisance,) or not np.all(np.isfinite(x)) or np.any(x <= 0):
             return False
         return self.joint.feasible(x[: self.n_theta])
 
@@ -764,9 +838,12 @@ class _JointProblem:
         self.nfev += 1
         if not self.feasible(x):
             return np.full(self.size, np.inf)
-        theta, d = self.split(x)
+        theta, values = self.split(x)
         j = self.joint
-        objs = [self._run(i, d[i]) for i in range(j.n_runs)]
+        try:
+            objs = [self._run(i, v) for i, v in enumerate(values)]
+        except InputError:  # corrected positions off a crossing's grid: not a candidate
+            return np.full(self.size, np.inf)
         thetas = j.split(theta)
         parts = [s * o.residual(t) for s, o, t in zip(j._sqrt_w, objs, thetas, strict=True)]
         if j._road is not None:
@@ -780,7 +857,7 @@ class _JointProblem:
         return float(r @ r)
 
     def draw_start(self, prior_x: np.ndarray, spread: float, rng: np.random.Generator) -> np.ndarray:
-        """A start drawn as :func:`vbisi.identify.draw_start` draws one, offsets at their prior."""
+        """A start drawn as :func:`vbisi.identify.draw_start` draws one, nuisances at their prior."""
         theta = _draw_joint_start(self.joint, prior_x[: self.n_theta], spread, rng)
         return np.concatenate([theta, prior_x[self.n_theta :]])
 
@@ -788,13 +865,11 @@ class _JointProblem:
         """A ``jac=`` for :func:`scipy.optimize.least_squares` in ``p = log(x / prior)``, per run.
 
         Each run's block is its own forward differences in its own parameters (the compiled
-        :meth:`vbisi.fast.FastResidual.least_squares_jac` where the run has it), its offset's
-        column a central difference of 1 cm in that run only; zeros elsewhere (a run does not
-        depend on another run's vehicle or offset). The rows of ``extra`` (the prior) by
-        forward differences.
+        :meth:`vbisi.fast.FastResidual.least_squares_jac` where the run has it), its nuisances'
+        columns central differences in that run only (:meth:`_nuisance_block`); zeros elsewhere
+        (a run does not depend on another run's vehicle or nuisances). The rows of ``extra``
+        (the prior) by forward differences.
         """
-        from vbisi.identify import OFFSET_STEP
-
         prior = np.asarray(prior, dtype=float)
         lo, hi = (np.asarray(b, dtype=float) for b in bounds)
         j = self.joint
@@ -805,14 +880,17 @@ class _JointProblem:
         def jac(p, *args, **kwargs):
             p = np.asarray(p, dtype=float)
             x = prior * np.exp(p)
-            theta, d = self.split(x)
+            theta, values = self.split(x)
             rows = [np.zeros((j.size, n_x))]
-            feasible = self.feasible(x)
-            if feasible:
+            try:
+                objs = [self._run(i, v) for i, v in enumerate(values)] if self.feasible(x) else None
+            except InputError:
+                objs = None
+            if objs is not None:
                 pri = j.split(prior[: self.n_theta])
                 thetas = j.split(theta)
-                for i in range(j.n_runs):
-                    obj = self._run(i, d[i])
+                a = self.n_theta
+                for i, obj in enumerate(objs):
                     idx = self._index[i]
                     s = scale * j._sqrt_w[i]
                     p_i = np.log(thetas[i] / pri[i])
@@ -826,13 +904,10 @@ class _JointProblem:
                             lambda q, o=obj, pr=pri[i]: o.residual(pr * np.exp(q)), p_i, s, fill_v
                         )
                     rows[0][slices[i], idx] += block
-                    if i in self.free:
-                        k = self.n_theta + self.free.index(i)
-                        diff = self._run(i, d[i] + OFFSET_STEP).residual(thetas[i]) - self._run(
-                            i, d[i] - OFFSET_STEP
-                        ).residual(thetas[i])
-                        col = s * diff / (2 * OFFSET_STEP)
-                        rows[0][slices[i], k] = np.where(np.isfinite(col), col, 0.0)
+                    k = len(self.runs[i].free)
+                    if k:
+                        rows[0][slices[i], a : a + k] = s * self._nuisance_block(i, thetas[i], values[i])
+                        a += k
                 if j._road is not None:  # the shared-road block couples the runs: plain differences
                     rr = _forward_jac(
                         lambda q: self.residual(prior * np.exp(q))[j.size - j._road.size :], p, scale, fill_v
@@ -867,7 +942,7 @@ class _JointProblem:
         return starts, info
 
     def screen_bridge(self, prior_x: np.ndarray) -> tuple[np.ndarray, dict]:
-        """:func:`vbisi.projection.screen_bridge` of all crossings together (offsets at 0).
+        """:func:`vbisi.projection.screen_bridge` of all crossings together (nuisances at their means).
 
         On the same grid of bridge stiffness and mass scales, each run's vehicle by its own
         projection (:class:`vbisi.projection.VehicleProjection`) and the runs' projected J
