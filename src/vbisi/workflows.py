@@ -306,6 +306,70 @@ def resolve_nuisance(nu: dict[str, Any], side: dict | None) -> dict[str, Any]:
     return nu
 
 
+def crossing_settings(measurement, config):
+    """A crossing's noise levels and nuisances under an identification file's settings.
+
+    ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
+    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
+    segment), else stays "auto" (estimated from the record); ``[nuisance]`` is resolved against
+    the sidecar by :func:`resolve_nuisance`.
+
+    Returns
+    -------
+    (noise_rms, nuisance)
+        What :func:`vbisi.identify.identify` takes: "auto", four levels or None; a
+        :class:`~vbisi.identify.Nuisance` or None.
+    """
+    from vbisi.identify import Nuisance
+
+    m = config.method
+    nu = dict(getattr(config, "nuisance", None) or {})
+    wants = any(nu.get(k) in ("free", "auto") for k in ("offset", "latency", "speed_scale"))
+    side = read_sidecar(measurement) if (m["noise_rms"] == "auto" or wants) else None
+    noise_auto = "auto"
+    if side is not None and m["noise_rms"] == "auto":
+        lv = sidecar_noise(side)
+        noise_auto = "auto" if lv is None else lv
+    nu = resolve_nuisance(nu, side)
+    if m["noise_rms"] is None:
+        noise = None
+    else:
+        noise = noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)
+    return noise, (Nuisance(**nu) if nu else None)
+
+
+def run_joint_identification(measurements, config, callback=None, *, optimizer=None, share_vehicle=True):
+    """Identify several crossings of one bridge together (:class:`vbisi.joint.JointObjective`).
+
+    Each crossing keeps what :func:`run_identification` would give it alone
+    (:func:`crossing_settings`: its own sidecar noise levels and its own free along-track
+    offset under its own position sigma); the bridge, and with ``share_vehicle`` the vehicle,
+    are shared. ``optimizer`` overrides ``[method] optimizer``.
+    """
+    from vbisi.identify import Nuisance, identify
+    from vbisi.joint import JointObjective
+
+    m = config.method
+    joint = JointObjective([make_objective(x, config) for x in measurements], share_vehicle=share_vehicle)
+    settings = [crossing_settings(x, config) for x in measurements]
+    noise = None if m["noise_rms"] is None else [s[0] for s in settings]
+    nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
+    return identify(
+        joint,
+        config.prior,
+        optimizer=optimizer or m["optimizer"],
+        start_spread=m["start_spread"],
+        rng=np.random.default_rng(m["seed"]),
+        max_evaluations=m["max_evaluations"],
+        starts=m["starts"],
+        workers=m["workers"],
+        prior_sigma=m["prior_sigma"],
+        noise_rms=noise,
+        callback=callback,
+        nuisance=nuisance,
+    )
+
+
 def run_identification(measurement, config, callback=None, *, start=None):
     """Identify one measured crossing with the settings of an identification file.
 
@@ -317,18 +381,11 @@ def run_identification(measurement, config, callback=None, *, start=None):
     """
     import time
 
-    from vbisi.identify import Nuisance, identify
+    from vbisi.identify import identify
 
     objective = make_objective(measurement, config)
     m = config.method
-    nu = dict(getattr(config, "nuisance", None) or {})
-    wants = any(nu.get(k) in ("free", "auto") for k in ("offset", "latency", "speed_scale"))
-    side = read_sidecar(measurement) if (m["noise_rms"] == "auto" or wants) else None
-    noise_auto = "auto"
-    if side is not None and m["noise_rms"] == "auto":
-        lv = sidecar_noise(side)
-        noise_auto = "auto" if lv is None else lv
-    nu = resolve_nuisance(nu, side)
+    noise, nuisance = crossing_settings(measurement, config)
     # One evaluation at the prior first: it compiles (first run) or loads the numba kernels,
     # so that the result's wall_s is the identification's own time; warmup_s is kept apart.
     t0 = time.perf_counter()
@@ -351,11 +408,9 @@ def run_identification(measurement, config, callback=None, *, start=None):
         starts=m["starts"],
         workers=m["workers"],
         prior_sigma=m["prior_sigma"],
-        noise_rms=None
-        if m["noise_rms"] is None
-        else (noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)),
+        noise_rms=noise,
         callback=callback,
-        nuisance=Nuisance(**nu) if nu else None,  # (InputError on a bad value)
+        nuisance=nuisance,  # (InputError on a bad value)
         frequency_measurement=None
         if getattr(config, "bridge_measurement", None) is None
         else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
