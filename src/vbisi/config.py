@@ -559,6 +559,7 @@ METHOD_DEFAULTS: dict[str, Any] = {
     "detrend_degree": 1,
     "prior_sigma": 0.12,
     "noise_rms": "auto",
+    "weighting": "none",
 }
 
 
@@ -574,7 +575,7 @@ class IdentificationConfig:
     method : dict
         ``input``, ``optimizer``, ``max_evaluations``, ``start_spread``, ``seed``, ``starts``,
         ``workers``, ``highpass_hz``, ``lowpass_per_m``, ``detrend_degree``, ``prior_sigma``,
-        ``noise_rms``.
+        ``noise_rms``, ``weighting``.
     kalman : KalmanOptions
     gravity : float
     source : str
@@ -695,6 +696,10 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
             method["prior_sigma"] = (
                 None if value in (False, "none", 0, 0.0) else m.number("prior_sigma", positive=True)
             )
+        if "weighting" in m.data:
+            from vbisi.identify import WEIGHTINGS
+
+            method["weighting"] = m.string("weighting", choices=WEIGHTINGS)
         if "noise_rms" in m.data:
             value = m.data["noise_rms"]
             if value == "auto":
@@ -828,6 +833,7 @@ prior_sigma = 0.12           # log-normal prior width around [prior] (0.12 ~ kno
 noise_rms = "auto"           # m/s^2 per channel (4 values), "auto" (from the spectrum) or "none"
 highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) ...
 lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either
+weighting = "none"           # or "prewhiten": AR-prewhitened residual (generalised least squares)
 
 [nuisance]           # every key optional (docs/identification.md)
 offset = "auto"              # m, common along-track offset of both axles (GPS bias): "free" estimates it,

@@ -52,6 +52,7 @@ from vbisi._compile import ensure_writable_cache
 from vbisi._stack import stack_empty
 from vbisi.bridge import _free_dofs, shape_values
 from vbisi.errors import InputError
+from vbisi.signals import ar_whiten
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 
@@ -827,6 +828,8 @@ class FastResidual:
         # LAPACK's BLAS may start threads for the eigenproblem of a larger beam; keep it on one.
         self._width = _width(n_pad)
         self._one = single_threaded(_residual_one) if n_dof > 32 else _residual_one
+        # The objective's AR prewhitening, applied to every output (a linear last stage).
+        self._white = None if objective.whitening is None else np.asarray(objective.whitening, dtype=float)
 
     # ------------------------------------------------------------------ evaluation
 
@@ -861,6 +864,18 @@ class FastResidual:
         new.nfev = 0
         return new
 
+    def with_whitening(self, a: np.ndarray | None) -> FastResidual:
+        """The same residual with the AR prewhitening ``a`` (None: off) as its last stage."""
+        import copy
+
+        new = copy.copy(self)
+        new._white = None if a is None else np.asarray(a, dtype=float).copy()
+        new.nfev = 0
+        return new
+
+    def _w(self, r: np.ndarray) -> np.ndarray:
+        return r if self._white is None else ar_whiten(r, self._white)
+
     def residual(self, theta: np.ndarray) -> np.ndarray:
         """The filtered residual ``F(R1 - R2)`` on the grid, shape (m,); all inf if infeasible.
 
@@ -876,7 +891,7 @@ class FastResidual:
         """
         theta = self._check(np.reshape(theta, (1, -1)))[0]
         self.nfev += 1
-        return self._one(theta, self._consts, self.size, self._width, True)
+        return self._w(self._one(theta, self._consts, self.size, self._width, True))
 
     def bridge_part(self, theta: np.ndarray) -> np.ndarray:
         """The filtered bridge part of the residual, ``F(N(x1) . y - N(x2) . y)`` on the grid.
@@ -895,7 +910,7 @@ class FastResidual:
             m; all inf if theta is infeasible.
         """
         theta = self._check(np.reshape(theta, (1, -1)))[0]
-        return self._one(theta, self._consts, self.size, self._width, False)
+        return self._w(self._one(theta, self._consts, self.size, self._width, False))
 
     @single_threaded
     def residuals(self, thetas: np.ndarray, workers: int | None = None) -> np.ndarray:
@@ -947,7 +962,7 @@ class FastResidual:
                 job.result()
         out = np.empty((k, self.size))
         _combine_rows(thetas, group, ok, c, bridge, out)
-        return out
+        return self._w(out)
 
     def bridge_part_on(self, theta: np.ndarray, acc: np.ndarray, gravity: float) -> np.ndarray:
         """:meth:`bridge_part` under other measured accelerations (same axle positions).
@@ -973,7 +988,7 @@ class FastResidual:
         c = list(self._consts)
         c[3] = float(gravity)
         c[12] = acc
-        return self._one(theta, tuple(c), self.size, self._width, False)
+        return self._w(self._one(theta, tuple(c), self.size, self._width, False))
 
     def __call__(self, theta: np.ndarray) -> float:
         """J(theta), the sum of squares of :meth:`residual` (Eq. 46); inf if infeasible."""
@@ -1004,7 +1019,7 @@ class FastResidual:
             raise InputError(
                 f"u must have shape ({self.objective.measurement.n_steps}, 2), got {u.shape}", field="u"
             )
-        return _input_part(u, self._consts, self.size)
+        return self._w(_input_part(u, self._consts, self.size))
 
     # ------------------------------------------------------------------ Jacobians
 

@@ -72,6 +72,9 @@ FIT_SAMPLES = 32
 
 OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
 DEFAULT_OPTIMIZER = "robust"
+WEIGHTINGS = ("none", "prewhiten")
+"""How the residual is weighted (:func:`identify`'s ``weighting``, ``[method] weighting``)."""
+DEFAULT_WEIGHTING = "none"
 
 
 @dataclass(frozen=True)
@@ -327,6 +330,7 @@ def identify(
     callback: Callable[[int, float], None] | None = None,
     nuisance: Nuisance | None = None,
     frequency_measurement: tuple[float, float] | None = None,
+    weighting: str = DEFAULT_WEIGHTING,
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
 
@@ -370,12 +374,20 @@ def identify(
         (``[bridge_measurement]``): one more residual row
         ``(log f1(theta) - log f_meas) / (std / f_meas)`` in every optimizer and in the
         uncertainty; needs a noise level (the data term's weight).
+    weighting : {"none", "prewhiten"}
+        ``"prewhiten"``: the residual is prewhitened by an AR filter fitted to the noise
+        propagated at the prior (:func:`vbisi.noise.whitening_filter`, applied as the
+        objective's last stage, :meth:`~vbisi.objective.Objective.with_whitening`), so the fit
+        is a generalised least squares; ``"none"``: the filtered residual as it is (an
+        unweighted sum of squares). Without a noise level (``noise_rms=None``) nothing is
+        whitened. Only objectives with ``with_whitening`` are whitened.
 
     Returns
     -------
     IdentificationResult
     """
-    from vbisi.noise import NoiseModel, estimate_noise_rms, propagated_noise
+    from vbisi.noise import NoiseModel, estimate_noise_rms, noise_model, propagated_noise, whitening_filter
+    from vbisi.signals import ar_whiten
 
     t0 = time.perf_counter()
     if optimizer not in OPTIMIZERS:
@@ -395,13 +407,23 @@ def identify(
         if noise_rms != "auto":
             raise InputError(f"must be 'auto' or four numbers, got {noise_rms!r}", field="method.noise_rms")
         noise_rms = estimate_noise_rms(objective.measurement.acc, objective.dt)
+    if weighting not in WEIGHTINGS:
+        raise InputError(
+            f"must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}", field="method.weighting"
+        )
     noise = (
         NoiseModel(np.zeros(4), 0.0, 0.0, 0)
         if noise_rms is None
         else propagated_noise(
-            objective, prior, noise_rms, np.random.default_rng(rng.integers(2**32)), noise_samples
+            objective, prior, noise_rms, np.random.default_rng(rng.integers(2**32)), noise_samples,
+            keep_samples=weighting == "prewhiten",
         )
-    )
+    )  # fmt: skip
+    whitening = None
+    if weighting == "prewhiten" and noise.samples_E is not None and hasattr(objective, "with_whitening"):
+        whitening = whitening_filter(noise.samples_E)
+        objective = objective.with_whitening(whitening)
+        noise = noise_model(ar_whiten(noise.samples_E, whitening), noise.noise_rms)
     s2 = noise.s2
     freq = _check_frequency_measurement(frequency_measurement, s2)
     nuisance = Nuisance() if nuisance is None else nuisance
@@ -476,6 +498,10 @@ def identify(
         "n_eff": noise.n_eff,
         "s2": s2,
     }
+    extra["weighting"] = {"method": weighting if whitening is not None else "none"}
+    if whitening is not None:
+        extra["weighting"]["ar_order"] = int(whitening.size)
+    extra["noise"]["weighting"] = extra["weighting"]["method"]
     extra.pop("jac", None)
     extra.pop("p", None)
     return IdentificationResult(

@@ -12,8 +12,9 @@ chi-square with ``n_eff`` degrees of freedom.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.signal
@@ -152,6 +153,8 @@ class NoiseModel:
     spectrum : ndarray, shape (m // 2 + 1,), optional
         Averaged periodogram ``E|rfft(e)|^2`` of the noise part of the residual (for
         :func:`fit_check`).
+    samples_E : ndarray, shape (samples, m), optional
+        The propagated residuals themselves (kept on request, for :func:`whitening_filter`).
     """
 
     noise_rms: np.ndarray
@@ -159,6 +162,7 @@ class NoiseModel:
     n_eff: float
     samples: int
     spectrum: np.ndarray | None = None
+    samples_E: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def s2(self) -> float:
@@ -168,7 +172,12 @@ class NoiseModel:
 
 @single_threaded
 def propagated_noise(
-    objective, theta: np.ndarray, noise_rms: np.ndarray, rng: np.random.Generator, samples: int = 16
+    objective,
+    theta: np.ndarray,
+    noise_rms: np.ndarray,
+    rng: np.random.Generator,
+    samples: int = 16,
+    keep_samples: bool = False,
 ) -> NoiseModel:
     """Monte-Carlo propagation of white acceleration noise into ``objective``'s residual.
 
@@ -183,6 +192,8 @@ def propagated_noise(
     rng : numpy.random.Generator
     samples : int
         Number of noise realisations.
+    keep_samples : bool
+        Keep the propagated residuals in the model (``samples_E``).
     """
     noise_rms = np.broadcast_to(np.asarray(noise_rms, dtype=float), (4,)).copy()
     if np.all(noise_rms == 0):
@@ -190,10 +201,71 @@ def propagated_noise(
     m = objective.measurement
     # One draw of all realisations: the same numbers as one draw per realisation.
     E = objective.noise_residuals(theta, rng.standard_normal((samples, *m.acc.shape)) * noise_rms)
+    model = noise_model(E, noise_rms)
+    return dataclasses.replace(model, samples_E=E) if keep_samples else model
+
+
+def noise_model(E: np.ndarray, noise_rms: np.ndarray) -> NoiseModel:
+    """The :class:`NoiseModel` of propagated noise residuals ``E`` (K, m) at levels ``noise_rms``."""
+    E = np.asarray(E, dtype=float)
     expected = float(np.mean(np.sum(E**2, axis=1)))
     S = np.mean(np.abs(np.fft.rfft(E, axis=1)) ** 2, axis=0)
-    n_eff = float(S.sum() ** 2 / np.sum(S**2))
-    return NoiseModel(noise_rms, expected, n_eff, samples, S)
+    n_eff = float(S.sum() ** 2 / np.sum(S**2)) if np.sum(S**2) > 0 else 0.0
+    return NoiseModel(np.asarray(noise_rms, dtype=float), expected, n_eff, E.shape[0], S)
+
+
+WHITEN_ORDER = 16
+"""Order of the AR prewhitening filter (:func:`whitening_filter`)."""
+WHITEN_FLOOR = 1e-6
+"""Relative white floor added to the noise autocovariance before the AR fit: it bounds the
+whitening's gain (about ``1 / sqrt(floor)``) where the band filter leaves almost no noise."""
+
+
+def whitening_filter(
+    E: np.ndarray, order: int = WHITEN_ORDER, floor: float = WHITEN_FLOOR, power: float = 1.0
+) -> np.ndarray:
+    """AR(p) coefficients that whiten the propagated noise residuals ``E`` (Yule-Walker).
+
+    The noise part of the filtered residual is strongly coloured (double-integrated axle
+    noise, ``~ k^-4``, inside the residual band): an unweighted sum of squares lets its few
+    large low-wavenumber components dominate. ``y[t] = e[t] - sum_j a_j e[t - j]``
+    (:func:`vbisi.signals.ar_whiten`) with ``a`` solving the Yule-Walker equations of the
+    autocovariance of ``E`` (averaged over realisations and positions; lag 0 raised by
+    ``floor``) is the one-step prediction error of an AR(p) model of that noise: nearly white,
+    so that ``J = |y|^2`` is a generalised least squares and ``J / s2`` a chi-square with
+    ``n_eff`` close to the number of whitened samples the band passes.
+
+    Parameters
+    ----------
+    E : ndarray, shape (K, m)
+        Propagated noise residuals (:meth:`vbisi.objective.Objective.noise_residuals`).
+    order : int
+        ``p`` (>= 1).
+    floor : float
+        Relative white floor (>= 0).
+    power : float
+        Fit the filter to the noise spectrum raised to ``power`` (1: full whitening, weights
+        ``1 / S``; 0.5: weights ``1 / sqrt(S)``, half way to the unweighted sum of squares).
+
+    Returns
+    -------
+    ndarray, shape (p,)
+    """
+    import scipy.linalg
+
+    E = np.asarray(E, dtype=float)
+    if E.ndim != 2 or E.shape[1] <= 2 * order or order < 1:
+        raise InputError(f"needs noise samples of more than {2 * order} points to whiten", field="noise")
+    m = E.shape[1]
+    f = np.fft.rfft(E, n=2 * m, axis=1)
+    S = np.mean(np.abs(f) ** 2, axis=0)
+    if power != 1.0:
+        S = S ** float(power)
+    acov = np.fft.irfft(S)[: order + 1] / m
+    if not acov[0] > 0:
+        return np.zeros(order)
+    acov[0] *= 1.0 + floor
+    return np.asarray(scipy.linalg.solve_toeplitz(acov[:order], acov[1 : order + 1]), dtype=float)
 
 
 FIT_LEVEL = 0.01

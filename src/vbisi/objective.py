@@ -8,7 +8,9 @@ For trial parameters theta (the 19 unknowns of :func:`vbisi.params.parameter_nam
 3. bridge response under those moving forces (modal Newmark, no coupling iteration);
 4. road under each axle r_i = u_i - N(x_i) . y, resampled onto one x grid over the stretch both
    axles covered;
-5. J = sum(F(R1 - R2)^2), with F the linear :class:`~vbisi.signals.ResidualFilter`.
+5. J = sum(W F(R1 - R2)^2), with F the linear :class:`~vbisi.signals.ResidualFilter` and W an
+   optional AR prewhitening of the filtered residual (``whitening``, :func:`vbisi.signals.ar_whiten`;
+   ``[method] weighting``).
 
 Everything that does not depend on theta is computed once in :class:`Objective`: integrated
 velocities and displacements, the shape functions at the axle positions, the interpolation
@@ -30,7 +32,7 @@ from vbisi.bridge import modal_basis, shape_matrix
 from vbisi.errors import InputError
 from vbisi.newmark import integrate_acceleration, newmark_modal
 from vbisi.params import GRAVITY, Known, is_feasible, parameter_names, unpack
-from vbisi.signals import ResidualFilter, interpolation_matrix, trend_basis, uniform_grid
+from vbisi.signals import ResidualFilter, ar_whiten, interpolation_matrix, trend_basis, uniform_grid
 from vbisi.simulate import MIN_SPEED
 from vbisi.vehicle import half_car
 
@@ -285,6 +287,14 @@ class Objective:
         ``"numba"`` (default) evaluates the residual with the compiled
         :class:`vbisi.fast.FastResidual` (equal to the plain path to rounding, ~10x faster);
         ``"numpy"`` with the plain NumPy path, the reference the fast one is tested against.
+    whitening : ndarray, optional
+        AR coefficients ``a`` of a prewhitening applied to the filtered residual,
+        ``W r[t] = r[t] - sum_j a_j r[t - j]`` (first ``len(a)`` values 0;
+        :func:`vbisi.signals.ar_whiten`), e.g. from :func:`vbisi.noise.whitening_filter` of
+        the propagated noise (:meth:`with_whitening`). None (default): the residual as filtered.
+        Every output of the residual (:meth:`residual`, :meth:`residuals`,
+        :meth:`noise_residuals`, the compiled path, hence Jacobians and the fit check) is
+        whitened alike; :meth:`road` and :meth:`bridge` are not.
 
     Notes
     -----
@@ -301,6 +311,7 @@ class Objective:
     detrend_degree: int | None = 1
     gravity: float = GRAVITY
     backend: str = "numba"
+    whitening: np.ndarray | None = field(default=None, compare=False, repr=False)
     nfev: int = field(default=0, init=False)
 
     @single_threaded
@@ -457,7 +468,7 @@ class Objective:
             u = self._input(vehicle)
             r = u - profile
             residual = self.filter(self._interp[0] @ r[:, 0] - self._interp[1] @ r[:, 1])
-        return _Evaluation(u, u - profile, profile, q, modes, residual)
+        return _Evaluation(u, u - profile, profile, q, modes, ar_whiten(residual, self.whitening))
 
     @single_threaded
     def with_accelerations(self, acc: np.ndarray, *, gravity: float | None = None) -> Objective:
@@ -499,6 +510,20 @@ class Objective:
         new._S = None  # the plain path's shape matrices, built on first use (_shapes)
         new._fast = None if self._fast is None else self._fast.with_bridge_positions(x)
         new._base_fast = self._base_fast if self._base_fast is not None else self._fast
+        new.nfev = 0
+        return new
+
+    def with_whitening(self, a: np.ndarray | None) -> Objective:
+        """The same objective with the residual prewhitened by AR coefficients ``a`` (None: off).
+
+        Shares every precomputed operator (and the compiled path) with ``self``; only the
+        last, linear stage of the residual changes (:func:`vbisi.signals.ar_whiten`).
+        """
+        a = None if a is None else np.asarray(a, dtype=float).copy()
+        new = copy.copy(self)
+        new.whitening = a
+        new._fast = None if self._fast is None else self._fast.with_whitening(a)
+        new._base_fast = None if self._base_fast is None else self._base_fast.with_whitening(a)
         new.nfev = 0
         return new
 

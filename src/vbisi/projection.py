@@ -32,6 +32,7 @@ import numpy as np
 from vbisi.bridge import modal_basis
 from vbisi.newmark import newmark_modal
 from vbisi.params import Known, is_feasible, unpack
+from vbisi.signals import ar_whiten
 
 
 class VehicleProjection:
@@ -67,8 +68,11 @@ class VehicleProjection:
             (p * (acc[:, 0] - acc[:, 1]), -p * (acc[:, 0] - acc[:, 1])),
         ]
         ut0, ut1 = objective._u_basis_f
-        self._r0 = ut0[:, 0] - ut1[:, 0]
-        self._av = np.column_stack([ut0[:, 1:], -ut1[:, 1:]])  # (m, 6): c1 then -c2
+        # The objective's prewhitening (if any) is the residual's last, linear stage: applied
+        # to the basis here; the compiled bridge columns come whitened.
+        white = getattr(objective, "whitening", None)
+        self._r0 = ar_whiten(ut0[:, 0] - ut1[:, 0], white)
+        self._av = ar_whiten(np.column_stack([ut0[:, 1:], -ut1[:, 1:]]).T, white).T  # (m, 6): c1, -c2
 
     def bridge_columns(self, beam) -> np.ndarray:
         """Filtered bridge-profile difference under each unit force signal, shape (m, 5).
@@ -94,7 +98,7 @@ class VehicleProjection:
             p0 = np.einsum("km,km->k", phi[0], qj)
             p1 = np.einsum("km,km->k", phi[1], qj)
             cols[:, j] = obj._interp[0] @ p0 - obj._interp[1] @ p1
-        return obj.filter(cols)
+        return ar_whiten(obj.filter(cols).T, getattr(obj, "whitening", None)).T
 
     def _bridge_columns_fast(self, beam) -> np.ndarray:
         fast = self.objective.fast

@@ -18,6 +18,7 @@ from vbisi.newmark import integrate_acceleration
 
 __all__ = [
     "ResidualFilter",
+    "ar_whiten",
     "detrend",
     "detrend_basis",
     "highpass",
@@ -183,6 +184,37 @@ class ResidualFilter:
         if self._sos is not None:
             out = scipy.signal.sosfiltfilt(self._sos, out, axis=0)
         return out
+
+
+def ar_whiten(x: np.ndarray, a: np.ndarray | None) -> np.ndarray:
+    """The AR prewhitening ``y[t] = x[t] - sum_j a_j x[t - j]`` along the last axis.
+
+    A linear FIR applied to the filtered residual (:class:`ResidualFilter`'s output) so that
+    its noise part becomes (nearly) white and the sum of squares a generalised least squares
+    (:func:`vbisi.noise.whitening_filter` fits ``a``). The first ``p = len(a)`` values, which
+    lack a full past, are set to 0 (so every signal of one length keeps that length); a
+    row (last axis) with a non-finite value is all inf (an infeasible theta stays infeasible).
+    ``a`` None or empty: ``x`` itself.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., m)
+    a : ndarray, shape (p,), or None
+
+    Returns
+    -------
+    ndarray, shape (..., m)
+    """
+    x = np.asarray(x, dtype=float)
+    if a is None or len(a) == 0:
+        return x
+    a = np.asarray(a, dtype=float)
+    bad = ~np.all(np.isfinite(x), axis=-1)
+    y = scipy.signal.lfilter(np.concatenate([[1.0], -a]), [1.0], np.where(np.isfinite(x), x, 0.0), axis=-1)
+    y[..., : a.size] = 0.0
+    if np.any(bad):
+        y[bad] = np.inf
+    return y
 
 
 @functools.lru_cache(maxsize=32)

@@ -331,6 +331,7 @@ def run_identification(measurement, config, callback=None, *, start=None):
         frequency_measurement=None
         if getattr(config, "bridge_measurement", None) is None
         else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
+        weighting=m.get("weighting", "none"),
     )
     result.extra["warmup_s"] = warmup_s
     return result

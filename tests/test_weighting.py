@@ -1,0 +1,142 @@
+"""The AR prewhitening of the residual (``[method] weighting = "prewhiten"``).
+
+Truths: a simulated AR(2) process with known coefficients (closed form), the linearity of the
+whitening stage (compiled path against the NumPy path), and a crossing of the independent
+generator (:mod:`vbisi.independent`) for the estimator's scatter over noise seeds.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from vbisi.noise import noise_model, propagated_noise, whitening_filter
+from vbisi.objective import Objective
+from vbisi.signals import ar_whiten
+
+
+def _ar2(rng, a, k, m):
+    e = rng.standard_normal((k, m + 500))
+    x = scipy.signal.lfilter([1.0], [1.0, -a[0], -a[1]], e, axis=1)
+    return x[:, 500:], e[:, 500:]
+
+
+def test_yule_walker_recovers_a_known_ar2_and_whitening_returns_its_innovations():
+    rng = np.random.default_rng(1)
+    a = np.array([1.6, -0.8])  # poles at radius 0.89: a strongly coloured spectrum
+    x, e = _ar2(rng, a, 16, 4000)
+    fit = whitening_filter(x, order=2, floor=0.0)
+    assert np.allclose(fit, a, atol=0.02)
+    y = ar_whiten(x, fit)
+    assert np.all(y[:, :2] == 0.0)
+    # the innovations, to the fit's error
+    assert np.std(y[:, 2:] - e[:, 2:]) < 0.05
+    # a higher order fits zeros beyond the true order
+    fit8 = whitening_filter(x, order=8, floor=0.0)
+    assert np.allclose(fit8[:2], a, atol=0.03) and np.all(np.abs(fit8[2:]) < 0.03)
+
+
+def test_whitening_is_inf_on_an_infeasible_row_and_identity_without_coefficients():
+    x = np.arange(12.0).reshape(2, 6)
+    x[1, 3] = np.inf
+    y = ar_whiten(x, np.array([0.5]))
+    assert np.all(np.isinf(y[1])) and np.all(np.isfinite(y[0]))
+    assert ar_whiten(x, None) is not None and np.array_equal(ar_whiten(x[:1], None), x[:1])
+
+
+@pytest.fixture(scope="module")
+def whitened(paper_case):
+    obj = Objective(paper_case.measurement, paper_case.known)
+    noise = propagated_noise(
+        obj,
+        paper_case.truth,
+        np.array([0.02, 0.02, 0.05, 0.05]),
+        np.random.default_rng(3),
+        16,
+        keep_samples=True,
+    )
+    a = whitening_filter(noise.samples_E)
+    return obj, obj.with_whitening(a), a, noise
+
+
+def test_whitened_noise_is_nearly_uncorrelated_and_its_chi_square_scale_holds(paper_case, whitened):
+    """On fresh realisations (not those the filter was fitted to): inside the residual's band
+    the whitened noise's spectrum is flat (the plain one falls with wavenumber), and J / s2 of
+    the whitened noise has mean n_eff and the spread of a chi-square with n_eff degrees of
+    freedom."""
+    obj, wobj, a, _ = whitened
+    draws = np.random.default_rng(11).standard_normal((24, *paper_case.measurement.acc.shape))
+    noise = draws * np.array([0.02, 0.02, 0.05, 0.05])
+    E = obj.noise_residuals(paper_case.truth, noise)
+    Ew = wobj.noise_residuals(paper_case.truth, noise)
+    p = a.size
+    step, hp, lp = obj.filter.step, obj.filter.highpass_per_m, obj.filter.lowpass_per_m
+
+    def spread(X):
+        """Largest over smallest mean periodogram of five log-spaced sub-bands of the band."""
+        S = np.mean(np.abs(np.fft.rfft(X, axis=1)) ** 2, axis=0)
+        k = np.fft.rfftfreq(X.shape[1], step)
+        edges = np.geomspace(1.5 * hp, 0.7 * lp, 6)
+        b = [S[(k >= lo) & (k < hi)].mean() for lo, hi in itertools.pairwise(edges)]
+        return max(b) / min(b)
+
+    s_plain, s_white = spread(E), spread(Ew[:, p:])
+    assert s_white < 3.0 and s_plain > 2 * s_white
+    assert np.allclose(Ew, ar_whiten(E, a))
+    # n_eff: the whitening spreads the noise over many more degrees of freedom
+    m_plain, m_white = noise_model(E, noise_rms=np.ones(4)), noise_model(Ew, noise_rms=np.ones(4))
+    assert m_white.n_eff > 3 * m_plain.n_eff
+    # chi-square scale on a second independent set: J / s2 ~ chi2(n_eff)
+    draws2 = np.random.default_rng(12).standard_normal((24, *paper_case.measurement.acc.shape))
+    Ew2 = wobj.noise_residuals(paper_case.truth, draws2 * np.array([0.02, 0.02, 0.05, 0.05]))
+    q = np.sum(Ew2**2, axis=1) / m_white.s2
+    nu = m_white.n_eff
+    assert abs(q.mean() / nu - 1) < 4 * np.sqrt(2 / nu / q.size) + 0.05
+    assert 0.5 < q.std() / np.sqrt(2 * nu) < 2.0
+
+
+def test_compiled_and_numpy_paths_agree_with_whitening(paper_case, whitened):
+    _, wobj, a, _ = whitened
+    ref = Objective(paper_case.measurement, paper_case.known, backend="numpy", whitening=a)
+    theta = paper_case.truth * np.exp(0.05 * np.random.default_rng(5).standard_normal(paper_case.truth.size))
+    r_fast, r_ref = wobj.residual(theta), ref.residual(theta)
+    scale = np.max(np.abs(r_ref))
+    assert scale > 0 and np.max(np.abs(r_fast - r_ref)) < 1e-8 * scale
+    R = wobj.residuals(np.stack([theta, paper_case.truth]))
+    assert np.max(np.abs(R[0] - r_ref)) < 1e-8 * scale
+    noise = np.random.default_rng(6).standard_normal((2, *paper_case.measurement.acc.shape)) * 0.05
+    En, Er = wobj.noise_residuals(theta, noise), ref.noise_residuals(theta, noise)
+    assert np.max(np.abs(En - Er)) < 1e-8 * np.max(np.abs(Er))
+    # the whitened residual is the whitening of the plain one (a linear last stage)
+    plain = Objective(paper_case.measurement, paper_case.known, backend="numpy")
+    assert np.max(np.abs(ar_whiten(plain.residual(theta), a) - r_ref)) < 1e-10 * scale
+    # an offset copy and the least-squares Jacobian keep the whitening
+    off = wobj.with_offset(0.1)
+    ref_off = ref.with_offset(0.1)
+    assert np.max(np.abs(off.residual(theta) - ref_off.residual(theta))) < 1e-8 * scale
+    J = wobj.fast.jacobian(theta)
+    col = (ref.residual(theta * np.exp(1e-5 * (np.arange(theta.size) == 9))) - r_ref) / 1e-5
+    assert np.max(np.abs(J[:, 9] - col)) < 1e-4 * np.max(np.abs(col))
+    # J(truth) stays zero-ish on exact data: whitening does not create a misfit
+    assert wobj(paper_case.truth) < 1e-9 * wobj(theta)
+
+
+def test_identify_records_the_weighting(paper_case):
+    from vbisi.bridge import natural_frequencies
+    from vbisi.identify import identify
+    from vbisi.params import unpack
+
+    obj = Objective(paper_case.measurement, paper_case.known)
+    res = identify(
+        obj, paper_case.truth, start=paper_case.truth, max_evaluations=400, optimizer="least-squares",
+        noise_rms=np.array([0.02, 0.02, 0.05, 0.05]), weighting="prewhiten", rng=0,
+    )  # fmt: skip
+    assert res.extra["weighting"] == {"method": "prewhiten", "ar_order": 16}
+    assert res.extra["noise"]["n_eff"] > 50
+    f1_true = natural_frequencies(unpack(paper_case.truth, paper_case.known)[1], 1)[0]
+    assert abs(res.frequencies_hz[0] / f1_true - 1) < 5e-3  # exact data: whitening keeps the truth
+    with pytest.raises(Exception, match="gls"):
+        identify(obj, paper_case.truth, weighting="gls", noise_rms=None)
