@@ -118,8 +118,10 @@ def session_inputs(name: str, root: Path):
     return meas, config, pack(vehicle, beam), noise, offset_sigma, s
 
 
-def analyse(name, root, samples, ar_orders, floors, rng_seed=0):
+def analyse(name, root, samples, ar_orders, floors, rng_seed=0, offset=True):
     meas, config, theta, noise, offset_sigma, set_ = session_inputs(name, root)
+    if not offset:
+        offset_sigma = None
     known = config.known
     g = _derived_log_gradients(theta, known)["f1_hz"][1]
     rows = []
@@ -187,12 +189,13 @@ def main(argv=None) -> int:
     p.add_argument("--samples", type=int, default=96)
     p.add_argument("--ar", type=int, nargs="*", default=[4, 16])
     p.add_argument("--floor", type=float, nargs="*", default=[1e-6, 1e-3])
+    p.add_argument("--no-offset", action="store_true", help="leave the along-track offset out")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
     docs = []
     for name in args.sessions:
         t0 = time.perf_counter()
-        doc = analyse(name, args.root, args.samples, args.ar, args.floor)
+        doc = analyse(name, args.root, args.samples, args.ar, args.floor, offset=not args.no_offset)
         docs.append(doc)
         print(table(doc, args.ar, args.floor), flush=True)
         print(f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
