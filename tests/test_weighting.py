@@ -140,3 +140,40 @@ def test_identify_records_the_weighting(paper_case):
     assert abs(res.frequencies_hz[0] / f1_true - 1) < 5e-3  # exact data: whitening keeps the truth
     with pytest.raises(Exception, match="gls"):
         identify(obj, paper_case.truth, weighting="gls", noise_rms=None)
+
+
+def test_prewhitening_lowers_the_linearised_f1_scatter_on_a_peer_crossing():
+    """VBI-2D's constant-speed run (tests/data/vbi2d_runs, not vbisi's simulator): at the
+    truth, with GPS-session-like noise (body 0.04, axles 0.07 m/s^2), the f1 standard deviation
+    of the linearised MAP estimator (prior sigma 0.12; sandwich over 48 fresh noise
+    realisations, so it holds whatever the weighting) is lower with the residual prewhitened
+    than unweighted, and the prewhitened fit's own Laplace sd agrees with that scatter."""
+    from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
+    from vbisi.diagnose import log_jacobian
+    from vbisi.identify import _derived_log_gradients
+    from vbisi.params import pack
+
+    m, known = measurement(load_run("const")), _known(7)
+    theta = pack(TRUCK, _beam(7))
+    obj = Objective(m, known)
+    g = _derived_log_gradients(theta, known)["f1_hz"][1]
+    lam = np.diag(np.full(theta.size, 1 / 0.12**2))
+    levels = np.array([0.04, 0.04, 0.07, 0.07])
+    rng = np.random.default_rng(0)
+    E_fit = obj.noise_residuals(theta, rng.standard_normal((16, *m.acc.shape)) * levels)
+    E = obj.noise_residuals(theta, rng.standard_normal((48, *m.acc.shape)) * levels)
+    a = whitening_filter(E_fit)
+    J = log_jacobian(obj, theta)
+
+    def scatter(J, E, s2):
+        Ai = np.linalg.inv(J.T @ J / s2 + lam)
+        JE = E @ J
+        V = Ai @ (JE.T @ JE / E.shape[0] / s2**2 + lam) @ Ai
+        return float(np.sqrt(g @ V @ g)), float(np.sqrt(g @ Ai @ g))
+
+    sd_none, _ = scatter(J, E, noise_model(E_fit, levels).s2)
+    sd_white, laplace_white = scatter(
+        ar_whiten(J.T, a).T, ar_whiten(E, a), noise_model(ar_whiten(E_fit, a), levels).s2
+    )
+    assert sd_white < 0.9 * sd_none
+    assert 0.7 < laplace_white / sd_white < 1.5
