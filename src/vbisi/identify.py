@@ -160,6 +160,9 @@ FIT_SAMPLES = 32
 
 OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
 DEFAULT_OPTIMIZER = "robust"
+WEIGHTINGS = ("none", "prewhiten")
+"""How the residual is weighted (:func:`identify`'s ``weighting``, ``[method] weighting``)."""
+DEFAULT_WEIGHTING = "none"
 
 
 @dataclass(frozen=True)
@@ -418,6 +421,7 @@ def identify(
     callback: Callable[[int, float], None] | None = None,
     nuisance: Nuisance | None = None,
     frequency_measurement: tuple[float, float] | None = None,
+    weighting: str = DEFAULT_WEIGHTING,
     nuisance_method: str = "profile",
 ) -> IdentificationResult:
     """Identify the vehicle and bridge parameters of one crossing.
@@ -463,6 +467,13 @@ def identify(
         (``[bridge_measurement]``): one more residual row
         ``(log f1(theta) - log f_meas) / (std / f_meas)`` in every optimizer and in the
         uncertainty; needs a noise level (the data term's weight).
+    weighting : {"none", "prewhiten"}
+        ``"prewhiten"``: the residual is prewhitened by an AR filter fitted to the noise
+        propagated at the prior (:func:`vbisi.noise.whitening_filter`, applied as the
+        objective's last stage, :meth:`~vbisi.objective.Objective.with_whitening`), so the fit
+        is a generalised least squares; ``"none"``: the filtered residual as it is (an
+        unweighted sum of squares). Without a noise level (``noise_rms=None``) nothing is
+        whitened. Only objectives with ``with_whitening`` are whitened.
     nuisance_method : {"profile", "joint"}
         How free nuisances are estimated: Gauss-Newton on the profile over inner theta fits
         (:func:`_profile_nuisance`, default) or as extra parameters of one least-squares fit
@@ -473,6 +484,8 @@ def identify(
     IdentificationResult
     """
     if getattr(objective, "is_joint", False):  # several crossings of one bridge: vbisi.joint
+        if weighting != "none":
+            raise InputError("prewhitening is not available for a joint fit yet", field="method.weighting")
         from vbisi.joint import _identify_joint
 
         return _identify_joint(
@@ -481,7 +494,8 @@ def identify(
             noise_samples=noise_samples, starts=starts, workers=workers, uncertainty=uncertainty,
             callback=callback, nuisance=nuisance, frequency_measurement=frequency_measurement,
         )  # fmt: skip
-    from vbisi.noise import NoiseModel, estimate_noise_rms, propagated_noise
+    from vbisi.noise import NoiseModel, estimate_noise_rms, noise_model, propagated_noise, whitening_filter
+    from vbisi.signals import ar_whiten
 
     t0 = time.perf_counter()
     if optimizer not in OPTIMIZERS:
@@ -501,6 +515,10 @@ def identify(
         if noise_rms != "auto":
             raise InputError(f"must be 'auto' or four numbers, got {noise_rms!r}", field="method.noise_rms")
         noise_rms = estimate_noise_rms(objective.measurement.acc, objective.dt)
+    if weighting not in WEIGHTINGS:
+        raise InputError(
+            f"must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}", field="method.weighting"
+        )
     nuisance = Nuisance() if nuisance is None else nuisance
     if nuisance_method not in NUISANCE_METHODS:
         raise InputError(f"must be one of {', '.join(NUISANCE_METHODS)}", field="nuisance_method")
@@ -519,8 +537,15 @@ def identify(
             noise_rms,
             np.random.default_rng(rng.integers(2**32)),
             noise_samples,
+            keep_samples=weighting == "prewhiten",
         )
-    )
+    )  # fmt: skip
+    whitening = None
+    if weighting == "prewhiten" and noise.samples_E is not None and hasattr(objective, "with_whitening"):
+        whitening = whitening_filter(noise.samples_E)
+        objective = objective.with_whitening(whitening)
+        measured = measured.with_whitening(whitening)  # nuisance objectives are built from it
+        noise = noise_model(ar_whiten(noise.samples_E, whitening), noise.noise_rms)
     s2 = noise.s2
     freq = _check_frequency_measurement(frequency_measurement, s2)
     counter = _Counter(objective, callback)
@@ -588,6 +613,10 @@ def identify(
         "n_eff": noise.n_eff,
         "s2": s2,
     }
+    extra["weighting"] = {"method": weighting if whitening is not None else "none"}
+    if whitening is not None:
+        extra["weighting"]["ar_order"] = int(whitening.size)
+    extra["noise"]["weighting"] = extra["weighting"]["method"]
     extra.pop("jac", None)
     extra.pop("p", None)
     return IdentificationResult(
