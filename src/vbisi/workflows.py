@@ -367,6 +367,7 @@ def run_joint_identification(measurements, config, callback=None, *, optimizer=N
         noise_rms=noise,
         callback=callback,
         nuisance=nuisance,
+        weighting=m.get("weighting", "none"),  # a joint fit refuses "prewhiten" (bad input)
     )
 
 
