@@ -11,6 +11,9 @@ the library and write, and their errors reach :func:`vbisi.cli.main`, which maps
 - ``vbisi monitor check STORE --bridge NAME --baseline DATE..DATE [--recent DATE..DATE]
   [--alpha 0.01] [--quantity f1_hz] [--json]``
 - ``vbisi monitor page STORE --bridge NAME --out FILE.html [--baseline DATE..DATE] [--alpha A]``
+- ``vbisi monitor simulate-life OUT (--scenario S.toml | --preset NAME) [--damage SPEC]...
+  [--months 24] [--per-month 20] [--healthy-months 12] [--noise 0.05] [--seasonal 0.03]
+  [--temperature] [--generator fast|independent] [--seed 0] [--start DATE] [--bridge NAME]``
 """
 
 from __future__ import annotations
@@ -139,6 +142,129 @@ def cmd_page(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_damage(text: str, default_month: int) -> dict:
+    """One ``--damage`` value: ``element=4,factor=0.9[,month=12]`` or
+    ``crack=12.0,depth=0.3[,zone=1.0][,month=12]`` (a ``[bridge] damage`` entry with its onset)."""
+    entry: dict = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key = key.strip()
+        if not sep or not key or not value.strip():
+            raise InputError(f"expected key=value pairs such as element=4,factor=0.9, got {text!r}", field="--damage")
+        if key in entry:
+            raise InputError(f"{key} given twice in {text!r}", field="--damage")
+        try:
+            num = float(value)
+        except ValueError:
+            raise InputError(f"{key} must be a number, got {value.strip()!r}", field="--damage") from None
+        if key in ("element", "month"):
+            if not num.is_integer():
+                raise InputError(f"{key} must be a whole number, got {value.strip()!r}", field="--damage")
+            num = int(num)
+        entry[key] = num
+    entry.setdefault("month", default_month)
+    if set(entry) - {"month"} not in ({"element", "factor"}, {"crack", "depth"}, {"crack", "depth", "zone"}):
+        raise InputError(
+            f"expected element=J,factor=F or crack=X,depth=A[,zone=L] (and month=M), got {text!r}",
+            field="--damage",
+        )
+    return entry
+
+
+def cmd_simulate_life(args: argparse.Namespace) -> int:
+    """``vbisi monitor simulate-life``: a bridge's simulated life as run folders."""
+    import datetime as dt
+    import tomllib
+    from importlib import resources
+
+    from vbisi.config import load_scenario, parse_scenario
+    from vbisi.monitor.damage import damage_factors
+    from vbisi.monitor.life import LifeSpec, damage_onsets, plan_life, write_life
+
+    if (args.scenario is None) == (args.preset is None):
+        raise InputError("give exactly one of --scenario S.toml or --preset NAME", field="--scenario")
+    for name in ("months", "per_month"):
+        if getattr(args, name) < 1:
+            raise InputError(f"must be >= 1, got {getattr(args, name)}", field="--" + name.replace("_", "-"))
+    healthy = args.healthy_months if args.healthy_months is not None else min(12, args.months)
+    if not 0 <= healthy <= args.months:
+        raise InputError(f"must be in 0..{args.months} (--months), got {healthy}", field="--healthy-months")
+    if not 0 <= args.noise < 1 or not math.isfinite(args.noise):
+        raise InputError(f"must be in [0, 1) (a fraction of each channel's RMS), got {args.noise}", field="--noise")
+    if not 0 <= args.seasonal < 0.5 or not math.isfinite(args.seasonal):
+        raise InputError(f"must be in [0, 0.5) (the f1 swing, 0.03 = +-3 %), got {args.seasonal}", field="--seasonal")
+    try:
+        dt.date.fromisoformat(args.start)
+    except ValueError:
+        raise InputError(f"must be an ISO date such as 2024-01-01, got {args.start!r}", field="--start") from None
+    if args.scenario is not None:
+        base = load_scenario(args.scenario)
+    else:
+        presets = resources.files("vbisi").joinpath("presets")
+        if not presets.joinpath(f"{args.preset}.toml").is_file():
+            raise InputError(f"unknown preset {args.preset!r}", field="--preset")
+        text = presets.joinpath(f"{args.preset}.toml").read_text("utf-8")
+        base = parse_scenario(tomllib.loads(text), f"preset:{args.preset}")
+    damage = tuple(parse_damage(d, healthy) for d in args.damage)
+    spec = LifeSpec(
+        months_healthy=healthy,
+        months_damaged=args.months - healthy,
+        per_month=args.per_month,
+        damage=damage,
+        noise_fraction=args.noise,
+        seasonal_f1=args.seasonal,
+        start=args.start,
+        seed=args.seed,
+    )
+    for i, (_, d) in enumerate(damage_onsets(spec)):  # every entry checked before any work
+        try:
+            damage_factors([d], base.beam.length, base.beam.n_elements)
+        except InputError as e:
+            raise InputError(f"{args.damage[i]!r}: {e.reason}", field="--damage") from None
+    crossings = plan_life(base, spec)
+    bridge = args.bridge or (Path(args.scenario).stem if args.scenario else args.preset)
+
+    def progress(k, n):
+        if not args.quiet and (k == n or k % 20 == 0):
+            print(f"vbisi monitor: {k}/{n} crossings simulated", file=sys.stderr)
+
+    runs = write_life(
+        args.out, base, crossings, bridge=bridge, temperature=args.temperature, generator=args.generator,
+        callback=progress,
+    )
+    from vbisi.io import write_json
+
+    write_json(
+        Path(args.out) / "life.json",
+        {
+            "bridge": bridge,
+            "generator": args.generator,
+            "months": args.months,
+            "months_healthy": healthy,
+            "per_month": args.per_month,
+            "noise_fraction": args.noise,
+            "seasonal_f1": args.seasonal,
+            "temperature_recorded": args.temperature,
+            "damage": [dict(d) for d in damage],
+            "seed": args.seed,
+            "crossings": [
+                {
+                    "folder": r.parent.name,
+                    "time": c.time.isoformat() + "Z",
+                    "temperature": c.temperature,
+                    "season_EI_factor": c.temperature_factor,
+                    "damaged": c.damaged,
+                    "EI": list(c.scenario.beam.EI),
+                }
+                for r, c in zip(runs, crossings, strict=True)
+            ],
+        },
+    )
+    if not args.quiet:
+        print(f"vbisi monitor: wrote {len(runs)} crossings to {args.out}", file=sys.stderr)
+    return 0
+
+
 def store_callback(store_location: str | Path, *, bridge: str | None = None):
     """A ``vbisi batch`` callback that adds each finished run's result to a store as it lands.
 
@@ -236,7 +362,13 @@ def add_commands(subparsers) -> None:
     p.add_argument("--bridge", required=True, metavar="NAME")
     p.add_argument("--baseline", required=True, metavar="DATE..DATE", help="baseline period (UTC)")
     p.add_argument("--recent", metavar="DATE..DATE", help="period to test (default: after the baseline)")
-    p.add_argument("--quantity", default="f1_hz", help="quantity tested (default f1_hz)")
+    p.add_argument(
+        "--quantity",
+        default="auto",
+        help="quantity tested: a stored one (f1_hz, ...), stiffness_index (every crossing's bridge "
+        "estimates combined; needs their stored covariance), or auto (default: stiffness_index "
+        "where possible, else f1_hz)",
+    )
     _add_alpha(p)
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=cmd_check)
@@ -255,3 +387,39 @@ def add_commands(subparsers) -> None:
     _add_alpha(p)
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_page)
+
+    p = sub.add_parser(
+        "simulate-life",
+        help="simulate a bridge's life: run folders for identify / batch --store",
+        description="A healthy period, then named damage, many crossings (speed U(7, 10) m/s, body "
+        "mass +-10 %%, road and noise seeds, a seasonal EI(T) swing): OUT/crossing_NNNN/ with run.csv "
+        "(a temperature column with --temperature), truth.json, crossing.json (time, bridge, "
+        "temperature) and identification.toml (blueprint prior, loaded mass known); "
+        "OUT/identification.toml (nominal mass) for 'vbisi batch', OUT/life.json (the plan).",
+    )
+    p.add_argument("out", type=Path, metavar="OUT")
+    p.add_argument("--scenario", type=Path, metavar="S.toml", help="the bridge and vehicle as built")
+    p.add_argument("--preset", metavar="NAME", help="a built-in scenario instead (e.g. paper)")
+    p.add_argument(
+        "--damage",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="element=J,factor=F[,month=M] or crack=X,depth=A[,zone=L][,month=M]; repeatable; "
+        "month: onset, months from the start (default --healthy-months)",
+    )
+    p.add_argument("--months", type=int, default=24, help="length of the life (default 24)")
+    p.add_argument("--per-month", type=int, default=20, help="crossings a month (default 20)")
+    p.add_argument("--healthy-months", type=int, help="default onset of damage (default min(12, --months))")
+    p.add_argument("--noise", type=float, default=0.05, help="sensor noise, fraction of each channel's RMS")
+    p.add_argument(
+        "--seasonal", type=float, default=0.03, help="seasonal f1 swing simulated through EI(T) (0.03 = +-3 %%; 0: none)"
+    )
+    p.add_argument("--temperature", action="store_true", help="record the temperature (run.csv column, crossing.json)")
+    p.add_argument("--generator", choices=("fast", "independent"), default="fast",
+                   help="vbisi's simulator or the independent full-FE generator (slower)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--start", default="2024-01-01", metavar="DATE", help="first day (default 2024-01-01)")
+    p.add_argument("--bridge", metavar="NAME", help="bridge name (default: the scenario's file name)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=cmd_simulate_life)

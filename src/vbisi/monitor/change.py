@@ -14,7 +14,8 @@ would understate the variance of a weighted mean and raise the false-alarm rate.
 A recent window of crossings is compared with the baseline's prediction: the weighted mean
 offset ``delta`` and its variance (the window's own and the baseline fit's), a two-sided z
 test. Several windows (the last 30, 60, 90 days, ...) are tested and their smallest p-value is
-Bonferroni-adjusted, so the false-alarm rate of a check is at most ``alpha``.
+adjusted for the number of windows by their joint normal distribution (nested windows share
+crossings; Bonferroni as an option), so the false-alarm rate of a check is ``alpha``.
 
 Location: the same test on each log EI_j over the window that decided; elements ranked by
 their z (the most negative first for a loss), with simultaneous (Sidak) 95 % intervals.
@@ -32,11 +33,14 @@ __all__ = [
     "ChangeResult",
     "ElementChange",
     "Estimates",
+    "StiffnessProjection",
     "detect_change",
     "ewma_chart",
     "fit_baseline",
     "offset_test",
     "seasonal_test",
+    "stiffness_projection",
+    "window_correlation",
 ]
 
 YEAR_DAYS = 365.25
@@ -222,6 +226,49 @@ def offset_test(model: BaselineModel, recent: Estimates) -> tuple[float, float, 
     return delta, se, p
 
 
+def window_correlation(model: BaselineModel, recent: Estimates, masks: list[np.ndarray]) -> np.ndarray:
+    """Correlation of the windows' offset statistics under no change.
+
+    Window a's offset is ``delta_a = sum_{i in a} w_i r_i / W_a`` with ``w_i = 1 / v_i``; two
+    windows share their common crossings and the baseline fit, so
+    ``cov(delta_a, delta_b) = W_ab / (W_a W_b) + a_a' cov(beta) a_b``.
+    """
+    X = model.design(recent)
+    w = 1.0 / model.variances(recent.s)
+    k = len(masks)
+    W = np.array([w[m].sum() for m in masks])
+    A = np.array([(w[m] @ X[m]) / W[i] for i, m in enumerate(masks)])
+    cov = np.empty((k, k))
+    for a in range(k):
+        for b in range(k):
+            cov[a, b] = w[masks[a] & masks[b]].sum() / (W[a] * W[b]) + A[a] @ model.cov @ A[b]
+    sd = np.sqrt(np.diag(cov))
+    return cov / np.outer(sd, sd)
+
+
+def _windows_p(model, recent, masks, z, k, direction, adjust) -> float:
+    """The p-value of the most extreme window statistic ``z[k]``, adjusted over the windows."""
+    n = len(masks)
+    zk = float(z[k])
+    single = float(2.0 * stats.norm.sf(abs(zk))) if direction == "any" else float(
+        stats.norm.cdf(zk) if direction == "loss" else stats.norm.sf(zk)
+    )
+    bonf = min(1.0, single * n)
+    if adjust == "bonferroni" or n == 1:
+        return bonf
+    corr = window_correlation(model, recent, masks)
+    mvn = stats.multivariate_normal(np.zeros(n), corr, allow_singular=True, seed=0)
+    c = abs(zk)
+    if direction == "any":
+        inside = mvn.cdf(np.full(n, c), lower_limit=np.full(n, -c))
+    elif direction == "loss":  # P(min Z > -c)
+        inside = mvn.cdf(np.full(n, np.inf), lower_limit=np.full(n, zk))
+    else:
+        inside = mvn.cdf(np.full(n, zk))
+    exact = 1.0 - float(inside)
+    return float(min(bonf, max(exact, single)))
+
+
 def seasonal_test(model: BaselineModel, est: Estimates) -> float:
     """p-value of a yearly sinusoid in the baseline's residuals (F test; NaN if under 90 days).
 
@@ -275,7 +322,7 @@ class ChangeResult:
     changed : bool
         ``p_value < alpha``.
     p_value : float
-        Bonferroni-adjusted over the windows tested.
+        Adjusted over the windows tested (``window_adjust``).
     alpha : float
         False-alarm rate of the check.
     ratio, lo, hi : float
@@ -326,6 +373,9 @@ def detect_change(
     elements_baseline: list[Estimates] | None = None,
     elements_recent: list[Estimates] | None = None,
     use_temperature: bool | None = None,
+    direction: str = "any",
+    window_adjust: str = "exact",
+    variance_factor: float = 1.0,
 ) -> ChangeResult:
     """Test whether the recent crossings differ from the baseline period.
 
@@ -342,6 +392,18 @@ def detect_change(
         log EI_j per element (same crossings as ``baseline`` / ``recent``), for location.
     use_temperature : bool, optional
         Regress on temperature (default: when every baseline and recent crossing has one).
+    direction : {"any", "loss", "gain"}
+        ``"any"``: a two-sided test (a loss or a stiffening); ``"loss"`` / ``"gain"``: one-sided,
+        only a drop (or a rise) of the quantity counts.
+    window_adjust : {"exact", "bonferroni"}
+        How the smallest p-value over the windows is adjusted: ``"exact"`` (default) by the
+        joint normal distribution of the windows' statistics -- nested windows share
+        crossings, so they are strongly correlated and Bonferroni's bound is conservative --
+        or by Bonferroni (the number of windows).
+    variance_factor : float
+        Factor on the baseline model's variances (>= 1): for a series that is itself a
+        combination fitted to the baseline (:func:`stiffness_projection`), whose baseline
+        scatter understates its scatter elsewhere.
 
     Returns
     -------
@@ -349,6 +411,10 @@ def detect_change(
     """
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    if direction not in ("any", "loss", "gain"):
+        raise ValueError(f"direction must be 'any', 'loss' or 'gain', got {direction!r}")
+    if window_adjust not in ("exact", "bonferroni"):
+        raise ValueError(f"window_adjust must be 'exact' or 'bonferroni', got {window_adjust!r}")
     if recent.y.size == 0:
         raise ValueError("no recent crossings to test")
     if use_temperature is None:
@@ -358,6 +424,9 @@ def detect_change(
             and np.ptp(baseline.temperature) >= MIN_TEMPERATURE_SPREAD
         )
     model = fit_baseline(baseline, use_temperature=use_temperature)
+    if variance_factor != 1.0:
+        f = float(variance_factor)
+        model = BaselineModel(model.beta, model.cov * f, model.tau2 * f, model.kappa * f, model.t_ref, model.n, model.s_fill)
     t_end = float(np.max(recent.t))
     masks, lengths = [], []
     for w in sorted(windows_days):
@@ -370,9 +439,13 @@ def detect_change(
         masks.append(whole)
         lengths.append(float(t_end - np.min(recent.t)))
     tests = [offset_test(model, recent.select(m)) for m in masks]
-    k = int(np.argmin([p for _, _, p in tests]))
-    delta, se, p_min = tests[k]
-    p_adj = min(1.0, p_min * len(tests))
+    z = np.array([d / s for d, s, _ in tests])
+    if direction == "any":
+        k = int(np.argmax(np.abs(z)))
+    else:
+        k = int(np.argmin(z) if direction == "loss" else np.argmax(z))
+    delta, se, _ = tests[k]
+    p_adj = _windows_p(model, recent, masks, z, k, direction, window_adjust)
     seasonal_p = seasonal_test(model, baseline)
     confounded = (not model.uses_temperature) and bool(np.isfinite(seasonal_p) and seasonal_p < 0.01)
     elements: list[ElementChange] = []
@@ -443,3 +516,103 @@ def ewma_chart(
     i = np.arange(1, z.size + 1)
     sd = np.sqrt(lam / (2 - lam) * (1 - (1 - lam) ** (2 * i)))
     return z, e, float(stats.norm.isf(alpha / 2)) * sd
+
+
+@dataclass(frozen=True)
+class StiffnessProjection:
+    """Linear combinations of a crossing's bridge estimates that track stiffness changes.
+
+    A crossing's estimates ``z`` (log of ``rhoA, alpha, beta, EI_1..EI_n``: the bridge block)
+    are MAP estimates: a change ``D`` of the bridge's true log parameters moves them by about
+    ``A D`` with ``A = I - C / sigma^2`` (``C``: the posterior covariance of the bridge block,
+    ``sigma``: the log-normal prior's width; the linearised MAP's response, vehicle
+    parameters marginalised), averaged over the baseline's crossings. A signature ``g = A d``
+    (``d``: all EI down alike, or element j alone) is then tested in the baseline's scatter
+    ``S`` (the covariance of ``z`` over the baseline crossings, after the temperature
+    regression when one is used) by the generalised least-squares combination
+    ``c = S^-1 g / (g' S^-1 g)``: ``c' z`` is a scalar series per crossing whose offset
+    estimates the change's size (in log EI) with the smallest variance of any linear
+    combination that is unbiased for it. The combination uses the whole vector: noise that
+    moves f1 together with the mass or the damping is cancelled, which f1 alone cannot do.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The bridge block's quantities, in order.
+    stiffness : ndarray (k,)
+        ``c`` of the uniform signature (every EI alike): the stiffness index.
+    elements : ndarray (n_el, k)
+        ``c`` of each element's signature, for location.
+    gain : ndarray (k, k)
+        ``A``.
+    variance_factor : float
+        How much the baseline's own scatter of a fitted combination understates its scatter
+        on other crossings: ``S`` estimated from n crossings (p regressors) makes the GLS
+        combination's variance ``(n-p)(n-p-1) / ((n-p-k+1)(n-p-k))`` times the apparent one
+        on average (Wishart moments); pass it to :func:`detect_change`.
+    """
+
+    names: tuple[str, ...]
+    stiffness: np.ndarray
+    elements: np.ndarray
+    gain: np.ndarray
+    variance_factor: float = 1.0
+
+
+def stiffness_projection(
+    z: np.ndarray,
+    covariances: np.ndarray,
+    prior_sigma: float,
+    names: tuple[str, ...],
+    *,
+    temperature: np.ndarray | None = None,
+) -> StiffnessProjection:
+    """The stiffness index and element combinations from a baseline (see :class:`StiffnessProjection`).
+
+    Parameters
+    ----------
+    z : ndarray (n, k)
+        log of each baseline crossing's bridge estimates (``names``; the EI in the bridge's frame).
+    covariances : ndarray (n, k, k)
+        Their posterior covariances (log scale).
+    prior_sigma : float or ndarray (n,)
+        The identification's prior width (log scale), one or per crossing.
+    names : tuple of str
+        ``EI_j`` entries are the stiffnesses; the others (mass, damping) are held.
+    temperature : ndarray (n,), optional
+        When given, ``z`` is regressed on it before its scatter is taken.
+
+    Raises
+    ------
+    ValueError
+        Fewer than ``4 k`` crossings, or no ``EI_j``.
+    """
+    z = np.asarray(z, float)
+    n, k = z.shape
+    ei = [i for i, q in enumerate(names) if q.startswith("EI_")]
+    if not ei:
+        raise ValueError("no EI_j among the quantities")
+    if n < 4 * k:
+        raise ValueError(f"the stiffness index needs at least {4 * k} baseline crossings, got {n}")
+    cols = [np.ones(n)]
+    if temperature is not None:
+        cols.append(np.asarray(temperature, float) - np.mean(temperature))
+    X = np.column_stack(cols)
+    beta, *_ = np.linalg.lstsq(X, z, rcond=None)
+    r = z - X @ beta
+    S = r.T @ r / (n - X.shape[1])
+    S = S + np.eye(k) * 1e-12 * np.trace(S) / k
+    sig2 = np.broadcast_to(np.asarray(prior_sigma, float) ** 2, (n,))
+    A = np.eye(k) - np.mean(np.asarray(covariances, float) / sig2[:, None, None], axis=0)
+
+    def gls(d):
+        g = A @ d
+        w = np.linalg.solve(S, g)
+        return w / float(g @ w)
+
+    u = np.zeros(k)
+    u[ei] = 1.0
+    el = np.array([gls(np.eye(k)[i]) for i in sorted(ei, key=lambda i: int(names[i][3:]))])
+    m = n - X.shape[1]
+    factor = m * (m - 1) / ((m - k + 1) * (m - k))
+    return StiffnessProjection(tuple(names), gls(u), el, A, float(factor))

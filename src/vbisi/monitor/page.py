@@ -15,7 +15,14 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
-from vbisi.monitor.change import ChangeResult, Estimates, detect_change, ewma_chart
+from vbisi.monitor.change import (
+    MIN_TEMPERATURE_SPREAD,
+    ChangeResult,
+    Estimates,
+    detect_change,
+    ewma_chart,
+    stiffness_projection,
+)
 from vbisi.monitor.store import Store, parse_time
 
 __all__ = [
@@ -92,6 +99,10 @@ def _none(v: float) -> float | None:
     return None if not math.isfinite(float(v)) else float(v)
 
 
+STIFFNESS = "stiffness_index"
+"""The check's default quantity where the store allows it (:func:`stiffness_projection`)."""
+
+
 def check_bridge(
     store: Store,
     bridge: str,
@@ -99,28 +110,143 @@ def check_bridge(
     *,
     recent: Period | None = None,
     alpha: float = 0.01,
-    quantity: str = "f1_hz",
+    quantity: str = "auto",
 ) -> tuple[ChangeResult, dict[str, Any]]:
     """Run the change test on a bridge's stored crossings.
+
+    ``quantity``: a stored quantity (e.g. ``f1_hz``), ``"stiffness_index"`` (the GLS
+    combination of every crossing's bridge estimates that tracks a stiffness loss, with the
+    element combinations for location; needs each crossing's ``covariance`` and at least
+    4 x (elements + 3) baseline crossings), or ``"auto"``: the stiffness index where possible,
+    else ``f1_hz``.
 
     Returns
     -------
     result : ChangeResult
     info : dict
-        ``n_elements``, the periods, crossing counts and the element names used.
+        ``quantity`` (the one tested), ``n_elements``, the periods, crossing counts.
     """
     if not 0 < alpha < 0.5:
         raise InputError(f"must be in (0, 0.5), got {alpha}", field="--alpha")
     row = store.bridge(bridge)
     n_el = int(row["elements"] or 0)
     stored = set(store.quantities(bridge))
+    block = ["rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(n_el))]
+    if quantity in ("auto", STIFFNESS):
+        why = None
+        if not n_el or any(q not in stored for q in block):
+            why = "the crossings lack the bridge's parameters " + ", ".join(block)
+        else:
+            try:
+                return _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el)
+            except _NoIndex as e:
+                why = str(e)
+        if quantity == STIFFNESS:
+            raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
+        quantity = "f1_hz"
     if quantity not in stored:
         raise InputError(f"no quantity {quantity!r} for bridge {bridge!r}", field="--quantity")
     elements = [f"EI_{j + 1}" for j in range(n_el) if f"EI_{j + 1}" in stored]
     if len(elements) != n_el:
         elements = []
     s = store.series(bridge, [quantity, *elements])
-    times = s["time"]
+    in_base, in_recent, recent = _periods(s["time"], bridge, baseline, recent)
+    t0 = s["time"][0]
+    base = _estimates(s, quantity, t0, in_base)
+    rec = _estimates(s, quantity, t0, in_recent)
+    eb = [_estimates(s, e, t0, in_base) for e in elements] or None
+    er = [_estimates(s, e, t0, in_recent) for e in elements] or None
+    result = detect_change(base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er)
+    info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
+    return result, info
+
+
+class _NoIndex(Exception):
+    pass
+
+
+def _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec) -> dict[str, Any]:
+    return {
+        "bridge": bridge,
+        "quantity": quantity,
+        "baseline": str(baseline),
+        "recent": str(recent),
+        "n_elements": n_el,
+        "n_baseline": int(in_base.sum()),
+        "n_recent_total": int(in_recent.sum()),
+        "with_temperature": bool(base.has_temperature and rec.has_temperature),
+    }
+
+
+def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[str]):
+    """The stiffness index and element combinations of every crossing that has a covariance.
+
+    Returns
+    -------
+    s : dict
+        The store's series (crossings with a covariance), plus ``index`` (n,) and
+        ``element_index`` (n, n_el): the combinations' values (log scale).
+    proj : StiffnessProjection
+    in_base : ndarray of bool
+    use_temperature : bool
+    """
+    s = store.series(bridge, block, covariance=True)
+    have = np.array([c is not None and c.get("names") == block for c in s["covariance"]], bool)
+    if not have.any():
+        raise _NoIndex("no crossing has a stored covariance (added before vbisi stored them?)")
+    tarr = np.array(s["time"], dtype="datetime64[us]")
+    in_base_all = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
+    if np.any(in_base_all & ~have):
+        raise _NoIndex(f"{int(np.sum(in_base_all & ~have))} baseline crossings have no stored covariance")
+    keep = np.flatnonzero(have)
+    s = {
+        "time": [s["time"][i] for i in keep],
+        "temperature": s["temperature"][keep],
+        **{q: {k: v[keep] for k, v in s[q].items()} for q in block},
+        "covariance": [s["covariance"][i] for i in keep],
+    }
+    Z = np.log(np.column_stack([s[q]["value"] for q in block]))
+    in_base = in_base_all[keep]
+    temp = s["temperature"][in_base]
+    use_t = bool(np.all(np.isfinite(s["temperature"])) and np.ptp(temp) >= MIN_TEMPERATURE_SPREAD)
+    cov = np.array([s["covariance"][i]["cov"] for i in np.flatnonzero(in_base)], float)
+    sig = np.array([s["covariance"][i]["prior_sigma"] for i in np.flatnonzero(in_base)], float)
+    try:
+        proj = stiffness_projection(Z[in_base], cov, sig, tuple(block), temperature=temp if use_t else None)
+    except ValueError as e:
+        raise _NoIndex(str(e)) from None
+    s["index"] = Z @ proj.stiffness
+    s["element_index"] = Z @ proj.elements.T
+    return s, proj, in_base, use_t
+
+
+def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el):
+    s, proj, _, use_t = stiffness_series(store, bridge, baseline, block)
+    in_base, in_recent, recent = _periods(s["time"], bridge, baseline, recent)
+    t = _days(s["time"], s["time"][0])
+    nan = np.full(t.size, np.nan)
+
+    def est(y, m):
+        return Estimates(t[m], y[m], nan[m], s["temperature"][m])
+
+    base, rec = est(s["index"], in_base), est(s["index"], in_recent)
+    eb = [est(s["element_index"][:, j], in_base) for j in range(n_el)]
+    er = [est(s["element_index"][:, j], in_recent) for j in range(n_el)]
+    result = detect_change(
+        base,
+        rec,
+        alpha=alpha,
+        elements_baseline=eb,
+        elements_recent=er,
+        use_temperature=use_t and rec.has_temperature,
+        variance_factor=proj.variance_factor,
+    )
+    info = _info(bridge, STIFFNESS, baseline, recent, n_el, in_base, in_recent, base, rec)
+    return result, info
+
+
+def _periods(times, bridge, baseline, recent):
+    """The baseline's and the recent period's masks (and the recent period)."""
     if not times:
         raise InputError(f"bridge {bridge!r} has no converged crossings", field="--bridge")
     tarr = np.array(times, dtype="datetime64[us]")
@@ -137,23 +263,7 @@ def check_bridge(
         raise InputError(
             f"no crossings of {bridge!r} in {recent} to compare with the baseline", field="--recent"
         )
-    t0 = times[0]
-    base = _estimates(s, quantity, t0, in_base)
-    rec = _estimates(s, quantity, t0, in_recent)
-    eb = [_estimates(s, e, t0, in_base) for e in elements] or None
-    er = [_estimates(s, e, t0, in_recent) for e in elements] or None
-    result = detect_change(base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er)
-    info = {
-        "bridge": bridge,
-        "quantity": quantity,
-        "baseline": str(baseline),
-        "recent": str(recent),
-        "n_elements": n_el,
-        "n_baseline": int(in_base.sum()),
-        "n_recent_total": int(in_recent.sum()),
-        "with_temperature": bool(base.has_temperature and rec.has_temperature),
-    }
-    return result, info
+    return in_base, in_recent, recent
 
 
 def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]:
@@ -190,6 +300,8 @@ def _pct(r: float) -> str:
 def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
     """Human-readable lines of a check."""
     q = info["quantity"]
+    if q == STIFFNESS:
+        q = "stiffness (every EI alike)"
     lines = [
         f"bridge {info['bridge']}: baseline {info['baseline']} ({info['n_baseline']} crossings), "
         f"recent {info['recent']} ({info['n_recent_total']} crossings)"
@@ -255,14 +367,19 @@ def figure_trend(rows: list[dict[str, Any]], quantity: str, *, baseline: Period 
     return fig
 
 
-def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: str):
+def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: str, n_el: int = 0):
     from vbisi.plots import _new_figure, _style_axes
 
-    s = store.series(bridge, [quantity])
-    t0 = s["time"][0]
-    tarr = np.array(s["time"], dtype="datetime64[us]")
     model = check.baseline
-    est = _estimates(s, quantity, t0, np.ones(tarr.size, bool))
+    if quantity == STIFFNESS:
+        block = ["rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(n_el))]
+        s, _, _, _ = stiffness_series(store, bridge, baseline, block)
+        t = _days(s["time"], s["time"][0])
+        est = Estimates(t, s["index"], np.full(t.size, np.nan), s["temperature"])
+    else:
+        s = store.series(bridge, [quantity])
+        est = _estimates(s, quantity, s["time"][0], np.ones(len(s["time"]), bool))
+    tarr = np.array(s["time"], dtype="datetime64[us]")
     if model.uses_temperature and not est.has_temperature:
         return None
     z, e, lim = ewma_chart(model, est, alpha=check.alpha)
@@ -311,9 +428,18 @@ def _figure_elements(check):
 
 
 def build_page(
-    store: Store, bridge: str, *, baseline: Period | None = None, alpha: float = 0.01, quantity: str = "f1_hz"
+    store: Store,
+    bridge: str,
+    *,
+    baseline: Period | None = None,
+    alpha: float = 0.01,
+    quantity: str = "f1_hz",
+    check_quantity: str | None = None,
 ) -> str:
-    """The per-bridge HTML page: history, trend figure, and the change check when a baseline is given."""
+    """The per-bridge HTML page: history, trend figure, and the change check when a baseline is given.
+
+    ``quantity`` is shown; ``check_quantity`` tested (default: ``"auto"`` when ``quantity`` is
+    f1, the stiffness index where the store allows it; else ``quantity``)."""
     from vbisi import __version__
     from vbisi.report import _CSS, _e, _figure, _fmt, _kv, _note, _table
 
@@ -321,7 +447,9 @@ def build_page(
     rows = trend_rows(store, bridge, quantity)
     check = info = None
     if baseline is not None:
-        check, info = check_bridge(store, bridge, baseline, alpha=alpha, quantity=quantity)
+        if check_quantity is None:
+            check_quantity = "auto" if quantity == "f1_hz" else quantity
+        check, info = check_bridge(store, bridge, baseline, alpha=alpha, quantity=check_quantity)
     parts = []
     parts.append(
         "<section id='history'><h2>History</h2>"
@@ -352,15 +480,15 @@ def build_page(
         if check.confounded:
             body += _note(
                 "The change is <strong>confounded</strong> with the season: no temperature was recorded "
-                "and f1 swings over the baseline year. Record a temperature with each crossing "
-                "(crossing.json or a temperature column) so that f1 can be regressed on it."
+                "and the tested quantity swings over the baseline year. Record a temperature with each crossing "
+                "(crossing.json or a temperature column) so that it can be regressed on temperature."
             )
         elif not check.baseline.uses_temperature:
             body += _note(
                 "No temperature recorded: a seasonal swing of f1 cannot be separated from a change; "
                 "the baseline shows none at the 1 % level."
             )
-        ew = _figure_ewma(store, bridge, baseline, check, quantity)
+        ew = _figure_ewma(store, bridge, baseline, check, info["quantity"], int(row["elements"] or 0))
         if ew is not None:
             body += _figure(
                 ew,

@@ -13,7 +13,9 @@ Tables (schema version :data:`SCHEMA_VERSION`, see :data:`MIGRATIONS`):
   bridge's x from its entrance, -1: driven the other way), ``kind`` ("single" or "joint"), the
   content hashes ``run_hash`` and ``config_hash`` (unique together: adding a crossing twice is a
   no-op), the vbisi version, the source folder, ``converged``, ``objective``, ``evaluations``
-  and ``fit_quality`` (JSON text, when the result has it),
+  ``fit_quality`` (JSON text, when the result has it) and ``covariance`` (JSON text, version 3:
+  the posterior covariance of the bridge block's log parameters and the prior's width, for
+  the stiffness index of :mod:`vbisi.monitor.change`),
 - ``results``: one row per crossing and quantity (every parameter and derived quantity) with
   ``value``, the 95 % interval ``lo``..``hi`` and ``std_log`` (the standard deviation of its
   logarithm) when the result has an uncertainty.
@@ -48,7 +50,7 @@ __all__ = [
     "records_from_path",
 ]
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 QUANTITY_PROBE = 200
 """Latest crossings of a bridge whose quantities :meth:`Store.quantities` lists."""
@@ -103,6 +105,7 @@ class CrossingRecord:
     objective: float = math.nan
     evaluations: int = 0
     fit_quality: str | None = None
+    covariance: str | None = None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -179,6 +182,8 @@ def _tables(version: int):
             Column("direction", Integer, nullable=False, server_default="1"),
             Column("kind", String(16), nullable=False, server_default="single"),
         ]
+    if version >= 3:
+        cols.append(Column("covariance", Text))
     Table(
         "crossings",
         md,
@@ -218,7 +223,18 @@ def _migrate_2(conn) -> None:
     conn.execute(text("CREATE INDEX ix_results_quantity_crossing ON results (quantity, crossing_id)"))
 
 
-MIGRATIONS: tuple[tuple[int, Callable[[Any], None]], ...] = ((1, _migrate_1), (2, _migrate_2))
+def _migrate_3(conn) -> None:
+    """Version 3: crossings get ``covariance`` (the bridge block's posterior covariance, JSON)."""
+    from sqlalchemy import text
+
+    conn.execute(text("ALTER TABLE crossings ADD COLUMN covariance TEXT"))
+
+
+MIGRATIONS: tuple[tuple[int, Callable[[Any], None]], ...] = (
+    (1, _migrate_1),
+    (2, _migrate_2),
+    (3, _migrate_3),
+)
 """Ordered (version, function): each brings the schema from the previous version to its own."""
 
 
@@ -437,6 +453,8 @@ class Store:
         }
         if self.version >= 2:
             row.update(direction=int(r.direction), kind=r.kind)
+        if self.version >= 3:
+            row["covariance"] = r.covariance
         return row
 
     # -- reading -------------------------------------------------------------------------------
@@ -503,7 +521,7 @@ class Store:
             return sorted(conn.execute(q).scalars())
 
     def series(
-        self, bridge: str, quantities: Iterable[str], *, converged_only: bool = True
+        self, bridge: str, quantities: Iterable[str], *, converged_only: bool = True, covariance: bool = False
     ) -> dict[str, Any]:
         """The time series of some quantities of one bridge, ordered by time.
 
@@ -513,7 +531,8 @@ class Store:
             ``time`` (list of datetime), ``temperature`` (ndarray, NaN where absent),
             ``crossing`` (ndarray of ids), and per quantity a dict of ndarrays ``value``,
             ``lo``, ``hi``, ``std_log`` (NaN where absent), aligned with ``time``. Crossings
-            that lack one of the quantities are dropped.
+            that lack one of the quantities are dropped. With ``covariance``, also
+            ``covariance``: per crossing the parsed ``covariance`` document (None where absent).
         """
         import numpy as np
         from sqlalchemy import select
@@ -524,7 +543,9 @@ class Store:
         cond = [c.c.bridge_id == bid]
         if converged_only:
             cond.append(c.c.converged.is_(True))
-        qc = select(c.c.id, c.c.time, c.c.temperature).where(*cond).order_by(c.c.time, c.c.id)
+        want_cov = covariance and "covariance" in c.c
+        cov_col = [c.c.covariance] if want_cov else []
+        qc = select(c.c.id, c.c.time, c.c.temperature, *cov_col).where(*cond).order_by(c.c.time, c.c.id)
         qr = select(r.c.crossing_id, r.c.quantity, r.c.value, r.c.lo, r.c.hi, r.c.std_log).where(
             r.c.crossing_id.in_(select(c.c.id).where(*cond)), r.c.quantity.in_(names)
         )
@@ -554,6 +575,10 @@ class Store:
             ),
             "crossing": ids[idx],
         }
+        if covariance:
+            out["covariance"] = [
+                json.loads(crossings[i][3]) if want_cov and crossings[i][3] else None for i in idx
+            ]
         for k, qn in enumerate(names):
             v = vals[k, idx]
             out[qn] = {"value": v[:, 0], "lo": v[:, 1], "hi": v[:, 2], "std_log": v[:, 3]}
@@ -718,6 +743,41 @@ def _quantities(doc: dict[str, Any], n_el: int, direction: int) -> tuple[Quantit
     return tuple(out)
 
 
+BRIDGE_BLOCK = ("rhoA", "alpha", "beta")
+"""The bridge's parameters besides its element stiffnesses, in the ``covariance`` block."""
+
+
+def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
+    """The ``covariance`` document: the bridge block of the result's posterior covariance.
+
+    ``{"names": [rhoA, alpha, beta, EI_1..EI_n] (the bridge's frame), "cov": matrix (log scale),
+    "prior_sigma": the identification's prior width}``; None without a covariance, a single
+    prior width or an element stiffness.
+    """
+    unc = doc.get("uncertainty") or {}
+    cov = unc.get("covariance_log")
+    order = list((unc.get("parameters") or {}).keys())
+    sigma = ((doc.get("config") or {}).get("method") or {}).get("prior_sigma")
+    if cov is None or not n_el or isinstance(sigma, bool) or not isinstance(sigma, int | float) or sigma <= 0:
+        return None
+    ei = [f"EI_{j + 1}" for j in range(n_el)]
+    if direction == -1:
+        ei = ei[::-1]  # the crossing's EI_j is the bridge's EI_(n+1-j)
+    names = [*BRIDGE_BLOCK, *ei]
+    if any(q not in order for q in names):
+        return None
+    idx = [order.index(q) for q in names]
+    try:
+        m = [[float(cov[i][j]) for j in idx] for i in idx]
+    except (TypeError, IndexError, ValueError):
+        return None
+    if not all(math.isfinite(v) for row in m for v in row):
+        return None
+    frame = [*BRIDGE_BLOCK, *(f"EI_{j + 1}" for j in range(n_el))]
+    doc_out = {"names": frame, "cov": [[float(f"{v:.6g}") for v in row] for row in m], "prior_sigma": float(sigma)}
+    return json.dumps(doc_out, separators=(",", ":"))
+
+
 def records_from_document(
     doc: dict[str, Any],
     folder: Path,
@@ -792,6 +852,7 @@ def records_from_document(
         objective=float(doc["objective"]) if isinstance(doc.get("objective"), int | float) else math.nan,
         evaluations=int(doc.get("evaluations") or 0),
         fit_quality=None if fq is None else json.dumps(fq, sort_keys=True),
+        covariance=_covariance(doc, n_el, int(direction)),
     )
 
 
