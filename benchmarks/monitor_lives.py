@@ -1,23 +1,30 @@
 """Change detection on simulated bridge lives: detection delay, false alarms, location (docs/monitoring.md).
 
-``python benchmarks/monitor_lives.py`` (about 8 CPU-minutes on first use; the identified
-crossings are cached in ``--cache`` and a rerun only rebuilds the lives).
+``python benchmarks/monitor_lives.py [--lives 100] [--only KEY,KEY]`` identifies the pools that
+are not cached yet (``--cache``; about 1.5 CPU s a crossing with vbisi's simulator, 2.8 with
+the independent generator) and rebuilds the lives from the cached pools.
 
-Design (within a budget of minutes, not days): crossings of the paper's 30 m, 7-element bridge
-are simulated and identified **for real**, one pool per bridge state (healthy; 10 % and 20 %
-loss of each element) and noise level (5 % and 1 % of each channel's RMS), with the variation
-of a life (vbisi.monitor.life: speed U(7, 10) m/s, body mass +-10 %, road seed, noise seed).
-The identification's prior is the blueprint with a fixed error (vehicle x U(0.8, 1.2), bridge
-x U(0.9, 1.1), drawn once: a fleet's one prior) and the loaded total mass as known. Lives are
-then built by drawing crossings from the pools, 20 a month: 12 baseline months from one half
-of the healthy pool, then monitored months from the other half (healthy lives) or from a
-damaged pool. Lives share their pools' crossings, so rates are over lives *given these pools*;
-the pool sizes are printed. A check is made at the end of every monitored month with
-``detect_change`` (baseline = the 12 months; recent windows 30/60/90 days; alpha = 1 %).
+Design (a budget of CPU-minutes, not days). Crossings of the paper's 30 m, 7-element bridge are
+simulated and identified **for real** (vbisi's default MAP estimator), one pool per bridge
+state: healthy; 10 % and 20 % loss of an element; the season (EI(T) simulated in every
+crossing: ``LifeSpec(seasonal_f1=0.03)``, the crossing's own day and recorded temperature); the
+independent generator (:mod:`vbisi.independent`, another model and integrator) for a subset.
+Every crossing has the variation of a life (speed U(7, 10) m/s, body mass +-10 %, road seed,
+noise seed). The identification's prior is the blueprint with a fixed error (vehicle x
+U(0.8, 1.2), bridge x U(0.9, 1.1), drawn once: a fleet's one prior), the loaded mass known.
+Each row keeps every parameter, its interval and the posterior covariance of the bridge block.
 
-Seasonal lives: a +-3 % f1 swing is applied to the identified estimates (f1 x g, EI x g^2,
-g from the temperature of the crossing's day) -- valid because the identification follows a
-uniform EI scale; this is checked on a real pool identified at EI x 1.03^2 (printed).
+Lives are drawn from the pools, 20 crossings a month: a baseline from the healthy pool, then
+monitored months from a damaged pool (or from the healthy crossings not in the baseline),
+without replacement where the pool allows, else with it (the tables say which). A check at
+the end of every monitored month, three methods:
+
+- ``old``: log f1, windows Bonferroni-adjusted, location by each element's log EI (the
+  previous release's check);
+- ``f1``: log f1 with the exact (joint normal) adjustment over the windows;
+- ``index``: the stiffness index (:func:`vbisi.monitor.change.stiffness_projection`: the
+  GLS combination of the 10 bridge estimates), exact windows, location by each element's
+  log EI (what ``vbisi monitor check`` now does).
 """
 
 from __future__ import annotations
@@ -33,18 +40,12 @@ from pathlib import Path
 import numpy as np
 
 from vbisi.config import parse_identification, parse_scenario
-from vbisi.monitor.change import Estimates, detect_change
-from vbisi.monitor.life import (
-    MONTH_DAYS,
-    LifeSpec,
-    identification_text,
-    plan_life,
-    season,
-    simulate_life_crossing,
-)
+from vbisi.monitor.change import Estimates, detect_change, stiffness_projection
+from vbisi.monitor.life import MONTH_DAYS, LifeSpec, identification_text, plan_life, simulate_life_crossing
 
 N_EL = 7
-DAY0 = 0.0
+BLOCK = ("rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(N_EL)))
+METHODS = ("old", "f1", "index")
 
 
 def base_scenario():
@@ -60,218 +61,281 @@ def prior_error(n: int) -> np.ndarray:
     return f
 
 
-def identify_pool(base, state, noise, n, seed, ei_scale=1.0):
-    """Identify ``n`` crossings of one bridge state; per crossing log f1, log EI_j and their std."""
+def identify_pool(base, damage, noise, n, seed, *, season=False, months=(0, 1), generator="fast"):
+    """Identify the crossings of months ``months`` (per_month ``n``) of one life plan."""
     from vbisi.objective import Measurement
     from vbisi.workflows import run_identification
 
-    damage = () if state is None else ({"element": state[0], "factor": state[1]},)
-    b = base
-    if ei_scale != 1.0:
-        b = dataclasses.replace(
-            base, beam=dataclasses.replace(base.beam, EI=tuple(v * ei_scale for v in base.beam.EI))
-        )
-    spec = LifeSpec(
-        months_healthy=0, months_damaged=1, per_month=n, damage=damage, noise_fraction=noise, seed=seed
-    )
-    rows = []
-    err = None
-    for c in plan_life(b, spec):
-        cr = simulate_life_crossing(c)
+    m0, m1 = months
+    spec = LifeSpec(months_healthy=m0, months_damaged=m1 - m0, per_month=n, damage=damage,
+                    noise_fraction=noise, seed=seed, seasonal_f1=0.03 if season else 0.0)  # fmt: skip
+    rows, err = [], None
+    for c in (c for c in plan_life(base, spec) if c.day >= m0 * MONTH_DAYS):
+        cr = simulate_life_crossing(c, generator)
+        res_t = cr.result.t if generator == "fast" else cr.t
+        res_x = cr.result.x_axles if generator == "fast" else cr.x_axles
         cfg = parse_identification(tomllib.loads(identification_text(base, c)))
-        if err is None:
-            err = prior_error(cfg.prior.size)
+        err = prior_error(cfg.prior.size) if err is None else err
         cfg = dataclasses.replace(cfg, prior=cfg.prior * err)
-        res = run_identification(Measurement(cr.result.t, cr.result.x_axles, cr.acc), cfg)
+        res = run_identification(Measurement(res_t, res_x, cr.acc), cfg)
         u = res.uncertainty or {}
         up, ud = u.get("parameters", {}), u.get("derived", {})
-        rows.append(
-            {
-                "f1": float(res.frequencies_hz[0]),
-                "f1_s": float(ud.get("f1_hz", {}).get("std_log", np.nan)),
-                "ei": [float(res.params[f"EI_{j + 1}"]) for j in range(N_EL)],
-                "ei_s": [float(up.get(f"EI_{j + 1}", {}).get("std_log", np.nan)) for j in range(N_EL)],
-                "converged": bool(res.success),
-                "nfev": int(res.nfev),
-            }
-        )
+        names = list(res.params)
+        idx = [names.index(k) for k in BLOCK]
+        cov = np.asarray(u["covariance_log"])[np.ix_(idx, idx)].tolist() if "covariance_log" in u else None
+        rows.append({
+            "f1": float(res.frequencies_hz[0]),
+            "f1_s": float(ud.get("f1_hz", {}).get("std_log", np.nan)),
+            "params": {k: float(v) for k, v in res.params.items()},
+            "std": {k: float(up.get(k, {}).get("std_log", np.nan)) for k in names},
+            "converged": bool(res.success), "nfev": int(res.nfev),
+            "day": c.day, "T": c.temperature, "T_factor": c.temperature_factor,
+            "speed": float(c.scenario.run.speed), "names": names,
+            "prior": [float(v) for v in cfg.prior], "prior_sigma": cfg.method.get("prior_sigma"),
+            "cov_bridge": cov,
+        })  # fmt: skip
     return rows
 
 
-def pools(base, cache: Path, sizes: dict):
-    """Identify (or read from the cache) every pool; a pool is made of chunks (n, seed)."""
+def element(e, f):
+    return ({"element": e, "factor": f},)
+
+
+def pool_specs() -> list[tuple[str, dict]]:
+    """Every pool, in the order they are identified (a budget cut keeps the first ones)."""
+    J = [("h5a", dict(damage=(), noise=0.05, n=100, seed=1)),
+         ("e4-20-5a", dict(damage=element(4, 0.8), noise=0.05, n=30, seed=24)),
+         ("e4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=40, seed=14)),
+         ("h5b", dict(damage=(), noise=0.05, n=100, seed=101)),
+         ("e3-10-5a", dict(damage=element(3, 0.9), noise=0.05, n=40, seed=13)),
+         ("e5-10-5a", dict(damage=element(5, 0.9), noise=0.05, n=40, seed=15))]  # fmt: skip
+    J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=30, seed=20 + e)) for e in (2, 6)]
+    J += [("ih5a", dict(damage=(), noise=0.05, n=30, seed=401, generator="independent")),
+          ("ie4-20-5a", dict(damage=element(4, 0.8), noise=0.05, n=20, seed=424,
+                             generator="independent"))]  # fmt: skip
+    J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=30, seed=20 + e)) for e in (3, 5)]
+    J += [("hs5a", dict(damage=(), noise=0.05, n=6, seed=201, season=True, months=(0, 12))),
+          ("es4-20-5a", dict(damage=element(4, 0.8), noise=0.05, n=20, seed=224, season=True,
+                             months=(12, 13))),
+          ("es4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=10, seed=214, season=True,
+                             months=(12, 15)))]  # fmt: skip
+    J += [(f"e{e}-10-5a", dict(damage=element(e, 0.9), noise=0.05, n=30, seed=10 + e)) for e in (2, 6)]
+    for e in (1, 7):
+        J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=20, seed=20 + e)),
+              (f"e{e}-10-5a", dict(damage=element(e, 0.9), noise=0.05, n=20, seed=10 + e))]  # fmt: skip
+    J += [("ie4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=30, seed=414, generator="independent")),
+          ("ih5b", dict(damage=(), noise=0.05, n=30, seed=402, generator="independent")),
+          ("h1a", dict(damage=(), noise=0.01, n=60, seed=2))]  # fmt: skip
+    J += [
+        (f"e{e}-20-1a", dict(damage=element(e, 0.8), noise=0.01, n=20, seed=30 + e)) for e in (3, 4, 5, 2, 6)
+    ]
+    J += [("h5c", dict(damage=(), noise=0.05, n=100, seed=301))]
+    J += [(f"e{e}-10-5b", dict(damage=element(e, 0.9), noise=0.05, n=40, seed=110 + e)) for e in (3, 4, 5)]
+    return J
+
+
+def build_pools(cache: Path, only=None) -> None:
+    base = base_scenario()
     cache.mkdir(parents=True, exist_ok=True)
-    out, cpu = {}, 0.0
-    for key, (state, noise, chunks, scale) in sizes.items():
-        out[key] = []
-        for n, seed in chunks:
-            path = cache / f"{key}-n{n}-s{seed}.json"
-            if path.is_file():
-                out[key] += json.loads(path.read_text())
-                continue
-            t0 = time.process_time()
-            rows = identify_pool(base, state, noise, n, seed, scale)
-            dt = time.process_time() - t0
-            cpu += dt
-            path.write_text(json.dumps(rows))
-            out[key] += rows
-            print(f"  pool {key}: {n} crossings (seed {seed}) identified in {dt:.1f} CPU s", flush=True)
-    return out, cpu
+    for key, kw in pool_specs():
+        path = cache / f"{key}.json"
+        if path.is_file() or (only is not None and key not in only):
+            continue
+        t0 = time.process_time()
+        rows = identify_pool(base, **kw)
+        path.write_text(json.dumps(rows))
+        print(
+            f"  pool {key}: {len(rows)} crossings identified in {time.process_time() - t0:.0f} CPU s",
+            flush=True,
+        )
 
 
-def arrays(rows):
-    y = np.log([r["f1"] for r in rows])
-    s = np.array([r["f1_s"] for r in rows])
-    ye = np.log(np.array([r["ei"] for r in rows]))
-    se = np.array([r["ei_s"] for r in rows])
-    return y, s, ye, se
+def load(cache: Path, prefix: str):
+    """Every cached chunk of a pool (``e4-20-5`` reads e4-20-5a, e4-20-5b, ...) as arrays."""
+    rows = []
+    for p in sorted(cache.glob(f"{prefix}?.json")):
+        rows += json.loads(p.read_text())
+    if not rows:
+        return None
+    return {
+        "f1": np.log([r["f1"] for r in rows]),
+        "Z": np.log([[r["params"][k] for k in BLOCK] for r in rows]),
+        "C": np.array([r["cov_bridge"] for r in rows], float),
+        "sigma": float(rows[0]["prior_sigma"]),
+        "day": np.array([r["day"] for r in rows]),
+        "T": np.array([r["T"] for r in rows]),
+        "converged": float(np.mean([r["converged"] for r in rows])),
+    }
 
 
-class Life:
-    """Draw a life's crossings from pools and run the monthly checks."""
+def check(method, tb, B, tr, R, Tb=None, Tr=None):
+    """One check: baseline arrays B (dict of selected rows), recent R, times in days."""
+    nb, nr = np.full(tb.size, np.nan), np.full(tr.size, np.nan)
+    if method in ("old", "f1"):
+        base, rec = Estimates(tb, B["f1"], nb, Tb), Estimates(tr, R["f1"], nr, Tr)
+        eb = [Estimates(tb, B["Z"][:, 3 + j], nb, Tb) for j in range(N_EL)]
+        er = [Estimates(tr, R["Z"][:, 3 + j], nr, Tr) for j in range(N_EL)]
+        adjust = "bonferroni" if method == "old" else "exact"
+        return detect_change(base, rec, elements_baseline=eb, elements_recent=er, window_adjust=adjust)
+    proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb)
+    base = Estimates(tb, B["Z"] @ proj.stiffness, nb, Tb)
+    rec = Estimates(tr, R["Z"] @ proj.stiffness, nr, Tr)
+    eb = [Estimates(tb, B["Z"][:, 3 + j], nb, Tb) for j in range(N_EL)]  # location: each log EI_j
+    er = [Estimates(tr, R["Z"][:, 3 + j], nr, Tr) for j in range(N_EL)]
+    return detect_change(
+        base, rec, elements_baseline=eb, elements_recent=er, variance_factor=proj.variance_factor
+    )
 
-    def __init__(self, rng, base_pool, spec_season=None, use_temperature=True):
-        self.rng = rng
-        self.base_pool = base_pool
-        self.season = spec_season
-        self.use_temperature = use_temperature
 
-    def draw(self, pool, idx, m0):
-        """The crossings ``idx`` of a pool at 20 a month from month ``m0``."""
-        y, s, ye, se = pool
-        months = idx.size // 20
-        t = np.concatenate([m0 * MONTH_DAYS + np.sort(self.rng.uniform(0, MONTH_DAYS, 20)) + m * MONTH_DAYS
-                            for m in range(months)])  # fmt: skip
-        y, ye = y[idx].copy(), ye[idx].copy()
-        T = None
-        if self.season is not None:
-            Ttrue, factor = season(t, self.season)
-            y += 0.5 * np.log(factor)
-            ye += np.log(factor)[:, None]
-            T = Ttrue + self.rng.normal(0, self.season.temperature_error, t.size)
-        return t, y, s[idx], ye, se[idx], T
+def pick(P, idx):
+    return {"f1": P["f1"][idx], "Z": P["Z"][idx], "C": P["C"][idx], "sigma": P["sigma"]}
 
-    def run(self, damaged_pool, months):
-        """Monthly checks of one life; ``damaged_pool`` None: the healthy pool goes on.
 
-        Every crossing of a life is a different identified crossing (drawn without
-        replacement), the baseline's apart from the monitored months'.
-        """
-        nb, nr = 12 * 20, months * 20
-        if damaged_pool is None:
-            perm = self.rng.permutation(self.base_pool[0].size)
-            ib, ir, damaged_pool = perm[:nb], perm[nb : nb + nr], self.base_pool
+def monthly_times(rng, months, m0):
+    return np.concatenate(
+        [(m0 + m) * MONTH_DAYS + np.sort(rng.uniform(0, MONTH_DAYS, 20)) for m in range(months)]
+    )
+
+
+def run_lives(H, D, e, *, lives, months, nb, rng):
+    """Rates of one bridge state (D None: healthy lives, the false-alarm count)."""
+    out = {m: {"first": [], "alarms": 0, "checks": 0, "top1": 0, "top2": 0, "pair": 0} for m in METHODS}
+    replace = False
+    for _ in range(lives):
+        ib = rng.choice(H["f1"].size, nb, replace=False)
+        if D is None:
+            rest = np.setdiff1d(np.arange(H["f1"].size), ib)
+            replace = rest.size < 20 * months
+            ir, src = rng.choice(rest, 20 * months, replace=replace), H
         else:
-            ib = self.rng.choice(self.base_pool[0].size, nb, replace=False)
-            ir = self.rng.choice(damaged_pool[0].size, nr, replace=False)
-        tb, yb, sb, yeb, seb, Tb = self.draw(self.base_pool, ib, 0)
-        tr, yr, sr, yer, ser, Tr = self.draw(damaged_pool, ir, 12)
-        if not self.use_temperature:
-            Tb = Tr = None
-        base = Estimates(tb, yb, sb, Tb)
-        eb = [Estimates(tb, yeb[:, j], seb[:, j], Tb) for j in range(N_EL)]
-        results = []
-        for m in range(1, months + 1):
-            k = tr < (12 + m) * MONTH_DAYS
-            rec = Estimates(tr[k], yr[k], sr[k], None if Tr is None else Tr[k])
-            er = [Estimates(tr[k], yer[k, j], ser[k, j], None if Tr is None else Tr[k]) for j in range(N_EL)]
-            results.append(detect_change(base, rec, alpha=0.01, elements_baseline=eb, elements_recent=er))
-        return results
+            replace = D["f1"].size < 20 * months
+            ir, src = rng.choice(D["f1"].size, 20 * months, replace=replace), D
+        tb, tr = monthly_times(rng, nb // 20, 0), monthly_times(rng, months, nb // 20)
+        B, R = pick(H, ib), pick(src, ir)
+        for m in METHODS:
+            res = []
+            for k in range(1, months + 1):
+                sel = tr < (nb // 20 + k) * MONTH_DAYS
+                res.append(
+                    check(m, tb, B, tr[sel], {q: (v[sel] if q != "sigma" else v) for q, v in R.items()})
+                )
+            o = out[m]
+            o["alarms"] += sum(r.changed for r in res)
+            o["checks"] += len(res)
+            d = next((k + 1 for k, r in enumerate(res) if r.changed), None)
+            o["first"].append(d)
+            if D is not None:
+                ranked = [x.element for x in res[(d or months) - 1].elements]
+                o["top1"] += ranked[0] == e
+                o["top2"] += e in ranked[:2]
+                o["pair"] += ranked[0] in (e, N_EL + 1 - e)
+    return out, replace
+
+
+def seasonal_lives(HS, DS, e, *, lives, months, rng, use_temperature):
+    """Lives on the seasonal pools: each crossing keeps its own day and recorded temperature."""
+    out = {m: {"first": [], "top2": 0} for m in METHODS}
+    nb = HS["f1"].size
+    for _ in range(lives):
+        ib = rng.permutation(nb)  # the whole year (the pool is one baseline): resampled order only
+        ir = rng.choice(DS["f1"].size, DS["f1"].size, replace=True)
+        B, R = pick(HS, ib), pick(DS, ir)
+        tb, tr = HS["day"][ib], DS["day"][ir]
+        Tb, Tr = (HS["T"][ib], DS["T"][ir]) if use_temperature else (None, None)
+        for m in METHODS:
+            res = []
+            for k in range(1, months + 1):
+                sel = tr < (12 + k) * MONTH_DAYS
+                Rk = {q: (v[sel] if q != "sigma" else v) for q, v in R.items()}
+                res.append(check(m, tb, B, tr[sel], Rk, Tb, None if Tr is None else Tr[sel]))
+            d = next((k + 1 for k, r in enumerate(res) if r.changed), None)
+            out[m]["first"].append(d)
+            out[m]["confounded"] = out[m].get("confounded", 0) + res[-1].confounded
+            out[m]["top2"] += e in [x.element for x in res[(d or months) - 1].elements][:2]
+    return out
+
+
+def within(first, k):
+    return float(np.mean([d is not None and d <= k for d in first]))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", type=Path, default=Path("benchmarks/.monitor_cache"))
     ap.add_argument("--lives", type=int, default=100, help="lives per bridge state")
-    ap.add_argument("--quick", action="store_true", help="tiny pools (a smoke test of the script)")
+    ap.add_argument("--only", help="identify only these pools (comma-separated keys)")
+    ap.add_argument("--no-identify", action="store_true", help="use the cached pools only")
     args = ap.parse_args()
-    q = args.quick
-    base = base_scenario()
-    n = (lambda k: max(3, k // 25)) if q else (lambda k: k)
-
-    def chunks(*pairs):  # (n, seed) chunks: a pool grown later keeps its cached first chunk
-        return [(n(k), seed) for k, seed in pairs]
-
-    sizes = {
-        "healthy-5": (None, 0.05, chunks((300, 1), (300, 101)), 1.0),
-        "healthy-1": (None, 0.01, chunks((80, 2), (160, 102)), 1.0),
-        "warm-5": (None, 0.05, chunks((30, 3), (70, 103)), 1.03**2),
-    }
-    for e in range(1, N_EL + 1):
-        if e in (3, 4, 5):
-            c10, c20 = ((60, 10 + e), (140, 110 + e)), ((30, 20 + e), (70, 120 + e))
-        elif e in (2, 6):
-            c10, c20 = ((30, 10 + e), (70, 110 + e)), ((30, 20 + e), (70, 120 + e))
-        else:
-            c10, c20 = ((20, 10 + e), (40, 110 + e)), ((20, 20 + e), (40, 120 + e))
-        sizes[f"e{e}-10-5"] = ((e, 0.9), 0.05, chunks(*c10), 1.0)
-        sizes[f"e{e}-20-5"] = ((e, 0.8), 0.05, chunks(*c20), 1.0)
-        sizes[f"e{e}-20-1"] = ((e, 0.8), 0.01, chunks((20, 30 + e), (40, 130 + e)), 1.0)
-        sizes[f"e{e}-10-1"] = ((e, 0.9), 0.01, chunks((15, 40 + e), (45, 140 + e)), 1.0)
-    print(f"pools: {', '.join(f'{k} ({sum(c[0] for c in v[2])})' for k, v in sizes.items())}", flush=True)
-    P, cpu = pools(base, args.cache, sizes)
-    print(f"identification: {cpu:.0f} CPU s this run (cached pools cost nothing)")
-    A = {k: arrays(v) for k, v in P.items()}
-    conv = {k: np.mean([r["converged"] for r in v]) for k, v in P.items()}
-    print(f"converged fraction: min {min(conv.values()):.2f}")
+    if not args.no_identify:
+        build_pools(args.cache, None if args.only is None else set(args.only.split(",")))
     rng = np.random.default_rng(0)
     L = args.lives
-    y_h, y_w = A["healthy-5"][0], A["warm-5"][0]
-    print("\n## Seasonal shortcut check (identified, real): EI x 1.03^2 should move log f1 by "
-          f"{np.log(1.03):.4f}: measured {y_w.mean() - y_h.mean():+.4f} +- "
-          f"{np.sqrt(y_w.var(ddof=1) / y_w.size + y_h.var(ddof=1) / y_h.size):.4f} "
-          f"(n = {y_w.size} vs {y_h.size})")  # fmt: skip
-    per = {k: float(np.std(v[0], ddof=1)) for k, v in A.items() if k.startswith("healthy")}
-    print(f"per-crossing sd of log f1: 5 % noise {per['healthy-5']:.4f}, 1 % noise {per['healthy-1']:.4f}")
-
-    def rates(noise, basep, season_spec=None, use_t=True, months=3, lives=L, healthy=True):
-        rows = []
-        for e in range(1, N_EL + 1):
-            for loss in (10, 20):
-                key = f"e{e}-{loss}-{noise}"
-                delays, top2, pair, top1 = [], 0, 0, 0
-                for _ in range(lives):
-                    res = Life(rng, basep, season_spec, use_t).run(A[key], months)
-                    d = next((m + 1 for m, r in enumerate(res) if r.changed), None)
-                    delays.append(d)
-                    r = res[(d or months) - 1]
-                    ranked = [x.element for x in r.elements]
-                    top2 += e in ranked[:2]
-                    top1 += ranked[0] == e
-                    pair += ranked[0] in (e, N_EL + 1 - e)
-                within = {m: np.mean([d is not None and d <= m for d in delays]) for m in (1, 2, 3)}
-                rows.append((e, loss, within, top1 / lives, top2 / lives, pair / lives, A[key][0].size))
-        fa_checks = fa = 0
-        confounded = 0
-        for _ in range(lives if healthy else 0):
-            res = Life(rng, basep, season_spec, use_t).run(None, 12)
-            fa += sum(r.changed for r in res)
-            fa_checks += len(res)
-            confounded += res[-1].confounded
-        return rows, fa / max(fa_checks, 1), fa_checks, confounded / lives
-
-    def table(title, out):
-        rows, fa, nchk, conf = out
-        print(f"\n## {title}")
-        print("| element | loss | pool | detected <= 1 month | <= 2 | <= 3 | top-1 | top-2 | top-1 in pair |")
-        print("|---|---|---|---|---|---|---|---|---|")
-        for e, loss, w, t1, t2, pr, npool in rows:
-            cells = [f"{v:.2f}" for v in (w[1], w[2], w[3], t1, t2, pr)]
-            print(f"| {e} | {loss} % | {npool} | " + " | ".join(cells) + " |")
-        if nchk:
-            print(f"false alarms over 12 healthy months: {fa:.4f} of {nchk} checks; "
-                  f"'confounded' said in {conf:.2f} of the healthy lives")  # fmt: skip
-
-    t0 = time.process_time()
-    print(f"\nlives per state: {L}; 12 baseline months, checks monthly, alpha = 0.01")
-    h5, h1 = A["healthy-5"], A["healthy-1"]
-    table("5 % sensor noise, no season", rates(5, h5))
-    table("1 % sensor noise, no season (location; no healthy lives: the pool holds one baseline)",
-          rates(1, h1, healthy=False))  # fmt: skip
-    sp = LifeSpec(seasonal_f1=0.03)
-    table("5 % noise, +-3 % seasonal f1 swing, temperature recorded", rates(5, h5, sp, True))
-    table("5 % noise, +-3 % seasonal f1 swing, no temperature", rates(5, h5, sp, False))
-    print(f"\nlives: {time.process_time() - t0:.0f} CPU s")
+    H = load(args.cache, "h5")
+    nb = min(240, (H["f1"].size - 60) // 20 * 20)
+    print(f"healthy pool (5 % noise): {H['f1'].size} crossings; baseline {nb} crossings ({nb // 20} months); "
+          f"per-crossing sd of log f1 {H['f1'].std(ddof=1):.4f}; lives per state {L}")  # fmt: skip
+    print(
+        "\n| element | loss | pool | method | detected <= 1 month | <= 2 | <= 3 "
+        "| top-1 | top-2 | top-1 in pair |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for e in range(1, N_EL + 1):
+        for loss in (10, 20):
+            D = load(args.cache, f"e{e}-{loss}-5")
+            if D is None:
+                continue
+            out, repl = run_lives(H, D, e, lives=L, months=3, nb=nb, rng=rng)
+            for m in METHODS:
+                o = out[m]
+                cells = [within(o["first"], k) for k in (1, 2, 3)] + [
+                    o[x] / L for x in ("top1", "top2", "pair")
+                ]
+                pool = f"{D['f1'].size}{' (r)' if repl else ''}"
+                print(
+                    f"| {e} | {loss} % | {pool} | {m} | " + " | ".join(f"{v:.2f}" for v in cells) + " |",
+                    flush=True,
+                )
+    out, repl = run_lives(H, None, 0, lives=L, months=3, nb=nb, rng=rng)
+    print("\nfalse alarms (healthy monitored months, monthly checks): "
+          + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']} = {out[m]['alarms'] / out[m]['checks']:.4f}"
+                      for m in METHODS)
+          + (" (monitored crossings drawn with replacement)" if repl else ""))  # fmt: skip
+    for gen, hk, keys in (("independent generator", "ih5", ("ie4-20-5", "ie4-10-5")),):
+        IH = load(args.cache, hk)
+        if IH is None:
+            continue
+        nbi = min(240, (IH["f1"].size - 20) // 20 * 20)
+        print(f"\n## {gen}: healthy pool {IH['f1'].size}, baseline {nbi}")
+        for key in keys:
+            D = load(args.cache, key)
+            if D is None:
+                continue
+            out, repl = run_lives(IH, D, 4, lives=L, months=3, nb=nbi, rng=rng)
+            for m in METHODS:
+                o = out[m]
+                w = [within(o["first"], k) for k in (1, 2, 3)]
+                print(f"{key} (pool {D['f1'].size}{', r' if repl else ''}) {m}: <=1 {w[0]:.2f} "
+                      f"<=2 {w[1]:.2f} <=3 {w[2]:.2f} top-2 {o['top2'] / L:.2f}")  # fmt: skip
+        out, repl = run_lives(IH, None, 0, lives=L, months=1, nb=nbi, rng=rng)
+        print("false alarms: " + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']}" for m in METHODS))
+    HS = load(args.cache, "hs5")
+    if HS is not None:
+        print(
+            f"\n## season simulated (EI(T), +-3 % in f1): baseline = the healthy year "
+            f"({HS['f1'].size} crossings)"
+        )
+        for key in ("es4-20-5", "es4-10-5"):
+            DS = load(args.cache, key)
+            if DS is None:
+                continue
+            for use_t in (True, False):
+                out = seasonal_lives(HS, DS, 4, lives=L, months=3, rng=rng, use_temperature=use_t)
+                for m in METHODS:
+                    o = out[m]
+                    w1, w3 = within(o["first"], 1), within(o["first"], 3)
+                    print(f"{key} temperature {'given' if use_t else 'absent'} {m}: <=1 {w1:.2f} "
+                          f"<=3 {w3:.2f} top-2 {o['top2'] / L:.2f} "
+                          f"confounded {o['confounded'] / L:.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -150,7 +150,9 @@ def parse_damage(text: str, default_month: int) -> dict:
         key, sep, value = part.partition("=")
         key = key.strip()
         if not sep or not key or not value.strip():
-            raise InputError(f"expected key=value pairs such as element=4,factor=0.9, got {text!r}", field="--damage")
+            raise InputError(
+                f"expected key=value pairs such as element=4,factor=0.9, got {text!r}", field="--damage"
+            )
         if key in entry:
             raise InputError(f"{key} given twice in {text!r}", field="--damage")
         try:
@@ -190,13 +192,19 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
     if not 0 <= healthy <= args.months:
         raise InputError(f"must be in 0..{args.months} (--months), got {healthy}", field="--healthy-months")
     if not 0 <= args.noise < 1 or not math.isfinite(args.noise):
-        raise InputError(f"must be in [0, 1) (a fraction of each channel's RMS), got {args.noise}", field="--noise")
+        raise InputError(
+            f"must be in [0, 1) (a fraction of each channel's RMS), got {args.noise}", field="--noise"
+        )
     if not 0 <= args.seasonal < 0.5 or not math.isfinite(args.seasonal):
-        raise InputError(f"must be in [0, 0.5) (the f1 swing, 0.03 = +-3 %), got {args.seasonal}", field="--seasonal")
+        raise InputError(
+            f"must be in [0, 0.5) (the f1 swing, 0.03 = +-3 %), got {args.seasonal}", field="--seasonal"
+        )
     try:
         dt.date.fromisoformat(args.start)
     except ValueError:
-        raise InputError(f"must be an ISO date such as 2024-01-01, got {args.start!r}", field="--start") from None
+        raise InputError(
+            f"must be an ISO date such as 2024-01-01, got {args.start!r}", field="--start"
+        ) from None
     if args.scenario is not None:
         base = load_scenario(args.scenario)
     else:
@@ -229,7 +237,12 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
             print(f"vbisi monitor: {k}/{n} crossings simulated", file=sys.stderr)
 
     runs = write_life(
-        args.out, base, crossings, bridge=bridge, temperature=args.temperature, generator=args.generator,
+        args.out,
+        base,
+        crossings,
+        bridge=bridge,
+        temperature=args.temperature,
+        generator=args.generator,
         callback=progress,
     )
     from vbisi.io import write_json
@@ -413,9 +426,14 @@ def add_commands(subparsers) -> None:
     p.add_argument("--healthy-months", type=int, help="default onset of damage (default min(12, --months))")
     p.add_argument("--noise", type=float, default=0.05, help="sensor noise, fraction of each channel's RMS")
     p.add_argument(
-        "--seasonal", type=float, default=0.03, help="seasonal f1 swing simulated through EI(T) (0.03 = +-3 %%; 0: none)"
+        "--seasonal",
+        type=float,
+        default=0.03,
+        help="seasonal f1 swing simulated through EI(T) (0.03 = +-3 %%; 0: none)",
     )
-    p.add_argument("--temperature", action="store_true", help="record the temperature (run.csv column, crossing.json)")
+    p.add_argument(
+        "--temperature", action="store_true", help="record the temperature (run.csv column, crossing.json)"
+    )
     p.add_argument("--generator", choices=("fast", "independent"), default="fast",
                    help="vbisi's simulator or the independent full-FE generator (slower)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)

@@ -250,8 +250,10 @@ def _windows_p(model, recent, masks, z, k, direction, adjust) -> float:
     """The p-value of the most extreme window statistic ``z[k]``, adjusted over the windows."""
     n = len(masks)
     zk = float(z[k])
-    single = float(2.0 * stats.norm.sf(abs(zk))) if direction == "any" else float(
-        stats.norm.cdf(zk) if direction == "loss" else stats.norm.sf(zk)
+    single = (
+        float(2.0 * stats.norm.sf(abs(zk)))
+        if direction == "any"
+        else float(stats.norm.cdf(zk) if direction == "loss" else stats.norm.sf(zk))
     )
     bonf = min(1.0, single * n)
     if adjust == "bonferroni" or n == 1:
@@ -426,7 +428,9 @@ def detect_change(
     model = fit_baseline(baseline, use_temperature=use_temperature)
     if variance_factor != 1.0:
         f = float(variance_factor)
-        model = BaselineModel(model.beta, model.cov * f, model.tau2 * f, model.kappa * f, model.t_ref, model.n, model.s_fill)
+        model = BaselineModel(
+            model.beta, model.cov * f, model.tau2 * f, model.kappa * f, model.t_ref, model.n, model.s_fill
+        )
     t_end = float(np.max(recent.t))
     masks, lengths = [], []
     for w in sorted(windows_days):

@@ -150,7 +150,9 @@ def damage_onsets(spec: LifeSpec) -> list[tuple[int, dict[str, Any]]]:
     out = []
     for i, entry in enumerate(spec.damage):
         if not isinstance(entry, Mapping):
-            raise InputError("must be a table such as {element = 4, factor = 0.9}", field=f"bridge.damage[{i}]")
+            raise InputError(
+                "must be a table such as {element = 4, factor = 0.9}", field=f"bridge.damage[{i}]"
+            )
         d = dict(entry)
         m = d.pop("month", spec.months_healthy)
         if isinstance(m, bool) or not isinstance(m, int) or not 0 <= m < max(months, 1):
@@ -294,7 +296,14 @@ def _simulate_independent(c: LifeCrossing) -> IndependentCrossing:
     road = build_road(sc.road, -45.0 - vehicle.wheelbase, beam.length + vehicle.wheelbase + 45.0)
     speed = sc.run.speed if np.isscalar(sc.run.speed) else sc.run.speed[0]
     res = simulate_crossing(
-        vehicle, beam, road, float(speed), x_start=-40.0, x_after=lead + 10.0, dt=sc.run.dt, gravity=sc.run.gravity
+        vehicle,
+        beam,
+        road,
+        float(speed),
+        x_start=-40.0,
+        x_after=lead + 10.0,
+        dt=sc.run.dt,
+        gravity=sc.run.gravity,
     )
     cols = exact_run(res, beam.length, lead=lead)
     acc = np.column_stack([cols[k] for k in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])

@@ -230,8 +230,11 @@ def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el):
         return Estimates(t[m], y[m], nan[m], s["temperature"][m])
 
     base, rec = est(s["index"], in_base), est(s["index"], in_recent)
-    eb = [est(s["element_index"][:, j], in_base) for j in range(n_el)]
-    er = [est(s["element_index"][:, j], in_recent) for j in range(n_el)]
+    # location by each element's own log EI (on the identified crossings of the benchmark it
+    # ranks the damaged element better than the element combinations of the projection)
+    t0 = s["time"][0]
+    eb = [_estimates(s, f"EI_{j + 1}", t0, in_base) for j in range(n_el)]
+    er = [_estimates(s, f"EI_{j + 1}", t0, in_recent) for j in range(n_el)]
     result = detect_change(
         base,
         rec,
@@ -480,7 +483,8 @@ def build_page(
         if check.confounded:
             body += _note(
                 "The change is <strong>confounded</strong> with the season: no temperature was recorded "
-                "and the tested quantity swings over the baseline year. Record a temperature with each crossing "
+                "and the tested quantity swings over the baseline year. Record a temperature with each "
+                "crossing "
                 "(crossing.json or a temperature column) so that it can be regressed on temperature."
             )
         elif not check.baseline.uses_temperature:

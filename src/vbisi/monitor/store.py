@@ -774,7 +774,11 @@ def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
     if not all(math.isfinite(v) for row in m for v in row):
         return None
     frame = [*BRIDGE_BLOCK, *(f"EI_{j + 1}" for j in range(n_el))]
-    doc_out = {"names": frame, "cov": [[float(f"{v:.6g}") for v in row] for row in m], "prior_sigma": float(sigma)}
+    doc_out = {
+        "names": frame,
+        "cov": [[float(f"{v:.6g}") for v in row] for row in m],
+        "prior_sigma": float(sigma),
+    }
     return json.dumps(doc_out, separators=(",", ":"))
 
 

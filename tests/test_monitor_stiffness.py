@@ -1,0 +1,189 @@
+"""The stiffness index and the exact window adjustment (synthetic truth: a linear-Gaussian MAP model).
+
+Each crossing's bridge estimate is the MAP of a linear-Gaussian model: data information ``H_i``
+(random, positive semi-definite, of low rank as at 5 % noise), a prior of width sigma around
+``b0``: ``z_i = C_i (H_i b_i + P b0)`` with ``b_i ~ N(b, H_i^-1)`` (drawn through its square
+root) and ``C_i = (H_i + P)^-1``. The truth is known in closed form: a uniform stiffness change
+D moves the MAP by ``A D`` on average.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats
+
+from vbisi.monitor.change import Estimates, detect_change, stiffness_projection, window_correlation
+
+K, N_EL, SIGMA = 10, 7, 0.12
+NAMES = ("rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(N_EL)))
+
+
+def _model(rng):
+    """Per-crossing factors of the data information: two strong directions and weak ones."""
+    g = np.zeros(K)
+    g[0], g[3:] = -0.5, -0.5 * np.array([0.02, 0.1, 0.2, 0.36, 0.2, 0.1, 0.02])  # log f1's gradient
+    B = rng.normal(0, 1, (K, K)) * 0.3
+    return g, B
+
+
+def _crossings(rng, model, n, shift_ei=0.0, element=None):
+    g, B = model
+    b0 = np.zeros(K)
+    b = np.zeros(K)
+    if element is None:
+        b[3:] += shift_ei
+    else:
+        b[2 + element] += shift_ei
+    P = np.eye(K) / SIGMA**2
+    Z, C = np.empty((n, K)), np.empty((n, K, K))
+    for i in range(n):
+        F = np.vstack([g * 300 * rng.uniform(0.8, 1.2), B * rng.uniform(0.5, 1.5)])  # rows: information
+        H = F.T @ F
+        Ci = np.linalg.inv(H + P)
+        y = F @ b + rng.normal(0, 1, F.shape[0])  # whitened data of this crossing
+        Z[i] = Ci @ (F.T @ y + P @ b0)
+        C[i] = Ci
+    return Z, C
+
+
+def test_the_index_is_unbiased_for_a_uniform_change_and_beats_f1():
+    rng = np.random.default_rng(0)
+    model = _model(rng)
+    Zb, Cb = _crossings(rng, model, 400)
+    proj = stiffness_projection(Zb, Cb, SIGMA, NAMES)
+    D = np.log(0.97)
+    Zd, _ = _crossings(rng, model, 400, shift_ei=D)
+    yb, yd = Zb @ proj.stiffness, Zd @ proj.stiffness
+    se = np.sqrt(yb.var(ddof=1) / 400 + yd.var(ddof=1) / 400)
+    assert abs((yd.mean() - yb.mean()) - D) < 4 * se  # unbiased in the linear model
+    # the GLS combination has a larger signal-to-noise ratio than log f1 (any fixed combination)
+    g = model[0]
+    f1b, f1d = Zb @ g, Zd @ g
+    snr_f1 = abs(f1d.mean() - f1b.mean()) / f1b.std(ddof=1)
+    snr_index = abs(yd.mean() - yb.mean()) / yb.std(ddof=1)
+    assert snr_index > snr_f1
+
+
+def test_an_element_loss_ranks_that_element_first():
+    rng = np.random.default_rng(1)
+    model = _model(rng)
+    Zb, Cb = _crossings(rng, model, 300)
+    proj = stiffness_projection(Zb, Cb, SIGMA, NAMES)
+    Zd, _ = _crossings(rng, model, 300, shift_ei=np.log(0.5), element=4)
+    t = np.arange(600.0)
+    nan = np.full(300, np.nan)
+    eb = [Estimates(t[:300], Zb @ c, nan) for c in proj.elements]
+    er = [Estimates(t[300:], Zd @ c, nan) for c in proj.elements]
+    base = Estimates(t[:300], Zb @ proj.stiffness, nan)
+    rec = Estimates(t[300:], Zd @ proj.stiffness, nan)
+    res = detect_change(
+        base, rec, elements_baseline=eb, elements_recent=er, variance_factor=proj.variance_factor
+    )
+    assert res.changed and res.elements[0].element == 4
+
+
+def test_healthy_checks_on_the_index_keep_the_false_alarm_rate():
+    # 600 healthy checks, each with its own baseline (the index refitted): alarms binomial at alpha
+    rng = np.random.default_rng(2)
+    model = _model(rng)
+    alarms, n_checks = 0, 600
+    for _ in range(n_checks):
+        Zb, Cb = _crossings(rng, model, 60)
+        Zr, _ = _crossings(rng, model, 20)
+        proj = stiffness_projection(Zb, Cb, SIGMA, NAMES)
+        tb, tr = np.sort(rng.uniform(0, 90, 60)), np.sort(rng.uniform(91, 121, 20))
+        base = Estimates(tb, Zb @ proj.stiffness, np.full(60, np.nan))
+        rec = Estimates(tr, Zr @ proj.stiffness, np.full(20, np.nan))
+        alarms += detect_change(base, rec, variance_factor=proj.variance_factor).changed
+    assert alarms <= stats.binom.ppf(0.999, n_checks, 0.01)
+
+
+def test_window_correlation_of_nested_equal_weight_windows():
+    # equal weights, a baseline of many crossings: corr(mean of a, mean of b) = sqrt(n_a / n_b)
+    from vbisi.monitor.change import fit_baseline
+
+    rng = np.random.default_rng(3)
+    base = Estimates(np.arange(5000.0), rng.normal(0, 1, 5000), np.full(5000, np.nan))
+    model = fit_baseline(base)
+    rec = Estimates(np.arange(40.0), np.zeros(40), np.full(40, np.nan))
+    masks = [np.arange(40) >= 30, np.arange(40) >= 0]
+    corr = window_correlation(model, rec, masks)
+    np.testing.assert_allclose(corr[0, 1], np.sqrt(10 / 40), rtol=0.01)
+
+
+def test_exact_adjustment_is_between_the_single_and_the_bonferroni_p():
+    rng = np.random.default_rng(4)
+    base = Estimates(np.arange(200.0), rng.normal(0, 0.02, 200), np.full(200, np.nan))
+    t = np.sort(rng.uniform(201, 291, 60))
+    rec = Estimates(t, rng.normal(-0.006, 0.02, 60), np.full(60, np.nan))
+    ex = detect_change(base, rec)
+    bo = detect_change(base, rec, window_adjust="bonferroni")
+    single = min(w[3] for w in ex.windows)
+    assert single <= ex.p_value <= bo.p_value
+
+
+def _write(folder, z, C, when, direction=1, seed=0):
+    """A result folder whose bridge block is z (log) with covariance C, driven in ``direction``."""
+    import json
+
+    folder.mkdir(parents=True)
+    v = np.exp(z) * np.array([1.8e4, 0.7, 0.005, *([5.5e10] * N_EL)])
+    ei = list(v[3:]) if direction == 1 else list(v[3:][::-1])  # the crossing's own frame
+    params = {
+        "d1": 2.18,
+        "rhoA": v[0],
+        "alpha": v[1],
+        "beta": v[2],
+        **{f"EI_{j + 1}": e for j, e in enumerate(ei)},
+    }
+    full = np.eye(K + 1) * 0.01
+    perm = np.r_[0:3, 3 + (np.arange(N_EL) if direction == 1 else np.arange(N_EL)[::-1])]
+    full[1:, 1:] = C[np.ix_(perm, perm)]
+    doc = {
+        "parameters": params,
+        "converged": True,
+        "bridge_frequencies_hz": [3.0 * float(np.exp(0.5 * (z[3:].mean() - z[0])))],
+        "config": {
+            "known": {"M": 13700.0, "D": 4.85, "length": 30.0, "elements": N_EL},
+            "seed": seed,
+            "method": {"prior_sigma": SIGMA},
+        },
+        "uncertainty": {
+            "parameters": {
+                k: {"value": p, "std_log": 0.1, "ci95": [p * 0.8, p * 1.2]} for k, p in params.items()
+            },
+            "covariance_log": full.tolist(),
+        },
+    }
+    (folder / "result.json").write_text(json.dumps(doc))
+    (folder / "crossing.json").write_text(json.dumps({"time": when, "bridge": "B", "direction": direction}))
+
+
+def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
+    import datetime as dt
+    import json
+
+    from vbisi.cli import main
+
+    rng = np.random.default_rng(5)
+    model = _model(rng)
+    Zb, Cb = _crossings(rng, model, 120)
+    Zd, Cd = _crossings(rng, model, 20, shift_ei=np.log(0.6), element=3)
+    t0 = dt.datetime(2024, 1, 1)
+    for i, (z, c) in enumerate(zip(np.vstack([Zb, Zd]), np.concatenate([Cb, Cd]), strict=True)):
+        day = i * 365 / 120 if i < 120 else 366 + (i - 120)
+        when = (t0 + dt.timedelta(days=day)).isoformat() + "Z"
+        _write(tmp_path / "r" / f"c{i:03d}", z, c, when, direction=1 if i % 2 else -1, seed=i)
+    store = str(tmp_path / "s.sqlite")
+    assert main(["monitor", "add", store, str(tmp_path / "r"), "--quiet"]) == 0
+    assert (
+        main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"])
+        == 0
+    )
+    chk = json.loads(capsys.readouterr().out)
+    assert chk["quantity"] == "stiffness_index" and chk["changed"]
+    assert chk["likely_elements"][0] == 3  # half the crossings driven the other way: the bridge's frame
+    # f1 can still be asked for
+    assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
+                 "--quantity", "f1_hz", "--json"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)["quantity"] == "f1_hz"
