@@ -168,7 +168,7 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     rng = np.random.default_rng(5)
     model = _model(rng)
     Zb, Cb = _crossings(rng, model, 120)
-    Zd, Cd = _crossings(rng, model, 20, shift_ei=np.log(0.6), element=3)
+    Zd, Cd = _crossings(rng, model, 20, shift_ei=np.log(0.6), element=4)
     t0 = dt.datetime(2024, 1, 1)
     for i, (z, c) in enumerate(zip(np.vstack([Zb, Zd]), np.concatenate([Cb, Cd]), strict=True)):
         day = i * 365 / 120 if i < 120 else 366 + (i - 120)
@@ -182,8 +182,24 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     )
     chk = json.loads(capsys.readouterr().out)
     assert chk["quantity"] == "stiffness_index" and chk["changed"]
-    assert chk["likely_elements"][0] == 3  # half the crossings driven the other way: the bridge's frame
+    assert chk["likely_elements"][0] == 4
     # f1 can still be asked for
     assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
                  "--quantity", "f1_hz", "--json"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)["quantity"] == "f1_hz"
+
+
+def test_the_covariance_is_stored_in_the_bridges_frame(tmp_path):
+    import json
+
+    from vbisi.monitor.store import records_from_path
+
+    C = np.diag(np.arange(1.0, K + 1)) * 1e-4  # distinct variances: EI_j's is (3 + j) 1e-4
+    _write(tmp_path / "fwd", np.zeros(K), C, "2024-01-01T00:00:00Z", direction=1)
+    _write(tmp_path / "rev", np.zeros(K), C, "2024-01-02T00:00:00Z", direction=-1)
+    fwd = json.loads(records_from_path(tmp_path / "fwd")[0].covariance)
+    rev = json.loads(records_from_path(tmp_path / "rev")[0].covariance)
+    assert fwd["names"] == rev["names"] == list(NAMES) and fwd["prior_sigma"] == SIGMA
+    # _write stores the bridge's block in the crossing's own frame; the store maps it back
+    np.testing.assert_allclose(np.diag(fwd["cov"]), np.diag(C))
+    np.testing.assert_allclose(np.diag(rev["cov"]), np.diag(C))
