@@ -24,7 +24,8 @@ the end of every monitored month, three methods:
 - ``f1``: log f1 with the exact (joint normal) adjustment over the windows;
 - ``index``: the stiffness index (:func:`vbisi.monitor.change.stiffness_projection`: the
   GLS combination of the 10 bridge estimates), exact windows, location by each element's
-  log EI (what ``vbisi monitor check`` now does).
+  log EI (what ``vbisi monitor check`` now does);
+- ``index-loss``: the same, one-sided (``--direction loss``: only a stiffness loss counts).
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from vbisi.monitor.life import MONTH_DAYS, LifeSpec, identification_text, plan_l
 
 N_EL = 7
 BLOCK = ("rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(N_EL)))
-METHODS = ("old", "f1", "index")
+METHODS = ("old", "f1", "index", "index-loss")
 
 
 def base_scenario():
@@ -182,8 +183,14 @@ def check(method, tb, B, tr, R, Tb=None, Tr=None):
     rec = Estimates(tr, R["Z"] @ proj.stiffness, nr, Tr)
     eb = [Estimates(tb, B["Z"][:, 3 + j], nb, Tb) for j in range(N_EL)]  # location: each log EI_j
     er = [Estimates(tr, R["Z"][:, 3 + j], nr, Tr) for j in range(N_EL)]
+    direction = "loss" if method == "index-loss" else "any"
     return detect_change(
-        base, rec, elements_baseline=eb, elements_recent=er, variance_factor=proj.variance_factor
+        base,
+        rec,
+        elements_baseline=eb,
+        elements_recent=er,
+        variance_factor=proj.variance_factor,
+        direction=direction,
     )
 
 

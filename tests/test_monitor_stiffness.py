@@ -10,6 +10,7 @@ D moves the MAP by ``A D`` on average.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy import stats
 
 from vbisi.monitor.change import Estimates, detect_change, stiffness_projection, window_correlation
@@ -203,3 +204,15 @@ def test_the_covariance_is_stored_in_the_bridges_frame(tmp_path):
     # _write stores the bridge's block in the crossing's own frame; the store maps it back
     np.testing.assert_allclose(np.diag(fwd["cov"]), np.diag(C))
     np.testing.assert_allclose(np.diag(rev["cov"]), np.diag(C))
+
+
+def test_one_sided_checks_count_only_their_direction():
+    rng = np.random.default_rng(6)
+    base = Estimates(np.arange(200.0), rng.normal(0, 0.02, 200), np.full(200, np.nan))
+    t = np.sort(rng.uniform(201, 231, 20))
+    y = rng.normal(0, 0.02, 20)
+    y += -0.012 - y.mean()  # a drop of 0.012 (z about 2.6)
+    rec = Estimates(t, y, np.full(20, np.nan))
+    two, loss, gain = (detect_change(base, rec, direction=d) for d in ("any", "loss", "gain"))
+    assert loss.p_value == pytest.approx(two.p_value / 2, rel=0.05)  # one window: half the two-sided p
+    assert gain.p_value > 0.9 and not gain.changed

@@ -9,7 +9,7 @@ the library and write, and their errors reach :func:`vbisi.cli.main`, which maps
 - ``vbisi monitor list STORE [--json]``
 - ``vbisi monitor trend STORE --bridge NAME [--quantity f1_hz] [--json] [--out DIR]``
 - ``vbisi monitor check STORE --bridge NAME --baseline DATE..DATE [--recent DATE..DATE]
-  [--alpha 0.01] [--quantity f1_hz] [--json]``
+  [--alpha 0.01] [--quantity auto] [--direction any|loss|gain] [--json]``
 - ``vbisi monitor page STORE --bridge NAME --out FILE.html [--baseline DATE..DATE] [--alpha A]``
 - ``vbisi monitor simulate-life OUT (--scenario S.toml | --preset NAME) [--damage SPEC]...
   [--months 24] [--per-month 20] [--healthy-months 12] [--noise 0.05] [--seasonal 0.03]
@@ -117,7 +117,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     recent = None if args.recent is None else parse_period(args.recent, "--recent")
     with _open(args) as store:
         result, info = check_bridge(
-            store, args.bridge, baseline, recent=recent, alpha=args.alpha, quantity=args.quantity
+            store,
+            args.bridge,
+            baseline,
+            recent=recent,
+            alpha=args.alpha,
+            quantity=args.quantity,
+            direction=args.direction,
         )
     if args.json:
         print(json.dumps(check_document(result, info), indent=1))
@@ -381,6 +387,12 @@ def add_commands(subparsers) -> None:
         help="quantity tested: a stored one (f1_hz, ...), stiffness_index (every crossing's bridge "
         "estimates combined; needs their stored covariance), or auto (default: stiffness_index "
         "where possible, else f1_hz)",
+    )
+    p.add_argument(
+        "--direction",
+        choices=("any", "loss", "gain"),
+        default="any",
+        help="any (default: a two-sided test), or loss / gain: only a drop (rise) counts (one-sided)",
     )
     _add_alpha(p)
     p.add_argument("--json", action="store_true", help="JSON on stdout")

@@ -111,6 +111,7 @@ def check_bridge(
     recent: Period | None = None,
     alpha: float = 0.01,
     quantity: str = "auto",
+    direction: str = "any",
 ) -> tuple[ChangeResult, dict[str, Any]]:
     """Run the change test on a bridge's stored crossings.
 
@@ -118,7 +119,7 @@ def check_bridge(
     combination of every crossing's bridge estimates that tracks a stiffness loss, with the
     element combinations for location; needs each crossing's ``covariance`` and at least
     4 x (elements + 3) baseline crossings), or ``"auto"``: the stiffness index where possible,
-    else ``f1_hz``.
+    else ``f1_hz``. ``direction``: ``"any"`` (two-sided), ``"loss"`` or ``"gain"`` (one-sided).
 
     Returns
     -------
@@ -128,6 +129,8 @@ def check_bridge(
     """
     if not 0 < alpha < 0.5:
         raise InputError(f"must be in (0, 0.5), got {alpha}", field="--alpha")
+    if direction not in ("any", "loss", "gain"):
+        raise InputError(f"must be any, loss or gain, got {direction!r}", field="--direction")
     row = store.bridge(bridge)
     n_el = int(row["elements"] or 0)
     stored = set(store.quantities(bridge))
@@ -138,7 +141,7 @@ def check_bridge(
             why = "the crossings lack the bridge's parameters " + ", ".join(block)
         else:
             try:
-                return _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el)
+                return _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction)
             except _NoIndex as e:
                 why = str(e)
         if quantity == STIFFNESS:
@@ -156,7 +159,9 @@ def check_bridge(
     rec = _estimates(s, quantity, t0, in_recent)
     eb = [_estimates(s, e, t0, in_base) for e in elements] or None
     er = [_estimates(s, e, t0, in_recent) for e in elements] or None
-    result = detect_change(base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er)
+    result = detect_change(
+        base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
+    )
     info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
     return result, info
 
@@ -220,7 +225,7 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     return s, proj, in_base, use_t
 
 
-def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el):
+def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction="any"):
     s, proj, _, use_t = stiffness_series(store, bridge, baseline, block)
     in_base, in_recent, recent = _periods(s["time"], bridge, baseline, recent)
     t = _days(s["time"], s["time"][0])
@@ -243,6 +248,7 @@ def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el):
         elements_recent=er,
         use_temperature=use_t and rec.has_temperature,
         variance_factor=proj.variance_factor,
+        direction=direction,
     )
     info = _info(bridge, STIFFNESS, baseline, recent, n_el, in_base, in_recent, base, rec)
     return result, info
