@@ -262,6 +262,32 @@ def seasonal_lives(HS, DS, e, *, lives, months, rng, use_temperature):
     return out
 
 
+def nc_table(cache: Path, H) -> None:
+    """Per-crossing signal-to-noise of each pool's mean shift: what limits the rates.
+
+    NC1 = (mean shift)^2 / per-crossing variance, of log f1 and of the stiffness index (the
+    projection fitted on the healthy pool), less its small-sample bias (1/n_d + 1/n_h); a
+    test over n crossings sees sqrt(n NC1) standard errors.
+    """
+    proj = stiffness_projection(H["Z"], H["C"], H["sigma"], BLOCK)
+    yh = H["Z"] @ proj.stiffness
+    print("\n| element | loss | pool | shift of log f1 (%) | NC1 f1 | shift of the index (%) | NC1 index |")
+    print("|---|---|---|---|---|---|---|")
+    for e in range(1, N_EL + 1):
+        for loss in (10, 20):
+            D = load(cache, f"e{e}-{loss}-5")
+            if D is None:
+                continue
+            bias = 1 / D["f1"].size + 1 / H["f1"].size
+            d1 = D["f1"].mean() - H["f1"].mean()
+            di = (D["Z"] @ proj.stiffness).mean() - yh.mean()
+            nc1 = d1**2 / H["f1"].var(ddof=1) - bias
+            nci = di**2 / (yh.var(ddof=1) * proj.variance_factor) - bias
+            print(
+                f"| {e} | {loss} % | {D['f1'].size} | {100 * d1:+.2f} | {nc1:.3f} | {100 * di:+.2f} | {nci:.3f} |"
+            )
+
+
 def within(first, k):
     return float(np.mean([d is not None and d <= k for d in first]))
 
@@ -281,6 +307,7 @@ def main() -> None:
     nb = min(240, (H["f1"].size - 60) // 20 * 20)
     print(f"healthy pool (5 % noise): {H['f1'].size} crossings; baseline {nb} crossings ({nb // 20} months); "
           f"per-crossing sd of log f1 {H['f1'].std(ddof=1):.4f}; lives per state {L}")  # fmt: skip
+    nc_table(args.cache, H)
     print(
         "\n| element | loss | pool | method | detected <= 1 month | <= 2 | <= 3 "
         "| top-1 | top-2 | top-1 in pair |"
