@@ -283,9 +283,8 @@ def nc_table(cache: Path, H) -> None:
             di = (D["Z"] @ proj.stiffness).mean() - yh.mean()
             nc1 = d1**2 / H["f1"].var(ddof=1) - bias
             nci = di**2 / (yh.var(ddof=1) * proj.variance_factor) - bias
-            print(
-                f"| {e} | {loss} % | {D['f1'].size} | {100 * d1:+.2f} | {nc1:.3f} | {100 * di:+.2f} | {nci:.3f} |"
-            )
+            cells = f"{100 * d1:+.2f} | {nc1:.3f} | {100 * di:+.2f} | {nci:.3f}"
+            print(f"| {e} | {loss} % | {D['f1'].size} | {cells} |")
 
 
 def within(first, k):
