@@ -132,10 +132,16 @@ def main() -> None:
             rows.append((f"trend f1_hz ({len(tr)} crossings)", t_trend))
             last = t0 + dt.timedelta(days=100, minutes=30 * n)
             baseline = Period(t0, t0 + (last - t0) / 2)
-            t_check, (res_c, _) = timed(lambda: check_bridge(st, "B", baseline))
+            t_check, (res_c, info_c) = timed(lambda: check_bridge(st, "B", baseline))
             rows.append(
-                (f"check (f1 + {len(res_c.elements)} elements, {res_c.n_baseline} baseline)", t_check)
+                (
+                    f"check ({info_c['quantity']} + {len(res_c.elements)} elements, "
+                    f"{res_c.n_baseline} baseline)",
+                    t_check,
+                )
             )
+            t_f1, (res_f, _) = timed(lambda: check_bridge(st, "B", baseline, quantity="f1_hz"))
+            rows.append((f"check (f1_hz + {len(res_f.elements)} elements)", t_f1))
         print(f"store: {'SQLite file' if args.store is None else args.store.split('@')[-1]}")
         print("| operation | seconds |\n|---|---|")
         for name, s in rows:

@@ -114,12 +114,12 @@ def pool_specs() -> list[tuple[str, dict]]:
     J += [("ih5a", dict(damage=(), noise=0.05, n=30, seed=401, generator="independent")),
           ("ie4-20-5a", dict(damage=element(4, 0.8), noise=0.05, n=20, seed=424,
                              generator="independent"))]  # fmt: skip
-    J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=30, seed=20 + e)) for e in (3, 5)]
-    J += [("hs5a", dict(damage=(), noise=0.05, n=6, seed=201, season=True, months=(0, 12))),
+    J += [("hs5a", dict(damage=(), noise=0.05, n=4, seed=201, season=True, months=(0, 12))),
           ("es4-20-5a", dict(damage=element(4, 0.8), noise=0.05, n=20, seed=224, season=True,
                              months=(12, 13))),
           ("es4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=10, seed=214, season=True,
                              months=(12, 15)))]  # fmt: skip
+    J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=30, seed=20 + e)) for e in (3, 5)]
     J += [(f"e{e}-10-5a", dict(damage=element(e, 0.9), noise=0.05, n=30, seed=10 + e)) for e in (2, 6)]
     for e in (1, 7):
         J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=20, seed=20 + e)),
@@ -297,7 +297,9 @@ def main() -> None:
     ap.add_argument("--lives", type=int, default=100, help="lives per bridge state")
     ap.add_argument("--only", help="identify only these pools (comma-separated keys)")
     ap.add_argument("--no-identify", action="store_true", help="use the cached pools only")
+    ap.add_argument("--sections", default="main,independent,season", help="which tables")
     args = ap.parse_args()
+    sections = set(args.sections.split(","))
     if not args.no_identify:
         build_pools(args.cache, None if args.only is None else set(args.only.split(",")))
     rng = np.random.default_rng(0)
@@ -307,6 +309,15 @@ def main() -> None:
     print(f"healthy pool (5 % noise): {H['f1'].size} crossings; baseline {nb} crossings ({nb // 20} months); "
           f"per-crossing sd of log f1 {H['f1'].std(ddof=1):.4f}; lives per state {L}")  # fmt: skip
     nc_table(args.cache, H)
+    if "main" in sections:
+        main_tables(args.cache, H, L, nb, rng)
+    if "independent" in sections:
+        independent_tables(args.cache, L, rng)
+    if "season" in sections:
+        season_tables(args.cache, L, rng)
+
+
+def main_tables(cache, H, L, nb, rng):
     print(
         "\n| element | loss | pool | method | detected <= 1 month | <= 2 | <= 3 "
         "| top-1 | top-2 | top-1 in pair |"
@@ -314,7 +325,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|")
     for e in range(1, N_EL + 1):
         for loss in (10, 20):
-            D = load(args.cache, f"e{e}-{loss}-5")
+            D = load(cache, f"e{e}-{loss}-5")
             if D is None:
                 continue
             out, repl = run_lives(H, D, e, lives=L, months=3, nb=nb, rng=rng)
@@ -333,14 +344,17 @@ def main() -> None:
           + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']} = {out[m]['alarms'] / out[m]['checks']:.4f}"
                       for m in METHODS)
           + (" (monitored crossings drawn with replacement)" if repl else ""))  # fmt: skip
+
+
+def independent_tables(cache, L, rng):
     for gen, hk, keys in (("independent generator", "ih5", ("ie4-20-5", "ie4-10-5")),):
-        IH = load(args.cache, hk)
+        IH = load(cache, hk)
         if IH is None:
             continue
         nbi = min(240, (IH["f1"].size - 20) // 20 * 20)
         print(f"\n## {gen}: healthy pool {IH['f1'].size}, baseline {nbi}")
         for key in keys:
-            D = load(args.cache, key)
+            D = load(cache, key)
             if D is None:
                 continue
             out, repl = run_lives(IH, D, 4, lives=L, months=3, nb=nbi, rng=rng)
@@ -351,14 +365,17 @@ def main() -> None:
                       f"<=2 {w[1]:.2f} <=3 {w[2]:.2f} top-2 {o['top2'] / L:.2f}")  # fmt: skip
         out, repl = run_lives(IH, None, 0, lives=L, months=1, nb=nbi, rng=rng)
         print("false alarms: " + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']}" for m in METHODS))
-    HS = load(args.cache, "hs5")
+
+
+def season_tables(cache, L, rng):
+    HS = load(cache, "hs5")
     if HS is not None:
         print(
             f"\n## season simulated (EI(T), +-3 % in f1): baseline = the healthy year "
             f"({HS['f1'].size} crossings)"
         )
         for key in ("es4-20-5", "es4-10-5"):
-            DS = load(args.cache, key)
+            DS = load(cache, key)
             if DS is None:
                 continue
             for use_t in (True, False):
