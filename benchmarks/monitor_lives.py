@@ -204,9 +204,9 @@ def monthly_times(rng, months, m0):
     )
 
 
-def run_lives(H, D, e, *, lives, months, nb, rng):
+def run_lives(H, D, e, *, lives, months, nb, rng, methods=METHODS):
     """Rates of one bridge state (D None: healthy lives, the false-alarm count)."""
-    out = {m: {"first": [], "alarms": 0, "checks": 0, "top1": 0, "top2": 0, "pair": 0} for m in METHODS}
+    out = {m: {"first": [], "alarms": 0, "checks": 0, "top1": 0, "top2": 0, "pair": 0} for m in methods}
     replace = False
     for _ in range(lives):
         ib = rng.choice(H["f1"].size, nb, replace=False)
@@ -219,7 +219,7 @@ def run_lives(H, D, e, *, lives, months, nb, rng):
             ir, src = rng.choice(D["f1"].size, 20 * months, replace=replace), D
         tb, tr = monthly_times(rng, nb // 20, 0), monthly_times(rng, months, nb // 20)
         B, R = pick(H, ib), pick(src, ir)
-        for m in METHODS:
+        for m in methods:
             res = []
             for k in range(1, months + 1):
                 sel = tr < (nb // 20 + k) * MONTH_DAYS
@@ -347,24 +347,27 @@ def main_tables(cache, H, L, nb, rng):
 
 
 def independent_tables(cache, L, rng):
-    for gen, hk, keys in (("independent generator", "ih5", ("ie4-20-5", "ie4-10-5")),):
-        IH = load(cache, hk)
-        if IH is None:
-            continue
-        nbi = min(240, (IH["f1"].size - 20) // 20 * 20)
-        print(f"\n## {gen}: healthy pool {IH['f1'].size}, baseline {nbi}")
-        for key in keys:
-            D = load(cache, key)
-            if D is None:
-                continue
-            out, repl = run_lives(IH, D, 4, lives=L, months=3, nb=nbi, rng=rng)
-            for m in METHODS:
-                o = out[m]
-                w = [within(o["first"], k) for k in (1, 2, 3)]
-                print(f"{key} (pool {D['f1'].size}{', r' if repl else ''}) {m}: <=1 {w[0]:.2f} "
-                      f"<=2 {w[1]:.2f} <=3 {w[2]:.2f} top-2 {o['top2'] / L:.2f}")  # fmt: skip
-        out, repl = run_lives(IH, None, 0, lives=L, months=1, nb=nbi, rng=rng)
-        print("false alarms: " + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']}" for m in METHODS))
+    """The independent generator: healthy 30 (a baseline of 20) and a 20 % loss of element 4.
+
+    Too few healthy crossings for the stiffness index (it needs 40): f1 only, one month.
+    """
+    IH, D = load(cache, "ih5"), load(cache, "ie4-20-5")
+    if IH is None or D is None:
+        return
+    nbi = 20
+    d1 = D["f1"].mean() - IH["f1"].mean()
+    nc1 = d1**2 / IH["f1"].var(ddof=1) - 1 / D["f1"].size - 1 / IH["f1"].size
+    print(f"\n## independent generator: healthy pool {IH['f1'].size} (sd of log f1 "
+          f"{IH['f1'].std(ddof=1):.4f}), e4-20 pool {D['f1'].size}: shift of log f1 {100 * d1:+.2f} %, "
+          f"NC1 {nc1:.3f}; baseline {nbi}, lives {L}")  # fmt: skip
+    methods = ("old", "f1")
+    out, repl = run_lives(IH, D, 4, lives=L, months=1, nb=nbi, rng=rng, methods=methods)
+    for m in methods:
+        o = out[m]
+        print(f"ie4-20-5 {m}: detected <= 1 month {within(o['first'], 1):.2f}, top-2 {o['top2'] / L:.2f}")
+    out, repl = run_lives(IH, None, 0, lives=L, months=1, nb=nbi, rng=rng, methods=methods)
+    print("false alarms: " + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']}" for m in methods)
+          + (" (with replacement)" if repl else ""))  # fmt: skip
 
 
 def season_tables(cache, L, rng):
@@ -379,7 +382,8 @@ def season_tables(cache, L, rng):
             if DS is None:
                 continue
             for use_t in (True, False):
-                out = seasonal_lives(HS, DS, 4, lives=L, months=3, rng=rng, use_temperature=use_t)
+                months = 1 if key == "es4-20-5" else 3
+                out = seasonal_lives(HS, DS, 4, lives=L, months=months, rng=rng, use_temperature=use_t)
                 for m in METHODS:
                     o = out[m]
                     w1, w3 = within(o["first"], 1), within(o["first"], 3)
