@@ -205,8 +205,16 @@ def monthly_times(rng, months, m0):
 
 
 def run_lives(H, D, e, *, lives, months, nb, rng, methods=METHODS):
-    """Rates of one bridge state (D None: healthy lives, the false-alarm count)."""
-    out = {m: {"first": [], "alarms": 0, "checks": 0, "top1": 0, "top2": 0, "pair": 0} for m in methods}
+    """Rates of one bridge state (D None: healthy lives, the false-alarm count).
+
+    ``both`` (with ``f1`` and ``index``): an alarm when ``2 min(p_f1, p_index) < alpha``
+    (Bonferroni over the two statistics), located by the index's check.
+    """
+    derived = ("both",) if {"f1", "index"} <= set(methods) else ()
+    out = {
+        m: {"first": [], "alarms": 0, "checks": 0, "top1": 0, "top2": 0, "pair": 0}
+        for m in (*methods, *derived)
+    }
     replace = False
     for _ in range(lives):
         ib = rng.choice(H["f1"].size, nb, replace=False)
@@ -219,13 +227,20 @@ def run_lives(H, D, e, *, lives, months, nb, rng, methods=METHODS):
             ir, src = rng.choice(D["f1"].size, 20 * months, replace=replace), D
         tb, tr = monthly_times(rng, nb // 20, 0), monthly_times(rng, months, nb // 20)
         B, R = pick(H, ib), pick(src, ir)
-        for m in methods:
-            res = []
-            for k in range(1, months + 1):
-                sel = tr < (nb // 20 + k) * MONTH_DAYS
-                res.append(
-                    check(m, tb, B, tr[sel], {q: (v[sel] if q != "sigma" else v) for q, v in R.items()})
-                )
+        done = {}
+        for m in (*methods, *derived):
+            if m == "both":
+                res = [
+                    dataclasses.replace(b, changed=2 * min(a.p_value, b.p_value) < b.alpha)
+                    for a, b in zip(done["f1"], done["index"], strict=True)
+                ]
+            else:
+                res = []
+                for k in range(1, months + 1):
+                    sel = tr < (nb // 20 + k) * MONTH_DAYS
+                    Rk = {q: (v[sel] if q != "sigma" else v) for q, v in R.items()}
+                    res.append(check(m, tb, B, tr[sel], Rk))
+            done[m] = res
             o = out[m]
             o["alarms"] += sum(r.changed for r in res)
             o["checks"] += len(res)
@@ -329,7 +344,7 @@ def main_tables(cache, H, L, nb, rng):
             if D is None:
                 continue
             out, repl = run_lives(H, D, e, lives=L, months=3, nb=nb, rng=rng)
-            for m in METHODS:
+            for m in out:
                 o = out[m]
                 cells = [within(o["first"], k) for k in (1, 2, 3)] + [
                     o[x] / L for x in ("top1", "top2", "pair")
@@ -342,7 +357,7 @@ def main_tables(cache, H, L, nb, rng):
     out, repl = run_lives(H, None, 0, lives=L, months=3, nb=nb, rng=rng)
     print("\nfalse alarms (healthy monitored months, monthly checks): "
           + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']} = {out[m]['alarms'] / out[m]['checks']:.4f}"
-                      for m in METHODS)
+                      for m in out)
           + (" (monitored crossings drawn with replacement)" if repl else ""))  # fmt: skip
 
 
