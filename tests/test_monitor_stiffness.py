@@ -182,8 +182,12 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
         == 0
     )
     chk = json.loads(capsys.readouterr().out)
-    assert chk["quantity"] == "stiffness_index" and chk["changed"]
+    assert set(chk["tested"]) == {"f1_hz", "stiffness_index"} and chk["changed"]
+    assert chk["p_value"] == pytest.approx(min(1.0, 2 * min(chk["tested"].values())))
     assert chk["likely_elements"][0] == 4
+    assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
+                 "--quantity", "stiffness_index", "--json"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)["quantity"] == "stiffness_index"
     # f1 can still be asked for
     assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
                  "--quantity", "f1_hz", "--json"]) == 0  # fmt: skip

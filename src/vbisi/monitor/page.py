@@ -7,6 +7,7 @@ figure embedding are reused).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 from dataclasses import dataclass
@@ -118,14 +119,17 @@ def check_bridge(
     ``quantity``: a stored quantity (e.g. ``f1_hz``), ``"stiffness_index"`` (the GLS
     combination of every crossing's bridge estimates that tracks a stiffness loss, with the
     element combinations for location; needs each crossing's ``covariance`` and at least
-    4 x (elements + 3) baseline crossings), or ``"auto"``: the stiffness index where possible,
-    else ``f1_hz``. ``direction``: ``"any"`` (two-sided), ``"loss"`` or ``"gain"`` (one-sided).
+    4 x (elements + 3) baseline crossings), or ``"auto"``: where the stiffness index can be
+    made, both f1 and the index are tested and the smaller p-value is doubled (Bonferroni over
+    the two: each sees losses the other misses), else f1 alone. ``direction``: ``"any"``
+    (two-sided), ``"loss"`` or ``"gain"`` (one-sided).
 
     Returns
     -------
     result : ChangeResult
     info : dict
-        ``quantity`` (the one tested), ``n_elements``, the periods, crossing counts.
+        ``quantity`` (the one tested; with ``"auto"`` and both, the deciding one), ``tested``
+        (``{quantity: its own p-value}``), ``n_elements``, the periods, crossing counts.
     """
     if not 0 < alpha < 0.5:
         raise InputError(f"must be in (0, 0.5), got {alpha}", field="--alpha")
@@ -141,9 +145,21 @@ def check_bridge(
             why = "the crossings lack the bridge's parameters " + ", ".join(block)
         else:
             try:
-                return _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction)
+                r_i, info_i = _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction)
             except _NoIndex as e:
                 why = str(e)
+            else:
+                if quantity == STIFFNESS:
+                    return r_i, {**info_i, "tested": {STIFFNESS: r_i.p_value}}
+                r_f, info_f = check_bridge(
+                    store, bridge, baseline, recent=recent, alpha=alpha, quantity="f1_hz", direction=direction
+                )
+                p = min(1.0, 2.0 * min(r_f.p_value, r_i.p_value))
+                r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
+                tested = {"f1_hz": r_f.p_value, STIFFNESS: r_i.p_value}
+                # location from the index's check (its sign says loss or gain for every element)
+                r = dataclasses.replace(r, p_value=p, changed=p < alpha, elements=r_i.elements)
+                return r, {**info, "tested": tested}
         if quantity == STIFFNESS:
             raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
         quantity = "f1_hz"
@@ -163,7 +179,7 @@ def check_bridge(
         base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
     )
     info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
-    return result, info
+    return result, {**info, "tested": {quantity: result.p_value}}
 
 
 class _NoIndex(Exception):
@@ -327,6 +343,10 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
             lines.append("most likely changed: " + ", ".join(parts))
     else:
         lines.append(f"no change: {size} {window}; p = {result.p_value:.2g} >= alpha {result.alpha:g}")
+    tested = info.get("tested") or {}
+    if len(tested) > 1:
+        parts = ", ".join(f"{k} p = {v:.2g}" for k, v in tested.items())
+        lines.append(f"tested: {parts} (the smaller doubled: Bonferroni over the two)")
     m = result.baseline
     if m.uses_temperature:
         lines.append(
