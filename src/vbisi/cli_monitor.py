@@ -385,8 +385,8 @@ def add_commands(subparsers) -> None:
         "--quantity",
         default="auto",
         help="quantity tested: a stored one (f1_hz, ...), stiffness_index (every crossing's bridge "
-        "estimates combined; needs their stored covariance), or auto (default: stiffness_index "
-        "where possible, else f1_hz)",
+        "estimates combined; needs their stored covariance), or auto (default: f1_hz and "
+        "stiffness_index, the smaller p-value doubled, where possible; else f1_hz)",
     )
     p.add_argument(
         "--direction",
