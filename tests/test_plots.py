@@ -113,9 +113,53 @@ def test_amplitude_spectrum_recovers_sinusoid_amplitudes():
 
 
 def test_parameter_label():
-    assert plots.parameter_label("cs2") == r"$c_{s2}$"
-    assert plots.parameter_label("EI_12") == r"$EI_{12}$"
+    assert plots.parameter_label("cs2") == "cₛ₂"
+    assert plots.parameter_label("EI_12") == "EI₁₂"
     assert plots.parameter_label("other") == "other"
+
+
+@pytest.mark.parametrize(
+    ("limits", "expected"),
+    [((1e-4, 1e13), {"10⁻³", "10⁰", "10¹²"}), ((0.15, 0.9), {"2×10⁻¹"})],
+)
+def test_log_tick_labels_are_plain_text(limits, expected):
+    # matplotlib chooses which ticks get a label; vbisi only spells them without mathtext
+    fig = plots._new_figure(4, 3)
+    ax = fig.add_subplot()
+    ax.set_yscale("log")
+    plots._log_axis(ax.yaxis)
+    ax.set_ylim(*limits)
+    fig.canvas.draw()
+    texts = {t.get_text() for t in ax.get_yticklabels() + ax.get_yticklabels(minor=True)}
+    assert expected <= texts
+    assert not any("$" in t for t in texts)
+
+
+def test_figures_use_no_mathtext(road, accel, monkeypatch):
+    # Unicode labels throughout: the mathtext parser was a quarter of the report's drawing time
+    import matplotlib.mathtext
+
+    calls = []
+    original = matplotlib.mathtext.MathTextParser.parse
+
+    def counting(self, *a, **k):
+        calls.append(a)
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(matplotlib.mathtext.MathTextParser, "parse", counting)
+    x, r1, r2 = road
+    t, acc, _ = accel
+    figs = [
+        plots.figure_roads(x, r1, r2, x_true=x, R_true=r1, bridge_length=30.0),
+        plots.figure_road_psd(x, r1, extra={"true": (x, r1)}),
+        plots.figure_vehicle_acc(t, acc, frequencies_hz=[1.5]),
+        plots.figure_bridge(t, acc[:, 0] * 1e-3, acc[:, 1], y_true=acc[:, 0] * 1e-3),
+        plots.figure_parameter_ratios(["d1", "rhoA", "EI_1"], {"a": [1.0, 8.0, 0.1]}),
+        plots.figure_error_vs_noise([0.01, 0.1], {"a": [0.02, 0.3]}),
+    ]
+    for fig in figs:
+        _png(fig)
+    assert calls == []
 
 
 # --------------------------------------------------------------------------------------------
@@ -156,7 +200,7 @@ def test_figure_road_psd_matches_profile_psd_and_iso_lines(road):
     (ax,) = fig.axes
     assert ax.get_xscale() == ax.get_yscale() == "log"
     assert "cycles/m" in ax.get_xlabel()
-    assert "m$^3$" in ax.get_ylabel()
+    assert "m³" in ax.get_ylabel()
     lines = {ln.get_label(): ln for ln in ax.get_lines()}
     n, g = profile_psd(x, r1, nperseg=512)
     est = lines["estimated (front axle)"]
@@ -185,7 +229,7 @@ def test_figure_vehicle_acc(accel):
     fig = plots.figure_vehicle_acc(t, acc, frequencies_hz=[1.5, 11.0], f_max=40.0)
     assert len(fig.axes) == 4
     labels = _labels(fig)
-    assert any("m/s$^2$" in s for s in labels)
+    assert any("m/s²" in s for s in labels)
     assert any("Hz" in s for s in labels)
     spectra = [ax for ax in fig.axes if ax.get_yscale() == "log"]
     assert len(spectra) == 2
@@ -223,7 +267,7 @@ def test_figure_parameter_ratios():
     )
     (ax,) = fig.axes
     assert ax.get_yscale() == "linear"
-    assert [t.get_text() for t in ax.get_xticklabels()] == [r"$d_1$", r"$c_{s1}$", r"$EI_{1}$"]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["d₁", "cₛ₁", "EI₁"]
     markers = {ln.get_label(): ln for ln in ax.get_lines() if ln.get_marker() not in ("None", "")}
     assert set(markers) == {"a", "b"}
     assert markers["b"].get_ydata().size == 2  # NaN left out

@@ -17,10 +17,12 @@ from __future__ import annotations
 import base64
 import io
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib import ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -60,26 +62,31 @@ _FONT = 9.0
 _SPECTRUM = "vbisi-spectrum"  # gid of spectrum lines (not marker lines) for the y-limits
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X")
 
-_TEX = {
-    "d1": r"$d_1$",
-    "d2": r"$d_2$",
-    "ms": r"$m_s$",
-    "cs1": r"$c_{s1}$",
-    "cs2": r"$c_{s2}$",
-    "ks1": r"$k_{s1}$",
-    "ks2": r"$k_{s2}$",
-    "mu1": r"$m_{u1}$",
-    "mu2": r"$m_{u2}$",
-    "ku1": r"$k_{u1}$",
-    "ku2": r"$k_{u2}$",
-    "rhoA": r"$\rho A$",
-    "alpha": r"$\alpha$",
-    "beta": r"$\beta$",
+#: Plain-text (Unicode) labels of the parameters. Figures use no mathtext: parsing it was about
+#: a quarter of the report's drawing time, and DejaVu Sans (matplotlib's default font) has
+#: every sub- and superscript used here.
+_LABELS = {
+    "d1": "d₁",
+    "d2": "d₂",
+    "ms": "mₛ",
+    "cs1": "cₛ₁",
+    "cs2": "cₛ₂",
+    "ks1": "kₛ₁",
+    "ks2": "kₛ₂",
+    "mu1": "mᵤ₁",
+    "mu2": "mᵤ₂",
+    "ku1": "kᵤ₁",
+    "ku2": "kᵤ₂",
+    "rhoA": "ρA",
+    "alpha": "α",
+    "beta": "β",
 }
+_SUB = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+_SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
 def parameter_label(name: str) -> str:
-    """Mathtext label of a parameter name (``"cs1"`` -> ``"$c_{s1}$"``, ``"EI_3"`` -> ``"$EI_3$"``).
+    """Plain-text label of a parameter name (``"cs1"`` -> ``"cₛ₁"``, ``"EI_3"`` -> ``"EI₃"``).
 
     Parameters
     ----------
@@ -89,18 +96,41 @@ def parameter_label(name: str) -> str:
     Returns
     -------
     str
-        The label; unknown names are returned unchanged.
+        The label, with Unicode subscripts (no mathtext); unknown names are returned unchanged.
 
     Examples
     --------
-    >>> parameter_label("EI_4"), parameter_label("rhoA")
-    ('$EI_{4}$', '$\\\\rho A$')
+    >>> parameter_label("EI_4"), parameter_label("rhoA"), parameter_label("ku1")
+    ('EI₄', 'ρA', 'kᵤ₁')
     """
-    if name in _TEX:
-        return _TEX[name]
+    if name in _LABELS:
+        return _LABELS[name]
     if name.startswith("EI_") and name[3:].isdigit():
-        return rf"$EI_{{{name[3:]}}}$"
+        return "EI" + name[3:].translate(_SUB)
     return name
+
+
+class _LogFormatter(ticker.LogFormatterSciNotation):
+    """Matplotlib's log-axis labels (same choice of labelled ticks) as plain text: ``10⁻³``,
+    ``2×10⁻¹`` instead of mathtext, which is parsed anew for every label string."""
+
+    def __call__(self, x, pos=None):
+        text = super().__call__(x, pos)
+        if not text.startswith("$"):
+            return text
+        body = text.strip("$").replace(r"\mathdefault{", "", 1)
+        body = body[:-1] if body.endswith("}") else body
+        body = body.replace(r"\times", "×").replace(r"\cdot", "·").replace("-", "−")
+        return re.sub(r"\^\{([^}]*)\}", lambda m: m.group(1).replace("−", "-").translate(_SUP), body)
+
+
+def _log_axis(axis) -> None:
+    """Plain-text labels and a 1-2-5 minor grid on a log axis (a minor tick per 2 and 5 of each
+    decade instead of 2..9: each tick is several artists, and the 8-per-decade ticks of six-decade
+    spectra were a third of the report's drawing time)."""
+    axis.set_major_formatter(_LogFormatter())
+    axis.set_minor_formatter(_LogFormatter(labelOnlyBase=False))
+    axis.set_minor_locator(ticker.LogLocator(subs=(2.0, 5.0)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -239,6 +269,7 @@ def _spectrum_axes(ax, f_max: float | None, fs: float) -> None:
     top = fs / 2.0 if f_max is None else min(f_max, fs / 2.0)
     ax.set_xlim(0.0, top)
     ax.set_yscale("log")
+    _log_axis(ax.yaxis)
     ax.set_xlabel("frequency (Hz)")
 
 
@@ -322,27 +353,27 @@ def figure_roads(
         rt = _vector(R_true, "R_true")
         _same_length(xt, rt, "x_true", "R_true")
         ax.plot(xt, 1e3 * rt, color=_C["true"], lw=1.6, ls="--", label=true_label, zorder=3)
-    ax.plot(xv, 1e3 * r1, color=_C["front"], lw=1.1, label="estimated, front axle $R_1$", zorder=4)
-    ax.plot(xv, 1e3 * r2, color=_C["rear"], lw=1.0, alpha=0.8, label="estimated, rear axle $R_2$", zorder=4)
+    ax.plot(xv, 1e3 * r1, color=_C["front"], lw=1.1, label="estimated, front axle R₁", zorder=4)
+    ax.plot(xv, 1e3 * r2, color=_C["rear"], lw=1.0, alpha=0.8, label="estimated, rear axle R₂", zorder=4)
     ax.set_ylabel("road elevation (mm)")
     ax.set_title("Road under the front and rear axle", y=1.0)
     ax.tick_params(labelbottom=False)
     _style_axes(ax)
     _legend(ax, ncols=2)
 
-    diffs = [("$R_1 - R_2$", xv, r1 - r2, _C["rear"], "-")]
+    diffs = [("R₁ − R₂", xv, r1 - r2, _C["rear"], "-")]
     if x_true is not None:
         order = np.argsort(xt)
         on = (xv >= xt[order][0]) & (xv <= xt[order][-1])
         if on.any():
             d = r1[on] - np.interp(xv[on], xt[order], rt[order])
-            diffs.append(("$R_1$ − true", xv[on], d, _C["true"], "--"))
+            diffs.append(("R₁ − true", xv[on], d, _C["true"], "--"))
     peak = max(float(np.max(np.abs(d))) for _, _, d, _, _ in diffs)
     scale, unit = (1e6, "µm") if peak < 1e-5 else (1e3, "mm")
     axd.axhline(0.0, color="#888888", lw=0.6)
     for name, xd, d, color, ls in diffs:
         axd.plot(xd, scale * d, color=color, lw=0.9, ls=ls, label=name)
-    axd.set_xlabel("position $x$ (m), bridge entrance at 0")
+    axd.set_xlabel("position x (m), bridge entrance at 0")
     axd.set_ylabel(f"difference ({unit})")
     _style_axes(axd)
     _legend(axd, ncols=2, loc="upper right")
@@ -470,8 +501,10 @@ def figure_road_psd(
         ax.axvline(band_edge, color="#aa5500", lw=0.9, ls=":", zorder=2,
                    label=f"generator's band edge ({band_edge:g} cycles/m)")  # fmt: skip
     ax.set_xlim(lo, hi * 1.15)
-    ax.set_xlabel("spatial frequency $n$ (cycles/m)")
-    ax.set_ylabel("displacement PSD $G_d(n)$ (m$^3$)")
+    _log_axis(ax.xaxis)
+    _log_axis(ax.yaxis)
+    ax.set_xlabel("spatial frequency n (cycles/m)")
+    ax.set_ylabel("displacement PSD Gd(n) (m³)")
     ax.set_title("Road PSD (Welch, one-sided) against ISO 8608", y=1.0)
     _style_axes(ax)
     _legend(ax, loc="lower left")
@@ -537,9 +570,9 @@ def figure_vehicle_acc(
             ax_f.plot(
                 f, np.maximum(amp, 1e-300), color=color, lw=0.8, label=f"{part} ({name})", gid=_SPECTRUM
             )
-        ax_t.set_ylabel("acceleration (m/s$^2$)")
+        ax_t.set_ylabel("acceleration (m/s²)")
         ax_t.set_title(f"{side.capitalize()}: time history", y=1.0)
-        ax_f.set_ylabel("amplitude (m/s$^2$)")
+        ax_f.set_ylabel("amplitude (m/s²)")
         ax_f.set_title(f"{side.capitalize()}: amplitude spectrum", y=1.0)
         _spectrum_axes(ax_f, top, rate)
         _mark_frequencies(ax_f, frequencies_hz, top, "vehicle natural frequencies")
@@ -621,7 +654,7 @@ def figure_bridge(
         _same_length(tv, yt, "t", "y_true")
     rows = (
         ("deflection", 1e3 * y, "mm", None if yt is None else 1e3 * yt),
-        ("acceleration", acc, "m/s$^2$", None),
+        ("acceleration", acc, "m/s²", None),
     )
     for row, (what, sig, unit, truth) in enumerate(rows):
         ax_t, ax_f = axes[row]
@@ -744,6 +777,7 @@ def figure_parameter_ratios(
         )
     if log:
         ax.set_yscale("log")
+        _log_axis(ax.yaxis)
     else:
         lo = min(0.9, float(allv.min()) - 0.05) if allv.size else 0.9
         hi = max(1.1, float(allv.max()) + 0.05) if allv.size else 1.1
@@ -765,7 +799,7 @@ def figure_error_vs_noise(
     *,
     ylabel: str = "relative error (-)",
     title: str = "",
-    xlabel: str = "noise RMS (m/s$^2$)",
+    xlabel: str = "noise RMS (m/s²)",
 ) -> Figure:
     """Estimation error against measurement noise, log-log, one line per estimator.
 
@@ -779,7 +813,7 @@ def figure_error_vs_noise(
         Label of the error axis, with its unit.
     title : str, optional
         Figure title.
-    xlabel : str, default "noise RMS (m/s$^2$)"
+    xlabel : str, default "noise RMS (m/s²)"
         Label of the noise axis, with its unit.
 
     Returns
@@ -818,6 +852,8 @@ def figure_error_vs_noise(
             color=_C["cases"][i % len(_C["cases"])],
             label=str(name),
         )
+    _log_axis(ax.xaxis)
+    _log_axis(ax.yaxis)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     _style_axes(ax)
