@@ -662,9 +662,18 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     prior += list(p.numbers("EI", n_el, positive=True))
     prior_arr = np.array(prior, dtype=float)
     if prior_arr[0] >= known.D:
-        raise InputError(f"must be < the wheelbase D = {known.D:g}", source=source, field="prior.d1")
+        raise InputError(
+            f"must be < the wheelbase D = {known.D:g} m ([known] D; both in m)",
+            source=source,
+            field="prior.d1",
+        )
     if prior_arr[5] + prior_arr[6] >= known.M:
-        raise InputError(f"mu1 + mu2 must be < M = {known.M:g}", source=source, field="prior.mu1")
+        raise InputError(
+            f"mu1 + mu2 = {prior_arr[5] + prior_arr[6]:g} kg must be < the total mass M = {known.M:g} kg "
+            "([known] M; both in kg, not tonnes)",
+            source=source,
+            field="prior.mu1",
+        )
 
     method = dict(METHOD_DEFAULTS)
     if "method" in s:

@@ -105,6 +105,41 @@ def _finite_columns(columns: dict[str, np.ndarray], source: str | None, n: int) 
             raise InputError(f"NaN or infinite value at data row {row}", source=source, field=name)
 
 
+#: Window (s) of the straight-line speed a GPS ``speed`` column is compared with, and the
+#: ratios (column / track) read as another unit: km/h (3.6) and mph (2.237).
+SPEED_CHECK_WINDOW_S = 5.0
+_SPEED_UNITS = (("km/h", 3.6, (3.0, 4.5)), ("mph", 2.237, (2.0, 2.6)))
+
+
+def _check_speed_unit(t, lat, lon, speed, source: str | None) -> None:
+    """Reject a GPS speed column in km/h or mph: compared with the chord speed of the track
+    over ``SPEED_CHECK_WINDOW_S`` windows (at most the true speed, and within a few per cent
+    of it for metre-level fixes on a road), its median ratio is 1 in m/s, 3.6 in km/h."""
+    if t.size < 3:
+        return
+    en = geodetic_to_enu(lat, lon, float(lat[0]), float(lon[0]))[:, :2]
+    j = np.searchsorted(t, t + SPEED_CHECK_WINDOW_S)
+    i = np.flatnonzero(j < t.size)
+    if i.size == 0:
+        return
+    j = j[i]
+    chord = np.hypot(*(en[j] - en[i]).T) / (t[j] - t[i])
+    csum = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t))])
+    mean = (csum[j] - csum[i]) / (t[j] - t[i])
+    moving = chord > 2.0
+    if moving.sum() < 3:
+        return
+    ratio = float(np.median(mean[moving] / chord[moving]))
+    for unit, factor, (lo, hi) in _SPEED_UNITS:
+        if lo < ratio < hi:
+            raise InputError(
+                f"reads {ratio:.2f} x the speed of the lat/lon track: it looks like {unit}; "
+                f"give it in m/s (divide by {factor:g}) or leave the column out",
+                source=source,
+                field="speed",
+            )
+
+
 @dataclass(frozen=True)
 class SensorLog:
     """One tri-axial accelerometer log, in the sensor's own axes.
@@ -185,6 +220,8 @@ class GpsLog:
         if "speed" in arrays and np.any(arrays["speed"] < 0):
             k = int(np.argmax(arrays["speed"] < 0))
             raise InputError(f"negative speed at data row {k + 1}", source=src, field="speed")
+        if "speed" in arrays:
+            _check_speed_unit(t, arrays["lat"], arrays["lon"], arrays["speed"], src)
         object.__setattr__(self, "t", t)
         for k, v in arrays.items():
             object.__setattr__(self, k, v)
