@@ -1,0 +1,62 @@
+"""Mistakes a new user makes with their own data, and the one-line message that names the
+mistake and its fix (exit 2 through the command line; here at the function that checks)."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from vbisi.api import load_scenario
+from vbisi.config import identification_template, parse_identification
+from vbisi.errors import InputError
+from vbisi.field.geodesy import enu_to_geodetic
+from vbisi.field.logs import GpsLog
+
+
+def _track(speed_mps: float = 10.0, noise_m: float = 1.5, seed: int = 0):
+    """A 10 Hz GPS track: 5 s standing, then a straight run north-east at ``speed_mps``, fixes
+    with ``noise_m`` of white noise; the true speed over ground beside it (m/s)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 60.0, 0.1)
+    v = np.where(t < 5.0, 0.0, speed_mps)
+    s = np.concatenate([[0.0], np.cumsum(v[1:] * np.diff(t))])
+    enu = np.stack([s / np.sqrt(2), s / np.sqrt(2), np.zeros_like(s)], axis=1)
+    enu[:, :2] += noise_m * rng.standard_normal((t.size, 2))
+    lat, lon, _ = enu_to_geodetic(enu, 36.08, 140.1)
+    return t, lat, lon, v + 0.05 * rng.standard_normal(t.size).clip(-1, 1) * (v > 0)
+
+
+def test_gps_speed_in_metres_per_second_is_accepted():
+    t, lat, lon, v = _track()
+    GpsLog(t, lat, lon, speed=np.abs(v), source="gps.csv")
+
+
+@pytest.mark.parametrize(("factor", "unit"), [(3.6, "km/h"), (2.23694, "mph")])
+def test_gps_speed_in_another_unit_is_named(factor, unit):
+    t, lat, lon, v = _track()
+    with pytest.raises(InputError, match=unit) as err:
+        GpsLog(t, lat, lon, speed=np.abs(v) * factor, source="gps.csv")
+    message = str(err.value)
+    assert "gps.csv" in message and "speed" in message and "m/s" in message and "\n" not in message
+
+
+def test_slow_or_standing_tracks_are_not_judged():
+    # below 2 m/s the track's chord speed is GPS noise: no unit verdict either way
+    t, lat, lon, v = _track(speed_mps=1.0)
+    GpsLog(t, lat, lon, speed=np.abs(v) * 3.6, source="gps.csv")
+
+
+def _identification(edit) -> dict:
+    scenario = load_scenario(None, preset="paper")
+    doc = tomllib.loads(identification_template(scenario.vehicle, scenario.beam))
+    edit(doc)
+    return doc
+
+
+def test_total_mass_in_tonnes_says_kg():
+    doc = _identification(lambda d: d["known"].update(M=d["known"]["M"] / 1000.0))
+    with pytest.raises(InputError, match="kg") as err:
+        parse_identification(doc, "id.toml")
+    assert "known" in str(err.value) and "tonnes" in str(err.value)
