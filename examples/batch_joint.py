@@ -40,9 +40,10 @@ def main(out: Path, n: int = 3) -> dict:
         "1",
         "--quiet",
     ]
-    assert vbisi_command(argv) == 0
-    assert vbisi_command(["report", str(batch), "--quiet"]) == 0  # the batch page
-    assert vbisi_command(["report", str(batch / "joint"), "--quiet"]) == 0  # the joint estimate's page
+    for command in (argv, ["report", str(batch), "--quiet"], ["report", str(batch / "joint"), "--quiet"]):
+        status = vbisi_command(command)  # batch; the batch page; the joint estimate's page
+        if status != 0:  # vbisi has printed what went wrong (3: some runs failed, see summary.csv)
+            raise SystemExit(status)
     summary = json.loads((batch / "summary.json").read_text())
     joint = json.loads((batch / "joint" / "result.json").read_text())
     f1 = joint["bridge_frequencies_hz"][0]

@@ -67,3 +67,31 @@ def test_batch_joint(tmp_path):
 def test_example_has_a_docstring_with_its_command(name):
     doc = _load(name).__doc__
     assert f"python examples/{name}.py" in doc
+
+
+def test_field_session_on_user_files_stops_with_one_line(tmp_path):
+    # the user's own session and identification file; a bad identification file is found
+    # before any work (the session need not even exist yet) and reported like vbisi does
+    import subprocess
+    import sys
+    import tomllib
+
+    from vbisi.api import load_scenario
+    from vbisi.config import identification_template
+
+    scenario = load_scenario(None, preset="paper")
+    text = identification_template(scenario.vehicle, scenario.beam)
+    mass = tomllib.loads(text)["known"]["M"]
+    bad = tmp_path / "id.toml"
+    bad.write_text(text.replace(f"M = {mass:g}", f"M = {mass / 1000:g}", 1))
+    script = EXAMPLES / "field_session.py"
+    done = subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "out"), str(tmp_path / "session.toml"), str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "id.toml" in lines[0] and "tonnes" in lines[0]
+    assert not (tmp_path / "out").exists()

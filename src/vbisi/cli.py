@@ -492,8 +492,9 @@ def cmd_demo(args) -> int:
     )
     from vbisi.report import write_report
 
+    t_report = time.perf_counter()
     write_report(out, out / "report.html", run_csv=out / "run.csv", truth_json=out / "truth.json")
-    _info(args, f"[3/3] report: {out}/report.html")
+    _info(args, f"[3/3] report ({time.perf_counter() - t_report:.1f} s): {out}/report.html")
     truth = pack(scenario.vehicle, scenario.beam)
     head = ("parameter", "true", "prior", "identified", "prior/true", "ratio")
     lines = [" ".join(f"{h:>{w}}" for h, w in zip(head, (10, 12, 12, 12, 10, 8), strict=True))]
