@@ -170,3 +170,20 @@ FORBIDDEN = ["../" + "shared", "/work/" + "shared", "/" + "work/", "METHOD" + ".
 def test_no_reference_to_files_users_do_not_have(path):
     text = path.read_text(encoding="utf-8")
     assert [f for f in FORBIDDEN if f in text] == []
+
+
+def test_every_cli_option_is_documented_in_the_interface():
+    """The reverse of the check above: each subcommand's options (its --help) appear in the
+    user contract, docs/interface.md, so an option added to the CLI is documented there."""
+    text = (ROOT / "docs" / "interface.md").read_text(encoding="utf-8")
+    missing = []
+
+    def walk(parser, prefix):
+        for name, sub in _subparsers(parser).items():
+            for opt in sorted(o for a in sub._actions for o in a.option_strings):
+                if opt not in ("-h", "--help") and opt not in text:
+                    missing.append(f"{prefix}{name} {opt}")
+            walk(sub, f"{prefix}{name} ")
+
+    walk(build_parser(), "vbisi ")
+    assert missing == []
