@@ -101,3 +101,14 @@ def test_fit_check_is_calibrated_on_an_exact_linear_gaussian_null():
         detected += not fit_check(rb, noise(32), 1.0, J, s2, lam, level=0.01, rng=rng).consistent
     assert flags / trials < 0.035  # level 0.01 (Bonferroni over the bands: at most that)
     assert detected / trials > 0.9
+
+
+def test_a_gross_misfit_asks_about_units_a_moderate_one_does_not():
+    from vbisi.noise import UNITS_HINT_RATIO, FitQuality
+
+    def fq(ratio):
+        return FitQuality(False, ratio, (0.25, 0.5), ratio, 40.0, 1e-9, [])
+
+    assert "m/s^2, not g" in fq(2 * UNITS_HINT_RATIO).summary()
+    assert "not g" not in fq(0.5 * UNITS_HINT_RATIO).summary()
+    assert "intervals widened by" in fq(2 * UNITS_HINT_RATIO).summary()

@@ -34,6 +34,10 @@ MIN_NOISE_BAND_HZ = 60.0
 """Lowest band edge looked for: below it a vehicle's own response to a band-limited road (which
 ends at the road's top wavenumber times the speed, ~30 Hz at 8 m/s) looks like an edge too."""
 
+UNITS_HINT_RATIO = 5.0
+"""Misfit ratio above which the fit check's line asks about units (accelerations in g give
+~8x on a field-like crossing; field-like data with correct units reach 2-8x, so it only asks)."""
+
 
 def band_edge(f: np.ndarray, P: np.ndarray, fs: float) -> float | None:
     """The frequency above which a channel's PSD falls by more than :data:`BAND_EDGE_DROP`.
@@ -327,10 +331,14 @@ class FitQuality:
         """One line for the CLI and the report."""
         if self.consistent:
             return "fit consistent with the noise"
-        return (
+        line = (
             f"misfit {self.ratio:.3g}x the noise (worst {self.band[0]:.3g}-{self.band[1]:.3g} cycles/m,"
             f" {self.band_ratio:.3g}x): intervals widened by {np.sqrt(self.inflation):.3g}"
         )
+        if self.ratio > UNITS_HINT_RATIO:
+            # Field-like data reach a few times the noise; far more is often a units slip.
+            line += " (if unexpected: accelerations in m/s^2, not g? positions in m? [known] M in kg?)"
+        return line
 
 
 def _scaled_chi2(samples: np.ndarray, weights: np.ndarray | None = None) -> tuple[float, float]:
