@@ -189,6 +189,21 @@ def _modal_kernel(w2, cm, f, dt, gamma, beta, q, qd, qdd):  # pragma: no cover -
             qdd[k, i] = a
 
 
+def _modal_start(w2, cm, f, q0, qd0):
+    """Contiguous float inputs and the response arrays with the initial state in row 0."""
+    f = np.ascontiguousarray(f, dtype=float)
+    n_steps, n = f.shape
+    w2 = np.ascontiguousarray(w2, dtype=float)
+    cm = np.ascontiguousarray(cm, dtype=float)
+    q = np.empty((n_steps, n))
+    qd = np.empty((n_steps, n))
+    qdd = np.empty((n_steps, n))
+    q[0] = 0.0 if q0 is None else q0
+    qd[0] = 0.0 if qd0 is None else qd0
+    qdd[0] = f[0] - cm * qd[0] - w2 * q[0]
+    return f, w2, cm, q, qd, qdd
+
+
 def newmark_modal(
     w2: np.ndarray,
     cm: np.ndarray,
@@ -221,16 +236,7 @@ def newmark_modal(
     -------
     Response
     """
-    f = np.ascontiguousarray(f, dtype=float)
-    n_steps, n = f.shape
-    w2 = np.ascontiguousarray(w2, dtype=float)
-    cm = np.ascontiguousarray(cm, dtype=float)
-    q = np.empty((n_steps, n))
-    qd = np.empty((n_steps, n))
-    qdd = np.empty((n_steps, n))
-    q[0] = 0.0 if q0 is None else q0
-    qd[0] = 0.0 if qd0 is None else qd0
-    qdd[0] = f[0] - cm * qd[0] - w2 * q[0]
+    f, w2, cm, q, qd, qdd = _modal_start(w2, cm, f, q0, qd0)
     _modal_kernel(w2, cm, f, float(dt), float(gamma), float(beta), q, qd, qdd)
     return Response(q, qd, qdd)
 
@@ -411,16 +417,7 @@ def exact_modal(
     -------
     Response
     """
-    f = np.ascontiguousarray(f, dtype=float)
-    n_steps, n = f.shape
-    w2 = np.ascontiguousarray(w2, dtype=float)
-    cm = np.ascontiguousarray(cm, dtype=float)
-    q = np.empty((n_steps, n))
-    qd = np.empty((n_steps, n))
-    qdd = np.empty((n_steps, n))
-    q[0] = 0.0 if q0 is None else q0
-    qd[0] = 0.0 if qd0 is None else qd0
-    qdd[0] = f[0] - cm * qd[0] - w2 * q[0]
+    f, w2, cm, q, qd, qdd = _modal_start(w2, cm, f, q0, qd0)
     coef = modal_coefficients(w2, cm, float(dt), True)
     _recurrence_kernel(coef, w2, cm, f, q, qd, qdd)
     return Response(q, qd, qdd)

@@ -354,21 +354,23 @@ def run_joint_identification(measurements, config, callback=None, *, optimizer=N
     settings = [crossing_settings(x, config) for x in measurements]
     noise = None if m["noise_rms"] is None else [s[0] for s in settings]
     nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
-    return identify(
-        joint,
-        config.prior,
-        optimizer=optimizer or m["optimizer"],
-        start_spread=m["start_spread"],
-        rng=np.random.default_rng(m["seed"]),
-        max_evaluations=m["max_evaluations"],
-        starts=m["starts"],
-        workers=m["workers"],
-        prior_sigma=m["prior_sigma"],
-        noise_rms=noise,
-        callback=callback,
-        nuisance=nuisance,
-        weighting=m.get("weighting", "none"),  # a joint fit refuses "prewhiten" (bad input)
-    )
+    kw = _method_keywords(m) | ({"optimizer": optimizer} if optimizer else {})
+    # (a joint fit refuses weighting = "prewhiten": bad input)
+    return identify(joint, config.prior, noise_rms=noise, callback=callback, nuisance=nuisance, **kw)
+
+
+def _method_keywords(m) -> dict:
+    """identify()'s keywords from the ``[method]`` table (noise, nuisances and start aside)."""
+    return {
+        "optimizer": m["optimizer"],
+        "start_spread": m["start_spread"],
+        "rng": np.random.default_rng(m["seed"]),
+        "max_evaluations": m["max_evaluations"],
+        "starts": m["starts"],
+        "workers": m["workers"],
+        "prior_sigma": m["prior_sigma"],
+        "weighting": m.get("weighting", "none"),
+    }
 
 
 def run_identification(measurement, config, callback=None, *, start=None):
@@ -398,24 +400,16 @@ def run_identification(measurement, config, callback=None, *, start=None):
         pass  # an infeasible prior: identify() says so
     objective.nfev = 0
     warmup_s = time.perf_counter() - t0
+    bm = getattr(config, "bridge_measurement", None)
     result = identify(
         objective,
         config.prior,
-        optimizer=m["optimizer"],
         start=start,
-        start_spread=m["start_spread"],
-        rng=np.random.default_rng(m["seed"]),
-        max_evaluations=m["max_evaluations"],
-        starts=m["starts"],
-        workers=m["workers"],
-        prior_sigma=m["prior_sigma"],
         noise_rms=noise,
         callback=callback,
         nuisance=nuisance,  # (InputError on a bad value)
-        frequency_measurement=None
-        if getattr(config, "bridge_measurement", None) is None
-        else (config.bridge_measurement["f1_hz"], config.bridge_measurement["std_hz"]),
-        weighting=m.get("weighting", "none"),
+        frequency_measurement=None if bm is None else (bm["f1_hz"], bm["std_hz"]),
+        **_method_keywords(m),
     )
     result.extra["warmup_s"] = warmup_s
     return result
