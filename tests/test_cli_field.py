@@ -1,6 +1,6 @@
 """``vbisi preprocess`` and ``vbisi bridge-frequency``: session files, bad raw data, CLI levels.
 
-INTERFACE.md ("Raw field data"): a session folder is read through session.toml with strict
+docs/interface.md ("Raw field data"): a session folder is read through session.toml with strict
 keys; every kind of bad raw data exits 2 with one line naming the file and what is wrong, and
 nothing is written. Parsers are fuzzed with hypothesis: garbage gives InputError, never another
 exception.

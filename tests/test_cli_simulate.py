@@ -1,6 +1,6 @@
 """``vbisi simulate`` and ``vbisi scenario`` at the parser, ``main(argv)`` and subprocess levels.
 
-INTERFACE.md: run.csv with every documented column, truth.json with the documented keys; bad
+docs/interface.md: run.csv with every documented column, truth.json with the documented keys; bad
 input exits 2 with one line on stderr naming the file and the field, no traceback, and nothing
 written.
 """

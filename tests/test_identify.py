@@ -89,7 +89,7 @@ def test_bad_priors_and_options(paper_case):
 
 
 def test_identifiability_names_the_weak_directions(paper_case):
-    # METHOD.md: alpha vs beta (only the damping of the first mode matters) and the per-axle
+    # docs/method.md: alpha vs beta (only the damping of the first mode matters) and the per-axle
     # scale are the weakest directions of the noise-free problem.
     c = paper_case
     d = identifiability(Objective(c.measurement, c.known), c.truth)

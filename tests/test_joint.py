@@ -205,7 +205,7 @@ def test_noise_free_crossings_recover_the_truth(two_speeds):
     start = truth * np.where(np.arange(truth.size) % 2, 1.08, 0.93)
     res = identify_joint(joint, truth, start=start, max_evaluations=1200)
     assert isinstance(res, JointResult)
-    # Noise-free: the fit recovers every parameter (METHOD.md: ~1e-4 for one crossing).
+    # Noise-free: the fit recovers every parameter (docs/method.md: ~1e-4 for one crossing).
     np.testing.assert_allclose(res.x, truth, rtol=2e-3)
     assert res.names == parameter_names(7)
     assert res.road.x.size == objs[0].grid.size  # the first run's estimates

@@ -160,7 +160,7 @@ def test_extended_model_F_equals_expm_by_series(name):
     assert model.F.shape == (N, N) and model.H.shape == (2 * n, N)
     assert (model.n_dof, model.n_input, model.n_state) == (n, m, N)
     assert rel(model.F, expm_taylor(model.Ac * DT)) < 1e-10
-    # input block: u_{k+1} = u_k + dt u̇_k, u̇_{k+1} = u̇_k exactly (METHOD.md's Eq. 32 fix)
+    # input block: u_{k+1} = u_k + dt u̇_k, u̇_{k+1} = u̇_k exactly (docs/method.md's Eq. 32 fix)
     blk = model.F[2 * n :, 2 * n :]
     want = np.block([[np.eye(m), DT * np.eye(m)], [np.zeros((m, m)), np.eye(m)]])
     np.testing.assert_allclose(blk, want, rtol=0, atol=1e-15)

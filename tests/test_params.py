@@ -30,7 +30,7 @@ VEHICLE_FIELDS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "k
 
 
 def test_paper_presets_are_table_2():
-    """METHOD.md's reference values (mu = 320 kg: Table 2's 3.20e3 is a typo)."""
+    """docs/method.md's reference values (mu = 320 kg: Table 2's 3.20e3 is a typo)."""
     v = PAPER_VEHICLE
     assert (v.d1, v.d2, v.ms, v.mu1, v.mu2) == (2.18, 2.67, 13060.0, 320.0, 320.0)
     assert (v.cs1, v.cs2, v.ks1, v.ks2, v.ku1, v.ku2) == (3.0e4, 3.0e4, 4.0e3, 4.0e3, 4.0e5, 4.0e5)

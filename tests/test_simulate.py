@@ -359,7 +359,7 @@ def test_paper_case_interface_quantities(paper_run):
     off = (res.x_axles < 0) | (res.x_axles > beam.length)
     assert np.all(res.bridge_profile[off] == 0.0)
     assert np.all(res.y_mid[path.x < 0] == 0.0)
-    # static equilibrium on the road at t = 0 (INTERFACE.md)
+    # static equilibrium on the road at t = 0 (docs/interface.md)
     np.testing.assert_allclose(res.z[0], [res.r[0, 0], res.r[0, 1], res.r[0, 0], res.r[0, 1]], atol=1e-15)
     np.testing.assert_array_equal(res.zd[0], 0.0)
     # the bridge sags under the truck: ~ -M g L^3 / 48 EI at most, and downward
