@@ -64,3 +64,27 @@ def test_cold_check_names_single_kernels(tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert out.stdout.split() == ["False", "True", "True"]
+
+
+def test_cached_kernels_are_dropped_when_a_module_they_call_changes(tmp_path):
+    """numba keys a cache on the kernel's own file: an edit to a module it calls must drop it."""
+    from vbisi._compile import drop_stale_kernels
+
+    mod, dep, cache = tmp_path / "fast.py", tmp_path / "newmark.py", tmp_path / "__pycache__"
+    mod.write_text("x = 1\n")
+    dep.write_text("def f(): return 1\n")
+    cache.mkdir()
+    kernels = [cache / "fast.kernel-10.py311.nbi", cache / "fast.kernel-10.py311.1.nbc"]
+    other = cache / "newmark.f-1.py311.nbi"
+    for p in [*kernels, other]:
+        p.write_bytes(b"cached")
+    # no stamp yet: whatever is cached may predate it, so it goes
+    assert drop_stale_kernels(str(mod), [str(dep)]) is True
+    assert not any(p.exists() for p in kernels) and other.exists()
+    for p in kernels:
+        p.write_bytes(b"recompiled")
+    assert drop_stale_kernels(str(mod), [str(dep)]) is False  # unchanged: kept
+    assert all(p.exists() for p in kernels)
+    dep.write_text("def f(): return 2\n")  # edited alone
+    assert drop_stale_kernels(str(mod), [str(dep)]) is True
+    assert not any(p.exists() for p in kernels) and other.exists()

@@ -11,12 +11,15 @@ writable home, where numba's ``cache=True`` would otherwise fail at import.
 
 from __future__ import annotations
 
+import glob
+import hashlib
 import importlib
 import os
+import sys
 import tempfile
 from collections.abc import Iterable
 
-__all__ = ["cache_is_cold", "ensure_writable_cache"]
+__all__ = ["cache_is_cold", "drop_stale_kernels", "ensure_writable_cache"]
 
 _checked: list[str | None] = []
 
@@ -72,6 +75,62 @@ def ensure_writable_cache(package_cache: str | None = None, user_cache: str | No
     if not explicit:
         _checked.append(found)
     return found
+
+
+def drop_stale_kernels(module_file: str, depends_on: Iterable[str], folder: str | None = None) -> bool:
+    """Remove numba's cached kernels of ``module_file`` when a module they call has changed.
+
+    numba keys a cached kernel on its own source file only: a kernel that calls a compiled
+    function of another module (``fast.py`` calling ``newmark.modal_coefficients``) keeps the
+    old machine code after that module alone is edited (an editable install), and gives results
+    of the old function. A stamp of the other modules' contents beside the cache
+    (``<stem>.deps-<python>.sha256``) tells when to drop them. Only the package's own
+    ``__pycache__`` is looked at (where an editable install caches); an unwritable one is left.
+
+    Parameters
+    ----------
+    module_file : str
+        The ``__file__`` of the module whose kernels call into the others.
+    depends_on : iterable of str
+        The source files of the modules whose compiled functions those kernels call.
+    folder : str, optional
+        The cache folder (default: ``__pycache__`` beside ``module_file``).
+
+    Returns
+    -------
+    bool
+        Whether cached kernels were removed.
+    """
+    folder = folder or os.path.join(os.path.dirname(os.path.abspath(module_file)), "__pycache__")
+    stem = os.path.splitext(os.path.basename(module_file))[0]
+    digest = hashlib.sha256()
+    for path in depends_on:
+        try:
+            with open(path, "rb") as fh:
+                digest.update(fh.read())
+        except OSError:
+            return False
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    stamp = os.path.join(folder, f"{stem}.deps-{tag}.sha256")
+    try:
+        with open(stamp, encoding="ascii") as fh:
+            if fh.read().strip() == digest.hexdigest():
+                return False
+    except OSError:
+        pass
+    removed = False
+    try:
+        os.makedirs(folder, exist_ok=True)
+        for path in glob.glob(os.path.join(glob.escape(folder), f"{stem}.*.nb[ic]")):
+            os.remove(path)
+            removed = True
+        tmp = f"{stamp}.{os.getpid()}.tmp"  # whole or absent for a process reading it meanwhile
+        with open(tmp, "w", encoding="ascii") as fh:
+            fh.write(digest.hexdigest())
+        os.replace(tmp, stamp)
+    except OSError:  # a read-only install: its cache is as installed
+        return removed
+    return removed
 
 
 def _index_paths(module, names: Iterable[str] | None = None) -> list[str]:

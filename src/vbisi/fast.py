@@ -49,8 +49,12 @@ import numpy as np
 from numba import types
 from numba.extending import get_cython_function_address
 
+import vbisi._stack as _stack
+import vbisi.bridge as _bridge
+import vbisi.newmark as _newmark
+import vbisi.signals as _signals
 from vbisi._blas import single_threaded
-from vbisi._compile import ensure_writable_cache
+from vbisi._compile import drop_stale_kernels, ensure_writable_cache
 from vbisi._stack import stack_empty
 from vbisi.bridge import _free_dofs, shape_values
 from vbisi.errors import InputError
@@ -58,6 +62,9 @@ from vbisi.newmark import modal_coefficients
 from vbisi.signals import ar_whiten
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
+# The kernels below call compiled functions of these modules: numba's cache would not notice an
+# edit to them alone.
+drop_stale_kernels(__file__, [_newmark.__file__, _stack.__file__, _bridge.__file__, _signals.__file__])
 
 if TYPE_CHECKING:  # objective.py may import this module
     from vbisi.objective import Objective

@@ -37,11 +37,13 @@ import numba
 import numpy as np
 import scipy.linalg
 
-from vbisi._compile import ensure_writable_cache
+import vbisi._stack as _stack
+from vbisi._compile import drop_stale_kernels, ensure_writable_cache
 from vbisi._stack import stack_empty
 from vbisi.errors import ConvergenceError, InputError
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
+drop_stale_kernels(__file__, [_stack.__file__])  # its kernels call _stack's: see vbisi._compile
 
 __all__ = [
     "P0_INPUT_RATE_VAR",
