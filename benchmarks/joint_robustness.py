@@ -97,20 +97,7 @@ def _score(result, truth_theta, f1_true, names) -> dict[str, Any]:
     }
     unc = doc.get("uncertainty")
     if unc:
-        covered, far = 0, 0
-        for name, value in zip(names, truth_theta, strict=True):
-            lo, hi = unc["parameters"][name]["ci95"]
-            covered += lo <= value <= hi
-            far += max(lo - value, value - hi, 0.0) > 2 * max(hi - lo, 1e-300)
-        lo, hi = unc["f1_hz"]["ci95"]
-        row.update(
-            covered=int(covered),
-            n_params=len(names),
-            n_far_misses=int(far),
-            f1_ci95=[float(lo), float(hi)],
-            f1_covered=bool(lo <= f1_true <= hi),
-            f1_far_miss=bool(max(lo - f1_true, f1_true - hi, 0.0) > 2 * max(hi - lo, 1e-300)),
-        )
+        row.update(R.interval_scores(unc, names, truth_theta, f1_true), n_params=len(names))
     fq = doc.get("fit_quality")
     row["fit_flag"] = None if fq is None else fq != "consistent"
     row["fit_quality"] = fq if fq is None or isinstance(fq, str) else f"misfit {fq['ratio']:.3g}x"

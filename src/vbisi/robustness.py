@@ -184,6 +184,32 @@ def _config(vehicle: HalfCar, beam: Beam, prior: np.ndarray, max_evaluations: in
     return parse_identification(tomllib.loads("\n".join(lines)), "<robustness>")
 
 
+def _far_miss(lo: float, hi: float, value: float) -> bool:
+    """Whether ``[lo, hi]`` misses ``value`` by more than two of its widths."""
+    return max(lo - value, value - hi, 0.0) > 2 * max(hi - lo, 1e-300)
+
+
+def interval_scores(unc: dict[str, Any], names, truth_theta, f1_true: float) -> dict[str, Any]:
+    """How a result document's 95 % intervals (``uncertainty``) fare against the truth.
+
+    Returns ``covered`` (parameters whose interval holds the truth), ``n_far_misses``
+    (parameters missed by more than two widths), ``f1_ci95``, ``f1_covered``, ``f1_far_miss``.
+    """
+    covered, far = 0, 0
+    for name, value in zip(names, truth_theta, strict=True):
+        lo, hi = unc["parameters"][name]["ci95"]
+        covered += lo <= value <= hi
+        far += _far_miss(lo, hi, value)
+    lo, hi = unc["f1_hz"]["ci95"]
+    return {
+        "covered": int(covered),
+        "n_far_misses": int(far),
+        "f1_ci95": [float(lo), float(hi)],
+        "f1_covered": bool(lo <= f1_true <= hi),
+        "f1_far_miss": bool(_far_miss(lo, hi, f1_true)),
+    }
+
+
 def identify_session(s: Session, root: Path, max_evaluations: int | None = None) -> dict[str, Any]:
     """Generate (cached) and identify one session; the row of the results table."""
     from vbisi.workflows import read_measurement, result_document, run_identification
@@ -231,22 +257,14 @@ def identify_session(s: Session, root: Path, max_evaluations: int | None = None)
     )
     unc = doc.get("uncertainty")
     if unc:
-        covered, far = 0, 0
-        for name, value in zip(names, truth_theta, strict=True):
-            lo, hi = unc["parameters"][name]["ci95"]
-            covered += lo <= value <= hi
-            width = max(hi - lo, 1e-300)
-            miss = max(lo - value, value - hi, 0.0)
-            far += miss > 2 * width
-        lo, hi = unc["f1_hz"]["ci95"]
-        width = max(hi - lo, 1e-300)
+        sc = interval_scores(unc, names, truth_theta, f1_true)
         row.update(
-            coverage=covered / len(names),
-            n_far_misses=int(far),
-            f1_ci_lo=float(lo),
-            f1_ci_hi=float(hi),
-            f1_covered=bool(lo <= f1_true <= hi),
-            f1_far_miss=bool(max(lo - f1_true, f1_true - hi, 0.0) > 2 * width),
+            coverage=sc["covered"] / len(names),
+            n_far_misses=sc["n_far_misses"],
+            f1_ci_lo=sc["f1_ci95"][0],
+            f1_ci_hi=sc["f1_ci95"][1],
+            f1_covered=sc["f1_covered"],
+            f1_far_miss=sc["f1_far_miss"],
         )
     if doc.get("nuisance"):  # the estimated position offset, latency, speed scale
         row["nuisance"] = json.dumps(doc["nuisance"])
