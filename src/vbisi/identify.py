@@ -483,6 +483,10 @@ def identify(
     -------
     IdentificationResult
     """
+    if optimizer not in OPTIMIZERS:
+        raise InputError(
+            f"must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}", field="method.optimizer"
+        )
     if getattr(objective, "is_joint", False):  # several crossings of one bridge: vbisi.joint
         if weighting != "none":
             raise InputError("prewhitening is not available for a joint fit yet", field="method.weighting")
@@ -498,10 +502,6 @@ def identify(
     from vbisi.signals import ar_whiten
 
     t0 = time.perf_counter()
-    if optimizer not in OPTIMIZERS:
-        raise InputError(
-            f"must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}", field="method.optimizer"
-        )
     known = objective.known
     prior = np.asarray(prior, dtype=float)
     if not is_feasible(prior, known):

@@ -32,7 +32,6 @@ from vbisi.bridge import natural_frequencies
 from vbisi.errors import InputError
 from vbisi.identify import (
     DEFAULT_OPTIMIZER,
-    OPTIMIZERS,
     IdentificationResult,
     Nuisance,
     _check_budget_and_prior_width,
@@ -564,10 +563,6 @@ def _identify_joint(
     and its fit check on the stacked residual.
     """
     t0 = time.perf_counter()
-    if optimizer not in OPTIMIZERS:
-        raise InputError(
-            f"must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}", field="method.optimizer"
-        )
     if frequency_measurement is not None:
         raise InputError(
             "a measured bridge frequency is not used by a joint identification yet",
