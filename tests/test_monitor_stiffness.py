@@ -187,11 +187,15 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     assert chk["likely_elements"][0] == 4
     assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
                  "--quantity", "stiffness_index", "--json"]) == 0  # fmt: skip
-    assert json.loads(capsys.readouterr().out)["quantity"] == "stiffness_index"
+    alone = json.loads(capsys.readouterr().out)
+    assert alone["quantity"] == "stiffness_index"
     # f1 can still be asked for
     assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
                  "--quantity", "f1_hz", "--json"]) == 0  # fmt: skip
-    assert json.loads(capsys.readouterr().out)["quantity"] == "f1_hz"
+    f1 = json.loads(capsys.readouterr().out)
+    assert f1["quantity"] == "f1_hz"
+    # the default reads the store once for both tests: the same p-values as each test alone
+    assert chk["tested"] == {"f1_hz": f1["p_value"], "stiffness_index": alone["p_value"]}
 
 
 def test_the_covariance_is_stored_in_the_bridges_frame(tmp_path):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.monitor.store import SCHEMA_VERSION, Store, _url, records_from_path
+from vbisi.monitor.store import SCHEMA_VERSION, Store, _url, complete_rows, records_from_path
 
 
 def write_result(
@@ -112,6 +112,32 @@ def test_round_trip_and_idempotent_add(tmp_path, store_url):
         assert s["temperature"][0] == 12.5 and np.isnan(s["temperature"][1])
         (row,) = st.bridges()
         assert row["crossings"] == 2 and row["elements"] == 7 and row["with_temperature"] == 1
+
+
+def test_columns_keep_every_crossing_and_say_which_quantities_it_has(tmp_path, store_url):
+    # the columnar read behind series() and the change check: a crossing lacking a quantity
+    # stays, marked absent; complete_rows drops it, as series() always did
+    a = write_result(tmp_path / "a", f1=3.0, bridge="B1")
+    b = write_result(tmp_path / "b", f1=3.1, time="2024-05-02T08:00:00Z", bridge="B1", seed=1)
+    doc = json.loads((b / "result.json").read_text())
+    del doc["parameters"]["EI_7"], doc["uncertainty"]["parameters"]["EI_7"]
+    (b / "result.json").write_text(json.dumps(doc))
+    c = write_result(tmp_path / "c", f1=2.9, time="2024-04-30T08:00:00Z", bridge="B1", seed=2)
+    other = write_result(tmp_path / "o", f1=9.0, bridge="B2", seed=3)
+    with Store(store_url) as st:
+        st.add(records_from_path(a) + records_from_path(b) + records_from_path(c) + records_from_path(other))
+        cols = st.columns("B1", ["f1_hz", "EI_7"])
+        np.testing.assert_allclose(cols["f1_hz"]["value"], [2.9, 3.0, 3.1])  # by time, B2 not mixed in
+        assert cols["f1_hz"]["have"].tolist() == [True, True, True]
+        assert cols["EI_7"]["have"].tolist() == [True, True, False]
+        assert np.isnan(cols["EI_7"]["value"][2])
+        assert cols["time64"].tolist() == cols["time"]
+        s = st.series("B1", ["f1_hz", "EI_7"])
+        kept = complete_rows(cols, ["f1_hz", "EI_7"])
+        assert s["time"] == kept["time"] == [dt.datetime(2024, 4, 30, 8), dt.datetime(2024, 5, 1, 8)]
+        for q in ("f1_hz", "EI_7"):
+            for k in ("value", "lo", "hi", "std_log"):
+                np.testing.assert_array_equal(s[q][k], kept[q][k])
 
 
 def test_hashes_are_the_files_sha256_or_the_results_own(tmp_path):

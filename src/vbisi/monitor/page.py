@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -24,7 +25,7 @@ from vbisi.monitor.change import (
     ewma_chart,
     stiffness_projection,
 )
-from vbisi.monitor.store import Store, parse_time
+from vbisi.monitor.store import Store, complete_rows, parse_time
 
 __all__ = [
     "Period",
@@ -63,13 +64,15 @@ def parse_period(text: str, field: str = "--baseline") -> Period:
     return Period(start, end)
 
 
-def _days(times: list[dt.datetime], t0: dt.datetime) -> np.ndarray:
-    return np.array([(t - t0).total_seconds() / 86400.0 for t in times])
+def _days(times, t0) -> np.ndarray:
+    """Days since ``t0`` of each time (datetimes or datetime64)."""
+    t = np.asarray(times, dtype="datetime64[us]")
+    return (t - np.datetime64(t0, "us")) / np.timedelta64(86_400_000_000, "us")
 
 
 def _estimates(s: dict[str, Any], name: str, t0: dt.datetime, mask: np.ndarray) -> Estimates:
     q = s[name]
-    t = _days(s["time"], t0)
+    t = s["days"] if "days" in s else _days(s["time64"], t0)
     return Estimates(t[mask], np.log(q["value"][mask]), q["std_log"][mask], s["temperature"][mask])
 
 
@@ -113,6 +116,7 @@ def check_bridge(
     alpha: float = 0.01,
     quantity: str = "auto",
     direction: str = "any",
+    _columns: dict[str, Any] | None = None,
 ) -> tuple[ChangeResult, dict[str, Any]]:
     """Run the change test on a bridge's stored crossings.
 
@@ -144,15 +148,27 @@ def check_bridge(
         if not n_el or any(q not in stored for q in block):
             why = "the crossings lack the bridge's parameters " + ", ".join(block)
         else:
+            # one read of the store serves the index and (with "auto") the f1 test
+            names = [*block, "f1_hz"] if quantity == "auto" and "f1_hz" in stored else block
+            _columns = store.columns(bridge, names, covariance=True)
             try:
-                r_i, info_i = _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction)
+                r_i, info_i = _check_stiffness(
+                    store, bridge, baseline, recent, alpha, block, n_el, direction, columns=_columns
+                )
             except _NoIndex as e:
                 why = str(e)
             else:
                 if quantity == STIFFNESS:
                     return r_i, {**info_i, "tested": {STIFFNESS: r_i.p_value}}
                 r_f, info_f = check_bridge(
-                    store, bridge, baseline, recent=recent, alpha=alpha, quantity="f1_hz", direction=direction
+                    store,
+                    bridge,
+                    baseline,
+                    recent=recent,
+                    alpha=alpha,
+                    quantity="f1_hz",
+                    direction=direction,
+                    _columns=_columns,
                 )
                 p = min(1.0, 2.0 * min(r_f.p_value, r_i.p_value))
                 r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
@@ -168,9 +184,13 @@ def check_bridge(
     elements = [f"EI_{j + 1}" for j in range(n_el) if f"EI_{j + 1}" in stored]
     if len(elements) != n_el:
         elements = []
-    s = store.series(bridge, [quantity, *elements])
+    names = [quantity, *elements]
+    if _columns is None or not all(q in _columns for q in names):
+        _columns = store.columns(bridge, names)
+    s = complete_rows(_columns, names)
     in_base, in_recent, recent = _periods(s["time"], bridge, baseline, recent)
     t0 = s["time"][0]
+    s["days"] = _days(s["time64"], t0)
     base = _estimates(s, quantity, t0, in_base)
     rec = _estimates(s, quantity, t0, in_recent)
     eb = [_estimates(s, e, t0, in_base) for e in elements] or None
@@ -199,8 +219,24 @@ def _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, re
     }
 
 
-def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[str]):
+def _cov_names(text: str) -> list[str] | None:
+    """The ``names`` of a stored covariance document, without parsing its matrix."""
+    i = text.find('"names"')
+    j = text.find("[", i)
+    k = text.find("]", j)
+    if min(i, j, k) < 0:
+        return None
+    try:
+        return json.loads(text[j : k + 1])
+    except ValueError:
+        return None
+
+
+def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[str], *, columns=None):
     """The stiffness index and element combinations of every crossing that has a covariance.
+
+    ``columns``: :meth:`Store.columns` of ``block`` with ``covariance`` (read here when None).
+    Only the baseline crossings' covariances are parsed: the projection needs no other.
 
     Returns
     -------
@@ -211,27 +247,30 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     in_base : ndarray of bool
     use_temperature : bool
     """
-    s = store.series(bridge, block, covariance=True)
-    have = np.array([c is not None and c.get("names") == block for c in s["covariance"]], bool)
+    if columns is None or "covariance" not in columns or not all(q in columns for q in block):
+        columns = store.columns(bridge, block, covariance=True)
+    s = complete_rows(columns, block)
+    have = np.array([bool(c) and _cov_names(c) == block for c in s["covariance"]], bool)
     if not have.any():
         raise _NoIndex("no crossing has a stored covariance (added before vbisi stored them?)")
-    tarr = np.array(s["time"], dtype="datetime64[us]")
+    tarr = s["time64"]
     in_base_all = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
     if np.any(in_base_all & ~have):
         raise _NoIndex(f"{int(np.sum(in_base_all & ~have))} baseline crossings have no stored covariance")
     keep = np.flatnonzero(have)
+    docs = [json.loads(s["covariance"][i]) for i in np.flatnonzero(in_base_all)]
     s = {
         "time": [s["time"][i] for i in keep],
+        "time64": tarr[keep],
         "temperature": s["temperature"][keep],
         **{q: {k: v[keep] for k, v in s[q].items()} for q in block},
-        "covariance": [s["covariance"][i] for i in keep],
     }
     Z = np.log(np.column_stack([s[q]["value"] for q in block]))
     in_base = in_base_all[keep]
     temp = s["temperature"][in_base]
     use_t = bool(np.all(np.isfinite(s["temperature"])) and np.ptp(temp) >= MIN_TEMPERATURE_SPREAD)
-    cov = np.array([s["covariance"][i]["cov"] for i in np.flatnonzero(in_base)], float)
-    sig = np.array([s["covariance"][i]["prior_sigma"] for i in np.flatnonzero(in_base)], float)
+    cov = np.array([d["cov"] for d in docs], float)
+    sig = np.array([d["prior_sigma"] for d in docs], float)
     try:
         proj = stiffness_projection(Z[in_base], cov, sig, tuple(block), temperature=temp if use_t else None)
     except ValueError as e:
@@ -241,10 +280,11 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     return s, proj, in_base, use_t
 
 
-def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction="any"):
-    s, proj, _, use_t = stiffness_series(store, bridge, baseline, block)
+def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None):
+    s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns)
     in_base, in_recent, recent = _periods(s["time"], bridge, baseline, recent)
-    t = _days(s["time"], s["time"][0])
+    t = _days(s["time64"], s["time"][0])
+    s["days"] = t
     nan = np.full(t.size, np.nan)
 
     def est(y, m):
@@ -403,7 +443,7 @@ def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: s
     if quantity == STIFFNESS:
         block = ["rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(n_el))]
         s, _, _, _ = stiffness_series(store, bridge, baseline, block)
-        t = _days(s["time"], s["time"][0])
+        t = _days(s["time64"], s["time"][0])
         est = Estimates(t, s["index"], np.full(t.size, np.nan), s["temperature"])
     else:
         s = store.series(bridge, [quantity])

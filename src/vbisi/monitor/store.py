@@ -292,6 +292,9 @@ class Store:
                 cur = dbapi_conn.cursor()
                 cur.execute("PRAGMA foreign_keys=ON")
                 cur.execute("PRAGMA journal_mode=WAL")
+                # a 64 MiB page cache (allocated as used): a check reads the results pages once
+                # per quantity, and the default 2 MiB would read them from the file each time
+                cur.execute("PRAGMA cache_size=-65536")
                 cur.close()
 
         self.version = self._migrate(target_version)
@@ -520,6 +523,78 @@ class Store:
         with self.engine.connect() as conn:
             return sorted(conn.execute(q).scalars())
 
+    def columns(
+        self, bridge: str, quantities: Iterable[str], *, converged_only: bool = True, covariance: bool = False
+    ) -> dict[str, Any]:
+        """Every crossing of a bridge, ordered by time, with some quantities and where each is present.
+
+        The columnar form behind :meth:`series`: one query for the crossings and one per
+        quantity, assembled with NumPy (no per-row Python), so that tests over a few quantities
+        of 10,000 crossings read them in a fraction of a second.
+
+        Returns
+        -------
+        dict
+            ``time`` (list of datetime), ``time64`` (ndarray of datetime64[us]), ``temperature``
+            (ndarray, NaN where absent), ``crossing`` (ndarray of ids); per quantity a dict of
+            ndarrays ``value``, ``lo``, ``hi``, ``std_log`` (NaN where absent) and ``have``
+            (bool: the crossing has the quantity). With ``covariance``, ``covariance``: per
+            crossing the stored JSON text (None where absent), unparsed.
+        """
+        import numpy as np
+        from sqlalchemy import select
+
+        names = list(quantities)
+        b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
+        bid = select(b.c.id).where(b.c.name == bridge).scalar_subquery()
+        cond = [c.c.bridge_id == bid]
+        if converged_only:
+            cond.append(c.c.converged.is_(True))
+        want_cov = covariance and "covariance" in c.c
+        cov_col = [c.c.covariance] if want_cov else []
+        qc = select(c.c.id, c.c.time, c.c.temperature, *cov_col).where(*cond).order_by(c.c.time, c.c.id)
+        with self.engine.connect() as conn:
+            crossings = conn.execute(qc).all()
+            per_q = [
+                conn.execute(
+                    select(r.c.crossing_id, r.c.value, r.c.lo, r.c.hi, r.c.std_log)
+                    .join(c, c.c.id == r.c.crossing_id)
+                    .where(r.c.quantity == qn, *cond)
+                ).all()
+                for qn in names
+            ]
+        n = len(crossings)
+        ids = np.fromiter((row[0] for row in crossings), dtype=np.int64, count=n)
+        order = np.argsort(ids, kind="stable")
+        times = [row[1] for row in crossings]
+        out: dict[str, Any] = {
+            "time": times,
+            "time64": np.array(times, dtype="datetime64[us]") if n else np.empty(0, "datetime64[us]"),
+            "temperature": np.array([row[2] for row in crossings], dtype=float).reshape(n),
+            "crossing": ids,
+        }
+        if covariance:
+            out["covariance"] = [row[3] for row in crossings] if want_cov else [None] * n
+        for qn, rows in zip(names, per_q, strict=True):
+            # plain tuples: NumPy probes a Row for the array protocol, which costs ~10 us each
+            a = np.array([tuple(row) for row in rows], dtype=float).reshape(len(rows), 5)  # None -> NaN
+            vals = np.full((n, 4), np.nan)
+            have = np.zeros(n, bool)
+            if a.size and n:
+                k = np.searchsorted(ids, a[:, 0].astype(np.int64), sorter=order)
+                pos = order[np.minimum(k, n - 1)]
+                ok = ids[pos] == a[:, 0].astype(np.int64)
+                vals[pos[ok]] = a[ok, 1:]
+                have[pos[ok]] = True
+            out[qn] = {
+                "value": vals[:, 0],
+                "lo": vals[:, 1],
+                "hi": vals[:, 2],
+                "std_log": vals[:, 3],
+                "have": have,
+            }
+        return out
+
     def series(
         self, bridge: str, quantities: Iterable[str], *, converged_only: bool = True, covariance: bool = False
     ) -> dict[str, Any]:
@@ -534,55 +609,37 @@ class Store:
             that lack one of the quantities are dropped. With ``covariance``, also
             ``covariance``: per crossing the parsed ``covariance`` document (None where absent).
         """
-        import numpy as np
-        from sqlalchemy import select
-
         names = list(quantities)
-        b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
-        bid = select(b.c.id).where(b.c.name == bridge).scalar_subquery()
-        cond = [c.c.bridge_id == bid]
-        if converged_only:
-            cond.append(c.c.converged.is_(True))
-        want_cov = covariance and "covariance" in c.c
-        cov_col = [c.c.covariance] if want_cov else []
-        qc = select(c.c.id, c.c.time, c.c.temperature, *cov_col).where(*cond).order_by(c.c.time, c.c.id)
-        qr = select(r.c.crossing_id, r.c.quantity, r.c.value, r.c.lo, r.c.hi, r.c.std_log).where(
-            r.c.crossing_id.in_(select(c.c.id).where(*cond)), r.c.quantity.in_(names)
-        )
-        with self.engine.connect() as conn:
-            crossings = conn.execute(qc).all()
-            results = conn.execute(qr).all()
-        ids = np.array([row[0] for row in crossings], dtype=np.int64)
-        pos = {cid: i for i, cid in enumerate(ids.tolist())}
-        k_of = {name: k for k, name in enumerate(names)}
-        vals = np.full((len(names), ids.size, 4), np.nan)
-        have = np.zeros((len(names), ids.size), bool)
-        for cid, qn, v, lo, hi, sl in results:
-            i, k = pos[cid], k_of[qn]
-            have[k, i] = True
-            vals[k, i] = (
-                np.nan if v is None else v,
-                np.nan if lo is None else lo,
-                np.nan if hi is None else hi,
-                np.nan if sl is None else sl,
-            )
-        keep = np.all(have, axis=0) & np.isfinite(vals[:, :, 0]).all(axis=0)
-        idx = np.flatnonzero(keep)
-        out: dict[str, Any] = {
-            "time": [crossings[i][1] for i in idx],
-            "temperature": np.array(
-                [np.nan if crossings[i][2] is None else crossings[i][2] for i in idx], dtype=float
-            ),
-            "crossing": ids[idx],
-        }
+        cols = self.columns(bridge, names, converged_only=converged_only, covariance=covariance)
+        out = complete_rows(cols, names)
         if covariance:
-            out["covariance"] = [
-                json.loads(crossings[i][3]) if want_cov and crossings[i][3] else None for i in idx
-            ]
-        for k, qn in enumerate(names):
-            v = vals[k, idx]
-            out[qn] = {"value": v[:, 0], "lo": v[:, 1], "hi": v[:, 2], "std_log": v[:, 3]}
+            out["covariance"] = [json.loads(t) if t else None for t in out["covariance"]]
         return out
+
+
+def complete_rows(cols: dict[str, Any], names: Iterable[str]) -> dict[str, Any]:
+    """The crossings of :meth:`Store.columns` that have every one of ``names`` with a finite value.
+
+    The same layout, without ``have``; ``covariance`` (when present) stays the stored text.
+    """
+    import numpy as np
+
+    names = list(names)
+    keep = np.ones(len(cols["time"]), bool)
+    for qn in names:
+        keep &= cols[qn]["have"] & np.isfinite(cols[qn]["value"])
+    idx = np.flatnonzero(keep)
+    out: dict[str, Any] = {
+        "time": [cols["time"][i] for i in idx],
+        "time64": cols["time64"][idx],
+        "temperature": cols["temperature"][idx],
+        "crossing": cols["crossing"][idx],
+    }
+    if "covariance" in cols:
+        out["covariance"] = [cols["covariance"][i] for i in idx]
+    for qn in names:
+        out[qn] = {k: v[idx] for k, v in cols[qn].items() if k != "have"}
+    return out
 
 
 def open_store(location: str | Path, *, create: bool = True) -> Store:
