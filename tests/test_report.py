@@ -387,6 +387,15 @@ def test_report_states_the_fit_check_and_the_position_offset(identified, tmp_pat
     assert "misfit</span> 6.26× what the noise explains, worst in 1–2 cycles/m" in text
     assert "intervals widened by 2.5" in text
     assert "Position offset</th><td>-0.375 m &plusmn; 0.020" in text  # its 95 % half-width
+    assert "GPS latency" not in text and "Speed scale" not in text  # not estimated: not listed
+    nuis = {
+        **offset,
+        "latency_s": {"value": 0.042, "std": 0.005},
+        "speed_scale": {"value": 1.01, "std": 0, "fixed": True},
+    }
+    text = build_report(_copy_result(identified["out"], tmp_path / "lat", fit_quality=misfit, nuisance=nuis))
+    assert "GPS latency</th><td>+0.042 s &plusmn; 0.010 s" in text
+    assert "Speed scale</th><td>1.01000 (fixed)" in text
     ok = build_report(_copy_result(identified["out"], tmp_path / "ok", fit_quality="consistent"))
     assert "consistent</span> the residual is what the noise explains" in ok and "Position offset" not in ok
     none = build_report(_copy_result(identified["out"], tmp_path / "none", fit_quality=None))

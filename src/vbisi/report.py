@@ -595,11 +595,14 @@ def _summary(inp: _Inputs) -> str:
         ("Outcome", badge + (f" &nbsp;{_e(msg)}" if msg else "")),
         ("Fit check", _fit_text(d)),
     ]
-    off = (d.get("nuisance") or {}).get("offset_m") if isinstance(d.get("nuisance"), dict) else None
-    if isinstance(off, dict) and isinstance(off.get("value"), int | float):
-        std = off.get("std")
-        width = f" &plusmn; {1.96 * std:.3f}" if isinstance(std, int | float) and std > 0 else " (fixed)"
-        rows.append(("Position offset", f"{off['value']:+.3f} m{width} (both axles, along the track)"))
+    nuis = d.get("nuisance") if isinstance(d.get("nuisance"), dict) else {}
+    for key, label, fmt, what in _NUISANCE_ROWS:
+        entry = nuis.get(key)
+        if isinstance(entry, dict) and isinstance(entry.get("value"), int | float):
+            std = entry.get("std")
+            free = isinstance(std, int | float) and std > 0
+            width = f" &plusmn; {fmt(1.96 * std).lstrip('+')}" if free else " (fixed)"
+            rows.append((label, f"{fmt(entry['value'])}{width} ({what})"))
     method = _config(inp, "method")
     if isinstance(method, dict):
         keys = (
@@ -633,6 +636,19 @@ def _summary(inp: _Inputs) -> str:
     if inp.profiler_path is not None:
         rows.append(("Road profiler", f"<code>{_e(inp.profiler_path)}</code>"))
     return _kv(rows)
+
+
+_NUISANCE_ROWS = (
+    ("offset_m", "Position offset", lambda v: f"{v:+.3f} m", "both axles, along the track"),
+    (
+        "latency_s",
+        "GPS latency",
+        lambda v: f"{v:+.3f} s",
+        "left in the GPS positions",
+    ),
+    ("speed_scale", "Speed scale", lambda v: f"{v:.5f}", "distance travelled, about mid-span"),
+)
+"""result.json's nuisance entries the report lists: key, label, value format, what it means."""
 
 
 def _wall_text(d: Mapping[str, Any]) -> str:
