@@ -60,3 +60,47 @@ def test_total_mass_in_tonnes_says_kg():
     with pytest.raises(InputError, match="kg") as err:
         parse_identification(doc, "id.toml")
     assert "known" in str(err.value) and "tonnes" in str(err.value)
+
+
+def _stored_history(tmp_path, n=12):
+    """A store of ``n`` crossings in 2024 with temperatures and the bridge block's covariance
+    (what the stiffness index needs), as ``vbisi monitor add`` stores identify's results."""
+    import json
+
+    from test_monitor_stiffness import _crossings, _model, _write
+    from vbisi.cli import main
+
+    rng = np.random.default_rng(3)
+    Z, C = _crossings(rng, _model(rng), n)
+    for i in range(n):
+        folder = tmp_path / "r" / f"c{i:02d}"
+        when = f"2024-{1 + i % 12:02d}-15T08:00:00Z"
+        _write(folder, Z[i], C[i], when, seed=i)
+        meta = json.loads((folder / "crossing.json").read_text())
+        (folder / "crossing.json").write_text(json.dumps({**meta, "temperature": 5.0 + i}))
+    store = str(tmp_path / "s.sqlite")
+    assert main(["monitor", "add", store, str(tmp_path / "r"), "--quiet"]) == 0
+    return store
+
+
+@pytest.mark.parametrize(
+    ("command", "quantity"),
+    [("check", "auto"), ("check", "stiffness_index"), ("check", "f1_hz"), ("page", "auto")],
+)
+def test_a_baseline_without_crossings_is_one_line(tmp_path, capsys, command, quantity):
+    # a baseline given in the wrong year (no crossing in it, none after it): exit 2 naming
+    # --baseline (or, asked for the stiffness index, why there is none), never a traceback
+    from vbisi.cli import main
+
+    store = _stored_history(tmp_path)
+    capsys.readouterr()
+    argv = ["monitor", command, store, "--bridge", "B", "--baseline", "2025-01-01..2025-06-30"]
+    if command == "page":
+        argv += ["--out", str(tmp_path / "p.html")]
+    if quantity != "auto":
+        argv += ["--quantity", quantity]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0] and "internal error" not in err[0]
+    assert "--baseline" in err[0] or (quantity == "stiffness_index" and "baseline crossings" in err[0])
+    assert not (tmp_path / "p.html").exists()

@@ -229,7 +229,9 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     Z = np.log(np.column_stack([s[q]["value"] for q in block]))
     in_base = in_base_all[keep]
     temp = s["temperature"][in_base]
-    use_t = bool(np.all(np.isfinite(s["temperature"])) and np.ptp(temp) >= MIN_TEMPERATURE_SPREAD)
+    # (an empty baseline has no spread: the index then reports too few crossings)
+    spread = np.ptp(temp) if temp.size else 0.0
+    use_t = bool(np.all(np.isfinite(s["temperature"])) and spread >= MIN_TEMPERATURE_SPREAD)
     cov = np.array([s["covariance"][i]["cov"] for i in np.flatnonzero(in_base)], float)
     sig = np.array([s["covariance"][i]["prior_sigma"] for i in np.flatnonzero(in_base)], float)
     try:
