@@ -215,10 +215,14 @@ def test_cli_batch_on_a_given_scheduler(data, cluster, tmp_path, capsys):
     assert doc["scheduler"] == address and doc["n_workers"] == 2
     assert [r["stem"] for r in doc["runs"]] == ["crossing0", "crossing1"]
     assert all(r["status"] != "failed" for r in doc["runs"])
-    err = capsys.readouterr().err
-    assert "2 runs" in err and "summary.csv" in err
-    assert _cli([*argv, "--scheduler", address, "--quiet"]) == 0  # all resumed
-    assert capsys.readouterr().err == ""
+    cap = capsys.readouterr()  # the summary on stdout (docs/interface.md), none on stderr
+    assert "2 runs" in cap.out and "summary.csv" in cap.out and "summary.csv" not in cap.err
+    assert _cli([*argv, "--scheduler", address, "--json"]) == 0  # all resumed; JSON on stdout
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["counts"] and "2 runs" in cap.err
+    assert _cli([*argv, "--scheduler", address, "--quiet"]) == 0
+    cap = capsys.readouterr()
+    assert cap.err == "" and cap.out == ""
 
 
 def test_two_runs_with_one_stem_fail_before_any_work(data, tmp_path):

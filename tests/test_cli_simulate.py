@@ -330,7 +330,8 @@ def test_subprocess_simulate_and_bad_input(tmp_path):
         timeout=300,
     )
     assert run.returncode == 0, run.stderr
-    assert "coupling iterations" in run.stderr  # the one-line summary
+    assert "coupling iterations" in run.stdout  # the one-line summary (docs/interface.md: stdout)
+    assert "coupling iterations" not in run.stderr
     assert set(RUN_COLUMNS) <= set(read_run(out / "run.csv"))
     assert "wall_s" in json.loads((out / "truth.json").read_text())
 

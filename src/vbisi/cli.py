@@ -141,7 +141,7 @@ def cmd_simulate(args) -> int:
         if args.prior_at_truth
         else f"the prior drawn within +-20 % of the truth, seed {args.prior_seed}"
     )
-    _info(
+    _summary(
         args,
         f"simulated {res.t.size} steps ({res.t[-1]:.2f} s) in {res.wall_s * 1e3:.1f} ms, "
         f"{res.iterations} coupling iterations; wrote {', '.join(str(f) for f in files)} "

@@ -58,7 +58,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
             bar.close()
     if getattr(args, "json", False):  # one JSON document on stdout: summary.json
         sys.stdout.write((summary.out_dir / "summary.json").read_text("utf-8"))
-    if not args.quiet:
+    if not args.quiet:  # the summary: stdout, or stderr when stdout carries --json
+        out = sys.stderr if getattr(args, "json", False) else sys.stdout
         n = len(summary.runs)
         parts = [f"{summary.count(s)} {s.replace('_', ' ')}" for s in ("ok", "not_converged")]
         parts.append(f"{summary.count('failed')} failed")
@@ -67,15 +68,15 @@ def cmd_batch(args: argparse.Namespace) -> int:
             f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({', '.join(parts)}; "
             f"{resumed} from an earlier batch, {summary.stale} stale recomputed); wrote "
             f"{summary.out_dir}/summary.csv, summary.json",
-            file=sys.stderr,
+            file=out,
         )
         for r in summary.runs:
             if r.status == "failed":
-                print(f"  {r.stem}: failed: {r.reason}", file=sys.stderr)
+                print(f"  {r.stem}: failed: {r.reason}", file=out)
         if summary.joint is not None:
             j = summary.joint
             detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
-            print(f"  joint: {j.status} ({detail})", file=sys.stderr)
+            print(f"  joint: {j.status} ({detail})", file=out)
     return summary.exit_status
 
 
