@@ -263,6 +263,30 @@ def test_sensor_in_wrong_units(session, tmp_path, capsys):
     _run_bad(capsys, session, tmp_path, "acc_axle_rear.csv", "in g rather than m/s^2")
 
 
+def test_sensor_in_milli_g_names_the_unit(session, tmp_path, capsys):
+    # milli-g (or mm/s^2): gravity alone reads ~1000, beyond any accelerometer's range in m/s^2
+    p = session / ROLE_FILES["axle_rear"]
+    cols = read_csv_columns(p, ("t", "ax", "ay", "az"))
+    from vbisi.io import write_csv
+
+    write_csv(p, {"t": cols["t"], **{k: cols[k] / 9.80665 * 1000 for k in ("ax", "ay", "az")}})
+    _run_bad(capsys, session, tmp_path, "acc_axle_rear.csv", "m/s^2", "milli-g")
+
+
+def test_gps_times_in_milliseconds_are_named(session, tmp_path, capsys):
+    # the GPS logged in ms while the accelerometers log in s: no fix on the sensors' clock
+    p = session / "gps.csv"
+    rows = _rows(p)
+    _write_rows(p, [rows[0], *([repr(float(r[0]) * 1000), *r[1:]] for r in rows[1:])])
+    _run_bad(capsys, session, tmp_path, "gps.csv", "t:", "do not overlap", "in ms")
+
+
+def test_a_folder_given_for_the_session_file(session, tmp_path, capsys):
+    # `vbisi preprocess FOLDER`: the message names the TOML files inside it
+    line = _fails(capsys, ["preprocess", str(session), "--out", str(tmp_path / "out")], "is a folder")
+    assert "session.toml" in line and not (tmp_path / "out").exists()
+
+
 # ---------------------------------------------------------------------------------------------
 # bridge-frequency
 # ---------------------------------------------------------------------------------------------

@@ -213,9 +213,23 @@ def read_csv_columns(
         if bad.any():
             k = int(np.argmax(bad))
             v = cols[name][k]
-            what = "NaN or infinite value" if not np.isfinite(v) else f"|{v:.6g}| exceeds {limit:.6g}"
+            what = (
+                "NaN or infinite value"
+                if not np.isfinite(v)
+                else f"|{v:.6g}| exceeds {limit:.6g}{_unit_hint(limit)}"
+            )
             raise InputError(f"row {numbers[k]}: {what}", source=src, field=name)
     return cols
+
+
+def _unit_hint(limit: float) -> str:
+    """What a bound of :data:`RUN_BOUNDS` means, and the unit mistake that usually breaks it."""
+    if limit == ACC_LIMIT:
+        beyond = f"{ACC_LIMIT_G:g} g, beyond any vehicle accelerometer"
+        return f" m/s^2 ({beyond}: are the values in mm/s^2 or milli-g?)"
+    if limit == POSITION_LIMIT_M:
+        return " m (1000 km from the bridge entrance: are the positions in mm?)"
+    return ""
 
 
 def _is_float(s: str) -> bool:

@@ -286,6 +286,15 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         t = common_clock(logs, opts.rate)
     except InputError as exc:
         raise InputError(exc.reason, source=src, field="sensors") from None
+    gps_t = np.asarray(session.gps.t, dtype=float)
+    if np.count_nonzero((gps_t >= t[0]) & (gps_t <= t[-1])) < 2:
+        raise InputError(
+            f"the GPS fixes ({gps_t[0]:.3f}..{gps_t[-1]:.3f} s) do not overlap the accelerometers' "
+            f"common record ({t[0]:.3f}..{t[-1]:.3f} s): every file must be on one clock, in seconds "
+            "(are the times in ms, or on another clock?)",
+            source=session.gps.source or src,
+            field="t",
+        )
     acc = {
         r: resample(log.t, log.acc, t, rate=opts.rate, lowpass_hz=opts.lowpass_hz)
         for r, log in zip(ROLES, logs, strict=True)
