@@ -170,6 +170,28 @@ def test_demo_then_report(tmp_path):
     assert again.stat().st_size > 10_000
 
 
+def test_every_help_text_reads_as_printed():
+    # argparse formats help strings with %, not descriptions: a '%%' in a description is
+    # printed as it is; every positional argument says what it is
+    import argparse
+
+    from vbisi.cli import build_parser
+
+    def walk(parser):
+        yield parser
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    yield from walk(sub)
+
+    for parser in walk(build_parser()):
+        text = parser.format_help()
+        assert "%%" not in text and "%(" not in text, parser.prog
+        for action in parser._actions:
+            if not action.option_strings and not isinstance(action, argparse._SubParsersAction):
+                assert action.help, f"{parser.prog} {action.metavar or action.dest}: no help"
+
+
 def test_subprocess_help_of_every_command():
     for cmd in ("identify", "validate", "demo", "report"):
         p = subprocess.run([sys.executable, "-m", "vbisi.cli", cmd, "--help"], capture_output=True, text=True,

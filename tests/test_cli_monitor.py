@@ -89,6 +89,7 @@ YEAR = "2024-01-01..2024-12-31"
         ([*CHECK, "Nowhere", "--baseline", YEAR], "--bridge"),
         ([*CHECK, "Matsumi", "--baseline", "2030-01-01..2030-02-01"], "--baseline"),
         (["monitor", "trend", "{store}", "--bridge", "Matsumi", "--quantity", "nope"], "--quantity"),
+        ([*CHECK, "Matsumi", "--baseline", YEAR, "--quantity", "f1"], "(stored: "),
         ([*CHECK, "Matsumi", "--baseline", YEAR, "--alpha", "2"], "--alpha"),
     ],
 )

@@ -316,6 +316,14 @@ def _add_alpha(p) -> None:
     p.add_argument("--alpha", type=float, default=0.01, help="false-alarm rate of the check (default 0.01)")
 
 
+STORE_HELP = "an SQLite file (created by 'add') or an SQLAlchemy URL (postgresql://user@host/db)"
+BRIDGE_HELP = "the bridge's name, as 'vbisi monitor list' shows it"
+PERIOD_HELP = (
+    "baseline period, UTC, ISO 8601 dates or times joined by '..', e.g. 2024-01-01..2024-12-31 "
+    "(a date alone as the end includes that whole day)"
+)
+
+
 def add_commands(subparsers) -> None:
     """Register ``vbisi monitor`` and its subcommands on the ``vbisi`` parser's subparsers."""
     mon = subparsers.add_parser(
@@ -336,8 +344,14 @@ def add_commands(subparsers) -> None:
         "All results are added in one transaction; a crossing already stored (same run and "
         "configuration hashes) is skipped.",
     )
-    p.add_argument("store", metavar="STORE")
-    p.add_argument("results", nargs="+", type=Path, metavar="RESULT_DIR")
+    p.add_argument("store", metavar="STORE", help=STORE_HELP)
+    p.add_argument(
+        "results",
+        nargs="+",
+        type=Path,
+        metavar="RESULT_DIR",
+        help="folders of vbisi identify (result.json), vbisi batch (every run and joint/) or a joint result",
+    )
     p.add_argument("--bridge", metavar="NAME", help="bridge name (default: crossing.json)")
     p.add_argument("--vehicle", metavar="NAME", help="vehicle name (default: crossing.json, else M and D)")
     p.add_argument("--session", metavar="NAME", help="session name (default: the batch folder's name)")
@@ -349,19 +363,19 @@ def add_commands(subparsers) -> None:
     p = sub.add_parser(
         "list", help="the bridges in a store", description="Bridges, crossings and time spans."
     )
-    p.add_argument("store", metavar="STORE")
+    p.add_argument("store", metavar="STORE", help=STORE_HELP)
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=cmd_list)
 
     p = sub.add_parser(
         "trend",
         help="one quantity of a bridge over time",
-        description="Every converged crossing's value and 95 %% interval of one quantity, in time "
+        description="Every converged crossing's value and 95 % interval of one quantity, in time "
         "order: a table (default), JSON (--json), and with --out DIR the files trend.json and "
         "trend.png (the figure with intervals over time).",
     )
-    p.add_argument("store", metavar="STORE")
-    p.add_argument("--bridge", required=True, metavar="NAME")
+    p.add_argument("store", metavar="STORE", help=STORE_HELP)
+    p.add_argument("--bridge", required=True, metavar="NAME", help=BRIDGE_HELP)
     p.add_argument("--quantity", default="f1_hz", help="parameter or derived quantity (default f1_hz)")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.add_argument("--out", type=Path, metavar="DIR", help="also write trend.json and trend.png here")
@@ -377,9 +391,9 @@ def add_commands(subparsers) -> None:
         "false-alarm rate --alpha. Prints 'no change' or the change's size, p-value and the "
         "elements most likely changed.",
     )
-    p.add_argument("store", metavar="STORE")
-    p.add_argument("--bridge", required=True, metavar="NAME")
-    p.add_argument("--baseline", required=True, metavar="DATE..DATE", help="baseline period (UTC)")
+    p.add_argument("store", metavar="STORE", help=STORE_HELP)
+    p.add_argument("--bridge", required=True, metavar="NAME", help=BRIDGE_HELP)
+    p.add_argument("--baseline", required=True, metavar="DATE..DATE", help=PERIOD_HELP)
     p.add_argument("--recent", metavar="DATE..DATE", help="period to test (default: after the baseline)")
     p.add_argument(
         "--quantity",
@@ -404,10 +418,12 @@ def add_commands(subparsers) -> None:
         description="One self-contained HTML page (the report's style): history, trend figure and, "
         "with --baseline, the change check with its EWMA chart and element ratios.",
     )
-    p.add_argument("store", metavar="STORE")
-    p.add_argument("--bridge", required=True, metavar="NAME")
-    p.add_argument("--out", required=True, type=Path, metavar="FILE.html")
-    p.add_argument("--baseline", metavar="DATE..DATE", help="baseline period for the change check")
+    p.add_argument("store", metavar="STORE", help=STORE_HELP)
+    p.add_argument("--bridge", required=True, metavar="NAME", help=BRIDGE_HELP)
+    p.add_argument("--out", required=True, type=Path, metavar="FILE.html", help="the HTML file to write")
+    p.add_argument(
+        "--baseline", metavar="DATE..DATE", help="baseline period for the change check (as for check)"
+    )
     p.add_argument("--quantity", default="f1_hz", help="quantity shown and tested (default f1_hz)")
     _add_alpha(p)
     p.add_argument("--quiet", action="store_true", help="no summary line")
@@ -417,12 +433,12 @@ def add_commands(subparsers) -> None:
         "simulate-life",
         help="simulate a bridge's life: run folders for identify / batch --store",
         description="A healthy period, then named damage, many crossings (speed U(7, 10) m/s, body "
-        "mass +-10 %%, road and noise seeds, a seasonal EI(T) swing): OUT/crossing_NNNN/ with run.csv "
+        "mass +-10 %, road and noise seeds, a seasonal EI(T) swing): OUT/crossing_NNNN/ with run.csv "
         "(a temperature column with --temperature), truth.json, crossing.json (time, bridge, "
         "temperature) and identification.toml (blueprint prior, loaded mass known); "
         "OUT/identification.toml (nominal mass) for 'vbisi batch', OUT/life.json (the plan).",
     )
-    p.add_argument("out", type=Path, metavar="OUT")
+    p.add_argument("out", type=Path, metavar="OUT", help="output folder (created if needed)")
     p.add_argument("--scenario", type=Path, metavar="S.toml", help="the bridge and vehicle as built")
     p.add_argument("--preset", metavar="NAME", help="a built-in scenario instead (e.g. paper)")
     p.add_argument(
@@ -436,7 +452,12 @@ def add_commands(subparsers) -> None:
     p.add_argument("--months", type=int, default=24, help="length of the life (default 24)")
     p.add_argument("--per-month", type=int, default=20, help="crossings a month (default 20)")
     p.add_argument("--healthy-months", type=int, help="default onset of damage (default min(12, --months))")
-    p.add_argument("--noise", type=float, default=0.05, help="sensor noise, fraction of each channel's RMS")
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=0.05,
+        help="sensor noise, fraction of each channel's RMS (default 0.05)",
+    )
     p.add_argument(
         "--seasonal",
         type=float,
@@ -448,7 +469,7 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("--generator", choices=("fast", "independent"), default="fast",
                    help="vbisi's simulator or the independent full-FE generator (slower)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     p.add_argument("--start", default="2024-01-01", metavar="DATE", help="first day (default 2024-01-01)")
     p.add_argument("--bridge", metavar="NAME", help="bridge name (default: the scenario's file name)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -164,7 +164,10 @@ def check_bridge(
             raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
         quantity = "f1_hz"
     if quantity not in stored:
-        raise InputError(f"no quantity {quantity!r} for bridge {bridge!r}", field="--quantity")
+        known = ", ".join(sorted(stored))
+        raise InputError(
+            f"no quantity {quantity!r} for bridge {bridge!r} (stored: {known})", field="--quantity"
+        )
     elements = [f"EI_{j + 1}" for j in range(n_el) if f"EI_{j + 1}" in stored]
     if len(elements) != n_el:
         elements = []
