@@ -58,8 +58,10 @@ def runs(tmp_path_factory):
 
 
 def batch(capsys, *argv):
+    """``vbisi batch ARGV`` -> (status, what it printed: the summary on stdout, errors on stderr)."""
     code = main(["batch", *map(str, argv), "--workers", "1"])
-    return code, capsys.readouterr().err
+    cap = capsys.readouterr()
+    return code, cap.out + cap.err
 
 
 def doc(out: Path, stem: str) -> dict:

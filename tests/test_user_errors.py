@@ -104,3 +104,18 @@ def test_a_baseline_without_crossings_is_one_line(tmp_path, capsys, command, qua
     assert len(err) == 1 and "Traceback" not in err[0] and "internal error" not in err[0]
     assert "--baseline" in err[0] or (quantity == "stiffness_index" and "baseline crossings" in err[0])
     assert not (tmp_path / "p.html").exists()
+
+
+def test_a_batch_of_run_files_that_do_not_exist_stops_before_any_work(tmp_path, capsys):
+    # `vbisi batch runs/*/run.csv` where the pattern matched nothing: the shell passes it as is
+    from vbisi.cli import main
+
+    config = tmp_path / "id.toml"
+    scenario = load_scenario(None, preset="paper")
+    config.write_text(identification_template(scenario.vehicle, scenario.beam))
+    out = tmp_path / "batch"
+    argv = ["batch", str(tmp_path / "runs" / "*" / "run.csv"), "--config", str(config), "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run.csv: file not found" in err[0] and "pattern" in err[0]
+    assert not out.exists()

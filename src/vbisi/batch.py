@@ -37,9 +37,11 @@ Failures
 --------
 A run that cannot be read (missing file, bad CSV), whose data do not fit the identification
 file (:class:`~vbisi.errors.InputError`), or whose task fails on the worker is recorded as
-``failed`` with its reason, and the batch goes on. A run whose optimizer stopped before its
-convergence test (``converged: false`` in its ``result.json``, e.g. out of evaluations) is
-written and recorded as ``not_converged`` with the optimizer's message.
+``failed`` with its reason, and the batch goes on (when no run file given exists at all, a
+mistyped path or a shell pattern that matched nothing, that is bad input before any work). A
+run whose optimizer stopped before its convergence test (``converged: false`` in its
+``result.json``, e.g. out of evaluations) is written and recorded as ``not_converged`` with
+the optimizer's message.
 """
 
 from __future__ import annotations
@@ -402,6 +404,13 @@ def run_batch(
     paths = [Path(p) for p in run_paths]
     if not paths:
         raise InputError("no run files given", field="RUN")
+    if not any(p.is_file() for p in paths):  # (one missing among others is that run's failure)
+        p = paths[0]  # a mistyped path, or a shell pattern that matched nothing: before any work
+        what = "is a folder, expected a run CSV" if p.is_dir() else "file not found"
+        if not p.exists() and any(c in str(p) for c in "*?["):
+            what += " (a shell pattern that matched no file?)"
+        more = f"; none of the {len(paths)} run files exists" if len(paths) > 1 else ""
+        raise InputError(what + more, source=str(p))
     stems = _unique_stems(paths)
     if not isinstance(config, IdentificationConfig):
         config = load_identification(config)
