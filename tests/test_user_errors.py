@@ -119,3 +119,21 @@ def test_a_batch_of_run_files_that_do_not_exist_stops_before_any_work(tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "run.csv: file not found" in err[0] and "pattern" in err[0]
     assert not out.exists()
+
+
+def test_batch_bridge_without_a_store_is_named(tmp_path, capsys):
+    # --bridge names the bridge in a monitoring store; without --store it would do nothing
+    from vbisi.cli import main
+
+    argv = [
+        "batch",
+        str(tmp_path / "run.csv"),
+        "--config",
+        str(tmp_path / "id.toml"),
+        "--out",
+        str(tmp_path / "b"),
+    ]
+    assert main([*argv, "--bridge", "Matsumi"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--bridge" in err[0] and "--store" in err[0]
+    assert not (tmp_path / "b").exists()

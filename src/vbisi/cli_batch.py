@@ -23,6 +23,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"must be >= 1, got {args.workers}", field="--workers")
+    if args.bridge is not None and args.store is None:
+        raise InputError("names the bridge in a monitoring store: give --store STORE too", field="--bridge")
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm

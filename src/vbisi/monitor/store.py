@@ -808,7 +808,8 @@ def records_from_document(
     if time is None:
         if "time" not in meta:
             raise InputError(
-                "the crossing has no time: give --time or a crossing.json with 'time' beside the result",
+                "the crossing has no time: a crossing.json with 'time' (ISO 8601) beside the result or "
+                "its run file, or `vbisi monitor add --time`",
                 source=source,
                 field="time",
             )
