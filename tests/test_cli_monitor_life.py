@@ -62,6 +62,9 @@ def test_without_temperature_nothing_is_recorded(tmp_path):
         (["--damage", "element=4"], "--damage"),
         (["--damage", "element=4,factor=zero"], "--damage"),
         (["--damage", "element=4,factor=0.9,month=30"], "month"),
+        (["--damage", "element=4,factor=0.9,month=30"], "--damage: 'element=4,factor=0.9,month=30': month"),
+        # a short life: the default onset min(12, --months) is its end, so the damage needs a month
+        (["--months", "6", "--damage", "element=4,factor=0.9"], "--healthy-months 6 (default"),
         (["--damage", "crack=99,depth=0.3"], "--damage"),
         (["--months", "0"], "--months"),
         (["--per-month", "0"], "--per-month"),

@@ -220,6 +220,20 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
         text = presets.joinpath(f"{args.preset}.toml").read_text("utf-8")
         base = parse_scenario(tomllib.loads(text), f"preset:{args.preset}")
     damage = tuple(parse_damage(d, healthy) for d in args.damage)
+    for text, d in zip(args.damage, damage, strict=True):  # the onset inside the life, said in CLI terms
+        if not 0 <= d["month"] < args.months:
+            last = args.months - 1
+            if "month=" in text.replace(" ", ""):
+                why = (
+                    f"month must be 0..{last} (a month of the --months {args.months} life), got {d['month']}"
+                )
+            else:
+                given = " (default min(12, --months))" if args.healthy_months is None else ""
+                why = (
+                    f"its onset, --healthy-months {healthy}{given}, is past the life's last month {last}: "
+                    "give --healthy-months below --months, or month=M"
+                )
+            raise InputError(f"{text!r}: {why}", field="--damage")
     spec = LifeSpec(
         months_healthy=healthy,
         months_damaged=args.months - healthy,
