@@ -137,3 +137,23 @@ def test_batch_bridge_without_a_store_is_named(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--bridge" in err[0] and "--store" in err[0]
     assert not (tmp_path / "b").exists()
+
+
+def test_report_from_another_folder_finds_the_run(tmp_path, monkeypatch, capsys):
+    # identify from the project folder (result.json records the run as given, relative), then
+    # report from anywhere: the run (and its truth.json) are still found for the figures
+    from conftest import small_scenario_text
+    from vbisi.cli import main
+
+    project, elsewhere = tmp_path / "project", tmp_path / "elsewhere"
+    (project / "sim").mkdir(parents=True)
+    elsewhere.mkdir()
+    (project / "scenario.toml").write_text(small_scenario_text())
+    monkeypatch.chdir(project)
+    assert main(["simulate", "scenario.toml", "--out", "sim", "--quiet"]) == 0
+    argv = ["identify", "sim/run.csv", "--config", "sim/identification.toml", "--out", "sim/id"]
+    assert main([*argv, "--max-evaluations", "40", "--quiet"]) == 0
+    monkeypatch.chdir(elsewhere)
+    assert main(["report", str(project / "sim" / "id"), "--quiet"]) == 0
+    html = (project / "sim" / "id" / "report.html").read_text()
+    assert "was not found" not in html and "simulated run (truth available)" in html

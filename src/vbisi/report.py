@@ -269,11 +269,14 @@ def _find_run(result_dir: Path, doc: dict[str, Any], run_csv: Path | None):
                 return found, ""
         return None, f"none of the {len(ref)} runs named in result.json was found; pass --run."
     given = Path(str(ref))
-    candidates = [given] if given.is_absolute() else [given, result_dir / given]
+    # relative: to where vbisi identify ran, which is often a folder above the result's (the
+    # report may be written from anywhere); a wrong match is caught by the row count below
+    above = [] if given.is_absolute() else [p / given for p in Path(result_dir).absolute().parents]
+    candidates = [given] if given.is_absolute() else [given, result_dir / given, *above]
     for cand in candidates:
         if cand.is_file():
             return cand, ""
-    looked = ", ".join(str(c) for c in candidates)
+    looked = ", ".join(str(c) for c in candidates[:2]) + (" and the folders above" if above else "")
     return None, f"the run CSV named in result.json was not found (looked at {looked}); pass --run."
 
 
