@@ -281,6 +281,23 @@ def test_gps_times_in_milliseconds_are_named(session, tmp_path, capsys):
     _run_bad(capsys, session, tmp_path, "gps.csv", "t:", "do not overlap", "in ms")
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        ("M = 13700.0", "M = 13.7", "vehicle.M: the total mass in kg, got 13.7 (in tonnes?)"),
+        ("D = 4.85", "D = 4850.0", "vehicle.D: the wheelbase in m, got 4850 (in mm?)"),
+        ("rate = 1000.0", "rate = 1.0", "preprocess.rate: must be >= 20 Hz"),
+    ],
+)
+def test_session_numbers_in_another_unit_are_named(session, tmp_path, capsys, old, new, needle):
+    # a session.toml written in tonnes, mm, or a 1 Hz clock: one line naming the key
+    p = session / "session.toml"
+    text = p.read_text()
+    assert old in text
+    p.write_text(text.replace(old, new, 1))
+    _run_bad(capsys, session, tmp_path, "session.toml", needle)
+
+
 def test_a_folder_given_for_the_session_file(session, tmp_path, capsys):
     # `vbisi preprocess FOLDER`: the message names the TOML files inside it
     line = _fails(capsys, ["preprocess", str(session), "--out", str(tmp_path / "out")], "is a folder")

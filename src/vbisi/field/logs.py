@@ -346,8 +346,17 @@ class VehicleSpec:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"must be > 0, got {v!r}", field=f"vehicle.{name}")
+        if self.M < 100.0:  # the unit mistakes a session's numbers invite
+            raise InputError(f"the total mass in kg, got {self.M:g} (in tonnes?)", field="vehicle.M")
+        if self.D > 30.0:
+            raise InputError(f"the wheelbase in m, got {self.D:g} (in mm?)", field="vehicle.D")
         if not math.isfinite(self.gps_offset):
             raise InputError("must be finite", field="vehicle.gps_offset")
+
+
+MIN_RATE_HZ = 20.0
+"""Slowest common clock ``[preprocess] rate`` may ask for, Hz: the vehicle's and the bridge's
+vibrations reach tens of Hz, and the track's filters (axle delays 1-40 Hz) need the room."""
 
 
 @dataclass(frozen=True)
@@ -414,6 +423,12 @@ class PreprocessOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"must be > 0, got {v!r}", field=f"preprocess.{name}")
+        if self.rate < MIN_RATE_HZ:  # the crossing's vibrations and the GPS filters need it
+            raise InputError(
+                f"must be >= {MIN_RATE_HZ:g} Hz (the common clock, usually the fastest sensor's rate, "
+                f"e.g. 1000), got {self.rate:g}",
+                field="preprocess.rate",
+            )
         if not (math.isfinite(self.lead) and self.lead >= 0):
             raise InputError(f"must be >= 0, got {self.lead!r}", field="preprocess.lead")
         if self.lowpass_hz is not None and not (math.isfinite(self.lowpass_hz) and self.lowpass_hz > 0):
