@@ -53,5 +53,8 @@ def main(out: Path, n: int = 3) -> dict:
 
 
 if __name__ == "__main__":
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("example-batch")
-    main(out, int(sys.argv[2]) if len(sys.argv) > 2 else 3)
+    args = sys.argv[1:]
+    if len(args) > 2 or (len(args) == 2 and not (args[1].isdigit() and int(args[1]) >= 1)):
+        print("usage:" + __doc__.split("\n\n")[1].strip().removeprefix("python"), file=sys.stderr)
+        raise SystemExit(2)
+    main(Path(args[0]) if args else Path("example-batch"), int(args[1]) if len(args) == 2 else 3)

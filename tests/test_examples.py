@@ -95,3 +95,18 @@ def test_field_session_on_user_files_stops_with_one_line(tmp_path):
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "id.toml" in lines[0] and "tonnes" in lines[0]
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv", [["out", "three"], ["out", "0"], ["out", "2", "extra"]])
+def test_batch_joint_with_a_bad_count_prints_its_usage(tmp_path, argv):
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, str(EXAMPLES / "batch_joint.py"), *argv],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2 and done.stderr.startswith("usage: examples/batch_joint.py")
+    assert "Traceback" not in done.stderr and not (tmp_path / "out").exists()
