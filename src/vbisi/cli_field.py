@@ -416,8 +416,12 @@ def add_commands(subparsers) -> None:
     p = subparsers.add_parser(
         "preprocess",
         help="turn a raw field session into runs for `vbisi identify`",
-        description="Read a field session (SESSION.toml naming one tri-axial accelerometer CSV "
-        "per role, t, ax, ay, az, and gps.csv, t, lat, lon[, alt, speed]), rotate every sensor "
+        description="Read a field session (SESSION.toml: [sensors] naming one tri-axial "
+        "accelerometer CSV per role, body_front, body_rear, axle_front, axle_rear, with t, ax, ay, "
+        "az in s and m/s^2, gravity included, and gps, t, lat, lon[, alt, speed] in s, degrees, "
+        "m, m/s, every file on one clock; [vehicle] M (kg), D (m), gps_offset (m); [bridge] start "
+        "and end as [lat, lon], length (m); optional [preprocess]; `vbisi simulate --preset paper "
+        "--raw --out DIR` writes an example), rotate every sensor "
         "to vertical with the rotation estimated from a stationary segment, resample onto one "
         "clock, turn GPS into axle positions along the bridge, and cut each crossing. Writes "
         "DIR/crossing_NN/run.csv (t, x1, x2, acc_s1, acc_s2, acc_u1, acc_u2, speed) and "
