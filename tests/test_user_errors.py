@@ -157,3 +157,38 @@ def test_report_from_another_folder_finds_the_run(tmp_path, monkeypatch, capsys)
     assert main(["report", str(project / "sim" / "id"), "--quiet"]) == 0
     html = (project / "sim" / "id" / "report.html").read_text()
     assert "was not found" not in html and "simulated run (truth available)" in html
+
+
+@pytest.mark.parametrize(
+    ("sidecar", "needle"),
+    [(None, "needs each crossing's time"), ({"time": "2024-05-01T08:00:00Z"}, "--bridge NAME")],
+)
+def test_batch_store_without_crossing_metadata_stops_before_any_work(tmp_path, capsys, sidecar, needle):
+    # `vbisi batch ... --store S` on runs with no crossing.json: said before identifying
+    # anything (it used to stop after the first results, with no summary)
+    import json
+
+    from vbisi.cli import main
+
+    scenario = load_scenario(None, preset="paper")
+    (tmp_path / "id.toml").write_text(identification_template(scenario.vehicle, scenario.beam))
+    run = tmp_path / "c1" / "run.csv"
+    run.parent.mkdir()
+    run.write_text("t,x1,x2,acc_s1,acc_s2,acc_u1,acc_u2\n0,0,-4.85,0,0,0,0\n")
+    if sidecar is not None:
+        (run.parent / "crossing.json").write_text(json.dumps(sidecar))
+    out, store = tmp_path / "batch", tmp_path / "s.sqlite"
+    argv = [
+        "batch",
+        str(run),
+        "--config",
+        str(tmp_path / "id.toml"),
+        "--out",
+        str(out),
+        "--store",
+        str(store),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(run) in err[0] and needle in err[0] and "--store" in err[0]
+    assert not out.exists() and not store.exists()

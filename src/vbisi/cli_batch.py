@@ -32,6 +32,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         total = len(args.runs) + int(args.joint)
         bar = tqdm(total=total, desc="batch", unit="run", leave=False, file=sys.stderr)
 
+    if args.store is not None:
+        _check_store_metadata(args.runs, args.bridge)
     store_cb = None
     if args.store is not None:  # vbisi monitor: each result goes into the store as it lands
         from vbisi.cli_monitor import store_callback
@@ -80,6 +82,29 @@ def cmd_batch(args: argparse.Namespace) -> int:
             detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
             print(f"  joint: {j.status} ({detail})", file=out)
     return summary.exit_status
+
+
+def _check_store_metadata(runs, bridge: str | None) -> None:
+    """Before any work: every run that exists has the time (and, without ``--bridge``, the
+    bridge) a monitoring store needs, from the ``crossing.json`` beside it."""
+    from vbisi.monitor.store import SIDECAR, _sidecar, parse_time
+
+    for run in map(Path, runs):
+        if not run.is_file():
+            continue  # reported as that run's failure
+        meta = _sidecar(run.parent, run)
+        where = meta.get("_source", str(run.parent / SIDECAR))
+        if "time" not in meta:
+            raise InputError(
+                f"--store needs each crossing's time: no {where} with 'time' (ISO 8601) beside the run; "
+                "add one, or batch without --store and use `vbisi monitor add --time`",
+                source=str(run),
+            )
+        parse_time(meta["time"], source=where)
+        if not (bridge or meta.get("bridge")):
+            raise InputError(
+                f"--store needs the bridge's name: give --bridge NAME or 'bridge' in {where}", source=str(run)
+            )
 
 
 def add_commands(subparsers) -> None:
