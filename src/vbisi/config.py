@@ -60,7 +60,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     except IsADirectoryError:
         inside = sorted(p.name for p in path.glob("*.toml"))[:5]
         hint = f" (it holds {', '.join(inside)})" if inside else ""
-        raise InputError(f"is a folder, expected a TOML file{hint}", source=str(path)) from None
+        raise InputError(f"cannot read a folder, expected a TOML file{hint}", source=str(path)) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read file ({exc.__class__.__name__}: {exc})", source=str(path)) from None
     try:
