@@ -300,7 +300,9 @@ def test_session_numbers_in_another_unit_are_named(session, tmp_path, capsys, ol
 
 def test_a_folder_given_for_the_session_file(session, tmp_path, capsys):
     # `vbisi preprocess FOLDER`: the message names the TOML files inside it
-    line = _fails(capsys, ["preprocess", str(session), "--out", str(tmp_path / "out")], "cannot read a folder")
+    line = _fails(
+        capsys, ["preprocess", str(session), "--out", str(tmp_path / "out")], "cannot read a folder"
+    )
     assert "session.toml" in line and not (tmp_path / "out").exists()
 
 
