@@ -62,7 +62,7 @@ def test_total_mass_in_tonnes_says_kg():
     assert "known" in str(err.value) and "tonnes" in str(err.value)
 
 
-def _stored_history(tmp_path, n=12):
+def _stored_history(tmp_path, n=12, recent=0):
     """A store of ``n`` crossings in 2024 with temperatures and the bridge block's covariance
     (what the stiffness index needs), as ``vbisi monitor add`` stores identify's results."""
     import json
@@ -71,10 +71,10 @@ def _stored_history(tmp_path, n=12):
     from vbisi.cli import main
 
     rng = np.random.default_rng(3)
-    Z, C = _crossings(rng, _model(rng), n)
-    for i in range(n):
+    Z, C = _crossings(rng, _model(rng), n + recent)
+    for i in range(n + recent):
         folder = tmp_path / "r" / f"c{i:02d}"
-        when = f"2024-{1 + i % 12:02d}-15T08:00:00Z"
+        when = f"2024-{1 + i % 12:02d}-15T08:00:00Z" if i < n else f"2025-01-{1 + i - n:02d}T08:00:00Z"
         _write(folder, Z[i], C[i], when, seed=i)
         meta = json.loads((folder / "crossing.json").read_text())
         (folder / "crossing.json").write_text(json.dumps({**meta, "temperature": 5.0 + i}))
@@ -192,3 +192,21 @@ def test_batch_store_without_crossing_metadata_stops_before_any_work(tmp_path, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(run) in err[0] and needle in err[0] and "--store" in err[0]
     assert not out.exists() and not store.exists()
+
+
+def test_the_default_check_says_why_it_did_not_test_the_stiffness_index(tmp_path, capsys):
+    # --quantity auto falls back to f1 on a short baseline (the index needs 4 x (elements + 3)
+    # crossings): the text and the JSON say so instead of leaving it silent
+    import json
+
+    from vbisi.cli import main
+
+    store = _stored_history(tmp_path, recent=4)
+    capsys.readouterr()
+    argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "not tested: stiffness index" in text and "at least 40 baseline crossings, got 12" in text
+    assert main([*argv, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["tested"]) == {"f1_hz"} and "40" in doc["not_tested"]["stiffness_index"]

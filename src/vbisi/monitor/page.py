@@ -143,6 +143,7 @@ def check_bridge(
     n_el = int(row["elements"] or 0)
     stored = set(store.quantities(bridge))
     block = ["rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(n_el))]
+    not_tested: dict[str, str] = {}  # with "auto": why the stiffness index was not tested
     if quantity in ("auto", STIFFNESS):
         why = None
         if not n_el or any(q not in stored for q in block):
@@ -178,7 +179,7 @@ def check_bridge(
                 return r, {**info, "tested": tested}
         if quantity == STIFFNESS:
             raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
-        quantity = "f1_hz"
+        quantity, not_tested = "f1_hz", {STIFFNESS: str(why)}
     if quantity not in stored:
         known = ", ".join(sorted(stored))
         raise InputError(
@@ -202,7 +203,11 @@ def check_bridge(
         base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
     )
     info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
-    return result, {**info, "tested": {quantity: result.p_value}}
+    return result, {
+        **info,
+        "tested": {quantity: result.p_value},
+        **({"not_tested": not_tested} if not_tested else {}),
+    }
 
 
 class _NoIndex(Exception):
@@ -392,6 +397,8 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
     if len(tested) > 1:
         parts = ", ".join(f"{k} p = {v:.2g}" for k, v in tested.items())
         lines.append(f"tested: {parts} (the smaller doubled: Bonferroni over the two)")
+    for name, why in (info.get("not_tested") or {}).items():
+        lines.append(f"not tested: {name.replace('_', ' ')} ({why})")
     m = result.baseline
     if m.uses_temperature:
         lines.append(
