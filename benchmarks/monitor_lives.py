@@ -116,21 +116,28 @@ def pool_specs() -> list[tuple[str, dict]]:
                              generator="independent"))]  # fmt: skip
     J += [("hs5a", dict(damage=(), noise=0.05, n=4, seed=201, season=True, months=(0, 12))),
           ("es4-20-5a", dict(damage=element(4, 0.8), noise=0.05, n=20, seed=224, season=True,
-                             months=(12, 13))),
-          ("es4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=10, seed=214, season=True,
-                             months=(12, 15)))]  # fmt: skip
+                             months=(12, 13)))]  # fmt: skip
+    # session 5: the states the acceptance lists that were missing, a larger healthy pool for the
+    # false alarms, a healthy seasonal year of 20 a month, 1 % noise for location (every element)
     J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=30, seed=20 + e)) for e in (3, 5)]
-    J += [(f"e{e}-10-5a", dict(damage=element(e, 0.9), noise=0.05, n=30, seed=10 + e)) for e in (2, 6)]
     for e in (1, 7):
         J += [(f"e{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=20, seed=20 + e)),
               (f"e{e}-10-5a", dict(damage=element(e, 0.9), noise=0.05, n=20, seed=10 + e))]  # fmt: skip
-    J += [("ie4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=30, seed=414, generator="independent")),
-          ("ih5b", dict(damage=(), noise=0.05, n=30, seed=402, generator="independent")),
-          ("h1a", dict(damage=(), noise=0.01, n=60, seed=2))]  # fmt: skip
-    J += [
-        (f"e{e}-20-1a", dict(damage=element(e, 0.8), noise=0.01, n=20, seed=30 + e)) for e in (3, 4, 5, 2, 6)
-    ]
     J += [("h5c", dict(damage=(), noise=0.05, n=100, seed=301))]
+    J += [("hy5a", dict(damage=(), noise=0.05, n=20, seed=501, season=True, months=(0, 12)))]
+    J += [("h1a", dict(damage=(), noise=0.01, n=60, seed=2))]
+    J += [
+        (f"e{e}-20-1a", dict(damage=element(e, 0.8), noise=0.01, n=20, seed=30 + e))
+        for e in range(1, N_EL + 1)
+    ]
+    J += [("es4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=10, seed=214, season=True,
+                             months=(12, 15)))]  # fmt: skip
+    J += [(f"es{e}-20-5a", dict(damage=element(e, 0.8), noise=0.05, n=20, seed=220 + e, season=True,
+                                months=(12, 13))) for e in (3, 5)]  # fmt: skip
+    J += [("h5d", dict(damage=(), noise=0.05, n=100, seed=601))]
+    J += [(f"e{e}-10-5a", dict(damage=element(e, 0.9), noise=0.05, n=30, seed=10 + e)) for e in (2, 6)]
+    J += [("ie4-10-5a", dict(damage=element(4, 0.9), noise=0.05, n=30, seed=414, generator="independent")),
+          ("ih5b", dict(damage=(), noise=0.05, n=30, seed=402, generator="independent"))]  # fmt: skip
     J += [(f"e{e}-10-5b", dict(damage=element(e, 0.9), noise=0.05, n=40, seed=110 + e)) for e in (3, 4, 5)]
     return J
 
@@ -169,20 +176,22 @@ def load(cache: Path, prefix: str):
     }
 
 
-def check(method, tb, B, tr, R, Tb=None, Tr=None):
-    """One check: baseline arrays B (dict of selected rows), recent R, times in days."""
+def check(method, tb, B, tr, R, Tb=None, Tr=None, proj=None):
+    """One check: baseline arrays B (dict of selected rows), recent R, times in days.
+
+    ``proj``: the stiffness projection of this baseline (made here when not given).
+    """
     nb, nr = np.full(tb.size, np.nan), np.full(tr.size, np.nan)
-    if method in ("old", "f1"):
-        base, rec = Estimates(tb, B["f1"], nb, Tb), Estimates(tr, R["f1"], nr, Tr)
-        eb = [Estimates(tb, B["Z"][:, 3 + j], nb, Tb) for j in range(N_EL)]
-        er = [Estimates(tr, R["Z"][:, 3 + j], nr, Tr) for j in range(N_EL)]
-        adjust = "bonferroni" if method == "old" else "exact"
-        return detect_change(base, rec, elements_baseline=eb, elements_recent=er, window_adjust=adjust)
-    proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb)
-    base = Estimates(tb, B["Z"] @ proj.stiffness, nb, Tb)
-    rec = Estimates(tr, R["Z"] @ proj.stiffness, nr, Tr)
     eb = [Estimates(tb, B["Z"][:, 3 + j], nb, Tb) for j in range(N_EL)]  # location: each log EI_j
     er = [Estimates(tr, R["Z"][:, 3 + j], nr, Tr) for j in range(N_EL)]
+    if method in ("old", "f1"):
+        base, rec = Estimates(tb, B["f1"], nb, Tb), Estimates(tr, R["f1"], nr, Tr)
+        adjust = "bonferroni" if method == "old" else "exact"
+        return detect_change(base, rec, elements_baseline=eb, elements_recent=er, window_adjust=adjust)
+    if proj is None:
+        proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb)
+    base = Estimates(tb, B["Z"] @ proj.stiffness, nb, Tb)
+    rec = Estimates(tr, R["Z"] @ proj.stiffness, nr, Tr)
     direction = "loss" if method == "index-loss" else "any"
     return detect_change(
         base,
@@ -198,82 +207,140 @@ def pick(P, idx):
     return {"f1": P["f1"][idx], "Z": P["Z"][idx], "C": P["C"][idx], "sigma": P["sigma"]}
 
 
-def monthly_times(rng, months, m0):
+def monthly_times(rng, months, m0, per_month=20):
     return np.concatenate(
-        [(m0 + m) * MONTH_DAYS + np.sort(rng.uniform(0, MONTH_DAYS, 20)) for m in range(months)]
+        [(m0 + m) * MONTH_DAYS + np.sort(rng.uniform(0, MONTH_DAYS, per_month)) for m in range(months)]
     )
 
 
-def run_lives(H, D, e, *, lives, months, nb, rng, methods=METHODS):
-    """Rates of one bridge state (D None: healthy lives, the false-alarm count).
+def both(r_f1, r_index):
+    """The default check (``vbisi monitor check``, ``--quantity auto``) from its two tests.
 
-    ``both`` (with ``f1`` and ``index``): an alarm when ``2 min(p_f1, p_index) < alpha``
-    (Bonferroni over the two statistics), located by the index's check.
+    As the page does it: the smaller p-value doubled, the deciding test's result (its window,
+    ratio and ``confounded``), the location from the index's check.
     """
-    derived = ("both",) if {"f1", "index"} <= set(methods) else ()
-    out = {
-        m: {"first": [], "alarms": 0, "checks": 0, "top1": 0, "top2": 0, "pair": 0}
-        for m in (*methods, *derived)
-    }
-    replace = False
+    p = min(1.0, 2.0 * min(r_f1.p_value, r_index.p_value))
+    r = r_f1 if r_f1.p_value <= r_index.p_value else r_index
+    return dataclasses.replace(r, p_value=p, changed=p < r.alpha, elements=r_index.elements)
+
+
+def checks_of(methods, tb, B, tr, R, ends, Tb=None, Tr=None):
+    """Every method's checks at the days ``ends`` (each sees the recent crossings before it)."""
+    need_proj = any(m.startswith("index") for m in methods)
+    proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb) if need_proj else None
+    done = {}
+    for m in methods:
+        if m == "both":
+            done[m] = [both(a, b) for a, b in zip(done["f1"], done["index"], strict=True)]
+            continue
+        res = []
+        for end in ends:
+            sel = tr < end
+            Rk = {q: (v[sel] if q != "sigma" else v) for q, v in R.items()}
+            Tk = None if Tr is None else Tr[sel]
+            res.append(check(m, tb, B, tr[sel], Rk, Tb, Tk, proj=proj))
+        done[m] = res
+    return done
+
+
+def with_both(methods):
+    return (*methods, "both") if {"f1", "index"} <= set(methods) and "both" not in methods else tuple(methods)
+
+
+def tally(out, done, e):
+    """Add one life's checks to the rates (``e``: the damaged element, 0 for a healthy life)."""
+    for m, res in done.items():
+        o = out.setdefault(m, {"first": [], "alarms": 0, "checks": 0, "top1": 0, "top2": 0, "pair": 0,
+                               "confounded": 0, "lives": 0})  # fmt: skip
+        o["alarms"] += sum(r.changed for r in res)
+        o["checks"] += len(res)
+        o["confounded"] += sum(r.confounded for r in res)
+        o["lives"] += 1
+        d = next((k + 1 for k, r in enumerate(res) if r.changed), None)
+        o["first"].append(d)
+        if e:
+            ranked = [x.element for x in res[(d or len(res)) - 1].elements]
+            o["top1"] += ranked[0] == e
+            o["top2"] += e in ranked[:2]
+            o["pair"] += ranked[0] in (e, N_EL + 1 - e)
+
+
+def run_lives(H, D, e, *, lives, months, nb, rng, methods=METHODS):
+    """Rates of one damaged state: a baseline of ``nb`` healthy crossings, ``months`` of D.
+
+    ``both`` (with ``f1`` and ``index``): the default check (:func:`both`).
+    """
+    methods = with_both(methods)
+    out = {}
+    replace = D["f1"].size < 20 * months
     for _ in range(lives):
         ib = rng.choice(H["f1"].size, nb, replace=False)
-        if D is None:
-            rest = np.setdiff1d(np.arange(H["f1"].size), ib)
-            replace = rest.size < 20 * months
-            ir, src = rng.choice(rest, 20 * months, replace=replace), H
-        else:
-            replace = D["f1"].size < 20 * months
-            ir, src = rng.choice(D["f1"].size, 20 * months, replace=replace), D
+        ir = rng.choice(D["f1"].size, 20 * months, replace=replace)
         tb, tr = monthly_times(rng, nb // 20, 0), monthly_times(rng, months, nb // 20)
-        B, R = pick(H, ib), pick(src, ir)
-        done = {}
-        for m in (*methods, *derived):
-            if m == "both":
-                res = [
-                    dataclasses.replace(b, changed=2 * min(a.p_value, b.p_value) < b.alpha)
-                    for a, b in zip(done["f1"], done["index"], strict=True)
-                ]
-            else:
-                res = []
-                for k in range(1, months + 1):
-                    sel = tr < (nb // 20 + k) * MONTH_DAYS
-                    Rk = {q: (v[sel] if q != "sigma" else v) for q, v in R.items()}
-                    res.append(check(m, tb, B, tr[sel], Rk))
-            done[m] = res
-            o = out[m]
-            o["alarms"] += sum(r.changed for r in res)
-            o["checks"] += len(res)
-            d = next((k + 1 for k, r in enumerate(res) if r.changed), None)
-            o["first"].append(d)
-            if D is not None:
-                ranked = [x.element for x in res[(d or months) - 1].elements]
-                o["top1"] += ranked[0] == e
-                o["top2"] += e in ranked[:2]
-                o["pair"] += ranked[0] in (e, N_EL + 1 - e)
+        ends = [(nb // 20 + k) * MONTH_DAYS for k in range(1, months + 1)]
+        tally(out, checks_of(methods, tb, pick(H, ib), tr, pick(D, ir), ends), e)
     return out, replace
 
 
-def seasonal_lives(HS, DS, e, *, lives, months, rng, use_temperature):
-    """Lives on the seasonal pools: each crossing keeps its own day and recorded temperature."""
-    out = {m: {"first": [], "top2": 0} for m in METHODS}
+def healthy_lives(H, *, lives, nb, rng, months=12, methods=METHODS):
+    """False alarms over ``months`` healthy monitored months, a check at the end of each.
+
+    Each life: a baseline of ``nb`` crossings drawn from the healthy pool without replacement
+    (``nb // 20`` months at 20 a month), then ``min(20 months, rest)`` of the other crossings,
+    also without replacement, at uniformly random days of the monitored months (fewer than 20 a
+    month when the pool holds fewer). Lives share the pool's crossings.
+    """
+    methods = with_both(methods)
+    out = {}
+    n_mon = min(20 * months, H["f1"].size - nb)
+    for _ in range(lives):
+        perm = rng.permutation(H["f1"].size)
+        ib, ir = perm[:nb], perm[nb : nb + n_mon]
+        tb = monthly_times(rng, nb // 20, 0)
+        t0 = (nb // 20) * MONTH_DAYS
+        tr = np.sort(t0 + rng.uniform(0, months * MONTH_DAYS, n_mon))
+        ends = [t0 + k * MONTH_DAYS for k in range(1, months + 1)]
+        tally(out, checks_of(methods, tb, pick(H, ib), tr, pick(H, ir), ends), 0)
+    return out, n_mon
+
+
+def seasonal_lives(HS, DS, e, *, lives, months, rng, use_temperature, methods=METHODS):
+    """Lives on the seasonal pools: each crossing keeps its own day and recorded temperature.
+
+    The baseline: the healthy year's pool resampled with replacement (a bootstrap: a baseline of
+    the pool's size with its sampling spread); the monitored months: the damaged pool's
+    crossings, resampled with replacement, checked at the end of each month after the year.
+    """
+    methods = with_both(methods)
+    out = {}
     nb = HS["f1"].size
     for _ in range(lives):
-        ib = rng.permutation(nb)  # the whole year (the pool is one baseline): resampled order only
+        ib = rng.choice(nb, nb, replace=True)
         ir = rng.choice(DS["f1"].size, DS["f1"].size, replace=True)
-        B, R = pick(HS, ib), pick(DS, ir)
         tb, tr = HS["day"][ib], DS["day"][ir]
         Tb, Tr = (HS["T"][ib], DS["T"][ir]) if use_temperature else (None, None)
-        for m in METHODS:
-            res = []
-            for k in range(1, months + 1):
-                sel = tr < (12 + k) * MONTH_DAYS
-                Rk = {q: (v[sel] if q != "sigma" else v) for q, v in R.items()}
-                res.append(check(m, tb, B, tr[sel], Rk, Tb, None if Tr is None else Tr[sel]))
-            d = next((k + 1 for k, r in enumerate(res) if r.changed), None)
-            out[m]["first"].append(d)
-            out[m]["confounded"] = out[m].get("confounded", 0) + res[-1].confounded
-            out[m]["top2"] += e in [x.element for x in res[(d or months) - 1].elements][:2]
+        ends = [(12 + k) * MONTH_DAYS for k in range(1, months + 1)]
+        tally(out, checks_of(methods, tb, pick(HS, ib), tr, pick(DS, ir), ends, Tb, Tr), e)
+    return out
+
+
+def seasonal_healthy_lives(HS, *, lives, rng, use_temperature, n_held=60, methods=METHODS):
+    """False alarms with the season: the healthy year split at random, ``n_held`` crossings held out.
+
+    The held-out crossings keep their day of the year and temperature and are moved one year
+    on (the season is periodic), checked at the end of each month of the second year; the
+    baseline is the rest of the year.
+    """
+    methods = with_both(methods)
+    out = {}
+    n = HS["f1"].size
+    for _ in range(lives):
+        perm = rng.permutation(n)
+        ib, ir = np.sort(perm[n_held:]), np.sort(perm[:n_held])
+        tb, tr = HS["day"][ib], HS["day"][ir] + 12 * MONTH_DAYS
+        Tb, Tr = (HS["T"][ib], HS["T"][ir]) if use_temperature else (None, None)
+        ends = [(12 + k) * MONTH_DAYS for k in range(1, 13)]
+        tally(out, checks_of(methods, tb, pick(HS, ib), tr, pick(HS, ir), ends, Tb, Tr), 0)
     return out
 
 
@@ -306,15 +373,33 @@ def within(first, k):
     return float(np.mean([d is not None and d <= k for d in first]))
 
 
+def rate_row(label, o, months=3):
+    cells = [within(o["first"], k) for k in range(1, months + 1)]
+    cells += [o[x] / o["lives"] for x in ("top1", "top2", "pair")]
+    return f"| {label} | " + " | ".join(f"{v:.2f}" for v in cells) + " |"
+
+
+def alarm_cells(out):
+    return ", ".join(
+        f"{m} {o['alarms']}/{o['checks']} = {o['alarms'] / o['checks']:.4f}"
+        + (f" (confounded said in {o['confounded'] / o['checks']:.2f} of checks)" if o["confounded"] else "")
+        for m, o in out.items()
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", type=Path, default=Path("benchmarks/.monitor_cache"))
     ap.add_argument("--lives", type=int, default=100, help="lives per bridge state")
     ap.add_argument("--only", help="identify only these pools (comma-separated keys)")
     ap.add_argument("--no-identify", action="store_true", help="use the cached pools only")
-    ap.add_argument("--sections", default="main,independent,season", help="which tables")
+    ap.add_argument("--sections", default="main,healthy,location,independent,season", help="which tables")
+    ap.add_argument("--methods", default=",".join(METHODS), help="methods compared (both: with f1 and index)")
+    ap.add_argument("--states", help="only these damaged states of the main table (e.g. e3-20,e5-20)")
     args = ap.parse_args()
     sections = set(args.sections.split(","))
+    methods = tuple(args.methods.split(","))
+    states = None if args.states is None else set(args.states.split(","))
     if not args.no_identify:
         build_pools(args.cache, None if args.only is None else set(args.only.split(",")))
     rng = np.random.default_rng(0)
@@ -322,17 +407,25 @@ def main() -> None:
     H = load(args.cache, "h5")
     nb = min(240, (H["f1"].size - 60) // 20 * 20)
     print(f"healthy pool (5 % noise): {H['f1'].size} crossings; baseline {nb} crossings ({nb // 20} months); "
-          f"per-crossing sd of log f1 {H['f1'].std(ddof=1):.4f}; lives per state {L}")  # fmt: skip
-    nc_table(args.cache, H)
+          f"per-crossing sd of log f1 {H['f1'].std(ddof=1):.4f}; lives per state {L}; "
+          f"methods {','.join(methods)}")  # fmt: skip
+    t0 = time.process_time()
+    if "nc" in sections or "main" in sections:
+        nc_table(args.cache, H)
     if "main" in sections:
-        main_tables(args.cache, H, L, nb, rng)
+        main_tables(args.cache, H, L, nb, rng, methods, states)
+    if "healthy" in sections:
+        healthy_tables(H, L, rng, methods)
+    if "location" in sections:
+        location_tables(args.cache, L, rng, methods)
     if "independent" in sections:
         independent_tables(args.cache, L, rng)
     if "season" in sections:
-        season_tables(args.cache, L, rng)
+        season_tables(args.cache, L, rng, methods)
+    print(f"\nlives rebuilt in {time.process_time() - t0:.0f} CPU s")
 
 
-def main_tables(cache, H, L, nb, rng):
+def main_tables(cache, H, L, nb, rng, methods=METHODS, states=None):
     print(
         "\n| element | loss | pool | method | detected <= 1 month | <= 2 | <= 3 "
         "| top-1 | top-2 | top-1 in pair |"
@@ -340,25 +433,49 @@ def main_tables(cache, H, L, nb, rng):
     print("|---|---|---|---|---|---|---|---|---|---|")
     for e in range(1, N_EL + 1):
         for loss in (10, 20):
+            if states is not None and f"e{e}-{loss}" not in states:
+                continue
             D = load(cache, f"e{e}-{loss}-5")
             if D is None:
                 continue
-            out, repl = run_lives(H, D, e, lives=L, months=3, nb=nb, rng=rng)
-            for m in out:
-                o = out[m]
-                cells = [within(o["first"], k) for k in (1, 2, 3)] + [
-                    o[x] / L for x in ("top1", "top2", "pair")
-                ]
-                pool = f"{D['f1'].size}{' (r)' if repl else ''}"
-                print(
-                    f"| {e} | {loss} % | {pool} | {m} | " + " | ".join(f"{v:.2f}" for v in cells) + " |",
-                    flush=True,
-                )
-    out, repl = run_lives(H, None, 0, lives=L, months=3, nb=nb, rng=rng)
-    print("\nfalse alarms (healthy monitored months, monthly checks): "
-          + ", ".join(f"{m} {out[m]['alarms']}/{out[m]['checks']} = {out[m]['alarms'] / out[m]['checks']:.4f}"
-                      for m in out)
-          + (" (monitored crossings drawn with replacement)" if repl else ""))  # fmt: skip
+            out, repl = run_lives(H, D, e, lives=L, months=3, nb=nb, rng=rng, methods=methods)
+            pool = f"{D['f1'].size}{' (r)' if repl else ''}"
+            for m, o in out.items():
+                print(rate_row(f"{e} | {loss} % | {pool} | {m}", o), flush=True)
+
+
+def healthy_tables(H, L, rng, methods=METHODS):
+    """False alarms over 12 healthy months, for baselines of 7 and 12 months where the pool allows."""
+    for nb in (140, 240):
+        if H["f1"].size - nb < 60:
+            continue
+        out, n_mon = healthy_lives(H, lives=L, nb=nb, rng=rng, months=12, methods=methods)
+        print(f"\nfalse alarms, baseline {nb}, 12 healthy monitored months ({n_mon} crossings, "
+              f"{n_mon / 12:.1f} a month), {L} lives: " + alarm_cells(out), flush=True)  # fmt: skip
+
+
+def location_tables(cache, L, rng, methods=METHODS):
+    """1 % noise: the damaged element's rank at the first alarm (or the last check), one month.
+
+    Baseline: 40 of the healthy 1 % pool (without replacement, differing between lives); the
+    month: the damaged pool's crossings resampled with replacement.
+    """
+    H1 = load(cache, "h1")
+    if H1 is None:
+        return
+    nb = 40
+    print(f"\n## 1 % noise: healthy pool {H1['f1'].size} (sd of log f1 {H1['f1'].std(ddof=1):.4f}), "
+          f"baseline {nb}, one month of 20, {L} lives")  # fmt: skip
+    print("\n| element | loss | pool | method | detected <= 1 month | top-1 | top-2 | top-1 in pair |")
+    print("|---|---|---|---|---|---|---|---|")
+    for e in range(1, N_EL + 1):
+        for loss in (10, 20):
+            D = load(cache, f"e{e}-{loss}-1")
+            if D is None:
+                continue
+            out, _ = run_lives(H1, D, e, lives=L, months=1, nb=nb, rng=rng, methods=methods)
+            for m, o in out.items():
+                print(rate_row(f"{e} | {loss} % | {D['f1'].size} (r) | {m}", o, months=1), flush=True)
 
 
 def independent_tables(cache, L, rng):
@@ -385,26 +502,34 @@ def independent_tables(cache, L, rng):
           + (" (with replacement)" if repl else ""))  # fmt: skip
 
 
-def season_tables(cache, L, rng):
-    HS = load(cache, "hs5")
-    if HS is not None:
-        print(
-            f"\n## season simulated (EI(T), +-3 % in f1): baseline = the healthy year "
-            f"({HS['f1'].size} crossings)"
-        )
-        for key in ("es4-20-5", "es4-10-5"):
-            DS = load(cache, key)
-            if DS is None:
-                continue
-            for use_t in (True, False):
-                months = 1 if key == "es4-20-5" else 3
-                out = seasonal_lives(HS, DS, 4, lives=L, months=months, rng=rng, use_temperature=use_t)
-                for m in METHODS:
-                    o = out[m]
-                    w1, w3 = within(o["first"], 1), within(o["first"], 3)
-                    print(f"{key} temperature {'given' if use_t else 'absent'} {m}: <=1 {w1:.2f} "
-                          f"<=3 {w3:.2f} top-2 {o['top2'] / L:.2f} "
-                          f"confounded {o['confounded'] / L:.2f}")  # fmt: skip
+def season_tables(cache, L, rng, methods=METHODS):
+    """The season simulated in the crossings: a healthy year (``hy5``: 20 a month) as the baseline."""
+    HS = load(cache, "hy5")
+    if HS is None:
+        return
+    print(f"\n## season simulated (EI(T), +-3 % in f1): baseline = the healthy year "
+          f"({HS['f1'].size} crossings, bootstrap-resampled per life)")  # fmt: skip
+    for use_t in (True, False):
+        tag = "given" if use_t else "absent"
+        out = seasonal_healthy_lives(HS, lives=L, rng=rng, use_temperature=use_t, methods=methods)
+        print(f"\nfalse alarms, temperature {tag} (baseline {HS['f1'].size - 60}, 60 held out over "
+              f"the next year, 12 monthly checks, {L} lives): " + alarm_cells(out), flush=True)  # fmt: skip
+    print("\n| state | temperature | method | detected <= 1 month | <= 2 | <= 3 | top-1 | top-2 "
+          "| top-1 in pair | confounded (share of checks) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for key, e, months in (("es4-20-5", 4, 1), ("es3-20-5", 3, 1), ("es5-20-5", 5, 1), ("es4-10-5", 4, 3)):
+        DS = load(cache, key)
+        if DS is None:
+            continue
+        for use_t in (True, False):
+            out = seasonal_lives(HS, DS, e, lives=L, months=months, rng=rng, use_temperature=use_t,
+                                 methods=methods)  # fmt: skip
+            for m, o in out.items():
+                cells = [f"{within(o['first'], k):.2f}" if k <= months else "-" for k in (1, 2, 3)]
+                cells += [f"{o[x] / o['lives']:.2f}" for x in ("top1", "top2", "pair")]
+                cells.append(f"{o['confounded'] / o['checks']:.2f}")
+                label = f"{key} ({DS['f1'].size}) | {'given' if use_t else 'absent'} | {m}"
+                print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

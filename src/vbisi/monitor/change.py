@@ -192,14 +192,18 @@ def fit_baseline(est: Estimates, *, use_temperature: bool | None = None) -> Base
     # v_i = kappa s_i^2 + tau^2 = c (rho s_i^2 / m + 1 - rho): the share rho of the stated
     # variances by maximum likelihood on a grid, the scale c in closed form (df-corrected)
     m2 = float(np.mean(s**2))
+    # every share on the grid at once: U[g, i] = rho_g s_i^2 / m2 + 1 - rho_g, WLS per row
+    U = RHO_GRID[:, None] * (s**2 / m2)[None, :] + (1.0 - RHO_GRID)[:, None]
+    W = 1.0 / U
+    A = np.einsum("gi,ij,ik->gjk", W, X, X)
+    b = np.linalg.solve(A, np.einsum("gi,ij,i->gj", W, X, est.y)[..., None])[..., 0]
+    q = np.sum(W * (est.y[None, :] - b @ X.T) ** 2, axis=1)
+    cs = np.maximum(q / df, 1e-300)
+    nlls = n * np.log(cs) + np.sum(np.log(U), axis=1)
     best = None
-    for rho in RHO_GRID:
-        u = rho * s**2 / m2 + (1.0 - rho)
-        _, _, q = _wls(X, est.y, u)
-        c = max(q / df, 1e-300)
-        nll = n * np.log(c) + float(np.sum(np.log(u)))
+    for nll, rho, c in zip(nlls, RHO_GRID, cs, strict=True):
         if best is None or nll < best[0] - 1e-9:
-            best = (nll, rho, c)
+            best = (float(nll), float(rho), float(c))
     _, rho, c = best
     kappa, tau2 = c * rho / m2, c * (1.0 - rho)
     beta, cov, _ = _wls(X, est.y, kappa * s**2 + tau2)
@@ -246,8 +250,11 @@ def window_correlation(model: BaselineModel, recent: Estimates, masks: list[np.n
     return cov / np.outer(sd, sd)
 
 
-def _windows_p(model, recent, masks, z, k, direction, adjust) -> float:
-    """The p-value of the most extreme window statistic ``z[k]``, adjusted over the windows."""
+def _windows_p(model, recent, masks, z, k, direction, adjust, abseps=1e-5) -> float:
+    """The p-value of the most extreme window statistic ``z[k]``, adjusted over the windows.
+
+    ``abseps``: the absolute error allowed in the exact (Genz) probability.
+    """
     n = len(masks)
     zk = float(z[k])
     single = (
@@ -259,7 +266,7 @@ def _windows_p(model, recent, masks, z, k, direction, adjust) -> float:
     if adjust == "bonferroni" or n == 1:
         return bonf
     corr = window_correlation(model, recent, masks)
-    mvn = stats.multivariate_normal(np.zeros(n), corr, allow_singular=True, seed=0)
+    mvn = stats.multivariate_normal(np.zeros(n), corr, allow_singular=True, seed=0, abseps=abseps)
     c = abs(zk)
     if direction == "any":
         inside = mvn.cdf(np.full(n, c), lower_limit=np.full(n, -c))
@@ -449,7 +456,10 @@ def detect_change(
     else:
         k = int(np.argmin(z) if direction == "loss" else np.argmax(z))
     delta, se, _ = tests[k]
-    p_adj = _windows_p(model, recent, masks, z, k, direction, window_adjust)
+    # the exact p-value to within alpha / 100 (at most scipy's default 1e-5 error below alpha = 1e-3):
+    # a 1 % error at the threshold, and several times faster than 1e-5 at alpha = 1 %
+    abseps = float(np.clip(alpha / 100.0, 1e-5, 1e-4))
+    p_adj = _windows_p(model, recent, masks, z, k, direction, window_adjust, abseps)
     seasonal_p = seasonal_test(model, baseline)
     confounded = (not model.uses_temperature) and bool(np.isfinite(seasonal_p) and seasonal_p < 0.01)
     elements: list[ElementChange] = []
