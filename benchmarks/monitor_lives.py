@@ -349,12 +349,19 @@ def nc_table(cache: Path, H) -> None:
 
     NC1 = (mean shift)^2 / per-crossing variance, of log f1 and of the stiffness index (the
     projection fitted on the healthy pool), less its small-sample bias (1/n_d + 1/n_h); a
-    test over n crossings sees sqrt(n NC1) standard errors.
+    test over n crossings sees sqrt(n NC1) standard errors. ``best linear``: the same for the
+    best linear combination of all k = 10 bridge estimates for this pool's own shift d (the
+    Mahalanobis distance d' S^-1 d, less k (1/n_d + 1/n_h)): no linear statistic of these
+    estimates does better, whatever its signature.
     """
     proj = stiffness_projection(H["Z"], H["C"], H["sigma"], BLOCK)
     yh = H["Z"] @ proj.stiffness
-    print("\n| element | loss | pool | shift of log f1 (%) | NC1 f1 | shift of the index (%) | NC1 index |")
-    print("|---|---|---|---|---|---|---|")
+    S = np.cov(H["Z"].T)
+    print(
+        "\n| element | loss | pool | shift of log f1 (%) | NC1 f1 | shift of the index (%) | NC1 index "
+        "| NC1 best linear |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for e in range(1, N_EL + 1):
         for loss in (10, 20):
             D = load(cache, f"e{e}-{loss}-5")
@@ -363,9 +370,11 @@ def nc_table(cache: Path, H) -> None:
             bias = 1 / D["f1"].size + 1 / H["f1"].size
             d1 = D["f1"].mean() - H["f1"].mean()
             di = (D["Z"] @ proj.stiffness).mean() - yh.mean()
+            dz = D["Z"].mean(axis=0) - H["Z"].mean(axis=0)
             nc1 = d1**2 / H["f1"].var(ddof=1) - bias
             nci = di**2 / (yh.var(ddof=1) * proj.variance_factor) - bias
-            cells = f"{100 * d1:+.2f} | {nc1:.3f} | {100 * di:+.2f} | {nci:.3f}"
+            ncb = float(dz @ np.linalg.solve(S, dz)) - dz.size * bias
+            cells = f"{100 * d1:+.2f} | {nc1:.3f} | {100 * di:+.2f} | {nci:.3f} | {ncb:.3f}"
             print(f"| {e} | {loss} % | {D['f1'].size} | {cells} |")
 
 
@@ -393,8 +402,11 @@ def main() -> None:
     ap.add_argument("--lives", type=int, default=100, help="lives per bridge state")
     ap.add_argument("--only", help="identify only these pools (comma-separated keys)")
     ap.add_argument("--no-identify", action="store_true", help="use the cached pools only")
-    ap.add_argument("--sections", default="main,healthy,location,independent,season", help="which tables")
+    ap.add_argument(
+        "--sections", default="main,healthy,location,independent,season,season-fa", help="which tables"
+    )
     ap.add_argument("--methods", default=",".join(METHODS), help="methods compared (both: with f1 and index)")
+    ap.add_argument("--baseline", type=int, default=140, help="healthy baseline crossings (20 a month)")
     ap.add_argument("--states", help="only these damaged states of the main table (e.g. e3-20,e5-20)")
     args = ap.parse_args()
     sections = set(args.sections.split(","))
@@ -405,7 +417,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     L = args.lives
     H = load(args.cache, "h5")
-    nb = min(240, (H["f1"].size - 60) // 20 * 20)
+    nb = min(args.baseline, (H["f1"].size - 60) // 20 * 20)
     print(f"healthy pool (5 % noise): {H['f1'].size} crossings; baseline {nb} crossings ({nb // 20} months); "
           f"per-crossing sd of log f1 {H['f1'].std(ddof=1):.4f}; lives per state {L}; "
           f"methods {','.join(methods)}")  # fmt: skip
@@ -420,8 +432,8 @@ def main() -> None:
         location_tables(args.cache, L, rng, methods)
     if "independent" in sections:
         independent_tables(args.cache, L, rng)
-    if "season" in sections:
-        season_tables(args.cache, L, rng, methods)
+    if "season" in sections or "season-fa" in sections:
+        season_tables(args.cache, L, rng, methods, states, false_alarms="season-fa" in sections)
     print(f"\nlives rebuilt in {time.process_time() - t0:.0f} CPU s")
 
 
@@ -502,14 +514,14 @@ def independent_tables(cache, L, rng):
           + (" (with replacement)" if repl else ""))  # fmt: skip
 
 
-def season_tables(cache, L, rng, methods=METHODS):
+def season_tables(cache, L, rng, methods=METHODS, states=None, false_alarms=True):
     """The season simulated in the crossings: a healthy year (``hy5``: 20 a month) as the baseline."""
     HS = load(cache, "hy5")
     if HS is None:
         return
-    print(f"\n## season simulated (EI(T), +-3 % in f1): baseline = the healthy year "
-          f"({HS['f1'].size} crossings, bootstrap-resampled per life)")  # fmt: skip
-    for use_t in (True, False):
+    print(f"\n## season simulated (EI(T), +-3 % in f1): the healthy year's pool "
+          f"({HS['f1'].size} crossings)")  # fmt: skip
+    for use_t in (True, False) if false_alarms else ():
         tag = "given" if use_t else "absent"
         out = seasonal_healthy_lives(HS, lives=L, rng=rng, use_temperature=use_t, methods=methods)
         print(f"\nfalse alarms, temperature {tag} (baseline {HS['f1'].size - 60}, 60 held out over "
@@ -519,7 +531,7 @@ def season_tables(cache, L, rng, methods=METHODS):
     print("|---|---|---|---|---|---|---|---|---|---|")
     for key, e, months in (("es4-20-5", 4, 1), ("es3-20-5", 3, 1), ("es5-20-5", 5, 1), ("es4-10-5", 4, 3)):
         DS = load(cache, key)
-        if DS is None:
+        if DS is None or (states is not None and key[:-2] not in states):
             continue
         for use_t in (True, False):
             out = seasonal_lives(HS, DS, e, lives=L, months=months, rng=rng, use_temperature=use_t,
