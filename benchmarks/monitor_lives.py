@@ -192,6 +192,9 @@ def check(method, tb, B, tr, R, Tb=None, Tr=None, proj=None):
         proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb)
     base = Estimates(tb, B["Z"] @ proj.stiffness, nb, Tb)
     rec = Estimates(tr, R["Z"] @ proj.stiffness, nr, Tr)
+    if method == "index-cj":  # location by each element's GLS combination c_j instead of log EI_j
+        eb = [Estimates(tb, B["Z"] @ c, nb, Tb) for c in proj.elements]
+        er = [Estimates(tr, R["Z"] @ c, nr, Tr) for c in proj.elements]
     direction = "loss" if method == "index-loss" else "any"
     return detect_change(
         base,
@@ -230,8 +233,9 @@ def checks_of(methods, tb, B, tr, R, ends, Tb=None, Tr=None):
     proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb) if need_proj else None
     done = {}
     for m in methods:
-        if m == "both":
-            done[m] = [both(a, b) for a, b in zip(done["f1"], done["index"], strict=True)]
+        if m in ("both", "both-cj"):
+            idx = done["index" if m == "both" else "index-cj"]
+            done[m] = [both(a, b) for a, b in zip(done["f1"], idx, strict=True)]
             continue
         res = []
         for end in ends:
@@ -244,7 +248,12 @@ def checks_of(methods, tb, B, tr, R, ends, Tb=None, Tr=None):
 
 
 def with_both(methods):
-    return (*methods, "both") if {"f1", "index"} <= set(methods) and "both" not in methods else tuple(methods)
+    """``methods`` with the default check made from them (``both``; ``both-cj`` from ``index-cj``)."""
+    out = list(methods)
+    for derived, need in (("both", "index"), ("both-cj", "index-cj")):
+        if {"f1", need} <= set(out) and derived not in out:
+            out.append(derived)
+    return tuple(out)
 
 
 def tally(out, done, e):

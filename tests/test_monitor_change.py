@@ -158,3 +158,56 @@ def test_the_numerics_import_no_plotting_database_or_cli():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def _bivariate_max_abs_sf(c, rho):
+    """P(max(|Z1|, |Z2|) >= c) for a standard bivariate normal with correlation rho (1-D quadrature)."""
+    from scipy import integrate
+
+    s = np.sqrt(1.0 - rho**2)
+
+    def inside(x):
+        return stats.norm.pdf(x) * (stats.norm.cdf((c - rho * x) / s) - stats.norm.cdf((-c - rho * x) / s))
+
+    return 1.0 - integrate.quad(inside, -c, c, epsabs=1e-12, epsrel=1e-10)[0]
+
+
+def test_the_exact_window_p_value_against_a_bivariate_quadrature():
+    # two windows (the last 30 days inside the whole 90): the adjusted p-value is
+    # P(max |Z| >= max |z|) under their joint normal law; against a quadrature of that law it
+    # must be within the stated error alpha / 100
+    from vbisi.monitor.change import window_correlation
+
+    rng = np.random.default_rng(11)
+    alpha = 0.01
+    for shift in (-0.004, -0.006, -0.008, -0.011):
+        base = _series(rng, 240, 0, 365)
+        rec = _series(rng, 60, 366, 90, shift=shift)
+        r = detect_change(base, rec, alpha=alpha, windows_days=(30.0,))
+        assert len(r.windows) == 2
+        z = np.array([d / s for _, d, s, _ in r.windows])
+        t_end = rec.t.max()
+        masks = [rec.t > t_end - 30.0, np.ones(rec.t.size, bool)]
+        rho = window_correlation(r.baseline, rec, masks)[0, 1]
+        ref = _bivariate_max_abs_sf(float(np.max(np.abs(z))), rho)
+        assert abs(r.p_value - ref) <= alpha / 100
+
+
+def test_a_yearly_swing_in_a_year_of_crossings_is_called_confounded():
+    # the benchmark's seasonal year as synthetic truth: a +-2.5 % sinusoid in log f1 under a
+    # 2.75 % per-crossing scatter. 240 crossings (20 a month) show it; without a swing the
+    # F test's false "confounded" rate is at most its 1 % level
+    from vbisi.monitor.change import seasonal_test
+
+    rng = np.random.default_rng(12)
+
+    def year(n, amp):
+        t = np.sort(rng.uniform(0, 365.25, n))
+        y = LOG3 + amp * np.cos(2 * np.pi * t / 365.25) + rng.normal(0, 0.0275, n)
+        return Estimates(t, y, np.full(n, np.nan))
+
+    said = sum(seasonal_test(fit_baseline(e), e) < 0.01 for e in (year(240, 0.025) for _ in range(100)))
+    assert said >= 99
+    n_null = 1000
+    false = sum(seasonal_test(fit_baseline(e), e) < 0.01 for e in (year(240, 0.0) for _ in range(n_null)))
+    assert false <= stats.binom.ppf(0.999, n_null, 0.01)
