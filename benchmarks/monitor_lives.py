@@ -47,6 +47,8 @@ from vbisi.monitor.life import MONTH_DAYS, LifeSpec, identification_text, plan_l
 N_EL = 7
 BLOCK = ("rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(N_EL)))
 METHODS = ("old", "f1", "index", "index-loss")
+DERIVED = {"both": ("f1", "index"), "both-cj": ("f1", "index-cj"), "both-loss": ("f1-loss", "index-loss")}
+"""Checks made from two others (:func:`both`): the default, its location by c_j, and ``--direction loss``."""
 
 
 def base_scenario():
@@ -184,10 +186,13 @@ def check(method, tb, B, tr, R, Tb=None, Tr=None, proj=None):
     nb, nr = np.full(tb.size, np.nan), np.full(tr.size, np.nan)
     eb = [Estimates(tb, B["Z"][:, 3 + j], nb, Tb) for j in range(N_EL)]  # location: each log EI_j
     er = [Estimates(tr, R["Z"][:, 3 + j], nr, Tr) for j in range(N_EL)]
-    if method in ("old", "f1"):
+    if method in ("old", "f1", "f1-loss"):
         base, rec = Estimates(tb, B["f1"], nb, Tb), Estimates(tr, R["f1"], nr, Tr)
         adjust = "bonferroni" if method == "old" else "exact"
-        return detect_change(base, rec, elements_baseline=eb, elements_recent=er, window_adjust=adjust)
+        direction = "loss" if method == "f1-loss" else "any"
+        return detect_change(
+            base, rec, elements_baseline=eb, elements_recent=er, window_adjust=adjust, direction=direction
+        )
     if proj is None:
         proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb)
     base = Estimates(tb, B["Z"] @ proj.stiffness, nb, Tb)
@@ -233,9 +238,9 @@ def checks_of(methods, tb, B, tr, R, ends, Tb=None, Tr=None):
     proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb) if need_proj else None
     done = {}
     for m in methods:
-        if m in ("both", "both-cj"):
-            idx = done["index" if m == "both" else "index-cj"]
-            done[m] = [both(a, b) for a, b in zip(done["f1"], idx, strict=True)]
+        if m in DERIVED:
+            f1, idx = DERIVED[m]
+            done[m] = [both(a, b) for a, b in zip(done[f1], done[idx], strict=True)]
             continue
         res = []
         for end in ends:
@@ -248,10 +253,10 @@ def checks_of(methods, tb, B, tr, R, ends, Tb=None, Tr=None):
 
 
 def with_both(methods):
-    """``methods`` with the default check made from them (``both``; ``both-cj`` from ``index-cj``)."""
+    """``methods`` with the checks :data:`DERIVED` from them."""
     out = list(methods)
-    for derived, need in (("both", "index"), ("both-cj", "index-cj")):
-        if {"f1", need} <= set(out) and derived not in out:
+    for derived, need in DERIVED.items():
+        if set(need) <= set(out) and derived not in out:
             out.append(derived)
     return tuple(out)
 
