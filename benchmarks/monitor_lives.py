@@ -25,7 +25,14 @@ the end of every monitored month, three methods:
 - ``index``: the stiffness index (:func:`vbisi.monitor.change.stiffness_projection`: the
   GLS combination of the 10 bridge estimates), exact windows, location by each element's
   log EI (what ``vbisi monitor check`` now does);
-- ``index-loss``: the same, one-sided (``--direction loss``: only a stiffness loss counts).
+- ``index-loss``: the same, one-sided (``--direction loss``: only a stiffness loss counts);
+- ``f1-loss``: ``f1`` one-sided; ``index-cj``: ``index`` located by the element combinations c_j;
+- derived (:data:`DERIVED`): ``both`` (the default check: f1 and the index, the smaller p doubled),
+  ``both-cj`` and ``both-loss`` (the default check with ``--direction loss``).
+
+Healthy lives (``--sections healthy``) give the false alarms over 12 monitored months; the
+location section works at 1 % noise; the seasonal sections use the healthy seasonal year
+(``hy5``) as the baseline and, for the false alarms, a split of it.
 """
 
 from __future__ import annotations
