@@ -224,3 +224,37 @@ def test_one_sided_checks_count_only_their_direction():
     two, loss, gain = (detect_change(base, rec, direction=d) for d in ("any", "loss", "gain"))
     assert loss.p_value == pytest.approx(two.p_value / 2, rel=0.05)  # one window: half the two-sided p
     assert gain.p_value > 0.9 and not gain.changed
+
+
+def test_the_default_check_is_confounded_when_either_tests_baseline_shows_the_season(tmp_path, capsys):
+    # A yearly swing of the mass per length alone (f1 swings by +-4 %), no temperature, then a
+    # 10 % loss of element 4. The stiffness index, fitted to the baseline's scatter, does not see
+    # the swing and decides; f1's baseline shows the season. The default check must still say
+    # that the season confounds it (before, it took the deciding test's word alone).
+    import datetime as dt
+    import json
+
+    from vbisi.cli import main
+
+    rng = np.random.default_rng(11)
+    model = _model(rng)
+    Zb, Cb = _crossings(rng, model, 160)
+    Zd, Cd = _crossings(rng, model, 20, shift_ei=np.log(0.9), element=4)
+    t0 = dt.datetime(2024, 1, 1)
+    for i, (z, c) in enumerate(zip(np.vstack([Zb, Zd]), np.concatenate([Cb, Cd]), strict=True)):
+        day = i * 365 / 160 if i < 160 else 366 + (i - 160)
+        z = z.copy()
+        z[0] += 0.08 * np.sin(2 * np.pi * day / 365.25)
+        when = (t0 + dt.timedelta(days=day)).isoformat() + "Z"
+        _write(tmp_path / "r" / f"c{i:03d}", z, c, when, seed=i)
+    store = str(tmp_path / "s.sqlite")
+    assert main(["monitor", "add", store, str(tmp_path / "r"), "--quiet"]) == 0
+    argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"]
+    docs = {}
+    for q in ("f1_hz", "stiffness_index", "auto"):
+        assert main([*argv, "--quantity", q]) == 0
+        docs[q] = json.loads(capsys.readouterr().out)
+    assert docs["f1_hz"]["confounded"] and not docs["stiffness_index"]["confounded"]
+    auto = docs["auto"]
+    assert auto["tested"]["stiffness_index"] < auto["tested"]["f1_hz"]  # the index decides
+    assert auto["changed"] and auto["confounded"]

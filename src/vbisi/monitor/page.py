@@ -175,7 +175,14 @@ def check_bridge(
                 r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
                 tested = {"f1_hz": r_f.p_value, STIFFNESS: r_i.p_value}
                 # location from the index's check (its sign says loss or gain for every element)
-                r = dataclasses.replace(r, p_value=p, changed=p < alpha, elements=r_i.elements)
+                # the season confounds the check when either test's baseline shows it
+                r = dataclasses.replace(
+                    r,
+                    p_value=p,
+                    changed=p < alpha,
+                    elements=r_i.elements,
+                    confounded=r_f.confounded or r_i.confounded,
+                )
                 return r, {**info, "tested": tested}
         if quantity == STIFFNESS:
             raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
