@@ -23,6 +23,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"must be >= 1, got {args.workers}", field="--workers")
+    if args.bridge is not None and args.store is None:
+        raise InputError("names the bridge in a monitoring store: give --store STORE too", field="--bridge")
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
@@ -30,6 +32,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         total = len(args.runs) + int(args.joint)
         bar = tqdm(total=total, desc="batch", unit="run", leave=False, file=sys.stderr)
 
+    if args.store is not None:
+        _check_store_metadata(args.runs, args.bridge)
     store_cb = None
     if args.store is not None:  # vbisi monitor: each result goes into the store as it lands
         from vbisi.cli_monitor import store_callback
@@ -58,7 +62,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
             bar.close()
     if getattr(args, "json", False):  # one JSON document on stdout: summary.json
         sys.stdout.write((summary.out_dir / "summary.json").read_text("utf-8"))
-    if not args.quiet:
+    if not args.quiet:  # the summary: stdout, or stderr when stdout carries --json
+        out = sys.stderr if getattr(args, "json", False) else sys.stdout
         n = len(summary.runs)
         parts = [f"{summary.count(s)} {s.replace('_', ' ')}" for s in ("ok", "not_converged")]
         parts.append(f"{summary.count('failed')} failed")
@@ -67,16 +72,39 @@ def cmd_batch(args: argparse.Namespace) -> int:
             f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({', '.join(parts)}; "
             f"{resumed} from an earlier batch, {summary.stale} stale recomputed); wrote "
             f"{summary.out_dir}/summary.csv, summary.json",
-            file=sys.stderr,
+            file=out,
         )
         for r in summary.runs:
             if r.status == "failed":
-                print(f"  {r.stem}: failed: {r.reason}", file=sys.stderr)
+                print(f"  {r.stem}: failed: {r.reason}", file=out)
         if summary.joint is not None:
             j = summary.joint
             detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
-            print(f"  joint: {j.status} ({detail})", file=sys.stderr)
+            print(f"  joint: {j.status} ({detail})", file=out)
     return summary.exit_status
+
+
+def _check_store_metadata(runs, bridge: str | None) -> None:
+    """Before any work: every run that exists has the time (and, without ``--bridge``, the
+    bridge) a monitoring store needs, from the ``crossing.json`` beside it."""
+    from vbisi.monitor.store import SIDECAR, _sidecar, parse_time
+
+    for run in map(Path, runs):
+        if not run.is_file():
+            continue  # reported as that run's failure
+        meta = _sidecar(run.parent, run)
+        where = meta.get("_source", str(run.parent / SIDECAR))
+        if "time" not in meta:
+            raise InputError(
+                f"--store needs each crossing's time: no {where} with 'time' (ISO 8601) beside the run; "
+                "add one, or batch without --store and use `vbisi monitor add --time`",
+                source=str(run),
+            )
+        parse_time(meta["time"], source=where)
+        if not (bridge or meta.get("bridge")):
+            raise InputError(
+                f"--store needs the bridge's name: give --bridge NAME or 'bridge' in {where}", source=str(run)
+            )
 
 
 def add_commands(subparsers) -> None:

@@ -143,6 +143,7 @@ def check_bridge(
     n_el = int(row["elements"] or 0)
     stored = set(store.quantities(bridge))
     block = ["rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(n_el))]
+    not_tested: dict[str, str] = {}  # with "auto": why the stiffness index was not tested
     if quantity in ("auto", STIFFNESS):
         why = None
         if not n_el or any(q not in stored for q in block):
@@ -174,13 +175,23 @@ def check_bridge(
                 r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
                 tested = {"f1_hz": r_f.p_value, STIFFNESS: r_i.p_value}
                 # location from the index's check (its sign says loss or gain for every element)
-                r = dataclasses.replace(r, p_value=p, changed=p < alpha, elements=r_i.elements)
+                # the season confounds the check when either test's baseline shows it
+                r = dataclasses.replace(
+                    r,
+                    p_value=p,
+                    changed=p < alpha,
+                    elements=r_i.elements,
+                    confounded=r_f.confounded or r_i.confounded,
+                )
                 return r, {**info, "tested": tested}
         if quantity == STIFFNESS:
             raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
-        quantity = "f1_hz"
+        quantity, not_tested = "f1_hz", {STIFFNESS: str(why)}
     if quantity not in stored:
-        raise InputError(f"no quantity {quantity!r} for bridge {bridge!r}", field="--quantity")
+        known = ", ".join(sorted(stored))
+        raise InputError(
+            f"no quantity {quantity!r} for bridge {bridge!r} (stored: {known})", field="--quantity"
+        )
     elements = [f"EI_{j + 1}" for j in range(n_el) if f"EI_{j + 1}" in stored]
     if len(elements) != n_el:
         elements = []
@@ -199,7 +210,11 @@ def check_bridge(
         base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
     )
     info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
-    return result, {**info, "tested": {quantity: result.p_value}}
+    return result, {
+        **info,
+        "tested": {quantity: result.p_value},
+        **({"not_tested": not_tested} if not_tested else {}),
+    }
 
 
 class _NoIndex(Exception):
@@ -268,7 +283,9 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     Z = np.log(np.column_stack([s[q]["value"] for q in block]))
     in_base = in_base_all[keep]
     temp = s["temperature"][in_base]
-    use_t = bool(np.all(np.isfinite(s["temperature"])) and np.ptp(temp) >= MIN_TEMPERATURE_SPREAD)
+    # (an empty baseline has no spread: the index then reports too few crossings)
+    spread = np.ptp(temp) if temp.size else 0.0
+    use_t = bool(np.all(np.isfinite(s["temperature"])) and spread >= MIN_TEMPERATURE_SPREAD)
     cov = np.array([d["cov"] for d in docs], float)
     sig = np.array([d["prior_sigma"] for d in docs], float)
     try:
@@ -387,6 +404,8 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
     if len(tested) > 1:
         parts = ", ".join(f"{k} p = {v:.2g}" for k, v in tested.items())
         lines.append(f"tested: {parts} (the smaller doubled: Bonferroni over the two)")
+    for name, why in (info.get("not_tested") or {}).items():
+        lines.append(f"not tested: {name.replace('_', ' ')} ({why})")
     m = result.baseline
     if m.uses_temperature:
         lines.append(
