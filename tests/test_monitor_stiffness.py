@@ -258,3 +258,27 @@ def test_the_default_check_is_confounded_when_either_tests_baseline_shows_the_se
     auto = docs["auto"]
     assert auto["tested"]["stiffness_index"] < auto["tested"]["f1_hz"]  # the index decides
     assert auto["changed"] and auto["confounded"]
+
+
+def test_stored_covariances_are_read_as_written_whatever_their_layout():
+    # the check reads the store's compact documents in one vectorised pass; any other JSON
+    # layout (spaces, key order) falls back to a full parse and gives the same arrays
+    import json
+
+    from vbisi.monitor.page import _covariance_arrays
+
+    rng = np.random.default_rng(3)
+    mats = [rng.normal(0, 0.1, (K, K)) for _ in range(3)]
+    mats = [m @ m.T for m in mats]
+    compact = [
+        json.dumps({"names": list(NAMES), "cov": m.tolist(), "prior_sigma": 0.12 + i}, separators=(",", ":"))
+        for i, m in enumerate(mats)
+    ]
+    other = [
+        json.dumps({"prior_sigma": 0.12 + i, "cov": m.tolist(), "names": list(NAMES)})
+        for i, m in enumerate(mats)
+    ]
+    for texts in (compact, other, [compact[0], other[1], compact[2]]):
+        cov, sig = _covariance_arrays(texts, K)
+        np.testing.assert_array_equal(cov, np.array(mats))
+        np.testing.assert_array_equal(sig, [0.12, 1.12, 2.12])

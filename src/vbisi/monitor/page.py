@@ -199,7 +199,7 @@ def check_bridge(
     if _columns is None or not all(q in _columns for q in names):
         _columns = store.columns(bridge, names)
     s = complete_rows(_columns, names)
-    in_base, in_recent, recent = _periods(s["time"], bridge, baseline, recent)
+    in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
     t0 = s["time"][0]
     s["days"] = _days(s["time64"], t0)
     base = _estimates(s, quantity, t0, in_base)
@@ -247,6 +247,28 @@ def _cov_names(text: str) -> list[str] | None:
         return None
 
 
+def _covariance_arrays(texts: list[str], k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``cov`` (n, k, k) and ``prior_sigma`` (n,) of stored covariance documents.
+
+    The store writes them compactly (``{"names":[...],"cov":[[...]],"prior_sigma":s}``): their
+    numbers are read in one vectorised pass, ~5x faster than a JSON parse of each (thousands of
+    baseline crossings); any other layout is parsed as JSON.
+    """
+    try:
+        nums, sig = [], []
+        for t in texts:
+            i = t.index('"cov":')
+            j = t.index(',"prior_sigma":', i)
+            nums.append(t[i + 6 : j])
+            sig.append(t[j + 15 : t.rindex("}")])
+        flat = np.array(",".join(nums).replace("[", "").replace("]", "").split(","), dtype=float)
+        return flat.reshape(len(texts), k, k), np.array(sig, dtype=float)
+    except ValueError:  # not the store's compact layout (or no document)
+        docs = [json.loads(t) for t in texts]
+        cov = np.array([d["cov"] for d in docs], float).reshape(len(texts), k, k)
+        return cov, np.array([d["prior_sigma"] for d in docs], float)
+
+
 def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[str], *, columns=None):
     """The stiffness index and element combinations of every crossing that has a covariance.
 
@@ -265,7 +287,10 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     if columns is None or "covariance" not in columns or not all(q in columns for q in block):
         columns = store.columns(bridge, block, covariance=True)
     s = complete_rows(columns, block)
-    have = np.array([bool(c) and _cov_names(c) == block for c in s["covariance"]], bool)
+    prefix = '{"names":' + json.dumps(block, separators=(",", ":"))  # how the store writes them
+    have = np.array(
+        [bool(c) and (c.startswith(prefix) or _cov_names(c) == block) for c in s["covariance"]], bool
+    )
     if not have.any():
         raise _NoIndex("no crossing has a stored covariance (added before vbisi stored them?)")
     tarr = s["time64"]
@@ -273,7 +298,7 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     if np.any(in_base_all & ~have):
         raise _NoIndex(f"{int(np.sum(in_base_all & ~have))} baseline crossings have no stored covariance")
     keep = np.flatnonzero(have)
-    docs = [json.loads(s["covariance"][i]) for i in np.flatnonzero(in_base_all)]
+    cov, sig = _covariance_arrays([s["covariance"][i] for i in np.flatnonzero(in_base_all)], len(block))
     s = {
         "time": [s["time"][i] for i in keep],
         "time64": tarr[keep],
@@ -286,8 +311,6 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     # (an empty baseline has no spread: the index then reports too few crossings)
     spread = np.ptp(temp) if temp.size else 0.0
     use_t = bool(np.all(np.isfinite(s["temperature"])) and spread >= MIN_TEMPERATURE_SPREAD)
-    cov = np.array([d["cov"] for d in docs], float)
-    sig = np.array([d["prior_sigma"] for d in docs], float)
     try:
         proj = stiffness_projection(Z[in_base], cov, sig, tuple(block), temperature=temp if use_t else None)
     except ValueError as e:
@@ -299,7 +322,7 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
 
 def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None):
     s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns)
-    in_base, in_recent, recent = _periods(s["time"], bridge, baseline, recent)
+    in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
     t = _days(s["time64"], s["time"][0])
     s["days"] = t
     nan = np.full(t.size, np.nan)
@@ -328,13 +351,16 @@ def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direct
 
 
 def _periods(times, bridge, baseline, recent):
-    """The baseline's and the recent period's masks (and the recent period)."""
-    if not times:
+    """The baseline's and the recent period's masks (and the recent period).
+
+    ``times``: datetimes, or datetime64 (the store's ``time64``, no conversion).
+    """
+    tarr = np.asarray(times, dtype="datetime64[us]")
+    if not tarr.size:
         raise InputError(f"bridge {bridge!r} has no converged crossings", field="--bridge")
-    tarr = np.array(times, dtype="datetime64[us]")
     in_base = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
     if recent is None:
-        recent = Period(baseline.end, max(times) + dt.timedelta(seconds=1))
+        recent = Period(baseline.end, tarr.max().item() + dt.timedelta(seconds=1))
     in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end)) & ~in_base
     if in_base.sum() < 4:
         raise InputError(
