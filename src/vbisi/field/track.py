@@ -415,6 +415,7 @@ def gps_latency(
     max_latency: float = 1.0,
     lowpass_hz: float = 1.0,
     min_speed: float = 0.5,
+    drift: bool = True,
 ) -> Latency:
     """The delay of the GPS behind the accelerometers, from the speed changes.
 
@@ -445,6 +446,11 @@ def gps_latency(
         Low-pass of the accelerations before integration, Hz.
     min_speed : float
         Speed fixes below this (m/s) are not used (the speed is a clipped magnitude there).
+    drift : bool
+        Fit, per sensor, the drift a constant horizontal bias of the levelled accelerations
+        leaves in ``V`` (a ramp from the stationary segment's middle; in the position, its
+        integral): such a bias, as left by a stationary segment that runs into the first
+        seconds of a gentle start, otherwise lengthens the latency.
 
     Returns
     -------
@@ -476,6 +482,9 @@ def gps_latency(
         r2 = 0.0
         for j in range(k):
             cols = [np.interp(tg - tau, t, ref[:, 2 * j + c]) for c in range(2)]
+            if drift:  # the drift of a constant bias, from V = 0 at t[mid]
+                span = tg - tau - t[mid]
+                cols.append(span if extra == 0 else 0.5 * span**2)
             A = np.column_stack([*cols, np.ones((tg.size, extra))])
             c_, *_ = np.linalg.lstsq(A, y, rcond=None)
             r2 += float(np.sum((y - A @ c_) ** 2))
@@ -487,6 +496,6 @@ def gps_latency(
         curv = (c0 - 2 * c1 + c2) / 0.005**2
         if curv > 0:
             tau += 0.005 * 0.5 * (c0 - c2) / (c0 - 2 * c1 + c2)
-            s2 = c1 / max(tg.size - 2 - extra, 1)
+            s2 = c1 / max(tg.size - 2 - extra - int(drift), 1)
             sigma = math.sqrt(2 * s2 / curv)
     return Latency(float(tau), sigma, int(tg.size), math.sqrt(float(cost[i]) / tg.size))
