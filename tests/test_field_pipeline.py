@@ -83,6 +83,7 @@ def test_engine_lines_measured_at_standstill_and_subtracted(generated):
     rates = np.array([truth["sensors"][r]["rate_hz"] for r in field.ROLES])
     noise = np.array([truth["sensors"][r]["noise_rms"] for r in field.ROLES])
     kept = field.preprocess(session, replace(session.options, engine_lines=False)).runs[0]
+    _, acc_kept, _ = _truth_on(kept, truth, res)  # (its cut may differ by a sample)
     for lo, hi in ((8.0, 11.5), (11.5, 15.0)):
         # the white noise's share of the band, from the injected level and the sensor's rate
         floor = noise * np.sqrt((hi - lo) / (rates / 2))
@@ -91,7 +92,7 @@ def test_engine_lines_measured_at_standstill_and_subtracted(generated):
         # is already excited: the hop line's fit is off by ~3 standard errors, which leaves
         # up to ~1.9 x the floor on the axles)
         assert np.all(err < 2.5 * floor), (lo, hi, err / floor)
-        err_kept = _band_rms(kept.acc - acc, out.rate, lo, hi)
+        err_kept = _band_rms(kept.acc - acc_kept, out.rate, lo, hi)
         assert np.all(err_kept > 3 * floor), (lo, hi, err_kept / floor)
 
 
