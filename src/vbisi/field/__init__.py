@@ -46,9 +46,10 @@ Processing chain (:func:`preprocess`)
    this keeps the vehicle's own response at an engine line at the axle-hop frequency), and
    lines can also be notched out (``notch_hz``; none by default).
    **GPS latency** (:func:`gps_latency`, ``gps_latency``): the levelled horizontal
-   accelerations, integrated from standstill, are matched to the GPS speed; the receiver's
-   delay is taken out of the fix times (where it exceeds twice its standard error) and the
-   track fitted again.
+   accelerations, integrated from standstill, are matched to the GPS speed (with the drift a
+   constant levelling bias leaves in the velocity as a nuisance); the receiver's delay is
+   taken out of the fix times (where it exceeds twice its standard error) and the track
+   fitted again.
 6. **Axle delays** (:func:`axle_delays`, ``axle_delay``): in each crossing the rear axle's
    acceleration is the front's delayed by the time the vehicle takes to cover the wheelbase;
    windowed cross-correlation measures that delay to a fraction of a millisecond, and the
