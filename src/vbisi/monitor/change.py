@@ -26,7 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 __all__ = [
     "BaselineModel",
@@ -219,6 +218,8 @@ def offset_test(model: BaselineModel, recent: Estimates) -> tuple[float, float, 
         Weighted mean of ``y - x' beta`` (log scale), its standard error (the window's scatter
         and the baseline fit's uncertainty) and the two-sided p-value.
     """
+    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
+
     X = model.design(recent)
     w = 1.0 / model.variances(recent.s)
     r = recent.y - X @ model.beta
@@ -255,6 +256,8 @@ def _windows_p(model, recent, masks, z, k, direction, adjust, abseps=1e-5) -> fl
 
     ``abseps``: the absolute error allowed in the exact (Genz) probability.
     """
+    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
+
     n = len(masks)
     zk = float(z[k])
     single = (
@@ -284,6 +287,8 @@ def seasonal_test(model: BaselineModel, est: Estimates) -> float:
     A small p-value without temperature means a seasonal swing that a change cannot be told
     apart from.
     """
+    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
+
     if est.t.size < 8 or np.ptp(est.t) < 90.0:
         return float("nan")
     X = model.design(est)
@@ -418,6 +423,8 @@ def detect_change(
     -------
     ChangeResult
     """
+    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
+
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
     if direction not in ("any", "loss", "gain"):
@@ -519,6 +526,8 @@ def ewma_chart(
     z, ewma, limit : ndarray (n,), ndarray (n,), ndarray (n,)
         Standardised residuals, their EWMA, and the +- control limit at each point.
     """
+    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
+
     X = model.design(est)
     pred_var = np.einsum("ij,jk,ik->i", X, model.cov, X)
     z = (est.y - X @ model.beta) / np.sqrt(model.variances(est.s) + pred_var)
