@@ -112,3 +112,93 @@ def test_a_gross_misfit_asks_about_units_a_moderate_one_does_not():
     assert "m/s^2, not g" in fq(2 * UNITS_HINT_RATIO).summary()
     assert "not g" not in fq(0.5 * UNITS_HINT_RATIO).summary()
     assert "intervals widened by" in fq(2 * UNITS_HINT_RATIO).summary()
+
+
+def _unc(values, s, f1, s_f1):
+    """An uncertainty document (the layout of ``identify``'s) with log-sd ``s`` everywhere."""
+    ci = lambda v, w: [v * float(np.exp(-1.96 * w)), v * float(np.exp(1.96 * w))]  # noqa: E731
+    f1_entry = {"value": f1, "std_log": s_f1, "rel_std": float(np.expm1(s_f1)), "ci95": ci(f1, s_f1)}
+    return {
+        "parameters": {k: {"value": v, "std_log": s, "ci95": ci(v, s)} for k, v in values.items()},
+        "derived": {"f1_hz": f1_entry},
+        "f1_hz": f1_entry,
+    }
+
+
+def test_intervals_join_a_second_optimum_as_probable_as_the_estimate(monkeypatch, paper_case):
+    # Closed-form bookkeeping: a second optimum with f1 outside the estimate's interval and a
+    # MAP cost within MODE_COST (after the fit check's inflation) widens every interval to span
+    # both modes (each with the estimate's log-width) and flags the fit; one farther off, or one
+    # the interval already spans, changes nothing.
+    import vbisi.identify as I
+    from vbisi.noise import FitQuality
+
+    names = ("a", "b")
+    best, alt = np.array([1.0, 2.0]), np.array([1.5, 2.0])
+    monkeypatch.setattr(I, "_derived_log_gradients", lambda th, known: {"f1_hz": (3.0 * th[0], np.zeros(2))})
+    ok = FitQuality(True, 1.0, (0.1, 0.2), 1.0, 50.0, 0.5, [])
+    misfit = dataclasses.replace(ok, consistent=False, ratio=4.0)
+    s = 0.05
+
+    def base():
+        return _unc(dict(zip(names, best, strict=True)), s, 3.0, s)
+
+    unc, fit = I._join_modes(base(), ok, [("screen", 2.0, alt)], None)
+    assert fit.modes == ({"start": "screen", "map_cost_above_best": 2.0, "f1_hz": 4.5},)
+    assert fit.to_json() == {"status": "ambiguous", "modes": list(fit.modes)}
+    assert "AMBIGUOUS" in fit.summary() and "4.5 Hz" in fit.summary()
+    lo, hi = unc["f1_hz"]["ci95"]
+    assert lo == pytest.approx(3.0 * np.exp(-1.96 * s)) and hi == pytest.approx(4.5 * np.exp(1.96 * s))
+    assert unc["derived"]["f1_hz"]["ci95"] == [lo, hi]
+    assert unc["f1_hz"]["std_log"] == pytest.approx(np.log(hi / lo) / 3.92)
+    assert unc["parameters"]["a"]["ci95"][1] == pytest.approx(1.5 * np.exp(1.96 * s))
+    assert unc["parameters"]["b"]["ci95"] == pytest.approx([2.0 * np.exp(-1.96 * s), 2.0 * np.exp(1.96 * s)])
+    # 8 units above: beyond MODE_COST = 6 when consistent, within it after a misfit of 4x
+    _, fit = I._join_modes(base(), ok, [("screen", 8.0, alt)], None)
+    assert fit.modes == () and fit.to_json() == "consistent"
+    unc, fit = I._join_modes(base(), misfit, [("screen", 8.0, alt)], None)
+    assert fit.to_json()["status"] == "misfit" and fit.to_json()["modes"][0]["f1_hz"] == pytest.approx(4.5)
+    # a mode inside the interval: nothing to join
+    near = np.array([1.02, 2.0])
+    unc, fit = I._join_modes(base(), ok, [("given", 1.0, near)], None)
+    assert fit.modes == () and unc["f1_hz"]["ci95"][1] == pytest.approx(3.0 * np.exp(1.96 * s))
+
+
+@pytest.mark.slow
+def test_a_bimodal_crossing_is_flagged_and_its_interval_holds_the_truth(tmp_path):
+    # The paper's case with heavy white noise (0.05 m/s^2 on every channel, noise seed 2): the
+    # robust strategy's two starts end in two optima of the mass/stiffness trade-off with MAP
+    # costs a fraction of a unit apart. The interval must span both and hold the true f1 (the
+    # beam's closed-form first frequency), and the fit says AMBIGUOUS.
+    import json
+
+    from vbisi.cli import main
+
+    sc = tmp_path / "s.toml"
+    text = _cli_text(["scenario", "--preset", "paper"])
+    sc.write_text(
+        text.replace("noise_rms = 0.0 ", "noise_rms = 0.05").replace("noise_seed = 0", "noise_seed = 2")
+    )
+    (tmp_path / "id.toml").write_text(_cli_text(["scenario", "--preset", "paper", "--identification"]))
+    assert main(["simulate", str(sc), "--out", str(tmp_path / "sim"), "--quiet"]) == 0
+    argv = ["identify", str(tmp_path / "sim" / "run.csv"), "--config", str(tmp_path / "id.toml")]
+    assert main([*argv, "--out", str(tmp_path / "res"), "--quiet"]) == 0
+    doc = json.loads((tmp_path / "res" / "result.json").read_text())
+    truth = json.loads((tmp_path / "sim" / "truth.json").read_text())["bridge_frequencies_hz"][0]
+    modes = doc["fit_quality"]["modes"]
+    lo, hi = doc["uncertainty"]["f1_hz"]["ci95"]
+    f1 = doc["bridge_frequencies_hz"][0]
+    assert lo <= f1 <= hi and all(lo <= m["f1_hz"] <= hi for m in modes)
+    assert lo <= truth <= hi
+
+
+def _cli_text(argv):
+    import contextlib
+    import io
+
+    from vbisi.cli import main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(argv) == 0
+    return buf.getvalue()

@@ -398,6 +398,15 @@ def test_report_states_the_fit_check_and_the_position_offset(identified, tmp_pat
     assert "Speed scale</th><td>1.01000 (fixed)" in text
     ok = build_report(_copy_result(identified["out"], tmp_path / "ok", fit_quality="consistent"))
     assert "consistent</span> the residual is what the noise explains" in ok and "Position offset" not in ok
+    modes = [{"start": "screen", "map_cost_above_best": 0.56, "f1_hz": 3.006}]
+    amb = build_report(
+        _copy_result(identified["out"], tmp_path / "amb", fit_quality={"status": "ambiguous", "modes": modes})
+    )
+    assert "ambiguous</span> another optimum, as probable, at f1 3.006 Hz (MAP cost +0.56)" in amb
+    both = build_report(
+        _copy_result(identified["out"], tmp_path / "both", fit_quality={**misfit, "modes": modes})
+    )
+    assert "misfit</span> 6.26×" in both and "ambiguous</span>" in both
     none = build_report(_copy_result(identified["out"], tmp_path / "none", fit_quality=None))
     assert "not checked (no noise level)" in none
 

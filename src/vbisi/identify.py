@@ -596,6 +596,8 @@ def identify(
         unc, fit = _uncertainty(
             objective, theta, prior, prior_sigma, noise, freq, int(rng.integers(2**32)), cols
         )
+        if unc is not None:
+            unc, fit = _join_modes(unc, fit, _other_optima(extra.get("runs")), known)
         if unc is not None and "nuisance" in unc:
             extra["nuisance"] = {**fixed, **unc["nuisance"]}
     extra["fit_quality"] = None if fit is None else fit.to_json()
@@ -855,6 +857,70 @@ def _uncertainty(
     return out, fit
 
 
+MODE_COST = 6.0
+"""Another optimum of the strategy's starts whose MAP cost (chi-square units, divided by the fit
+check's inflation) is within this of the best's, i.e. a posterior density at least e^-3 of the
+estimate's, and whose f1 lies outside the estimate's interval, is reported in ``fit_quality``
+(``"ambiguous"``) and the intervals are joined over both: the Laplace interval describes one
+mode only."""
+
+
+def _other_optima(runs, split=None) -> list[tuple[str, float, np.ndarray]]:
+    """``(start, MAP cost above the best, theta)`` of the strategy's other runs (``extra["runs"]``)."""
+    runs = [r for r in (runs or []) if "theta" in r and np.isfinite(r.get("map_cost", np.inf))]
+    if len(runs) < 2:
+        return []
+    best = min(r["map_cost"] for r in runs)
+    out = []
+    for r in runs:
+        d = float(r["map_cost"] - best)
+        if d > 0:
+            out.append((str(r["start"]), d, r["theta"] if split is None else split(r["theta"])))
+    return out
+
+
+def _join_modes(unc: dict, fit, optima, known) -> tuple[dict, Any]:
+    """Join the 95 % intervals over the other optima as probable as the estimate (:data:`MODE_COST`).
+
+    Each other mode's interval is its value with the estimate's log-sd (the Laplace width at the
+    best mode); every parameter's and derived quantity's ``ci95`` becomes the span of both, its
+    ``std_log`` at least the span's half-width in log / 1.96. Returns ``(unc, fit)`` with
+    ``fit.modes`` set (unchanged when no mode qualifies).
+    """
+    import dataclasses
+
+    if fit is None or not optima:
+        return unc, fit
+    modes = []
+    for label, dcost, th in optima:
+        if dcost / fit.inflation > MODE_COST:
+            continue
+        derived = _derived_log_gradients(np.asarray(th, float), known)
+        f1_alt = float(derived["f1_hz"][0])
+        lo, hi = unc["f1_hz"]["ci95"]
+        if lo <= f1_alt <= hi or any(abs(m["f1_hz"] / f1_alt - 1) < 1e-3 for m in modes):
+            continue  # the interval spans it already, or the same mode from another start
+        modes.append({"start": label, "map_cost_above_best": dcost, "f1_hz": f1_alt})
+        for name, value in zip(unc["parameters"], th, strict=True):
+            _span(unc["parameters"][name], float(value))
+        for name, (value, _) in derived.items():
+            _span(unc["derived"][name], float(value))
+    if not modes:
+        return unc, fit
+    unc["modes"] = modes
+    return unc, dataclasses.replace(fit, modes=tuple(modes))
+
+
+def _span(entry: dict, value: float) -> None:
+    """Widen ``entry``'s ci95 to hold ``value`` with the entry's own log-width (in place)."""
+    s = float(entry["std_log"])
+    lo, hi = entry["ci95"]
+    lo, hi = min(lo, value * float(np.exp(-1.96 * s))), max(hi, value * float(np.exp(1.96 * s)))
+    entry["ci95"] = [lo, hi]
+    entry["std_log"] = max(s, float(np.log(hi / lo)) / (2 * 1.96))
+    entry["rel_std"] = float(np.expm1(entry["std_log"]))
+
+
 def _fit_noise_samples(objective, theta, noise, seed) -> np.ndarray | None:
     """:data:`FIT_SAMPLES` propagated noise residuals at ``theta`` for the fit check (None: none).
 
@@ -988,7 +1054,7 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
     kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
     theta, fun, nit, ok, msg, extra = _least_squares(counter, prior, start, known, budget, **kw)
     cost0 = _map_cost(extra, counter, theta, prior, prior_sigma, s2, freq, known)
-    runs = [{"start": "given", "fun": fun, "map_cost": cost0}]
+    runs = [{"start": "given", "fun": fun, "map_cost": cost0, "theta": np.array(theta, float)}]
     best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
     starts = []
     own = getattr(counter.objective, "screen_starts", None)  # a joint problem's (vbisi.joint)
@@ -1007,7 +1073,7 @@ def _robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_s
             break
         th, fu, ni, o, m, ex = _least_squares(counter, prior, s0, known, left, **kw)
         cost = _map_cost(ex, counter, th, prior, prior_sigma, s2, freq, known)
-        runs.append({"start": label, "fun": fu, "map_cost": cost})
+        runs.append({"start": label, "fun": fu, "map_cost": cost, "theta": np.array(th, float)})
         if cost < best[0]:
             best = (cost, th, fu, ni, o, m, ex)
     if info is not None and len(runs) > 1:

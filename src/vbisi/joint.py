@@ -36,7 +36,9 @@ from vbisi.identify import (
     Nuisance,
     _check_budget_and_prior_width,
     _Counter,
+    _join_modes,
     _never_worse_than_seen,
+    _other_optima,
     _strategy,
     _uncertainty,
     draw_start,
@@ -630,6 +632,9 @@ def _identify_joint(
         unc, fit = _uncertainty(
             joint_d, theta, prior, prior_sigma, model, None, int(rng.integers(2**32)), cols
         )  # type: ignore[arg-type]
+        if unc is not None:
+            optima = _other_optima(extra.get("runs"), lambda th: problem.split(th)[0])
+            unc, fit = _join_modes(unc, fit, optima, joint.known)
         if unc is not None and "nuisance" in unc:
             nuisance_doc.update(unc["nuisance"])
     if nuisance_doc:

@@ -297,6 +297,10 @@ class FitQuality:
         Upper-tail probability of ``J`` under that scaled chi-square.
     bands : list of dict
         Every band: ``{"band": [lo, hi], "ratio": r, "dof": nu_b, "p_value": p}``.
+    modes : tuple of dict
+        Other optima as probable as the estimate's, within a few units of its MAP cost
+        (:data:`vbisi.identify.MODE_COST`): ``{"start", "map_cost_above_best", "f1_hz"}``;
+        the intervals have been joined over them (empty: one optimum).
     """
 
     consistent: bool
@@ -306,6 +310,7 @@ class FitQuality:
     dof: float
     p_value: float
     bands: list
+    modes: tuple = ()
 
     @property
     def inflation(self) -> float:
@@ -315,8 +320,8 @@ class FitQuality:
     def to_json(self):
         """``"consistent"``, or ``{status, ratio, band, ...}`` (docs/interface.md, result.json)."""
         if self.consistent:
-            return "consistent"
-        return {
+            return {"status": "ambiguous", "modes": list(self.modes)} if self.modes else "consistent"
+        doc = {
             "status": "misfit",
             "ratio": self.ratio,
             "band": list(self.band),
@@ -326,18 +331,27 @@ class FitQuality:
             "level": FIT_LEVEL,
             "intervals_widened_by": float(np.sqrt(self.inflation)),
         }
+        if self.modes:
+            doc["modes"] = list(self.modes)
+        return doc
 
     def summary(self) -> str:
         """One line for the CLI and the report."""
         if self.consistent:
-            return "fit consistent with the noise"
-        line = (
-            f"misfit {self.ratio:.3g}x the noise (worst {self.band[0]:.3g}-{self.band[1]:.3g} cycles/m,"
-            f" {self.band_ratio:.3g}x): intervals widened by {np.sqrt(self.inflation):.3g}"
-        )
-        if self.ratio > UNITS_HINT_RATIO:
-            # Field-like data reach a few times the noise; far more is often a units slip.
-            line += " (if unexpected: accelerations in m/s^2, not g? positions in m? [known] M in kg?)"
+            line = "fit consistent with the noise"
+        else:
+            line = (
+                f"misfit {self.ratio:.3g}x the noise (worst {self.band[0]:.3g}-{self.band[1]:.3g} cycles/m,"
+                f" {self.band_ratio:.3g}x): intervals widened by {np.sqrt(self.inflation):.3g}"
+            )
+            if self.ratio > UNITS_HINT_RATIO:
+                # Field-like data reach a few times the noise; far more is often a units slip.
+                line += " (if unexpected: accelerations in m/s^2, not g? positions in m? [known] M in kg?)"
+        if self.modes:
+            other = ", ".join(
+                f"{m['f1_hz']:.4g} Hz (MAP cost +{m['map_cost_above_best']:.2g})" for m in self.modes
+            )
+            line += f"; AMBIGUOUS: another optimum at f1 {other}, the intervals span both"
         return line
 
 

@@ -532,6 +532,21 @@ def _fit_text(d: Mapping[str, Any]) -> str:
         return "not checked (no noise level)"
     if fit == "consistent":
         return '<span class="badge yes">consistent</span> the residual is what the noise explains'
+    modes = fit.get("modes") if isinstance(fit, Mapping) else None
+    if isinstance(modes, list) and modes:
+        other = ", ".join(
+            f"{m['f1_hz']:.4g} Hz (MAP cost +{m['map_cost_above_best']:.2g})"
+            for m in modes
+            if isinstance(m, Mapping) and isinstance(m.get("f1_hz"), int | float)
+        )
+        amb = (
+            f'<span class="badge no">ambiguous</span> another optimum, as probable, at f1 {_e(other)}: '
+            "the intervals span both"
+        )
+        rest = {k: v for k, v in fit.items() if k != "modes"}
+        if rest.get("status") == "ambiguous":
+            return amb
+        return _fit_text({"fit_quality": rest}) + "; " + amb
     if isinstance(fit, Mapping) and isinstance(fit.get("ratio"), int | float):
         band = fit.get("band")
         where = (
