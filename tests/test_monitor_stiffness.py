@@ -160,23 +160,37 @@ def _write(folder, z, C, when, direction=1, seed=0):
     (folder / "crossing.json").write_text(json.dumps({"time": when, "bridge": "B", "direction": direction}))
 
 
-def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
+def _store_with_a_loss(tmp_path, seed, n_base, factor, *, both_directions=False, rho_swing=0.0) -> str:
+    """A store of a healthy year of ``n_base`` crossings, then 20 daily ones with element 4's EI x
+    ``factor``; driven both ways alternately, or all from x = 0; log rhoA swinging yearly by
+    ``rho_swing``."""
     import datetime as dt
+
+    from vbisi.cli import main
+
+    rng = np.random.default_rng(seed)
+    model = _model(rng)
+    Zb, Cb = _crossings(rng, model, n_base)
+    Zd, Cd = _crossings(rng, model, 20, shift_ei=np.log(factor), element=4)
+    t0 = dt.datetime(2024, 1, 1)
+    for i, (z, c) in enumerate(zip(np.vstack([Zb, Zd]), np.concatenate([Cb, Cd]), strict=True)):
+        day = i * 365 / n_base if i < n_base else 366 + (i - n_base)
+        z = z.copy()
+        z[0] += rho_swing * np.sin(2 * np.pi * day / 365.25)
+        when = (t0 + dt.timedelta(days=day)).isoformat() + "Z"
+        direction = (1 if i % 2 else -1) if both_directions else 1
+        _write(tmp_path / "r" / f"c{i:03d}", z, c, when, direction=direction, seed=i)
+    store = str(tmp_path / "s.sqlite")
+    assert main(["monitor", "add", store, str(tmp_path / "r"), "--quiet"]) == 0
+    return store
+
+
+def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     import json
 
     from vbisi.cli import main
 
-    rng = np.random.default_rng(5)
-    model = _model(rng)
-    Zb, Cb = _crossings(rng, model, 120)
-    Zd, Cd = _crossings(rng, model, 20, shift_ei=np.log(0.6), element=4)
-    t0 = dt.datetime(2024, 1, 1)
-    for i, (z, c) in enumerate(zip(np.vstack([Zb, Zd]), np.concatenate([Cb, Cd]), strict=True)):
-        day = i * 365 / 120 if i < 120 else 366 + (i - 120)
-        when = (t0 + dt.timedelta(days=day)).isoformat() + "Z"
-        _write(tmp_path / "r" / f"c{i:03d}", z, c, when, direction=1 if i % 2 else -1, seed=i)
-    store = str(tmp_path / "s.sqlite")
-    assert main(["monitor", "add", store, str(tmp_path / "r"), "--quiet"]) == 0
+    store = _store_with_a_loss(tmp_path, 5, 120, 0.6, both_directions=True)
     assert (
         main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"])
         == 0
@@ -231,24 +245,11 @@ def test_the_default_check_is_confounded_when_either_tests_baseline_shows_the_se
     # 10 % loss of element 4. The stiffness index, fitted to the baseline's scatter, does not see
     # the swing and decides; f1's baseline shows the season. The default check must still say
     # that the season confounds it (before, it took the deciding test's word alone).
-    import datetime as dt
     import json
 
     from vbisi.cli import main
 
-    rng = np.random.default_rng(11)
-    model = _model(rng)
-    Zb, Cb = _crossings(rng, model, 160)
-    Zd, Cd = _crossings(rng, model, 20, shift_ei=np.log(0.9), element=4)
-    t0 = dt.datetime(2024, 1, 1)
-    for i, (z, c) in enumerate(zip(np.vstack([Zb, Zd]), np.concatenate([Cb, Cd]), strict=True)):
-        day = i * 365 / 160 if i < 160 else 366 + (i - 160)
-        z = z.copy()
-        z[0] += 0.08 * np.sin(2 * np.pi * day / 365.25)
-        when = (t0 + dt.timedelta(days=day)).isoformat() + "Z"
-        _write(tmp_path / "r" / f"c{i:03d}", z, c, when, seed=i)
-    store = str(tmp_path / "s.sqlite")
-    assert main(["monitor", "add", store, str(tmp_path / "r"), "--quiet"]) == 0
+    store = _store_with_a_loss(tmp_path, 11, 160, 0.9, rho_swing=0.08)
     argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"]
     docs = {}
     for q in ("f1_hz", "stiffness_index", "auto"):
