@@ -130,3 +130,6 @@ def test_batch_store_adds_each_result_as_it_lands(tmp_path, capsys):
     assert main(["monitor", "list", str(store), "--json"]) == 0
     (row,) = json.loads(capsys.readouterr().out)
     assert row["bridge"] == "B" and row["crossings"] == 3
+    # again without --quiet: every run resumed, every crossing already in the store, and said so
+    assert main(argv[:-1]) == 0
+    assert f"store: 0 crossings added to {store} (3 already there)" in capsys.readouterr().out

@@ -81,6 +81,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
             j = summary.joint
             detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
             print(f"  joint: {j.status} ({detail})", file=out)
+        if store_cb is not None:
+            c = store_cb.counts
+            added, there = c["added"], c["skipped"]
+            print(f"  store: {added} crossings added to {args.store} ({there} already there)", file=out)
     return summary.exit_status
 
 

@@ -311,18 +311,24 @@ def store_callback(store_location: str | Path, *, bridge: str | None = None):
     Returns
     -------
     callable
-        ``callback(record, out_dir)``: adds ``out_dir/<record.stem>`` (nothing for a failed run).
+        ``callback(record, out_dir)``: adds ``out_dir/<record.stem>`` (nothing for a failed run);
+        ``callback.counts``: crossings added and already in the store so far.
     """
     from vbisi.monitor.store import Store, records_from_path
 
     store = Store(store_location, create=True)
 
+    counts = {"added": 0, "skipped": 0}
+
     def callback(record, folder: Path) -> None:
         if record.status == "failed" or not (folder / "result.json").is_file():
             return
-        store.add(records_from_path(folder, bridge=bridge, session=folder.parent.name))
+        added, skipped = store.add(records_from_path(folder, bridge=bridge, session=folder.parent.name))
+        counts["added"] += added
+        counts["skipped"] += skipped
 
     callback.store = store  # type: ignore[attr-defined]
+    callback.counts = counts  # type: ignore[attr-defined]
     return callback
 
 
