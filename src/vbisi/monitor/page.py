@@ -25,7 +25,7 @@ from vbisi.monitor.change import (
     ewma_chart,
     stiffness_projection,
 )
-from vbisi.monitor.store import Store, complete_rows, parse_time
+from vbisi.monitor.store import Store, bridge_block, complete_rows, parse_time
 
 __all__ = [
     "Period",
@@ -70,10 +70,9 @@ def _days(times, t0) -> np.ndarray:
     return (t - np.datetime64(t0, "us")) / np.timedelta64(86_400_000_000, "us")
 
 
-def _estimates(s: dict[str, Any], name: str, t0: dt.datetime, mask: np.ndarray) -> Estimates:
+def _estimates(s: dict[str, Any], name: str, days: np.ndarray, mask: np.ndarray) -> Estimates:
     q = s[name]
-    t = s["days"] if "days" in s else _days(s["time64"], t0)
-    return Estimates(t[mask], np.log(q["value"][mask]), q["std_log"][mask], s["temperature"][mask])
+    return Estimates(days[mask], np.log(q["value"][mask]), q["std_log"][mask], s["temperature"][mask])
 
 
 def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]:
@@ -142,7 +141,7 @@ def check_bridge(
     row = store.bridge(bridge)
     n_el = int(row["elements"] or 0)
     stored = set(store.quantities(bridge))
-    block = ["rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(n_el))]
+    block = bridge_block(n_el)
     not_tested: dict[str, str] = {}  # with "auto": why the stiffness index was not tested
     if quantity in ("auto", STIFFNESS):
         why = None
@@ -200,12 +199,11 @@ def check_bridge(
         _columns = store.columns(bridge, names)
     s = complete_rows(_columns, names)
     in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
-    t0 = s["time"][0]
-    s["days"] = _days(s["time64"], t0)
-    base = _estimates(s, quantity, t0, in_base)
-    rec = _estimates(s, quantity, t0, in_recent)
-    eb = [_estimates(s, e, t0, in_base) for e in elements] or None
-    er = [_estimates(s, e, t0, in_recent) for e in elements] or None
+    t = _days(s["time64"], s["time"][0])
+    base = _estimates(s, quantity, t, in_base)
+    rec = _estimates(s, quantity, t, in_recent)
+    eb = [_estimates(s, e, t, in_base) for e in elements] or None
+    er = [_estimates(s, e, t, in_recent) for e in elements] or None
     result = detect_change(
         base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
     )
@@ -324,7 +322,6 @@ def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direct
     s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns)
     in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
     t = _days(s["time64"], s["time"][0])
-    s["days"] = t
     nan = np.full(t.size, np.nan)
 
     def est(y, m):
@@ -333,9 +330,8 @@ def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direct
     base, rec = est(s["index"], in_base), est(s["index"], in_recent)
     # location by each element's own log EI (on the identified crossings of the benchmark it
     # ranks the damaged element better than the element combinations of the projection)
-    t0 = s["time"][0]
-    eb = [_estimates(s, f"EI_{j + 1}", t0, in_base) for j in range(n_el)]
-    er = [_estimates(s, f"EI_{j + 1}", t0, in_recent) for j in range(n_el)]
+    eb = [_estimates(s, f"EI_{j + 1}", t, in_base) for j in range(n_el)]
+    er = [_estimates(s, f"EI_{j + 1}", t, in_recent) for j in range(n_el)]
     result = detect_change(
         base,
         rec,
@@ -486,14 +482,13 @@ def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: s
 
     model = check.baseline
     if quantity == STIFFNESS:
-        block = ["rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(n_el))]
-        s, _, _, _ = stiffness_series(store, bridge, baseline, block)
+        s, _, _, _ = stiffness_series(store, bridge, baseline, bridge_block(n_el))
         t = _days(s["time64"], s["time"][0])
         est = Estimates(t, s["index"], np.full(t.size, np.nan), s["temperature"])
     else:
         s = store.series(bridge, [quantity])
-        est = _estimates(s, quantity, s["time"][0], np.ones(len(s["time"]), bool))
-    tarr = np.array(s["time"], dtype="datetime64[us]")
+        est = _estimates(s, quantity, _days(s["time64"], s["time"][0]), np.ones(len(s["time"]), bool))
+    tarr = s["time64"]
     if model.uses_temperature and not est.has_temperature:
         return None
     z, e, lim = ewma_chart(model, est, alpha=check.alpha)

@@ -804,6 +804,11 @@ BRIDGE_BLOCK = ("rhoA", "alpha", "beta")
 """The bridge's parameters besides its element stiffnesses, in the ``covariance`` block."""
 
 
+def bridge_block(n_el: int) -> list[str]:
+    """The ``covariance`` block's names in the bridge's frame: :data:`BRIDGE_BLOCK`, ``EI_1..EI_n``."""
+    return [*BRIDGE_BLOCK, *(f"EI_{j + 1}" for j in range(n_el))]
+
+
 def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
     """The ``covariance`` document: the bridge block of the result's posterior covariance.
 
@@ -830,9 +835,8 @@ def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
         return None
     if not all(math.isfinite(v) for row in m for v in row):
         return None
-    frame = [*BRIDGE_BLOCK, *(f"EI_{j + 1}" for j in range(n_el))]
     doc_out = {
-        "names": frame,
+        "names": bridge_block(n_el),
         "cov": [[float(f"{v:.6g}") for v in row] for row in m],
         "prior_sigma": float(sigma),
     }
