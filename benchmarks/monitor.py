@@ -15,6 +15,8 @@ import datetime as dt
 import io
 import json
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -33,6 +35,12 @@ def _vbisi(*argv: str) -> str:
         if main(list(argv)) != 0:
             raise RuntimeError(f"vbisi {' '.join(argv)} failed")
     return buf.getvalue()
+
+
+def _command(argv: list[str]) -> None:
+    """``vbisi monitor ARGV`` in a fresh interpreter (the console script's own entry point)."""
+    code = "import sys; from vbisi.cli import main; sys.exit(main(sys.argv[1:]))"
+    subprocess.run([sys.executable, "-c", code, "monitor", *argv], check=True, capture_output=True)
 
 
 def make_result(work: Path) -> Path:
@@ -67,6 +75,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--store", help="SQLAlchemy URL (default: an SQLite file in a temporary folder)")
     ap.add_argument("--crossings", type=int, default=10_000)
+    ap.add_argument("--keep", type=Path, help="write the SQLite store here and keep it")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
@@ -88,7 +97,9 @@ def main() -> None:
                     }
                 )
             )
-        url = args.store or str(work / "store.sqlite")
+        if args.keep is not None:
+            args.keep.mkdir(parents=True, exist_ok=True)
+        url = args.store or str((args.keep or work) / "store.sqlite")
         rows = []
         with Store(url) as st:
             t_batch, recs = timed(lambda: records_from_path(batch, bridge="B"), repeats=1)
@@ -142,6 +153,14 @@ def main() -> None:
             )
             t_f1, (res_f, _) = timed(lambda: check_bridge(st, "B", baseline, quantity="f1_hz"))
             rows.append((f"check (f1_hz + {len(res_f.elements)} elements)", t_f1))
+        # what a user waits for: the command, interpreter start and imports included
+        span = f"{baseline.start.date()}..{baseline.end.date()}"
+        for name, argv in (
+            ("CLI: vbisi monitor trend --json", ["trend", url, "--bridge", "B", "--json"]),
+            ("CLI: vbisi monitor check --json", ["check", url, "--bridge", "B", "--baseline", span, "--json"]),
+        ):
+            t_cli, _ = timed(lambda argv=argv: _command(argv))
+            rows.append((name, t_cli))
         print(f"store: {'SQLite file' if args.store is None else args.store.split('@')[-1]}")
         print("| operation | seconds |\n|---|---|")
         for name, s in rows:
