@@ -28,7 +28,10 @@ the end of every monitored month, three methods:
 - ``index-loss``: the same, one-sided (``--direction loss``: only a stiffness loss counts);
 - ``f1-loss``: ``f1`` one-sided; ``index-cj``: ``index`` located by the element combinations c_j;
 - derived (:data:`DERIVED`): ``both`` (the default check: f1 and the index, the smaller p doubled),
-  ``both-cj`` and ``both-loss`` (the default check with ``--direction loss``).
+  ``both-cj`` and ``both-loss`` (the default check with ``--direction loss``);
+- scans (:data:`SCANS`, session 6): ``fi`` (f1 and the index, adjusted jointly instead of
+  doubled), ``elements`` (f1, the index and every element's combination c_j), ``elements-mid``
+  (c_2..c_6 only), each also ``-loss`` (one-sided).
 
 Healthy lives (``--sections healthy``) give the false alarms over 12 monitored months; the
 location section works at 1 % noise; the seasonal sections use the healthy seasonal year
@@ -48,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from vbisi.config import parse_identification, parse_scenario
-from vbisi.monitor.change import Estimates, detect_change, stiffness_projection
+from vbisi.monitor.change import Estimates, detect_change, element_series, scan_change, stiffness_projection
 from vbisi.monitor.life import MONTH_DAYS, LifeSpec, identification_text, plan_life, simulate_life_crossing
 
 N_EL = 7
@@ -56,6 +59,18 @@ BLOCK = ("rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(N_EL)))
 METHODS = ("old", "f1", "index", "index-loss")
 DERIVED = {"both": ("f1", "index"), "both-cj": ("f1", "index-cj"), "both-loss": ("f1-loss", "index-loss")}
 """Checks made from two others (:func:`both`): the default, its location by c_j, and ``--direction loss``."""
+SCANS = {
+    "fi": ("f1,index", "any"),
+    "fi-loss": ("f1,index", "loss"),
+    "elements": ("f1,index,elements", "any"),
+    "elements-loss": ("f1,index,elements", "loss"),
+    "elements-mid": ("f1,index,mid", "any"),
+    "elements-mid-loss": ("f1,index,mid", "loss"),
+}
+"""Scans (:func:`vbisi.monitor.change.scan_change`): the most extreme offset of several series over
+the windows, adjusted for all of them by their joint normal distribution; ``elements``: f1, the
+index and every element's combination c_j; ``mid``: c_2..c_6 only. Location as ``both`` (the
+index's check)."""
 
 
 def base_scenario():
@@ -218,6 +233,28 @@ def check(method, tb, B, tr, R, Tb=None, Tr=None, proj=None):
     )
 
 
+def scan_check(method, tb, B, tr, R, Tb, Tr, proj, r_index):
+    """A scan (:data:`SCANS`): its p-value, with the index check's window, ratio and location."""
+    parts, direction = SCANS[method]
+    parts = parts.split(",")
+    nb, nr = np.full(tb.size, np.nan), np.full(tr.size, np.nan)
+    ser_b, _ = element_series(B["Z"], proj)
+    ser_r, _ = element_series(R["Z"], proj)
+    cols = [0] if "index" in parts else []
+    cols += list(range(1, N_EL + 1)) if "elements" in parts else []
+    cols += list(range(2, N_EL)) if "mid" in parts else []
+    yb = ([B["f1"]] if "f1" in parts else []) + [ser_b[:, c] for c in cols]
+    yr = ([R["f1"]] if "f1" in parts else []) + [ser_r[:, c] for c in cols]
+    f = [1.0] * ("f1" in parts) + [proj.variance_factor] * len(cols)
+    sc = scan_change(
+        [Estimates(tb, y, nb, Tb) for y in yb],
+        [Estimates(tr, y, nr, Tr) for y in yr],
+        direction=direction,
+        variance_factors=tuple(f),
+    )
+    return dataclasses.replace(r_index, p_value=sc.p_value, changed=sc.changed)
+
+
 def pick(P, idx):
     return {"f1": P["f1"][idx], "Z": P["Z"][idx], "C": P["C"][idx], "sigma": P["sigma"]}
 
@@ -241,10 +278,24 @@ def both(r_f1, r_index):
 
 def checks_of(methods, tb, B, tr, R, ends, Tb=None, Tr=None):
     """Every method's checks at the days ``ends`` (each sees the recent crossings before it)."""
-    need_proj = any(m.startswith("index") for m in methods)
+    need_proj = any(m.startswith("index") or m in SCANS for m in methods)
     proj = stiffness_projection(B["Z"], B["C"], B["sigma"], BLOCK, temperature=Tb) if need_proj else None
     done = {}
+    if any(m in SCANS for m in methods) and "index" not in methods:
+        methods = ("index", *methods)  # the scans' location (dropped from the tables below)
+        hidden = True
+    else:
+        hidden = False
     for m in methods:
+        if m in SCANS:
+            res = []
+            for end, r_index in zip(ends, done["index"], strict=True):
+                sel = tr < end
+                Rk = {q: (v[sel] if q != "sigma" else v) for q, v in R.items()}
+                Tk = None if Tr is None else Tr[sel]
+                res.append(scan_check(m, tb, B, tr[sel], Rk, Tb, Tk, proj, r_index))
+            done[m] = res
+            continue
         if m in DERIVED:
             f1, idx = DERIVED[m]
             done[m] = [both(a, b) for a, b in zip(done[f1], done[idx], strict=True)]
@@ -256,6 +307,8 @@ def checks_of(methods, tb, B, tr, R, ends, Tb=None, Tr=None):
             Tk = None if Tr is None else Tr[sel]
             res.append(check(m, tb, B, tr[sel], Rk, Tb, Tk, proj=proj))
         done[m] = res
+    if hidden:
+        del done["index"]
     return done
 
 

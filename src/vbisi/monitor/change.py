@@ -32,11 +32,15 @@ __all__ = [
     "ChangeResult",
     "ElementChange",
     "Estimates",
+    "ScanResult",
     "StiffnessProjection",
     "detect_change",
+    "element_series",
     "ewma_chart",
     "fit_baseline",
     "offset_test",
+    "scan_change",
+    "scan_covariance",
     "seasonal_test",
     "stiffness_projection",
     "window_correlation",
@@ -639,3 +643,275 @@ def stiffness_projection(
     m = n - X.shape[1]
     factor = m * (m - 1) / ((m - k + 1) * (m - k))
     return StiffnessProjection(tuple(names), gls(u), el, A, float(factor))
+
+
+def _window_masks(t: np.ndarray, windows_days: tuple[float, ...]) -> tuple[list[np.ndarray], list[float]]:
+    """The windows of :func:`detect_change`: each length up to the last crossing, then the whole period."""
+    t_end = float(np.max(t))
+    masks, lengths = [], []
+    for w in sorted(windows_days):
+        m = t > t_end - w
+        if not any(np.array_equal(m, k) for k in masks):
+            masks.append(m)
+            lengths.append(float(w))
+    whole = np.ones(t.size, bool)
+    if not any(np.array_equal(whole, k) for k in masks):
+        masks.append(whole)
+        lengths.append(float(t_end - np.min(t)))
+    return masks, lengths
+
+
+@dataclass(frozen=True)
+class ScanResult:
+    """The outcome of :func:`scan_change`.
+
+    Attributes
+    ----------
+    changed : bool
+        ``p_value < alpha``.
+    p_value : float
+        The most extreme of the series x windows offset statistics, adjusted for all of them by
+        their joint normal distribution.
+    alpha : float
+    series : int
+        Index of the deciding series (in the order given).
+    window : int
+        Index of the deciding window (into ``window_days``).
+    z : ndarray (m, w)
+        Every series' offset z over every window.
+    window_days : tuple of float
+        The windows' lengths (the last: the whole recent period).
+    names : tuple of str
+        The series' names.
+    correlation : ndarray (m, m)
+        The series' correlation over crossings (their baseline residuals).
+    mc_error : float
+        Standard error of the Monte Carlo part of the p-value.
+    """
+
+    changed: bool
+    p_value: float
+    alpha: float
+    series: int
+    window: int
+    z: np.ndarray
+    window_days: tuple[float, ...]
+    names: tuple[str, ...]
+    correlation: np.ndarray
+    mc_error: float
+
+
+_DRAWS: dict[tuple[int, int, int], np.ndarray] = {}
+FIRST_DRAWS = 1 << 13
+"""Draws :func:`scan_change` uses first; all of them only for a p-value within 5 standard errors of alpha."""
+
+
+def _normal_draws(draws: int, dim: int, seed: int) -> np.ndarray:
+    """Standard normal draws (draws, dim), kept for the next call with the same arguments."""
+    key = (draws, dim, seed)
+    if key not in _DRAWS:
+        if len(_DRAWS) > 8:
+            _DRAWS.clear()
+        _DRAWS[key] = np.random.default_rng(seed).standard_normal((draws, dim), dtype=np.float32)
+    return _DRAWS[key]
+
+
+def scan_covariance(
+    models: list[BaselineModel],
+    baseline: list[Estimates],
+    recent: list[Estimates],
+    masks: list[np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint covariance of every series' window offsets under no change.
+
+    Series q's offset over window a is ``delta_qa = sum_{i in a} w_qi r_qi / W_qa``. Two series
+    are correlated crossing by crossing (``R_qr``: the correlation of their standardised
+    baseline residuals) and through their baseline fits, so
+
+        cov(delta_qa, delta_rb) = R_qr sum_{i in a, b} 1 / sqrt(v_qi v_ri) / (W_qa W_rb)
+                                  + a_qa' M_q Xb' diag(R_qr / sqrt(vb_q vb_r)) Xb M_r a_rb
+
+    (``M_q``: the covariance of series q's baseline coefficients, ``a_qa``: the window's mean
+    design row; for q = r it is :func:`window_correlation`'s covariance).
+
+    Returns
+    -------
+    cov : ndarray (m w, m w)
+        Series-major: entry ``q * w + a``.
+    R : ndarray (m, m)
+    """
+    m, k = len(models), len(masks)
+    Xb = [mod.design(b) for mod, b in zip(models, baseline, strict=True)]
+    vb = [mod.variances(b.s) for mod, b in zip(models, baseline, strict=True)]
+    u = np.array(
+        [(b.y - X @ mod.beta) / np.sqrt(v) for mod, b, X, v in zip(models, baseline, Xb, vb, strict=True)]
+    )
+    nrm = np.sqrt(np.sum(u**2, axis=1))
+    R = (u @ u.T) / np.outer(nrm, nrm)
+    Xr = [mod.design(r) for mod, r in zip(models, recent, strict=True)]
+    isd = [1.0 / np.sqrt(mod.variances(r.s)) for mod, r in zip(models, recent, strict=True)]
+    W = np.array([[np.sum(isd[q][mk] ** 2) for mk in masks] for q in range(m)])
+    A = [np.array([(isd[q][mk] ** 2 @ Xr[q][mk]) / W[q, a] for a, mk in enumerate(masks)]) for q in range(m)]
+    isb = [1.0 / np.sqrt(v) for v in vb]
+    inter = np.array([[a & b for b in masks] for a in masks])
+    cov = np.empty((m * k, m * k))
+    for q in range(m):
+        for r in range(q, m):
+            prod = isd[q] * isd[r]
+            shared = np.array([[prod[inter[a, b]].sum() for b in range(k)] for a in range(k)])
+            K = models[q].cov @ (Xb[q].T @ (Xb[r] * (isb[q] * isb[r])[:, None])) @ models[r].cov
+            block = R[q, r] * (shared / np.outer(W[q], W[r]) + A[q] @ K @ A[r].T)
+            cov[q * k : (q + 1) * k, r * k : (r + 1) * k] = block
+            cov[r * k : (r + 1) * k, q * k : (q + 1) * k] = block.T
+    return cov, R
+
+
+def scan_change(
+    baseline: list[Estimates],
+    recent: list[Estimates],
+    *,
+    names: tuple[str, ...] | None = None,
+    alpha: float = 0.01,
+    windows_days: tuple[float, ...] = (30.0, 60.0, 90.0),
+    use_temperature: bool | None = None,
+    direction: str = "any",
+    variance_factors: tuple[float, ...] | None = None,
+    draws: int = 1 << 17,
+    seed: int = 0,
+) -> ScanResult:
+    """Test several series of the same crossings at once: the most extreme offset, adjusted for all.
+
+    Each series (e.g. log f1, the stiffness index and each element's combination ``c_j' z`` of
+    :func:`stiffness_projection`) is fitted to its baseline (:func:`fit_baseline`) and its
+    offset z is taken over every window of :func:`detect_change`; the most extreme z of the
+    m x w statistics decides, and its p-value is the probability, under no change, that any of
+    them is as extreme: from their joint normal distribution (:func:`scan_covariance`), by
+    Monte Carlo with fixed draws (error ``mc_error``: about 3e-4 at p = 1 % with all
+    ``draws``; :data:`FIRST_DRAWS` of them where the p-value is more than 5 errors from
+    ``alpha``), floored at the single test's p-value and capped by Bonferroni's.
+
+    Parameters
+    ----------
+    baseline, recent : list of Estimates
+        The series over the baseline and the recent period (each list: the same crossings).
+    names : tuple of str, optional
+    alpha : float
+    windows_days : tuple of float
+    use_temperature : bool, optional
+        As for :func:`detect_change` (one choice for every series).
+    direction : {"any", "loss", "gain"}
+        ``"loss"``: only a drop of a series counts (the most negative z decides).
+    variance_factors : tuple of float, optional
+        Per series, as :func:`detect_change`'s ``variance_factor`` (1 for a series not fitted
+        to the baseline, :attr:`StiffnessProjection.variance_factor` for a combination).
+    draws, seed : int
+        The Monte Carlo draws (the same for every call with these arguments).
+
+    Returns
+    -------
+    ScanResult
+    """
+    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
+
+    m = len(baseline)
+    if m == 0 or len(recent) != m:
+        raise ValueError("baseline and recent must hold the same number (>= 1) of series")
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    if direction not in ("any", "loss", "gain"):
+        raise ValueError(f"direction must be 'any', 'loss' or 'gain', got {direction!r}")
+    if any(b.y.size != baseline[0].y.size for b in baseline) or any(
+        r.y.size != recent[0].y.size for r in recent
+    ):
+        raise ValueError("every series must have the same crossings")
+    if recent[0].y.size == 0:
+        raise ValueError("no recent crossings to test")
+    names = tuple(names) if names is not None else tuple(f"series_{q + 1}" for q in range(m))
+    factors = (1.0,) * m if variance_factors is None else tuple(float(f) for f in variance_factors)
+    if len(names) != m or len(factors) != m:
+        raise ValueError("names and variance_factors need one entry per series")
+    b0, r0 = baseline[0], recent[0]
+    if use_temperature is None:
+        use_temperature = (
+            b0.has_temperature and r0.has_temperature and np.ptp(b0.temperature) >= MIN_TEMPERATURE_SPREAD
+        )
+    models = []
+    for b, f in zip(baseline, factors, strict=True):
+        mod = fit_baseline(b, use_temperature=use_temperature)
+        if f != 1.0:
+            mod = BaselineModel(
+                mod.beta, mod.cov * f, mod.tau2 * f, mod.kappa * f, mod.t_ref, mod.n, mod.s_fill
+            )
+        models.append(mod)
+    masks, lengths = _window_masks(r0.t, windows_days)
+    k = len(masks)
+    # offset_test's offsets, every window at once: delta = sum_a w r / W_a, se^2 = 1 / W_a + a' M a
+    win = np.array(masks, float)  # (k, n_recent)
+    z = np.empty((m, k))
+    for q, (mod, r) in enumerate(zip(models, recent, strict=True)):
+        X = mod.design(r)
+        w = 1.0 / mod.variances(r.s)
+        Wk = win @ w
+        delta = (win @ (w * (r.y - X @ mod.beta))) / Wk
+        a = (win @ (X * w[:, None])) / Wk[:, None]
+        z[q] = delta / np.sqrt(1.0 / Wk + np.einsum("ai,ij,aj->a", a, mod.cov, a))
+    flat = z.ravel()
+    if direction == "any":
+        i = int(np.argmax(np.abs(flat)))
+        c = abs(float(flat[i]))
+        single = float(2.0 * stats.norm.sf(c))
+    elif direction == "loss":
+        i = int(np.argmin(flat))
+        c = -float(flat[i])
+        single = float(stats.norm.sf(c))
+    else:
+        i = int(np.argmax(flat))
+        c = float(flat[i])
+        single = float(stats.norm.sf(c))
+    n = flat.size
+    bonf = min(1.0, single * n)
+    cov, R = scan_covariance(models, baseline, recent, masks)
+    sd = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(sd, sd)
+    lam, V = np.linalg.eigh(corr)
+    keep = lam > 1e-10 * lam.max()
+    L = V[:, keep] * np.sqrt(lam[keep])
+    L = L.astype(np.float32)
+    G = _normal_draws(draws, n, seed)
+    # a first share of the draws; all of them only where the p-value is near alpha
+    p_mc, err = 0.0, 1.0
+    for used in sorted({min(draws, FIRST_DRAWS), draws}):
+        Y = G[:used, : L.shape[1]] @ L.T
+        if direction == "any":
+            hit = np.max(np.abs(Y), axis=1) >= c
+        elif direction == "loss":
+            hit = np.min(Y, axis=1) <= -c
+        else:
+            hit = np.max(Y, axis=1) >= c
+        p_mc = float(np.mean(hit))
+        err = float(np.sqrt(max(p_mc * (1.0 - p_mc), 1.0 / used) / used))
+        if abs(p_mc - alpha) > 5.0 * err:
+            break
+    p = float(min(bonf, max(p_mc, single)))
+    return ScanResult(
+        changed=p < alpha,
+        p_value=p,
+        alpha=alpha,
+        series=i // k,
+        window=i % k,
+        z=z,
+        window_days=tuple(lengths),
+        names=names,
+        correlation=R,
+        mc_error=err,
+    )
+
+
+def element_series(z: np.ndarray, proj: StiffnessProjection) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The stiffness index and every element's combination of crossings' bridge estimates ``z`` (n, k).
+
+    Returns ``(n, 1 + n_el)`` values (log scale: the index, then ``c_j' z``) and their names.
+    """
+    Z = np.asarray(z, float)
+    cols = np.column_stack([Z @ proj.stiffness, Z @ proj.elements.T])
+    return cols, ("stiffness_index", *(f"element_{j + 1}" for j in range(proj.elements.shape[0])))
