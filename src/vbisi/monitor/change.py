@@ -721,6 +721,7 @@ def scan_covariance(
     baseline: list[Estimates],
     recent: list[Estimates],
     masks: list[np.ndarray],
+    correlation: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Joint covariance of every series' window offsets under no change.
 
@@ -733,6 +734,8 @@ def scan_covariance(
 
     (``M_q``: the covariance of series q's baseline coefficients, ``a_qa``: the window's mean
     design row; for q = r it is :func:`window_correlation`'s covariance).
+
+    ``correlation``: ``R`` when known (default: from the baseline residuals).
 
     Returns
     -------
@@ -747,7 +750,7 @@ def scan_covariance(
         [(b.y - X @ mod.beta) / np.sqrt(v) for mod, b, X, v in zip(models, baseline, Xb, vb, strict=True)]
     )
     nrm = np.sqrt(np.sum(u**2, axis=1))
-    R = (u @ u.T) / np.outer(nrm, nrm)
+    R = (u @ u.T) / np.outer(nrm, nrm) if correlation is None else np.asarray(correlation, float)
     Xr = [mod.design(r) for mod, r in zip(models, recent, strict=True)]
     isd = [1.0 / np.sqrt(mod.variances(r.s)) for mod, r in zip(models, recent, strict=True)]
     W = np.array([[np.sum(isd[q][mk] ** 2) for mk in masks] for q in range(m)])
@@ -876,18 +879,19 @@ def scan_change(
     lam, V = np.linalg.eigh(corr)
     keep = lam > 1e-10 * lam.max()
     L = V[:, keep] * np.sqrt(lam[keep])
-    L = L.astype(np.float32)
+    Lp = np.zeros((n, n), np.float32)  # padded: the draws' contiguous rows, no column slice
+    Lp[:, : L.shape[1]] = L
     G = _normal_draws(draws, n, seed)
     # a first share of the draws; all of them only where the p-value is near alpha
     p_mc, err = 0.0, 1.0
     for used in sorted({min(draws, FIRST_DRAWS), draws}):
-        Y = G[:used, : L.shape[1]] @ L.T
+        Y = G[:used] @ Lp.T  # (used, n): one draw of every statistic per row
         if direction == "any":
-            hit = np.max(np.abs(Y), axis=1) >= c
+            hit = np.abs(Y, out=Y).max(axis=1) >= c
         elif direction == "loss":
-            hit = np.min(Y, axis=1) <= -c
+            hit = Y.min(axis=1) <= -c
         else:
-            hit = np.max(Y, axis=1) >= c
+            hit = Y.max(axis=1) >= c
         p_mc = float(np.mean(hit))
         err = float(np.sqrt(max(p_mc * (1.0 - p_mc), 1.0 / used) / used))
         if abs(p_mc - alpha) > 5.0 * err:
