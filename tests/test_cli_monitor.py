@@ -146,3 +146,24 @@ def test_a_season_without_temperature_is_called_confounded(tmp_path, capsys):
         argv = ["monitor", "page", store, "--bridge", "S", "--out", str(page), "--baseline", YEAR, "--quiet"]
         assert main(argv) == 0
         assert ("<strong>confounded</strong>" in page.read_text()) is not with_t
+
+
+def test_check_runs_without_importing_scipy_stats(history, tmp_path):
+    # importing scipy.stats costs 1-2.5 s, more than the check over 10,000 crossings: the
+    # command's p-values come from the standard library and vbisi.monitor.change's own adjustment
+    import subprocess
+    import sys
+
+    _, batch = history
+    store = str(tmp_path / "m.sqlite")
+    assert main(["monitor", "add", store, str(batch), "--quiet"]) == 0
+    code = (
+        "import sys; from vbisi.cli import main; "
+        "rc = main(['monitor', 'check', sys.argv[1], '--bridge', 'Matsumi', '--baseline', "
+        "'2024-01-01..2024-12-31', '--json']); "
+        "bad = [m for m in sys.modules if m == 'scipy.stats' or m.startswith('scipy.stats.')]; "
+        "print('IMPORTED', bad, file=sys.stderr); sys.exit(rc or (3 if bad else 0))"
+    )
+    out = subprocess.run([sys.executable, "-c", code, store], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout)["changed"]

@@ -175,7 +175,7 @@ def _bivariate_max_abs_sf(c, rho):
 def test_the_exact_window_p_value_against_a_bivariate_quadrature():
     # two windows (the last 30 days inside the whole 90): the adjusted p-value is
     # P(max |Z| >= max |z|) under their joint normal law; against a quadrature of that law it
-    # must be within the stated error alpha / 100
+    # must be within its stated standard error
     from vbisi.monitor.change import window_correlation
 
     rng = np.random.default_rng(11)
@@ -190,7 +190,8 @@ def test_the_exact_window_p_value_against_a_bivariate_quadrature():
         masks = [rec.t > t_end - 30.0, np.ones(rec.t.size, bool)]
         rho = window_correlation(r.baseline, rec, masks)[0, 1]
         ref = _bivariate_max_abs_sf(float(np.max(np.abs(z))), rho)
-        assert abs(r.p_value - ref) <= alpha / 100
+        # the adjustment's Monte Carlo standard error is alpha / 100 near alpha
+        assert abs(r.p_value - ref) <= 4 * max(alpha / 100, abs(ref - alpha) / 50)
 
 
 def test_a_yearly_swing_in_a_year_of_crossings_is_called_confounded():
@@ -211,3 +212,40 @@ def test_a_yearly_swing_in_a_year_of_crossings_is_called_confounded():
     n_null = 1000
     false = sum(seasonal_test(fit_baseline(e), e) < 0.01 for e in (year(240, 0.0) for _ in range(n_null)))
     assert false <= stats.binom.ppf(0.999, n_null, 0.01)
+
+
+def test_distribution_functions_against_scipy():
+    from vbisi.monitor.change import _chi_cdf, f2_sf, norm_isf, norm_sf
+
+    for x in (-6.0, -1.3, 0.0, 0.7, 2.9, 8.0, 30.0):
+        assert norm_sf(x) == pytest.approx(stats.norm.sf(x), rel=1e-12, abs=1e-300)
+    for q in (1e-12, 1e-6, 0.005, 0.3, 0.5, 0.9, 1 - 1e-9):
+        assert norm_isf(q) == pytest.approx(stats.norm.isf(q), rel=1e-9, abs=1e-12)
+    for f, df2 in ((0.0, 5), (0.4, 3), (2.5, 17), (11.0, 236), (40.0, 8)):
+        assert f2_sf(f, df2) == pytest.approx(stats.f.sf(f, 2, df2), rel=1e-10)
+    r = np.array([0.0, 0.3, 1.1, 2.7, 5.0, 9.0, np.inf])
+    for k in range(1, 8):
+        np.testing.assert_allclose(_chi_cdf(r, k), stats.chi.cdf(r, k), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4, 6])
+def test_the_window_adjustments_box_probability_against_genz(k):
+    # Deak's spherical-radial Monte Carlo against scipy's Genz quadrature (to 1e-5) on random
+    # correlation matrices (one of them singular), two-sided and one-sided boxes, inside and
+    # outside the origin; within 4 of its standard errors
+    from vbisi.monitor.change import mvn_inside
+
+    rng = np.random.default_rng(k)
+    A = rng.normal(size=(k, k + 1))
+    if k >= 3:
+        A[-1] = A[0] + 1e-13 * A[1]  # two identical windows
+    C = A @ A.T
+    d = np.sqrt(np.diag(C))
+    R = C / np.outer(d, d)
+    boxes = [(-2.9, 2.9), (-1.2, 1.2), (-2.5, np.inf), (-np.inf, 2.2), (0.4, np.inf), (-np.inf, -0.3)]
+    for lo, hi in boxes:
+        L, H = np.full(k, lo), np.full(k, hi)
+        mvn = stats.multivariate_normal(np.zeros(k), R, allow_singular=True, seed=0, abseps=1e-5, releps=1e-5)
+        ref = float(mvn.cdf(H, lower_limit=L)) if k > 1 else stats.norm.cdf(hi) - stats.norm.cdf(lo)
+        p, se = mvn_inside(R, L, H, target=0.01, tol=1e-4)
+        assert abs(p - ref) <= 4 * se + 1e-12, (lo, hi, p, ref, se)

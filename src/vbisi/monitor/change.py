@@ -23,7 +23,9 @@ their z (the most negative first for a loss), with simultaneous (Sidak) 95 % int
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from statistics import NormalDist
 
 import numpy as np
 
@@ -35,7 +37,11 @@ __all__ = [
     "StiffnessProjection",
     "detect_change",
     "ewma_chart",
+    "f2_sf",
     "fit_baseline",
+    "mvn_inside",
+    "norm_isf",
+    "norm_sf",
     "offset_test",
     "seasonal_test",
     "stiffness_projection",
@@ -47,6 +53,125 @@ RHO_GRID = np.linspace(0.0, 1.0, 21)
 """Shares of the per-crossing variance carried by the stated intervals, tried by :func:`fit_baseline`."""
 MIN_TEMPERATURE_SPREAD = 2.0
 """deg C: a baseline whose temperatures span less is not regressed on temperature."""
+MVN_DIRECTIONS = 1 << 18
+"""Most directions of the window adjustment's Monte Carlo (:func:`mvn_inside`)."""
+
+# The distribution functions the check needs, from the standard library: importing scipy.stats
+# costs 1-2.5 s, more than the check itself over 10,000 crossings (its CLI answers in <= 2 s).
+_STD_NORMAL = NormalDist()
+
+
+def norm_sf(x: float) -> float:
+    """Standard normal survival function ``P(Z > x)`` (``scipy.stats.norm.sf``), exact in the tail."""
+    return 0.5 * math.erfc(float(x) / math.sqrt(2.0))
+
+
+def norm_isf(q: float) -> float:
+    """Inverse of :func:`norm_sf`: the ``x`` with ``P(Z > x) = q``, ``0 < q < 1``."""
+    return -_STD_NORMAL.inv_cdf(float(q))
+
+
+def f2_sf(f: float, df2: float) -> float:
+    """Survival function of the F distribution with (2, ``df2``) degrees of freedom, in closed form.
+
+    ``F = (X1 / 2) / (X2 / df2)`` with ``X1 ~ chi2(2)``, an exponential of mean 2, so
+    ``P(F > f) = E[exp(-f X2 / df2)] = (1 + 2 f / df2) ** (-df2 / 2)`` (the chi2 moment generating
+    function).
+    """
+    return float((1.0 + 2.0 * max(float(f), 0.0) / df2) ** (-df2 / 2.0))
+
+
+def _chi_cdf(r: np.ndarray, k: int) -> np.ndarray:
+    """CDF of the chi distribution with ``k`` degrees of freedom (the length of a k-D standard normal).
+
+    The regularised lower gamma function ``P(k / 2, r^2 / 2)`` for whole ``k`` in closed form:
+    ``1 - exp(-x) sum_{j<m} x^j / j!`` for ``k = 2m``, and ``erf(sqrt x) - exp(-x) sum_{j<m}
+    x^(j+1/2) / Gamma(j + 3/2)`` for ``k = 2m + 1`` (``x = r^2 / 2``).
+    """
+    r = np.asarray(r, float)
+    fin = np.isfinite(r)
+    x = np.where(fin, 0.5 * r**2, 0.0)
+    m = k // 2
+    if k % 2 == 0:
+        terms = sum(x**j / math.factorial(j) for j in range(m))
+        out = 1.0 - np.exp(-x) * terms
+    else:
+        erf = np.frompyfunc(math.erf, 1, 1)
+        terms = sum(x ** (j + 0.5) / math.gamma(j + 1.5) for j in range(m)) if m else 0.0
+        out = erf(np.sqrt(x)).astype(float) - np.exp(-x) * terms
+    return np.where(fin, np.clip(out, 0.0, 1.0), 1.0)
+
+
+def mvn_inside(
+    corr: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    target: float | None = None,
+    tol: float = 1e-4,
+    directions: int = MVN_DIRECTIONS,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """``P(lower < Z < upper)`` for ``Z ~ N(0, corr)``, by seeded spherical-radial Monte Carlo.
+
+    ``Z = R L d`` with ``L L' = corr``, ``d`` uniform on the unit sphere and ``R`` chi-distributed
+    (Deak's method): along each direction the ray meets the box in an interval ``[r0, r1]`` of
+    ``R``, whose probability is known in closed form (:func:`_chi_cdf`), so only the direction
+    is sampled (in antithetic pairs) -- orders of magnitude less variance than counting points
+    in the box. A singular ``corr`` (identical windows) is allowed. Directions are added in
+    doubling stages (from 2**11 pairs) until the standard error of ``1 - inside`` is at most
+    ``max(tol, |1 - inside - target| / 50)`` (a p-value far from the threshold ``target`` needs
+    less precision to be read right) or ``directions`` are spent.
+
+    Parameters
+    ----------
+    corr : ndarray (k, k)
+        Correlation (or covariance) matrix.
+    lower, upper : ndarray (k,)
+        The box (``-inf`` / ``inf`` allowed).
+    target : float, optional
+        The threshold a caller compares ``1 - inside`` with (e.g. alpha); None: ``tol`` throughout.
+    tol : float
+        Standard error wanted near ``target``.
+    directions : int
+        At most this many directions (pairs count twice).
+    seed : int
+        Seed of the generator: the same input gives the same answer.
+
+    Returns
+    -------
+    inside, se : float
+        The probability and its Monte Carlo standard error.
+    """
+    corr = np.asarray(corr, float)
+    lam, vec = np.linalg.eigh(corr)
+    keep = lam > 1e-12 * max(float(lam.max()), 1e-300)
+    root = vec[:, keep] * np.sqrt(lam[keep])  # (k, r): Z = root @ (R d), d in r dimensions
+    r = root.shape[1]
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    rng = np.random.default_rng(seed)
+    vals: list[np.ndarray] = []
+    done, pairs = 0, 1 << 11
+    while True:
+        d = rng.standard_normal((pairs, r))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        v = np.concatenate([d, -d]) @ root.T  # (2 pairs, k): the ray's direction in Z
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = lower / v, upper / v
+        lo = np.where(v > 0, a, np.where(v < 0, b, np.where((lower < 0) & (upper > 0), -np.inf, np.inf)))
+        hi = np.where(v > 0, b, np.where(v < 0, a, np.where((lower < 0) & (upper > 0), np.inf, -np.inf)))
+        r0 = np.maximum(np.max(lo, axis=1), 0.0)
+        r1 = np.min(hi, axis=1)
+        prob = np.where(r1 > r0, _chi_cdf(r1, r) - _chi_cdf(np.where(r1 > r0, r0, 0.0), r), 0.0)
+        vals.append(0.5 * (prob[:pairs] + prob[pairs:]))  # antithetic pairs: one value each
+        done += 2 * pairs
+        allv = np.concatenate(vals)
+        p = float(allv.mean())
+        se = float(allv.std(ddof=1) / math.sqrt(allv.size))
+        want = tol if target is None else max(tol, abs(1.0 - p - target) / 50.0)
+        if se <= want or done >= directions:
+            return p, se
+        pairs = min(2 * pairs, max((directions - done) // 2, 1))  # stages double: a geometric total
 
 
 @dataclass(frozen=True)
@@ -218,8 +343,6 @@ def offset_test(model: BaselineModel, recent: Estimates) -> tuple[float, float, 
         Weighted mean of ``y - x' beta`` (log scale), its standard error (the window's scatter
         and the baseline fit's uncertainty) and the two-sided p-value.
     """
-    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
-
     X = model.design(recent)
     w = 1.0 / model.variances(recent.s)
     r = recent.y - X @ model.beta
@@ -227,7 +350,7 @@ def offset_test(model: BaselineModel, recent: Estimates) -> tuple[float, float, 
     delta = float(np.sum(w * r) / sw)
     a = (w @ X) / sw
     se = float(np.sqrt(1.0 / sw + a @ model.cov @ a))
-    p = float(2.0 * stats.norm.sf(abs(delta) / se))
+    p = 2.0 * norm_sf(abs(delta) / se)
     return delta, se, p
 
 
@@ -251,32 +374,30 @@ def window_correlation(model: BaselineModel, recent: Estimates, masks: list[np.n
     return cov / np.outer(sd, sd)
 
 
-def _windows_p(model, recent, masks, z, k, direction, adjust, abseps=1e-5) -> float:
+def _windows_p(model, recent, masks, z, k, direction, adjust, alpha=0.01) -> float:
     """The p-value of the most extreme window statistic ``z[k]``, adjusted over the windows.
 
-    ``abseps``: the absolute error allowed in the exact (Genz) probability.
+    The joint probability by :func:`mvn_inside`, to a standard error of ``alpha / 100`` near
+    ``alpha`` (a 1 % error at the threshold) and of 2 % of the distance to it elsewhere.
     """
-    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
-
     n = len(masks)
     zk = float(z[k])
-    single = (
-        float(2.0 * stats.norm.sf(abs(zk)))
-        if direction == "any"
-        else float(stats.norm.cdf(zk) if direction == "loss" else stats.norm.sf(zk))
-    )
+    if direction == "any":
+        single = 2.0 * norm_sf(abs(zk))
+    else:
+        single = norm_sf(-zk) if direction == "loss" else norm_sf(zk)
     bonf = min(1.0, single * n)
     if adjust == "bonferroni" or n == 1:
         return bonf
     corr = window_correlation(model, recent, masks)
-    mvn = stats.multivariate_normal(np.zeros(n), corr, allow_singular=True, seed=0, abseps=abseps)
     c = abs(zk)
     if direction == "any":
-        inside = mvn.cdf(np.full(n, c), lower_limit=np.full(n, -c))
-    elif direction == "loss":  # P(min Z > -c)
-        inside = mvn.cdf(np.full(n, np.inf), lower_limit=np.full(n, zk))
+        lo, hi = np.full(n, -c), np.full(n, c)
+    elif direction == "loss":  # P(min Z > zk)
+        lo, hi = np.full(n, zk), np.full(n, np.inf)
     else:
-        inside = mvn.cdf(np.full(n, zk))
+        lo, hi = np.full(n, -np.inf), np.full(n, zk)
+    inside, _ = mvn_inside(corr, lo, hi, target=alpha, tol=alpha / 100.0)
     exact = 1.0 - float(inside)
     return float(min(bonf, max(exact, single)))
 
@@ -287,8 +408,6 @@ def seasonal_test(model: BaselineModel, est: Estimates) -> float:
     A small p-value without temperature means a seasonal swing that a change cannot be told
     apart from.
     """
-    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
-
     if est.t.size < 8 or np.ptp(est.t) < 90.0:
         return float("nan")
     X = model.design(est)
@@ -301,7 +420,7 @@ def seasonal_test(model: BaselineModel, est: Estimates) -> float:
     if df2 <= 0:
         return float("nan")
     F = ((q1 - q2) / 2.0) / (q2 / df2)
-    return float(stats.f.sf(F, 2, df2))
+    return f2_sf(F, df2)
 
 
 @dataclass(frozen=True)
@@ -423,8 +542,6 @@ def detect_change(
     -------
     ChangeResult
     """
-    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
-
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
     if direction not in ("any", "loss", "gain"):
@@ -463,16 +580,13 @@ def detect_change(
     else:
         k = int(np.argmin(z) if direction == "loss" else np.argmax(z))
     delta, se, _ = tests[k]
-    # the exact p-value to within alpha / 100 (at most scipy's default 1e-5 error below alpha = 1e-3):
-    # a 1 % error at the threshold, and several times faster than 1e-5 at alpha = 1 %
-    abseps = float(np.clip(alpha / 100.0, 1e-5, 1e-4))
-    p_adj = _windows_p(model, recent, masks, z, k, direction, window_adjust, abseps)
+    p_adj = _windows_p(model, recent, masks, z, k, direction, window_adjust, alpha)
     seasonal_p = seasonal_test(model, baseline)
     confounded = (not model.uses_temperature) and bool(np.isfinite(seasonal_p) and seasonal_p < 0.01)
     elements: list[ElementChange] = []
     if elements_baseline and elements_recent:
         n_el = len(elements_baseline)
-        zc = float(stats.norm.isf((1.0 - 0.95 ** (1.0 / n_el)) / 2.0))
+        zc = norm_isf((1.0 - 0.95 ** (1.0 / n_el)) / 2.0)
         for j, (eb, er) in enumerate(zip(elements_baseline, elements_recent, strict=True)):
             mj = fit_baseline(eb, use_temperature=use_temperature)
             dj, sj, _ = offset_test(mj, er.select(masks[k]))
@@ -526,8 +640,6 @@ def ewma_chart(
     z, ewma, limit : ndarray (n,), ndarray (n,), ndarray (n,)
         Standardised residuals, their EWMA, and the +- control limit at each point.
     """
-    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
-
     X = model.design(est)
     pred_var = np.einsum("ij,jk,ik->i", X, model.cov, X)
     z = (est.y - X @ model.beta) / np.sqrt(model.variances(est.s) + pred_var)
@@ -538,7 +650,7 @@ def ewma_chart(
         e[i] = acc
     i = np.arange(1, z.size + 1)
     sd = np.sqrt(lam / (2 - lam) * (1 - (1 - lam) ** (2 * i)))
-    return z, e, float(stats.norm.isf(alpha / 2)) * sd
+    return z, e, norm_isf(alpha / 2) * sd
 
 
 @dataclass(frozen=True)

@@ -102,6 +102,9 @@ def _none(v: float) -> float | None:
     return None if not math.isfinite(float(v)) else float(v)
 
 
+_CHECK_FIELDS = ("value", "std_log")
+"""What the change test reads of each quantity (the interval bounds are for trends and pages)."""
+
 STIFFNESS = "stiffness_index"
 """The check's default quantity where the store allows it (:func:`stiffness_projection`)."""
 
@@ -150,7 +153,7 @@ def check_bridge(
         else:
             # one read of the store serves the index and (with "auto") the f1 test
             names = [*block, "f1_hz"] if quantity == "auto" and "f1_hz" in stored else block
-            _columns = store.columns(bridge, names, covariance=True)
+            _columns = store.columns(bridge, names, covariance=True, fields=_CHECK_FIELDS)
             try:
                 r_i, info_i = _check_stiffness(
                     store, bridge, baseline, recent, alpha, block, n_el, direction, columns=_columns
@@ -196,7 +199,7 @@ def check_bridge(
         elements = []
     names = [quantity, *elements]
     if _columns is None or not all(q in _columns for q in names):
-        _columns = store.columns(bridge, names)
+        _columns = store.columns(bridge, names, fields=_CHECK_FIELDS)
     s = complete_rows(_columns, names)
     in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
     t = _days(s["time64"], s["time"][0])

@@ -261,6 +261,10 @@ def _url(location: str | Path) -> str:
     return f"sqlite:///{path}"
 
 
+FIELDS = ("value", "lo", "hi", "std_log")
+"""A stored quantity's columns that :meth:`Store.columns` reads (value, 95 % interval, std of its log)."""
+
+
 class Store:
     """A monitoring store (see the module docstring). Use :func:`open_store`.
 
@@ -524,7 +528,13 @@ class Store:
             return sorted(conn.execute(q).scalars())
 
     def columns(
-        self, bridge: str, quantities: Iterable[str], *, converged_only: bool = True, covariance: bool = False
+        self,
+        bridge: str,
+        quantities: Iterable[str],
+        *,
+        converged_only: bool = True,
+        covariance: bool = False,
+        fields: tuple[str, ...] = FIELDS,
     ) -> dict[str, Any]:
         """Every crossing of a bridge, ordered by time, with some quantities and where each is present.
 
@@ -539,7 +549,8 @@ class Store:
             (ndarray, NaN where absent), ``crossing`` (ndarray of ids); per quantity a dict of
             ndarrays ``value``, ``lo``, ``hi``, ``std_log`` (NaN where absent) and ``have``
             (bool: the crossing has the quantity). With ``covariance``, ``covariance``: per
-            crossing the stored JSON text (None where absent), unparsed.
+            crossing the stored JSON text (None where absent), unparsed. ``fields``: which of
+            :data:`FIELDS` to read (the others are NaN); fewer columns, a faster read.
         """
         import numpy as np
         from sqlalchemy import select
@@ -555,9 +566,13 @@ class Store:
         qc = select(c.c.id, c.c.time, c.c.temperature, *cov_col).where(*cond).order_by(c.c.time, c.c.id)
         with self.engine.connect() as conn:
             crossings = conn.execute(qc).all()
+            unknown = set(fields) - set(FIELDS)
+            if unknown:
+                raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
+            read = [f for f in FIELDS if f in fields]
             per_q = [
                 conn.execute(
-                    select(r.c.crossing_id, r.c.value, r.c.lo, r.c.hi, r.c.std_log)
+                    select(r.c.crossing_id, *(r.c[f] for f in read))
                     .join(c, c.c.id == r.c.crossing_id)
                     .where(r.c.quantity == qn, *cond)
                 ).all()
@@ -577,14 +592,14 @@ class Store:
             out["covariance"] = [row[3] for row in crossings] if want_cov else [None] * n
         for qn, rows in zip(names, per_q, strict=True):
             # plain tuples: NumPy probes a Row for the array protocol, which costs ~10 us each
-            a = np.array([tuple(row) for row in rows], dtype=float).reshape(len(rows), 5)  # None -> NaN
-            vals = np.full((n, 4), np.nan)
+            a = np.array([tuple(row) for row in rows], dtype=float).reshape(len(rows), 1 + len(read))
+            vals = np.full((n, len(FIELDS)), np.nan)  # None -> NaN
             have = np.zeros(n, bool)
             if a.size and n:
                 k = np.searchsorted(ids, a[:, 0].astype(np.int64), sorter=order)
                 pos = order[np.minimum(k, n - 1)]
                 ok = ids[pos] == a[:, 0].astype(np.int64)
-                vals[pos[ok]] = a[ok, 1:]
+                vals[np.ix_(pos[ok], [FIELDS.index(f) for f in read])] = a[ok, 1:]
                 have[pos[ok]] = True
             out[qn] = {
                 "value": vals[:, 0],
