@@ -103,7 +103,7 @@ def test_healthy_scans_keep_the_false_alarm_rate_at_alpha():
         base = [Estimates(tb, yb[:, q], np.full(nb, np.nan)) for q in range(4)]
         rec = [Estimates(tr, yr[:, q], np.full(nr, np.nan)) for q in range(4)]
         for direction in alarms:
-            sc = scan_change(base, rec, alpha=alpha, direction=direction, draws=1 << 13)
+            sc = scan_change(base, rec, alpha=alpha, direction=direction)
             alarms[direction] += sc.changed
             if direction == "any":
                 zmax = np.max(np.abs(sc.z))

@@ -813,21 +813,6 @@ class ScanResult:
     mc_error: float
 
 
-_DRAWS: dict[tuple[int, int, int], np.ndarray] = {}
-FIRST_DRAWS = 1 << 13
-"""Draws :func:`scan_change` uses first; all of them only for a p-value within 5 standard errors of alpha."""
-
-
-def _normal_draws(draws: int, dim: int, seed: int) -> np.ndarray:
-    """Standard normal draws (draws, dim), kept for the next call with the same arguments."""
-    key = (draws, dim, seed)
-    if key not in _DRAWS:
-        if len(_DRAWS) > 8:
-            _DRAWS.clear()
-        _DRAWS[key] = np.random.default_rng(seed).standard_normal((draws, dim), dtype=np.float32)
-    return _DRAWS[key]
-
-
 def scan_covariance(
     models: list[BaselineModel],
     baseline: list[Estimates],
@@ -891,7 +876,6 @@ def scan_change(
     use_temperature: bool | None = None,
     direction: str = "any",
     variance_factors: tuple[float, ...] | None = None,
-    draws: int = 1 << 17,
     seed: int = 0,
 ) -> ScanResult:
     """Test several series of the same crossings at once: the most extreme offset, adjusted for all.
@@ -901,9 +885,8 @@ def scan_change(
     offset z is taken over every window of :func:`detect_change`; the most extreme z of the
     m x w statistics decides, and its p-value is the probability, under no change, that any of
     them is as extreme: from their joint normal distribution (:func:`scan_covariance`), by
-    Monte Carlo with fixed draws (error ``mc_error``: about 3e-4 at p = 1 % with all
-    ``draws``; :data:`FIRST_DRAWS` of them where the p-value is more than 5 errors from
-    ``alpha``), floored at the single test's p-value and capped by Bonferroni's.
+    :func:`mvn_inside` (seeded; standard error ``mc_error``, ``alpha / 100`` near ``alpha``),
+    floored at the single test's p-value and capped by Bonferroni's.
 
     Parameters
     ----------
@@ -919,15 +902,13 @@ def scan_change(
     variance_factors : tuple of float, optional
         Per series, as :func:`detect_change`'s ``variance_factor`` (1 for a series not fitted
         to the baseline, :attr:`StiffnessProjection.variance_factor` for a combination).
-    draws, seed : int
-        The Monte Carlo draws (the same for every call with these arguments).
+    seed : int
+        Of :func:`mvn_inside` (the same input gives the same answer).
 
     Returns
     -------
     ScanResult
     """
-    from scipy import stats  # on use: `monitor trend` need not import it (1-2.5 s)
-
     m = len(baseline)
     if m == 0 or len(recent) != m:
         raise ValueError("baseline and recent must hold the same number (>= 1) of series")
@@ -974,40 +955,28 @@ def scan_change(
     if direction == "any":
         i = int(np.argmax(np.abs(flat)))
         c = abs(float(flat[i]))
-        single = float(2.0 * stats.norm.sf(c))
+        single = 2.0 * norm_sf(c)
     elif direction == "loss":
         i = int(np.argmin(flat))
         c = -float(flat[i])
-        single = float(stats.norm.sf(c))
+        single = norm_sf(c)
     else:
         i = int(np.argmax(flat))
         c = float(flat[i])
-        single = float(stats.norm.sf(c))
+        single = norm_sf(c)
     n = flat.size
     bonf = min(1.0, single * n)
     cov, R = scan_covariance(models, baseline, recent, masks)
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd)
-    lam, V = np.linalg.eigh(corr)
-    keep = lam > 1e-10 * lam.max()
-    L = V[:, keep] * np.sqrt(lam[keep])
-    Lp = np.zeros((n, n), np.float32)  # padded: the draws' contiguous rows, no column slice
-    Lp[:, : L.shape[1]] = L
-    G = _normal_draws(draws, n, seed)
-    # a first share of the draws; all of them only where the p-value is near alpha
-    p_mc, err = 0.0, 1.0
-    for used in sorted({min(draws, FIRST_DRAWS), draws}):
-        Y = G[:used] @ Lp.T  # (used, n): one draw of every statistic per row
-        if direction == "any":
-            hit = np.abs(Y, out=Y).max(axis=1) >= c
-        elif direction == "loss":
-            hit = Y.min(axis=1) <= -c
-        else:
-            hit = Y.max(axis=1) >= c
-        p_mc = float(np.mean(hit))
-        err = float(np.sqrt(max(p_mc * (1.0 - p_mc), 1.0 / used) / used))
-        if abs(p_mc - alpha) > 5.0 * err:
-            break
+    if direction == "any":
+        lo, hi = np.full(n, -c), np.full(n, c)
+    elif direction == "loss":
+        lo, hi = np.full(n, -c), np.full(n, np.inf)
+    else:
+        lo, hi = np.full(n, -np.inf), np.full(n, c)
+    inside, err = mvn_inside(corr, lo, hi, target=alpha, tol=alpha / 100.0, seed=seed)
+    p_mc = 1.0 - float(inside)
     p = float(min(bonf, max(p_mc, single)))
     return ScanResult(
         changed=p < alpha,
