@@ -27,7 +27,7 @@ the end of every monitored month, three methods:
   log EI (what ``vbisi monitor check`` now does);
 - ``index-loss``: the same, one-sided (``--direction loss``: only a stiffness loss counts);
 - ``f1-loss``: ``f1`` one-sided; ``index-cj``: ``index`` located by the element combinations c_j;
-- derived (:data:`DERIVED`): ``both`` (the default check: f1 and the index, the smaller p doubled),
+- derived (:data:`DERIVED`): ``both`` (the session-5 default check: f1 and the index, the smaller p doubled),
   ``both-cj`` and ``both-loss`` (the default check with ``--direction loss``);
 - scans (:data:`SCANS`, session 6): ``fi`` (f1 and the index, adjusted jointly instead of
   doubled), ``elements`` (f1, the index and every element's combination c_j), ``elements-mid``
@@ -60,7 +60,7 @@ METHODS = ("old", "f1", "index", "index-loss")
 DERIVED = {"both": ("f1", "index"), "both-cj": ("f1", "index-cj"), "both-loss": ("f1-loss", "index-loss")}
 """Checks made from two others (:func:`both`): the default, its location by c_j, and ``--direction loss``."""
 SCANS = {
-    "fi": ("f1,index", "any"),
+    "fi": ("f1,index", "any"),  # the default check since session 6 (page.py _joint_p)
     "fi-loss": ("f1,index", "loss"),
     "elements": ("f1,index,elements", "any"),
     "elements-loss": ("f1,index,elements", "loss"),

@@ -158,3 +158,17 @@ def test_a_planted_element_signature_is_found_where_the_index_misses_it():
     assert found["scan"] / n_sets >= 0.8
     assert found["index"] / n_sets <= 0.5
     assert found["scan"] > found["index"]
+
+
+def test_two_identical_series_cost_no_multiplicity():
+    # a series tested twice: the joint adjustment knows they are one (correlation 1) and gives
+    # the single series' p-value, where Bonferroni over the two would double it
+    rng = np.random.default_rng(4)
+    tb, tr = np.sort(rng.uniform(0, 200, 150)), np.sort(rng.uniform(200, 290, 60))
+    base = Estimates(tb, rng.normal(0, 1, 150), np.full(150, np.nan))
+    rec = Estimates(tr, rng.normal(-0.3, 1, 60), np.full(60, np.nan))
+    one = scan_change([base], [rec])
+    two = scan_change([base, base], [rec, rec])
+    assert 0.001 < one.p_value < 0.5
+    assert abs(two.p_value - one.p_value) <= 4 * (one.mc_error + two.mc_error) + 1e-6
+    np.testing.assert_allclose(two.correlation, 1.0, atol=1e-9)

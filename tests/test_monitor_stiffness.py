@@ -197,7 +197,11 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     )
     chk = json.loads(capsys.readouterr().out)
     assert set(chk["tested"]) == {"f1_hz", "stiffness_index"} and chk["changed"]
-    assert chk["p_value"] == pytest.approx(min(1.0, 2 * min(chk["tested"].values())))
+    # f1 and the index adjusted jointly (the same crossings): between the smaller p-value and
+    # its Bonferroni doubling (the union bound of the two tests)
+    assert chk["combined"] == "joint"
+    smaller = min(chk["tested"].values())
+    assert smaller <= chk["p_value"] <= min(1.0, 2 * smaller) * (1 + 1e-9)
     assert chk["likely_elements"][0] == 4
     assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
                  "--quantity", "stiffness_index", "--json"]) == 0  # fmt: skip

@@ -420,7 +420,7 @@ def add_commands(subparsers) -> None:
         default="auto",
         help="quantity tested: a stored one (f1_hz, ...), stiffness_index (every crossing's bridge "
         "estimates combined; needs their stored covariance), or auto (default: f1_hz and "
-        "stiffness_index, the smaller p-value doubled, where possible; else f1_hz)",
+        "stiffness_index adjusted jointly, where possible; else f1_hz)",
     )
     p.add_argument(
         "--direction",

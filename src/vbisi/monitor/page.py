@@ -23,6 +23,7 @@ from vbisi.monitor.change import (
     Estimates,
     detect_change,
     ewma_chart,
+    scan_change,
     stiffness_projection,
 )
 from vbisi.monitor.store import Store, bridge_block, complete_rows, parse_time
@@ -119,6 +120,7 @@ def check_bridge(
     quantity: str = "auto",
     direction: str = "any",
     _columns: dict[str, Any] | None = None,
+    _series: dict[str, Any] | None = None,
 ) -> tuple[ChangeResult, dict[str, Any]]:
     """Run the change test on a bridge's stored crossings.
 
@@ -126,9 +128,11 @@ def check_bridge(
     combination of every crossing's bridge estimates that tracks a stiffness loss, with the
     element combinations for location; needs each crossing's ``covariance`` and at least
     4 x (elements + 3) baseline crossings), or ``"auto"``: where the stiffness index can be
-    made, both f1 and the index are tested and the smaller p-value is doubled (Bonferroni over
-    the two: each sees losses the other misses), else f1 alone. ``direction``: ``"any"``
-    (two-sided), ``"loss"`` or ``"gain"`` (one-sided).
+    made, both f1 and the index are tested (each sees losses the other misses) and the most
+    extreme of their window statistics is adjusted for all of them by their joint normal
+    distribution (:func:`~vbisi.monitor.change.scan_change`; the smaller p-value doubled where
+    the two tests' crossings differ), else f1 alone. ``direction``: ``"any"`` (two-sided),
+    ``"loss"`` or ``"gain"`` (one-sided).
 
     Returns
     -------
@@ -154,10 +158,12 @@ def check_bridge(
             # one read of the store serves the index and (with "auto") the f1 test
             names = [*block, "f1_hz"] if quantity == "auto" and "f1_hz" in stored else block
             _columns = store.columns(bridge, names, covariance=True, fields=_CHECK_FIELDS)
+            series: dict[str, Any] = {}  # each test's series, for the joint adjustment
             try:
                 r_i, info_i = _check_stiffness(
-                    store, bridge, baseline, recent, alpha, block, n_el, direction, columns=_columns
-                )
+                    store, bridge, baseline, recent, alpha, block, n_el, direction, columns=_columns,
+                    series=series,
+                )  # fmt: skip
             except _NoIndex as e:
                 why = str(e)
             else:
@@ -172,8 +178,9 @@ def check_bridge(
                     quantity="f1_hz",
                     direction=direction,
                     _columns=_columns,
+                    _series=series,
                 )
-                p = min(1.0, 2.0 * min(r_f.p_value, r_i.p_value))
+                p, combined = _joint_p(series, r_f, r_i, alpha, direction)
                 r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
                 tested = {"f1_hz": r_f.p_value, STIFFNESS: r_i.p_value}
                 # location from the index's check (its sign says loss or gain for every element)
@@ -185,7 +192,7 @@ def check_bridge(
                     elements=r_i.elements,
                     confounded=r_f.confounded or r_i.confounded,
                 )
-                return r, {**info, "tested": tested}
+                return r, {**info, "tested": tested, "combined": combined}
         if quantity == STIFFNESS:
             raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
         quantity, not_tested = "f1_hz", {STIFFNESS: str(why)}
@@ -210,6 +217,8 @@ def check_bridge(
     result = detect_change(
         base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
     )
+    if _series is not None:
+        _series[quantity] = (base, rec, 1.0)
     info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
     return result, {
         **info,
@@ -220,6 +229,36 @@ def check_bridge(
 
 class _NoIndex(Exception):
     pass
+
+
+def _joint_p(series, r_f, r_i, alpha, direction) -> tuple[float, str]:
+    """The default check's p-value from its f1 and index tests, and how it was combined.
+
+    ``"joint"``: every window of both series, the most extreme adjusted by their joint normal
+    distribution (:func:`scan_change`: the two are correlated crossing by crossing, so
+    Bonferroni's doubling is conservative); ``"bonferroni"``: the smaller p-value doubled, where
+    the two tests' crossings or temperature models differ.
+    """
+    (bf, rf, ff), (bi, ri, fi) = series.get("f1_hz", (None,) * 3), series.get(STIFFNESS, (None,) * 3)
+    same = (
+        bf is not None
+        and bi is not None
+        and np.array_equal(bf.t, bi.t)
+        and np.array_equal(rf.t, ri.t)
+        and r_f.baseline.uses_temperature == r_i.baseline.uses_temperature
+    )
+    if not same:
+        return min(1.0, 2.0 * min(r_f.p_value, r_i.p_value)), "bonferroni"
+    sc = scan_change(
+        [bf, bi],
+        [rf, ri],
+        names=("f1_hz", STIFFNESS),
+        alpha=alpha,
+        use_temperature=r_f.baseline.uses_temperature,
+        direction=direction,
+        variance_factors=(ff, fi),
+    )
+    return sc.p_value, "joint"
 
 
 def _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec) -> dict[str, Any]:
@@ -321,7 +360,9 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     return s, proj, in_base, use_t
 
 
-def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None):
+def _check_stiffness(
+    store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None, series=None
+):
     s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns)
     in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
     t = _days(s["time64"], s["time"][0])
@@ -345,6 +386,8 @@ def _check_stiffness(store, bridge, baseline, recent, alpha, block, n_el, direct
         variance_factor=proj.variance_factor,
         direction=direction,
     )
+    if series is not None:
+        series[STIFFNESS] = (base, rec, proj.variance_factor)
     info = _info(bridge, STIFFNESS, baseline, recent, n_el, in_base, in_recent, base, rec)
     return result, info
 
@@ -428,7 +471,12 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
     tested = info.get("tested") or {}
     if len(tested) > 1:
         parts = ", ".join(f"{k} p = {v:.2g}" for k, v in tested.items())
-        lines.append(f"tested: {parts} (the smaller doubled: Bonferroni over the two)")
+        how = (
+            "adjusted jointly over both tests' windows"
+            if info.get("combined") == "joint"
+            else "the smaller doubled: Bonferroni over the two"
+        )
+        lines.append(f"tested: {parts} ({how})")
     for name, why in (info.get("not_tested") or {}).items():
         lines.append(f"not tested: {name.replace('_', ' ')} ({why})")
     m = result.baseline
