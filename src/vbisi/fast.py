@@ -192,10 +192,16 @@ def _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat):  # pragma
     for m in range(n):
         for d in range(n):
             phi_ext[d, m] = K[m, d]
-    cm = np.zeros(n_pad)
+    return w2, _damping(alpha, beta, w2, n), phi_ext, ints[4]
+
+
+@numba.njit(cache=True, fastmath=False)
+def _damping(alpha, beta, w2, n):  # pragma: no cover - compiled
+    """Rayleigh modal damping ``alpha + beta w2`` of the first ``n`` modes (zero beyond)."""
+    cm = np.zeros(w2.size)
     for m in range(n):
         cm[m] = alpha + beta * w2[m]
-    return w2, cm, phi_ext, ints[4]
+    return cm
 
 
 @numba.njit(cache=True, fastmath=_FM)
@@ -505,14 +511,20 @@ def _contact(theta, total_mass, wheelbase, inertia_factor, gravity):  # pragma: 
 @numba.njit(cache=True, fastmath=False)
 def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
     """``F(A0 @ p0 - A1 @ p1)`` into ``out`` (m,); False (and ``out`` untouched) if infeasible."""
+    if not _feasible(theta, c[0], c[1]):
+        return False
+    w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+    if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
+        return False
+    return _bridge_part_modes(theta, c, out, width, w2, cm, phi)
+
+
+@numba.njit(cache=True, fastmath=False)
+def _bridge_part_modes(theta, c, out, width, w2, cm, phi):  # pragma: no cover - compiled
+    """:func:`_bridge_part_into` of a feasible theta with its beam's modes given (:func:`_modes`)."""
     (total_mass, wheelbase, inertia_factor, gravity, dt, n_elements, n_pad, dof_map, l3, ml,
      ke_pat, me_pat, acc, elem0, N0, elem1, N1, dof_table, k_start, k_stop, start0, W0,
      start1, W1, _ut0, _ut1, QT, sos, gain, edge, exact) = c  # fmt: skip
-    if not _feasible(theta, total_mass, wheelbase):
-        return False
-    w2, cm, phi, info = _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat)
-    if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
-        return False
     veh = _contact(theta, total_mass, wheelbase, inertia_factor, gravity)
     coef = modal_coefficients(w2, cm, dt, exact)
     if len(width):
@@ -547,6 +559,9 @@ def _input_part(u: np.ndarray, c: tuple, m: int) -> np.ndarray:
     return out
 
 
+_NO_KEEP = np.empty(0)
+"""``keep`` of :func:`_residual_one` when the bridge part is not kept."""
+
 _W16 = (0,) * 16
 _W32 = (0,) * 32
 
@@ -574,18 +589,22 @@ def _vehicle_into(theta, c, bridge, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, fastmath=False)
-def _residual_one(theta, c, m, width, vehicle):  # pragma: no cover - compiled
+def _residual_one(theta, c, m, width, vehicle, keep):  # pragma: no cover - compiled
     """The residual of one theta (``vehicle``) or its bridge part alone; all inf if infeasible.
 
     One kernel for both (a run-time flag) so that a run compiles the bridge part's tree once.
+    ``keep`` (m,) receives a copy of the bridge part when it has m entries (else (0,): not
+    kept); returns ``(out, kept)``, ``kept`` False where theta is infeasible.
     """
     out = np.empty(m)
     if not _bridge_part_into(theta, c, out, width):
         out[:] = np.inf
-        return out
+        return out, False
+    if keep.size == m:
+        keep[:] = out
     if vehicle:
         _vehicle_into(theta, c, out, out)
-    return out
+    return out, keep.size == m
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -632,9 +651,38 @@ def _bridge_groups(thetas, columns, total_mass, wheelbase):  # pragma: no cover 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi, width):  # pragma: no cover - compiled
-    """Bridge parts of ``thetas[rows[i]]`` into ``bridge[i]`` for ``lo <= i < hi`` (no GIL)."""
+    """Bridge parts of ``thetas[rows[i]]`` into ``bridge[i]`` for ``lo <= i < hi`` (no GIL).
+
+    A row whose beam stiffness and mass (``rhoA``, ``EI_j``) equal the previous row's takes
+    that row's eigenproblem (the modes do not depend on ``alpha, beta`` nor on the vehicle):
+    the same bits, one LAPACK call fewer per such row (the ``d1, mu1, mu2, alpha, beta``
+    columns of a Jacobian share the base row's).
+    """
+    n = 2 * c[5]
+    w2 = np.zeros(c[6])
+    phi = np.zeros((n + 1, c[6]))
+    info = -1  # no modes yet
+    last = -1
     for i in range(lo, hi):
-        ok[i] = _bridge_part_into(thetas[rows[i]], c, bridge[i], width)
+        theta = thetas[rows[i]]
+        if not _feasible(theta, c[0], c[1]):
+            ok[i] = False
+            continue
+        same = last >= 0 and theta[9] == thetas[last, 9]
+        if same:
+            for j in range(12, theta.size):
+                if theta[j] != thetas[last, j]:
+                    same = False
+                    break
+        if same:
+            cm = _damping(theta[10], theta[11], w2, n)
+        else:
+            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+            last = rows[i]
+        if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
+            ok[i] = False
+            continue
+        ok[i] = _bridge_part_modes(theta, c, bridge[i], width, w2, cm, phi)
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
@@ -844,6 +892,7 @@ class FastResidual:
         self._one = single_threaded(_residual_one) if n_dof > 32 else _residual_one
         # The objective's AR prewhitening, applied to every output (a linear last stage).
         self._white = None if objective.whitening is None else np.asarray(objective.whitening, dtype=float)
+        self._last: tuple[bytes, np.ndarray] | None = None  # (theta, bridge part) of the last residual
 
     # ------------------------------------------------------------------ evaluation
 
@@ -876,6 +925,7 @@ class FastResidual:
         new = copy.copy(self)
         new._consts = tuple(c)
         new.nfev = 0
+        new._last = None  # another bridge part
         return new
 
     def with_whitening(self, a: np.ndarray | None) -> FastResidual:
@@ -905,7 +955,13 @@ class FastResidual:
         """
         theta = self._check(np.reshape(theta, (1, -1)))[0]
         self.nfev += 1
-        return self._w(self._one(theta, self._consts, self.size, self._width, True))
+        keep = np.empty(self.size)
+        out, kept = self._one(theta, self._consts, self.size, self._width, True, keep)
+        # The bridge part of the last theta: a Jacobian at this theta (least squares asks for
+        # one at each point it accepts, right after the residual there) reuses it as its base
+        # row's (:meth:`residuals`; the same bits as computing it again).
+        self._last = (theta.tobytes(), keep) if kept else None
+        return self._w(out)
 
     def bridge_part(self, theta: np.ndarray) -> np.ndarray:
         """The filtered bridge part of the residual, ``F(N(x1) . y - N(x2) . y)`` on the grid.
@@ -924,7 +980,7 @@ class FastResidual:
             m; all inf if theta is infeasible.
         """
         theta = self._check(np.reshape(theta, (1, -1)))[0]
-        return self._w(self._one(theta, self._consts, self.size, self._width, False))
+        return self._w(self._one(theta, self._consts, self.size, self._width, False, _NO_KEEP)[0])
 
     @single_threaded
     def residuals(self, thetas: np.ndarray, workers: int | None = None) -> np.ndarray:
@@ -961,11 +1017,15 @@ class FastResidual:
         u = rep.size
         bridge = np.empty((u, self.size))
         ok = np.zeros(u, dtype=np.bool_)
-        n = max(1, min(u, numba.get_num_threads() if workers is None else int(workers)))
+        first = 0  # rows from which on bridge parts are computed
+        last = self._last
+        if last is not None and u and thetas[rep[0]].tobytes() == last[0]:
+            bridge[0], ok[0], first = last[1], True, 1  # the last residual's (see residual)
+        n = max(1, min(u - first, numba.get_num_threads() if workers is None else int(workers)))
         if n == 1:
-            _bridge_rows(thetas, rep, c, bridge, ok, 0, u, self._width)
+            _bridge_rows(thetas, rep, c, bridge, ok, first, u, self._width)
         else:
-            edges = [int(e) for e in np.linspace(0, u, n + 1).round()]
+            edges = [int(e) for e in np.linspace(first, u, n + 1).round()]
             pool = _thread_pool(n - 1)
             jobs = [
                 pool.submit(_bridge_rows, thetas, rep, c, bridge, ok, lo, hi, self._width)
@@ -1002,7 +1062,7 @@ class FastResidual:
         c = list(self._consts)
         c[3] = float(gravity)
         c[12] = acc
-        return self._w(self._one(theta, tuple(c), self.size, self._width, False))
+        return self._w(self._one(theta, tuple(c), self.size, self._width, False, _NO_KEEP)[0])
 
     def __call__(self, theta: np.ndarray) -> float:
         """J(theta), the sum of squares of :meth:`residual` (Eq. 46); inf if infeasible."""
@@ -1053,14 +1113,22 @@ class FastResidual:
         dx = P[1 + diag, diag] - p0  # the step actually taken
         R = self.residuals(prior * np.exp(P))
         if fill is not None:
-            R[~np.all(np.isfinite(R), axis=1)] = fill
+            bad = ~np.all(np.isfinite(R), axis=1)
+            if bad.any():
+                R[bad] = fill
         if scale != 1.0:
-            R = R * scale
-        if extra is not None:
-            R = np.hstack([R, np.vstack([np.asarray(extra(P[i]), dtype=float) for i in range(n + 1)])])
+            R *= scale
+        E = None if extra is None else np.vstack([np.asarray(extra(P[i]), dtype=float) for i in range(n + 1)])
+        m = R.shape[1]
         # Column-major like scipy's approx_derivative (J_transposed.T): the trust-region SVD of
-        # least_squares then sees the same bits.
-        return ((R[1:] - R[0]) / dx[:, None]).T
+        # least_squares then sees the same bits. The differences are written in place (the
+        # same operations as ``(R[1:] - R[0]) / dx``, without the temporaries).
+        D = np.empty((n, m + (0 if E is None else E.shape[1])))
+        np.subtract(R[1:], R[0], out=D[:, :m])
+        D[:, :m] /= dx[:, None]
+        if E is not None:
+            D[:, m:] = (E[1:] - E[0]) / dx[:, None]
+        return D.T
 
     def jacobian(self, theta: np.ndarray, rel_step: float = 1e-5) -> np.ndarray:
         """Forward-difference Jacobian of the residual with respect to ``log(theta)``.
