@@ -118,6 +118,9 @@ class VehicleProjection:
         n = self._signals[0][0].size
         cols = []
         for v1, v2 in self._signals:
+            if not (np.any(v1) or np.any(v2)):  # the pitch-inertia term of f = 1: no force, no response
+                cols.append(np.zeros(self.objective.grid.size))
+                continue
             acc = np.zeros((n, 4))
             acc[:, 0], acc[:, 1] = v1 / w0, v2 / w1
             cols.append(-fast.bridge_part_on(theta, acc, gravity=0.0))
