@@ -155,7 +155,8 @@ def _case(name: str, root: Path):
         raise SystemExit(f"{run}: no cached session (run benchmarks/robustness.py --out DIR first)")
     vehicle, beam = R.VEHICLES[s.vehicle], R.BRIDGES[s.bridge]
     truth = pack(vehicle, beam)
-    prior = truth * np.random.default_rng(s.seed + 900_000 + R.SETS.index(s.set)).uniform(0.8, 1.2, truth.size)
+    rng = np.random.default_rng(s.seed + 900_000 + R.SETS.index(s.set))
+    prior = truth * rng.uniform(0.8, 1.2, truth.size)
     return read_measurement(run), R._config(vehicle, beam, prior, None), run
 
 
@@ -267,14 +268,15 @@ def main(argv=None) -> int:
             phase = " ".join(f"| {ph.total.get(k, 0.0):.2f}" for k in PHASES)
             n_res, s_res = rt.n["residual"], rt.s["residual"]
             n_rows, s_rows = rt.n["rows"], rt.s["rows"]
-            rates = (
-                f"| {n_res / s_res if s_res else 0:.0f} ({n_res}) | {n_rows / s_rows if s_rows else 0:.0f} ({n_rows}) |"
-            )
+            rate_res = n_res / s_res if s_res else 0.0
+            rate_rows = n_rows / s_rows if s_rows else 0.0
+            rates = f"| {rate_res:.0f} ({n_res}) | {rate_rows:.0f} ({n_rows}) |"
             jac = f"{rt.n['jac_calls']} ({n_rows})"
             for k in totals:
                 totals[k][0] += rt.n[k]
                 totals[k][1] += rt.s[k]
-        print(f"| {name} | {wall:.2f} | {cpu:.2f} | {nfev} | {jac} | {1e3 * wall / max(nfev, 1):.3f} {phase} {rates}")
+        ms_eval = 1e3 * wall / max(nfev, 1)
+        print(f"| {name} | {wall:.2f} | {cpu:.2f} | {nfev} | {jac} | {ms_eval:.3f} {phase} {rates}")
     load = os.getloadavg()
     w, cp = np.array(walls), np.array(cpus)
     print(

@@ -178,6 +178,50 @@ def test_parallel_equals_serial(threads, clean):
     assert fast.nfev > 0
 
 
+def test_rows_sharing_the_beam_reuse_its_modes(clean):
+    """Rows that share rhoA and EI (the d1, mu, alpha, beta columns of a Jacobian) reuse the
+    previous row's eigenproblem; every row is still its own residual, bit for bit, and the
+    plain objective's to rounding (interleaved with rows that change the beam)."""
+    meas, known, truth = clean
+    obj = Objective(meas, known, highpass_hz=2.0, lowpass_per_m=3.0, backend="numpy")
+    fast = FastResidual(obj)
+    rows = [truth]
+    for j, f in ((0, 1.02), (5, 0.97), (6, 1.04), (10, 1.3), (11, 0.8), (12, 1.05), (10, 0.9), (9, 1.01)):
+        t = rows[-1].copy()
+        t[j] *= f
+        rows.append(t)  # alpha after an EI change: shares the new beam's modes
+    batch = np.vstack(rows)
+    out = fast.residuals(batch, workers=1)
+    for row, theta in zip(out, batch, strict=True):
+        assert np.array_equal(row, FastResidual(obj).residual(theta))
+        ref = obj.residual(theta)
+        # (the truth's residual is at the rounding floor of its two parts: their scale)
+        scale = max(np.abs(ref).max(), np.abs(fast.bridge_part(theta)).max())
+        assert np.abs(row - ref).max() <= RTOL * scale
+
+
+def test_jacobian_base_row_reuses_the_last_residual(clean):
+    """A batch whose first row is the last residual's theta takes that bridge part: the same
+    bits as a fresh object's batch; a moved copy (other axle positions) does not take it."""
+    meas, known, truth = clean
+    obj = Objective(meas, known, highpass_hz=2.0, lowpass_per_m=3.0, backend="numpy")
+    theta = truth * 1.02
+    batch = np.vstack([theta, theta * np.r_[1.01, np.ones(truth.size - 1)], theta * 0.99])
+    fresh = FastResidual(obj).residuals(batch, workers=1)
+    fast = FastResidual(obj)
+    fast.residual(theta)
+    assert fast._last is not None
+    assert np.array_equal(fast.residuals(batch, workers=1), fresh)
+    moved = fast.with_bridge_positions(meas.x + 0.3)
+    ref = obj.with_offset(0.3)
+    got = moved.residuals(batch, workers=1)
+    for row, t in zip(got, batch, strict=True):
+        r = ref.residual(t)
+        assert np.abs(row - r).max() <= RTOL * np.abs(r).max()
+    fast.residual(np.r_[-1.0, theta[1:]])  # infeasible: nothing kept
+    assert fast._last is None
+
+
 def test_jacobian_equals_differences_of_objective(clean):
     meas, known, truth = clean
     obj = Objective(meas, known, highpass_hz=2.0, lowpass_per_m=3.0, backend="numpy")

@@ -65,6 +65,20 @@ def test_projection_on_peer_data_with_its_own_pitch_inertia():
     assert np.all(np.abs(veh[[5, 6, 7, 8]] / truth[[5, 6, 7, 8]] - 1) < 0.1)  # mu, ku
 
 
+def test_columns_fast_equal_plain_and_zero_inertia_column(paper_case):
+    """The compiled bridge columns are the plain modal path's; with Eq. 7's inertia (f = 1) the
+    pitch-inertia column is zero (skipped, not computed) on both."""
+    c = paper_case
+    assert c.known.inertia_factor == 1.0
+    obj = Objective(c.measurement, c.known, highpass_hz=2.0, lowpass_per_m=3.0)
+    plain = dataclasses.replace(obj, backend="numpy")
+    beam = unpack(c.truth * 1.05, c.known)[1]
+    B = VehicleProjection(obj, c.truth).bridge_columns(beam)
+    ref = VehicleProjection(plain, c.truth).bridge_columns(beam)
+    assert not np.any(B[:, 4]) and not np.any(ref[:, 4])
+    assert np.abs(B - ref).max() <= 1e-9 * np.abs(ref).max()
+
+
 def test_screen_finds_the_bridge_scale(paper_case):
     c = paper_case
     obj = Objective(c.measurement, c.known, highpass_hz=2.0, lowpass_per_m=3.0)

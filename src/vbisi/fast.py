@@ -522,8 +522,8 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
 @numba.njit(cache=True, fastmath=False)
 def _bridge_part_modes(theta, c, out, width, w2, cm, phi):  # pragma: no cover - compiled
     """:func:`_bridge_part_into` of a feasible theta with its beam's modes given (:func:`_modes`)."""
-    (total_mass, wheelbase, inertia_factor, gravity, dt, n_elements, n_pad, dof_map, l3, ml,
-     ke_pat, me_pat, acc, elem0, N0, elem1, N1, dof_table, k_start, k_stop, start0, W0,
+    (total_mass, wheelbase, inertia_factor, gravity, dt, _ne, _n_pad, _dof_map, _l3, _ml,
+     _ke_pat, _me_pat, acc, elem0, N0, elem1, N1, dof_table, k_start, k_stop, start0, W0,
      start1, W1, _ut0, _ut1, QT, sos, gain, edge, exact) = c  # fmt: skip
     veh = _contact(theta, total_mass, wheelbase, inertia_factor, gravity)
     coef = modal_coefficients(w2, cm, dt, exact)
@@ -1003,7 +1003,11 @@ class FastResidual:
         -----
         Rows whose contact-force and bridge parameters (``d1, mu1, mu2, rhoA, alpha, beta, EI``)
         equal an earlier row's share its bridge part, e.g. the ``cs, ks, ku`` columns of a
-        forward-difference Jacobian. The bridge parts run on Python threads executing compiled
+        forward-difference Jacobian; rows that also share ``rhoA`` and ``EI`` (its ``d1, mu1,
+        mu2, alpha, beta`` columns) share the eigenproblem (:func:`_bridge_rows`), and a first
+        row equal to the last :meth:`residual`'s theta takes that call's bridge part (least
+        squares asks for the Jacobian right after the residual at each point it accepts). The
+        same bits either way. The bridge parts run on Python threads executing compiled
         code without the GIL, in contiguous blocks of rows. (Not numba's ``prange``: with its
         OpenMP layer on a 2-core machine where another job held one core, its spinning
         barriers made a 20-row batch 2-4x slower than one thread; plain threads then cost
