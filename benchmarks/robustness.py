@@ -4,7 +4,7 @@
 through preprocess; everything incl. engine lines and variable speed), prior within +-20 %.
 The grid and the scoring live in :mod:`vbisi.robustness` (also ``vbisi validate --robustness``).
 
-    nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2]
+    nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2] [--weighting W]
 
 Prints the Markdown summary table and writes OUT/robustness.csv, .json, .md; sessions are cached
 in OUT/sessions (a rerun only re-identifies). docs/robustness.md quotes a full run.
@@ -25,6 +25,9 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="3 sessions (< 1 minute)")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--max-evaluations", type=int, default=None, help="override the method's budget")
+    p.add_argument(
+        "--weighting", default=None, help="[method] weighting for every session (none, prewhiten, residual)"
+    )
     args = p.parse_args(argv)
 
     def progress(row):
@@ -33,7 +36,7 @@ def main(argv=None) -> int:
         print(f"{row['session']:>28}: {text}, {row.get('identify_s', 0):.1f} s", file=sys.stderr, flush=True)
 
     doc = R.run(args.out, quick=args.quick, workers=args.workers, max_evaluations=args.max_evaluations,
-                callback=progress)  # fmt: skip
+                callback=progress, weighting=args.weighting)  # fmt: skip
     print(doc["markdown"])
     print(f"{doc['sessions']} sessions, {doc['wall_s']:.0f} s, commit {doc['commit']}", file=sys.stderr)
     return 0

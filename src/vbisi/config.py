@@ -872,7 +872,8 @@ prior_sigma = 0.12           # log-normal prior width around [prior] (0.12 ~ kno
 noise_rms = "auto"           # m/s^2 per channel (4 values), "auto" (from the spectrum) or "none"
 highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) ...
 lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either
-weighting = "none"           # or "prewhiten": AR-prewhitened residual (generalised least squares)
+weighting = "none"           # or "prewhiten": AR-prewhitened residual (generalised least squares), or
+                             # "residual": AR filter of the residual at the unweighted optimum (feasible GLS)
 
 [nuisance]           # every key optional (docs/identification.md)
 offset = "auto"              # m, common along-track offset of both axles (GPS bias): "free" estimates it,

@@ -160,9 +160,12 @@ FIT_SAMPLES = 32
 
 OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
 DEFAULT_OPTIMIZER = "robust"
-WEIGHTINGS = ("none", "prewhiten")
+WEIGHTINGS = ("none", "prewhiten", "residual")
 """How the residual is weighted (:func:`identify`'s ``weighting``, ``[method] weighting``)."""
 DEFAULT_WEIGHTING = "none"
+RESIDUAL_PASSES = 1
+"""Refits of ``weighting = "residual"``: each fits the AR filter to the (unwhitened) filtered
+residual at the previous optimum and refits from there (docs/robustness.md: one is enough)."""
 
 
 @dataclass(frozen=True)
@@ -467,13 +470,19 @@ def identify(
         (``[bridge_measurement]``): one more residual row
         ``(log f1(theta) - log f_meas) / (std / f_meas)`` in every optimizer and in the
         uncertainty; needs a noise level (the data term's weight).
-    weighting : {"none", "prewhiten"}
+    weighting : {"none", "prewhiten", "residual"}
         ``"prewhiten"``: the residual is prewhitened by an AR filter fitted to the noise
         propagated at the prior (:func:`vbisi.noise.whitening_filter`, applied as the
         objective's last stage, :meth:`~vbisi.objective.Objective.with_whitening`), so the fit
-        is a generalised least squares; ``"none"``: the filtered residual as it is (an
-        unweighted sum of squares). Without a noise level (``noise_rms=None``) nothing is
-        whitened. Only objectives with ``with_whitening`` are whitened.
+        is a generalised least squares; ``"residual"``: a feasible GLS in two stages, the
+        unweighted fit (nuisances included), then the AR filter fitted to the filtered residual
+        at its optimum (:func:`vbisi.noise.residual_whitening_filter`: noise and model misfit
+        together, so a band the model does not explain is down-weighted, not trusted) and
+        the fit redone from that optimum on the whitened residual (:data:`RESIDUAL_PASSES`
+        times); the noise propagation, the fit check and the intervals then see the whitened
+        residual. ``"none"``: the filtered residual as it is (an unweighted sum of squares).
+        Without a noise level (``noise_rms=None``) nothing is whitened. Only objectives with
+        ``with_whitening`` are whitened.
     nuisance_method : {"profile", "joint"}
         How free nuisances are estimated: Gauss-Newton on the profile over inner theta fits
         (:func:`_profile_nuisance`, default) or as extra parameters of one least-squares fit
@@ -489,7 +498,9 @@ def identify(
         )
     if getattr(objective, "is_joint", False):  # several crossings of one bridge: vbisi.joint
         if weighting != "none":
-            raise InputError("prewhitening is not available for a joint fit yet", field="method.weighting")
+            raise InputError(
+                f"weighting {weighting!r} is not available for a joint fit yet", field="method.weighting"
+            )
         from vbisi.joint import _identify_joint
 
         return _identify_joint(
@@ -498,7 +509,14 @@ def identify(
             noise_samples=noise_samples, starts=starts, workers=workers, uncertainty=uncertainty,
             callback=callback, nuisance=nuisance, frequency_measurement=frequency_measurement,
         )  # fmt: skip
-    from vbisi.noise import NoiseModel, estimate_noise_rms, noise_model, propagated_noise, whitening_filter
+    from vbisi.noise import (
+        NoiseModel,
+        estimate_noise_rms,
+        noise_model,
+        propagated_noise,
+        residual_whitening_filter,
+        whitening_filter,
+    )
     from vbisi.signals import ar_whiten
 
     t0 = time.perf_counter()
@@ -537,7 +555,7 @@ def identify(
             noise_rms,
             np.random.default_rng(rng.integers(2**32)),
             noise_samples,
-            keep_samples=weighting == "prewhiten",
+            keep_samples=weighting in ("prewhiten", "residual"),
         )
     )  # fmt: skip
     whitening = None
@@ -589,6 +607,45 @@ def identify(
         }
     elif fixed:
         extra["nuisance"] = fixed
+    passes = 0
+    if weighting == "residual" and noise.samples_E is not None and hasattr(objective, "with_whitening"):
+        samples_E, nfev = noise.samples_E, counter.nfev
+        extra["nfev_unweighted"] = nfev
+        for passes in range(1, RESIDUAL_PASSES + 1):
+            # The AR filter of what the model does not explain at the current optimum.
+            whitening = residual_whitening_filter(objective.with_whitening(None).residual(theta))
+            measured = measured.with_whitening(whitening)
+            objective = objective.with_whitening(whitening)
+            noise = noise_model(ar_whiten(samples_E, whitening), noise.noise_rms)
+            s2 = noise.s2
+            kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
+            counter = _Counter(objective, callback)
+            if free:
+                values, theta, fun, nit, ok, msg, ex = NUISANCE_METHODS[nuisance_method](
+                    measured, counter, prior, theta, known, max_evaluations, nuisance, **kw
+                )
+                objective = nuisance_objective(measured, values, road)
+                C = nuisance_columns(measured, theta, values, free, road)
+                cols = tuple(
+                    (NUISANCE_NAMES[i], float(values[i]), C[:, a], float(sig[i])) for a, i in enumerate(free)
+                )
+                extra["nuisance"] = {
+                    **fixed,
+                    **{
+                        NUISANCE_NAMES[i]: {"value": float(values[i]), "std": None, "ci95": None}
+                        for i in free
+                    },
+                }
+            else:
+                theta, fun, nit, ok, msg, _ = _least_squares(
+                    counter, prior, theta, known, max_evaluations, **kw
+                )
+            nfev += counter.nfev
+            msg = f"{msg}; residual-weighted refit {passes}"
+        counter.nfev = nfev
+        extra["runs"] = _rescored_runs(
+            extra.get("runs"), objective, theta, prior, prior_sigma, s2, freq, known
+        )
     vehicle, beam = unpack(theta, known)
     unc = None
     fit = None
@@ -618,6 +675,8 @@ def identify(
     extra["weighting"] = {"method": weighting if whitening is not None else "none"}
     if whitening is not None:
         extra["weighting"]["ar_order"] = int(whitening.size)
+    if passes:
+        extra["weighting"]["passes"] = passes
     extra["noise"]["weighting"] = extra["weighting"]["method"]
     extra.pop("jac", None)
     extra.pop("p", None)
@@ -863,6 +922,30 @@ check's inflation) is within this of the best's, i.e. a posterior density at lea
 estimate's, and whose f1 lies outside the estimate's interval, is reported in ``fit_quality``
 (``"ambiguous"``) and the intervals are joined over both: the Laplace interval describes one
 mode only."""
+
+
+def _rescored_runs(runs, objective, theta, prior, prior_sigma, s2, freq, known):
+    """The strategy's runs (``extra["runs"]``) rescored on the weighted ``objective``, for the
+    modes check (:func:`_join_modes`): the weighted estimate ``theta`` first, then every other
+    mode the unweighted strategy found (runs whose f1 differs from its best run's by more than
+    0.1 %; the best's own mode is the one refined) at its MAP cost under this weighting (an upper
+    bound of that mode's cost there: it was not refitted)."""
+    runs = [r for r in (runs or []) if "theta" in r and np.isfinite(r.get("map_cost", np.inf))]
+    if not runs:
+        return runs
+
+    def f1(th):
+        return float(_derived_log_gradients(np.asarray(th, float), known)["f1_hz"][0])
+
+    f1_best = f1(min(runs, key=lambda r: r["map_cost"])["theta"])
+    c = _Counter(objective)
+    out = [{"start": "residual-weighted", "theta": np.array(theta, float),
+            "map_cost": _map_cost({}, c, theta, prior, prior_sigma, s2, freq, known)}]  # fmt: skip
+    for r in runs:
+        if abs(f1(r["theta"]) / f1_best - 1.0) >= 1e-3:
+            cost = _map_cost({}, c, np.asarray(r["theta"], float), prior, prior_sigma, s2, freq, known)
+            out.append({**r, "map_cost": cost})
+    return out
 
 
 def _other_optima(runs, split=None) -> list[tuple[str, float, np.ndarray]]:

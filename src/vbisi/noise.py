@@ -272,6 +272,36 @@ def whitening_filter(
     return np.asarray(scipy.linalg.solve_toeplitz(acov[:order], acov[1 : order + 1]), dtype=float)
 
 
+def residual_whitening_filter(
+    residual: np.ndarray, order: int = WHITEN_ORDER, floor: float = WHITEN_FLOOR
+) -> np.ndarray:
+    """AR(p) coefficients that whiten a residual itself (Yule-Walker on its own autocovariance).
+
+    The feasible-GLS counterpart of :func:`whitening_filter`: fitted to the filtered residual
+    at an (unweighted) optimum, i.e. to the noise *and* whatever the model does not explain
+    (engine lines, position errors, a coarse mesh), so that a band where the residual is large
+    is down-weighted rather than trusted at the noise's level (``[method] weighting =
+    "residual"``). The same estimator as :func:`whitening_filter` on one realisation (the
+    biased autocovariance, lag 0 raised by ``floor``).
+
+    Parameters
+    ----------
+    residual : ndarray, shape (m,) or (K, m)
+        Filtered residual(s) (rows averaged as realisations of one process).
+    order, floor
+        As :func:`whitening_filter`.
+
+    Returns
+    -------
+    ndarray, shape (p,)
+    """
+    r = np.asarray(residual, dtype=float)
+    r = r[None, :] if r.ndim == 1 else r
+    if not np.all(np.isfinite(r)):
+        raise InputError("the residual to whiten is not finite", field="noise")
+    return whitening_filter(r, order, floor)
+
+
 FIT_LEVEL = 0.01
 """Significance level of :func:`fit_check`'s chi-square tests (overall and per band, Bonferroni)."""
 

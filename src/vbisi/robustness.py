@@ -156,7 +156,9 @@ def generate(s: Session, root: Path) -> Path:
 # ---------------------------------------------------------------------------------------------
 
 
-def _config(vehicle: HalfCar, beam: Beam, prior: np.ndarray, max_evaluations: int | None):
+def _config(
+    vehicle: HalfCar, beam: Beam, prior: np.ndarray, max_evaluations: int | None, weighting: str | None = None
+):
     from vbisi.config import parse_identification
 
     names = parameter_names(beam.n_elements)
@@ -173,8 +175,13 @@ def _config(vehicle: HalfCar, beam: Beam, prior: np.ndarray, max_evaluations: in
     prior_tab = {k: v for k, v in p.items() if not k.startswith("EI_")}
     prior_tab["EI"] = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
     data: dict[str, Any] = {"known": known, "prior": prior_tab}
+    method: dict[str, Any] = {}
     if max_evaluations is not None:
-        data["method"] = {"max_evaluations": int(max_evaluations)}
+        method["max_evaluations"] = int(max_evaluations)
+    if weighting is not None:
+        method["weighting"] = str(weighting)
+    if method:
+        data["method"] = method
     # through TOML text, as a user's file would go
     lines = []
     for sec, tab in data.items():
@@ -210,8 +217,11 @@ def interval_scores(unc: dict[str, Any], names, truth_theta, f1_true: float) -> 
     }
 
 
-def identify_session(s: Session, root: Path, max_evaluations: int | None = None) -> dict[str, Any]:
-    """Generate (cached) and identify one session; the row of the results table."""
+def identify_session(
+    s: Session, root: Path, max_evaluations: int | None = None, weighting: str | None = None
+) -> dict[str, Any]:
+    """Generate (cached) and identify one session; the row of the results table
+    (``weighting``: ``[method] weighting``, default the method's)."""
     from vbisi.workflows import read_measurement, result_document, run_identification
 
     row: dict[str, Any] = {"session": s.name, "vehicle": s.vehicle, "bridge": s.bridge, "set": s.set}
@@ -228,7 +238,7 @@ def identify_session(s: Session, root: Path, max_evaluations: int | None = None)
     prior = truth_theta * np.random.default_rng(s.seed + 900_000 + SETS.index(s.set)).uniform(
         0.8, 1.2, truth_theta.size
     )
-    config = _config(vehicle, beam, prior, max_evaluations)
+    config = _config(vehicle, beam, prior, max_evaluations, weighting)
     truth = json.loads((root / s.name / "truth.json").read_text())
     f1_true = float(truth["bridge_frequencies_hz"][0])
     t1 = time.perf_counter()
@@ -284,8 +294,8 @@ def identify_session(s: Session, root: Path, max_evaluations: int | None = None)
 
 
 def _worker(job):
-    s, root, max_evaluations = job
-    return identify_session(s, Path(root), max_evaluations)
+    s, root, max_evaluations, weighting = job
+    return identify_session(s, Path(root), max_evaluations, weighting)
 
 
 def run(
@@ -296,6 +306,7 @@ def run(
     max_evaluations: int | None = None,
     seed: int = 0,
     callback: Callable[[dict[str, Any]], None] | None = None,
+    weighting: str | None = None,
 ) -> dict[str, Any]:
     """Run the grid; write ``robustness.csv``, ``robustness.json``, ``robustness.md`` in ``out``.
 
@@ -308,7 +319,7 @@ def run(
     grid = sessions(quick, seed)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    jobs = [(s, str(root), max_evaluations) for s in grid]
+    jobs = [(s, str(root), max_evaluations, weighting) for s in grid]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for row in pool.map(_worker, jobs):
@@ -329,6 +340,7 @@ def run(
         "wall_s": time.perf_counter() - t0,
         "workers": workers,
         "max_evaluations": max_evaluations,
+        "weighting": weighting,
         "summary": summary,
         "rows": rows,
         "markdown": md,
