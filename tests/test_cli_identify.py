@@ -113,6 +113,7 @@ def test_identify_bad_runs_exit_2_and_write_nothing(run_dir, tmp_path, capsys, h
         ),
         (lambda t: t.replace("[known]", "[known]\nspeed = 3"), "known.speed: unknown key"),
         (lambda t: t.replace('optimizer = "robust"', 'optimizer = "magic"'), "method.optimizer"),
+        (lambda t: t.replace('weighting = "none"', 'weighting = "gls"'), "method.weighting"),
         (lambda t: t + "\n[extra]\n", "unknown section [extra]"),
     ],
 )

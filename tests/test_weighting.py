@@ -177,3 +177,108 @@ def test_prewhitening_lowers_the_linearised_f1_scatter_on_a_peer_crossing():
     )
     assert sd_white < 0.9 * sd_none
     assert 0.7 < laplace_white / sd_white < 1.5
+
+
+# ---------------------------------------------------------------------------------------------
+# weighting = "residual": the AR filter fitted to the residual itself (feasible GLS)
+# ---------------------------------------------------------------------------------------------
+
+
+def _band_spread(x, n_bands=6):
+    """Largest over smallest mean periodogram of ``n_bands`` equal sub-bands of (0, Nyquist)."""
+    S = np.abs(np.fft.rfft(x)) ** 2
+    b = np.array_split(S[1:], n_bands)
+    means = [v.mean() for v in b]
+    return max(means) / min(means)
+
+
+def test_residual_filter_whitens_white_noise_plus_an_ar1_misfit():
+    """A residual of white noise (sd 1) plus an AR(1) component (phi 0.95, innovations sd 1:
+    a strongly low-wavenumber misfit the noise model would not know of). Closed form: its
+    spectrum is 1 + 1 / |1 - phi e^{-iw}|^2; the residual-fitted AR(16) filter's inverse
+    response matches it (up to scale) and the whitened residual is flat."""
+    from vbisi.noise import residual_whitening_filter
+
+    rng = np.random.default_rng(4)
+    m, phi = 8000, 0.95
+    ar1 = scipy.signal.lfilter([1.0], [1.0, -phi], rng.standard_normal(m + 500))[500:]
+    r = rng.standard_normal(m) + ar1
+    a = residual_whitening_filter(r)
+    assert a.shape == (16,)
+    y = ar_whiten(r, a)[a.size :]
+    assert _band_spread(r) > 20 and _band_spread(y) < 1.5
+    w = np.linspace(0.05, np.pi, 40)
+    truth = 1.0 + 1.0 / np.abs(1 - phi * np.exp(-1j * w)) ** 2
+    _, h = scipy.signal.freqz([1.0], np.concatenate([[1.0], -a]), worN=w)
+    model = np.abs(h) ** 2 * np.var(y)
+    assert np.max(np.abs(np.log(model / truth))) < 0.35
+    # lag-1 to lag-5 correlations of the whitened residual: those of white noise
+    rho = [np.corrcoef(y[:-k], y[k:])[0, 1] for k in range(1, 6)]
+    assert np.max(np.abs(rho)) < 4 / np.sqrt(y.size)
+    with pytest.raises(Exception, match="not finite"):
+        residual_whitening_filter(np.array([*r[:100], np.nan]))
+
+
+def test_residual_weighting_lowers_the_f1_error_under_noise_and_an_engine_line():
+    """VBI-2D's constant-speed run (tests/data/vbi2d_runs, not vbisi's simulator) at its truth;
+    the accelerations carry white noise at GPS-session levels (what the noise model is told)
+    plus a 13 Hz line of random phase on every channel (an engine line, which it is not told of),
+    and the prior is drawn around the truth (sigma 0.12). Over 24 seeds the linearised two-stage
+    estimator (the unweighted MAP step, the AR filter fitted to the residual at that step, the
+    MAP fit redone on the whitened residual) has a smaller f1 error than the unweighted one."""
+    from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
+    from vbisi.diagnose import log_jacobian
+    from vbisi.identify import _derived_log_gradients
+    from vbisi.noise import residual_whitening_filter
+    from vbisi.params import pack
+
+    m, known = measurement(load_run("const")), _known(7)
+    theta = pack(TRUCK, _beam(7))
+    obj = Objective(m, known)
+    g = _derived_log_gradients(theta, known)["f1_hz"][1]
+    lam = np.full(theta.size, 1 / 0.12**2)
+    levels = np.array([0.04, 0.04, 0.07, 0.07])
+    rng = np.random.default_rng(10)
+    E16 = obj.noise_residuals(theta, rng.standard_normal((16, *m.acc.shape)) * levels)
+    s2_none = noise_model(E16, levels).s2
+    J = log_jacobian(obj, theta)
+
+    def fit(J, r, s2, p0):  # the linearised MAP estimate of log(theta / truth)
+        return np.linalg.solve(J.T @ J / s2 + np.diag(lam), -J.T @ r / s2 + lam * p0)
+
+    err_none, err_res = [], []
+    for _ in range(24):
+        line = 0.05 * np.sin(2 * np.pi * 13.0 * m.t[:, None] + rng.uniform(0, 2 * np.pi, 4))
+        e = obj.noise_residuals(theta, (rng.standard_normal(m.acc.shape) * levels + line)[None])[0]
+        p0 = 0.12 * rng.standard_normal(theta.size)  # the prior's error
+        d1 = fit(J, e, s2_none, p0)
+        err_none.append(g @ d1)
+        a = residual_whitening_filter(e + J @ d1)  # the residual at the unweighted optimum
+        s2_w = noise_model(ar_whiten(E16, a), levels).s2
+        err_res.append(g @ fit(ar_whiten(J.T, a).T, ar_whiten(e, a), s2_w, p0))
+    rms_none, rms_res = np.sqrt(np.mean(np.square(err_none))), np.sqrt(np.mean(np.square(err_res)))
+    assert rms_res < 0.9 * rms_none, (rms_none, rms_res)
+
+
+def test_identify_residual_weighting_keeps_exact_data_and_records_itself():
+    """VBI-2D's exact constant-speed signals (peer data): the residual-weighted refit from a
+    start 5 % off keeps f1 at the truth and records the weighting; a bad value is bad input."""
+    from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
+    from vbisi.bridge import natural_frequencies
+    from vbisi.errors import InputError
+    from vbisi.identify import identify
+    from vbisi.params import pack
+
+    theta = pack(TRUCK, _beam(7))
+    obj = Objective(measurement(load_run("const")), _known(7))
+    res = identify(
+        obj, theta, start=theta * 1.05, max_evaluations=3000, optimizer="least-squares",
+        noise_rms=np.array([0.02, 0.02, 0.05, 0.05]), weighting="residual", rng=0,
+    )  # fmt: skip
+    assert res.extra["weighting"] == {"method": "residual", "ar_order": 16, "passes": 1}
+    assert res.extra["noise"]["weighting"] == "residual"
+    f1_true = natural_frequencies(_beam(7), 1)[0]
+    assert abs(res.frequencies_hz[0] / f1_true - 1) < 5e-3
+    assert res.uncertainty is not None and res.extra["fit_quality"] is not None
+    with pytest.raises(InputError, match="weighting"):
+        identify(obj, theta, weighting="residuals", noise_rms=None)
