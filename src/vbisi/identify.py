@@ -166,6 +166,11 @@ DEFAULT_WEIGHTING = "none"
 RESIDUAL_PASSES = 1
 """Refits of ``weighting = "residual"``: each fits the AR filter to the (unwhitened) filtered
 residual at the previous optimum and refits from there (docs/robustness.md: one is enough)."""
+RESIDUAL_INTERVALS = "hull"
+"""Intervals of ``weighting = "residual"``: ``"hull"``, the hull of the weighted fit's and the
+unweighted fit's 95 % intervals (a misfit the weighting moves the estimate by is not a
+scatter the weighted fit's narrower intervals describe; docs/robustness.md measured them to
+cover 68-87 % of the pairs alone), or ``"weighted"``, the weighted fit's own."""
 
 
 @dataclass(frozen=True)
@@ -607,10 +612,14 @@ def identify(
         }
     elif fixed:
         extra["nuisance"] = fixed
-    passes = 0
+    passes, unc_none = 0, None
     if weighting == "residual" and noise.samples_E is not None and hasattr(objective, "with_whitening"):
         samples_E, nfev = noise.samples_E, counter.nfev
         extra["nfev_unweighted"] = nfev
+        if uncertainty and noise.n_eff > 0 and RESIDUAL_INTERVALS == "hull":
+            unc_none, _ = _uncertainty(
+                objective, theta, prior, prior_sigma, noise, freq, int(rng.integers(2**32)), cols
+            )
         for passes in range(1, RESIDUAL_PASSES + 1):
             # The AR filter of what the model does not explain at the current optimum.
             whitening = residual_whitening_filter(objective.with_whitening(None).residual(theta))
@@ -655,6 +664,8 @@ def identify(
         )
         if unc is not None:
             unc, fit = _join_modes(unc, fit, _other_optima(extra.get("runs")), known)
+        if unc is not None and passes and unc_none is not None:
+            _hull_intervals(unc, unc_none)
         if unc is not None and "nuisance" in unc:
             extra["nuisance"] = {**fixed, **unc["nuisance"]}
     extra["fit_quality"] = None if fit is None else fit.to_json()
@@ -992,6 +1003,24 @@ def _join_modes(unc: dict, fit, optima, known) -> tuple[dict, Any]:
         return unc, fit
     unc["modes"] = modes
     return unc, dataclasses.replace(fit, modes=tuple(modes))
+
+
+def _hull_intervals(unc: dict, other: dict) -> None:
+    """Widen every parameter's and derived quantity's ``ci95`` in ``unc`` to the hull of it and
+    ``other``'s (another fit's intervals of the same quantities), in place; ``std_log`` at least
+    the hull's half-width in log / 1.96; ``unc["intervals"]`` says so."""
+    for group in ("parameters", "derived"):
+        for name, entry in unc[group].items():
+            o = other.get(group, {}).get(name)
+            if o is None:
+                continue
+            lo, hi = min(entry["ci95"][0], o["ci95"][0]), max(entry["ci95"][1], o["ci95"][1])
+            entry["ci95"] = [float(lo), float(hi)]
+            if lo > 0:
+                entry["std_log"] = max(float(entry["std_log"]), float(np.log(hi / lo)) / (2 * 1.96))
+                entry["rel_std"] = float(np.expm1(entry["std_log"]))
+    unc["f1_hz"] = unc["derived"]["f1_hz"]
+    unc["intervals"] = "hull of the residual-weighted and the unweighted fit's"
 
 
 def _span(entry: dict, value: float) -> None:
