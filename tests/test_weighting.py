@@ -280,5 +280,18 @@ def test_identify_residual_weighting_keeps_exact_data_and_records_itself():
     f1_true = natural_frequencies(_beam(7), 1)[0]
     assert abs(res.frequencies_hz[0] / f1_true - 1) < 5e-3
     assert res.uncertainty is not None and res.extra["fit_quality"] is not None
+    # the intervals hold the unweighted fit's (the same start, noise draws and fit-check seed)
+    assert res.uncertainty["intervals"].startswith("hull")
+    plain = identify(
+        obj, theta, start=theta * 1.05, max_evaluations=3000, optimizer="least-squares",
+        noise_rms=np.array([0.02, 0.02, 0.05, 0.05]), rng=0,
+    )  # fmt: skip
+    for name in ("f1_hz", "zeta1"):
+        (lo, hi), (lo0, hi0) = (
+            res.uncertainty["derived"][name]["ci95"],
+            plain.uncertainty["derived"][name]["ci95"],
+        )
+        assert lo <= lo0 * (1 + 1e-9) and hi >= hi0 * (1 - 1e-9)
+    assert res.uncertainty["f1_hz"]["ci95"] == res.uncertainty["derived"]["f1_hz"]["ci95"]
     with pytest.raises(InputError, match="weighting"):
         identify(obj, theta, weighting="residuals", noise_rms=None)

@@ -485,7 +485,8 @@ def identify(
         together, so a band the model does not explain is down-weighted, not trusted) and
         the fit redone from that optimum on the whitened residual (:data:`RESIDUAL_PASSES`
         times); the noise propagation, the fit check and the intervals then see the whitened
-        residual. ``"none"``: the filtered residual as it is (an unweighted sum of squares).
+        residual, and the intervals are widened to the hull of the unweighted fit's
+        (:data:`RESIDUAL_INTERVALS`). ``"none"``: the filtered residual as it is (an unweighted sum of squares).
         Without a noise level (``noise_rms=None``) nothing is whitened. Only objectives with
         ``with_whitening`` are whitened.
     nuisance_method : {"profile", "joint"}
