@@ -486,9 +486,9 @@ def identify(
         the fit redone from that optimum on the whitened residual (:data:`RESIDUAL_PASSES`
         times); the noise propagation, the fit check and the intervals then see the whitened
         residual, and the intervals are widened to the hull of the unweighted fit's
-        (:data:`RESIDUAL_INTERVALS`). ``"none"``: the filtered residual as it is (an unweighted sum of squares).
-        Without a noise level (``noise_rms=None``) nothing is whitened. Only objectives with
-        ``with_whitening`` are whitened.
+        (:data:`RESIDUAL_INTERVALS`). ``"none"``: the filtered residual as it is (an
+        unweighted sum of squares). Without a noise level (``noise_rms=None``) nothing is
+        whitened. Only objectives with ``with_whitening`` are whitened.
     nuisance_method : {"profile", "joint"}
         How free nuisances are estimated: Gauss-Newton on the profile over inner theta fits
         (:func:`_profile_nuisance`, default) or as extra parameters of one least-squares fit
