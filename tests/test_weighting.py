@@ -1,8 +1,9 @@
-"""The AR prewhitening of the residual (``[method] weighting = "prewhiten"``).
+"""The AR prewhitening of the residual (``[method] weighting = "prewhiten"`` and ``"residual"``).
 
 Truths: a simulated AR(2) process with known coefficients (closed form), the linearity of the
 whitening stage (compiled path against the NumPy path), and a crossing of the independent
-generator (:mod:`vbisi.independent`) for the estimator's scatter over noise seeds.
+generator (:mod:`vbisi.independent`) or VBI-2D's peer runs (tests/data/vbi2d_runs) for the
+estimator's scatter over noise seeds.
 """
 
 from __future__ import annotations
