@@ -157,7 +157,10 @@ def main() -> None:
         span = f"{baseline.start.date()}..{baseline.end.date()}"
         for name, argv in (
             ("CLI: vbisi monitor trend --json", ["trend", url, "--bridge", "B", "--json"]),
-            ("CLI: vbisi monitor check --json", ["check", url, "--bridge", "B", "--baseline", span, "--json"]),
+            (
+                "CLI: vbisi monitor check --json",
+                ["check", url, "--bridge", "B", "--baseline", span, "--json"],
+            ),
         ):
             t_cli, _ = timed(lambda argv=argv: _command(argv))
             rows.append((name, t_cli))
