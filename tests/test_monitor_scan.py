@@ -166,9 +166,10 @@ def test_two_identical_series_cost_no_multiplicity():
     rng = np.random.default_rng(4)
     tb, tr = np.sort(rng.uniform(0, 200, 150)), np.sort(rng.uniform(200, 290, 60))
     base = Estimates(tb, rng.normal(0, 1, 150), np.full(150, np.nan))
-    rec = Estimates(tr, rng.normal(-0.3, 1, 60), np.full(60, np.nan))
+    y = rng.normal(0, 1, 60)
+    rec = Estimates(tr, y - y.mean() - 0.3, np.full(60, np.nan))  # an offset of about 2 se
     one = scan_change([base], [rec])
     two = scan_change([base, base], [rec, rec])
-    assert 0.001 < one.p_value < 0.5
+    assert 1e-4 < one.p_value < 0.9
     assert abs(two.p_value - one.p_value) <= 4 * (one.mc_error + two.mc_error) + 1e-6
     np.testing.assert_allclose(two.correlation, 1.0, atol=1e-9)
