@@ -121,6 +121,7 @@ def check_bridge(
     direction: str = "any",
     _columns: dict[str, Any] | None = None,
     _series: dict[str, Any] | None = None,
+    _locate: bool = True,
 ) -> tuple[ChangeResult, dict[str, Any]]:
     """Run the change test on a bridge's stored crossings.
 
@@ -179,6 +180,7 @@ def check_bridge(
                     direction=direction,
                     _columns=_columns,
                     _series=series,
+                    _locate=False,  # the index's check locates (below)
                 )
                 p, combined = _joint_p(series, r_f, r_i, alpha, direction)
                 r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
@@ -202,7 +204,7 @@ def check_bridge(
             f"no quantity {quantity!r} for bridge {bridge!r} (stored: {known})", field="--quantity"
         )
     elements = [f"EI_{j + 1}" for j in range(n_el) if f"EI_{j + 1}" in stored]
-    if len(elements) != n_el:
+    if len(elements) != n_el or not _locate:
         elements = []
     names = [quantity, *elements]
     if _columns is None or not all(q in _columns for q in names):
