@@ -566,17 +566,7 @@ def detect_change(
         model = BaselineModel(
             model.beta, model.cov * f, model.tau2 * f, model.kappa * f, model.t_ref, model.n, model.s_fill
         )
-    t_end = float(np.max(recent.t))
-    masks, lengths = [], []
-    for w in sorted(windows_days):
-        m = recent.t > t_end - w
-        if not any(np.array_equal(m, k) for k in masks):
-            masks.append(m)
-            lengths.append(float(w))
-    whole = np.ones(recent.y.size, bool)
-    if not any(np.array_equal(whole, k) for k in masks):
-        masks.append(whole)
-        lengths.append(float(t_end - np.min(recent.t)))
+    masks, lengths = _window_masks(recent.t, windows_days)
     tests = [offset_test(model, recent.select(m)) for m in masks]
     z = np.array([d / s for d, s, _ in tests])
     if direction == "any":
