@@ -11,6 +11,7 @@ the element's combination sees it and the uniform index does not.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy import stats
 
 from vbisi.monitor.change import (
@@ -87,6 +88,7 @@ def _correlated_series(rng, n, shift=0.0):
     return y * np.array([0.01, 0.02, 0.015, 0.03]) + shift
 
 
+@pytest.mark.slow  # 4,000 scans (~2.5 min): in CI's slow stage, off the default run
 def test_healthy_scans_keep_the_false_alarm_rate_at_alpha():
     # 2,000 healthy sets: the alarm count of each direction is Binomial(2000, alpha) when the
     # joint adjustment is exact; Bonferroni over the 4 x 3 correlated statistics would give
