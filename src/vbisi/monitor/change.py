@@ -258,6 +258,15 @@ class BaselineModel:
         """Whether f1 (or the quantity) is regressed on temperature."""
         return self.beta.size == 2
 
+    def scaled(self, factor: float) -> BaselineModel:
+        """The same fit with every variance (``cov``, ``tau2``, ``kappa``) times ``factor``."""
+        f = float(factor)
+        if f == 1.0:
+            return self
+        return BaselineModel(
+            self.beta, self.cov * f, self.tau2 * f, self.kappa * f, self.t_ref, self.n, self.s_fill
+        )
+
     def variances(self, s: np.ndarray) -> np.ndarray:
         """Total per-crossing variance ``kappa s^2 + tau^2``."""
         s = np.where(np.isfinite(s), s, self.s_fill)
@@ -378,22 +387,33 @@ def window_correlation(model: BaselineModel, recent: Estimates, masks: list[np.n
     return cov / np.outer(sd, sd)
 
 
-def _windows_p(model, recent, masks, z, k, direction, adjust, alpha=0.01) -> float:
-    """The p-value of the most extreme window statistic ``z[k]``, adjusted over the windows.
+def _default_temperature(baseline: Estimates, recent: Estimates) -> bool:
+    """Regress on temperature by default: every crossing has one and the baseline spans enough."""
+    return bool(
+        baseline.has_temperature
+        and recent.has_temperature
+        and np.ptp(baseline.temperature) >= MIN_TEMPERATURE_SPREAD
+    )
 
-    The joint probability by :func:`mvn_inside`, to a standard error of ``alpha / 100`` near
-    ``alpha`` (a 1 % error at the threshold) and of 2 % of the distance to it elsewhere.
-    """
-    n = len(masks)
-    zk = float(z[k])
+
+def _single_p(zk: float, direction: str) -> float:
+    """The p-value of one statistic ``zk`` (two-sided for ``"any"``, else one-sided)."""
     if direction == "any":
-        single = 2.0 * norm_sf(abs(zk))
-    else:
-        single = norm_sf(-zk) if direction == "loss" else norm_sf(zk)
+        return 2.0 * norm_sf(abs(zk))
+    return norm_sf(-zk) if direction == "loss" else norm_sf(zk)
+
+
+def _max_z_p(zk: float, corr: np.ndarray, direction: str, alpha: float, seed: int = 0) -> tuple[float, float]:
+    """The p-value of the most extreme ``zk`` of jointly normal statistics with correlation ``corr``.
+
+    ``P(max |Z| >= |zk|)`` (``"any"``), ``P(min Z <= zk)`` (``"loss"``) or ``P(max Z >= zk)``
+    (``"gain"``) by :func:`mvn_inside`, to a standard error of ``alpha / 100`` near ``alpha``
+    (a 1 % error at the threshold) and of 2 % of the distance to it elsewhere; floored at the
+    single statistic's p-value and capped by Bonferroni's. Returns ``(p, Monte Carlo error)``.
+    """
+    n = corr.shape[0]
+    single = _single_p(zk, direction)
     bonf = min(1.0, single * n)
-    if adjust == "bonferroni" or n == 1:
-        return bonf
-    corr = window_correlation(model, recent, masks)
     c = abs(zk)
     if direction == "any":
         lo, hi = np.full(n, -c), np.full(n, c)
@@ -401,9 +421,17 @@ def _windows_p(model, recent, masks, z, k, direction, adjust, alpha=0.01) -> flo
         lo, hi = np.full(n, zk), np.full(n, np.inf)
     else:
         lo, hi = np.full(n, -np.inf), np.full(n, zk)
-    inside, _ = mvn_inside(corr, lo, hi, target=alpha, tol=alpha / 100.0)
-    exact = 1.0 - float(inside)
-    return float(min(bonf, max(exact, single)))
+    inside, err = mvn_inside(corr, lo, hi, target=alpha, tol=alpha / 100.0, seed=seed)
+    return float(min(bonf, max(1.0 - float(inside), single))), err
+
+
+def _windows_p(model, recent, masks, z, k, direction, adjust, alpha=0.01) -> float:
+    """The p-value of the most extreme window statistic ``z[k]``, adjusted over the windows
+    (Bonferroni, or exactly by their joint normal distribution: :func:`_max_z_p`)."""
+    zk = float(z[k])
+    if adjust == "bonferroni" or len(masks) == 1:
+        return min(1.0, _single_p(zk, direction) * len(masks))
+    return _max_z_p(zk, window_correlation(model, recent, masks), direction, alpha)[0]
 
 
 def seasonal_test(model: BaselineModel, est: Estimates) -> float:
@@ -555,17 +583,8 @@ def detect_change(
     if recent.y.size == 0:
         raise ValueError("no recent crossings to test")
     if use_temperature is None:
-        use_temperature = (
-            baseline.has_temperature
-            and recent.has_temperature
-            and np.ptp(baseline.temperature) >= MIN_TEMPERATURE_SPREAD
-        )
-    model = fit_baseline(baseline, use_temperature=use_temperature)
-    if variance_factor != 1.0:
-        f = float(variance_factor)
-        model = BaselineModel(
-            model.beta, model.cov * f, model.tau2 * f, model.kappa * f, model.t_ref, model.n, model.s_fill
-        )
+        use_temperature = _default_temperature(baseline, recent)
+    model = fit_baseline(baseline, use_temperature=use_temperature).scaled(variance_factor)
     masks, lengths = _window_masks(recent.t, windows_days)
     tests = [offset_test(model, recent.select(m)) for m in masks]
     z = np.array([d / s for d, s, _ in tests])
@@ -916,19 +935,13 @@ def scan_change(
     factors = (1.0,) * m if variance_factors is None else tuple(float(f) for f in variance_factors)
     if len(names) != m or len(factors) != m:
         raise ValueError("names and variance_factors need one entry per series")
-    b0, r0 = baseline[0], recent[0]
+    r0 = recent[0]
     if use_temperature is None:
-        use_temperature = (
-            b0.has_temperature and r0.has_temperature and np.ptp(b0.temperature) >= MIN_TEMPERATURE_SPREAD
-        )
-    models = []
-    for b, f in zip(baseline, factors, strict=True):
-        mod = fit_baseline(b, use_temperature=use_temperature)
-        if f != 1.0:
-            mod = BaselineModel(
-                mod.beta, mod.cov * f, mod.tau2 * f, mod.kappa * f, mod.t_ref, mod.n, mod.s_fill
-            )
-        models.append(mod)
+        use_temperature = _default_temperature(baseline[0], r0)
+    models = [
+        fit_baseline(b, use_temperature=use_temperature).scaled(f)
+        for b, f in zip(baseline, factors, strict=True)
+    ]
     masks, lengths = _window_masks(r0.t, windows_days)
     k = len(masks)
     # offset_test's offsets, every window at once: delta = sum_a w r / W_a, se^2 = 1 / W_a + a' M a
@@ -944,30 +957,11 @@ def scan_change(
     flat = z.ravel()
     if direction == "any":
         i = int(np.argmax(np.abs(flat)))
-        c = abs(float(flat[i]))
-        single = 2.0 * norm_sf(c)
-    elif direction == "loss":
-        i = int(np.argmin(flat))
-        c = -float(flat[i])
-        single = norm_sf(c)
     else:
-        i = int(np.argmax(flat))
-        c = float(flat[i])
-        single = norm_sf(c)
-    n = flat.size
-    bonf = min(1.0, single * n)
+        i = int(np.argmin(flat) if direction == "loss" else np.argmax(flat))
     cov, R = scan_covariance(models, baseline, recent, masks)
     sd = np.sqrt(np.diag(cov))
-    corr = cov / np.outer(sd, sd)
-    if direction == "any":
-        lo, hi = np.full(n, -c), np.full(n, c)
-    elif direction == "loss":
-        lo, hi = np.full(n, -c), np.full(n, np.inf)
-    else:
-        lo, hi = np.full(n, -np.inf), np.full(n, c)
-    inside, err = mvn_inside(corr, lo, hi, target=alpha, tol=alpha / 100.0, seed=seed)
-    p_mc = 1.0 - float(inside)
-    p = float(min(bonf, max(p_mc, single)))
+    p, err = _max_z_p(float(flat[i]), cov / np.outer(sd, sd), direction, alpha, seed)
     return ScanResult(
         changed=p < alpha,
         p_value=p,
