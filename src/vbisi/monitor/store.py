@@ -564,12 +564,12 @@ class Store:
         want_cov = covariance and "covariance" in c.c
         cov_col = [c.c.covariance] if want_cov else []
         qc = select(c.c.id, c.c.time, c.c.temperature, *cov_col).where(*cond).order_by(c.c.time, c.c.id)
+        unknown = set(fields) - set(FIELDS)
+        if unknown:
+            raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
+        read = [f for f in FIELDS if f in fields]
         with self.engine.connect() as conn:
             crossings = conn.execute(qc).all()
-            unknown = set(fields) - set(FIELDS)
-            if unknown:
-                raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
-            read = [f for f in FIELDS if f in fields]
             per_q = [
                 conn.execute(
                     select(r.c.crossing_id, *(r.c[f] for f in read))
