@@ -596,21 +596,27 @@ def identify(
         for i, (v, m0) in enumerate(zip(nuisance.values(), nuisance.means(), strict=True))
         if i not in free and v != m0
     }
-    if free:
+
+    def fit_nuisances(measured, counter, theta, kw):
+        """The free nuisances with theta from ``theta``: the fit's outputs, the objective at the
+        nuisances found, their Laplace columns and their ``extra["nuisance"]`` entry."""
         values, theta, fun, nit, ok, msg, ex = NUISANCE_METHODS[nuisance_method](
             measured, counter, prior, theta, known, max_evaluations, nuisance, **kw
         )
-        extra = {**extra, **ex, "nuisance_method": nuisance_method}
-        objective = nuisance_objective(measured, values, road)
         C = nuisance_columns(measured, theta, values, free, road)
         sig = nuisance.sigmas()
         cols = tuple(
             (NUISANCE_NAMES[i], float(values[i]), C[:, a], float(sig[i])) for a, i in enumerate(free)
         )
-        extra["nuisance"] = {
+        doc = {
             **fixed,
             **{NUISANCE_NAMES[i]: {"value": float(values[i]), "std": None, "ci95": None} for i in free},
         }
+        return (theta, fun, nit, ok, msg, ex), nuisance_objective(measured, values, road), cols, doc
+
+    if free:
+        (theta, fun, nit, ok, msg, ex), objective, cols, doc = fit_nuisances(measured, counter, theta, kw)
+        extra = {**extra, **ex, "nuisance_method": nuisance_method, "nuisance": doc}
     elif fixed:
         extra["nuisance"] = fixed
     passes, unc_none = 0, None
@@ -631,21 +637,9 @@ def identify(
             kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
             counter = _Counter(objective, callback)
             if free:
-                values, theta, fun, nit, ok, msg, ex = NUISANCE_METHODS[nuisance_method](
-                    measured, counter, prior, theta, known, max_evaluations, nuisance, **kw
+                (theta, fun, nit, ok, msg, _), objective, cols, extra["nuisance"] = fit_nuisances(
+                    measured, counter, theta, kw
                 )
-                objective = nuisance_objective(measured, values, road)
-                C = nuisance_columns(measured, theta, values, free, road)
-                cols = tuple(
-                    (NUISANCE_NAMES[i], float(values[i]), C[:, a], float(sig[i])) for a, i in enumerate(free)
-                )
-                extra["nuisance"] = {
-                    **fixed,
-                    **{
-                        NUISANCE_NAMES[i]: {"value": float(values[i]), "std": None, "ci95": None}
-                        for i in free
-                    },
-                }
             else:
                 theta, fun, nit, ok, msg, _ = _least_squares(
                     counter, prior, theta, known, max_evaluations, **kw
