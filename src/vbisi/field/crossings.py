@@ -17,6 +17,7 @@ from vbisi.field.lines import fit_lines
 from vbisi.field.logs import CHANNELS, ROLES, PreprocessOptions, RawSession
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.track import (
+    AXLE_DELAY_BAND,
     AxleDelays,
     TrackFit,
     axle_delays,
@@ -24,6 +25,9 @@ from vbisi.field.track import (
     fit_track,
     gps_latency,
 )
+
+AXLE_DELAY_PASSES = 3
+"""Times the axle delays are measured, each along the track fitted to the previous ones."""
 
 # ---------------------------------------------------------------------------------------------
 # Crossings
@@ -411,21 +415,31 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         raise _never_reaches(track, br.length, session.gps.source or None)
     delays = AxleDelays.concatenate([])
     if opts.axle_delay:
-        delays = AxleDelays.concatenate(
-            [
-                axle_delays(
-                    t[w.i0 : w.i1],
-                    vertical[w.i0 : w.i1, 2],
-                    vertical[w.i0 : w.i1, 3],
-                    v[w.i0 : w.i1],
-                    veh.D,
-                    direction=w.direction,
-                    min_speed=opts.min_speed,
-                )
-                for w in windows
-            ]
-        )
-        if delays.t.size >= 3:
+        # the band above the axle hop, below what the axle sensors record
+        top = min(AXLE_DELAY_BAND[1], 0.4 * min(log.rate for log in logs[2:]))
+        band = (min(AXLE_DELAY_BAND[0], 0.5 * top), top)
+        # The delays are measured along the distance the current track covers; its speed error
+        # warps the two axles' signals against each other within a window, so the track fitted
+        # to them gives better delays: measured again on it (AXLE_DELAY_PASSES in all).
+        for _ in range(AXLE_DELAY_PASSES):
+            found = AxleDelays.concatenate(
+                [
+                    axle_delays(
+                        t[w.i0 : w.i1],
+                        vertical[w.i0 : w.i1, 2],
+                        vertical[w.i0 : w.i1, 3],
+                        v[w.i0 : w.i1],
+                        veh.D,
+                        direction=w.direction,
+                        band=band,
+                        min_speed=opts.min_speed,
+                    )
+                    for w in windows
+                ]
+            )
+            if found.t.size < 3:
+                break
+            delays = found
             track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
             s, v = track.position_at(t), track.speed_at(t)
             windows = crossing_windows(s, v)

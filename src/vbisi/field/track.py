@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.integrate
 import scipy.signal
 import scipy.sparse
 import scipy.sparse.linalg
@@ -208,6 +209,10 @@ def fit_track(
     return TrackFit(tg, x, along, cross, res, _robust_sigma(res), sigma_speed)
 
 
+AXLE_DELAY_BAND = (20.0, 45.0)
+"""Default band of :func:`axle_delays`, Hz: above the axle-hop resonances."""
+
+
 @dataclass(frozen=True)
 class AxleDelays:
     """Times for the rear axle to reach where the front axle was.
@@ -254,23 +259,37 @@ def axle_delays(
     wheelbase: float,
     *,
     direction: int = 1,
-    window_s: float = 1.0,
+    window_s: float = 0.25,
     step_s: float = 0.1,
-    band: tuple[float, float] = (1.0, 40.0),
+    band: tuple[float, float] = AXLE_DELAY_BAND,
     search: float = 0.15,
     min_corr: float = 0.6,
-    sigma: float = 0.01,
+    sigma: float = 0.002,
     min_speed: float = 1.0,
 ) -> AxleDelays:
-    """Axle delays by windowed cross-correlation of the two axle accelerations.
+    """Axle delays by windowed cross-correlation of the two axle accelerations, in distance.
 
     The rear axle rolls over the road the front axle rolled over ``tau = D / v`` earlier, so
     its acceleration is the front's, delayed (exactly so for equal axles on a rigid road;
-    nearly so otherwise). When the vehicle brakes or accelerates the rear axle crosses the
-    same road at another speed, so the rear window is also time-stretched by
-    ``v(t) / v(t + tau)`` (from ``speed``) about its centre before it is correlated: without
-    it a braking at 0.6 m/s^2 left 7 of 42 windows above ``min_corr`` and the speed 0.09 m/s
-    RMS off, with it 42 and 0.02 m/s, as at constant speed.
+    nearly so otherwise). When the vehicle brakes or accelerates, ``tau`` changes within a
+    window and the rear's signal is the front's *warped* in time, not shifted. Both signals are
+    therefore resampled (cubic spline) onto a uniform grid of the distance travelled,
+    ``P(t) = integral |v| dt`` from ``speed``, where one road point is one grid point for both
+    axles: the rear's signal is the front's shifted by a distance ``D + e(t_r) - e(t_f)``
+    (``e`` the error of ``P``), which varies within a window only with the speed's error. Each
+    window's peak lag ``L`` (front window centred at ``t_f``) gives the rear's passage
+    ``t_r = P^-1(P(t_f) + L)``, and ``tau = t_r - t_f`` is free of ``P``'s error to first
+    order. (A time-domain correlation with a linear stretch ``v(t_f) / v(t_r)``, as before,
+    leaves the warp's curvature: over a smooth 20 % braking on a 20 m bridge the delays were off
+    by up to 20-30 mm of travel, 12 mm RMS, on a road seen by rigid wheels; in distance,
+    0.1 mm.)
+
+    The default band lies above the axle-hop resonances (5-13 Hz for cars and trucks): an
+    axle's response lags the road by its group delay, largest near the hop, and at a speed
+    change the two axles pass a point at different speeds, so that lag's distance
+    ``v tau_g`` differs between them by ``(v_f - v_r) tau_g``. In 1-40 Hz this left 2-15 mm
+    (braking by 20 % on the independent generator's van and stiff truck), in 20-45 Hz
+    0.3-1.3 mm.
 
     Parameters
     ----------
@@ -279,15 +298,16 @@ def axle_delays(
     a_front, a_rear : ndarray, shape (m,)
         Vertical accelerations of the front and rear axle, m/s^2.
     speed : ndarray, shape (m,)
-        Approximate speed (GPS), m/s: the search is ``D / |v| (1 +- search)``.
+        Approximate speed (GPS), m/s: the search is ``D (1 +- search)`` in distance.
     wheelbase : float
         m.
     direction : {1, -1}
         Sign of the antenna's along-track motion.
     window_s, step_s : float
-        Correlation window of the front axle's signal and the step between windows, s.
+        Correlation window (of the front axle's signal, as a distance ``window_s`` times the
+        median speed) and the step between the windows' centres, s.
     band : tuple of float
-        Zero-phase band-pass applied first, Hz.
+        Zero-phase band-pass applied first, Hz (its top is kept below 0.45 of the rate).
     search : float
         Relative half-width of the delay search.
     min_corr : float
@@ -296,7 +316,7 @@ def axle_delays(
         Standard deviation of each observation, m (the windows overlap, so it is kept
         above the scatter of single delays).
     min_speed : float
-        m/s.
+        m/s; windows centred where the speed is lower are skipped.
 
     Returns
     -------
@@ -306,33 +326,49 @@ def axle_delays(
     t = np.asarray(t, dtype=float)
     dt = float(t[1] - t[0])
     fs = 1.0 / dt
-    sos = scipy.signal.butter(4, [band[0], min(band[1], 0.45 * fs)], "bandpass", fs=fs, output="sos")
+    hi_hz = min(band[1], 0.45 * fs)
+    lo_hz = min(band[0], 0.5 * hi_hz)
+    v = np.abs(np.asarray(speed, dtype=float))
+    moving = np.isfinite(v) & (v >= min_speed)
+    empty = AxleDelays.concatenate([])
+    if not moving.any() or t.size < 16:
+        return empty
+    # a wide zero-phase band in time first (drift and what lies far above the band) ...
+    sos = scipy.signal.butter(4, [0.5 * lo_hz, min(2.0 * hi_hz, 0.45 * fs)], "bandpass", fs=fs, output="sos")
     f = scipy.signal.sosfiltfilt(sos, np.asarray(a_front, dtype=float))
     r = scipy.signal.sosfiltfilt(sos, np.asarray(a_rear, dtype=float))
+    # distance travelled, kept strictly increasing where the vehicle (nearly) stands
+    p_t = scipy.integrate.cumulative_trapezoid(
+        np.maximum(np.where(np.isfinite(v), v, 0.0), 1e-3 * min_speed), t, initial=0.0
+    )
+    v_med = float(np.median(v[moving]))
+    ds = v_med * dt
+    p = np.arange(0.0, p_t[-1], ds)
+    if p.size < 16:
+        return empty
+    tp = np.interp(p, p_t, t)
+    # ... then the band in distance (the band in time at the median speed), the same for both
+    # axles: filtered in time, a road wave would pass differently for the two axles whenever
+    # they cross it at different speeds
+    sos = scipy.signal.butter(4, [lo_hz / v_med, hi_hz / v_med], "bandpass", fs=1.0 / ds, output="sos")
+    fp = scipy.signal.sosfiltfilt(sos, make_interp_spline(t, f, k=3)(tp))
+    rp = scipy.signal.sosfiltfilt(sos, make_interp_spline(t, r, k=3)(tp))
     nw = max(8, round(window_s * fs))
-    out_t, out_tau, out_c = [], [], []
-    for c in range(nw // 2, t.size - nw // 2, max(1, round(step_s * fs))):
-        v = abs(float(speed[c]))
-        if not (np.isfinite(v) and v >= min_speed):
+    lo = math.floor((1 - search) * wheelbase / ds)
+    hi = math.ceil((1 + search) * wheelbase / ds)
+    overlap = math.sqrt(max(1.0, window_s / step_s))  # overlapping windows share their noise
+    out_t, out_tau, out_c, out_s = [], [], [], []
+    for c in range(0, t.size, max(1, round(step_s * fs))):
+        if not moving[c]:
             continue
-        lag0 = wheelbase / v * fs
-        lo, hi = math.floor((1 - search) * lag0), math.ceil((1 + search) * lag0)
-        i0, i1 = c - nw // 2, c - nw // 2 + nw
-        if i1 + hi + 1 > t.size:
+        i0 = round(p_t[c] / ds) - nw // 2
+        if i0 < 0:
+            continue
+        i1 = i0 + nw
+        if i1 + hi + 1 > p.size:
             break
-        seg = f[i0:i1]
-        # At variable speed the rear axle passes a stretch of road at another speed than the
-        # front did: its signal is the front's, time-stretched by v_front / v_rear (from the
-        # approximate speed), about the window's centre.
-        k_rear = min(c + round(lag0), t.size - 1)
-        v_rear = abs(float(speed[k_rear]))
-        stretch = v / v_rear - 1.0 if np.isfinite(v_rear) and v_rear >= min_speed else 0.0
-        if abs(stretch) < 5e-3:  # below +-2.5 ms over a 1 s window: no matter
-            win = np.lib.stride_tricks.sliding_window_view(r[i0 + lo : i1 + hi + 1], nw)
-        else:
-            j = np.arange(nw) - 0.5 * (nw - 1)
-            pos = (i0 + lo + 0.5 * (nw - 1)) + np.arange(hi - lo + 1)[:, None] + (1.0 + stretch) * j[None, :]
-            win = np.interp(pos, np.arange(r.size), r)
+        seg = fp[i0:i1]
+        win = np.lib.stride_tricks.sliding_window_view(rp[i0 + lo : i1 + hi + 1], nw)
         den = np.linalg.norm(seg) * np.linalg.norm(win, axis=1)
         cc = (win @ seg) / np.maximum(den, 1e-300)
         k = int(np.argmax(cc))
@@ -341,15 +377,24 @@ def axle_delays(
         y0, y1, y2 = cc[k - 1 : k + 2]
         d = y0 - 2 * y1 + y2
         frac = 0.5 * (y0 - y2) / d if d < 0 else 0.0
-        out_t.append(t[i0] + 0.5 * (nw - 1) * dt)
-        out_tau.append((lo + k + frac) * dt)
+        p_front = (i0 + 0.5 * (nw - 1)) * ds
+        lag = (lo + k + frac) * ds
+        t_front, t_rear = np.interp([p_front, p_front + lag], p_t, t)
+        out_t.append(t_front)
+        out_tau.append(t_rear - t_front)
         out_c.append(cc[k])
+        # lag's standard error from the peak's sharpness and height (N independent samples)
+        beta2 = -d / (y1 * ds**2) if d < 0 else np.inf
+        n_eff = max(2.0 * (hi_hz - lo_hz) * window_s, 1.0)
+        out_s.append(overlap * math.sqrt(max(1.0 - y1, 1e-12) / max(y1, 1e-12) / (n_eff * beta2)))
     n = len(out_t)
+    if n == 0:
+        return empty
     return AxleDelays(
         np.asarray(out_t),
         np.asarray(out_tau),
         np.full(n, direction * wheelbase),
-        np.full(n, sigma),
+        np.maximum(np.asarray(out_s), sigma),
         np.asarray(out_c),
     )
 
