@@ -52,11 +52,14 @@ Processing chain (:func:`preprocess`)
    fitted again.
 6. **Axle delays** (:func:`axle_delays`, ``axle_delay``): in each crossing the rear axle's
    acceleration is the front's delayed by the time the vehicle takes to cover the wheelbase;
-   windowed cross-correlation measures that delay to a fraction of a millisecond, and the
-   track is fitted again with ``s(t + tau) - s(t) = D`` as observations (the crossings of
-   step 7 are found with the GPS-only track first, then again). GPS speed alone
-   leaves centimetres of error in the distance covered between the two axles' passages of one
-   point, which misaligns the two road estimates that identification compares.
+   both are resampled onto the distance the track covers (so that a speed change within a
+   window does not warp one against the other), band-passed there above the axle hop, and
+   correlated in 0.25 s windows, each delay with a standard deviation from its correlation
+   peak; the track is fitted again with ``s(t + tau) - s(t) = D`` as observations, and the
+   delays are measured again along it (three times in all; the crossings of step 7 are found
+   with the GPS-only track first, then again). GPS speed alone leaves centimetres of error in
+   the distance covered between the two axles' passages of one point, which misaligns the two
+   road estimates that identification compares.
 7. **Crossings** (:func:`detect_crossings`): each stretch of continuous motion (speed above
    ``min_speed``) in which the front axle passes the entrance and the rear axle the exit, in
    either direction, cut from the front axle at ``-lead`` to the rear axle at

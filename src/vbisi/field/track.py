@@ -275,21 +275,24 @@ def axle_delays(
     window and the rear's signal is the front's *warped* in time, not shifted. Both signals are
     therefore resampled (cubic spline) onto a uniform grid of the distance travelled,
     ``P(t) = integral |v| dt`` from ``speed``, where one road point is one grid point for both
-    axles: the rear's signal is the front's shifted by a distance ``D + e(t_r) - e(t_f)``
-    (``e`` the error of ``P``), which varies within a window only with the speed's error. Each
-    window's peak lag ``L`` (front window centred at ``t_f``) gives the rear's passage
-    ``t_r = P^-1(P(t_f) + L)``, and ``tau = t_r - t_f`` is free of ``P``'s error to first
-    order. (A time-domain correlation with a linear stretch ``v(t_f) / v(t_r)``, as before,
-    leaves the warp's curvature: over a smooth 20 % braking on a 20 m bridge the delays were off
-    by up to 20-30 mm of travel, 12 mm RMS, on a road seen by rigid wheels; in distance,
-    0.1 mm.)
+    axles, and band-passed there (zero phase, the band in time at the median speed: filtered
+    in time, a road wave would pass differently for axles that cross it at different speeds).
+    The rear's signal is then the front's shifted by ``L = D + e(t_r) - e(t_f)`` (``e`` the
+    error of ``P``); each window's peak lag (front window centred at ``t_f``) gives the rear's
+    passage ``t_r = P^-1(P(t_f) + L)``, and ``tau = t_r - t_f`` is free of ``P``'s error
+    where ``L`` is constant over the window. What is left is ``L``'s curvature over a window,
+    about ``W^2 L'' / 24`` (``W`` the window in distance): short windows, and a second pass
+    along the track fitted to the first delays (preprocessing makes three), keep it at a
+    millimetre. (The correlation in time with a linear stretch ``v(t_f) / v(t_r)`` used
+    before left the warp's curvature: over a smooth 20 % braking on a 20 m bridge its 1 s
+    windows were off by up to 20-30 mm of travel, 12 mm RMS, on a road seen by rigid wheels.)
 
     The default band lies above the axle-hop resonances (5-13 Hz for cars and trucks): an
     axle's response lags the road by its group delay, largest near the hop, and at a speed
     change the two axles pass a point at different speeds, so that lag's distance
-    ``v tau_g`` differs between them by ``(v_f - v_r) tau_g``. In 1-40 Hz this left 2-15 mm
-    (braking by 20 % on the independent generator's van and stiff truck), in 20-45 Hz
-    0.3-1.3 mm.
+    ``v tau_g`` differs between them by ``(v_f - v_r) tau_g``. With the exact speed, in
+    1-40 Hz this left 2-15 mm (20 % braking, the independent generator's van and stiff
+    truck), in 20-45 Hz 0.3-1.4 mm.
 
     Parameters
     ----------
@@ -298,23 +301,28 @@ def axle_delays(
     a_front, a_rear : ndarray, shape (m,)
         Vertical accelerations of the front and rear axle, m/s^2.
     speed : ndarray, shape (m,)
-        Approximate speed (GPS), m/s: the search is ``D (1 +- search)`` in distance.
+        Approximate speed (GPS, or the track's), m/s: it sets the distance grid; the search is
+        ``D (1 +- search)`` in distance.
     wheelbase : float
         m.
     direction : {1, -1}
         Sign of the antenna's along-track motion.
     window_s, step_s : float
-        Correlation window (of the front axle's signal, as a distance ``window_s`` times the
+        Correlation window (of the front axle's signal, the distance ``window_s`` times the
         median speed) and the step between the windows' centres, s.
     band : tuple of float
-        Zero-phase band-pass applied first, Hz (its top is kept below 0.45 of the rate).
+        Band, Hz at the median speed (its top is kept below 0.45 of the rate).
     search : float
         Relative half-width of the delay search.
     min_corr : float
         Windows whose peak normalised correlation is lower are dropped.
     sigma : float
-        Standard deviation of each observation, m (the windows overlap, so it is kept
-        above the scatter of single delays).
+        Least standard deviation of an observation, m. Each window's own is the lag's
+        standard error from its correlation peak, ``sqrt((1 - rho) / (rho N beta^2))`` with
+        ``rho`` the peak, ``beta^2`` its relative curvature and ``N = 2 B W`` the independent
+        samples of the window (``B`` the band's width), times ``sqrt(window_s / step_s)`` for
+        the overlap of the windows; the floor covers what that misses (the axles' dynamics
+        and the speed's error, about a millimetre each).
     min_speed : float
         m/s; windows centred where the speed is lower are skipped.
 
