@@ -87,7 +87,13 @@ def sandwich_sd(J, E, lam, g) -> tuple[float, float]:
     return float(np.sqrt(g @ V @ g)), float(np.sqrt(g @ laplace @ g)), n_eff
 
 
-def gls_sd(J, E, lam, g) -> float:
+def gls_information(J, E, e=None):
+    """Stationary GLS information ``sum_k |J(k)|^2 / S(k)`` of residual Jacobian J (m, p).
+
+    ``S`` is the averaged periodogram of the noise rows ``E`` (K, m) (a circular approximation,
+    for orientation). With ``e`` (m,) or (m, q), also the GLS score ``Re sum_k J(k)^H e(k) / S(k)``.
+    Returns ``(info, score)`` (``score`` None without ``e``).
+    """
     S = np.mean(np.abs(np.fft.rfft(E, axis=1)) ** 2, axis=0)
     F = np.fft.rfft(J, axis=0)
     w = np.full(S.size, 2.0)
@@ -95,7 +101,14 @@ def gls_sd(J, E, lam, g) -> float:
     if J.shape[0] % 2 == 0:
         w[-1] = 1.0
     ok = S > 1e-12 * S.max()
-    info = np.real((np.conj(F[ok]) * (w[ok] / S[ok])[:, None]).T @ F[ok])
+    wF = (np.conj(F[ok]) * (w[ok] / S[ok])[:, None]).T
+    info = np.real(wF @ F[ok])
+    score = None if e is None else np.real(wF @ np.fft.rfft(e, axis=0)[ok])
+    return info, score
+
+
+def gls_sd(J, E, lam, g) -> float:
+    info, _ = gls_information(J, E)
     V = np.linalg.pinv(info + np.diag(lam), hermitian=True)
     return float(np.sqrt(g @ V @ g))
 
