@@ -370,6 +370,13 @@ def summary(docs: list[dict]) -> str:
             f"| {_pct(a['bias_offsets'])} | {_pct(a['bias_prior'])} | {mm} | {nm} | {jit} | {_pct(tot)} "
             f"| {'–' if m is None else _pct(m)} | {ex} |"
         )
+    if len(docs) > 1:
+        parts = []
+        for w, keys in (("white", ("a", "b'", "c")), ("gls", ("a", "b", "c"))):
+            for k in keys:
+                ps = [p_within(doc["cases"][k][w]) for doc in docs]
+                parts.append(f"{w} {k}: {sum(ps):.2f} expected, P(all) {np.prod(ps):.2f}")
+        lines.append(f"\nUnbiased, pairs with |f1 error| < 1 % of {len(docs)}: " + "; ".join(parts))
     return "\n".join(lines)
 
 
