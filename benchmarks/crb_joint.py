@@ -26,14 +26,22 @@ circular approximation per crossing; crossings independent), for the offsets
 - ``c``: known exactly (no offset columns).
 
 ``P<1%`` is the probability that an unbiased estimator with that sd has |f1 error| < 1 %.
+``noise only``: the white sd without the prior's and the offsets' draws (given this prior
+centre and these offsets: ``A^-1 B A^-1``); ``Laplace``: what the estimator reports before its
+fit check widens it, ``sqrt(g' A^-1 g)``.
 
 Then, conditional on these data (not averaged over draws), the linearised error of the MAP
-estimator ``A^-1 [-sum_k Jk' ek / s2_k + L_A (mu - x*)]`` split into: ``offsets`` (the prior's
-centre 0 against the actual offsets: ``sum_k (d f1 / d delta_k) delta_k`` through the joint
-normal equations), ``prior`` (the benchmark's prior draw, truth x U(0.8, 1.2)), ``data`` (the
-residual ``ek`` at the truth on the preprocessed data: noise, within-crossing position error and
-model misfit), and their sum against the measured joint f1 error (``joint_robustness.json``
-beside ``--sessions``, or ``--measured``).
+estimator ``A^-1 [-sum_k Jk' ek / s2_k + L_A (mu - x*)]`` (white; the GLS one with ``G``), split
+into: ``offsets`` (the prior's centre 0 against the actual offsets: ``sum_k (d f1 / d delta_k)
+delta_k`` through the joint normal equations), ``prior`` (the benchmark's prior draw, truth x
+U(0.8, 1.2)), and the residual ``ek`` at the truth on the preprocessed data, split with the
+runs' exact positions and accelerations substituted (each such run linearised on its own grid)
+into ``model misfit`` (both exact), ``acc error`` (exact positions, preprocessed accelerations,
+less the model misfit: sensor noise, engine lines, preprocessing) and ``jitter`` (the rest: the
+within-crossing position error); their sum against the measured joint f1 error
+(``joint_robustness.json`` beside ``--sessions``, or ``--measured``). ``exact positions`` is the
+linearised error of the fit with the exact positions substituted (offsets 0). A linearisation at
+the truth: quantitative while the fit stays near it, indicative where a misfit moves it far.
 
     nice -n 10 python benchmarks/crb_joint.py --sessions /tmp/jrb/sessions [--samples 48] \\
         [--pairs stiff:L30-3.05Hz van:L20-6.0Hz ...] [--cache DIR] [--json FILE]
@@ -290,9 +298,9 @@ def pair_table(doc: dict, measured: float | None) -> str:
         f"offsets (truth - preprocessed) m {np.round(doc['offsets_m'], 2).tolist()}, mean "
         f"{doc['offset_mean_m']:+.2f}, RMS {doc['offset_rms_m']:.2f} "
         f"(sidecar sigma {doc['sidecar_sigma_m']:.2f})",
-        "| offsets | white sd % | P<1% | white Laplace sd % | GLS sd % | P<1% "
+        "| offsets | white sd % | P<1% | white sd, noise only % | white Laplace sd % | GLS sd % | P<1% "
         "| offsets' posterior sd / prior sd |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     label = {
         "a": f"a: prior = spread = {doc['sidecar_sigma_m']:.2f} m",
@@ -306,7 +314,7 @@ def pair_table(doc: dict, measured: float | None) -> str:
         rr = "–" if ratio is None else f"{min(ratio):.2f}–{max(ratio):.2f}"
         lines.append(
             f"| {label[k]} | {100 * r['white']:.2f} | {p_within(r['white']):.2f} "
-            f"| {100 * r['white_laplace']:.2f} | {gls} | {rr} |"
+            f"| {100 * r['white_noise_only']:.2f} | {100 * r['white_laplace']:.2f} | {gls} | {rr} |"
         )
     lines += [
         "",
