@@ -287,3 +287,78 @@ def test_stored_covariances_are_read_as_written_whatever_their_layout():
         cov, sig = _covariance_arrays(texts, K)
         np.testing.assert_array_equal(cov, np.array(mats))
         np.testing.assert_array_equal(sig, [0.12, 1.12, 2.12])
+
+
+def test_the_projection_is_the_gls_combination_where_the_baseline_scatters():
+    # full rank: c = S^-1 g / (g' S^-1 g) with S the baseline's covariance, g = A u (closed form)
+    rng = np.random.default_rng(8)
+    model = _model(rng)
+    Z, C = _crossings(rng, model, 80)
+    proj = stiffness_projection(Z, C, SIGMA, NAMES)
+    S = np.cov(Z.T)
+    g = (np.eye(K) - np.mean(C, axis=0) / SIGMA**2) @ np.r_[np.zeros(3), np.ones(N_EL)]
+    w = np.linalg.solve(S, g)
+    np.testing.assert_allclose(proj.stiffness, w / (g @ w), rtol=1e-7)
+    # a baseline that scatters along one direction v only (one crossing's estimates scaled by
+    # a common factor on every EI): the combination lies along v, so the index follows the
+    # factor instead of the rounding in the other nine directions
+    v = np.r_[np.zeros(3), np.ones(N_EL)]
+    f = rng.normal(0, 0.02, 80)
+    proj = stiffness_projection(Z[0] + f[:, None] * v, np.repeat(C[:1], 80, axis=0), SIGMA, NAMES)
+    along = proj.stiffness @ v / (v @ v)
+    np.testing.assert_allclose(proj.stiffness, along * v, atol=1e-9 * np.abs(along))
+    index = (Z[0] + f[:, None] * v) @ proj.stiffness
+    np.testing.assert_allclose(index - index.mean(), (f - f.mean()) * (proj.stiffness @ v), rtol=1e-6)
+
+
+def _degenerate_store(tmp_path, n_base, n_recent, *, scatter, nudge=0.0) -> str:
+    """One crossing's estimates for every crossing, its EI all scaled by a factor of log-sd
+    ``scatter`` (rank-one scatter; 0: exact copies); the recent ones' rhoA times (1 + nudge)."""
+    import datetime as dt
+
+    from vbisi.cli import main
+
+    rng = np.random.default_rng(21)
+    Z, C = _crossings(rng, _model(rng), 1)
+    v = np.r_[np.zeros(3), np.ones(N_EL)]
+    t0 = dt.datetime(2024, 1, 1)
+    for i in range(n_base + n_recent):
+        z = Z[0] + rng.normal(0, scatter) * v if scatter else Z[0].copy()
+        if i >= n_base:
+            z[0] += np.log1p(nudge)
+        when = (t0 + dt.timedelta(days=i * 365 / n_base)).isoformat() + "Z"
+        _write(tmp_path / "r" / f"c{i:03d}", z, C[0], when, seed=i)
+    store = str(tmp_path / "s.sqlite")
+    assert main(["monitor", "add", store, str(tmp_path / "r"), "--quiet"]) == 0
+    return store
+
+
+def test_a_baseline_scattering_in_one_direction_does_not_turn_rounding_into_a_change(tmp_path, capsys):
+    # The recent crossings differ from the baseline by one part in 1e9 of the mass per length,
+    # in a direction where no baseline crossing scatters. Before, the index weighed that
+    # direction by the inverse of a 1e-12 ridge and called it a change with p ~ 1e-30.
+    import json
+
+    from vbisi.cli import main
+
+    store = _degenerate_store(tmp_path, 120, 30, scatter=0.02, nudge=1e-9)
+    argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"]
+    for q in ("stiffness_index", "auto"):
+        assert main([*argv, "--quantity", q]) == 0
+        doc = json.loads(capsys.readouterr().out)
+        assert not doc["changed"], (q, doc["p_value"])
+        assert doc["tested"]["stiffness_index"] > 0.01
+
+
+def test_a_baseline_of_copies_is_refused(tmp_path, capsys):
+    # every crossing the same result: no scatter to calibrate a test on (before: p = 0 or a
+    # traceback, depending on the quantity)
+    from vbisi.cli import main
+
+    store = _degenerate_store(tmp_path, 60, 20, scatter=0.0)
+    argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31"]
+    for q in ("auto", "f1_hz", "stiffness_index"):
+        assert main([*argv, "--quantity", q]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "--baseline" in err or "--quantity" in err, err
+        assert "do not scatter" in err and len(err.splitlines()) == 1, err

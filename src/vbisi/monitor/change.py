@@ -32,6 +32,7 @@ import numpy as np
 __all__ = [
     "BaselineModel",
     "ChangeResult",
+    "DegenerateBaseline",
     "ElementChange",
     "Estimates",
     "ScanResult",
@@ -57,6 +58,12 @@ RHO_GRID = np.linspace(0.0, 1.0, 21)
 """Shares of the per-crossing variance carried by the stated intervals, tried by :func:`fit_baseline`."""
 MIN_TEMPERATURE_SPREAD = 2.0
 """deg C: a baseline whose temperatures span less is not regressed on temperature."""
+SCATTER_FLOOR = 1e-9
+"""Log scale: a baseline whose estimates scatter less about their fit (RMS) is refused
+(:class:`DegenerateBaseline`); rounding alone leaves ~1e-14, real crossings 1e-3 and more."""
+RANK_RCOND = 1e-9
+"""Directions in which the baseline's bridge estimates scatter less than this share of the
+largest (eigenvalues of their covariance) are left out of :func:`stiffness_projection`."""
 MVN_DIRECTIONS = 1 << 18
 """Most directions of the window adjustment's Monte Carlo (:func:`mvn_inside`)."""
 
@@ -282,6 +289,15 @@ class BaselineModel:
         return np.column_stack(cols)
 
 
+class DegenerateBaseline(ValueError):
+    """The baseline's estimates do not scatter: no change test can be calibrated on them.
+
+    Copies of one result (or a quantity the identification held fixed) give every baseline
+    crossing the same value; the crossing-to-crossing scatter is then zero and any difference
+    in the last digit would read as a change.
+    """
+
+
 def _fill(s: np.ndarray) -> tuple[np.ndarray, float]:
     good = np.isfinite(s) & (s > 0)
     fill = float(np.median(s[good])) if good.any() else 1.0
@@ -325,6 +341,13 @@ def fit_baseline(est: Estimates, *, use_temperature: bool | None = None) -> Base
     if use_temperature:
         cols.append(est.temperature - t_ref)
     X = np.column_stack(cols)
+    r0 = est.y - X @ np.linalg.lstsq(X, est.y, rcond=None)[0]
+    rms = float(np.sqrt(np.mean(r0**2)))
+    if not rms > SCATTER_FLOOR:
+        raise DegenerateBaseline(
+            f"the baseline's {n} estimates do not scatter (RMS {rms:.1e} about their fit, log "
+            "scale): copies of one result? A change test needs independent crossings"
+        )
     df = n - p
     # v_i = kappa s_i^2 + tau^2 = c (rho s_i^2 / m + 1 - rho): the share rho of the stated
     # variances by maximum likelihood on a grid, the scale c in closed form (df-corrected)
@@ -601,7 +624,10 @@ def detect_change(
         n_el = len(elements_baseline)
         zc = norm_isf((1.0 - 0.95 ** (1.0 / n_el)) / 2.0)
         for j, (eb, er) in enumerate(zip(elements_baseline, elements_recent, strict=True)):
-            mj = fit_baseline(eb, use_temperature=use_temperature)
+            try:
+                mj = fit_baseline(eb, use_temperature=use_temperature)
+            except DegenerateBaseline:  # an element whose estimate never moves cannot be ranked
+                continue
             dj, sj, _ = offset_test(mj, er.select(masks[k]))
             elements.append(
                 ElementChange(
@@ -733,7 +759,17 @@ def stiffness_projection(
     Raises
     ------
     ValueError
-        Fewer than ``4 k`` crossings, or no ``EI_j``.
+        Fewer than ``4 k`` crossings, no ``EI_j``, or a baseline that does not scatter in the
+        direction of the signature.
+
+    Notes
+    -----
+    ``S^-1`` is the pseudo-inverse over the directions the baseline scatters in (eigenvalues
+    above ``RANK_RCOND`` of the largest): a direction in which every baseline crossing has the
+    same estimate (copies of one result, a quantity held fixed) has no scatter to calibrate a
+    test against, and an inverse there would weigh rounding in the last digit as a change.
+    Real baselines are far from it (the smallest eigenvalue 2e-5 to 3e-4 of the largest on the
+    identified crossings of the monitoring benchmark), so for them it is the inverse.
     """
     z = np.asarray(z, float)
     n, k = z.shape
@@ -749,14 +785,17 @@ def stiffness_projection(
     beta, *_ = np.linalg.lstsq(X, z, rcond=None)
     r = z - X @ beta
     S = r.T @ r / (n - X.shape[1])
-    S = S + np.eye(k) * 1e-12 * np.trace(S) / k
+    S_inv = np.linalg.pinv(S, rcond=RANK_RCOND, hermitian=True)
     sig2 = np.broadcast_to(np.asarray(prior_sigma, float) ** 2, (n,))
     A = np.eye(k) - np.mean(np.asarray(covariances, float) / sig2[:, None, None], axis=0)
 
     def gls(d):
         g = A @ d
-        w = np.linalg.solve(S, g)
-        return w / float(g @ w)
+        w = S_inv @ g
+        gw = float(g @ w)
+        if not gw > 1e-12 * float(g @ g) / max(float(np.trace(S)), 1e-300):
+            raise ValueError("the baseline's bridge estimates do not scatter along the stiffness signature")
+        return w / gw
 
     u = np.zeros(k)
     u[ei] = 1.0

@@ -20,6 +20,7 @@ from vbisi.errors import InputError
 from vbisi.monitor.change import (
     MIN_TEMPERATURE_SPREAD,
     ChangeResult,
+    DegenerateBaseline,
     Estimates,
     detect_change,
     ewma_chart,
@@ -216,9 +217,12 @@ def check_bridge(
     rec = _estimates(s, quantity, t, in_recent)
     eb = [_estimates(s, e, t, in_base) for e in elements] or None
     er = [_estimates(s, e, t, in_recent) for e in elements] or None
-    result = detect_change(
-        base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
-    )
+    try:
+        result = detect_change(
+            base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
+        )
+    except DegenerateBaseline as e:
+        raise InputError(f"{quantity} of bridge {bridge!r}: {e}", field="--baseline") from None
     if _series is not None:
         _series[quantity] = (base, rec, 1.0)
     info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
@@ -378,16 +382,19 @@ def _check_stiffness(
     # ranks the damaged element better than the element combinations of the projection)
     eb = [_estimates(s, f"EI_{j + 1}", t, in_base) for j in range(n_el)]
     er = [_estimates(s, f"EI_{j + 1}", t, in_recent) for j in range(n_el)]
-    result = detect_change(
-        base,
-        rec,
-        alpha=alpha,
-        elements_baseline=eb,
-        elements_recent=er,
-        use_temperature=use_t and rec.has_temperature,
-        variance_factor=proj.variance_factor,
-        direction=direction,
-    )
+    try:
+        result = detect_change(
+            base,
+            rec,
+            alpha=alpha,
+            elements_baseline=eb,
+            elements_recent=er,
+            use_temperature=use_t and rec.has_temperature,
+            variance_factor=proj.variance_factor,
+            direction=direction,
+        )
+    except DegenerateBaseline as e:
+        raise _NoIndex(str(e)) from None
     if series is not None:
         series[STIFFNESS] = (base, rec, proj.variance_factor)
     info = _info(bridge, STIFFNESS, baseline, recent, n_el, in_base, in_recent, base, rec)
