@@ -33,15 +33,17 @@ fit check widens it, ``sqrt(g' A^-1 g)``.
 Then, conditional on these data (not averaged over draws), the linearised error of the MAP
 estimator ``A^-1 [-sum_k Jk' ek / s2_k + L_A (mu - x*)]`` (white; the GLS one with ``G``), split
 into: ``offsets`` (the prior's centre 0 against the actual offsets: ``sum_k (d f1 / d delta_k)
-delta_k`` through the joint normal equations), ``prior`` (the benchmark's prior draw, truth x
-U(0.8, 1.2)), and the residual ``ek`` at the truth on the preprocessed data, split with the
-runs' exact positions and accelerations substituted (each such run linearised on its own grid)
-into ``model misfit`` (both exact), ``acc error`` (exact positions, preprocessed accelerations,
-less the model misfit: sensor noise, engine lines, preprocessing) and ``jitter`` (the rest: the
-within-crossing position error); their sum against the measured joint f1 error
-(``joint_robustness.json`` beside ``--sessions``, or ``--measured``). ``exact positions`` is the
-linearised error of the fit with the exact positions substituted (offsets 0). A linearisation at
-the truth: quantitative while the fit stays near it, indicative where a misfit moves it far.
+delta_k`` through the joint normal equations; ``secant``: the same from the offsets' effect on the
+data, ``-A^-1 sum_k Xk' (r_k(0) - r_k(delta_k)) / s2_k``, equal for a linear response), ``prior``
+(the benchmark's prior draw, truth x U(0.8, 1.2)), and the residual ``ek`` at the truth on the
+preprocessed data, split with the runs' exact positions and accelerations substituted (each such
+run linearised on its own grid) into ``model misfit`` (both exact), ``acc error`` (exact
+positions, preprocessed accelerations, less the model misfit: sensor noise, engine lines,
+preprocessing) and ``jitter`` (the rest: the within-crossing position error); their sum against
+the measured joint f1 error (``joint_robustness.json`` beside ``--sessions``, or ``--measured``).
+``exact positions`` is the linearised error of the fit with the exact positions substituted
+(offsets 0). A linearisation at the truth: quantitative while the fit stays near it, indicative
+where a misfit moves it far.
 
     nice -n 10 python benchmarks/crb_joint.py --sessions /tmp/jrb/sessions [--samples 48] \\
         [--pairs stiff:L30-3.05Hz van:L20-6.0Hz ...] [--cache DIR] [--json FILE]
@@ -134,6 +136,7 @@ def crossing_block(
     sigma = None if nuisance is None else float(nuisance.offset_sigma)
     out = {"J": J, "col": col, "E": E, "e": obj.residual(theta), "s2": s2, "n_eff": n_eff, "sigma": sigma}
     out["misfit_pre"] = float(out["e"] @ out["e"] / tr)  # J(truth) / E J(noise)
+    out["s"] = base.residual(theta) - out["e"]  # what the offset does to the data: r(0) - r(delta)
     if exact is not None:
         mx = dataclasses.replace(meas, x=np.asarray(exact[0], dtype=float))
         ox = make_objective(mx, config)
@@ -158,13 +161,14 @@ def stacked(blocks: list[dict]) -> dict[str, np.ndarray]:
     ``A``: sum_k Xk'Xk / s2_k (the white estimator's normal matrix); ``B``: sum_k Xk' Ck Xk /
     s2_k^2 (its score covariance, from the realisations); ``G``: the stationary GLS information
     sum_k Fk^H Sk^-1 Fk; ``b``: sum_k Xk' ek / s2_k and ``bg`` the GLS one, with ``Xk = [Jk, ck
-    in column p + k]``. ``b_model``/``bg_model``: the same
+    in column p + k]``. ``b_s``: sum_k Xk' sk / s2_k with ``sk = r_k(0) - r_k(delta_k)``
+    (the offsets' effect on the data). ``b_model``/``bg_model``: the same
     scores of the blocks' ``e_model`` where they have one. A block without ``E`` gives ``A`` and
     ``b`` only.
     """
     p, n = blocks[0]["J"].shape[1], len(blocks)
     A, B, G = (np.zeros((p + n, p + n)) for _ in range(3))
-    b, bg, bm, bgm = (np.zeros(p + n) for _ in range(4))
+    b, bg, bm, bgm, bs = (np.zeros(p + n) for _ in range(5))
     for k, blk in enumerate(blocks):
         X = np.zeros((blk["J"].shape[0], p + n))
         X[:, :p], X[:, p + k] = blk["J"], blk["col"]
@@ -173,6 +177,8 @@ def stacked(blocks: list[dict]) -> dict[str, np.ndarray]:
         b += X.T @ blk["e"] / s2
         if "e_model" in blk:
             bm += X.T @ blk["e_model"] / s2
+        if "s" in blk:
+            bs += X.T @ blk["s"] / s2
         if E is None:
             continue
         XE = E @ X
@@ -185,7 +191,7 @@ def stacked(blocks: list[dict]) -> dict[str, np.ndarray]:
         else:
             bg += score[:, 0]
             bgm += score[:, 1]
-    return {"A": A, "B": B, "G": G, "b": b, "bg": bg, "b_model": bm, "bg_model": bgm}
+    return {"A": A, "B": B, "G": G, "b": b, "bg": bg, "b_model": bm, "bg_model": bgm, "b_s": bs}
 
 
 def analyse_pair(
@@ -258,6 +264,8 @@ def analyse_pair(
         off = np.where(idx >= p, la * pe, 0.0)
         pri = np.where(idx < p, la * pe, 0.0)
         row["bias_offsets"] = float(gi @ Ai @ off)
+        if se is not None:  # the same with the offsets' effect on the data itself (secant)
+            row["bias_offsets_secant"] = float(-gi @ Ai @ d["b_s"][idx])
         row["bias_prior"] = float(gi @ Ai @ pri)
         row["bias_data"] = float(-gi @ Ai @ d["b"][idx])
         row["dlogf1_ddelta"] = (-(gi @ Ai)[p:] * la[p:]).tolist() if se is not None else None
@@ -345,6 +353,11 @@ def pair_table(doc: dict, measured: float | None) -> str:
         text += "; exact positions " + ", ".join(f"{v:.2f}" for v in mf["misfit_exact_x"])
         text += "; exact positions and accelerations " + ", ".join(f"{v:.3f}" for v in mf["misfit_model"])
     lines.append(text)
+    lines.append(
+        "offsets' shift from their effect on the data itself (the secant r(0) - r(delta), not the "
+        f"tangent at the truth), %: a {_pct(c['a']['bias_offsets_secant'])}, "
+        f"b {_pct(c['b']['bias_offsets_secant'])}"
+    )
     dd = c["a"]["dlogf1_ddelta"]
     lines.append("d f1 / d offset_k (white, a), % per m: " + ", ".join(f"{100 * v:+.2f}" for v in dd))
     return "\n".join(lines)
@@ -354,8 +367,8 @@ def summary(docs: list[dict]) -> str:
     """One row per pair: the bound's sd and P<1 %, and the white (a) estimator's linearised error."""
     lines = [
         "\n| pair | offset RMS m | white sd % a / b / b' / c | GLS sd % a / b / c | P<1% white a / b' / c "
-        "| P<1% GLS a / b / c | offsets' bias % | prior bias % | model misfit % | acc error % | jitter % "
-        "| sum % | measured % | exact positions: sum % |",
+        "| P<1% GLS a / b / c | offsets' bias % (secant) | prior bias % | model misfit % | acc error % "
+        "| jitter % | sum % | measured % | exact positions: sum % |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for doc in docs:
@@ -375,7 +388,8 @@ def summary(docs: list[dict]) -> str:
             mm, nm, jit, ex = "–", _pct(a["bias_data"]), "–", "–"
         lines.append(
             f"| {key} | {doc['offset_rms_m']:.2f} | {sds} | {gls} | {pw} | {pg} "
-            f"| {_pct(a['bias_offsets'])} | {_pct(a['bias_prior'])} | {mm} | {nm} | {jit} | {_pct(tot)} "
+            f"| {_pct(a['bias_offsets'])} ({_pct(a['bias_offsets_secant'])}) | {_pct(a['bias_prior'])} "
+            f"| {mm} | {nm} | {jit} | {_pct(tot)} "
             f"| {'–' if m is None else _pct(m)} | {ex} |"
         )
     if len(docs) > 1:
