@@ -278,3 +278,13 @@ def test_a_run_that_does_not_fit_known_fails_naming_the_key(data, tmp_path):
     doc = json.loads((out / "summary.json").read_text())
     (run,) = doc["runs"]
     assert run["status"] == "failed" and "known.D" in run["reason"]
+
+
+def test_a_batch_of_one_run_gets_its_report(data, tmp_path):
+    # the README's field walk-through: one crossing, `vbisi batch ... --joint`, `vbisi report batch`
+    out = tmp_path / "batch"
+    argv = ["batch", str(data["runs"][0]), "--config", str(data["fast"]), "--out", str(out), "--quiet"]
+    assert vbisi.cli.main([*argv, "--joint"]) == 0
+    assert vbisi.cli.main(["report", str(out), "--quiet"]) == 0
+    page = (out / "report.html").read_text()
+    assert "<svg" in page or "<img" in page

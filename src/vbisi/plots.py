@@ -197,13 +197,13 @@ def _title(fig: Figure, title: str) -> None:
         fig.subplots_adjust(top=fig.subplotpars.top - 0.3 / h)
 
 
-def _vector(a, field: str) -> np.ndarray:
+def _vector(a, field: str, min_size: int = 2) -> np.ndarray:
     try:
         v = np.asarray(a, dtype=float)
     except (TypeError, ValueError):
         raise InputError("must be an array of numbers", field=field) from None
-    if v.ndim != 1 or v.size < 2:
-        raise InputError(f"must be 1-D with at least 2 values, got shape {v.shape}", field=field)
+    if v.ndim != 1 or v.size < min_size:
+        raise InputError(f"must be 1-D with at least {min_size} values, got shape {v.shape}", field=field)
     return v
 
 
@@ -885,7 +885,7 @@ def figure_run_estimates(
         The joint estimate and its interval.
     ylabel, title : str
     """
-    v = _vector(values, "values")
+    v = _vector(values, "values", min_size=1)  # a batch of one run has one estimate
     k = v.size
     if len(labels) != k:
         raise InputError(f"has {len(labels)} labels for {k} values", field="labels")
