@@ -249,3 +249,37 @@ def test_the_window_adjustments_box_probability_against_genz(k):
         ref = float(mvn.cdf(H, lower_limit=L)) if k > 1 else stats.norm.cdf(hi) - stats.norm.cdf(lo)
         p, se = mvn_inside(R, L, H, target=0.01, tol=1e-4)
         assert abs(p - ref) <= 4 * se + 1e-12, (lo, hi, p, ref, se)
+
+
+def test_a_temperature_model_used_outside_the_baselines_temperatures_is_confounded():
+    # Six winter weeks of baseline (-2..4 degC), recent crossings in spring (8..15 degC): the
+    # regression would be extrapolated by 4-11 degC, where a line fitted over 6 degC can take a
+    # damage for the season. A baseline over the same temperatures is not flagged.
+    from vbisi.monitor.page import check_text
+
+    rng = np.random.default_rng(4)
+    slope = -0.002  # log f1 per degC
+
+    def est(t, temp):
+        return Estimates(t, slope * temp + rng.normal(0, 0.01, t.size), np.full(t.size, 0.01), temp)
+
+    recent = est(np.linspace(100, 130, 20), rng.uniform(8, 15, 20))
+    winter = est(np.linspace(0, 42, 40), rng.uniform(-2, 4, 40))
+    r = detect_change(winter, recent)
+    assert r.baseline.uses_temperature and r.extrapolated and r.confounded
+    assert r.temperature_range[1] < r.recent_temperature
+    assert any(line.startswith("CONFOUNDED: the deciding window") for line in check_text(r, _info()))
+    year = est(np.linspace(0, 90, 40), rng.uniform(-2, 16, 40))
+    r = detect_change(year, recent)
+    assert r.baseline.uses_temperature and not r.extrapolated and not r.confounded
+
+
+def _info():
+    return {
+        "quantity": "f1_hz",
+        "bridge": "B",
+        "baseline": "b",
+        "n_baseline": 40,
+        "recent": "r",
+        "n_recent_total": 20,
+    }

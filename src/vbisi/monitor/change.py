@@ -523,12 +523,21 @@ class ChangeResult:
     seasonal_p : float
         p-value of a yearly swing left in the baseline residuals (NaN when not testable).
     confounded : bool
-        No temperature model and the baseline shows a seasonal swing (``seasonal_p < 0.01``):
-        a change cannot be told apart from the season.
+        A change cannot be told apart from the season: no temperature model and the baseline
+        shows a seasonal swing (``seasonal_p < 0.01``), or the temperature model extrapolates
+        (``extrapolated``).
     elements : tuple of ElementChange
         Most likely changed first (empty without element series).
     windows : tuple of (days, delta, se, p)
         Every window tested.
+    temperature_range : (float, float) or None
+        The baseline's lowest and highest temperature (deg C) when regressed on temperature.
+    recent_temperature : float
+        Mean temperature of the deciding window (NaN without a temperature model).
+    extrapolated : bool
+        The deciding window's mean temperature lies outside ``temperature_range``: the
+        regression is used where the baseline has no crossings, and a straight line fitted
+        over a narrow range (a few weeks of winter) can take a damage for the season.
     """
 
     changed: bool
@@ -545,6 +554,9 @@ class ChangeResult:
     confounded: bool
     elements: tuple[ElementChange, ...] = field(default_factory=tuple)
     windows: tuple[tuple[float, float, float, float], ...] = field(default_factory=tuple)
+    temperature_range: tuple[float, float] | None = None
+    recent_temperature: float = float("nan")
+    extrapolated: bool = False
 
     @property
     def likely_elements(self) -> tuple[int, ...]:
@@ -619,6 +631,12 @@ def detect_change(
     p_adj = _windows_p(model, recent, masks, z, k, direction, window_adjust, alpha)
     seasonal_p = seasonal_test(model, baseline)
     confounded = (not model.uses_temperature) and bool(np.isfinite(seasonal_p) and seasonal_p < 0.01)
+    t_range, t_recent, extrapolated = None, float("nan"), False
+    if model.uses_temperature:
+        t_range = (float(np.min(baseline.temperature)), float(np.max(baseline.temperature)))
+        t_recent = float(np.mean(recent.temperature[masks[k]]))
+        extrapolated = not t_range[0] <= t_recent <= t_range[1]
+        confounded = confounded or extrapolated
     elements: list[ElementChange] = []
     if elements_baseline and elements_recent:
         n_el = len(elements_baseline)
@@ -655,6 +673,9 @@ def detect_change(
         confounded=confounded,
         elements=tuple(elements),
         windows=tuple((lengths[i], *tests[i]) for i in range(len(tests))),
+        temperature_range=t_range,
+        recent_temperature=t_recent,
+        extrapolated=extrapolated,
     )
 
 

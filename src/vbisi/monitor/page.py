@@ -194,6 +194,7 @@ def check_bridge(
                     changed=p < alpha,
                     elements=r_i.elements,
                     confounded=r_f.confounded or r_i.confounded,
+                    extrapolated=r_f.extrapolated or r_i.extrapolated,
                 )
                 return r, {**info, "tested": tested, "combined": combined}
         if quantity == STIFFNESS:
@@ -443,6 +444,11 @@ def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]
         "interval_scale_kappa": m.kappa,
         "seasonal_p": _none(result.seasonal_p),
         "confounded": result.confounded,
+        "temperature_extrapolated": result.extrapolated,
+        "baseline_temperature_range": (
+            None if result.temperature_range is None else list(result.temperature_range)
+        ),
+        "window_temperature": _none(result.recent_temperature),
         "likely_elements": list(result.likely_elements),
         "elements": [
             {"element": e.element, "ratio": e.ratio, "ci95_joint": [e.lo, e.hi], "z": e.z}
@@ -493,6 +499,15 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
         lines.append(
             f"temperature: {q} regressed on temperature over the baseline ({m.beta[1] * 100:+.3f} %/degC)"
         )
+        if result.extrapolated:
+            lo, hi = result.temperature_range
+            lines.append(
+                "CONFOUNDED: the deciding window's crossings "
+                f"(mean {result.recent_temperature:.1f} degC) lie outside the baseline's temperatures "
+                f"({lo:.1f} to {hi:.1f} degC): the temperature model extrapolates, "
+                "and a change cannot be told apart from the season (a baseline over a year's "
+                "temperatures avoids it)"
+            )
     elif result.confounded:
         lines.append(
             f"CONFOUNDED: no temperature recorded and the baseline shows a seasonal swing "
@@ -646,7 +661,13 @@ def build_page(
             else '<span class="badge yes">no change</span>'
         )
         body = f"<p>{badge} " + "<br>".join(_e(x) for x in lines) + "</p>"
-        if check.confounded:
+        if check.extrapolated:
+            body += _note(
+                "The change is <strong>confounded</strong> with the season: the recent crossings' "
+                "temperatures lie outside the baseline's, so the temperature model is extrapolated. "
+                "Take a baseline that spans the temperatures of the recent crossings (a whole year)."
+            )
+        elif check.confounded:
             body += _note(
                 "The change is <strong>confounded</strong> with the season: no temperature was recorded "
                 "and the tested quantity swings over the baseline year. Record a temperature with each "
