@@ -412,7 +412,19 @@ def _periods(times, bridge, baseline, recent):
         raise InputError(f"bridge {bridge!r} has no converged crossings", field="--bridge")
     in_base = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
     if recent is None:
-        recent = Period(baseline.end, tarr.max().item() + dt.timedelta(seconds=1))
+        last = tarr.max().item()
+        if last < baseline.end:
+            raise InputError(
+                f"the baseline {baseline} reaches past the last crossing of {bridge!r} "
+                f"({last:%Y-%m-%d %H:%M}): no crossings after it to compare; end the baseline earlier "
+                "or give --recent",
+                field="--baseline",
+            )
+        recent = Period(baseline.end, last + dt.timedelta(seconds=1))
+    elif recent.start < baseline.end and baseline.start < recent.end:
+        raise InputError(
+            f"{recent} overlaps the baseline {baseline}: a crossing cannot be both", field="--recent"
+        )
     in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end)) & ~in_base
     if in_base.sum() < 4:
         raise InputError(
