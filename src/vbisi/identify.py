@@ -597,11 +597,16 @@ def identify(
         if i not in free and v != m0
     }
 
-    def fit_nuisances(measured, counter, theta, kw):
+    def left(spent):
+        """What the strategy's fits leave of ``max_evaluations`` (every stage shares it; a
+        stage started after the budget is spent still gets two Jacobians)."""
+        return max(int(max_evaluations) - spent, 2 * (prior.size + 1))
+
+    def fit_nuisances(measured, counter, theta, kw, budget):
         """The free nuisances with theta from ``theta``: the fit's outputs, the objective at the
         nuisances found, their Laplace columns and their ``extra["nuisance"]`` entry."""
         values, theta, fun, nit, ok, msg, ex = NUISANCE_METHODS[nuisance_method](
-            measured, counter, prior, theta, known, max_evaluations, nuisance, **kw
+            measured, counter, prior, theta, known, budget, nuisance, **kw
         )
         C = nuisance_columns(measured, theta, values, free, road)
         sig = nuisance.sigmas()
@@ -615,7 +620,9 @@ def identify(
         return (theta, fun, nit, ok, msg, ex), nuisance_objective(measured, values, road), cols, doc
 
     if free:
-        (theta, fun, nit, ok, msg, ex), objective, cols, doc = fit_nuisances(measured, counter, theta, kw)
+        (theta, fun, nit, ok, msg, ex), objective, cols, doc = fit_nuisances(
+            measured, counter, theta, kw, left(counter.nfev)
+        )
         extra = {**extra, **ex, "nuisance_method": nuisance_method, "nuisance": doc}
     elif fixed:
         extra["nuisance"] = fixed
@@ -638,12 +645,10 @@ def identify(
             counter = _Counter(objective, callback)
             if free:
                 (theta, fun, nit, ok, msg, _), objective, cols, extra["nuisance"] = fit_nuisances(
-                    measured, counter, theta, kw
+                    measured, counter, theta, kw, left(nfev)
                 )
             else:
-                theta, fun, nit, ok, msg, _ = _least_squares(
-                    counter, prior, theta, known, max_evaluations, **kw
-                )
+                theta, fun, nit, ok, msg, _ = _least_squares(counter, prior, theta, known, left(nfev), **kw)
             nfev += counter.nfev
             msg = f"{msg}; residual-weighted refit {passes}"
         counter.nfev = nfev
@@ -1254,16 +1259,21 @@ def _profile_nuisance(
     ws = 1.0 / s2 if s2 > 0 else 1.0
     tol_u = np.asarray(NUISANCE_TOL)[free]
     trials = []
+    nfev0 = counter.nfev
 
     def inner(u, start, tol=1e-10):
+        left = budget - (counter.nfev - nfev0)  # the inner fits share the stage's budget
+        if trials and left <= 0:
+            return None, np.inf, None
         try:
             obj_u = nuisance_objective(objective, full(u), road)
         except InputError:  # corrected positions off the common grid: not a candidate
             return None, np.inf, None
         c = _Counter(obj_u)
         out = _least_squares(
-            c, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq, tol=tol
-        )
+            c, prior, start, known, max(left, 2 * (prior.size + 1)), prior_sigma=prior_sigma, s2=s2,
+            freq=freq, tol=tol,
+        )  # fmt: skip
         counter.nfev += c.nfev
         th, fun = out[0], out[1]
         p = np.log(th / prior)
