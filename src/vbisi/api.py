@@ -226,6 +226,15 @@ def check_run_fits_known(measurement, config, run_path: str | Path | None = None
     source = getattr(config, "source", None) or None
     gap = float(np.median(measurement.x[:, 0] - measurement.x[:, 1]))
     if abs(gap - known.D) > max(WHEELBASE_TOL_M, WHEELBASE_TOL_REL * known.D):
+        for factor, unit in ((1000.0, "mm"), (100.0, "cm")):
+            if abs(gap / factor - known.D) <= max(WHEELBASE_TOL_M, WHEELBASE_TOL_REL * known.D):
+                raise InputError(
+                    f"the run's positions look like {unit}: its axles are {gap:.4g} apart (x1 - x2), "
+                    f"{factor:g} times the wheelbase D = {known.D:.4g} m of {source or '[known]'} "
+                    "(x1 and x2 must be in m)",
+                    source=str(run_path) if run_path is not None else measurement.source or None,
+                    field="x1",
+                )
         raise InputError(
             f"the run's axles are {gap:.4g} m apart (x1 - x2) but the wheelbase D is {known.D:.4g} m",
             source=source,

@@ -99,9 +99,12 @@ def _check_store_metadata(runs, bridge: str | None) -> None:
         meta = _sidecar(run.parent, run)
         where = meta.get("_source", str(run.parent / SIDECAR))
         if "time" not in meta:
+            missing = f"{where} has no 'time'" if "_source" in meta else f"no {where} beside the run"
             raise InputError(
-                f"--store needs each crossing's time: no {where} with 'time' (ISO 8601) beside the run; "
-                "add one, or batch without --store and use `vbisi monitor add --time`",
+                f"--store needs each crossing's time (ISO 8601): {missing}; for `vbisi preprocess` "
+                "runs give [session] clock_epoch (the UTC date-time of the GPS clock's t = 0) in "
+                "session.toml and preprocess again, else add 'time' to crossing.json, or batch "
+                "without --store and use `vbisi monitor add --time`",
                 source=str(run),
             )
         parse_time(meta["time"], source=where)

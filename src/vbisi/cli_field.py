@@ -100,27 +100,38 @@ def _bridge_summary(session, result=None) -> dict[str, Any]:
 def cmd_preprocess(args) -> int:
     """``vbisi preprocess SESSION.toml --out DIR``."""
     from vbisi.field import preprocess
-    from vbisi.field_io import read_session, write_preprocess
+    from vbisi.field_io import load_session_spec, read_session, write_preprocess
     from vbisi.io import prepare_out_dir
 
-    session = read_session(args.session)
+    spec = load_session_spec(args.session)
+    session = read_session(spec)
     result = preprocess(session)
+    meta = spec.meta
+    times = [meta.time_at(run.t_enter) for run in result.runs]  # an epoch out of range fails here
     extra = _bridge_summary(session, result)
     if session.profiler is not None:
         x = session.profiler[0]
         extra["profiler"] = {"x_range": [float(x[0]), float(x[-1])], "samples": int(x.size)}
     out = prepare_out_dir(args.out)
-    files = write_preprocess(out, result, session, extra)
+    files = write_preprocess(out, result, session, extra, meta)
     lines = [
         f"{len(result.runs)} crossing(s) in {args.session}; stationary "
         f"{result.stationary[0]:.2f}..{result.stationary[1]:.2f} s "
         f"({'detected' if result.stationary_detected else 'given'}); GPS fit residual "
         f"{result.gps['fit_residual_rms_m']:.2f} m"
     ]
-    for i, run in enumerate(result.runs, start=1):
+    for i, (run, when) in enumerate(zip(result.runs, times, strict=True), start=1):
+        way = "entrance->exit (direction 1)" if run.direction > 0 else "exit->entrance (direction -1)"
         lines.append(
             f"  crossing {i}: t = {run.t_start:.2f} s, {run.t[-1]:.2f} s, "
-            f"{np.mean(run.speed):.2f} m/s, x1 {run.x[0, 0]:.1f}..{run.x[-1, 0]:.1f} m"
+            f"{np.mean(run.speed):.2f} m/s, x1 {run.x[0, 0]:.1f}..{run.x[-1, 0]:.1f} m, {way}"
+            + (f", entered {when}" if when is not None else "")
+        )
+    if meta.clock_epoch is None and result.runs:
+        lines.append(
+            "  no crossing times: crossing.json has none without [session] clock_epoch (the UTC "
+            f"date-time of the GPS clock's t = 0) in {args.session}; `vbisi monitor add --time` "
+            "gives one instead"
         )
     lines.append(f"wrote {', '.join(str(f) for f in files)}")
     _info(args, "\n".join(lines))
@@ -424,9 +435,12 @@ def add_commands(subparsers) -> None:
         "--raw --out DIR` writes an example), rotate every sensor "
         "to vertical with the rotation estimated from a stationary segment, resample onto one "
         "clock, turn GPS into axle positions along the bridge, and cut each crossing. Writes "
-        "DIR/crossing_NN/run.csv (t, x1, x2, acc_s1, acc_s2, acc_u1, acc_u2, speed) and "
-        "DIR/summary.json (crossings, times, speeds, stationary segment, tilt of every sensor, "
-        "GPS fit residual).",
+        "DIR/crossing_NN/run.csv (t, x1, x2, acc_s1, acc_s2, acc_u1, acc_u2, speed) with its "
+        "run.json (noise levels, GPS errors) and crossing.json (direction: 1 driven from "
+        "[bridge] start, -1 from end; time with [session] clock_epoch, the UTC date-time of "
+        "the GPS clock's t = 0; names from [bridge] name, [vehicle] name, [session] name: what "
+        "`vbisi monitor add` and `vbisi batch --store` read), and DIR/summary.json (crossings, "
+        "directions, times, speeds, stationary segment, tilt of every sensor, GPS fit residual).",
     )
     p.add_argument("session", type=Path, help="session TOML file")
     p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")

@@ -3,8 +3,10 @@
 The layout (docs/interface.md, "Raw field data -- vbisi preprocess"):
 
 - ``session.toml`` with ``[sensors]`` (file of each role and ``gps``; optional ``bridge`` and
-  ``profiler``), ``[vehicle]`` (``M``, ``D``, optional ``gps_offset``), ``[bridge]``
-  (``start``, ``end``, ``length``) and an optional ``[preprocess]``;
+  ``profiler``), ``[vehicle]`` (``M``, ``D``, optional ``gps_offset`` and ``name``),
+  ``[bridge]`` (``start``, ``end``, ``length``, optional ``name``), an optional
+  ``[preprocess]`` and an optional ``[session]`` (``clock_epoch``, ``name``, ``temperature``:
+  what ``vbisi monitor`` stores with each crossing, written to ``crossing_NN/crossing.json``);
 - one CSV per accelerometer (``t, ax, ay, az``), ``gps.csv`` (``t, lat, lon``, optional
   ``alt, speed``), optional ``bridge_acc.csv`` (``t, az``) and ``profiler.csv``
   (``x, elevation``). Files named ``bridge_acc.csv`` / ``profiler.csv`` beside the session
@@ -16,8 +18,9 @@ every writer writes each file atomically (:mod:`vbisi.io`).
 
 from __future__ import annotations
 
+import datetime as dt
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +44,10 @@ from vbisi.io import ACC_LIMIT, atomic_write_text, read_csv_columns, write_csv, 
 __all__ = [
     "PREPROCESS_KEYS",
     "SENSOR_KEYS",
+    "SESSION_KEYS",
+    "SessionMeta",
     "SessionSpec",
+    "crossing_sidecar",
     "load_session_spec",
     "parse_session",
     "read_bridge_acc",
@@ -69,6 +75,7 @@ PREPROCESS_KEYS = (
     "engine_lines",
     "gps_latency",
 )
+SESSION_KEYS = ("clock_epoch", "name", "temperature")
 DEFAULT_FILES = {
     "body_front": "acc_body_front.csv",
     "body_rear": "acc_body_rear.csv",
@@ -78,6 +85,44 @@ DEFAULT_FILES = {
     "bridge": "bridge_acc.csv",
     "profiler": "profiler.csv",
 }
+
+
+@dataclass(frozen=True)
+class SessionMeta:
+    """What ``vbisi monitor`` stores with each crossing of a session (all optional).
+
+    Attributes
+    ----------
+    clock_epoch : datetime or None
+        UTC date-time (naive) of the GPS clock's ``t = 0`` (``[session] clock_epoch``).
+    name : str or None
+        The session's name (``[session] name``).
+    temperature : float or None
+        deg C (``[session] temperature``).
+    bridge, vehicle : str or None
+        ``[bridge] name``, ``[vehicle] name``.
+    """
+
+    clock_epoch: dt.datetime | None = None
+    name: str | None = None
+    temperature: float | None = None
+    bridge: str | None = None
+    vehicle: str | None = None
+    source: str = ""
+
+    def time_at(self, t: float) -> str | None:
+        """ISO 8601 UTC of session time ``t`` (s on the GPS clock); None without an epoch."""
+        if self.clock_epoch is None:
+            return None
+        try:
+            when = self.clock_epoch + dt.timedelta(seconds=float(t))
+        except OverflowError:
+            raise InputError(
+                f"the GPS clock's t = {t:g} s after {self.clock_epoch.isoformat()} is past the year 9999",
+                source=self.source or None,
+                field="session.clock_epoch",
+            ) from None
+        return when.isoformat(timespec="milliseconds") + "Z"
 
 
 @dataclass(frozen=True)
@@ -93,6 +138,8 @@ class SessionSpec:
     bridge : BridgeSite
     options : PreprocessOptions
     source : str
+    meta : SessionMeta
+        ``[session]`` and the bridge's and vehicle's names.
     """
 
     files: dict[str, Path]
@@ -100,6 +147,7 @@ class SessionSpec:
     bridge: BridgeSite
     options: PreprocessOptions
     source: str
+    meta: SessionMeta = field(default_factory=SessionMeta)
 
 
 def _path(sec, key: str, base: Path) -> Path:
@@ -120,6 +168,46 @@ def _with_source(source: str, build):
         raise InputError(exc.reason, source=source, field=exc.field) from None
 
 
+EPOCH_EXAMPLE = "2024-05-01T08:00:00Z"
+
+
+def _name(sec, key: str) -> str | None:
+    if key not in sec.data:
+        return None
+    value = sec.string(key).strip()
+    if not value or "\x00" in value:
+        raise InputError(
+            f"must be a non-empty name, got {sec.data[key]!r}", source=sec.source, field=sec.field(key)
+        )
+    return value
+
+
+def _epoch(sec, key: str) -> dt.datetime:
+    """A TOML date-time, a date (its midnight) or an ISO 8601 string, as naive UTC."""
+    value = sec.data[key]
+    where = {"source": sec.source, "field": sec.field(key)}
+    if isinstance(value, str):
+        try:
+            value = dt.datetime.fromisoformat(value.strip())
+        except ValueError:
+            raise InputError(
+                f"not an ISO 8601 date-time (the UTC time of the GPS clock's t = 0, e.g. "
+                f"{EPOCH_EXAMPLE}): {sec.data[key]!r}",
+                **where,
+            ) from None
+    elif isinstance(value, dt.date) and not isinstance(value, dt.datetime):
+        value = dt.datetime(value.year, value.month, value.day)
+    if not isinstance(value, dt.datetime):
+        raise InputError(
+            f"must be a date-time (the UTC time of the GPS clock's t = 0, e.g. {EPOCH_EXAMPLE}), "
+            f"got {value!r}",
+            **where,
+        )
+    if value.tzinfo is not None:
+        value = value.astimezone(dt.UTC).replace(tzinfo=None)
+    return value
+
+
 def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | None = None) -> SessionSpec:
     """Validate a parsed ``session.toml`` (unknown and missing keys are errors).
 
@@ -137,7 +225,7 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
     SessionSpec
     """
     base = Path(".") if base is None else base
-    s = _sections(data, source, ("sensors", "vehicle", "bridge"), ("preprocess",))
+    s = _sections(data, source, ("sensors", "vehicle", "bridge"), ("preprocess", "session"))
     sen = s["sensors"]
     sen.check_keys(SENSOR_KEYS, SENSOR_OPTIONAL)
     files: dict[str, Path] = {}
@@ -153,7 +241,7 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
         seen[p] = key
 
     v = s["vehicle"]
-    v.check_keys(("M", "D"), ("gps_offset",))
+    v.check_keys(("M", "D"), ("gps_offset", "name"))
     vehicle = _with_source(
         source,
         lambda: VehicleSpec(
@@ -164,7 +252,7 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
     )
 
     b = s["bridge"]
-    b.check_keys(("start", "end", "length"))
+    b.check_keys(("start", "end", "length"), ("name",))
     start = b.numbers("start", 2, allow_scalar=False)
     end = b.numbers("end", 2, allow_scalar=False)
     bridge = BridgeSite(start, end, b.number("length", positive=True), source=source)
@@ -199,7 +287,23 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
                 f"must be <= 100000 Hz, got {kwargs['rate']:g}", source=source, field="preprocess.rate"
             )
     options = _with_source(source, lambda: PreprocessOptions(**kwargs))
-    return SessionSpec(files, vehicle, bridge, options, source)
+
+    meta: dict[str, Any] = {"bridge": _name(b, "name"), "vehicle": _name(v, "name")}
+    if "session" in s:
+        m = s["session"]
+        m.check_keys((), SESSION_KEYS)
+        if "clock_epoch" in m.data:
+            meta["clock_epoch"] = _epoch(m, "clock_epoch")
+        meta["name"] = _name(m, "name")
+        if "temperature" in m.data:
+            meta["temperature"] = m.number("temperature")
+            if not -90.0 <= meta["temperature"] <= 90.0:
+                raise InputError(
+                    f"deg C between -90 and 90, got {meta['temperature']:g}",
+                    source=source,
+                    field="session.temperature",
+                )
+    return SessionSpec(files, vehicle, bridge, options, source, SessionMeta(**meta, source=source))
 
 
 def load_session_spec(path: str | Path) -> SessionSpec:
@@ -227,8 +331,8 @@ def read_bridge_acc(path: str | Path) -> BridgeLog:
     return BridgeLog(cols["t"], cols["az"], source=str(path))
 
 
-def read_session(path: str | Path) -> RawSession:
-    """Read a session folder through its ``session.toml``.
+def read_session(path: str | Path | SessionSpec) -> RawSession:
+    """Read a session folder through its ``session.toml`` (or its :class:`SessionSpec`).
 
     Raises
     ------
@@ -236,7 +340,7 @@ def read_session(path: str | Path) -> RawSession:
         Any problem with the session file or a log (missing file, missing column, NaN, time
         not increasing, a time gap, latitude or longitude out of range), naming the file.
     """
-    spec = load_session_spec(path)
+    spec = path if isinstance(path, SessionSpec) else load_session_spec(path)
     sensors = {role: read_sensor(spec.files[role]) for role in ROLES}
     gps = read_gps(spec.files["gps"])
     bridge_acc = read_bridge_acc(spec.files["bridge"]) if "bridge" in spec.files else None
@@ -313,6 +417,11 @@ def session_toml(session: RawSession, files: dict[str, str]) -> str:
         lines.append(f"gps_latency = {_toml_value(o.gps_latency)}   # s, the GPS receiver's latency")
     if o.notch_hz:
         lines.append(f"notch_hz = {_toml_value(list(o.notch_hz))}   # Hz, lines removed")
+    lines += [
+        "",
+        '# [session]                  # optional, for `vbisi monitor` (and [bridge] name = "...")',
+        f"# clock_epoch = {EPOCH_EXAMPLE}   # UTC date-time of the GPS clock's t = 0",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -440,13 +549,40 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     return doc
 
 
+def crossing_sidecar(meta: SessionMeta, run) -> dict[str, Any]:
+    """The ``crossing_NN/crossing.json`` document (docs/interface.md, "Monitoring").
+
+    ``direction``: +1 for a crossing driven from ``[bridge] start`` (the entrance) to ``end``,
+    -1 the other way. A run's ``x`` runs from where the vehicle drove onto the bridge, so in a
+    -1 crossing its element ``j`` is the bridge's element ``Ne + 1 - j``: the frame
+    ``vbisi monitor`` maps its element stiffnesses back with. ``time`` (ISO 8601 UTC: the epoch
+    plus the front axle's entry on the GPS clock) only with ``[session] clock_epoch``;
+    ``temperature``, ``bridge``, ``vehicle``, ``session`` only when the session file names them.
+    """
+    doc: dict[str, Any] = {}
+    time = meta.time_at(run.t_enter)
+    if time is not None:
+        doc["time"] = time
+    if meta.temperature is not None:
+        doc["temperature"] = meta.temperature
+    for key in ("bridge", "vehicle"):
+        if getattr(meta, key) is not None:
+            doc[key] = getattr(meta, key)
+    if meta.name is not None:
+        doc["session"] = meta.name
+    doc["direction"] = 1 if run.direction > 0 else -1
+    return doc
+
+
 def write_preprocess(
     out: str | Path,
     result: PreprocessResult,
     session: RawSession,
     extra: dict[str, Any] | None = None,
+    meta: SessionMeta | None = None,
 ) -> list[Path]:
-    """Write ``crossing_NN/run.csv`` and its ``run.json`` sidecar per crossing, ``summary.json`` (last).
+    """Write per crossing ``crossing_NN/run.csv``, its ``run.json`` and ``crossing.json`` sidecars,
+    and ``summary.json`` (last).
 
     Parameters
     ----------
@@ -457,12 +593,16 @@ def write_preprocess(
         For the summary's file names.
     extra : dict, optional
         More keys for ``summary.json`` (e.g. the bridge frequency).
+    meta : SessionMeta, optional
+        The session's clock epoch and names, for ``crossing.json`` (:func:`crossing_sidecar`);
+        without it ``crossing.json`` holds the direction alone.
 
     Returns
     -------
     list of Path
     """
     out = Path(out)
+    meta = SessionMeta() if meta is None else meta
     files: list[Path] = []
     doc = result.summary()
     for i, run in enumerate(result.runs, start=1):
@@ -474,7 +614,13 @@ def write_preprocess(
         sidecar = folder / "run.json"
         write_json(sidecar, run_sidecar(result, run))
         files.append(sidecar)
+        crossing = crossing_sidecar(meta, run)
+        cj = folder / "crossing.json"
+        write_json(cj, crossing)
+        files.append(cj)
         doc["crossings"][i - 1]["run"] = str(p.relative_to(out))
+        if "time" in crossing:
+            doc["crossings"][i - 1]["time"] = crossing["time"]
     doc = {
         "session": session.source,
         "vehicle": {"M": session.vehicle.M, "D": session.vehicle.D, "gps_offset": session.vehicle.gps_offset},

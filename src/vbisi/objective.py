@@ -39,6 +39,10 @@ from vbisi.vehicle import half_car
 
 INPUT_METHODS = ("direct", "kalman")
 
+MS_HINT_MAX_SPEED = 100.0
+"""m/s: a run too slow for ``min_speed`` whose speed times 1000 is at most this (and at least
+``min_speed``) is named as having its times in ms."""
+
 KALMAN_Q = (
     1.35e-4,
     1.47e-4,
@@ -126,6 +130,15 @@ class Measurement:
             slow = speed < self.min_speed
             if np.any(slow):
                 k = int(np.argmax(slow))
+                typical = float(np.median(speed))
+                if typical < self.min_speed <= 1000.0 * typical <= MS_HINT_MAX_SPEED:
+                    raise InputError(
+                        f"the axles' speed is {typical:.3g} m/s (median), below min_speed = "
+                        f"{self.min_speed:g} m/s: are the times in ms? (t must be in s; read as ms, "
+                        f"the speed is {1000.0 * typical:.3g} m/s)",
+                        source=src,
+                        field="t",
+                    )
                 what = "reverses" if speed[k] < 0 else "stops" if speed[k] == 0 else "slows down"
                 raise InputError(
                     f"the vehicle {what}: the axle's speed is {speed[k]:.3g} m/s, below "

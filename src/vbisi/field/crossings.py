@@ -408,7 +408,13 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
 
     windows = crossing_windows(s, v)
     if not windows:
-        raise _never_reaches(track, br.length, session.gps.source or None)
+        from vbisi.field.incomplete import explain_no_crossing
+
+        raise explain_no_crossing(
+            _never_reaches(track, br.length, session.gps.source or None), t, s, v,
+            gps_span=(float(session.gps.t[0]), float(session.gps.t[-1])), length=br.length, wheelbase=veh.D,
+            gps_offset=veh.gps_offset, min_speed=opts.min_speed, sensors_source=src,
+        )  # fmt: skip
     delays = AxleDelays.concatenate([])
     if opts.axle_delay:
         delays = AxleDelays.concatenate(
