@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import shutil
 import sys
 import tempfile
@@ -279,6 +280,66 @@ def test_gps_times_in_milliseconds_are_named(session, tmp_path, capsys):
     rows = _rows(p)
     _write_rows(p, [rows[0], *([repr(float(r[0]) * 1000), *r[1:]] for r in rows[1:])])
     _run_bad(capsys, session, tmp_path, "gps.csv", "t:", "do not overlap", "in ms")
+
+
+def test_gps_ending_before_the_rear_axle_leaves_is_named(session, crossing, tmp_path, capsys):
+    # a 1 Hz GPS (every tenth fix kept): its last fix comes before the rear axle leaves the
+    # bridge, which is what stops the crossing (not the vehicle stopping)
+    p = session / "gps.csv"
+    rows = _rows(p)
+    kept = [rows[0], *rows[1::10]]
+    _write_rows(p, kept)
+    last = float(kept[-1][0])
+    truth = json.loads((session / "synthesis.json").read_text())
+    run = crossing.scenario.run
+    leaves = truth["t_move"] + (30.0 + 4.85 - run.x_start) / run.speed  # x2 = L at constant speed
+    assert last < leaves
+    line = _run_bad(
+        capsys, session, tmp_path, "gps.csv", "t:", f"the last GPS fix (t = {last:.2f} s)",
+        "before the rear axle leaves the bridge",
+    )  # fmt: skip
+    assert "stopping" not in line
+    said = float(re.search(r"leave at about t = ([0-9.]+) s", line).group(1))
+    assert said == pytest.approx(leaves, abs=0.25)
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory):
+    """``vbisi simulate --preset paper``: a run.csv in SI units and its identification.toml."""
+    out = tmp_path_factory.mktemp("sim")
+    assert main(["simulate", "--preset", "paper", "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    ("columns", "fragments"),
+    [
+        (("x1", "x2"), ("run.csv", "x1:", "positions look like mm", "1000 times the wheelbase")),
+        (("t",), ("run.csv", "t:", "are the times in ms?", "read as ms, the speed is 8.1 m/s")),
+    ],
+    ids=["positions-in-mm", "times-in-ms"],
+)
+def test_run_in_mm_or_ms_is_named(sim_run, tmp_path, capsys, columns, fragments):
+    # a run.csv written in mm or ms: the message names the run file and the unit, not the
+    # identification file's wheelbase nor a vehicle that slows down
+    rows = _rows(sim_run / "run.csv")
+    idx = [rows[0].index(c) for c in columns]
+    for r in rows[1:]:
+        for i in idx:
+            r[i] = repr(float(r[i]) * 1000.0)
+    run = tmp_path / "run.csv"
+    _write_rows(run, rows)
+    argv = [
+        "identify",
+        str(run),
+        "--config",
+        str(sim_run / "identification.toml"),
+        "--out",
+        str(tmp_path / "id"),
+    ]
+    line = _fails(capsys, argv, *fragments)
+    assert "known.D" not in line and "slows down" not in line
+    assert not (tmp_path / "id").exists()
 
 
 @pytest.mark.parametrize(

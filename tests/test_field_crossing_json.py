@@ -257,3 +257,42 @@ def test_a_date_alone_is_its_midnight_and_names_reach_crossing_json(raw, tmp_pat
     when = dt.datetime.fromisoformat(doc["time"]).replace(tzinfo=None)
     assert (when - dt.datetime(2024, 5, 1)).total_seconds() == pytest.approx(_t_enter_true(raw), abs=0.05)
     assert tomllib.loads(toml.read_text())["session"]["clock_epoch"] == dt.date(2024, 5, 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# why no crossing is complete (the stop's message), on tracks made by hand
+# ---------------------------------------------------------------------------------------------
+
+
+def _explain(t, s, v, gps_span):
+    from vbisi.errors import InputError
+    from vbisi.field.incomplete import explain_no_crossing
+
+    fallback = InputError("no complete crossing", source="gps.csv", field="speed")
+    return explain_no_crossing(
+        fallback, t, s, v, gps_span=gps_span, length=30.0, wheelbase=5.0, gps_offset=0.0, min_speed=1.0,
+        sensors_source="session.toml",
+    )  # fmt: skip
+
+
+def test_explain_no_crossing_names_each_cause():
+    # antenna = front axle, 10 m/s, at x = 0 when t = 10 s; a whole crossing needs x1 from < 0
+    # to >= 35 m (t = 13.5 s)
+    t = np.arange(0.0, 20.0, 0.01)
+    s, v = 10.0 * (t - 10.0), np.full(t.size, 10.0)
+    late = t < 11.0  # the GPS starts at 11 s, front axle at 10 m
+    e = _explain(t, np.where(late, np.nan, s), np.where(late, np.nan, v), (11.0, 20.0))
+    assert (e.source, e.field) == ("gps.csv", "t") and "first GPS fix (t = 11.00 s)" in e.reason
+    early = t > 12.0  # the GPS ends at 12 s, rear axle at 15 m: it would leave at 13.5 s
+    e = _explain(t, np.where(early, np.nan, s), np.where(early, np.nan, v), (0.0, 12.0))
+    assert (e.source, e.field) == ("gps.csv", "t") and "last GPS fix (t = 12.00 s)" in e.reason
+    assert "rear axle is at 15.0 m" in e.reason and "leave at about t = 13.50 s" in e.reason
+    cut = t <= 12.0  # the accelerometers stop at 12 s
+    e = _explain(t[cut], s[cut], v[cut], (0.0, 20.0))
+    assert (e.source, e.field) == ("session.toml", "sensors") and "record ends at t = 12.00 s" in e.reason
+    stop = np.where(t > 12.5, 0.0, v)  # the truck stops on the bridge at 12.5 s
+    e = _explain(t, np.minimum(s, 25.0), stop, (0.0, 20.0))
+    assert e.field == "speed" and "falls below min_speed = 1 m/s at t = 12.51 s" in e.reason
+    # nothing gets onto the bridge: the caller's message stays
+    e = _explain(t, s - 100.0, v, (0.0, 20.0))
+    assert e.reason == "no complete crossing"
