@@ -194,6 +194,7 @@ def check_bridge(
                     changed=p < alpha,
                     elements=r_i.elements,
                     confounded=r_f.confounded or r_i.confounded,
+                    extrapolated=r_f.extrapolated or r_i.extrapolated,
                 )
                 return r, {**info, "tested": tested, "combined": combined}
         if quantity == STIFFNESS:
@@ -411,7 +412,19 @@ def _periods(times, bridge, baseline, recent):
         raise InputError(f"bridge {bridge!r} has no converged crossings", field="--bridge")
     in_base = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
     if recent is None:
-        recent = Period(baseline.end, tarr.max().item() + dt.timedelta(seconds=1))
+        last = tarr.max().item()
+        if last < baseline.end:
+            raise InputError(
+                f"the baseline {baseline} reaches past the last crossing of {bridge!r} "
+                f"({last:%Y-%m-%d %H:%M}): no crossings after it to compare; end the baseline earlier "
+                "or give --recent",
+                field="--baseline",
+            )
+        recent = Period(baseline.end, last + dt.timedelta(seconds=1))
+    elif recent.start < baseline.end and baseline.start < recent.end:
+        raise InputError(
+            f"{recent} overlaps the baseline {baseline}: a crossing cannot be both", field="--recent"
+        )
     in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end)) & ~in_base
     if in_base.sum() < 4:
         raise InputError(
@@ -443,6 +456,11 @@ def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]
         "interval_scale_kappa": m.kappa,
         "seasonal_p": _none(result.seasonal_p),
         "confounded": result.confounded,
+        "temperature_extrapolated": result.extrapolated,
+        "baseline_temperature_range": (
+            None if result.temperature_range is None else list(result.temperature_range)
+        ),
+        "window_temperature": _none(result.recent_temperature),
         "likely_elements": list(result.likely_elements),
         "elements": [
             {"element": e.element, "ratio": e.ratio, "ci95_joint": [e.lo, e.hi], "z": e.z}
@@ -493,6 +511,15 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
         lines.append(
             f"temperature: {q} regressed on temperature over the baseline ({m.beta[1] * 100:+.3f} %/degC)"
         )
+        if result.extrapolated:
+            lo, hi = result.temperature_range
+            lines.append(
+                "CONFOUNDED: the deciding window's crossings "
+                f"(mean {result.recent_temperature:.1f} degC) lie outside the baseline's temperatures "
+                f"({lo:.1f} to {hi:.1f} degC): the temperature model extrapolates, "
+                "and a change cannot be told apart from the season (a baseline over a year's "
+                "temperatures avoids it)"
+            )
     elif result.confounded:
         lines.append(
             f"CONFOUNDED: no temperature recorded and the baseline shows a seasonal swing "
@@ -646,7 +673,13 @@ def build_page(
             else '<span class="badge yes">no change</span>'
         )
         body = f"<p>{badge} " + "<br>".join(_e(x) for x in lines) + "</p>"
-        if check.confounded:
+        if check.extrapolated:
+            body += _note(
+                "The change is <strong>confounded</strong> with the season: the recent crossings' "
+                "temperatures lie outside the baseline's, so the temperature model is extrapolated. "
+                "Take a baseline that spans the temperatures of the recent crossings (a whole year)."
+            )
+        elif check.confounded:
             body += _note(
                 "The change is <strong>confounded</strong> with the season: no temperature was recorded "
                 "and the tested quantity swings over the baseline year. Record a temperature with each "
