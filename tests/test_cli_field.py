@@ -146,8 +146,8 @@ def test_session_round_trip(raw_dir, crossing):
 def test_preprocess_cli_writes_runs_identify_accepts(raw_dir, crossing, tmp_path, capsys):
     out = tmp_path / "pre"
     assert main(["preprocess", str(raw_dir / "session.toml"), "--out", str(out)]) == 0
-    err = capsys.readouterr().err
-    assert "1 crossing(s)" in err
+    out_text = capsys.readouterr().out  # the summary goes to stdout
+    assert "1 crossing(s)" in out_text
     run_csv = out / "crossing_01" / "run.csv"
     header = _rows(run_csv)[0]
     assert header == ["t", "x1", "x2", "acc_s1", "acc_s2", "acc_u1", "acc_u2", "speed"]
@@ -163,9 +163,9 @@ def test_preprocess_cli_writes_runs_identify_accepts(raw_dir, crossing, tmp_path
     assert summary["gps"]["fit_residual_rms_m"] == pytest.approx(1.5, rel=0.3)
     f1 = natural_frequencies(crossing.scenario.beam, 1)[0]
     assert summary["bridge_frequency"]["frequency_hz"] == pytest.approx(f1, rel=0.01)
-    # quiet: nothing on stderr
+    # quiet: nothing printed
     assert main(["preprocess", str(raw_dir / "session.toml"), "--out", str(out), "--quiet"]) == 0
-    assert capsys.readouterr().err == ""
+    assert capsys.readouterr() == ("", "")
 
 
 def test_preprocess_help(capsys):

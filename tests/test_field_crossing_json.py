@@ -63,7 +63,7 @@ def _session(
 
 def _preprocess(capsys, session_toml: Path, out: Path) -> str:
     assert main(["preprocess", str(session_toml), "--out", str(out)]) == 0, capsys.readouterr().err
-    return capsys.readouterr().err
+    return capsys.readouterr().out  # the summary: stdout
 
 
 def _t_enter_true(raw: Path) -> float:

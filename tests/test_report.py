@@ -301,12 +301,12 @@ def test_cli_report_parser_and_command(identified, tmp_path, capsys):
     args = _parser().parse_args(["report", "R", "--out", "a.html", "--truth", "t.json"])
     assert args.out == Path("a.html") and args.truth == Path("t.json")
     assert args.run is None and args.profiler is None and not args.quiet
-    # default output RESULT_DIR/report.html; the summary line on stderr
+    # default output RESULT_DIR/report.html; the summary line on stdout
     copy = _copy_result(identified["out"], tmp_path / "copy")
     args = _parser().parse_args(["report", str(copy), "--run", str(identified["run"])])
     assert args.func(args) == 0
     assert (copy / "report.html").is_file()
-    assert "report.html" in capsys.readouterr().err
+    assert "report.html" in capsys.readouterr().out
     args = _parser().parse_args(["report", str(tmp_path / "nowhere"), "--quiet"])
     with pytest.raises(InputError, match="nowhere: not a folder"):
         args.func(args)

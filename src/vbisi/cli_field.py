@@ -134,7 +134,8 @@ def cmd_preprocess(args) -> int:
             "gives one instead"
         )
     lines.append(f"wrote {', '.join(str(f) for f in files)}")
-    _info(args, "\n".join(lines))
+    if not args.quiet:  # the command's summary: stdout (docs/interface.md)
+        print("\n".join(lines))
     return 0
 
 
@@ -444,7 +445,7 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("session", type=Path, help="session TOML file")
     p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
-    p.add_argument("--quiet", action="store_true", help="no summary on stderr")
+    p.add_argument("--quiet", action="store_true", help="print no summary")
     p.set_defaults(func=cmd_preprocess)
 
     p = subparsers.add_parser(

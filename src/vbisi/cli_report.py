@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 __all__ = ["add_commands", "cmd_report"]
@@ -45,7 +44,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     )
     if not getattr(args, "quiet", False):
         size_kb = path.stat().st_size / 1024.0
-        print(f"wrote {path} ({size_kb:.0f} KiB)", file=sys.stderr)
+        print(f"wrote {path} ({size_kb:.0f} KiB)")
     return 0
 
 
