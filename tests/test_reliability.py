@@ -387,3 +387,15 @@ def test_report_on_a_cut_bridge_csv_is_exit_2(identified, tmp_path, capsys):
     code, err = run_cli(capsys, ["report", folder])
     assert_one_line_error(code, err, folder / "bridge.csv", "has 119 rows", f"has {n_rows}")
     assert not (folder / "report.html").exists()
+
+
+def test_a_vehicle_in_tonnes_is_warned_about(tmp_path, capsys):
+    # ms = 13.06 and mu = 0.32 (tonnes) simulate fine but describe a 13.7 kg vehicle
+    text = small_scenario_text(
+        **{"ms = 13060.0": "ms = 13.06", "mu1 = 320.0": "mu1 = 0.32", "mu2 = 320.0": "mu2 = 0.32"}
+    )
+    scenario = tmp_path / "tonnes.toml"
+    scenario.write_text(text)
+    code, lines = run_cli(capsys, ["simulate", scenario, "--out", tmp_path / "sim", "--quiet"])
+    assert code == 0
+    assert len(lines) == 1 and lines[0].startswith("vbisi: warning: vehicle.ms") and "tonnes" in lines[0]
