@@ -13,7 +13,7 @@ first crossing's front-axle position ``x1`` is compared with the truth on the ru
 - ``misreg rms`` / ``max``: the two axles' misregistration ``e(t) - e(t')``, ``t'`` when the
   front axle was a wheelbase behind (the rear axle's road against the front's), mm.
 
-    nice -n 10 python benchmarks/position_error.py --out /tmp/pos /tmp/jrb/sessions/van-L20-6.0Hz-c*
+    nice -n 10 python benchmarks/position_error.py --out DIR JDIR/sessions/van-L20-6.0Hz-c*
 
 One line per session, a mean per group; ``OUT/position_error.json``. The folders it writes are
 sessions joint_attribution.py can fit (``--sessions OUT``). docs/robustness.md quotes a run.
