@@ -230,6 +230,17 @@ def test_no_stationary_segment(crossing, tmp_path, capsys):
     _run_bad(capsys, folder, tmp_path, "session.toml", "no stationary segment found")
 
 
+def test_a_stationary_segment_while_driving_is_refused(session, tmp_path, capsys):
+    # the levelling would take the driving's accelerations for tilt (a new user's 4.55 deg
+    # sensor read 1.93 deg with exit 0)
+    t_move = json.loads((session / "synthesis.json").read_text())["t_move"]
+    text = (session / "session.toml").read_text()
+    assert "[preprocess]" in text
+    seg = f"stationary = [{t_move + 1.0}, {t_move + 4.0}]"
+    (session / "session.toml").write_text(text.replace("[preprocess]", f"[preprocess]\n{seg}", 1))
+    _run_bad(capsys, session, tmp_path, "session.toml", "preprocess.stationary", "the vehicle is moving")
+
+
 def test_nan_in_a_column(session, tmp_path, capsys):
     p = session / ROLE_FILES["body_front"]
     rows = _rows(p)
