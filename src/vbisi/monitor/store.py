@@ -261,6 +261,75 @@ def _url(location: str | Path) -> str:
     return f"sqlite:///{path}"
 
 
+SQLITE_CACHE = -65536
+"""SQLite's page cache (``PRAGMA cache_size``; negative: KiB, allocated as used): a check reads
+the results pages once per quantity, and the default 2 MiB would read them from the file each time."""
+
+_BRIDGE_ID = "(SELECT b.id FROM bridges AS b WHERE b.name = :bridge)"
+
+READS: dict[str, str] = {
+    "bridges": "SELECT b.name, b.length, b.elements, count(c.id), min(c.time), max(c.time), "
+    "count(c.temperature) FROM bridges AS b LEFT OUTER JOIN crossings AS c ON c.bridge_id = b.id "
+    "GROUP BY b.id, b.name, b.length, b.elements ORDER BY b.name",
+    "sessions": "SELECT b.name, count(s.id) FROM bridges AS b JOIN sessions AS s ON s.bridge_id = b.id "
+    "GROUP BY b.name",
+    "quantities": "SELECT DISTINCT r.quantity FROM results AS r WHERE r.crossing_id IN (SELECT c.id "
+    f"FROM crossings AS c WHERE c.bridge_id = {_BRIDGE_ID} ORDER BY c.time DESC LIMIT :probe)",
+    "crossings": "SELECT c.id, c.time, c.temperature{covariance} FROM crossings AS c "
+    f"WHERE c.bridge_id = {_BRIDGE_ID}{{where}} ORDER BY c.time, c.id",
+    "results": "SELECT r.crossing_id, {fields} FROM results AS r JOIN crossings AS c ON c.id = r.crossing_id "
+    f"WHERE r.quantity = :quantity AND c.bridge_id = {_BRIDGE_ID}{{where}}",
+}
+"""The store's reads: SQL text with ``:name`` parameters, the same for ``sqlite3`` and SQLAlchemy
+(``{...}``: the columns and conditions :meth:`Store.columns` fills in)."""
+
+
+def _sqlite_uri(location: str) -> str | None:
+    """The ``file:`` URI (read-write, never created) of an existing SQLite file; None otherwise."""
+    path = Path(location)
+    if not path.is_file():
+        return None
+    return path.resolve().as_uri() + "?mode=rw"
+
+
+def _sqlite_version(uri: str) -> int | None:
+    """The schema version of an SQLite store through ``sqlite3``; None when it cannot say (no
+    database, no version table: the engine's open then reports or migrates it)."""
+    import sqlite3
+
+    try:
+        con = sqlite3.connect(uri, uri=True)
+        try:
+            (version,) = con.execute("SELECT max(version) FROM schema_version").fetchone()
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return None
+    return version if isinstance(version, int) else None
+
+
+def _datetime(value: Any) -> dt.datetime | None:
+    """A stored time as naive UTC: the driver's datetime, or SQLite's text of one."""
+    if value is None or isinstance(value, dt.datetime):
+        return value
+    return dt.datetime.fromisoformat(value)
+
+
+def _datetimes(values: list[Any]):
+    """Stored times as a list of datetime and an array of datetime64[us]."""
+    import numpy as np
+
+    times = [_datetime(v) for v in values]
+    if values and isinstance(values[0], str):
+        try:  # NumPy parses SQLite's text ~30x faster than it converts datetime objects
+            t64 = np.array(values, dtype="datetime64[us]")
+        except ValueError:
+            t64 = None
+        if t64 is not None and t64.tolist() == times:
+            return times, t64
+    return times, np.array(times, dtype="datetime64[us]").reshape(len(times))
+
+
 FIELDS = ("value", "lo", "hi", "std_log")
 """A stored quantity's columns that :meth:`Store.columns` reads (value, 95 % interval, std of its log)."""
 
@@ -276,43 +345,95 @@ class Store:
         Create (and migrate) the schema when absent; with False a missing store is an error.
     target_version : int
         Migrate up to this version (tests use 1 to build an old store).
+
+    Notes
+    -----
+    Writes, migrations and every database other than an SQLite file go through SQLAlchemy.
+    An SQLite file already at :data:`SCHEMA_VERSION` is read with the standard library's
+    ``sqlite3`` (the same SQL text, :data:`READS`), so that ``vbisi monitor trend`` and
+    ``check`` do not import SQLAlchemy (~0.3-0.6 s of a command's start); the engine is made
+    on first use (:attr:`engine`), e.g. by :meth:`add`.
     """
 
     def __init__(self, location: str | Path, *, create: bool = True, target_version: int = SCHEMA_VERSION):
-        from sqlalchemy import create_engine, event
-        from sqlalchemy.exc import ArgumentError, NoSuchModuleError
-
         self.location = str(location)
         if not create and "://" not in self.location and not Path(self.location).is_file():
             raise InputError("no such store", source=self.location)
-        try:
-            self.engine = create_engine(_url(location), future=True)
-        except (ArgumentError, NoSuchModuleError) as exc:
-            raise InputError(f"not a database URL: {exc}", source=self.location) from None
-        if self.engine.dialect.name == "sqlite":
-
-            @event.listens_for(self.engine, "connect")
-            def _pragmas(dbapi_conn, _record):  # pragma: no cover - trivial
-                cur = dbapi_conn.cursor()
-                cur.execute("PRAGMA foreign_keys=ON")
-                cur.execute("PRAGMA journal_mode=WAL")
-                # a 64 MiB page cache (allocated as used): a check reads the results pages once
-                # per quantity, and the default 2 MiB would read them from the file each time
-                cur.execute("PRAGMA cache_size=-65536")
-                cur.close()
-
+        url = _url(location)
+        self._engine = None
+        self._tables = None
+        self._sqlite_uri = None  # the file read through sqlite3 (None: reads use the engine)
+        if target_version == SCHEMA_VERSION and url.startswith("sqlite:///"):
+            uri = _sqlite_uri(self.location)
+            if uri is not None and _sqlite_version(uri) == SCHEMA_VERSION:
+                self._sqlite_uri, self.version = uri, SCHEMA_VERSION
+                return
+        self.engine  # noqa: B018 - made here: a bad URL or driver is an error of the open
         self.version = self._migrate(target_version)
-        self.tables = _tables(self.version).tables
+
+    @property
+    def engine(self):
+        """The store's SQLAlchemy engine (made on first use)."""
+        if self._engine is None:
+            from sqlalchemy import create_engine, event
+            from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+            try:
+                engine = create_engine(_url(self.location), future=True)
+            except (ArgumentError, NoSuchModuleError) as exc:
+                raise InputError(f"not a database URL: {exc}", source=self.location) from None
+            if engine.dialect.name == "sqlite":
+
+                @event.listens_for(engine, "connect")
+                def _pragmas(dbapi_conn, _record):  # pragma: no cover - trivial
+                    cur = dbapi_conn.cursor()
+                    cur.execute("PRAGMA foreign_keys=ON")
+                    cur.execute("PRAGMA journal_mode=WAL")
+                    cur.execute(f"PRAGMA cache_size={SQLITE_CACHE}")
+                    cur.close()
+
+            self._engine = engine
+        return self._engine
+
+    @property
+    def tables(self):
+        """The SQLAlchemy tables of the store's schema version (for writes)."""
+        if self._tables is None:
+            self._tables = _tables(self.version).tables
+        return self._tables
 
     def close(self) -> None:
         """Release the database connections."""
-        self.engine.dispose()
+        if self._engine is not None:
+            self._engine.dispose()
 
     def __enter__(self) -> Store:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    def _read(self, queries: Sequence[tuple[str, dict[str, Any]]]) -> list[list[tuple]]:
+        """The rows (plain tuples) of read-only queries, run in one transaction.
+
+        ``queries``: (SQL text with ``:name`` parameters, parameters). Through ``sqlite3`` for an
+        SQLite file at the current version, else through the engine (``sqlalchemy.text``).
+        Column values are the driver's: an SQLite ``DATETIME`` is its text (:func:`_datetimes`).
+        """
+        if self._sqlite_uri is not None:
+            import sqlite3
+
+            con = sqlite3.connect(self._sqlite_uri, uri=True, isolation_level=None)
+            try:
+                con.execute(f"PRAGMA cache_size={SQLITE_CACHE}")
+                con.execute("BEGIN")  # one snapshot for every query
+                return [con.execute(sql, params).fetchall() for sql, params in queries]
+            finally:
+                con.close()
+        from sqlalchemy import text
+
+        with self.engine.connect() as conn:
+            return [[tuple(row) for row in conn.execute(text(sql), params)] for sql, params in queries]
 
     # -- schema --------------------------------------------------------------------------------
 
@@ -468,40 +589,16 @@ class Store:
 
     def bridges(self) -> list[dict[str, Any]]:
         """Every bridge with its crossing count, first and last crossing time and sessions."""
-        from sqlalchemy import func, select
-
-        b, c, s = self.tables["bridges"], self.tables["crossings"], self.tables["sessions"]
-        q = (
-            select(
-                b.c.name,
-                b.c.length,
-                b.c.elements,
-                func.count(c.c.id),
-                func.min(c.c.time),
-                func.max(c.c.time),
-                func.count(c.c.temperature),
-            )
-            .select_from(b.outerjoin(c, c.c.bridge_id == b.c.id))
-            .group_by(b.c.id, b.c.name, b.c.length, b.c.elements)
-            .order_by(b.c.name)
-        )
-        with self.engine.connect() as conn:
-            rows = conn.execute(q).all()
-            n_sessions = dict(
-                conn.execute(
-                    select(b.c.name, func.count(s.c.id))
-                    .select_from(b.join(s, s.c.bridge_id == b.c.id))
-                    .group_by(b.c.name)
-                ).all()
-            )
+        rows, sessions = self._read([(READS["bridges"], {}), (READS["sessions"], {})])
+        n_sessions = dict(sessions)
         return [
             {
                 "bridge": name,
                 "length": length,
                 "elements": n_el,
                 "crossings": n,
-                "first": first,
-                "last": last,
+                "first": _datetime(first),
+                "last": _datetime(last),
                 "with_temperature": n_t,
                 "sessions": n_sessions.get(name, 0),
             }
@@ -510,22 +607,17 @@ class Store:
 
     def bridge(self, name: str) -> dict[str, Any]:
         """One bridge's row (``InputError`` naming ``--bridge`` when it is not in the store)."""
-        for row in self.bridges():
+        rows = self.bridges()
+        for row in rows:
             if row["bridge"] == name:
                 return row
-        known = ", ".join(r["bridge"] for r in self.bridges()) or "none"
+        known = ", ".join(r["bridge"] for r in rows) or "none"
         raise InputError(f"no bridge {name!r} in the store (bridges: {known})", field="--bridge")
 
     def quantities(self, bridge: str) -> list[str]:
         """Names of the quantities stored for a bridge's latest crossings (:data:`QUANTITY_PROBE`)."""
-        from sqlalchemy import select
-
-        b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
-        bid = select(b.c.id).where(b.c.name == bridge).scalar_subquery()
-        latest = select(c.c.id).where(c.c.bridge_id == bid).order_by(c.c.time.desc()).limit(QUANTITY_PROBE)
-        q = select(r.c.quantity).distinct().where(r.c.crossing_id.in_(latest.scalar_subquery()))
-        with self.engine.connect() as conn:
-            return sorted(conn.execute(q).scalars())
+        (rows,) = self._read([(READS["quantities"], {"bridge": bridge, "probe": QUANTITY_PROBE})])
+        return sorted(q for (q,) in rows)
 
     def columns(
         self,
@@ -553,47 +645,33 @@ class Store:
             :data:`FIELDS` to read (the others are NaN); fewer columns, a faster read.
         """
         import numpy as np
-        from sqlalchemy import select
 
         names = list(quantities)
-        b, c, r = self.tables["bridges"], self.tables["crossings"], self.tables["results"]
-        bid = select(b.c.id).where(b.c.name == bridge).scalar_subquery()
-        cond = [c.c.bridge_id == bid]
-        if converged_only:
-            cond.append(c.c.converged.is_(True))
-        want_cov = covariance and "covariance" in c.c
-        cov_col = [c.c.covariance] if want_cov else []
-        qc = select(c.c.id, c.c.time, c.c.temperature, *cov_col).where(*cond).order_by(c.c.time, c.c.id)
         unknown = set(fields) - set(FIELDS)
         if unknown:
             raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
         read = [f for f in FIELDS if f in fields]
-        with self.engine.connect() as conn:
-            crossings = conn.execute(qc).all()
-            per_q = [
-                conn.execute(
-                    select(r.c.crossing_id, *(r.c[f] for f in read))
-                    .join(c, c.c.id == r.c.crossing_id)
-                    .where(r.c.quantity == qn, *cond)
-                ).all()
-                for qn in names
-            ]
+        want_cov = covariance and self.version >= 3
+        where = " AND c.converged = :converged" if converged_only else ""
+        params = {"bridge": bridge, "converged": True}
+        qc = READS["crossings"].format(covariance=", c.covariance" if want_cov else "", where=where)
+        qr = READS["results"].format(fields=", ".join(f"r.{f}" for f in read), where=where)
+        crossings, *per_q = self._read([(qc, params)] + [(qr, {**params, "quantity": qn}) for qn in names])
         n = len(crossings)
         ids = np.fromiter((row[0] for row in crossings), dtype=np.int64, count=n)
         order = np.argsort(ids, kind="stable")
-        times = [row[1] for row in crossings]
+        times, time64 = _datetimes([row[1] for row in crossings])
         out: dict[str, Any] = {
             "time": times,
-            "time64": np.array(times, dtype="datetime64[us]") if n else np.empty(0, "datetime64[us]"),
+            "time64": time64,
             "temperature": np.array([row[2] for row in crossings], dtype=float).reshape(n),
             "crossing": ids,
         }
         if covariance:
             out["covariance"] = [row[3] for row in crossings] if want_cov else [None] * n
         for qn, rows in zip(names, per_q, strict=True):
-            # plain tuples: NumPy probes a Row for the array protocol, which costs ~10 us each
-            a = np.array([tuple(row) for row in rows], dtype=float).reshape(len(rows), 1 + len(read))
-            vals = np.full((n, len(FIELDS)), np.nan)  # None -> NaN
+            a = np.array(rows, dtype=float).reshape(len(rows), 1 + len(read))  # None -> NaN
+            vals = np.full((n, len(FIELDS)), np.nan)
             have = np.zeros(n, bool)
             if a.size and n:
                 k = np.searchsorted(ids, a[:, 0].astype(np.int64), sorter=order)
