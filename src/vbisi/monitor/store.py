@@ -275,13 +275,35 @@ READS: dict[str, str] = {
     "GROUP BY b.name",
     "quantities": "SELECT DISTINCT r.quantity FROM results AS r WHERE r.crossing_id IN (SELECT c.id "
     f"FROM crossings AS c WHERE c.bridge_id = {_BRIDGE_ID} ORDER BY c.time DESC LIMIT :probe)",
-    "crossings": "SELECT c.id, c.time, c.temperature{covariance} FROM crossings AS c "
-    f"WHERE c.bridge_id = {_BRIDGE_ID}{{where}} ORDER BY c.time, c.id",
-    "results": "SELECT r.crossing_id, {fields} FROM results AS r JOIN crossings AS c ON c.id = r.crossing_id "
-    f"WHERE r.quantity = :quantity AND c.bridge_id = {_BRIDGE_ID}{{where}}",
 }
 """The store's reads: SQL text with ``:name`` parameters, the same for ``sqlite3`` and SQLAlchemy
-(``{...}``: the columns and conditions :meth:`Store.columns` fills in)."""
+(and :func:`_columns_sql`'s)."""
+
+COLUMNS_CHUNK = 24
+"""Quantities per query of :meth:`Store.columns` (one join each; SQLite joins at most 64 tables)."""
+
+
+def _columns_sql(k: int, fields: Sequence[str], covariance: bool, converged_only: bool) -> str:
+    """A bridge's crossings in time order with ``k`` quantities (parameters ``:q0``...) side by side.
+
+    One row per crossing: ``id, time, temperature[, covariance]``, then per quantity whether the
+    crossing has it and its ``fields`` (each quantity a left join on the results' unique key).
+    """
+    cols = ["c.id", "c.time", "c.temperature", *(["c.covariance"] if covariance else [])]
+    joins = []
+    for i in range(k):
+        cols += [f"r{i}.id IS NOT NULL", *(f"r{i}.{f}" for f in fields)]
+        joins.append(f"LEFT OUTER JOIN results AS r{i} ON r{i}.crossing_id = c.id AND r{i}.quantity = :q{i}")
+    where = " AND c.converged = :converged" if converged_only else ""
+    return (
+        f"SELECT {', '.join(cols)} FROM crossings AS c {' '.join(joins)} "
+        f"WHERE c.bridge_id = {_BRIDGE_ID}{where} ORDER BY c.time, c.id"
+    )
+
+
+def _transpose(rows: list[tuple], width: int) -> list[tuple]:
+    """The columns of query rows (``width`` empty ones without rows)."""
+    return list(zip(*rows, strict=True)) if rows else [()] * width
 
 
 def _sqlite_uri(location: str) -> str | None:
@@ -630,8 +652,9 @@ class Store:
     ) -> dict[str, Any]:
         """Every crossing of a bridge, ordered by time, with some quantities and where each is present.
 
-        The columnar form behind :meth:`series`: one query for the crossings and one per
-        quantity, assembled with NumPy (no per-row Python), so that tests over a few quantities
+        The columnar form behind :meth:`series`: one query (:func:`_columns_sql`, for up to
+        :data:`COLUMNS_CHUNK` quantities) that returns each crossing's row with its quantities
+        side by side, assembled column by column with NumPy, so that tests over a few quantities
         of 10,000 crossings read them in a fraction of a second.
 
         Returns
@@ -652,40 +675,37 @@ class Store:
             raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
         read = [f for f in FIELDS if f in fields]
         want_cov = covariance and self.version >= 3
-        where = " AND c.converged = :converged" if converged_only else ""
+        chunks = [names[i : i + COLUMNS_CHUNK] for i in range(0, len(names), COLUMNS_CHUNK)] or [[]]
         params = {"bridge": bridge, "converged": True}
-        qc = READS["crossings"].format(covariance=", c.covariance" if want_cov else "", where=where)
-        qr = READS["results"].format(fields=", ".join(f"r.{f}" for f in read), where=where)
-        crossings, *per_q = self._read([(qc, params)] + [(qr, {**params, "quantity": qn}) for qn in names])
-        n = len(crossings)
-        ids = np.fromiter((row[0] for row in crossings), dtype=np.int64, count=n)
-        order = np.argsort(ids, kind="stable")
-        times, time64 = _datetimes([row[1] for row in crossings])
+        results = self._read(
+            [
+                (
+                    _columns_sql(len(chunk), read, want_cov and j == 0, converged_only),
+                    {**params, **{f"q{i}": qn for i, qn in enumerate(chunk)}},
+                )
+                for j, chunk in enumerate(chunks)
+            ]
+        )
+        n = len(results[0])
+        first = _transpose(results[0], 3 + want_cov)
+        times, time64 = _datetimes(list(first[1]))
         out: dict[str, Any] = {
             "time": times,
             "time64": time64,
-            "temperature": np.array([row[2] for row in crossings], dtype=float).reshape(n),
-            "crossing": ids,
+            "temperature": np.array(first[2], dtype=float).reshape(n),
+            "crossing": np.array(first[0], dtype=np.int64).reshape(n),
         }
         if covariance:
-            out["covariance"] = [row[3] for row in crossings] if want_cov else [None] * n
-        for qn, rows in zip(names, per_q, strict=True):
-            a = np.array(rows, dtype=float).reshape(len(rows), 1 + len(read))  # None -> NaN
-            vals = np.full((n, len(FIELDS)), np.nan)
-            have = np.zeros(n, bool)
-            if a.size and n:
-                k = np.searchsorted(ids, a[:, 0].astype(np.int64), sorter=order)
-                pos = order[np.minimum(k, n - 1)]
-                ok = ids[pos] == a[:, 0].astype(np.int64)
-                vals[np.ix_(pos[ok], [FIELDS.index(f) for f in read])] = a[ok, 1:]
-                have[pos[ok]] = True
-            out[qn] = {
-                "value": vals[:, 0],
-                "lo": vals[:, 1],
-                "hi": vals[:, 2],
-                "std_log": vals[:, 3],
-                "have": have,
-            }
+            out["covariance"] = list(first[3]) if want_cov else [None] * n
+        nan = np.full(n, np.nan)
+        for j, (chunk, rows) in enumerate(zip(chunks, results, strict=True)):
+            at = 3 + (want_cov and j == 0)  # its first quantity's column (the chunks: one snapshot)
+            cols = _transpose(rows, at + len(chunk) * (1 + len(read)))
+            for qn in chunk:
+                have = np.array(cols[at], dtype=bool).reshape(n)
+                got = {f: np.array(cols[at + 1 + j], dtype=float).reshape(n) for j, f in enumerate(read)}
+                out[qn] = {**{f: got.get(f, nan.copy()) for f in FIELDS}, "have": have}  # None -> NaN
+                at += 1 + len(read)
         return out
 
     def series(
