@@ -265,6 +265,9 @@ SQLITE_CACHE = -65536
 """SQLite's page cache (``PRAGMA cache_size``; negative: KiB, allocated as used): a check reads
 the results pages once per quantity, and the default 2 MiB would read them from the file each time."""
 
+SQLITE_MMAP = 1 << 30
+"""Bytes of an SQLite store that a read maps into memory (``PRAGMA mmap_size``; reads only)."""
+
 _BRIDGE_ID = "(SELECT b.id FROM bridges AS b WHERE b.name = :bridge)"
 
 READS: dict[str, str] = {
@@ -448,6 +451,9 @@ class Store:
             con = sqlite3.connect(self._sqlite_uri, uri=True, isolation_level=None)
             try:
                 con.execute(f"PRAGMA cache_size={SQLITE_CACHE}")
+                # read through a memory map: a fresh connection's page cache is empty, and a
+                # check reads every crossing's row (~1.5 kB each, their covariance) once
+                con.execute(f"PRAGMA mmap_size={SQLITE_MMAP}")
                 con.execute("BEGIN")  # one snapshot for every query
                 return [con.execute(sql, params).fetchall() for sql, params in queries]
             finally:
