@@ -167,3 +167,24 @@ def test_check_runs_without_importing_scipy_stats(history, tmp_path):
     out = subprocess.run([sys.executable, "-c", code, store], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert json.loads(out.stdout)["changed"]
+
+
+def test_trend_json_is_the_standard_librarys_layout(history, tmp_path, capsys):
+    # `trend --json` writes its rows itself (json.dumps with an indent is slow): the same text
+    from vbisi.cli_monitor import _trend_json
+
+    rows = [
+        {"time": "2024-01-01T00:00:00Z", "value": 3.0, "lo": None, "hi": 1e-05, "temperature": -0.0},
+        {"time": "2024-01-02T00:00:00.5Z", "value": 2.9999999999999996, "lo": 1e300, "hi": 12, "x": True},
+    ]
+    for name in ("B", 'Br\u00fccke "7"'):
+        for r in (rows, rows[:1], []):
+            assert _trend_json(name, "f1_hz", r) == json.dumps(
+                {"bridge": name, "quantity": "f1_hz", "crossings": r}, indent=1
+            )
+    _, batch = history
+    store = str(tmp_path / "t.sqlite")
+    assert main(["monitor", "add", store, str(batch), "--quiet"]) == 0
+    assert main(["monitor", "trend", store, "--bridge", "Matsumi", "--quantity", "EI_4", "--json"]) == 0
+    out = capsys.readouterr().out
+    assert out == json.dumps(json.loads(out), indent=1) + "\n"

@@ -99,7 +99,7 @@ def cmd_trend(args: argparse.Namespace) -> int:
         write_json(out / "trend.json", {"bridge": args.bridge, "quantity": args.quantity, "crossings": rows})
         save_figure(figure_trend(rows, args.quantity), out / "trend.png")
     if args.json:
-        print(json.dumps({"bridge": args.bridge, "quantity": args.quantity, "crossings": rows}, indent=1))
+        print(_trend_json(args.bridge, args.quantity, rows))
         return 0
     print(f"{'time (UTC)':<21} {args.quantity:>12} {'95 % interval':>27} {'temp.':>6}")
     for r in rows:
@@ -107,6 +107,34 @@ def cmd_trend(args: argparse.Namespace) -> int:
         temp = "-" if r["temperature"] is None else f"{r['temperature']:.1f}"
         print(f"{r['time'][:19]:<21} {r['value']:>12.6g} {ci:>27} {temp:>6}")
     return 0
+
+
+def _json_scalar(value) -> str:
+    """``json.dumps(value)`` of a str, number, bool or None (a finite float is its repr, as there)."""
+    if value is None:
+        return "null"
+    if type(value) is float and math.isfinite(value):
+        return float.__repr__(value)
+    return json.dumps(value)
+
+
+def _trend_json(bridge: str, quantity: str, rows: list[dict]) -> str:
+    """The text of ``json.dumps({"bridge": .., "quantity": .., "crossings": rows}, indent=1)``.
+
+    With an indent the standard library encodes in Python (~0.3 s for 10,000 crossings); the
+    rows of :func:`~vbisi.monitor.page.trend_rows` are flat (str, float or None), so each is
+    joined here from its values' encodings, in the same layout.
+    """
+    head = f'{{\n "bridge": {json.dumps(bridge)},\n "quantity": {json.dumps(quantity)},\n "crossings": '
+    if not rows:
+        return head + "[]\n}"
+    keys: dict[str, str] = {}  # each key's encoding, once
+
+    def key(k: str) -> str:
+        return keys.get(k) or keys.setdefault(k, json.dumps(k))
+
+    parts = [",\n".join(f"   {key(k)}: {_json_scalar(v)}" for k, v in r.items()) for r in rows]
+    return head + "[\n  {\n" + "\n  },\n  {\n".join(parts) + "\n  }\n ]\n}"
 
 
 def cmd_check(args: argparse.Namespace) -> int:
