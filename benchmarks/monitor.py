@@ -1,7 +1,8 @@
 """Speed of the monitoring store: adding a 100-run batch, trend and check over 10,000 crossings.
 
-``python benchmarks/monitor.py [--store URL] [--crossings 10000]`` prints a table (SQLite file
-in a temporary folder by default). The 100-run batch is 100 folders, each with a real
+``python benchmarks/monitor.py [--store URL] [--crossings 10000] [--keep DIR]`` prints a table
+(SQLite file in a temporary folder by default); ``--cli-only STORE`` times only the two commands
+on a store this benchmark made (``--keep``). The 100-run batch is 100 folders, each with a real
 ``result.json`` (from one ``vbisi identify`` of a simulated crossing, made here) and its own
 run file (hashed); the 10,000 crossings are added in batches of 500 through the same code.
 """
@@ -14,7 +15,9 @@ import dataclasses
 import datetime as dt
 import io
 import json
+import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -37,10 +40,16 @@ def _vbisi(*argv: str) -> str:
     return buf.getvalue()
 
 
-def _command(argv: list[str]) -> None:
-    """``vbisi monitor ARGV`` in a fresh interpreter (the console script's own entry point)."""
+def _command(argv: list[str], pycache: Path) -> None:
+    """``vbisi monitor ARGV`` in a fresh interpreter (the console script's own entry point).
+
+    Compiled modules are kept under ``pycache`` (``PYTHONPYCACHEPREFIX``) as an installed
+    package keeps them, also where ``PYTHONDONTWRITEBYTECODE`` is set: the first run compiles.
+    """
     code = "import sys; from vbisi.cli import main; sys.exit(main(sys.argv[1:]))"
-    subprocess.run([sys.executable, "-c", code, "monitor", *argv], check=True, capture_output=True)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(pycache)
+    subprocess.run([sys.executable, "-c", code, "monitor", *argv], check=True, capture_output=True, env=env)
 
 
 def make_result(work: Path) -> Path:
@@ -71,12 +80,42 @@ def timed(fn, repeats=3):
     return best, out
 
 
+def cli_rows(url: str, span: str, pycache: Path) -> list[tuple[str, str]]:
+    """What a user waits for: each command, interpreter start and imports included (min and
+    median of 5, after one run that compiles the modules)."""
+    rows = []
+    for name, argv in (
+        ("CLI: vbisi monitor trend --json", ["trend", url, "--bridge", "B", "--json"]),
+        ("CLI: vbisi monitor check --json", ["check", url, "--bridge", "B", "--baseline", span, "--json"]),
+    ):
+        _command(argv, pycache)
+        runs = [timed(lambda argv=argv: _command(argv, pycache), repeats=1)[0] for _ in range(5)]
+        rows.append((f"{name} (min; median of 5)", f"{min(runs):.3f}; {statistics.median(runs):.3f}"))
+    return rows
+
+
+def _print(rows) -> None:
+    print("| operation | seconds |\n|---|---|")
+    for name, s in rows:
+        print(f"| {name} | {s if isinstance(s, str) else f'{s:.3f}'} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--store", help="SQLAlchemy URL (default: an SQLite file in a temporary folder)")
     ap.add_argument("--crossings", type=int, default=10_000)
     ap.add_argument("--keep", type=Path, help="write the SQLite store here and keep it")
+    ap.add_argument("--cli-only", metavar="STORE", help="only time the commands on this benchmark store")
     args = ap.parse_args()
+    if args.cli_only is not None:
+        with Store(args.cli_only, create=False) as st:
+            row = st.bridge("B")
+        # the benchmark's baseline: the first half of [first crossing, last + one interval]
+        last = row["last"] + dt.timedelta(minutes=30)
+        mid = row["first"] + (last - row["first"]) / 2
+        with tempfile.TemporaryDirectory() as tmp:
+            _print(cli_rows(args.cli_only, f"{row['first'].date()}..{mid.date()}", Path(tmp)))
+        return
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         res = make_result(work)
@@ -139,6 +178,8 @@ def main() -> None:
             total = st.bridge("B")["crossings"]
             n_q = len(base.quantities)
             rows.append((f"fill to {total} crossings ({n_q} quantities each), batches of 500", t_fill))
+        # reads as the commands make them: a store opened anew (an SQLite file: through sqlite3)
+        with Store(url, create=False) as st:
             t_trend, tr = timed(lambda: trend_rows(st, "B", "f1_hz"))
             rows.append((f"trend f1_hz ({len(tr)} crossings)", t_trend))
             last = t0 + dt.timedelta(days=100, minutes=30 * n)
@@ -153,21 +194,9 @@ def main() -> None:
             )
             t_f1, (res_f, _) = timed(lambda: check_bridge(st, "B", baseline, quantity="f1_hz"))
             rows.append((f"check (f1_hz + {len(res_f.elements)} elements)", t_f1))
-        # what a user waits for: the command, interpreter start and imports included
-        span = f"{baseline.start.date()}..{baseline.end.date()}"
-        for name, argv in (
-            ("CLI: vbisi monitor trend --json", ["trend", url, "--bridge", "B", "--json"]),
-            (
-                "CLI: vbisi monitor check --json",
-                ["check", url, "--bridge", "B", "--baseline", span, "--json"],
-            ),
-        ):
-            t_cli, _ = timed(lambda argv=argv: _command(argv))
-            rows.append((name, t_cli))
+        rows += cli_rows(url, f"{baseline.start.date()}..{baseline.end.date()}", work / "pycache")
         print(f"store: {'SQLite file' if args.store is None else args.store.split('@')[-1]}")
-        print("| operation | seconds |\n|---|---|")
-        for name, s in rows:
-            print(f"| {name} | {s:.3f} |")
+        _print(rows)
         shutil.rmtree(batch, ignore_errors=True)
 
 
