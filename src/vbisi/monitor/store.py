@@ -262,8 +262,8 @@ def _url(location: str | Path) -> str:
 
 
 SQLITE_CACHE = -65536
-"""SQLite's page cache (``PRAGMA cache_size``; negative: KiB, allocated as used): a check reads
-the results pages once per quantity, and the default 2 MiB would read them from the file each time."""
+"""SQLite's page cache (``PRAGMA cache_size``; negative: KiB, allocated as used): a check visits
+the results pages for each quantity it reads; the default 2 MiB would read them from the file each time."""
 
 SQLITE_MMAP = 1 << 30
 """Bytes of an SQLite store that a read maps into memory (``PRAGMA mmap_size``; reads only)."""
@@ -709,7 +709,7 @@ class Store:
             cols = _transpose(rows, at + len(chunk) * (1 + len(read)))
             for qn in chunk:
                 have = np.array(cols[at], dtype=bool).reshape(n)
-                got = {f: np.array(cols[at + 1 + j], dtype=float).reshape(n) for j, f in enumerate(read)}
+                got = {f: np.array(cols[at + 1 + m], dtype=float).reshape(n) for m, f in enumerate(read)}
                 out[qn] = {**{f: got.get(f, nan.copy()) for f in FIELDS}, "have": have}  # None -> NaN
                 at += 1 + len(read)
         return out
