@@ -35,9 +35,9 @@ def test_add_list_trend_check_page(history, tmp_path, capsys):
     _, batch = history
     store = str(tmp_path / "m.sqlite")
     assert main(["monitor", "add", store, str(batch)]) == 0
-    assert "260 crossings added" in capsys.readouterr().err
+    assert "260 crossings added" in capsys.readouterr().out  # the summary: stdout
     assert main(["monitor", "add", store, str(batch / "c000")]) == 0
-    assert "0 crossings added, 1 already stored" in capsys.readouterr().err
+    assert "0 crossings added, 1 already stored" in capsys.readouterr().out
 
     assert main(["monitor", "list", store, "--json"]) == 0
     (row,) = json.loads(capsys.readouterr().out)
@@ -115,7 +115,7 @@ def test_add_and_check_on_any_store(history, store_url, capsys):
     _, batch = history
     assert main(["monitor", "add", store_url, str(batch), "--quiet"]) == 0
     assert main(["monitor", "add", store_url, str(batch)]) == 0
-    assert "0 crossings added, 260 already stored" in capsys.readouterr().err
+    assert "0 crossings added, 260 already stored" in capsys.readouterr().out
     assert main(["monitor", "check", store_url, "--bridge", "Matsumi", "--baseline", YEAR, "--json"]) == 0
     chk = json.loads(capsys.readouterr().out)
     assert chk["changed"] and chk["n_baseline"] == 240 and chk["likely_elements"][0] == 4

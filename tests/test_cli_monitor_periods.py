@@ -1,4 +1,5 @@
-"""`vbisi monitor check` periods that cannot be compared are refused with one line (exit 2)."""
+"""Monitor input that cannot be used is refused with one line (exit 2): periods that cannot be
+compared, temperatures that are not deg C, a crossing.json without a time."""
 
 from __future__ import annotations
 
@@ -53,3 +54,35 @@ def test_a_recent_period_overlapping_the_baseline_is_refused(store, capsys):
     assert main([*argv, "--recent", "2024-01-20..2024-04-01"]) == 2
     assert "--recent" in (err := _err(capsys)) and "overlaps the baseline" in err
     assert main([*argv, "--recent", "2024-02-02..2024-04-01"]) == 0  # adjacent (the end day is in): fine
+
+
+def _one_result(folder, meta):
+    folder.mkdir(parents=True)
+    doc = {
+        "parameters": {"d1": 2.18},
+        "converged": True,
+        "bridge_frequencies_hz": [3.0],
+        "config": {"known": {"M": 13700.0, "D": 4.85, "length": 30.0, "elements": 7}, "seed": 0},
+        "uncertainty": {"derived": {"f1_hz": {"value": 3.0, "std_log": 0.01, "ci95": [2.94, 3.06]}}},
+    }
+    (folder / "result.json").write_text(json.dumps(doc))
+    if meta is not None:
+        (folder / "crossing.json").write_text(json.dumps(meta))
+    return folder
+
+
+def test_a_temperature_in_kelvin_is_refused(tmp_path, capsys):
+    res = _one_result(tmp_path / "r", {"time": "2024-01-01T00:00:00Z", "bridge": "B"})
+    store = str(tmp_path / "s.sqlite")
+    assert main(["monitor", "add", store, str(res), "--temperature", "293.15"]) == 2
+    assert "--temperature" in (err := _err(capsys)) and "kelvin" in err
+    (res / "crossing.json").write_text(json.dumps({"time": "2024-01-01T00:00:00Z", "temperature": 293.15}))
+    assert main(["monitor", "add", store, str(res), "--bridge", "B"]) == 2
+    assert "crossing.json" in (err := _err(capsys)) and "temperature" in err and "kelvin" in err
+
+
+def test_a_crossing_json_without_a_time_says_how_to_give_one(tmp_path, capsys):
+    res = _one_result(tmp_path / "r", {"direction": 1})  # what preprocess writes without an epoch
+    assert main(["monitor", "add", str(tmp_path / "s.sqlite"), str(res), "--bridge", "B"]) == 2
+    err = _err(capsys)
+    assert "crossing.json" in err and "clock_epoch" in err and "--time" in err

@@ -43,14 +43,18 @@ def _finite(value: float, field: str) -> float:
 
 def cmd_add(args: argparse.Namespace) -> int:
     """``vbisi monitor add``: store each result found (single, batch or joint folders)."""
-    from vbisi.monitor.store import parse_time, records_from_path
+    from vbisi.monitor.store import celsius, parse_time, records_from_path
 
     options = {
         "bridge": args.bridge,
         "vehicle": args.vehicle,
         "session": args.session,
         "time": None if args.time is None else parse_time(args.time, field="--time"),
-        "temperature": None if args.temperature is None else _finite(args.temperature, "--temperature"),
+        "temperature": (
+            None
+            if args.temperature is None
+            else celsius(_finite(args.temperature, "--temperature"), field="--temperature")
+        ),
     }
     records = []
     for path in args.results:  # everything is read (and checked) before the store is touched
@@ -60,10 +64,7 @@ def cmd_add(args: argparse.Namespace) -> int:
     with _open(args, create=True) as store:
         added, skipped = store.add(records)
     if not args.quiet:
-        print(
-            f"vbisi monitor: {added} crossings added, {skipped} already stored ({args.store})",
-            file=sys.stderr,
-        )
+        print(f"vbisi monitor: {added} crossings added, {skipped} already stored ({args.store})")
     return 0
 
 
@@ -172,7 +173,7 @@ def cmd_page(args: argparse.Namespace) -> int:
         html = build_page(store, args.bridge, baseline=baseline, alpha=args.alpha, quantity=args.quantity)
     atomic_write_text(args.out, html)
     if not args.quiet:
-        print(f"vbisi monitor: wrote {args.out}", file=sys.stderr)
+        print(f"vbisi monitor: wrote {args.out}")
     return 0
 
 
@@ -322,7 +323,7 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
         },
     )
     if not args.quiet:
-        print(f"vbisi monitor: wrote {len(runs)} crossings to {args.out}", file=sys.stderr)
+        print(f"vbisi monitor: wrote {len(runs)} crossings to {args.out}")
     return 0
 
 

@@ -858,6 +858,14 @@ def _sidecar(folder: Path, run_path: Path | None) -> dict[str, Any]:
     return {}
 
 
+def celsius(value: float, *, source: str | None = None, field: str = "temperature") -> float:
+    """A temperature in deg C within -90..90 (a value in kelvin or Fahrenheit is refused)."""
+    if not -90.0 <= value <= 90.0:
+        hint = " (in kelvin?)" if 180.0 <= value <= 370.0 else ""
+        raise InputError(f"deg C between -90 and 90, got {value:g}{hint}", source=source, field=field)
+    return value
+
+
 def _run_temperature(run_path: Path | None) -> float | None:
     """Mean of a ``temperature`` column of the run file, when it has one (header read first)."""
     if run_path is None:
@@ -871,7 +879,7 @@ def _run_temperature(run_path: Path | None) -> float | None:
     from vbisi.io import read_csv_columns
 
     col = read_csv_columns(run_path, ("temperature",))["temperature"]
-    return float(np.mean(col))
+    return celsius(float(np.mean(col)), source=str(run_path))
 
 
 def _quantities(doc: dict[str, Any], n_el: int, direction: int) -> tuple[Quantity, ...]:
@@ -987,6 +995,13 @@ def records_from_document(
     meta_src = meta.get("_source", source)
     if time is None:
         if "time" not in meta:
+            if "_source" in meta:  # a crossing.json without a time (preprocess without an epoch)
+                raise InputError(
+                    "has no 'time': give `vbisi monitor add --time ISO`, or for `vbisi preprocess` runs "
+                    "[session] clock_epoch in session.toml and preprocess again",
+                    source=meta_src,
+                    field="time",
+                )
             raise InputError(
                 "the crossing has no time: a crossing.json with 'time' (ISO 8601) beside the result or "
                 "its run file, or `vbisi monitor add --time`",
@@ -1004,7 +1019,7 @@ def records_from_document(
         if t is not None:
             if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
                 raise InputError(f"must be a number, got {t!r}", source=meta_src, field="temperature")
-            temperature = float(t)
+            temperature = celsius(float(t), source=meta_src, field="temperature")
         else:
             temperature = _run_temperature(run_path)
     direction = meta.get("direction", 1)
