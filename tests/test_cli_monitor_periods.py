@@ -86,3 +86,16 @@ def test_a_crossing_json_without_a_time_says_how_to_give_one(tmp_path, capsys):
     assert main(["monitor", "add", str(tmp_path / "s.sqlite"), str(res), "--bridge", "B"]) == 2
     err = _err(capsys)
     assert "crossing.json" in err and "clock_epoch" in err and "--time" in err
+
+
+def test_reading_commands_neither_make_nor_change_a_store(tmp_path, capsys):
+    folder = tmp_path / "storedir"
+    folder.mkdir()
+    assert main(["monitor", "list", str(folder)]) == 2
+    assert "is a folder" in _err(capsys)
+    empty = tmp_path / "empty.sqlite"
+    empty.write_bytes(b"")
+    for argv in (["list", str(empty)], ["trend", str(empty), "--bridge", "B"]):
+        assert main(["monitor", *argv]) == 2
+        assert "empty file" in _err(capsys)
+    assert empty.stat().st_size == 0  # before: list wrote the schema into it

@@ -382,8 +382,19 @@ class Store:
 
     def __init__(self, location: str | Path, *, create: bool = True, target_version: int = SCHEMA_VERSION):
         self.location = str(location)
-        if not create and "://" not in self.location and not Path(self.location).is_file():
-            raise InputError("no such store", source=self.location)
+        if not create and "://" not in self.location:  # a read: never make or change a file
+            path = Path(self.location)
+            if path.is_dir():
+                raise InputError(
+                    "is a folder, not a store file (give a file path or a database URL)", source=self.location
+                )
+            if not path.is_file():
+                raise InputError("no such store", source=self.location)
+            if path.stat().st_size == 0:
+                raise InputError(
+                    "is an empty file, not a store (a store is made by `vbisi monitor add`)",
+                    source=self.location,
+                )
         url = _url(location)
         self._engine = None
         self._tables = None
