@@ -23,8 +23,9 @@ def test_simulate_life_writes_run_folders_with_damage_season_and_temperature(tmp
     argv = [*LIFE, str(out), "--preset", "paper", "--damage", "element=4,factor=0.8,month=1",
             "--months", "2", "--per-month", "2", "--temperature", "--seed", "5", "--bridge", "B"]  # fmt: skip
     assert main(argv) == 0
-    assert "wrote 4 crossings" in capsys.readouterr().err
+    assert "wrote 4 crossings" in capsys.readouterr().out  # the summary: stdout
     life = json.loads((out / "life.json").read_text())
+    assert life["months_healthy"] == 1  # the damage's onset (not the default --healthy-months 2)
     folders = sorted(p.name for p in out.iterdir() if p.is_dir())
     assert folders == [c["folder"] for c in life["crossings"]] and len(folders) == 4
     for c in life["crossings"]:
@@ -73,6 +74,7 @@ def test_without_temperature_nothing_is_recorded(tmp_path):
         (["--seasonal", "-0.1"], "--seasonal"),
         (["--start", "soon"], "--start"),
         (["--scenario", "{tmp}/missing.toml"], "missing.toml"),
+        (["--preset", "papr"], "known: paper"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys, extra, needle):
@@ -83,6 +85,14 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, extra, needle):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
     assert not out.exists()
+
+
+def test_an_out_that_is_a_file_is_named_as_the_positional(tmp_path, capsys):
+    out = tmp_path / "life"
+    out.write_text("")
+    assert main([*LIFE, str(out), "--preset", "paper"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "OUT" in err and "not a folder" in err and "--out" not in err
 
 
 def test_scenario_and_preset_together_exit_2(tmp_path, capsys):

@@ -799,7 +799,9 @@ def _check_output(args) -> None:
         if not Path(args.result_dir).is_dir():
             return  # the report names the missing folder itself
     if out is not None:
-        check_writable(out, is_file=command in _OUT_IS_FILE)
+        # simulate-life's OUT is positional: name it as its usage line does
+        field = "OUT" if getattr(args, "monitor_command", None) == "simulate-life" else "--out"
+        check_writable(out, is_file=command in _OUT_IS_FILE, field=field)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -245,7 +245,8 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
     else:
         presets = resources.files("vbisi").joinpath("presets")
         if not presets.joinpath(f"{args.preset}.toml").is_file():
-            raise InputError(f"unknown preset {args.preset!r}", field="--preset")
+            known = sorted(f.name[: -len(".toml")] for f in presets.iterdir() if f.name.endswith(".toml"))
+            raise InputError(f"unknown preset {args.preset!r} (known: {', '.join(known)})", field="--preset")
         text = presets.joinpath(f"{args.preset}.toml").read_text("utf-8")
         base = parse_scenario(tomllib.loads(text), f"preset:{args.preset}")
     damage = tuple(parse_damage(d, healthy) for d in args.damage)
@@ -302,7 +303,8 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
             "bridge": bridge,
             "generator": args.generator,
             "months": args.months,
-            "months_healthy": healthy,
+            # the healthy period ends at the first damage's onset (its month, else --healthy-months)
+            "months_healthy": min([healthy, *(int(d["month"]) for d in damage if "month" in d)]),
             "per_month": args.per_month,
             "noise_fraction": args.noise,
             "seasonal_f1": args.seasonal,
@@ -473,7 +475,12 @@ def add_commands(subparsers) -> None:
     p.add_argument(
         "--baseline", metavar="DATE..DATE", help="baseline period for the change check (as for check)"
     )
-    p.add_argument("--quantity", default="f1_hz", help="quantity shown and tested (default f1_hz)")
+    p.add_argument(
+        "--quantity",
+        default="f1_hz",
+        help="quantity shown (default f1_hz); the check tests auto (f1 and the stiffness index) when it is "
+        "f1_hz, else this quantity",
+    )
     _add_alpha(p)
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_page)
@@ -484,7 +491,7 @@ def add_commands(subparsers) -> None:
         description="A healthy period, then named damage, many crossings (speed U(7, 10) m/s, body "
         "mass +-10 %, road and noise seeds, a seasonal EI(T) swing): OUT/crossing_NNNN/ with run.csv "
         "(a temperature column with --temperature), truth.json, crossing.json (time, bridge, "
-        "temperature) and identification.toml (blueprint prior, loaded mass known); "
+        "direction, temperature) and identification.toml (blueprint prior, loaded mass known); "
         "OUT/identification.toml (nominal mass) for 'vbisi batch', OUT/life.json (the plan).",
     )
     p.add_argument("out", type=Path, metavar="OUT", help="output folder (created if needed)")
