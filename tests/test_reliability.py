@@ -399,3 +399,17 @@ def test_a_vehicle_in_tonnes_is_warned_about(tmp_path, capsys):
     code, lines = run_cli(capsys, ["simulate", scenario, "--out", tmp_path / "sim", "--quiet"])
     assert code == 0
     assert len(lines) == 1 and lines[0].startswith("vbisi: warning: vehicle.ms") and "tonnes" in lines[0]
+
+
+def test_a_closed_pipe_ends_quietly():
+    # `vbisi scenario --preset paper | head -0`: the reader is gone before the first write
+    import os
+    import subprocess
+
+    r, w = os.pipe()
+    os.close(r)
+    proc = subprocess.run(
+        [sys.executable, "-m", "vbisi", "scenario", "--preset", "paper"], stdout=w, stderr=subprocess.PIPE
+    )
+    os.close(w)
+    assert proc.returncode == 141 and proc.stderr == b"", proc.stderr.decode()

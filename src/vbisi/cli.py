@@ -7,6 +7,7 @@ written); 1 internal error.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -835,6 +836,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"vbisi: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`vbisi ... | head`): nothing to report
+        try:  # keep Python's exit flush from raising it again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
     except OSError as exc:  # an output that could not be written (or an input read)
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"vbisi: error: {where}{exc.strerror or exc}", file=sys.stderr)
