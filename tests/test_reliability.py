@@ -413,3 +413,15 @@ def test_a_closed_pipe_ends_quietly():
     )
     os.close(w)
     assert proc.returncode == 141 and proc.stderr == b"", proc.stderr.decode()
+
+
+def test_the_command_line_parser_loads_no_numerical_module():
+    # `vbisi --help` and every command's start pay only for what the command uses
+    import subprocess
+
+    code = (
+        "import sys; from vbisi.cli import build_parser; build_parser(); "
+        "print(sorted(m for m in ('numpy', 'scipy', 'matplotlib', 'numba') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out

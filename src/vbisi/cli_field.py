@@ -14,11 +14,10 @@ from __future__ import annotations
 import dataclasses
 import io as _io
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from vbisi.errors import InputError
 
@@ -48,6 +47,8 @@ def write_raw(out: Path, crossing, seed: int) -> list[Path]:
         ``acc_axle_rear.csv``, ``gps.csv``, ``bridge_acc.csv``, ``profiler.csv``,
         ``synthesis.json`` and ``session.toml`` (last), all in ``out``.
     """
+    import numpy as np
+
     from vbisi.field import synthesize_raw
     from vbisi.field_io import write_session
 
@@ -99,6 +100,8 @@ def _bridge_summary(session, result=None) -> dict[str, Any]:
 
 def cmd_preprocess(args) -> int:
     """``vbisi preprocess SESSION.toml --out DIR``."""
+    import numpy as np
+
     from vbisi.field import preprocess
     from vbisi.field_io import load_session_spec, read_session, write_preprocess
     from vbisi.io import prepare_out_dir
@@ -146,6 +149,7 @@ def cmd_preprocess(args) -> int:
 
 def _spectrum_png(res, source: str, ssi=None) -> bytes:
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
@@ -192,7 +196,7 @@ def _spectrum_png(res, source: str, ssi=None) -> bytes:
 
 
 def _fmt(v, spec: str) -> str:
-    return "-" if v is None or not np.isfinite(v) else format(v, spec)
+    return "-" if v is None or not math.isfinite(v) else format(v, spec)
 
 
 def _table(summary, shift: dict | None) -> str:
@@ -258,6 +262,8 @@ def _table(summary, shift: dict | None) -> str:
 
 
 def _crossing_times(session_dir: Path) -> list[tuple[float, float]]:
+    import numpy as np
+
     from vbisi.io import read_json
 
     p = Path(session_dir) / "summary.json"
@@ -281,6 +287,8 @@ def _crossing_times(session_dir: Path) -> list[tuple[float, float]]:
 
 def cmd_bridge_frequency(args) -> int:
     """``vbisi bridge-frequency BRIDGE_ACC.csv ... [--session DIR | --exit-time T ...] [--json]``."""
+    import numpy as np
+
     from vbisi.field.modal import analyse_bridge_record, combine_records, vehicle_frequency_shift
     from vbisi.field_io import read_bridge_acc
     from vbisi.io import atomic_write_bytes, prepare_out_dir, write_json
