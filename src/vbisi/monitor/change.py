@@ -51,6 +51,7 @@ __all__ = [
     "seasonal_test",
     "stiffness_projection",
     "window_correlation",
+    "window_offsets",
 ]
 
 YEAR_DAYS = 365.25
@@ -379,15 +380,31 @@ def offset_test(model: BaselineModel, recent: Estimates) -> tuple[float, float, 
         Weighted mean of ``y - x' beta`` (log scale), its standard error (the window's scatter
         and the baseline fit's uncertainty) and the two-sided p-value.
     """
+    delta, se = window_offsets(model, recent, [np.ones(recent.y.size, bool)])
+    d, s = float(delta[0]), float(se[0])
+    return d, s, 2.0 * norm_sf(abs(d) / s)
+
+
+def window_offsets(
+    model: BaselineModel, recent: Estimates, masks: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`offset_test`'s offset and standard error over every window at once.
+
+    Window a's offset is ``delta_a = sum_{i in a} w_i r_i / W_a`` (``w_i = 1 / v_i``, ``r_i``
+    the residual from the baseline's prediction), its variance ``1 / W_a + a_a' cov(beta) a_a``
+    with ``a_a`` the window's weighted mean design row.
+
+    Returns
+    -------
+    delta, se : ndarray (len(masks),)
+    """
     X = model.design(recent)
     w = 1.0 / model.variances(recent.s)
-    r = recent.y - X @ model.beta
-    sw = float(np.sum(w))
-    delta = float(np.sum(w * r) / sw)
-    a = (w @ X) / sw
-    se = float(np.sqrt(1.0 / sw + a @ model.cov @ a))
-    p = 2.0 * norm_sf(abs(delta) / se)
-    return delta, se, p
+    win = np.array(masks, float)  # (k, n)
+    W = win @ w
+    delta = (win @ (w * (recent.y - X @ model.beta))) / W
+    a = (win @ (X * w[:, None])) / W[:, None]
+    return delta, np.sqrt(1.0 / W + np.einsum("ai,ij,aj->a", a, model.cov, a))
 
 
 def window_correlation(model: BaselineModel, recent: Estimates, masks: list[np.ndarray]) -> np.ndarray:
@@ -621,8 +638,9 @@ def detect_change(
         use_temperature = _default_temperature(baseline, recent)
     model = fit_baseline(baseline, use_temperature=use_temperature).scaled(variance_factor)
     masks, lengths = _window_masks(recent.t, windows_days)
-    tests = [offset_test(model, recent.select(m)) for m in masks]
-    z = np.array([d / s for d, s, _ in tests])
+    deltas, ses = window_offsets(model, recent, masks)
+    tests = [(float(d), float(s), 2.0 * norm_sf(abs(d) / s)) for d, s in zip(deltas, ses, strict=True)]
+    z = deltas / ses
     if direction == "any":
         k = int(np.argmax(np.abs(z)))
     else:
@@ -1004,16 +1022,7 @@ def scan_change(
     ]
     masks, lengths = _window_masks(r0.t, windows_days)
     k = len(masks)
-    # offset_test's offsets, every window at once: delta = sum_a w r / W_a, se^2 = 1 / W_a + a' M a
-    win = np.array(masks, float)  # (k, n_recent)
-    z = np.empty((m, k))
-    for q, (mod, r) in enumerate(zip(models, recent, strict=True)):
-        X = mod.design(r)
-        w = 1.0 / mod.variances(r.s)
-        Wk = win @ w
-        delta = (win @ (w * (r.y - X @ mod.beta))) / Wk
-        a = (win @ (X * w[:, None])) / Wk[:, None]
-        z[q] = delta / np.sqrt(1.0 / Wk + np.einsum("ai,ij,aj->a", a, mod.cov, a))
+    z = np.array([np.divide(*window_offsets(mod, r, masks)) for mod, r in zip(models, recent, strict=True)])
     flat = z.ravel()
     if direction == "any":
         i = int(np.argmax(np.abs(flat)))
