@@ -597,10 +597,8 @@ def identify(
         if i not in free and v != m0
     }
 
-    def left(spent):
-        """What the strategy's fits leave of ``max_evaluations`` (every stage shares it; a
-        stage started after the budget is spent still gets two Jacobians)."""
-        return max(int(max_evaluations) - spent, 2 * (prior.size + 1))
+    def left(spent):  # every stage shares max_evaluations
+        return _budget_left(max_evaluations, spent, prior.size)
 
     def fit_nuisances(measured, counter, theta, kw, budget):
         """The free nuisances with theta from ``theta``: the fit's outputs, the objective at the
@@ -1228,6 +1226,13 @@ def _nuisance_setup(nuisance: Nuisance, prior, prior_sigma, s2):
     return free, full, mean, sig, lam_n, lam
 
 
+def _budget_left(total: int, spent: int, n: int) -> int:
+    """The evaluations ``spent`` leave of ``total``; a stage started when none are left still
+    gets two Jacobians (``n + 1`` evaluations each), so ``total`` is passed by a few Jacobians
+    at most."""
+    return max(int(total) - spent, 2 * (n + 1))
+
+
 def _profile_nuisance(
     objective,
     counter,
@@ -1262,8 +1267,8 @@ def _profile_nuisance(
     nfev0 = counter.nfev
 
     def inner(u, start, tol=1e-10):
-        left = budget - (counter.nfev - nfev0)  # the inner fits share the stage's budget
-        if trials and left <= 0:
+        spent = counter.nfev - nfev0  # the inner fits share the stage's budget
+        if trials and spent >= budget:
             return None, np.inf, None
         try:
             obj_u = nuisance_objective(objective, full(u), road)
@@ -1271,8 +1276,8 @@ def _profile_nuisance(
             return None, np.inf, None
         c = _Counter(obj_u)
         out = _least_squares(
-            c, prior, start, known, max(left, 2 * (prior.size + 1)), prior_sigma=prior_sigma, s2=s2,
-            freq=freq, tol=tol,
+            c, prior, start, known, _budget_left(budget, spent, prior.size), prior_sigma=prior_sigma,
+            s2=s2, freq=freq, tol=tol,
         )  # fmt: skip
         counter.nfev += c.nfev
         th, fun = out[0], out[1]
