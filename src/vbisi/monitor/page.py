@@ -425,7 +425,7 @@ def _periods(times, bridge, baseline, recent):
         raise InputError(
             f"{recent} overlaps the baseline {baseline}: a crossing cannot be both", field="--recent"
         )
-    in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end)) & ~in_base
+    in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end))  # disjoint
     if in_base.sum() < 4:
         raise InputError(
             f"the baseline {baseline} holds {int(in_base.sum())} crossings of {bridge!r} (at least 4 needed)",
