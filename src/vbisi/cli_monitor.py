@@ -43,7 +43,8 @@ def _finite(value: float, field: str) -> float:
 
 def cmd_add(args: argparse.Namespace) -> int:
     """``vbisi monitor add``: store each result found (single, batch or joint folders)."""
-    from vbisi.monitor.store import celsius, parse_time, records_from_path
+    from vbisi.io import celsius
+    from vbisi.monitor.store import parse_time, records_from_path
 
     options = {
         "bridge": args.bridge,

@@ -39,7 +39,7 @@ from vbisi.field import (
     SensorLog,
     VehicleSpec,
 )
-from vbisi.io import ACC_LIMIT, atomic_write_text, read_csv_columns, write_csv, write_json
+from vbisi.io import ACC_LIMIT, atomic_write_text, celsius, read_csv_columns, write_csv, write_json
 
 __all__ = [
     "PREPROCESS_KEYS",
@@ -296,13 +296,7 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
             meta["clock_epoch"] = _epoch(m, "clock_epoch")
         meta["name"] = _name(m, "name")
         if "temperature" in m.data:
-            meta["temperature"] = m.number("temperature")
-            if not -90.0 <= meta["temperature"] <= 90.0:
-                raise InputError(
-                    f"deg C between -90 and 90, got {meta['temperature']:g}",
-                    source=source,
-                    field="session.temperature",
-                )
+            meta["temperature"] = celsius(m.number("temperature"), source=source, field="session.temperature")
     return SessionSpec(files, vehicle, bridge, options, source, SessionMeta(**meta, source=source))
 
 

@@ -22,6 +22,14 @@ import numpy as np
 from vbisi.errors import InputError
 
 
+def celsius(value: float, *, source: str | None = None, field: str = "temperature") -> float:
+    """A temperature in deg C within -90..90 (a value in kelvin or Fahrenheit is refused)."""
+    if not -90.0 <= value <= 90.0:
+        hint = " (in kelvin?)" if 180.0 <= value <= 370.0 else ""
+        raise InputError(f"deg C between -90 and 90, got {value:g}{hint}", source=source, field=field)
+    return value
+
+
 def _current_umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

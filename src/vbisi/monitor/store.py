@@ -869,14 +869,6 @@ def _sidecar(folder: Path, run_path: Path | None) -> dict[str, Any]:
     return {}
 
 
-def celsius(value: float, *, source: str | None = None, field: str = "temperature") -> float:
-    """A temperature in deg C within -90..90 (a value in kelvin or Fahrenheit is refused)."""
-    if not -90.0 <= value <= 90.0:
-        hint = " (in kelvin?)" if 180.0 <= value <= 370.0 else ""
-        raise InputError(f"deg C between -90 and 90, got {value:g}{hint}", source=source, field=field)
-    return value
-
-
 def _run_temperature(run_path: Path | None) -> float | None:
     """Mean of a ``temperature`` column of the run file, when it has one (header read first)."""
     if run_path is None:
@@ -887,7 +879,7 @@ def _run_temperature(run_path: Path | None) -> float | None:
         return None
     import numpy as np
 
-    from vbisi.io import read_csv_columns
+    from vbisi.io import celsius, read_csv_columns
 
     col = read_csv_columns(run_path, ("temperature",))["temperature"]
     return celsius(float(np.mean(col)), source=str(run_path))
@@ -1030,6 +1022,8 @@ def records_from_document(
         if t is not None:
             if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
                 raise InputError(f"must be a number, got {t!r}", source=meta_src, field="temperature")
+            from vbisi.io import celsius
+
             temperature = celsius(float(t), source=meta_src, field="temperature")
         else:
             temperature = _run_temperature(run_path)
