@@ -322,11 +322,11 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
                 source=src,
                 field="preprocess.stationary",
             )
-        moving = float(np.median(np.abs(v[i0:i1])))
-        if moving > opts.min_speed:  # levelling on a moving truck takes its braking for tilt
+        still = np.abs(v[i0:i1])
+        if np.median(still) > opts.min_speed:  # levelling on a moving truck takes its braking for tilt
             raise InputError(
-                f"the vehicle is moving over [{a:g}, {b:g}] s (GPS speed {np.min(np.abs(v[i0:i1])):.1f}.."
-                f"{np.max(np.abs(v[i0:i1])):.1f} m/s, median {moving:.1f}): give a segment where it "
+                f"the vehicle is moving over [{a:g}, {b:g}] s (GPS speed {still.min():.1f}.."
+                f"{still.max():.1f} m/s, median {np.median(still):.1f}): give a segment where it "
                 "stands still, or leave stationary out to detect one",
                 source=src,
                 field="preprocess.stationary",
