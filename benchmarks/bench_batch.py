@@ -1,10 +1,10 @@
-"""Benchmark of batches (:mod:`vbisi.batch`) and of the joint estimate (:mod:`vbisi.joint`).
+"""Benchmark of batches (:mod:`vbisi.app.batch`) and of the joint estimate (:mod:`vbisi.inverse.joint`).
 
 Run ``python benchmarks/bench_batch.py`` (``--runs M``, ``--max-n N``, ``--repeats R``,
 ``--noise F``, ``--skip-throughput``, ``--skip-joint``).
 
 1. Throughput: ``M`` simulated crossings of the paper's case (default 8) identified by
-   :func:`vbisi.batch.run_batch` on a local cluster of 1 and of 2 worker processes, with the
+   :func:`vbisi.app.batch.run_batch` on a local cluster of 1 and of 2 worker processes, with the
    identification file's defaults and the prior 10 % above the truth. Printed: crossings per
    minute over the whole batch (cluster start included) and without the cluster's start
    (measured separately, an empty cluster started and closed), the mean wall and CPU time
@@ -13,7 +13,7 @@ Run ``python benchmarks/bench_batch.py`` (``--runs M``, ``--max-n N``, ``--repea
    reference for the per-crossing time.
 2. Joint estimate vs number of crossings: for N = 1, 4, 16, 64 (up to ``--max-n``) crossings
    with independent white noise of ``--noise`` (default 5 %) of each channel's RMS, the joint
-   MAP estimate (:func:`vbisi.joint.identify_joint`, shared vehicle, the prior +- 12 % of
+   MAP estimate (:func:`vbisi.inverse.joint.identify_joint`, shared vehicle, the prior +- 12 % of
    the identification defaults) and its errors |rhoA / true - 1|, |mean_j EI_j / true - 1| and
    |f1 / true - 1|, the median over ``--repeats`` disjoint sets of crossings; beside it the
    median single-run error over the first crossings (``vbisi identify`` on each).
@@ -34,21 +34,21 @@ from pathlib import Path
 
 import numpy as np
 
-import vbisi.cli
-from vbisi.batch import default_workers, local_cluster, run_batch
-from vbisi.bridge import natural_frequencies
-from vbisi.config import identification_template, parse_identification, parse_scenario
-from vbisi.joint import JointObjective, identify_joint
-from vbisi.objective import Measurement
-from vbisi.params import pack
-from vbisi.workflows import make_objective, run_identification, simulate_scenario, write_crossing
+import vbisi.cli.commands
+from vbisi.app.batch import default_workers, local_cluster, run_batch
+from vbisi.app.workflows import make_objective, run_identification, simulate_scenario, write_crossing
+from vbisi.inverse.joint import JointObjective, identify_joint
+from vbisi.inverse.objective import Measurement
+from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.model.bridge import natural_frequencies
+from vbisi.model.params import pack
 
 PRIOR_FACTOR = 1.1
 TARGET_RATIO = 1.7
 
 
 def _case():
-    scenario = parse_scenario(tomllib.loads(vbisi.cli._preset_text("paper")), "preset:paper")
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
     text = identification_template(scenario.vehicle, scenario.beam, prior_factor=PRIOR_FACTOR)
     clean = simulate_scenario(scenario)
     rms = np.sqrt(np.mean(clean.result.zdd**2, axis=0))
@@ -74,7 +74,7 @@ def _cluster_start_s(n_workers: int) -> float:
     t0 = time.perf_counter()
     with local_cluster(n_workers) as cluster, Client(cluster) as client:
         client.submit(sum, [1, 2]).result()
-        client.run(lambda: __import__("vbisi.workflows"))
+        client.run(lambda: __import__("vbisi.app.workflows"))
         return time.perf_counter() - t0
 
 
@@ -95,7 +95,7 @@ def throughput(n_runs: int, fraction: float) -> None:
         config_path = root / "id.toml"
         config_path.write_text(text)
         config = parse_identification(tomllib.loads(text))
-        from vbisi.workflows import read_measurement
+        from vbisi.app.workflows import read_measurement
 
         t0, c0 = time.perf_counter(), time.thread_time()
         for p in paths:

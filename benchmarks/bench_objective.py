@@ -1,6 +1,6 @@
 """Benchmark of the VBISI objective and its workflows: ``python benchmarks/bench_objective.py``.
 
-A thin script around :mod:`vbisi.bench` (also ``vbisi bench``); see there for what is measured.
+A thin script around :mod:`vbisi.experiments.bench` (also ``vbisi bench``); see there for what is measured.
 Options: ``--repeats N``, ``--quick``, ``--cold``, ``--batch K``.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from vbisi.bench import main
+from vbisi.experiments.bench import main
 
 if __name__ == "__main__":
     sys.exit(main())

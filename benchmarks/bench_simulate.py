@@ -1,4 +1,4 @@
-"""Benchmark of the coupled forward simulation (``vbisi.simulate.simulate``).
+"""Benchmark of the coupled forward simulation (``vbisi.model.simulation.simulate``).
 
 Run ``python benchmarks/bench_simulate.py`` (``--repeats N``, ``--no-cold``). For each case it
 prints the median wall time of ``simulate`` over the repeats (after one warm-up call, so numba's
@@ -32,12 +32,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from vbisi.bridge import beam_matrices, shape_matrix
-from vbisi.newmark import newmark_reference
-from vbisi.params import PAPER_BEAM, PAPER_VEHICLE
-from vbisi.road import iso8608_profile
-from vbisi.simulate import constant_speed_path, simulate
-from vbisi.vehicle import half_car
+from vbisi.model.bridge import beam_matrices, shape_matrix
+from vbisi.model.integration import newmark_reference
+from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE
+from vbisi.model.road import iso8608_profile
+from vbisi.model.simulation import constant_speed_path, simulate
+from vbisi.model.vehicle import half_car
 
 TARGETS_MS = {"paper (7 elements)": 20.0, "40 elements": 100.0}
 
@@ -55,7 +55,7 @@ def make_case(n_elements: int):
 def reference_simulate(vehicle, beam, road, path, tol=1e-6, max_iter=100):
     """The plain coupled iteration: full-FE bridge and vehicle, both by ``newmark_reference``.
 
-    Same algorithm as :func:`vbisi.simulate.simulate` (Sec. 4.4, Eq. 54) for a vehicle without
+    Same algorithm as :func:`vbisi.model.simulation.simulate` (Sec. 4.4, Eq. 54) for a vehicle without
     a damper to the road, written without modal decoupling or compiled kernels.
 
     Returns
@@ -137,7 +137,7 @@ _COLD_SNIPPET = """
 import time, numpy as np
 t0 = time.perf_counter()
 from benchmarks.bench_simulate import make_case
-from vbisi.simulate import simulate
+from vbisi.model.simulation import simulate
 case = make_case(7)
 t1 = time.perf_counter()
 simulate(*case)

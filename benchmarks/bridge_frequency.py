@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from vbisi.field import modal
-from vbisi.independent import bridge_record
+from vbisi.synth.independent import bridge_record
 
 
 def _stats(err):

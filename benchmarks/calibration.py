@@ -27,10 +27,10 @@ import dataclasses
 import numpy as np
 
 from convergence import BRIDGES, VEHICLES, crossing
-from vbisi.bridge import natural_frequencies
-from vbisi.identify import Nuisance, identify
-from vbisi.objective import Measurement, Objective
-from vbisi.params import Known
+from vbisi.inverse.identify import Nuisance, identify
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.model.bridge import natural_frequencies
+from vbisi.model.params import Known
 
 CASES = ("noise", "bias", "span", "resample")
 

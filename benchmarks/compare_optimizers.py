@@ -11,11 +11,11 @@ import time
 
 import numpy as np
 
-from vbisi.identify import identify
-from vbisi.objective import Measurement, Objective
-from vbisi.params import Known, pack
-from vbisi.validate import paper_scenario
-from vbisi.workflows import simulate_scenario
+from vbisi.app.workflows import simulate_scenario
+from vbisi.experiments.validate import paper_scenario
+from vbisi.inverse.identify import identify
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.model.params import Known, pack
 
 
 def main() -> None:

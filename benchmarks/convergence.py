@@ -6,7 +6,7 @@ prior_sigma 0.12, noise "auto"). Per seed the prior is truth × U(0.75, 1.25) in
 and the start is drawn around it as ``vbisi identify`` does. Prints per cell the success rate
 (f1 within 0.5 % and the median |identified/true − 1| over the 19 parameters within 1 %) and
 the wall time per identification (one core). ``--generator independent`` takes the data from
-:mod:`vbisi.independent` (fine mesh, monolithic HHT-alpha, sine road) instead; f1 is then the
+:mod:`vbisi.synth.independent` (fine mesh, monolithic HHT-alpha, sine road) instead; f1 is then the
 fine mesh's and EI's truth the uniform input value.
 """
 
@@ -17,12 +17,12 @@ import time
 
 import numpy as np
 
-from vbisi.identify import identify
-from vbisi.objective import Measurement, Objective
-from vbisi.params import PAPER_BEAM, PAPER_VEHICLE, Beam, HalfCar, Known, pack
-from vbisi.road import iso8608_profile
-from vbisi.simulate import constant_speed_path, simulate
-from vbisi.vehicle import half_car
+from vbisi.inverse.identify import identify
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE, Beam, HalfCar, Known, pack
+from vbisi.model.road import iso8608_profile
+from vbisi.model.simulation import constant_speed_path, simulate
+from vbisi.model.vehicle import half_car
 
 VEHICLES = {
     "paper-soft": PAPER_VEHICLE,
@@ -49,7 +49,7 @@ BRIDGES = {
 
 def crossing(vehicle: HalfCar, beam: Beam, speed: float = 8.1, dt: float = 1e-3, seed: int = 1):
     """Exact accelerations and axle positions of one crossing: (Objective inputs, truth)."""
-    from vbisi.road import RoadProfile  # noqa: F401  (documented type of iso8608_profile)
+    from vbisi.model.road import RoadProfile  # noqa: F401  (documented type of iso8608_profile)
 
     D = vehicle.wheelbase
     path = constant_speed_path(speed, dt, -3.0, beam.length + 3.0, D)
@@ -59,8 +59,8 @@ def crossing(vehicle: HalfCar, beam: Beam, speed: float = 8.1, dt: float = 1e-3,
 
 
 def independent_crossing(vehicle: HalfCar, beam: Beam, speed: float = 8.1, dt: float = 1e-3):
-    """The same crossing from :mod:`vbisi.independent` (monolithic fine-mesh HHT, sine road)."""
-    from vbisi import independent as ind
+    """The same crossing from :mod:`vbisi.synth.independent` (monolithic fine-mesh HHT, sine road)."""
+    from vbisi.synth import independent as ind
 
     road = ind.SineRoad((0.003, 0.0015, 0.0008), (7.3, 2.9, 1.1), (0.3, 1.2, 2.0))
     x0 = -3.0
@@ -93,7 +93,7 @@ def main() -> None:
         "--generator",
         choices=("vbisi", "independent"),
         default="vbisi",
-        help="who simulates the exact data (independent: vbisi.independent, fine mesh)",
+        help="who simulates the exact data (independent: vbisi.synth.independent, fine mesh)",
     )
     args = parser.parse_args()
     kw = {} if args.optimizer is None else {"optimizer": args.optimizer}
@@ -107,7 +107,7 @@ def main() -> None:
             if args.generator == "independent":
                 meas, truth, f1_true = independent_crossing(vehicle, beam)
             else:
-                from vbisi.bridge import natural_frequencies
+                from vbisi.model.bridge import natural_frequencies
 
                 meas, truth = crossing(vehicle, beam)
                 f1_true = natural_frequencies(beam, 1)[0]

@@ -1,11 +1,11 @@
 """How efficient is the single-crossing estimator? f1 scatter at the truth, by band and weighting.
 
-For a few sessions of the robustness grid (:mod:`vbisi.robustness`, made by the independent
+For a few sessions of the robustness grid (:mod:`vbisi.experiments.robustness`, made by the independent
 generator), at the TRUE parameters:
 
 (a) the Jacobian ``J`` of the filtered residual w.r.t. log(theta) (and, on GPS sessions, the
     along-track offset, whose prior is the sidecar's ``position_sigma_m``);
-(b) noise realisations of the residual (:meth:`vbisi.objective.Objective.noise_residuals`) at
+(b) noise realisations of the residual (:meth:`vbisi.inverse.objective.Objective.noise_residuals`) at
     the noise levels the session was made with (truth.json / the preprocess sidecar);
 (c) the linearised f1 standard deviation of the MAP estimator with the log-normal prior
     (sigma 0.12) as extra rows, ``A^-1 (J'CJ / s2^2 + Lambda) A^-1`` with
@@ -39,12 +39,12 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from vbisi import robustness as R
-from vbisi.diagnose import log_jacobian
-from vbisi.identify import _derived_log_gradients
-from vbisi.objective import Objective
-from vbisi.params import pack
-from vbisi.workflows import read_measurement, read_sidecar, sidecar_noise
+from vbisi.app.workflows import read_measurement, read_sidecar, sidecar_noise
+from vbisi.experiments import robustness as R
+from vbisi.inverse.identifiability import log_jacobian
+from vbisi.inverse.identify import _derived_log_gradients
+from vbisi.inverse.objective import Objective
+from vbisi.model.params import pack
 
 DEFAULT_SESSIONS = (
     "stiff-L30-3.05Hz-noise",

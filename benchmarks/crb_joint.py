@@ -3,7 +3,7 @@
 The joint analogue of benchmarks/crb.py for the crossings benchmarks/joint_robustness.py caches
 (``--sessions``, its ``OUT/sessions``: ``<vehicle>-<bridge>-c<k>`` with ``truth.json`` and the
 preprocessed ``pre/crossing_01/run.csv``). Per bridge-vehicle pair, at the TRUE parameters, as
-``vbisi batch --joint`` (:func:`vbisi.workflows.run_joint_identification`) poses the problem:
+``vbisi batch --joint`` (:func:`vbisi.app.workflows.run_joint_identification`) poses the problem:
 
 - each crossing's objective with the default ``[method]`` band, its residual Jacobian w.r.t. the
   shared log(theta) (bridge and vehicle) and w.r.t. its own along-track offset (one column per
@@ -11,7 +11,7 @@ preprocessed ``pre/crossing_01/run.csv``). Per bridge-vehicle pair, at the TRUE 
   preprocessed front-axle position, from the generator's motion re-simulated as
   benchmarks/joint_attribution.py does; cached as ``.npz`` under ``--cache``);
 - ``--samples`` noise realisations of each crossing's residual at its sidecar noise levels
-  (:meth:`vbisi.objective.Objective.noise_residuals`, crb.py's method); each crossing weighted
+  (:meth:`vbisi.inverse.objective.Objective.noise_residuals`, crb.py's method); each crossing weighted
   by ``1 / s2_k`` (``s2_k = tr C_k / n_eff_k``), as the joint fit's noise weighting does;
 - prior rows: log-normal sigma 0.12 on theta, ``N(0, sigma_est^2)`` on each offset.
 
@@ -68,11 +68,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import crb
 import joint_robustness as JR
-from vbisi import robustness as R
-from vbisi.diagnose import log_jacobian
-from vbisi.identify import _derived_log_gradients
-from vbisi.params import pack
-from vbisi.workflows import crossing_settings, make_objective, read_measurement
+from vbisi.app.workflows import crossing_settings, make_objective, read_measurement
+from vbisi.experiments import robustness as R
+from vbisi.inverse.identifiability import log_jacobian
+from vbisi.inverse.identify import _derived_log_gradients
+from vbisi.model.params import pack
 
 PAIRS = ("stiff:L30-3.05Hz", "van:L30-3.05Hz", "stiff:L20-6.0Hz", "van:L20-6.0Hz")
 CROSSINGS = 8

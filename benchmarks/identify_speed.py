@@ -1,17 +1,17 @@
 """Speed of one field-like crossing's identification, one at a time on one core.
 
-Identifies cached sessions of the robustness grid (:mod:`vbisi.robustness`, the folder that
+Identifies cached sessions of the robustness grid (:mod:`vbisi.experiments.robustness`, the folder that
 ``benchmarks/robustness.py --out DIR`` keeps in ``DIR/sessions``) the way that benchmark does
-(same identification file, same prior, :func:`vbisi.workflows.run_identification`), with every
+(same identification file, same prior, :func:`vbisi.app.workflows.run_identification`), with every
 thread pool at one thread (numba, BLAS/OpenMP) and one process, and prints per session: wall
 seconds (best of ``--repeats``), evaluations (residual vectors), Jacobians, seconds per
 evaluation, and the time by phase (exclusive: a phase's own time, nested phases apart):
 
-- ``noise``: the noise propagation at the prior (:func:`vbisi.noise.propagated_noise`);
-- ``screen``: the bridge screen of the robust strategy (:func:`vbisi.projection.screen_bridge`);
+- ``noise``: the noise propagation at the prior (:func:`vbisi.inverse.noise.propagated_noise`);
+- ``screen``: the bridge screen of the robust strategy (:func:`vbisi.inverse.varpro.screen_bridge`);
 - ``lsq``: the least-squares fits of the strategy (given start and screen start);
 - ``nuis``: the nuisances' Gauss-Newton (its own work; its inner fits in ``nuis-lsq``);
-- ``fit``: the fit check (its noise samples and :func:`vbisi.noise.fit_check`);
+- ``fit``: the fit check (its noise samples and :func:`vbisi.inverse.noise.fit_check`);
 - ``unc``: the Laplace intervals (their Jacobian, the covariance) and the modes check;
 - ``other``: the rest (setup, the MAP costs, the result's road and bridge estimates).
 
@@ -106,10 +106,10 @@ class _Rates:
 @contextlib.contextmanager
 def instrumented():
     """Wrap the phases' functions and the compiled residual's entries for one identification."""
-    import vbisi.fast as F
-    import vbisi.identify as I
-    import vbisi.noise as N
-    import vbisi.projection as P
+    import vbisi.inverse.compiled as F
+    import vbisi.inverse.identify as I
+    import vbisi.inverse.noise as N
+    import vbisi.inverse.varpro as P
 
     ph, rt = _Phases(), _Rates()
     saved = []
@@ -141,10 +141,11 @@ def instrumented():
 
 
 def _case(name: str, root: Path):
-    """(measurement, config) of a cached session as :func:`vbisi.robustness.identify_session` makes them."""
-    from vbisi import robustness as R
-    from vbisi.params import pack
-    from vbisi.workflows import read_measurement
+    """(measurement, config) of a cached session as :func:`vbisi.experiments.robustness.identify_session`
+    makes them."""
+    from vbisi.app.workflows import read_measurement
+    from vbisi.experiments import robustness as R
+    from vbisi.model.params import pack
 
     s = next((x for x in R.sessions() if x.name == name), None)
     if s is None:
@@ -213,7 +214,7 @@ def main(argv=None) -> int:
 
     import numba
 
-    from vbisi.workflows import result_document, run_identification
+    from vbisi.app.workflows import result_document, run_identification
 
     numba.set_num_threads(1)
     names = [n for n in args.names.split(",") if n]

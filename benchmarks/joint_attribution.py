@@ -2,9 +2,9 @@
 
 For a bridge-vehicle pair whose crossings joint_robustness.py cached (``--sessions``, its
 ``OUT/sessions``), the generator's truth of each crossing is recomputed
-(:func:`vbisi.independent.simulate_crossing` with the crossing's stored speed profile; cached
+(:func:`vbisi.synth.independent.simulate_crossing` with the crossing's stored speed profile; cached
 as ``.npz`` under ``--out``) and put on the run's clock as benchmarks/pipeline_accuracy.py does.
-The joint fit (:func:`vbisi.workflows.run_joint_identification`, the benchmark's prior) is then
+The joint fit (:func:`vbisi.app.workflows.run_joint_identification`, the benchmark's prior) is then
 run on variants of the 8 crossings:
 
 - ``pre``: as preprocessed (the benchmark's number);
@@ -43,8 +43,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import joint_robustness as JR
-from vbisi import robustness as R
-from vbisi.params import pack, parameter_names
+from vbisi.experiments import robustness as R
+from vbisi.model.params import pack, parameter_names
 
 CROSSINGS = 8
 SUBSTITUTIONS = {
@@ -58,7 +58,7 @@ SUBSTITUTIONS = {
 
 def truth_motion(sessions: Path, out: Path, vehicle: str, bridge: str, k: int):
     """The generator's truth (t, x_axles, v_axles, zdd) of crossing ``k``, cached as npz."""
-    from vbisi.independent import simulate_crossing
+    from vbisi.synth.independent import simulate_crossing
 
     f = out / "truth" / f"{vehicle}-{bridge}-c{k}.npz"
     if not f.exists():
@@ -81,8 +81,8 @@ def substituted(sessions: Path, out: Path, vehicle: str, bridge: str, k: int, wh
     """Crossing ``k``'s run with exact positions and/or accelerations (``what``); (run.csv, info)."""
     from scipy.interpolate import make_interp_spline
 
-    from vbisi.io import write_csv
-    from vbisi.workflows import read_measurement
+    from vbisi.app.workflows import read_measurement
+    from vbisi.io.files import write_csv
 
     src = sessions / f"{vehicle}-{bridge}-c{k}" / "pre" / "crossing_01"
     run = read_measurement(src / "run.csv")
@@ -120,7 +120,7 @@ def substituted(sessions: Path, out: Path, vehicle: str, bridge: str, k: int, wh
 
 def fit(sessions: Path, out: Path, vehicle: str, bridge: str, variant: str) -> dict:
     """The joint fit of one variant (cached in ``out``); its row."""
-    from vbisi.workflows import read_measurement, result_document, run_joint_identification
+    from vbisi.app.workflows import read_measurement, result_document, run_joint_identification
 
     path = out / f"{vehicle}-{bridge}-{variant}.json"
     if path.exists():

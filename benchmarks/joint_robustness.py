@@ -1,13 +1,13 @@
 """Joint identification over field-like crossings from the independent generator (issue 11).
 
-For each bridge and vehicle of :mod:`vbisi.robustness`, ``--crossings`` (default 8) crossings of
+For each bridge and vehicle of :mod:`vbisi.experiments.robustness`, ``--crossings`` (default 8) crossings of
 set ``all``: raw sessions (tilted tri-axial sensors, 10 Hz GPS with its own along-track bias,
 random walk and latency, engine lines, a variable speed) through ``vbisi.field.preprocess``.
 The road is the bridge's own (one ISO 8608 class A profile per bridge, the same for every vehicle
 and crossing); each crossing has its own seed for the speed profile, the sensor noise and tilts,
 the GPS errors and the engine-line phases. Each crossing is identified alone (``vbisi identify``'s
 ``run_identification``) and all of a bridge-vehicle pair's crossings together
-(:func:`vbisi.workflows.run_joint_identification`: one bridge, one vehicle, each crossing with its
+(:func:`vbisi.app.workflows.run_joint_identification`: one bridge, one vehicle, each crossing with its
 own sidecar noise levels and its own free along-track offset), from one prior, the truth x
 U(0.8, 1.2) per parameter (seeded).
 
@@ -28,13 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from vbisi import robustness as R
-from vbisi.params import pack, parameter_names
+from vbisi.experiments import robustness as R
+from vbisi.model.params import pack, parameter_names
 
 VEHICLES = ("stiff", "van")
 BRIDGES = ("L30-3.05Hz", "L20-6.0Hz")
 SEED = 7_000_000
-"""Offset of this benchmark's seeds (none coincides with :func:`vbisi.robustness.sessions`')."""
+"""Offset of this benchmark's seeds (none coincides with :func:`vbisi.experiments.robustness.sessions`')."""
 
 
 def _group_seed(vehicle: str, bridge: str) -> int:
@@ -43,7 +43,7 @@ def _group_seed(vehicle: str, bridge: str) -> int:
 
 def _road(bridge: str):
     """The bridge's own road: one profile per bridge over a fixed stretch (every vehicle)."""
-    from vbisi.road import iso8608_profile
+    from vbisi.model.road import iso8608_profile
 
     beam = R.BRIDGES[bridge]
     seed = list(R.BRIDGES).index(bridge)  # the robustness grid's road of the paper vehicle
@@ -53,10 +53,10 @@ def _road(bridge: str):
 def generate(vehicle: str, bridge: str, k: int, root: Path) -> Path:
     """Crossing ``k`` of a bridge-vehicle pair (cached); returns its preprocessed run CSV."""
     from vbisi.field import preprocess
-    from vbisi.field_io import read_session, write_preprocess, write_session
-    from vbisi.independent import simulate_crossing
-    from vbisi.independent_raw import synthesize_session
-    from vbisi.io import write_json
+    from vbisi.io.files import write_json
+    from vbisi.io.sessions import read_session, write_preprocess, write_session
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import synthesize_session
 
     folder = root / f"{vehicle}-{bridge}-c{k}"
     run = folder / "pre" / "crossing_01" / "run.csv"
@@ -82,7 +82,7 @@ def generate(vehicle: str, bridge: str, k: int, root: Path) -> Path:
 
 
 def _score(result, truth_theta, f1_true, names) -> dict[str, Any]:
-    from vbisi.workflows import result_document
+    from vbisi.app.workflows import result_document
 
     doc = result_document(result)
     theta = np.asarray(result.x, dtype=float)
@@ -108,7 +108,7 @@ def _score(result, truth_theta, f1_true, names) -> dict[str, Any]:
 
 def run_pair(vehicle: str, bridge: str, n: int, root: Path, single: bool = True) -> dict[str, Any]:
     """Generate (cached), identify each crossing alone and all together; the pair's row."""
-    from vbisi.workflows import read_measurement, run_identification, run_joint_identification
+    from vbisi.app.workflows import read_measurement, run_identification, run_joint_identification
 
     veh, beam = R.VEHICLES[vehicle], R.BRIDGES[bridge]
     truth_theta = pack(veh, beam)

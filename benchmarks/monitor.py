@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vbisi.monitor.page import Period, check_bridge, trend_rows
 from vbisi.monitor.store import Store, records_from_path
+from vbisi.present.monitor_page import Period, check_bridge, trend_rows
 
 
 def _vbisi(*argv: str) -> str:
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
@@ -46,7 +46,7 @@ def _command(argv: list[str], pycache: Path) -> None:
     Compiled modules are kept under ``pycache`` (``PYTHONPYCACHEPREFIX``) as an installed
     package keeps them, also where ``PYTHONDONTWRITEBYTECODE`` is set: the first run compiles.
     """
-    code = "import sys; from vbisi.cli import main; sys.exit(main(sys.argv[1:]))"
+    code = "import sys; from vbisi.cli.commands import main; sys.exit(main(sys.argv[1:]))"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPYCACHEPREFIX"] = str(pycache)
     subprocess.run([sys.executable, "-c", code, "monitor", *argv], check=True, capture_output=True, env=env)

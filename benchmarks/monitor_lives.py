@@ -8,7 +8,7 @@ Design (a budget of CPU-minutes, not days). Crossings of the paper's 30 m, 7-ele
 simulated and identified **for real** (vbisi's default MAP estimator), one pool per bridge
 state: healthy; 10 % and 20 % loss of an element; the season (EI(T) simulated in every
 crossing: ``LifeSpec(seasonal_f1=0.03)``, the crossing's own day and recorded temperature); the
-independent generator (:mod:`vbisi.independent`, another model and integrator) for a subset.
+independent generator (:mod:`vbisi.synth.independent`, another model and integrator) for a subset.
 Every crossing has the variation of a life (speed U(7, 10) m/s, body mass +-10 %, road seed,
 noise seed). The identification's prior is the blueprint with a fixed error (vehicle x
 U(0.8, 1.2), bridge x U(0.9, 1.1), drawn once: a fleet's one prior), the loaded mass known.
@@ -50,9 +50,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vbisi.config import parse_identification, parse_scenario
+from vbisi.app.life import MONTH_DAYS, LifeSpec, identification_text, plan_life, simulate_life_crossing
+from vbisi.io.config import parse_identification, parse_scenario
 from vbisi.monitor.change import Estimates, detect_change, element_series, scan_change, stiffness_projection
-from vbisi.monitor.life import MONTH_DAYS, LifeSpec, identification_text, plan_life, simulate_life_crossing
 
 N_EL = 7
 BLOCK = ("rhoA", "alpha", "beta", *(f"EI_{j + 1}" for j in range(N_EL)))
@@ -88,8 +88,8 @@ def prior_error(n: int) -> np.ndarray:
 
 def identify_pool(base, damage, noise, n, seed, *, season=False, months=(0, 1), generator="fast"):
     """Identify the crossings of months ``months`` (per_month ``n``) of one life plan."""
-    from vbisi.objective import Measurement
-    from vbisi.workflows import run_identification
+    from vbisi.app.workflows import run_identification
+    from vbisi.inverse.objective import Measurement
 
     m0, m1 = months
     spec = LifeSpec(months_healthy=m0, months_damaged=m1 - m0, per_month=n, damage=damage,

@@ -10,13 +10,13 @@ import argparse
 
 import numpy as np
 
-from vbisi.bridge import natural_frequencies
-from vbisi.identify import identify
-from vbisi.objective import Measurement, Objective
-from vbisi.params import Known, pack
-from vbisi.sweep import PRIOR_SIGMA
-from vbisi.validate import paper_scenario
-from vbisi.workflows import simulate_scenario
+from vbisi.app.workflows import simulate_scenario
+from vbisi.experiments.sweep import PRIOR_SIGMA
+from vbisi.experiments.validate import paper_scenario
+from vbisi.inverse.identify import identify
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.model.bridge import natural_frequencies
+from vbisi.model.params import Known, pack
 
 
 def main() -> None:

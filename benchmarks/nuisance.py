@@ -1,6 +1,6 @@
 """GPS latency as a nuisance on the robustness grid's GPS sessions (issue 11).
 
-For a few ``gps`` / ``all`` sessions of :mod:`vbisi.robustness` (the independent generator's raw
+For a few ``gps`` / ``all`` sessions of :mod:`vbisi.experiments.robustness` (the independent generator's raw
 sessions, preprocessed here), f1 error and interval coverage with
 
 - ``fixed``: ``[nuisance] latency = 0`` (the offset free, as before the latency nuisance);
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vbisi import robustness
+from vbisi.experiments import robustness
 
 DEFAULT = (
     "stiff-L20-6.0Hz-all",
@@ -45,7 +45,7 @@ VARIANTS = {
 def _prepare(s, raw: Path, root: Path, gps_latency) -> None:
     """``root/<name>`` with the raw session of ``raw`` preprocessed with ``gps_latency``."""
     from vbisi.field import preprocess
-    from vbisi.field_io import read_session, write_preprocess
+    from vbisi.io.sessions import read_session, write_preprocess
 
     robustness.generate(s, raw)
     src, dst = raw / s.name, root / s.name

@@ -1,6 +1,6 @@
 """Preprocessing accuracy on sessions from the independent generator, and f1 attribution.
 
-For sessions of the robustness grid (``vbisi.robustness``, same seeds), the raw session goes
+For sessions of the robustness grid (``vbisi.experiments.robustness``, same seeds), the raw session goes
 through ``vbisi.field.preprocess`` and the run is compared with the generator's truth on the
 same clock: axle position error (mean = bias, slope = latency-like drift, scatter), speed
 error, and the acceleration error per channel by frequency band. Then the run is identified
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vbisi import robustness as R
+from vbisi.experiments import robustness as R
 
 BANDS = ((0.0, 2.0), (2.0, 11.0), (11.0, 15.0), (15.0, 25.0), (25.0, 80.0), (80.0, 500.0))
 """Hz; the identification's residual band is about 2-24 Hz at 8.1 m/s (2 Hz, 3 cycles/m)."""
@@ -42,7 +42,7 @@ DEFAULT = (
 def make(name: str, options: dict | None = None):
     """(session, truth, result, preprocessed) of a grid cell, in memory."""
     from vbisi.field import preprocess
-    from vbisi.independent_raw import synthesize_session
+    from vbisi.synth.independent_raw import synthesize_session
 
     cell = next(s for s in R.sessions() if s.name == name)
     vehicle, beam = R.VEHICLES[cell.vehicle], R.BRIDGES[cell.bridge]
@@ -88,9 +88,9 @@ def timing_offset(err: np.ndarray, acc_true: np.ndarray, fs: float) -> np.ndarra
 
 def identify(cell, cols: dict, tmp: Path, tag: str) -> float:
     """f1 (Hz) of the default identification of ``cols`` from the grid's prior."""
-    from vbisi.io import write_csv
-    from vbisi.params import pack
-    from vbisi.workflows import read_measurement, run_identification
+    from vbisi.app.workflows import read_measurement, run_identification
+    from vbisi.io.files import write_csv
+    from vbisi.model.params import pack
 
     vehicle, beam = R.VEHICLES[cell.vehicle], R.BRIDGES[cell.bridge]
     truth_theta = pack(vehicle, beam)

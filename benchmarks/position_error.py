@@ -4,7 +4,7 @@ Each raw session folder given (one of benchmarks/joint_robustness.py's ``OUT/ses
 benchmarks/robustness.py's, with its ``truth.json``) is copied to ``OUT/<name>/`` and put
 through :func:`vbisi.field.preprocess` with this checkout (cached: a rerun only scores). Its
 first crossing's front-axle position ``x1`` is compared with the truth on the run's clock
-(the generator's speed profile, :class:`vbisi.independent.SpeedProfile`, from the crossing's
+(the generator's speed profile, :class:`vbisi.synth.independent.SpeedProfile`, from the crossing's
 ``truth.json``; times as benchmarks/pipeline_accuracy.py puts them):
 
 - ``mean``: the constant offset, mm;
@@ -34,7 +34,7 @@ import numpy as np
 def preprocessed(src: Path, dst: Path) -> Path:
     """``src`` copied to ``dst`` and preprocessed there (cached)."""
     from vbisi.field import preprocess
-    from vbisi.field_io import read_session, write_preprocess
+    from vbisi.io.sessions import read_session, write_preprocess
 
     if not (dst / "pre" / "crossing_01" / "run.csv").exists():
         dst.mkdir(parents=True, exist_ok=True)
@@ -48,8 +48,8 @@ def preprocessed(src: Path, dst: Path) -> Path:
 
 def score(folder: Path) -> dict:
     """Position error of the first crossing of a preprocessed session folder, mm."""
-    from vbisi.independent import SpeedProfile
-    from vbisi.io import read_csv_columns
+    from vbisi.io.files import read_csv_columns
+    from vbisi.synth.independent import SpeedProfile
 
     truth = json.loads((folder / "truth.json").read_text())
     path = truth["path"]

@@ -1,8 +1,8 @@
 """The slow, straightforward reference of the direct-input objective (paper Eq. 46).
 
-The implementation lives in :mod:`vbisi._reference` (so that ``vbisi bench`` can use it); this
-script evaluates it once on the paper's case beside :class:`vbisi.objective.Objective` and
-:class:`vbisi.fast.FastResidual` and prints the time and the agreement:
+The implementation lives in :mod:`vbisi.inverse.reference` (so that ``vbisi bench`` can use it); this
+script evaluates it once on the paper's case beside :class:`vbisi.inverse.objective.Objective` and
+:class:`vbisi.inverse.compiled.FastResidual` and prints the time and the agreement:
 ``python benchmarks/reference_objective.py``.
 """
 
@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
-from vbisi._reference import ReferenceObjective
-from vbisi.bench import _objective, paper_case
-from vbisi.fast import FastResidual
+from vbisi.experiments.bench import _objective, paper_case
+from vbisi.inverse.compiled import FastResidual
+from vbisi.inverse.reference import ReferenceObjective
 
 __all__ = ["ReferenceObjective", "main"]
 

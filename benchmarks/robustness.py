@@ -2,7 +2,7 @@
 
 4 vehicle classes x 3 bridges x 4 perturbation sets (exact; noise; noise + GPS bias/latency
 through preprocess; everything incl. engine lines and variable speed), prior within +-20 %.
-The grid and the scoring live in :mod:`vbisi.robustness` (also ``vbisi validate --robustness``).
+The grid and the scoring live in :mod:`vbisi.experiments.robustness` (also ``vbisi validate --robustness``).
 
     nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2] [--weighting W]
 
@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vbisi import robustness as R
+from vbisi.experiments import robustness as R
 
 
 def main(argv=None) -> int:

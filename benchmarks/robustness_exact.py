@@ -1,6 +1,6 @@
 """The ``exact`` sessions of the robustness grid only: f1 error, f1 interval and misses per session.
 
-The 12 noise-free sessions of :mod:`vbisi.robustness` (4 vehicles x 3 bridges), identified one
+The 12 noise-free sessions of :mod:`vbisi.experiments.robustness` (4 vehicles x 3 bridges), identified one
 after another the way the full grid does (generated sessions are cached under OUT/sessions).
 Per session: the f1 error, the f1 interval's width (% of f1) and whether it covers the truth,
 the 19 parameters' interval coverage, the sessions' misses by more than two widths and whether
@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from vbisi import robustness as R
+from vbisi.experiments import robustness as R
 
 HEAD = (
     "| session | f1 err % | f1 CI width % | f1 covered | f1 miss > 2 widths | params covered % "

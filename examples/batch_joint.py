@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 import vbisi
-from vbisi.cli import main as vbisi_command
+from vbisi.cli.commands import main as vbisi_command
 
 
 def main(out: Path, n: int = 3) -> dict:

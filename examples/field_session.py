@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 import vbisi
-from vbisi.cli import main as vbisi_command
+from vbisi.cli.commands import main as vbisi_command
 
 
 def _run(argv: list[str]) -> None:

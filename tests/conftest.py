@@ -8,13 +8,13 @@ import tomllib
 import numpy as np
 import pytest
 
-from vbisi.config import parse_scenario
-from vbisi.objective import Measurement
-from vbisi.params import Known, pack
+from vbisi.inverse.objective import Measurement
+from vbisi.io.config import parse_scenario
+from vbisi.model.params import Known, pack
 
 
 def paper_data(**run_changes):
-    from vbisi.cli import _preset_text
+    from vbisi.cli.commands import _preset_text
 
     data = tomllib.loads(_preset_text("paper"))
     for key, value in run_changes.items():
@@ -26,7 +26,7 @@ def paper_data(**run_changes):
 
 
 def simulate_paper(**run_changes):
-    from vbisi.workflows import simulate_scenario
+    from vbisi.app.workflows import simulate_scenario
 
     sc = parse_scenario(paper_data(coupling_tol=1e-12, **run_changes))
     return simulate_scenario(sc)
@@ -71,7 +71,7 @@ SMALL = {
 
 def small_scenario_text(**replace: str) -> str:
     """The paper's vehicle on a 10 m, 3-element bridge: ~1,400 rows at 500 Hz."""
-    from vbisi.cli import _preset_text
+    from vbisi.cli.commands import _preset_text
 
     text = _preset_text("paper")
     for a, b in {**SMALL, **replace}.items():

@@ -1,8 +1,8 @@
 """The package-level API (vbisi.api) against the command line, and quick-command imports.
 
 Issue 14: one public API with the CLI's defaults (the same result from both on the same noisy
-run), everything the package docstring names exported, the callable ``vbisi.simulate`` /
-``vbisi.identify`` next to the submodules of the same name, and a parser that imports no
+run), everything the package docstring names exported, ``vbisi.simulate`` and
+``vbisi.identify`` plain functions of :mod:`vbisi.api`, and a parser that imports no
 numerical module (``vbisi --help`` must not load SciPy, numba or matplotlib).
 """
 
@@ -21,21 +21,21 @@ import pytest
 from scipy.optimize import OptimizeResult
 
 import vbisi
-from vbisi.cli import main
-from vbisi.config import METHOD_DEFAULTS
+from vbisi.cli.commands import main
+from vbisi.io.config import METHOD_DEFAULTS
 
 HEAVY = ("scipy", "numba", "matplotlib")
 HEAVY_VBISI = (
-    "vbisi.bench",
-    "vbisi.bridge",
-    "vbisi.fast",
-    "vbisi.identify",
-    "vbisi.kalman",
-    "vbisi.newmark",
-    "vbisi.objective",
-    "vbisi.road",
-    "vbisi.signals",
-    "vbisi.simulate",
+    "vbisi.experiments.bench",
+    "vbisi.model.bridge",
+    "vbisi.inverse.compiled",
+    "vbisi.inverse.identify",
+    "vbisi.inverse.kalman",
+    "vbisi.model.integration",
+    "vbisi.inverse.objective",
+    "vbisi.model.road",
+    "vbisi.inverse.signals",
+    "vbisi.model.simulation",
 )
 
 
@@ -57,7 +57,7 @@ def _heavy(mods: set[str]) -> list[str]:
 )
 def test_parser_imports_no_numerical_module(argv):
     code = (
-        "from vbisi.cli import main\n"
+        "from vbisi.cli.commands import main\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         f"    rc = main({argv!r})\n"
         "assert rc == 0, rc\n"
@@ -68,7 +68,7 @@ def test_parser_imports_no_numerical_module(argv):
 def test_import_vbisi_is_light_and_names_load_on_use():
     assert _heavy(_modules_after("import vbisi")) == []
     mods = _modules_after("import vbisi\nvbisi.HalfCar\n")
-    assert "vbisi.params" in mods and "numba" not in mods
+    assert "vbisi.model.params" in mods and "numba" not in mods
 
 
 def test_docstring_names_are_exported():
@@ -80,14 +80,13 @@ def test_docstring_names_are_exported():
         assert getattr(vbisi, name) is not None
 
 
-def test_simulate_and_identify_are_callable_and_submodules_keep_working():
-    import vbisi.simulate as simulate_module
-    from vbisi.identify import identify as core_identify
-    from vbisi.simulate import simulate as core_simulate
+def test_simulate_and_identify_are_plain_functions_of_the_api():
+    from vbisi import api
+    from vbisi.inverse.identify import identify as core_identify
+    from vbisi.model.simulation import simulate as core_simulate
 
-    assert vbisi.simulate is simulate_module and callable(vbisi.simulate)
-    assert vbisi.simulate.simulate is core_simulate and callable(core_simulate)
-    assert vbisi.identify.identify is core_identify
+    assert vbisi.simulate is api.simulate and inspect.isfunction(vbisi.simulate)
+    assert vbisi.identify is api.identify and inspect.isfunction(vbisi.identify)
     assert inspect.isfunction(core_simulate) and inspect.isfunction(core_identify)
     crossing = vbisi.simulate(preset="paper")
     assert crossing.result.t.size == 5045
@@ -95,8 +94,8 @@ def test_simulate_and_identify_are_callable_and_submodules_keep_working():
 
 
 def test_core_defaults_are_the_command_lines():
-    from vbisi.identify import identify
-    from vbisi.objective import Objective
+    from vbisi.inverse.identify import identify
+    from vbisi.inverse.objective import Objective
 
     fields = Objective.__dataclass_fields__
     assert fields["highpass_hz"].default == METHOD_DEFAULTS["highpass_hz"] == 2.0
@@ -150,8 +149,8 @@ def test_api_and_cli_give_the_same_result_on_a_noisy_run(noisy_run, tmp_path):
 
 
 def test_simulate_writes_a_matching_identification_file(noisy_run):
-    from vbisi.config import load_identification
-    from vbisi.params import pack
+    from vbisi.io.config import load_identification
+    from vbisi.model.params import pack
 
     cfg = load_identification(noisy_run / "identification.toml")
     truth = json.loads((noisy_run / "truth.json").read_text())
@@ -218,7 +217,7 @@ def test_identify_json_and_summary_on_stdout(noisy_run, tmp_path, capsys):
 
 
 def test_rng_takes_an_int_or_a_generator():
-    from vbisi.simulate import add_noise
+    from vbisi.model.simulation import add_noise
 
     a = vbisi.iso8608_profile("B", 0.0, 20.0, 5)
     b = vbisi.iso8608_profile("B", 0.0, 20.0, np.random.default_rng(5))

@@ -4,7 +4,7 @@ result files, and unwritable outputs, through every command.
 Each strategy family below turns one valid file (a small simulated crossing: the paper's
 vehicle on a 10 m, 3-element bridge, ~1,400 rows) into a bad one: a value of the wrong type,
 NaN, an infinity or a huge number, a missing or an extra key or column, a truncated or a binary
-file. Every example runs the real command (``vbisi.cli.main``) and must give exit status 2,
+file. Every example runs the real command (``vbisi.cli.commands.main``) and must give exit status 2,
 exactly one line on stderr naming the bad file, no traceback, and nothing new in ``--out``.
 The valid inputs are never identified for long: every family makes its file bad, and the
 identification budget of the base file is 5 evaluations.
@@ -28,10 +28,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import small_scenario_text
-from vbisi.cli import main
-from vbisi.config import identification_template, load_identification, load_scenario
+from vbisi.cli.commands import main
 from vbisi.errors import InputError
-from vbisi.field_io import load_session_spec
+from vbisi.io.config import identification_template, load_identification, load_scenario
+from vbisi.io.sessions import load_session_spec
 
 SETTINGS = settings(
     max_examples=6, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None

@@ -1,4 +1,4 @@
-"""Batches on a real Dask cluster (vbisi.batch, vbisi.cli_batch).
+"""Batches on a real Dask cluster (vbisi.app.batch, vbisi.cli.batch).
 
 Six simulated crossings of the paper's case with independent measurement noise of 1 % of each
 channel's RMS (the noise-free signal's RMS per channel, white, one seed per crossing), an
@@ -24,14 +24,14 @@ import tomllib
 import numpy as np
 import pytest
 
-import vbisi.batch
-import vbisi.cli
-from vbisi.batch import local_cluster, run_batch
-from vbisi.cli_batch import add_commands
-from vbisi.config import identification_template, load_identification, parse_scenario
+import vbisi.app.batch
+import vbisi.cli.commands
+from vbisi.app.batch import local_cluster, run_batch
+from vbisi.app.workflows import read_measurement, run_identification, simulate_scenario, write_crossing
+from vbisi.cli.batch import add_commands
 from vbisi.errors import InputError
-from vbisi.params import pack, parameter_names
-from vbisi.workflows import read_measurement, run_identification, simulate_scenario, write_crossing
+from vbisi.io.config import identification_template, load_identification, parse_scenario
+from vbisi.model.params import pack, parameter_names
 
 N_RUNS = 6
 NOISE_FRACTION = 0.01  # of each channel's RMS
@@ -42,7 +42,7 @@ PRIOR_FACTOR = 1.1
 def data(tmp_path_factory):
     """Six noisy crossings, a corrupt file, a run that never reaches the bridge, a config."""
     root = tmp_path_factory.mktemp("batch")
-    scenario = parse_scenario(tomllib.loads(vbisi.cli._preset_text("paper")), "preset:paper")
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
     clean = simulate_scenario(scenario)
     rms = np.sqrt(np.mean(clean.result.zdd**2, axis=0))
     runs = []
@@ -189,11 +189,11 @@ def cluster():
 
 
 def _cli(argv: list[str]) -> int:
-    """``vbisi ARGV`` through vbisi.cli.main once the lead has wired the command, else here."""
-    parser = vbisi.cli.build_parser()
+    """``vbisi ARGV`` through vbisi.cli.commands.main once the lead has wired the command, else here."""
+    parser = vbisi.cli.commands.build_parser()
     names = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
     if "batch" in names:
-        return vbisi.cli.main(argv)
+        return vbisi.cli.commands.main(argv)
     parser = argparse.ArgumentParser(prog="vbisi")
     add_commands(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
@@ -239,7 +239,7 @@ def test_two_runs_with_one_stem_fail_before_any_work(data, tmp_path):
     assert not out.exists()
     argv = ["batch", str(first), str(first), "--config", str(data["config"])]
     assert _cli([*argv, "--out", str(out)]) == 2
-    from vbisi.batch import _unique_stems
+    from vbisi.app.batch import _unique_stems
 
     sessions = [tmp_path / f"session_{i}" / "crossing_01" / "run.csv" for i in (1, 2)]
     assert _unique_stems(sessions) == ["session_1-crossing_01-run", "session_2-crossing_01-run"]
@@ -252,7 +252,7 @@ def test_two_runs_with_one_stem_fail_before_any_work(data, tmp_path):
 
 
 def test_unreachable_scheduler_is_an_input_error(data, tmp_path, monkeypatch):
-    monkeypatch.setattr(vbisi.batch, "CONNECT_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(vbisi.app.batch, "CONNECT_TIMEOUT_S", 2.0)
     with pytest.raises(InputError, match="--scheduler"):
         run_batch(data["runs"][:1], data["fast"], tmp_path / "out", scheduler="tcp://127.0.0.1:9")
 
@@ -284,7 +284,7 @@ def test_a_batch_of_one_run_gets_its_report(data, tmp_path):
     # the README's field walk-through: one crossing, `vbisi batch ... --joint`, `vbisi report batch`
     out = tmp_path / "batch"
     argv = ["batch", str(data["runs"][0]), "--config", str(data["fast"]), "--out", str(out), "--quiet"]
-    assert vbisi.cli.main([*argv, "--joint"]) == 0
-    assert vbisi.cli.main(["report", str(out), "--quiet"]) == 0
+    assert vbisi.cli.commands.main([*argv, "--joint"]) == 0
+    assert vbisi.cli.commands.main(["report", str(out), "--quiet"]) == 0
     page = (out / "report.html").read_text()
     assert "<svg" in page or "<img" in page

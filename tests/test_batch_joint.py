@@ -16,8 +16,8 @@ import json
 import pytest
 
 from conftest import small_scenario_text
-from vbisi.cli import main
-from vbisi.config import identification_template, load_scenario
+from vbisi.cli.commands import main
+from vbisi.io.config import identification_template, load_scenario
 
 CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 

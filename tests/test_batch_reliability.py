@@ -19,9 +19,9 @@ from pathlib import Path
 import pytest
 
 from conftest import small_scenario_text
-from vbisi.batch import config_hash, file_hash
-from vbisi.cli import main
-from vbisi.config import identification_template, load_identification, load_scenario
+from vbisi.app.batch import config_hash, file_hash
+from vbisi.cli.commands import main
+from vbisi.io.config import identification_template, load_identification, load_scenario
 
 
 def _scenario(noise_seed: int) -> str:

@@ -1,4 +1,4 @@
-"""Hermite beam FE (vbisi.bridge) against closed forms of the Euler-Bernoulli beam.
+"""Hermite beam FE (vbisi.model.bridge) against closed forms of the Euler-Bernoulli beam.
 
 Independent truth only: the simply supported beam's natural frequencies and mode shapes, the
 static deflection under a point load, rigid-body invariants of the element matrices, the shape
@@ -13,7 +13,7 @@ import itertools
 import numpy as np
 import pytest
 
-from vbisi.bridge import (
+from vbisi.model.bridge import (
     beam_matrices,
     element_matrices,
     modal_basis,
@@ -21,7 +21,7 @@ from vbisi.bridge import (
     shape_matrix,
     shape_values,
 )
-from vbisi.params import Beam
+from vbisi.model.params import Beam
 
 L = 30.0  # m
 EI = 5.5e10  # N m^2

@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from vbisi.bridge import natural_frequencies
-from vbisi.config import parse_identification
 from vbisi.errors import InputError
-from vbisi.identify import identify
-from vbisi.objective import Measurement, Objective
-from vbisi.sweep import PRIOR_SIGMA
+from vbisi.experiments.sweep import PRIOR_SIGMA
+from vbisi.inverse.identify import identify
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.io.config import parse_identification
+from vbisi.model.bridge import natural_frequencies
 
 
 def _field_like(case, seed):
@@ -44,8 +44,8 @@ def test_measured_frequency_pulls_f1_to_within_half_a_percent(paper_case, optimi
     assert bm["measured_f1_hz"] == f_meas[0] and bm["identified_f1_hz"] == pytest.approx(f_with)
     assert abs(bm["residual"]) < 3
     # result.json and the report show both side by side
-    from vbisi.report import _bridge_measurement
-    from vbisi.workflows import result_document
+    from vbisi.app.workflows import result_document
+    from vbisi.present.report import _bridge_measurement
 
     doc = json.loads(json.dumps(result_document(with_f)))
     side = doc["bridge_measurement"]
@@ -127,8 +127,8 @@ def test_identification_file_wires_the_measurement(paper_case, tmp_path):
     """identification file -> run_identification -> result.json, as `vbisi identify` does."""
     import tomllib
 
-    from vbisi.config import identification_template
-    from vbisi.workflows import run_identification, write_identification
+    from vbisi.app.workflows import run_identification, write_identification
+    from vbisi.io.config import identification_template
 
     c = paper_case
     sc = c.crossing.scenario

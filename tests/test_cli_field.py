@@ -23,15 +23,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from vbisi import field
-from vbisi.bridge import natural_frequencies
-from vbisi.cli import _preset_text
-from vbisi.cli_field import add_commands, write_raw
-from vbisi.config import parse_scenario
+from vbisi import field, synth
+from vbisi.app.workflows import read_measurement, simulate_scenario
+from vbisi.cli.commands import _preset_text
+from vbisi.cli.field import add_commands, write_raw
 from vbisi.errors import InputError
-from vbisi.field_io import parse_session, read_gps, read_sensor, read_session
-from vbisi.io import read_csv_columns
-from vbisi.workflows import read_measurement, simulate_scenario
+from vbisi.io.config import parse_scenario
+from vbisi.io.files import read_csv_columns
+from vbisi.io.sessions import parse_session, read_gps, read_sensor, read_session
+from vbisi.model.bridge import natural_frequencies
 
 ROLE_FILES = {
     "body_front": "acc_body_front.csv",
@@ -42,7 +42,7 @@ ROLE_FILES = {
 
 
 def _wired() -> bool:
-    from vbisi.cli import build_parser
+    from vbisi.cli.commands import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
@@ -50,9 +50,9 @@ def _wired() -> bool:
 
 
 def main(argv: list[str]) -> int:
-    """``vbisi.cli.main`` once the commands are wired; until then the same error mapping."""
+    """``vbisi.cli.commands.main`` once the commands are wired; until then the same error mapping."""
     if _wired():
-        from vbisi.cli import main as cli_main
+        from vbisi.cli.commands import main as cli_main
 
         return cli_main(argv)
     parser = argparse.ArgumentParser(prog="vbisi")
@@ -222,9 +222,9 @@ def test_longitude_out_of_range_in_session(session, tmp_path, capsys):
 
 
 def test_no_stationary_segment(crossing, tmp_path, capsys):
-    from vbisi.field_io import write_session
+    from vbisi.io.sessions import write_session
 
-    raw = field.synthesize_raw(crossing, np.random.default_rng(3), stand_s=0.0)
+    raw = synth.synthesize_raw(crossing, np.random.default_rng(3), stand_s=0.0)
     folder = tmp_path / "moving"
     write_session(folder, raw)
     _run_bad(capsys, folder, tmp_path, "session.toml", "no stationary segment found")
@@ -269,7 +269,7 @@ def test_unknown_key_and_missing_section(session, tmp_path, capsys):
 def test_sensor_in_wrong_units(session, tmp_path, capsys):
     p = session / ROLE_FILES["axle_rear"]
     cols = read_csv_columns(p, ("t", "ax", "ay", "az"))
-    from vbisi.io import write_csv
+    from vbisi.io.files import write_csv
 
     write_csv(p, {"t": cols["t"], **{k: cols[k] / 9.80665 for k in ("ax", "ay", "az")}})
     _run_bad(capsys, session, tmp_path, "acc_axle_rear.csv", "in g rather than m/s^2")
@@ -279,7 +279,7 @@ def test_sensor_in_milli_g_names_the_unit(session, tmp_path, capsys):
     # milli-g (or mm/s^2): gravity alone reads ~1000, beyond any accelerometer's range in m/s^2
     p = session / ROLE_FILES["axle_rear"]
     cols = read_csv_columns(p, ("t", "ax", "ay", "az"))
-    from vbisi.io import write_csv
+    from vbisi.io.files import write_csv
 
     write_csv(p, {"t": cols["t"], **{k: cols[k] / 9.80665 * 1000 for k in ("ax", "ay", "az")}})
     _run_bad(capsys, session, tmp_path, "acc_axle_rear.csv", "m/s^2", "milli-g")
@@ -400,7 +400,7 @@ def test_bridge_frequency_cli(raw_dir, crossing, tmp_path, capsys):
 
 
 def test_bridge_frequency_of_a_written_decay(tmp_path, capsys):
-    from vbisi.io import write_csv
+    from vbisi.io.files import write_csv
 
     fs, f0, zeta = 300.0, 18.6, 0.015
     t = np.arange(0, 15, 1 / fs)
@@ -512,7 +512,7 @@ _cells = st.one_of(
     monotone=st.booleans(),
 )
 def test_csv_readers_garbage_gives_input_error(header, rows, monotone):
-    from vbisi.field_io import read_bridge_acc
+    from vbisi.io.sessions import read_bridge_acc
 
     if monotone:  # mostly-valid numbers, to reach the log checks behind the CSV parser
         rows = [[str(0.1 * i), *r[1:]] for i, r in enumerate(rows)]

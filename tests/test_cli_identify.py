@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbisi.cli import main
-from vbisi.config import identification_template
-from vbisi.io import read_csv_columns
-from vbisi.params import PAPER_BEAM, PAPER_VEHICLE
+from vbisi.cli.commands import main
+from vbisi.io.config import identification_template
+from vbisi.io.files import read_csv_columns
+from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE
 
 RESULT_KEYS = {"parameters", "objective", "evaluations", "wall_s", "bridge_frequencies_hz", "converged"}
 PARAM_NAMES = (
@@ -176,7 +176,7 @@ def test_every_help_text_reads_as_printed():
     # printed as it is; every positional argument says what it is
     import argparse
 
-    from vbisi.cli import build_parser
+    from vbisi.cli.commands import build_parser
 
     def walk(parser):
         yield parser

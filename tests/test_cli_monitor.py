@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from test_monitor_store import make_store_url, write_result
-from vbisi.cli import main
+from vbisi.cli.commands import main
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +158,7 @@ def test_check_runs_without_importing_scipy_stats(history, tmp_path):
     store = str(tmp_path / "m.sqlite")
     assert main(["monitor", "add", store, str(batch), "--quiet"]) == 0
     code = (
-        "import sys; from vbisi.cli import main; "
+        "import sys; from vbisi.cli.commands import main; "
         "rc = main(['monitor', 'check', sys.argv[1], '--bridge', 'Matsumi', '--baseline', "
         "'2024-01-01..2024-12-31', '--json']); "
         "bad = [m for m in sys.modules if m == 'scipy.stats' or m.startswith('scipy.stats.')]; "
@@ -171,7 +171,7 @@ def test_check_runs_without_importing_scipy_stats(history, tmp_path):
 
 def test_trend_json_is_the_standard_librarys_layout(history, tmp_path, capsys):
     # `trend --json` writes its rows itself (json.dumps with an indent is slow): the same text
-    from vbisi.cli_monitor import _trend_json
+    from vbisi.cli.monitor import _trend_json
 
     rows = [
         {"time": "2024-01-01T00:00:00Z", "value": 3.0, "lo": None, "hi": 1e-05, "temperature": -0.0},

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from vbisi.cli import main
+from vbisi.cli.commands import main
 
 LIFE = ["monitor", "simulate-life"]
 

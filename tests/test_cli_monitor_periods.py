@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from vbisi.cli import main
+from vbisi.cli.commands import main
 
 
 @pytest.fixture(scope="module")

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbisi.cli import build_parser, main
-from vbisi.newmark import integrate_acceleration
-from vbisi.params import PAPER_VEHICLE
+from vbisi.cli.commands import build_parser, main
+from vbisi.model.integration import integrate_acceleration
+from vbisi.model.params import PAPER_VEHICLE
 
 RUN_COLUMNS = (
     "t",
@@ -135,8 +135,8 @@ def test_scenario_template_round_trips_through_simulate(tmp_path, capsys, paper_
 def test_truck_template_is_a_valid_scenario(tmp_path, capsys):
     path = tmp_path / "truck.toml"
     path.write_text(scenario_text(capsys, "truck"))
-    from vbisi.config import load_scenario
-    from vbisi.params import TRUCK_VEHICLE
+    from vbisi.io.config import load_scenario
+    from vbisi.model.params import TRUCK_VEHICLE
 
     assert load_scenario(path).vehicle == TRUCK_VEHICLE
 

@@ -6,7 +6,7 @@ import tempfile
 import pytest
 from numba.core import config
 
-from vbisi._compile import ensure_writable_cache
+from vbisi.base.numba_cache import ensure_writable_cache
 
 
 @pytest.fixture
@@ -58,9 +58,10 @@ def test_cold_check_names_single_kernels(tmp_path):
     sim = [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", str(tmp_path / "s")]
     subprocess.run(sim, capture_output=True, env=env, check=True)
     code = (
-        "from vbisi._compile import cache_is_cold; from vbisi.cli import _SIMULATE_KERNELS as S; "
-        "print(cache_is_cold(S), cache_is_cold(['vbisi.fast:_residual_one']), "
-        "cache_is_cold(['vbisi.kalman']))"
+        "from vbisi.base.numba_cache import cache_is_cold; "
+        "from vbisi.cli.commands import _SIMULATE_KERNELS as S; "
+        "print(cache_is_cold(S), cache_is_cold(['vbisi.inverse.compiled:_residual_one']), "
+        "cache_is_cold(['vbisi.inverse.kalman']))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert out.stdout.split() == ["False", "True", "True"]
@@ -68,7 +69,7 @@ def test_cold_check_names_single_kernels(tmp_path):
 
 def test_cached_kernels_are_dropped_when_a_module_they_call_changes(tmp_path):
     """numba keys a cache on the kernel's own file: an edit to a module it calls must drop it."""
-    from vbisi._compile import drop_stale_kernels
+    from vbisi.base.numba_cache import drop_stale_kernels
 
     mod, dep, cache = tmp_path / "fast.py", tmp_path / "newmark.py", tmp_path / "__pycache__"
     mod.write_text("x = 1\n")

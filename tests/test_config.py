@@ -1,4 +1,4 @@
-"""Scenario files (vbisi.config): strict loading, errors that name the file and ``section.key``."""
+"""Scenario files (vbisi.io.config): strict loading, errors that name the file and ``section.key``."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from vbisi.config import Scenario, load_scenario, parse_scenario, read_toml
 from vbisi.errors import InputError
-from vbisi.params import GRAVITY, PAPER_BEAM, PAPER_VEHICLE, TRUCK_VEHICLE
+from vbisi.io.config import Scenario, load_scenario, parse_scenario, read_toml
+from vbisi.model.params import GRAVITY, PAPER_BEAM, PAPER_VEHICLE, TRUCK_VEHICLE
 
 
 def preset(name: str) -> dict:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from vbisi.cli import build_parser
+from vbisi.cli.commands import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]

@@ -1,4 +1,4 @@
-"""The exact modal recurrence (vbisi.newmark.exact_modal) against closed forms.
+"""The exact modal recurrence (vbisi.model.integration.exact_modal) against closed forms.
 
 Each damped unit-mass mode ``q'' + c q' + w^2 q = f`` is stepped by the exact state transition
 for a load linear between samples. For a load that is linear between samples (a step, a ramp,
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from vbisi.newmark import exact_modal, modal_coefficients, modal_response, newmark_modal
+from vbisi.model.integration import exact_modal, modal_coefficients, modal_response, newmark_modal
 
 
 def _coefficients_by_expm(w2: float, c: float, dt: float) -> np.ndarray:
@@ -235,12 +235,12 @@ def test_identification_model_on_independent_data_has_no_stiffness_bias():
     ``1 + 2 (w1 dt)^2 / 12`` (f1 ~ sqrt(EI)), 2.3e-3 at 1 ms; with the exact recurrence it sits
     at the truth to within a quarter of that (the rest is the 7- vs 42-element model).
     """
-    from vbisi.independent import simulate_crossing
-    from vbisi.independent_raw import exact_run
-    from vbisi.objective import Measurement, Objective
-    from vbisi.params import Known, pack
-    from vbisi.road import iso8608_profile
-    from vbisi.robustness import BRIDGES, VEHICLES
+    from vbisi.experiments.robustness import BRIDGES, VEHICLES
+    from vbisi.inverse.objective import Measurement, Objective
+    from vbisi.model.params import Known, pack
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import exact_run
 
     vehicle, beam = VEHICLES["stiff"], BRIDGES["L30.9-18.6Hz"]
     road = iso8608_profile("A", -60.0, beam.length + vehicle.wheelbase + 60.0, np.random.default_rng(3))

@@ -1,4 +1,5 @@
-"""The compiled residual (vbisi.fast) against the plain objective (vbisi.objective) and SciPy.
+"""The compiled residual (vbisi.inverse.compiled) against the plain objective (vbisi.inverse.objective)
+and SciPy.
 
 Tolerances. The two paths differ only in rounding: the modes are the same bits (the same
 LAPACK routine on the same matrices), the filter is scipy's arithmetic, and the remaining
@@ -20,17 +21,17 @@ import scipy.optimize
 import scipy.signal
 from scipy.optimize._numdiff import approx_derivative
 
-from vbisi.bridge import element_matrices, modal_basis
+from vbisi.app.workflows import simulate_scenario
 from vbisi.errors import InputError
-from vbisi.fast import FastResidual, _element_patterns, _modes, _section_dc_gains, _sosfiltfilt
-from vbisi.objective import Measurement, Objective
-from vbisi.params import Known, pack, unpack
-from vbisi.validate import paper_scenario
-from vbisi.workflows import simulate_scenario
+from vbisi.experiments.validate import paper_scenario
+from vbisi.inverse.compiled import FastResidual, _element_patterns, _modes, _section_dc_gains, _sosfiltfilt
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.model.bridge import element_matrices, modal_basis
+from vbisi.model.params import Known, pack, unpack
 
 RTOL = 1e-9
 FILTERS = {
-    "method-defaults": (2.0, 3.0),  # vbisi.config.METHOD_DEFAULTS
+    "method-defaults": (2.0, 3.0),  # vbisi.io.config.METHOD_DEFAULTS
     "highpass-only": (2.0, None),
     "none": (None, None),
 }
@@ -342,7 +343,7 @@ def test_element_patterns_match_bridge():
 @pytest.mark.parametrize("offset", [0.0, 40.0])
 def test_sosfiltfilt_is_scipys(band, offset):
     """Direct form I with steady-state starts is scipy's sosfiltfilt to rounding."""
-    from vbisi.signals import ResidualFilter
+    from vbisi.inverse.signals import ResidualFilter
 
     filt = ResidualFilter(step=0.0081, detrend_degree=None, highpass_per_m=band[0], lowpass_per_m=band[1])
     sos = filt.sos
@@ -391,7 +392,7 @@ def test_equals_independent_reference(clean, bridge):
     ``exact``: the reference steps the whole FE system by its matrix exponential (no modes);
     ``newmark``: by a Newmark step on the assembled matrices. Both ~4e-12 apart observed.
     """
-    from vbisi._reference import ReferenceObjective
+    from vbisi.inverse.reference import ReferenceObjective
 
     meas, known, truth = clean
     obj = Objective(
@@ -409,7 +410,7 @@ def test_equals_independent_reference(clean, bridge):
 
 
 def test_bench_parser():
-    from vbisi.bench import build_parser
+    from vbisi.experiments.bench import build_parser
 
     args = build_parser().parse_args(["--quick", "--repeats", "3"])
     assert args.quick and args.repeats == 3 and not args.cold

@@ -2,7 +2,7 @@
 
 Truth comes from independent sources: closed-form geometry (WGS84 constants, rotations), signals
 with known content (sines, damped sinusoids), and simulated crossings turned into raw logs by
-:func:`vbisi.field.synthesize_raw`, whose ground truth (tilts, engine line, positions) is known.
+:func:`vbisi.synth.synthesize_raw`, whose ground truth (tilts, engine line, positions) is known.
 """
 
 from __future__ import annotations
@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vbisi import field
-from vbisi.bridge import natural_frequencies
-from vbisi.cli import _preset_text
-from vbisi.config import identification_template, parse_identification, parse_scenario
+from vbisi import field, synth
+from vbisi.app.workflows import simulate_scenario
+from vbisi.cli.commands import _preset_text
 from vbisi.errors import InputError
-from vbisi.objective import Measurement
-from vbisi.road import profile_psd
-from vbisi.workflows import simulate_scenario
+from vbisi.inverse.objective import Measurement
+from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.model.bridge import natural_frequencies
+from vbisi.model.road import profile_psd
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def truck():
 
 @pytest.fixture(scope="module")
 def paper_session(paper):
-    raw = field.synthesize_raw(paper, np.random.default_rng(1))
+    raw = synth.synthesize_raw(paper, np.random.default_rng(1))
     return raw, field.preprocess(raw)
 
 
@@ -82,7 +82,7 @@ def test_enu_round_trip_and_distances():
 def test_tilt_rotation_recovers_vertical(seed):
     rng = np.random.default_rng(seed)
     tilt = rng.uniform(2, 6)
-    rot = field._random_rotation_with_tilt(rng, tilt)  # sensor -> world
+    rot = synth.raw._random_rotation_with_tilt(rng, tilt)  # sensor -> world
     g_sensor = rot.inv().apply([0.0, 0.0, 9.81])
     est = field.tilt_rotation(g_sensor)
     np.testing.assert_allclose(est.apply(g_sensor), [0, 0, 9.81], atol=1e-12)
@@ -151,7 +151,7 @@ def test_detect_stationary_needs_a_quiet_standstill():
 def test_core_imports_no_plotting_or_cli():
     code = (
         "import sys, vbisi.field; "
-        "bad = [m for m in ('matplotlib', 'vbisi.cli', 'vbisi.cli_field', 'vbisi.field_io') "
+        "bad = [m for m in ('matplotlib', 'vbisi.cli.commands', 'vbisi.cli.field', 'vbisi.io.sessions') "
         "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -184,7 +184,7 @@ def test_paper_session_positions_and_accelerations(paper, paper_session):
     run = out.runs[0]
     assert run.direction == 1
     assert out.gps["sigma_position_m"] == pytest.approx(1.5, rel=0.3)
-    tr = field.truth_on_clock(paper, raw.truth, run.t + run.t_start)
+    tr = synth.truth_on_clock(paper, raw.truth, run.t + run.t_start)
     on = _on_bridge(tr["x"], 30.0)
     err = np.abs(run.x - tr["x"])[on]
     assert err.max() < 0.3  # acceptance: within 0.3 m over the bridge
@@ -215,9 +215,9 @@ def test_paper_session_positions_and_accelerations(paper, paper_session):
 
 @pytest.mark.parametrize("seed", [2, 3])
 def test_truck_session_positions(truck, seed):
-    raw = field.synthesize_raw(truck, np.random.default_rng(seed))
+    raw = synth.synthesize_raw(truck, np.random.default_rng(seed))
     run = field.preprocess(raw).runs[0]
-    tr = field.truth_on_clock(truck, raw.truth, run.t + run.t_start)
+    tr = synth.truth_on_clock(truck, raw.truth, run.t + run.t_start)
     on = _on_bridge(tr["x"], 30.0)
     assert np.abs(run.x - tr["x"])[on].max() < 0.3
     # the suggested lead keeps the cut 0.5 m inside the simulated run (truck x_start = -10 m)
@@ -251,7 +251,7 @@ def test_given_stationary_segment(paper_session):
 
 
 def test_no_standstill_is_an_error(paper):
-    raw = field.synthesize_raw(paper, np.random.default_rng(4), stand_s=0.0)
+    raw = synth.synthesize_raw(paper, np.random.default_rng(4), stand_s=0.0)
     with pytest.raises(InputError, match="no stationary segment found"):
         field.preprocess(raw)
 
@@ -371,7 +371,7 @@ def _band_ratios(road_est, road_true, edges=(0.1, 0.2, 0.4, 0.8, 1.6, 2.0)):
 
 
 def _identify(crossing, run):
-    from vbisi.workflows import run_identification
+    from vbisi.app.workflows import run_identification
 
     sc = crossing.scenario
     cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
@@ -382,7 +382,7 @@ def test_identification_from_a_field_run(truck):
     """Truck preset, default synthesis: 2-6 deg tilts, 13 Hz engine line, 0.02 m/s^2 noise,
     200/250/500 Hz sensors, 10 Hz GPS with 1.5 m error; identification with the default
     method from the prior at the truth (start drawn within +-20 %)."""
-    raw = field.synthesize_raw(truck, np.random.default_rng(1))
+    raw = synth.synthesize_raw(truck, np.random.default_rng(1))
     run = field.preprocess(raw).runs[0]
     res = _identify(truck, run)
     f1 = natural_frequencies(truck.scenario.beam, 1)[0]
@@ -396,7 +396,7 @@ def test_identification_from_a_paper_run_with_the_engine_notched(paper):
     engine line (0.04-0.08 m/s^2) swamps the body channels; notched out, the first bridge
     frequency comes back within 5 %. (Its road PSD above 0.8 cycles/m comes out 2-5x low, also
     without the engine line: the identification's, not the preprocessing's.)"""
-    raw = field.synthesize_raw(paper, np.random.default_rng(1))
+    raw = synth.synthesize_raw(paper, np.random.default_rng(1))
     run = field.preprocess(raw, replace(raw.options, notch_hz=(13.0,))).runs[0]
     res = _identify(paper, run)
     f1 = natural_frequencies(paper.scenario.beam, 1)[0]
@@ -418,7 +418,7 @@ def test_identification_from_the_default_paper_run(paper, paper_session):
 def test_notch_removes_the_engine_line(paper, paper_session):
     raw, _ = paper_session
     run = field.preprocess(raw, replace(raw.options, notch_hz=(13.0,))).runs[0]
-    tr = field.truth_on_clock(paper, raw.truth, run.t + run.t_start)
+    tr = synth.truth_on_clock(paper, raw.truth, run.t + run.t_start)
     # the truth through the same notch (it also takes the road's 13 Hz from the axles)
     import scipy.signal
 
@@ -436,19 +436,19 @@ def test_axle_delays_align_the_axles(paper, paper_session):
     axle delays bring it to mm (what identification's R1 - R2 needs)."""
     raw, out = paper_session
     run = out.runs[0]
-    tr = field.truth_on_clock(paper, raw.truth, run.t + run.t_start)
+    tr = synth.truth_on_clock(paper, raw.truth, run.t + run.t_start)
     lag = round(4.85 / 8.1 * 1000)
     err = run.x[:, 0] - tr["x"][:, 0]
     assert np.std(err[lag:] - err[:-lag]) < 0.006
     assert out.gps["axle_delays"] > 20
     gps_only = field.preprocess(raw, replace(raw.options, axle_delay=False)).runs[0]
-    tr0 = field.truth_on_clock(paper, raw.truth, gps_only.t + gps_only.t_start)
+    tr0 = synth.truth_on_clock(paper, raw.truth, gps_only.t + gps_only.t_start)
     err0 = gps_only.x[:, 0] - tr0["x"][:, 0]
     assert np.std(err0[lag:] - err0[:-lag]) > 2 * np.std(err[lag:] - err[:-lag])
 
 
 def test_rotation_helper_is_a_proper_rotation():
-    r = field._random_rotation_with_tilt(np.random.default_rng(9), 4.0)
+    r = synth.raw._random_rotation_with_tilt(np.random.default_rng(9), 4.0)
     m = r.as_matrix()
     np.testing.assert_allclose(m @ m.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(m) == pytest.approx(1.0)

@@ -1,7 +1,7 @@
 """Axle delays under braking (vbisi.field.track.axle_delays).
 
 Truth: a sine-sum road seen by two rigid wheels a wheelbase apart, moved by the independent
-generator's speed profile (:class:`vbisi.independent.SpeedProfile`, a smooth 20 % braking over
+generator's speed profile (:class:`vbisi.synth.independent.SpeedProfile`, a smooth 20 % braking over
 20 m); the axles' accelerations are the road's second time derivative in closed form
 (``r''(x) v^2 + r'(x) a``) and the exact delay is the time the front axle takes to cover the
 wheelbase, ``t(x1 + D) - t1``.
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from vbisi.field import axle_delays
-from vbisi.independent import SpeedProfile
+from vbisi.synth.independent import SpeedProfile
 
 D = 3.3
 RATE = 1000.0

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbisi.cli import _preset_text, main
-from vbisi.io import read_csv_columns
+from vbisi.cli.commands import _preset_text, main
+from vbisi.io.files import read_csv_columns
 from vbisi.monitor.store import SIDECAR_KEYS, open_store
 
 # soft at the start end, stiff at the far end: a mirrored store would show it reversed
@@ -266,7 +266,7 @@ def test_a_date_alone_is_its_midnight_and_names_reach_crossing_json(raw, tmp_pat
 
 def _explain(t, s, v, gps_span):
     from vbisi.errors import InputError
-    from vbisi.field.incomplete import explain_no_crossing
+    from vbisi.field.no_crossing import explain_no_crossing
 
     fallback = InputError("no complete crossing", source="gps.csv", field="speed")
     return explain_no_crossing(

@@ -1,6 +1,6 @@
-"""Preprocessing accuracy against the independent generator's truth (``vbisi.independent``).
+"""Preprocessing accuracy against the independent generator's truth (``vbisi.synth.independent``).
 
-The raw session is made by :func:`vbisi.independent_raw.synthesize_session` from a full-FE
+The raw session is made by :func:`vbisi.synth.independent_raw.synthesize_session` from a full-FE
 simulation that is not vbisi's model; every expected number below comes from what went into
 it (``truth``: engine lines, noise levels, GPS latency and bias), never from vbisi's output.
 """
@@ -15,7 +15,7 @@ from scipy.interpolate import make_interp_spline
 
 from vbisi import field
 from vbisi.errors import InputError
-from vbisi.field.lines import fit_lines
+from vbisi.field.engine_lines import fit_lines
 
 
 def test_fit_lines_resolves_two_close_lines_and_extrapolates():
@@ -48,8 +48,8 @@ def test_fit_lines_resolves_two_close_lines_and_extrapolates():
 def generated():
     """A van on the 20 m bridge (axle hop 9.7 Hz), speed +10 % / -20 %, engine lines at
     13 Hz and at the axle hop, GPS latency 0.15 s."""
-    from vbisi import robustness as R
-    from vbisi.independent_raw import synthesize_session
+    from vbisi.experiments import robustness as R
+    from vbisi.synth.independent_raw import synthesize_session
 
     vehicle, beam = R.VEHICLES["van"], R.BRIDGES["L20-6.0Hz"]
     res = R._crossing(vehicle, beam, 21, variable=True)

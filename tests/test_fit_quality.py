@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import make_interp_spline
 
-from vbisi.identify import identify
-from vbisi.noise import estimate_noise_rms
-from vbisi.objective import Measurement, Objective
-from vbisi.workflows import result_document
+from vbisi.app.workflows import result_document
+from vbisi.inverse.identify import identify
+from vbisi.inverse.noise import estimate_noise_rms
+from vbisi.inverse.objective import Measurement, Objective
 
 
 def _noisy(case, level, seed):
@@ -71,7 +71,7 @@ def test_fit_check_is_calibrated_on_an_exact_linear_gaussian_null():
     # effective degrees of freedom) with a Gaussian prior: the residual at the optimum is
     # exactly (I - H) e - J A^-1 Lambda (theta0 - prior). fit_check, given only noise samples and
     # J, must flag about its level under this null, and a misfit the fit cannot absorb.
-    from vbisi.noise import fit_check
+    from vbisi.inverse.noise import fit_check
 
     rng = np.random.default_rng(42)
     m, p, trials = 240, 6, 200
@@ -104,7 +104,7 @@ def test_fit_check_is_calibrated_on_an_exact_linear_gaussian_null():
 
 
 def test_a_gross_misfit_asks_about_units_a_moderate_one_does_not():
-    from vbisi.noise import UNITS_HINT_RATIO, FitQuality
+    from vbisi.inverse.noise import UNITS_HINT_RATIO, FitQuality
 
     def fq(ratio):
         return FitQuality(False, ratio, (0.25, 0.5), ratio, 40.0, 1e-9, [])
@@ -130,8 +130,8 @@ def test_intervals_join_a_second_optimum_as_probable_as_the_estimate(monkeypatch
     # MAP cost within MODE_COST (after the fit check's inflation) widens every interval to span
     # both modes (each with the estimate's log-width) and flags the fit; one farther off, or one
     # the interval already spans, changes nothing.
-    import vbisi.identify as I
-    from vbisi.noise import FitQuality
+    import vbisi.inverse.identify as I
+    from vbisi.inverse.noise import FitQuality
 
     names = ("a", "b")
     best, alt = np.array([1.0, 2.0]), np.array([1.5, 2.0])
@@ -172,7 +172,7 @@ def test_a_bimodal_crossing_is_flagged_and_its_interval_holds_the_truth(tmp_path
     # beam's closed-form first frequency), and the fit says AMBIGUOUS.
     import json
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     sc = tmp_path / "s.toml"
     text = _cli_text(["scenario", "--preset", "paper"])
@@ -196,7 +196,7 @@ def _cli_text(argv):
     import contextlib
     import io
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):

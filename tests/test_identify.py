@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vbisi.diagnose import identifiability
 from vbisi.errors import InputError
-from vbisi.identify import identify
-from vbisi.objective import Measurement, Objective
-from vbisi.sweep import PRIOR_SIGMA
+from vbisi.experiments.sweep import PRIOR_SIGMA
+from vbisi.inverse.identifiability import identifiability
+from vbisi.inverse.identify import identify
+from vbisi.inverse.objective import Measurement, Objective
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -20,8 +20,8 @@ def test_noise_free_round_trip_recovers_all_19_parameters(paper_case, seed):
     obj = Objective(c.measurement, c.known)
     r = identify(obj, c.truth, rng=seed, prior_sigma=None, noise_rms=None)
     assert np.max(np.abs(r.x / c.truth - 1)) < 5e-3
-    from vbisi.bridge import natural_frequencies
-    from vbisi.validate import true_road_on_grid
+    from vbisi.experiments.validate import true_road_on_grid
+    from vbisi.model.bridge import natural_frequencies
 
     f1 = natural_frequencies(c.crossing.scenario.beam, 1)[0]
     assert abs(r.frequencies_hz[0] / f1 - 1) < 5e-3

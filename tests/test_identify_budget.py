@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 
-from vbisi.cli import main
+from vbisi.cli.commands import main
 
 N_PARAMS = 19  # the paper's case (9 vehicle, 10 bridge parameters): a Jacobian costs n + 1
 

@@ -1,4 +1,4 @@
-"""The independent truth generator (vbisi.independent) against peer data and closed forms.
+"""The independent truth generator (vbisi.synth.independent) against peer data and closed forms.
 
 - VBI-2D's published verification curves (tests/data/vbi2d_verification: a 1-DOF sprung mass
   on a 25 m beam, analytical and FE solutions);
@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbisi.independent import (
+from vbisi.model.params import Beam, HalfCar, SprungMass
+from vbisi.model.road import RoadProfile
+from vbisi.synth.independent import (
     FlatRoad,
     RampRoad,
     SineRoad,
@@ -29,8 +31,6 @@ from vbisi.independent import (
     simulate_coupled,
     sprung_mass_model,
 )
-from vbisi.params import Beam, HalfCar, SprungMass
-from vbisi.road import RoadProfile
 
 DATA = Path(__file__).parent / "data"
 
@@ -249,12 +249,12 @@ def test_variable_speed_smooth_road_energy_free_limit():
 def test_raw_session_preprocesses(tmp_path):
     import json
 
-    from vbisi.cli import main
-    from vbisi.field_io import write_session
-    from vbisi.independent import simulate_crossing, vehicle_frequencies_hz
-    from vbisi.independent_raw import synthesize_session
-    from vbisi.io import write_json
-    from vbisi.road import iso8608_profile
+    from vbisi.cli.commands import main
+    from vbisi.io.files import write_json
+    from vbisi.io.sessions import write_session
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing, vehicle_frequencies_hz
+    from vbisi.synth.independent_raw import synthesize_session
 
     truck = HalfCar(13060.0, 2.18, 2.67, 320.0, 320.0, 3e4, 3e4, 4e5, 4e5, 1.75e6, 1.75e6)
     beam = Beam(30.0, 7, 5.5e10, 1.8e4, 0.6, 2e-4)
@@ -299,7 +299,7 @@ def test_raw_session_preprocesses(tmp_path):
 
 
 def test_robustness_grid_is_48_distinct_sessions():
-    from vbisi.robustness import BRIDGES, sessions
+    from vbisi.experiments.robustness import BRIDGES, sessions
 
     grid = sessions()
     assert len(grid) == 48 and len({s.name for s in grid}) == 48
@@ -313,7 +313,7 @@ def test_validate_robustness_quick(tmp_path, capsys):
     reuses the cached sessions."""
     import json
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     out = tmp_path / "rb"
     assert main(["validate", "--robustness", "--quick", "--out", str(out), "--quiet"]) == 0

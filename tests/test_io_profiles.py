@@ -1,4 +1,4 @@
-"""Tests of vbisi.io_profiles: CSV / two-column readers and the ERD reader."""
+"""Tests of vbisi.io.profiles: CSV / two-column readers and the ERD reader."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vbisi.errors import InputError
-from vbisi.io_profiles import read_erd, read_profile_csv
-from vbisi.road import RoadProfile
+from vbisi.io.profiles import read_erd, read_profile_csv
+from vbisi.model.road import RoadProfile
 
 DATA = Path(__file__).parent / "data" / "sorel_iri_profile"
 

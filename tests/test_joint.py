@@ -1,4 +1,4 @@
-"""Joint identification from several crossings (vbisi.joint), against independent truth.
+"""Joint identification from several crossings (vbisi.inverse.joint), against independent truth.
 
 - the parameter maps: split/combine round trips, names and layout;
 - the stacked residual: J_joint equals the weighted sum of the runs' own objectives, each run
@@ -23,15 +23,15 @@ import tomllib
 import numpy as np
 import pytest
 
-import vbisi.cli
-from vbisi.config import identification_template, parse_identification, parse_scenario
+import vbisi.cli.commands
+from vbisi.app.workflows import build_road, make_objective
 from vbisi.errors import InputError
-from vbisi.joint import JointObjective, JointResult, identify_joint, run_statistics
-from vbisi.objective import Measurement
-from vbisi.params import Known, pack, parameter_names
-from vbisi.simulate import add_noise, constant_speed_path, simulate
-from vbisi.vehicle import half_car
-from vbisi.workflows import build_road, make_objective
+from vbisi.inverse.joint import JointObjective, JointResult, identify_joint, run_statistics
+from vbisi.inverse.objective import Measurement
+from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.model.params import Known, pack, parameter_names
+from vbisi.model.simulation import add_noise, constant_speed_path, simulate
+from vbisi.model.vehicle import half_car
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def paper():
     runs: a scenario's generated road depends on the stretch it is generated for, and runs of
     different lengths or speeds must drive over the same road here.
     """
-    scenario = parse_scenario(tomllib.loads(vbisi.cli._preset_text("paper")), "preset:paper")
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
     config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
     return scenario, config, build_road(scenario.road, -15.0, 50.0)
 
@@ -279,9 +279,9 @@ def test_run_statistics_with_one_run_missing_values_and_results(two_speeds):
 
 def test_the_core_imports_no_edge():
     code = (
-        "import sys, vbisi.joint; "
-        "bad = [m for m in ('dask', 'distributed', 'tqdm', 'matplotlib', 'vbisi.cli', "
-        "'vbisi.batch') if m in sys.modules]; print(','.join(bad))"
+        "import sys, vbisi.inverse.joint; "
+        "bad = [m for m in ('dask', 'distributed', 'tqdm', 'matplotlib', 'vbisi.cli.commands', "
+        "'vbisi.app.batch') if m in sys.modules]; print(','.join(bad))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
@@ -293,7 +293,7 @@ def test_the_core_imports_no_edge():
 
 
 def test_identify_of_a_joint_objective_is_identify_joint(two_speeds):
-    from vbisi.identify import identify
+    from vbisi.inverse.identify import identify
 
     objs, truth = two_speeds
     start = truth * np.where(np.arange(truth.size) % 2, 1.04, 0.97)
@@ -314,7 +314,7 @@ def test_identify_of_a_joint_objective_is_identify_joint(two_speeds):
 
 @pytest.mark.slow
 def test_a_joint_objective_takes_every_strategy(two_speeds):
-    from vbisi.identify import OPTIMIZERS, identify
+    from vbisi.inverse.identify import OPTIMIZERS, identify
 
     objs, truth = two_speeds
     joint = JointObjective(objs)
@@ -326,7 +326,7 @@ def test_a_joint_objective_takes_every_strategy(two_speeds):
 
 
 def test_a_joint_objective_takes_per_run_nuisances(two_speeds):
-    from vbisi.identify import Nuisance, identify
+    from vbisi.inverse.identify import Nuisance, identify
 
     objs, truth = two_speeds
     joint = JointObjective(objs)

@@ -1,7 +1,7 @@
 """Per-crossing position offsets in a joint identification, on the independent generator (issue 11).
 
-Three short crossings of the 20 m bridge by the stiff truck of :mod:`vbisi.robustness`, made
-by :mod:`vbisi.independent` (a monolithic full-FE model that is not the identification's), at
+Three short crossings of the 20 m bridge by the stiff truck of :mod:`vbisi.experiments.robustness`, made
+by :mod:`vbisi.synth.independent` (a monolithic full-FE model that is not the identification's), at
 three speeds over one road, each with its own white acceleration noise and its own along-track
 position error: the positions handed to identification are the true ones shifted by +0.30,
 -0.25 and +0.15 m (a GPS bias per crossing), so that the true offsets (axles further along
@@ -16,11 +16,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vbisi import robustness as R
-from vbisi.identify import Nuisance, identify
-from vbisi.joint import JointObjective
-from vbisi.objective import Measurement, Objective
-from vbisi.params import Known, pack
+from vbisi.experiments import robustness as R
+from vbisi.inverse.identify import Nuisance, identify
+from vbisi.inverse.joint import JointObjective
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.model.params import Known, pack
 
 SHIFTS = (0.30, -0.25, 0.15)
 """m added to the true axle positions of each crossing (its GPS bias)."""
@@ -31,9 +31,9 @@ SIGMA = 0.5
 
 @pytest.fixture(scope="module")
 def crossings():
-    from vbisi.independent import simulate_crossing
-    from vbisi.independent_raw import exact_run
-    from vbisi.road import iso8608_profile
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import exact_run
 
     veh, beam = R.VEHICLES["stiff"], R.BRIDGES["L20-6.0Hz"]
     road = iso8608_profile("A", -40.0, beam.length + 60.0, np.random.default_rng(7))

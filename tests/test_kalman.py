@@ -1,4 +1,4 @@
-"""Tests of vbisi.kalman against independent truth.
+"""Tests of vbisi.inverse.kalman against independent truth.
 
 Truth used here: simulated linear-Gaussian systems with known Q and R (innovation whiteness
 and chi-square consistency), the discrete Riccati equation, a batch (whole-trajectory)
@@ -17,8 +17,8 @@ import scipy.linalg
 import scipy.signal
 import scipy.stats
 
-from vbisi import kalman as kf
 from vbisi.errors import ConvergenceError, InputError
+from vbisi.inverse import kalman as kf
 
 DT = 1e-3  # s
 
@@ -583,8 +583,8 @@ def test_filter_errors(backend):
 
 def test_core_imports_no_gui_or_cli():
     code = (
-        "import sys, vbisi.kalman; "
-        "bad = [m for m in ('matplotlib', 'vbisi.cli', 'vbisi.plots') if m in sys.modules]; "
+        "import sys, vbisi.inverse.kalman; "
+        "bad = [m for m in ('matplotlib', 'vbisi.cli.commands', 'vbisi.present.plots') if m in sys.modules]; "
         "sys.exit(1 if bad else 0)"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -1,6 +1,6 @@
 """Bridge modal analysis (vbisi.field.modal) on records of an independent, closed-form generator.
 
-The generator (:func:`vbisi.independent.bridge_record`) is not vbisi's simulator: a bridge
+The generator (:func:`vbisi.synth.independent.bridge_record`) is not vbisi's simulator: a bridge
 record is a forced part while the vehicle is on the bridge (a quasi-static bump, the bridge
 mode shifted by the vehicle's mass and a vehicle-bounce line) and, from the exit time on, the
 exact free decay of a multi-mode damped system,
@@ -18,8 +18,8 @@ import pytest
 
 from vbisi.errors import InputError
 from vbisi.field import modal
-from vbisi.independent import bridge_record
-from vbisi.params import Beam, SprungMass
+from vbisi.model.params import Beam, SprungMass
+from vbisi.synth.independent import bridge_record
 
 NOISE = 0.002  # m/s^2, white
 
@@ -212,14 +212,14 @@ def test_vehicle_shift_lowers_the_frequency_of_a_heavy_rigid_vehicle():
 
 
 def _write(path, t, az):
-    from vbisi.io import write_csv
+    from vbisi.io.files import write_csv
 
     write_csv(path, {"t": t, "az": az})
     return str(path)
 
 
 def _run(argv, capsys):
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     code = main(argv)
     out, err = capsys.readouterr()
@@ -292,7 +292,7 @@ def test_cli_without_times_says_so(tmp_path, capsys):
 def test_cli_vehicle_shift(tmp_path, capsys):
     t, az, _ = bridge_record(300.0, 3.05, 0.02, free_s=2.0, seed=14)
     f = _write(tmp_path / "b.csv", t, az)
-    from vbisi.cli import _preset_text
+    from vbisi.cli.commands import _preset_text
 
     sc = tmp_path / "paper.toml"
     sc.write_text(_preset_text("paper"))

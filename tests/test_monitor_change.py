@@ -152,8 +152,8 @@ def test_the_numerics_import_no_plotting_database_or_cli():
     import sys
 
     code = (
-        "import sys, vbisi.monitor.change, vbisi.monitor.damage, vbisi.monitor.life; "
-        "bad = [m for m in ('matplotlib', 'sqlalchemy', 'vbisi.cli') if m in sys.modules]; "
+        "import sys, vbisi.monitor.change, vbisi.model.damage, vbisi.app.life; "
+        "bad = [m for m in ('matplotlib', 'sqlalchemy', 'vbisi.cli.commands') if m in sys.modules]; "
         "print(bad); sys.exit(1 if bad else 0)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -255,7 +255,7 @@ def test_a_temperature_model_used_outside_the_baselines_temperatures_is_confound
     # Six winter weeks of baseline (-2..4 degC), recent crossings in spring (8..15 degC): the
     # regression would be extrapolated by 4-11 degC, where a line fitted over 6 degC can take a
     # damage for the season. A baseline over the same temperatures is not flagged.
-    from vbisi.monitor.page import check_text
+    from vbisi.present.monitor_page import check_text
 
     rng = np.random.default_rng(4)
     slope = -0.002  # log f1 per degC

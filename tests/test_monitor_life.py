@@ -9,12 +9,12 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from vbisi.bridge import natural_frequencies
-from vbisi.cli import main
-from vbisi.config import parse_scenario
+from vbisi.app.life import LifeSpec, plan_life, simulate_life_crossing, write_life
+from vbisi.cli.commands import main
 from vbisi.errors import InputError
-from vbisi.monitor.damage import damage_factors
-from vbisi.monitor.life import LifeSpec, plan_life, simulate_life_crossing, write_life
+from vbisi.io.config import parse_scenario
+from vbisi.model.bridge import natural_frequencies
+from vbisi.model.damage import damage_factors
 
 
 def paper(**bridge_extra):

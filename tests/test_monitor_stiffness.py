@@ -166,7 +166,7 @@ def _store_with_a_loss(tmp_path, seed, n_base, factor, *, both_directions=False,
     ``rho_swing``."""
     import datetime as dt
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     rng = np.random.default_rng(seed)
     model = _model(rng)
@@ -188,7 +188,7 @@ def _store_with_a_loss(tmp_path, seed, n_base, factor, *, both_directions=False,
 def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     import json
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     store = _store_with_a_loss(tmp_path, 5, 120, 0.6, both_directions=True)
     assert (
@@ -251,7 +251,7 @@ def test_the_default_check_is_confounded_when_either_tests_baseline_shows_the_se
     # that the season confounds it (before, it took the deciding test's word alone).
     import json
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     store = _store_with_a_loss(tmp_path, 11, 160, 0.9, rho_swing=0.08)
     argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"]
@@ -270,7 +270,7 @@ def test_stored_covariances_are_read_as_written_whatever_their_layout():
     # layout (spaces, key order) falls back to a full parse and gives the same arrays
     import json
 
-    from vbisi.monitor.page import _covariance_arrays
+    from vbisi.present.monitor_page import _covariance_arrays
 
     rng = np.random.default_rng(3)
     mats = [rng.normal(0, 0.1, (K, K)) for _ in range(3)]
@@ -316,7 +316,7 @@ def _degenerate_store(tmp_path, n_base, n_recent, *, scatter, nudge=0.0) -> str:
     ``scatter`` (rank-one scatter; 0: exact copies); the recent ones' rhoA times (1 + nudge)."""
     import datetime as dt
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     rng = np.random.default_rng(21)
     Z, C = _crossings(rng, _model(rng), 1)
@@ -339,7 +339,7 @@ def test_a_baseline_scattering_in_one_direction_does_not_turn_rounding_into_a_ch
     # direction by the inverse of a 1e-12 ridge and called it a change with p ~ 1e-30.
     import json
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     store = _degenerate_store(tmp_path, 120, 30, scatter=0.02, nudge=1e-9)
     argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"]
@@ -353,7 +353,7 @@ def test_a_baseline_scattering_in_one_direction_does_not_turn_rounding_into_a_ch
 def test_a_baseline_of_copies_is_refused(tmp_path, capsys):
     # every crossing the same result: no scatter to calibrate a test on (before: p = 0 or a
     # traceback, depending on the quantity)
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     store = _degenerate_store(tmp_path, 60, 20, scatter=0.0)
     argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31"]

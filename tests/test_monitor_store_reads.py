@@ -144,9 +144,15 @@ def test_trend_and_check_import_neither_sqlalchemy_nor_the_numerical_stack(mixed
     # SQLAlchemy (~0.3-0.6 s of import), SciPy (scipy.stats alone 1-2.5 s), matplotlib, numba,
     # Dask and the identification stack stay out
     heavy = ("sqlalchemy", "scipy", "matplotlib", "numba", "dask", "tqdm")
-    ours = ("vbisi.identify", "vbisi.simulate", "vbisi.objective", "vbisi.kalman", "vbisi.plots")
+    ours = (
+        "vbisi.inverse.identify",
+        "vbisi.model.simulation",
+        "vbisi.inverse.objective",
+        "vbisi.inverse.kalman",
+        "vbisi.present.plots",
+    )
     code = (
-        "import sys; from vbisi.cli import main; rc = main(sys.argv[1:]); "
+        "import sys; from vbisi.cli.commands import main; rc = main(sys.argv[1:]); "
         f"bad = sorted({{m.split('.')[0] for m in sys.modules if m.split('.')[0] in {heavy!r}}} | "
         f"{{m for m in sys.modules if m in {ours!r}}}); "
         "print('IMPORTED', bad, file=sys.stderr); sys.exit(rc or (3 if bad else 0))"

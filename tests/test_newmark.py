@@ -1,4 +1,4 @@
-"""Newmark-beta stepping (vbisi.newmark): fast paths equal the plain definition, and the plain
+"""Newmark-beta stepping (vbisi.model.integration): fast paths equal the plain definition, and the plain
 definition has the closed-form properties of the average-acceleration (trapezoidal) rule.
 """
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vbisi.bridge import beam_matrices, modal_basis, shape_matrix
-from vbisi.newmark import integrate_acceleration, newmark, newmark_modal, newmark_reference
-from vbisi.params import Beam
+from vbisi.model.bridge import beam_matrices, modal_basis, shape_matrix
+from vbisi.model.integration import integrate_acceleration, newmark, newmark_modal, newmark_reference
+from vbisi.model.params import Beam
 
 
 def _random_system(rng: np.random.Generator, n: int = 4):

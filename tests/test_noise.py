@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.noise import estimate_noise_rms, propagated_noise
-from vbisi.objective import Measurement, Objective
+from vbisi.inverse.noise import estimate_noise_rms, propagated_noise
+from vbisi.inverse.objective import Measurement, Objective
 
 
 @pytest.mark.parametrize("level", [0.01, 0.05])
@@ -66,7 +66,7 @@ def test_noise_residuals_are_those_of_noise_only_data(paper_case, input_method):
     c = paper_case
     kw = dict(highpass_hz=2.0, lowpass_per_m=3.0)
     if input_method == "kalman":
-        from vbisi.objective import KalmanOptions
+        from vbisi.inverse.objective import KalmanOptions
 
         kw.update(input="kalman", kalman=KalmanOptions(adaptive=False))
     obj = Objective(c.measurement, c.known, **kw)

@@ -1,6 +1,6 @@
 """``vbisi preprocess`` writes each crossing's noise levels and GPS error; ``identify`` uses them.
 
-The raw session is synthesised with known white noise per sensor axis (vbisi.field.synth, at
+The raw session is synthesised with known white noise per sensor axis (vbisi.synth.raw, at
 200/250/500/500 Hz, an engine line at 13 Hz while standing too): the sidecar must give those
 levels at each sensor's own rate (an independent truth: the synthesis' injected noise).
 """
@@ -14,12 +14,12 @@ import tomllib
 import numpy as np
 import pytest
 
-from vbisi.cli import _preset_text
-from vbisi.config import parse_identification, parse_scenario
+from vbisi.app.workflows import read_measurement, read_sidecar, run_identification, simulate_scenario
+from vbisi.cli.commands import _preset_text
 from vbisi.field import preprocess
-from vbisi.field.synth import synthesize_raw
-from vbisi.field_io import write_preprocess
-from vbisi.workflows import read_measurement, read_sidecar, run_identification, simulate_scenario
+from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.sessions import write_preprocess
+from vbisi.synth.raw import synthesize_raw
 
 NOISE = (0.02, 0.03, 0.05, 0.06)
 
@@ -61,7 +61,7 @@ def test_identify_auto_takes_the_sidecar_noise(preprocessed):
     side = read_sidecar(m)
     assert side is not None
     sc = crossing.scenario
-    from vbisi.config import identification_template
+    from vbisi.io.config import identification_template
 
     cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
     cfg.method["max_evaluations"] = 300
@@ -89,7 +89,7 @@ def test_auto_offset_is_fixed_for_a_run_without_gps_sidecar(preprocessed, tmp_pa
     m = read_measurement(tmp_path / "run.csv")
     assert read_sidecar(m) is None
     sc = crossing.scenario
-    from vbisi.config import identification_template
+    from vbisi.io.config import identification_template
 
     cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
     assert cfg.nuisance["offset"] == "auto"

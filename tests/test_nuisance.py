@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vbisi.bridge import natural_frequencies
 from vbisi.errors import InputError
-from vbisi.identify import Nuisance, identify
-from vbisi.objective import Measurement, Objective
-from vbisi.params import unpack
+from vbisi.inverse.identify import Nuisance, identify
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.model.bridge import natural_frequencies
+from vbisi.model.params import unpack
 
 
 def _objective(m, known):
@@ -61,7 +61,7 @@ def test_nuisance_options_are_checked():
 
 
 def test_nuisance_table_of_the_identification_file():
-    from vbisi.config import parse_identification
+    from vbisi.io.config import parse_identification
 
     base = {
         "known": {"M": 20000.0, "D": 4.85, "length": 30.0, "elements": 2},
@@ -89,7 +89,7 @@ def test_nuisance_table_of_the_identification_file():
 def test_bridge_positions_undo_a_latency_and_a_speed_scale():
     # Closed form: braking x(t) = x0 + v0 t - a t^2 / 2, the GPS stamped tau late (measured
     # x(t - tau)) and its distances scaled by 1 / s about mid-span (wheelbase kept).
-    from vbisi.objective import bridge_positions
+    from vbisi.inverse.objective import bridge_positions
 
     L, D, tau, s = 20.0, 4.0, 0.12, 1.03
     t = np.arange(0.0, 6.0, 1e-3)
@@ -136,11 +136,11 @@ def test_nuisance_objective_is_the_objective_of_the_corrected_positions(paper_ca
 
 @pytest.fixture(scope="module")
 def braking():
-    """Independent generator (vbisi.independent): the stiff truck over the 20 m bridge, +10 %
+    """Independent generator (vbisi.synth.independent): the stiff truck over the 20 m bridge, +10 %
     on the approach and braking -20 % across the bridge; exact accelerations and positions."""
-    from vbisi.independent_raw import exact_run
-    from vbisi.params import Known, pack
-    from vbisi.robustness import BRIDGES, VEHICLES, _crossing
+    from vbisi.experiments.robustness import BRIDGES, VEHICLES, _crossing
+    from vbisi.model.params import Known, pack
+    from vbisi.synth.independent_raw import exact_run
 
     veh, beam = VEHICLES["stiff"], BRIDGES["L20-6.0Hz"]
     cols = exact_run(_crossing(veh, beam, 11, variable=True), beam.length, lead=10.0)
@@ -202,7 +202,7 @@ def test_new_nuisance_options_are_checked():
 
 
 def test_nuisance_table_round_trip_and_bad_values():
-    from vbisi.config import NUISANCE_DEFAULTS, parse_identification
+    from vbisi.io.config import NUISANCE_DEFAULTS, parse_identification
 
     base = {
         "known": {"M": 20000.0, "D": 4.85, "length": 30.0, "elements": 2},
@@ -229,8 +229,8 @@ def test_nuisance_table_round_trip_and_bad_values():
 
 
 def test_resolve_nuisance_against_the_sidecar():
-    from vbisi.config import NUISANCE_DEFAULTS
-    from vbisi.workflows import resolve_nuisance
+    from vbisi.app.workflows import resolve_nuisance
+    from vbisi.io.config import NUISANCE_DEFAULTS
 
     side = {"position_sigma_m": 0.3, "latency_sigma_s": 0.025, "speed_scale_sigma": 0.002}
     assert NUISANCE_DEFAULTS["latency"] == 0.0  # fixed unless asked for (docs/robustness.md)
@@ -247,9 +247,9 @@ def test_resolve_nuisance_against_the_sidecar():
 
 @pytest.fixture(scope="module")
 def sim_dir(tmp_path_factory):
-    from vbisi.cli import main
-    from vbisi.config import identification_template
-    from vbisi.params import PAPER_BEAM, PAPER_VEHICLE
+    from vbisi.cli.commands import main
+    from vbisi.io.config import identification_template
+    from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE
 
     d = tmp_path_factory.mktemp("sim")
     assert main(["simulate", "--preset", "paper", "--out", str(d), "--quiet"]) == 0
@@ -268,7 +268,7 @@ def sim_dir(tmp_path_factory):
     ],
 )
 def test_bad_nuisance_values_exit_2_with_one_line(sim_dir, tmp_path, capsys, line, expect):
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     text = (sim_dir / "id.toml").read_text()
     key = line.split(" =")[0]
@@ -288,7 +288,7 @@ def test_bad_nuisance_values_exit_2_with_one_line(sim_dir, tmp_path, capsys, lin
 def test_summary_line_names_each_free_nuisance():
     from types import SimpleNamespace
 
-    from vbisi.cli import _fit_line
+    from vbisi.cli.commands import _fit_line
 
     nuis = {
         "offset_m": {"value": -0.12, "std": 0.05, "ci95": [-0.218, -0.022]},

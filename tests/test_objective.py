@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.objective import KalmanOptions, Measurement, Objective
-from vbisi.params import Known
-from vbisi.validate import NOISE_FREE_KALMAN
+from vbisi.experiments.validate import NOISE_FREE_KALMAN
+from vbisi.inverse.objective import KalmanOptions, Measurement, Objective
+from vbisi.model.params import Known
 
 
 def _unit(j, n, factor):

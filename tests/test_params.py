@@ -1,4 +1,4 @@
-"""Parameter sets (vbisi.params): presets, validation, and the 19-unknown pack/unpack."""
+"""Parameter sets (vbisi.model.params): presets, validation, and the 19-unknown pack/unpack."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vbisi.errors import InputError
-from vbisi.params import (
+from vbisi.model.params import (
     GRAVITY,
     PAPER_BEAM,
     PAPER_VEHICLE,

@@ -1,4 +1,4 @@
-"""Tests of the optional plotting layer (vbisi.plots) and of the headless core."""
+"""Tests of the optional plotting layer (vbisi.present.plots) and of the headless core."""
 
 from __future__ import annotations
 
@@ -13,20 +13,20 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from vbisi import plots
 from vbisi.errors import InputError
-from vbisi.road import iso8608_profile, iso8608_psd, profile_psd
+from vbisi.model.road import iso8608_profile, iso8608_psd, profile_psd
+from vbisi.present import plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 CORE = (
     "vbisi",
-    "vbisi.simulate",
-    "vbisi.objective",
-    "vbisi.identify",
-    "vbisi.bridge",
-    "vbisi.road",
-    "vbisi.vehicle",
-    "vbisi.kalman",
+    "vbisi.model.simulation",
+    "vbisi.inverse.objective",
+    "vbisi.inverse.identify",
+    "vbisi.model.bridge",
+    "vbisi.model.road",
+    "vbisi.model.vehicle",
+    "vbisi.inverse.kalman",
 )
 
 
@@ -47,22 +47,22 @@ def test_core_imports_no_matplotlib_and_no_cli():
     assert set(CORE) <= mods
     assert not {m for m in mods if m == "matplotlib" or m.startswith("matplotlib.")}
     assert "vbisi.cli" not in mods
-    assert "vbisi.cli_report" not in mods
-    assert "vbisi.plots" not in mods
-    assert "vbisi.report" not in mods
+    assert "vbisi.cli.report" not in mods
+    assert "vbisi.present.plots" not in mods
+    assert "vbisi.present.report" not in mods
 
 
 def test_plots_never_touch_pyplot():
     mods = _modules_after(
         """
         import numpy as np
-        from vbisi import plots
+        from vbisi.present import plots
         t = np.linspace(0.0, 1.0, 101)
         fig = plots.figure_bridge(t, np.sin(t), np.cos(t))
         plots.figure_png_base64(fig)
         """
     )
-    assert "vbisi.plots" in mods
+    assert "vbisi.present.plots" in mods
     assert "matplotlib.pyplot" not in mods
 
 

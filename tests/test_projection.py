@@ -1,4 +1,4 @@
-"""Variable projection (vbisi.projection) and the robust default optimizer.
+"""Variable projection (vbisi.inverse.varpro) and the robust default optimizer.
 
 Independent truth: the parameters a crossing was simulated with (vbisi's own simulation, and
 VBI-2D's peer run in tests/data/vbi2d_runs/, data vbisi did not make).
@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbisi.identify import DEFAULT_OPTIMIZER, identify
-from vbisi.objective import Measurement, Objective
-from vbisi.params import Beam, HalfCar, Known, pack, unpack
-from vbisi.projection import VehicleProjection, screen_bridge
+from vbisi.inverse.identify import DEFAULT_OPTIMIZER, identify
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.inverse.varpro import VehicleProjection, screen_bridge
+from vbisi.model.params import Beam, HalfCar, Known, pack, unpack
 
 DATA = Path(__file__).parent / "data" / "vbi2d_runs"
 
@@ -105,7 +105,7 @@ def test_robust_default_converges_from_25_percent_priors(paper_case):
         rng = np.random.default_rng(1000 + seed)
         prior = c.truth * rng.uniform(0.75, 1.25, c.truth.size)
         r = identify(obj, prior, rng=seed, prior_sigma=0.12)
-        from vbisi.bridge import natural_frequencies
+        from vbisi.model.bridge import natural_frequencies
 
         f1 = natural_frequencies(unpack(c.truth, c.known)[1], 1)[0]
         assert abs(r.frequencies_hz[0] / f1 - 1) < 5e-3

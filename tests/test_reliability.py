@@ -1,7 +1,7 @@
 """Reliability through the real command (issue 12): unwritable outputs, huge and non-finite
 values, runs that do not cross, one-line argparse errors, and the smaller cases.
 
-Every case calls ``vbisi.cli.main(argv)`` (a few run ``python -m vbisi.cli`` in a subprocess, to
+Every case calls ``vbisi.cli.commands.main(argv)`` (a few run ``python -m vbisi.cli`` in a subprocess, to
 see exactly what reaches a terminal) and checks the contract: exit status 2, one line on
 stderr naming the file (and field), no traceback, nothing written. The runs are small (a 10 m,
 3-element bridge, ~1,400 rows) so that the file stays fast.
@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 
 from conftest import small_scenario_text
-from vbisi.cli import main
-from vbisi.config import identification_template, load_scenario
-from vbisi.io import ACC_LIMIT, ACC_LIMIT_G, read_csv_columns
+from vbisi.cli.commands import main
+from vbisi.io.config import identification_template, load_scenario
+from vbisi.io.files import ACC_LIMIT, ACC_LIMIT_G, read_csv_columns
 
 # --------------------------------------------------------------------------------------------
 # fixtures
@@ -155,12 +155,12 @@ def test_an_out_folder_below_a_file_or_a_file_as_out(small, tmp_path, capsys):
 
 
 def test_an_os_error_while_writing_is_exit_2_and_leaves_nothing(small, tmp_path, capsys, monkeypatch):
-    import vbisi.io
+    import vbisi.io.files
 
     def full(path, data):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(vbisi.io, "_atomic_write_bytes", full)
+    monkeypatch.setattr(vbisi.io.files, "_atomic_write_bytes", full)
     out = tmp_path / "out"
     code, lines = run_cli(capsys, ["simulate", small / "scenario.toml", "--out", out, "--quiet"])
     assert_one_line_error(code, lines, "run.csv", "No space left on device")
@@ -420,7 +420,7 @@ def test_the_command_line_parser_loads_no_numerical_module():
     import subprocess
 
     code = (
-        "import sys; from vbisi.cli import build_parser; build_parser(); "
+        "import sys; from vbisi.cli.commands import build_parser; build_parser(); "
         "print(sorted(m for m in ('numpy', 'scipy', 'matplotlib', 'numba') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -1,4 +1,4 @@
-"""Tests of the HTML report (vbisi.report) and the ``vbisi report`` command (vbisi.cli_report).
+"""Tests of the HTML report (vbisi.present.report) and the ``vbisi report`` command (vbisi.cli.report).
 
 One real identification (the paper preset, noise-free, simulated and identified through the
 same workflow functions as the CLI) is shared by the module; its report is checked for
@@ -21,18 +21,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbisi.config import identification_template, parse_identification, parse_scenario
-from vbisi.errors import InputError
-from vbisi.io import read_csv_columns
-from vbisi.report import SECTIONS, _load, _true_front_road, build_report, write_report
-from vbisi.road import iri
-from vbisi.workflows import (
+from vbisi.app.workflows import (
     read_measurement,
     run_identification,
     simulate_scenario,
     write_crossing,
     write_identification,
 )
+from vbisi.errors import InputError
+from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.io.files import read_csv_columns
+from vbisi.model.road import iri
+from vbisi.present.report import SECTIONS, _load, _true_front_road, build_report, write_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FULL_IMAGES = 5  # vehicle, bridge, roads, PSD, parameter ratios
@@ -290,7 +290,7 @@ def test_report_bad_optional_inputs(identified, tmp_path):
 # the command
 # --------------------------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    from vbisi.cli_report import add_commands
+    from vbisi.cli.report import add_commands
 
     parser = argparse.ArgumentParser(prog="vbisi")
     add_commands(parser.add_subparsers(dest="command"))
@@ -314,7 +314,7 @@ def test_cli_report_parser_and_command(identified, tmp_path, capsys):
 
 
 def _wired() -> bool:
-    from vbisi.cli import build_parser
+    from vbisi.cli.commands import build_parser
 
     try:
         build_parser().parse_args(["report", "x"])
@@ -325,8 +325,8 @@ def _wired() -> bool:
 
 def test_cli_main_report(identified, tmp_path, capsys):
     if not _wired():
-        pytest.skip("`vbisi report` is not wired into vbisi.cli.build_parser yet")
-    from vbisi.cli import main
+        pytest.skip("`vbisi report` is not wired into vbisi.cli.commands.build_parser yet")
+    from vbisi.cli.commands import main
 
     out = tmp_path / "m.html"
     assert main(["report", str(identified["out"]), "--out", str(out), "--quiet"]) == 0
@@ -436,7 +436,7 @@ def test_true_road_aligned_like_the_estimate_when_braking(tmp_path):
     assert scale > 1e-3
     assert np.max(np.abs(rt - inp.road["R1"])) < 1e-3 * scale
     # the polynomial-in-x trend alone leaves a visible difference on this run
-    from vbisi.signals import detrend
+    from vbisi.inverse.signals import detrend
 
     x1 = inp.run["x1"]
     order = np.argsort(x1)

@@ -1,4 +1,4 @@
-"""Tests of vbisi.road against independent truth.
+"""Tests of vbisi.model.road against independent truth.
 
 * ISO 8608 profiles: Welch PSD vs Gd(n); RMS vs the closed-form integral of Gd over the band.
 * IRI: the Šorel–Šroubek reference values (their own code, Sayers' algorithm and their
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.road import (
+from vbisi.model.road import (
     IRIResult,
     RoadProfile,
     iri,
@@ -424,10 +424,10 @@ def test_iri_bad_arrays():
 
 
 def test_core_imports_no_plotting():
-    """vbisi.road is core: importing it must not pull in matplotlib or file-reading edges."""
+    """vbisi.model.road is core: importing it must not pull in matplotlib or file-reading edges."""
     code = (
-        "import sys, vbisi.road; "
-        "print(any(m in sys.modules for m in ('matplotlib', 'vbisi.io_profiles', 'vbisi.cli')))"
+        "import sys, vbisi.model.road; "
+        "print(any(m in sys.modules for m in ('matplotlib', 'vbisi.io.profiles', 'vbisi.cli.commands')))"
     )
     src = str(Path(__file__).resolve().parents[1] / "src")
     env = dict(os.environ)

@@ -1,4 +1,4 @@
-"""Coupled vehicle-bridge simulation (vbisi.simulate) against independent truth.
+"""Coupled vehicle-bridge simulation (vbisi.model.simulation) against independent truth.
 
 - a constant moving force on a simply supported beam vs its modal series (closed form);
 - VBI-2D's published verification curves (peer data, tests/data/vbi2d_verification);
@@ -15,11 +15,11 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from vbisi.bridge import beam_matrices, modal_basis, shape_matrix
 from vbisi.errors import ConvergenceError, InputError
-from vbisi.params import PAPER_BEAM, PAPER_VEHICLE, TRUCK_VEHICLE, Beam, SprungMass
-from vbisi.road import RoadProfile
-from vbisi.simulate import (
+from vbisi.model.bridge import beam_matrices, modal_basis, shape_matrix
+from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE, TRUCK_VEHICLE, Beam, SprungMass
+from vbisi.model.road import RoadProfile
+from vbisi.model.simulation import (
     Path,
     accelerating_path,
     add_noise,
@@ -27,7 +27,7 @@ from vbisi.simulate import (
     constant_speed_path,
     simulate,
 )
-from vbisi.vehicle import half_car, vehicle_matrices
+from vbisi.model.vehicle import half_car, vehicle_matrices
 
 DATA = FsPath(__file__).parent / "data" / "vbi2d_verification"
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from vbisi.api import load_scenario
-from vbisi.config import identification_template, parse_identification
 from vbisi.errors import InputError
 from vbisi.field.geodesy import enu_to_geodetic
 from vbisi.field.logs import GpsLog
+from vbisi.io.config import identification_template, parse_identification
 
 
 def _track(speed_mps: float = 10.0, noise_m: float = 1.5, seed: int = 0):
@@ -68,7 +68,7 @@ def _stored_history(tmp_path, n=12, recent=0):
     import json
 
     from test_monitor_stiffness import _crossings, _model, _write
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     rng = np.random.default_rng(3)
     Z, C = _crossings(rng, _model(rng), n + recent)
@@ -90,7 +90,7 @@ def _stored_history(tmp_path, n=12, recent=0):
 def test_a_baseline_without_crossings_is_one_line(tmp_path, capsys, command, quantity):
     # a baseline given in the wrong year (no crossing in it, none after it): exit 2 naming
     # --baseline (or, asked for the stiffness index, why there is none), never a traceback
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     store = _stored_history(tmp_path)
     capsys.readouterr()
@@ -108,7 +108,7 @@ def test_a_baseline_without_crossings_is_one_line(tmp_path, capsys, command, qua
 
 def test_a_batch_of_run_files_that_do_not_exist_stops_before_any_work(tmp_path, capsys):
     # `vbisi batch runs/*/run.csv` where the pattern matched nothing: the shell passes it as is
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     config = tmp_path / "id.toml"
     scenario = load_scenario(None, preset="paper")
@@ -123,7 +123,7 @@ def test_a_batch_of_run_files_that_do_not_exist_stops_before_any_work(tmp_path, 
 
 def test_batch_bridge_without_a_store_is_named(tmp_path, capsys):
     # --bridge names the bridge in a monitoring store; without --store it would do nothing
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     argv = [
         "batch",
@@ -143,7 +143,7 @@ def test_report_from_another_folder_finds_the_run(tmp_path, monkeypatch, capsys)
     # identify from the project folder (result.json records the run as given, relative), then
     # report from anywhere: the run (and its truth.json) are still found for the figures
     from conftest import small_scenario_text
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     project, elsewhere = tmp_path / "project", tmp_path / "elsewhere"
     (project / "sim").mkdir(parents=True)
@@ -168,7 +168,7 @@ def test_batch_store_without_crossing_metadata_stops_before_any_work(tmp_path, c
     # anything (it used to stop after the first results, with no summary)
     import json
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     scenario = load_scenario(None, preset="paper")
     (tmp_path / "id.toml").write_text(identification_template(scenario.vehicle, scenario.beam))
@@ -199,7 +199,7 @@ def test_the_default_check_says_why_it_did_not_test_the_stiffness_index(tmp_path
     # crossings): the text and the JSON say so instead of leaving it silent
     import json
 
-    from vbisi.cli import main
+    from vbisi.cli.commands import main
 
     store = _stored_history(tmp_path, recent=4)
     capsys.readouterr()

@@ -17,15 +17,15 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from vbisi.bridge import modal_basis
-from vbisi.cli import main
-from vbisi.config import parse_identification
+from vbisi.app.workflows import run_identification
+from vbisi.cli.commands import main
 from vbisi.errors import InputError
-from vbisi.objective import Measurement, Objective
-from vbisi.params import Beam, HalfCar, Known, pack, parameter_names
-from vbisi.signals import detrend_basis
-from vbisi.simulate import SpeedProfile, constant_speed_path, profile_path
-from vbisi.workflows import run_identification
+from vbisi.inverse.objective import Measurement, Objective
+from vbisi.inverse.signals import detrend_basis
+from vbisi.io.config import parse_identification
+from vbisi.model.bridge import modal_basis
+from vbisi.model.params import Beam, HalfCar, Known, pack, parameter_names
+from vbisi.model.simulation import SpeedProfile, constant_speed_path, profile_path
 
 DATA = FsPath(__file__).parent / "data" / "vbi2d_runs"
 RUNS = {"const": "e01truck_const12_isoA_damp3.csv.gz", "braking": "e01truck_braking_isoA_damp3.csv.gz"}
@@ -92,7 +92,7 @@ def test_objective_at_truth_is_as_small_braking_as_at_constant_speed(runs, backe
 
 def test_drift_of_integration_constants_is_removed_at_variable_speed(runs):
     """A drift ``c + v0 t_i(x)`` of either axle's road is removed; polynomials in x keep it."""
-    from vbisi.signals import ResidualFilter
+    from vbisi.inverse.signals import ResidualFilter
 
     m = measurement(runs["braking"])
     obj = Objective(m, _known(40), gravity=G, backend="numpy", highpass_hz=2.0, lowpass_per_m=3.0)
@@ -351,10 +351,10 @@ def test_raw_synthesis_follows_the_speed_profile():
     """
     import tomllib
 
-    from vbisi import field
-    from vbisi.cli import _preset_text
-    from vbisi.config import parse_scenario
-    from vbisi.workflows import simulate_scenario
+    from vbisi import field, synth
+    from vbisi.app.workflows import simulate_scenario
+    from vbisi.cli.commands import _preset_text
+    from vbisi.io.config import parse_scenario
 
     text = (
         _preset_text("paper")
@@ -366,7 +366,7 @@ def test_raw_synthesis_follows_the_speed_profile():
     res = crossing.result
     v_end = np.sqrt(8.1**2 - 2 * 0.6 * (33.0 + 4.85))
     assert res.speed[-1] == pytest.approx(v_end, abs=0.01)
-    raw = field.synthesize_raw(crossing, np.random.default_rng(2))
+    raw = synth.synthesize_raw(crossing, np.random.default_rng(2))
     # the GPS speed column: the profile's speed plus its 0.1 m/s noise
     g = raw.gps
     tl = raw.truth.timeline
@@ -375,7 +375,7 @@ def test_raw_synthesis_follows_the_speed_profile():
     assert np.abs(np.mean(g.speed[on] - v_true[on])) < 0.05
     assert np.std(g.speed[on] - v_true[on]) < 0.15
     run = field.preprocess(raw).runs[0]
-    tr = field.truth_on_clock(crossing, raw.truth, run.t + run.t_start)
+    tr = synth.truth_on_clock(crossing, raw.truth, run.t + run.t_start)
     bridge = (tr["x"][:, 0] >= 0) & (tr["x"][:, 1] <= 30.0)
     assert np.abs(run.x - tr["x"])[bridge].max() < 0.3
     v_run = np.interp(run.t + run.t_start - raw.truth.t_move, res.t, res.speed)
@@ -385,7 +385,7 @@ def test_raw_synthesis_follows_the_speed_profile():
 
 def test_slow_reference_equals_the_objective_when_braking(runs):
     """The independent per-step reference (its own trend columns) agrees at variable speed."""
-    from vbisi._reference import ReferenceObjective
+    from vbisi.inverse.reference import ReferenceObjective
 
     ne = 7
     theta = pack(TRUCK, _beam(ne)) * 1.05

@@ -1,4 +1,4 @@
-"""Vehicle models (vbisi.vehicle) against the paper's matrices, closed-form frequencies and the
+"""Vehicle models (vbisi.model.vehicle) against the paper's matrices, closed-form frequencies and the
 momentum balance of the free vehicle.
 """
 
@@ -9,9 +9,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from vbisi.newmark import newmark_reference
-from vbisi.params import GRAVITY, PAPER_VEHICLE, TRUCK_VEHICLE, HalfCar, QuarterCar, SprungMass
-from vbisi.vehicle import direct_input, half_car, quarter_car, sprung_mass, vehicle_matrices
+from vbisi.model.integration import newmark_reference
+from vbisi.model.params import GRAVITY, PAPER_VEHICLE, TRUCK_VEHICLE, HalfCar, QuarterCar, SprungMass
+from vbisi.model.vehicle import direct_input, half_car, quarter_car, sprung_mass, vehicle_matrices
 
 # A vehicle with every parameter distinct, so that a swapped index shows.
 ODD = HalfCar(

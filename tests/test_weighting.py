@@ -2,7 +2,7 @@
 
 Truths: a simulated AR(2) process with known coefficients (closed form), the linearity of the
 whitening stage (compiled path against the NumPy path), and a crossing of the independent
-generator (:mod:`vbisi.independent`) or VBI-2D's peer runs (tests/data/vbi2d_runs) for the
+generator (:mod:`vbisi.synth.independent`) or VBI-2D's peer runs (tests/data/vbi2d_runs) for the
 estimator's scatter over noise seeds.
 """
 
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from vbisi.noise import noise_model, propagated_noise, whitening_filter
-from vbisi.objective import Objective
-from vbisi.signals import ar_whiten
+from vbisi.inverse.noise import noise_model, propagated_noise, whitening_filter
+from vbisi.inverse.objective import Objective
+from vbisi.inverse.signals import ar_whiten
 
 
 def _ar2(rng, a, k, m):
@@ -126,9 +126,9 @@ def test_compiled_and_numpy_paths_agree_with_whitening(paper_case, whitened):
 
 
 def test_identify_records_the_weighting(paper_case):
-    from vbisi.bridge import natural_frequencies
-    from vbisi.identify import identify
-    from vbisi.params import unpack
+    from vbisi.inverse.identify import identify
+    from vbisi.model.bridge import natural_frequencies
+    from vbisi.model.params import unpack
 
     obj = Objective(paper_case.measurement, paper_case.known)
     res = identify(
@@ -150,9 +150,9 @@ def test_prewhitening_lowers_the_linearised_f1_scatter_on_a_peer_crossing():
     realisations, so it holds whatever the weighting) is lower with the residual prewhitened
     than unweighted, and the prewhitened fit's own Laplace sd agrees with that scatter."""
     from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
-    from vbisi.diagnose import log_jacobian
-    from vbisi.identify import _derived_log_gradients
-    from vbisi.params import pack
+    from vbisi.inverse.identifiability import log_jacobian
+    from vbisi.inverse.identify import _derived_log_gradients
+    from vbisi.model.params import pack
 
     m, known = measurement(load_run("const")), _known(7)
     theta = pack(TRUCK, _beam(7))
@@ -198,7 +198,7 @@ def test_residual_filter_whitens_white_noise_plus_an_ar1_misfit():
     a strongly low-wavenumber misfit the noise model would not know of). Closed form: its
     spectrum is 1 + 1 / |1 - phi e^{-iw}|^2; the residual-fitted AR(16) filter's inverse
     response matches it (up to scale) and the whitened residual is flat."""
-    from vbisi.noise import residual_whitening_filter
+    from vbisi.inverse.noise import residual_whitening_filter
 
     rng = np.random.default_rng(4)
     m, phi = 8000, 0.95
@@ -228,10 +228,10 @@ def test_residual_weighting_lowers_the_f1_error_under_noise_and_an_engine_line()
     estimator (the unweighted MAP step, the AR filter fitted to the residual at that step, the
     MAP fit redone on the whitened residual) has a smaller f1 error than the unweighted one."""
     from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
-    from vbisi.diagnose import log_jacobian
-    from vbisi.identify import _derived_log_gradients
-    from vbisi.noise import residual_whitening_filter
-    from vbisi.params import pack
+    from vbisi.inverse.identifiability import log_jacobian
+    from vbisi.inverse.identify import _derived_log_gradients
+    from vbisi.inverse.noise import residual_whitening_filter
+    from vbisi.model.params import pack
 
     m, known = measurement(load_run("const")), _known(7)
     theta = pack(TRUCK, _beam(7))
@@ -265,10 +265,10 @@ def test_identify_residual_weighting_keeps_exact_data_and_records_itself():
     """VBI-2D's exact constant-speed signals (peer data): the residual-weighted refit from a
     start 5 % off keeps f1 at the truth and records the weighting; a bad value is bad input."""
     from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
-    from vbisi.bridge import natural_frequencies
     from vbisi.errors import InputError
-    from vbisi.identify import identify
-    from vbisi.params import pack
+    from vbisi.inverse.identify import identify
+    from vbisi.model.bridge import natural_frequencies
+    from vbisi.model.params import pack
 
     theta = pack(TRUCK, _beam(7))
     obj = Objective(measurement(load_run("const")), _known(7))

@@ -16,10 +16,10 @@ The public API (SI units throughout; time on axis 0 of every array):
 - bridge: :func:`beam_matrices`, :func:`modal_basis`, :func:`natural_frequencies`
 - road: :class:`RoadProfile`, :func:`iso8608_profile`, :func:`smooth_road`
 - simulation core: :func:`constant_speed_path`, :class:`Path`, :class:`SimulationResult`
-  (``vbisi.simulate.simulate`` is the core simulator on matrices; ``vbisi.simulate(...)``
+  (``vbisi.model.simulation.simulate`` is the core simulator on matrices; ``vbisi.simulate(...)``
   calls :func:`vbisi.api.simulate`)
 - identification core: :class:`Measurement`, :class:`Objective`,
-  :class:`IdentificationResult` (``vbisi.identify.identify`` is the core optimizer on an
+  :class:`IdentificationResult` (``vbisi.inverse.identify.identify`` is the core optimizer on an
   objective; ``vbisi.identify(...)`` calls :func:`vbisi.api.identify`)
 
 Names are imported on first use, so ``import vbisi`` (and the ``vbisi`` command's parser)
@@ -36,6 +36,8 @@ __version__ = "0.1.0"
 #: public name -> the module that defines it
 _EXPORTS: dict[str, str] = {
     # workflows (the CLI's defaults)
+    "simulate": "vbisi.api",
+    "identify": "vbisi.api",
     "load_scenario": "vbisi.api",
     "load_identification": "vbisi.api",
     "read_measurement": "vbisi.api",
@@ -44,42 +46,42 @@ _EXPORTS: dict[str, str] = {
     "ConvergenceError": "vbisi.errors",
     "InputError": "vbisi.errors",
     # parameters
-    "GRAVITY": "vbisi.params",
-    "PAPER_BEAM": "vbisi.params",
-    "PAPER_VEHICLE": "vbisi.params",
-    "TRUCK_VEHICLE": "vbisi.params",
-    "Beam": "vbisi.params",
-    "HalfCar": "vbisi.params",
-    "Known": "vbisi.params",
-    "QuarterCar": "vbisi.params",
-    "SprungMass": "vbisi.params",
-    "pack": "vbisi.params",
-    "parameter_names": "vbisi.params",
-    "unpack": "vbisi.params",
+    "GRAVITY": "vbisi.model.params",
+    "PAPER_BEAM": "vbisi.model.params",
+    "PAPER_VEHICLE": "vbisi.model.params",
+    "TRUCK_VEHICLE": "vbisi.model.params",
+    "Beam": "vbisi.model.params",
+    "HalfCar": "vbisi.model.params",
+    "Known": "vbisi.model.params",
+    "QuarterCar": "vbisi.model.params",
+    "SprungMass": "vbisi.model.params",
+    "pack": "vbisi.model.params",
+    "parameter_names": "vbisi.model.params",
+    "unpack": "vbisi.model.params",
     # vehicle
-    "VehicleMatrices": "vbisi.vehicle",
-    "half_car": "vbisi.vehicle",
-    "vehicle_matrices": "vbisi.vehicle",
+    "VehicleMatrices": "vbisi.model.vehicle",
+    "half_car": "vbisi.model.vehicle",
+    "vehicle_matrices": "vbisi.model.vehicle",
     # bridge
-    "beam_matrices": "vbisi.bridge",
-    "modal_basis": "vbisi.bridge",
-    "natural_frequencies": "vbisi.bridge",
+    "beam_matrices": "vbisi.model.bridge",
+    "modal_basis": "vbisi.model.bridge",
+    "natural_frequencies": "vbisi.model.bridge",
     # road
-    "RoadProfile": "vbisi.road",
-    "iso8608_profile": "vbisi.road",
-    "smooth_road": "vbisi.road",
+    "RoadProfile": "vbisi.model.road",
+    "iso8608_profile": "vbisi.model.road",
+    "smooth_road": "vbisi.model.road",
     # simulation core
-    "Path": "vbisi.simulate",
-    "SimulationResult": "vbisi.simulate",
-    "constant_speed_path": "vbisi.simulate",
+    "Path": "vbisi.model.simulation",
+    "SimulationResult": "vbisi.model.simulation",
+    "constant_speed_path": "vbisi.model.simulation",
     # identification core
-    "Measurement": "vbisi.objective",
-    "Objective": "vbisi.objective",
-    "IdentificationResult": "vbisi.identify",
+    "Measurement": "vbisi.inverse.objective",
+    "Objective": "vbisi.inverse.objective",
+    "IdentificationResult": "vbisi.inverse.identify",
 }
 
 # ``simulate`` and ``identify`` are also submodules: the submodules are callable (they forward
-# to vbisi.api), so ``vbisi.simulate(scenario)`` and ``vbisi.simulate.simulate(...)`` both work
+# to vbisi.api), so ``vbisi.simulate(scenario)`` and ``vbisi.model.simulation.simulate(...)`` both work
 # whichever was touched first.
 _CALLABLE_SUBMODULES = ("simulate", "identify")
 
@@ -87,8 +89,6 @@ __all__ = sorted([*_EXPORTS, *_CALLABLE_SUBMODULES, "__version__"])
 
 
 def __getattr__(name: str) -> Any:
-    if name in _CALLABLE_SUBMODULES:
-        return importlib.import_module(f"vbisi.{name}")
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'vbisi' has no attribute {name!r}")

@@ -1,7 +1,7 @@
 """The Python API with the ``vbisi`` command's defaults: simulate, identify, report.
 
 Each function does what the command of the same name does, with the same defaults (they share
-:mod:`vbisi.workflows` and :data:`vbisi.config.METHOD_DEFAULTS`), and writes files only when
+:mod:`vbisi.app.workflows` and :data:`vbisi.io.config.METHOD_DEFAULTS`), and writes files only when
 asked (``out=``)::
 
     import vbisi
@@ -51,7 +51,7 @@ SPAN_TOL_REL = 0.005
 
 
 def load_scenario(scenario: Any, *, preset: str | None = None):
-    """A :class:`vbisi.config.Scenario` from a Scenario, a dict (a parsed TOML) or a TOML path.
+    """A :class:`vbisi.io.config.Scenario` from a Scenario, a dict (a parsed TOML) or a TOML path.
 
     Parameters
     ----------
@@ -65,15 +65,15 @@ def load_scenario(scenario: Any, *, preset: str | None = None):
     InputError
         A missing or malformed file or table, naming the file and the field.
     """
-    from vbisi.config import Scenario, parse_scenario
-    from vbisi.config import load_scenario as _load
+    from vbisi.io.config import Scenario, parse_scenario
+    from vbisi.io.config import load_scenario as _load
 
     if preset is not None:
         if scenario is not None:
             raise InputError("give a scenario or a preset, not both", field="preset")
         import tomllib
 
-        from vbisi.cli import PRESETS, _preset_text
+        from vbisi.cli.commands import PRESETS, _preset_text
 
         if preset not in PRESETS:
             raise InputError(f"unknown preset {preset!r} (presets: {', '.join(PRESETS)})", field="preset")
@@ -90,9 +90,9 @@ def load_scenario(scenario: Any, *, preset: str | None = None):
 
 
 def load_identification(config: Any):
-    """A :class:`vbisi.config.IdentificationConfig` from a config, a dict or a TOML path."""
-    from vbisi.config import IdentificationConfig, parse_identification
-    from vbisi.config import load_identification as _load
+    """A :class:`vbisi.io.config.IdentificationConfig` from a config, a dict or a TOML path."""
+    from vbisi.io.config import IdentificationConfig, parse_identification
+    from vbisi.io.config import load_identification as _load
 
     if isinstance(config, IdentificationConfig):
         return config
@@ -107,10 +107,10 @@ def load_identification(config: Any):
 
 
 def read_measurement(run: Any):
-    """A :class:`vbisi.objective.Measurement` from a Measurement, a Crossing or a run.csv path."""
-    from vbisi.objective import Measurement
-    from vbisi.workflows import Crossing
-    from vbisi.workflows import read_measurement as _read
+    """A :class:`vbisi.inverse.objective.Measurement` from a Measurement, a Crossing or a run.csv path."""
+    from vbisi.app.workflows import Crossing
+    from vbisi.app.workflows import read_measurement as _read
+    from vbisi.inverse.objective import Measurement
 
     if isinstance(run, Measurement):
         return run
@@ -138,7 +138,7 @@ def draw_prior(truth, seed: int = 0, spread: float = PRIOR_SPREAD):
     Parameters
     ----------
     truth : ndarray, shape (12 + Ne,)
-        The true theta (:func:`vbisi.params.pack`).
+        The true theta (:func:`vbisi.model.params.pack`).
     seed : int
         Seed of the draw.
     spread : float
@@ -166,8 +166,8 @@ def identification_text(scenario, *, prior_seed: int = 0, prior_at_truth: bool =
     prior_at_truth : bool
         The prior at the truth instead (the paper's Table 4 setting; optimistic).
     """
-    from vbisi.config import identification_template
-    from vbisi.params import pack
+    from vbisi.io.config import identification_template
+    from vbisi.model.params import pack
 
     truth = pack(scenario.vehicle, scenario.beam)
     if prior_at_truth:
@@ -282,12 +282,12 @@ def simulate(
 
     Returns
     -------
-    vbisi.workflows.Crossing
-        ``scenario``, ``result`` (:class:`vbisi.simulate.SimulationResult`), ``acc`` (the
+    vbisi.app.workflows.Crossing
+        ``scenario``, ``result`` (:class:`vbisi.model.simulation.SimulationResult`), ``acc`` (the
         measured accelerations, shape (n_steps, 4), m/s^2, noise included), ``road``;
         ``measurement()`` gives what :func:`identify` takes, ``columns()`` the run.csv columns.
     """
-    from vbisi.workflows import simulate_scenario
+    from vbisi.app.workflows import simulate_scenario
 
     sc = load_scenario(scenario, preset=preset)
     crossing = simulate_scenario(sc, callback=callback)
@@ -298,8 +298,8 @@ def simulate(
 
 def write_simulation(out: Path, crossing, *, prior_seed: int = 0, prior_at_truth: bool = False) -> list[Path]:
     """Write run.csv, truth.json and identification.toml into ``out`` (created if needed)."""
-    from vbisi.io import atomic_write_text, prepare_out_dir
-    from vbisi.workflows import write_crossing
+    from vbisi.app.workflows import write_crossing
+    from vbisi.io.files import atomic_write_text, prepare_out_dir
 
     out = prepare_out_dir(out)
     files = write_crossing(out, crossing)
@@ -326,7 +326,7 @@ def identify(
     config : IdentificationConfig, dict or TOML path
         The identification file (``[known]``, ``[prior]``, optional ``[method]``, ``[kalman]``);
         every ``[method]`` key left out takes the command line's default
-        (:data:`vbisi.config.METHOD_DEFAULTS`).
+        (:data:`vbisi.io.config.METHOD_DEFAULTS`).
     out : str or Path, optional
         A folder to write ``result.json``, ``road.csv`` and ``bridge.csv`` into.
     callback : callable(evaluations, best_J), optional
@@ -342,9 +342,9 @@ def identify(
         ``message``, and vbisi's ``names``, ``params`` (name -> value, plus ``ms`` and
         ``d2``), ``vehicle``, ``beam``, ``road``, ``bridge``, ``frequencies_hz``,
         ``uncertainty`` (intervals, or None), ``wall_s``, ``optimizer``, ``input``, ``start``,
-        ``extra``, and ``identification`` (the :class:`vbisi.identify.IdentificationResult`).
+        ``extra``, and ``identification`` (the :class:`vbisi.inverse.identify.IdentificationResult`).
     """
-    from vbisi.workflows import make_objective, run_identification, write_identification
+    from vbisi.app.workflows import make_objective, run_identification, write_identification
 
     cfg = load_identification(config)
     measurement = read_measurement(run)
@@ -354,14 +354,14 @@ def identify(
     make_objective(measurement, cfg)  # validates the run against the knowns before any work
     result = run_identification(measurement, cfg, callback=callback)
     if out is not None:
-        from vbisi.io import prepare_out_dir
+        from vbisi.io.files import prepare_out_dir
 
         write_identification(prepare_out_dir(Path(out)), result, cfg, None if run_path is None else str(run))
     return as_optimize_result(result)
 
 
 def as_optimize_result(result):
-    """An :class:`vbisi.identify.IdentificationResult` as a ``scipy.optimize.OptimizeResult``."""
+    """An :class:`vbisi.inverse.identify.IdentificationResult` as a ``scipy.optimize.OptimizeResult``."""
     from dataclasses import fields
 
     from scipy.optimize import OptimizeResult
@@ -382,14 +382,14 @@ def write_report(result_dir: str | Path, out: str | Path | None = None, **kw: An
     out : str or Path, optional
         The HTML file; default ``result_dir/report.html``.
     **kw
-        ``run_csv``, ``truth_json``, ``profiler`` (see :func:`vbisi.report.build_report`).
+        ``run_csv``, ``truth_json``, ``profiler`` (see :func:`vbisi.present.report.build_report`).
 
     Returns
     -------
     Path
         The file written.
     """
-    from vbisi.report import write_report as _write
+    from vbisi.present.report import write_report as _write
 
     result_dir = Path(result_dir)
     return _write(result_dir, Path(out) if out is not None else result_dir / "report.html", **kw)

@@ -3,13 +3,13 @@
 A field session is what a data logger gives: one tri-axial accelerometer per role (vehicle body
 above each axle, each axle), each in its own tilted axes, at its own rate and start time, and a
 GPS track, all on one shared clock (GPS time). This package turns such a session into runs that
-:class:`vbisi.objective.Measurement` accepts (uniform time, axle positions, four vertical
+:class:`vbisi.inverse.objective.Measurement` accepts (uniform time, axle positions, four vertical
 accelerations), and goes the other way for testing: :func:`synthesize_raw` turns a simulated
 crossing into raw logs with tilts, gravity, an engine line, noise, clocks and GPS error.
 
 Pure core: NumPy arrays and frozen dataclasses in SI units (s, m, m/s^2; latitude and longitude
 in degrees WGS84); no file access, printing or plotting. Files are read and written by
-:mod:`vbisi.field_io`.
+:mod:`vbisi.io.sessions`.
 
 Processing chain (:func:`preprocess`)
 -------------------------------------
@@ -74,13 +74,13 @@ Modules
 - :mod:`vbisi.field.logs`: the session's data containers (sensor, GPS and bridge logs, bridge
   site, vehicle specification, preprocessing options, synthesis truth, raw session).
 - :mod:`vbisi.field.clock`: common clock and resampling.
-- :mod:`vbisi.field.lines`: engine lines measured at standstill.
+- :mod:`vbisi.field.engine_lines`: engine lines measured at standstill.
 - :mod:`vbisi.field.stationary`: stationary segment detection and tilt.
 - :mod:`vbisi.field.track`: GPS track fit, axle delays, axle positions.
 - :mod:`vbisi.field.crossings`: crossing detection and the preprocessing pipeline.
 - :mod:`vbisi.field.modal`: the bridge's modal analysis from accelerations measured on it (SSI,
   free-decay fit, records combined, coupled bridge-vehicle frequencies; docs/modal.md).
-- :mod:`vbisi.field.synth`: a simulated crossing -> raw logs, and its truth on a run's clock.
+- :mod:`vbisi.synth.raw`: a simulated crossing -> raw logs, and its truth on a run's clock.
 """
 
 from __future__ import annotations
@@ -93,6 +93,7 @@ from vbisi.field.crossings import (
     detect_crossings,
     preprocess,
 )
+from vbisi.field.engine_lines import Lines, fit_lines
 from vbisi.field.geodesy import (
     WGS84_A,
     WGS84_E2,
@@ -102,7 +103,6 @@ from vbisi.field.geodesy import (
     geodetic_to_ecef,
     geodetic_to_enu,
 )
-from vbisi.field.lines import Lines, fit_lines
 from vbisi.field.logs import (
     CHANNELS,
     GPS_GAP_FACTOR,
@@ -141,11 +141,6 @@ from vbisi.field.modal import (
     vehicle_frequency_shift,
 )
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
-from vbisi.field.synth import _random_rotation_with_tilt as _random_rotation_with_tilt  # used by tests
-from vbisi.field.synth import (
-    synthesize_raw,
-    truth_on_clock,
-)
 from vbisi.field.track import (
     AxleDelays,
     Latency,
@@ -213,9 +208,7 @@ __all__ = [
     "significant_modes",
     "ssi_cov",
     "ssi_hankel",
-    "synthesize_raw",
     "tilt_angles",
     "tilt_rotation",
-    "truth_on_clock",
     "vehicle_frequency_shift",
 ]

@@ -13,7 +13,7 @@ import scipy.sparse.linalg
 
 from vbisi.errors import InputError
 from vbisi.field.clock import _runs, common_clock, resample
-from vbisi.field.lines import fit_lines
+from vbisi.field.engine_lines import fit_lines
 from vbisi.field.logs import CHANNELS, ROLES, PreprocessOptions, RawSession
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.track import (
@@ -421,7 +421,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
 
     windows = crossing_windows(s, v)
     if not windows:
-        from vbisi.field.incomplete import explain_no_crossing
+        from vbisi.field.no_crossing import explain_no_crossing
 
         raise explain_no_crossing(
             _never_reaches(track, br.length, session.gps.source or None), t, s, v,

@@ -15,7 +15,7 @@ import numpy as np
 
 from vbisi.errors import InputError
 from vbisi.field.geodesy import geodetic_to_enu
-from vbisi.params import GRAVITY
+from vbisi.model.params import GRAVITY
 
 #: Sensor roles of a session, in the order of the run channels.
 ROLES = ("body_front", "body_rear", "axle_front", "axle_rear")
@@ -395,7 +395,7 @@ class PreprocessOptions:
     engine_lines : bool
         Measure the narrow lines present while standing still (the idling engine's) and
         subtract them, extrapolated as coherent sinusoids, from the whole record
-        (:func:`vbisi.field.lines.fit_lines`). Unlike a notch this keeps the vehicle's own
+        (:func:`vbisi.field.engine_lines.fit_lines`). Unlike a notch this keeps the vehicle's own
         response at the line's frequency (an engine line at the axle-hop frequency); it assumes
         the line keeps its frequency and phase while driving.
     gps_latency : float or None

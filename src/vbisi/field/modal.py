@@ -26,7 +26,7 @@ import scipy.signal
 import scipy.sparse
 import scipy.sparse.linalg
 
-from vbisi._blas import single_threaded
+from vbisi.base.blas import single_threaded
 from vbisi.errors import InputError
 from vbisi.field.logs import check_clock
 
@@ -332,12 +332,12 @@ def bridge_midspan_acceleration(result, tail_s: float = 5.0) -> tuple[np.ndarray
 
     Notes
     -----
-    Re-runs the modal Newmark recursion (:func:`vbisi.simulate.bridge_modal_response`) on the
+    Re-runs the modal Newmark recursion (:func:`vbisi.model.simulation.bridge_modal_response`) on the
     simulation's contact forces, continued with zero force and the axles moved on past the
     bridge: the same recursion as the simulation, so its displacements equal
     ``result.q`` and its accelerations are Newmark-consistent.
     """
-    from vbisi.simulate import bridge_modal_response
+    from vbisi.model.simulation import bridge_modal_response
 
     t = np.asarray(result.t, dtype=float)
     dt = float(t[1] - t[0])
@@ -1145,8 +1145,8 @@ def coupled_frequencies(beam, vehicle, x_front: float, *, n: int = 6) -> tuple[n
 
     Parameters
     ----------
-    beam : vbisi.params.Beam
-    vehicle : vbisi.params.HalfCar, SprungMass or QuarterCar
+    beam : vbisi.model.params.Beam
+    vehicle : vbisi.model.params.HalfCar, SprungMass or QuarterCar
     x_front : float
         Front axle position from the entrance, m (axles off the span are not coupled).
     n : int
@@ -1165,16 +1165,16 @@ def coupled_frequencies(beam, vehicle, x_front: float, *, n: int = 6) -> tuple[n
     Notes
     -----
     Mass ``diag(M_b, M_v)``; stiffness ``[[K_b + N^T diag(k_t) N, -N^T K_u^T], [-K_u N, K_v]]``
-    with ``N`` the beam's shape rows at the axles (:func:`vbisi.bridge.shape_matrix`), ``K_u``
-    the vehicle's road-input stiffness (:func:`vbisi.vehicle.vehicle_matrices`) and
+    with ``N`` the beam's shape rows at the axles (:func:`vbisi.model.bridge.shape_matrix`), ``K_u``
+    the vehicle's road-input stiffness (:func:`vbisi.model.vehicle.vehicle_matrices`) and
     ``k_t`` its column sums (the tyre stiffnesses): the quadratic form of the tyre springs
     ``(1/2) k_t (z_axle - y(x_axle))^2``. The vehicle's mass lowers the first bridge frequency
     (what the forced segment shows); its springs decouple it above the vehicle's own modes.
     """
     import scipy.linalg
 
-    from vbisi.bridge import beam_matrices, shape_matrix
-    from vbisi.vehicle import vehicle_matrices
+    from vbisi.model.bridge import beam_matrices, shape_matrix
+    from vbisi.model.vehicle import vehicle_matrices
 
     bm = beam_matrices(beam)
     vm = vehicle_matrices(vehicle)
@@ -1219,8 +1219,8 @@ def vehicle_frequency_shift(beam, vehicle, *, n_positions: int = 41) -> dict[str
 
     Parameters
     ----------
-    beam : vbisi.params.Beam
-    vehicle : vbisi.params.HalfCar, SprungMass or QuarterCar
+    beam : vbisi.model.params.Beam
+    vehicle : vbisi.model.params.HalfCar, SprungMass or QuarterCar
     n_positions : int
         Front-axle positions averaged over the crossing (entry to rear-axle exit).
 
@@ -1233,7 +1233,7 @@ def vehicle_frequency_shift(beam, vehicle, *, n_positions: int = 41) -> dict[str
         ``ratio_midspan`` and ``ratio_crossing_mean`` (coupled / alone), and ``position_m`` (the
         mid-span front-axle position).
     """
-    from vbisi.vehicle import vehicle_matrices
+    from vbisi.model.vehicle import vehicle_matrices
 
     offsets = np.asarray(vehicle_matrices(vehicle).axle_offsets, dtype=float)
     x_mid = 0.5 * beam.length + float(offsets.mean())

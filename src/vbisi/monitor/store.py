@@ -859,7 +859,7 @@ def _hashes(doc: dict[str, Any], folder: Path, run_path: Path | None, joint: dic
 def _sidecar(folder: Path, run_path: Path | None) -> dict[str, Any]:
     for cand in [folder / SIDECAR] + ([run_path.parent / SIDECAR] if run_path is not None else []):
         if cand.is_file():
-            from vbisi.io import read_json
+            from vbisi.io.files import read_json
 
             data = read_json(cand)
             unknown = sorted(set(data) - set(SIDECAR_KEYS))
@@ -879,7 +879,7 @@ def _run_temperature(run_path: Path | None) -> float | None:
         return None
     import numpy as np
 
-    from vbisi.io import celsius, read_csv_columns
+    from vbisi.io.files import celsius, read_csv_columns
 
     col = read_csv_columns(run_path, ("temperature",))["temperature"]
     return celsius(float(np.mean(col)), source=str(run_path))
@@ -1022,7 +1022,7 @@ def records_from_document(
         if t is not None:
             if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
                 raise InputError(f"must be a number, got {t!r}", source=meta_src, field="temperature")
-            from vbisi.io import celsius
+            from vbisi.io.files import celsius
 
             temperature = celsius(float(t), source=meta_src, field="temperature")
         else:
@@ -1081,7 +1081,7 @@ def records_from_path(path: str | Path, **options: Any) -> list[CrossingRecord]:
     ``options`` are those of :func:`records_from_document` (bridge, vehicle, session, time,
     temperature); in a batch folder the session defaults to the batch folder's name.
     """
-    from vbisi.io import read_json
+    from vbisi.io.files import read_json
 
     path = Path(path)
     out = []

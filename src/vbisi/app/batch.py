@@ -1,0 +1,865 @@
+"""Batches of crossings identified in parallel on a Dask cluster (an edge module).
+
+:func:`run_batch` identifies every run of a list as one Dask task and writes each run's
+``result.json``, ``road.csv`` and ``bridge.csv`` into ``DIR/<run stem>/`` as soon as that run is
+done, then ``DIR/summary.csv`` and ``DIR/summary.json`` over all runs; with ``joint=True`` also
+``DIR/joint/`` (:mod:`vbisi.inverse.joint`: one identification of the shared bridge from all runs).
+
+Who does what
+-------------
+- The **client** (the process calling :func:`run_batch`) submits the runs and writes every
+  output file: results are written by the client, atomically (:mod:`vbisi.io.files`),
+  ``result.json`` last. With a remote scheduler (``scheduler="tcp://host:8786"``) or a joint
+  run, the client also reads each run CSV and sends the arrays, so workers need no access to
+  the input or output folders (no shared file system; they need vbisi installed).
+- A **worker** reads its run (on the local cluster, where it shares the file system), builds
+  the run's objective and identifies it: one task per run, one thread per worker; the
+  optimizer's own ``workers`` setting is forced to 1 inside a task, since the parallelism is
+  across runs.
+
+Resuming
+--------
+``DIR/<stem>/result.json`` marks a finished run and records, under ``"hashes"``, the SHA-256 of
+the run file's bytes (``"run"``) and of the resolved identification configuration
+(``"config"``, :func:`config_hash`). A rerun reuses a result (status as recorded, marked
+``resumed``) only when both hashes match the inputs given now; a result whose run file or
+configuration has changed since (or that has no hashes) is *stale*: its marker is removed and
+the run identified again, and the summary counts it (``stale``). So a batch stopped by a crash,
+a killed worker or Ctrl-C is finished by running the same command again, each result present
+once. A failed run leaves no ``result.json`` and is retried by a rerun. ``DIR/joint/`` is reused
+only when it was computed from the same runs (same stems and run hashes) and configuration.
+
+Exit status (:attr:`BatchSummary.exit_status`): 0 when every run (and the joint run) has a
+result (ok or not converged), 3 when some failed and at least one has a result, 2 when none
+has a result (or for bad input before any work).
+
+Failures
+--------
+A run that cannot be read (missing file, bad CSV), whose data do not fit the identification
+file (:class:`~vbisi.errors.InputError`), or whose task fails on the worker is recorded as
+``failed`` with its reason, and the batch goes on (when no run file given exists at all, a
+mistyped path or a shell pattern that matched nothing, that is bad input before any work). A
+run whose optimizer stopped before its convergence test (``converged: false`` in its
+``result.json``, e.g. out of evaluations) is written and recorded as ``not_converged`` with
+the optimizer's message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import hashlib
+import io as _io
+import json
+import logging
+import math
+import os
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbisi.errors import ConvergenceError, InputError
+from vbisi.io.config import IdentificationConfig, load_identification
+from vbisi.io.files import _jsonable, atomic_write_text, prepare_out_dir, read_json, write_json
+from vbisi.model.params import parameter_names
+
+__all__ = [
+    "BatchSummary",
+    "RunRecord",
+    "config_hash",
+    "default_workers",
+    "file_hash",
+    "local_cluster",
+    "run_batch",
+]
+
+STATUSES = ("ok", "not_converged", "failed")
+JOINT_STEM = "joint"
+CONNECT_TIMEOUT_S = 30.0
+CHUNKS_PER_WORKER = 4
+"""Runs are sent to the workers in about this many tasks per worker."""
+"""Seconds to wait for a remote scheduler to answer and to have a worker."""
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run of a batch, as in a row of ``summary.csv``.
+
+    Attributes
+    ----------
+    stem : str
+        The run file's name without its suffix; its results are in ``DIR/<stem>/``.
+    path : str
+        The run file.
+    status : {"ok", "not_converged", "failed"}
+    reason : str
+        Why a run failed or did not converge ("" when ok).
+    objective : float
+        J at the identified parameters (NaN when failed).
+    evaluations : int
+        Objective evaluations used (0 when failed).
+    wall_s : float
+        Seconds the identification took on its worker (NaN when failed).
+    cpu_s : float
+        CPU seconds of the task's thread on its worker (NaN when failed or resumed); well below
+        ``wall_s`` when the worker did not get a whole core.
+    f1_hz : float
+        First natural frequency of the identified bridge, Hz (NaN when failed).
+    parameters : dict
+        Identified parameters by name (empty when failed).
+    resumed : bool
+        True when the result was found from an earlier batch and not recomputed.
+    """
+
+    stem: str
+    path: str
+    status: str
+    reason: str = ""
+    objective: float = math.nan
+    evaluations: int = 0
+    wall_s: float = math.nan
+    cpu_s: float = math.nan
+    f1_hz: float = math.nan
+    parameters: dict[str, float] = field(default_factory=dict)
+    resumed: bool = False
+
+    @classmethod
+    def from_document(cls, stem: str, path: str, doc: dict[str, Any], *, resumed: bool = False) -> RunRecord:
+        """The record of a ``result.json`` document (:func:`vbisi.app.workflows.result_document`)."""
+        converged = bool(doc.get("converged", False))
+        freqs = doc.get("bridge_frequencies_hz") or [math.nan]
+        return cls(
+            stem=stem,
+            path=path,
+            status="ok" if converged else "not_converged",
+            reason="" if converged else str(doc.get("message", "")),
+            objective=_float(doc.get("objective")),
+            evaluations=int(doc.get("evaluations") or 0),
+            wall_s=_float(doc.get("wall_s")),
+            f1_hz=_float(freqs[0]),
+            parameters={k: _float(v) for k, v in dict(doc.get("parameters") or {}).items()},
+            resumed=resumed,
+        )
+
+    @property
+    def has_estimate(self) -> bool:
+        """Whether the run produced parameters (ok or not converged)."""
+        return self.status != "failed"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record as plain values (for ``summary.json``)."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class BatchSummary:
+    """The outcome of :func:`run_batch`.
+
+    Attributes
+    ----------
+    out_dir : Path
+    runs : tuple of RunRecord
+        One per run, in the order given.
+    statistics : dict
+        :func:`vbisi.inverse.joint.run_statistics` over the runs with an estimate (ok or not
+        converged), with ``f1_hz``.
+    joint : RunRecord or None
+        The joint identification (stem ``"joint"``) when asked for.
+    wall_s : float
+        Seconds the batch took, cluster start included.
+    scheduler : str
+        Address of the scheduler used ("" when no task was needed).
+    n_workers : int
+        Workers the cluster had when the tasks were submitted (0 when none was needed).
+    stale : int
+        Results of an earlier batch found out of date (run file or configuration changed) and
+        recomputed.
+    """
+
+    out_dir: Path
+    runs: tuple[RunRecord, ...]
+    statistics: dict[str, dict[str, Any]]
+    joint: RunRecord | None
+    wall_s: float
+    scheduler: str = ""
+    n_workers: int = 0
+    stale: int = 0
+
+    def count(self, status: str) -> int:
+        """Number of runs with ``status``."""
+        return sum(r.status == status for r in self.runs)
+
+    @property
+    def exit_status(self) -> int:
+        """0 every run (and the joint run) has a result; 3 some failed; 2 none has a result."""
+        records = [*self.runs, *([self.joint] if self.joint is not None else [])]
+        failed = sum(r.status == "failed" for r in records)
+        if failed == 0:
+            return 0
+        return 2 if failed == len(records) else 3
+
+
+def file_hash(path: str | Path) -> str | None:
+    """SHA-256 (hex) of a file's bytes; None when it cannot be read."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def config_hash(config: IdentificationConfig) -> str:
+    """SHA-256 (hex) of the resolved identification configuration (canonical JSON)."""
+    text = json.dumps(_jsonable(config.to_dict()), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _joint_hashes(run_hashes: dict[str, str | None], cfg: str) -> dict[str, Any]:
+    runs = {s: h for s, h in run_hashes.items()}
+    combined = hashlib.sha256(json.dumps(runs, sort_keys=True).encode("utf-8")).hexdigest()
+    return {"run": combined, "runs": runs, "config": cfg}
+
+
+def _clean_temporaries(folder: Path) -> None:
+    """Remove the temporary files of an atomic write that a killed process left behind."""
+    if folder.is_dir():
+        for tmp in folder.glob(".*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+def default_workers() -> int:
+    """The cores this process may use (the default number of local workers)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tasks (run on the workers; module-level so that they pickle by reference)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Failed:
+    """What a task returns for an expected failure (bad input, no convergence)."""
+
+    reason: str
+
+
+def _reason(exc: BaseException) -> str:
+    return f"{exc.__class__.__name__}: {exc}"
+
+
+@dataclasses.dataclass(frozen=True)
+class _Written:
+    """A run that the worker identified and wrote itself: its result.json document."""
+
+    document: dict[str, Any]
+
+
+def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str, dict] | None = None):
+    """Identify one run; with ``write_to = (folder, source, hashes)`` also write its files there.
+
+    On a local cluster the workers share the file system, and writing there keeps the
+    client, which competes with the workers for the cores, nearly idle.
+    """
+    import warnings
+
+    import numba
+
+    from vbisi.app.workflows import (
+        read_measurement,
+        result_document,
+        run_identification,
+        write_identification,
+    )
+
+    # One core per worker: the batch's parallelism is across runs, so the compiled Jacobian's
+    # own threads would only oversubscribe the cores the other workers use.
+    numba.set_num_threads(1)
+    cpu0 = time.thread_time()
+    # a worker's stderr is the user's terminal: no RuntimeWarning there (as in vbisi.cli.commands.main)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            measurement = read_measurement(run) if isinstance(run, Path) else run
+            if isinstance(run, Path):
+                from vbisi.api import check_run_fits_known
+
+                check_run_fits_known(measurement, config, run)  # as `vbisi identify` does
+            result = run_identification(measurement, config)
+        except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
+            return _Failed(_reason(exc))
+    if write_to is None:
+        return result, time.thread_time() - cpu0
+    folder, source, hashes = write_to
+    try:
+        folder.mkdir(exist_ok=True)
+        write_identification(folder, result, config, source, hashes)  # result.json last
+    except (OSError, InputError) as exc:
+        return _Failed(_reason(exc))
+    return _Written(result_document(result, config, source, hashes)), time.thread_time() - cpu0
+
+
+def _identify_chunk(runs: list, config: IdentificationConfig, write_to: list | None = None) -> list:
+    """:func:`_identify_task` for each of a few runs (one Dask task)."""
+    targets = write_to if write_to is not None else [None] * len(runs)
+    return [_identify_task(run, config, w) for run, w in zip(runs, targets, strict=True)]
+
+
+def _identify_joint_task(measurements: list, config: IdentificationConfig):
+    import warnings
+
+    from vbisi.inverse.joint import JOINT_OPTIMIZERS
+
+    m = config.method
+    optimizer = m["optimizer"] if m["optimizer"] in JOINT_OPTIMIZERS else "least-squares"
+    cpu0 = time.thread_time()
+    with warnings.catch_warnings(), np.errstate(all="ignore"):  # see _identify_task
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _identify_joint(measurements, config, optimizer, m, cpu0)
+
+
+def _identify_joint(measurements, config, optimizer, m, cpu0):
+    from vbisi.app.workflows import run_joint_identification
+
+    try:
+        # each crossing with its own sidecar noise levels and its own free offset (as alone)
+        result = run_joint_identification(measurements, config, optimizer=optimizer)
+    except (InputError, ConvergenceError) as exc:
+        return _Failed(_reason(exc))
+    return result, time.thread_time() - cpu0
+
+
+# ---------------------------------------------------------------------------------------------
+# The batch
+# ---------------------------------------------------------------------------------------------
+
+
+def run_batch(
+    run_paths: Sequence[str | Path],
+    config: IdentificationConfig | str | Path,
+    out_dir: str | Path,
+    *,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    joint: bool = False,
+    callback: Callable[[RunRecord, int, int], None] | None = None,
+) -> BatchSummary:
+    """Identify many runs in parallel, one Dask task each, resuming an earlier batch.
+
+    Parameters
+    ----------
+    run_paths : sequence of path
+        Run CSVs (as ``vbisi identify`` reads them). Their stems (file names without suffix)
+        name the output folders and must differ.
+    config : IdentificationConfig or path
+        The identification settings (one file for every run: one vehicle, one bridge).
+    out_dir : path
+        Output folder, created if needed.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``"tcp://host:8786"``). By default an in-process
+        :class:`dask.distributed.LocalCluster` is started on 127.0.0.1 (no dashboard), with
+        ``n_workers`` single-threaded worker processes, and closed at the end.
+    n_workers : int, optional
+        Local worker processes (default: :func:`default_workers`); with ``scheduler``, the
+        number of workers to wait for (default 1) before submitting.
+    joint : bool
+        Also identify the shared vehicle and bridge from all runs together
+        (:func:`vbisi.inverse.joint.identify_joint`, one more task) into ``DIR/joint/``.
+    callback : callable, optional
+        ``callback(record, done, total)`` after each run (and the joint run) is finished,
+        failed or found from an earlier batch; ``total`` counts the joint run.
+
+    Returns
+    -------
+    BatchSummary
+
+    Raises
+    ------
+    InputError
+        No runs, two runs with the same stem, a bad identification file or ``n_workers``, an
+        unusable output folder, or a scheduler that cannot be reached or has no worker; all
+        before any identification. A bad run is not an error: it is recorded as failed.
+
+    Notes
+    -----
+    Outputs: ``DIR/<stem>/{road.csv, bridge.csv, result.json}`` per run (written by the client
+    as each task finishes, ``result.json`` last), ``DIR/summary.csv`` (one row per run: stem,
+    status, objective, evaluations, wall_s, f1_hz, every parameter, ms, d2, cpu_s, resumed,
+    reason),
+    ``DIR/summary.json`` (the rows, the statistics, the counts, the configuration) and, with
+    ``joint``, ``DIR/joint/{joint.json, road.csv, bridge.csv, result.json}``: the single-run
+    keys (for the first run's vehicle, road and bridge) plus ``joint.json`` with the runs used
+    and each run's objective. Summaries are written when every task is done: after an
+    interruption, rerun to get them.
+    """
+    t0 = time.perf_counter()
+    paths = [Path(p) for p in run_paths]
+    if not paths:
+        raise InputError("no run files given", field="RUN")
+    if not any(p.is_file() for p in paths):  # (one missing among others is that run's failure)
+        p = paths[0]  # a mistyped path, or a shell pattern that matched nothing: before any work
+        what = "is a folder, expected a run CSV" if p.is_dir() else "file not found"
+        if not p.exists() and any(c in str(p) for c in "*?["):
+            what += " (a shell pattern that matched no file?)"
+        more = f"; none of the {len(paths)} run files exists" if len(paths) > 1 else ""
+        raise InputError(what + more, source=str(p))
+    stems = _unique_stems(paths)
+    if not isinstance(config, IdentificationConfig):
+        config = load_identification(config)
+    if n_workers is not None and (isinstance(n_workers, bool) or n_workers < 1):
+        raise InputError(f"must be >= 1, got {n_workers!r}", field="--workers")
+    # The parallelism is across runs: a task's optimizer runs in its worker's single thread.
+    task_config = dataclasses.replace(config, method={**config.method, "workers": 1})
+    out = prepare_out_dir(out_dir)
+    total = len(paths) + int(joint)
+    done = 0
+
+    def report(record: RunRecord) -> None:
+        nonlocal done
+        done += 1
+        if callback is not None:
+            callback(record, done, total)
+
+    records: dict[str, RunRecord] = {}
+    cfg_hash = config_hash(config)
+    run_hashes = {stem: file_hash(path) for stem, path in zip(stems, paths, strict=True)}
+    hashes = {stem: {"run": h, "config": cfg_hash} for stem, h in run_hashes.items()}
+    stale = 0
+    for stem, path in zip(stems, paths, strict=True):
+        doc = _finished(out / stem)
+        if doc is None:
+            continue
+        if run_hashes[stem] is not None and doc.get("hashes") == hashes[stem]:
+            records[stem] = RunRecord.from_document(stem, str(path), doc, resumed=True)
+            report(records[stem])
+        else:  # computed from another run file or configuration: out of date, redo it
+            stale += 1
+            with contextlib.suppress(OSError):
+                (out / stem / "result.json").unlink()
+    for stem in stems:
+        if stem not in records:
+            _clean_temporaries(out / stem)
+    todo = [(s, p) for s, p in zip(stems, paths, strict=True) if s not in records]
+
+    # A local cluster's workers read their runs themselves (in parallel); otherwise the client
+    # reads them (a bad file then fails here, without a task) and sends the arrays.
+    measurements: dict[str, Any] = {}
+    if scheduler is None and not joint:
+        measurements = {s: p for s, p in todo}
+    for stem, path in todo if not joint else zip(stems, paths, strict=True):
+        if stem in measurements:
+            continue
+        try:
+            measurements[stem] = _read_run(path, config if joint else None)
+        except InputError as exc:
+            if stem not in records:
+                records[stem] = RunRecord(stem, str(path), "failed", reason=_reason(exc))
+                report(records[stem])
+    joint_stems = [s for s in stems if s in measurements]
+    joint_record: RunRecord | None = None
+    joint_hashes = _joint_hashes({s: run_hashes[s] for s in joint_stems}, cfg_hash)
+    if joint:
+        joint_record, joint_stale = _finished_joint(out / JOINT_STEM, joint_stems, joint_hashes)
+        stale += joint_stale
+        if joint_record is None:
+            _clean_temporaries(out / JOINT_STEM)
+        if joint_record is not None:
+            report(joint_record)
+        elif not joint_stems:
+            joint_record = RunRecord(
+                JOINT_STEM, "", "failed", reason="no run could be read for the joint run"
+            )
+            report(joint_record)
+    submit = [(s, p) for s, p in todo if s in measurements]
+    want_joint = joint and joint_record is None
+    address, workers_seen = "", 0
+    if submit or want_joint:
+        with _client(scheduler, n_workers) as client:
+            from dask.distributed import as_completed
+
+            address = str(client.scheduler.address)
+            workers_seen = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+            tag = uuid.uuid4().hex[:8]
+            futures = []
+            meta: dict[str, tuple[str, Path | None]] = {}
+            if want_joint:  # the longest task first, so that it is not left to the end
+                f = client.submit(
+                    _identify_joint_task,
+                    [measurements[s] for s in joint_stems],
+                    task_config,
+                    key=f"vbisi-joint-{tag}",
+                    priority=10,
+                    pure=False,
+                )
+                futures.append(f)
+                meta[f.key] = (JOINT_STEM, None)
+            # Runs go out in chunks of a few: a task's scheduling and transfer overhead is then
+            # paid a few times per worker instead of once per run (identifications take well
+            # under a second), while the chunks stay small enough to balance the load.
+            n_chunks = max(1, min(len(submit), CHUNKS_PER_WORKER * max(1, workers_seen)))
+            for c, chunk in enumerate(np.array_split(np.arange(len(submit)), n_chunks)):
+                if chunk.size == 0:
+                    continue
+                items = [submit[i] for i in chunk]
+                runs_in = [measurements[stem] for stem, _ in items]
+                # Workers that read their runs from disk share the file system: they write too.
+                shared = all(isinstance(r, Path) for r in runs_in)
+                f = client.submit(
+                    _identify_chunk,
+                    runs_in,
+                    task_config,
+                    [(out / stem, str(path), hashes[stem]) for stem, path in items] if shared else None,
+                    key=f"vbisi-identify-{c}-{tag}",
+                    pure=False,
+                )
+                futures.append(f)
+                meta[f.key] = items
+            paths_by_stem = dict(zip(stems, paths, strict=True))
+            for future in as_completed(futures):
+                items = meta[future.key]
+                joint_task = isinstance(items, tuple)
+                try:
+                    outcome = future.result()
+                except Exception as exc:  # any failure is recorded, not raised
+                    outcome = _Failed(_reason(exc)) if joint_task else [_Failed(_reason(exc))] * len(items)
+                pairs = [(items, outcome)] if joint_task else list(zip(items, outcome, strict=True))
+                for (stem, path), result in pairs:
+                    if isinstance(result, _Failed):
+                        where = "" if path is None else str(path)
+                        record = RunRecord(stem, where, "failed", reason=result.reason)
+                    else:
+                        result, cpu_s = result
+                        if isinstance(result, _Written):
+                            record = RunRecord.from_document(stem, str(path), result.document)
+                        elif path is None:
+                            record = _write_joint(
+                                out / JOINT_STEM,
+                                result,
+                                config,
+                                joint_stems,
+                                [paths_by_stem[s] for s in joint_stems],
+                                joint_hashes,
+                            )
+                        else:
+                            record = _write_run(out / stem, stem, path, result, config, hashes[stem])
+                        record = dataclasses.replace(record, cpu_s=cpu_s)
+                    if path is None:
+                        joint_record = record
+                    else:
+                        records[stem] = record
+                    report(record)
+                future.release()
+
+    runs = tuple(records[s] for s in stems)
+    from vbisi.inverse.joint import run_statistics
+
+    stats = run_statistics([_stat_row(r) for r in runs if r.has_estimate])
+    summary = BatchSummary(
+        out, runs, stats, joint_record, time.perf_counter() - t0, address, workers_seen, stale
+    )
+    _write_summaries(out, summary, parameter_names(config.known.n_elements), config)
+    return summary
+
+
+def _unique_stems(paths: list[Path]) -> list[str]:
+    """Result folder names: the file's stem, qualified by as many parent folders as it takes.
+
+    ``vbisi simulate`` and ``vbisi preprocess`` name every run ``run.csv`` in its own folder
+    (``crossing_01/run.csv``, ...), and sessions repeat the crossing folders
+    (``session_1/crossing_01/run.csv``, ``session_2/crossing_01/run.csv``): a repeated stem is
+    prefixed by its parent folders, nearest first, until the names differ
+    (``crossing_01-run``, or ``session_1-crossing_01-run``). Only the same file named twice is
+    an error.
+    """
+    resolved = [p.resolve() for p in paths]
+    first: dict[Path, Path] = {}
+    for p, r in zip(paths, resolved, strict=True):
+        if r in first:
+            raise InputError(
+                f"two runs would share the result folder DIR/{r.stem}/ ({first[r]} and {p} are the "
+                "same file): give each run once",
+                source=str(p),
+                field="RUN",
+            )
+        first[r] = p
+    groups: dict[str, list[int]] = {}
+    for i, p in enumerate(resolved):
+        groups.setdefault(p.stem, []).append(i)
+    names = [p.stem for p in resolved]
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        depth = 1
+        deepest = max(len(resolved[i].parent.parts) for i in members)
+        while True:
+            cand = {i: "-".join([*resolved[i].parent.parts[-depth:], resolved[i].stem]) for i in members}
+            if len(set(cand.values())) == len(members) or depth >= deepest:
+                break
+            depth += 1
+        for i, name in cand.items():
+            names[i] = name.lstrip("/").replace("/", "") or resolved[i].stem
+    seen: dict[str, Path] = {}
+    for p, stem in zip(paths, names, strict=True):
+        if stem in seen:
+            raise InputError(
+                f"two runs would share the result folder DIR/{stem}/ ({seen[stem]} and {p}): rename one",
+                source=str(p),
+                field="RUN",
+            )
+        if stem == JOINT_STEM:
+            raise InputError(
+                f"a run may not be named {JOINT_STEM!r} (DIR/{JOINT_STEM}/ holds the joint "
+                "result): rename it",
+                source=str(p),
+                field="RUN",
+            )
+        seen[stem] = p
+    return list(seen)
+
+
+def _read_run(path: Path, config: IdentificationConfig | None):
+    from vbisi.api import check_run_fits_known
+    from vbisi.app.workflows import make_objective, read_measurement
+
+    measurement = read_measurement(path)
+    if config is not None:
+        check_run_fits_known(measurement, config, path)  # wheelbase and stated span, as identify does
+        make_objective(measurement, config)  # the joint run needs every run to fit the knowns
+    return measurement
+
+
+def _finished(folder: Path) -> dict[str, Any] | None:
+    """The ``result.json`` of a finished run, or None (absent or unreadable: redo it)."""
+    marker = folder / "result.json"
+    if not marker.is_file():
+        return None
+    try:
+        return read_json(marker)
+    except InputError:
+        return None
+
+
+def _finished_joint(folder: Path, stems: list[str], hashes: dict[str, Any]) -> tuple[RunRecord | None, int]:
+    """The joint result of an earlier batch if it is up to date, and 1 if one was stale."""
+    doc = _finished(folder)
+    if doc is None:
+        return None, 0
+    try:
+        info = read_json(folder / "joint.json")
+    except InputError:
+        info = {}
+    same_runs = [r.get("stem") for r in info.get("runs", [])] == stems
+    if same_runs and None not in hashes["runs"].values() and doc.get("hashes") == hashes:
+        return RunRecord.from_document(JOINT_STEM, "", doc, resumed=True), 0
+    with contextlib.suppress(OSError):  # computed from other runs or settings: redo
+        (folder / "result.json").unlink()
+    return None, 1
+
+
+def _write_run(folder: Path, stem: str, path: Path, result, config, hashes: dict[str, Any]) -> RunRecord:
+    from vbisi.app.workflows import result_document, write_identification
+
+    folder.mkdir(exist_ok=True)
+    write_identification(folder, result, config, str(path), hashes)
+    return RunRecord.from_document(stem, str(path), result_document(result, config, str(path), hashes))
+
+
+def _write_joint(
+    folder: Path, result, config, stems: list[str], paths: list[Path], hashes: dict[str, Any]
+) -> RunRecord:
+    from vbisi.app.workflows import result_document, write_identification
+
+    folder.mkdir(exist_ok=True)
+    names = result.names
+    info = {
+        "share_vehicle": result.share_vehicle,
+        "share_road": result.share_road,
+        "parameters": result.joint_params,
+        "runs": [
+            {
+                "stem": s,
+                "run": str(p),
+                "weight": w,
+                "objective": j,
+                "parameters": dict(zip(names, x.tolist(), strict=True)),
+                "nuisance": _run_nuisance(result, i),
+            }
+            for i, (s, p, w, j, x) in enumerate(
+                zip(stems, paths, result.weights, result.run_fun, result.run_x, strict=True)
+            )
+        ],
+    }
+    if result.extra.get("fit_quality") is not None:
+        info["fit_quality"] = result.extra["fit_quality"]
+    write_json(folder / "joint.json", info)  # before result.json, the marker of a finished run
+    sources = [str(p) for p in paths]  # result.json's "run": the list of runs (a joint estimate)
+    write_identification(folder, result, config, sources, hashes)
+    doc = result_document(result, config, sources, hashes)
+    return RunRecord.from_document(JOINT_STEM, "; ".join(sources), doc)
+
+
+def _run_nuisance(result, i: int) -> dict[str, Any] | None:
+    """Run i's nuisance parameters of a joint result (``offset_m``: value, std, ci95), or None."""
+    doc = (result.extra or {}).get("nuisance") or {}
+    out = {name[: -len(f"[{i}]")]: v for name, v in doc.items() if name.endswith(f"[{i}]")}
+    return out or None
+
+
+def _stat_row(record: RunRecord) -> dict[str, float]:
+    return {**record.parameters, "f1_hz": record.f1_hz}
+
+
+SUMMARY_FIXED = ("stem", "status", "objective", "evaluations", "wall_s", "f1_hz")
+SUMMARY_TAIL = ("ms", "d2", "cpu_s", "resumed", "reason")
+
+
+def _write_summaries(out: Path, summary: BatchSummary, names, config) -> None:
+    columns = [*SUMMARY_FIXED, *names, *SUMMARY_TAIL]
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for r in summary.runs:
+        values = {
+            "stem": r.stem,
+            "status": r.status,
+            "objective": _fmt(r.objective),
+            "evaluations": str(r.evaluations),
+            "wall_s": _fmt(r.wall_s),
+            "f1_hz": _fmt(r.f1_hz),
+            "cpu_s": _fmt(r.cpu_s),
+            "resumed": str(r.resumed).lower(),
+            "reason": r.reason,
+        }
+        values |= {n: _fmt(r.parameters.get(n, math.nan)) for n in (*names, "ms", "d2")}
+        writer.writerow([values[c] for c in columns])
+    atomic_write_text(out / "summary.csv", buf.getvalue())
+    doc = {
+        "runs": [r.to_dict() for r in summary.runs],
+        "counts": {s: summary.count(s) for s in STATUSES}
+        | {
+            "resumed": sum(r.resumed for r in summary.runs),
+            "stale": summary.stale,
+            "total": len(summary.runs),
+        },
+        "exit_status": summary.exit_status,
+        "statistics": _labelled_statistics(summary.statistics),
+        "statistics_note": STATISTICS_NOTE,
+        "joint": None if summary.joint is None else summary.joint.to_dict(),
+        "wall_s": summary.wall_s,
+        "scheduler": summary.scheduler,
+        "n_workers": summary.n_workers,
+        "config": config.to_dict(),
+    }
+    write_json(out / "summary.json", doc)
+
+
+#: What summary.json's "statistics" hold (written beside them).
+STATISTICS_NOTE = (
+    "per parameter, over the runs with an estimate: n_runs; mean, median and std_between_runs "
+    "(sample standard deviation, n - 1) of the per-run estimates; mean_ci95 = [low, high], the "
+    "Student-t 95 % interval of the mean (independent runs assumed); SI units, f1_hz in Hz"
+)
+
+
+def _labelled_statistics(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """:func:`vbisi.inverse.joint.run_statistics` with self-describing keys."""
+    return {
+        name: {
+            "n_runs": s["n"],
+            "mean": s["mean"],
+            "median": s["median"],
+            "std_between_runs": s["std"],
+            "mean_ci95": [s["ci_low"], s["ci_high"]],
+        }
+        for name, s in stats.items()
+    }
+
+
+def _fmt(v: float) -> str:
+    return "" if v is None or not math.isfinite(v) else repr(float(v))
+
+
+def _float(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int | None = None) -> Iterator[Any]:
+    """A :class:`dask.distributed.LocalCluster` as :func:`run_batch` starts it.
+
+    ``n_workers`` single-threaded worker processes (default :func:`default_workers`), every
+    server on 127.0.0.1, no dashboard (the scheduler's HTTP endpoint on a free loopback port),
+    Dask's logging at ERROR.
+
+    Notes
+    -----
+    Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` in the workers' environment (and its
+    own) by default. Setting it switches off glibc's dynamic mmap threshold, so every array
+    above 128 KiB is mapped and unmapped again: it made an identification cost 1.5x the CPU
+    time of the same identification in a plain process. The cluster is started without it
+    (a value the user has set in the environment is still passed on), and without the
+    workers' statistical profiler (a thread sampling the task's stack every 10 ms), which cost
+    another few per cent.
+    """
+    import dask
+    from dask.distributed import LocalCluster
+
+    with (
+        dask.config.set(
+            {
+                "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                "distributed.worker.profile.enabled": False,
+            }
+        ),
+        LocalCluster(
+            n_workers=n_workers or default_workers(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.ERROR,
+        ) as cluster,
+    ):
+        yield cluster
+
+
+@contextlib.contextmanager
+def _client(scheduler: str | None, n_workers: int | None) -> Iterator[Any]:
+    from dask.distributed import Client
+
+    if scheduler is None:
+        with local_cluster(n_workers) as cluster, Client(cluster) as client:
+            yield client
+        return
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, ValueError, TypeError) as exc:
+        raise InputError(
+            f"cannot connect to a Dask scheduler ({exc.__class__.__name__}: {exc})",
+            source=scheduler,
+            field="--scheduler",
+        ) from None
+    with client:
+        try:
+            client.wait_for_workers(n_workers or 1, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError):
+            raise InputError(
+                f"the scheduler has fewer than {n_workers or 1} worker(s) after {CONNECT_TIMEOUT_S:g} s",
+                source=scheduler,
+                field="--scheduler",
+            ) from None
+        yield client

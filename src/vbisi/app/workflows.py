@@ -1,0 +1,494 @@
+"""Orchestration shared by the CLI, ``vbisi demo`` and ``vbisi validate`` (an edge module).
+
+Each workflow loads nothing by itself from the command line: it takes resolved configuration
+objects, calls the numerical core and returns results; writers put them into files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from vbisi.errors import InputError
+from vbisi.io.config import RoadSpec, Scenario
+from vbisi.io.files import write_csv, write_json
+
+if TYPE_CHECKING:
+    from vbisi.model.simulation import SimulationResult
+
+# The numerical modules (numba, SciPy) are imported inside the functions that use them, so
+# that the command line reads and checks its inputs (and fails on bad ones) without them.
+
+ACC_CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
+DOF_NAMES = ("z_s1", "z_s2", "z_u1", "z_u2")
+ROAD_MARGIN = 1.0  # m of road generated beyond the axles' reach
+
+
+def build_road(spec: RoadSpec, x_min: float, x_max: float):
+    """The road profile of a scenario covering ``[x_min, x_max]`` (m)."""
+    from vbisi.model import road as road_mod
+
+    if spec.kind == "smooth":
+        return road_mod.smooth_road(x_min - ROAD_MARGIN, x_max + ROAD_MARGIN)
+    if spec.kind == "iso8608":
+        rng = np.random.default_rng(spec.seed)
+        return road_mod.iso8608_profile(
+            spec.road_class, x_min - ROAD_MARGIN, x_max + ROAD_MARGIN, rng, **spec.options
+        )
+    from vbisi.io.profiles import read_profile_csv
+
+    if not Path(spec.path).is_file():
+        raise InputError("road file not found", source=str(spec.path), field="road.path")
+    profile = read_profile_csv(spec.path)
+    if profile.x_min > x_min + 1e-9 or profile.x_max < x_max - 1e-9:
+        raise InputError(
+            f"the road profile covers {profile.x_min:g}..{profile.x_max:g} m but the run needs "
+            f"{x_min:g}..{x_max:g} m (both axles, from x_start - D to x_end + D)",
+            source=str(spec.path),
+            field="road.path",
+        )
+    return profile
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """A simulated crossing with its measured (noisy) accelerations.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    result : SimulationResult
+    acc : ndarray, shape (n_steps, 4)
+        Measured accelerations (noise included), m/s^2.
+    road : RoadProfile
+    """
+
+    scenario: Scenario
+    result: SimulationResult
+    acc: np.ndarray
+    road: Any
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The run.csv columns (docs/interface.md)."""
+        res = self.result
+        cols: dict[str, np.ndarray] = {"t": res.t, "x1": res.x_axles[:, 0], "x2": res.x_axles[:, 1]}
+        cols.update({name: self.acc[:, i] for i, name in enumerate(ACC_CHANNELS)})
+        cols.update({name: res.z[:, i] for i, name in enumerate(DOF_NAMES)})
+        cols.update({"u1": res.u[:, 0], "u2": res.u[:, 1], "r1": res.r[:, 0], "r2": res.r[:, 1]})
+        cols.update({"V1": res.V[:, 0], "V2": res.V[:, 1], "y_mid": res.y_mid})
+        return cols
+
+    def measurement(self):
+        """What :func:`vbisi.identify` takes: time, axle positions and measured accelerations."""
+        from vbisi.inverse.objective import Measurement
+
+        res = self.result
+        return Measurement(res.t, res.x_axles, self.acc, source="<simulated crossing>")
+
+    def truth(self) -> dict[str, Any]:
+        """The truth.json document."""
+        from vbisi.model.bridge import natural_frequencies
+        from vbisi.model.vehicle import half_car
+
+        res = self.result
+        return {
+            "scenario": self.scenario.to_dict(),
+            "known": {
+                "M": self.scenario.vehicle.total_mass,
+                "D": self.scenario.vehicle.wheelbase,
+                "length": self.scenario.beam.length,
+                "elements": self.scenario.beam.n_elements,
+            },
+            "bridge_frequencies_hz": natural_frequencies(self.scenario.beam, 5).tolist(),
+            "vehicle_frequencies_hz": half_car(self.scenario.vehicle).natural_frequencies().tolist(),
+            "coupling_iterations": res.iterations,
+            "coupling_residuals": list(res.residuals),
+            "n_steps": int(res.t.size),
+            "wall_s": res.wall_s,
+        }
+
+
+def simulate_scenario(scenario: Scenario, callback=None) -> Crossing:
+    """Simulate a scenario file's crossing and add its measurement noise."""
+    from vbisi.model.simulation import add_noise, simulate
+    from vbisi.model.vehicle import half_car
+
+    run, vehicle = scenario.run, scenario.vehicle
+    D = vehicle.wheelbase
+    path = run.path(D)
+    road = build_road(scenario.road, run.x_start - D, float(path.x[-1]))
+    matrices = half_car(vehicle, run.gravity)
+    result = simulate(
+        matrices,
+        scenario.beam,
+        road,
+        path,
+        tol=run.coupling_tol,
+        max_iter=run.max_iterations,
+        callback=callback,
+    )
+    rng = np.random.default_rng(run.noise_seed)
+    acc = add_noise(result.zdd, np.asarray(run.noise_rms), rng)
+    return Crossing(scenario, result, acc, road)
+
+
+def write_crossing(out: Path, crossing: Crossing) -> list[Path]:
+    """Write ``run.csv`` and ``truth.json`` into ``out`` (atomically, each whole or absent)."""
+    run_csv, truth_json = out / "run.csv", out / "truth.json"
+    write_csv(run_csv, crossing.columns())
+    write_json(truth_json, crossing.truth())
+    return [run_csv, truth_json]
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification
+# ---------------------------------------------------------------------------------------------
+
+
+def read_measurement(path: str | Path):
+    """A run CSV (docs/interface.md: ``t, x1, x2, acc_s1..acc_u2``; other columns ignored)."""
+    from vbisi.io.files import RUN_BOUNDS, RUN_REQUIRED, read_csv_columns
+
+    cols = read_csv_columns(path, RUN_REQUIRED, RUN_BOUNDS)
+    from vbisi.inverse.objective import Measurement  # after the read: a bad file fails fast
+
+    acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
+    x = np.column_stack([cols["x1"], cols["x2"]])
+    return Measurement(cols["t"], x, acc, source=str(path))
+
+
+def crossing_gaps(x1: tuple[float, float], x2: tuple[float, float], length: float) -> list[str]:
+    """What a run misses of a whole crossing: both axles must cover ``[0, length]``.
+
+    Parameters
+    ----------
+    x1, x2 : tuple of float
+        First and last position of the front (``x1``) and rear (``x2``) axle, m.
+    length : float
+        Bridge span, m (entrance at 0).
+
+    Returns
+    -------
+    list of str
+        One phrase per gap, e.g. ``"x2 starts at 3.2 m, after the bridge entrance (0 m)"``;
+        empty for a whole crossing.
+    """
+    gaps = []
+    for name, (first, last) in (("x1", x1), ("x2", x2)):
+        if first > 0.0:
+            gaps.append(f"{name} starts at {first:.6g} m, after the bridge entrance (0 m)")
+        if last < length:
+            gaps.append(f"{name} ends at {last:.6g} m, before the bridge exit ({length:g} m)")
+    return gaps
+
+
+def scenario_gaps(scenario: Scenario) -> list[str]:
+    """:func:`crossing_gaps` of the run a scenario would simulate (before simulating it)."""
+    run, D = scenario.run, scenario.vehicle.wheelbase
+    return crossing_gaps((run.x_start, run.x_end + D), (run.x_start - D, run.x_end), scenario.beam.length)
+
+
+def check_crossing(measurement, length: float) -> None:
+    """Raise an :class:`InputError` unless both axles of a run cross the whole span.
+
+    A run that never reaches the bridge, or is cut while an axle is on it, carries too
+    little of the bridge's response to identify it: the message says exactly what is missing.
+    """
+    x = np.asarray(measurement.x, dtype=float)
+    gaps = crossing_gaps((x[0, 0], x[-1, 0]), (x[0, 1], x[-1, 1]), length)
+    if gaps:
+        field = gaps[0].split(" ", 1)[0]
+        raise InputError(
+            f"both axles must cross the whole span (x1 and x2 both cover 0..{length:g} m): {'; '.join(gaps)}",
+            source=getattr(measurement, "source", "") or None,
+            field=field,
+        )
+
+
+def make_objective(measurement, config):
+    """The :class:`~vbisi.inverse.objective.Objective` an identification file asks for.
+
+    Raises
+    ------
+    InputError
+        The run does not fit the identification file, e.g. it is not a whole crossing of
+        the span of ``[known]`` (:func:`check_crossing`).
+    """
+    from vbisi.inverse.objective import Objective
+
+    check_crossing(measurement, config.known.length)
+    m = config.method
+    return Objective(
+        measurement,
+        config.known,
+        input=m["input"],
+        kalman=config.kalman,
+        highpass_hz=m["highpass_hz"],
+        lowpass_per_m=m["lowpass_per_m"],
+        detrend_degree=m["detrend_degree"],
+        gravity=config.gravity,
+    )
+
+
+def read_sidecar(measurement) -> dict | None:
+    """The ``run.json`` beside a run CSV that ``vbisi preprocess`` wrote (None if there is none).
+
+    Read from the folder of ``measurement.source``; a sidecar that is not valid JSON or has no
+    usable ``noise_rms`` is bad input (exit 2 naming it).
+    """
+    import json
+
+    if not getattr(measurement, "source", ""):
+        return None
+    path = Path(measurement.source).with_name("run.json")
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"not readable JSON ({exc})", source=str(path)) from None
+    if not isinstance(doc, dict):
+        raise InputError("must hold a JSON object", source=str(path))
+    doc["_path"] = str(path)
+    return doc
+
+
+def sidecar_noise(doc: dict) -> np.ndarray | None:
+    """The four record-rate noise levels of a sidecar (None unless all four are there)."""
+    noise = doc.get("noise_rms")
+    if not isinstance(noise, dict):
+        return None
+    vals = []
+    for ch in ACC_CHANNELS:
+        v = (noise.get(ch) or {}).get("record_rate_value") if isinstance(noise.get(ch), dict) else None
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+            return None
+        vals.append(float(v))
+    return np.array(vals)
+
+
+def _positive(doc: dict | None, key: str) -> float | None:
+    v = None if doc is None else doc.get(key)
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+    return float(v) if ok else None
+
+
+def resolve_nuisance(nu: dict[str, Any], side: dict | None) -> dict[str, Any]:
+    """``[nuisance]`` settings with "auto" and the unset prior widths resolved against a crossing's
+    ``run.json`` sidecar (None: none), as :class:`vbisi.inverse.identify.Nuisance` keywords.
+
+    ``offset = "auto"``: free when the sidecar states ``position_sigma_m`` (GPS positions), else
+    0. ``latency = "auto"``: free when it states ``latency_sigma_s`` (preprocessing measured the
+    receiver latency), else 0. Unset widths: ``position_sigma_m`` (else 0.5 m),
+    ``latency_sigma_s`` (else 0.2 s), ``speed_scale_sigma`` (else 0.02). Per crossing: a joint
+    fit calls it with each crossing's sidecar. An empty ``nu`` stays empty (no nuisances).
+    """
+    nu = dict(nu)
+    if not nu:
+        return nu
+    ps, ls, ss = (
+        _positive(side, "position_sigma_m"),
+        _positive(side, "latency_sigma_s"),
+        _positive(side, "speed_scale_sigma"),
+    )
+    if nu.get("offset") == "auto":
+        # GPS positions carry a bias the estimator must absorb; simulated positions are exact.
+        nu["offset"] = "free" if ps is not None else 0.0
+    if nu.get("latency") == "auto":
+        nu["latency"] = "free" if ls is not None else 0.0
+    defaults = {"offset_sigma": (ps, 0.5), "latency_sigma": (ls, 0.2), "speed_scale_sigma": (ss, 0.02)}
+    for key, (from_side, fallback) in defaults.items():
+        if nu.get(key) is None:
+            nu[key] = from_side if from_side is not None else fallback
+    return nu
+
+
+def crossing_settings(measurement, config):
+    """A crossing's noise levels and nuisances under an identification file's settings.
+
+    ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
+    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
+    segment), else stays "auto" (estimated from the record); ``[nuisance]`` is resolved against
+    the sidecar by :func:`resolve_nuisance`.
+
+    Returns
+    -------
+    (noise_rms, nuisance)
+        What :func:`vbisi.inverse.identify.identify` takes: "auto", four levels or None; a
+        :class:`~vbisi.inverse.identify.Nuisance` or None.
+    """
+    from vbisi.inverse.identify import Nuisance
+
+    m = config.method
+    nu = dict(getattr(config, "nuisance", None) or {})
+    wants = any(nu.get(k) in ("free", "auto") for k in ("offset", "latency", "speed_scale"))
+    side = read_sidecar(measurement) if (m["noise_rms"] == "auto" or wants) else None
+    noise_auto = "auto"
+    if side is not None and m["noise_rms"] == "auto":
+        lv = sidecar_noise(side)
+        noise_auto = "auto" if lv is None else lv
+    nu = resolve_nuisance(nu, side)
+    if m["noise_rms"] is None:
+        noise = None
+    else:
+        noise = noise_auto if m["noise_rms"] == "auto" else np.asarray(m["noise_rms"], dtype=float)
+    return noise, (Nuisance(**nu) if nu else None)
+
+
+def run_joint_identification(measurements, config, callback=None, *, optimizer=None, share_vehicle=True):
+    """Identify several crossings of one bridge together (:class:`vbisi.inverse.joint.JointObjective`).
+
+    Each crossing keeps what :func:`run_identification` would give it alone
+    (:func:`crossing_settings`: its own sidecar noise levels and its own free along-track
+    offset under its own position sigma); the bridge, and with ``share_vehicle`` the vehicle,
+    are shared. ``optimizer`` overrides ``[method] optimizer``.
+    """
+    from vbisi.inverse.identify import Nuisance, identify
+    from vbisi.inverse.joint import JointObjective
+
+    m = config.method
+    joint = JointObjective([make_objective(x, config) for x in measurements], share_vehicle=share_vehicle)
+    settings = [crossing_settings(x, config) for x in measurements]
+    noise = None if m["noise_rms"] is None else [s[0] for s in settings]
+    nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
+    kw = _method_keywords(m) | ({"optimizer": optimizer} if optimizer else {})
+    # (a joint fit refuses weighting = "prewhiten": bad input)
+    return identify(joint, config.prior, noise_rms=noise, callback=callback, nuisance=nuisance, **kw)
+
+
+def _method_keywords(m) -> dict:
+    """identify()'s keywords from the ``[method]`` table (noise, nuisances and start aside)."""
+    return {
+        "optimizer": m["optimizer"],
+        "start_spread": m["start_spread"],
+        "rng": np.random.default_rng(m["seed"]),
+        "max_evaluations": m["max_evaluations"],
+        "starts": m["starts"],
+        "workers": m["workers"],
+        "prior_sigma": m["prior_sigma"],
+        "weighting": m.get("weighting", "none"),
+    }
+
+
+def run_identification(measurement, config, callback=None, *, start=None):
+    """Identify one measured crossing with the settings of an identification file.
+
+    ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
+    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
+    segment), else estimates them from the record; ``[nuisance]`` is resolved against the
+    sidecar by :func:`resolve_nuisance` (a free position offset without ``offset_sigma`` takes
+    its ``position_sigma_m``, a latency ``"auto"`` is free when it states ``latency_sigma_s``).
+    """
+    import time
+
+    from vbisi.inverse.identify import identify
+
+    objective = make_objective(measurement, config)
+    m = config.method
+    noise, nuisance = crossing_settings(measurement, config)
+    # One evaluation at the prior first: it compiles (first run) or loads the numba kernels,
+    # so that the result's wall_s is the identification's own time; warmup_s is kept apart.
+    t0 = time.perf_counter()
+    try:
+        objective.residual(config.prior)
+        if hasattr(objective, "residuals"):
+            objective.residuals(np.asarray(config.prior)[None, :])
+    except InputError:
+        pass  # an infeasible prior: identify() says so
+    objective.nfev = 0
+    warmup_s = time.perf_counter() - t0
+    bm = getattr(config, "bridge_measurement", None)
+    result = identify(
+        objective,
+        config.prior,
+        start=start,
+        noise_rms=noise,
+        callback=callback,
+        nuisance=nuisance,  # (InputError on a bad value)
+        frequency_measurement=None if bm is None else (bm["f1_hz"], bm["std_hz"]),
+        **_method_keywords(m),
+    )
+    result.extra["warmup_s"] = warmup_s
+    return result
+
+
+def result_document(
+    result, config=None, source: str | list[str] | None = None, hashes: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The result.json document (docs/interface.md), with vbisi's extra keys.
+
+    ``source`` is the run identified, or the list of runs of a joint estimate (then ``run`` is
+    that list and ``joint`` says how many). ``hashes`` (content hashes of the inputs,
+    :mod:`vbisi.app.batch`) is recorded as it is.
+    """
+    from vbisi.model.vehicle import half_car
+
+    vm = half_car(result.vehicle)
+    doc: dict[str, Any] = {
+        "parameters": result.params,
+        "objective": result.fun,
+        "evaluations": result.nfev,
+        "wall_s": result.wall_s,
+        "bridge_frequencies_hz": np.asarray(result.frequencies_hz).tolist(),
+        "converged": bool(result.success),
+        "message": result.message,
+        "iterations": result.nit,
+        "optimizer": result.optimizer,
+        "input": result.input,
+        "start": dict(zip(result.names, np.asarray(result.start).tolist(), strict=True)),
+        "vehicle_frequencies_hz": vm.natural_frequencies().tolist(),
+    }
+    extra = getattr(result, "extra", None) or {}
+    doc["noise_model"] = extra.get("noise")  # the noise level used ("auto": the one found)
+    doc["warmup_s"] = extra.get("warmup_s")  # compilation / cache loading before wall_s
+    if getattr(result, "uncertainty", None) is not None:
+        doc["uncertainty"] = result.uncertainty
+    doc["fit_quality"] = result.extra.get("fit_quality") if hasattr(result, "extra") else None
+    if hasattr(result, "extra") and result.extra.get("nuisance") is not None:
+        doc["nuisance"] = result.extra["nuisance"]
+    bm = (getattr(result, "extra", None) or {}).get("bridge_measurement")
+    if bm is not None:  # measured and identified f1 side by side
+        ident = (doc.get("uncertainty") or {}).get("f1_hz") or {}
+        doc["bridge_measurement"] = {
+            **bm,
+            "identified_ci95_hz": ident.get("ci95"),
+            "difference_sigma": (bm["identified_f1_hz"] - bm["measured_f1_hz"]) / bm["measured_std_hz"],
+        }
+    if source is not None:
+        doc["run"] = source if isinstance(source, str) else [str(s) for s in source]
+        if not isinstance(source, str):
+            doc["joint"] = {"n_runs": len(source)}
+    if config is not None:
+        doc["config"] = config.to_dict()
+    if hashes is not None:
+        doc["hashes"] = dict(hashes)
+    return doc
+
+
+def write_identification(
+    out: Path,
+    result,
+    config=None,
+    source: str | list[str] | None = None,
+    hashes: dict[str, Any] | None = None,
+) -> list[Path]:
+    """Write result.json, road.csv and bridge.csv into ``out`` (each atomically, result.json last)."""
+    files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
+    write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
+    b = result.bridge
+    write_csv(
+        files[1],
+        {
+            "t": b.t,
+            "y_mid": b.y_mid,
+            "y1": b.profile[:, 0],
+            "y2": b.profile[:, 1],
+            "acc_mid": b.acc_mid,
+        },
+    )
+    # result.json last: its presence marks a finished identification (used by batches to resume).
+    write_json(files[2], result_document(result, config, source, hashes))
+    return files

@@ -1,0 +1,1 @@
+"""Layer 0: what every layer may use (numba's cache, one BLAS thread, stack arrays)."""

@@ -1,0 +1,170 @@
+"""The ``vbisi batch`` command: many runs identified in parallel on Dask (see :mod:`vbisi.app.batch`).
+
+Registered on the ``vbisi`` parser by :func:`add_commands`; like every command it loads, calls
+the library and writes, and its errors reach :func:`vbisi.cli.commands.main`, which maps an
+:class:`~vbisi.errors.InputError` to exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from vbisi.errors import InputError
+
+__all__ = ["add_commands", "cmd_batch"]
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    """Run ``vbisi batch``; returns the exit status: 0 every run has a result, 3 some failed, 2 none
+    has one (bad input before any work: :class:`InputError`, also 2)."""
+    from vbisi.app.batch import run_batch
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"must be >= 1, got {args.workers}", field="--workers")
+    if args.bridge is not None and args.store is None:
+        raise InputError("names the bridge in a monitoring store: give --store STORE too", field="--bridge")
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        total = len(args.runs) + int(args.joint)
+        bar = tqdm(total=total, desc="batch", unit="run", leave=False, file=sys.stderr)
+
+    if args.store is not None:
+        _check_store_metadata(args.runs, args.bridge)
+    store_cb = None
+    if args.store is not None:  # vbisi monitor: each result goes into the store as it lands
+        from vbisi.cli.monitor import store_callback
+
+        store_cb = store_callback(args.store, bridge=args.bridge)
+
+    def callback(record, done, total):
+        if store_cb is not None:
+            store_cb(record, Path(args.out) / record.stem)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{record.stem}: {record.status}", refresh=True)
+
+    try:
+        summary = run_batch(
+            args.runs,
+            args.config,
+            args.out,
+            scheduler=args.scheduler,
+            n_workers=args.workers,
+            joint=args.joint,
+            callback=callback,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    if getattr(args, "json", False):  # one JSON document on stdout: summary.json
+        sys.stdout.write((summary.out_dir / "summary.json").read_text("utf-8"))
+    if not args.quiet:  # the summary: stdout, or stderr when stdout carries --json
+        out = sys.stderr if getattr(args, "json", False) else sys.stdout
+        n = len(summary.runs)
+        parts = [f"{summary.count(s)} {s.replace('_', ' ')}" for s in ("ok", "not_converged")]
+        parts.append(f"{summary.count('failed')} failed")
+        resumed = sum(r.resumed for r in summary.runs)
+        print(
+            f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({', '.join(parts)}; "
+            f"{resumed} from an earlier batch, {summary.stale} stale recomputed); wrote "
+            f"{summary.out_dir}/summary.csv, summary.json",
+            file=out,
+        )
+        for r in summary.runs:
+            if r.status == "failed":
+                print(f"  {r.stem}: failed: {r.reason}", file=out)
+        if summary.joint is not None:
+            j = summary.joint
+            detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
+            print(f"  joint: {j.status} ({detail})", file=out)
+        if store_cb is not None:
+            c = store_cb.counts
+            added, there = c["added"], c["skipped"]
+            print(f"  store: {added} crossings added to {args.store} ({there} already there)", file=out)
+    return summary.exit_status
+
+
+def _check_store_metadata(runs, bridge: str | None) -> None:
+    """Before any work: every run that exists has the time (and, without ``--bridge``, the
+    bridge) a monitoring store needs, from the ``crossing.json`` beside it."""
+    from vbisi.monitor.store import SIDECAR, _sidecar, parse_time
+
+    for run in map(Path, runs):
+        if not run.is_file():
+            continue  # reported as that run's failure
+        meta = _sidecar(run.parent, run)
+        where = meta.get("_source", str(run.parent / SIDECAR))
+        if "time" not in meta:
+            missing = f"{where} has no 'time'" if "_source" in meta else f"no {where} beside the run"
+            raise InputError(
+                f"--store needs each crossing's time (ISO 8601): {missing}; for `vbisi preprocess` "
+                "runs give [session] clock_epoch (the UTC date-time of the GPS clock's t = 0) in "
+                "session.toml and preprocess again, else add 'time' to crossing.json, or batch "
+                "without --store and use `vbisi monitor add --time`",
+                source=str(run),
+            )
+        parse_time(meta["time"], source=where)
+        if not (bridge or meta.get("bridge")):
+            raise InputError(
+                f"--store needs the bridge's name: give --bridge NAME or 'bridge' in {where}", source=str(run)
+            )
+
+
+def add_commands(subparsers) -> None:
+    """Register ``vbisi batch`` on the ``vbisi`` parser's subparsers.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        What ``parser.add_subparsers()`` returned in :func:`vbisi.cli.commands.build_parser`.
+    """
+    p = subparsers.add_parser(
+        "batch",
+        help="identify many runs in parallel (Dask), resumable",
+        description="Identify each run CSV with one identification TOML, one Dask task per run, "
+        "on a local cluster of worker processes (default) or on a running scheduler. Writes "
+        "DIR/<run stem>/{result.json, road.csv, bridge.csv} as each run finishes, then "
+        "DIR/summary.csv and DIR/summary.json (statistics across runs); with --joint also "
+        "DIR/joint/ (one identification of the shared vehicle and bridge from all runs). A rerun "
+        "skips runs whose DIR/<stem>/result.json exists, so an interrupted batch is finished by "
+        "running it again; a result is reused only when the SHA-256 of its run file and of the resolved "
+        "identification file match those recorded in its result.json (else it is stale and "
+        "recomputed). A run that fails is reported with its reason (summary.csv, column reason); "
+        "the others go on. Exit status: 0 every run (and the joint run) has a result, 3 some "
+        "failed, 2 none has a result or bad input.",
+    )
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN.csv", help="run CSV files")
+    p.add_argument("--config", required=True, type=Path, help="identification TOML file")
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="address of a running Dask scheduler (e.g. tcp://host:8786); default: start a "
+        "local cluster on 127.0.0.1",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local worker processes (default: one per core); with --scheduler, the workers to wait for",
+    )
+    p.add_argument(
+        "--joint",
+        action="store_true",
+        help="also identify the shared vehicle and bridge from all runs together",
+    )
+    p.add_argument(
+        "--store",
+        metavar="STORE",
+        help="also add each result to this monitoring store as it lands (vbisi monitor add)",
+    )
+    p.add_argument(
+        "--bridge", metavar="NAME", help="with --store: the bridge's name (default: crossing.json)"
+    )
+    p.add_argument("--json", action="store_true", help="print summary.json's document on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=cmd_batch)

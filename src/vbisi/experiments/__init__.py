@@ -1,0 +1,1 @@
+"""Experiments: the paper's validation, the noise sweep, the robustness grid, the speed table."""

@@ -1,0 +1,461 @@
+"""Robustness benchmark: identification on data from the independent generator (an edge).
+
+A grid of sessions, 4 vehicle classes x 3 bridges x 4 perturbation sets, each made by
+:mod:`vbisi.synth.independent` (a monolithic full-FE simulation that is not the identification's
+model) and identified the way a user would: the perturbation sets
+
+- ``exact``: the simulated accelerations and axle positions, cut as ``preprocess`` cuts;
+- ``noise``: the same with white noise (0.02 m/s^2 body, 0.05 m/s^2 axles);
+- ``gps``: a raw session (tilted tri-axial sensors at 200/250/500 Hz, noise, bias; 10 Hz GPS
+  with white error, an along-track bias with a random walk and a receiver latency) through
+  ``vbisi.field.preprocess``;
+- ``all``: as ``gps`` with engine lines (13 Hz and the axle-hop frequency) and a variable
+  speed (+10 % on the approach, -20 % across the bridge).
+
+Each session's prior is the truth times ``U(0.8, 1.2)`` per parameter (seeded). Per session:
+the f1 error, the median error of the 19 parameters, whether each 95 % interval covers the
+truth, ``fit_quality`` where the result has one, the wall time. Sessions are cached under
+``OUT/sessions/`` (a rerun only re-identifies).
+
+Writes ``OUT/robustness.csv`` (one row per session), ``OUT/robustness.json`` (rows and the
+summary) and ``OUT/robustness.md`` (the Markdown summary table).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import time
+import tomllib
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbisi.model.params import PAPER_VEHICLE, Beam, HalfCar, pack, parameter_names
+
+N_ELEMENTS = 7
+"""Identification mesh (19 unknowns)."""
+SPEED = 8.1
+"""Initial speed, m/s."""
+LEAD = 10.0
+"""Road kept before and after the bridge, m."""
+
+
+def _rayleigh(f1: float, zeta: float = 0.02) -> tuple[float, float]:
+    """Rayleigh alpha, beta for the damping ratio ``zeta`` at f1 and f2 = 4 f1 (simply supported)."""
+    w1, w2 = 2 * np.pi * f1, 8 * np.pi * f1
+    return 2 * zeta * w1 * w2 / (w1 + w2), 2 * zeta / (w1 + w2)
+
+
+def _bridge(length: float, EI: float, rhoA: float) -> Beam:
+    f1 = np.pi / (2 * length**2) * math.sqrt(EI / rhoA)
+    a, b = _rayleigh(f1)
+    return Beam(length, N_ELEMENTS, EI, rhoA, a, b)
+
+
+VEHICLES: dict[str, HalfCar] = {
+    # the paper's Table 2 vehicle (soft suspension: body modes ~0.12 Hz)
+    "paper": PAPER_VEHICLE,
+    # issue 11's stiff truck: axle hop 13 Hz
+    "stiff": HalfCar(13060.0, 2.18, 2.67, 320.0, 320.0, 3e4, 3e4, 4e5, 4e5, 1.75e6, 1.75e6),
+    # a light van (3 t; body ~1.1 Hz, axle hop ~9.7 Hz), pitch inertia 0.9 ms d1 d2
+    "van": HalfCar(2500.0, 1.4, 1.9, 150.0, 150.0, 3e3, 3e3, 6e4, 6e4, 5e5, 5e5,
+                   inertia=0.9 * 2500 * 1.4 * 1.9),
+    # a heavy truck (24 t; body ~1.7 Hz, axle hop ~12 Hz), pitch inertia 1.2 ms d1 d2
+    "heavy": HalfCar(22000.0, 2.5, 3.5, 1000.0, 1000.0, 5e4, 5e4, 1.2e6, 1.2e6, 4.5e6, 4.5e6,
+                     inertia=1.2 * 22000 * 2.5 * 3.5),
+}  # fmt: skip
+
+BRIDGES: dict[str, Beam] = {
+    "L30-3.05Hz": _bridge(30.0, 5.5e10, 1.8e4),  # the paper's bridge
+    "L20-6.0Hz": _bridge(20.0, 2.8e10, 1.2e4),
+    "L30.9-18.6Hz": _bridge(30.88, 3.19e12, 2.5e4),  # Matsumi Bridge's span and f1
+}
+SETS = ("exact", "noise", "gps", "all")
+NOISE = (0.02, 0.02, 0.05, 0.05)
+
+QUICK = (("stiff", "L30-3.05Hz", "exact"), ("stiff", "L30-3.05Hz", "all"), ("paper", "L20-6.0Hz", "noise"))
+
+
+@dataclass(frozen=True)
+class Session:
+    """One cell of the grid."""
+
+    vehicle: str
+    bridge: str
+    set: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.vehicle}-{self.bridge}-{self.set}"
+
+
+def sessions(quick: bool = False, seed: int = 0) -> list[Session]:
+    """The grid (48 sessions), or the :data:`QUICK` handful."""
+    cells = QUICK if quick else [(v, b, s) for v in VEHICLES for b in BRIDGES for s in SETS]
+    out = []
+    for v, b, s in cells:
+        iv, ib = list(VEHICLES).index(v), list(BRIDGES).index(b)
+        out.append(Session(v, b, s, 1000 * seed + 10 * iv + ib))  # one road per vehicle x bridge
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Generation (cached)
+# ---------------------------------------------------------------------------------------------
+
+
+def _crossing(vehicle: HalfCar, beam: Beam, seed: int, variable: bool):
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing
+
+    road = iso8608_profile("A", -60.0, beam.length + vehicle.wheelbase + 60.0, np.random.default_rng(seed))
+    changes = ((-35.0, -15.0, 0.1), (0.0, beam.length, -0.2)) if variable else ()
+    return simulate_crossing(vehicle, beam, road, SPEED, changes=changes, x_start=-40.0, x_after=LEAD + 15.0)
+
+
+def generate(s: Session, root: Path) -> Path:
+    """Make (or find) the session's folder; returns the run CSV identification reads."""
+    from vbisi.field import preprocess
+    from vbisi.io.files import write_csv, write_json
+    from vbisi.io.sessions import read_session, write_preprocess, write_session
+    from vbisi.synth.independent_raw import exact_run, synthesize_session
+
+    folder = root / s.name
+    run = folder / ("run.csv" if s.set in ("exact", "noise") else "pre/crossing_01/run.csv")
+    if (folder / "truth.json").exists() and run.exists():
+        return run
+    folder.mkdir(parents=True, exist_ok=True)
+    vehicle, beam = VEHICLES[s.vehicle], BRIDGES[s.bridge]
+    res = _crossing(vehicle, beam, s.seed, variable=s.set == "all")
+    rng = np.random.default_rng(s.seed + 500_000 + SETS.index(s.set))
+    if s.set in ("exact", "noise"):
+        cols = exact_run(res, beam.length, lead=LEAD, noise_rms=NOISE if s.set == "noise" else None, rng=rng)
+        write_csv(run, cols)
+        truth = dict(res.truth)
+        truth["noise_rms"] = list(NOISE) if s.set == "noise" else [0.0] * 4
+    else:
+        # the raw layout `vbisi preprocess` reads, truth.json beside session.toml
+        session, truth = synthesize_session(res, vehicle, beam, rng, engine=s.set == "all")
+        write_session(folder, session)
+        result = preprocess(read_session(folder / "session.toml"))
+        write_preprocess(folder / "pre", result, session)
+    truth["session"] = {"name": s.name, "set": s.set, "seed": s.seed}
+    write_json(folder / "truth.json", truth)  # last: marks a complete session
+    return run
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification and scoring
+# ---------------------------------------------------------------------------------------------
+
+
+def _config(
+    vehicle: HalfCar, beam: Beam, prior: np.ndarray, max_evaluations: int | None, weighting: str | None = None
+):
+    from vbisi.io.config import parse_identification
+
+    names = parameter_names(beam.n_elements)
+    p = dict(zip(names, prior.tolist(), strict=True))
+    known = {
+        "M": vehicle.total_mass,
+        "D": vehicle.wheelbase,
+        "length": beam.length,
+        "elements": beam.n_elements,
+    }
+    factor = vehicle.pitch_inertia / (vehicle.ms * vehicle.d1 * vehicle.d2)
+    if abs(factor - 1.0) > 1e-12:
+        known["inertia_factor"] = factor
+    prior_tab = {k: v for k, v in p.items() if not k.startswith("EI_")}
+    prior_tab["EI"] = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
+    data: dict[str, Any] = {"known": known, "prior": prior_tab}
+    method: dict[str, Any] = {}
+    if max_evaluations is not None:
+        method["max_evaluations"] = int(max_evaluations)
+    if weighting is not None:
+        method["weighting"] = str(weighting)
+    if method:
+        data["method"] = method
+    # through TOML text, as a user's file would go
+    lines = []
+    for sec, tab in data.items():
+        lines.append(f"[{sec}]")
+        for k, v in tab.items():
+            lines.append(f"{k} = {json.dumps(v)}")
+    return parse_identification(tomllib.loads("\n".join(lines)), "<robustness>")
+
+
+def _far_miss(lo: float, hi: float, value: float) -> bool:
+    """Whether ``[lo, hi]`` misses ``value`` by more than two of its widths."""
+    return max(lo - value, value - hi, 0.0) > 2 * max(hi - lo, 1e-300)
+
+
+def interval_scores(unc: dict[str, Any], names, truth_theta, f1_true: float) -> dict[str, Any]:
+    """How a result document's 95 % intervals (``uncertainty``) fare against the truth.
+
+    Returns ``covered`` (parameters whose interval holds the truth), ``n_far_misses``
+    (parameters missed by more than two widths), ``f1_ci95``, ``f1_covered``, ``f1_far_miss``.
+    """
+    covered, far = 0, 0
+    for name, value in zip(names, truth_theta, strict=True):
+        lo, hi = unc["parameters"][name]["ci95"]
+        covered += lo <= value <= hi
+        far += _far_miss(lo, hi, value)
+    lo, hi = unc["f1_hz"]["ci95"]
+    return {
+        "covered": int(covered),
+        "n_far_misses": int(far),
+        "f1_ci95": [float(lo), float(hi)],
+        "f1_covered": bool(lo <= f1_true <= hi),
+        "f1_far_miss": bool(_far_miss(lo, hi, f1_true)),
+    }
+
+
+def identify_session(
+    s: Session, root: Path, max_evaluations: int | None = None, weighting: str | None = None
+) -> dict[str, Any]:
+    """Generate (cached) and identify one session; the row of the results table
+    (``weighting``: ``[method] weighting``, default the method's)."""
+    from vbisi.app.workflows import read_measurement, result_document, run_identification
+
+    row: dict[str, Any] = {"session": s.name, "vehicle": s.vehicle, "bridge": s.bridge, "set": s.set}
+    t0 = time.perf_counter()
+    try:
+        run = generate(s, root)
+    except Exception as exc:  # a session that cannot be made is a result too
+        row.update(error=f"generate: {type(exc).__name__}: {exc}", identify_s=0.0)
+        return row
+    t_gen = time.perf_counter() - t0
+    vehicle, beam = VEHICLES[s.vehicle], BRIDGES[s.bridge]
+    truth_theta = pack(vehicle, beam)
+    names = parameter_names(beam.n_elements)
+    prior = truth_theta * np.random.default_rng(s.seed + 900_000 + SETS.index(s.set)).uniform(
+        0.8, 1.2, truth_theta.size
+    )
+    config = _config(vehicle, beam, prior, max_evaluations, weighting)
+    truth = json.loads((root / s.name / "truth.json").read_text())
+    f1_true = float(truth["bridge_frequencies_hz"][0])
+    t1 = time.perf_counter()
+    try:
+        result = run_identification(read_measurement(run), config)
+    except Exception as exc:
+        row.update(
+            error=f"{type(exc).__name__}: {exc}", generate_s=t_gen, identify_s=time.perf_counter() - t1
+        )
+        return row
+    doc = result_document(result, config, str(run))
+    theta = np.asarray(result.x, dtype=float)
+    rel = np.abs(theta - truth_theta) / np.abs(truth_theta)
+    f1 = float(result.frequencies_hz[0])
+    row.update(
+        f1_true=f1_true,
+        f1=f1,
+        f1_err=(f1 - f1_true) / f1_true,
+        median_param_err=float(np.median(rel)),
+        max_param_err=float(np.max(rel)),
+        objective=float(result.fun),
+        nfev=int(result.nfev),
+        converged=bool(result.success),
+        identify_s=float(time.perf_counter() - t1),
+        generate_s=t_gen,
+    )
+    unc = doc.get("uncertainty")
+    if unc:
+        sc = interval_scores(unc, names, truth_theta, f1_true)
+        row.update(
+            coverage=sc["covered"] / len(names),
+            n_far_misses=sc["n_far_misses"],
+            f1_ci_lo=sc["f1_ci95"][0],
+            f1_ci_hi=sc["f1_ci95"][1],
+            f1_covered=sc["f1_covered"],
+            f1_far_miss=sc["f1_far_miss"],
+        )
+    if doc.get("nuisance"):  # the estimated position offset, latency, speed scale
+        row["nuisance"] = json.dumps(doc["nuisance"])
+    fq = doc.get("fit_quality", getattr(result, "fit_quality", None))
+    if fq is not None:  # "consistent", or {"status": "misfit", "ratio": ..., ...}
+        row["fit_flag"] = fq != "consistent"
+        if isinstance(fq, dict):
+            ratio = fq.get("ratio")
+            label = str(fq.get("status", "flagged"))
+            row["fit_quality"] = label if ratio is None else f"{label} {float(ratio):.3g}x"
+        else:
+            row["fit_quality"] = str(fq)
+    for k in ("gps", "timeline"):
+        if k in truth:
+            row[f"truth_{k}"] = json.dumps(truth[k], default=str)
+    return row
+
+
+def _worker(job):
+    s, root, max_evaluations, weighting = job
+    return identify_session(s, Path(root), max_evaluations, weighting)
+
+
+def run(
+    out: Path,
+    *,
+    quick: bool = False,
+    workers: int = 1,
+    max_evaluations: int | None = None,
+    seed: int = 0,
+    callback: Callable[[dict[str, Any]], None] | None = None,
+    weighting: str | None = None,
+) -> dict[str, Any]:
+    """Run the grid; write ``robustness.csv``, ``robustness.json``, ``robustness.md`` in ``out``.
+
+    Returns the JSON document (``rows``, ``summary``, ``markdown``, ``commit``)."""
+    from vbisi.io.files import atomic_write_text, write_json, write_rows
+
+    out = Path(out)
+    root = out / "sessions"
+    root.mkdir(parents=True, exist_ok=True)
+    grid = sessions(quick, seed)
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    jobs = [(s, str(root), max_evaluations, weighting) for s in grid]
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for row in pool.map(_worker, jobs):
+                rows.append(row)
+                if callback is not None:
+                    callback(row)
+    else:
+        for job in jobs:
+            row = _worker(job)
+            rows.append(row)
+            if callback is not None:
+                callback(row)
+    summary = summarize(rows)
+    md = markdown(summary, rows)
+    doc = {
+        "commit": _commit(),
+        "sessions": len(rows),
+        "wall_s": time.perf_counter() - t0,
+        "workers": workers,
+        "max_evaluations": max_evaluations,
+        "weighting": weighting,
+        "summary": summary,
+        "rows": rows,
+        "markdown": md,
+    }
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    write_rows(out / "robustness.csv", [{k: r.get(k, "") for k in keys} for r in rows])
+    atomic_write_text(out / "robustness.md", md)
+    write_json(out / "robustness.json", doc)
+    return doc
+
+
+def _commit() -> str:
+    try:
+        here = Path(__file__).resolve().parent
+        r = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10
+        )
+        return r.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _stats(group: list[dict[str, Any]]) -> dict[str, Any]:
+    ok = [r for r in group if "f1_err" in r]
+    f1 = np.array([abs(r["f1_err"]) for r in ok])
+    med = np.array([r["median_param_err"] for r in ok])
+    cov = [r["coverage"] for r in ok if "coverage" in r]
+    f1c = [r["f1_covered"] for r in ok if "f1_covered" in r]
+    far = [r for r in ok if r.get("f1_far_miss") or r.get("n_far_misses", 0) > 0]
+    flagged_far = [r for r in far if r.get("fit_flag")]
+    return {
+        "n": len(group),
+        "failed": len(group) - len(ok),
+        "f1_abs_err_median": float(np.median(f1)) if f1.size else None,
+        "f1_abs_err_max": float(np.max(f1)) if f1.size else None,
+        "f1_within_0.5pct": float(np.mean(f1 < 0.005)) if f1.size else None,
+        "f1_within_3pct": float(np.mean(f1 < 0.03)) if f1.size else None,
+        "median_param_err": float(np.median(med)) if med.size else None,
+        "param_within_1pct": float(np.mean(med < 0.01)) if med.size else None,
+        "coverage_params": float(np.mean(cov)) if cov else None,
+        "coverage_f1": float(np.mean(f1c)) if f1c else None,
+        "far_misses": len(far),
+        "far_misses_flagged": len(flagged_far),
+        "fit_quality_flags": sum(1 for r in ok if r.get("fit_flag")),
+        "identify_s_median": float(np.median([r["identify_s"] for r in group])) if group else None,
+    }
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Statistics per set, per set x bridge and per set x vehicle, and overall."""
+    out: dict[str, Any] = {"overall": _stats(rows)}
+    for st in SETS:
+        g = [r for r in rows if r["set"] == st]
+        if not g:
+            continue
+        out[st] = _stats(g)
+        for b in BRIDGES:
+            gb = [r for r in g if r["bridge"] == b]
+            if gb:
+                out[f"{st}/{b}"] = _stats(gb)
+        for v in VEHICLES:
+            gv = [r for r in g if r["vehicle"] == v]
+            if gv:
+                out[f"{st}/{v}"] = _stats(gv)
+    return out
+
+
+def _pct(v, digits=1):
+    return "–" if v is None else f"{100 * v:.{digits}f}"
+
+
+def markdown(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    """The summary table (per set x bridge) and the per-session f1 errors."""
+    head = (
+        "| set | bridge | n | median abs f1 err % | max abs f1 err % | f1 within 0.5 % | f1 within 3 % "
+        "| median param err % | param median within 1 % | coverage params % | coverage f1 % "
+        "| misses > 2 widths (flagged) | median identify s |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = [head]
+    for set_ in SETS:
+        for bridge in (*BRIDGES, None):
+            key = set_ if bridge is None else f"{set_}/{bridge}"
+            if key not in summary:
+                continue
+            st = summary[key]
+            failed = f" ({st['failed']} failed)" if st["failed"] else ""
+            lines.append(
+                f"| {set_} | {bridge or '**all**'} | {st['n']}{failed} "
+                f"| {_pct(st['f1_abs_err_median'], 2)} | {_pct(st['f1_abs_err_max'], 1)} "
+                f"| {_pct(st['f1_within_0.5pct'], 0)} % | {_pct(st['f1_within_3pct'], 0)} % "
+                f"| {_pct(st['median_param_err'], 1)} | {_pct(st['param_within_1pct'], 0)} % "
+                f"| {_pct(st['coverage_params'], 0)} | {_pct(st['coverage_f1'], 0)} "
+                f"| {st['far_misses']} ({st['far_misses_flagged']}) "
+                f"| {st['identify_s_median']:.1f} |\n"
+            )
+    a = summary["overall"]
+    lines.append(
+        f"\nAll {a['n']} sessions: median |f1 error| {_pct(a['f1_abs_err_median'], 2)} %, "
+        f"coverage {_pct(a['coverage_params'], 0)} % of (parameter, session) pairs and "
+        f"{_pct(a['coverage_f1'], 0)} % of the f1 intervals.\n"
+    )
+    lines.append(
+        "\n| session | f1 true Hz | f1 Hz | f1 err % | median param err % | coverage % | fit_quality | s |\n"
+    )
+    lines.append("|---|---|---|---|---|---|---|---|\n")
+    for r in rows:
+        if "f1_err" not in r:
+            lines.append(f"| {r['session']} | – | – | – | – | – | {r.get('error', '')} | – |\n")
+            continue
+        lines.append(
+            f"| {r['session']} | {r['f1_true']:.3f} | {r['f1']:.3f} | {100 * r['f1_err']:+.2f} "
+            f"| {100 * r['median_param_err']:.1f} | {_pct(r.get('coverage'), 0)} "
+            f"| {r.get('fit_quality', '–')} | {r['identify_s']:.1f} |\n"
+        )
+    return "".join(lines)

@@ -1,0 +1,1 @@
+"""Identification: objectives (plain, compiled, Kalman), noise, intervals, the optimizer."""

@@ -1,0 +1,1152 @@
+"""Joint identification from several crossings of one bridge, and statistics across runs.
+
+Each crossing has its own :class:`~vbisi.inverse.objective.Objective` (its residual ``F(R1 - R2)``).
+Several crossings of the same bridge share its parameters (``rhoA``, ``alpha``, ``beta``,
+``EI_1 .. EI_Ne``); the vehicle parameters are shared too when every run is the same truck
+(``share_vehicle=True``), or free per run. :class:`JointObjective` stacks the runs' residuals
+into one least-squares problem in the joint vector ``theta_joint``; :func:`identify_joint`
+solves it with :mod:`vbisi.inverse.identify`'s optimizers. The measurement noise of different crossings
+is independent, so the shared parameters average it out (docs/method.md, "What is known about
+noise": sixteen crossings tighten the Fisher information ~4x).
+
+:func:`run_statistics` summarises separately identified runs instead: mean, standard deviation
+and a t-based 95 % interval of every parameter.
+
+A pure core module: NumPy arrays and parameter objects in, results out; no files, no printing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from vbisi.errors import InputError
+from vbisi.inverse.identify import (
+    DEFAULT_OPTIMIZER,
+    IdentificationResult,
+    Nuisance,
+    _check_budget_and_prior_width,
+    _Counter,
+    _join_modes,
+    _never_worse_than_seen,
+    _other_optima,
+    _strategy,
+    _uncertainty,
+    draw_start,
+)
+from vbisi.inverse.noise import NoiseModel, estimate_noise_rms, propagated_noise
+from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate
+from vbisi.inverse.signals import ResidualFilter, interpolation_matrix, uniform_grid
+from vbisi.model.bridge import natural_frequencies
+from vbisi.model.params import BRIDGE_UNKNOWNS, VEHICLE_UNKNOWNS, is_feasible, parameter_names, unpack
+
+__all__ = ["JointObjective", "JointResult", "identify_joint", "run_statistics"]
+
+N_VEHICLE = len(VEHICLE_UNKNOWNS)
+JOINT_OPTIMIZERS = ("robust", "least-squares", "nelder-mead")
+"""Optimizers :func:`identify_joint` offers (:func:`vbisi.inverse.identify.identify` takes a joint
+objective with every one of :data:`vbisi.inverse.identify.OPTIMIZERS`)."""
+
+
+class JointObjective:
+    """The stacked residual of several crossings of one bridge.
+
+    Parameters
+    ----------
+    objectives : list of Objective
+        One per crossing, all for the same bridge (same span and element count). The first
+        run's road and bridge estimates stand for the joint result.
+    share_vehicle : bool
+        True: every run is the same vehicle, so the 9 vehicle unknowns are shared and
+        ``theta_joint`` has the single-run layout (:func:`vbisi.model.params.parameter_names`), 12 + Ne
+        values; the runs must then agree on the known mass, wheelbase and inertia factor.
+        False: each run has its own vehicle unknowns; ``theta_joint`` is
+        ``[vehicle of run 0 (9), ..., vehicle of run N-1 (9), rhoA, alpha, beta, EI_1..EI_Ne]``,
+        9 N + 3 + Ne values, named ``d1[0]``, ..., ``ku2[N-1]``, then the bridge names.
+    share_road : bool
+        True: all runs drove the same lane, so the road under the front axle is one profile.
+        The residual then also holds, on a grid common to all runs, each run's front-axle road
+        ``R1`` minus the mean of all runs' ``R1`` (through the same kind of filter as the
+        per-run residual). See Notes for when this helps.
+    weights : sequence of float, optional
+        Weight of each run's squared residual. By default ``mean(m) / m_i`` with ``m_i`` the
+        length of run i's residual, so that every run counts equally whatever its length.
+
+    Attributes
+    ----------
+    objectives : tuple of Objective
+    known : Known
+        The first run's knowns (the bridge knowns are common to all runs).
+    names : tuple of str
+        Names of the entries of ``theta_joint``.
+    n_runs : int
+    weights : ndarray, shape (N,)
+        Each run's weight.
+    grid : ndarray, shape (size,)
+        Position (m) of each entry of the stacked residual: the runs' grids one after the
+        other (then the common grid once per run for the shared-road block).
+    size : int
+        Length of the stacked residual.
+    input : str
+        The runs' input method (``"mixed"`` when they differ).
+    nfev : int
+        Joint evaluations so far (each evaluates every run once, twice with ``share_road``).
+
+    Notes
+    -----
+    The stacked residual is ``[sqrt(w_0) r_0(theta_0), ..., sqrt(w_{N-1}) r_{N-1}(theta_{N-1})]``
+    (then the shared-road block), with ``r_i`` run i's filtered residual ``F(R1 - R2)``, so
+    ``J(theta_joint) = sum_i w_i J_i(theta_i)``: with the default weights and runs of equal
+    length, the plain sum of the runs' objectives (Eq. 46 of each). Any infeasible run makes the
+    whole vector infinite, as :meth:`vbisi.inverse.objective.Objective.residual` does.
+
+    The shared-road block compares estimated roads at the same x, so it needs positions that
+    agree between runs to well under the road's shortest wavelength of interest (a few cm for
+    the default band), which field GPS does not give (docs/method.md; align runs first). For runs at
+    the same speed with the same vehicle, the bridge part of each R1 is the same in every run
+    and cancels in the block: it then adds noise but no information on the bridge; it informs
+    the bridge when the runs' speeds or vehicles differ. Each evaluation computes each run's
+    road in a second pass (:meth:`vbisi.inverse.objective.Objective.road`), so it doubles the cost.
+    """
+
+    def __init__(
+        self,
+        objectives: Sequence[Objective],
+        *,
+        share_vehicle: bool = True,
+        share_road: bool = False,
+        weights: Sequence[float] | None = None,
+    ):
+        objectives = tuple(objectives)
+        if not objectives:
+            raise InputError("needs at least one run", field="runs")
+        k0 = objectives[0].known
+        for i, obj in enumerate(objectives[1:], start=1):
+            k = obj.known
+            if k.n_elements != k0.n_elements or not math.isclose(k.length, k0.length):
+                raise InputError(
+                    f"run {i} has a {k.length:g} m bridge of {k.n_elements} elements, run 0 a "
+                    f"{k0.length:g} m bridge of {k0.n_elements}: a joint identification needs "
+                    "one bridge",
+                    source=_label(obj, i),
+                    field="known",
+                )
+            if share_vehicle:
+                for name in ("M", "D", "inertia_factor"):
+                    a, b = getattr(k, name), getattr(k0, name)
+                    if not math.isclose(a, b, rel_tol=1e-12):
+                        raise InputError(
+                            f"run {i} has {name} = {a:g}, run 0 {b:g}: a shared vehicle needs "
+                            "the same knowns (use share_vehicle=False for different vehicles)",
+                            source=_label(obj, i),
+                            field=f"known.{name}",
+                        )
+        self.objectives = objectives
+        self.known = k0
+        self.n_runs = len(objectives)
+        self.share_vehicle = bool(share_vehicle)
+        self.share_road = bool(share_road)
+        self.n_elements = k0.n_elements
+        self._single_names = parameter_names(self.n_elements)
+        bridge_names = BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(self.n_elements))
+        if self.share_vehicle:
+            self.names = self._single_names
+        else:
+            self.names = (
+                tuple(f"{n}[{i}]" for i in range(self.n_runs) for n in VEHICLE_UNKNOWNS) + bridge_names
+            )
+        lengths = np.array([obj.grid.size for obj in objectives], dtype=float)
+        if weights is None:
+            w = lengths.mean() / lengths
+        else:
+            w = np.asarray(weights, dtype=float)
+            if w.shape != (self.n_runs,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+                raise InputError(f"needs {self.n_runs} finite values > 0 (one per run)", field="weights")
+        self.weights = w
+        self._sqrt_w = np.sqrt(w)
+        inputs = {obj.input for obj in objectives}
+        self.input = inputs.pop() if len(inputs) == 1 else "mixed"
+        self._road = _SharedRoad(objectives) if self.share_road else None
+        grids = [obj.grid for obj in objectives]
+        if self._road is not None:
+            grids += [self._road.grid] * self.n_runs
+        self.grid = np.concatenate(grids)
+        self.size = self.grid.size
+        self.nfev = 0
+        self.noise_rms: np.ndarray | None = None  # (N, 4) once noise-weighted (identify)
+
+    is_joint = True
+    """:func:`vbisi.inverse.identify.identify` dispatches on it."""
+
+    def reweighted(self, weights: Sequence[float]) -> JointObjective:
+        """The same runs with other weights (nothing is recomputed per run)."""
+        return self._like(self.objectives, weights)
+
+    def _like(self, objectives, weights=None) -> JointObjective:
+        new = JointObjective(
+            objectives,
+            share_vehicle=self.share_vehicle,
+            share_road=self.share_road,
+            weights=self.weights if weights is None else weights,
+        )
+        new.noise_rms = self.noise_rms
+        return new
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """Each run's along-track position offset, m (:meth:`Objective.with_offset`), shape (N,)."""
+        return np.array([float(getattr(o, "offset", 0.0)) for o in self.objectives])
+
+    def with_offsets(self, offsets: Sequence[float] | np.ndarray) -> JointObjective:
+        """The same runs, run i's axles ``offsets[i]`` m further along than its positions say.
+
+        Each crossing has its own GPS bias: :meth:`vbisi.inverse.objective.Objective.with_offset` per
+        run (added to any offset the run already has); the weights are kept.
+        """
+        d = np.asarray(offsets, dtype=float)
+        if d.shape != (self.n_runs,) or not np.all(np.isfinite(d)):
+            raise InputError(f"needs {self.n_runs} finite values (one per run)", field="offsets")
+        objs = [o if v == 0.0 else o.with_offset(float(v)) for o, v in zip(self.objectives, d, strict=True)]
+        return self._like(objs)
+
+    def run_slices(self) -> list[slice]:
+        """Where each run's block lies in the stacked residual."""
+        edges = np.cumsum([0] + [o.grid.size for o in self.objectives])
+        return [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
+
+    def noise_samples(self, theta_joint: np.ndarray, samples: int, seed) -> np.ndarray | None:
+        """Propagated noise residuals of the stacked residual at ``theta_joint``, shape (K, size).
+
+        Each run's own noise (:attr:`noise_rms`, set by the noise weighting of
+        :func:`vbisi.inverse.identify.identify`) through :meth:`Objective.noise_residuals`, weighted as
+        the run is; None without a noise level per run, or with the shared-road block.
+        """
+        if self.noise_rms is None or self._road is not None:
+            return None
+        rng = np.random.default_rng(seed)
+        parts = []
+        for obj, t, s, rms in zip(
+            self.objectives, self.split(theta_joint), self._sqrt_w, self.noise_rms, strict=True
+        ):
+            if not (hasattr(obj, "noise_residuals") and np.all(np.isfinite(rms))):
+                return None
+            draws = rng.standard_normal((samples, *obj.measurement.acc.shape)) * rms
+            parts.append(s * obj.noise_residuals(t, draws))
+        return np.hstack(parts)
+
+    # ------------------------------------------------------------------ parameter maps
+
+    @property
+    def n_parameters(self) -> int:
+        """Length of ``theta_joint``."""
+        return len(self.names)
+
+    def split(self, theta_joint: np.ndarray) -> list[np.ndarray]:
+        """Per-run parameter vectors from the joint one.
+
+        Parameters
+        ----------
+        theta_joint : ndarray, shape (n_parameters,)
+
+        Returns
+        -------
+        list of ndarray, each shape (12 + Ne,)
+            Run i's ``theta`` in the single-run order of :func:`vbisi.model.params.parameter_names`.
+        """
+        theta_joint = np.asarray(theta_joint, dtype=float)
+        if theta_joint.shape != (self.n_parameters,):
+            raise InputError(
+                f"needs {self.n_parameters} values, got shape {theta_joint.shape}", field="theta"
+            )
+        if self.share_vehicle:
+            return [theta_joint.copy() for _ in range(self.n_runs)]
+        bridge = theta_joint[N_VEHICLE * self.n_runs :]
+        return [
+            np.concatenate([theta_joint[N_VEHICLE * i : N_VEHICLE * (i + 1)], bridge])
+            for i in range(self.n_runs)
+        ]
+
+    def combine(self, thetas: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
+        """The joint vector from per-run vectors (the inverse of :meth:`split`).
+
+        Parameters
+        ----------
+        thetas : sequence of ndarray, each shape (12 + Ne,); or one ndarray of that shape
+            Per-run parameter vectors; a single vector stands for every run (e.g. a prior).
+
+        Returns
+        -------
+        ndarray, shape (n_parameters,)
+            A parameter shared by the runs takes the geometric mean of their values (every
+            unknown is positive), so ``combine(split(t)) == t`` and a single vector maps to
+            itself for the shared entries.
+        """
+        single = len(self._single_names)
+        arr = np.asarray(thetas, dtype=float)
+        if arr.shape == (single,):
+            if np.any(arr <= 0):
+                raise InputError("every value must be > 0", field="theta")
+            if self.share_vehicle:
+                return arr.copy()
+            return np.concatenate([np.tile(arr[:N_VEHICLE], self.n_runs), arr[N_VEHICLE:]])
+        if arr.shape != (self.n_runs, single):
+            raise InputError(
+                f"needs one vector of {single} values or {self.n_runs} of them, got shape {arr.shape}",
+                field="theta",
+            )
+        if np.any(arr <= 0):
+            raise InputError("every value must be > 0", field="theta")
+        bridge = _geomean(arr[:, N_VEHICLE:])
+        if self.share_vehicle:
+            return np.concatenate([_geomean(arr[:, :N_VEHICLE]), bridge])
+        return np.concatenate([arr[:, :N_VEHICLE].ravel(), bridge])
+
+    def feasible(self, theta_joint: np.ndarray) -> bool:
+        """Whether every run's parameters are feasible (paper Sec. 4.5.3)."""
+        theta_joint = np.asarray(theta_joint, dtype=float)
+        if theta_joint.shape != (self.n_parameters,):
+            return False
+        return all(
+            is_feasible(t, obj.known) for t, obj in zip(self.split(theta_joint), self.objectives, strict=True)
+        )
+
+    # ------------------------------------------------------------------ evaluation
+
+    def residual(self, theta_joint: np.ndarray) -> np.ndarray:
+        """The stacked, weighted residual, shape (size,); all inf if any run is infeasible."""
+        self.nfev += 1
+        if not self.feasible(theta_joint):
+            return np.full(self.size, np.inf)
+        thetas = self.split(theta_joint)
+        parts = [s * obj.residual(t) for s, obj, t in zip(self._sqrt_w, self.objectives, thetas, strict=True)]
+        if self._road is not None:
+            parts.append(self._road.residual(thetas, self._sqrt_w))
+        return np.concatenate(parts)
+
+    def __call__(self, theta_joint: np.ndarray) -> float:
+        """J(theta_joint) = sum of the squared stacked residual; inf if infeasible."""
+        r = self.residual(theta_joint)
+        if not np.all(np.isfinite(r)):
+            return np.inf
+        return float(r @ r)
+
+    def run_values(self, theta_joint: np.ndarray) -> np.ndarray:
+        """Each run's own (unweighted) objective J_i at its part of ``theta_joint``, shape (N,)."""
+        if not self.feasible(theta_joint):
+            return np.full(self.n_runs, np.inf)
+        return np.array([obj(t) for obj, t in zip(self.objectives, self.split(theta_joint), strict=True)])
+
+    def road(self, theta_joint: np.ndarray) -> RoadEstimate:
+        """The first run's road estimate at its part of ``theta_joint``."""
+        return self.objectives[0].road(self.split(theta_joint)[0])
+
+    def bridge(self, theta_joint: np.ndarray) -> BridgeEstimate:
+        """The first run's bridge estimate at its part of ``theta_joint``."""
+        return self.objectives[0].bridge(self.split(theta_joint)[0])
+
+
+class _SharedRoad:
+    """The shared-road block: each run's R1 minus the runs' mean R1, on a common grid."""
+
+    def __init__(self, objectives: tuple[Objective, ...]):
+        lo = max(float(obj.grid[0]) for obj in objectives)
+        hi = min(float(obj.grid[-1]) for obj in objectives)
+        if hi - lo < 1.0:
+            raise InputError(
+                f"the runs' roads overlap on less than 1 m ({lo:.3g}..{hi:.3g} m): a shared road "
+                "needs runs over the same stretch",
+                field="share_road",
+            )
+        step = max(obj.filter.step for obj in objectives)
+        self.grid = uniform_grid(lo, hi, step)
+        self._interp = [interpolation_matrix(obj.grid, self.grid) for obj in objectives]
+        cutoffs = [obj.filter.highpass_per_m for obj in objectives]
+        f0 = objectives[0].filter
+        self.filter = ResidualFilter(
+            step=step,
+            detrend_degree=f0.detrend_degree,
+            highpass_per_m=None if any(c is None for c in cutoffs) else max(cutoffs),
+            lowpass_per_m=f0.lowpass_per_m,
+        )
+        self._objectives = objectives
+        self.size = self.grid.size * len(objectives)
+
+    def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
+        objectives = self._objectives if objectives is None else objectives
+        R = np.column_stack(
+            [A @ obj.road(t).R1 for A, obj, t in zip(self._interp, objectives, thetas, strict=True)]
+        )
+        dev = self.filter(R - R.mean(axis=1, keepdims=True))
+        return (dev * sqrt_w[None, :]).ravel(order="F")
+
+
+def _geomean(a: np.ndarray) -> np.ndarray:
+    """Column-wise geometric mean; exactly the common value where a column's values agree."""
+    same = np.all(a == a[:1], axis=0)
+    return np.where(same, a[0], np.exp(np.mean(np.log(a), axis=0)))
+
+
+def _label(obj: Objective, i: int) -> str:
+    return obj.measurement.source or f"run {i}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JointResult(IdentificationResult):
+    """The outcome of :func:`identify_joint`.
+
+    The inherited fields describe the first run, exactly as a single-run
+    :class:`~vbisi.inverse.identify.IdentificationResult` would (``x`` is run 0's ``theta`` of 12 + Ne
+    values in :func:`~vbisi.model.params.parameter_names` order, ``vehicle`` its vehicle, ``road`` and
+    ``bridge`` its estimates), except that ``fun`` is the joint objective and ``nfev`` counts
+    joint evaluations (each evaluates every run).
+
+    Attributes
+    ----------
+    theta_joint : ndarray, shape (n_parameters,)
+        The identified joint vector (:attr:`JointObjective.names` order).
+    joint_names : tuple of str
+    run_x : tuple of ndarray
+        Each run's identified ``theta`` (12 + Ne values).
+    run_fun : tuple of float
+        Each run's own objective J_i at ``run_x[i]`` (unweighted).
+    runs : tuple of str
+        Each run's source (its file, when it was read from one).
+    share_vehicle, share_road : bool
+        How the joint problem was posed.
+    weights : tuple of float
+        Each run's weight in the joint objective.
+    run_offsets : tuple of float
+        Each run's along-track offset at the estimate, m (0 unless fixed or free,
+        ``nuisance``); ``extra["nuisance"]`` holds the free ones' intervals.
+    """
+
+    theta_joint: np.ndarray = field(default_factory=lambda: np.empty(0))
+    joint_names: tuple[str, ...] = ()
+    run_x: tuple[np.ndarray, ...] = ()
+    run_fun: tuple[float, ...] = ()
+    runs: tuple[str, ...] = ()
+    share_vehicle: bool = True
+    share_road: bool = False
+    weights: tuple[float, ...] = ()
+    run_offsets: tuple[float, ...] = ()
+
+    @property
+    def joint_params(self) -> dict[str, float]:
+        """The joint vector by name (:attr:`joint_names`)."""
+        return dict(zip(self.joint_names, self.theta_joint.tolist(), strict=True))
+
+
+def identify_joint(
+    joint: JointObjective,
+    prior: np.ndarray,
+    *,
+    optimizer: str = DEFAULT_OPTIMIZER,
+    start: np.ndarray | None = None,
+    start_spread: float = 0.2,
+    rng: np.random.Generator | int | None = None,
+    max_evaluations: int = 20000,
+    prior_sigma: float | np.ndarray | None = 0.12,
+    noise_rms: str | np.ndarray | None = "auto",
+    noise_samples: int = 16,
+    uncertainty: bool = True,
+    callback: Callable[[int, float], None] | None = None,
+    nuisance: Nuisance | Sequence[Nuisance] | None = None,
+) -> JointResult:
+    """Identify the shared bridge (and vehicle) parameters of several crossings at once.
+
+    A thin wrapper of :func:`vbisi.inverse.identify.identify`, which takes a :class:`JointObjective`
+    as it takes one crossing's objective (the same strategies, noise levels, nuisances, fit
+    check and intervals); this entry point offers :data:`JOINT_OPTIMIZERS`.
+
+    Parameters
+    ----------
+    joint : JointObjective
+    prior : ndarray, shape (12 + Ne,) or (n_parameters,)
+        The prior guess: one single-run vector (used for every run) or a joint vector.
+    optimizer : {"robust", "least-squares", "nelder-mead"}
+        As in :func:`vbisi.inverse.identify.identify` (:data:`JOINT_OPTIMIZERS`; "robust" also starts
+        from the bridge screen of all crossings together, :meth:`_JointProblem.screen_bridge`).
+    start : ndarray, shape (n_parameters,), optional
+        The start; by default drawn in ``prior * (1 +- start_spread)`` with ``rng`` (the
+        shared entries once, each run's vehicle entries per run).
+    start_spread : float
+    rng : numpy.random.Generator or int, optional
+    max_evaluations : int
+        Budget of joint evaluations (each evaluates every run).
+    prior_sigma : float or ndarray, optional
+        Standard deviation of a log-normal prior around ``prior`` on every entry of
+        ``theta_joint`` (a scalar, or one value per entry); needs ``noise_rms``. The default,
+        0.12, is the CLI's (a prior known within about +-20 %). None: plain least squares.
+    noise_rms : "auto", ndarray of shape (4,) or (N, 4), a sequence of N such entries, or None
+        Acceleration noise (m/s^2) of every run or of each run (an entry "auto": estimated
+        from that run's accelerations, :func:`vbisi.inverse.noise.estimate_noise_rms`; a crossing's
+        ``run.json`` levels are passed as its entry, as :mod:`vbisi.app.batch` does). Each run's
+        residual is weighted by the inverse of its propagated noise scale ``s2_i``
+        (:func:`vbisi.inverse.noise.propagated_noise`), replacing ``joint.weights``, so that the data
+        term is ``sum_i J_i / s2_i``: each run counts by the information it carries.
+    noise_samples : int
+        Monte-Carlo samples of each run's propagated noise.
+    uncertainty : bool
+        With a shared vehicle and a noise model, standard errors and 95 % intervals of the
+        joint estimate (the Laplace approximation of :func:`vbisi.inverse.identify.identify`, with the
+        stacked residual's Jacobian, so that the information is the sum of the runs'), the fit
+        check on the stacked residual and the misfit-widened intervals.
+    callback : callable, optional
+        ``callback(nfev, best_J)`` after each joint evaluation.
+    nuisance : Nuisance or sequence of Nuisance, optional
+        Each crossing's along-track offset (one for all, or one per run): a free offset is
+        estimated per crossing under its own prior N(0, ``offset_sigma``^2) (each crossing has
+        its own GPS bias); values and intervals in ``extra["nuisance"]`` as ``offset_m[i]``.
+
+    Returns
+    -------
+    JointResult
+
+    Notes
+    -----
+    The optimizers are :mod:`vbisi.inverse.identify`'s (least squares in log-parameters relative to the
+    prior, with its bounds; the MAP form when ``prior_sigma`` and the noise are set). With
+    per-run vehicles those bounds hold only run 0's ``d1 < D`` and ``mu1, mu2 < M / 2``; another
+    run leaving its feasible set makes the residual a large constant, which the trust region
+    steps back from. The Jacobian is formed per crossing (each run's compiled forward
+    differences of its own parameters, :meth:`_JointProblem.least_squares_jac`).
+    """
+    if optimizer not in JOINT_OPTIMIZERS:
+        raise InputError(
+            f"must be one of {', '.join(JOINT_OPTIMIZERS)} for a joint identification; got {optimizer!r}",
+            field="method.optimizer",
+        )
+    from vbisi.inverse.identify import identify
+
+    return identify(  # type: ignore[return-value]
+        joint, prior, optimizer=optimizer, start=start, start_spread=start_spread, rng=rng,
+        max_evaluations=max_evaluations, prior_sigma=prior_sigma, noise_rms=noise_rms,
+        noise_samples=noise_samples, uncertainty=uncertainty, callback=callback, nuisance=nuisance,
+    )  # fmt: skip
+
+
+def _identify_joint(
+    joint: JointObjective,
+    prior,
+    *,
+    optimizer,
+    start,
+    start_spread,
+    rng,
+    max_evaluations,
+    prior_sigma,
+    noise_rms,
+    noise_samples,
+    starts,
+    workers,
+    uncertainty,
+    callback,
+    nuisance,
+    frequency_measurement,
+) -> JointResult:
+    """:func:`vbisi.inverse.identify.identify` of a :class:`JointObjective` (it dispatches here).
+
+    The joint vector and the free per-crossing offsets are one parameter vector of
+    :class:`_JointProblem`, solved by identify's strategies (:func:`vbisi.inverse.identify._strategy`);
+    the intervals are identify's Laplace approximation with the offsets as nuisance columns,
+    and its fit check on the stacked residual.
+    """
+    t0 = time.perf_counter()
+    if frequency_measurement is not None:
+        raise InputError(
+            "a measured bridge frequency is not used by a joint identification yet",
+            field="bridge_measurement",
+        )
+    prior = np.asarray(prior, dtype=float)
+    if prior.shape == (len(joint._single_names),):
+        prior = joint.combine(prior)
+    if prior.shape != (joint.n_parameters,):
+        raise InputError(
+            f"needs {len(joint._single_names)} or {joint.n_parameters} values, got shape {prior.shape}",
+            field="prior",
+        )
+    if not joint.feasible(prior):
+        raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
+    _check_budget_and_prior_width(max_evaluations, prior_sigma, prior.shape)
+    rng = np.random.default_rng(rng)
+    if start is None:
+        start = _draw_joint_start(joint, prior, start_spread, rng)
+    start = np.asarray(start, dtype=float)
+    if not joint.feasible(start):
+        raise InputError("the start is infeasible", field="start")
+    runs = [
+        _RunNuisance(o, n)
+        for o, n in zip(joint.objectives, _run_nuisances(nuisance, joint.n_runs), strict=True)
+    ]
+    if any(r.moves for r in runs):  # fixed values applied; the free ones start at their prior means
+        joint = joint._like([r.objective(r.values()) for r in runs])
+    s2, n_eff = 0.0, 0.0
+    noise_info: list[dict[str, Any]] = []
+    if noise_rms is not None:
+        joint, s2, noise_info = _noise_weighted(joint, prior, noise_rms, rng, noise_samples)
+        n_eff = float(sum(r["n_eff"] for r in noise_info))
+    problem = _JointProblem(joint, runs)
+    k = problem.n_nuisance
+    prior_x = np.concatenate([prior, np.ones(k)])
+    start_x = np.concatenate([start, np.ones(k)])
+    ps_x = prior_sigma
+    if k and s2 > 0:  # the nuisances' Gaussian priors N(mean, sigma^2) as the rows (u - mean) / sigma
+        ps = np.broadcast_to(np.asarray(1e8 if prior_sigma is None else prior_sigma, float), prior.shape)
+        ps_x = np.concatenate([ps, np.concatenate([r.sigma[r.free] for r in runs])])
+    model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, noise_samples if s2 > 0 else 0)
+    counter = _Counter(problem, callback)  # type: ignore[arg-type]
+    kw = {"prior_sigma": ps_x, "s2": s2, "freq": None}
+    theta_x, fun, nit, ok, msg, extra = _strategy(
+        optimizer, counter, prior_x, start_x, joint.known, max_evaluations, start_spread, rng, model,
+        starts, workers, kw,
+    )  # fmt: skip
+    theta_x, fun = _never_worse_than_seen(counter, theta_x, fun, ps_x, s2)
+    extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
+    if noise_info:
+        extra["noise"] = {"runs": noise_info, "s2": s2}
+    theta, values = problem.split(theta_x)
+    joint_d = problem.at(values)
+    cols = problem.columns(theta, values)
+    nuisance_doc: dict[str, Any] = {}
+    for i, (r, v) in enumerate(zip(runs, values, strict=True)):
+        for j, name in enumerate(r.names):
+            if j in r.free:
+                nuisance_doc[f"{name}[{i}]"] = {"value": float(v[j]), "std": None, "ci95": None}
+            elif v[j] != r.mean[j]:
+                nuisance_doc[f"{name}[{i}]"] = {"value": float(v[j]), "std": 0.0, "fixed": True}
+    unc, fit = None, None
+    if uncertainty and joint.share_vehicle and s2 > 0:
+        unc, fit = _uncertainty(
+            joint_d, theta, prior, prior_sigma, model, None, int(rng.integers(2**32)), cols
+        )  # type: ignore[arg-type]
+        if unc is not None:
+            optima = _other_optima(extra.get("runs"), lambda th: problem.split(th)[0])
+            unc, fit = _join_modes(unc, fit, optima, joint.known)
+        if unc is not None and "nuisance" in unc:
+            nuisance_doc.update(unc["nuisance"])
+    if nuisance_doc:
+        extra["nuisance"] = nuisance_doc
+    extra["fit_quality"] = None if fit is None else fit.to_json()
+    extra["fit"] = fit
+    run_x = tuple(joint_d.split(theta))
+    vehicle, beam = unpack(run_x[0], joint.known)
+    return JointResult(
+        x=run_x[0],
+        names=joint._single_names,
+        vehicle=vehicle,
+        beam=beam,
+        fun=float(fun),
+        nfev=counter.nfev,
+        nit=int(nit),
+        success=bool(ok),
+        message=str(msg),
+        start=joint.split(start)[0],
+        road=joint_d.road(theta),
+        bridge=joint_d.bridge(theta),
+        frequencies_hz=natural_frequencies(beam, 5),
+        wall_s=time.perf_counter() - t0,
+        optimizer=optimizer,
+        input=joint.input,
+        extra=extra,
+        uncertainty=unc,
+        theta_joint=np.asarray(theta, dtype=float).copy(),
+        joint_names=joint.names,
+        run_x=run_x,
+        run_fun=tuple(float(v) for v in joint_d.run_values(theta)),
+        runs=tuple(_label(o, i) for i, o in enumerate(joint.objectives)),
+        share_vehicle=joint.share_vehicle,
+        share_road=joint.share_road,
+        weights=tuple(float(w) for w in joint.weights),
+        run_offsets=tuple(float(v[0]) for v in values),
+    )
+
+
+def _run_nuisances(nuisance, n_runs: int) -> list[Nuisance]:
+    """One :class:`Nuisance` per run from None, one for all, or a sequence of N."""
+    if nuisance is None:
+        return [Nuisance()] * n_runs
+    if isinstance(nuisance, Nuisance):
+        return [nuisance] * n_runs
+    out = list(nuisance)
+    if len(out) != n_runs or not all(isinstance(n, Nuisance) for n in out):
+        raise InputError(f"needs one Nuisance or {n_runs} of them (one per run)", field="nuisance")
+    return out
+
+
+STIFFNESS_LADDER = (0.64, 1.5625)
+"""Factors on every EI_j of the prior for the joint ``"robust"`` strategy's further starts."""
+
+
+class _RunNuisance:
+    """One crossing's nuisance parameters (:class:`vbisi.inverse.identify.Nuisance`) in a joint fit.
+
+    ``values`` are the full vector (the along-track offset, and the GPS latency and speed scale
+    where :class:`~vbisi.inverse.identify.Nuisance` has them, :data:`vbisi.inverse.identify.NUISANCE_NAMES`
+    order); ``free`` the indices estimated; each crossing's objective at ``values`` is built
+    from its measured positions (:func:`vbisi.inverse.identify.nuisance_objective` where it exists,
+    else :meth:`Objective.with_offset`).
+    """
+
+    def __init__(self, measured: Objective, nuisance: Nuisance):
+        from vbisi.inverse import identify as I
+
+        self.measured = measured
+        if hasattr(nuisance, "free"):  # offset, latency, speed scale
+            self.names = tuple(I.NUISANCE_NAMES)
+            self.steps = np.asarray(I.NUISANCE_STEPS, dtype=float)
+            self.free = list(nuisance.free())
+            self.base = np.asarray(nuisance.values(), dtype=float)
+            self.mean = np.asarray(nuisance.means(), dtype=float)
+            self.sigma = np.asarray(nuisance.sigmas(), dtype=float)
+            self.road = bool(nuisance.road())
+            self.moves = bool(nuisance.moves())
+            self._build = lambda v: I.nuisance_objective(measured, v, self.road)
+        else:  # the along-track offset alone
+            self.names = ("offset_m",)
+            self.steps = np.array([I.OFFSET_STEP])
+            self.free = [0] if nuisance.offset_free else []
+            self.base = np.array([0.0 if nuisance.offset_free else float(nuisance.offset)])
+            self.mean = np.zeros(1)
+            self.sigma = np.array([float(nuisance.offset_sigma)])
+            self.road = False
+            self.moves = bool(self.free) or self.base[0] != 0.0
+            self._build = lambda v: measured if v[0] == 0.0 else measured.with_offset(float(v[0]))
+
+    def values(self, u: np.ndarray | None = None) -> np.ndarray:
+        """The full vector with the free entries at ``u`` (default: their prior means)."""
+        v = self.base.copy()
+        v[self.free] = self.mean[self.free] if u is None else u
+        return v
+
+    def objective(self, values: np.ndarray) -> Objective:
+        return self._build(np.asarray(values, dtype=float)) if self.moves else self.measured
+
+
+class _JointProblem:
+    """A joint objective and its free per-crossing nuisances as one vector for identify's strategies.
+
+    The vector is ``[theta_joint, exp(u - u0) for each crossing's free nuisances]`` (u0 their
+    prior means): with the reference value 1 in the prior, the optimizers' log-parameter
+    ``log(x / prior)`` of a nuisance is ``u - u0`` itself (m, s or 1), and their log-normal
+    prior row ``p / sigma`` is its Gaussian prior N(u0, ``sigma``^2). Each crossing's objective
+    at its nuisance values is cached per value (a Jacobian's columns share it).
+    """
+
+    def __init__(self, joint: JointObjective, runs: Sequence[_RunNuisance] | None = None):
+        self.joint = joint
+        if runs is None:
+            runs = [_RunNuisance(o, Nuisance()) for o in joint.objectives]
+        self.runs = list(runs)
+        self.n_theta = joint.n_parameters
+        self.n_nuisance = sum(len(r.free) for r in self.runs)
+        self.known = joint.known
+        self.grid = joint.grid
+        self.size = joint.size
+        self.input = joint.input
+        self.names = joint.names + tuple(
+            f"{r.names[k]}[{i}]" for i, r in enumerate(self.runs) for k in r.free
+        )
+        self.nfev = 0
+        self._cache: dict[tuple, Objective] = {}
+        self._index = self._theta_index()
+        self._base = [r.values() for r in self.runs]
+
+    def _theta_index(self) -> list[np.ndarray]:
+        """For each run, where its 12 + Ne values sit in ``theta_joint``."""
+        j = self.joint
+        single = len(j._single_names)
+        if j.share_vehicle:
+            return [np.arange(single)] * j.n_runs
+        bridge = np.arange(N_VEHICLE * j.n_runs, self.n_theta)
+        return [
+            np.concatenate([np.arange(N_VEHICLE * i, N_VEHICLE * (i + 1)), bridge]) for i in range(j.n_runs)
+        ]
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """``(theta_joint, values)``: each run's full nuisance vector."""
+        x = np.asarray(x, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = np.log(x[self.n_theta :])
+        values, a = [], 0
+        for r in self.runs:
+            k = len(r.free)
+            values.append(r.values(r.mean[r.free] + p[a : a + k]))
+            a += k
+        return x[: self.n_theta], values
+
+    def _run(self, i: int, values: np.ndarray) -> Objective:
+        if np.array_equal(values, self._base[i]):
+            return self.joint.objectives[i]
+        key = (i, *map(float, values))
+        if key not in self._cache:
+            if len(self._cache) > 8 * self.joint.n_runs:
+                self._cache.clear()
+            self._cache[key] = self.runs[i].objective(values)
+        return self._cache[key]
+
+    def at(self, values: Sequence[np.ndarray]) -> JointObjective:
+        """The joint objective with every crossing at its nuisance values (weights kept)."""
+        return self.joint._like([self._run(i, v) for i, v in enumerate(values)])
+
+    def _nuisance_block(self, i: int, theta_i: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """d (run i's residual) / d (its free nuisances), central differences, shape (m_i, k_i)."""
+        r = self.runs[i]
+        cols = []
+        for k in r.free:
+            e = np.zeros(values.size)
+            e[k] = r.steps[k]
+            try:
+                diff = self._run(i, values + e).residual(theta_i) - self._run(i, values - e).residual(theta_i)
+            except InputError:  # corrected positions off the crossing's grid: no information
+                diff = np.zeros(self.joint.objectives[i].grid.size)
+            cols.append(np.where(np.isfinite(diff), diff / (2 * r.steps[k]), 0.0))
+        return np.column_stack(cols) if cols else np.zeros((self.joint.objectives[i].grid.size, 0))
+
+    def columns(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple:
+        """The free nuisances as :func:`vbisi.inverse.identify._uncertainty`'s columns of the stacked
+        residual."""
+        j = self.joint
+        slices = j.run_slices()
+        out = []
+        for i, (r, v, t) in enumerate(zip(self.runs, values, j.split(theta), strict=True)):
+            block = self._nuisance_block(i, t, v)
+            for a, k in enumerate(r.free):
+                col = np.zeros(j.size)
+                col[slices[i]] = j._sqrt_w[i] * block[:, a]
+                out.append((f"{r.names[k]}[{i}]", float(v[k]), col, float(r.sigma[k])))
+        return tuple(out)
+
+    def feasible(self, x: np.ndarray) -> bool:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_theta + self.n_nuisance,) or not np.all(np.isfinite(x)) or np.any(x <= 0):
+            return False
+        return self.joint.feasible(x[: self.n_theta])
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        if not self.feasible(x):
+            return np.full(self.size, np.inf)
+        theta, values = self.split(x)
+        j = self.joint
+        try:
+            objs = [self._run(i, v) for i, v in enumerate(values)]
+        except InputError:  # corrected positions off a crossing's grid: not a candidate
+            return np.full(self.size, np.inf)
+        thetas = j.split(theta)
+        parts = [s * o.residual(t) for s, o, t in zip(j._sqrt_w, objs, thetas, strict=True)]
+        if j._road is not None:
+            parts.append(j._road.residual(thetas, j._sqrt_w, objs))
+        return np.concatenate(parts)
+
+    def __call__(self, x: np.ndarray) -> float:
+        r = self.residual(x)
+        if not np.all(np.isfinite(r)):
+            return np.inf
+        return float(r @ r)
+
+    def draw_start(self, prior_x: np.ndarray, spread: float, rng: np.random.Generator) -> np.ndarray:
+        """A start drawn as :func:`vbisi.inverse.identify.draw_start` draws one, nuisances at their prior."""
+        theta = _draw_joint_start(self.joint, prior_x[: self.n_theta], spread, rng)
+        return np.concatenate([theta, prior_x[self.n_theta :]])
+
+    def least_squares_jac(self, prior, bounds, diff_step=1e-5, *, scale=1.0, fill=None, extra=None):
+        """A ``jac=`` for :func:`scipy.optimize.least_squares` in ``p = log(x / prior)``, per run.
+
+        Each run's block is its own forward differences in its own parameters (the compiled
+        :meth:`vbisi.inverse.compiled.FastResidual.least_squares_jac` where the run has it), its nuisances'
+        columns central differences in that run only (:meth:`_nuisance_block`); zeros elsewhere
+        (a run does not depend on another run's vehicle or nuisances). The rows of ``extra``
+        (the prior) by forward differences.
+        """
+        prior = np.asarray(prior, dtype=float)
+        lo, hi = (np.asarray(b, dtype=float) for b in bounds)
+        j = self.joint
+        n_x = prior.size
+        slices = j.run_slices()
+        fill_v = np.inf if fill is None else float(fill)
+
+        def jac(p, *args, **kwargs):
+            p = np.asarray(p, dtype=float)
+            x = prior * np.exp(p)
+            theta, values = self.split(x)
+            rows = [np.zeros((j.size, n_x))]
+            try:
+                objs = [self._run(i, v) for i, v in enumerate(values)] if self.feasible(x) else None
+            except InputError:
+                objs = None
+            if objs is not None:
+                pri = j.split(prior[: self.n_theta])
+                thetas = j.split(theta)
+                a = self.n_theta
+                for i, obj in enumerate(objs):
+                    idx = self._index[i]
+                    s = scale * j._sqrt_w[i]
+                    p_i = np.log(thetas[i] / pri[i])
+                    if getattr(obj, "backend", None) == "numba" and obj.input == "direct":
+                        f = obj.fast.least_squares_jac(
+                            pri[i], (lo[idx], hi[idx]), diff_step, scale=s, fill=fill
+                        )
+                        block = f(p_i)
+                    else:
+                        block = _forward_jac(
+                            lambda q, o=obj, pr=pri[i]: o.residual(pr * np.exp(q)), p_i, s, fill_v
+                        )
+                    rows[0][slices[i], idx] += block
+                    k = len(self.runs[i].free)
+                    if k:
+                        rows[0][slices[i], a : a + k] = s * self._nuisance_block(i, thetas[i], values[i])
+                        a += k
+                if j._road is not None:  # the shared-road block couples the runs: plain differences
+                    rr = _forward_jac(
+                        lambda q: self.residual(prior * np.exp(q))[j.size - j._road.size :], p, scale, fill_v
+                    )
+                    rows[0][j.size - j._road.size :, :] = rr
+                self.nfev += n_x + 1
+            if extra is not None:
+                rows.append(_forward_jac(extra, p, 1.0, 0.0))
+            return np.vstack(rows)
+
+        return jac
+
+    def screen_starts(self, prior_x: np.ndarray) -> tuple[list[tuple[str, np.ndarray]], dict]:
+        """The further starts of the ``"robust"`` strategy for a joint problem.
+
+        The bridge screen of all crossings together (:meth:`screen_bridge`), then the prior
+        with every ``EI_j`` scaled by each factor of :data:`STIFFNESS_LADDER` (f1 x 0.8 and
+        x 1.25, the edges of a prior known to +-20 %). On field-like crossings the screen's grid
+        is nearly flat (engine lines and misfit dominate its projected J) and a fit from the
+        prior can stop in a local minimum of the stiffness-to-mass ratio 17 % off, which a
+        start from the other side of it avoids (benchmarks/joint_robustness.py); the least
+        MAP cost of all runs wins.
+        """
+        screened, info = self.screen_bridge(prior_x)
+        starts = [("screen", screened)]
+        n_single = len(self.joint._single_names)
+        for k in STIFFNESS_LADDER:
+            theta = prior_x.copy()
+            for idx in self._index:
+                theta[idx[12:n_single]] = prior_x[idx[12:n_single]] * k
+            starts.append((f"EI x {k:g}", theta))
+        return starts, info
+
+    def screen_bridge(self, prior_x: np.ndarray) -> tuple[np.ndarray, dict]:
+        """:func:`vbisi.inverse.varpro.screen_bridge` of all crossings together (nuisances at their means).
+
+        On the same grid of bridge stiffness and mass scales, each run's vehicle by its own
+        projection (:class:`vbisi.inverse.varpro.VehicleProjection`) and the runs' projected J
+        summed with their weights; at the best grid point the vehicle is the prior's or one
+        run's projected vehicle (implausible values repaired), whichever gives the least joint J.
+        """
+        from vbisi.inverse.varpro import VehicleProjection, _repair
+
+        j = self.joint
+        if any(o.input != "direct" for o in j.objectives):
+            raise ValueError("the bridge screen needs the direct input")
+        theta0 = np.asarray(prior_x[: self.n_theta], dtype=float)
+        pri = j.split(theta0)
+        projs = [VehicleProjection(o, p) for o, p in zip(j.objectives, pri, strict=True)]
+        stiffness, mass = np.geomspace(0.6, 1.6, 9), np.geomspace(0.7, 1.4, 5)
+        _, beam0 = unpack(pri[0], j.known)
+        grid = np.full((stiffness.size, mass.size), np.inf)
+        best: tuple[float, Any, Any] = (np.inf, None, None)
+        for a, ks in enumerate(stiffness):
+            for b, ms in enumerate(mass):
+                beam = dataclasses.replace(beam0, EI=tuple(e * ks for e in beam0.EI), rhoA=beam0.rhoA * ms)
+                sols = [pr.solve(beam) for pr in projs]
+                J = float(sum(w * s[1] for w, s in zip(j.weights, sols, strict=True)))
+                grid[a, b] = J
+                if J < best[0]:
+                    best = (J, [s[0] for s in sols], (float(ks), float(ms)))
+        J, vehicles, (ks, ms) = best
+        n_single = len(j._single_names)
+        scaled = [p.copy() for p in pri]
+        for t in scaled:
+            t[9] *= ms
+            t[12:] *= ks
+        tail = prior_x[self.n_theta :]
+        candidates = [j.combine(np.array(scaled))]
+        repaired = [_repair(v, p, o.known) for v, p, o in zip(vehicles, pri, j.objectives, strict=True)]
+        if j.share_vehicle:
+            candidates += [np.concatenate([v, scaled[0][N_VEHICLE:n_single]]) for v in repaired]
+        else:
+            candidates.append(
+                j.combine(
+                    np.array(
+                        [np.concatenate([v, t[N_VEHICLE:]]) for v, t in zip(repaired, scaled, strict=True)]
+                    )
+                )
+            )
+        xs = [np.concatenate([c, tail]) for c in candidates]
+        values = [self(x) if self.feasible(x) else np.inf for x in xs]
+        return xs[int(np.argmin(values))], {"grid": grid.tolist(), "best": [ks, ms], "J": J}
+
+
+def _forward_jac(fun, p: np.ndarray, scale: float, fill: float, rel: float = 1e-6) -> np.ndarray:
+    """Forward-difference Jacobian of ``scale * fun(p)`` (non-finite values replaced by ``fill``)."""
+    f0 = np.asarray(fun(p), dtype=float) * scale
+    f0 = np.where(np.isfinite(f0), f0, fill)
+    out = np.zeros((f0.size, p.size))
+    for k in range(p.size):
+        h = rel * max(1.0, abs(p[k]))
+        q = p.copy()
+        q[k] += h
+        f1 = np.asarray(fun(q), dtype=float) * scale
+        out[:, k] = (np.where(np.isfinite(f1), f1, fill) - f0) / h
+    return out
+
+
+def _draw_joint_start(joint, prior, spread, rng) -> np.ndarray:
+    parts = joint.split(prior)
+    first = draw_start(parts[0], spread, rng, joint.known)
+    if joint.share_vehicle:
+        return first
+    vehicles = [first[:N_VEHICLE]] + [
+        draw_start(p, spread, rng, o.known)[:N_VEHICLE]
+        for p, o in zip(parts[1:], joint.objectives[1:], strict=True)
+    ]
+    return np.concatenate([*vehicles, first[N_VEHICLE:]])
+
+
+def _noise_weighted(joint, prior, noise_rms, rng, samples):
+    """The joint objective re-weighted by each run's propagated noise, and its data scale.
+
+    ``noise_rms``: "auto", four values for every run, or one entry per run (N x 4 values, or
+    a sequence whose entries are "auto" or four values). The returned objective holds each
+    run's levels (:attr:`JointObjective.noise_rms`, for the fit check).
+    """
+    n = joint.n_runs
+    bad = InputError(
+        f"must be 'auto', four finite values >= 0, or one such entry per run ({n} runs)",
+        field="method.noise_rms",
+    )
+    if isinstance(noise_rms, str):
+        if noise_rms != "auto":
+            raise bad
+        entries: list[Any] = ["auto"] * n
+    elif (
+        isinstance(noise_rms, (list, tuple))
+        and len(noise_rms) == n
+        and any(isinstance(e, str) for e in noise_rms)
+    ):
+        entries = list(noise_rms)
+    else:
+        try:
+            arr = np.asarray(noise_rms, dtype=float)
+        except (TypeError, ValueError):
+            raise bad from None
+        if arr.shape in ((4,), ()):
+            arr = np.tile(np.broadcast_to(arr, (4,)), (n, 1))
+        if arr.shape != (n, 4):
+            raise bad
+        entries = list(arr)
+    rms = []
+    for e, o in zip(entries, joint.objectives, strict=True):
+        if isinstance(e, str):
+            if e != "auto":
+                raise bad
+            rms.append(estimate_noise_rms(o.measurement.acc, o.dt))
+            continue
+        a = np.asarray(e, dtype=float)
+        if a.shape != (4,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise bad
+        rms.append(a)
+    models = [
+        propagated_noise(o, t, r, rng, samples)
+        for o, t, r in zip(joint.objectives, joint.split(prior), rms, strict=True)
+    ]
+    s2_runs = np.array([m.s2 for m in models])
+    info = [
+        {"noise_rms": m.noise_rms.tolist(), "s2": m.s2, "n_eff": m.n_eff, "expected_J": m.expected_J}
+        for m in models
+    ]
+    if np.any(s2_runs <= 0):
+        return joint, 0.0, info  # a noise-free run: no data scale, keep the given weights
+    # w_i = s2 / s2_i with s2 their harmonic mean: mean(w) = 1 and J_joint / s2 = sum J_i / s2_i.
+    s2 = float(n / np.sum(1.0 / s2_runs))
+    out = joint.reweighted(s2 / s2_runs)
+    out.noise_rms = np.array([m.noise_rms for m in models])
+    return out, s2, info
+
+
+# ---------------------------------------------------------------------------------------------
+# Statistics across runs
+# ---------------------------------------------------------------------------------------------
+
+
+def run_statistics(
+    results: Sequence[IdentificationResult | Mapping[str, float]], confidence: float = 0.95
+) -> dict[str, dict[str, Any]]:
+    """Mean, spread and a t-based interval of every parameter across separately identified runs.
+
+    Parameters
+    ----------
+    results : sequence of IdentificationResult or mapping
+        Per-run results, or per-run ``{name: value}`` mappings (e.g. ``result.json``'s
+        ``parameters``). A result contributes :attr:`~IdentificationResult.params` and
+        ``f1_hz``, its first bridge frequency (Hz).
+    confidence : float
+        Coverage of the interval, in (0, 1).
+
+    Returns
+    -------
+    dict
+        ``{name: {"n", "mean", "median", "std", "ci_low", "ci_high"}}`` for every name (in
+        first-seen order), over the runs with a finite value. ``std`` has ``n - 1`` degrees of
+        freedom; ``[ci_low, ci_high]`` is the interval for the mean,
+        ``mean -+ t_{(1 + confidence) / 2, n - 1} std / sqrt(n)``. With ``n < 2``, ``std`` and
+        the interval are NaN.
+
+    Notes
+    -----
+    The interval assumes independent, roughly normal per-run estimates. Single-run estimates of
+    what one crossing does not determine (the end elements' EI, the per-axle scale, docs/method.md)
+    scatter by orders of magnitude; compare ``median`` with ``mean`` before trusting either.
+
+    Examples
+    --------
+    >>> s = run_statistics([{"EI_1": 1.0}, {"EI_1": 3.0}])
+    >>> s["EI_1"]["mean"], s["EI_1"]["n"]
+    (2.0, 2)
+    """
+    if not 0 < confidence < 1:
+        raise InputError(f"must be in (0, 1), got {confidence!r}", field="confidence")
+    rows: list[Mapping[str, float]] = []
+    for r in results:
+        if isinstance(r, IdentificationResult):
+            row = dict(r.params)
+            row["f1_hz"] = float(np.asarray(r.frequencies_hz)[0])
+            rows.append(row)
+        else:
+            rows.append(r)
+    names: dict[str, None] = {}
+    for row in rows:
+        names.update(dict.fromkeys(row))
+    out: dict[str, dict[str, Any]] = {}
+    for name in names:
+        v = np.array([row[name] for row in rows if name in row], dtype=float)
+        v = v[np.isfinite(v)]
+        n = int(v.size)
+        stats: dict[str, Any] = {"n": n, "mean": math.nan, "median": math.nan, "std": math.nan}
+        stats |= {"ci_low": math.nan, "ci_high": math.nan}
+        if n >= 1:
+            stats["mean"] = float(v.mean())
+            stats["median"] = float(np.median(v))
+        if n >= 2:
+            std = float(v.std(ddof=1))
+            half = float(scipy.stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
+            stats |= {"std": std, "ci_low": stats["mean"] - half, "ci_high": stats["mean"] + half}
+        out[name] = stats
+    return out

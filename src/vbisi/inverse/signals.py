@@ -1,0 +1,281 @@
+"""Signal processing for identification: integration, filters, resampling onto a path grid.
+
+Everything here is linear in the signal, so it can be applied to basis signals once and
+combined afterwards (which is how :mod:`vbisi.inverse.objective` gets its speed).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal
+import scipy.sparse
+
+from vbisi.errors import InputError
+from vbisi.model.integration import integrate_acceleration
+
+__all__ = [
+    "ResidualFilter",
+    "ar_whiten",
+    "detrend",
+    "detrend_basis",
+    "highpass",
+    "integrate_acceleration",
+    "interpolation_matrix",
+    "trend_basis",
+    "uniform_grid",
+]
+
+
+def highpass(x: np.ndarray, cutoff: float, fs: float, order: int = 2, axis: int = 0) -> np.ndarray:
+    """Zero-phase Butterworth high-pass (forward-backward, so the order doubles).
+
+    Parameters
+    ----------
+    x : ndarray
+        Signal, sampled along ``axis``.
+    cutoff : float
+        Cut-off in the units of ``fs`` (Hz for time signals, cycles/m on a path grid).
+    fs : float
+        Sampling rate.
+    order : int
+        Order of the one-way filter.
+    """
+    sos = scipy.signal.butter(order, cutoff, btype="highpass", fs=fs, output="sos")
+    return scipy.signal.sosfiltfilt(sos, x, axis=axis)
+
+
+def uniform_grid(start: float, stop: float, step: float) -> np.ndarray:
+    """``start, start + step, ...`` up to ``stop`` (inclusive within 1e-9 step)."""
+    n = int(np.floor((stop - start) / step + 1e-9)) + 1
+    return start + step * np.arange(n)
+
+
+def interpolation_matrix(xs: np.ndarray, grid: np.ndarray, points: int = 6) -> scipy.sparse.csr_matrix:
+    """Sparse Lagrange interpolation from samples at ``xs`` onto ``grid``.
+
+    ``f(grid) ~= A @ f(xs)``, using the ``points`` samples around each grid point: exact for
+    polynomials of degree ``points - 1``, and exact (a single weight 1) at a grid point that
+    coincides with a sample. Six points (quintic) keep the interpolation error of a rough road
+    sampled every ~8 mm far below what the identification resolves; four (cubic) do not.
+
+    Parameters
+    ----------
+    xs : ndarray, shape (n,)
+        Strictly increasing sample positions (n >= points).
+    grid : ndarray, shape (m,)
+        Target positions inside ``[xs[0], xs[-1]]``.
+    points : int
+        Even number of interpolation points (2: linear, 4: cubic, 6: quintic, ...).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (m, n)
+    """
+    xs = np.asarray(xs, dtype=float)
+    grid = np.asarray(grid, dtype=float)
+    if points < 2 or points % 2:
+        raise ValueError("points must be even and >= 2")
+    if xs.size < points:
+        raise InputError(f"needs at least {points} samples to interpolate", field="x")
+    if np.any(np.diff(xs) <= 0):
+        raise InputError("axle positions must increase strictly (the vehicle must move forward)", field="x")
+    tol = 1e-9 * max(1.0, abs(xs[-1]))
+    if grid.size and (grid[0] < xs[0] - tol or grid[-1] > xs[-1] + tol):
+        raise InputError("grid outside the sampled range", field="x")
+    half = points // 2
+    j = np.clip(np.searchsorted(xs, grid, side="right") - 1, half - 1, xs.size - half - 1)
+    idx = j[:, None] + np.arange(1 - half, half + 1)[None, :]  # (m, points)
+    nodes = xs[idx]
+    w = np.ones((grid.size, points))
+    for a in range(points):
+        for b in range(points):
+            if a != b:
+                w[:, a] *= (grid - nodes[:, b]) / (nodes[:, a] - nodes[:, b])
+    rows = np.repeat(np.arange(grid.size), points)
+    return scipy.sparse.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(grid.size, xs.size))
+
+
+@dataclass(frozen=True)
+class ResidualFilter:
+    """The linear operator applied to ``R1 - R2`` on the path grid before it is squared.
+
+    Removing a polynomial trend and (optionally) a zero-phase high-pass treat both axles'
+    roads alike, so integration constants (unknown initial displacement and velocity of each
+    channel) cancel exactly instead of biasing the minimum.
+
+    An integration constant adds a polynomial in *time* to an axle's road: ``c0 + v0 t_i(x)``
+    (and ``b t_i(x)^2 / 2`` for an acceleration bias), with ``t_i(x)`` the time at which axle
+    ``i`` is at ``x``. At constant speed ``t_i`` is linear in ``x`` and polynomials in ``x``
+    remove it; at variable speed they do not, so the objective passes ``trend``, the columns
+    ``t_i(x)^k`` on the grid, and the trend removed is the projection on the span of the
+    polynomials in ``x`` *and* those columns (:func:`trend_basis`). At constant speed the
+    columns lie in the polynomial span and the basis is the polynomial one.
+
+    Attributes
+    ----------
+    step : float
+        Grid spacing, m.
+    detrend_degree : int or None
+        Degree of the least-squares polynomial removed (None: none).
+    highpass_per_m : float or None
+        High-pass cut-off, cycles/m (None: none).
+    lowpass_per_m : float or None
+        Low-pass cut-off, cycles/m (None: none), to band-limit the residual.
+    trend : ndarray, shape (m, k), optional
+        Further trend signals on the grid removed with the polynomials (only when
+        ``detrend_degree`` is not None); the filter then applies to signals of length m only.
+    """
+
+    step: float
+    detrend_degree: int | None = 1
+    highpass_per_m: float | None = None
+    lowpass_per_m: float | None = None
+    trend: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        # Designed once: the filter is applied at every objective evaluation.
+        object.__setattr__(self, "_sos", self._design())
+        basis = None
+        if self.trend is not None and self.detrend_degree is not None:
+            trend = np.asarray(self.trend, dtype=float)
+            if trend.ndim != 2:
+                raise ValueError("trend must have shape (m, k)")
+            basis = trend_basis(trend.shape[0], self.detrend_degree, trend)
+        object.__setattr__(self, "_basis", basis)
+
+    def trend_basis(self, m: int) -> np.ndarray:
+        """Orthonormal columns (m, k) of the trend removed from a signal of length m.
+
+        Empty (m, 0) without trend removal (``detrend_degree`` None).
+        """
+        if self.detrend_degree is None:
+            return np.zeros((m, 0))
+        if self._basis is None:
+            return detrend_basis(m, self.detrend_degree)
+        if m != self._basis.shape[0]:
+            raise ValueError(f"this filter's trend is defined on {self._basis.shape[0]} points, got {m}")
+        return self._basis
+
+    def _design(self) -> np.ndarray | None:
+        fs = 1.0 / self.step
+        hp, lp = self.highpass_per_m, self.lowpass_per_m
+        if hp is not None and lp is not None:
+            return scipy.signal.butter(2, [hp, lp], btype="bandpass", fs=fs, output="sos")
+        if hp is not None:
+            return scipy.signal.butter(2, hp, btype="highpass", fs=fs, output="sos")
+        if lp is not None:
+            return scipy.signal.butter(2, lp, btype="lowpass", fs=fs, output="sos")
+        return None
+
+    @property
+    def sos(self) -> np.ndarray | None:
+        """Second-order sections of the zero-phase filter (None: trend removal only)."""
+        return self._sos
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """Apply to ``r`` of shape (m,) or (m, k) (grid on axis 0)."""
+        out = np.asarray(r, dtype=float)
+        if self.detrend_degree is not None:
+            Q = self.trend_basis(out.shape[0])
+            out = out - Q @ (Q.T @ out)
+        if self._sos is not None:
+            out = scipy.signal.sosfiltfilt(self._sos, out, axis=0)
+        return out
+
+
+def ar_whiten(x: np.ndarray, a: np.ndarray | None) -> np.ndarray:
+    """The AR prewhitening ``y[t] = x[t] - sum_j a_j x[t - j]`` along the last axis.
+
+    A linear FIR applied to the filtered residual (:class:`ResidualFilter`'s output) so that
+    its noise part becomes (nearly) white and the sum of squares a generalised least squares
+    (:func:`vbisi.inverse.noise.whitening_filter` fits ``a``). The first ``p = len(a)`` values, which
+    lack a full past, are set to 0 (so every signal of one length keeps that length); a
+    row (last axis) with a non-finite value is all inf (an infeasible theta stays infeasible).
+    ``a`` None or empty: ``x`` itself.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., m)
+    a : ndarray, shape (p,), or None
+
+    Returns
+    -------
+    ndarray, shape (..., m)
+    """
+    x = np.asarray(x, dtype=float)
+    if a is None or len(a) == 0:
+        return x
+    a = np.asarray(a, dtype=float)
+    bad = ~np.all(np.isfinite(x), axis=-1)
+    y = scipy.signal.lfilter(np.concatenate([[1.0], -a]), [1.0], np.where(np.isfinite(x), x, 0.0), axis=-1)
+    y[..., : a.size] = 0.0
+    if np.any(bad):
+        y[bad] = np.inf
+    return y
+
+
+@functools.lru_cache(maxsize=32)
+def detrend_basis(m: int, degree: int) -> np.ndarray:
+    """Orthonormal basis (m, degree + 1) of polynomials up to ``degree`` on ``m`` uniform points."""
+    s = np.linspace(-1.0, 1.0, m)
+    Q, _ = np.linalg.qr(np.polynomial.legendre.legvander(s, degree))
+    Q.flags.writeable = False
+    return Q
+
+
+def detrend(r: np.ndarray, degree: int) -> np.ndarray:
+    """``r`` (uniformly sampled along axis 0) less its least-squares polynomial of ``degree``."""
+    Q = detrend_basis(r.shape[0], degree)
+    return r - Q @ (Q.T @ r)
+
+
+def trend_basis(m: int, degree: int, extra: np.ndarray | None = None, rtol: float = 1e-8) -> np.ndarray:
+    """Orthonormal basis of the polynomials up to ``degree`` on m uniform points and ``extra``.
+
+    The polynomial columns are those of :func:`detrend_basis` (the same array when ``extra``
+    adds nothing); each column of ``extra`` is scaled to unit norm, its projection on them
+    removed (twice, for orthogonality to rounding), and the directions of what is left whose
+    singular value exceeds ``rtol`` appended. Columns inside the polynomial span (a time that
+    is linear in position, at constant speed) add nothing.
+
+    Parameters
+    ----------
+    m : int
+        Number of points.
+    degree : int
+        Polynomial degree (>= 0).
+    extra : ndarray, shape (m, k), optional
+        Further signals to include in the span.
+    rtol : float
+        Relative size below which a direction of ``extra`` counts as inside the span.
+
+    Returns
+    -------
+    ndarray, shape (m, degree + 1 + j)
+        Orthonormal columns, j <= k.
+    """
+    Q = detrend_basis(m, degree)
+    if extra is None or extra.shape[1] == 0:
+        return Q
+    E = np.asarray(extra, dtype=float)
+    if E.shape[0] != m:
+        raise ValueError(f"extra must have {m} rows, got {E.shape[0]}")
+    norms = np.linalg.norm(E, axis=0)
+    E = E[:, norms > 0] / norms[norms > 0]
+    for _ in range(2):
+        E = E - Q @ (Q.T @ E)
+    if E.shape[1] == 0:
+        return Q
+    U, sv, _ = np.linalg.svd(E, full_matrices=False)
+    keep = sv > rtol
+    if not keep.any():
+        return Q
+    U = U[:, keep]
+    U = U - Q @ (Q.T @ U)
+    U, _ = np.linalg.qr(U)
+    out = np.column_stack([Q, U])
+    out.flags.writeable = False
+    return out

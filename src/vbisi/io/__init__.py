@@ -1,0 +1,1 @@
+"""Files: runs, results, configuration, presets, profiles, sessions."""

@@ -1,0 +1,1 @@
+"""The forward model: parameters, vehicle, bridge, road, time integration, the coupled simulation."""

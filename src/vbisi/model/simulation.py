@@ -1,0 +1,504 @@
+"""Coupled vehicle-bridge forward simulation (paper Sec. 4.4 and 4.6.2).
+
+The vehicle is integrated by Newmark-beta and the bridge mode by mode over the whole run, and
+the two are iterated: vehicle on ``u = r + bridge profile`` -> contact forces (Eq. 25) ->
+bridge -> new bridge profile under the axles (Eq. 24) -> vehicle again, until the relative
+change of the vehicle displacement history (Eq. 54) is at most ``tol``. The bridge's modes take
+the exact one-step recurrence for contact forces linear between samples
+(:func:`vbisi.model.integration.exact_modal`, the identification model's; no period error), or with
+``bridge_integration="newmark"`` modal Newmark, whose fixed point is the monolithic Newmark
+solution of the coupled equations.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vbisi.base.blas import single_threaded
+from vbisi.errors import ConvergenceError, InputError
+from vbisi.model.bridge import ModalBasis, modal_basis
+from vbisi.model.integration import MODAL_METHODS, modal_response, newmark
+from vbisi.model.params import GRAVITY, Beam
+
+if TYPE_CHECKING:
+    from vbisi.model.road import RoadProfile
+from vbisi.model.vehicle import VehicleMatrices
+
+
+@dataclass(frozen=True)
+class Path:
+    """The front axle's trajectory.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_steps,)
+        Time, s, uniform step ``dt`` from 0.
+    x : ndarray, shape (n_steps,)
+        Front axle position, m (bridge entrance at 0).
+    speed : ndarray, shape (n_steps,)
+        Front axle speed dx/dt, m/s.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    speed: np.ndarray
+
+    @property
+    def dt(self) -> float:
+        """Time step, s."""
+        return float(self.t[1] - self.t[0])
+
+
+def constant_speed_path(
+    speed: float, dt: float, x_start: float, x_end: float, wheelbase: float = 0.0
+) -> Path:
+    """Constant speed from ``x_start`` until the rear axle reaches ``x_end``.
+
+    Parameters
+    ----------
+    speed : float
+        m/s, > 0.
+    dt : float
+        Time step, s.
+    x_start : float
+        Front axle at ``t = 0``, m.
+    x_end : float
+        The run ends at the first step where the rear axle (``wheelbase`` behind) is at or past
+        ``x_end``, m.
+    wheelbase : float
+        Distance from the front to the last axle, m.
+    """
+    if not speed > 0:
+        raise InputError(f"must be > 0, got {speed!r}", field="speed")
+    if not dt > 0:
+        raise InputError(f"must be > 0, got {dt!r}", field="dt")
+    distance = x_end + wheelbase - x_start
+    if not distance > 0:
+        raise InputError(
+            f"x_end ({x_end}) must lie ahead of the rear axle's start ({x_start - wheelbase})",
+            field="x_end",
+        )
+    n_steps = int(np.ceil(distance / (speed * dt) - 1e-9)) + 1
+    t = np.arange(n_steps) * dt
+    return Path(t, x_start + speed * t, np.full(n_steps, float(speed)))
+
+
+MIN_SPEED = 1.0
+"""Default lowest front-axle speed of a crossing, m/s (a slower truck counts as stopped)."""
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """Front-axle speed as a function of its position, at piecewise constant acceleration.
+
+    Between consecutive knots ``(x[k], v[k])`` the truck brakes or accelerates evenly, so
+    ``v^2`` is linear in ``x`` (acceleration ``(v[k+1]^2 - v[k]^2) / (2 (x[k+1] - x[k]))``);
+    before the first knot and after the last the speed is constant. One knot: constant speed.
+
+    Attributes
+    ----------
+    x : tuple of float
+        Front-axle positions, m, strictly increasing.
+    v : tuple of float
+        Speeds there, m/s (a value <= 0 means the truck stops; paths reject it).
+    """
+
+    x: tuple[float, ...]
+    v: tuple[float, ...]
+
+    def __post_init__(self):
+        x = tuple(float(a) for a in np.atleast_1d(self.x))
+        v = tuple(float(a) for a in np.atleast_1d(self.v))
+        if len(x) != len(v) or not x:
+            raise InputError(
+                f"needs as many positions as speeds, got {len(x)} and {len(v)}", field="speed_at"
+            )
+        if not all(np.isfinite(x)) or not all(np.isfinite(v)):
+            raise InputError("every position and speed must be finite", field="speed")
+        if any(b <= a for a, b in itertools.pairwise(x)):
+            raise InputError("positions must increase strictly", field="speed_at")
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "v", v)
+
+    @classmethod
+    def constant_acceleration(
+        cls, speed: float, acceleration: float, x_from: float, x_to: float
+    ) -> SpeedProfile:
+        """``speed`` up to ``x_from``, then ``acceleration`` (m/s^2) until ``x_to`` (front axle).
+
+        VBI-2D's law. Where the truck would stop before ``x_to`` the profile ends at the stop
+        with speed 0 (a path rejects it, naming where the speed falls below its minimum).
+        """
+        if not x_to > x_from:
+            raise InputError(f"must lie ahead of accel_from ({x_from:g} m), got {x_to:g}", field="accel_to")
+        v2 = speed * speed + 2.0 * acceleration * (x_to - x_from)
+        if v2 > 0:
+            return cls((x_from, x_to), (speed, float(np.sqrt(v2))))
+        return cls((x_from, x_from + speed * speed / (-2.0 * acceleration)), (speed, 0.0))
+
+    def _segments(self, x_start: float, x_stop: float):
+        """Breakpoints ``xs``, speeds ``vs`` and accelerations ``acc`` over [x_start, x_stop]."""
+        kx, kv = np.asarray(self.x), np.asarray(self.v)
+        xs = np.unique(np.r_[x_start, kx[(kx > x_start) & (kx < x_stop)], x_stop])
+        vs = self.speed_at(xs)
+        acc = np.zeros(xs.size - 1)
+        for j in range(xs.size - 1):
+            mid = 0.5 * (xs[j] + xs[j + 1])
+            k = np.searchsorted(kx, mid) - 1
+            if 0 <= k < kx.size - 1:
+                acc[j] = (kv[k + 1] ** 2 * np.sign(kv[k + 1]) - kv[k] ** 2 * np.sign(kv[k])) / (
+                    2.0 * (kx[k + 1] - kx[k])
+                )
+        return xs, vs, acc
+
+    def speed_at(self, x: np.ndarray) -> np.ndarray:
+        """Speed at front-axle positions ``x``, m/s (``v^2`` interpolated linearly; <= 0: stopped)."""
+        kx, kv = np.asarray(self.x), np.asarray(self.v)
+        v2 = np.interp(np.asarray(x, dtype=float), kx, kv * np.abs(kv))
+        return np.sign(v2) * np.sqrt(np.abs(v2))
+
+
+def profile_path(
+    profile: SpeedProfile,
+    dt: float,
+    x_start: float,
+    x_end: float,
+    wheelbase: float = 0.0,
+    min_speed: float = MIN_SPEED,
+) -> Path:
+    """The front axle's path under a speed profile, from ``x_start`` until the rear axle reaches ``x_end``.
+
+    Exact for the profile's law: on each segment of constant acceleration ``a`` from
+    ``(x_j, v_j)`` at time ``t_j``, ``x = x_j + v_j s + a s^2 / 2`` and ``v = v_j + a s`` with
+    ``s = t - t_j``; the knot times are ``t_{j+1} = t_j + 2 (x_{j+1} - x_j) / (v_j + v_{j+1})``.
+
+    Parameters
+    ----------
+    profile : SpeedProfile
+    dt : float
+        Time step, s.
+    x_start : float
+        Front axle at ``t = 0``, m.
+    x_end : float
+        The run ends at the first step where the rear axle (``wheelbase`` behind) is at or past
+        ``x_end``, m.
+    wheelbase : float
+        Distance from the front to the last axle, m.
+    min_speed : float
+        Lowest speed allowed anywhere on the run, m/s.
+
+    Raises
+    ------
+    InputError
+        If the speed falls below ``min_speed`` (a truck stopping or reversing) before the end,
+        naming the time and the front axle's position where it does.
+    """
+    if not dt > 0:
+        raise InputError(f"must be > 0, got {dt!r}", field="dt")
+    if not min_speed > 0:
+        raise InputError(f"must be > 0, got {min_speed!r}", field="min_speed")
+    x_stop = x_end + wheelbase
+    if not x_stop > x_start:
+        raise InputError(
+            f"x_end ({x_end}) must lie ahead of the rear axle's start ({x_start - wheelbase})",
+            field="x_end",
+        )
+    xs, vs, acc = profile._segments(x_start, x_stop)
+    # Extend by one step's travel at the end speed, so that the last sample lies at/after x_stop.
+    ts = np.zeros(xs.size)
+    for j in range(xs.size - 1):
+        if vs[j] < min_speed or vs[j + 1] < min_speed:
+            a, v0 = acc[j], max(vs[j], 0.0)
+            if vs[j] < min_speed:  # only at the start
+                xc, tc = xs[j], ts[j]
+            else:  # v^2 linear in x: where it reaches min_speed^2, and the time it takes
+                xc = xs[j] + (min_speed**2 - v0**2) / (2.0 * a)
+                tc = ts[j] + 2.0 * (xc - xs[j]) / (v0 + min_speed)
+            stop = "stops" if min(vs[j + 1], vs[j]) <= 0 else "slows down"
+            raise InputError(
+                f"the vehicle {stop}: its speed falls below min_speed = {min_speed:g} m/s at "
+                f"t = {tc:.4g} s, front axle at x = {xc:.4g} m",
+                field="speed",
+            )
+        ts[j + 1] = ts[j] + 2.0 * (xs[j + 1] - xs[j]) / (vs[j] + vs[j + 1])
+    n_steps = int(np.ceil(ts[-1] / dt - 1e-9)) + 1
+    if n_steps > 5_000_000:
+        raise InputError(f"the run would take {n_steps:.3g} time steps (more than 5e6)", field="speed")
+    t = np.arange(n_steps) * dt
+    j = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, xs.size - 1)
+    a = np.r_[acc, 0.0][j]  # beyond the end: constant speed
+    s = t - ts[j]
+    x = xs[j] + vs[j] * s + 0.5 * a * s * s
+    return Path(t, x, vs[j] + a * s)
+
+
+def accelerating_path(speed0: float, acceleration: float, dt: float, x_start: float, n_steps: int) -> Path:
+    """Constant acceleration from ``speed0`` at ``x_start`` for ``n_steps`` steps."""
+    t = np.arange(n_steps) * dt
+    return Path(t, x_start + speed0 * t + 0.5 * acceleration * t * t, speed0 + acceleration * t)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A simulated crossing. Time is on axis 0 of every array.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_steps,)
+        Time, s.
+    x_axles : ndarray, shape (n_steps, n_axles)
+        Axle positions, m.
+    z, zd, zdd : ndarray, shape (n_steps, n_dof)
+        Vehicle displacement (m), velocity (m/s), acceleration (m/s^2), noise-free.
+    u : ndarray, shape (n_steps, n_axles)
+        Input profile (road plus bridge profile), m.
+    r : ndarray, shape (n_steps, n_axles)
+        Road elevation under each axle, m.
+    bridge_profile : ndarray, shape (n_steps, n_axles)
+        Bridge deflection under each axle, m (zero off the bridge).
+    V : ndarray, shape (n_steps, n_axles)
+        Axle force on the bridge, N, gravity included, downward negative.
+    q : ndarray, shape (n_steps, n_modes)
+        Bridge modal displacements (``y = Phi @ q``).
+    y_mid : ndarray, shape (n_steps,)
+        Bridge mid-span deflection, m, up positive.
+    modes : ModalBasis
+        The bridge's modes.
+    iterations : int
+        Coupling iterations (bridge solves) to convergence.
+    residuals : tuple of float
+        Eq. 54's relative change after each iteration.
+    wall_s : float
+        Wall time of the simulation, s.
+    speed : ndarray, shape (n_steps,) or None
+        Speed of the vehicle (every axle), m/s, from the path.
+    """
+
+    t: np.ndarray
+    x_axles: np.ndarray
+    z: np.ndarray
+    zd: np.ndarray
+    zdd: np.ndarray
+    u: np.ndarray
+    r: np.ndarray
+    bridge_profile: np.ndarray
+    V: np.ndarray
+    q: np.ndarray
+    y_mid: np.ndarray
+    modes: ModalBasis
+    iterations: int
+    residuals: tuple[float, ...]
+    wall_s: float
+    speed: np.ndarray | None = None
+
+    def nodal_displacements(self) -> np.ndarray:
+        """Bridge free-DOF displacement history ``y = q Phi^T``, shape (n_steps, 2 Ne)."""
+        return self.q @ self.modes.Phi.T
+
+
+def bridge_modal_response(
+    modes: ModalBasis,
+    x_axles: np.ndarray,
+    forces: np.ndarray,
+    dt: float,
+    *,
+    phi: np.ndarray | None = None,
+    method: str = "exact",
+):
+    """Bridge response to moving point forces (no coupling), mode by mode.
+
+    Parameters
+    ----------
+    modes : ModalBasis
+    x_axles : ndarray, shape (n_steps, n_axles)
+        Load positions, m.
+    forces : ndarray, shape (n_steps, n_axles)
+        Forces, N, up positive.
+    dt : float
+        Time step, s.
+    phi : ndarray, shape (n_steps, n_axles, n_modes), optional
+        ``modes.at(x_axles)``, when already computed.
+    method : {"exact", "newmark"}
+        :func:`vbisi.model.integration.modal_response`: the exact one-step recurrence of each mode for a
+        force linear between samples (default), or average-acceleration Newmark.
+
+    Returns
+    -------
+    q : Response
+        Modal displacement, velocity and acceleration, each (n_steps, n_modes).
+    profile : ndarray, shape (n_steps, n_axles)
+        Bridge deflection under each load, m.
+    """
+    if phi is None:
+        phi = modes.at(x_axles)
+    f = np.einsum("kim,ki->km", phi, forces)
+    q = modal_response(modes.w2, modes.cm, f, dt, method)
+    profile = np.einsum("kim,km->ki", phi, q.x)
+    return q, profile
+
+
+@single_threaded
+def simulate(
+    vehicle: VehicleMatrices,
+    beam: Beam,
+    road: RoadProfile,
+    path: Path,
+    *,
+    tol: float = 1e-6,
+    max_iter: int = 100,
+    road_rate: str = "exact",
+    bridge_integration: str = "exact",
+    callback: Callable[[int, float], None] | None = None,
+) -> SimulationResult:
+    """Simulate a vehicle crossing a bridge, with vehicle-bridge interaction.
+
+    Parameters
+    ----------
+    vehicle : VehicleMatrices
+        The vehicle (see :mod:`vbisi.model.vehicle`); its static loads carry the gravity used.
+    beam : Beam
+        The bridge, spanning ``0 <= x <= beam.length``.
+    road : RoadProfile
+        Road elevation along the path, on and off the bridge, m; must cover every axle position.
+    path : Path
+        Front axle trajectory on a uniform time grid.
+    tol : float
+        Convergence threshold of Eq. 54.
+    max_iter : int
+        Most coupling iterations before :class:`~vbisi.errors.ConvergenceError`.
+    road_rate : {"exact", "backward"}
+        Only for vehicles with a damper to the road (``Cu != 0``): the road's rate under an
+        axle as ``R'(x) x'`` ("exact") or as the backward difference of the sampled heights
+        ``(r_k - r_{k-1})/dt`` ("backward", VBI-2D's convention).
+    bridge_integration : {"exact", "newmark"}
+        The bridge's modes between samples: the exact one-step recurrence for contact forces
+        linear between samples (default; no period error, the identification model's), or
+        average-acceleration Newmark (period error ``(w dt)^2 / 12``). The vehicle is always
+        integrated by Newmark (the identification integrates its measured accelerations by
+        Newmark's kinematic relations and needs no vehicle model in time).
+    callback : callable, optional
+        ``callback(iteration, residual)`` after each iteration.
+
+    Returns
+    -------
+    SimulationResult
+
+    Notes
+    -----
+    Initial state (docs/interface.md): the vehicle at rest in static equilibrium on the input under
+    its axles at ``t = 0``, ``K z0 = Ku u0``; the bridge at rest and undeformed. Off the bridge
+    the shape functions vanish, so an axle there loads nothing and sees no bridge profile.
+    """
+    t0 = time.perf_counter()
+    if not tol > 0:
+        raise InputError(f"must be > 0, got {tol!r}", field="tol")
+    dt = path.dt
+    x_axles = path.x[:, None] - vehicle.axle_offsets[None, :]
+    speed = path.speed[:, None] * np.ones_like(x_axles)
+    r = road.elevation_at(x_axles)
+    if road_rate not in ("exact", "backward"):
+        raise InputError(f"must be 'exact' or 'backward', got {road_rate!r}", field="road_rate")
+    if bridge_integration not in MODAL_METHODS:
+        raise InputError(
+            f"must be one of {', '.join(MODAL_METHODS)}, got {bridge_integration!r}",
+            field="bridge_integration",
+        )
+    rd = np.zeros_like(r)
+    if vehicle.has_input_rate and road_rate == "exact":
+        rd = road.slope_at(x_axles) * speed
+    elif vehicle.has_input_rate:
+        rd[1:] = np.diff(r, axis=0) / dt
+    modes = modal_basis(beam)
+    if vehicle.has_input_rate:
+        phi, dphi = modes.at(x_axles, derivative=True)
+    else:
+        phi, dphi = modes.at(x_axles), None
+
+    def vehicle_pass(u, ud):
+        load = u @ vehicle.Ku.T + ud @ vehicle.Cu.T
+        z0 = vehicle.static_displacement(u[0])
+        return newmark(vehicle.M, vehicle.C, vehicle.K, load, dt, z0, np.zeros(vehicle.n_dof))
+
+    u, ud = r, rd
+    resp = vehicle_pass(u, ud)
+    residuals: list[float] = []
+    for it in range(1, max_iter + 1):
+        V = vehicle.contact_forces(resp.a)
+        q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi, method=bridge_integration)
+        u = r + profile
+        if vehicle.has_input_rate:
+            ud = rd + np.einsum("kim,km->ki", phi, q.v)
+            ud = ud + speed * np.einsum("kim,km->ki", dphi, q.x)
+        new = vehicle_pass(u, ud)
+        norm = np.linalg.norm(new.x)
+        eps = float(np.linalg.norm(new.x - resp.x) / norm) if norm > 0 else 0.0
+        resp = new
+        residuals.append(eps)
+        if callback is not None:
+            callback(it, eps)
+        if eps <= tol:
+            break
+    else:
+        raise ConvergenceError(
+            f"vehicle-bridge coupling did not converge in {max_iter} iterations "
+            f"(last relative change {residuals[-1]:.3g} > tol {tol:g})"
+        )
+    V = vehicle.contact_forces(resp.a)
+    q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi, method=bridge_integration)
+    y_mid = q.x @ modes.at(np.array([beam.length / 2]))[0]
+    return SimulationResult(
+        t=path.t,
+        x_axles=x_axles,
+        z=resp.x,
+        zd=resp.v,
+        zdd=resp.a,
+        u=r + profile,
+        r=r,
+        bridge_profile=profile,
+        V=V,
+        q=q.x,
+        y_mid=y_mid,
+        modes=modes,
+        iterations=len(residuals),
+        residuals=tuple(residuals),
+        wall_s=time.perf_counter() - t0,
+        speed=np.asarray(path.speed, dtype=float),
+    )
+
+
+def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator | int) -> np.ndarray:
+    """Measured accelerations: ``acc`` plus white Gaussian noise of standard deviation ``rms``.
+
+    Parameters
+    ----------
+    acc : ndarray, shape (n_steps, n_channels)
+        m/s^2.
+    rms : float or ndarray, shape (n_channels,)
+        Noise standard deviation per channel, m/s^2.
+    rng : numpy.random.Generator or int
+        The noise source (an int seeds a new generator).
+    """
+    rng = np.random.default_rng(rng)  # a Generator is returned as it is
+    rms = np.broadcast_to(np.asarray(rms, dtype=float), (acc.shape[1],))
+    return acc + rng.standard_normal(acc.shape) * rms
+
+
+__all__ = [
+    "GRAVITY",
+    "MIN_SPEED",
+    "Path",
+    "SimulationResult",
+    "SpeedProfile",
+    "accelerating_path",
+    "add_noise",
+    "bridge_modal_response",
+    "constant_speed_path",
+    "profile_path",
+    "simulate",
+]

@@ -1,0 +1,226 @@
+"""Vehicle models: matrices of the equation of motion and the contact forces.
+
+Every vehicle is reduced to one :class:`VehicleMatrices`, which the simulator and the
+identification use without knowing which vehicle it is:
+
+    M z'' + C z' + K z = Ku u + Cu u'            (paper Eq. 1, generalised)
+
+with ``u`` the input profile under each axle (road plus bridge profile, up positive). The dynamic
+force of the road on axle ``i`` (up positive) is ``f = W z''`` with the contact matrix ``W``:
+for a free vehicle the tyre forces follow from its momentum and moment balance alone, so they
+are known from accelerations without any vehicle stiffness or damping (paper Eq. 25). The force
+on the bridge (up positive, so downward loads are negative) is ``V = -(static + W z'')``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from vbisi.model.params import GRAVITY, HalfCar, QuarterCar, SprungMass
+
+
+@dataclass(frozen=True)
+class VehicleMatrices:
+    """A linear vehicle model.
+
+    Attributes
+    ----------
+    M, C, K : ndarray, shape (n_dof, n_dof)
+        Mass (kg), damping (N s/m) and stiffness (N/m) matrices; ``K`` includes the tyres.
+    Ku, Cu : ndarray, shape (n_dof, n_axles)
+        Map from the input profile ``u`` (m) and its rate ``u'`` (m/s) to generalised forces.
+    W : ndarray, shape (n_axles, n_dof)
+        Contact matrix: dynamic road force on each axle (N, up positive) is ``W @ z''``.
+    static : ndarray, shape (n_axles,)
+        Static axle loads, N (positive: weight carried by the road).
+    axle_offsets : ndarray, shape (n_axles,)
+        Distance of each axle behind the front axle, m (``[0, D]`` for the half-car).
+    dof_names : tuple of str
+        Name of each DOF, in order.
+    """
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Ku: np.ndarray
+    Cu: np.ndarray
+    W: np.ndarray
+    static: np.ndarray
+    axle_offsets: np.ndarray
+    dof_names: tuple[str, ...]
+
+    @property
+    def n_dof(self) -> int:
+        """Number of degrees of freedom."""
+        return self.M.shape[0]
+
+    @property
+    def n_axles(self) -> int:
+        """Number of contact points."""
+        return self.Ku.shape[1]
+
+    @property
+    def has_input_rate(self) -> bool:
+        """Whether the model needs ``u'`` (a damper between an axle and the road)."""
+        return bool(np.any(self.Cu != 0))
+
+    def static_displacement(self, u0: np.ndarray) -> np.ndarray:
+        """Static equilibrium ``z`` on input heights ``u0`` (m), solving ``K z = Ku u0``."""
+        return np.linalg.solve(self.K, self.Ku @ np.asarray(u0, dtype=float))
+
+    def contact_forces(self, acc: np.ndarray) -> np.ndarray:
+        """Force of each axle on the bridge (N, up positive, gravity included), Eq. 25.
+
+        Parameters
+        ----------
+        acc : ndarray, shape (n_steps, n_dof)
+            Vehicle accelerations, m/s^2.
+
+        Returns
+        -------
+        ndarray, shape (n_steps, n_axles)
+        """
+        return -(self.static + np.asarray(acc) @ self.W.T)
+
+    def natural_frequencies(self) -> np.ndarray:
+        """Undamped natural frequencies, Hz, ascending."""
+        w2 = scipy.linalg.eigvals(self.K, self.M)
+        return np.sort(np.sqrt(np.abs(w2.real))) / (2 * np.pi)
+
+
+def half_car(v: HalfCar, gravity: float = GRAVITY) -> VehicleMatrices:
+    """Matrices of the half-car (paper Eqs. 4-6), DOFs ``[z_s1, z_s2, z_u1, z_u2]``.
+
+    Row 1 is the body's vertical force balance and row 2 its moment balance about the centre of
+    gravity, both divided so that the body DOFs are the sprung-mass heights above the axles.
+
+    Notes
+    -----
+    With ``I = ms d1 d2`` (Eq. 7) the contact matrix reduces to Eq. 25,
+    ``V1 = -(d2 ms/D)(g + z''_s1) - mu1 (g + z''_u1)``; for another ``I`` the exact momentum
+    balance is used: the suspension force on the body at axle 1 is ``(d2 ms a_cg + I th'')/D``.
+    """
+    D = v.wheelbase
+    d1, d2, ms, inertia = v.d1, v.d2, v.ms, v.pitch_inertia
+    M = np.array(
+        [
+            [d2 * ms / D, d1 * ms / D, 0.0, 0.0],
+            [inertia / D, -inertia / D, 0.0, 0.0],
+            [0.0, 0.0, v.mu1, 0.0],
+            [0.0, 0.0, 0.0, v.mu2],
+        ]
+    )
+
+    def suspension(c1: float, c2: float, t1: float = 0.0, t2: float = 0.0) -> np.ndarray:
+        return np.array(
+            [
+                [c1, c2, -c1, -c2],
+                [d1 * c1, -d2 * c2, -d1 * c1, d2 * c2],
+                [-c1, 0.0, c1 + t1, 0.0],
+                [0.0, -c2, 0.0, c2 + t2],
+            ]
+        )
+
+    C = suspension(v.cs1, v.cs2)
+    K = suspension(v.ks1, v.ks2, v.ku1, v.ku2)
+    Ku = np.zeros((4, 2))
+    Ku[2, 0], Ku[3, 1] = v.ku1, v.ku2
+    # Tyre force = axle inertia + suspension force on the body; a_cg = (d2 a_s1 + d1 a_s2)/D,
+    # th'' = (a_s1 - a_s2)/D.
+    W = np.array(
+        [
+            [
+                (d2 * d2 * ms / D + inertia / D) / D,
+                (d2 * d1 * ms / D - inertia / D) / D,
+                v.mu1,
+                0.0,
+            ],
+            [
+                (d1 * d2 * ms / D - inertia / D) / D,
+                (d1 * d1 * ms / D + inertia / D) / D,
+                0.0,
+                v.mu2,
+            ],
+        ]
+    )
+    static = gravity * np.array([d2 * ms / D + v.mu1, d1 * ms / D + v.mu2])
+    return VehicleMatrices(
+        M,
+        C,
+        K,
+        Ku,
+        np.zeros((4, 2)),
+        W,
+        static,
+        np.array([0.0, D]),
+        ("z_s1", "z_s2", "z_u1", "z_u2"),
+    )
+
+
+def sprung_mass(v: SprungMass, gravity: float = GRAVITY) -> VehicleMatrices:
+    """1-DOF sprung mass, DOF ``[z_s]``: ``m z'' + c (z' - u') + k (z - u) = 0``."""
+    return VehicleMatrices(
+        M=np.array([[v.m]]),
+        C=np.array([[v.c]]),
+        K=np.array([[v.k]]),
+        Ku=np.array([[v.k]]),
+        Cu=np.array([[v.c]]),
+        W=np.array([[v.m]]),
+        static=np.array([v.m * gravity]),
+        axle_offsets=np.array([0.0]),
+        dof_names=("z_s",),
+    )
+
+
+def quarter_car(v: QuarterCar, gravity: float = GRAVITY) -> VehicleMatrices:
+    """2-DOF quarter car, DOFs ``[z_s, z_u]``."""
+    return VehicleMatrices(
+        M=np.diag([v.ms, v.mu]),
+        C=np.array([[v.cs, -v.cs], [-v.cs, v.cs + v.cu]]),
+        K=np.array([[v.ks, -v.ks], [-v.ks, v.ks + v.ku]]),
+        Ku=np.array([[0.0], [v.ku]]),
+        Cu=np.array([[0.0], [v.cu]]),
+        W=np.array([[v.ms, v.mu]]),
+        static=np.array([(v.ms + v.mu) * gravity]),
+        axle_offsets=np.array([0.0]),
+        dof_names=("z_s", "z_u"),
+    )
+
+
+def vehicle_matrices(vehicle: HalfCar | SprungMass | QuarterCar, gravity: float = GRAVITY) -> VehicleMatrices:
+    """The :class:`VehicleMatrices` of any supported vehicle parameter set."""
+    if isinstance(vehicle, HalfCar):
+        return half_car(vehicle, gravity)
+    if isinstance(vehicle, SprungMass):
+        return sprung_mass(vehicle, gravity)
+    if isinstance(vehicle, QuarterCar):
+        return quarter_car(vehicle, gravity)
+    raise TypeError(f"unsupported vehicle {type(vehicle).__name__}")
+
+
+def direct_input(v: HalfCar, disp: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    """Input profile from the vehicle response, rows 3-4 of Eq. 1 solved for ``u``.
+
+    ``u_i = z_ui + (mu_i z''_ui + cs_i (z'_ui - z'_si) + ks_i (z_ui - z_si)) / ku_i``
+
+    Parameters
+    ----------
+    v : HalfCar
+    disp, vel, acc : ndarray, shape (n_steps, 4)
+        Displacement (m), velocity (m/s), acceleration (m/s^2) of ``[z_s1, z_s2, z_u1, z_u2]``.
+
+    Returns
+    -------
+    ndarray, shape (n_steps, 2)
+        ``[u1, u2]``, m.
+    """
+    u = np.empty((disp.shape[0], 2))
+    for i, (mu, cs, ks, ku) in enumerate(((v.mu1, v.cs1, v.ks1, v.ku1), (v.mu2, v.cs2, v.ks2, v.ku2))):
+        s, a = i, 2 + i
+        u[:, i] = (
+            disp[:, a] + (mu * acc[:, a] + cs * (vel[:, a] - vel[:, s]) + ks * (disp[:, a] - disp[:, s])) / ku
+        )
+    return u

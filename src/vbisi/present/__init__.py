@@ -1,0 +1,1 @@
+"""Presentation: figures, HTML reports, the batch and monitoring pages."""
