@@ -240,3 +240,19 @@ def test_compiling_line_only_when_the_cache_is_cold(tmp_path):
     assert "compiling numba" in first.stderr and "first run only" in first.stderr
     assert "compiling numba" not in second.stderr
     assert any((tmp_path / "cache").rglob("*.nbi"))
+
+
+def test_the_module_paths_of_release_0_1_forward_with_a_warning():
+    import importlib
+    import sys
+
+    for old, new in vbisi.MOVED_MODULES.items():
+        sys.modules.pop(old, None)
+        with pytest.warns(DeprecationWarning, match=f"{old} is now {new}"):
+            module = importlib.import_module(old)
+        assert module is importlib.import_module(new)
+        assert module.__spec__.name == new  # the real module keeps its own spec
+    with pytest.warns(DeprecationWarning, match="vbisi.Path is now vbisi.Trajectory"):
+        assert vbisi.Path is vbisi.Trajectory
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module("vbisi.no_such_module")

@@ -32,7 +32,7 @@ from vbisi.model.vehicle import VehicleMatrices
 
 
 @dataclass(frozen=True)
-class Path:
+class Trajectory:
     """The front axle's trajectory.
 
     Attributes
@@ -57,7 +57,7 @@ class Path:
 
 def constant_speed_path(
     speed: float, dt: float, x_start: float, x_end: float, wheelbase: float = 0.0
-) -> Path:
+) -> Trajectory:
     """Constant speed from ``x_start`` until the rear axle reaches ``x_end``.
 
     Parameters
@@ -86,7 +86,7 @@ def constant_speed_path(
         )
     n_steps = int(np.ceil(distance / (speed * dt) - 1e-9)) + 1
     t = np.arange(n_steps) * dt
-    return Path(t, x_start + speed * t, np.full(n_steps, float(speed)))
+    return Trajectory(t, x_start + speed * t, np.full(n_steps, float(speed)))
 
 
 MIN_SPEED = 1.0
@@ -171,7 +171,7 @@ def profile_path(
     x_end: float,
     wheelbase: float = 0.0,
     min_speed: float = MIN_SPEED,
-) -> Path:
+) -> Trajectory:
     """The front axle's path under a speed profile, from ``x_start`` until the rear axle reaches ``x_end``.
 
     Exact for the profile's law: on each segment of constant acceleration ``a`` from
@@ -235,13 +235,15 @@ def profile_path(
     a = np.r_[acc, 0.0][j]  # beyond the end: constant speed
     s = t - ts[j]
     x = xs[j] + vs[j] * s + 0.5 * a * s * s
-    return Path(t, x, vs[j] + a * s)
+    return Trajectory(t, x, vs[j] + a * s)
 
 
-def accelerating_path(speed0: float, acceleration: float, dt: float, x_start: float, n_steps: int) -> Path:
+def accelerating_path(
+    speed0: float, acceleration: float, dt: float, x_start: float, n_steps: int
+) -> Trajectory:
     """Constant acceleration from ``speed0`` at ``x_start`` for ``n_steps`` steps."""
     t = np.arange(n_steps) * dt
-    return Path(t, x_start + speed0 * t + 0.5 * acceleration * t * t, speed0 + acceleration * t)
+    return Trajectory(t, x_start + speed0 * t + 0.5 * acceleration * t * t, speed0 + acceleration * t)
 
 
 @dataclass(frozen=True)
@@ -348,7 +350,7 @@ def simulate(
     vehicle: VehicleMatrices,
     beam: Beam,
     road: RoadProfile,
-    path: Path,
+    path: Trajectory,
     *,
     tol: float = 1e-6,
     max_iter: int = 100,
@@ -366,7 +368,7 @@ def simulate(
         The bridge, spanning ``0 <= x <= beam.length``.
     road : RoadProfile
         Road elevation along the path, on and off the bridge, m; must cover every axle position.
-    path : Path
+    path : Trajectory
         Front axle trajectory on a uniform time grid.
     tol : float
         Convergence threshold of Eq. 54.
@@ -492,9 +494,9 @@ def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator
 __all__ = [
     "GRAVITY",
     "MIN_SPEED",
-    "Path",
     "SimulationResult",
     "SpeedProfile",
+    "Trajectory",
     "accelerating_path",
     "add_noise",
     "bridge_modal_response",
