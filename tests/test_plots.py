@@ -124,7 +124,7 @@ def test_parameter_label():
 )
 def test_log_tick_labels_are_plain_text(limits, expected):
     # matplotlib chooses which ticks get a label; vbisi only spells them without mathtext
-    fig = plots._new_figure(4, 3)
+    fig = plots.new_figure(4, 3)
     ax = fig.add_subplot()
     ax.set_yscale("log")
     plots._log_axis(ax.yaxis)

@@ -32,7 +32,9 @@ from vbisi.errors import InputError
 from vbisi.io.config import identification_template, parse_identification, parse_scenario
 from vbisi.io.files import read_csv_columns
 from vbisi.model.road import iri
-from vbisi.present.report import SECTIONS, _load, _true_front_road, build_report, write_report
+from vbisi.present.inputs import load_inputs
+from vbisi.present.report import SECTIONS, build_report, write_report
+from vbisi.present.report_road import true_front_road
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FULL_IMAGES = 5  # vehicle, bridge, roads, PSD, parameter ratios
@@ -180,8 +182,8 @@ def test_report_iri_matches_road_iri(identified, full_report):
 
 def test_true_road_aligned_like_the_estimate(identified):
     """The truth drawn against the estimate has the estimate's trend removed (noise-free: equal)."""
-    inp = _load(identified["out"], None, None, None)
-    xs, rt = _true_front_road(inp)
+    inp = load_inputs(identified["out"], None, None, None)
+    xs, rt = true_front_road(inp)
     road = inp.road
     assert xs.size == road["x"].size
     assert np.max(np.abs(rt - road["R1"])) < 1e-6 * max(1.0, np.ptp(rt) / 1e-3)
@@ -430,8 +432,8 @@ def test_true_road_aligned_like_the_estimate_when_braking(tmp_path):
     out = tmp_path / "id"
     out.mkdir()
     write_identification(out, result, config, str(sim / "run.csv"))
-    inp = _load(out, None, None, None)
-    xs, rt = _true_front_road(inp)
+    inp = load_inputs(out, None, None, None)
+    xs, rt = true_front_road(inp)
     scale = np.ptp(rt)
     assert scale > 1e-3
     assert np.max(np.abs(rt - inp.road["R1"])) < 1e-3 * scale

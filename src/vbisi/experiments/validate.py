@@ -22,6 +22,7 @@ import numpy as np
 from vbisi.inverse.objective import KALMAN_Q, KALMAN_R, KalmanOptions, Objective
 from vbisi.io.config import Scenario, parse_scenario
 from vbisi.model.params import Known, pack, parameter_names
+from vbisi.model.road import remove_trend
 
 PAPER_NOISE = tuple(float(np.sqrt(v)) for v in KALMAN_R[:4])
 """Per-channel acceleration noise (m/s^2): sqrt of Table 3's R_11..R_44."""
@@ -80,9 +81,8 @@ def true_road_on_grid(objective: Objective, x1: np.ndarray, r1: np.ndarray) -> n
     """The true road under the front axle on the objective's grid, trend removed alike."""
     from vbisi.inverse.signals import interpolation_matrix
 
-    Q = objective.road_trend_basis(0)
     r = interpolation_matrix(x1, objective.grid) @ r1
-    return r - Q @ (Q.T @ r)
+    return remove_trend(r, objective.road_trend_basis(0))
 
 
 def run_case(

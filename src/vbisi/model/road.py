@@ -20,12 +20,15 @@ import scipy.linalg
 from vbisi.errors import InputError
 
 __all__ = [
+    "ISO8608_FIT_BAND",
     "IRIResult",
     "RoadProfile",
     "iri",
+    "iso8608_class",
     "iso8608_profile",
     "iso8608_psd",
     "profile_psd",
+    "remove_trend",
     "smooth_road",
 ]
 
@@ -524,6 +527,65 @@ def profile_psd(profile_or_x, elevation=None, *, nperseg: int | None = None):
         e, fs=1.0 / h, window="hann", nperseg=seg, detrend="constant", scaling="density"
     )
     return freq, psd
+
+
+#: ISO 8608 fit band (cycles/m) for assigning a class to a measured or estimated PSD: the
+#: standard's lower range (cap its upper end where the estimate is not constrained, e.g. at a
+#: low-pass of the identification).
+ISO8608_FIT_BAND = (0.05, 2.83)
+
+
+def iso8608_class(n: np.ndarray, g: np.ndarray, band: tuple[float, float] = ISO8608_FIT_BAND):
+    """The ISO 8608 class of a displacement PSD: ``Gd(n0)`` fitted with waviness 2.
+
+    ``Gd(n0) = geometric mean of g(n) (n / n0)^2`` over ``band`` (n0 = 0.1 cycle/m); the class
+    is the one whose range (its mean / 2 .. its mean x 2; A from 0) contains it.
+
+    Parameters
+    ----------
+    n : array_like, shape (k,)
+        Spatial frequencies (cycles/m), e.g. from :func:`profile_psd`.
+    g : array_like, shape (k,)
+        One-sided displacement PSD (m^3) at ``n``; non-positive or non-finite values are left out.
+    band : (float, float), default :data:`ISO8608_FIT_BAND`
+        The band (cycles/m, inclusive) the fit uses.
+
+    Returns
+    -------
+    (str, float) or None
+        The class letter and the fitted ``Gd(n0)`` (m^3); None without two PSD values in the band.
+    """
+    n, g = np.asarray(n, dtype=float), np.asarray(g, dtype=float)
+    keep = (n >= band[0]) & (n <= band[1]) & (g > 0) & np.isfinite(g)
+    if keep.sum() < 2:
+        return None
+    gd0 = float(np.exp(np.mean(np.log(g[keep] * (n[keep] / 0.1) ** 2))))
+    for letter, mean in ISO8608_GD0.items():
+        if gd0 < 2.0 * mean:
+            return letter, gd0
+    return "H", gd0
+
+
+def remove_trend(r: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """``r`` less its least-squares fit in the span of ``basis``'s orthonormal columns.
+
+    An estimated road has lost its trend (integration constants are unknown): remove the same
+    span from a true road on the estimate's grid to compare the two. Used alike by the report
+    (:mod:`vbisi.present.report`) and the validation (:mod:`vbisi.experiments.validate`).
+
+    Parameters
+    ----------
+    r : ndarray, shape (m,) or (m, k)
+        Road elevation (m) on the grid, axis 0 along the road.
+    basis : ndarray, shape (m, j)
+        Orthonormal columns of the trend (e.g. ``vbisi.inverse.signals.trend_basis``).
+
+    Returns
+    -------
+    ndarray, same shape as ``r``
+        ``r - basis @ (basis.T @ r)``.
+    """
+    return r - basis @ (basis.T @ r)
 
 
 # --------------------------------------------------------------------------------------------

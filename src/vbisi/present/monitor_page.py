@@ -1,8 +1,8 @@
 """The monitoring edge: trend tables and figures, the change check's text, the per-bridge HTML page.
 
 Reads the store (:mod:`vbisi.monitor.store`), calls :mod:`vbisi.monitor.change`, draws with
-matplotlib (no pyplot) and writes the page in the style of ``vbisi report`` (its CSS and
-figure embedding are reused).
+matplotlib (no pyplot) and writes the page in the style of ``vbisi report`` (the HTML building blocks of
+:mod:`vbisi.present.html` and the figure style of :mod:`vbisi.present.plots`).
 """
 
 from __future__ import annotations
@@ -537,9 +537,9 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
 
 def figure_trend(rows: list[dict[str, Any]], quantity: str, *, baseline: Period | None = None, check=None):
     """Value and 95 % interval of each crossing over time (and the baseline's band)."""
-    from vbisi.present.plots import _new_figure, _style_axes
+    from vbisi.present.plots import new_figure, style_axes
 
-    fig = _new_figure(8.0, 3.6)
+    fig = new_figure(8.0, 3.6)
     ax = fig.add_subplot(1, 1, 1)
     t = np.array([parse_time(r["time"]) for r in rows], dtype="datetime64[us]")
     v = np.array([r["value"] for r in rows])
@@ -558,14 +558,14 @@ def figure_trend(rows: list[dict[str, Any]], quantity: str, *, baseline: Period 
         ax.axhline(mu, color="#1e6b34", linewidth=1.0, label="baseline mean")
     ax.set_ylabel(quantity)
     ax.set_xlabel("time (UTC)")
-    _style_axes(ax)
+    style_axes(ax)
     ax.legend(fontsize=8, loc="best")
     fig.autofmt_xdate()
     return fig
 
 
 def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: str, n_el: int = 0):
-    from vbisi.present.plots import _new_figure, _style_axes
+    from vbisi.present.plots import new_figure, style_axes
 
     model = check.baseline
     if quantity == STIFFNESS:
@@ -579,7 +579,7 @@ def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: s
     if model.uses_temperature and not est.has_temperature:
         return None
     z, e, lim = ewma_chart(model, est, alpha=check.alpha)
-    fig = _new_figure(8.0, 3.0)
+    fig = new_figure(8.0, 3.0)
     ax = fig.add_subplot(1, 1, 1)
     ax.axvspan(np.datetime64(baseline.start), np.datetime64(baseline.end), color="#e7f5ea", label="baseline")
     ax.plot(tarr, z, ".", ms=2, color="#9db7d8", label="standardised residual")
@@ -588,17 +588,17 @@ def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: s
     ax.plot(tarr, -lim, "--", color="#9b1c1c", linewidth=0.8)
     ax.set_ylim(-4, 4)
     ax.set_ylabel("residual / sd")
-    _style_axes(ax)
+    style_axes(ax)
     ax.legend(fontsize=8, loc="lower left")
     fig.autofmt_xdate()
     return fig
 
 
 def _figure_elements(check):
-    from vbisi.present.plots import _new_figure, _style_axes
+    from vbisi.present.plots import new_figure, style_axes
 
     el = sorted(check.elements, key=lambda e: e.element)
-    fig = _new_figure(6.0, 3.0)
+    fig = new_figure(6.0, 3.0)
     ax = fig.add_subplot(1, 1, 1)
     x = np.array([e.element for e in el])
     r = np.array([e.ratio for e in el])
@@ -614,7 +614,7 @@ def _figure_elements(check):
     ax.set_xticks(x)
     ax.set_xlabel("element (from the bridge entrance)")
     ax.set_ylabel("EI recent / baseline")
-    _style_axes(ax)
+    style_axes(ax)
     return fig
 
 
@@ -637,7 +637,7 @@ def build_page(
     ``quantity`` is shown; ``check_quantity`` tested (default: ``"auto"`` when ``quantity`` is
     f1, the stiffness index where the store allows it; else ``quantity``)."""
     from vbisi import __version__
-    from vbisi.present.report import _CSS, _e, _figure, _fmt, _kv, _note, _table
+    from vbisi.present.html import CSS, escape, figure, fmt, kv, note, table
 
     row = store.bridge(bridge)
     rows = trend_rows(store, bridge, quantity)
@@ -649,22 +649,22 @@ def build_page(
     parts = []
     parts.append(
         "<section id='history'><h2>History</h2>"
-        + _kv(
+        + kv(
             [
-                ("crossings", _e(row["crossings"])),
-                ("first / last", _e(f"{row['first']:%Y-%m-%d} / {row['last']:%Y-%m-%d}")),
-                ("sessions", _e(row["sessions"])),
-                ("with temperature", _e(row["with_temperature"])),
-                ("span, elements", f"{_fmt(row['length'])} m, {_e(row['elements'])}"),
+                ("crossings", escape(row["crossings"])),
+                ("first / last", escape(f"{row['first']:%Y-%m-%d} / {row['last']:%Y-%m-%d}")),
+                ("sessions", escape(row["sessions"])),
+                ("with temperature", escape(row["with_temperature"])),
+                ("span, elements", f"{fmt(row['length'])} m, {escape(row['elements'])}"),
             ]
         )
         + "</section>"
     )
     fig = figure_trend(rows, quantity, baseline=baseline, check=check)
-    trend = _figure(
-        fig, f"{quantity} over time", f"{_e(quantity)} of each converged crossing with its 95 % interval."
+    trend = figure(
+        fig, f"{quantity} over time", f"{escape(quantity)} of each converged crossing with its 95 % interval."
     )
-    parts.append(f"<section id='trend'><h2>Trend of {_e(quantity)}</h2>{trend}</section>")
+    parts.append(f"<section id='trend'><h2>Trend of {escape(quantity)}</h2>{trend}</section>")
     if check is not None:
         lines = check_text(check, info)
         badge = (
@@ -672,47 +672,47 @@ def build_page(
             if check.changed
             else '<span class="badge yes">no change</span>'
         )
-        body = f"<p>{badge} " + "<br>".join(_e(x) for x in lines) + "</p>"
+        body = f"<p>{badge} " + "<br>".join(escape(x) for x in lines) + "</p>"
         if check.extrapolated:
-            body += _note(
+            body += note(
                 "The change is <strong>confounded</strong> with the season: the recent crossings' "
                 "temperatures lie outside the baseline's, so the temperature model is extrapolated. "
                 "Take a baseline that spans the temperatures of the recent crossings (a whole year)."
             )
         elif check.confounded:
-            body += _note(
+            body += note(
                 "The change is <strong>confounded</strong> with the season: no temperature was recorded "
                 "and the tested quantity swings over the baseline year. Record a temperature with each "
                 "crossing "
                 "(crossing.json or a temperature column) so that it can be regressed on temperature."
             )
         elif not check.baseline.uses_temperature:
-            body += _note(
+            body += note(
                 "No temperature recorded: a seasonal swing of f1 cannot be separated from a change; "
                 "the baseline shows none at the 1 % level."
             )
         ew = _figure_ewma(store, bridge, baseline, check, info["quantity"], int(row["elements"] or 0))
         if ew is not None:
-            body += _figure(
+            body += figure(
                 ew,
                 "EWMA chart",
                 "Residuals from the baseline model over standard deviation, their exponentially weighted "
                 "moving average and its control limits.",
             )
         if check.elements:
-            body += _figure(
+            body += figure(
                 _figure_elements(check),
                 "element stiffness ratios",
                 "Each element's estimated EI over the deciding window relative to the baseline, with "
                 "simultaneous (Sidak) 95 % intervals.",
             )
-            body += _table(
+            body += table(
                 ["element", "EI ratio", "joint 95 % interval", "z"],
                 [
                     [
-                        _e(e.element),
-                        (_fmt(e.ratio), "num"),
-                        _e(f"{e.lo:.4f} .. {e.hi:.4f}"),
+                        escape(e.element),
+                        (fmt(e.ratio), "num"),
+                        escape(f"{e.lo:.4f} .. {e.hi:.4f}"),
                         (f"{e.z:+.2f}", "num"),
                     ]
                     for e in check.elements
@@ -723,11 +723,11 @@ def build_page(
         "<!DOCTYPE html>\n"
         '<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f'<meta name="generator" content="vbisi {_e(__version__)}">'
-        f"<title>vbisi monitoring: {_e(bridge)}</title>"
-        f"<style>{_CSS}</style></head>\n<body><main>"
-        f"<h1>Bridge monitoring: {_e(bridge)}</h1>"
-        f'<p class="sub">{len(rows)} crossings · generated by vbisi {_e(__version__)}</p>'
+        f'<meta name="generator" content="vbisi {escape(__version__)}">'
+        f"<title>vbisi monitoring: {escape(bridge)}</title>"
+        f"<style>{CSS}</style></head>\n<body><main>"
+        f"<h1>Bridge monitoring: {escape(bridge)}</h1>"
+        f'<p class="sub">{len(rows)} crossings · generated by vbisi {escape(__version__)}</p>'
         + "\n".join(parts)
         + "<footer>Drive-by monitoring with vbisi: each crossing identified from the vehicle's "
         "accelerations; change test and model in docs/monitoring.md.</footer>"

@@ -3,7 +3,7 @@
 Every function builds and returns a :class:`matplotlib.figure.Figure` attached to an Agg canvas.
 Nothing here touches :mod:`matplotlib.pyplot` or the process-wide ``rcParams``: figures are
 headless, independent of the user's backend and safe to build from several threads at once.
-Styling is applied per figure (:func:`_new_figure`, :func:`_style_axes`).
+Styling is applied per figure (:func:`new_figure`, :func:`style_axes`).
 
 Conventions: SI inputs (m, s, m/s^2); figures show road and deflections in mm, positions in m,
 time in s, frequencies in Hz and wavenumbers in cycles/m. Arrays have time (or position) on
@@ -38,8 +38,10 @@ __all__ = [
     "figure_road_psd",
     "figure_roads",
     "figure_vehicle_acc",
+    "new_figure",
     "parameter_label",
     "save_figure",
+    "style_axes",
 ]
 
 #: The measured vehicle channels, in the column order of ``acc`` arrays.
@@ -136,7 +138,7 @@ def _log_axis(axis) -> None:
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
-def _new_figure(
+def new_figure(
     width: float,
     height: float,
     *,
@@ -171,7 +173,9 @@ def _new_figure(
     return fig
 
 
-def _style_axes(ax, *, grid: str = "both") -> None:
+def style_axes(ax, *, grid: str = "both") -> None:
+    """This module's axes style: font sizes, outward ticks, a light ``grid`` ("both", "x", "y")
+    of major and minor lines below the data, no top or right spine."""
     ax.tick_params(labelsize=_FONT - 0.5, direction="out", length=3)
     ax.xaxis.label.set_size(_FONT)
     ax.yaxis.label.set_size(_FONT)
@@ -339,7 +343,7 @@ def figure_roads(
     _same_length(xv, r2, "x", "R2")
     if (x_true is None) != (R_true is None):
         raise InputError("give both x_true and R_true, or neither", field="R_true")
-    fig = _new_figure(10.0, 5.6, grid=(2, 1), hgap=0.15)
+    fig = new_figure(10.0, 5.6, grid=(2, 1), hgap=0.15)
     gs = fig.add_gridspec(2, 1, height_ratios=(3.0, 1.3))
     ax = fig.add_subplot(gs[0])
     axd = fig.add_subplot(gs[1], sharex=ax)
@@ -358,7 +362,7 @@ def figure_roads(
     ax.set_ylabel("road elevation (mm)")
     ax.set_title("Road under the front and rear axle", y=1.0)
     ax.tick_params(labelbottom=False)
-    _style_axes(ax)
+    style_axes(ax)
     _legend(ax, ncols=2)
 
     diffs = [("R₁ − R₂", xv, r1 - r2, _C["rear"], "-")]
@@ -375,7 +379,7 @@ def figure_roads(
         axd.plot(xd, scale * d, color=color, lw=0.9, ls=ls, label=name)
     axd.set_xlabel("position x (m), bridge entrance at 0")
     axd.set_ylabel(f"difference ({unit})")
-    _style_axes(axd)
+    style_axes(axd)
     _legend(axd, ncols=2, loc="upper right")
     ax.set_xlim(float(xv.min()), float(xv.max()))
     _title(fig, title)
@@ -458,7 +462,7 @@ def figure_road_psd(
         color = _C["true"] if i == 0 else _C["extra"][(i - 1) % len(_C["extra"])]
         series.append((name, n_e, g_e, color, 2.2 if i == 0 else 1.3, "--"))
 
-    fig = _new_figure(8.0, 5.0)
+    fig = new_figure(8.0, 5.0)
     ax = fig.add_subplot()
     lo = min(float(s[1][1]) for s in series if s[1].size > 1)
     hi = max(float(s[1][-1]) for s in series)
@@ -506,7 +510,7 @@ def figure_road_psd(
     ax.set_xlabel("spatial frequency n (cycles/m)")
     ax.set_ylabel("displacement PSD Gd(n) (m³)")
     ax.set_title("Road PSD (Welch, one-sided) against ISO 8608", y=1.0)
-    _style_axes(ax)
+    style_axes(ax)
     _legend(ax, loc="lower left")
     _title(fig, title)
     return fig
@@ -558,7 +562,7 @@ def figure_vehicle_acc(
     if a.shape != (tv.size, 4):
         raise InputError(f"must have shape ({tv.size}, 4), got {a.shape}", field="acc")
     rate = _sample_rate(tv, fs)
-    fig = _new_figure(10.0, 6.0, grid=(2, 2))
+    fig = new_figure(10.0, 6.0, grid=(2, 2))
     axes = fig.subplots(2, 2, gridspec_kw={"width_ratios": (1.35, 1.0)})
     top = rate / 2.0 if f_max is None else min(f_max, rate / 2.0)
     for row, (side, i_body, i_axle) in enumerate((("front", 0, 2), ("rear", 1, 3))):
@@ -579,7 +583,7 @@ def figure_vehicle_acc(
         _floor_log_axis(ax_f)
         ax_t.set_xlim(float(tv[0]), float(tv[-1]))
         for axx in (ax_t, ax_f):
-            _style_axes(axx)
+            style_axes(axx)
         _legend(ax_t, loc="upper left", ncols=2)
         _legend(ax_f, loc="upper right")
     axes[1, 0].set_xlabel("time (s)")
@@ -646,7 +650,7 @@ def figure_bridge(
     _same_length(tv, acc, "t", "acc_mid")
     rate = _sample_rate(tv, None)
     top = rate / 2.0 if f_max is None else min(f_max, rate / 2.0)
-    fig = _new_figure(10.0, 5.6, grid=(2, 2))
+    fig = new_figure(10.0, 5.6, grid=(2, 2))
     axes = fig.subplots(2, 2, gridspec_kw={"width_ratios": (1.35, 1.0)})
     yt = None
     if y_true is not None:
@@ -678,7 +682,7 @@ def figure_bridge(
         _floor_log_axis(ax_f)
         ax_t.set_xlim(float(tv[0]), float(tv[-1]))
         for axx in (ax_t, ax_f):
-            _style_axes(axx)
+            style_axes(axx)
         _legend(ax_t, loc="lower left" if row == 0 else "upper left")
         _legend(ax_f, loc="upper right")
     axes[1, 0].set_xlabel("time (s)")
@@ -741,7 +745,7 @@ def figure_parameter_ratios(
     allv = np.concatenate([v for _, v in cases])
     allv = allv[np.isfinite(allv)]
     log = bool(allv.size) and bool((allv > 0).all()) and (allv.max() > 4.0 or allv.min() < 0.25)
-    fig = _new_figure(max(7.0, 0.45 * p + 2.5), 4.4, bottom=0.65)
+    fig = new_figure(max(7.0, 0.45 * p + 2.5), 4.4, bottom=0.65)
     ax = fig.add_subplot()
     if band > 0:
         ax.axhspan(1.0 - band, 1.0 + band, color=_C["band"], lw=0, zorder=0, label=f"±{100 * band:g} %")
@@ -787,7 +791,7 @@ def figure_parameter_ratios(
     ax.set_ylabel("identified / true (-)")
     ax.set_xlabel("parameter")
     ax.set_title("Identified parameters relative to the truth", y=1.0)
-    _style_axes(ax, grid="y")
+    style_axes(ax, grid="y")
     _legend(ax, loc="best", ncols=min(k + 1, 4))
     _title(fig, title)
     return fig
@@ -832,7 +836,7 @@ def figure_error_vs_noise(
         raise InputError("needs at least one noise level", field="noise_levels")
     if not errors_by_estimator:
         raise InputError("needs at least one estimator", field="errors_by_estimator")
-    fig = _new_figure(7.0, 4.6)
+    fig = new_figure(7.0, 4.6)
     ax = fig.add_subplot()
     for i, (name, values) in enumerate(errors_by_estimator.items()):
         e = np.asarray(values, dtype=float).ravel()
@@ -856,7 +860,7 @@ def figure_error_vs_noise(
     _log_axis(ax.yaxis)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    _style_axes(ax)
+    style_axes(ax)
     _legend(ax)
     _title(fig, title)
     return fig
@@ -889,7 +893,7 @@ def figure_run_estimates(
     k = v.size
     if len(labels) != k:
         raise InputError(f"has {len(labels)} labels for {k} values", field="labels")
-    fig = _new_figure(max(6.0, 0.5 * k + 2.5), 3.8)
+    fig = new_figure(max(6.0, 0.5 * k + 2.5), 3.8)
     ax = fig.add_subplot()
     pos = np.arange(k, dtype=float)
     if joint is not None and np.isfinite(joint[0]):
@@ -908,7 +912,7 @@ def figure_run_estimates(
     ax.set_xlim(-0.6, k - 0.4)
     ax.set_ylabel(ylabel)
     ax.set_xlabel("run")
-    _style_axes(ax, grid="y")
+    style_axes(ax, grid="y")
     _legend(ax, loc="best")
     _title(fig, title)
     return fig
