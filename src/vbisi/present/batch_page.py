@@ -64,24 +64,10 @@ def _cell(value: float, ci: list[float] | None) -> str:
     return text
 
 
-def build_batch_report(batch_dir: Path) -> str:
-    """One self-contained HTML page for a ``vbisi batch`` folder.
-
-    Every run's status, first bridge frequency and key parameters (:data:`BATCH_QUANTITIES`)
-    with their 95 % intervals (from each ``DIR/<stem>/result.json``), the joint estimate
-    (``DIR/joint/``) when there is one, the statistics across runs (``summary.json``) and the
-    failures with their reasons; a figure of f1 per run.
-
-    Raises
-    ------
-    InputError
-        A missing or malformed ``summary.json``.
-    """
-    from vbisi import __version__
+def _read_batch(batch_dir: Path):
+    """``summary.json``, its runs, each run's result.json (None where absent) and the joint one."""
     from vbisi.io.files import read_json
-    from vbisi.present.plots import figure_run_estimates
 
-    batch_dir = Path(batch_dir)
     summary_path = batch_dir / "summary.json"
     summary = read_json(summary_path)
     runs = summary.get("runs") if isinstance(summary, dict) else None
@@ -97,6 +83,12 @@ def build_batch_report(batch_dir: Path) -> str:
         if (batch_dir / "joint" / "result.json").is_file()
         else None
     )
+    return summary, runs, docs, joint_doc
+
+
+def _runs(runs: list, docs: Mapping[str, Any], joint_doc: Mapping[str, Any] | None) -> list[str]:
+    """The table of runs (and the joint estimate), its note and the figure of f1 per run."""
+    from vbisi.present.plots import figure_run_estimates
 
     header = [
         "Run",
@@ -163,6 +155,12 @@ def build_batch_report(batch_dir: Path) -> str:
                 ),
             )
         )
+    return parts
+
+
+def _statistics(summary: Mapping[str, Any]) -> list[str]:
+    """The statistics across runs (``summary.json``'s ``statistics``), if any."""
+    parts: list[str] = []
     stats = summary.get("statistics") or {}
     if stats:
         srows = []
@@ -184,8 +182,13 @@ def build_batch_report(batch_dir: Path) -> str:
             stats_note = summary.get("statistics_note")
             if stats_note:
                 parts.append(note(escape(stats_note)))
+    return parts
+
+
+def _failures(runs: list) -> list[str]:
+    """The failed runs with their reasons (or a note that none failed)."""
     failed = [r for r in runs if r.get("status") == "failed"]
-    parts.append("<h3>Failures</h3>")
+    parts = ["<h3>Failures</h3>"]
     if failed:
         frows = [
             [
@@ -198,6 +201,27 @@ def build_batch_report(batch_dir: Path) -> str:
         parts.append(table(["Run", "File", "Reason"], frows))
     else:
         parts.append(note("No run failed."))
+    return parts
+
+
+def build_batch_report(batch_dir: Path) -> str:
+    """One self-contained HTML page for a ``vbisi batch`` folder.
+
+    Every run's status, first bridge frequency and key parameters (:data:`BATCH_QUANTITIES`)
+    with their 95 % intervals (from each ``DIR/<stem>/result.json``), the joint estimate
+    (``DIR/joint/``) when there is one, the statistics across runs (``summary.json``) and the
+    failures with their reasons; a figure of f1 per run.
+
+    Raises
+    ------
+    InputError
+        A missing or malformed ``summary.json``.
+    """
+    from vbisi import __version__
+
+    batch_dir = Path(batch_dir)
+    summary, runs, docs, joint_doc = _read_batch(batch_dir)
+    parts = [*_runs(runs, docs, joint_doc), *_statistics(summary), *_failures(runs)]
     counts = summary.get("counts") or {}
     sub = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in counts.items())
     body = "".join(parts)
