@@ -190,6 +190,24 @@ def test_true_road_aligned_like_the_estimate(identified):
     assert np.ptp(rt) > 1e-3  # a real road, not a trivially zero comparison
 
 
+def test_true_road_as_the_validation_has_it(identified):
+    """The report's truth and vbisi.experiments.validate's lose the estimate's trend through one
+    function (vbisi.model.road.remove_trend): at constant speed, on the estimate's grid, equal."""
+    from vbisi.app.workflows import make_objective
+    from vbisi.experiments.validate import true_road_on_grid
+
+    text = resources.files("vbisi").joinpath("presets", "paper.toml").read_text("utf-8")
+    scenario = parse_scenario(tomllib.loads(text), "preset:paper")
+    id_doc = tomllib.loads(identification_template(scenario.vehicle, scenario.beam))
+    objective = make_objective(read_measurement(identified["run"]), parse_identification(id_doc, "t"))
+    inp = load_inputs(identified["out"])
+    xs, rt = true_front_road(inp)
+    validated = true_road_on_grid(objective, inp.run["x1"], inp.run["r1"])
+    assert xs.size == objective.grid.size
+    np.testing.assert_allclose(xs, objective.grid, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rt, validated, rtol=0, atol=1e-9 * np.ptp(rt))
+
+
 def test_write_report_without_run_or_truth(identified, tmp_path):
     out = _copy_result(identified["out"], tmp_path / "moved", run="no/such/run.csv")
     html_file = tmp_path / "r.html"

@@ -22,12 +22,15 @@ import pytest
 
 from vbisi.errors import InputError
 from vbisi.model.road import (
+    ISO8608_FIT_BAND,
     IRIResult,
     RoadProfile,
     iri,
+    iso8608_class,
     iso8608_profile,
     iso8608_psd,
     profile_psd,
+    remove_trend,
     smooth_road,
 )
 
@@ -153,6 +156,44 @@ def test_iso8608_profile_bad_stretch_and_class():
     with pytest.raises(InputError) as info:
         iso8608_profile("Z", 0.0, 10.0, np.random.default_rng(0))
     assert info.value.field == "class"
+
+
+def test_iso8608_class_of_the_class_means():
+    n = np.linspace(0.01, 4.0, 400)
+    for c, gd0 in GD0.items():
+        letter, fitted = iso8608_class(n, iso8608_psd(c, n))
+        assert letter == c
+        assert fitted == pytest.approx(gd0, rel=1e-12)
+    # the class boundaries are the geometric means of neighbouring class means (x 2 / 2)
+    assert iso8608_class(n, 0.99 * 2.0 * iso8608_psd("A", n))[0] == "A"
+    assert iso8608_class(n, 1.01 * 2.0 * iso8608_psd("A", n))[0] == "B"
+    assert iso8608_class(n, 1e6 * iso8608_psd("A", n))[0] == "H"
+
+
+def test_iso8608_class_uses_only_the_band_and_positive_values():
+    n = np.linspace(0.01, 4.0, 400)
+    g = iso8608_psd("B", n)
+    outside = (n < ISO8608_FIT_BAND[0]) | (n > ISO8608_FIT_BAND[1])
+    spoiled = np.where(outside, 1.0, g)
+    spoiled[200] = 0.0  # a zero (and a NaN) inside the band are left out
+    spoiled[150] = np.nan
+    letter, fitted = iso8608_class(n, spoiled)
+    assert letter == "B" and fitted == pytest.approx(GD0["B"], rel=1e-12)
+    assert iso8608_class(n, g, (5.0, 6.0)) is None  # no value in the band
+    assert iso8608_class(n[:3], g[:3]) is None
+
+
+def test_remove_trend_removes_exactly_the_span():
+    rng = np.random.default_rng(0)
+    m = 200
+    Q, _ = np.linalg.qr(np.vander(np.linspace(-1.0, 1.0, m), 3))
+    r = rng.standard_normal(m)
+    out = remove_trend(r, Q)
+    np.testing.assert_allclose(Q.T @ out, 0.0, atol=1e-12)  # nothing of the trend is left
+    np.testing.assert_allclose(remove_trend(out, Q), out, atol=1e-12)  # and the rest is kept
+    np.testing.assert_allclose(remove_trend(Q @ [1.0, -2.0, 0.5], Q), 0.0, atol=1e-12)
+    two = remove_trend(np.column_stack([r, 2 * r]), Q)
+    np.testing.assert_allclose(two, np.column_stack([out, 2 * out]), atol=1e-12)
 
 
 def test_profile_psd_white_noise_and_resampling():

@@ -559,7 +559,7 @@ def iso8608_class(n: np.ndarray, g: np.ndarray, band: tuple[float, float] = ISO8
     keep = (n >= band[0]) & (n <= band[1]) & (g > 0) & np.isfinite(g)
     if keep.sum() < 2:
         return None
-    gd0 = float(np.exp(np.mean(np.log(g[keep] * (n[keep] / 0.1) ** 2))))
+    gd0 = float(np.exp(np.mean(np.log(g[keep] * (n[keep] / ISO8608_N0) ** 2))))
     for letter, mean in ISO8608_GD0.items():
         if gd0 < 2.0 * mean:
             return letter, gd0
