@@ -32,7 +32,9 @@ from vbisi.errors import InputError
 from vbisi.io.config import identification_template, parse_identification, parse_scenario
 from vbisi.io.files import read_csv_columns
 from vbisi.model.road import iri
-from vbisi.present.report import SECTIONS, _load, _true_front_road, build_report, write_report
+from vbisi.present.inputs import load_inputs
+from vbisi.present.report import SECTIONS, build_report, write_report
+from vbisi.present.report_road import true_front_road
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FULL_IMAGES = 5  # vehicle, bridge, roads, PSD, parameter ratios
@@ -180,12 +182,30 @@ def test_report_iri_matches_road_iri(identified, full_report):
 
 def test_true_road_aligned_like_the_estimate(identified):
     """The truth drawn against the estimate has the estimate's trend removed (noise-free: equal)."""
-    inp = _load(identified["out"], None, None, None)
-    xs, rt = _true_front_road(inp)
+    inp = load_inputs(identified["out"], None, None, None)
+    xs, rt = true_front_road(inp)
     road = inp.road
     assert xs.size == road["x"].size
     assert np.max(np.abs(rt - road["R1"])) < 1e-6 * max(1.0, np.ptp(rt) / 1e-3)
     assert np.ptp(rt) > 1e-3  # a real road, not a trivially zero comparison
+
+
+def test_true_road_as_the_validation_has_it(identified):
+    """The report's truth and vbisi.experiments.validate's lose the estimate's trend through one
+    function (vbisi.model.road.remove_trend): at constant speed, on the estimate's grid, equal."""
+    from vbisi.app.workflows import make_objective
+    from vbisi.experiments.validate import true_road_on_grid
+
+    text = resources.files("vbisi").joinpath("presets", "paper.toml").read_text("utf-8")
+    scenario = parse_scenario(tomllib.loads(text), "preset:paper")
+    id_doc = tomllib.loads(identification_template(scenario.vehicle, scenario.beam))
+    objective = make_objective(read_measurement(identified["run"]), parse_identification(id_doc, "t"))
+    inp = load_inputs(identified["out"])
+    xs, rt = true_front_road(inp)
+    validated = true_road_on_grid(objective, inp.run["x1"], inp.run["r1"])
+    assert xs.size == objective.grid.size
+    np.testing.assert_allclose(xs, objective.grid, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rt, validated, rtol=0, atol=1e-9 * np.ptp(rt))
 
 
 def test_write_report_without_run_or_truth(identified, tmp_path):
@@ -430,8 +450,8 @@ def test_true_road_aligned_like_the_estimate_when_braking(tmp_path):
     out = tmp_path / "id"
     out.mkdir()
     write_identification(out, result, config, str(sim / "run.csv"))
-    inp = _load(out, None, None, None)
-    xs, rt = _true_front_road(inp)
+    inp = load_inputs(out, None, None, None)
+    xs, rt = true_front_road(inp)
     scale = np.ptp(rt)
     assert scale > 1e-3
     assert np.max(np.abs(rt - inp.road["R1"])) < 1e-3 * scale
