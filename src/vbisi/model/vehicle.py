@@ -14,7 +14,9 @@ on the bridge (up positive, so downward loads are negative) is ``V = -(static + 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -224,3 +226,28 @@ def direct_input(v: HalfCar, disp: np.ndarray, vel: np.ndarray, acc: np.ndarray)
             disp[:, a] + (mu * acc[:, a] + cs * (vel[:, a] - vel[:, s]) + ks * (disp[:, a] - disp[:, s])) / ku
         )
     return u
+
+
+def vehicle_mode_labels(params: Mapping[str, Any]) -> list[str] | None:
+    """Names of the half-car's modes, ascending frequency, from its mode shapes.
+
+    A mode whose kinetic energy is mostly in the body is "body bounce" (both ends in phase) or
+    "body pitch" (in opposition); one mostly in an axle is "front / rear axle hop".
+    """
+    try:
+        keys = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
+        vm = half_car(HalfCar(**{k: float(params[k]) for k in keys}))
+        w2, vecs = scipy.linalg.eig(vm.K, vm.M)
+    except (KeyError, TypeError, ValueError, np.linalg.LinAlgError):
+        return None
+    order = np.argsort(np.abs(w2.real))
+    labels = []
+    for j in order:
+        v = vecs[:, j].real
+        energy = v * (vm.M @ v)
+        body = abs(energy[0]) + abs(energy[1])
+        if body >= abs(energy[2]) + abs(energy[3]):
+            labels.append("body bounce" if v[0] * v[1] > 0 else "body pitch")
+        else:
+            labels.append("front axle hop" if abs(energy[2]) >= abs(energy[3]) else "rear axle hop")
+    return labels

@@ -26,12 +26,13 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.model.vehicle import vehicle_mode_labels
 from vbisi.present.batch_page import build_batch_report, is_batch_dir
 from vbisi.present.html import CITATION, CSS, escape, figure, fmt, kv, note, table
 from vbisi.present.inputs import ReportInputs, load_inputs
 from vbisi.present.report_road import IRI_SEGMENT_M, iri_section, psd_section, road_section
 
-__all__ = ["IRI_SEGMENT_M", "SECTIONS", "build_report", "vehicle_mode_labels", "write_report"]
+__all__ = ["IRI_SEGMENT_M", "SECTIONS", "build_report", "write_report"]
 
 #: The report's sections as ``(anchor, heading)``, in page order. Every section is always
 #: present; one whose data is missing says so.
@@ -493,36 +494,6 @@ def _freq_table(
             row += [(fmt(t), "num"), (f"{ratio:.4f}" if ok else "–", "num")]
         rows.append(row)
     return table(header, rows)
-
-
-def vehicle_mode_labels(params: Mapping[str, Any]) -> list[str] | None:
-    """Names of the half-car's modes, ascending frequency, from its mode shapes.
-
-    A mode whose kinetic energy is mostly in the body is "body bounce" (both ends in phase) or
-    "body pitch" (in opposition); one mostly in an axle is "front / rear axle hop".
-    """
-    import scipy.linalg
-
-    from vbisi.model.params import HalfCar
-    from vbisi.model.vehicle import half_car
-
-    try:
-        keys = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
-        vm = half_car(HalfCar(**{k: float(params[k]) for k in keys}))
-        w2, vecs = scipy.linalg.eig(vm.K, vm.M)
-    except (KeyError, TypeError, ValueError, InputError, np.linalg.LinAlgError):
-        return None
-    order = np.argsort(np.abs(w2.real))
-    labels = []
-    for j in order:
-        v = vecs[:, j].real
-        energy = v * (vm.M @ v)
-        body = abs(energy[0]) + abs(energy[1])
-        if body >= abs(energy[2]) + abs(energy[3]):
-            labels.append("body bounce" if v[0] * v[1] > 0 else "body pitch")
-        else:
-            labels.append("front axle hop" if abs(energy[2]) >= abs(energy[3]) else "rear axle hop")
-    return labels
 
 
 def _frequencies(inp: ReportInputs) -> str:
