@@ -25,6 +25,7 @@ from vbisi.inverse.objective import Measurement
 from vbisi.io.config import identification_template, parse_identification, parse_scenario
 from vbisi.model.bridge import natural_frequencies
 from vbisi.model.road import profile_psd
+from vbisi.synth.session import random_rotation_with_tilt
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +83,7 @@ def test_enu_round_trip_and_distances():
 def test_tilt_rotation_recovers_vertical(seed):
     rng = np.random.default_rng(seed)
     tilt = rng.uniform(2, 6)
-    rot = synth.raw._random_rotation_with_tilt(rng, tilt)  # sensor -> world
+    rot = random_rotation_with_tilt(rng, tilt)  # sensor -> world
     g_sensor = rot.inv().apply([0.0, 0.0, 9.81])
     est = field.tilt_rotation(g_sensor)
     np.testing.assert_allclose(est.apply(g_sensor), [0, 0, 9.81], atol=1e-12)
@@ -322,7 +323,7 @@ def test_bridge_frequency_without_a_tail_is_an_error():
 
 
 def test_bridge_tail_of_the_simulation(paper):
-    t, acc = field.bridge_midspan_acceleration(paper.result, tail_s=5.0)
+    t, acc = synth.bridge_midspan_acceleration(paper.result, tail_s=5.0)
     n = paper.result.t.size
     assert t.size == n + 5000
     # Newmark-consistent: the central second difference of the simulated mid-span deflection
@@ -448,7 +449,7 @@ def test_axle_delays_align_the_axles(paper, paper_session):
 
 
 def test_rotation_helper_is_a_proper_rotation():
-    r = synth.raw._random_rotation_with_tilt(np.random.default_rng(9), 4.0)
+    r = random_rotation_with_tilt(np.random.default_rng(9), 4.0)
     m = r.as_matrix()
     np.testing.assert_allclose(m @ m.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(m) == pytest.approx(1.0)

@@ -18,6 +18,7 @@ import pytest
 
 from vbisi.errors import InputError
 from vbisi.field import modal
+from vbisi.model import coupled_modes
 from vbisi.model.params import Beam, SprungMass
 from vbisi.synth.independent import bridge_record
 
@@ -184,7 +185,7 @@ def test_coupled_frequency_of_a_small_rigid_mass():
     """A small rigid mass at mid-span: Rayleigh, f = f1 sqrt(M1 / (M1 + m)), M1 = rhoA L / 2."""
     beam = Beam(length=30.0, n_elements=20, EI=3.0e10, rhoA=18000.0)
     m = 0.002 * beam.rhoA * beam.length
-    coupled, alone = modal.coupled_frequencies(beam, SprungMass(m=m, k=1e13), 15.0, n=2)
+    coupled, alone = coupled_modes.coupled_frequencies(beam, SprungMass(m=m, k=1e13), 15.0, n=2)
     f1 = math.pi / 2 / beam.length**2 * math.sqrt(3.0e10 / 18000.0)
     assert alone[0] == pytest.approx(f1, rel=1e-6)
     m1 = beam.rhoA * beam.length / 2
@@ -192,16 +193,16 @@ def test_coupled_frequency_of_a_small_rigid_mass():
     # mode 2 has a node at mid-span: a mass there leaves it alone
     assert coupled[1] == pytest.approx(alone[1], rel=1e-6)
     # a soft spring isolates the mass: the bridge mode is (almost) unchanged
-    soft, _ = modal.coupled_frequencies(beam, SprungMass(m=m, k=1.0), 15.0, n=1)
+    soft, _ = coupled_modes.coupled_frequencies(beam, SprungMass(m=m, k=1.0), 15.0, n=1)
     assert soft[0] == pytest.approx(f1, rel=1e-6)
     # off the bridge: nothing changes
-    off, _ = modal.coupled_frequencies(beam, SprungMass(m=m, k=1e13), -1.0, n=1)
+    off, _ = coupled_modes.coupled_frequencies(beam, SprungMass(m=m, k=1e13), -1.0, n=1)
     assert off[0] == pytest.approx(alone[0], rel=1e-9)
 
 
 def test_vehicle_shift_lowers_the_frequency_of_a_heavy_rigid_vehicle():
     beam = Beam(length=30.0, n_elements=20, EI=3.0e10, rhoA=18000.0)
-    shift = modal.vehicle_frequency_shift(beam, SprungMass(m=20000.0, k=1e12))
+    shift = coupled_modes.vehicle_frequency_shift(beam, SprungMass(m=20000.0, k=1e12))
     assert shift["coupled_midspan_hz"] < shift["coupled_crossing_mean_hz"] < shift["bridge_alone_hz"]
     assert json.dumps(shift)
 

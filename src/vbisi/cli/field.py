@@ -289,9 +289,10 @@ def cmd_bridge_frequency(args) -> int:
     """``vbisi bridge-frequency BRIDGE_ACC.csv ... [--session DIR | --exit-time T ...] [--json]``."""
     import numpy as np
 
-    from vbisi.field.modal import analyse_bridge_record, combine_records, vehicle_frequency_shift
+    from vbisi.field.modal import analyse_bridge_record, combine_records
     from vbisi.io.files import atomic_write_bytes, prepare_out_dir, write_json
     from vbisi.io.sessions import read_bridge_acc
+    from vbisi.model.coupled_modes import vehicle_frequency_shift
 
     if not (np.isfinite(args.window) and args.window > 0):
         raise InputError(f"must be > 0, got {args.window!r}", field="--window")

@@ -4,8 +4,8 @@ A field session is what a data logger gives: one tri-axial accelerometer per rol
 above each axle, each axle), each in its own tilted axes, at its own rate and start time, and a
 GPS track, all on one shared clock (GPS time). This package turns such a session into runs that
 :class:`vbisi.inverse.objective.Measurement` accepts (uniform time, axle positions, four vertical
-accelerations), and goes the other way for testing: :func:`synthesize_raw` turns a simulated
-crossing into raw logs with tilts, gravity, an engine line, noise, clocks and GPS error.
+accelerations); the other way, raw logs of simulated crossings for testing, is
+:mod:`vbisi.synth` (:func:`vbisi.synth.synthesize_raw`).
 
 Pure core: NumPy arrays and frozen dataclasses in SI units (s, m, m/s^2; latitude and longitude
 in degrees WGS84); no file access, printing or plotting. Files are read and written by
@@ -78,14 +78,19 @@ Modules
 - :mod:`vbisi.field.stationary`: stationary segment detection and tilt.
 - :mod:`vbisi.field.track`: GPS track fit, axle delays, axle positions.
 - :mod:`vbisi.field.crossings`: crossing detection and the preprocessing pipeline.
-- :mod:`vbisi.field.modal`: the bridge's modal analysis from accelerations measured on it (SSI,
-  free-decay fit, records combined, coupled bridge-vehicle frequencies; docs/modal.md).
-- :mod:`vbisi.synth.raw`: a simulated crossing -> raw logs, and its truth on a run's clock.
+- :mod:`vbisi.field.no_crossing`: why a session gave no crossing (the hints ``preprocess`` gives).
+- :mod:`vbisi.field.modal`: the bridge's operational modal analysis from accelerations measured
+  on it (SSI, free-decay fit, records combined; docs/modal.md).
+
+Re-exported from lower layers: :func:`coupled_frequencies` and :func:`vehicle_frequency_shift`
+(:mod:`vbisi.model.coupled_modes`, the bridge's frequencies with a vehicle parked on it). The
+synthesis (a simulated crossing -> raw logs, :func:`vbisi.synth.synthesize_raw`) is
+:mod:`vbisi.synth`, a layer above.
 """
 
 from __future__ import annotations
 
-from vbisi.field.clock import common_clock, resample
+from vbisi.field.clock import common_clock, mask_runs, resample, rolling_std
 from vbisi.field.crossings import (
     CrossingWindow,
     FieldRun,
@@ -129,16 +134,13 @@ from vbisi.field.modal import (
     analyse_bridge_record,
     analyse_free_decay,
     bridge_frequency,
-    bridge_midspan_acceleration,
     combine_estimates,
     combine_records,
-    coupled_frequencies,
     free_decay_fit,
     free_vibration_segment,
     significant_modes,
     ssi_cov,
     ssi_hankel,
-    vehicle_frequency_shift,
 )
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.track import (
@@ -150,6 +152,7 @@ from vbisi.field.track import (
     fit_track,
     gps_latency,
 )
+from vbisi.model.coupled_modes import coupled_frequencies, vehicle_frequency_shift
 
 __all__ = [
     "CHANNELS",
@@ -186,7 +189,6 @@ __all__ = [
     "axle_delays",
     "axle_positions",
     "bridge_frequency",
-    "bridge_midspan_acceleration",
     "check_clock",
     "combine_estimates",
     "combine_records",
@@ -203,8 +205,10 @@ __all__ = [
     "geodetic_to_ecef",
     "geodetic_to_enu",
     "gps_latency",
+    "mask_runs",
     "preprocess",
     "resample",
+    "rolling_std",
     "significant_modes",
     "ssi_cov",
     "ssi_hankel",

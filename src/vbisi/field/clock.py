@@ -91,8 +91,22 @@ def resample(
     return np.asarray(spline(np.clip(t_new, t[0], t[-1])))
 
 
-def _rolling_std(x: np.ndarray, n: int) -> np.ndarray:
-    """Centred rolling standard deviation over ``n`` samples (shorter at the ends)."""
+def rolling_std(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred rolling standard deviation over ``n`` samples (shorter at the ends).
+
+    Parameters
+    ----------
+    x : ndarray, shape (m,)
+        Samples (their median is removed first, for the cumulative sums' precision).
+    n : int
+        Window length, samples; the window of sample ``i`` starts at ``i - n // 2``, clipped to
+        the record.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        The population standard deviation of each window.
+    """
     x = np.asarray(x, dtype=float)
     x = x - np.median(x)
     m = x.size
@@ -107,8 +121,18 @@ def _rolling_std(x: np.ndarray, n: int) -> np.ndarray:
     return np.sqrt(np.maximum(var, 0.0))
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Half-open index ranges ``[a, b)`` where ``mask`` is true."""
+def mask_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open index ranges ``[a, b)`` where ``mask`` is true.
+
+    Parameters
+    ----------
+    mask : array_like of bool, shape (m,)
+
+    Returns
+    -------
+    list of (int, int)
+        Each maximal stretch of true samples as ``(first, one past last)``, in order.
+    """
     m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
     d = np.diff(m.astype(np.int8))
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))

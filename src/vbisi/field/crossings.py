@@ -12,7 +12,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from vbisi.errors import InputError
-from vbisi.field.clock import _runs, common_clock, resample
+from vbisi.field.clock import common_clock, mask_runs, resample
 from vbisi.field.engine_lines import fit_lines
 from vbisi.field.logs import CHANNELS, ROLES, PreprocessOptions, RawSession
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
@@ -88,7 +88,7 @@ def detect_crossings(
     for d in (1, -1):
         x = axle_positions(s, direction=d, length=length, gps_offset=gps_offset, wheelbase=wheelbase)
         moving = np.nan_to_num(d * v, nan=0.0) > min_speed
-        for a, b in _runs(moving):
+        for a, b in mask_runs(moving):
             x1, x2 = x[a:b, 0], x[a:b, 1]
             if not (x1[0] < 0 and x2[-1] >= length):
                 continue

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from vbisi.errors import InputError
-from vbisi.field.clock import _runs
+from vbisi.field.clock import mask_runs
 from vbisi.field.track import axle_positions
 
 __all__ = ["explain_no_crossing"]
@@ -59,7 +59,7 @@ def explain_no_crossing(
     for d in (1, -1):
         x = axle_positions(s, direction=d, length=length, gps_offset=gps_offset, wheelbase=wheelbase)
         moving = np.nan_to_num(d * v, nan=0.0) > min_speed
-        for a, b in _runs(moving):
+        for a, b in mask_runs(moving):
             x1 = x[a:b, 0]
             covered = min(float(x1[-1]), length + wheelbase) - max(float(x1[0]), 0.0)
             if covered > 0 and (best is None or covered > best[0]):

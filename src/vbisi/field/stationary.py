@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vbisi.errors import InputError
-from vbisi.field.clock import _rolling_std, _runs
+from vbisi.field.clock import mask_runs, rolling_std
 
 # ---------------------------------------------------------------------------------------------
 # Stationary segment and tilt
@@ -66,7 +66,7 @@ def detect_stationary(
     n = max(3, round(window_s / dt))
     quiet = np.ones(t.size, dtype=bool)
     for j in range(norms.shape[1]):
-        s = _rolling_std(norms[:, j], n)
+        s = rolling_std(norms[:, j], n)
         level = float(np.percentile(s, 2.0))
         quiet &= s <= min(max(factor * level, 0.005), max_std)
     if speed is not None:
@@ -79,7 +79,7 @@ def detect_stationary(
         mean = (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
         quiet &= unknown | (np.abs(mean) <= max_speed)
     best = (0, 0)
-    for a, b in _runs(quiet):
+    for a, b in mask_runs(quiet):
         a2, b2 = a + n // 2, b - n // 2  # keep clear of the window's reach
         if b2 - a2 > best[1] - best[0]:
             best = (a2, b2)

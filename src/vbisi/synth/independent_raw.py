@@ -25,26 +25,29 @@ Pure core: arrays in, dataclasses out; no file access.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
-import scipy.signal
 
 from vbisi.field import (
     ROLES,
-    BridgeLog,
-    BridgeSite,
-    GpsLog,
     PreprocessOptions,
     RawSession,
     SensorLog,
     VehicleSpec,
 )
-from vbisi.field.geodesy import enu_to_geodetic
 from vbisi.model.params import GRAVITY, Beam, HalfCar
 from vbisi.synth.independent import CoupledResult, vehicle_frequencies_hz
-from vbisi.synth.raw import _lowpass_resample, _random_rotation_with_tilt
+from vbisi.synth.session import (
+    GpsErrors,
+    SensorSpec,
+    bridge_site,
+    horizontal_filter,
+    runup_timeline,
+    synthesize_bridge_acc,
+    synthesize_gps,
+    synthesize_sensor,
+)
 
 BODY_NOISE = 0.02
 """White noise on the body sensors, m/s^2 per axis."""
@@ -145,7 +148,7 @@ def synthesize_session(
     engine : bool
         Add the two engine lines.
     Other parameters
-        As in :func:`vbisi.synth.synthesize_raw`.
+        As in :func:`vbisi.synth.synthesize_raw` (the steps: :mod:`vbisi.synth.session`).
 
     Returns
     -------
@@ -155,118 +158,89 @@ def synthesize_session(
         JSON-able: parameters, timeline, sensors, GPS error model.
     """
     g = float(gravity)
-    D = float(vehicle.wheelbase)
     L = float(beam.length)
     dt = float(result.t[1] - result.t[0])
     v0 = float(result.v_axles[0, 0])
-    x_sim = result.x_axles[:, 0]
     if gps_bias is None:
         gps_bias = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 0.4))
     if latency_s is None:
         latency_s = float(rng.uniform(0.05, 0.2))
     if heading_deg is None:
         heading_deg = float(rng.uniform(0.0, 360.0))
-
-    # timeline: standing, run-up (raised-cosine acceleration), then the simulation
-    runup = 2.0 * v0 / runup_accel
-    n_pre = round((stand_s + runup) / dt)
-    runup = n_pre * dt - stand_s
-    t_move = t0 + n_pre * dt
-    tau = t0 + dt * np.arange(n_pre + result.t.size)
-    x_stop = float(x_sim[0] - 0.5 * v0 * runup)
-    u = np.clip((tau[:n_pre] - (t0 + stand_s)) / runup, 0.0, 1.0)
-    x1 = np.empty(tau.size)
-    v1 = np.empty(tau.size)
-    a_long = np.zeros(tau.size)
-    x1[:n_pre] = x_stop + v0 * runup * (0.5 * u**2 + (np.cos(2 * np.pi * u) - 1) / (4 * np.pi**2))
-    v1[:n_pre] = v0 * (u - np.sin(2 * np.pi * u) / (2 * np.pi))
-    a_long[:n_pre] = np.where(u > 0, (v0 / runup) * (1 - np.cos(2 * np.pi * u)), 0.0)
-    x1[n_pre:] = x_sim
-    v1[n_pre:] = result.v_axles[:, 0]
-    a_long[n_pre:] = result.a_long
-    a_vert = np.zeros((tau.size, 4))
-    a_vert[n_pre:] = result.zdd
-    moving = (tau >= t0 + stand_s).astype(float)
-
-    # sensors
+    tl = runup_timeline(
+        result.x_axles[:, 0],
+        result.v_axles[:, 0],
+        result.a_long,
+        dt,
+        t0=t0,
+        stand_s=stand_s,
+        runup_accel=runup_accel,
+        v0=v0,
+        speed="exact",
+        moving="time",
+    )
+    a_vert = tl.vertical(result.zdd)
     f_hop = float(np.mean(vehicle_frequencies_hz(vehicle)[2:]))
-    sos_h = scipy.signal.butter(4, [0.5, 20.0], btype="bandpass", fs=1 / dt, output="sos")
-    t_end = float(tau[-1])
+    sos_h = horizontal_filter(dt)
     sensors: dict[str, SensorLog] = {}
     sens_truth: dict[str, Any] = {}
     for j, role in enumerate(ROLES):
-        tilt = float(rng.uniform(*tilt_range_deg))
-        rot = _random_rotation_with_tilt(rng, tilt)
-        lines = []
-        vert = np.zeros(tau.size)
-        if engine:
-            for f_line, amp in ((13.0, engine_amplitude[j]), (f_hop, hop_amplitude[j])):
-                ph = float(rng.uniform(0, 2 * np.pi))
-                vert += amp * np.sin(2 * np.pi * f_line * tau + ph)
-                lines.append({"hz": f_line, "amplitude": float(amp), "phase_rad": ph})
-        h = scipy.signal.sosfiltfilt(sos_h, rng.standard_normal((tau.size, 2)), axis=0)
-        h *= horizontal_rms / max(float(np.std(h)), 1e-300)
-        f_world = np.column_stack(
-            [a_long + moving * h[:, 0] + 0.3 * vert, moving * h[:, 1] + 0.2 * vert, g + a_vert[:, j] + vert]
+        lines = ((13.0, engine_amplitude[j]), (f_hop, hop_amplitude[j])) if engine else ()
+        spec = SensorSpec(f"acc_{role}.csv", rates[j], noise_rms[j], bias_rms, lines, coherent_lines=True)
+        sensors[role], st = synthesize_sensor(
+            rng,
+            tl,
+            a_vert[:, j],
+            g,
+            spec,
+            tilt_range_deg=tilt_range_deg,
+            horizontal_sos=sos_h,
+            horizontal_rms=horizontal_rms,
+            start_jitter_s=start_jitter_s,
         )
-        f_sensor = rot.inv().apply(f_world)
-        fs = float(rates[j])
-        start = t0 + rng.uniform(0, start_jitter_s)
-        stop = t_end - rng.uniform(0, 0.4 * start_jitter_s)
-        ts = start + np.arange(math.floor((stop - start) * fs) + 1) / fs
-        y = _lowpass_resample(tau, f_sensor, fs, ts)
-        bias = rng.normal(0.0, bias_rms, size=3)
-        y += bias + rng.standard_normal(y.shape) * noise_rms[j]
-        sensors[role] = SensorLog(ts, y, source=f"acc_{role}.csv")
-        sens_truth[role] = {
-            "rate_hz": fs,
-            "tilt_deg": tilt,
-            "rotation": rot.as_matrix().tolist(),
-            "noise_rms": float(noise_rms[j]),
-            "bias": bias.tolist(),
-            "engine_lines": lines,
-        }
-
-    # GPS: antenna track along `heading_deg`, bias along track, latency, white error
-    psi = math.radians(heading_deg)
-    direction = np.array([math.sin(psi), math.cos(psi)])
-    k0 = math.ceil(t0 * gps_rate - 1e-9)
-    k1 = math.floor(t_end * gps_rate + 1e-9)
-    tg = np.arange(k0, k1 + 1) / gps_rate
-    walk = np.cumsum(rng.normal(0.0, gps_walk * math.sqrt(1.0 / gps_rate), tg.size))
-    walk -= walk[0]
-    bias_t = gps_bias + walk
-    t_true = np.clip(tg - latency_s, tau[0], tau[-1])
-    xa = np.interp(t_true, tau, x1) + gps_offset + bias_t
-    enu = np.zeros((tg.size, 3))
-    enu[:, :2] = xa[:, None] * direction[None, :] + rng.normal(0.0, gps_sigma, (tg.size, 2))
-    enu[:, 2] = altitude
-    lat0, lon0 = origin
-    lat, lon, alt = enu_to_geodetic(enu, lat0, lon0, 0.0)
-    alt = alt + rng.normal(0.0, 2.0 * gps_sigma, tg.size)
-    speed = np.maximum(np.interp(t_true, tau, v1) + rng.normal(0, speed_sigma, tg.size), 0.0)
-    gps = GpsLog(tg, lat, lon, alt, speed, source="gps.csv")
-    end_enu = np.array([[L * direction[0], L * direction[1], 0.0]])
-    lat_e, lon_e, _ = enu_to_geodetic(end_enu, lat0, lon0, 0.0)
-    site = BridgeSite((lat0, lon0), (float(lat_e[0]), float(lon_e[0])), L, source="session.toml")
-
-    # bridge sensor (mid-span; at rest before the run)
-    kb0 = math.ceil(t0 * bridge_rate - 1e-9)
-    kb1 = math.floor(t_end * bridge_rate + 1e-9)
-    tb = np.arange(kb0, kb1 + 1) / bridge_rate
-    ab_sess = np.concatenate([np.zeros(n_pre), result.a_mid])
-    ab = _lowpass_resample(tau, ab_sess, bridge_rate, tb)
-    ab = g + ab + rng.standard_normal(tb.size) * bridge_noise
-    bridge_log = BridgeLog(tb, ab, source="bridge_acc.csv")
-
+        sens_truth[role] = {**st, "rotation": st["rotation"].tolist(), "bias": st["bias"].tolist()}
+    errors = GpsErrors(bias=gps_bias, walk=gps_walk, latency_s=latency_s)
+    gps, bias_t = synthesize_gps(
+        rng,
+        tl,
+        rate=gps_rate,
+        sigma=gps_sigma,
+        speed_sigma=speed_sigma,
+        offset=gps_offset,
+        origin=origin,
+        heading_deg=heading_deg,
+        altitude=altitude,
+        errors=errors,
+    )
+    ab_sess = np.concatenate([np.zeros(tl.n_pre), result.a_mid])  # at rest before the run
+    bridge_log = synthesize_bridge_acc(
+        rng, tl.tau, ab_sess, t0=t0, t_last=tl.t_end, rate=bridge_rate, gravity=g, noise=bridge_noise
+    )
     session = RawSession(
         sensors=sensors,
         gps=gps,
-        vehicle=VehicleSpec(float(vehicle.total_mass), D, float(gps_offset)),
-        bridge=site,
+        vehicle=VehicleSpec(float(vehicle.total_mass), float(vehicle.wheelbase), float(gps_offset)),
+        bridge=bridge_site(origin, heading_deg, L),
         options=PreprocessOptions(rate=1000.0, lead=lead, gravity=g),
         bridge_acc=bridge_log,
     )
+    truth = _truth(result, vehicle, beam, tl, g, f_hop, sens_truth, horizontal_rms)
+    truth["gps"] = {
+        "rate_hz": gps_rate,
+        "sigma": gps_sigma,
+        "bias": float(gps_bias),
+        "walk_m_per_sqrt_s": gps_walk,
+        "bias_range": [float(np.min(bias_t)), float(np.max(bias_t))],
+        "latency_s": float(latency_s),
+        "speed_sigma": speed_sigma,
+        "offset": gps_offset,
+        "heading_deg": heading_deg,
+    }
+    return session, truth
+
+
+def _truth(result, vehicle, beam, tl, g, f_hop, sens_truth, horizontal_rms) -> dict[str, Any]:
+    """The session's truth (JSON-able) but its GPS error model."""
     truth = dict(result.truth)
     truth.update(
         {
@@ -277,28 +251,17 @@ def synthesize_session(
             "fine_elements": int(result.n_elements),
             "gravity": g,
             "timeline": {
-                "t_stand": [float(t0), float(t0 + stand_s)],
-                "t_move": float(t_move),
-                "x_stop": x_stop,
-                "runup_s": float(runup),
-                "v0": v0,
+                "t_stand": [tl.t0, float(tl.t0 + tl.stand_s)],
+                "t_move": float(tl.t_move),
+                "x_stop": tl.x_stop,
+                "runup_s": tl.runup_s,
+                "v0": float(result.v_axles[0, 0]),
                 "speed_min": float(np.min(result.v_axles[:, 0])),
                 "speed_max": float(np.max(result.v_axles[:, 0])),
             },
             "sensors": sens_truth,
             "axle_hop_hz": f_hop,
             "horizontal_rms": horizontal_rms,
-            "gps": {
-                "rate_hz": gps_rate,
-                "sigma": gps_sigma,
-                "bias": float(gps_bias),
-                "walk_m_per_sqrt_s": gps_walk,
-                "bias_range": [float(np.min(bias_t)), float(np.max(bias_t))],
-                "latency_s": float(latency_s),
-                "speed_sigma": speed_sigma,
-                "offset": gps_offset,
-                "heading_deg": heading_deg,
-            },
         }
     )
-    return session, truth
+    return truth

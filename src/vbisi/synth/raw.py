@@ -1,5 +1,11 @@
-"""Synthesis: a simulated crossing -> raw logs (tilts, gravity, engine line, noise, clocks, GPS
+"""vbisi's own simulator's crossings as raw logs (tilts, gravity, engine line, noise, clocks, GPS
 error), and the synthesis truth on a run's clock.
+
+- :func:`synthesize_raw`: a simulated crossing -> a :class:`~vbisi.field.RawSession`, through the
+  one raw-session synthesiser (:mod:`vbisi.synth.session`).
+- :func:`bridge_midspan_acceleration`: the crossing's mid-span bridge acceleration with a
+  free-vibration tail (the session's ``bridge_acc``).
+- :func:`truth_on_clock`: what a perfect preprocessing would give on a run's clock.
 """
 
 from __future__ import annotations
@@ -7,46 +13,24 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
-import scipy.sparse
-import scipy.sparse.linalg
 from scipy.interpolate import make_interp_spline
-from scipy.spatial.transform import Rotation
 
-from vbisi.field.geodesy import enu_to_geodetic
 from vbisi.field.logs import (
     ROLES,
-    BridgeLog,
-    BridgeSite,
-    GpsLog,
     PreprocessOptions,
     RawSession,
-    SensorLog,
     SynthesisTruth,
     VehicleSpec,
 )
-from vbisi.field.modal import bridge_midspan_acceleration
-
-# ---------------------------------------------------------------------------------------------
-# Synthesis: a simulated crossing -> raw logs
-# ---------------------------------------------------------------------------------------------
-
-
-def _random_rotation_with_tilt(rng: np.random.Generator, tilt_deg: float) -> Rotation:
-    """Sensor -> world: yaw about the vertical, then a tilt about a random horizontal axis."""
-    az = rng.uniform(0, 2 * np.pi)
-    axis = np.array([np.cos(az), np.sin(az), 0.0])
-    tilt = Rotation.from_rotvec(np.radians(tilt_deg) * axis)
-    yaw = Rotation.from_rotvec([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
-    return tilt * yaw
-
-
-def _lowpass_resample(t_src, x, fs_out, t_out):
-    fs = 1.0 / (t_src[1] - t_src[0])
-    if 0.4 * fs_out < 0.5 * fs:
-        sos = scipy.signal.butter(8, 0.4 * fs_out, fs=fs, output="sos")
-        x = scipy.signal.sosfiltfilt(sos, x, axis=0)
-    return make_interp_spline(t_src, x, k=3, axis=0)(t_out)
+from vbisi.synth.session import (
+    SensorSpec,
+    bridge_site,
+    horizontal_filter,
+    runup_timeline,
+    synthesize_bridge_acc,
+    synthesize_gps,
+    synthesize_sensor,
+)
 
 
 def synthesize_raw(
@@ -157,115 +141,78 @@ def synthesize_raw(
     """
     res, sc = crossing.result, crossing.scenario
     g = float(sc.run.gravity)
-    D = float(sc.vehicle.wheelbase)
     L = float(sc.beam.length)
     dt = float(res.t[1] - res.t[0])
     x_sim = np.asarray(res.x_axles[:, 0], dtype=float)
     # The path's own speed where the simulation has it (a speed profile: braking, accelerating).
     v_sim = np.gradient(x_sim, dt) if res.speed is None else np.asarray(res.speed, dtype=float)
     v0 = float((x_sim[1] - x_sim[0]) / dt) if res.speed is None else float(v_sim[0])
-    if noise_rms is None:
-        scen = np.asarray(sc.run.noise_rms, dtype=float)
-        noise = scen if np.any(scen > 0) else np.full(4, 0.02)
-    else:
-        noise = np.broadcast_to(np.asarray(noise_rms, dtype=float), (4,)).copy()
-
-    # --- timeline (session time) at the simulation step
-    runup = 2.0 * v0 / runup_accel
-    n_pre = round((stand_s + runup) / dt)
-    runup = n_pre * dt - stand_s
-    t_move = t0 + n_pre * dt
-    tau = t0 + dt * np.arange(n_pre + res.t.size)
-    d_runup = 0.5 * v0 * runup
-    x_stop = float(x_sim[0] - d_runup)
-    x1 = np.empty(tau.size)
-    a_long = np.zeros(tau.size)
-    u = np.clip((tau[:n_pre] - (t0 + stand_s)) / runup, 0.0, 1.0)
-    x1[:n_pre] = x_stop + v0 * runup * (0.5 * u**2 + (np.cos(2 * np.pi * u) - 1) / (4 * np.pi**2))
-    a_long[:n_pre] = np.where(u > 0, (v0 / runup) * (1 - np.cos(2 * np.pi * u)), 0.0)
-    x1[n_pre:] = x_sim
-    a_long[n_pre:] = np.gradient(v_sim, dt)
-    a_vert = np.zeros((tau.size, 4))
-    a_vert[n_pre:] = res.zdd
-    moving = np.r_[np.zeros(round(stand_s / dt)), np.ones(tau.size - round(stand_s / dt))]
-
-    # --- sensors
-    sos_h = scipy.signal.butter(4, [0.5, 20.0], btype="bandpass", fs=1 / dt, output="sos")
-    t_end = float(tau[-1])
+    noise = _sensor_noise(sc, noise_rms)
+    tl = runup_timeline(
+        x_sim,
+        v_sim,
+        np.gradient(v_sim, dt),
+        dt,
+        t0=t0,
+        stand_s=stand_s,
+        runup_accel=runup_accel,
+        v0=v0,
+        speed="gradient",
+        moving="samples",
+    )
+    a_vert = tl.vertical(res.zdd)
+    sos_h = horizontal_filter(dt)
     sensors, tilts, rotations, engine = {}, {}, {}, {}
     for j, role in enumerate(ROLES):
-        tilt = float(rng.uniform(*tilt_range_deg))
-        rot = _random_rotation_with_tilt(rng, tilt)
-        amp, phase = float(engine_amplitude[j]), float(rng.uniform(0, 2 * np.pi))
-        ph_x, ph_y = rng.uniform(0, 2 * np.pi, size=2)
-        w = 2 * np.pi * engine_hz
-        h = scipy.signal.sosfiltfilt(sos_h, rng.standard_normal((tau.size, 2)), axis=0)
-        h *= horizontal_rms / max(float(np.std(h)), 1e-300)
-        f_world = np.column_stack(
-            [
-                a_long + moving * h[:, 0] + 0.3 * amp * np.sin(w * tau + ph_x),
-                moving * h[:, 1] + 0.2 * amp * np.sin(w * tau + ph_y),
-                g + a_vert[:, j] + amp * np.sin(w * tau + phase),
-            ]
+        amp = float(engine_amplitude[j])
+        lines = ((engine_hz, amp),)
+        spec = SensorSpec(f"acc_{role}.csv", rates[j], noise[j], bias_rms, lines, coherent_lines=False)
+        sensors[role], st = synthesize_sensor(
+            rng,
+            tl,
+            a_vert[:, j],
+            g,
+            spec,
+            tilt_range_deg=tilt_range_deg,
+            horizontal_sos=sos_h,
+            horizontal_rms=horizontal_rms,
+            start_jitter_s=start_jitter_s,
         )
-        f_sensor = rot.inv().apply(f_world)
-        fs = float(rates[j])
-        start = t0 + rng.uniform(0, start_jitter_s)
-        stop = t_end - rng.uniform(0, 0.4 * start_jitter_s)
-        ts = start + np.arange(math.floor((stop - start) * fs) + 1) / fs
-        y = _lowpass_resample(tau, f_sensor, fs, ts)
-        y += rng.normal(0.0, bias_rms, size=3) + rng.standard_normal(y.shape) * noise[j]
-        sensors[role] = SensorLog(ts, y, source=f"acc_{role}.csv")
-        tilts[role], rotations[role], engine[role] = tilt, rot.as_matrix(), (amp, phase)
-
-    # --- GPS: straight path at `heading_deg` through the entrance, WGS84
-    lat0, lon0 = origin
-    psi = math.radians(heading_deg)
-    direction = np.array([math.sin(psi), math.cos(psi)])
-    k0 = math.ceil(t0 * gps_rate - 1e-9)
-    k1 = math.floor(t_end * gps_rate + 1e-9)
-    tg = np.arange(k0, k1 + 1) / gps_rate
-    xa = np.interp(tg, tau, x1) + gps_offset
-    enu = np.zeros((tg.size, 3))
-    enu[:, :2] = xa[:, None] * direction[None, :] + rng.normal(0.0, gps_sigma, (tg.size, 2))
-    enu[:, 2] = altitude
-    lat, lon, alt = enu_to_geodetic(enu, lat0, lon0, 0.0)
-    alt = alt + rng.normal(0.0, 2.0 * gps_sigma, tg.size)
-    speed = None
-    if speed_sigma is not None:
-        v_true = np.gradient(x1, dt)
-        v_true[n_pre:] = v_sim  # the profile's speed on the run (braking, accelerating)
-        speed = np.maximum(np.interp(tg, tau, v_true) + rng.normal(0, speed_sigma, tg.size), 0.0)
-    gps = GpsLog(tg, lat, lon, alt, speed, source="gps.csv")
-    end_enu = np.array([[L * direction[0], L * direction[1], 0.0]])
-    lat_e, lon_e, _ = enu_to_geodetic(end_enu, lat0, lon0, 0.0)
-    bridge = BridgeSite((lat0, lon0), (float(lat_e[0]), float(lon_e[0])), L, source="session.toml")
-
-    # --- bridge sensor and profiler
+        tilts[role], rotations[role] = st["tilt_deg"], st["rotation"]
+        engine[role] = (amp, st["engine_lines"][0]["phase_rad"])
+    gps, _ = synthesize_gps(
+        rng,
+        tl,
+        rate=gps_rate,
+        sigma=gps_sigma,
+        speed_sigma=speed_sigma,
+        offset=gps_offset,
+        origin=origin,
+        heading_deg=heading_deg,
+        altitude=altitude,
+    )
+    bridge = bridge_site(origin, heading_deg, L)
     tb_sim, ab_sim = bridge_midspan_acceleration(res, tail_s)
-    tb_sess = np.concatenate([tau[:n_pre], t_move + tb_sim])
-    ab_sess = np.concatenate([np.zeros(n_pre), ab_sim])
-    kb0 = math.ceil(t0 * bridge_rate - 1e-9)
-    kb1 = math.floor(float(tb_sess[-1]) * bridge_rate + 1e-9)
-    tb = np.arange(kb0, kb1 + 1) / bridge_rate
-    ab = _lowpass_resample(tb_sess, ab_sess, bridge_rate, tb)
-    ab = g + ab + rng.standard_normal(tb.size) * bridge_noise
-    bridge_log = BridgeLog(tb, ab, source="bridge_acc.csv")
-    profiler = None
-    if profiler_dx is not None:
-        road = crossing.road
-        xp = np.arange(math.ceil(road.x_min / profiler_dx), math.floor(road.x_max / profiler_dx) + 1)
-        xp = xp * profiler_dx
-        profiler = (xp, np.asarray(road.elevation_at(xp)))
-
+    tb_sess = np.concatenate([tl.tau[: tl.n_pre], tl.t_move + tb_sim])
+    ab_sess = np.concatenate([np.zeros(tl.n_pre), ab_sim])
+    bridge_log = synthesize_bridge_acc(
+        rng,
+        tb_sess,
+        ab_sess,
+        t0=t0,
+        t_last=float(tb_sess[-1]),
+        rate=bridge_rate,
+        gravity=g,
+        noise=bridge_noise,
+    )
     if lead is None:
         room = min(-float(x_sim[0]), float(res.x_axles[-1, 1]) - L)
         lead = float(min(10.0, max(0.0, room - 0.5)))
     truth = SynthesisTruth(
-        t_move=float(t_move),
+        t_move=float(tl.t_move),
         t_stand=(float(t0), float(t0 + stand_s)),
-        x_stop=x_stop,
-        runup_s=float(runup),
+        x_stop=tl.x_stop,
+        runup_s=tl.runup_s,
         tilt_deg=tilts,
         rotation=rotations,
         engine_hz=float(engine_hz),
@@ -273,18 +220,35 @@ def synthesize_raw(
         noise_rms={r: float(noise[j]) for j, r in enumerate(ROLES)},
         gps_sigma=float(gps_sigma),
         speed_sigma=None if speed_sigma is None else float(speed_sigma),
-        timeline={"t": tau, "x1": x1},
+        timeline={"t": tl.tau, "x1": tl.x1},
     )
     return RawSession(
         sensors=sensors,
         gps=gps,
-        vehicle=VehicleSpec(float(sc.vehicle.total_mass), D, float(gps_offset)),
+        vehicle=VehicleSpec(float(sc.vehicle.total_mass), float(sc.vehicle.wheelbase), float(gps_offset)),
         bridge=bridge,
         options=PreprocessOptions(rate=rate, lead=lead, gravity=g),
         bridge_acc=bridge_log,
-        profiler=profiler,
+        profiler=_profile(crossing.road, profiler_dx),
         truth=truth,
     )
+
+
+def _sensor_noise(scenario, noise_rms) -> np.ndarray:
+    """White noise per role: ``noise_rms`` (broadcast), else the scenario's where non-zero, else 0.02."""
+    if noise_rms is None:
+        scen = np.asarray(scenario.run.noise_rms, dtype=float)
+        return scen if np.any(scen > 0) else np.full(4, 0.02)
+    return np.broadcast_to(np.asarray(noise_rms, dtype=float), (4,)).copy()
+
+
+def _profile(road, dx: float | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The profiler's road profile at spacing ``dx`` over the road, or None."""
+    if dx is None:
+        return None
+    xp = np.arange(math.ceil(road.x_min / dx), math.floor(road.x_max / dx) + 1)
+    xp = xp * dx
+    return xp, np.asarray(road.elevation_at(xp))
 
 
 def truth_on_clock(crossing, truth: SynthesisTruth, t: np.ndarray) -> dict[str, np.ndarray]:
@@ -313,3 +277,46 @@ def truth_on_clock(crossing, truth: SynthesisTruth, t: np.ndarray) -> dict[str, 
         [truth.engine[r][0] * np.sin(w * np.asarray(t) + truth.engine[r][1]) for r in ROLES]
     )
     return {"x": x, "acc": acc, "engine": eng}
+
+
+def bridge_midspan_acceleration(result, tail_s: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """Mid-span bridge acceleration of a simulated crossing, with a free-vibration tail.
+
+    Parameters
+    ----------
+    result : SimulationResult
+    tail_s : float
+        Seconds of free vibration appended after the run (zero force), s.
+
+    Returns
+    -------
+    t : ndarray, shape (n_steps + n_tail,)
+        Simulation time, s.
+    acc : ndarray, shape (n_steps + n_tail,)
+        Mid-span acceleration, m/s^2, up positive.
+
+    Notes
+    -----
+    Re-runs the modal Newmark recursion (:func:`vbisi.model.simulation.bridge_modal_response`) on the
+    simulation's contact forces, continued with zero force and the axles moved on past the
+    bridge: the same recursion as the simulation, so its displacements equal
+    ``result.q`` and its accelerations are Newmark-consistent.
+    """
+    from vbisi.model.simulation import bridge_modal_response
+
+    t = np.asarray(result.t, dtype=float)
+    dt = float(t[1] - t[0])
+    n_tail = max(0, round(tail_s / dt))
+    x = np.asarray(result.x_axles, dtype=float)
+    V = np.asarray(result.V, dtype=float)
+    if n_tail:
+        speed = (x[-1] - x[-2]) / dt
+        k = np.arange(1, n_tail + 1)[:, None]
+        x_tail = x[-1] + np.maximum(speed, 1.0) * dt * k
+        x_tail = np.maximum(x_tail, result.modes.length + 1.0)  # off the bridge: no load
+        x = np.vstack([x, x_tail])
+        V = np.vstack([V, np.zeros((n_tail, V.shape[1]))])
+    q, _ = bridge_modal_response(result.modes, x, V, dt)
+    phi_mid = result.modes.at(np.array([result.modes.length / 2]))[0]
+    t_all = t[0] + dt * np.arange(x.shape[0])
+    return t_all, q.a @ phi_mid
