@@ -286,6 +286,95 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
     opts = session.options if options is None else options
     src = session.source or None
     logs = [session.sensors[r] for r in ROLES]
+    t, acc = _common_record(session, logs, opts)
+    track = fit_track(session.gps, session.bridge, accel_psd=opts.accel_psd)
+    s, v = track.position_at(t), track.speed_at(t)
+    i0, i1, detected = _stationary_segment(t, acc, v, opts, src)
+    vertical, level_still, horizontal, sensors = _level_sensors(t, acc, logs, (i0, i1), opts)
+    lines_doc = (
+        _remove_engine_lines(t, vertical, level_still, logs, (i0, i1), opts) if opts.engine_lines else []
+    )
+    # the GPS receiver's latency, measured against the accelerometers (or given), is taken
+    # out of the fixes' time stamps
+    latency = _latency(t, horizontal, (i0, i1), session.gps, track, opts)
+    del horizontal
+    gps_used = session.gps
+    if latency["s"] != 0.0:
+        gps_used = replace(session.gps, t=session.gps.t - latency["s"])
+        track = fit_track(gps_used, session.bridge, accel_psd=opts.accel_psd)
+        s, v = track.position_at(t), track.speed_at(t)
+    for f0 in opts.notch_hz:
+        b, a = scipy.signal.iirnotch(f0, 30.0, fs=opts.rate)
+        vertical = scipy.signal.filtfilt(b, a, vertical, axis=0)
+    veh, br = session.vehicle, session.bridge
+
+    def crossing_windows(s, v):
+        return detect_crossings(
+            s, v, length=br.length, wheelbase=veh.D, gps_offset=veh.gps_offset, lead=opts.lead,
+            min_speed=opts.min_speed,
+        )  # fmt: skip
+
+    windows = crossing_windows(s, v)
+    if not windows:
+        from vbisi.field.no_crossing import explain_no_crossing
+
+        raise explain_no_crossing(
+            _never_reaches(track, br.length, session.gps.source or None), t, s, v,
+            gps_span=(float(session.gps.t[0]), float(session.gps.t[-1])), length=br.length, wheelbase=veh.D,
+            gps_offset=veh.gps_offset, min_speed=opts.min_speed, sensors_source=src,
+        )  # fmt: skip
+    delays = AxleDelays.concatenate([])
+    if opts.axle_delay:
+        # The delays are measured along the distance the current track covers; its speed error
+        # warps the two axles' signals against each other within a window, so the track fitted
+        # to them gives better delays: measured again on it (AXLE_DELAY_PASSES in all).
+        band = _axle_delay_band(logs)
+        for _ in range(AXLE_DELAY_PASSES):
+            found = AxleDelays.concatenate(
+                [
+                    axle_delays(
+                        t[w.i0 : w.i1],
+                        vertical[w.i0 : w.i1, 2],
+                        vertical[w.i0 : w.i1, 3],
+                        v[w.i0 : w.i1],
+                        veh.D,
+                        direction=w.direction,
+                        band=band,
+                        min_speed=opts.min_speed,
+                    )
+                    for w in windows
+                ]
+            )
+            if found.t.size < 3:
+                break
+            delays = found
+            track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
+            s, v = track.position_at(t), track.speed_at(t)
+            windows = crossing_windows(s, v)
+    runs = [_cut_run(w, t, s, v, vertical, gps_used, track, session, opts) for w in windows]
+    return PreprocessResult(
+        runs=runs,
+        stationary=(float(t[i0]), float(t[i1 - 1])),
+        stationary_detected=detected,
+        sensors=sensors,
+        gps=_gps_summary(session, track, delays, latency),
+        engine_lines=lines_doc,
+        track=track,
+        t_clock=(float(t[0]), float(t[-1])),
+        rate=opts.rate,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# The steps of preprocess
+# ---------------------------------------------------------------------------------------------
+
+
+def _common_record(
+    session: RawSession, logs, opts: PreprocessOptions
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Step 1: the common clock, checked against the GPS fixes, and every sensor resampled on it."""
+    src = session.source or None
     try:
         t = common_clock(logs, opts.rate)
     except InputError as exc:
@@ -303,36 +392,46 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         r: resample(log.t, log.acc, t, rate=opts.rate, lowpass_hz=opts.lowpass_hz)
         for r, log in zip(ROLES, logs, strict=True)
     }
-    track = fit_track(session.gps, session.bridge, accel_psd=opts.accel_psd)
-    s, v = track.position_at(t), track.speed_at(t)
+    return t, acc
 
+
+def _stationary_segment(t, acc, v, opts: PreprocessOptions, src) -> tuple[int, int, bool]:
+    """Step 4: the stationary segment ``[i0, i1)`` on the common clock, detected or given (checked)."""
     if opts.stationary is None:
         norms = np.column_stack([np.linalg.norm(acc[r], axis=1) for r in ROLES])
         try:
             i0, i1 = detect_stationary(t, norms, v)
         except InputError as exc:
             raise InputError(exc.reason, source=src, field=exc.field) from None
-        detected = True
-    else:
-        a, b = opts.stationary
-        i0, i1 = int(np.searchsorted(t, a)), int(np.searchsorted(t, b, side="right"))
-        if i1 - i0 < 10:
-            raise InputError(
-                f"[{a:g}, {b:g}] s lies outside the sensors' common record ({t[0]:.3f}..{t[-1]:.3f} s)",
-                source=src,
-                field="preprocess.stationary",
-            )
-        still = np.abs(v[i0:i1])
-        if np.median(still) > opts.min_speed:  # levelling on a moving truck takes its braking for tilt
-            raise InputError(
-                f"the vehicle is moving over [{a:g}, {b:g}] s (GPS speed {still.min():.1f}.."
-                f"{still.max():.1f} m/s, median {np.median(still):.1f}): give a segment where it "
-                "stands still, or leave stationary out to detect one",
-                source=src,
-                field="preprocess.stationary",
-            )
-        detected = False
+        return i0, i1, True
+    a, b = opts.stationary
+    i0, i1 = int(np.searchsorted(t, a)), int(np.searchsorted(t, b, side="right"))
+    if i1 - i0 < 10:
+        raise InputError(
+            f"[{a:g}, {b:g}] s lies outside the sensors' common record ({t[0]:.3f}..{t[-1]:.3f} s)",
+            source=src,
+            field="preprocess.stationary",
+        )
+    still = np.abs(v[i0:i1])
+    if np.median(still) > opts.min_speed:  # levelling on a moving truck takes its braking for tilt
+        raise InputError(
+            f"the vehicle is moving over [{a:g}, {b:g}] s (GPS speed {still.min():.1f}.."
+            f"{still.max():.1f} m/s, median {np.median(still):.1f}): give a segment where it "
+            "stands still, or leave stationary out to detect one",
+            source=src,
+            field="preprocess.stationary",
+        )
+    return i0, i1, False
 
+
+def _level_sensors(t, acc, logs, segment: tuple[int, int], opts: PreprocessOptions):
+    """Step 5: each sensor levelled in the stationary segment, gravity removed.
+
+    Returns the vertical accelerations ``(n, 4)``, each sensor's levelled samples in the segment
+    and its levelled horizontal components (lists in :data:`ROLES` order), and the sensors'
+    summary.
+    """
+    i0, i1 = segment
     vertical = np.empty((t.size, 4))
     level_still, horizontal = [], []
     sensors: dict[str, dict[str, Any]] = {}
@@ -363,131 +462,99 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
             "rotation_vector_deg": np.degrees(rot.as_rotvec()).tolist(),
             "noise_rms": sensor_noise(log.t, log.acc, rot, (float(t[i0]), float(t[i1 - 1])), log.rate),
         }
+    return vertical, level_still, horizontal, sensors
 
-    lines_doc: list[dict[str, Any]] = []
-    if opts.engine_lines:
-        # the lines common to every sensor's three axes while standing still (engine idling),
-        # searched inside every sensor's own band, extrapolated and subtracted
-        top = min(0.35 * min(log.rate for log in logs), 0.45 * opts.rate)
-        # (on the whole segment: lines closer than a bin, as an engine line next to the axle
-        # hop, need its length; trimming the segment's end where a gentle start already
-        # excites the axle hop cost more than it gained on the independent generator)
-        lines = fit_lines(t[i0:i1], np.concatenate(level_still, axis=1), band=(1.0, top))
-        if lines.hz.size:
-            vertical -= lines.evaluate(t)[:, 2::3]
-            amp = lines.amplitude()[:, 2::3]
-            lines_doc = [
-                {
-                    "hz": float(lines.hz[k]),
-                    "hz_sigma": float(lines.hz_sigma[k]),
-                    "amplitude": dict(zip(ROLES, amp[k].tolist(), strict=True)),
-                }
-                for k in range(lines.hz.size)
-            ]
-    # the GPS receiver's latency, measured against the accelerometers (or given), is taken
-    # out of the fixes' time stamps
-    gps_used = session.gps
-    latency: dict[str, Any] = {"s": 0.0, "estimated": False}
-    if opts.gps_latency is None:
-        lat = gps_latency(t, np.concatenate(horizontal, axis=1), (i0, i1), session.gps, track.along)
-        if math.isfinite(lat.sigma):
-            # taken out only where the data tell it from zero (2 standard errors)
-            applied = bool(abs(lat.tau) > 2.0 * lat.sigma)
-            latency = {
-                "s": float(lat.tau) if applied else 0.0,
-                "measured_s": float(lat.tau),
-                "sigma_s": lat.sigma,
-                "estimated": True,
-                "applied": applied,
-                "fixes": lat.fixes,
-            }
-    else:
-        latency = {"s": float(opts.gps_latency), "estimated": False}
-    del horizontal
-    if latency["s"] != 0.0:
-        gps_used = replace(session.gps, t=session.gps.t - latency["s"])
-        track = fit_track(gps_used, session.bridge, accel_psd=opts.accel_psd)
-        s, v = track.position_at(t), track.speed_at(t)
-    for f0 in opts.notch_hz:
-        b, a = scipy.signal.iirnotch(f0, 30.0, fs=opts.rate)
-        vertical = scipy.signal.filtfilt(b, a, vertical, axis=0)
+
+def _remove_engine_lines(
+    t, vertical, level_still, logs, segment: tuple[int, int], opts
+) -> list[dict[str, Any]]:
+    """Step 5: the lines common to every sensor's three axes while standing still (engine
+    idling), searched inside every sensor's own band, extrapolated and subtracted from
+    ``vertical`` (in place); their summary.
+    """
+    i0, i1 = segment
+    top = min(0.35 * min(log.rate for log in logs), 0.45 * opts.rate)
+    # (on the whole segment: lines closer than a bin, as an engine line next to the axle
+    # hop, need its length; trimming the segment's end where a gentle start already
+    # excites the axle hop cost more than it gained on the independent generator)
+    lines = fit_lines(t[i0:i1], np.concatenate(level_still, axis=1), band=(1.0, top))
+    if not lines.hz.size:
+        return []
+    vertical -= lines.evaluate(t)[:, 2::3]
+    amp = lines.amplitude()[:, 2::3]
+    return [
+        {
+            "hz": float(lines.hz[k]),
+            "hz_sigma": float(lines.hz_sigma[k]),
+            "amplitude": dict(zip(ROLES, amp[k].tolist(), strict=True)),
+        }
+        for k in range(lines.hz.size)
+    ]
+
+
+def _latency(t, horizontal, segment: tuple[int, int], gps, track: TrackFit, opts) -> dict[str, Any]:
+    """Step 5: the GPS receiver's latency, given or measured (taken out only where the data tell
+    it from zero, 2 standard errors); ``s`` is what to take out of the fixes' times.
+    """
+    if opts.gps_latency is not None:
+        return {"s": float(opts.gps_latency), "estimated": False}
+    lat = gps_latency(t, np.concatenate(horizontal, axis=1), segment, gps, track.along)
+    if not math.isfinite(lat.sigma):
+        return {"s": 0.0, "estimated": False}
+    applied = bool(abs(lat.tau) > 2.0 * lat.sigma)
+    return {
+        "s": float(lat.tau) if applied else 0.0,
+        "measured_s": float(lat.tau),
+        "sigma_s": lat.sigma,
+        "estimated": True,
+        "applied": applied,
+        "fixes": lat.fixes,
+    }
+
+
+def _axle_delay_band(logs) -> tuple[float, float]:
+    """Step 6: the band above the axle hop, below what the axle sensors record, Hz."""
+    top = min(AXLE_DELAY_BAND[1], 0.4 * min(log.rate for log in logs[2:]))
+    return (min(AXLE_DELAY_BAND[0], 0.5 * top), top)
+
+
+def _cut_run(
+    w: CrossingWindow, t, s, v, vertical, gps_used, track: TrackFit, session: RawSession, opts
+) -> FieldRun:
+    """Step 7: one crossing's run: axle positions from the antenna, the vertical accelerations."""
     veh, br = session.vehicle, session.bridge
+    sl = slice(w.i0, w.i1)
+    x = axle_positions(
+        s[sl],
+        direction=w.direction,
+        length=br.length,
+        gps_offset=veh.gps_offset,
+        wheelbase=veh.D,
+    )
+    a = vertical[sl].copy()
+    if opts.demean:
+        a -= a.mean(axis=0)
+    in_cut = (gps_used.t >= t[w.i0]) & (gps_used.t <= t[w.i1 - 1])
+    cross = track.cross[in_cut]
+    return FieldRun(
+        t=t[sl] - t[w.i0],
+        x=x,
+        acc=a,
+        speed=np.abs(v[sl]),
+        t_start=float(t[w.i0]),
+        t_enter=float(t[w.i_enter]),
+        t_exit=float(t[w.i_exit]),
+        direction=w.direction,
+        cross_track_rms=float(np.sqrt(np.mean(cross**2))) if cross.size else float("nan"),
+        gps_fixes=int(in_cut.sum()),
+    )
 
-    def crossing_windows(s, v):
-        return detect_crossings(
-            s, v, length=br.length, wheelbase=veh.D, gps_offset=veh.gps_offset, lead=opts.lead,
-            min_speed=opts.min_speed,
-        )  # fmt: skip
 
-    windows = crossing_windows(s, v)
-    if not windows:
-        from vbisi.field.no_crossing import explain_no_crossing
-
-        raise explain_no_crossing(
-            _never_reaches(track, br.length, session.gps.source or None), t, s, v,
-            gps_span=(float(session.gps.t[0]), float(session.gps.t[-1])), length=br.length, wheelbase=veh.D,
-            gps_offset=veh.gps_offset, min_speed=opts.min_speed, sensors_source=src,
-        )  # fmt: skip
-    delays = AxleDelays.concatenate([])
-    if opts.axle_delay:
-        # the band above the axle hop, below what the axle sensors record
-        top = min(AXLE_DELAY_BAND[1], 0.4 * min(log.rate for log in logs[2:]))
-        band = (min(AXLE_DELAY_BAND[0], 0.5 * top), top)
-        # The delays are measured along the distance the current track covers; its speed error
-        # warps the two axles' signals against each other within a window, so the track fitted
-        # to them gives better delays: measured again on it (AXLE_DELAY_PASSES in all).
-        for _ in range(AXLE_DELAY_PASSES):
-            found = AxleDelays.concatenate(
-                [
-                    axle_delays(
-                        t[w.i0 : w.i1],
-                        vertical[w.i0 : w.i1, 2],
-                        vertical[w.i0 : w.i1, 3],
-                        v[w.i0 : w.i1],
-                        veh.D,
-                        direction=w.direction,
-                        band=band,
-                        min_speed=opts.min_speed,
-                    )
-                    for w in windows
-                ]
-            )
-            if found.t.size < 3:
-                break
-            delays = found
-            track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
-            s, v = track.position_at(t), track.speed_at(t)
-            windows = crossing_windows(s, v)
-    runs = []
-    for w in windows:
-        sl = slice(w.i0, w.i1)
-        x = axle_positions(
-            s[sl],
-            direction=w.direction,
-            length=br.length,
-            gps_offset=veh.gps_offset,
-            wheelbase=veh.D,
-        )
-        a = vertical[sl].copy()
-        if opts.demean:
-            a -= a.mean(axis=0)
-        in_cut = (gps_used.t >= t[w.i0]) & (gps_used.t <= t[w.i1 - 1])
-        cross = track.cross[in_cut]
-        runs.append(
-            FieldRun(
-                t=t[sl] - t[w.i0],
-                x=x,
-                acc=a,
-                speed=np.abs(v[sl]),
-                t_start=float(t[w.i0]),
-                t_enter=float(t[w.i_enter]),
-                t_exit=float(t[w.i_exit]),
-                direction=w.direction,
-                cross_track_rms=float(np.sqrt(np.mean(cross**2))) if cross.size else float("nan"),
-                gps_fixes=int(in_cut.sum()),
-            )
-        )
-    gps = session.gps
+def _gps_summary(
+    session: RawSession, track: TrackFit, delays: AxleDelays, latency: dict[str, Any]
+) -> dict[str, Any]:
+    """The GPS part of the preprocessing summary (the fit, the axle delays, the latency)."""
+    gps, br = session.gps, session.bridge
     gps_doc = {
         "file": gps.source,
         "fixes": int(gps.t.size),
@@ -505,14 +572,4 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         miss = track.position_at(delays.t + delays.tau) - track.position_at(delays.t)
         gps_doc["axle_delay_residual_rms_m"] = float(np.sqrt(np.nanmean((miss - delays.distance) ** 2)))
         gps_doc["axle_delay_correlation_median"] = float(np.median(delays.corr))
-    return PreprocessResult(
-        runs=runs,
-        stationary=(float(t[i0]), float(t[i1 - 1])),
-        stationary_detected=detected,
-        sensors=sensors,
-        gps=gps_doc,
-        engine_lines=lines_doc,
-        track=track,
-        t_clock=(float(t[0]), float(t[-1])),
-        rate=opts.rate,
-    )
+    return gps_doc

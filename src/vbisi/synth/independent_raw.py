@@ -37,6 +37,7 @@ from vbisi.field import (
     VehicleSpec,
 )
 from vbisi.model.params import GRAVITY, Beam, HalfCar
+from vbisi.model.simulation import add_noise
 from vbisi.synth.independent import CoupledResult, vehicle_frequencies_hz
 from vbisi.synth.session import (
     GpsErrors,
@@ -81,9 +82,7 @@ def exact_run(
     x = result.x_axles
     keep = (x[:, 0] >= -lead) & (x[:, 1] <= length + lead)
     idx = np.flatnonzero(keep)
-    acc = result.zdd[idx].copy()
-    if noise_rms is not None:
-        acc += rng.standard_normal(acc.shape) * np.asarray(noise_rms, dtype=float)
+    acc = result.zdd[idx] if noise_rms is None else add_noise(result.zdd[idx], noise_rms, rng)
     t = result.t[idx] - result.t[idx[0]]
     cols = {"t": t, "x1": x[idx, 0], "x2": x[idx, 1]}
     for j, name in enumerate(("acc_s1", "acc_s2", "acc_u1", "acc_u2")):
