@@ -33,7 +33,6 @@ from vbisi.field import (
     ROLES,
     PreprocessOptions,
     RawSession,
-    SensorLog,
     VehicleSpec,
 )
 from vbisi.model.params import GRAVITY, Beam, HalfCar
@@ -43,11 +42,10 @@ from vbisi.synth.session import (
     GpsErrors,
     SensorSpec,
     bridge_site,
-    horizontal_filter,
     runup_timeline,
     synthesize_bridge_acc,
     synthesize_gps,
-    synthesize_sensor,
+    synthesize_sensors,
 )
 
 BODY_NOISE = 0.02
@@ -178,26 +176,31 @@ def synthesize_session(
         speed="exact",
         moving="time",
     )
-    a_vert = tl.vertical(result.zdd)
     f_hop = float(np.mean(vehicle_frequencies_hz(vehicle)[2:]))
-    sos_h = horizontal_filter(dt)
-    sensors: dict[str, SensorLog] = {}
-    sens_truth: dict[str, Any] = {}
-    for j, role in enumerate(ROLES):
-        lines = ((13.0, engine_amplitude[j]), (f_hop, hop_amplitude[j])) if engine else ()
-        spec = SensorSpec(f"acc_{role}.csv", rates[j], noise_rms[j], bias_rms, lines, coherent_lines=True)
-        sensors[role], st = synthesize_sensor(
-            rng,
-            tl,
-            a_vert[:, j],
-            g,
-            spec,
-            tilt_range_deg=tilt_range_deg,
-            horizontal_sos=sos_h,
-            horizontal_rms=horizontal_rms,
-            start_jitter_s=start_jitter_s,
+    specs = [
+        SensorSpec(
+            f"acc_{r}.csv",
+            rates[j],
+            noise_rms[j],
+            bias_rms,
+            ((13.0, engine_amplitude[j]), (f_hop, hop_amplitude[j])) if engine else (),
+            coherent_lines=True,
         )
-        sens_truth[role] = {**st, "rotation": st["rotation"].tolist(), "bias": st["bias"].tolist()}
+        for j, r in enumerate(ROLES)
+    ]
+    sensors, st = synthesize_sensors(
+        rng,
+        tl,
+        tl.vertical(result.zdd),
+        g,
+        specs,
+        tilt_range_deg=tilt_range_deg,
+        horizontal_rms=horizontal_rms,
+        start_jitter_s=start_jitter_s,
+    )
+    sens_truth = {
+        r: {**st[r], "rotation": st[r]["rotation"].tolist(), "bias": st[r]["bias"].tolist()} for r in ROLES
+    }
     errors = GpsErrors(bias=gps_bias, walk=gps_walk, latency_s=latency_s)
     gps, bias_t = synthesize_gps(
         rng,

@@ -24,12 +24,12 @@ from vbisi.field.logs import (
 )
 from vbisi.synth.session import (
     SensorSpec,
+    Timeline,
     bridge_site,
-    horizontal_filter,
     runup_timeline,
     synthesize_bridge_acc,
     synthesize_gps,
-    synthesize_sensor,
+    synthesize_sensors,
 )
 
 
@@ -142,56 +142,22 @@ def synthesize_raw(
     res, sc = crossing.result, crossing.scenario
     g = float(sc.run.gravity)
     L = float(sc.beam.length)
-    dt = float(res.t[1] - res.t[0])
-    x_sim = np.asarray(res.x_axles[:, 0], dtype=float)
-    # The path's own speed where the simulation has it (a speed profile: braking, accelerating).
-    v_sim = np.gradient(x_sim, dt) if res.speed is None else np.asarray(res.speed, dtype=float)
-    v0 = float((x_sim[1] - x_sim[0]) / dt) if res.speed is None else float(v_sim[0])
     noise = _sensor_noise(sc, noise_rms)
-    tl = runup_timeline(
-        x_sim,
-        v_sim,
-        np.gradient(v_sim, dt),
-        dt,
-        t0=t0,
-        stand_s=stand_s,
-        runup_accel=runup_accel,
-        v0=v0,
-        speed="gradient",
-        moving="samples",
-    )
-    a_vert = tl.vertical(res.zdd)
-    sos_h = horizontal_filter(dt)
-    sensors, tilts, rotations, engine = {}, {}, {}, {}
-    for j, role in enumerate(ROLES):
-        amp = float(engine_amplitude[j])
-        lines = ((engine_hz, amp),)
-        spec = SensorSpec(f"acc_{role}.csv", rates[j], noise[j], bias_rms, lines, coherent_lines=False)
-        sensors[role], st = synthesize_sensor(
-            rng,
-            tl,
-            a_vert[:, j],
-            g,
-            spec,
-            tilt_range_deg=tilt_range_deg,
-            horizontal_sos=sos_h,
-            horizontal_rms=horizontal_rms,
-            start_jitter_s=start_jitter_s,
-        )
-        tilts[role], rotations[role] = st["tilt_deg"], st["rotation"]
-        engine[role] = (amp, st["engine_lines"][0]["phase_rad"])
+    tl = _timeline(res, t0=t0, stand_s=stand_s, runup_accel=runup_accel)
+    amps = [float(a) for a in engine_amplitude]
+    lines = [((engine_hz, amp),) for amp in amps]
+    specs = [
+        SensorSpec(f"acc_{r}.csv", rates[j], noise[j], bias_rms, lines[j], False) for j, r in enumerate(ROLES)
+    ]
+    sensors, st = synthesize_sensors(
+        rng, tl, tl.vertical(res.zdd), g, specs, tilt_range_deg=tilt_range_deg, horizontal_rms=horizontal_rms,
+        start_jitter_s=start_jitter_s,
+    )  # fmt: skip
     gps, _ = synthesize_gps(
-        rng,
-        tl,
-        rate=gps_rate,
-        sigma=gps_sigma,
-        speed_sigma=speed_sigma,
-        offset=gps_offset,
-        origin=origin,
-        heading_deg=heading_deg,
-        altitude=altitude,
-    )
-    bridge = bridge_site(origin, heading_deg, L)
+        rng, tl, rate=gps_rate, sigma=gps_sigma, speed_sigma=speed_sigma, offset=gps_offset, origin=origin,
+        heading_deg=heading_deg, altitude=altitude,
+    )  # fmt: skip
+    # the bridge: at rest before the run, then the simulation with its free-vibration tail
     tb_sim, ab_sim = bridge_midspan_acceleration(res, tail_s)
     tb_sess = np.concatenate([tl.tau[: tl.n_pre], tl.t_move + tb_sim])
     ab_sess = np.concatenate([np.zeros(tl.n_pre), ab_sim])
@@ -206,17 +172,17 @@ def synthesize_raw(
         noise=bridge_noise,
     )
     if lead is None:
-        room = min(-float(x_sim[0]), float(res.x_axles[-1, 1]) - L)
+        room = min(-float(res.x_axles[0, 0]), float(res.x_axles[-1, 1]) - L)
         lead = float(min(10.0, max(0.0, room - 0.5)))
     truth = SynthesisTruth(
         t_move=float(tl.t_move),
         t_stand=(float(t0), float(t0 + stand_s)),
         x_stop=tl.x_stop,
         runup_s=tl.runup_s,
-        tilt_deg=tilts,
-        rotation=rotations,
+        tilt_deg={r: st[r]["tilt_deg"] for r in ROLES},
+        rotation={r: st[r]["rotation"] for r in ROLES},
         engine_hz=float(engine_hz),
-        engine=engine,
+        engine={r: (amps[j], st[r]["engine_lines"][0]["phase_rad"]) for j, r in enumerate(ROLES)},
         noise_rms={r: float(noise[j]) for j, r in enumerate(ROLES)},
         gps_sigma=float(gps_sigma),
         speed_sigma=None if speed_sigma is None else float(speed_sigma),
@@ -226,12 +192,25 @@ def synthesize_raw(
         sensors=sensors,
         gps=gps,
         vehicle=VehicleSpec(float(sc.vehicle.total_mass), float(sc.vehicle.wheelbase), float(gps_offset)),
-        bridge=bridge,
+        bridge=bridge_site(origin, heading_deg, L),
         options=PreprocessOptions(rate=rate, lead=lead, gravity=g),
         bridge_acc=bridge_log,
         profiler=_profile(crossing.road, profiler_dx),
         truth=truth,
     )
+
+
+def _timeline(res, *, t0: float, stand_s: float, runup_accel: float) -> Timeline:
+    """The session's time line of a simulated run: its speed (and the run-up's) from the path."""
+    dt = float(res.t[1] - res.t[0])
+    x_sim = np.asarray(res.x_axles[:, 0], dtype=float)
+    # The path's own speed where the simulation has it (a speed profile: braking, accelerating).
+    v_sim = np.gradient(x_sim, dt) if res.speed is None else np.asarray(res.speed, dtype=float)
+    v0 = float((x_sim[1] - x_sim[0]) / dt) if res.speed is None else float(v_sim[0])
+    return runup_timeline(
+        x_sim, v_sim, np.gradient(v_sim, dt), dt, t0=t0, stand_s=stand_s, runup_accel=runup_accel, v0=v0,
+        speed="gradient", moving="samples",
+    )  # fmt: skip
 
 
 def _sensor_noise(scenario, noise_rms) -> np.ndarray:

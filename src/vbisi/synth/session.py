@@ -39,7 +39,7 @@ from scipy.interpolate import make_interp_spline
 from scipy.spatial.transform import Rotation
 
 from vbisi.field.geodesy import enu_to_geodetic
-from vbisi.field.logs import BridgeLog, BridgeSite, GpsLog, SensorLog
+from vbisi.field.logs import ROLES, BridgeLog, BridgeSite, GpsLog, SensorLog
 
 # ---------------------------------------------------------------------------------------------
 # Small steps: rotation, resampling, bias and noise
@@ -149,6 +149,8 @@ class Timeline:
         1.0 once the run-up has begun, else 0.0.
     n_pre : int
         Samples before the simulation (standing and run-up).
+    dt : float
+        The simulation's step, s.
     t0, stand_s, runup_s, t_move, x_stop : float
         First sample, standing time, run-up duration, session time of the simulation's
         ``t = 0``, s; the standing position, m.
@@ -160,6 +162,7 @@ class Timeline:
     a_long: np.ndarray
     moving: np.ndarray
     n_pre: int
+    dt: float
     t0: float
     stand_s: float
     runup_s: float
@@ -245,7 +248,9 @@ def runup_timeline(
         mov = np.r_[np.zeros(round(stand_s / dt)), np.ones(tau.size - round(stand_s / dt))]
     else:
         raise ValueError(f"moving: 'time' or 'samples', got {moving!r}")
-    return Timeline(tau, x1, v1, a_long, mov, n_pre, float(t0), float(stand_s), float(runup), t_move, x_stop)
+    return Timeline(
+        tau, x1, v1, a_long, mov, n_pre, dt, float(t0), float(stand_s), float(runup), t_move, x_stop
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -417,6 +422,53 @@ def synthesize_sensor(
         "engine_lines": lines,
     }
     return SensorLog(ts, y, source=spec.source), truth
+
+
+def synthesize_sensors(
+    rng: np.random.Generator,
+    timeline: Timeline,
+    a_vert: np.ndarray,
+    gravity: float,
+    specs: Sequence[SensorSpec],
+    *,
+    tilt_range_deg: tuple[float, float],
+    horizontal_rms: float,
+    start_jitter_s: float,
+) -> tuple[dict[str, SensorLog], dict[str, dict[str, Any]]]:
+    """Every role's accelerometer (:func:`synthesize_sensor`, in :data:`vbisi.field.ROLES` order).
+
+    Parameters
+    ----------
+    a_vert : ndarray, shape (n, 4)
+        The simulated vertical accelerations on the time line (:meth:`Timeline.vertical`).
+    specs : sequence of 4 SensorSpec
+        One per role.
+    Other parameters
+        As in :func:`synthesize_sensor`; the horizontal band-pass is :func:`horizontal_filter`
+        at the time line's step.
+
+    Returns
+    -------
+    logs : dict
+        Role -> SensorLog.
+    truth : dict
+        Role -> what :func:`synthesize_sensor` drew.
+    """
+    sos_h = horizontal_filter(timeline.dt)
+    logs, truth = {}, {}
+    for j, (role, spec) in enumerate(zip(ROLES, specs, strict=True)):
+        logs[role], truth[role] = synthesize_sensor(
+            rng,
+            timeline,
+            a_vert[:, j],
+            gravity,
+            spec,
+            tilt_range_deg=tilt_range_deg,
+            horizontal_sos=sos_h,
+            horizontal_rms=horizontal_rms,
+            start_jitter_s=start_jitter_s,
+        )
+    return logs, truth
 
 
 # ---------------------------------------------------------------------------------------------
