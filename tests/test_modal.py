@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.field import modal
+from vbisi.field import estimators, modal
 from vbisi.model import coupled_modes
 from vbisi.model.params import Beam, SprungMass
 from vbisi.synth.independent import bridge_record
@@ -76,7 +76,7 @@ def test_standard_errors_are_calibrated():
     for seed in range(40):
         t, az, modes = bridge_record(fs, f1, zeta, free_s=2.0, seed=5000 + seed)
         sel = t >= 6.0
-        fit = modal.free_decay_fit(t[sel], az[sel], [(m[0], m[1]) for m in modes])
+        fit = estimators.free_decay_fit(t[sel], az[sel], [(m[0], m[1]) for m in modes])
         zf.append((fit.frequency_hz - f1) / fit.frequency_std_hz)
         zz.append((fit.damping_ratio - zeta) / fit.damping_std)
     assert 0.7 < np.std(zf) < 1.4 and abs(np.mean(zf)) < 0.5
@@ -147,7 +147,7 @@ def test_ssi_equals_pyoma2():
     obs, A, C, _ = SSI_fast(H, br, order)
     fn_p, xi_p = SSI_poles(obs, A, C, order, 1 / fs, HC=False)[:2]
     fn_p, xi_p = fn_p[:, -1], xi_p[:, -1]
-    fn_v, xi_v = modal._ssi_poles(modal.ssi_hankel(y, br), order, fs)
+    fn_v, xi_v = estimators._ssi_poles(estimators.ssi_hankel(y, br), order, fs)
     assert fn_v.size >= 5
     for kv in range(fn_v.size):  # every pole (upper half plane) has its twin in pyOMA2's
         kp = np.nanargmin(np.abs(fn_p - fn_v[kv]) + 1e3 * (np.imag(np.log(0j + xi_p)) != 0))
@@ -159,7 +159,7 @@ def test_ssi_equals_pyoma2():
 
 def test_stabilisation_diagram():
     t, az, _ = bridge_record(500.0, 18.6, 0.02, free_s=2.0, seed=7)
-    res = modal.ssi_cov(az[t >= 6.0], 500.0, fmin=5.0)
+    res = estimators.ssi_cov(az[t >= 6.0], 500.0, fmin=5.0)
     d = res.diagram
     assert d.order.size == d.frequency_hz.size == d.stable.size and d.order.min() == 2
     near = np.abs(d.frequency_hz - 18.6) < 0.05

@@ -80,7 +80,10 @@ Modules
 - :mod:`vbisi.field.crossings`: crossing detection and the preprocessing pipeline.
 - :mod:`vbisi.field.no_crossing`: why a session gave no crossing (the hints ``preprocess`` gives).
 - :mod:`vbisi.field.modal`: the bridge's operational modal analysis from accelerations measured
-  on it (SSI, free-decay fit, records combined; docs/modal.md).
+  on it (spectral peak and half-power damping, one record's segments and estimators, records
+  combined; docs/modal.md).
+- :mod:`vbisi.field.estimators`: its parametric estimators (covariance-driven SSI with a
+  stabilisation diagram, the free-decay least-squares fit).
 
 Re-exported from lower layers: :func:`coupled_frequencies` and :func:`vehicle_frequency_shift`
 (:mod:`vbisi.model.coupled_modes`, the bridge's frequencies with a vehicle parked on it). The
@@ -99,6 +102,17 @@ from vbisi.field.crossings import (
     preprocess,
 )
 from vbisi.field.engine_lines import Lines, fit_lines
+from vbisi.field.estimators import (
+    ModalEstimate,
+    SSIResult,
+    StabilisationDiagram,
+    analyse_free_decay,
+    free_decay_fit,
+    significant_modes,
+    spectral_peak,
+    ssi_cov,
+    ssi_hankel,
+)
 from vbisi.field.geodesy import (
     WGS84_A,
     WGS84_E2,
@@ -128,19 +142,11 @@ from vbisi.field.modal import (
     BridgeModalSummary,
     BridgeRecordAnalysis,
     CombinedEstimate,
-    ModalEstimate,
-    SSIResult,
-    StabilisationDiagram,
     analyse_bridge_record,
-    analyse_free_decay,
     bridge_frequency,
     combine_estimates,
     combine_records,
-    free_decay_fit,
     free_vibration_segment,
-    significant_modes,
-    ssi_cov,
-    ssi_hankel,
 )
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.track import (
@@ -210,6 +216,7 @@ __all__ = [
     "resample",
     "rolling_std",
     "significant_modes",
+    "spectral_peak",
     "ssi_cov",
     "ssi_hankel",
     "tilt_angles",
