@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.field import modal
+from vbisi.field import estimators, modal
+from vbisi.model import coupled_modes
 from vbisi.model.params import Beam, SprungMass
 from vbisi.synth.independent import bridge_record
 
@@ -75,7 +76,7 @@ def test_standard_errors_are_calibrated():
     for seed in range(40):
         t, az, modes = bridge_record(fs, f1, zeta, free_s=2.0, seed=5000 + seed)
         sel = t >= 6.0
-        fit = modal.free_decay_fit(t[sel], az[sel], [(m[0], m[1]) for m in modes])
+        fit = estimators.free_decay_fit(t[sel], az[sel], [(m[0], m[1]) for m in modes])
         zf.append((fit.frequency_hz - f1) / fit.frequency_std_hz)
         zz.append((fit.damping_ratio - zeta) / fit.damping_std)
     assert 0.7 < np.std(zf) < 1.4 and abs(np.mean(zf)) < 0.5
@@ -146,7 +147,7 @@ def test_ssi_equals_pyoma2():
     obs, A, C, _ = SSI_fast(H, br, order)
     fn_p, xi_p = SSI_poles(obs, A, C, order, 1 / fs, HC=False)[:2]
     fn_p, xi_p = fn_p[:, -1], xi_p[:, -1]
-    fn_v, xi_v = modal._ssi_poles(modal.ssi_hankel(y, br), order, fs)
+    fn_v, xi_v = estimators._ssi_poles(estimators.ssi_hankel(y, br), order, fs)
     assert fn_v.size >= 5
     for kv in range(fn_v.size):  # every pole (upper half plane) has its twin in pyOMA2's
         kp = np.nanargmin(np.abs(fn_p - fn_v[kv]) + 1e3 * (np.imag(np.log(0j + xi_p)) != 0))
@@ -158,7 +159,7 @@ def test_ssi_equals_pyoma2():
 
 def test_stabilisation_diagram():
     t, az, _ = bridge_record(500.0, 18.6, 0.02, free_s=2.0, seed=7)
-    res = modal.ssi_cov(az[t >= 6.0], 500.0, fmin=5.0)
+    res = estimators.ssi_cov(az[t >= 6.0], 500.0, fmin=5.0)
     d = res.diagram
     assert d.order.size == d.frequency_hz.size == d.stable.size and d.order.min() == 2
     near = np.abs(d.frequency_hz - 18.6) < 0.05
@@ -184,7 +185,7 @@ def test_coupled_frequency_of_a_small_rigid_mass():
     """A small rigid mass at mid-span: Rayleigh, f = f1 sqrt(M1 / (M1 + m)), M1 = rhoA L / 2."""
     beam = Beam(length=30.0, n_elements=20, EI=3.0e10, rhoA=18000.0)
     m = 0.002 * beam.rhoA * beam.length
-    coupled, alone = modal.coupled_frequencies(beam, SprungMass(m=m, k=1e13), 15.0, n=2)
+    coupled, alone = coupled_modes.coupled_frequencies(beam, SprungMass(m=m, k=1e13), 15.0, n=2)
     f1 = math.pi / 2 / beam.length**2 * math.sqrt(3.0e10 / 18000.0)
     assert alone[0] == pytest.approx(f1, rel=1e-6)
     m1 = beam.rhoA * beam.length / 2
@@ -192,16 +193,16 @@ def test_coupled_frequency_of_a_small_rigid_mass():
     # mode 2 has a node at mid-span: a mass there leaves it alone
     assert coupled[1] == pytest.approx(alone[1], rel=1e-6)
     # a soft spring isolates the mass: the bridge mode is (almost) unchanged
-    soft, _ = modal.coupled_frequencies(beam, SprungMass(m=m, k=1.0), 15.0, n=1)
+    soft, _ = coupled_modes.coupled_frequencies(beam, SprungMass(m=m, k=1.0), 15.0, n=1)
     assert soft[0] == pytest.approx(f1, rel=1e-6)
     # off the bridge: nothing changes
-    off, _ = modal.coupled_frequencies(beam, SprungMass(m=m, k=1e13), -1.0, n=1)
+    off, _ = coupled_modes.coupled_frequencies(beam, SprungMass(m=m, k=1e13), -1.0, n=1)
     assert off[0] == pytest.approx(alone[0], rel=1e-9)
 
 
 def test_vehicle_shift_lowers_the_frequency_of_a_heavy_rigid_vehicle():
     beam = Beam(length=30.0, n_elements=20, EI=3.0e10, rhoA=18000.0)
-    shift = modal.vehicle_frequency_shift(beam, SprungMass(m=20000.0, k=1e12))
+    shift = coupled_modes.vehicle_frequency_shift(beam, SprungMass(m=20000.0, k=1e12))
     assert shift["coupled_midspan_hz"] < shift["coupled_crossing_mean_hz"] < shift["bridge_alone_hz"]
     assert json.dumps(shift)
 
