@@ -23,6 +23,7 @@ from vbisi.inverse.identify import identify
 from vbisi.inverse.objective import KalmanOptions, Measurement, Objective
 from vbisi.model.bridge import natural_frequencies
 from vbisi.model.params import Known, pack, unpack
+from vbisi.model.simulation import add_noise
 
 LEVELS: tuple[float | str, ...] = (0.0, 0.001, 0.01, 0.05, 0.2, "paper")
 """Noise levels: fractions of each channel's RMS, and the paper's absolute sqrt(R_ii)."""
@@ -91,7 +92,7 @@ def run_one(
     known = Known.from_truth(sc.vehicle, sc.beam)
     rng = np.random.default_rng([seed, 7919])
     std = _noise_std(level, res.zdd.std(axis=0))
-    acc = res.zdd + rng.standard_normal(res.zdd.shape) * std
+    acc = add_noise(res.zdd, std, rng)
     prior = truth * rng.uniform(1 - PRIOR_HALF_WIDTH, 1 + PRIOR_HALF_WIDTH, truth.size)
     noisy = bool(np.any(std > 0))
     kalman = None
