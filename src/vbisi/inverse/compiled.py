@@ -41,7 +41,7 @@ import itertools
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING
+from typing import Any
 
 import llvmlite.binding
 import numba
@@ -58,16 +58,13 @@ from vbisi.base.numba_cache import drop_stale_kernels, ensure_writable_cache
 from vbisi.base.stack import stack_empty
 from vbisi.errors import InputError
 from vbisi.inverse.signals import ar_whiten
-from vbisi.model.bridge import _free_dofs, shape_values
+from vbisi.model.bridge import free_dofs, shape_values
 from vbisi.model.integration import modal_coefficients
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 # The kernels below call compiled functions of these modules: numba's cache would not notice an
 # edit to them alone.
 drop_stale_kernels(__file__, [_newmark.__file__, _stack.__file__, _bridge.__file__, _signals.__file__])
-
-if TYPE_CHECKING:  # objective.py may import this module
-    from vbisi.inverse.objective import Objective
 
 __all__ = ["FastResidual"]
 
@@ -813,7 +810,7 @@ class FastResidual:
     >>> R = fast.residuals(np.stack([theta, 1.01 * theta]))  # (2, m), in parallel  # doctest: +SKIP
     """
 
-    def __init__(self, objective: Objective):
+    def __init__(self, objective: Any):
         if objective.input != "direct":
             raise InputError(
                 f"the fast residual implements input='direct' only, got {objective.input!r}",
@@ -829,7 +826,7 @@ class FastResidual:
         n_dof = 2 * ne
         # Free DOF of each element's four DOFs; the support DOFs point at the zero row n_dof.
         dof_map = np.full(2 * (ne + 1), n_dof, dtype=np.int64)
-        dof_map[_free_dofs(ne)] = np.arange(n_dof)
+        dof_map[free_dofs(ne)] = np.arange(n_dof)
         dof_table = np.ascontiguousarray(
             dof_map[2 * np.arange(ne)[:, None] + np.arange(4)[None, :]], dtype=np.int64
         )
@@ -838,7 +835,7 @@ class FastResidual:
         ke_pat, me_pat = _element_patterns(l)
         n_pad = _padded_modes(n_dof)
         interp = []
-        for A in objective._interp:
+        for A in objective.interpolation:
             interp += list(_banded(A, meas.n_steps))
         filt = objective.filter
         Q = filt.trend_basis(self.size)  # polynomials in x and in each axle's time
@@ -868,7 +865,7 @@ class FastResidual:
             float(l),
             ke_pat,
             me_pat,
-            np.ascontiguousarray(objective._acc, dtype=float),
+            np.ascontiguousarray(objective.accelerations, dtype=float),
             shapes[0],
             shapes[1],
             shapes[2],
@@ -877,8 +874,8 @@ class FastResidual:
             int(k_start),
             int(k_stop),
             *interp,
-            np.ascontiguousarray(objective._u_basis_f[0].T, dtype=float),
-            np.ascontiguousarray(objective._u_basis_f[1].T, dtype=float),
+            np.ascontiguousarray(objective.filtered_input_basis[0].T, dtype=float),
+            np.ascontiguousarray(objective.filtered_input_basis[1].T, dtype=float),
             np.ascontiguousarray(Q.T, dtype=float),
             np.ascontiguousarray(sos, dtype=float),
             np.ascontiguousarray(gain, dtype=float),

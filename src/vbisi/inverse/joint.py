@@ -950,7 +950,7 @@ class _JointProblem:
         summed with their weights; at the best grid point the vehicle is the prior's or one
         run's projected vehicle (implausible values repaired), whichever gives the least joint J.
         """
-        from vbisi.inverse.varpro import VehicleProjection, _repair
+        from vbisi.inverse.varpro import VehicleProjection, repair_vehicle
 
         j = self.joint
         if any(o.input != "direct" for o in j.objectives):
@@ -978,7 +978,9 @@ class _JointProblem:
             t[12:] *= ks
         tail = prior_x[self.n_theta :]
         candidates = [j.combine(np.array(scaled))]
-        repaired = [_repair(v, p, o.known) for v, p, o in zip(vehicles, pri, j.objectives, strict=True)]
+        repaired = [
+            repair_vehicle(v, p, o.known) for v, p, o in zip(vehicles, pri, j.objectives, strict=True)
+        ]
         if j.share_vehicle:
             candidates += [np.concatenate([v, scaled[0][N_VEHICLE:n_single]]) for v in repaired]
         else:

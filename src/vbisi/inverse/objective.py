@@ -482,6 +482,26 @@ class Objective:
         self._u_basis = _input_basis(acc, vel, disp)
         self._u_basis_f = [self.filter(self._interp[i] @ self._u_basis[i]) for i in range(2)]
 
+    @property
+    def interpolation(self) -> list:
+        """The two axles' interpolation operators from the record's samples onto :attr:`grid`
+        (sparse, (grid.size, n_steps) each; axle 1 first): ``A_i @ r_i`` is axle i's road
+        (m) on the common grid. The objective's own operators, not copies: do not modify."""
+        return self._interp
+
+    @property
+    def accelerations(self) -> np.ndarray:
+        """The accelerations the residual uses, m/s^2, (n_steps, 4): ``zdd_s1, zdd_s2,
+        zdd_u1, zdd_u2`` (the objective's own array, not a copy)."""
+        return self._acc
+
+    @property
+    def filtered_input_basis(self) -> list:
+        """Each axle's input basis (the columns the direct input's contact-force terms are
+        linear in, :func:`_input_basis`), interpolated onto :attr:`grid` and passed through
+        :attr:`filter`: a list of two (grid.size, k) arrays (the objective's own, not copies)."""
+        return self._u_basis_f
+
     # ------------------------------------------------------------------ evaluation
 
     def feasible(self, theta: np.ndarray) -> bool:

@@ -51,7 +51,7 @@ class VehicleProjection:
     def __init__(self, objective, prior: np.ndarray):
         self.objective = objective
         self.known: Known = objective.known
-        acc = objective._acc
+        acc = objective.accelerations
         g = objective.gravity
         n = acc.shape[0]
         zero = np.zeros(n)
@@ -67,7 +67,7 @@ class VehicleProjection:
             (zero, g + acc[:, 3]),
             (p * (acc[:, 0] - acc[:, 1]), -p * (acc[:, 0] - acc[:, 1])),
         ]
-        ut0, ut1 = objective._u_basis_f
+        ut0, ut1 = objective.filtered_input_basis
         # The objective's prewhitening (if any) is the residual's last, linear stage: applied
         # to the basis here; the compiled bridge columns come whitened.
         white = getattr(objective, "whitening", None)
@@ -99,7 +99,7 @@ class VehicleProjection:
             qj = q[:, j * nm : (j + 1) * nm]
             p0 = np.einsum("km,km->k", phi[0], qj)
             p1 = np.einsum("km,km->k", phi[1], qj)
-            cols[:, j] = obj._interp[0] @ p0 - obj._interp[1] @ p1
+            cols[:, j] = obj.interpolation[0] @ p0 - obj.interpolation[1] @ p1
         return ar_whiten(obj.filter(cols).T, getattr(obj, "whitening", None)).T
 
     def _bridge_columns_fast(self, beam) -> np.ndarray:
@@ -171,7 +171,7 @@ class VehicleProjection:
         return veh, float(res @ res)
 
 
-def _repair(vehicle: np.ndarray, prior: np.ndarray, known: Known, limit: float = 3.0) -> np.ndarray:
+def repair_vehicle(vehicle: np.ndarray, prior: np.ndarray, known: Known, limit: float = 3.0) -> np.ndarray:
     """The projected vehicle with non-finite or implausible values (outside prior x/÷ limit) replaced."""
     out = vehicle.copy()
     pv = prior[:9]
@@ -231,7 +231,7 @@ def screen_bridge(
     # The projected vehicle where it is plausible, else the prior's; whichever fits better
     # (values the projection had to repair can leave it worse than the prior's vehicle).
     projected = theta.copy()
-    projected[:9] = _repair(veh, prior, known)
+    projected[:9] = repair_vehicle(veh, prior, known)
     if is_feasible(projected, known) and objective(projected) <= objective(theta):
         theta = projected
     return theta, {"grid": grid.tolist(), "best": [ks, ms], "J": J}

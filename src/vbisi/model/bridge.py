@@ -67,7 +67,7 @@ def element_matrices(length: float, EI: float, rhoA: float) -> tuple[np.ndarray,
     return ke, me
 
 
-def _free_dofs(n_elements: int) -> np.ndarray:
+def free_dofs(n_elements: int) -> np.ndarray:
     all_dofs = np.arange(2 * (n_elements + 1))
     return np.delete(all_dofs, [0, 2 * n_elements])
 
@@ -93,7 +93,7 @@ def beam_matrices(beam: Beam) -> BeamMatrices:
         idx = slice(2 * e, 2 * e + 4)
         K[idx, idx] += ke
         M[idx, idx] += me
-    free = _free_dofs(ne)
+    free = free_dofs(ne)
     M = M[np.ix_(free, free)]
     K = K[np.ix_(free, free)]
     return BeamMatrices(M, K, beam.alpha * M + beam.beta * K, l)
