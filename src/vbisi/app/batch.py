@@ -321,22 +321,21 @@ def _identify_chunk(runs: list, config: IdentificationConfig, write_to: list | N
 def _identify_joint_task(measurements: list, config: IdentificationConfig):
     import warnings
 
-    from vbisi.inverse.joint import JOINT_OPTIMIZERS
-
-    m = config.method
-    optimizer = m["optimizer"] if m["optimizer"] in JOINT_OPTIMIZERS else "least-squares"
     cpu0 = time.thread_time()
     with warnings.catch_warnings(), np.errstate(all="ignore"):  # see _identify_task
         warnings.simplefilter("ignore", RuntimeWarning)
-        return _identify_joint(measurements, config, optimizer, m, cpu0)
+        return _identify_joint(measurements, config, cpu0)
 
 
-def _identify_joint(measurements, config, optimizer, m, cpu0):
+def _identify_joint(measurements, config, cpu0):
+    """The joint fit of the batch's runs; the optimizer rule of a joint fit (``[method]
+    optimizer`` "multistart" or "differential-evolution" runs as "least-squares", said in the
+    result's message) is :meth:`vbisi.inverse.options.IdentifyOptions.for_joint`'s."""
     from vbisi.app.workflows import run_joint_identification
 
     try:
         # each crossing with its own sidecar noise levels and its own free offset (as alone)
-        result = run_joint_identification(measurements, config, optimizer=optimizer)
+        result = run_joint_identification(measurements, config)
     except (InputError, ConvergenceError) as exc:
         return _Failed(_reason(exc))
     return result, time.thread_time() - cpu0

@@ -320,7 +320,7 @@ def crossing_settings(measurement, config):
         What :func:`vbisi.inverse.identify.identify` takes: "auto", four levels or None; a
         :class:`~vbisi.inverse.identify.Nuisance` or None.
     """
-    from vbisi.inverse.identify import Nuisance
+    from vbisi.inverse.nuisance import Nuisance
 
     m = config.method
     nu = dict(getattr(config, "nuisance", None) or {})
@@ -346,31 +346,28 @@ def run_joint_identification(measurements, config, callback=None, *, optimizer=N
     offset under its own position sigma); the bridge, and with ``share_vehicle`` the vehicle,
     are shared. ``optimizer`` overrides ``[method] optimizer``.
     """
-    from vbisi.inverse.identify import Nuisance, identify
+    from vbisi.inverse.identify import identify
     from vbisi.inverse.joint import JointObjective
+    from vbisi.inverse.nuisance import Nuisance
 
     m = config.method
     joint = JointObjective([make_objective(x, config) for x in measurements], share_vehicle=share_vehicle)
     settings = [crossing_settings(x, config) for x in measurements]
     noise = None if m["noise_rms"] is None else [s[0] for s in settings]
     nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
-    kw = _method_keywords(m) | ({"optimizer": optimizer} if optimizer else {})
-    # (a joint fit refuses weighting = "prewhiten": bad input)
+    kw = _method_keywords(m, **({"optimizer": optimizer} if optimizer else {}))
+    # (a joint fit refuses weighting = "prewhiten" or "residual": bad input; "multistart" and
+    # "differential-evolution" run as "least-squares", IdentifyOptions.for_joint)
     return identify(joint, config.prior, noise_rms=noise, callback=callback, nuisance=nuisance, **kw)
 
 
-def _method_keywords(m) -> dict:
-    """identify()'s keywords from the ``[method]`` table (noise, nuisances and start aside)."""
-    return {
-        "optimizer": m["optimizer"],
-        "start_spread": m["start_spread"],
-        "rng": np.random.default_rng(m["seed"]),
-        "max_evaluations": m["max_evaluations"],
-        "starts": m["starts"],
-        "workers": m["workers"],
-        "prior_sigma": m["prior_sigma"],
-        "weighting": m.get("weighting", "none"),
-    }
+def _method_keywords(m, **overrides) -> dict:
+    """identify()'s ``options`` (:class:`vbisi.inverse.options.IdentifyOptions`, checked once)
+    and ``rng`` from the ``[method]`` table (noise, nuisances and start aside); ``overrides``
+    replace options (e.g. ``optimizer``)."""
+    from vbisi.inverse.options import IdentifyOptions
+
+    return {"options": IdentifyOptions.from_method(m, **overrides), "rng": np.random.default_rng(m["seed"])}
 
 
 def run_identification(measurement, config, callback=None, *, start=None):

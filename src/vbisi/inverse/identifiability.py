@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vbisi.inverse.objective import Objective
+from vbisi.model.params import Known, unpack
 
 
 def log_jacobian(objective: Objective, theta: np.ndarray, rel_step: float = 1e-5) -> np.ndarray:
@@ -116,3 +117,34 @@ def diagnose_text(objective: Objective, theta: np.ndarray, n_weak: int = 5) -> s
         f"below the residual norm ({noise_floor:.1e}) is not determined by this crossing."
     )
     return "\n".join(lines)
+
+
+def log_modal(theta: np.ndarray, known: Known) -> tuple[float, float]:
+    """log f1 (Hz) and log zeta1 (first mode's damping ratio) of theta's bridge."""
+    from vbisi.model.bridge import modal_basis
+
+    modes = modal_basis(unpack(theta, known)[1])
+    return float(np.log(modes.frequencies_hz[0])), float(np.log(modes.damping_ratios[0]))
+
+
+def derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[float, np.ndarray]]:
+    """Value and d log(q) / d log(theta) of the quantities reported beside the parameters."""
+    n = theta.size
+    out: dict[str, tuple[float, np.ndarray]] = {}
+    lf, lz = log_modal(theta, known)
+    gf, gz = np.zeros(n), np.zeros(n)
+    h = 1e-5
+    for j in range(9, n):  # only rhoA, alpha, beta and EI change the bridge's modes
+        e = np.zeros(n)
+        e[j] = h
+        f, z = log_modal(theta * np.exp(e), known)
+        gf[j], gz[j] = (f - lf) / h, (z - lz) / h
+    out["f1_hz"] = (float(np.exp(lf)), gf)
+    out["zeta1"] = (float(np.exp(lz)), gz)
+    idx = {name: i for i, name in enumerate(("d1", "cs1", "cs2", "ks1", "ks2", "mu1", "mu2", "ku1", "ku2"))}
+    for axle in ("1", "2"):
+        for num in ("cs", "mu"):
+            g = np.zeros(n)
+            g[idx[num + axle]], g[idx["ku" + axle]] = 1.0, -1.0
+            out[f"{num}{axle}/ku{axle}"] = (float(theta[idx[num + axle]] / theta[idx["ku" + axle]]), g)
+    return out

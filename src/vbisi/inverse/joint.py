@@ -1,16 +1,18 @@
-"""Joint identification from several crossings of one bridge, and statistics across runs.
+"""Several crossings of one bridge as one identification problem.
 
 Each crossing has its own :class:`~vbisi.inverse.objective.Objective` (its residual ``F(R1 - R2)``).
 Several crossings of the same bridge share its parameters (``rhoA``, ``alpha``, ``beta``,
 ``EI_1 .. EI_Ne``); the vehicle parameters are shared too when every run is the same truck
 (``share_vehicle=True``), or free per run. :class:`JointObjective` stacks the runs' residuals
-into one least-squares problem in the joint vector ``theta_joint``; :func:`identify_joint`
-solves it with :mod:`vbisi.inverse.identify`'s optimizers. The measurement noise of different crossings
-is independent, so the shared parameters average it out (docs/method.md, "What is known about
+into one least-squares problem in the joint vector ``theta_joint``;
+:func:`vbisi.inverse.identify.identify` solves it as it solves one crossing (the same
+optimizers, noise model and intervals; a :class:`JointProblem` adds each crossing's free
+nuisances to the vector). The measurement noise of different crossings is independent, so the
+shared parameters average it out (docs/method.md, "What is known about
 noise": sixteen crossings tighten the Fisher information ~4x).
 
-:func:`run_statistics` summarises separately identified runs instead: mean, standard deviation
-and a t-based 95 % interval of every parameter.
+:func:`run_statistics` (of :mod:`vbisi.inverse.statistics`, importable from here as before)
+summarises separately identified runs instead.
 
 A pure core module: NumPy arrays and parameter objects in, results out; no files, no printing.
 """
@@ -20,40 +22,24 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import scipy.stats
 
 from vbisi.errors import InputError
-from vbisi.inverse.identify import (
-    DEFAULT_OPTIMIZER,
-    IdentificationResult,
-    Nuisance,
-    _check_budget_and_prior_width,
-    _Counter,
-    _join_modes,
-    _never_worse_than_seen,
-    _other_optima,
-    _strategy,
-    _uncertainty,
-    draw_start,
-)
-from vbisi.inverse.noise import NoiseModel, estimate_noise_rms, propagated_noise
+from vbisi.inverse._optimizers import draw_start
+from vbisi.inverse.noise import estimate_noise_rms, propagated_noise
+from vbisi.inverse.nuisance import NUISANCE_NAMES, NUISANCE_STEPS, OFFSET_STEP, Nuisance, nuisance_objective
 from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate
+from vbisi.inverse.result import JointResult
 from vbisi.inverse.signals import ResidualFilter, interpolation_matrix, uniform_grid
-from vbisi.model.bridge import natural_frequencies
+from vbisi.inverse.statistics import run_statistics
 from vbisi.model.params import BRIDGE_UNKNOWNS, VEHICLE_UNKNOWNS, is_feasible, parameter_names, unpack
 
-__all__ = ["JointObjective", "JointResult", "identify_joint", "run_statistics"]
+__all__ = ["JointObjective", "JointProblem", "JointResult", "run_statistics"]
 
 N_VEHICLE = len(VEHICLE_UNKNOWNS)
-JOINT_OPTIMIZERS = ("robust", "least-squares", "nelder-mead")
-"""Optimizers :func:`identify_joint` offers (:func:`vbisi.inverse.identify.identify` takes a joint
-objective with every one of :data:`vbisi.inverse.identify.OPTIMIZERS`)."""
 
 
 class JointObjective:
@@ -136,7 +122,7 @@ class JointObjective:
                     f"run {i} has a {k.length:g} m bridge of {k.n_elements} elements, run 0 a "
                     f"{k0.length:g} m bridge of {k0.n_elements}: a joint identification needs "
                     "one bridge",
-                    source=_label(obj, i),
+                    source=run_label(obj, i),
                     field="known",
                 )
             if share_vehicle:
@@ -146,7 +132,7 @@ class JointObjective:
                         raise InputError(
                             f"run {i} has {name} = {a:g}, run 0 {b:g}: a shared vehicle needs "
                             "the same knowns (use share_vehicle=False for different vehicles)",
-                            source=_label(obj, i),
+                            source=run_label(obj, i),
                             field=f"known.{name}",
                         )
         self.objectives = objectives
@@ -155,10 +141,10 @@ class JointObjective:
         self.share_vehicle = bool(share_vehicle)
         self.share_road = bool(share_road)
         self.n_elements = k0.n_elements
-        self._single_names = parameter_names(self.n_elements)
+        self.single_names = parameter_names(self.n_elements)
         bridge_names = BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(self.n_elements))
         if self.share_vehicle:
-            self.names = self._single_names
+            self.names = self.single_names
         else:
             self.names = (
                 tuple(f"{n}[{i}]" for i in range(self.n_runs) for n in VEHICLE_UNKNOWNS) + bridge_names
@@ -171,7 +157,7 @@ class JointObjective:
             if w.shape != (self.n_runs,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
                 raise InputError(f"needs {self.n_runs} finite values > 0 (one per run)", field="weights")
         self.weights = w
-        self._sqrt_w = np.sqrt(w)
+        self.sqrt_weights = np.sqrt(w)
         inputs = {obj.input for obj in objectives}
         self.input = inputs.pop() if len(inputs) == 1 else "mixed"
         self._road = _SharedRoad(objectives) if self.share_road else None
@@ -188,9 +174,11 @@ class JointObjective:
 
     def reweighted(self, weights: Sequence[float]) -> JointObjective:
         """The same runs with other weights (nothing is recomputed per run)."""
-        return self._like(self.objectives, weights)
+        return self.like(self.objectives, weights)
 
-    def _like(self, objectives, weights=None) -> JointObjective:
+    def like(self, objectives, weights=None) -> JointObjective:
+        """A joint objective of other ``objectives`` (the same crossings with corrected positions,
+        say) posed as this one (sharing, weights unless ``weights`` is given, noise levels)."""
         new = JointObjective(
             objectives,
             share_vehicle=self.share_vehicle,
@@ -215,7 +203,7 @@ class JointObjective:
         if d.shape != (self.n_runs,) or not np.all(np.isfinite(d)):
             raise InputError(f"needs {self.n_runs} finite values (one per run)", field="offsets")
         objs = [o if v == 0.0 else o.with_offset(float(v)) for o, v in zip(self.objectives, d, strict=True)]
-        return self._like(objs)
+        return self.like(objs)
 
     def run_slices(self) -> list[slice]:
         """Where each run's block lies in the stacked residual."""
@@ -234,7 +222,7 @@ class JointObjective:
         rng = np.random.default_rng(seed)
         parts = []
         for obj, t, s, rms in zip(
-            self.objectives, self.split(theta_joint), self._sqrt_w, self.noise_rms, strict=True
+            self.objectives, self.split(theta_joint), self.sqrt_weights, self.noise_rms, strict=True
         ):
             if not (hasattr(obj, "noise_residuals") and np.all(np.isfinite(rms))):
                 return None
@@ -289,7 +277,7 @@ class JointObjective:
             unknown is positive), so ``combine(split(t)) == t`` and a single vector maps to
             itself for the shared entries.
         """
-        single = len(self._single_names)
+        single = len(self.single_names)
         arr = np.asarray(thetas, dtype=float)
         if arr.shape == (single,):
             if np.any(arr <= 0):
@@ -326,9 +314,11 @@ class JointObjective:
         if not self.feasible(theta_joint):
             return np.full(self.size, np.inf)
         thetas = self.split(theta_joint)
-        parts = [s * obj.residual(t) for s, obj, t in zip(self._sqrt_w, self.objectives, thetas, strict=True)]
+        parts = [
+            s * obj.residual(t) for s, obj, t in zip(self.sqrt_weights, self.objectives, thetas, strict=True)
+        ]
         if self._road is not None:
-            parts.append(self._road.residual(thetas, self._sqrt_w))
+            parts.append(self._road.residual(thetas, self.sqrt_weights))
         return np.concatenate(parts)
 
     def __call__(self, theta_joint: np.ndarray) -> float:
@@ -394,7 +384,7 @@ def _geomean(a: np.ndarray) -> np.ndarray:
     return np.where(same, a[0], np.exp(np.mean(np.log(a), axis=0)))
 
 
-def _label(obj: Objective, i: int) -> str:
+def run_label(obj: Objective, i: int) -> str:
     return obj.measurement.source or f"run {i}"
 
 
@@ -403,278 +393,7 @@ def _label(obj: Objective, i: int) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class JointResult(IdentificationResult):
-    """The outcome of :func:`identify_joint`.
-
-    The inherited fields describe the first run, exactly as a single-run
-    :class:`~vbisi.inverse.identify.IdentificationResult` would (``x`` is run 0's ``theta`` of 12 + Ne
-    values in :func:`~vbisi.model.params.parameter_names` order, ``vehicle`` its vehicle, ``road`` and
-    ``bridge`` its estimates), except that ``fun`` is the joint objective and ``nfev`` counts
-    joint evaluations (each evaluates every run).
-
-    Attributes
-    ----------
-    theta_joint : ndarray, shape (n_parameters,)
-        The identified joint vector (:attr:`JointObjective.names` order).
-    joint_names : tuple of str
-    run_x : tuple of ndarray
-        Each run's identified ``theta`` (12 + Ne values).
-    run_fun : tuple of float
-        Each run's own objective J_i at ``run_x[i]`` (unweighted).
-    runs : tuple of str
-        Each run's source (its file, when it was read from one).
-    share_vehicle, share_road : bool
-        How the joint problem was posed.
-    weights : tuple of float
-        Each run's weight in the joint objective.
-    run_offsets : tuple of float
-        Each run's along-track offset at the estimate, m (0 unless fixed or free,
-        ``nuisance``); ``extra["nuisance"]`` holds the free ones' intervals.
-    """
-
-    theta_joint: np.ndarray = field(default_factory=lambda: np.empty(0))
-    joint_names: tuple[str, ...] = ()
-    run_x: tuple[np.ndarray, ...] = ()
-    run_fun: tuple[float, ...] = ()
-    runs: tuple[str, ...] = ()
-    share_vehicle: bool = True
-    share_road: bool = False
-    weights: tuple[float, ...] = ()
-    run_offsets: tuple[float, ...] = ()
-
-    @property
-    def joint_params(self) -> dict[str, float]:
-        """The joint vector by name (:attr:`joint_names`)."""
-        return dict(zip(self.joint_names, self.theta_joint.tolist(), strict=True))
-
-
-def identify_joint(
-    joint: JointObjective,
-    prior: np.ndarray,
-    *,
-    optimizer: str = DEFAULT_OPTIMIZER,
-    start: np.ndarray | None = None,
-    start_spread: float = 0.2,
-    rng: np.random.Generator | int | None = None,
-    max_evaluations: int = 20000,
-    prior_sigma: float | np.ndarray | None = 0.12,
-    noise_rms: str | np.ndarray | None = "auto",
-    noise_samples: int = 16,
-    uncertainty: bool = True,
-    callback: Callable[[int, float], None] | None = None,
-    nuisance: Nuisance | Sequence[Nuisance] | None = None,
-) -> JointResult:
-    """Identify the shared bridge (and vehicle) parameters of several crossings at once.
-
-    A thin wrapper of :func:`vbisi.inverse.identify.identify`, which takes a :class:`JointObjective`
-    as it takes one crossing's objective (the same strategies, noise levels, nuisances, fit
-    check and intervals); this entry point offers :data:`JOINT_OPTIMIZERS`.
-
-    Parameters
-    ----------
-    joint : JointObjective
-    prior : ndarray, shape (12 + Ne,) or (n_parameters,)
-        The prior guess: one single-run vector (used for every run) or a joint vector.
-    optimizer : {"robust", "least-squares", "nelder-mead"}
-        As in :func:`vbisi.inverse.identify.identify` (:data:`JOINT_OPTIMIZERS`; "robust" also starts
-        from the bridge screen of all crossings together, :meth:`_JointProblem.screen_bridge`).
-    start : ndarray, shape (n_parameters,), optional
-        The start; by default drawn in ``prior * (1 +- start_spread)`` with ``rng`` (the
-        shared entries once, each run's vehicle entries per run).
-    start_spread : float
-    rng : numpy.random.Generator or int, optional
-    max_evaluations : int
-        Budget of joint evaluations (each evaluates every run).
-    prior_sigma : float or ndarray, optional
-        Standard deviation of a log-normal prior around ``prior`` on every entry of
-        ``theta_joint`` (a scalar, or one value per entry); needs ``noise_rms``. The default,
-        0.12, is the CLI's (a prior known within about +-20 %). None: plain least squares.
-    noise_rms : "auto", ndarray of shape (4,) or (N, 4), a sequence of N such entries, or None
-        Acceleration noise (m/s^2) of every run or of each run (an entry "auto": estimated
-        from that run's accelerations, :func:`vbisi.inverse.noise.estimate_noise_rms`; a crossing's
-        ``run.json`` levels are passed as its entry, as :mod:`vbisi.app.batch` does). Each run's
-        residual is weighted by the inverse of its propagated noise scale ``s2_i``
-        (:func:`vbisi.inverse.noise.propagated_noise`), replacing ``joint.weights``, so that the data
-        term is ``sum_i J_i / s2_i``: each run counts by the information it carries.
-    noise_samples : int
-        Monte-Carlo samples of each run's propagated noise.
-    uncertainty : bool
-        With a shared vehicle and a noise model, standard errors and 95 % intervals of the
-        joint estimate (the Laplace approximation of :func:`vbisi.inverse.identify.identify`, with the
-        stacked residual's Jacobian, so that the information is the sum of the runs'), the fit
-        check on the stacked residual and the misfit-widened intervals.
-    callback : callable, optional
-        ``callback(nfev, best_J)`` after each joint evaluation.
-    nuisance : Nuisance or sequence of Nuisance, optional
-        Each crossing's along-track offset (one for all, or one per run): a free offset is
-        estimated per crossing under its own prior N(0, ``offset_sigma``^2) (each crossing has
-        its own GPS bias); values and intervals in ``extra["nuisance"]`` as ``offset_m[i]``.
-
-    Returns
-    -------
-    JointResult
-
-    Notes
-    -----
-    The optimizers are :mod:`vbisi.inverse.identify`'s (least squares in log-parameters relative to the
-    prior, with its bounds; the MAP form when ``prior_sigma`` and the noise are set). With
-    per-run vehicles those bounds hold only run 0's ``d1 < D`` and ``mu1, mu2 < M / 2``; another
-    run leaving its feasible set makes the residual a large constant, which the trust region
-    steps back from. The Jacobian is formed per crossing (each run's compiled forward
-    differences of its own parameters, :meth:`_JointProblem.least_squares_jac`).
-    """
-    if optimizer not in JOINT_OPTIMIZERS:
-        raise InputError(
-            f"must be one of {', '.join(JOINT_OPTIMIZERS)} for a joint identification; got {optimizer!r}",
-            field="method.optimizer",
-        )
-    from vbisi.inverse.identify import identify
-
-    return identify(  # type: ignore[return-value]
-        joint, prior, optimizer=optimizer, start=start, start_spread=start_spread, rng=rng,
-        max_evaluations=max_evaluations, prior_sigma=prior_sigma, noise_rms=noise_rms,
-        noise_samples=noise_samples, uncertainty=uncertainty, callback=callback, nuisance=nuisance,
-    )  # fmt: skip
-
-
-def _identify_joint(
-    joint: JointObjective,
-    prior,
-    *,
-    optimizer,
-    start,
-    start_spread,
-    rng,
-    max_evaluations,
-    prior_sigma,
-    noise_rms,
-    noise_samples,
-    starts,
-    workers,
-    uncertainty,
-    callback,
-    nuisance,
-    frequency_measurement,
-) -> JointResult:
-    """:func:`vbisi.inverse.identify.identify` of a :class:`JointObjective` (it dispatches here).
-
-    The joint vector and the free per-crossing offsets are one parameter vector of
-    :class:`_JointProblem`, solved by identify's strategies (:func:`vbisi.inverse.identify._strategy`);
-    the intervals are identify's Laplace approximation with the offsets as nuisance columns,
-    and its fit check on the stacked residual.
-    """
-    t0 = time.perf_counter()
-    if frequency_measurement is not None:
-        raise InputError(
-            "a measured bridge frequency is not used by a joint identification yet",
-            field="bridge_measurement",
-        )
-    prior = np.asarray(prior, dtype=float)
-    if prior.shape == (len(joint._single_names),):
-        prior = joint.combine(prior)
-    if prior.shape != (joint.n_parameters,):
-        raise InputError(
-            f"needs {len(joint._single_names)} or {joint.n_parameters} values, got shape {prior.shape}",
-            field="prior",
-        )
-    if not joint.feasible(prior):
-        raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
-    _check_budget_and_prior_width(max_evaluations, prior_sigma, prior.shape)
-    rng = np.random.default_rng(rng)
-    if start is None:
-        start = _draw_joint_start(joint, prior, start_spread, rng)
-    start = np.asarray(start, dtype=float)
-    if not joint.feasible(start):
-        raise InputError("the start is infeasible", field="start")
-    runs = [
-        _RunNuisance(o, n)
-        for o, n in zip(joint.objectives, _run_nuisances(nuisance, joint.n_runs), strict=True)
-    ]
-    if any(r.moves for r in runs):  # fixed values applied; the free ones start at their prior means
-        joint = joint._like([r.objective(r.values()) for r in runs])
-    s2, n_eff = 0.0, 0.0
-    noise_info: list[dict[str, Any]] = []
-    if noise_rms is not None:
-        joint, s2, noise_info = _noise_weighted(joint, prior, noise_rms, rng, noise_samples)
-        n_eff = float(sum(r["n_eff"] for r in noise_info))
-    problem = _JointProblem(joint, runs)
-    k = problem.n_nuisance
-    prior_x = np.concatenate([prior, np.ones(k)])
-    start_x = np.concatenate([start, np.ones(k)])
-    ps_x = prior_sigma
-    if k and s2 > 0:  # the nuisances' Gaussian priors N(mean, sigma^2) as the rows (u - mean) / sigma
-        ps = np.broadcast_to(np.asarray(1e8 if prior_sigma is None else prior_sigma, float), prior.shape)
-        ps_x = np.concatenate([ps, np.concatenate([r.sigma[r.free] for r in runs])])
-    model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, noise_samples if s2 > 0 else 0)
-    counter = _Counter(problem, callback)  # type: ignore[arg-type]
-    kw = {"prior_sigma": ps_x, "s2": s2, "freq": None}
-    theta_x, fun, nit, ok, msg, extra = _strategy(
-        optimizer, counter, prior_x, start_x, joint.known, max_evaluations, start_spread, rng, model,
-        starts, workers, kw,
-    )  # fmt: skip
-    theta_x, fun = _never_worse_than_seen(counter, theta_x, fun, ps_x, s2)
-    extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
-    if noise_info:
-        extra["noise"] = {"runs": noise_info, "s2": s2}
-    theta, values = problem.split(theta_x)
-    joint_d = problem.at(values)
-    cols = problem.columns(theta, values)
-    nuisance_doc: dict[str, Any] = {}
-    for i, (r, v) in enumerate(zip(runs, values, strict=True)):
-        for j, name in enumerate(r.names):
-            if j in r.free:
-                nuisance_doc[f"{name}[{i}]"] = {"value": float(v[j]), "std": None, "ci95": None}
-            elif v[j] != r.mean[j]:
-                nuisance_doc[f"{name}[{i}]"] = {"value": float(v[j]), "std": 0.0, "fixed": True}
-    unc, fit = None, None
-    if uncertainty and joint.share_vehicle and s2 > 0:
-        unc, fit = _uncertainty(
-            joint_d, theta, prior, prior_sigma, model, None, int(rng.integers(2**32)), cols
-        )  # type: ignore[arg-type]
-        if unc is not None:
-            optima = _other_optima(extra.get("runs"), lambda th: problem.split(th)[0])
-            unc, fit = _join_modes(unc, fit, optima, joint.known)
-        if unc is not None and "nuisance" in unc:
-            nuisance_doc.update(unc["nuisance"])
-    if nuisance_doc:
-        extra["nuisance"] = nuisance_doc
-    extra["fit_quality"] = None if fit is None else fit.to_json()
-    extra["fit"] = fit
-    run_x = tuple(joint_d.split(theta))
-    vehicle, beam = unpack(run_x[0], joint.known)
-    return JointResult(
-        x=run_x[0],
-        names=joint._single_names,
-        vehicle=vehicle,
-        beam=beam,
-        fun=float(fun),
-        nfev=counter.nfev,
-        nit=int(nit),
-        success=bool(ok),
-        message=str(msg),
-        start=joint.split(start)[0],
-        road=joint_d.road(theta),
-        bridge=joint_d.bridge(theta),
-        frequencies_hz=natural_frequencies(beam, 5),
-        wall_s=time.perf_counter() - t0,
-        optimizer=optimizer,
-        input=joint.input,
-        extra=extra,
-        uncertainty=unc,
-        theta_joint=np.asarray(theta, dtype=float).copy(),
-        joint_names=joint.names,
-        run_x=run_x,
-        run_fun=tuple(float(v) for v in joint_d.run_values(theta)),
-        runs=tuple(_label(o, i) for i, o in enumerate(joint.objectives)),
-        share_vehicle=joint.share_vehicle,
-        share_road=joint.share_road,
-        weights=tuple(float(w) for w in joint.weights),
-        run_offsets=tuple(float(v[0]) for v in values),
-    )
-
-
-def _run_nuisances(nuisance, n_runs: int) -> list[Nuisance]:
+def run_nuisances(nuisance, n_runs: int) -> list[Nuisance]:
     """One :class:`Nuisance` per run from None, one for all, or a sequence of N."""
     if nuisance is None:
         return [Nuisance()] * n_runs
@@ -690,7 +409,7 @@ STIFFNESS_LADDER = (0.64, 1.5625)
 """Factors on every EI_j of the prior for the joint ``"robust"`` strategy's further starts."""
 
 
-class _RunNuisance:
+class RunNuisance:
     """One crossing's nuisance parameters (:class:`vbisi.inverse.identify.Nuisance`) in a joint fit.
 
     ``values`` are the full vector (the along-track offset, and the GPS latency and speed scale
@@ -701,22 +420,20 @@ class _RunNuisance:
     """
 
     def __init__(self, measured: Objective, nuisance: Nuisance):
-        from vbisi.inverse import identify as I
-
         self.measured = measured
         if hasattr(nuisance, "free"):  # offset, latency, speed scale
-            self.names = tuple(I.NUISANCE_NAMES)
-            self.steps = np.asarray(I.NUISANCE_STEPS, dtype=float)
+            self.names = tuple(NUISANCE_NAMES)
+            self.steps = np.asarray(NUISANCE_STEPS, dtype=float)
             self.free = list(nuisance.free())
             self.base = np.asarray(nuisance.values(), dtype=float)
             self.mean = np.asarray(nuisance.means(), dtype=float)
             self.sigma = np.asarray(nuisance.sigmas(), dtype=float)
             self.road = bool(nuisance.road())
             self.moves = bool(nuisance.moves())
-            self._build = lambda v: I.nuisance_objective(measured, v, self.road)
+            self._build = lambda v: nuisance_objective(measured, v, self.road)
         else:  # the along-track offset alone
             self.names = ("offset_m",)
-            self.steps = np.array([I.OFFSET_STEP])
+            self.steps = np.array([OFFSET_STEP])
             self.free = [0] if nuisance.offset_free else []
             self.base = np.array([0.0 if nuisance.offset_free else float(nuisance.offset)])
             self.mean = np.zeros(1)
@@ -735,7 +452,7 @@ class _RunNuisance:
         return self._build(np.asarray(values, dtype=float)) if self.moves else self.measured
 
 
-class _JointProblem:
+class JointProblem:
     """A joint objective and its free per-crossing nuisances as one vector for identify's strategies.
 
     The vector is ``[theta_joint, exp(u - u0) for each crossing's free nuisances]`` (u0 their
@@ -745,10 +462,10 @@ class _JointProblem:
     at its nuisance values is cached per value (a Jacobian's columns share it).
     """
 
-    def __init__(self, joint: JointObjective, runs: Sequence[_RunNuisance] | None = None):
+    def __init__(self, joint: JointObjective, runs: Sequence[RunNuisance] | None = None):
         self.joint = joint
         if runs is None:
-            runs = [_RunNuisance(o, Nuisance()) for o in joint.objectives]
+            runs = [RunNuisance(o, Nuisance()) for o in joint.objectives]
         self.runs = list(runs)
         self.n_theta = joint.n_parameters
         self.n_nuisance = sum(len(r.free) for r in self.runs)
@@ -767,7 +484,7 @@ class _JointProblem:
     def _theta_index(self) -> list[np.ndarray]:
         """For each run, where its 12 + Ne values sit in ``theta_joint``."""
         j = self.joint
-        single = len(j._single_names)
+        single = len(j.single_names)
         if j.share_vehicle:
             return [np.arange(single)] * j.n_runs
         bridge = np.arange(N_VEHICLE * j.n_runs, self.n_theta)
@@ -799,7 +516,7 @@ class _JointProblem:
 
     def at(self, values: Sequence[np.ndarray]) -> JointObjective:
         """The joint objective with every crossing at its nuisance values (weights kept)."""
-        return self.joint._like([self._run(i, v) for i, v in enumerate(values)])
+        return self.joint.like([self._run(i, v) for i, v in enumerate(values)])
 
     def _nuisance_block(self, i: int, theta_i: np.ndarray, values: np.ndarray) -> np.ndarray:
         """d (run i's residual) / d (its free nuisances), central differences, shape (m_i, k_i)."""
@@ -825,7 +542,7 @@ class _JointProblem:
             block = self._nuisance_block(i, t, v)
             for a, k in enumerate(r.free):
                 col = np.zeros(j.size)
-                col[slices[i]] = j._sqrt_w[i] * block[:, a]
+                col[slices[i]] = j.sqrt_weights[i] * block[:, a]
                 out.append((f"{r.names[k]}[{i}]", float(v[k]), col, float(r.sigma[k])))
         return tuple(out)
 
@@ -846,9 +563,9 @@ class _JointProblem:
         except InputError:  # corrected positions off a crossing's grid: not a candidate
             return np.full(self.size, np.inf)
         thetas = j.split(theta)
-        parts = [s * o.residual(t) for s, o, t in zip(j._sqrt_w, objs, thetas, strict=True)]
+        parts = [s * o.residual(t) for s, o, t in zip(j.sqrt_weights, objs, thetas, strict=True)]
         if j._road is not None:
-            parts.append(j._road.residual(thetas, j._sqrt_w, objs))
+            parts.append(j._road.residual(thetas, j.sqrt_weights, objs))
         return np.concatenate(parts)
 
     def __call__(self, x: np.ndarray) -> float:
@@ -859,7 +576,7 @@ class _JointProblem:
 
     def draw_start(self, prior_x: np.ndarray, spread: float, rng: np.random.Generator) -> np.ndarray:
         """A start drawn as :func:`vbisi.inverse.identify.draw_start` draws one, nuisances at their prior."""
-        theta = _draw_joint_start(self.joint, prior_x[: self.n_theta], spread, rng)
+        theta = draw_joint_start(self.joint, prior_x[: self.n_theta], spread, rng)
         return np.concatenate([theta, prior_x[self.n_theta :]])
 
     def least_squares_jac(self, prior, bounds, diff_step=1e-5, *, scale=1.0, fill=None, extra=None):
@@ -893,7 +610,7 @@ class _JointProblem:
                 a = self.n_theta
                 for i, obj in enumerate(objs):
                     idx = self._index[i]
-                    s = scale * j._sqrt_w[i]
+                    s = scale * j.sqrt_weights[i]
                     p_i = np.log(thetas[i] / pri[i])
                     if getattr(obj, "backend", None) == "numba" and obj.input == "direct":
                         f = obj.fast.least_squares_jac(
@@ -934,7 +651,7 @@ class _JointProblem:
         """
         screened, info = self.screen_bridge(prior_x)
         starts = [("screen", screened)]
-        n_single = len(self.joint._single_names)
+        n_single = len(self.joint.single_names)
         for k in STIFFNESS_LADDER:
             theta = prior_x.copy()
             for idx in self._index:
@@ -971,7 +688,7 @@ class _JointProblem:
                 if J < best[0]:
                     best = (J, [s[0] for s in sols], (float(ks), float(ms)))
         J, vehicles, (ks, ms) = best
-        n_single = len(j._single_names)
+        n_single = len(j.single_names)
         scaled = [p.copy() for p in pri]
         for t in scaled:
             t[9] *= ms
@@ -1010,7 +727,7 @@ def _forward_jac(fun, p: np.ndarray, scale: float, fill: float, rel: float = 1e-
     return out
 
 
-def _draw_joint_start(joint, prior, spread, rng) -> np.ndarray:
+def draw_joint_start(joint, prior, spread, rng) -> np.ndarray:
     parts = joint.split(prior)
     first = draw_start(parts[0], spread, rng, joint.known)
     if joint.share_vehicle:
@@ -1022,7 +739,7 @@ def _draw_joint_start(joint, prior, spread, rng) -> np.ndarray:
     return np.concatenate([*vehicles, first[N_VEHICLE:]])
 
 
-def _noise_weighted(joint, prior, noise_rms, rng, samples):
+def noise_weighted(joint, prior, noise_rms, rng, samples):
     """The joint objective re-weighted by each run's propagated noise, and its data scale.
 
     ``noise_rms``: "auto", four values for every run, or one entry per run (N x 4 values, or
@@ -1081,74 +798,3 @@ def _noise_weighted(joint, prior, noise_rms, rng, samples):
     out = joint.reweighted(s2 / s2_runs)
     out.noise_rms = np.array([m.noise_rms for m in models])
     return out, s2, info
-
-
-# ---------------------------------------------------------------------------------------------
-# Statistics across runs
-# ---------------------------------------------------------------------------------------------
-
-
-def run_statistics(
-    results: Sequence[IdentificationResult | Mapping[str, float]], confidence: float = 0.95
-) -> dict[str, dict[str, Any]]:
-    """Mean, spread and a t-based interval of every parameter across separately identified runs.
-
-    Parameters
-    ----------
-    results : sequence of IdentificationResult or mapping
-        Per-run results, or per-run ``{name: value}`` mappings (e.g. ``result.json``'s
-        ``parameters``). A result contributes :attr:`~IdentificationResult.params` and
-        ``f1_hz``, its first bridge frequency (Hz).
-    confidence : float
-        Coverage of the interval, in (0, 1).
-
-    Returns
-    -------
-    dict
-        ``{name: {"n", "mean", "median", "std", "ci_low", "ci_high"}}`` for every name (in
-        first-seen order), over the runs with a finite value. ``std`` has ``n - 1`` degrees of
-        freedom; ``[ci_low, ci_high]`` is the interval for the mean,
-        ``mean -+ t_{(1 + confidence) / 2, n - 1} std / sqrt(n)``. With ``n < 2``, ``std`` and
-        the interval are NaN.
-
-    Notes
-    -----
-    The interval assumes independent, roughly normal per-run estimates. Single-run estimates of
-    what one crossing does not determine (the end elements' EI, the per-axle scale, docs/method.md)
-    scatter by orders of magnitude; compare ``median`` with ``mean`` before trusting either.
-
-    Examples
-    --------
-    >>> s = run_statistics([{"EI_1": 1.0}, {"EI_1": 3.0}])
-    >>> s["EI_1"]["mean"], s["EI_1"]["n"]
-    (2.0, 2)
-    """
-    if not 0 < confidence < 1:
-        raise InputError(f"must be in (0, 1), got {confidence!r}", field="confidence")
-    rows: list[Mapping[str, float]] = []
-    for r in results:
-        if isinstance(r, IdentificationResult):
-            row = dict(r.params)
-            row["f1_hz"] = float(np.asarray(r.frequencies_hz)[0])
-            rows.append(row)
-        else:
-            rows.append(r)
-    names: dict[str, None] = {}
-    for row in rows:
-        names.update(dict.fromkeys(row))
-    out: dict[str, dict[str, Any]] = {}
-    for name in names:
-        v = np.array([row[name] for row in rows if name in row], dtype=float)
-        v = v[np.isfinite(v)]
-        n = int(v.size)
-        stats: dict[str, Any] = {"n": n, "mean": math.nan, "median": math.nan, "std": math.nan}
-        stats |= {"ci_low": math.nan, "ci_high": math.nan}
-        if n >= 1:
-            stats["mean"] = float(v.mean())
-            stats["median"] = float(np.median(v))
-        if n >= 2:
-            std = float(v.std(ddof=1))
-            half = float(scipy.stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
-            stats |= {"std": std, "ci_low": stats["mean"] - half, "ci_high": stats["mean"] + half}
-        out[name] = stats
-    return out

@@ -643,8 +643,8 @@ class IdentificationConfig:
 
 def parse_identification(data: dict[str, Any], source: str = "<identification>") -> IdentificationConfig:
     """Validate a parsed identification table into an :class:`IdentificationConfig`."""
-    from vbisi.inverse.identify import OPTIMIZERS
     from vbisi.inverse.objective import INPUT_METHODS, KALMAN_Q, KALMAN_R, KalmanOptions
+    from vbisi.inverse.options import OPTIMIZERS
     from vbisi.model.params import Known
 
     s = _sections(
@@ -722,7 +722,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
                 None if value in (False, "none", 0, 0.0) else m.number("prior_sigma", positive=True)
             )
         if "weighting" in m.data:
-            from vbisi.inverse.identify import WEIGHTINGS
+            from vbisi.inverse.options import WEIGHTINGS
 
             method["weighting"] = m.string("weighting", choices=WEIGHTINGS)
         if "noise_rms" in m.data:

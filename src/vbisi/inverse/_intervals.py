@@ -1,0 +1,251 @@
+"""Intervals of an identification: the Laplace approximation at the estimate, other optima
+as probable as it (their intervals joined), and the hull of two fits' intervals.
+
+Shared by one crossing's fit and a joint fit (:func:`vbisi.inverse.identify.identify`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from vbisi.inverse._optimizers import Counter, map_cost
+from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
+from vbisi.inverse.noise import fit_check
+from vbisi.inverse.objective import Objective
+
+FIT_SAMPLES = 32
+"""Noise realisations propagated at the estimate for the fit check (~0.1 s on one core)."""
+
+
+def laplace_uncertainty(
+    objective: Objective, theta, prior, prior_sigma, noise, freq=None, fit_seed=0, nuisance_cols=()
+):
+    """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
+
+    Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
+    in log-parameters (:func:`vbisi.inverse.identifiability.log_jacobian`); without a prior the pseudo-inverse
+    of the data term (directions the data do not determine get huge intervals, honestly).
+
+    The residual at the estimate is then tested against the null distribution of the fit
+    (:func:`vbisi.inverse.noise.fit_check`: :data:`FIT_SAMPLES` noise realisations propagated at the
+    estimate and projected by the MAP fit's hat matrix). ``p_eff = tr(J'J / s2 Cov)`` is
+    reported (the degrees of freedom the fit absorbed). When the test rejects, the misfit is
+    not noise: the data term's weight ``1 / s2`` was too large by the Birge ratio (``J`` over
+    its null mean), and the posterior is
+    recomputed with ``s2`` scaled by it (the prior's weight unchanged); the intervals widen
+    where the data determined the parameters, not where the prior did.
+
+    Returns
+    -------
+    (dict or None, FitQuality or None)
+    """
+    known = objective.known
+    res = objective.residual(theta)
+    if not np.all(np.isfinite(res)):
+        return None, None
+    jac = log_jacobian(objective, theta)
+    jac = np.where(np.isfinite(jac), jac, 0.0)  # a column with no finite difference: no information
+    n = theta.size
+    lam = np.zeros(n)
+    if prior_sigma is not None:
+        lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2
+    derived = derived_log_gradients(theta, known)
+    # Free nuisance parameters (a position offset, ...): their columns beside theta's, their
+    # Gaussian priors beside theta's, so that theta's intervals carry their uncertainty.
+    if nuisance_cols:
+        jac = np.column_stack([jac, *[c[2] for c in nuisance_cols]])
+        lam = np.concatenate([lam, [1.0 / c[3] ** 2 for c in nuisance_cols]])
+    data_info = jac.T @ jac
+    prior_info = np.diag(lam)
+    if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
+        g = np.zeros(lam.size)
+        g[:n] = derived["f1_hz"][1] / (freq[1] / freq[0])
+        prior_info = prior_info + np.outer(g, g)
+    cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
+    p_eff = float(np.trace(data_info @ cov) / noise.s2)
+    fit = None
+    E = fit_noise_samples(objective, theta, noise, fit_seed)
+    if E is not None:
+        # The null distribution of the residual at the optimum: noise samples propagated at
+        # the estimate and projected by the fit's hat matrix (noise.fit_check).
+        step = float(objective.grid[1] - objective.grid[0])
+        info = prior_info if np.any(prior_info != 0) else None
+        fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
+        if fit.inflation > 1.0:
+            cov = np.linalg.pinv(
+                data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
+            )
+    # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
+    # (a factor e^10 either way), which reads as "not determined" without overflowing.
+    sd_all = np.sqrt(np.clip(np.diag(cov), 0, None))
+    nuis = {}
+    gf = derived["f1_hz"][1]
+    sd_f1 = float(np.sqrt(max(gf @ cov[:n, :n] @ gf, 0.0)))
+    for i, (name, value, _, _) in enumerate(nuisance_cols):
+        sd_n = float(sd_all[n + i])
+        entry: dict[str, Any] = {
+            "value": float(value),
+            "std": sd_n,
+            "ci95": [value - 1.96 * sd_n, value + 1.96 * sd_n],
+        }
+        corr = {}  # with the other free nuisances and with (log) f1
+        for j, other in enumerate(nuisance_cols):
+            if j != i and sd_n > 0 and sd_all[n + j] > 0:
+                corr[other[0]] = float(cov[n + i, n + j] / (sd_n * sd_all[n + j]))
+        if sd_n > 0 and sd_f1 > 0:
+            corr["f1_hz"] = float(cov[n + i, :n] @ gf / (sd_n * sd_f1))
+        if corr:
+            entry["correlation"] = corr
+        nuis[name] = entry
+    cov = cov[:n, :n]
+    sd = np.minimum(sd_all[:n], 10.0)
+    out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2, "p_eff": p_eff}
+    if nuis:
+        out["nuisance"] = nuis
+    if fit is not None:
+        out["fit_quality"] = fit.to_json()
+        out["inflation"] = fit.inflation
+    params = {}
+    for name, value, s in zip(objective.names, theta, sd, strict=True):
+        params[name] = {
+            "value": float(value),
+            "std_log": float(s),
+            "rel_std": float(np.expm1(s)),
+            "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
+        }
+    out["parameters"] = params
+    # Derived quantities the data determine best (docs/method.md), by the delta method in log space.
+    out["derived"] = {}
+    for name, (value, g) in derived.items():
+        s_q = float(min(np.sqrt(max(g @ cov @ g, 0.0)), 10.0))
+        out["derived"][name] = {
+            "value": value,
+            "std_log": s_q,
+            "rel_std": float(np.expm1(s_q)),
+            "ci95": [value * float(np.exp(-1.96 * s_q)), value * float(np.exp(1.96 * s_q))],
+        }
+    out["f1_hz"] = out["derived"]["f1_hz"]
+    out["covariance_log"] = cov.tolist()
+    return out, fit
+
+
+MODE_COST = 6.0
+"""Another optimum of the strategy's starts whose MAP cost (chi-square units, divided by the fit
+check's inflation) is within this of the best's, i.e. a posterior density at least e^-3 of the
+estimate's, and whose f1 lies outside the estimate's interval, is reported in ``fit_quality``
+(``"ambiguous"``) and the intervals are joined over both: the Laplace interval describes one
+mode only."""
+
+
+def rescored_runs(runs, objective, theta, prior, prior_sigma, s2, freq, known):
+    """The strategy's runs (``extra["runs"]``) rescored on the weighted ``objective``, for the
+    modes check (:func:`join_modes`): the weighted estimate ``theta`` first, then every other
+    mode the unweighted strategy found (runs whose f1 differs from its best run's by more than
+    0.1 %; the best's own mode is the one refined) at its MAP cost under this weighting (an upper
+    bound of that mode's cost there: it was not refitted)."""
+    runs = [r for r in (runs or []) if "theta" in r and np.isfinite(r.get("map_cost", np.inf))]
+    if not runs:
+        return runs
+
+    def f1(th):
+        return float(derived_log_gradients(np.asarray(th, float), known)["f1_hz"][0])
+
+    f1_best = f1(min(runs, key=lambda r: r["map_cost"])["theta"])
+    c = Counter(objective)
+    out = [{"start": "residual-weighted", "theta": np.array(theta, float),
+            "map_cost": map_cost({}, c, theta, prior, prior_sigma, s2, freq, known)}]  # fmt: skip
+    for r in runs:
+        if abs(f1(r["theta"]) / f1_best - 1.0) >= 1e-3:
+            cost = map_cost({}, c, np.asarray(r["theta"], float), prior, prior_sigma, s2, freq, known)
+            out.append({**r, "map_cost": cost})
+    return out
+
+
+def other_optima(runs, split=None) -> list[tuple[str, float, np.ndarray]]:
+    """``(start, MAP cost above the best, theta)`` of the strategy's other runs (``extra["runs"]``)."""
+    runs = [r for r in (runs or []) if "theta" in r and np.isfinite(r.get("map_cost", np.inf))]
+    if len(runs) < 2:
+        return []
+    best = min(r["map_cost"] for r in runs)
+    out = []
+    for r in runs:
+        d = float(r["map_cost"] - best)
+        if d > 0:
+            out.append((str(r["start"]), d, r["theta"] if split is None else split(r["theta"])))
+    return out
+
+
+def join_modes(unc: dict, fit, optima, known) -> tuple[dict, Any]:
+    """Join the 95 % intervals over the other optima as probable as the estimate (:data:`MODE_COST`).
+
+    Each other mode's interval is its value with the estimate's log-sd (the Laplace width at the
+    best mode); every parameter's and derived quantity's ``ci95`` becomes the span of both, its
+    ``std_log`` at least the span's half-width in log / 1.96. Returns ``(unc, fit)`` with
+    ``fit.modes`` set (unchanged when no mode qualifies).
+    """
+    if fit is None or not optima:
+        return unc, fit
+    modes = []
+    for label, dcost, th in optima:
+        if dcost / fit.inflation > MODE_COST:
+            continue
+        derived = derived_log_gradients(np.asarray(th, float), known)
+        f1_alt = float(derived["f1_hz"][0])
+        lo, hi = unc["f1_hz"]["ci95"]
+        if lo <= f1_alt <= hi or any(abs(m["f1_hz"] / f1_alt - 1) < 1e-3 for m in modes):
+            continue  # the interval spans it already, or the same mode from another start
+        modes.append({"start": label, "map_cost_above_best": dcost, "f1_hz": f1_alt})
+        for name, value in zip(unc["parameters"], th, strict=True):
+            _span(unc["parameters"][name], float(value))
+        for name, (value, _) in derived.items():
+            _span(unc["derived"][name], float(value))
+    if not modes:
+        return unc, fit
+    unc["modes"] = modes
+    return unc, dataclasses.replace(fit, modes=tuple(modes))
+
+
+def hull_intervals(unc: dict, other: dict) -> None:
+    """Widen every parameter's and derived quantity's ``ci95`` in ``unc`` to the hull of it and
+    ``other``'s (another fit's intervals of the same quantities), in place; ``std_log`` at least
+    the hull's half-width in log / 1.96; ``unc["intervals"]`` says so."""
+    for group in ("parameters", "derived"):
+        for name, entry in unc[group].items():
+            o = other.get(group, {}).get(name)
+            if o is None:
+                continue
+            lo, hi = min(entry["ci95"][0], o["ci95"][0]), max(entry["ci95"][1], o["ci95"][1])
+            entry["ci95"] = [float(lo), float(hi)]
+            if lo > 0:
+                entry["std_log"] = max(float(entry["std_log"]), float(np.log(hi / lo)) / (2 * 1.96))
+                entry["rel_std"] = float(np.expm1(entry["std_log"]))
+    unc["f1_hz"] = unc["derived"]["f1_hz"]
+    unc["intervals"] = "hull of the residual-weighted and the unweighted fit's"
+
+
+def _span(entry: dict, value: float) -> None:
+    """Widen ``entry``'s ci95 to hold ``value`` with the entry's own log-width (in place)."""
+    s = float(entry["std_log"])
+    lo, hi = entry["ci95"]
+    lo, hi = min(lo, value * float(np.exp(-1.96 * s))), max(hi, value * float(np.exp(1.96 * s)))
+    entry["ci95"] = [lo, hi]
+    entry["std_log"] = max(s, float(np.log(hi / lo)) / (2 * 1.96))
+    entry["rel_std"] = float(np.expm1(entry["std_log"]))
+
+
+def fit_noise_samples(objective, theta, noise, seed) -> np.ndarray | None:
+    """:data:`FIT_SAMPLES` propagated noise residuals at ``theta`` for the fit check (None: none).
+
+    A joint problem propagates each crossing's own noise (its ``noise_samples``).
+    """
+    if noise.samples <= 0:
+        return None
+    if hasattr(objective, "noise_samples"):
+        return objective.noise_samples(theta, FIT_SAMPLES, seed)
+    if not (hasattr(objective, "noise_residuals") and np.all(np.isfinite(noise.noise_rms))):
+        return None
+    draws = np.random.default_rng(seed).standard_normal((FIT_SAMPLES, *objective.measurement.acc.shape))
+    return objective.noise_residuals(theta, draws * noise.noise_rms)

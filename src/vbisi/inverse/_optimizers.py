@@ -1,0 +1,428 @@
+"""The optimizers of :func:`vbisi.inverse.identify.identify`, their starts, budget and counter.
+
+Shared by one crossing's fit and a joint fit of several (:mod:`vbisi.inverse.joint`'s
+problem): every function here takes ``counter.objective`` as a residual function of a
+parameter vector and a prior of the same length, whatever it stacks.
+
+- :func:`run_strategy` dispatches on the optimizer's name (:data:`OPTIMIZERS`);
+- :func:`least_squares` (TRF in log-parameters, the MAP form with a prior and a noise level),
+  :func:`nelder_mead`, :func:`multistart`, :func:`differential_evolution` and :func:`robust`
+  (least squares from the start and from the bridge screen);
+- :class:`Counter` counts evaluations against the budget (:func:`budget_left`) and keeps the
+  best point seen (:func:`never_worse_than_seen`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from vbisi.errors import InputError
+from vbisi.inverse.identifiability import log_modal
+from vbisi.inverse.objective import Objective
+from vbisi.model.params import Known, is_feasible
+
+OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
+
+
+DEFAULT_OPTIMIZER = "robust"
+
+
+def draw_start(prior: np.ndarray, spread: float, rng: np.random.Generator, known: Known) -> np.ndarray:
+    """A start drawn uniformly in ``prior * (1 +- spread)`` (paper: 0.8-1.2), kept feasible."""
+    if not 0 <= spread < 1:
+        raise InputError(f"must be in [0, 1), got {spread!r}", field="method.start_spread")
+    for _ in range(1000):
+        start = prior * rng.uniform(1 - spread, 1 + spread, size=prior.size)
+        if is_feasible(start, known):
+            return start
+    raise InputError("no feasible start found around the prior", field="prior")
+
+
+def log_bounds(prior: np.ndarray, known: Known, width: float = np.log(1e3)):
+    lo = np.full(prior.size, -width)
+    hi = np.full(prior.size, width)
+    # d1 < D and mu1 + mu2 < M: keep each mass below M/2 and d1 below D.
+    hi[0] = min(hi[0], np.log(known.D * (1 - 1e-9) / prior[0]))
+    for i in (5, 6):
+        hi[i] = min(hi[i], np.log(0.5 * known.M * (1 - 1e-9) / prior[i]))
+    return lo, hi
+
+
+class Counter:
+    """Wraps an objective function: counts, tracks the best value, reports to a callback."""
+
+    def __init__(self, objective: Objective, callback=None):
+        self.objective = objective
+        self.callback = callback
+        self.best = np.inf
+        self.best_x: np.ndarray | None = None
+        self.nfev = 0
+
+    def residual(self, theta: np.ndarray) -> np.ndarray:
+        res = self.objective.residual(theta)
+        self._track(theta, float(res @ res) if np.all(np.isfinite(res)) else np.inf)
+        return res
+
+    def value(self, theta: np.ndarray) -> float:
+        j = self.objective(theta)
+        self._track(theta, j)
+        return j
+
+    def _track(self, theta, j):
+        self.nfev += 1
+        if j < self.best:
+            self.best, self.best_x = j, np.array(theta, dtype=float)
+        if self.callback is not None:
+            self.callback(self.nfev, self.best)
+
+
+def least_squares(
+    counter: Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None, tol=1e-15
+):
+    """TRF least squares in p = log(theta / prior); a MAP estimate when ``prior_sigma`` is set.
+
+    The MAP residual is ``[r(theta) / sqrt(s2), p / prior_sigma]``: a log-normal prior centred
+    on the prior guess, and the data term scaled so that its noise part has the expectation
+    ``n_eff`` of a chi-square (see :mod:`vbisi.inverse.noise`). A measured bridge frequency ``freq``
+    appends :func:`frequency_row` (the data term then scaled the same way, prior or not).
+    """
+    lo, hi = log_bounds(prior, known)
+    p0 = np.clip(np.log(start / prior), lo + 1e-12, hi - 1e-12)
+    big = 1e3
+    use_prior = prior_sigma is not None and s2 > 0
+    use_freq = freq is not None and s2 > 0
+    scale = 1.0 / np.sqrt(s2) if use_prior or use_freq else 1.0
+    w = np.broadcast_to(np.asarray(prior_sigma if use_prior else 1.0, dtype=float), prior.shape)
+
+    def rows(p):
+        prior_rows = p / w if use_prior else np.zeros(0)
+        return np.concatenate(
+            [prior_rows, frequency_row(prior * np.exp(p), known, freq if use_freq else None)]
+        )
+
+    def fun(p):
+        res = counter.residual(prior * np.exp(p))
+        if not np.all(np.isfinite(res)):
+            res = np.full(res.size, big / scale)
+        if use_prior or use_freq:
+            return np.concatenate([res * scale, rows(p)])
+        return res
+
+    n = prior.size
+    # least_squares counts only function calls for max_nfev with a finite-difference Jacobian:
+    # each Jacobian costs n more evaluations, so convert the evaluation budget.
+    max_nfev = max(1, int(max_evaluations // (n + 1)))
+    diff_step = 1e-5
+    jac: Any = "2-point"
+    objective = counter.objective
+    own_jac = getattr(objective, "least_squares_jac", None)  # a joint problem's, per crossing
+    if own_jac is not None or (
+        getattr(objective, "backend", None) == "numba" and objective.input == "direct"
+    ):
+        # The same forward differences as "2-point", all n + 1 residuals in one parallel call.
+        fast_jac = (own_jac or objective.fast.least_squares_jac)(
+            prior, (lo, hi), diff_step, scale=scale, fill=big / scale,
+            extra=rows if use_prior or use_freq else None,
+        )  # fmt: skip
+
+        def jac(p, *args, **kwargs):
+            counter.nfev += n + 1
+            return fast_jac(p)
+
+    sol = scipy.optimize.least_squares(
+        fun,
+        p0,
+        jac=jac,
+        bounds=(lo, hi),
+        method="trf",
+        x_scale=1.0,
+        ftol=tol,
+        xtol=tol,
+        gtol=tol,
+        max_nfev=max_nfev,
+        diff_step=diff_step,
+    )
+    theta = prior * np.exp(sol.x)
+    m = counter.objective.grid.size
+    data = sol.fun[:m] / scale
+    extra = {"njev": sol.njev, "jac": np.asarray(sol.jac), "map": use_prior, "scale": scale, "p": sol.x}
+    return theta, float(data @ data), sol.nfev, sol.status > 0, sol.message, extra
+
+
+def penalty(prior, theta, prior_sigma, s2, freq=None, known=None):
+    """The MAP prior term and data scale for the scalar optimizers (1, 0 without a prior).
+
+    A measured bridge frequency ``freq`` adds the square of :func:`frequency_row`.
+    """
+    if (prior_sigma is None and freq is None) or s2 <= 0:
+        return 1.0, 0.0
+    pen = 0.0 if prior_sigma is None else float(np.sum((np.log(theta / prior) / prior_sigma) ** 2))
+    return 1.0 / s2, pen + float(np.sum(frequency_row(theta, known, freq) ** 2))
+
+
+def frequency_row(theta, known, freq) -> np.ndarray:
+    """A measured first bridge frequency as one residual row (none when ``freq`` is None).
+
+    ``freq = (f_meas, std)`` in Hz gives ``(log f1(theta) - log f_meas) / (std / f_meas)``:
+    a log-normal likelihood of the measurement (:mod:`vbisi.field.modal` measures it).
+    """
+    if freq is None:
+        return np.zeros(0)
+    f_meas, std = freq
+    return np.array([(log_modal(theta, known)[0] - np.log(f_meas)) / (std / f_meas)])
+
+
+def nelder_mead(
+    counter: Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None
+):
+    def fun(x):
+        theta = prior * x
+        j = counter.value(theta)
+        if not np.isfinite(j):
+            return j
+        scale, pen = penalty(prior, theta, prior_sigma, s2, freq, known)
+        return j * scale + pen
+
+    sol = scipy.optimize.minimize(
+        fun,
+        start / prior,
+        method="Nelder-Mead",
+        options={"adaptive": True, "maxfev": int(max_evaluations), "xatol": 1e-10, "fatol": 0.0},
+    )
+    theta = prior * sol.x
+    return theta, float(counter.objective(theta)), sol.nit, bool(sol.success), str(sol.message), {}
+
+
+def ls_worker(args):
+    objective, prior, start, known, budget, prior_sigma, s2, freq = args
+    counter = Counter(objective)
+    theta, fun, nit, ok, msg, _ = least_squares(
+        counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq
+    )
+    return theta, fun, counter.nfev, nit, ok, msg
+
+
+def run_strategy(
+    optimizer, counter, prior, start, known, max_evaluations, start_spread, rng, noise, starts, workers, kw
+):
+    """Run ``optimizer``'s strategy on ``counter.objective`` (one crossing or a joint problem).
+
+    Returns ``(theta, fun, nit, ok, msg, extra)``.
+    """
+    if optimizer == "robust":
+        theta, fun, nit, ok, msg, extra = robust(
+            counter, prior, start, known, max_evaluations, start_spread, rng, noise, **kw
+        )
+    elif optimizer == "least-squares":
+        theta, fun, nit, ok, msg, extra = least_squares(counter, prior, start, known, max_evaluations, **kw)
+    elif optimizer == "nelder-mead":
+        theta, fun, nit, ok, msg, extra = nelder_mead(counter, prior, start, known, max_evaluations, **kw)
+    elif optimizer == "multistart":
+        theta, fun, nit, ok, msg, extra = multistart(
+            counter.objective,
+            counter,
+            prior,
+            start,
+            known,
+            max_evaluations,
+            starts,
+            start_spread,
+            rng,
+            workers,
+            **kw,
+        )
+    else:
+        theta, fun, nit, ok, msg, extra = differential_evolution(
+            counter, prior, start, known, max_evaluations, start_spread, rng, **kw
+        )
+    return theta, fun, nit, ok, msg, extra
+
+
+def check_frequency_measurement(freq, s2: float):
+    """``(f_hz, std_hz)`` as floats, or None; it needs a noise level to be weighed against."""
+    if freq is None:
+        return None
+    f, s = (float(v) for v in freq)
+    if not (np.isfinite(f) and np.isfinite(s) and f > 0 and s > 0):
+        raise InputError(f"needs f1_hz > 0 and std_hz > 0, got {f!r}, {s!r}", field="bridge_measurement")
+    if s2 <= 0:
+        raise InputError(
+            "a measured frequency is weighed against the data's noise: set method.noise_rms",
+            field="bridge_measurement",
+        )
+    return f, s
+
+
+def check_budget_and_prior_width(max_evaluations: int, prior_sigma, shape) -> None:
+    """Validate the evaluation budget and the prior's log-width (shared with joint fits)."""
+    if max_evaluations < 1:
+        raise InputError("must be >= 1", field="method.max_evaluations")
+    if prior_sigma is not None:
+        ps = np.broadcast_to(np.asarray(prior_sigma, dtype=float), shape)
+        if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
+            raise InputError("must be > 0", field="method.prior_sigma")
+
+
+def never_worse_than_seen(counter: Counter, theta, fun, prior_sigma, s2):
+    """Plain least squares reports the best point it evaluated (a MAP fit its own optimum)."""
+    if (prior_sigma is None or s2 <= 0) and counter.best_x is not None and counter.best < fun:
+        return counter.best_x, counter.best
+    return theta, fun
+
+
+def multistart(
+    objective,
+    counter,
+    prior,
+    start,
+    known,
+    budget,
+    starts,
+    spread,
+    rng,
+    workers,
+    *,
+    prior_sigma=None,
+    s2=0.0,
+    freq=None,
+):
+    if starts < 1:
+        raise InputError("must be >= 1", field="method.starts")
+    all_starts = [start] + [draw_start(prior, spread, rng, known) for _ in range(starts - 1)]
+    jobs = [(objective, prior, s, known, budget, prior_sigma, s2, freq) for s in all_starts]
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(ls_worker, jobs))
+    else:
+        results = [ls_worker(j) for j in jobs]
+    for theta, fun, nfev, *_ in results:
+        counter.nfev += nfev
+        if fun < counter.best:
+            counter.best, counter.best_x = fun, theta
+        if counter.callback is not None:
+            counter.callback(counter.nfev, counter.best)
+    best = int(np.argmin([r[1] for r in results]))
+    theta, fun, _, nit, ok, msg = results[best]
+    extra = {
+        "starts": [
+            {"start": s.tolist(), "fun": r[1], "nfev": r[2]} for s, r in zip(all_starts, results, strict=True)
+        ]
+    }
+    return theta, fun, nit, ok, f"best of {starts} starts: {msg}", extra
+
+
+def differential_evolution(
+    counter, prior, start, known, budget, spread, rng, *, prior_sigma=None, s2=0.0, freq=None
+):
+    lo = np.log(np.full(prior.size, 1 - spread))
+    hi = np.log(np.full(prior.size, 1 + spread))
+    _, hi_b = log_bounds(prior, known)
+    hi = np.minimum(hi, hi_b)
+    lo = np.minimum(lo, hi - 1e-6)
+
+    def fun(p):
+        theta = prior * np.exp(p)
+        j = counter.value(theta)
+        if not np.isfinite(j):
+            return 1e300
+        scale, pen = penalty(prior, theta, prior_sigma, s2, freq, known)
+        return j * scale + pen
+
+    popsize = 10
+    n = prior.size
+    de_budget = max(1, int(0.5 * budget))
+    maxiter = max(1, de_budget // (popsize * n) - 1)
+    sol = scipy.optimize.differential_evolution(
+        fun,
+        list(zip(lo, hi, strict=True)),
+        popsize=popsize,
+        maxiter=maxiter,
+        polish=False,
+        rng=rng,
+        x0=np.clip(np.log(start / prior), lo, hi),
+        tol=1e-12,
+        init="sobol",
+    )
+    theta0 = prior * np.exp(sol.x)
+    remaining = max(n + 1, budget - counter.nfev)
+    theta, fun_ls, nit, ok, msg, _ = least_squares(
+        counter, prior, theta0, known, remaining, prior_sigma=prior_sigma, s2=s2, freq=freq
+    )
+    return (
+        theta,
+        fun_ls,
+        sol.nit + nit,
+        ok,
+        f"DE ({sol.nit} generations) + least squares: {msg}",
+        {},
+    )
+
+
+def map_cost(
+    extra: dict, counter: Counter, theta: np.ndarray, prior, prior_sigma, s2, freq=None, known=None
+) -> float:
+    """The MAP objective ``J / s2 + |log(theta / prior) / prior_sigma|^2`` (+ the measured
+    frequency's row squared; plain J without a prior or a noise level)."""
+    j = counter.objective(theta)
+    if (prior_sigma is None and freq is None) or s2 <= 0:
+        return j
+    scale, pen = penalty(prior, theta, prior_sigma, s2, freq, known)
+    return j * scale + pen
+
+
+def robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0, freq=None):
+    """Least squares from ``start`` and again from the bridge screen; the least MAP cost wins.
+
+    The second start is the bridge screen of :func:`vbisi.inverse.varpro.screen_bridge` (its
+    vehicle by variable projection). It runs always: on noisy crossings a fit whose misfit the
+    noise explains can still sit in a local minimum of the bridge's stiffness-to-mass ratio
+    (``benchmarks/calibration.py``: 2 of 24 sessions on the 20 m bridge, f1 18-20 % off with a
+    "consistent" misfit; the screen's start finds the lower MAP cost and f1 within 0.6 %).
+    (A third, drawn start was measured not to change any outcome of
+    ``benchmarks/convergence.py`` and cost ~1 s.)
+    """
+    from vbisi.inverse.varpro import screen_bridge
+
+    kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
+    theta, fun, nit, ok, msg, extra = least_squares(counter, prior, start, known, budget, **kw)
+    cost0 = map_cost(extra, counter, theta, prior, prior_sigma, s2, freq, known)
+    runs = [{"start": "given", "fun": fun, "map_cost": cost0, "theta": np.array(theta, float)}]
+    best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
+    starts = []
+    own = getattr(counter.objective, "screen_starts", None)  # a joint problem's (vbisi.inverse.joint)
+    try:
+        if own is not None:
+            more, info = own(prior)
+            starts += more
+        else:
+            screened, info = screen_bridge(counter.objective, prior)
+            starts.append(("screen", screened))
+    except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
+        info = None
+    for label, s0 in starts:
+        left = budget - counter.nfev  # the evaluation budget is the whole strategy's
+        if left < 2 * (prior.size + 1):
+            break
+        th, fu, ni, o, m, ex = least_squares(counter, prior, s0, known, left, **kw)
+        cost = map_cost(ex, counter, th, prior, prior_sigma, s2, freq, known)
+        runs.append({"start": label, "fun": fu, "map_cost": cost, "theta": np.array(th, float)})
+        if cost < best[0]:
+            best = (cost, th, fu, ni, o, m, ex)
+    if info is not None and len(runs) > 1:
+        runs[1]["screen"] = info["best"]
+    _, theta, fun, nit, ok, msg, extra = best
+    extra = dict(extra)
+    extra["runs"] = runs
+    return theta, fun, nit, ok, f"robust ({len(runs)} run{'s' * (len(runs) > 1)}): {msg}", extra
+
+
+def budget_left(total: int, spent: int, n: int) -> int:
+    """The evaluations ``spent`` leave of ``total``; a stage started when none are left still
+    gets two Jacobians (``n + 1`` evaluations each), so ``total`` is passed by a few Jacobians
+    at most."""
+    return max(int(total) - spent, 2 * (n + 1))

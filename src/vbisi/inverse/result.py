@@ -1,0 +1,121 @@
+"""The result of an identification (:func:`vbisi.inverse.identify.identify`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vbisi.inverse.objective import BridgeEstimate, RoadEstimate
+from vbisi.model.params import Beam, HalfCar
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """The outcome of :func:`identify` (SciPy's result vocabulary).
+
+    Attributes
+    ----------
+    x : ndarray, shape (12 + Ne,)
+        Identified theta (order of :func:`vbisi.model.params.parameter_names`).
+    names : tuple of str
+    vehicle : HalfCar
+    beam : Beam
+    fun : float
+        J at ``x``.
+    nfev : int
+        Objective evaluations (residual vectors) used.
+    nit : int
+        Optimizer iterations.
+    success : bool
+    message : str
+    start : ndarray
+        The start theta.
+    road : RoadEstimate
+    bridge : BridgeEstimate
+    frequencies_hz : ndarray
+        The identified bridge's first natural frequencies, Hz.
+    wall_s : float
+    optimizer : str
+    input : str
+    extra : dict
+        Optimizer-specific details (e.g. every start of a multistart) and the noise model.
+    uncertainty : dict or None
+        Standard errors and 95 % intervals (see :func:`identify`), when a noise level is known.
+    """
+
+    x: np.ndarray
+    names: tuple[str, ...]
+    vehicle: HalfCar
+    beam: Beam
+    fun: float
+    nfev: int
+    nit: int
+    success: bool
+    message: str
+    start: np.ndarray
+    road: RoadEstimate
+    bridge: BridgeEstimate
+    frequencies_hz: np.ndarray
+    wall_s: float
+    optimizer: str
+    input: str
+    extra: dict[str, Any] = field(default_factory=dict)
+    uncertainty: dict[str, Any] | None = None
+
+    @property
+    def params(self) -> dict[str, float]:
+        """Identified parameters by name, plus the derived ``ms`` and ``d2``."""
+        out = dict(zip(self.names, self.x.tolist(), strict=True))
+        out["ms"] = self.vehicle.ms
+        out["d2"] = self.vehicle.d2
+        return out
+
+
+@dataclass(frozen=True)
+class JointResult(IdentificationResult):
+    """The outcome of :func:`vbisi.inverse.identify.identify` of several crossings.
+
+    (A :class:`~vbisi.inverse.joint.JointObjective`.)
+
+    The inherited fields describe the first run, exactly as a single-run
+    :class:`~vbisi.inverse.identify.IdentificationResult` would (``x`` is run 0's ``theta`` of 12 + Ne
+    values in :func:`~vbisi.model.params.parameter_names` order, ``vehicle`` its vehicle, ``road`` and
+    ``bridge`` its estimates), except that ``fun`` is the joint objective and ``nfev`` counts
+    joint evaluations (each evaluates every run).
+
+    Attributes
+    ----------
+    theta_joint : ndarray, shape (n_parameters,)
+        The identified joint vector (:attr:`JointObjective.names` order).
+    joint_names : tuple of str
+    run_x : tuple of ndarray
+        Each run's identified ``theta`` (12 + Ne values).
+    run_fun : tuple of float
+        Each run's own objective J_i at ``run_x[i]`` (unweighted).
+    runs : tuple of str
+        Each run's source (its file, when it was read from one).
+    share_vehicle, share_road : bool
+        How the joint problem was posed.
+    weights : tuple of float
+        Each run's weight in the joint objective.
+    run_offsets : tuple of float
+        Each run's along-track offset at the estimate, m (0 unless fixed or free,
+        ``nuisance``); ``extra["nuisance"]`` holds the free ones' intervals.
+    """
+
+    theta_joint: np.ndarray = field(default_factory=lambda: np.empty(0))
+    joint_names: tuple[str, ...] = ()
+    run_x: tuple[np.ndarray, ...] = ()
+    run_fun: tuple[float, ...] = ()
+    runs: tuple[str, ...] = ()
+    share_vehicle: bool = True
+    share_road: bool = False
+    weights: tuple[float, ...] = ()
+    run_offsets: tuple[float, ...] = ()
+
+    @property
+    def joint_params(self) -> dict[str, float]:
+        """The joint vector by name (:attr:`joint_names`)."""
+        return dict(zip(self.joint_names, self.theta_joint.tolist(), strict=True))
