@@ -13,10 +13,10 @@ Run ``python benchmarks/bench_batch.py`` (``--runs M``, ``--max-n N``, ``--repea
    reference for the per-crossing time.
 2. Joint estimate vs number of crossings: for N = 1, 4, 16, 64 (up to ``--max-n``) crossings
    with independent white noise of ``--noise`` (default 5 %) of each channel's RMS, the joint
-   MAP estimate (:func:`vbisi.inverse.joint.identify_joint`, shared vehicle, the prior +- 12 % of
-   the identification defaults) and its errors |rhoA / true - 1|, |mean_j EI_j / true - 1| and
-   |f1 / true - 1|, the median over ``--repeats`` disjoint sets of crossings; beside it the
-   median single-run error over the first crossings (``vbisi identify`` on each).
+   MAP estimate (:func:`vbisi.inverse.identify.identify` of a joint objective, shared vehicle,
+   the prior +- 12 % of the identification defaults) and its errors |rhoA / true - 1|,
+   |mean_j EI_j / true - 1| and |f1 / true - 1|, the median over ``--repeats`` disjoint sets of
+   crossings; beside it the median single-run error over the first crossings (``vbisi identify`` on each).
 
 Timings depend on the machine's load: the script prints the load average before each part.
 """
@@ -37,7 +37,8 @@ import numpy as np
 import vbisi.cli.commands
 from vbisi.app.batch import default_workers, local_cluster, run_batch
 from vbisi.app.workflows import make_objective, run_identification, simulate_scenario, write_crossing
-from vbisi.inverse.joint import JointObjective, identify_joint
+from vbisi.inverse.identify import identify
+from vbisi.inverse.joint import JointObjective
 from vbisi.inverse.objective import Measurement
 from vbisi.io.config import identification_template, parse_identification, parse_scenario
 from vbisi.model.bridge import natural_frequencies
@@ -172,7 +173,7 @@ def joint_table(max_n: int, repeats: int, fraction: float) -> None:
         errs, evals, walls = [], [], []
         for rep in range(repeats):
             joint = JointObjective(objectives[rep * n : (rep + 1) * n])
-            res = identify_joint(
+            res = identify(
                 joint,
                 config.prior,
                 start_spread=m["start_spread"],

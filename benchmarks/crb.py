@@ -41,8 +41,7 @@ import scipy.signal
 
 from vbisi.app.workflows import read_measurement, read_sidecar, sidecar_noise
 from vbisi.experiments import robustness as R
-from vbisi.inverse.identifiability import log_jacobian
-from vbisi.inverse.identify import _derived_log_gradients
+from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
 from vbisi.inverse.objective import Objective
 from vbisi.model.params import pack
 
@@ -136,7 +135,7 @@ def analyse(name, root, samples, ar_orders, floors, rng_seed=0, offset=True):
     if not offset:
         offset_sigma = None
     known = config.known
-    g = _derived_log_gradients(theta, known)["f1_hz"][1]
+    g = derived_log_gradients(theta, known)["f1_hz"][1]
     rows = []
     for hp, lp in BANDS:
         obj = Objective(meas, known, highpass_hz=hp, lowpass_per_m=lp, detrend_degree=1)

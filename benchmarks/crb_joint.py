@@ -70,8 +70,7 @@ import crb
 import joint_robustness as JR
 from vbisi.app.workflows import crossing_settings, make_objective, read_measurement
 from vbisi.experiments import robustness as R
-from vbisi.inverse.identifiability import log_jacobian
-from vbisi.inverse.identify import _derived_log_gradients
+from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
 from vbisi.model.params import pack
 
 PAIRS = ("stiff:L30-3.05Hz", "van:L30-3.05Hz", "stiff:L20-6.0Hz", "van:L20-6.0Hz")
@@ -210,7 +209,7 @@ def analyse_pair(
     )  # the benchmark's prior
     config = R._config(veh, beam, prior, None)
     p = theta.size
-    g = _derived_log_gradients(theta, config.known)["f1_hz"][1]
+    g = derived_log_gradients(theta, config.known)["f1_hz"][1]
     blocks, deltas = [], []
     for k in range(CROSSINGS):
         run = sessions / f"{vehicle}-{bridge}-c{k}" / "pre" / "crossing_01" / "run.csv"

@@ -106,9 +106,12 @@ class _Rates:
 @contextlib.contextmanager
 def instrumented():
     """Wrap the phases' functions and the compiled residual's entries for one identification."""
+    import vbisi.inverse._intervals as U
+    import vbisi.inverse._optimizers as O
     import vbisi.inverse.compiled as F
     import vbisi.inverse.identify as I
     import vbisi.inverse.noise as N
+    import vbisi.inverse.nuisance as NU
     import vbisi.inverse.varpro as P
 
     ph, rt = _Phases(), _Rates()
@@ -118,15 +121,19 @@ def instrumented():
         saved.append((mod, attr, getattr(mod, attr)))
         setattr(mod, attr, new)
 
-    patch(N, "propagated_noise", ph.wrap("noise", N.propagated_noise))
+    def patch_all(mods, attr, new):  # a function imported by name into several modules
+        for mod in mods:
+            patch(mod, attr, new)
+
+    patch_all((N, I), "propagated_noise", ph.wrap("noise", N.propagated_noise))
     patch(P, "screen_bridge", ph.wrap("screen", P.screen_bridge))
-    patch(I, "_least_squares", ph.wrap("lsq", I._least_squares, inner_name="nuis-lsq"))
-    for name in I.NUISANCE_METHODS:
-        I.NUISANCE_METHODS[name] = ph.wrap("nuis", I.NUISANCE_METHODS[name])
-    patch(I, "_uncertainty", ph.wrap("unc", I._uncertainty))
-    patch(I, "_join_modes", ph.wrap("unc", I._join_modes))
-    patch(I, "_fit_noise_samples", ph.wrap("fit", I._fit_noise_samples))
-    patch(N, "fit_check", ph.wrap("fit", N.fit_check))
+    patch_all((O, NU, I), "least_squares", ph.wrap("lsq", O.least_squares, inner_name="nuis-lsq"))
+    for name in NU.NUISANCE_METHODS:
+        NU.NUISANCE_METHODS[name] = ph.wrap("nuis", NU.NUISANCE_METHODS[name])
+    patch_all((U, I), "laplace_uncertainty", ph.wrap("unc", U.laplace_uncertainty))
+    patch_all((U, I), "join_modes", ph.wrap("unc", U.join_modes))
+    patch(U, "fit_noise_samples", ph.wrap("fit", U.fit_noise_samples))
+    patch_all((N, U), "fit_check", ph.wrap("fit", N.fit_check))
     FR = F.FastResidual
     patch(FR, "residual", rt.wrap("residual", FR.residual))
     patch(FR, "residuals", rt.wrap("rows", FR.residuals, rows=True))
@@ -136,8 +143,8 @@ def instrumented():
     finally:
         for mod, attr, old in reversed(saved):
             setattr(mod, attr, old)
-        for name in I.NUISANCE_METHODS:
-            I.NUISANCE_METHODS[name] = I.NUISANCE_METHODS[name].__wrapped__
+        for name in NU.NUISANCE_METHODS:
+            NU.NUISANCE_METHODS[name] = NU.NUISANCE_METHODS[name].__wrapped__
 
 
 def _case(name: str, root: Path):

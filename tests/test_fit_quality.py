@@ -130,12 +130,12 @@ def test_intervals_join_a_second_optimum_as_probable_as_the_estimate(monkeypatch
     # MAP cost within MODE_COST (after the fit check's inflation) widens every interval to span
     # both modes (each with the estimate's log-width) and flags the fit; one farther off, or one
     # the interval already spans, changes nothing.
-    import vbisi.inverse.identify as I
+    import vbisi.inverse._intervals as I
     from vbisi.inverse.noise import FitQuality
 
     names = ("a", "b")
     best, alt = np.array([1.0, 2.0]), np.array([1.5, 2.0])
-    monkeypatch.setattr(I, "_derived_log_gradients", lambda th, known: {"f1_hz": (3.0 * th[0], np.zeros(2))})
+    monkeypatch.setattr(I, "derived_log_gradients", lambda th, known: {"f1_hz": (3.0 * th[0], np.zeros(2))})
     ok = FitQuality(True, 1.0, (0.1, 0.2), 1.0, 50.0, 0.5, [])
     misfit = dataclasses.replace(ok, consistent=False, ratio=4.0)
     s = 0.05
@@ -143,7 +143,7 @@ def test_intervals_join_a_second_optimum_as_probable_as_the_estimate(monkeypatch
     def base():
         return _unc(dict(zip(names, best, strict=True)), s, 3.0, s)
 
-    unc, fit = I._join_modes(base(), ok, [("screen", 2.0, alt)], None)
+    unc, fit = I.join_modes(base(), ok, [("screen", 2.0, alt)], None)
     assert fit.modes == ({"start": "screen", "map_cost_above_best": 2.0, "f1_hz": 4.5},)
     assert fit.to_json() == {"status": "ambiguous", "modes": list(fit.modes)}
     assert "AMBIGUOUS" in fit.summary() and "4.5 Hz" in fit.summary()
@@ -154,13 +154,13 @@ def test_intervals_join_a_second_optimum_as_probable_as_the_estimate(monkeypatch
     assert unc["parameters"]["a"]["ci95"][1] == pytest.approx(1.5 * np.exp(1.96 * s))
     assert unc["parameters"]["b"]["ci95"] == pytest.approx([2.0 * np.exp(-1.96 * s), 2.0 * np.exp(1.96 * s)])
     # 8 units above: beyond MODE_COST = 6 when consistent, within it after a misfit of 4x
-    _, fit = I._join_modes(base(), ok, [("screen", 8.0, alt)], None)
+    _, fit = I.join_modes(base(), ok, [("screen", 8.0, alt)], None)
     assert fit.modes == () and fit.to_json() == "consistent"
-    unc, fit = I._join_modes(base(), misfit, [("screen", 8.0, alt)], None)
+    unc, fit = I.join_modes(base(), misfit, [("screen", 8.0, alt)], None)
     assert fit.to_json()["status"] == "misfit" and fit.to_json()["modes"][0]["f1_hz"] == pytest.approx(4.5)
     # a mode inside the interval: nothing to join
     near = np.array([1.02, 2.0])
-    unc, fit = I._join_modes(base(), ok, [("given", 1.0, near)], None)
+    unc, fit = I.join_modes(base(), ok, [("given", 1.0, near)], None)
     assert fit.modes == () and unc["f1_hz"]["ci95"][1] == pytest.approx(3.0 * np.exp(1.96 * s))
 
 

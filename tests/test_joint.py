@@ -26,7 +26,8 @@ import pytest
 import vbisi.cli.commands
 from vbisi.app.workflows import build_road, make_objective
 from vbisi.errors import InputError
-from vbisi.inverse.joint import JointObjective, JointResult, identify_joint, run_statistics
+from vbisi.inverse.identify import identify_joint
+from vbisi.inverse.joint import JointObjective, JointResult, run_statistics
 from vbisi.inverse.objective import Measurement
 from vbisi.io.config import identification_template, parse_identification, parse_scenario
 from vbisi.model.params import Known, pack, parameter_names
@@ -236,7 +237,9 @@ def test_identify_joint_rejects_what_it_cannot_do(two_speeds):
     objs, truth = two_speeds
     joint = JointObjective(objs)
     with pytest.raises(InputError, match=r"method\.optimizer"):
-        identify_joint(joint, truth, optimizer="multistart")
+        identify_joint(joint, truth, optimizer="simplex")
+    with pytest.raises(InputError, match=r"method\.weighting"):
+        identify_joint(joint, truth, weighting="prewhiten")
     with pytest.raises(InputError, match="prior"):
         identify_joint(joint, truth[:4])
     with pytest.raises(InputError, match="max_evaluations"):
@@ -315,6 +318,7 @@ def test_identify_of_a_joint_objective_is_identify_joint(two_speeds):
 @pytest.mark.slow
 def test_a_joint_objective_takes_every_strategy(two_speeds):
     from vbisi.inverse.identify import OPTIMIZERS, identify
+    from vbisi.inverse.options import JOINT_OPTIMIZERS
 
     objs, truth = two_speeds
     joint = JointObjective(objs)
@@ -322,7 +326,12 @@ def test_a_joint_objective_takes_every_strategy(two_speeds):
     for opt in OPTIMIZERS:
         r = identify(joint, truth, optimizer=opt, start=truth, max_evaluations=120, starts=2,
                      noise_rms=noise, uncertainty=False, rng=0)  # fmt: skip
-        assert r.optimizer == opt and np.all(np.isfinite(r.x))
+        assert np.all(np.isfinite(r.x))
+        if opt in JOINT_OPTIMIZERS:
+            assert r.optimizer == opt and "optimizer_requested" not in r.extra
+        else:  # the joint optimizer rule (IdentifyOptions.for_joint): least squares, said so
+            assert r.optimizer == "least-squares" and r.extra["optimizer_requested"] == opt
+            assert r.message.endswith(f"{opt} is not available for a joint fit: least-squares ran")
 
 
 def test_a_joint_objective_takes_per_run_nuisances(two_speeds):

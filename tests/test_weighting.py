@@ -150,14 +150,13 @@ def test_prewhitening_lowers_the_linearised_f1_scatter_on_a_peer_crossing():
     realisations, so it holds whatever the weighting) is lower with the residual prewhitened
     than unweighted, and the prewhitened fit's own Laplace sd agrees with that scatter."""
     from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
-    from vbisi.inverse.identifiability import log_jacobian
-    from vbisi.inverse.identify import _derived_log_gradients
+    from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
     from vbisi.model.params import pack
 
     m, known = measurement(load_run("const")), _known(7)
     theta = pack(TRUCK, _beam(7))
     obj = Objective(m, known)
-    g = _derived_log_gradients(theta, known)["f1_hz"][1]
+    g = derived_log_gradients(theta, known)["f1_hz"][1]
     lam = np.diag(np.full(theta.size, 1 / 0.12**2))
     levels = np.array([0.04, 0.04, 0.07, 0.07])
     rng = np.random.default_rng(0)
@@ -228,15 +227,14 @@ def test_residual_weighting_lowers_the_f1_error_under_noise_and_an_engine_line()
     estimator (the unweighted MAP step, the AR filter fitted to the residual at that step, the
     MAP fit redone on the whitened residual) has a smaller f1 error than the unweighted one."""
     from test_variable_speed import TRUCK, _beam, _known, load_run, measurement
-    from vbisi.inverse.identifiability import log_jacobian
-    from vbisi.inverse.identify import _derived_log_gradients
+    from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
     from vbisi.inverse.noise import residual_whitening_filter
     from vbisi.model.params import pack
 
     m, known = measurement(load_run("const")), _known(7)
     theta = pack(TRUCK, _beam(7))
     obj = Objective(m, known)
-    g = _derived_log_gradients(theta, known)["f1_hz"][1]
+    g = derived_log_gradients(theta, known)["f1_hz"][1]
     lam = np.full(theta.size, 1 / 0.12**2)
     levels = np.array([0.04, 0.04, 0.07, 0.07])
     rng = np.random.default_rng(10)

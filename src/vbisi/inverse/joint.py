@@ -533,8 +533,8 @@ class JointProblem:
         return np.column_stack(cols) if cols else np.zeros((self.joint.objectives[i].grid.size, 0))
 
     def columns(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple:
-        """The free nuisances as :func:`vbisi.inverse.identify._uncertainty`'s columns of the stacked
-        residual."""
+        """The free nuisances as :func:`vbisi.inverse._intervals.laplace_uncertainty`'s columns of the
+        stacked residual."""
         j = self.joint
         slices = j.run_slices()
         out = []
