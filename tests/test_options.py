@@ -75,3 +75,5 @@ def test_identify_takes_the_options_or_the_keywords_alike(paper_case):
     b = identify(obj, prior, rng=0, noise_rms=None, options=IdentifyOptions(**kw))
     np.testing.assert_array_equal(a.x, b.x)
     assert (a.nfev, a.message) == (b.nfev, b.message)
+    with pytest.raises(TypeError, match="not both"):
+        identify(obj, prior, options=IdentifyOptions(**kw), optimizer="nelder-mead")

@@ -216,16 +216,25 @@ def identify(
     IdentificationResult
         A :class:`~vbisi.inverse.result.JointResult` for a joint objective.
     """
+    method = {
+        "optimizer": optimizer, "start_spread": start_spread, "max_evaluations": max_evaluations,
+        "prior_sigma": prior_sigma, "noise_samples": noise_samples, "starts": starts, "workers": workers,
+        "uncertainty": uncertainty, "weighting": weighting, "nuisance_method": nuisance_method,
+    }  # fmt: skip
     if options is None:
-        options = IdentifyOptions(
-            optimizer=optimizer, start_spread=start_spread, max_evaluations=max_evaluations,
-            prior_sigma=prior_sigma, noise_samples=noise_samples, starts=starts, workers=workers,
-            uncertainty=uncertainty, weighting=weighting, nuisance_method=nuisance_method,
-        )  # fmt: skip
+        options = IdentifyOptions(**method)
+    elif any(not _is_default(k, v) for k, v in method.items()):
+        raise TypeError("identify() takes options or the method keywords, not both")
     data = {"start": start, "rng": rng, "noise_rms": noise_rms, "callback": callback, "nuisance": nuisance}
     if getattr(objective, "is_joint", False):  # several crossings of one bridge
         return _identify_many(objective, prior, options, frequency_measurement=frequency_measurement, **data)
     return _identify_one(objective, prior, options, frequency_measurement=frequency_measurement, **data)
+
+
+def _is_default(name: str, value) -> bool:
+    """Whether a method keyword of :func:`identify` was left at its default."""
+    default = getattr(IdentifyOptions(), name)
+    return value is default or (isinstance(value, (str, int, float)) and value == default)
 
 
 def identify_joint(joint: JointObjective, prior: np.ndarray, **kwargs) -> JointResult:
