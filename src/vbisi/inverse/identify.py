@@ -23,8 +23,9 @@ A joint fit runs the first three; the other two run as ``"least-squares"``, with
 
 The pipeline: the start and the noise model (:func:`_noise_setup`), the strategy, the free
 nuisances (:func:`_fit_nuisances`), the residual-weighted refit (:func:`_residual_refit`), the
-intervals and the result (:func:`_one_result`); a joint problem's own preparation and result
-come from :mod:`vbisi.inverse.joint` (:func:`_identify_many`).
+intervals and the result (:func:`_one_result`); several crossings (:func:`_identify_many`) are
+one :class:`~vbisi.inverse.joint.JointProblem` through the same strategies and intervals
+(:func:`_joint_setup`, :func:`_joint_result`).
 """
 
 from __future__ import annotations

@@ -410,12 +410,12 @@ STIFFNESS_LADDER = (0.64, 1.5625)
 
 
 class RunNuisance:
-    """One crossing's nuisance parameters (:class:`vbisi.inverse.identify.Nuisance`) in a joint fit.
+    """One crossing's nuisance parameters (:class:`vbisi.inverse.nuisance.Nuisance`) in a joint fit.
 
     ``values`` are the full vector (the along-track offset, and the GPS latency and speed scale
-    where :class:`~vbisi.inverse.identify.Nuisance` has them, :data:`vbisi.inverse.identify.NUISANCE_NAMES`
+    where :class:`~vbisi.inverse.nuisance.Nuisance` has them, :data:`vbisi.inverse.nuisance.NUISANCE_NAMES`
     order); ``free`` the indices estimated; each crossing's objective at ``values`` is built
-    from its measured positions (:func:`vbisi.inverse.identify.nuisance_objective` where it exists,
+    from its measured positions (:func:`vbisi.inverse.nuisance.nuisance_objective` where it exists,
     else :meth:`Objective.with_offset`).
     """
 
@@ -575,7 +575,8 @@ class JointProblem:
         return float(r @ r)
 
     def draw_start(self, prior_x: np.ndarray, spread: float, rng: np.random.Generator) -> np.ndarray:
-        """A start drawn as :func:`vbisi.inverse.identify.draw_start` draws one, nuisances at their prior."""
+        """A start drawn as :func:`vbisi.inverse._optimizers.draw_start` draws one, nuisances at their
+        prior."""
         theta = draw_joint_start(self.joint, prior_x[: self.n_theta], spread, rng)
         return np.concatenate([theta, prior_x[self.n_theta :]])
 

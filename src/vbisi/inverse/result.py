@@ -13,7 +13,7 @@ from vbisi.model.params import Beam, HalfCar
 
 @dataclass(frozen=True)
 class IdentificationResult:
-    """The outcome of :func:`identify` (SciPy's result vocabulary).
+    """The outcome of :func:`vbisi.inverse.identify.identify` (SciPy's result vocabulary).
 
     Attributes
     ----------
@@ -42,7 +42,8 @@ class IdentificationResult:
     extra : dict
         Optimizer-specific details (e.g. every start of a multistart) and the noise model.
     uncertainty : dict or None
-        Standard errors and 95 % intervals (see :func:`identify`), when a noise level is known.
+        Standard errors and 95 % intervals (see :func:`vbisi.inverse.identify.identify`), when a noise
+        level is known.
     """
 
     x: np.ndarray
@@ -80,7 +81,7 @@ class JointResult(IdentificationResult):
     (A :class:`~vbisi.inverse.joint.JointObjective`.)
 
     The inherited fields describe the first run, exactly as a single-run
-    :class:`~vbisi.inverse.identify.IdentificationResult` would (``x`` is run 0's ``theta`` of 12 + Ne
+    :class:`IdentificationResult` would (``x`` is run 0's ``theta`` of 12 + Ne
     values in :func:`~vbisi.model.params.parameter_names` order, ``vehicle`` its vehicle, ``road`` and
     ``bridge`` its estimates), except that ``fun`` is the joint objective and ``nfev`` counts
     joint evaluations (each evaluates every run).
