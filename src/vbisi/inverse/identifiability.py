@@ -3,6 +3,10 @@
 Parameters are taken in logarithms, so a singular vector reads as "scale these parameters by
 these powers together": a small singular value means the data barely change when the
 parameters move that way, i.e. that combination is not determined by this crossing.
+
+:func:`log_modal` and :func:`derived_log_gradients` give the quantities reported beside the
+parameters (f1, zeta1, the vehicle's ratios) and their log-gradients, for the intervals
+(:mod:`vbisi.inverse._intervals`) and a measured frequency's residual row.
 """
 
 from __future__ import annotations
