@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from vbisi.experiments.bench import main
+from vbisi.cli.commands import bench_main as main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vbisi.monitor.store import Store, records_from_path
+from vbisi.io.ingest import records_from_path
+from vbisi.monitor.store import Store
 from vbisi.present.monitor_page import Period, check_bridge, trend_rows
 
 

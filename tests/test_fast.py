@@ -410,7 +410,7 @@ def test_equals_independent_reference(clean, bridge):
 
 
 def test_bench_parser():
-    from vbisi.experiments.bench import build_parser
+    from vbisi.cli.commands import bench_parser
 
-    args = build_parser().parse_args(["--quick", "--repeats", "3"])
+    args = bench_parser().parse_args(["--quick", "--repeats", "3"])
     assert args.quick and args.repeats == 3 and not args.cold

@@ -22,7 +22,8 @@ import pytest
 
 from vbisi.cli.commands import _preset_text, main
 from vbisi.io.files import read_csv_columns
-from vbisi.monitor.store import SIDECAR_KEYS, open_store
+from vbisi.io.sidecars import SIDECAR_KEYS
+from vbisi.monitor.store import open_store
 
 # soft at the start end, stiff at the far end: a mirrored store would show it reversed
 EI_TRUE = [2.75e10, 4.0e10, 5.0e10, 5.5e10, 5.5e10, 6.0e10, 7.0e10]

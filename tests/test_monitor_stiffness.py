@@ -219,7 +219,7 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
 def test_the_covariance_is_stored_in_the_bridges_frame(tmp_path):
     import json
 
-    from vbisi.monitor.store import records_from_path
+    from vbisi.io.ingest import records_from_path
 
     C = np.diag(np.arange(1.0, K + 1)) * 1e-4  # distinct variances: EI_j's is (3 + j) 1e-4
     _write(tmp_path / "fwd", np.zeros(K), C, "2024-01-01T00:00:00Z", direction=1)

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from vbisi.errors import InputError
-from vbisi.monitor.store import SCHEMA_VERSION, Store, _url, complete_rows, records_from_path
+from vbisi.io.ingest import records_from_path
+from vbisi.monitor.store import SCHEMA_VERSION, Store, _url, complete_rows
 
 
 def write_result(

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from test_monitor_store import make_store_url, write_result
+from vbisi.io.ingest import records_from_path
 from vbisi.monitor import store as store_mod
-from vbisi.monitor.store import Store, records_from_path
+from vbisi.monitor.store import Store
 
 
 @pytest.fixture(scope="module")

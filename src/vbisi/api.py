@@ -16,11 +16,12 @@ The walk-through is docs/python-api.md; the files are described in docs/interfac
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from vbisi.app.checks import check_run_fits_known
+from vbisi.app.simulated import PRIOR_SPREAD, draw_prior, identification_text, write_simulation
 from vbisi.errors import InputError
 
 __all__ = [
@@ -34,15 +35,8 @@ __all__ = [
     "read_measurement",
     "simulate",
     "write_report",
+    "write_simulation",
 ]
-
-#: Half-width of the prior drawn around the truth for simulated runs (uniform, relative).
-PRIOR_SPREAD = 0.2
-
-#: Tolerances of :func:`check_run_fits_known`: wheelbase in m and relative, span relative.
-WHEELBASE_TOL_M = 0.01
-WHEELBASE_TOL_REL = 0.005
-SPAN_TOL_REL = 0.005
 
 
 # ---------------------------------------------------------------------------------------------
@@ -71,13 +65,11 @@ def load_scenario(scenario: Any, *, preset: str | None = None):
     if preset is not None:
         if scenario is not None:
             raise InputError("give a scenario or a preset, not both", field="preset")
-        import tomllib
-
-        from vbisi.cli.commands import PRESETS, _preset_text
+        from vbisi.io.presets import PRESETS, preset_scenario
 
         if preset not in PRESETS:
             raise InputError(f"unknown preset {preset!r} (presets: {', '.join(PRESETS)})", field="preset")
-        return parse_scenario(tomllib.loads(_preset_text(preset)), f"preset:{preset}")
+        return preset_scenario(preset)
     if isinstance(scenario, Scenario):
         return scenario
     if isinstance(scenario, Mapping):
@@ -128,129 +120,6 @@ def _plain(mapping: Mapping) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# the prior of a simulated run
-# ---------------------------------------------------------------------------------------------
-
-
-def draw_prior(truth, seed: int = 0, spread: float = PRIOR_SPREAD):
-    """A prior drawn uniformly in ``truth * (1 +- spread)`` (seeded).
-
-    Parameters
-    ----------
-    truth : ndarray, shape (12 + Ne,)
-        The true theta (:func:`vbisi.model.params.pack`).
-    seed : int
-        Seed of the draw.
-    spread : float
-        Relative half-width, in [0, 1).
-
-    Returns
-    -------
-    ndarray, shape (12 + Ne,)
-    """
-    import numpy as np
-
-    truth = np.asarray(truth, dtype=float)
-    rng = np.random.default_rng(seed)
-    return truth * rng.uniform(1.0 - spread, 1.0 + spread, truth.size)
-
-
-def identification_text(scenario, *, prior_seed: int = 0, prior_at_truth: bool = False) -> str:
-    """The identification TOML for a scenario: ``[known]`` exact, the prior drawn ±20 %.
-
-    Parameters
-    ----------
-    scenario : Scenario
-    prior_seed : int
-        Seed of the prior draw (:func:`draw_prior`).
-    prior_at_truth : bool
-        The prior at the truth instead (the paper's Table 4 setting; optimistic).
-    """
-    from vbisi.io.config import identification_template
-    from vbisi.model.params import pack
-
-    truth = pack(scenario.vehicle, scenario.beam)
-    if prior_at_truth:
-        note = (
-            "# The prior is the TRUTH (the paper's Table 4 setting): ratios near 1 overstate what\n"
-            "# a real prior (a blueprint, an inspection certificate) gives.\n"
-        )
-        return note + identification_template(scenario.vehicle, scenario.beam)
-    prior = draw_prior(truth, prior_seed)
-    note = (
-        f"# The prior is drawn uniformly within +-{100 * PRIOR_SPREAD:.0f} % of the scenario's true values\n"
-        f"# (seed {prior_seed}; --prior-at-truth for the paper's Table 4 setting); [known] is exact.\n"
-    )
-    return note + identification_template(scenario.vehicle, scenario.beam, prior=prior)
-
-
-# ---------------------------------------------------------------------------------------------
-# checks
-# ---------------------------------------------------------------------------------------------
-
-
-def _sidecar_span(run_path: Path) -> tuple[float, Path] | None:
-    """The span a sidecar beside the run states: truth.json, or a preprocess summary.json."""
-    for path in (run_path.parent / "truth.json", run_path.parent.parent / "summary.json"):
-        if not path.is_file():
-            continue
-        try:
-            doc = json.loads(path.read_text("utf-8"))
-        except (OSError, ValueError):
-            continue
-        if not isinstance(doc, dict):
-            continue
-        for keys in (("known", "length"), ("bridge", "length")):
-            value = doc.get(keys[0])
-            if isinstance(value, dict) and isinstance(value.get(keys[1]), int | float):
-                return float(value[keys[1]]), path
-    return None
-
-
-def check_run_fits_known(measurement, config, run_path: str | Path | None = None) -> None:
-    """Stop (InputError) when a run does not fit the identification's ``[known]`` table.
-
-    Checks the wheelbase (the median of ``x1 - x2`` against ``known.D``, within
-    ``max(1 cm, 0.5 %)``) and, when a sidecar beside the run states it (``truth.json``'s
-    ``known.length``, or a ``summary.json`` one folder up with ``bridge.length``), the span
-    (within 0.5 %).
-
-    Raises
-    ------
-    InputError
-        Naming the identification file and the key (``known.D``, ``known.length``).
-    """
-    import numpy as np
-
-    known = config.known
-    source = getattr(config, "source", None) or None
-    gap = float(np.median(measurement.x[:, 0] - measurement.x[:, 1]))
-    if abs(gap - known.D) > max(WHEELBASE_TOL_M, WHEELBASE_TOL_REL * known.D):
-        for factor, unit in ((1000.0, "mm"), (100.0, "cm")):
-            if abs(gap / factor - known.D) <= max(WHEELBASE_TOL_M, WHEELBASE_TOL_REL * known.D):
-                raise InputError(
-                    f"the run's positions look like {unit}: its axles are {gap:.4g} apart (x1 - x2), "
-                    f"{factor:g} times the wheelbase D = {known.D:.4g} m of {source or '[known]'} "
-                    "(x1 and x2 must be in m)",
-                    source=str(run_path) if run_path is not None else measurement.source or None,
-                    field="x1",
-                )
-        raise InputError(
-            f"the run's axles are {gap:.4g} m apart (x1 - x2) but the wheelbase D is {known.D:.4g} m",
-            source=source,
-            field="known.D",
-        )
-    if run_path is not None:
-        stated = _sidecar_span(Path(run_path))
-        if stated is not None and abs(stated[0] - known.length) > SPAN_TOL_REL * stated[0]:
-            raise InputError(
-                f"the bridge span is {known.length:g} m but {stated[1]} says {stated[0]:g} m",
-                source=source,
-                field="known.length",
-            )
-
-
-# ---------------------------------------------------------------------------------------------
 # workflows
 # ---------------------------------------------------------------------------------------------
 
@@ -294,19 +163,6 @@ def simulate(
     if out is not None:
         write_simulation(Path(out), crossing, prior_seed=prior_seed, prior_at_truth=prior_at_truth)
     return crossing
-
-
-def write_simulation(out: Path, crossing, *, prior_seed: int = 0, prior_at_truth: bool = False) -> list[Path]:
-    """Write run.csv, truth.json and identification.toml into ``out`` (created if needed)."""
-    from vbisi.app.workflows import write_crossing
-    from vbisi.io.files import atomic_write_text, prepare_out_dir
-
-    out = prepare_out_dir(out)
-    files = write_crossing(out, crossing)
-    id_path = out / "identification.toml"
-    text = identification_text(crossing.scenario, prior_seed=prior_seed, prior_at_truth=prior_at_truth)
-    atomic_write_text(id_path, text)
-    return [*files, id_path]
 
 
 def identify(

@@ -66,7 +66,7 @@ import numpy as np
 
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.io.config import IdentificationConfig, load_identification
-from vbisi.io.files import _jsonable, atomic_write_text, prepare_out_dir, read_json, write_json
+from vbisi.io.files import atomic_write_text, jsonable, prepare_out_dir, read_json, write_json
 from vbisi.model.params import parameter_names
 
 __all__ = [
@@ -219,7 +219,7 @@ def file_hash(path: str | Path) -> str | None:
 
 def config_hash(config: IdentificationConfig) -> str:
     """SHA-256 (hex) of the resolved identification configuration (canonical JSON)."""
-    text = json.dumps(_jsonable(config.to_dict()), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    text = json.dumps(jsonable(config.to_dict()), sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
@@ -295,7 +295,7 @@ def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str,
         try:
             measurement = read_measurement(run) if isinstance(run, Path) else run
             if isinstance(run, Path):
-                from vbisi.api import check_run_fits_known
+                from vbisi.app.checks import check_run_fits_known
 
                 check_run_fits_known(measurement, config, run)  # as `vbisi identify` does
             result = run_identification(measurement, config)
@@ -631,7 +631,7 @@ def _unique_stems(paths: list[Path]) -> list[str]:
 
 
 def _read_run(path: Path, config: IdentificationConfig | None):
-    from vbisi.api import check_run_fits_known
+    from vbisi.app.checks import check_run_fits_known
     from vbisi.app.workflows import make_objective, read_measurement
 
     measurement = read_measurement(path)

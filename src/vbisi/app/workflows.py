@@ -15,6 +15,7 @@ import numpy as np
 from vbisi.errors import InputError
 from vbisi.io.config import RoadSpec, Scenario
 from vbisi.io.files import write_csv, write_json
+from vbisi.io.sidecars import read_run_sidecar, sidecar_noise
 
 if TYPE_CHECKING:
     from vbisi.model.simulation import SimulationResult
@@ -233,41 +234,9 @@ def make_objective(measurement, config):
     )
 
 
-def read_sidecar(measurement) -> dict | None:
-    """The ``run.json`` beside a run CSV that ``vbisi preprocess`` wrote (None if there is none).
-
-    Read from the folder of ``measurement.source``; a sidecar that is not valid JSON or has no
-    usable ``noise_rms`` is bad input (exit 2 naming it).
-    """
-    import json
-
-    if not getattr(measurement, "source", ""):
-        return None
-    path = Path(measurement.source).with_name("run.json")
-    if not path.is_file():
-        return None
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise InputError(f"not readable JSON ({exc})", source=str(path)) from None
-    if not isinstance(doc, dict):
-        raise InputError("must hold a JSON object", source=str(path))
-    doc["_path"] = str(path)
-    return doc
-
-
-def sidecar_noise(doc: dict) -> np.ndarray | None:
-    """The four record-rate noise levels of a sidecar (None unless all four are there)."""
-    noise = doc.get("noise_rms")
-    if not isinstance(noise, dict):
-        return None
-    vals = []
-    for ch in ACC_CHANNELS:
-        v = (noise.get(ch) or {}).get("record_rate_value") if isinstance(noise.get(ch), dict) else None
-        if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
-            return None
-        vals.append(float(v))
-    return np.array(vals)
+# The run.json reader lives in vbisi.io.sidecars; these names stay for make_objective's
+# neighbours (crossing_settings, resolve_nuisance) and the benchmarks.
+read_sidecar = read_run_sidecar
 
 
 def _positive(doc: dict | None, key: str) -> float | None:

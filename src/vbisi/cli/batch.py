@@ -33,7 +33,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         bar = tqdm(total=total, desc="batch", unit="run", leave=False, file=sys.stderr)
 
     if args.store is not None:
-        _check_store_metadata(args.runs, args.bridge)
+        from vbisi.io.ingest import check_store_metadata
+
+        check_store_metadata(args.runs, args.bridge)
     store_cb = None
     if args.store is not None:  # vbisi monitor: each result goes into the store as it lands
         from vbisi.cli.monitor import store_callback
@@ -86,32 +88,6 @@ def cmd_batch(args: argparse.Namespace) -> int:
             added, there = c["added"], c["skipped"]
             print(f"  store: {added} crossings added to {args.store} ({there} already there)", file=out)
     return summary.exit_status
-
-
-def _check_store_metadata(runs, bridge: str | None) -> None:
-    """Before any work: every run that exists has the time (and, without ``--bridge``, the
-    bridge) a monitoring store needs, from the ``crossing.json`` beside it."""
-    from vbisi.monitor.store import SIDECAR, _sidecar, parse_time
-
-    for run in map(Path, runs):
-        if not run.is_file():
-            continue  # reported as that run's failure
-        meta = _sidecar(run.parent, run)
-        where = meta.get("_source", str(run.parent / SIDECAR))
-        if "time" not in meta:
-            missing = f"{where} has no 'time'" if "_source" in meta else f"no {where} beside the run"
-            raise InputError(
-                f"--store needs each crossing's time (ISO 8601): {missing}; for `vbisi preprocess` "
-                "runs give [session] clock_epoch (the UTC date-time of the GPS clock's t = 0) in "
-                "session.toml and preprocess again, else add 'time' to crossing.json, or batch "
-                "without --store and use `vbisi monitor add --time`",
-                source=str(run),
-            )
-        parse_time(meta["time"], source=where)
-        if not (bridge or meta.get("bridge")):
-            raise InputError(
-                f"--store needs the bridge's name: give --bridge NAME or 'bridge' in {where}", source=str(run)
-            )
 
 
 def add_commands(subparsers) -> None:

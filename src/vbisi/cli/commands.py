@@ -11,16 +11,12 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from importlib import resources
 from pathlib import Path
 
 from vbisi.errors import ConvergenceError, InputError
+from vbisi.io.presets import PRESETS, preset_text
 
-PRESETS = ("paper", "truck")
-
-
-def _preset_text(name: str) -> str:
-    return resources.files("vbisi").joinpath("presets", f"{name}.toml").read_text("utf-8")
+_preset_text = preset_text  # the old private name (tests of other layers still use it)
 
 
 def _progress(args, total: int | None, desc: str, unit: str = "it"):
@@ -48,9 +44,9 @@ def _json_out(args, doc) -> None:
     if getattr(args, "json", False):
         import json
 
-        from vbisi.io.files import _jsonable
+        from vbisi.io.files import jsonable
 
-        sys.stdout.write(json.dumps(_jsonable(doc), indent=2, allow_nan=False) + "\n")
+        sys.stdout.write(json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n")
 
 
 #: The compiled kernels each command calls first (for the first-run message). Named one by one:
@@ -88,24 +84,23 @@ def cmd_scenario(args) -> int:
             identification_text(sc, prior_seed=args.prior_seed, prior_at_truth=args.prior_at_truth)
         )
         return 0
-    sys.stdout.write(_preset_text(args.preset))
+    sys.stdout.write(preset_text(args.preset))
     return 0
 
 
 def _load_scenario(args):
-    from vbisi.io.config import load_scenario, parse_scenario
+    from vbisi.io.config import load_scenario
+    from vbisi.io.presets import preset_scenario
 
     if (args.scenario is None) == (args.preset is None):
         raise InputError("give exactly one of SCENARIO.toml or --preset NAME", field="scenario")
     if args.scenario is not None:
         return load_scenario(args.scenario)
-    import tomllib
-
-    return parse_scenario(tomllib.loads(_preset_text(args.preset)), f"preset:{args.preset}")
+    return preset_scenario(args.preset)
 
 
 def cmd_simulate(args) -> int:
-    from vbisi.api import write_simulation
+    from vbisi.app.simulated import write_simulation
     from vbisi.app.workflows import simulate_scenario
 
     scenario = _load_scenario(args)
@@ -193,7 +188,7 @@ def _identify_with_progress(args, measurement, config):
 
 
 def cmd_identify(args) -> int:
-    from vbisi.api import check_run_fits_known
+    from vbisi.app.checks import check_run_fits_known
     from vbisi.app.workflows import read_measurement, result_document, write_identification
     from vbisi.io.config import load_identification
     from vbisi.io.files import RUN_REQUIRED, prepare_out_dir, read_csv_columns
@@ -454,7 +449,9 @@ def _validate_figures(out: Path, results) -> None:
 def cmd_bench(args) -> int:
     from vbisi.experiments import bench
 
-    return bench.run(args)
+    return bench.run(
+        repeats=args.repeats, quick=args.quick, cold=args.cold, batch=args.batch, commands=args.commands
+    )
 
 
 def cmd_demo(args) -> int:
@@ -575,6 +572,20 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
         "first run with an empty compilation cache and later runs) in fresh processes",
     )
     return parser
+
+
+def bench_parser() -> argparse.ArgumentParser:
+    """The stand-alone parser of the benchmark (``python benchmarks/bench_objective.py``)."""
+    from vbisi.experiments import bench
+
+    return add_bench_arguments(
+        argparse.ArgumentParser(prog="vbisi bench", description=bench.__doc__.splitlines()[0])
+    )
+
+
+def bench_main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` with :func:`bench_parser` and run the benchmark; returns the exit status."""
+    return cmd_bench(bench_parser().parse_args(argv))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -418,9 +418,9 @@ def cmd_bridge_frequency(args) -> int:
     for note in sorted({n for r in analyses for n in r.notes if n.startswith("no crossing times")}):
         _info(args, f"bridge-frequency: {note}")
     if args.json:
-        from vbisi.io.files import _jsonable
+        from vbisi.io.files import jsonable
 
-        print(json.dumps(_jsonable(doc), indent=2))
+        print(json.dumps(jsonable(doc), indent=2))
     else:
         print(_table(summary, shift))
     return 0

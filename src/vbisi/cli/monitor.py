@@ -44,7 +44,8 @@ def _finite(value: float, field: str) -> float:
 def cmd_add(args: argparse.Namespace) -> int:
     """``vbisi monitor add``: store each result found (single, batch or joint folders)."""
     from vbisi.io.files import celsius
-    from vbisi.monitor.store import parse_time, records_from_path
+    from vbisi.io.ingest import records_from_path
+    from vbisi.monitor.store import parse_time
 
     options = {
         "bridge": args.bridge,
@@ -212,11 +213,9 @@ def parse_damage(text: str, default_month: int) -> dict:
 def cmd_simulate_life(args: argparse.Namespace) -> int:
     """``vbisi monitor simulate-life``: a bridge's simulated life as run folders."""
     import datetime as dt
-    import tomllib
-    from importlib import resources
 
     from vbisi.app.life import LifeSpec, damage_onsets, plan_life, write_life
-    from vbisi.io.config import load_scenario, parse_scenario
+    from vbisi.io.config import load_scenario
     from vbisi.model.damage import damage_factors
 
     if (args.scenario is None) == (args.preset is None):
@@ -244,12 +243,12 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
     if args.scenario is not None:
         base = load_scenario(args.scenario)
     else:
-        presets = resources.files("vbisi").joinpath("presets")
-        if not presets.joinpath(f"{args.preset}.toml").is_file():
-            known = sorted(f.name[: -len(".toml")] for f in presets.iterdir() if f.name.endswith(".toml"))
+        from vbisi.io.presets import PRESETS, is_preset, preset_scenario
+
+        if not is_preset(args.preset):
+            known = sorted(PRESETS)
             raise InputError(f"unknown preset {args.preset!r} (known: {', '.join(known)})", field="--preset")
-        text = presets.joinpath(f"{args.preset}.toml").read_text("utf-8")
-        base = parse_scenario(tomllib.loads(text), f"preset:{args.preset}")
+        base = preset_scenario(args.preset)
     damage = tuple(parse_damage(d, healthy) for d in args.damage)
     for text, d in zip(args.damage, damage, strict=True):  # the onset inside the life, said in CLI terms
         if not 0 <= d["month"] < args.months:
@@ -346,7 +345,8 @@ def store_callback(store_location: str | Path, *, bridge: str | None = None):
         ``callback(record, out_dir)``: adds ``out_dir/<record.stem>`` (nothing for a failed run);
         ``callback.counts``: crossings added and already in the store so far.
     """
-    from vbisi.monitor.store import Store, records_from_path
+    from vbisi.io.ingest import records_from_path
+    from vbisi.monitor.store import Store
 
     store = Store(store_location, create=True)
 

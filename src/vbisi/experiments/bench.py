@@ -31,7 +31,6 @@ evaluations (residual vectors) per second of wall time.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import statistics
@@ -324,30 +323,69 @@ def _verdict(ok: bool, text: str) -> str:
 # -------------------------------------------------------------------------------------- main
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of ``vbisi bench`` (see :func:`vbisi.cli.commands.add_bench_arguments`)."""
-    from vbisi.cli.commands import add_bench_arguments
+def run(
+    *,
+    repeats: int = 7,
+    quick: bool = False,
+    cold: bool = False,
+    batch: int = 20,
+    commands: bool = False,
+    file=None,
+) -> int:
+    """Run the benchmark and print the table; returns 0.
 
-    return add_bench_arguments(parser)
+    Parameters
+    ----------
+    repeats : int
+        Timed repeats per measurement (at least 3 are taken).
+    quick : bool
+        Skip identify, the scaling and the Kalman exact path.
+    cold : bool
+        Also time numba's compilation in a fresh process.
+    batch : int
+        Theta per call for the several-theta rate.
+    commands : bool
+        Only time whole commands in fresh processes (:func:`command_times`).
+    file : text stream, optional
+        Where to print (default stdout).
 
-
-def build_parser() -> argparse.ArgumentParser:
-    """The stand-alone parser (``python benchmarks/bench_objective.py``)."""
-    return add_arguments(argparse.ArgumentParser(prog="vbisi bench", description=__doc__.splitlines()[0]))
-
-
-def run(args: argparse.Namespace, file=None) -> int:
-    """Run the benchmark with parsed ``args`` and print the table; returns 0."""
-    from vbisi.inverse.compiled import FastResidual
-    from vbisi.inverse.reference import ReferenceObjective
-
-    repeats = max(3, int(args.repeats))
-    n_threads = numba.config.NUMBA_NUM_THREADS
+    The options of ``vbisi bench`` are :func:`vbisi.cli.commands.add_bench_arguments`.
+    """
+    repeats = max(3, int(repeats))
     table = _Table()
-    if getattr(args, "commands", False):
-        command_times(table, repeats, cold=not args.quick)
+    if commands:
+        command_times(table, repeats, cold=not quick)
         table.print(file=file)
         return 0
+    n_threads = numba.config.NUMBA_NUM_THREADS
+    _print_header(repeats, n_threads, file)
+    case = paper_case()
+    theta = case.truth * 1.01
+    rng = np.random.default_rng(0)
+    many = case.truth * rng.uniform(0.8, 1.2, (max(1, batch), case.truth.size))
+    print(
+        f"paper case: {case.measurement.n_steps} steps, {case.known.n_elements} elements, "
+        f"filter {METHOD_DEFAULTS['highpass_hz']} Hz high-pass / {METHOD_DEFAULTS['lowpass_per_m']} "
+        "cycles/m low-pass",
+        file=file,
+    )
+    obj, fast = _direct_section(table, case, theta, many, repeats, n_threads)
+    steady = _kalman_section(table, case, theta, repeats, quick)
+    if not quick:
+        _parts_section(table, fast, steady, theta, repeats)
+        _scaling_section(table, case, repeats)
+    _simulation_section(table, repeats)
+    if not quick:
+        _identify_section(table, case, repeats)
+    _memory_section(table, case, obj, fast, theta, many)
+    if cold:
+        _cold_section(table)
+    command_times(table, repeats, cold=not quick)
+    table.print(file=file)
+    return 0
+
+
+def _print_header(repeats: int, n_threads: int, file) -> None:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(
         f"vbisi bench: {os.cpu_count()} CPUs, numba {numba.__version__} ({n_threads} threads, "
@@ -355,18 +393,13 @@ def run(args: argparse.Namespace, file=None) -> int:
         f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; median of {repeats} repeats",
         file=file,
     )
-    case = paper_case()
-    theta = case.truth * 1.01
-    rng = np.random.default_rng(0)
-    many = case.truth * rng.uniform(0.8, 1.2, (max(1, args.batch), case.truth.size))
-    print(
-        f"paper case: {case.measurement.n_steps} steps, {case.known.n_elements} elements, "
-        f"filter {METHOD_DEFAULTS['highpass_hz']} Hz high-pass / {METHOD_DEFAULTS['lowpass_per_m']} "
-        "cycles/m low-pass",
-        file=file,
-    )
 
-    # 1. direct input -------------------------------------------------------------------------
+
+def _direct_section(table: _Table, case: _Case, theta, many, repeats: int, n_threads: int):
+    """1. direct input; returns the plain objective and its FastResidual (for the memory rows)."""
+    from vbisi.inverse.compiled import FastResidual
+    from vbisi.inverse.reference import ReferenceObjective
+
     table.section("direct-input objective (evaluations per second, wall)")
     obj = _objective(case)
     t_plain = time_call(lambda: obj.residual(theta), repeats, 10)
@@ -412,14 +445,18 @@ def run(args: argparse.Namespace, file=None) -> int:
         f"fast vs plain; reference (6-point interpolation) vs plain "
         f"{_rel(ref6.residual(theta), obj.residual(theta)):.1e}",
     )
+    return obj, fast
 
-    # 2. Kalman input -------------------------------------------------------------------------
+
+def _kalman_section(table: _Table, case: _Case, theta, repeats: int, quick: bool) -> Objective:
+    """2. Kalman input; returns the steady-gain objective (for the parts' rows)."""
+    from vbisi.base.blas import single_threaded
+    from vbisi.inverse.compiled import FastResidual
+
     table.section("Kalman-input objective (evaluations per second, wall, one core)")
     kal = _objective(case, input="kalman")
     steady = _steady_kalman_objective(case, kal)
     fast_k = FastResidual(_objective(case))
-
-    from vbisi.base.blas import single_threaded
 
     @single_threaded
     def hybrid(theta=theta):
@@ -463,50 +500,55 @@ def run(args: argparse.Namespace, file=None) -> int:
             f"{_rel(hybrid(), steady.residual(theta)):.1e}",
             "max|diff| / max|plain|",
         )
-        if not args.quick:
+        if not quick:
             t_exact = time_call(lambda: kal.residual(theta), max(3, repeats // 2))
             table.add("Objective(kalman), default (exact, adaptive, RTS)", *_fmt_rate(t_exact))
+    return steady
 
-    # 2b. where one evaluation's time goes -----------------------------------------------------
-    if not args.quick:
-        table.section("where one evaluation's time goes (wall per part, one core)")
-        with _Threads(1):
-            for label, t in _part_times(fast, steady, theta, repeats):
-                table.add(label, f"{t.wall * 1e6:,.0f} us", f"min {t.wall_min * 1e6:,.0f} us")
 
-    # 3. scaling ------------------------------------------------------------------------------
-    if not args.quick:
-        table.section("FastResidual.residual cost, 1 thread (wall per evaluation)")
-        base = None
-        for ne in (7, 14, 28, 56):
-            c = case if ne == case.known.n_elements else paper_case(ne)
-            t, o, th = _time_fast_residual(c, repeats)
-            tp = time_call(lambda o=o, th=th: o.residual(th), max(3, repeats // 2), 3)
-            # Ratios from the fastest repeat: on a shared machine the median can catch a
-            # neighbour's burst, the minimum is the cost of the work itself.
-            base = base or (t.wall_min, ne)
-            ratio = (t.wall_min / base[0]) / (ne / base[1])
-            table.add(
-                f"{ne:>2} elements ({2 * ne} modes)",
-                f"{t.wall * 1e6:,.0f} us",
-                f"min {t.wall_min * 1e6:,.0f} us; min time ratio / element ratio {ratio:.2f}; "
-                f"plain Objective {tp.wall * 1e3:.1f} ms",
-            )
-        base = None
-        for dur in (5.0, 10.0, 20.0):
-            c = paper_case(duration_s=dur)
-            t, _, _ = _time_fast_residual(c, repeats)
-            n = c.measurement.n_steps
-            base = base or (t.wall_min, n)
-            ratio = (t.wall_min / base[0]) / (n / base[1])
-            table.add(
-                f"{dur:>4.0f} s record ({n} steps)",
-                f"{t.wall * 1e6:,.0f} us",
-                f"min {t.wall_min * 1e6:,.0f} us, {t.wall_min / n * 1e9:.0f} ns/step; "
-                f"min time ratio / length ratio {ratio:.2f}",
-            )
+def _parts_section(table: _Table, fast, steady: Objective, theta, repeats: int) -> None:
+    """2b. where one evaluation's time goes."""
+    table.section("where one evaluation's time goes (wall per part, one core)")
+    with _Threads(1):
+        for label, t in _part_times(fast, steady, theta, repeats):
+            table.add(label, f"{t.wall * 1e6:,.0f} us", f"min {t.wall_min * 1e6:,.0f} us")
 
-    # 4. forward simulation -------------------------------------------------------------------
+
+def _scaling_section(table: _Table, case: _Case, repeats: int) -> None:
+    """3. FastResidual's cost over element count and record length."""
+    table.section("FastResidual.residual cost, 1 thread (wall per evaluation)")
+    base = None
+    for ne in (7, 14, 28, 56):
+        c = case if ne == case.known.n_elements else paper_case(ne)
+        t, o, th = _time_fast_residual(c, repeats)
+        tp = time_call(lambda o=o, th=th: o.residual(th), max(3, repeats // 2), 3)
+        # Ratios from the fastest repeat: on a shared machine the median can catch a
+        # neighbour's burst, the minimum is the cost of the work itself.
+        base = base or (t.wall_min, ne)
+        ratio = (t.wall_min / base[0]) / (ne / base[1])
+        table.add(
+            f"{ne:>2} elements ({2 * ne} modes)",
+            f"{t.wall * 1e6:,.0f} us",
+            f"min {t.wall_min * 1e6:,.0f} us; min time ratio / element ratio {ratio:.2f}; "
+            f"plain Objective {tp.wall * 1e3:.1f} ms",
+        )
+    base = None
+    for dur in (5.0, 10.0, 20.0):
+        c = paper_case(duration_s=dur)
+        t, _, _ = _time_fast_residual(c, repeats)
+        n = c.measurement.n_steps
+        base = base or (t.wall_min, n)
+        ratio = (t.wall_min / base[0]) / (n / base[1])
+        table.add(
+            f"{dur:>4.0f} s record ({n} steps)",
+            f"{t.wall * 1e6:,.0f} us",
+            f"min {t.wall_min * 1e6:,.0f} us, {t.wall_min / n * 1e9:.0f} ns/step; "
+            f"min time ratio / length ratio {ratio:.2f}",
+        )
+
+
+def _simulation_section(table: _Table, repeats: int) -> None:
+    """4. forward simulation."""
     table.section("forward simulation, vbisi.model.simulation.simulate (wall per run)")
     for ne, key in ((None, "simulate_paper_ms"), (40, "simulate_40_ms")):
         t, iters = _time_simulation(ne, repeats)
@@ -518,28 +560,34 @@ def run(args: argparse.Namespace, file=None) -> int:
             _verdict(t.wall * 1e3 <= TARGETS[key], f"<= {TARGETS[key]:.0f} ms"),
         )
 
-    # 5. identify -----------------------------------------------------------------------------
-    if not args.quick:
-        table.section("identify, paper case noise-free, identification defaults (wall per run)")
-        n_id = max(1, min(3, repeats // 2))
-        for label, backend, optimizer, budget in (
-            ("plain Objective (backend numpy)", "numpy", None, None),
-            ("compiled FastResidual (backend numba, the default)", "numba", None, None),
-            ("Nelder-Mead, 10,000 evaluations (compiled)", "numba", "nelder-mead", 10000),
-        ):
-            t, res = _time_identify(case, backend, n_id, optimizer=optimizer, max_evaluations=budget)
-            ratio = np.abs(res.x / case.truth - 1).max()
-            verdict = ""
-            if optimizer is None and backend == "numba":
-                verdict = _verdict(t.wall <= TARGETS["identify_s"], f"<= {TARGETS['identify_s']:.0f} s")
-            table.add(
-                label,
-                f"{t.wall:.2f} s",
-                f"cpu {t.cpu:.2f} s, {res.nfev} evaluations, max |theta/true - 1| {ratio:.1e}",
-                verdict,
-            )
 
-    # 6. memory -------------------------------------------------------------------------------
+def _identify_section(table: _Table, case: _Case, repeats: int) -> None:
+    """5. identify."""
+    table.section("identify, paper case noise-free, identification defaults (wall per run)")
+    n_id = max(1, min(3, repeats // 2))
+    for label, backend, optimizer, budget in (
+        ("plain Objective (backend numpy)", "numpy", None, None),
+        ("compiled FastResidual (backend numba, the default)", "numba", None, None),
+        ("Nelder-Mead, 10,000 evaluations (compiled)", "numba", "nelder-mead", 10000),
+    ):
+        t, res = _time_identify(case, backend, n_id, optimizer=optimizer, max_evaluations=budget)
+        ratio = np.abs(res.x / case.truth - 1).max()
+        verdict = ""
+        if optimizer is None and backend == "numba":
+            verdict = _verdict(t.wall <= TARGETS["identify_s"], f"<= {TARGETS['identify_s']:.0f} s")
+        table.add(
+            label,
+            f"{t.wall:.2f} s",
+            f"cpu {t.cpu:.2f} s, {res.nfev} evaluations, max |theta/true - 1| {ratio:.1e}",
+            verdict,
+        )
+
+
+def _memory_section(table: _Table, case: _Case, obj: Objective, fast, theta, many) -> None:
+    """6. peak traced memory."""
+    from vbisi.inverse.compiled import FastResidual
+    from vbisi.inverse.reference import ReferenceObjective
+
     table.section("peak traced memory (tracemalloc), paper case")
     table.add(
         "Objective: construction + one residual",
@@ -551,23 +599,22 @@ def run(args: argparse.Namespace, file=None) -> int:
         "(+ numba's untraced work arrays, ~0.2 MiB per thread)",
     )
     table.add(
-        f"FastResidual.residuals ({k} per call)",
+        f"FastResidual.residuals ({many.shape[0]} per call)",
         f"{peak_memory_mib(lambda: fast.residuals(many)):.1f} MiB",
     )
     reference = ReferenceObjective(case.measurement, case.known)
     table.add("slow reference: one residual", f"{peak_memory_mib(lambda: reference.residual(theta)):.1f} MiB")
 
-    if args.cold:
-        cold = cold_compile_seconds()
-        table.section("numba compilation (fresh process, empty cache)")
-        if cold is None:
-            table.add("FastResidual first calls", "unavailable")
-        else:
-            table.add("FastResidual.residual, first call", f"{cold[0]:.1f} s")
-            table.add("FastResidual.residuals, first call", f"{cold[1]:.1f} s")
-    command_times(table, repeats, cold=not args.quick)
-    table.print(file=file)
-    return 0
+
+def _cold_section(table: _Table) -> None:
+    """numba's compilation in a fresh process."""
+    cold = cold_compile_seconds()
+    table.section("numba compilation (fresh process, empty cache)")
+    if cold is None:
+        table.add("FastResidual first calls", "unavailable")
+    else:
+        table.add("FastResidual.residual, first call", f"{cold[0]:.1f} s")
+        table.add("FastResidual.residuals, first call", f"{cold[1]:.1f} s")
 
 
 def _part_times(fast, steady: Objective, theta: np.ndarray, repeats: int) -> list[tuple[str, Timing]]:
@@ -691,12 +738,3 @@ def _time_identify(
         )  # fmt: skip
 
     return time_call(once, repeats), out["res"]
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Parse ``argv`` and run the benchmark; returns the exit status."""
-    return run(build_parser().parse_args(argv))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -12,15 +12,14 @@ diagonal entries of Q and R are 1e-9, as in the paper.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from typing import Any
 
 import numpy as np
 
 from vbisi.inverse.objective import KALMAN_Q, KALMAN_R, KalmanOptions, Objective
-from vbisi.io.config import Scenario, parse_scenario
+from vbisi.io.config import Scenario
+from vbisi.io.presets import preset_scenario
 from vbisi.model.params import Known, pack, parameter_names
 
 PAPER_NOISE = tuple(float(np.sqrt(v)) for v in KALMAN_R[:4])
@@ -48,8 +47,7 @@ CASES = ((False, False), (False, True), (True, False), (True, True))
 
 def paper_scenario(noise: bool, noise_seed: int = 0) -> Scenario:
     """The paper's numerical case, with or without Table 3's sensor noise."""
-    text = resources.files("vbisi").joinpath("presets", "paper.toml").read_text("utf-8")
-    sc = parse_scenario(tomllib.loads(text), "preset:paper")
+    sc = preset_scenario("paper")
     run = dataclasses.replace(
         sc.run,
         noise_rms=PAPER_NOISE if noise else (0.0,) * 4,

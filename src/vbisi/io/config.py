@@ -189,7 +189,17 @@ class _Section:
         return value
 
 
-def _sections(data: dict, source: str, required: tuple[str, ...], optional: tuple[str, ...] = ()):
+def sections(data: dict, source: str, required: tuple[str, ...], optional: tuple[str, ...] = ()):
+    """The tables of a parsed TOML file, checked: each ``required`` one there, none unknown.
+
+    Returns ``{name: section}`` (each with ``check_keys``, ``number``, ``integer``... naming
+    ``source`` and ``[name] key`` in its errors) plus ``"_top"`` (the file itself).
+
+    Raises
+    ------
+    InputError
+        A missing section, or one neither ``required`` nor ``optional``.
+    """
     top = _Section(data, "file", source)
     for key in data:
         if key not in required and key not in optional:
@@ -201,6 +211,9 @@ def _sections(data: dict, source: str, required: tuple[str, ...], optional: tupl
         if key not in data:
             raise InputError(f"missing section [{key}]", source=source)
     return {k: _Section(v, k, source) for k, v in data.items()} | {"_top": top}
+
+
+_sections = sections  # the name parse_identification's [method] part still calls
 
 
 @dataclass(frozen=True)
@@ -385,7 +398,7 @@ def _damaged(b: _Section, n_el: int) -> tuple[float, ...]:
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path | None = None) -> Scenario:
     """Validate a parsed scenario table (see docs/interface.md) into a :class:`Scenario`."""
     base = Path(".") if base is None else base
-    s = _sections(data, source, SCENARIO_SECTIONS)
+    s = sections(data, source, SCENARIO_SECTIONS)
     v = s["vehicle"]
     v.check_keys(VEHICLE_KEYS, VEHICLE_OPTIONAL)
     vals = {

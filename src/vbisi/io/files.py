@@ -93,13 +93,18 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """``obj`` with NumPy values as plain Python ones, ready for :func:`json.dumps`.
+
+    Mappings get string keys, tuples and arrays become lists, NumPy scalars Python numbers, a
+    non-finite float None (JSON's null) and a Path its string; anything else is returned as is.
+    """
     if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return jsonable(obj.tolist())
     if isinstance(obj, np.floating | float):
         v = float(obj)
         return v if math.isfinite(v) else None
@@ -114,7 +119,7 @@ def _jsonable(obj: Any) -> Any:
 
 def write_json(path: str | Path, data: Mapping[str, Any]) -> None:
     """Write a JSON document atomically (NumPy values converted, non-finite floats as null)."""
-    atomic_write_text(path, json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n")
+    atomic_write_text(path, json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n")
 
 
 def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:

@@ -38,7 +38,7 @@ from vbisi.field import (
     SensorLog,
     VehicleSpec,
 )
-from vbisi.io.config import _sections, read_toml
+from vbisi.io.config import read_toml, sections
 from vbisi.io.files import ACC_LIMIT, atomic_write_text, celsius, read_csv_columns, write_csv, write_json
 
 __all__ = [
@@ -225,7 +225,7 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
     SessionSpec
     """
     base = Path(".") if base is None else base
-    s = _sections(data, source, ("sensors", "vehicle", "bridge"), ("preprocess", "session"))
+    s = sections(data, source, ("sensors", "vehicle", "bridge"), ("preprocess", "session"))
     sen = s["sensors"]
     sen.check_keys(SENSOR_KEYS, SENSOR_OPTIONAL)
     files: dict[str, Path] = {}

@@ -2,8 +2,8 @@
 
 SQLite by default (a file path: embedded, nothing to start), or any SQLAlchemy URL (e.g.
 ``postgresql+psycopg://user@host/db`` for a shared server a fleet writes to). An edge module:
-it reads result folders and talks to the database; the numerics are in
-:mod:`vbisi.monitor.change`.
+it talks to the database; result folders become records in :mod:`vbisi.io.ingest`, the
+numerics are in :mod:`vbisi.monitor.change`.
 
 Tables (schema version :data:`SCHEMA_VERSION`, see :data:`MIGRATIONS`):
 
@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-import hashlib
 import json
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -44,10 +43,10 @@ __all__ = [
     "CrossingRecord",
     "Quantity",
     "Store",
+    "bridge_block",
     "open_store",
     "parse_time",
-    "records_from_document",
-    "records_from_path",
+    "with_time",
 ]
 
 SCHEMA_VERSION = 3
@@ -785,14 +784,8 @@ def _nan_to_none(v: float | None) -> float | None:
 
 
 # ---------------------------------------------------------------------------------------------
-# reading result folders
+# records
 # ---------------------------------------------------------------------------------------------
-
-SIDECAR = "crossing.json"
-"""Crossing metadata beside a result or its run file: ``time`` (ISO 8601), optional
-``temperature`` (deg C), ``bridge``, ``vehicle``, ``session``, ``direction`` (+1 / -1)."""
-
-SIDECAR_KEYS = ("time", "temperature", "bridge", "vehicle", "session", "direction")
 
 
 def parse_time(text: Any, *, source: str | None = None, field: str = "time") -> dt.datetime:
@@ -813,123 +806,6 @@ def parse_time(text: Any, *, source: str | None = None, field: str = "time") -> 
     return value
 
 
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def _sha256_json(obj: Any) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
-
-
-def _find_run(doc: dict[str, Any], folder: Path) -> Path | None:
-    run = doc.get("run")
-    if not isinstance(run, str) or not run or ";" in run:
-        return None
-    p = Path(run)
-    for cand in [p] if p.is_absolute() else [p, folder / p, folder.parent / p]:
-        if cand.is_file():
-            return cand
-    return None
-
-
-def _hashes(doc: dict[str, Any], folder: Path, run_path: Path | None, joint: dict | None) -> tuple[str, str]:
-    h = doc.get("hashes") if isinstance(doc.get("hashes"), dict) else {}
-    run_hash = h.get("run") or h.get("run_sha256")
-    config_hash = h.get("config") or h.get("config_sha256")
-    if not run_hash:
-        if joint is not None:
-            members = []
-            for entry in joint.get("runs", []):
-                p = _find_run({"run": entry.get("run", "")}, folder)
-                members.append(_sha256_file(p) if p is not None else _sha256_json(entry.get("parameters")))
-            run_hash = _sha256_json(sorted(members))
-        elif run_path is not None:
-            run_hash = _sha256_file(run_path)
-        else:  # the run file is gone: the estimate itself identifies the crossing
-            run_hash = _sha256_json({k: doc.get(k) for k in ("parameters", "objective", "run")})
-    if not config_hash:
-        config_hash = _sha256_json(doc.get("config"))
-    return str(run_hash), str(config_hash)
-
-
-def _sidecar(folder: Path, run_path: Path | None) -> dict[str, Any]:
-    for cand in [folder / SIDECAR] + ([run_path.parent / SIDECAR] if run_path is not None else []):
-        if cand.is_file():
-            from vbisi.io.files import read_json
-
-            data = read_json(cand)
-            unknown = sorted(set(data) - set(SIDECAR_KEYS))
-            if unknown:
-                raise InputError(f"unknown key(s) {', '.join(unknown)}", source=str(cand), field=unknown[0])
-            return {**data, "_source": str(cand)}
-    return {}
-
-
-def _run_temperature(run_path: Path | None) -> float | None:
-    """Mean of a ``temperature`` column of the run file, when it has one (header read first)."""
-    if run_path is None:
-        return None
-    with open(run_path, encoding="utf-8") as fh:
-        header = fh.readline().strip().split(",")
-    if "temperature" not in header:
-        return None
-    import numpy as np
-
-    from vbisi.io.files import celsius, read_csv_columns
-
-    col = read_csv_columns(run_path, ("temperature",))["temperature"]
-    return celsius(float(np.mean(col)), source=str(run_path))
-
-
-def _quantities(doc: dict[str, Any], n_el: int, direction: int) -> tuple[Quantity, ...]:
-    params = dict(doc.get("parameters") or {})
-    unc = doc.get("uncertainty") or {}
-    up = unc.get("parameters") or {}
-    ud = unc.get("derived") or {}
-
-    def frame(name: str) -> str:
-        if direction == -1 and name.startswith("EI_") and n_el:
-            return f"EI_{n_el + 1 - int(name[3:])}"
-        return name
-
-    out: list[Quantity] = []
-    for name, value in params.items():
-        u = up.get(name) or {}
-        ci = u.get("ci95") or [math.nan, math.nan]
-        out.append(
-            Quantity(
-                frame(name),
-                "parameter",
-                float(value),
-                float(ci[0]),
-                float(ci[1]),
-                float(u.get("std_log", math.nan)),
-            )
-        )
-    derived = dict(ud)
-    if "f1_hz" not in derived and doc.get("bridge_frequencies_hz"):
-        derived["f1_hz"] = {"value": doc["bridge_frequencies_hz"][0]}
-    for name, u in derived.items():
-        if not isinstance(u, dict) or "value" not in u:
-            continue
-        ci = u.get("ci95") or [math.nan, math.nan]
-        out.append(
-            Quantity(
-                name,
-                "derived",
-                float(u["value"]),
-                float(ci[0]),
-                float(ci[1]),
-                float(u.get("std_log", math.nan)),
-            )
-        )
-    return tuple(out)
-
-
 BRIDGE_BLOCK = ("rhoA", "alpha", "beta")
 """The bridge's parameters besides its element stiffnesses, in the ``covariance`` block."""
 
@@ -937,164 +813,6 @@ BRIDGE_BLOCK = ("rhoA", "alpha", "beta")
 def bridge_block(n_el: int) -> list[str]:
     """The ``covariance`` block's names in the bridge's frame: :data:`BRIDGE_BLOCK`, ``EI_1..EI_n``."""
     return [*BRIDGE_BLOCK, *(f"EI_{j + 1}" for j in range(n_el))]
-
-
-def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
-    """The ``covariance`` document: the bridge block of the result's posterior covariance.
-
-    ``{"names": [rhoA, alpha, beta, EI_1..EI_n] (the bridge's frame), "cov": matrix (log scale),
-    "prior_sigma": the identification's prior width}``; None without a covariance, a single
-    prior width or an element stiffness.
-    """
-    unc = doc.get("uncertainty") or {}
-    cov = unc.get("covariance_log")
-    order = list((unc.get("parameters") or {}).keys())
-    sigma = ((doc.get("config") or {}).get("method") or {}).get("prior_sigma")
-    if cov is None or not n_el or isinstance(sigma, bool) or not isinstance(sigma, int | float) or sigma <= 0:
-        return None
-    ei = [f"EI_{j + 1}" for j in range(n_el)]
-    if direction == -1:
-        ei = ei[::-1]  # the crossing's EI_j is the bridge's EI_(n+1-j)
-    names = [*BRIDGE_BLOCK, *ei]
-    if any(q not in order for q in names):
-        return None
-    idx = [order.index(q) for q in names]
-    try:
-        m = [[float(cov[i][j]) for j in idx] for i in idx]
-    except (TypeError, IndexError, ValueError):
-        return None
-    if not all(math.isfinite(v) for row in m for v in row):
-        return None
-    doc_out = {
-        "names": bridge_block(n_el),
-        "cov": [[float(f"{v:.6g}") for v in row] for row in m],
-        "prior_sigma": float(sigma),
-    }
-    return json.dumps(doc_out, separators=(",", ":"))
-
-
-def records_from_document(
-    doc: dict[str, Any],
-    folder: Path,
-    *,
-    bridge: str | None = None,
-    vehicle: str | None = None,
-    session: str | None = None,
-    time: dt.datetime | None = None,
-    temperature: float | None = None,
-    joint: dict[str, Any] | None = None,
-) -> CrossingRecord:
-    """The store's record of one ``result.json`` document found in ``folder``.
-
-    Metadata comes from the options given, else the ``crossing.json`` sidecar (in the result
-    folder or beside its run file), else the run file (a ``temperature`` column); a crossing
-    without a time or a bridge name is an :class:`InputError`.
-    """
-    from vbisi import __version__
-
-    source = str(folder / "result.json")
-    run_path = _find_run(doc, folder)
-    meta = _sidecar(folder, run_path)
-    meta_src = meta.get("_source", source)
-    if time is None:
-        if "time" not in meta:
-            if "_source" in meta:  # a crossing.json without a time (preprocess without an epoch)
-                raise InputError(
-                    "has no 'time': give `vbisi monitor add --time ISO`, or for `vbisi preprocess` runs "
-                    "[session] clock_epoch in session.toml and preprocess again",
-                    source=meta_src,
-                    field="time",
-                )
-            raise InputError(
-                "the crossing has no time: a crossing.json with 'time' (ISO 8601) beside the result or "
-                "its run file, or `vbisi monitor add --time`",
-                source=source,
-                field="time",
-            )
-        time = parse_time(meta["time"], source=meta_src)
-    bridge = bridge or meta.get("bridge")
-    if not bridge:
-        raise InputError(
-            "no bridge name: give --bridge NAME or 'bridge' in crossing.json", source=source, field="--bridge"
-        )
-    if temperature is None:
-        t = meta.get("temperature")
-        if t is not None:
-            if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
-                raise InputError(f"must be a number, got {t!r}", source=meta_src, field="temperature")
-            from vbisi.io.files import celsius
-
-            temperature = celsius(float(t), source=meta_src, field="temperature")
-        else:
-            temperature = _run_temperature(run_path)
-    direction = meta.get("direction", 1)
-    if direction not in (1, -1):
-        raise InputError(f"must be 1 or -1, got {direction!r}", source=meta_src, field="direction")
-    known = ((doc.get("config") or {}).get("known")) or {}
-    n_el = int(known.get("elements") or sum(1 for k in (doc.get("parameters") or {}) if k.startswith("EI_")))
-    M, D = known.get("M", math.nan), known.get("D", math.nan)
-    vehicle = vehicle or meta.get("vehicle") or (f"M={M:g} kg, D={D:g} m" if known else "unknown")
-    run_hash, config_hash = _hashes(doc, folder, run_path, joint)
-    fq = doc.get("fit_quality")
-    return CrossingRecord(
-        bridge=str(bridge),
-        time=time,
-        run_hash=run_hash,
-        config_hash=config_hash,
-        quantities=_quantities(doc, n_el, int(direction)),
-        vehicle=str(vehicle),
-        vehicle_M=float(M),
-        vehicle_D=float(D),
-        bridge_length=float(known.get("length", math.nan)),
-        bridge_elements=n_el,
-        session=str(session or meta.get("session") or folder.parent.name or folder.name),
-        temperature=temperature,
-        direction=int(direction),
-        kind="joint" if joint is not None else "single",
-        vbisi_version=str(doc.get("vbisi_version") or __version__),
-        source=str(folder),
-        converged=bool(doc.get("converged", False)),
-        objective=float(doc["objective"]) if isinstance(doc.get("objective"), int | float) else math.nan,
-        evaluations=int(doc.get("evaluations") or 0),
-        fit_quality=None if fq is None else json.dumps(fq, sort_keys=True),
-        covariance=_covariance(doc, n_el, int(direction)),
-    )
-
-
-def _result_folders(path: Path) -> list[Path]:
-    if (path / "result.json").is_file():
-        return [path]
-    if path.is_dir():
-        found = sorted(p.parent for p in path.glob("*/result.json"))
-        if found:
-            return found
-    if not path.exists():
-        raise InputError("no such folder", source=str(path))
-    raise InputError(
-        "no result.json here or in its subfolders (give a result, batch or joint folder)", source=str(path)
-    )
-
-
-def records_from_path(path: str | Path, **options: Any) -> list[CrossingRecord]:
-    """Records of a result folder, a batch folder (each ``*/result.json``) or a joint folder.
-
-    ``options`` are those of :func:`records_from_document` (bridge, vehicle, session, time,
-    temperature); in a batch folder the session defaults to the batch folder's name.
-    """
-    from vbisi.io.files import read_json
-
-    path = Path(path)
-    out = []
-    for folder in _result_folders(path):
-        doc = read_json(folder / "result.json")
-        if not isinstance(doc, dict) or "parameters" not in doc:
-            raise InputError("not a vbisi result (no 'parameters')", source=str(folder / "result.json"))
-        joint = read_json(folder / "joint.json") if (folder / "joint.json").is_file() else None
-        opts = dict(options)
-        if folder != path and not opts.get("session"):
-            opts["session"] = path.name
-        out.append(records_from_document(doc, folder, joint=joint, **opts))
-    return out
 
 
 def with_time(record: CrossingRecord, time: dt.datetime) -> CrossingRecord:

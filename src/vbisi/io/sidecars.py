@@ -1,0 +1,117 @@
+"""The sidecar files beside a run or a result, read in one place.
+
+* ``run.json`` beside a run CSV (``vbisi preprocess``): noise levels, GPS and latency
+  uncertainty (:func:`read_run_sidecar`, :func:`sidecar_noise`);
+* ``crossing.json`` in a result folder or beside its run (``vbisi monitor add``, ``vbisi batch
+  --store``): time, temperature, bridge, vehicle, session, direction (:func:`read_crossing_sidecar`);
+* ``truth.json`` beside a run (``vbisi simulate``) or ``summary.json`` one folder up
+  (``vbisi preprocess``): the span they state (:func:`sidecar_span`).
+
+The writers are :mod:`vbisi.io.sessions` (``run.json``, ``crossing.json``) and
+:mod:`vbisi.app.workflows` (``truth.json``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vbisi.errors import InputError
+from vbisi.io.files import RUN_REQUIRED, read_json
+
+__all__ = [
+    "SIDECAR",
+    "SIDECAR_KEYS",
+    "read_crossing_sidecar",
+    "read_run_sidecar",
+    "sidecar_noise",
+    "sidecar_span",
+]
+
+_CHANNELS = RUN_REQUIRED[3:]  # acc_s1, acc_s2, acc_u1, acc_u2 (the channel tuple: one copy for io)
+
+#: The monitoring sidecar's file name.
+SIDECAR = "crossing.json"
+
+#: The keys a ``crossing.json`` may hold (docs/interface.md, "Monitoring").
+SIDECAR_KEYS = ("time", "temperature", "bridge", "vehicle", "session", "direction")
+
+
+def read_run_sidecar(measurement) -> dict | None:
+    """The ``run.json`` beside a run CSV that ``vbisi preprocess`` wrote (None if there is none).
+
+    Read from the folder of ``measurement.source``; a sidecar that is not valid JSON or has no
+    usable ``noise_rms`` is bad input (exit 2 naming it). The document gains ``"_path"``.
+    """
+    if not getattr(measurement, "source", ""):
+        return None
+    path = Path(measurement.source).with_name("run.json")
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"not readable JSON ({exc})", source=str(path)) from None
+    if not isinstance(doc, dict):
+        raise InputError("must hold a JSON object", source=str(path))
+    doc["_path"] = str(path)
+    return doc
+
+
+def sidecar_noise(doc: dict) -> np.ndarray | None:
+    """The four record-rate noise levels of a ``run.json`` (None unless all four are there)."""
+    noise = doc.get("noise_rms")
+    if not isinstance(noise, dict):
+        return None
+    vals = []
+    for ch in _CHANNELS:
+        v = (noise.get(ch) or {}).get("record_rate_value") if isinstance(noise.get(ch), dict) else None
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+            return None
+        vals.append(float(v))
+    return np.array(vals)
+
+
+def read_crossing_sidecar(folder: Path, run_path: Path | None) -> dict[str, Any]:
+    """The ``crossing.json`` of a result ``folder``, else the one beside its run file ({} if none).
+
+    The document gains ``"_source"`` (the file read).
+
+    Raises
+    ------
+    InputError
+        Not a JSON object, or a key not in :data:`SIDECAR_KEYS`.
+    """
+    for cand in [folder / SIDECAR] + ([run_path.parent / SIDECAR] if run_path is not None else []):
+        if cand.is_file():
+            data = read_json(cand)
+            unknown = sorted(set(data) - set(SIDECAR_KEYS))
+            if unknown:
+                raise InputError(f"unknown key(s) {', '.join(unknown)}", source=str(cand), field=unknown[0])
+            return {**data, "_source": str(cand)}
+    return {}
+
+
+def sidecar_span(run_path: Path) -> tuple[float, Path] | None:
+    """The span a sidecar beside the run states, and the file: ``truth.json`` (``known.length``)
+    or a preprocess ``summary.json`` one folder up (``bridge.length``); None when none does.
+
+    An unreadable or odd file is passed over (it states nothing).
+    """
+    for path in (run_path.parent / "truth.json", run_path.parent.parent / "summary.json"):
+        if not path.is_file():
+            continue
+        try:
+            doc = json.loads(path.read_text("utf-8"))
+        except (OSError, ValueError):
+            continue
+        if not isinstance(doc, dict):
+            continue
+        for keys in (("known", "length"), ("bridge", "length")):
+            value = doc.get(keys[0])
+            if isinstance(value, dict) and isinstance(value.get(keys[1]), int | float):
+                return float(value[keys[1]]), path
+    return None
