@@ -407,171 +407,210 @@ def run_batch(
     """
     t0 = time.perf_counter()
     paths = [Path(p) for p in run_paths]
-    if not paths:
-        raise InputError("no run files given", field="RUN")
-    if not any(p.is_file() for p in paths):  # (one missing among others is that run's failure)
-        p = paths[0]  # a mistyped path, or a shell pattern that matched nothing: before any work
-        what = "is a folder, expected a run CSV" if p.is_dir() else "file not found"
-        if not p.exists() and any(c in str(p) for c in "*?["):
-            what += " (a shell pattern that matched no file?)"
-        more = f"; none of the {len(paths)} run files exists" if len(paths) > 1 else ""
-        raise InputError(what + more, source=str(p))
+    _check_run_paths(paths)
     stems = _unique_stems(paths)
     if not isinstance(config, IdentificationConfig):
         config = load_identification(config)
     if n_workers is not None and (isinstance(n_workers, bool) or n_workers < 1):
         raise InputError(f"must be >= 1, got {n_workers!r}", field="--workers")
-    # The parallelism is across runs: a task's optimizer runs in its worker's single thread.
-    task_config = dataclasses.replace(config, method={**config.method, "workers": 1})
-    out = prepare_out_dir(out_dir)
-    total = len(paths) + int(joint)
-    done = 0
-
-    def report(record: RunRecord) -> None:
-        nonlocal done
-        done += 1
-        if callback is not None:
-            callback(record, done, total)
-
-    records: dict[str, RunRecord] = {}
-    cfg_hash = config_hash(config)
-    run_hashes = {stem: file_hash(path) for stem, path in zip(stems, paths, strict=True)}
-    hashes = {stem: {"run": h, "config": cfg_hash} for stem, h in run_hashes.items()}
-    stale = 0
-    for stem, path in zip(stems, paths, strict=True):
-        doc = _finished(out / stem)
-        if doc is None:
-            continue
-        if run_hashes[stem] is not None and doc.get("hashes") == hashes[stem]:
-            records[stem] = RunRecord.from_document(stem, str(path), doc, resumed=True)
-            report(records[stem])
-        else:  # computed from another run file or configuration: out of date, redo it
-            stale += 1
-            with contextlib.suppress(OSError):
-                (out / stem / "result.json").unlink()
-    for stem in stems:
-        if stem not in records:
-            _clean_temporaries(out / stem)
-    todo = [(s, p) for s, p in zip(stems, paths, strict=True) if s not in records]
-
-    # A local cluster's workers read their runs themselves (in parallel); otherwise the client
-    # reads them (a bad file then fails here, without a task) and sends the arrays.
-    measurements: dict[str, Any] = {}
-    if scheduler is None and not joint:
-        measurements = {s: p for s, p in todo}
-    for stem, path in todo if not joint else zip(stems, paths, strict=True):
-        if stem in measurements:
-            continue
-        try:
-            measurements[stem] = _read_run(path, config if joint else None)
-        except InputError as exc:
-            if stem not in records:
-                records[stem] = RunRecord(stem, str(path), "failed", reason=_reason(exc))
-                report(records[stem])
-    joint_stems = [s for s in stems if s in measurements]
-    joint_record: RunRecord | None = None
-    joint_hashes = _joint_hashes({s: run_hashes[s] for s in joint_stems}, cfg_hash)
+    b = _Batch(prepare_out_dir(out_dir), stems, paths, config, callback, len(paths) + int(joint))
+    b.resume()
+    todo = [(s, p) for s, p in zip(stems, paths, strict=True) if s not in b.records]
+    b.read_measurements(todo, local=scheduler is None, joint=joint)
     if joint:
-        joint_record, joint_stale = _finished_joint(out / JOINT_STEM, joint_stems, joint_hashes)
-        stale += joint_stale
-        if joint_record is None:
-            _clean_temporaries(out / JOINT_STEM)
-        if joint_record is not None:
-            report(joint_record)
-        elif not joint_stems:
-            joint_record = RunRecord(
-                JOINT_STEM, "", "failed", reason="no run could be read for the joint run"
-            )
-            report(joint_record)
-    submit = [(s, p) for s, p in todo if s in measurements]
-    want_joint = joint and joint_record is None
+        b.resume_joint()
+    submit = [(s, p) for s, p in todo if s in b.measurements]
+    want_joint = joint and b.joint_record is None
     address, workers_seen = "", 0
     if submit or want_joint:
         with _client(scheduler, n_workers) as client:
-            from dask.distributed import as_completed
-
             address = str(client.scheduler.address)
             workers_seen = len(client.scheduler_info(n_workers=-1).get("workers", {}))
-            tag = uuid.uuid4().hex[:8]
-            futures = []
-            meta: dict[str, tuple[str, Path | None]] = {}
-            if want_joint:  # the longest task first, so that it is not left to the end
-                f = client.submit(
-                    _identify_joint_task,
-                    [measurements[s] for s in joint_stems],
-                    task_config,
-                    key=f"vbisi-joint-{tag}",
-                    priority=10,
-                    pure=False,
-                )
-                futures.append(f)
-                meta[f.key] = (JOINT_STEM, None)
-            # Runs go out in chunks of a few: a task's scheduling and transfer overhead is then
-            # paid a few times per worker instead of once per run (identifications take well
-            # under a second), while the chunks stay small enough to balance the load.
-            n_chunks = max(1, min(len(submit), CHUNKS_PER_WORKER * max(1, workers_seen)))
-            for c, chunk in enumerate(np.array_split(np.arange(len(submit)), n_chunks)):
-                if chunk.size == 0:
-                    continue
-                items = [submit[i] for i in chunk]
-                runs_in = [measurements[stem] for stem, _ in items]
-                # Workers that read their runs from disk share the file system: they write too.
-                shared = all(isinstance(r, Path) for r in runs_in)
-                f = client.submit(
-                    _identify_chunk,
-                    runs_in,
-                    task_config,
-                    [(out / stem, str(path), hashes[stem]) for stem, path in items] if shared else None,
-                    key=f"vbisi-identify-{c}-{tag}",
-                    pure=False,
-                )
-                futures.append(f)
-                meta[f.key] = items
-            paths_by_stem = dict(zip(stems, paths, strict=True))
-            for future in as_completed(futures):
-                items = meta[future.key]
-                joint_task = isinstance(items, tuple)
-                try:
-                    outcome = future.result()
-                except Exception as exc:  # any failure is recorded, not raised
-                    outcome = _Failed(_reason(exc)) if joint_task else [_Failed(_reason(exc))] * len(items)
-                pairs = [(items, outcome)] if joint_task else list(zip(items, outcome, strict=True))
-                for (stem, path), result in pairs:
-                    if isinstance(result, _Failed):
-                        where = "" if path is None else str(path)
-                        record = RunRecord(stem, where, "failed", reason=result.reason)
-                    else:
-                        result, cpu_s = result
-                        if isinstance(result, _Written):
-                            record = RunRecord.from_document(stem, str(path), result.document)
-                        elif path is None:
-                            record = _write_joint(
-                                out / JOINT_STEM,
-                                result,
-                                config,
-                                joint_stems,
-                                [paths_by_stem[s] for s in joint_stems],
-                                joint_hashes,
-                            )
-                        else:
-                            record = _write_run(out / stem, stem, path, result, config, hashes[stem])
-                        record = dataclasses.replace(record, cpu_s=cpu_s)
-                    if path is None:
-                        joint_record = record
-                    else:
-                        records[stem] = record
-                    report(record)
-                future.release()
+            b.compute(client, submit, want_joint, workers_seen)
 
-    runs = tuple(records[s] for s in stems)
+    runs = tuple(b.records[s] for s in stems)
     from vbisi.inverse.joint import run_statistics
 
     stats = run_statistics([_stat_row(r) for r in runs if r.has_estimate])
     summary = BatchSummary(
-        out, runs, stats, joint_record, time.perf_counter() - t0, address, workers_seen, stale
+        b.out, runs, stats, b.joint_record, time.perf_counter() - t0, address, workers_seen, b.stale
     )
-    _write_summaries(out, summary, parameter_names(config.known.n_elements), config)
+    _write_summaries(b.out, summary, parameter_names(config.known.n_elements), config)
     return summary
+
+
+def _check_run_paths(paths: list[Path]) -> None:
+    """No run at all, or none that exists (a mistyped path, a shell pattern that matched
+    nothing): bad input before any work. One missing among others is that run's failure."""
+    if not paths:
+        raise InputError("no run files given", field="RUN")
+    if not any(p.is_file() for p in paths):
+        p = paths[0]
+        what = "is a folder, expected a run CSV" if p.is_dir() else "file not found"
+        if not p.exists() and any(c in str(p) for c in "*?["):
+            what += " (a shell pattern that matched no file?)"
+        more = f"; none of the {len(paths)} run files exists" if len(paths) > 1 else ""
+        raise InputError(what + more, source=str(p))
+
+
+class _Batch:
+    """One batch's state between the steps of :func:`run_batch`: the runs, their records so far
+    (resumed, failed to read, computed), the hashes results are stamped with, and the progress
+    count reported to the callback."""
+
+    def __init__(self, out: Path, stems, paths, config, callback, total: int) -> None:
+        self.out, self.stems, self.paths, self.config = out, stems, paths, config
+        # The parallelism is across runs: a task's optimizer runs in its worker's single thread.
+        self.task_config = dataclasses.replace(config, method={**config.method, "workers": 1})
+        self.callback, self.total, self.done = callback, total, 0
+        self.records: dict[str, RunRecord] = {}
+        self.measurements: dict[str, Any] = {}
+        self.joint_record: RunRecord | None = None
+        self.joint_stems: list[str] = []
+        self.stale = 0
+        cfg_hash = config_hash(config)
+        self.cfg_hash = cfg_hash
+        self.run_hashes = {stem: file_hash(path) for stem, path in zip(stems, paths, strict=True)}
+        self.hashes = {stem: {"run": h, "config": cfg_hash} for stem, h in self.run_hashes.items()}
+        self.joint_hashes: dict[str, Any] = {}
+
+    def report(self, record: RunRecord) -> None:
+        self.done += 1
+        if self.callback is not None:
+            self.callback(record, self.done, self.total)
+
+    def resume(self) -> None:
+        """Take the results of an earlier batch whose hashes match; drop the stale ones."""
+        out = self.out
+        for stem, path in zip(self.stems, self.paths, strict=True):
+            doc = _finished(out / stem)
+            if doc is None:
+                continue
+            if self.run_hashes[stem] is not None and doc.get("hashes") == self.hashes[stem]:
+                self.records[stem] = RunRecord.from_document(stem, str(path), doc, resumed=True)
+                self.report(self.records[stem])
+            else:  # computed from another run file or configuration: out of date, redo it
+                self.stale += 1
+                with contextlib.suppress(OSError):
+                    (out / stem / "result.json").unlink()
+        for stem in self.stems:
+            if stem not in self.records:
+                _clean_temporaries(out / stem)
+
+    def read_measurements(self, todo: list, *, local: bool, joint: bool) -> None:
+        """What each task gets: a local cluster's workers read their runs themselves (in
+        parallel, the path); otherwise (and for a joint run, which needs every run) the client
+        reads them (a bad file then fails here, without a task) and sends the arrays."""
+        if local and not joint:
+            self.measurements = {s: p for s, p in todo}
+        for stem, path in todo if not joint else zip(self.stems, self.paths, strict=True):
+            if stem in self.measurements:
+                continue
+            try:
+                self.measurements[stem] = _read_run(path, self.config if joint else None)
+            except InputError as exc:
+                if stem not in self.records:
+                    self.records[stem] = RunRecord(stem, str(path), "failed", reason=_reason(exc))
+                    self.report(self.records[stem])
+        self.joint_stems = [s for s in self.stems if s in self.measurements]
+        self.joint_hashes = _joint_hashes({s: self.run_hashes[s] for s in self.joint_stems}, self.cfg_hash)
+
+    def resume_joint(self) -> None:
+        """The joint run of an earlier batch when its hashes match; a failure without runs."""
+        self.joint_record, joint_stale = _finished_joint(
+            self.out / JOINT_STEM, self.joint_stems, self.joint_hashes
+        )
+        self.stale += joint_stale
+        if self.joint_record is None:
+            _clean_temporaries(self.out / JOINT_STEM)
+        if self.joint_record is not None:
+            self.report(self.joint_record)
+        elif not self.joint_stems:
+            self.joint_record = RunRecord(
+                JOINT_STEM, "", "failed", reason="no run could be read for the joint run"
+            )
+            self.report(self.joint_record)
+
+    def compute(self, client, submit: list, want_joint: bool, workers_seen: int) -> None:
+        """Submit the joint task and the runs' chunks, and record each outcome as it lands."""
+        from dask.distributed import as_completed
+
+        tag = uuid.uuid4().hex[:8]
+        meta: dict[str, Any] = {}
+        if want_joint:  # the longest task first, so that it is not left to the end
+            f = client.submit(
+                _identify_joint_task,
+                [self.measurements[s] for s in self.joint_stems],
+                self.task_config,
+                key=f"vbisi-joint-{tag}",
+                priority=10,
+                pure=False,
+            )
+            meta[f.key] = (f, (JOINT_STEM, None))
+        meta.update(self._submit_chunks(client, submit, workers_seen, tag))
+        futures = [f for f, _ in meta.values()]
+        for future in as_completed(futures):
+            items = meta[future.key][1]
+            joint_task = isinstance(items, tuple)
+            try:
+                outcome = future.result()
+            except Exception as exc:  # any failure is recorded, not raised
+                outcome = _Failed(_reason(exc)) if joint_task else [_Failed(_reason(exc))] * len(items)
+            pairs = [(items, outcome)] if joint_task else list(zip(items, outcome, strict=True))
+            for (stem, path), result in pairs:
+                record = self._record(stem, path, result)
+                if path is None:
+                    self.joint_record = record
+                else:
+                    self.records[stem] = record
+                self.report(record)
+            future.release()
+
+    def _submit_chunks(self, client, submit: list, workers_seen: int, tag: str) -> dict[str, Any]:
+        """Runs go out in chunks of a few: a task's scheduling and transfer overhead is then
+        paid a few times per worker instead of once per run (identifications take well under a
+        second), while the chunks stay small enough to balance the load."""
+        meta: dict[str, Any] = {}
+        n_chunks = max(1, min(len(submit), CHUNKS_PER_WORKER * max(1, workers_seen)))
+        for c, chunk in enumerate(np.array_split(np.arange(len(submit)), n_chunks)):
+            if chunk.size == 0:
+                continue
+            items = [submit[i] for i in chunk]
+            runs_in = [self.measurements[stem] for stem, _ in items]
+            # Workers that read their runs from disk share the file system: they write too.
+            shared = all(isinstance(r, Path) for r in runs_in)
+            f = client.submit(
+                _identify_chunk,
+                runs_in,
+                self.task_config,
+                [(self.out / stem, str(path), self.hashes[stem]) for stem, path in items] if shared else None,
+                key=f"vbisi-identify-{c}-{tag}",
+                pure=False,
+            )
+            meta[f.key] = (f, items)
+        return meta
+
+    def _record(self, stem: str, path, result) -> RunRecord:
+        """The record of one task's outcome, its files written (by the worker or here)."""
+        if isinstance(result, _Failed):
+            where = "" if path is None else str(path)
+            return RunRecord(stem, where, "failed", reason=result.reason)
+        result, cpu_s = result
+        if isinstance(result, _Written):
+            record = RunRecord.from_document(stem, str(path), result.document)
+        elif path is None:
+            paths_by_stem = dict(zip(self.stems, self.paths, strict=True))
+            record = _write_joint(
+                self.out / JOINT_STEM,
+                result,
+                self.config,
+                self.joint_stems,
+                [paths_by_stem[s] for s in self.joint_stems],
+                self.joint_hashes,
+            )
+        else:
+            record = _write_run(self.out / stem, stem, path, result, self.config, self.hashes[stem])
+        return dataclasses.replace(record, cpu_s=cpu_s)
 
 
 def _unique_stems(paths: list[Path]) -> list[str]:

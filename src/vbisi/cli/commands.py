@@ -588,19 +588,8 @@ def bench_main(argv: Sequence[str] | None = None) -> int:
     return cmd_bench(bench_parser().parse_args(argv))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``vbisi`` command (light: no numerical module is imported)."""
-    from vbisi import __version__
-
-    parser = Parser(
-        prog="vbisi",
-        description="Drive-by bridge monitoring: simulate and identify the vehicle-bridge system "
-        "(VBISI) from a vehicle's accelerations.",
-    )
-    parser.add_argument("--version", action="version", version=f"vbisi {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-
+def _add_simulate(sub) -> None:
+    """``vbisi simulate``'s parser."""
     p = sub.add_parser(
         "simulate",
         help="simulate a vehicle crossing a bridge",
@@ -626,6 +615,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.set_defaults(func=cmd_simulate)
 
+
+def _add_scenario(sub) -> None:
+    """``vbisi scenario``'s parser."""
     p = sub.add_parser(
         "scenario",
         help="print a commented scenario template",
@@ -649,6 +641,9 @@ def build_parser() -> argparse.ArgumentParser:
     _prior_arguments(p, "the identification TOML")
     p.set_defaults(func=cmd_scenario)
 
+
+def _add_identify(sub) -> None:
+    """``vbisi identify``'s parser."""
     p = sub.add_parser(
         "identify",
         help="identify vehicle, bridge and road from one crossing",
@@ -682,22 +677,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_identify)
 
-    from vbisi.cli.report import add_commands as add_report_commands
 
-    add_report_commands(sub)
-
-    from vbisi.cli.field import add_commands as add_field_commands
-
-    add_field_commands(sub)
-
-    from vbisi.cli.batch import add_commands as add_batch_commands
-
-    add_batch_commands(sub)
-
-    from vbisi.cli.monitor import add_commands as add_monitor_commands
-
-    add_monitor_commands(sub)
-
+def _add_validate(sub) -> None:
+    """``vbisi validate``'s parser."""
     p = sub.add_parser(
         "validate",
         help="rerun the paper's numerical validation (Table 4)",
@@ -758,6 +740,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_validate)
 
+
+def _add_demo(sub) -> None:
+    """``vbisi demo``'s parser."""
     p = sub.add_parser(
         "demo",
         help="simulate the paper's case, identify it, write a report",
@@ -783,6 +768,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print nothing")
     p.set_defaults(func=cmd_demo)
 
+
+def _add_bench(sub) -> None:
+    """``vbisi bench``'s parser."""
     p = sub.add_parser(
         "bench",
         help="benchmark the objective, the simulator and identify",
@@ -793,6 +781,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_bench_arguments(p)
     p.set_defaults(func=cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``vbisi`` command (light: no numerical module is imported)."""
+    from vbisi import __version__
+
+    parser = Parser(
+        prog="vbisi",
+        description="Drive-by bridge monitoring: simulate and identify the vehicle-bridge system "
+        "(VBISI) from a vehicle's accelerations.",
+    )
+    parser.add_argument("--version", action="version", version=f"vbisi {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    from vbisi.cli.batch import add_commands as add_batch_commands
+    from vbisi.cli.field import add_commands as add_field_commands
+    from vbisi.cli.monitor import add_commands as add_monitor_commands
+    from vbisi.cli.report import add_commands as add_report_commands
+
+    # the order of `vbisi --help`
+    _add_simulate(sub)
+    _add_scenario(sub)
+    _add_identify(sub)
+    add_report_commands(sub)
+    add_field_commands(sub)  # preprocess, bridge-frequency
+    add_batch_commands(sub)
+    add_monitor_commands(sub)
+    _add_validate(sub)
+    _add_demo(sub)
+    _add_bench(sub)
     return parser
 
 

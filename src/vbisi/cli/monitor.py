@@ -376,16 +376,8 @@ PERIOD_HELP = (
 )
 
 
-def add_commands(subparsers) -> None:
-    """Register ``vbisi monitor`` and its subcommands on the ``vbisi`` parser's subparsers."""
-    mon = subparsers.add_parser(
-        "monitor",
-        help="a bridge's history: store crossings, trends, change checks",
-        description="Long-term monitoring (docs/monitoring.md). STORE is an SQLite file (created by "
-        "'add') or an SQLAlchemy URL such as postgresql://user@host/db.",
-    )
-    sub = mon.add_subparsers(dest="monitor_command", required=True, metavar="SUBCOMMAND")
-
+def _add_add(sub) -> None:
+    """``vbisi monitor add``'s parser."""
     p = sub.add_parser(
         "add",
         help="add results to a store (a no-op for those already there)",
@@ -412,6 +404,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_add)
 
+
+def _add_list(sub) -> None:
+    """``vbisi monitor list``'s parser."""
     p = sub.add_parser(
         "list", help="the bridges in a store", description="Bridges, crossings and time spans."
     )
@@ -419,6 +414,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=cmd_list)
 
+
+def _add_trend(sub) -> None:
+    """``vbisi monitor trend``'s parser."""
     p = sub.add_parser(
         "trend",
         help="one quantity of a bridge over time",
@@ -433,6 +431,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help="also write trend.json and trend.png here")
     p.set_defaults(func=cmd_trend)
 
+
+def _add_check(sub) -> None:
+    """``vbisi monitor check``'s parser."""
     p = sub.add_parser(
         "check",
         help="has the bridge changed since a baseline period?",
@@ -464,6 +465,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=cmd_check)
 
+
+def _add_page(sub) -> None:
+    """``vbisi monitor page``'s parser."""
     p = sub.add_parser(
         "page",
         help="a bridge's HTML page",
@@ -486,6 +490,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_page)
 
+
+def _add_simulate_life(sub) -> None:
+    """``vbisi monitor simulate-life``'s parser."""
     p = sub.add_parser(
         "simulate-life",
         help="simulate a bridge's life: run folders for identify / batch --store",
@@ -531,3 +538,21 @@ def add_commands(subparsers) -> None:
     p.add_argument("--bridge", metavar="NAME", help="bridge name (default: the scenario's file name)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_simulate_life)
+
+
+def add_commands(subparsers) -> None:
+    """Register ``vbisi monitor`` and its subcommands on the ``vbisi`` parser's subparsers."""
+    mon = subparsers.add_parser(
+        "monitor",
+        help="a bridge's history: store crossings, trends, change checks",
+        description="Long-term monitoring (docs/monitoring.md). STORE is an SQLite file (created by "
+        "'add') or an SQLAlchemy URL such as postgresql://user@host/db.",
+    )
+    sub = mon.add_subparsers(dest="monitor_command", required=True, metavar="SUBCOMMAND")
+
+    _add_add(sub)
+    _add_list(sub)
+    _add_trend(sub)
+    _add_check(sub)
+    _add_page(sub)
+    _add_simulate_life(sub)
