@@ -34,12 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
-import vbisi.cli.commands
 from vbisi.app.batch import default_workers, local_cluster, run_batch
 from vbisi.app.workflows import make_objective, run_identification, simulate_scenario, write_crossing
 from vbisi.inverse.joint import JointObjective, identify_joint
 from vbisi.inverse.objective import Measurement
-from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.io.config import identification_template, parse_identification
+from vbisi.io.presets import preset_scenario
 from vbisi.model.bridge import natural_frequencies
 from vbisi.model.params import pack
 
@@ -48,7 +48,7 @@ TARGET_RATIO = 1.7
 
 
 def _case():
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    scenario = preset_scenario("paper")
     text = identification_template(scenario.vehicle, scenario.beam, prior_factor=PRIOR_FACTOR)
     clean = simulate_scenario(scenario)
     rms = np.sqrt(np.mean(clean.result.zdd**2, axis=0))

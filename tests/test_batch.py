@@ -19,7 +19,6 @@ import argparse
 import csv
 import dataclasses
 import json
-import tomllib
 
 import numpy as np
 import pytest
@@ -30,7 +29,8 @@ from vbisi.app.batch import local_cluster, run_batch
 from vbisi.app.workflows import read_measurement, run_identification, simulate_scenario, write_crossing
 from vbisi.cli.batch import add_commands
 from vbisi.errors import InputError
-from vbisi.io.config import identification_template, load_identification, parse_scenario
+from vbisi.io.config import identification_template, load_identification
+from vbisi.io.presets import preset_scenario
 from vbisi.model.params import pack, parameter_names
 
 N_RUNS = 6
@@ -42,7 +42,7 @@ PRIOR_FACTOR = 1.1
 def data(tmp_path_factory):
     """Six noisy crossings, a corrupt file, a run that never reaches the bridge, a config."""
     root = tmp_path_factory.mktemp("batch")
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    scenario = preset_scenario("paper")
     clean = simulate_scenario(scenario)
     rms = np.sqrt(np.mean(clean.result.zdd**2, axis=0))
     runs = []

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from vbisi.app.workflows import read_measurement, read_sidecar, run_identification, simulate_scenario
-from vbisi.cli.commands import _preset_text
 from vbisi.field import preprocess
 from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.presets import preset_text
 from vbisi.io.sessions import write_preprocess
 from vbisi.synth.raw import synthesize_raw
 
@@ -26,7 +26,7 @@ NOISE = (0.02, 0.03, 0.05, 0.06)
 
 @pytest.fixture(scope="module")
 def preprocessed(tmp_path_factory):
-    crossing = simulate_scenario(parse_scenario(tomllib.loads(_preset_text("paper"))))
+    crossing = simulate_scenario(parse_scenario(tomllib.loads(preset_text("paper"))))
     session = synthesize_raw(crossing, np.random.default_rng(11), noise_rms=NOISE)
     out = tmp_path_factory.mktemp("pre")
     write_preprocess(out, preprocess(session), session)

@@ -1,8 +1,9 @@
 """The Python API with the ``vbisi`` command's defaults: simulate, identify, report.
 
-Each function does what the command of the same name does, with the same defaults (they share
-:mod:`vbisi.app.workflows` and :data:`vbisi.io.config.METHOD_DEFAULTS`), and writes files only when
-asked (``out=``)::
+A thin facade over the application layer :mod:`vbisi.app` (``workflows``, ``checks``,
+``simulated``): each function does what the command of the same name does, with the same
+defaults (:data:`vbisi.io.config.METHOD_DEFAULTS`), takes a file path or the object it names,
+and writes files only when asked (``out=``)::
 
     import vbisi
 
@@ -200,14 +201,13 @@ def identify(
         ``uncertainty`` (intervals, or None), ``wall_s``, ``optimizer``, ``input``, ``start``,
         ``extra``, and ``identification`` (the :class:`vbisi.inverse.identify.IdentificationResult`).
     """
-    from vbisi.app.workflows import make_objective, run_identification, write_identification
+    from vbisi.app.checks import check_run
+    from vbisi.app.workflows import run_identification, write_identification
 
     cfg = load_identification(config)
     measurement = read_measurement(run)
     run_path = Path(run) if isinstance(run, str | Path) else None
-    if check_known:
-        check_run_fits_known(measurement, cfg, run_path)
-    make_objective(measurement, cfg)  # validates the run against the knowns before any work
+    check_run(measurement, cfg, run_path, check_known=check_known)  # before any work
     result = run_identification(measurement, cfg, callback=callback)
     if out is not None:
         from vbisi.io.files import prepare_out_dir

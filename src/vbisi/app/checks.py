@@ -10,7 +10,7 @@ from pathlib import Path
 from vbisi.errors import InputError
 from vbisi.io.sidecars import sidecar_span
 
-__all__ = ["SPAN_TOL_REL", "WHEELBASE_TOL_M", "WHEELBASE_TOL_REL", "check_run_fits_known"]
+__all__ = ["SPAN_TOL_REL", "WHEELBASE_TOL_M", "WHEELBASE_TOL_REL", "check_run", "check_run_fits_known"]
 
 #: Tolerances of :func:`check_run_fits_known`: wheelbase in m and relative, span relative.
 WHEELBASE_TOL_M = 0.01
@@ -59,3 +59,22 @@ def check_run_fits_known(measurement, config, run_path: str | Path | None = None
                 source=source,
                 field="known.length",
             )
+
+
+def check_run(measurement, config, run_path: str | Path | None = None, *, check_known: bool = True) -> None:
+    """Every check ``vbisi identify`` makes before the numerical work, in its order.
+
+    :func:`check_run_fits_known` (unless ``check_known`` is false), then the run against the
+    knowns and the ``[method]`` settings (:func:`vbisi.app.workflows.make_objective` builds the
+    objective once and drops it).
+
+    Raises
+    ------
+    InputError
+        Naming the file and the key.
+    """
+    from vbisi.app.workflows import make_objective
+
+    if check_known:
+        check_run_fits_known(measurement, config, run_path)
+    make_objective(measurement, config)

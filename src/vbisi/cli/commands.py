@@ -188,7 +188,7 @@ def _identify_with_progress(args, measurement, config):
 
 
 def cmd_identify(args) -> int:
-    from vbisi.app.checks import check_run_fits_known
+    from vbisi.app.checks import check_run
     from vbisi.app.workflows import read_measurement, result_document, write_identification
     from vbisi.io.config import load_identification
     from vbisi.io.files import RUN_REQUIRED, prepare_out_dir, read_csv_columns
@@ -204,10 +204,7 @@ def cmd_identify(args) -> int:
             raise InputError("must be >= 1", field="--max-evaluations")
         config.method["max_evaluations"] = args.max_evaluations
     measurement = read_measurement(args.run)
-    check_run_fits_known(measurement, config, args.run)
-    from vbisi.app.workflows import make_objective
-
-    make_objective(measurement, config)  # validates the run against the knowns before any work
+    check_run(measurement, config, args.run)  # the run against [known] and [method], before any work
     result = _identify_with_progress(args, measurement, config)
     out = prepare_out_dir(args.out)
     write_identification(out, result, config, str(args.run))
@@ -231,6 +228,7 @@ def cmd_identify(args) -> int:
         + f"; {_fit_line(result)}; wrote {out}/result.json, road.csv, bridge.csv",
     )
     if args.diagnose:
+        from vbisi.app.workflows import make_objective
         from vbisi.inverse.identifiability import diagnose_text
 
         print(diagnose_text(make_objective(measurement, config), result.x), file=_text_stream(args))
