@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 import vbisi.app.batch
+import vbisi.app.cluster
 import vbisi.cli.commands
 from vbisi.app.batch import local_cluster, run_batch
 from vbisi.app.workflows import read_measurement, run_identification, simulate_scenario, write_crossing
@@ -252,7 +253,7 @@ def test_two_runs_with_one_stem_fail_before_any_work(data, tmp_path):
 
 
 def test_unreachable_scheduler_is_an_input_error(data, tmp_path, monkeypatch):
-    monkeypatch.setattr(vbisi.app.batch, "CONNECT_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(vbisi.app.cluster, "CONNECT_TIMEOUT_S", 2.0)
     with pytest.raises(InputError, match="--scheduler"):
         run_batch(data["runs"][:1], data["fast"], tmp_path / "out", scheduler="tcp://127.0.0.1:9")
 

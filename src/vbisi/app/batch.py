@@ -52,18 +52,17 @@ import dataclasses
 import hashlib
 import io as _io
 import json
-import logging
 import math
-import os
 import time
 import uuid
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vbisi.app.cluster import dask_client, default_workers, local_cluster
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.io.config import IdentificationConfig, load_identification
 from vbisi.io.files import atomic_write_text, jsonable, prepare_out_dir, read_json, write_json
@@ -81,7 +80,6 @@ __all__ = [
 
 STATUSES = ("ok", "not_converged", "failed")
 JOINT_STEM = "joint"
-CONNECT_TIMEOUT_S = 30.0
 CHUNKS_PER_WORKER = 4
 """Runs are sent to the workers in about this many tasks per worker."""
 """Seconds to wait for a remote scheduler to answer and to have a worker."""
@@ -235,14 +233,6 @@ def _clean_temporaries(folder: Path) -> None:
         for tmp in folder.glob(".*.tmp"):
             with contextlib.suppress(OSError):
                 tmp.unlink()
-
-
-def default_workers() -> int:
-    """The cores this process may use (the default number of local workers)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -423,7 +413,7 @@ def run_batch(
     want_joint = joint and b.joint_record is None
     address, workers_seen = "", 0
     if submit or want_joint:
-        with _client(scheduler, n_workers) as client:
+        with dask_client(scheduler, n_workers) as client:
             address = str(client.scheduler.address)
             workers_seen = len(client.scheduler_info(n_workers=-1).get("workers", {}))
             b.compute(client, submit, want_joint, workers_seen)
@@ -833,72 +823,3 @@ def _fmt(v: float) -> str:
 
 def _float(v: Any) -> float:
     return math.nan if v is None else float(v)
-
-
-@contextlib.contextmanager
-def local_cluster(n_workers: int | None = None) -> Iterator[Any]:
-    """A :class:`dask.distributed.LocalCluster` as :func:`run_batch` starts it.
-
-    ``n_workers`` single-threaded worker processes (default :func:`default_workers`), every
-    server on 127.0.0.1, no dashboard (the scheduler's HTTP endpoint on a free loopback port),
-    Dask's logging at ERROR.
-
-    Notes
-    -----
-    Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` in the workers' environment (and its
-    own) by default. Setting it switches off glibc's dynamic mmap threshold, so every array
-    above 128 KiB is mapped and unmapped again: it made an identification cost 1.5x the CPU
-    time of the same identification in a plain process. The cluster is started without it
-    (a value the user has set in the environment is still passed on), and without the
-    workers' statistical profiler (a thread sampling the task's stack every 10 ms), which cost
-    another few per cent.
-    """
-    import dask
-    from dask.distributed import LocalCluster
-
-    with (
-        dask.config.set(
-            {
-                "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-                "distributed.worker.profile.enabled": False,
-            }
-        ),
-        LocalCluster(
-            n_workers=n_workers or default_workers(),
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-            silence_logs=logging.ERROR,
-        ) as cluster,
-    ):
-        yield cluster
-
-
-@contextlib.contextmanager
-def _client(scheduler: str | None, n_workers: int | None) -> Iterator[Any]:
-    from dask.distributed import Client
-
-    if scheduler is None:
-        with local_cluster(n_workers) as cluster, Client(cluster) as client:
-            yield client
-        return
-    try:
-        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-    except (OSError, ValueError, TypeError) as exc:
-        raise InputError(
-            f"cannot connect to a Dask scheduler ({exc.__class__.__name__}: {exc})",
-            source=scheduler,
-            field="--scheduler",
-        ) from None
-    with client:
-        try:
-            client.wait_for_workers(n_workers or 1, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError):
-            raise InputError(
-                f"the scheduler has fewer than {n_workers or 1} worker(s) after {CONNECT_TIMEOUT_S:g} s",
-                source=scheduler,
-                field="--scheduler",
-            ) from None
-        yield client
