@@ -261,30 +261,6 @@ def _table(summary, shift: dict | None) -> str:
     return "\n".join(rows)
 
 
-def _crossing_times(session_dir: Path) -> list[tuple[float, float]]:
-    import numpy as np
-
-    from vbisi.io.files import read_json
-
-    p = Path(session_dir) / "summary.json"
-    doc = read_json(p)
-    crossings = doc.get("crossings") if isinstance(doc, dict) else None
-    if not isinstance(crossings, list) or not crossings:
-        raise InputError("no crossings listed", source=str(p), field="crossings")
-    out = []
-    for i, c in enumerate(crossings):
-        try:
-            te, tx = float(c["t_enter"]), float(c["t_exit"])
-        except (KeyError, TypeError, ValueError):
-            raise InputError("needs t_enter and t_exit (s)", source=str(p), field=f"crossings[{i}]") from None
-        if not (np.isfinite(te) and np.isfinite(tx) and te < tx):
-            raise InputError(
-                f"t_enter {te} must be before t_exit {tx}", source=str(p), field=f"crossings[{i}]"
-            )
-        out.append((te, tx))
-    return sorted(out)
-
-
 def cmd_bridge_frequency(args) -> int:
     """``vbisi bridge-frequency BRIDGE_ACC.csv ... [--session DIR | --exit-time T ...] [--json]``."""
     import numpy as np
@@ -316,7 +292,9 @@ def cmd_bridge_frequency(args) -> int:
     # crossings per file: (t_enter or None, t_exit or None, t_end or None)
     times: list[list[tuple[float | None, float | None, float | None]]]
     if args.session is not None:
-        cr = _crossing_times(args.session)
+        from vbisi.io.sidecars import session_crossing_times
+
+        cr = session_crossing_times(args.session)
         per = [(te, tx, cr[i + 1][0] if i + 1 < len(cr) else None) for i, (te, tx) in enumerate(cr)]
         times = [per for _ in files]
     elif args.exit_time:

@@ -4,6 +4,8 @@
   uncertainty (:func:`read_run_sidecar`, :func:`sidecar_noise`);
 * ``crossing.json`` in a result folder or beside its run (``vbisi monitor add``, ``vbisi batch
   --store``): time, temperature, bridge, vehicle, session, direction (:func:`read_crossing_sidecar`);
+* ``summary.json`` of a preprocessed session: its crossings' times
+  (:func:`session_crossing_times`, ``vbisi bridge-frequency --session``);
 * ``truth.json`` beside a run (``vbisi simulate``) or ``summary.json`` one folder up
   (``vbisi preprocess``): the span they state (:func:`sidecar_span`).
 
@@ -27,6 +29,7 @@ __all__ = [
     "SIDECAR_KEYS",
     "read_crossing_sidecar",
     "read_run_sidecar",
+    "session_crossing_times",
     "sidecar_noise",
     "sidecar_span",
 ]
@@ -115,3 +118,32 @@ def sidecar_span(run_path: Path) -> tuple[float, Path] | None:
             if isinstance(value, dict) and isinstance(value.get(keys[1]), int | float):
                 return float(value[keys[1]]), path
     return None
+
+
+def session_crossing_times(session_dir: Path) -> list[tuple[float, float]]:
+    """The crossings' ``(t_enter, t_exit)`` (s, the session's clock), in time order, from the
+    ``summary.json`` that ``vbisi preprocess`` wrote into ``session_dir``.
+
+    Raises
+    ------
+    InputError
+        No ``summary.json``, no crossings listed, or a crossing without a finite
+        ``t_enter < t_exit`` (naming ``crossings[i]``).
+    """
+    p = Path(session_dir) / "summary.json"
+    doc = read_json(p)
+    crossings = doc.get("crossings") if isinstance(doc, dict) else None
+    if not isinstance(crossings, list) or not crossings:
+        raise InputError("no crossings listed", source=str(p), field="crossings")
+    out = []
+    for i, c in enumerate(crossings):
+        try:
+            te, tx = float(c["t_enter"]), float(c["t_exit"])
+        except (KeyError, TypeError, ValueError):
+            raise InputError("needs t_enter and t_exit (s)", source=str(p), field=f"crossings[{i}]") from None
+        if not (np.isfinite(te) and np.isfinite(tx) and te < tx):
+            raise InputError(
+                f"t_enter {te} must be before t_exit {tx}", source=str(p), field=f"crossings[{i}]"
+            )
+        out.append((te, tx))
+    return sorted(out)
