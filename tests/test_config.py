@@ -277,3 +277,14 @@ def test_any_text_file_is_rejected_with_an_input_error(tmp_path, text):
     path.write_text(text, encoding="utf-8")
     with pytest.raises(InputError):  # random text never holds the four required sections
         load_scenario(path)
+
+
+def test_the_preset_names_are_the_preset_files():
+    """vbisi.io.presets.PRESETS (the --preset choices) lists exactly the package's presets/*.toml."""
+    from vbisi.io.presets import PRESETS, is_preset, preset_scenario
+
+    folder = resources.files("vbisi").joinpath("presets")
+    files = sorted(f.name[: -len(".toml")] for f in folder.iterdir() if f.name.endswith(".toml"))
+    assert sorted(PRESETS) == files
+    assert all(is_preset(n) for n in PRESETS) and not is_preset("nosuch")
+    assert preset_scenario("paper").source == "preset:paper"
