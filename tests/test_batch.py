@@ -19,18 +19,19 @@ import argparse
 import csv
 import dataclasses
 import json
-import tomllib
 
 import numpy as np
 import pytest
 
 import vbisi.app.batch
+import vbisi.app.cluster
 import vbisi.cli.commands
 from vbisi.app.batch import local_cluster, run_batch
 from vbisi.app.workflows import read_measurement, run_identification, simulate_scenario, write_crossing
 from vbisi.cli.batch import add_commands
 from vbisi.errors import InputError
-from vbisi.io.config import identification_template, load_identification, parse_scenario
+from vbisi.io.config import identification_template, load_identification
+from vbisi.io.presets import preset_scenario
 from vbisi.model.params import pack, parameter_names
 
 N_RUNS = 6
@@ -42,7 +43,7 @@ PRIOR_FACTOR = 1.1
 def data(tmp_path_factory):
     """Six noisy crossings, a corrupt file, a run that never reaches the bridge, a config."""
     root = tmp_path_factory.mktemp("batch")
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    scenario = preset_scenario("paper")
     clean = simulate_scenario(scenario)
     rms = np.sqrt(np.mean(clean.result.zdd**2, axis=0))
     runs = []
@@ -252,7 +253,7 @@ def test_two_runs_with_one_stem_fail_before_any_work(data, tmp_path):
 
 
 def test_unreachable_scheduler_is_an_input_error(data, tmp_path, monkeypatch):
-    monkeypatch.setattr(vbisi.app.batch, "CONNECT_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(vbisi.app.cluster, "CONNECT_TIMEOUT_S", 2.0)
     with pytest.raises(InputError, match="--scheduler"):
         run_batch(data["runs"][:1], data["fast"], tmp_path / "out", scheduler="tcp://127.0.0.1:9")
 

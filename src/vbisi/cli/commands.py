@@ -11,16 +11,12 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from importlib import resources
 from pathlib import Path
 
 from vbisi.errors import ConvergenceError, InputError
+from vbisi.io.presets import PRESETS, preset_text
 
-PRESETS = ("paper", "truck")
-
-
-def _preset_text(name: str) -> str:
-    return resources.files("vbisi").joinpath("presets", f"{name}.toml").read_text("utf-8")
+_preset_text = preset_text  # the old private name (tests of other layers still use it)
 
 
 def _progress(args, total: int | None, desc: str, unit: str = "it"):
@@ -48,9 +44,9 @@ def _json_out(args, doc) -> None:
     if getattr(args, "json", False):
         import json
 
-        from vbisi.io.files import _jsonable
+        from vbisi.io.files import jsonable
 
-        sys.stdout.write(json.dumps(_jsonable(doc), indent=2, allow_nan=False) + "\n")
+        sys.stdout.write(json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n")
 
 
 #: The compiled kernels each command calls first (for the first-run message). Named one by one:
@@ -88,24 +84,23 @@ def cmd_scenario(args) -> int:
             identification_text(sc, prior_seed=args.prior_seed, prior_at_truth=args.prior_at_truth)
         )
         return 0
-    sys.stdout.write(_preset_text(args.preset))
+    sys.stdout.write(preset_text(args.preset))
     return 0
 
 
 def _load_scenario(args):
-    from vbisi.io.config import load_scenario, parse_scenario
+    from vbisi.io.config import load_scenario
+    from vbisi.io.presets import preset_scenario
 
     if (args.scenario is None) == (args.preset is None):
         raise InputError("give exactly one of SCENARIO.toml or --preset NAME", field="scenario")
     if args.scenario is not None:
         return load_scenario(args.scenario)
-    import tomllib
-
-    return parse_scenario(tomllib.loads(_preset_text(args.preset)), f"preset:{args.preset}")
+    return preset_scenario(args.preset)
 
 
 def cmd_simulate(args) -> int:
-    from vbisi.api import write_simulation
+    from vbisi.app.simulated import write_simulation
     from vbisi.app.workflows import simulate_scenario
 
     scenario = _load_scenario(args)
@@ -193,7 +188,7 @@ def _identify_with_progress(args, measurement, config):
 
 
 def cmd_identify(args) -> int:
-    from vbisi.api import check_run_fits_known
+    from vbisi.app.checks import check_run
     from vbisi.app.workflows import read_measurement, result_document, write_identification
     from vbisi.io.config import load_identification
     from vbisi.io.files import RUN_REQUIRED, prepare_out_dir, read_csv_columns
@@ -209,10 +204,7 @@ def cmd_identify(args) -> int:
             raise InputError("must be >= 1", field="--max-evaluations")
         config.method["max_evaluations"] = args.max_evaluations
     measurement = read_measurement(args.run)
-    check_run_fits_known(measurement, config, args.run)
-    from vbisi.app.workflows import make_objective
-
-    make_objective(measurement, config)  # validates the run against the knowns before any work
+    check_run(measurement, config, args.run)  # the run against [known] and [method], before any work
     result = _identify_with_progress(args, measurement, config)
     out = prepare_out_dir(args.out)
     write_identification(out, result, config, str(args.run))
@@ -236,6 +228,7 @@ def cmd_identify(args) -> int:
         + f"; {_fit_line(result)}; wrote {out}/result.json, road.csv, bridge.csv",
     )
     if args.diagnose:
+        from vbisi.app.workflows import make_objective
         from vbisi.inverse.identifiability import diagnose_text
 
         print(diagnose_text(make_objective(measurement, config), result.x), file=_text_stream(args))
@@ -454,7 +447,9 @@ def _validate_figures(out: Path, results) -> None:
 def cmd_bench(args) -> int:
     from vbisi.experiments import bench
 
-    return bench.run(args)
+    return bench.run(
+        repeats=args.repeats, quick=args.quick, cold=args.cold, batch=args.batch, commands=args.commands
+    )
 
 
 def cmd_demo(args) -> int:
@@ -577,19 +572,22 @@ def add_bench_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     return parser
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``vbisi`` command (light: no numerical module is imported)."""
-    from vbisi import __version__
+def bench_parser() -> argparse.ArgumentParser:
+    """The stand-alone parser of the benchmark (``python benchmarks/bench_objective.py``)."""
+    from vbisi.experiments import bench
 
-    parser = Parser(
-        prog="vbisi",
-        description="Drive-by bridge monitoring: simulate and identify the vehicle-bridge system "
-        "(VBISI) from a vehicle's accelerations.",
+    return add_bench_arguments(
+        argparse.ArgumentParser(prog="vbisi bench", description=bench.__doc__.splitlines()[0])
     )
-    parser.add_argument("--version", action="version", version=f"vbisi {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
 
+
+def bench_main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` with :func:`bench_parser` and run the benchmark; returns the exit status."""
+    return cmd_bench(bench_parser().parse_args(argv))
+
+
+def _add_simulate(sub) -> None:
+    """``vbisi simulate``'s parser."""
     p = sub.add_parser(
         "simulate",
         help="simulate a vehicle crossing a bridge",
@@ -615,6 +613,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.set_defaults(func=cmd_simulate)
 
+
+def _add_scenario(sub) -> None:
+    """``vbisi scenario``'s parser."""
     p = sub.add_parser(
         "scenario",
         help="print a commented scenario template",
@@ -638,6 +639,9 @@ def build_parser() -> argparse.ArgumentParser:
     _prior_arguments(p, "the identification TOML")
     p.set_defaults(func=cmd_scenario)
 
+
+def _add_identify(sub) -> None:
+    """``vbisi identify``'s parser."""
     p = sub.add_parser(
         "identify",
         help="identify vehicle, bridge and road from one crossing",
@@ -671,22 +675,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_identify)
 
-    from vbisi.cli.report import add_commands as add_report_commands
 
-    add_report_commands(sub)
-
-    from vbisi.cli.field import add_commands as add_field_commands
-
-    add_field_commands(sub)
-
-    from vbisi.cli.batch import add_commands as add_batch_commands
-
-    add_batch_commands(sub)
-
-    from vbisi.cli.monitor import add_commands as add_monitor_commands
-
-    add_monitor_commands(sub)
-
+def _add_validate(sub) -> None:
+    """``vbisi validate``'s parser."""
     p = sub.add_parser(
         "validate",
         help="rerun the paper's numerical validation (Table 4)",
@@ -747,6 +738,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_validate)
 
+
+def _add_demo(sub) -> None:
+    """``vbisi demo``'s parser."""
     p = sub.add_parser(
         "demo",
         help="simulate the paper's case, identify it, write a report",
@@ -772,6 +766,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print nothing")
     p.set_defaults(func=cmd_demo)
 
+
+def _add_bench(sub) -> None:
+    """``vbisi bench``'s parser."""
     p = sub.add_parser(
         "bench",
         help="benchmark the objective, the simulator and identify",
@@ -782,6 +779,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_bench_arguments(p)
     p.set_defaults(func=cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``vbisi`` command (light: no numerical module is imported)."""
+    from vbisi import __version__
+
+    parser = Parser(
+        prog="vbisi",
+        description="Drive-by bridge monitoring: simulate and identify the vehicle-bridge system "
+        "(VBISI) from a vehicle's accelerations.",
+    )
+    parser.add_argument("--version", action="version", version=f"vbisi {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    from vbisi.cli.batch import add_commands as add_batch_commands
+    from vbisi.cli.field import add_commands as add_field_commands
+    from vbisi.cli.monitor import add_commands as add_monitor_commands
+    from vbisi.cli.report import add_commands as add_report_commands
+
+    # the order of `vbisi --help`
+    _add_simulate(sub)
+    _add_scenario(sub)
+    _add_identify(sub)
+    add_report_commands(sub)
+    add_field_commands(sub)  # preprocess, bridge-frequency
+    add_batch_commands(sub)
+    add_monitor_commands(sub)
+    _add_validate(sub)
+    _add_demo(sub)
+    _add_bench(sub)
     return parser
 
 

@@ -44,7 +44,8 @@ def _finite(value: float, field: str) -> float:
 def cmd_add(args: argparse.Namespace) -> int:
     """``vbisi monitor add``: store each result found (single, batch or joint folders)."""
     from vbisi.io.files import celsius
-    from vbisi.monitor.store import parse_time, records_from_path
+    from vbisi.io.ingest import records_from_path
+    from vbisi.monitor.store import parse_time
 
     options = {
         "bridge": args.bridge,
@@ -212,11 +213,9 @@ def parse_damage(text: str, default_month: int) -> dict:
 def cmd_simulate_life(args: argparse.Namespace) -> int:
     """``vbisi monitor simulate-life``: a bridge's simulated life as run folders."""
     import datetime as dt
-    import tomllib
-    from importlib import resources
 
     from vbisi.app.life import LifeSpec, damage_onsets, plan_life, write_life
-    from vbisi.io.config import load_scenario, parse_scenario
+    from vbisi.io.config import load_scenario
     from vbisi.model.damage import damage_factors
 
     if (args.scenario is None) == (args.preset is None):
@@ -244,12 +243,12 @@ def cmd_simulate_life(args: argparse.Namespace) -> int:
     if args.scenario is not None:
         base = load_scenario(args.scenario)
     else:
-        presets = resources.files("vbisi").joinpath("presets")
-        if not presets.joinpath(f"{args.preset}.toml").is_file():
-            known = sorted(f.name[: -len(".toml")] for f in presets.iterdir() if f.name.endswith(".toml"))
+        from vbisi.io.presets import PRESETS, is_preset, preset_scenario
+
+        if not is_preset(args.preset):
+            known = sorted(PRESETS)
             raise InputError(f"unknown preset {args.preset!r} (known: {', '.join(known)})", field="--preset")
-        text = presets.joinpath(f"{args.preset}.toml").read_text("utf-8")
-        base = parse_scenario(tomllib.loads(text), f"preset:{args.preset}")
+        base = preset_scenario(args.preset)
     damage = tuple(parse_damage(d, healthy) for d in args.damage)
     for text, d in zip(args.damage, damage, strict=True):  # the onset inside the life, said in CLI terms
         if not 0 <= d["month"] < args.months:
@@ -346,7 +345,8 @@ def store_callback(store_location: str | Path, *, bridge: str | None = None):
         ``callback(record, out_dir)``: adds ``out_dir/<record.stem>`` (nothing for a failed run);
         ``callback.counts``: crossings added and already in the store so far.
     """
-    from vbisi.monitor.store import Store, records_from_path
+    from vbisi.io.ingest import records_from_path
+    from vbisi.monitor.store import Store
 
     store = Store(store_location, create=True)
 
@@ -376,16 +376,8 @@ PERIOD_HELP = (
 )
 
 
-def add_commands(subparsers) -> None:
-    """Register ``vbisi monitor`` and its subcommands on the ``vbisi`` parser's subparsers."""
-    mon = subparsers.add_parser(
-        "monitor",
-        help="a bridge's history: store crossings, trends, change checks",
-        description="Long-term monitoring (docs/monitoring.md). STORE is an SQLite file (created by "
-        "'add') or an SQLAlchemy URL such as postgresql://user@host/db.",
-    )
-    sub = mon.add_subparsers(dest="monitor_command", required=True, metavar="SUBCOMMAND")
-
+def _add_add(sub) -> None:
+    """``vbisi monitor add``'s parser."""
     p = sub.add_parser(
         "add",
         help="add results to a store (a no-op for those already there)",
@@ -412,6 +404,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_add)
 
+
+def _add_list(sub) -> None:
+    """``vbisi monitor list``'s parser."""
     p = sub.add_parser(
         "list", help="the bridges in a store", description="Bridges, crossings and time spans."
     )
@@ -419,6 +414,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=cmd_list)
 
+
+def _add_trend(sub) -> None:
+    """``vbisi monitor trend``'s parser."""
     p = sub.add_parser(
         "trend",
         help="one quantity of a bridge over time",
@@ -433,6 +431,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--out", type=Path, metavar="DIR", help="also write trend.json and trend.png here")
     p.set_defaults(func=cmd_trend)
 
+
+def _add_check(sub) -> None:
+    """``vbisi monitor check``'s parser."""
     p = sub.add_parser(
         "check",
         help="has the bridge changed since a baseline period?",
@@ -464,6 +465,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=cmd_check)
 
+
+def _add_page(sub) -> None:
+    """``vbisi monitor page``'s parser."""
     p = sub.add_parser(
         "page",
         help="a bridge's HTML page",
@@ -486,6 +490,9 @@ def add_commands(subparsers) -> None:
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=cmd_page)
 
+
+def _add_simulate_life(sub) -> None:
+    """``vbisi monitor simulate-life``'s parser."""
     p = sub.add_parser(
         "simulate-life",
         help="simulate a bridge's life: run folders for identify / batch --store",
@@ -531,3 +538,21 @@ def add_commands(subparsers) -> None:
     p.add_argument("--bridge", metavar="NAME", help="bridge name (default: the scenario's file name)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_simulate_life)
+
+
+def add_commands(subparsers) -> None:
+    """Register ``vbisi monitor`` and its subcommands on the ``vbisi`` parser's subparsers."""
+    mon = subparsers.add_parser(
+        "monitor",
+        help="a bridge's history: store crossings, trends, change checks",
+        description="Long-term monitoring (docs/monitoring.md). STORE is an SQLite file (created by "
+        "'add') or an SQLAlchemy URL such as postgresql://user@host/db.",
+    )
+    sub = mon.add_subparsers(dest="monitor_command", required=True, metavar="SUBCOMMAND")
+
+    _add_add(sub)
+    _add_list(sub)
+    _add_trend(sub)
+    _add_check(sub)
+    _add_page(sub)
+    _add_simulate_life(sub)
