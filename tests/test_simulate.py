@@ -20,7 +20,7 @@ from vbisi.model.bridge import beam_matrices, modal_basis, shape_matrix
 from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE, TRUCK_VEHICLE, Beam, SprungMass
 from vbisi.model.road import RoadProfile
 from vbisi.model.simulation import (
-    Path,
+    Trajectory,
     accelerating_path,
     add_noise,
     bridge_modal_response,
@@ -367,7 +367,7 @@ def test_paper_case_interface_quantities(paper_run):
     assert -1.5 * static < res.y_mid.min() < -0.5 * static
 
 
-def _monolithic(vm, beam: Beam, road: RoadProfile, path: Path, gamma=0.5, beta=0.25):
+def _monolithic(vm, beam: Beam, road: RoadProfile, path: Trajectory, gamma=0.5, beta=0.25):
     """Newmark on the coupled vehicle + bridge equations, solved together at each step.
 
     Unknowns at step k: z''_k (vehicle) and y''_k (bridge free DOFs), with
