@@ -34,6 +34,7 @@ import numpy as np
 
 from vbisi.io.config import Scenario
 from vbisi.model.damage import damage_factors
+from vbisi.model.params import CHANNELS
 
 __all__ = [
     "GENERATORS",
@@ -274,10 +275,9 @@ class IndependentCrossing:
 
     def columns(self) -> dict[str, np.ndarray]:
         """The run.csv columns (``t, x1, x2, acc_s1..acc_u2``)."""
-        from vbisi.app.workflows import ACC_CHANNELS
 
         cols = {"t": self.t, "x1": self.x_axles[:, 0], "x2": self.x_axles[:, 1]}
-        cols.update({name: self.acc[:, i] for i, name in enumerate(ACC_CHANNELS)})
+        cols.update({name: self.acc[:, i] for i, name in enumerate(CHANNELS)})
         return cols
 
     def truth(self) -> dict[str, Any]:
@@ -287,6 +287,7 @@ class IndependentCrossing:
 
 def _simulate_independent(c: LifeCrossing) -> IndependentCrossing:
     from vbisi.app.workflows import build_road
+    from vbisi.model.simulation import add_noise
     from vbisi.synth.independent import simulate_crossing
     from vbisi.synth.independent_raw import exact_run
 
@@ -306,9 +307,9 @@ def _simulate_independent(c: LifeCrossing) -> IndependentCrossing:
         gravity=sc.run.gravity,
     )
     cols = exact_run(res, beam.length, lead=lead)
-    acc = np.column_stack([cols[k] for k in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
+    acc = np.column_stack([cols[k] for k in CHANNELS])
     rms = np.sqrt(np.mean(acc**2, axis=0))
-    acc = acc + np.random.default_rng(c.noise_seed).standard_normal(acc.shape) * (c.noise_fraction * rms)
+    acc = add_noise(acc, c.noise_fraction * rms, c.noise_seed)
     truth = dict(res.truth)
     truth["known"] = {
         "M": vehicle.total_mass,

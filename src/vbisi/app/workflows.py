@@ -16,6 +16,7 @@ from vbisi.errors import InputError
 from vbisi.io.config import RoadSpec, Scenario
 from vbisi.io.files import write_csv, write_json
 from vbisi.io.sidecars import read_run_sidecar, sidecar_noise
+from vbisi.model.params import CHANNELS
 
 if TYPE_CHECKING:
     from vbisi.model.simulation import SimulationResult
@@ -23,7 +24,6 @@ if TYPE_CHECKING:
 # The numerical modules (numba, SciPy) are imported inside the functions that use them, so
 # that the command line reads and checks its inputs (and fails on bad ones) without them.
 
-ACC_CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 DOF_NAMES = ("z_s1", "z_s2", "z_u1", "z_u2")
 ROAD_MARGIN = 1.0  # m of road generated beyond the axles' reach
 
@@ -76,7 +76,7 @@ class Crossing:
         """The run.csv columns (docs/interface.md)."""
         res = self.result
         cols: dict[str, np.ndarray] = {"t": res.t, "x1": res.x_axles[:, 0], "x2": res.x_axles[:, 1]}
-        cols.update({name: self.acc[:, i] for i, name in enumerate(ACC_CHANNELS)})
+        cols.update({name: self.acc[:, i] for i, name in enumerate(CHANNELS)})
         cols.update({name: res.z[:, i] for i, name in enumerate(DOF_NAMES)})
         cols.update({"u1": res.u[:, 0], "u2": res.u[:, 1], "r1": res.r[:, 0], "r2": res.r[:, 1]})
         cols.update({"V1": res.V[:, 0], "V2": res.V[:, 1], "y_mid": res.y_mid})
@@ -156,7 +156,7 @@ def read_measurement(path: str | Path):
     cols = read_csv_columns(path, RUN_REQUIRED, RUN_BOUNDS)
     from vbisi.inverse.objective import Measurement  # after the read: a bad file fails fast
 
-    acc = np.column_stack([cols[c] for c in ACC_CHANNELS])
+    acc = np.column_stack([cols[c] for c in CHANNELS])
     x = np.column_stack([cols["x1"], cols["x2"]])
     return Measurement(cols["t"], x, acc, source=str(path))
 

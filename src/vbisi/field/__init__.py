@@ -123,7 +123,6 @@ from vbisi.field.geodesy import (
     geodetic_to_enu,
 )
 from vbisi.field.logs import (
-    CHANNELS,
     GPS_GAP_FACTOR,
     MAX_GAP_FACTOR,
     ROLES,
@@ -159,6 +158,7 @@ from vbisi.field.track import (
     gps_latency,
 )
 from vbisi.model.coupled_modes import coupled_frequencies, vehicle_frequency_shift
+from vbisi.model.params import CHANNELS
 
 __all__ = [
     "CHANNELS",

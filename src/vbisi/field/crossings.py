@@ -11,10 +11,11 @@ import scipy.signal
 import scipy.sparse
 import scipy.sparse.linalg
 
+from vbisi.base.spectra import white_noise_rms
 from vbisi.errors import InputError
 from vbisi.field.clock import common_clock, mask_runs, resample
 from vbisi.field.engine_lines import fit_lines
-from vbisi.field.logs import CHANNELS, ROLES, PreprocessOptions, RawSession
+from vbisi.field.logs import ROLES, PreprocessOptions, RawSession
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.track import (
     AXLE_DELAY_BAND,
@@ -25,6 +26,7 @@ from vbisi.field.track import (
     fit_track,
     gps_latency,
 )
+from vbisi.model.params import CHANNELS
 
 AXLE_DELAY_PASSES = 3
 """Times the axle delays are measured, each along the track fitted to the previous ones."""
@@ -261,7 +263,7 @@ def sensor_noise(
     band = (f >= 0.1 * rate / 2) & (f <= 0.9 * rate / 2)
     if band.sum() < 2:  # pragma: no cover - nperseg >= 64 gives >= 26 lines
         return None
-    return float(np.sqrt(np.median(P[band]) * rate / 2))
+    return white_noise_rms(P[band], rate)
 
 
 def preprocess(session: RawSession, options: PreprocessOptions | None = None) -> PreprocessResult:

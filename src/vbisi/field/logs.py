@@ -20,7 +20,6 @@ from vbisi.model.params import GRAVITY
 #: Sensor roles of a session, in the order of the run channels.
 ROLES = ("body_front", "body_rear", "axle_front", "axle_rear")
 #: Run channels (docs/interface.md) measured by each role.
-CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 
 #: A time step larger than this factor times the median step is a gap (sensors).
 MAX_GAP_FACTOR = 2.5

@@ -20,7 +20,9 @@ import numpy as np
 import scipy.signal
 
 from vbisi.base.blas import single_threaded
+from vbisi.base.spectra import white_noise_rms
 from vbisi.errors import InputError
+from vbisi.model.params import CHANNELS
 
 BAND_EDGE_DROP = 1e3
 """PSD drop (30 dB) across an edge that marks a channel as band-limited (resampled)."""
@@ -107,17 +109,16 @@ def estimate_noise_rms(acc: np.ndarray, dt: float, band_hz: tuple[float, float] 
     if P.ndim == 1:
         P = P[:, None]
     out = np.empty(P.shape[1])
-    names = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
     for j in range(P.shape[1]):
         if band_hz is None:
             edge = band_edge(f, P[:, j], fs)
             if edge is not None:
                 sel = (f >= 0.3 * edge) & (f <= 0.6 * edge)
-                if np.sqrt(np.median(P[sel, j]) * fs / 2) < MIN_SENSOR_NOISE:
+                if white_noise_rms(P[sel, j], fs) < MIN_SENSOR_NOISE:
                     edge = None
             top = fs / 2 if edge is None else edge
             if top < MIN_NOISE_BAND_HZ:  # pragma: no cover - a record sampled below 120 Hz
-                name = names[j] if j < 4 else f"channel {j}"
+                name = CHANNELS[j] if j < 4 else f"channel {j}"
                 raise InputError(
                     f"{name} holds no content above {top:.3g} Hz (resampled from a lower rate?): its "
                     "noise floor can not be read from the record; give [method] noise_rms",
@@ -135,7 +136,7 @@ def estimate_noise_rms(acc: np.ndarray, dt: float, band_hz: tuple[float, float] 
         sel = (f >= lo) & (f <= hi)
         if sel.sum() < 2:
             raise InputError("too few spectral lines in the noise band", field="noise_band")
-        out[j] = np.sqrt(np.median(P[sel, j]) * fs / 2)
+        out[j] = white_noise_rms(P[sel, j], fs)
     return out
 
 

@@ -33,7 +33,7 @@ from vbisi.errors import InputError
 from vbisi.inverse.signals import ResidualFilter, ar_whiten, interpolation_matrix, trend_basis, uniform_grid
 from vbisi.model.bridge import modal_basis, shape_matrix
 from vbisi.model.integration import MODAL_METHODS, integrate_acceleration, modal_response
-from vbisi.model.params import GRAVITY, Known, is_feasible, parameter_names, unpack
+from vbisi.model.params import CHANNELS, GRAVITY, Known, is_feasible, parameter_names, unpack
 from vbisi.model.simulation import MIN_SPEED
 from vbisi.model.vehicle import half_car
 
@@ -105,7 +105,7 @@ class Measurement:
                     source=src,
                     field=name,
                 )
-        for i, name in enumerate(("acc_s1", "acc_s2", "acc_u1", "acc_u2")):
+        for i, name in enumerate(CHANNELS):
             if not np.all(np.isfinite(acc[:, i])):
                 raise InputError(
                     f"NaN or infinite value at row {int(np.argmin(np.isfinite(acc[:, i]))) + 1}",

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.model.params import CHANNELS
 
 
 def celsius(value: float, *, source: str | None = None, field: str = "temperature") -> float:
@@ -37,7 +38,7 @@ def _current_umask() -> int:
 
 
 _UMASK = _current_umask()
-RUN_REQUIRED = ("t", "x1", "x2", "acc_s1", "acc_s2", "acc_u1", "acc_u2")
+RUN_REQUIRED = ("t", "x1", "x2", *CHANNELS)
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
 ACC_LIMIT_G = 50.0
@@ -50,7 +51,7 @@ POSITION_LIMIT_M = 1.0e6
 RUN_BOUNDS = {
     "x1": POSITION_LIMIT_M,
     "x2": POSITION_LIMIT_M,
-    **{name: ACC_LIMIT for name in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")},
+    **{name: ACC_LIMIT for name in CHANNELS},
 }
 """Magnitude bounds of the run CSV's columns (see :func:`read_csv_columns`)."""
 

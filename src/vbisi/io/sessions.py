@@ -503,7 +503,8 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     GPS speed was fitted: ``sigma_speed / (mean speed sqrt(fixes))``, at least
     :data:`SPEED_SCALE_SIGMA_FLOOR`.
     """
-    from vbisi.field.logs import CHANNELS, ROLES
+    from vbisi.field.logs import ROLES
+    from vbisi.model.params import CHANNELS
 
     noise = {}
     for role, ch in zip(ROLES, CHANNELS, strict=True):

@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
-from vbisi.io.files import RUN_REQUIRED, read_json
+from vbisi.io.files import read_json
+from vbisi.model.params import CHANNELS
 
 __all__ = [
     "SIDECAR",
@@ -34,7 +35,6 @@ __all__ = [
     "sidecar_span",
 ]
 
-_CHANNELS = RUN_REQUIRED[3:]  # acc_s1, acc_s2, acc_u1, acc_u2 (the channel tuple: one copy for io)
 
 #: The monitoring sidecar's file name.
 SIDECAR = "crossing.json"
@@ -70,7 +70,7 @@ def sidecar_noise(doc: dict) -> np.ndarray | None:
     if not isinstance(noise, dict):
         return None
     vals = []
-    for ch in _CHANNELS:
+    for ch in CHANNELS:
         v = (noise.get(ch) or {}).get("record_rate_value") if isinstance(noise.get(ch), dict) else None
         if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
             return None

@@ -16,6 +16,10 @@ from vbisi.errors import InputError
 GRAVITY = 9.80665
 """Standard gravity, m/s^2."""
 
+#: The four measured vehicle accelerations (m/s^2) in the order of the half-car's degrees of
+#: freedom ``[z_s1, z_s2, z_u1, z_u2]``: a run file's columns and axis 1 of every ``acc`` array.
+CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
+
 MAX_ELEMENTS = 2000
 """Most beam elements accepted (the FE matrices are dense)."""
 

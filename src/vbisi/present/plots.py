@@ -27,6 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from vbisi.errors import InputError
+from vbisi.model.params import CHANNELS
 
 __all__ = [
     "CHANNELS",
@@ -45,7 +46,6 @@ __all__ = [
 ]
 
 #: The measured vehicle channels, in the column order of ``acc`` arrays.
-CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 
 #: Colours (matplotlib's "tab10", colour-blind tolerant), fixed so every figure matches.
 _C = {

@@ -35,7 +35,7 @@ from vbisi.field import (
     RawSession,
     VehicleSpec,
 )
-from vbisi.model.params import GRAVITY, Beam, HalfCar
+from vbisi.model.params import CHANNELS, GRAVITY, Beam, HalfCar
 from vbisi.model.simulation import add_noise
 from vbisi.synth.independent import CoupledResult, vehicle_frequencies_hz
 from vbisi.synth.session import (
@@ -83,7 +83,7 @@ def exact_run(
     acc = result.zdd[idx] if noise_rms is None else add_noise(result.zdd[idx], noise_rms, rng)
     t = result.t[idx] - result.t[idx[0]]
     cols = {"t": t, "x1": x[idx, 0], "x2": x[idx, 1]}
-    for j, name in enumerate(("acc_s1", "acc_s2", "acc_u1", "acc_u2")):
+    for j, name in enumerate(CHANNELS):
         cols[name] = acc[:, j]
     return cols
 
