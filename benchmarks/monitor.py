@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vbisi.app.monitoring import Period, check_bridge, trend_rows
 from vbisi.io.ingest import records_from_path
 from vbisi.monitor.store import Store
-from vbisi.present.monitor_page import Period, check_bridge, trend_rows
 
 
 def _vbisi(*argv: str) -> str:

@@ -255,7 +255,7 @@ def test_a_temperature_model_used_outside_the_baselines_temperatures_is_confound
     # Six winter weeks of baseline (-2..4 degC), recent crossings in spring (8..15 degC): the
     # regression would be extrapolated by 4-11 degC, where a line fitted over 6 degC can take a
     # damage for the season. A baseline over the same temperatures is not flagged.
-    from vbisi.present.monitor_page import check_text
+    from vbisi.app.monitoring import check_text
 
     rng = np.random.default_rng(4)
     slope = -0.002  # log f1 per degC

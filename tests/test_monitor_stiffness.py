@@ -270,7 +270,7 @@ def test_stored_covariances_are_read_as_written_whatever_their_layout():
     # layout (spaces, key order) falls back to a full parse and gives the same arrays
     import json
 
-    from vbisi.present.monitor_page import _covariance_arrays
+    from vbisi.app.monitoring import _covariance_arrays
 
     rng = np.random.default_rng(3)
     mats = [rng.normal(0, 0.1, (K, K)) for _ in range(3)]

@@ -90,7 +90,8 @@ def _iso(t) -> str | None:
 
 def cmd_trend(args: argparse.Namespace) -> int:
     """``vbisi monitor trend``: one quantity over time (table, JSON, PNG figure)."""
-    from vbisi.present.monitor_page import figure_trend, trend_rows
+    from vbisi.app.monitoring import trend_rows
+    from vbisi.present.monitor_page import figure_trend
 
     with _open(args) as store:
         rows = trend_rows(store, args.bridge, args.quantity)
@@ -125,7 +126,7 @@ def _trend_json(bridge: str, quantity: str, rows: list[dict]) -> str:
     """The text of ``json.dumps({"bridge": .., "quantity": .., "crossings": rows}, indent=1)``.
 
     With an indent the standard library encodes in Python (~0.3 s for 10,000 crossings); the
-    rows of :func:`~vbisi.present.monitor_page.trend_rows` are flat (str, float or None), so each is
+    rows of :func:`~vbisi.app.monitoring.trend_rows` are flat (str, float or None), so each is
     joined here from its values' encodings, in the same layout.
     """
     head = f'{{\n "bridge": {json.dumps(bridge)},\n "quantity": {json.dumps(quantity)},\n "crossings": '
@@ -142,7 +143,7 @@ def _trend_json(bridge: str, quantity: str, rows: list[dict]) -> str:
 
 def cmd_check(args: argparse.Namespace) -> int:
     """``vbisi monitor check``: has the bridge changed since its baseline period?"""
-    from vbisi.present.monitor_page import check_bridge, check_document, check_text, parse_period
+    from vbisi.app.monitoring import check_bridge, check_document, check_text, parse_period
 
     baseline = parse_period(args.baseline, "--baseline")
     recent = None if args.recent is None else parse_period(args.recent, "--recent")
@@ -165,8 +166,9 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_page(args: argparse.Namespace) -> int:
     """``vbisi monitor page``: the bridge's HTML page."""
+    from vbisi.app.monitoring import parse_period
     from vbisi.io.files import atomic_write_text
-    from vbisi.present.monitor_page import build_page, parse_period
+    from vbisi.present.monitor_page import build_page
 
     baseline = None if args.baseline is None else parse_period(args.baseline, "--baseline")
     if not Path(args.out).parent.is_dir():

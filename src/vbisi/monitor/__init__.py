@@ -1,9 +1,9 @@
-"""Long-term monitoring: a store of crossings per bridge, trends and change detection.
+"""Long-term monitoring: a store of crossings per bridge and change detection.
 
 - :mod:`vbisi.monitor.store` -- the monitoring database (SQLite by default, any SQLAlchemy URL).
 - :mod:`vbisi.monitor.change` -- change detection and localisation (pure numerics).
-- :mod:`vbisi.app.life` -- simulated bridge lives (healthy period, then damage).
-- :mod:`vbisi.present.monitor_page` -- the per-bridge HTML page and the trend figure (an edge).
 
-See ``docs/monitoring.md``.
+Reading result folders into the store is :mod:`vbisi.io.ingest`'s; the check over a bridge's
+crossings is :mod:`vbisi.app.monitoring`'s, simulated lives :mod:`vbisi.app.life`'s and the page
+:mod:`vbisi.present.monitor_page`'s. See ``docs/monitoring.md``.
 """

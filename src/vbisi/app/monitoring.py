@@ -1,0 +1,537 @@
+"""Monitoring a bridge from its store: periods, trend rows, the change check and its text.
+
+Reads a bridge's crossings from the store (:mod:`vbisi.monitor.store`), puts them on a common
+time axis and calls the change detection (:mod:`vbisi.monitor.change`); ``vbisi monitor trend``
+and ``vbisi monitor check`` print what this returns, and ``vbisi monitor page``
+(:mod:`vbisi.present.monitor_page`) draws it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vbisi.errors import InputError
+from vbisi.monitor.change import (
+    MIN_TEMPERATURE_SPREAD,
+    ChangeResult,
+    DegenerateBaseline,
+    Estimates,
+    detect_change,
+    scan_change,
+    stiffness_projection,
+)
+from vbisi.monitor.store import Store, bridge_block, complete_rows, parse_time
+
+__all__ = [
+    "STIFFNESS",
+    "Period",
+    "check_bridge",
+    "check_document",
+    "check_text",
+    "days_since",
+    "estimates_of",
+    "parse_period",
+    "stiffness_series",
+    "trend_rows",
+]
+
+
+@dataclass(frozen=True)
+class Period:
+    """A time range [start, end) in naive UTC."""
+
+    start: dt.datetime
+    end: dt.datetime
+
+    def __str__(self) -> str:
+        return f"{self.start:%Y-%m-%d %H:%M}..{self.end:%Y-%m-%d %H:%M}"
+
+
+def parse_period(text: str, field: str = "--baseline") -> Period:
+    """``DATE..DATE`` (ISO 8601 dates or times); a plain end date includes that whole day."""
+    if not isinstance(text, str) or ".." not in text:
+        raise InputError(f"must be DATE..DATE (e.g. 2024-01-01..2024-12-31), got {text!r}", field=field)
+    a, b = text.split("..", 1)
+    start = parse_time(a, field=field)
+    end = parse_time(b, field=field)
+    if len(b.strip()) == 10:  # a date: the whole day
+        end += dt.timedelta(days=1)
+    if not start < end:
+        raise InputError(f"the start must come before the end, got {text!r}", field=field)
+    return Period(start, end)
+
+
+def days_since(times, t0) -> np.ndarray:
+    """Days since ``t0`` of each time (datetimes or datetime64)."""
+    t = np.asarray(times, dtype="datetime64[us]")
+    return (t - np.datetime64(t0, "us")) / np.timedelta64(86_400_000_000, "us")
+
+
+def estimates_of(s: dict[str, Any], name: str, days: np.ndarray, mask: np.ndarray) -> Estimates:
+    """The :class:`~vbisi.monitor.change.Estimates` of quantity ``name`` in a store series ``s``.
+
+    Log values and their log standard deviations (and the temperatures) of the crossings
+    selected by ``mask``, at ``days`` since the series' first crossing.
+    """
+    q = s[name]
+    return Estimates(days[mask], np.log(q["value"][mask]), q["std_log"][mask], s["temperature"][mask])
+
+
+def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]:
+    """One row per crossing: time, value, 95 % interval, temperature."""
+    store.bridge(bridge)
+    if quantity not in store.quantities(bridge):
+        known = ", ".join(store.quantities(bridge))
+        raise InputError(
+            f"no quantity {quantity!r} for bridge {bridge!r} (stored: {known})", field="--quantity"
+        )
+    s = store.series(bridge, [quantity])
+    q = s[quantity]
+    return [
+        {
+            "time": t.isoformat() + "Z",
+            "value": float(q["value"][i]),
+            "lo": _none(q["lo"][i]),
+            "hi": _none(q["hi"][i]),
+            "std_log": _none(q["std_log"][i]),
+            "temperature": _none(s["temperature"][i]),
+        }
+        for i, t in enumerate(s["time"])
+    ]
+
+
+def _none(v: float) -> float | None:
+    return None if not math.isfinite(float(v)) else float(v)
+
+
+_CHECK_FIELDS = ("value", "std_log")
+"""What the change test reads of each quantity (the interval bounds are for trends and pages)."""
+
+STIFFNESS = "stiffness_index"
+"""The check's default quantity where the store allows it (:func:`stiffness_projection`)."""
+
+
+def check_bridge(
+    store: Store,
+    bridge: str,
+    baseline: Period,
+    *,
+    recent: Period | None = None,
+    alpha: float = 0.01,
+    quantity: str = "auto",
+    direction: str = "any",
+    _columns: dict[str, Any] | None = None,
+    _series: dict[str, Any] | None = None,
+    _locate: bool = True,
+) -> tuple[ChangeResult, dict[str, Any]]:
+    """Run the change test on a bridge's stored crossings.
+
+    ``quantity``: a stored quantity (e.g. ``f1_hz``), ``"stiffness_index"`` (the GLS
+    combination of every crossing's bridge estimates that tracks a stiffness loss, with the
+    element combinations for location; needs each crossing's ``covariance`` and at least
+    4 x (elements + 3) baseline crossings), or ``"auto"``: where the stiffness index can be
+    made, both f1 and the index are tested (each sees losses the other misses) and the most
+    extreme of their window statistics is adjusted for all of them by their joint normal
+    distribution (:func:`~vbisi.monitor.change.scan_change`; the smaller p-value doubled where
+    the two tests' crossings differ), else f1 alone. ``direction``: ``"any"`` (two-sided),
+    ``"loss"`` or ``"gain"`` (one-sided).
+
+    Returns
+    -------
+    result : ChangeResult
+    info : dict
+        ``quantity`` (the one tested; with ``"auto"`` and both, the deciding one), ``tested``
+        (``{quantity: its own p-value}``), ``n_elements``, the periods, crossing counts.
+    """
+    if not 0 < alpha < 0.5:
+        raise InputError(f"must be in (0, 0.5), got {alpha}", field="--alpha")
+    if direction not in ("any", "loss", "gain"):
+        raise InputError(f"must be any, loss or gain, got {direction!r}", field="--direction")
+    row = store.bridge(bridge)
+    n_el = int(row["elements"] or 0)
+    stored = set(store.quantities(bridge))
+    block = bridge_block(n_el)
+    not_tested: dict[str, str] = {}  # with "auto": why the stiffness index was not tested
+    if quantity in ("auto", STIFFNESS):
+        why = None
+        if not n_el or any(q not in stored for q in block):
+            why = "the crossings lack the bridge's parameters " + ", ".join(block)
+        else:
+            # one read of the store serves the index and (with "auto") the f1 test
+            names = [*block, "f1_hz"] if quantity == "auto" and "f1_hz" in stored else block
+            _columns = store.columns(bridge, names, covariance=True, fields=_CHECK_FIELDS)
+            series: dict[str, Any] = {}  # each test's series, for the joint adjustment
+            try:
+                r_i, info_i = _check_stiffness(
+                    store, bridge, baseline, recent, alpha, block, n_el, direction, columns=_columns,
+                    series=series,
+                )  # fmt: skip
+            except _NoIndex as e:
+                why = str(e)
+            else:
+                if quantity == STIFFNESS:
+                    return r_i, {**info_i, "tested": {STIFFNESS: r_i.p_value}}
+                r_f, info_f = check_bridge(
+                    store,
+                    bridge,
+                    baseline,
+                    recent=recent,
+                    alpha=alpha,
+                    quantity="f1_hz",
+                    direction=direction,
+                    _columns=_columns,
+                    _series=series,
+                    _locate=False,  # the index's check locates (below)
+                )
+                p, combined = _joint_p(series, r_f, r_i, alpha, direction)
+                r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
+                tested = {"f1_hz": r_f.p_value, STIFFNESS: r_i.p_value}
+                # location from the index's check (its sign says loss or gain for every element)
+                # the season confounds the check when either test's baseline shows it
+                r = dataclasses.replace(
+                    r,
+                    p_value=p,
+                    changed=p < alpha,
+                    elements=r_i.elements,
+                    confounded=r_f.confounded or r_i.confounded,
+                    extrapolated=r_f.extrapolated or r_i.extrapolated,
+                )
+                return r, {**info, "tested": tested, "combined": combined}
+        if quantity == STIFFNESS:
+            raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
+        quantity, not_tested = "f1_hz", {STIFFNESS: str(why)}
+    if quantity not in stored:
+        known = ", ".join(sorted(stored))
+        raise InputError(
+            f"no quantity {quantity!r} for bridge {bridge!r} (stored: {known})", field="--quantity"
+        )
+    elements = [f"EI_{j + 1}" for j in range(n_el) if f"EI_{j + 1}" in stored]
+    if len(elements) != n_el or not _locate:
+        elements = []
+    names = [quantity, *elements]
+    if _columns is None or not all(q in _columns for q in names):
+        _columns = store.columns(bridge, names, fields=_CHECK_FIELDS)
+    s = complete_rows(_columns, names)
+    in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
+    t = days_since(s["time64"], s["time"][0])
+    base = estimates_of(s, quantity, t, in_base)
+    rec = estimates_of(s, quantity, t, in_recent)
+    eb = [estimates_of(s, e, t, in_base) for e in elements] or None
+    er = [estimates_of(s, e, t, in_recent) for e in elements] or None
+    try:
+        result = detect_change(
+            base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
+        )
+    except DegenerateBaseline as e:
+        raise InputError(f"{quantity} of bridge {bridge!r}: {e}", field="--baseline") from None
+    if _series is not None:
+        _series[quantity] = (base, rec, 1.0)
+    info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
+    return result, {
+        **info,
+        "tested": {quantity: result.p_value},
+        **({"not_tested": not_tested} if not_tested else {}),
+    }
+
+
+class _NoIndex(Exception):
+    pass
+
+
+def _joint_p(series, r_f, r_i, alpha, direction) -> tuple[float, str]:
+    """The default check's p-value from its f1 and index tests, and how it was combined.
+
+    ``"joint"``: every window of both series, the most extreme adjusted by their joint normal
+    distribution (:func:`scan_change`: the two are correlated crossing by crossing, so
+    Bonferroni's doubling is conservative); ``"bonferroni"``: the smaller p-value doubled, where
+    the two tests' crossings or temperature models differ.
+    """
+    (bf, rf, ff), (bi, ri, fi) = series.get("f1_hz", (None,) * 3), series.get(STIFFNESS, (None,) * 3)
+    same = (
+        bf is not None
+        and bi is not None
+        and np.array_equal(bf.t, bi.t)
+        and np.array_equal(rf.t, ri.t)
+        and r_f.baseline.uses_temperature == r_i.baseline.uses_temperature
+    )
+    if not same:
+        return min(1.0, 2.0 * min(r_f.p_value, r_i.p_value)), "bonferroni"
+    sc = scan_change(
+        [bf, bi],
+        [rf, ri],
+        names=("f1_hz", STIFFNESS),
+        alpha=alpha,
+        use_temperature=r_f.baseline.uses_temperature,
+        direction=direction,
+        variance_factors=(ff, fi),
+    )
+    return sc.p_value, "joint"
+
+
+def _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec) -> dict[str, Any]:
+    return {
+        "bridge": bridge,
+        "quantity": quantity,
+        "baseline": str(baseline),
+        "recent": str(recent),
+        "n_elements": n_el,
+        "n_baseline": int(in_base.sum()),
+        "n_recent_total": int(in_recent.sum()),
+        "with_temperature": bool(base.has_temperature and rec.has_temperature),
+    }
+
+
+def _cov_names(text: str) -> list[str] | None:
+    """The ``names`` of a stored covariance document, without parsing its matrix."""
+    i = text.find('"names"')
+    j = text.find("[", i)
+    k = text.find("]", j)
+    if min(i, j, k) < 0:
+        return None
+    try:
+        return json.loads(text[j : k + 1])
+    except ValueError:
+        return None
+
+
+def _covariance_arrays(texts: list[str], k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``cov`` (n, k, k) and ``prior_sigma`` (n,) of stored covariance documents.
+
+    The store writes them compactly (``{"names":[...],"cov":[[...]],"prior_sigma":s}``): their
+    numbers are read in one vectorised pass, ~5x faster than a JSON parse of each (thousands of
+    baseline crossings); any other layout is parsed as JSON.
+    """
+    try:
+        nums, sig = [], []
+        for t in texts:
+            i = t.index('"cov":')
+            j = t.index(',"prior_sigma":', i)
+            nums.append(t[i + 6 : j])
+            sig.append(t[j + 15 : t.rindex("}")])
+        flat = np.array(",".join(nums).replace("[", "").replace("]", "").split(","), dtype=float)
+        return flat.reshape(len(texts), k, k), np.array(sig, dtype=float)
+    except ValueError:  # not the store's compact layout (or no document)
+        docs = [json.loads(t) for t in texts]
+        cov = np.array([d["cov"] for d in docs], float).reshape(len(texts), k, k)
+        return cov, np.array([d["prior_sigma"] for d in docs], float)
+
+
+def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[str], *, columns=None):
+    """The stiffness index and element combinations of every crossing that has a covariance.
+
+    ``columns``: :meth:`Store.columns` of ``block`` with ``covariance`` (read here when None).
+    Only the baseline crossings' covariances are parsed: the projection needs no other.
+
+    Returns
+    -------
+    s : dict
+        The store's series (crossings with a covariance), plus ``index`` (n,) and
+        ``element_index`` (n, n_el): the combinations' values (log scale).
+    proj : StiffnessProjection
+    in_base : ndarray of bool
+    use_temperature : bool
+    """
+    if columns is None or "covariance" not in columns or not all(q in columns for q in block):
+        columns = store.columns(bridge, block, covariance=True)
+    s = complete_rows(columns, block)
+    prefix = '{"names":' + json.dumps(block, separators=(",", ":"))  # how the store writes them
+    have = np.array(
+        [bool(c) and (c.startswith(prefix) or _cov_names(c) == block) for c in s["covariance"]], bool
+    )
+    if not have.any():
+        raise _NoIndex("no crossing has a stored covariance (added before vbisi stored them?)")
+    tarr = s["time64"]
+    in_base_all = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
+    if np.any(in_base_all & ~have):
+        raise _NoIndex(f"{int(np.sum(in_base_all & ~have))} baseline crossings have no stored covariance")
+    keep = np.flatnonzero(have)
+    cov, sig = _covariance_arrays([s["covariance"][i] for i in np.flatnonzero(in_base_all)], len(block))
+    s = {
+        "time": [s["time"][i] for i in keep],
+        "time64": tarr[keep],
+        "temperature": s["temperature"][keep],
+        **{q: {k: v[keep] for k, v in s[q].items()} for q in block},
+    }
+    Z = np.log(np.column_stack([s[q]["value"] for q in block]))
+    in_base = in_base_all[keep]
+    temp = s["temperature"][in_base]
+    # (an empty baseline has no spread: the index then reports too few crossings)
+    spread = np.ptp(temp) if temp.size else 0.0
+    use_t = bool(np.all(np.isfinite(s["temperature"])) and spread >= MIN_TEMPERATURE_SPREAD)
+    try:
+        proj = stiffness_projection(Z[in_base], cov, sig, tuple(block), temperature=temp if use_t else None)
+    except ValueError as e:
+        raise _NoIndex(str(e)) from None
+    s["index"] = Z @ proj.stiffness
+    s["element_index"] = Z @ proj.elements.T
+    return s, proj, in_base, use_t
+
+
+def _check_stiffness(
+    store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None, series=None
+):
+    s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns)
+    in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
+    t = days_since(s["time64"], s["time"][0])
+    nan = np.full(t.size, np.nan)
+
+    def est(y, m):
+        return Estimates(t[m], y[m], nan[m], s["temperature"][m])
+
+    base, rec = est(s["index"], in_base), est(s["index"], in_recent)
+    # location by each element's own log EI (on the identified crossings of the benchmark it
+    # ranks the damaged element better than the element combinations of the projection)
+    eb = [estimates_of(s, f"EI_{j + 1}", t, in_base) for j in range(n_el)]
+    er = [estimates_of(s, f"EI_{j + 1}", t, in_recent) for j in range(n_el)]
+    try:
+        result = detect_change(
+            base,
+            rec,
+            alpha=alpha,
+            elements_baseline=eb,
+            elements_recent=er,
+            use_temperature=use_t and rec.has_temperature,
+            variance_factor=proj.variance_factor,
+            direction=direction,
+        )
+    except DegenerateBaseline as e:
+        raise _NoIndex(str(e)) from None
+    if series is not None:
+        series[STIFFNESS] = (base, rec, proj.variance_factor)
+    info = _info(bridge, STIFFNESS, baseline, recent, n_el, in_base, in_recent, base, rec)
+    return result, info
+
+
+def _periods(times, bridge, baseline, recent):
+    """The baseline's and the recent period's masks (and the recent period).
+
+    ``times``: datetimes, or datetime64 (the store's ``time64``, no conversion).
+    """
+    tarr = np.asarray(times, dtype="datetime64[us]")
+    if not tarr.size:
+        raise InputError(f"bridge {bridge!r} has no converged crossings", field="--bridge")
+    in_base = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
+    if recent is None:
+        last = tarr.max().item()
+        if last < baseline.end:
+            raise InputError(
+                f"the baseline {baseline} reaches past the last crossing of {bridge!r} "
+                f"({last:%Y-%m-%d %H:%M}): no crossings after it to compare; end the baseline earlier "
+                "or give --recent",
+                field="--baseline",
+            )
+        recent = Period(baseline.end, last + dt.timedelta(seconds=1))
+    elif recent.start < baseline.end and baseline.start < recent.end:
+        raise InputError(
+            f"{recent} overlaps the baseline {baseline}: a crossing cannot be both", field="--recent"
+        )
+    in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end))  # disjoint
+    if in_base.sum() < 4:
+        raise InputError(
+            f"the baseline {baseline} holds {int(in_base.sum())} crossings of {bridge!r} (at least 4 needed)",
+            field="--baseline",
+        )
+    if not in_recent.any():
+        raise InputError(
+            f"no crossings of {bridge!r} in {recent} to compare with the baseline", field="--recent"
+        )
+    return in_base, in_recent, recent
+
+
+def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]:
+    """The check as plain values (``--json``)."""
+    m = result.baseline
+    return {
+        **info,
+        "changed": result.changed,
+        "p_value": result.p_value,
+        "alpha": result.alpha,
+        "ratio": result.ratio,
+        "ratio_ci95": [result.lo, result.hi],
+        "window_days": result.window_days,
+        "n_window": result.n_recent,
+        "temperature_model": m.uses_temperature,
+        "temperature_slope_per_degC": float(m.beta[1]) if m.uses_temperature else None,
+        "scatter_tau": math.sqrt(m.tau2),
+        "interval_scale_kappa": m.kappa,
+        "seasonal_p": _none(result.seasonal_p),
+        "confounded": result.confounded,
+        "temperature_extrapolated": result.extrapolated,
+        "baseline_temperature_range": (
+            None if result.temperature_range is None else list(result.temperature_range)
+        ),
+        "window_temperature": _none(result.recent_temperature),
+        "likely_elements": list(result.likely_elements),
+        "elements": [
+            {"element": e.element, "ratio": e.ratio, "ci95_joint": [e.lo, e.hi], "z": e.z}
+            for e in result.elements
+        ],
+        "windows": [{"days": d, "delta_log": a, "se": b, "p": p} for d, a, b, p in result.windows],
+    }
+
+
+def _pct(r: float) -> str:
+    return f"{(r - 1) * 100:+.2f} %"
+
+
+def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
+    """Human-readable lines of a check."""
+    q = info["quantity"]
+    if q == STIFFNESS:
+        q = "stiffness (every EI alike)"
+    lines = [
+        f"bridge {info['bridge']}: baseline {info['baseline']} ({info['n_baseline']} crossings), "
+        f"recent {info['recent']} ({info['n_recent_total']} crossings)"
+    ]
+    size = f"{q} {_pct(result.ratio)} [{_pct(result.lo)}, {_pct(result.hi)}]"
+    window = f"over the last {result.window_days:.0f} days ({result.n_recent} crossings)"
+    if result.changed:
+        lines.append(f"CHANGE: {size} {window}; p = {result.p_value:.2g} < alpha {result.alpha:g}")
+        if result.elements:
+            parts = [
+                f"element {e.element} (EI x {e.ratio:.4f} [{e.lo:.4f}, {e.hi:.4f}], z {e.z:+.1f})"
+                for e in result.elements[:2]
+            ]
+            lines.append("most likely changed: " + ", ".join(parts))
+    else:
+        lines.append(f"no change: {size} {window}; p = {result.p_value:.2g} >= alpha {result.alpha:g}")
+    tested = info.get("tested") or {}
+    if len(tested) > 1:
+        parts = ", ".join(f"{k} p = {v:.2g}" for k, v in tested.items())
+        how = (
+            "adjusted jointly over both tests' windows"
+            if info.get("combined") == "joint"
+            else "the smaller doubled: Bonferroni over the two"
+        )
+        lines.append(f"tested: {parts} ({how})")
+    for name, why in (info.get("not_tested") or {}).items():
+        lines.append(f"not tested: {name.replace('_', ' ')} ({why})")
+    m = result.baseline
+    if m.uses_temperature:
+        lines.append(
+            f"temperature: {q} regressed on temperature over the baseline ({m.beta[1] * 100:+.3f} %/degC)"
+        )
+        if result.extrapolated:
+            lo, hi = result.temperature_range
+            lines.append(
+                "CONFOUNDED: the deciding window's crossings "
+                f"(mean {result.recent_temperature:.1f} degC) lie outside the baseline's temperatures "
+                f"({lo:.1f} to {hi:.1f} degC): the temperature model extrapolates, "
+                "and a change cannot be told apart from the season (a baseline over a year's "
+                "temperatures avoids it)"
+            )
+    elif result.confounded:
+        lines.append(
+            f"CONFOUNDED: no temperature recorded and the baseline shows a seasonal swing "
+            f"(p = {result.seasonal_p:.2g}); a change cannot be told apart from the season"
+        )
+    else:
+        lines.append("temperature: none recorded (no seasonal swing seen in the baseline)")
+    return lines
