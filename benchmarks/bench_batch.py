@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from vbisi.app.batch import default_workers, local_cluster, run_batch
-from vbisi.app.workflows import make_objective, run_identification, simulate_scenario, write_crossing
+from vbisi.app.workflows import identify_runs, make_objective, simulate_scenario, write_crossing
 from vbisi.inverse.identify import identify
 from vbisi.inverse.joint import JointObjective
 from vbisi.inverse.objective import Measurement
@@ -100,7 +100,7 @@ def throughput(n_runs: int, fraction: float) -> None:
 
         t0, c0 = time.perf_counter(), time.thread_time()
         for p in paths:
-            run_identification(read_measurement(p), config)
+            identify_runs(read_measurement(p), config)
         serial, serial_cpu = time.perf_counter() - t0, time.thread_time() - c0
         print(f"serial in-process: {serial / n_runs:.2f} s per crossing ({serial_cpu / n_runs:.2f} CPU s)")
         rows = {}
@@ -161,7 +161,7 @@ def joint_table(max_n: int, repeats: int, fraction: float) -> None:
     singles = []
     for o in objectives[:n_single]:
         meas = o.measurement
-        r = run_identification(meas, config)
+        r = identify_runs(meas, config)
         singles.append(errors(r.x, r.frequencies_hz[0]))
     med = np.median(singles, axis=0)
     print(

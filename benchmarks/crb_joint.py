@@ -3,7 +3,7 @@
 The joint analogue of benchmarks/crb.py for the crossings benchmarks/joint_robustness.py caches
 (``--sessions``, its ``OUT/sessions``: ``<vehicle>-<bridge>-c<k>`` with ``truth.json`` and the
 preprocessed ``pre/crossing_01/run.csv``). Per bridge-vehicle pair, at the TRUE parameters, as
-``vbisi batch --joint`` (:func:`vbisi.app.workflows.run_joint_identification`) poses the problem:
+``vbisi batch --joint`` (:func:`vbisi.app.workflows.identify_runs`) poses the problem:
 
 - each crossing's objective with the default ``[method]`` band, its residual Jacobian w.r.t. the
   shared log(theta) (bridge and vehicle) and w.r.t. its own along-track offset (one column per

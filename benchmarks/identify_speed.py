@@ -2,7 +2,7 @@
 
 Identifies cached sessions of the robustness grid (:mod:`vbisi.experiments.robustness`, the folder that
 ``benchmarks/robustness.py --out DIR`` keeps in ``DIR/sessions``) the way that benchmark does
-(same identification file, same prior, :func:`vbisi.app.workflows.run_identification`), with every
+(same identification file, same prior, :func:`vbisi.app.workflows.identify_runs`), with every
 thread pool at one thread (numba, BLAS/OpenMP) and one process, and prints per session: wall
 seconds (best of ``--repeats``), evaluations (residual vectors), Jacobians, seconds per
 evaluation, and the time by phase (exclusive: a phase's own time, nested phases apart):
@@ -221,14 +221,14 @@ def main(argv=None) -> int:
 
     import numba
 
-    from vbisi.app.workflows import result_document, run_identification
+    from vbisi.app.workflows import identify_runs, result_document
 
     numba.set_num_threads(1)
     names = [n for n in args.names.split(",") if n]
     cases = {n: _case(n, args.sessions) for n in names}
     # Warm-up (kernels compiled or loaded from the cache) on the first session's objective.
     meas, config, _ = cases[names[0]]
-    run_identification(meas, config)
+    identify_runs(meas, config)
     prof = None
     if args.profile is not None:
         import cProfile
@@ -254,7 +254,7 @@ def main(argv=None) -> int:
                 if prof is not None and rep == args.repeats - 1:
                     prof.enable()
                 t0, c0 = time.perf_counter(), time.process_time()
-                result = run_identification(meas, config)
+                result = identify_runs(meas, config)
                 wall, cpu = time.perf_counter() - t0, time.process_time() - c0
                 if prof is not None and rep == args.repeats - 1:
                     prof.disable()

@@ -4,7 +4,7 @@ For a bridge-vehicle pair whose crossings joint_robustness.py cached (``--sessio
 ``OUT/sessions``), the generator's truth of each crossing is recomputed
 (:func:`vbisi.synth.independent.simulate_crossing` with the crossing's stored speed profile; cached
 as ``.npz`` under ``--out``) and put on the run's clock as benchmarks/pipeline_accuracy.py does.
-The joint fit (:func:`vbisi.app.workflows.run_joint_identification`, the benchmark's prior) is then
+The joint fit (:func:`vbisi.app.workflows.identify_runs`, the benchmark's prior) is then
 run on variants of the 8 crossings:
 
 - ``pre``: as preprocessed (the benchmark's number);
@@ -120,7 +120,7 @@ def substituted(sessions: Path, out: Path, vehicle: str, bridge: str, k: int, wh
 
 def fit(sessions: Path, out: Path, vehicle: str, bridge: str, variant: str) -> dict:
     """The joint fit of one variant (cached in ``out``); its row."""
-    from vbisi.app.workflows import read_measurement, result_document, run_joint_identification
+    from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
     path = out / f"{vehicle}-{bridge}-{variant}.json"
     if path.exists():
@@ -157,7 +157,7 @@ def fit(sessions: Path, out: Path, vehicle: str, bridge: str, variant: str) -> d
     truth0 = json.loads((sessions / f"{vehicle}-{bridge}-c0" / "truth.json").read_text())
     f1_true = float(truth0["bridge_frequencies_hz"][0])
     t0 = time.perf_counter()
-    result = run_joint_identification([read_measurement(r) for r in runs], config)
+    result = identify_runs([read_measurement(r) for r in runs], config)
     wall = time.perf_counter() - t0
     doc = result_document(result)
     row = JR._score(result, truth_theta, f1_true, names)

@@ -6,8 +6,8 @@ random walk and latency, engine lines, a variable speed) through ``vbisi.field.p
 The road is the bridge's own (one ISO 8608 class A profile per bridge, the same for every vehicle
 and crossing); each crossing has its own seed for the speed profile, the sensor noise and tilts,
 the GPS errors and the engine-line phases. Each crossing is identified alone (``vbisi identify``'s
-``run_identification``) and all of a bridge-vehicle pair's crossings together
-(:func:`vbisi.app.workflows.run_joint_identification`: one bridge, one vehicle, each crossing with its
+``identify_runs``) and all of a bridge-vehicle pair's crossings together
+(:func:`vbisi.app.workflows.identify_runs`: one bridge, one vehicle, each crossing with its
 own sidecar noise levels and its own free along-track offset), from one prior, the truth x
 U(0.8, 1.2) per parameter (seeded).
 
@@ -108,7 +108,7 @@ def _score(result, truth_theta, f1_true, names) -> dict[str, Any]:
 
 def run_pair(vehicle: str, bridge: str, n: int, root: Path, single: bool = True) -> dict[str, Any]:
     """Generate (cached), identify each crossing alone and all together; the pair's row."""
-    from vbisi.app.workflows import read_measurement, run_identification, run_joint_identification
+    from vbisi.app.workflows import identify_runs, read_measurement
 
     veh, beam = R.VEHICLES[vehicle], R.BRIDGES[bridge]
     truth_theta = pack(veh, beam)
@@ -135,12 +135,12 @@ def run_pair(vehicle: str, bridge: str, n: int, root: Path, single: bool = True)
         singles = []
         for m in measurements:
             t1 = time.perf_counter()
-            s = _score(run_identification(m, config), truth_theta, f1_true, names)
+            s = _score(identify_runs(m, config), truth_theta, f1_true, names)
             s["identify_s"] = time.perf_counter() - t1
             singles.append(s)
         row["single"] = singles
     t1 = time.perf_counter()
-    result = run_joint_identification(measurements, config)
+    result = identify_runs(measurements, config)
     joint = _score(result, truth_theta, f1_true, names)
     joint["identify_s"] = time.perf_counter() - t1
     joint["message"] = result.message

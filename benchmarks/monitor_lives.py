@@ -88,7 +88,7 @@ def prior_error(n: int) -> np.ndarray:
 
 def identify_pool(base, damage, noise, n, seed, *, season=False, months=(0, 1), generator="fast"):
     """Identify the crossings of months ``months`` (per_month ``n``) of one life plan."""
-    from vbisi.app.workflows import run_identification
+    from vbisi.app.workflows import identify_runs
     from vbisi.inverse.objective import Measurement
 
     m0, m1 = months
@@ -102,7 +102,7 @@ def identify_pool(base, damage, noise, n, seed, *, season=False, months=(0, 1), 
         cfg = parse_identification(tomllib.loads(identification_text(base, c)))
         err = prior_error(cfg.prior.size) if err is None else err
         cfg = dataclasses.replace(cfg, prior=cfg.prior * err)
-        res = run_identification(Measurement(res_t, res_x, cr.acc), cfg)
+        res = identify_runs(Measurement(res_t, res_x, cr.acc), cfg)
         u = res.uncertainty or {}
         up, ud = u.get("parameters", {}), u.get("derived", {})
         names = list(res.params)

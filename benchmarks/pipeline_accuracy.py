@@ -88,7 +88,7 @@ def timing_offset(err: np.ndarray, acc_true: np.ndarray, fs: float) -> np.ndarra
 
 def identify(cell, cols: dict, tmp: Path, tag: str) -> float:
     """f1 (Hz) of the default identification of ``cols`` from the grid's prior."""
-    from vbisi.app.workflows import read_measurement, run_identification
+    from vbisi.app.workflows import identify_runs, read_measurement
     from vbisi.io.files import write_csv
     from vbisi.model.params import pack
 
@@ -100,7 +100,7 @@ def identify(cell, cols: dict, tmp: Path, tag: str) -> float:
     config = R._config(vehicle, beam, prior, None)
     path = tmp / f"{cell.name}-{tag}.csv"
     write_csv(path, cols)
-    result = run_identification(read_measurement(path), config)
+    result = identify_runs(read_measurement(path), config)
     return float(result.frequencies_hz[0])
 
 

@@ -27,7 +27,7 @@ import vbisi.app.batch
 import vbisi.app.cluster
 import vbisi.cli.commands
 from vbisi.app.batch import local_cluster, run_batch
-from vbisi.app.workflows import read_measurement, run_identification, simulate_scenario, write_crossing
+from vbisi.app.workflows import identify_runs, read_measurement, simulate_scenario, write_crossing
 from vbisi.cli.batch import add_commands
 from vbisi.errors import InputError
 from vbisi.io.config import identification_template, load_identification
@@ -178,7 +178,7 @@ def test_batch_result_equals_the_in_process_identification(data):
     run = data["runs"][2]
     summary = run_batch([run], data["fast"], out, n_workers=1)
     config = load_identification(data["fast"])
-    local = run_identification(read_measurement(run), config)
+    local = identify_runs(read_measurement(run), config)
     np.testing.assert_allclose([summary.runs[0].parameters[n] for n in local.names], local.x, rtol=1e-6)
     assert summary.runs[0].evaluations == local.nfev
 

@@ -124,10 +124,10 @@ def test_config_table_bad_input(tmp_path, table, fragment):
 
 
 def test_identification_file_wires_the_measurement(paper_case, tmp_path):
-    """identification file -> run_identification -> result.json, as `vbisi identify` does."""
+    """identification file -> identify_runs -> result.json, as `vbisi identify` does."""
     import tomllib
 
-    from vbisi.app.workflows import run_identification, write_identification
+    from vbisi.app.workflows import identify_runs, write_identification
     from vbisi.io.config import identification_template
 
     c = paper_case
@@ -141,7 +141,7 @@ def test_identification_file_wires_the_measurement(paper_case, tmp_path):
     data["method"]["noise_rms"] = [1e-3] * 4
     cfg = parse_identification(data, str(tmp_path / "id.toml"))
     meas, *_ = _field_like(c, 3)
-    result = run_identification(meas, cfg)
+    result = identify_runs(meas, cfg)
     assert result.extra["bridge_measurement"]["measured_f1_hz"] == pytest.approx(f1)
     write_identification(tmp_path, result, cfg, "run.csv")
     doc = json.loads((tmp_path / "result.json").read_text())

@@ -372,11 +372,11 @@ def _band_ratios(road_est, road_true, edges=(0.1, 0.2, 0.4, 0.8, 1.6, 2.0)):
 
 
 def _identify(crossing, run):
-    from vbisi.app.workflows import run_identification
+    from vbisi.app.workflows import identify_runs
 
     sc = crossing.scenario
     cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
-    return run_identification(Measurement(run.t, run.x, run.acc), cfg)
+    return identify_runs(Measurement(run.t, run.x, run.acc), cfg)
 
 
 def test_identification_from_a_field_run(truck):

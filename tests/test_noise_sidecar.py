@@ -14,7 +14,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from vbisi.app.workflows import read_measurement, read_sidecar, run_identification, simulate_scenario
+from vbisi.app.workflows import identify_runs, read_measurement, read_sidecar, simulate_scenario
 from vbisi.field import preprocess
 from vbisi.io.config import parse_identification, parse_scenario
 from vbisi.io.presets import preset_text
@@ -67,7 +67,7 @@ def test_identify_auto_takes_the_sidecar_noise(preprocessed):
     cfg.method["max_evaluations"] = 300
     cfg.method["optimizer"] = "least-squares"
     cfg.nuisance["latency"] = "auto"
-    r = run_identification(m, cfg)
+    r = identify_runs(m, cfg)
     expect = [side["noise_rms"][c]["record_rate_value"] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")]
     assert r.extra["noise"]["noise_rms"] == pytest.approx(expect, rel=1e-12)
     # offset = "auto" (the template's default): GPS positions, so the offset is estimated.
@@ -95,5 +95,5 @@ def test_auto_offset_is_fixed_for_a_run_without_gps_sidecar(preprocessed, tmp_pa
     assert cfg.nuisance["offset"] == "auto"
     cfg.method["max_evaluations"] = 300
     cfg.method["optimizer"] = "least-squares"
-    r = run_identification(m, cfg)
+    r = identify_runs(m, cfg)
     assert r.extra.get("nuisance") is None  # fixed at 0: nothing to report

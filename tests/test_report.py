@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from vbisi.app.workflows import (
+    identify_runs,
     read_measurement,
-    run_identification,
     simulate_scenario,
     write_crossing,
     write_identification,
@@ -99,7 +99,7 @@ def identified(tmp_path_factory):
     id_doc["method"]["max_evaluations"] = 200
     config = parse_identification(id_doc, "test-identification")
     run_csv = sim / "run.csv"
-    result = run_identification(read_measurement(run_csv), config)
+    result = identify_runs(read_measurement(run_csv), config)
     out = base / "id"
     out.mkdir()
     write_identification(out, result, config, str(run_csv))
@@ -446,7 +446,7 @@ def test_true_road_aligned_like_the_estimate_when_braking(tmp_path):
     id_doc = tomllib.loads(identification_template(scenario.vehicle, scenario.beam))
     id_doc["method"]["max_evaluations"] = 200
     config = parse_identification(id_doc, "test-identification")
-    result = run_identification(read_measurement(sim / "run.csv"), config)
+    result = identify_runs(read_measurement(sim / "run.csv"), config)
     out = tmp_path / "id"
     out.mkdir()
     write_identification(out, result, config, str(sim / "run.csv"))

@@ -17,7 +17,7 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from vbisi.app.workflows import run_identification
+from vbisi.app.workflows import identify_runs
 from vbisi.cli.commands import main
 from vbisi.errors import InputError
 from vbisi.inverse.objective import Measurement, Objective
@@ -144,7 +144,7 @@ def test_identification_from_a_20_percent_prior_returns_the_truth(runs, name):
     theta = pack(TRUCK, _beam(ne))
     prior = theta * np.random.default_rng(3).uniform(0.8, 1.2, theta.size)
     cfg = parse_identification(_identification(prior, ne))
-    res = run_identification(measurement(runs[name]), cfg)
+    res = identify_runs(measurement(runs[name]), cfg)
     f1 = np.sqrt(modal_basis(_beam(40)).w2[0]) / (2 * np.pi)  # VBI-2D's 40-element bridge
     assert abs(res.frequencies_hz[0] / f1 - 1) < 1e-3
     assert np.median(np.abs(res.x / theta - 1)) < 1e-2
@@ -162,7 +162,7 @@ def test_identification_with_the_default_method_gets_f1(runs, name):
     prior = theta * np.random.default_rng(0).uniform(0.8, 1.2, theta.size)
     doc = _identification(prior, ne)
     del doc["method"]
-    res = run_identification(measurement(runs[name]), parse_identification(doc))
+    res = identify_runs(measurement(runs[name]), parse_identification(doc))
     f1 = np.sqrt(modal_basis(_beam(40)).w2[0]) / (2 * np.pi)
     assert abs(res.frequencies_hz[0] / f1 - 1) < 1e-3
     assert np.median(np.abs(res.x / theta - 1)) < 0.05

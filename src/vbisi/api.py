@@ -202,13 +202,13 @@ def identify(
         ``extra``, and ``identification`` (the :class:`vbisi.inverse.identify.IdentificationResult`).
     """
     from vbisi.app.checks import check_run
-    from vbisi.app.workflows import run_identification, write_identification
+    from vbisi.app.workflows import identify_runs, write_identification
 
     cfg = load_identification(config)
     measurement = read_measurement(run)
     run_path = Path(run) if isinstance(run, str | Path) else None
     check_run(measurement, cfg, run_path, check_known=check_known)  # before any work
-    result = run_identification(measurement, cfg, callback=callback)
+    result = identify_runs(measurement, cfg, callback=callback)
     if out is not None:
         from vbisi.io.files import prepare_out_dir
 

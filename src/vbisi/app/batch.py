@@ -269,9 +269,9 @@ def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str,
     import numba
 
     from vbisi.app.workflows import (
+        identify_runs,
         read_measurement,
         result_document,
-        run_identification,
         write_identification,
     )
 
@@ -288,7 +288,7 @@ def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str,
                 from vbisi.app.checks import check_run_fits_known
 
                 check_run_fits_known(measurement, config, run)  # as `vbisi identify` does
-            result = run_identification(measurement, config)
+            result = identify_runs(measurement, config)
         except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
             return _Failed(_reason(exc))
     if write_to is None:
@@ -321,11 +321,11 @@ def _identify_joint(measurements, config, cpu0):
     """The joint fit of the batch's runs; the optimizer rule of a joint fit (``[method]
     optimizer`` "multistart" or "differential-evolution" runs as "least-squares", said in the
     result's message) is :meth:`vbisi.inverse.options.IdentifyOptions.for_joint`'s."""
-    from vbisi.app.workflows import run_joint_identification
+    from vbisi.app.workflows import identify_runs
 
     try:
         # each crossing with its own sidecar noise levels and its own free offset (as alone)
-        result = run_joint_identification(measurements, config)
+        result = identify_runs(measurements, config)
     except (InputError, ConvergenceError) as exc:
         return _Failed(_reason(exc))
     return result, time.thread_time() - cpu0

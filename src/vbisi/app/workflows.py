@@ -307,14 +307,45 @@ def crossing_settings(measurement, config):
     return noise, (Nuisance(**nu) if nu else None)
 
 
-def run_joint_identification(measurements, config, callback=None, *, optimizer=None, share_vehicle=True):
-    """Identify several crossings of one bridge together (:class:`vbisi.inverse.joint.JointObjective`).
+def identify_runs(runs, config, callback=None, *, start=None, optimizer=None, share_vehicle=True):
+    """Identify one run, or several runs of one bridge together, with an identification file's settings.
 
-    Each crossing keeps what :func:`run_identification` would give it alone
-    (:func:`crossing_settings`: its own sidecar noise levels and its own free along-track
-    offset under its own position sigma); the bridge, and with ``share_vehicle`` the vehicle,
-    are shared. ``optimizer`` overrides ``[method] optimizer``.
+    Parameters
+    ----------
+    runs : Measurement or sequence of Measurement
+        One run (its vehicle, bridge and road), or a campaign's runs: a sequence is identified
+        jointly (:class:`vbisi.inverse.joint.JointObjective`), even a sequence of one.
+    config : IdentificationConfig
+        ``[known]``, ``[prior]``, ``[method]``, ``[nuisance]``, ``[bridge_measurement]``.
+    callback : callable(evaluations, best_J), optional
+        Progress.
+    start : ndarray, optional
+        One run only: the first start of the optimizer (default drawn from ``[method]``).
+    optimizer : str, optional
+        Several runs only: overrides ``[method] optimizer``.
+    share_vehicle : bool
+        Several runs only: one vehicle for all runs (else one per run; the bridge is shared).
+
+    Returns
+    -------
+    IdentificationResult or JointResult
+
+    Notes
+    -----
+    ``noise_rms = "auto"`` takes each run's noise levels from its ``run.json`` sidecar when
+    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
+    segment), else estimates them from the record; ``[nuisance]`` is resolved against the
+    sidecar by :func:`resolve_nuisance` (a free position offset without ``offset_sigma`` takes
+    its ``position_sigma_m``, a latency ``"auto"`` is free when it states ``latency_sigma_s``).
+    In a joint fit each run keeps what it would be given alone (its own noise levels and its
+    own free along-track offset); the bridge, and with ``share_vehicle`` the vehicle, are shared.
     """
+    if isinstance(runs, list | tuple):
+        return _identify_campaign(runs, config, callback, optimizer=optimizer, share_vehicle=share_vehicle)
+    return _identify_one(runs, config, callback, start=start)
+
+
+def _identify_campaign(measurements, config, callback, *, optimizer, share_vehicle):
     from vbisi.inverse.identify import identify
     from vbisi.inverse.joint import JointObjective
     from vbisi.inverse.nuisance import Nuisance
@@ -330,24 +361,7 @@ def run_joint_identification(measurements, config, callback=None, *, optimizer=N
     return identify(joint, config.prior, noise_rms=noise, callback=callback, nuisance=nuisance, **kw)
 
 
-def _method_keywords(m, **overrides) -> dict:
-    """identify()'s ``options`` (:class:`vbisi.inverse.options.IdentifyOptions`, checked once)
-    and ``rng`` from the ``[method]`` table (noise, nuisances and start aside); ``overrides``
-    replace options (e.g. ``optimizer``)."""
-    from vbisi.inverse.options import IdentifyOptions
-
-    return {"options": IdentifyOptions.from_method(m, **overrides), "rng": np.random.default_rng(m["seed"])}
-
-
-def run_identification(measurement, config, callback=None, *, start=None):
-    """Identify one measured crossing with the settings of an identification file.
-
-    ``noise_rms = "auto"`` takes the noise levels of the crossing's ``run.json`` sidecar when
-    ``vbisi preprocess`` wrote one (measured at each sensor's own rate in the stationary
-    segment), else estimates them from the record; ``[nuisance]`` is resolved against the
-    sidecar by :func:`resolve_nuisance` (a free position offset without ``offset_sigma`` takes
-    its ``position_sigma_m``, a latency ``"auto"`` is free when it states ``latency_sigma_s``).
-    """
+def _identify_one(measurement, config, callback, *, start):
     import time
 
     from vbisi.inverse.identify import identify
@@ -379,6 +393,15 @@ def run_identification(measurement, config, callback=None, *, start=None):
     )
     result.extra["warmup_s"] = warmup_s
     return result
+
+
+def _method_keywords(m, **overrides) -> dict:
+    """identify()'s ``options`` (:class:`vbisi.inverse.options.IdentifyOptions`, checked once)
+    and ``rng`` from the ``[method]`` table (noise, nuisances and start aside); ``overrides``
+    replace options (e.g. ``optimizer``)."""
+    from vbisi.inverse.options import IdentifyOptions
+
+    return {"options": IdentifyOptions.from_method(m, **overrides), "rng": np.random.default_rng(m["seed"])}
 
 
 def result_document(

@@ -169,7 +169,7 @@ def _identify_with_progress(args, measurement, config):
     The optimizers stop on their own tolerances long before ``max_evaluations`` (the budget),
     so the counter has no total: it shows the evaluations done, their rate and the best J.
     """
-    from vbisi.app.workflows import run_identification
+    from vbisi.app.workflows import identify_runs
 
     _say_if_compiling(args, _IDENTIFY_KERNELS)
     bar = _progress(args, None, "identify", "eval")
@@ -181,7 +181,7 @@ def _identify_with_progress(args, measurement, config):
             bar.refresh()
 
     try:
-        return run_identification(measurement, config, callback=callback)
+        return identify_runs(measurement, config, callback=callback)
     finally:
         if bar is not None:
             bar.close()

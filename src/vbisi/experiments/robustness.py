@@ -222,7 +222,7 @@ def identify_session(
 ) -> dict[str, Any]:
     """Generate (cached) and identify one session; the row of the results table
     (``weighting``: ``[method] weighting``, default the method's)."""
-    from vbisi.app.workflows import read_measurement, result_document, run_identification
+    from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
     row: dict[str, Any] = {"session": s.name, "vehicle": s.vehicle, "bridge": s.bridge, "set": s.set}
     t0 = time.perf_counter()
@@ -243,7 +243,7 @@ def identify_session(
     f1_true = float(truth["bridge_frequencies_hz"][0])
     t1 = time.perf_counter()
     try:
-        result = run_identification(read_measurement(run), config)
+        result = identify_runs(read_measurement(run), config)
     except Exception as exc:
         row.update(
             error=f"{type(exc).__name__}: {exc}", generate_s=t_gen, identify_s=time.perf_counter() - t1
