@@ -83,8 +83,8 @@ QUICK = (("stiff", "L30-3.05Hz", "exact"), ("stiff", "L30-3.05Hz", "all"), ("pap
 
 
 @dataclass(frozen=True)
-class Session:
-    """One cell of the grid."""
+class GridCell:
+    """One cell of the grid: a vehicle, a bridge, a perturbation set and a seed (it makes one session)."""
 
     vehicle: str
     bridge: str
@@ -96,13 +96,13 @@ class Session:
         return f"{self.vehicle}-{self.bridge}-{self.set}"
 
 
-def sessions(quick: bool = False, seed: int = 0) -> list[Session]:
+def sessions(quick: bool = False, seed: int = 0) -> list[GridCell]:
     """The grid (48 sessions), or the :data:`QUICK` handful."""
     cells = QUICK if quick else [(v, b, s) for v in VEHICLES for b in BRIDGES for s in SETS]
     out = []
     for v, b, s in cells:
         iv, ib = list(VEHICLES).index(v), list(BRIDGES).index(b)
-        out.append(Session(v, b, s, 1000 * seed + 10 * iv + ib))  # one road per vehicle x bridge
+        out.append(GridCell(v, b, s, 1000 * seed + 10 * iv + ib))  # one road per vehicle x bridge
     return out
 
 
@@ -120,7 +120,7 @@ def _crossing(vehicle: HalfCar, beam: Beam, seed: int, variable: bool):
     return simulate_crossing(vehicle, beam, road, SPEED, changes=changes, x_start=-40.0, x_after=LEAD + 15.0)
 
 
-def generate(s: Session, root: Path) -> Path:
+def generate(s: GridCell, root: Path) -> Path:
     """Make (or find) the session's folder; returns the run CSV identification reads."""
     from vbisi.field import preprocess
     from vbisi.io.files import write_csv, write_json
@@ -218,7 +218,7 @@ def interval_scores(unc: dict[str, Any], names, truth_theta, f1_true: float) -> 
 
 
 def identify_session(
-    s: Session, root: Path, max_evaluations: int | None = None, weighting: str | None = None
+    s: GridCell, root: Path, max_evaluations: int | None = None, weighting: str | None = None
 ) -> dict[str, Any]:
     """Generate (cached) and identify one session; the row of the results table
     (``weighting``: ``[method] weighting``, default the method's)."""
