@@ -208,17 +208,10 @@ def cmd_identify(args) -> int:
     result = _identify_with_progress(args, measurement, config)
     out = prepare_out_dir(args.out)
     write_identification(out, result, config, str(args.run))
-    f1 = result.frequencies_hz[0]
-    interval = ""
-    unc = result.uncertainty
-    if unc is not None and "f1_hz" in unc.get("derived", {}):
-        lo, hi = unc["derived"]["f1_hz"]["ci95"]
-        interval = f" (95 % interval {lo:.3f}..{hi:.3f})"
     _summary(
         args,
         f"identified in {result.wall_s:.2f} s ({result.nfev} evaluations, J = {result.fun:.3e}, "
-        f"{'converged' if result.success else 'NOT converged'}); first bridge frequency "
-        f"{f1:.3f} Hz{interval}"
+        f"{'converged' if result.success else 'NOT converged'}); {_f1_text(result)}"
         + (
             ""
             if config.bridge_measurement is None
@@ -234,6 +227,31 @@ def cmd_identify(args) -> int:
         print(diagnose_text(make_objective(measurement, config), result.x), file=_text_stream(args))
     _json_out(args, result_document(result, config, str(args.run)))
     return 0
+
+
+def interval_text(lo: float, hi: float, digits: int = 3) -> str:
+    """``lo..hi`` with the decimals (at least ``digits``, at most 9) that make the two ends differ."""
+    for d in range(digits, 10):
+        a, b = f"{lo:.{d}f}", f"{hi:.{d}f}"
+        if a != b:
+            return f"{a}..{b}"
+    return f"{lo:.9g}..{hi:.9g}"
+
+
+def _f1_text(result) -> str:
+    """The summary line's f1: the value, its 95 % interval, and whether the data determined it."""
+    f1 = result.frequencies_hz[0]
+    entry = (result.uncertainty or {}).get("derived", {}).get("f1_hz")
+    if entry is None:
+        return f"first bridge frequency {f1:.3f} Hz"
+    text = f"first bridge frequency {f1:.3f} Hz (95 % interval {interval_text(*entry['ci95'])})"
+    if entry.get("determined") is False:
+        share = entry.get("prior_share", 1.0)
+        text += (
+            f"; f1 not determined by this crossing: the estimate is mostly the prior's (prior share "
+            f"{share:.2f}); measure the bridge or add crossings"
+        )
+    return text
 
 
 def _fit_line(result) -> str:

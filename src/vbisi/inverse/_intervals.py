@@ -108,13 +108,17 @@ def laplace_uncertainty(
     if fit is not None:
         out["fit_quality"] = fit.to_json()
         out["inflation"] = fit.inflation
+    # The prior's own log-sd of each quantity (None without a prior): what the data are measured
+    # against in prior_share (mark_determined).
+    prior_var = None if prior_sigma is None else 1.0 / lam[:n]
     params = {}
-    for name, value, s in zip(objective.names, theta, sd, strict=True):
+    for i, (name, value, s) in enumerate(zip(objective.names, theta, sd, strict=True)):
         params[name] = {
             "value": float(value),
             "std_log": float(s),
             "rel_std": float(np.expm1(s)),
             "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
+            "prior_std_log": _finite_or_none(prior_var, lambda v, i=i: v[i]),
         }
     out["parameters"] = params
     # Derived quantities the data determine best (docs/method.md), by the delta method in log space.
@@ -126,10 +130,59 @@ def laplace_uncertainty(
             "std_log": s_q,
             "rel_std": float(np.expm1(s_q)),
             "ci95": [value * float(np.exp(-1.96 * s_q)), value * float(np.exp(1.96 * s_q))],
+            "prior_std_log": _finite_or_none(prior_var, lambda v, g=g: g @ (v * g)),
         }
     out["f1_hz"] = out["derived"]["f1_hz"]
     out["covariance_log"] = cov.tolist()
+    mark_determined(out)
     return out, fit
+
+
+DETERMINED_SHARE = 0.5
+"""A quantity is ``determined`` by the data when its posterior variance (in log) is at most this
+fraction of its prior's: the data then carry at least as much information about it as the prior
+does (the information of a Gaussian prior and data add: posterior variance ``1 / (1/prior +
+1/data)``, which is half the prior's when the two are equal)."""
+
+DETERMINED_STD_LOG = 1.0
+"""Without a prior a quantity is ``determined`` when its log-sd is below this (a factor e at one
+standard deviation): the capped log-sd 10 of a direction the data leave free is not."""
+
+
+def _finite_or_none(prior_var, variance) -> float | None:
+    """``sqrt(variance(prior_var))``, or None without a prior or where the prior is flat."""
+    if prior_var is None:
+        return None
+    with np.errstate(invalid="ignore", over="ignore"):
+        v = float(variance(prior_var))
+    return float(np.sqrt(v)) if np.isfinite(v) and v >= 0 else None
+
+
+def prior_share(std_log: float, prior_std_log: float | None) -> float:
+    """How much of a quantity's uncertainty is the prior's: posterior over prior variance, in [0, 1].
+
+    1 means the data taught nothing (the estimate is the prior's), 0 that the prior played no part
+    (no prior, or a prior infinitely wider than what the data allow). The posterior is the
+    Laplace approximation's (widened by the fit check, the other modes and the weighted fit's
+    hull, where those apply), so a widened interval counts as less learnt.
+    """
+    if prior_std_log is None or prior_std_log <= 0:
+        return 0.0
+    return float(min(1.0, (std_log / prior_std_log) ** 2))
+
+
+def mark_determined(unc: dict) -> None:
+    """Give every parameter and derived quantity of ``unc`` its ``prior_share`` and ``determined``.
+
+    In place; called again after anything widens an interval (:func:`join_modes`,
+    :func:`hull_intervals`). ``determined``: ``prior_share <= DETERMINED_SHARE`` and ``std_log <
+    DETERMINED_STD_LOG``.
+    """
+    for group in ("parameters", "derived"):
+        for entry in unc.get(group, {}).values():
+            share = prior_share(float(entry["std_log"]), entry.get("prior_std_log"))
+            entry["prior_share"] = share
+            entry["determined"] = bool(share <= DETERMINED_SHARE and entry["std_log"] < DETERMINED_STD_LOG)
 
 
 MODE_COST = 6.0
@@ -205,6 +258,7 @@ def join_modes(unc: dict, fit, optima, known) -> tuple[dict, Any]:
     if not modes:
         return unc, fit
     unc["modes"] = modes
+    mark_determined(unc)
     return unc, dataclasses.replace(fit, modes=tuple(modes))
 
 
@@ -224,6 +278,7 @@ def hull_intervals(unc: dict, other: dict) -> None:
                 entry["rel_std"] = float(np.expm1(entry["std_log"]))
     unc["f1_hz"] = unc["derived"]["f1_hz"]
     unc["intervals"] = "hull of the residual-weighted and the unweighted fit's"
+    mark_determined(unc)
 
 
 def _span(entry: dict, value: float) -> None:

@@ -12,7 +12,18 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["CITATION", "CSS", "FIGURE_DPI", "escape", "figure", "fmt", "kv", "note", "table"]
+__all__ = [
+    "CITATION",
+    "CSS",
+    "FIGURE_DPI",
+    "escape",
+    "figure",
+    "fmt",
+    "kv",
+    "note",
+    "prior_share_cell",
+    "table",
+]
 
 #: Resolution (dots per inch) of the embedded figures.
 FIGURE_DPI = 100
@@ -42,6 +53,7 @@ th { background: var(--head); font-weight: 600; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 table.kv th { width: 230px; }
 tr.derived td { color: var(--muted); font-style: italic; }
+tr.prior td { color: var(--muted); }
 td.ok { background: #e7f5ea; }
 td.off { background: #fdecea; }
 figure { margin: 10px 0 18px; }
@@ -160,3 +172,13 @@ def figure(fig, alt: str, caption: str) -> str:
         f'<figure><img src="data:image/png;base64,{data}" alt="{escape(alt)}">'
         f"<figcaption>{caption}</figcaption></figure>"
     )
+
+
+def prior_share_cell(entry) -> tuple[str, str]:
+    """The cell of a quantity's ``prior_share`` (result.json ``uncertainty``): how much of its
+    uncertainty is the prior's, and "not determined" where the data taught too little."""
+    share = entry.get("prior_share") if entry else None
+    if share is None:
+        return ("–", "num")
+    text = f"{share:.2f}" + ("" if entry.get("determined", True) else " (not determined)")
+    return (escape(text), "num")

@@ -28,7 +28,7 @@ import numpy as np
 from vbisi.errors import InputError
 from vbisi.model.vehicle import vehicle_mode_labels
 from vbisi.present.batch_page import build_batch_report, is_batch_dir
-from vbisi.present.html import CITATION, CSS, escape, figure, fmt, kv, note, table
+from vbisi.present.html import CITATION, CSS, escape, figure, fmt, kv, note, prior_share_cell, table
 from vbisi.present.inputs import ReportInputs, load_inputs
 from vbisi.present.report_road import IRI_SEGMENT_M, iri_section, psd_section, road_section
 
@@ -385,7 +385,7 @@ def _parameters(inp: ReportInputs) -> str:
     has_unc = bool(unc)
     header = ["Parameter", "Meaning", "Unit", "Identified"]
     if has_unc:
-        header += ["Rel. std", "95 % interval"]
+        header += ["Rel. std", "95 % interval", "Prior share"]
     header += ["Start"]
     if prior:
         header += ["Prior"]
@@ -406,6 +406,7 @@ def _parameters(inp: ReportInputs) -> str:
             rel = entry.get("rel_std")
             row.append(((f"{100 * rel:.2g} %" if rel is not None else "–"), "num"))
             row.append(((f"{fmt(ci[0])} … {fmt(ci[1])}" if ci else "–"), "num"))
+            row.append(prior_share_cell(entry))
         row.append((fmt(start.get(name)), "num"))
         if prior:
             row.append((fmt(prior.get(name)), "num"))
@@ -419,7 +420,8 @@ def _parameters(inp: ReportInputs) -> str:
             row.append((fmt(tv), "num"))
             row.append((f"{ratio:.3f}" if math.isfinite(ratio) else "–", cls))
         rows.append(row)
-        classes.append("derived" if name in _DERIVED else "")
+        undetermined = has_unc and (unc.get(name) or {}).get("determined") is False
+        classes.append("derived" if name in _DERIVED else ("prior" if undetermined else ""))
     parts = [table(header, rows, row_classes=classes)]
     notes = ["Italic rows are derived from the knowns (M, D), not identified."]
     if has_truth and has_unc:
@@ -433,8 +435,9 @@ def _parameters(inp: ReportInputs) -> str:
     if has_unc:
         notes.append(
             "Relative standard error and 95 % interval from the Laplace approximation of the "
-            "posterior (result.json key `uncertainty`): a wide interval means this crossing does "
-            "not determine that parameter, and the estimate there rests on the prior."
+            "posterior (result.json key `uncertainty`). Prior share: the posterior's variance over "
+            "the prior's (1: the data taught nothing, the estimate is the prior's); a parameter "
+            "whose prior share exceeds 0.5 is not determined by this crossing (grey rows)."
         )
     else:
         notes.append("result.json gives no uncertainties.")
@@ -554,7 +557,7 @@ def _derived(d: Mapping[str, Any]) -> str:
     derived = (d.get("uncertainty") or {}).get("derived") or {}
     if not derived:
         return ""
-    rows = []
+    rows, classes = [], []
     for name, entry in derived.items():
         if not isinstance(entry, Mapping):
             continue
@@ -564,11 +567,13 @@ def _derived(d: Mapping[str, Any]) -> str:
         rows.append([
             escape(name), escape(label), escape(unit), (fmt(entry.get("value")), "num"),
             ((f"{100 * rel:.2g} %" if rel is not None else "–"), "num"),
-            (f"{fmt(ci[0])} … {fmt(ci[1])}", "num"),
+            (f"{fmt(ci[0])} … {fmt(ci[1])}", "num"), prior_share_cell(entry),
         ])  # fmt: skip
+        classes.append("prior" if entry.get("determined") is False else "")
+    header = ["Quantity", "Meaning", "Unit", "Identified", "Rel. std", "95 % interval", "Prior share"]
     return "".join([
         "<h3>Quantities the data determine best</h3>",
-        table(["Quantity", "Meaning", "Unit", "Identified", "Rel. std", "95 % interval"], rows),
+        table(header, rows, row_classes=classes),
         note("Combinations that one crossing determines better than the individual parameters "
               "(docs/method.md): their intervals are the honest summary of what was identified."),
     ])  # fmt: skip
