@@ -64,9 +64,13 @@ def check_run_fits_known(measurement, config, run_path: str | Path | None = None
 def check_run(measurement, config, run_path: str | Path | None = None, *, check_known: bool = True) -> None:
     """Every check ``vbisi identify`` makes before the numerical work, in its order.
 
-    :func:`check_run_fits_known` (unless ``check_known`` is false), then the run against the
-    knowns and the ``[method]`` settings (:func:`vbisi.app.workflows.make_objective` builds the
-    objective once and drops it).
+    The identification's values within the plausibility bounds
+    (:func:`vbisi.io.config.check_identification_values`), :func:`check_run_fits_known` (unless
+    ``check_known`` is false), then the run against the knowns and the ``[method]`` settings
+    (:func:`vbisi.app.workflows.make_objective` builds the objective once and drops it; it
+    refuses a run whose content cannot be a crossing, :func:`vbisi.model.plausibility.check_run_content`,
+    and a band the run's sampling cannot carry, :func:`vbisi.model.plausibility.check_filter_band`).
+    ``vbisi batch`` reaches the same run checks through ``make_objective``.
 
     Raises
     ------
@@ -74,7 +78,9 @@ def check_run(measurement, config, run_path: str | Path | None = None, *, check_
         Naming the file and the key.
     """
     from vbisi.app.workflows import make_objective
+    from vbisi.io.config import check_identification_values
 
+    check_identification_values(config)  # a config built in Python skips parse_identification
     if check_known:
         check_run_fits_known(measurement, config, run_path)
     make_objective(measurement, config)

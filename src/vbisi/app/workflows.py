@@ -114,9 +114,12 @@ class Crossing:
 
 def simulate_scenario(scenario: Scenario, callback=None) -> Crossing:
     """Simulate a scenario file's crossing and add its measurement noise."""
+    from vbisi.io.config import check_scenario_values
+    from vbisi.io.files import ACC_LIMIT, ACC_LIMIT_G
     from vbisi.model.simulation import add_noise, simulate
     from vbisi.model.vehicle import half_car
 
+    check_scenario_values(scenario)  # a Scenario built in Python skips parse_scenario
     run, vehicle = scenario.run, scenario.vehicle
     D = vehicle.wheelbase
     path = run.path(D)
@@ -133,6 +136,14 @@ def simulate_scenario(scenario: Scenario, callback=None) -> Crossing:
     )
     rng = np.random.default_rng(run.noise_seed)
     acc = add_noise(result.zdd, np.asarray(run.noise_rms), rng)
+    peak = float(np.max(np.abs(acc))) if acc.size else 0.0
+    if not peak <= ACC_LIMIT:  # a run identify would refuse: say so before writing it
+        raise InputError(
+            f"the simulated accelerations reach {peak:.4g} m/s^2, beyond the {ACC_LIMIT_G:g} g run limit "
+            "that identify refuses (lower run.noise_rms or run.speed, or check the units)",
+            source=scenario.source or None,
+            field="run.noise_rms" if np.any(np.asarray(run.noise_rms) > 0) else "run.speed",
+        )
     return Crossing(scenario, result, acc, road)
 
 
@@ -216,12 +227,21 @@ def make_objective(measurement, config):
     ------
     InputError
         The run does not fit the identification file, e.g. it is not a whole crossing of
-        the span of ``[known]`` (:func:`check_crossing`).
+        the span of ``[known]`` (:func:`check_crossing`), its content cannot be a crossing
+        (a dead, saturated or non-finite channel, accelerations in g:
+        :func:`vbisi.model.plausibility.check_run_content`) or its sampling is too slow for
+        the ``[method]`` band (:func:`vbisi.model.plausibility.check_filter_band`).
     """
     from vbisi.inverse.objective import Objective
+    from vbisi.model.plausibility import check_filter_band, check_run_content
 
+    source = getattr(measurement, "source", "") or None
+    check_run_content(measurement.t, measurement.x, measurement.acc, source=source)
     check_crossing(measurement, config.known.length)
     m = config.method
+    x1 = np.asarray(measurement.x, dtype=float)[:, 0]
+    speed = float((x1[-1] - x1[0]) / (measurement.t[-1] - measurement.t[0]))
+    check_filter_band(measurement.dt, speed, m["highpass_hz"], m["lowpass_per_m"], source=source)
     return Objective(
         measurement,
         config.known,

@@ -111,12 +111,11 @@ def cmd_simulate(args) -> int:
     gaps = scenario_gaps(scenario)
     if gaps:  # a warning, not an error: a partial run is still a valid simulation
         print(f"vbisi: warning: this run will not cross the whole bridge: {'; '.join(gaps)}", file=sys.stderr)
-    if scenario.vehicle.total_mass < 100.0:  # the unit mistake preprocess and identify refuse
-        print(
-            f"vbisi: warning: vehicle.ms: the vehicle weighs {scenario.vehicle.total_mass:g} kg in all "
-            "(masses in tonnes? vbisi's masses are in kg)",
-            file=sys.stderr,
-        )
+    from vbisi.model.plausibility import vehicle_warnings
+
+    v = scenario.vehicle
+    for line in vehicle_warnings(v.ms, v.mu1, v.mu2):  # possible to simulate; identify refuses M < 100 kg
+        print(f"vbisi: warning: {line}", file=sys.stderr)
     bar = _progress(args, None, "coupling iterations")
 
     def callback(it, eps):

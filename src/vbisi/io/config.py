@@ -525,7 +525,39 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
             source=source,
             field="run.speed",
         )
-    return Scenario(vehicle, beam, road, run, source)
+    scenario = Scenario(vehicle, beam, road, run, source)
+    check_scenario_values(scenario)
+    return scenario
+
+
+def check_scenario_values(scenario: Scenario) -> None:
+    """A scenario's vehicle, bridge, speed and noise within the plausibility bounds.
+
+    docs/interface.md, "Plausibility bounds": each ``[vehicle]`` value, the span, ``EI``,
+    ``rhoA`` and the bridge's first frequency, the speed, and a noise below
+    :data:`vbisi.model.plausibility.NOISE_MAX` (a larger one would write a run whose peaks
+    exceed the run limit, which ``identify`` refuses).
+
+    Raises
+    ------
+    InputError
+        Naming the scenario file and ``section.key``, often with the likely unit.
+    """
+    from vbisi.model.plausibility import NOISE_MAX, check_bridge, check_value, check_vehicle
+
+    src, v, b, run = scenario.source or None, scenario.vehicle, scenario.beam, scenario.run
+    check_vehicle({k: getattr(v, k) for k in VEHICLE_KEYS}, source=src)
+    check_bridge(b.length, b.EI, b.rhoA, source=src)
+    for speed in np.atleast_1d(np.asarray(run.speed, dtype=float)):
+        check_value("speed", float(speed), source=src, field="run.speed")
+    noise = np.atleast_1d(np.asarray(run.noise_rms, dtype=float))
+    if np.any(noise > NOISE_MAX):
+        raise InputError(
+            f"must be <= {NOISE_MAX:g} m/s^2, got {float(np.max(noise)):g}: the noise's peaks (5-6 times "
+            "its RMS) would exceed the 50 g run limit that identify refuses (in mm/s^2?)",
+            source=src,
+            field="run.noise_rms",
+        )
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -731,8 +763,15 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
             method["detrend_degree"] = m.integer("detrend_degree", minimum=0)
         if "prior_sigma" in m.data:
             value = m.data["prior_sigma"]
+            if not isinstance(value, bool) and value in (0, 0.0):
+                # 0 read as "no prior" was a trap (a width of 0 would be an exact prior)
+                raise InputError(
+                    'must be > 0 (a log-normal width, e.g. 0.12); for no prior say prior_sigma = "none"',
+                    source=source,
+                    field="method.prior_sigma",
+                )
             method["prior_sigma"] = (
-                None if value in (False, "none", 0, 0.0) else m.number("prior_sigma", positive=True)
+                None if value in (False, "none") else m.number("prior_sigma", positive=True)
             )
         if "weighting" in m.data:
             from vbisi.inverse.options import WEIGHTINGS
@@ -787,9 +826,53 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
                 f"must be in (0.5, 2), got {scale!r}", source=nu.source, field=nu.field("speed_scale")
             )
     bridge = _bridge_measurement(s["bridge_measurement"], source) if "bridge_measurement" in s else None
-    return IdentificationConfig(
+    config = IdentificationConfig(
         known, prior_arr, method, kalman, gravity, source, nuisance=nuisance, bridge_measurement=bridge
     )
+    check_identification_values(config)
+    return config
+
+
+def check_identification_values(config: IdentificationConfig) -> None:
+    """An identification's ``[known]``, ``[prior]`` and residual band within the plausibility bounds.
+
+    The same bounds as a scenario's (docs/interface.md, "Plausibility bounds"), plus
+    ``highpass_hz <= 50 Hz`` and ``lowpass_per_m >= 0.01`` cycles/m; the band against a
+    run's sampling is checked with the run (:func:`vbisi.model.plausibility.check_filter_band`).
+
+    Raises
+    ------
+    InputError
+        Naming the file and ``section.key``.
+    """
+    from vbisi.model.params import parameter_names
+    from vbisi.model.plausibility import HIGHPASS_MAX_HZ, LOWPASS_MIN_PER_M, check_prior
+
+    src, known, m = config.source or None, config.known, config.method
+    names = parameter_names(known.n_elements)
+    if len(config.prior) == len(names):
+        check_prior(names, config.prior, known, source=src)
+    hp, lp = m.get("highpass_hz"), m.get("lowpass_per_m")
+    if hp is not None and hp > HIGHPASS_MAX_HZ:
+        raise InputError(
+            f"must be <= {HIGHPASS_MAX_HZ:g} Hz (above the first frequency of any bridge), got {hp:g}",
+            source=src,
+            field="method.highpass_hz",
+        )
+    if lp is not None and lp < LOWPASS_MIN_PER_M:
+        raise InputError(
+            f"must be >= {LOWPASS_MIN_PER_M:g} cycles/m (a 100 m wavelength), got {lp:g} (cycles/m, not "
+            "cycles/mm)",
+            source=src,
+            field="method.lowpass_per_m",
+        )
+    sigma = m.get("prior_sigma")
+    if sigma is not None and not sigma > 0:
+        raise InputError(
+            f'must be > 0, got {sigma!r}; for no prior give prior_sigma = "none" (None in Python)',
+            source=src,
+            field="method.prior_sigma",
+        )
 
 
 def _bridge_measurement(sec, source: str) -> dict[str, Any]:
