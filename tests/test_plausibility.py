@@ -311,14 +311,13 @@ def test_batch_fails_only_the_bad_runs_and_goes_on(base, tmp_path, joint):
     code, lines = _run([*argv, "--joint"] if joint else argv)
     summary = json.loads((out / "summary.json").read_text())
     runs = {r["stem"]: r for r in summary["runs"]}
-    assert runs["good"]["status"] in ("done", "converged", "ok") or (out / "good" / "result.json").is_file()
     assert (out / "good" / "result.json").is_file()
     assert "Nyquist" in runs["slow"]["reason"] and "dead channel" in runs["dead"]["reason"]
     assert not (out / "slow" / "result.json").exists() and not (out / "dead" / "result.json").exists()
     if joint:
         doc = json.loads((out / "joint" / "result.json").read_text())
         assert doc["joint"]["n_runs"] == 1 and doc["run"] == [str(good)]
-    assert code in (0, 2), lines
+    assert code == 3, lines  # docs/interface.md: 3 when some runs failed
 
 
 # --------------------------------------------------------------------------------------------
