@@ -451,3 +451,87 @@ def test_the_python_simulate_checks_a_scenario_object(base):
     bad = dataclasses.replace(sc, beam=dataclasses.replace(sc.beam, rhoA=1e-30))
     with pytest.raises(InputError, match="rhoA"):
         vbisi.simulate(bad)
+
+
+def test_a_simulated_run_beyond_the_run_limit_is_refused_before_writing(tmp_path, monkeypatch):
+    import vbisi.io.files
+
+    monkeypatch.setattr(vbisi.io.files, "ACC_LIMIT", 0.01)  # every real run exceeds 1 cm/s^2
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(small_scenario_text(**{"noise_rms = 0.0": "noise_rms = 0.001"}))
+    _refused(
+        ["simulate", scenario, "--out", tmp_path / "sim", "--quiet"], tmp_path, "run.noise_rms: ", "run limit"
+    )
+
+
+# -- properties of the content checks ----------------------------------------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+PROPS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _signals(seed: int, n: int, scale: float, mean: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 2e-3
+    x = np.column_stack([8.0 * t - 6.0, 8.0 * t - 10.85])
+    # coloured (a random walk smoothed) plus white: a vehicle's accelerations at any level
+    acc = np.cumsum(rng.normal(0, 1, (n, 4)), axis=0)
+    acc -= np.linspace(acc[0], acc[-1], n)
+    acc -= acc.mean(axis=0)  # about static equilibrium, as run.csv holds them
+    acc = acc / acc.std(axis=0) * scale + rng.normal(0, 0.1 * scale, (n, 4)) + mean
+    return t, x, acc
+
+
+@PROPS
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(200, 4000),
+    scale=st.floats(1e-4, 30.0),
+    mean=st.floats(-0.5, 0.5),
+    bits=st.sampled_from([None, 12, 16, 24]),
+)
+def test_live_signals_raise_no_alarm(seed, n, scale, mean, bits):
+    t, x, acc = _signals(seed, n, scale, mean * min(scale, 1.0))
+    if bits is not None:  # a logger's quantization over +-2 g, when it resolves the signal
+        q = 4 * 9.80665 / 2**bits
+        if q < 0.05 * scale:
+            acc = np.round(acc / q) * q
+    check_run_content(t, x, acc)
+
+
+@PROPS
+@given(seed=st.integers(0, 2**31), channel=st.integers(0, 3), value=st.floats(-100.0, 100.0))
+def test_a_constant_channel_is_always_dead(seed, channel, value):
+    t, x, acc = _signals(seed, 500, 0.3, 0.0)
+    acc[:, channel] = value
+    with pytest.raises(InputError, match="dead channel") as err:
+        check_run_content(t, x, acc)
+    assert err.value.field == CHANNELS[channel]
+
+
+@PROPS
+@given(
+    seed=st.integers(0, 2**31),
+    channel=st.integers(0, 3),
+    fraction=st.floats(0.02, 0.3),
+    top=st.booleans(),
+)
+def test_a_clipped_channel_is_saturated(seed, channel, fraction, top):
+    t, x, acc = _signals(seed, 2000, 0.5, 0.0)
+    a = acc[:, channel]
+    # a sensor whose range the crossing exceeded for a fraction of its samples
+    level = np.quantile(a, 1 - fraction if top else fraction)
+    acc[:, channel] = np.minimum(a, level) if top else np.maximum(a, level)
+    with pytest.raises(InputError, match="saturated") as err:
+        check_run_content(t, x, acc)
+    assert err.value.field == CHANNELS[channel]
+
+
+@PROPS
+@given(seed=st.integers(0, 2**31), scale=st.floats(1e-3, 2.0), sign=st.sampled_from([1.0, -1.0]))
+def test_a_run_in_g_is_named(seed, scale, sign):
+    t, x, acc = _signals(seed, 1000, scale, 0.0)
+    with pytest.raises(InputError, match=r"in g\?"):
+        check_run_content(t, x, acc / 9.80665 + sign)
