@@ -535,3 +535,27 @@ def test_a_run_in_g_is_named(seed, scale, sign):
     t, x, acc = _signals(seed, 1000, scale, 0.0)
     with pytest.raises(InputError, match=r"in g\?"):
         check_run_content(t, x, acc / 9.80665 + sign)
+
+
+def test_an_identified_f1_far_off_the_prior_is_warned_about(base, tmp_path):
+    # a prior EI 20 times too low (f1 4.5 times too low) and no prior weight: the data win
+    doc = tomllib.loads(base["id"])
+    ei = doc["prior"]["EI"]
+    doc["prior"]["EI"] = [v / 20.0 for v in ei] if isinstance(ei, list) else ei / 20.0
+    doc["method"].update(prior_sigma="none", max_evaluations=2000)
+    lines = []
+    for section, table in doc.items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+    code, err = _run(_identify(base, tmp_path, base["run_csv"], "\n".join(lines) + "\n"))
+    assert code == 0, err
+    assert len(err) == 1 and err[0].startswith("vbisi: warning: f1: ") and "not g?" in err[0], err
+
+
+@pytest.mark.parametrize(
+    "prior,f1,warned", [(3.0, 3.3, False), (3.0, 9.5, True), (3.0, 0.9, True), (3.0, 2.0, False)]
+)
+def test_f1_prior_warning_ratio(prior, f1, warned):
+    from vbisi.model.plausibility import f1_prior_warning
+
+    assert (f1_prior_warning(prior, f1) is not None) == warned

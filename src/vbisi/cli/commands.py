@@ -226,6 +226,7 @@ def cmd_identify(args) -> int:
         )
         + f"; {_fit_line(result)}; wrote {out}/result.json, road.csv, bridge.csv",
     )
+    _warn_f1_far_from_prior(config, f1)
     if args.diagnose:
         from vbisi.app.workflows import make_objective
         from vbisi.inverse.identifiability import diagnose_text
@@ -233,6 +234,18 @@ def cmd_identify(args) -> int:
         print(diagnose_text(make_objective(measurement, config), result.x), file=_text_stream(args))
     _json_out(args, result_document(result, config, str(args.run)))
     return 0
+
+
+def _warn_f1_far_from_prior(config, f1: float) -> None:
+    """One stderr line when the identified f1 is far off the prior's (a unit slip, most often)."""
+    from vbisi.model.params import parameter_names
+    from vbisi.model.plausibility import beam_f1_hz, f1_prior_warning
+
+    p = dict(zip(parameter_names(config.known.n_elements), config.prior, strict=True))
+    ei = [v for k, v in p.items() if k.startswith("EI")]
+    line = f1_prior_warning(beam_f1_hz(config.known.length, ei, p["rhoA"]), float(f1))
+    if line is not None:
+        print(f"vbisi: warning: {line}", file=sys.stderr)
 
 
 def _fit_line(result) -> str:

@@ -23,6 +23,7 @@ __all__ = [
     "ACC_CHANNELS",
     "BOUNDS",
     "DEAD_RMS",
+    "F1_PRIOR_RATIO",
     "F1_RANGE_HZ",
     "GRAVITY_MEAN_TOL",
     "HIGHPASS_MAX_HZ",
@@ -40,6 +41,7 @@ __all__ = [
     "check_run_content",
     "check_value",
     "check_vehicle",
+    "f1_prior_warning",
     "vehicle_warnings",
 ]
 
@@ -89,6 +91,10 @@ BOUNDS: dict[str, Bound] = {
 }
 F1_RANGE_HZ = (0.1, 100.0)
 """First bending frequency a bridge may have, Hz (from its span, EI and rhoA)."""
+F1_PRIOR_RATIO = 3.0
+"""An identified first frequency this many times above (or below) the prior's is warned about:
+with the default ``prior_sigma = 0.12`` it is 9 prior widths away, which data in m/s^2 and a
+prior in SI units do not produce."""
 MAX_SPEED = BOUNDS["speed"].high
 NOISE_MAX = 50.0
 """Largest measurement noise a scenario may add, m/s^2 (about 5 g): the peaks of a run's
@@ -349,3 +355,20 @@ def check_run_content(
                 source=source,
                 field=names[0],
             )
+
+
+def f1_prior_warning(prior_f1_hz: float, f1_hz: float) -> str | None:
+    """A warning when an identified first frequency is :data:`F1_PRIOR_RATIO` times off the prior's.
+
+    The identification is possible (it is a result), but far more often a unit slip: the
+    accelerations in g, or a prior in other units. None when within the ratio.
+    """
+    if not (math.isfinite(prior_f1_hz) and math.isfinite(f1_hz) and prior_f1_hz > 0 and f1_hz > 0):
+        return None
+    ratio = f1_hz / prior_f1_hz
+    if 1.0 / F1_PRIOR_RATIO <= ratio <= F1_PRIOR_RATIO:
+        return None
+    return (
+        f"f1: the identified first frequency {f1_hz:.4g} Hz is {ratio:.3g} times the prior's "
+        f"{prior_f1_hz:.4g} Hz (accelerations in m/s^2, not g? [prior] EI and rhoA in N m^2 and kg/m?)"
+    )
