@@ -111,12 +111,11 @@ def cmd_simulate(args) -> int:
     gaps = scenario_gaps(scenario)
     if gaps:  # a warning, not an error: a partial run is still a valid simulation
         print(f"vbisi: warning: this run will not cross the whole bridge: {'; '.join(gaps)}", file=sys.stderr)
-    if scenario.vehicle.total_mass < 100.0:  # the unit mistake preprocess and identify refuse
-        print(
-            f"vbisi: warning: vehicle.ms: the vehicle weighs {scenario.vehicle.total_mass:g} kg in all "
-            "(masses in tonnes? vbisi's masses are in kg)",
-            file=sys.stderr,
-        )
+    from vbisi.model.plausibility import vehicle_warnings
+
+    v = scenario.vehicle
+    for line in vehicle_warnings(v.ms, v.mu1, v.mu2):  # possible to simulate; identify refuses M < 100 kg
+        print(f"vbisi: warning: {line}", file=sys.stderr)
     bar = _progress(args, None, "coupling iterations")
 
     def callback(it, eps):
@@ -220,6 +219,7 @@ def cmd_identify(args) -> int:
         )
         + f"; {_fit_line(result)}; wrote {out}/result.json, road.csv, bridge.csv",
     )
+    _warn_f1_far_from_prior(config, result.frequencies_hz[0])
     if args.diagnose:
         from vbisi.app.workflows import make_objective
         from vbisi.inverse.identifiability import diagnose_text
@@ -252,6 +252,18 @@ def _f1_text(result) -> str:
             f"{share:.2f}); measure the bridge or add crossings"
         )
     return text
+
+
+def _warn_f1_far_from_prior(config, f1: float) -> None:
+    """One stderr line when the identified f1 is far off the prior's (a unit slip, most often)."""
+    from vbisi.model.params import parameter_names
+    from vbisi.model.plausibility import beam_f1_hz, f1_prior_warning
+
+    p = dict(zip(parameter_names(config.known.n_elements), config.prior, strict=True))
+    ei = [v for k, v in p.items() if k.startswith("EI")]
+    line = f1_prior_warning(beam_f1_hz(config.known.length, ei, p["rhoA"]), float(f1))
+    if line is not None:
+        print(f"vbisi: warning: {line}", file=sys.stderr)
 
 
 def _fit_line(result) -> str:
