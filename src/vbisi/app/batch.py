@@ -53,6 +53,8 @@ import hashlib
 import io as _io
 import json
 import math
+import os
+import socket
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -65,7 +67,17 @@ import numpy as np
 from vbisi.app.cluster import dask_client, default_workers, local_cluster
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.io.config import IdentificationConfig, load_identification
-from vbisi.io.files import atomic_write_text, jsonable, prepare_out_dir, read_json, write_json
+from vbisi.io.files import (
+    atomic_write_text,
+    has_control_characters,
+    is_own_temporary,
+    jsonable,
+    prepare_out_dir,
+    printable,
+    read_json,
+    refuse_overwriting_inputs,
+    write_json,
+)
 from vbisi.model.params import parameter_names
 
 __all__ = [
@@ -215,6 +227,39 @@ def file_hash(path: str | Path) -> str | None:
     return h.hexdigest()
 
 
+def read_hashed(path: Path, read: Callable[[Path], Any]) -> tuple[Any, str]:
+    """``read(path)`` and the SHA-256 of the bytes it read.
+
+    The file is hashed before and after it is read (and its size, inode and modification time
+    compared): a file replaced or rewritten meanwhile is refused, so the hash a result records
+    is that of the data it was computed from.
+
+    Raises
+    ------
+    InputError
+        The file changed while it was read (or cannot be read at all).
+    """
+    before = _stat_key(path)
+    h0 = file_hash(path)
+    data = read(path)
+    h1 = file_hash(path)
+    if h0 is None or h0 != h1 or before != _stat_key(path):
+        raise InputError(
+            "the file changed while it was read (replaced or rewritten during the batch): "
+            "run the batch again when it is complete",
+            source=printable(str(path)),
+        )
+    return data, h0
+
+
+def _stat_key(path: Path) -> tuple[int, ...] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
 def config_hash(config: IdentificationConfig) -> str:
     """SHA-256 (hex) of the resolved identification configuration (canonical JSON)."""
     text = json.dumps(jsonable(config.to_dict()), sort_keys=True, separators=(",", ":"), allow_nan=True)
@@ -227,12 +272,123 @@ def _joint_hashes(run_hashes: dict[str, str | None], cfg: str) -> dict[str, Any]
     return {"run": combined, "runs": runs, "config": cfg}
 
 
+RUN_OUTPUTS = ("result.json", "road.csv", "bridge.csv", "joint.json")
+"""The files a batch writes into a run's (or the joint run's) folder."""
+LOCK_NAME = ".vbisi.lock"
+"""The lock file a batch holds in its output folder (:func:`out_dir_lock`)."""
+
+
 def _clean_temporaries(folder: Path) -> None:
-    """Remove the temporary files of an atomic write that a killed process left behind."""
-    if folder.is_dir():
+    """Remove the temporary files of an atomic write that a killed process left behind: only
+    vbisi's own (``.result.json.XXXXXXXX.tmp`` and the like), never a user's ``.draft.tmp``."""
+    if folder.is_dir() and not folder.is_symlink():
         for tmp in folder.glob(".*.tmp"):
+            if is_own_temporary(tmp.name, RUN_OUTPUTS) and tmp.is_file() and not tmp.is_symlink():
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    except (OSError, OverflowError):
+        return False
+    return True
+
+
+def _holder(lock: Path) -> tuple[int, str]:
+    """The pid and host written in a lock file (0, "" when unreadable)."""
+    try:
+        words = lock.read_text("utf-8").split()
+        return int(words[0]), (words[1] if len(words) > 1 else "")
+    except (OSError, ValueError, IndexError, UnicodeDecodeError):
+        return 0, ""
+
+
+def _busy(out: Path, pid: int, host: str) -> InputError:
+    where = f"pid {pid}" + (f" on {host}" if host and host != socket.gethostname() else "")
+    return InputError(
+        f"another vbisi batch ({where}) is writing into this folder (it holds {LOCK_NAME}): wait "
+        "for it to finish, or give another --out",
+        source=printable(str(out)),
+        field="--out",
+    )
+
+
+@contextlib.contextmanager
+def out_dir_lock(out: Path):
+    """Hold ``OUT/.vbisi.lock`` for a batch: a second batch on the same folder is refused.
+
+    The lock is an advisory ``flock`` on the file, which the system releases when its holder
+    dies, so a lock left by a killed batch is taken over at once; the file records the
+    holder's pid and host for the message. Where ``fcntl`` is missing the file itself is the
+    lock (created with ``O_CREAT | O_EXCL``), taken over when its pid is no longer alive.
+
+    Raises
+    ------
+    InputError
+        Another live batch holds the lock (field ``--out``, naming its pid).
+    """
+    lock = out / LOCK_NAME
+    stamp = f"{os.getpid()} {socket.gethostname()}\n".encode()
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not on POSIX
+        fcntl = None
+    if fcntl is None:  # pragma: no cover - not on POSIX
+        for _ in range(2):
+            try:
+                fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+                break
+            except FileExistsError:
+                pid, host = _holder(lock)
+                if pid and _pid_alive(pid):
+                    raise _busy(out, pid, host) from None
+                with contextlib.suppress(OSError):
+                    lock.unlink()  # a dead holder's
+        else:
+            raise _busy(out, *_holder(lock))
+        try:
+            os.write(fd, stamp)
+            os.close(fd)
+            yield lock
+        finally:
             with contextlib.suppress(OSError):
-                tmp.unlink()
+                lock.unlink()
+        return
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+        except OSError as exc:
+            raise InputError(
+                f"cannot create the lock {LOCK_NAME} ({exc.strerror or exc.__class__.__name__})",
+                source=printable(str(out)),
+                field="--out",
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise _busy(out, *_holder(lock)) from None
+        try:  # the file may have been removed by its last holder between our open and flock
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except OSError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, stamp)
+        yield lock
+    finally:
+        with contextlib.suppress(OSError):
+            lock.unlink()  # before the unlock: whoever opens the path next makes a new file
+        os.close(fd)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -283,11 +439,16 @@ def _identify_task(run, config: IdentificationConfig, write_to: tuple[Path, str,
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            measurement = read_measurement(run) if isinstance(run, Path) else run
             if isinstance(run, Path):
                 from vbisi.app.checks import check_run_fits_known
 
+                # the hash recorded is of the bytes this worker parsed, not the client's earlier look
+                measurement, run_hash = read_hashed(run, read_measurement)
+                if write_to is not None:
+                    write_to = (write_to[0], write_to[1], {**write_to[2], "run": run_hash})
                 check_run_fits_known(measurement, config, run)  # as `vbisi identify` does
+            else:
+                measurement = run
             result = run_identification(measurement, config)
         except (InputError, ConvergenceError) as exc:  # a value, not a worker-logged task error
             return _Failed(_reason(exc))
@@ -398,11 +559,36 @@ def run_batch(
     paths = [Path(p) for p in run_paths]
     _check_run_paths(paths)
     stems = _unique_stems(paths)
+    config_path = None if isinstance(config, IdentificationConfig) else Path(config)
     if not isinstance(config, IdentificationConfig):
         config = load_identification(config)
     if n_workers is not None and (isinstance(n_workers, bool) or n_workers < 1):
         raise InputError(f"must be >= 1, got {n_workers!r}", field="--workers")
-    b = _Batch(prepare_out_dir(out_dir), stems, paths, config, callback, len(paths) + int(joint))
+    out = prepare_out_dir(out_dir)
+    _check_outputs(out, stems, paths, config_path, joint)
+    with out_dir_lock(out):
+        return _run_locked(out, stems, paths, config, scheduler, n_workers, joint, callback, t0)
+
+
+def _check_outputs(out: Path, stems: list[str], paths: list[Path], config_path, joint: bool) -> None:
+    """Before any work: no output replaces an input, and no run folder leads out of ``out``."""
+    outputs = [out / "summary.csv", out / "summary.json"]
+    for stem in [*stems, *([JOINT_STEM] if joint else [])]:
+        folder = out / stem
+        if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
+            raise InputError(
+                "is a symbolic link or not a folder: a batch writes only inside --out; remove it",
+                source=printable(str(folder)),
+                field="--out",
+            )
+        outputs += [folder / name for name in RUN_OUTPUTS]
+    inputs = [(p, "a run file") for p in paths] + [(config_path, "--config")]
+    refuse_overwriting_inputs(outputs, inputs)
+
+
+def _run_locked(out, stems, paths, config, scheduler, n_workers, joint, callback, t0) -> BatchSummary:
+    """:func:`run_batch` once it holds the output folder's lock."""
+    b = _Batch(out, stems, paths, config, callback, len(paths) + int(joint))
     b.resume()
     todo = [(s, p) for s, p in zip(stems, paths, strict=True) if s not in b.records]
     b.read_measurements(todo, local=scheduler is None, joint=joint)
@@ -496,7 +682,11 @@ class _Batch:
             if stem in self.measurements:
                 continue
             try:
-                self.measurements[stem] = _read_run(path, self.config if joint else None)
+                self.measurements[stem], run_hash = read_hashed(
+                    path, lambda p: _read_run(p, self.config if joint else None)
+                )
+                self.run_hashes[stem] = run_hash  # what the result is stamped with: these bytes'
+                self.hashes[stem] = {"run": run_hash, "config": self.cfg_hash}
             except InputError as exc:
                 if stem not in self.records:
                     self.records[stem] = RunRecord(stem, str(path), "failed", reason=_reason(exc))
@@ -602,6 +792,22 @@ class _Batch:
         return dataclasses.replace(record, cpu_s=cpu_s)
 
 
+def safe_stem(stem: str) -> str:
+    """A run's result folder name made from its file's stem, confined to ``--out``.
+
+    Leading dots are dropped (``...csv``'s stem ``..`` would name ``--out``'s parent, ``..csv``'s
+    ``.`` the folder itself, and ``.x`` a hidden folder), path separators become ``_``; a stem
+    left empty is ``run``. So ``DIR/<name>/`` is always a child of ``DIR``.
+    """
+    name = stem.replace("/", "_").replace("\\", "_").replace("\0", "_").lstrip(".")
+    return name or "run"
+
+
+def _safe_part(part: str) -> str:
+    """A parent folder's name as a qualifier of a repeated stem ("" for the root)."""
+    return part.replace("/", "_").replace("\\", "_").lstrip(".")
+
+
 def _unique_stems(paths: list[Path]) -> list[str]:
     """Result folder names: the file's stem, qualified by as many parent folders as it takes.
 
@@ -612,6 +818,13 @@ def _unique_stems(paths: list[Path]) -> list[str]:
     (``crossing_01-run``, or ``session_1-crossing_01-run``). Only the same file named twice is
     an error.
     """
+    for p in paths:
+        if has_control_characters(str(p)):
+            raise InputError(
+                "the run file's path holds a control character (a terminal escape?): rename it",
+                source=printable(str(p)),
+                field="RUN",
+            )
     resolved = [p.resolve() for p in paths]
     first: dict[Path, Path] = {}
     for p, r in zip(paths, resolved, strict=True):
@@ -625,20 +838,25 @@ def _unique_stems(paths: list[Path]) -> list[str]:
         first[r] = p
     groups: dict[str, list[int]] = {}
     for i, p in enumerate(resolved):
-        groups.setdefault(p.stem, []).append(i)
-    names = [p.stem for p in resolved]
+        groups.setdefault(safe_stem(p.stem), []).append(i)
+    names = [safe_stem(p.stem) for p in resolved]
     for members in groups.values():
         if len(members) < 2:
             continue
         depth = 1
         deepest = max(len(resolved[i].parent.parts) for i in members)
         while True:
-            cand = {i: "-".join([*resolved[i].parent.parts[-depth:], resolved[i].stem]) for i in members}
+            cand = {
+                i: "-".join(
+                    [*(_safe_part(q) for q in resolved[i].parent.parts[-depth:]), safe_stem(resolved[i].stem)]
+                ).strip("-")
+                for i in members
+            }
             if len(set(cand.values())) == len(members) or depth >= deepest:
                 break
             depth += 1
         for i, name in cand.items():
-            names[i] = name.lstrip("/").replace("/", "") or resolved[i].stem
+            names[i] = safe_stem(name)
     seen: dict[str, Path] = {}
     for p, stem in zip(paths, names, strict=True):
         if stem in seen:

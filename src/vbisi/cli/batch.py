@@ -8,7 +8,9 @@ the library and writes, and its errors reach :func:`vbisi.cli.commands.main`, wh
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import time
 from pathlib import Path
 
 from vbisi.errors import InputError
@@ -23,14 +25,23 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"must be >= 1, got {args.workers}", field="--workers")
+    from vbisi.io.files import has_control_characters, printable
+
     if args.bridge is not None and args.store is None:
         raise InputError("names the bridge in a monitoring store: give --store STORE too", field="--bridge")
+    if args.bridge is not None and has_control_characters(args.bridge):
+        raise InputError(
+            f"holds a control character (a terminal escape?): {printable(args.bridge)!r}", field="--bridge"
+        )
     bar = None
+    lines = None
+    total = len(args.runs) + int(args.joint)
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
-        total = len(args.runs) + int(args.joint)
         bar = tqdm(total=total, desc="batch", unit="run", leave=False, file=sys.stderr)
+    elif not args.quiet:  # a log file or a pipe: plain lines, not a bar
+        lines = ProgressLines(total, sys.stderr)
 
     if args.store is not None:
         from vbisi.io.ingest import check_store_metadata
@@ -47,7 +58,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
             store_cb(record, Path(args.out) / record.stem)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix_str(f"{record.stem}: {record.status}", refresh=True)
+            bar.set_postfix_str(f"{printable(record.stem)}: {record.status}", refresh=True)
+        if lines is not None:
+            lines.update(record, done)
 
     try:
         summary = run_batch(
@@ -73,21 +86,58 @@ def cmd_batch(args: argparse.Namespace) -> int:
         print(
             f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({', '.join(parts)}; "
             f"{resumed} from an earlier batch, {summary.stale} stale recomputed); wrote "
-            f"{summary.out_dir}/summary.csv, summary.json",
+            f"{printable(str(summary.out_dir))}/summary.csv, summary.json",
             file=out,
         )
         for r in summary.runs:
             if r.status == "failed":
-                print(f"  {r.stem}: failed: {r.reason}", file=out)
+                print(f"  {printable(r.stem)}: failed: {printable(r.reason)}", file=out)
         if summary.joint is not None:
             j = summary.joint
-            detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else j.reason
+            detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else printable(j.reason)
             print(f"  joint: {j.status} ({detail})", file=out)
         if store_cb is not None:
             c = store_cb.counts
             added, there = c["added"], c["skipped"]
-            print(f"  store: {added} crossings added to {args.store} ({there} already there)", file=out)
+            store = printable(str(args.store))
+            print(f"  store: {added} crossings added to {store} ({there} already there)", file=out)
     return summary.exit_status
+
+
+PROGRESS_EVERY_S = 10.0
+"""Without a terminal, a progress line at least this often (s) while runs finish."""
+PROGRESS_LINES = 20
+"""... and one every ``total / PROGRESS_LINES`` runs (so about this many lines for a batch)."""
+
+
+class ProgressLines:
+    """A batch's progress as plain lines on stderr, for a log file or a pipe (no terminal).
+
+    One line when a run finishes and :data:`PROGRESS_EVERY_S` seconds have passed since the
+    last line, or every ``ceil(total / PROGRESS_LINES)`` runs, and one for the last run:
+    ``vbisi batch: 12/480 runs done (10 ok, 1 not converged, 1 failed), 35 s``.
+    """
+
+    def __init__(self, total: int, stream) -> None:
+        self.total, self.stream = total, stream
+        self.step = max(1, math.ceil(total / PROGRESS_LINES))
+        self.t0 = self.last = time.monotonic()
+        self.counts = {"ok": 0, "not_converged": 0, "failed": 0}
+
+    def update(self, record, done: int) -> None:
+        """Count ``record`` (the ``done``-th of ``total``) and print a line when one is due."""
+        self.counts[record.status] = self.counts.get(record.status, 0) + 1
+        now = time.monotonic()
+        if done < self.total and done % self.step and now - self.last < PROGRESS_EVERY_S:
+            return
+        self.last = now
+        c = self.counts
+        print(
+            f"vbisi batch: {done}/{self.total} runs done ({c['ok']} ok, {c['not_converged']} not "
+            f"converged, {c['failed']} failed), {now - self.t0:.0f} s",
+            file=self.stream,
+            flush=True,
+        )
 
 
 def add_commands(subparsers) -> None:
@@ -142,5 +192,10 @@ def add_commands(subparsers) -> None:
         "--bridge", metavar="NAME", help="with --store: the bridge's name (default: crossing.json)"
     )
     p.add_argument("--json", action="store_true", help="print summary.json's document on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress (a bar on a terminal, else a line on stderr every 10 s or 1/20 of the runs) "
+        "and no summary",
+    )
     p.set_defaults(func=cmd_batch)

@@ -830,7 +830,8 @@ def _check_output(args) -> None:
     if out is not None:
         # simulate-life's OUT is positional: name it as its usage line does
         field = "OUT" if getattr(args, "monitor_command", None) == "simulate-life" else "--out"
-        check_writable(out, is_file=command in _OUT_IS_FILE, field=field)
+        is_file = command in _OUT_IS_FILE or getattr(args, "out_is_file", False)
+        check_writable(out, is_file=is_file, field=field)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

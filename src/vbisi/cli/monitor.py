@@ -92,6 +92,8 @@ def cmd_trend(args: argparse.Namespace) -> int:
     """``vbisi monitor trend``: one quantity over time (table, JSON, PNG figure)."""
     from vbisi.present.monitor_page import figure_trend, trend_rows
 
+    if args.out is not None:  # before any work: trend.json and trend.png must not replace the store
+        _refuse_replacing_store(args, [Path(args.out) / "trend.json", Path(args.out) / "trend.png"])
     with _open(args) as store:
         rows = trend_rows(store, args.bridge, args.quantity)
     if args.out is not None:
@@ -171,12 +173,33 @@ def cmd_page(args: argparse.Namespace) -> int:
     baseline = None if args.baseline is None else parse_period(args.baseline, "--baseline")
     if not Path(args.out).parent.is_dir():
         raise InputError("the folder does not exist", source=str(Path(args.out).parent), field="--out")
+    if Path(args.out).is_dir():  # up front, not after the work (the main's check sees a file too)
+        raise InputError("is a folder (expected an .html file)", source=str(args.out), field="--out")
+    _refuse_replacing_store(args, [Path(args.out)])
     with _open(args) as store:
         html = build_page(store, args.bridge, baseline=baseline, alpha=args.alpha, quantity=args.quantity)
     atomic_write_text(args.out, html)
     if not args.quiet:
         print(f"vbisi monitor: wrote {args.out}")
     return 0
+
+
+def _store_file(location: str | Path) -> Path | None:
+    """The SQLite file a store location names (a path, or a ``sqlite:///`` URL); None for
+    another database or an in-memory one."""
+    text = str(location)
+    if "://" not in text:
+        return Path(text)
+    if text.startswith("sqlite:///") and len(text) > len("sqlite:///"):
+        return Path(text[len("sqlite:///") :].split("?", 1)[0])
+    return None
+
+
+def _refuse_replacing_store(args: argparse.Namespace, outputs: list[Path]) -> None:
+    """An output of ``trend`` or ``page`` that is the store itself is refused before any work."""
+    from vbisi.io.files import refuse_overwriting_inputs
+
+    refuse_overwriting_inputs(outputs, [(_store_file(args.store), "the store")])
 
 
 def parse_damage(text: str, default_month: int) -> dict:
@@ -476,7 +499,10 @@ def _add_page(sub) -> None:
     )
     p.add_argument("store", metavar="STORE", help=STORE_HELP)
     p.add_argument("--bridge", required=True, metavar="NAME", help=BRIDGE_HELP)
-    p.add_argument("--out", required=True, type=Path, metavar="FILE.html", help="the HTML file to write")
+    p.add_argument(
+        "--out", required=True, type=Path, metavar="FILE.html", help="the HTML file to write (or refresh)"
+    )
+    p.set_defaults(out_is_file=True)  # for the main's up-front check of --out
     p.add_argument(
         "--baseline", metavar="DATE..DATE", help="baseline period for the change check (as for check)"
     )

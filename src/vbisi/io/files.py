@@ -359,3 +359,83 @@ def write_rows(path: str | Path, rows: list[Mapping[str, Any]]) -> None:
                 out.append(v)
         writer.writerow(out)
     atomic_write_text(path, buf.getvalue())
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs that stay outputs: never an input, never outside their folder (docs/guarantees.md)
+# ---------------------------------------------------------------------------------------------
+
+_TMP_RANDOM = r"[a-z0-9_]{8}"
+"""The random part :func:`tempfile.mkstemp` puts in the names of :func:`atomic_write_bytes`'s
+temporaries (8 characters of ``tempfile._RandomNameSequence``)."""
+
+
+def is_own_temporary(name: str, targets: tuple[str, ...] | list[str]) -> bool:
+    """Whether ``name`` is a temporary that :func:`atomic_write_bytes` made for one of ``targets``.
+
+    The writer names it ``.TARGET.XXXXXXXX.tmp`` (``XXXXXXXX``: 8 of ``a-z0-9_``); anything else
+    (a user's ``.draft.tmp``) is not vbisi's and is left alone.
+    """
+    import re
+
+    return any(re.fullmatch(rf"\.{re.escape(t)}\.{_TMP_RANDOM}\.tmp", name) for t in targets)
+
+
+def has_control_characters(text: str) -> bool:
+    """Whether ``text`` holds a control or format character (a terminal escape, a bidi override)."""
+    import unicodedata
+
+    return any(unicodedata.category(c) in ("Cc", "Cf") for c in text)
+
+
+def printable(text: str) -> str:
+    """``text`` with its control and format characters escaped (``\\x1b``), safe to print."""
+    import unicodedata
+
+    return "".join(
+        c.encode("unicode_escape").decode("ascii") if unicodedata.category(c) in ("Cc", "Cf") else c
+        for c in str(text)
+    )
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name the same file (one inode, or one resolved path if either is absent)."""
+    try:
+        if os.path.samefile(a, b):
+            return True
+    except OSError:
+        pass
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def refuse_overwriting_inputs(
+    outputs: list[str | Path] | tuple[str | Path, ...],
+    inputs: list[tuple[str | Path | None, str]],
+    *,
+    field: str = "--out",
+) -> None:
+    """Refuse, before any work, an output that would replace one of the command's inputs.
+
+    Parameters
+    ----------
+    outputs : list of path
+        The files the command would write.
+    inputs : list of (path or None, str)
+        The files it reads, each with what it is (``"--run"``, ``"the result"``); None is skipped.
+    field : str, optional
+        The option named in the error.
+
+    Raises
+    ------
+    InputError
+        An output is the same file as an input (compared by inode and by resolved path, so a
+        symbolic or hard link to an input is caught too); the message names both.
+    """
+    for out in outputs:
+        for path, what in inputs:
+            if path is not None and same_file(out, path):
+                raise InputError(
+                    f"would overwrite the input {printable(str(path))} ({what}): write the output elsewhere",
+                    source=printable(str(out)),
+                    field=field,
+                )

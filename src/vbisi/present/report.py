@@ -683,7 +683,7 @@ def write_report(result_dir: Path, out_html: Path, **kw: Any) -> Path:
         As :func:`build_report`; also when the folder of ``out_html`` does not exist or
         ``out_html`` is a folder.
     """
-    from vbisi.io.files import atomic_write_text
+    from vbisi.io.files import atomic_write_text, refuse_overwriting_inputs
 
     result_dir = Path(result_dir)
     if not result_dir.is_dir():  # before --out, which defaults to a file inside it
@@ -693,9 +693,34 @@ def write_report(result_dir: Path, out_html: Path, **kw: Any) -> Path:
         raise InputError("is a folder (expected an .html file)", source=str(out), field="--out")
     if not out.parent.is_dir():
         raise InputError("the folder does not exist", source=str(out.parent), field="--out")
+    refuse_overwriting_inputs([out], _report_inputs(result_dir, kw))
     if is_batch_dir(result_dir):
         text = build_batch_report(result_dir)
     else:
         text = build_report(result_dir, **kw)
     atomic_write_text(out, text)
     return out
+
+
+def _report_inputs(result_dir: Path, kw: dict[str, Any]) -> list[tuple[Path | None, str]]:
+    """The files a report may read: every file of the result folder but a page (``.html``),
+    the files named by ``--run``, ``--truth``, ``--profiler``, and the run that ``result.json``
+    names with the ``truth.json`` beside it (an output must replace none of them)."""
+    from vbisi.io.files import read_json
+
+    inputs: list[tuple[Path | None, str]] = [
+        (f, "a file of RESULT_DIR")
+        for f in result_dir.iterdir()
+        if f.is_file() and f.suffix.lower() != ".html"
+    ]
+    inputs += [(kw.get(k), f"--{k.split('_')[0]}") for k in ("run_csv", "truth_json", "profiler")]
+    try:
+        named = read_json(result_dir / "result.json").get("run")
+    except InputError:
+        named = None
+    for run in named if isinstance(named, list) else [named]:
+        if isinstance(run, str) and run:
+            for cand in (Path(run), result_dir / run):
+                if cand.is_file():
+                    inputs += [(cand, "the run in result.json"), (cand.parent / "truth.json", "truth.json")]
+    return [(p, what) for p, what in inputs if p is None or Path(p).exists()]
