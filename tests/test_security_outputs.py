@@ -68,11 +68,12 @@ def runs(tmp_path_factory):
     text = identification_template(sc.vehicle, sc.beam, prior_factor=1.1)
     (root / "id.toml").write_text(text.replace("max_evaluations = 20000", "max_evaluations = 40"))
     (root / "id2.toml").write_text(text.replace("max_evaluations = 20000", "max_evaluations = 41"))
+    (root / "slow.toml").write_text(text.replace("max_evaluations = 20000", "max_evaluations = 400"))
     finished = root / "finished"
     argv = ["batch", *map(str, paths), "--config", str(root / "id.toml"), "--out", str(finished)]
     assert main([*argv, "--workers", "1", "--quiet"]) == 0
-    return {"root": root, "runs": paths, "config": root / "id.toml", "config2": root / "id2.toml",
-            "finished": finished}  # fmt: skip
+    names = {"config": "id.toml", "config2": "id2.toml", "slow": "slow.toml"}
+    return {"root": root, "runs": paths, "finished": finished, **{k: root / v for k, v in names.items()}}
 
 
 def tree(root: Path, skip: Path | None = None) -> dict[str, str]:
@@ -552,34 +553,33 @@ def _vbisi(*argv) -> subprocess.Popen:
 
 
 def _two_batches(runs, tmp_path: Path) -> None:
-    """Two batches with different configurations started together on one --out: one runs, the
-    other is refused (exit 2, naming the holder) unless they happened not to overlap; every
-    result left is whole and of the configuration of a batch that ran to its end."""
+    """A batch into --out, and while it runs a second with another configuration: the second is
+    refused at once (exit 2, naming the first's pid) and the first's results are all there, of
+    its own configuration (before, both ran and the first's results vanished)."""
     out = tmp_path / "out"
-    cfgs = [runs["config"], runs["config2"]]
-    procs = [
-        _vbisi("batch", *runs["runs"], "--config", c, "--out", out, "--workers", 1, "--quiet") for c in cfgs
-    ]
-    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
-    for p in procs:
+    first = _vbisi("batch", *runs["runs"], "--config", runs["slow"], "--out", out, "--workers", 1, "--quiet")
+    deadline = time.monotonic() + 120
+    while not out.exists():  # the first has begun (it takes its lock right after making OUT)
+        assert first.poll() is None and time.monotonic() < deadline, first.stderr.read()
+        time.sleep(0.02)
+    second = _vbisi(
+        "batch", *runs["runs"], "--config", runs["config2"], "--out", out, "--workers", 1, "--quiet"
+    )
+    code2, err2 = second.wait(timeout=300), second.stderr.read()
+    code1, err1 = first.wait(timeout=300), first.stderr.read()
+    for p in (first, second):
         p.stdout.close()
         p.stderr.close()
-    codes = [c for c, _ in results]
-    assert sorted(codes) in ([0, 2], [0, 0]), results
-    for c, err in results:
-        if c == 2:
-            assert "another vbisi batch (pid" in err, err
+    assert (code1, code2) == (0, 2), (err1, err2)
+    assert f"another vbisi batch (pid {first.pid})" in err2 and len(err2.strip().splitlines()) == 1, err2
     from vbisi.app.batch import config_hash
     from vbisi.io.config import load_identification
 
-    want = {
-        config_hash(load_identification(c)) for c, (code, _) in zip(cfgs, results, strict=True) if code == 0
-    }
+    want = config_hash(load_identification(runs["slow"]))
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["counts"]["total"] == 2
+    assert summary["counts"]["total"] == 2 and summary["counts"]["failed"] == 0
     for stem in ("run0", "run1"):
-        doc = json.loads((out / stem / "result.json").read_text())
-        assert doc["hashes"]["config"] in want
+        assert json.loads((out / stem / "result.json").read_text())["hashes"]["config"] == want
     assert not (out / ".vbisi.lock").exists()
 
 
