@@ -26,7 +26,16 @@ the run file's bytes (``"run"``) and of the resolved identification configuratio
 configuration has changed since (or that has no hashes) is *stale*: its marker is removed and
 the run identified again, and the summary counts it (``stale``). So a batch stopped by a crash,
 a killed worker or Ctrl-C is finished by running the same command again, each result present
-once. A failed run leaves no ``result.json`` and is retried by a rerun. ``DIR/joint/`` is reused
+once. A failed run leaves no ``result.json`` and is retried by a rerun. The run hash a result
+records is taken by the process that parses the run, around its read (:func:`read_hashed`): a
+file replaced during the batch cannot leave a result stamped with another file's hash.
+
+Confinement and concurrency
+---------------------------
+Result folders are children of ``DIR`` (:func:`safe_stem`), no output may be one of the inputs,
+and the batch holds ``DIR/.vbisi.lock`` (:func:`out_dir_lock`) throughout: a second batch on the
+same folder is refused at once. Only vbisi's own temporaries are cleaned
+(:func:`vbisi.io.files.is_own_temporary`). ``DIR/joint/`` is reused
 only when it was computed from the same runs (same stems and run hashes) and configuration.
 
 Exit status (:attr:`BatchSummary.exit_status`): 0 when every run (and the joint run) has a
@@ -87,7 +96,10 @@ __all__ = [
     "default_workers",
     "file_hash",
     "local_cluster",
+    "out_dir_lock",
+    "read_hashed",
     "run_batch",
+    "safe_stem",
 ]
 
 STATUSES = ("ok", "not_converged", "failed")
