@@ -219,6 +219,16 @@ def test_a_run_name_with_control_characters_is_refused(bad, runs, tmp_path, caps
     assert tree(tmp_path, skip=out) == before and not any(out.rglob("*"))
 
 
+@pytest.mark.parametrize("bad", CONTROL[:3])
+def test_a_missing_run_with_control_characters_is_named_escaped(bad, runs, tmp_path, capsys):
+    code, _, err = run(
+        capsys, "batch", tmp_path / f"{bad}.csv", "--config", runs["config"], "--out", tmp_path / "o"
+    )
+    assert code == 2
+    line = one_error_line(err)
+    assert "file not found" in line and bad not in line and printable(bad) in line
+
+
 @pytest.mark.parametrize("bad", CONTROL)
 def test_batch_store_bridge_with_control_characters_is_refused(bad, runs, tmp_path, capsys):
     out, store = tmp_path / "out", tmp_path / "s.sqlite"

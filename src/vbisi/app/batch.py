@@ -637,7 +637,7 @@ def _check_run_paths(paths: list[Path]) -> None:
         if not p.exists() and any(c in str(p) for c in "*?["):
             what += " (a shell pattern that matched no file?)"
         more = f"; none of the {len(paths)} run files exists" if len(paths) > 1 else ""
-        raise InputError(what + more, source=str(p))
+        raise InputError(what + more, source=printable(str(p)))
 
 
 class _Batch:
