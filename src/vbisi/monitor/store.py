@@ -30,6 +30,8 @@ import dataclasses
 import datetime as dt
 import json
 import math
+import os
+import re
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +46,7 @@ __all__ = [
     "Quantity",
     "Store",
     "bridge_block",
+    "is_url",
     "open_store",
     "parse_time",
     "with_time",
@@ -246,18 +249,147 @@ def _now() -> dt.datetime:
 # ---------------------------------------------------------------------------------------------
 
 
-def _url(location: str | Path) -> str:
+_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*://")
+
+VBISI_TABLES = frozenset({"schema_version", "bridges", "vehicles", "sessions", "crossings", "results"})
+"""The tables of a vbisi store (every schema version): an SQLite file with any other table is foreign."""
+
+SQLITE_BUSY_S = 60.0
+"""Seconds a writer waits for another's transaction on an SQLite store before giving up."""
+
+PG_LOCK_KEY = 0x76626973  # "vbis"
+"""The PostgreSQL advisory lock (``pg_advisory_xact_lock``) held while a writer creates or migrates."""
+
+
+def is_url(location: str | Path) -> bool:
+    """Whether a store location is a database URL: only with an explicit scheme (``sqlite:///``,
+    ``postgresql://``); anything else is a file path, taken literally (no %-decoding, ``?`` is a
+    character of the name)."""
+    return isinstance(location, str) and bool(_SCHEME.match(location))
+
+
+def _check_url(text: str):
+    """The SQLAlchemy URL of a store location with a scheme (an InputError for an in-memory one)."""
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    if text.startswith("postgresql://"):  # the psycopg (v3) driver unless one is named
+        text = "postgresql+psycopg://" + text[len("postgresql://") :]
+    try:
+        url = make_url(text)
+    except ArgumentError as exc:
+        raise InputError(f"not a database URL: {exc}", source=text) from None
+    memory = url.database in (None, "", ":memory:") or url.query.get("mode") == "memory"
+    if url.get_backend_name() == "sqlite" and memory:
+        raise InputError(
+            "an in-memory SQLite database keeps nothing: give a file path (or sqlite:///FILE)", source=text
+        )
+    return url
+
+
+def _url(location: str | Path):
+    """The SQLAlchemy URL of a store: a URL as given (with a scheme), else an SQLite file by its
+    literal path (``URL.create``: no %-decoding, no query string)."""
     text = str(location)
-    if "://" in text:
-        if text.startswith("postgresql://"):  # the psycopg (v3) driver unless one is named
-            text = "postgresql+psycopg://" + text[len("postgresql://") :]
-        return text
+    if is_url(location):
+        return _check_url(text)
+    from sqlalchemy.engine import URL
+
+    return URL.create("sqlite", database=str(_file(text)))
+
+
+def _file(text: str) -> Path:
+    """A store file's path (InputError for a folder or a missing parent folder)."""
     path = Path(text)
     if path.is_dir():
         raise InputError("is a folder, not a store file (give a file path or a database URL)", source=text)
     if not path.parent.exists():
         raise InputError("the store's folder does not exist", source=text)
-    return f"sqlite:///{path}"
+    return path.absolute()
+
+
+def _sqlite_read(path: Path):
+    """A read-only ``sqlite3`` connection to an existing file: never creates, never writes;
+    on a read-only file or mount (where SQLite cannot make its lock files) opened immutable."""
+    import sqlite3
+
+    uri = path.absolute().as_uri()  # as_uri quotes '?', '%' and '#': the literal name
+    try:
+        con = sqlite3.connect(uri + "?mode=ro", uri=True, isolation_level=None)
+        con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+        return con
+    except sqlite3.OperationalError:
+        if os.access(path, os.W_OK) and os.access(path.parent, os.W_OK):
+            raise
+    return sqlite3.connect(uri + "?mode=ro&immutable=1", uri=True, isolation_level=None)
+
+
+def _store_version(tables: set[str], version_of, columns_of, source: str, *, sqlite: bool) -> int:
+    """The schema version of a database holding ``tables``: 0 when it has none (a new store);
+    an InputError, before anything is written, for one that is not a vbisi store."""
+    tables = {t for t in tables if not t.startswith("sqlite_")}
+    if not tables:
+        return 0
+    foreign = sorted(tables - VBISI_TABLES) if sqlite else []
+    if "schema_version" not in tables or foreign:
+        why = f"it holds table(s) {', '.join(foreign[:5])}" if foreign else "it has no schema_version table"
+        if not sqlite and not tables & VBISI_TABLES:
+            return 0  # a shared server's database: other applications' tables are not vbisi's business
+        raise InputError(f"not a vbisi monitoring store ({why}): left untouched", source=source)
+    if set(columns_of("schema_version")) != {"version", "applied"}:
+        raise InputError(
+            "not a vbisi monitoring store (its schema_version table is not vbisi's): left untouched",
+            source=source,
+        )
+    version = version_of()
+    if not isinstance(version, int) or version < 1:
+        raise InputError(
+            "not a vbisi monitoring store (no schema version recorded): left untouched", source=source
+        )
+    missing = sorted(VBISI_TABLES - tables)
+    if missing:
+        raise InputError(
+            f"an incomplete vbisi store (no table {', '.join(missing)}): left untouched", source=source
+        )
+    if version > SCHEMA_VERSION:
+        raise InputError(
+            f"schema version {version} is newer than this vbisi's ({SCHEMA_VERSION})", source=source
+        )
+    return version
+
+
+def _sqlite_file_version(path: Path) -> int:
+    """The schema version of an SQLite file, read without changing it (:func:`_store_version`)."""
+    import sqlite3
+
+    try:
+        con = _sqlite_read(path)
+        try:
+            tables = {n for (n,) in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            return _store_version(
+                tables,
+                lambda: con.execute("SELECT max(version) FROM schema_version").fetchone()[0],
+                lambda t: [r[1] for r in con.execute(f"PRAGMA table_info({t})")],
+                str(path),
+                sqlite=True,
+            )
+        finally:
+            con.close()
+    except sqlite3.Error as exc:
+        raise InputError(f"cannot open the store: {_first_line(exc)}", source=str(path)) from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(getattr(exc, "orig", None) or exc).strip()
+    return text.splitlines()[0] if text else exc.__class__.__name__
+
+
+def _check_writable(path: Path) -> None:
+    """An SQLite store (or the folder of a new one) that this process may write, checked up front."""
+    what = path if path.exists() else path.parent
+    if not os.access(what, os.W_OK) or (path.exists() and not os.access(path.parent, os.W_OK)):
+        where = "the file" if what == path and os.access(path.parent, os.W_OK) else "its folder"
+        raise InputError(f"is read-only ({where} cannot be written): cannot add to it", source=str(path))
 
 
 SQLITE_CACHE = -65536
@@ -308,30 +440,6 @@ def _transpose(rows: list[tuple], width: int) -> list[tuple]:
     return list(zip(*rows, strict=True)) if rows else [()] * width
 
 
-def _sqlite_uri(location: str) -> str | None:
-    """The ``file:`` URI (read-write, never created) of an existing SQLite file; None otherwise."""
-    path = Path(location)
-    if not path.is_file():
-        return None
-    return path.resolve().as_uri() + "?mode=rw"
-
-
-def _sqlite_version(uri: str) -> int | None:
-    """The schema version of an SQLite store through ``sqlite3``; None when it cannot say (no
-    database, no version table: the engine's open then reports or migrates it)."""
-    import sqlite3
-
-    try:
-        con = sqlite3.connect(uri, uri=True)
-        try:
-            (version,) = con.execute("SELECT max(version) FROM schema_version").fetchone()
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return None
-    return version if isinstance(version, int) else None
-
-
 def _datetime(value: Any) -> dt.datetime | None:
     """A stored time as naive UTC: the driver's datetime, or SQLite's text of one."""
     if value is None or isinstance(value, dt.datetime):
@@ -372,21 +480,30 @@ class Store:
 
     Notes
     -----
-    Writes, migrations and every database other than an SQLite file go through SQLAlchemy.
-    An SQLite file already at :data:`SCHEMA_VERSION` is read with the standard library's
-    ``sqlite3`` (the same SQL text, :data:`READS`), so that ``vbisi monitor trend`` and
-    ``check`` do not import SQLAlchemy (~0.3-0.6 s of a command's start); the engine is made
-    on first use (:attr:`engine`), e.g. by :meth:`add`.
+    A location is a URL only with a scheme (:func:`is_url`); anything else is an SQLite file
+    by its literal path. Writes, migrations and every URL go through SQLAlchemy. An SQLite file
+    is read with the standard library's ``sqlite3``, read-only (immutable on a read-only file
+    or mount; the same SQL text, :data:`READS`), so that ``vbisi monitor trend`` and ``check``
+    do not import SQLAlchemy (~0.3-0.6 s of a command's start) and a read never creates or
+    migrates anything; the engine is made on first use (:attr:`engine`), e.g. by :meth:`add`.
+    A database that is not a vbisi store (other tables, no vbisi ``schema_version``) is
+    refused untouched by every open; a read of an older schema version reads it as it is.
     """
 
     def __init__(self, location: str | Path, *, create: bool = True, target_version: int = SCHEMA_VERSION):
         self.location = str(location)
-        if not create and "://" not in self.location:  # a read: never make or change a file
-            path = Path(self.location)
-            if path.is_dir():
-                raise InputError(
-                    "is a folder, not a store file (give a file path or a database URL)", source=self.location
-                )
+        self._write = create  # writing commands: an engine that locks (BEGIN IMMEDIATE), WAL
+        self._engine = None
+        self._tables = None
+        self._path: Path | None = None  # an SQLite file: read through sqlite3 (None: the engine)
+        if is_url(location):
+            _check_url(self.location)  # an in-memory database is refused before any work
+            self.engine  # noqa: B018 - made here: a bad URL or driver is an error of the open
+            self.version = self._migrate(target_version) if create else self._url_version()
+            return
+        path = _file(self.location)
+        self._path = path
+        if not create:  # a read: never make or change a file
             if not path.is_file():
                 raise InputError("no such store", source=self.location)
             if path.stat().st_size == 0:
@@ -394,16 +511,19 @@ class Store:
                     "is an empty file, not a store (a store is made by `vbisi monitor add`)",
                     source=self.location,
                 )
-        url = _url(location)
-        self._engine = None
-        self._tables = None
-        self._sqlite_uri = None  # the file read through sqlite3 (None: reads use the engine)
-        if target_version == SCHEMA_VERSION and url.startswith("sqlite:///"):
-            uri = _sqlite_uri(self.location)
-            if uri is not None and _sqlite_version(uri) == SCHEMA_VERSION:
-                self._sqlite_uri, self.version = uri, SCHEMA_VERSION
-                return
-        self.engine  # noqa: B018 - made here: a bad URL or driver is an error of the open
+            self.version = _sqlite_file_version(path)
+            if self.version == 0:
+                raise InputError(
+                    "has no vbisi tables, not a store (a store is made by `vbisi monitor add`)",
+                    source=self.location,
+                )
+            return
+        current = _sqlite_file_version(path) if path.is_file() and path.stat().st_size else 0
+        _check_writable(path)
+        if current == target_version == SCHEMA_VERSION:
+            self.version = current
+            return
+        self.engine  # noqa: B018
         self.version = self._migrate(target_version)
 
     @property
@@ -413,19 +533,49 @@ class Store:
             from sqlalchemy import create_engine, event
             from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 
+            url = _url(self.location)
+            kwargs: dict[str, Any] = {}
+            if self._path is not None:  # the literal file; created only by a writing command
+                import sqlite3
+
+                mode = "rwc" if self._write else "ro"
+                uri = f"{self._path.as_uri()}?mode={mode}"
+                kwargs["creator"] = lambda: sqlite3.connect(
+                    uri, uri=True, timeout=SQLITE_BUSY_S, check_same_thread=False
+                )
             try:
-                engine = create_engine(_url(self.location), future=True)
+                engine = create_engine(url, future=True, **kwargs)
             except (ArgumentError, NoSuchModuleError) as exc:
                 raise InputError(f"not a database URL: {exc}", source=self.location) from None
+            except ImportError as exc:  # the dialect's driver is not installed
+                if url.get_backend_name() == "postgresql":
+                    raise InputError(
+                        "the PostgreSQL driver is not installed: pip install 'psycopg[binary]' "
+                        "(or pip install 'vbisi[postgres]')",
+                        source=self.location,
+                    ) from None
+                raise InputError(
+                    f"the database driver is not installed ({exc})", source=self.location
+                ) from None
             if engine.dialect.name == "sqlite":
+                write = self._write
 
                 @event.listens_for(engine, "connect")
                 def _pragmas(dbapi_conn, _record):  # pragma: no cover - trivial
+                    dbapi_conn.isolation_level = None  # transactions begun below, DDL included
                     cur = dbapi_conn.cursor()
+                    cur.execute(f"PRAGMA busy_timeout={int(SQLITE_BUSY_S * 1000)}")
                     cur.execute("PRAGMA foreign_keys=ON")
-                    cur.execute("PRAGMA journal_mode=WAL")
+                    if write:
+                        cur.execute("PRAGMA journal_mode=WAL")
                     cur.execute(f"PRAGMA cache_size={SQLITE_CACHE}")
                     cur.close()
+
+                @event.listens_for(engine, "begin")
+                def _begin(conn):  # pragma: no cover - trivial
+                    # a writer takes the write lock first: two first writers cannot both see
+                    # "no schema" (nor a read then upgrade deadlock)
+                    conn.exec_driver_sql("BEGIN IMMEDIATE" if write else "BEGIN")
 
             self._engine = engine
         return self._engine
@@ -455,10 +605,8 @@ class Store:
         SQLite file at the current version, else through the engine (``sqlalchemy.text``).
         Column values are the driver's: an SQLite ``DATETIME`` is its text (:func:`_datetimes`).
         """
-        if self._sqlite_uri is not None:
-            import sqlite3
-
-            con = sqlite3.connect(self._sqlite_uri, uri=True, isolation_level=None)
+        if self._path is not None:
+            con = _sqlite_read(self._path)
             try:
                 con.execute(f"PRAGMA cache_size={SQLITE_CACHE}")
                 # read through a memory map: a fresh connection's page cache is empty, and a
@@ -475,30 +623,56 @@ class Store:
 
     # -- schema --------------------------------------------------------------------------------
 
+    def _version_on(self, conn) -> int:
+        """The schema version seen by a connection (0: no store yet; see :func:`_store_version`)."""
+        from sqlalchemy import inspect, text
+
+        insp = inspect(conn)
+        return _store_version(
+            set(insp.get_table_names()),
+            lambda: conn.execute(text("SELECT max(version) FROM schema_version")).scalar(),
+            lambda t: [c["name"] for c in insp.get_columns(t)],
+            self.location,
+            sqlite=conn.dialect.name == "sqlite",
+        )
+
+    def _url_version(self) -> int:
+        """A read's open of a URL: the store's version, nothing created or migrated."""
+        from sqlalchemy.exc import DBAPIError
+
+        try:
+            with self.engine.connect() as conn:
+                version = self._version_on(conn)
+        except DBAPIError as exc:  # unreachable server, no rights, not a database
+            raise InputError(f"cannot open the store: {_first_line(exc)}", source=self.location) from None
+        if version == 0:
+            raise InputError(
+                "no vbisi store here (a store is made by `vbisi monitor add`)", source=self.location
+            )
+        return version
+
     def _migrate(self, target: int) -> int:
-        from sqlalchemy import inspect, select
-        from sqlalchemy.exc import DatabaseError
+        """Create or migrate the schema up to ``target``, safe for concurrent first writers: SQLite's
+        ``BEGIN IMMEDIATE`` (the engine's, :attr:`engine`) or PostgreSQL's advisory lock serialises
+        them, and each sees the version under the lock before it creates anything."""
+        from sqlalchemy import text
+        from sqlalchemy.exc import DBAPIError
 
         sv = _tables(1).tables["schema_version"]
         try:
             with self.engine.begin() as conn:
-                if not inspect(conn).has_table("schema_version"):
-                    sv.create(conn)
-                current = conn.execute(select(sv.c.version).order_by(sv.c.version.desc())).scalar() or 0
-                if current > SCHEMA_VERSION:
-                    raise InputError(
-                        f"schema version {current} is newer than this vbisi's ({SCHEMA_VERSION})",
-                        source=self.location,
-                    )
+                if conn.dialect.name == "postgresql":
+                    conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": PG_LOCK_KEY})
+                current = self._version_on(conn)  # a database that is not a store: refused untouched
+                if current == 0:
+                    sv.create(conn, checkfirst=True)
                 for version, step in MIGRATIONS:
                     if current < version <= target:
                         step(conn)
                         conn.execute(sv.insert().values(version=version, applied=_now()))
                         current = version
-        except DatabaseError as exc:  # not a database, unreachable server, no rights
-            raise InputError(
-                f"cannot open the store: {str(exc.orig).strip().splitlines()[0]}", source=self.location
-            ) from None
+        except DBAPIError as exc:  # not a database, unreachable server, no rights, locked
+            raise InputError(f"cannot open the store: {_first_line(exc)}", source=self.location) from None
         return current
 
     # -- writing -------------------------------------------------------------------------------
@@ -511,7 +685,7 @@ class Store:
         added, skipped : int
         """
         from sqlalchemy import insert, select, tuple_
-        from sqlalchemy.exc import IntegrityError
+        from sqlalchemy.exc import IntegrityError, OperationalError
 
         t = self.tables
         try:
@@ -562,6 +736,10 @@ class Store:
             if _retry >= 2:
                 raise
             return self.add(records, _retry=_retry + 1)
+        except OperationalError as exc:  # disk full, read-only, locked past the busy timeout
+            raise InputError(
+                f"cannot write the store (nothing was added): {_first_line(exc)}", source=self.location
+            ) from None
         return len(new), len(records) - len(new)
 
     @staticmethod
