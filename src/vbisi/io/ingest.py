@@ -18,7 +18,17 @@ from typing import Any
 from vbisi.errors import InputError
 from vbisi.io.files import celsius, read_csv_columns, read_json
 from vbisi.io.sidecars import SIDECAR, SIDECAR_KEYS, read_crossing_sidecar
-from vbisi.monitor.store import BRIDGE_BLOCK, CrossingRecord, Quantity, bridge_block, parse_time
+from vbisi.monitor.store import (
+    BRIDGE_BLOCK,
+    CrossingRecord,
+    Quantity,
+    bridge_block,
+    check_name,
+    check_time,
+    check_value,
+    escape_text,
+    parse_time,
+)
 
 __all__ = ["SIDECAR", "SIDECAR_KEYS", "check_store_metadata", "records_from_document", "records_from_path"]
 
@@ -35,13 +45,29 @@ def _sha256_json(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
+RUN_SEARCH_DEPTH = 8
+"""Folders above a batch folder searched for a run recorded by a relative path (the folder the
+batch ran in: ``vbisi batch data/r1.csv --out results/b1`` records ``data/r1.csv``)."""
+
+
 def _find_run(doc: dict[str, Any], folder: Path) -> Path | None:
+    """The run file a result names: as recorded (absolute, or relative to the working folder),
+    relative to the result or batch folder, else relative to a folder above the batch folder
+    (:data:`RUN_SEARCH_DEPTH`; where the result records the run's hash, only a file with it)."""
     run = doc.get("run")
     if not isinstance(run, str) or not run or ";" in run:
         return None
     p = Path(run)
     for cand in [p] if p.is_absolute() else [p, folder / p, folder.parent / p]:
         if cand.is_file():
+            return cand
+    if p.is_absolute():
+        return None
+    h = doc.get("hashes") if isinstance(doc.get("hashes"), dict) else {}
+    want = h.get("run") or h.get("run_sha256")
+    for above in list(folder.absolute().parent.parents)[:RUN_SEARCH_DEPTH]:
+        cand = above / p
+        if cand.is_file() and (not isinstance(want, str) or _sha256_file(cand) == want):
             return cand
     return None
 
@@ -80,11 +106,53 @@ def _run_temperature(run_path: Path | None) -> float | None:
     return celsius(float(np.mean(col)), source=str(run_path))
 
 
-def _quantities(doc: dict[str, Any], n_el: int, direction: int) -> tuple[Quantity, ...]:
-    params = dict(doc.get("parameters") or {})
+def _number(value: Any, source: str, field: str) -> float:
+    """A number of result.json (InputError naming its key for a string, a list, a bool...)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        shown = escape_text(repr(value))
+        raise InputError(f"must be a number, got {shown[:40]}", source=source, field=field)
+    return float(value)
+
+
+def _interval(u: Any, name: str, source: str, key: str) -> tuple[float, float, float]:
+    """``ci95`` (lo, hi) and ``std_log`` of one uncertainty entry (NaN where absent), checked."""
+    if u is None:
+        return math.nan, math.nan, math.nan
+    if not isinstance(u, dict):
+        raise InputError("must be an object (value, std_log, ci95)", source=source, field=key)
+    ci = u.get("ci95")
+    lo = hi = math.nan
+    if ci is not None:
+        if not isinstance(ci, list | tuple) or len(ci) != 2:
+            raise InputError("must be a list [lo, hi]", source=source, field=f"{key}.ci95")
+        lo, hi = (_number(v, source, f"{key}.ci95") for v in ci)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise InputError(
+                f"must be finite with lo <= hi, got [{lo:g}, {hi:g}]", source=source, field=f"{key}.ci95"
+            )
+    s = u.get("std_log")
+    std = math.nan
+    if s is not None:
+        std = _number(s, source, f"{key}.std_log")
+        if not (math.isfinite(std) and std >= 0):
+            raise InputError(f"must be finite and >= 0, got {std:g}", source=source, field=f"{key}.std_log")
+    return lo, hi, std
+
+
+def _quantities(
+    doc: dict[str, Any], n_el: int, direction: int, source: str = "result.json"
+) -> tuple[Quantity, ...]:
+    params = doc.get("parameters") or {}
     unc = doc.get("uncertainty") or {}
+    if not isinstance(params, dict):
+        raise InputError("must be an object of parameter values", source=source, field="parameters")
+    if not isinstance(unc, dict):
+        raise InputError("must be an object", source=source, field="uncertainty")
     up = unc.get("parameters") or {}
     ud = unc.get("derived") or {}
+    for key, block in (("uncertainty.parameters", up), ("uncertainty.derived", ud)):
+        if not isinstance(block, dict):
+            raise InputError("must be an object", source=source, field=key)
 
     def frame(name: str) -> str:
         if direction == -1 and name.startswith("EI_") and n_el:
@@ -93,35 +161,29 @@ def _quantities(doc: dict[str, Any], n_el: int, direction: int) -> tuple[Quantit
 
     out: list[Quantity] = []
     for name, value in params.items():
-        u = up.get(name) or {}
-        ci = u.get("ci95") or [math.nan, math.nan]
-        out.append(
-            Quantity(
-                frame(name),
-                "parameter",
-                float(value),
-                float(ci[0]),
-                float(ci[1]),
-                float(u.get("std_log", math.nan)),
-            )
-        )
+        v = check_value(
+            name, _number(value, source, f"parameters.{name}"), kind="parameter", source=source,
+            field=f"parameters.{name}",
+        )  # fmt: skip
+        lo, hi, std = _interval(up.get(name), name, source, f"uncertainty.parameters.{name}")
+        out.append(Quantity(frame(name), "parameter", v, lo, hi, std))
     derived = dict(ud)
-    if "f1_hz" not in derived and doc.get("bridge_frequencies_hz"):
-        derived["f1_hz"] = {"value": doc["bridge_frequencies_hz"][0]}
+    freqs = doc.get("bridge_frequencies_hz")
+    if "f1_hz" not in derived and freqs:
+        if not isinstance(freqs, list):
+            raise InputError(
+                "must be a list of frequencies (Hz)", source=source, field="bridge_frequencies_hz"
+            )
+        derived["f1_hz"] = {"value": freqs[0], "_key": "bridge_frequencies_hz[0]"}
     for name, u in derived.items():
         if not isinstance(u, dict) or "value" not in u:
             continue
-        ci = u.get("ci95") or [math.nan, math.nan]
-        out.append(
-            Quantity(
-                name,
-                "derived",
-                float(u["value"]),
-                float(ci[0]),
-                float(ci[1]),
-                float(u.get("std_log", math.nan)),
-            )
+        key = u.get("_key", f"uncertainty.derived.{name}.value")
+        v = check_value(name, _number(u["value"], source, key), kind="derived", source=source, field=key)
+        lo, hi, std = _interval(
+            {k: x for k, x in u.items() if k != "_key"}, name, source, f"uncertainty.derived.{name}"
         )
+        out.append(Quantity(name, "derived", v, lo, hi, std))
     return tuple(out)
 
 
@@ -157,6 +219,45 @@ def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
         "prior_sigma": float(sigma),
     }
     return json.dumps(doc_out, separators=(",", ":"))
+
+
+def _names(meta: dict[str, Any], meta_src: str, **given: str | None) -> dict[str, str | None]:
+    """The bridge, vehicle and session names: an option's (``--bridge``...), else crossing.json's;
+    each checked (:func:`vbisi.monitor.store.check_name`); None where neither gives one."""
+    out: dict[str, str | None] = {}
+    for key, value in given.items():
+        if value is not None:
+            out[key] = check_name(value, source=None, field=f"--{key}")
+        elif meta.get(key) is not None:
+            out[key] = check_name(meta[key], source=meta_src, field=key)
+        else:
+            out[key] = None
+    return out
+
+
+def _knowns(doc: dict[str, Any], source: str) -> tuple[dict[str, float], int]:
+    """The result's ``config.known`` (M, D, length; checked against their bounds) and element count."""
+    config = doc.get("config") or {}
+    known = (config.get("known") if isinstance(config, dict) else None) or {}
+    if not isinstance(known, dict):
+        raise InputError("must be an object", source=source, field="config.known")
+    out: dict[str, float] = {}
+    for key in ("M", "D", "length"):
+        if known.get(key) is not None:
+            field = f"config.known.{key}"
+            out[key] = check_value(
+                key, _number(known[key], source, field), kind="known", source=source, field=field
+            )
+    n_ei = sum(1 for k in (doc.get("parameters") or {}) if isinstance(k, str) and k.startswith("EI_"))
+    elements = known.get("elements")
+    if elements is not None:
+        if isinstance(elements, bool) or not isinstance(elements, int) or not 1 <= elements <= 10_000:
+            raise InputError(
+                f"must be a whole number >= 1, got {escape_text(repr(elements))[:40]}",
+                source=source,
+                field="config.known.elements",
+            )
+    return out, int(elements or n_ei)
 
 
 def records_from_document(
@@ -197,9 +298,12 @@ def records_from_document(
                 source=source,
                 field="time",
             )
-        time = parse_time(meta["time"], source=meta_src)
-    bridge = bridge or meta.get("bridge")
-    if not bridge:
+        time = check_time(parse_time(meta["time"], source=meta_src), source=meta_src)
+    else:
+        time = check_time(time, source=None, field="--time")
+    names = _names(meta, meta_src, bridge=bridge, vehicle=vehicle, session=session)
+    bridge, vehicle, session = names["bridge"], names["vehicle"], names["session"]
+    if bridge is None:
         raise InputError(
             "no bridge name: give --bridge NAME or 'bridge' in crossing.json", source=source, field="--bridge"
         )
@@ -214,10 +318,9 @@ def records_from_document(
     direction = meta.get("direction", 1)
     if direction not in (1, -1):
         raise InputError(f"must be 1 or -1, got {direction!r}", source=meta_src, field="direction")
-    known = ((doc.get("config") or {}).get("known")) or {}
-    n_el = int(known.get("elements") or sum(1 for k in (doc.get("parameters") or {}) if k.startswith("EI_")))
+    known, n_el = _knowns(doc, source)
     M, D = known.get("M", math.nan), known.get("D", math.nan)
-    vehicle = vehicle or meta.get("vehicle") or (f"M={M:g} kg, D={D:g} m" if known else "unknown")
+    vehicle = vehicle or (f"M={M:g} kg, D={D:g} m" if known else "unknown")
     run_hash, config_hash = _hashes(doc, folder, run_path, joint)
     fq = doc.get("fit_quality")
     return CrossingRecord(
@@ -225,13 +328,16 @@ def records_from_document(
         time=time,
         run_hash=run_hash,
         config_hash=config_hash,
-        quantities=_quantities(doc, n_el, int(direction)),
+        quantities=_quantities(doc, n_el, int(direction), source),
         vehicle=str(vehicle),
         vehicle_M=float(M),
         vehicle_D=float(D),
         bridge_length=float(known.get("length", math.nan)),
         bridge_elements=n_el,
-        session=str(session or meta.get("session") or folder.parent.name or folder.name),
+        session=session
+        or check_name(
+            folder.parent.name or folder.name, source=str(folder), field="session (the folder's name)"
+        ),
         temperature=temperature,
         direction=int(direction),
         kind="joint" if joint is not None else "single",
@@ -274,7 +380,7 @@ def records_from_path(path: str | Path, **options: Any) -> list[CrossingRecord]:
         joint = read_json(folder / "joint.json") if (folder / "joint.json").is_file() else None
         opts = dict(options)
         if folder != path and not opts.get("session"):
-            opts["session"] = path.name
+            opts["session"] = path.absolute().name  # "." names the folder it is
         out.append(records_from_document(doc, folder, joint=joint, **opts))
     return out
 
@@ -304,7 +410,8 @@ def check_store_metadata(runs, bridge: str | None) -> None:
                 "without --store and use `vbisi monitor add --time`",
                 source=str(run),
             )
-        parse_time(meta["time"], source=where)
+        check_time(parse_time(meta["time"], source=where), source=where)
+        _names(meta, where, bridge=bridge)
         if not (bridge or meta.get("bridge")):
             raise InputError(
                 f"--store needs the bridge's name: give --bridge NAME or 'bridge' in {where}", source=str(run)
