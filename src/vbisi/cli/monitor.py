@@ -45,8 +45,9 @@ def cmd_add(args: argparse.Namespace) -> int:
     """``vbisi monitor add``: store each result found (single, batch or joint folders)."""
     from vbisi.io.files import celsius
     from vbisi.io.ingest import records_from_path
-    from vbisi.monitor.store import parse_time
+    from vbisi.monitor.store import check_location, parse_time
 
+    check_location(args.store)  # an in-memory or misplaced store before any result is read
     options = {
         "bridge": args.bridge,
         "vehicle": args.vehicle,

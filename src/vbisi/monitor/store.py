@@ -46,6 +46,7 @@ __all__ = [
     "Quantity",
     "Store",
     "bridge_block",
+    "check_location",
     "check_name",
     "check_time",
     "check_value",
@@ -302,6 +303,15 @@ def _url(location: str | Path):
     return URL.create("sqlite", database=str(_file(text)))
 
 
+def check_location(location: str | Path) -> None:
+    """A store location checked before any work: a URL (not an in-memory one) or a file path
+    whose folder exists (InputError otherwise); nothing is opened."""
+    if is_url(location):
+        _check_url(str(location))
+    else:
+        _file(str(location))
+
+
 def _file(text: str) -> Path:
     """A store file's path (InputError for a folder or a missing parent folder)."""
     path = Path(text)
@@ -313,17 +323,23 @@ def _file(text: str) -> Path:
 
 
 def _sqlite_read(path: Path):
-    """A read-only ``sqlite3`` connection to an existing file: never creates, never writes;
-    on a read-only file or mount (where SQLite cannot make its lock files) opened immutable."""
+    """A read-only ``sqlite3`` connection to an existing file: never creates, never writes.
+
+    A writable file is opened read-write with ``query_only`` (the last connection then removes
+    the ``-wal`` and ``-shm`` files a WAL store's read makes: nothing is left beside it);
+    otherwise read-only, and on a read-only mount (where SQLite cannot make those files)
+    immutable."""
     import sqlite3
 
     uri = path.absolute().as_uri()  # as_uri quotes '?', '%' and '#': the literal name
+    writable = os.access(path, os.W_OK) and os.access(path.parent, os.W_OK)
     try:
-        con = sqlite3.connect(uri + "?mode=ro", uri=True, isolation_level=None)
+        con = sqlite3.connect(uri + ("?mode=rw" if writable else "?mode=ro"), uri=True, isolation_level=None)
+        con.execute("PRAGMA query_only = ON")
         con.execute("SELECT count(*) FROM sqlite_master").fetchone()
         return con
     except sqlite3.OperationalError:
-        if os.access(path, os.W_OK) and os.access(path.parent, os.W_OK):
+        if writable:
             raise
     return sqlite3.connect(uri + "?mode=ro&immutable=1", uri=True, isolation_level=None)
 
