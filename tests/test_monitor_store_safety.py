@@ -427,6 +427,20 @@ def test_a_clock_a_little_ahead_is_tolerated(tmp_path, result, capsys):
     assert main(["monitor", "add", str(tmp_path / "s.db"), str(result), "--quiet"]) == 0
 
 
+@pytest.mark.parametrize("store", ["sqlite://", "foreign.db", "missing/s.db"])
+def test_batch_store_refuses_a_bad_store_before_any_work(tmp_path, capsys, monkeypatch, store):
+    monkeypatch.chdir(tmp_path)
+    _foreign(tmp_path / "foreign.db", "notes")
+    run = tmp_path / "runs" / "r1.csv"
+    run.parent.mkdir()
+    run.write_text("t,x\n0,0\n")
+    (run.parent / "crossing.json").write_text(json.dumps({"time": "2024-05-01T00:00:00Z", "bridge": "B"}))
+    before = tree(tmp_path)
+    assert main(["batch", str(run), "--config", "c.toml", "--out", "out", "--store", store]) == 2
+    one_error(capsys, store.split("/")[0])
+    assert tree(tmp_path) == before and not (tmp_path / "out").exists()
+
+
 def test_batch_store_checks_names_and_times_before_any_work(tmp_path, capsys):
     run = tmp_path / "runs" / "r1.csv"
     run.parent.mkdir()
