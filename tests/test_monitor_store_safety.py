@@ -160,6 +160,27 @@ def test_a_foreign_database_is_refused_untouched(tmp_path, result, capsys, kind,
     assert tree(tmp_path) == before  # its bytes and mtime, and no journal, -wal or -shm beside it
 
 
+@pytest.mark.parametrize("command", ["add", "list"])
+def test_a_foreign_database_behind_a_sqlite_url_is_refused_untouched(tmp_path, result, capsys, command):
+    db = tmp_path / "other.db"
+    _foreign(db, "notes")
+    argv = reads(f"sqlite:///{db}", tmp_path)[command]
+    before = tree(tmp_path)
+    assert main(argv) == 2
+    one_error(capsys, "not a vbisi monitoring store")
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.parametrize("name", ["EI_\x1b[2J", "f1_hz\n", "q" * 41])
+def test_a_bad_quantity_name_is_refused(tmp_path, result, capsys, name):
+    doc = json.loads((result / "result.json").read_text())
+    doc["parameters"][name] = 1.0
+    (result / "result.json").write_text(json.dumps(doc))
+    assert main(["monitor", "add", str(tmp_path / "s.db"), str(result)]) == 2
+    one_error(capsys, "result.json")
+    assert not (tmp_path / "s.db").exists()
+
+
 @pytest.mark.parametrize("command", ["list", "trend", "check"])
 def test_reads_never_migrate_an_older_store(tmp_path, capsys, command):
     batch = tmp_path / "res"

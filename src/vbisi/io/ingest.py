@@ -106,6 +106,10 @@ def _run_temperature(run_path: Path | None) -> float | None:
     return celsius(float(np.mean(col)), source=str(run_path))
 
 
+QUANTITY_NAME_MAX = 40
+"""Characters of a quantity's name (``results.quantity``)."""
+
+
 def _number(value: Any, source: str, field: str) -> float:
     """A number of result.json (InputError naming its key for a string, a list, a bool...)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -159,6 +163,12 @@ def _quantities(
             return f"EI_{n_el + 1 - int(name[3:])}"
         return name
 
+    for name in [*params, *ud]:  # stored as the results' quantity names, printed by trend and check
+        check_name(name, source=source, field="parameters" if name in params else "uncertainty.derived")
+        if len(name) > QUANTITY_NAME_MAX:
+            raise InputError(
+                f"a quantity name longer than {QUANTITY_NAME_MAX} characters", source=source, field=name[:40]
+            )
     out: list[Quantity] = []
     for name, value in params.items():
         v = check_value(

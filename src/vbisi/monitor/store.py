@@ -517,7 +517,11 @@ class Store:
         self._tables = None
         self._path: Path | None = None  # an SQLite file: read through sqlite3 (None: the engine)
         if is_url(location):
-            _check_url(self.location)  # an in-memory database is refused before any work
+            url = _check_url(self.location)  # an in-memory database is refused before any work
+            if url.get_backend_name() == "sqlite" and url.database:
+                db = Path(url.database)  # a foreign file refused before the engine's pragmas touch it
+                if db.is_file() and db.stat().st_size:
+                    _sqlite_file_version(db)
             self.engine  # noqa: B018 - made here: a bad URL or driver is an error of the open
             self.version = self._migrate(target_version) if create else self._url_version()
             return
