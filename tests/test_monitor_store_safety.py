@@ -645,3 +645,85 @@ def test_a_batch_made_elsewhere_finds_its_runs(tmp_path, capsys, monkeypatch, de
     assert main(["monitor", "list", "s.db", "--json"]) == 0
     (row,) = json.loads(capsys.readouterr().out)
     assert row["bridge"] == "Mill" and row["with_temperature"] == 1
+
+
+# -- the same on PostgreSQL (skipped unless VBISI_TEST_POSTGRES_URL: .ci/postgres.sh) ---------------
+
+
+@pytest.fixture
+def pg_url(tmp_path):
+    from test_monitor_store import make_store_url
+
+    yield from make_store_url("postgresql", tmp_path)
+
+
+def _pg_tables(url: str) -> set[str]:
+    from sqlalchemy import create_engine, inspect
+
+    eng = create_engine(url.replace("postgresql://", "postgresql+psycopg://", 1))
+    try:
+        return set(inspect(eng).get_table_names())
+    finally:
+        eng.dispose()
+
+
+def _pg_exec(url: str, sql: str) -> None:
+    from sqlalchemy import create_engine, text
+
+    eng = create_engine(url.replace("postgresql://", "postgresql+psycopg://", 1))
+    with eng.begin() as conn:
+        conn.execute(text(sql))
+    eng.dispose()
+
+
+def test_postgresql_parallel_first_writers_all_store(tmp_path, pg_url):
+    results = [
+        write_result(tmp_path / "res" / f"r{i}", seed=i, time=f"2024-05-{i + 1:02d}T08:00:00Z", bridge="B")
+        for i in range(6)
+    ]
+    env = {**os.environ, "PYTHONPATH": SRC}
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "vbisi", "monitor", "add", pg_url, str(r), "--quiet"],
+            env=env,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for r in results
+    ]
+    outs = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    for p in procs:
+        p.stderr.close()
+    assert [rc for rc, _ in outs] == [0] * 6, [e for _, e in outs]
+    with Store(pg_url, create=False) as st:
+        assert st.bridge("B")["crossings"] == 6 and st.version == SCHEMA_VERSION
+
+
+@pytest.mark.parametrize("command", ["list", "trend", "check", "page"])
+def test_postgresql_reads_create_nothing(tmp_path, pg_url, capsys, command):
+    assert main(reads(pg_url, tmp_path)[command]) == 2
+    one_error(capsys, "no vbisi store here")
+    assert _pg_tables(pg_url) == set()
+
+
+@pytest.mark.parametrize("command", ["add", "list"])
+def test_postgresql_a_table_of_vbisis_name_that_is_not_vbisis_is_refused(
+    tmp_path, result, pg_url, capsys, command
+):
+    _pg_exec(pg_url, "CREATE TABLE bridges (name TEXT, owner TEXT)")
+    assert main(reads(pg_url, tmp_path)[command]) == 2
+    one_error(capsys, "not a vbisi monitoring store", "untouched")
+    assert _pg_tables(pg_url) == {"bridges"}
+
+
+def test_postgresql_other_applications_tables_are_left_alone(tmp_path, result, pg_url, capsys):
+    _pg_exec(pg_url, "CREATE TABLE invoices (id INTEGER)")
+    assert main(reads(pg_url, tmp_path)["add"]) == 0
+    assert _pg_tables(pg_url) == {"invoices"} | {
+        "schema_version",
+        "bridges",
+        "vehicles",
+        "sessions",
+        "crossings",
+        "results",
+    }
