@@ -430,7 +430,11 @@ _SOON = (dt.datetime.now(dt.UTC) + dt.timedelta(hours=12)).strftime("%Y-%m-%dT%H
 _LATE = (dt.datetime.now(dt.UTC) + dt.timedelta(days=3)).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-@pytest.mark.parametrize("time", ["2099-01-01T00:00:00Z", _LATE, "1970-01-01T00:00:00Z", "1980-01-06"])
+@pytest.mark.parametrize(
+    "time",
+    ["2099-01-01T00:00:00Z", _LATE, "1970-01-01T00:00:00Z", "1980-01-06"],
+    ids=["2099", "now+3days", "unix-epoch", "gps-epoch"],  # fixed ids: xdist's workers compare them
+)
 @pytest.mark.parametrize("where", ["crossing.json", "--time"])
 def test_a_crossing_time_outside_its_range_is_refused(tmp_path, result, capsys, time, where):
     argv = ["monitor", "add", str(tmp_path / "s.db"), str(result)]
@@ -727,3 +731,12 @@ def test_postgresql_other_applications_tables_are_left_alone(tmp_path, result, p
         "crossings",
         "results",
     }
+
+
+@pytest.mark.parametrize(("name", "value"), [("mu1/ku1", 8.4e-4), ("cs1/ku1", 2e-3), ("zeta1", 0.012)])
+def test_a_derived_ratio_is_not_held_to_its_parts_bounds(tmp_path, result, capsys, name, value):
+    # "mu*" bounds a mass mu1, not the ratio mu1/ku1 (a time squared) that a result derives
+    doc = json.loads((result / "result.json").read_text())
+    doc["uncertainty"]["derived"][name] = {"value": value, "std_log": 0.1, "ci95": [value * 0.8, value * 1.2]}
+    (result / "result.json").write_text(json.dumps(doc))
+    assert main(["monitor", "add", str(tmp_path / "s.db"), str(result), "--quiet"]) == 0

@@ -1055,10 +1055,11 @@ the log scale), every derived quantity finite."""
 
 
 def _bounds(name: str) -> tuple[float, float, str] | None:
+    """The first :data:`QUANTITY_BOUNDS` entry whose name or pattern (``*``: letters and digits,
+    so ``mu*`` is ``mu1`` but not the ratio ``mu1/ku1``) is the whole of ``name``."""
     for pattern, bounds in QUANTITY_BOUNDS.items():
-        if name == pattern or (pattern.startswith("*") and name.endswith(pattern[1:])):
-            return bounds
-        if pattern.endswith("*") and name.startswith(pattern[:-1]):
+        rx = "[A-Za-z0-9]+".join(re.escape(part) for part in pattern.split("*"))
+        if re.fullmatch(rx, name):
             return bounds
     return None
 
