@@ -171,6 +171,16 @@ def test_a_foreign_database_behind_a_sqlite_url_is_refused_untouched(tmp_path, r
     assert tree(tmp_path) == before
 
 
+@pytest.mark.parametrize("command", ["list", "trend", "check"])
+def test_a_read_of_a_missing_sqlite_url_creates_nothing(tmp_path, capsys, command):
+    db = tmp_path / "missing.db"
+    argv = reads(f"sqlite:///{db}", tmp_path)[command]
+    before = tree(tmp_path)
+    assert main(argv) == 2
+    one_error(capsys, "no such store")
+    assert tree(tmp_path) == before and not db.exists()
+
+
 @pytest.mark.parametrize("name", ["EI_\x1b[2J", "f1_hz\n", "q" * 41])
 def test_a_bad_quantity_name_is_refused(tmp_path, result, capsys, name):
     doc = json.loads((result / "result.json").read_text())
@@ -264,6 +274,16 @@ def test_parallel_first_writers_all_store_repeatedly(tmp_path, trial):
 
 def test_parallel_batch_store_openers_migrate_once(tmp_path):
     # `vbisi batch --store` opens the store (store_callback) before its runs: many at once
+    _parallel_openers(tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("trial", range(20))
+def test_parallel_batch_store_openers_migrate_once_repeatedly(tmp_path, trial):
+    _parallel_openers(tmp_path)
+
+
+def _parallel_openers(tmp_path: Path) -> None:
     db = tmp_path / "new.db"
     code = (
         "import sys; from vbisi.cli.monitor import store_callback; "

@@ -520,6 +520,8 @@ class Store:
             url = _check_url(self.location)  # an in-memory database is refused before any work
             if url.get_backend_name() == "sqlite" and url.database:
                 db = Path(url.database)  # a foreign file refused before the engine's pragmas touch it
+                if not create and not db.is_file():  # SQLite's own open would create it
+                    raise InputError("no such store", source=self.location)
                 if db.is_file() and db.stat().st_size:
                     _sqlite_file_version(db)
             self.engine  # noqa: B018 - made here: a bad URL or driver is an error of the open
