@@ -760,3 +760,21 @@ def test_a_derived_ratio_is_not_held_to_its_parts_bounds(tmp_path, result, capsy
     doc["uncertainty"]["derived"][name] = {"value": value, "std_log": 0.1, "ci95": [value * 0.8, value * 1.2]}
     (result / "result.json").write_text(json.dumps(doc))
     assert main(["monitor", "add", str(tmp_path / "s.db"), str(result), "--quiet"]) == 0
+
+
+def test_an_immutable_store_is_read_and_refused_for_writing(tmp_path, stored, capsys):
+    # chattr +i: root's permission checks pass, its writes fail (EPERM); os.access says so
+    db = stored / "s.db"
+    if shutil.which("chattr") is None or subprocess.run(["chattr", "+i", str(db)], check=False).returncode:
+        pytest.skip("chattr +i is not supported here")
+    try:
+        new = write_result(tmp_path / "res2" / "n", seed=9, bridge="B")
+        before = tree(tmp_path)
+        assert main(["monitor", "add", str(db), str(new)]) == 2
+        one_error(capsys, str(db), "read-only")
+        assert main(["monitor", "list", str(db), "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)[0]["crossings"] == 4
+        after = tree(tmp_path)  # the store's bytes unchanged (a read may leave -wal/-shm beside it)
+        assert after["ro/s.db"] == before["ro/s.db"]
+    finally:
+        subprocess.run(["chattr", "-i", str(db)], check=False)
