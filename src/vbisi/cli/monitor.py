@@ -45,8 +45,9 @@ def cmd_add(args: argparse.Namespace) -> int:
     """``vbisi monitor add``: store each result found (single, batch or joint folders)."""
     from vbisi.io.files import celsius
     from vbisi.io.ingest import records_from_path
-    from vbisi.monitor.store import parse_time
+    from vbisi.monitor.store import check_location, parse_time
 
+    check_location(args.store)  # an in-memory or misplaced store before any result is read
     options = {
         "bridge": args.bridge,
         "vehicle": args.vehicle,
@@ -77,10 +78,14 @@ def cmd_list(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps([{**r, "first": _iso(r["first"]), "last": _iso(r["last"])} for r in rows], indent=1))
         return 0
+    from vbisi.monitor.store import escape_text
+
     print(f"{'bridge':<24} {'crossings':>9} {'sessions':>8} {'temp.':>6}  first .. last")
     for r in rows:
         span = f"{_iso(r['first'])} .. {_iso(r['last'])}" if r["crossings"] else "-"
-        print(f"{r['bridge']:<24} {r['crossings']:>9} {r['sessions']:>8} {r['with_temperature']:>6}  {span}")
+        # a name stored by another tool (or an older vbisi) may hold terminal escapes: shown escaped
+        name = escape_text(r["bridge"])
+        print(f"{name:<24} {r['crossings']:>9} {r['sessions']:>8} {r['with_temperature']:>6}  {span}")
     return 0
 
 
