@@ -497,7 +497,7 @@ def test_batch_store_checks_names_and_times_before_any_work(tmp_path, capsys):
     one_error(capsys, "in the future")
     (run.parent / "crossing.json").write_text(json.dumps({"time": "2024-05-01T00:00:00Z"}))
     assert main([*argv, str(tmp_path / "s.db"), "--bridge", "\x1b[2J"]) == 2
-    one_error(capsys, "--bridge", "control characters")
+    one_error(capsys, "--bridge", "control character")
     assert not out.exists() and not (tmp_path / "s.db").exists()
 
 
