@@ -265,6 +265,7 @@ def cmd_bridge_frequency(args) -> int:
     """``vbisi bridge-frequency BRIDGE_ACC.csv ... [--session DIR | --exit-time T ...] [--json]``."""
     import numpy as np
 
+    from vbisi.field.logs import MIN_BRIDGE_RATE_HZ, check_rate
     from vbisi.field.modal import analyse_bridge_record, combine_records
     from vbisi.io.files import atomic_write_bytes, prepare_out_dir, write_json
     from vbisi.io.sessions import read_bridge_acc
@@ -331,6 +332,7 @@ def cmd_bridge_frequency(args) -> int:
     for path, crossings in zip(files, times, strict=True):
         log = read_bridge_acc(path)
         src = str(path)
+        check_rate(log.t, MIN_BRIDGE_RATE_HZ, what="bridge accelerometer", source=src)
         for k, (te, tx, tend) in enumerate(crossings):
             if tx is not None and not (log.t[0] <= tx < log.t[-1]):
                 if len(crossings) > 1:

@@ -136,6 +136,7 @@ from vbisi.field.logs import (
     SynthesisTruth,
     VehicleSpec,
     check_clock,
+    check_rate,
 )
 from vbisi.field.modal import (
     BridgeFrequency,
@@ -196,6 +197,7 @@ __all__ = [
     "axle_positions",
     "bridge_frequency",
     "check_clock",
+    "check_rate",
     "combine_estimates",
     "combine_records",
     "common_clock",

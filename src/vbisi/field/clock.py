@@ -15,6 +15,10 @@ from scipy.interpolate import make_interp_spline
 from vbisi.errors import InputError
 from vbisi.field.logs import SensorLog
 
+MAX_RECORD_SAMPLES = 20_000_000
+"""Most samples of a session's common clock (5.5 h at 1 kHz): its twelve resampled channels
+take 8 bytes a sample each (1.9 GB at the limit), and the smoothing steps several times that."""
+
 # ---------------------------------------------------------------------------------------------
 # Clocks and resampling
 # ---------------------------------------------------------------------------------------------
@@ -40,6 +44,12 @@ def common_clock(logs: list[SensorLog], rate: float) -> np.ndarray:
         spans = ", ".join(f"{log.source or '?'} {log.t[0]:.3f}..{log.t[-1]:.3f} s" for log in logs)
         raise InputError(f"the sensors' records do not overlap in time ({spans})", field="t")
     k0, k1 = math.ceil(lo * rate - 1e-9), math.floor(hi * rate + 1e-9)
+    if k1 - k0 + 1 > MAX_RECORD_SAMPLES:
+        raise InputError(
+            f"the sensors' common record ({lo:.3f}..{hi:.3f} s) would be {k1 - k0 + 1:.3g} samples at "
+            f"{rate:g} Hz, more than {MAX_RECORD_SAMPLES:.3g}: cut the session or lower [preprocess] rate",
+            field="t",
+        )
     return np.arange(k0, k1 + 1) / rate
 
 

@@ -14,7 +14,16 @@ import scipy.sparse.linalg
 from vbisi.errors import InputError
 from vbisi.field.clock import common_clock, mask_runs, resample
 from vbisi.field.engine_lines import fit_lines
-from vbisi.field.logs import CHANNELS, ROLES, PreprocessOptions, RawSession
+from vbisi.field.logs import (
+    CHANNELS,
+    GPS_RATE_HZ,
+    MIN_BRIDGE_RATE_HZ,
+    MIN_SENSOR_RATE_HZ,
+    ROLES,
+    PreprocessOptions,
+    RawSession,
+    check_rate,
+)
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.track import (
     AXLE_DELAY_BAND,
@@ -264,6 +273,23 @@ def sensor_noise(
     return float(np.sqrt(np.median(P[band]) * rate / 2))
 
 
+def check_session_rates(session: RawSession) -> None:
+    """Refuse, before any work, a session whose clocks cannot be a vehicle on a bridge.
+
+    Every accelerometer at least :data:`~vbisi.field.logs.MIN_SENSOR_RATE_HZ`, the bridge's at
+    least :data:`~vbisi.field.logs.MIN_BRIDGE_RATE_HZ`, the GPS within
+    :data:`~vbisi.field.logs.GPS_RATE_HZ` (checked in :func:`_common_record`, after the GPS
+    clock is checked against the sensors'); a time column in milliseconds or microseconds is
+    named as such (:func:`~vbisi.field.logs.check_rate`).
+    """
+    for role in ROLES:
+        log = session.sensors[role]
+        check_rate(log.t, MIN_SENSOR_RATE_HZ, what="vehicle accelerometer", source=log.source or None)
+    if session.bridge_acc is not None:
+        b = session.bridge_acc
+        check_rate(b.t, MIN_BRIDGE_RATE_HZ, what="bridge accelerometer", source=b.source or None)
+
+
 def preprocess(session: RawSession, options: PreprocessOptions | None = None) -> PreprocessResult:
     """Turn a raw session into runs (see the module notes for every step).
 
@@ -286,6 +312,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
     opts = session.options if options is None else options
     src = session.source or None
     logs = [session.sensors[r] for r in ROLES]
+    check_session_rates(session)
     t, acc = _common_record(session, logs, opts)
     track = fit_track(session.gps, session.bridge, accel_psd=opts.accel_psd)
     s, v = track.position_at(t), track.speed_at(t)
@@ -388,6 +415,7 @@ def _common_record(
             source=session.gps.source or src,
             field="t",
         )
+    check_rate(gps_t, *GPS_RATE_HZ, what="GPS", source=session.gps.source or None)
     acc = {
         r: resample(log.t, log.acc, t, rate=opts.rate, lowpass_hz=opts.lowpass_hz)
         for r, log in zip(ROLES, logs, strict=True)

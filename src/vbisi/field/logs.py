@@ -95,6 +95,77 @@ def check_clock(
     return step
 
 
+MIN_SENSOR_RATE_HZ = 100.0
+"""Slowest vehicle accelerometer a session may have, Hz. The vehicle's axle-hop modes lie at
+about 10-20 Hz, the axle-delay filters use 1-40 Hz and the identification low-passes its
+signals well above the body and bridge frequencies: a sensor must resolve that band with room
+below its Nyquist frequency (at 100 Hz, 50 Hz); a slower one, interpolated onto the common
+clock, would invent the band instead of measuring it."""
+MIN_BRIDGE_RATE_HZ = 50.0
+"""Slowest bridge accelerometer, Hz: a first bridge frequency up to ~20 Hz with room below its
+25 Hz Nyquist frequency."""
+GPS_RATE_HZ = (0.5, 100.0)
+"""Fix rates a GPS log may have, Hz: a receiver gives 1-20 fixes a second (RTK up to 100); one
+fix in more than 2 s leaves a crossing of a short span with one fix or none."""
+_TIME_UNITS = ((1e3, "milliseconds"), (1e6, "microseconds"))
+MIN_PLAUSIBLE_SPAN_S = 10.0
+"""A log shorter than this (s) read in another unit is no evidence of that unit."""
+
+
+def check_rate(
+    t: np.ndarray, lo: float, hi: float | None = None, *, what: str, source: str | None = None
+) -> float:
+    """Check that a log's sampling rate (from its median interval) is within ``[lo, hi]`` Hz.
+
+    A rate outside that would be inside it were ``t`` in milliseconds or microseconds (and the
+    log then at least :data:`MIN_PLAUSIBLE_SPAN_S` long) is named as that unit slip.
+
+    Parameters
+    ----------
+    t : ndarray
+        Time stamps (already checked by :func:`check_clock`).
+    lo, hi : float
+        Slowest and fastest rate accepted, Hz (``hi`` None: no upper bound).
+    what : str
+        What the log is ("accelerometer", "GPS"), for the message.
+    source : str, optional
+
+    Returns
+    -------
+    float
+        The rate, Hz.
+
+    Raises
+    ------
+    InputError
+        The rate is outside the bounds (``field`` ``t``).
+    """
+    t = np.asarray(t, dtype=float)
+    step = float(np.median(np.diff(t)))
+    rate = 1.0 / step
+    if lo <= rate and (hi is None or rate <= hi):
+        return rate
+    span = float(t[-1] - t[0])
+    bounds = f"at least {lo:g} Hz" if hi is None else f"{lo:g}..{hi:g} Hz"
+    for factor, unit in _TIME_UNITS:
+        r = rate * factor
+        if lo <= r and (hi is None or r <= hi) and span / factor >= MIN_PLAUSIBLE_SPAN_S:
+            raise InputError(
+                f"t looks like {unit}: the median interval {step:.6g} is {rate:.3g} Hz in seconds, "
+                f"{r:.6g} Hz in {unit} (a {what} needs {bounds}); give t in seconds "
+                f"(divide by {factor:g})",
+                source=source,
+                field="t",
+            )
+    side = "below" if rate < lo else "above"
+    raise InputError(
+        f"sampling rate {rate:.4g} Hz (median interval {step:.4g} s) is {side} the {bounds} a {what} "
+        'needs (docs/interface.md, "Sampling rates")',
+        source=source,
+        field="t",
+    )
+
+
 def _finite_columns(columns: dict[str, np.ndarray], source: str | None, n: int) -> None:
     for name, arr in columns.items():
         if arr.shape[0] != n:

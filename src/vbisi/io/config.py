@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.io.files import MAX_RUN_ROWS, excerpt, read_input_bytes, resolve_inside
 from vbisi.model.params import GRAVITY, MAX_ELEMENTS, Beam, HalfCar
 
 SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
@@ -30,6 +31,9 @@ reads (the stiffest bridge's EI is ~1e14 N m^2), so a larger one is a typo or co
 MAX_INTEGER = 2**53
 """Largest whole number in a TOML file (seeds, counts): exactly representable as a float."""
 MIN_RUN_STEPS = 16
+"""Fewest rows a simulated run, and samples its crossing of the span, may have."""
+MAX_TOML_BYTES = 16 << 20
+"""Largest TOML file vbisi reads, bytes (16 MiB: a configuration is a few kB)."""
 """Fewest rows a simulated run, and samples its crossing of the span, may have."""
 RUN_OPTIONAL = {
     "speed_at": None,
@@ -51,22 +55,27 @@ ROAD_KINDS = {
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file, turning every failure into an :class:`InputError` naming the file."""
+    """Parse a TOML file, turning every failure into an :class:`InputError` naming the file.
+
+    The one reader of every TOML file vbisi reads: a regular file (:func:`~vbisi.io.files.open_input`),
+    UTF-8 with or without a byte-order mark (as the CSV readers accept one).
+    """
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", source=str(path)) from None
-    except IsADirectoryError:
+    if path.is_dir():
         inside = sorted(p.name for p in path.glob("*.toml"))[:5]
-        hint = f" (it holds {', '.join(inside)})" if inside else ""
-        raise InputError(f"cannot read a folder, expected a TOML file{hint}", source=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read file ({exc.__class__.__name__}: {exc})", source=str(path)) from None
+        hint = f" (it holds {', '.join(excerpt(n, 40) for n in inside)})" if inside else ""
+        raise InputError(f"cannot read a folder, expected a TOML file{hint}", source=str(path))
+    raw = read_input_bytes(path, what="a TOML file", max_bytes=MAX_TOML_BYTES)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"cannot read file ({exc.__class__.__name__}: {excerpt(exc, 160)})", source=str(path)
+        ) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"not valid TOML: {exc}", source=str(path)) from None
+        raise InputError(f"not valid TOML: {excerpt(exc, 160)}", source=str(path)) from None
 
 
 class _Section:
@@ -446,8 +455,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
             options["band"] = list(band)
         road = RoadSpec(kind, cls, r.integer("seed", minimum=0), options=options)
     elif kind == "file":
-        p = Path(r.string("path"))
-        road = RoadSpec(kind, path=p if p.is_absolute() else base / p)
+        road = RoadSpec(kind, path=resolve_inside(r.string("path"), base, source=source, field="road.path"))
     else:
         road = RoadSpec(kind)
 
@@ -506,14 +514,22 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
         )
     if speed_at is None and not run.acceleration:
         n_steps = (run.x_end + vehicle.wheelbase - run.x_start) / (run.speed * run.dt)
-        if n_steps > 5e6:
+        if n_steps > MAX_RUN_ROWS:
             raise InputError(
-                f"the run would take {n_steps:.3g} time steps (more than 5e6)",
+                f"the run would take {n_steps:.3g} time steps, more than the {MAX_RUN_ROWS} rows a run "
+                'may have (docs/interface.md, "Input files")',
                 source=source,
                 field="run",
             )
     # The path is cheap: build it here so that a stop, a reversal or a crawl is bad input.
     path = _wrap(source, "run", lambda: run.path(vehicle.wheelbase))
+    if path.x.size > MAX_RUN_ROWS:
+        raise InputError(
+            f"the run would have {path.x.size} rows, more than the {MAX_RUN_ROWS} a run may have "
+            '(docs/interface.md, "Input files")',
+            source=source,
+            field="run",
+        )
     step = float(np.max(np.diff(path.x))) if path.x.size > 1 else math.inf
     on_bridge = beam.length / step
     if path.x.size < MIN_RUN_STEPS or on_bridge < MIN_RUN_STEPS:
@@ -802,14 +818,15 @@ def _bridge_measurement(sec, source: str) -> dict[str, Any]:
             raise InputError(
                 "give either file or f1_hz and std_hz", source=source, field="bridge_measurement.file"
             )
-        name = sec.string("file")
-        path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+        key = "bridge_measurement.file"
+        path = resolve_inside(sec.string("file"), Path(source).parent, source=source, field=key)
+        raw = read_input_bytes(path, what="a bridge-frequency JSON file", max_bytes=MAX_TOML_BYTES)
         try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise InputError("file not found", source=str(path)) from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(f"not a bridge-frequency JSON file ({exc})", source=str(path)) from None
+            doc = json.loads(raw.decode("utf-8-sig"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(
+                f"not a bridge-frequency JSON file ({excerpt(exc, 160)})", source=str(path)
+            ) from None
         if isinstance(doc, dict) and "f1_hz" not in doc and isinstance(doc.get("bridge_frequency"), dict):
             doc = doc["bridge_frequency"]  # a preprocessed session's summary.json
         values = {}
@@ -817,7 +834,7 @@ def _bridge_measurement(sec, source: str) -> dict[str, Any]:
             v = doc.get(key) if isinstance(doc, dict) else None
             if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
                 raise InputError(
-                    f"needs a positive number (from `vbisi bridge-frequency --json`), got {v!r}",
+                    f"needs a positive number (from `vbisi bridge-frequency --json`), got {excerpt(repr(v))}",
                     source=str(path),
                     field=key,
                 )

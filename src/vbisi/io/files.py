@@ -12,10 +12,11 @@ import io as _io
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -135,89 +136,204 @@ def write_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
+# ---------------------------------------------------------------------------------------------
+# Reading input files: regular files only, size limits, paths confined, short quotations
+# ---------------------------------------------------------------------------------------------
+
+EXCERPT_CHARS = 80
+"""Most characters of file content an error message quotes (:func:`excerpt`)."""
+MAX_RUN_ROWS = 500_000
+"""Most data rows a run CSV (a file with every column of :data:`RUN_REQUIRED`) may have: 500 s
+at 1 kHz, far beyond a crossing, while ``vbisi identify``'s memory grows with the rows (about
+9 kB a row: a 2.4-million-row run peaked at 22 GB). Also the most rows ``vbisi simulate`` writes."""
+MAX_LOG_ROWS = 20_000_000
+"""Most data rows any other CSV (a sensor or GPS log, a profile) may have: 5.5 h at 1 kHz; read,
+it takes 8 bytes a value (640 MB for a four-column log at the limit)."""
+MAX_COLUMNS = 1000
+"""Most columns a CSV header may name."""
+MAX_LINE_BYTES = 1 << 20
+"""Longest line (bytes) of a CSV file."""
+MAX_INPUT_BYTES = 4 << 30
+"""Largest input file vbisi reads, bytes (4 GiB)."""
+ALLOW_OUTSIDE_ENV = "VBISI_ALLOW_OUTSIDE"
+"""Environment variable that, set to ``1``, lets a session or configuration file name files
+outside its own folder (:func:`resolve_inside`)."""
+
+
+def excerpt(text: object, limit: int = EXCERPT_CHARS) -> str:
+    """A short, printable quotation of file content for an error message.
+
+    At most ``limit`` characters of ``str(text)``, control and other non-printable characters
+    escaped (``\\x1b``, ``\\n``), and ``…`` appended when cut: what a file holds can neither
+    flood the terminal nor drive it.
+    """
+    s = str(text)
+    cut = len(s) > limit
+    out = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in s[:limit])
+    return out + "…" if cut else out
+
+
+def open_input(path: str | Path, *, what: str = "a file", max_bytes: int | None = None) -> IO[bytes]:
+    """Open an input file for binary reading: a regular file, at most ``max_bytes`` long.
+
+    The file is opened without blocking (a FIFO would wait for a writer) and checked on the
+    open descriptor, so what is checked is what is read: a device (``/dev/zero``), FIFO or
+    socket is refused at once.
+
+    Raises
+    ------
+    InputError
+        Missing, a folder, not a regular file, unreadable or larger than ``max_bytes``
+        (default :data:`MAX_INPUT_BYTES`).
+    """
+    src = str(path)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise InputError("file not found", source=src) from None
+    except IsADirectoryError:
+        raise InputError(f"is a folder, expected {what}", source=src) from None
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or exc.__class__.__name__
+        raise InputError(f"cannot read file ({reason})", source=src) from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise InputError(f"is a folder, expected {what}", source=src)
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(
+                f"not a regular file (a device, FIFO or socket), expected {what}: "
+                "vbisi reads regular files only",
+                source=src,
+            )
+        limit = MAX_INPUT_BYTES if max_bytes is None else max_bytes
+        if st.st_size > limit:
+            raise InputError(f"is {st.st_size} bytes, more than the {limit} bytes vbisi reads", source=src)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_input_bytes(path: str | Path, *, what: str = "a file", max_bytes: int | None = None) -> bytes:
+    """The bytes of a regular input file (see :func:`open_input`), errors as :class:`InputError`."""
+    with open_input(path, what=what, max_bytes=max_bytes) as fh:
+        try:
+            return fh.read()
+        except OSError as exc:
+            raise InputError(
+                f"cannot read file ({exc.strerror or exc.__class__.__name__})", source=str(path)
+            ) from None
+
+
+def outside_allowed() -> bool:
+    """Whether the user allowed files outside a session's or configuration's folder."""
+    return os.environ.get(ALLOW_OUTSIDE_ENV, "").strip().lower() in ("1", "true", "yes")
+
+
+def resolve_inside(name: str, base: str | Path, *, source: str | None, field: str) -> Path:
+    """A file named inside a session or configuration file, confined to that file's folder.
+
+    Parameters
+    ----------
+    name : str
+        The name as written (relative to ``base``).
+    base : str or Path
+        The folder of the file that names it.
+    source, field : str
+        The naming file and key, for the message.
+
+    Returns
+    -------
+    Path
+        ``base / name``.
+
+    Raises
+    ------
+    InputError
+        An empty name, a NUL, an absolute path, or one that resolves (``..``, symbolic links
+        followed) outside ``base`` -- unless the environment variable :data:`ALLOW_OUTSIDE_ENV`
+        is ``1``, the user's explicit permission.
+    """
+    if not name.strip() or "\x00" in name:
+        raise InputError(f"not a usable file name: '{excerpt(name)}'", source=source, field=field)
+    p = Path(name)
+    full = p if p.is_absolute() else Path(base) / p
+    if outside_allowed():
+        return full
+    how = f"set {ALLOW_OUTSIDE_ENV}=1 to allow files outside it"
+    if p.is_absolute():
+        raise InputError(
+            f"an absolute path ('{excerpt(name)}'): files named here must be inside this file's "
+            f"folder ({how})",
+            source=source,
+            field=field,
+        )
+    try:
+        root = Path(base).resolve()
+        target = full.resolve()
+    except (OSError, RuntimeError) as exc:  # a symlink loop
+        raise InputError(
+            f"cannot resolve '{excerpt(name)}' ({exc.__class__.__name__})", source=source, field=field
+        ) from None
+    if not target.is_relative_to(root):
+        raise InputError(
+            f"'{excerpt(name)}' is outside this file's folder (.. or a symbolic link; {how})",
+            source=source,
+            field=field,
+        )
+    return full
+
+
 def read_csv_columns(
     path: str | Path,
     required: tuple[str, ...] = (),
     bounds: Mapping[str, float] | None = None,
+    *,
+    max_rows: int | None = None,
 ) -> dict[str, np.ndarray]:
     """Read a numeric CSV file with a header row into named float columns.
 
     Rows are numbered as everywhere in vbisi's messages: "row N" is the N-th data row after
     the header, counted from 1 (blank lines not counted; file line N + 1 when there are none).
+    The file is read as a stream (a block of rows at a time into float arrays), so memory is
+    about 8 bytes a value, and a file beyond the limits is refused when the reader reaches
+    them.
 
     Parameters
     ----------
     path : str or Path
+        A regular file (:func:`open_input`).
     required : tuple of str, optional
         Columns that must be present, with finite values.
     bounds : mapping, optional
         Column name -> largest allowed magnitude (same units as the file).
+    max_rows : int, optional
+        Most data rows; default :data:`MAX_RUN_ROWS` for a run (``required`` holds every
+        column of :data:`RUN_REQUIRED`), else :data:`MAX_LOG_ROWS`.
 
     Raises
     ------
     InputError
-        Unreadable or binary file, a missing required column, a non-numeric or non-finite
-        value or one beyond its bound (naming its row and column), rows of unequal length, or
-        fewer than two rows.
+        Unreadable, binary or non-regular file, a missing required column, a non-numeric or
+        non-finite value or one beyond its bound (naming its row and column), rows of unequal
+        length, fewer than two rows, or more than ``max_rows`` rows, :data:`MAX_COLUMNS`
+        columns or :data:`MAX_LINE_BYTES` bytes in a line. File content is quoted only as a
+        short :func:`excerpt`.
     """
     path = Path(path)
     src = str(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError("file not found", source=src) from None
-    except IsADirectoryError:
-        raise InputError("is a folder, expected a CSV file", source=src) from None
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror or exc.__class__.__name__})", source=src) from None
-    if b"\x00" in raw:
-        raise InputError("not a text CSV file (binary data)", source=src)
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file", source=src) from None
-    reader = csv.reader(_io.StringIO(text))
-    try:
-        header = next(reader)
-    except StopIteration:
-        raise InputError("empty file (expected a header row)", source=src) from None
-    except csv.Error as exc:
-        raise InputError(f"not a CSV file ({exc})", source=src) from None
-    header = [h.strip() for h in header]
-    if len(set(header)) != len(header):
-        raise InputError("duplicate column names in the header", source=src)
-    for name in required:
-        if name not in header:
-            raise InputError(f"missing column (found: {', '.join(header)})", source=src, field=name)
-    rows = []
-    numbers = []
-    try:
-        for row in reader:
-            if not row or all(not c.strip() for c in row):
-                continue
-            rowno = len(rows) + 1
-            if len(row) != len(header):
-                raise InputError(f"row {rowno} has {len(row)} values, the header {len(header)}", source=src)
-            try:
-                values = [float(c) for c in row]
-            except ValueError:
-                bad = next(i for i, c in enumerate(row) if not _is_float(c))
-                raise InputError(
-                    f"row {rowno}: not a number: {row[bad][:40]!r}", source=src, field=header[bad]
-                ) from None
-            rows.append(values)
-            numbers.append(rowno)
-    except csv.Error as exc:
-        raise InputError(f"not a CSV file ({exc})", source=src) from None
-    if len(rows) < 2:
-        raise InputError("needs at least two data rows", source=src)
-    data = np.array(rows, dtype=float)
+    if max_rows is None:
+        max_rows = MAX_RUN_ROWS if set(RUN_REQUIRED) <= set(required) else MAX_LOG_ROWS
+    with open_input(path, what="a CSV file") as fh:
+        header, data = _read_csv_stream(fh, src, required, max_rows)
     cols = {name: data[:, i] for i, name in enumerate(header)}
     for name in required:
         bad = ~np.isfinite(cols[name])
         if bad.any():
             k = int(np.argmax(bad))
-            raise InputError(f"row {numbers[k]}: NaN or infinite value", source=src, field=name)
+            raise InputError(f"row {k + 1}: NaN or infinite value", source=src, field=name)
     for name, limit in (bounds or {}).items():
         if name not in cols:
             continue
@@ -231,8 +347,93 @@ def read_csv_columns(
                 if not np.isfinite(v)
                 else f"|{v:.6g}| exceeds {limit:.6g}{_unit_hint(limit)}"
             )
-            raise InputError(f"row {numbers[k]}: {what}", source=src, field=name)
+            raise InputError(f"row {k + 1}: {what}", source=src, field=name)
     return cols
+
+
+_BLOCK_ROWS = 65536  # rows parsed into Python floats before they go into an array
+
+
+def _text_lines(fh: IO[bytes], src: str):
+    """The file's lines as text (UTF-8, a BOM dropped), each checked for NUL and length."""
+    first = True
+    while True:
+        try:
+            raw = fh.readline(MAX_LINE_BYTES + 1)
+        except OSError as exc:
+            raise InputError(
+                f"cannot read file ({exc.strerror or exc.__class__.__name__})", source=src
+            ) from None
+        if not raw:
+            return
+        if b"\x00" in raw:
+            raise InputError("not a text CSV file (binary data)", source=src)
+        if len(raw) > MAX_LINE_BYTES:
+            raise InputError(
+                f"a line is longer than {MAX_LINE_BYTES} bytes: not a CSV file of numbers", source=src
+            )
+        try:
+            line = raw.decode("utf-8-sig" if first else "utf-8")
+        except UnicodeDecodeError:
+            raise InputError("not a UTF-8 text file", source=src) from None
+        first = False
+        yield line
+
+
+def _read_csv_stream(
+    fh: IO[bytes], src: str, required: tuple[str, ...], max_rows: int
+) -> tuple[list[str], np.ndarray]:
+    """The header and the data (rows x columns) of an open CSV file (see :func:`read_csv_columns`)."""
+    reader = csv.reader(_text_lines(fh, src))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise InputError("empty file (expected a header row)", source=src) from None
+    except csv.Error as exc:
+        raise InputError(f"not a CSV file ({exc})", source=src) from None
+    header = [h.strip() for h in header]
+    if len(header) > MAX_COLUMNS:
+        raise InputError(f"the header has {len(header)} columns, more than {MAX_COLUMNS}", source=src)
+    if len(set(header)) != len(header):
+        raise InputError("duplicate column names in the header", source=src)
+    for name in required:
+        if name not in header:
+            raise InputError(f"missing column (found: {excerpt(', '.join(header))})", source=src, field=name)
+    blocks: list[np.ndarray] = []
+    rows: list[list[float]] = []
+    n = 0
+    try:
+        for row in reader:
+            if not row or all(not c.strip() for c in row):
+                continue
+            n += 1
+            if n > max_rows:
+                raise InputError(
+                    f"more than {max_rows} data rows, the most vbisi reads from this kind of file "
+                    '(docs/interface.md, "Input files")',
+                    source=src,
+                )
+            if len(row) != len(header):
+                raise InputError(f"row {n} has {len(row)} values, the header {len(header)}", source=src)
+            try:
+                rows.append([float(c) for c in row])
+            except ValueError:
+                bad = next(i for i, c in enumerate(row) if not _is_float(c))
+                raise InputError(
+                    f"row {n}: not a number: '{excerpt(row[bad], 40)}'", source=src, field=header[bad]
+                ) from None
+            if len(rows) == _BLOCK_ROWS:
+                blocks.append(np.array(rows, dtype=float))
+                rows = []
+    except csv.Error as exc:
+        raise InputError(f"not a CSV file ({excerpt(exc, 160)})", source=src) from None
+    if n < 2:
+        raise InputError("needs at least two data rows", source=src)
+    if rows:
+        blocks.append(np.array(rows, dtype=float))
+    del rows
+    data = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+    return header, data
 
 
 def _unit_hint(limit: float) -> str:
@@ -256,12 +457,11 @@ def _is_float(s: str) -> bool:
 def read_json(path: str | Path) -> dict[str, Any]:
     """Read a JSON object, errors as :class:`InputError`."""
     path = Path(path)
+    raw = read_input_bytes(path, what="a JSON file")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("file not found", source=str(path)) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"cannot read JSON ({exc})", source=str(path)) from None
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read JSON ({excerpt(exc, 160)})", source=str(path)) from None
     if not isinstance(data, dict):
         raise InputError("expected a JSON object", source=str(path))
     return data

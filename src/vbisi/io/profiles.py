@@ -16,9 +16,14 @@ from types import MappingProxyType
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.io.files import excerpt, read_input_bytes
 from vbisi.model.road import RoadProfile
 
-__all__ = ["LENGTH_UNITS", "read_erd", "read_profile_csv"]
+__all__ = ["LENGTH_UNITS", "MAX_PROFILE_BYTES", "read_erd", "read_profile_csv"]
+
+MAX_PROFILE_BYTES = 256 << 20
+"""Largest road-profile file read, bytes (256 MiB: 10 million points; read whole, a point
+takes a few hundred bytes while it is parsed)."""
 
 #: Length units understood in ERD headers (and ``x_unit`` / ``elevation_unit``): metres per unit.
 LENGTH_UNITS = MappingProxyType(
@@ -58,11 +63,8 @@ def _read_text(path) -> tuple[str, str]:
     try:
         source = os.fsdecode(path)
     except TypeError:
-        raise InputError(f"not a file path: {path!r}") from None
-    try:
-        raw = Path(source).read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read the file: {exc.strerror or exc}", source=source) from None
+        raise InputError(f"not a file path: {excerpt(repr(path))}") from None
+    raw = read_input_bytes(source, what="a road profile file", max_bytes=MAX_PROFILE_BYTES)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -78,12 +80,12 @@ def _number(token: str, *, source: str, line: int, field: str) -> float:
     """Parse one decimal number; reject NaN, infinities and non-numbers."""
     t = token.strip()
     if _NONFINITE.fullmatch(t):
-        raise InputError(f"row {line}: non-finite value {t!r}", source=source, field=field)
+        raise InputError(f"row {line}: non-finite value '{excerpt(t)}'", source=source, field=field)
     if not _NUMBER.fullmatch(t):
-        raise InputError(f"row {line}: {t!r} is not a number", source=source, field=field)
+        raise InputError(f"row {line}: '{excerpt(t)}' is not a number", source=source, field=field)
     value = float(t)
     if not math.isfinite(value):
-        raise InputError(f"row {line}: {t!r} overflows a float", source=source, field=field)
+        raise InputError(f"row {line}: '{excerpt(t)}' overflows a float", source=source, field=field)
     return value
 
 
@@ -153,7 +155,7 @@ def read_profile_csv(path) -> RoadProfile:
         for col in ("x", "elevation"):
             if col not in names:
                 raise InputError(
-                    f"the header {first!r} has no column {col!r}",
+                    f"the header '{excerpt(', '.join(first))}' has no column {col!r}",
                     source=source,
                     field=col,
                 )
@@ -198,7 +200,7 @@ def _unit_factor(name: str, *, source: str, field: str) -> float:
     key = name.strip().lower().rstrip(".")
     if key not in LENGTH_UNITS:
         raise InputError(
-            f"unknown length unit {name!r}; known: {', '.join(sorted(LENGTH_UNITS))}",
+            f"unknown length unit '{excerpt(name)}'; known: {', '.join(sorted(LENGTH_UNITS))}",
             source=source,
             field=field,
         )
@@ -274,17 +276,17 @@ def read_erd(path, *, x_unit: str | None = None, elevation_unit: str | None = No
     nchan, npts, dx_raw = head[0], head[1], head[5]
     if nchan != int(nchan) or nchan < 1:
         raise InputError(
-            f"line 2: NCHAN must be a positive integer, got {tokens[0]!r}",
+            f"line 2: NCHAN must be a positive integer, got '{excerpt(tokens[0])}'",
             source=source,
             field="NCHAN",
         )
     if npts != int(npts) or npts < 2:
         raise InputError(
-            f"line 2: NPTS must be an integer >= 2, got {tokens[1]!r}", source=source, field="NPTS"
+            f"line 2: NPTS must be an integer >= 2, got '{excerpt(tokens[1])}'", source=source, field="NPTS"
         )
     if not dx_raw > 0:
         raise InputError(
-            f"line 2: the sample interval must be > 0, got {tokens[5]!r}", source=source, field="DX"
+            f"line 2: the sample interval must be > 0, got '{excerpt(tokens[5])}'", source=source, field="DX"
         )
     nchan, npts = int(nchan), int(npts)
 

@@ -39,7 +39,16 @@ from vbisi.field import (
     VehicleSpec,
 )
 from vbisi.io.config import read_toml, sections
-from vbisi.io.files import ACC_LIMIT, atomic_write_text, celsius, read_csv_columns, write_csv, write_json
+from vbisi.io.files import (
+    ACC_LIMIT,
+    atomic_write_text,
+    celsius,
+    excerpt,
+    read_csv_columns,
+    resolve_inside,
+    write_csv,
+    write_json,
+)
 
 __all__ = [
     "PREPROCESS_KEYS",
@@ -151,11 +160,8 @@ class SessionSpec:
 
 
 def _path(sec, key: str, base: Path) -> Path:
-    value = sec.string(key)
-    if not value.strip() or "\x00" in value:
-        raise InputError(f"not a usable file name: {value!r}", source=sec.source, field=sec.field(key))
-    p = Path(value)
-    return p if p.is_absolute() else base / p
+    """A file named in ``[sensors]``, inside the session's folder (:func:`resolve_inside`)."""
+    return resolve_inside(sec.string(key), base, source=sec.source, field=sec.field(key))
 
 
 def _with_source(source: str, build):
@@ -177,7 +183,9 @@ def _name(sec, key: str) -> str | None:
     value = sec.string(key).strip()
     if not value or "\x00" in value:
         raise InputError(
-            f"must be a non-empty name, got {sec.data[key]!r}", source=sec.source, field=sec.field(key)
+            f"must be a non-empty name, got '{excerpt(sec.data[key])}'",
+            source=sec.source,
+            field=sec.field(key),
         )
     return value
 
@@ -192,7 +200,7 @@ def _epoch(sec, key: str) -> dt.datetime:
         except ValueError:
             raise InputError(
                 f"not an ISO 8601 date-time (the UTC time of the GPS clock's t = 0, e.g. "
-                f"{EPOCH_EXAMPLE}): {sec.data[key]!r}",
+                f"{EPOCH_EXAMPLE}): '{excerpt(sec.data[key])}'",
                 **where,
             ) from None
     elif isinstance(value, dt.date) and not isinstance(value, dt.datetime):
@@ -200,7 +208,7 @@ def _epoch(sec, key: str) -> dt.datetime:
     if not isinstance(value, dt.datetime):
         raise InputError(
             f"must be a date-time (the UTC time of the GPS clock's t = 0, e.g. {EPOCH_EXAMPLE}), "
-            f"got {value!r}",
+            f"got {excerpt(repr(value))}",
             **where,
         )
     if value.tzinfo is not None:
@@ -233,7 +241,8 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
         if key in sen.data:
             files[key] = _path(sen, key, base)
         elif key in SENSOR_OPTIONAL and (base / DEFAULT_FILES[key]).is_file():
-            files[key] = base / DEFAULT_FILES[key]
+            # a default name too must stay inside (a symbolic link out of the folder)
+            files[key] = resolve_inside(DEFAULT_FILES[key], base, source=source, field=f"sensors.{key}")
     seen: dict[Path, str] = {}
     for key, p in files.items():
         if p in seen:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.io.files import excerpt
 
 __all__ = ["ReportInputs", "load_inputs"]
 
@@ -78,7 +79,7 @@ def _number(value: Any, source: Path, field: str, *, allow_null: bool = True) ->
     if value is None and allow_null:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"expected a number, got {value!r}", source=str(source), field=field)
+        raise InputError(f"expected a number, got {excerpt(repr(value))}", source=str(source), field=field)
     return float(value)
 
 
@@ -177,7 +178,7 @@ def _find_run(result_dir: Path, doc: dict[str, Any], run_csv: Path | None):
     for cand in candidates:
         if cand.is_file():
             return cand, ""
-    looked = ", ".join(str(c) for c in candidates[:2]) + (" and the folders above" if above else "")
+    looked = ", ".join(excerpt(c, 200) for c in candidates[:2]) + (" and the folders above" if above else "")
     return None, f"the run CSV named in result.json was not found (looked at {looked}); pass --run."
 
 
