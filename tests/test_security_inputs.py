@@ -33,7 +33,7 @@ from vbisi.app.workflows import simulate_scenario
 from vbisi.cli.commands import _preset_text, main
 from vbisi.cli.field import write_raw
 from vbisi.io.config import parse_scenario
-from vbisi.io.files import RUN_REQUIRED, excerpt, write_csv
+from vbisi.io.files import RUN_REQUIRED, write_csv
 
 SECRET = "TOPSECRET-root:*:19000:0:99999:7:::"
 ROLE_FILES = {
@@ -303,6 +303,8 @@ def test_profiler_header_echo_is_short(work, capsys):
 @settings(max_examples=150, deadline=None)
 @given(st.text(max_size=300), st.integers(1, 120))
 def test_excerpt_is_short_and_printable(text, limit):
+    from vbisi.io.files import excerpt
+
     out = excerpt(text, limit)
     assert all(c.isprintable() for c in out)
     assert len(out) <= 10 * limit + 1  # an escaped character is at most 10 characters
