@@ -459,7 +459,7 @@ def read_json(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     raw = read_input_bytes(path, what="a JSON file")
     try:
-        data = json.loads(raw.decode("utf-8"))
+        data = json.loads(raw.decode("utf-8-sig"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"cannot read JSON ({excerpt(exc, 160)})", source=str(path)) from None
     if not isinstance(data, dict):
