@@ -162,15 +162,13 @@ def test_bad_value_is_an_input_error_naming_file_and_field(tmp_path, section, ke
     assert "\n" not in msg
 
 
-def test_file_kind_requires_path_and_resolves_it_against_the_scenario_folder(tmp_path, monkeypatch):
+def test_file_kind_requires_path_and_resolves_it_against_the_scenario_folder(tmp_path):
     data = preset("paper")
     data["road"] = {"kind": "file", "path": "profiles/road.csv"}
     (tmp_path / "sub").mkdir()
     s = load_scenario(write(tmp_path / "sub", data))
     assert s.road.path == tmp_path / "sub" / "profiles" / "road.csv"
     data["road"] = {"kind": "file", "path": str(tmp_path / "abs.csv")}
-    # issue 26: an absolute path only with the user's explicit permission
-    monkeypatch.setenv("VBISI_ALLOW_OUTSIDE", "1")
     assert load_scenario(write(tmp_path, data)).road.path == tmp_path / "abs.csv"
     data["road"] = {"kind": "file"}
     with pytest.raises(InputError, match=r"road\.path: missing"):

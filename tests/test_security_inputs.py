@@ -181,6 +181,14 @@ def test_a_name_inside_the_folder_through_dotdot_is_fine(work, monkeypatch):
     assert spec.files["gps"].resolve() == (session / "gps.csv").resolve()
 
 
+def test_an_absolute_path_into_the_folder_is_fine(work):
+    from vbisi.io.sessions import load_session_spec
+
+    session = work / "session"
+    _set_sensor(session, "gps", str(session / "gps.csv"))
+    assert load_session_spec(session / "session.toml").files["gps"] == session / "gps.csv"
+
+
 def test_outside_files_with_the_users_permission(work, monkeypatch):
     """``VBISI_ALLOW_OUTSIDE=1``: the user's explicit choice; the file is then read."""
     from vbisi.io.sessions import load_session_spec

@@ -252,7 +252,7 @@ def resolve_inside(name: str, base: str | Path, *, source: str | None, field: st
     Raises
     ------
     InputError
-        An empty name, a NUL, an absolute path, or one that resolves (``..``, symbolic links
+        An empty name, a NUL, or a name that resolves (absolute, ``..``, symbolic links
         followed) outside ``base`` -- unless the environment variable :data:`ALLOW_OUTSIDE_ENV`
         is ``1``, the user's explicit permission.
     """
@@ -263,13 +263,6 @@ def resolve_inside(name: str, base: str | Path, *, source: str | None, field: st
     if outside_allowed():
         return full
     how = f"set {ALLOW_OUTSIDE_ENV}=1 to allow files outside it"
-    if p.is_absolute():
-        raise InputError(
-            f"an absolute path ('{excerpt(name)}'): files named here must be inside this file's "
-            f"folder ({how})",
-            source=source,
-            field=field,
-        )
     try:
         root = Path(base).resolve()
         target = full.resolve()
@@ -278,8 +271,9 @@ def resolve_inside(name: str, base: str | Path, *, source: str | None, field: st
             f"cannot resolve '{excerpt(name)}' ({exc.__class__.__name__})", source=source, field=field
         ) from None
     if not target.is_relative_to(root):
+        why = "an absolute path" if p.is_absolute() else ".. or a symbolic link"
         raise InputError(
-            f"'{excerpt(name)}' is outside this file's folder (.. or a symbolic link; {how})",
+            f"'{excerpt(name)}' is outside this file's folder ({why}; {how})",
             source=source,
             field=field,
         )
