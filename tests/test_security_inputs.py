@@ -302,6 +302,27 @@ def test_echoed_values_are_short_and_sanitised(tmp_path, capsys, value):
     assert all(c.isprintable() for c in line)
 
 
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("length", '"' + "9" * 5000 + '"'),
+        ("length", "[" + ", ".join(["1.0"] * 3000) + "]"),
+        ("name", "[" + ", ".join(['"x"'] * 3000) + "]"),
+        ("start", '"' + "x" * 5000 + '"'),
+    ],
+)
+def test_echoed_toml_values_are_short(work, capsys, key, value):
+    p = work / "session" / "session.toml"
+    text = p.read_text()
+    bridge = text.index("[bridge]")
+    lines = text[bridge:].splitlines()
+    lines = [ln for ln in lines if not ln.startswith(f"{key} ")]
+    lines.insert(1, f"{key} = {value}")
+    p.write_text(text[:bridge] + "\n".join(lines) + "\n")
+    line = _fails(capsys, _preprocess(work / "session", work), f"bridge.{key}", root=work)
+    assert len(line) < 300 + len(str(p)), len(line)
+
+
 def test_profiler_header_echo_is_short(work, capsys):
     (work / "session" / "profiler.csv").write_text(",".join(["\x1b[2J" + "h" * 200] * 50) + "\n1,2\n3,4\n")
     line = _fails(capsys, _preprocess(work / "session", work), "profiler.csv", root=work)

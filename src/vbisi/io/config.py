@@ -114,7 +114,9 @@ class _Section:
             return default
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(f"must be a number, got {value!r}", source=self.source, field=self.field(key))
+            raise InputError(
+                f"must be a number, got {excerpt(repr(value))}", source=self.source, field=self.field(key)
+            )
         value = float(value)
         if not math.isfinite(value):
             raise InputError(f"must be finite, got {value!r}", source=self.source, field=self.field(key))
@@ -136,7 +138,9 @@ class _Section:
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int):
             raise InputError(
-                f"must be a whole number, got {value!r}", source=self.source, field=self.field(key)
+                f"must be a whole number, got {excerpt(repr(value))}",
+                source=self.source,
+                field=self.field(key),
             )
         if minimum is not None and value < minimum:
             raise InputError(f"must be >= {minimum}, got {value}", source=self.source, field=self.field(key))
@@ -180,10 +184,12 @@ class _Section:
             return default
         value = self.data[key]
         if not isinstance(value, str):
-            raise InputError(f"must be a string, got {value!r}", source=self.source, field=self.field(key))
+            raise InputError(
+                f"must be a string, got {excerpt(repr(value))}", source=self.source, field=self.field(key)
+            )
         if choices is not None and value not in choices:
             raise InputError(
-                f"must be one of {', '.join(choices)}; got {value!r}",
+                f"must be one of {', '.join(choices)}; got {excerpt(repr(value))}",
                 source=self.source,
                 field=self.field(key),
             )
@@ -193,7 +199,9 @@ class _Section:
         value = self.data.get(key, default)
         if not isinstance(value, bool):
             raise InputError(
-                f"must be true or false, got {value!r}", source=self.source, field=self.field(key)
+                f"must be true or false, got {excerpt(repr(value))}",
+                source=self.source,
+                field=self.field(key),
             )
         return value
 
@@ -788,7 +796,8 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
                 value = nu.data[key]
                 if isinstance(value, str) and value not in allowed:
                     raise InputError(
-                        f"must be {' or '.join(repr(a) for a in allowed)} or a number, got {value!r}",
+                        f"must be {' or '.join(repr(a) for a in allowed)} or a number, "
+                        f"got {excerpt(repr(value))}",
                         source=nu.source,
                         field=nu.field(key),
                     )
