@@ -524,6 +524,7 @@ def test_a_scenario_longer_than_the_row_limit_is_refused(tmp_path, capsys, monke
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc (Linux)")
 def test_a_big_run_is_refused_fast_and_small(tmp_path):
     """2.4 million rows (~200 MB, issue 26's file): refused at the limit, memory bounded."""
     p = tmp_path / "run.csv"
@@ -533,10 +534,12 @@ def test_a_big_run_is_refused_fast_and_small(tmp_path):
     cfg = tmp_path / "id.toml"
     cfg.write_text("")
     script = (
-        "import resource, sys\n"
+        "import sys\n"
         "from vbisi.cli.commands import main\n"
         f"rc = main(['identify', {str(p)!r}, '--config', {str(cfg)!r}, '--out', {str(tmp_path / 'o')!r}])\n"
-        "print(rc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        # VmHWM: this process's peak (ru_maxrss would carry the forking parent's over exec)
+        "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')][0].split()[1]\n"
+        "print(rc, hwm)\n"
     )
     env = dict(os.environ)
     env["PYTHONPATH"] = (

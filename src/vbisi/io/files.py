@@ -145,7 +145,8 @@ EXCERPT_CHARS = 80
 MAX_RUN_ROWS = 500_000
 """Most data rows a run CSV (a file with every column of :data:`RUN_REQUIRED`) may have: 500 s
 at 1 kHz, far beyond a crossing, while ``vbisi identify``'s memory grows with the rows (about
-9 kB a row: a 2.4-million-row run peaked at 22 GB). Also the most rows ``vbisi simulate`` writes."""
+11 kB a row: 440 MB at 20,000 rows, 760 MB at 50,000, so about 5.5 GB at the limit; a
+2.4-million-row run peaked at 22 GB). Also the most rows ``vbisi simulate`` writes."""
 MAX_LOG_ROWS = 20_000_000
 """Most data rows any other CSV (a sensor or GPS log, a profile) may have: 5.5 h at 1 kHz; read,
 it takes 8 bytes a value (640 MB for a four-column log at the limit)."""
