@@ -17,6 +17,7 @@ of the outside file's content echoed, and the file tree outside ``--out`` unchan
 from __future__ import annotations
 
 import csv
+import io
 import os
 import subprocess
 import sys
@@ -340,6 +341,36 @@ def test_excerpt_is_short_and_printable(text, limit):
     if len(text) <= limit and text.isprintable():
         assert out == text
     assert out.endswith("…") == (len(text) > limit)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    header=st.lists(st.text(min_size=1, max_size=200), min_size=1, max_size=40),
+    cell=st.text(max_size=300),
+)
+def test_garbage_csv_messages_are_short_and_printable(header, cell):
+    """Any header and any bad cell: an InputError whose message is short and printable."""
+    import tempfile
+
+    from vbisi.errors import InputError
+    from vbisi.io.files import read_csv_columns
+
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerow([cell] * len(header))
+    w.writerow(["1"] * len(header))
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "g.csv"
+        p.write_text(buf.getvalue(), encoding="utf-8", errors="surrogatepass")
+        try:
+            read_csv_columns(p, ("t", "az"))
+        except InputError as exc:
+            msg = str(exc).replace(str(p), "")
+            assert len(msg) < 400, msg
+            assert all(c.isprintable() for c in msg), msg
+        except UnicodeEncodeError:  # a lone surrogate cannot be written: no file to read
+            pass
 
 
 # ---------------------------------------------------------------------------------------------
