@@ -525,6 +525,14 @@ def test_a_log_beyond_the_row_limit_is_refused(work, capsys, monkeypatch):
     _fails(capsys, _preprocess(work / "session", work), "more than 1000 data rows", root=work)
 
 
+def test_a_common_record_beyond_its_limit_is_refused(work, capsys, monkeypatch):
+    import vbisi.field.clock as clock
+
+    monkeypatch.setattr(clock, "MAX_RECORD_SAMPLES", 5000)
+    line = _fails(capsys, _preprocess(work / "session", work), "sensors", "more than 5e+03", root=work)
+    assert "lower [preprocess] rate" in line
+
+
 @pytest.mark.parametrize(
     ("limit", "content", "fragment"),
     [
