@@ -5,6 +5,8 @@
 - :func:`free_decay_fit`: least squares of exact damped sinusoids, with standard errors;
   :func:`significant_modes` the modes the record holds.
 - :func:`analyse_free_decay`: SSI, then the free-decay fit of the mode it reports.
+- :func:`stable_clusters`, :func:`mode_amplitudes`: the diagram's stable modes and their
+  strength in the record (the candidates for the first mode, :func:`vbisi.field.modal.first_mode`).
 - :func:`spectral_peak`: a spectrum's peak in a band (also the spectral estimator's,
   :mod:`vbisi.field.modal`).
 
@@ -195,7 +197,7 @@ def _ssi_poles(H: np.ndarray, order: int, rate: float, svd=None) -> tuple[np.nda
     return fn[o], zeta[o]
 
 
-def _default_block_rows(n: int, rate: float, f_target: float) -> int:
+def default_block_rows(n: int, rate: float, f_target: float) -> int:
     """Two periods of the target in the lags, at least 20 and at most n / 4 and 200."""
     br = round(2.0 * rate / max(f_target, 1e-3))
     return int(max(4, min(max(br, 20), n // 4, 200)))
@@ -260,7 +262,7 @@ def ssi_cov(
         nfft = 1 << math.ceil(math.log2(max(16 * x.size, 4096)))
         f, p = scipy.signal.periodogram(x, fs=rate, nfft=nfft, window="boxcar", detrend=False)
         f_target = float(f[spectral_peak(f, p, fmin, fmax)])
-    br = _default_block_rows(x.size, rate, f_target) if block_rows is None else int(block_rows)
+    br = default_block_rows(x.size, rate, f_target) if block_rows is None else int(block_rows)
     H = ssi_hankel(x, br)
     svd = np.linalg.svd(H)
     max_order = int(min(max_order, br - 1))
@@ -317,6 +319,123 @@ def ssi_cov(
             break
     modes.sort()
     return SSIResult(estimate, diagram, tuple(modes), br)
+
+
+@dataclass(frozen=True)
+class ModeCandidate:
+    """One stable SSI cluster: a candidate for the bridge's first mode.
+
+    Attributes
+    ----------
+    frequency_hz, damping_ratio : float
+        Medians of the cluster's stable poles.
+    orders : int
+        Model orders that hold a stable pole of the cluster (of ``orders_total``).
+    orders_total : int
+    amplitude : float
+        RMS of the mode over the free segment (linear least squares of every candidate at
+        once), m/s^2.
+    snr : float
+        ``amplitude`` over its standard error (residual white noise).
+    forced : bool or None
+        A peak near it in the forced segment's spectrum (None: no forced segment to check).
+    """
+
+    frequency_hz: float
+    damping_ratio: float
+    orders: int
+    orders_total: int
+    amplitude: float = float("nan")
+    snr: float = float("nan")
+    forced: bool | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form."""
+        return {
+            "frequency_hz": self.frequency_hz,
+            "damping_ratio": self.damping_ratio,
+            "stable_orders": self.orders,
+            "orders": self.orders_total,
+            "amplitude": self.amplitude,
+            "snr": self.snr,
+            "in_forced_segment": self.forced,
+        }
+
+
+def stable_clusters(
+    diagram: StabilisationDiagram, fmin: float, fmax: float, *, f_tol: float = 0.02
+) -> list[ModeCandidate]:
+    """The stabilisation diagram's stable poles in ``[fmin, fmax]`` grouped into modes.
+
+    Parameters
+    ----------
+    diagram : StabilisationDiagram
+    fmin, fmax : float
+        Band, Hz.
+    f_tol : float
+        Poles closer than this (relative) to the previous one in frequency join its cluster.
+
+    Returns
+    -------
+    list of ModeCandidate
+        Ascending in frequency; ``amplitude``/``snr``/``forced`` not yet set.
+    """
+    sel = diagram.stable & (diagram.frequency_hz >= fmin) & (diagram.frequency_hz <= fmax)
+    total = int(np.unique(diagram.order).size)
+    if not sel.any():
+        return []
+    f, z, o = diagram.frequency_hz[sel], diagram.damping_ratio[sel], diagram.order[sel]
+    idx = np.argsort(f)
+    f, z, o = f[idx], z[idx], o[idx]
+    breaks = np.flatnonzero(np.diff(f) > f_tol * f[1:]) + 1
+    out = []
+    for part in np.split(np.arange(f.size), breaks):
+        out.append(
+            ModeCandidate(
+                frequency_hz=float(np.median(f[part])),
+                damping_ratio=float(np.median(z[part])),
+                orders=int(np.unique(o[part]).size),
+                orders_total=total,
+            )
+        )
+    return out
+
+
+def mode_amplitudes(t: np.ndarray, y: np.ndarray, modes) -> tuple[np.ndarray, np.ndarray]:
+    """RMS amplitude of each ``(f_hz, zeta)`` in a free decay and its signal-to-noise ratio.
+
+    Parameters
+    ----------
+    t, y : ndarray, shape (n,)
+        The free decay (``t[0]`` its start), s and m/s^2.
+    modes : sequence of (float, float)
+
+    Returns
+    -------
+    amplitude, snr : ndarray, shape (k,)
+        RMS over the segment (m/s^2) and ``sqrt(a^2/se_a^2 + b^2/se_b^2)`` of the cosine and
+        sine amplitudes of one linear least squares of every mode (plus an offset), with the
+        residual as white noise.
+    """
+    tau = np.asarray(t, dtype=float) - float(t[0])
+    f0 = np.array([m[0] for m in modes], dtype=float)
+    z0 = np.array([m[1] for m in modes], dtype=float)
+    k = f0.size
+    if k == 0:
+        return np.zeros(0), np.zeros(0)
+    _, _, e, co, si = _decay_columns(tau, f0, z0)
+    basis = np.column_stack([e * co, e * si, np.ones_like(tau)])
+    x = np.asarray(y, dtype=float)
+    lin, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    r = x - basis @ lin
+    s2 = float(r @ r) / max(tau.size - basis.shape[1], 1)
+    try:
+        se = np.sqrt(np.maximum(np.diag(s2 * np.linalg.pinv(basis.T @ basis)), 1e-300))
+    except np.linalg.LinAlgError:
+        se = np.full(basis.shape[1], np.inf)
+    amp = np.hypot(lin[:k], lin[k : 2 * k]) * np.sqrt(np.mean(e * e, axis=0))
+    snr = np.hypot(lin[:k] / se[:k], lin[k : 2 * k] / se[k : 2 * k])
+    return amp, snr
 
 
 def _decay_columns(tau: np.ndarray, f: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, ...]:

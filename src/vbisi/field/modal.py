@@ -18,6 +18,7 @@ Pure core: arrays in SI units, no I/O. Method and accuracy: docs/modal.md.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +28,17 @@ import scipy.signal
 
 from vbisi.base.blas import single_threaded
 from vbisi.errors import InputError
-from vbisi.field.estimators import ModalEstimate, SSIResult, analyse_free_decay, spectral_peak
+from vbisi.field.estimators import (
+    ModalEstimate,
+    ModeCandidate,
+    SSIResult,
+    analyse_free_decay,
+    default_block_rows,
+    mode_amplitudes,
+    spectral_peak,
+    ssi_cov,
+    stable_clusters,
+)
 from vbisi.field.logs import check_clock
 
 # ---------------------------------------------------------------------------------------------
@@ -415,6 +426,8 @@ class BridgeRecordAnalysis:
         Spectral peak of the forced segment, Hz.
     notes : tuple of str
         What was assumed or failed (e.g. ``"no crossing times: segments detected"``).
+    candidates : tuple of ModeCandidate
+        Every stable SSI mode of the free segment, the candidates of :func:`first_mode`.
     """
 
     free_segment: tuple[float, float]
@@ -425,6 +438,7 @@ class BridgeRecordAnalysis:
     peak: BridgeFrequency
     forced_frequency_hz: float | None
     notes: tuple[str, ...] = ()
+    candidates: tuple[ModeCandidate, ...] = ()
 
     def to_dict(self, diagram: bool = True) -> dict[str, Any]:
         """JSON-able summary (spectra left out; the stabilisation diagram when ``diagram``)."""
@@ -467,9 +481,90 @@ def _forced_spectrum(x: np.ndarray, rate: float, fmin: float, fmax: float):
         return f, p, None
 
 
-def _forced_peak(x: np.ndarray, rate: float, fmin: float, fmax: float) -> float | None:
-    spectrum = _forced_spectrum(x, rate, fmin, fmax)
-    return None if spectrum is None else spectrum[2]
+# The rule for f1 (docs/modal.md, "Which mode is f1"): the lowest physical mode, not the loudest.
+MIN_STABLE_SHARE = 0.25  # of the model orders: a mode seen at a quarter of them is not noise
+MIN_SNR = 10.0  # amplitude over its standard error in the free segment
+FORCED_TOL = 0.05  # the vehicle shifts the mode by a few per cent in the forced segment
+FORCED_PEAK = 10.0  # a forced-segment peak stands this far above the band's median PSD
+SCENARIO_FACTOR = 1.6  # f1 within this factor of the scenario's (mode 2 of a beam is 4 f1)
+ZETA_MAX = 0.08  # more damped than this is a transient (a vehicle line cut by the segment), not f1
+
+
+def _in_forced(f: np.ndarray, p: np.ndarray, f0: float) -> bool:
+    """A peak of the forced spectrum ``(f, p)`` within ``FORCED_TOL`` (or two lines) of ``f0``."""
+    df = float(f[1] - f[0])
+    near = np.flatnonzero(np.abs(f - f0) <= max(FORCED_TOL * f0, 2 * df))
+    if near.size == 0:
+        return False
+    band = p[(f >= 0.25 * f0) & (f <= 4.0 * f0)]
+    floor = float(np.median(band)) if band.size else float(np.median(p))
+    return bool(p[near].max() >= FORCED_PEAK * max(floor, 1e-300))
+
+
+def first_mode(
+    candidates, *, f_expected: float | None = None
+) -> tuple[ModeCandidate | None, tuple[str, ...]]:
+    """The bridge's first mode among SSI's stable clusters: the lowest physical one.
+
+    Parameters
+    ----------
+    candidates : sequence of ModeCandidate
+        With ``amplitude``, ``snr`` and ``forced`` set (:func:`analyse_bridge_record`).
+    f_expected : float, optional
+        The first frequency a stated bridge (scenario: ``EI``, ``rhoA``, span) gives, Hz.
+
+    Returns
+    -------
+    mode : ModeCandidate or None
+        None when no candidate is physical.
+    notes : tuple of str
+        Where the rule had to fall back.
+
+    Notes
+    -----
+    Physical: stable at ``MIN_STABLE_SHARE`` (a quarter) of the model orders or at least
+    three; damping in ``(-0.005, ZETA_MAX)`` (0.08: bridges' first modes are damped a few per
+    cent at most, a more damped pole is a transient such as a vehicle line cut off by a
+    detected segment); amplitude at least ``MIN_SNR`` (10) standard errors in the free
+    segment. Of those, the ones within a factor ``SCENARIO_FACTOR`` (1.6) of ``f_expected``
+    when it is given (else all, with a note), then the ones with a peak within 5 % in the
+    forced segment when there is one (else all, with a note); the lowest of what remains, or,
+    where several lie within 5 % of the lowest (the mode and its twin shifted by the vehicle,
+    when a detected segment holds part of the crossing), the strongest of those. The loudest
+    mode is not preferred: an undamped high mode can hold most of a free vibration's energy.
+    """
+    notes: list[str] = []
+    phys = [
+        c
+        for c in candidates
+        if c.orders >= max(3, math.ceil(MIN_STABLE_SHARE * c.orders_total))
+        and -0.005 < c.damping_ratio < ZETA_MAX
+        and c.snr >= MIN_SNR
+    ]
+    if not phys:
+        return None, ()
+    pool = phys
+    if f_expected is not None:
+        near = [c for c in pool if 1 / SCENARIO_FACTOR <= c.frequency_hz / f_expected <= SCENARIO_FACTOR]
+        if near:
+            pool = near
+        else:
+            notes.append(
+                f"no stable mode within a factor {SCENARIO_FACTOR:g} of the scenario's f1 "
+                f"{f_expected:.4g} Hz: the lowest stable mode is reported"
+            )
+    checked = [c for c in pool if c.forced is not None]
+    if checked:
+        seen = [c for c in pool if c.forced is not False]
+        if seen:
+            pool = seen
+        else:
+            notes.append("no stable mode shows in the forced segment: the lowest stable mode is reported")
+    # a mode and its vehicle-shifted twin (a segment that holds part of the crossing) are one
+    # mode: of the stable modes within 5 % of the lowest, the strongest
+    low = min(c.frequency_hz for c in pool)
+    group = [c for c in pool if c.frequency_hz <= (1 + FORCED_TOL) * low]
+    return max(group, key=lambda c: c.amplitude), tuple(notes)
 
 
 @single_threaded
@@ -485,6 +580,7 @@ def analyse_bridge_record(
     window_s: float = 0.5,
     block_rows: int | None = None,
     max_order: int = 40,
+    f_expected: float | None = None,
 ) -> BridgeRecordAnalysis:
     """Free and forced segments of one crossing, and every estimator on them.
 
@@ -506,11 +602,15 @@ def analyse_bridge_record(
     window_s : float
         Envelope window of the detection, s.
     block_rows, max_order
-        SSI settings (:func:`ssi_cov`).
+        SSI settings (:func:`ssi_cov`; block rows default two periods of ``fmin``, 20..200,
+        so that the lowest mode searched fits in the lags whatever mode is loudest).
+    f_expected : float, optional
+        The stated bridge's first frequency, Hz (:func:`first_mode`).
 
     Returns
     -------
     BridgeRecordAnalysis
+        ``fit`` and ``ssi.estimate`` are the first mode by :func:`first_mode`.
 
     Raises
     ------
@@ -585,23 +685,55 @@ def analyse_bridge_record(
         )
     seg_t, seg_x = t[i0:i1], x[i0:i1]
     peak = bridge_frequency(t, x, fmin=fmin, fmax=fmax, segment=(float(seg_t[0]), float(seg_t[-1])))
-    ssi = fit = None
+    forced_spec = None
+    if forced_seg is not None:
+        ia = int(np.searchsorted(t, forced_seg[0]))
+        forced_spec = _forced_spectrum(x[ia:i0], rate, fmin, fmax)
+    ssi = fit = chosen = None
+    candidates: tuple[ModeCandidate, ...] = ()
+    br = default_block_rows(seg_x.size, rate, max(fmin, 1e-3)) if block_rows is None else block_rows
     try:
+        # every stable mode of the free segment, then the lowest physical one (first_mode)
+        survey = ssi_cov(
+            seg_x, rate, fmin=fmin, fmax=fmax, f_target=peak.frequency_hz, block_rows=br, max_order=max_order
+        )
+        cl = stable_clusters(survey.diagram, fmin, fmax)
+        amp, snr = mode_amplitudes(seg_t, seg_x, [(c.frequency_hz, c.damping_ratio) for c in cl])
+        candidates = tuple(
+            dataclasses.replace(
+                c,
+                amplitude=float(a),
+                snr=float(r),
+                forced=None if forced_spec is None else _in_forced(*forced_spec[:2], c.frequency_hz),
+            )
+            for c, a, r in zip(cl, amp, snr, strict=True)
+        )
+        chosen, rule_notes = first_mode(candidates, f_expected=f_expected)
+        notes.extend(rule_notes)
         ssi, fit = analyse_free_decay(
             seg_t,
             seg_x,
             fmin=fmin,
             fmax=fmax,
-            f_target=peak.frequency_hz,
-            block_rows=block_rows,
+            f_target=peak.frequency_hz if chosen is None else chosen.frequency_hz,
+            block_rows=br,
             max_order=max_order,
         )
+        if chosen is None:
+            notes.append(
+                "no stable mode passed the first-mode rule: the one nearest the spectral peak is reported"
+            )
     except InputError as exc:
         notes.append(f"parametric estimators failed: {exc.reason}")
     forced_f = None
-    if forced_seg is not None:
-        ia = int(np.searchsorted(t, forced_seg[0]))
-        forced_f = _forced_peak(x[ia:i0], rate, fmin, fmax)
+    if forced_spec is not None:
+        forced_f = forced_spec[2]
+        f_ref = chosen.frequency_hz if chosen is not None else None
+        if f_ref is not None:  # the forced peak of the same mode, not the forced segment's loudest
+            fq, pq = forced_spec[0], forced_spec[1]
+            near = np.flatnonzero(np.abs(fq - f_ref) <= max(0.1 * f_ref, 2 * (fq[1] - fq[0])))
+            if near.size:
+                forced_f = float(fq[near[np.argmax(pq[near])]])
     return BridgeRecordAnalysis(
         free_segment=(float(seg_t[0]), float(seg_t[-1])),
         forced_segment=forced_seg,
@@ -611,6 +743,7 @@ def analyse_bridge_record(
         peak=peak,
         forced_frequency_hz=forced_f,
         notes=tuple(notes),
+        candidates=candidates,
     )
 
 
