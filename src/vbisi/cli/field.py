@@ -16,6 +16,7 @@ import io as _io
 import json
 import math
 import sys
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -147,7 +148,8 @@ def cmd_preprocess(args) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
-def _spectrum_png(res, source: str, ssi=None) -> bytes:
+def _spectrum_png(res, source: str, ssi=None, *, title: str, f1: float | None = None) -> bytes:
+    """The first record's spectra (and SSI diagram) titled with the printed answer, f1 marked."""
     import matplotlib
     import numpy as np
 
@@ -156,23 +158,21 @@ def _spectrum_png(res, source: str, ssi=None) -> bytes:
 
     fig = Figure(figsize=(7.0, 6.5 if ssi is not None else 4.0), dpi=110)
     ax = fig.add_subplot(2 if ssi is not None else 1, 1, 1)
-    fmax = min(float(res.f[-1]), 3.0 * res.frequency_hz + 5.0)
+    fmax = min(float(res.f[-1]), 3.0 * max(res.frequency_hz, f1 or 0.0) + 5.0)
     keep = (res.f > 0) & (res.f <= fmax)
     ax.semilogy(res.f[keep], res.psd[keep], label="free vibration")
     if res.f_forced is not None:
         kf = (res.f_forced > 0) & (res.f_forced <= fmax)
         ax.semilogy(res.f_forced[kf], res.psd_forced[kf], alpha=0.6, label="forced")
-    ax.axvline(res.frequency_hz, color="k", lw=0.8, ls="--")
+    if f1 is not None:
+        ax.axvline(f1, color="k", lw=0.8, ls="--", label="f1")
     top = float(np.max(res.psd[keep]))
     if res.f_forced is not None:
         top = max(top, float(np.max(res.psd_forced[kf])))
     ax.set_ylim(top * 1e-6, top * 10)
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("PSD [(m/s$^2$)$^2$/Hz]")
-    ax.set_title(
-        f"{Path(source).name}: f = {res.frequency_hz:.3f} Hz, zeta = {100 * res.damping_ratio:.2f} %",
-        fontsize=9,
-    )
+    ax.set_title(textwrap.fill(f"{Path(source).name}: {title}", 100), fontsize=8)
     ax.legend(fontsize=8)
     if ssi is not None:
         d = ssi.diagram
@@ -184,7 +184,8 @@ def _spectrum_png(res, source: str, ssi=None) -> bytes:
         ax2.plot(
             d.frequency_hz[inb & d.stable], d.order[inb & d.stable], "o", ms=3, color="C3", label="stable"
         )
-        ax2.axvline(ssi.estimate.frequency_hz, color="k", lw=0.8, ls="--")
+        if f1 is not None:
+            ax2.axvline(f1, color="k", lw=0.8, ls="--")
         ax2.set_xlabel("frequency [Hz]")
         ax2.set_ylabel("model order")
         ax2.set_title(f"SSI-cov stabilisation diagram ({ssi.block_rows} block rows)", fontsize=9)
@@ -197,6 +198,23 @@ def _spectrum_png(res, source: str, ssi=None) -> bytes:
 
 def _fmt(v, spec: str) -> str:
     return "-" if v is None or not math.isfinite(v) else format(v, spec)
+
+
+def _answer(summary) -> str:
+    """The one answer of ``bridge-frequency``: printed, the figure's title and JSON ``answer``."""
+    n, total = len(summary.records) - len(summary.left_out), len(summary.records)
+    head = f"{n} of {total} record{'s' if total != 1 else ''} combined"
+    if summary.left_out:
+        head += "; left out: " + ", ".join(f"{lab} ({why})" for lab, why in summary.left_out)
+    fr = summary.frequency
+    if fr is None:
+        return f"{head}: no f1"
+    lo, hi = fr.interval
+    text = f"{head}: f1 = {fr.mean:.4f} +- {fr.std:.4f} Hz (95 % {lo:.4f}..{hi:.4f}"
+    text += f", between-record sd {fr.tau:.4f})" if fr.n > 1 else ")"
+    if summary.damping is not None:
+        text += f", damping {summary.damping.mean:.4f} +- {summary.damping.std:.4f}"
+    return text
 
 
 def _table(summary, shift: dict | None) -> str:
@@ -227,18 +245,7 @@ def _table(summary, shift: dict | None) -> str:
             )
         for note in rec.notes:
             rows.append(f"  note: {note}")
-    if summary.frequency is not None:
-        fr = summary.frequency
-        lo, hi = fr.interval
-        rows.append(
-            f"free vibration, {fr.n} record(s) combined: f1 = {fr.mean:.4f} +- {fr.std:.4f} Hz "
-            f"(95 % {lo:.4f}..{hi:.4f}, between-record sd {fr.tau:.4f})"
-            + (
-                ""
-                if summary.damping is None
-                else f", damping {summary.damping.mean:.4f} +- {summary.damping.std:.4f}"
-            )
-        )
+    rows.append(f"free vibration, {_answer(summary)}")
     if summary.forced_frequency_hz is not None:
         rows.append(
             f"forced (vehicle on the bridge): {summary.forced_frequency_hz:.4f} Hz"
@@ -290,6 +297,11 @@ def cmd_bridge_frequency(args) -> int:
         from vbisi.io.config import load_scenario
 
         scenario = load_scenario(args.scenario)
+    f_expected = None  # the stated bridge's f1: the first-mode rule keeps to it (docs/modal.md)
+    if scenario is not None:
+        from vbisi.model.bridge import natural_frequencies
+
+        f_expected = float(natural_frequencies(scenario.beam, 1)[0])
     # crossings per file: (t_enter or None, t_exit or None, t_end or None)
     times: list[list[tuple[float | None, float | None, float | None]]]
     if args.session is not None:
@@ -341,7 +353,14 @@ def cmd_bridge_frequency(args) -> int:
                 if args.segment is not None:
                     a, b = args.segment
                     rec = analyse_bridge_record(
-                        log.t, log.az, t_exit=a, t_end=b, fmin=args.fmin, fmax=args.fmax, window_s=args.window
+                        log.t,
+                        log.az,
+                        t_exit=a,
+                        t_end=b,
+                        fmin=args.fmin,
+                        fmax=args.fmax,
+                        window_s=args.window,
+                        f_expected=f_expected,
                     )
                     rec = dataclasses.replace(rec, segment_source="given")
                 else:
@@ -354,6 +373,7 @@ def cmd_bridge_frequency(args) -> int:
                         fmin=args.fmin,
                         fmax=args.fmax,
                         window_s=args.window,
+                        f_expected=f_expected,
                     )
             except InputError as exc:
                 if exc.source:
@@ -380,22 +400,27 @@ def cmd_bridge_frequency(args) -> int:
         if summary.frequency is not None:
             shift["predicted_forced_hz"] = summary.frequency.mean * shift["ratio_crossing_mean"]
     first = analyses[0]
+    answer = _answer(summary)
     doc = {
         "file": str(files[0]),
-        **first.peak.to_dict(),
+        **summary.to_dict(),
+        "answer": answer,
+        # the first record's spectral peak and half-power width: not f1 (docs/interface.md)
+        "spectral_peak_hz": first.peak.frequency_hz,
+        **_older_keys(first.peak),
         "free_segment_s": list(first.free_segment),
         "forced_segment_s": None if first.forced_segment is None else list(first.forced_segment),
-        "forced_frequency_hz": first.forced_frequency_hz,
-        **summary.to_dict(),
         "vehicle_shift": shift,
     }
     if args.out is not None:
-        png = _spectrum_png(first.peak, str(files[0]), first.ssi)
+        png = _spectrum_png(first.peak, str(files[0]), first.ssi, title=answer, f1=doc["f1_hz"])
         out = prepare_out_dir(args.out)
         write_json(out / "bridge_frequency.json", doc)
         atomic_write_bytes(out / "bridge_spectrum.png", png)
     for note in sorted({n for r in analyses for n in r.notes if n.startswith("no crossing times")}):
         _info(args, f"bridge-frequency: {note}")
+    for lab, why in summary.left_out:  # never silently: the record, and why
+        _info(args, f"bridge-frequency: note: {lab} left out of the combination: {why}")
     if args.json:
         from vbisi.io.files import jsonable
 
@@ -403,6 +428,15 @@ def cmd_bridge_frequency(args) -> int:
     else:
         print(_table(summary, shift))
     return 0
+
+
+def _older_keys(peak) -> dict[str, Any]:
+    """The 0.x top-level keys, kept for readers of older files: the first record's half-power
+    estimate (``frequency_hz`` its spectral peak, ``natural_frequency_hz`` and ``damping_ratio``
+    from the half-power width), not f1 (docs/interface.md)."""
+    d = peak.to_dict()
+    keys = ("frequency_hz", "natural_frequency_hz", "half_power_width_hz", "damping_ratio", "rate_hz")
+    return {k: d[k] for k in keys}
 
 
 # ---------------------------------------------------------------------------------------------

@@ -443,6 +443,9 @@ class BridgeRecordAnalysis:
     def to_dict(self, diagram: bool = True) -> dict[str, Any]:
         """JSON-able summary (spectra left out; the stabilisation diagram when ``diagram``)."""
         doc: dict[str, Any] = {
+            "f1_hz": None if self.fit is None else self.fit.frequency_hz,
+            "damping": None if self.fit is None else self.fit.damping_ratio,
+            "left_out": left_out_reason(self),
             "segment_source": self.segment_source,
             "free_segment_s": list(self.free_segment),
             "forced_segment_s": None if self.forced_segment is None else list(self.forced_segment),
@@ -450,6 +453,7 @@ class BridgeRecordAnalysis:
             "ssi": None,
             "half_power": self.peak.to_dict(),
             "forced_frequency_hz": self.forced_frequency_hz,
+            "mode_candidates": [c.to_dict() for c in self.candidates],
             "notes": list(self.notes),
         }
         if self.ssi is not None:
@@ -747,6 +751,29 @@ def analyse_bridge_record(
     )
 
 
+def left_out_reason(record: BridgeRecordAnalysis) -> str | None:
+    """Why a record's free-decay fit cannot be combined (None: it can).
+
+    Parameters
+    ----------
+    record : BridgeRecordAnalysis
+
+    Returns
+    -------
+    str or None
+        The estimators' failure (from the record's notes), or the fit's missing standard error.
+    """
+    fit = record.fit
+    if fit is None:
+        failed = [n for n in record.notes if n.startswith("parametric estimators failed")]
+        return failed[0] if failed else "no free-decay fit"
+    if not (
+        math.isfinite(fit.frequency_hz) and math.isfinite(fit.frequency_std_hz) and fit.frequency_std_hz > 0
+    ):
+        return f"the free-decay fit at {fit.frequency_hz:.4g} Hz has no standard error (singular Jacobian)"
+    return None
+
+
 @dataclass(frozen=True)
 class BridgeModalSummary:
     """Several records (files or crossings) analysed and combined.
@@ -762,6 +789,8 @@ class BridgeModalSummary:
         Mean of the records' forced-segment peaks, Hz.
     forced_frequency_std_hz : float or None
         Its standard error (spread of the records / sqrt(n); None for one record).
+    left_out : tuple of (str, str)
+        ``(label, reason)`` of every record whose fit is not in ``frequency`` and ``damping``.
     """
 
     records: tuple[BridgeRecordAnalysis, ...]
@@ -770,14 +799,19 @@ class BridgeModalSummary:
     damping: CombinedEstimate | None
     forced_frequency_hz: float | None
     forced_frequency_std_hz: float | None
+    left_out: tuple[tuple[str, str], ...] = ()
 
     def to_dict(self, diagram: bool = True) -> dict[str, Any]:
-        """JSON-able form: ``f1_hz`` and ``std_hz`` are the combined free frequency."""
+        """JSON-able form: ``f1_hz``, ``std_hz``, ``damping`` are the combined first mode."""
         return {
             "f1_hz": None if self.frequency is None else self.frequency.mean,
             "std_hz": None if self.frequency is None else self.frequency.std,
+            "interval_95_hz": None if self.frequency is None else list(self.frequency.interval),
             "damping": None if self.damping is None else self.damping.mean,
             "damping_std": None if self.damping is None else self.damping.std,
+            "records_total": len(self.records),
+            "records_combined": len(self.records) - len(self.left_out),
+            "left_out": [{"record": lab, "reason": why} for lab, why in self.left_out],
             "combined_frequency": None if self.frequency is None else self.frequency.to_dict(),
             "combined_damping": None if self.damping is None else self.damping.to_dict(),
             "forced_frequency_hz": self.forced_frequency_hz,
@@ -800,10 +834,14 @@ def combine_records(records, labels=None) -> BridgeModalSummary:
     Returns
     -------
     BridgeModalSummary
+        Every record whose fit cannot be combined is in ``left_out`` with its reason
+        (:func:`left_out_reason`), never dropped silently.
     """
     records = tuple(records)
     labels = tuple(labels) if labels is not None else tuple(f"record {i + 1}" for i in range(len(records)))
-    fits = [r.fit for r in records if r.fit is not None and r.fit.frequency_std_hz > 0]
+    reasons = [left_out_reason(r) for r in records]
+    left_out = tuple((lab, why) for lab, why in zip(labels, reasons, strict=True) if why is not None)
+    fits = [r.fit for r, why in zip(records, reasons, strict=True) if why is None]
     freq = damp = None
     if fits:
         freq = combine_estimates([f.frequency_hz for f in fits], [f.frequency_std_hz for f in fits])
@@ -813,4 +851,4 @@ def combine_records(records, labels=None) -> BridgeModalSummary:
     forced = [r.forced_frequency_hz for r in records if r.forced_frequency_hz is not None]
     f_forced = float(np.mean(forced)) if forced else None
     f_forced_std = float(np.std(forced, ddof=1) / math.sqrt(len(forced))) if len(forced) > 1 else None
-    return BridgeModalSummary(records, labels, freq, damp, f_forced, f_forced_std)
+    return BridgeModalSummary(records, labels, freq, damp, f_forced, f_forced_std, left_out)
