@@ -701,6 +701,7 @@ def analyse_bridge_record(
         survey = ssi_cov(
             seg_x, rate, fmin=fmin, fmax=fmax, f_target=peak.frequency_hz, block_rows=br, max_order=max_order
         )
+        ssi = survey  # the diagram stays in the output whatever the rule finds
         cl = stable_clusters(survey.diagram, fmin, fmax)
         amp, snr = mode_amplitudes(seg_t, seg_x, [(c.frequency_hz, c.damping_ratio) for c in cl])
         candidates = tuple(
@@ -714,19 +715,21 @@ def analyse_bridge_record(
         )
         chosen, rule_notes = first_mode(candidates, f_expected=f_expected)
         notes.extend(rule_notes)
+        if chosen is None:  # a noise pole is no f1: the record is left out, with this reason
+            raise InputError(
+                f"no mode between {fmin:g} and {fmax:g} Hz is stable at a quarter of the SSI orders, "
+                f"damped under {ZETA_MAX:g} and {MIN_SNR:g} standard errors strong in the free vibration",
+                field="segment",
+            )
         ssi, fit = analyse_free_decay(
             seg_t,
             seg_x,
             fmin=fmin,
             fmax=fmax,
-            f_target=peak.frequency_hz if chosen is None else chosen.frequency_hz,
+            f_target=chosen.frequency_hz,
             block_rows=br,
             max_order=max_order,
         )
-        if chosen is None:
-            notes.append(
-                "no stable mode passed the first-mode rule: the one nearest the spectral peak is reported"
-            )
     except InputError as exc:
         notes.append(f"parametric estimators failed: {exc.reason}")
     forced_f = None
