@@ -476,11 +476,14 @@ def add_commands(subparsers) -> None:
         "vibration after each crossing in BRIDGE_ACC.csv (t, az): covariance-driven SSI "
         "(stabilisation diagram), a damped-sinusoid least-squares fit of the free decay "
         "(frequency and damping with standard errors) and the spectral peak with its half-power "
-        "width; the forced segment's peak while the vehicle is on the bridge. The free segment "
+        "width; the forced segment's peak while the vehicle is on the bridge. f1 is the lowest "
+        "physical mode (stable over the SSI orders, strong in the free vibration, seen in the "
+        "forced segment, near the scenario's f1 with --scenario), not the loudest. The free segment "
         "starts when the rear axle has left (--session DIR reads the crossing times of a "
         "preprocessed session's summary.json; --exit-time gives them); without times the "
         "segments are detected from the signal, and a note says so. Several files or crossings "
-        "are combined into one estimate with its interval (random-effects mean). --scenario "
+        "are combined into one estimate with its interval (random-effects mean); a record whose "
+        "fit fails is named with the reason. --scenario "
         "adds the frequency the vehicle's mass and springs give with it on the bridge. Prints "
         "a table (or JSON); --out DIR writes DIR/bridge_frequency.json and "
         "DIR/bridge_spectrum.png.",
@@ -504,7 +507,11 @@ def add_commands(subparsers) -> None:
         "--enter-time", type=float, nargs="+", metavar="T", help="time(s) the front axle entered, s"
     )
     p.add_argument("--free-duration", type=float, help="use at most this many seconds of free vibration")
-    p.add_argument("--scenario", type=Path, help="scenario TOML: the vehicle-on-bridge frequency shift")
+    p.add_argument(
+        "--scenario",
+        type=Path,
+        help="scenario TOML: the vehicle-on-bridge frequency shift; f1 is kept near its beam's f1",
+    )
     p.add_argument(
         "--segment",
         type=float,
