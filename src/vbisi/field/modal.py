@@ -606,8 +606,9 @@ def analyse_bridge_record(
     window_s : float
         Envelope window of the detection, s.
     block_rows, max_order
-        SSI settings (:func:`ssi_cov`; block rows default two periods of ``fmin``, 20..200,
-        so that the lowest mode searched fits in the lags whatever mode is loudest).
+        SSI settings (:func:`ssi_cov`; by default the survey of every mode uses two periods
+        of ``fmin`` (20..200), so that the lowest mode searched fits in the lags whatever mode
+        is loudest, and the estimate of the chosen mode two periods of it).
     f_expected : float, optional
         The stated bridge's first frequency, Hz (:func:`first_mode`).
 
@@ -727,7 +728,7 @@ def analyse_bridge_record(
             fmin=fmin,
             fmax=fmax,
             f_target=chosen.frequency_hz,
-            block_rows=br,
+            block_rows=block_rows,  # the estimate's lags: two periods of f1 itself
             max_order=max_order,
         )
     except InputError as exc:
