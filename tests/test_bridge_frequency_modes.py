@@ -230,3 +230,27 @@ def test_one_f1_and_one_damping_and_the_figure_title_is_the_answer(tmp_path, cap
     assert doc["spectral_peak_hz"] == pytest.approx(25 * F1, rel=0.003)
     assert doc["frequency_hz"] == doc["spectral_peak_hz"]
     assert (out_dir / "bridge_spectrum.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _free_part(t, kind: str):
+    """What a record holds after the exit when the bridge does not ring (or not as a mode)."""
+    tau = t - 6.0
+    return {
+        "constant": np.zeros_like(t),
+        "spike": 5.0 * (np.abs(t - 7.0) < 1e-3),
+        "step": 0.3 * (t > 7.5),
+        "chirp": 0.1 * np.sin(2 * np.pi * (3.0 + 3.0 * tau) * tau),
+        "noise": 0.002 * np.random.default_rng(3).standard_normal(t.size),
+        "ramp": 0.05 * tau,
+    }[kind]
+
+
+@pytest.mark.parametrize("kind", ["constant", "spike", "step", "chirp", "noise", "ramp"])
+def test_a_free_part_without_a_mode_is_left_out_not_fitted(tmp_path, capsys, kind):
+    t, az = beam_record(300.0, F1, 0.02, seed=21)
+    az = np.where(t >= 6.0, 9.81 + _free_part(t, kind), az)
+    f = _write(tmp_path / f"{kind}.csv", t, az)
+    code, out, err = _run(["bridge-frequency", f, "--exit-time", "6", "--enter-time", "2"], capsys)
+    assert code == 0, err
+    assert f"0 of 1 record combined; left out: {f} (" in out and "): no f1" in out
+    assert f"{f} left out of the combination" in err and "Traceback" not in err
