@@ -202,3 +202,36 @@ def _cli_text(argv):
     with contextlib.redirect_stdout(buf):
         assert main(argv) == 0
     return buf.getvalue()
+
+
+@pytest.mark.parametrize("ratio", [10.5, 420.0])
+def test_model_error_on_valid_runs_does_not_ask_about_units(ratio):
+    """The misfits of valid runs (the independent generator's exact sessions: 10.5x; a
+    tyre-damped truck fitted without tyre damping: ~420x) are model errors, not a units slip."""
+    from vbisi.inverse.noise import FitQuality
+
+    line = FitQuality(False, ratio, (0.25, 0.5), ratio, 40.0, 1e-9, []).summary()
+    assert "misfit" in line and "not g" not in line
+
+
+def test_a_run_divided_by_g_asks_about_units(tmp_path, capsys):
+    """The paper's exact run with its accelerations divided by g (no offset, so the up-front check
+    cannot see it): a misfit of ~1e6x, and the line asks."""
+    import csv
+
+    from vbisi.cli.commands import main
+
+    sim = tmp_path / "sim"
+    assert main(["simulate", "--preset", "paper", "--out", str(sim), "--quiet"]) == 0
+    rows = list(csv.reader((sim / "run.csv").open()))
+    acc = [rows[0].index(c) for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")]
+    with (tmp_path / "g.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(rows[0])
+        for r in rows[1:]:
+            w.writerow([repr(float(v) / 9.80665) if i in acc else v for i, v in enumerate(r)])
+    capsys.readouterr()
+    rc = main(["identify", str(tmp_path / "g.csv"), "--config", str(sim / "identification.toml"),
+               "--out", str(tmp_path / "id")])  # fmt: skip
+    assert rc == 0
+    assert "accelerations in m/s^2, not g?" in capsys.readouterr().out

@@ -106,7 +106,6 @@ STATUSES = ("ok", "not_converged", "failed")
 JOINT_STEM = "joint"
 CHUNKS_PER_WORKER = 4
 """Runs are sent to the workers in about this many tasks per worker."""
-"""Seconds to wait for a remote scheduler to answer and to have a worker."""
 
 
 @dataclass(frozen=True)

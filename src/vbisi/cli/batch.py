@@ -95,13 +95,49 @@ def cmd_batch(args: argparse.Namespace) -> int:
         if summary.joint is not None:
             j = summary.joint
             detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else printable(j.reason)
+            if j.status != "failed":
+                detail += _joint_fit_text(summary.out_dir / "joint" / "result.json")
             print(f"  joint: {j.status} ({detail})", file=out)
         if store_cb is not None:
             c = store_cb.counts
             added, there = c["added"], c["skipped"]
             store = printable(str(args.store))
             print(f"  store: {added} crossings added to {store} ({there} already there)", file=out)
+    if summary.exit_status == 2:  # the contract's one line on stderr, --quiet or not
+        first = next(
+            (r for r in [*summary.runs, summary.joint] if r is not None and r.status == "failed"), None
+        )
+        why = "" if first is None else f": {printable(first.stem)}: {printable(first.reason)}"
+        print(
+            f"vbisi: error: no run has a result{why} (every run's reason: "
+            f"{printable(str(summary.out_dir))}/summary.csv)",
+            file=sys.stderr,
+        )
     return summary.exit_status
+
+
+def _joint_fit_text(result_json) -> str:
+    """The joint result's fit check, what it left ambiguous and whether f1 was determined, for its line."""
+    import json
+
+    try:
+        doc = json.loads(result_json.read_text("utf-8"))
+    except (OSError, ValueError):
+        return ""
+    fq = doc.get("fit_quality")
+    parts = []
+    if isinstance(fq, dict):
+        status = fq.get("status")
+        if status == "misfit":
+            parts.append(f"misfit {fq.get('ratio', float('nan')):.3g}x the noise")
+        for m in fq.get("modes") or []:
+            parts.append(f"AMBIGUOUS: another optimum at f1 {m.get('f1_hz', float('nan')):.4g} Hz")
+    elif fq == "consistent":
+        parts.append("fit consistent with the noise")
+    f1 = ((doc.get("uncertainty") or {}).get("derived") or {}).get("f1_hz") or {}
+    if f1.get("determined") is False:
+        parts.append(f"f1 not determined by these runs (prior share {f1.get('prior_share', 1.0):.2f})")
+    return "".join(f"; {p}" for p in parts)
 
 
 PROGRESS_EVERY_S = 10.0

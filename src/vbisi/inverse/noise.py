@@ -36,9 +36,13 @@ MIN_NOISE_BAND_HZ = 60.0
 """Lowest band edge looked for: below it a vehicle's own response to a band-limited road (which
 ends at the road's top wavenumber times the speed, ~30 Hz at 8 m/s) looks like an edge too."""
 
-UNITS_HINT_RATIO = 5.0
-"""Misfit ratio above which the fit check's line asks about units (accelerations in g give
-~8x on a field-like crossing; field-like data with correct units reach 2-8x, so it only asks)."""
+UNITS_HINT_RATIO = 1e4
+"""Misfit ratio above which the fit check's line asks about units. Valid runs reach far more than
+a few times the noise where the model is wrong (10x on the independent generator's exact
+sessions, ~420x for a tyre-damped truck fitted without tyre damping), so a lower threshold asked
+about units on valid runs; the slips it asked about are refused up front now (a run in g with
+gravity, masses in tonnes, positions in mm: docs/interface.md, "Plausibility bounds"), and a run
+divided by g without its offset gives ~1e6x on clean data (the paper's case: 1.4e6x)."""
 
 
 def band_edge(f: np.ndarray, P: np.ndarray, fs: float) -> float | None:
