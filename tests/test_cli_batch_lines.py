@@ -38,3 +38,20 @@ def test_the_joint_line_carries_the_fit_check_the_other_optimum_and_what_was_not
     assert "f1 not determined by these runs (prior share 0.91)" in text
     (tmp_path / "result.json").write_text(json.dumps({"fit_quality": "consistent"}))
     assert _joint_fit_text(tmp_path / "result.json") == "; fit consistent with the noise"
+
+
+def test_error_lines_never_carry_raw_control_characters(tmp_path, capsys):
+    """A path with a terminal escape, named on the command line or inside a config: escaped."""
+    evil = str(tmp_path / "\x1b[2J\x07bad.toml")
+    cases = [
+        ["identify", str(tmp_path / "run.csv"), "--config", evil, "--out", str(tmp_path / "o1")],
+        ["simulate", evil, "--out", str(tmp_path / "o2")],
+        ["batch", str(tmp_path / "\x1b]0;title\x07.csv"), "--config", evil, "--out", str(tmp_path / "o3")],
+        ["report", evil],
+    ]
+    for argv in cases:
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith("vbisi: error: ") and len(err.strip().splitlines()) == 1, err
+        assert "\x1b" not in err and "\x07" not in err, err

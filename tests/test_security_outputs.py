@@ -31,10 +31,11 @@ import vbisi.app.batch
 from conftest import small_scenario_text
 from test_monitor_store import write_result
 from vbisi.app.batch import _unique_stems, out_dir_lock, read_hashed, safe_stem
+from vbisi.base.text import printable
 from vbisi.cli.commands import main
 from vbisi.errors import InputError
 from vbisi.io.config import identification_template, load_scenario
-from vbisi.io.files import is_own_temporary, printable
+from vbisi.io.files import is_own_temporary
 
 SRC = str(Path(vbisi.app.batch.__file__).resolve().parents[2])
 

@@ -74,15 +74,14 @@ from typing import Any
 import numpy as np
 
 from vbisi.app.cluster import dask_client, default_workers, local_cluster
+from vbisi.base.text import has_control_characters, printable
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.io.config import IdentificationConfig, load_identification
 from vbisi.io.files import (
     atomic_write_text,
-    has_control_characters,
     is_own_temporary,
     jsonable,
     prepare_out_dir,
-    printable,
     read_json,
     refuse_overwriting_inputs,
     write_json,

@@ -25,7 +25,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"must be >= 1, got {args.workers}", field="--workers")
-    from vbisi.io.files import has_control_characters, printable
+    from vbisi.base.text import has_control_characters, printable
 
     if args.bridge is not None and args.store is None:
         raise InputError("names the bridge in a monitoring store: give --store STORE too", field="--bridge")

@@ -13,6 +13,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from vbisi.base.text import printable
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.io.presets import PRESETS, preset_text
 
@@ -880,7 +881,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             prog = f"{parser.prog} {args.command}" if getattr(args, "command", None) else parser.prog
             raise UsageError(f"{prog}: unrecognized arguments: {' '.join(extra)} (see `{prog} --help`)")
     except UsageError as exc:
-        print(f"vbisi: error: {exc}", file=sys.stderr)
+        print(f"vbisi: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except SystemExit as exc:  # --help and --version: 0
         return int(exc.code or 0)
@@ -903,7 +904,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 141
     except OSError as exc:  # an output that could not be written (or an input read)
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        print(f"vbisi: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"vbisi: error: {_one_line(f'{where}{exc.strerror or exc}')}", file=sys.stderr)
         return 2
     except ConvergenceError as exc:
         print(f"vbisi: error: {_one_line(str(exc))}", file=sys.stderr)
@@ -920,4 +921,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _one_line(text: str) -> str:
-    return " ".join(text.split())
+    """A message as one line with nothing that acts on a terminal (names in it come from inputs)."""
+    return printable(" ".join(str(text).split()))

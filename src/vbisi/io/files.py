@@ -20,6 +20,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from vbisi.base.text import printable
 from vbisi.errors import InputError
 from vbisi.model.params import CHANNELS
 
@@ -575,23 +576,6 @@ def is_own_temporary(name: str, targets: tuple[str, ...] | list[str]) -> bool:
     import re
 
     return any(re.fullmatch(rf"\.{re.escape(t)}\.{_TMP_RANDOM}\.tmp", name) for t in targets)
-
-
-def has_control_characters(text: str) -> bool:
-    """Whether ``text`` holds a control or format character (a terminal escape, a bidi override)."""
-    import unicodedata
-
-    return any(unicodedata.category(c) in ("Cc", "Cf") for c in text)
-
-
-def printable(text: str) -> str:
-    """``text`` with its control and format characters escaped (``\\x1b``), safe to print."""
-    import unicodedata
-
-    return "".join(
-        c.encode("unicode_escape").decode("ascii") if unicodedata.category(c) in ("Cc", "Cf") else c
-        for c in str(text)
-    )
 
 
 def same_file(a: str | Path, b: str | Path) -> bool:
