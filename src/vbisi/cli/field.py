@@ -270,29 +270,12 @@ def _table(summary, shift: dict | None) -> str:
 
 def cmd_bridge_frequency(args) -> int:
     """``vbisi bridge-frequency BRIDGE_ACC.csv ... [--session DIR | --exit-time T ...] [--json]``."""
-    import numpy as np
-
-    from vbisi.field.logs import MIN_BRIDGE_RATE_HZ, check_rate
-    from vbisi.field.modal import analyse_bridge_record, combine_records
+    from vbisi.field.modal import combine_records
     from vbisi.io.files import atomic_write_bytes, prepare_out_dir, write_json
-    from vbisi.io.sessions import read_bridge_acc
     from vbisi.model.coupled_modes import vehicle_frequency_shift
 
-    if not (np.isfinite(args.window) and args.window > 0):
-        raise InputError(f"must be > 0, got {args.window!r}", field="--window")
-    if args.segment is not None and not args.segment[0] < args.segment[1]:
-        raise InputError(
-            f"start must be before end, got {args.segment[0]:g} and {args.segment[1]:g} s", field="--segment"
-        )
-    if args.free_duration is not None and not (np.isfinite(args.free_duration) and args.free_duration > 0):
-        raise InputError(f"must be > 0, got {args.free_duration!r}", field="--free-duration")
+    _check_bridge_frequency_options(args)
     files = list(args.bridge_acc)
-    if args.session is not None and (args.exit_time or args.enter_time):
-        raise InputError("give either --session or --exit-time/--enter-time", field="--session")
-    if args.segment is not None and (args.session is not None or args.exit_time):
-        raise InputError("--segment cannot be combined with crossing times", field="--segment")
-    if args.enter_time and not args.exit_time:
-        raise InputError("--enter-time needs --exit-time", field="--enter-time")
     scenario = None
     if args.scenario is not None:
         from vbisi.io.config import load_scenario
@@ -303,98 +286,7 @@ def cmd_bridge_frequency(args) -> int:
         from vbisi.model.bridge import natural_frequencies
 
         f_expected = float(natural_frequencies(scenario.beam, 1)[0])
-    # crossings per file: (t_enter or None, t_exit or None, t_end or None)
-    times: list[list[tuple[float | None, float | None, float | None]]]
-    if args.session is not None:
-        from vbisi.io.sidecars import session_crossing_times
-
-        cr = session_crossing_times(args.session)
-        per = [(te, tx, cr[i + 1][0] if i + 1 < len(cr) else None) for i, (te, tx) in enumerate(cr)]
-        times = [per for _ in files]
-    elif args.exit_time:
-        ex = list(args.exit_time)
-        en = list(args.enter_time) if args.enter_time else [None] * len(ex)
-        if len(en) != len(ex):
-            raise InputError(f"{len(en)} entry times for {len(ex)} exit times", field="--enter-time")
-        if len(files) == 1:
-            if len(ex) > 1 and not args.enter_time:
-                raise InputError(
-                    "several crossings of one record need their entry times too (each free segment ends "
-                    "when the next vehicle enters)",
-                    field="--enter-time",
-                )
-            order = np.argsort(ex)
-            ex, en = [ex[i] for i in order], [en[i] for i in order]
-            times = [
-                [
-                    (en[i], ex[i], en[i + 1] if i + 1 < len(ex) and en[i + 1] is not None else None)
-                    for i in range(len(ex))
-                ]
-            ]
-        elif len(ex) == len(files):
-            times = [[(en[i], ex[i], None)] for i in range(len(files))]
-        else:
-            raise InputError(
-                f"{len(ex)} exit times for {len(files)} files: give one per file, or several for one file",
-                field="--exit-time",
-            )
-    else:
-        times = [[(None, None, None)] for _ in files]
-    analyses, labels = [], []
-    for path, crossings in zip(files, times, strict=True):
-        log = read_bridge_acc(path)
-        src = str(path)
-        check_rate(log.t, MIN_BRIDGE_RATE_HZ, what="bridge accelerometer", source=src)
-        for k, (te, tx, tend) in enumerate(crossings):
-            if tx is not None and not (log.t[0] <= tx < log.t[-1]):
-                if len(crossings) > 1:
-                    continue  # a crossing of the session outside this record
-            if tx is not None and args.free_duration is not None:
-                tend = min(tend, tx + args.free_duration) if tend is not None else tx + args.free_duration
-            try:
-                if args.segment is not None:
-                    a, b = args.segment
-                    rec = analyse_bridge_record(
-                        log.t,
-                        log.az,
-                        t_exit=a,
-                        t_end=b,
-                        fmin=args.fmin,
-                        fmax=args.fmax,
-                        window_s=args.window,
-                        f_expected=f_expected,
-                    )
-                    rec = dataclasses.replace(rec, segment_source="given")
-                else:
-                    rec = analyse_bridge_record(
-                        log.t,
-                        log.az,
-                        t_enter=te,
-                        t_exit=tx,
-                        t_end=tend,
-                        fmin=args.fmin,
-                        fmax=args.fmax,
-                        window_s=args.window,
-                        f_expected=f_expected,
-                    )
-            except InputError as exc:
-                if exc.source:
-                    raise
-                field = {
-                    "fmin": "--fmin",
-                    "segment": "--segment",
-                    "exit_time": "--segment"
-                    if args.segment is not None
-                    else ("--session" if args.session is not None else "--exit-time"),
-                    "enter_time": "--enter-time",
-                }.get(exc.field or "", exc.field)
-                raise InputError(exc.reason, source=src, field=field) from None
-            analyses.append(rec)
-            labels.append(src if len(crossings) == 1 else f"{src}#{k + 1}")
-    if not analyses:
-        raise InputError(
-            "no crossing of the session lies inside the bridge record", source=files[0], field="t"
-        )
+    analyses, labels = _analyse_bridge_records(args, files, _crossing_times(args, files), f_expected)
     summary = combine_records(analyses, labels)
     shift = None
     if scenario is not None:
@@ -430,6 +322,111 @@ def cmd_bridge_frequency(args) -> int:
     else:
         print(_table(summary, shift))
     return 0
+
+
+def _check_bridge_frequency_options(args) -> None:
+    """The options of ``bridge-frequency`` against each other, before any file is read."""
+    import numpy as np
+
+    if not (np.isfinite(args.window) and args.window > 0):
+        raise InputError(f"must be > 0, got {args.window!r}", field="--window")
+    if args.segment is not None and not args.segment[0] < args.segment[1]:
+        raise InputError(
+            f"start must be before end, got {args.segment[0]:g} and {args.segment[1]:g} s", field="--segment"
+        )
+    if args.free_duration is not None and not (np.isfinite(args.free_duration) and args.free_duration > 0):
+        raise InputError(f"must be > 0, got {args.free_duration!r}", field="--free-duration")
+    if args.session is not None and (args.exit_time or args.enter_time):
+        raise InputError("give either --session or --exit-time/--enter-time", field="--session")
+    if args.segment is not None and (args.session is not None or args.exit_time):
+        raise InputError("--segment cannot be combined with crossing times", field="--segment")
+    if args.enter_time and not args.exit_time:
+        raise InputError("--enter-time needs --exit-time", field="--enter-time")
+
+
+def _crossing_times(args, files: list) -> list[list[tuple[float | None, float | None, float | None]]]:
+    """Per file, its crossings as ``(t_enter or None, t_exit or None, t_end or None)``."""
+    import numpy as np
+
+    if args.session is not None:
+        from vbisi.io.sidecars import session_crossing_times
+
+        cr = session_crossing_times(args.session)
+        per = [(te, tx, cr[i + 1][0] if i + 1 < len(cr) else None) for i, (te, tx) in enumerate(cr)]
+        return [per for _ in files]
+    if not args.exit_time:
+        return [[(None, None, None)] for _ in files]
+    ex = list(args.exit_time)
+    en = list(args.enter_time) if args.enter_time else [None] * len(ex)
+    if len(en) != len(ex):
+        raise InputError(f"{len(en)} entry times for {len(ex)} exit times", field="--enter-time")
+    if len(files) == 1:
+        if len(ex) > 1 and not args.enter_time:
+            raise InputError(
+                "several crossings of one record need their entry times too (each free segment ends "
+                "when the next vehicle enters)",
+                field="--enter-time",
+            )
+        order = np.argsort(ex)
+        ex, en = [ex[i] for i in order], [en[i] for i in order]
+        return [
+            [
+                (en[i], ex[i], en[i + 1] if i + 1 < len(ex) and en[i + 1] is not None else None)
+                for i in range(len(ex))
+            ]
+        ]
+    if len(ex) == len(files):
+        return [[(en[i], ex[i], None)] for i in range(len(files))]
+    raise InputError(
+        f"{len(ex)} exit times for {len(files)} files: give one per file, or several for one file",
+        field="--exit-time",
+    )
+
+
+def _analyse_bridge_records(args, files: list, times: list, f_expected: float | None) -> tuple[list, list]:
+    """Each record's crossings analysed (``analyse_bridge_record``), with their labels."""
+    from vbisi.field.logs import MIN_BRIDGE_RATE_HZ, check_rate
+    from vbisi.field.modal import analyse_bridge_record
+    from vbisi.io.sessions import read_bridge_acc
+
+    analyses, labels = [], []
+    for path, crossings in zip(files, times, strict=True):
+        log = read_bridge_acc(path)
+        src = str(path)
+        check_rate(log.t, MIN_BRIDGE_RATE_HZ, what="bridge accelerometer", source=src)
+        for k, (te, tx, tend) in enumerate(crossings):
+            if tx is not None and not (log.t[0] <= tx < log.t[-1]):
+                if len(crossings) > 1:
+                    continue  # a crossing of the session outside this record
+            if tx is not None and args.free_duration is not None:
+                tend = min(tend, tx + args.free_duration) if tend is not None else tx + args.free_duration
+            common = {"fmin": args.fmin, "fmax": args.fmax, "window_s": args.window, "f_expected": f_expected}
+            try:
+                if args.segment is not None:
+                    a, b = args.segment
+                    rec = analyse_bridge_record(log.t, log.az, t_exit=a, t_end=b, **common)
+                    rec = dataclasses.replace(rec, segment_source="given")
+                else:
+                    rec = analyse_bridge_record(log.t, log.az, t_enter=te, t_exit=tx, t_end=tend, **common)
+            except InputError as exc:
+                if exc.source:
+                    raise
+                field = {
+                    "fmin": "--fmin",
+                    "segment": "--segment",
+                    "exit_time": "--segment"
+                    if args.segment is not None
+                    else ("--session" if args.session is not None else "--exit-time"),
+                    "enter_time": "--enter-time",
+                }.get(exc.field or "", exc.field)
+                raise InputError(exc.reason, source=src, field=field) from None
+            analyses.append(rec)
+            labels.append(src if len(crossings) == 1 else f"{src}#{k + 1}")
+    if not analyses:
+        raise InputError(
+            "no crossing of the session lies inside the bridge record", source=files[0], field="t"
+        )
+    return analyses, labels
 
 
 def _older_keys(peak) -> dict[str, Any]:
