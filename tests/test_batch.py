@@ -240,7 +240,7 @@ def test_two_runs_with_one_stem_fail_before_any_work(data, tmp_path):
     assert not out.exists()
     argv = ["batch", str(first), str(first), "--config", str(data["config"])]
     assert _cli([*argv, "--out", str(out)]) == 2
-    from vbisi.app.batch import _unique_stems
+    from vbisi.app.batch_out import unique_stems as _unique_stems
 
     sessions = [tmp_path / f"session_{i}" / "crossing_01" / "run.csv" for i in (1, 2)]
     assert _unique_stems(sessions) == ["session_1-crossing_01-run", "session_2-crossing_01-run"]

@@ -30,7 +30,8 @@ import pytest
 import vbisi.app.batch
 from conftest import small_scenario_text
 from test_monitor_store import write_result
-from vbisi.app.batch import _unique_stems, out_dir_lock, read_hashed, safe_stem
+from vbisi.app.batch_out import out_dir_lock, read_hashed, safe_stem
+from vbisi.app.batch_out import unique_stems as _unique_stems
 from vbisi.base.text import printable
 from vbisi.cli.commands import main
 from vbisi.errors import InputError
