@@ -571,7 +571,10 @@ def _two_batches(runs, tmp_path: Path) -> None:
     out = tmp_path / "out"
     first = _vbisi("batch", *runs["runs"], "--config", runs["slow"], "--out", out, "--workers", 1, "--quiet")
     deadline = time.monotonic() + 120
-    while not out.exists():  # the first has begun (it takes its lock right after making OUT)
+    lock = out / ".vbisi.lock"
+    # the first holds its lock: the file has its pid, written once its flock is taken (waiting
+    # for OUT alone let a loaded machine start the second between OUT and the lock)
+    while not (lock.exists() and lock.read_bytes().startswith(f"{first.pid} ".encode())):
         assert first.poll() is None and time.monotonic() < deadline, first.stderr.read()
         time.sleep(0.02)
     second = _vbisi(
