@@ -14,7 +14,8 @@ import pytest
 
 from vbisi.errors import InputError
 from vbisi.io.ingest import records_from_path
-from vbisi.monitor.store import SCHEMA_VERSION, Store, _url, complete_rows
+from vbisi.monitor.location import store_url as _url
+from vbisi.monitor.store import SCHEMA_VERSION, Store, complete_rows
 
 
 def write_result(

@@ -30,14 +30,28 @@ import dataclasses
 import datetime as dt
 import json
 import math
-import os
-import re
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from vbisi.errors import InputError
+from vbisi.monitor.bounds import check_name, check_time, check_value, escape_text, utc_now
+from vbisi.monitor.location import (
+    PG_LOCK_KEY,
+    SCHEMA_VERSION,
+    SQLITE_BUSY_S,
+    check_location,
+    check_url,
+    check_writable,
+    first_line,
+    is_url,
+    sqlite_file_version,
+    sqlite_path,
+    sqlite_read,
+    store_url,
+    store_version,
+)
 
 __all__ = [
     "MIGRATIONS",
@@ -57,7 +71,6 @@ __all__ = [
     "with_time",
 ]
 
-SCHEMA_VERSION = 3
 
 QUANTITY_PROBE = 200
 """Latest crossings of a bridge whose quantities :meth:`Store.quantities` lists."""
@@ -245,171 +258,9 @@ MIGRATIONS: tuple[tuple[int, Callable[[Any], None]], ...] = (
 """Ordered (version, function): each brings the schema from the previous version to its own."""
 
 
-def _now() -> dt.datetime:
-    return dt.datetime.now(dt.UTC).replace(tzinfo=None)
-
-
 # ---------------------------------------------------------------------------------------------
 # the store
 # ---------------------------------------------------------------------------------------------
-
-
-_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*://")
-
-VBISI_TABLES = frozenset({"schema_version", "bridges", "vehicles", "sessions", "crossings", "results"})
-"""The tables of a vbisi store (every schema version): an SQLite file with any other table is foreign."""
-
-SQLITE_BUSY_S = 60.0
-"""Seconds a writer waits for another's transaction on an SQLite store before giving up."""
-
-PG_LOCK_KEY = 0x76626973  # "vbis"
-"""The PostgreSQL advisory lock (``pg_advisory_xact_lock``) held while a writer creates or migrates."""
-
-
-def is_url(location: str | Path) -> bool:
-    """Whether a store location is a database URL: only with an explicit scheme (``sqlite:///``,
-    ``postgresql://``); anything else is a file path, taken literally (no %-decoding, ``?`` is a
-    character of the name)."""
-    return isinstance(location, str) and bool(_SCHEME.match(location))
-
-
-def _check_url(text: str):
-    """The SQLAlchemy URL of a store location with a scheme (an InputError for an in-memory one)."""
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError
-
-    if text.startswith("postgresql://"):  # the psycopg (v3) driver unless one is named
-        text = "postgresql+psycopg://" + text[len("postgresql://") :]
-    try:
-        url = make_url(text)
-    except ArgumentError as exc:
-        raise InputError(f"not a database URL: {exc}", source=text) from None
-    memory = url.database in (None, "", ":memory:") or url.query.get("mode") == "memory"
-    if url.get_backend_name() == "sqlite" and memory:
-        raise InputError(
-            "an in-memory SQLite database keeps nothing: give a file path (or sqlite:///FILE)", source=text
-        )
-    return url
-
-
-def _url(location: str | Path):
-    """The SQLAlchemy URL of a store: a URL as given (with a scheme), else an SQLite file by its
-    literal path (``URL.create``: no %-decoding, no query string)."""
-    text = str(location)
-    if is_url(location):
-        return _check_url(text)
-    from sqlalchemy.engine import URL
-
-    return URL.create("sqlite", database=str(_file(text)))
-
-
-def check_location(location: str | Path) -> None:
-    """A store location checked before any work: a URL (not an in-memory one) or a file path
-    whose folder exists (InputError otherwise); nothing is opened."""
-    if is_url(location):
-        _check_url(str(location))
-    else:
-        _file(str(location))
-
-
-def _file(text: str) -> Path:
-    """A store file's path (InputError for a folder or a missing parent folder)."""
-    path = Path(text)
-    if path.is_dir():
-        raise InputError("is a folder, not a store file (give a file path or a database URL)", source=text)
-    if not path.parent.exists():
-        raise InputError("the store's folder does not exist", source=text)
-    return path.absolute()
-
-
-def _sqlite_read(path: Path):
-    """A read-only ``sqlite3`` connection to an existing file: never creates, never writes.
-
-    A writable file is opened read-write with ``query_only`` (the last connection then removes
-    the ``-wal`` and ``-shm`` files a WAL store's read makes: nothing is left beside it);
-    otherwise read-only, and on a read-only mount (where SQLite cannot make those files)
-    immutable."""
-    import sqlite3
-
-    uri = path.absolute().as_uri()  # as_uri quotes '?', '%' and '#': the literal name
-    writable = os.access(path, os.W_OK) and os.access(path.parent, os.W_OK)
-    try:
-        con = sqlite3.connect(uri + ("?mode=rw" if writable else "?mode=ro"), uri=True, isolation_level=None)
-        con.execute("PRAGMA query_only = ON")
-        con.execute("SELECT count(*) FROM sqlite_master").fetchone()
-        return con
-    except sqlite3.OperationalError:
-        if writable:
-            raise
-    return sqlite3.connect(uri + "?mode=ro&immutable=1", uri=True, isolation_level=None)
-
-
-def _store_version(tables: set[str], version_of, columns_of, source: str, *, sqlite: bool) -> int:
-    """The schema version of a database holding ``tables``: 0 when it has none (a new store);
-    an InputError, before anything is written, for one that is not a vbisi store."""
-    tables = {t for t in tables if not t.startswith("sqlite_")}
-    if not tables:
-        return 0
-    foreign = sorted(tables - VBISI_TABLES) if sqlite else []
-    if "schema_version" not in tables or foreign:
-        why = f"it holds table(s) {', '.join(foreign[:5])}" if foreign else "it has no schema_version table"
-        if not sqlite and not tables & VBISI_TABLES:
-            return 0  # a shared server's database: other applications' tables are not vbisi's business
-        raise InputError(f"not a vbisi monitoring store ({why}): left untouched", source=source)
-    if set(columns_of("schema_version")) != {"version", "applied"}:
-        raise InputError(
-            "not a vbisi monitoring store (its schema_version table is not vbisi's): left untouched",
-            source=source,
-        )
-    version = version_of()
-    if not isinstance(version, int) or version < 1:
-        raise InputError(
-            "not a vbisi monitoring store (no schema version recorded): left untouched", source=source
-        )
-    missing = sorted(VBISI_TABLES - tables)
-    if missing:
-        raise InputError(
-            f"an incomplete vbisi store (no table {', '.join(missing)}): left untouched", source=source
-        )
-    if version > SCHEMA_VERSION:
-        raise InputError(
-            f"schema version {version} is newer than this vbisi's ({SCHEMA_VERSION})", source=source
-        )
-    return version
-
-
-def _sqlite_file_version(path: Path) -> int:
-    """The schema version of an SQLite file, read without changing it (:func:`_store_version`)."""
-    import sqlite3
-
-    try:
-        con = _sqlite_read(path)
-        try:
-            tables = {n for (n,) in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-            return _store_version(
-                tables,
-                lambda: con.execute("SELECT max(version) FROM schema_version").fetchone()[0],
-                lambda t: [r[1] for r in con.execute(f"PRAGMA table_info({t})")],
-                str(path),
-                sqlite=True,
-            )
-        finally:
-            con.close()
-    except sqlite3.Error as exc:
-        raise InputError(f"cannot open the store: {_first_line(exc)}", source=str(path)) from None
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(getattr(exc, "orig", None) or exc).strip()
-    return text.splitlines()[0] if text else exc.__class__.__name__
-
-
-def _check_writable(path: Path) -> None:
-    """An SQLite store (or the folder of a new one) that this process may write, checked up front."""
-    what = path if path.exists() else path.parent
-    if not os.access(what, os.W_OK) or (path.exists() and not os.access(path.parent, os.W_OK)):
-        where = "the file" if what == path and os.access(path.parent, os.W_OK) else "its folder"
-        raise InputError(f"is read-only ({where} cannot be written): cannot add to it", source=str(path))
 
 
 SQLITE_CACHE = -65536
@@ -517,17 +368,17 @@ class Store:
         self._tables = None
         self._path: Path | None = None  # an SQLite file: read through sqlite3 (None: the engine)
         if is_url(location):
-            url = _check_url(self.location)  # an in-memory database is refused before any work
+            url = check_url(self.location)  # an in-memory database is refused before any work
             if url.get_backend_name() == "sqlite" and url.database:
                 db = Path(url.database)  # a foreign file refused before the engine's pragmas touch it
                 if not create and not db.is_file():  # SQLite's own open would create it
                     raise InputError("no such store", source=self.location)
                 if db.is_file() and db.stat().st_size:
-                    _sqlite_file_version(db)
+                    sqlite_file_version(db)
             self.engine  # noqa: B018 - made here: a bad URL or driver is an error of the open
             self.version = self._migrate(target_version) if create else self._url_version()
             return
-        path = _file(self.location)
+        path = sqlite_path(self.location)
         self._path = path
         if not create:  # a read: never make or change a file
             if not path.is_file():
@@ -537,15 +388,15 @@ class Store:
                     "is an empty file, not a store (a store is made by `vbisi monitor add`)",
                     source=self.location,
                 )
-            self.version = _sqlite_file_version(path)
+            self.version = sqlite_file_version(path)
             if self.version == 0:
                 raise InputError(
                     "has no vbisi tables, not a store (a store is made by `vbisi monitor add`)",
                     source=self.location,
                 )
             return
-        current = _sqlite_file_version(path) if path.is_file() and path.stat().st_size else 0
-        _check_writable(path)
+        current = sqlite_file_version(path) if path.is_file() and path.stat().st_size else 0
+        check_writable(path)
         if current == target_version == SCHEMA_VERSION:
             self.version = current
             return
@@ -559,7 +410,7 @@ class Store:
             from sqlalchemy import create_engine, event
             from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 
-            url = _url(self.location)
+            url = store_url(self.location)
             kwargs: dict[str, Any] = {}
             if self._path is not None:  # the literal file; created only by a writing command
                 import sqlite3
@@ -632,7 +483,7 @@ class Store:
         Column values are the driver's: an SQLite ``DATETIME`` is its text (:func:`_datetimes`).
         """
         if self._path is not None:
-            con = _sqlite_read(self._path)
+            con = sqlite_read(self._path)
             try:
                 con.execute(f"PRAGMA cache_size={SQLITE_CACHE}")
                 # read through a memory map: a fresh connection's page cache is empty, and a
@@ -650,11 +501,11 @@ class Store:
     # -- schema --------------------------------------------------------------------------------
 
     def _version_on(self, conn) -> int:
-        """The schema version seen by a connection (0: no store yet; see :func:`_store_version`)."""
+        """The schema version seen by a connection (0: no store yet; see :func:`store_version`)."""
         from sqlalchemy import inspect, text
 
         insp = inspect(conn)
-        return _store_version(
+        return store_version(
             set(insp.get_table_names()),
             lambda: conn.execute(text("SELECT max(version) FROM schema_version")).scalar(),
             lambda t: [c["name"] for c in insp.get_columns(t)],
@@ -670,7 +521,7 @@ class Store:
             with self.engine.connect() as conn:
                 version = self._version_on(conn)
         except DBAPIError as exc:  # unreachable server, no rights, not a database
-            raise InputError(f"cannot open the store: {_first_line(exc)}", source=self.location) from None
+            raise InputError(f"cannot open the store: {first_line(exc)}", source=self.location) from None
         if version == 0:
             raise InputError(
                 "no vbisi store here (a store is made by `vbisi monitor add`)", source=self.location
@@ -695,10 +546,10 @@ class Store:
                 for version, step in MIGRATIONS:
                     if current < version <= target:
                         step(conn)
-                        conn.execute(sv.insert().values(version=version, applied=_now()))
+                        conn.execute(sv.insert().values(version=version, applied=utc_now()))
                         current = version
         except DBAPIError as exc:  # not a database, unreachable server, no rights, locked
-            raise InputError(f"cannot open the store: {_first_line(exc)}", source=self.location) from None
+            raise InputError(f"cannot open the store: {first_line(exc)}", source=self.location) from None
         return current
 
     # -- writing -------------------------------------------------------------------------------
@@ -764,7 +615,7 @@ class Store:
             return self.add(records, _retry=_retry + 1)
         except OperationalError as exc:  # disk full, read-only, locked past the busy timeout
             raise InputError(
-                f"cannot write the store (nothing was added): {_first_line(exc)}", source=self.location
+                f"cannot write the store (nothing was added): {first_line(exc)}", source=self.location
             ) from None
         return len(new), len(records) - len(new)
 
@@ -1029,102 +880,3 @@ def with_time(record: CrossingRecord, time: dt.datetime) -> CrossingRecord:
 # ---------------------------------------------------------------------------------------------
 # what may be stored (docs/interface.md, "Monitoring")
 # ---------------------------------------------------------------------------------------------
-
-NAME_MAX = 200
-"""Characters of a bridge, vehicle or session name."""
-
-TIME_RANGE = (dt.datetime(1990, 1, 1), dt.timedelta(days=1))
-"""A crossing's time: from this date (earlier is a clock at its epoch: 1970, GPS 1980) to now
-plus this tolerance (clocks a little ahead); later is the future, which a check would take as
-the most recent data."""
-
-QUANTITY_BOUNDS: dict[str, tuple[float, float, str]] = {
-    "f1_hz": (0.05, 500.0, "Hz"),
-    "*_hz": (1e-3, 1e4, "Hz"),
-    "EI_*": (10.0, 1e14, "N m^2"),
-    "rhoA": (0.1, 1e6, "kg/m"),
-    "ms": (0.1, 1e6, "kg"),
-    "mu*": (0.1, 1e6, "kg"),
-    "M": (0.1, 1e6, "kg"),
-    "D": (0.01, 100.0, "m"),
-    "length": (0.1, 1e4, "m"),
-}
-"""Plausible ranges (inclusive, SI) of stored quantities and the knowns (``M``, ``D``,
-``length``), by name or a ``*`` pattern (the first match): from a laboratory beam (EI ~ 1e3
-N m^2, f1 ~ 20 Hz) to the stiffest long-span girder; outside, the value is a unit slip, a
-diverged fit or a corrupted file. Every other parameter must be > 0 (they are identified on
-the log scale), every derived quantity finite."""
-
-
-def _bounds(name: str) -> tuple[float, float, str] | None:
-    """The first :data:`QUANTITY_BOUNDS` entry whose name or pattern (``*``: letters and digits,
-    so ``mu*`` is ``mu1`` but not the ratio ``mu1/ku1``) is the whole of ``name``."""
-    for pattern, bounds in QUANTITY_BOUNDS.items():
-        rx = "[A-Za-z0-9]+".join(re.escape(part) for part in pattern.split("*"))
-        if re.fullmatch(rx, name):
-            return bounds
-    return None
-
-
-def check_value(name: str, value: float, *, kind: str, source: str | None, field: str) -> float:
-    """A stored quantity's value within :data:`QUANTITY_BOUNDS` (parameters > 0); InputError else."""
-    if not math.isfinite(value):
-        raise InputError(f"must be a finite number, got {value}", source=source, field=field)
-    bounds = _bounds(name)
-    if bounds is not None:
-        lo, hi, unit = bounds
-        if not lo <= value <= hi:
-            raise InputError(
-                f"{value:g} is outside the plausible range {lo:g} .. {hi:g} {unit} of {name}",
-                source=source,
-                field=field,
-            )
-    elif kind == "parameter" and value <= 0:
-        raise InputError(
-            f"must be > 0 (a parameter identified on the log scale), got {value:g}",
-            source=source,
-            field=field,
-        )
-    return value
-
-
-def check_time(value: dt.datetime, *, source: str | None, field: str = "time") -> dt.datetime:
-    """A crossing time (naive UTC) within :data:`TIME_RANGE`; InputError else."""
-    first, ahead = TIME_RANGE
-    latest = _now() + ahead
-    if not first <= value <= latest:
-        when = "before " + first.date().isoformat() if value < first else "in the future"
-        raise InputError(
-            f"{value.isoformat()}Z is {when} (a crossing's time must be from {first.date().isoformat()} to "
-            f"now + {ahead.days} day)",
-            source=source,
-            field=field,
-        )
-    return value
-
-
-_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u200b-\u200f\u202a-\u202e\u2028\u2029\u2066-\u2069\ufeff]")
-
-
-def check_name(value: Any, *, source: str | None, field: str) -> str:
-    """A bridge, vehicle or session name: a non-blank string of at most :data:`NAME_MAX`
-    characters without control characters (terminal escapes, bidirectional overrides)."""
-    if not isinstance(value, str):
-        raise InputError(f"must be a string, got {escape_text(repr(value))[:40]}", source=source, field=field)
-    if not value.strip():
-        raise InputError("must not be empty or blank", source=source, field=field)
-    bad = _CONTROL.search(value)
-    if bad:
-        raise InputError(
-            f"must not hold control characters (found {bad.group()!r} in {escape_text(value)[:60]!r})",
-            source=source,
-            field=field,
-        )
-    if len(value) > NAME_MAX:
-        raise InputError(f"longer than {NAME_MAX} characters ({len(value)})", source=source, field=field)
-    return value
-
-
-def escape_text(text: str) -> str:
-    """A text to print: control characters (and bidirectional overrides) as ``\\x1b``-style escapes."""
-    return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
