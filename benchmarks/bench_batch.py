@@ -39,8 +39,9 @@ from vbisi.app.workflows import identify_runs, make_objective, simulate_scenario
 from vbisi.inverse.identify import identify
 from vbisi.inverse.joint import JointObjective
 from vbisi.inverse.objective import Measurement
-from vbisi.io.config import identification_template, parse_identification
+from vbisi.io.config import parse_identification
 from vbisi.io.presets import preset_scenario
+from vbisi.io.templates import identification_template
 from vbisi.model.bridge import natural_frequencies
 from vbisi.model.params import pack
 

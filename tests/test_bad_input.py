@@ -30,8 +30,9 @@ from hypothesis import strategies as st
 from conftest import small_scenario_text
 from vbisi.cli.commands import main
 from vbisi.errors import InputError
-from vbisi.io.config import identification_template, load_identification, load_scenario
+from vbisi.io.config import load_identification, load_scenario
 from vbisi.io.sessions import load_session_spec
+from vbisi.io.templates import identification_template
 
 SETTINGS = settings(
     max_examples=6, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None

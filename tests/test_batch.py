@@ -30,8 +30,9 @@ from vbisi.app.batch import local_cluster, run_batch
 from vbisi.app.workflows import identify_runs, read_measurement, simulate_scenario, write_crossing
 from vbisi.cli.batch import add_commands
 from vbisi.errors import InputError
-from vbisi.io.config import identification_template, load_identification
+from vbisi.io.config import load_identification
 from vbisi.io.presets import preset_scenario
+from vbisi.io.templates import identification_template
 from vbisi.model.params import pack, parameter_names
 
 N_RUNS = 6

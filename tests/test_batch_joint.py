@@ -17,7 +17,8 @@ import pytest
 
 from conftest import small_scenario_text
 from vbisi.cli.commands import main
-from vbisi.io.config import identification_template, load_scenario
+from vbisi.io.config import load_scenario
+from vbisi.io.templates import identification_template
 
 CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 

@@ -21,7 +21,8 @@ import pytest
 from conftest import small_scenario_text
 from vbisi.app.batch import config_hash, file_hash
 from vbisi.cli.commands import main
-from vbisi.io.config import identification_template, load_identification, load_scenario
+from vbisi.io.config import load_identification, load_scenario
+from vbisi.io.templates import identification_template
 
 
 def _scenario(noise_seed: int) -> str:

@@ -128,7 +128,7 @@ def test_identification_file_wires_the_measurement(paper_case, tmp_path):
     import tomllib
 
     from vbisi.app.workflows import identify_runs, write_identification
-    from vbisi.io.config import identification_template
+    from vbisi.io.templates import identification_template
 
     c = paper_case
     sc = c.crossing.scenario

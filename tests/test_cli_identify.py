@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from vbisi.cli.commands import main
-from vbisi.io.config import identification_template
 from vbisi.io.files import read_csv_columns
+from vbisi.io.templates import identification_template
 from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE
 
 RESULT_KEYS = {"parameters", "objective", "evaluations", "wall_s", "bridge_frequencies_hz", "converged"}

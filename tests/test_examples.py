@@ -77,7 +77,7 @@ def test_field_session_on_user_files_stops_with_one_line(tmp_path):
     import tomllib
 
     from vbisi.api import load_scenario
-    from vbisi.io.config import identification_template
+    from vbisi.io.templates import identification_template
 
     scenario = load_scenario(None, preset="paper")
     text = identification_template(scenario.vehicle, scenario.beam)

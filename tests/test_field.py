@@ -22,7 +22,8 @@ from vbisi.app.workflows import simulate_scenario
 from vbisi.cli.commands import _preset_text
 from vbisi.errors import InputError
 from vbisi.inverse.objective import Measurement
-from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.templates import identification_template
 from vbisi.model.bridge import natural_frequencies
 from vbisi.model.road import profile_psd
 from vbisi.synth.session import random_rotation_with_tilt

@@ -29,7 +29,8 @@ from vbisi.errors import InputError
 from vbisi.inverse.identify import identify_joint
 from vbisi.inverse.joint import JointObjective, JointResult, run_statistics
 from vbisi.inverse.objective import Measurement
-from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.templates import identification_template
 from vbisi.model.params import Known, pack, parameter_names
 from vbisi.model.simulation import add_noise, constant_speed_path, simulate
 from vbisi.model.vehicle import half_car

@@ -61,7 +61,7 @@ def test_identify_auto_takes_the_sidecar_noise(preprocessed):
     side = read_sidecar(m)
     assert side is not None
     sc = crossing.scenario
-    from vbisi.io.config import identification_template
+    from vbisi.io.templates import identification_template
 
     cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
     cfg.method["max_evaluations"] = 300
@@ -89,7 +89,7 @@ def test_auto_offset_is_fixed_for_a_run_without_gps_sidecar(preprocessed, tmp_pa
     m = read_measurement(tmp_path / "run.csv")
     assert read_sidecar(m) is None
     sc = crossing.scenario
-    from vbisi.io.config import identification_template
+    from vbisi.io.templates import identification_template
 
     cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
     assert cfg.nuisance["offset"] == "auto"

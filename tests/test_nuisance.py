@@ -248,7 +248,7 @@ def test_resolve_nuisance_against_the_sidecar():
 @pytest.fixture(scope="module")
 def sim_dir(tmp_path_factory):
     from vbisi.cli.commands import main
-    from vbisi.io.config import identification_template
+    from vbisi.io.templates import identification_template
     from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE
 
     d = tmp_path_factory.mktemp("sim")

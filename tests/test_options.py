@@ -10,7 +10,8 @@ import pytest
 import vbisi.cli.commands
 from vbisi.errors import InputError
 from vbisi.inverse.options import JOINT_OPTIMIZERS, OPTIMIZERS, IdentifyOptions
-from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.templates import identification_template
 
 
 @pytest.mark.parametrize(

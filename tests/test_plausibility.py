@@ -22,8 +22,9 @@ import vbisi
 from conftest import small_scenario_text
 from vbisi.cli.commands import main
 from vbisi.errors import InputError
-from vbisi.io.config import identification_template, load_scenario, parse_identification, parse_scenario
+from vbisi.io.config import load_scenario, parse_identification, parse_scenario
 from vbisi.io.files import write_csv
+from vbisi.io.templates import identification_template
 
 CHANNELS = ("acc_s1", "acc_s2", "acc_u1", "acc_u2")
 

@@ -24,8 +24,9 @@ import pytest
 
 from conftest import small_scenario_text
 from vbisi.cli.commands import main
-from vbisi.io.config import identification_template, load_scenario
+from vbisi.io.config import load_scenario
 from vbisi.io.files import ACC_LIMIT, ACC_LIMIT_G, read_csv_columns
+from vbisi.io.templates import identification_template
 
 # --------------------------------------------------------------------------------------------
 # fixtures

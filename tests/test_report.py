@@ -29,8 +29,9 @@ from vbisi.app.workflows import (
     write_identification,
 )
 from vbisi.errors import InputError
-from vbisi.io.config import identification_template, parse_identification, parse_scenario
+from vbisi.io.config import parse_identification, parse_scenario
 from vbisi.io.files import read_csv_columns
+from vbisi.io.templates import identification_template
 from vbisi.model.road import iri
 from vbisi.present.inputs import load_inputs
 from vbisi.present.report import SECTIONS, build_report, write_report

@@ -35,8 +35,9 @@ from vbisi.app.batch_out import unique_stems as _unique_stems
 from vbisi.base.text import printable
 from vbisi.cli.commands import main
 from vbisi.errors import InputError
-from vbisi.io.config import identification_template, load_scenario
+from vbisi.io.config import load_scenario
 from vbisi.io.files import is_own_temporary
+from vbisi.io.templates import identification_template
 
 SRC = str(Path(vbisi.app.batch.__file__).resolve().parents[2])
 

@@ -12,7 +12,8 @@ from vbisi.api import load_scenario
 from vbisi.errors import InputError
 from vbisi.field.geodesy import enu_to_geodetic
 from vbisi.field.logs import GpsLog
-from vbisi.io.config import identification_template, parse_identification
+from vbisi.io.config import parse_identification
+from vbisi.io.templates import identification_template
 
 
 def _track(speed_mps: float = 10.0, noise_m: float = 1.5, seed: int = 0):

@@ -324,7 +324,7 @@ def _simulate_independent(c: LifeCrossing) -> IndependentCrossing:
 def identification_text(base: Scenario, c: LifeCrossing) -> str:
     """The identification TOML of a crossing: the blueprint (healthy base bridge) as the prior,
     the loaded vehicle's total mass as known."""
-    from vbisi.io.config import identification_template
+    from vbisi.io.templates import identification_template
 
     return identification_template(c.scenario.vehicle, base.beam)
 
@@ -353,8 +353,8 @@ def write_life(
     list of Path
         The run files.
     """
-    from vbisi.io.config import identification_template
     from vbisi.io.files import atomic_write_text, prepare_out_dir, write_csv, write_json
+    from vbisi.io.templates import identification_template
 
     root = prepare_out_dir(out)
     atomic_write_text(root / "identification.toml", identification_template(base.vehicle, base.beam))

@@ -47,7 +47,7 @@ def identification_text(scenario, *, prior_seed: int = 0, prior_at_truth: bool =
     prior_at_truth : bool
         The prior at the truth instead (the paper's Table 4 setting; optimistic).
     """
-    from vbisi.io.config import identification_template
+    from vbisi.io.templates import identification_template
     from vbisi.model.params import pack
 
     truth = pack(scenario.vehicle, scenario.beam)
