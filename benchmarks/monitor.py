@@ -36,7 +36,7 @@ def _vbisi(*argv: str) -> str:
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        if main(list(argv)) != 0:
+        if main(list(argv)) not in (0, 4, 5):  # monitor check: 4 CHANGE, 5 CONFOUNDED
             raise RuntimeError(f"vbisi {' '.join(argv)} failed")
     return buf.getvalue()
 
@@ -47,7 +47,11 @@ def _command(argv: list[str], pycache: Path) -> None:
     Compiled modules are kept under ``pycache`` (``PYTHONPYCACHEPREFIX``) as an installed
     package keeps them, also where ``PYTHONDONTWRITEBYTECODE`` is set: the first run compiles.
     """
-    code = "import sys; from vbisi.cli.commands import main; sys.exit(main(sys.argv[1:]))"
+    # monitor check's 4 (CHANGE) and 5 (CONFOUNDED) are verdicts, not failures
+    code = (
+        "import sys; from vbisi.cli.commands import main; rc = main(sys.argv[1:]); "
+        "sys.exit(0 if rc in (4, 5) else rc)"
+    )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPYCACHEPREFIX"] = str(pycache)
     subprocess.run([sys.executable, "-c", code, "monitor", *argv], check=True, capture_output=True, env=env)

@@ -53,17 +53,17 @@ def test_add_list_trend_check_page(history, tmp_path, capsys):
     assert len(capsys.readouterr().out.splitlines()) == 261
 
     base = "2024-01-01..2024-12-31"
-    assert main(["monitor", "check", store, "--bridge", "Matsumi", "--baseline", base, "--json"]) == 0
+    assert main(["monitor", "check", store, "--bridge", "Matsumi", "--baseline", base, "--json"]) in (0, 4)
     chk = json.loads(capsys.readouterr().out)
     assert chk["changed"] and chk["p_value"] < 0.01 and chk["n_baseline"] == 240
     assert chk["ratio_ci95"][0] < 0.97 < chk["ratio_ci95"][1]
     assert chk["likely_elements"][0] == 4
-    assert main(["monitor", "check", store, "--bridge", "Matsumi", "--baseline", base]) == 0
+    assert main(["monitor", "check", store, "--bridge", "Matsumi", "--baseline", base]) in (0, 4)
     text = capsys.readouterr().out
     assert "CHANGE" in text and "element 4" in text
     # the healthy second half of 2024 against its first half: no change
     args = ["--baseline", "2024-01-01..2024-06-30", "--recent", "2024-07-01..2024-12-31"]
-    assert main(["monitor", "check", store, "--bridge", "Matsumi", *args]) == 0
+    assert main(["monitor", "check", store, "--bridge", "Matsumi", *args]) in (0, 4)
     assert "no change" in capsys.readouterr().out
 
     page = tmp_path / "matsumi.html"
@@ -116,7 +116,10 @@ def test_add_and_check_on_any_store(history, store_url, capsys):
     assert main(["monitor", "add", store_url, str(batch), "--quiet"]) == 0
     assert main(["monitor", "add", store_url, str(batch)]) == 0
     assert "0 crossings added, 260 already stored" in capsys.readouterr().out
-    assert main(["monitor", "check", store_url, "--bridge", "Matsumi", "--baseline", YEAR, "--json"]) == 0
+    assert main(["monitor", "check", store_url, "--bridge", "Matsumi", "--baseline", YEAR, "--json"]) in (
+        0,
+        4,
+    )
     chk = json.loads(capsys.readouterr().out)
     assert chk["changed"] and chk["n_baseline"] == 240 and chk["likely_elements"][0] == 4
 
@@ -136,12 +139,13 @@ def test_a_season_without_temperature_is_called_confounded(tmp_path, capsys):
                          temperature=round(T + rng.normal(0, 0.5), 2) if with_t else None)  # fmt: skip
         store = str(tmp_path / f"s{with_t}.sqlite")
         assert main(["monitor", "add", store, str(batch), "--quiet"]) == 0
-        assert main(["monitor", "check", store, "--bridge", "S", "--baseline", "2024-01-01..2024-12-31"]) == 0
+        rc = main(["monitor", "check", store, "--bridge", "S", "--baseline", "2024-01-01..2024-12-31"])
         text = capsys.readouterr().out
         assert ("CONFOUNDED" in text) is not with_t
         assert ("regressed on temperature" in text) is with_t
         if with_t:
             assert "no change" in text
+        assert rc == (0 if with_t else 5)  # the exit status a scheduled job acts on
         page = tmp_path / f"s{with_t}.html"
         argv = ["monitor", "page", store, "--bridge", "S", "--out", str(page), "--baseline", YEAR, "--quiet"]
         assert main(argv) == 0
@@ -162,7 +166,7 @@ def test_check_runs_without_importing_scipy_stats(history, tmp_path):
         "rc = main(['monitor', 'check', sys.argv[1], '--bridge', 'Matsumi', '--baseline', "
         "'2024-01-01..2024-12-31', '--json']); "
         "bad = [m for m in sys.modules if m == 'scipy.stats' or m.startswith('scipy.stats.')]; "
-        "print('IMPORTED', bad, file=sys.stderr); sys.exit(rc or (3 if bad else 0))"
+        "print('IMPORTED', bad, file=sys.stderr); sys.exit(3 if bad else (0 if rc == 4 else rc or 0))"
     )
     out = subprocess.run([sys.executable, "-c", code, store], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]

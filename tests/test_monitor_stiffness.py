@@ -191,12 +191,10 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     from vbisi.cli.commands import main
 
     store = _store_with_a_loss(tmp_path, 5, 120, 0.6, both_directions=True)
-    assert (
-        main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"])
-        == 0
-    )
+    rc = main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"])
     chk = json.loads(capsys.readouterr().out)
     assert set(chk["tested"]) == {"f1_hz", "stiffness_index"} and chk["changed"]
+    assert rc == (5 if chk["confounded"] else 4)  # CHANGE: the exit status a scheduled job acts on
     # f1 and the index adjusted jointly (the same crossings): between the smaller p-value and
     # its Bonferroni doubling (the union bound of the two tests)
     assert chk["combined"] == "joint"
@@ -204,12 +202,12 @@ def test_check_uses_the_stored_covariances_in_both_directions(tmp_path, capsys):
     assert smaller <= chk["p_value"] <= min(1.0, 2 * smaller) * (1 + 1e-9)
     assert chk["likely_elements"][0] == 4
     assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
-                 "--quantity", "stiffness_index", "--json"]) == 0  # fmt: skip
+                 "--quantity", "stiffness_index", "--json"]) in (0, 4)  # fmt: skip
     alone = json.loads(capsys.readouterr().out)
     assert alone["quantity"] == "stiffness_index"
     # f1 can still be asked for
     assert main(["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31",
-                 "--quantity", "f1_hz", "--json"]) == 0  # fmt: skip
+                 "--quantity", "f1_hz", "--json"]) in (0, 4)  # fmt: skip
     f1 = json.loads(capsys.readouterr().out)
     assert f1["quantity"] == "f1_hz"
     # the default reads the store once for both tests: the same p-values as each test alone
@@ -257,8 +255,10 @@ def test_the_default_check_is_confounded_when_either_tests_baseline_shows_the_se
     argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31", "--json"]
     docs = {}
     for q in ("f1_hz", "stiffness_index", "auto"):
-        assert main([*argv, "--quantity", q]) == 0
+        rc = main([*argv, "--quantity", q])
         docs[q] = json.loads(capsys.readouterr().out)
+        # the exit status a scheduled job acts on: 5 confounded, 4 change, 0 none
+        assert rc == (5 if docs[q]["confounded"] else 4 if docs[q]["changed"] else 0), q
     assert docs["f1_hz"]["confounded"] and not docs["stiffness_index"]["confounded"]
     auto = docs["auto"]
     assert auto["tested"]["stiffness_index"] < auto["tested"]["f1_hz"]  # the index decides

@@ -205,9 +205,9 @@ def test_the_default_check_says_why_it_did_not_test_the_stiffness_index(tmp_path
     store = _stored_history(tmp_path, recent=4)
     capsys.readouterr()
     argv = ["monitor", "check", store, "--bridge", "B", "--baseline", "2024-01-01..2024-12-31"]
-    assert main(argv) == 0
+    assert main(argv) == 5  # confounded (no temperature, a seasonal swing): said by the exit status
     text = capsys.readouterr().out
     assert "not tested: stiffness index" in text and "at least 40 baseline crossings, got 12" in text
-    assert main([*argv, "--json"]) == 0
+    assert main([*argv, "--json"]) == 5
     doc = json.loads(capsys.readouterr().out)
     assert set(doc["tested"]) == {"f1_hz"} and "40" in doc["not_tested"]["stiffness_index"]

@@ -168,7 +168,16 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(json.dumps(check_document(result, info), indent=1))
     else:
         print("\n".join(check_text(result, info)))
-    return 0
+    if result.confounded:  # a verdict that cannot be told from the season: not to act on
+        return CHECK_CONFOUNDED
+    return CHECK_CHANGE if result.changed else 0
+
+
+CHECK_CHANGE = 4
+"""``vbisi monitor check``'s exit status when it finds a change (docs/guarantees.md)."""
+
+CHECK_CONFOUNDED = 5
+"""``vbisi monitor check``'s exit status when a change cannot be told apart from the season."""
 
 
 def cmd_page(args: argparse.Namespace) -> int:
