@@ -133,6 +133,28 @@ class CrossingRecord:
 # ---------------------------------------------------------------------------------------------
 
 
+def _wal(cur) -> None:
+    """Put the store in WAL mode (persistent in the file), waiting for other first writers.
+
+    SQLite answers a journal-mode change while another connection holds a lock with "database
+    is locked" at once, without its busy handler: many first writers to a new store race here
+    (1 of 6 parallel openers failed in 1 of 20 trials), so the change is retried until
+    :data:`SQLITE_BUSY_S` has passed. A store already in WAL mode needs no change.
+    """
+    import sqlite3
+    import time
+
+    deadline = time.monotonic() + SQLITE_BUSY_S
+    while True:
+        try:
+            cur.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.02)
+
+
 def _tables(version: int):
     """The SQLAlchemy tables of one schema version (a fresh MetaData)."""
     from sqlalchemy import (
@@ -444,7 +466,7 @@ class Store:
                     cur.execute(f"PRAGMA busy_timeout={int(SQLITE_BUSY_S * 1000)}")
                     cur.execute("PRAGMA foreign_keys=ON")
                     if write:
-                        cur.execute("PRAGMA journal_mode=WAL")
+                        _wal(cur)
                     cur.execute(f"PRAGMA cache_size={SQLITE_CACHE}")
                     cur.close()
 
