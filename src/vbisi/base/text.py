@@ -9,17 +9,28 @@ from __future__ import annotations
 
 import unicodedata
 
-__all__ = ["has_control_characters", "printable"]
+__all__ = ["first_control_character", "has_control_characters", "printable"]
+
+UNSAFE_CATEGORIES = ("Cc", "Cf", "Zl", "Zp")
+"""Unicode categories that act on a terminal or a line: controls (escapes, bell, CR/LF, tab),
+format characters (bidirectional overrides, zero-width spaces, a BOM) and the line and paragraph
+separators."""
+
+
+def _unsafe(c: str) -> bool:
+    return unicodedata.category(c) in UNSAFE_CATEGORIES
+
+
+def first_control_character(text: str) -> str | None:
+    """The first character of ``text`` in :data:`UNSAFE_CATEGORIES`, or None."""
+    return next((c for c in text if _unsafe(c)), None)
 
 
 def has_control_characters(text: str) -> bool:
     """Whether ``text`` holds a control or format character (a terminal escape, a bidi override)."""
-    return any(unicodedata.category(c) in ("Cc", "Cf") for c in text)
+    return first_control_character(text) is not None
 
 
 def printable(text: str) -> str:
     """``text`` with its control and format characters escaped (``\\x1b``), safe to print."""
-    return "".join(
-        c.encode("unicode_escape").decode("ascii") if unicodedata.category(c) in ("Cc", "Cf") else c
-        for c in str(text)
-    )
+    return "".join(c.encode("unicode_escape").decode("ascii") if _unsafe(c) else c for c in str(text))

@@ -78,13 +78,13 @@ def cmd_list(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps([{**r, "first": _iso(r["first"]), "last": _iso(r["last"])} for r in rows], indent=1))
         return 0
-    from vbisi.monitor.store import escape_text
+    from vbisi.base.text import printable
 
     print(f"{'bridge':<24} {'crossings':>9} {'sessions':>8} {'temp.':>6}  first .. last")
     for r in rows:
         span = f"{_iso(r['first'])} .. {_iso(r['last'])}" if r["crossings"] else "-"
         # a name stored by another tool (or an older vbisi) may hold terminal escapes: shown escaped
-        name = escape_text(r["bridge"])
+        name = printable(r["bridge"])
         print(f"{name:<24} {r['crossings']:>9} {r['sessions']:>8} {r['with_temperature']:>6}  {span}")
     return 0
 

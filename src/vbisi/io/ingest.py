@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from vbisi.base.text import printable
 from vbisi.errors import InputError
 from vbisi.io.files import celsius, read_csv_columns, read_json
 from vbisi.io.sidecars import SIDECAR, SIDECAR_KEYS, read_crossing_sidecar
@@ -26,7 +27,6 @@ from vbisi.monitor.store import (
     check_name,
     check_time,
     check_value,
-    escape_text,
     parse_time,
 )
 
@@ -113,7 +113,7 @@ QUANTITY_NAME_MAX = 40
 def _number(value: Any, source: str, field: str) -> float:
     """A number of result.json (InputError naming its key for a string, a list, a bool...)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
-        shown = escape_text(repr(value))
+        shown = printable(repr(value))
         raise InputError(f"must be a number, got {shown[:40]}", source=source, field=field)
     return float(value)
 
@@ -263,7 +263,7 @@ def _knowns(doc: dict[str, Any], source: str) -> tuple[dict[str, float], int]:
     if elements is not None:
         if isinstance(elements, bool) or not isinstance(elements, int) or not 1 <= elements <= 10_000:
             raise InputError(
-                f"must be a whole number >= 1, got {escape_text(repr(elements))[:40]}",
+                f"must be a whole number >= 1, got {printable(repr(elements))[:40]}",
                 source=source,
                 field="config.known.elements",
             )

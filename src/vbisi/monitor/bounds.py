@@ -13,6 +13,7 @@ import math
 import re
 from typing import Any
 
+from vbisi.base.text import first_control_character, printable
 from vbisi.errors import InputError
 
 __all__ = [
@@ -22,7 +23,6 @@ __all__ = [
     "check_name",
     "check_time",
     "check_value",
-    "escape_text",
     "utc_now",
 ]
 
@@ -105,28 +105,20 @@ def check_time(value: dt.datetime, *, source: str | None, field: str = "time") -
     return value
 
 
-_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u200b-\u200f\u202a-\u202e\u2028\u2029\u2066-\u2069\ufeff]")
-
-
 def check_name(value: Any, *, source: str | None, field: str) -> str:
     """A bridge, vehicle or session name: a non-blank string of at most :data:`NAME_MAX`
     characters without control characters (terminal escapes, bidirectional overrides)."""
     if not isinstance(value, str):
-        raise InputError(f"must be a string, got {escape_text(repr(value))[:40]}", source=source, field=field)
+        raise InputError(f"must be a string, got {printable(repr(value))[:40]}", source=source, field=field)
     if not value.strip():
         raise InputError("must not be empty or blank", source=source, field=field)
-    bad = _CONTROL.search(value)
-    if bad:
+    bad = first_control_character(value)
+    if bad is not None:
         raise InputError(
-            f"must not hold control characters (found {bad.group()!r} in {escape_text(value)[:60]!r})",
+            f"must not hold control characters (found {bad!r} in {printable(value)[:60]!r})",
             source=source,
             field=field,
         )
     if len(value) > NAME_MAX:
         raise InputError(f"longer than {NAME_MAX} characters ({len(value)})", source=source, field=field)
     return value
-
-
-def escape_text(text: str) -> str:
-    """A text to print: control characters (and bidirectional overrides) as ``\\x1b``-style escapes."""
-    return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)

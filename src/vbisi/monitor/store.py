@@ -35,8 +35,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from vbisi.base.text import printable
 from vbisi.errors import InputError
-from vbisi.monitor.bounds import check_name, check_time, check_value, escape_text, utc_now
+from vbisi.monitor.bounds import check_name, check_time, check_value, utc_now
 from vbisi.monitor.location import (
     PG_LOCK_KEY,
     SCHEMA_VERSION,
@@ -64,7 +65,6 @@ __all__ = [
     "check_name",
     "check_time",
     "check_value",
-    "escape_text",
     "is_url",
     "open_store",
     "parse_time",
@@ -726,9 +726,9 @@ class Store:
         for row in rows:
             if row["bridge"] == name:
                 return row
-        known = ", ".join(escape_text(r["bridge"]) for r in rows) or "none"
+        known = ", ".join(printable(r["bridge"]) for r in rows) or "none"
         raise InputError(
-            f"no bridge {escape_text(repr(name))} in the store (bridges: {known})", field="--bridge"
+            f"no bridge {printable(repr(name))} in the store (bridges: {known})", field="--bridge"
         )
 
     def quantities(self, bridge: str) -> list[str]:
