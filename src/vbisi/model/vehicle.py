@@ -228,26 +228,119 @@ def direct_input(v: HalfCar, disp: np.ndarray, vel: np.ndarray, acc: np.ndarray)
     return u
 
 
-def vehicle_mode_labels(params: Mapping[str, Any]) -> list[str] | None:
-    """Names of the half-car's modes, ascending frequency, from its mode shapes.
+#: The names of a half-car's modes, in the order the tie rule of :func:`vehicle_mode_labels` uses.
+VEHICLE_MODE_NAMES = ("body bounce", "body pitch", "front axle hop", "rear axle hop")
 
-    A mode whose kinetic energy is mostly in the body is "body bounce" (both ends in phase) or
-    "body pitch" (in opposition); one mostly in an axle is "front / rear axle hop".
+_MODE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
+
+
+def _half_car_modes(params: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Undamped frequencies (Hz, ascending) and modal kinetic energies of a half-car.
+
+    Returns
+    -------
+    f_hz : ndarray, shape (4,)
+    coords : ndarray, shape (4, 4)
+        Row ``j``: mode ``j`` in mass-scaled motion coordinates
+        ``[sqrt(ms) h, sqrt(I) theta, sqrt(mu1) z_u1, sqrt(mu2) z_u2]`` (centre-of-gravity heave
+        ``h = (d2 z_s1 + d1 z_s2)/D``, pitch ``theta = (z_s1 - z_s2)/D``), unit length: its
+        squares are the shares of the mode's kinetic energy in each motion.
     """
+    inertia = params.get("inertia")
+    car = HalfCar(
+        **{k: float(params[k]) for k in _MODE_KEYS},
+        inertia=None if inertia is None else float(inertia),
+    )
+    vm = half_car(car)
+    w2, vecs = scipy.linalg.eig(vm.K, vm.M)
+    order = np.argsort(np.abs(w2.real))
+    f_hz = np.sqrt(np.abs(w2.real[order])) / (2 * np.pi)
+    z = vecs[:, order].real.T  # (mode, dof)
+    D = car.wheelbase
+    heave = (car.d2 * z[:, 0] + car.d1 * z[:, 1]) / D
+    pitch = (z[:, 0] - z[:, 1]) / D
+    weights = np.sqrt([car.ms, car.pitch_inertia, car.mu1, car.mu2])
+    coords = np.column_stack([heave, pitch, z[:, 2], z[:, 3]]) * weights
+    coords /= np.linalg.norm(coords, axis=1, keepdims=True)
+    return f_hz, coords
+
+
+def vehicle_mode_labels(params: Mapping[str, Any]) -> list[str] | None:
+    """Names of the half-car's modes, ascending frequency, from their mode shapes.
+
+    Each mode is named by the motion that holds most of its kinetic energy: the body's
+    centre-of-gravity heave ("body bounce", energy ``ms h'^2/2``), its pitch ("body pitch",
+    ``I theta'^2/2``) or one axle ("front axle hop", "rear axle hop", ``mu_i z'_ui^2/2``). The
+    four names go to the four modes as one assignment (:func:`scipy.optimize.linear_sum_assignment`
+    on the energy shares), so no two modes get the same name even where two share a motion (a
+    strongly coupled bounce and pitch, or a symmetric truck's axles, whose in-phase and
+    antiphase hops are half front, half rear). Tie rule: where two assignments hold the same
+    energy, the lower mode takes the name that comes first in :data:`VEHICLE_MODE_NAMES`.
+
+    Parameters
+    ----------
+    params : mapping
+        The half-car's parameters by name (``ms, d1, d2, mu1, mu2, cs1, cs2, ks1, ks2, ku1,
+        ku2``, SI units; optional ``inertia``, kg m^2), e.g. result.json's ``parameters``.
+
+    Returns
+    -------
+    list of str or None
+        One name per mode, ascending frequency; None where the parameters do not make a
+        half-car (missing, non-numeric or non-positive values).
+    """
+    from scipy.optimize import linear_sum_assignment
+
     try:
-        keys = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
-        vm = half_car(HalfCar(**{k: float(params[k]) for k in keys}))
-        w2, vecs = scipy.linalg.eig(vm.K, vm.M)
+        _, coords = _half_car_modes(params)
     except (KeyError, TypeError, ValueError, np.linalg.LinAlgError):
         return None
-    order = np.argsort(np.abs(w2.real))
-    labels = []
-    for j in order:
-        v = vecs[:, j].real
-        energy = v * (vm.M @ v)
-        body = abs(energy[0]) + abs(energy[1])
-        if body >= abs(energy[2]) + abs(energy[3]):
-            labels.append("body bounce" if v[0] * v[1] > 0 else "body pitch")
-        else:
-            labels.append("front axle hop" if abs(energy[2]) >= abs(energy[3]) else "rear axle hop")
+    if not np.all(np.isfinite(coords)):
+        return None
+    share = coords**2
+    rank = np.arange(4)
+    # A tie-breaker far below any physical difference: prefers mode j -> name j among equals.
+    cost = -share + 1e-9 * (rank[:, None] - rank[None, :]) ** 2
+    modes, names = linear_sum_assignment(cost)
+    labels = [""] * 4
+    for j, k in zip(modes, names, strict=True):
+        labels[j] = VEHICLE_MODE_NAMES[k]
     return labels
+
+
+def match_vehicle_modes(params: Mapping[str, Any], reference: Mapping[str, Any]) -> list[int] | None:
+    """For each mode of one half-car, the mode of another with the same shape (by MAC).
+
+    Modes are compared by the modal assurance criterion of their mass-scaled motion
+    coordinates (heave, pitch, front and rear axle; see :func:`vehicle_mode_labels`),
+    ``MAC = (a . b)^2 / ((a . a)(b . b))``, and paired as one assignment that maximises the
+    sum of MACs: an identified bounce is compared with the true bounce even where the
+    identified pitch lies below it.
+
+    Parameters
+    ----------
+    params, reference : mapping
+        The two half-cars' parameters by name (as for :func:`vehicle_mode_labels`).
+
+    Returns
+    -------
+    list of int or None
+        Element ``j``: the index (ascending frequency) of the reference's mode paired with mode
+        ``j`` of ``params``; None where either is not a half-car.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    try:
+        _, a = _half_car_modes(params)
+        _, b = _half_car_modes(reference)
+    except (KeyError, TypeError, ValueError, np.linalg.LinAlgError):
+        return None
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return None
+    mac = (a @ b.T) ** 2  # rows are unit vectors
+    rank = np.arange(4)
+    rows, cols = linear_sum_assignment(-mac + 1e-9 * (rank[:, None] - rank[None, :]) ** 2)
+    out = [0] * 4
+    for j, k in zip(rows, cols, strict=True):
+        out[j] = int(k)
+    return out

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
-from vbisi.model.vehicle import vehicle_mode_labels
+from vbisi.model.vehicle import match_vehicle_modes, vehicle_mode_labels
 from vbisi.present.batch_page import build_batch_report, is_batch_dir
 from vbisi.present.html import CITATION, CSS, escape, figure, fmt, kv, note, prior_share_cell, table
 from vbisi.present.inputs import ReportInputs, load_inputs
@@ -478,12 +478,17 @@ def _freq_table(
     ident: Sequence[float] | None,
     true: Sequence[float] | None,
     names: Sequence[str] | None = None,
+    pairing: Sequence[int] | None = None,
+    true_names: Sequence[str] | None = None,
 ) -> str:
+    """Identified against true frequencies; ``pairing[k]``: the true mode of identified mode ``k``
+    (by shape; default: by order), named ``true_names`` where given."""
     if not ident:
         return note(escape(f"result.json gives no {label} frequencies."))
     header = ["Mode", "Identified (Hz)"]
     if true:
-        header += ["True (Hz)", "Identified / true"]
+        header += ["True mode" + (" (same shape)" if pairing is not None else ""), "True (Hz)",
+                   "Identified / true"]  # fmt: skip
     rows = []
     for k, f in enumerate(ident):
         mode = str(k + 1)
@@ -491,10 +496,14 @@ def _freq_table(
             mode += f" ({names[k]})"
         row: list[Any] = [escape(mode), (fmt(f), "num")]
         if true:
-            t = true[k] if k < len(true) else None
+            j = pairing[k] if pairing is not None and k < len(pairing) else k
+            t = true[j] if j < len(true) else None
+            tmode = str(j + 1) + (
+                f" ({true_names[j]})" if true_names is not None and j < len(true_names) else ""
+            )
             ok = t is not None and f is not None and t > 0
             ratio = f / t if ok else math.nan
-            row += [(fmt(t), "num"), (f"{ratio:.4f}" if ok else "–", "num")]
+            row += [escape(tmode), (fmt(t), "num"), (f"{ratio:.4f}" if ok else "–", "num")]
         rows.append(row)
     return table(header, rows)
 
@@ -502,17 +511,42 @@ def _freq_table(
 def _frequencies(inp: ReportInputs) -> str:
     d = inp.doc
     t = inp.truth or {}
-    labels = vehicle_mode_labels(d.get("parameters") or {})
+    params = d.get("parameters") or {}
+    labels = vehicle_mode_labels(params)
+    true_vehicle = (
+        (t.get("scenario") or {}).get("vehicle") if isinstance(t.get("scenario"), Mapping) else None
+    )
+    pairing = true_labels = None
+    if isinstance(true_vehicle, Mapping):
+        pairing = match_vehicle_modes(params, true_vehicle)
+        true_labels = vehicle_mode_labels(true_vehicle)
+    vehicle_note = (
+        "Vehicle modes are named by the motion that holds most of their kinetic energy (body "
+        "bounce, body pitch, front or rear axle hop; one name per mode)"
+        + (", and each is compared with the true mode of the same shape (largest modal "
+           "assurance criterion), not the one of the same order" if pairing is not None else "")
+        + "."
+    )  # fmt: skip
     return "".join(
         [
             "<h3>Bridge (from the identified EI, ρA)</h3>",
             _freq_table("bridge", d.get("bridge_frequencies_hz"), t.get("bridge_frequencies_hz")),
             _bridge_measurement(d),
             "<h3>Vehicle (from the identified half-car)</h3>",
-            _freq_table("vehicle", d.get("vehicle_frequencies_hz"), t.get("vehicle_frequencies_hz"), labels),
+            _freq_table(
+                "vehicle",
+                d.get("vehicle_frequencies_hz"),
+                t.get("vehicle_frequencies_hz"),
+                labels,
+                pairing,
+                true_labels,
+            ),
             note(
-                "Undamped natural frequencies of the identified models (Hermite beam FE with "
-                "the identified stiffness and mass; half-car with the identified suspension)."
+                escape(
+                    "Undamped natural frequencies of the identified models (Hermite beam FE with "
+                    "the identified stiffness and mass; half-car with the identified suspension). "
+                    + vehicle_note
+                )
             ),
             _derived(d),
         ]
