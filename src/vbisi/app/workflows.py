@@ -433,6 +433,7 @@ def result_document(
     that list and ``joint`` says how many). ``hashes`` (content hashes of the inputs,
     :mod:`vbisi.app.batch`) is recorded as it is.
     """
+    from vbisi.inverse.messages import in_words
     from vbisi.model.vehicle import half_car
 
     vm = half_car(result.vehicle)
@@ -443,7 +444,8 @@ def result_document(
         "wall_s": result.wall_s,
         "bridge_frequencies_hz": np.asarray(result.frequencies_hz).tolist(),
         "converged": bool(result.success),
-        "message": result.message,
+        "message": in_words(result.message),  # SciPy's reason in words (vbisi.inverse.messages)
+        "message_raw": result.message,  # the optimizer's own message
         "iterations": result.nit,
         "optimizer": result.optimizer,
         "input": result.input,

@@ -1,4 +1,5 @@
-"""Text that is safe to print: names and messages from input data with their control characters escaped.
+"""Text that is safe to print: names and messages from input data with their control characters escaped;
+and intervals written with the digits that make their two ends differ.
 
 A file name, a bridge name or an excerpt of a file can hold terminal escapes (``\x1b[2J``),
 a bell or a bidi override; printed raw they act on the user's terminal. Everything vbisi prints
@@ -8,8 +9,9 @@ from its inputs goes through :func:`printable`.
 from __future__ import annotations
 
 import unicodedata
+from collections.abc import Callable
 
-__all__ = ["first_control_character", "has_control_characters", "printable"]
+__all__ = ["distinct_ends", "first_control_character", "has_control_characters", "interval_text", "printable"]
 
 UNSAFE_CATEGORIES = ("Cc", "Cf", "Zl", "Zp")
 """Unicode categories that act on a terminal or a line: controls (escapes, bell, CR/LF, tab),
@@ -34,3 +36,41 @@ def has_control_characters(text: str) -> bool:
 def printable(text: str) -> str:
     """``text`` with its control and format characters escaped (``\\x1b``), safe to print."""
     return "".join(c.encode("unicode_escape").decode("ascii") if _unsafe(c) else c for c in str(text))
+
+
+def distinct_ends(
+    lo: float, hi: float, render: Callable[[float, int], str], digits: int, most: int = 12
+) -> tuple[str, str]:
+    """The two ends of an interval written with the least precision that tells them apart.
+
+    Parameters
+    ----------
+    lo, hi : float
+        The ends.
+    render : callable
+        ``render(value, precision) -> str`` (decimals, significant digits, HTML: the caller's).
+    digits : int
+        The least precision used.
+    most : int, default 12
+        The most precision tried; equal ends (or ends closer than it) are written with it.
+
+    Returns
+    -------
+    (str, str)
+        ``render(lo, p), render(hi, p)`` for the smallest ``p >= digits`` at which they differ.
+    """
+    for p in range(digits, most):
+        a, b = render(lo, p), render(hi, p)
+        if a != b:
+            return a, b
+    return render(lo, most), render(hi, most)
+
+
+def interval_text(lo: float, hi: float, digits: int = 3) -> str:
+    """``lo..hi`` with the decimals (at least ``digits``) that make the two ends differ.
+
+    >>> interval_text(3.0511, 3.0514)
+    '3.0511..3.0514'
+    """
+    a, b = distinct_ends(float(lo), float(hi), lambda v, d: f"{v:.{d}f}", digits, most=9)
+    return f"{a}..{b}"

@@ -13,7 +13,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from vbisi.base.text import printable
+from vbisi.base.text import interval_text, printable  # interval_text: also importable from here
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.io.presets import PRESETS, preset_text
 
@@ -203,6 +203,8 @@ def cmd_identify(args) -> int:
         if args.max_evaluations < 1:
             raise InputError("must be >= 1", field="--max-evaluations")
         config.method["max_evaluations"] = args.max_evaluations
+    from vbisi.inverse.messages import in_words
+
     measurement = read_measurement(args.run)
     check_run(measurement, config, args.run)  # the run against [known] and [method], before any work
     result = _identify_with_progress(args, measurement, config)
@@ -211,7 +213,8 @@ def cmd_identify(args) -> int:
     _summary(
         args,
         f"identified in {result.wall_s:.2f} s ({result.nfev} evaluations, J = {result.fun:.3e}, "
-        f"{'converged' if result.success else 'NOT converged'}); {_f1_text(result)}"
+        f"{'converged' if result.success else 'NOT converged'}: {in_words(result.message)}); "
+        f"{_f1_text(result)}"
         + (
             ""
             if config.bridge_measurement is None
@@ -228,15 +231,6 @@ def cmd_identify(args) -> int:
         print(diagnose_text(make_objective(measurement, config), result.x), file=_text_stream(args))
     _json_out(args, result_document(result, config, str(args.run)))
     return 0
-
-
-def interval_text(lo: float, hi: float, digits: int = 3) -> str:
-    """``lo..hi`` with the decimals (at least ``digits``, at most 9) that make the two ends differ."""
-    for d in range(digits, 10):
-        a, b = f"{lo:.{d}f}", f"{hi:.{d}f}"
-        if a != b:
-            return f"{a}..{b}"
-    return f"{lo:.9g}..{hi:.9g}"
 
 
 def _f1_text(result) -> str:
@@ -498,31 +492,32 @@ def cmd_demo(args) -> int:
     from vbisi.io.files import atomic_write_text, prepare_out_dir
     from vbisi.model.params import pack
 
+    if args.exact and args.noise:
+        raise InputError("--exact is noise-free data: give --exact or --noise, not both", field="--noise")
+    noise = not args.exact
+    at_truth = args.exact or args.prior_at_truth
     t0 = time.perf_counter()
     out = prepare_out_dir(args.out)
     _say_if_compiling(args, _SIMULATE_KERNELS + _IDENTIFY_KERNELS)
-    scenario = paper_scenario(args.noise, noise_seed=args.seed)
+    scenario = paper_scenario(noise, noise_seed=args.seed)
     crossing = simulate_scenario(scenario)
     write_crossing(out, crossing)
     _info(
         args,
         f"[1/3] simulated the paper's case ({crossing.result.t.size} steps, "
-        f"{crossing.result.wall_s * 1e3:.0f} ms){' with sensor noise' if args.noise else ''}: "
-        f"{out}/run.csv, truth.json",
+        f"{crossing.result.wall_s * 1e3:.0f} ms), "
+        f"{'with the paper sensor noise' if noise else 'noise-free (--exact)'}: {out}/run.csv, truth.json",
     )
-    id_text = identification_text(scenario, prior_seed=args.seed, prior_at_truth=args.prior_at_truth)
+    id_text = identification_text(
+        scenario, prior_seed=args.seed, prior_at_truth=at_truth, demo_prior=not at_truth
+    )
     id_text = id_text.replace("seed = 0", f"seed = {args.seed}")
     atomic_write_text(out / "identification.toml", id_text)
     config = parse_identification(tomllib.loads(id_text), str(out / "identification.toml"))
     measurement = read_measurement(out / "run.csv")
     result = _identify_with_progress(args, measurement, config)
     write_identification(out, result, config, str(out / "run.csv"))
-    prior_note = (
-        "the prior at the truth (--prior-at-truth, the paper's Table 4 setting: optimistic)"
-        if args.prior_at_truth
-        else f"the prior drawn within +-20 % of the truth (seed {args.seed}; --prior-at-truth for "
-        "the paper's Table 4 setting)"
-    )
+    prior_note = _demo_prior_note(args, at_truth)
     _info(
         args,
         f"[2/3] identified 19 parameters with {result.optimizer} in {result.wall_s:.2f} s "
@@ -533,23 +528,98 @@ def cmd_demo(args) -> int:
     t_report = time.perf_counter()
     write_report(out, out / "report.html", run_csv=out / "run.csv", truth_json=out / "truth.json")
     _info(args, f"[3/3] report ({time.perf_counter() - t_report:.1f} s): {out}/report.html")
-    truth = pack(scenario.vehicle, scenario.beam)
-    head = ("parameter", "true", "prior", "identified", "prior/true", "ratio")
-    lines = [" ".join(f"{h:>{w}}" for h, w in zip(head, (10, 12, 12, 12, 10, 8), strict=True))]
-    for name, t, p, x in zip(result.names, truth, config.prior, result.x, strict=True):
-        lines.append(f"{name:>10} {t:12.5g} {p:12.5g} {x:12.5g} {p / t:10.4f} {x / t:8.4f}")
     from vbisi.model.bridge import natural_frequencies
 
-    f_true = natural_frequencies(scenario.beam, 1)[0]
-    lines.append(
-        f"{'f1 [Hz]':>10} {f_true:12.5g} {'':>12} {result.frequencies_hz[0]:12.5g} {'':>10} "
-        f"{result.frequencies_hz[0] / f_true:8.4f}"
-    )
+    truth = dict(zip(result.names, pack(scenario.vehicle, scenario.beam), strict=True))
+    truth["f1_hz"] = float(natural_frequencies(scenario.beam, 1)[0])
+    prior = dict(zip(result.names, config.prior, strict=True))
+    table, determined, covered = _demo_table(result, truth, prior)
     if not args.quiet:
-        print("\n".join(lines))
+        print(table)
+        n = len(result.names)
+        print(
+            f"{determined} of {n} parameters determined by the data (prior share <= 0.5; the rest are "
+            f"mostly the prior's); the 95 % intervals of {covered} of {n} cover the truth"
+            + _demo_f1_words(result, truth["f1_hz"])
+        )
         print(f"(identified from {prior_note})")
         print(f"demo finished in {time.perf_counter() - t0:.1f} s; open {out}/report.html")
     return 0
+
+
+def _demo_prior_note(args, at_truth: bool) -> str:
+    from vbisi.app.simulated import DEMO_BRIDGE_OFFSET, PRIOR_SPREAD
+
+    if args.exact:
+        return "the prior at the truth (--exact: the paper's Table 4 noise-free setting, optimistic)"
+    if at_truth:
+        return "the prior at the truth (--prior-at-truth, the paper's Table 4 setting: optimistic)"
+    lo, hi = DEMO_BRIDGE_OFFSET
+    return (
+        f"a prior with the truck within +-{100 * PRIOR_SPREAD:.0f} % of the truth and the bridge "
+        f"{100 * lo:.0f}-{100 * hi:.0f} % off (seed {args.seed}; --exact for the paper's noise-free setting "
+        "with the prior at the truth)"
+    )
+
+
+def _demo_entry(result, name: str) -> dict:
+    unc = result.uncertainty or {}
+    group = "derived" if name == "f1_hz" else "parameters"
+    return (unc.get(group) or {}).get(name) or {}
+
+
+def _demo_table(result, truth: dict, prior: dict) -> tuple[str, int, int]:
+    """The demo's table (truth, prior, estimate, interval, covered, prior share) and its counts."""
+    from vbisi.base.text import distinct_ends
+
+    def g(v: float, d: int) -> str:
+        return f"{v:.{d}g}"
+
+    head = ("parameter", "true", "prior", "identified", "ratio", "95 % interval", "covered", "prior share")
+    widths = (10, 11, 11, 11, 7, 25, 7, 11)
+    lines = [" ".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True))]
+    determined = covered = 0
+    values = dict(zip(result.names, result.x, strict=True))
+    values["f1_hz"] = float(result.frequencies_hz[0])
+    for name in [*result.names, "f1_hz"]:
+        t, x = truth[name], values[name]
+        e = _demo_entry(result, name)
+        ci = e.get("ci95")
+        if ci and None not in ci:
+            lo, hi = distinct_ends(float(ci[0]), float(ci[1]), g, 4)
+            iv, inside = f"{lo} .. {hi}", float(ci[0]) <= t <= float(ci[1])
+        else:
+            iv, inside = "-", None
+        share = e.get("prior_share")
+        share_text = (
+            "-" if share is None else f"{share:.2f}" + ("" if e.get("determined", True) else " prior")
+        )
+        if name != "f1_hz":
+            determined += bool(e.get("determined"))
+            covered += bool(inside)
+        p = prior.get(name)
+        cells = (
+            "f1 [Hz]" if name == "f1_hz" else name,
+            f"{t:.5g}",
+            "" if p is None else f"{p:.5g}",
+            f"{x:.5g}",
+            f"{x / t:.4f}",
+            iv,
+            "-" if inside is None else ("yes" if inside else "NO"),
+            share_text,
+        )
+        lines.append(" ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)))
+    return "\n".join(lines), determined, covered
+
+
+def _demo_f1_words(result, f1_true: float) -> str:
+    e = _demo_entry(result, "f1_hz")
+    ci = e.get("ci95")
+    if not ci or None in ci:
+        return ""
+    inside = float(ci[0]) <= f1_true <= float(ci[1])
+    how = "determined" if e.get("determined") else "not determined (mostly the prior's)"
+    return f"; f1 {how}, its interval {'covers' if inside else 'MISSES'} the truth"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -774,25 +844,35 @@ def _add_demo(sub) -> None:
     """``vbisi demo``'s parser."""
     p = sub.add_parser(
         "demo",
-        help="simulate the paper's case, identify it, write a report",
-        description="The main job in one command: simulate the paper's numerical case, identify "
-        "its 19 parameters and the road with vbisi's default method, and write a report "
-        "(DIR/report.html with the parameter table against the truth, road profiles and bridge "
+        help="simulate the paper's case with sensor noise, identify it, write a report",
+        description="The main job in one command, as a user would see it: simulate the paper's "
+        "numerical case with its sensor noise, identify its 19 parameters and the road with "
+        "vbisi's default method from a prior off the truth (the truck within +-20 %%, the bridge "
+        "20-30 %% off, seeded), and write a report (DIR/report.html with the parameter table "
+        "against the truth, intervals and whether they cover it, road profiles and bridge "
         "frequency; plus run.csv, truth.json, identification.toml, result.json, road.csv, "
-        "bridge.csv).",
+        "bridge.csv). The table printed says, for every parameter, its 95 %% interval, whether it "
+        "covers the truth and how much of it is the prior's.",
     )
     p.add_argument("--out", type=Path, default=Path("vbisi-demo"), help="output folder (default vbisi-demo)")
     p.add_argument(
+        "--exact",
+        action="store_true",
+        help="the paper's exact setting: noise-free accelerations and the prior at the truth "
+        "(Table 4's noise-free row; optimistic)",
+    )
+    p.add_argument(
         "--noise",
         action="store_true",
-        help="add the paper's sensor noise (sqrt of Table 3's R) to the accelerations",
+        help="the paper's sensor noise (sqrt of Table 3's R) on the accelerations: the default "
+        "now, accepted for older scripts",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the prior draw, the start (and noise)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the prior draw, the start and the noise")
     p.add_argument(
         "--prior-at-truth",
         action="store_true",
-        help="use the truth as the prior (the paper's Table 4 setting; optimistic) instead of a "
-        "prior drawn within +-20 %% of it",
+        help="use the truth as the prior (the paper's Table 4 setting; optimistic) instead of the "
+        "demo's prior off the truth",
     )
     p.add_argument("--quiet", action="store_true", help="print nothing")
     p.set_defaults(func=cmd_demo)

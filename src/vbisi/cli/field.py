@@ -20,6 +20,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
+from vbisi.base.text import interval_text
 from vbisi.errors import InputError
 
 __all__ = ["add_commands", "cmd_bridge_frequency", "cmd_preprocess", "write_raw"]
@@ -210,7 +211,7 @@ def _answer(summary) -> str:
     if fr is None:
         return f"{head}: no f1"
     lo, hi = fr.interval
-    text = f"{head}: f1 = {fr.mean:.4f} +- {fr.std:.4f} Hz (95 % {lo:.4f}..{hi:.4f}"
+    text = f"{head}: f1 = {fr.mean:.4f} +- {fr.std:.4f} Hz (95 % {interval_text(lo, hi, 4)}"
     text += f", between-record sd {fr.tau:.4f})" if fr.n > 1 else ")"
     if summary.damping is not None:
         text += f", damping {summary.damping.mean:.4f} +- {summary.damping.std:.4f}"

@@ -12,6 +12,8 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+from vbisi.base.text import distinct_ends
+
 __all__ = [
     "CITATION",
     "CSS",
@@ -19,6 +21,7 @@ __all__ = [
     "escape",
     "figure",
     "fmt",
+    "interval",
     "kv",
     "note",
     "prior_share_cell",
@@ -51,9 +54,15 @@ th, td { border: 1px solid var(--line); padding: 4px 10px; text-align: left;
   vertical-align: top; }
 th { background: var(--head); font-weight: 600; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.unit { white-space: nowrap; }
 table.kv th { width: 230px; }
 tr.derived td { color: var(--muted); font-style: italic; }
-tr.prior td { color: var(--muted); }
+tr.prior td { color: var(--muted); background: #f2f3f5; }
+tr.prior td.ok { background: #e2efe5; }
+tr.prior td.off { background: #f6e4e2; }
+.meaning { display: block; color: var(--muted); font-size: 12.5px; line-height: 1.3; }
+tr.prior .meaning { color: #7b8391; }
+.table-wrap { max-width: 100%; overflow-x: auto; }
 td.ok { background: #e7f5ea; }
 td.off { background: #fdecea; }
 figure { margin: 10px 0 18px; }
@@ -65,6 +74,8 @@ figcaption { color: var(--muted); font-size: 13.5px; margin-top: 6px; }
   font-weight: 600; }
 .badge.yes { background: #e7f5ea; color: #1e6b34; }
 .badge.no { background: #fdecea; color: #9b1c1c; }
+.raw { color: var(--muted); font-size: 13px; }
+.tag { font-size: 12px; color: var(--muted); }
 footer { color: var(--muted); font-size: 12.5px; margin-top: 40px;
   border-top: 1px solid var(--line); padding-top: 8px; }
 """
@@ -112,6 +123,23 @@ def fmt(value: Any, digits: int = 4) -> str:
     return f"{escape(mant)} × 10<sup>{e}</sup>".replace("-", "−")
 
 
+def interval(ci: Any, digits: int = 4) -> str:
+    """A 95 % interval as HTML, ``lo … hi``, with the digits that make its ends differ.
+
+    Parameters
+    ----------
+    ci : sequence of two numbers, or None
+        The ends (result.json's ``ci95``); None, or an end that is None or not finite, gives an
+        en dash.
+    digits : int, default 4
+        The least number of significant digits (:func:`fmt`); more where the ends would read alike.
+    """
+    if not ci or len(ci) != 2 or any(not isinstance(c, int | float) or not math.isfinite(c) for c in ci):
+        return "–"
+    lo, hi = distinct_ends(float(ci[0]), float(ci[1]), fmt, digits)
+    return f"{lo} … {hi}"
+
+
 def table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, row_classes=None, cls="") -> str:
     """An HTML table from already-escaped cells.
 
@@ -126,7 +154,7 @@ def table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, row_classes=N
     cls : str, optional
         The table's class.
     """
-    out = [f'<table class="{cls}">' if cls else "<table>", "<thead><tr>"]
+    out = ['<div class="table-wrap">', f'<table class="{cls}">' if cls else "<table>", "<thead><tr>"]
     out += [f"<th>{h}</th>" for h in header]
     out.append("</tr></thead><tbody>")
     for i, row in enumerate(rows):
@@ -138,7 +166,7 @@ def table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, row_classes=N
             else:
                 out.append(f"<td>{cell}</td>")
         out.append("</tr>")
-    out.append("</tbody></table>")
+    out.append("</tbody></table></div>")
     return "".join(out)
 
 
@@ -180,5 +208,7 @@ def prior_share_cell(entry) -> tuple[str, str]:
     share = entry.get("prior_share") if entry else None
     if share is None:
         return ("–", "num")
-    text = f"{share:.2f}" + ("" if entry.get("determined", True) else " (not determined)")
-    return (escape(text), "num")
+    text = escape(f"{share:.2f}")
+    if not entry.get("determined", True):
+        text += ' <span class="tag">prior&#8217;s</span>'
+    return (text, "num")

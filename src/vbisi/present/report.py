@@ -26,9 +26,10 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.inverse.messages import SCIPY_REASONS, in_words
 from vbisi.model.vehicle import match_vehicle_modes, vehicle_mode_labels
 from vbisi.present.batch_page import build_batch_report, is_batch_dir
-from vbisi.present.html import CITATION, CSS, escape, figure, fmt, kv, note, prior_share_cell, table
+from vbisi.present.html import CITATION, CSS, escape, figure, fmt, interval, kv, note, prior_share_cell, table
 from vbisi.present.inputs import ReportInputs, load_inputs
 from vbisi.present.report_road import IRI_SEGMENT_M, iri_section, psd_section, road_section
 
@@ -202,7 +203,6 @@ def _summary(inp: ReportInputs) -> str:
             if converged
             else '<span class="badge no">not converged</span>'
         )
-    msg = d.get("message")
     runs = d.get("run")
     joint = isinstance(runs, list)
     rows = [
@@ -238,9 +238,12 @@ def _summary(inp: ReportInputs) -> str:
         ("Objective evaluations", escape(d.get("evaluations", "–"))),
         ("Optimizer iterations", escape(d.get("iterations", "–"))),
         ("Wall time", _wall_text(d)),
-        ("Outcome", badge + (f" &nbsp;{escape(msg)}" if msg else "")),
+        ("Outcome", badge + _message_html(d)),
         ("Fit check", _fit_text(d)),
     ]
+    determined = _determined_text(d)
+    if determined is not None:
+        rows.append(("From the data", determined))
     nuis = d.get("nuisance") if isinstance(d.get("nuisance"), dict) else {}
     for key, label, form, what in _NUISANCE_ROWS:
         entry = nuis.get(key)
@@ -282,6 +285,47 @@ def _summary(inp: ReportInputs) -> str:
     if inp.profiler_path is not None:
         rows.append(("Road profiler", f"<code>{escape(inp.profiler_path)}</code>"))
     return kv(rows)
+
+
+def _message_html(d: Mapping[str, Any]) -> str:
+    """The optimizer's message in words, SciPy's own after it (result.json ``message_raw``)."""
+    msg = d.get("message")
+    if not msg:
+        return ""
+    words = in_words(str(msg))
+    raw = str(d.get("message_raw") or msg)
+    scipy_text = next((k for k in SCIPY_REASONS if raw.endswith(k)), None)
+    text = f" &nbsp;{escape(words)}"
+    if scipy_text is not None:
+        text += f' <span class="raw">(SciPy: <code>{escape(scipy_text)}</code>)</span>'
+    return text
+
+
+def _determined_text(d: Mapping[str, Any]) -> str | None:
+    """How many quantities the data determined (result.json ``uncertainty``), for the summary."""
+    unc = d.get("uncertainty") or {}
+    params = [
+        e for e in (unc.get("parameters") or {}).values() if isinstance(e, Mapping) and "determined" in e
+    ]
+    if not params:
+        return None
+    n_det = sum(bool(e["determined"]) for e in params)
+    text = (
+        f"{n_det} of {len(params)} parameters determined by the data (prior share ≤ 0.5); "
+        f"{len(params) - n_det} mostly the prior's (grey rows below)"
+    )
+    f1 = (unc.get("derived") or {}).get("f1_hz")
+    if isinstance(f1, Mapping) and "determined" in f1:
+        if f1["determined"]:
+            text += "; f1 determined"
+        else:
+            share = f1.get("prior_share")
+            share_text = f" (prior share {share:.2f})" if isinstance(share, int | float) else ""
+            text += (
+                f"; f1 not determined by this crossing: the estimate is mostly the prior's{share_text}: "
+                "measure the bridge or add crossings"
+            )
+    return escape(text)
 
 
 _NUISANCE_ROWS = (
@@ -373,6 +417,21 @@ def _bridge(inp: ReportInputs) -> str:
     return figure(fig, "estimated bridge vibration", escape(caption))
 
 
+def _covers(ci: Any, true_value: float) -> bool | None:
+    """Whether the interval ``ci`` holds ``true_value``; None where either is missing."""
+    if not ci or len(ci) != 2 or not all(isinstance(c, int | float) for c in ci):
+        return None
+    if not math.isfinite(true_value):
+        return None
+    return float(ci[0]) <= true_value <= float(ci[1])
+
+
+def _covered_cell(covered: bool | None) -> tuple[str, str]:
+    if covered is None:
+        return ("–", "")
+    return ("yes", "ok") if covered else ("no", "off")
+
+
 def _parameters(inp: ReportInputs) -> str:
     from vbisi.present.plots import figure_parameter_ratios
 
@@ -383,21 +442,22 @@ def _parameters(inp: ReportInputs) -> str:
     prior = inp.config("prior", default={}) or {}
     has_truth = inp.truth is not None
     has_unc = bool(unc)
-    header = ["Parameter", "Meaning", "Unit", "Identified"]
+    header = ["Parameter", "Unit", "Identified"]
     if has_unc:
         header += ["Rel. std", "95 % interval", "Prior share"]
-    header += ["Start"]
     if prior:
         header += ["Prior"]
     if has_truth:
         header += ["True", "Identified / true"]
+        if has_unc:
+            header += ["Covered"]
     rows, classes = [], []
     for name, value in params.items():
         v = float("nan") if value is None else float(value)
+        meaning = _meaning(name)
         row: list[Any] = [
-            _param_html(name),
-            escape(_meaning(name)),
-            escape(_unit(name)),
+            _param_html(name) + (f'<span class="meaning">{escape(meaning)}</span>' if meaning else ""),
+            (escape(_unit(name)), "unit"),
             (fmt(v), "num"),
         ]
         if has_unc:
@@ -405,29 +465,32 @@ def _parameters(inp: ReportInputs) -> str:
             ci = entry.get("ci95")
             rel = entry.get("rel_std")
             row.append(((f"{100 * rel:.2g} %" if rel is not None else "–"), "num"))
-            row.append(((f"{fmt(ci[0])} … {fmt(ci[1])}" if ci else "–"), "num"))
+            row.append((interval(ci), "num"))
             row.append(prior_share_cell(entry))
-        row.append((fmt(start.get(name)), "num"))
         if prior:
             row.append((fmt(prior.get(name)), "num"))
         if has_truth:
             tv = _true_value(name, inp.truth)
             ratio = v / tv if math.isfinite(tv) and tv != 0 else math.nan
-            cls = "num"
             ci = (unc.get(name) or {}).get("ci95") if has_unc else None
-            if math.isfinite(ratio) and ci and None not in ci:
-                cls += " ok" if float(ci[0]) <= tv <= float(ci[1]) else " off"
+            covered = _covers(ci, tv)
+            cls = "num" + ("" if covered is None else (" ok" if covered else " off"))
             row.append((fmt(tv), "num"))
             row.append((f"{ratio:.3f}" if math.isfinite(ratio) else "–", cls))
+            if has_unc:
+                row.append(_covered_cell(covered))
         rows.append(row)
         undetermined = has_unc and (unc.get(name) or {}).get("determined") is False
         classes.append("derived" if name in _DERIVED else ("prior" if undetermined else ""))
     parts = [table(header, rows, row_classes=classes)]
-    notes = ["Italic rows are derived from the knowns (M, D), not identified."]
+    notes = [
+        "Italic rows are derived from the knowns (M, D), not identified; the optimizer's start "
+        "is in result.json (`start`) and in the figure below."
+    ]
     if has_truth and has_unc:
         notes.append(
-            "Identified / true is shaded green where the 95 % interval contains the truth, red "
-            "where it does not."
+            "Covered: whether the 95 % interval contains the truth (Identified / true is shaded "
+            "green where it does, red where it does not)."
         )
     prior_note = _prior_note(inp)
     if prior_note:
@@ -487,8 +550,10 @@ def _freq_table(
         return note(escape(f"result.json gives no {label} frequencies."))
     header = ["Mode", "Identified (Hz)"]
     if true:
-        header += ["True mode" + (" (same shape)" if pairing is not None else ""), "True (Hz)",
-                   "Identified / true"]  # fmt: skip
+        header += (["True mode (same shape)"] if pairing is not None else []) + [
+            "True (Hz)",
+            "Identified / true",
+        ]
     rows = []
     for k, f in enumerate(ident):
         mode = str(k + 1)
@@ -503,7 +568,8 @@ def _freq_table(
             )
             ok = t is not None and f is not None and t > 0
             ratio = f / t if ok else math.nan
-            row += [escape(tmode), (fmt(t), "num"), (f"{ratio:.4f}" if ok else "–", "num")]
+            row += [escape(tmode)] if pairing is not None else []
+            row += [(fmt(t), "num"), (f"{ratio:.4f}" if ok else "–", "num")]
         rows.append(row)
     return table(header, rows)
 
@@ -548,7 +614,7 @@ def _frequencies(inp: ReportInputs) -> str:
                     + vehicle_note
                 )
             ),
-            _derived(d),
+            _derived(d, inp.truth),
         ]
     )
 
@@ -558,13 +624,12 @@ def _bridge_measurement(d: Mapping[str, Any]) -> str:
     bm = d.get("bridge_measurement")
     if not isinstance(bm, Mapping):
         return ""
-    ci = bm.get("identified_ci95_hz") or [math.nan, math.nan]
     rows = [
         [
             "first bridge frequency (Hz)",
             (f"{fmt(bm.get('measured_f1_hz'))} ± {fmt(bm.get('measured_std_hz'))}", "num"),
             (fmt(bm.get("identified_f1_hz")), "num"),
-            (f"{fmt(ci[0])} … {fmt(ci[1])}", "num"),
+            (interval(bm.get("identified_ci95_hz")), "num"),
             (fmt(bm.get("difference_sigma")), "num"),
         ]
     ]
@@ -586,8 +651,31 @@ _DERIVED_LABELS = {
 }
 
 
-def _derived(d: Mapping[str, Any]) -> str:
-    """What the data determine best, with intervals (result.json ``uncertainty.derived``)."""
+def _true_derived(name: str, truth: Mapping[str, Any] | None) -> float:
+    """The true value of a derived quantity (result.json ``uncertainty.derived``) from truth.json."""
+    if truth is None:
+        return math.nan
+    freqs = truth.get("bridge_frequencies_hz")
+    f1 = (
+        float(freqs[0])
+        if isinstance(freqs, list) and freqs and isinstance(freqs[0], int | float)
+        else math.nan
+    )
+    if name == "f1_hz":
+        return f1
+    if name == "zeta1":  # Rayleigh damping C = alpha M + beta K at the first mode
+        alpha, beta = _true_value("alpha", truth), _true_value("beta", truth)
+        w = 2 * math.pi * f1
+        return alpha / (2 * w) + beta * w / 2 if w > 0 else math.nan
+    num, _, den = name.partition("/")
+    if den:
+        a, b = _true_value(num, truth), _true_value(den, truth)
+        return a / b if math.isfinite(a) and math.isfinite(b) and b != 0 else math.nan
+    return math.nan
+
+
+def _derived(d: Mapping[str, Any], truth: Mapping[str, Any] | None = None) -> str:
+    """Derived quantities with intervals (result.json ``uncertainty.derived``), against the truth."""
     derived = (d.get("uncertainty") or {}).get("derived") or {}
     if not derived:
         return ""
@@ -596,20 +684,27 @@ def _derived(d: Mapping[str, Any]) -> str:
         if not isinstance(entry, Mapping):
             continue
         label, unit = _DERIVED_LABELS.get(name, (name, ""))
-        ci = entry.get("ci95") or [math.nan, math.nan]
         rel = entry.get("rel_std")
-        rows.append([
-            escape(name), escape(label), escape(unit), (fmt(entry.get("value")), "num"),
+        row: list[Any] = [
+            escape(name) + f'<span class="meaning">{escape(label)}</span>', (escape(unit), "unit"),
+            (fmt(entry.get("value")), "num"),
             ((f"{100 * rel:.2g} %" if rel is not None else "–"), "num"),
-            (f"{fmt(ci[0])} … {fmt(ci[1])}", "num"), prior_share_cell(entry),
-        ])  # fmt: skip
+            (interval(entry.get("ci95")), "num"), prior_share_cell(entry),
+        ]  # fmt: skip
+        if truth is not None:
+            tv = _true_derived(name, truth)
+            row += [(fmt(tv), "num"), _covered_cell(_covers(entry.get("ci95"), tv))]
+        rows.append(row)
         classes.append("prior" if entry.get("determined") is False else "")
-    header = ["Quantity", "Meaning", "Unit", "Identified", "Rel. std", "95 % interval", "Prior share"]
+    header = ["Quantity", "Unit", "Identified", "Rel. std", "95 % interval", "Prior share"]
+    if truth is not None:
+        header += ["True", "Covered"]
     return "".join([
-        "<h3>Quantities the data determine best</h3>",
+        "<h3>Derived quantities</h3>",
         table(header, rows, row_classes=classes),
-        note("Combinations that one crossing determines better than the individual parameters "
-              "(docs/method.md): their intervals are the honest summary of what was identified."),
+        note("Combinations that a crossing can determine better than the individual parameters "
+             "(docs/method.md); grey rows are not determined by the data (their prior share "
+             "exceeds 0.5): the estimate and its interval are mostly the prior's."),
     ])  # fmt: skip
 
 
