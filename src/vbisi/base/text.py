@@ -8,10 +8,19 @@ from its inputs goes through :func:`printable`.
 
 from __future__ import annotations
 
+import math
 import unicodedata
 from collections.abc import Callable
 
-__all__ = ["distinct_ends", "first_control_character", "has_control_characters", "interval_text", "printable"]
+__all__ = [
+    "distinct_ends",
+    "first_control_character",
+    "has_control_characters",
+    "interval_ends",
+    "interval_text",
+    "printable",
+    "significant",
+]
 
 UNSAFE_CATEGORIES = ("Cc", "Cf", "Zl", "Zp")
 """Unicode categories that act on a terminal or a line: controls (escapes, bell, CR/LF, tab),
@@ -74,3 +83,30 @@ def interval_text(lo: float, hi: float, digits: int = 3) -> str:
     """
     a, b = distinct_ends(float(lo), float(hi), lambda v, d: f"{v:.{d}f}", digits, most=9)
     return f"{a}..{b}"
+
+
+def significant(value: float, digits: int, scale: float | None = None) -> str:
+    """``value`` with ``digits`` significant digits at the magnitude of ``scale`` (default itself).
+
+    Plain decimals where ``scale`` lies in [1e-3, 1e6), else exponent notation (``5.470e+10``);
+    trailing zeros are kept, so that two numbers written at one ``scale`` line up.
+
+    >>> significant(3.0510, 5), significant(0.003054, 4), significant(5.47e10, 4)
+    ('3.0510', '0.003054', '5.470e+10')
+    """
+    ref = abs(value if scale is None else scale)
+    mag = math.floor(math.log10(ref)) if ref > 0 and math.isfinite(ref) else 0
+    if -3 <= mag < 6:
+        return f"{value:.{max(0, digits - 1 - mag)}f}"
+    return f"{value:.{max(0, digits - 1)}e}"
+
+
+def interval_ends(lo: float, hi: float, digits: int = 4) -> tuple[str, str]:
+    """An interval's ends with at least ``digits`` significant digits and as many more as make
+    them differ, both at the larger end's magnitude (:func:`significant`).
+
+    >>> interval_ends(3.05094, 3.05100)
+    ('3.0509', '3.0510')
+    """
+    scale = max(abs(lo), abs(hi))
+    return distinct_ends(float(lo), float(hi), lambda v, d: significant(v, d, scale), digits)

@@ -490,7 +490,7 @@ def cmd_demo(args) -> int:
     from vbisi.experiments.validate import paper_scenario
     from vbisi.io.config import parse_identification
     from vbisi.io.files import atomic_write_text, prepare_out_dir
-    from vbisi.model.params import pack
+    from vbisi.model.params import pack, unpack
 
     if args.exact and args.noise:
         raise InputError("--exact is noise-free data: give --exact or --noise, not both", field="--noise")
@@ -533,6 +533,7 @@ def cmd_demo(args) -> int:
     truth = dict(zip(result.names, pack(scenario.vehicle, scenario.beam), strict=True))
     truth["f1_hz"] = float(natural_frequencies(scenario.beam, 1)[0])
     prior = dict(zip(result.names, config.prior, strict=True))
+    prior["f1_hz"] = float(natural_frequencies(unpack(config.prior, config.known)[1], 1)[0])
     table, determined, covered = _demo_table(result, truth, prior)
     if not args.quiet:
         print(table)
@@ -570,13 +571,10 @@ def _demo_entry(result, name: str) -> dict:
 
 def _demo_table(result, truth: dict, prior: dict) -> tuple[str, int, int]:
     """The demo's table (truth, prior, estimate, interval, covered, prior share) and its counts."""
-    from vbisi.base.text import distinct_ends
-
-    def g(v: float, d: int) -> str:
-        return f"{v:.{d}g}"
+    from vbisi.base.text import interval_ends
 
     head = ("parameter", "true", "prior", "identified", "ratio", "95 % interval", "covered", "prior share")
-    widths = (10, 11, 11, 11, 7, 25, 7, 11)
+    widths = (10, 11, 11, 11, 7, 25, 7, 15)
     lines = [" ".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True))]
     determined = covered = 0
     values = dict(zip(result.names, result.x, strict=True))
@@ -586,13 +584,13 @@ def _demo_table(result, truth: dict, prior: dict) -> tuple[str, int, int]:
         e = _demo_entry(result, name)
         ci = e.get("ci95")
         if ci and None not in ci:
-            lo, hi = distinct_ends(float(ci[0]), float(ci[1]), g, 4)
+            lo, hi = interval_ends(float(ci[0]), float(ci[1]), 4)
             iv, inside = f"{lo} .. {hi}", float(ci[0]) <= t <= float(ci[1])
         else:
             iv, inside = "-", None
         share = e.get("prior_share")
         share_text = (
-            "-" if share is None else f"{share:.2f}" + ("" if e.get("determined", True) else " prior")
+            "-" if share is None else f"{share:.2f}" + ("" if e.get("determined", True) else " (prior's)")
         )
         if name != "f1_hz":
             determined += bool(e.get("determined"))
@@ -847,11 +845,11 @@ def _add_demo(sub) -> None:
         help="simulate the paper's case with sensor noise, identify it, write a report",
         description="The main job in one command, as a user would see it: simulate the paper's "
         "numerical case with its sensor noise, identify its 19 parameters and the road with "
-        "vbisi's default method from a prior off the truth (the truck within +-20 %%, the bridge "
-        "20-30 %% off, seeded), and write a report (DIR/report.html with the parameter table "
+        "vbisi's default method from a prior off the truth (the truck within +-20 %, the bridge "
+        "20-30 % off, seeded), and write a report (DIR/report.html with the parameter table "
         "against the truth, intervals and whether they cover it, road profiles and bridge "
         "frequency; plus run.csv, truth.json, identification.toml, result.json, road.csv, "
-        "bridge.csv). The table printed says, for every parameter, its 95 %% interval, whether it "
+        "bridge.csv). The table printed says, for every parameter, its 95 % interval, whether it "
         "covers the truth and how much of it is the prior's.",
     )
     p.add_argument("--out", type=Path, default=Path("vbisi-demo"), help="output folder (default vbisi-demo)")

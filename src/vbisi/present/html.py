@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from vbisi.base.text import distinct_ends
+from vbisi.base.text import interval_ends
 
 __all__ = [
     "CITATION",
@@ -136,8 +136,15 @@ def interval(ci: Any, digits: int = 4) -> str:
     """
     if not ci or len(ci) != 2 or any(not isinstance(c, int | float) or not math.isfinite(c) for c in ci):
         return "–"
-    lo, hi = distinct_ends(float(ci[0]), float(ci[1]), fmt, digits)
-    return f"{lo} … {hi}"
+    lo, hi = interval_ends(float(ci[0]), float(ci[1]), digits)
+    return f"{_number_html(lo)} … {_number_html(hi)}"
+
+
+def _number_html(text: str) -> str:
+    """A number written by :func:`vbisi.base.text.significant` as HTML (``5.47 × 10<sup>10</sup>``)."""
+    mant, e, exp = text.partition("e")
+    out = escape(mant) if not e else f"{escape(mant)} × 10<sup>{int(exp)}</sup>"
+    return out.replace("-", "−")
 
 
 def table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, row_classes=None, cls="") -> str:
