@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
+import subprocess
 import tomllib
 
 import numpy as np
@@ -144,3 +146,41 @@ def test_the_demo_report_has_covered_columns_and_intervals_whose_ends_differ(dem
     doc = json.loads((out / "result.json").read_text())
     n_det = sum(e["determined"] for e in doc["uncertainty"]["parameters"].values())
     assert f"{n_det} of 19 parameters determined by the data" in html
+
+
+_PROBE = """<script>
+window.addEventListener('load', function () {
+  var main = document.querySelector('main'), box = main.getBoundingClientRect();
+  var right = box.right - parseFloat(getComputedStyle(main).paddingRight), worst = -1e9, scrolls = 0;
+  document.querySelectorAll('table, img').forEach(function (el) {
+    worst = Math.max(worst, el.getBoundingClientRect().right - right);
+  });
+  document.querySelectorAll('.table-wrap').forEach(function (w) {
+    if (w.scrollWidth > w.clientWidth + 1) { scrolls += 1; }
+  });
+  var pre = document.createElement('pre');
+  pre.id = 'probe';
+  pre.textContent = [worst, scrolls, document.documentElement.scrollWidth].join(' ');
+  document.body.appendChild(pre);
+});
+</script>"""
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="no chromium on PATH")
+def test_the_demo_report_fits_a_1280_px_window_in_a_real_browser(demos, tmp_path):
+    """Every table and figure inside the page's card, no table scrolling sideways, no page-wide
+    horizontal scroll bar: measured by the browser's own layout (a probe script in a copy)."""
+    out, _ = demos["default"]
+    page = tmp_path / "probe.html"
+    page.write_text((out / "report.html").read_text().replace("</body>", _PROBE + "</body>"))
+    cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run",
+           f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1280,1600", "--dump-dom",
+           page.as_uri()]  # fmt: skip
+    dom = subprocess.run(cmd, capture_output=True, text=True, timeout=90, check=False).stdout
+    found = re.search(r'<pre id="probe">([-\d.e]+) (\d+) (\d+)</pre>', dom)
+    assert found, "the browser ran no layout probe"
+    overhang, scrolling, page_width = float(found[1]), int(found[2]), int(found[3])
+    assert overhang <= 0.5, f"a table or figure sticks out of the card by {overhang:.0f} px"
+    assert scrolling == 0
+    assert page_width <= 1280
