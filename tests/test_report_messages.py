@@ -40,6 +40,8 @@ def test_scipys_least_squares_messages_read_in_words(tolerances, reason):
     assert in_words(raw) == f"stopped: {reason}"
     assert in_words(f"robust (2 runs): {raw}") == f"robust (2 runs) stopped: {reason}"
     assert in_words(in_words(raw)) == in_words(raw)  # already in words: unchanged
+    note = "multistart is not available for a joint fit: least-squares ran"
+    assert in_words(f"{raw}; {note}") == f"stopped: {reason}; {note}"
 
 
 def test_scipys_nelder_mead_messages_read_in_words():

@@ -2,9 +2,9 @@
 
 SciPy says why an optimizer stopped in its own vocabulary (`` `xtol` termination condition is
 satisfied.``); vbisi's optimizers put their strategy in front (``robust (2 runs): ...``,
-``best of 4 starts: ...``). :func:`in_words` turns the SciPy part into what it means and keeps
-vbisi's prefix; a message it does not know is returned unchanged (and a message already in
-words too, so it may be applied twice).
+``best of 4 starts: ...``) and notes after it (``...; residual-weighted refit 2``).
+:func:`in_words` turns the SciPy part into what it means and keeps vbisi's words; a message it
+does not know is returned unchanged (and one already in words too: it may be applied twice).
 """
 
 from __future__ import annotations
@@ -48,18 +48,23 @@ def in_words(message: str) -> str:
     -------
     str
         ``"<strategy> stopped: <reason>"`` (``"stopped: <reason>"`` without a strategy) where
-        the SciPy part is known; ``message`` unchanged otherwise.
+        the SciPy part is known; ``message`` unchanged otherwise. vbisi's notes after the SciPy
+        part (``"...; residual-weighted refit 2"``) are kept, each after ``"; "``.
 
     Examples
     --------
     >>> in_words("robust (2 runs): `xtol` termination condition is satisfied.")
     'robust (2 runs) stopped: the step became smaller than the tolerance'
-    >>> in_words("`ftol` termination condition is satisfied.")
-    'stopped: the cost changed by less than the tolerance'
+    >>> in_words("`ftol` termination condition is satisfied.; multistart is not available for a joint fit")
+    'stopped: the cost changed by less than the tolerance; multistart is not available for a joint fit'
     """
-    text = str(message).strip()
+    return "; ".join(_part_in_words(part) for part in str(message).split("; "))
+
+
+def _part_in_words(part: str) -> str:
+    text = part.strip()
     for raw, reason in SCIPY_REASONS.items():
         if text.endswith(raw):
             head = text[: -len(raw)].rstrip().rstrip(":").rstrip()
             return f"{head} stopped: {reason}" if head else f"stopped: {reason}"
-    return str(message)
+    return part

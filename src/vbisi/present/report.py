@@ -294,7 +294,7 @@ def _message_html(d: Mapping[str, Any]) -> str:
         return ""
     words = in_words(str(msg))
     raw = str(d.get("message_raw") or msg)
-    scipy_text = next((k for k in SCIPY_REASONS if raw.endswith(k)), None)
+    scipy_text = next((k for k in SCIPY_REASONS if k in raw), None)
     text = f" &nbsp;{escape(words)}"
     if scipy_text is not None:
         text += f' <span class="raw">(SciPy: <code>{escape(scipy_text)}</code>)</span>'
