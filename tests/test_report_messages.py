@@ -86,3 +86,10 @@ def test_identify_line_result_json_and_report_give_the_reason_in_words(
     outcome = html[html.index("<th>Outcome</th>") : html.index("<th>Fit check</th>")]
     assert doc["message"] in outcome
     assert f"(SciPy: <code>{html_escape(scipy_part)}</code>)" in outcome
+    # a result.json of an earlier release: the raw message only; the report still reads it out
+    old = {k: v for k, v in doc.items() if k != "message_raw"} | {"message": raw}
+    (out / "result.json").write_text(json.dumps(old))
+    assert main(["report", str(out), "--quiet"]) == 0
+    html = (out / "report.html").read_text()
+    outcome = html[html.index("<th>Outcome</th>") : html.index("<th>Fit check</th>")]
+    assert doc["message"] in outcome and f"(SciPy: <code>{html_escape(scipy_part)}</code>)" in outcome
