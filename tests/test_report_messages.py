@@ -80,7 +80,9 @@ def test_identify_line_result_json_and_report_give_the_reason_in_words(
     assert "termination condition" not in line and "`" not in line
     assert doc["message"] in line
     if not converged:
-        assert "NOT converged: " in line and "evaluation budget was spent" in line
+        assert f"NOT converged, {doc['message']}" in line and "evaluation budget was spent" in line
+    else:
+        assert f"converged, {doc['message']}" in line
     assert main(["report", str(out), "--quiet"]) == 0
     html = (out / "report.html").read_text()
     outcome = html[html.index("<th>Outcome</th>") : html.index("<th>Fit check</th>")]

@@ -88,15 +88,16 @@ def interval_text(lo: float, hi: float, digits: int = 3) -> str:
 def significant(value: float, digits: int, scale: float | None = None) -> str:
     """``value`` with ``digits`` significant digits at the magnitude of ``scale`` (default itself).
 
-    Plain decimals where ``scale`` lies in [1e-3, 1e6), else exponent notation (``5.470e+10``);
-    trailing zeros are kept, so that two numbers written at one ``scale`` line up.
+    Plain decimals where ``scale`` lies in [1e-3, 10**digits) (as the report's numbers), else
+    exponent notation (``5.470e+10``); trailing zeros are kept, so that two numbers written at
+    one ``scale`` line up.
 
     >>> significant(3.0510, 5), significant(0.003054, 4), significant(5.47e10, 4)
     ('3.0510', '0.003054', '5.470e+10')
     """
     ref = abs(value if scale is None else scale)
     mag = math.floor(math.log10(ref)) if ref > 0 and math.isfinite(ref) else 0
-    if -3 <= mag < 6:
+    if -3 <= mag < digits:
         return f"{value:.{max(0, digits - 1 - mag)}f}"
     return f"{value:.{max(0, digits - 1)}e}"
 

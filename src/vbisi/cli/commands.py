@@ -213,7 +213,7 @@ def cmd_identify(args) -> int:
     _summary(
         args,
         f"identified in {result.wall_s:.2f} s ({result.nfev} evaluations, J = {result.fun:.3e}, "
-        f"{'converged' if result.success else 'NOT converged'}: {in_words(result.message)}); "
+        f"{'converged' if result.success else 'NOT converged'}, {in_words(result.message)}); "
         f"{_f1_text(result)}"
         + (
             ""
