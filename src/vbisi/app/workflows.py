@@ -378,7 +378,21 @@ def _identify_campaign(measurements, config, callback, *, optimizer, share_vehic
     kw = _method_keywords(m, **({"optimizer": optimizer} if optimizer else {}))
     # (a joint fit refuses weighting = "prewhiten" or "residual": bad input; "multistart" and
     # "differential-evolution" run as "least-squares", IdentifyOptions.for_joint)
-    return identify(joint, config.prior, noise_rms=noise, callback=callback, nuisance=nuisance, **kw)
+    return identify(
+        joint,
+        config.prior,
+        noise_rms=noise,
+        callback=callback,
+        nuisance=nuisance,
+        frequency_measurement=_frequency_measurement(config),  # on the shared bridge
+        **kw,
+    )
+
+
+def _frequency_measurement(config) -> tuple[float, float] | None:
+    """``[bridge_measurement]`` as identify()'s ``frequency_measurement`` (None: none)."""
+    bm = getattr(config, "bridge_measurement", None)
+    return None if bm is None else (bm["f1_hz"], bm["std_hz"])
 
 
 def _identify_one(measurement, config, callback, *, start):
@@ -400,7 +414,6 @@ def _identify_one(measurement, config, callback, *, start):
         pass  # an infeasible prior: identify() says so
     objective.nfev = 0
     warmup_s = time.perf_counter() - t0
-    bm = getattr(config, "bridge_measurement", None)
     result = identify(
         objective,
         config.prior,
@@ -408,7 +421,7 @@ def _identify_one(measurement, config, callback, *, start):
         noise_rms=noise,
         callback=callback,
         nuisance=nuisance,  # (InputError on a bad value)
-        frequency_measurement=None if bm is None else (bm["f1_hz"], bm["std_hz"]),
+        frequency_measurement=_frequency_measurement(config),
         **_method_keywords(m),
     )
     result.extra["warmup_s"] = warmup_s

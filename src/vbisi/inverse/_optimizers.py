@@ -22,7 +22,7 @@ import scipy.optimize
 from vbisi.errors import InputError
 from vbisi.inverse.identifiability import log_modal
 from vbisi.inverse.objective import Objective
-from vbisi.model.params import Known, is_feasible
+from vbisi.model.params import VEHICLE_UNKNOWNS, Known, is_feasible
 
 OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
 
@@ -168,11 +168,21 @@ def frequency_row(theta, known, freq) -> np.ndarray:
 
     ``freq = (f_meas, std)`` in Hz gives ``(log f1(theta) - log f_meas) / (std / f_meas)``:
     a log-normal likelihood of the measurement (:mod:`vbisi.field.modal` measures it).
+
+    ``theta`` may be longer than one crossing's vector: in a joint problem's vector
+    ``[theta_joint, nuisances]`` the bridge's ``3 + Ne`` unknowns start at ``freq[2]`` when
+    ``freq = (f_meas, std, start)`` (after every crossing's vehicle when the vehicle is not
+    shared), else right after the first vehicle (index 9, as in one crossing's vector and a
+    joint vector with a shared vehicle); whatever follows them (the nuisances) is ignored.
     """
     if freq is None:
         return np.zeros(0)
-    f_meas, std = freq
-    return np.array([(log_modal(theta, known)[0] - np.log(f_meas)) / (std / f_meas)])
+    f_meas, std = freq[0], freq[1]
+    theta = np.asarray(theta, dtype=float)
+    nv = len(VEHICLE_UNKNOWNS)
+    at = int(freq[2]) if len(freq) > 2 else nv
+    single = np.concatenate([theta[:nv], theta[at : at + 3 + known.n_elements]])
+    return np.array([(log_modal(single, known)[0] - np.log(f_meas)) / (std / f_meas)])
 
 
 def nelder_mead(

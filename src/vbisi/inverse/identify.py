@@ -151,8 +151,8 @@ def identify(
         J(theta) of the measured crossing; a :class:`~vbisi.inverse.joint.JointObjective` of
         several crossings is fitted as one problem (the shared bridge, and the vehicle when
         shared; see :func:`_identify_many` for what differs: the optimizer rule of
-        :meth:`~vbisi.inverse.options.IdentifyOptions.for_joint`, no weighting and no measured
-        frequency yet, per-crossing noise levels and nuisances).
+        :meth:`~vbisi.inverse.options.IdentifyOptions.for_joint`, no weighting yet,
+        per-crossing noise levels and nuisances).
     prior : ndarray, shape (12 + Ne,)
         The prior guess of every unknown (order of :func:`vbisi.model.params.parameter_names`);
         for a joint objective also its joint vector's length.
@@ -482,18 +482,17 @@ def _identify_many(
     (:meth:`IdentifyOptions.for_joint`); each crossing's residual is weighted by its own
     propagated noise (:func:`vbisi.inverse.joint.noise_weighted`); the intervals are the same
     Laplace approximation with the nuisances as columns, and the fit check on the stacked
-    residual. A measured bridge frequency and a residual weighting are not available yet.
+    residual. A measured bridge frequency (``frequency_measurement``) is one more row, as for one
+    crossing, on the shared bridge; a residual weighting is not available yet.
     """
     t0 = time.perf_counter()
     o, note = o.for_joint()
-    if frequency_measurement is not None:
-        raise InputError(
-            "a measured bridge frequency is not used by a joint identification yet",
-            field="bridge_measurement",
-        )
     prior, start, rng, joint, runs, s2, noise_info, n_eff = _joint_setup(
         joint, prior, o, start, rng, noise_rms, nuisance
     )
+    freq = check_frequency_measurement(frequency_measurement, s2)
+    if freq is not None and not joint.share_vehicle:  # the bridge after every crossing's vehicle
+        freq = (*freq, joint.n_parameters - len(joint.single_names) + 9)
     problem = JointProblem(joint, runs)
     k = problem.n_nuisance
     prior_x = np.concatenate([prior, np.ones(k)])
@@ -504,12 +503,13 @@ def _identify_many(
         ps_x = np.concatenate([ps, np.concatenate([r.sigma[r.free] for r in runs])])
     model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, o.noise_samples if s2 > 0 else 0)
     counter = Counter(problem, callback)  # type: ignore[arg-type]
-    kw = {"prior_sigma": ps_x, "s2": s2, "freq": None}
+    kw = {"prior_sigma": ps_x, "s2": s2, "freq": freq}
     theta_x, fun, nit, ok, msg, extra = run_strategy(
         o.optimizer, counter, prior_x, start_x, joint.known, o.max_evaluations, o.start_spread, rng, model,
         o.starts, o.workers, kw,
     )  # fmt: skip
-    theta_x, fun = never_worse_than_seen(counter, theta_x, fun, ps_x, s2)
+    if freq is None:  # (the best J seen ignores the measured frequency's row)
+        theta_x, fun = never_worse_than_seen(counter, theta_x, fun, ps_x, s2)
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if note is not None:
         msg = f"{msg}; {note}"
@@ -517,7 +517,7 @@ def _identify_many(
     if noise_info:
         extra["noise"] = {"runs": noise_info, "s2": s2}
     fit = (theta_x, fun, nit, ok, msg)
-    return _joint_result(problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0)
+    return _joint_result(problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq)
 
 
 def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, noise_rms, nuisance):
@@ -555,7 +555,7 @@ def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, n
 
 
 def _joint_result(
-    problem: JointProblem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0
+    problem: JointProblem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq=None
 ) -> JointResult:
     """The intervals, the fit check and the :class:`JointResult` of a joint fit."""
     theta_x, fun, nit, ok, msg = fit
@@ -573,7 +573,7 @@ def _joint_result(
     unc, check = None, None
     if o.uncertainty and joint.share_vehicle and s2 > 0:
         unc, check = laplace_uncertainty(
-            joint_d, theta, prior, o.sigma, model, None, int(rng.integers(2**32)), cols
+            joint_d, theta, prior, o.sigma, model, freq, int(rng.integers(2**32)), cols
         )  # type: ignore[arg-type]
         if unc is not None:
             optima = other_optima(extra.get("runs"), lambda th: problem.split(th)[0])
@@ -586,6 +586,13 @@ def _joint_result(
     extra["fit"] = check
     run_x = tuple(joint_d.split(theta))
     vehicle, beam = unpack(run_x[0], joint.known)
+    if freq is not None:  # as one crossing's (_one_result)
+        extra["bridge_measurement"] = {
+            "measured_f1_hz": freq[0],
+            "measured_std_hz": freq[1],
+            "identified_f1_hz": float(natural_frequencies(beam, 1)[0]),
+            "residual": float(frequency_row(theta_x, joint.known, freq)[0]),
+        }
     return JointResult(
         x=run_x[0],
         names=joint.single_names,
