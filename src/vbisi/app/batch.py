@@ -82,6 +82,7 @@ from vbisi.app.batch_out import (
     safe_stem,
     unique_stems,
 )
+from vbisi.app.batch_summary import COMBINED_NOTE, verdict
 from vbisi.app.cluster import dask_client, default_workers, local_cluster
 from vbisi.base.text import printable
 from vbisi.errors import ConvergenceError, InputError
@@ -141,6 +142,10 @@ class RunRecord:
         Identified parameters by name (empty when failed).
     resumed : bool
         True when the result was found from an earlier batch and not recomputed.
+    verdict : str
+        What the result's fit check says beside the optimizer's status
+        (:func:`vbisi.app.batch_summary.verdict`): ``"ok"``, ``"misfit"``, ``"ambiguous"``,
+        ``"misfit, ambiguous"``, ``"not converged"`` (and so on); "" when failed.
     """
 
     stem: str
@@ -154,6 +159,7 @@ class RunRecord:
     f1_hz: float = math.nan
     parameters: dict[str, float] = field(default_factory=dict)
     resumed: bool = False
+    verdict: str = ""
 
     @classmethod
     def from_document(cls, stem: str, path: str, doc: dict[str, Any], *, resumed: bool = False) -> RunRecord:
@@ -171,6 +177,7 @@ class RunRecord:
             f1_hz=_float(freqs[0]),
             parameters={k: _float(v) for k, v in dict(doc.get("parameters") or {}).items()},
             resumed=resumed,
+            verdict=verdict(doc)[0],
         )
 
     @property
@@ -194,7 +201,8 @@ class BatchSummary:
         One per run, in the order given.
     statistics : dict
         :func:`vbisi.inverse.joint.run_statistics` over the runs with an estimate (ok or not
-        converged), with ``f1_hz``.
+        converged), with ``f1_hz`` (descriptive: its interval of the mean assumes independent
+        runs, which runs sharing one prior are not; see ``combined``).
     joint : RunRecord or None
         The joint identification (stem ``"joint"``) when asked for.
     wall_s : float
@@ -206,6 +214,11 @@ class BatchSummary:
     stale : int
         Results of an earlier batch found out of date (run file or configuration changed) and
         recomputed.
+    combined : dict or None
+        The runs combined under their one shared prior
+        (:func:`vbisi.app.batch_summary.combined_estimate`: value, 95 % interval,
+        ``prior_share``, ``determined`` and ``runs_informative`` of every parameter and derived
+        quantity); None when no run has an uncertainty.
     """
 
     out_dir: Path
@@ -216,6 +229,7 @@ class BatchSummary:
     scheduler: str = ""
     n_workers: int = 0
     stale: int = 0
+    combined: dict[str, Any] | None = None
 
     def count(self, status: str) -> int:
         """Number of runs with ``status``."""
@@ -453,11 +467,20 @@ def _run_locked(out, stems, paths, config, scheduler, n_workers, joint, callback
     from vbisi.inverse.joint import run_statistics
 
     stats = run_statistics([_stat_row(r) for r in runs if r.has_estimate])
+    combined = _combined(b.out, [r for r in runs if r.has_estimate], config)
     summary = BatchSummary(
-        b.out, runs, stats, b.joint_record, time.perf_counter() - t0, address, workers_seen, b.stale
+        b.out, runs, stats, b.joint_record, time.perf_counter() - t0, address, workers_seen, b.stale, combined
     )
     _write_summaries(b.out, summary, parameter_names(config.known.n_elements), config)
     return summary
+
+
+def _combined(out: Path, records: list[RunRecord], config) -> dict[str, Any] | None:
+    """The runs combined under their shared prior (:func:`~vbisi.app.batch_summary.combined_estimate`)."""
+    from vbisi.app.batch_summary import combined_estimate
+
+    docs = [d for d in (_finished(out / r.stem) for r in records) if d is not None]
+    return combined_estimate(docs, config.prior, config.known) if docs else None
 
 
 def _check_run_paths(paths: list[Path]) -> None:
@@ -765,6 +788,8 @@ def _write_summaries(out: Path, summary: BatchSummary, names, config) -> None:
         "exit_status": summary.exit_status,
         "statistics": _labelled_statistics(summary.statistics),
         "statistics_note": STATISTICS_NOTE,
+        "combined": summary.combined,
+        "combined_note": COMBINED_NOTE,
         "joint": None if summary.joint is None else summary.joint.to_dict(),
         "wall_s": summary.wall_s,
         "scheduler": summary.scheduler,
@@ -778,7 +803,10 @@ def _write_summaries(out: Path, summary: BatchSummary, names, config) -> None:
 STATISTICS_NOTE = (
     "per parameter, over the runs with an estimate: n_runs; mean, median and std_between_runs "
     "(sample standard deviation, n - 1) of the per-run estimates; mean_ci95 = [low, high], the "
-    "Student-t 95 % interval of the mean (independent runs assumed); SI units, f1_hz in Hz"
+    "Student-t 95 % interval of the mean, which assumes independent runs: runs identified under "
+    "one shared prior are not, and where the prior supplied a quantity the runs agree on the "
+    "prior and this interval shrinks around it (kept for older readers; the interval of the "
+    "batch's estimate is combined's); SI units, f1_hz in Hz"
 )
 
 

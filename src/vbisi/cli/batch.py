@@ -80,11 +80,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if not args.quiet:  # the summary: stdout, or stderr when stdout carries --json
         out = sys.stderr if getattr(args, "json", False) else sys.stdout
         n = len(summary.runs)
-        parts = [f"{summary.count(s)} {s.replace('_', ' ')}" for s in ("ok", "not_converged")]
-        parts.append(f"{summary.count('failed')} failed")
         resumed = sum(r.resumed for r in summary.runs)
         print(
-            f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({', '.join(parts)}; "
+            f"vbisi batch: {n} runs in {summary.wall_s:.1f} s ({_counts(summary.runs)}; "
             f"{resumed} from an earlier batch, {summary.stale} stale recomputed); wrote "
             f"{printable(str(summary.out_dir))}/summary.csv, summary.json",
             file=out,
@@ -92,12 +90,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
         for r in summary.runs:
             if r.status == "failed":
                 print(f"  {printable(r.stem)}: failed: {printable(r.reason)}", file=out)
+        if summary.combined is not None:
+            print(f"  {_combined_line(summary.combined)}", file=out)
         if summary.joint is not None:
-            j = summary.joint
-            detail = f"f1 {j.f1_hz:.3f} Hz" if j.status != "failed" else printable(j.reason)
-            if j.status != "failed":
-                detail += _joint_fit_text(summary.out_dir / "joint" / "result.json")
-            print(f"  joint: {j.status} ({detail})", file=out)
+            print(
+                f"  joint: {_joint_line(summary.joint, summary.out_dir / 'joint' / 'result.json')}", file=out
+            )
         if store_cb is not None:
             c = store_cb.counts
             added, there = c["added"], c["skipped"]
@@ -116,28 +114,62 @@ def cmd_batch(args: argparse.Namespace) -> int:
     return summary.exit_status
 
 
-def _joint_fit_text(result_json) -> str:
-    """The joint result's fit check, what it left ambiguous and whether f1 was determined, for its line."""
+def _category(record) -> str:
+    """A run's word in the counts: its fit's verdict when it has a result (``ok`` only when the
+    fit check found neither a misfit nor another optimum), else ``failed``."""
+    if record.status == "failed":
+        return "failed"
+    if record.status == "not_converged":
+        return "not converged"
+    return record.verdict or "ok"
+
+
+def _counts(records) -> str:
+    """``"1 ok, 2 misfit, 0 not converged, 0 failed"``: ok, every verdict met, not converged, failed."""
+    counts = {"ok": 0}
+    for r in records:
+        key = _category(r)
+        counts[key] = counts.get(key, 0) + 1
+    counts.setdefault("not converged", 0)
+    counts.setdefault("failed", 0)
+    order = ["ok", *sorted(k for k in counts if k not in ("ok", "not converged", "failed"))]
+    return ", ".join(f"{counts[k]} {k}" for k in [*order, "not converged", "failed"])
+
+
+def _combined_line(combined: dict) -> str:
+    """The runs' combined f1 (:func:`vbisi.app.batch_summary.combined_estimate`), or why there is none."""
+    n = combined.get("n_runs", 0)
+    head = f"combined ({n} run{'s' * (n != 1)}, one prior counted once): "
+    f1 = (combined.get("derived") or {}).get("f1_hz")
+    if not f1:
+        return head + "no f1"
+    value, share = f1["value"], f1["prior_share"]
+    if f1.get("ci95") is None:
+        return head + f"f1 {value:.4g} Hz is the prior's: no run's data taught anything about it"
+    lo, hi = f1["ci95"]
+    text = f"f1 {value:.4g} Hz (95 % {lo:.4g}..{hi:.4g}; prior share {share:.2f})"
+    if not f1.get("determined"):
+        text += "; f1 not determined by these runs: measure the bridge or add crossings"
+    return head + text
+
+
+def _joint_line(record, result_json) -> str:
+    """``misfit, ambiguous (f1 2.616 Hz; misfit 3.1x the noise; another optimum at f1 2.943 Hz;
+    f1 not determined by the data (prior share 0.91))``: the joint fit's verdict first."""
+    from vbisi.base.text import printable
+
+    if record.status == "failed":
+        return f"failed ({printable(record.reason)})"
     import json
+
+    from vbisi.app.batch_summary import verdict
 
     try:
         doc = json.loads(result_json.read_text("utf-8"))
     except (OSError, ValueError):
-        return ""
-    fq = doc.get("fit_quality")
-    parts = []
-    if isinstance(fq, dict):
-        status = fq.get("status")
-        if status == "misfit":
-            parts.append(f"misfit {fq.get('ratio', float('nan')):.3g}x the noise")
-        for m in fq.get("modes") or []:
-            parts.append(f"AMBIGUOUS: another optimum at f1 {m.get('f1_hz', float('nan')):.4g} Hz")
-    elif fq == "consistent":
-        parts.append("fit consistent with the noise")
-    f1 = ((doc.get("uncertainty") or {}).get("derived") or {}).get("f1_hz") or {}
-    if f1.get("determined") is False:
-        parts.append(f"f1 not determined by these runs (prior share {f1.get('prior_share', 1.0):.2f})")
-    return "".join(f"; {p}" for p in parts)
+        doc = None
+    word, parts = verdict(doc) if doc else (_category(record), [])
+    return f"{word} ({'; '.join([f'f1 {record.f1_hz:.4g} Hz', *parts])})"
 
 
 PROGRESS_EVERY_S = 10.0
@@ -151,26 +183,25 @@ class ProgressLines:
 
     One line when a run finishes and :data:`PROGRESS_EVERY_S` seconds have passed since the
     last line, or every ``ceil(total / PROGRESS_LINES)`` runs, and one for the last run:
-    ``vbisi batch: 12/480 runs done (10 ok, 1 not converged, 1 failed), 35 s``.
+    ``vbisi batch: 12/480 runs done (9 ok, 1 misfit, 1 not converged, 1 failed), 35 s`` (a run
+    counts as ``ok`` only when its fit check found neither a misfit nor another optimum).
     """
 
     def __init__(self, total: int, stream) -> None:
         self.total, self.stream = total, stream
         self.step = max(1, math.ceil(total / PROGRESS_LINES))
         self.t0 = self.last = time.monotonic()
-        self.counts = {"ok": 0, "not_converged": 0, "failed": 0}
+        self.records: list = []
 
     def update(self, record, done: int) -> None:
         """Count ``record`` (the ``done``-th of ``total``) and print a line when one is due."""
-        self.counts[record.status] = self.counts.get(record.status, 0) + 1
+        self.records.append(record)
         now = time.monotonic()
         if done < self.total and done % self.step and now - self.last < PROGRESS_EVERY_S:
             return
         self.last = now
-        c = self.counts
         print(
-            f"vbisi batch: {done}/{self.total} runs done ({c['ok']} ok, {c['not_converged']} not "
-            f"converged, {c['failed']} failed), {now - self.t0:.0f} s",
+            f"vbisi batch: {done}/{self.total} runs done ({_counts(self.records)}), {now - self.t0:.0f} s",
             file=self.stream,
             flush=True,
         )

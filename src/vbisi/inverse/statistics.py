@@ -1,23 +1,27 @@
 """Statistics across separately identified runs (``vbisi batch``'s summary).
 
-Not an identification: a summary of finished ones (mean, spread and a t-based 95 % interval
-of every parameter), kept beside them in the inverse layer so that the batch and the reports
-read it from one place (:func:`vbisi.inverse.joint.run_statistics` forwards here).
+Not an identification: a summary of finished ones, kept beside them in the inverse layer so that
+the batch and the reports read it from one place: the runs' mean, spread and a t-based interval
+of every parameter (:func:`run_statistics`; :func:`vbisi.inverse.joint.run_statistics` forwards
+here), and the honest combination of runs that share one prior (:func:`combine_posteriors`: their
+data precisions add, the prior counts once).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.stats
 
 from vbisi.errors import InputError
+from vbisi.inverse._intervals import DETERMINED_SHARE, DETERMINED_STD_LOG, prior_share
 from vbisi.inverse.result import IdentificationResult
 
-__all__ = ["run_statistics"]
+__all__ = ["CombinedPosterior", "combine_posteriors", "run_statistics"]
 
 
 def run_statistics(
@@ -84,3 +88,174 @@ def run_statistics(
             stats |= {"std": std, "ci_low": stats["mean"] - half, "ci_high": stats["mean"] + half}
         out[name] = stats
     return out
+
+
+@dataclass(frozen=True)
+class CombinedPosterior:
+    """Runs that share one prior, combined in the linearised log space (:func:`combine_posteriors`).
+
+    Attributes
+    ----------
+    mean : ndarray, shape (n,)
+        Combined posterior mean of log(theta).
+    covariance : ndarray, shape (n, n)
+        Its covariance, ``precision``'s (pseudo-)inverse.
+    precision : ndarray, shape (n, n)
+        ``P0 + sum_i D_i``: the prior's precision plus every run's data precision.
+    prior_mean : ndarray, shape (n,)
+    prior_precision : ndarray, shape (n, n)
+    data_precision : ndarray, shape (n_runs, n, n)
+        Each run's data precision ``D_i = P_i - P0`` (its posterior precision minus the prior's),
+        its negative part dropped: a direction in which a run's posterior is wider than the
+        prior (an interval widened for a misfit or another optimum) teaches nothing there.
+    """
+
+    mean: np.ndarray
+    covariance: np.ndarray
+    precision: np.ndarray
+    prior_mean: np.ndarray
+    prior_precision: np.ndarray
+    data_precision: np.ndarray
+
+    @property
+    def n_runs(self) -> int:
+        """Runs combined."""
+        return int(self.data_precision.shape[0])
+
+    def quantity(self, gradient: np.ndarray) -> dict[str, Any]:
+        """A linearised quantity ``q = g' log(theta)`` of the combination.
+
+        Parameters
+        ----------
+        gradient : ndarray, shape (n,)
+            ``d log q / d log theta`` (a unit vector for a parameter itself).
+
+        Returns
+        -------
+        dict
+            ``std_log`` (combined posterior log-sd), ``prior_std_log`` (the prior's, None without
+            one or where it is flat), ``prior_share`` (their variance ratio in [0, 1], as a single
+            run's, :func:`vbisi.inverse._intervals.prior_share`), ``determined`` (as a single
+            run's: ``prior_share <= DETERMINED_SHARE`` and ``std_log < DETERMINED_STD_LOG``) and
+            ``runs_informative`` (the runs whose data precision along ``q`` is positive: whose
+            own posterior of ``q`` is narrower than the prior's).
+        """
+        g = np.asarray(gradient, dtype=float)
+        var = float(max(g @ self.covariance @ g, 0.0))
+        std = float(min(np.sqrt(var), _STD_LOG_CAP))
+        prior_cov = _pinv(self.prior_precision)
+        prior_var = float(g @ prior_cov @ g)
+        no_prior = not np.any(self.prior_precision) or not np.isfinite(prior_var) or prior_var <= 0
+        prior_std = None if no_prior else float(np.sqrt(prior_var))
+        share = prior_share(std, prior_std)
+        # a run taught something about q when its data precision reaches q's direction: with a
+        # prior, the prior's covariance maps g into the parameters it moves (C0 g); without one,
+        # g itself
+        u = g if no_prior else prior_cov @ g
+        scale = float(u @ (self.prior_precision if not no_prior else np.eye(g.size)) @ u) or 1.0
+        informative = sum(float(u @ d @ u) > _RTOL * scale for d in self.data_precision)
+        return {
+            "std_log": std,
+            "prior_std_log": prior_std,
+            "prior_share": share,
+            "determined": bool(informative > 0 and share <= DETERMINED_SHARE and std < DETERMINED_STD_LOG),
+            "runs_informative": int(informative),
+        }
+
+
+_RTOL = 1e-9
+"""Eigenvalues of a run's data precision below this fraction of its largest (or of the prior's)
+count as zero: the data taught nothing in that direction."""
+_STD_LOG_CAP = 10.0
+"""Log-sd cap of a direction nothing determines, as a single run's intervals
+(:func:`vbisi.inverse._intervals.laplace_uncertainty`)."""
+
+
+def _pinv(a: np.ndarray) -> np.ndarray:
+    return np.linalg.pinv(a, rcond=1e-14, hermitian=True)
+
+
+def combine_posteriors(
+    means: np.ndarray, covariances: np.ndarray, prior_mean: np.ndarray, prior_precision: np.ndarray
+) -> CombinedPosterior:
+    """Combine runs identified separately under one shared prior (Gaussian, in log(theta)).
+
+    Each run's posterior ``N(m_i, C_i)`` holds the shared prior ``N(m0, P0^-1)`` once; the runs'
+    data are independent. So their data precisions add and the prior counts once::
+
+        P = P0 + sum_i (P_i - P0),      P_i = C_i^-1
+        m = P^-1 (P0 m0 + sum_i (P_i m_i - P0 m0))  =  m0 + P^-1 sum_i P_i (m_i - m0)
+
+    (exact for a linear-Gaussian model; the Laplace approximation of each run makes it the
+    linearised combination). Treating the runs as independent estimates instead (the Student-t
+    interval of their mean) counts the prior N times, and its interval shrinks as 1/sqrt(N)
+    around whatever the prior supplied to every run alike.
+
+    Parameters
+    ----------
+    means : ndarray, shape (n_runs, n)
+        Each run's posterior mean of log(theta).
+    covariances : ndarray, shape (n_runs, n, n)
+        Each run's posterior covariance of log(theta).
+    prior_mean : ndarray, shape (n,)
+        The shared prior's mean of log(theta).
+    prior_precision : ndarray, shape (n, n)
+        The shared prior's precision (zeros: no prior; the runs then simply add).
+
+    Returns
+    -------
+    CombinedPosterior
+
+    Notes
+    -----
+    A run's data precision ``P_i - P0`` can have negative eigenvalues where its posterior was
+    widened beyond the prior (a misfit's inflation, the hull of another optimum): they are set
+    to 0 (that run teaches nothing there) and its term ``P_i (m_i - m0)`` is projected onto the
+    directions it does teach, which leaves the exact linear-Gaussian case unchanged (there that
+    term lies in the range of ``P_i - P0``).
+
+    Examples
+    --------
+    One quantity, a prior N(0, 1) and two runs that each saw one datum of unit noise (y = 1,
+    y = 3: posteriors N(0.5, 0.5) and N(1.5, 0.5)); together they saw both: N(4/3, 1/3).
+
+    >>> c = combine_posteriors(np.array([[0.5], [1.5]]), np.array([[[0.5]], [[0.5]]]),
+    ...                        np.array([0.0]), np.array([[1.0]]))
+    >>> round(float(c.mean[0]), 12), round(float(c.covariance[0, 0]), 12)
+    (1.333333333333, 0.333333333333)
+    """
+    m = np.atleast_2d(np.asarray(means, dtype=float))
+    C = np.asarray(covariances, dtype=float).reshape(m.shape[0], m.shape[1], m.shape[1])
+    m0 = np.asarray(prior_mean, dtype=float)
+    P0 = np.asarray(prior_precision, dtype=float)
+    if m0.shape != (m.shape[1],) or P0.shape != (m.shape[1], m.shape[1]):
+        raise InputError(
+            f"needs a prior of {m.shape[1]} values and a {m.shape[1]} x {m.shape[1]} precision, got "
+            f"{m0.shape} and {P0.shape}",
+            field="prior",
+        )
+    if not (np.all(np.isfinite(m)) and np.all(np.isfinite(C))):
+        raise InputError("every run's mean and covariance must be finite", field="uncertainty")
+    P0 = 0.5 * (P0 + P0.T)
+    p0_top = float(np.max(np.linalg.eigvalsh(P0))) if P0.size else 0.0
+    total = P0.copy()
+    score = np.zeros(m.shape[1])
+    data = []
+    for mi, Ci in zip(m, C, strict=True):
+        Pi = _pinv(0.5 * (Ci + Ci.T))
+        lam, V = np.linalg.eigh(0.5 * ((Pi - P0) + (Pi - P0).T))
+        keep = lam > _RTOL * max(float(np.max(np.abs(lam))) if lam.size else 0.0, p0_top)
+        Vk = V[:, keep]
+        Di = (Vk * lam[keep]) @ Vk.T
+        data.append(Di)
+        total += Di
+        score += Vk @ (Vk.T @ (Pi @ (mi - m0)))
+    cov = _pinv(total)
+    return CombinedPosterior(
+        mean=m0 + cov @ score,
+        covariance=cov,
+        precision=total,
+        prior_mean=m0,
+        prior_precision=P0,
+        data_precision=np.array(data).reshape(len(data), m.shape[1], m.shape[1]),
+    )
