@@ -28,7 +28,8 @@ COMBINED_NOTE = (
     "std_log, ci95 (95 %, log-normal), prior_std_log, prior_share (combined posterior over prior "
     "variance), determined (prior_share <= 0.5), runs_informative (runs whose own posterior of "
     "the quantity is narrower than the prior's); where no run taught anything about a quantity "
-    "its ci95 is null and note says so (the value is the prior's)"
+    "its ci95 is null and note says so (the value is the prior's); verdicts: how many of the runs "
+    "combined are ok, misfit, ambiguous, not converged (the combination is no better than its runs)"
 )
 
 NOTHING_LEARNT = "no run's data taught anything about it: the value is the prior's"
@@ -103,7 +104,9 @@ def combined_estimate(docs: Sequence[Mapping[str, Any]], prior: np.ndarray, know
     Returns
     -------
     dict or None
-        ``{"n_runs", "left_out", "parameters": {name: entry}, "derived": {name: entry}}`` with
+        ``{"n_runs", "left_out", "verdicts", "parameters": {name: entry}, "derived": {name:
+        entry}}`` (``verdicts``: how many of the runs combined have each :func:`verdict`: a
+        combination of misfits is no better than they are) with
         each entry ``value``, ``std_log``, ``ci95`` (or None and a ``note`` where no run taught
         anything about it), ``prior_std_log``, ``prior_share``, ``determined`` and
         ``runs_informative`` (:meth:`vbisi.inverse.statistics.CombinedPosterior.quantity`);
@@ -124,7 +127,11 @@ def combined_estimate(docs: Sequence[Mapping[str, Any]], prior: np.ndarray, know
     c = combine_posteriors(means, covs, np.log(np.asarray(prior, dtype=float)), P0)
     theta = np.exp(c.mean)
     eye = np.eye(len(names))
-    out: dict[str, Any] = {"n_runs": len(used), "left_out": len(docs) - len(used)}
+    verdicts: dict[str, int] = {}
+    for d, _ in used:
+        word = verdict(d)[0]
+        verdicts[word] = verdicts.get(word, 0) + 1
+    out: dict[str, Any] = {"n_runs": len(used), "left_out": len(docs) - len(used), "verdicts": verdicts}
     out["parameters"] = {n: _entry(theta[j], c.quantity(eye[j])) for j, n in enumerate(names)}
     try:
         derived = derived_log_gradients(theta, known)

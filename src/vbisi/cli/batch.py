@@ -150,6 +150,10 @@ def _combined_line(combined: dict) -> str:
     text = f"f1 {value:.4g} Hz (95 % {lo:.4g}..{hi:.4g}; prior share {share:.2f})"
     if not f1.get("determined"):
         text += "; f1 not determined by these runs: measure the bridge or add crossings"
+    bad = {k: v for k, v in (combined.get("verdicts") or {}).items() if k != "ok"}
+    if bad:
+        which = ", ".join(f"{v} {k}" for k, v in sorted(bad.items()))
+        text += f"; of the runs combined {which}: the combination is no better than they are"
     return head + text
 
 

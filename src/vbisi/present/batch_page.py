@@ -19,7 +19,7 @@ import numpy as np
 from vbisi.errors import InputError
 from vbisi.present.html import CITATION, CSS, escape, figure, fmt, note, table
 
-__all__ = ["BATCH_QUANTITIES", "build_batch_report", "is_batch_dir"]
+__all__ = ["BATCH_QUANTITIES", "PAGE_CSS", "build_batch_report", "is_batch_dir"]
 
 #: Quantities of the batch table: (key in result.json, label, unit); derived ones from
 #: ``uncertainty.derived``, parameters from ``uncertainty.parameters``.
@@ -32,18 +32,47 @@ BATCH_QUANTITIES: tuple[tuple[str, str, str], ...] = (
 )
 
 
+#: The batch page's own style, after :data:`vbisi.present.html.CSS`: the runs table fits the
+#: page's 1080 px card in a 1280 px window (an interval under its value, long run names wrapped),
+#: greyed what the prior supplied, the fit's verdict marked where it is not ok.
+PAGE_CSS = """
+.ci { color: #666; font-size: 90%; }
+table.runs { width: 100%; }
+table.runs td.num { white-space: normal; }
+table.runs td.num .ci { white-space: nowrap; }
+table.runs td code, table.details td code { overflow-wrap: anywhere; }
+table.runs td:first-child { min-width: 9em; }
+table.runs td.verdict { max-width: 190px; }
+table.runs td.verdict.bad strong { color: #9b1c1c; }
+td.prior, td.prior .ci, .prior-key { color: #9aa1ab; }
+td.prior { background: #f6f7f9; }
+tr.joint td { background: #eef4fb; }
+tr.combined td { background: #f3f8f1; }
+tr.failed td { color: #a33; }
+details { margin: 8px 0 14px; }
+details summary { cursor: pointer; color: var(--muted); }
+table.details td:last-child { max-width: 420px; overflow-wrap: anywhere; }
+"""
+
+
 def is_batch_dir(path: Path) -> bool:
     """Whether ``path`` is a ``vbisi batch`` output folder (summary.json with runs, no result.json)."""
     path = Path(path)
     return (path / "summary.json").is_file() and not (path / "result.json").is_file()
 
 
+def _entry(doc: Mapping[str, Any] | None, key: str) -> Mapping[str, Any] | None:
+    """A quantity's entry of a result.json's ``uncertainty`` (derived ones, then parameters)."""
+    unc = (doc or {}).get("uncertainty") or {}
+    entry = (unc.get("derived") or {}).get(key) or (unc.get("parameters") or {}).get(key)
+    return entry if isinstance(entry, Mapping) else None
+
+
 def _estimate(doc: Mapping[str, Any] | None, key: str) -> tuple[float, list[float] | None]:
     """A quantity's value and 95 % interval from a result.json document."""
     if not doc:
         return math.nan, None
-    unc = doc.get("uncertainty") or {}
-    entry = (unc.get("derived") or {}).get(key) or (unc.get("parameters") or {}).get(key)
+    entry = _entry(doc, key)
     value = math.nan
     if entry and isinstance(entry.get("value"), int | float):
         value = float(entry["value"])
@@ -55,13 +84,47 @@ def _estimate(doc: Mapping[str, Any] | None, key: str) -> tuple[float, list[floa
     return value, (list(ci) if ci and None not in ci else None)
 
 
-def _cell(value: float, ci: list[float] | None) -> str:
+def _cell(value: float, ci: list[float] | None, entry: Mapping[str, Any] | None = None) -> tuple[str, str]:
+    """A table cell: the value, its 95 % interval on a second line, greyed (class ``prior``) where
+    the data did not determine it (``determined: false``), with its prior share as a tooltip."""
     if not math.isfinite(value):
-        return "–"
+        return "–", "num"
     text = fmt(value)
     if ci:
-        text += f' <span class="ci">[{fmt(ci[0])} … {fmt(ci[1])}]</span>'
-    return text
+        text += f'<br><span class="ci">{fmt(ci[0])} … {fmt(ci[1])}</span>'
+    elif entry is not None and entry.get("note"):
+        text += f'<br><span class="ci">{escape(entry["note"].split(":")[0])}</span>'
+    cls = "num"
+    share = entry.get("prior_share") if entry else None
+    if entry is not None and entry.get("determined") is False:
+        cls += " prior"
+        share_text = f"prior share {share:.2f}: " if isinstance(share, int | float) else ""
+        text = f'<span title="{escape(share_text)}not determined by the data">{text}</span>'
+    return text, cls
+
+
+def _share_cell(entry: Mapping[str, Any] | None) -> tuple[str, str]:
+    """A quantity's prior share, and "not determined" (greyed) where the data taught too little."""
+    share = entry.get("prior_share") if entry else None
+    if not isinstance(share, int | float):
+        return "–", "num"
+    if entry.get("determined") is False:
+        return f'{share:.2f}<br><span class="ci">not determined</span>', "num prior"
+    return f"{share:.2f}", "num"
+
+
+def _verdict_cell(doc: Mapping[str, Any] | None, status: str) -> tuple[str, str]:
+    """The fit's verdict (:func:`vbisi.app.batch_summary.verdict`): never "ok" for a misfit."""
+    from vbisi.app.batch_summary import verdict
+
+    if status == "failed" or not doc:
+        return escape(status.replace("_", " ")), "verdict"
+    word, parts = verdict(doc)
+    detail = [p for p in parts if not p.startswith(("fit consistent", "f1 not determined"))]
+    text = f"<strong>{escape(word)}</strong>" if word != "ok" else escape(word)
+    if detail:
+        text += f'<br><span class="ci">{escape("; ".join(detail))}</span>'
+    return text, "verdict" + ("" if word == "ok" else " bad")
 
 
 def _read_batch(batch_dir: Path):
@@ -86,55 +149,75 @@ def _read_batch(batch_dir: Path):
     return summary, runs, docs, joint_doc
 
 
-def _runs(runs: list, docs: Mapping[str, Any], joint_doc: Mapping[str, Any] | None) -> list[str]:
-    """The table of runs (and the joint estimate), its note and the figure of f1 per run."""
+def _quantity_cells(doc: Mapping[str, Any] | None) -> list[tuple[str, str]]:
+    cells = []
+    for key, _, _ in BATCH_QUANTITIES:
+        value, ci = _estimate(doc, key)
+        cells.append(_cell(value, ci, _entry(doc, key)))
+        if key == "f1_hz":
+            cells.append(_share_cell(_entry(doc, key)))
+    return cells
+
+
+def _runs(
+    runs: list, docs: Mapping[str, Any], joint_doc: Mapping[str, Any] | None, combined: Mapping | None
+) -> list[str]:
+    """The table of runs, the runs combined and the joint estimate, its note, the figure of f1."""
     from vbisi.present.plots import figure_run_estimates
 
-    header = [
-        "Run",
-        "Status",
-        *[f"{label} ({unit})" for _, label, unit in BATCH_QUANTITIES],
-        "J",
-        "Evaluations",
-    ]
+    header = ["Run", "Fit"]
+    for key, label, unit in BATCH_QUANTITIES:
+        header.append(f"{label} ({unit})")
+        if key == "f1_hz":
+            header.append("f1 prior share")
     rows, classes = [], []
     f1, f1_ci, labels = [], [], []
     for r in runs:
         stem = str(r.get("stem", ""))
         doc = docs.get(stem)
         status = str(r.get("status", "–"))
-        row: list[Any] = [f"<code>{escape(stem)}</code>", escape(status.replace("_", " "))]
-        for key, _, _ in BATCH_QUANTITIES:
-            value, ci = _estimate(doc, key)
-            row.append((_cell(value, ci), "num"))
-            if key == "f1_hz" and math.isfinite(value):
-                labels.append(stem)
-                f1.append(value)
-                f1_ci.append(ci or [math.nan, math.nan])
-        row += [(fmt(r.get("objective")), "num"), (escape(r.get("evaluations", "–")), "num")]
-        rows.append(row)
+        rows.append([f"<code>{escape(stem)}</code>", _verdict_cell(doc, status), *_quantity_cells(doc)])
         classes.append("failed" if status == "failed" else "")
+        value, ci = _estimate(doc, "f1_hz")
+        if math.isfinite(value):
+            labels.append(stem)
+            f1.append(value)
+            f1_ci.append(ci or [math.nan, math.nan])
+    if combined:
+        n = combined.get("n_runs", "?")
+        doc = {"uncertainty": combined}
+        bad = {k: v for k, v in (combined.get("verdicts") or {}).items() if k != "ok"}
+        fit = (
+            ("all ok", "verdict")
+            if not bad
+            else (
+                "<br>".join(f"<strong>{v} {escape(k)}</strong>" for k, v in sorted(bad.items())),
+                "verdict bad",
+            )
+        )
+        rows.append([
+            f"<strong>runs combined</strong> ({n} runs, one prior counted once)", fit, *_quantity_cells(doc),
+        ])  # fmt: skip
+        classes.append("combined")
     joint_value, joint_ci = math.nan, None
     if joint_doc is not None:
         n = len(joint_doc.get("run") or []) if isinstance(joint_doc.get("run"), list) else "?"
-        row = [
-            f"<strong>joint estimate</strong> ({n} runs)",
-            escape("converged" if joint_doc.get("converged") else "not converged"),
-        ]
-        for key, _, _ in BATCH_QUANTITIES:
-            value, ci = _estimate(joint_doc, key)
-            row.append((_cell(value, ci), "num"))
-            if key == "f1_hz":
-                joint_value, joint_ci = value, ci
-        row += [(fmt(joint_doc.get("objective")), "num"), (escape(joint_doc.get("evaluations", "–")), "num")]
-        rows.append(row)
+        verdict = _verdict_cell(joint_doc, "ok" if joint_doc.get("converged") else "not_converged")
+        rows.append([f"<strong>joint estimate</strong> ({n} runs)", verdict, *_quantity_cells(joint_doc)])
         classes.append("joint")
-    parts = [table(header, rows, row_classes=classes)]
+        joint_value, joint_ci = _estimate(joint_doc, "f1_hz")
+    parts = [table(header, rows, row_classes=classes, cls="runs")]
     parts.append(
         note(
-            "Each cell: the estimate and, in brackets, its 95 % interval (Laplace approximation, "
-            "result.json key <code>uncertainty</code>); – where a run gives none. The joint estimate "
-            "identifies the shared vehicle and bridge from all runs together."
+            "Each cell: the estimate and, below it, its 95 % interval (Laplace approximation, "
+            "result.json key <code>uncertainty</code>); – where a run gives none. "
+            '<span class="prior-key">Grey</span>: not determined by the data (its prior share, '
+            "the posterior over the prior variance, is above one half: the estimate is mostly the "
+            "prior's). Fit: the fit check (<b>misfit</b>: the residual is not noise; "
+            "<b>ambiguous</b>: another optimum as probable). The runs combined: the runs' "
+            "estimates under their one shared prior, counted once (summary.json "
+            "<code>combined</code>). The joint estimate identifies the shared vehicle and bridge "
+            "from all runs together."
         )
     )
     if f1:
@@ -155,33 +238,73 @@ def _runs(runs: list, docs: Mapping[str, Any], joint_doc: Mapping[str, Any] | No
                 ),
             )
         )
+    parts += _optimizer_details(runs, joint_doc)
     return parts
 
 
+_OPTIMIZER_STATUS = {"ok": "converged", "not_converged": "not converged"}
+
+
+def _optimizer_details(runs: list, joint_doc: Mapping[str, Any] | None) -> list[str]:
+    """Each run's optimizer status, J and evaluations, folded (what the optimizer did, not
+    whether the answer is good: that is the fit column)."""
+    rows = [
+        [
+            f"<code>{escape(r.get('stem', ''))}</code>",
+            escape(_OPTIMIZER_STATUS.get(str(r.get("status")), str(r.get("status", "–")))),
+            (fmt(r.get("objective")), "num"),
+            (escape(r.get("evaluations", "–")), "num"),
+            escape(r.get("reason") or ""),
+        ]
+        for r in runs
+    ]
+    if joint_doc is not None:
+        rows.append([
+            "joint estimate", escape("converged" if joint_doc.get("converged") else "not converged"),
+            (fmt(joint_doc.get("objective")), "num"), (escape(joint_doc.get("evaluations", "–")), "num"),
+            escape(joint_doc.get("message") or ""),
+        ])  # fmt: skip
+    body = table(["Run", "Optimizer", "J", "Evaluations", "Message"], rows, cls="details")
+    return [f"<details><summary>Optimizer details (status, J, evaluations)</summary>{body}</details>"]
+
+
 def _statistics(summary: Mapping[str, Any]) -> list[str]:
-    """The statistics across runs (``summary.json``'s ``statistics``), if any."""
+    """The runs' spread (``statistics``) beside their combination under one prior (``combined``)."""
     parts: list[str] = []
     stats = summary.get("statistics") or {}
+    combined = summary.get("combined") or {}
     if stats:
         srows = []
         for key, label, unit in BATCH_QUANTITIES:
             s = stats.get(key)
             if not s:
                 continue
-            ci = s.get("mean_ci95") or [s.get("ci_low"), s.get("ci_high")]
+            c = _entry({"uncertainty": combined}, key) if combined else None
+            value, ci = (c.get("value"), c.get("ci95")) if c else (None, None)
             srows.append([
                 escape(f"{label} ({unit})"), (escape(s.get("n_runs", s.get("n", "–"))), "num"),
                 (fmt(s.get("mean")), "num"), (fmt(s.get("median")), "num"),
                 (fmt(s.get("std_between_runs", s.get("std"))), "num"),
-                (f"{fmt(ci[0])} … {fmt(ci[1])}", "num"),
+                _cell(float(value) if isinstance(value, int | float) else math.nan, ci, c),
+                _share_cell(c), (escape(c.get("runs_informative", "–")) if c else "–", "num"),
             ])  # fmt: skip
         if srows:
-            parts.append("<h3>Across runs (each identified alone)</h3>")
+            parts.append("<h3>Across runs</h3>")
             parts.append(table(["Quantity", "Runs", "Mean", "Median", "Std between runs",
-                                 "95 % interval of the mean"], srows))  # fmt: skip
-            stats_note = summary.get("statistics_note")
-            if stats_note:
-                parts.append(note(escape(stats_note)))
+                                "Combined (one prior), 95 %", "Prior share", "Runs that taught it"],
+                               srows))  # fmt: skip
+            parts.append(
+                note(
+                    "Mean, median and std between runs: of the runs' estimates, each identified "
+                    "alone. Combined: the runs' posteriors under the one prior they share, counted "
+                    "once (precision P = P0 + &Sigma;(P<sub>i</sub> &minus; P0) in the linearised "
+                    "log space; summary.json <code>combined</code>); a Student-t interval of the "
+                    "runs' mean would count the shared prior once per run, and shrink around it "
+                    "where the data taught nothing. Runs that taught it: those whose own interval "
+                    "is narrower than the prior's; where none did, no interval (the value is the "
+                    "prior's)."
+                )
+            )
     return parts
 
 
@@ -204,6 +327,25 @@ def _failures(runs: list) -> list[str]:
     return parts
 
 
+def _counts(summary: Mapping[str, Any], runs: list) -> str:
+    """The page's subtitle: the runs by their fit's verdict (``ok`` only where the fit check
+    found neither a misfit nor another optimum), then the counts of summary.json beyond those."""
+    counts = dict(summary.get("counts") or {})
+    if not all(isinstance(r, Mapping) and "verdict" in r for r in runs):  # an older summary.json
+        return ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in counts.items())
+    by: dict[str, int] = {"ok": 0}
+    for r in runs:
+        status = str(r.get("status"))
+        key = (
+            status.replace("_", " ") if status in ("failed", "not_converged") else (r.get("verdict") or "ok")
+        )
+        by[key] = by.get(key, 0) + 1
+    rest = {k: v for k, v in counts.items() if k not in ("ok", "not_converged", "failed")}
+    by.setdefault("not converged", 0)
+    by.setdefault("failed", 0)
+    return ", ".join([*(f"{v} {k}" for k, v in by.items()), *(f"{v} {k}" for k, v in rest.items())])
+
+
 def build_batch_report(batch_dir: Path) -> str:
     """One self-contained HTML page for a ``vbisi batch`` folder.
 
@@ -221,9 +363,9 @@ def build_batch_report(batch_dir: Path) -> str:
 
     batch_dir = Path(batch_dir)
     summary, runs, docs, joint_doc = _read_batch(batch_dir)
-    parts = [*_runs(runs, docs, joint_doc), *_statistics(summary), *_failures(runs)]
-    counts = summary.get("counts") or {}
-    sub = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in counts.items())
+    combined = summary.get("combined") if isinstance(summary.get("combined"), Mapping) else None
+    parts = [*_runs(runs, docs, joint_doc, combined), *_statistics(summary), *_failures(runs)]
+    sub = _counts(summary, runs)
     body = "".join(parts)
     return (
         "<!DOCTYPE html>\n"
@@ -231,8 +373,7 @@ def build_batch_report(batch_dir: Path) -> str:
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f'<meta name="generator" content="vbisi {escape(__version__)}">'
         f"<title>vbisi batch report: {escape(batch_dir.resolve().name)}</title>"
-        f"<style>{CSS} .ci {{ color: #666; font-size: 90%; }} tr.joint td {{ background: #eef4fb; }}"
-        " tr.failed td { color: #a33; }</style></head>\n<body><main>"
+        f"<style>{CSS}{PAGE_CSS}</style></head>\n<body><main>"
         "<h1>VBISI batch report</h1>"
         f'<p class="sub">{escape(batch_dir.resolve().name)} · {escape(sub)} · generated by vbisi '
         f"{escape(__version__)}</p>"
