@@ -4,8 +4,11 @@
 
 Each crossing is simulated with its own sensor noise into session_1/crossing_NN/run.csv;
 ``vbisi batch --joint`` identifies every run (on a local Dask cluster) and then the shared
-vehicle and bridge from all of them together; ``vbisi report BATCH_DIR`` writes one page with
-every run's f1 and key parameters with their intervals, the joint estimate and the failures.
+vehicle and bridge from all of them together, and prints its summary: the runs counted by their
+fit's verdict (``ok`` only where the fit check found neither a misfit nor another optimum), the
+runs combined under their one shared prior, and the joint fit's verdict; ``vbisi report
+BATCH_DIR`` writes one page with every run's f1 and key parameters with their intervals (greyed
+where the prior supplied them), the runs combined, the joint estimate and the failures.
 """
 
 import json
@@ -13,6 +16,7 @@ import sys
 from pathlib import Path
 
 import vbisi
+from vbisi.app.batch_summary import verdict
 from vbisi.cli.commands import main as vbisi_command
 
 
@@ -38,7 +42,6 @@ def main(out: Path, n: int = 3) -> dict:
         "--joint",
         "--workers",
         "1",
-        "--quiet",
     ]
     for command in (argv, ["report", str(batch), "--quiet"], ["report", str(batch / "joint"), "--quiet"]):
         status = vbisi_command(command)  # batch; the batch page; the joint estimate's page
@@ -46,8 +49,12 @@ def main(out: Path, n: int = 3) -> dict:
             raise SystemExit(status)
     summary = json.loads((batch / "summary.json").read_text())
     joint = json.loads((batch / "joint" / "result.json").read_text())
-    f1 = joint["bridge_frequencies_hz"][0]
-    print(f"{summary['counts']}; joint f1 = {f1:.3f} Hz from {len(joint['run'])} runs")
+    f1 = joint["uncertainty"]["f1_hz"]  # value, ci95, prior_share, determined
+    word, why = verdict(joint)  # "ok", or "misfit", "ambiguous": what the fit check says
+    print(
+        f"joint f1 = {f1['value']:.3f} Hz (95 % {f1['ci95'][0]:.3f}..{f1['ci95'][1]:.3f}) from "
+        f"{len(joint['run'])} runs: {word} ({'; '.join(why)})"
+    )
     print(f"reports: {batch / 'report.html'}, {batch / 'joint' / 'report.html'}")
     return {"summary": summary, "joint": joint}
 

@@ -50,9 +50,20 @@ def test_field_session(tmp_path):
     assert 1.5 < out["f1_hz"] < 4.5  # the true f1 is 3.05 Hz; field-like logs, one crossing
 
 
-def test_batch_joint(tmp_path):
+def test_batch_joint(tmp_path, capsys):
     out = _load("batch_joint").main(tmp_path, 2)
     summary, joint = out["summary"], out["joint"]
+    printed = capsys.readouterr().out
+    # never "ok" where the joint result says misfit or ambiguous (issue 24: it once printed
+    # "joint: ok (f1 2.616 Hz)" beside a misfit and another optimum at 2.943 Hz)
+    fq = joint["fit_quality"]
+    line = next(x for x in printed.splitlines() if x.startswith("  joint: "))
+    if fq == "consistent":
+        assert line.startswith("  joint: ok (") and "joint f1 = " in printed
+    else:
+        assert not line.startswith("  joint: ok") and ": ok (" not in printed.splitlines()[-2], printed
+    assert "combined (2 runs, one prior counted once)" in printed
+    assert summary["combined"]["n_runs"] == 2 and "f1_hz" in summary["combined"]["derived"]
     assert summary["counts"]["ok"] + summary["counts"]["not_converged"] == 2
     assert isinstance(joint["run"], list) and len(joint["run"]) == 2
     assert joint["joint"] == {"n_runs": 2}
