@@ -126,3 +126,57 @@ def test_bad_shapes_are_input_errors():
         combine_posteriors(np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)), np.zeros(2), np.eye(3))
     with pytest.raises(InputError, match="finite"):
         combine_posteriors(np.full((1, 2), np.nan), np.eye(2)[None], np.zeros(2), np.eye(2))
+
+
+def _scalar_runs(y, s):
+    """One quantity, prior N(0, 1), run i observed y_i with noise s: posterior N(m_i, v)."""
+    v = s**2 / (1 + s**2)
+    y = np.asarray(y, float)
+    return (y * v / s**2)[:, None], np.full((y.size, 1, 1), v)
+
+
+def test_runs_that_disagree_are_found_and_widen_the_interval():
+    """chi2 of the runs' data-only estimates (here the y_i themselves) about their mean."""
+    s = 0.1
+    y = np.array([0.1, 0.2, 3.0])  # the third run in another optimum
+    c = combine_posteriors(*_scalar_runs(y, s), np.zeros(1), np.eye(1))
+    cons = c.consistency(np.ones(1))
+    chi2 = float(np.sum((y - y.mean()) ** 2) / s**2)
+    assert cons["chi2"] == pytest.approx(chi2, rel=1e-9) and cons["dof"] == 2
+    q = c.quantity(np.ones(1))
+    R = chi2 / 2
+    var_w = 1 / (1 + (y.size / s**2) / R)  # the data's precision divided by the Birge ratio
+    assert q["std_log"] == pytest.approx(np.sqrt(var_w), rel=1e-9)
+    assert q["consistency"]["widened_by"] == pytest.approx(np.sqrt(var_w / c.covariance[0, 0]), rel=1e-9)
+    # agreeing runs: no widening, the closed form's width
+    ok = combine_posteriors(*_scalar_runs([0.1, 0.2, 0.15], s), np.zeros(1), np.eye(1)).quantity(np.ones(1))
+    assert ok["consistency"]["widened_by"] == 1.0
+    assert ok["std_log"] == pytest.approx(np.sqrt(1 / (1 + 3 / s**2)), rel=1e-9)
+
+
+def test_the_consistency_test_keeps_its_level_on_agreeing_runs():
+    """One quantity, runs of one model: the 1 % test rejects about 1 % of batches (exact here)."""
+    rng = np.random.default_rng(7)
+    s, rejected = 0.2, 0
+    for _ in range(2000):
+        x = rng.normal()
+        y = x + s * rng.normal(size=6)
+        rejected += (
+            combine_posteriors(*_scalar_runs(y, s), np.zeros(1), np.eye(1)).consistency(np.ones(1))["p_value"]
+            < 0.01
+        )
+    assert 8 <= rejected <= 35  # 20 expected; outside this band with probability < 0.002
+
+
+def test_the_consistency_test_in_many_dimensions_errs_on_the_wide_side():
+    """Per quantity the runs' data-only estimates are correlated through the parameters they
+    share (the prior's other directions): the test then rejects agreeing runs somewhat more often
+    than 1 % (measured 1.5-2.7 % over 1,000 batches of this toy), which widens, never narrows."""
+    rng = np.random.default_rng(8)
+    rejected = 0
+    for _ in range(300):
+        m0, P0, C0 = _prior(rng)
+        x = rng.multivariate_normal(m0, C0)
+        means, covs, _, _ = _toy(rng, [rng.normal(size=(3, N)) for _ in range(6)], m0, P0, x)
+        rejected += combine_posteriors(means, covs, m0, P0).consistency(rng.normal(size=N))["p_value"] < 0.01
+    assert rejected <= 18  # <= 6 %: a few times the level at most

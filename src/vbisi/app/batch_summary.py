@@ -29,7 +29,10 @@ COMBINED_NOTE = (
     "variance), determined (prior_share <= 0.5), runs_informative (runs whose own posterior of "
     "the quantity is narrower than the prior's); where no run taught anything about a quantity "
     "its ci95 is null and note says so (the value is the prior's); verdicts: how many of the runs "
-    "combined are ok, misfit, ambiguous, not converged (the combination is no better than its runs)"
+    "combined are ok, misfit, ambiguous, not converged (the combination is no better than its runs); "
+    "consistency: the runs' data-only estimates of the quantity against their weighted mean (chi2, "
+    "dof, p_value); where p_value < 0.01 the runs disagree and the interval is widened (widened_by) "
+    "by the Birge ratio chi2 / dof, as a single run's fit check widens its intervals for a misfit"
 )
 
 NOTHING_LEARNT = "no run's data taught anything about it: the value is the prior's"

@@ -148,6 +148,12 @@ def _combined_line(combined: dict) -> str:
         return head + f"f1 {value:.4g} Hz is the prior's: no run's data taught anything about it"
     lo, hi = f1["ci95"]
     text = f"f1 {value:.4g} Hz (95 % {lo:.4g}..{hi:.4g}; prior share {share:.2f})"
+    cons = f1.get("consistency") or {}
+    if (cons.get("widened_by") or 1.0) > 1.0:
+        text += (
+            f"; the runs disagree on it (chi2 {cons['chi2']:.3g} on {cons['dof']} dof): interval widened "
+            f"x{cons['widened_by']:.3g}"
+        )
     if not f1.get("determined"):
         text += "; f1 not determined by these runs: measure the bridge or add crossings"
     bad = {k: v for k, v in (combined.get("verdicts") or {}).items() if k != "ok"}

@@ -21,7 +21,7 @@ from vbisi.errors import InputError
 from vbisi.inverse._intervals import DETERMINED_SHARE, DETERMINED_STD_LOG, prior_share
 from vbisi.inverse.result import IdentificationResult
 
-__all__ = ["CombinedPosterior", "combine_posteriors", "run_statistics"]
+__all__ = ["CONSISTENCY_LEVEL", "CombinedPosterior", "combine_posteriors", "run_statistics"]
 
 
 def run_statistics(
@@ -108,6 +108,9 @@ class CombinedPosterior:
         Each run's data precision ``D_i = P_i - P0`` (its posterior precision minus the prior's),
         its negative part dropped: a direction in which a run's posterior is wider than the
         prior (an interval widened for a misfit or another optimum) teaches nothing there.
+    run_means : ndarray, shape (n_runs, n)
+    run_covariances : ndarray, shape (n_runs, n, n)
+        The runs' posteriors as given.
     """
 
     mean: np.ndarray
@@ -116,6 +119,8 @@ class CombinedPosterior:
     prior_mean: np.ndarray
     prior_precision: np.ndarray
     data_precision: np.ndarray
+    run_means: np.ndarray
+    run_covariances: np.ndarray
 
     @property
     def n_runs(self) -> int:
@@ -138,7 +143,11 @@ class CombinedPosterior:
             run's, :func:`vbisi.inverse._intervals.prior_share`), ``determined`` (as a single
             run's: ``prior_share <= DETERMINED_SHARE`` and ``std_log < DETERMINED_STD_LOG``) and
             ``runs_informative`` (the runs whose data precision along ``q`` is positive: whose
-            own posterior of ``q`` is narrower than the prior's).
+            own posterior of ``q`` is narrower than the prior's), and ``consistency``: whether
+            the runs agree on ``q`` (:meth:`consistency`); where they do not (``p_value`` below
+            :data:`CONSISTENCY_LEVEL`) the data's precision of ``q`` is divided by the Birge
+            ratio ``chi2 / dof`` and ``std_log`` widened accordingly (``widened_by``), as a single
+            run's fit check widens its intervals for a misfit.
         """
         g = np.asarray(gradient, dtype=float)
         var = float(max(g @ self.covariance @ g, 0.0))
@@ -154,13 +163,70 @@ class CombinedPosterior:
         u = g if no_prior else prior_cov @ g
         scale = float(u @ (self.prior_precision if not no_prior else np.eye(g.size)) @ u) or 1.0
         informative = sum(float(u @ d @ u) > _RTOL * scale for d in self.data_precision)
+        consistency = self.consistency(g)
+        widen = consistency["widened_by"]
+        if widen > 1.0:
+            r = widen**2  # the Birge ratio: the data's precision of q divided by it
+            data = max(1.0 / max(var, 1e-300) - (0.0 if no_prior else 1.0 / prior_var), 0.0)
+            var_w = 1.0 / ((0.0 if no_prior else 1.0 / prior_var) + data / r) if data > 0 else var
+            std = float(min(np.sqrt(var_w), _STD_LOG_CAP))
+            consistency["widened_by"] = float(np.sqrt(var_w / var)) if var > 0 else 1.0
+            share = prior_share(std, prior_std)
         return {
             "std_log": std,
             "prior_std_log": prior_std,
             "prior_share": share,
             "determined": bool(informative > 0 and share <= DETERMINED_SHARE and std < DETERMINED_STD_LOG),
             "runs_informative": int(informative),
+            "consistency": consistency,
         }
+
+    def consistency(self, gradient: np.ndarray) -> dict[str, Any]:
+        """Whether the runs agree on a linearised quantity ``q = g' log(theta)``.
+
+        Each run's data-only estimate of ``q`` (its posterior with the prior divided out, along
+        ``q``: precision ``d_i = 1/s_i^2 - 1/s0^2``, mean ``(q_i / s_i^2 - q0 / s0^2) / d_i``)
+        against their precision-weighted mean: ``chi2 = sum_i d_i (q_i^d - q^d)^2`` on
+        ``k - 1`` degrees of freedom over the ``k`` runs that taught ``q`` anything. A run in
+        another optimum than the others (a wrong mode with a narrow interval) shows here.
+
+        Returns
+        -------
+        dict
+            ``chi2``, ``dof``, ``p_value`` (None with fewer than two informative runs) and
+            ``widened_by`` (``sqrt(chi2 / dof)`` when ``p_value < CONSISTENCY_LEVEL``, else 1).
+        """
+        g = np.asarray(gradient, dtype=float)
+        prior_cov = _pinv(self.prior_precision)
+        pv = float(g @ prior_cov @ g) if np.any(self.prior_precision) else math.inf
+        lam0 = 0.0 if not (math.isfinite(pv) and pv > 0) else 1.0 / pv
+        q0 = float(g @ self.prior_mean)
+        d, mu = [], []
+        for m, C in zip(self.run_means, self.run_covariances, strict=True):
+            v = float(g @ C @ g)
+            if not v > 0:
+                continue
+            di = 1.0 / v - lam0
+            if di > _RTOL * max(lam0, 1.0 / v):
+                d.append(di)
+                mu.append((float(g @ m) / v - q0 * lam0) / di)
+        out: dict[str, Any] = {"chi2": None, "dof": len(d) - 1, "p_value": None, "widened_by": 1.0}
+        if len(d) < 2:
+            out["dof"] = 0
+            return out
+        w, x = np.array(d), np.array(mu)
+        chi2 = float(np.sum(w * (x - np.sum(w * x) / np.sum(w)) ** 2))
+        dof = len(d) - 1
+        p = float(scipy.stats.chi2.sf(chi2, dof))
+        out.update(chi2=chi2, p_value=p)
+        if p < CONSISTENCY_LEVEL and chi2 > dof:
+            out["widened_by"] = float(np.sqrt(chi2 / dof))
+        return out
+
+
+CONSISTENCY_LEVEL = 0.01
+"""The runs disagree on a quantity when their chi-square (:meth:`CombinedPosterior.consistency`)
+exceeds its 99 % point (the level of a single run's fit check, :data:`vbisi.inverse.noise.FIT_LEVEL`)."""
 
 
 _RTOL = 1e-9
@@ -258,4 +324,6 @@ def combine_posteriors(
         prior_mean=m0,
         prior_precision=P0,
         data_precision=np.array(data).reshape(len(data), m.shape[1], m.shape[1]),
+        run_means=m,
+        run_covariances=C,
     )

@@ -195,6 +195,10 @@ def _runs(
                 "verdict bad",
             )
         )
+        cons = ((combined.get("derived") or {}).get("f1_hz") or {}).get("consistency") or {}
+        if (cons.get("widened_by") or 1.0) > 1.0:
+            why = f'<br><span class="ci">runs disagree on f1: interval ×{cons["widened_by"]:.3g}</span>'
+            fit = (fit[0] + why, "verdict bad")
         rows.append([
             f"<strong>runs combined</strong> ({n} runs, one prior counted once)", fit, *_quantity_cells(doc),
         ])  # fmt: skip
