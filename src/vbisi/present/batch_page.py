@@ -40,7 +40,7 @@ PAGE_CSS = """
 table.runs { width: 100%; }
 table.runs td.num { white-space: normal; }
 table.runs td.num .ci { white-space: nowrap; }
-table.runs td code, table.details td code { overflow-wrap: anywhere; }
+td code { overflow-wrap: anywhere; }
 table.runs td:first-child { min-width: 9em; }
 table.runs td.verdict { max-width: 190px; }
 table.runs td.verdict.bad strong { color: #9b1c1c; }
@@ -345,9 +345,9 @@ def _counts(summary: Mapping[str, Any], runs: list) -> str:
         )
         by[key] = by.get(key, 0) + 1
     rest = {k: v for k, v in counts.items() if k not in ("ok", "not_converged", "failed")}
-    by.setdefault("not converged", 0)
-    by.setdefault("failed", 0)
-    return ", ".join([*(f"{v} {k}" for k, v in by.items()), *(f"{v} {k}" for k, v in rest.items())])
+    tail = {"not converged": by.pop("not converged", 0), "failed": by.pop("failed", 0)}
+    ordered = {"ok": by.pop("ok"), **dict(sorted(by.items())), **tail, **rest}
+    return ", ".join(f"{v} {k}" for k, v in ordered.items())
 
 
 def build_batch_report(batch_dir: Path) -> str:
