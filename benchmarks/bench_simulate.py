@@ -1,12 +1,14 @@
 """Benchmark of the coupled forward simulation (``vbisi.model.simulation.simulate``).
 
-Run ``python benchmarks/bench_simulate.py`` (``--repeats N``, ``--no-cold``). For each case it
-prints the median wall time of ``simulate`` over the repeats (after one warm-up call, so numba's
-compilation is excluded; the first call and a cold compile in a fresh process are reported
-separately), the coupling iterations, the peak traced memory (tracemalloc, one extra call) and
-the same for a plain reference written here: the same vehicle <-> bridge iteration with
-``newmark_reference`` for the vehicle and for the *full* FE bridge (no modal decoupling, no
-compiled kernels). The speed-up is reference / vbisi. The two must agree to 1e-9.
+Run ``python benchmarks/bench_simulate.py`` (``--repeats N``, ``--no-fresh``). For each case it
+prints the median wall time of ``simulate`` over the repeats (after one warm-up call, timed on
+its own), the coupling iterations, the peak traced memory (tracemalloc, one extra call) and the
+same for a plain reference written here: the same vehicle <-> bridge iteration with
+``newmark_reference`` for the vehicle and for the *full* FE bridge (no modal decoupling). The
+speed-up is reference / vbisi; simulate's Newmark bridge option and the reference must agree
+to 1e-9 (the default, the exact modal recurrence, has no period error, so differs from both by
+Newmark's ~1e-5). Then, from fresh processes: the import, the first call, and the whole
+``vbisi simulate --preset paper`` command (targets: 20 ms and 1 s).
 
 BLAS threads: on a small or busy machine, OpenBLAS's threads make the eigen-decomposition of a
 few-dozen-DOF beam (a millisecond of work) take 100+ ms, so the table is printed twice: with the
@@ -40,6 +42,7 @@ from vbisi.model.simulation import constant_speed_path, simulate
 from vbisi.model.vehicle import half_car
 
 TARGETS_MS = {"paper (7 elements)": 20.0, "40 elements": 100.0}
+COMMAND_TARGET_S = 1.0
 
 
 def make_case(n_elements: int):
@@ -133,8 +136,8 @@ def _blas_threads() -> str:
     return "default" if values == {None} else ",".join(sorted(v or "-" for v in values))
 
 
-_COLD_SNIPPET = """
-import time, numpy as np
+_FRESH_SNIPPET = """
+import time
 t0 = time.perf_counter()
 from benchmarks.bench_simulate import make_case
 from vbisi.model.simulation import simulate
@@ -142,38 +145,44 @@ case = make_case(7)
 t1 = time.perf_counter()
 simulate(*case)
 t2 = time.perf_counter()
-simulate(*case)
-t3 = time.perf_counter()
-print(f"{t2 - t1 - (t3 - t2):.3f}")
+print(f"{t1 - t0:.4f} {t2 - t1:.4f}")
 """
 
 
-def cold_compile_seconds() -> float | None:
-    """First-call overhead in a fresh process with an empty numba cache (compilation)."""
+def fresh_process_seconds(repeats: int = 3) -> tuple[float, float, float] | None:
+    """Median over fresh processes: import, first ``simulate`` call (the paper case), command.
+
+    The command is the whole ``vbisi simulate --preset paper`` (``python -m vbisi``) into a
+    temporary folder: interpreter start, imports, the simulation and its files.
+    """
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(
-            os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", "")
-        )
-        try:
+    env = dict(os.environ, PYTHONPATH=os.path.join(root, "src") + os.pathsep + root)
+    imports, firsts, commands = [], [], []
+    try:
+        for _ in range(repeats):
             out = subprocess.run(
-                [sys.executable, "-c", _COLD_SNIPPET],
-                capture_output=True,
-                text=True,
-                env=env,
-                cwd=root,
-                timeout=600,
-                check=True,
-            )
-        except (subprocess.SubprocessError, OSError):
-            return None
-    return float(out.stdout.strip().splitlines()[-1])
+                [sys.executable, "-c", _FRESH_SNIPPET],
+                capture_output=True, text=True, env=env, cwd=root, timeout=600, check=True,
+            )  # fmt: skip
+            a, b = (float(v) for v in out.stdout.split()[-2:])
+            imports.append(a)
+            firsts.append(b)
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                subprocess.run(
+                    [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", tmp],
+                    capture_output=True, env=env, cwd=root, timeout=600, check=True,
+                )  # fmt: skip
+                commands.append(time.perf_counter() - t0)
+    except (subprocess.SubprocessError, OSError, ValueError):
+        return None
+    return statistics.median(imports), statistics.median(firsts), statistics.median(commands)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7, help="timed repeats after a warm-up (>= 5)")
-    parser.add_argument("--no-cold", action="store_true", help="skip the cold-compile subprocess")
+    parser.add_argument("--no-fresh", action="store_true", help="skip the fresh-process timings")
     parser.add_argument(
         "--blas-threads",
         type=int,
@@ -195,8 +204,10 @@ def main(argv=None) -> int:
         )
         mem_fast = _peak_memory(lambda case=case: simulate(*case))
         mem_ref = _peak_memory(lambda case=case: reference_simulate(*case))
-        dz = np.max(np.abs(res.z - z_ref)) / np.max(np.abs(z_ref))
-        dy = np.max(np.abs(res.nodal_displacements() - y_ref)) / np.max(np.abs(y_ref))
+        # the reference integrates the bridge by Newmark: compare simulate's Newmark option
+        same = simulate(*case, bridge_integration="newmark")
+        dz = np.max(np.abs(same.z - z_ref)) / np.max(np.abs(z_ref))
+        dy = np.max(np.abs(same.nodal_displacements() - y_ref)) / np.max(np.abs(y_ref))
         if max(dz, dy) > 1e-9:
             raise SystemExit(f"{label}: vbisi and the reference differ by {max(dz, dy):.2e}")
         rows.append(
@@ -235,14 +246,20 @@ def main(argv=None) -> int:
         )
         if it != it_ref:
             print(f"  note: reference took {it_ref} iterations")
-    if not args.no_cold:
-        cold = cold_compile_seconds()
-        msg = f"{cold:.2f} s" if cold is not None else "unavailable"
-        print(f"numba compile (fresh process, empty cache, first minus second call, paper case): {msg}")
+    if not args.no_fresh:
+        fresh = fresh_process_seconds()
+        if fresh is None:
+            print("fresh process: unavailable")
+        else:
+            print(
+                f"fresh process (median of 3), paper case: import {fresh[0] * 1e3:.0f} ms, first simulate "
+                f"call {fresh[1] * 1e3:.1f} ms (target {TARGETS_MS['paper (7 elements)']:.0f}); whole "
+                f"`vbisi simulate --preset paper` {fresh[2]:.2f} s (target {COMMAND_TARGET_S:.0f} s)"
+            )
     if args.blas_threads is None:
         print()
         sys.stdout.flush()
-        cmd = [sys.executable, os.path.abspath(__file__), "--repeats", str(repeats), "--no-cold"]
+        cmd = [sys.executable, os.path.abspath(__file__), "--repeats", str(repeats), "--no-fresh"]
         subprocess.run([*cmd, "--blas-threads", "1"], check=False)
     return 0
 

@@ -48,9 +48,8 @@ def test_numba_cache_dir_set_by_the_user_is_kept(tmp_path, monkeypatch, restore_
 
 
 def test_cold_check_names_single_kernels(tmp_path):
-    # After a simulation in an empty cache the simulator's kernels read warm, the compiled
-    # residual (never called) cold: what lets `vbisi demo` stay silent on later runs even
-    # though a direct-input run never compiles the Kalman kernels.
+    # After a simulation in an empty cache the compiled residual (never called) reads cold, and
+    # so does the Kalman module: what lets `vbisi demo` say "compiling" only when it will.
     import subprocess
     import sys
 
@@ -59,12 +58,27 @@ def test_cold_check_names_single_kernels(tmp_path):
     subprocess.run(sim, capture_output=True, env=env, check=True)
     code = (
         "from vbisi.base.numba_cache import cache_is_cold; "
-        "from vbisi.cli.commands import _SIMULATE_KERNELS as S; "
-        "print(cache_is_cold(S), cache_is_cold(['vbisi.inverse.compiled:_residual_one']), "
-        "cache_is_cold(['vbisi.inverse.kalman']))"
+        "from vbisi.cli.commands import _IDENTIFY_KERNELS as S; "
+        "print(cache_is_cold(S), cache_is_cold(['vbisi.inverse.kalman']))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
-    assert out.stdout.split() == ["False", "True", "True"]
+    assert out.stdout.split() == ["True", "True"]
+
+
+def test_simulate_command_loads_no_compiler(tmp_path):
+    """`vbisi simulate` runs without numba: a fresh process would pay its ~0.2 s start-up."""
+    import subprocess
+    import sys
+
+    code = (
+        "import runpy, sys; "
+        f"sys.argv = ['vbisi', 'simulate', '--preset', 'paper', '--out', {str(tmp_path / 's')!r}]\n"
+        "try:\n    runpy.run_module('vbisi', run_name='__main__')\nexcept SystemExit:\n    pass\n"
+        "print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split()[-1] == "False", out.stdout + out.stderr
+    assert (tmp_path / "s" / "run.csv").is_file()
 
 
 def test_cached_kernels_are_dropped_when_a_module_they_call_changes(tmp_path):

@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from vbisi.inverse import compiled
 from vbisi.model.integration import exact_modal, modal_coefficients, modal_response, newmark_modal
+
+# The model's coefficients (scipy's expm of a scaled augmented matrix) and the compiled
+# objective's own (a Taylor series with scaling and doubling): two algorithms, one answer.
+COEFFICIENTS = pytest.mark.parametrize("coefficients", [modal_coefficients, compiled.modal_coefficients])
 
 
 def _coefficients_by_expm(w2: float, c: float, dt: float) -> np.ndarray:
@@ -29,19 +34,21 @@ def _coefficients_by_expm(w2: float, c: float, dt: float) -> np.ndarray:
     ("w", "zeta"),
     [(2 * np.pi * 18.6, 0.02), (2 * np.pi * 3.05, 0.0), (50.0, 1.0), (300.0, 4.0), (2e4, 0.3), (1e-3, 0.0)],
 )
-def test_coefficients_equal_the_matrix_exponential(w, zeta):
+@COEFFICIENTS
+def test_coefficients_equal_the_matrix_exponential(w, zeta, coefficients):
     """Under-, un-, critically and over-damped, a stiff mode (w dt = 20) and a near-rigid one."""
     dt = 1e-3
-    got = modal_coefficients(np.array([w * w]), np.array([2 * zeta * w]), dt, True)[:, 0]
+    got = coefficients(np.array([w * w]), np.array([2 * zeta * w]), dt, True)[:, 0]
     ref = _coefficients_by_expm(w * w, 2 * zeta * w, dt)
     scale = np.array([1.0, dt, 1.0 / dt, 1.0, dt * dt, dt * dt, dt, dt])  # each entry's natural size
     np.testing.assert_allclose(got / scale, ref / scale, rtol=0, atol=1e-13)
 
 
-def test_zero_mode_is_a_free_mass():
+@COEFFICIENTS
+def test_zero_mode_is_a_free_mass(coefficients):
     """w = c = 0 (the compiled path's padding modes): q'' = f, exact for a linear load."""
     dt = 1e-3
-    got = modal_coefficients(np.zeros(1), np.zeros(1), dt, True)[:, 0]
+    got = coefficients(np.zeros(1), np.zeros(1), dt, True)[:, 0]
     np.testing.assert_allclose(got, [1.0, dt, 0.0, 1.0, dt * dt / 3, dt * dt / 6, dt / 2, dt / 2], rtol=1e-14)
 
 
@@ -219,6 +226,25 @@ def test_moving_force_on_the_stiff_bridge_has_no_phase_drift():
             assert abs(elongation) < 1e-7
         else:
             assert elongation == pytest.approx(expected, rel=0.05)
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_compiled_coefficients_equal_the_models_for_a_beams_modes(exact):
+    """All modes of a 40-element beam at once (w dt 0.02 to 90), exact and Newmark.
+
+    Rayleigh's beta makes the high modes heavily overdamped (cm dt up to 4e4): there the
+    compiled Taylor series' doublings lose digits (a11 off by 2e-13 to 7e-13 from a 40-digit
+    mpmath expm at cm dt 500-2,000, the model's by 1e-15 to 1e-14), hence 1e-10 here.
+    """
+    from vbisi.model.bridge import modal_basis
+    from vbisi.model.params import Beam
+
+    modes = modal_basis(Beam(30.0, 40, 5.5e10, 1.8e4, alpha=0.7024, beta=0.0052))
+    dt = 1e-3
+    got = compiled.modal_coefficients(modes.w2, modes.cm, dt, exact)
+    ref = modal_coefficients(modes.w2, modes.cm, dt, exact)
+    scale = np.array([1.0, dt, 1.0 / dt, 1.0, dt * dt, dt * dt, dt, dt])[:, None]
+    np.testing.assert_allclose(got / scale, ref / scale, rtol=0, atol=1e-10)
 
 
 def test_modal_response_names_its_methods():

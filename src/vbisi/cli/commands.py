@@ -53,7 +53,6 @@ def _json_out(args, doc) -> None:
 #: The compiled kernels each command calls first (for the first-run message). Named one by one:
 #: a direct-input run never compiles the Kalman kernels, nor the bridge part for other mode
 #: counts, so whole modules would read "cold" on every run.
-_SIMULATE_KERNELS = ("vbisi.model.integration:_recurrence_kernel", "vbisi.model.integration:_dense_kernel")
 _IDENTIFY_KERNELS = ("vbisi.inverse.compiled:_residual_one", "vbisi.inverse.compiled:_bridge_rows")
 
 
@@ -105,7 +104,6 @@ def cmd_simulate(args) -> int:
     from vbisi.app.workflows import simulate_scenario
 
     scenario = _load_scenario(args)
-    _say_if_compiling(args, _SIMULATE_KERNELS)
 
     from vbisi.app.workflows import scenario_gaps
 
@@ -500,7 +498,7 @@ def cmd_demo(args) -> int:
 
     t0 = time.perf_counter()
     out = prepare_out_dir(args.out)
-    _say_if_compiling(args, _SIMULATE_KERNELS + _IDENTIFY_KERNELS)
+    _say_if_compiling(args, _IDENTIFY_KERNELS)
     scenario = paper_scenario(args.noise, noise_seed=args.seed)
     crossing = simulate_scenario(scenario)
     write_crossing(out, crossing)

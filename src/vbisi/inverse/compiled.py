@@ -52,21 +52,20 @@ from numba.extending import get_cython_function_address
 import vbisi.base.stack as _stack
 import vbisi.inverse.signals as _signals
 import vbisi.model.bridge as _bridge
-import vbisi.model.integration as _newmark
 from vbisi.base.blas import single_threaded
 from vbisi.base.numba_cache import drop_stale_kernels, ensure_writable_cache
 from vbisi.base.stack import stack_empty
 from vbisi.errors import InputError
 from vbisi.inverse.signals import ar_whiten
 from vbisi.model.bridge import free_dofs, shape_values
-from vbisi.model.integration import modal_coefficients
+from vbisi.model.integration import BETA, GAMMA
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 # The kernels below call compiled functions of these modules: numba's cache would not notice an
 # edit to them alone.
-drop_stale_kernels(__file__, [_newmark.__file__, _stack.__file__, _bridge.__file__, _signals.__file__])
+drop_stale_kernels(__file__, [_stack.__file__, _bridge.__file__, _signals.__file__])
 
-__all__ = ["FastResidual"]
+__all__ = ["FastResidual", "modal_coefficients"]
 
 _FM = {"contract"}
 """numba fastmath flags of the time loops: fused multiply-adds (rounding-level changes only)."""
@@ -108,6 +107,128 @@ def _element_patterns(l: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------------- kernels
+
+_TAYLOR_ORDER = 12
+"""Terms of the Taylor series of phi_2 at a scaled argument of norm <= 1/4 (error < 1e-20)."""
+
+
+@numba.njit(cache=True, inline="always")
+def _mm2(a, b):  # pragma: no cover - compiled
+    """The product of 2 x 2 matrices held as tuples ``(m00, m01, m10, m11)``."""
+    return (
+        a[0] * b[0] + a[1] * b[2],
+        a[0] * b[1] + a[1] * b[3],
+        a[2] * b[0] + a[3] * b[2],
+        a[2] * b[1] + a[3] * b[3],
+    )
+
+
+@numba.njit(cache=True)
+def _phi_functions(z):  # pragma: no cover - compiled
+    """``exp(Z), phi_1(Z), phi_2(Z)`` of a 2 x 2 matrix ``Z`` (tuple ``(z00, z01, z10, z11)``).
+
+    ``phi_1(Z) = sum Z^k / (k + 1)!`` and ``phi_2(Z) = sum Z^k / (k + 2)!`` (the integrals of
+    ``exp(Z (1 - s))`` against 1 and ``s`` over [0, 1]). ``Z`` is scaled by ``2^-j`` to a
+    1-norm of at most 1/4, ``phi_2`` summed by Horner's rule, ``phi_1 = I + Z phi_2``,
+    ``exp = I + Z phi_1``, then doubled ``j`` times: ``exp(2Z) = exp(Z)^2``,
+    ``phi_1(2Z) = (I + exp(Z)) phi_1(Z) / 2``, ``phi_2(2Z) = (phi_1(Z) + (I + exp(Z)) phi_2(Z)) / 4``.
+    """
+    norm = max(abs(z[0]) + abs(z[2]), abs(z[1]) + abs(z[3]))
+    j = 0
+    while norm > 0.25:
+        norm *= 0.5
+        j += 1
+    c = 0.5**j
+    x = (z[0] * c, z[1] * c, z[2] * c, z[3] * c)
+    r = (1.0, 0.0, 0.0, 1.0)
+    for k in range(_TAYLOR_ORDER, 0, -1):  # r = I + X r / (k + 2)
+        xr = _mm2(x, r)
+        d = 1.0 / (k + 2)
+        r = (1.0 + xr[0] * d, xr[1] * d, xr[2] * d, 1.0 + xr[3] * d)
+    p2 = (0.5 * r[0], 0.5 * r[1], 0.5 * r[2], 0.5 * r[3])
+    xp = _mm2(x, p2)
+    p1 = (1.0 + xp[0], xp[1], xp[2], 1.0 + xp[3])
+    xp = _mm2(x, p1)
+    e = (1.0 + xp[0], xp[1], xp[2], 1.0 + xp[3])
+    for _ in range(j):
+        ie = (1.0 + e[0], e[1], e[2], 1.0 + e[3])
+        a = _mm2(ie, p2)
+        p2 = (0.25 * (p1[0] + a[0]), 0.25 * (p1[1] + a[1]), 0.25 * (p1[2] + a[2]), 0.25 * (p1[3] + a[3]))
+        a = _mm2(ie, p1)
+        p1 = (0.5 * a[0], 0.5 * a[1], 0.5 * a[2], 0.5 * a[3])
+        e = _mm2(e, e)
+    return e, p1, p2
+
+
+@numba.njit(cache=True)
+def _exact_coefficients(w2, cm, dt):  # pragma: no cover - compiled
+    """The exact one-step recurrence of ``q'' + cm q' + w2 q = f`` for a load linear in a step.
+
+    Returns ``(8, n)``: per mode ``a11, a12, a21, a22, b10, b11, b20, b21`` of
+
+        q_k  = a11 q_{k-1} + a12 v_{k-1} + b10 f_{k-1} + b11 f_k
+        v_k  = a21 q_{k-1} + a22 v_{k-1} + b20 f_{k-1} + b21 f_k
+
+    For the state ``s = [q, v]``, ``s' = A s + e_2 f`` with ``f`` linear in the step,
+    ``s_k = exp(A dt) s_{k-1} + dt phi_1(A dt) e_2 f_{k-1} + dt phi_2(A dt) e_2 (f_k - f_{k-1})``
+    (variation of constants). The matrix functions are taken of ``Z = D A D^-1 dt`` with
+    ``D = diag(s, 1)``, ``s = max(w, 1/dt)``, whose entries are ``w dt`` (or 1 and
+    ``(w dt)^2``) and ``cm dt``: well scaled for every mode, a zero mode too.
+    """
+    n = w2.size
+    out = np.empty((8, n))
+    for i in range(n):
+        s = max(np.sqrt(max(w2[i], 0.0)), 1.0 / dt)
+        e, p1, p2 = _phi_functions((0.0, s * dt, -w2[i] * dt / s, -cm[i] * dt))
+        out[0, i] = e[0]
+        out[1, i] = e[1] / s
+        out[2, i] = e[2] * s
+        out[3, i] = e[3]
+        out[4, i] = dt * (p1[1] - p2[1]) / s
+        out[5, i] = dt * p2[1] / s
+        out[6, i] = dt * (p1[3] - p2[3])
+        out[7, i] = dt * p2[3]
+    return out
+
+
+@numba.njit(cache=True)
+def _newmark_coefficients(w2, cm, dt, gamma, beta):  # pragma: no cover - compiled
+    """Newmark-beta's step as the same two-state recurrence as :func:`_exact_coefficients`.
+
+    With the acceleration from the equation of motion at every step, ``a = f - cm v - w2 q``,
+    one Newmark step is linear in ``(q, v, f_{k-1}, f_k)``: its coefficients are the step
+    applied to each unit input.
+    """
+    n = w2.size
+    out = np.empty((8, n))
+    for i in range(n):
+        inv = 1.0 / (1.0 + gamma * dt * cm[i] + beta * dt * dt * w2[i])
+        for j in range(4):
+            x = 1.0 if j == 0 else 0.0
+            v = 1.0 if j == 1 else 0.0
+            f0 = 1.0 if j == 2 else 0.0
+            f1 = 1.0 if j == 3 else 0.0
+            a = f0 - cm[i] * v - w2[i] * x
+            xp = x + dt * v + dt * dt * (0.5 - beta) * a
+            vp = v + dt * (1.0 - gamma) * a
+            a1 = (f1 - cm[i] * vp - w2[i] * xp) * inv
+            row = (0, 1, 4, 5)[j]
+            out[row, i] = xp + beta * dt * dt * a1
+            out[row + 2, i] = vp + gamma * dt * a1
+    return out
+
+
+@numba.njit(cache=True)
+def modal_coefficients(w2, cm, dt, exact):  # pragma: no cover - compiled
+    """:func:`vbisi.model.integration.modal_coefficients`, compiled, for the kernels here.
+
+    The same ``(8, n)`` rows by another algorithm (a Taylor series of the phi-functions with
+    scaling and doubling, where the model's takes scipy's ``expm`` of an augmented matrix), so
+    that the compiled kernels need no call into Python; tests hold the two equal to rounding.
+    """
+    if exact:
+        return _exact_coefficients(w2, cm, dt)
+    return _newmark_coefficients(w2, cm, dt, GAMMA, BETA)
 
 
 @numba.njit(cache=True, fastmath=False)

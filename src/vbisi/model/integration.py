@@ -8,7 +8,8 @@ Step ``k-1 -> k`` for ``M a + C v + K x = f`` (the correction of Eq. 49, docs/me
     x_k = x_p + beta dt^2 a_k,   v_k = v_p + gamma dt a_k
 
 Two implementations of that one step: :func:`newmark_reference` (plain NumPy, the definition) and
-the compiled kernels used by default (dense and modal); tests hold them equal to 1e-12.
+one linear recurrence for the whole history in blocked matrix products (dense and modal, no
+compiled kernel); tests hold them equal to 1e-12.
 
 Average-acceleration Newmark has no amplitude error but a period error: a mode of circular
 frequency ``w`` oscillates at ``(2/dt) arctan(w dt/2)``, ``(w dt)^2/12`` slow (1.1e-3 at
@@ -23,12 +24,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
-
-from vbisi.base.numba_cache import ensure_writable_cache
-
-ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
+from scipy.linalg import expm
 
 GAMMA = 0.5
 BETA = 0.25
@@ -107,32 +104,60 @@ def newmark_reference(
     return Response(x, v, a)
 
 
-@numba.njit(cache=True)
-def _dense_kernel(Ainv, C, K, f, dt, gamma, beta, x, v, a):  # pragma: no cover - compiled
-    n_steps, n = f.shape
-    xp = np.empty(n)
-    vp = np.empty(n)
-    rhs = np.empty(n)
-    c1 = dt * dt * (0.5 - beta)
-    c2 = dt * (1.0 - gamma)
-    c3 = beta * dt * dt
-    c4 = gamma * dt
-    for k in range(1, n_steps):
-        for i in range(n):
-            xp[i] = x[k - 1, i] + dt * v[k - 1, i] + c1 * a[k - 1, i]
-            vp[i] = v[k - 1, i] + c2 * a[k - 1, i]
-        for i in range(n):
-            s = f[k, i]
-            for j in range(n):
-                s -= C[i, j] * vp[j] + K[i, j] * xp[j]
-            rhs[i] = s
-        for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += Ainv[i, j] * rhs[j]
-            a[k, i] = s
-            x[k, i] = xp[i] + c3 * s
-            v[k, i] = vp[i] + c4 * s
+# ---------------------------------------------------------------------------------------------
+# Linear recurrences without a compiled kernel
+# ---------------------------------------------------------------------------------------------
+# A step of Newmark (or of the exact modal recurrence) is linear in the state and the load, so a
+# whole time history is one linear recurrence s_k = A s_{k-1} + w_k, run in blocked matrix
+# products (:func:`_recurrence`), a stack of 2 x 2 systems for the decoupled modes. No numba
+# here: a fresh process pays numba's ~0.2 s start-up on its first compiled call, ten times a
+# whole simulation of the paper's case.
+
+
+def _recurrence(A: np.ndarray, w: np.ndarray, block: int = 16) -> np.ndarray:
+    """``s_k = A s_{k-1} + w_k`` with ``s_{-1} = 0``, for a stack of systems.
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., m, m)
+    w : ndarray, shape (..., n_steps, m)
+
+    Returns
+    -------
+    ndarray, shape (..., n_steps, m)
+
+    Notes
+    -----
+    In blocks of ``block`` steps: within a block the state is the convolution of its inputs
+    with the powers ``A^j`` (one matrix product for all blocks at once), plus ``A^(j+1)`` times
+    the state carried in from the block before (the same recurrence over the blocks, with
+    ``A^block``, solved the same way: no loop over time steps). The powers come
+    from repeated products, so the rounding is that of stepping ``A`` itself: no eigenvalues
+    are computed, whose perturbations a lightly damped mode's long memory would accumulate.
+    """
+    *batch, n_steps, m = w.shape
+    L = max(1, min(block, n_steps))
+    P = np.empty((*batch, L + 1, m, m))
+    P[..., 0, :, :] = np.eye(m)
+    for j in range(1, L + 1):
+        P[..., j, :, :] = A @ P[..., j - 1, :, :]
+    n_blocks = -(-n_steps // L)
+    W = np.zeros((*batch, n_blocks * L, m))
+    W[..., :n_steps, :] = w
+    W = W.reshape(*batch, n_blocks, L * m)
+    G = np.zeros((*batch, L, m, L, m))  # G[..., j, :, i, :] = A^(j - i) for i <= j
+    for d in range(L):
+        idx = np.arange(L - d)
+        G[..., idx + d, :, idx, :] = P[..., d, :, :]  # advanced indices first: (L - d, ..., m, m)
+    G = G.reshape(*batch, L * m, L * m)
+    conv = (W @ np.swapaxes(G, -1, -2)).reshape(*batch, n_blocks, L, m)
+    # the state entering each block: itself a linear recurrence, with A^L, over the blocks
+    carries = np.zeros((*batch, n_blocks, m))
+    if n_blocks > 1:
+        carries[..., 1:, :] = _recurrence(P[..., L, :, :], conv[..., :-1, L - 1, :], block)
+    free = P[..., 1:, :, :].reshape(*batch, L * m, m) @ np.swapaxes(carries, -1, -2)
+    s = conv + np.moveaxis(free.reshape(*batch, L, m, n_blocks), -1, -3)
+    return s.reshape(*batch, n_blocks * L, m)[..., :n_steps, :]
 
 
 def newmark(
@@ -146,62 +171,63 @@ def newmark(
     gamma: float = GAMMA,
     beta: float = BETA,
 ) -> Response:
-    """Newmark-beta integration of a small dense system (compiled; same as the reference).
+    """Newmark-beta integration of a small dense system (same as the reference to rounding).
 
-    Parameters and returns as :func:`newmark_reference`. The effective matrix
-    ``M + gamma dt C + beta dt^2 K`` is inverted once: for the few-DOF systems here (vehicles,
-    a few dozen bridge DOFs) that is as accurate as a factorisation and lets the loop compile.
+    Parameters and returns as :func:`newmark_reference`. One step maps ``(x, v)`` at ``k - 1``
+    and the loads ``f_{k-1}, f_k`` linearly to ``(x, v)`` at ``k`` (the acceleration is the
+    equation of motion at each sample): that map, applied to unit inputs, gives the matrices
+    of one linear recurrence for the whole history, run by :func:`_recurrence`.
     """
-    f = np.ascontiguousarray(f, dtype=float)
+    f = np.asarray(f, dtype=float)
     n_steps, n = f.shape
     x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
     v0 = np.zeros(n) if v0 is None else np.asarray(v0, dtype=float)
-    M = np.asarray(M, dtype=float)
-    C = np.ascontiguousarray(C, dtype=float)
-    K = np.ascontiguousarray(K, dtype=float)
-    Ainv = np.ascontiguousarray(np.linalg.inv(M + gamma * dt * C + beta * dt * dt * K))
-    x = np.empty((n_steps, n))
-    v = np.empty((n_steps, n))
-    a = np.empty((n_steps, n))
-    x[0], v[0], a[0] = x0, v0, _initial_acceleration(M, C, K, f[0], x0, v0)
-    _dense_kernel(Ainv, C, K, f, float(dt), float(gamma), float(beta), x, v, a)
-    return Response(x, v, a)
-
-
-@numba.njit(cache=True)
-def _modal_kernel(w2, cm, f, dt, gamma, beta, q, qd, qdd):  # pragma: no cover - compiled
-    n_steps, n = f.shape
-    c1 = dt * dt * (0.5 - beta)
-    c2 = dt * (1.0 - gamma)
-    c3 = beta * dt * dt
-    c4 = gamma * dt
-    for i in range(n):
-        inv = 1.0 / (1.0 + c4 * cm[i] + c3 * w2[i])
-        x, v, a = q[0, i], qd[0, i], qdd[0, i]
-        for k in range(1, n_steps):
-            xp = x + dt * v + c1 * a
-            vp = v + c2 * a
-            a = (f[k, i] - cm[i] * vp - w2[i] * xp) * inv
-            x = xp + c3 * a
-            v = vp + c4 * a
-            q[k, i] = x
-            qd[k, i] = v
-            qdd[k, i] = a
+    M, C, K = (np.asarray(m, dtype=float) for m in (M, C, K))
+    Minv = np.linalg.inv(M)
+    Ainv = np.linalg.inv(M + gamma * dt * C + beta * dt * dt * K)
+    unit = np.eye(4 * n)  # columns: x, v at k - 1, f_{k-1}, f_k
+    x, v, f0, f1 = unit[:n], unit[n : 2 * n], unit[2 * n : 3 * n], unit[3 * n :]
+    a0 = Minv @ (f0 - C @ v - K @ x)
+    xp = x + dt * v + dt * dt * (0.5 - beta) * a0
+    vp = v + dt * (1.0 - gamma) * a0
+    a1 = Ainv @ (f1 - C @ vp - K @ xp)
+    step = np.vstack([xp + beta * dt * dt * a1, vp + gamma * dt * a1])  # (2n, 4n)
+    # About the static equilibrium of the first load (a vehicle's weight): the recurrence's
+    # rounding then scales with the dynamic part alone, and a constant load stays exactly static.
+    x_static = np.linalg.solve(K, f[0]) if np.linalg.cond(K) < 1e12 else np.zeros(n)
+    df = f - K @ x_static
+    w = np.empty((n_steps, 2 * n))
+    w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
+    w[1:] = df[:-1] @ step[:, 2 * n : 3 * n].T + df[1:] @ step[:, 3 * n :].T
+    s = _recurrence(step[:, : 2 * n], w)
+    xs, vs = s[:, :n] + x_static, s[:, n:]
+    xs[0], vs[0] = x0, v0
+    return Response(xs, vs, (f - vs @ C.T - xs @ K.T) @ Minv.T)
 
 
 def _modal_start(w2, cm, f, q0, qd0):
-    """Contiguous float inputs and the response arrays with the initial state in row 0."""
-    f = np.ascontiguousarray(f, dtype=float)
+    """Float inputs and the initial modal state (zero by default)."""
+    f = np.asarray(f, dtype=float)
+    n = f.shape[1]
+    w2 = np.asarray(w2, dtype=float)
+    cm = np.asarray(cm, dtype=float)
+    q0 = np.zeros(n) if q0 is None else np.broadcast_to(np.asarray(q0, dtype=float), (n,))
+    qd0 = np.zeros(n) if qd0 is None else np.broadcast_to(np.asarray(qd0, dtype=float), (n,))
+    return f, w2, cm, q0, qd0
+
+
+def _modal_recurrence(coef, w2, cm, f, q0, qd0) -> Response:
+    """Each mode's two-state recurrence with the one-step coefficients ``coef`` (8, n_modes)."""
     n_steps, n = f.shape
-    w2 = np.ascontiguousarray(w2, dtype=float)
-    cm = np.ascontiguousarray(cm, dtype=float)
-    q = np.empty((n_steps, n))
-    qd = np.empty((n_steps, n))
-    qdd = np.empty((n_steps, n))
-    q[0] = 0.0 if q0 is None else q0
-    qd[0] = 0.0 if qd0 is None else qd0
-    qdd[0] = f[0] - cm * qd[0] - w2 * q[0]
-    return f, w2, cm, q, qd, qdd
+    A = coef[:4].T.reshape(n, 2, 2)  # rows a11, a12, a21, a22
+    w = np.empty((n, n_steps, 2))
+    w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
+    w[:, 1:, 0] = (coef[4] * f[:-1] + coef[5] * f[1:]).T
+    w[:, 1:, 1] = (coef[6] * f[:-1] + coef[7] * f[1:]).T
+    s = _recurrence(A, w)
+    q, qd = s[..., 0].T.copy(), s[..., 1].T.copy()
+    q[0], qd[0] = q0, qd0
+    return Response(q, qd, f - cm * qd - w2 * q)  # the equation of motion at each sample
 
 
 def newmark_modal(
@@ -236,69 +262,17 @@ def newmark_modal(
     -------
     Response
     """
-    f, w2, cm, q, qd, qdd = _modal_start(w2, cm, f, q0, qd0)
-    _modal_kernel(w2, cm, f, float(dt), float(gamma), float(beta), q, qd, qdd)
-    return Response(q, qd, qdd)
+    f, w2, cm, q0, qd0 = _modal_start(w2, cm, f, q0, qd0)
+    coef = newmark_coefficients(w2, cm, float(dt), gamma, beta)
+    return _modal_recurrence(coef, w2, cm, f, q0, qd0)
 
 
 # ---------------------------------------------------------------------------------------------
-# Exact modal recurrence (piecewise-linear load)
+# One-step coefficients of a decoupled mode
 # ---------------------------------------------------------------------------------------------
 
-_TAYLOR_ORDER = 12
-"""Terms of the Taylor series of phi_2 at a scaled argument of norm <= 1/4 (error < 1e-20)."""
 
-
-@numba.njit(cache=True, inline="always")
-def _mm2(a, b):  # pragma: no cover - compiled
-    """The product of 2 x 2 matrices held as tuples ``(m00, m01, m10, m11)``."""
-    return (
-        a[0] * b[0] + a[1] * b[2],
-        a[0] * b[1] + a[1] * b[3],
-        a[2] * b[0] + a[3] * b[2],
-        a[2] * b[1] + a[3] * b[3],
-    )
-
-
-@numba.njit(cache=True)
-def _phi_functions(z):  # pragma: no cover - compiled
-    """``exp(Z), phi_1(Z), phi_2(Z)`` of a 2 x 2 matrix ``Z`` (tuple ``(z00, z01, z10, z11)``).
-
-    ``phi_1(Z) = sum Z^k / (k + 1)!`` and ``phi_2(Z) = sum Z^k / (k + 2)!`` (the integrals of
-    ``exp(Z (1 - s))`` against 1 and ``s`` over [0, 1]). ``Z`` is scaled by ``2^-j`` to a
-    1-norm of at most 1/4, ``phi_2`` summed by Horner's rule, ``phi_1 = I + Z phi_2``,
-    ``exp = I + Z phi_1``, then doubled ``j`` times: ``exp(2Z) = exp(Z)^2``,
-    ``phi_1(2Z) = (I + exp(Z)) phi_1(Z) / 2``, ``phi_2(2Z) = (phi_1(Z) + (I + exp(Z)) phi_2(Z)) / 4``.
-    """
-    norm = max(abs(z[0]) + abs(z[2]), abs(z[1]) + abs(z[3]))
-    j = 0
-    while norm > 0.25:
-        norm *= 0.5
-        j += 1
-    c = 0.5**j
-    x = (z[0] * c, z[1] * c, z[2] * c, z[3] * c)
-    r = (1.0, 0.0, 0.0, 1.0)
-    for k in range(_TAYLOR_ORDER, 0, -1):  # r = I + X r / (k + 2)
-        xr = _mm2(x, r)
-        d = 1.0 / (k + 2)
-        r = (1.0 + xr[0] * d, xr[1] * d, xr[2] * d, 1.0 + xr[3] * d)
-    p2 = (0.5 * r[0], 0.5 * r[1], 0.5 * r[2], 0.5 * r[3])
-    xp = _mm2(x, p2)
-    p1 = (1.0 + xp[0], xp[1], xp[2], 1.0 + xp[3])
-    xp = _mm2(x, p1)
-    e = (1.0 + xp[0], xp[1], xp[2], 1.0 + xp[3])
-    for _ in range(j):
-        ie = (1.0 + e[0], e[1], e[2], 1.0 + e[3])
-        a = _mm2(ie, p2)
-        p2 = (0.25 * (p1[0] + a[0]), 0.25 * (p1[1] + a[1]), 0.25 * (p1[2] + a[2]), 0.25 * (p1[3] + a[3]))
-        a = _mm2(ie, p1)
-        p1 = (0.5 * a[0], 0.5 * a[1], 0.5 * a[2], 0.5 * a[3])
-        e = _mm2(e, e)
-    return e, p1, p2
-
-
-@numba.njit(cache=True)
-def _exact_coefficients(w2, cm, dt):  # pragma: no cover - compiled
+def exact_coefficients(w2: np.ndarray, cm: np.ndarray, dt: float) -> np.ndarray:
     """The exact one-step recurrence of ``q'' + cm q' + w2 q = f`` for a load linear in a step.
 
     Returns ``(8, n)``: per mode ``a11, a12, a21, a22, b10, b11, b20, b21`` of
@@ -308,81 +282,65 @@ def _exact_coefficients(w2, cm, dt):  # pragma: no cover - compiled
 
     For the state ``s = [q, v]``, ``s' = A s + e_2 f`` with ``f`` linear in the step,
     ``s_k = exp(A dt) s_{k-1} + dt phi_1(A dt) e_2 f_{k-1} + dt phi_2(A dt) e_2 (f_k - f_{k-1})``
-    (variation of constants). The matrix functions are taken of ``Z = D A D^-1 dt`` with
-    ``D = diag(s, 1)``, ``s = max(w, 1/dt)``, whose entries are ``w dt`` (or 1 and
-    ``(w dt)^2``) and ``cm dt``: well scaled for every mode, a zero mode too.
+    (variation of constants). ``exp``, ``phi_1`` and ``phi_2`` are blocks of the exponential of
+    the augmented matrix ``[[Z, e_2, 0], [0, 0, 1], [0, 0, 0]]`` (scipy's ``expm``, all modes at
+    once), with ``Z = D A D^-1 dt``, ``D = diag(s, 1)``, ``s = max(w, 1/dt)``: entries ``w dt``
+    (or 1 and ``(w dt)^2``) and ``cm dt``, well scaled for every mode, a zero mode too. The
+    compiled objective computes the same numbers by its own Taylor series
+    (:func:`vbisi.inverse.compiled.modal_coefficients`); tests hold the two equal.
     """
-    n = w2.size
-    out = np.empty((8, n))
-    for i in range(n):
-        s = max(np.sqrt(max(w2[i], 0.0)), 1.0 / dt)
-        e, p1, p2 = _phi_functions((0.0, s * dt, -w2[i] * dt / s, -cm[i] * dt))
-        out[0, i] = e[0]
-        out[1, i] = e[1] / s
-        out[2, i] = e[2] * s
-        out[3, i] = e[3]
-        out[4, i] = dt * (p1[1] - p2[1]) / s
-        out[5, i] = dt * p2[1] / s
-        out[6, i] = dt * (p1[3] - p2[3])
-        out[7, i] = dt * p2[3]
-    return out
+    w2 = np.asarray(w2, dtype=float)
+    cm = np.asarray(cm, dtype=float)
+    s = np.maximum(np.sqrt(np.maximum(w2, 0.0)), 1.0 / dt)
+    aug = np.zeros((*w2.shape, 4, 4))
+    aug[..., 0, 1] = s * dt
+    aug[..., 1, 0] = -w2 * dt / s
+    aug[..., 1, 1] = -cm * dt
+    aug[..., 1, 2] = 1.0
+    aug[..., 2, 3] = 1.0
+    E = expm(aug)
+    p1, p2 = E[..., :2, 2], E[..., :2, 3]  # phi_1(Z) e_2 and phi_2(Z) e_2
+    return np.stack(
+        [
+            E[..., 0, 0],
+            E[..., 0, 1] / s,
+            E[..., 1, 0] * s,
+            E[..., 1, 1],
+            dt * (p1[..., 0] - p2[..., 0]) / s,
+            dt * p2[..., 0] / s,
+            dt * (p1[..., 1] - p2[..., 1]),
+            dt * p2[..., 1],
+        ]
+    )
 
 
-@numba.njit(cache=True)
-def _newmark_coefficients(w2, cm, dt, gamma, beta):  # pragma: no cover - compiled
-    """Newmark-beta's step as the same two-state recurrence as :func:`_exact_coefficients`.
+def newmark_coefficients(
+    w2: np.ndarray, cm: np.ndarray, dt: float, gamma: float = GAMMA, beta: float = BETA
+) -> np.ndarray:
+    """Newmark-beta's step as the same two-state recurrence as :func:`exact_coefficients`.
 
     With the acceleration from the equation of motion at every step, ``a = f - cm v - w2 q``,
     one Newmark step is linear in ``(q, v, f_{k-1}, f_k)``: its coefficients are the step
     applied to each unit input.
     """
-    n = w2.size
-    out = np.empty((8, n))
-    for i in range(n):
-        inv = 1.0 / (1.0 + gamma * dt * cm[i] + beta * dt * dt * w2[i])
-        for j in range(4):
-            x = 1.0 if j == 0 else 0.0
-            v = 1.0 if j == 1 else 0.0
-            f0 = 1.0 if j == 2 else 0.0
-            f1 = 1.0 if j == 3 else 0.0
-            a = f0 - cm[i] * v - w2[i] * x
-            xp = x + dt * v + dt * dt * (0.5 - beta) * a
-            vp = v + dt * (1.0 - gamma) * a
-            a1 = (f1 - cm[i] * vp - w2[i] * xp) * inv
-            row = (0, 1, 4, 5)[j]
-            out[row, i] = xp + beta * dt * dt * a1
-            out[row + 2, i] = vp + gamma * dt * a1
-    return out
+    w2 = np.asarray(w2, dtype=float)[None, :]
+    cm = np.asarray(cm, dtype=float)[None, :]
+    x, v, f0, f1 = (np.eye(4)[:, j : j + 1] for j in range(4))  # unit inputs as rows
+    inv = 1.0 / (1.0 + gamma * dt * cm + beta * dt * dt * w2)
+    a = f0 - cm * v - w2 * x
+    xp = x + dt * v + dt * dt * (0.5 - beta) * a
+    vp = v + dt * (1.0 - gamma) * a
+    a1 = (f1 - cm * vp - w2 * xp) * inv
+    xk, vk = xp + beta * dt * dt * a1, vp + gamma * dt * a1  # (4 inputs, n)
+    return np.stack([xk[0], xk[1], vk[0], vk[1], xk[2], xk[3], vk[2], vk[3]])
 
 
-@numba.njit(cache=True)
-def modal_coefficients(w2, cm, dt, exact):  # pragma: no cover - compiled
+def modal_coefficients(w2: np.ndarray, cm: np.ndarray, dt: float, exact: bool) -> np.ndarray:
     """``(8, n)`` one-step coefficients of the exact recurrence (``exact``) or of Newmark.
 
-    Rows ``a11, a12, a21, a22, b10, b11, b20, b21`` (:func:`_exact_coefficients`); compiled, so
-    that the compiled objective (:mod:`vbisi.inverse.compiled`) takes the same numbers.
+    Rows ``a11, a12, a21, a22, b10, b11, b20, b21`` (:func:`exact_coefficients`).
     """
-    if exact:
-        return _exact_coefficients(w2, cm, dt)
-    return _newmark_coefficients(w2, cm, dt, GAMMA, BETA)
-
-
-@numba.njit(cache=True)
-def _recurrence_kernel(coef, w2, cm, f, q, qd, qdd):  # pragma: no cover - compiled
-    n_steps, n = f.shape
-    for i in range(n):
-        a11, a12, a21, a22 = coef[0, i], coef[1, i], coef[2, i], coef[3, i]
-        b10, b11, b20, b21 = coef[4, i], coef[5, i], coef[6, i], coef[7, i]
-        x, v, fp = q[0, i], qd[0, i], f[0, i]
-        for k in range(1, n_steps):
-            fk = f[k, i]
-            xn = a11 * x + a12 * v + b10 * fp + b11 * fk
-            v = a21 * x + a22 * v + b20 * fp + b21 * fk
-            x = xn
-            fp = fk
-            q[k, i] = x
-            qd[k, i] = v
-            qdd[k, i] = fk - cm[i] * v - w2[i] * x  # the equation of motion at the sample
+    return exact_coefficients(w2, cm, dt) if exact else newmark_coefficients(w2, cm, dt)
 
 
 def exact_modal(
@@ -417,10 +375,8 @@ def exact_modal(
     -------
     Response
     """
-    f, w2, cm, q, qd, qdd = _modal_start(w2, cm, f, q0, qd0)
-    coef = modal_coefficients(w2, cm, float(dt), True)
-    _recurrence_kernel(coef, w2, cm, f, q, qd, qdd)
-    return Response(q, qd, qdd)
+    f, w2, cm, q0, qd0 = _modal_start(w2, cm, f, q0, qd0)
+    return _modal_recurrence(exact_coefficients(w2, cm, float(dt)), w2, cm, f, q0, qd0)
 
 
 def modal_response(
