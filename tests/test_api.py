@@ -228,15 +228,22 @@ def test_rng_takes_an_int_or_a_generator():
         vbisi.iso8608_profile("B", 0.0, 20.0, "five")
 
 
+@pytest.mark.slow
 def test_compiling_line_only_when_the_cache_is_cold(tmp_path):
-    # An empty NUMBA_CACHE_DIR is what a fresh installation meets: the first run says it
-    # compiles, the second loads the kernels from that cache and says nothing of it.
+    # An empty NUMBA_CACHE_DIR is what a fresh installation meets: the first identification
+    # says it compiles, the second loads the kernels from that cache and says nothing of it;
+    # the simulator compiles nothing, so never says it.
     import os
 
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    argv = [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", str(tmp_path / "s")]
-    first = subprocess.run(argv, capture_output=True, text=True, env=env, check=True)
-    second = subprocess.run(argv, capture_output=True, text=True, env=env, check=True)
+    vbisi = [sys.executable, "-m", "vbisi"]
+    sim = [*vbisi, "simulate", "--preset", "paper", "--out", str(tmp_path / "s")]
+    simulated = subprocess.run(sim, capture_output=True, text=True, env=env, check=True)
+    assert "compiling" not in simulated.stderr
+    run, config = tmp_path / "s" / "run.csv", tmp_path / "s" / "identification.toml"
+    ident = [*vbisi, "identify", str(run), "--config", str(config), "--max-evaluations", "20"]
+    first = subprocess.run([*ident, "--out", str(tmp_path / "a")], capture_output=True, text=True, env=env)
+    second = subprocess.run([*ident, "--out", str(tmp_path / "b")], capture_output=True, text=True, env=env)
     assert "compiling numba" in first.stderr and "first run only" in first.stderr
     assert "compiling numba" not in second.stderr
     assert any((tmp_path / "cache").rglob("*.nbi"))
