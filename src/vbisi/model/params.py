@@ -46,6 +46,24 @@ def _check_positive(
             raise InputError(f"must be > 0, got {value!r}", field=name)
 
 
+_HALF_CAR_FIELDS = (
+    "ms",
+    "d1",
+    "d2",
+    "mu1",
+    "mu2",
+    "cs1",
+    "cs2",
+    "ks1",
+    "ks2",
+    "ku1",
+    "ku2",
+    "inertia",
+    "cu1",
+    "cu2",
+)
+
+
 @dataclass(frozen=True)
 class HalfCar:
     """Two-axle half-car (paper Fig. 2, Eqs. 1-7).
@@ -66,6 +84,9 @@ class HalfCar:
         Tyre stiffness, N/m.
     inertia : float or None
         Pitch moment of inertia of the body, kg m^2; ``None`` means ``ms * d1 * d2`` (Eq. 7).
+    cu1, cu2 : float
+        Tyre damping, front / rear, N s/m (default 0: the paper's pure tyre springs). A tyre
+        damper acts on the rate of the tyre's deflection, ``cu (z'_u - u')`` (docs/method.md).
     """
 
     ms: float
@@ -80,13 +101,16 @@ class HalfCar:
     ku1: float
     ku2: float
     inertia: float | None = None
+    cu1: float = 0.0
+    cu2: float = 0.0
 
     def __post_init__(self):
-        _check_positive(
-            self,
-            ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2", "inertia"),
-            allow_zero=("cs1", "cs2"),
-        )
+        _check_positive(self, _HALF_CAR_FIELDS, allow_zero=("cs1", "cs2", "cu1", "cu2"))
+
+    @property
+    def tyre_damped(self) -> bool:
+        """Whether either tyre has damping (``cu1`` or ``cu2`` nonzero)."""
+        return self.cu1 != 0 or self.cu2 != 0
 
     @property
     def wheelbase(self) -> float:
@@ -104,9 +128,12 @@ class HalfCar:
         return self.ms * self.d1 * self.d2 if self.inertia is None else self.inertia
 
     def to_dict(self) -> dict[str, float]:
-        """All fields with the default inertia resolved."""
+        """All fields with the default inertia resolved; ``cu1, cu2`` only for damped tyres
+        (so that a vehicle without tyre damping writes the same keys as before they existed)."""
         d = asdict(self)
         d["inertia"] = self.pitch_inertia
+        if not self.tyre_damped:
+            del d["cu1"], d["cu2"]
         return d
 
 
@@ -286,6 +313,8 @@ class Known:
         Number of beam elements (one EI unknown each).
     inertia_factor : float
         Pitch inertia as ``inertia_factor * ms d1 d2`` (1.0: Eq. 7).
+    cu1, cu2 : float
+        Tyre damping, front / rear, N s/m, taken as known (default 0: none, the paper's model).
     """
 
     M: float
@@ -293,9 +322,12 @@ class Known:
     length: float
     n_elements: int
     inertia_factor: float = 1.0
+    cu1: float = 0.0
+    cu2: float = 0.0
 
     def __post_init__(self):
         _check_positive(self, ("M", "D", "length", "inertia_factor"))
+        _check_positive(self, ("cu1", "cu2"), allow_zero=("cu1", "cu2"))
         if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int | np.integer):
             raise InputError(f"must be a whole number, got {self.n_elements!r}", field="elements")
         if not 1 <= self.n_elements <= MAX_ELEMENTS:
@@ -307,7 +339,20 @@ class Known:
         factor = 1.0
         if vehicle.inertia is not None:
             factor = vehicle.inertia / (vehicle.ms * vehicle.d1 * vehicle.d2)
-        return cls(vehicle.total_mass, vehicle.wheelbase, beam.length, beam.n_elements, factor)
+        return cls(
+            vehicle.total_mass,
+            vehicle.wheelbase,
+            beam.length,
+            beam.n_elements,
+            factor,
+            cu1=vehicle.cu1,
+            cu2=vehicle.cu2,
+        )
+
+    @property
+    def tyre_damped(self) -> bool:
+        """Whether a known tyre damping is nonzero (the direct input then solves a lag)."""
+        return self.cu1 != 0 or self.cu2 != 0
 
 
 def parameter_names(n_elements: int) -> tuple[str, ...]:
@@ -359,7 +404,7 @@ def unpack(theta: np.ndarray, known: Known) -> tuple[HalfCar, Beam]:
     inertia = None
     if known.inertia_factor != 1.0:
         inertia = known.inertia_factor * ms * vals["d1"] * d2
-    vehicle = HalfCar(ms=ms, d2=d2, inertia=inertia, **vals)
+    vehicle = HalfCar(ms=ms, d2=d2, inertia=inertia, cu1=known.cu1, cu2=known.cu2, **vals)
     beam = Beam(
         length=known.length,
         n_elements=known.n_elements,

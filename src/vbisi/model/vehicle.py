@@ -14,13 +14,16 @@ on the bridge (up positive, so downward loads are negative) is ``V = -(static + 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.linalg
+import scipy.signal
 
+from vbisi.errors import InputError
 from vbisi.model.params import GRAVITY, HalfCar, QuarterCar, SprungMass
 
 
@@ -98,6 +101,9 @@ def half_car(v: HalfCar, gravity: float = GRAVITY) -> VehicleMatrices:
 
     Row 1 is the body's vertical force balance and row 2 its moment balance about the centre of
     gravity, both divided so that the body DOFs are the sprung-mass heights above the axles.
+    Tyre damping ``cu1, cu2`` (default 0) adds ``cu_i (z'_ui - u'_i)`` to the axle rows: ``C``
+    gains ``cu_i`` on the axle diagonal and ``Cu`` maps the input rate (``Cu = 0`` without it, the
+    paper's model).
 
     Notes
     -----
@@ -126,10 +132,12 @@ def half_car(v: HalfCar, gravity: float = GRAVITY) -> VehicleMatrices:
             ]
         )
 
-    C = suspension(v.cs1, v.cs2)
+    C = suspension(v.cs1, v.cs2, v.cu1, v.cu2)
     K = suspension(v.ks1, v.ks2, v.ku1, v.ku2)
     Ku = np.zeros((4, 2))
     Ku[2, 0], Ku[3, 1] = v.ku1, v.ku2
+    Cu = np.zeros((4, 2))
+    Cu[2, 0], Cu[3, 1] = v.cu1, v.cu2
     # Tyre force = axle inertia + suspension force on the body; a_cg = (d2 a_s1 + d1 a_s2)/D,
     # th'' = (a_s1 - a_s2)/D.
     W = np.array(
@@ -154,7 +162,7 @@ def half_car(v: HalfCar, gravity: float = GRAVITY) -> VehicleMatrices:
         C,
         K,
         Ku,
-        np.zeros((4, 2)),
+        Cu,
         W,
         static,
         np.array([0.0, D]),
@@ -203,16 +211,23 @@ def vehicle_matrices(vehicle: HalfCar | SprungMass | QuarterCar, gravity: float 
     raise TypeError(f"unsupported vehicle {type(vehicle).__name__}")
 
 
-def direct_input(v: HalfCar, disp: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
+def direct_input(
+    v: HalfCar, disp: np.ndarray, vel: np.ndarray, acc: np.ndarray, dt: float | None = None
+) -> np.ndarray:
     """Input profile from the vehicle response, rows 3-4 of Eq. 1 solved for ``u``.
 
-    ``u_i = z_ui + (mu_i z''_ui + cs_i (z'_ui - z'_si) + ks_i (z_ui - z_si)) / ku_i``
+    ``u_i = z_ui + (mu_i z''_ui + cs_i (z'_ui - z'_si) + ks_i (z_ui - z_si)) / ku_i`` for tyres
+    without damping. With tyre damping the rows read ``u_i + tau_i u'_i = s_i`` (``tau_i =
+    cu_i / ku_i``, ``s_i`` the right-hand side above plus ``tau_i z'_ui``), solved for ``u`` by
+    :func:`tyre_lag`.
 
     Parameters
     ----------
     v : HalfCar
     disp, vel, acc : ndarray, shape (n_steps, 4)
         Displacement (m), velocity (m/s), acceleration (m/s^2) of ``[z_s1, z_s2, z_u1, z_u2]``.
+    dt : float, optional
+        Sample step, s; needed only for a tyre-damped vehicle.
 
     Returns
     -------
@@ -220,12 +235,67 @@ def direct_input(v: HalfCar, disp: np.ndarray, vel: np.ndarray, acc: np.ndarray)
         ``[u1, u2]``, m.
     """
     u = np.empty((disp.shape[0], 2))
-    for i, (mu, cs, ks, ku) in enumerate(((v.mu1, v.cs1, v.ks1, v.ku1), (v.mu2, v.cs2, v.ks2, v.ku2))):
+    axles = ((v.mu1, v.cs1, v.ks1, v.ku1, v.cu1), (v.mu2, v.cs2, v.ks2, v.ku2, v.cu2))
+    for i, (mu, cs, ks, ku, cu) in enumerate(axles):
         s, a = i, 2 + i
         u[:, i] = (
             disp[:, a] + (mu * acc[:, a] + cs * (vel[:, a] - vel[:, s]) + ks * (disp[:, a] - disp[:, s])) / ku
         )
+        if cu:
+            if dt is None:
+                raise InputError("a tyre-damped vehicle's direct input needs the sample step", field="dt")
+            u[:, i] = tyre_lag(u[:, i] + cu / ku * vel[:, a], cu / ku, dt)
     return u
+
+
+def tyre_lag(s: np.ndarray, tau: float, dt: float, axis: int = 0) -> np.ndarray:
+    """The input ``u`` of a damped tyre from ``s = u + tau u'`` (a first-order lag, exactly).
+
+    Each step is the exact solution of ``tau u' + u = s`` for ``s`` linear between samples
+    (the analogue of the bridge's exact modal recurrence): with ``a = exp(-dt/tau)`` and
+    ``b = (tau/dt)(1 - a)``,
+
+        u_k = a u_{k-1} + (b - a) s_{k-1} + (1 - b) s_k,
+
+    started at rest, ``u_0 = s_0`` (``u'_0 = 0``; a start with ``u'_0 != 0`` leaves an error
+    ``tau u'_0 exp(-t/tau)``, gone within a few ``tau``). Stable and free of overshoot at any
+    ``dt/tau``; ``tau = 0`` returns ``s``.
+
+    Parameters
+    ----------
+    s : ndarray
+        ``u + tau u'`` at uniform samples on ``axis``, m.
+    tau : float
+        Time constant ``cu / ku``, s (>= 0).
+    dt : float
+        Sample step, s.
+    axis : int
+        The time axis of ``s``.
+
+    Returns
+    -------
+    ndarray
+        ``u``, the shape of ``s``.
+
+    Examples
+    --------
+    A constant ``s`` is a tyre at rest on a constant input:
+
+    >>> tyre_lag(np.full(3, 0.2), 0.005, 0.001)
+    array([0.2, 0.2, 0.2])
+    """
+    s = np.asarray(s, dtype=float)
+    if tau == 0:
+        return s.copy()
+    a = math.exp(-dt / tau)
+    b = tau / dt * -math.expm1(-dt / tau)
+    x = np.moveaxis(s, axis, 0)
+    # u_k - a u_{k-1} = (1 - b) s_k + (b - a) s_{k-1}: an IIR filter with initial state u_0 = s_0.
+    num = np.array([1.0 - b, b - a])
+    den = np.array([1.0, -a])
+    zi = (x[0] - num[0] * x[0])[None]  # lfilter's state so that y_0 = s_0
+    y, _ = scipy.signal.lfilter(num, den, x, axis=0, zi=zi)
+    return np.moveaxis(y, 0, axis)
 
 
 def vehicle_mode_labels(params: Mapping[str, Any]) -> list[str] | None:
