@@ -57,9 +57,10 @@ from vbisi.base.blas import single_threaded
 from vbisi.base.numba_cache import drop_stale_kernels, ensure_writable_cache
 from vbisi.base.stack import stack_empty
 from vbisi.errors import InputError
-from vbisi.inverse.signals import ar_whiten
+from vbisi.inverse.signals import ar_whiten, project_lag_modes
 from vbisi.model.bridge import free_dofs, shape_values
 from vbisi.model.integration import modal_coefficients
+from vbisi.model.params import unpack
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 # The kernels below call compiled functions of these modules: numba's cache would not notice an
@@ -890,6 +891,10 @@ class FastResidual:
         # The objective's AR prewhitening, applied to every output (a linear last stage).
         self._white = None if objective.whitening is None else np.asarray(objective.whitening, dtype=float)
         self._last: tuple[bytes, np.ndarray] | None = None  # (theta, bridge part) of the last residual
+        # Damped tyres (a known cu): the direct input is a lag whose time constant cu/ku depends
+        # on theta, so the vehicle part is not a combination of pre-filtered signals; it is
+        # formed at the samples and filtered with the bridge part's own compiled stages.
+        self._damped = bool(known.tyre_damped)
 
     # ------------------------------------------------------------------ evaluation
 
@@ -953,7 +958,9 @@ class FastResidual:
         theta = self._check(np.reshape(theta, (1, -1)))[0]
         self.nfev += 1
         keep = np.empty(self.size)
-        out, kept = self._one(theta, self._consts, self.size, self._width, True, keep)
+        out, kept = self._one(theta, self._consts, self.size, self._width, not self._damped, keep)
+        if self._damped and kept:
+            out = self._damped_residual(theta, out)
         # The bridge part of the last theta: a Jacobian at this theta (least squares asks for
         # one at each point it accepts, right after the residual there) reuses it as its base
         # row's (:meth:`residuals`; the same bits as computing it again).
@@ -1036,8 +1043,29 @@ class FastResidual:
             for job in jobs:
                 job.result()
         out = np.empty((k, self.size))
-        _combine_rows(thetas, group, ok, c, bridge, out)
+        if self._damped:
+            for r in range(k):
+                q = group[r]
+                out[r] = self._damped_residual(thetas[r], bridge[q]) if q >= 0 and ok[q] else np.inf
+        else:
+            _combine_rows(thetas, group, ok, c, bridge, out)
         return self._w(out)
+
+    def _damped_residual(self, theta: np.ndarray, bridge: np.ndarray) -> np.ndarray:
+        """The residual of a feasible theta with damped tyres from its bridge part: ``F(U1 -
+        U2) - bridge`` with the direct input through the tyres' lag, less its fit by the lags'
+        free responses (:func:`vbisi.inverse.objective.project_lag_modes`)."""
+        obj = self.objective
+        vehicle = unpack(theta, obj.known)[0]
+        r = _input_part(obj.direct_input(vehicle), self._consts, self.size) - bridge
+        h = obj.lag_modes(vehicle)
+        modes = np.zeros((self.size, 2))
+        for i in range(2):
+            if h[0, i]:  # a damped tyre
+                one = np.zeros_like(h)
+                one[:, i] = h[:, i]
+                modes[:, i] = _input_part(one, self._consts, self.size)
+        return project_lag_modes(r, modes)
 
     def bridge_part_on(self, theta: np.ndarray, acc: np.ndarray, gravity: float) -> np.ndarray:
         """:meth:`bridge_part` under other measured accelerations (same axle positions).

@@ -275,7 +275,9 @@ def robbins_monro_steps(alpha: StepSize, n_steps: int, *, name: str = "alpha") -
 # --------------------------------------------------------------------------------------------
 
 
-def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, dt: float) -> ExtendedModel:
+def extended_model(
+    M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, dt: float, Cu: np.ndarray | None = None
+) -> ExtendedModel:
     """Extended state-space model ``Z = [z, ż, u, u̇]``, ``s = [z̈, z]`` of a linear vehicle.
 
     Parameters
@@ -288,6 +290,9 @@ def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, 
         and ``k_u2`` on the unsprung rows of the half car.
     dt : float
         Time step (s), > 0.
+    Cu : ndarray, shape (n, m), optional
+        Input-rate matrix (N s/m) of ``M z̈ + C ż + K z = Fu u + Cu u̇``: tyre damping ``c_u1``,
+        ``c_u2`` on the unsprung rows (default: none, the paper's model).
 
     Returns
     -------
@@ -299,8 +304,8 @@ def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, 
     Paper Eqs. 27–34 with the correction of Eq. 32 (docs/method.md): the input rows read
     ``du/dt = u̇`` and ``du̇/dt = 0`` (``u̇`` is a random walk driven by process noise), so ::
 
-        Ac = [[ 0,      I,      0,       0 ],
-              [-M⁻¹K, -M⁻¹C,  M⁻¹Fu,    0 ],
+        Ac = [[ 0,      I,      0,       0    ],
+              [-M⁻¹K, -M⁻¹C,  M⁻¹Fu,  M⁻¹Cu ],
               [ 0,      0,      0,       I ],
               [ 0,      0,      0,       0 ]]
 
@@ -308,8 +313,8 @@ def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, 
     scaling and squaring) rather than by the eigendecomposition of Eq. 31, which fails for the
     defective eigenvalue 0 of the input block; the input rows of ``F`` are set to their exact
     values ``[0, 0, I, dt I]`` and ``[0, 0, 0, I]``. ``H`` (missing from the paper as Eq. 34) stacks
-    the acceleration rows ``[-M⁻¹K, -M⁻¹C, M⁻¹Fu, 0]`` and the displacement rows
-    ``[I, 0, 0, 0]``.
+    the acceleration rows ``[-M⁻¹K, -M⁻¹C, M⁻¹Fu, M⁻¹Cu]`` and the displacement rows
+    ``[I, 0, 0, 0]``. Tyre damping needs nothing more: ``u̇`` is a state already.
 
     Examples
     --------
@@ -329,10 +334,12 @@ def extended_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, Fu: np.ndarray, 
         raise InputError("needs at least one input column", field="Fu")
     if not (np.isfinite(dt) and dt > 0):
         raise InputError(f"must be a positive finite time step, got {dt}", field="dt")
-    return _extended_model(M, C, K, Fu, float(dt))
+    if Cu is not None:
+        Cu = _as_matrix(Cu, "Cu", (n, m))
+    return _extended_model(M, C, K, Fu, float(dt), Cu)
 
 
-def _extended_model(M, C, K, Fu, dt: float) -> ExtendedModel:
+def _extended_model(M, C, K, Fu, dt: float, Cu=None) -> ExtendedModel:
     """:func:`extended_model` on checked float arrays (the objective's hot path)."""
     n, m = Fu.shape
     with warnings.catch_warnings():  # a singular M warns here; it is reported just below
@@ -348,6 +355,8 @@ def _extended_model(M, C, K, Fu, dt: float) -> ExtendedModel:
     Ac[n : 2 * n, n : 2 * n] = -MiKCF[:, n : 2 * n]
     Ac[n : 2 * n, 2 * n : 2 * n + m] = MiKCF[:, 2 * n :]
     Ac[2 * n : 2 * n + m, 2 * n + m :] = np.eye(m)
+    if Cu is not None and np.any(Cu != 0):
+        Ac[n : 2 * n, 2 * n + m :] = scipy.linalg.lu_solve(lu, Cu, check_finite=False)
     H = np.zeros((2 * n, N))
     H[:n] = Ac[n : 2 * n]
     H[n:, :n] = np.eye(n)
@@ -1225,9 +1234,10 @@ class SteadyInput:
         self.s = np.ascontiguousarray(np.hstack([acc, disp]))
         self.x0 = _initial_state(disp, tyre_rows)
 
-    def __call__(self, M, C, K, Fu) -> np.ndarray:
-        """Input profile ``u`` (n_steps, m), m, for the vehicle matrices ``M, C, K, Fu``."""
-        model = _extended_model(M, C, K, Fu, self.dt)
+    def __call__(self, M, C, K, Fu, Cu=None) -> np.ndarray:
+        """Input profile ``u`` (n_steps, m), m, for the vehicle matrices ``M, C, K, Fu`` (and
+        the input-rate matrix ``Cu`` of damped tyres)."""
+        model = _extended_model(M, C, K, Fu, self.dt, Cu)
         F = model.F.copy()
         G, _, J = _steady_gains(F, model.H, self.Q, self.R)
         x_filt, _, _, xs = _steady_closed_loop(F, model.H, G, J, self.s, self.x0, self.smoother, False)
@@ -1253,6 +1263,7 @@ def estimate_input(
     alpha_q: StepSize = None,
     alpha_r: StepSize = None,
     backend: Backend = "numba",
+    Cu: np.ndarray | None = None,
 ) -> InputEstimate:
     """Estimate the input profile ``u(t)`` under the axles from measured vehicle responses.
 
@@ -1287,6 +1298,8 @@ def estimate_input(
         Robbins–Monro step sizes (see :func:`robbins_monro_steps`).
     backend : {"numba", "numpy"}, optional
         Compiled kernels (default) or the plain NumPy reference.
+    Cu : ndarray, shape (n, m), optional
+        Input-rate matrix (N s/m) of damped tyres (:func:`extended_model`); default none.
 
     Returns
     -------
@@ -1314,7 +1327,7 @@ def estimate_input(
     diagonal with ``r[n:]`` (the displacement noise) for ``z``, ``P0_VELOCITY_VAR`` for ``ż``,
     ``P0_INPUT_VAR`` for ``u`` and ``P0_INPUT_RATE_VAR`` for ``u̇``.
     """
-    model = extended_model(M, C, K, Fu, dt)
+    model = extended_model(M, C, K, Fu, dt, Cu)
     n, m, N = model.n_dof, model.n_input, model.n_state
     acc = _as_matrix(acc, "acc", (None, n))
     disp = _as_matrix(disp, "disp", (acc.shape[0], n))

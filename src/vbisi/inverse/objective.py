@@ -30,12 +30,19 @@ import scipy.sparse
 
 from vbisi.base.blas import single_threaded
 from vbisi.errors import InputError
-from vbisi.inverse.signals import ResidualFilter, ar_whiten, interpolation_matrix, trend_basis, uniform_grid
+from vbisi.inverse.signals import (
+    ResidualFilter,
+    ar_whiten,
+    interpolation_matrix,
+    project_lag_modes,
+    trend_basis,
+    uniform_grid,
+)
 from vbisi.model.bridge import modal_basis, shape_matrix
 from vbisi.model.integration import MODAL_METHODS, integrate_acceleration, modal_response
 from vbisi.model.params import CHANNELS, GRAVITY, Known, is_feasible, parameter_names, unpack
 from vbisi.model.simulation import MIN_SPEED
-from vbisi.model.vehicle import half_car
+from vbisi.model.vehicle import half_car, tyre_lag
 
 INPUT_METHODS = ("direct", "kalman")
 
@@ -508,10 +515,40 @@ class Objective:
         """Whether theta is feasible (Sec. 4.5.3)."""
         return is_feasible(theta, self.known)
 
+    def direct_input(self, vehicle) -> np.ndarray:
+        """The direct input profile of ``vehicle`` at the record's samples, (n_steps, 2), m.
+
+        Rows 3-4 of Eq. 1 solved for ``u`` (:func:`vbisi.model.vehicle.direct_input`): a
+        combination of the record's basis signals, through the tyre's first-order lag
+        (:func:`vbisi.model.vehicle.tyre_lag`) where the tyres are damped.
+        """
+        coef = _input_coefficients(vehicle)
+        u = np.column_stack([self._u_basis[i] @ coef[i] for i in range(2)])
+        if vehicle.tyre_damped:
+            for i, (cu, ku) in enumerate(((vehicle.cu1, vehicle.ku1), (vehicle.cu2, vehicle.ku2))):
+                if cu:
+                    u[:, i] = tyre_lag(u[:, i] + cu / ku * self._vel[:, 2 + i], cu / ku, self.dt)
+        return u
+
+    def lag_modes(self, vehicle) -> np.ndarray:
+        """The free responses of the damped tyres' lags at the samples, (n_steps, 2).
+
+        Column ``i`` is ``exp(-t/tau_i)`` (``tau_i = cu_i/ku_i``; zero for an undamped tyre):
+        the direct input of a damped tyre is known only up to a multiple of it, as the
+        displacements are up to their integration constants (:func:`tyre_lag` starts at
+        ``u'_0 = 0``). The residual of a tyre-damped direct input is made free of both modes
+        (:func:`vbisi.inverse.signals.project_lag_modes`).
+        """
+        t = self.measurement.t - self.measurement.t[0]
+        h = np.zeros((t.size, 2))
+        for i, (cu, ku) in enumerate(((vehicle.cu1, vehicle.ku1), (vehicle.cu2, vehicle.ku2))):
+            if cu:
+                h[:, i] = np.exp(-t / (cu / ku))
+        return h
+
     def _input(self, vehicle) -> np.ndarray:
         if self.input == "direct":
-            coef = _input_coefficients(vehicle)
-            return np.column_stack([self._u_basis[i] @ coef[i] for i in range(2)])
+            return self.direct_input(vehicle)
         from vbisi.inverse.kalman import estimate_input
 
         vm = half_car(vehicle, self.gravity)
@@ -528,7 +565,7 @@ class Objective:
                     smoother=opts.smoother,
                 )  # fmt: skip
                 self._steady = (opts, steady)
-            return self._steady[1](vm.M, vm.C, vm.K, vm.Ku)
+            return self._steady[1](vm.M, vm.C, vm.K, vm.Ku, vm.Cu if vehicle.tyre_damped else None)
         est = estimate_input(
             vm.M,
             vm.C,
@@ -542,6 +579,7 @@ class Objective:
             adaptive=True,
             smoother=opts.smoother,
             gain="exact",
+            Cu=vm.Cu if vehicle.tyre_damped else None,
         )
         return np.asarray(est.u)
 
@@ -578,7 +616,7 @@ class Objective:
             return None
         vehicle, beam = unpack(theta, self.known)
         profile, q, modes = self._bridge(vehicle, beam)
-        if self.input == "direct":
+        if self.input == "direct" and not vehicle.tyre_damped:
             # Linear combination of the pre-filtered basis: only the bridge part is filtered here.
             coef = _input_coefficients(vehicle)
             veh_part = self._u_basis_f[0] @ coef[0] - self._u_basis_f[1] @ coef[1]
@@ -589,6 +627,12 @@ class Objective:
             u = self._input(vehicle)
             r = u - profile
             residual = self.filter(self._interp[0] @ r[:, 0] - self._interp[1] @ r[:, 1])
+            if self.input == "direct":
+                h = self.lag_modes(vehicle)
+                modes = np.column_stack(
+                    [self.filter(self._interp[0] @ h[:, 0]), self.filter(self._interp[1] @ h[:, 1])]
+                )
+                residual = project_lag_modes(residual, modes)
         return _Evaluation(u, u - profile, profile, q, modes, ar_whiten(residual, self.whitening))
 
     @single_threaded
@@ -748,17 +792,27 @@ class Objective:
         acc_t = np.ascontiguousarray(np.swapaxes(noise, 1, 2))  # (K, 4, n_steps)
         vel_t, disp_t = integrate_acceleration(acc_t, self.dt, axis=-1)
         basis = _input_basis(acc_t, vel_t, disp_t, axis=1)  # per axle (K, 4, n_steps)
-        coef = _input_coefficients(unpack(theta, self.known)[0])
+        vehicle = unpack(theta, self.known)[0]
+        coef = _input_coefficients(vehicle)
         # Interpolation and filter are linear: combine the basis first, filter once per axle pair.
         u = np.stack([np.einsum("kcn,c->nk", basis[i], coef[i]) for i in range(2)], axis=1)
+        for i, (cu, ku) in enumerate(((vehicle.cu1, vehicle.ku1), (vehicle.cu2, vehicle.ku2))):
+            if cu:  # the damped tyre's lag (linear too), on each realisation
+                u[:, i] = tyre_lag(u[:, i] + cu / ku * vel_t[:, 2 + i].T, cu / ku, self.dt)
         fast = self.fast
-        return np.array(
+        out = np.array(
             [
                 fast.input_part(np.ascontiguousarray(u[:, :, j]))
                 - fast.bridge_part_on(theta, np.ascontiguousarray(noise[j]), gravity=0.0)
                 for j in range(noise.shape[0])
             ]
         )
+        if vehicle.tyre_damped:  # the lags' free responses are fitted out, as in the residual
+            h = self.lag_modes(vehicle)
+            modes = np.column_stack([fast.input_part(np.column_stack([h[:, 0], 0 * h[:, 0]])),
+                                     fast.input_part(np.column_stack([0 * h[:, 1], h[:, 1]]))])  # fmt: skip
+            out = project_lag_modes(out, modes)
+        return out
 
     def __getstate__(self):
         state = dict(self.__dict__)

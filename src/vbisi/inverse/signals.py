@@ -24,6 +24,7 @@ __all__ = [
     "highpass",
     "integrate_acceleration",
     "interpolation_matrix",
+    "project_lag_modes",
     "trend_basis",
     "uniform_grid",
 ]
@@ -279,3 +280,22 @@ def trend_basis(m: int, degree: int, extra: np.ndarray | None = None, rtol: floa
     out = np.column_stack([Q, U])
     out.flags.writeable = False
     return out
+
+
+def project_lag_modes(residual: np.ndarray, modes: np.ndarray) -> np.ndarray:
+    """``residual`` less its least-squares fit by the columns of ``modes`` (zero columns skipped).
+
+    The unknown initial states of the damped tyres' lags
+    (:meth:`vbisi.inverse.objective.Objective.lag_modes`, filtered like the residual) are fitted
+    out, as the integration constants are by the trend removal.
+
+    Parameters
+    ----------
+    residual : ndarray, shape (m,) or (k, m)
+    modes : ndarray, shape (m, 2)
+    """
+    keep = np.any(modes != 0, axis=0)
+    if not keep.any():
+        return residual
+    Q, _ = np.linalg.qr(modes[:, keep])
+    return residual - (residual @ Q) @ Q.T
