@@ -629,10 +629,10 @@ class Objective:
             residual = self.filter(self._interp[0] @ r[:, 0] - self._interp[1] @ r[:, 1])
             if self.input == "direct":
                 h = self.lag_modes(vehicle)
-                modes = np.column_stack(
+                lag = np.column_stack(
                     [self.filter(self._interp[0] @ h[:, 0]), self.filter(self._interp[1] @ h[:, 1])]
                 )
-                residual = project_lag_modes(residual, modes)
+                residual = project_lag_modes(residual, lag)
         return _Evaluation(u, u - profile, profile, q, modes, ar_whiten(residual, self.whitening))
 
     @single_threaded

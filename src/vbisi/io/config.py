@@ -21,7 +21,9 @@ from vbisi.model.params import GRAVITY, MAX_ELEMENTS, Beam, HalfCar
 
 SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
 VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
-VEHICLE_OPTIONAL = ("inertia",)
+VEHICLE_OPTIONAL = ("inertia", "cu1", "cu2")
+TYRE_DAMPING_KEYS = ("cu1", "cu2")
+"""Tyre damping, N s/m (optional, default 0), in ``[vehicle]`` and ``[known]``."""
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
 BRIDGE_OPTIONAL = ("damage",)  # named damage (vbisi.model.damage, docs/monitoring.md)
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
@@ -423,6 +425,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
         for k in VEHICLE_KEYS
     }
     inertia = v.number("inertia", positive=True) if "inertia" in v.data else None
+    for key in TYRE_DAMPING_KEYS:
+        vals[key] = v.number(key, nonnegative=True) if key in v.data else 0.0
     vehicle = _wrap(source, "vehicle", lambda: HalfCar(inertia=inertia, **vals))
 
     b = s["bridge"]
@@ -692,6 +696,8 @@ class IdentificationConfig:
                 "D": self.known.D,
                 "length": self.known.length,
                 "elements": self.known.n_elements,
+                # Tyre damping only where given: files without it read and write as before.
+                **{key: getattr(self.known, key) for key in ("cu1", "cu2") if getattr(self.known, key, 0.0)},
             },
             "prior": dict(zip(names, self.prior.tolist(), strict=True)),
             "method": dict(self.method),
@@ -720,7 +726,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         data, source, ("known", "prior"), ("method", "kalman", "physics", "nuisance", "bridge_measurement")
     )
     k = s["known"]
-    k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
+    k.check_keys(("M", "D", "length", "elements"), ("inertia_factor", *TYRE_DAMPING_KEYS))
     n_el = k.integer("elements", minimum=1)
     if n_el > MAX_ELEMENTS:
         raise InputError(f"must be <= {MAX_ELEMENTS}, got {n_el}", source=source, field="known.elements")
@@ -733,6 +739,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
             length=k.number("length", positive=True),
             n_elements=n_el,
             inertia_factor=k.number("inertia_factor", default=1.0, positive=True),
+            **{key: k.number(key, nonnegative=True) for key in TYRE_DAMPING_KEYS if key in k.data},
         ),
     )
     p = s["prior"]

@@ -28,13 +28,16 @@ def identification_template(
     p = dict(zip(parameter_names(beam.n_elements), np.asarray(prior, dtype=float).tolist(), strict=True))
     ei = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
     ei_text = f"{ei[0]:.6g}" if len(set(ei)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
+    tyre = ""  # known tyre damping, written only for damped tyres (docs/interface.md)
+    if vehicle.cu1 or vehicle.cu2:
+        tyre = f"cu1 = {vehicle.cu1:.6g}        # N s/m, tyre damping (known)\ncu2 = {vehicle.cu2:.6g}\n"
     return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
 [known]              # what identification takes as given (paper Sec. 4.5.2)
 M = {vehicle.total_mass:.6g}          # kg, total vehicle mass ms + mu1 + mu2
 D = {vehicle.wheelbase:.6g}            # m, wheelbase d1 + d2
 length = {beam.length:.6g}       # m, bridge span
 elements = {beam.n_elements}         # beam elements, one EI unknown each
-
+{tyre}
 [prior]              # the prior guess of every unknown
 d1 = {p["d1"]:.6g}           # m
 cs1 = {p["cs1"]:.6g}        # N s/m

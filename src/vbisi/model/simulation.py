@@ -23,7 +23,7 @@ import numpy as np
 from vbisi.base.blas import single_threaded
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.model.bridge import ModalBasis, modal_basis
-from vbisi.model.integration import MODAL_METHODS, modal_response, newmark
+from vbisi.model.integration import MODAL_METHODS, Response, modal_response, newmark
 from vbisi.model.params import GRAVITY, Beam
 
 if TYPE_CHECKING:
@@ -375,9 +375,12 @@ def simulate(
     max_iter : int
         Most coupling iterations before :class:`~vbisi.errors.ConvergenceError`.
     road_rate : {"exact", "backward"}
-        Only for vehicles with a damper to the road (``Cu != 0``): the road's rate under an
-        axle as ``R'(x) x'`` ("exact") or as the backward difference of the sampled heights
-        ``(r_k - r_{k-1})/dt`` ("backward", VBI-2D's convention).
+        Only for vehicles with a damper to the road (``Cu != 0``, e.g. tyre damping): the road's
+        rate under an axle as ``R'(x) x'`` ("exact") or as the backward difference of the sampled
+        heights ``(r_k - r_{k-1})/dt`` ("backward", VBI-2D's convention and scheme). With
+        "exact" the damper's impulse over each step is integrated exactly (``Cu (u_k -
+        u_{k-1})``) and the accelerations hold the rate at the samples; the rate includes the
+        bridge's, ``N(x) . y' + x' N'(x) . y`` (the convective term), either way.
     bridge_integration : {"exact", "newmark"}
         The bridge's modes between samples: the exact one-step recurrence for contact forces
         linear between samples (default; no period error, the identification model's), or
@@ -422,10 +425,23 @@ def simulate(
     else:
         phi, dphi = modes.at(x_axles), None
 
+    rate_map = np.linalg.solve(vehicle.M, vehicle.Cu) if vehicle.has_input_rate else None
+
     def vehicle_pass(u, ud):
-        load = u @ vehicle.Ku.T + ud @ vehicle.Cu.T
         z0 = vehicle.static_displacement(u[0])
-        return newmark(vehicle.M, vehicle.C, vehicle.K, load, dt, z0, np.zeros(vehicle.n_dof))
+        if rate_map is None:
+            load = u @ vehicle.Ku.T
+            return newmark(vehicle.M, vehicle.C, vehicle.K, load, dt, z0, np.zeros(vehicle.n_dof))
+        # A damper to the road ("exact" rate): its load's step integral is Cu (u_k - u_{k-1})
+        # exactly, whatever u' does between samples (on a road of linear segments it jumps at
+        # every knot). Newmark's state depends on the load only through f_{k-1} + f_k, so the rate
+        # is replaced by the one whose trapezoid gives those increments; the accelerations are
+        # then put back on the true rate at each sample (the equation of motion holds there with
+        # u'_k). "backward" keeps VBI-2D's scheme: Newmark on the backward-difference rate.
+        ue = _increment_rate(u, ud[0], dt) if road_rate == "exact" else ud
+        load = u @ vehicle.Ku.T + ue @ vehicle.Cu.T
+        resp = newmark(vehicle.M, vehicle.C, vehicle.K, load, dt, z0, np.zeros(vehicle.n_dof))
+        return Response(resp.x, resp.v, resp.a + (ud - ue) @ rate_map.T)
 
     u, ud = r, rd
     resp = vehicle_pass(u, ud)
@@ -472,6 +488,18 @@ def simulate(
         wall_s=time.perf_counter() - t0,
         speed=np.asarray(path.speed, dtype=float),
     )
+
+
+def _increment_rate(u: np.ndarray, ud0: np.ndarray, dt: float) -> np.ndarray:
+    """The rate ``v`` with ``v_0 = ud0`` and ``dt (v_{k-1} + v_k) / 2 = u_k - u_{k-1}``, (n_steps, m)."""
+    du = 2.0 * np.diff(u, axis=0) / dt
+    sign = np.where(np.arange(1, u.shape[0]) % 2 == 0, 1.0, -1.0)[:, None]
+    # v_k = (-1)^k (v_0 + sum_{j<=k} (-1)^j du_j)
+    acc = np.cumsum(sign * du, axis=0)
+    v = np.empty_like(u)
+    v[0] = ud0
+    v[1:] = sign * (ud0[None, :] + acc)
+    return v
 
 
 def add_noise(acc: np.ndarray, rms: float | np.ndarray, rng: np.random.Generator | int) -> np.ndarray:

@@ -338,7 +338,8 @@ def half_car_model(v: HalfCar, gravity: float = GRAVITY) -> VehicleModel:
     """Half-car in DOFs ``[heave of the centre of gravity, pitch, z_u1, z_u2]``.
 
     The suspension springs/dampers join the body points ``h + d1 theta`` (front) and
-    ``h - d2 theta`` (rear) to the axles; the pitch inertia is ``v.pitch_inertia``.
+    ``h - d2 theta`` (rear) to the axles; the pitch inertia is ``v.pitch_inertia``; the tyres
+    are springs ``ku`` with dampers ``cu`` (``v.cu1``, ``v.cu2``, default 0) to the contact point.
     """
     b1 = np.array([1.0, v.d1, -1.0, 0.0])
     b2 = np.array([1.0, -v.d2, 0.0, -1.0])
@@ -354,7 +355,7 @@ def half_car_model(v: HalfCar, gravity: float = GRAVITY) -> VehicleModel:
         K,
         (2, 3),
         np.array([v.ku1, v.ku2]),
-        np.zeros(2),
+        np.array([v.cu1, v.cu2]),  # tyre damping (0: pure springs); its convective term is kept
         static,
         np.array([0.0, D]),
         out,

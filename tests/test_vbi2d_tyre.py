@@ -1,0 +1,126 @@
+"""The simulator against VBI-2D with a tyre-damped truck on the 30 m beam (issue 27).
+
+Independent truth: two VBI-2D runs (tests/data/vbi2d_runs, README there) of VBI-2D's shipped
+two-axle truck (tyre damping 1e4 N s/m per axle) on the paper's 30 m beam, data vbisi did not
+make. Acceptance (issue 27): displacements and contact forces within 0.1 % of their peak,
+accelerations within 1 % RMS of the converged reference, bridge frequencies within 0.01 %.
+
+- Smooth road, VBI-2D converged (20,000 steps/s, every 20th sample): vbisi at its default
+  (1 ms, exact road rate, exact modal bridge). Here the tyre dampers act only on the bridge's
+  deflection rate under the wheels, ``N(x) . y' + x' N'(x) . y``: without the convective term
+  (the second) the axle accelerations are 120 % RMS off.
+- ISO class A road, VBI-2D's 1 ms run: vbisi with VBI-2D's own convention
+  (``road_rate="backward"``). On VBI-2D's profile of 1 cm linear segments the road's rate jumps
+  at every knot and VBI-2D's backward difference is itself 1.4 % RMS off the exact rate in the
+  axle accelerations even at 20,000 steps/s, so its converged run is no reference for the exact
+  rate there; at VBI-2D's convention the two simulators must agree as closely as on the
+  smooth road.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import gzip
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vbisi.model.bridge import modal_basis
+from vbisi.model.params import Beam, HalfCar
+from vbisi.model.road import RoadProfile, smooth_road
+from vbisi.model.simulation import Trajectory, simulate
+from vbisi.model.vehicle import half_car
+
+DATA = Path(__file__).parent / "data" / "vbi2d_runs"
+G = 9.81
+SPEED = 12.0
+# VBI-2D's Vehicle_2 of A01_VBI_input_and_run.m (README): dj = [-2, 2], so d1 = d2 = 2 m.
+TRUCK = HalfCar(
+    ms=10000.0, d1=2.0, d2=2.0, mu1=1000.0, mu2=1000.0, cs1=1e4, cs2=1e4, ks1=1e6, ks2=1e6,
+    ku1=1e6, ku2=1e6, inertia=20000.0, cu1=1e4, cu2=1e4,
+)  # fmt: skip
+VBI2D_BEAM_HZ = (3.050861, 12.20345, 27.45781)
+"""VBI-2D's beam frequencies of these runs (its log; 7 digits)."""
+
+
+def _beam() -> Beam:
+    """The paper's beam, 40 elements, Rayleigh damping 2 % on modes 1 and 2 (VBI-2D's rule)."""
+    plain = Beam(length=30.0, n_elements=40, EI=5.5e10, rhoA=1.8e4)
+    w1, w2 = np.sqrt(modal_basis(plain).w2[:2])
+    return Beam(30.0, 40, 5.5e10, 1.8e4, alpha=2 * 0.02 * w1 * w2 / (w1 + w2), beta=2 * 0.02 / (w1 + w2))
+
+
+def _load(name: str) -> dict[str, np.ndarray]:
+    with gzip.open(DATA / name, "rt") as fh:
+        rows = list(csv.reader(fh))
+    data = np.array(rows[1:], dtype=float)
+    return {key: data[:, j] for j, key in enumerate(rows[0])}
+
+
+def _errors(run: dict[str, np.ndarray], road, road_rate: str, truck: HalfCar = TRUCK) -> dict[str, float]:
+    """vbisi on VBI-2D's time grid and axle positions; max error / peak of displacements and
+    contact forces, RMS error / RMS of accelerations."""
+    t = run["t_s"] - run["t_s"][0]
+    path = Trajectory(t, run["x1_front_m"], np.full(t.size, SPEED))
+    sim = simulate(half_car(truck, G), _beam(), road, path, road_rate=road_rate)
+    np.testing.assert_allclose(sim.x_axles[:, 1], run["x2_rear_m"], atol=1e-8)
+    err = {}
+    for i, name in enumerate(("zs1", "zs2", "zu1", "zu2")):
+        ref = run[f"{name}_m"]
+        err[f"{name} disp"] = np.abs(sim.z[:, i] - ref).max() / np.abs(ref).max()
+        ref = run[f"{name}_acc_m_s2"]
+        err[f"{name} acc"] = np.sqrt(np.mean((sim.zdd[:, i] - ref) ** 2) / np.mean(ref**2))
+    for i in range(2):
+        ref = run[f"F{i + 1}_N"]
+        on = np.isfinite(ref)
+        err[f"V{i + 1}"] = np.abs(sim.V[on, i] - ref[on]).max() / np.abs(ref[on]).max()
+    err["w_mid"] = np.abs(sim.y_mid - run["w_mid_m"]).max() / np.abs(run["w_mid_m"]).max()
+    return err
+
+
+def test_beam_frequencies_match_vbi2d():
+    got = np.sqrt(modal_basis(_beam()).w2[:3]) / (2 * np.pi)
+    np.testing.assert_allclose(got, VBI2D_BEAM_HZ, rtol=1e-4)  # acceptance: 0.01 %
+
+
+def test_smooth_road_matches_converged_vbi2d():
+    """Measured: accelerations 5.1e-5 .. 1.9e-4 RMS, displacements <= 4.8e-6 of the peak,
+    contact forces <= 1.3e-7, mid-span deflection 1.5e-6 (VBI-2D's own 1 ms run: accelerations
+    4.3e-4 .. 2.9e-3 RMS off its converged run)."""
+    run = _load("tyre30_smooth_20k_every20.csv.gz")
+    err = _errors(run, smooth_road(-30.0, 40.0), "exact")
+    for key, value in err.items():
+        limit = 1e-3 if key.endswith("acc") else 1e-4  # acceptance: 1e-2 and 1e-3
+        assert value < limit, (key, err)
+
+
+@pytest.fixture(scope="module")
+def rough():
+    run = _load("tyre30_isoA_1k.csv.gz")
+    # The road VBI-2D put under the wheels, both axles' samples together (its 1 cm linear profile).
+    x = np.r_[run["x1_front_m"], run["x2_rear_m"]]
+    h = np.r_[run["h1_m"], run["h2_m"]]
+    order = np.argsort(x)
+    x, h = x[order], h[order]
+    keep = np.r_[True, np.diff(x) > 1e-9]
+    x, h = np.r_[x[keep], x[keep][-1] + 0.05], np.r_[h[keep], h[keep][-1]]
+    return run, RoadProfile(x, h, "linear")
+
+
+def test_rough_road_matches_vbi2d_at_its_convention(rough):
+    """Measured: accelerations 9.2e-6 .. 7.1e-5 RMS, displacements <= 5.7e-6 of the peak,
+    contact forces 3.8e-6."""
+    run, road = rough
+    err = _errors(run, road, "backward")
+    for key, value in err.items():
+        limit = 1e-3 if key.endswith("acc") else 1e-4
+        assert value < limit, (key, err)
+
+
+def test_tyre_damping_is_what_makes_the_match(rough):
+    """The same truck with pure-spring tyres is 20-60 % off: the comparison can fail."""
+    run, road = rough
+    err = _errors(run, road, "backward", dataclasses.replace(TRUCK, cu1=0.0, cu2=0.0))
+    assert min(err[f"{n} acc"] for n in ("zs1", "zs2", "zu1", "zu2")) > 0.1, err
