@@ -2,8 +2,9 @@
 
 Each session is made by :mod:`vbisi.synth.independent` (a monolithic full-FE simulation with
 the tyre dampers' convective term, not the identification's model) as the robustness grid
-makes its sessions (:mod:`vbisi.experiments.robustness`): ``noise`` (the exact run cut as
-``preprocess`` cuts it, white noise 0.02 / 0.05 m/s^2 on body / axles) and ``gps`` (a raw
+makes its sessions (:mod:`vbisi.experiments.robustness`): ``exact`` (the simulated run cut as
+``preprocess`` cuts it), ``noise`` (the same, white noise 0.02 / 0.05 m/s^2 on body / axles) and
+``gps`` (a raw
 field-like session: tilted tri-axial sensors, noise, 10 Hz GPS with bias, random walk and
 latency, through ``vbisi.field.preprocess``). The prior is the truth times U(0.8, 1.2) per
 parameter (seeded), as in the grid. Each session is identified twice: with the tyre damping
@@ -41,7 +42,7 @@ VEHICLES = {
     "vbi2d": HalfCar(10000.0, 2.0, 2.0, 1000.0, 1000.0, 1e4, 1e4, 1e6, 1e6, 1e6, 1e6,
                      inertia=20000.0, cu1=CU, cu2=CU),
 }  # fmt: skip
-SETS = ("noise", "gps")
+SETS = ("exact", "noise", "gps")
 QUICK = (("truck", "L30-3.05Hz", "noise"), ("truck", "L30-3.05Hz", "gps"))
 
 
@@ -59,9 +60,10 @@ def _session(vehicle: HalfCar, bridge: str, kind: str, seed: int, folder: Path) 
     res = simulate_crossing(vehicle, beam, road, SPEED, x_start=-40.0, x_after=LEAD + 15.0)
     rng = np.random.default_rng(seed + 500_000)
     folder.mkdir(parents=True, exist_ok=True)
-    if kind == "noise":
+    if kind in ("exact", "noise"):
         run = folder / "run.csv"
-        write_csv(run, exact_run(res, beam.length, lead=LEAD, noise_rms=NOISE, rng=rng))
+        noise = NOISE if kind == "noise" else None
+        write_csv(run, exact_run(res, beam.length, lead=LEAD, noise_rms=noise, rng=rng))
         truth = dict(res.truth)
     else:
         session, truth = synthesize_session(res, vehicle, beam, rng)
