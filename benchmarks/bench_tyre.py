@@ -146,9 +146,10 @@ def speed(repeats: int = 20) -> None:
         fast.residual(theta * 1.01)
         fast.jacobian(theta)  # compiled and warm
         times = {}
-        for name, call, arg in (("r", fast.residual, theta * 1.01), ("j", fast.jacobian, theta)):
+        for name, call in (("r", fast.residual), ("j", fast.jacobian)):
             best = np.inf
-            for _ in range(repeats):
+            for k in range(repeats):  # a new theta each time (no part of it seen before)
+                arg = theta * (1.0 + 1e-3 * (k + 1))
                 t0 = time.perf_counter()
                 call(arg)
                 best = min(best, time.perf_counter() - t0)

@@ -60,7 +60,6 @@ from vbisi.errors import InputError
 from vbisi.inverse.signals import ar_whiten, project_lag_modes
 from vbisi.model.bridge import free_dofs, shape_values
 from vbisi.model.integration import modal_coefficients
-from vbisi.model.params import unpack
 
 ensure_writable_cache()  # before the kernels: numba needs a writable cache folder
 # The kernels below call compiled functions of these modules: numba's cache would not notice an
@@ -895,6 +894,8 @@ class FastResidual:
         # on theta, so the vehicle part is not a combination of pre-filtered signals; it is
         # formed at the samples and filtered with the bridge part's own compiled stages.
         self._damped = bool(known.tyre_damped)
+        self._parts: dict[tuple, np.ndarray] = {}  # per-axle filtered parts (_damped_residual)
+        self._t = np.asarray(meas.t - meas.t[0], dtype=float)
 
     # ------------------------------------------------------------------ evaluation
 
@@ -1054,18 +1055,41 @@ class FastResidual:
     def _damped_residual(self, theta: np.ndarray, bridge: np.ndarray) -> np.ndarray:
         """The residual of a feasible theta with damped tyres from its bridge part: ``F(U1 -
         U2) - bridge`` with the direct input through the tyres' lag, less its fit by the lags'
-        free responses (:func:`vbisi.inverse.objective.project_lag_modes`)."""
-        obj = self.objective
-        vehicle = unpack(theta, obj.known)[0]
-        r = _input_part(obj.direct_input(vehicle), self._consts, self.size) - bridge
-        h = obj.lag_modes(vehicle)
+        free responses (:func:`vbisi.inverse.objective.project_lag_modes`).
+
+        Each axle's filtered input depends on that axle's ``mu, cs, ks, ku`` only and its lag's
+        free response on ``ku`` only: both are kept for the parameters last seen, so that the
+        columns of a Jacobian that leave an axle unchanged reuse its parts (the same bits).
+        """
+        known = self.objective.known
+        cu = (known.cu1, known.cu2)
+        r = -bridge
         modes = np.zeros((self.size, 2))
         for i in range(2):
-            if h[0, i]:  # a damped tyre
-                one = np.zeros_like(h)
-                one[:, i] = h[:, i]
-                modes[:, i] = _input_part(one, self._consts, self.size)
+            mu, cs, ks, ku = (float(theta[j + i]) for j in (5, 1, 3, 7))
+            key = ("u", mu, cs, ks, ku)
+            part = self._axle_part(i, key, self.objective.axle_input, i, mu, cs, ks, ku, cu[i])
+            r = r + part if i == 0 else r - part
+            if cu[i]:
+                modes[:, i] = self._axle_part(i, ("h", ku), self._lag_mode, cu[i] / ku)
         return project_lag_modes(r, modes)
+
+    def _lag_mode(self, tau: float) -> np.ndarray:
+        """A lag's free response ``exp(-t/tau)`` at the record's samples."""
+        return np.exp(-self._t / tau)
+
+    def _axle_part(self, axle: int, key: tuple, signal: Callable[..., np.ndarray], *args) -> np.ndarray:
+        """``F(A_axle @ signal(*args))`` on the grid (the first axle's sign), cached by ``key``."""
+        key = (axle, *key)
+        cache = self._parts
+        if key not in cache:
+            if len(cache) >= 64:
+                cache.clear()
+            u = np.zeros((self.objective.measurement.n_steps, 2))
+            u[:, axle] = signal(*args)
+            part = _input_part(u, self._consts, self.size)
+            cache[key] = part if axle == 0 else -part
+        return cache[key]
 
     def bridge_part_on(self, theta: np.ndarray, acc: np.ndarray, gravity: float) -> np.ndarray:
         """:meth:`bridge_part` under other measured accelerations (same axle positions).

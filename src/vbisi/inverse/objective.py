@@ -522,12 +522,30 @@ class Objective:
         combination of the record's basis signals, through the tyre's first-order lag
         (:func:`vbisi.model.vehicle.tyre_lag`) where the tyres are damped.
         """
-        coef = _input_coefficients(vehicle)
-        u = np.column_stack([self._u_basis[i] @ coef[i] for i in range(2)])
-        if vehicle.tyre_damped:
-            for i, (cu, ku) in enumerate(((vehicle.cu1, vehicle.ku1), (vehicle.cu2, vehicle.ku2))):
-                if cu:
-                    u[:, i] = tyre_lag(u[:, i] + cu / ku * self._vel[:, 2 + i], cu / ku, self.dt)
+        v = vehicle
+        return np.column_stack(
+            [
+                self.axle_input(0, v.mu1, v.cs1, v.ks1, v.ku1, v.cu1),
+                self.axle_input(1, v.mu2, v.cs2, v.ks2, v.ku2, v.cu2),
+            ]
+        )
+
+    def axle_input(
+        self, axle: int, mu: float, cs: float, ks: float, ku: float, cu: float = 0.0
+    ) -> np.ndarray:
+        """One axle's direct input at the record's samples, (n_steps,), m (:meth:`direct_input`).
+
+        Parameters
+        ----------
+        axle : {0, 1}
+            Front or rear.
+        mu, cs, ks, ku, cu : float
+            That axle's mass (kg), suspension damping (N s/m) and stiffness (N/m), tyre
+            stiffness (N/m) and damping (N s/m).
+        """
+        u = self._u_basis[axle] @ np.array([1.0, mu / ku, cs / ku, ks / ku])
+        if cu:
+            u = tyre_lag(u + cu / ku * self._vel[:, 2 + axle], cu / ku, self.dt)
         return u
 
     def lag_modes(self, vehicle) -> np.ndarray:
