@@ -284,3 +284,25 @@ def test_round_trip_through_vbisi_simulator():
     springs = Objective(meas, dataclasses.replace(obj.known, cu1=0.0, cu2=0.0))
     assert obj(truth) < 1e-4 * springs(truth)
     assert obj(truth) < 0.2 * obj(truth * 1.01)
+
+
+@pytest.mark.slow
+def test_simulate_then_identify_a_tyre_damped_truck_through_the_command(tmp_path):
+    """`vbisi simulate` of the truck with tyre damping, then `vbisi identify` with the file
+    written beside the run (cu in [known], prior drawn within 20 %): result.json keeps its
+    parameters (the 19 unknowns, ms and d2), states the known tyre damping, and the noise-free fit
+    finds f1 within 0.5 %."""
+    from vbisi.cli.commands import _preset_text
+
+    scenario = tmp_path / "truck.toml"
+    scenario.write_text(_preset_text("truck").replace("[vehicle]", "[vehicle]\ncu1 = 1e4\ncu2 = 1e4", 1))
+    out = tmp_path / "sim"
+    assert main(["simulate", str(scenario), "--out", str(out), "--quiet"]) == 0
+    res = tmp_path / "res"
+    assert main(["identify", str(out / "run.csv"), "--config", str(out / "identification.toml"),
+                 "--out", str(res), "--quiet"]) == 0  # fmt: skip
+    doc = json.loads((res / "result.json").read_text())
+    truth = json.loads((out / "truth.json").read_text())
+    assert len(doc["parameters"]) == 21 and "cu1" not in doc["parameters"]
+    assert doc["config"]["known"]["cu1"] == 1e4
+    assert abs(doc["bridge_frequencies_hz"][0] / truth["bridge_frequencies_hz"][0] - 1) < 5e-3
