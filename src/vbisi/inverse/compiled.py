@@ -57,7 +57,7 @@ from vbisi.base.blas import single_threaded
 from vbisi.base.numba_cache import drop_stale_kernels, ensure_writable_cache
 from vbisi.base.stack import stack_empty
 from vbisi.errors import InputError
-from vbisi.inverse.signals import ar_whiten, project_lag_modes
+from vbisi.inverse.signals import ar_whiten
 from vbisi.model.bridge import free_dofs, shape_values
 from vbisi.model.integration import modal_coefficients
 
@@ -1055,7 +1055,7 @@ class FastResidual:
     def _damped_residual(self, theta: np.ndarray, bridge: np.ndarray) -> np.ndarray:
         """The residual of a feasible theta with damped tyres from its bridge part: ``F(U1 -
         U2) - bridge`` with the direct input through the tyres' lag, less its fit by the lags'
-        free responses (:func:`vbisi.inverse.objective.project_lag_modes`).
+        free responses (as :func:`vbisi.inverse.signals.project_lag_modes`).
 
         Each axle's filtered input depends on that axle's ``mu, cs, ks, ku`` only and its lag's
         free response on ``ku`` only: both are kept for the parameters last seen, so that the
@@ -1064,15 +1064,25 @@ class FastResidual:
         known = self.objective.known
         cu = (known.cu1, known.cu2)
         r = -bridge
-        modes = np.zeros((self.size, 2))
         for i in range(2):
             mu, cs, ks, ku = (float(theta[j + i]) for j in (5, 1, 3, 7))
             key = ("u", mu, cs, ks, ku)
             part = self._axle_part(i, key, self.objective.axle_input, i, mu, cs, ks, ku, cu[i])
             r = r + part if i == 0 else r - part
-            if cu[i]:
-                modes[:, i] = self._axle_part(i, ("h", ku), self._lag_mode, cu[i] / ku)
-        return project_lag_modes(r, modes)
+        Q = self._lag_basis(float(theta[7]), float(theta[8]), cu)
+        return r - (r @ Q) @ Q.T
+
+    def _lag_basis(self, ku1: float, ku2: float, cu: tuple[float, float]) -> np.ndarray:
+        """Orthonormal columns spanning the filtered lag modes of the damped tyres (cached)."""
+        key = ("Q", ku1, ku2)
+        if key not in self._parts:
+            modes = np.zeros((self.size, 2))
+            for i, ku in enumerate((ku1, ku2)):
+                if cu[i]:
+                    modes[:, i] = self._axle_part(i, ("h", ku), self._lag_mode, cu[i] / ku)
+            keep = np.any(modes != 0, axis=0)
+            self._parts[key] = np.linalg.qr(modes[:, keep])[0] if keep.any() else np.zeros((self.size, 0))
+        return self._parts[key]
 
     def _lag_mode(self, tau: float) -> np.ndarray:
         """A lag's free response ``exp(-t/tau)`` at the record's samples."""
