@@ -1011,6 +1011,12 @@ class FastResidual:
         # The objective's AR prewhitening, applied to every output (a linear last stage).
         self._white = None if objective.whitening is None else np.asarray(objective.whitening, dtype=float)
         self._last: tuple[bytes, np.ndarray] | None = None  # (theta, bridge part) of the last residual
+        # Damped tyres (a known cu): the direct input is a lag whose time constant cu/ku depends
+        # on theta, so the vehicle part is not a combination of pre-filtered signals; it is
+        # formed at the samples and filtered with the bridge part's own compiled stages.
+        self._damped = bool(known.tyre_damped)
+        self._parts: dict[tuple, np.ndarray] = {}  # per-axle filtered parts (_damped_residual)
+        self._t = np.asarray(meas.t - meas.t[0], dtype=float)
 
     # ------------------------------------------------------------------ evaluation
 
@@ -1074,7 +1080,9 @@ class FastResidual:
         theta = self._check(np.reshape(theta, (1, -1)))[0]
         self.nfev += 1
         keep = np.empty(self.size)
-        out, kept = self._one(theta, self._consts, self.size, self._width, True, keep)
+        out, kept = self._one(theta, self._consts, self.size, self._width, not self._damped, keep)
+        if self._damped and kept:
+            out = self._damped_residual(theta, out)
         # The bridge part of the last theta: a Jacobian at this theta (least squares asks for
         # one at each point it accepts, right after the residual there) reuses it as its base
         # row's (:meth:`residuals`; the same bits as computing it again).
@@ -1157,8 +1165,62 @@ class FastResidual:
             for job in jobs:
                 job.result()
         out = np.empty((k, self.size))
-        _combine_rows(thetas, group, ok, c, bridge, out)
+        if self._damped:
+            for r in range(k):
+                q = group[r]
+                out[r] = self._damped_residual(thetas[r], bridge[q]) if q >= 0 and ok[q] else np.inf
+        else:
+            _combine_rows(thetas, group, ok, c, bridge, out)
         return self._w(out)
+
+    def _damped_residual(self, theta: np.ndarray, bridge: np.ndarray) -> np.ndarray:
+        """The residual of a feasible theta with damped tyres from its bridge part: ``F(U1 -
+        U2) - bridge`` with the direct input through the tyres' lag, less its fit by the lags'
+        free responses (as :func:`vbisi.inverse.signals.project_lag_modes`).
+
+        Each axle's filtered input depends on that axle's ``mu, cs, ks, ku`` only and its lag's
+        free response on ``ku`` only: both are kept for the parameters last seen, so that the
+        columns of a Jacobian that leave an axle unchanged reuse its parts (the same bits).
+        """
+        known = self.objective.known
+        cu = (known.cu1, known.cu2)
+        r = -bridge
+        for i in range(2):
+            mu, cs, ks, ku = (float(theta[j + i]) for j in (5, 1, 3, 7))
+            key = ("u", mu, cs, ks, ku)
+            part = self._axle_part(i, key, self.objective.axle_input, i, mu, cs, ks, ku, cu[i])
+            r = r + part if i == 0 else r - part
+        Q = self._lag_basis(float(theta[7]), float(theta[8]), cu)
+        return r - (r @ Q) @ Q.T
+
+    def _lag_basis(self, ku1: float, ku2: float, cu: tuple[float, float]) -> np.ndarray:
+        """Orthonormal columns spanning the filtered lag modes of the damped tyres (cached)."""
+        key = ("Q", ku1, ku2)
+        if key not in self._parts:
+            modes = np.zeros((self.size, 2))
+            for i, ku in enumerate((ku1, ku2)):
+                if cu[i]:
+                    modes[:, i] = self._axle_part(i, ("h", ku), self._lag_mode, cu[i] / ku)
+            keep = np.any(modes != 0, axis=0)
+            self._parts[key] = np.linalg.qr(modes[:, keep])[0] if keep.any() else np.zeros((self.size, 0))
+        return self._parts[key]
+
+    def _lag_mode(self, tau: float) -> np.ndarray:
+        """A lag's free response ``exp(-t/tau)`` at the record's samples."""
+        return np.exp(-self._t / tau)
+
+    def _axle_part(self, axle: int, key: tuple, signal: Callable[..., np.ndarray], *args) -> np.ndarray:
+        """``F(A_axle @ signal(*args))`` on the grid (the first axle's sign), cached by ``key``."""
+        key = (axle, *key)
+        cache = self._parts
+        if key not in cache:
+            if len(cache) >= 64:
+                cache.clear()
+            u = np.zeros((self.objective.measurement.n_steps, 2))
+            u[:, axle] = signal(*args)
+            part = _input_part(u, self._consts, self.size)
+            cache[key] = part if axle == 0 else -part
+        return cache[key]
 
     def bridge_part_on(self, theta: np.ndarray, acc: np.ndarray, gravity: float) -> np.ndarray:
         """:meth:`bridge_part` under other measured accelerations (same axle positions).

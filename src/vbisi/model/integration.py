@@ -109,12 +109,12 @@ def newmark_reference(
 # ---------------------------------------------------------------------------------------------
 # A step of Newmark (or of the exact modal recurrence) is linear in the state and the load, so a
 # whole time history is one linear recurrence s_k = A s_{k-1} + w_k, run in blocked matrix
-# products (:func:`_recurrence`), a stack of 2 x 2 systems for the decoupled modes. No numba
+# products (:func:`linear_recurrence`), a stack of 2 x 2 systems for the decoupled modes. No numba
 # here: a fresh process pays numba's ~0.2 s start-up on its first compiled call, ten times a
 # whole simulation of the paper's case.
 
 
-def _recurrence(A: np.ndarray, w: np.ndarray, block: int = 16) -> np.ndarray:
+def linear_recurrence(A: np.ndarray, w: np.ndarray, block: int = 16) -> np.ndarray:
     """``s_k = A s_{k-1} + w_k`` with ``s_{-1} = 0``, for a stack of systems.
 
     Parameters
@@ -154,7 +154,7 @@ def _recurrence(A: np.ndarray, w: np.ndarray, block: int = 16) -> np.ndarray:
     # the state entering each block: itself a linear recurrence, with A^L, over the blocks
     carries = np.zeros((*batch, n_blocks, m))
     if n_blocks > 1:
-        carries[..., 1:, :] = _recurrence(P[..., L, :, :], conv[..., :-1, L - 1, :], block)
+        carries[..., 1:, :] = linear_recurrence(P[..., L, :, :], conv[..., :-1, L - 1, :], block)
     free = P[..., 1:, :, :].reshape(*batch, L * m, m) @ np.swapaxes(carries, -1, -2)
     s = conv + np.moveaxis(free.reshape(*batch, L, m, n_blocks), -1, -3)
     return s.reshape(*batch, n_blocks * L, m)[..., :n_steps, :]
@@ -176,7 +176,7 @@ def newmark(
     Parameters and returns as :func:`newmark_reference`. One step maps ``(x, v)`` at ``k - 1``
     and the loads ``f_{k-1}, f_k`` linearly to ``(x, v)`` at ``k`` (the acceleration is the
     equation of motion at each sample): that map, applied to unit inputs, gives the matrices
-    of one linear recurrence for the whole history, run by :func:`_recurrence`.
+    of one linear recurrence for the whole history, run by :func:`linear_recurrence`.
     """
     f = np.asarray(f, dtype=float)
     n_steps, n = f.shape
@@ -199,7 +199,7 @@ def newmark(
     w = np.empty((n_steps, 2 * n))
     w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
     w[1:] = df[:-1] @ step[:, 2 * n : 3 * n].T + df[1:] @ step[:, 3 * n :].T
-    s = _recurrence(step[:, : 2 * n], w)
+    s = linear_recurrence(step[:, : 2 * n], w)
     xs, vs = s[:, :n] + x_static, s[:, n:]
     xs[0], vs[0] = x0, v0
     return Response(xs, vs, (f - vs @ C.T - xs @ K.T) @ Minv.T)
@@ -224,7 +224,7 @@ def _modal_recurrence(coef, w2, cm, f, q0, qd0) -> Response:
     w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
     w[:, 1:, 0] = (coef[4] * f[:-1] + coef[5] * f[1:]).T
     w[:, 1:, 1] = (coef[6] * f[:-1] + coef[7] * f[1:]).T
-    s = _recurrence(A, w)
+    s = linear_recurrence(A, w)
     q, qd = s[..., 0].T.copy(), s[..., 1].T.copy()
     q[0], qd[0] = q0, qd0
     return Response(q, qd, f - cm * qd - w2 * q)  # the equation of motion at each sample
