@@ -303,7 +303,6 @@ def tyre_lag(s: np.ndarray, tau: float, dt: float, axis: int = 0) -> np.ndarray:
     return np.moveaxis(u.reshape(x.shape), 0, axis)
 
 
-
 _MODE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
 
 
