@@ -169,6 +169,7 @@ def _quantities(
             raise InputError(
                 f"a quantity name longer than {QUANTITY_NAME_MAX} characters", source=source, field=name[:40]
             )
+    prior = _prior_values(doc, n_el)
     out: list[Quantity] = []
     for name, value in params.items():
         v = check_value(
@@ -176,7 +177,9 @@ def _quantities(
             field=f"parameters.{name}",
         )  # fmt: skip
         lo, hi, std = _interval(up.get(name), name, source, f"uncertainty.parameters.{name}")
-        out.append(Quantity(frame(name), "parameter", v, lo, hi, std))
+        u = up.get(name)
+        p_std, det = _prior_std(u), _determined(u)
+        out.append(Quantity(frame(name), "parameter", v, lo, hi, std, prior.get(name, math.nan), p_std, det))
     derived = dict(ud)
     freqs = doc.get("bridge_frequencies_hz")
     if "f1_hz" not in derived and freqs:
@@ -193,8 +196,71 @@ def _quantities(
         lo, hi, std = _interval(
             {k: x for k, x in u.items() if k != "_key"}, name, source, f"uncertainty.derived.{name}"
         )
-        out.append(Quantity(name, "derived", v, lo, hi, std))
+        p_std, det = _prior_std(u), _determined(u)
+        out.append(Quantity(name, "derived", v, lo, hi, std, prior.get(name, math.nan), p_std, det))
     return tuple(out)
+
+
+def _positive(value: Any) -> float:
+    """A finite positive number, else NaN (the prior's entries are optional information)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return math.nan
+    v = float(value)
+    return v if math.isfinite(v) and v > 0 else math.nan
+
+
+def _prior_std(u: Any) -> float:
+    """An uncertainty entry's ``prior_std_log`` (finite, >= 0), else NaN."""
+    v = u.get("prior_std_log") if isinstance(u, dict) else None
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+        return math.nan
+    return float(v)
+
+
+def _determined(u: Any) -> bool | None:
+    """An uncertainty entry's ``determined`` verdict (None when absent or not a boolean)."""
+    v = u.get("determined") if isinstance(u, dict) else None
+    return v if isinstance(v, bool) else None
+
+
+def _prior_values(doc: dict[str, Any], n_el: int) -> dict[str, float]:
+    """The prior's value of every parameter (``config.prior``) and derived quantity.
+
+    The derived ones at the prior's parameters: ``f1_hz`` and ``zeta1`` from the prior bridge's
+    modal analysis, the ratios ``cs1/ku1`` ... from the prior's entries. These are the centres
+    of the linearised log-normal prior that ``uncertainty.*.prior_std_log`` is the width of.
+    Entries that are missing or not positive are left out (the check then gives no size).
+    """
+    config = doc.get("config")
+    raw = config.get("prior") if isinstance(config, dict) else None
+    if not isinstance(raw, dict):
+        return {}
+    out = {k: v for k, v in ((str(k), _positive(v)) for k, v in raw.items()) if math.isfinite(v)}
+    for axle in ("1", "2"):
+        for num in ("cs", "mu"):
+            a, b = out.get(num + axle), out.get("ku" + axle)
+            if a is not None and b is not None:
+                out[f"{num}{axle}/ku{axle}"] = a / b
+    known = config.get("known") if isinstance(config.get("known"), dict) else {}
+    length = _positive(known.get("length"))
+    ei = [out.get(f"EI_{j + 1}") for j in range(n_el)]
+    block = [out.get(k) for k in ("rhoA", "alpha", "beta")]
+    if n_el and math.isfinite(length) and None not in ei and block[0] is not None:
+        import numpy as np
+
+        from vbisi.model.bridge import modal_basis
+        from vbisi.model.params import Beam
+
+        try:
+            modes = modal_basis(Beam(length, n_el, tuple(ei), block[0], block[1] or 0.0, block[2] or 0.0))
+            f1, z1 = float(modes.frequencies_hz[0]), float(modes.damping_ratios[0])
+        except (InputError, ValueError, np.linalg.LinAlgError):
+            return out
+        if math.isfinite(f1) and f1 > 0:
+            out["f1_hz"] = f1
+        if math.isfinite(z1) and z1 > 0:
+            out["zeta1"] = z1
+    return out
 
 
 def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:

@@ -19,10 +19,22 @@ crossings; Bonferroni as an option), so the false-alarm rate of a check is ``alp
 
 Location: the same test on each log EI_j over the window that decided; elements ranked by
 their z (the most negative first for a loss), with simultaneous (Sidak) 95 % intervals.
+
+Sizes. Each crossing's estimate is a MAP estimate, shrunk towards the identification's prior:
+in the linearised log space its posterior precision is the prior's plus the data's, so a
+crossing whose data carry little information reports (nearly) its prior, and a window mean of
+such estimates moves by a fraction of the real change. :func:`data_only` removes each
+crossing's prior (posterior precision minus prior precision; the data-only estimate
+``(P_post m_post - P_prior m_prior) / (P_post - P_prior)``), crossings with no data
+information excluded and counted; :func:`change_size` compares the windows of these
+data-only estimates with the same random-effects model, so its interval is one of the real
+change. :func:`detectable_change` is the change the check would find with 90 % power at its
+false-alarm rate, from the same variances.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from statistics import NormalDist
@@ -30,14 +42,20 @@ from statistics import NormalDist
 import numpy as np
 
 __all__ = [
+    "MAX_PRIOR_SHARE",
+    "SIZE_MAX_STD_LOG",
     "BaselineModel",
     "ChangeResult",
+    "ChangeSize",
     "DegenerateBaseline",
     "ElementChange",
     "Estimates",
     "ScanResult",
     "StiffnessProjection",
+    "change_size",
+    "data_only",
     "detect_change",
+    "detectable_change",
     "element_series",
     "ewma_chart",
     "f2_sf",
@@ -65,6 +83,17 @@ SCATTER_FLOOR = 1e-9
 RANK_RCOND = 1e-9
 """Directions in which the baseline's bridge estimates scatter less than this share of the
 largest (eigenvalues of their covariance) are left out of :func:`stiffness_projection`."""
+MAX_PRIOR_SHARE = 0.95
+"""A crossing whose estimate's posterior variance is more than this share of its prior's
+(``prior_share``; the data carry under 1/19 of the prior's information) gives no data-only
+estimate: removing its prior would amplify the estimate's last digits (and the linearisation's
+error) by more than 20. Such crossings are left out of :func:`change_size` and counted."""
+SIZE_MAX_STD_LOG = 0.25
+"""A change's size is ``determined`` when the standard error of its log is at most this (a 95 %
+interval within a factor ``exp(+-0.49)``): wider, and the interval says that the crossings do not
+carry the size, whatever its centre."""
+POWER = 0.9
+"""The power at which :func:`detectable_change` states the smallest detectable change."""
 MVN_DIRECTIONS = 1 << 18
 """Most directions of the window adjustment's Monte Carlo (:func:`mvn_inside`)."""
 
@@ -509,6 +538,10 @@ class ElementChange:
         Simultaneous (Sidak over the elements) 95 % interval of the ratio.
     z : float
         delta / se.
+    size : ChangeSize, optional
+        The element's change from its crossings' data alone (every crossing's prior removed:
+        :func:`change_size`, Sidak-simultaneous 95 %); ``ratio``/``lo``/``hi`` are the shift of
+        the (shrunk) estimates that ranks the elements.
     """
 
     element: int
@@ -516,6 +549,7 @@ class ElementChange:
     lo: float
     hi: float
     z: float
+    size: ChangeSize | None = None
 
 
 @dataclass(frozen=True)
@@ -555,6 +589,13 @@ class ChangeResult:
         The deciding window's mean temperature lies outside ``temperature_range``: the
         regression is used where the baseline has no crossings, and a straight line fitted
         over a narrow range (a few weeks of winter) can take a damage for the season.
+    size : ChangeSize, optional
+        The change's size over the deciding window from the crossings' data alone (given
+        ``sizes``); ``ratio``/``lo``/``hi`` are the shift of the estimates as stored, which the
+        prior shrinks.
+    detectable : float
+        The smallest change of the log quantity the check finds with 90 % power
+        (:func:`detectable_change`, over every recent crossing; NaN without ``sizes`` or data).
     """
 
     changed: bool
@@ -574,6 +615,8 @@ class ChangeResult:
     temperature_range: tuple[float, float] | None = None
     recent_temperature: float = float("nan")
     extrapolated: bool = False
+    size: ChangeSize | None = None
+    detectable: float = float("nan")
 
     @property
     def likely_elements(self) -> tuple[int, ...]:
@@ -593,6 +636,9 @@ def detect_change(
     direction: str = "any",
     window_adjust: str = "exact",
     variance_factor: float = 1.0,
+    sizes: tuple[Estimates, Estimates] | None = None,
+    element_sizes: list[tuple[Estimates, Estimates]] | None = None,
+    n_tests: int = 1,
 ) -> ChangeResult:
     """Test whether the recent crossings differ from the baseline period.
 
@@ -621,6 +667,14 @@ def detect_change(
         Factor on the baseline model's variances (>= 1): for a series that is itself a
         combination fitted to the baseline (:func:`stiffness_projection`), whose baseline
         scatter understates its scatter elsewhere.
+    sizes : (Estimates, Estimates), optional
+        The data-only estimates (:func:`data_only`) of the same crossings as ``baseline`` and
+        ``recent`` (NaN where a crossing has no data information), for the change's size and
+        the detectable change.
+    element_sizes : list of (Estimates, Estimates), optional
+        The same per element (as ``elements_baseline``), for the elements' sizes.
+    n_tests : int
+        How many tests share the check's false-alarm rate (for the detectable change).
 
     Returns
     -------
@@ -674,8 +728,24 @@ def detect_change(
                     dj / sj,
                 )
             )
+        if element_sizes:
+            by = {e.element: e for e in elements}
+            for j, (sb, sr) in enumerate(element_sizes):
+                if j + 1 in by:
+                    sz = _size_over(sb, sr, masks[k], use_temperature, 1.0 - 2.0 * norm_sf(zc))
+                    by[j + 1] = dataclasses.replace(by[j + 1], size=sz)
+            elements = list(by.values())
         sign = 1.0 if delta < 0 else -1.0  # a loss: the most negative z first
         elements.sort(key=lambda e: sign * e.z)
+    size, detectable = None, float("nan")
+    if sizes is not None:
+        sb, sr = sizes
+        size = _size_over(sb, sr, masks[k], model.uses_temperature, 0.95, variance_factor)
+        fb, fr = np.isfinite(sb.y), np.isfinite(sr.y)
+        detectable = detectable_change(
+            sb.select(fb), sr.select(fr), alpha=alpha, direction=direction, windows_days=windows_days,
+            n_tests=n_tests, use_temperature=model.uses_temperature, variance_factor=variance_factor,
+        )  # fmt: skip
     return ChangeResult(
         changed=p_adj < alpha,
         p_value=p_adj,
@@ -694,7 +764,208 @@ def detect_change(
         temperature_range=t_range,
         recent_temperature=t_recent,
         extrapolated=extrapolated,
+        size=size,
+        detectable=detectable,
     )
+
+
+def _size_over(sb: Estimates, sr: Estimates, mask, use_temperature, level, variance_factor=1.0) -> ChangeSize:
+    """:func:`change_size` over the recent crossings of ``mask``, NaN estimates left out and counted."""
+    fb = np.isfinite(sb.y)
+    fr = np.isfinite(sr.y)
+    return change_size(
+        sb.select(fb),
+        sr.select(fr & mask),
+        n_excluded=(int(np.sum(~fb)), int(np.sum(mask & ~fr))),
+        use_temperature=use_temperature,
+        level=level,
+        variance_factor=variance_factor,
+    )
+
+
+def data_only(
+    y: np.ndarray,
+    s: np.ndarray,
+    prior_y: np.ndarray,
+    prior_s: np.ndarray,
+    *,
+    max_share: float = MAX_PRIOR_SHARE,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each crossing's estimate with its prior removed (linearised, log scale).
+
+    A crossing's estimate ``y`` (log, posterior sd ``s``) combines its data with a Gaussian log
+    prior (centre ``prior_y``, sd ``prior_s``): precisions add, ``1/s^2 = 1/prior_s^2 + P_d``.
+    The data-only estimate and its sd are
+
+        P_d = 1/s^2 - 1/prior_s^2,   y_d = (y/s^2 - prior_y/prior_s^2) / P_d,   s_d = P_d^(-1/2),
+
+    i.e. ``y_d = prior_y + (y - prior_y) / (1 - h)`` with the prior share ``h = s^2 / prior_s^2``.
+    For a quantity that is a combination of several parameters (f1) this is the scalar form of
+    the same operation on the linearised marginal (any Gaussian log prior, diagonal or full:
+    ``prior_s`` is its marginal sd).
+
+    Parameters
+    ----------
+    y, s : ndarray (n,)
+        Log estimates and their posterior sds.
+    prior_y, prior_s : ndarray (n,)
+        The log prior's centre and sd per crossing (NaN: unknown).
+    max_share : float
+        Crossings with ``h > max_share`` (or an unknown prior, or no sd) are excluded.
+
+    Returns
+    -------
+    y_d, s_d : ndarray (n,)
+        Data-only estimates and sds (NaN where excluded).
+    excluded : ndarray of bool (n,)
+        Crossings whose data carry (almost) no information beyond the prior, or whose prior is
+        unknown.
+    """
+    y, s = np.asarray(y, float), np.asarray(s, float)
+    m0, s0 = np.broadcast_to(prior_y, y.shape).astype(float), np.broadcast_to(prior_s, y.shape).astype(float)
+    ok = np.isfinite(y) & np.isfinite(s) & (s > 0) & np.isfinite(m0) & np.isfinite(s0) & (s0 > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = np.where(ok, (s / np.where(ok, s0, 1.0)) ** 2, np.inf)
+    use = ok & (h <= max_share)
+    y_d = np.full(y.shape, np.nan)
+    s_d = np.full(y.shape, np.nan)
+    y_d[use] = m0[use] + (y[use] - m0[use]) / (1.0 - h[use])
+    s_d[use] = s[use] / np.sqrt(1.0 - h[use])
+    return y_d, s_d, ~use
+
+
+@dataclass(frozen=True)
+class ChangeSize:
+    """The size of a change: recent / baseline quantity from the crossings' data alone.
+
+    Attributes
+    ----------
+    determined : bool
+        Whether the crossings carry the size: enough crossings with data information in both
+        periods and a standard error of the log size at most :data:`SIZE_MAX_STD_LOG`.
+    ratio, lo, hi : float
+        Estimated recent / baseline ratio and its interval (``level``); NaN without enough
+        crossings.
+    level : float
+        The interval's coverage (0.95; Sidak-simultaneous for element sizes).
+    std_log : float
+        Standard error of the log size (NaN without enough crossings).
+    n_baseline, n_recent : int
+        Crossings used (with data information).
+    excluded_baseline, excluded_recent : int
+        Crossings left out: their estimate was the prior's (prior share above
+        :data:`MAX_PRIOR_SHARE`) or their prior is unknown (stored before vbisi kept it).
+    """
+
+    determined: bool
+    ratio: float
+    lo: float
+    hi: float
+    level: float
+    std_log: float
+    n_baseline: int
+    n_recent: int
+    excluded_baseline: int = 0
+    excluded_recent: int = 0
+
+
+def change_size(
+    baseline: Estimates,
+    recent: Estimates,
+    *,
+    n_excluded: tuple[int, int] = (0, 0),
+    use_temperature: bool | None = None,
+    level: float = 0.95,
+    variance_factor: float = 1.0,
+) -> ChangeSize:
+    """The size of the change between two periods of data-only estimates (:func:`data_only`).
+
+    The baseline model of :func:`fit_baseline` (random effects: stated variances and the
+    crossing-to-crossing scatter, optionally a temperature regression) is fitted to the
+    baseline's data-only estimates and the recent crossings' mean offset from its prediction
+    is the log size, with the standard error of :func:`offset_test`.
+
+    Parameters
+    ----------
+    baseline, recent : Estimates
+        Data-only estimates (excluded crossings already left out).
+    n_excluded : (int, int)
+        How many baseline and recent crossings were left out (reported).
+    use_temperature : bool, optional
+        As :func:`fit_baseline`; a temperature model needs every recent crossing's temperature.
+    level : float
+        Coverage of the interval.
+    variance_factor : float
+        As :func:`detect_change`.
+
+    Returns
+    -------
+    ChangeSize
+    """
+    nb, nr = int(baseline.y.size), int(recent.y.size)
+    nan = float("nan")
+    if use_temperature and not (baseline.has_temperature and recent.has_temperature):
+        use_temperature = False
+    try:
+        if nr == 0:
+            raise ValueError("no recent crossing with data information")
+        model = fit_baseline(baseline, use_temperature=use_temperature).scaled(variance_factor)
+    except ValueError:  # too few baseline crossings with data, or no scatter among them
+        return ChangeSize(False, nan, nan, nan, level, nan, nb, nr, *n_excluded)
+    d, se, _ = offset_test(model, recent)
+    z = norm_isf((1.0 - level) / 2.0)
+    return ChangeSize(
+        bool(se <= SIZE_MAX_STD_LOG),
+        float(np.exp(d)),
+        float(np.exp(d - z * se)),
+        float(np.exp(d + z * se)),
+        level,
+        float(se),
+        nb,
+        nr,
+        *n_excluded,
+    )
+
+
+def detectable_change(
+    baseline: Estimates,
+    recent: Estimates,
+    *,
+    alpha: float = 0.01,
+    direction: str = "any",
+    windows_days: tuple[float, ...] = (30.0, 60.0, 90.0),
+    n_tests: int = 1,
+    power: float = POWER,
+    use_temperature: bool | None = None,
+    variance_factor: float = 1.0,
+) -> float:
+    """The smallest change (log scale) the check detects with probability ``power``.
+
+    The minimum detectable shift ``(z_crit + z_power) * se``: ``se`` the standard error of the
+    window offset of the data-only estimates (:func:`data_only`; the smallest over the windows
+    of :func:`detect_change`), ``z_crit`` the normal quantile at the false-alarm rate ``alpha``
+    shared by the windows and the tests made (Bonferroni: ``alpha / (windows x tests)``, halved
+    for a two-sided test; the check's exact window adjustment is less strict, so the stated
+    change is on the safe side). NaN when the crossings carry no data information.
+
+    Returns
+    -------
+    float
+        The detectable change of the log quantity (> 0), or NaN.
+    """
+    if recent.y.size == 0:
+        return float("nan")
+    if use_temperature and not (baseline.has_temperature and recent.has_temperature):
+        use_temperature = False
+    try:
+        model = fit_baseline(baseline, use_temperature=use_temperature).scaled(variance_factor)
+    except ValueError:
+        return float("nan")
+    masks, _ = _window_masks(recent.t, windows_days)
+    _, ses = window_offsets(model, recent, masks)
+    sides = 2 if direction == "any" else 1
+    z_crit = norm_isf(alpha / (sides * len(masks) * max(int(n_tests), 1)))
+    return float((z_crit + norm_isf(1.0 - power)) * np.min(ses))
 
 
 def ewma_chart(

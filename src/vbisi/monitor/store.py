@@ -18,7 +18,10 @@ Tables (schema version :data:`SCHEMA_VERSION`, see :data:`MIGRATIONS`):
   the stiffness index of :mod:`vbisi.monitor.change`),
 - ``results``: one row per crossing and quantity (every parameter and derived quantity) with
   ``value``, the 95 % interval ``lo``..``hi`` and ``std_log`` (the standard deviation of its
-  logarithm) when the result has an uncertainty.
+  logarithm) when the result has an uncertainty, and (version 4) ``prior_value`` and
+  ``prior_std_log``: the prior the estimate was shrunk towards, so that a change check can
+  remove it (:func:`vbisi.monitor.change.data_only`), and ``determined`` (the result's verdict
+  that the data, not the prior, determined it).
 
 Element stiffnesses are stored in the bridge's frame: a crossing driven in direction -1 has its
 ``EI_j`` stored as ``EI_(Ne+1-j)``.
@@ -91,6 +94,15 @@ class Quantity:
         95 % interval (NaN when the result has no uncertainty).
     std_log : float
         Standard deviation of the quantity's logarithm (NaN when unknown).
+    prior_value : float
+        The identification's prior value of the quantity (SI units; for a derived quantity its
+        value at the prior's parameters), the centre of its log-normal prior; NaN when unknown.
+    prior_std_log : float
+        The prior's standard deviation of the quantity's logarithm (``uncertainty.*.prior_std_log``
+        of ``result.json``: the linearised prior's marginal); NaN when unknown or without a prior.
+    determined : bool or None
+        ``result.json``'s verdict that the data, not the prior, determined the quantity
+        (``uncertainty.*.determined``); None when the result does not say.
     """
 
     name: str
@@ -99,6 +111,9 @@ class Quantity:
     lo: float = math.nan
     hi: float = math.nan
     std_log: float = math.nan
+    prior_value: float = math.nan
+    prior_std_log: float = math.nan
+    determined: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -248,6 +263,10 @@ def _tables(version: int):
     )
     if version >= 2:
         Index("ix_results_quantity_crossing", res.c.quantity, res.c.crossing_id)
+    if version >= 4:
+        res.append_column(Column("prior_value", Float))
+        res.append_column(Column("prior_std_log", Float))
+        res.append_column(Column("determined", Boolean))
     return md
 
 
@@ -272,10 +291,22 @@ def _migrate_3(conn) -> None:
     conn.execute(text("ALTER TABLE crossings ADD COLUMN covariance TEXT"))
 
 
+def _migrate_4(conn) -> None:
+    """Version 4: results get ``prior_value`` and ``prior_std_log`` (the prior each estimate was
+    shrunk towards) and ``determined`` (the result's verdict); NULL for results stored before
+    it: such crossings give no change size."""
+    from sqlalchemy import text
+
+    conn.execute(text("ALTER TABLE results ADD COLUMN prior_value FLOAT"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN prior_std_log FLOAT"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN determined BOOLEAN"))
+
+
 MIGRATIONS: tuple[tuple[int, Callable[[Any], None]], ...] = (
     (1, _migrate_1),
     (2, _migrate_2),
     (3, _migrate_3),
+    (4, _migrate_4),
 )
 """Ordered (version, function): each brings the schema from the previous version to its own."""
 
@@ -355,8 +386,13 @@ def _datetimes(values: list[Any]):
     return times, np.array(times, dtype="datetime64[us]").reshape(len(times))
 
 
-FIELDS = ("value", "lo", "hi", "std_log")
-"""A stored quantity's columns that :meth:`Store.columns` reads (value, 95 % interval, std of its log)."""
+FIELDS = ("value", "lo", "hi", "std_log", "prior_value", "prior_std_log", "determined")
+"""A stored quantity's columns that :meth:`Store.columns` reads (value, 95 % interval, std of its
+log; schema version 4: the prior's value and log-sd and ``determined`` as 1.0/0.0; NaN where
+absent and in older stores)."""
+
+PRIOR_FIELDS = ("prior_value", "prior_std_log", "determined")
+"""The fields a store of schema version 4 or later has (older stores read them as NaN)."""
 
 
 class Store:
@@ -623,6 +659,15 @@ class Store:
                         "lo": _nan_to_none(q.lo),
                         "hi": _nan_to_none(q.hi),
                         "std_log": _nan_to_none(q.std_log),
+                        **(
+                            {
+                                "prior_value": _nan_to_none(q.prior_value),
+                                "prior_std_log": _nan_to_none(q.prior_std_log),
+                                "determined": q.determined,
+                            }
+                            if self.version >= 4
+                            else {}
+                        ),
                     }
                     for cid, r in zip(ids, new, strict=True)
                     for q in r.quantities
@@ -768,7 +813,7 @@ class Store:
         unknown = set(fields) - set(FIELDS)
         if unknown:
             raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
-        read = [f for f in FIELDS if f in fields]
+        read = [f for f in FIELDS if f in fields and (self.version >= 4 or f not in PRIOR_FIELDS)]
         want_cov = covariance and self.version >= 3
         chunks = [names[i : i + COLUMNS_CHUNK] for i in range(0, len(names), COLUMNS_CHUNK)] or [[]]
         params = {"bridge": bridge, "converged": True}

@@ -1,0 +1,211 @@
+"""Change sizes and detectable changes on simulated bridge lives (docs/monitoring.md, "Sizes").
+
+``python benchmarks/monitor_sizes.py [--cache DIR] [--lives 200] [--no-identify]`` identifies the
+pools that are not cached yet and then builds lives from them, printing two tables:
+
+- **coverage**: for each damaged state and window size, how often the 95 % interval of the
+  reported change size (:func:`vbisi.monitor.change.change_size`: every crossing's prior removed
+  before the windows are compared) covers the true change of f1 (from the true beams' modal
+  analysis) and of the damaged element's EI, where the size is determined;
+- **detectable change**: lives whose true change lies below, near and above the detectable
+  change the check states (:func:`vbisi.monitor.change.detectable_change`, 90 % power at the
+  check's false-alarm rate), and the fraction of them the f1 test detects.
+
+Pools are crossings of the paper's 30 m, 7-element bridge simulated and identified for real
+(vbisi's default MAP estimator, its prior the blueprint with a fixed error: vehicle x U(0.8, 1.2),
+bridge x U(0.9, 1.1), as in ``benchmarks/monitor_lives.py``) by vbisi's simulator (``fast``) and
+by the independent generator (:mod:`vbisi.synth.independent`, keys starting with ``i``).
+Each row keeps, per quantity, the posterior value and log-sd, the prior's value and log-sd.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from vbisi.app.life import LifeSpec, identification_text, plan_life, simulate_life_crossing
+from vbisi.io.config import parse_identification, parse_scenario
+
+N_EL = 7
+QUANTITIES = ("f1_hz", *(f"EI_{j + 1}" for j in range(N_EL)))
+
+
+def base_scenario():
+    text = resources.files("vbisi").joinpath("presets", "paper.toml").read_text("utf-8")
+    return parse_scenario(tomllib.loads(text), "preset:paper")
+
+
+def prior_error(n: int) -> np.ndarray:
+    rng = np.random.default_rng(2024)
+    f = np.ones(n)
+    f[:9] = rng.uniform(0.8, 1.2, 9)  # vehicle
+    f[9:] = rng.uniform(0.9, 1.1, n - 9)  # bridge: rhoA, alpha, beta, EI_j
+    return f
+
+
+def true_f1(beam) -> float:
+    from vbisi.model.bridge import modal_basis
+
+    return float(modal_basis(beam).frequencies_hz[0])
+
+
+def identify_pool(base, damage, n, seed, generator="fast", noise=0.05):
+    from vbisi.app.workflows import identify_runs
+    from vbisi.inverse.identifiability import log_modal
+    from vbisi.inverse.objective import Measurement
+    from vbisi.model.params import parameter_names
+
+    spec = LifeSpec(months_healthy=0, months_damaged=1, per_month=n, damage=damage, noise_fraction=noise,
+                    seed=seed)  # fmt: skip
+    rows, err = [], None
+    for c in plan_life(base, spec):
+        cr = simulate_life_crossing(c, generator)
+        t = cr.result.t if generator == "fast" else cr.t
+        x = cr.result.x_axles if generator == "fast" else cr.x_axles
+        cfg = parse_identification(tomllib.loads(identification_text(base, c)))
+        err = prior_error(cfg.prior.size) if err is None else err
+        cfg = dataclasses.replace(cfg, prior=cfg.prior * err)
+        res = identify_runs(Measurement(t, x, cr.acc), cfg)
+        u = res.uncertainty or {}
+        prior = dict(zip(parameter_names(cfg.known.n_elements), cfg.prior.tolist(), strict=True))
+        prior["f1_hz"] = float(np.exp(log_modal(cfg.prior, cfg.known)[0]))
+        row = {"converged": bool(res.success), "true_f1": true_f1(c.scenario.beam),
+               "true_EI": [float(v) for v in np.asarray(c.scenario.beam.EI, float)]}  # fmt: skip
+        for q in QUANTITIES:
+            e = (u.get("derived") if q == "f1_hz" else u.get("parameters"))[q]
+            row[q] = {
+                "value": float(e["value"]),
+                "std_log": float(e["std_log"]),
+                "prior_value": float(prior[q]),
+                "prior_std_log": float(e["prior_std_log"]),
+            }
+        rows.append(row)
+    return rows
+
+
+def pool_specs():
+    el = lambda e, f: ({"element": e, "factor": f},)  # noqa: E731
+    return [
+        ("h5", dict(damage=(), n=80, seed=1)),
+        ("e4-20-5", dict(damage=el(4, 0.8), n=40, seed=24)),
+        ("e4-10-5", dict(damage=el(4, 0.9), n=40, seed=14)),
+        ("e3-20-5", dict(damage=el(3, 0.8), n=40, seed=23)),
+        ("ih5", dict(damage=(), n=30, seed=401, generator="independent")),
+        ("ie4-20-5", dict(damage=el(4, 0.8), n=30, seed=424, generator="independent")),
+    ]
+
+
+def build_pools(cache: Path, only=None) -> None:
+    base = base_scenario()
+    cache.mkdir(parents=True, exist_ok=True)
+    for key, kw in pool_specs():
+        path = cache / f"{key}.json"
+        if path.is_file() or (only is not None and key not in only):
+            continue
+        t0 = time.process_time()
+        rows = identify_pool(base, **kw)
+        path.write_text(json.dumps(rows))
+        print(f"  pool {key}: {len(rows)} crossings in {time.process_time() - t0:.0f} CPU s", flush=True)
+
+
+def load(cache: Path, key: str):
+    path = cache / f"{key}.json"
+    if not path.is_file():
+        return None
+    rows = [r for r in json.loads(path.read_text()) if r["converged"]]
+    out = {q: {f: np.array([r[q][f] for r in rows]) for f in rows[0][q]} for q in QUANTITIES}
+    out["true_f1"] = np.array([r["true_f1"] for r in rows])
+    out["true_EI"] = np.array([r["true_EI"] for r in rows])
+    return out
+
+
+def estimates(P, q, idx, t):
+    from vbisi.monitor.change import Estimates, data_only
+
+    e = P[q]
+    y, s, excluded = data_only(
+        np.log(e["value"][idx]), e["std_log"][idx], np.log(e["prior_value"][idx]), e["prior_std_log"][idx]
+    )
+    post = Estimates(t, np.log(e["value"][idx]), e["std_log"][idx])
+    return post, Estimates(t[~excluded], y[~excluded], s[~excluded])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cache", type=Path, default=Path("benchmarks/.monitor_sizes_cache"))
+    ap.add_argument("--lives", type=int, default=200)
+    ap.add_argument("--no-identify", action="store_true")
+    ap.add_argument("--alpha", type=float, default=0.01)
+    args = ap.parse_args()
+    from vbisi.monitor.change import change_size, detect_change, detectable_change
+
+    if not args.no_identify:
+        build_pools(args.cache)
+    rng = np.random.default_rng(7)
+    for prefix in ("", "i"):
+        H = load(args.cache, f"{prefix}h5")
+        if H is None:
+            continue
+        gen = "independent generator" if prefix else "vbisi's simulator"
+        print(f"\n### {gen}: healthy pool {H['true_f1'].size} crossings")
+        print("| state | N base | N window | f1 truth | f1 size determined | f1 covered | f1 width |"
+              " EI truth | EI determined | EI covered | detectable f1 (median) | detected |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        f1_h = float(np.median(H["true_f1"]))
+        for key, el in (("e4-20-5", 4), ("e4-10-5", 4), ("e3-20-5", 3), ("h5", 4)):
+            D = load(args.cache, prefix + key)
+            if D is None:
+                continue
+            truth_f1 = float(np.log(np.median(D["true_f1"]) / f1_h))
+            truth_ei = float(np.log(np.median(D["true_EI"][:, el - 1]) / np.median(H["true_EI"][:, el - 1])))
+            nb = min(40, H["true_f1"].size // 2)
+            for nw in (5, 10, 20):
+                if key == "h5" and nb + nw > H["true_f1"].size:
+                    continue
+                cnt = dict(fd=0, fc=0, ed=0, ec=0, det=0, w=[], mds=[])
+                for _ in range(args.lives):
+                    ib = rng.choice(H["true_f1"].size, nb, replace=False)
+                    if key == "h5":
+                        rest = np.setdiff1d(np.arange(H["true_f1"].size), ib)
+                        ir, R = rng.choice(rest, nw, replace=False), H
+                    else:
+                        ir, R = rng.choice(D["true_f1"].size, nw, replace=False), D
+                    tb, tr = np.sort(rng.uniform(0, 300, nb)), np.sort(rng.uniform(300, 330, nw))
+                    pb, db = estimates(H, "f1_hz", ib, tb)
+                    pr, dr = estimates(R, "f1_hz", ir, tr)
+                    sz = change_size(db, dr, n_excluded=(nb - db.y.size, nw - dr.y.size))
+                    if sz.determined:
+                        cnt["fd"] += 1
+                        cnt["fc"] += sz.lo <= np.exp(truth_f1) <= sz.hi
+                        cnt["w"].append(np.log(sz.hi / sz.lo))
+                    r = detect_change(pb, pr, alpha=args.alpha, windows_days=())
+                    cnt["det"] += r.changed
+                    d = detectable_change(db, dr, alpha=args.alpha, windows_days=())
+                    cnt["mds"].append(d)
+                    _, ebd = estimates(H, f"EI_{el}", ib, tb)
+                    _, erd = estimates(R, f"EI_{el}", ir, tr)
+                    se = change_size(ebd, erd, n_excluded=(nb - ebd.y.size, nw - erd.y.size))
+                    if se.determined:
+                        cnt["ed"] += 1
+                        cnt["ec"] += se.lo <= np.exp(truth_ei) <= se.hi
+                n = args.lives
+                fc = cnt["fc"] / max(cnt["fd"], 1)
+                ec = cnt["ec"] / max(cnt["ed"], 1)
+                print(
+                    f"| {prefix}{key} | {nb} | {nw} | {100 * np.expm1(truth_f1):+.2f} % | "
+                    f"{cnt['fd'] / n:.2f} | "
+                    f"{fc:.2f} | {100 * np.median(cnt['w']) if cnt['w'] else float('nan'):.2f} % | "
+                    f"{100 * np.expm1(truth_ei):+.1f} % | {cnt['ed'] / n:.2f} | {ec:.2f} | "
+                    f"{100 * np.median(cnt['mds']):.2f} % | {cnt['det'] / n:.2f} |"
+                )
+
+
+if __name__ == "__main__":
+    main()
