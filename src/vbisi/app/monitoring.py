@@ -19,10 +19,14 @@ import numpy as np
 
 from vbisi.errors import InputError
 from vbisi.monitor.change import (
+    MAX_PRIOR_SHARE,
     MIN_TEMPERATURE_SPREAD,
+    POWER,
     ChangeResult,
+    ChangeSize,
     DegenerateBaseline,
     Estimates,
+    data_only,
     detect_change,
     scan_change,
     stiffness_projection,
@@ -35,6 +39,7 @@ __all__ = [
     "check_bridge",
     "check_document",
     "check_text",
+    "data_estimates_of",
     "days_since",
     "estimates_of",
     "parse_period",
@@ -84,6 +89,24 @@ def estimates_of(s: dict[str, Any], name: str, days: np.ndarray, mask: np.ndarra
     return Estimates(days[mask], np.log(q["value"][mask]), q["std_log"][mask], s["temperature"][mask])
 
 
+def data_estimates_of(s: dict[str, Any], name: str, days: np.ndarray, mask: np.ndarray) -> Estimates:
+    """:func:`estimates_of` with each crossing's prior removed (:func:`~vbisi.monitor.change.data_only`).
+
+    NaN where a crossing's estimate carries no data information beyond its prior (prior share
+    above :data:`~vbisi.monitor.change.MAX_PRIOR_SHARE`) or its prior was not stored.
+    """
+    q = s[name]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        prior_y = np.log(q["prior_value"][mask])
+    y, sd, _ = data_only(np.log(q["value"][mask]), q["std_log"][mask], prior_y, q["prior_std_log"][mask])
+    return Estimates(days[mask], y, sd, s["temperature"][mask])
+
+
+def _not_determined(s: dict[str, Any], name: str, mask: np.ndarray) -> int:
+    """Crossings of ``mask`` whose result says the quantity was not determined by the data."""
+    return int(np.sum(s[name]["determined"][mask] == 0.0))
+
+
 def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]:
     """One row per crossing: time, value, 95 % interval, temperature."""
     store.bridge(bridge)
@@ -111,7 +134,7 @@ def _none(v: float) -> float | None:
     return None if not math.isfinite(float(v)) else float(v)
 
 
-_CHECK_FIELDS = ("value", "std_log")
+_CHECK_FIELDS = ("value", "std_log", "prior_value", "prior_std_log", "determined")
 """What the change test reads of each quantity (the interval bounds are for trends and pages)."""
 
 STIFFNESS = "stiffness_index"
@@ -130,6 +153,7 @@ def check_bridge(
     _columns: dict[str, Any] | None = None,
     _series: dict[str, Any] | None = None,
     _locate: bool = True,
+    _n_tests: int = 1,
 ) -> tuple[ChangeResult, dict[str, Any]]:
     """Run the change test on a bridge's stored crossings.
 
@@ -171,13 +195,18 @@ def check_bridge(
             try:
                 r_i, info_i = _check_stiffness(
                     store, bridge, baseline, recent, alpha, block, n_el, direction, columns=_columns,
-                    series=series,
+                    series=series, n_tests=1 if quantity == STIFFNESS else 2,
                 )  # fmt: skip
             except _NoIndex as e:
                 why = str(e)
             else:
                 if quantity == STIFFNESS:
-                    return r_i, {**info_i, "tested": {STIFFNESS: r_i.p_value}}
+                    return r_i, {
+                        **info_i,
+                        "tested": {STIFFNESS: r_i.p_value},
+                        "sizes": {STIFFNESS: r_i.size},
+                        "detectable": {STIFFNESS: r_i.detectable},
+                    }
                 r_f, info_f = check_bridge(
                     store,
                     bridge,
@@ -189,10 +218,14 @@ def check_bridge(
                     _columns=_columns,
                     _series=series,
                     _locate=False,  # the index's check locates (below)
+                    _n_tests=2,
                 )
                 p, combined = _joint_p(series, r_f, r_i, alpha, direction)
                 r, info = (r_f, info_f) if r_f.p_value <= r_i.p_value else (r_i, info_i)
                 tested = {"f1_hz": r_f.p_value, STIFFNESS: r_i.p_value}
+                sizes = {"f1_hz": r_f.size, STIFFNESS: r_i.size}
+                detectable = {"f1_hz": r_f.detectable, STIFFNESS: r_i.detectable}
+                prior_supplied = {**info_f.get("prior_supplied", {}), **info_i.get("prior_supplied", {})}
                 # location from the index's check (its sign says loss or gain for every element)
                 # the season confounds the check when either test's baseline shows it
                 r = dataclasses.replace(
@@ -203,7 +236,14 @@ def check_bridge(
                     confounded=r_f.confounded or r_i.confounded,
                     extrapolated=r_f.extrapolated or r_i.extrapolated,
                 )
-                return r, {**info, "tested": tested, "combined": combined}
+                return r, {
+                    **info,
+                    "tested": tested,
+                    "combined": combined,
+                    "sizes": sizes,
+                    "detectable": detectable,
+                    "prior_supplied": prior_supplied,
+                }
         if quantity == STIFFNESS:
             raise InputError(f"no stiffness index for bridge {bridge!r}: {why}", field="--quantity")
         quantity, not_tested = "f1_hz", {STIFFNESS: str(why)}
@@ -225,18 +265,28 @@ def check_bridge(
     rec = estimates_of(s, quantity, t, in_recent)
     eb = [estimates_of(s, e, t, in_base) for e in elements] or None
     er = [estimates_of(s, e, t, in_recent) for e in elements] or None
+    sizes = (data_estimates_of(s, quantity, t, in_base), data_estimates_of(s, quantity, t, in_recent))
+    el_sizes = [
+        (data_estimates_of(s, e, t, in_base), data_estimates_of(s, e, t, in_recent)) for e in elements
+    ]
     try:
         result = detect_change(
-            base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction
-        )
+            base, rec, alpha=alpha, elements_baseline=eb, elements_recent=er, direction=direction,
+            sizes=sizes, element_sizes=el_sizes or None, n_tests=_n_tests,
+        )  # fmt: skip
     except DegenerateBaseline as e:
         raise InputError(f"{quantity} of bridge {bridge!r}: {e}", field="--baseline") from None
     if _series is not None:
         _series[quantity] = (base, rec, 1.0)
     info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
+    supplied = {quantity: {"baseline": _not_determined(s, quantity, in_base),
+                           "recent": _not_determined(s, quantity, in_recent)}}  # fmt: skip
     return result, {
         **info,
         "tested": {quantity: result.p_value},
+        "sizes": {quantity: result.size},
+        "detectable": {quantity: result.detectable},
+        "prior_supplied": supplied,
         **({"not_tested": not_tested} if not_tested else {}),
     }
 
@@ -375,8 +425,9 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
 
 
 def _check_stiffness(
-    store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None, series=None
-):
+    store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None, series=None,
+    n_tests=2,
+):  # fmt: skip
     s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns)
     in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
     t = days_since(s["time64"], s["time"][0])
@@ -390,7 +441,13 @@ def _check_stiffness(
     # ranks the damaged element better than the element combinations of the projection)
     eb = [estimates_of(s, f"EI_{j + 1}", t, in_base) for j in range(n_el)]
     er = [estimates_of(s, f"EI_{j + 1}", t, in_recent) for j in range(n_el)]
+    el_sizes = [
+        (data_estimates_of(s, f"EI_{j + 1}", t, in_base), data_estimates_of(s, f"EI_{j + 1}", t, in_recent))
+        for j in range(n_el)
+    ]
     try:
+        # the index is a combination made unbiased for a uniform change of the EI (the
+        # projection's gain): its own offset is the change's size
         result = detect_change(
             base,
             rec,
@@ -400,6 +457,9 @@ def _check_stiffness(
             use_temperature=use_t and rec.has_temperature,
             variance_factor=proj.variance_factor,
             direction=direction,
+            sizes=(base, rec),
+            element_sizes=el_sizes,
+            n_tests=n_tests,
         )
     except DegenerateBaseline as e:
         raise _NoIndex(str(e)) from None
@@ -445,16 +505,50 @@ def _periods(times, bridge, baseline, recent):
     return in_base, in_recent, recent
 
 
-def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]:
-    """The check as plain values (``--json``)."""
-    m = result.baseline
+def _size_doc(z: ChangeSize | None) -> dict[str, Any] | None:
+    if z is None:
+        return None
     return {
-        **info,
+        "determined": z.determined,
+        "ratio": _none(z.ratio),
+        "ci": [_none(z.lo), _none(z.hi)],
+        "level": z.level,
+        "std_log": _none(z.std_log),
+        "n_baseline": z.n_baseline,
+        "n_recent": z.n_recent,
+        "excluded_baseline": z.excluded_baseline,
+        "excluded_recent": z.excluded_recent,
+    }
+
+
+def _relative(log_change: float) -> float | None:
+    """A detectable change of a log quantity as a fraction of the quantity (0.034: 3.4 %)."""
+    return _none(math.expm1(log_change)) if math.isfinite(log_change) else None
+
+
+def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]:
+    """The check as plain values (``--json``).
+
+    Besides the test: ``size`` (the deciding quantity's change from the crossings' data, each
+    crossing's prior removed: ``determined``, ``ratio``, ``ci``, the crossings used and
+    excluded), ``sizes`` (each tested quantity's), ``detectable_change`` (per tested quantity:
+    the relative change found with 90 % power at ``alpha``; null where the crossings carry no
+    data), ``prior_supplied`` (per quantity: crossings whose result marks it not determined),
+    and per element its ``size``.
+    """
+    m = result.baseline
+    extra = {k: v for k, v in info.items() if k not in ("sizes", "detectable")}
+    return {
+        **extra,
         "changed": result.changed,
         "p_value": result.p_value,
         "alpha": result.alpha,
         "ratio": result.ratio,
         "ratio_ci95": [result.lo, result.hi],
+        "size": _size_doc(result.size),
+        "sizes": {k: _size_doc(v) for k, v in (info.get("sizes") or {}).items()},
+        "detectable_change": {k: _relative(v) for k, v in (info.get("detectable") or {}).items()},
+        "detectable_power": POWER,
         "window_days": result.window_days,
         "n_window": result.n_recent,
         "temperature_model": m.uses_temperature,
@@ -470,7 +564,13 @@ def check_document(result: ChangeResult, info: dict[str, Any]) -> dict[str, Any]
         "window_temperature": _none(result.recent_temperature),
         "likely_elements": list(result.likely_elements),
         "elements": [
-            {"element": e.element, "ratio": e.ratio, "ci95_joint": [e.lo, e.hi], "z": e.z}
+            {
+                "element": e.element,
+                "ratio": e.ratio,
+                "ci95_joint": [e.lo, e.hi],
+                "z": e.z,
+                "size": _size_doc(e.size),
+            }
             for e in result.elements
         ],
         "windows": [{"days": d, "delta_log": a, "se": b, "p": p} for d, a, b, p in result.windows],
@@ -481,27 +581,113 @@ def _pct(r: float) -> str:
     return f"{(r - 1) * 100:+.2f} %"
 
 
+def _label(q: str) -> str:
+    return "stiffness (every EI alike)" if q == STIFFNESS else q
+
+
+def _why_not(z: ChangeSize) -> str:
+    """Why a size is not determined, in words."""
+    gone = z.excluded_baseline + z.excluded_recent
+    total = z.n_baseline + z.n_recent + gone
+    if z.n_recent == 0 or not math.isfinite(z.std_log):
+        if gone:
+            return (
+                f"the estimates of {z.excluded_recent} of {z.n_recent + z.excluded_recent} recent and "
+                f"{z.excluded_baseline} of {z.n_baseline + z.excluded_baseline} baseline crossings are "
+                f"their priors' (prior share > {MAX_PRIOR_SHARE:g}, or no prior stored)"
+            )
+        return "too few crossings"
+    return (
+        f"interval {_pct(z.lo)} .. {_pct(z.hi)}, too wide: {total - gone} of {total} crossings carry "
+        "data information"
+    )
+
+
+def _size_text(q: str, z: ChangeSize | None) -> str | None:
+    if z is None:
+        return None
+    if not z.determined:
+        return f"{_label(q)}: size not determined ({_why_not(z)})"
+    gone = z.excluded_baseline + z.excluded_recent
+    note = f"; {gone} left out: their estimates are their priors'" if gone else ""
+    return (
+        f"{_label(q)} {_pct(z.ratio)} [{_pct(z.lo)}, {_pct(z.hi)}] "
+        f"({z.n_recent} recent vs {z.n_baseline} baseline crossings{note})"
+    )
+
+
+def _detectable_text(q: str, d: float, n: int, alpha: float) -> str:
+    if not math.isfinite(d):
+        return (
+            f"no change of {_label(q)} is detectable with these {n} crossings: "
+            "their estimates are their priors'"
+        )
+    return (
+        f"no change of {_label(q)} larger than {math.expm1(d) * 100:.2g} % detectable with these {n} "
+        f"crossings ({POWER:.0%} power at false-alarm rate {alpha:g})"
+    )
+
+
+def _element_text(e) -> str:
+    z = e.size
+    if z is None:
+        return f"element {e.element} (EI x {e.ratio:.4f} [{e.lo:.4f}, {e.hi:.4f}], z {e.z:+.1f})"
+    if not z.determined:
+        return f"element {e.element} (EI size not determined: {_why_not(z)}; z {e.z:+.1f})"
+    return f"element {e.element} (EI {_pct(z.ratio)} [{_pct(z.lo)}, {_pct(z.hi)}], z {e.z:+.1f})"
+
+
 def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
-    """Human-readable lines of a check."""
-    q = info["quantity"]
-    if q == STIFFNESS:
-        q = "stiffness (every EI alike)"
+    """Human-readable lines of a check.
+
+    The change's size is the data's (each crossing's prior removed); "size not determined"
+    where the crossings do not carry it. Without a change, the smallest change the crossings
+    would have shown (at 90 % power) is stated, not a bare "no change".
+    """
+    q = _label(info["quantity"])
     lines = [
         f"bridge {info['bridge']}: baseline {info['baseline']} ({info['n_baseline']} crossings), "
         f"recent {info['recent']} ({info['n_recent_total']} crossings)"
     ]
-    size = f"{q} {_pct(result.ratio)} [{_pct(result.lo)}, {_pct(result.hi)}]"
+    shift = f"{q} estimates {_pct(result.ratio)} [{_pct(result.lo)}, {_pct(result.hi)}]"
     window = f"over the last {result.window_days:.0f} days ({result.n_recent} crossings)"
+    sizes = info.get("sizes") or {}
+    detectable = info.get("detectable") or {}
+    z = result.size
     if result.changed:
-        lines.append(f"CHANGE: {size} {window}; p = {result.p_value:.2g} < alpha {result.alpha:g}")
+        if z is not None and z.determined:
+            head = f"CHANGE: {q} {_pct(z.ratio)} [{_pct(z.lo)}, {_pct(z.hi)}] {window}"
+        elif z is not None:
+            head = f"CHANGE in {q} {window}, size not determined"
+        else:
+            head = f"CHANGE: {q} {_pct(result.ratio)} [{_pct(result.lo)}, {_pct(result.hi)}] {window}"
+        lines.append(f"{head}; p = {result.p_value:.2g} < alpha {result.alpha:g}")
         if result.elements:
-            parts = [
-                f"element {e.element} (EI x {e.ratio:.4f} [{e.lo:.4f}, {e.hi:.4f}], z {e.z:+.1f})"
-                for e in result.elements[:2]
-            ]
-            lines.append("most likely changed: " + ", ".join(parts))
+            lines.append("most likely changed: " + ", ".join(_element_text(e) for e in result.elements[:2]))
     else:
-        lines.append(f"no change: {size} {window}; p = {result.p_value:.2g} >= alpha {result.alpha:g}")
+        lines.append(f"no change: {shift} {window}; p = {result.p_value:.2g} >= alpha {result.alpha:g}")
+        for name, d in detectable.items():
+            lines.append(_detectable_text(name, d, info["n_recent_total"], result.alpha))
+    for name, zz in sizes.items():
+        if result.changed and name == info["quantity"] and zz is not None and zz.determined:
+            continue  # the CHANGE line is this size
+        t = _size_text(name, zz)
+        if t is not None:
+            lines.append("size (each crossing's prior removed): " + t)
+    if z is not None and info["quantity"] != STIFFNESS:  # the index is made unbiased for the change
+        lines.append(
+            f"(the estimates as stored, each shrunk towards its prior, moved {_pct(result.ratio)} "
+            f"[{_pct(result.lo)}, {_pct(result.hi)}])"
+            if result.changed
+            else "(the estimates as stored are shrunk towards their priors; the size removes them)"
+        )
+    for name, c in (info.get("prior_supplied") or {}).items():
+        if c["baseline"] or c["recent"]:
+            lines.append(
+                f"prior-supplied: {_label(name)} not determined by the data in {c['recent']} of "
+                f"{info['n_recent_total']} recent and {c['baseline']} of {info['n_baseline']} baseline "
+                "crossings (their results' 'determined': false)"
+            )
     tested = info.get("tested") or {}
     if len(tested) > 1:
         parts = ", ".join(f"{k} p = {v:.2g}" for k, v in tested.items())

@@ -108,7 +108,7 @@ def cmd_trend(args: argparse.Namespace) -> int:
 
         out = prepare_out_dir(args.out)
         write_json(out / "trend.json", {"bridge": args.bridge, "quantity": args.quantity, "crossings": rows})
-        save_figure(figure_trend(rows, args.quantity), out / "trend.png")
+        save_figure(figure_trend(rows, args.quantity, bridge=args.bridge), out / "trend.png")
     if args.json:
         print(_trend_json(args.bridge, args.quantity, rows))
         return 0
@@ -480,8 +480,11 @@ def _add_check(sub) -> None:
         "baseline: a random-effects model over crossings (each estimate's interval and the "
         "crossing-to-crossing scatter), regressed on temperature when every crossing has one; "
         "windows of the last 30, 60, 90 days and the whole recent period are tested at a joint "
-        "false-alarm rate --alpha. Prints 'no change' or the change's size, p-value and the "
-        "elements most likely changed.",
+        "false-alarm rate --alpha. Prints the change's size from the crossings' data (each "
+        "crossing's prior removed; 'size not determined' where they do not carry it), its "
+        "p-value and the elements most likely changed; or 'no change' with the smallest change "
+        "these crossings would show (90 % power at --alpha), and quantities the prior supplied. "
+        "Exit status 0: no change, 4: CHANGE, 5: CONFOUNDED (2: bad input).",
     )
     p.add_argument("store", metavar="STORE", help=STORE_HELP)
     p.add_argument("--bridge", required=True, metavar="NAME", help=BRIDGE_HELP)

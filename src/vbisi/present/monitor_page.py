@@ -25,7 +25,42 @@ from vbisi.app.monitoring import (
 from vbisi.monitor.change import Estimates, ewma_chart
 from vbisi.monitor.store import Store, bridge_block, parse_time
 
-__all__ = ["build_page", "figure_trend"]
+__all__ = ["UNITS", "build_page", "change_onset", "figure_trend", "quantity_label"]
+
+UNITS = {
+    "rhoA": "kg/m", "alpha": "1/s", "beta": "s", "ms": "kg", "mu1": "kg", "mu2": "kg", "d1": "m",
+    "d2": "m", "ks1": "N/m", "ks2": "N/m", "ku1": "N/m", "ku2": "N/m", "cs1": "N s/m", "cs2": "N s/m",
+    "zeta1": "-", "stiffness_index": "-", "cs1/ku1": "s", "cs2/ku2": "s", "mu1/ku1": "s^2",
+    "mu2/ku2": "s^2",
+}  # fmt: skip
+"""Units of the stored quantities (``*_hz``: Hz, ``EI_j``: N m^2), for axis labels."""
+
+
+def quantity_label(quantity: str) -> str:
+    """``quantity (unit)`` for an axis."""
+    if quantity.endswith("_hz"):
+        unit = "Hz"
+    elif quantity.startswith("EI_"):
+        unit = "N m$^2$"
+    else:
+        unit = UNITS.get(quantity)
+    return f"{quantity} ({unit})" if unit else quantity
+
+
+def change_onset(check, rows: list[dict[str, Any]], baseline: Period):
+    """The start of the window that decided a change (datetime64), or None without a change.
+
+    The deciding window ends at the last crossing after the baseline and spans
+    ``check.window_days``: its first day is the earliest the change can have begun by the check.
+    """
+    if check is None or not check.changed:
+        return None
+    t = np.array([parse_time(r["time"]) for r in rows], dtype="datetime64[us]")
+    after = t[t >= np.datetime64(baseline.end)]
+    if not after.size:
+        return None
+    start = after.max() - np.timedelta64(round(check.window_days * 86_400), "s")
+    return max(start, after.min())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -33,11 +68,23 @@ __all__ = ["build_page", "figure_trend"]
 # ---------------------------------------------------------------------------------------------
 
 
-def figure_trend(rows: list[dict[str, Any]], quantity: str, *, baseline: Period | None = None, check=None):
-    """Value and 95 % interval of each crossing over time (and the baseline's band)."""
+def figure_trend(
+    rows: list[dict[str, Any]],
+    quantity: str,
+    *,
+    baseline: Period | None = None,
+    check=None,
+    bridge: str | None = None,
+    onset=None,
+):
+    """Value and 95 % interval of each crossing over time (and the baseline's band).
+
+    Titled with the bridge and quantity, the axis in the quantity's unit; ``onset``
+    (datetime64, e.g. :func:`change_onset`) marks where the deciding window of a change begins.
+    """
     from vbisi.present.plots import new_figure, style_axes
 
-    fig = new_figure(8.0, 3.6)
+    fig = new_figure(8.0, 3.8)
     ax = fig.add_subplot(1, 1, 1)
     t = np.array([parse_time(r["time"]) for r in rows], dtype="datetime64[us]")
     v = np.array([r["value"] for r in rows])
@@ -54,8 +101,16 @@ def figure_trend(rows: list[dict[str, Any]], quantity: str, *, baseline: Period 
     if check is not None and not check.baseline.uses_temperature:
         mu = math.exp(check.baseline.beta[0])
         ax.axhline(mu, color="#1e6b34", linewidth=1.0, label="baseline mean")
-    ax.set_ylabel(quantity)
+    if onset is not None:
+        ax.axvline(
+            onset, color="#9b1c1c", linestyle="--", linewidth=1.2, label="change: deciding window from"
+        )
+    ax.set_ylabel(quantity_label(quantity))
     ax.set_xlabel("time (UTC)")
+    title = f"{quantity} of each crossing" + (f", bridge {bridge}" if bridge else "")
+    if check is not None:
+        title += " — CHANGE" if check.changed else " — no change found"
+    ax.set_title(title, fontsize=10)
     style_axes(ax)
     ax.legend(fontsize=8, loc="best")
     fig.autofmt_xdate()
@@ -92,22 +147,30 @@ def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: s
     return fig
 
 
+def _size_cell(z):
+    from vbisi.present.html import fmt
+
+    if z is None or not z.determined:
+        return '<span style="color:#8a8f98">not determined</span>'
+    return (fmt(z.ratio), "num")
+
+
 def _figure_elements(check):
     from vbisi.present.plots import new_figure, style_axes
 
     el = sorted(check.elements, key=lambda e: e.element)
-    fig = new_figure(6.0, 3.0)
+    fig = new_figure(6.0, 3.2)
     ax = fig.add_subplot(1, 1, 1)
+    for e in el:
+        z = e.size
+        data = z is not None and z.determined
+        r, lo, hi = (z.ratio, z.lo, z.hi) if data else (e.ratio, e.lo, e.hi)
+        ax.errorbar(
+            [e.element], [r], yerr=[[r - lo], [hi - r]], fmt="o", capsize=3,
+            color="#1f5fa8" if data else "#b9bec7",
+        )  # fmt: skip
     x = np.array([e.element for e in el])
-    r = np.array([e.ratio for e in el])
-    ax.errorbar(
-        x,
-        r,
-        yerr=[r - np.array([e.lo for e in el]), np.array([e.hi for e in el]) - r],
-        fmt="o",
-        color="#1f5fa8",
-        capsize=3,
-    )
+    ax.set_title("element EI, recent / baseline (grey: size not determined; shrunk estimates)", fontsize=9)
     ax.axhline(1.0, color="#5b6473", linewidth=0.8)
     ax.set_xticks(x)
     ax.set_xlabel("element (from the bridge entrance)")
@@ -158,7 +221,8 @@ def build_page(
         )
         + "</section>"
     )
-    fig = figure_trend(rows, quantity, baseline=baseline, check=check)
+    onset = change_onset(check, rows, baseline) if baseline is not None else None
+    fig = figure_trend(rows, quantity, baseline=baseline, check=check, bridge=bridge, onset=onset)
     trend = figure(
         fig, f"{quantity} over time", f"{escape(quantity)} of each converged crossing with its 95 % interval."
     )
@@ -202,15 +266,22 @@ def build_page(
                 _figure_elements(check),
                 "element stiffness ratios",
                 "Each element's estimated EI over the deciding window relative to the baseline, with "
-                "simultaneous (Sidak) 95 % intervals.",
+                "simultaneous (Sidak) 95 % intervals: the sizes from the crossings' data (each "
+                "crossing's prior removed) where determined, else the shift of the estimates as "
+                "stored (shrunk towards their priors, greyed).",
             )
             body += table(
-                ["element", "EI ratio", "joint 95 % interval", "z"],
+                ["element", "EI size (data)", "joint 95 % interval", "estimates as stored", "z"],
                 [
                     [
                         escape(e.element),
-                        (fmt(e.ratio), "num"),
-                        escape(f"{e.lo:.4f} .. {e.hi:.4f}"),
+                        _size_cell(e.size),
+                        escape(
+                            f"{e.size.lo:.3f} .. {e.size.hi:.3f}"
+                            if e.size is not None and e.size.determined
+                            else "not determined"
+                        ),
+                        escape(f"{e.ratio:.4f} [{e.lo:.4f} .. {e.hi:.4f}]"),
                         (f"{e.z:+.2f}", "num"),
                     ]
                     for e in check.elements
