@@ -99,6 +99,12 @@ def pool_specs():
         ("e3-20-5", dict(damage=el(3, 0.8), n=40, seed=23)),
         ("ih5", dict(damage=(), n=30, seed=401, generator="independent")),
         ("ie4-20-5", dict(damage=el(4, 0.8), n=30, seed=424, generator="independent")),
+        # second chunks (read with the first): lives that share fewer crossings
+        ("h5b", dict(damage=(), n=120, seed=2)),
+        ("e4-20-5b", dict(damage=el(4, 0.8), n=120, seed=124)),
+        ("e4-10-5b", dict(damage=el(4, 0.9), n=120, seed=114)),
+        ("ih5b", dict(damage=(), n=50, seed=402, generator="independent")),
+        ("ie4-20-5b", dict(damage=el(4, 0.8), n=50, seed=425, generator="independent")),
     ]
 
 
@@ -116,10 +122,13 @@ def build_pools(cache: Path, only=None) -> None:
 
 
 def load(cache: Path, key: str):
-    path = cache / f"{key}.json"
-    if not path.is_file():
+    """A pool's converged crossings (its chunks ``key`` and ``key``b together)."""
+    rows = []
+    for path in (cache / f"{key}.json", cache / f"{key}b.json"):
+        if path.is_file():
+            rows += [r for r in json.loads(path.read_text()) if r["converged"]]
+    if not rows:
         return None
-    rows = [r for r in json.loads(path.read_text()) if r["converged"]]
     out = {q: {f: np.array([r[q][f] for r in rows]) for f in rows[0][q]} for q in QUANTITIES}
     out["true_f1"] = np.array([r["true_f1"] for r in rows])
     out["true_EI"] = np.array([r["true_EI"] for r in rows])
@@ -144,20 +153,26 @@ def main() -> None:
     ap.add_argument("--no-identify", action="store_true")
     ap.add_argument("--alpha", type=float, default=0.01)
     args = ap.parse_args()
-    from vbisi.monitor.change import change_size, detect_change, detectable_change
+    from statistics import NormalDist
+
+    from vbisi.monitor.change import POWER, change_size, detect_change, detectable_change
 
     if not args.no_identify:
         build_pools(args.cache)
     rng = np.random.default_rng(7)
+    nd = NormalDist()
+    z_sum = nd.inv_cdf(1 - args.alpha / 2) + nd.inv_cdf(POWER)
     for prefix in ("", "i"):
         H = load(args.cache, f"{prefix}h5")
         if H is None:
             continue
         gen = "independent generator" if prefix else "vbisi's simulator"
-        print(f"\n### {gen}: healthy pool {H['true_f1'].size} crossings")
-        print("| state | N base | N window | f1 truth | f1 size determined | f1 covered | f1 width |"
-              " EI truth | EI determined | EI covered | detectable f1 (median) | detected |")  # fmt: skip
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        n_h = H["true_f1"].size
+        print(f"\n### {gen}: healthy pool {n_h} crossings, {args.lives} lives per row, alpha {args.alpha:g}")
+        print("| state | N base | N window | f1 truth | f1 size determined | f1 covered | f1 width (log) |"
+              " EI truth | EI size determined | EI covered | stated detectable f1 (median) |"
+              " truth / detectable | detection rate the statement implies | measured |")  # fmt: skip
+        print("|" + "---|" * 14)
         f1_h = float(np.median(H["true_f1"]))
         for key, el in (("e4-20-5", 4), ("e4-10-5", 4), ("e3-20-5", 3), ("h5", 4)):
             D = load(args.cache, prefix + key)
@@ -165,18 +180,17 @@ def main() -> None:
                 continue
             truth_f1 = float(np.log(np.median(D["true_f1"]) / f1_h))
             truth_ei = float(np.log(np.median(D["true_EI"][:, el - 1]) / np.median(H["true_EI"][:, el - 1])))
-            nb = min(40, H["true_f1"].size // 2)
-            for nw in (5, 10, 20):
-                if key == "h5" and nb + nw > H["true_f1"].size:
+            nb = min(40, n_h // 2)
+            for nw in (3, 5, 10, 20, 40):
+                if 2 * nw > D["true_f1"].size or (key == "h5" and nb + 2 * nw > n_h):
                     continue
-                cnt = dict(fd=0, fc=0, ed=0, ec=0, det=0, w=[], mds=[])
+                cnt = dict(fd=0, fc=0, ed=0, ec=0, det=0, w=[], mds=[], implied=[])
                 for _ in range(args.lives):
-                    ib = rng.choice(H["true_f1"].size, nb, replace=False)
+                    ib = rng.choice(n_h, nb, replace=False)
                     if key == "h5":
-                        rest = np.setdiff1d(np.arange(H["true_f1"].size), ib)
-                        ir, R = rng.choice(rest, nw, replace=False), H
+                        R, ir = H, rng.choice(np.setdiff1d(np.arange(n_h), ib), nw, replace=False)
                     else:
-                        ir, R = rng.choice(D["true_f1"].size, nw, replace=False), D
+                        R, ir = D, rng.choice(D["true_f1"].size, nw, replace=False)
                     tb, tr = np.sort(rng.uniform(0, 300, nb)), np.sort(rng.uniform(300, 330, nw))
                     pb, db = estimates(H, "f1_hz", ib, tb)
                     pr, dr = estimates(R, "f1_hz", ir, tr)
@@ -185,10 +199,13 @@ def main() -> None:
                         cnt["fd"] += 1
                         cnt["fc"] += sz.lo <= np.exp(truth_f1) <= sz.hi
                         cnt["w"].append(np.log(sz.hi / sz.lo))
-                    r = detect_change(pb, pr, alpha=args.alpha, windows_days=())
-                    cnt["det"] += r.changed
+                    cnt["det"] += detect_change(pb, pr, alpha=args.alpha, windows_days=()).changed
                     d = detectable_change(db, dr, alpha=args.alpha, windows_days=())
                     cnt["mds"].append(d)
+                    # the detection rate a true change of |truth| has if the stated change is right
+                    cnt["implied"].append(
+                        nd.cdf(abs(truth_f1) / (d / z_sum) - nd.inv_cdf(1 - args.alpha / 2))
+                    )
                     _, ebd = estimates(H, f"EI_{el}", ib, tb)
                     _, erd = estimates(R, f"EI_{el}", ir, tr)
                     se = change_size(ebd, erd, n_excluded=(nb - ebd.y.size, nw - erd.y.size))
@@ -196,15 +213,17 @@ def main() -> None:
                         cnt["ed"] += 1
                         cnt["ec"] += se.lo <= np.exp(truth_ei) <= se.hi
                 n = args.lives
-                fc = cnt["fc"] / max(cnt["fd"], 1)
-                ec = cnt["ec"] / max(cnt["ed"], 1)
-                print(
-                    f"| {prefix}{key} | {nb} | {nw} | {100 * np.expm1(truth_f1):+.2f} % | "
-                    f"{cnt['fd'] / n:.2f} | "
-                    f"{fc:.2f} | {100 * np.median(cnt['w']) if cnt['w'] else float('nan'):.2f} % | "
-                    f"{100 * np.expm1(truth_ei):+.1f} % | {cnt['ed'] / n:.2f} | {ec:.2f} | "
-                    f"{100 * np.median(cnt['mds']):.2f} % | {cnt['det'] / n:.2f} |"
-                )
+                cov_f = f"{cnt['fc'] / cnt['fd']:.2f}" if cnt["fd"] else "-"
+                cov_e = f"{cnt['ec'] / cnt['ed']:.2f}" if cnt["ed"] else "-"
+                width = f"{np.median(cnt['w']):.3f}" if cnt["w"] else "-"
+                mds = float(np.median(cnt["mds"]))
+                cells = [
+                    f"{prefix}{key}", nb, nw, f"{100 * np.expm1(truth_f1):+.2f} %", f"{cnt['fd'] / n:.2f}",
+                    cov_f, width, f"{100 * np.expm1(truth_ei):+.1f} %", f"{cnt['ed'] / n:.2f}", cov_e,
+                    f"{100 * np.expm1(mds):.2f} %", f"{abs(truth_f1) / mds:.2f}",
+                    f"{np.mean(cnt['implied']):.2f}", f"{cnt['det'] / n:.2f}",
+                ]  # fmt: skip
+                print("| " + " | ".join(str(c) for c in cells) + " |")
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from vbisi.monitor.change import (
     data_only,
     detect_change,
     detectable_change,
+    t_isf,
 )
 
 LOG3 = float(np.log(3.0))
@@ -47,6 +48,12 @@ def _crossings(rng, n, t0, days, *, truth, m0, s0, share, tau=0.01):
     return t, y, s, y_d, s_d
 
 
+@pytest.mark.parametrize("df", [5, 10, 38, 200])
+@pytest.mark.parametrize("q", [0.025, 0.005, 0.001])
+def test_t_quantile_against_scipy(q, df):
+    assert t_isf(q, df) == pytest.approx(stats.t.isf(q, df), rel=4e-3 if df < 10 else 2e-4)
+
+
 def test_data_only_inverts_bayes_rule_exactly():
     rng = np.random.default_rng(0)
     y_d = LOG3 + rng.normal(0, 0.05, 50)
@@ -64,7 +71,7 @@ def test_data_only_inverts_bayes_rule_exactly():
 
 def test_data_only_excludes_prior_copies_and_unknown_priors():
     # an estimate that is its prior (share 1 to rounding) and one whose prior was not stored
-    y, s, excluded = data_only(
+    y, _, excluded = data_only(
         np.array([np.log(2.8), LOG3, LOG3]),
         np.array([0.12 * (1 - 1e-9), 0.05, 0.05]),
         np.array([np.log(2.8), np.nan, np.log(2.8)]),
@@ -291,7 +298,7 @@ def test_old_store_is_migrated_and_its_crossings_give_no_size(tmp_path, capsys):
     with Store(path, target_version=3) as old:
         old.add(recs[:45])
         assert old.version == 3
-    rc, out = _check(str(path), capsys, "--json")  # a read of the old store: no migration
+    _, out = _check(str(path), capsys, "--json")  # a read of the old store: no migration
     doc = json.loads(out)
     assert doc["size"]["determined"] is False and doc["size"]["excluded_baseline"] == 40
     with Store(path, target_version=3) as st:

@@ -68,6 +68,7 @@ __all__ = [
     "scan_covariance",
     "seasonal_test",
     "stiffness_projection",
+    "t_isf",
     "window_correlation",
     "window_offsets",
 ]
@@ -110,6 +111,21 @@ def norm_sf(x: float) -> float:
 def norm_isf(q: float) -> float:
     """Inverse of :func:`norm_sf`: the ``x`` with ``P(Z > x) = q``, ``0 < q < 1``."""
     return -_STD_NORMAL.inv_cdf(float(q))
+
+
+def t_isf(q: float, df: float) -> float:
+    """Student's t upper quantile (``scipy.stats.t.isf``) by Hill's expansion in 1/df.
+
+    The normal quantile plus terms to ``df^-4`` (Abramowitz & Stegun 26.7.5; the check does
+    not import ``scipy.stats``): relative error under 0.4 % for df >= 5 and under 2e-4 for
+    df >= 10 at the 97.5 % to 99.9 % levels (slightly small, never large).
+    """
+    z = norm_isf(q)
+    g1 = (z**3 + z) / 4.0
+    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96.0
+    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384.0
+    g4 = (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / 92160.0
+    return z + g1 / df + g2 / df**2 + g3 / df**3 + g4 / df**4
 
 
 def f2_sf(f: float, df2: float) -> float:
@@ -894,7 +910,8 @@ def change_size(
     use_temperature : bool, optional
         As :func:`fit_baseline`; a temperature model needs every recent crossing's temperature.
     level : float
-        Coverage of the interval.
+        Coverage of the interval (Student's t on the baseline's degrees of freedom: the
+        variances are estimated from its scatter).
     variance_factor : float
         As :func:`detect_change`.
 
@@ -913,7 +930,8 @@ def change_size(
     except ValueError:  # too few baseline crossings with data, or no scatter among them
         return ChangeSize(False, nan, nan, nan, level, nan, nb, nr, *n_excluded)
     d, se, _ = offset_test(model, recent)
-    z = norm_isf((1.0 - level) / 2.0)
+    # the variances are estimated from the baseline's scatter: Student's t on its degrees of freedom
+    z = t_isf((1.0 - level) / 2.0, max(model.n - model.beta.size, 1))
     return ChangeSize(
         bool(se <= SIZE_MAX_STD_LOG),
         float(np.exp(d)),
