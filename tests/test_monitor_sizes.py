@@ -312,3 +312,33 @@ def test_old_store_is_migrated_and_its_crossings_give_no_size(tmp_path, capsys):
     assert np.isnan(pv[:45]).all()
     np.testing.assert_allclose(pv[45:], _prior_f1(), rtol=1e-4)  # FE f1 of 7 elements vs closed form
     assert (cols["f1_hz"]["determined"][45:] == 1.0).all()  # share 0.45 <= 0.5
+
+
+def test_trend_figure_has_title_units_and_the_onset(tmp_path, capsys):
+    from vbisi.app.monitoring import check_bridge, parse_period, trend_rows
+    from vbisi.monitor.store import Store
+    from vbisi.present.monitor_page import change_onset, figure_trend
+
+    batch = _life(tmp_path / "b", share=0.7, change=math.log(0.92), s0=0.05, seed=6)
+    store = tmp_path / "m.sqlite"
+    assert main(["monitor", "add", str(store), str(batch)]) == 0
+    assert main(["monitor", "trend", str(store), "--bridge", "B"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].endswith("  by") and all(x.endswith("  prior") for x in lines[2:])  # share 0.7
+    base = parse_period("2024-01-01..2024-12-31")
+    with Store(store, create=False) as st:
+        rows = trend_rows(st, "B", "f1_hz")
+        chk, _ = check_bridge(st, "B", base)
+    assert chk.changed
+    onset = change_onset(chk, rows, base)
+    t = np.array([r["time"].rstrip("Z") for r in rows], dtype="datetime64[us]")
+    recent = t[t >= np.datetime64("2025-01-01")]
+    # the deciding window ends at the last crossing and spans window_days, within the recent period
+    assert recent.min() <= onset <= recent.max()
+    assert onset == max(recent.max() - np.timedelta64(round(chk.window_days * 86400), "s"), recent.min())
+    fig = figure_trend(rows, "f1_hz", baseline=base, check=chk, bridge="B", onset=onset)
+    ax = fig.axes[0]
+    assert ax.get_title() == "f1_hz of each crossing, bridge B — CHANGE"
+    assert ax.get_ylabel() == "f1_hz (Hz)"
+    marks = [ln for ln in ax.get_lines() if ln.get_label().startswith("change: deciding window")]
+    assert len(marks) == 1

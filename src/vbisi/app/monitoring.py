@@ -108,7 +108,11 @@ def _not_determined(s: dict[str, Any], name: str, mask: np.ndarray) -> int:
 
 
 def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]:
-    """One row per crossing: time, value, 95 % interval, temperature."""
+    """One row per crossing: time, value, 95 % interval, temperature, ``determined``.
+
+    ``determined``: the result's verdict that the data (not the prior) determined the quantity;
+    None where the result did not say (or was stored before schema version 4).
+    """
     store.bridge(bridge)
     if quantity not in store.quantities(bridge):
         known = ", ".join(store.quantities(bridge))
@@ -125,6 +129,7 @@ def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]
             "hi": _none(q["hi"][i]),
             "std_log": _none(q["std_log"][i]),
             "temperature": _none(s["temperature"][i]),
+            "determined": None if not math.isfinite(q["determined"][i]) else bool(q["determined"][i]),
         }
         for i, t in enumerate(s["time"])
     ]

@@ -112,11 +112,12 @@ def cmd_trend(args: argparse.Namespace) -> int:
     if args.json:
         print(_trend_json(args.bridge, args.quantity, rows))
         return 0
-    print(f"{'time (UTC)':<21} {args.quantity:>12} {'95 % interval':>27} {'temp.':>6}")
+    print(f"{'time (UTC)':<21} {args.quantity:>12} {'95 % interval':>27} {'temp.':>6}  by")
     for r in rows:
         ci = "-" if r["lo"] is None else f"{r['lo']:.6g} .. {r['hi']:.6g}"
         temp = "-" if r["temperature"] is None else f"{r['temperature']:.1f}"
-        print(f"{r['time'][:19]:<21} {r['value']:>12.6g} {ci:>27} {temp:>6}")
+        by = {True: "data", False: "prior", None: "-"}[r["determined"]]
+        print(f"{r['time'][:19]:<21} {r['value']:>12.6g} {ci:>27} {temp:>6}  {by}")
     return 0
 
 

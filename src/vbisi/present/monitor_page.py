@@ -93,14 +93,21 @@ def figure_trend(
     ok = np.isfinite(lo) & np.isfinite(hi)
     if ok.any():
         ax.vlines(t[ok], lo[ok], hi[ok], color="#9db7d8", linewidth=0.8, label="95 % interval")
-    ax.plot(t, v, "o", ms=2.5, color="#1f5fa8", label="crossing")
+    prior = np.array([r.get("determined") is False for r in rows], bool)
+    ax.plot(t[~prior], v[~prior], "o", ms=2.5, color="#1f5fa8", label="crossing")
+    if prior.any():  # the result says its prior, not its data, determined the quantity
+        ax.plot(t[prior], v[prior], "o", ms=3, mfc="none", color="#8a8f98", label="crossing (the prior's)")
     if baseline is not None:
         ax.axvspan(
             np.datetime64(baseline.start), np.datetime64(baseline.end), color="#e7f5ea", label="baseline"
         )
-    if check is not None and not check.baseline.uses_temperature:
-        mu = math.exp(check.baseline.beta[0])
-        ax.axhline(mu, color="#1e6b34", linewidth=1.0, label="baseline mean")
+    if baseline is not None and (check is None or not check.baseline.uses_temperature):
+        # this quantity's own baseline (the check may have decided on another: the index)
+        inb = (t >= np.datetime64(baseline.start)) & (t < np.datetime64(baseline.end)) & (v > 0)
+        if inb.any():
+            ax.axhline(
+                math.exp(np.mean(np.log(v[inb]))), color="#1e6b34", linewidth=1.0, label="baseline mean"
+            )
     if onset is not None:
         ax.axvline(
             onset, color="#9b1c1c", linestyle="--", linewidth=1.2, label="change: deciding window from"
@@ -110,6 +117,7 @@ def figure_trend(
     title = f"{quantity} of each crossing" + (f", bridge {bridge}" if bridge else "")
     if check is not None:
         title += " — CHANGE" if check.changed else " — no change found"
+        title += " (confounded with the season)" if check.confounded else ""
     ax.set_title(title, fontsize=10)
     style_axes(ax)
     ax.legend(fontsize=8, loc="best")
