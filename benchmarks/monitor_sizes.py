@@ -6,7 +6,8 @@ pools that are not cached yet and then builds lives from them, printing two tabl
 - **coverage**: for each damaged state and window size, how often the 95 % interval of the
   reported change size (:func:`vbisi.monitor.change.change_size`: every crossing's prior removed
   before the windows are compared) covers the true change of f1 (from the true beams' modal
-  analysis) and of the damaged element's EI, where the size is determined;
+  analysis) and of the damaged element's EI, where the size is determined; "before": how often
+  the interval of the shift of the estimates as stored (the previous report) covered it;
 - **detectable change**: lives whose true change lies below, near and above the detectable
   change the check states (:func:`vbisi.monitor.change.detectable_change`, 90 % power at the
   check's false-alarm rate), and the fraction of them the f1 test detects.
@@ -170,9 +171,11 @@ def main() -> None:
         n_h = H["true_f1"].size
         print(f"\n### {gen}: healthy pool {n_h} crossings, {args.lives} lives per row, alpha {args.alpha:g}")
         print("| state | N base | N window | f1 truth | f1 size determined | f1 covered | f1 width (log) |"
-              " EI truth | EI size determined | EI covered | stated detectable f1 (median) |"
+              " f1 covered before |"
+              " EI truth | EI size determined | EI covered | EI covered before |"
+              " stated detectable f1 (median) |"
               " truth / detectable | detection rate the statement implies | measured |")  # fmt: skip
-        print("|" + "---|" * 14)
+        print("|" + "---|" * 16)
         f1_h = float(np.median(H["true_f1"]))
         for key, el in (("e4-20-5", 4), ("e4-10-5", 4), ("e3-20-5", 3), ("h5", 4)):
             D = load(args.cache, prefix + key)
@@ -184,7 +187,7 @@ def main() -> None:
             for nw in (3, 5, 10, 20, 40):
                 if 2 * nw > D["true_f1"].size or (key == "h5" and nb + 2 * nw > n_h):
                     continue
-                cnt = dict(fd=0, fc=0, ed=0, ec=0, det=0, w=[], mds=[], implied=[])
+                cnt = dict(fd=0, fc=0, ed=0, ec=0, det=0, old=0, eold=0, w=[], mds=[], implied=[])
                 for _ in range(args.lives):
                     ib = rng.choice(n_h, nb, replace=False)
                     if key == "h5":
@@ -199,15 +202,19 @@ def main() -> None:
                         cnt["fd"] += 1
                         cnt["fc"] += sz.lo <= np.exp(truth_f1) <= sz.hi
                         cnt["w"].append(np.log(sz.hi / sz.lo))
-                    cnt["det"] += detect_change(pb, pr, alpha=args.alpha, windows_days=()).changed
+                    r = detect_change(pb, pr, alpha=args.alpha, windows_days=())
+                    cnt["det"] += r.changed
+                    cnt["old"] += r.lo <= np.exp(truth_f1) <= r.hi  # before: the shrunk shift's interval
                     d = detectable_change(db, dr, alpha=args.alpha, windows_days=())
                     cnt["mds"].append(d)
                     # the detection rate a true change of |truth| has if the stated change is right
                     cnt["implied"].append(
                         nd.cdf(abs(truth_f1) / (d / z_sum) - nd.inv_cdf(1 - args.alpha / 2))
                     )
-                    _, ebd = estimates(H, f"EI_{el}", ib, tb)
-                    _, erd = estimates(R, f"EI_{el}", ir, tr)
+                    ebp, ebd = estimates(H, f"EI_{el}", ib, tb)
+                    erp, erd = estimates(R, f"EI_{el}", ir, tr)
+                    re = detect_change(ebp, erp, alpha=args.alpha, windows_days=())
+                    cnt["eold"] += re.lo <= np.exp(truth_ei) <= re.hi
                     se = change_size(ebd, erd, n_excluded=(nb - ebd.y.size, nw - erd.y.size))
                     if se.determined:
                         cnt["ed"] += 1
@@ -219,7 +226,8 @@ def main() -> None:
                 mds = float(np.median(cnt["mds"]))
                 cells = [
                     f"{prefix}{key}", nb, nw, f"{100 * np.expm1(truth_f1):+.2f} %", f"{cnt['fd'] / n:.2f}",
-                    cov_f, width, f"{100 * np.expm1(truth_ei):+.1f} %", f"{cnt['ed'] / n:.2f}", cov_e,
+                    cov_f, width, f"{cnt['old'] / n:.2f}", f"{100 * np.expm1(truth_ei):+.1f} %",
+                    f"{cnt['ed'] / n:.2f}", cov_e, f"{cnt['eold'] / n:.2f}",
                     f"{100 * np.expm1(mds):.2f} %", f"{abs(truth_f1) / mds:.2f}",
                     f"{np.mean(cnt['implied']):.2f}", f"{cnt['det'] / n:.2f}",
                 ]  # fmt: skip
