@@ -149,7 +149,7 @@ def estimates(P, q, idx, t):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cache", type=Path, default=Path("benchmarks/.monitor_sizes_cache"))
+    ap.add_argument("--cache", type=Path, default=Path("benchmarks/.monitor_cache/sizes"))
     ap.add_argument("--lives", type=int, default=200)
     ap.add_argument("--no-identify", action="store_true")
     ap.add_argument("--alpha", type=float, default=0.01)
