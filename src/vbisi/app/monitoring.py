@@ -139,8 +139,16 @@ def _none(v: float) -> float | None:
     return None if not math.isfinite(float(v)) else float(v)
 
 
-_CHECK_FIELDS = ("value", "std_log", "prior_value", "prior_std_log", "determined")
+_CHECK_FIELDS = ("value", "std_log")
 """What the change test reads of each quantity (the interval bounds are for trends and pages)."""
+
+_SIZE_FIELDS = ("prior_value", "prior_std_log", "determined")
+"""What the sizes read besides, of f1 and the element stiffnesses only (a faster read)."""
+
+
+def _size_fields(names) -> dict[str, tuple[str, ...]]:
+    return {q: _SIZE_FIELDS for q in names if q == "f1_hz" or q.startswith("EI_")}
+
 
 STIFFNESS = "stiffness_index"
 """The check's default quantity where the store allows it (:func:`stiffness_projection`)."""
@@ -195,7 +203,9 @@ def check_bridge(
         else:
             # one read of the store serves the index and (with "auto") the f1 test
             names = [*block, "f1_hz"] if quantity == "auto" and "f1_hz" in stored else block
-            _columns = store.columns(bridge, names, covariance=True, fields=_CHECK_FIELDS)
+            _columns = store.columns(
+                bridge, names, covariance=True, fields=_CHECK_FIELDS, more_fields=_size_fields(names)
+            )
             series: dict[str, Any] = {}  # each test's series, for the joint adjustment
             try:
                 r_i, info_i = _check_stiffness(
@@ -262,7 +272,9 @@ def check_bridge(
         elements = []
     names = [quantity, *elements]
     if _columns is None or not all(q in _columns for q in names):
-        _columns = store.columns(bridge, names, fields=_CHECK_FIELDS)
+        _columns = store.columns(
+            bridge, names, fields=_CHECK_FIELDS, more_fields={q: _SIZE_FIELDS for q in names}
+        )
     s = complete_rows(_columns, names)
     in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
     t = days_since(s["time64"], s["time"][0])

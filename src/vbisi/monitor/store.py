@@ -33,7 +33,7 @@ import dataclasses
 import datetime as dt
 import json
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -341,7 +341,9 @@ COLUMNS_CHUNK = 24
 """Quantities per query of :meth:`Store.columns` (one join each; SQLite joins at most 64 tables)."""
 
 
-def _columns_sql(k: int, fields: Sequence[str], covariance: bool, converged_only: bool) -> str:
+def _columns_sql(
+    k: int, fields: Sequence[str] | Sequence[Sequence[str]], covariance: bool, converged_only: bool
+) -> str:
     """A bridge's crossings in time order with ``k`` quantities (parameters ``:q0``...) side by side.
 
     One row per crossing: ``id, time, temperature[, covariance]``, then per quantity whether the
@@ -350,7 +352,8 @@ def _columns_sql(k: int, fields: Sequence[str], covariance: bool, converged_only
     cols = ["c.id", "c.time", "c.temperature", *(["c.covariance"] if covariance else [])]
     joins = []
     for i in range(k):
-        cols += [f"r{i}.id IS NOT NULL", *(f"r{i}.{f}" for f in fields)]
+        own = fields[i] if fields and not isinstance(fields[0], str) else fields  # per quantity, or one
+        cols += [f"r{i}.id IS NOT NULL", *(f"r{i}.{f}" for f in own)]
         joins.append(f"LEFT OUTER JOIN results AS r{i} ON r{i}.crossing_id = c.id AND r{i}.quantity = :q{i}")
     where = " AND c.converged = :converged" if converged_only else ""
     return (
@@ -789,6 +792,7 @@ class Store:
         converged_only: bool = True,
         covariance: bool = False,
         fields: tuple[str, ...] = FIELDS,
+        more_fields: Mapping[str, tuple[str, ...]] | None = None,
     ) -> dict[str, Any]:
         """Every crossing of a bridge, ordered by time, with some quantities and where each is present.
 
@@ -806,21 +810,30 @@ class Store:
             (bool: the crossing has the quantity). With ``covariance``, ``covariance``: per
             crossing the stored JSON text (None where absent), unparsed. ``fields``: which of
             :data:`FIELDS` to read (the others are NaN); fewer columns, a faster read.
+        ``more_fields``: fields read for some quantities
+            beside ``fields`` (e.g. the prior only where a size is wanted).
         """
         import numpy as np
 
         names = list(quantities)
-        unknown = set(fields) - set(FIELDS)
+        more_fields = more_fields or {}
+        unknown = set(fields).union(*more_fields.values()) - set(FIELDS)
         if unknown:
             raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
-        read = [f for f in FIELDS if f in fields and (self.version >= 4 or f not in PRIOR_FIELDS)]
+
+        def read_of(qn: str) -> list[str]:
+            want = set(fields) | set(more_fields.get(qn, ()))
+            return [f for f in FIELDS if f in want and (self.version >= 4 or f not in PRIOR_FIELDS)]
+
         want_cov = covariance and self.version >= 3
         chunks = [names[i : i + COLUMNS_CHUNK] for i in range(0, len(names), COLUMNS_CHUNK)] or [[]]
         params = {"bridge": bridge, "converged": True}
         results = self._read(
             [
                 (
-                    _columns_sql(len(chunk), read, want_cov and j == 0, converged_only),
+                    _columns_sql(
+                        len(chunk), [read_of(qn) for qn in chunk], want_cov and j == 0, converged_only
+                    ),
                     {**params, **{f"q{i}": qn for i, qn in enumerate(chunk)}},
                 )
                 for j, chunk in enumerate(chunks)
@@ -840,8 +853,9 @@ class Store:
         nan = np.full(n, np.nan)
         for j, (chunk, rows) in enumerate(zip(chunks, results, strict=True)):
             at = 3 + (want_cov and j == 0)  # its first quantity's column (the chunks: one snapshot)
-            cols = _transpose(rows, at + len(chunk) * (1 + len(read)))
+            cols = _transpose(rows, at + sum(1 + len(read_of(qn)) for qn in chunk))
             for qn in chunk:
+                read = read_of(qn)
                 have = np.array(cols[at], dtype=bool).reshape(n)
                 got = {f: np.array(cols[at + 1 + m], dtype=float).reshape(n) for m, f in enumerate(read)}
                 out[qn] = {**{f: got.get(f, nan.copy()) for f in FIELDS}, "have": have}  # None -> NaN
