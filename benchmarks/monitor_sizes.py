@@ -233,6 +233,47 @@ def main() -> None:
                 ]  # fmt: skip
                 print("| " + " | ".join(str(c) for c in cells) + " |")
 
+        windows_table(args, H, prefix, rng, z_sum)
+
+
+def windows_table(args, H, prefix, rng, z_sum) -> None:
+    """The check's own windows (30, 60, 90 days and all): recent crossings over 90 days, the
+    stated change Bonferroni over the windows, the test's exact adjustment."""
+    from statistics import NormalDist
+
+    from vbisi.monitor.change import detect_change, detectable_change
+
+    nd = NormalDist()
+    D = load(args.cache, prefix + "e4-20-5")
+    if D is None:
+        return
+    n_h = H["true_f1"].size
+    truth = float(np.log(np.median(D["true_f1"]) / np.median(H["true_f1"])))
+    print(f"\n{prefix or 'fast'} e4-20-5, windows 30/60/90 days and all (recent crossings over 90 days):")
+    print(
+        "| N window | stated detectable f1 (median) | truth / detectable | implied (Bonferroni) | measured |"
+    )
+    print("|---|---|---|---|---|")
+    for nw in (5, 10, 20, 40):
+        if 2 * nw > D["true_f1"].size:
+            continue
+        det, mds, implied = 0, [], []
+        for _ in range(args.lives):
+            ib = rng.choice(n_h, 40, replace=False)
+            ir = rng.choice(D["true_f1"].size, nw, replace=False)
+            tb, tr = np.sort(rng.uniform(0, 300, 40)), np.sort(rng.uniform(300, 390, nw))
+            pb, db = estimates(H, "f1_hz", ib, tb)
+            pr, dr = estimates(D, "f1_hz", ir, tr)
+            det += detect_change(pb, pr, alpha=args.alpha).changed
+            d = detectable_change(db, dr, alpha=args.alpha)
+            mds.append(d)
+            k = len({(tr > tr.max() - w).sum() for w in (30.0, 60.0, 90.0)} | {nw})  # distinct windows
+            zc = nd.inv_cdf(1 - args.alpha / (2 * k))
+            implied.append(nd.cdf(abs(truth) / (d / (zc + nd.inv_cdf(0.9))) - zc))
+        m = float(np.median(mds))
+        print(f"| {nw} | {100 * np.expm1(m):.2f} % | {abs(truth) / m:.2f} | {np.mean(implied):.2f} | "
+              f"{det / args.lives:.2f} |")  # fmt: skip
+
 
 if __name__ == "__main__":
     main()
