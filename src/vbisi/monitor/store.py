@@ -18,7 +18,10 @@ Tables (schema version :data:`SCHEMA_VERSION`, see :data:`MIGRATIONS`):
   the stiffness index of :mod:`vbisi.monitor.change`),
 - ``results``: one row per crossing and quantity (every parameter and derived quantity) with
   ``value``, the 95 % interval ``lo``..``hi`` and ``std_log`` (the standard deviation of its
-  logarithm) when the result has an uncertainty.
+  logarithm) when the result has an uncertainty, and (version 4) ``prior_value`` and
+  ``prior_std_log``: the prior the estimate was shrunk towards, so that a change check can
+  remove it (:func:`vbisi.monitor.change.data_only`), and ``determined`` (the result's verdict
+  that the data, not the prior, determined it).
 
 Element stiffnesses are stored in the bridge's frame: a crossing driven in direction -1 has its
 ``EI_j`` stored as ``EI_(Ne+1-j)``.
@@ -30,7 +33,7 @@ import dataclasses
 import datetime as dt
 import json
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -91,6 +94,15 @@ class Quantity:
         95 % interval (NaN when the result has no uncertainty).
     std_log : float
         Standard deviation of the quantity's logarithm (NaN when unknown).
+    prior_value : float
+        The identification's prior value of the quantity (SI units; for a derived quantity its
+        value at the prior's parameters), the centre of its log-normal prior; NaN when unknown.
+    prior_std_log : float
+        The prior's standard deviation of the quantity's logarithm (``uncertainty.*.prior_std_log``
+        of ``result.json``: the linearised prior's marginal); NaN when unknown or without a prior.
+    determined : bool or None
+        ``result.json``'s verdict that the data, not the prior, determined the quantity
+        (``uncertainty.*.determined``); None when the result does not say.
     """
 
     name: str
@@ -99,6 +111,9 @@ class Quantity:
     lo: float = math.nan
     hi: float = math.nan
     std_log: float = math.nan
+    prior_value: float = math.nan
+    prior_std_log: float = math.nan
+    determined: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -248,6 +263,10 @@ def _tables(version: int):
     )
     if version >= 2:
         Index("ix_results_quantity_crossing", res.c.quantity, res.c.crossing_id)
+    if version >= 4:
+        res.append_column(Column("prior_value", Float))
+        res.append_column(Column("prior_std_log", Float))
+        res.append_column(Column("determined", Boolean))
     return md
 
 
@@ -272,10 +291,22 @@ def _migrate_3(conn) -> None:
     conn.execute(text("ALTER TABLE crossings ADD COLUMN covariance TEXT"))
 
 
+def _migrate_4(conn) -> None:
+    """Version 4: results get ``prior_value`` and ``prior_std_log`` (the prior each estimate was
+    shrunk towards) and ``determined`` (the result's verdict); NULL for results stored before
+    it: such crossings give no change size."""
+    from sqlalchemy import text
+
+    conn.execute(text("ALTER TABLE results ADD COLUMN prior_value FLOAT"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN prior_std_log FLOAT"))
+    conn.execute(text("ALTER TABLE results ADD COLUMN determined BOOLEAN"))
+
+
 MIGRATIONS: tuple[tuple[int, Callable[[Any], None]], ...] = (
     (1, _migrate_1),
     (2, _migrate_2),
     (3, _migrate_3),
+    (4, _migrate_4),
 )
 """Ordered (version, function): each brings the schema from the previous version to its own."""
 
@@ -310,7 +341,9 @@ COLUMNS_CHUNK = 24
 """Quantities per query of :meth:`Store.columns` (one join each; SQLite joins at most 64 tables)."""
 
 
-def _columns_sql(k: int, fields: Sequence[str], covariance: bool, converged_only: bool) -> str:
+def _columns_sql(
+    k: int, fields: Sequence[str] | Sequence[Sequence[str]], covariance: bool, converged_only: bool
+) -> str:
     """A bridge's crossings in time order with ``k`` quantities (parameters ``:q0``...) side by side.
 
     One row per crossing: ``id, time, temperature[, covariance]``, then per quantity whether the
@@ -319,7 +352,8 @@ def _columns_sql(k: int, fields: Sequence[str], covariance: bool, converged_only
     cols = ["c.id", "c.time", "c.temperature", *(["c.covariance"] if covariance else [])]
     joins = []
     for i in range(k):
-        cols += [f"r{i}.id IS NOT NULL", *(f"r{i}.{f}" for f in fields)]
+        own = fields[i] if fields and not isinstance(fields[0], str) else fields  # per quantity, or one
+        cols += [f"r{i}.id IS NOT NULL", *(f"r{i}.{f}" for f in own)]
         joins.append(f"LEFT OUTER JOIN results AS r{i} ON r{i}.crossing_id = c.id AND r{i}.quantity = :q{i}")
     where = " AND c.converged = :converged" if converged_only else ""
     return (
@@ -355,8 +389,13 @@ def _datetimes(values: list[Any]):
     return times, np.array(times, dtype="datetime64[us]").reshape(len(times))
 
 
-FIELDS = ("value", "lo", "hi", "std_log")
-"""A stored quantity's columns that :meth:`Store.columns` reads (value, 95 % interval, std of its log)."""
+FIELDS = ("value", "lo", "hi", "std_log", "prior_value", "prior_std_log", "determined")
+"""A stored quantity's columns that :meth:`Store.columns` reads (value, 95 % interval, std of its
+log; schema version 4: the prior's value and log-sd and ``determined`` as 1.0/0.0; NaN where
+absent and in older stores)."""
+
+PRIOR_FIELDS = ("prior_value", "prior_std_log", "determined")
+"""The fields a store of schema version 4 or later has (older stores read them as NaN)."""
 
 
 class Store:
@@ -623,6 +662,15 @@ class Store:
                         "lo": _nan_to_none(q.lo),
                         "hi": _nan_to_none(q.hi),
                         "std_log": _nan_to_none(q.std_log),
+                        **(
+                            {
+                                "prior_value": _nan_to_none(q.prior_value),
+                                "prior_std_log": _nan_to_none(q.prior_std_log),
+                                "determined": q.determined,
+                            }
+                            if self.version >= 4
+                            else {}
+                        ),
                     }
                     for cid, r in zip(ids, new, strict=True)
                     for q in r.quantities
@@ -744,6 +792,7 @@ class Store:
         converged_only: bool = True,
         covariance: bool = False,
         fields: tuple[str, ...] = FIELDS,
+        more_fields: Mapping[str, tuple[str, ...]] | None = None,
     ) -> dict[str, Any]:
         """Every crossing of a bridge, ordered by time, with some quantities and where each is present.
 
@@ -761,21 +810,30 @@ class Store:
             (bool: the crossing has the quantity). With ``covariance``, ``covariance``: per
             crossing the stored JSON text (None where absent), unparsed. ``fields``: which of
             :data:`FIELDS` to read (the others are NaN); fewer columns, a faster read.
+        ``more_fields``: fields read for some quantities
+            beside ``fields`` (e.g. the prior only where a size is wanted).
         """
         import numpy as np
 
         names = list(quantities)
-        unknown = set(fields) - set(FIELDS)
+        more_fields = more_fields or {}
+        unknown = set(fields).union(*more_fields.values()) - set(FIELDS)
         if unknown:
             raise ValueError(f"unknown fields {sorted(unknown)}; known: {FIELDS}")
-        read = [f for f in FIELDS if f in fields]
+
+        def read_of(qn: str) -> list[str]:
+            want = set(fields) | set(more_fields.get(qn, ()))
+            return [f for f in FIELDS if f in want and (self.version >= 4 or f not in PRIOR_FIELDS)]
+
         want_cov = covariance and self.version >= 3
         chunks = [names[i : i + COLUMNS_CHUNK] for i in range(0, len(names), COLUMNS_CHUNK)] or [[]]
         params = {"bridge": bridge, "converged": True}
         results = self._read(
             [
                 (
-                    _columns_sql(len(chunk), read, want_cov and j == 0, converged_only),
+                    _columns_sql(
+                        len(chunk), [read_of(qn) for qn in chunk], want_cov and j == 0, converged_only
+                    ),
                     {**params, **{f"q{i}": qn for i, qn in enumerate(chunk)}},
                 )
                 for j, chunk in enumerate(chunks)
@@ -795,8 +853,9 @@ class Store:
         nan = np.full(n, np.nan)
         for j, (chunk, rows) in enumerate(zip(chunks, results, strict=True)):
             at = 3 + (want_cov and j == 0)  # its first quantity's column (the chunks: one snapshot)
-            cols = _transpose(rows, at + len(chunk) * (1 + len(read)))
+            cols = _transpose(rows, at + sum(1 + len(read_of(qn)) for qn in chunk))
             for qn in chunk:
+                read = read_of(qn)
                 have = np.array(cols[at], dtype=bool).reshape(n)
                 got = {f: np.array(cols[at + 1 + m], dtype=float).reshape(n) for m, f in enumerate(read)}
                 out[qn] = {**{f: got.get(f, nan.copy()) for f in FIELDS}, "have": have}  # None -> NaN
