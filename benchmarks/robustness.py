@@ -1,10 +1,12 @@
 """Robustness benchmark: identification on sessions from the independent generator.
 
 4 vehicle classes x 3 bridges x 4 perturbation sets (exact; noise; noise + GPS bias/latency
-through preprocess; everything incl. engine lines and variable speed), prior within +-20 %.
+through preprocess; everything incl. engine lines and variable speed), prior within +-20 %
+(``--prior-draw off20-30``: 20-30 % off, the stiffnesses by a common factor).
 The grid and the scoring live in :mod:`vbisi.experiments.robustness` (also ``vbisi validate --robustness``).
 
     nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2] [--weighting W]
+        [--prior-draw within20|off20-30] [--prior-sigma 0.12]
 
 Prints the Markdown summary table and writes OUT/robustness.csv, .json, .md; sessions are cached
 in OUT/sessions (a rerun only re-identifies). docs/robustness.md quotes a full run.
@@ -28,6 +30,10 @@ def main(argv=None) -> int:
     p.add_argument(
         "--weighting", default=None, help="[method] weighting for every session (none, prewhiten, residual)"
     )
+    p.add_argument("--prior-draw", choices=R.PRIOR_DRAWS, default="within20", help="how each prior is drawn")
+    p.add_argument(
+        "--prior-sigma", type=float, default=None, help="[method] prior_sigma (independent widths)"
+    )
     args = p.parse_args(argv)
 
     def progress(row):
@@ -36,7 +42,8 @@ def main(argv=None) -> int:
         print(f"{row['session']:>28}: {text}, {row.get('identify_s', 0):.1f} s", file=sys.stderr, flush=True)
 
     doc = R.run(args.out, quick=args.quick, workers=args.workers, max_evaluations=args.max_evaluations,
-                callback=progress, weighting=args.weighting)  # fmt: skip
+                callback=progress, weighting=args.weighting, prior_draw=args.prior_draw,
+                prior_sigma=args.prior_sigma)  # fmt: skip
     print(doc["markdown"])
     print(f"{doc['sessions']} sessions, {doc['wall_s']:.0f} s, commit {doc['commit']}", file=sys.stderr)
     return 0

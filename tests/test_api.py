@@ -102,7 +102,10 @@ def test_core_defaults_are_the_command_lines():
     assert fields["lowpass_per_m"].default == METHOD_DEFAULTS["lowpass_per_m"] == 3.0
     assert fields["detrend_degree"].default == METHOD_DEFAULTS["detrend_degree"]
     sig = inspect.signature(identify).parameters
-    assert sig["prior_sigma"].default == METHOD_DEFAULTS["prior_sigma"] == 0.12
+    assert sig["prior_sigma"].default.to_dict() == METHOD_DEFAULTS["prior_sigma"]
+    assert METHOD_DEFAULTS["prior_sigma"] == {
+        "vehicle": 0.25, "mass": 0.2, "damping": 0.7, "stiffness": 0.3, "element": 0.1
+    }  # fmt: skip
     assert sig["noise_rms"].default == METHOD_DEFAULTS["noise_rms"]
     assert sig["optimizer"].default == METHOD_DEFAULTS["optimizer"]
     assert sig["max_evaluations"].default == METHOD_DEFAULTS["max_evaluations"]

@@ -15,6 +15,7 @@ import pytest
 
 from vbisi.cli.commands import interval_text, main
 from vbisi.inverse._intervals import DETERMINED_SHARE, mark_determined, prior_share
+from vbisi.inverse.prior import DEFAULT_PRIOR
 
 
 def _posterior_sd(prior_sd: float, data_sd: float) -> float:
@@ -80,7 +81,11 @@ def test_exact_data_determine_everything_and_the_field_walk_through_does_not_det
         for name, entry in unc[group].items():
             assert entry["determined"], name
             assert 0.0 <= entry["prior_share"] < 0.05, name
-    assert unc["derived"]["f1_hz"]["prior_std_log"] == pytest.approx(0.066, abs=0.002)
+    # f1 ~ sqrt(EI / rhoA): under the default prior its log-sd is half the common stiffness and
+    # mass widths together, plus at most half the element width (the EIs' weights sum to 1/2)
+    w = DEFAULT_PRIOR
+    lo, hi = 0.5 * math.hypot(w.stiffness, w.mass), 0.5 * math.sqrt(w.stiffness**2 + w.mass**2 + w.element**2)
+    assert lo <= unc["derived"]["f1_hz"]["prior_std_log"] <= hi
 
     raw, runs = tmp_path / "raw", tmp_path / "runs"
     assert main(["simulate", "--preset", "paper", "--raw", "--out", str(raw), "--quiet"]) == 0

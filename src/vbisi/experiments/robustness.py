@@ -12,9 +12,15 @@ model) and identified the way a user would: the perturbation sets
 - ``all``: as ``gps`` with engine lines (13 Hz and the axle-hop frequency) and a variable
   speed (+10 % on the approach, -20 % across the bridge).
 
-Each session's prior is the truth times ``U(0.8, 1.2)`` per parameter (seeded). Per session:
-the f1 error, the median error of the 19 parameters, whether each 95 % interval covers the
-truth, ``fit_quality`` where the result has one, the wall time. Sessions are cached under
+Each session's prior is drawn from the truth (seeded; :data:`PRIOR_DRAWS`, ``prior_draw``):
+``"within20"`` (default) the truth times ``U(0.8, 1.2)`` per parameter; ``"off20-30"`` a prior
+20-30 % off: every parameter but the stiffnesses times ``1 +- U(0.2, 0.3)`` (random sign), the
+element EIs a common factor ``1 +- U(0.2, 0.3)`` times an element scatter ``U(0.95, 1.05)``
+(a bridge whose as-built stiffness is off its drawing by tens of percent). ``prior_sigma``
+overrides ``[method] prior_sigma`` (e.g. 0.12, the default before 0.4). Per session: the f1
+error, the median error of the 19 parameters, whether each 95 % interval covers the truth, the
+same for the quantities marked ``determined`` (parameters and derived: f1, zeta1, the vehicle's
+ratios), ``fit_quality`` where the result has one, the wall time. Sessions are cached under
 ``OUT/sessions/`` (a rerun only re-identifies).
 
 Writes ``OUT/robustness.csv`` (one row per session), ``OUT/robustness.json`` (rows and the
@@ -80,6 +86,9 @@ SETS = ("exact", "noise", "gps", "all")
 NOISE = (0.02, 0.02, 0.05, 0.05)
 
 QUICK = (("stiff", "L30-3.05Hz", "exact"), ("stiff", "L30-3.05Hz", "all"), ("paper", "L20-6.0Hz", "noise"))
+
+PRIOR_DRAWS = ("within20", "off20-30")
+"""How a session's prior is drawn from the truth (this module's docstring)."""
 
 
 @dataclass(frozen=True)
@@ -156,8 +165,37 @@ def generate(s: GridCell, root: Path) -> Path:
 # ---------------------------------------------------------------------------------------------
 
 
+def draw_prior(
+    truth: np.ndarray, n_elements: int, how: str, rng: np.random.Generator, known=None
+) -> np.ndarray:
+    """A prior drawn around ``truth`` (order of :func:`vbisi.model.params.parameter_names`) as
+    :data:`PRIOR_DRAWS` ``how`` says; redrawn until feasible under ``known`` when given."""
+    from vbisi.model.params import is_feasible
+
+    if how not in PRIOR_DRAWS:
+        raise ValueError(f"prior_draw must be one of {', '.join(PRIOR_DRAWS)}, got {how!r}")
+    truth = np.asarray(truth, dtype=float)
+    n_other = truth.size - n_elements
+    for _ in range(1000):
+        if how == "within20":
+            factor = rng.uniform(0.8, 1.2, truth.size)
+        else:
+            off = rng.uniform(0.2, 0.3, n_other + 1) * rng.choice([-1.0, 1.0], n_other + 1)
+            scatter = rng.uniform(0.95, 1.05, n_elements)
+            factor = np.concatenate([1.0 + off[:n_other], (1.0 + off[n_other]) * scatter])
+        prior = truth * factor
+        if known is None or is_feasible(prior, known):
+            return prior
+    raise ValueError("no feasible prior drawn")  # pragma: no cover - the grid's vehicles are far from it
+
+
 def _config(
-    vehicle: HalfCar, beam: Beam, prior: np.ndarray, max_evaluations: int | None, weighting: str | None = None
+    vehicle: HalfCar,
+    beam: Beam,
+    prior: np.ndarray,
+    max_evaluations: int | None,
+    weighting: str | None = None,
+    prior_sigma: float | None = None,
 ):
     from vbisi.io.config import parse_identification
 
@@ -180,6 +218,8 @@ def _config(
         method["max_evaluations"] = int(max_evaluations)
     if weighting is not None:
         method["weighting"] = str(weighting)
+    if prior_sigma is not None:
+        method["prior_sigma"] = float(prior_sigma)
     if method:
         data["method"] = method
     # through TOML text, as a user's file would go
@@ -214,14 +254,49 @@ def interval_scores(unc: dict[str, Any], names, truth_theta, f1_true: float) -> 
         "f1_ci95": [float(lo), float(hi)],
         "f1_covered": bool(lo <= f1_true <= hi),
         "f1_far_miss": bool(_far_miss(lo, hi, f1_true)),
+        "f1_determined": bool(unc["f1_hz"].get("determined", True)),
+        "f1_prior_share": unc["f1_hz"].get("prior_share"),
+        "f1_std_log": float(unc["f1_hz"]["std_log"]),
     }
 
 
+def determined_scores(unc: dict[str, Any], truth: dict[str, float]) -> tuple[int, int, int]:
+    """``(determined, of them covered, of them missed by more than two widths)`` over the
+    parameters and derived quantities of ``uncertainty`` whose true value ``truth`` holds."""
+    n = cov = far = 0
+    for group in ("parameters", "derived"):
+        for name, entry in (unc.get(group) or {}).items():
+            if name not in truth or not entry.get("determined"):
+                continue
+            lo, hi = entry["ci95"]
+            n += 1
+            cov += lo <= truth[name] <= hi
+            far += _far_miss(lo, hi, truth[name])
+    return n, cov, far
+
+
+def true_quantities(truth_theta: np.ndarray, names, known) -> dict[str, float]:
+    """The true value of every parameter and derived quantity (f1, zeta1, the vehicle's ratios)."""
+    from vbisi.inverse.identifiability import derived_log_gradients
+
+    out = dict(zip(names, np.asarray(truth_theta, float).tolist(), strict=True))
+    out.update(
+        {k: float(v[0]) for k, v in derived_log_gradients(np.asarray(truth_theta, float), known).items()}
+    )
+    return out
+
+
 def identify_session(
-    s: GridCell, root: Path, max_evaluations: int | None = None, weighting: str | None = None
+    s: GridCell,
+    root: Path,
+    max_evaluations: int | None = None,
+    weighting: str | None = None,
+    prior_draw: str = "within20",
+    prior_sigma: float | None = None,
 ) -> dict[str, Any]:
     """Generate (cached) and identify one session; the row of the results table
-    (``weighting``: ``[method] weighting``, default the method's)."""
+    (``weighting``: ``[method] weighting``, default the method's; ``prior_draw``: one of
+    :data:`PRIOR_DRAWS`; ``prior_sigma``: ``[method] prior_sigma``, default the method's)."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
     row: dict[str, Any] = {"session": s.name, "vehicle": s.vehicle, "bridge": s.bridge, "set": s.set}
@@ -235,10 +310,12 @@ def identify_session(
     vehicle, beam = VEHICLES[s.vehicle], BRIDGES[s.bridge]
     truth_theta = pack(vehicle, beam)
     names = parameter_names(beam.n_elements)
-    prior = truth_theta * np.random.default_rng(s.seed + 900_000 + SETS.index(s.set)).uniform(
-        0.8, 1.2, truth_theta.size
-    )
-    config = _config(vehicle, beam, prior, max_evaluations, weighting)
+    from vbisi.model.params import Known
+
+    known = Known(vehicle.total_mass, vehicle.wheelbase, beam.length, beam.n_elements)
+    rng = np.random.default_rng(s.seed + 900_000 + SETS.index(s.set) + 7_000 * PRIOR_DRAWS.index(prior_draw))
+    prior = draw_prior(truth_theta, beam.n_elements, prior_draw, rng, known)
+    config = _config(vehicle, beam, prior, max_evaluations, weighting, prior_sigma)
     truth = json.loads((root / s.name / "truth.json").read_text())
     f1_true = float(truth["bridge_frequencies_hz"][0])
     t1 = time.perf_counter()
@@ -275,7 +352,12 @@ def identify_session(
             f1_ci_hi=sc["f1_ci95"][1],
             f1_covered=sc["f1_covered"],
             f1_far_miss=sc["f1_far_miss"],
+            f1_determined=sc["f1_determined"],
+            f1_prior_share=sc["f1_prior_share"],
+            f1_std_log=sc["f1_std_log"],
         )
+        n_det, n_cov, n_far = determined_scores(unc, true_quantities(truth_theta, names, config.known))
+        row.update(n_determined=n_det, n_determined_covered=n_cov, n_determined_far=n_far)
     if doc.get("nuisance"):  # the estimated position offset, latency, speed scale
         row["nuisance"] = json.dumps(doc["nuisance"])
     fq = doc.get("fit_quality", getattr(result, "fit_quality", None))
@@ -294,8 +376,8 @@ def identify_session(
 
 
 def _worker(job):
-    s, root, max_evaluations, weighting = job
-    return identify_session(s, Path(root), max_evaluations, weighting)
+    s, root, max_evaluations, weighting, prior_draw, prior_sigma = job
+    return identify_session(s, Path(root), max_evaluations, weighting, prior_draw, prior_sigma)
 
 
 def run(
@@ -307,10 +389,16 @@ def run(
     seed: int = 0,
     callback: Callable[[dict[str, Any]], None] | None = None,
     weighting: str | None = None,
+    prior_draw: str = "within20",
+    prior_sigma: float | None = None,
 ) -> dict[str, Any]:
     """Run the grid; write ``robustness.csv``, ``robustness.json``, ``robustness.md`` in ``out``.
 
+    ``prior_draw``: how each session's prior is drawn (:data:`PRIOR_DRAWS`); ``prior_sigma``:
+    ``[method] prior_sigma`` for every session (default the method's).
     Returns the JSON document (``rows``, ``summary``, ``markdown``, ``commit``)."""
+    if prior_draw not in PRIOR_DRAWS:
+        raise ValueError(f"prior_draw must be one of {', '.join(PRIOR_DRAWS)}, got {prior_draw!r}")
     from vbisi.io.files import atomic_write_text, write_json, write_rows
 
     out = Path(out)
@@ -319,7 +407,7 @@ def run(
     grid = sessions(quick, seed)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    jobs = [(s, str(root), max_evaluations, weighting) for s in grid]
+    jobs = [(s, str(root), max_evaluations, weighting, prior_draw, prior_sigma) for s in grid]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for row in pool.map(_worker, jobs):
@@ -341,6 +429,8 @@ def run(
         "workers": workers,
         "max_evaluations": max_evaluations,
         "weighting": weighting,
+        "prior_draw": prior_draw,
+        "prior_sigma": prior_sigma,
         "summary": summary,
         "rows": rows,
         "markdown": md,
@@ -373,6 +463,8 @@ def _stats(group: list[dict[str, Any]]) -> dict[str, Any]:
     f1c = [r["f1_covered"] for r in ok if "f1_covered" in r]
     far = [r for r in ok if r.get("f1_far_miss") or r.get("n_far_misses", 0) > 0]
     flagged_far = [r for r in far if r.get("fit_flag")]
+    n_det = sum(r.get("n_determined", 0) for r in ok)
+    f1_det = [r for r in ok if r.get("f1_determined")]
     return {
         "n": len(group),
         "failed": len(group) - len(ok),
@@ -387,6 +479,15 @@ def _stats(group: list[dict[str, Any]]) -> dict[str, Any]:
         "far_misses": len(far),
         "far_misses_flagged": len(flagged_far),
         "fit_quality_flags": sum(1 for r in ok if r.get("fit_flag")),
+        "determined": n_det,
+        "coverage_determined": (sum(r.get("n_determined_covered", 0) for r in ok) / n_det) if n_det else None,
+        "determined_far_misses": sum(r.get("n_determined_far", 0) for r in ok),
+        "f1_determined": len(f1_det),
+        "coverage_f1_determined": float(np.mean([r["f1_covered"] for r in f1_det])) if f1_det else None,
+        "f1_determined_far_misses": sum(1 for r in f1_det if r.get("f1_far_miss")),
+        "f1_std_log_median": float(np.median([r["f1_std_log"] for r in ok if "f1_std_log" in r]))
+        if any("f1_std_log" in r for r in ok)
+        else None,
         "identify_s_median": float(np.median([r["identify_s"] for r in group])) if group else None,
     }
 
@@ -446,16 +547,47 @@ def markdown(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
         f"{_pct(a['coverage_f1'], 0)} % of the f1 intervals.\n"
     )
     lines.append(
-        "\n| session | f1 true Hz | f1 Hz | f1 err % | median param err % | coverage % | fit_quality | s |\n"
+        "\nWhat the data determined (`determined`: prior share <= 0.5), over the parameters and the "
+        "derived quantities (f1, zeta1, cs/ku, mu/ku):\n\n"
+        "| set | bridge | determined | covered % | misses > 2 widths | f1 determined | f1 covered % "
+        "| f1 misses > 2 widths | median f1 log-sd % |\n|---|---|---|---|---|---|---|---|---|\n"
     )
-    lines.append("|---|---|---|---|---|---|---|---|\n")
+    for set_ in SETS:
+        for bridge in (*BRIDGES, None):
+            key = set_ if bridge is None else f"{set_}/{bridge}"
+            if key not in summary:
+                continue
+            st = summary[key]
+            lines.append(
+                f"| {set_} | {bridge or '**all**'} | {st['determined']} "
+                f"| {_pct(st['coverage_determined'], 0)} | {st['determined_far_misses']} "
+                f"| {st['f1_determined']}/{st['n'] - st['failed']} "
+                f"| {_pct(st['coverage_f1_determined'], 0)} | {st['f1_determined_far_misses']} "
+                f"| {_pct(st['f1_std_log_median'], 1)} |\n"
+            )
+    lines.append(
+        f"\nAll {a['n']} sessions: {a['determined']} determined quantities, "
+        f"{_pct(a['coverage_determined'], 1)} % covered, {a['determined_far_misses']} missed by more than "
+        f"two widths; f1 determined in {a['f1_determined']}, "
+        f"covered {_pct(a['coverage_f1_determined'], 0)} %, "
+        f"{a['f1_determined_far_misses']} missed by more than two widths.\n"
+    )
+    lines.append(
+        "\n| session | f1 true Hz | f1 Hz | f1 err % | f1 prior share | median param err % | coverage % "
+        "| fit_quality | s |\n"
+    )
+    lines.append("|---|---|---|---|---|---|---|---|---|\n")
     for r in rows:
         if "f1_err" not in r:
-            lines.append(f"| {r['session']} | – | – | – | – | – | {r.get('error', '')} | – |\n")
+            lines.append(f"| {r['session']} | – | – | – | – | – | – | {r.get('error', '')} | – |\n")
             continue
+        share = r.get("f1_prior_share")
+        share_text = (
+            "–" if share is None else f"{share:.2f}" + ("" if r.get("f1_determined") else " (not det.)")
+        )
         lines.append(
             f"| {r['session']} | {r['f1_true']:.3f} | {r['f1']:.3f} | {100 * r['f1_err']:+.2f} "
-            f"| {100 * r['median_param_err']:.1f} | {_pct(r.get('coverage'), 0)} "
+            f"| {share_text} | {100 * r['median_param_err']:.1f} | {_pct(r.get('coverage'), 0)} "
             f"| {r.get('fit_quality', '–')} | {r['identify_s']:.1f} |\n"
         )
     return "".join(lines)

@@ -10,6 +10,7 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from vbisi.inverse._optimizers import Counter, map_cost
 from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
@@ -21,13 +22,17 @@ FIT_SAMPLES = 32
 
 
 def laplace_uncertainty(
-    objective: Objective, theta, prior, prior_sigma, noise, freq=None, fit_seed=0, nuisance_cols=()
+    objective: Objective, theta, prior, log_prior, noise, freq=None, fit_seed=0, nuisance_cols=()
 ):
     """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
 
-    Covariance ``(J'J / s2 + diag(1 / prior_sigma^2))^-1`` with ``J`` the residual's Jacobian
-    in log-parameters (:func:`vbisi.inverse.identifiability.log_jacobian`); without a prior the pseudo-inverse
+    Covariance ``(J'J / s2 + Sigma^-1)^-1`` with ``J`` the residual's Jacobian in
+    log-parameters (:func:`vbisi.inverse.identifiability.log_jacobian`) and ``Sigma`` the
+    :class:`~vbisi.inverse.prior.LogPrior`'s covariance; without a prior the pseudo-inverse
     of the data term (directions the data do not determine get huge intervals, honestly).
+    Every parameter's and derived quantity's ``prior_std_log`` is ``sqrt(g' Sigma g)`` of its
+    log-gradient ``g`` under the full prior (correlations included), the denominator of its
+    ``prior_share``; the prior is also written (``uncertainty["prior"]``).
 
     The residual at the estimate is then tested against the null distribution of the fit
     (:func:`vbisi.inverse.noise.fit_check`: :data:`FIT_SAMPLES` noise realisations propagated at the
@@ -49,19 +54,17 @@ def laplace_uncertainty(
     jac = log_jacobian(objective, theta)
     jac = np.where(np.isfinite(jac), jac, 0.0)  # a column with no finite difference: no information
     n = theta.size
-    lam = np.zeros(n)
-    if prior_sigma is not None:
-        lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), theta.shape) ** 2
+    prior_info = np.zeros((n, n)) if log_prior is None else np.array(log_prior.precision)
     derived = derived_log_gradients(theta, known)
     # Free nuisance parameters (a position offset, ...): their columns beside theta's, their
     # Gaussian priors beside theta's, so that theta's intervals carry their uncertainty.
     if nuisance_cols:
         jac = np.column_stack([jac, *[c[2] for c in nuisance_cols]])
-        lam = np.concatenate([lam, [1.0 / c[3] ** 2 for c in nuisance_cols]])
+        lam_n = [1.0 / c[3] ** 2 for c in nuisance_cols]
+        prior_info = scipy.linalg.block_diag(prior_info, np.diag(lam_n))
     data_info = jac.T @ jac
-    prior_info = np.diag(lam)
     if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
-        g = np.zeros(lam.size)
+        g = np.zeros(prior_info.shape[0])
         g[:n] = derived["f1_hz"][1] / (freq[1] / freq[0])
         prior_info = prior_info + np.outer(g, g)
     cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
@@ -108,9 +111,8 @@ def laplace_uncertainty(
     if fit is not None:
         out["fit_quality"] = fit.to_json()
         out["inflation"] = fit.inflation
-    # The prior's own log-sd of each quantity (None without a prior): what the data are measured
-    # against in prior_share (mark_determined).
-    prior_var = None if prior_sigma is None else 1.0 / lam[:n]
+    # The prior's own log-sd of each quantity (None without a prior), correlations included:
+    # what the data are measured against in prior_share (mark_determined).
     params = {}
     for i, (name, value, s) in enumerate(zip(objective.names, theta, sd, strict=True)):
         params[name] = {
@@ -118,7 +120,7 @@ def laplace_uncertainty(
             "std_log": float(s),
             "rel_std": float(np.expm1(s)),
             "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
-            "prior_std_log": _finite_or_none(prior_var, lambda v, i=i: v[i]),
+            "prior_std_log": _prior_std(log_prior, np.eye(n)[i]),
         }
     out["parameters"] = params
     # Derived quantities the data determine best (docs/method.md), by the delta method in log space.
@@ -130,10 +132,12 @@ def laplace_uncertainty(
             "std_log": s_q,
             "rel_std": float(np.expm1(s_q)),
             "ci95": [value * float(np.exp(-1.96 * s_q)), value * float(np.exp(1.96 * s_q))],
-            "prior_std_log": _finite_or_none(prior_var, lambda v, g=g: g @ (v * g)),
+            "prior_std_log": _prior_std(log_prior, g),
         }
     out["f1_hz"] = out["derived"]["f1_hz"]
     out["covariance_log"] = cov.tolist()
+    if log_prior is not None:
+        out["prior"] = log_prior.to_json()
     mark_determined(out)
     return out, fit
 
@@ -149,12 +153,12 @@ DETERMINED_STD_LOG = 1.0
 standard deviation): the capped log-sd 10 of a direction the data leave free is not."""
 
 
-def _finite_or_none(prior_var, variance) -> float | None:
-    """``sqrt(variance(prior_var))``, or None without a prior or where the prior is flat."""
-    if prior_var is None:
+def _prior_std(log_prior, g) -> float | None:
+    """``sqrt(g' Sigma g)`` under the prior, or None without a prior or where it is not finite."""
+    if log_prior is None:
         return None
     with np.errstate(invalid="ignore", over="ignore"):
-        v = float(variance(prior_var))
+        v = log_prior.variance(g)
     return float(np.sqrt(v)) if np.isfinite(v) and v >= 0 else None
 
 
@@ -193,7 +197,7 @@ estimate's, and whose f1 lies outside the estimate's interval, is reported in ``
 mode only."""
 
 
-def rescored_runs(runs, objective, theta, prior, prior_sigma, s2, freq, known):
+def rescored_runs(runs, objective, theta, prior, log_prior, s2, freq, known):
     """The strategy's runs (``extra["runs"]``) rescored on the weighted ``objective``, for the
     modes check (:func:`join_modes`): the weighted estimate ``theta`` first, then every other
     mode the unweighted strategy found (runs whose f1 differs from its best run's by more than
@@ -209,10 +213,10 @@ def rescored_runs(runs, objective, theta, prior, prior_sigma, s2, freq, known):
     f1_best = f1(min(runs, key=lambda r: r["map_cost"])["theta"])
     c = Counter(objective)
     out = [{"start": "residual-weighted", "theta": np.array(theta, float),
-            "map_cost": map_cost({}, c, theta, prior, prior_sigma, s2, freq, known)}]  # fmt: skip
+            "map_cost": map_cost({}, c, theta, prior, log_prior, s2, freq, known)}]  # fmt: skip
     for r in runs:
         if abs(f1(r["theta"]) / f1_best - 1.0) >= 1e-3:
-            cost = map_cost({}, c, np.asarray(r["theta"], float), prior, prior_sigma, s2, freq, known)
+            cost = map_cost({}, c, np.asarray(r["theta"], float), prior, log_prior, s2, freq, known)
             out.append({**r, "map_cost": cost})
     return out
 

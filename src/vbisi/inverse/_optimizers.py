@@ -80,11 +80,12 @@ class Counter:
 
 
 def least_squares(
-    counter: Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None, tol=1e-15
+    counter: Counter, prior, start, known, max_evaluations, *, log_prior=None, s2=0.0, freq=None, tol=1e-15
 ):
-    """TRF least squares in p = log(theta / prior); a MAP estimate when ``prior_sigma`` is set.
+    """TRF least squares in p = log(theta / prior); a MAP estimate when ``log_prior`` is set.
 
-    The MAP residual is ``[r(theta) / sqrt(s2), p / prior_sigma]``: a log-normal prior centred
+    The MAP residual is ``[r(theta) / sqrt(s2), W p]`` with ``W'W = Sigma^-1`` the
+    :class:`~vbisi.inverse.prior.LogPrior`'s whitening rows: a log-normal prior centred
     on the prior guess, and the data term scaled so that its noise part has the expectation
     ``n_eff`` of a chi-square (see :mod:`vbisi.inverse.noise`). A measured bridge frequency ``freq``
     appends :func:`frequency_row` (the data term then scaled the same way, prior or not).
@@ -92,13 +93,13 @@ def least_squares(
     lo, hi = log_bounds(prior, known)
     p0 = np.clip(np.log(start / prior), lo + 1e-12, hi - 1e-12)
     big = 1e3
-    use_prior = prior_sigma is not None and s2 > 0
+    use_prior = log_prior is not None and s2 > 0
     use_freq = freq is not None and s2 > 0
     scale = 1.0 / np.sqrt(s2) if use_prior or use_freq else 1.0
-    w = np.broadcast_to(np.asarray(prior_sigma if use_prior else 1.0, dtype=float), prior.shape)
+    check_prior_size(log_prior, prior.size)
 
     def rows(p):
-        prior_rows = p / w if use_prior else np.zeros(0)
+        prior_rows = log_prior.rows(p) if use_prior else np.zeros(0)
         return np.concatenate(
             [prior_rows, frequency_row(prior * np.exp(p), known, freq if use_freq else None)]
         )
@@ -152,14 +153,14 @@ def least_squares(
     return theta, float(data @ data), sol.nfev, sol.status > 0, sol.message, extra
 
 
-def penalty(prior, theta, prior_sigma, s2, freq=None, known=None):
+def penalty(prior, theta, log_prior, s2, freq=None, known=None):
     """The MAP prior term and data scale for the scalar optimizers (1, 0 without a prior).
 
     A measured bridge frequency ``freq`` adds the square of :func:`frequency_row`.
     """
-    if (prior_sigma is None and freq is None) or s2 <= 0:
+    if (log_prior is None and freq is None) or s2 <= 0:
         return 1.0, 0.0
-    pen = 0.0 if prior_sigma is None else float(np.sum((np.log(theta / prior) / prior_sigma) ** 2))
+    pen = 0.0 if log_prior is None else log_prior.cost(np.log(theta / prior))
     return 1.0 / s2, pen + float(np.sum(frequency_row(theta, known, freq) ** 2))
 
 
@@ -175,15 +176,13 @@ def frequency_row(theta, known, freq) -> np.ndarray:
     return np.array([(log_modal(theta, known)[0] - np.log(f_meas)) / (std / f_meas)])
 
 
-def nelder_mead(
-    counter: Counter, prior, start, known, max_evaluations, *, prior_sigma=None, s2=0.0, freq=None
-):
+def nelder_mead(counter: Counter, prior, start, known, max_evaluations, *, log_prior=None, s2=0.0, freq=None):
     def fun(x):
         theta = prior * x
         j = counter.value(theta)
         if not np.isfinite(j):
             return j
-        scale, pen = penalty(prior, theta, prior_sigma, s2, freq, known)
+        scale, pen = penalty(prior, theta, log_prior, s2, freq, known)
         return j * scale + pen
 
     sol = scipy.optimize.minimize(
@@ -197,10 +196,10 @@ def nelder_mead(
 
 
 def ls_worker(args):
-    objective, prior, start, known, budget, prior_sigma, s2, freq = args
+    objective, prior, start, known, budget, log_prior, s2, freq = args
     counter = Counter(objective)
     theta, fun, nit, ok, msg, _ = least_squares(
-        counter, prior, start, known, budget, prior_sigma=prior_sigma, s2=s2, freq=freq
+        counter, prior, start, known, budget, log_prior=log_prior, s2=s2, freq=freq
     )
     return theta, fun, counter.nfev, nit, ok, msg
 
@@ -256,19 +255,25 @@ def check_frequency_measurement(freq, s2: float):
     return f, s
 
 
-def check_budget_and_prior_width(max_evaluations: int, prior_sigma, shape) -> None:
-    """Validate the evaluation budget and the prior's log-width (shared with joint fits)."""
+def check_budget_and_prior_width(max_evaluations: int, log_prior, shape) -> None:
+    """Validate the evaluation budget and the prior's size (shared with joint fits; the
+    prior's widths are checked where it is built, :mod:`vbisi.inverse.prior`)."""
     if max_evaluations < 1:
         raise InputError("must be >= 1", field="method.max_evaluations")
-    if prior_sigma is not None:
-        ps = np.broadcast_to(np.asarray(prior_sigma, dtype=float), shape)
-        if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
-            raise InputError("must be > 0", field="method.prior_sigma")
+    check_prior_size(log_prior, int(np.prod(shape)))
 
 
-def never_worse_than_seen(counter: Counter, theta, fun, prior_sigma, s2):
+def check_prior_size(log_prior, n: int) -> None:
+    """A :class:`~vbisi.inverse.prior.LogPrior` (or None) over ``n`` parameters."""
+    if log_prior is not None and log_prior.n != n:
+        raise InputError(
+            f"the prior has {log_prior.n} parameters, the problem {n}", field="method.prior_sigma"
+        )
+
+
+def never_worse_than_seen(counter: Counter, theta, fun, log_prior, s2):
     """Plain least squares reports the best point it evaluated (a MAP fit its own optimum)."""
-    if (prior_sigma is None or s2 <= 0) and counter.best_x is not None and counter.best < fun:
+    if (log_prior is None or s2 <= 0) and counter.best_x is not None and counter.best < fun:
         return counter.best_x, counter.best
     return theta, fun
 
@@ -285,14 +290,14 @@ def multistart(
     rng,
     workers,
     *,
-    prior_sigma=None,
+    log_prior=None,
     s2=0.0,
     freq=None,
 ):
     if starts < 1:
         raise InputError("must be >= 1", field="method.starts")
     all_starts = [start] + [draw_start(prior, spread, rng, known) for _ in range(starts - 1)]
-    jobs = [(objective, prior, s, known, budget, prior_sigma, s2, freq) for s in all_starts]
+    jobs = [(objective, prior, s, known, budget, log_prior, s2, freq) for s in all_starts]
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -317,7 +322,7 @@ def multistart(
 
 
 def differential_evolution(
-    counter, prior, start, known, budget, spread, rng, *, prior_sigma=None, s2=0.0, freq=None
+    counter, prior, start, known, budget, spread, rng, *, log_prior=None, s2=0.0, freq=None
 ):
     lo = np.log(np.full(prior.size, 1 - spread))
     hi = np.log(np.full(prior.size, 1 + spread))
@@ -330,7 +335,7 @@ def differential_evolution(
         j = counter.value(theta)
         if not np.isfinite(j):
             return 1e300
-        scale, pen = penalty(prior, theta, prior_sigma, s2, freq, known)
+        scale, pen = penalty(prior, theta, log_prior, s2, freq, known)
         return j * scale + pen
 
     popsize = 10
@@ -351,7 +356,7 @@ def differential_evolution(
     theta0 = prior * np.exp(sol.x)
     remaining = max(n + 1, budget - counter.nfev)
     theta, fun_ls, nit, ok, msg, _ = least_squares(
-        counter, prior, theta0, known, remaining, prior_sigma=prior_sigma, s2=s2, freq=freq
+        counter, prior, theta0, known, remaining, log_prior=log_prior, s2=s2, freq=freq
     )
     return (
         theta,
@@ -364,18 +369,18 @@ def differential_evolution(
 
 
 def map_cost(
-    extra: dict, counter: Counter, theta: np.ndarray, prior, prior_sigma, s2, freq=None, known=None
+    extra: dict, counter: Counter, theta: np.ndarray, prior, log_prior, s2, freq=None, known=None
 ) -> float:
-    """The MAP objective ``J / s2 + |log(theta / prior) / prior_sigma|^2`` (+ the measured
+    """The MAP objective ``J / s2 + p' Sigma^-1 p``, ``p = log(theta / prior)`` (+ the measured
     frequency's row squared; plain J without a prior or a noise level)."""
     j = counter.objective(theta)
-    if (prior_sigma is None and freq is None) or s2 <= 0:
+    if (log_prior is None and freq is None) or s2 <= 0:
         return j
-    scale, pen = penalty(prior, theta, prior_sigma, s2, freq, known)
+    scale, pen = penalty(prior, theta, log_prior, s2, freq, known)
     return j * scale + pen
 
 
-def robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_sigma=None, s2=0.0, freq=None):
+def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prior=None, s2=0.0, freq=None):
     """Least squares from ``start`` and again from the bridge screen; the least MAP cost wins.
 
     The second start is the bridge screen of :func:`vbisi.inverse.varpro.screen_bridge` (its
@@ -388,9 +393,9 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_si
     """
     from vbisi.inverse.varpro import screen_bridge
 
-    kw = {"prior_sigma": prior_sigma, "s2": s2, "freq": freq}
+    kw = {"log_prior": log_prior, "s2": s2, "freq": freq}
     theta, fun, nit, ok, msg, extra = least_squares(counter, prior, start, known, budget, **kw)
-    cost0 = map_cost(extra, counter, theta, prior, prior_sigma, s2, freq, known)
+    cost0 = map_cost(extra, counter, theta, prior, log_prior, s2, freq, known)
     runs = [{"start": "given", "fun": fun, "map_cost": cost0, "theta": np.array(theta, float)}]
     best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
     starts = []
@@ -409,16 +414,69 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, prior_si
         if left < 2 * (prior.size + 1):
             break
         th, fu, ni, o, m, ex = least_squares(counter, prior, s0, known, left, **kw)
-        cost = map_cost(ex, counter, th, prior, prior_sigma, s2, freq, known)
+        cost = map_cost(ex, counter, th, prior, log_prior, s2, freq, known)
         runs.append({"start": label, "fun": fu, "map_cost": cost, "theta": np.array(th, float)})
         if cost < best[0]:
             best = (cost, th, fu, ni, o, m, ex)
     if info is not None and len(runs) > 1:
         runs[1]["screen"] = info["best"]
+    if own is None and info is not None and s2 > 0:
+        # A flat screen: the data's J barely changes with the bridge's scale, so a second
+        # mode of f1 can hide on either side of the estimate (a wide prior no longer pulls
+        # every start into one). A start from the screen's best point below and above the
+        # estimate's f1, where that point's J is within SIDE_COST of the estimate's; the
+        # intervals then join the modes as probable as the estimate (_intervals.join_modes).
+        for label, s0 in side_starts(counter.objective, prior, info, best[1], best[2], s2, known):
+            left = budget - counter.nfev
+            if left < 2 * (prior.size + 1):
+                break
+            th, fu, ni, o, m, ex = least_squares(counter, prior, s0, known, left, **kw)
+            cost = map_cost(ex, counter, th, prior, log_prior, s2, freq, known)
+            runs.append({"start": label, "fun": fu, "map_cost": cost, "theta": np.array(th, float)})
+            if cost < best[0]:
+                best = (cost, th, fu, ni, o, m, ex)
     _, theta, fun, nit, ok, msg, extra = best
     extra = dict(extra)
     extra["runs"] = runs
     return theta, fun, nit, ok, f"robust ({len(runs)} run{'s' * (len(runs) > 1)}): {msg}", extra
+
+
+SIDE_COST = 25.0
+"""A screen point below or above the estimate's f1 is a start when its projected J exceeds the
+estimate's by at most this, in chi-square units (``J / s2``; it is an upper bound of the best J
+at that bridge scale, the rest of the bridge not fitted there)."""
+SIDE_GAP = 0.05
+"""A side start's f1 is at least this fraction below or above the estimate's."""
+
+
+def side_starts(objective, prior, info, theta, fun, s2, known) -> list[tuple[str, np.ndarray]]:
+    """Starts from the bridge screen's best grid point below and above ``theta``'s f1.
+
+    ``info`` is :func:`vbisi.inverse.varpro.screen_bridge`'s (its ``grid`` over the default
+    stiffness and mass factors); a side start's vehicle is projected there as the screen's
+    is. None where the screen's J on that side exceeds ``fun`` by more than :data:`SIDE_COST`.
+    """
+    from vbisi.inverse.varpro import SCREEN_MASS, SCREEN_STIFFNESS, screen_bridge
+
+    grid = np.asarray(info.get("grid", ()), dtype=float)
+    if grid.shape != (SCREEN_STIFFNESS.size, SCREEN_MASS.size):
+        return []
+    f_ratio = np.exp(log_modal(theta, known)[0] - log_modal(prior, known)[0])
+    factor = np.sqrt(SCREEN_STIFFNESS[:, None] / SCREEN_MASS[None, :])
+    out = []
+    for label, side in (("screen-lower", factor < f_ratio / (1 + SIDE_GAP)),
+                        ("screen-upper", factor > f_ratio * (1 + SIDE_GAP))):  # fmt: skip
+        J = np.where(side & np.isfinite(grid), grid, np.inf)
+        i, j = np.unravel_index(int(np.argmin(J)), J.shape)
+        if not np.isfinite(J[i, j]) or (J[i, j] - fun) / s2 > SIDE_COST:
+            continue
+        try:
+            start, _ = screen_bridge(objective, prior, stiffness=SCREEN_STIFFNESS[[i]], mass=SCREEN_MASS[[j]])
+        except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
+            continue
+        if is_feasible(start, known):
+            out.append((label, start))
+    return out
 
 
 def budget_left(total: int, spent: int, n: int) -> int:

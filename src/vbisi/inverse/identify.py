@@ -89,6 +89,7 @@ from vbisi.inverse.nuisance import (
 )
 from vbisi.inverse.objective import Objective
 from vbisi.inverse.options import DEFAULT_WEIGHTING, JOINT_OPTIMIZERS, WEIGHTINGS, IdentifyOptions
+from vbisi.inverse.prior import DEFAULT_PRIOR, LogPrior, PriorWidths
 from vbisi.inverse.result import IdentificationResult, JointResult
 from vbisi.inverse.signals import ar_whiten
 from vbisi.model.bridge import natural_frequencies
@@ -124,7 +125,7 @@ def identify(
     start_spread: float = 0.2,
     rng: np.random.Generator | int | None = None,
     max_evaluations: int = 20000,
-    prior_sigma: float | np.ndarray | None = 0.12,
+    prior_sigma: PriorWidths | LogPrior | float | np.ndarray | None = DEFAULT_PRIOR,
     noise_rms: str | np.ndarray | Sequence | None = "auto",
     noise_samples: int = 16,
     starts: int = 8,
@@ -167,10 +168,13 @@ def identify(
     rng : numpy.random.Generator or int, optional
     max_evaluations : int
         Budget of objective evaluations (per start for ``multistart``).
-    prior_sigma : float or ndarray, optional
-        Standard deviation of a log-normal prior on each parameter around ``prior``. Default
-        0.12 (a prior known within about +-20 %), the identification file's default. None: no
-        prior (plain least squares, the paper's estimator).
+    prior_sigma : PriorWidths, LogPrior, float or ndarray, optional
+        The log-normal prior around ``prior`` (:mod:`vbisi.inverse.prior`). Default
+        :data:`~vbisi.inverse.prior.DEFAULT_PRIOR`, the identification file's default:
+        structured widths (vehicle 0.25, rhoA 0.2, alpha and beta 0.7 each, the element EIs a
+        common factor 0.3 with element variation 0.1, log units). A float or one value per
+        parameter: independent log-sds (0.12: known within about +-20 %). None: no prior
+        (plain least squares, the paper's estimator).
     noise_rms : "auto", ndarray of shape (4,), or None (joint: also one entry per crossing)
         Acceleration noise standard deviations (m/s^2) for the data weight of the MAP
         estimate and the uncertainty; "auto" estimates them from the accelerations'
@@ -235,7 +239,7 @@ def identify(
 def _is_default(name: str, value) -> bool:
     """Whether a method keyword of :func:`identify` was left at its default."""
     default = getattr(IdentifyOptions(), name)
-    return value is default or (isinstance(value, (str, int, float)) and value == default)
+    return value is default or (isinstance(value, (str, int, float, PriorWidths)) and value == default)
 
 
 def identify_joint(joint: JointObjective, prior: np.ndarray, **kwargs) -> JointResult:
@@ -258,7 +262,8 @@ def _identify_one(
     prior = np.asarray(prior, dtype=float)
     if not is_feasible(prior, known):
         raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
-    check_budget_and_prior_width(o.max_evaluations, o.sigma, prior.shape)
+    log_prior = o.log_prior(objective.names)
+    check_budget_and_prior_width(o.max_evaluations, log_prior, prior.shape)
     rng = np.random.default_rng(rng)
     start = draw_start(prior, o.start_spread, rng, known) if start is None else np.asarray(start, float)
     if not is_feasible(start, known):
@@ -276,14 +281,14 @@ def _identify_one(
     )
     freq = check_frequency_measurement(frequency_measurement, noise.s2)
     counter = Counter(objective, callback)
-    kw = {"prior_sigma": o.sigma, "s2": noise.s2, "freq": freq}
+    kw = {"log_prior": log_prior, "s2": noise.s2, "freq": freq}
     fit = run_strategy(
         o.optimizer, counter, prior, start, known, o.max_evaluations, o.start_spread, rng, noise,
         o.starts, o.workers, kw,
     )  # fmt: skip
     theta, fun, nit, ok, msg, extra = fit
     if freq is None:
-        theta, fun = never_worse_than_seen(counter, theta, fun, o.sigma, noise.s2)
+        theta, fun = never_worse_than_seen(counter, theta, fun, log_prior, noise.s2)
     fixed = {
         NUISANCE_NAMES[i]: {"value": float(v), "std": 0.0, "fixed": True}
         for i, (v, m0) in enumerate(zip(nuisance.values(), nuisance.means(), strict=True))
@@ -298,7 +303,10 @@ def _identify_one(
         extra = {**extra, **ex, "nuisance_method": o.nuisance_method, "nuisance": doc}
     elif fixed:
         extra["nuisance"] = fixed
-    state = {"objective": objective, "measured": measured, "noise": noise, "counter": counter, "cols": cols}
+    state = {
+        "objective": objective, "measured": measured, "noise": noise, "counter": counter, "cols": cols,
+        "log_prior": log_prior,
+    }  # fmt: skip
     fit = (theta, fun, nit, ok, msg)
     passes, unc_none = 0, None
     if o.weighting == "residual" and noise.samples_E is not None and hasattr(objective, "with_whitening"):
@@ -373,7 +381,7 @@ def _residual_refit(state: dict, fit, extra, prior, rng, o: IdentifyOptions, fre
     unc_none = None
     if o.uncertainty and noise.n_eff > 0 and RESIDUAL_INTERVALS == "hull":
         unc_none, _ = laplace_uncertainty(
-            objective, theta, prior, o.sigma, noise, freq, int(rng.integers(2**32)), state["cols"]
+            objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
         )
     passes, whitening = 0, None
     for passes in range(1, RESIDUAL_PASSES + 1):
@@ -382,7 +390,7 @@ def _residual_refit(state: dict, fit, extra, prior, rng, o: IdentifyOptions, fre
         measured = measured.with_whitening(whitening)
         objective = objective.with_whitening(whitening)
         noise = noise_model(ar_whiten(samples_E, whitening), noise.noise_rms)
-        kw = {"prior_sigma": o.sigma, "s2": noise.s2, "freq": freq}
+        kw = {"log_prior": state["log_prior"], "s2": noise.s2, "freq": freq}
         counter = Counter(objective, callback)
         left = budget_left(o.max_evaluations, nfev, prior.size)
         if nuisance.free():
@@ -395,7 +403,7 @@ def _residual_refit(state: dict, fit, extra, prior, rng, o: IdentifyOptions, fre
         msg = f"{msg}; residual-weighted refit {passes}"
     counter.nfev = nfev
     extra["runs"] = rescored_runs(
-        extra.get("runs"), objective, theta, prior, o.sigma, noise.s2, freq, objective.known
+        extra.get("runs"), objective, theta, prior, state["log_prior"], noise.s2, freq, objective.known
     )
     state.update(objective=objective, measured=measured, noise=noise, counter=counter)
     return (theta, fun, nit, ok, msg), passes, unc_none, whitening
@@ -412,7 +420,7 @@ def _one_result(state, fit, extra, start, prior, rng, o, freq, whitening, passes
     check = None
     if o.uncertainty and noise.n_eff > 0:
         unc, check = laplace_uncertainty(
-            objective, theta, prior, o.sigma, noise, freq, int(rng.integers(2**32)), state["cols"]
+            objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
         )
         if unc is not None:
             unc, check = join_modes(unc, check, other_optima(extra.get("runs")), known)
@@ -498,18 +506,21 @@ def _identify_many(
     k = problem.n_nuisance
     prior_x = np.concatenate([prior, np.ones(k)])
     start_x = np.concatenate([start, np.ones(k)])
-    ps_x = o.sigma
+    log_prior = o.log_prior(joint.names)
+    prior_x = log_prior
     if k and s2 > 0:  # the nuisances' Gaussian priors N(mean, sigma^2) as the rows (u - mean) / sigma
-        ps = np.broadcast_to(np.asarray(1e8 if o.sigma is None else o.sigma, float), prior.shape)
-        ps_x = np.concatenate([ps, np.concatenate([r.sigma[r.free] for r in runs])])
+        base = LogPrior.independent(joint.names, 1e8) if log_prior is None else log_prior
+        prior_x = base.extended(
+            problem.names[len(joint.names) :], np.concatenate([r.sigma[r.free] for r in runs])
+        )
     model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, o.noise_samples if s2 > 0 else 0)
     counter = Counter(problem, callback)  # type: ignore[arg-type]
-    kw = {"prior_sigma": ps_x, "s2": s2, "freq": None}
+    kw = {"log_prior": prior_x, "s2": s2, "freq": None}
     theta_x, fun, nit, ok, msg, extra = run_strategy(
         o.optimizer, counter, prior_x, start_x, joint.known, o.max_evaluations, o.start_spread, rng, model,
         o.starts, o.workers, kw,
     )  # fmt: skip
-    theta_x, fun = never_worse_than_seen(counter, theta_x, fun, ps_x, s2)
+    theta_x, fun = never_worse_than_seen(counter, theta_x, fun, prior_x, s2)
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if note is not None:
         msg = f"{msg}; {note}"
@@ -517,7 +528,7 @@ def _identify_many(
     if noise_info:
         extra["noise"] = {"runs": noise_info, "s2": s2}
     fit = (theta_x, fun, nit, ok, msg)
-    return _joint_result(problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0)
+    return _joint_result(problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, log_prior)
 
 
 def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, noise_rms, nuisance):
@@ -533,7 +544,7 @@ def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, n
         )
     if not joint.feasible(prior):
         raise InputError("the prior is infeasible (every value > 0, mu1 + mu2 < M, d1 < D)", field="prior")
-    check_budget_and_prior_width(o.max_evaluations, o.sigma, prior.shape)
+    check_budget_and_prior_width(o.max_evaluations, o.log_prior(joint.names), prior.shape)
     rng = np.random.default_rng(rng)
     if start is None:
         start = draw_joint_start(joint, prior, o.start_spread, rng)
@@ -555,7 +566,7 @@ def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, n
 
 
 def _joint_result(
-    problem: JointProblem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0
+    problem: JointProblem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, log_prior=None
 ) -> JointResult:
     """The intervals, the fit check and the :class:`JointResult` of a joint fit."""
     theta_x, fun, nit, ok, msg = fit
@@ -573,7 +584,7 @@ def _joint_result(
     unc, check = None, None
     if o.uncertainty and joint.share_vehicle and s2 > 0:
         unc, check = laplace_uncertainty(
-            joint_d, theta, prior, o.sigma, model, None, int(rng.integers(2**32)), cols
+            joint_d, theta, prior, log_prior, model, None, int(rng.integers(2**32)), cols
         )  # type: ignore[arg-type]
         if unc is not None:
             optima = other_optima(extra.get("runs"), lambda th: problem.split(th)[0])

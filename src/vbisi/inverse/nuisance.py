@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 
 from vbisi.errors import InputError
@@ -148,7 +149,7 @@ def nuisance_columns(objective: Objective, theta, values, free, road: bool = Fal
 
 
 def profile_offset(
-    objective, counter, prior, theta0, known, budget, sigma, *, prior_sigma=None, s2=0.0, freq=None
+    objective, counter, prior, theta0, known, budget, sigma, *, log_prior=None, s2=0.0, freq=None
 ):
     """A free offset alone by :func:`profile_nuisance`.
 
@@ -156,20 +157,21 @@ def profile_offset(
     """
     values, *rest = profile_nuisance(
         objective, counter, prior, theta0, known, budget, Nuisance(offset="free", offset_sigma=sigma),
-        prior_sigma=prior_sigma, s2=s2, freq=freq,
+        log_prior=log_prior, s2=s2, freq=freq,
     )  # fmt: skip
     return (float(values[0]), *rest)
 
 
-def _nuisance_setup(nuisance: Nuisance, prior, prior_sigma, s2):
-    """Free indices, full-vector builder, prior means / widths / weights of the free nuisances."""
+def _nuisance_setup(nuisance: Nuisance, prior, log_prior, s2):
+    """Free indices, full-vector builder, prior means / widths / weights of the free nuisances,
+    and theta's prior precision (zeros without a prior or a noise level)."""
     free = list(nuisance.free())
     base = nuisance.values()
     mean, sig = nuisance.means()[free], nuisance.sigmas()[free]
     lam_n = 1.0 / sig**2 if s2 > 0 else np.zeros(len(free))
-    lam = np.zeros(prior.size)
-    if prior_sigma is not None and s2 > 0:
-        lam = 1.0 / np.broadcast_to(np.asarray(prior_sigma, float), prior.shape) ** 2
+    lam = np.zeros((prior.size, prior.size))
+    if log_prior is not None and s2 > 0:
+        lam = log_prior.precision
 
     def full(u):
         v = base.copy()
@@ -188,7 +190,7 @@ def profile_nuisance(
     budget,
     nuisance: Nuisance,
     *,
-    prior_sigma=None,
+    log_prior=None,
     s2=0.0,
     freq=None,
 ):
@@ -205,7 +207,7 @@ def profile_nuisance(
     free gets the least-norm step). Returns ``(values, theta, fun, nit, ok, msg, extra)`` of the
     best fit, ``values`` the full (offset, latency, speed scale) vector.
     """
-    free, full, mean, sig, lam_n, lam = _nuisance_setup(nuisance, prior, prior_sigma, s2)
+    free, full, mean, sig, lam_n, lam = _nuisance_setup(nuisance, prior, log_prior, s2)
     road = nuisance.road()
     ws = 1.0 / s2 if s2 > 0 else 1.0
     tol_u = np.asarray(NUISANCE_TOL)[free]
@@ -222,13 +224,13 @@ def profile_nuisance(
             return None, np.inf, None
         c = Counter(obj_u)
         out = least_squares(
-            c, prior, start, known, budget_left(budget, spent, prior.size), prior_sigma=prior_sigma,
+            c, prior, start, known, budget_left(budget, spent, prior.size), log_prior=log_prior,
             s2=s2, freq=freq, tol=tol,
         )  # fmt: skip
         counter.nfev += c.nfev
         th, fun = out[0], out[1]
         p = np.log(th / prior)
-        cost = fun * ws + float(np.sum(lam * p**2)) + float(np.sum(lam_n * (u - mean) ** 2))
+        cost = fun * ws + float(p @ lam @ p) + float(np.sum(lam_n * (u - mean) ** 2))
         if freq is not None:
             cost += float(np.sum(frequency_row(th, known, freq) ** 2))
         trials.append((full(u).tolist(), float(cost)))
@@ -244,8 +246,8 @@ def profile_nuisance(
         r = obj_u.residual(th)
         counter.nfev += 1 + 2 * k
         A = np.column_stack([J, nuisance_columns(objective, th, full(u), free, road)])
-        N = A.T @ A * ws + np.diag(np.concatenate([lam, lam_n]))
-        g = A.T @ r * ws + np.concatenate([lam * np.log(th / prior), lam_n * (u - mean)])
+        N = A.T @ A * ws + scipy.linalg.block_diag(lam, np.diag(lam_n))
+        g = A.T @ r * ws + np.concatenate([lam @ np.log(th / prior), lam_n * (u - mean)])
         if freq is not None:  # the measured frequency's row (it does not depend on u)
             gf = np.concatenate(
                 [derived_log_gradients(th, known)["f1_hz"][1] / (freq[1] / freq[0]), np.zeros(k)]
@@ -290,7 +292,7 @@ def joint_nuisance(
     budget,
     nuisance: Nuisance,
     *,
-    prior_sigma=None,
+    log_prior=None,
     s2=0.0,
     freq=None,
 ):
@@ -303,7 +305,7 @@ def joint_nuisance(
     (:meth:`vbisi.inverse.compiled.FastResidual.least_squares_jac`), the nuisances' by
     :func:`nuisance_columns`.
     """
-    free, full, mean, sig, _, _ = _nuisance_setup(nuisance, prior, prior_sigma, s2)
+    free, full, mean, sig, _, _ = _nuisance_setup(nuisance, prior, log_prior, s2)
     road = nuisance.road()
     n, k = prior.size, len(free)
     lo, hi = log_bounds(prior, known)
@@ -312,14 +314,13 @@ def joint_nuisance(
     p0 = np.clip(np.log(theta0 / prior), lo + 1e-12, hi - 1e-12)
     q0 = np.concatenate([p0, np.zeros(k)])
     big = 1e3
-    use_prior = prior_sigma is not None and s2 > 0
+    use_prior = log_prior is not None and s2 > 0
     use_freq = freq is not None and s2 > 0
     scale = 1.0 / np.sqrt(s2) if s2 > 0 else 1.0
-    w = np.broadcast_to(np.asarray(prior_sigma if use_prior else 1.0, dtype=float), prior.shape)
     z_rows = s2 > 0
 
     def rows(p):
-        pr = p / w if use_prior else np.zeros(0)
+        pr = log_prior.rows(p) if use_prior else np.zeros(0)
         return np.concatenate([pr, frequency_row(prior * np.exp(p), known, freq if use_freq else None)])
 
     def obj_at(q):

@@ -27,6 +27,7 @@ import numpy as np
 from vbisi.errors import InputError
 from vbisi.inverse._optimizers import DEFAULT_OPTIMIZER, OPTIMIZERS
 from vbisi.inverse.nuisance import NUISANCE_METHODS
+from vbisi.inverse.prior import DEFAULT_PRIOR, PRIOR_GROUPS, LogPrior, PriorWidths
 
 __all__ = [
     "DEFAULT_OPTIMIZER", "DEFAULT_WEIGHTING", "JOINT_OPTIMIZERS", "OPTIMIZERS", "WEIGHTINGS",
@@ -57,10 +58,14 @@ class IdentifyOptions:
     max_evaluations : int
         Budget of objective evaluations (residual vectors; a joint evaluation evaluates every
         crossing), >= 1; per start for ``"multistart"``.
-    prior_sigma : float, tuple of float, or None
-        Standard deviation of the log-normal prior around the prior guess, in log units
-        (0.12: known within about +-20 %), one for all or one per parameter; each > 0. None:
-        no prior (plain least squares).
+    prior_sigma : PriorWidths, float, tuple of float, or None
+        The log-normal prior around the prior guess (:mod:`vbisi.inverse.prior`): structured
+        widths per group with a common stiffness factor (default :data:`DEFAULT_PRIOR`: vehicle
+        0.25, rhoA 0.2, alpha and beta 0.7, the EIs' common factor 0.3 and their element
+        variation 0.1, log units; a mapping of group names is taken as one); or independent
+        standard deviations in log units, one for all or one per parameter, each > 0 (0.12:
+        known within about +-20 %); a :class:`~vbisi.inverse.prior.LogPrior` of the problem's
+        parameters as it is; None: no prior (plain least squares).
     noise_samples : int
         Monte-Carlo samples of the propagated noise (each a residual vector).
     starts, workers : int
@@ -76,7 +81,7 @@ class IdentifyOptions:
     optimizer: str = DEFAULT_OPTIMIZER
     start_spread: float = 0.2
     max_evaluations: int = 20000
-    prior_sigma: float | tuple[float, ...] | None = 0.12
+    prior_sigma: PriorWidths | LogPrior | float | tuple[float, ...] | None = DEFAULT_PRIOR
     noise_samples: int = 16
     starts: int = 8
     workers: int = 1
@@ -92,7 +97,19 @@ class IdentifyOptions:
         if self.max_evaluations < 1:
             raise InputError("must be >= 1", field="method.max_evaluations")
         ps = self.prior_sigma
-        if ps is not None:
+        if isinstance(ps, Mapping):
+            unknown = sorted(set(ps) - set(PRIOR_GROUPS))
+            if unknown:
+                raise InputError(
+                    f"unknown prior group {unknown[0]!r} (groups: {', '.join(PRIOR_GROUPS)})",
+                    field="method.prior_sigma",
+                )
+            object.__setattr__(self, "prior_sigma", PriorWidths(**ps))
+        elif isinstance(ps, bool):
+            raise InputError(
+                "must be a number > 0, a table of group widths or None", field="method.prior_sigma"
+            )
+        elif ps is not None and not isinstance(ps, PriorWidths | LogPrior):
             if not np.isscalar(ps):
                 object.__setattr__(self, "prior_sigma", tuple(float(v) for v in np.ravel(ps)))
             arr = np.asarray(self.prior_sigma, dtype=float)
@@ -124,10 +141,15 @@ class IdentifyOptions:
         return cls(**(kw | overrides))
 
     @property
-    def sigma(self) -> float | np.ndarray | None:
-        """:attr:`prior_sigma` as the optimizers take it (a float, an array or None)."""
+    def sigma(self) -> PriorWidths | float | np.ndarray | None:
+        """:attr:`prior_sigma` with a tuple as an array."""
         ps = self.prior_sigma
         return np.asarray(ps, dtype=float) if isinstance(ps, tuple) else ps
+
+    def log_prior(self, names) -> LogPrior | None:
+        """The prior over the parameters ``names`` (:meth:`vbisi.inverse.prior.LogPrior.of`;
+        None: no prior)."""
+        return LogPrior.of(self.prior_sigma, names)
 
     def for_joint(self) -> tuple[IdentifyOptions, str | None]:
         """The options a joint fit runs with, and the note when the optimizer was replaced.

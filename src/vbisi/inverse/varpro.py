@@ -183,6 +183,12 @@ def repair_vehicle(vehicle: np.ndarray, prior: np.ndarray, known: Known, limit: 
     return out
 
 
+SCREEN_STIFFNESS = np.geomspace(0.6, 1.6, 9)
+"""The bridge screen's factors on every EI_j (:func:`screen_bridge`)."""
+SCREEN_MASS = np.geomspace(0.7, 1.4, 5)
+"""The bridge screen's factors on rhoA."""
+
+
 def screen_bridge(
     objective,
     prior: np.ndarray,
@@ -210,8 +216,8 @@ def screen_bridge(
     info : dict
         ``grid`` (the J of every point, stiffness x mass), ``best`` (its factors), ``J``.
     """
-    stiffness = np.geomspace(0.6, 1.6, 9) if stiffness is None else np.asarray(stiffness, float)
-    mass = np.geomspace(0.7, 1.4, 5) if mass is None else np.asarray(mass, float)
+    stiffness = SCREEN_STIFFNESS if stiffness is None else np.asarray(stiffness, float)
+    mass = SCREEN_MASS if mass is None else np.asarray(mass, float)
     known = objective.known
     proj = VehicleProjection(objective, prior)
     _, beam0 = unpack(prior, known)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from vbisi.errors import InputError
+from vbisi.inverse.prior import DEFAULT_PRIOR, PRIOR_GROUPS
 from vbisi.io.files import MAX_RUN_ROWS, excerpt, read_input_bytes, resolve_inside
 from vbisi.model.params import GRAVITY, MAX_ELEMENTS, Beam, HalfCar
 
@@ -642,7 +643,7 @@ METHOD_DEFAULTS: dict[str, Any] = {
     "highpass_hz": 2.0,
     "lowpass_per_m": 3.0,
     "detrend_degree": 1,
-    "prior_sigma": 0.12,
+    "prior_sigma": DEFAULT_PRIOR.to_dict(),
     "noise_rms": "auto",
     "weighting": "none",
 }
@@ -762,6 +763,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         )
 
     method = dict(METHOD_DEFAULTS)
+    method["prior_sigma"] = DEFAULT_PRIOR.to_dict()  # (a copy of its own)
     if "method" in s:
         m = s["method"]
         m.check_keys((), tuple(METHOD_DEFAULTS))
@@ -786,17 +788,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         if "detrend_degree" in m.data:
             method["detrend_degree"] = m.integer("detrend_degree", minimum=0)
         if "prior_sigma" in m.data:
-            value = m.data["prior_sigma"]
-            if not isinstance(value, bool) and value in (0, 0.0):
-                # 0 read as "no prior" was a trap (a width of 0 would be an exact prior)
-                raise InputError(
-                    'must be > 0 (a log-normal width, e.g. 0.12); for no prior say prior_sigma = "none"',
-                    source=source,
-                    field="method.prior_sigma",
-                )
-            method["prior_sigma"] = (
-                None if value in (False, "none") else m.number("prior_sigma", positive=True)
-            )
+            method["prior_sigma"] = _prior_sigma(m, len(prior_arr))
         if "weighting" in m.data:
             from vbisi.inverse.options import WEIGHTINGS
 
@@ -892,12 +884,46 @@ def check_identification_values(config: IdentificationConfig) -> None:
             field="method.lowpass_per_m",
         )
     sigma = m.get("prior_sigma")
-    if sigma is not None and not sigma > 0:
+    widths = (
+        sigma.values() if isinstance(sigma, dict) else sigma if isinstance(sigma, list | tuple) else [sigma]
+    )
+    for v in widths if sigma is not None else ():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+            raise InputError(
+                f'must be > 0, got {v!r}; for no prior give prior_sigma = "none" (None in Python)',
+                source=src,
+                field="method.prior_sigma",
+            )
+    unknown = sorted(set(sigma) - set(PRIOR_GROUPS)) if isinstance(sigma, dict) else []
+    if unknown:
         raise InputError(
-            f'must be > 0, got {sigma!r}; for no prior give prior_sigma = "none" (None in Python)',
+            f"unknown prior group {unknown[0]!r} (groups: {', '.join(PRIOR_GROUPS)})",
             source=src,
             field="method.prior_sigma",
         )
+
+
+def _prior_sigma(m: _Section, n_parameters: int) -> float | list[float] | dict[str, float] | None:
+    """``[method] prior_sigma``: a table of group widths (the structured prior, missing groups at
+    their defaults), one width for every parameter or one per parameter (independent), or
+    ``"none"`` (no prior). See :mod:`vbisi.inverse.prior`."""
+    value = m.data["prior_sigma"]
+    if isinstance(value, dict):
+        table = _Section(value, "method.prior_sigma", m.source)
+        table.check_keys((), PRIOR_GROUPS)
+        return {**DEFAULT_PRIOR.to_dict(), **{k: table.number(k, positive=True) for k in value}}
+    if not isinstance(value, bool) and value in (0, 0.0):
+        # 0 read as "no prior" was a trap (a width of 0 would be an exact prior)
+        raise InputError(
+            'must be > 0 (a log-normal width, e.g. 0.12); for no prior say prior_sigma = "none"',
+            source=m.source,
+            field="method.prior_sigma",
+        )
+    if value in (False, "none"):
+        return None
+    if isinstance(value, list):
+        return list(m.numbers("prior_sigma", n_parameters, positive=True, allow_scalar=False))
+    return m.number("prior_sigma", positive=True)
 
 
 def _bridge_measurement(sec, source: str) -> dict[str, Any]:

@@ -21,12 +21,14 @@ def identification_template(
     ``[known]`` is exact; ``[prior]`` is ``prior`` (theta, order of
     :func:`vbisi.model.params.parameter_names`) when given, else the values times ``prior_factor``.
     """
+    from vbisi.inverse.prior import DEFAULT_PRIOR as w
     from vbisi.model.params import pack, parameter_names
 
     if prior is None:
         prior = pack(vehicle, beam) * prior_factor
     p = dict(zip(parameter_names(beam.n_elements), np.asarray(prior, dtype=float).tolist(), strict=True))
     ei = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
+    prior_text = "{ " + ", ".join(f"{k} = {v:g}" for k, v in w.to_dict().items()) + " }"
     ei_text = f"{ei[0]:.6g}" if len(set(ei)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
     return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
 [known]              # what identification takes as given (paper Sec. 4.5.2)
@@ -56,8 +58,12 @@ optimizer = "robust"  # or "least-squares", "nelder-mead" (paper), "multistart",
 max_evaluations = 20000
 start_spread = 0.2           # start drawn uniformly in prior * (1 +- spread), as in the paper
 seed = 0
-prior_sigma = 0.12           # log-normal prior width around [prior] (0.12 ~ known within +-20 %);
-                             # "none" for plain least squares (the paper's estimator)
+prior_sigma = {prior_text}
+                             # log-normal prior around [prior], log-sd per group: each vehicle parameter,
+                             # rhoA, alpha and beta each, the EIs' common factor and each EI about it
+                             # (the truck known roughly, the bridge poorly; docs/method.md "The prior");
+                             # a number (e.g. 0.12 ~ +-20 %) for independent widths; "none" for plain
+                             # least squares (the paper's estimator)
 noise_rms = "auto"           # m/s^2 per channel (4 values), "auto" (from the spectrum) or "none"
 highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) ...
 lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either

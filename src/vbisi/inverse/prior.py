@@ -1,0 +1,272 @@
+"""The prior of an identification: a Gaussian in p = log(theta / prior), with a covariance.
+
+What a user knows before the data is one object, :class:`LogPrior`: a covariance ``Sigma`` of
+the log-parameters (their names beside it), its whitening rows ``W p`` with ``W'W = Sigma^-1``
+(the MAP residual's prior rows), its precision ``Sigma^-1`` (the Laplace covariance's prior
+term) and the prior variance ``g' Sigma g`` of any linearised log-quantity (what a quantity's
+``prior_share`` is measured against).
+
+It is built from the ``[method] prior_sigma`` of an identification file
+(:meth:`LogPrior.of`):
+
+- a number or one number per parameter: independent widths (``Sigma`` diagonal), as before 0.4;
+- :class:`PriorWidths` (the default): widths per group, and for the element stiffnesses a common
+  factor with element-to-element variation around it,
+  ``Sigma_EI = s_c^2 11' + s_e^2 I`` (docs/method.md, "The prior");
+- None: no prior.
+
+The names may carry a run suffix (``d1[0]``, a joint fit's per-crossing vehicle): a parameter's
+group is its name's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from vbisi.errors import InputError
+from vbisi.model.params import VEHICLE_UNKNOWNS, parameter_names
+
+__all__ = ["DEFAULT_PRIOR", "PRIOR_GROUPS", "LogPrior", "PriorWidths"]
+
+PRIOR_GROUPS = ("vehicle", "mass", "damping", "stiffness", "element")
+"""The groups of :class:`PriorWidths` (``[method] prior_sigma = {vehicle = ..., ...}``)."""
+
+
+@dataclass(frozen=True)
+class PriorWidths:
+    """Structured prior widths (log units: 0.25 is a factor e^0.25 = 1.28 at one standard deviation).
+
+    The default says "the truck is known roughly, the bridge poorly": a vehicle datasheet and a
+    weighbridge, a bridge drawing whose as-built stiffness (concrete modulus, cracking,
+    composite action, bearings) is uncertain by tens of percent in common, and less so from
+    element to element.
+
+    Attributes
+    ----------
+    vehicle : float
+        Each vehicle parameter (d1, cs, ks, mu, ku), independent; default 0.25.
+    mass : float
+        The bridge's mass per length rhoA; default 0.2.
+    damping : float
+        Each Rayleigh coefficient (alpha, beta), independent; default 0.7 (a damping ratio of
+        2 % is 1-4 % at one standard deviation).
+    stiffness : float
+        The common factor of every element's EI; default 0.3.
+    element : float
+        Each element's EI about the common factor; default 0.1.
+    """
+
+    vehicle: float = 0.25
+    mass: float = 0.2
+    damping: float = 0.7
+    stiffness: float = 0.3
+    element: float = 0.1
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+                raise InputError(f"must be a number > 0, got {v!r}", field=f"method.prior_sigma.{f.name}")
+            object.__setattr__(self, f.name, float(v))
+
+    def to_dict(self) -> dict[str, float]:
+        """The widths by group name (as ``result.json``'s ``config.method.prior_sigma`` holds them)."""
+        return {f.name: float(getattr(self, f.name)) for f in fields(self)}
+
+
+DEFAULT_PRIOR = PriorWidths()
+"""The default prior of :func:`vbisi.inverse.identify.identify` and of ``[method]``."""
+
+
+def _base(name: str) -> str:
+    return name.split("[", 1)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class LogPrior:
+    """A Gaussian prior of the log-parameters ``p = log(theta / prior)``: ``p ~ N(0, Sigma)``.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The parameters, in the order of ``covariance``'s rows.
+    covariance : ndarray, shape (n, n)
+        ``Sigma`` (log units squared), symmetric positive definite.
+    """
+
+    names: tuple[str, ...]
+    covariance: np.ndarray
+
+    def __post_init__(self):
+        cov = np.array(self.covariance, dtype=float)
+        n = len(self.names)
+        if cov.shape != (n, n) or not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T, rtol=1e-12):
+            raise InputError(f"needs a finite symmetric {n} x {n} covariance", field="method.prior_sigma")
+        try:
+            chol = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            raise InputError(
+                "the prior covariance is not positive definite", field="method.prior_sigma"
+            ) from None
+        diagonal = bool(np.count_nonzero(cov - np.diag(np.diag(cov))) == 0)
+        if diagonal:
+            w = np.diag(1.0 / np.sqrt(np.diag(cov)))
+        else:
+            import scipy.linalg
+
+            w = scipy.linalg.solve_triangular(chol, np.eye(n), lower=True)
+        cov.setflags(write=False)
+        w.setflags(write=False)
+        object.__setattr__(self, "names", tuple(self.names))
+        object.__setattr__(self, "covariance", cov)
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_diagonal", diagonal)
+        prec = w.T @ w
+        prec.setflags(write=False)
+        object.__setattr__(self, "_precision", prec)
+
+    # -- construction -------------------------------------------------------------------------
+
+    @classmethod
+    def independent(cls, names: Sequence[str], sigma) -> LogPrior:
+        """Independent widths: one for all, one per name, or one per single-run parameter
+        (12 + Ne values, mapped onto a joint layout's ``name[i]`` by the name)."""
+        names = tuple(names)
+        s = np.ravel(np.asarray(sigma, dtype=float))
+        if s.size == 1:
+            s = np.full(len(names), s[0])
+        elif s.size != len(names):
+            single = _single_names(names)
+            if s.size != len(single):
+                raise InputError(
+                    f"needs one width or {len(single)}, got {s.size}", field="method.prior_sigma"
+                )
+            index = {n: i for i, n in enumerate(single)}
+            if any(_base(n) not in index for n in names):
+                raise InputError(f"needs {len(names)} widths, got {s.size}", field="method.prior_sigma")
+            s = np.array([s[index[_base(n)]] for n in names])
+        if not np.all(np.isfinite(s)) or np.any(s <= 0):
+            raise InputError("must be > 0", field="method.prior_sigma")
+        return cls(names, np.diag(s**2))
+
+    @classmethod
+    def structured(cls, names: Sequence[str], widths: PriorWidths = DEFAULT_PRIOR) -> LogPrior:
+        """The structured prior of :class:`PriorWidths` over ``names``.
+
+        Vehicle parameters (of every run) and the bridge's rhoA, alpha, beta are independent;
+        the element stiffnesses ``EI_j`` share a common factor:
+        ``Cov(log EI_i, log EI_j) = stiffness^2 + element^2 [i = j]``.
+        """
+        names = tuple(names)
+        n = len(names)
+        cov = np.zeros((n, n))
+        ei = []
+        for i, name in enumerate(names):
+            b = _base(name)
+            if b in VEHICLE_UNKNOWNS:
+                cov[i, i] = widths.vehicle**2
+            elif b == "rhoA":
+                cov[i, i] = widths.mass**2
+            elif b in ("alpha", "beta"):
+                cov[i, i] = widths.damping**2
+            elif b.startswith("EI_"):
+                ei.append(i)
+            else:
+                raise InputError(f"no prior group for the parameter {name!r}", field="method.prior_sigma")
+        if ei:
+            idx = np.array(ei)
+            cov[np.ix_(idx, idx)] = widths.stiffness**2
+            cov[idx, idx] += widths.element**2
+        return cls(names, cov)
+
+    @classmethod
+    def of(cls, spec, names: Sequence[str]) -> LogPrior | None:
+        """The prior that a ``prior_sigma`` value stands for over ``names`` (None: no prior).
+
+        ``spec``: None, a :class:`PriorWidths`, a :class:`LogPrior` (returned as it is when its
+        names are ``names``), a number or a sequence of numbers (independent widths).
+        """
+        if spec is None:
+            return None
+        if isinstance(spec, LogPrior):
+            if spec.names != tuple(names):
+                raise InputError("the prior's parameters are not the problem's", field="method.prior_sigma")
+            return spec
+        if isinstance(spec, PriorWidths):
+            return cls.structured(names, spec)
+        return cls.independent(names, spec)
+
+    def extended(self, names: Sequence[str], sigma) -> LogPrior:
+        """This prior with more parameters after it, independent of it and of each other
+        (widths ``sigma``, one per name): a joint fit's nuisances."""
+        names = tuple(names)
+        s = np.broadcast_to(np.asarray(sigma, dtype=float), (len(names),))
+        n, k = len(self.names), len(names)
+        cov = np.zeros((n + k, n + k))
+        cov[:n, :n] = self.covariance
+        cov[n:, n:] = np.diag(s**2)
+        return LogPrior(self.names + names, cov)
+
+    # -- use -------------------------------------------------------------------------------------
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    @property
+    def precision(self) -> np.ndarray:
+        """``Sigma^-1``, shape (n, n) (read-only)."""
+        return self._precision  # type: ignore[attr-defined]
+
+    @property
+    def whitening(self) -> np.ndarray:
+        """``W`` with ``W'W = Sigma^-1`` (lower triangular, ``L^-1`` of ``Sigma = L L'``)."""
+        return self._w  # type: ignore[attr-defined]
+
+    @property
+    def is_diagonal(self) -> bool:
+        """Whether the parameters are independent under this prior."""
+        return self._diagonal  # type: ignore[attr-defined]
+
+    @property
+    def std(self) -> np.ndarray:
+        """Each parameter's own prior log-sd, shape (n,)."""
+        return np.sqrt(np.diag(self.covariance))
+
+    def rows(self, p: np.ndarray) -> np.ndarray:
+        """The MAP residual's prior rows ``W p`` (their squares sum to ``p' Sigma^-1 p``)."""
+        p = np.asarray(p, dtype=float)
+        if self._diagonal:  # type: ignore[attr-defined]
+            return p * np.diag(self._w)  # type: ignore[attr-defined]
+        return self._w @ p  # type: ignore[attr-defined]
+
+    def cost(self, p: np.ndarray) -> float:
+        """``p' Sigma^-1 p``, the prior's part of the MAP cost."""
+        r = self.rows(p)
+        return float(r @ r)
+
+    def gradient(self, p: np.ndarray) -> np.ndarray:
+        """``Sigma^-1 p`` (half the gradient of :meth:`cost`)."""
+        return self._precision @ np.asarray(p, dtype=float)  # type: ignore[attr-defined]
+
+    def variance(self, g: np.ndarray) -> float:
+        """The prior variance ``g' Sigma g`` of a linearised log-quantity with gradient ``g``."""
+        g = np.asarray(g, dtype=float)
+        return float(g @ self.covariance @ g)
+
+    def to_json(self) -> dict:
+        """The prior as written in ``result.json`` (``uncertainty.prior``): each parameter's own
+        log-sd, and the correlated stiffness block when there is one."""
+        out: dict = {"std_log": dict(zip(self.names, self.std.tolist(), strict=True))}
+        if not self.is_diagonal:
+            out["covariance_log"] = self.covariance.tolist()
+        return out
+
+
+def _single_names(names: Sequence[str]) -> tuple[str, ...]:
+    """The single-run parameter names a (possibly joint) layout is made of, in their order."""
+    return parameter_names(sum(1 for n in names if _base(n).startswith("EI_")))
