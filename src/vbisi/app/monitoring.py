@@ -302,7 +302,9 @@ def _cov_names(text: str) -> list[str] | None:
 
 
 def _covariance_arrays(texts: list[str], k: int) -> tuple[np.ndarray, np.ndarray]:
-    """``cov`` (n, k, k) and ``prior_sigma`` (n,) of stored covariance documents.
+    """``cov`` (n, k, k) and ``prior_sigma`` (n,) of stored covariance documents, or the
+    priors' covariances (n, k, k) where a document holds ``prior_cov`` (a prior that is not one
+    width: the structured default; single widths then become ``sigma^2 I``).
 
     The store writes them compactly (``{"names":[...],"cov":[[...]],"prior_sigma":s}``): their
     numbers are read in one vectorised pass, ~5x faster than a JSON parse of each (thousands of
@@ -320,7 +322,13 @@ def _covariance_arrays(texts: list[str], k: int) -> tuple[np.ndarray, np.ndarray
     except ValueError:  # not the store's compact layout (or no document)
         docs = [json.loads(t) for t in texts]
         cov = np.array([d["cov"] for d in docs], float).reshape(len(texts), k, k)
-        return cov, np.array([d["prior_sigma"] for d in docs], float)
+        if not any("prior_cov" in d for d in docs):
+            return cov, np.array([d["prior_sigma"] for d in docs], float)
+        prior = [
+            np.array(d["prior_cov"], float) if "prior_cov" in d else float(d["prior_sigma"]) ** 2 * np.eye(k)
+            for d in docs
+        ]
+        return cov, np.array(prior, float).reshape(len(texts), k, k)
 
 
 def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[str], *, columns=None):

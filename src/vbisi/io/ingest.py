@@ -201,14 +201,18 @@ def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
     """The ``covariance`` document: the bridge block of the result's posterior covariance.
 
     ``{"names": [rhoA, alpha, beta, EI_1..EI_n] (the bridge's frame), "cov": matrix (log scale),
-    "prior_sigma": the identification's prior width}``; None without a covariance, a single
-    prior width or an element stiffness.
+    "prior_sigma": the identification's prior width}``, or with ``"prior_cov"`` (the prior's
+    covariance of the same block, log scale) in place of ``prior_sigma`` when the prior is not
+    one width (the structured default, ``uncertainty.prior``); None without a covariance, a
+    prior or an element stiffness.
     """
     unc = doc.get("uncertainty") or {}
     cov = unc.get("covariance_log")
     order = list((unc.get("parameters") or {}).keys())
     sigma = ((doc.get("config") or {}).get("method") or {}).get("prior_sigma")
-    if cov is None or not n_el or isinstance(sigma, bool) or not isinstance(sigma, int | float) or sigma <= 0:
+    one_width = not isinstance(sigma, bool) and isinstance(sigma, int | float) and sigma > 0
+    prior = unc.get("prior") if isinstance(unc.get("prior"), dict) else None
+    if cov is None or not n_el or not (one_width or prior is not None):
         return None
     ei = [f"EI_{j + 1}" for j in range(n_el)]
     if direction == -1:
@@ -223,11 +227,24 @@ def _covariance(doc: dict[str, Any], n_el: int, direction: int) -> str | None:
         return None
     if not all(math.isfinite(v) for row in m for v in row):
         return None
-    doc_out = {
+    doc_out: dict[str, Any] = {
         "names": bridge_block(n_el),
         "cov": [[float(f"{v:.6g}") for v in row] for row in m],
-        "prior_sigma": float(sigma),
     }
+    if one_width:
+        doc_out["prior_sigma"] = float(sigma)
+    else:
+        try:
+            full = prior.get("covariance_log")
+            if full is None:
+                sd = prior["std_log"]
+                full = [[float(sd[a]) ** 2 if a == b else 0.0 for b in order] for a in order]
+            pm = [[float(full[i][j]) for j in idx] for i in idx]
+        except (TypeError, IndexError, ValueError, KeyError, AttributeError):
+            return None
+        if not all(math.isfinite(v) for row in pm for v in row):
+            return None
+        doc_out["prior_cov"] = [[float(f"{v:.6g}") for v in row] for row in pm]
     return json.dumps(doc_out, separators=(",", ":"))
 
 

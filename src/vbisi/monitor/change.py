@@ -738,7 +738,8 @@ class StiffnessProjection:
     A crossing's estimates ``z`` (log of ``rhoA, alpha, beta, EI_1..EI_n``: the bridge block)
     are MAP estimates: a change ``D`` of the bridge's true log parameters moves them by about
     ``A D`` with ``A = I - C / sigma^2`` (``C``: the posterior covariance of the bridge block,
-    ``sigma``: the log-normal prior's width; the linearised MAP's response, vehicle
+    ``sigma``: the log-normal prior's width; ``I - C Sigma^-1`` for a prior covariance
+    ``Sigma`` of the block; the linearised MAP's response, vehicle
     parameters marginalised), averaged over the baseline's crossings. A signature ``g = A d``
     (``d``: all EI down alike, or element j alone) is then tested in the baseline's scatter
     ``S`` (the covariance of ``z`` over the baseline crossings, after the temperature
@@ -788,8 +789,9 @@ def stiffness_projection(
         log of each baseline crossing's bridge estimates (``names``; the EI in the bridge's frame).
     covariances : ndarray (n, k, k)
         Their posterior covariances (log scale).
-    prior_sigma : float or ndarray (n,)
-        The identification's prior width (log scale), one or per crossing.
+    prior_sigma : float, ndarray (n,), or ndarray (n, k, k)
+        The identification's prior width (log scale), one or per crossing; or each crossing's
+        prior covariance of the ``names`` block (a prior that is not one width).
     names : tuple of str
         ``EI_j`` entries are the stiffnesses; the others (mass, damping) are held.
     temperature : ndarray (n,), optional
@@ -825,8 +827,12 @@ def stiffness_projection(
     r = z - X @ beta
     S = r.T @ r / (n - X.shape[1])
     S_inv = np.linalg.pinv(S, rcond=RANK_RCOND, hermitian=True)
-    sig2 = np.broadcast_to(np.asarray(prior_sigma, float) ** 2, (n,))
-    A = np.eye(k) - np.mean(np.asarray(covariances, float) / sig2[:, None, None], axis=0)
+    ps = np.asarray(prior_sigma, float)
+    if ps.ndim == 3:  # the shrinkage I - C Sigma^-1 of each crossing's posterior mean
+        A = np.eye(k) - np.mean(np.asarray(covariances, float) @ np.linalg.inv(ps), axis=0)
+    else:
+        sig2 = np.broadcast_to(ps**2, (n,))
+        A = np.eye(k) - np.mean(np.asarray(covariances, float) / sig2[:, None, None], axis=0)
 
     def gls(d):
         g = A @ d
