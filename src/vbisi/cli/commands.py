@@ -361,7 +361,10 @@ def _robustness(args) -> int:
             bar.update(1)
 
     budget = None if args.max_evaluations == 20000 else args.max_evaluations
-    doc = R.run(out, quick=args.quick, workers=args.workers, max_evaluations=budget, callback=callback)
+    doc = R.run(
+        out, quick=args.quick, workers=args.workers, max_evaluations=budget, callback=callback,
+        prior_draw=args.prior_draw,
+    )  # fmt: skip
     if bar is not None:
         bar.close()
     if not args.quiet:
@@ -763,6 +766,14 @@ def _add_validate(sub) -> None:
         help="instead of Table 4: the robustness benchmark on data from the independent generator "
         "(4 vehicles x 3 bridges x 4 perturbation sets, prior within +-20 %%; docs/robustness.md); "
         "writes robustness.csv/.json/.md and caches the sessions in DIR/sessions",
+    )
+    p.add_argument(
+        "--prior-draw",
+        choices=("within20", "off20-30"),
+        default="within20",
+        help="with --robustness: each session's prior within +-20 %% of the truth (default), or 20-30 %% "
+        "off it (every parameter but the stiffnesses by 1 +- U(0.2, 0.3), the EIs by a common such "
+        "factor times U(0.95, 1.05))",
     )
     p.add_argument("--quick", action="store_true", help="with --robustness: 3 sessions (< 1 minute)")
     p.add_argument("--workers", type=int, default=1, help="with --robustness: processes (default 1)")
