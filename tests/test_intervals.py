@@ -30,9 +30,10 @@ def test_prior_share_is_the_posterior_over_the_prior_variance(data_over_prior):
     assert prior_share(_posterior_sd(sp, sd), sp) == pytest.approx(expected, rel=1e-12)
 
 
-def test_equal_information_is_the_threshold_and_a_widened_interval_counts_as_less_learnt():
+def test_three_times_the_prior_information_is_the_threshold_and_a_widened_interval_counts_as_less_learnt():
     sp = 0.12
-    assert prior_share(_posterior_sd(sp, sp), sp) == pytest.approx(DETERMINED_SHARE)
+    # the data carry three times the prior's information: the posterior sd is half the prior's
+    assert prior_share(_posterior_sd(sp, sp / math.sqrt(3)), sp) == pytest.approx(DETERMINED_SHARE)
     assert prior_share(0.5, sp) == 1.0  # wider than the prior (joined modes): capped at 1
     assert prior_share(0.01, None) == 0.0  # no prior: everything is the data's
 

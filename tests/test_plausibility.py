@@ -370,9 +370,16 @@ def test_identify_says_so_in_one_line(base, tmp_path, label):
     lines = []
     for section, table in doc.items():
         lines.append(f"[{section}]")
-        lines += [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+        lines += [f"{k} = {_toml(v)}" for k, v in table.items()]
     config = "\n".join(lines) + "\n"
     _refused(_identify(base, tmp_path, base["run_csv"], config), tmp_path, f"{field}: ", needle)
+
+
+def _toml(value) -> str:
+    """A TOML value: JSON's spelling, an inline table for a table (the template's prior_sigma)."""
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + " }"
+    return json.dumps(value)
 
 
 def test_no_prior_is_still_spelled_none(base):

@@ -547,7 +547,7 @@ def markdown(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
         f"{_pct(a['coverage_f1'], 0)} % of the f1 intervals.\n"
     )
     lines.append(
-        "\nWhat the data determined (`determined`: prior share <= 0.5), over the parameters and the "
+        "\nWhat the data determined (`determined`: prior share <= 0.25), over the parameters and the "
         "derived quantities (f1, zeta1, cs/ku, mu/ku):\n\n"
         "| set | bridge | determined | covered % | misses > 2 widths | f1 determined | f1 covered % "
         "| f1 misses > 2 widths | median f1 log-sd % |\n|---|---|---|---|---|---|---|---|---|\n"
