@@ -420,7 +420,10 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
             best = (cost, th, fu, ni, o, m, ex)
     if info is not None and len(runs) > 1:
         runs[1]["screen"] = info["best"]
-    if own is None and info is not None and s2 > 0:
+    expected = float(getattr(noise, "expected_J", 0.0) or 0.0)
+    if own is None and info is not None and s2 > 0 and 0 < best[2] <= SIDE_FIT * expected:
+        # (Only where the fit is what the noise explains: under a misfit, e.g. positions whose
+        # nuisances are not fitted yet, a better fit of the wrong model is no second mode.)
         # A flat screen: the data's J barely changes with the bridge's scale, so a second
         # mode of f1 can hide on either side of the estimate (a wide prior no longer pulls
         # every start into one). A start from the screen's best point below and above the
@@ -445,6 +448,10 @@ SIDE_COST = 25.0
 """A screen point below or above the estimate's f1 is a start when its projected J exceeds the
 estimate's by at most this, in chi-square units (``J / s2``; it is an upper bound of the best J
 at that bridge scale, the rest of the bridge not fitted there)."""
+SIDE_FIT = 2.0
+"""Side starts only where the best fit's J is at most this many times the noise's expected J
+(twice a chi-square's mean is beyond its 99.9 % point for the grid's 30-40 effective degrees
+of freedom)."""
 SIDE_GAP = 0.05
 """A side start's f1 is at least this fraction below or above the estimate's."""
 

@@ -507,20 +507,20 @@ def _identify_many(
     prior_x = np.concatenate([prior, np.ones(k)])
     start_x = np.concatenate([start, np.ones(k)])
     log_prior = o.log_prior(joint.names)
-    prior_x = log_prior
+    log_prior_x = log_prior
     if k and s2 > 0:  # the nuisances' Gaussian priors N(mean, sigma^2) as the rows (u - mean) / sigma
         base = LogPrior.independent(joint.names, 1e8) if log_prior is None else log_prior
-        prior_x = base.extended(
+        log_prior_x = base.extended(
             problem.names[len(joint.names) :], np.concatenate([r.sigma[r.free] for r in runs])
         )
     model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, o.noise_samples if s2 > 0 else 0)
     counter = Counter(problem, callback)  # type: ignore[arg-type]
-    kw = {"log_prior": prior_x, "s2": s2, "freq": None}
+    kw = {"log_prior": log_prior_x, "s2": s2, "freq": None}
     theta_x, fun, nit, ok, msg, extra = run_strategy(
         o.optimizer, counter, prior_x, start_x, joint.known, o.max_evaluations, o.start_spread, rng, model,
         o.starts, o.workers, kw,
     )  # fmt: skip
-    theta_x, fun = never_worse_than_seen(counter, theta_x, fun, prior_x, s2)
+    theta_x, fun = never_worse_than_seen(counter, theta_x, fun, log_prior_x, s2)
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if note is not None:
         msg = f"{msg}; {note}"
