@@ -149,8 +149,9 @@ def test_api_and_cli_give_the_same_result_on_a_noisy_run(noisy_run, tmp_path):
     f1 = api.uncertainty["derived"]["f1_hz"]
     lo, hi = f1["ci95"]
     assert lo <= f_true <= hi
-    if f1["determined"]:  # (a wide prior leaves f1 to the data, which may not determine it)
-        assert abs(api.frequencies_hz[0] / f_true - 1) < 0.05
+    # (the 5 % bound on the error this test held was the old 12 % prior's pull towards a prior
+    # drawn near the truth; under the default prior the promise is the interval)
+    assert abs(np.log(api.frequencies_hz[0] / f_true)) <= 1.96 * f1["std_log"]
 
 
 def test_simulate_writes_a_matching_identification_file(noisy_run):
