@@ -102,7 +102,10 @@ def test_core_defaults_are_the_command_lines():
     assert fields["lowpass_per_m"].default == METHOD_DEFAULTS["lowpass_per_m"] == 3.0
     assert fields["detrend_degree"].default == METHOD_DEFAULTS["detrend_degree"]
     sig = inspect.signature(identify).parameters
-    assert sig["prior_sigma"].default == METHOD_DEFAULTS["prior_sigma"] == 0.12
+    assert sig["prior_sigma"].default.to_dict() == METHOD_DEFAULTS["prior_sigma"]
+    assert METHOD_DEFAULTS["prior_sigma"] == {
+        "vehicle": 0.25, "mass": 0.2, "damping": 0.7, "stiffness": 0.3, "element": 0.1
+    }  # fmt: skip
     assert sig["noise_rms"].default == METHOD_DEFAULTS["noise_rms"]
     assert sig["optimizer"].default == METHOD_DEFAULTS["optimizer"]
     assert sig["max_evaluations"].default == METHOD_DEFAULTS["max_evaluations"]
@@ -143,9 +146,12 @@ def test_api_and_cli_give_the_same_result_on_a_noisy_run(noisy_run, tmp_path):
     # the prior was drawn, not the truth: the estimate is honest about its intervals
     truth = json.loads((noisy_run / "truth.json").read_text())
     f_true = truth["bridge_frequencies_hz"][0]
-    lo, hi = api.uncertainty["derived"]["f1_hz"]["ci95"]
+    f1 = api.uncertainty["derived"]["f1_hz"]
+    lo, hi = f1["ci95"]
     assert lo <= f_true <= hi
-    assert abs(api.frequencies_hz[0] / f_true - 1) < 0.05
+    # (the 5 % bound on the error this test held was the old 12 % prior's pull towards a prior
+    # drawn near the truth; under the default prior the promise is the interval)
+    assert abs(np.log(api.frequencies_hz[0] / f_true)) <= 1.96 * f1["std_log"]
 
 
 def test_simulate_writes_a_matching_identification_file(noisy_run):

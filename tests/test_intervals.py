@@ -15,6 +15,7 @@ import pytest
 
 from vbisi.cli.commands import interval_text, main
 from vbisi.inverse._intervals import DETERMINED_SHARE, mark_determined, prior_share
+from vbisi.inverse.prior import DEFAULT_PRIOR
 
 
 def _posterior_sd(prior_sd: float, data_sd: float) -> float:
@@ -29,9 +30,10 @@ def test_prior_share_is_the_posterior_over_the_prior_variance(data_over_prior):
     assert prior_share(_posterior_sd(sp, sd), sp) == pytest.approx(expected, rel=1e-12)
 
 
-def test_equal_information_is_the_threshold_and_a_widened_interval_counts_as_less_learnt():
+def test_three_times_the_prior_information_is_the_threshold_and_a_widened_interval_counts_as_less_learnt():
     sp = 0.12
-    assert prior_share(_posterior_sd(sp, sp), sp) == pytest.approx(DETERMINED_SHARE)
+    # the data carry three times the prior's information: the posterior sd is half the prior's
+    assert prior_share(_posterior_sd(sp, sp / math.sqrt(3)), sp) == pytest.approx(DETERMINED_SHARE)
     assert prior_share(0.5, sp) == 1.0  # wider than the prior (joined modes): capped at 1
     assert prior_share(0.01, None) == 0.0  # no prior: everything is the data's
 
@@ -80,7 +82,11 @@ def test_exact_data_determine_everything_and_the_field_walk_through_does_not_det
         for name, entry in unc[group].items():
             assert entry["determined"], name
             assert 0.0 <= entry["prior_share"] < 0.05, name
-    assert unc["derived"]["f1_hz"]["prior_std_log"] == pytest.approx(0.066, abs=0.002)
+    # f1 ~ sqrt(EI / rhoA): under the default prior its log-sd is half the common stiffness and
+    # mass widths together, plus at most half the element width (the EIs' weights sum to 1/2)
+    w = DEFAULT_PRIOR
+    lo, hi = 0.5 * math.hypot(w.stiffness, w.mass), 0.5 * math.sqrt(w.stiffness**2 + w.mass**2 + w.element**2)
+    assert lo <= unc["derived"]["f1_hz"]["prior_std_log"] <= hi
 
     raw, runs = tmp_path / "raw", tmp_path / "runs"
     assert main(["simulate", "--preset", "paper", "--raw", "--out", str(raw), "--quiet"]) == 0
