@@ -83,6 +83,13 @@ def test_the_default_demo_has_the_paper_noise_and_a_prior_off_the_truth(demos):
     assert len(ei_sides) == 1  # the element stiffnesses all off to one side
 
 
+def _last_digit(text: str) -> float:
+    """Half a unit of the last digit printed: how far the printed number may be from the value."""
+    mantissa, _, exponent = text.lower().partition("e")
+    decimals = len(mantissa.partition(".")[2])
+    return 0.5 * 10.0 ** (int(exponent or 0) - decimals) * (1 + 1e-9)
+
+
 def test_the_demo_table_says_truth_interval_covered_and_counts_them(demos):
     out, text = demos["default"]
     doc = json.loads((out / "result.json").read_text())
@@ -98,7 +105,7 @@ def test_the_demo_table_says_truth_interval_covered_and_counts_them(demos):
         determined += entry["determined"]
         row = next(ln for ln in text.splitlines() if ln.split()[:1] == [name])
         lo, hi = re.search(r"(\S+) \.\. (\S+)", row).groups()
-        assert lo != hi and float(lo) == pytest.approx(entry["ci95"][0], rel=1e-3)
+        assert lo != hi and float(lo) == pytest.approx(entry["ci95"][0], abs=_last_digit(lo))
         assert (" yes " in row) == inside and (" NO " in row) == (not inside)
         assert ("(prior's)" in row) == (not entry["determined"])
     summary = next(ln for ln in text.splitlines() if "parameters determined by the data" in ln)
