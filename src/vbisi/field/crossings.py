@@ -139,6 +139,9 @@ class FieldRun:
         RMS cross-track offset of the fixes in the cut, m.
     gps_fixes : int
         GPS fixes in the cut.
+    checks : dict
+        How its positions were measured and how far to trust them (:func:`position_checks`):
+        ``positions_from`` and ``axle_delay_test``.
     """
 
     t: np.ndarray
@@ -151,6 +154,7 @@ class FieldRun:
     direction: int
     cross_track_rms: float
     gps_fixes: int = 0
+    checks: dict[str, Any] = field(default_factory=dict)
 
     def columns(self) -> dict[str, np.ndarray]:
         """The run.csv columns (docs/interface.md, without truth), plus ``speed``."""
@@ -175,6 +179,7 @@ class FieldRun:
             "speed_min": float(np.min(self.speed)),
             "speed_max": float(np.max(self.speed)),
             "cross_track_rms_m": self.cross_track_rms,
+            **self.checks,
         }
 
 
@@ -351,7 +356,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
             gps_span=(float(session.gps.t[0]), float(session.gps.t[-1])), length=br.length, wheelbase=veh.D,
             gps_offset=veh.gps_offset, min_speed=opts.min_speed, sensors_source=src,
         )  # fmt: skip
-    delays = AxleDelays.concatenate([])
+    delays = AxleDelays.empty()
     if opts.axle_delay:
         # The delays are measured along the distance the current track covers; its speed error
         # warps the two axles' signals against each other within a window, so the track fitted
@@ -374,12 +379,17 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
                 ]
             )
             if found.t.size < 3:
+                if not delays.t.size:  # the first pass: why there are none
+                    delays = found
                 break
             delays = found
             track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
             s, v = track.position_at(t), track.speed_at(t)
             windows = crossing_windows(s, v)
-    runs = [_cut_run(w, t, s, v, vertical, gps_used, track, session, opts) for w in windows]
+    runs = [
+        _cut_run(w, t, s, v, vertical, gps_used, track, session, opts, position_checks(w, t, delays, opts))
+        for w in windows
+    ]
     return PreprocessResult(
         runs=runs,
         stationary=(float(t[i0]), float(t[i1 - 1])),
@@ -547,8 +557,26 @@ def _axle_delay_band(logs) -> tuple[float, float]:
     return (min(AXLE_DELAY_BAND[0], 0.5 * top), top)
 
 
+def position_checks(w: CrossingWindow, t: np.ndarray, delays: AxleDelays, opts) -> dict[str, Any]:
+    """What a crossing's positions come from, and the significance test of its axle delays.
+
+    Returns ``positions_from`` (``"GPS and axle delays"`` where the crossing's delays passed
+    their test, else ``"GPS"``) and ``axle_delay_test`` (:meth:`DelayTest.to_dict`, with
+    ``delays``: the observations kept in the crossing; None with ``axle_delay = false``).
+    """
+    if not opts.axle_delay:
+        return {"positions_from": "GPS", "axle_delay_test": None}
+    te = float(t[w.i_enter])
+    test = next((x for x in delays.tests if x.t_span[0] <= te <= x.t_span[1]), None)
+    inside = (delays.t >= t[w.i0]) & (delays.t <= t[w.i1 - 1])
+    n = int(inside.sum())
+    doc = {"delays": n} if test is None else {**test.to_dict(), "delays": n}
+    doc.pop("t_span", None)
+    return {"positions_from": "GPS and axle delays" if n else "GPS", "axle_delay_test": doc}
+
+
 def _cut_run(
-    w: CrossingWindow, t, s, v, vertical, gps_used, track: TrackFit, session: RawSession, opts
+    w: CrossingWindow, t, s, v, vertical, gps_used, track: TrackFit, session: RawSession, opts, checks
 ) -> FieldRun:
     """Step 7: one crossing's run: axle positions from the antenna, the vertical accelerations."""
     veh, br = session.vehicle, session.bridge
@@ -576,6 +604,7 @@ def _cut_run(
         direction=w.direction,
         cross_track_rms=float(np.sqrt(np.mean(cross**2))) if cross.size else float("nan"),
         gps_fixes=int(in_cut.sum()),
+        checks=checks,
     )
 
 
@@ -601,4 +630,6 @@ def _gps_summary(
         miss = track.position_at(delays.t + delays.tau) - track.position_at(delays.t)
         gps_doc["axle_delay_residual_rms_m"] = float(np.sqrt(np.nanmean((miss - delays.distance) ** 2)))
         gps_doc["axle_delay_correlation_median"] = float(np.median(delays.corr))
+    if delays.tests:
+        gps_doc["axle_delay_tests"] = [x.to_dict() for x in delays.tests]
     return gps_doc

@@ -212,6 +212,72 @@ def fit_track(
 AXLE_DELAY_BAND = (20.0, 45.0)
 """Default band of :func:`axle_delays`, Hz: above the axle-hop resonances."""
 
+AXLE_DELAY_FALSE_ALARM = 0.01
+"""Default false-alarm level of a window's correlation peak (:func:`axle_delays`)."""
+
+AXLE_DELAY_SURROGATES = 24
+"""Circular shifts of the rear axle's signal that make the null distribution of a crossing's peaks."""
+
+AXLE_DELAY_MIN_WINDOWS = 3
+"""Least number of independent significant windows, with one lag, that a crossing's delays need."""
+
+
+@dataclass(frozen=True)
+class DelayTest:
+    """The significance test of one crossing's axle delays (:func:`axle_delays`).
+
+    Attributes
+    ----------
+    windows : int
+        Windows correlated (moving, inside the record).
+    significant : int
+        Windows whose correlation peak is significant at ``false_alarm`` (and at least
+        ``min_corr``).
+    consistent : int
+        Of those, windows whose lag agrees with the others' (the delays kept when ``kept``).
+    independent : int
+        Of those, windows at least a window length apart (what ``kept`` counts).
+    false_alarm : float
+        The false-alarm level of one window's peak.
+    threshold : float
+        Correlation a window's peak must exceed: the ``1 - false_alarm`` quantile of the peaks
+        of the same correlation on the surrogates (the rear signal circularly shifted).
+    corr_median : float
+        Median peak correlation of the windows tried.
+    psr_median : float
+        Median peak-to-sidelobe ratio of the consistent windows (NaN if none).
+    sigma_median : float
+        Median standard error of the consistent windows' delays, in distance, m (NaN if none).
+    kept : bool
+        Whether this crossing's delays are used.
+    reason : str
+        Why they are not (empty when kept).
+    t_span : tuple of float
+        First and last time of the record tested, s.
+    """
+
+    windows: int
+    significant: int
+    consistent: int
+    independent: int
+    false_alarm: float
+    threshold: float
+    corr_median: float
+    psr_median: float
+    sigma_median: float
+    kept: bool
+    reason: str = ""
+    t_span: tuple[float, float] = (float("nan"), float("nan"))
+
+    def to_dict(self) -> dict:
+        """JSON-able (NaN as None; ``t_span`` as a list)."""
+        out: dict = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, tuple):
+                v = [float(x) for x in v]
+            out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
+        return out
+
 
 @dataclass(frozen=True)
 class AxleDelays:
@@ -229,6 +295,13 @@ class AxleDelays:
         Standard deviation given to each observation, m.
     corr : ndarray, shape (k,)
         Peak normalised cross-correlation.
+    p_value : ndarray, shape (k,)
+        The peak's p-value against the surrogates' peaks (:func:`axle_delays`).
+    psr : ndarray, shape (k,)
+        Peak-to-sidelobe ratio: the peak over the largest correlation more than one period of
+        the band's centre frequency away from it.
+    tests : tuple of DelayTest
+        One per crossing measured (also those whose delays were all dropped).
     """
 
     t: np.ndarray
@@ -236,19 +309,37 @@ class AxleDelays:
     distance: np.ndarray
     sigma: np.ndarray
     corr: np.ndarray
+    p_value: np.ndarray
+    psr: np.ndarray
+    tests: tuple[DelayTest, ...] = ()
+
+    _ARRAYS = ("t", "tau", "distance", "sigma", "corr", "p_value", "psr")
+
+    @staticmethod
+    def empty(tests: tuple[DelayTest, ...] = ()) -> AxleDelays:
+        """No delays (with the tests that dropped them)."""
+        e = np.zeros(0)
+        return AxleDelays(e, e, e, e, e, e, e, tests)
 
     @staticmethod
     def concatenate(parts: list[AxleDelays]) -> AxleDelays:
         """One set from several."""
         if not parts:
-            e = np.zeros(0)
-            return AxleDelays(e, e, e, e, e)
-        return AxleDelays(
-            *(
-                np.concatenate([getattr(p, k) for p in parts])
-                for k in ("t", "tau", "distance", "sigma", "corr")
-            )
-        )
+            return AxleDelays.empty()
+        arrays = (np.concatenate([getattr(p, k) for p in parts]) for k in AxleDelays._ARRAYS)
+        return AxleDelays(*arrays, tests=tuple(x for p in parts for x in p.tests))
+
+
+def _window_peaks(fp, rp, starts, nw, lo, hi):
+    """Normalised correlation of ``fp[i0:i0+nw]`` with ``rp`` at lags ``lo..hi`` (samples) for
+    every window start ``i0``: shape (n_windows, hi - lo + 1)."""
+    out = np.empty((len(starts), hi - lo + 1))
+    for m, i0 in enumerate(starts):
+        seg = fp[i0 : i0 + nw]
+        win = np.lib.stride_tricks.sliding_window_view(rp[i0 + lo : i0 + nw + hi], nw)
+        den = np.linalg.norm(seg) * np.linalg.norm(win, axis=1)
+        out[m] = (win @ seg) / np.maximum(den, 1e-300)
+    return out
 
 
 def axle_delays(
@@ -266,6 +357,10 @@ def axle_delays(
     min_corr: float = 0.6,
     sigma: float = 0.002,
     min_speed: float = 1.0,
+    false_alarm: float | None = AXLE_DELAY_FALSE_ALARM,
+    surrogates: int = AXLE_DELAY_SURROGATES,
+    consistency: float = 0.02,
+    min_windows: int = AXLE_DELAY_MIN_WINDOWS,
 ) -> AxleDelays:
     """Axle delays by windowed cross-correlation of the two axle accelerations, in distance.
 
@@ -293,6 +388,26 @@ def axle_delays(
     ``v tau_g`` differs between them by ``(v_f - v_r) tau_g``. With the exact speed, in
     1-40 Hz this left 2-15 mm (20 % braking, the independent generator's van and stiff
     truck), in 20-45 Hz 0.3-1.4 mm.
+
+    **Significance.** A road with little content in the band at the driving speed (a smooth
+    surface, tyres that envelop the short waves) leaves noise in both signals, and the
+    largest of a window's correlations over the search is then a random lag; tied to the
+    track with a millimetre's standard deviation such a delay moves the track's speed by
+    metres per second. So each window's peak is tested against the peaks of the *same*
+    correlation on surrogates that share everything but the delay: the rear's band-passed
+    signal circularly shifted by ``surrogates`` distances spread over the record (at least a
+    window and the search away from the true lag), which keeps both signals' spectra, noise
+    and nonstationarity and any line common to both axles (a tone gives a high peak at every
+    shift, and is not taken for a delay). A window's p-value is the share of the surrogate
+    windows' peaks at least as high as its own (pooled over the crossing's windows; with the
+    default 24 shifts a crossing of 60 windows has 1,440); it is significant at
+    ``false_alarm``. The delays of a crossing are then kept only where they tell one story:
+    the significant windows whose lag lies within ``consistency`` (relative) of their median
+    lag, at least ``min_windows`` of them a window length apart. Under the null (no delay in
+    the data), about ``false_alarm`` of the windows pass, each with a lag uniform over the
+    search: ``min_windows`` independent ones within the consistency band happen in well under
+    one crossing in a thousand (``false_alarm = 0.01``, 24 independent windows). Each kept
+    delay also states its peak-to-sidelobe ratio and its standard error (below).
 
     Parameters
     ----------
@@ -325,11 +440,21 @@ def axle_delays(
         and the speed's error, about a millimetre each).
     min_speed : float
         m/s; windows centred where the speed is lower are skipped.
+    false_alarm : float or None
+        False-alarm level of one window's peak; None keeps every window above ``min_corr``
+        (no test: the behaviour before the test).
+    surrogates : int
+        Circular shifts of the rear signal that make the null distribution.
+    consistency : float
+        Relative half-width, about the significant windows' median lag, of the lags kept.
+    min_windows : int
+        Least number of consistent significant windows a window length apart.
 
     Returns
     -------
     AxleDelays
-        Sub-sample delays (parabolic interpolation of the correlation peak).
+        Sub-sample delays (parabolic interpolation of the correlation peak), and the
+        crossing's :class:`DelayTest` (in ``tests``; with ``false_alarm=None`` none).
     """
     t = np.asarray(t, dtype=float)
     dt = float(t[1] - t[0])
@@ -338,9 +463,19 @@ def axle_delays(
     lo_hz = min(band[0], 0.5 * hi_hz)
     v = np.abs(np.asarray(speed, dtype=float))
     moving = np.isfinite(v) & (v >= min_speed)
-    empty = AxleDelays.concatenate([])
+    nan = float("nan")
+    span = (float(t[0]), float(t[-1]))
+
+    def nothing(windows: int, reason: str, corr_median=nan, threshold=nan) -> AxleDelays:
+        if false_alarm is None:
+            return AxleDelays.empty()
+        test = DelayTest(
+            windows, 0, 0, 0, false_alarm, threshold, corr_median, nan, nan, False, reason, span
+        )  # fmt: skip
+        return AxleDelays.empty((test,))
+
     if not moving.any() or t.size < 16:
-        return empty
+        return nothing(0, "the vehicle does not move in the record")
     # a wide zero-phase band in time first (drift and what lies far above the band) ...
     sos = scipy.signal.butter(4, [0.5 * lo_hz, min(2.0 * hi_hz, 0.45 * fs)], "bandpass", fs=fs, output="sos")
     f = scipy.signal.sosfiltfilt(sos, np.asarray(a_front, dtype=float))
@@ -353,7 +488,7 @@ def axle_delays(
     ds = v_med * dt
     p = np.arange(0.0, p_t[-1], ds)
     if p.size < 16:
-        return empty
+        return nothing(0, "the record is too short")
     tp = np.interp(p, p_t, t)
     # ... then the band in distance (the band in time at the median speed), the same for both
     # axles: filtered in time, a road wave would pass differently for the two axles whenever
@@ -365,23 +500,52 @@ def axle_delays(
     lo = math.floor((1 - search) * wheelbase / ds)
     hi = math.ceil((1 + search) * wheelbase / ds)
     overlap = math.sqrt(max(1.0, window_s / step_s))  # overlapping windows share their noise
-    out_t, out_tau, out_c, out_s = [], [], [], []
+    starts, centres = [], []
     for c in range(0, t.size, max(1, round(step_s * fs))):
         if not moving[c]:
             continue
         i0 = round(p_t[c] / ds) - nw // 2
         if i0 < 0:
             continue
-        i1 = i0 + nw
-        if i1 + hi + 1 > p.size:
+        if i0 + nw + hi + 1 > p.size:
             break
-        seg = fp[i0:i1]
-        win = np.lib.stride_tricks.sliding_window_view(rp[i0 + lo : i1 + hi + 1], nw)
-        den = np.linalg.norm(seg) * np.linalg.norm(win, axis=1)
-        cc = (win @ seg) / np.maximum(den, 1e-300)
-        k = int(np.argmax(cc))
-        if not 0 < k < cc.size - 1 or cc[k] < min_corr:
-            continue
+        starts.append(i0)
+        centres.append(c)
+    if not starts:
+        return nothing(0, "no window fits in the record")
+    cc_all = _window_peaks(fp, rp, starts, nw, lo, hi)
+    kmax = np.argmax(cc_all, axis=1)
+    peak = cc_all[np.arange(len(starts)), kmax]
+    corr_median = float(np.median(peak))
+    # sidelobes: more than one period of the band's centre frequency from the peak
+    lobe = max(1, round(v_med / (0.5 * (lo_hz + hi_hz)) / ds))
+    lags = np.arange(cc_all.shape[1])
+    far = np.abs(lags[None, :] - kmax[:, None]) > lobe
+    side = np.max(np.where(far, cc_all, -np.inf), axis=1)
+    psr = np.where(side > 0, peak / np.where(side > 0, side, 1.0), np.inf)
+    # the null: the same correlations with the rear signal circularly shifted
+    threshold = nan
+    p_val = np.zeros(len(starts))
+    if false_alarm is not None:
+        gap = nw + hi + lo
+        room = p.size - 2 * gap
+        if room < surrogates or surrogates < 1:
+            return nothing(len(starts), "the record is too short for the significance test", corr_median)
+        shifts = gap + np.round(np.linspace(0, room, surrogates, endpoint=False) + 0.5 * room / surrogates)
+        null = np.concatenate(
+            [_window_peaks(fp, np.roll(rp, int(k)), starts, nw, lo, hi).max(axis=1) for k in shifts]
+        )
+        null.sort()
+        p_val = (1.0 + null.size - np.searchsorted(null, peak, side="left")) / (1.0 + null.size)
+        threshold = float(np.quantile(null, 1.0 - false_alarm))
+    ok = (peak >= min_corr) & (kmax > 0) & (kmax < cc_all.shape[1] - 1)
+    if false_alarm is not None:
+        ok &= p_val <= false_alarm
+    n_sig = int(ok.sum())
+    out_t, out_tau, out_c, out_s, out_p, out_r = [], [], [], [], [], []
+    lag_m = []
+    for m in np.flatnonzero(ok):
+        cc, k, i0 = cc_all[m], int(kmax[m]), starts[m]
         y0, y1, y2 = cc[k - 1 : k + 2]
         d = y0 - 2 * y1 + y2
         frac = 0.5 * (y0 - y2) / d if d < 0 else 0.0
@@ -391,19 +555,57 @@ def axle_delays(
         out_t.append(t_front)
         out_tau.append(t_rear - t_front)
         out_c.append(cc[k])
+        out_p.append(p_val[m])
+        out_r.append(psr[m])
+        lag_m.append(lag)
         # lag's standard error from the peak's sharpness and height (N independent samples)
         beta2 = -d / (y1 * ds**2) if d < 0 else np.inf
         n_eff = max(2.0 * (hi_hz - lo_hz) * window_s, 1.0)
         out_s.append(overlap * math.sqrt(max(1.0 - y1, 1e-12) / max(y1, 1e-12) / (n_eff * beta2)))
     n = len(out_t)
-    if n == 0:
-        return empty
+    windows = len(starts)
+    if false_alarm is None:
+        if n == 0:
+            return AxleDelays.empty()
+        keep = np.ones(n, dtype=bool)
+    else:
+        if n == 0:
+            return nothing(windows, "no correlation peak is significant", corr_median, threshold)
+        lag_a = np.asarray(lag_m)
+        keep = np.abs(lag_a - np.median(lag_a)) <= consistency * wheelbase
+        # independent: greedy, window centres at least a window apart
+        indep, last = 0, -np.inf
+        for tc in np.asarray(out_t)[keep]:
+            if tc - last >= window_s:
+                indep, last = indep + 1, tc
+        sig = np.maximum(np.asarray(out_s), sigma)[keep]
+        kept = indep >= min_windows
+        reason = (
+            ""
+            if kept
+            else f"{indep} independent significant window(s) with one lag, fewer than {min_windows}"
+        )
+        test = DelayTest(
+            windows, n_sig, int(keep.sum()), indep, false_alarm, threshold, corr_median,
+            float(np.median(np.asarray(out_r)[keep])) if keep.any() else nan,
+            float(np.median(sig)) if sig.size else nan, kept, reason, span,
+        )  # fmt: skip
+        if not kept:
+            return AxleDelays.empty((test,))
+    sel = np.flatnonzero(keep)
+
+    def arr(x):
+        return np.asarray(x, dtype=float)[sel]
+
     return AxleDelays(
-        np.asarray(out_t),
-        np.asarray(out_tau),
-        np.full(n, direction * wheelbase),
-        np.maximum(np.asarray(out_s), sigma),
-        np.asarray(out_c),
+        arr(out_t),
+        arr(out_tau),
+        np.full(sel.size, direction * wheelbase),
+        np.maximum(arr(out_s), sigma),
+        arr(out_c),
+        arr(out_p),
+        arr(out_r),
+        () if false_alarm is None else (test,),
     )
 
 
