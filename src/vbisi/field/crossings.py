@@ -33,6 +33,7 @@ from vbisi.field.track import (
     axle_positions,
     fit_track,
     gps_latency,
+    longitudinal_acceleration,
 )
 from vbisi.model.params import CHANNELS
 
@@ -330,12 +331,22 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
     # the GPS receiver's latency, measured against the accelerometers (or given), is taken
     # out of the fixes' time stamps
     latency = _latency(t, horizontal, (i0, i1), session.gps, track, opts)
-    del horizontal
     gps_used = session.gps
     if latency["s"] != 0.0:
         gps_used = replace(session.gps, t=session.gps.t - latency["s"])
         track = fit_track(gps_used, session.bridge, accel_psd=opts.accel_psd)
-        s, v = track.position_at(t), track.speed_at(t)
+    # the accelerometers' longitudinal axis carries the speed between the fixes
+    accel, longitudinal = None, {"used": False}
+    if opts.longitudinal:
+        a_long, info = longitudinal_acceleration(
+            t, np.concatenate(horizontal, axis=1), (i0, i1), gps_used.t, track.speed_at(gps_used.t)
+        )
+        longitudinal = {"used": a_long is not None, **info}
+        if a_long is not None:
+            accel = (t, a_long)
+            track = fit_track(gps_used, session.bridge, accel_psd=opts.accel_psd, accel=accel)
+    del horizontal
+    s, v = track.position_at(t), track.speed_at(t)
     for f0 in opts.notch_hz:
         b, a = scipy.signal.iirnotch(f0, 30.0, fs=opts.rate)
         vertical = scipy.signal.filtfilt(b, a, vertical, axis=0)
@@ -383,7 +394,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
                     delays = found
                 break
             delays = found
-            track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
+            track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays, accel=accel)
             s, v = track.position_at(t), track.speed_at(t)
             windows = crossing_windows(s, v)
     runs = [
@@ -395,7 +406,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
         stationary=(float(t[i0]), float(t[i1 - 1])),
         stationary_detected=detected,
         sensors=sensors,
-        gps=_gps_summary(session, track, delays, latency),
+        gps={**_gps_summary(session, track, delays, latency), "longitudinal": longitudinal},
         engine_lines=lines_doc,
         track=track,
         t_clock=(float(t[0]), float(t[-1])),

@@ -473,6 +473,10 @@ class PreprocessOptions:
         out of the fixes' times. None: measured against the accelerometers' speed changes
         (:func:`vbisi.field.track.gps_latency`) and taken out where it exceeds twice its
         standard error; 0 leaves the times as they are.
+    longitudinal : bool
+        Let the accelerometers' levelled horizontal axes carry the track's speed between the GPS
+        fixes (:func:`vbisi.field.track.longitudinal_acceleration`): the GPS speed's error is
+        smoothed over seconds instead of a fraction of one.
     """
 
     rate: float = 1000.0
@@ -487,6 +491,7 @@ class PreprocessOptions:
     notch_hz: tuple[float, ...] = ()
     engine_lines: bool = True
     gps_latency: float | None = None
+    longitudinal: bool = True
 
     def __post_init__(self):
         for name in ("rate", "min_speed", "accel_psd", "gravity"):
@@ -537,6 +542,7 @@ class PreprocessOptions:
             "notch_hz": list(self.notch_hz),
             "engine_lines": self.engine_lines,
             "gps_latency": self.gps_latency,
+            "longitudinal": self.longitudinal,
         }
 
 

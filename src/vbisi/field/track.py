@@ -17,6 +17,15 @@ from scipy.interpolate import make_interp_spline
 from vbisi.field.geodesy import geodetic_to_enu
 from vbisi.field.logs import BridgeSite, GpsLog
 
+LONGITUDINAL_ERROR_PSD = 5e-3
+"""Spectral density of the longitudinal accelerometers' error in the track's prior, m^2/s^3
+(a tenth of the plain prior's default; it covers a vehicle's pitch, which tilts the body's axes,
+and what the levelling leaves)."""
+
+LONGITUDINAL_LOWPASS_HZ = 2.0
+"""Low-pass of the horizontal accelerations before they enter the track, Hz."""
+
+
 # ---------------------------------------------------------------------------------------------
 # GPS track
 # ---------------------------------------------------------------------------------------------
@@ -79,8 +88,9 @@ def _interp_weights(tg, h, t):
     return j, (t - tg[j]) / h
 
 
-def _solve_track(tg, h, t, s, v, w_s, w_v, accel_psd, delays=None):
-    """Penalised least squares: fixes, (signed) speeds, axle delays, white-acceleration prior."""
+def _solve_track(tg, h, t, s, v, w_s, w_v, accel_psd, delays=None, accel=None):
+    """Penalised least squares: fixes, (signed) speeds, axle delays, white-acceleration prior
+    (about ``accel``, the along-track acceleration at the grid nodes, where given)."""
     n = tg.size
     rows, cols, vals, rhs = [], [], [], []
     r = 0
@@ -118,11 +128,11 @@ def _solve_track(tg, h, t, s, v, w_s, w_v, accel_psd, delays=None):
     # prior: (x_{j+1} - 2 x_j + x_{j-1}) / h^2 * sqrt(h / q)
     m = np.arange(1, n - 1)
     kp = r + np.arange(m.size)
-    c = math.sqrt(h / accel_psd) / h**2
+    c = np.sqrt(h / np.broadcast_to(np.asarray(accel_psd, dtype=float), m.shape)) / h**2
     rows += [kp, kp, kp]
     cols += [m - 1, m, m + 1]
-    vals += [np.full(m.size, c), np.full(m.size, -2 * c), np.full(m.size, c)]
-    rhs.append(np.zeros(m.size))
+    vals += [c, -2 * c, c]
+    rhs.append(np.zeros(m.size) if accel is None else np.asarray(accel)[m] * (c * h**2))
     r += m.size
     A = scipy.sparse.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, n)
@@ -140,6 +150,8 @@ def fit_track(
     step: float = 0.02,
     accel_psd: float = 0.05,
     delays: AxleDelays | None = None,
+    accel: tuple[np.ndarray, np.ndarray] | None = None,
+    accel_error_psd: float = LONGITUDINAL_ERROR_PSD,
 ) -> TrackFit:
     """Along-track antenna motion from the GPS fixes (and speed, where given).
 
@@ -154,6 +166,13 @@ def fit_track(
         White-acceleration spectral density ``q`` of the prior, m^2/s^3.
     delays : AxleDelays, optional
         Axle-delay observations (:func:`axle_delays`): ``s(t + tau) - s(t) = distance``.
+    accel : (ndarray, ndarray), optional
+        Times (s) and the antenna's along-track acceleration there (m/s^2, signed along
+        ``s``; :func:`longitudinal_acceleration`): the prior becomes ``s'' - a`` white with
+        spectral density ``accel_error_psd`` (m^2/s^3) inside the span of ``accel`` (outside
+        it ``accel_psd`` about zero, as without).
+    accel_error_psd : float
+        The accelerometers' error spectral density, m^2/s^3.
 
     Returns
     -------
@@ -171,7 +190,10 @@ def fit_track(
 
     Axle delays, where given, tie the distance travelled in each delay to the wheelbase: GPS
     speed alone leaves the distance between the times the two axles pass one point uncertain by
-    centimetres, which misaligns the two road estimates of identification.
+    centimetres, which misaligns the two road estimates of identification. Where they are
+    not (dropped as not significant, :func:`axle_delays`), the accelerometers' longitudinal
+    axis carries the speed between the GPS fixes: the GPS speed's white error is then smoothed
+    over seconds rather than fractions of one.
     """
     lat0, lon0 = bridge.start
     enu = geodetic_to_enu(gps.lat, gps.lon, lat0, lon0)[:, :2]
@@ -185,7 +207,14 @@ def fit_track(
     tg = t[0] + step * np.arange(n)
     tg[-1] = max(tg[-1], t[-1])
     sig_s, sig_v = 3.0, 0.3
-    x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, accel_psd)
+    a_node, q = None, accel_psd
+    if accel is not None:
+        ta, aa = (np.asarray(x, dtype=float) for x in accel)
+        inside = (tg >= ta[0]) & (tg <= ta[-1])
+        a_node = np.where(inside, np.interp(tg, ta, aa), 0.0)
+        # one density per node: the accelerometers' error inside, the plain prior outside
+        q = np.where(inside, accel_error_psd, accel_psd)[1:-1]
+    x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, q, None, a_node)
     sigma_speed = None
     if gps.speed is not None:
         v_pos = np.interp(t, tg[1:-1], (x[2:] - x[:-2]) / (2 * step))
@@ -193,7 +222,7 @@ def fit_track(
         v_obs = sign * gps.speed
         for _ in range(2):
             sd = np.where(sign != 0, sig_v, np.hypot(sig_v, gps.speed))
-            x = _solve_track(tg, step, t, along, v_obs, np.full(t.size, 1 / sig_s), 1 / sd, accel_psd, delays)
+            x = _solve_track(tg, step, t, along, v_obs, np.full(t.size, 1 / sig_s), 1 / sd, q, delays, a_node)
             res = along - np.interp(t, tg, x)
             vfit = np.interp(t, tg[1:-1], (x[2:] - x[:-2]) / (2 * step))
             sig_s = max(_robust_sigma(res), 0.05)
@@ -204,9 +233,76 @@ def fit_track(
         for _ in range(2):
             res = along - np.interp(t, tg, x)
             sig_s = max(_robust_sigma(res), 0.05)
-            x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, accel_psd, delays)
+            x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, q, delays, a_node)
     res = along - np.interp(t, tg, x)
     return TrackFit(tg, x, along, cross, res, _robust_sigma(res), sigma_speed)
+
+
+def longitudinal_acceleration(
+    t: np.ndarray,
+    horizontal: np.ndarray,
+    still: tuple[int, int],
+    t_fix: np.ndarray,
+    v_fix: np.ndarray,
+    *,
+    lowpass_hz: float = LONGITUDINAL_LOWPASS_HZ,
+    min_speed: float = 0.5,
+) -> tuple[np.ndarray, dict]:
+    """The antenna's along-track acceleration from the accelerometers' levelled horizontal axes.
+
+    Each sensor's two levelled horizontal components (its heading in the vehicle unknown) are
+    low-passed (zero phase, ``lowpass_hz``) and integrated from the middle of the stationary
+    segment into a velocity ``V_j(t)``; the along-track velocity ``v_fix`` at the fix times is
+    fitted as ``u_j . V_j(t) + b_j (t - t_mid) + c_j`` by least squares (``u_j`` takes the
+    heading, the sign and a scale; ``b_j`` a constant bias of the levelled axes). The
+    acceleration is the mean over the sensors of ``u_j . a_j(t) + b_j``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Common clock, s (uniform).
+    horizontal : ndarray, shape (n, 2 k)
+        Levelled horizontal components of ``k`` sensors, m/s^2.
+    still : (int, int)
+        Stationary segment, half-open index range into ``t``.
+    t_fix, v_fix : ndarray, shape (n_fix,)
+        Fix times (s, on the clock of ``t``) and the signed along-track velocity there (m/s).
+    lowpass_hz : float
+    min_speed : float
+        m/s: the fit needs motion; with fewer than 10 fixes inside the record faster than this
+        the result is None.
+
+    Returns
+    -------
+    a : ndarray, shape (n,) or None
+        Along-track acceleration on ``t``, m/s^2.
+    info : dict
+        ``sensors`` (k), ``fit_rms_mps`` (the velocity fit's residual RMS, m/s), ``scale`` per
+        sensor (``|u_j|``, about 1 for a sensor that reads specific force in m/s^2).
+    """
+    t = np.asarray(t, dtype=float)
+    dt = float(t[1] - t[0])
+    sos = scipy.signal.butter(4, lowpass_hz, fs=1.0 / dt, output="sos")
+    a = scipy.signal.sosfiltfilt(sos, np.asarray(horizontal, dtype=float), axis=0)
+    V = scipy.integrate.cumulative_trapezoid(a, dx=dt, axis=0, initial=0.0)
+    mid = (still[0] + still[1]) // 2
+    V -= V[mid]
+    t_fix, v_fix = np.asarray(t_fix, dtype=float), np.asarray(v_fix, dtype=float)
+    use = (t_fix >= t[0]) & (t_fix <= t[-1]) & np.isfinite(v_fix)
+    if np.count_nonzero(use & (np.abs(v_fix) >= min_speed)) < 10:
+        return None, {"sensors": 0, "reason": "too few fixes in motion"}
+    tf, y = t_fix[use], v_fix[use]
+    k = a.shape[1] // 2
+    out = np.zeros(t.size)
+    rms, scale = [], []
+    for j in range(k):
+        cols = [np.interp(tf, t, V[:, 2 * j + c]) for c in range(2)]
+        A = np.column_stack([*cols, tf - t[mid], np.ones(tf.size)])
+        c_, *_ = np.linalg.lstsq(A, y, rcond=None)
+        rms.append(float(np.sqrt(np.mean((y - A @ c_) ** 2))))
+        scale.append(float(np.hypot(c_[0], c_[1])))
+        out += c_[0] * a[:, 2 * j] + c_[1] * a[:, 2 * j + 1] + c_[2]
+    return out / k, {"sensors": k, "fit_rms_mps": rms, "scale": scale}
 
 
 AXLE_DELAY_BAND = (20.0, 45.0)

@@ -83,6 +83,7 @@ PREPROCESS_KEYS = (
     "notch_hz",
     "engine_lines",
     "gps_latency",
+    "longitudinal",
 )
 SESSION_KEYS = ("clock_epoch", "name", "temperature")
 DEFAULT_FILES = {
@@ -275,7 +276,7 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
                 kwargs[key] = p.number(key, positive=True)
         if "lead" in p.data:
             kwargs["lead"] = p.number("lead", nonnegative=True)
-        for key in ("demean", "axle_delay", "engine_lines"):
+        for key in ("demean", "axle_delay", "engine_lines", "longitudinal"):
             if key in p.data:
                 kwargs[key] = p.boolean(key, True)
         if "gps_latency" in p.data:
