@@ -99,6 +99,23 @@ def _bridge_summary(session, result=None) -> dict[str, Any]:
     return {"bridge_frequency": doc}
 
 
+def _positions_text(run) -> str:
+    """What a crossing's positions come from, for its line of ``vbisi preprocess``."""
+    test = run.checks.get("axle_delay_test") if run.checks else None
+    if not test or "kept" not in test:
+        return ""
+    level = f"{100 * test['false_alarm']:g} % false alarm"
+    if test["kept"]:
+        return (
+            f"; positions from GPS and axle delays ({test['delays']} of {test['windows']} windows "
+            f"significant at {level})"
+        )
+    return (
+        f"; positions from GPS alone: axle delays dropped, not significant at {level} "
+        f"({test['reason']}; {test['significant']} of {test['windows']} windows)"
+    )
+
+
 def cmd_preprocess(args) -> int:
     """``vbisi preprocess SESSION.toml --out DIR``."""
     import numpy as np
@@ -130,6 +147,7 @@ def cmd_preprocess(args) -> int:
             f"  crossing {i}: t = {run.t_start:.2f} s, {run.t[-1]:.2f} s, "
             f"{np.mean(run.speed):.2f} m/s, x1 {run.x[0, 0]:.1f}..{run.x[-1, 0]:.1f} m, {way}"
             + (f", entered {when}" if when is not None else "")
+            + _positions_text(run)
         )
     if meta.clock_epoch is None and result.runs:
         lines.append(

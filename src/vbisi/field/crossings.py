@@ -544,7 +544,8 @@ def _remove_engine_lines(
 
 def _latency(t, horizontal, segment: tuple[int, int], gps, track: TrackFit, opts) -> dict[str, Any]:
     """Step 5: the GPS receiver's latency, given or measured (taken out only where the data tell
-    it from zero, 2 standard errors); ``s`` is what to take out of the fixes' times.
+    it from zero, 2 standard errors: ``z``, the measured value over its standard error, > 2);
+    ``s`` is what to take out of the fixes' times.
     """
     if opts.gps_latency is not None:
         return {"s": float(opts.gps_latency), "estimated": False}
@@ -558,6 +559,7 @@ def _latency(t, horizontal, segment: tuple[int, int], gps, track: TrackFit, opts
         "sigma_s": lat.sigma,
         "estimated": True,
         "applied": applied,
+        "z": float(abs(lat.tau) / lat.sigma) if lat.sigma > 0 else None,
         "fixes": lat.fixes,
     }
 

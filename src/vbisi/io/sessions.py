@@ -511,7 +511,11 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     error of what is left: its measurement's (when applied) or the measured value and that
     combined (when not), at least :data:`LATENCY_SIGMA_FLOOR`. ``speed_scale_sigma``, when the
     GPS speed was fitted: ``sigma_speed / (mean speed sqrt(fixes))``, at least
-    :data:`SPEED_SCALE_SIGMA_FLOOR`.
+    :data:`SPEED_SCALE_SIGMA_FLOOR`. ``latency_z``: the measured latency over its standard
+    error. ``positions_from`` (``"GPS and axle delays"`` or ``"GPS"``) and ``axle_delay_test``
+    (the crossing's significance test of its axle delays, :class:`vbisi.field.track.DelayTest`,
+    None with ``axle_delay = false``); ``longitudinal_used``: whether the accelerometers'
+    longitudinal axis carried the track's speed between the fixes.
     """
     from vbisi.field.logs import ROLES
     from vbisi.model.params import CHANNELS
@@ -547,6 +551,13 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
             else math.hypot(float(sig), float(lat.get("measured_s", 0.0)))
         )
         doc["latency_sigma_s"] = max(left, LATENCY_SIGMA_FLOOR)
+    if isinstance(lat.get("z"), (int, float)):
+        doc["latency_z"] = float(lat["z"])
+    checks = getattr(run, "checks", None) or {}
+    if "positions_from" in checks:
+        doc["positions_from"] = checks["positions_from"]
+        doc["axle_delay_test"] = checks.get("axle_delay_test")
+    doc["longitudinal_used"] = bool((result.gps.get("longitudinal") or {}).get("used", False))
     sv = result.gps.get("sigma_speed_mps")
     speed = float(np.mean(run.speed)) if hasattr(run, "speed") and np.size(run.speed) else 0.0
     if isinstance(sv, (int, float)) and math.isfinite(sv) and speed > 0:
