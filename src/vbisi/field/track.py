@@ -251,11 +251,14 @@ def longitudinal_acceleration(
     """The antenna's along-track acceleration from the accelerometers' levelled horizontal axes.
 
     Each sensor's two levelled horizontal components (its heading in the vehicle unknown) are
-    low-passed (zero phase, ``lowpass_hz``) and integrated from the middle of the stationary
-    segment into a velocity ``V_j(t)``; the along-track velocity ``v_fix`` at the fix times is
-    fitted as ``u_j . V_j(t) + b_j (t - t_mid) + c_j`` by least squares (``u_j`` takes the
-    heading, the sign and a scale; ``b_j`` a constant bias of the levelled axes). The
-    acceleration is the mean over the sensors of ``u_j . a_j(t) + b_j``.
+    low-passed (zero phase, ``lowpass_hz``) and projected onto their principal direction while
+    moving (the longitudinal axis: on the straight approach to a bridge the vehicle's speed
+    changes, not its heading), ``A_j(t)``, which is integrated from the middle of the
+    stationary segment; the along-track velocity ``v_fix`` at the fix times is fitted as
+    ``u_j integral A_j + b_j (t - t_mid) + c_j`` by least squares (``u_j`` the sign and a
+    scale, ``b_j`` a constant bias the levelling leaves along the axis, as when the stationary
+    segment runs into a gentle start). The acceleration is the mean over the sensors of
+    ``u_j A_j(t) + b_j``.
 
     Parameters
     ----------
@@ -284,24 +287,26 @@ def longitudinal_acceleration(
     dt = float(t[1] - t[0])
     sos = scipy.signal.butter(4, lowpass_hz, fs=1.0 / dt, output="sos")
     a = scipy.signal.sosfiltfilt(sos, np.asarray(horizontal, dtype=float), axis=0)
-    V = scipy.integrate.cumulative_trapezoid(a, dx=dt, axis=0, initial=0.0)
     mid = (still[0] + still[1]) // 2
-    V -= V[mid]
     t_fix, v_fix = np.asarray(t_fix, dtype=float), np.asarray(v_fix, dtype=float)
     use = (t_fix >= t[0]) & (t_fix <= t[-1]) & np.isfinite(v_fix)
     if np.count_nonzero(use & (np.abs(v_fix) >= min_speed)) < 10:
         return None, {"sensors": 0, "reason": "too few fixes in motion"}
     tf, y = t_fix[use], v_fix[use]
+    moving = np.abs(np.interp(t, tf, y)) >= min_speed
     k = a.shape[1] // 2
     out = np.zeros(t.size)
     rms, scale = [], []
     for j in range(k):
-        cols = [np.interp(tf, t, V[:, 2 * j + c]) for c in range(2)]
-        A = np.column_stack([*cols, tf - t[mid], np.ones(tf.size)])
+        h = a[:, 2 * j : 2 * j + 2]
+        _, vecs = np.linalg.eigh(h[moving].T @ h[moving])
+        along = h @ vecs[:, -1]
+        V = scipy.integrate.cumulative_trapezoid(along, dx=dt, initial=0.0)
+        A = np.column_stack([np.interp(tf, t, V - V[mid]), tf - t[mid], np.ones(tf.size)])
         c_, *_ = np.linalg.lstsq(A, y, rcond=None)
         rms.append(float(np.sqrt(np.mean((y - A @ c_) ** 2))))
-        scale.append(float(np.hypot(c_[0], c_[1])))
-        out += c_[0] * a[:, 2 * j] + c_[1] * a[:, 2 * j + 1] + c_[2]
+        scale.append(float(abs(c_[0])))
+        out += c_[0] * along + c_[1]
     return out / k, {"sensors": k, "fit_rms_mps": rms, "scale": scale}
 
 
