@@ -30,7 +30,12 @@ Processing chain (:func:`preprocess`)
    given, as a derivative observation) and to a white-acceleration prior (penalty
    ``integral a^2 dt / q``: the maximum a posteriori path of a constant-velocity Kalman model,
    i.e. what its RTS smoother gives, solved as one sparse system). The noise levels are
-   estimated from the residuals (two passes).
+   estimated from the residuals (two passes). After step 5 the accelerometers' longitudinal
+   axis (each sensor's principal horizontal direction while moving, scaled and signed against
+   the GPS velocity: :func:`longitudinal_acceleration`, ``longitudinal``) becomes the prior's
+   mean, ``integral (s'' - a)^2 dt / q_a`` with the smaller density
+   :data:`~vbisi.field.track.LONGITUDINAL_ERROR_PSD`: the GPS speed's white error is smoothed
+   over seconds.
 4. **Stationary segment** (:func:`detect_stationary`), unless given: the longest stretch of
    at least 2 s where every sensor's rolling standard deviation of ``|a|`` is low (below
    three times its quietest level and below 0.5 m/s^2) and the smoothed GPS speed, averaged
@@ -57,9 +62,15 @@ Processing chain (:func:`preprocess`)
    correlated in 0.25 s windows, each delay with a standard deviation from its correlation
    peak; the track is fitted again with ``s(t + tau) - s(t) = D`` as observations, and the
    delays are measured again along it (three times in all; the crossings of step 7 are found
-   with the GPS-only track first, then again). GPS speed alone leaves centimetres of error in
-   the distance covered between the two axles' passages of one point, which misaligns the two
-   road estimates that identification compares.
+   with the GPS-only track first, then again). Each window's correlation peak is tested against
+   the peaks of the same correlation with the rear signal circularly shifted (surrogates: the
+   same spectra and noise, no delay) at a 1 % false alarm, and a crossing's delays are kept only
+   where at least three independent significant windows agree on one lag
+   (:class:`~vbisi.field.track.DelayTest`); where they do not (a road with little content in
+   the band at the driving speed) the crossing's positions come from the GPS and the
+   longitudinal axis alone, and ``run.json`` and the printed summary say so. GPS speed alone
+   leaves centimetres of error in the distance covered between the two axles' passages of one
+   point, which misaligns the two road estimates that identification compares.
 7. **Crossings** (:func:`detect_crossings`): each stretch of continuous motion (speed above
    ``min_speed``) in which the front axle passes the entrance and the rear axle the exit, in
    either direction, cut from the front axle at ``-lead`` to the rear axle at
@@ -76,7 +87,8 @@ Modules
 - :mod:`vbisi.field.clock`: common clock and resampling.
 - :mod:`vbisi.field.engine_lines`: engine lines measured at standstill.
 - :mod:`vbisi.field.stationary`: stationary segment detection and tilt.
-- :mod:`vbisi.field.track`: GPS track fit, axle delays, axle positions.
+- :mod:`vbisi.field.track`: GPS track fit, longitudinal acceleration, axle delays and their
+  significance, axle positions.
 - :mod:`vbisi.field.crossings`: crossing detection and the preprocessing pipeline.
 - :mod:`vbisi.field.no_crossing`: why a session gave no crossing (the hints ``preprocess`` gives).
 - :mod:`vbisi.field.modal`: the bridge's operational modal analysis from accelerations measured
@@ -151,12 +163,14 @@ from vbisi.field.modal import (
 from vbisi.field.stationary import detect_stationary, tilt_angles, tilt_rotation
 from vbisi.field.track import (
     AxleDelays,
+    DelayTest,
     Latency,
     TrackFit,
     axle_delays,
     axle_positions,
     fit_track,
     gps_latency,
+    longitudinal_acceleration,
 )
 from vbisi.model.coupled_modes import coupled_frequencies, vehicle_frequency_shift
 from vbisi.model.params import CHANNELS
@@ -177,6 +191,7 @@ __all__ = [
     "BridgeSite",
     "CombinedEstimate",
     "CrossingWindow",
+    "DelayTest",
     "FieldRun",
     "GpsLog",
     "Latency",
@@ -213,6 +228,7 @@ __all__ = [
     "geodetic_to_ecef",
     "geodetic_to_enu",
     "gps_latency",
+    "longitudinal_acceleration",
     "mask_runs",
     "preprocess",
     "resample",

@@ -421,6 +421,8 @@ def session_toml(session: RawSession, files: dict[str, str]) -> str:
         lines.append(f"gps_latency = {_toml_value(o.gps_latency)}   # s, the GPS receiver's latency")
     if o.notch_hz:
         lines.append(f"notch_hz = {_toml_value(list(o.notch_hz))}   # Hz, lines removed")
+    if not o.longitudinal:
+        lines.append("longitudinal = false   # the track's speed from the GPS alone")
     lines += [
         "",
         '# [session]                  # optional, for `vbisi monitor` (and [bridge] name = "...")',
