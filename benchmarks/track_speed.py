@@ -13,7 +13,9 @@ observations kept, and whether the crossing's test kept them.
 
 With ``--identify`` every session's crossing is also identified the way a user would
 (``vbisi preprocess`` + ``vbisi identify``, default ``[method]``, the prior the truth times
-``U(0.8, 1.2)`` per parameter, seeded) with ``axle_delay`` on and off: the f1 error of each.
+``U(0.8, 1.2)`` per parameter, seeded) with ``axle_delay`` on and off: the f1 error of each,
+marked ``(prior)`` where result.json says f1 is not determined by the crossing (its estimate is
+the prior's).
 
     nice -n 5 python benchmarks/track_speed.py --out /tmp/track_speed [--identify]
 
@@ -105,8 +107,9 @@ def track_errors(folder: Path, axle_delay: bool) -> dict:
     }
 
 
-def identify_f1(folder: Path, axle_delay: bool, out: Path) -> float | None:
-    """f1 error of the first crossing: ``vbisi preprocess`` + ``vbisi identify`` (cached)."""
+def identify_f1(folder: Path, axle_delay: bool, out: Path) -> tuple[float, bool | None]:
+    """f1 error of the first crossing, ``vbisi preprocess`` + ``vbisi identify`` (cached), and
+    whether result.json calls f1 determined by the data (None where it does not say)."""
     from vbisi.experiments.robustness import BRIDGES, VEHICLES
     from vbisi.model.params import pack, parameter_names
 
@@ -146,7 +149,8 @@ def identify_f1(folder: Path, axle_delay: bool, out: Path) -> float | None:
     doc = json.loads(res_path.read_text())
     f1 = doc["bridge_frequencies_hz"][0]
     f1_true = float(truth["bridge_frequencies_hz"][0])
-    return (float(f1) - f1_true) / f1_true
+    determined = ((doc.get("uncertainty") or {}).get("f1_hz") or {}).get("determined")
+    return (float(f1) - f1_true) / f1_true, determined
 
 
 def main(argv=None) -> int:
@@ -179,8 +183,9 @@ def main(argv=None) -> int:
             )
             if args.identify:
                 for key, flag in (("f1_on", True), ("f1_off", False)):
-                    row[key] = identify_f1(folder, flag, args.out / "identify" / f"{name}-{road}-{key}")
-                line += f" {100 * row['f1_on']:+.2f} % | {100 * row['f1_off']:+.2f} % |"
+                    err, det = identify_f1(folder, flag, args.out / "identify" / f"{name}-{road}-{key}")
+                    row[key], row[f"{key}_determined"] = err, det
+                    line += f" {100 * err:+.2f} %{' (prior)' if det is False else ''} |"
             row["wall_s"] = time.perf_counter() - t0
             rows.append(row)
             print(line, flush=True)
