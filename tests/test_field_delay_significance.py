@@ -227,9 +227,10 @@ def test_preprocess_drops_noise_delays_and_says_so(sessions, tmp_path, capsys):
 
     assert main(["preprocess", str(sessions["smooth"] / "session.toml"), "--out", str(tmp_path / "pre")]) == 0
     out = capsys.readouterr().out
-    assert "positions from GPS alone: axle delays dropped, not significant at 1 % false alarm" in out
+    said = "positions from GPS, longitudinal axis: axle delays dropped, not significant at 1 % false alarm"
+    assert said in out
     doc = json.loads((tmp_path / "pre" / "crossing_01" / "run.json").read_text())
-    assert doc["positions_from"] == "GPS" and doc["longitudinal_used"] is True
+    assert doc["positions_from"] == "GPS, longitudinal axis" and doc["longitudinal_used"] is True
     test = doc["axle_delay_test"]
     assert test["kept"] is False and test["delays"] == 0 and test["false_alarm"] == 0.01
     assert test["windows"] > 20 and test["reason"]
@@ -244,9 +245,9 @@ def test_preprocess_keeps_real_delays(sessions, tmp_path, capsys):
         main(["preprocess", str(sessions["short-wave"] / "session.toml"), "--out", str(tmp_path / "pre")])
         == 0
     )
-    assert "positions from GPS and axle delays" in capsys.readouterr().out
+    assert "positions from GPS, longitudinal axis, axle delays (" in capsys.readouterr().out
     doc = json.loads((tmp_path / "pre" / "crossing_01" / "run.json").read_text())
-    assert doc["positions_from"] == "GPS and axle delays"
+    assert doc["positions_from"] == "GPS, longitudinal axis, axle delays"
     test = doc["axle_delay_test"]
     assert test["kept"] is True and test["delays"] > 20 and test["significant"] >= 0.9 * test["windows"]
     assert test["corr_median"] > test["threshold"]

@@ -105,13 +105,14 @@ def _positions_text(run) -> str:
     if not test or "kept" not in test:
         return ""
     level = f"{100 * test['false_alarm']:g} % false alarm"
+    source = run.checks.get("positions_from", "GPS")
     if test["kept"]:
         return (
-            f"; positions from GPS and axle delays ({test['delays']} of {test['windows']} windows "
+            f"; positions from {source} ({test['delays']} of {test['windows']} windows "
             f"significant at {level})"
         )
     return (
-        f"; positions from GPS alone: axle delays dropped, not significant at {level} "
+        f"; positions from {source}: axle delays dropped, not significant at {level} "
         f"({test['reason']}; {test['significant']} of {test['windows']} windows)"
     )
 

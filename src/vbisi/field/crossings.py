@@ -397,10 +397,10 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
             track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays, accel=accel)
             s, v = track.position_at(t), track.speed_at(t)
             windows = crossing_windows(s, v)
-    runs = [
-        _cut_run(w, t, s, v, vertical, gps_used, track, session, opts, position_checks(w, t, delays, opts))
-        for w in windows
-    ]
+    runs = []
+    for w in windows:
+        checks = position_checks(w, t, delays, opts, accel is not None)
+        runs.append(_cut_run(w, t, s, v, vertical, gps_used, track, session, opts, checks))
     return PreprocessResult(
         runs=runs,
         stationary=(float(t[i0]), float(t[i1 - 1])),
@@ -570,22 +570,27 @@ def _axle_delay_band(logs) -> tuple[float, float]:
     return (min(AXLE_DELAY_BAND[0], 0.5 * top), top)
 
 
-def position_checks(w: CrossingWindow, t: np.ndarray, delays: AxleDelays, opts) -> dict[str, Any]:
+def position_checks(
+    w: CrossingWindow, t: np.ndarray, delays: AxleDelays, opts, longitudinal: bool = False
+) -> dict[str, Any]:
     """What a crossing's positions come from, and the significance test of its axle delays.
 
-    Returns ``positions_from`` (``"GPS and axle delays"`` where the crossing's delays passed
-    their test, else ``"GPS"``) and ``axle_delay_test`` (:meth:`DelayTest.to_dict`, with
-    ``delays``: the observations kept in the crossing; None with ``axle_delay = false``).
+    Returns ``positions_from`` (``"GPS"``, followed by ``", longitudinal axis"`` where the
+    accelerometers' longitudinal axis carried the track's speed (``longitudinal``) and by
+    ``", axle delays"`` where the crossing's delays passed their test) and ``axle_delay_test``
+    (:meth:`DelayTest.to_dict`, with ``delays``: the observations kept in the crossing; None
+    with ``axle_delay = false``).
     """
+    source = "GPS, longitudinal axis" if longitudinal else "GPS"
     if not opts.axle_delay:
-        return {"positions_from": "GPS", "axle_delay_test": None}
+        return {"positions_from": source, "axle_delay_test": None}
     te = float(t[w.i_enter])
     test = next((x for x in delays.tests if x.t_span[0] <= te <= x.t_span[1]), None)
     inside = (delays.t >= t[w.i0]) & (delays.t <= t[w.i1 - 1])
     n = int(inside.sum())
     doc = {"delays": n} if test is None else {**test.to_dict(), "delays": n}
     doc.pop("t_span", None)
-    return {"positions_from": "GPS and axle delays" if n else "GPS", "axle_delay_test": doc}
+    return {"positions_from": f"{source}, axle delays" if n else source, "axle_delay_test": doc}
 
 
 def _cut_run(

@@ -1,5 +1,11 @@
 """GPS track: penalised least-squares fit of the antenna's along-track position, axle delays from
 the cross-correlation of the two axles' accelerations, and the axle positions.
+
+Every position measurement states its own significance: each axle delay its correlation peak's
+p-value against circularly shifted surrogates, its peak-to-sidelobe ratio and standard error,
+and each crossing's delays a :class:`DelayTest` (kept or dropped, and why); the latency its
+standard error; the track its fixes' and speed's errors. The accelerometers' longitudinal axis
+(:func:`longitudinal_acceleration`) carries the track's speed between the GPS fixes.
 """
 
 from __future__ import annotations

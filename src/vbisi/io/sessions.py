@@ -514,7 +514,7 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     combined (when not), at least :data:`LATENCY_SIGMA_FLOOR`. ``speed_scale_sigma``, when the
     GPS speed was fitted: ``sigma_speed / (mean speed sqrt(fixes))``, at least
     :data:`SPEED_SCALE_SIGMA_FLOOR`. ``latency_z``: the measured latency over its standard
-    error. ``positions_from`` (``"GPS and axle delays"`` or ``"GPS"``) and ``axle_delay_test``
+    error. ``positions_from`` (:func:`vbisi.field.crossings.position_checks`), ``axle_delay_test``
     (the crossing's significance test of its axle delays, :class:`vbisi.field.track.DelayTest`,
     None with ``axle_delay = false``); ``longitudinal_used``: whether the accelerometers'
     longitudinal axis carried the track's speed between the fixes.
