@@ -252,3 +252,22 @@ def test_preprocess_keeps_real_delays(sessions, tmp_path, capsys):
     assert test["kept"] is True and test["delays"] > 20 and test["significant"] >= 0.9 * test["windows"]
     assert test["corr_median"] > test["threshold"]
     assert _speed_error(tmp_path / "pre", sessions["short-wave"]) < 0.05
+
+
+def test_longitudinal_false_goes_through_the_session_file(sessions, tmp_path, capsys):
+    """``[preprocess] longitudinal = false`` read from session.toml: the track rests on the GPS
+    alone, and run.json and the printed line say so."""
+    import shutil
+
+    from vbisi.cli.commands import main
+
+    raw = tmp_path / "raw"
+    shutil.copytree(sessions["smooth"], raw)
+    toml = (raw / "session.toml").read_text()
+    (raw / "session.toml").write_text(toml.replace("[preprocess]", "[preprocess]\nlongitudinal = false", 1))
+    assert main(["preprocess", str(raw / "session.toml"), "--out", str(tmp_path / "pre")]) == 0
+    assert "positions from GPS: axle delays dropped" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "pre" / "crossing_01" / "run.json").read_text())
+    assert doc["positions_from"] == "GPS" and doc["longitudinal_used"] is False
+    summary = json.loads((tmp_path / "pre" / "summary.json").read_text())
+    assert summary["options"]["longitudinal"] is False
