@@ -100,6 +100,24 @@ def _bridge_summary(session, result=None) -> dict[str, Any]:
     return {"bridge_frequency": doc}
 
 
+def _positions_text(run) -> str:
+    """What a crossing's positions come from, for its line of ``vbisi preprocess``."""
+    test = run.checks.get("axle_delay_test") if run.checks else None
+    if not test or "kept" not in test:
+        return ""
+    level = f"{100 * test['false_alarm']:g} % false alarm"
+    source = run.checks.get("positions_from", "GPS")
+    if test["kept"]:
+        return (
+            f"; positions from {source} ({test['delays']} of {test['windows']} windows "
+            f"significant at {level})"
+        )
+    return (
+        f"; positions from {source}: axle delays dropped, not significant at {level} "
+        f"({test['reason']}; {test['significant']} of {test['windows']} windows)"
+    )
+
+
 def cmd_preprocess(args) -> int:
     """``vbisi preprocess SESSION.toml --out DIR``."""
     import numpy as np
@@ -131,6 +149,7 @@ def cmd_preprocess(args) -> int:
             f"  crossing {i}: t = {run.t_start:.2f} s, {run.t[-1]:.2f} s, "
             f"{np.mean(run.speed):.2f} m/s, x1 {run.x[0, 0]:.1f}..{run.x[-1, 0]:.1f} m, {way}"
             + (f", entered {when}" if when is not None else "")
+            + _positions_text(run)
         )
     if meta.clock_epoch is None and result.runs:
         lines.append(
@@ -458,7 +477,9 @@ def add_commands(subparsers) -> None:
         "to vertical with the rotation estimated from a stationary segment, resample onto one "
         "clock, turn GPS into axle positions along the bridge, and cut each crossing. Writes "
         "DIR/crossing_NN/run.csv (t, x1, x2, acc_s1, acc_s2, acc_u1, acc_u2, speed) with its "
-        "run.json (noise levels, GPS errors) and crossing.json (direction: 1 driven from "
+        "run.json (noise levels, GPS errors, what the positions come from and the axle delays' "
+        "significance: a delay whose correlation peak is not significant at 1 % false alarm is "
+        "dropped) and crossing.json (direction: 1 driven from "
         "[bridge] start, -1 from end; time with [session] clock_epoch, the UTC date-time of "
         "the GPS clock's t = 0; names from [bridge] name, [vehicle] name, [session] name: what "
         "`vbisi monitor add` and `vbisi batch --store` read), and DIR/summary.json (crossings, "

@@ -33,6 +33,7 @@ from vbisi.field.track import (
     axle_positions,
     fit_track,
     gps_latency,
+    longitudinal_acceleration,
 )
 from vbisi.model.params import CHANNELS
 
@@ -139,6 +140,9 @@ class FieldRun:
         RMS cross-track offset of the fixes in the cut, m.
     gps_fixes : int
         GPS fixes in the cut.
+    checks : dict
+        How its positions were measured and how far to trust them (:func:`position_checks`):
+        ``positions_from`` and ``axle_delay_test``.
     """
 
     t: np.ndarray
@@ -151,6 +155,7 @@ class FieldRun:
     direction: int
     cross_track_rms: float
     gps_fixes: int = 0
+    checks: dict[str, Any] = field(default_factory=dict)
 
     def columns(self) -> dict[str, np.ndarray]:
         """The run.csv columns (docs/interface.md, without truth), plus ``speed``."""
@@ -175,6 +180,7 @@ class FieldRun:
             "speed_min": float(np.min(self.speed)),
             "speed_max": float(np.max(self.speed)),
             "cross_track_rms_m": self.cross_track_rms,
+            **self.checks,
         }
 
 
@@ -325,12 +331,22 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
     # the GPS receiver's latency, measured against the accelerometers (or given), is taken
     # out of the fixes' time stamps
     latency = _latency(t, horizontal, (i0, i1), session.gps, track, opts)
-    del horizontal
     gps_used = session.gps
     if latency["s"] != 0.0:
         gps_used = replace(session.gps, t=session.gps.t - latency["s"])
         track = fit_track(gps_used, session.bridge, accel_psd=opts.accel_psd)
-        s, v = track.position_at(t), track.speed_at(t)
+    # the accelerometers' longitudinal axis carries the speed between the fixes
+    accel, longitudinal = None, {"used": False}
+    if opts.longitudinal:
+        a_long, info = longitudinal_acceleration(
+            t, np.concatenate(horizontal, axis=1), (i0, i1), gps_used.t, track.speed_at(gps_used.t)
+        )
+        longitudinal = {"used": a_long is not None, **info}
+        if a_long is not None:
+            accel = (t, a_long)
+            track = fit_track(gps_used, session.bridge, accel_psd=opts.accel_psd, accel=accel)
+    del horizontal
+    s, v = track.position_at(t), track.speed_at(t)
     for f0 in opts.notch_hz:
         b, a = scipy.signal.iirnotch(f0, 30.0, fs=opts.rate)
         vertical = scipy.signal.filtfilt(b, a, vertical, axis=0)
@@ -351,7 +367,7 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
             gps_span=(float(session.gps.t[0]), float(session.gps.t[-1])), length=br.length, wheelbase=veh.D,
             gps_offset=veh.gps_offset, min_speed=opts.min_speed, sensors_source=src,
         )  # fmt: skip
-    delays = AxleDelays.concatenate([])
+    delays = AxleDelays.empty()
     if opts.axle_delay:
         # The delays are measured along the distance the current track covers; its speed error
         # warps the two axles' signals against each other within a window, so the track fitted
@@ -374,18 +390,23 @@ def preprocess(session: RawSession, options: PreprocessOptions | None = None) ->
                 ]
             )
             if found.t.size < 3:
+                if not delays.t.size:  # the first pass: why there are none
+                    delays = found
                 break
             delays = found
-            track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays)
+            track = fit_track(gps_used, br, accel_psd=opts.accel_psd, delays=delays, accel=accel)
             s, v = track.position_at(t), track.speed_at(t)
             windows = crossing_windows(s, v)
-    runs = [_cut_run(w, t, s, v, vertical, gps_used, track, session, opts) for w in windows]
+    runs = []
+    for w in windows:
+        checks = position_checks(w, t, delays, opts, accel is not None)
+        runs.append(_cut_run(w, t, s, v, vertical, gps_used, track, session, opts, checks))
     return PreprocessResult(
         runs=runs,
         stationary=(float(t[i0]), float(t[i1 - 1])),
         stationary_detected=detected,
         sensors=sensors,
-        gps=_gps_summary(session, track, delays, latency),
+        gps={**_gps_summary(session, track, delays, latency), "longitudinal": longitudinal},
         engine_lines=lines_doc,
         track=track,
         t_clock=(float(t[0]), float(t[-1])),
@@ -523,7 +544,8 @@ def _remove_engine_lines(
 
 def _latency(t, horizontal, segment: tuple[int, int], gps, track: TrackFit, opts) -> dict[str, Any]:
     """Step 5: the GPS receiver's latency, given or measured (taken out only where the data tell
-    it from zero, 2 standard errors); ``s`` is what to take out of the fixes' times.
+    it from zero, 2 standard errors: ``z``, the measured value over its standard error, > 2);
+    ``s`` is what to take out of the fixes' times.
     """
     if opts.gps_latency is not None:
         return {"s": float(opts.gps_latency), "estimated": False}
@@ -537,6 +559,7 @@ def _latency(t, horizontal, segment: tuple[int, int], gps, track: TrackFit, opts
         "sigma_s": lat.sigma,
         "estimated": True,
         "applied": applied,
+        "z": float(abs(lat.tau) / lat.sigma) if lat.sigma > 0 else None,
         "fixes": lat.fixes,
     }
 
@@ -547,8 +570,31 @@ def _axle_delay_band(logs) -> tuple[float, float]:
     return (min(AXLE_DELAY_BAND[0], 0.5 * top), top)
 
 
+def position_checks(
+    w: CrossingWindow, t: np.ndarray, delays: AxleDelays, opts, longitudinal: bool = False
+) -> dict[str, Any]:
+    """What a crossing's positions come from, and the significance test of its axle delays.
+
+    Returns ``positions_from`` (``"GPS"``, followed by ``", longitudinal axis"`` where the
+    accelerometers' longitudinal axis carried the track's speed (``longitudinal``) and by
+    ``", axle delays"`` where the crossing's delays passed their test) and ``axle_delay_test``
+    (:meth:`DelayTest.to_dict`, with ``delays``: the observations kept in the crossing; None
+    with ``axle_delay = false``).
+    """
+    source = "GPS, longitudinal axis" if longitudinal else "GPS"
+    if not opts.axle_delay:
+        return {"positions_from": source, "axle_delay_test": None}
+    te = float(t[w.i_enter])
+    test = next((x for x in delays.tests if x.t_span[0] <= te <= x.t_span[1]), None)
+    inside = (delays.t >= t[w.i0]) & (delays.t <= t[w.i1 - 1])
+    n = int(inside.sum())
+    doc = {"delays": n} if test is None else {**test.to_dict(), "delays": n}
+    doc.pop("t_span", None)
+    return {"positions_from": f"{source}, axle delays" if n else source, "axle_delay_test": doc}
+
+
 def _cut_run(
-    w: CrossingWindow, t, s, v, vertical, gps_used, track: TrackFit, session: RawSession, opts
+    w: CrossingWindow, t, s, v, vertical, gps_used, track: TrackFit, session: RawSession, opts, checks
 ) -> FieldRun:
     """Step 7: one crossing's run: axle positions from the antenna, the vertical accelerations."""
     veh, br = session.vehicle, session.bridge
@@ -576,6 +622,7 @@ def _cut_run(
         direction=w.direction,
         cross_track_rms=float(np.sqrt(np.mean(cross**2))) if cross.size else float("nan"),
         gps_fixes=int(in_cut.sum()),
+        checks=checks,
     )
 
 
@@ -601,4 +648,6 @@ def _gps_summary(
         miss = track.position_at(delays.t + delays.tau) - track.position_at(delays.t)
         gps_doc["axle_delay_residual_rms_m"] = float(np.sqrt(np.nanmean((miss - delays.distance) ** 2)))
         gps_doc["axle_delay_correlation_median"] = float(np.median(delays.corr))
+    if delays.tests:
+        gps_doc["axle_delay_tests"] = [x.to_dict() for x in delays.tests]
     return gps_doc

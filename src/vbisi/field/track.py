@@ -1,5 +1,11 @@
 """GPS track: penalised least-squares fit of the antenna's along-track position, axle delays from
 the cross-correlation of the two axles' accelerations, and the axle positions.
+
+Every position measurement states its own significance: each axle delay its correlation peak's
+p-value against circularly shifted surrogates, its peak-to-sidelobe ratio and standard error,
+and each crossing's delays a :class:`DelayTest` (kept or dropped, and why); the latency its
+standard error; the track its fixes' and speed's errors. The accelerometers' longitudinal axis
+(:func:`longitudinal_acceleration`) carries the track's speed between the GPS fixes.
 """
 
 from __future__ import annotations
@@ -16,6 +22,15 @@ from scipy.interpolate import make_interp_spline
 
 from vbisi.field.geodesy import geodetic_to_enu
 from vbisi.field.logs import BridgeSite, GpsLog
+
+LONGITUDINAL_ERROR_PSD = 5e-3
+"""Spectral density of the longitudinal accelerometers' error in the track's prior, m^2/s^3
+(a tenth of the plain prior's default; it covers a vehicle's pitch, which tilts the body's axes,
+and what the levelling leaves)."""
+
+LONGITUDINAL_LOWPASS_HZ = 2.0
+"""Low-pass of the horizontal accelerations before they enter the track, Hz."""
+
 
 # ---------------------------------------------------------------------------------------------
 # GPS track
@@ -79,8 +94,9 @@ def _interp_weights(tg, h, t):
     return j, (t - tg[j]) / h
 
 
-def _solve_track(tg, h, t, s, v, w_s, w_v, accel_psd, delays=None):
-    """Penalised least squares: fixes, (signed) speeds, axle delays, white-acceleration prior."""
+def _solve_track(tg, h, t, s, v, w_s, w_v, accel_psd, delays=None, accel=None):
+    """Penalised least squares: fixes, (signed) speeds, axle delays, white-acceleration prior
+    (about ``accel``, the along-track acceleration at the grid nodes, where given)."""
     n = tg.size
     rows, cols, vals, rhs = [], [], [], []
     r = 0
@@ -118,11 +134,11 @@ def _solve_track(tg, h, t, s, v, w_s, w_v, accel_psd, delays=None):
     # prior: (x_{j+1} - 2 x_j + x_{j-1}) / h^2 * sqrt(h / q)
     m = np.arange(1, n - 1)
     kp = r + np.arange(m.size)
-    c = math.sqrt(h / accel_psd) / h**2
+    c = np.sqrt(h / np.broadcast_to(np.asarray(accel_psd, dtype=float), m.shape)) / h**2
     rows += [kp, kp, kp]
     cols += [m - 1, m, m + 1]
-    vals += [np.full(m.size, c), np.full(m.size, -2 * c), np.full(m.size, c)]
-    rhs.append(np.zeros(m.size))
+    vals += [c, -2 * c, c]
+    rhs.append(np.zeros(m.size) if accel is None else np.asarray(accel)[m] * (c * h**2))
     r += m.size
     A = scipy.sparse.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, n)
@@ -140,6 +156,8 @@ def fit_track(
     step: float = 0.02,
     accel_psd: float = 0.05,
     delays: AxleDelays | None = None,
+    accel: tuple[np.ndarray, np.ndarray] | None = None,
+    accel_error_psd: float = LONGITUDINAL_ERROR_PSD,
 ) -> TrackFit:
     """Along-track antenna motion from the GPS fixes (and speed, where given).
 
@@ -154,6 +172,13 @@ def fit_track(
         White-acceleration spectral density ``q`` of the prior, m^2/s^3.
     delays : AxleDelays, optional
         Axle-delay observations (:func:`axle_delays`): ``s(t + tau) - s(t) = distance``.
+    accel : (ndarray, ndarray), optional
+        Times (s) and the antenna's along-track acceleration there (m/s^2, signed along
+        ``s``; :func:`longitudinal_acceleration`): the prior becomes ``s'' - a`` white with
+        spectral density ``accel_error_psd`` (m^2/s^3) inside the span of ``accel`` (outside
+        it ``accel_psd`` about zero, as without).
+    accel_error_psd : float
+        The accelerometers' error spectral density, m^2/s^3.
 
     Returns
     -------
@@ -171,7 +196,10 @@ def fit_track(
 
     Axle delays, where given, tie the distance travelled in each delay to the wheelbase: GPS
     speed alone leaves the distance between the times the two axles pass one point uncertain by
-    centimetres, which misaligns the two road estimates of identification.
+    centimetres, which misaligns the two road estimates of identification. Where they are
+    not (dropped as not significant, :func:`axle_delays`), the accelerometers' longitudinal
+    axis carries the speed between the GPS fixes: the GPS speed's white error is then smoothed
+    over seconds rather than fractions of one.
     """
     lat0, lon0 = bridge.start
     enu = geodetic_to_enu(gps.lat, gps.lon, lat0, lon0)[:, :2]
@@ -185,7 +213,14 @@ def fit_track(
     tg = t[0] + step * np.arange(n)
     tg[-1] = max(tg[-1], t[-1])
     sig_s, sig_v = 3.0, 0.3
-    x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, accel_psd)
+    a_node, q = None, accel_psd
+    if accel is not None:
+        ta, aa = (np.asarray(x, dtype=float) for x in accel)
+        inside = (tg >= ta[0]) & (tg <= ta[-1])
+        a_node = np.where(inside, np.interp(tg, ta, aa), 0.0)
+        # one density per node: the accelerometers' error inside, the plain prior outside
+        q = np.where(inside, accel_error_psd, accel_psd)[1:-1]
+    x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, q, None, a_node)
     sigma_speed = None
     if gps.speed is not None:
         v_pos = np.interp(t, tg[1:-1], (x[2:] - x[:-2]) / (2 * step))
@@ -193,7 +228,7 @@ def fit_track(
         v_obs = sign * gps.speed
         for _ in range(2):
             sd = np.where(sign != 0, sig_v, np.hypot(sig_v, gps.speed))
-            x = _solve_track(tg, step, t, along, v_obs, np.full(t.size, 1 / sig_s), 1 / sd, accel_psd, delays)
+            x = _solve_track(tg, step, t, along, v_obs, np.full(t.size, 1 / sig_s), 1 / sd, q, delays, a_node)
             res = along - np.interp(t, tg, x)
             vfit = np.interp(t, tg[1:-1], (x[2:] - x[:-2]) / (2 * step))
             sig_s = max(_robust_sigma(res), 0.05)
@@ -204,13 +239,151 @@ def fit_track(
         for _ in range(2):
             res = along - np.interp(t, tg, x)
             sig_s = max(_robust_sigma(res), 0.05)
-            x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, accel_psd, delays)
+            x = _solve_track(tg, step, t, along, None, np.full(t.size, 1 / sig_s), None, q, delays, a_node)
     res = along - np.interp(t, tg, x)
     return TrackFit(tg, x, along, cross, res, _robust_sigma(res), sigma_speed)
 
 
+def longitudinal_acceleration(
+    t: np.ndarray,
+    horizontal: np.ndarray,
+    still: tuple[int, int],
+    t_fix: np.ndarray,
+    v_fix: np.ndarray,
+    *,
+    lowpass_hz: float = LONGITUDINAL_LOWPASS_HZ,
+    min_speed: float = 0.5,
+) -> tuple[np.ndarray, dict]:
+    """The antenna's along-track acceleration from the accelerometers' levelled horizontal axes.
+
+    Each sensor's two levelled horizontal components (its heading in the vehicle unknown) are
+    low-passed (zero phase, ``lowpass_hz``) and projected onto their principal direction while
+    moving (the longitudinal axis: on the straight approach to a bridge the vehicle's speed
+    changes, not its heading), ``A_j(t)``, which is integrated from the middle of the
+    stationary segment; the along-track velocity ``v_fix`` at the fix times is fitted as
+    ``u_j integral A_j + b_j (t - t_mid) + c_j`` by least squares (``u_j`` the sign and a
+    scale, ``b_j`` a constant bias the levelling leaves along the axis, as when the stationary
+    segment runs into a gentle start). The acceleration is the mean over the sensors of
+    ``u_j A_j(t) + b_j``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Common clock, s (uniform).
+    horizontal : ndarray, shape (n, 2 k)
+        Levelled horizontal components of ``k`` sensors, m/s^2.
+    still : (int, int)
+        Stationary segment, half-open index range into ``t``.
+    t_fix, v_fix : ndarray, shape (n_fix,)
+        Fix times (s, on the clock of ``t``) and the signed along-track velocity there (m/s).
+    lowpass_hz : float
+    min_speed : float
+        m/s: the fit needs motion; with fewer than 10 fixes inside the record faster than this
+        the result is None.
+
+    Returns
+    -------
+    a : ndarray, shape (n,) or None
+        Along-track acceleration on ``t``, m/s^2.
+    info : dict
+        ``sensors`` (k), ``fit_rms_mps`` (the velocity fit's residual RMS, m/s), ``scale`` per
+        sensor (``|u_j|``, about 1 for a sensor that reads specific force in m/s^2).
+    """
+    t = np.asarray(t, dtype=float)
+    dt = float(t[1] - t[0])
+    sos = scipy.signal.butter(4, lowpass_hz, fs=1.0 / dt, output="sos")
+    a = scipy.signal.sosfiltfilt(sos, np.asarray(horizontal, dtype=float), axis=0)
+    mid = (still[0] + still[1]) // 2
+    t_fix, v_fix = np.asarray(t_fix, dtype=float), np.asarray(v_fix, dtype=float)
+    use = (t_fix >= t[0]) & (t_fix <= t[-1]) & np.isfinite(v_fix)
+    if np.count_nonzero(use & (np.abs(v_fix) >= min_speed)) < 10:
+        return None, {"sensors": 0, "reason": "too few fixes in motion"}
+    tf, y = t_fix[use], v_fix[use]
+    moving = np.abs(np.interp(t, tf, y)) >= min_speed
+    k = a.shape[1] // 2
+    out = np.zeros(t.size)
+    rms, scale = [], []
+    for j in range(k):
+        h = a[:, 2 * j : 2 * j + 2]
+        _, vecs = np.linalg.eigh(h[moving].T @ h[moving])
+        along = h @ vecs[:, -1]
+        V = scipy.integrate.cumulative_trapezoid(along, dx=dt, initial=0.0)
+        A = np.column_stack([np.interp(tf, t, V - V[mid]), tf - t[mid], np.ones(tf.size)])
+        c_, *_ = np.linalg.lstsq(A, y, rcond=None)
+        rms.append(float(np.sqrt(np.mean((y - A @ c_) ** 2))))
+        scale.append(float(abs(c_[0])))
+        out += c_[0] * along + c_[1]
+    return out / k, {"sensors": k, "fit_rms_mps": rms, "scale": scale}
+
+
 AXLE_DELAY_BAND = (20.0, 45.0)
 """Default band of :func:`axle_delays`, Hz: above the axle-hop resonances."""
+
+AXLE_DELAY_FALSE_ALARM = 0.01
+"""Default false-alarm level of a window's correlation peak (:func:`axle_delays`)."""
+
+AXLE_DELAY_SURROGATES = 24
+"""Circular shifts of the rear axle's signal that make the null distribution of a crossing's peaks."""
+
+AXLE_DELAY_MIN_WINDOWS = 3
+"""Least number of independent significant windows, with one lag, that a crossing's delays need."""
+
+
+@dataclass(frozen=True)
+class DelayTest:
+    """The significance test of one crossing's axle delays (:func:`axle_delays`).
+
+    Attributes
+    ----------
+    windows : int
+        Windows correlated (moving, inside the record).
+    significant : int
+        Windows whose correlation peak is significant at ``false_alarm`` (and at least
+        ``min_corr``).
+    consistent : int
+        Of those, windows whose lag agrees with the others' (the delays kept when ``kept``).
+    independent : int
+        Of those, windows at least a window length apart (what ``kept`` counts).
+    false_alarm : float
+        The false-alarm level of one window's peak.
+    threshold : float
+        Correlation a window's peak must exceed: the ``1 - false_alarm`` quantile of the peaks
+        of the same correlation on the surrogates (the rear signal circularly shifted).
+    corr_median : float
+        Median peak correlation of the windows tried.
+    psr_median : float
+        Median peak-to-sidelobe ratio of the consistent windows (NaN if none).
+    sigma_median : float
+        Median standard error of the consistent windows' delays, in distance, m (NaN if none).
+    kept : bool
+        Whether this crossing's delays are used.
+    reason : str
+        Why they are not (empty when kept).
+    t_span : tuple of float
+        First and last time of the record tested, s.
+    """
+
+    windows: int
+    significant: int
+    consistent: int
+    independent: int
+    false_alarm: float
+    threshold: float
+    corr_median: float
+    psr_median: float
+    sigma_median: float
+    kept: bool
+    reason: str = ""
+    t_span: tuple[float, float] = (float("nan"), float("nan"))
+
+    def to_dict(self) -> dict:
+        """JSON-able (NaN as None; ``t_span`` as a list)."""
+        out: dict = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, tuple):
+                v = [float(x) for x in v]
+            out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
+        return out
 
 
 @dataclass(frozen=True)
@@ -229,6 +402,13 @@ class AxleDelays:
         Standard deviation given to each observation, m.
     corr : ndarray, shape (k,)
         Peak normalised cross-correlation.
+    p_value : ndarray, shape (k,)
+        The peak's p-value against the surrogates' peaks (:func:`axle_delays`).
+    psr : ndarray, shape (k,)
+        Peak-to-sidelobe ratio: the peak over the largest correlation more than one period of
+        the band's centre frequency away from it.
+    tests : tuple of DelayTest
+        One per crossing measured (also those whose delays were all dropped).
     """
 
     t: np.ndarray
@@ -236,19 +416,37 @@ class AxleDelays:
     distance: np.ndarray
     sigma: np.ndarray
     corr: np.ndarray
+    p_value: np.ndarray
+    psr: np.ndarray
+    tests: tuple[DelayTest, ...] = ()
+
+    _ARRAYS = ("t", "tau", "distance", "sigma", "corr", "p_value", "psr")
+
+    @staticmethod
+    def empty(tests: tuple[DelayTest, ...] = ()) -> AxleDelays:
+        """No delays (with the tests that dropped them)."""
+        e = np.zeros(0)
+        return AxleDelays(e, e, e, e, e, e, e, tests)
 
     @staticmethod
     def concatenate(parts: list[AxleDelays]) -> AxleDelays:
         """One set from several."""
         if not parts:
-            e = np.zeros(0)
-            return AxleDelays(e, e, e, e, e)
-        return AxleDelays(
-            *(
-                np.concatenate([getattr(p, k) for p in parts])
-                for k in ("t", "tau", "distance", "sigma", "corr")
-            )
-        )
+            return AxleDelays.empty()
+        arrays = (np.concatenate([getattr(p, k) for p in parts]) for k in AxleDelays._ARRAYS)
+        return AxleDelays(*arrays, tests=tuple(x for p in parts for x in p.tests))
+
+
+def _window_peaks(fp, rp, starts, nw, lo, hi):
+    """Normalised correlation of ``fp[i0:i0+nw]`` with ``rp`` at lags ``lo..hi`` (samples) for
+    every window start ``i0``: shape (n_windows, hi - lo + 1)."""
+    out = np.empty((len(starts), hi - lo + 1))
+    for m, i0 in enumerate(starts):
+        seg = fp[i0 : i0 + nw]
+        win = np.lib.stride_tricks.sliding_window_view(rp[i0 + lo : i0 + nw + hi], nw)
+        den = np.linalg.norm(seg) * np.linalg.norm(win, axis=1)
+        out[m] = (win @ seg) / np.maximum(den, 1e-300)
+    return out
 
 
 def axle_delays(
@@ -266,6 +464,10 @@ def axle_delays(
     min_corr: float = 0.6,
     sigma: float = 0.002,
     min_speed: float = 1.0,
+    false_alarm: float | None = AXLE_DELAY_FALSE_ALARM,
+    surrogates: int = AXLE_DELAY_SURROGATES,
+    consistency: float = 0.02,
+    min_windows: int = AXLE_DELAY_MIN_WINDOWS,
 ) -> AxleDelays:
     """Axle delays by windowed cross-correlation of the two axle accelerations, in distance.
 
@@ -293,6 +495,26 @@ def axle_delays(
     ``v tau_g`` differs between them by ``(v_f - v_r) tau_g``. With the exact speed, in
     1-40 Hz this left 2-15 mm (20 % braking, the independent generator's van and stiff
     truck), in 20-45 Hz 0.3-1.4 mm.
+
+    **Significance.** A road with little content in the band at the driving speed (a smooth
+    surface, tyres that envelop the short waves) leaves noise in both signals, and the
+    largest of a window's correlations over the search is then a random lag; tied to the
+    track with a millimetre's standard deviation such a delay moves the track's speed by
+    metres per second. So each window's peak is tested against the peaks of the *same*
+    correlation on surrogates that share everything but the delay: the rear's band-passed
+    signal circularly shifted by ``surrogates`` distances spread over the record (at least a
+    window and the search away from the true lag), which keeps both signals' spectra, noise
+    and nonstationarity and any line common to both axles (a tone gives a high peak at every
+    shift, and is not taken for a delay). A window's p-value is the share of the surrogate
+    windows' peaks at least as high as its own (pooled over the crossing's windows; with the
+    default 24 shifts a crossing of 60 windows has 1,440); it is significant at
+    ``false_alarm``. The delays of a crossing are then kept only where they tell one story:
+    the significant windows whose lag lies within ``consistency`` (relative) of their median
+    lag, at least ``min_windows`` of them a window length apart. Under the null (no delay in
+    the data), about ``false_alarm`` of the windows pass, each with a lag uniform over the
+    search: ``min_windows`` independent ones within the consistency band happen in well under
+    one crossing in a thousand (``false_alarm = 0.01``, 24 independent windows). Each kept
+    delay also states its peak-to-sidelobe ratio and its standard error (below).
 
     Parameters
     ----------
@@ -325,11 +547,21 @@ def axle_delays(
         and the speed's error, about a millimetre each).
     min_speed : float
         m/s; windows centred where the speed is lower are skipped.
+    false_alarm : float or None
+        False-alarm level of one window's peak; None keeps every window above ``min_corr``
+        (no test: the behaviour before the test).
+    surrogates : int
+        Circular shifts of the rear signal that make the null distribution.
+    consistency : float
+        Relative half-width, about the significant windows' median lag, of the lags kept.
+    min_windows : int
+        Least number of consistent significant windows a window length apart.
 
     Returns
     -------
     AxleDelays
-        Sub-sample delays (parabolic interpolation of the correlation peak).
+        Sub-sample delays (parabolic interpolation of the correlation peak), and the
+        crossing's :class:`DelayTest` (in ``tests``; with ``false_alarm=None`` none).
     """
     t = np.asarray(t, dtype=float)
     dt = float(t[1] - t[0])
@@ -338,9 +570,19 @@ def axle_delays(
     lo_hz = min(band[0], 0.5 * hi_hz)
     v = np.abs(np.asarray(speed, dtype=float))
     moving = np.isfinite(v) & (v >= min_speed)
-    empty = AxleDelays.concatenate([])
+    nan = float("nan")
+    span = (float(t[0]), float(t[-1]))
+
+    def nothing(windows: int, reason: str, corr_median=nan, threshold=nan) -> AxleDelays:
+        if false_alarm is None:
+            return AxleDelays.empty()
+        test = DelayTest(
+            windows, 0, 0, 0, false_alarm, threshold, corr_median, nan, nan, False, reason, span
+        )  # fmt: skip
+        return AxleDelays.empty((test,))
+
     if not moving.any() or t.size < 16:
-        return empty
+        return nothing(0, "the vehicle does not move in the record")
     # a wide zero-phase band in time first (drift and what lies far above the band) ...
     sos = scipy.signal.butter(4, [0.5 * lo_hz, min(2.0 * hi_hz, 0.45 * fs)], "bandpass", fs=fs, output="sos")
     f = scipy.signal.sosfiltfilt(sos, np.asarray(a_front, dtype=float))
@@ -353,7 +595,7 @@ def axle_delays(
     ds = v_med * dt
     p = np.arange(0.0, p_t[-1], ds)
     if p.size < 16:
-        return empty
+        return nothing(0, "the record is too short")
     tp = np.interp(p, p_t, t)
     # ... then the band in distance (the band in time at the median speed), the same for both
     # axles: filtered in time, a road wave would pass differently for the two axles whenever
@@ -365,23 +607,52 @@ def axle_delays(
     lo = math.floor((1 - search) * wheelbase / ds)
     hi = math.ceil((1 + search) * wheelbase / ds)
     overlap = math.sqrt(max(1.0, window_s / step_s))  # overlapping windows share their noise
-    out_t, out_tau, out_c, out_s = [], [], [], []
+    starts, centres = [], []
     for c in range(0, t.size, max(1, round(step_s * fs))):
         if not moving[c]:
             continue
         i0 = round(p_t[c] / ds) - nw // 2
         if i0 < 0:
             continue
-        i1 = i0 + nw
-        if i1 + hi + 1 > p.size:
+        if i0 + nw + hi + 1 > p.size:
             break
-        seg = fp[i0:i1]
-        win = np.lib.stride_tricks.sliding_window_view(rp[i0 + lo : i1 + hi + 1], nw)
-        den = np.linalg.norm(seg) * np.linalg.norm(win, axis=1)
-        cc = (win @ seg) / np.maximum(den, 1e-300)
-        k = int(np.argmax(cc))
-        if not 0 < k < cc.size - 1 or cc[k] < min_corr:
-            continue
+        starts.append(i0)
+        centres.append(c)
+    if not starts:
+        return nothing(0, "no window fits in the record")
+    cc_all = _window_peaks(fp, rp, starts, nw, lo, hi)
+    kmax = np.argmax(cc_all, axis=1)
+    peak = cc_all[np.arange(len(starts)), kmax]
+    corr_median = float(np.median(peak))
+    # sidelobes: more than one period of the band's centre frequency from the peak
+    lobe = max(1, round(v_med / (0.5 * (lo_hz + hi_hz)) / ds))
+    lags = np.arange(cc_all.shape[1])
+    far = np.abs(lags[None, :] - kmax[:, None]) > lobe
+    side = np.max(np.where(far, cc_all, -np.inf), axis=1)
+    psr = np.where(side > 0, peak / np.where(side > 0, side, 1.0), np.inf)
+    # the null: the same correlations with the rear signal circularly shifted
+    threshold = nan
+    p_val = np.zeros(len(starts))
+    if false_alarm is not None:
+        gap = nw + hi + lo
+        room = p.size - 2 * gap
+        if room < surrogates or surrogates < 1:
+            return nothing(len(starts), "the record is too short for the significance test", corr_median)
+        shifts = gap + np.round(np.linspace(0, room, surrogates, endpoint=False) + 0.5 * room / surrogates)
+        null = np.concatenate(
+            [_window_peaks(fp, np.roll(rp, int(k)), starts, nw, lo, hi).max(axis=1) for k in shifts]
+        )
+        null.sort()
+        p_val = (1.0 + null.size - np.searchsorted(null, peak, side="left")) / (1.0 + null.size)
+        threshold = float(np.quantile(null, 1.0 - false_alarm))
+    ok = (peak >= min_corr) & (kmax > 0) & (kmax < cc_all.shape[1] - 1)
+    if false_alarm is not None:
+        ok &= p_val <= false_alarm
+    n_sig = int(ok.sum())
+    out_t, out_tau, out_c, out_s, out_p, out_r = [], [], [], [], [], []
+    lag_m = []
+    for m in np.flatnonzero(ok):
+        cc, k, i0 = cc_all[m], int(kmax[m]), starts[m]
         y0, y1, y2 = cc[k - 1 : k + 2]
         d = y0 - 2 * y1 + y2
         frac = 0.5 * (y0 - y2) / d if d < 0 else 0.0
@@ -391,19 +662,57 @@ def axle_delays(
         out_t.append(t_front)
         out_tau.append(t_rear - t_front)
         out_c.append(cc[k])
+        out_p.append(p_val[m])
+        out_r.append(psr[m])
+        lag_m.append(lag)
         # lag's standard error from the peak's sharpness and height (N independent samples)
         beta2 = -d / (y1 * ds**2) if d < 0 else np.inf
         n_eff = max(2.0 * (hi_hz - lo_hz) * window_s, 1.0)
         out_s.append(overlap * math.sqrt(max(1.0 - y1, 1e-12) / max(y1, 1e-12) / (n_eff * beta2)))
     n = len(out_t)
-    if n == 0:
-        return empty
+    windows = len(starts)
+    if false_alarm is None:
+        if n == 0:
+            return AxleDelays.empty()
+        keep = np.ones(n, dtype=bool)
+    else:
+        if n == 0:
+            return nothing(windows, "no correlation peak is significant", corr_median, threshold)
+        lag_a = np.asarray(lag_m)
+        keep = np.abs(lag_a - np.median(lag_a)) <= consistency * wheelbase
+        # independent: greedy, window centres at least a window apart
+        indep, last = 0, -np.inf
+        for tc in np.asarray(out_t)[keep]:
+            if tc - last >= window_s:
+                indep, last = indep + 1, tc
+        sig = np.maximum(np.asarray(out_s), sigma)[keep]
+        kept = indep >= min_windows
+        reason = (
+            ""
+            if kept
+            else f"{indep} independent significant window(s) with one lag, fewer than {min_windows}"
+        )
+        test = DelayTest(
+            windows, n_sig, int(keep.sum()), indep, false_alarm, threshold, corr_median,
+            float(np.median(np.asarray(out_r)[keep])) if keep.any() else nan,
+            float(np.median(sig)) if sig.size else nan, kept, reason, span,
+        )  # fmt: skip
+        if not kept:
+            return AxleDelays.empty((test,))
+    sel = np.flatnonzero(keep)
+
+    def arr(x):
+        return np.asarray(x, dtype=float)[sel]
+
     return AxleDelays(
-        np.asarray(out_t),
-        np.asarray(out_tau),
-        np.full(n, direction * wheelbase),
-        np.maximum(np.asarray(out_s), sigma),
-        np.asarray(out_c),
+        arr(out_t),
+        arr(out_tau),
+        np.full(sel.size, direction * wheelbase),
+        np.maximum(arr(out_s), sigma),
+        arr(out_c),
+        arr(out_p),
+        arr(out_r),
+        () if false_alarm is None else (test,),
     )
 
 

@@ -83,6 +83,7 @@ PREPROCESS_KEYS = (
     "notch_hz",
     "engine_lines",
     "gps_latency",
+    "longitudinal",
 )
 SESSION_KEYS = ("clock_epoch", "name", "temperature")
 DEFAULT_FILES = {
@@ -275,7 +276,7 @@ def parse_session(data: dict[str, Any], source: str = "<session>", base: Path | 
                 kwargs[key] = p.number(key, positive=True)
         if "lead" in p.data:
             kwargs["lead"] = p.number("lead", nonnegative=True)
-        for key in ("demean", "axle_delay", "engine_lines"):
+        for key in ("demean", "axle_delay", "engine_lines", "longitudinal"):
             if key in p.data:
                 kwargs[key] = p.boolean(key, True)
         if "gps_latency" in p.data:
@@ -420,6 +421,8 @@ def session_toml(session: RawSession, files: dict[str, str]) -> str:
         lines.append(f"gps_latency = {_toml_value(o.gps_latency)}   # s, the GPS receiver's latency")
     if o.notch_hz:
         lines.append(f"notch_hz = {_toml_value(list(o.notch_hz))}   # Hz, lines removed")
+    if not o.longitudinal:
+        lines.append("longitudinal = false   # the track's speed from the GPS alone")
     lines += [
         "",
         '# [session]                  # optional, for `vbisi monitor` (and [bridge] name = "...")',
@@ -510,7 +513,11 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     error of what is left: its measurement's (when applied) or the measured value and that
     combined (when not), at least :data:`LATENCY_SIGMA_FLOOR`. ``speed_scale_sigma``, when the
     GPS speed was fitted: ``sigma_speed / (mean speed sqrt(fixes))``, at least
-    :data:`SPEED_SCALE_SIGMA_FLOOR`.
+    :data:`SPEED_SCALE_SIGMA_FLOOR`. ``latency_z``: the measured latency over its standard
+    error. ``positions_from`` (:func:`vbisi.field.crossings.position_checks`), ``axle_delay_test``
+    (the crossing's significance test of its axle delays, :class:`vbisi.field.track.DelayTest`,
+    None with ``axle_delay = false``); ``longitudinal_used``: whether the accelerometers'
+    longitudinal axis carried the track's speed between the fixes.
     """
     from vbisi.field.logs import ROLES
     from vbisi.model.params import CHANNELS
@@ -546,6 +553,13 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
             else math.hypot(float(sig), float(lat.get("measured_s", 0.0)))
         )
         doc["latency_sigma_s"] = max(left, LATENCY_SIGMA_FLOOR)
+    if isinstance(lat.get("z"), (int, float)):
+        doc["latency_z"] = float(lat["z"])
+    checks = getattr(run, "checks", None) or {}
+    if "positions_from" in checks:
+        doc["positions_from"] = checks["positions_from"]
+        doc["axle_delay_test"] = checks.get("axle_delay_test")
+    doc["longitudinal_used"] = bool((result.gps.get("longitudinal") or {}).get("used", False))
     sv = result.gps.get("sigma_speed_mps")
     speed = float(np.mean(run.speed)) if hasattr(run, "speed") and np.size(run.speed) else 0.0
     if isinstance(sv, (int, float)) and math.isfinite(sv) and speed > 0:
