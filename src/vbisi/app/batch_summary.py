@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from vbisi.inverse.result import DETERMINED_SHARE
+
 __all__ = ["COMBINED_NOTE", "combined_estimate", "verdict"]
 
 #: What summary.json's ``combined`` holds (written beside it).
@@ -26,7 +28,8 @@ COMBINED_NOTE = (
     "precision P = P0 + sum_i (P_i - P0) (each run's data precision is its posterior precision "
     "minus the prior's), mean = P^-1 (P0 m0 + sum_i (P_i m_i - P0 m0)); per quantity value, "
     "std_log, ci95 (95 %, log-normal), prior_std_log, prior_share (combined posterior over prior "
-    "variance), determined (prior_share <= 0.5), runs_informative (runs whose own posterior of "
+    f"variance), determined (prior_share <= {DETERMINED_SHARE:g}), runs_informative (runs whose "
+    "own posterior of "
     "the quantity is narrower than the prior's); where no run taught anything about a quantity "
     "its ci95 is null and note says so (the value is the prior's); verdicts: how many of the runs "
     "combined are ok, misfit, ambiguous, not converged (the combination is no better than its runs); "

@@ -239,12 +239,18 @@ def _f1_text(result) -> str:
         return f"first bridge frequency {f1:.3f} Hz"
     text = f"first bridge frequency {f1:.3f} Hz (95 % interval {interval_text(*entry['ci95'])})"
     if entry.get("determined") is False:
-        share = entry.get("prior_share", 1.0)
-        text += (
-            f"; f1 not determined by this crossing: the estimate is mostly the prior's (prior share "
-            f"{share:.2f}); measure the bridge or add crossings"
-        )
+        why = _undetermined_why(entry)
+        text += f"; f1 not determined by this crossing: {why}; measure the bridge or add crossings"
     return text
+
+
+def _undetermined_why(entry) -> str:
+    """Why a quantity is not determined: the estimate is the prior's, or the data leave it wide."""
+    from vbisi.inverse.result import DETERMINED_SHARE
+
+    share = float(entry.get("prior_share", 1.0))
+    why = "the estimate is mostly the prior's" if share > 0.5 else "the data leave it uncertain"
+    return f"{why} (prior share {share:.2f}; determined needs <= {DETERMINED_SHARE:g})"
 
 
 def _warn_f1_far_from_prior(config, f1: float) -> None:
@@ -489,6 +495,7 @@ def cmd_demo(args) -> int:
         write_identification,
     )
     from vbisi.experiments.validate import paper_scenario
+    from vbisi.inverse.result import DETERMINED_SHARE
     from vbisi.io.config import parse_identification
     from vbisi.io.files import atomic_write_text, prepare_out_dir
     from vbisi.model.params import pack, unpack
@@ -540,9 +547,8 @@ def cmd_demo(args) -> int:
         print(table)
         n = len(result.names)
         print(
-            f"{determined} of {n} parameters determined by the data (prior share <= 0.5; the rest are "
-            f"mostly the prior's); the 95 % intervals of {covered} of {n} cover the truth"
-            + _demo_f1_words(result, truth["f1_hz"])
+            f"{determined} of {n} parameters determined by the data (prior share <= {DETERMINED_SHARE:g}); "
+            f"the 95 % intervals of {covered} of {n} cover the truth" + _demo_f1_words(result, truth["f1_hz"])
         )
         print(f"(identified from {prior_note})")
         print(f"demo finished in {time.perf_counter() - t0:.1f} s; open {out}/report.html")
@@ -617,7 +623,7 @@ def _demo_f1_words(result, f1_true: float) -> str:
     if not ci or None in ci:
         return ""
     inside = float(ci[0]) <= f1_true <= float(ci[1])
-    how = "determined" if e.get("determined") else "not determined (mostly the prior's)"
+    how = "determined" if e.get("determined") else f"not determined ({_undetermined_why(e)})"
     return f"; f1 {how}, its interval {'covers' if inside else 'MISSES'} the truth"
 
 

@@ -16,6 +16,7 @@ from vbisi.inverse._optimizers import Counter, map_cost
 from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
 from vbisi.inverse.noise import fit_check
 from vbisi.inverse.objective import Objective
+from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG
 
 FIT_SAMPLES = 32
 """Noise realisations propagated at the estimate for the fit check (~0.1 s on one core)."""
@@ -140,21 +141,6 @@ def laplace_uncertainty(
         out["prior"] = log_prior.to_json()
     mark_determined(out)
     return out, fit
-
-
-DETERMINED_SHARE = 0.25
-"""A quantity is ``determined`` by the data when its posterior variance (in log) is at most this
-fraction of its prior's: the data at least halved the prior's standard deviation, i.e. carry at
-least three times the prior's information about it (the information of a Gaussian prior and
-data add: posterior variance ``1 / (1/prior + 1/data)``, a quarter of the prior's when the data
-carry three times as much). Under the wide default prior (:mod:`vbisi.inverse.prior`) "as much
-as the prior" (0.5) called f1 determined with log-sds of 10-12 % whose intervals missed the
-truth on 5 of 27 grid sessions with priors 20-30 % off (docs/robustness.md, "Honest default
-priors"); at 0.25 none of the crossings that determined f1 before lost the verdict."""
-
-DETERMINED_STD_LOG = 1.0
-"""Without a prior a quantity is ``determined`` when its log-sd is below this (a factor e at one
-standard deviation): the capped log-sd 10 of a direction the data leave free is not."""
 
 
 def _prior_std(log_prior, g) -> float | None:

@@ -18,8 +18,8 @@ import numpy as np
 import scipy.stats
 
 from vbisi.errors import InputError
-from vbisi.inverse._intervals import DETERMINED_SHARE, DETERMINED_STD_LOG, prior_share
-from vbisi.inverse.result import IdentificationResult
+from vbisi.inverse._intervals import prior_share
+from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG, IdentificationResult
 
 __all__ = ["CONSISTENCY_LEVEL", "CombinedPosterior", "combine_posteriors", "run_statistics"]
 

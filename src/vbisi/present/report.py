@@ -27,6 +27,7 @@ import numpy as np
 
 from vbisi.errors import InputError
 from vbisi.inverse.messages import SCIPY_REASONS, in_words
+from vbisi.inverse.result import DETERMINED_SHARE
 from vbisi.model.vehicle import match_vehicle_modes, vehicle_mode_labels
 from vbisi.present.batch_page import build_batch_report, is_batch_dir
 from vbisi.present.html import CITATION, CSS, escape, figure, fmt, interval, kv, note, prior_share_cell, table
@@ -311,8 +312,8 @@ def _determined_text(d: Mapping[str, Any]) -> str | None:
         return None
     n_det = sum(bool(e["determined"]) for e in params)
     text = (
-        f"{n_det} of {len(params)} parameters determined by the data (prior share ≤ 0.5); "
-        f"{len(params) - n_det} mostly the prior's (grey rows below)"
+        f"{n_det} of {len(params)} parameters determined by the data (prior share ≤ {DETERMINED_SHARE:g}); "
+        f"{len(params) - n_det} not (grey rows below)"
     )
     f1 = (unc.get("derived") or {}).get("f1_hz")
     if isinstance(f1, Mapping) and "determined" in f1:
@@ -321,10 +322,7 @@ def _determined_text(d: Mapping[str, Any]) -> str | None:
         else:
             share = f1.get("prior_share")
             share_text = f" (prior share {share:.2f})" if isinstance(share, int | float) else ""
-            text += (
-                f"; f1 not determined by this crossing: the estimate is mostly the prior's{share_text}: "
-                "measure the bridge or add crossings"
-            )
+            text += f"; f1 not determined by this crossing{share_text}: measure the bridge or add crossings"
     return escape(text)
 
 
@@ -704,7 +702,7 @@ def _derived(d: Mapping[str, Any], truth: Mapping[str, Any] | None = None) -> st
         table(header, rows, row_classes=classes),
         note("Combinations that a crossing can determine better than the individual parameters "
              "(docs/method.md); grey rows are not determined by the data (their prior share "
-             "exceeds 0.5): the estimate and its interval are mostly the prior's."),
+             f"exceeds {DETERMINED_SHARE:g}: the data did not halve the prior's sd)."),
     ])  # fmt: skip
 
 
