@@ -623,7 +623,7 @@ def _demo_f1_words(result, f1_true: float) -> str:
     if not ci or None in ci:
         return ""
     inside = float(ci[0]) <= f1_true <= float(ci[1])
-    how = "determined" if e.get("determined") else f"not determined ({_undetermined_why(e)})"
+    how = "determined" if e.get("determined") else f"not determined: {_undetermined_why(e)}"
     return f"; f1 {how}, its interval {'covers' if inside else 'MISSES'} the truth"
 
 
