@@ -177,7 +177,7 @@ def test_runs_must_share_the_bridge_and_a_shared_vehicle_its_knowns(paper, two_s
 def test_shared_road_block_vanishes_at_the_truth_only(two_speeds):
     objs, truth = two_speeds
     plain = JointObjective(objs)
-    joint = JointObjective(objs, share_road=True)
+    joint = JointObjective(objs, road="shared")
     assert joint.size > plain.size
     n = plain.size
 

@@ -371,7 +371,11 @@ def _identify_campaign(measurements, config, callback, *, optimizer, share_vehic
     from vbisi.inverse.nuisance import Nuisance
 
     m = config.method
-    joint = JointObjective([make_objective(x, config) for x in measurements], share_vehicle=share_vehicle)
+    joint = JointObjective(
+        [make_objective(x, config) for x in measurements],
+        share_vehicle=share_vehicle,
+        road=config.joint["road"],
+    )
     settings = [crossing_settings(x, config) for x in measurements]
     noise = None if m["noise_rms"] is None else [s[0] for s in settings]
     nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
@@ -469,12 +473,27 @@ def result_document(
     if source is not None:
         doc["run"] = source if isinstance(source, str) else [str(s) for s in source]
         if not isinstance(source, str):
-            doc["joint"] = {"n_runs": len(source)}
+            doc["joint"] = {"n_runs": len(source), **_joint_entries(result, source)}
     if config is not None:
         doc["config"] = config.to_dict()
     if hashes is not None:
         doc["hashes"] = dict(hashes)
     return doc
+
+
+def _joint_entries(result, source) -> dict[str, Any]:
+    """result.json's ``joint`` entries: each run's ``nuisance`` (``offset_m``: value, std, ci95) and,
+    with a shared road, the registration and the road (``road``, docs/interface.md)."""
+    extra = getattr(result, "extra", None) or {}
+    doc = extra.get("nuisance") or {}
+    runs = []
+    for i, src in enumerate(source):
+        nu = {name[: -len(f"[{i}]")]: v for name, v in doc.items() if name.endswith(f"[{i}]")}
+        runs.append({"run": str(src), "nuisance": nu or None})
+    out: dict[str, Any] = {"runs": runs, "road": "shared" if getattr(result, "share_road", False) else "own"}
+    if extra.get("registration") is not None:
+        out["registration"] = extra["registration"]
+    return out
 
 
 def write_identification(
@@ -487,6 +506,10 @@ def write_identification(
     """Write result.json, road.csv and bridge.csv into ``out`` (each atomically, result.json last)."""
     files = [out / "road.csv", out / "bridge.csv", out / "result.json"]
     write_csv(files[0], {"x": result.road.x, "R1": result.road.R1, "R2": result.road.R2})
+    shared = (getattr(result, "extra", None) or {}).get("shared_road")
+    if shared is not None:  # the road under every crossing of a joint fit ([joint] road = "shared")
+        files.insert(2, out / "shared_road.csv")
+        write_csv(files[2], {"x": shared.x, "r": shared.r, "std": shared.std})
     b = result.bridge
     write_csv(
         files[1],

@@ -66,6 +66,7 @@ from vbisi.inverse.joint import (
     RunNuisance,
     draw_joint_start,
     noise_weighted,
+    register_runs,
     run_label,
     run_nuisances,
 )
@@ -544,6 +545,8 @@ def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, n
         RunNuisance(obj, n)
         for obj, n in zip(joint.objectives, run_nuisances(nuisance, joint.n_runs), strict=True)
     ]
+    if joint.share_road and joint.n_runs > 1:  # registered on the road first (register_runs)
+        runs, _ = register_runs(joint, runs, prior)
     if any(r.moves for r in runs):  # fixed values applied; the free ones start at their prior means
         joint = joint.like([r.objective(r.values()) for r in runs])
     s2, n_eff = 0.0, 0.0
@@ -582,6 +585,9 @@ def _joint_result(
             nuisance_doc.update(unc["nuisance"])
     if nuisance_doc:
         extra["nuisance"] = nuisance_doc
+    if joint.registration is not None:  # the shared road: the registration and the road itself
+        extra["registration"] = joint.registration.to_json()
+        extra["shared_road"] = joint_d.shared_road(theta)
     extra["fit_quality"] = None if check is None else check.to_json()
     extra["fit"] = check
     run_x = tuple(joint_d.split(theta))

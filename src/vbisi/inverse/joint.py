@@ -19,9 +19,11 @@ A pure core module: NumPy arrays and parameter objects in, results out; no files
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import itertools
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -33,7 +35,7 @@ from vbisi.inverse.noise import estimate_noise_rms, propagated_noise
 from vbisi.inverse.nuisance import NUISANCE_NAMES, NUISANCE_STEPS, OFFSET_STEP, Nuisance, nuisance_objective
 from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate
 from vbisi.inverse.result import JointResult
-from vbisi.inverse.signals import ResidualFilter, interpolation_matrix, uniform_grid
+from vbisi.inverse.signals import ResidualFilter, uniform_grid
 from vbisi.inverse.statistics import run_statistics
 from vbisi.model.params import BRIDGE_UNKNOWNS, VEHICLE_UNKNOWNS, is_feasible, parameter_names, unpack
 
@@ -57,11 +59,17 @@ class JointObjective:
         False: each run has its own vehicle unknowns; ``theta_joint`` is
         ``[vehicle of run 0 (9), ..., vehicle of run N-1 (9), rhoA, alpha, beta, EI_1..EI_Ne]``,
         9 N + 3 + Ne values, named ``d1[0]``, ..., ``ku2[N-1]``, then the bridge names.
-    share_road : bool
-        True: all runs drove the same lane, so the road under the front axle is one profile.
-        The residual then also holds, on a grid common to all runs, each run's front-axle road
-        ``R1`` minus the mean of all runs' ``R1`` (through the same kind of filter as the
-        per-run residual). See Notes for when this helps.
+    road : {"own", "shared"}
+        ``"own"`` (default): each run's road is its own (only ``R1 - R2`` within a run).
+        ``"shared"``: all runs drove the same lane, so one road lies under every run: the
+        residual then also holds, on a grid common to all runs, each run's road (the mean of
+        its axles' estimates) at its along-track offset minus the runs' mean road (the shared
+        road, profiled out), through the same kind of filter as the per-run residual.
+        :func:`vbisi.inverse.identify.identify` then registers the runs on their road first
+        (:func:`register_runs`) and estimates every run's offset with the registration as its
+        prior. See Notes.
+    share_road : bool, optional
+        Deprecated spelling of ``road="shared"``.
     weights : sequence of float, optional
         Weight of each run's squared residual. By default ``mean(m) / m_i`` with ``m_i`` the
         length of run i's residual, so that every run counts equally whatever its length.
@@ -84,7 +92,9 @@ class JointObjective:
     input : str
         The runs' input method (``"mixed"`` when they differ).
     nfev : int
-        Joint evaluations so far (each evaluates every run once, twice with ``share_road``).
+        Joint evaluations so far (each evaluates every run once, twice with the shared road).
+    registration : Registration or None
+        The runs' registration on their road (:func:`register_runs`), once made.
 
     Notes
     -----
@@ -96,11 +106,14 @@ class JointObjective:
 
     The shared-road block compares estimated roads at the same x, so it needs positions that
     agree between runs to well under the road's shortest wavelength of interest (a few cm for
-    the default band), which field GPS does not give (docs/method.md; align runs first). For runs at
-    the same speed with the same vehicle, the bridge part of each R1 is the same in every run
-    and cancels in the block: it then adds noise but no information on the bridge; it informs
-    the bridge when the runs' speeds or vehicles differ. Each evaluation computes each run's
-    road in a second pass (:meth:`vbisi.inverse.objective.Objective.road`), so it doubles the cost.
+    the default band), which field GPS does not give: each run's road is read at its own
+    along-track offset (:attr:`Objective.offset`), which the registration and then the fit
+    estimate (the block's derivative in an offset is minus the road's slope, so the block
+    registers the runs to the road's resolution). For runs at the same speed with the same
+    vehicle, the bridge part of each road is the same in every run and cancels in the block:
+    it then informs the offsets but not the bridge; it informs the bridge when the runs' speeds
+    or vehicles differ. Each evaluation computes each run's road in a second pass
+    (:meth:`vbisi.inverse.objective.Objective.road`).
     """
 
     def __init__(
@@ -108,9 +121,21 @@ class JointObjective:
         objectives: Sequence[Objective],
         *,
         share_vehicle: bool = True,
-        share_road: bool = False,
+        road: str = "own",
         weights: Sequence[float] | None = None,
+        share_road: bool | None = None,
     ):
+        if share_road is not None:
+            warnings.warn(
+                "JointObjective(share_road=...) is deprecated: use road='shared' or road='own'",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            road = "shared" if share_road else "own"
+        if road not in ROAD_MODES:
+            raise InputError(
+                f"must be one of {', '.join(map(repr, ROAD_MODES))}, got {road!r}", field="joint.road"
+            )
         objectives = tuple(objectives)
         if not objectives:
             raise InputError("needs at least one run", field="runs")
@@ -139,7 +164,8 @@ class JointObjective:
         self.known = k0
         self.n_runs = len(objectives)
         self.share_vehicle = bool(share_vehicle)
-        self.share_road = bool(share_road)
+        self.road_mode = road
+        self.registration: Any = None
         self.n_elements = k0.n_elements
         self.single_names = parameter_names(self.n_elements)
         bridge_names = BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(self.n_elements))
@@ -160,7 +186,7 @@ class JointObjective:
         self.sqrt_weights = np.sqrt(w)
         inputs = {obj.input for obj in objectives}
         self.input = inputs.pop() if len(inputs) == 1 else "mixed"
-        self._road = _SharedRoad(objectives) if self.share_road else None
+        self._road = _SharedRoad(objectives) if road == "shared" and self.n_runs > 1 else None
         grids = [obj.grid for obj in objectives]
         if self._road is not None:
             grids += [self._road.grid] * self.n_runs
@@ -172,6 +198,11 @@ class JointObjective:
     is_joint = True
     """:func:`vbisi.inverse.identify.identify` dispatches on it."""
 
+    @property
+    def share_road(self) -> bool:
+        """Whether the runs share one road (``road == "shared"``)."""
+        return self.road_mode == "shared"
+
     def reweighted(self, weights: Sequence[float]) -> JointObjective:
         """The same runs with other weights (nothing is recomputed per run)."""
         return self.like(self.objectives, weights)
@@ -182,10 +213,11 @@ class JointObjective:
         new = JointObjective(
             objectives,
             share_vehicle=self.share_vehicle,
-            share_road=self.share_road,
+            road=self.road_mode,
             weights=self.weights if weights is None else weights,
         )
         new.noise_rms = self.noise_rms
+        new.registration = self.registration
         return new
 
     @property
@@ -338,26 +370,70 @@ class JointObjective:
         """The first run's road estimate at its part of ``theta_joint``."""
         return self.objectives[0].road(self.split(theta_joint)[0])
 
+    def shared_road(self, theta_joint: np.ndarray) -> SharedRoadEstimate | None:
+        """The road under every run at ``theta_joint`` and the runs' offsets (None unless
+        ``road == "shared"`` with two or more runs)."""
+        if self._road is None:
+            return None
+        return self._road.estimate(self.split(theta_joint), self.objectives)
+
     def bridge(self, theta_joint: np.ndarray) -> BridgeEstimate:
         """The first run's bridge estimate at its part of ``theta_joint``."""
         return self.objectives[0].bridge(self.split(theta_joint)[0])
 
 
+ROAD_MODES = ("own", "shared")
+"""How a joint fit treats the road: each crossing's own (``"own"``), or one road under every
+crossing, the crossings registered on it (``"shared"``; ``[joint] road`` of the identification file)."""
+
+ROAD_MARGIN = 1.0
+"""m: the shared road's grid stops this far inside the runs' common stretch (room for offsets)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SharedRoadEstimate:
+    """The road under every crossing of a campaign (:meth:`JointObjective.shared_road`).
+
+    Attributes
+    ----------
+    x : ndarray, shape (m,)
+        Grid, m, in the first crossing's positions corrected by its offset (where the road is).
+    r : ndarray, shape (m,)
+        The runs' mean road (both axles of each), m, linear trend removed.
+    std : ndarray, shape (m,)
+        Its standard error, m: the runs' scatter about it over ``sqrt(N)``.
+    runs : ndarray, shape (m, N)
+        Each run's road (mean of its axles) at the grid, at its offset.
+    """
+
+    x: np.ndarray
+    r: np.ndarray
+    std: np.ndarray
+    runs: np.ndarray
+
+
 class _SharedRoad:
-    """The shared-road block: each run's R1 minus the runs' mean R1, on a common grid."""
+    """The shared-road block: each run's road (the mean of its two axles' estimates) at the
+    common grid through its offset, minus the runs' mean road, band-filtered.
+
+    The mean is the least-squares road given the runs (variable projection: one road profile
+    on the grid, profiled out). The per-run residual ``R1 - R2`` is orthogonal to the axle mean,
+    so the block adds only what differs between runs. Scaled by ``2 sqrt(N / (N - 1))`` so that
+    independent axle noise of equal level has the per-sample variance of the runs' own blocks
+    (``var(R1 - R2) = 2 s^2``, ``var(Rbar_i - mean) = (1 - 1/N) s^2 / 2``).
+    """
 
     def __init__(self, objectives: tuple[Objective, ...]):
-        lo = max(float(obj.grid[0]) for obj in objectives)
-        hi = min(float(obj.grid[-1]) for obj in objectives)
+        lo = max(float(obj.grid[0]) for obj in objectives) + ROAD_MARGIN
+        hi = min(float(obj.grid[-1]) for obj in objectives) - ROAD_MARGIN
         if hi - lo < 1.0:
             raise InputError(
                 f"the runs' roads overlap on less than 1 m ({lo:.3g}..{hi:.3g} m): a shared road "
                 "needs runs over the same stretch",
-                field="share_road",
+                field="joint.road",
             )
         step = max(obj.filter.step for obj in objectives)
         self.grid = uniform_grid(lo, hi, step)
-        self._interp = [interpolation_matrix(obj.grid, self.grid) for obj in objectives]
         cutoffs = [obj.filter.highpass_per_m for obj in objectives]
         f0 = objectives[0].filter
         self.filter = ResidualFilter(
@@ -367,15 +443,74 @@ class _SharedRoad:
             lowpass_per_m=f0.lowpass_per_m,
         )
         self._objectives = objectives
-        self.size = self.grid.size * len(objectives)
+        n = len(objectives)
+        self.scale = 2.0 * math.sqrt(n / (n - 1)) if n > 1 else 0.0
+        self.size = self.grid.size * n
+
+    def run_roads(self, thetas, objectives=None) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Each run's axle-mean road at the grid through its offset, shape (m, N), and the
+        roads on the runs' own grids."""
+        objectives = self._objectives if objectives is None else objectives
+        cols, own = [], []
+        for obj, t in zip(objectives, thetas, strict=True):
+            est = obj.road(t)
+            rbar = 0.5 * (est.R1 + est.R2)
+            own.append(rbar)
+            # the road at true position X lies at measured X - offset (:meth:`Objective.with_offset`)
+            cols.append(np.interp(self.grid - float(getattr(obj, "offset", 0.0)), est.x, rbar))
+        return np.column_stack(cols), own
 
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
-        objectives = self._objectives if objectives is None else objectives
-        R = np.column_stack(
-            [A @ obj.road(t).R1 for A, obj, t in zip(self._interp, objectives, thetas, strict=True)]
-        )
+        R, _ = self.run_roads(thetas, objectives)
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
-        return (dev * sqrt_w[None, :]).ravel(order="F")
+        return (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
+
+    def jacobian(self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale):
+        """The block's Jacobian in the optimizers' log-parameters, shape (size, n_x).
+
+        Each run's road by forward differences in its own log-parameters (``index[i]`` its
+        columns), its offset's column analytic (minus the road's slope); a run's road does not
+        depend on another run's parameters, the mean couples them.
+        """
+        n = len(objectives)
+        m = self.grid.size
+        G = np.zeros((n, m, n_x))
+        for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
+            d = float(getattr(obj, "offset", 0.0))
+            p_i = p_runs[i]
+
+            def road_at(q, o=obj, pr=pr, d=d):
+                try:
+                    est = o.road(pr * np.exp(q))
+                except InputError:
+                    return np.full(m, np.nan)
+                return np.interp(self.grid - d, est.x, 0.5 * (est.R1 + est.R2))
+
+            f0 = road_at(p_i)
+            for k, col in enumerate(index[i]):
+                h = 1e-6 * max(1.0, abs(p_i[k]))
+                q = p_i.copy()
+                q[k] += h
+                G[i, :, col] += np.nan_to_num((road_at(q) - f0) / h)
+            if offset_cols[i] is not None:
+                est = obj.road(t)
+                rbar = 0.5 * (est.R1 + est.R2)
+                slope = np.gradient(rbar, est.x)
+                G[i, :, offset_cols[i]] = -np.interp(self.grid - d, est.x, slope)
+        G -= G.mean(axis=0, keepdims=True)
+        out = np.zeros((self.size, n_x))
+        for i in range(n):
+            out[i * m : (i + 1) * m] = self.filter(G[i]) * (scale * self.scale * sqrt_w[i])
+        return out
+
+    def estimate(self, thetas, objectives=None) -> SharedRoadEstimate:
+        R, _ = self.run_roads(thetas, objectives)
+        t = self.grid - self.grid.mean()
+        R = R - np.outer(np.ones(t.size), R.mean(axis=0)) - np.outer(t, (t @ R) / (t @ t))
+        r = R.mean(axis=1)
+        n = R.shape[1]
+        std = R.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(r.size, np.nan)
+        return SharedRoadEstimate(self.grid.copy(), r, std, R)
 
 
 def _geomean(a: np.ndarray) -> np.ndarray:
@@ -403,6 +538,53 @@ def run_nuisances(nuisance, n_runs: int) -> list[Nuisance]:
     if len(out) != n_runs or not all(isinstance(n, Nuisance) for n in out):
         raise InputError(f"needs one Nuisance or {n_runs} of them (one per run)", field="nuisance")
     return out
+
+
+def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.ndarray):
+    """The runs registered on their road at ``prior``, each run's offset freed with the
+    registration as its prior (the step before a shared-road fit).
+
+    Each run's road (both axles) at its part of ``prior`` (the road barely depends on the
+    bridge's parameters: the bridge's deflection is a small part of the axles' input) through
+    :func:`vbisi.inverse.registration.register`, with the runs' own offset priors (their mean
+    width as the GPS bias scatter). A registered run's offset becomes free with prior
+    N(its registered offset, sigma^2), ``sigma`` the biases' scatter (the larger of the runs'
+    width and the registered offsets' own): independent priors of that width about the registered
+    offsets give the runs' mean offset the prior ``sigma^2 / N`` that the GPS gives it, and the
+    shared-road block measures the relative offsets again inside the fit. An unregistered run
+    keeps its own prior (its offset freed).
+
+    Returns
+    -------
+    (list of RunNuisance, Registration)
+        The runs' nuisances for :class:`JointProblem`; the registration (also set as
+        ``joint.registration``).
+    """
+    from vbisi.inverse.registration import register
+
+    runs = list(runs)
+    thetas = joint.split(prior)
+    xs, roads, mus, sigmas = [], [], [], []
+    for r, t in zip(runs, thetas, strict=True):
+        obj = r.objective(r.values())
+        est = obj.road(t)
+        xs.append(est.x + float(getattr(obj, "offset", 0.0)) - float(r.values()[0]))
+        roads.append(np.column_stack([est.R1, est.R2]))
+        mus.append(float(r.values()[0]))
+        sigmas.append(float(r.sigma[0]))
+    reg = register(xs, roads, prior_mean=mus, prior_sigma=float(np.mean(sigmas)))
+    out = []
+    for i, r in enumerate(runs):
+        new = copy.copy(r)
+        new.free = sorted({0, *r.free})
+        new.base, new.mean, new.sigma = r.base.copy(), r.mean.copy(), r.sigma.copy()
+        if reg.registered[i]:
+            new.mean[0] = float(reg.offsets[i])
+            new.sigma[0] = float(reg.sigma)
+        new.moves = True
+        out.append(new)
+    joint.registration = reg
+    return out, reg
 
 
 STIFFNESS_LADDER = (0.64, 1.5625)
@@ -532,18 +714,39 @@ class JointProblem:
             cols.append(np.where(np.isfinite(diff), diff / (2 * r.steps[k]), 0.0))
         return np.column_stack(cols) if cols else np.zeros((self.joint.objectives[i].grid.size, 0))
 
+    def _offset_columns(self) -> list[int | None]:
+        """For each run, the column of its free offset in the problem's vector (None: fixed)."""
+        out, a = [], self.n_theta
+        for r in self.runs:
+            out.append(a + r.free.index(0) if 0 in r.free and r.names[0] == "offset_m" else None)
+            a += len(r.free)
+        return out
+
     def columns(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple:
         """The free nuisances as :func:`vbisi.inverse._intervals.laplace_uncertainty`'s columns of the
-        stacked residual."""
+        stacked residual (with the shared-road block's part where the runs share one road)."""
         j = self.joint
         slices = j.run_slices()
-        out = []
+        road = None
+        if j._road is not None:
+            objs = [self._run(i, v) for i, v in enumerate(values)]
+            thetas = j.split(theta)
+            n_x = self.n_theta + self.n_nuisance
+            zero = [np.zeros_like(t) for t in thetas]
+            road = j._road.jacobian(
+                objs, thetas, zero, thetas, [np.zeros(0, dtype=int)] * j.n_runs, n_x,
+                self._offset_columns(), j.sqrt_weights, 1.0,
+            )  # fmt: skip
+        out, c = [], self.n_theta
         for i, (r, v, t) in enumerate(zip(self.runs, values, j.split(theta), strict=True)):
             block = self._nuisance_block(i, t, v)
             for a, k in enumerate(r.free):
                 col = np.zeros(j.size)
                 col[slices[i]] = j.sqrt_weights[i] * block[:, a]
+                if road is not None:
+                    col[j.size - j._road.size :] = road[:, c]
                 out.append((f"{r.names[k]}[{i}]", float(v[k]), col, float(r.sigma[k])))
+                c += 1
         return tuple(out)
 
     def feasible(self, x: np.ndarray) -> bool:
@@ -627,11 +830,11 @@ class JointProblem:
                     if k:
                         rows[0][slices[i], a : a + k] = s * self._nuisance_block(i, thetas[i], values[i])
                         a += k
-                if j._road is not None:  # the shared-road block couples the runs: plain differences
-                    rr = _forward_jac(
-                        lambda q: self.residual(prior * np.exp(q))[j.size - j._road.size :], p, scale, fill_v
-                    )
-                    rows[0][j.size - j._road.size :, :] = rr
+                if j._road is not None:  # the shared-road block couples the runs through the mean
+                    rows[0][j.size - j._road.size :, :] = j._road.jacobian(
+                        objs, thetas, [np.log(t / q) for t, q in zip(thetas, pri, strict=True)], pri,
+                        self._index, n_x, self._offset_columns(), j.sqrt_weights, scale,
+                    )  # fmt: skip
                 self.nfev += n_x + 1
             if extra is not None:
                 rows.append(_forward_jac(extra, p, 1.0, 0.0))

@@ -38,7 +38,7 @@ import scipy.stats
 
 from vbisi.errors import InputError
 
-__all__ = ["BAND", "PairOffset", "Registration", "register", "register_pair"]
+__all__ = ["BAND", "PairOffset", "Registration", "bandpass", "register", "register_pair"]
 
 BAND = (0.3, 3.0)
 """cycles/m: the wavenumber band of the fine correlation (the roads' content above their noise)."""
@@ -217,7 +217,7 @@ def _num(v) -> float | None:
 # ---------------------------------------------------------------------------------------------
 
 
-def _bandpass(y: np.ndarray, step: float, lo: float, hi: float) -> np.ndarray:
+def bandpass(y: np.ndarray, step: float, lo: float, hi: float) -> np.ndarray:
     """Zero-phase band-pass by FFT with raised-cosine edges (20 % of each edge), linear trend
     removed first and the record padded to twice its length (no wrap-around)."""
     n = y.size
@@ -255,8 +255,8 @@ class _Pair:
         n = int(np.floor((hi - lo) / step)) + 1
         a, ia = _on_grid(xa, ra, lo, step, n)
         b, ib = _on_grid(xb, rb, lo, step, n)
-        a[ia] = _bandpass(a[ia], step, *band)
-        b[ib] = _bandpass(b[ib], step, *band)
+        a[ia] = bandpass(a[ia], step, *band)
+        b[ib] = bandpass(b[ib], step, *band)
         self.K = int(np.ceil(max_offset / step))
         g = lo + step * np.arange(n)
         c0, c1 = max(xb[0], xa[0] + max_offset), min(xb[-1], xa[-1] - max_offset)

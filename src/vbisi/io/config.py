@@ -631,6 +631,12 @@ track the axle delays already register, freeing it did not improve f1; docs/robu
 ``"auto"`` estimates it when the sidecar states its uncertainty (``latency_sigma_s``) and fixes it at 0
 otherwise; ``latency_sigma`` defaults to that, else 0.2 s. ``speed_scale`` (default 1, fixed) can be
 ``"free"`` with ``speed_scale_sigma`` (default the sidecar's ``speed_scale_sigma``, else 0.02)."""
+JOINT_DEFAULTS: dict[str, Any] = {"road": "own"}
+"""``[joint]`` defaults (``vbisi batch --joint``): ``road = "own"`` identifies each crossing's road on its
+own; ``road = "shared"`` puts one road under every crossing of the campaign: the crossings are
+registered on it (road-to-road correlation, :mod:`vbisi.inverse.registration`) and each crossing's
+along-track offset is estimated in the joint fit with the registration as its prior
+(:class:`vbisi.inverse.joint.JointObjective`, docs/interface.md)."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
     "optimizer": "robust",
@@ -670,6 +676,9 @@ class IdentificationConfig:
     bridge_measurement : dict or None
         ``[bridge_measurement]``: ``f1_hz`` and ``std_hz`` (Hz), the bridge's first frequency
         measured on the bridge (``file``: where they were read from, or None).
+    joint : dict
+        ``[joint]``: ``road`` ("own" or "shared"), used by joint identification only
+        (:data:`JOINT_DEFAULTS`).
     """
 
     known: Any
@@ -680,6 +689,7 @@ class IdentificationConfig:
     source: str = ""
     nuisance: dict[str, Any] = field(default_factory=lambda: dict(NUISANCE_DEFAULTS))
     bridge_measurement: dict[str, Any] | None = None
+    joint: dict[str, Any] = field(default_factory=lambda: dict(JOINT_DEFAULTS))
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved file as written beside results."""
@@ -696,6 +706,7 @@ class IdentificationConfig:
             "prior": dict(zip(names, self.prior.tolist(), strict=True)),
             "method": dict(self.method),
             "nuisance": dict(self.nuisance),
+            **({} if self.joint == JOINT_DEFAULTS else {"joint": dict(self.joint)}),
             "kalman": {
                 "q": list(self.kalman.q),
                 "r": list(self.kalman.r),
@@ -717,7 +728,10 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
     from vbisi.model.params import Known
 
     s = _sections(
-        data, source, ("known", "prior"), ("method", "kalman", "physics", "nuisance", "bridge_measurement")
+        data,
+        source,
+        ("known", "prior"),
+        ("method", "kalman", "physics", "nuisance", "bridge_measurement", "joint"),
     )
     k = s["known"]
     k.check_keys(("M", "D", "length", "elements"), ("inertia_factor",))
@@ -851,9 +865,23 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
                 f"must be in (0.5, 2), got {scale!r}", source=nu.source, field=nu.field("speed_scale")
             )
     bridge = _bridge_measurement(s["bridge_measurement"], source) if "bridge_measurement" in s else None
+    joint = dict(JOINT_DEFAULTS)
+    if "joint" in s:
+        jt = s["joint"]
+        jt.check_keys((), tuple(JOINT_DEFAULTS))
+        if "road" in jt.data:
+            value = jt.data["road"]
+            if value not in ("own", "shared"):
+                raise InputError(
+                    f"must be 'own' or 'shared', got {excerpt(repr(value))}",
+                    source=jt.source,
+                    field=jt.field("road"),
+                )
+            joint["road"] = value
     config = IdentificationConfig(
-        known, prior_arr, method, kalman, gravity, source, nuisance=nuisance, bridge_measurement=bridge
-    )
+        known, prior_arr, method, kalman, gravity, source, nuisance=nuisance, bridge_measurement=bridge,
+        joint=joint,
+    )  # fmt: skip
     check_identification_values(config)
     return config
 

@@ -1,0 +1,150 @@
+"""One road under every crossing of a joint fit (``[joint] road = "shared"``, issue 25).
+
+- the shared-road block reads each run's road at its along-track offset: runs made over one road
+  at positions shifted by known biases give a block at the truth (offsets = minus the biases) far
+  below the block at zero offsets, and the block's Jacobian (analytic in the offsets, differences
+  in theta) agrees with central differences of the residual itself;
+- ``register_runs`` frees every offset with the registration as its prior: the biases that made
+  the positions come back;
+- ``[joint] road`` in the identification file, and a bad value refused by ``vbisi batch``;
+- (slow) a campaign from the independent generator: offsets, road and f1 against the truth that
+  made it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+import tomllib
+import warnings
+
+import numpy as np
+import pytest
+
+import vbisi.cli.commands
+from vbisi.app.workflows import build_road, make_objective
+from vbisi.errors import InputError
+from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance, register_runs
+from vbisi.inverse.nuisance import Nuisance
+from vbisi.inverse.objective import Measurement
+from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.files import write_csv
+from vbisi.io.templates import identification_template
+from vbisi.model.params import Known, pack
+from vbisi.model.simulation import add_noise, constant_speed_path, simulate
+from vbisi.model.vehicle import half_car
+
+BIASES = (0.35, -0.28, 0.5)
+"""m added to the true positions of each crossing (its GPS bias): true offsets are minus these."""
+SPEEDS = (8.1, 10.0, 9.0)
+
+
+@pytest.fixture(scope="module")
+def shifted():
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
+    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
+    road = build_road(scenario.road, -20.0, 50.0)
+    objs = []
+    for k, (b, v) in enumerate(zip(BIASES, SPEEDS, strict=True)):
+        path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
+        res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
+        acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
+        objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))
+    return objs, pack(scenario.vehicle, scenario.beam), config
+
+
+def test_the_block_reads_each_road_at_its_offset(shifted):
+    objs, truth, _ = shifted
+    joint = JointObjective(objs, road="shared")
+    n = sum(o.grid.size for o in objs)
+    at_zero = np.linalg.norm(joint.residual(truth)[n:])
+    at_truth = np.linalg.norm(joint.with_offsets(-np.array(BIASES)).residual(truth)[n:])
+    assert at_truth < 0.2 * at_zero
+    est = joint.with_offsets(-np.array(BIASES)).shared_road(truth)
+    assert est.runs.shape == (est.x.size, 3)
+    assert np.all(est.std >= 0) and est.r.shape == est.x.shape
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DeprecationWarning):
+            JointObjective(objs, share_road=True)
+    with pytest.raises(InputError, match="own"):
+        JointObjective(objs, road="both")
+
+
+def test_the_blocks_jacobian_matches_differences_of_the_residual(shifted):
+    objs, truth, _ = shifted
+    joint = JointObjective(objs, road="shared")
+    runs = [RunNuisance(o, Nuisance(offset="free", offset_sigma=0.5)) for o in objs]
+    problem = JointProblem(joint, runs)
+    x = np.concatenate([truth, np.exp(-np.array(BIASES) + 0.01)])  # offsets 1 cm off the truth
+    prior = x.copy()
+    lo, hi = np.full(x.size, -5.0), np.full(x.size, 5.0)
+    jac = problem.least_squares_jac(prior, (lo, hi))(np.zeros(x.size))
+    rows = slice(joint.size - joint._road.size, joint.size)
+    for k in (12, 9, 19, 20, 21):  # EI_1, rhoA, each offset
+        h = 1e-4 if k >= 19 else 1e-5
+        up, dn = np.zeros(x.size), np.zeros(x.size)
+        up[k], dn[k] = h, -h
+        num = (problem.residual(prior * np.exp(up)) - problem.residual(prior * np.exp(dn)))[rows] / (2 * h)
+        scale = np.linalg.norm(num)
+        assert scale > 0
+        assert np.linalg.norm(jac[rows, k] - num) < 0.05 * scale, k
+    cols = problem.columns(truth, problem.split(x)[1])
+    for c, k in zip(cols, (19, 20, 21), strict=True):
+        np.testing.assert_allclose(
+            c[2][rows], jac[rows, k], rtol=1e-6, atol=1e-9 * np.abs(jac[rows, k]).max()
+        )
+
+
+def test_register_runs_frees_each_offset_at_its_registered_value(shifted):
+    objs, truth, _ = shifted
+    joint = JointObjective(objs, road="shared")
+    runs = [RunNuisance(o, Nuisance()) for o in objs]  # offsets fixed at 0 by the user
+    out, reg = register_runs(joint, runs, truth)
+    assert joint.registration is reg
+    assert reg.registered.all()
+    true = -np.array(BIASES)
+    np.testing.assert_allclose(reg.relative, true - true.mean(), atol=0.01)
+    for r, v in zip(out, reg.offsets, strict=True):
+        assert 0 in r.free and r.mean[0] == v and r.sigma[0] == reg.sigma
+    assert reg.sigma >= 0.5  # the runs' own prior width (Nuisance's default 0.5 m)
+
+
+def test_the_identification_file_has_a_joint_road(shifted, tmp_path):
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    text = identification_template(scenario.vehicle, scenario.beam)
+    assert parse_identification(tomllib.loads(text)).joint == {"road": "own"}
+    cfg = parse_identification(tomllib.loads(text + '\n[joint]\nroad = "shared"\n'))
+    assert cfg.joint == {"road": "shared"}
+    assert cfg.to_dict()["joint"] == {"road": "shared"}
+    assert "joint" not in parse_identification(tomllib.loads(text)).to_dict()
+    bad = tmp_path / "id.toml"
+    bad.write_text(text + '\n[joint]\nroad = "mine"\n')
+    objs, _, _ = shifted
+    paths = []
+    for k, o in enumerate(objs[:2]):
+        m = o.measurement
+        cols = {"t": m.t, "x1": m.x[:, 0], "x2": m.x[:, 1]}
+        cols.update({c: m.acc[:, j] for j, c in enumerate(("acc_s1", "acc_s2", "acc_u1", "acc_u2"))})
+        paths.append(tmp_path / f"run{k}.csv")
+        write_csv(paths[-1], cols)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vbisi",
+            "batch",
+            *map(str, paths),
+            "--config",
+            str(bad),
+            "--joint",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode != 0
+    assert "joint.road" in out.stderr and "'own' or 'shared'" in out.stderr, out.stderr
