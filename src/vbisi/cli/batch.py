@@ -217,7 +217,11 @@ def add_commands(subparsers) -> None:
     p.add_argument(
         "--joint",
         action="store_true",
-        help="also identify the shared vehicle and bridge from all runs together",
+        help=(
+            "also identify the shared vehicle and bridge from all runs together "
+            '(with [joint] road = "shared" in the identification file: one road under every run, '
+            "the runs registered on it)"
+        ),
     )
     p.add_argument(
         "--store",
