@@ -5,8 +5,8 @@ model that is not vbisi's simulator): on each bridge of :mod:`vbisi.experiments.
 (default the 30 m / 3.05 Hz and the 20 m / 6 Hz ones), ``--crossings`` crossings (default 12) by the
 stiff truck over one ISO 8608 class A road, at speeds 7-10 m/s, each with white acceleration noise
 (the robustness grid's levels times ``--noise``, default 1) and its own GPS bias: the positions
-handed to identification are the true ones shifted by ``b_i``, ``|b_i|`` uniform in 0.2-0.6 m with a random sign (so the true
-offset is ``-b_i``). The prior is the truth x U(0.8, 1.2) per parameter (seeded).
+handed to identification are the true ones shifted by ``b_i``, ``|b_i|`` uniform in 0.2-0.6 m
+with a random sign (so the true offset is ``-b_i``). The prior is the truth x U(0.8, 1.2) per parameter (seeded).
 
 Each campaign is identified jointly twice from the same prior, with every crossing's offset free
 under N(0, 0.5^2): ``[joint] road = "own"`` (today's) and ``road = "shared"`` (registration, then one
@@ -121,6 +121,9 @@ def one(bridge: str, campaign: int, n: int, cache: Path, modes=("own", "shared")
             "rel_rms_m": float(np.sqrt(np.mean(((est - est.mean()) - (offsets - offsets.mean())) ** 2))),
             "abs_err_m": float(est.mean() - offsets.mean()),
             "offset_std_m": float(np.nanmedian(std)),
+            # the runs' mean offset against its std (the common part dominates each run's std
+            # once the runs are registered: the median run's std stands for it)
+            "abs_z": float((est.mean() - offsets.mean()) / np.nanmedian(std)),
             "wall_s_per_crossing": wall / n,
         }
         reg = res.extra.get("registration")
@@ -162,7 +165,8 @@ def main(argv=None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "joint_shared_road.json").write_text(json.dumps(rows, indent=1))
     keys = ["bridge", "campaign", "mode", "f1_err_pct", "f1_covered", "rel_rms_m", "reg_rel_rms_m",
-            "reg_abs_covered", "road_err", "road_err_own_positions", "wall_s_per_crossing"]  # fmt: skip
+            "abs_err_m", "abs_z", "reg_abs_covered", "road_err", "road_err_own_positions",
+            "wall_s_per_crossing"]  # fmt: skip
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:

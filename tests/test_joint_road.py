@@ -148,3 +148,57 @@ def test_the_identification_file_has_a_joint_road(shifted, tmp_path):
     )
     assert out.returncode != 0
     assert "joint.road" in out.stderr and "'own' or 'shared'" in out.stderr, out.stderr
+
+
+@pytest.mark.slow
+def test_a_campaign_from_the_independent_generator_shares_its_road():
+    """Four crossings of the 20 m bridge by the stiff truck (vbisi.synth.independent, not vbisi's
+    simulator) over one road at 7.4-9.6 m/s, white noise, positions shifted by known GPS biases."""
+    from vbisi.experiments import robustness as R
+    from vbisi.inverse.identify import identify
+    from vbisi.inverse.registration import bandpass
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import exact_run
+
+    veh, beam = R.VEHICLES["stiff"], R.BRIDGES["L20-6.0Hz"]
+    road = iso8608_profile("A", -40.0, beam.length + 60.0, np.random.default_rng(11))
+    known = Known.from_truth(veh, beam)
+    biases, speeds = (0.42, -0.31, 0.22, -0.55), (8.1, 9.6, 7.4, 8.8)
+    objs, f1 = [], None
+    for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):
+        res = simulate_crossing(veh, beam, road, v, x_start=-20.0, x_after=12.0)
+        f1 = float(res.truth["bridge_frequencies_hz"][0])
+        noise = 0.5 * np.array(R.NOISE)
+        cols = exact_run(res, beam.length, lead=8.0, noise_rms=noise, rng=np.random.default_rng(40 + k))
+        x = np.column_stack([cols["x1"], cols["x2"]]) + b
+        acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
+        objs.append(make_objective(Measurement(cols["t"], x, acc, source=f"c{k}"), _config(known)))
+    truth = pack(veh, beam)
+    prior = truth * np.random.default_rng(3).uniform(0.8, 1.2, truth.size)
+    nu = Nuisance(offset="free", offset_sigma=0.5)
+    out = identify(JointObjective(objs, road="shared"), prior, rng=0, noise_rms=noise, nuisance=nu)
+    true = -np.array(biases)
+    reg = out.extra["registration"]
+    rel = np.array(reg["relative_m"])
+    assert all(reg["registered"])
+    assert np.sqrt(np.mean((rel - (true - true.mean())) ** 2)) < 0.03
+    for i, t in enumerate(true):
+        off = out.extra["nuisance"][f"offset_m[{i}]"]
+        assert off["ci95"][0] < t < off["ci95"][1], (i, off)
+    est = np.array([out.extra["nuisance"][f"offset_m[{i}]"]["value"] for i in range(4)])
+    assert np.sqrt(np.mean(((est - est.mean()) - (true - true.mean())) ** 2)) < 0.03
+    sr = out.extra["shared_road"]
+    step = float(sr.x[1] - sr.x[0])
+    cut = slice(int(2 / step), sr.x.size - int(2 / step))
+    t_band = bandpass(road.elevation_at(sr.x), step, 0.15, 2.0)[cut]
+    e_band = bandpass(sr.r, step, 0.15, 2.0)[cut]
+    assert np.sqrt(np.mean((e_band - t_band) ** 2)) < 0.3 * np.sqrt(np.mean(t_band**2))
+    lo, hi = out.uncertainty["f1_hz"]["ci95"]
+    assert lo < f1 < hi
+
+
+def _config(known):
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
+    return dataclasses.replace(config, known=known)
