@@ -6,7 +6,8 @@ model that is not vbisi's simulator): on each bridge of :mod:`vbisi.experiments.
 stiff truck over one ISO 8608 class A road, at speeds 7-10 m/s, each with white acceleration noise
 (the robustness grid's levels times ``--noise``, default 1) and its own GPS bias: the positions
 handed to identification are the true ones shifted by ``b_i``, ``|b_i|`` uniform in 0.2-0.6 m
-with a random sign (so the true offset is ``-b_i``). The prior is the truth x U(0.8, 1.2) per parameter (seeded).
+with a random sign (so the true offset is ``-b_i``). The prior is the truth x U(0.8, 1.2) per
+parameter (seeded).
 
 Each campaign is identified jointly twice from the same prior, with every crossing's offset free
 under N(0, 0.5^2): ``[joint] road = "own"`` (today's) and ``road = "shared"`` (registration, then one
