@@ -62,7 +62,14 @@ def test_the_block_reads_each_road_at_its_offset(shifted):
     at_zero = np.linalg.norm(joint.residual(truth)[n:])
     at_truth = np.linalg.norm(joint.with_offsets(-np.array(BIASES)).residual(truth)[n:])
     assert at_truth < 0.2 * at_zero
+    # a common shift of every offset is what no road comparison sees: the block barely moves
+    # (only through the bridge part of each road), a relative shift of the same size moves it
+    base = joint.with_offsets(-np.array(BIASES)).residual(truth)[n:]
+    common = joint.with_offsets(-np.array(BIASES) + 0.1).residual(truth)[n:]
+    relative = joint.with_offsets(-np.array(BIASES) + [0.1, 0.0, 0.0]).residual(truth)[n:]
+    assert np.linalg.norm(common - base) < 0.05 * np.linalg.norm(relative - base)
     est = joint.with_offsets(-np.array(BIASES)).shared_road(truth)
+    assert est.x[0] == pytest.approx(joint._road.grid[0] + np.mean(-np.array(BIASES)))
     assert est.runs.shape == (est.x.size, 3)
     assert np.all(est.std >= 0) and est.r.shape == est.x.shape
     with warnings.catch_warnings():

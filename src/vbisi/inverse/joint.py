@@ -451,14 +451,27 @@ class _SharedRoad:
         """Each run's axle-mean road at the grid through its offset, shape (m, N), and the
         roads on the runs' own grids."""
         objectives = self._objectives if objectives is None else objectives
+        shifts = self.shifts(objectives)
         cols, own = [], []
-        for obj, t in zip(objectives, thetas, strict=True):
+        for obj, t, d in zip(objectives, thetas, shifts, strict=True):
             est = obj.road(t)
             rbar = 0.5 * (est.R1 + est.R2)
             own.append(rbar)
-            # the road at true position X lies at measured X - offset (:meth:`Objective.with_offset`)
-            cols.append(np.interp(self.grid - float(getattr(obj, "offset", 0.0)), est.x, rbar))
+            cols.append(np.interp(self.grid + d, est.x, rbar))
         return np.column_stack(cols), own
+
+    @staticmethod
+    def shifts(objectives) -> np.ndarray:
+        """Where each run's road is read: at its measured positions ``grid + mean(d) - d_i``.
+
+        The road at true position ``X`` lies at measured ``X - d_i`` (:meth:`Objective.with_offset`);
+        the grid follows the runs' mean offset, so that the block does not change when every
+        offset moves together (no road comparison sees that: only the bridge and the positions'
+        prior do). Without it the block's Gauss-Newton information on the common offset would
+        be its noise's own slope, information it does not have.
+        """
+        d = np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
+        return d.mean() - d
 
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
         R, _ = self.run_roads(thetas, objectives)
@@ -475,8 +488,10 @@ class _SharedRoad:
         n = len(objectives)
         m = self.grid.size
         G = np.zeros((n, m, n_x))
+        shifts = self.shifts(objectives)
+        free = [c for c in offset_cols if c is not None]
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
-            d = float(getattr(obj, "offset", 0.0))
+            d = float(shifts[i])
             p_i = p_runs[i]
 
             def road_at(q, o=obj, pr=pr, d=d):
@@ -484,7 +499,7 @@ class _SharedRoad:
                     est = o.road(pr * np.exp(q))
                 except InputError:
                     return np.full(m, np.nan)
-                return np.interp(self.grid - d, est.x, 0.5 * (est.R1 + est.R2))
+                return np.interp(self.grid + d, est.x, 0.5 * (est.R1 + est.R2))
 
             f0 = road_at(p_i)
             for k, col in enumerate(index[i]):
@@ -492,11 +507,13 @@ class _SharedRoad:
                 q = p_i.copy()
                 q[k] += h
                 G[i, :, col] += np.nan_to_num((road_at(q) - f0) / h)
-            if offset_cols[i] is not None:
+            if free:  # d R_i(grid + mean(d) - d_i) / d d_k = slope (1/N - [i == k])
                 est = obj.road(t)
-                rbar = 0.5 * (est.R1 + est.R2)
-                slope = np.gradient(rbar, est.x)
-                G[i, :, offset_cols[i]] = -np.interp(self.grid - d, est.x, slope)
+                slope = np.interp(self.grid + d, est.x, np.gradient(0.5 * (est.R1 + est.R2), est.x))
+                for c in free:
+                    G[i, :, c] += slope / n
+                if offset_cols[i] is not None:
+                    G[i, :, offset_cols[i]] -= slope
         G -= G.mean(axis=0, keepdims=True)
         out = np.zeros((self.size, n_x))
         for i in range(n):
@@ -504,13 +521,15 @@ class _SharedRoad:
         return out
 
     def estimate(self, thetas, objectives=None) -> SharedRoadEstimate:
+        objectives = self._objectives if objectives is None else objectives
         R, _ = self.run_roads(thetas, objectives)
+        x0 = float(getattr(objectives[0], "offset", 0.0)) + float(self.shifts(objectives)[0])
         t = self.grid - self.grid.mean()
         R = R - np.outer(np.ones(t.size), R.mean(axis=0)) - np.outer(t, (t @ R) / (t @ t))
         r = R.mean(axis=1)
         n = R.shape[1]
         std = R.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(r.size, np.nan)
-        return SharedRoadEstimate(self.grid.copy(), r, std, R)
+        return SharedRoadEstimate(self.grid + x0, r, std, R)
 
 
 def _geomean(a: np.ndarray) -> np.ndarray:
