@@ -155,13 +155,14 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("/tmp/joint-shared-road"))
     ap.add_argument("--bridges", nargs="+", default=["L30-3.05Hz", "L20-6.0Hz"])
     ap.add_argument("--campaigns", type=int, default=2)
+    ap.add_argument("--first", type=int, default=0, help="the first campaign's number")
     ap.add_argument("--crossings", type=int, default=12)
     ap.add_argument("--modes", nargs="+", default=["own", "shared"])
     ap.add_argument("--noise", type=float, default=1.0, help="x the robustness grid's noise levels")
     a = ap.parse_args(argv)
     rows = []
     for b in a.bridges:
-        for c in range(a.campaigns):
+        for c in range(a.first, a.first + a.campaigns):
             rows += one(b, c, a.crossings, a.out / "cache", tuple(a.modes), a.noise)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "joint_shared_road.json").write_text(json.dumps(rows, indent=1))

@@ -105,6 +105,24 @@ def test_the_blocks_jacobian_matches_differences_of_the_residual(shifted):
         )
 
 
+def test_noise_samples_reach_the_road_block_as_the_residual_does(shifted):
+    """The fit check's noise draws: the road block of a noise draw is the block of the runs'
+    roads made from the noise accelerations alone (the block is linear in the accelerations)."""
+    objs, truth, _ = shifted
+    joint = JointObjective(objs, road="shared").with_offsets(-np.array(BIASES))
+    joint.noise_rms = np.full((3, 4), 0.01)
+    E = joint.noise_samples(truth, 3, 7)
+    assert E.shape == (3, joint.size)
+    n = joint.size - joint._road.size
+    rng = np.random.default_rng(7)  # the same draws in the same order
+    per_run = [rng.standard_normal((3, *o.measurement.acc.shape)) * 0.01 for o in joint.objectives]
+    noisy = joint.like(
+        [o.with_accelerations(d[1], gravity=0.0) for o, d in zip(joint.objectives, per_run, strict=True)]
+    )
+    np.testing.assert_allclose(E[1, n:], noisy.residual(truth)[n:], rtol=1e-9, atol=1e-12)
+    assert np.std(E[:, n:]) > 0
+
+
 def test_register_runs_frees_each_offset_at_its_registered_value(shifted):
     objs, truth, _ = shifted
     joint = JointObjective(objs, road="shared")

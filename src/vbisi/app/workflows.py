@@ -522,5 +522,5 @@ def write_identification(
         },
     )
     # result.json last: its presence marks a finished identification (used by batches to resume).
-    write_json(files[2], result_document(result, config, source, hashes))
+    write_json(files[-1], result_document(result, config, source, hashes))
     return files

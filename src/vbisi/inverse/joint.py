@@ -247,19 +247,27 @@ class JointObjective:
 
         Each run's own noise (:attr:`noise_rms`, set by the noise weighting of
         :func:`vbisi.inverse.identify.identify`) through :meth:`Objective.noise_residuals`, weighted as
-        the run is; None without a noise level per run, or with the shared-road block.
+        the run is; None without a noise level per run. With the shared road the same draws
+        also go through each run's road (:meth:`Objective.with_accelerations`, no gravity) into
+        the shared-road block.
         """
-        if self.noise_rms is None or self._road is not None:
+        if self.noise_rms is None:
             return None
         rng = np.random.default_rng(seed)
-        parts = []
-        for obj, t, s, rms in zip(
-            self.objectives, self.split(theta_joint), self.sqrt_weights, self.noise_rms, strict=True
-        ):
+        parts, roads = [], []
+        thetas = self.split(theta_joint)
+        for obj, t, s, rms in zip(self.objectives, thetas, self.sqrt_weights, self.noise_rms, strict=True):
             if not (hasattr(obj, "noise_residuals") and np.all(np.isfinite(rms))):
                 return None
             draws = rng.standard_normal((samples, *obj.measurement.acc.shape)) * rms
             parts.append(s * obj.noise_residuals(t, draws))
+            if self._road is not None:
+                roads.append([obj.with_accelerations(d, gravity=0.0) for d in draws])
+        if self._road is not None:
+            blocks = [
+                self._road.residual(thetas, self.sqrt_weights, [r[k] for r in roads]) for k in range(samples)
+            ]
+            parts.append(np.array(blocks))
         return np.hstack(parts)
 
     # ------------------------------------------------------------------ parameter maps
