@@ -16,7 +16,8 @@ road under every crossing with the offsets inside the fit). Per campaign it repo
 - the registration's relative offsets against the truth (RMS, m) and the joint fit's;
 - whether the absolute offset's 95 % interval (the mean of the crossings' offsets) holds the truth;
 - the shared road's RMS error over the true road's RMS in 0.15-2 cycles/m (the true road on the
-  same grid, both band-passed alike), and the first run's own road (the ``own`` fit) alike;
+  same grid, both band-passed alike), where the estimated offsets put it and at the true absolute
+  position (its shape), and the first run's own road (the ``own`` fit) alike;
 - f1's error (%) and whether its 95 % interval holds the truth; wall time per crossing.
 
     nice -n 5 python benchmarks/joint_shared_road.py --campaigns 2 --out /tmp/jsr
@@ -137,6 +138,9 @@ def one(bridge: str, campaign: int, n: int, cache: Path, modes=("own", "shared")
             row["reg_abs_std_m"] = a["std"]
             sr = res.extra["shared_road"]
             row["road_err"] = road_error(sr.x, sr.r, road)
+            # the road's shape: at the true absolute position (sr.x is where the runs' mean
+            # estimated offset puts it; its error is the absolute offset's)
+            row["road_err_true_abs"] = road_error(sr.x - row["abs_err_m"], sr.r, road)
         else:
             rd = res.road  # the first run's own road, at the true offset and at none
             row["road_err_own_positions"] = road_error(rd.x, 0.5 * (rd.R1 + rd.R2), road)
@@ -167,8 +171,8 @@ def main(argv=None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "joint_shared_road.json").write_text(json.dumps(rows, indent=1))
     keys = ["bridge", "campaign", "mode", "f1_err_pct", "f1_covered", "rel_rms_m", "reg_rel_rms_m",
-            "abs_err_m", "abs_z", "reg_abs_covered", "road_err", "road_err_own_positions",
-            "wall_s_per_crossing"]  # fmt: skip
+            "abs_err_m", "abs_z", "reg_abs_covered", "road_err", "road_err_true_abs",
+            "road_err_own_positions", "wall_s_per_crossing"]  # fmt: skip
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:
