@@ -55,7 +55,8 @@ def test_batch_joint(tmp_path):
     summary, joint = out["summary"], out["joint"]
     assert summary["counts"]["ok"] + summary["counts"]["not_converged"] == 2
     assert isinstance(joint["run"], list) and len(joint["run"]) == 2
-    assert joint["joint"] == {"n_runs": 2}
+    assert joint["joint"]["n_runs"] == 2 and joint["joint"]["road"] == "own"
+    assert [r["run"] for r in joint["joint"]["runs"]] == joint["run"]
     assert "mean_ci95" in summary["statistics"]["f1_hz"]
     page = (tmp_path / "batch" / "report.html").read_text()
     assert "VBISI batch report" in page and "joint estimate" in page
