@@ -396,13 +396,19 @@ def test_identification_from_a_field_run(truck):
 def test_identification_from_a_paper_run_with_the_engine_notched(paper):
     """The paper's vehicle (k_s = 4e3 N/m) barely moves its body (0.06 m/s^2 rms), so the 13 Hz
     engine line (0.04-0.08 m/s^2) swamps the body channels; notched out, the first bridge
-    frequency comes back within 5 %. (Its road PSD above 0.8 cycles/m comes out 2-5x low, also
-    without the engine line: the identification's, not the preprocessing's.)"""
+    frequency's 95 % interval holds the truth, and where the crossing determines f1 it is within
+    5 %. (Under the default prior, 18 % on f1, this one crossing leaves f1 mostly to the prior:
+    prior share 0.6, +5.2 %, not determined; the old 6.6 % prior at the truth had pulled it within
+    5 %. Its road PSD above 0.8 cycles/m comes out 2-5x low, also without the engine line: the
+    identification's, not the preprocessing's.)"""
     raw = synth.synthesize_raw(paper, np.random.default_rng(1))
     run = field.preprocess(raw, replace(raw.options, notch_hz=(13.0,))).runs[0]
     res = _identify(paper, run)
     f1 = natural_frequencies(paper.scenario.beam, 1)[0]
-    assert res.frequencies_hz[0] == pytest.approx(f1, rel=0.05)
+    entry = res.uncertainty["derived"]["f1_hz"]
+    assert entry["ci95"][0] <= f1 <= entry["ci95"][1]
+    if entry["determined"]:
+        assert res.frequencies_hz[0] == pytest.approx(f1, rel=0.05)
 
 
 @pytest.mark.slow
