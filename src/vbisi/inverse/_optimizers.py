@@ -419,15 +419,23 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
             starts.append(("screen", screened))
     except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
         info = None
-    for label, s0 in starts:
+
+    def run_from(label, s0) -> bool:
+        """One least-squares run from ``s0`` into ``runs`` and ``best``; False when out of budget."""
+        nonlocal best
         left = budget - counter.nfev  # the evaluation budget is the whole strategy's
         if left < 2 * (prior.size + 1):
-            break
+            return False
         th, fu, ni, o, m, ex = least_squares(counter, prior, s0, known, left, **kw)
         cost = map_cost(ex, counter, th, prior, log_prior, s2, freq, known)
         runs.append({"start": label, "fun": fu, "map_cost": cost, "theta": np.array(th, float)})
         if cost < best[0]:
             best = (cost, th, fu, ni, o, m, ex)
+        return True
+
+    for label, s0 in starts:
+        if not run_from(label, s0):
+            break
     if info is not None and len(runs) > 1:
         runs[1]["screen"] = info["best"]
     expected = float(getattr(noise, "expected_J", 0.0) or 0.0)
@@ -440,14 +448,8 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
         # estimate's f1, where that point's J is within SIDE_COST of the estimate's; the
         # intervals then join the modes as probable as the estimate (_intervals.join_modes).
         for label, s0 in side_starts(counter.objective, prior, info, best[1], best[2], s2, known):
-            left = budget - counter.nfev
-            if left < 2 * (prior.size + 1):
+            if not run_from(label, s0):
                 break
-            th, fu, ni, o, m, ex = least_squares(counter, prior, s0, known, left, **kw)
-            cost = map_cost(ex, counter, th, prior, log_prior, s2, freq, known)
-            runs.append({"start": label, "fun": fu, "map_cost": cost, "theta": np.array(th, float)})
-            if cost < best[0]:
-                best = (cost, th, fu, ni, o, m, ex)
     _, theta, fun, nit, ok, msg, extra = best
     extra = dict(extra)
     extra["runs"] = runs
