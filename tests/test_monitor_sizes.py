@@ -306,7 +306,7 @@ def test_old_store_is_migrated_and_its_crossings_give_no_size(tmp_path, capsys):
     assert main(["monitor", "add", str(path), str(batch)]) == 0  # migrates, adds the other 5
     assert "5 crossings added, 45 already stored" in capsys.readouterr().out
     with Store(path) as st:
-        assert st.version == SCHEMA_VERSION == 4
+        assert st.version == SCHEMA_VERSION == 5
         cols = st.columns("B", ["f1_hz"])
     pv = cols["f1_hz"]["prior_value"]
     assert np.isnan(pv[:45]).all()

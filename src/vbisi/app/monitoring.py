@@ -34,6 +34,7 @@ from vbisi.monitor.change import (
 from vbisi.monitor.store import Store, bridge_block, complete_rows, parse_time
 
 __all__ = [
+    "BY",
     "STIFFNESS",
     "Period",
     "check_bridge",
@@ -153,6 +154,45 @@ def _size_fields(names) -> dict[str, tuple[str, ...]]:
 STIFFNESS = "stiffness_index"
 """The check's default quantity where the store allows it (:func:`stiffness_projection`)."""
 
+BY = ("auto", "crossing", "campaign")
+"""What a check's estimates are (``--by``): each crossing's own identification (kind "single"),
+each campaign's joint one (kind "joint": several crossings identified together, one estimate
+covering their time span), or ``auto``: the campaigns where the baseline holds at least
+:data:`MIN_BASELINE` of them and the recent period one, else the crossings. The two kinds are
+never mixed: a campaign's estimate and its crossings' own are the same data twice."""
+
+MIN_BASELINE = 4
+"""Estimates a baseline needs at the least (crossings or campaigns)."""
+
+
+def _kind(by: str) -> str:
+    return "joint" if by == "campaign" else "single"
+
+
+def _in_period(s: dict[str, Any], period: Period) -> np.ndarray:
+    """The estimates inside ``period``: a crossing by its time, a campaign by its whole span
+    (``time_start64`` .. ``time64``; one that straddles the period's ends is in neither)."""
+    t = np.asarray(s["time64"], dtype="datetime64[us]")
+    t0 = np.asarray(s.get("time_start64", t), dtype="datetime64[us]")
+    return (t0 >= np.datetime64(period.start)) & (t < np.datetime64(period.end))
+
+
+def choose_by(store: Store, bridge: str, baseline: Period, recent: Period | None, by: str = "auto") -> str:
+    """``"crossing"`` or ``"campaign"``: what ``by`` (:data:`BY`) comes to for this bridge and periods."""
+    if by not in BY:
+        raise InputError(f"must be one of {', '.join(BY)}, got {by!r}", field="--by")
+    if by != "auto":
+        return by
+    cols = store.columns(bridge, [], fields=(), kind="joint")
+    if not len(cols["time"]):
+        return "crossing"
+    in_base = _in_period(cols, baseline)
+    if recent is None:
+        last = cols["time64"].max().item()
+        recent = Period(baseline.end, max(last, baseline.end) + dt.timedelta(seconds=1))
+    in_recent = _in_period(cols, recent)
+    return "campaign" if in_base.sum() >= MIN_BASELINE and in_recent.any() else "crossing"
+
 
 def check_bridge(
     store: Store,
@@ -163,6 +203,7 @@ def check_bridge(
     alpha: float = 0.01,
     quantity: str = "auto",
     direction: str = "any",
+    by: str = "auto",
     _columns: dict[str, Any] | None = None,
     _series: dict[str, Any] | None = None,
     _locate: bool = True,
@@ -178,20 +219,25 @@ def check_bridge(
     extreme of their window statistics is adjusted for all of them by their joint normal
     distribution (:func:`~vbisi.monitor.change.scan_change`; the smaller p-value doubled where
     the two tests' crossings differ), else f1 alone. ``direction``: ``"any"`` (two-sided),
-    ``"loss"`` or ``"gain"`` (one-sided).
+    ``"loss"`` or ``"gain"`` (one-sided). ``by`` (:data:`BY`): the crossings' own estimates,
+    the campaigns' joint estimates, or ``"auto"`` (:func:`choose_by`).
 
     Returns
     -------
     result : ChangeResult
     info : dict
         ``quantity`` (the one tested; with ``"auto"`` and both, the deciding one), ``tested``
-        (``{quantity: its own p-value}``), ``n_elements``, the periods, crossing counts.
+        (``{quantity: its own p-value}``), ``n_elements``, the periods, estimate counts, ``by``
+        (``"crossing"`` or ``"campaign"``) and, by campaign, ``members`` (the crossings the
+        baseline's and the recent period's campaigns were fitted to).
     """
     if not 0 < alpha < 0.5:
         raise InputError(f"must be in (0, 0.5), got {alpha}", field="--alpha")
     if direction not in ("any", "loss", "gain"):
         raise InputError(f"must be any, loss or gain, got {direction!r}", field="--direction")
     row = store.bridge(bridge)
+    by = choose_by(store, bridge, baseline, recent, by)
+    kind = _kind(by)
     n_el = int(row["elements"] or 0)
     stored = set(store.quantities(bridge))
     block = bridge_block(n_el)
@@ -204,13 +250,14 @@ def check_bridge(
             # one read of the store serves the index and (with "auto") the f1 test
             names = [*block, "f1_hz"] if quantity == "auto" and "f1_hz" in stored else block
             _columns = store.columns(
-                bridge, names, covariance=True, fields=_CHECK_FIELDS, more_fields=_size_fields(names)
-            )
+                bridge, names, covariance=True, fields=_CHECK_FIELDS, more_fields=_size_fields(names),
+                kind=kind,
+            )  # fmt: skip
             series: dict[str, Any] = {}  # each test's series, for the joint adjustment
             try:
                 r_i, info_i = _check_stiffness(
                     store, bridge, baseline, recent, alpha, block, n_el, direction, columns=_columns,
-                    series=series, n_tests=1 if quantity == STIFFNESS else 2,
+                    series=series, n_tests=1 if quantity == STIFFNESS else 2, kind=kind,
                 )  # fmt: skip
             except _NoIndex as e:
                 why = str(e)
@@ -230,6 +277,7 @@ def check_bridge(
                     alpha=alpha,
                     quantity="f1_hz",
                     direction=direction,
+                    by=by,
                     _columns=_columns,
                     _series=series,
                     _locate=False,  # the index's check locates (below)
@@ -273,10 +321,10 @@ def check_bridge(
     names = [quantity, *elements]
     if _columns is None or not all(q in _columns for q in names):
         _columns = store.columns(
-            bridge, names, fields=_CHECK_FIELDS, more_fields={q: _SIZE_FIELDS for q in names}
+            bridge, names, fields=_CHECK_FIELDS, more_fields={q: _SIZE_FIELDS for q in names}, kind=kind
         )
     s = complete_rows(_columns, names)
-    in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
+    in_base, in_recent, recent = _periods(s, bridge, baseline, recent)
     t = days_since(s["time64"], s["time"][0])
     base = estimates_of(s, quantity, t, in_base)
     rec = estimates_of(s, quantity, t, in_recent)
@@ -295,7 +343,7 @@ def check_bridge(
         raise InputError(f"{quantity} of bridge {bridge!r}: {e}", field="--baseline") from None
     if _series is not None:
         _series[quantity] = (base, rec, 1.0)
-    info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec)
+    info = _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec, s)
     supplied = {quantity: {"baseline": _not_determined(s, quantity, in_base),
                            "recent": _not_determined(s, quantity, in_recent)}}  # fmt: skip
     return result, {
@@ -342,8 +390,14 @@ def _joint_p(series, r_f, r_i, alpha, direction) -> tuple[float, str]:
     return sc.p_value, "joint"
 
 
-def _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec) -> dict[str, Any]:
+def _info(bridge, quantity, baseline, recent, n_el, in_base, in_recent, base, rec, s) -> dict[str, Any]:
+    by = {"by": "crossing"}
+    if "members" in s:
+        m = np.asarray(s["members"])
+        members = {"baseline": int(m[in_base].sum()), "recent": int(m[in_recent].sum())}
+        by = {"by": "campaign", "members": members}
     return {
+        **by,
         "bridge": bridge,
         "quantity": quantity,
         "baseline": str(baseline),
@@ -398,10 +452,13 @@ def _covariance_arrays(texts: list[str], k: int) -> tuple[np.ndarray, np.ndarray
         return cov, np.array(prior, float).reshape(len(texts), k, k)
 
 
-def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[str], *, columns=None):
+def stiffness_series(
+    store: Store, bridge: str, baseline: Period, block: list[str], *, columns=None, kind: str = "single"
+):
     """The stiffness index and element combinations of every crossing that has a covariance.
 
-    ``columns``: :meth:`Store.columns` of ``block`` with ``covariance`` (read here when None).
+    ``columns``: :meth:`Store.columns` of ``block`` with ``covariance`` (read here when None, of
+    the estimates of ``kind``: ``"single"`` crossings or ``"joint"`` campaigns).
     Only the baseline crossings' covariances are parsed: the projection needs no other.
 
     Returns
@@ -414,7 +471,7 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     use_temperature : bool
     """
     if columns is None or "covariance" not in columns or not all(q in columns for q in block):
-        columns = store.columns(bridge, block, covariance=True)
+        columns = store.columns(bridge, block, covariance=True, kind=kind)
     s = complete_rows(columns, block)
     prefix = '{"names":' + json.dumps(block, separators=(",", ":"))  # how the store writes them
     have = np.array(
@@ -423,7 +480,7 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     if not have.any():
         raise _NoIndex("no crossing has a stored covariance (added before vbisi stored them?)")
     tarr = s["time64"]
-    in_base_all = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
+    in_base_all = _in_period(s, baseline)
     if np.any(in_base_all & ~have):
         raise _NoIndex(f"{int(np.sum(in_base_all & ~have))} baseline crossings have no stored covariance")
     keep = np.flatnonzero(have)
@@ -431,6 +488,7 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
     s = {
         "time": [s["time"][i] for i in keep],
         "time64": tarr[keep],
+        **{k: s[k][keep] for k in ("time_start64", "members") if k in s},
         "temperature": s["temperature"][keep],
         **{q: {k: v[keep] for k, v in s[q].items()} for q in block},
     }
@@ -451,10 +509,10 @@ def stiffness_series(store: Store, bridge: str, baseline: Period, block: list[st
 
 def _check_stiffness(
     store, bridge, baseline, recent, alpha, block, n_el, direction="any", *, columns=None, series=None,
-    n_tests=2,
+    n_tests=2, kind="single",
 ):  # fmt: skip
-    s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns)
-    in_base, in_recent, recent = _periods(s["time64"], bridge, baseline, recent)
+    s, proj, _, use_t = stiffness_series(store, bridge, baseline, block, columns=columns, kind=kind)
+    in_base, in_recent, recent = _periods(s, bridge, baseline, recent)
     t = days_since(s["time64"], s["time"][0])
     nan = np.full(t.size, np.nan)
 
@@ -490,25 +548,27 @@ def _check_stiffness(
         raise _NoIndex(str(e)) from None
     if series is not None:
         series[STIFFNESS] = (base, rec, proj.variance_factor)
-    info = _info(bridge, STIFFNESS, baseline, recent, n_el, in_base, in_recent, base, rec)
+    info = _info(bridge, STIFFNESS, baseline, recent, n_el, in_base, in_recent, base, rec, s)
     return result, info
 
 
-def _periods(times, bridge, baseline, recent):
+def _periods(s, bridge, baseline, recent):
     """The baseline's and the recent period's masks (and the recent period).
 
-    ``times``: datetimes, or datetime64 (the store's ``time64``, no conversion).
+    ``s``: the store's series (``time64``; for campaigns also ``time_start64``, and a campaign
+    is in a period when its whole span is, :func:`_in_period`).
     """
-    tarr = np.asarray(times, dtype="datetime64[us]")
+    tarr = np.asarray(s["time64"], dtype="datetime64[us]")
+    what = "campaign estimates" if "time_start64" in s else "crossings"
     if not tarr.size:
-        raise InputError(f"bridge {bridge!r} has no converged crossings", field="--bridge")
-    in_base = (tarr >= np.datetime64(baseline.start)) & (tarr < np.datetime64(baseline.end))
+        raise InputError(f"bridge {bridge!r} has no converged {what}", field="--bridge")
+    in_base = _in_period(s, baseline)
     if recent is None:
         last = tarr.max().item()
         if last < baseline.end:
             raise InputError(
-                f"the baseline {baseline} reaches past the last crossing of {bridge!r} "
-                f"({last:%Y-%m-%d %H:%M}): no crossings after it to compare; end the baseline earlier "
+                f"the baseline {baseline} reaches past the last {what[:-1]} of {bridge!r} "
+                f"({last:%Y-%m-%d %H:%M}): no {what} after it to compare; end the baseline earlier "
                 "or give --recent",
                 field="--baseline",
             )
@@ -517,15 +577,16 @@ def _periods(times, bridge, baseline, recent):
         raise InputError(
             f"{recent} overlaps the baseline {baseline}: a crossing cannot be both", field="--recent"
         )
-    in_recent = (tarr >= np.datetime64(recent.start)) & (tarr < np.datetime64(recent.end))  # disjoint
-    if in_base.sum() < 4:
+    in_recent = _in_period(s, recent)  # disjoint
+    if in_base.sum() < MIN_BASELINE:
         raise InputError(
-            f"the baseline {baseline} holds {int(in_base.sum())} crossings of {bridge!r} (at least 4 needed)",
+            f"the baseline {baseline} holds {int(in_base.sum())} {what} of {bridge!r} "
+            f"(at least {MIN_BASELINE} needed)",
             field="--baseline",
         )
     if not in_recent.any():
         raise InputError(
-            f"no crossings of {bridge!r} in {recent} to compare with the baseline", field="--recent"
+            f"no {what} of {bridge!r} in {recent} to compare with the baseline", field="--recent"
         )
     return in_base, in_recent, recent
 
@@ -670,12 +731,22 @@ def check_text(result: ChangeResult, info: dict[str, Any]) -> list[str]:
     would have shown (at 90 % power) is stated, not a bare "no change".
     """
     q = _label(info["quantity"])
-    lines = [
-        f"bridge {info['bridge']}: baseline {info['baseline']} ({info['n_baseline']} crossings), "
-        f"recent {info['recent']} ({info['n_recent_total']} crossings)"
-    ]
+    m = info.get("members")
+    if info.get("by") == "campaign" and m is not None:
+        unit = "campaigns"
+        lines = [
+            f"bridge {info['bridge']}, by campaign (each a joint estimate of its crossings): baseline "
+            f"{info['baseline']} ({info['n_baseline']} campaigns of {m['baseline']} crossings), recent "
+            f"{info['recent']} ({info['n_recent_total']} campaigns of {m['recent']} crossings)"
+        ]
+    else:
+        unit = "crossings"
+        lines = [
+            f"bridge {info['bridge']}: baseline {info['baseline']} ({info['n_baseline']} crossings), "
+            f"recent {info['recent']} ({info['n_recent_total']} crossings)"
+        ]
     shift = f"{q} estimates {_pct(result.ratio)} [{_pct(result.lo)}, {_pct(result.hi)}]"
-    window = f"over the last {result.window_days:.0f} days ({result.n_recent} crossings)"
+    window = f"over the last {result.window_days:.0f} days ({result.n_recent} {unit})"
     sizes = info.get("sizes") or {}
     detectable = info.get("detectable") or {}
     z = result.size

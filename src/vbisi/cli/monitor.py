@@ -164,6 +164,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             alpha=args.alpha,
             quantity=args.quantity,
             direction=args.direction,
+            by=args.by,
         )
     if args.json:
         print(json.dumps(check_document(result, info), indent=1))
@@ -485,6 +486,9 @@ def _add_check(sub) -> None:
         "crossing's prior removed; 'size not determined' where they do not carry it), its "
         "p-value and the elements most likely changed; or 'no change' with the smallest change "
         "these crossings would show (90 % power at --alpha), and quantities the prior supplied. "
+        "Where the store holds campaigns (joint results of several crossings, 'vbisi batch "
+        "--joint'), --by decides which estimates are tested: each campaign's joint estimate "
+        "over its time span, or each crossing's own; never both. "
         "Exit status 0: no change, 4: CHANGE, 5: CONFOUNDED (2: bad input).",
     )
     p.add_argument("store", metavar="STORE", help=STORE_HELP)
@@ -503,6 +507,15 @@ def _add_check(sub) -> None:
         choices=("any", "loss", "gain"),
         default="any",
         help="any (default: a two-sided test), or loss / gain: only a drop (rise) counts (one-sided)",
+    )
+    p.add_argument(
+        "--by",
+        choices=("auto", "crossing", "campaign"),
+        default="auto",
+        help="the estimates tested: campaign (each joint result, as one estimate covering its "
+        "crossings' time span), crossing (each crossing's own result), or auto (default: "
+        "campaign where the baseline holds at least 4 campaigns and the recent period one, "
+        "else crossing)",
     )
     _add_alpha(p)
     p.add_argument("--json", action="store_true", help="JSON on stdout")

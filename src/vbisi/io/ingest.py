@@ -373,8 +373,12 @@ def records_from_document(
     from vbisi import __version__
 
     source = str(folder / "result.json")
-    run_path = _find_run(doc, folder)
+    members = _member_runs(doc, joint)
+    run_path = None if members is not None else _find_run(doc, folder)
     meta = read_crossing_sidecar(folder, run_path)
+    time_start = None
+    if members is not None and not (meta.get("time") is not None or time is not None):
+        meta, time_start = _campaign_meta(members, folder, source)
     meta_src = meta.get("_source", source)
     if time is None:
         if "time" not in meta:
@@ -394,6 +398,8 @@ def records_from_document(
         time = check_time(parse_time(meta["time"], source=meta_src), source=meta_src)
     else:
         time = check_time(time, source=None, field="--time")
+    if members is not None and time_start is None:
+        time_start = time  # one time given for the campaign (--time, or its own crossing.json)
     names = _names(meta, meta_src, bridge=bridge, vehicle=vehicle, session=session)
     bridge, vehicle, session = names["bridge"], names["vehicle"], names["session"]
     if bridge is None:
@@ -433,7 +439,7 @@ def records_from_document(
         ),
         temperature=temperature,
         direction=int(direction),
-        kind="joint" if joint is not None else "single",
+        kind="joint" if members is not None else "single",
         vbisi_version=str(doc.get("vbisi_version") or __version__),
         source=str(folder),
         converged=bool(doc.get("converged", False)),
@@ -441,7 +447,66 @@ def records_from_document(
         evaluations=int(doc.get("evaluations") or 0),
         fit_quality=None if fq is None else json.dumps(fq, sort_keys=True),
         covariance=_covariance(doc, n_el, int(direction)),
+        time_start=time_start,
+        members=1 if members is None else len(members),
     )
+
+
+def _member_runs(doc: dict[str, Any], joint: dict[str, Any] | None) -> list[str] | None:
+    """The run files a joint estimate was fitted to (``joint.json``'s runs, else result.json's
+    ``run`` list); None for a single crossing's result."""
+    if joint is not None and isinstance(joint.get("runs"), list):
+        runs = [r.get("run") for r in joint["runs"] if isinstance(r, dict)]
+        return [r for r in runs if isinstance(r, str)]
+    if isinstance(doc.get("run"), list):
+        return [r for r in doc["run"] if isinstance(r, str)]
+    return None
+
+
+def _campaign_meta(members: list[str], folder: Path, source: str) -> tuple[dict[str, Any], dt.datetime]:
+    """One campaign's metadata from its crossings' ``crossing.json`` files: ``time`` the last
+    crossing's (when the joint estimate exists), the first's returned beside it; the bridge,
+    vehicle, session and direction where every crossing that names one names the same;
+    ``temperature`` the crossings' mean where each has one.
+
+    Raises
+    ------
+    InputError
+        A crossing without a sidecar or a time (naming it), or crossings that disagree on the
+        bridge or on the direction (a joint estimate has one frame of the bridge).
+    """
+    metas = []
+    for run in members:
+        path = _find_run({"run": run}, folder)
+        meta = read_crossing_sidecar(path.parent, path) if path is not None else {}
+        if "time" not in meta:
+            where = meta.get("_source") or f"no crossing.json beside {printable(run)}"
+            raise InputError(
+                f"a campaign's time span is its crossings' times: {where} has no 'time' "
+                "(or give `vbisi monitor add --time ISO` for the whole campaign)",
+                source=source,
+                field="time",
+            )
+        metas.append(meta)
+    times = [check_time(parse_time(m["time"], source=m["_source"]), source=m["_source"]) for m in metas]
+    last = times.index(max(times))
+    out: dict[str, Any] = {"time": times[last].isoformat(), "_source": metas[last]["_source"]}
+    for key in ("bridge", "vehicle", "session", "direction"):
+        named = {str(m[key]) if key != "direction" else m[key] for m in metas if m.get(key) is not None}
+        if len(named) > 1 and key in ("bridge", "direction"):
+            shown = ", ".join(sorted(printable(str(v)) for v in named))
+            raise InputError(
+                f"the campaign's crossings name different values ({shown}): a joint estimate "
+                "is of one bridge in one frame",
+                source=source,
+                field=key,
+            )
+        if len(named) == 1:
+            out[key] = next(iter(named))
+    temps = [m.get("temperature") for m in metas]
+    if all(isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t) for t in temps):
+        out["temperature"] = sum(temps) / len(temps)
+    return out, min(times)
 
 
 def _result_folders(path: Path) -> list[Path]:

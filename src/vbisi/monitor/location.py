@@ -30,7 +30,7 @@ __all__ = [
     "store_version",
 ]
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 """The schema this vbisi writes; a store of a newer one is refused, an older one migrated by
 :class:`vbisi.monitor.store.Store` (reads never migrate)."""
 

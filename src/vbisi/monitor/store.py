@@ -15,7 +15,10 @@ Tables (schema version :data:`SCHEMA_VERSION`, see :data:`MIGRATIONS`):
   no-op), the vbisi version, the source folder, ``converged``, ``objective``, ``evaluations``
   ``fit_quality`` (JSON text, when the result has it) and ``covariance`` (JSON text, version 3:
   the posterior covariance of the bridge block's log parameters and the prior's width, for
-  the stiffness index of :mod:`vbisi.monitor.change`),
+  the stiffness index of :mod:`vbisi.monitor.change`), and (version 5) for a joint estimate
+  (``kind`` "joint": one campaign of crossings identified together) ``time_start``, the time
+  of its first crossing (``time`` is its last's: when the estimate exists), and ``members``,
+  the number of crossings it was fitted to,
 - ``results``: one row per crossing and quantity (every parameter and derived quantity) with
   ``value``, the 95 % interval ``lo``..``hi`` and ``std_log`` (the standard deviation of its
   logarithm) when the result has an uncertainty, and (version 4) ``prior_value`` and
@@ -141,6 +144,8 @@ class CrossingRecord:
     evaluations: int = 0
     fit_quality: str | None = None
     covariance: str | None = None
+    time_start: dt.datetime | None = None
+    members: int = 1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -241,6 +246,8 @@ def _tables(version: int):
         ]
     if version >= 3:
         cols.append(Column("covariance", Text))
+    if version >= 5:
+        cols += [Column("time_start", DateTime), Column("members", Integer)]
     Table(
         "crossings",
         md,
@@ -302,11 +309,21 @@ def _migrate_4(conn) -> None:
     conn.execute(text("ALTER TABLE results ADD COLUMN determined BOOLEAN"))
 
 
+def _migrate_5(conn) -> None:
+    """Version 5: crossings get ``time_start`` and ``members`` (the time span and the crossing
+    count of a joint estimate: a campaign); NULL for crossings stored before it."""
+    from sqlalchemy import text
+
+    conn.execute(text("ALTER TABLE crossings ADD COLUMN time_start TIMESTAMP"))
+    conn.execute(text("ALTER TABLE crossings ADD COLUMN members INTEGER"))
+
+
 MIGRATIONS: tuple[tuple[int, Callable[[Any], None]], ...] = (
     (1, _migrate_1),
     (2, _migrate_2),
     (3, _migrate_3),
     (4, _migrate_4),
+    (5, _migrate_5),
 )
 """Ordered (version, function): each brings the schema from the previous version to its own."""
 
@@ -342,20 +359,28 @@ COLUMNS_CHUNK = 24
 
 
 def _columns_sql(
-    k: int, fields: Sequence[str] | Sequence[Sequence[str]], covariance: bool, converged_only: bool
+    k: int,
+    fields: Sequence[str] | Sequence[Sequence[str]],
+    covariance: bool,
+    converged_only: bool,
+    kind: bool = False,
+    spans: bool = False,
 ) -> str:
     """A bridge's crossings in time order with ``k`` quantities (parameters ``:q0``...) side by side.
 
-    One row per crossing: ``id, time, temperature[, covariance]``, then per quantity whether the
-    crossing has it and its ``fields`` (each quantity a left join on the results' unique key).
+    One row per crossing: ``id, time, temperature[, covariance][, time_start, members]``, then
+    per quantity whether the crossing has it and its ``fields`` (each quantity a left join on
+    the results' unique key). ``kind``: only crossings of kind ``:kind``.
     """
     cols = ["c.id", "c.time", "c.temperature", *(["c.covariance"] if covariance else [])]
+    cols += ["c.time_start", "c.members"] if spans else []
     joins = []
     for i in range(k):
         own = fields[i] if fields and not isinstance(fields[0], str) else fields  # per quantity, or one
         cols += [f"r{i}.id IS NOT NULL", *(f"r{i}.{f}" for f in own)]
         joins.append(f"LEFT OUTER JOIN results AS r{i} ON r{i}.crossing_id = c.id AND r{i}.quantity = :q{i}")
     where = " AND c.converged = :converged" if converged_only else ""
+    where += " AND c.kind = :kind" if kind else ""
     return (
         f"SELECT {', '.join(cols)} FROM crossings AS c {' '.join(joins)} "
         f"WHERE c.bridge_id = {_BRIDGE_ID}{where} ORDER BY c.time, c.id"
@@ -746,6 +771,8 @@ class Store:
             row.update(direction=int(r.direction), kind=r.kind)
         if self.version >= 3:
             row["covariance"] = r.covariance
+        if self.version >= 5:
+            row.update(time_start=r.time_start, members=int(r.members))
         return row
 
     # -- reading -------------------------------------------------------------------------------
@@ -793,6 +820,7 @@ class Store:
         covariance: bool = False,
         fields: tuple[str, ...] = FIELDS,
         more_fields: Mapping[str, tuple[str, ...]] | None = None,
+        kind: str | None = None,
     ) -> dict[str, Any]:
         """Every crossing of a bridge, ordered by time, with some quantities and where each is present.
 
@@ -812,6 +840,9 @@ class Store:
             :data:`FIELDS` to read (the others are NaN); fewer columns, a faster read.
         ``more_fields``: fields read for some quantities
             beside ``fields`` (e.g. the prior only where a size is wanted).
+        ``kind``: only the crossings of this kind (``"single"`` or ``"joint"``; None: all); with
+            ``"joint"`` also ``time_start64`` (datetime64[us]: the first crossing's time of each
+            campaign, its ``time`` where the store has none) and ``members`` (ndarray of int).
         """
         import numpy as np
 
@@ -825,22 +856,35 @@ class Store:
             want = set(fields) | set(more_fields.get(qn, ()))
             return [f for f in FIELDS if f in want and (self.version >= 4 or f not in PRIOR_FIELDS)]
 
+        if kind not in (None, "single", "joint"):
+            raise ValueError(f"kind must be None, 'single' or 'joint', got {kind!r}")
+        filter_kind = kind is not None and self.version >= 2  # version 1: single crossings only
         want_cov = covariance and self.version >= 3
+        spans = kind == "joint" and self.version >= 5
         chunks = [names[i : i + COLUMNS_CHUNK] for i in range(0, len(names), COLUMNS_CHUNK)] or [[]]
-        params = {"bridge": bridge, "converged": True}
+        params: dict[str, Any] = {"bridge": bridge, "converged": True}
+        if filter_kind:
+            params["kind"] = kind
         results = self._read(
             [
                 (
                     _columns_sql(
-                        len(chunk), [read_of(qn) for qn in chunk], want_cov and j == 0, converged_only
+                        len(chunk),
+                        [read_of(qn) for qn in chunk],
+                        want_cov and j == 0,
+                        converged_only,
+                        filter_kind,
+                        spans and j == 0,
                     ),
                     {**params, **{f"q{i}": qn for i, qn in enumerate(chunk)}},
                 )
                 for j, chunk in enumerate(chunks)
             ]
         )
+        if kind == "joint" and self.version < 2:
+            results = [[] for _ in results]  # no joint estimates before version 2
         n = len(results[0])
-        first = _transpose(results[0], 3 + want_cov)
+        first = _transpose(results[0], 3 + want_cov + 2 * spans)
         times, time64 = _datetimes(list(first[1]))
         out: dict[str, Any] = {
             "time": times,
@@ -850,9 +894,16 @@ class Store:
         }
         if covariance:
             out["covariance"] = list(first[3]) if want_cov else [None] * n
+        if kind == "joint":
+            starts = list(first[3 + want_cov]) if spans else [None] * n
+            members = list(first[4 + want_cov]) if spans else [None] * n
+            starts = [a if a is not None else b for a, b in zip(starts, first[1], strict=True)]
+            _, start64 = _datetimes(starts)
+            out["time_start64"] = start64.reshape(n)
+            out["members"] = np.array([m if m is not None else 0 for m in members], dtype=np.int64).reshape(n)
         nan = np.full(n, np.nan)
         for j, (chunk, rows) in enumerate(zip(chunks, results, strict=True)):
-            at = 3 + (want_cov and j == 0)  # its first quantity's column (the chunks: one snapshot)
+            at = 3 + (want_cov + 2 * spans if j == 0 else 0)  # its first quantity's column
             cols = _transpose(rows, at + sum(1 + len(read_of(qn)) for qn in chunk))
             for qn in chunk:
                 read = read_of(qn)
@@ -904,6 +955,9 @@ def complete_rows(cols: dict[str, Any], names: Iterable[str]) -> dict[str, Any]:
     }
     if "covariance" in cols:
         out["covariance"] = [cols["covariance"][i] for i in idx]
+    for key in ("time_start64", "members"):
+        if key in cols:
+            out[key] = cols[key][idx]
     for qn in names:
         out[qn] = {k: v[idx] for k, v in cols[qn].items() if k != "have"}
     return out
