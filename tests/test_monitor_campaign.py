@@ -197,3 +197,29 @@ def test_a_campaign_of_two_bridges_or_without_times_is_refused(tmp_path, capsys)
         main(["monitor", "add", str(tmp_path / "m.db"), str(joint), "--time", "2024-04-01", "--bridge", "B"])
         == 0
     )
+
+
+@pytest.mark.slow
+def test_a_joint_batch_with_store_files_its_crossings_and_one_campaign(tmp_path, capsys):
+    """End to end: simulated crossings, ``vbisi batch --joint --store``; the campaign's span is
+    the first and last of the times its crossings' crossing.json files state."""
+    life = tmp_path / "life"
+    argv = ["monitor", "simulate-life", str(life), "--preset", "paper", "--months", "1", "--per-month", "3",
+            "--seed", "2", "--bridge", "B", "--quiet"]  # fmt: skip
+    assert main(argv) == 0
+    runs = sorted(str(p) for p in life.glob("crossing_*/run.csv"))
+    times = sorted(
+        json.loads((life / p / "crossing.json").read_text())["time"]
+        for p in ("crossing_0000", "crossing_0001", "crossing_0002")
+    )
+    store = tmp_path / "m.db"
+    argv = ["batch", *runs, "--config", str(life / "identification.toml"), "--out", str(tmp_path / "b"),
+            "--joint", "--store", str(store), "--workers", "1"]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    with Store(store) as st:
+        joint = st.columns("B", ["f1_hz"], kind="joint")
+        single = st.columns("B", ["f1_hz"], kind="single")
+    assert len(single["time"]) == 3 and joint["members"].tolist() == [3]
+    first, last = (np.datetime64(t.rstrip("Z")) for t in (times[0], times[-1]))
+    assert joint["time64"][0] == last and joint["time_start64"][0] == first
