@@ -128,7 +128,7 @@ def main() -> None:
                 print(f"  alone: f1 {f:.4f} Hz, sd(log) {s1:.4f}, data-only {sd1:.4f}", flush=True)
     f1_true = float(modal_basis(base.beam).frequencies_hz[0])
     s_c = float(np.median([r["data_std_log"] for r in rows]))
-    s_1 = float(np.median([r["data_std_log"] for r in singles])) if singles else math.nan
+    s_1 = float(np.nanmedian([r["data_std_log"] for r in singles])) if singles else math.nan
     n = args.per_month
     print(f"\ntrue f1 {f1_true:.4f} Hz; campaign data-only sd(log f1) {s_c:.4f} (median of {len(rows)}); "
           f"one crossing alone {s_1:.4f}, {n} alone combined {s_1 / math.sqrt(n):.4f}")  # fmt: skip

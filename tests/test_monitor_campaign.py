@@ -223,3 +223,17 @@ def test_a_joint_batch_with_store_files_its_crossings_and_one_campaign(tmp_path,
     assert len(single["time"]) == 3 and joint["members"].tolist() == [3]
     first, last = (np.datetime64(t.rstrip("Z")) for t in (times[0], times[-1]))
     assert joint["time64"][0] == last and joint["time_start64"][0] == first
+
+
+def test_trend_marks_the_campaigns(tmp_path, capsys):
+    path = _store(tmp_path / "m.db")
+    assert main(["monitor", "trend", str(path), "--bridge", "B", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    rows = rows["crossings"]
+    camp = [r for r in rows if r["estimate"] == "campaign"]
+    assert len(camp) == 16 and {r["members"] for r in camp} == {20}
+    assert sum(r["estimate"] == "crossing" for r in rows) == 300
+    straddle = [r for r in camp if r["time_start"].startswith("2024-12-28")]
+    assert len(straddle) == 1 and straddle[0]["time"].startswith("2025-01-05")
+    assert main(["monitor", "trend", str(path), "--bridge", "B"]) == 0
+    assert capsys.readouterr().out.count("campaign of 20 from ") == 16

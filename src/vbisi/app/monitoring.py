@@ -109,10 +109,12 @@ def _not_determined(s: dict[str, Any], name: str, mask: np.ndarray) -> int:
 
 
 def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]:
-    """One row per crossing: time, value, 95 % interval, temperature, ``determined``.
+    """One row per crossing: time, value, 95 % interval, temperature, ``determined``, ``estimate``.
 
     ``determined``: the result's verdict that the data (not the prior) determined the quantity;
-    None where the result did not say (or was stored before schema version 4).
+    None where the result did not say (or was stored before schema version 4). ``estimate``:
+    ``"crossing"``, or ``"campaign"`` for a joint estimate, with its ``time_start`` and
+    ``members`` (``time`` is its last crossing's).
     """
     store.bridge(bridge)
     if quantity not in store.quantities(bridge):
@@ -122,6 +124,11 @@ def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]
         )
     s = store.series(bridge, [quantity])
     q = s[quantity]
+    joint = store.columns(bridge, [], fields=(), kind="joint")
+    spans = {
+        int(c): {"time_start": str(t0) + "Z", "members": int(m)}
+        for c, t0, m in zip(joint["crossing"], joint["time_start64"], joint["members"], strict=True)
+    }
     return [
         {
             "time": t.isoformat() + "Z",
@@ -131,6 +138,11 @@ def trend_rows(store: Store, bridge: str, quantity: str) -> list[dict[str, Any]]
             "std_log": _none(q["std_log"][i]),
             "temperature": _none(s["temperature"][i]),
             "determined": None if not math.isfinite(q["determined"][i]) else bool(q["determined"][i]),
+            **(
+                {"estimate": "campaign", **spans[int(s["crossing"][i])]}
+                if int(s["crossing"][i]) in spans
+                else {"estimate": "crossing"}
+            ),
         }
         for i, t in enumerate(s["time"])
     ]

@@ -117,7 +117,12 @@ def cmd_trend(args: argparse.Namespace) -> int:
         ci = "-" if r["lo"] is None else f"{r['lo']:.6g} .. {r['hi']:.6g}"
         temp = "-" if r["temperature"] is None else f"{r['temperature']:.1f}"
         by = {True: "data", False: "prior", None: "-"}[r["determined"]]
-        print(f"{r['time'][:19]:<21} {r['value']:>12.6g} {ci:>27} {temp:>6}  {by}")
+        what = (
+            f"  campaign of {r['members']} from {r['time_start'][:10]}"
+            if r.get("estimate") == "campaign"
+            else ""
+        )
+        print(f"{r['time'][:19]:<21} {r['value']:>12.6g} {ci:>27} {temp:>6}  {by}{what}")
     return 0
 
 
