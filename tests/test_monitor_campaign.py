@@ -237,3 +237,22 @@ def test_trend_marks_the_campaigns(tmp_path, capsys):
     assert len(straddle) == 1 and straddle[0]["time"].startswith("2025-01-05")
     assert main(["monitor", "trend", str(path), "--bridge", "B"]) == 0
     assert capsys.readouterr().out.count("campaign of 20 from ") == 16
+
+
+def test_page_draws_the_campaign_check(tmp_path, capsys):
+    path = _store(tmp_path / "m.db")
+    out = tmp_path / "page.html"
+    argv = [
+        "monitor",
+        "page",
+        str(path),
+        "--bridge",
+        "B",
+        "--baseline",
+        "2024-01-01..2025-01-01",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    html = out.read_text(encoding="utf-8")
+    assert "by campaign" in html and "12 campaigns of 240 crossings" in html

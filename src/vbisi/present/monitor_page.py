@@ -23,7 +23,7 @@ from vbisi.app.monitoring import (
     trend_rows,
 )
 from vbisi.monitor.change import Estimates, ewma_chart
-from vbisi.monitor.store import Store, bridge_block, parse_time
+from vbisi.monitor.store import Store, bridge_block, complete_rows, parse_time
 
 __all__ = ["UNITS", "build_page", "change_onset", "figure_trend", "quantity_label"]
 
@@ -125,16 +125,20 @@ def figure_trend(
     return fig
 
 
-def _figure_ewma(store: Store, bridge: str, baseline: Period, check, quantity: str, n_el: int = 0):
+def _figure_ewma(
+    store: Store, bridge: str, baseline: Period, check, quantity: str, n_el: int = 0, by: str = "crossing"
+):
+    """The EWMA chart of the check's estimates (``by``: the crossings', or the campaigns')."""
     from vbisi.present.plots import new_figure, style_axes
 
     model = check.baseline
+    kind = "joint" if by == "campaign" else "single"
     if quantity == STIFFNESS:
-        s, _, _, _ = stiffness_series(store, bridge, baseline, bridge_block(n_el))
+        s, _, _, _ = stiffness_series(store, bridge, baseline, bridge_block(n_el), kind=kind)
         t = days_since(s["time64"], s["time"][0])
         est = Estimates(t, s["index"], np.full(t.size, np.nan), s["temperature"])
     else:
-        s = store.series(bridge, [quantity])
+        s = complete_rows(store.columns(bridge, [quantity], kind=kind), [quantity])
         est = estimates_of(s, quantity, days_since(s["time64"], s["time"][0]), np.ones(len(s["time"]), bool))
     tarr = s["time64"]
     if model.uses_temperature and not est.has_temperature:
@@ -261,7 +265,15 @@ def build_page(
                 "No temperature recorded: a seasonal swing of f1 cannot be separated from a change; "
                 "the baseline shows none at the 1 % level."
             )
-        ew = _figure_ewma(store, bridge, baseline, check, info["quantity"], int(row["elements"] or 0))
+        ew = _figure_ewma(
+            store,
+            bridge,
+            baseline,
+            check,
+            info["quantity"],
+            int(row["elements"] or 0),
+            info.get("by", "crossing"),
+        )
         if ew is not None:
             body += figure(
                 ew,
