@@ -320,7 +320,7 @@ def test_modes_are_scipys_bits(clean20):
     ne = known.n_elements
     fast = FastResidual(Objective(meas, known, backend="numpy"))
     c = fast._consts
-    w2, cm, phi, info = _modes(theta, ne, c[6], c[7], c[8], c[9], c[10], c[11])
+    w2, cm, phi, info = _modes(theta, ne, c[6], c[7], c[8], c[9], c[10], c[11], c[31])
     ref = modal_basis(unpack(theta, known)[1])
     assert info == 0
     n = 2 * ne

@@ -631,7 +631,7 @@ def _part_times(fast, steady: Objective, theta: np.ndarray, repeats: int) -> lis
     acc, e0, N0, e1, N1, dofs, k0, k1, s0, W0, s1, W1 = c[12:24]
     QT, sos, gain, edge = c[26:30]
     width = {16: F._W16, 32: F._W32}.get(n_pad, ())
-    w2, cm, phi, _ = F._modes(theta, ne, n_pad, dof_map, l3, ml, ke, me)
+    w2, cm, phi, _ = F._modes(theta, ne, n_pad, dof_map, l3, ml, ke, me, c[31])
     veh = F._contact(theta, mass, wheelbase, inertia, gravity)
     coef = F.modal_coefficients(w2, cm, dt, c[30])
     geometry = (phi, coef, acc, veh, e0, N0, e1, N1, dofs, k0, k1)
@@ -651,7 +651,7 @@ def _part_times(fast, steady: Objective, theta: np.ndarray, repeats: int) -> lis
     G, _, J = K._steady_gains(Fk, model.H, si.Q, si.R)
     u = si(vm.M, vm.C, vm.K, vm.Ku)
     parts = [
-        ("direct: eigenproblem (dsygvd)", lambda: F._modes(theta, ne, n_pad, dof_map, l3, ml, ke, me)),
+        ("direct: eigenproblem (dsygvd)", lambda: F._modes(theta, ne, n_pad, dof_map, l3, ml, ke, me, c[31])),
         ("direct: modal time loop", profile),
         ("direct: interpolation onto the grid", lambda: F._interp_diff(s0, W0, p0, s1, W1, p1, out)),
         ("direct: trend removal", lambda: F._detrend_inplace(QT, out)),

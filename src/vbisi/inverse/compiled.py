@@ -38,6 +38,7 @@ the rounding floor of the plain path).
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -248,18 +249,21 @@ def _feasible(theta, total_mass, wheelbase):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, fastmath=False)
-def _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat):  # pragma: no cover - compiled
+def _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat, k_diag):  # pragma: no cover - compiled
     """Mass-normalised modes of the beam in theta (:func:`vbisi.model.bridge.modal_basis`).
 
     ``K`` and ``M`` are assembled with the arithmetic of :func:`vbisi.model.bridge.beam_matrices`
     and handed to the LAPACK routine ``scipy.linalg.eigh(K, M)`` calls (``dsygvd``: Cholesky
     ``M = L L^T``, ``eigh(L^-1 K L^-T)``, ``Phi = L^-T Y``), so the modes are the same bits.
+    ``dof_map`` takes each global DOF to its free index (``n`` for a rigid support's deflection);
+    ``k_diag`` (n,) holds the elastic bearings' stiffness on the free DOFs' diagonal (zero
+    elsewhere; adding a zero changes no bit), and its size is the number of free DOFs ``n``.
 
     Returns ``w2`` (n_pad,), ``cm`` (n_pad,), ``phi_ext`` (n + 1, n_pad) with
     ``phi_ext[d, m] = Phi[d, m]``, a zero last row (the support DOFs) and zero modes ``m >= n``
     (``w2 = cm = 0``: no force, no response), and LAPACK's ``info`` (0: success).
     """
-    n = 2 * n_elements
+    n = k_diag.size
     rhoA, alpha, beta = theta[9], theta[10], theta[11]
     # Column-major for LAPACK; symmetric, so the C-order buffer is the same matrix.
     K = np.zeros((n, n))
@@ -277,6 +281,8 @@ def _modes(theta, n_elements, n_pad, dof_map, l3, ml, ke_pat, me_pat):  # pragma
                     continue
                 K[ga, gb] += ck * ke_pat[a, b]
                 Mm[ga, gb] += cmass * me_pat[a, b]
+    for d in range(n):  # elastic bearings: springs to ground (as beam_matrices adds them)
+        K[d, d] += k_diag[d]
     ints = np.empty(7, dtype=np.int32)
     ints[0] = 1  # itype: K x = lambda M x
     ints[1] = n  # n = lda = ldb
@@ -631,7 +637,7 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
     """``F(A0 @ p0 - A1 @ p1)`` into ``out`` (m,); False (and ``out`` untouched) if infeasible."""
     if not _feasible(theta, c[0], c[1]):
         return False
-    w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+    w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[31])
     if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
         return False
     return _bridge_part_modes(theta, c, out, width, w2, cm, phi)
@@ -776,7 +782,7 @@ def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi, width):  # pragma: no cove
     the same bits, one LAPACK call fewer per such row (the ``d1, mu1, mu2, alpha, beta``
     columns of a Jacobian share the base row's).
     """
-    n = 2 * c[5]
+    n = c[31].size
     w2 = np.zeros(c[6])
     phi = np.zeros((n + 1, c[6]))
     info = -1  # no modes yet
@@ -795,7 +801,7 @@ def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi, width):  # pragma: no cove
         if same:
             cm = _damping(theta[10], theta[11], w2, n)
         else:
-            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[31])
             last = rows[i]
         if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
             ok[i] = False
@@ -877,10 +883,9 @@ def _axle_shapes(x: np.ndarray, known, dof_table: np.ndarray) -> tuple[list, int
     shapes = []
     on_any = np.zeros(x.shape[0], dtype=bool)
     for i in range(2):
-        dofs, N, _ = shape_values(x[:, i], known.length, ne)
-        # Element index from the DOF of its first rotation (free index 2e); zero N off-span.
-        elem = np.where(dofs[:, 1] >= 0, dofs[:, 1], 0) // 2
-        elem = np.clip(elem, 0, ne - 1).astype(np.int64)
+        dofs, N, _ = shape_values(x[:, i], known.length, ne, known.rigid_nodes)
+        # Element index as shape_values locates it (equal elements); zero N off-span.
+        elem = np.clip(np.floor(x[:, i] / (known.length / ne)), 0, ne - 1).astype(np.int64)
         keep = dofs >= 0
         if np.any(dof_table[elem][keep] != dofs[keep]):  # pragma: no cover - a bug guard
             raise AssertionError("shape-function DOFs disagree with the element table")
@@ -944,10 +949,17 @@ class FastResidual:
         self.size = int(objective.grid.size)
         self.n_params = 12 + ne
         self.nfev = 0
-        n_dof = 2 * ne
+        free = free_dofs(ne, known.rigid_nodes)
+        n_dof = free.size  # 2 ne for the simply supported span
         # Free DOF of each element's four DOFs; the support DOFs point at the zero row n_dof.
         dof_map = np.full(2 * (ne + 1), n_dof, dtype=np.int64)
-        dof_map[free_dofs(ne)] = np.arange(n_dof)
+        dof_map[free] = np.arange(n_dof)
+        # Elastic bearings: their stiffness on the free deflection DOF of their node.
+        k_diag = np.zeros(n_dof)
+        nodes = [round(x * ne / known.length) for x in known.supports]
+        for j, k in zip(nodes, known.support_stiffness or (), strict=False):
+            if math.isfinite(k):
+                k_diag[dof_map[2 * j]] += k
         dof_table = np.ascontiguousarray(
             dof_map[2 * np.arange(ne)[:, None] + np.arange(4)[None, :]], dtype=np.int64
         )
@@ -1001,8 +1013,11 @@ class FastResidual:
             np.ascontiguousarray(sos, dtype=float),
             np.ascontiguousarray(gain, dtype=float),
             int(edge),
-            bool(objective.bridge_integration == "exact"),  # last: the bridge's integration
+            bool(objective.bridge_integration == "exact"),  # the bridge's integration
+            k_diag,  # 31: the bearings' springs on the free DOFs (its size: their number)
         )
+        if self._consts[31] is not k_diag:  # pragma: no cover - a layout guard
+            raise AssertionError("the compiled constants' layout changed: k_diag must be c[31]")
         # Columns a bridge part depends on: d1, mu1, mu2 (contact forces) and the beam.
         self._bridge_columns = np.array([0, 5, 6, *range(9, self.n_params)], dtype=np.int64)
         # LAPACK's BLAS may start threads for the eigenproblem of a larger beam; keep it on one.

@@ -459,10 +459,13 @@ class Objective:
             lowpass_per_m=self.lowpass_per_m,
             trend=self._time_trend((0, 1)),
         )
-        # Shape functions at the axles, fixed for the run: (n_steps, 2 Ne) per axle.
+        # Shape functions at the axles, fixed for the run: (n_steps, n_free) per axle.
         # Sparse (4 entries a row): a dense BLAS product here is slow and thread-contended.
-        self._S = [scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements)) for xa in (x1, x2)]
-        self._S_mid = shape_matrix(np.array([k.length / 2]), k.length, k.n_elements)[0]
+        rigid = k.rigid_nodes  # the supports' held deflections
+        self._S = [
+            scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements, rigid)) for xa in (x1, x2)
+        ]
+        self._S_mid = shape_matrix(np.array([k.midspan]), k.length, k.n_elements, rigid)[0]
         self._prepare_data(m.acc)
 
     def _time_trend(self, axles: tuple[int, ...]) -> np.ndarray | None:
@@ -622,7 +625,8 @@ class Objective:
         if self._S is None:
             k, x = self.known, self.bridge_x
             self._S = [
-                scipy.sparse.csr_matrix(shape_matrix(x[:, i], k.length, k.n_elements)) for i in range(2)
+                scipy.sparse.csr_matrix(shape_matrix(x[:, i], k.length, k.n_elements, k.rigid_nodes))
+                for i in range(2)
             ]
         return self._S
 

@@ -26,7 +26,10 @@ VEHICLE_OPTIONAL = ("inertia", "cu1", "cu2")
 TYRE_DAMPING_KEYS = ("cu1", "cu2")
 """Tyre damping, N s/m (optional, default 0), in ``[vehicle]`` and ``[known]``."""
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
-BRIDGE_OPTIONAL = ("damage",)  # named damage (vbisi.model.damage, docs/monitoring.md)
+BRIDGE_OPTIONAL = ("damage", "supports", "support_stiffness")  # damage: docs/monitoring.md
+SUPPORT_KEYS = ("supports", "support_stiffness")
+"""The bridge's supports (m from the entrance) and their stiffness (N/m; ``inf``: rigid), optional
+in ``[bridge]`` and ``[known]`` (default: rigid supports at both ends)."""
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
 MAX_MAGNITUDE = 1.0e20
 """Largest magnitude of any number in a TOML file (SI units): beyond every physical value vbisi
@@ -396,6 +399,33 @@ def _wrap(source: str, name: str, build):
         ) from None
 
 
+def _supports(sec: _Section) -> dict[str, tuple[float, ...]]:
+    """``supports`` and ``support_stiffness`` of a ``[bridge]`` or ``[known]`` section (as given)."""
+    out: dict[str, tuple[float, ...]] = {}
+    if "supports" in sec.data:
+        out["supports"] = sec.numbers("supports", nonnegative=True, allow_scalar=False)
+    if "support_stiffness" in sec.data:
+        if "supports" not in sec.data:
+            raise InputError(
+                "needs supports (the positions the stiffnesses belong to)",
+                source=sec.source,
+                field=sec.field("support_stiffness"),
+            )
+        raw = sec.data["support_stiffness"]
+        if not isinstance(raw, list) or not raw:
+            raise InputError(
+                "must be a list of numbers", source=sec.source, field=sec.field("support_stiffness")
+            )
+        vals = []
+        for v in raw:
+            if isinstance(v, float) and math.isinf(v) and v > 0:
+                vals.append(math.inf)  # a rigid support among elastic ones
+            else:
+                vals.append(_Section({"k": v}, sec.name, sec.source).number("k", positive=True))
+        out["support_stiffness"] = tuple(vals)
+    return out
+
+
 def _damaged(b: _Section, n_el: int) -> tuple[float, ...]:
     """``[bridge] EI`` with the optional ``damage`` list applied (docs/monitoring.md)."""
     ei = b.numbers("EI", n_el, positive=True)
@@ -445,6 +475,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", base: Path 
             rhoA=b.number("rhoA", positive=True),
             alpha=b.number("alpha", nonnegative=True),
             beta=b.number("beta", nonnegative=True),
+            **_supports(b),
         ),
     )
 
@@ -709,6 +740,13 @@ class IdentificationConfig:
                 "elements": self.known.n_elements,
                 # Tyre damping only where given: files without it read and write as before.
                 **{key: getattr(self.known, key) for key in ("cu1", "cu2") if getattr(self.known, key, 0.0)},
+                # Supports only where not the default (rigid at both ends).
+                **({} if self.known.simply_supported else {"supports": list(self.known.supports)}),
+                **(
+                    {}
+                    if self.known.support_stiffness is None
+                    else {"support_stiffness": list(self.known.support_stiffness)}
+                ),
             },
             "prior": dict(zip(names, self.prior.tolist(), strict=True)),
             "method": dict(self.method),
@@ -741,7 +779,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         ("method", "kalman", "physics", "nuisance", "bridge_measurement", "joint"),
     )
     k = s["known"]
-    k.check_keys(("M", "D", "length", "elements"), ("inertia_factor", *TYRE_DAMPING_KEYS))
+    k.check_keys(("M", "D", "length", "elements"), ("inertia_factor", *TYRE_DAMPING_KEYS, *SUPPORT_KEYS))
     n_el = k.integer("elements", minimum=1)
     if n_el > MAX_ELEMENTS:
         raise InputError(f"must be <= {MAX_ELEMENTS}, got {n_el}", source=source, field="known.elements")
@@ -755,6 +793,7 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
             n_elements=n_el,
             inertia_factor=k.number("inertia_factor", default=1.0, positive=True),
             **{key: k.number(key, nonnegative=True) for key in TYRE_DAMPING_KEYS if key in k.data},
+            **_supports(k),
         ),
     )
     p = s["prior"]

@@ -6,6 +6,8 @@ bridge; :mod:`vbisi.io.config` reads such a file back.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vbisi.model.params import Beam, HalfCar
@@ -33,13 +35,19 @@ def identification_template(
     tyre = ""  # known tyre damping, written only for damped tyres (docs/interface.md)
     if vehicle.cu1 or vehicle.cu2:
         tyre = f"cu1 = {vehicle.cu1:.6g}        # N s/m, tyre damping (known)\ncu2 = {vehicle.cu2:.6g}\n"
+    supports = ""  # written only for a bridge other than a simply supported span
+    if not beam.simply_supported:
+        supports = f"supports = [{', '.join(f'{x:.10g}' for x in beam.supports)}]   # m from the entrance\n"
+    if beam.support_stiffness is not None:
+        k = ", ".join("inf" if math.isinf(v) else f"{v:.6g}" for v in beam.support_stiffness)
+        supports += f"support_stiffness = [{k}]   # N/m per support (inf: rigid)\n"
     return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
 [known]              # what identification takes as given (paper Sec. 4.5.2)
 M = {vehicle.total_mass:.6g}          # kg, total vehicle mass ms + mu1 + mu2
 D = {vehicle.wheelbase:.6g}            # m, wheelbase d1 + d2
 length = {beam.length:.6g}       # m, bridge span
 elements = {beam.n_elements}         # beam elements, one EI unknown each
-{tyre}
+{supports}{tyre}
 [prior]              # the prior guess of every unknown
 d1 = {p["d1"]:.6g}           # m
 cs1 = {p["cs1"]:.6g}        # N s/m

@@ -1,13 +1,18 @@
-"""Simply supported Euler-Bernoulli beam with cubic Hermite elements (paper Eqs. 8-20, 23-26).
+"""Euler-Bernoulli beam on supports with cubic Hermite elements (paper Eqs. 8-20, 23-26).
 
 Nodes ``j = 0..Ne`` at ``x_j = j L/Ne`` carry a deflection (m, up positive) and a rotation
-(rad, dy/dx). The two end deflections are removed by the supports, leaving ``2 Ne`` DOFs in the
-order ``[theta_0, y_1, theta_1, ..., y_{Ne-1}, theta_{Ne-1}, theta_Ne]``.
+(rad, dy/dx), global DOFs ``[y_0, theta_0, y_1, ..., y_Ne, theta_Ne]``. A rigid support at node
+``j`` removes ``y_j`` (a constraint); an elastic bearing adds its stiffness to ``K`` at ``y_j``
+(a spring to ground). The remaining *free* DOFs keep the global order: for the default simply
+supported span (rigid supports at nodes 0 and Ne) they are the paper's ``2 Ne`` DOFs
+``[theta_0, y_1, theta_1, ..., y_{Ne-1}, theta_{Ne-1}, theta_Ne]``. The supports sit on nodes
+(:class:`vbisi.model.params.Beam` checks it), so every span is meshed by whole elements.
 
 With Rayleigh damping ``C = alpha M + beta K`` the beam is exactly modal: :class:`ModalBasis`
-holds all ``2 Ne`` mass-normalised modes, and a load ``P`` at ``x`` enters mode ``m`` as
+holds all mass-normalised modes, and a load ``P`` at ``x`` enters mode ``m`` as
 ``phi_m(x) P`` with ``phi_m(x) = N(x) . Phi[:, m]`` (Eq. 26), the same shape functions that give
-the bridge profile under an axle ``N(x) . y`` (Eq. 24).
+the bridge profile under an axle ``N(x) . y`` (Eq. 24). (``K`` includes the bearings' springs, so
+Rayleigh's ``beta K`` damps them too: the paper's damping model, kept.)
 """
 
 from __future__ import annotations
@@ -23,11 +28,11 @@ from vbisi.model.params import Beam
 
 @dataclass(frozen=True)
 class BeamMatrices:
-    """Assembled FE matrices of a beam after removing the support DOFs.
+    """Assembled FE matrices of a beam after removing the rigid supports' DOFs.
 
     Attributes
     ----------
-    M, K, C : ndarray, shape (2 Ne, 2 Ne)
+    M, K, C : ndarray, shape (n_free, n_free)
         Consistent mass (kg), stiffness (N/m) and Rayleigh damping (N s/m) matrices
         (``rhoA`` and ``EI`` inside the integrals of Eqs. 17-18, docs/method.md).
     element_length : float
@@ -67,13 +72,38 @@ def element_matrices(length: float, EI: float, rhoA: float) -> tuple[np.ndarray,
     return ke, me
 
 
-def free_dofs(n_elements: int) -> np.ndarray:
-    all_dofs = np.arange(2 * (n_elements + 1))
-    return np.delete(all_dofs, [0, 2 * n_elements])
+def free_dofs(n_elements: int, rigid_nodes: tuple[int, ...] | None = None) -> np.ndarray:
+    """Global DOFs left free by rigid supports at ``rigid_nodes`` (default: both ends).
+
+    Parameters
+    ----------
+    n_elements : int
+    rigid_nodes : tuple of int or None
+        Nodes whose deflection ``y_j`` (global DOF ``2 j``) is held; None: ``(0, n_elements)``.
+
+    Returns
+    -------
+    ndarray of int, shape (2 (n_elements + 1) - len(rigid_nodes),)
+    """
+    rigid = (0, n_elements) if rigid_nodes is None else rigid_nodes
+    return np.delete(np.arange(2 * (n_elements + 1)), [2 * j for j in rigid])
+
+
+def dof_index(n_elements: int, rigid_nodes: tuple[int, ...] | None = None) -> np.ndarray:
+    """Free index of each global DOF, ``-1`` for a rigid support's deflection.
+
+    Returns
+    -------
+    ndarray of int, shape (2 (n_elements + 1),)
+    """
+    idx = np.full(2 * (n_elements + 1), -1, dtype=np.int64)
+    free = free_dofs(n_elements, rigid_nodes)
+    idx[free] = np.arange(free.size)
+    return idx
 
 
 def beam_matrices(beam: Beam) -> BeamMatrices:
-    """Assemble M, K and C of a simply supported beam.
+    """Assemble M, K and C of a beam on its supports (rigid ones removed, bearings as springs).
 
     Parameters
     ----------
@@ -93,7 +123,9 @@ def beam_matrices(beam: Beam) -> BeamMatrices:
         idx = slice(2 * e, 2 * e + 4)
         K[idx, idx] += ke
         M[idx, idx] += me
-    free = free_dofs(ne)
+    for j, k in beam.springs:
+        K[2 * j, 2 * j] += k
+    free = free_dofs(ne, beam.rigid_nodes)
     M = M[np.ix_(free, free)]
     K = K[np.ix_(free, free)]
     return BeamMatrices(M, K, beam.alpha * M + beam.beta * K, l)
@@ -109,7 +141,7 @@ def _locate(x: np.ndarray, length: float, n_elements: int):
     return e, xi, on, l
 
 
-def shape_values(x: np.ndarray, length: float, n_elements: int):
+def shape_values(x: np.ndarray, length: float, n_elements: int, rigid_nodes: tuple[int, ...] | None = None):
     """Hermite shape functions at positions ``x`` (Eqs. 12-13), zero off the bridge.
 
     Parameters
@@ -117,8 +149,10 @@ def shape_values(x: np.ndarray, length: float, n_elements: int):
     x : ndarray, shape (...)
         Positions, m.
     length : float
-        Span, m.
+        Bridge length, m.
     n_elements : int
+    rigid_nodes : tuple of int or None
+        Nodes of the rigid supports (:attr:`vbisi.model.params.Beam.rigid_nodes`); None: both ends.
 
     Returns
     -------
@@ -141,25 +175,25 @@ def shape_values(x: np.ndarray, length: float, n_elements: int):
     )
     N = np.where(on[..., None], N, 0.0)
     dN = np.where(on[..., None], dN, 0.0)
-    # Global DOF g = 2e..2e+3 -> free index: the end deflections (g = 0 and g = 2 Ne) are
-    # removed, so g -> g - 1 before the right support and g -> g - 2 after it.
-    g = 2 * e[..., None] + np.arange(4)
-    dofs = g - 1 - (g > 2 * n_elements)
-    dofs = np.where((g == 0) | (g == 2 * n_elements), -1, dofs)
+    # Global DOF g = 2e..2e+3 -> free index (-1: a rigid support's deflection).
+    dofs = dof_index(n_elements, rigid_nodes)[2 * e[..., None] + np.arange(4)]
     return dofs, N, dN
 
 
-def shape_matrix(x: np.ndarray, length: float, n_elements: int) -> np.ndarray:
-    """Dense ``N(x)`` rows for positions ``x``.
+def shape_matrix(
+    x: np.ndarray, length: float, n_elements: int, rigid_nodes: tuple[int, ...] | None = None
+) -> np.ndarray:
+    """Dense ``N(x)`` rows for positions ``x`` (``rigid_nodes`` as :func:`shape_values`).
 
     Returns
     -------
-    ndarray, shape (len(x), 2 Ne)
+    ndarray, shape (len(x), n_free)
         ``y(x) = N(x) @ y`` for free DOF vector ``y``.
     """
     x = np.atleast_1d(np.asarray(x, dtype=float))
-    dofs, N, _ = shape_values(x, length, n_elements)
-    out = np.zeros((x.size, 2 * n_elements))
+    dofs, N, _ = shape_values(x, length, n_elements, rigid_nodes)
+    n_free = 2 * (n_elements + 1) - (2 if rigid_nodes is None else len(rigid_nodes))
+    out = np.zeros((x.size, n_free))
     rows = np.repeat(np.arange(x.size), 4)
     d = dofs.reshape(-1)
     keep = d >= 0
@@ -177,10 +211,12 @@ class ModalBasis:
         Squared circular natural frequencies, rad^2/s^2, ascending.
     cm : ndarray, shape (n_modes,)
         Modal damping ``alpha + beta w2``, 1/s (twice damping ratio times omega).
-    Phi : ndarray, shape (2 Ne, n_modes)
+    Phi : ndarray, shape (n_free, n_modes)
         Mode shapes in the free DOFs (mass-normalised, so per sqrt(kg)).
     length : float
     n_elements : int
+    rigid_nodes : tuple of int or None
+        Nodes of the rigid supports (None: both ends, the simply supported span).
     """
 
     w2: np.ndarray
@@ -188,6 +224,7 @@ class ModalBasis:
     Phi: np.ndarray
     length: float
     n_elements: int
+    rigid_nodes: tuple[int, ...] | None = None
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -215,8 +252,8 @@ class ModalBasis:
         dphi : ndarray, shape (..., n_modes)
             Only when ``derivative`` is true.
         """
-        dofs, N, dN = shape_values(x, self.length, self.n_elements)
-        # Support DOFs (-1) carry zero shape function values by construction of the BCs.
+        dofs, N, dN = shape_values(x, self.length, self.n_elements, self.rigid_nodes)
+        # Rigid support DOFs (-1) read the zero row: their deflection is held at zero.
         Phi_ext = np.vstack([self.Phi, np.zeros((1, self.Phi.shape[1]))])
         rows = Phi_ext[dofs]  # (..., 4, n_modes)
         phi = np.einsum("...k,...km->...m", N, rows)
@@ -227,15 +264,16 @@ class ModalBasis:
 
 @single_threaded
 def modal_basis(beam: Beam) -> ModalBasis:
-    """Solve the generalised eigenproblem ``K phi = w^2 M phi`` of the assembled beam."""
+    """Solve the generalised eigenproblem ``K phi = w^2 M phi`` of the assembled beam (all modes)."""
     mats = beam_matrices(beam)
     w2, Phi = scipy.linalg.eigh(mats.K, mats.M)
-    return ModalBasis(w2, beam.alpha + beam.beta * w2, Phi, beam.length, beam.n_elements)
+    rigid = None if beam.rigid_nodes == (0, beam.n_elements) else beam.rigid_nodes
+    return ModalBasis(w2, beam.alpha + beam.beta * w2, Phi, beam.length, beam.n_elements, rigid)
 
 
 @single_threaded
 def natural_frequencies(beam: Beam, n: int | None = None) -> np.ndarray:
-    """The beam's first ``n`` natural frequencies, Hz (all ``2 Ne`` when ``n`` is None)."""
+    """The beam's first ``n`` natural frequencies, Hz (all ``n_free`` when ``n`` is None)."""
     mats = beam_matrices(beam)
     w2 = scipy.linalg.eigh(mats.K, mats.M, eigvals_only=True)
     f = np.sqrt(w2) / (2 * np.pi)

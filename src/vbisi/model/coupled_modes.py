@@ -58,7 +58,10 @@ def coupled_frequencies(beam, vehicle, x_front: float, *, n: int = 6) -> tuple[n
     vm = vehicle_matrices(vehicle)
     xa = x_front - np.asarray(vm.axle_offsets, dtype=float)
     on = (xa > 0) & (xa < beam.length)
-    N = shape_matrix(np.clip(xa, 0.0, beam.length), beam.length, beam.n_elements) * on[:, None]
+    N = (
+        shape_matrix(np.clip(xa, 0.0, beam.length), beam.length, beam.n_elements, beam.rigid_nodes)
+        * on[:, None]
+    )
     ku = np.asarray(vm.Ku, dtype=float)
     kt = ku.sum(axis=0)
     nb, nv = bm.M.shape[0], vm.M.shape[0]
@@ -106,7 +109,7 @@ def vehicle_frequency_shift(beam, vehicle, *, n_positions: int = 41) -> dict[str
     -------
     dict
         ``bridge_alone_hz`` (first frequency of the beam), ``coupled_midspan_hz`` (the
-        vehicle's axles centred on mid-span), ``coupled_crossing_mean_hz`` (mean over the
+        vehicle's axles centred on mid-span, :attr:`vbisi.model.params.Beam.midspan`), ``coupled_crossing_mean_hz`` (mean over the
         positions with an axle on the span: what a forced segment's spectrum averages),
         ``ratio_midspan`` and ``ratio_crossing_mean`` (coupled / alone), and ``position_m`` (the
         mid-span front-axle position).
@@ -114,7 +117,7 @@ def vehicle_frequency_shift(beam, vehicle, *, n_positions: int = 41) -> dict[str
     from vbisi.model.vehicle import vehicle_matrices
 
     offsets = np.asarray(vehicle_matrices(vehicle).axle_offsets, dtype=float)
-    x_mid = 0.5 * beam.length + float(offsets.mean())
+    x_mid = beam.midspan + float(offsets.mean())
     c_mid, f_b = coupled_frequencies(beam, vehicle, x_mid, n=1)
     xs = np.linspace(0.0, beam.length + float(offsets.max()), n_positions + 2)[1:-1]
     c_all = np.array([coupled_frequencies(beam, vehicle, x, n=1)[0][0] for x in xs])

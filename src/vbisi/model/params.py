@@ -6,6 +6,7 @@ objects here and nowhere else (:func:`parameter_names`, :func:`pack`, :func:`unp
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass, field, fields
 
@@ -202,6 +203,17 @@ class Beam:
         Mass per unit length, kg/m.
     alpha, beta : float
         Rayleigh damping, C = alpha M + beta K (1/s and s); zero allowed.
+    supports : tuple of float or None
+        Positions of the supports, m from the entrance, strictly increasing in ``[0, length]``,
+        at least two (None: ``(0, length)``, the simply supported span). Each must fall on a
+        node of the mesh of ``n_elements`` equal elements (``x n_elements / length`` whole),
+        so ``n_elements`` counts the elements of all spans together: a span of length ``s``
+        has ``s n_elements / length`` of them.
+    support_stiffness : tuple of float or None
+        Vertical stiffness of each support, N/m (one per support; ``inf`` or None for a rigid
+        one).
+        None: every support rigid (a constraint on the deflection at its node); a finite
+        value is a spring on that deflection (an elastic bearing).
     """
 
     length: float
@@ -210,6 +222,8 @@ class Beam:
     rhoA: float
     alpha: float = 0.0
     beta: float = 0.0
+    supports: tuple[float, ...] | None = None
+    support_stiffness: tuple[float, ...] | None = None
 
     def __post_init__(self):
         if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int | np.integer):
@@ -231,10 +245,44 @@ class Beam:
         object.__setattr__(self, "EI", ei)
         object.__setattr__(self, "n_elements", int(self.n_elements))
         _check_positive(self, ("length", "rhoA", "alpha", "beta"), allow_zero=("alpha", "beta"))
+        sup, kst = _check_supports(self.supports, self.support_stiffness, self.length, self.n_elements)
+        object.__setattr__(self, "supports", sup)
+        object.__setattr__(self, "support_stiffness", kst)
+
+    @property
+    def simply_supported(self) -> bool:
+        """Whether the beam is the default: rigid supports at both ends only."""
+        return self.supports == (0.0, float(self.length)) and self.support_stiffness is None
+
+    @property
+    def midspan(self) -> float:
+        """Middle of the span nearest the bridge's middle, m (``length / 2`` when simply supported).
+
+        The point whose deflection a run reports as mid-span (``y_mid``); the first such span on
+        a tie (two equal spans: the middle of the first).
+        """
+        return _midspan(self.supports, self.length)
+
+    @property
+    def support_nodes(self) -> tuple[int, ...]:
+        """Node index of each support (nodes ``j = 0..n_elements`` at ``j length / n_elements``)."""
+        return tuple(round(x * self.n_elements / self.length) for x in self.supports)
+
+    @property
+    def rigid_nodes(self) -> tuple[int, ...]:
+        """Nodes whose deflection a rigid support holds at zero."""
+        k = self.support_stiffness or (math.inf,) * len(self.supports)
+        return tuple(j for j, kj in zip(self.support_nodes, k, strict=True) if math.isinf(kj))
+
+    @property
+    def springs(self) -> tuple[tuple[int, float], ...]:
+        """``(node, stiffness N/m)`` of each elastic support."""
+        k = self.support_stiffness or (math.inf,) * len(self.supports)
+        return tuple((j, kj) for j, kj in zip(self.support_nodes, k, strict=True) if not math.isinf(kj))
 
     def to_dict(self) -> dict[str, object]:
-        """Fields as plain Python values (EI as a list)."""
-        return {
+        """Fields as plain Python values (EI as a list; the supports only where not the default)."""
+        out: dict[str, object] = {
             "length": self.length,
             "elements": self.n_elements,
             "EI": list(self.EI),
@@ -242,6 +290,70 @@ class Beam:
             "alpha": self.alpha,
             "beta": self.beta,
         }
+        if not self.simply_supported:
+            out["supports"] = list(self.supports)
+        if self.support_stiffness is not None:
+            out["support_stiffness"] = list(self.support_stiffness)
+        return out
+
+
+def _check_supports(supports, stiffness, length: float, n_elements: int):
+    """Validated ``(supports, support_stiffness)`` of a :class:`Beam` (see its docstring)."""
+    if supports is None:
+        sup = (0.0, float(length))
+    else:
+        try:
+            sup = tuple(float(v) for v in np.asarray(supports, dtype=float).ravel())
+        except (TypeError, ValueError):
+            raise InputError(f"must be a list of positions (m), got {supports!r}", field="supports") from None
+        if len(sup) < 2:
+            raise InputError(f"needs at least two positions, got {len(sup)}", field="supports")
+        for v in sup:
+            if not math.isfinite(v) or not 0.0 <= v <= length:
+                raise InputError(f"must lie in [0, length = {length:g}] m, got {v!r}", field="supports")
+        if any(b <= a for a, b in itertools.pairwise(sup)):
+            raise InputError(f"must increase strictly, got {list(sup)}", field="supports")
+        if not _on_nodes(sup, length, n_elements):
+            fit = next((n for n in range(n_elements, MAX_ELEMENTS + 1) if _on_nodes(sup, length, n)), None)
+            hint = f"; {fit} elements put every support on a node" if fit else ""
+            raise InputError(
+                f"every support must fall on a node of the {n_elements} equal elements "
+                f"(element length {length / n_elements:g} m), got {list(sup)}{hint}",
+                field="supports",
+            )
+    if stiffness is None:
+        return sup, None
+    try:
+        items = [stiffness] if np.ndim(stiffness) == 0 else list(np.asarray(stiffness, dtype=object).ravel())
+        # None (JSON's null for inf, as vbisi's files write it) is a rigid support.
+        kst = tuple(math.inf if v is None else float(v) for v in items)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"must be a list of stiffnesses (N/m), got {stiffness!r}", field="support_stiffness"
+        ) from None
+    if len(kst) != len(sup):
+        raise InputError(
+            f"needs one value per support ({len(sup)}), got {len(kst)}", field="support_stiffness"
+        )
+    for v in kst:
+        if math.isnan(v) or v <= 0:
+            raise InputError(f"must be > 0 (inf: rigid), got {v!r}", field="support_stiffness")
+    if all(math.isinf(v) for v in kst):
+        return sup, None
+    return sup, kst
+
+
+def _midspan(supports: tuple[float, ...], length: float) -> float:
+    """:attr:`Beam.midspan` of supports at ``supports`` (an overhang counts as a span)."""
+    edges = sorted({0.0, float(length), *supports})
+    mids = [0.5 * (a + b) for a, b in itertools.pairwise(edges)]
+    between = [m for m in mids if supports[0] <= m <= supports[-1]] or mids
+    return min(between, key=lambda m: abs(m - 0.5 * length))
+
+
+def _on_nodes(sup: tuple[float, ...], length: float, n_elements: int) -> bool:
+    """Whether every position is a node of ``n_elements`` equal elements (to 1e-9 of one)."""
+    return all(abs(x * n_elements / length - round(x * n_elements / length)) <= 1e-9 for x in sup)
 
 
 # --------------------------------------------------------------------------------------------
@@ -315,6 +427,9 @@ class Known:
         Pitch inertia as ``inertia_factor * ms d1 d2`` (1.0: Eq. 7).
     cu1, cu2 : float
         Tyre damping, front / rear, N s/m, taken as known (default 0: none, the paper's model).
+    supports, support_stiffness : tuple of float or None
+        The bridge's supports (m) and their stiffness (N/m), as :class:`Beam`'s (None: rigid
+        supports at both ends).
     """
 
     M: float
@@ -324,6 +439,8 @@ class Known:
     inertia_factor: float = 1.0
     cu1: float = 0.0
     cu2: float = 0.0
+    supports: tuple[float, ...] | None = None
+    support_stiffness: tuple[float, ...] | None = None
 
     def __post_init__(self):
         _check_positive(self, ("M", "D", "length", "inertia_factor"))
@@ -332,6 +449,26 @@ class Known:
             raise InputError(f"must be a whole number, got {self.n_elements!r}", field="elements")
         if not 1 <= self.n_elements <= MAX_ELEMENTS:
             raise InputError(f"must be 1..{MAX_ELEMENTS}", field="elements")
+        sup, kst = _check_supports(self.supports, self.support_stiffness, self.length, self.n_elements)
+        object.__setattr__(self, "supports", sup)
+        object.__setattr__(self, "support_stiffness", kst)
+
+    @property
+    def simply_supported(self) -> bool:
+        """Whether the bridge is the default: rigid supports at both ends only."""
+        return self.supports == (0.0, float(self.length)) and self.support_stiffness is None
+
+    @property
+    def midspan(self) -> float:
+        """As :attr:`Beam.midspan`, m."""
+        return _midspan(self.supports, self.length)
+
+    @property
+    def rigid_nodes(self) -> tuple[int, ...]:
+        """As :attr:`Beam.rigid_nodes`."""
+        nodes = [round(x * self.n_elements / self.length) for x in self.supports]
+        k = self.support_stiffness or (math.inf,) * len(nodes)
+        return tuple(j for j, kj in zip(nodes, k, strict=True) if math.isinf(kj))
 
     @classmethod
     def from_truth(cls, vehicle: HalfCar, beam: Beam) -> Known:
@@ -347,6 +484,8 @@ class Known:
             factor,
             cu1=vehicle.cu1,
             cu2=vehicle.cu2,
+            supports=beam.supports,
+            support_stiffness=beam.support_stiffness,
         )
 
     @property
@@ -412,6 +551,8 @@ def unpack(theta: np.ndarray, known: Known) -> tuple[HalfCar, Beam]:
         rhoA=float(theta[9]),
         alpha=float(theta[10]),
         beta=float(theta[11]),
+        supports=known.supports,
+        support_stiffness=known.support_stiffness,
     )
     return vehicle, beam
 

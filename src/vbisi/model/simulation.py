@@ -269,7 +269,7 @@ class SimulationResult:
     q : ndarray, shape (n_steps, n_modes)
         Bridge modal displacements (``y = Phi @ q``).
     y_mid : ndarray, shape (n_steps,)
-        Bridge mid-span deflection, m, up positive.
+        Bridge mid-span deflection (at :attr:`vbisi.model.params.Beam.midspan`), m, up positive.
     modes : ModalBasis
         The bridge's modes.
     iterations : int
@@ -300,7 +300,7 @@ class SimulationResult:
     speed: np.ndarray | None = None
 
     def nodal_displacements(self) -> np.ndarray:
-        """Bridge free-DOF displacement history ``y = q Phi^T``, shape (n_steps, 2 Ne)."""
+        """Bridge free-DOF displacement history ``y = q Phi^T``, shape (n_steps, n_free)."""
         return self.q @ self.modes.Phi.T
 
 
@@ -469,7 +469,7 @@ def simulate(
         )
     V = vehicle.contact_forces(resp.a)
     q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi, method=bridge_integration)
-    y_mid = q.x @ modes.at(np.array([beam.length / 2]))[0]
+    y_mid = q.x @ modes.at(np.array([beam.midspan]))[0]
     return SimulationResult(
         t=path.t,
         x_axles=x_axles,

@@ -378,7 +378,7 @@ def sprung_mass_model(v: SprungMass, gravity: float = GRAVITY) -> VehicleModel:
 
 
 # ---------------------------------------------------------------------------------------------
-# Beam (built here: Hermite cubic elements, simply supported)
+# Beam (built here: Hermite cubic elements on rigid supports and elastic bearings)
 # ---------------------------------------------------------------------------------------------
 
 
@@ -392,8 +392,12 @@ class FineBeam:
         Span, m.
     n_elements : int
     M, K, C : ndarray, shape (nb, nb)
-        Free-DOF matrices (kg, N/m, N s/m), DOFs per node ``[y, theta]`` with ``y_0`` and
-        ``y_Ne`` removed.
+        Free-DOF matrices (kg, N/m, N s/m), DOFs per node ``[y, theta]`` with the deflection of
+        each rigid support's node removed (default: ``y_0`` and ``y_Ne``).
+    held : tuple of int
+        Fine-mesh nodes whose deflection a rigid support holds.
+    midspan : float or None
+        Where ``y_mid`` is read, m (None: ``length / 2``).
     """
 
     length: float
@@ -401,6 +405,8 @@ class FineBeam:
     M: np.ndarray
     K: np.ndarray
     C: np.ndarray
+    held: tuple[int, ...] | None = None
+    midspan: float | None = None
 
     @property
     def n_dof(self) -> int:
@@ -454,9 +460,10 @@ class FineBeam:
     @property
     def _free_index(self) -> np.ndarray:
         ne = self.n_elements
+        held = (0, ne) if self.held is None else self.held
         idx = np.full(2 * ne + 2, -1, dtype=np.int64)
         keep = np.ones(2 * ne + 2, dtype=bool)
-        keep[[0, 2 * ne]] = False
+        keep[[2 * j for j in held]] = False
         idx[keep] = np.arange(keep.sum())
         return idx
 
@@ -474,7 +481,10 @@ def fine_beam(beam: Beam, min_elements: int = 40) -> FineBeam:
     """Re-mesh ``beam`` with ``m * beam.n_elements >= min_elements`` Hermite elements.
 
     Each input element is split into ``m = ceil(min_elements / Ne)`` equal elements with its
-    ``EI``; ``rhoA`` is uniform; Rayleigh damping ``C = alpha M + beta K`` as in ``beam``.
+    ``EI``; ``rhoA`` is uniform; Rayleigh damping ``C = alpha M + beta K`` as in ``beam``. The
+    supports (on nodes of ``beam``'s mesh, hence of the fine one) hold their node's deflection
+    (rigid) or add a spring to ground on it (``support_stiffness``, N/m); ``K`` includes the
+    springs, so Rayleigh's ``beta K`` damps them as in vbisi's model.
     """
     m = max(1, math.ceil(min_elements / beam.n_elements))
     ne = m * beam.n_elements
@@ -510,11 +520,21 @@ def fine_beam(beam: Beam, min_elements: int = 40) -> FineBeam:
         s = slice(2 * e, 2 * e + 4)
         Kg[s, s] += ei[e] * k0
         Mg[s, s] += beam.rhoA * m0
+    # Supports: the fine-mesh node at each position; rigid ones removed, bearings as springs.
+    stiff = beam.support_stiffness or (math.inf,) * len(beam.supports)
+    held = []
+    for x, k in zip(beam.supports, stiff, strict=True):
+        node = int(np.rint(x / le))
+        if math.isinf(k):
+            held.append(node)
+        else:
+            Kg[2 * node, 2 * node] += k
     keep = np.ones(nd, dtype=bool)
-    keep[[0, 2 * ne]] = False
+    keep[[2 * j for j in held]] = False
     M = Mg[np.ix_(keep, keep)]
     K = Kg[np.ix_(keep, keep)]
-    return FineBeam(beam.length, ne, M, K, beam.alpha * M + beam.beta * K)
+    mid = None if beam.simply_supported else beam.midspan
+    return FineBeam(beam.length, ne, M, K, beam.alpha * M + beam.beta * K, tuple(held), mid)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -718,7 +738,7 @@ def _integrate(vehicle, fb, road, path, n_steps, dt, substeps, alpha) -> Coupled
     w = r_all[k_int] + np.sum(N * xb, axis=-1)
     wd = rp_all[k_int] * vf[:, None] + np.sum(N * vb, axis=-1) + vf[:, None] * np.sum(dN * xb, axis=-1)
     F = -(P + kc * (w - X[:, zc]) + cc * (wd - V[:, zc]))
-    mid_idx, mid_N, _ = fb.shape(0.5 * fb.length)
+    mid_idx, mid_N, _ = fb.shape(0.5 * fb.length if fb.midspan is None else fb.midspan)
     acc_v = R[:, nb:] @ np.linalg.inv(vehicle.M).T
     return CoupledResult(
         t=t_out,
