@@ -648,7 +648,7 @@ def _bridge_part_modes(theta, c, out, width, w2, cm, phi):  # pragma: no cover -
     """:func:`_bridge_part_into` of a feasible theta with its beam's modes given (:func:`_modes`)."""
     (total_mass, wheelbase, inertia_factor, gravity, dt, _ne, _n_pad, _dof_map, _l3, _ml,
      _ke_pat, _me_pat, acc, elem0, N0, elem1, N1, dof_table, k_start, k_stop, start0, W0,
-     start1, W1, _ut0, _ut1, QT, sos, gain, edge, exact) = c  # fmt: skip
+     start1, W1, _ut0, _ut1, QT, sos, gain, edge, exact, _k_diag) = c  # fmt: skip
     veh = _contact(theta, total_mass, wheelbase, inertia_factor, gravity)
     coef = modal_coefficients(w2, cm, dt, exact)
     if len(width):
