@@ -338,3 +338,23 @@ def test_a_support_off_the_mesh_is_an_error_of_the_command(tmp_path, capsys):
     path = _scenario(tmp_path, "support_stiffness = [1e9, 1e9]")
     assert main(["simulate", str(path), "--out", str(tmp_path / "o2"), "--quiet"]) != 0
     assert "needs supports" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------
+# The coupled frequencies (bridge-frequency)
+
+
+def test_coupled_frequencies_with_a_mass_on_a_rigid_support():
+    """A sprung mass parked on the middle support of two spans does not couple (the support
+    does not move): the coupled frequencies are the bridge's. Parked mid-span of the first span
+    it lowers the first frequency (its mass rides with the mode)."""
+    from vbisi.model.coupled_modes import coupled_frequencies
+    from vbisi.model.params import SprungMass
+
+    beam = Beam(40.0, 16, EI, RHOA, supports=[0, 20, 40])
+    mass = SprungMass(m=2e4, k=4e7)
+    on_support, alone = coupled_frequencies(beam, mass, 20.0, n=3)
+    np.testing.assert_allclose(alone, natural_frequencies(beam, 3), rtol=1e-12)
+    np.testing.assert_allclose(on_support, alone, rtol=1e-9)
+    in_span, _ = coupled_frequencies(beam, mass, 10.0, n=3)
+    assert in_span[0] < alone[0]

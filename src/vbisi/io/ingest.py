@@ -252,7 +252,9 @@ def _prior_values(doc: dict[str, Any], n_el: int) -> dict[str, float]:
         from vbisi.model.params import Beam
 
         try:
-            modes = modal_basis(Beam(length, n_el, tuple(ei), block[0], block[1] or 0.0, block[2] or 0.0))
+            supports = {k: known[k] for k in ("supports", "support_stiffness") if known.get(k) is not None}
+            beam = Beam(length, n_el, tuple(ei), block[0], block[1] or 0.0, block[2] or 0.0, **supports)
+            modes = modal_basis(beam)
             f1, z1 = float(modes.frequencies_hz[0]), float(modes.damping_ratios[0])
         except (InputError, ValueError, np.linalg.LinAlgError):
             return out

@@ -217,6 +217,8 @@ class ModalBasis:
     n_elements : int
     rigid_nodes : tuple of int or None
         Nodes of the rigid supports (None: both ends, the simply supported span).
+    mid : float or None
+        :attr:`vbisi.model.params.Beam.midspan`, m (None: ``length / 2``).
     """
 
     w2: np.ndarray
@@ -225,6 +227,12 @@ class ModalBasis:
     length: float
     n_elements: int
     rigid_nodes: tuple[int, ...] | None = None
+    mid: float | None = None
+
+    @property
+    def midspan(self) -> float:
+        """Where a run's mid-span deflection is read, m (:attr:`vbisi.model.params.Beam.midspan`)."""
+        return 0.5 * self.length if self.mid is None else self.mid
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -268,7 +276,8 @@ def modal_basis(beam: Beam) -> ModalBasis:
     mats = beam_matrices(beam)
     w2, Phi = scipy.linalg.eigh(mats.K, mats.M)
     rigid = None if beam.rigid_nodes == (0, beam.n_elements) else beam.rigid_nodes
-    return ModalBasis(w2, beam.alpha + beam.beta * w2, Phi, beam.length, beam.n_elements, rigid)
+    mid = None if beam.simply_supported else beam.midspan
+    return ModalBasis(w2, beam.alpha + beam.beta * w2, Phi, beam.length, beam.n_elements, rigid, mid)
 
 
 @single_threaded

@@ -296,6 +296,6 @@ def bridge_midspan_acceleration(result, tail_s: float = 5.0) -> tuple[np.ndarray
         x = np.vstack([x, x_tail])
         V = np.vstack([V, np.zeros((n_tail, V.shape[1]))])
     q, _ = bridge_modal_response(result.modes, x, V, dt)
-    phi_mid = result.modes.at(np.array([result.modes.length / 2]))[0]
+    phi_mid = result.modes.at(np.array([result.modes.midspan]))[0]
     t_all = t[0] + dt * np.arange(x.shape[0])
     return t_all, q.a @ phi_mid
