@@ -255,12 +255,19 @@ def _undetermined_why(entry) -> str:
 
 def _warn_f1_far_from_prior(config, f1: float) -> None:
     """One stderr line when the identified f1 is far off the prior's (a unit slip, most often)."""
+    import itertools
+
     from vbisi.model.params import parameter_names
     from vbisi.model.plausibility import beam_f1_hz, f1_prior_warning
 
     p = dict(zip(parameter_names(config.known.n_elements), config.prior, strict=True))
     ei = [v for k, v in p.items() if k.startswith("EI")]
-    line = f1_prior_warning(beam_f1_hz(config.known.length, ei, p["rhoA"]), float(f1))
+    # On several supports the first mode is about the longest span's (exact for equal spans).
+    known = config.known
+    span = (
+        known.length if known.simply_supported else max(b - a for a, b in itertools.pairwise(known.supports))
+    )
+    line = f1_prior_warning(beam_f1_hz(span, ei, p["rhoA"]), float(f1))
     if line is not None:
         print(f"vbisi: warning: {line}", file=sys.stderr)
 
