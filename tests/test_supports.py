@@ -364,7 +364,8 @@ def test_coupled_frequencies_with_a_mass_on_a_rigid_support():
 def test_simulate_then_identify_a_continuous_bridge_through_the_command(tmp_path, capsys):
     """`vbisi simulate` of the paper's truck over 2 x 20 m, then `vbisi identify` with the file
     written beside the run: f1 within 0.5 % of the truth, the supports in result.json's config,
-    and no warning that f1 is far off the prior's (that estimate takes the longest span)."""
+    and no warning that f1 is far off the prior's (that estimate takes the longest span); the
+    report states the supports among the knowns."""
     path = _scenario(tmp_path, "supports = [0.0, 20.0, 40.0]")
     out, res = tmp_path / "sim", tmp_path / "res"
     assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 0
@@ -376,3 +377,5 @@ def test_simulate_then_identify_a_continuous_bridge_through_the_command(tmp_path
     truth = json.loads((out / "truth.json").read_text())
     assert doc["config"]["known"]["supports"] == [0.0, 20.0, 40.0]
     assert abs(doc["bridge_frequencies_hz"][0] / truth["bridge_frequencies_hz"][0] - 1) < 5e-3
+    assert main(["report", str(res), "--quiet"]) == 0
+    assert "supports = [0, 20, 40] m" in (res / "report.html").read_text()

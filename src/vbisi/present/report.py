@@ -282,6 +282,10 @@ def _summary(inp: ReportInputs) -> str:
         for key, unit in (("M", "kg"), ("D", "m"), ("length", "m"), ("elements", "")):
             if key in known:
                 parts.append(f"{key} = {known[key]:g}{' ' + unit if unit else ''}")
+        for key, unit in (("supports", "m"), ("support_stiffness", "N/m")):  # where not the default
+            if isinstance(known.get(key), list):
+                vals = ", ".join("rigid" if v is None or v == float("inf") else f"{v:g}" for v in known[key])
+                parts.append(f"{key} = [{vals}] {unit}")
         rows.append(("Known (given)", escape(", ".join(parts))))
     if inp.profiler_path is not None:
         rows.append(("Road profiler", f"<code>{escape(inp.profiler_path)}</code>"))
