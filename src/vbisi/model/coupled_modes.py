@@ -109,8 +109,9 @@ def vehicle_frequency_shift(beam, vehicle, *, n_positions: int = 41) -> dict[str
     -------
     dict
         ``bridge_alone_hz`` (first frequency of the beam), ``coupled_midspan_hz`` (the
-        vehicle's axles centred on mid-span, :attr:`vbisi.model.params.Beam.midspan`), ``coupled_crossing_mean_hz`` (mean over the
-        positions with an axle on the span: what a forced segment's spectrum averages),
+        vehicle's axles centred on mid-span, :attr:`vbisi.model.params.Beam.midspan`),
+        ``coupled_crossing_mean_hz`` (mean over the positions with an axle on the span: what a
+        forced segment's spectrum averages),
         ``ratio_midspan`` and ``ratio_crossing_mean`` (coupled / alone), and ``position_m`` (the
         mid-span front-axle position).
     """
