@@ -19,6 +19,7 @@ independent full-FE generator (vbisi.synth.independent, its own assembly and int
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -46,12 +47,19 @@ def _hz(beta: float) -> float:
 
 def test_default_supports_are_the_simply_supported_span():
     plain = Beam(30.0, 7, EI, RHOA)
-    assert plain.supports == (0.0, 30.0) and plain.support_stiffness is None
+    assert (
+        plain.support_positions == (0.0, 30.0) and plain.supports is None and plain.support_stiffness is None
+    )
     assert plain.simply_supported and plain.rigid_nodes == (0, 7) and plain.midspan == 15.0
     # the same beam spelled out, with inf for a rigid support
     same = Beam(30.0, 7, EI, RHOA, supports=[0, 30], support_stiffness=[math.inf, math.inf])
     assert same == plain and same.to_dict() == plain.to_dict()
     assert "supports" not in plain.to_dict()
+    # ends follow a changed length; bearings at the ends stay at the ends
+    longer = dataclasses.replace(same, length=31.5)
+    assert longer.simply_supported and longer.midspan == 15.75
+    springs = dataclasses.replace(Beam(30.0, 7, EI, RHOA, support_stiffness=[1e9, 1e9]), length=31.5)
+    assert springs.springs == ((0, 1e9), (7, 1e9)) and springs.rigid_nodes == ()
 
 
 def test_supports_are_checked():
@@ -325,7 +333,7 @@ def test_simulate_a_continuous_bridge_through_the_command(tmp_path):
     beam = Beam(40.0, 8, EI, RHOA, supports=bridge["supports"], support_stiffness=bridge["support_stiffness"])
     assert beam.rigid_nodes == (0, 8) and beam.springs == ((4, 5e9),)
     ident = load_identification(out / "identification.toml")
-    assert ident.known.supports == (0.0, 20.0, 40.0)
+    assert ident.known.support_positions == (0.0, 20.0, 40.0)
     assert ident.known.support_stiffness == (math.inf, 5e9, math.inf)
     assert ident.to_dict()["known"]["supports"] == [0.0, 20.0, 40.0]
 

@@ -265,7 +265,9 @@ def _warn_f1_far_from_prior(config, f1: float) -> None:
     # On several supports the first mode is about the longest span's (exact for equal spans).
     known = config.known
     span = (
-        known.length if known.simply_supported else max(b - a for a, b in itertools.pairwise(known.supports))
+        known.length
+        if known.simply_supported
+        else max(b - a for a, b in itertools.pairwise(known.support_positions))
     )
     line = f1_prior_warning(beam_f1_hz(span, ei, p["rhoA"]), float(f1))
     if line is not None:

@@ -956,7 +956,7 @@ class FastResidual:
         dof_map[free] = np.arange(n_dof)
         # Elastic bearings: their stiffness on the free deflection DOF of their node.
         k_diag = np.zeros(n_dof)
-        nodes = [round(x * ne / known.length) for x in known.supports]
+        nodes = [round(x * ne / known.length) for x in known.support_positions]
         for j, k in zip(nodes, known.support_stiffness or (), strict=False):
             if math.isfinite(k):
                 k_diag[dof_map[2 * j]] += k

@@ -741,7 +741,7 @@ class IdentificationConfig:
                 # Tyre damping only where given: files without it read and write as before.
                 **{key: getattr(self.known, key) for key in ("cu1", "cu2") if getattr(self.known, key, 0.0)},
                 # Supports only where not the default (rigid at both ends).
-                **({} if self.known.simply_supported else {"supports": list(self.known.supports)}),
+                **({} if self.known.simply_supported else {"supports": list(self.known.support_positions)}),
                 **(
                     {}
                     if self.known.support_stiffness is None

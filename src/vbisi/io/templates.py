@@ -37,7 +37,9 @@ def identification_template(
         tyre = f"cu1 = {vehicle.cu1:.6g}        # N s/m, tyre damping (known)\ncu2 = {vehicle.cu2:.6g}\n"
     supports = ""  # written only for a bridge other than a simply supported span
     if not beam.simply_supported:
-        supports = f"supports = [{', '.join(f'{x:.10g}' for x in beam.supports)}]   # m from the entrance\n"
+        supports = (
+            f"supports = [{', '.join(f'{x:.10g}' for x in beam.support_positions)}]   # m from the entrance\n"
+        )
     if beam.support_stiffness is not None:
         k = ", ".join("inf" if math.isinf(v) else f"{v:.6g}" for v in beam.support_stiffness)
         supports += f"support_stiffness = [{k}]   # N/m per support (inf: rigid)\n"

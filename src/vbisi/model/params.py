@@ -205,7 +205,8 @@ class Beam:
         Rayleigh damping, C = alpha M + beta K (1/s and s); zero allowed.
     supports : tuple of float or None
         Positions of the supports, m from the entrance, strictly increasing in ``[0, length]``,
-        at least two (None: ``(0, length)``, the simply supported span). Each must fall on a
+        at least two (None: the two ends, the simply supported span; ``[0, length]`` given is
+        stored as None, so that ends follow a changed length). Each must fall on a
         node of the mesh of ``n_elements`` equal elements (``x n_elements / length`` whole),
         so ``n_elements`` counts the elements of all spans together: a span of length ``s``
         has ``s n_elements / length`` of them.
@@ -250,9 +251,14 @@ class Beam:
         object.__setattr__(self, "support_stiffness", kst)
 
     @property
+    def support_positions(self) -> tuple[float, ...]:
+        """The supports' positions, m (``(0, length)`` where ``supports`` is None)."""
+        return (0.0, float(self.length)) if self.supports is None else self.supports
+
+    @property
     def simply_supported(self) -> bool:
         """Whether the beam is the default: rigid supports at both ends only."""
-        return self.supports == (0.0, float(self.length)) and self.support_stiffness is None
+        return self.supports is None and self.support_stiffness is None
 
     @property
     def midspan(self) -> float:
@@ -261,23 +267,23 @@ class Beam:
         The point whose deflection a run reports as mid-span (``y_mid``); the first such span on
         a tie (two equal spans: the middle of the first).
         """
-        return _midspan(self.supports, self.length)
+        return _midspan(self.support_positions, self.length)
 
     @property
     def support_nodes(self) -> tuple[int, ...]:
         """Node index of each support (nodes ``j = 0..n_elements`` at ``j length / n_elements``)."""
-        return tuple(round(x * self.n_elements / self.length) for x in self.supports)
+        return tuple(round(x * self.n_elements / self.length) for x in self.support_positions)
 
     @property
     def rigid_nodes(self) -> tuple[int, ...]:
         """Nodes whose deflection a rigid support holds at zero."""
-        k = self.support_stiffness or (math.inf,) * len(self.supports)
+        k = self.support_stiffness or (math.inf,) * len(self.support_positions)
         return tuple(j for j, kj in zip(self.support_nodes, k, strict=True) if math.isinf(kj))
 
     @property
     def springs(self) -> tuple[tuple[int, float], ...]:
         """``(node, stiffness N/m)`` of each elastic support."""
-        k = self.support_stiffness or (math.inf,) * len(self.supports)
+        k = self.support_stiffness or (math.inf,) * len(self.support_positions)
         return tuple((j, kj) for j, kj in zip(self.support_nodes, k, strict=True) if not math.isinf(kj))
 
     def to_dict(self) -> dict[str, object]:
@@ -291,7 +297,7 @@ class Beam:
             "beta": self.beta,
         }
         if not self.simply_supported:
-            out["supports"] = list(self.supports)
+            out["supports"] = list(self.support_positions)
         if self.support_stiffness is not None:
             out["support_stiffness"] = list(self.support_stiffness)
         return out
@@ -321,8 +327,10 @@ def _check_supports(supports, stiffness, length: float, n_elements: int):
                 f"(element length {length / n_elements:g} m), got {list(sup)}{hint}",
                 field="supports",
             )
+    # The ends spelled out are the default, None: they follow the length (dataclasses.replace).
+    field_value = None if sup == (0.0, float(length)) else sup
     if stiffness is None:
-        return sup, None
+        return field_value, None
     try:
         items = [stiffness] if np.ndim(stiffness) == 0 else list(np.asarray(stiffness, dtype=object).ravel())
         # None (JSON's null for inf, as vbisi's files write it) is a rigid support.
@@ -339,8 +347,8 @@ def _check_supports(supports, stiffness, length: float, n_elements: int):
         if math.isnan(v) or v <= 0:
             raise InputError(f"must be > 0 (inf: rigid), got {v!r}", field="support_stiffness")
     if all(math.isinf(v) for v in kst):
-        return sup, None
-    return sup, kst
+        return field_value, None
+    return field_value, kst
 
 
 def _midspan(supports: tuple[float, ...], length: float) -> float:
@@ -454,19 +462,24 @@ class Known:
         object.__setattr__(self, "support_stiffness", kst)
 
     @property
+    def support_positions(self) -> tuple[float, ...]:
+        """As :attr:`Beam.support_positions`, m."""
+        return (0.0, float(self.length)) if self.supports is None else self.supports
+
+    @property
     def simply_supported(self) -> bool:
         """Whether the bridge is the default: rigid supports at both ends only."""
-        return self.supports == (0.0, float(self.length)) and self.support_stiffness is None
+        return self.supports is None and self.support_stiffness is None
 
     @property
     def midspan(self) -> float:
         """As :attr:`Beam.midspan`, m."""
-        return _midspan(self.supports, self.length)
+        return _midspan(self.support_positions, self.length)
 
     @property
     def rigid_nodes(self) -> tuple[int, ...]:
         """As :attr:`Beam.rigid_nodes`."""
-        nodes = [round(x * self.n_elements / self.length) for x in self.supports]
+        nodes = [round(x * self.n_elements / self.length) for x in self.support_positions]
         k = self.support_stiffness or (math.inf,) * len(nodes)
         return tuple(j for j, kj in zip(nodes, k, strict=True) if math.isinf(kj))
 

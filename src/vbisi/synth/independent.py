@@ -521,9 +521,9 @@ def fine_beam(beam: Beam, min_elements: int = 40) -> FineBeam:
         Kg[s, s] += ei[e] * k0
         Mg[s, s] += beam.rhoA * m0
     # Supports: the fine-mesh node at each position; rigid ones removed, bearings as springs.
-    stiff = beam.support_stiffness or (math.inf,) * len(beam.supports)
+    stiff = beam.support_stiffness or (math.inf,) * len(beam.support_positions)
     held = []
-    for x, k in zip(beam.supports, stiff, strict=True):
+    for x, k in zip(beam.support_positions, stiff, strict=True):
         node = int(np.rint(x / le))
         if math.isinf(k):
             held.append(node)
