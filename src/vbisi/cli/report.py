@@ -2,7 +2,9 @@
 
 ``vbisi report RESULT_DIR [--out FILE.html] [--run RUN.csv] [--truth TRUTH.json]
 [--profiler PROFILE.csv] [--quiet]`` writes one self-contained HTML page (default
-``RESULT_DIR/report.html``) summarising what ``vbisi identify`` wrote into ``RESULT_DIR``.
+``RESULT_DIR/report.html``) summarising what ``vbisi identify`` wrote into ``RESULT_DIR``, or
+the batch page of a ``vbisi batch`` folder (with the campaign's shared road, compared with
+``--profiler`` where given).
 """
 
 from __future__ import annotations
@@ -64,9 +66,11 @@ def add_commands(subparsers) -> None:
         "resources) summarising an identification folder written by `vbisi identify`: vehicle "
         "accelerations, estimated bridge vibration, road under both axles and its PSD against "
         "ISO 8608, IRI, the parameter table (with identified/true ratios when a truth.json is "
-        "found) and natural frequencies.",
+        "found) and natural frequencies. Given a `vbisi batch` folder, the batch page: every run, "
+        'the joint estimate and, with [joint] road = "shared", the campaign\'s shared road '
+        "(95 % band, ISO 8608 class, IRI per 100 m).",
     )
-    p.add_argument("result_dir", type=Path, help="output folder of `vbisi identify`")
+    p.add_argument("result_dir", type=Path, help="output folder of `vbisi identify` or of `vbisi batch`")
     p.add_argument(
         "--out", type=Path, default=None, help="HTML file to write (default RESULT_DIR/report.html)"
     )
@@ -86,7 +90,8 @@ def add_commands(subparsers) -> None:
         "--profiler",
         type=Path,
         default=None,
-        help="a measured road profile (CSV x, elevation in m) to compare PSDs with",
+        help="a measured road profile (CSV x, elevation in m, x from the bridge entrance) to "
+        "compare the estimated (or a batch's shared) road with",
     )
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_report)

@@ -38,6 +38,7 @@ __all__ = [
     "figure_png_base64",
     "figure_road_psd",
     "figure_roads",
+    "figure_shared_road",
     "figure_vehicle_acc",
     "new_figure",
     "parameter_label",
@@ -377,6 +378,100 @@ def figure_roads(
     axd.axhline(0.0, color="#888888", lw=0.6)
     for name, xd, d, color, ls in diffs:
         axd.plot(xd, scale * d, color=color, lw=0.9, ls=ls, label=name)
+    axd.set_xlabel("position x (m), bridge entrance at 0")
+    axd.set_ylabel(f"difference ({unit})")
+    style_axes(axd)
+    _legend(axd, ncols=2, loc="upper right")
+    ax.set_xlim(float(xv.min()), float(xv.max()))
+    _title(fig, title)
+    return fig
+
+
+def figure_shared_road(
+    x,
+    r,
+    std,
+    *,
+    x_measured=None,
+    measured=None,
+    bridge_length: float | None = None,
+    measured_label: str = "profiler",
+    title: str = "",
+) -> Figure:
+    """The road shared by a campaign's crossings with its 95 % band, against a profiler.
+
+    Parameters
+    ----------
+    x : array_like, shape (m,)
+        Positions (m), bridge entrance at 0.
+    r : array_like, shape (m,)
+        The shared road's elevation (m, up positive).
+    std : array_like, shape (m,)
+        Its standard error (m): the band is ``r ± 1.96 std``.
+    x_measured, measured : array_like, shape (k,), optional
+        A profiler's road on the same positions' axis (m, m), its trend removed as the
+        estimate's; give both or neither.
+    bridge_length : float, optional
+        Bridge span (m): the bridge ``[0, bridge_length]`` is shaded.
+    measured_label : str, default "profiler"
+        Legend entry of the profiler's road.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+        Top: the road and its band (mm) against x (m), the profiler dashed. Bottom: the
+        profiler's road less the estimate with the band about zero (mm), or the band's
+        half-width alone without a profiler.
+
+    Raises
+    ------
+    InputError
+        For arrays of bad shape or unequal length, a negative ``std``, or only one of
+        ``x_measured``/``measured``.
+    """
+    xv = _vector(x, "x")
+    rv = _vector(r, "r")
+    sv = _vector(std, "std")
+    _same_length(xv, rv, "x", "r")
+    _same_length(xv, sv, "x", "std")
+    if np.any(sv < 0):
+        raise InputError("a standard error must not be negative", field="std")
+    if (x_measured is None) != (measured is None):
+        raise InputError("give both x_measured and measured, or neither", field="measured")
+    half = 1.96 * sv
+    fig = new_figure(10.0, 5.6, grid=(2, 1), hgap=0.15)
+    gs = fig.add_gridspec(2, 1, height_ratios=(3.0, 1.3))
+    ax = fig.add_subplot(gs[0])
+    axd = fig.add_subplot(gs[1], sharex=ax)
+    if bridge_length is not None and float(bridge_length) > 0:
+        for a in (ax, axd):
+            a.axvspan(0.0, float(bridge_length), color=_C["bridge"], zorder=0, lw=0)
+        ax.axvspan(0.0, 0.0, color=_C["bridge"], label=f"bridge (0–{float(bridge_length):g} m)")
+    ax.fill_between(xv, 1e3 * (rv - half), 1e3 * (rv + half), color=_C["front"], alpha=0.25, lw=0,
+                    label="95 % band (± 1.96 standard errors)", zorder=2)  # fmt: skip
+    ax.plot(xv, 1e3 * rv, color=_C["front"], lw=1.1, label="shared road, estimated", zorder=4)
+    scale, unit = (1e6, "µm") if float(np.max(np.abs(half), initial=0.0)) < 1e-5 else (1e3, "mm")
+    axd.axhline(0.0, color="#888888", lw=0.6)
+    axd.fill_between(xv, -scale * half, scale * half, color=_C["front"], alpha=0.25, lw=0,
+                     label="95 % band about the estimate")  # fmt: skip
+    if x_measured is not None:
+        xm = _vector(x_measured, "x_measured")
+        em = _vector(measured, "measured")
+        _same_length(xm, em, "x_measured", "measured")
+        ax.plot(xm, 1e3 * em, color=_C["measured"], lw=1.2, ls="--", label=measured_label, zorder=3)
+        order = np.argsort(xm)
+        on = (xv >= xm[order][0]) & (xv <= xm[order][-1])
+        if on.any():
+            d = np.interp(xv[on], xm[order], em[order]) - rv[on]
+            axd.plot(xv[on], scale * d, color=_C["measured"], lw=0.9, ls="--",
+                     label=f"{measured_label} − estimate")  # fmt: skip
+    ax.set_ylabel("road elevation (mm)")
+    ax.set_title("Road shared by the crossings", y=1.0)
+    ax.tick_params(labelbottom=False)
+    style_axes(ax)
+    _legend(ax, ncols=2)
     axd.set_xlabel("position x (m), bridge entrance at 0")
     axd.set_ylabel(f"difference ({unit})")
     style_axes(axd)

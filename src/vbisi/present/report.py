@@ -827,7 +827,7 @@ def write_report(result_dir: Path, out_html: Path, **kw: Any) -> Path:
         raise InputError("the folder does not exist", source=str(out.parent), field="--out")
     refuse_overwriting_inputs([out], _report_inputs(result_dir, kw))
     if is_batch_dir(result_dir):
-        text = build_batch_report(result_dir)
+        text = build_batch_report(result_dir, profiler=kw.get("profiler"))
     else:
         text = build_report(result_dir, **kw)
     atomic_write_text(out, text)
