@@ -34,6 +34,7 @@ from vbisi.present.inputs import ReportInputs
 
 __all__ = [
     "COARSE_STEP_M",
+    "ERROR_SLOPE",
     "IRI_SEGMENT_M",
     "ROAD_DRAWS",
     "SHARED_IRI_SEGMENT_M",
@@ -59,6 +60,13 @@ SHARED_IRI_SEGMENT_M = 100.0
 
 #: Pairs of error draws (``r + e``, ``r - e``) behind the shared road's class and IRI intervals.
 ROAD_DRAWS = 40
+
+#: Exponent of the shared road's errors' PSD, ``n^-ERROR_SLOPE`` (:func:`road_errors`). Chosen on
+#: the campaign of tests/data/joint_shared_road (three crossings over a measured profile): white
+#: errors (0) of the standard error's size would raise the road's Gd(n0) some 20-fold, where the
+#: estimate's Gd(n0) is within 6 % of the profiler's; errors integrated twice from white noise (4)
+#: gave IRI intervals that held the profiler's IRI in 4 of 10 segments of 10 m; 2 held it in 9.
+ERROR_SLOPE = 2.0
 
 #: Grid (m) the shared road's class and IRI are computed on: the fit band ends at 2.83
 #: cycles/m and the IRI's slope base is 250 mm, so 5 cm loses nothing either uses.
@@ -329,13 +337,16 @@ def iso8608_bounds(letter: str) -> tuple[float, float]:
     return (0.0 if letter == "A" else mean / 2.0), (math.inf if letter == "H" else 2.0 * mean)
 
 
-def road_errors(road: SharedRoad, cutoff_per_m: float, n: int, rng: np.random.Generator) -> np.ndarray:
+def road_errors(
+    road: SharedRoad, cutoff_per_m: float, n: int, rng: np.random.Generator, *, slope: float = ERROR_SLOPE
+) -> np.ndarray:
     """Errors of the shared road drawn within its standard error: ``std · e``.
 
-    ``e`` is Gaussian with zero mean, unit variance at every point and no content above
-    ``cutoff_per_m`` (white noise cut off in the Fourier domain, circularly): the estimate has
-    no content beyond the identification's low-pass, so neither have its errors; below it they
-    are taken as uncorrelated from one wavelength to the next.
+    ``e`` is Gaussian with zero mean and unit variance at every point, its PSD falling as
+    ``n^-slope`` from the road's longest wave (its length) to ``cutoff_per_m`` and nothing above
+    (Fourier-domain shaping, circular): the estimate has no content beyond the identification's
+    low-pass, so neither have its errors. ``shared_road.csv`` gives the errors' size at each
+    point, not their correlation: :data:`ERROR_SLOPE` says how that was chosen.
 
     Parameters
     ----------
@@ -345,6 +356,8 @@ def road_errors(road: SharedRoad, cutoff_per_m: float, n: int, rng: np.random.Ge
     n : int
         Number of draws.
     rng : numpy.random.Generator
+    slope : float, default :data:`ERROR_SLOPE`
+        Exponent of the errors' PSD, ``n^-slope`` (0: white).
 
     Returns
     -------
@@ -352,14 +365,15 @@ def road_errors(road: SharedRoad, cutoff_per_m: float, n: int, rng: np.random.Ge
         The errors (m) on ``road.x``.
     """
     m = road.x.size
-    keep = np.fft.rfftfreq(m, road.step) <= cutoff_per_m
-    keep[0] = False  # the estimate has its mean removed, so have its errors
-    spec = np.fft.rfft(rng.standard_normal((n, m)), axis=1)
-    spec[:, ~keep] = 0.0
+    freq = np.fft.rfftfreq(m, road.step)
+    gain = np.zeros(freq.size)
+    keep = (freq > 0) & (freq <= cutoff_per_m)
+    gain[keep] = freq[keep] ** (-0.5 * slope)  # amplitude: the square root of the PSD's shape
+    spec = np.fft.rfft(rng.standard_normal((n, m)), axis=1) * gain
     e = np.fft.irfft(spec, n=m, axis=1)
     # the variance a point keeps of unit white noise: that of the circular filter's impulse response
-    share = float(np.sum(np.fft.irfft(keep.astype(float), n=m) ** 2))
-    return road.std * (e / math.sqrt(share) if share > 0 else np.zeros_like(e))
+    var = float(np.sum(np.fft.irfft(gain, n=m) ** 2))
+    return road.std * (e / math.sqrt(var) if var > 0 else np.zeros_like(e))
 
 
 def _coarse(road: SharedRoad) -> SharedRoad:
@@ -414,7 +428,7 @@ def _classes_between(lo: float, hi: float) -> str:
     return letters[0] if len(letters) == 1 else f"{letters[0]}–{letters[-1]}"
 
 
-def _segment_start(x0: float, seg: float) -> float:
+def _segment_start(x0: float) -> float:
     """The first IRI segment's start: the road's start rounded up to a multiple of 10 m from the
     bridge entrance, so that campaigns over one bridge share their segments."""
     return IRI_SEGMENT_M * math.ceil(x0 / IRI_SEGMENT_M - 1e-9)
@@ -547,8 +561,8 @@ def _shared_iri(road: SharedRoad, errors: np.ndarray, prof: np.ndarray | None) -
     if road.length < init:
         return note(f"IRI not computed: the shared road covers {road.length:.1f} m, less than the 11 m "
                     "the ASTM E1926 quarter car needs for its initialisation.")  # fmt: skip
-    seg_m = SHARED_IRI_SEGMENT_M if road.length >= SHARED_IRI_SEGMENT_M + IRI_SEGMENT_M else IRI_SEGMENT_M
-    start = _segment_start(float(road.x[0]), seg_m)
+    start = _segment_start(float(road.x[0]))
+    seg_m = SHARED_IRI_SEGMENT_M if road.x[-1] - start >= SHARED_IRI_SEGMENT_M - 1e-9 else IRI_SEGMENT_M
     if road.x[-1] - start < max(seg_m, init):
         start = float(road.x[0])
     header = ["Stretch x (m)", "IRI estimated (m/km)", "95 % within the standard error"]
@@ -574,8 +588,8 @@ def _shared_iri(road: SharedRoad, errors: np.ndarray, prof: np.ndarray | None) -
         "bridge entrance, so that campaigns over one bridge share them)"
         if seg_m == SHARED_IRI_SEGMENT_M
         else (
-            f"per {seg_m:g} m: the shared road covers {road.length:.1f} m, short of a "
-            f"{SHARED_IRI_SEGMENT_M:g} m segment"
+            f"per {seg_m:g} m: the shared road ({road.x[0]:.1f} to {road.x[-1]:.1f} m) holds no "
+            f"{SHARED_IRI_SEGMENT_M:g} m segment starting on a multiple of 10 m from the bridge entrance"
         )
     )
     return table(header, rows) + note(
