@@ -11,7 +11,9 @@ against the authors' own IRI values and the estimate against the profiler:
 - the page: the shared road's figure, PSD, class and IRI per 100 m, the profiler's IRI on the
   100 m segment that is the authors' second (2.4421 m/km), the estimate's near it, and the page
   fits a 1280 px window in a real browser;
-- a missing profiler file is refused naming ``--profiler``.
+- the joint estimate's own page (``vbisi report DIR/joint``) shows the same section;
+- a missing profiler file is refused naming ``--profiler``; a profiler for a batch without a
+  shared road gets a note saying why nothing is compared.
 """
 
 from __future__ import annotations
@@ -149,3 +151,29 @@ def test_a_missing_profiler_is_refused_naming_it(tmp_path):
     out = _vbisi("report", str(batch), "--profiler", str(tmp_path / "nope.csv"))
     assert out.returncode == 2
     assert "--profiler" in out.stderr and "nope.csv" in out.stderr
+
+
+def test_the_joint_estimates_page_shows_the_same_shared_road(page, tmp_path):
+    text, _ = page
+    batch = tmp_path / "batch"
+    shutil.copytree(CAMPAIGN / "batch", batch)
+    out = _vbisi("report", str(batch / "joint"), "--profiler", str(CAMPAIGN / "profiler.csv"))
+    assert out.returncode == 0, out.stderr
+    joint = (batch / "joint" / "report.html").read_text("utf-8")
+    assert "<h3>Shared road of the crossings</h3>" in joint
+    # one implementation: the IRI table and the class line are those of the batch page
+    i = joint.index("Shared road of the crossings")
+    assert _iri_rows(_road_section(text)) == _iri_rows(joint[i : joint.index("</section>", i)])
+    line = re.search(r"ISO 8608 class of the shared road:.*?</p>", _road_section(text)).group(0)
+    assert line in joint
+
+
+def test_a_profiler_for_a_batch_without_a_shared_road_says_why_nothing_is_compared(tmp_path):
+    batch = tmp_path / "batch"
+    shutil.copytree(CAMPAIGN / "batch", batch)
+    (batch / "joint" / "shared_road.csv").unlink()
+    out = _vbisi("report", str(batch), "--profiler", str(CAMPAIGN / "profiler.csv"))
+    assert out.returncode == 0, out.stderr
+    road = _road_section((batch / "report.html").read_text("utf-8"))
+    assert "No shared road: the joint fit has no shared road (set [joint] road = &quot;shared&quot;)" in road
+    assert "<img" not in road
