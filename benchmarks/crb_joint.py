@@ -288,6 +288,123 @@ def analyse_pair(
     return out
 
 
+def linear_bound(
+    X: np.ndarray,
+    E: np.ndarray,
+    s2: float,
+    prior_precision: np.ndarray,
+    g: np.ndarray,
+    *,
+    prior_draw: np.ndarray | None = None,
+    road: np.ndarray | None = None,
+) -> dict:
+    """The linearised MAP estimator's sd of ``g' z`` for ``min |r - X z|^2 / s2 + z' L z``.
+
+    Parameters
+    ----------
+    X : ndarray, shape (m, q)
+        The stacked residual's Jacobian in the unknowns ``z`` (log theta, offsets, ...).
+    E : ndarray, shape (K, m)
+        Noise realisations of the residual (its covariance is ``E'E / K``).
+    s2 : float
+        The estimator's noise scale (the residual is divided by ``sqrt(s2)``).
+    prior_precision : ndarray, shape (q, q)
+        ``L``; zero rows for unknowns without a prior.
+    g : ndarray, shape (q,) or (q, k)
+        Gradient(s) of the reported quantities in ``z``.
+    prior_draw : ndarray, shape (q, q), optional
+        Covariance of the prior's centre about the truth (default ``L^-1``: a prior that keeps
+        its promise; only where ``L`` is invertible).
+    road : ndarray, shape (m, n_r), optional
+        Columns of further unknowns without a prior (a shared road on a grid): profiled out by
+        projection, which is exact for a linear model (variable projection).
+
+    Returns
+    -------
+    dict
+        ``white`` the sandwich sd ``sqrt(g' A^-1 (B + L D L) A^-1 g)`` with ``A = X'X / s2 + L``,
+        ``B = X' C X / s2^2``, ``D`` = ``prior_draw``; ``noise_only`` without the prior's draw;
+        ``laplace`` ``sqrt(g' A^-1 g)`` (the Fisher bound where the noise is white at ``s2``);
+        ``cov`` the sandwich covariance (q, q). Arrays where ``g`` has several columns.
+    """
+    X = np.asarray(X, dtype=float)
+    E = np.asarray(E, dtype=float)
+    L = np.asarray(prior_precision, dtype=float)
+    if road is not None:  # profile the road: project X and the noise onto its complement
+        R = np.asarray(road, dtype=float)
+        X = X - R @ np.linalg.lstsq(R, X, rcond=None)[0]
+        E = E - (R @ np.linalg.lstsq(R, E.T, rcond=None)[0]).T
+    A = X.T @ X / s2 + L
+    XE = E @ X
+    B = XE.T @ XE / E.shape[0] / s2**2
+    D = np.linalg.pinv(L, hermitian=True) if prior_draw is None else np.asarray(prior_draw, dtype=float)
+    Ai = np.linalg.pinv(A, hermitian=True)
+    V = Ai @ (B + L @ D @ L) @ Ai
+    Vn = Ai @ B @ Ai
+    g = np.asarray(g, dtype=float)
+    G = g[:, None] if g.ndim == 1 else g
+
+    def sd(M):
+        v = np.sqrt(np.maximum(np.einsum("ik,ij,jk->k", G, M, G), 0.0))
+        return float(v[0]) if g.ndim == 1 else v
+
+    return {"white": sd(V), "noise_only": sd(Vn), "laplace": sd(Ai), "cov": V, "laplace_cov": Ai}
+
+
+def campaign_linearisation(objectives, theta, offsets, noise_rms, samples: int = 32, seed=0, h: float = 1e-3):
+    """A shared-road campaign's residual linearised at the truth, as ``vbisi batch --joint`` poses it.
+
+    The crossings' :class:`~vbisi.inverse.joint.JointObjective` with ``road="shared"`` (one road
+    under every crossing, profiled out: the runs' mean road is its least-squares estimate, so
+    the road's unknowns are in the Jacobian through the projection) re-weighted by each run's
+    propagated noise (:func:`vbisi.inverse.joint.noise_weighted`, at the truth), every run at
+    its TRUE offset. One crossing: its own road (no shared block).
+
+    Parameters
+    ----------
+    objectives : sequence of Objective
+        The crossings at their measured positions.
+    theta : ndarray, shape (p,)
+        The true parameters.
+    offsets : ndarray, shape (N,)
+        The true offsets, m (``Objective.with_offset``: the truth is the measured positions
+        plus the offset).
+    noise_rms : ndarray, shape (4,)
+        Each run's white acceleration noise, m/s^2.
+    samples : int
+        Noise realisations of the stacked residual.
+    seed
+        The realisations' seed.
+    h : float
+        Central-difference step of the offsets, m.
+
+    Returns
+    -------
+    dict
+        ``X`` (m, p + N) the Jacobian in (log theta, offsets); ``E`` (samples, m); ``s2``; ``joint``
+        the weighted joint at the true offsets.
+    """
+    from vbisi.inverse.joint import JointObjective, noise_weighted
+
+    n = len(objectives)
+    joint = JointObjective(objectives, road="shared" if n > 1 else "own")
+    jw, s2, _ = noise_weighted(
+        joint, theta, np.asarray(noise_rms, dtype=float), np.random.default_rng(seed), samples
+    )
+    d = np.asarray(offsets, dtype=float)
+    ja = jw.with_offsets(d)
+    J = log_jacobian(ja, theta)
+    cols = []
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        cols.append(
+            (jw.with_offsets(d + e).residual(theta) - jw.with_offsets(d - e).residual(theta)) / (2 * h)
+        )
+    E = ja.noise_samples(theta, samples, [seed, 1])
+    return {"X": np.column_stack([J, *cols]), "E": E, "s2": float(s2), "joint": ja}
+
+
 def p_within(sd: float, bias: float = 0.0, tol: float = TOLERANCE) -> float:
     """P(|f1 error| < tol) for log f1 ~ N(bias, sd^2)."""
     lo, hi = np.log1p(-tol), np.log1p(tol)
