@@ -5,7 +5,7 @@ simulator) on one bridge of :mod:`vbisi.experiments.robustness` (default the 30 
 made as benchmarks/joint_shared_road.py makes its campaigns (the stiff truck over one ISO 8608
 class A road, 7-10 m/s, white acceleration noise at the robustness grid's levels, each crossing's
 positions shifted by its own GPS bias ``|b| ~ U(0.2, 0.6)`` m with a random sign), with
-``max(--ns)`` crossings. For each N its first N crossings are
+``max(32, --ns)`` crossings (the same draw whatever ``--ns``). For each N its first N crossings are
 
 - **identified** jointly (``road = "shared"``: registration, one road under every crossing, every
   offset free under N(registered, 0.5^2); N = 1: the crossing's own road, its offset under
@@ -56,6 +56,9 @@ from vbisi.inverse.prior import LogPrior
 from vbisi.model.params import parameter_names
 
 SIGMA = S.SIGMA
+NMAX = 32
+"""The campaign is always drawn for at least this many crossings (its speeds and GPS biases
+depend on how many are drawn): the first N of the same draw for every N."""
 E_B2 = (0.2**2 + 0.2 * 0.6 + 0.6**2) / 3
 """E b^2 of a GPS bias with |b| ~ U(0.2, 0.6) m, m^2."""
 LOGU_VAR = float(
@@ -200,6 +203,7 @@ def fit(objs, truth, offsets, known, road, prior) -> dict:
         "abs_offset_err_m": float(est.mean() - offsets.mean()),
         "rel_offset_rms_m": rel,
         "road_err": road_err,
+        "offsets_true_m": offsets.tolist(),
         "fit": _verdict(res.extra.get("fit_quality")),
         "offsets_est_m": est.tolist(),
         "x": res.x.tolist(),
@@ -211,6 +215,7 @@ def fit(objs, truth, offsets, known, road, prior) -> dict:
 def figure(rows: list[dict], path: Path, title: str) -> None:
     """Three panels against N: |f1 error|, EI RMS error, road error; measured beside the bound."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import ScalarFormatter
 
     fig = Figure(figsize=(10.5, 3.6), layout="constrained")
     axes = fig.subplots(1, 3)
@@ -224,7 +229,7 @@ def figure(rows: list[dict], path: Path, title: str) -> None:
         b = np.array([r["bound"][sd] for r in rows])
         ax.plot(ns, b, "k-", label="bound: sandwich sd" if sd != "road_err" else "bound: noise and offset")
         if sd == "f1_sd_pct":
-            ax.fill_between(ns, 0, 1.96 * b, color="0.85", label="95 % of the bound")
+            ax.fill_between(ns, 0.05 * b.min(), 1.96 * b, color="0.85", label="95 % of the bound")
         if lap is not None:
             ax.plot(ns, [r["bound"][lap] for r in rows], "k:", label="bound: Laplace sd")
         m = [(r["n"], r["measured"][meas]) for r in rows if r.get("measured")]
@@ -238,6 +243,7 @@ def figure(rows: list[dict], path: Path, title: str) -> None:
         ax.set_xticks(ns, [str(v) for v in ns])
         ax.set_xlabel("crossings N (-)")
         ax.set_ylabel(label)
+        ax.yaxis.set_major_formatter(ScalarFormatter())
         ax.grid(True, which="both", lw=0.3)
     axes[0].legend(fontsize=7)
     axes[2].legend(fontsize=7)
@@ -262,12 +268,13 @@ def main(argv=None) -> int:
     )  # fmt: skip
     a = ap.parse_args(argv)
     measure = set(a.ns if a.measure is None else a.measure)
-    runs, offsets, f1, road, known, truth = S.crossings(a.bridge, a.campaign, max(a.ns), a.out / "cache")
+    nmax = max(NMAX, *a.ns)
+    runs, offsets, f1, road, known, truth = S.crossings(a.bridge, a.campaign, nmax, a.out / "cache")
     prior = truth * np.random.default_rng(5 + a.campaign).uniform(0.8, 1.2, truth.size)
     objs = [Objective(m, known) for m in runs]
     exact = None
     if a.split:
-        ex_runs = S.crossings(a.bridge, a.campaign, max(a.ns), a.out / "cache", noise=0.0)[0]
+        ex_runs = S.crossings(a.bridge, a.campaign, nmax, a.out / "cache", noise=0.0)[0]
         exact = [Objective(m, known) for m in ex_runs]
     fits_path = a.out / "fits.json"
     fits = json.loads(fits_path.read_text()) if fits_path.exists() else {}
