@@ -183,6 +183,8 @@ def frequency_row(theta, known, freq) -> np.ndarray:
     nv = len(VEHICLE_UNKNOWNS)
     at = int(freq[2]) if len(freq) > 2 else nv
     single = np.concatenate([theta[:nv], theta[at : at + 3 + known.n_elements]])
+    if known.cu_identified:  # an identified tyre damping (last in theta) leaves the modes alone
+        single = np.concatenate([single, [1.0, 1.0]])
     return np.array([(log_modal(single, known)[0] - np.log(f_meas)) / (std / f_meas)])
 
 

@@ -910,7 +910,8 @@ class FastResidual:
     size : int
         Length m of the residual (grid points).
     n_params : int
-        Length of theta, ``12 + n_elements``.
+        Length of theta, ``12 + n_elements`` (``14 + n_elements`` with the tyre damping
+        identified: ``cu1, cu2`` last).
     nfev : int
         Residual vectors evaluated so far (every row of :meth:`residuals` counts).
 
@@ -942,7 +943,7 @@ class FastResidual:
         ne = known.n_elements
         meas = objective.measurement
         self.size = int(objective.grid.size)
-        self.n_params = 12 + ne
+        self.n_params = int(known.n_unknowns)  # 12 + Ne (+ cu1, cu2 where identified)
         self.nfev = 0
         n_dof = 2 * ne
         # Free DOF of each element's four DOFs; the support DOFs point at the zero row n_dof.
@@ -1003,16 +1004,17 @@ class FastResidual:
             int(edge),
             bool(objective.bridge_integration == "exact"),  # last: the bridge's integration
         )
-        # Columns a bridge part depends on: d1, mu1, mu2 (contact forces) and the beam.
-        self._bridge_columns = np.array([0, 5, 6, *range(9, self.n_params)], dtype=np.int64)
+        # Columns a bridge part depends on: d1, mu1, mu2 (contact forces) and the beam (not an
+        # identified cu: the tyre damper changes the input, not the contact forces).
+        self._bridge_columns = np.array([0, 5, 6, *range(9, 12 + ne)], dtype=np.int64)
         # LAPACK's BLAS may start threads for the eigenproblem of a larger beam; keep it on one.
         self._width = _width(n_pad)
         self._one = single_threaded(_residual_one) if n_dof > 32 else _residual_one
         # The objective's AR prewhitening, applied to every output (a linear last stage).
         self._white = None if objective.whitening is None else np.asarray(objective.whitening, dtype=float)
         self._last: tuple[bytes, np.ndarray] | None = None  # (theta, bridge part) of the last residual
-        # Damped tyres (a known cu): the direct input is a lag whose time constant cu/ku depends
-        # on theta, so the vehicle part is not a combination of pre-filtered signals; it is
+        # Damped tyres (a known or identified cu): the direct input is a lag whose time constant
+        # cu/ku depends on theta, so the vehicle part is not a combination of pre-filtered signals; it is
         # formed at the samples and filtered with the bridge part's own compiled stages.
         self._damped = bool(known.tyre_damped)
         self._parts: dict[tuple, np.ndarray] = {}  # per-axle filtered parts (_damped_residual)
@@ -1024,7 +1026,7 @@ class FastResidual:
         thetas = np.ascontiguousarray(thetas, dtype=float)
         if thetas.ndim != 2 or thetas.shape[1] != self.n_params:
             raise InputError(
-                f"theta must have {self.n_params} values (12 + n_elements), got shape {thetas.shape}",
+                f"theta must have {self.n_params} values (the unknowns), got shape {thetas.shape}",
                 field="theta",
             )
         return thetas
@@ -1178,16 +1180,18 @@ class FastResidual:
         U2) - bridge`` with the direct input through the tyres' lag, less its fit by the lags'
         free responses (as :func:`vbisi.inverse.signals.project_lag_modes`).
 
-        Each axle's filtered input depends on that axle's ``mu, cs, ks, ku`` only and its lag's
-        free response on ``ku`` only: both are kept for the parameters last seen, so that the
-        columns of a Jacobian that leave an axle unchanged reuse its parts (the same bits).
+        Each axle's filtered input depends on that axle's ``mu, cs, ks, ku, cu`` only and its
+        lag's free response on ``cu/ku`` only: both are kept for the parameters last seen, so that
+        the columns of a Jacobian that leave an axle unchanged reuse its parts (the same bits).
+        The tyre damping is the known one, or ``theta``'s last two values where identified.
         """
         known = self.objective.known
-        cu = (known.cu1, known.cu2)
+        ne = known.n_elements
+        cu = (float(theta[12 + ne]), float(theta[13 + ne])) if known.cu_identified else (known.cu1, known.cu2)
         r = -bridge
         for i in range(2):
             mu, cs, ks, ku = (float(theta[j + i]) for j in (5, 1, 3, 7))
-            key = ("u", mu, cs, ks, ku)
+            key = ("u", mu, cs, ks, ku, cu[i])
             part = self._axle_part(i, key, self.objective.axle_input, i, mu, cs, ks, ku, cu[i])
             r = r + part if i == 0 else r - part
         Q = self._lag_basis(float(theta[7]), float(theta[8]), cu)
@@ -1195,12 +1199,12 @@ class FastResidual:
 
     def _lag_basis(self, ku1: float, ku2: float, cu: tuple[float, float]) -> np.ndarray:
         """Orthonormal columns spanning the filtered lag modes of the damped tyres (cached)."""
-        key = ("Q", ku1, ku2)
+        key = ("Q", ku1, ku2, *cu)
         if key not in self._parts:
             modes = np.zeros((self.size, 2))
             for i, ku in enumerate((ku1, ku2)):
                 if cu[i]:
-                    modes[:, i] = self._axle_part(i, ("h", ku), self._lag_mode, cu[i] / ku)
+                    modes[:, i] = self._axle_part(i, ("h", ku, cu[i]), self._lag_mode, cu[i] / ku)
             keep = np.any(modes != 0, axis=0)
             self._parts[key] = np.linalg.qr(modes[:, keep])[0] if keep.any() else np.zeros((self.size, 0))
         return self._parts[key]

@@ -37,7 +37,7 @@ from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate
 from vbisi.inverse.result import JointResult
 from vbisi.inverse.signals import ResidualFilter, uniform_grid
 from vbisi.inverse.statistics import run_statistics
-from vbisi.model.params import BRIDGE_UNKNOWNS, VEHICLE_UNKNOWNS, is_feasible, parameter_names, unpack
+from vbisi.model.params import BRIDGE_UNKNOWNS, VEHICLE_UNKNOWNS, is_feasible, unpack
 
 __all__ = ["JointObjective", "JointProblem", "JointResult", "run_statistics"]
 
@@ -55,10 +55,13 @@ class JointObjective:
     share_vehicle : bool
         True: every run is the same vehicle, so the 9 vehicle unknowns are shared and
         ``theta_joint`` has the single-run layout (:func:`vbisi.model.params.parameter_names`), 12 + Ne
-        values; the runs must then agree on the known mass, wheelbase and inertia factor.
+        values; the runs must then agree on the known mass, wheelbase, inertia factor and tyre
+        damping. Where the tyre damping is identified (``Known.cu_identified``) ``cu1, cu2`` are
+        the vehicle's, shared with it: the single-run layout's last two values.
         False: each run has its own vehicle unknowns; ``theta_joint`` is
         ``[vehicle of run 0 (9), ..., vehicle of run N-1 (9), rhoA, alpha, beta, EI_1..EI_Ne]``,
-        9 N + 3 + Ne values, named ``d1[0]``, ..., ``ku2[N-1]``, then the bridge names.
+        9 N + 3 + Ne values, named ``d1[0]``, ..., ``ku2[N-1]``, then the bridge names; the
+        tyre damping must then be known (identified per run it is refused: not implemented).
     road : {"own", "shared"}
         ``"own"`` (default): each run's road is its own (only ``R1 - R2`` within a run).
         ``"shared"``: all runs drove the same lane, so one road lies under every run: the
@@ -150,8 +153,16 @@ class JointObjective:
                     source=run_label(obj, i),
                     field="known",
                 )
+            if k.cu_identified != k0.cu_identified:
+                raise InputError(
+                    f"run {i} {'identifies' if k.cu_identified else 'states'} the tyre damping, run 0 "
+                    f"{'identifies' if k0.cu_identified else 'states'} it: a joint identification "
+                    "needs one of the two ([prior] or [known] cu1, cu2) for every run",
+                    source=run_label(obj, i),
+                    field="prior.cu1",
+                )
             if share_vehicle:
-                for name in ("M", "D", "inertia_factor"):
+                for name in ("M", "D", "inertia_factor", "cu1", "cu2"):
                     a, b = getattr(k, name), getattr(k0, name)
                     if not math.isclose(a, b, rel_tol=1e-12):
                         raise InputError(
@@ -160,6 +171,13 @@ class JointObjective:
                             source=run_label(obj, i),
                             field=f"known.{name}",
                         )
+        if k0.cu_identified and not share_vehicle:
+            raise InputError(
+                "the tyre damping is identified only with a shared vehicle (share_vehicle=True); "
+                "for a vehicle per run state it known ([known] cu1, cu2)",
+                source=run_label(objectives[0], 0),
+                field="prior.cu1",
+            )
         self.objectives = objectives
         self.known = k0
         self.n_runs = len(objectives)
@@ -167,7 +185,7 @@ class JointObjective:
         self.road_mode = road
         self.registration: Any = None
         self.n_elements = k0.n_elements
-        self.single_names = parameter_names(self.n_elements)
+        self.single_names = k0.names  # 12 + Ne (+ cu1, cu2 where identified: the vehicle's)
         bridge_names = BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(self.n_elements))
         if self.share_vehicle:
             self.names = self.single_names
@@ -923,7 +941,7 @@ class JointProblem:
         scaled = [p.copy() for p in pri]
         for t in scaled:
             t[9] *= ms
-            t[12:] *= ks
+            t[12 : 12 + j.known.n_elements] *= ks  # the EIs (not an identified cu after them)
         tail = prior_x[self.n_theta :]
         candidates = [j.combine(np.array(scaled))]
         repaired = [

@@ -40,7 +40,7 @@ from vbisi.inverse.signals import (
 )
 from vbisi.model.bridge import modal_basis, shape_matrix
 from vbisi.model.integration import MODAL_METHODS, integrate_acceleration, modal_response
-from vbisi.model.params import CHANNELS, GRAVITY, Known, is_feasible, parameter_names, unpack
+from vbisi.model.params import CHANNELS, GRAVITY, Known, is_feasible, unpack
 from vbisi.model.simulation import MIN_SPEED
 from vbisi.model.vehicle import half_car, tyre_lag
 
@@ -420,7 +420,7 @@ class Objective:
         self.offset = 0.0
         self._xb = None  # the axle positions the bridge sees, when not the measured ones
         m, k = self.measurement, self.known
-        self.names = parameter_names(k.n_elements)
+        self.names = k.names  # 12 + Ne unknowns (+ cu1, cu2 where identified)
         self.dt = m.dt
         x1, x2 = m.x[:, 0], m.x[:, 1]
         lo, hi = max(x1[0], x2[0]), min(x1[-1], x2[-1])

@@ -28,11 +28,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from vbisi.errors import InputError
-from vbisi.model.params import VEHICLE_UNKNOWNS, parameter_names
+from vbisi.model.params import TYRE_UNKNOWNS, VEHICLE_UNKNOWNS, parameter_names
 
 __all__ = ["DEFAULT_PRIOR", "PRIOR_GROUPS", "LogPrior", "PriorWidths"]
 
-PRIOR_GROUPS = ("vehicle", "mass", "damping", "stiffness", "element")
+PRIOR_GROUPS = ("vehicle", "mass", "damping", "stiffness", "element", "tyre_damping")
 """The groups of :class:`PriorWidths` (``[method] prior_sigma = {vehicle = ..., ...}``)."""
 
 
@@ -58,6 +58,10 @@ class PriorWidths:
         The common factor of every element's EI; default 0.3.
     element : float
         Each element's EI about the common factor; default 0.1.
+    tyre_damping : float
+        Each tyre's damping cu1, cu2, independent, where it is identified (``[prior] cu1, cu2``);
+        default 0.7: a tyre's damping is rarely on a datasheet, and the literature's values for
+        one truck tyre span a factor of about 2-3 (a few 1e3 to 1e4 N s/m).
     """
 
     vehicle: float = 0.25
@@ -65,6 +69,7 @@ class PriorWidths:
     damping: float = 0.7
     stiffness: float = 0.3
     element: float = 0.1
+    tyre_damping: float = 0.7
 
     def __post_init__(self):
         for f in fields(self):
@@ -157,7 +162,8 @@ class LogPrior:
     def structured(cls, names: Sequence[str], widths: PriorWidths = DEFAULT_PRIOR) -> LogPrior:
         """The structured prior of :class:`PriorWidths` over ``names``.
 
-        Vehicle parameters (of every run) and the bridge's rhoA, alpha, beta are independent;
+        Vehicle parameters (of every run), the tyre damping (``tyre_damping``) and the
+        bridge's rhoA, alpha, beta are independent;
         the element stiffnesses ``EI_j`` share a common factor:
         ``Cov(log EI_i, log EI_j) = stiffness^2 + element^2 [i = j]``.
         """
@@ -175,6 +181,8 @@ class LogPrior:
                 cov[i, i] = widths.damping**2
             elif b.startswith("EI_"):
                 ei.append(i)
+            elif b in TYRE_UNKNOWNS:
+                cov[i, i] = widths.tyre_damping**2
             else:
                 raise InputError(f"no prior group for the parameter {name!r}", field="method.prior_sigma")
         if ei:
@@ -269,4 +277,5 @@ class LogPrior:
 
 def _single_names(names: Sequence[str]) -> tuple[str, ...]:
     """The single-run parameter names a (possibly joint) layout is made of, in their order."""
-    return parameter_names(sum(1 for n in names if _base(n).startswith("EI_")))
+    n_el = sum(1 for n in names if _base(n).startswith("EI_"))
+    return parameter_names(n_el, tyre_damping=any(_base(n) in TYRE_UNKNOWNS for n in names))

@@ -113,6 +113,8 @@ class VehicleProjection:
         w0 = w1 = 0.5 * ms
         theta = np.concatenate([[d1, 1.0, 1.0, 1.0, 1.0, mu, mu, 1.0, 1.0],
                                 [beam.rhoA, beam.alpha, beam.beta], beam.EI])  # fmt: skip
+        if known.cu_identified:  # the tyre damping leaves the contact forces, hence this part, alone
+            theta = np.concatenate([theta, [1.0, 1.0]])
         if known.inertia_factor != 1.0:
             fast = self._unit_inertia_fast()
         n = self._signals[0][0].size
@@ -233,7 +235,7 @@ def screen_bridge(
     J, veh, (ks, ms) = best
     theta = prior.copy()
     theta[9] *= ms
-    theta[12:] *= ks
+    theta[12 : 12 + known.n_elements] *= ks  # the EIs (not an identified cu after them)
     # The projected vehicle where it is plausible, else the prior's; whichever fits better
     # (values the projection had to repair can leave it worse than the prior's vehicle).
     projected = theta.copy()

@@ -6,6 +6,7 @@ file and the key. A relative path inside a TOML file is relative to that file's 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import tomllib
@@ -24,7 +25,8 @@ SCENARIO_SECTIONS = ("vehicle", "bridge", "road", "run")
 VEHICLE_KEYS = ("ms", "d1", "d2", "mu1", "mu2", "cs1", "cs2", "ks1", "ks2", "ku1", "ku2")
 VEHICLE_OPTIONAL = ("inertia", "cu1", "cu2")
 TYRE_DAMPING_KEYS = ("cu1", "cu2")
-"""Tyre damping, N s/m (optional, default 0), in ``[vehicle]`` and ``[known]``."""
+"""Tyre damping, N s/m (optional, default 0), in ``[vehicle]`` and ``[known]``; in ``[prior]``
+(both, > 0) it is identified instead (``Known.cu_identified``)."""
 BRIDGE_KEYS = ("length", "elements", "EI", "rhoA", "alpha", "beta")
 BRIDGE_OPTIONAL = ("damage",)  # named damage (vbisi.model.damage, docs/monitoring.md)
 RUN_KEYS = ("speed", "dt", "x_start", "x_end")
@@ -575,7 +577,7 @@ def check_scenario_values(scenario: Scenario) -> None:
     from vbisi.model.plausibility import NOISE_MAX, check_bridge, check_value, check_vehicle
 
     src, v, b, run = scenario.source or None, scenario.vehicle, scenario.beam, scenario.run
-    check_vehicle({k: getattr(v, k) for k in VEHICLE_KEYS}, source=src)
+    check_vehicle({k: getattr(v, k) for k in VEHICLE_KEYS + TYRE_DAMPING_KEYS}, source=src)
     check_bridge(b.length, b.EI, b.rhoA, source=src)
     for speed in np.atleast_1d(np.asarray(run.speed, dtype=float)):
         check_value("speed", float(speed), source=src, field="run.speed")
@@ -667,7 +669,8 @@ class IdentificationConfig:
     ----------
     known : Known
     prior : ndarray
-        Prior guess of the unknowns, order of :func:`vbisi.model.params.parameter_names`.
+        Prior guess of the unknowns, order of :attr:`vbisi.model.params.Known.names` (the tyre
+        damping last where ``[prior] cu1, cu2`` identify it).
     method : dict
         ``input``, ``optimizer``, ``max_evaluations``, ``start_spread``, ``seed``, ``starts``,
         ``workers``, ``highpass_hz``, ``lowpass_per_m``, ``detrend_degree``, ``prior_sigma``,
@@ -698,9 +701,7 @@ class IdentificationConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved file as written beside results."""
-        from vbisi.model.params import parameter_names
-
-        names = parameter_names(self.known.n_elements)
+        names = self.known.names  # the 19 unknowns (+ cu1, cu2 where identified)
         return {
             "known": {
                 "M": self.known.M,
@@ -758,7 +759,26 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
         ),
     )
     p = s["prior"]
-    p.check_keys(PRIOR_KEYS)
+    p.check_keys(PRIOR_KEYS, TYRE_DAMPING_KEYS)
+    tyre_prior = [key for key in TYRE_DAMPING_KEYS if key in p.data]
+    if tyre_prior:
+        # [prior] cu1, cu2: the tyre damping is identified (both, after the element stiffnesses).
+        if len(tyre_prior) != len(TYRE_DAMPING_KEYS):
+            missing = next(key for key in TYRE_DAMPING_KEYS if key not in p.data)
+            raise InputError(
+                "needs both cu1 and cu2 to identify the tyre damping (or neither)",
+                source=source,
+                field=f"prior.{missing}",
+            )
+        given = [key for key in TYRE_DAMPING_KEYS if key in k.data]
+        if given:
+            raise InputError(
+                "the tyre damping is either known ([known] cu1, cu2) or identified ([prior] cu1, cu2), "
+                "not both",
+                source=source,
+                field=f"known.{given[0]}",
+            )
+        known = dataclasses.replace(known, cu_identified=True)
     prior = [p.number(key, positive=key not in ("cs1", "cs2", "alpha", "beta")) for key in PRIOR_KEYS[:-1]]
     for key in ("cs1", "cs2", "alpha", "beta"):
         if p.number(key) <= 0:
@@ -768,6 +788,14 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
                 field=f"prior.{key}",
             )
     prior += list(p.numbers("EI", n_el, positive=True))
+    for key in tyre_prior:
+        if p.number(key) <= 0:
+            raise InputError(
+                "must be > 0 (identification works on log-parameters; a known zero goes in [known])",
+                source=source,
+                field=f"prior.{key}",
+            )
+        prior.append(p.number(key))
     prior_arr = np.array(prior, dtype=float)
     if prior_arr[0] >= known.D:
         raise InputError(
@@ -897,11 +925,10 @@ def check_identification_values(config: IdentificationConfig) -> None:
     InputError
         Naming the file and ``section.key``.
     """
-    from vbisi.model.params import parameter_names
     from vbisi.model.plausibility import HIGHPASS_MAX_HZ, LOWPASS_MIN_PER_M, check_prior
 
     src, known, m = config.source or None, config.known, config.method
-    names = parameter_names(known.n_elements)
+    names = known.names
     if len(config.prior) == len(names):
         check_prior(names, config.prior, known, source=src)
     hp, lp = m.get("highpass_hz"), m.get("lowpass_per_m")

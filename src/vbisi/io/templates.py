@@ -30,9 +30,15 @@ def identification_template(
     ei = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
     prior_text = "{ " + ", ".join(f"{k} = {v:g}" for k, v in w.to_dict().items()) + " }"
     ei_text = f"{ei[0]:.6g}" if len(set(ei)) == 1 else "[" + ", ".join(f"{v:.6g}" for v in ei) + "]"
-    tyre = ""  # known tyre damping, written only for damped tyres (docs/interface.md)
+    # Known tyre damping, written only for damped tyres (docs/interface.md): the scenario states
+    # it exactly, as it states M and D; the [prior] names how to identify it instead.
+    tyre = tyre_prior = ""
     if vehicle.cu1 or vehicle.cu2:
         tyre = f"cu1 = {vehicle.cu1:.6g}        # N s/m, tyre damping (known)\ncu2 = {vehicle.cu2:.6g}\n"
+        tyre_prior = (
+            f"# cu1 = {vehicle.cu1 * prior_factor:.6g}     # N s/m: to identify the tyre damping, give\n"
+            f"# cu2 = {vehicle.cu2 * prior_factor:.6g}     # cu1, cu2 here (both > 0), not in [known]\n"
+        )
     return f"""# vbisi identification file (see `vbisi identify --help`). SI units.
 [known]              # what identification takes as given (paper Sec. 4.5.2)
 M = {vehicle.total_mass:.6g}          # kg, total vehicle mass ms + mu1 + mu2
@@ -54,7 +60,7 @@ rhoA = {p["rhoA"]:.6g}       # kg/m
 alpha = {p["alpha"]:.6g}      # 1/s, Rayleigh C = alpha M + beta K
 beta = {p["beta"]:.6g}       # s
 EI = {ei_text}         # N m^2: one value, or one per element
-
+{tyre_prior}
 [method]             # every key optional; these are the defaults (docs/identification.md)
 input = "direct"             # or "kalman"
 optimizer = "robust"  # or "least-squares", "nelder-mead" (paper), "multistart", "differential-evolution"
@@ -63,7 +69,8 @@ start_spread = 0.2           # start drawn uniformly in prior * (1 +- spread), a
 seed = 0
 prior_sigma = {prior_text}
                              # log-normal prior around [prior], log-sd per group: each vehicle parameter,
-                             # rhoA, alpha and beta each, the EIs' common factor and each EI about it
+                             # rhoA, alpha and beta each, the EIs' common factor and each EI about it,
+                             # each tyre damping (only where [prior] cu1, cu2 identify it)
                              # (the truck known roughly, the bridge poorly; docs/method.md "The prior");
                              # a number (e.g. 0.12 ~ +-20 %) for independent widths; "none" for plain
                              # least squares (the paper's estimator)

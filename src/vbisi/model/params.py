@@ -1,4 +1,4 @@
-"""Parameter sets (frozen, validated), presets, and the 19-unknown pack/unpack.
+"""Parameter sets (frozen, validated), presets, and the 19-unknown pack/unpack (21 with the tyre damping).
 
 All values are SI: m, s, kg, N. The identification unknowns map to and from the parameter
 objects here and nowhere else (:func:`parameter_names`, :func:`pack`, :func:`unpack`).
@@ -295,6 +295,9 @@ TRUCK_VEHICLE = HalfCar(
 
 VEHICLE_UNKNOWNS = ("d1", "cs1", "cs2", "ks1", "ks2", "mu1", "mu2", "ku1", "ku2")
 BRIDGE_UNKNOWNS = ("rhoA", "alpha", "beta")
+TYRE_UNKNOWNS = ("cu1", "cu2")
+"""The tyre damping, N s/m: unknowns after the element stiffnesses when identified
+(``Known.cu_identified``; ``[prior] cu1, cu2``), else known values of :class:`Known`."""
 
 
 @dataclass(frozen=True)
@@ -315,6 +318,10 @@ class Known:
         Pitch inertia as ``inertia_factor * ms d1 d2`` (1.0: Eq. 7).
     cu1, cu2 : float
         Tyre damping, front / rear, N s/m, taken as known (default 0: none, the paper's model).
+        Not used when ``cu_identified``.
+    cu_identified : bool
+        Whether the tyre damping is identified (default False): ``theta`` then ends with
+        ``cu1, cu2`` (:data:`TYRE_UNKNOWNS`), 14 + Ne values instead of 12 + Ne.
     """
 
     M: float
@@ -324,18 +331,27 @@ class Known:
     inertia_factor: float = 1.0
     cu1: float = 0.0
     cu2: float = 0.0
+    cu_identified: bool = False
 
     def __post_init__(self):
         _check_positive(self, ("M", "D", "length", "inertia_factor"))
         _check_positive(self, ("cu1", "cu2"), allow_zero=("cu1", "cu2"))
+        if not isinstance(self.cu_identified, bool):
+            raise InputError(f"must be true or false, got {self.cu_identified!r}", field="cu_identified")
+        if self.cu_identified and (self.cu1 or self.cu2):
+            raise InputError(
+                "the tyre damping is either known ([known] cu1, cu2) or identified ([prior] cu1, cu2), "
+                "not both",
+                field="known.cu1",
+            )
         if isinstance(self.n_elements, bool) or not isinstance(self.n_elements, int | np.integer):
             raise InputError(f"must be a whole number, got {self.n_elements!r}", field="elements")
         if not 1 <= self.n_elements <= MAX_ELEMENTS:
             raise InputError(f"must be 1..{MAX_ELEMENTS}", field="elements")
 
     @classmethod
-    def from_truth(cls, vehicle: HalfCar, beam: Beam) -> Known:
-        """The knowns of a simulated case."""
+    def from_truth(cls, vehicle: HalfCar, beam: Beam, *, cu_identified: bool = False) -> Known:
+        """The knowns of a simulated case (``cu_identified``: its tyre damping left to identify)."""
         factor = 1.0
         if vehicle.inertia is not None:
             factor = vehicle.inertia / (vehicle.ms * vehicle.d1 * vehicle.d2)
@@ -345,37 +361,55 @@ class Known:
             beam.length,
             beam.n_elements,
             factor,
-            cu1=vehicle.cu1,
-            cu2=vehicle.cu2,
+            cu1=0.0 if cu_identified else vehicle.cu1,
+            cu2=0.0 if cu_identified else vehicle.cu2,
+            cu_identified=cu_identified,
         )
 
     @property
     def tyre_damped(self) -> bool:
-        """Whether a known tyre damping is nonzero (the direct input then solves a lag)."""
-        return self.cu1 != 0 or self.cu2 != 0
+        """Whether the tyres may damp: a known tyre damping is nonzero, or it is identified (the
+        direct input then solves a lag)."""
+        return self.cu_identified or self.cu1 != 0 or self.cu2 != 0
+
+    @property
+    def n_unknowns(self) -> int:
+        """Length of ``theta``: 12 + Ne, plus 2 where the tyre damping is identified."""
+        return 12 + self.n_elements + (len(TYRE_UNKNOWNS) if self.cu_identified else 0)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The unknowns' names in the order of ``theta`` (:func:`parameter_names`)."""
+        return parameter_names(self.n_elements, tyre_damping=self.cu_identified)
 
 
-def parameter_names(n_elements: int) -> tuple[str, ...]:
+def parameter_names(n_elements: int, *, tyre_damping: bool = False) -> tuple[str, ...]:
     """Names of the identification unknowns, in the order of the vector ``theta``.
+
+    ``tyre_damping=True`` appends ``cu1, cu2`` (identified tyre damping, ``[prior] cu1, cu2``).
 
     >>> parameter_names(3)
     ('d1', 'cs1', 'cs2', 'ks1', 'ks2', 'mu1', 'mu2', 'ku1', 'ku2', 'rhoA', 'alpha', 'beta', \
 'EI_1', 'EI_2', 'EI_3')
     """
-    return VEHICLE_UNKNOWNS + BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(n_elements))
+    tyre = TYRE_UNKNOWNS if tyre_damping else ()
+    return VEHICLE_UNKNOWNS + BRIDGE_UNKNOWNS + tuple(f"EI_{j + 1}" for j in range(n_elements)) + tyre
 
 
-def pack(vehicle: HalfCar, beam: Beam) -> np.ndarray:
-    """The unknowns of a vehicle and beam as the vector ``theta`` (see :func:`parameter_names`)."""
+def pack(vehicle: HalfCar, beam: Beam, *, tyre_damping: bool = False) -> np.ndarray:
+    """The unknowns of a vehicle and beam as the vector ``theta`` (see :func:`parameter_names`;
+    ``tyre_damping=True``: with the vehicle's ``cu1, cu2`` at the end)."""
     v = [getattr(vehicle, n) for n in VEHICLE_UNKNOWNS]
     b = [beam.rhoA, beam.alpha, beam.beta]
-    return np.array(v + b + list(beam.EI), dtype=float)
+    tyre = [vehicle.cu1, vehicle.cu2] if tyre_damping else []
+    return np.array(v + b + list(beam.EI) + tyre, dtype=float)
 
 
 def is_feasible(theta: np.ndarray, known: Known) -> bool:
-    """Paper Sec. 4.5.3: every value non-negative, mu1 + mu2 < M, d1 < D (and all finite)."""
+    """Paper Sec. 4.5.3: every value non-negative, mu1 + mu2 < M, d1 < D (and all finite);
+    an identified tyre damping strictly positive (the identification works on its log)."""
     theta = np.asarray(theta, dtype=float)
-    if theta.shape != (12 + known.n_elements,) or not np.all(np.isfinite(theta)):
+    if theta.shape != (known.n_unknowns,) or not np.all(np.isfinite(theta)):
         return False
     if np.any(theta < 0):
         return False
@@ -404,11 +438,15 @@ def unpack(theta: np.ndarray, known: Known) -> tuple[HalfCar, Beam]:
     inertia = None
     if known.inertia_factor != 1.0:
         inertia = known.inertia_factor * ms * vals["d1"] * d2
-    vehicle = HalfCar(ms=ms, d2=d2, inertia=inertia, cu1=known.cu1, cu2=known.cu2, **vals)
+    ne = known.n_elements
+    cu1, cu2 = known.cu1, known.cu2
+    if known.cu_identified:
+        cu1, cu2 = float(theta[12 + ne]), float(theta[13 + ne])
+    vehicle = HalfCar(ms=ms, d2=d2, inertia=inertia, cu1=cu1, cu2=cu2, **vals)
     beam = Beam(
         length=known.length,
-        n_elements=known.n_elements,
-        EI=tuple(theta[12:].tolist()),
+        n_elements=ne,
+        EI=tuple(theta[12 : 12 + ne].tolist()),
         rhoA=float(theta[9]),
         alpha=float(theta[10]),
         beta=float(theta[11]),

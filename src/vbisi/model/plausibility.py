@@ -82,6 +82,7 @@ BOUNDS: dict[str, Bound] = {
     "ks": Bound(100.0, 1.0e8, "N/m", "in kN/m?", "", "a suspension of 100 N/m to 1e8 N/m"),
     "ku": Bound(1.0e4, 1.0e8, "N/m", "in kN/m?", "", "a tyre of 1e4 N/m to 1e8 N/m"),
     "cs": Bound(0.0, 1.0e7, "N s/m", "", "", "a damper up to 1e7 N s/m"),
+    "cu": Bound(0.0, 1.0e6, "N s/m", "", "in N s/mm?", "a tyre's damping up to 1e6 N s/m"),
     "d": Bound(0.05, 30.0, "m", "in m?", "in mm?", "a lever arm of 5 cm to 30 m"),
     "D": Bound(0.1, 30.0, "m", "in m?", "in mm?", "a wheelbase of 10 cm to 30 m"),
     "length": Bound(1.0, 1000.0, "m", "in km?", "in mm?", "a span of 1 m to 1 km"),
@@ -189,13 +190,15 @@ _VEHICLE_BOUNDS = {
     "ku2": "ku",
     "cs1": "cs",
     "cs2": "cs",
+    "cu1": "cu",
+    "cu2": "cu",
     "d1": "d",
     "d2": "d",
 }
 
 
 def check_vehicle(values: dict[str, float], *, source: str | None = None, section: str = "vehicle") -> None:
-    """The half-car's values (those of ``values`` among ms, d1, d2, mu, cs, ks, ku) within bounds.
+    """The half-car's values (those of ``values`` among ms, d1, d2, mu, cs, ks, ku, cu) within bounds.
 
     The total mass below 100 kg is not refused here: a small vehicle can be simulated
     (:func:`vehicle_warnings`), and ``[known] M`` is refused by identification.
@@ -221,11 +224,14 @@ def vehicle_warnings(ms: float, mu1: float, mu2: float) -> list[str]:
 def check_prior(names: Sequence[str], prior: Sequence[float], known, *, source: str | None = None) -> None:
     """An identification's ``[prior]`` and ``[known]`` within the bounds (the same as a scenario's).
 
-    ``names`` are the prior's keys in order (``d1, cs1, ..., EI_1..EI_Ne``).
+    ``names`` are the prior's keys in order (``d1, cs1, ..., EI_1..EI_Ne``, then ``cu1, cu2``
+    where the tyre damping is identified).
     """
     check_value("M", known.M, source=source, field="known.M")
     check_value("D", known.D, source=source, field="known.D")
     check_value("length", known.length, source=source, field="known.length")
+    for key in ("cu1", "cu2"):
+        check_value(key, getattr(known, key, 0.0), bound="cu", source=source, field=f"known.{key}")
     values = dict(zip(names, (float(v) for v in prior), strict=True))
     check_vehicle(values, source=source, section="prior")
     ei = [v for k, v in values.items() if k.startswith("EI")]
