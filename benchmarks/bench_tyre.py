@@ -7,14 +7,17 @@ makes its sessions (:mod:`vbisi.experiments.robustness`): ``exact`` (the simulat
 ``gps`` (a raw
 field-like session: tilted tri-axial sensors, noise, 10 Hz GPS with bias, random walk and
 latency, through ``vbisi.field.preprocess``). The prior is the truth times U(0.8, 1.2) per
-parameter (seeded), as in the grid. Each session is identified twice: with the tyre damping
-given in ``[known]`` (``cu1``, ``cu2``) and as before it existed (the tyres taken as pure
-springs), so the table shows what the model error cost and what knowing ``cu`` gives back.
+parameter (seeded), as in the grid. Each session is identified three times: with the tyre
+damping identified (``[prior] cu1, cu2``, its prior the truth times U(0.8, 1.2) like every
+other's, the default prior width ``tyre_damping = 0.7``), given in ``[known]`` (``cu1``,
+``cu2``), and as before it existed (the tyres taken as pure springs), so the table shows what
+the model error cost, what knowing ``cu`` gives back, and what the data say of ``cu``.
 
-Run: ``PYTHONPATH=src python benchmarks/bench_tyre.py [--quick] [--out DIR]``. Prints a
-Markdown table: fit quality, f1 error, median error of the 19 parameters, whether the f1
-interval covers the truth, the wall time. ``--speed``: the compiled residual's and Jacobian's
-per-call time with and without tyre damping.
+Run: ``PYTHONPATH=src python benchmarks/bench_tyre.py [--quick] [--out DIR] [--modes ...]``.
+Prints a Markdown table: fit quality, f1 error, median error of the 19 parameters, whether the
+f1 interval covers the truth, each identified ``cu``'s error, its interval's half width
+(``rel_std``), whether it covers the truth and whether it is ``determined``, the wall time.
+``--speed``: the compiled residual's and Jacobian's per-call time with and without tyre damping.
 """
 
 from __future__ import annotations
@@ -74,10 +77,20 @@ def _session(vehicle: HalfCar, bridge: str, kind: str, seed: int, folder: Path) 
     return run, float(truth["bridge_frequencies_hz"][0])
 
 
-def _config(vehicle: HalfCar, beam, prior: np.ndarray, with_cu: bool):
+MODES = ("identified", "known", "before")
+"""How the identification file states the tyre damping: ``[prior] cu1, cu2`` (identified),
+``[known] cu1, cu2`` (known) or not at all (before: the tyres as pure springs)."""
+
+
+def _config(vehicle: HalfCar, beam, prior: np.ndarray, mode: str):
+    """The identification file of ``mode`` (:data:`MODES`); ``prior`` holds the 19 unknowns and
+    the tyre damping's prior (21 values: the last two are used where it is identified)."""
     from vbisi.io.config import parse_identification
 
-    p = dict(zip(parameter_names(beam.n_elements), prior.tolist(), strict=True))
+    names = parameter_names(beam.n_elements, tyre_damping=True)
+    p = dict(zip(names, prior.tolist(), strict=True))
+    if mode != "identified":
+        del p["cu1"], p["cu2"]
     known = {
         "M": vehicle.total_mass,
         "D": vehicle.wheelbase,
@@ -87,7 +100,7 @@ def _config(vehicle: HalfCar, beam, prior: np.ndarray, with_cu: bool):
     factor = vehicle.pitch_inertia / (vehicle.ms * vehicle.d1 * vehicle.d2)
     if abs(factor - 1.0) > 1e-12:
         known["inertia_factor"] = factor
-    if with_cu:
+    if mode == "known":
         known["cu1"], known["cu2"] = vehicle.cu1, vehicle.cu2
     tab = {k: v for k, v in p.items() if not k.startswith("EI_")}
     tab["EI"] = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
@@ -100,28 +113,58 @@ def _config(vehicle: HalfCar, beam, prior: np.ndarray, with_cu: bool):
     return parse_identification(tomllib.loads(text), "<bench_tyre>")
 
 
-def _identify(run: Path, vehicle: HalfCar, beam, f1_true: float, seed: int, with_cu: bool) -> dict:
+def _identify(run: Path, vehicle: HalfCar, beam, f1_true: float, seed: int, mode: str) -> dict:
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
-    truth = pack(vehicle, beam)
+    truth = pack(vehicle, beam, tyre_damping=True)
+    # The first 19 draws are those of the 19-value prior (the same seed gives the same prior).
     prior = truth * np.random.default_rng(seed + 900_000).uniform(0.8, 1.2, truth.size)
-    config = _config(vehicle, beam, prior, with_cu)
+    config = _config(vehicle, beam, prior, mode)
     t0 = time.perf_counter()
     result = identify_runs(read_measurement(run), config)
     wall = time.perf_counter() - t0
     doc = result_document(result, config, str(run))
     f1 = float(result.frequencies_hz[0])
-    rel = np.abs(np.asarray(result.x) - truth) / truth
+    n19 = 12 + beam.n_elements
+    x = np.asarray(result.x)
+    rel = np.abs(x[:n19] - truth[:n19]) / truth[:n19]
     fq = doc.get("fit_quality")
     label = fq if isinstance(fq, str) else f"{fq.get('status')} {float(fq.get('ratio', np.nan)):.3g}x"
-    lo, hi = doc["uncertainty"]["f1_hz"]["ci95"]
-    return {
+    unc = doc["uncertainty"]
+    lo, hi = unc["f1_hz"]["ci95"]
+    out = {
         "fit": label,
         "f1_err": (f1 - f1_true) / f1_true,
         "median": float(np.median(rel)),
         "f1_covered": bool(lo <= f1_true <= hi),
         "wall_s": wall,
+        "cu": {},
     }
+    if mode == "identified":
+        for i, key in enumerate(("cu1", "cu2")):
+            e = unc["parameters"][key]
+            true = truth[n19 + i]
+            out["cu"][key] = {
+                "err": float(x[n19 + i] / true - 1.0),
+                "prior_err": float(prior[n19 + i] / true - 1.0),
+                "rel_std": float(e["rel_std"]),
+                "covered": bool(e["ci95"][0] <= true <= e["ci95"][1]),
+                "determined": bool(e["determined"]),
+                "prior_share": float(e["prior_share"]),
+            }
+    return out
+
+
+def _cu_cell(r: dict, key: str) -> str:
+    c = r["cu"].get(key)
+    if c is None:
+        return "—"
+    det = "determined" if c["determined"] else "not determined"
+    cover = "covers" if c["covered"] else "misses"
+    return (
+        f"{100 * c['err']:+.1f} % (prior {100 * c['prior_err']:+.0f} %), ±{100 * c['rel_std']:.0f} % "
+        f"{cover}, share {c['prior_share']:.2f} {det}"
+    )
 
 
 def speed(repeats: int = 20) -> None:
@@ -165,6 +208,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--out", type=Path, default=None, help="keep the sessions here (default: a temporary folder)"
     )
+    ap.add_argument(
+        "--modes", nargs="+", choices=MODES, default=list(MODES), help="how the tyre damping is stated"
+    )
+    ap.add_argument("--cells", nargs="+", default=None, help="VEHICLE:BRIDGE:SET cells (default: all)")
     args = ap.parse_args(argv)
     if args.speed:
         speed()
@@ -174,21 +221,29 @@ def main(argv: list[str] | None = None) -> int:
         if args.quick
         else [(v, b, s) for v in VEHICLES for b in ("L30-3.05Hz", "L20-6.0Hz") for s in SETS]
     )
+    if args.cells:
+        cells = [tuple(c.split(":")) for c in args.cells]
     root = args.out or Path(tempfile.mkdtemp(prefix="bench_tyre_"))
     print(
-        "| vehicle | bridge | set | tyres in the model | fit | f1 error | median err (19) | f1 in CI95 | s |"
+        "| vehicle | bridge | set | tyres in the model | fit | f1 error | median err (19) | f1 in CI95 "
+        "| cu1 | cu2 | s |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for i, (v, b, s) in enumerate(cells):
         vehicle, beam = VEHICLES[v], BRIDGES[b]
         seed = 10 * list(VEHICLES).index(v) + list(BRIDGES).index(b)
         run, f1_true = _session(vehicle, b, s, seed, root / f"{v}-{b}-{s}")
-        for with_cu in (True, False):
-            r = _identify(run, vehicle, beam, f1_true, seed + i, with_cu)
-            model = f"cu = {vehicle.cu1:g} known" if with_cu else "cu = 0 (before)"
+        for mode in args.modes:
+            r = _identify(run, vehicle, beam, f1_true, seed + i, mode)
+            model = {
+                "identified": f"cu = {vehicle.cu1:g} identified",
+                "known": f"cu = {vehicle.cu1:g} known",
+                "before": "cu = 0 (before)",
+            }[mode]
             print(
                 f"| {v} | {b} | {s} | {model} | {r['fit']} | {100 * r['f1_err']:+.2f} % | "
-                f"{100 * r['median']:.1f} % | {'yes' if r['f1_covered'] else 'no'} | {r['wall_s']:.0f} |",
+                f"{100 * r['median']:.1f} % | {'yes' if r['f1_covered'] else 'no'} | "
+                f"{_cu_cell(r, 'cu1')} | {_cu_cell(r, 'cu2')} | {r['wall_s']:.0f} |",
                 flush=True,
             )
     return 0

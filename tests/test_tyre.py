@@ -179,6 +179,33 @@ def test_compiled_and_plain_objective_agree_with_tyre_damping(independent_run):
     np.testing.assert_allclose(got, want, atol=1e-9 * np.abs(want).max())
 
 
+def test_compiled_path_with_identified_tyre_damping_equals_the_plain_one(independent_run):
+    """cu1, cu2 in theta (``[prior] cu1, cu2``): the compiled residual, batch and Jacobian equal
+    the plain NumPy path's (its Jacobian by forward differences of the plain residual); the cu
+    columns are not zero (the data see the tyre damping), and J at the truth is the known-cu J."""
+    from vbisi.inverse.identifiability import log_jacobian
+
+    meas, beam = independent_run
+    known = Known.from_truth(DAMPED, beam, cu_identified=True)
+    truth = pack(DAMPED, beam, tyre_damping=True)
+    plain = Objective(meas, known, backend="numpy")
+    fast = Objective(meas, known)
+    rng = np.random.default_rng(4)
+    thetas = np.stack([truth, truth * rng.uniform(0.9, 1.1, truth.size)])
+    ref = np.array([plain.residual(t) for t in thetas])
+    scale = np.abs(ref).max()
+    np.testing.assert_allclose(fast.residuals(thetas), ref, atol=1e-9 * scale)
+    np.testing.assert_allclose(fast.residual(thetas[1]), ref[1], atol=1e-9 * scale)
+    assert plain(truth) == pytest.approx(
+        Objective(meas, Known.from_truth(DAMPED, beam), backend="numpy")(truth[:-2])
+    )
+    jac_fast = fast.fast.jacobian(thetas[1])
+    jac_plain = log_jacobian(plain, thetas[1])
+    assert jac_fast.shape == jac_plain.shape == (ref.shape[1], truth.size)
+    np.testing.assert_allclose(jac_fast, jac_plain, atol=1e-4 * np.abs(jac_plain).max())  # forward vs central
+    assert np.all(np.linalg.norm(jac_fast[:, -2:], axis=0) > 0.05 * np.linalg.norm(jac_fast, axis=0).max())
+
+
 def test_kalman_objective_uses_the_tyre_damping(independent_run):
     """The Kalman input with cu known fits the damped truck better than pure springs do (measured
     6.5e-6 against 2.1e-5; the filter's own floor with Table 3's Q and R, an undamped truck on

@@ -94,7 +94,6 @@ from vbisi.io.files import (
     refuse_overwriting_inputs,
     write_json,
 )
-from vbisi.model.params import parameter_names
 
 __all__ = [
     "BatchSummary",
@@ -471,7 +470,7 @@ def _run_locked(out, stems, paths, config, scheduler, n_workers, joint, callback
     summary = BatchSummary(
         b.out, runs, stats, b.joint_record, time.perf_counter() - t0, address, workers_seen, b.stale, combined
     )
-    _write_summaries(b.out, summary, parameter_names(config.known.n_elements), config)
+    _write_summaries(b.out, summary, config.known.names, config)
     return summary
 
 

@@ -120,9 +120,8 @@ def combined_estimate(docs: Sequence[Mapping[str, Any]], prior: np.ndarray, know
     """
     from vbisi.inverse.identifiability import derived_log_gradients
     from vbisi.inverse.statistics import combine_posteriors
-    from vbisi.model.params import parameter_names
 
-    names = parameter_names(known.n_elements)
+    names = known.names  # the 19 unknowns (+ cu1, cu2 where identified)
     posts = [(d, _run_posterior(d, names)) for d in docs]
     used = [(d, p) for d, p in posts if p is not None]
     if not used:

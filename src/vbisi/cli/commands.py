@@ -255,10 +255,9 @@ def _undetermined_why(entry) -> str:
 
 def _warn_f1_far_from_prior(config, f1: float) -> None:
     """One stderr line when the identified f1 is far off the prior's (a unit slip, most often)."""
-    from vbisi.model.params import parameter_names
     from vbisi.model.plausibility import beam_f1_hz, f1_prior_warning
 
-    p = dict(zip(parameter_names(config.known.n_elements), config.prior, strict=True))
+    p = dict(zip(config.known.names, config.prior, strict=True))  # (with cu1, cu2 where identified)
     ei = [v for k, v in p.items() if k.startswith("EI")]
     line = f1_prior_warning(beam_f1_hz(config.known.length, ei, p["rhoA"]), float(f1))
     if line is not None:

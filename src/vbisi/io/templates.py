@@ -70,7 +70,7 @@ seed = 0
 prior_sigma = {prior_text}
                              # log-normal prior around [prior], log-sd per group: each vehicle parameter,
                              # rhoA, alpha and beta each, the EIs' common factor and each EI about it,
-                             # each tyre damping (only where [prior] cu1, cu2 identify it)
+                             # each tyre damping (only where [prior] identifies it)
                              # (the truck known roughly, the bridge poorly; docs/method.md "The prior");
                              # a number (e.g. 0.12 ~ +-20 %) for independent widths; "none" for plain
                              # least squares (the paper's estimator)

@@ -61,6 +61,8 @@ _UNITS = {
     "mu2": "kg",
     "ku1": "N/m",
     "ku2": "N/m",
+    "cu1": "N s/m",
+    "cu2": "N s/m",
     "rhoA": "kg/m",
     "alpha": "1/s",
     "beta": "s",
@@ -77,6 +79,8 @@ _HTML_NAMES = {
     "mu2": "m<sub>u2</sub>",
     "ku1": "k<sub>u1</sub>",
     "ku2": "k<sub>u2</sub>",
+    "cu1": "c<sub>u1</sub>",
+    "cu2": "c<sub>u2</sub>",
     "rhoA": "ρA",
     "alpha": "α",
     "beta": "β",
@@ -94,6 +98,8 @@ _MEANING = {
     "mu2": "rear unsprung mass",
     "ku1": "front tyre stiffness",
     "ku2": "rear tyre stiffness",
+    "cu1": "front tyre damping",
+    "cu2": "rear tyre damping",
     "rhoA": "bridge mass per length",
     "alpha": "Rayleigh mass coefficient",
     "beta": "Rayleigh stiffness coefficient",
@@ -279,7 +285,8 @@ def _summary(inp: ReportInputs) -> str:
     known = inp.config("known")
     if isinstance(known, dict):
         parts = []
-        for key, unit in (("M", "kg"), ("D", "m"), ("length", "m"), ("elements", "")):
+        for key, unit in (("M", "kg"), ("D", "m"), ("length", "m"), ("elements", ""), ("cu1", "N s/m"),
+                          ("cu2", "N s/m")):  # fmt: skip
             if key in known:
                 parts.append(f"{key} = {known[key]:g}{' ' + unit if unit else ''}")
         rows.append(("Known (given)", escape(", ".join(parts))))
