@@ -113,12 +113,16 @@ def _config(vehicle: HalfCar, beam, prior: np.ndarray, mode: str):
     return parse_identification(tomllib.loads(text), "<bench_tyre>")
 
 
-def _identify(run: Path, vehicle: HalfCar, beam, f1_true: float, seed: int, mode: str) -> dict:
+def _identify(
+    run: Path, vehicle: HalfCar, beam, f1_true: float, seed: int, mode: str, cu_prior: float | None = None
+) -> dict:
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
     truth = pack(vehicle, beam, tyre_damping=True)
     # The first 19 draws are those of the 19-value prior (the same seed gives the same prior).
     prior = truth * np.random.default_rng(seed + 900_000).uniform(0.8, 1.2, truth.size)
+    if cu_prior is not None:  # the tyre damping's prior this factor off the truth
+        prior[-2:] = truth[-2:] * cu_prior
     config = _config(vehicle, beam, prior, mode)
     t0 = time.perf_counter()
     result = identify_runs(read_measurement(run), config)
@@ -211,6 +215,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--modes", nargs="+", choices=MODES, default=list(MODES), help="how the tyre damping is stated"
     )
+    ap.add_argument(
+        "--cu-prior",
+        type=float,
+        default=None,
+        help="cu's prior as this factor times the truth (default U(0.8, 1.2))",
+    )
     ap.add_argument("--cells", nargs="+", default=None, help="VEHICLE:BRIDGE:SET cells (default: all)")
     args = ap.parse_args(argv)
     if args.speed:
@@ -234,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         seed = 10 * list(VEHICLES).index(v) + list(BRIDGES).index(b)
         run, f1_true = _session(vehicle, b, s, seed, root / f"{v}-{b}-{s}")
         for mode in args.modes:
-            r = _identify(run, vehicle, beam, f1_true, seed + i, mode)
+            r = _identify(run, vehicle, beam, f1_true, seed + i, mode, args.cu_prior)
             model = {
                 "identified": f"cu = {vehicle.cu1:g} identified",
                 "known": f"cu = {vehicle.cu1:g} known",

@@ -104,7 +104,8 @@ def test_core_defaults_are_the_command_lines():
     sig = inspect.signature(identify).parameters
     assert sig["prior_sigma"].default.to_dict() == METHOD_DEFAULTS["prior_sigma"]
     assert METHOD_DEFAULTS["prior_sigma"] == {
-        "vehicle": 0.25, "mass": 0.2, "damping": 0.7, "stiffness": 0.3, "element": 0.1
+        "vehicle": 0.25, "mass": 0.2, "damping": 0.7, "stiffness": 0.3, "element": 0.1,
+        "tyre_damping": 0.7,
     }  # fmt: skip
     assert sig["noise_rms"].default == METHOD_DEFAULTS["noise_rms"]
     assert sig["optimizer"].default == METHOD_DEFAULTS["optimizer"]

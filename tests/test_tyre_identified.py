@@ -261,7 +261,7 @@ def test_identify_tyre_damping_through_the_command(tmp_path, independent_files, 
     )
     doc = json.loads((out / "result.json").read_text())
     assert list(doc["parameters"])[17:19] == ["cu1", "cu2"] and len(doc["parameters"]) == 21
-    assert doc["fit_quality"]["status"] == "consistent", doc["fit_quality"]
+    assert doc["fit_quality"] == "consistent", doc["fit_quality"]
     f1 = doc["bridge_frequencies_hz"][0]
     assert abs(f1 / f1_true - 1) < (5e-3 if kind == "exact" else 2e-2), (f1, f1_true)
     unc = doc["uncertainty"]["parameters"]
