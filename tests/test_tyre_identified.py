@@ -273,3 +273,39 @@ def test_identify_tyre_damping_through_the_command(tmp_path, independent_files, 
         assert e["ci95"][0] <= true <= e["ci95"][1], (key, e, true)
     if kind == "exact":
         assert unc["cu1"]["determined"] and unc["cu2"]["determined"]
+
+
+@pytest.mark.slow
+def test_joint_fit_identifies_the_shared_tyre_damping():
+    """Two crossings (8.1 and 11 m/s) of a tyre-damped truck, one joint fit with ``cu`` the
+    shared vehicle's, its prior 30 % low and 40 % high: both within 3 % and determined, f1 within
+    0.1 % (measured: -0.7 % and -1.7 %, prior share 0.002). vbisi's simulator makes the data
+    (exact tyre-damper impulse per step; the identification inverts the sampled accelerations)."""
+    from vbisi.inverse.identify import identify
+    from vbisi.inverse.joint import JointObjective
+    from vbisi.inverse.objective import Measurement, Objective
+    from vbisi.model.bridge import natural_frequencies
+    from vbisi.model.params import PAPER_BEAM
+    from vbisi.model.road import iso8608_profile
+    from vbisi.model.simulation import constant_speed_path, simulate
+    from vbisi.model.vehicle import half_car
+
+    road = iso8608_profile("A", -15.0, 50.0, np.random.default_rng(1))
+    known = Known.from_truth(DAMPED, PAPER_BEAM, cu_identified=True)
+    objs = []
+    for speed, x_end in ((8.1, 33.0), (11.0, 31.0)):
+        res = simulate(
+            half_car(DAMPED),
+            PAPER_BEAM,
+            road,
+            constant_speed_path(speed, 1e-3, -5.0, x_end, DAMPED.wheelbase),
+        )
+        objs.append(Objective(Measurement(res.t, res.x_axles, res.zdd), known))
+    truth = pack(DAMPED, PAPER_BEAM, tyre_damping=True)
+    prior = truth * np.r_[np.random.default_rng(0).uniform(0.85, 1.15, truth.size - 2), 0.7, 1.4]
+    r = identify(JointObjective(objs), prior, noise_rms=np.full(4, 1e-3))
+    assert r.names[-2:] == ("cu1", "cu2")
+    np.testing.assert_allclose(r.x[-2:], truth[-2:], rtol=0.03)
+    assert all(r.uncertainty["parameters"][k]["determined"] for k in ("cu1", "cu2"))
+    f1 = natural_frequencies(PAPER_BEAM, 1)[0]
+    assert abs(r.frequencies_hz[0] / f1 - 1) < 1e-3
