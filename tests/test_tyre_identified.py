@@ -273,6 +273,10 @@ def test_identify_tyre_damping_through_the_command(tmp_path, independent_files, 
         assert e["ci95"][0] <= true <= e["ci95"][1], (key, e, true)
     if kind == "exact":
         assert unc["cu1"]["determined"] and unc["cu2"]["determined"]
+        # the report's parameter table names them with their unit
+        assert main(["report", str(out), "--out", str(tmp_path / "report.html")]) == 0
+        html = (tmp_path / "report.html").read_text()
+        assert "front tyre damping" in html and "c<sub>u2</sub>" in html
 
 
 @pytest.mark.slow
