@@ -65,7 +65,7 @@ ensure_writable_cache()  # before the kernels: numba needs a writable cache fold
 # edit to them alone.
 drop_stale_kernels(__file__, [_stack.__file__, _bridge.__file__, _signals.__file__])
 
-__all__ = ["FastResidual", "modal_coefficients"]
+__all__ = ["FastResidual", "axle_profiles", "modal_coefficients"]
 
 _FM = {"contract"}
 """numba fastmath flags of the time loops: fused multiply-adds (rounding-level changes only)."""
@@ -1412,3 +1412,98 @@ def _scipy_2point_step(x0: np.ndarray, rel_step: float, lb: np.ndarray, ub: np.n
     backward = (upper_dist < lower_dist) & ~fitting
     h_adj[backward] = -lower_dist[backward]
     return h_adj
+
+
+# ------------------------------------------------------------------------------ the road (issue 25)
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _profile_rows(thetas, c, width, out, ok):  # pragma: no cover - compiled
+    """The bridge's deflection under each axle at the record's samples for every row of
+    ``thetas`` into ``out[r, 0]`` and ``out[r, 1]`` (the ``p0, p1`` of :func:`_bridge_profile`);
+    ``ok[r]`` False (``out[r]`` untouched) where the row is infeasible.
+
+    A row whose beam stiffness and mass equal the last row that solved the eigenproblem takes
+    its modes (the same bits, as :func:`_bridge_rows`).
+    """
+    n = 2 * c[5]
+    w2 = np.zeros(c[6])
+    phi = np.zeros((n + 1, c[6]))
+    info = -1
+    last = -1
+    for r in range(thetas.shape[0]):
+        theta = thetas[r]
+        if not _feasible(theta, c[0], c[1]):
+            ok[r] = False
+            continue
+        same = last >= 0 and theta[9] == thetas[last, 9]
+        if same:
+            for j in range(12, theta.size):
+                if theta[j] != thetas[last, j]:
+                    same = False
+                    break
+        if same:
+            cm = _damping(theta[10], theta[11], w2, n)
+        else:
+            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+            last = r
+        if info != 0:
+            ok[r] = False
+            continue
+        veh = _contact(theta, c[0], c[1], c[2], c[3])
+        coef = modal_coefficients(w2, cm, c[4], c[30])
+        if len(width):
+            p0, p1 = _bridge_profile(
+                phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], width
+            )
+        else:
+            p0, p1 = _bridge_profile_any(
+                phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19]
+            )
+        out[r, 0, :] = p0
+        out[r, 1, :] = p1
+        ok[r] = True
+
+
+def axle_profiles(
+    fast: FastResidual, thetas: np.ndarray, acc: np.ndarray | None = None, gravity: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The bridge's deflection under each axle at the record's samples, for several theta.
+
+    The bridge part of each axle's road (:meth:`vbisi.inverse.objective.Objective.road` is the
+    input profile minus it, interpolated and detrended): the profile of the plain path's
+    ``_bridge`` to rounding, from the compiled time loop of :class:`FastResidual`.
+
+    Parameters
+    ----------
+    fast : FastResidual
+        The objective's compiled residual (its axle positions as the bridge sees them).
+    thetas : ndarray, shape (k, 12 + Ne)
+    acc : ndarray, shape (n_steps, 4), optional
+        Other accelerations whose contact forces load the bridge (default the record's).
+    gravity : float, optional
+        m/s^2 (default the objective's); 0 for noise-only accelerations.
+
+    Returns
+    -------
+    profiles : ndarray, shape (k, 2, n_steps)
+        m (rows where ``ok`` is False are zero).
+    ok : ndarray of bool, shape (k,)
+        False where the row is infeasible.
+    """
+    thetas = fast._check(np.atleast_2d(thetas))
+    c = fast._consts
+    if acc is not None or gravity is not None:
+        c = list(c)
+        if acc is not None:
+            acc = np.ascontiguousarray(acc, dtype=float)
+            if acc.shape != c[12].shape:
+                raise InputError(f"acc must have shape {c[12].shape}, got {acc.shape}", field="acc")
+            c[12] = acc
+        if gravity is not None:
+            c[3] = float(gravity)
+        c = tuple(c)
+    out = np.zeros((thetas.shape[0], 2, c[12].shape[0]))
+    ok = np.zeros(thetas.shape[0], dtype=np.bool_)
+    _profile_rows(thetas, c, fast._width, out, ok)
+    return out, ok

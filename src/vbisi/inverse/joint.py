@@ -262,10 +262,12 @@ class JointObjective:
             draws = rng.standard_normal((samples, *obj.measurement.acc.shape)) * rms
             parts.append(s * obj.noise_residuals(t, draws))
             if self._road is not None:
-                roads.append([obj.with_accelerations(d, gravity=0.0) for d in draws])
+                roads.append(draws)
         if self._road is not None:
+            runs = self._road.noise_roads(thetas, self.objectives, roads)  # per run (m, K)
             blocks = [
-                self._road.residual(thetas, self.sqrt_weights, [r[k] for r in roads]) for k in range(samples)
+                self._road.block(np.column_stack([r[:, k] for r in runs]), self.sqrt_weights)
+                for k in range(samples)
             ]
             parts.append(np.array(blocks))
         return np.hstack(parts)
@@ -454,6 +456,23 @@ class _SharedRoad:
         n = len(objectives)
         self.scale = 2.0 * math.sqrt(n / (n - 1)) if n > 1 else 0.0
         self.size = self.grid.size * n
+        self.compiled = True
+        """Whether runs on the compiled backend compute their roads by :func:`road_rows`'s
+        compiled path (False: :meth:`Objective.road`, the plain path it is held equal to)."""
+        self._trends: dict[int, tuple] = {}
+
+    def _road_rows(self, obj, thetas, acc=None) -> np.ndarray:
+        """``road_rows`` with this block's cache of trend bases (the plain path if not compiled)."""
+        if not self.compiled:
+            return road_rows(obj, thetas, acc, compiled=False)
+        key = id(obj.interpolation)
+        hit = self._trends.get(key)
+        if hit is None or hit[0] is not obj.interpolation:
+            if len(self._trends) > 4 * len(self._objectives):
+                self._trends.clear()
+            hit = (obj.interpolation, obj.road_trend_basis(0), obj.road_trend_basis(1))
+            self._trends[key] = hit
+        return road_rows(obj, thetas, acc, trends=hit[1:])
 
     def run_roads(self, thetas, objectives=None) -> tuple[np.ndarray, list[np.ndarray]]:
         """Each run's axle-mean road at the grid through its offset, shape (m, N), and the
@@ -462,11 +481,23 @@ class _SharedRoad:
         shifts = self.shifts(objectives)
         cols, own = [], []
         for obj, t, d in zip(objectives, thetas, shifts, strict=True):
-            est = obj.road(t)
-            rbar = 0.5 * (est.R1 + est.R2)
+            rbar = self._road_rows(obj, np.asarray(t, dtype=float)[None, :])[:, 0]
+            if not np.all(np.isfinite(rbar)):
+                raise InputError("infeasible parameter vector", field="theta")
             own.append(rbar)
-            cols.append(np.interp(self.grid + d, est.x, rbar))
+            cols.append(np.interp(self.grid + d, obj.grid, rbar))
         return np.column_stack(cols), own
+
+    def noise_roads(self, thetas, objectives, draws) -> list[np.ndarray]:
+        """Each run's road of noise-only accelerations (no gravity) at the grid, per draw:
+        a list over runs of (m, K) arrays (``draws[i]`` of shape (K, n_steps, 4))."""
+        shifts = self.shifts(objectives)
+        out = []
+        for obj, t, d, D in zip(objectives, thetas, shifts, draws, strict=True):
+            t2 = np.asarray(t, dtype=float)[None, :]
+            rows = np.column_stack([self._road_rows(obj, t2, acc)[:, 0] for acc in D])
+            out.append(interp_columns(self.grid + d, obj.grid, rows))
+        return out
 
     @staticmethod
     def shifts(objectives) -> np.ndarray:
@@ -483,6 +514,11 @@ class _SharedRoad:
 
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
         R, _ = self.run_roads(thetas, objectives)
+        return self.block(R, sqrt_w)
+
+    def block(self, R: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
+        """The block of the runs' roads ``R`` (m, N) at the grid: their deviations from the
+        mean, filtered and weighted, run after run."""
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
         return (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
 
@@ -500,24 +536,20 @@ class _SharedRoad:
         free = [c for c in offset_cols if c is not None]
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
             d = float(shifts[i])
-            p_i = p_runs[i]
+            p_i = np.asarray(p_runs[i], dtype=float)
 
-            def road_at(q, o=obj, pr=pr, d=d):
-                try:
-                    est = o.road(pr * np.exp(q))
-                except InputError:
-                    return np.full(m, np.nan)
-                return np.interp(self.grid + d, est.x, 0.5 * (est.R1 + est.R2))
-
-            f0 = road_at(p_i)
-            for k, col in enumerate(index[i]):
-                h = 1e-6 * max(1.0, abs(p_i[k]))
-                q = p_i.copy()
-                q[k] += h
-                G[i, :, col] += np.nan_to_num((road_at(q) - f0) / h)
+            # One call for the road at t (the offsets' slope), at p_i and at each forward step.
+            idx = np.asarray(index[i])
+            hs = np.array([1e-6 * max(1.0, abs(v)) for v in p_i[: idx.size]])
+            Q = np.repeat(np.asarray(p_i, dtype=float)[None, :], idx.size + 1, axis=0)
+            Q[1 + np.arange(idx.size), np.arange(idx.size)] += hs
+            rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
+            own = self._road_rows(obj, rows)
+            F = interp_columns(self.grid + d, obj.grid, own[:, 1:])
+            if idx.size:
+                G[i][:, idx] += np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :])
             if free:  # d R_i(grid + mean(d) - d_i) / d d_k = slope (1/N - [i == k])
-                est = obj.road(t)
-                slope = np.interp(self.grid + d, est.x, np.gradient(0.5 * (est.R1 + est.R2), est.x))
+                slope = np.interp(self.grid + d, obj.grid, np.gradient(own[:, 0], obj.grid))
                 for c in free:
                     G[i, :, c] += slope / n
                 if offset_cols[i] is not None:
@@ -538,6 +570,71 @@ class _SharedRoad:
         n = R.shape[1]
         std = R.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(r.size, np.nan)
         return SharedRoadEstimate(self.grid + x0, r, std, R)
+
+
+def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, trends=None) -> np.ndarray:
+    """A run's road (the mean of its axles' :meth:`Objective.road`) on its grid for several theta.
+
+    Parameters
+    ----------
+    obj : Objective
+    thetas : ndarray, shape (k, 12 + Ne)
+    acc : ndarray, shape (n_steps, 4), optional
+        Noise-only accelerations (no gravity) instead of the record's: the road they add
+        (:meth:`Objective.with_accelerations` with ``gravity=0``).
+    compiled : bool
+        On an objective of the compiled backend with the direct input, the bridge's deflection
+        under the axles comes from :func:`vbisi.inverse.compiled.axle_profiles` (all rows in one
+        call, the eigenproblem shared by rows with the same beam) and the rest is the plain
+        path's arithmetic (the input profile, the interpolation, the trend removal); equal to
+        :meth:`Objective.road` to rounding (tests/test_joint_road_speed.py). False, or another
+        objective: :meth:`Objective.road` row by row.
+    trends : (ndarray, ndarray), optional
+        The objective's :meth:`Objective.road_trend_basis` of each axle (computed if not given).
+
+    Returns
+    -------
+    ndarray, shape (m, k)
+        m; a column of NaN where a row is infeasible.
+    """
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    src = obj if acc is None else obj.with_accelerations(np.asarray(acc, dtype=float), gravity=0.0)
+    out = np.full((obj.grid.size, thetas.shape[0]), np.nan)
+    if not (compiled and obj.backend == "numba" and obj.input == "direct"):
+        for r, t in enumerate(thetas):
+            try:
+                est = src.road(t)
+            except InputError:
+                continue
+            out[:, r] = 0.5 * (est.R1 + est.R2)
+        return out
+    from vbisi.inverse.compiled import axle_profiles
+
+    profiles, ok = axle_profiles(obj.fast, thetas, acc, None if acc is None else 0.0)
+    keep = np.flatnonzero(ok)
+    if not keep.size:
+        return out
+    u = np.stack([src.direct_input(unpack(thetas[r], obj.known)[0]) for r in keep], axis=2)  # (n, 2, k)
+    roads = u - np.transpose(profiles[keep], (2, 1, 0))
+    Qs = trends if trends is not None else (obj.road_trend_basis(0), obj.road_trend_basis(1))
+    R = 0.0
+    for i, (A, Q) in enumerate(zip(obj.interpolation, Qs, strict=True)):
+        Ri = A @ roads[:, i, :]
+        R = R + (Ri - Q @ (Q.T @ Ri))
+    out[:, keep] = 0.5 * R
+    return out
+
+
+def interp_columns(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """:func:`numpy.interp` of every column of ``fp`` (shape (len(xp), k)) at ``x``, shape (len(x), k).
+
+    Linear between the nodes of the increasing ``xp``, the end values beyond them (as
+    :func:`numpy.interp`, to rounding).
+    """
+    x = np.asarray(x, dtype=float)
+    j = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
+    w = np.clip((x - xp[j]) / (xp[j + 1] - xp[j]), 0.0, 1.0)[:, None]
+    return fp[j] * (1.0 - w) + fp[j + 1] * w
 
 
 def _geomean(a: np.ndarray) -> np.ndarray:
