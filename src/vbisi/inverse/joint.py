@@ -773,6 +773,12 @@ class JointProblem:
         if runs is None:
             runs = [RunNuisance(o, Nuisance()) for o in joint.objectives]
         self.runs = list(runs)
+        for r in self.runs:
+            # Each crossing's compiled residual built once on its measured positions, so that
+            # every moved copy (a new offset: with_bridge_positions) rebuilds only the axles'
+            # shape functions, not the whole compiled residual (the same numbers).
+            if r.measured.backend == "numba" and r.measured.input == "direct":
+                r.measured.fast  # noqa: B018 - built on first use
         self.n_theta = joint.n_parameters
         self.n_nuisance = sum(len(r.free) for r in self.runs)
         self.known = joint.known

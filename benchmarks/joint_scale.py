@@ -1,0 +1,154 @@
+"""The cost of a registered shared-road campaign against its number of crossings (issue 25, scale).
+
+Synthetic crossings (timing, not accuracy): vbisi's own simulator (:func:`vbisi.model.simulation.simulate`)
+on the paper preset's 7-element bridge and truck, all over the preset's one road, each at its own
+constant speed (uniform 7-10 m/s, seeded), white acceleration noise of 0.002 m/s^2 on every
+channel, and positions shifted by a GPS bias ``|b| ~ U(0.2, 0.6) m`` with a random sign. The prior
+is the truth x U(0.9, 1.1) (seeded), every crossing's offset free under N(0, 0.5^2): the joint fit
+``[joint] road = "shared"`` (registration, then one road under every crossing with the offsets
+in the fit: :func:`vbisi.inverse.identify.identify` of a ``JointObjective(road="shared")``) with
+the noise weighting at the known levels and the default ``[method]``.
+
+Each N runs in a fresh process (so that its peak RSS is its own; the kernels come from numba's
+cache), with every thread pool at one thread (the machine's two cores are shared with other jobs:
+the per-crossing work is serial here). Per N it prints the wall and CPU seconds of the whole
+fit, per crossing, the evaluations, the peak RSS and the peak memory traced by Python's
+allocator, the offsets' relative RMS error against the truth, and at the end the exponent ``b``
+of ``cost ~ N^b`` (least squares on log-log, CPU and wall): ``b <= 1`` is "no worse than linear".
+
+    nice -n 5 python benchmarks/joint_scale.py --n 12 25 50 100
+
+State the load (``uptime``) beside the numbers: on a shared machine wall time follows it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ONE_THREAD = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def campaign(n: int, seed: int = 0):
+    """``n`` crossings of the paper's bridge over one road: objectives, truth, true offsets."""
+    import dataclasses
+    import tomllib
+
+    import vbisi.cli.commands
+    from vbisi.app.workflows import build_road, make_objective
+    from vbisi.inverse.objective import Measurement
+    from vbisi.io.config import parse_identification, parse_scenario
+    from vbisi.io.templates import identification_template
+    from vbisi.model.params import Known, pack
+    from vbisi.model.simulation import add_noise, constant_speed_path, simulate
+    from vbisi.model.vehicle import half_car
+
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
+    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
+    road = build_road(scenario.road, -20.0, 50.0)
+    rng = np.random.default_rng(seed)
+    bias = rng.choice([-1.0, 1.0], n) * rng.uniform(0.2, 0.6, n)
+    speeds = rng.uniform(7.0, 10.0, n)
+    objs = []
+    for k in range(n):
+        path = constant_speed_path(float(speeds[k]), scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
+        res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
+        acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(1000 + k))
+        m = Measurement(res.t, res.x_axles + bias[k], acc, source=f"c{k}")
+        objs.append(make_objective(m, config))
+    return objs, pack(scenario.vehicle, scenario.beam), -bias
+
+
+def one(n: int, road: str) -> dict:
+    """One joint fit of ``n`` crossings in this process; its costs."""
+    import tracemalloc
+
+    from vbisi.inverse.identify import identify
+    from vbisi.inverse.joint import JointObjective
+    from vbisi.inverse.nuisance import Nuisance
+
+    objs, truth, offsets = campaign(n)
+    prior = truth * np.random.default_rng(5).uniform(0.9, 1.1, truth.size)
+    for o in objs:  # the compiled kernels loaded (and compiled on a first run) before timing
+        o.residual(truth)
+    tracemalloc.start()
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = identify(
+        JointObjective(objs, road=road),
+        prior,
+        rng=0,
+        noise_rms=np.full(4, 0.002),
+        nuisance=Nuisance(offset="free", offset_sigma=0.5),
+    )
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    traced = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    est = np.array([res.extra["nuisance"][f"offset_m[{i}]"]["value"] for i in range(n)])
+    rel = (est - est.mean()) - (offsets - offsets.mean())
+    return {
+        "n": n,
+        "road": road,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "wall_per_crossing_s": wall / n,
+        "cpu_per_crossing_s": cpu / n,
+        "nfev": int(res.nfev),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_traced_mb": traced / 2**20,
+        "offset_rel_rms_m": float(np.sqrt(np.mean(rel**2))),
+        "load": os.getloadavg()[0],
+    }
+
+
+def exponent(ns, cost) -> float:
+    """``b`` of the least-squares fit ``log cost = a + b log N``."""
+    return float(np.polyfit(np.log(ns), np.log(cost), 1)[0])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[12, 25, 50, 100])
+    ap.add_argument("--road", choices=("shared", "own"), default="shared")
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a child process: one N, JSON out
+    ap.add_argument("--json", help="also write the rows to this file")
+    a = ap.parse_args(argv)
+    if a.one is not None:
+        print(json.dumps(one(a.one, a.road)), flush=True)
+        return 0
+    env = {**os.environ, **ONE_THREAD}
+    rows = []
+    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
+    for n in a.n:
+        cmd = [sys.executable, __file__, "--one", str(n), "--road", a.road]
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    keys = ["n", "wall_s", "cpu_s", "wall_per_crossing_s", "cpu_per_crossing_s", "nfev", "peak_rss_mb",
+            "peak_traced_mb", "offset_rel_rms_m", "load"]  # fmt: skip
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + " |")
+    if len(rows) > 1:
+        ns = np.array([r["n"] for r in rows], dtype=float)
+        bw = exponent(ns, [r["wall_s"] for r in rows])
+        bc = exponent(ns, [r["cpu_s"] for r in rows])
+        verdict = "no worse than linear" if max(bw, bc) <= 1.05 else "worse than linear"
+        print(f"cost ~ N^b: b = {bc:.2f} (CPU), {bw:.2f} (wall): {verdict}")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
