@@ -140,3 +140,26 @@ def test_interp_columns_is_numpys_interp():
     out = interp_columns(x, xp, fp)
     for k in range(3):
         np.testing.assert_allclose(out[:, k], np.interp(x, xp, fp[:, k]), rtol=0, atol=1e-14)
+
+
+def test_a_crossing_at_another_offset_builds_no_new_compiled_residual(runs, monkeypatch):
+    """JointProblem builds each crossing's compiled residual once; a trial offset moves it (only
+    the axles' shape functions are rebuilt), with the residual of a fresh build."""
+    import vbisi.inverse.compiled as compiled
+
+    objs, truth = runs
+    fresh = [dataclasses.replace(o) for o in objs]  # no compiled residual built yet
+    nu = [RunNuisance(o, Nuisance(offset="free", offset_sigma=0.5)) for o in fresh]
+    problem = JointProblem(JointObjective(fresh, road="shared"), nu)
+    built = []
+    init = compiled.FastResidual.__init__
+    monkeypatch.setattr(compiled.FastResidual, "__init__", lambda self, o: built.append(1) or init(self, o))
+    x = np.concatenate([truth, np.exp(-np.array(BIASES) + 0.02)])
+    r = problem.residual(x)
+    assert not built
+    monkeypatch.undo()
+    ref = [o.with_offset(v).residual(truth) for o, v in zip(objs, -np.array(BIASES) + 0.02, strict=True)]
+    n = sum(o.grid.size for o in objs)
+    w = problem.joint.sqrt_weights
+    want = np.concatenate([s * q for s, q in zip(w, ref, strict=True)])
+    np.testing.assert_allclose(r[:n], want, rtol=0, atol=1e-9 * np.abs(want).max())
