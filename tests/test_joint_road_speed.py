@@ -63,13 +63,18 @@ def _both(joint):
 def test_each_runs_road_is_the_plain_paths(runs):
     objs, truth = runs
     rng = np.random.default_rng(3)
-    thetas = truth * rng.uniform(0.8, 1.25, (4, truth.size))
+    thetas = truth * rng.uniform(0.8, 1.25, (6, truth.size))
     thetas[2, 5] = 1.1 * objs[0].known.M  # mu1 + mu2 > M: infeasible
+    thetas[4] = thetas[0]
+    thetas[4, 3] = 0.5 * thetas[0, 3]  # a cs, ks step: the bridge profile of row 0 ...
+    thetas[5] = thetas[0]
+    thetas[5, 7] = -1.0  # ... and an infeasible ku with that same bridge
     for obj in (objs[0], objs[1].with_offset(-0.28)):
         fast = road_rows(obj, thetas)
         plain = road_rows(obj, thetas, compiled=False)
-        assert np.all(np.isnan(fast[:, 2])) and np.all(np.isnan(plain[:, 2]))
-        ok = [0, 1, 3]
+        for bad in (2, 5):
+            assert np.all(np.isnan(fast[:, bad])) and np.all(np.isnan(plain[:, bad]))
+        ok = [0, 1, 3, 4]
         est = obj.road(thetas[0])
         np.testing.assert_array_equal(plain[:, 0], 0.5 * (est.R1 + est.R2))
         size = np.abs(plain[:, ok]).max()
@@ -82,7 +87,7 @@ def test_each_runs_road_is_the_plain_paths(runs):
         ref = 0.5 * (est.R1 + est.R2)
         np.testing.assert_allclose(nz, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     profiles, ok = axle_profiles(objs[0].fast, thetas)
-    assert ok.tolist() == [True, True, False, True]
+    assert ok.tolist() == [True, True, False, True, True, False]
     assert np.all(profiles[2] == 0.0) and np.abs(profiles[0]).max() > 0
 
 

@@ -572,6 +572,11 @@ class _SharedRoad:
         return SharedRoadEstimate(self.grid + x0, r, std, R)
 
 
+_BRIDGE_COLUMNS = np.array([0, 5, 6, 9, 10, 11])
+"""The entries of theta besides the EI_j that the bridge's deflection depends on (d1, mu1, mu2:
+the contact forces; rhoA, alpha, beta: the beam)."""
+
+
 def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, trends=None) -> np.ndarray:
     """A run's road (the mean of its axles' :meth:`Objective.road`) on its grid for several theta.
 
@@ -610,12 +615,24 @@ def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, tr
         return out
     from vbisi.inverse.compiled import axle_profiles
 
-    profiles, ok = axle_profiles(obj.fast, thetas, acc, None if acc is None else 0.0)
-    keep = np.flatnonzero(ok)
+    # Rows equal in the contact forces and the beam (d1, mu1, mu2, rhoA, alpha, beta, EI; e.g. a
+    # Jacobian's cs, ks, ku steps) share one bridge profile.
+    cols = np.r_[_BRIDGE_COLUMNS, 12 : thetas.shape[1]]
+    uniq, inverse = np.unique(thetas[:, cols], axis=0, return_inverse=True)
+    first = np.array([np.flatnonzero(inverse.ravel() == g)[0] for g in range(uniq.shape[0])])
+    profiles, ok = axle_profiles(obj.fast, thetas[first], acc, None if acc is None else 0.0)
+    group = inverse.ravel()
+    keep = np.flatnonzero(ok[group] & _feasible_rows(thetas, obj.known))
     if not keep.size:
         return out
-    u = np.stack([src.direct_input(unpack(thetas[r], obj.known)[0]) for r in keep], axis=2)  # (n, 2, k)
-    roads = u - np.transpose(profiles[keep], (2, 1, 0))
+    k = obj.known
+    # The direct input of each row (Objective.direct_input of its vehicle, without building it).
+    u = np.empty((obj.measurement.n_steps, 2, keep.size))
+    for a, r in enumerate(keep):
+        t = thetas[r]
+        u[:, 0, a] = src.axle_input(0, t[5], t[1], t[3], t[7], k.cu1)
+        u[:, 1, a] = src.axle_input(1, t[6], t[2], t[4], t[8], k.cu2)
+    roads = u - np.transpose(profiles[group[keep]], (2, 1, 0))
     Qs = trends if trends is not None else (obj.road_trend_basis(0), obj.road_trend_basis(1))
     R = 0.0
     for i, (A, Q) in enumerate(zip(obj.interpolation, Qs, strict=True)):
@@ -623,6 +640,22 @@ def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, tr
         R = R + (Ri - Q @ (Q.T @ Ri))
     out[:, keep] = 0.5 * R
     return out
+
+
+def _feasible_rows(thetas: np.ndarray, known) -> np.ndarray:
+    """:func:`vbisi.model.params.is_feasible` of every row, shape (k,)."""
+    t = np.asarray(thetas, dtype=float)
+    if t.ndim != 2 or t.shape[1] != 12 + known.n_elements:
+        return np.zeros(t.shape[0], dtype=bool)
+    positive = np.concatenate([t[:, [0, 3, 4, 5, 6, 7, 8, 9]], t[:, 12:]], axis=1)
+    with np.errstate(invalid="ignore"):
+        return (
+            np.all(np.isfinite(t), axis=1)
+            & np.all(t >= 0, axis=1)
+            & np.all(positive > 0, axis=1)
+            & (t[:, 5] + t[:, 6] < known.M)
+            & (t[:, 0] < known.D)
+        )
 
 
 def interp_columns(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
