@@ -33,7 +33,12 @@ import time
 
 import numpy as np
 
-ONE_THREAD = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+ONE_THREAD = {
+    "NUMBA_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
 
 
 def campaign(n: int, seed: int = 0):
@@ -72,13 +77,14 @@ def one(n: int, road: str) -> dict:
     import tracemalloc
 
     from vbisi.inverse.identify import identify
-    from vbisi.inverse.joint import JointObjective
+    from vbisi.inverse.joint import JointObjective, road_rows
     from vbisi.inverse.nuisance import Nuisance
 
     objs, truth, offsets = campaign(n)
     prior = truth * np.random.default_rng(5).uniform(0.9, 1.1, truth.size)
     for o in objs:  # the compiled kernels loaded (and compiled on a first run) before timing
         o.residual(truth)
+    road_rows(objs[0], truth[None, :])
     tracemalloc.start()
     t0, c0 = time.perf_counter(), time.process_time()
     res = identify(
