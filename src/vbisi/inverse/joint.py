@@ -113,7 +113,8 @@ class JointObjective:
     vehicle, the bridge part of each road is the same in every run and cancels in the block:
     it then informs the offsets but not the bridge; it informs the bridge when the runs' speeds
     or vehicles differ. Each evaluation computes each run's road in a second pass
-    (:meth:`vbisi.inverse.objective.Objective.road`).
+    (:meth:`vbisi.inverse.objective.Objective.road`; on the compiled backend by :func:`road_rows`,
+    the bridge's deflection under the axles from the compiled time loop, equal to rounding).
     """
 
     def __init__(
