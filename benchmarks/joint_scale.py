@@ -12,8 +12,8 @@ the noise weighting at the known levels and the default ``[method]``.
 Each N runs in a fresh process (so that its peak RSS is its own; the kernels come from numba's
 cache), with every thread pool at one thread (the machine's two cores are shared with other jobs:
 the per-crossing work is serial here). Per N it prints the wall and CPU seconds of the whole
-fit, per crossing, the evaluations, the peak RSS and the peak memory traced by Python's
-allocator, the offsets' relative RMS error against the truth, and at the end the exponent ``b``
+fit, per crossing, the evaluations, the process's peak RSS (the crossings'
+data included; not traced: tracing every allocation slows the fit), the offsets' relative RMS error against the truth, and at the end the exponent ``b``
 of ``cost ~ N^b`` (least squares on log-log, CPU and wall): ``b <= 1`` is "no worse than linear".
 
     nice -n 5 python benchmarks/joint_scale.py --n 12 25 50 100
@@ -74,8 +74,6 @@ def campaign(n: int, seed: int = 0):
 
 def one(n: int, road: str) -> dict:
     """One joint fit of ``n`` crossings in this process; its costs."""
-    import tracemalloc
-
     from vbisi.inverse.identify import identify
     from vbisi.inverse.joint import JointObjective, road_rows
     from vbisi.inverse.nuisance import Nuisance
@@ -85,7 +83,6 @@ def one(n: int, road: str) -> dict:
     for o in objs:  # the compiled kernels loaded (and compiled on a first run) before timing
         o.residual(truth)
     road_rows(objs[0], truth[None, :])
-    tracemalloc.start()
     t0, c0 = time.perf_counter(), time.process_time()
     res = identify(
         JointObjective(objs, road=road),
@@ -95,8 +92,6 @@ def one(n: int, road: str) -> dict:
         nuisance=Nuisance(offset="free", offset_sigma=0.5),
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    traced = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
     est = np.array([res.extra["nuisance"][f"offset_m[{i}]"]["value"] for i in range(n)])
     rel = (est - est.mean()) - (offsets - offsets.mean())
     return {
@@ -108,7 +103,6 @@ def one(n: int, road: str) -> dict:
         "cpu_per_crossing_s": cpu / n,
         "nfev": int(res.nfev),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-        "peak_traced_mb": traced / 2**20,
         "offset_rel_rms_m": float(np.sqrt(np.mean(rel**2))),
         "load": os.getloadavg()[0],
     }
@@ -139,7 +133,7 @@ def main(argv=None) -> int:
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     keys = ["n", "wall_s", "cpu_s", "wall_per_crossing_s", "cpu_per_crossing_s", "nfev", "peak_rss_mb",
-            "peak_traced_mb", "offset_rel_rms_m", "load"]  # fmt: skip
+            "offset_rel_rms_m", "load"]  # fmt: skip
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:
