@@ -12,9 +12,10 @@ the noise weighting at the known levels and the default ``[method]``.
 Each N runs in a fresh process (so that its peak RSS is its own; the kernels come from numba's
 cache), with every thread pool at one thread (the machine's two cores are shared with other jobs:
 the per-crossing work is serial here). Per N it prints the wall and CPU seconds of the whole
-fit, per crossing, the evaluations, the process's peak RSS (the crossings'
-data included; not traced: tracing every allocation slows the fit), the offsets' relative RMS error against the truth, and at the end the exponent ``b``
-of ``cost ~ N^b`` (least squares on log-log, CPU and wall): ``b <= 1`` is "no worse than linear".
+fit, per crossing, the evaluations, the process's peak RSS (the crossings' data included; not
+traced: tracing every allocation slows the fit), the offsets' relative RMS error against the
+truth, and at the end the exponent ``b`` of ``cost ~ N^b`` (least squares on log-log, CPU and
+wall): ``b <= 1`` is "no worse than linear".
 
     nice -n 5 python benchmarks/joint_scale.py --n 12 25 50 100
 
