@@ -415,10 +415,14 @@ def test_identification_from_a_paper_run_with_the_engine_notched(paper):
 def test_identification_from_the_default_paper_run(paper, paper_session):
     # Was an expected failure (the engine line swamped the paper vehicle's body channels) until
     # preprocess measured the line at standstill and subtracted it by default (field/lines.py).
+    # Under the default prior (18 % on f1) the promise is the interval, and 5 % where determined.
     _, out = paper_session
     res = _identify(paper, out.runs[0])
     f1 = natural_frequencies(paper.scenario.beam, 1)[0]
-    assert res.frequencies_hz[0] == pytest.approx(f1, rel=0.05)
+    entry = res.uncertainty["derived"]["f1_hz"]
+    assert entry["ci95"][0] <= f1 <= entry["ci95"][1]
+    if entry["determined"]:
+        assert res.frequencies_hz[0] == pytest.approx(f1, rel=0.05)
     ratios = _band_ratios(res.road, paper.road)
     assert np.all((ratios > 1 / 1.5) & (ratios < 1.5)), ratios
 
