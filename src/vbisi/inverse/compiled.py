@@ -1464,7 +1464,7 @@ def _profile_rows(thetas, c, width, out, ok):  # pragma: no cover - compiled
         if same:
             cm = _damping(theta[10], theta[11], w2, n)
         else:
-            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11])
+            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[31])
             last = r
         if info != 0:
             ok[r] = False
