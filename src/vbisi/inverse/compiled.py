@@ -731,6 +731,18 @@ def _residual_one(theta, c, m, width, vehicle, keep):  # pragma: no cover - comp
     return out, keep.size == m
 
 
+@numba.njit(cache=True, inline="always")
+def _same_beam(theta, other):  # pragma: no cover - compiled
+    """Whether two rows share the beam's mass and stiffnesses (``theta[9]``, ``theta[12:]``),
+    so share its modes."""
+    if theta[9] != other[9]:
+        return False
+    for j in range(12, theta.size):
+        if theta[j] != other[j]:
+            return False
+    return True
+
+
 @numba.njit(cache=True, fastmath=False)
 def _bridge_groups(thetas, columns, total_mass, wheelbase):  # pragma: no cover - compiled
     """Feasible rows with equal bridge-relevant columns share one bridge part.
@@ -792,12 +804,7 @@ def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi, width):  # pragma: no cove
         if not _feasible(theta, c[0], c[1]):
             ok[i] = False
             continue
-        same = last >= 0 and theta[9] == thetas[last, 9]
-        if same:
-            for j in range(12, theta.size):
-                if theta[j] != thetas[last, j]:
-                    same = False
-                    break
+        same = last >= 0 and _same_beam(theta, thetas[last])
         if same:
             cm = _damping(theta[10], theta[11], w2, n)
         else:
@@ -1455,12 +1462,7 @@ def _profile_rows(thetas, c, width, out, ok):  # pragma: no cover - compiled
         if not _feasible(theta, c[0], c[1]):
             ok[r] = False
             continue
-        same = last >= 0 and theta[9] == thetas[last, 9]
-        if same:
-            for j in range(12, theta.size):
-                if theta[j] != thetas[last, j]:
-                    same = False
-                    break
+        same = last >= 0 and _same_beam(theta, thetas[last])
         if same:
             cm = _damping(theta[10], theta[11], w2, n)
         else:
