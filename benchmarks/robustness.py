@@ -7,6 +7,11 @@ The grid and the scoring live in :mod:`vbisi.experiments.robustness` (also ``vbi
 
     nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2] [--weighting W]
         [--prior-draw within20|off20-30] [--prior-sigma 0.12]
+        [--bridges 2x20m L30-bearings] [--vehicles stiff van heavy]
+
+``--bridges`` / ``--vehicles`` replace the grid's (every set for each pair): any of the grid's
+bridges or of ``SUPPORT_BRIDGES`` (two continuous 20 m spans ``2x20m``; the 30 m span on 1e10 N/m
+end bearings ``L30-bearings``, on 1e9 N/m ``L30-bearings1e9``), not in the default grid.
 
 Prints the Markdown summary table and writes OUT/robustness.csv, .json, .md; sessions are cached
 in OUT/sessions (a rerun only re-identifies). docs/robustness.md quotes a full run.
@@ -34,6 +39,9 @@ def main(argv=None) -> int:
     p.add_argument(
         "--prior-sigma", type=float, default=None, help="[method] prior_sigma (independent widths)"
     )
+    bridges = [*R.BRIDGES, *R.SUPPORT_BRIDGES]
+    p.add_argument("--bridges", nargs="+", choices=bridges, default=None, help="the grid's bridges instead")
+    p.add_argument("--vehicles", nargs="+", choices=list(R.VEHICLES), default=None, help="… vehicles instead")
     args = p.parse_args(argv)
 
     def progress(row):
@@ -43,7 +51,7 @@ def main(argv=None) -> int:
 
     doc = R.run(args.out, quick=args.quick, workers=args.workers, max_evaluations=args.max_evaluations,
                 callback=progress, weighting=args.weighting, prior_draw=args.prior_draw,
-                prior_sigma=args.prior_sigma)  # fmt: skip
+                prior_sigma=args.prior_sigma, bridges=args.bridges, vehicles=args.vehicles)  # fmt: skip
     print(doc["markdown"])
     print(f"{doc['sessions']} sessions, {doc['wall_s']:.0f} s, commit {doc['commit']}", file=sys.stderr)
     return 0

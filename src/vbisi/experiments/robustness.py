@@ -23,6 +23,12 @@ same for the quantities marked ``determined`` (parameters and derived: f1, zeta1
 ratios), ``fit_quality`` where the result has one, the wall time. Sessions are cached under
 ``OUT/sessions/`` (a rerun only re-identifies).
 
+Beyond the default grid, :data:`SUPPORT_BRIDGES` (selected by name: ``run(bridges=...)``,
+``benchmarks/robustness.py --bridges``) are bridges on other supports (docs/method.md,
+"Supports"): two continuous 20 m spans and a 30 m span on elastic end bearings. Their supports
+reach the generator through the :class:`~vbisi.model.params.Beam` and identification through
+``[known] supports`` / ``support_stiffness``, as a user's file would give them.
+
 Writes ``OUT/robustness.csv`` (one row per session), ``OUT/robustness.json`` (rows and the
 summary) and ``OUT/robustness.md`` (the Markdown summary table).
 """
@@ -82,6 +88,53 @@ BRIDGES: dict[str, Beam] = {
     "L20-6.0Hz": _bridge(20.0, 2.8e10, 1.2e4),
     "L30.9-18.6Hz": _bridge(30.88, 3.19e12, 2.5e4),  # Matsumi Bridge's span and f1
 }
+"""The default grid's bridges (simply supported, :data:`N_ELEMENTS` elements)."""
+
+
+def _supported_bridge(
+    length: float,
+    n_elements: int,
+    EI: float,
+    rhoA: float,
+    supports: tuple[float, ...] | None = None,
+    support_stiffness: tuple[float, ...] | None = None,
+    zeta: float = 0.02,
+) -> Beam:
+    """A bridge on ``supports`` / ``support_stiffness`` with Rayleigh damping ``zeta`` on modes 1
+    and 2 of the supported beam (their frequencies are not f1 and 4 f1 there)."""
+    from vbisi.model.bridge import modal_basis
+
+    kw = {"supports": supports, "support_stiffness": support_stiffness}
+    w1, w2 = np.sqrt(modal_basis(Beam(length, n_elements, EI, rhoA, **kw)).w2[:2])
+    return Beam(length, n_elements, EI, rhoA, 2 * zeta * w1 * w2 / (w1 + w2), 2 * zeta / (w1 + w2), **kw)
+
+
+SUPPORT_BRIDGES: dict[str, Beam] = {
+    # two continuous 20 m spans of the 20 m bridge's section: f1 = 6.0 Hz (one span's), f2 = 9.4 Hz
+    "2x20m": _supported_bridge(40.0, 8, 2.8e10, 1.2e4, supports=(0.0, 20.0, 40.0)),
+    # the paper's 30 m span on elastic end bearings (a deck end on several elastomeric bearings)
+    "L30-bearings": _supported_bridge(30.0, N_ELEMENTS, 5.5e10, 1.8e4, support_stiffness=(1e10, 1e10)),
+    # softer bearings: the deck's ends move 0.07 mm under the truck (docs/method.md, "Supports")
+    "L30-bearings1e9": _supported_bridge(30.0, N_ELEMENTS, 5.5e10, 1.8e4, support_stiffness=(1e9, 1e9)),
+}
+"""Bridges on other supports, not in the default grid (chosen by name; docs/method.md,
+"Supports"). 2 x 20 m needs 8 elements (each support on a node)."""
+
+
+def bridge(name: str) -> Beam:
+    """The bridge ``name`` of :data:`BRIDGES` or :data:`SUPPORT_BRIDGES`."""
+    if name in BRIDGES:
+        return BRIDGES[name]
+    if name in SUPPORT_BRIDGES:
+        return SUPPORT_BRIDGES[name]
+    raise ValueError(f"unknown bridge {name!r}: one of {', '.join([*BRIDGES, *SUPPORT_BRIDGES])}")
+
+
+def _bridge_index(name: str) -> int:
+    """The bridge's place in :data:`BRIDGES` then :data:`SUPPORT_BRIDGES` (its road's seed)."""
+    return [*BRIDGES, *SUPPORT_BRIDGES].index(name)
+
+
 SETS = ("exact", "noise", "gps", "all")
 NOISE = (0.02, 0.02, 0.05, 0.05)
 
@@ -105,12 +158,27 @@ class GridCell:
         return f"{self.vehicle}-{self.bridge}-{self.set}"
 
 
-def sessions(quick: bool = False, seed: int = 0) -> list[GridCell]:
-    """The grid (48 sessions), or the :data:`QUICK` handful."""
-    cells = QUICK if quick else [(v, b, s) for v in VEHICLES for b in BRIDGES for s in SETS]
+def sessions(
+    quick: bool = False,
+    seed: int = 0,
+    bridges: tuple[str, ...] | list[str] | None = None,
+    vehicles: tuple[str, ...] | list[str] | None = None,
+) -> list[GridCell]:
+    """The grid (48 sessions), or the :data:`QUICK` handful; ``bridges`` / ``vehicles`` (names
+    of :data:`BRIDGES` or :data:`SUPPORT_BRIDGES`, of :data:`VEHICLES`) replace the grid's, every
+    set for each pair (a session's seed, hence its road, depends on its names only)."""
+    if quick and (bridges is not None or vehicles is not None):
+        raise ValueError("quick is its own handful of sessions: give it no bridges or vehicles")
+    for b in bridges or ():
+        bridge(b)  # an unknown name is an error here, not in a worker
+    for v in vehicles or ():
+        if v not in VEHICLES:
+            raise ValueError(f"unknown vehicle {v!r}: one of {', '.join(VEHICLES)}")
+    vs, bs = list(vehicles or VEHICLES), list(bridges or BRIDGES)
+    cells = QUICK if quick else [(v, b, s) for v in vs for b in bs for s in SETS]
     out = []
     for v, b, s in cells:
-        iv, ib = list(VEHICLES).index(v), list(BRIDGES).index(b)
+        iv, ib = list(VEHICLES).index(v), _bridge_index(b)
         out.append(GridCell(v, b, s, 1000 * seed + 10 * iv + ib))  # one road per vehicle x bridge
     return out
 
@@ -141,7 +209,7 @@ def generate(s: GridCell, root: Path) -> Path:
     if (folder / "truth.json").exists() and run.exists():
         return run
     folder.mkdir(parents=True, exist_ok=True)
-    vehicle, beam = VEHICLES[s.vehicle], BRIDGES[s.bridge]
+    vehicle, beam = VEHICLES[s.vehicle], bridge(s.bridge)
     res = _crossing(vehicle, beam, s.seed, variable=s.set == "all")
     rng = np.random.default_rng(s.seed + 500_000 + SETS.index(s.set))
     if s.set in ("exact", "noise"):
@@ -201,12 +269,16 @@ def _config(
 
     names = parameter_names(beam.n_elements)
     p = dict(zip(names, prior.tolist(), strict=True))
-    known = {
+    known: dict[str, Any] = {
         "M": vehicle.total_mass,
         "D": vehicle.wheelbase,
         "length": beam.length,
         "elements": beam.n_elements,
     }
+    if beam.supports is not None:
+        known["supports"] = list(beam.supports)
+    if beam.support_stiffness is not None:
+        known["support_stiffness"] = list(beam.support_stiffness)
     factor = vehicle.pitch_inertia / (vehicle.ms * vehicle.d1 * vehicle.d2)
     if abs(factor - 1.0) > 1e-12:
         known["inertia_factor"] = factor
@@ -227,8 +299,17 @@ def _config(
     for sec, tab in data.items():
         lines.append(f"[{sec}]")
         for k, v in tab.items():
-            lines.append(f"{k} = {json.dumps(v)}")
+            lines.append(f"{k} = {_toml_value(v)}")
     return parse_identification(tomllib.loads("\n".join(lines)), "<robustness>")
+
+
+def _toml_value(v: Any) -> str:
+    """``v`` as TOML text (JSON but for an infinite float: TOML's ``inf``, a rigid support)."""
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return json.dumps(v)
 
 
 def _far_miss(lo: float, hi: float, value: float) -> bool:
@@ -307,12 +388,19 @@ def identify_session(
         row.update(error=f"generate: {type(exc).__name__}: {exc}", identify_s=0.0)
         return row
     t_gen = time.perf_counter() - t0
-    vehicle, beam = VEHICLES[s.vehicle], BRIDGES[s.bridge]
+    vehicle, beam = VEHICLES[s.vehicle], bridge(s.bridge)
     truth_theta = pack(vehicle, beam)
     names = parameter_names(beam.n_elements)
     from vbisi.model.params import Known
 
-    known = Known(vehicle.total_mass, vehicle.wheelbase, beam.length, beam.n_elements)
+    known = Known(
+        vehicle.total_mass,
+        vehicle.wheelbase,
+        beam.length,
+        beam.n_elements,
+        supports=beam.supports,
+        support_stiffness=beam.support_stiffness,
+    )
     rng = np.random.default_rng(s.seed + 900_000 + SETS.index(s.set) + 7_000 * PRIOR_DRAWS.index(prior_draw))
     prior = draw_prior(truth_theta, beam.n_elements, prior_draw, rng, known)
     config = _config(vehicle, beam, prior, max_evaluations, weighting, prior_sigma)
@@ -391,11 +479,14 @@ def run(
     weighting: str | None = None,
     prior_draw: str = "within20",
     prior_sigma: float | None = None,
+    bridges: tuple[str, ...] | list[str] | None = None,
+    vehicles: tuple[str, ...] | list[str] | None = None,
 ) -> dict[str, Any]:
     """Run the grid; write ``robustness.csv``, ``robustness.json``, ``robustness.md`` in ``out``.
 
     ``prior_draw``: how each session's prior is drawn (:data:`PRIOR_DRAWS`); ``prior_sigma``:
-    ``[method] prior_sigma`` for every session (default the method's).
+    ``[method] prior_sigma`` for every session (default the method's); ``bridges``,
+    ``vehicles``: the grid's instead of the default (:func:`sessions`).
     Returns the JSON document (``rows``, ``summary``, ``markdown``, ``commit``)."""
     if prior_draw not in PRIOR_DRAWS:
         raise ValueError(f"prior_draw must be one of {', '.join(PRIOR_DRAWS)}, got {prior_draw!r}")
@@ -404,7 +495,7 @@ def run(
     out = Path(out)
     root = out / "sessions"
     root.mkdir(parents=True, exist_ok=True)
-    grid = sessions(quick, seed)
+    grid = sessions(quick, seed, bridges, vehicles)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     jobs = [(s, str(root), max_evaluations, weighting, prior_draw, prior_sigma) for s in grid]
@@ -431,6 +522,8 @@ def run(
         "weighting": weighting,
         "prior_draw": prior_draw,
         "prior_sigma": prior_sigma,
+        "bridges": bridges,
+        "vehicles": vehicles,
         "summary": summary,
         "rows": rows,
         "markdown": md,
@@ -492,6 +585,12 @@ def _stats(group: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _bridges_of(rows: list[dict[str, Any]]) -> list[str]:
+    """The bridges the rows hold, in the order of :data:`BRIDGES` then :data:`SUPPORT_BRIDGES`."""
+    present = {r["bridge"] for r in rows}
+    return [b for b in (*BRIDGES, *SUPPORT_BRIDGES) if b in present]
+
+
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Statistics per set, per set x bridge and per set x vehicle, and overall."""
     out: dict[str, Any] = {"overall": _stats(rows)}
@@ -500,7 +599,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         if not g:
             continue
         out[st] = _stats(g)
-        for b in BRIDGES:
+        for b in _bridges_of(rows):
             gb = [r for r in g if r["bridge"] == b]
             if gb:
                 out[f"{st}/{b}"] = _stats(gb)
@@ -525,14 +624,14 @@ def markdown(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     )
     lines = [head]
     for set_ in SETS:
-        for bridge in (*BRIDGES, None):
-            key = set_ if bridge is None else f"{set_}/{bridge}"
+        for name in (*_bridges_of(rows), None):
+            key = set_ if name is None else f"{set_}/{name}"
             if key not in summary:
                 continue
             st = summary[key]
             failed = f" ({st['failed']} failed)" if st["failed"] else ""
             lines.append(
-                f"| {set_} | {bridge or '**all**'} | {st['n']}{failed} "
+                f"| {set_} | {name or '**all**'} | {st['n']}{failed} "
                 f"| {_pct(st['f1_abs_err_median'], 2)} | {_pct(st['f1_abs_err_max'], 1)} "
                 f"| {_pct(st['f1_within_0.5pct'], 0)} % | {_pct(st['f1_within_3pct'], 0)} % "
                 f"| {_pct(st['median_param_err'], 1)} | {_pct(st['param_within_1pct'], 0)} % "
@@ -553,13 +652,13 @@ def markdown(summary: dict[str, Any], rows: list[dict[str, Any]]) -> str:
         "| f1 misses > 2 widths | median f1 log-sd % |\n|---|---|---|---|---|---|---|---|---|\n"
     )
     for set_ in SETS:
-        for bridge in (*BRIDGES, None):
-            key = set_ if bridge is None else f"{set_}/{bridge}"
+        for name in (*_bridges_of(rows), None):
+            key = set_ if name is None else f"{set_}/{name}"
             if key not in summary:
                 continue
             st = summary[key]
             lines.append(
-                f"| {set_} | {bridge or '**all**'} | {st['determined']} "
+                f"| {set_} | {name or '**all**'} | {st['determined']} "
                 f"| {_pct(st['coverage_determined'], 0)} | {st['determined_far_misses']} "
                 f"| {st['f1_determined']}/{st['n'] - st['failed']} "
                 f"| {_pct(st['coverage_f1_determined'], 0)} | {st['f1_determined_far_misses']} "
