@@ -275,8 +275,8 @@ def _config(
         "length": beam.length,
         "elements": beam.n_elements,
     }
-    if beam.supports is not None:
-        known["supports"] = list(beam.supports)
+    if not beam.simply_supported:
+        known["supports"] = list(beam.support_positions)
     if beam.support_stiffness is not None:
         known["support_stiffness"] = list(beam.support_stiffness)
     factor = vehicle.pitch_inertia / (vehicle.ms * vehicle.d1 * vehicle.d2)
