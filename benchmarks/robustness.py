@@ -7,7 +7,7 @@ The grid and the scoring live in :mod:`vbisi.experiments.robustness` (also ``vbi
 
     nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2] [--weighting W]
         [--prior-draw within20|off20-30] [--prior-sigma 0.12]
-        [--bridges 2x20m L30-bearings] [--vehicles stiff van heavy]
+        [--bridges 2x20m L30-bearings] [--vehicles stiff van heavy] [--seed 1]
 
 ``--bridges`` / ``--vehicles`` replace the grid's (every set for each pair): any of the grid's
 bridges or of ``SUPPORT_BRIDGES`` (two continuous 20 m spans ``2x20m``; the 30 m span on 1e10 N/m
@@ -42,6 +42,7 @@ def main(argv=None) -> int:
     bridges = [*R.BRIDGES, *R.SUPPORT_BRIDGES]
     p.add_argument("--bridges", nargs="+", choices=bridges, default=None, help="the grid's bridges instead")
     p.add_argument("--vehicles", nargs="+", choices=list(R.VEHICLES), default=None, help="… vehicles instead")
+    p.add_argument("--seed", type=int, default=0, help="another draw of the sessions' roads, noise, priors")
     args = p.parse_args(argv)
 
     def progress(row):
@@ -51,7 +52,8 @@ def main(argv=None) -> int:
 
     doc = R.run(args.out, quick=args.quick, workers=args.workers, max_evaluations=args.max_evaluations,
                 callback=progress, weighting=args.weighting, prior_draw=args.prior_draw,
-                prior_sigma=args.prior_sigma, bridges=args.bridges, vehicles=args.vehicles)  # fmt: skip
+                prior_sigma=args.prior_sigma, bridges=args.bridges, vehicles=args.vehicles,
+                seed=args.seed)  # fmt: skip
     print(doc["markdown"])
     print(f"{doc['sessions']} sessions, {doc['wall_s']:.0f} s, commit {doc['commit']}", file=sys.stderr)
     return 0
