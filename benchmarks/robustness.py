@@ -9,6 +9,8 @@ The grid and the scoring live in :mod:`vbisi.experiments.robustness` (also ``vbi
         [--prior-draw within20|off20-30] [--prior-sigma 0.12]
         [--bridges 2x20m L30-bearings] [--vehicles stiff van heavy] [--seed 1]
 
+``--pool DIR [DIR ...]`` runs nothing: it prints the per-bridge calibration table
+(``calibration_table``) of earlier runs' ``robustness.json`` pooled (e.g. of three seeds, ``--seed``).
 ``--bridges`` / ``--vehicles`` replace the grid's (every set for each pair): any of the grid's
 bridges or of ``SUPPORT_BRIDGES`` (two continuous 20 m spans ``2x20m``; the 30 m span on 1e10 N/m
 end bearings ``L30-bearings``, on 1e9 N/m ``L30-bearings1e9``), not in the default grid.
@@ -43,7 +45,14 @@ def main(argv=None) -> int:
     p.add_argument("--bridges", nargs="+", choices=bridges, default=None, help="the grid's bridges instead")
     p.add_argument("--vehicles", nargs="+", choices=list(R.VEHICLES), default=None, help="… vehicles instead")
     p.add_argument("--seed", type=int, default=0, help="another draw of the sessions' roads, noise, priors")
+    p.add_argument("--pool", nargs="+", type=Path, default=None, help="earlier OUT folders: pool, print")
     args = p.parse_args(argv)
+    if args.pool:
+        import json
+
+        rows = [r for d in args.pool for r in json.loads((d / "robustness.json").read_text())["rows"]]
+        print(R.calibration_table(rows))
+        return 0
 
     def progress(row):
         f1 = row.get("f1_err")
@@ -55,6 +64,7 @@ def main(argv=None) -> int:
                 prior_sigma=args.prior_sigma, bridges=args.bridges, vehicles=args.vehicles,
                 seed=args.seed)  # fmt: skip
     print(doc["markdown"])
+    print(R.calibration_table(doc["rows"]))
     print(f"{doc['sessions']} sessions, {doc['wall_s']:.0f} s, commit {doc['commit']}", file=sys.stderr)
     return 0
 

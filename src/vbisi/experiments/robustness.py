@@ -610,6 +610,33 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+CALIBRATION_GROUPS = (("exact", ("exact",)), ("noise", ("noise",)), ("field-like", ("gps", "all")))
+"""The set groups of :func:`calibration_table` (field-like: ``gps`` and ``all``)."""
+
+
+def calibration_table(rows: list[dict[str, Any]]) -> str:
+    """Per bridge and set group (:data:`CALIBRATION_GROUPS`): the median |f1 error|, the share
+    of f1 intervals holding the truth, the determined quantities and the share covered, the
+    determined f1 and the share covered (Markdown; rows of any number of runs pooled)."""
+    lines = [
+        "| bridge | sets | sessions | median abs f1 err % | f1 covered % | determined (covered %) "
+        "| f1 determined (covered %) | misses > 2 widths |\n|---|---|---|---|---|---|---|---|\n"
+    ]
+    for name in _bridges_of(rows):
+        for label, sets in CALIBRATION_GROUPS:
+            st = _stats([r for r in rows if r["bridge"] == name and r["set"] in sets])
+            if not st["n"]:
+                continue
+            failed = f" ({st['failed']} failed)" if st["failed"] else ""
+            lines.append(
+                f"| {name} | {label} | {st['n']}{failed} | {_pct(st['f1_abs_err_median'], 2)} "
+                f"| {_pct(st['coverage_f1'], 0)} | {st['determined']} ({_pct(st['coverage_determined'], 1)}) "
+                f"| {st['f1_determined']} ({_pct(st['coverage_f1_determined'], 0)}) "
+                f"| {st['determined_far_misses']} |\n"
+            )
+    return "".join(lines)
+
+
 def _pct(v, digits=1):
     return "–" if v is None else f"{100 * v:.{digits}f}"
 
