@@ -15,12 +15,86 @@ held the truth only by being uninformative, or a model that lost the middle supp
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 from vbisi.experiments import robustness as R
-from vbisi.model.bridge import natural_frequencies
-from vbisi.model.params import Beam
+from vbisi.model.bridge import modal_basis, natural_frequencies
+from vbisi.model.params import Beam, pack
+
+
+def test_support_bridges_stay_out_of_the_default_grid():
+    grid = R.sessions()
+    assert len(grid) == 48 and {s.bridge for s in grid} == set(R.BRIDGES)
+    assert not set(R.SUPPORT_BRIDGES) & set(R.BRIDGES)
+    chosen = R.sessions(bridges=["2x20m", "L30-3.05Hz"], vehicles=["van"])
+    assert [s.name for s in chosen] == [f"van-{b}-{st}" for b in ("2x20m", "L30-3.05Hz") for st in R.SETS]
+    # a default bridge chosen by name keeps its road (seed) of the default grid
+    default = {s.name: s.seed for s in grid}
+    assert all(default[s.name] == s.seed for s in chosen if s.bridge == "L30-3.05Hz")
+    with pytest.raises(ValueError, match="unknown bridge"):
+        R.sessions(bridges=["L99"])
+
+
+@pytest.mark.parametrize("name", list(R.SUPPORT_BRIDGES))
+def test_support_bridges_damping_and_f1(name):
+    """Rayleigh 2 % on modes 1 and 2 of the supported beam (zeta = alpha / 2w + beta w / 2);
+    2 x 20 m: f1 = one 20 m span's simply supported f1 (closed form), f2 / f1 = 1.5625."""
+    beam = R.bridge(name)
+    w = np.sqrt(modal_basis(beam).w2[:3])
+    zeta = beam.alpha / (2 * w) + beam.beta * w / 2
+    np.testing.assert_allclose(zeta[:2], 0.02, rtol=1e-12)
+    assert zeta[2] > 0.02
+    if name == "2x20m":
+        f_span = math.pi / (2 * 20.0**2) * math.sqrt(beam.EI[0] / beam.rhoA)
+        f = w / (2 * np.pi)
+        np.testing.assert_allclose(f[0], f_span, rtol=5e-4)  # 4 elements a span: 2.6e-4
+        np.testing.assert_allclose(f[1] / f[0], (3.9266 / math.pi) ** 2, rtol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "beam",
+    [
+        R.bridge("2x20m"),
+        R.bridge("L30-bearings"),
+        Beam(
+            40.0,
+            8,
+            2.8e10,
+            1.2e4,
+            0.9,
+            4e-4,
+            supports=[0, 20, 40],
+            support_stiffness=[math.inf, 5e8, math.inf],
+        ),
+    ],
+    ids=["2x20m", "L30-bearings", "rigid-and-elastic"],
+)
+def test_grid_config_carries_the_supports_as_knowns(beam):
+    """The grid's identification config (TOML text, as a user's file) holds the bridge's
+    supports and bearings (``inf``: rigid), so the objective's f1 at the truth is the
+    supported beam's."""
+    vehicle = R.VEHICLES["stiff"]
+    known = R._config(vehicle, beam, pack(vehicle, beam), None).known
+    assert known.support_positions == beam.support_positions
+    assert known.support_stiffness == beam.support_stiffness
+    truth = R.true_quantities(pack(vehicle, beam), [f"p{i}" for i in range(beam.n_elements + 12)], known)
+    np.testing.assert_allclose(truth["f1_hz"], natural_frequencies(beam, 1)[0], rtol=1e-9)
+
+
+def test_calibration_table_pools_rows():
+    rows = [
+        {"bridge": "2x20m", "set": st, "f1_err": e, "median_param_err": 0.1, "identify_s": 1.0,
+         "f1_covered": c, "f1_determined": d, "n_determined": 2, "n_determined_covered": nc}
+        for st, e, c, d, nc in (("gps", 0.02, True, True, 2), ("all", -0.04, False, True, 1),
+                                ("exact", 0.0, True, True, 2))
+    ]  # fmt: skip
+    table = R.calibration_table(rows)
+    assert "| 2x20m | field-like | 2 | 3.00 | 50 | 4 (75.0) | 2 (50) | 0 |" in table
+    assert "| 2x20m | exact | 1 | 0.00 | 100 | 2 (100.0) | 1 (100) | 0 |" in table
+    assert "noise" not in table
 
 
 @pytest.mark.slow
