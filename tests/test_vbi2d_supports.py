@@ -51,12 +51,41 @@ def _beam() -> Beam:
     return Beam(50.0, 40, 4.0e10, 2.0e4, 2 * 0.02 * w1 * w2 / (w1 + w2), 2 * 0.02 / (w1 + w2), **SUPPORTS)
 
 
-@pytest.fixture(scope="module")
-def run() -> dict[str, np.ndarray]:
-    with gzip.open(DATA / "twospan_smooth_1k.csv.gz", "rt") as fh:
+def _load(name: str) -> dict[str, np.ndarray]:
+    """A run file's columns by name."""
+    with gzip.open(DATA / name, "rt") as fh:
         rows = list(csv.reader(fh))
     data = np.array(rows[1:], dtype=float)
     return {key: data[:, j] for j, key in enumerate(rows[0])}
+
+
+def _peak_error(got: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.abs(got - ref).max() / np.abs(ref).max())
+
+
+def _rms_error(got: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((got - ref) ** 2) / np.mean(ref**2)))
+
+
+def _errors(sim, run: dict[str, np.ndarray]) -> dict[str, float]:
+    """Max |difference| / peak of the vehicle displacements (``zs1_m`` ..), contact forces
+    (``F1``, ``F2``, where a wheel is on the beam) and ``y_mid`` (``w_mid``, after the first axle
+    enters), RMS difference / RMS of the accelerations (``zs1_acc`` ..); vbisi's ``sim`` on the
+    run's time grid."""
+    names = ("zs1", "zs2", "zu1", "zu2")
+    out = {f"{n}_m": _peak_error(sim.z[:, i], run[f"{n}_m"]) for i, n in enumerate(names)}
+    out.update({f"{n}_acc": _rms_error(sim.zdd[:, i], run[f"{n}_acc_m_s2"]) for i, n in enumerate(names)})
+    for i in range(2):
+        on = np.isfinite(run[f"F{i + 1}_N"])
+        out[f"F{i + 1}"] = _peak_error(sim.V[on, i], run[f"F{i + 1}_N"][on])
+    on = run["w_mid_m"] != 0  # zero before the first axle enters
+    out["w_mid"] = _peak_error(sim.y_mid[on], run["w_mid_m"][on])
+    return out
+
+
+@pytest.fixture(scope="module")
+def run() -> dict[str, np.ndarray]:
+    return _load("twospan_smooth_1k.csv.gz")
 
 
 def test_beam_frequencies_match_vbi2d():
@@ -73,19 +102,13 @@ def test_simulator_matches_vbi2d_on_two_spans_with_an_elastic_bearing(run):
     path = Trajectory(t, run["x1_front_m"], np.full(t.size, SPEED))
     sim = simulate(half_car(TRUCK, G), _beam(), smooth_road(-30.0, 70.0), path)
     np.testing.assert_allclose(sim.x_axles[:, 1], run["x2_rear_m"], atol=1e-8)
-    for i, name in enumerate(("zs1", "zs2", "zu1", "zu2")):
-        ref = run[f"{name}_m"]
-        assert np.abs(sim.z[:, i] - ref).max() < 1e-4 * np.abs(ref).max(), name
-        ref = run[f"{name}_acc_m_s2"]
-        assert np.sqrt(np.mean((sim.zdd[:, i] - ref) ** 2) / np.mean(ref**2)) < 1e-2, name
-    for i in range(2):
-        ref = run[f"F{i + 1}_N"]
-        on = np.isfinite(ref)
-        assert np.abs(sim.V[on, i] - ref[on]).max() < 1e-5 * np.abs(ref[on]).max()
+    err = _errors(sim, run)
+    for name in ("zs1", "zs2", "zu1", "zu2"):
+        assert err[f"{name}_m"] < 1e-4, (name, err)
+        assert err[f"{name}_acc"] < 1e-2, (name, err)
+    assert max(err["F1"], err["F2"]) < 1e-5, err
     assert _beam().midspan == 12.5  # VBI-2D's node 11
-    on = run["w_mid_m"] != 0  # zero before the first axle enters
-    err = np.abs(sim.y_mid - run["w_mid_m"])[on].max()
-    assert err < 1e-4 * np.abs(run["w_mid_m"]).max()
+    assert err["w_mid"] < 1e-4, err
 
 
 # ---------------------------------------------------------------------------------------------
@@ -125,13 +148,6 @@ def _case_beam(case: str, damping_modes: tuple[int, int] | None = None) -> Beam:
     return Beam(spec["length"], 40, 5.5e10, 1.8e4, alpha, beta, **kw)
 
 
-def _load(name: str) -> dict[str, np.ndarray]:
-    with gzip.open(DATA / name, "rt") as fh:
-        rows = list(csv.reader(fh))
-    data = np.array(rows[1:], dtype=float)
-    return {key: data[:, j] for j, key in enumerate(rows[0])}
-
-
 @pytest.fixture(scope="module")
 def runs() -> dict[tuple[str, str], dict[str, np.ndarray]]:
     return {
@@ -139,24 +155,6 @@ def runs() -> dict[tuple[str, str], dict[str, np.ndarray]]:
         for case in CASES
         for step in ("1k", "20k_every20")
     }
-
-
-def _errors(sim, run: dict[str, np.ndarray]) -> dict[str, float]:
-    """Max |difference| / peak of the vehicle displacements, contact forces and ``y_mid``, RMS
-    difference / RMS of the accelerations (vbisi's ``sim`` on the run's time grid)."""
-    out = {}
-    for i, name in enumerate(("zs1", "zs2", "zu1", "zu2")):
-        ref = run[f"{name}_m"]
-        out[f"{name}_m"] = np.abs(sim.z[:, i] - ref).max() / np.abs(ref).max()
-        ref = run[f"{name}_acc_m_s2"]
-        out[f"{name}_acc"] = np.sqrt(np.mean((sim.zdd[:, i] - ref) ** 2) / np.mean(ref**2))
-    for i in range(2):
-        ref = run[f"F{i + 1}_N"]
-        on = np.isfinite(ref)
-        out[f"F{i + 1}"] = np.abs(sim.V[on, i] - ref[on]).max() / np.abs(ref[on]).max()
-    on = run["w_mid_m"] != 0  # zero before the first axle enters
-    out["w_mid"] = np.abs(sim.y_mid - run["w_mid_m"])[on].max() / np.abs(run["w_mid_m"]).max()
-    return out
 
 
 def _simulate(case: str, run: dict[str, np.ndarray], beam: Beam | None = None, **kw):
