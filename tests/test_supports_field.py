@@ -87,14 +87,16 @@ def test_grid_config_carries_the_supports_as_knowns(beam):
 def test_calibration_table_pools_rows():
     rows = [
         {"bridge": "2x20m", "set": st, "f1_err": e, "median_param_err": 0.1, "identify_s": 1.0,
-         "f1_covered": c, "f1_determined": d, "n_determined": 2, "n_determined_covered": nc}
-        for st, e, c, d, nc in (("gps", 0.02, True, True, 2), ("all", -0.04, False, True, 1),
-                                ("exact", 0.0, True, True, 2))
+         "f1_covered": c, "f1_determined": d, "n_determined": 2, "n_determined_covered": nc,
+         "coverage": cov}
+        for st, e, c, d, nc, cov in (("gps", 0.02, True, True, 2, 0.9), ("all", -0.04, False, True, 1, 0.8),
+                                     ("exact", 0.0, True, True, 2, 1.0))
     ]  # fmt: skip
     table = R.calibration_table(rows)
-    assert "| 2x20m | field-like | 2 | 3.00 | 50 | 4 (75.0) | 2 (50) | 0 |" in table
-    assert "| 2x20m | exact | 1 | 0.00 | 100 | 2 (100.0) | 1 (100) | 0 |" in table
-    assert "noise" not in table
+    assert "| 2x20m | field-like | 2 | 3.00 | 50 | 85 | 4 (75.0) | 2 (50) | 0 |" in table
+    assert "| 2x20m | exact | 1 | 0.00 | 100 | 100 | 2 (100.0) | 1 (100) | 0 |" in table
+    assert "| 2x20m | all four | 3 | 2.00 | 67 | 90 | 6 (83.3) | 3 (67) | 0 |" in table
+    assert "| noise |" not in table
 
 
 @pytest.mark.slow

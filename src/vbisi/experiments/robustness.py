@@ -610,17 +610,24 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-CALIBRATION_GROUPS = (("exact", ("exact",)), ("noise", ("noise",)), ("field-like", ("gps", "all")))
+CALIBRATION_GROUPS = (
+    ("exact", ("exact",)),
+    ("noise", ("noise",)),
+    ("field-like", ("gps", "all")),
+    ("all four", SETS),
+)
 """The set groups of :func:`calibration_table` (field-like: ``gps`` and ``all``)."""
 
 
 def calibration_table(rows: list[dict[str, Any]]) -> str:
     """Per bridge and set group (:data:`CALIBRATION_GROUPS`): the median |f1 error|, the share
-    of f1 intervals holding the truth, the determined quantities and the share covered, the
-    determined f1 and the share covered (Markdown; rows of any number of runs pooled)."""
+    of f1 intervals and of (parameter, session) pairs holding the truth, the determined
+    quantities and the share covered, the determined f1 and the share covered, the determined
+    quantities missed by more than two widths (Markdown; rows of any number of runs pooled)."""
     lines = [
-        "| bridge | sets | sessions | median abs f1 err % | f1 covered % | determined (covered %) "
-        "| f1 determined (covered %) | misses > 2 widths |\n|---|---|---|---|---|---|---|---|\n"
+        "| bridge | sets | sessions | median abs f1 err % | f1 covered % | pairs covered % "
+        "| determined (covered %) | f1 determined (covered %) | misses > 2 widths |\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
     ]
     for name in _bridges_of(rows):
         for label, sets in CALIBRATION_GROUPS:
@@ -630,7 +637,8 @@ def calibration_table(rows: list[dict[str, Any]]) -> str:
             failed = f" ({st['failed']} failed)" if st["failed"] else ""
             lines.append(
                 f"| {name} | {label} | {st['n']}{failed} | {_pct(st['f1_abs_err_median'], 2)} "
-                f"| {_pct(st['coverage_f1'], 0)} | {st['determined']} ({_pct(st['coverage_determined'], 1)}) "
+                f"| {_pct(st['coverage_f1'], 0)} | {_pct(st['coverage_params'], 0)} "
+                f"| {st['determined']} ({_pct(st['coverage_determined'], 1)}) "
                 f"| {st['f1_determined']} ({_pct(st['coverage_f1_determined'], 0)}) "
                 f"| {st['determined_far_misses']} |\n"
             )
