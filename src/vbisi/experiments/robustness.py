@@ -114,7 +114,7 @@ SUPPORT_BRIDGES: dict[str, Beam] = {
     "2x20m": _supported_bridge(40.0, 8, 2.8e10, 1.2e4, supports=(0.0, 20.0, 40.0)),
     # the paper's 30 m span on elastic end bearings (a deck end on several elastomeric bearings)
     "L30-bearings": _supported_bridge(30.0, N_ELEMENTS, 5.5e10, 1.8e4, support_stiffness=(1e10, 1e10)),
-    # softer bearings: the deck's ends move 0.07 mm under the truck (docs/method.md, "Supports")
+    # softer bearings: the deck's ends move by the reaction / 1e9 N/m (docs/method.md, "Supports")
     "L30-bearings1e9": _supported_bridge(30.0, N_ELEMENTS, 5.5e10, 1.8e4, support_stiffness=(1e9, 1e9)),
 }
 """Bridges on other supports, not in the default grid (chosen by name; docs/method.md,
