@@ -7,6 +7,13 @@ The grid and the scoring live in :mod:`vbisi.experiments.robustness` (also ``vbi
 
     nice -n 5 python benchmarks/robustness.py --out /tmp/robustness [--quick] [--workers 2] [--weighting W]
         [--prior-draw within20|off20-30] [--prior-sigma 0.12]
+        [--bridges 2x20m L30-bearings] [--vehicles stiff van heavy] [--seed 1]
+
+``--pool DIR [DIR ...]`` runs nothing: it prints the per-bridge calibration table
+(``calibration_table``) of earlier runs' ``robustness.json`` pooled (e.g. of three seeds, ``--seed``).
+``--bridges`` / ``--vehicles`` replace the grid's (every set for each pair): any of the grid's
+bridges or of ``SUPPORT_BRIDGES`` (two continuous 20 m spans ``2x20m``; the 30 m span on 1e10 N/m
+end bearings ``L30-bearings``, on 1e9 N/m ``L30-bearings1e9``), not in the default grid.
 
 Prints the Markdown summary table and writes OUT/robustness.csv, .json, .md; sessions are cached
 in OUT/sessions (a rerun only re-identifies). docs/robustness.md quotes a full run.
@@ -34,7 +41,18 @@ def main(argv=None) -> int:
     p.add_argument(
         "--prior-sigma", type=float, default=None, help="[method] prior_sigma (independent widths)"
     )
+    bridges = [*R.BRIDGES, *R.SUPPORT_BRIDGES]
+    p.add_argument("--bridges", nargs="+", choices=bridges, default=None, help="the grid's bridges instead")
+    p.add_argument("--vehicles", nargs="+", choices=list(R.VEHICLES), default=None, help="… vehicles instead")
+    p.add_argument("--seed", type=int, default=0, help="another draw of the sessions' roads, noise, priors")
+    p.add_argument("--pool", nargs="+", type=Path, default=None, help="earlier OUT folders: pool, print")
     args = p.parse_args(argv)
+    if args.pool:
+        import json
+
+        rows = [r for d in args.pool for r in json.loads((d / "robustness.json").read_text())["rows"]]
+        print(R.calibration_table(rows))
+        return 0
 
     def progress(row):
         f1 = row.get("f1_err")
@@ -43,8 +61,10 @@ def main(argv=None) -> int:
 
     doc = R.run(args.out, quick=args.quick, workers=args.workers, max_evaluations=args.max_evaluations,
                 callback=progress, weighting=args.weighting, prior_draw=args.prior_draw,
-                prior_sigma=args.prior_sigma)  # fmt: skip
+                prior_sigma=args.prior_sigma, bridges=args.bridges, vehicles=args.vehicles,
+                seed=args.seed)  # fmt: skip
     print(doc["markdown"])
+    print(R.calibration_table(doc["rows"]))
     print(f"{doc['sessions']} sessions, {doc['wall_s']:.0f} s, commit {doc['commit']}", file=sys.stderr)
     return 0
 
