@@ -421,20 +421,27 @@ def _element_shapes(phi, dof_table, e, n, R0, R1, R2, R3):  # pragma: no cover -
 @numba.njit(fastmath=_FM, inline="always")
 def _profile_steps(
     phi, acc, veh, axles, k_start, k_stop, n, p0, p1,
-    K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+    K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1, joints,
 ):  # pragma: no cover - compiled
     """The time loop of :func:`_bridge_profile` on caller-provided work vectors of length n.
 
     ``axles = (elem0, N0, elem1, N1, dof_table)``; ``K``: the eight per-mode coefficient
     vectors of the one-step recurrence (:func:`vbisi.model.integration.modal_coefficients`), ``X, V``:
     modal state, ``F``: the previous step's modal force, ``R0j, R1j``: mode shapes at DOF j
-    of the element under axle 0 and 1, ``T0, T1``: per-mode terms of the profile. (At most 30
-    arguments: numba inlines no more.)
+    of the element under axle 0 and 1, ``T0, T1``: per-mode terms of the profile;
+    ``joints = (ev, GX, GV)``: the deck-end crossings (:func:`_joint_kicks`), whose state change
+    per newton is added at the sample after each. (At most 30 arguments: numba inlines no more.)
     """
     # fmt: on
     elem0, N0, elem1, N1, dof_table = axles
     w00, w01, w10, w11, st0, st1, mu1, mu2 = veh
     K0, K1, K2, K3, K4, K5, K6, K7 = K
+    ev, GX, GV = joints
+    n_ev = ev.shape[0]
+    e = 0
+    while e < n_ev and ev[e, 0] + 1 <= k_start:
+        e += 1
+    kick = ev[e, 0] + 1 if e < n_ev else -1  # the next step with a crossing's state change
     for i in range(n):
         X[i] = 0.0
         V[i] = 0.0
@@ -459,19 +466,47 @@ def _profile_steps(
                 A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
                 F[i] = A0 * V0 + A1 * V1
             continue
-        for i in range(n):
-            A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
-            A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
-            f = A0 * V0 + A1 * V1
-            xo = X[i]
-            vo = V[i]
-            fo = F[i]
-            xi = K0[i] * xo + K1[i] * vo + K4[i] * fo + K5[i] * f
-            V[i] = K2[i] * xo + K3[i] * vo + K6[i] * fo + K7[i] * f
-            X[i] = xi
-            F[i] = f
-            T0[i] = A0 * xi
-            T1[i] = A1 * xi
+        if k != kick:
+            for i in range(n):
+                A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
+                A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
+                f = A0 * V0 + A1 * V1
+                xo = X[i]
+                vo = V[i]
+                fo = F[i]
+                xi = K0[i] * xo + K1[i] * vo + K4[i] * fo + K5[i] * f
+                V[i] = K2[i] * xo + K3[i] * vo + K6[i] * fo + K7[i] * f
+                X[i] = xi
+                F[i] = f
+                T0[i] = A0 * xi
+                T1[i] = A1 * xi
+        else:  # the step after a deck-end crossing: the same recurrence, then its state change
+            for i in range(n):
+                A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
+                A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
+                f = A0 * V0 + A1 * V1
+                xo = X[i]
+                vo = V[i]
+                fo = F[i]
+                X[i] = K0[i] * xo + K1[i] * vo + K4[i] * fo + K5[i] * f
+                V[i] = K2[i] * xo + K3[i] * vo + K6[i] * fo + K7[i] * f
+                F[i] = f
+            while e < n_ev and ev[e, 0] + 1 == k:
+                s = ev[e, 0] + 1 if ev[e, 2] else ev[e, 0]  # the sample with the axle on the deck
+                if ev[e, 1] == 0:
+                    Vs = -(st0 + (acc[s, 0] * w00 + acc[s, 1] * w01 + acc[s, 2] * mu1))
+                else:
+                    Vs = -(st1 + (acc[s, 0] * w10 + acc[s, 1] * w11 + acc[s, 3] * mu2))
+                for i in range(n):
+                    X[i] += GX[e, i] * Vs
+                    V[i] += GV[e, i] * Vs
+                e += 1
+            kick = ev[e, 0] + 1 if e < n_ev else -1
+            for i in range(n):
+                A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
+                A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
+                T0[i] = A0 * X[i]
+                T1[i] = A1 * X[i]
         s0 = 0.0
         s1 = 0.0
         for i in range(n):
@@ -483,7 +518,7 @@ def _profile_steps(
 
 @numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile(
-    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
+    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width, joints
 ):  # pragma: no cover - compiled
     """The modal bridge response under the measured axle forces; the profile under each axle.
 
@@ -495,7 +530,7 @@ def _bridge_profile(
     ``width`` is a tuple of length ``n``: a compile-time mode count, so that the per-step mode
     loops compile to straight vector code and the work vectors live on the stack, where LLVM
     knows they alias nothing (~11 % faster than on the heap); :func:`_bridge_profile_any`
-    takes any n.
+    takes any n. ``joints``: the deck-end crossings' state changes (:func:`_joint_kicks`).
     """
     n = len(width)
     n_steps = acc.shape[0]
@@ -516,13 +551,14 @@ def _bridge_profile(
     _profile_steps(
         phi, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
         (K0, K1, K2, K3, K4, K5, K6, K7), X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+        joints,
     )  # fmt: skip
     return p0, p1
 
 
 @numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile_any(
-    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
+    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, joints
 ):  # pragma: no cover - compiled
     """:func:`_bridge_profile` for a mode count known only at run time (heap work vectors)."""
     n = coef.shape[1]
@@ -539,9 +575,72 @@ def _bridge_profile_any(
     _profile_steps(
         phi, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
         (C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7]), S[0], S[1], S[2],
-        R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3], T[0], T[1],
+        R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3], T[0], T[1], joints,
     )  # fmt: skip
     return p0, p1
+
+
+@numba.njit(cache=True, fastmath=False)
+def _sub_coefficients(w2, cm, h, exact):  # pragma: no cover - compiled
+    """:func:`modal_coefficients` over a sub-step ``h`` (s); ``h <= 0``: no change of state."""
+    if h > 0.0:
+        return modal_coefficients(w2, cm, h, exact)
+    out = np.zeros((8, w2.size))
+    out[0, :] = 1.0
+    out[3, :] = 1.0
+    return out
+
+
+@numba.njit(cache=True, fastmath=False)
+def _joint_kicks(phi, w2, cm, dt, exact, coef, ev, frac, elem0, N0, elem1, N1, dof_table):  # pragma: no cover
+    """Per newton of contact force, each deck-end crossing's modal state change (GX, GV), (n_ev, n).
+
+    :func:`vbisi.inverse.objective.joint_kicks` for every row of ``ev`` (``step, axle, entering,
+    end_dof``) with its ``frac``: the mode shapes under the axle at the sample it is on the deck
+    and at the end's free deflection DOF, the sub-steps' coefficients from :func:`modal_coefficients`.
+    """
+    n_ev = ev.shape[0]
+    n = w2.size
+    GX = np.zeros((n_ev, n))
+    GV = np.zeros((n_ev, n))
+    for e in range(n_ev):
+        entering = ev[e, 2] != 0
+        s = ev[e, 0] + 1 if entering else ev[e, 0]
+        el = elem0[s] if ev[e, 1] == 0 else elem1[s]
+        N = N0[s] if ev[e, 1] == 0 else N1[s]
+        after = _sub_coefficients(w2, cm, (1.0 - frac[e]) * dt, exact)
+        before = _sub_coefficients(w2, cm, frac[e] * dt, exact)
+        end = ev[e, 3]
+        for i in range(n):
+            pa = (N[0] * phi[dof_table[el, 0], i] + N[1] * phi[dof_table[el, 1], i]
+                  + N[2] * phi[dof_table[el, 2], i] + N[3] * phi[dof_table[el, 3], i])  # fmt: skip
+            pe = phi[end, i]
+            if entering:
+                GX[e, i] = after[4, i] * pe + (after[5, i] - coef[5, i]) * pa
+                GV[e, i] = after[6, i] * pe + (after[7, i] - coef[7, i]) * pa
+            else:
+                qc = before[4, i] * pa + before[5, i] * pe
+                vc = before[6, i] * pa + before[7, i] * pe
+                GX[e, i] = after[0, i] * qc + after[1, i] * vc - coef[4, i] * pa
+                GV[e, i] = after[2, i] * qc + after[3, i] * vc - coef[6, i] * pa
+    return GX, GV
+
+
+@numba.njit(cache=True, fastmath=False)
+def _profiles(theta, c, width, w2, cm, phi):  # pragma: no cover - compiled
+    """The bridge's deflection under each axle at every sample, ``(p0, p1)``, for a feasible
+    theta with its beam's modes (the time loop of :func:`_bridge_profile` with its joints)."""
+    veh = _contact(theta, c[0], c[1], c[2], c[3])
+    coef = modal_coefficients(w2, cm, c[4], c[30])
+    GX, GV = _joint_kicks(phi, w2, cm, c[4], c[30], coef, c[32], c[33], c[13], c[14], c[15], c[16], c[17])
+    joints = (c[32], GX, GV)
+    if len(width):
+        return _bridge_profile(
+            phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], width, joints
+        )
+    return _bridge_profile_any(
+        phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], joints
+    )
 
 
 @numba.njit(cache=True, fastmath=_FM)
@@ -646,19 +745,8 @@ def _bridge_part_into(theta, c, out, width):  # pragma: no cover - compiled
 @numba.njit(cache=True, fastmath=False)
 def _bridge_part_modes(theta, c, out, width, w2, cm, phi):  # pragma: no cover - compiled
     """:func:`_bridge_part_into` of a feasible theta with its beam's modes given (:func:`_modes`)."""
-    (total_mass, wheelbase, inertia_factor, gravity, dt, _ne, _n_pad, _dof_map, _l3, _ml,
-     _ke_pat, _me_pat, acc, elem0, N0, elem1, N1, dof_table, k_start, k_stop, start0, W0,
-     start1, W1, _ut0, _ut1, QT, sos, gain, edge, exact, _k_diag) = c  # fmt: skip
-    veh = _contact(theta, total_mass, wheelbase, inertia_factor, gravity)
-    coef = modal_coefficients(w2, cm, dt, exact)
-    if len(width):
-        p0, p1 = _bridge_profile(
-            phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
-        )
-    else:
-        p0, p1 = _bridge_profile_any(
-            phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop
-        )
+    start0, W0, start1, W1, QT, sos, gain, edge = c[20], c[21], c[22], c[23], c[26], c[27], c[28], c[29]
+    p0, p1 = _profiles(theta, c, width, w2, cm, phi)
     _interp_diff(start0, W0, p0, start1, W1, p1, out)
     _detrend_inplace(QT, out)
     if sos.shape[0]:
@@ -880,6 +968,15 @@ def _padded_modes(n: int) -> int:
     return -(-n // 8) * 8
 
 
+def _joint_events(crossings, dof_map: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The deck-end crossings (:attr:`vbisi.inverse.objective.Objective.crossings`) as the kernels
+    take them: rows ``step, axle, entering, end_dof`` (int64, (n_ev, 4)) and their fractions."""
+    ev = np.array(
+        [[c.step, c.axle, int(c.entering), dof_map[2 * c.node]] for c in crossings], dtype=np.int64
+    ).reshape(-1, 4)
+    return ev, np.array([c.fraction for c in crossings], dtype=float)
+
+
 def _axle_shapes(x: np.ndarray, known, dof_table: np.ndarray) -> tuple[list, int, int]:
     """Element index and shape-function values of each axle, and the on-bridge step window.
 
@@ -1023,9 +1120,11 @@ class FastResidual:
             int(edge),
             bool(objective.bridge_integration == "exact"),  # the bridge's integration
             k_diag,  # 31: the bearings' springs on the free DOFs (its size: their number)
+            *_joint_events(objective.crossings, dof_map),  # 32, 33: the deck-end crossings
         )
         if self._consts[31] is not k_diag:  # pragma: no cover - a layout guard
             raise AssertionError("the compiled constants' layout changed: k_diag must be c[31]")
+        self._dof_map = dof_map
         # Columns a bridge part depends on: d1, mu1, mu2 (contact forces) and the beam (not an
         # identified cu: the tyre damper changes the input, not the contact forces).
         self._bridge_columns = np.array([0, 5, 6, *range(9, 12 + ne)], dtype=np.int64)
@@ -1053,16 +1152,22 @@ class FastResidual:
             )
         return thetas
 
-    def with_bridge_positions(self, x: np.ndarray) -> FastResidual:
+    def with_bridge_positions(self, x: np.ndarray, objective=None) -> FastResidual:
         """The same residual with the bridge seeing the axles at ``x`` (grid and road unchanged).
 
         Only the shape functions at the axles and the on-bridge window are rebuilt (O(n_steps));
         used for a common along-track position offset (:meth:`vbisi.inverse.objective.Objective.with_offset`).
+        On a deck whose ends are on bearings the crossings of the ends move with the axles, and
+        with them the jumps of the axles' accelerations: ``objective``, the moved objective
+        (:meth:`vbisi.inverse.objective.Objective.with_bridge_positions`), then gives the
+        crossings and its vehicle part (integrated across the jumps at their new times).
 
         Parameters
         ----------
         x : ndarray, shape (n_steps, 2)
             Front and rear axle positions the bridge sees, m.
+        objective : Objective, optional
+            The objective of positions ``x`` (default: this one's crossings and vehicle part).
         """
         import copy
 
@@ -1071,6 +1176,18 @@ class FastResidual:
         c[13:17] = shapes
         c[18], c[19] = int(k_start), int(k_stop)
         new = copy.copy(self)
+        if objective is None:
+            known = self.objective.known
+            ends = _signals.free_ends(known.n_elements, known.rigid_nodes)
+            moved = _signals.deck_end_crossings(x, known.length, known.n_elements, ends)
+            if moved != self.objective.crossings:
+                raise ValueError("the axles cross a bearing's deck end elsewhere: pass the moved objective")
+        elif objective.crossings != self.objective.crossings:
+            c[24] = np.ascontiguousarray(objective.filtered_input_basis[0].T, dtype=float)
+            c[25] = np.ascontiguousarray(objective.filtered_input_basis[1].T, dtype=float)
+            c[32], c[33] = _joint_events(objective.crossings, self._dof_map)
+            new.objective = objective  # its vehicle part (the damped tyres' input)
+            new._parts = {}
         new._consts = tuple(c)
         new.nfev = 0
         new._last = None  # another bridge part
@@ -1471,16 +1588,7 @@ def _profile_rows(thetas, c, width, out, ok):  # pragma: no cover - compiled
         if info != 0:
             ok[r] = False
             continue
-        veh = _contact(theta, c[0], c[1], c[2], c[3])
-        coef = modal_coefficients(w2, cm, c[4], c[30])
-        if len(width):
-            p0, p1 = _bridge_profile(
-                phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], width
-            )
-        else:
-            p0, p1 = _bridge_profile_any(
-                phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19]
-            )
+        p0, p1 = _profiles(theta, c, width, w2, cm, phi)
         out[r, 0, :] = p0
         out[r, 1, :] = p1
         ok[r] = True

@@ -31,15 +31,25 @@ import scipy.sparse
 from vbisi.base.blas import single_threaded
 from vbisi.errors import InputError
 from vbisi.inverse.signals import (
+    Crossing,
     ResidualFilter,
     ar_whiten,
+    deck_end_crossings,
+    free_ends,
+    integrate_across_jumps,
     interpolation_matrix,
     project_lag_modes,
     trend_basis,
     uniform_grid,
 )
 from vbisi.model.bridge import modal_basis, shape_matrix
-from vbisi.model.integration import MODAL_METHODS, integrate_acceleration, modal_response
+from vbisi.model.integration import (
+    MODAL_METHODS,
+    Response,
+    linear_recurrence,
+    modal_coefficients,
+    modal_response,
+)
 from vbisi.model.params import CHANNELS, GRAVITY, Known, is_feasible, unpack
 from vbisi.model.simulation import MIN_SPEED
 from vbisi.model.vehicle import half_car, tyre_lag
@@ -330,6 +340,72 @@ def bridge_positions(
     return x + float(offset)
 
 
+def joint_kicks(
+    w2: np.ndarray,
+    cm: np.ndarray,
+    dt: float,
+    exact: bool,
+    fraction: float,
+    entering: bool,
+    phi_axle: np.ndarray,
+    phi_end: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The modal state change, per newton of an axle's load, of its crossing a deck end between samples.
+
+    The bridge's recurrence (:func:`vbisi.model.integration.modal_coefficients`) takes each modal
+    load linear between samples ``k`` and ``k + 1``. An axle that **enters** at
+    ``t_c = t_k + fraction dt`` loads the deck from ``t_c`` on, from the end's mode shapes
+    ``phi_end`` to those under it at ``t_{k+1}``, ``phi_axle`` (linear between), where the
+    recurrence ramps its load from zero at ``t_k``; one that **leaves** loads it from
+    ``phi_axle`` (at ``t_k``) to ``phi_end`` until ``t_c`` and not after, where the recurrence
+    ramps from ``phi_axle`` down to zero at ``t_{k+1}``. The exact responses of both loads over
+    the interval are the same recurrence over its sub-steps ``fraction dt`` and
+    ``(1 - fraction) dt``: the returned ``(dq, dv)`` at ``t_{k+1}`` is the true one less the
+    recurrence's (times the axle's contact force at the sample it is on the deck, ``k + 1``
+    entering and ``k`` leaving). At a rigid support ``phi_end = 0`` and the load grows from zero
+    as the axle comes on: the ramp is the recurrence's own approximation there (not corrected).
+
+    Parameters
+    ----------
+    w2, cm : ndarray, shape (n,)
+        The modes' squared circular frequencies (rad^2/s^2) and damping (1/s).
+    dt : float
+        s.
+    exact : bool
+        The exact recurrence (True) or Newmark's (the objective's ``bridge_integration``).
+    fraction : float
+        ``(t_c - t_k) / dt`` in ``[0, 1]``.
+    entering : bool
+    phi_axle, phi_end : ndarray, shape (n,)
+        Mass-normalised mode shapes at the axle's on-deck sample and at the end.
+
+    Returns
+    -------
+    dq, dv : ndarray, shape (n,)
+        Per newton of the contact force: m / N and m / (s N) per unit modal mass.
+    """
+
+    def coefficients(h):
+        if h <= 0.0:  # no time: the state unchanged, no load's work
+            out = np.zeros((8, np.size(w2)))
+            out[0] = out[3] = 1.0
+            return out
+        return modal_coefficients(w2, cm, h, exact)
+
+    full = coefficients(dt)
+    after = coefficients((1.0 - fraction) * dt)
+    if entering:
+        dq = after[4] * phi_end + (after[5] - full[5]) * phi_axle
+        dv = after[6] * phi_end + (after[7] - full[7]) * phi_axle
+        return dq, dv
+    before = coefficients(fraction * dt)
+    qc = before[4] * phi_axle + before[5] * phi_end
+    vc = before[6] * phi_axle + before[7] * phi_end
+    dq = after[0] * qc + after[1] * vc - full[4] * phi_axle
+    dv = after[2] * qc + after[3] * vc - full[6] * phi_axle
+    return dq, dv
+
+
 @dataclass
 class Objective:
     """J(theta) of one crossing: a callable that precomputes all that does not depend on theta.
@@ -466,6 +542,10 @@ class Objective:
             scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements, rigid)) for xa in (x1, x2)
         ]
         self._S_mid = shape_matrix(np.array([k.midspan]), k.length, k.n_elements, rigid)[0]
+        # The deck's ends whose deflection is free (on elastic bearings): a step in the road
+        # under the tyre where an axle passes one ("Supports" in docs/method.md).
+        self._ends = free_ends(k.n_elements, rigid)
+        self._crossings = deck_end_crossings(m.x, k.length, k.n_elements, self._ends)
         self._prepare_data(m.acc)
 
     def _time_trend(self, axles: tuple[int, ...]) -> np.ndarray | None:
@@ -486,7 +566,7 @@ class Objective:
 
     def _prepare_data(self, acc: np.ndarray) -> None:
         """Everything that depends on the measured accelerations (not on the axle positions)."""
-        vel, disp = integrate_acceleration(acc, self.dt)
+        vel, disp = integrate_across_jumps(acc, self.dt, self._jumps())
         self._acc, self._vel, self._disp = acc, vel, disp
         self._steady = None  # the steady-gain Kalman input of these data (built on first use)
         self._u_basis = _input_basis(acc, vel, disp)
@@ -611,8 +691,54 @@ class Objective:
         phi = [S @ modes.Phi for S in self._shapes()]
         f = phi[0] * V[:, :1] + phi[1] * V[:, 1:]
         q = modal_response(modes.w2, modes.cm, f, self.dt, self.bridge_integration)
+        if self._crossings:
+            q = self._across_joints(q, modes, phi, V)
         profile = np.column_stack([np.einsum("km,km->k", p, q.x) for p in phi])
         return profile, q, modes
+
+    @property
+    def crossings(self) -> tuple[Crossing, ...]:
+        """Where the axles (as the bridge sees them, :attr:`bridge_x`) pass a deck end on an
+        elastic bearing (:func:`vbisi.inverse.signals.deck_end_crossings`); empty where both
+        ends are rigid supports."""
+        return self._crossings
+
+    def _jumps(self) -> tuple[tuple[int, int, float], ...]:
+        """The axle accelerations' jumps at the joints: ``(channel, step, fraction)``
+        (:func:`vbisi.inverse.signals.integrate_across_jumps`; the axle channels are 2 and 3)."""
+        return tuple((2 + c.axle, c.step, c.fraction) for c in self._crossings)
+
+    def _across_joints(self, q: Response, modes, phi: list, V: np.ndarray) -> Response:
+        """``q`` with each joint crossing's load switched at its exact time (:func:`joint_kicks`).
+
+        The recurrence takes each modal load linear between samples, so an axle that comes onto
+        the deck at ``t_c`` between samples loads it from the sample before, along a ramp; at a
+        deck end on a bearing its load is not small there (the end's mode shapes are not zero).
+        The difference is a change of the modal state at the sample after ``t_c``, whose free
+        response (the recurrence with no load, superposed: the bridge is linear and its loads
+        are measured) is added.
+        """
+        known, dt = self.known, self.dt
+        exact = self.bridge_integration == "exact"
+        n_steps, n = q.x.shape
+        ends = {
+            node: shape_matrix(np.array([node * known.length / known.n_elements]), known.length,
+                               known.n_elements, known.rigid_nodes)[0] @ modes.Phi
+            for node in self._ends
+        }  # fmt: skip
+        w = np.zeros((n, n_steps, 2))
+        for c in self._crossings:
+            s = c.step + 1 if c.entering else c.step  # the sample with the axle on the deck
+            gx, gv = joint_kicks(modes.w2, modes.cm, dt, exact, c.fraction, c.entering,
+                                 phi[c.axle][s], ends[c.node])  # fmt: skip
+            w[:, c.step + 1, 0] += gx * V[s, c.axle]
+            w[:, c.step + 1, 1] += gv * V[s, c.axle]
+        j0 = self._crossings[0].step + 1
+        A = modal_coefficients(modes.w2, modes.cm, dt, exact)[:4].T.reshape(n, 2, 2)
+        state = linear_recurrence(A, w[:, j0:])
+        dx, dv = np.zeros((n_steps, n)), np.zeros((n_steps, n))
+        dx[j0:], dv[j0:] = state[..., 0].T, state[..., 1].T
+        return Response(q.x + dx, q.v + dv, q.a - modes.cm * dv - modes.w2 * dx)
 
     @property
     def bridge_x(self) -> np.ndarray:
@@ -718,7 +844,11 @@ class Objective:
         new = copy.copy(self)
         new._xb = x
         new._S = None  # the plain path's shape matrices, built on first use (_shapes)
-        new._fast = None if self._fast is None else self._fast.with_bridge_positions(x)
+        k = self.known
+        new._crossings = deck_end_crossings(x, k.length, k.n_elements, self._ends)
+        if new._crossings != self._crossings:  # the axles' jumps at the joints moved in time
+            new._prepare_data(new.measurement.acc)
+        new._fast = None if self._fast is None else self._fast.with_bridge_positions(x, new)
         new._base_fast = self._base_fast if self._base_fast is not None else self._fast
         new.nfev = 0
         return new
@@ -812,7 +942,7 @@ class Objective:
             return np.full((noise.shape[0], self.grid.size), np.inf)
         # Time on the last axis: the running sums of the integration are contiguous there.
         acc_t = np.ascontiguousarray(np.swapaxes(noise, 1, 2))  # (K, 4, n_steps)
-        vel_t, disp_t = integrate_acceleration(acc_t, self.dt, axis=-1)
+        vel_t, disp_t = integrate_across_jumps(acc_t, self.dt, self._jumps(), axis=-1, channel_axis=1)
         basis = _input_basis(acc_t, vel_t, disp_t, axis=1)  # per axle (K, 4, n_steps)
         vehicle = unpack(theta, self.known)[0]
         coef = _input_coefficients(vehicle)
@@ -851,12 +981,12 @@ class Objective:
             from vbisi.inverse.compiled import FastResidual
 
             if self._base_fast is not None:  # a moved copy of an objective that had one
-                self._fast = self._base_fast.with_bridge_positions(self.bridge_x)
+                self._fast = self._base_fast.with_bridge_positions(self.bridge_x, self)
             else:
                 base = self if self.input == "direct" else dataclasses.replace(self, input="direct")
                 self._fast = FastResidual(base)
                 if self._xb is not None or self.offset != 0.0:
-                    self._fast = self._fast.with_bridge_positions(self.bridge_x)
+                    self._fast = self._fast.with_bridge_positions(self.bridge_x, self)
         return self._fast
 
     @single_threaded

@@ -17,12 +17,16 @@ from vbisi.errors import InputError
 from vbisi.model.integration import integrate_acceleration
 
 __all__ = [
+    "Crossing",
     "ResidualFilter",
     "ar_whiten",
+    "deck_end_crossings",
     "detrend",
     "detrend_basis",
+    "free_ends",
     "highpass",
     "integrate_acceleration",
+    "integrate_across_jumps",
     "interpolation_matrix",
     "project_lag_modes",
     "trend_basis",
@@ -299,3 +303,141 @@ def project_lag_modes(residual: np.ndarray, modes: np.ndarray) -> np.ndarray:
         return residual
     Q, _ = np.linalg.qr(modes[:, keep])
     return residual - (residual @ Q) @ Q.T
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """An axle passing one of the deck's ends between two samples.
+
+    Attributes
+    ----------
+    axle : int
+        0 front, 1 rear.
+    step : int
+        ``k``: the axle is at the end at ``t_k + fraction dt``, between samples ``k`` and ``k + 1``.
+    fraction : float
+        ``(t_c - t_k) / dt`` in ``[0, 1]``, the crossing time ``t_c`` from the positions linear
+        between samples.
+    entering : bool
+        True where the axle comes onto the deck (off at sample ``k``, on at ``k + 1``), False
+        where it leaves (on at ``k``, off at ``k + 1``).
+    node : int
+        The end's node, ``0`` (at ``x = 0``) or ``n_elements`` (at ``x = length``).
+    """
+
+    axle: int
+    step: int
+    fraction: float
+    entering: bool
+    node: int
+
+
+def free_ends(n_elements: int, rigid_nodes: tuple[int, ...]) -> tuple[int, ...]:
+    """The deck's end nodes (``0``, ``n_elements``) that no rigid support holds: ends on
+    elastic bearings (or overhanging), whose deflection is a step in the road under a tyre."""
+    return tuple(j for j in (0, n_elements) if j not in rigid_nodes)
+
+
+def deck_end_crossings(
+    x: np.ndarray, length: float, n_elements: int, nodes: tuple[int, ...]
+) -> tuple[Crossing, ...]:
+    """Where each axle crosses the deck's end nodes ``nodes`` between two samples.
+
+    An axle is on the deck where ``0 <= x <= length`` (as :func:`vbisi.model.bridge.shape_values`
+    has it): it enters between samples ``k`` and ``k + 1`` where ``x_k < 0 <= x_{k+1}`` and leaves
+    where ``x_k <= length < x_{k+1}``; the crossing time is that of the positions linear between
+    the samples.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_steps, 2)
+        Front and rear axle positions, m, increasing in time.
+    length : float
+        m.
+    n_elements : int
+    nodes : tuple of int
+        The end nodes to report, among ``0`` and ``n_elements`` (the ends whose deflection is free:
+        a deck end on an elastic bearing).
+
+    Returns
+    -------
+    tuple of Crossing
+        Sorted by step (then axle).
+    """
+    x = np.asarray(x, dtype=float)
+    out = []
+    for axle in range(x.shape[1]):
+        xa = x[:, axle]
+        for node in nodes:
+            if node == 0:
+                steps, end = np.flatnonzero((xa[:-1] < 0.0) & (xa[1:] >= 0.0)), 0.0
+            elif node == n_elements:
+                steps, end = np.flatnonzero((xa[:-1] <= length) & (xa[1:] > length)), float(length)
+            else:
+                raise ValueError(f"node {node} is not an end of a beam of {n_elements} elements")
+            for k in steps:
+                frac = float(np.clip((end - xa[k]) / (xa[k + 1] - xa[k]), 0.0, 1.0))
+                out.append(Crossing(axle, int(k), frac, node == 0, int(node)))
+    return tuple(sorted(out, key=lambda c: (c.step, c.axle)))
+
+
+def integrate_across_jumps(
+    acc: np.ndarray,
+    dt: float,
+    jumps: tuple[tuple[int, int, float], ...] = (),
+    axis: int = 0,
+    channel_axis: int = -1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`integrate_acceleration` of accelerations that jump between samples at known times.
+
+    A tyre that rolls over a step in the road (the deck's end on an elastic bearing, which the
+    deck's deflection lifts or lowers) changes its force at once, so its axle's acceleration
+    jumps at the crossing time ``t_c``, between two samples. Newmark's average acceleration
+    takes the acceleration linear between samples: on the step's interval it integrates the
+    jump ``J`` as if it rose linearly, and the velocity after it is off by
+    ``J dt (1/2 - fraction)`` for the rest of the record (the displacement by a ramp). Here the
+    signal is taken as smooth plus ``J H(t - t_c)``: ``J`` is the difference of the two sides
+    extrapolated linearly to ``t_c`` (from samples ``k - 1, k`` and ``k + 1, k + 2``), and the
+    step's exact integrals ``J (t - t_c)``, ``J (t - t_c)^2 / 2`` replace Newmark's integrals of
+    the sampled step. Linear in ``acc``; without jumps exactly :func:`integrate_acceleration`.
+
+    Parameters
+    ----------
+    acc : ndarray
+        Accelerations, m/s^2, time on ``axis`` and channels on ``channel_axis``.
+    dt : float
+        s.
+    jumps : tuple of (int, int, float)
+        ``(channel, k, fraction)``: channel ``channel`` jumps at ``t_k + fraction dt``.
+    axis, channel_axis : int
+        The time and channel axes of ``acc``.
+
+    Returns
+    -------
+    vel, disp : ndarray, same shape as ``acc``
+        From zero initial velocity and displacement.
+    """
+    acc = np.asarray(acc, dtype=float)
+    vel, disp = integrate_acceleration(acc, dt, axis=axis)
+    if not jumps:
+        return vel, disp
+    axes = (axis % acc.ndim, channel_axis % acc.ndim)
+    a = np.moveaxis(acc, axes, (-1, -2))  # views: (..., channel, time)
+    v = np.moveaxis(vel, axes, (-1, -2))
+    d = np.moveaxis(disp, axes, (-1, -2))
+    n = a.shape[-1]
+    for channel, k, frac in jumps:
+        if not 0 <= k < n - 1:
+            continue
+        s = a[..., channel, :]
+        left = s[..., k] + (frac * (s[..., k] - s[..., k - 1]) if k >= 1 else 0.0)
+        right = s[..., k + 1] - ((1.0 - frac) * (s[..., k + 2] - s[..., k + 1]) if k + 2 < n else 0.0)
+        jump = right - left
+        # The unit step at t_c integrated exactly, less Newmark's integrals of its samples.
+        unit = np.zeros(n - k)
+        unit[1:] = 1.0
+        vh, xh = integrate_acceleration(unit, dt)
+        since = dt * (np.arange(1, n - k) - frac)  # t - t_c at samples k + 1, ...
+        v[..., channel, k + 1 :] += jump[..., None] * (since - vh[1:])
+        d[..., channel, k + 1 :] += jump[..., None] * (0.5 * since * since - xh[1:])
+    return vel, disp
