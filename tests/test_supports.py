@@ -228,21 +228,29 @@ def test_simulator_matches_the_independent_generator(name):
 # The identification model
 
 
-@pytest.fixture(scope="module", params=list(BEAMS))
+@pytest.fixture(scope="module", params=["2x20m", "30m-bearings-1e10", "30m-bearings-1e9"])
 def independent_data(request):
     """A crossing of each bridge (8 resp. 7 elements) by the independent generator, exact data.
 
-    The bearings: 1e10 N/m at each end (a deck end on several elastomeric bearings)."""
+    The bearings: 1e10 or 1e9 N/m at each end (a deck end on several elastomeric bearings, or
+    on one). The generator switches a wheel's contact at its own internal steps, so on bearings
+    the step under the tyre at each deck end comes up to half an internal step late: there it
+    runs 16 steps per 1 ms sample (62.5 us), where that timing error costs the fit less than
+    the generator's finer mesh (at its default 4 the objective's floor on 1e9 N/m is 4.1e-11
+    against 5.1e-12; benchmarks/bench_bearings.py)."""
     from vbisi.model.road import iso8608_profile
     from vbisi.synth.independent import simulate_crossing
     from vbisi.synth.independent_raw import exact_run
 
+    substeps = 4
     if request.param == "2x20m":
         beam = Beam(40.0, 8, EI, RHOA, 0.7024, 0.0052, supports=[0, 20, 40])
     else:
-        beam = Beam(30.0, 7, EI, RHOA, 0.7024, 0.0052, support_stiffness=[1e10, 1e10])
+        k = float(request.param.rsplit("-", 1)[1])
+        beam = Beam(30.0, 7, EI, RHOA, 0.7024, 0.0052, support_stiffness=[k, k])
+        substeps = 16
     road = iso8608_profile("A", -60.0, 120.0, np.random.default_rng(3))
-    res = simulate_crossing(PAPER_VEHICLE, beam, road, 10.0, x_start=-25.0, x_after=15.0)
+    res = simulate_crossing(PAPER_VEHICLE, beam, road, 10.0, x_start=-25.0, x_after=15.0, substeps=substeps)
     cols = exact_run(res, beam.length, lead=10.0)
     acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
     meas = Measurement(cols["t"], np.column_stack([cols["x1"], cols["x2"]]), acc)
@@ -265,10 +273,10 @@ def test_compiled_and_plain_objective_agree_on_supports(independent_data):
 def test_objective_knows_the_supports(independent_data):
     """J at the truth is far below J of the same bridge taken as simply supported (all spans
     one), and below J of a 5 % stiffer bridge: the model the generator's data follow. Measured:
-    2 x 20 m 3.1e-12 (simply supported 3.1e-7, 2 % stiffer 2.0e-11); bearings 7.8e-12 (2 %
-    stiffer 8.9e-11; with 1e9 N/m bearings 4.4e-10 against 2.6e-9: the deck's ends move on the
-    bearings, a step in the road at each joint that 1 ms samples do not resolve; a simply
-    supported span's floor on the same road is 2.6e-12)."""
+    2 x 20 m 3.1e-12 (simply supported 3.1e-7, 2 % stiffer 2.0e-11); bearings 3.9e-12 on 1e10
+    N/m, 5.1e-12 on 1e9 N/m (a simply supported span's floor on the same road is 2.6e-12; before
+    the deck ends' steps were modelled at their crossing times, 1.0e-11 and 6.7e-10:
+    tests/test_bearings.py)."""
     meas, beam = independent_data
     known = Known.from_truth(PAPER_VEHICLE, beam)
     truth = pack(PAPER_VEHICLE, beam)
@@ -282,10 +290,10 @@ def test_objective_knows_the_supports(independent_data):
 
 def test_identification_on_supports_recovers_the_bridge(independent_data):
     """Acceptance (issue 27): exact data from the independent generator, prior within 15 %:
-    f1 within 0.5 % and the median parameter error within 1 % (2 x 20 m: measured 0.04 % and
-    0.36 %). On the bearings the median is 1.04 % (f1 0.012 %; the simply supported 30 m span
-    on the same data: 0.62 %), so 2 % is asked there: the joints' steps (see
-    :func:`test_objective_knows_the_supports`) bias the weakly determined parameters."""
+    f1 within 0.5 % and the median parameter error within 1 %. Measured: 2 x 20 m 0.04 % and
+    0.36 %; 30 m on 1e10 N/m bearings 0.013 % and 0.74 %, on 1e9 N/m 0.036 % and 0.50 % (the
+    simply supported span on the same road: 0.011 % and 0.63 %; before the deck ends' steps were
+    modelled, 1.24 % and 9.9 % on the bearings: benchmarks/bench_bearings.py)."""
     from vbisi.inverse.identify import identify
 
     meas, beam = independent_data
@@ -295,8 +303,7 @@ def test_identification_on_supports_recovers_the_bridge(independent_data):
     r = identify(Objective(meas, known), prior, rng=0, prior_sigma=None, noise_rms=None)
     f1 = natural_frequencies(beam, 1)[0]
     assert abs(r.frequencies_hz[0] / f1 - 1) < 5e-3
-    limit = 1e-2 if beam.support_stiffness is None else 2e-2
-    assert np.median(np.abs(r.x / truth - 1)) < limit
+    assert np.median(np.abs(r.x / truth - 1)) < 1e-2
 
 
 # ---------------------------------------------------------------------------------------------

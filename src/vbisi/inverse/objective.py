@@ -692,7 +692,8 @@ class Objective:
         f = phi[0] * V[:, :1] + phi[1] * V[:, 1:]
         q = modal_response(modes.w2, modes.cm, f, self.dt, self.bridge_integration)
         if self._crossings:
-            q = self._across_joints(q, modes, phi, V)
+            dq = self.joint_response(modes, V, phi)
+            q = Response(q.x + dq.x, q.v + dq.v, q.a + dq.a)
         profile = np.column_stack([np.einsum("km,km->k", p, q.x) for p in phi])
         return profile, q, modes
 
@@ -708,19 +709,39 @@ class Objective:
         (:func:`vbisi.inverse.signals.integrate_across_jumps`; the axle channels are 2 and 3)."""
         return tuple((2 + c.axle, c.step, c.fraction) for c in self._crossings)
 
-    def _across_joints(self, q: Response, modes, phi: list, V: np.ndarray) -> Response:
-        """``q`` with each joint crossing's load switched at its exact time (:func:`joint_kicks`).
+    def joint_response(self, modes, V: np.ndarray, phi: list | None = None) -> Response:
+        """The bridge's modal response to switching each axle's load at its deck-end crossing's
+        exact time (:attr:`crossings`, :func:`joint_kicks`); zero without crossings.
 
         The recurrence takes each modal load linear between samples, so an axle that comes onto
         the deck at ``t_c`` between samples loads it from the sample before, along a ramp; at a
         deck end on a bearing its load is not small there (the end's mode shapes are not zero).
-        The difference is a change of the modal state at the sample after ``t_c``, whose free
-        response (the recurrence with no load, superposed: the bridge is linear and its loads
-        are measured) is added.
+        The difference is a change of the modal state at the sample after ``t_c``; its free
+        response (the recurrence with no load) is what is returned, to be added to the response
+        to the sampled loads (the bridge is linear and its loads are measured).
+
+        Parameters
+        ----------
+        modes : ModalBasis
+            The beam's modes (:func:`vbisi.model.bridge.modal_basis`).
+        V : ndarray, shape (n_steps, 2)
+            Each axle's contact force, N (the loads of the response it is added to).
+        phi : list of two ndarray (n_steps, n_modes), optional
+            The mode shapes under each axle at the samples (default: from the bridge positions).
+
+        Returns
+        -------
+        Response
+            Modal displacement, velocity and acceleration, each (n_steps, n_modes).
         """
         known, dt = self.known, self.dt
         exact = self.bridge_integration == "exact"
-        n_steps, n = q.x.shape
+        n_steps, n = V.shape[0], modes.w2.size
+        if phi is None:
+            phi = [S @ modes.Phi for S in self._shapes()]
+        dx, dv = np.zeros((n_steps, n)), np.zeros((n_steps, n))
+        if not self._crossings:
+            return Response(dx, dv, np.zeros((n_steps, n)))
         ends = {
             node: shape_matrix(np.array([node * known.length / known.n_elements]), known.length,
                                known.n_elements, known.rigid_nodes)[0] @ modes.Phi
@@ -736,9 +757,8 @@ class Objective:
         j0 = self._crossings[0].step + 1
         A = modal_coefficients(modes.w2, modes.cm, dt, exact)[:4].T.reshape(n, 2, 2)
         state = linear_recurrence(A, w[:, j0:])
-        dx, dv = np.zeros((n_steps, n)), np.zeros((n_steps, n))
         dx[j0:], dv[j0:] = state[..., 0].T, state[..., 1].T
-        return Response(q.x + dx, q.v + dv, q.a - modes.cm * dv - modes.w2 * dx)
+        return Response(dx, dv, -modes.cm * dv - modes.w2 * dx)
 
     @property
     def bridge_x(self) -> np.ndarray:

@@ -97,6 +97,8 @@ class VehicleProjection:
         cols = np.empty((obj.grid.size, k))
         for j in range(k):
             qj = q[:, j * nm : (j + 1) * nm]
+            if obj.crossings:  # the loads switched at the deck ends' crossings, as the objective's
+                qj = qj + obj.joint_response(modes, np.column_stack(self._signals[j]), phi).x
             p0 = np.einsum("km,km->k", phi[0], qj)
             p1 = np.einsum("km,km->k", phi[1], qj)
             cols[:, j] = obj.interpolation[0] @ p0 - obj.interpolation[1] @ p1
