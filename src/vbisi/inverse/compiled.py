@@ -419,36 +419,19 @@ def _element_shapes(phi, dof_table, e, n, R0, R1, R2, R3):  # pragma: no cover -
 
 # fmt: off
 @numba.njit(fastmath=_FM, inline="always")
-def _profile_steps(
-    phi, acc, veh, axles, k_start, k_stop, n, p0, p1,
-    K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1, joints,
+def _time_steps(
+    phi, acc, veh, axles, k_first, ka, kb, n, p0, p1,
+    K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
 ):  # pragma: no cover - compiled
-    """The time loop of :func:`_bridge_profile` on caller-provided work vectors of length n.
-
-    ``axles = (elem0, N0, elem1, N1, dof_table)``; ``K``: the eight per-mode coefficient
-    vectors of the one-step recurrence (:func:`vbisi.model.integration.modal_coefficients`), ``X, V``:
-    modal state, ``F``: the previous step's modal force, ``R0j, R1j``: mode shapes at DOF j
-    of the element under axle 0 and 1, ``T0, T1``: per-mode terms of the profile;
-    ``joints = (ev, GX, GV)``: the deck-end crossings (:func:`_joint_kicks`), whose state change
-    per newton is added at the sample after each. (At most 30 arguments: numba inlines no more.)
-    """
+    """Steps ``ka <= k < kb`` of :func:`_profile_steps` from the modal state in ``X, V, F``
+    (``k_first``: the first step, where only the modal force is formed)."""
     # fmt: on
     elem0, N0, elem1, N1, dof_table = axles
     w00, w01, w10, w11, st0, st1, mu1, mu2 = veh
     K0, K1, K2, K3, K4, K5, K6, K7 = K
-    ev, GX, GV = joints
-    n_ev = ev.shape[0]
-    e = 0
-    while e < n_ev and ev[e, 0] + 1 <= k_start:
-        e += 1
-    kick = ev[e, 0] + 1 if e < n_ev else -1  # the next step with a crossing's state change
-    for i in range(n):
-        X[i] = 0.0
-        V[i] = 0.0
-        F[i] = 0.0
     last0 = -1
     last1 = -1
-    for k in range(k_start, k_stop):
+    for k in range(ka, kb):
         V0 = -(st0 + (acc[k, 0] * w00 + acc[k, 1] * w01 + acc[k, 2] * mu1))
         V1 = -(st1 + (acc[k, 0] * w10 + acc[k, 1] * w11 + acc[k, 3] * mu2))
         if elem0[k] != last0:
@@ -459,54 +442,26 @@ def _profile_steps(
             _element_shapes(phi, dof_table, last1, n, R10, R11, R12, R13)
         m0, m1, m2, m3 = N0[k, 0], N0[k, 1], N0[k, 2], N0[k, 3]
         q0, q1, q2, q3 = N1[k, 0], N1[k, 1], N1[k, 2], N1[k, 3]
-        if k == k_start:
+        if k == k_first:
             # At rest before: only the modal force of this step is needed.
             for i in range(n):
                 A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
                 A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
                 F[i] = A0 * V0 + A1 * V1
             continue
-        if k != kick:
-            for i in range(n):
-                A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
-                A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
-                f = A0 * V0 + A1 * V1
-                xo = X[i]
-                vo = V[i]
-                fo = F[i]
-                xi = K0[i] * xo + K1[i] * vo + K4[i] * fo + K5[i] * f
-                V[i] = K2[i] * xo + K3[i] * vo + K6[i] * fo + K7[i] * f
-                X[i] = xi
-                F[i] = f
-                T0[i] = A0 * xi
-                T1[i] = A1 * xi
-        else:  # the step after a deck-end crossing: the same recurrence, then its state change
-            for i in range(n):
-                A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
-                A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
-                f = A0 * V0 + A1 * V1
-                xo = X[i]
-                vo = V[i]
-                fo = F[i]
-                X[i] = K0[i] * xo + K1[i] * vo + K4[i] * fo + K5[i] * f
-                V[i] = K2[i] * xo + K3[i] * vo + K6[i] * fo + K7[i] * f
-                F[i] = f
-            while e < n_ev and ev[e, 0] + 1 == k:
-                s = ev[e, 0] + 1 if ev[e, 2] else ev[e, 0]  # the sample with the axle on the deck
-                if ev[e, 1] == 0:
-                    Vs = -(st0 + (acc[s, 0] * w00 + acc[s, 1] * w01 + acc[s, 2] * mu1))
-                else:
-                    Vs = -(st1 + (acc[s, 0] * w10 + acc[s, 1] * w11 + acc[s, 3] * mu2))
-                for i in range(n):
-                    X[i] += GX[e, i] * Vs
-                    V[i] += GV[e, i] * Vs
-                e += 1
-            kick = ev[e, 0] + 1 if e < n_ev else -1
-            for i in range(n):
-                A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
-                A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
-                T0[i] = A0 * X[i]
-                T1[i] = A1 * X[i]
+        for i in range(n):
+            A0 = m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]
+            A1 = q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]
+            f = A0 * V0 + A1 * V1
+            xo = X[i]
+            vo = V[i]
+            fo = F[i]
+            xi = K0[i] * xo + K1[i] * vo + K4[i] * fo + K5[i] * f
+            V[i] = K2[i] * xo + K3[i] * vo + K6[i] * fo + K7[i] * f
+            X[i] = xi
+            F[i] = f
+            T0[i] = A0 * xi
+            T1[i] = A1 * xi
         s0 = 0.0
         s1 = 0.0
         for i in range(n):
@@ -516,9 +471,88 @@ def _profile_steps(
         p1[k] = s1
 
 
+# fmt: off
+@numba.njit(fastmath=_FM, inline="always")
+def _profile_steps(
+    phi, acc, veh, axles, k_start, k_stop, n, p0, p1,
+    K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+):  # pragma: no cover - compiled
+    """The time loop of :func:`_bridge_profile` on caller-provided work vectors of length n.
+
+    ``axles = (elem0, N0, elem1, N1, dof_table)``; ``K``: the eight per-mode coefficient
+    vectors of the one-step recurrence (:func:`vbisi.model.integration.modal_coefficients`), ``X, V``:
+    modal state, ``F``: the previous step's modal force, ``R0j, R1j``: mode shapes at DOF j
+    of the element under axle 0 and 1, ``T0, T1``: per-mode terms of the profile. (At most 30
+    arguments: numba inlines no more.)
+    """
+    # fmt: on
+    for i in range(n):
+        X[i] = 0.0
+        V[i] = 0.0
+        F[i] = 0.0
+    _time_steps(
+        phi, acc, veh, axles, k_start, k_start, k_stop, n, p0, p1,
+        K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+    )  # fmt: skip
+
+
+# fmt: off
+@numba.njit(fastmath=_FM, inline="always")
+def _joint_profile_steps(
+    phi, acc, veh, axles, k_start, k_stop, n, p0, p1,
+    K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1, joints,
+):  # pragma: no cover - compiled
+    """:func:`_profile_steps` across deck ends on bearings: ``joints = (ev, GX, GV)``, the
+    deck-end crossings (:func:`_joint_kicks`), whose state change per newton is added at the
+    sample after each; the steps run in segments that end there (each step as without them)."""
+    # fmt: on
+    N0, N1 = axles[1], axles[3]
+    w00, w01, w10, w11, st0, st1, mu1, mu2 = veh
+    ev, GX, GV = joints
+    n_ev = ev.shape[0]
+    for i in range(n):
+        X[i] = 0.0
+        V[i] = 0.0
+        F[i] = 0.0
+    e = 0
+    ka = k_start
+    while True:
+        while e < n_ev and ev[e, 0] + 1 <= ka:  # a state change at a step already taken
+            e += 1
+        kb = min(ev[e, 0] + 2, k_stop) if e < n_ev else k_stop  # up to the next one's step
+        _time_steps(
+            phi, acc, veh, axles, k_start, ka, kb, n, p0, p1,
+            K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+        )  # fmt: skip
+        j = kb - 1
+        if e >= n_ev or ev[e, 0] + 1 != j:
+            return
+        while e < n_ev and ev[e, 0] + 1 == j:
+            s = ev[e, 0] + 1 if ev[e, 2] else ev[e, 0]  # the sample with the axle on the deck
+            if ev[e, 1] == 0:
+                Vs = -(st0 + (acc[s, 0] * w00 + acc[s, 1] * w01 + acc[s, 2] * mu1))
+            else:
+                Vs = -(st1 + (acc[s, 0] * w10 + acc[s, 1] * w11 + acc[s, 3] * mu2))
+            for i in range(n):
+                X[i] += GX[e, i] * Vs
+                V[i] += GV[e, i] * Vs
+            e += 1
+        # the profile at step j from the changed state (R0j, R1j: the elements under the axles at j)
+        m0, m1, m2, m3 = N0[j, 0], N0[j, 1], N0[j, 2], N0[j, 3]
+        q0, q1, q2, q3 = N1[j, 0], N1[j, 1], N1[j, 2], N1[j, 3]
+        s0 = 0.0
+        s1 = 0.0
+        for i in range(n):
+            s0 += (m0 * R00[i] + m1 * R01[i] + m2 * R02[i] + m3 * R03[i]) * X[i]
+            s1 += (q0 * R10[i] + q1 * R11[i] + q2 * R12[i] + q3 * R13[i]) * X[i]
+        p0[j] = s0
+        p1[j] = s1
+        ka = kb
+
+
 @numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile(
-    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width, joints
+    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
 ):  # pragma: no cover - compiled
     """The modal bridge response under the measured axle forces; the profile under each axle.
 
@@ -530,7 +564,7 @@ def _bridge_profile(
     ``width`` is a tuple of length ``n``: a compile-time mode count, so that the per-step mode
     loops compile to straight vector code and the work vectors live on the stack, where LLVM
     knows they alias nothing (~11 % faster than on the heap); :func:`_bridge_profile_any`
-    takes any n. ``joints``: the deck-end crossings' state changes (:func:`_joint_kicks`).
+    takes any n (and the deck ends' crossings).
     """
     n = len(width)
     n_steps = acc.shape[0]
@@ -551,7 +585,6 @@ def _bridge_profile(
     _profile_steps(
         phi, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
         (K0, K1, K2, K3, K4, K5, K6, K7), X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
-        joints,
     )  # fmt: skip
     return p0, p1
 
@@ -560,7 +593,9 @@ def _bridge_profile(
 def _bridge_profile_any(
     phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, joints
 ):  # pragma: no cover - compiled
-    """:func:`_bridge_profile` for a mode count known only at run time (heap work vectors)."""
+    """:func:`_bridge_profile` for a mode count known only at run time (heap work vectors),
+    and across deck ends on bearings (``joints``: :func:`_joint_profile_steps`; none: ``ev``
+    of no rows)."""
     n = coef.shape[1]
     n_steps = acc.shape[0]
     p0 = np.zeros(n_steps)
@@ -572,11 +607,18 @@ def _bridge_profile_any(
     C[:, :] = coef
     S, T = np.empty((3, n)), np.empty((2, n))
     R0, R1 = np.empty((4, n)), np.empty((4, n))
-    _profile_steps(
-        phi, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
-        (C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7]), S[0], S[1], S[2],
-        R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3], T[0], T[1], joints,
-    )  # fmt: skip
+    K = (C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7])
+    axles = (elem0, N0, elem1, N1, dof_table)
+    if joints[0].shape[0]:
+        _joint_profile_steps(
+            phi, acc, veh, axles, k_start, k_stop, n, p0, p1, K, S[0], S[1], S[2],
+            R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3], T[0], T[1], joints,
+        )  # fmt: skip
+    else:
+        _profile_steps(
+            phi, acc, veh, axles, k_start, k_stop, n, p0, p1, K, S[0], S[1], S[2],
+            R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3], T[0], T[1],
+        )  # fmt: skip
     return p0, p1
 
 
@@ -633,13 +675,10 @@ def _profiles(theta, c, width, w2, cm, phi):  # pragma: no cover - compiled
     veh = _contact(theta, c[0], c[1], c[2], c[3])
     coef = modal_coefficients(w2, cm, c[4], c[30])
     GX, GV = _joint_kicks(phi, w2, cm, c[4], c[30], coef, c[32], c[33], c[13], c[14], c[15], c[16], c[17])
-    joints = (c[32], GX, GV)
-    if len(width):
-        return _bridge_profile(
-            phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], width, joints
-        )
+    if len(width) and c[32].shape[0] == 0:  # no deck end on a bearing: the stack-vector loop
+        return _bridge_profile(phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], width)
     return _bridge_profile_any(
-        phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], joints
+        phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], (c[32], GX, GV)
     )
 
 
