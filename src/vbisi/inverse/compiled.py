@@ -552,7 +552,7 @@ def _joint_profile_steps(
 
 @numba.njit(cache=True, fastmath=_FM)
 def _bridge_profile(
-    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width
+    phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, width, joints
 ):  # pragma: no cover - compiled
     """The modal bridge response under the measured axle forces; the profile under each axle.
 
@@ -564,7 +564,9 @@ def _bridge_profile(
     ``width`` is a tuple of length ``n``: a compile-time mode count, so that the per-step mode
     loops compile to straight vector code and the work vectors live on the stack, where LLVM
     knows they alias nothing (~11 % faster than on the heap); :func:`_bridge_profile_any`
-    takes any n (and the deck ends' crossings).
+    takes any n. ``joints``: None, or the deck ends' crossings (:func:`_joint_profile_steps`);
+    numba compiles each case on its own (a None argument prunes the other branch), so the loop
+    without crossings is the same code as before they were modelled.
     """
     n = len(width)
     n_steps = acc.shape[0]
@@ -582,10 +584,18 @@ def _bridge_profile(
     R00, R01, R02, R03 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
     R10, R11, R12, R13 = stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8), stack_empty(w, f8)
     T0, T1 = stack_empty(w, f8), stack_empty(w, f8)
-    _profile_steps(
-        phi, acc, veh, (elem0, N0, elem1, N1, dof_table), k_start, k_stop, n, p0, p1,
-        (K0, K1, K2, K3, K4, K5, K6, K7), X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
-    )  # fmt: skip
+    axles = (elem0, N0, elem1, N1, dof_table)
+    K = (K0, K1, K2, K3, K4, K5, K6, K7)
+    if joints is None:
+        _profile_steps(
+            phi, acc, veh, axles, k_start, k_stop, n, p0, p1,
+            K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1,
+        )  # fmt: skip
+    else:
+        _joint_profile_steps(
+            phi, acc, veh, axles, k_start, k_stop, n, p0, p1,
+            K, X, V, F, R00, R01, R02, R03, R10, R11, R12, R13, T0, T1, joints,
+        )  # fmt: skip
     return p0, p1
 
 
@@ -593,9 +603,7 @@ def _bridge_profile(
 def _bridge_profile_any(
     phi, coef, acc, veh, elem0, N0, elem1, N1, dof_table, k_start, k_stop, joints
 ):  # pragma: no cover - compiled
-    """:func:`_bridge_profile` for a mode count known only at run time (heap work vectors),
-    and across deck ends on bearings (``joints``: :func:`_joint_profile_steps`; none: ``ev``
-    of no rows)."""
+    """:func:`_bridge_profile` for a mode count known only at run time (heap work vectors)."""
     n = coef.shape[1]
     n_steps = acc.shape[0]
     p0 = np.zeros(n_steps)
@@ -609,7 +617,7 @@ def _bridge_profile_any(
     R0, R1 = np.empty((4, n)), np.empty((4, n))
     K = (C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7])
     axles = (elem0, N0, elem1, N1, dof_table)
-    if joints[0].shape[0]:
+    if joints is not None:
         _joint_profile_steps(
             phi, acc, veh, axles, k_start, k_stop, n, p0, p1, K, S[0], S[1], S[2],
             R0[0], R0[1], R0[2], R0[3], R1[0], R1[1], R1[2], R1[3], T[0], T[1], joints,
@@ -651,7 +659,7 @@ def _joint_kicks(phi, w2, cm, dt, exact, coef, ev, frac, elem0, N0, elem1, N1, d
         el = elem0[s] if ev[e, 1] == 0 else elem1[s]
         N = N0[s] if ev[e, 1] == 0 else N1[s]
         after = _sub_coefficients(w2, cm, (1.0 - frac[e]) * dt, exact)
-        before = _sub_coefficients(w2, cm, frac[e] * dt, exact)
+        before = after if entering else _sub_coefficients(w2, cm, frac[e] * dt, exact)
         end = ev[e, 3]
         for i in range(n):
             pa = (N[0] * phi[dof_table[el, 0], i] + N[1] * phi[dof_table[el, 1], i]
@@ -668,18 +676,22 @@ def _joint_kicks(phi, w2, cm, dt, exact, coef, ev, frac, elem0, N0, elem1, N1, d
     return GX, GV
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(fastmath=False, inline="always")
 def _profiles(theta, c, width, w2, cm, phi):  # pragma: no cover - compiled
     """The bridge's deflection under each axle at every sample, ``(p0, p1)``, for a feasible
     theta with its beam's modes (the time loop of :func:`_bridge_profile` with its joints)."""
     veh = _contact(theta, c[0], c[1], c[2], c[3])
     coef = modal_coefficients(w2, cm, c[4], c[30])
-    GX, GV = _joint_kicks(phi, w2, cm, c[4], c[30], coef, c[32], c[33], c[13], c[14], c[15], c[16], c[17])
-    if len(width) and c[32].shape[0] == 0:  # no deck end on a bearing: the stack-vector loop
-        return _bridge_profile(phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], width)
-    return _bridge_profile_any(
-        phi, coef, c[12], veh, c[13], c[14], c[15], c[16], c[17], c[18], c[19], (c[32], GX, GV)
-    )
+    e0, n0, e1, n1, dofs, k0, k1 = c[13], c[14], c[15], c[16], c[17], c[18], c[19]
+    if c[32].shape[0] == 0:  # no deck end on a bearing
+        if len(width):
+            return _bridge_profile(phi, coef, c[12], veh, e0, n0, e1, n1, dofs, k0, k1, width, None)
+        return _bridge_profile_any(phi, coef, c[12], veh, e0, n0, e1, n1, dofs, k0, k1, None)
+    GX, GV = _joint_kicks(phi, w2, cm, c[4], c[30], coef, c[32], c[33], e0, n0, e1, n1, dofs)
+    joints = (c[32], GX, GV)
+    if len(width):
+        return _bridge_profile(phi, coef, c[12], veh, e0, n0, e1, n1, dofs, k0, k1, width, joints)
+    return _bridge_profile_any(phi, coef, c[12], veh, e0, n0, e1, n1, dofs, k0, k1, joints)
 
 
 @numba.njit(cache=True, fastmath=_FM)
