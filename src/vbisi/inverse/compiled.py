@@ -25,7 +25,10 @@ theta-dependent step inside one numba kernel:
 
 The vehicle never enters the bridge's recursion before its front axle reaches the bridge, so
 the bridge is at rest there and the recursion starts one step before; after both axles have
-left, the profile under them is zero. Both shortcuts are exact.
+left, the profile under them is zero. Both shortcuts are exact. Where a deck end stands on a
+bearing, an axle's load switches on or off between two samples: the modal state changes by
+:func:`vbisi.inverse.objective.joint_kicks` at the sample after (:func:`_joint_kicks`,
+:func:`_joint_profile_steps`; a specialisation of its own, the loop without crossings unchanged).
 
 ``residuals`` evaluates several theta per call in parallel (threads running the compiled code),
 ``jacobian`` and :meth:`FastResidual.least_squares_jac` build a forward-difference Jacobian in

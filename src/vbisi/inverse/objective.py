@@ -6,7 +6,11 @@ For trial parameters theta (the 19 unknowns of :func:`vbisi.model.params.paramet
    the Kalman filter on the extended state (:mod:`vbisi.inverse.kalman`);
 2. contact forces from the measured accelerations (Eq. 25);
 3. bridge response under those moving forces (the exact modal recurrence of
-   :func:`vbisi.model.integration.exact_modal`, no coupling iteration);
+   :func:`vbisi.model.integration.exact_modal`, no coupling iteration); where a deck end
+   stands on a bearing its deflection is a step in the road under the tyre, taken at its
+   exact crossing time between samples (:attr:`Objective.crossings`): the axle's
+   acceleration jumps there (:func:`vbisi.inverse.signals.integrate_across_jumps`) and the
+   axle's load on the bridge switches there (:func:`joint_kicks`);
 4. road under each axle r_i = u_i - N(x_i) . y, resampled onto one x grid over the stretch both
    axles covered;
 5. J = sum(W F(R1 - R2)^2), with F the linear :class:`~vbisi.inverse.signals.ResidualFilter` and W an
@@ -828,9 +832,11 @@ class Objective:
         relative to the axles: the shape functions at the axles and the on-bridge window
         change, the road part is the same on the same grid (shifting the grid with the
         positions would give the same values at shifted nodes). So only the bridge sees
-        ``x + offset``; the grid, interpolation and vehicle basis are shared with ``self``.
-        Exactly the objective of positions ``x + offset`` up to that relabelling of the grid.
-        Offsets add up (on top of this objective's :attr:`bridge_x`).
+        ``x + offset``; the grid, interpolation and vehicle basis are shared with ``self``
+        (on a deck end on a bearing the axles' acceleration jumps move with the crossings,
+        so there the vehicle basis is integrated again: :attr:`crossings`). Exactly the
+        objective of positions ``x + offset`` up to that relabelling of the grid. Offsets add
+        up (on top of this objective's :attr:`bridge_x`).
 
         Parameters
         ----------
