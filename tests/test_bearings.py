@@ -181,3 +181,10 @@ def test_moved_positions_move_the_joints_alike_on_both_paths():
     noise = np.random.default_rng(5).normal(0.0, 0.03, (2, *meas.acc.shape))
     ref = np.array([plain.with_accelerations(n, gravity=0.0).residual(truth) for n in noise])
     np.testing.assert_allclose(fast.noise_residuals(truth, noise), ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+    # the compiled profiles under the axles (joint fits take them) are the plain path's
+    from vbisi.inverse.compiled import axle_profiles
+
+    prof, ok = axle_profiles(fast.fast, theta[None])
+    ref = plain.bridge(theta).profile
+    assert ok[0]
+    np.testing.assert_allclose(prof[0].T, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
