@@ -130,3 +130,22 @@ def test_both_axles_roads_are_averaged(road):
     np.testing.assert_allclose(reg.relative, d - d.mean(), atol=0.03)
     with pytest.raises(InputError):
         register([X, X], [roads[0], roads[1][:-1]])
+
+
+def test_a_template_whose_span_rounds_below_its_steps_is_registered(road):
+    # The refinement (register's second stage) compares each crossing with the others' mean road
+    # on a grid lo + 0.005 k: a span of 7199 steps that rounds to 7198.99.., with the crossing's
+    # grid reaching past the template's end less the lag range. The fine grid then lost the
+    # template's last point and the core's last lag read past its end (IndexError in
+    # blocks_peak: benchmarks/monitor_campaigns.py, 20 crossings a campaign).
+    step = 0.005
+    xa = -2.9979085057038346 + step * np.arange(7200)
+    assert int(np.floor((xa[-1] - xa[0]) / step)) + 1 == xa.size - 1  # the rounding that bit
+    xb = -2.9976518797764244 + 0.00891398974236468 * np.arange(4039)  # a crossing's grid
+    assert xb[0] > xa[0] and xb[-1] > xa[-1] - 0.15
+    for d in (0.0, 0.04, 0.09, -0.06):
+        p = register_pair(
+            xa, road.elevation_at(xa), xb, road.elevation_at(xb + d), step=step, max_offset=0.15
+        )
+        assert p.significant, p
+        assert abs(p.offset - d) < 4 * p.std, p

@@ -252,7 +252,9 @@ class _Pair:
     def __init__(self, xa, ra, xb, rb, step, band, max_offset):
         lo = min(xa[0], xb[0])
         hi = max(xa[-1], xb[-1])
-        n = int(np.floor((hi - lo) / step)) + 1
+        # (a span of a whole number of steps, as the refinement's template grid has, must not lose
+        # its last point to rounding)
+        n = int(np.floor((hi - lo) / step + 1e-9)) + 1
         a, ia = _on_grid(xa, ra, lo, step, n)
         b, ib = _on_grid(xb, rb, lo, step, n)
         a[ia] = bandpass(a[ia], step, *band)
@@ -260,7 +262,10 @@ class _Pair:
         self.K = int(np.ceil(max_offset / step))
         g = lo + step * np.arange(n)
         c0, c1 = max(xb[0], xa[0] + max_offset), min(xb[-1], xa[-1] - max_offset)
-        self.core = (g >= c0) & (g <= c1) & ib
+        # The core by position and, so that every lag |k| <= K reads a inside its array (the
+        # positions' bounds hold only to rounding), by index.
+        k = np.arange(n)
+        self.core = (g >= c0) & (g <= c1) & ib & (k >= self.K) & (k < n - self.K)
         self.overlap = max(0.0, c1 - c0)
         self.a, self.b, self.step = a, b, step
         self.idx = np.flatnonzero(self.core)
