@@ -441,6 +441,182 @@ class SharedRoadEstimate:
     runs: np.ndarray
 
 
+class JointJacobian:
+    """A joint problem's Jacobian by blocks (:meth:`JointProblem.structured_jac`).
+
+    Rows: each run's own residual (its ``rows`` slice) in its parameter columns ``idx`` and
+    its nuisances' columns; then the shared-road block (:class:`RoadJacobian`, or none); then
+    ``extra`` (dense, the prior's rows). Zeros elsewhere.
+
+    Parameters
+    ----------
+    n_x : int
+        Columns.
+    size : int
+        Rows of the stacked residual (the runs' and the road block's), before ``extra``.
+    """
+
+    def __init__(self, n_x: int, size: int):
+        self.n_x, self.size = int(n_x), int(size)
+        self.runs: list[tuple[slice, np.ndarray, np.ndarray]] = []
+        self.road: RoadJacobian | None = None
+        self.extra = np.zeros((0, self.n_x))
+
+    def add_run(self, rows: slice, idx: np.ndarray, block: np.ndarray, cols: np.ndarray, nb: np.ndarray):
+        """Run rows ``rows``: ``block`` in columns ``idx``, ``nb`` in columns ``cols``."""
+        self.runs.append((rows, np.concatenate([idx, cols]).astype(int), np.column_stack([block, nb])))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.size + self.extra.shape[0], self.n_x)
+
+    def dense(self) -> np.ndarray:
+        """The Jacobian as one matrix."""
+        out = np.zeros(self.shape)
+        for rows, cols, B in self.runs:
+            out[rows, cols] += B
+        if self.road is not None:
+            out[self.size - self.road.size : self.size] = self.road.dense()
+        out[self.size :] = self.extra
+        return out
+
+    def gram(self) -> np.ndarray:
+        """``J'J``, shape (n_x, n_x)."""
+        out = self.extra.T @ self.extra
+        for _, cols, B in self.runs:
+            out[np.ix_(cols, cols)] += B.T @ B
+        if self.road is not None:
+            out += self.road.gram()
+        return out
+
+    def rmatvec(self, f: np.ndarray) -> np.ndarray:
+        """``J' f``, shape (n_x,)."""
+        f = np.asarray(f, dtype=float)
+        out = self.extra.T @ f[self.size :]
+        for rows, cols, B in self.runs:
+            out[cols] += B.T @ f[rows]
+        if self.road is not None:
+            out += self.road.rmatvec(f[self.size - self.road.size : self.size])
+        return out
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        """``J v``, shape (rows,)."""
+        v = np.asarray(v, dtype=float)
+        out = np.zeros(self.shape[0])
+        for rows, cols, B in self.runs:
+            out[rows] += B @ v[cols]
+        if self.road is not None:
+            out[self.size - self.road.size : self.size] = self.road.matvec(v)
+        out[self.size :] = self.extra @ v
+        return out
+
+
+class RoadJacobian:
+    """The shared-road block's Jacobian by runs (:meth:`_SharedRoad.jacobian_parts`).
+
+    Row block i (the grid's ``m`` rows of run i) is ``c_i (Z_i - Zbar)``, ``Zbar`` the runs'
+    mean of ``Z_k``, with ``Z_i = FA_i E_i + Fs_i w_i'``: ``FA_i`` (m, len(index[i])) the filtered
+    derivatives of run i's road in its own log-parameters, placed at ``index[i]`` by ``E_i``;
+    ``Fs_i`` its filtered slope; ``w_i`` over the columns of the free offsets, ``1/N`` each less
+    1 at run i's own. Everything the optimizers need (the dense matrix, ``J'J``, ``J'f``) is
+    formed from these in O(N m) work per column group, never the (N m, n_x) matrix unless asked.
+
+    Parameters
+    ----------
+    n_x : int
+        Columns.
+    index : list of ndarray of int
+        Each run's parameter columns.
+    fa : list of ndarray
+        Each run's ``FA_i``, shape (m, len(index[i])).
+    fs : ndarray, shape (m, N)
+        Each run's filtered slope (zeros without free offsets).
+    offset_cols : list of int or None
+        Each run's free offset column.
+    c : ndarray, shape (N,)
+        Each run's row weight.
+    """
+
+    def __init__(self, n_x, index, fa, fs, offset_cols, c):
+        self.n_x, self.index, self.fa, self.fs = int(n_x), index, fa, np.asarray(fs, dtype=float)
+        self.offset_cols, self.c = offset_cols, np.asarray(c, dtype=float)
+        self.n = len(fa)
+        self.m = self.fs.shape[0]
+        self.size = self.n * self.m
+        free = [k for k, col in enumerate(offset_cols) if col is not None]
+        self._free = np.array(free, dtype=int)
+        self._cols = np.array([offset_cols[k] for k in free], dtype=int)
+        W = np.full((self.n, self._free.size), 1.0 / self.n)  # row i: w_i over the free columns
+        W[self._free, np.arange(self._free.size)] -= 1.0
+        self._W = W
+
+    def _zbar(self, weights=None) -> np.ndarray:
+        """``sum_k weights_k Z_k`` (default the mean), shape (m, n_x)."""
+        a = np.full(self.n, 1.0 / self.n) if weights is None else np.asarray(weights, dtype=float)
+        out = np.zeros((self.m, self.n_x))
+        for k in range(self.n):
+            out[:, self.index[k]] += a[k] * self.fa[k]
+        if self._cols.size:
+            out[:, self._cols] += (self.fs * a[None, :]) @ self._W
+        return out
+
+    def _z(self, i: int) -> np.ndarray:
+        out = np.zeros((self.m, self.n_x))
+        out[:, self.index[i]] += self.fa[i]
+        if self._cols.size:
+            out[:, self._cols] += np.outer(self.fs[:, i], self._W[i])
+        return out
+
+    def dense(self) -> np.ndarray:
+        """The block's Jacobian, shape (N m, n_x)."""
+        zbar = self._zbar()
+        out = np.empty((self.size, self.n_x))
+        for i in range(self.n):
+            out[i * self.m : (i + 1) * self.m] = self.c[i] * (self._z(i) - zbar)
+        return out
+
+    def gram(self) -> np.ndarray:
+        """``J'J`` of the block, shape (n_x, n_x): ``sum_i c_i^2 Z_i'Z_i - Zbar'K - K'Zbar +
+        sum(c^2) Zbar'Zbar`` with ``K = sum_i c_i^2 Z_i``."""
+        c2 = self.c**2
+        out = np.zeros((self.n_x, self.n_x))
+        for i in range(self.n):
+            B = np.column_stack([self.fa[i], self.fs[:, i]])
+            G = c2[i] * (B.T @ B)
+            idx = self.index[i]
+            k = idx.size
+            out[np.ix_(idx, idx)] += G[:k, :k]
+            if self._cols.size:
+                w = self._W[i]
+                cross = np.outer(G[:k, k], w)
+                out[np.ix_(idx, self._cols)] += cross
+                out[np.ix_(self._cols, idx)] += cross.T
+                out[np.ix_(self._cols, self._cols)] += G[k, k] * np.outer(w, w)
+        zbar, K = self._zbar(), self._zbar(c2)
+        ZK = zbar.T @ K
+        return out - ZK - ZK.T + c2.sum() * (zbar.T @ zbar)
+
+    def rmatvec(self, f: np.ndarray) -> np.ndarray:
+        """``J' f`` of the block for ``f`` of shape (N m,)."""
+        F = np.asarray(f, dtype=float).reshape(self.n, self.m)  # run after run
+        out = np.zeros(self.n_x)
+        cf = self.c[:, None] * F
+        for i in range(self.n):
+            out[self.index[i]] += self.fa[i].T @ cf[i]
+        if self._cols.size:
+            out[self._cols] += self._W.T @ np.einsum("mi,im->i", self.fs, cf)
+        return out - self._zbar().T @ cf.sum(axis=0)
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        """``J v`` of the block, shape (N m,)."""
+        v = np.asarray(v, dtype=float)
+        zv = np.empty((self.n, self.m))
+        u = self._W @ v[self._cols] if self._cols.size else np.zeros(self.n)
+        for i in range(self.n):
+            zv[i] = self.fa[i] @ v[self.index[i]] + self.fs[:, i] * u[i]
+        return (self.c[:, None] * (zv - zv.mean(axis=0))).ravel()
+
+
 class _SharedRoad:
     """The shared-road block: each run's road (the mean of its two axles' estimates) at the
     common grid through its offset, minus the runs' mean road, band-filtered.
@@ -546,13 +722,28 @@ class _SharedRoad:
 
         Each run's road by forward differences in its own log-parameters (``index[i]`` its
         columns), its offset's column analytic (minus the road's slope); a run's road does not
-        depend on another run's parameters, the mean couples them.
+        depend on another run's parameters, the mean couples them. The dense form of
+        :meth:`jacobian_parts` (:meth:`RoadJacobian.dense`).
+        """
+        parts = self.jacobian_parts(
+            objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+        )
+        return parts.dense()
+
+    def jacobian_parts(
+        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+    ) -> RoadJacobian:
+        """The block's Jacobian as per-run parts (:class:`RoadJacobian`), without the dense matrix.
+
+        Run i's road ``R_i`` at the grid depends on its own log-parameters (forward differences,
+        ``A_i``) and on the offsets through ``grid + mean(d) - d_i``: ``d R_i / d d_k = s_i (1/N -
+        [i == k])`` with ``s_i`` its slope. The block is ``c_i F(R_i - mean_k R_k)`` with the
+        linear filter ``F``, so its Jacobian is ``c_i (Z_i - mean_k Z_k)`` with ``Z_i`` the
+        filtered ``[A_i, s_i]`` mapped onto the columns: O(N m) numbers instead of O(N^2 m).
         """
         n = len(objectives)
-        m = self.grid.size
-        G = np.zeros((n, m, n_x))
         shifts = self.shifts(objectives)
-        free = [c for c in offset_cols if c is not None]
+        fa, fs = [], np.zeros((self.grid.size, n))
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
             d = float(shifts[i])
             p_i = np.asarray(p_runs[i], dtype=float)
@@ -565,19 +756,12 @@ class _SharedRoad:
             rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
             own = self._road_rows(obj, rows)
             F = interp_columns(self.grid + d, obj.grid, own[:, 1:])
-            if idx.size:
-                G[i][:, idx] += np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :])
-            if free:  # d R_i(grid + mean(d) - d_i) / d d_k = slope (1/N - [i == k])
+            fa.append(self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :])))
+            if any(c is not None for c in offset_cols):
                 slope = np.interp(self.grid + d, obj.grid, np.gradient(own[:, 0], obj.grid))
-                for c in free:
-                    G[i, :, c] += slope / n
-                if offset_cols[i] is not None:
-                    G[i, :, offset_cols[i]] -= slope
-        G -= G.mean(axis=0, keepdims=True)
-        out = np.zeros((self.size, n_x))
-        for i in range(n):
-            out[i * m : (i + 1) * m] = self.filter(G[i]) * (scale * self.scale * sqrt_w[i])
-        return out
+                fs[:, i] = self.filter(slope)
+        c = scale * self.scale * np.asarray(sqrt_w, dtype=float)
+        return RoadJacobian(n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c)
 
     def estimate(self, thetas, objectives=None) -> SharedRoadEstimate:
         objectives = self._objectives if objectives is None else objectives
@@ -972,7 +1156,21 @@ class JointProblem:
         :meth:`vbisi.inverse.compiled.FastResidual.least_squares_jac` where the run has it), its nuisances'
         columns central differences in that run only (:meth:`_nuisance_block`); zeros elsewhere
         (a run does not depend on another run's vehicle or nuisances). The rows of ``extra``
-        (the prior) by forward differences.
+        (the prior) by forward differences. The dense form of :meth:`structured_jac`.
+        """
+        parts = self.structured_jac(prior, bounds, diff_step, scale=scale, fill=fill, extra=extra)
+
+        def jac(p, *args, **kwargs):
+            return parts(p).dense()
+
+        return jac
+
+    def structured_jac(self, prior, bounds, diff_step=1e-5, *, scale=1.0, fill=None, extra=None):
+        """As :meth:`least_squares_jac`, the Jacobian as its blocks (:class:`JointJacobian`).
+
+        Returns a function of ``p`` (shape (n_x,)) giving the :class:`JointJacobian` there:
+        each run's own rows in its own columns and the shared-road block by runs
+        (:class:`RoadJacobian`), so that ``J'J`` and ``J'f`` cost O(N) per run's columns.
         """
         prior = np.asarray(prior, dtype=float)
         lo, hi = (np.asarray(b, dtype=float) for b in bounds)
@@ -985,7 +1183,7 @@ class JointProblem:
             p = np.asarray(p, dtype=float)
             x = prior * np.exp(p)
             theta, values = self.split(x)
-            rows = [np.zeros((j.size, n_x))]
+            out = JointJacobian(n_x, j.size)
             try:
                 objs = [self._run(i, v) for i, v in enumerate(values)] if self.feasible(x) else None
             except InputError:
@@ -1007,20 +1205,24 @@ class JointProblem:
                         block = _forward_jac(
                             lambda q, o=obj, pr=pri[i]: o.residual(pr * np.exp(q)), p_i, s, fill_v
                         )
-                    rows[0][slices[i], idx] += block
                     k = len(self.runs[i].free)
-                    if k:
-                        rows[0][slices[i], a : a + k] = s * self._nuisance_block(i, thetas[i], values[i])
-                        a += k
+                    cols = np.arange(a, a + k)
+                    nb = (
+                        s * self._nuisance_block(i, thetas[i], values[i])
+                        if k
+                        else np.zeros((block.shape[0], 0))
+                    )
+                    out.add_run(slices[i], np.asarray(idx), block, cols, nb)
+                    a += k
                 if j._road is not None:  # the shared-road block couples the runs through the mean
-                    rows[0][j.size - j._road.size :, :] = j._road.jacobian(
+                    out.road = j._road.jacobian_parts(
                         objs, thetas, [np.log(t / q) for t, q in zip(thetas, pri, strict=True)], pri,
                         self._index, n_x, self._offset_columns(), j.sqrt_weights, scale,
                     )  # fmt: skip
                 self.nfev += n_x + 1
             if extra is not None:
-                rows.append(_forward_jac(extra, p, 1.0, 0.0))
-            return np.vstack(rows)
+                out.extra = _forward_jac(extra, p, 1.0, 0.0)
+            return out
 
         return jac
 
