@@ -5,7 +5,9 @@ problem): every function here takes ``counter.objective`` as a residual function
 parameter vector and a prior of the same length, whatever it stacks.
 
 - :func:`run_strategy` dispatches on the optimizer's name (:data:`OPTIMIZERS`);
-- :func:`least_squares` (TRF in log-parameters, the MAP form with a prior and a noise level),
+- :func:`least_squares` (TRF in log-parameters, the MAP form with a prior and a noise level;
+  for a problem whose Jacobian comes by blocks, the same TRF from its normal equations:
+  :func:`trf_blocks`),
   :func:`nelder_mead`, :func:`multistart`, :func:`differential_evolution` and :func:`robust`
   (least squares from the start and from the bridge screen);
 - :class:`Counter` counts evaluations against the budget (:func:`budget_left`) and keeps the
@@ -133,6 +135,24 @@ def least_squares(
             counter.nfev += n + 1
             return fast_jac(p)
 
+    blocks = getattr(objective, "structured_jac", None)
+    if blocks is not None and getattr(objective, "structured", False):
+        # A joint problem of many crossings: its Jacobian by blocks, the step from J'J and J'f
+        # (never the dense (N m, n) matrix nor its SVD).
+        parts = blocks(
+            prior, (lo, hi), diff_step, scale=scale, fill=big / scale,
+            extra=rows if use_prior or use_freq else None,
+        )  # fmt: skip
+
+        def block_jac(p):
+            counter.nfev += n + 1
+            return parts(p)
+
+        x, f, nfev, njev, status, message = trf_blocks(fun, block_jac, p0, lo, hi, tol, max_nfev)
+        theta = prior * np.exp(x)
+        data = f[: counter.objective.grid.size] / scale
+        extra = {"njev": njev, "map": use_prior, "scale": scale, "p": x}
+        return theta, float(data @ data), nfev, status > 0, message, extra
     sol = scipy.optimize.least_squares(
         fun,
         p0,
@@ -151,6 +171,105 @@ def least_squares(
     data = sol.fun[:m] / scale
     extra = {"njev": sol.njev, "jac": np.asarray(sol.jac), "map": use_prior, "scale": scale, "p": sol.x}
     return theta, float(data @ data), sol.nfev, sol.status > 0, sol.message, extra
+
+
+def trf_blocks(fun, jac, x0, lb, ub, tol, max_nfev):
+    """:func:`scipy.optimize.least_squares`' TRF (bounds, ``x_scale=1``, the exact trust-region
+    solver, linear loss) for a Jacobian given by blocks: the same iterates from ``J'J`` and ``J'f``.
+
+    The exact solver needs of ``J`` only its SVD's ``s``, ``V`` and ``U'f`` (of the scaled,
+    augmented matrix ``[J d; diag(c)^(1/2)]``) and the quadratic model ``|J_h p|^2``: all of them
+    are those of the square ``R`` with ``R'R = J'J`` (``R = sqrt(w) V'`` of ``J'J = V w V'``),
+    ``U'f`` being ``s^-1 V' (d J'f)``. So each step costs O(n^3) besides forming ``J'J``
+    (``jac(p).gram()``, e.g. :class:`vbisi.inverse.joint.JointJacobian`'s, O(N) per run's columns)
+    instead of the dense (N m, n) matrix's SVD. The loop is scipy's ``trf_bounds`` (scipy 1.17)
+    with those substitutions.
+
+    Returns
+    -------
+    (x, f, nfev, njev, status, message)
+        ``status`` as :func:`scipy.optimize.least_squares`' (0: the evaluation budget spent).
+    """
+    from scipy.optimize._lsq.common import (
+        CL_scaling_vector,
+        check_termination,
+        make_strictly_feasible,
+        solve_lsq_trust_region,
+        update_tr_radius,
+    )
+    from scipy.optimize._lsq.trf import select_step
+
+    x = make_strictly_feasible(np.asarray(x0, dtype=float), lb, ub)  # as least_squares does
+    f = np.asarray(fun(x), dtype=float)
+    nfev, njev = 1, 1
+    J = jac(x)
+    n = x.size
+    cost = 0.5 * float(f @ f)
+    A, g = J.gram(), J.rmatvec(f)
+    v, dv = CL_scaling_vector(x, g, lb, ub)
+    Delta = float(np.linalg.norm(x / v**0.5)) or 1.0
+    alpha, status = 0.0, None
+    while True:
+        v, dv = CL_scaling_vector(x, g, lb, ub)
+        g_norm = float(np.linalg.norm(g * v, ord=np.inf))
+        if g_norm < tol:
+            status = 1
+        if status is not None or nfev == max_nfev:
+            break
+        d = v**0.5
+        diag_h = g * dv
+        g_h = d * g
+        w, V = np.linalg.eigh(A)
+        R = np.sqrt(np.clip(w, 0.0, None))[:, None] * V.T  # R'R = J'J
+        R_h = R * d
+        _, sv, Vt = np.linalg.svd(np.vstack([R_h, np.diag(diag_h**0.5)]), full_matrices=False)
+        Vs = Vt.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uf = np.where(sv > 0, (Vt @ g_h) / sv, 0.0)
+        theta = max(0.995, 1 - g_norm)
+        actual_reduction = -1.0
+        while actual_reduction <= 0 and nfev < max_nfev:
+            p_h, alpha, _ = solve_lsq_trust_region(n, 2 * n, uf, sv, Vs, Delta, initial_alpha=alpha)
+            p = d * p_h
+            step, step_h, predicted_reduction = select_step(
+                x, R_h, diag_h, g_h, p, p_h, d, Delta, lb, ub, theta
+            )
+            x_new = make_strictly_feasible(x + step, lb, ub, rstep=0)
+            f_new = np.asarray(fun(x_new), dtype=float)
+            nfev += 1
+            step_h_norm = float(np.linalg.norm(step_h))
+            if not np.all(np.isfinite(f_new)):
+                Delta = 0.25 * step_h_norm
+                continue
+            cost_new = 0.5 * float(f_new @ f_new)
+            actual_reduction = cost - cost_new
+            Delta_new, ratio = update_tr_radius(
+                Delta, actual_reduction, predicted_reduction, step_h_norm, step_h_norm > 0.95 * Delta
+            )
+            status = check_termination(
+                actual_reduction, cost, float(np.linalg.norm(step)), float(np.linalg.norm(x)), ratio, tol, tol
+            )
+            if status is not None:
+                break
+            alpha *= Delta / Delta_new
+            Delta = Delta_new
+        if actual_reduction > 0:
+            x, f, cost = x_new, f_new, cost_new
+            J = jac(x)
+            njev += 1
+            A, g = J.gram(), J.rmatvec(f)
+    status = 0 if status is None else status
+    return x, f, nfev, njev, status, _TRF_MESSAGES.get(status, "")
+
+
+_TRF_MESSAGES = {
+    0: "The maximum number of function evaluations is exceeded.",
+    1: "`gtol` termination condition is satisfied.",
+    2: "`ftol` termination condition is satisfied.",
+    3: "`xtol` termination condition is satisfied.",
+    4: "Both `ftol` and `xtol` termination conditions are satisfied.",
+}
+"""scipy.optimize.least_squares' messages of its statuses."""
 
 
 def penalty(prior, theta, log_prior, s2, freq=None, known=None):

@@ -994,6 +994,14 @@ class RunNuisance:
         return self._build(np.asarray(values, dtype=float)) if self.moves else self.measured
 
 
+STRUCTURED_RUNS = 8
+"""From this many crossings a joint fit's least squares takes its Jacobian by blocks and steps
+from its normal equations (:func:`vbisi.inverse._optimizers.trf_blocks`, scipy's TRF from
+``J'J`` and ``J'f``): the dense Jacobian's SVD costs O(N^3 m) and its memory O(N^2 m) with N
+crossings of m samples; below it, :func:`scipy.optimize.least_squares`'s TRF on the dense
+Jacobian (the same iterates, to rounding)."""
+
+
 class JointProblem:
     """A joint objective and its free per-crossing nuisances as one vector for identify's strategies.
 
@@ -1025,6 +1033,9 @@ class JointProblem:
             f"{r.names[k]}[{i}]" for i, r in enumerate(self.runs) for k in r.free
         )
         self.nfev = 0
+        self.structured = joint.n_runs >= STRUCTURED_RUNS
+        """Whether :func:`vbisi.inverse._optimizers.least_squares` takes the Jacobian by blocks
+        (:meth:`structured_jac`; else the dense one, :meth:`least_squares_jac`)."""
         self._cache: dict[tuple, Objective] = {}
         self._index = self._theta_index()
         self._base = [r.values() for r in self.runs]
