@@ -76,6 +76,13 @@ class JointObjective:
     weights : sequence of float, optional
         Weight of each run's squared residual. By default ``mean(m) / m_i`` with ``m_i`` the
         length of run i's residual, so that every run counts equally whatever its length.
+    reverse : sequence of bool, optional
+        The runs driven the other way than run 0 (default none): their positions run from the
+        bridge's other end (``length - x`` in run 0's positions, the bridge's ``known.length``),
+        so their ``EI_j`` is run 0's ``EI_(Ne+1-j)`` (:meth:`split`) and their road is read
+        mirrored in the shared-road block; their offsets (:attr:`offsets`) are along their own
+        direction of travel, as :func:`vbisi.inverse.registration.register` states them. Flags
+        are taken relative to run 0 (all True is all False). ``theta_joint`` is in run 0's frame.
 
     Attributes
     ----------
@@ -128,6 +135,7 @@ class JointObjective:
         road: str = "own",
         weights: Sequence[float] | None = None,
         share_road: bool | None = None,
+        reverse: Sequence[bool] | None = None,
     ):
         if share_road is not None:
             warnings.warn(
@@ -182,6 +190,18 @@ class JointObjective:
         self.objectives = objectives
         self.known = k0
         self.n_runs = len(objectives)
+        flags = np.zeros(self.n_runs, dtype=bool) if reverse is None else np.asarray(reverse, dtype=bool)
+        if flags.shape != (self.n_runs,):
+            raise InputError(f"needs {self.n_runs} flags (one per run)", field="reverse")
+        self.reverse = flags ^ flags[0]
+        single = len(k0.names)
+        ei = np.arange(12, 12 + k0.n_elements)
+        self._perm = []  # run i's theta is theta_joint's (own bridge part) at these entries
+        for r in self.reverse:
+            perm = np.arange(single)
+            if r:
+                perm[ei] = ei[::-1]
+            self._perm.append(perm)
         self.share_vehicle = bool(share_vehicle)
         self.road_mode = road
         self.registration: Any = None
@@ -205,7 +225,9 @@ class JointObjective:
         self.sqrt_weights = np.sqrt(w)
         inputs = {obj.input for obj in objectives}
         self.input = inputs.pop() if len(inputs) == 1 else "mixed"
-        self._road = _SharedRoad(objectives) if road == "shared" and self.n_runs > 1 else None
+        self._road = (
+            _SharedRoad(objectives, self.reverse, k0.length) if road == "shared" and self.n_runs > 1 else None
+        )
         grids = [obj.grid for obj in objectives]
         if self._road is not None:
             grids += [self._road.grid] * self.n_runs
@@ -234,6 +256,7 @@ class JointObjective:
             share_vehicle=self.share_vehicle,
             road=self.road_mode,
             weights=self.weights if weights is None else weights,
+            reverse=self.reverse,
         )
         new.noise_rms = self.noise_rms
         new.registration = self.registration
@@ -308,7 +331,8 @@ class JointObjective:
         Returns
         -------
         list of ndarray, each shape (12 + Ne,)
-            Run i's ``theta`` in the single-run order of :func:`vbisi.model.params.parameter_names`.
+            Run i's ``theta`` in the single-run order of :func:`vbisi.model.params.parameter_names`
+            (a reversed run's ``EI_j`` in its own direction: :attr:`reverse`).
         """
         theta_joint = np.asarray(theta_joint, dtype=float)
         if theta_joint.shape != (self.n_parameters,):
@@ -316,11 +340,11 @@ class JointObjective:
                 f"needs {self.n_parameters} values, got shape {theta_joint.shape}", field="theta"
             )
         if self.share_vehicle:
-            return [theta_joint.copy() for _ in range(self.n_runs)]
+            return [theta_joint[perm] for perm in self._perm]
         bridge = theta_joint[N_VEHICLE * self.n_runs :]
         return [
-            np.concatenate([theta_joint[N_VEHICLE * i : N_VEHICLE * (i + 1)], bridge])
-            for i in range(self.n_runs)
+            np.concatenate([theta_joint[N_VEHICLE * i : N_VEHICLE * (i + 1)], bridge])[perm]
+            for i, perm in enumerate(self._perm)
         ]
 
     def combine(self, thetas: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
@@ -353,6 +377,7 @@ class JointObjective:
             )
         if np.any(arr <= 0):
             raise InputError("every value must be > 0", field="theta")
+        arr = np.array([a[perm] for a, perm in zip(arr, self._perm, strict=True)])  # run 0's frame
         bridge = _geomean(arr[:, N_VEHICLE:])
         if self.share_vehicle:
             return np.concatenate([_geomean(arr[:, :N_VEHICLE]), bridge])
@@ -517,9 +542,11 @@ class RoadJacobian:
     Row block i (the grid's ``m`` rows of run i) is ``c_i (Z_i - Zbar)``, ``Zbar`` the runs'
     mean of ``Z_k``, with ``Z_i = FA_i E_i + Fs_i w_i'``: ``FA_i`` (m, len(index[i])) the filtered
     derivatives of run i's road in its own log-parameters, placed at ``index[i]`` by ``E_i``;
-    ``Fs_i`` its filtered slope; ``w_i`` over the columns of the free offsets, ``1/N`` each less
-    1 at run i's own. Everything the optimizers need (the dense matrix, ``J'J``, ``J'f``) is
-    formed from these in O(N m) work per column group, never the (N m, n_x) matrix unless asked.
+    ``Fs_i`` its filtered slope (signed by the direction its road is read in); ``w_i`` over the
+    columns of the free offsets, ``1/N`` each less 1 at run i's own, each signed by that run's
+    direction (an offset along a reversed run's way moves it back in run 0's positions).
+    Everything the optimizers need (the dense matrix, ``J'J``, ``J'f``) is formed from these
+    in O(N m) work per column group, never the (N m, n_x) matrix unless asked.
 
     Parameters
     ----------
@@ -535,9 +562,11 @@ class RoadJacobian:
         Each run's free offset column.
     c : ndarray, shape (N,)
         Each run's row weight.
+    signs : ndarray, shape (N,), optional
+        Each run's direction (1, or -1 reversed: :class:`JointObjective` ``reverse``).
     """
 
-    def __init__(self, n_x, index, fa, fs, offset_cols, c):
+    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None):
         self.n_x, self.index, self.fa, self.fs = int(n_x), index, fa, np.asarray(fs, dtype=float)
         self.offset_cols, self.c = offset_cols, np.asarray(c, dtype=float)
         self.n = len(fa)
@@ -548,6 +577,8 @@ class RoadJacobian:
         self._cols = np.array([offset_cols[k] for k in free], dtype=int)
         W = np.full((self.n, self._free.size), 1.0 / self.n)  # row i: w_i over the free columns
         W[self._free, np.arange(self._free.size)] -= 1.0
+        if signs is not None:
+            W *= np.asarray(signs, dtype=float)[self._free][None, :]
         self._W = W
 
     def _zbar(self, weights=None) -> np.ndarray:
@@ -628,9 +659,19 @@ class _SharedRoad:
     (``var(R1 - R2) = 2 s^2``, ``var(Rbar_i - mean) = (1 - 1/N) s^2 / 2``).
     """
 
-    def __init__(self, objectives: tuple[Objective, ...]):
-        lo = max(float(obj.grid[0]) for obj in objectives) + ROAD_MARGIN
-        hi = min(float(obj.grid[-1]) for obj in objectives) - ROAD_MARGIN
+    def __init__(self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0):
+        n = len(objectives)
+        self.reverse = np.zeros(n, dtype=bool) if reverse is None else np.asarray(reverse, dtype=bool)
+        self.length = float(length)
+        self.signs = np.where(self.reverse, -1.0, 1.0)
+        ends = [
+            (self.length - float(o.grid[-1]), self.length - float(o.grid[0]))
+            if r
+            else (float(o.grid[0]), float(o.grid[-1]))
+            for o, r in zip(objectives, self.reverse, strict=True)
+        ]  # each run's stretch in run 0's positions
+        lo = max(e[0] for e in ends) + ROAD_MARGIN
+        hi = min(e[1] for e in ends) - ROAD_MARGIN
         if hi - lo < 1.0:
             raise InputError(
                 f"the runs' roads overlap on less than 1 m ({lo:.3g}..{hi:.3g} m): a shared road "
@@ -648,7 +689,6 @@ class _SharedRoad:
             lowpass_per_m=f0.lowpass_per_m,
         )
         self._objectives = objectives
-        n = len(objectives)
         self.scale = 2.0 * math.sqrt(n / (n - 1)) if n > 1 else 0.0
         self.size = self.grid.size * n
         self.compiled = True
@@ -675,12 +715,12 @@ class _SharedRoad:
         objectives = self._objectives if objectives is None else objectives
         shifts = self.shifts(objectives)
         cols, own = [], []
-        for obj, t, d in zip(objectives, thetas, shifts, strict=True):
+        for i, (obj, t, d) in enumerate(zip(objectives, thetas, shifts, strict=True)):
             rbar = self._road_rows(obj, np.asarray(t, dtype=float)[None, :])[:, 0]
             if not np.all(np.isfinite(rbar)):
                 raise InputError("infeasible parameter vector", field="theta")
             own.append(rbar)
-            cols.append(np.interp(self.grid + d, obj.grid, rbar))
+            cols.append(np.interp(self.where(i, d), obj.grid, rbar))
         return np.column_stack(cols), own
 
     def noise_roads(self, thetas, objectives, draws) -> list[np.ndarray]:
@@ -688,14 +728,19 @@ class _SharedRoad:
         a list over runs of (m, K) arrays (``draws[i]`` of shape (K, n_steps, 4))."""
         shifts = self.shifts(objectives)
         out = []
-        for obj, t, d, D in zip(objectives, thetas, shifts, draws, strict=True):
+        for i, (obj, t, d, D) in enumerate(zip(objectives, thetas, shifts, draws, strict=True)):
             t2 = np.asarray(t, dtype=float)[None, :]
             rows = np.column_stack([self._road_rows(obj, t2, acc)[:, 0] for acc in D])
-            out.append(interp_columns(self.grid + d, obj.grid, rows))
+            out.append(interp_columns(self.where(i, d), obj.grid, rows))
         return out
 
-    @staticmethod
-    def shifts(objectives) -> np.ndarray:
+    def where(self, i: int, shift: float) -> np.ndarray:
+        """Run i's measured positions of the grid at its ``shift`` (:meth:`shifts`): ``grid +
+        shift``, or from the other end ``length - (grid + shift)`` for a reversed run."""
+        x = self.grid + shift
+        return self.length - x if self.reverse[i] else x
+
+    def shifts(self, objectives) -> np.ndarray:
         """Where each run's road is read: at its measured positions ``grid + mean(d) - d_i``.
 
         The road at true position ``X`` lies at measured ``X - d_i`` (:meth:`Objective.with_offset`);
@@ -703,8 +748,11 @@ class _SharedRoad:
         offset moves together (no road comparison sees that: only the bridge and the positions'
         prior do). Without it the block's Gauss-Newton information on the common offset would
         be its noise's own slope, information it does not have.
+
+        The offsets ``d`` are here in run 0's direction: a reversed run's own offset (along its
+        own way) with its sign changed; it reads its road at :meth:`where`.
         """
-        d = np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
+        d = self.signs * np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
         return d.mean() - d
 
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
@@ -755,13 +803,16 @@ class _SharedRoad:
             Q[1 + np.arange(idx.size), np.arange(idx.size)] += hs
             rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
             own = self._road_rows(obj, rows)
-            F = interp_columns(self.grid + d, obj.grid, own[:, 1:])
+            x = self.where(i, d)
+            F = interp_columns(x, obj.grid, own[:, 1:])
             fa.append(self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :])))
             if any(c is not None for c in offset_cols):
-                slope = np.interp(self.grid + d, obj.grid, np.gradient(own[:, 0], obj.grid))
-                fs[:, i] = self.filter(slope)
+                # d x / d d_k = signs_i signs_k (1/N - [i == k]): the slope signed by the reading
+                # direction here, by the offset's in RoadJacobian's w
+                slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
+                fs[:, i] = self.signs[i] * self.filter(slope)
         c = scale * self.scale * np.asarray(sqrt_w, dtype=float)
-        return RoadJacobian(n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c)
+        return RoadJacobian(n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs)
 
     def estimate(self, thetas, objectives=None) -> SharedRoadEstimate:
         objectives = self._objectives if objectives is None else objectives
@@ -932,7 +983,10 @@ def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.
         roads.append(np.column_stack([est.R1, est.R2]))
         mus.append(float(r.values()[0]))
         sigmas.append(float(r.sigma[0]))
-    reg = register(xs, roads, prior_mean=mus, prior_sigma=float(np.mean(sigmas)))
+    reg = register(
+        xs, roads, prior_mean=mus, prior_sigma=float(np.mean(sigmas)),
+        reverse=joint.reverse if joint.reverse.any() else None, length=joint.known.length,
+    )  # fmt: skip
     out = []
     for i, r in enumerate(runs):
         new = copy.copy(r)
@@ -1045,10 +1099,11 @@ class JointProblem:
         j = self.joint
         single = len(j.single_names)
         if j.share_vehicle:
-            return [np.arange(single)] * j.n_runs
+            return [np.arange(single)[perm] for perm in j._perm]
         bridge = np.arange(N_VEHICLE * j.n_runs, self.n_theta)
         return [
-            np.concatenate([np.arange(N_VEHICLE * i, N_VEHICLE * (i + 1)), bridge]) for i in range(j.n_runs)
+            np.concatenate([np.arange(N_VEHICLE * i, N_VEHICLE * (i + 1)), bridge])[perm]
+            for i, perm in enumerate(j._perm)
         ]
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
