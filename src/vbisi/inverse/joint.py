@@ -235,6 +235,10 @@ class JointObjective:
         self.size = self.grid.size
         self.nfev = 0
         self.noise_rms: np.ndarray | None = None  # (N, 4) once noise-weighted (identify)
+        self.executor: Any = None
+        """Where a joint problem's per-crossing Jacobian blocks are computed: None (here), or an
+        object with ``scatter(list) -> list`` and ``map(fn, *iterables) -> list`` (a Dask
+        cluster's: :class:`vbisi.app.cluster.RunMap`); the same numbers either way."""
 
     is_joint = True
     """:func:`vbisi.inverse.identify.identify` dispatches on it."""
@@ -259,6 +263,7 @@ class JointObjective:
             reverse=self.reverse,
         )
         new.noise_rms = self.noise_rms
+        new.executor = self.executor
         new.registration = self.registration
         return new
 
@@ -791,28 +796,46 @@ class _SharedRoad:
         """
         n = len(objectives)
         shifts = self.shifts(objectives)
+        slopes = any(c is not None for c in offset_cols)
         fa, fs = [], np.zeros((self.grid.size, n))
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
-            d = float(shifts[i])
-            p_i = np.asarray(p_runs[i], dtype=float)
+            fa_i, fs[:, i] = self.run_parts(i, obj, t, pr, p_runs[i], len(index[i]), float(shifts[i]), slopes)
+            fa.append(fa_i)
+        return self.assemble(n_x, index, fa, fs, offset_cols, sqrt_w, scale)
 
-            # One call for the road at t (the offsets' slope), at p_i and at each forward step.
-            idx = np.asarray(index[i])
-            hs = np.array([1e-6 * max(1.0, abs(v)) for v in p_i[: idx.size]])
-            Q = np.repeat(np.asarray(p_i, dtype=float)[None, :], idx.size + 1, axis=0)
-            Q[1 + np.arange(idx.size), np.arange(idx.size)] += hs
-            rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
-            own = self._road_rows(obj, rows)
-            x = self.where(i, d)
-            F = interp_columns(x, obj.grid, own[:, 1:])
-            fa.append(self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :])))
-            if any(c is not None for c in offset_cols):
-                # d x / d d_k = signs_i signs_k (1/N - [i == k]): the slope signed by the reading
-                # direction here, by the offset's in RoadJacobian's w
-                slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
-                fs[:, i] = self.signs[i] * self.filter(slope)
+    def assemble(self, n_x, index, fa, fs, offset_cols, sqrt_w, scale) -> RoadJacobian:
+        """The :class:`RoadJacobian` of the runs' parts (:meth:`run_parts`)."""
         c = scale * self.scale * np.asarray(sqrt_w, dtype=float)
         return RoadJacobian(n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs)
+
+    def run_parts(self, i, obj, t, pr, p_i, n_idx, shift, slopes) -> tuple[np.ndarray, np.ndarray]:
+        """Run i's part of the block's Jacobian: its road's filtered forward differences in its
+        first ``n_idx`` log-parameters ``p_i`` (shape (m, n_idx)) and its filtered, signed slope
+        (shape (m,); zeros unless ``slopes``), read at its ``shift`` (:meth:`shifts`)."""
+        p_i = np.asarray(p_i, dtype=float)
+        # One call for the road at t (the offsets' slope), at p_i and at each forward step.
+        hs = np.array([1e-6 * max(1.0, abs(v)) for v in p_i[:n_idx]])
+        Q = np.repeat(p_i[None, :], n_idx + 1, axis=0)
+        Q[1 + np.arange(n_idx), np.arange(n_idx)] += hs
+        rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
+        own = self._road_rows(obj, rows)
+        x = self.where(i, shift)
+        F = interp_columns(x, obj.grid, own[:, 1:])
+        fa = self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :]))
+        fs = np.zeros(self.grid.size)
+        if slopes:
+            # d x / d d_k = signs_i signs_k (1/N - [i == k]): the slope signed by the reading
+            # direction here, by the offset's in RoadJacobian's w
+            slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
+            fs = self.signs[i] * self.filter(slope)
+        return fa, fs
+
+    def __getstate__(self):
+        # A copy for another process (a cluster's worker, run_parts only): without the runs'
+        # objectives (each worker holds its own runs) and the trend cache.
+        state = dict(self.__dict__)
+        state["_objectives"], state["_trends"] = (), {}
+        return state
 
     def estimate(self, thetas, objectives=None) -> SharedRoadEstimate:
         objectives = self._objectives if objectives is None else objectives
@@ -1056,6 +1079,66 @@ crossings of m samples; below it, :func:`scipy.optimize.least_squares`'s TRF on 
 Jacobian (the same iterates, to rounding)."""
 
 
+class _RunWork:
+    """One crossing's share of a joint problem's work: its objective at nuisance values (cached
+    per value), its nuisances' columns and its Jacobian blocks (:meth:`jacobian`), so that it can
+    be computed where the crossing's data are (a cluster's worker holds a copy of this)."""
+
+    def __init__(self, run: RunNuisance, objective: Objective, road: _SharedRoad | None):
+        self.run, self.base_objective, self.road = run, objective, road
+        self.base = run.values()
+        self.cache: dict[tuple, Objective] = {}
+
+    def objective(self, values: np.ndarray) -> Objective:
+        if np.array_equal(values, self.base):
+            return self.base_objective
+        key = tuple(map(float, values))
+        if key not in self.cache:
+            if len(self.cache) > 8:
+                self.cache.clear()
+            self.cache[key] = self.run.objective(values)
+        return self.cache[key]
+
+    def nuisance_block(self, theta_i: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """d (the run's residual) / d (its free nuisances), central differences, shape (m, k)."""
+        r = self.run
+        m = self.base_objective.grid.size
+        cols = []
+        for k in r.free:
+            e = np.zeros(values.size)
+            e[k] = r.steps[k]
+            try:
+                diff = self.objective(values + e).residual(theta_i) - self.objective(values - e).residual(
+                    theta_i
+                )
+            except InputError:  # corrected positions off the crossing's grid: no information
+                diff = np.zeros(m)
+            cols.append(np.where(np.isfinite(diff), diff / (2 * r.steps[k]), 0.0))
+        return np.column_stack(cols) if cols else np.zeros((m, 0))
+
+    def jacobian(self, i, values, theta_i, pri_i, lo_i, hi_i, diff_step, s, fill, fill_v, shift, slopes):
+        """The run's blocks at ``theta_i`` and its nuisance ``values``: ``(block, nb, fa, fs)``,
+        its residual's forward differences in its log-parameters and its nuisances' columns (both
+        times ``s``), and its part of the shared-road block (:meth:`_SharedRoad.run_parts`; None
+        without it)."""
+        obj = self.objective(values)
+        p_i = np.log(theta_i / pri_i)
+        if getattr(obj, "backend", None) == "numba" and obj.input == "direct":
+            block = obj.fast.least_squares_jac(pri_i, (lo_i, hi_i), diff_step, scale=s, fill=fill)(p_i)
+        else:
+            block = _forward_jac(lambda q: obj.residual(pri_i * np.exp(q)), p_i, s, fill_v)
+        nb = s * self.nuisance_block(theta_i, values) if self.run.free else np.zeros((block.shape[0], 0))
+        if self.road is None:
+            return block, nb, None, None
+        fa, fs = self.road.run_parts(i, obj, theta_i, pri_i, p_i, lo_i.size, shift, slopes)
+        return block, nb, fa, fs
+
+
+def _run_jacobian(work: _RunWork, task: tuple):
+    """:meth:`_RunWork.jacobian` as a task of a cluster (``task`` its arguments)."""
+    return work.jacobian(*task)
+
+
 class JointProblem:
     """A joint objective and its free per-crossing nuisances as one vector for identify's strategies.
 
@@ -1090,9 +1173,9 @@ class JointProblem:
         self.structured = joint.n_runs >= STRUCTURED_RUNS
         """Whether :func:`vbisi.inverse._optimizers.least_squares` takes the Jacobian by blocks
         (:meth:`structured_jac`; else the dense one, :meth:`least_squares_jac`)."""
-        self._cache: dict[tuple, Objective] = {}
         self._index = self._theta_index()
-        self._base = [r.values() for r in self.runs]
+        self._work = [_RunWork(r, o, joint._road) for r, o in zip(self.runs, joint.objectives, strict=True)]
+        self._scattered: list | None = None  # the work on joint.executor's workers, once sent
 
     def _theta_index(self) -> list[np.ndarray]:
         """For each run, where its 12 + Ne values sit in ``theta_joint``."""
@@ -1119,14 +1202,7 @@ class JointProblem:
         return x[: self.n_theta], values
 
     def _run(self, i: int, values: np.ndarray) -> Objective:
-        if np.array_equal(values, self._base[i]):
-            return self.joint.objectives[i]
-        key = (i, *map(float, values))
-        if key not in self._cache:
-            if len(self._cache) > 8 * self.joint.n_runs:
-                self._cache.clear()
-            self._cache[key] = self.runs[i].objective(values)
-        return self._cache[key]
+        return self._work[i].objective(values)
 
     def at(self, values: Sequence[np.ndarray]) -> JointObjective:
         """The joint objective with every crossing at its nuisance values (weights kept)."""
@@ -1134,17 +1210,7 @@ class JointProblem:
 
     def _nuisance_block(self, i: int, theta_i: np.ndarray, values: np.ndarray) -> np.ndarray:
         """d (run i's residual) / d (its free nuisances), central differences, shape (m_i, k_i)."""
-        r = self.runs[i]
-        cols = []
-        for k in r.free:
-            e = np.zeros(values.size)
-            e[k] = r.steps[k]
-            try:
-                diff = self._run(i, values + e).residual(theta_i) - self._run(i, values - e).residual(theta_i)
-            except InputError:  # corrected positions off the crossing's grid: no information
-                diff = np.zeros(self.joint.objectives[i].grid.size)
-            cols.append(np.where(np.isfinite(diff), diff / (2 * r.steps[k]), 0.0))
-        return np.column_stack(cols) if cols else np.zeros((self.joint.objectives[i].grid.size, 0))
+        return self._work[i].nuisance_block(theta_i, values)
 
     def _offset_columns(self) -> list[int | None]:
         """For each run, the column of its free offset in the problem's vector (None: fixed)."""
@@ -1257,34 +1323,31 @@ class JointProblem:
             if objs is not None:
                 pri = j.split(prior[: self.n_theta])
                 thetas = j.split(theta)
+                offset_cols = self._offset_columns()
+                road = j._road
+                shifts = road.shifts(objs) if road is not None else np.zeros(j.n_runs)
+                slopes = any(c is not None for c in offset_cols)
+                tasks = [
+                    (i, values[i], thetas[i], pri[i], lo[self._index[i]], hi[self._index[i]], diff_step,
+                     scale * j.sqrt_weights[i], fill, fill_v, float(shifts[i]), slopes)
+                    for i in range(j.n_runs)
+                ]  # fmt: skip
+                if j.executor is None:
+                    parts = [w.jacobian(*t) for w, t in zip(self._work, tasks, strict=True)]
+                else:  # each crossing's work sent once to the workers, its blocks computed there
+                    if self._scattered is None:
+                        self._scattered = list(j.executor.scatter(self._work))
+                    parts = list(j.executor.map(_run_jacobian, self._scattered, tasks))
                 a = self.n_theta
-                for i, obj in enumerate(objs):
-                    idx = self._index[i]
-                    s = scale * j.sqrt_weights[i]
-                    p_i = np.log(thetas[i] / pri[i])
-                    if getattr(obj, "backend", None) == "numba" and obj.input == "direct":
-                        f = obj.fast.least_squares_jac(
-                            pri[i], (lo[idx], hi[idx]), diff_step, scale=s, fill=fill
-                        )
-                        block = f(p_i)
-                    else:
-                        block = _forward_jac(
-                            lambda q, o=obj, pr=pri[i]: o.residual(pr * np.exp(q)), p_i, s, fill_v
-                        )
+                for i, (block, nb, _, _) in enumerate(parts):
                     k = len(self.runs[i].free)
-                    cols = np.arange(a, a + k)
-                    nb = (
-                        s * self._nuisance_block(i, thetas[i], values[i])
-                        if k
-                        else np.zeros((block.shape[0], 0))
-                    )
-                    out.add_run(slices[i], np.asarray(idx), block, cols, nb)
+                    out.add_run(slices[i], np.asarray(self._index[i]), block, np.arange(a, a + k), nb)
                     a += k
-                if j._road is not None:  # the shared-road block couples the runs through the mean
-                    out.road = j._road.jacobian_parts(
-                        objs, thetas, [np.log(t / q) for t, q in zip(thetas, pri, strict=True)], pri,
-                        self._index, n_x, self._offset_columns(), j.sqrt_weights, scale,
-                    )  # fmt: skip
+                if road is not None:  # the shared-road block couples the runs through the mean
+                    fs = np.column_stack([q[3] for q in parts])
+                    out.road = road.assemble(
+                        n_x, self._index, [q[2] for q in parts], fs, offset_cols, j.sqrt_weights, scale
+                    )
                 self.nfev += n_x + 1
             if extra is not None:
                 out.extra = _forward_jac(extra, p, 1.0, 0.0)
