@@ -12,7 +12,7 @@ from typing import Any
 
 from vbisi.errors import InputError
 
-__all__ = ["CONNECT_TIMEOUT_S", "dask_client", "default_workers", "local_cluster"]
+__all__ = ["CONNECT_TIMEOUT_S", "RunMap", "dask_client", "default_workers", "local_cluster"]
 
 #: Seconds to wait for a scheduler to answer, and for its workers to join.
 CONNECT_TIMEOUT_S = 30.0
@@ -103,3 +103,28 @@ def dask_client(scheduler: str | None, n_workers: int | None) -> Iterator[Any]:
                 field="--scheduler",
             ) from None
         yield client
+
+
+class RunMap:
+    """A Dask client as a joint fit's executor (:attr:`vbisi.inverse.joint.JointObjective.executor`).
+
+    ``scatter`` sends each crossing's work to the workers once (spread over them, not to every
+    worker), ``map`` runs one task per crossing on them and returns the results in order: each
+    Jacobian's per-crossing blocks are computed on the cluster, the rest of the fit here.
+
+    Parameters
+    ----------
+    client : dask.distributed.Client
+        A client of the cluster (in a task of the cluster itself, a
+        :func:`dask.distributed.worker_client`'s).
+    """
+
+    def __init__(self, client: Any):
+        self.client = client
+
+    def scatter(self, items: list) -> list:
+        return self.client.scatter(list(items), hash=False)
+
+    def map(self, fn, *iterables) -> list:
+        futures = self.client.map(fn, *iterables, pure=False)
+        return self.client.gather(futures)
