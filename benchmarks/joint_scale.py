@@ -17,7 +17,20 @@ traced: tracing every allocation slows the fit), the offsets' relative RMS error
 truth, and at the end the exponent ``b`` of ``cost ~ N^b`` (least squares on log-log, CPU and
 wall): ``b <= 1`` is "no worse than linear".
 
+From :data:`vbisi.inverse.joint.STRUCTURED_RUNS` (8) crossings the fit's least squares takes the
+Jacobian by blocks and scipy's TRF steps from ``J'J`` and ``J'f``
+(:func:`vbisi.inverse._optimizers.trf_blocks`): no dense (N m, 19 + N) Jacobian, no SVD of it.
+The evaluations (``nfev``) count each Jacobian as ``19 + N + 1`` of them, as the dense path does.
+
     nice -n 5 python benchmarks/joint_scale.py --n 12 25 50 100
+    nice -n 5 python benchmarks/joint_scale.py --n 12 --scheduler local:2   # blocks on 2 workers
+
+``--scheduler ADDRESS`` (or ``local:K``, a local cluster of K single-threaded worker processes,
+as ``vbisi batch`` starts one) computes each Jacobian's per-crossing blocks on the cluster's
+workers (:attr:`vbisi.inverse.joint.JointObjective.executor`, :class:`vbisi.app.cluster.RunMap`;
+the crossings' work scattered once per fit); the rest of the fit stays in the process, whose CPU
+is ``cpu_s``; ``workers_cpu_total_s`` is the workers' CPU clocks at the end (their start and
+warm-up included).
 
 State the load (``uptime``) beside the numbers: on a shared machine wall time follows it.
 """
@@ -25,6 +38,7 @@ State the load (``uptime``) beside the numbers: on a shared machine wall time fo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -40,6 +54,21 @@ ONE_THREAD = {
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
 }
+
+
+@contextlib.contextmanager
+def _env(values: dict):
+    """``os.environ`` with ``values`` set (restored after)."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def campaign(n: int, seed: int = 0):
@@ -73,26 +102,48 @@ def campaign(n: int, seed: int = 0):
     return objs, pack(scenario.vehicle, scenario.beam), -bias
 
 
-def one(n: int, road: str) -> dict:
+def _warm(obj, truth) -> None:
+    """The compiled kernels loaded (and compiled on a first run) in this process."""
+    from vbisi.inverse.joint import road_rows
+
+    obj.residual(truth)
+    road_rows(obj, truth[None, :])
+
+
+def one(n: int, road: str, scheduler: str | None = None) -> dict:
     """One joint fit of ``n`` crossings in this process; its costs."""
     from vbisi.inverse.identify import identify
-    from vbisi.inverse.joint import JointObjective, road_rows
+    from vbisi.inverse.joint import JointObjective
     from vbisi.inverse.nuisance import Nuisance
 
     objs, truth, offsets = campaign(n)
     prior = truth * np.random.default_rng(5).uniform(0.9, 1.1, truth.size)
     for o in objs:  # the compiled kernels loaded (and compiled on a first run) before timing
         o.residual(truth)
-    road_rows(objs[0], truth[None, :])
+    _warm(objs[0], truth)
+    joint = JointObjective(objs, road=road)
+    client = None
+    if scheduler is not None:  # the per-crossing Jacobian blocks on the cluster's workers
+        from dask.distributed import Client
+
+        from vbisi.app.cluster import RunMap
+
+        client = Client(scheduler)
+        client.run(_warm, objs[0], truth)
+        joint.executor = RunMap(client)
     t0, c0 = time.perf_counter(), time.process_time()
     res = identify(
-        JointObjective(objs, road=road),
+        joint,
         prior,
         rng=0,
         noise_rms=np.full(4, 0.002),
         nuisance=Nuisance(offset="free", offset_sigma=0.5),
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    workers_cpu = 0.0
+    if client is not None:  # the workers' CPU during the fit (their processes' own clocks)
+        workers_cpu = float(sum(client.run(time.process_time).values()))
+        client.close()
     est = np.array([res.extra["nuisance"][f"offset_m[{i}]"]["value"] for i in range(n)])
     rel = (est - est.mean()) - (offsets - offsets.mean())
     return {
@@ -106,6 +157,7 @@ def one(n: int, road: str) -> dict:
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "offset_rel_rms_m": float(np.sqrt(np.mean(rel**2))),
         "load": os.getloadavg()[0],
+        "workers_cpu_total_s": workers_cpu,
     }
 
 
@@ -120,21 +172,36 @@ def main(argv=None) -> int:
     ap.add_argument("--road", choices=("shared", "own"), default="shared")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a child process: one N, JSON out
     ap.add_argument("--json", help="also write the rows to this file")
+    ap.add_argument(
+        "--scheduler",
+        help="a Dask scheduler's address: each Jacobian's per-crossing blocks on its workers "
+        "('local:K' starts a local cluster of K single-threaded worker processes)",
+    )
     a = ap.parse_args(argv)
     if a.one is not None:
-        print(json.dumps(one(a.one, a.road)), flush=True)
+        print(json.dumps(one(a.one, a.road, a.scheduler)), flush=True)
         return 0
     env = {**os.environ, **ONE_THREAD}
-    rows = []
-    print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
-    for n in a.n:
-        cmd = [sys.executable, __file__, "--one", str(n), "--road", a.road]
-        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    with contextlib.ExitStack() as stack:
+        scheduler = a.scheduler
+        if scheduler is not None and scheduler.startswith("local:"):
+            from vbisi.app.cluster import local_cluster
+
+            with _env(ONE_THREAD):  # the workers' thread pools at one thread too
+                cluster = stack.enter_context(local_cluster(int(scheduler.split(":", 1)[1])))
+            scheduler = cluster.scheduler_address
+        rows = []
+        print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
+        for n in a.n:
+            cmd = [sys.executable, __file__, "--one", str(n), "--road", a.road]
+            if scheduler is not None:
+                cmd += ["--scheduler", scheduler]
+            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     keys = ["n", "wall_s", "cpu_s", "wall_per_crossing_s", "cpu_per_crossing_s", "nfev", "peak_rss_mb",
-            "offset_rel_rms_m", "load"]  # fmt: skip
+            "offset_rel_rms_m", "load"] + (["workers_cpu_total_s"] if a.scheduler else [])  # fmt: skip
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:
