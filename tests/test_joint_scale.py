@@ -153,7 +153,8 @@ def test_a_campaign_fits_the_same_by_blocks_as_dense(campaign, monkeypatch):
     # The two paths take the same TRF steps but for rounding (J'J instead of J's SVD); at
     # xtol = 1e-15 the fit ends where the forward-difference Jacobian's own noise stops it, so
     # the estimates agree to that level: 1e-3 of each posterior standard deviation (seen:
-    # ~3e-5), far inside any interval; the MAP cost to 1e-8 of itself.
+    # ~3e-5), far inside any interval; the MAP cost (chi-square units) to 1e-4: posterior
+    # densities within 0.005 % of each other (seen: ~3e-6).
     ua, ub = a.uncertainty, b.uncertainty
     sd = np.array([ua["parameters"][k]["std_log"] for k in a.names])
     assert np.max(np.abs(np.log(b.x / a.x)) / sd) < 1e-3
@@ -162,7 +163,7 @@ def test_a_campaign_fits_the_same_by_blocks_as_dense(campaign, monkeypatch):
     assert np.max(np.abs(oa - ob) / osd) < 1e-3
     np.testing.assert_allclose(oa, -np.array(BIASES), atol=0.01)  # and both are right
     costs = [min(r["map_cost"] for r in f.extra["runs"]) for f in (a, b)]
-    assert costs[1] == pytest.approx(costs[0], rel=1e-8)
+    assert costs[1] == pytest.approx(costs[0], abs=1e-4)
     # The intervals: the same Laplace covariance (the same columns at nearly the same point).
     sdb = np.array([ub["parameters"][k]["std_log"] for k in b.names])
     np.testing.assert_allclose(sdb, sd, rtol=1e-3)
