@@ -39,12 +39,18 @@ SPEEDS = (8.1, 10.0, 9.0)
 
 @pytest.fixture(scope="module")
 def runs():
+    return simulated_runs(BIASES, SPEEDS)
+
+
+def simulated_runs(biases, speeds):
+    """Crossings of the paper's bridge over one road at ``speeds`` (m/s), positions shifted by
+    ``biases`` (m): their objectives (noise 0.002 m/s^2, seeded per crossing) and the truth."""
     scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
     config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
     config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
     road = build_road(scenario.road, -20.0, 50.0)
     objs = []
-    for k, (b, v) in enumerate(zip(BIASES, SPEEDS, strict=True)):
+    for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):
         path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
         res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
         acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))

@@ -15,26 +15,16 @@ by runs: :class:`~vbisi.inverse.joint.RoadJacobian`) and steps by scipy's TRF fr
 
 from __future__ import annotations
 
-import dataclasses
-import tomllib
-
 import numpy as np
 import pytest
 import scipy.optimize
 
-import vbisi.cli.commands
 import vbisi.inverse.joint as joint_module
-from vbisi.app.workflows import build_road, make_objective
+from test_joint_road_speed import simulated_runs
 from vbisi.inverse._optimizers import trf_blocks
 from vbisi.inverse.identify import identify
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance
 from vbisi.inverse.nuisance import Nuisance
-from vbisi.inverse.objective import Measurement
-from vbisi.io.config import parse_identification, parse_scenario
-from vbisi.io.templates import identification_template
-from vbisi.model.params import Known, pack
-from vbisi.model.simulation import add_noise, constant_speed_path, simulate
-from vbisi.model.vehicle import half_car
 
 BIASES = (0.35, -0.28, 0.5, -0.41)
 """m added to the true positions of each crossing (its GPS bias)."""
@@ -43,17 +33,7 @@ SPEEDS = (8.1, 10.0, 9.0, 7.4)
 
 @pytest.fixture(scope="module")
 def campaign():
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
-    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
-    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
-    road = build_road(scenario.road, -20.0, 50.0)
-    objs = []
-    for k, (b, v) in enumerate(zip(BIASES, SPEEDS, strict=True)):
-        path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
-        res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
-        acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
-        objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))
-    return objs, pack(scenario.vehicle, scenario.beam)
+    return simulated_runs(BIASES, SPEEDS)
 
 
 @pytest.mark.parametrize("road", ["shared", "own"])

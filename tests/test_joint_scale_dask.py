@@ -8,24 +8,14 @@ crossing's work survives the trip to another process (pickled, it computes the s
 
 from __future__ import annotations
 
-import dataclasses
-import tomllib
-
 import cloudpickle
 import numpy as np
 import pytest
 
-import vbisi.cli.commands
+from test_joint_road_speed import simulated_runs
 from vbisi.app.cluster import RunMap
-from vbisi.app.workflows import build_road, make_objective
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance
 from vbisi.inverse.nuisance import Nuisance
-from vbisi.inverse.objective import Measurement
-from vbisi.io.config import parse_identification, parse_scenario
-from vbisi.io.templates import identification_template
-from vbisi.model.params import Known, pack
-from vbisi.model.simulation import add_noise, constant_speed_path, simulate
-from vbisi.model.vehicle import half_car
 
 distributed = pytest.importorskip("dask.distributed")
 
@@ -35,19 +25,9 @@ SPEEDS = (8.1, 10.0, 9.0)
 
 @pytest.fixture(scope="module")
 def problem():
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
-    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
-    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
-    road = build_road(scenario.road, -20.0, 50.0)
-    objs = []
-    for k, (b, v) in enumerate(zip(BIASES, SPEEDS, strict=True)):
-        path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
-        res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
-        acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
-        objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))
+    objs, truth = simulated_runs(BIASES, SPEEDS)
     joint = JointObjective(objs, road="shared").reweighted([0.8, 1.0, 1.2])
     runs = [RunNuisance(o, Nuisance(offset="free", offset_sigma=0.5)) for o in objs]
-    truth = pack(scenario.vehicle, scenario.beam)
     return joint, runs, np.concatenate([truth * 1.03, np.exp(-np.array(BIASES) + 0.01)])
 
 
