@@ -33,6 +33,24 @@ is ``cpu_s``; ``workers_cpu_total_s`` is the workers' CPU clocks at the end (the
 warm-up included).
 
 State the load (``uptime``) beside the numbers: on a shared machine wall time follows it.
+
+Measured 2026-12-24 on the 2-core shared machine, one thread, load average 3.6-5.4 (other
+sessions' jobs; under a load of 9-13 the same fits took up to 2x the CPU seconds), "before" the
+dense Jacobian and its SVD (the TRF's exact solver), "after" the blocks (N >= 8):
+
+    | N   | CPU s before | after | wall s after | nfev before | after | RSS MB before | after |
+    |-----|--------------|-------|--------------|-------------|-------|---------------|-------|
+    | 12  | 41.0         | 31.6  | 79.7         | 2542        | 2479  | 688           | 538   |
+    | 25  | 149          | 47.2  | 85.7         | 5200        | 3957  | 1261          | 921   |
+    | 50  | 574 (load 7) | 154   | 273          | 6840        | 7543  | 3063          | 1766  |
+    | 100 | (not run)    | 300   | 318          | -           | 14500 | -             | 4061  |
+
+b (CPU) 1.76 before (N = 12, 25; 1.94 over 12-50 under load 7-9), 1.12 after over 12-100:
+each Jacobian costs the same per crossing (33-43 ms) at every N, but the TRF takes more
+iterations as the offsets grow in number (77, 88, 108, 121 Jacobians' worth of evaluations for
+the four starts of ``"robust"``), and the intervals (the Laplace step) still stack one dense
+column per offset (O(N^2 m) memory: most of the 4 GB at N = 100). The target of 3 min for 100
+crossings is not met (300 s CPU).
 """
 
 from __future__ import annotations
