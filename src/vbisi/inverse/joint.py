@@ -76,6 +76,13 @@ class JointObjective:
     weights : sequence of float, optional
         Weight of each run's squared residual. By default ``mean(m) / m_i`` with ``m_i`` the
         length of run i's residual, so that every run counts equally whatever its length.
+    reverse : sequence of bool, optional
+        The runs driven the other way than run 0 (default none): their positions run from the
+        bridge's other end (``length - x`` in run 0's positions, the bridge's ``known.length``),
+        so their ``EI_j`` is run 0's ``EI_(Ne+1-j)`` (:meth:`split`) and their road is read
+        mirrored in the shared-road block; their offsets (:attr:`offsets`) are along their own
+        direction of travel, as :func:`vbisi.inverse.registration.register` states them. Flags
+        are taken relative to run 0 (all True is all False). ``theta_joint`` is in run 0's frame.
 
     Attributes
     ----------
@@ -128,6 +135,7 @@ class JointObjective:
         road: str = "own",
         weights: Sequence[float] | None = None,
         share_road: bool | None = None,
+        reverse: Sequence[bool] | None = None,
     ):
         if share_road is not None:
             warnings.warn(
@@ -182,6 +190,18 @@ class JointObjective:
         self.objectives = objectives
         self.known = k0
         self.n_runs = len(objectives)
+        flags = np.zeros(self.n_runs, dtype=bool) if reverse is None else np.asarray(reverse, dtype=bool)
+        if flags.shape != (self.n_runs,):
+            raise InputError(f"needs {self.n_runs} flags (one per run)", field="reverse")
+        self.reverse = flags ^ flags[0]
+        single = len(k0.names)
+        ei = np.arange(12, 12 + k0.n_elements)
+        self._perm = []  # run i's theta is theta_joint's (own bridge part) at these entries
+        for r in self.reverse:
+            perm = np.arange(single)
+            if r:
+                perm[ei] = ei[::-1]
+            self._perm.append(perm)
         self.share_vehicle = bool(share_vehicle)
         self.road_mode = road
         self.registration: Any = None
@@ -205,7 +225,9 @@ class JointObjective:
         self.sqrt_weights = np.sqrt(w)
         inputs = {obj.input for obj in objectives}
         self.input = inputs.pop() if len(inputs) == 1 else "mixed"
-        self._road = _SharedRoad(objectives) if road == "shared" and self.n_runs > 1 else None
+        self._road = (
+            _SharedRoad(objectives, self.reverse, k0.length) if road == "shared" and self.n_runs > 1 else None
+        )
         grids = [obj.grid for obj in objectives]
         if self._road is not None:
             grids += [self._road.grid] * self.n_runs
@@ -213,6 +235,10 @@ class JointObjective:
         self.size = self.grid.size
         self.nfev = 0
         self.noise_rms: np.ndarray | None = None  # (N, 4) once noise-weighted (identify)
+        self.executor: Any = None
+        """Where a joint problem's per-crossing Jacobian blocks are computed: None (here), or an
+        object with ``scatter(list) -> list`` and ``map(fn, *iterables) -> list`` (a Dask
+        cluster's: :class:`vbisi.app.cluster.RunMap`); the same numbers either way."""
 
     is_joint = True
     """:func:`vbisi.inverse.identify.identify` dispatches on it."""
@@ -234,8 +260,10 @@ class JointObjective:
             share_vehicle=self.share_vehicle,
             road=self.road_mode,
             weights=self.weights if weights is None else weights,
+            reverse=self.reverse,
         )
         new.noise_rms = self.noise_rms
+        new.executor = self.executor
         new.registration = self.registration
         return new
 
@@ -308,7 +336,8 @@ class JointObjective:
         Returns
         -------
         list of ndarray, each shape (12 + Ne,)
-            Run i's ``theta`` in the single-run order of :func:`vbisi.model.params.parameter_names`.
+            Run i's ``theta`` in the single-run order of :func:`vbisi.model.params.parameter_names`
+            (a reversed run's ``EI_j`` in its own direction: :attr:`reverse`).
         """
         theta_joint = np.asarray(theta_joint, dtype=float)
         if theta_joint.shape != (self.n_parameters,):
@@ -316,11 +345,11 @@ class JointObjective:
                 f"needs {self.n_parameters} values, got shape {theta_joint.shape}", field="theta"
             )
         if self.share_vehicle:
-            return [theta_joint.copy() for _ in range(self.n_runs)]
+            return [theta_joint[perm] for perm in self._perm]
         bridge = theta_joint[N_VEHICLE * self.n_runs :]
         return [
-            np.concatenate([theta_joint[N_VEHICLE * i : N_VEHICLE * (i + 1)], bridge])
-            for i in range(self.n_runs)
+            np.concatenate([theta_joint[N_VEHICLE * i : N_VEHICLE * (i + 1)], bridge])[perm]
+            for i, perm in enumerate(self._perm)
         ]
 
     def combine(self, thetas: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
@@ -353,6 +382,7 @@ class JointObjective:
             )
         if np.any(arr <= 0):
             raise InputError("every value must be > 0", field="theta")
+        arr = np.array([a[perm] for a, perm in zip(arr, self._perm, strict=True)])  # run 0's frame
         bridge = _geomean(arr[:, N_VEHICLE:])
         if self.share_vehicle:
             return np.concatenate([_geomean(arr[:, :N_VEHICLE]), bridge])
@@ -441,6 +471,188 @@ class SharedRoadEstimate:
     runs: np.ndarray
 
 
+class JointJacobian:
+    """A joint problem's Jacobian by blocks (:meth:`JointProblem.structured_jac`).
+
+    Rows: each run's own residual (its ``rows`` slice) in its parameter columns ``idx`` and
+    its nuisances' columns; then the shared-road block (:class:`RoadJacobian`, or none); then
+    ``extra`` (dense, the prior's rows). Zeros elsewhere.
+
+    Parameters
+    ----------
+    n_x : int
+        Columns.
+    size : int
+        Rows of the stacked residual (the runs' and the road block's), before ``extra``.
+    """
+
+    def __init__(self, n_x: int, size: int):
+        self.n_x, self.size = int(n_x), int(size)
+        self.runs: list[tuple[slice, np.ndarray, np.ndarray]] = []
+        self.road: RoadJacobian | None = None
+        self.extra = np.zeros((0, self.n_x))
+
+    def add_run(self, rows: slice, idx: np.ndarray, block: np.ndarray, cols: np.ndarray, nb: np.ndarray):
+        """Run rows ``rows``: ``block`` in columns ``idx``, ``nb`` in columns ``cols``."""
+        self.runs.append((rows, np.concatenate([idx, cols]).astype(int), np.column_stack([block, nb])))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.size + self.extra.shape[0], self.n_x)
+
+    def dense(self) -> np.ndarray:
+        """The Jacobian as one matrix."""
+        out = np.zeros(self.shape)
+        for rows, cols, B in self.runs:
+            out[rows, cols] += B
+        if self.road is not None:
+            out[self.size - self.road.size : self.size] = self.road.dense()
+        out[self.size :] = self.extra
+        return out
+
+    def gram(self) -> np.ndarray:
+        """``J'J``, shape (n_x, n_x)."""
+        out = self.extra.T @ self.extra
+        for _, cols, B in self.runs:
+            out[np.ix_(cols, cols)] += B.T @ B
+        if self.road is not None:
+            out += self.road.gram()
+        return out
+
+    def rmatvec(self, f: np.ndarray) -> np.ndarray:
+        """``J' f``, shape (n_x,)."""
+        f = np.asarray(f, dtype=float)
+        out = self.extra.T @ f[self.size :]
+        for rows, cols, B in self.runs:
+            out[cols] += B.T @ f[rows]
+        if self.road is not None:
+            out += self.road.rmatvec(f[self.size - self.road.size : self.size])
+        return out
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        """``J v``, shape (rows,)."""
+        v = np.asarray(v, dtype=float)
+        out = np.zeros(self.shape[0])
+        for rows, cols, B in self.runs:
+            out[rows] += B @ v[cols]
+        if self.road is not None:
+            out[self.size - self.road.size : self.size] = self.road.matvec(v)
+        out[self.size :] = self.extra @ v
+        return out
+
+
+class RoadJacobian:
+    """The shared-road block's Jacobian by runs (:meth:`_SharedRoad.jacobian_parts`).
+
+    Row block i (the grid's ``m`` rows of run i) is ``c_i (Z_i - Zbar)``, ``Zbar`` the runs'
+    mean of ``Z_k``, with ``Z_i = FA_i E_i + Fs_i w_i'``: ``FA_i`` (m, len(index[i])) the filtered
+    derivatives of run i's road in its own log-parameters, placed at ``index[i]`` by ``E_i``;
+    ``Fs_i`` its filtered slope (signed by the direction its road is read in); ``w_i`` over the
+    columns of the free offsets, ``1/N`` each less 1 at run i's own, each signed by that run's
+    direction (an offset along a reversed run's way moves it back in run 0's positions).
+    Everything the optimizers need (the dense matrix, ``J'J``, ``J'f``) is formed from these
+    in O(N m) work per column group, never the (N m, n_x) matrix unless asked.
+
+    Parameters
+    ----------
+    n_x : int
+        Columns.
+    index : list of ndarray of int
+        Each run's parameter columns.
+    fa : list of ndarray
+        Each run's ``FA_i``, shape (m, len(index[i])).
+    fs : ndarray, shape (m, N)
+        Each run's filtered slope (zeros without free offsets).
+    offset_cols : list of int or None
+        Each run's free offset column.
+    c : ndarray, shape (N,)
+        Each run's row weight.
+    signs : ndarray, shape (N,), optional
+        Each run's direction (1, or -1 reversed: :class:`JointObjective` ``reverse``).
+    """
+
+    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None):
+        self.n_x, self.index, self.fa, self.fs = int(n_x), index, fa, np.asarray(fs, dtype=float)
+        self.offset_cols, self.c = offset_cols, np.asarray(c, dtype=float)
+        self.n = len(fa)
+        self.m = self.fs.shape[0]
+        self.size = self.n * self.m
+        free = [k for k, col in enumerate(offset_cols) if col is not None]
+        self._free = np.array(free, dtype=int)
+        self._cols = np.array([offset_cols[k] for k in free], dtype=int)
+        W = np.full((self.n, self._free.size), 1.0 / self.n)  # row i: w_i over the free columns
+        W[self._free, np.arange(self._free.size)] -= 1.0
+        if signs is not None:
+            W *= np.asarray(signs, dtype=float)[self._free][None, :]
+        self._W = W
+
+    def _zbar(self, weights=None) -> np.ndarray:
+        """``sum_k weights_k Z_k`` (default the mean), shape (m, n_x)."""
+        a = np.full(self.n, 1.0 / self.n) if weights is None else np.asarray(weights, dtype=float)
+        out = np.zeros((self.m, self.n_x))
+        for k in range(self.n):
+            out[:, self.index[k]] += a[k] * self.fa[k]
+        if self._cols.size:
+            out[:, self._cols] += (self.fs * a[None, :]) @ self._W
+        return out
+
+    def _z(self, i: int) -> np.ndarray:
+        out = np.zeros((self.m, self.n_x))
+        out[:, self.index[i]] += self.fa[i]
+        if self._cols.size:
+            out[:, self._cols] += np.outer(self.fs[:, i], self._W[i])
+        return out
+
+    def dense(self) -> np.ndarray:
+        """The block's Jacobian, shape (N m, n_x)."""
+        zbar = self._zbar()
+        out = np.empty((self.size, self.n_x))
+        for i in range(self.n):
+            out[i * self.m : (i + 1) * self.m] = self.c[i] * (self._z(i) - zbar)
+        return out
+
+    def gram(self) -> np.ndarray:
+        """``J'J`` of the block, shape (n_x, n_x): ``sum_i c_i^2 Z_i'Z_i - Zbar'K - K'Zbar +
+        sum(c^2) Zbar'Zbar`` with ``K = sum_i c_i^2 Z_i``."""
+        c2 = self.c**2
+        out = np.zeros((self.n_x, self.n_x))
+        for i in range(self.n):
+            B = np.column_stack([self.fa[i], self.fs[:, i]])
+            G = c2[i] * (B.T @ B)
+            idx = self.index[i]
+            k = idx.size
+            out[np.ix_(idx, idx)] += G[:k, :k]
+            if self._cols.size:
+                w = self._W[i]
+                cross = np.outer(G[:k, k], w)
+                out[np.ix_(idx, self._cols)] += cross
+                out[np.ix_(self._cols, idx)] += cross.T
+                out[np.ix_(self._cols, self._cols)] += G[k, k] * np.outer(w, w)
+        zbar, K = self._zbar(), self._zbar(c2)
+        ZK = zbar.T @ K
+        return out - ZK - ZK.T + c2.sum() * (zbar.T @ zbar)
+
+    def rmatvec(self, f: np.ndarray) -> np.ndarray:
+        """``J' f`` of the block for ``f`` of shape (N m,)."""
+        F = np.asarray(f, dtype=float).reshape(self.n, self.m)  # run after run
+        out = np.zeros(self.n_x)
+        cf = self.c[:, None] * F
+        for i in range(self.n):
+            out[self.index[i]] += self.fa[i].T @ cf[i]
+        if self._cols.size:
+            out[self._cols] += self._W.T @ np.einsum("mi,im->i", self.fs, cf)
+        return out - self._zbar().T @ cf.sum(axis=0)
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        """``J v`` of the block, shape (N m,)."""
+        v = np.asarray(v, dtype=float)
+        zv = np.empty((self.n, self.m))
+        u = self._W @ v[self._cols] if self._cols.size else np.zeros(self.n)
+        for i in range(self.n):
+            zv[i] = self.fa[i] @ v[self.index[i]] + self.fs[:, i] * u[i]
+        return (self.c[:, None] * (zv - zv.mean(axis=0))).ravel()
+
+
 class _SharedRoad:
     """The shared-road block: each run's road (the mean of its two axles' estimates) at the
     common grid through its offset, minus the runs' mean road, band-filtered.
@@ -452,9 +664,19 @@ class _SharedRoad:
     (``var(R1 - R2) = 2 s^2``, ``var(Rbar_i - mean) = (1 - 1/N) s^2 / 2``).
     """
 
-    def __init__(self, objectives: tuple[Objective, ...]):
-        lo = max(float(obj.grid[0]) for obj in objectives) + ROAD_MARGIN
-        hi = min(float(obj.grid[-1]) for obj in objectives) - ROAD_MARGIN
+    def __init__(self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0):
+        n = len(objectives)
+        self.reverse = np.zeros(n, dtype=bool) if reverse is None else np.asarray(reverse, dtype=bool)
+        self.length = float(length)
+        self.signs = np.where(self.reverse, -1.0, 1.0)
+        ends = [
+            (self.length - float(o.grid[-1]), self.length - float(o.grid[0]))
+            if r
+            else (float(o.grid[0]), float(o.grid[-1]))
+            for o, r in zip(objectives, self.reverse, strict=True)
+        ]  # each run's stretch in run 0's positions
+        lo = max(e[0] for e in ends) + ROAD_MARGIN
+        hi = min(e[1] for e in ends) - ROAD_MARGIN
         if hi - lo < 1.0:
             raise InputError(
                 f"the runs' roads overlap on less than 1 m ({lo:.3g}..{hi:.3g} m): a shared road "
@@ -472,7 +694,6 @@ class _SharedRoad:
             lowpass_per_m=f0.lowpass_per_m,
         )
         self._objectives = objectives
-        n = len(objectives)
         self.scale = 2.0 * math.sqrt(n / (n - 1)) if n > 1 else 0.0
         self.size = self.grid.size * n
         self.compiled = True
@@ -499,12 +720,12 @@ class _SharedRoad:
         objectives = self._objectives if objectives is None else objectives
         shifts = self.shifts(objectives)
         cols, own = [], []
-        for obj, t, d in zip(objectives, thetas, shifts, strict=True):
+        for i, (obj, t, d) in enumerate(zip(objectives, thetas, shifts, strict=True)):
             rbar = self._road_rows(obj, np.asarray(t, dtype=float)[None, :])[:, 0]
             if not np.all(np.isfinite(rbar)):
                 raise InputError("infeasible parameter vector", field="theta")
             own.append(rbar)
-            cols.append(np.interp(self.grid + d, obj.grid, rbar))
+            cols.append(np.interp(self.where(i, d), obj.grid, rbar))
         return np.column_stack(cols), own
 
     def noise_roads(self, thetas, objectives, draws) -> list[np.ndarray]:
@@ -512,14 +733,19 @@ class _SharedRoad:
         a list over runs of (m, K) arrays (``draws[i]`` of shape (K, n_steps, 4))."""
         shifts = self.shifts(objectives)
         out = []
-        for obj, t, d, D in zip(objectives, thetas, shifts, draws, strict=True):
+        for i, (obj, t, d, D) in enumerate(zip(objectives, thetas, shifts, draws, strict=True)):
             t2 = np.asarray(t, dtype=float)[None, :]
             rows = np.column_stack([self._road_rows(obj, t2, acc)[:, 0] for acc in D])
-            out.append(interp_columns(self.grid + d, obj.grid, rows))
+            out.append(interp_columns(self.where(i, d), obj.grid, rows))
         return out
 
-    @staticmethod
-    def shifts(objectives) -> np.ndarray:
+    def where(self, i: int, shift: float) -> np.ndarray:
+        """Run i's measured positions of the grid at its ``shift`` (:meth:`shifts`): ``grid +
+        shift``, or from the other end ``length - (grid + shift)`` for a reversed run."""
+        x = self.grid + shift
+        return self.length - x if self.reverse[i] else x
+
+    def shifts(self, objectives) -> np.ndarray:
         """Where each run's road is read: at its measured positions ``grid + mean(d) - d_i``.
 
         The road at true position ``X`` lies at measured ``X - d_i`` (:meth:`Objective.with_offset`);
@@ -527,8 +753,11 @@ class _SharedRoad:
         offset moves together (no road comparison sees that: only the bridge and the positions'
         prior do). Without it the block's Gauss-Newton information on the common offset would
         be its noise's own slope, information it does not have.
+
+        The offsets ``d`` are here in run 0's direction: a reversed run's own offset (along its
+        own way) with its sign changed; it reads its road at :meth:`where`.
         """
-        d = np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
+        d = self.signs * np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
         return d.mean() - d
 
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
@@ -546,38 +775,67 @@ class _SharedRoad:
 
         Each run's road by forward differences in its own log-parameters (``index[i]`` its
         columns), its offset's column analytic (minus the road's slope); a run's road does not
-        depend on another run's parameters, the mean couples them.
+        depend on another run's parameters, the mean couples them. The dense form of
+        :meth:`jacobian_parts` (:meth:`RoadJacobian.dense`).
+        """
+        parts = self.jacobian_parts(
+            objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+        )
+        return parts.dense()
+
+    def jacobian_parts(
+        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+    ) -> RoadJacobian:
+        """The block's Jacobian as per-run parts (:class:`RoadJacobian`), without the dense matrix.
+
+        Run i's road ``R_i`` at the grid depends on its own log-parameters (forward differences,
+        ``A_i``) and on the offsets through ``grid + mean(d) - d_i``: ``d R_i / d d_k = s_i (1/N -
+        [i == k])`` with ``s_i`` its slope. The block is ``c_i F(R_i - mean_k R_k)`` with the
+        linear filter ``F``, so its Jacobian is ``c_i (Z_i - mean_k Z_k)`` with ``Z_i`` the
+        filtered ``[A_i, s_i]`` mapped onto the columns: O(N m) numbers instead of O(N^2 m).
         """
         n = len(objectives)
-        m = self.grid.size
-        G = np.zeros((n, m, n_x))
         shifts = self.shifts(objectives)
-        free = [c for c in offset_cols if c is not None]
+        slopes = any(c is not None for c in offset_cols)
+        fa, fs = [], np.zeros((self.grid.size, n))
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
-            d = float(shifts[i])
-            p_i = np.asarray(p_runs[i], dtype=float)
+            fa_i, fs[:, i] = self.run_parts(i, obj, t, pr, p_runs[i], len(index[i]), float(shifts[i]), slopes)
+            fa.append(fa_i)
+        return self.assemble(n_x, index, fa, fs, offset_cols, sqrt_w, scale)
 
-            # One call for the road at t (the offsets' slope), at p_i and at each forward step.
-            idx = np.asarray(index[i])
-            hs = np.array([1e-6 * max(1.0, abs(v)) for v in p_i[: idx.size]])
-            Q = np.repeat(np.asarray(p_i, dtype=float)[None, :], idx.size + 1, axis=0)
-            Q[1 + np.arange(idx.size), np.arange(idx.size)] += hs
-            rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
-            own = self._road_rows(obj, rows)
-            F = interp_columns(self.grid + d, obj.grid, own[:, 1:])
-            if idx.size:
-                G[i][:, idx] += np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :])
-            if free:  # d R_i(grid + mean(d) - d_i) / d d_k = slope (1/N - [i == k])
-                slope = np.interp(self.grid + d, obj.grid, np.gradient(own[:, 0], obj.grid))
-                for c in free:
-                    G[i, :, c] += slope / n
-                if offset_cols[i] is not None:
-                    G[i, :, offset_cols[i]] -= slope
-        G -= G.mean(axis=0, keepdims=True)
-        out = np.zeros((self.size, n_x))
-        for i in range(n):
-            out[i * m : (i + 1) * m] = self.filter(G[i]) * (scale * self.scale * sqrt_w[i])
-        return out
+    def assemble(self, n_x, index, fa, fs, offset_cols, sqrt_w, scale) -> RoadJacobian:
+        """The :class:`RoadJacobian` of the runs' parts (:meth:`run_parts`)."""
+        c = scale * self.scale * np.asarray(sqrt_w, dtype=float)
+        return RoadJacobian(n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs)
+
+    def run_parts(self, i, obj, t, pr, p_i, n_idx, shift, slopes) -> tuple[np.ndarray, np.ndarray]:
+        """Run i's part of the block's Jacobian: its road's filtered forward differences in its
+        first ``n_idx`` log-parameters ``p_i`` (shape (m, n_idx)) and its filtered, signed slope
+        (shape (m,); zeros unless ``slopes``), read at its ``shift`` (:meth:`shifts`)."""
+        p_i = np.asarray(p_i, dtype=float)
+        # One call for the road at t (the offsets' slope), at p_i and at each forward step.
+        hs = np.array([1e-6 * max(1.0, abs(v)) for v in p_i[:n_idx]])
+        Q = np.repeat(p_i[None, :], n_idx + 1, axis=0)
+        Q[1 + np.arange(n_idx), np.arange(n_idx)] += hs
+        rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
+        own = self._road_rows(obj, rows)
+        x = self.where(i, shift)
+        F = interp_columns(x, obj.grid, own[:, 1:])
+        fa = self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :]))
+        fs = np.zeros(self.grid.size)
+        if slopes:
+            # d x / d d_k = signs_i signs_k (1/N - [i == k]): the slope signed by the reading
+            # direction here, by the offset's in RoadJacobian's w
+            slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
+            fs = self.signs[i] * self.filter(slope)
+        return fa, fs
+
+    def __getstate__(self):
+        # A copy for another process (a cluster's worker, run_parts only): without the runs'
+        # objectives (each worker holds its own runs) and the trend cache.
+        state = dict(self.__dict__)
+        state["_objectives"], state["_trends"] = (), {}
+        return state
 
     def estimate(self, thetas, objectives=None) -> SharedRoadEstimate:
         objectives = self._objectives if objectives is None else objectives
@@ -748,7 +1006,10 @@ def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.
         roads.append(np.column_stack([est.R1, est.R2]))
         mus.append(float(r.values()[0]))
         sigmas.append(float(r.sigma[0]))
-    reg = register(xs, roads, prior_mean=mus, prior_sigma=float(np.mean(sigmas)))
+    reg = register(
+        xs, roads, prior_mean=mus, prior_sigma=float(np.mean(sigmas)),
+        reverse=joint.reverse if joint.reverse.any() else None, length=joint.known.length,
+    )  # fmt: skip
     out = []
     for i, r in enumerate(runs):
         new = copy.copy(r)
@@ -810,6 +1071,74 @@ class RunNuisance:
         return self._build(np.asarray(values, dtype=float)) if self.moves else self.measured
 
 
+STRUCTURED_RUNS = 8
+"""From this many crossings a joint fit's least squares takes its Jacobian by blocks and steps
+from its normal equations (:func:`vbisi.inverse._optimizers.trf_blocks`, scipy's TRF from
+``J'J`` and ``J'f``): the dense Jacobian's SVD costs O(N^3 m) and its memory O(N^2 m) with N
+crossings of m samples; below it, :func:`scipy.optimize.least_squares`'s TRF on the dense
+Jacobian (the same iterates, to rounding)."""
+
+
+class _RunWork:
+    """One crossing's share of a joint problem's work: its objective at nuisance values (cached
+    per value), its nuisances' columns and its Jacobian blocks (:meth:`jacobian`), so that it can
+    be computed where the crossing's data are (a cluster's worker holds a copy of this)."""
+
+    def __init__(self, run: RunNuisance, objective: Objective, road: _SharedRoad | None):
+        self.run, self.base_objective, self.road = run, objective, road
+        self.base = run.values()
+        self.cache: dict[tuple, Objective] = {}
+
+    def objective(self, values: np.ndarray) -> Objective:
+        if np.array_equal(values, self.base):
+            return self.base_objective
+        key = tuple(map(float, values))
+        if key not in self.cache:
+            if len(self.cache) > 8:
+                self.cache.clear()
+            self.cache[key] = self.run.objective(values)
+        return self.cache[key]
+
+    def nuisance_block(self, theta_i: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """d (the run's residual) / d (its free nuisances), central differences, shape (m, k)."""
+        r = self.run
+        m = self.base_objective.grid.size
+        cols = []
+        for k in r.free:
+            e = np.zeros(values.size)
+            e[k] = r.steps[k]
+            try:
+                diff = self.objective(values + e).residual(theta_i) - self.objective(values - e).residual(
+                    theta_i
+                )
+            except InputError:  # corrected positions off the crossing's grid: no information
+                diff = np.zeros(m)
+            cols.append(np.where(np.isfinite(diff), diff / (2 * r.steps[k]), 0.0))
+        return np.column_stack(cols) if cols else np.zeros((m, 0))
+
+    def jacobian(self, i, values, theta_i, pri_i, lo_i, hi_i, diff_step, s, fill, fill_v, shift, slopes):
+        """The run's blocks at ``theta_i`` and its nuisance ``values``: ``(block, nb, fa, fs)``,
+        its residual's forward differences in its log-parameters and its nuisances' columns (both
+        times ``s``), and its part of the shared-road block (:meth:`_SharedRoad.run_parts`; None
+        without it)."""
+        obj = self.objective(values)
+        p_i = np.log(theta_i / pri_i)
+        if getattr(obj, "backend", None) == "numba" and obj.input == "direct":
+            block = obj.fast.least_squares_jac(pri_i, (lo_i, hi_i), diff_step, scale=s, fill=fill)(p_i)
+        else:
+            block = _forward_jac(lambda q: obj.residual(pri_i * np.exp(q)), p_i, s, fill_v)
+        nb = s * self.nuisance_block(theta_i, values) if self.run.free else np.zeros((block.shape[0], 0))
+        if self.road is None:
+            return block, nb, None, None
+        fa, fs = self.road.run_parts(i, obj, theta_i, pri_i, p_i, lo_i.size, shift, slopes)
+        return block, nb, fa, fs
+
+
+def _run_jacobian(work: _RunWork, task: tuple):
+    """:meth:`_RunWork.jacobian` as a task of a cluster (``task`` its arguments)."""
+    return work.jacobian(*task)
+
+
 class JointProblem:
     """A joint objective and its free per-crossing nuisances as one vector for identify's strategies.
 
@@ -841,19 +1170,23 @@ class JointProblem:
             f"{r.names[k]}[{i}]" for i, r in enumerate(self.runs) for k in r.free
         )
         self.nfev = 0
-        self._cache: dict[tuple, Objective] = {}
+        self.structured = joint.n_runs >= STRUCTURED_RUNS
+        """Whether :func:`vbisi.inverse._optimizers.least_squares` takes the Jacobian by blocks
+        (:meth:`structured_jac`; else the dense one, :meth:`least_squares_jac`)."""
         self._index = self._theta_index()
-        self._base = [r.values() for r in self.runs]
+        self._work = [_RunWork(r, o, joint._road) for r, o in zip(self.runs, joint.objectives, strict=True)]
+        self._scattered: list | None = None  # the work on joint.executor's workers, once sent
 
     def _theta_index(self) -> list[np.ndarray]:
         """For each run, where its 12 + Ne values sit in ``theta_joint``."""
         j = self.joint
         single = len(j.single_names)
         if j.share_vehicle:
-            return [np.arange(single)] * j.n_runs
+            return [np.arange(single)[perm] for perm in j._perm]
         bridge = np.arange(N_VEHICLE * j.n_runs, self.n_theta)
         return [
-            np.concatenate([np.arange(N_VEHICLE * i, N_VEHICLE * (i + 1)), bridge]) for i in range(j.n_runs)
+            np.concatenate([np.arange(N_VEHICLE * i, N_VEHICLE * (i + 1)), bridge])[perm]
+            for i, perm in enumerate(j._perm)
         ]
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -869,14 +1202,7 @@ class JointProblem:
         return x[: self.n_theta], values
 
     def _run(self, i: int, values: np.ndarray) -> Objective:
-        if np.array_equal(values, self._base[i]):
-            return self.joint.objectives[i]
-        key = (i, *map(float, values))
-        if key not in self._cache:
-            if len(self._cache) > 8 * self.joint.n_runs:
-                self._cache.clear()
-            self._cache[key] = self.runs[i].objective(values)
-        return self._cache[key]
+        return self._work[i].objective(values)
 
     def at(self, values: Sequence[np.ndarray]) -> JointObjective:
         """The joint objective with every crossing at its nuisance values (weights kept)."""
@@ -884,17 +1210,7 @@ class JointProblem:
 
     def _nuisance_block(self, i: int, theta_i: np.ndarray, values: np.ndarray) -> np.ndarray:
         """d (run i's residual) / d (its free nuisances), central differences, shape (m_i, k_i)."""
-        r = self.runs[i]
-        cols = []
-        for k in r.free:
-            e = np.zeros(values.size)
-            e[k] = r.steps[k]
-            try:
-                diff = self._run(i, values + e).residual(theta_i) - self._run(i, values - e).residual(theta_i)
-            except InputError:  # corrected positions off the crossing's grid: no information
-                diff = np.zeros(self.joint.objectives[i].grid.size)
-            cols.append(np.where(np.isfinite(diff), diff / (2 * r.steps[k]), 0.0))
-        return np.column_stack(cols) if cols else np.zeros((self.joint.objectives[i].grid.size, 0))
+        return self._work[i].nuisance_block(theta_i, values)
 
     def _offset_columns(self) -> list[int | None]:
         """For each run, the column of its free offset in the problem's vector (None: fixed)."""
@@ -972,7 +1288,21 @@ class JointProblem:
         :meth:`vbisi.inverse.compiled.FastResidual.least_squares_jac` where the run has it), its nuisances'
         columns central differences in that run only (:meth:`_nuisance_block`); zeros elsewhere
         (a run does not depend on another run's vehicle or nuisances). The rows of ``extra``
-        (the prior) by forward differences.
+        (the prior) by forward differences. The dense form of :meth:`structured_jac`.
+        """
+        parts = self.structured_jac(prior, bounds, diff_step, scale=scale, fill=fill, extra=extra)
+
+        def jac(p, *args, **kwargs):
+            return parts(p).dense()
+
+        return jac
+
+    def structured_jac(self, prior, bounds, diff_step=1e-5, *, scale=1.0, fill=None, extra=None):
+        """As :meth:`least_squares_jac`, the Jacobian as its blocks (:class:`JointJacobian`).
+
+        Returns a function of ``p`` (shape (n_x,)) giving the :class:`JointJacobian` there:
+        each run's own rows in its own columns and the shared-road block by runs
+        (:class:`RoadJacobian`), so that ``J'J`` and ``J'f`` cost O(N) per run's columns.
         """
         prior = np.asarray(prior, dtype=float)
         lo, hi = (np.asarray(b, dtype=float) for b in bounds)
@@ -985,7 +1315,7 @@ class JointProblem:
             p = np.asarray(p, dtype=float)
             x = prior * np.exp(p)
             theta, values = self.split(x)
-            rows = [np.zeros((j.size, n_x))]
+            out = JointJacobian(n_x, j.size)
             try:
                 objs = [self._run(i, v) for i, v in enumerate(values)] if self.feasible(x) else None
             except InputError:
@@ -993,34 +1323,35 @@ class JointProblem:
             if objs is not None:
                 pri = j.split(prior[: self.n_theta])
                 thetas = j.split(theta)
+                offset_cols = self._offset_columns()
+                road = j._road
+                shifts = road.shifts(objs) if road is not None else np.zeros(j.n_runs)
+                slopes = any(c is not None for c in offset_cols)
+                tasks = [
+                    (i, values[i], thetas[i], pri[i], lo[self._index[i]], hi[self._index[i]], diff_step,
+                     scale * j.sqrt_weights[i], fill, fill_v, float(shifts[i]), slopes)
+                    for i in range(j.n_runs)
+                ]  # fmt: skip
+                if j.executor is None:
+                    parts = [w.jacobian(*t) for w, t in zip(self._work, tasks, strict=True)]
+                else:  # each crossing's work sent once to the workers, its blocks computed there
+                    if self._scattered is None:
+                        self._scattered = list(j.executor.scatter(self._work))
+                    parts = list(j.executor.map(_run_jacobian, self._scattered, tasks))
                 a = self.n_theta
-                for i, obj in enumerate(objs):
-                    idx = self._index[i]
-                    s = scale * j.sqrt_weights[i]
-                    p_i = np.log(thetas[i] / pri[i])
-                    if getattr(obj, "backend", None) == "numba" and obj.input == "direct":
-                        f = obj.fast.least_squares_jac(
-                            pri[i], (lo[idx], hi[idx]), diff_step, scale=s, fill=fill
-                        )
-                        block = f(p_i)
-                    else:
-                        block = _forward_jac(
-                            lambda q, o=obj, pr=pri[i]: o.residual(pr * np.exp(q)), p_i, s, fill_v
-                        )
-                    rows[0][slices[i], idx] += block
+                for i, (block, nb, _, _) in enumerate(parts):
                     k = len(self.runs[i].free)
-                    if k:
-                        rows[0][slices[i], a : a + k] = s * self._nuisance_block(i, thetas[i], values[i])
-                        a += k
-                if j._road is not None:  # the shared-road block couples the runs through the mean
-                    rows[0][j.size - j._road.size :, :] = j._road.jacobian(
-                        objs, thetas, [np.log(t / q) for t, q in zip(thetas, pri, strict=True)], pri,
-                        self._index, n_x, self._offset_columns(), j.sqrt_weights, scale,
-                    )  # fmt: skip
+                    out.add_run(slices[i], np.asarray(self._index[i]), block, np.arange(a, a + k), nb)
+                    a += k
+                if road is not None:  # the shared-road block couples the runs through the mean
+                    fs = np.column_stack([q[3] for q in parts])
+                    out.road = road.assemble(
+                        n_x, self._index, [q[2] for q in parts], fs, offset_cols, j.sqrt_weights, scale
+                    )
                 self.nfev += n_x + 1
             if extra is not None:
-                rows.append(_forward_jac(extra, p, 1.0, 0.0))
-            return np.vstack(rows)
+                out.extra = _forward_jac(extra, p, 1.0, 0.0)
+            return out
 
         return jac
 
