@@ -244,10 +244,15 @@ class BatchSummary:
         return 2 if failed == len(records) else 3
 
 
-def _joint_hashes(run_hashes: dict[str, str | None], cfg: str) -> dict[str, Any]:
+def _joint_hashes(run_hashes: dict[str, str | None], cfg: str, directions=None) -> dict[str, Any]:
+    """The joint result's stamp: its runs' hashes, the configuration's, and (where a run is
+    driven the other way) the runs' directions, which the fit's frame depends on."""
     runs = {s: h for s, h in run_hashes.items()}
     combined = hashlib.sha256(json.dumps(runs, sort_keys=True).encode("utf-8")).hexdigest()
-    return {"run": combined, "runs": runs, "config": cfg}
+    out: dict[str, Any] = {"run": combined, "runs": runs, "config": cfg}
+    if directions is not None and any(d != 1 for d in directions.values()):
+        out["directions"] = dict(directions)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -328,16 +333,25 @@ def _identify_chunk(runs: list, config: IdentificationConfig, write_to: list | N
     return [_identify_task(run, config, w) for run, w in zip(runs, targets, strict=True)]
 
 
-def _identify_joint_task(measurements: list, config: IdentificationConfig):
+def _identify_joint_task(measurements: list, config: IdentificationConfig, directions=None, spread=False):
+    """The joint fit as a task; ``spread``: its per-crossing Jacobian work on the cluster's
+    workers too (a cluster named by ``--scheduler``), else all in this task."""
     import warnings
 
     cpu0 = time.thread_time()
     with warnings.catch_warnings(), np.errstate(all="ignore"):  # see _identify_task
         warnings.simplefilter("ignore", RuntimeWarning)
-        return _identify_joint(measurements, config, cpu0)
+        if not spread:
+            return _identify_joint(measurements, config, cpu0, directions)
+        from dask.distributed import worker_client
+
+        from vbisi.app.cluster import RunMap
+
+        with worker_client() as client:
+            return _identify_joint(measurements, config, cpu0, directions, RunMap(client))
 
 
-def _identify_joint(measurements, config, cpu0):
+def _identify_joint(measurements, config, cpu0, directions=None, executor=None):
     """The joint fit of the batch's runs; the optimizer rule of a joint fit (``[method]
     optimizer`` "multistart" or "differential-evolution" runs as "least-squares", said in the
     result's message) is :meth:`vbisi.inverse.options.IdentifyOptions.for_joint`'s."""
@@ -345,7 +359,7 @@ def _identify_joint(measurements, config, cpu0):
 
     try:
         # each crossing with its own sidecar noise levels and its own free offset (as alone)
-        result = identify_runs(measurements, config)
+        result = identify_runs(measurements, config, directions=directions, executor=executor)
     except (InputError, ConvergenceError) as exc:
         return _Failed(_reason(exc))
     return result, time.thread_time() - cpu0
@@ -448,6 +462,7 @@ def _check_outputs(out: Path, stems: list[str], paths: list[Path], config_path, 
 def _run_locked(out, stems, paths, config, scheduler, n_workers, joint, callback, t0) -> BatchSummary:
     """:func:`run_batch` once it holds the output folder's lock."""
     b = _Batch(out, stems, paths, config, callback, len(paths) + int(joint))
+    b.spread_joint = scheduler is not None  # a named cluster: the joint's per-crossing work on it too
     b.resume()
     todo = [(s, p) for s, p in zip(stems, paths, strict=True) if s not in b.records]
     b.read_measurements(todo, local=scheduler is None, joint=joint)
@@ -516,6 +531,8 @@ class _Batch:
         self.run_hashes = {stem: file_hash(path) for stem, path in zip(stems, paths, strict=True)}
         self.hashes = {stem: {"run": h, "config": cfg_hash} for stem, h in self.run_hashes.items()}
         self.joint_hashes: dict[str, Any] = {}
+        self.directions: dict[str, int] = {}
+        self.spread_joint = False
 
     def report(self, record: RunRecord) -> None:
         self.done += 1
@@ -555,12 +572,18 @@ class _Batch:
                 )
                 self.run_hashes[stem] = run_hash  # what the result is stamped with: these bytes'
                 self.hashes[stem] = {"run": run_hash, "config": self.cfg_hash}
+                if joint:
+                    self.directions[stem] = _direction(Path(path))
             except InputError as exc:
                 if stem not in self.records:
                     self.records[stem] = RunRecord(stem, str(path), "failed", reason=_reason(exc))
                     self.report(self.records[stem])
         self.joint_stems = [s for s in self.stems if s in self.measurements]
-        self.joint_hashes = _joint_hashes({s: self.run_hashes[s] for s in self.joint_stems}, self.cfg_hash)
+        self.joint_hashes = _joint_hashes(
+            {s: self.run_hashes[s] for s in self.joint_stems},
+            self.cfg_hash,
+            {s: self.directions.get(s, 1) for s in self.joint_stems},
+        )
 
     def resume_joint(self) -> None:
         """The joint run of an earlier batch when its hashes match; a failure without runs."""
@@ -585,10 +608,13 @@ class _Batch:
         tag = uuid.uuid4().hex[:8]
         meta: dict[str, Any] = {}
         if want_joint:  # the longest task first, so that it is not left to the end
+            dirs = [self.directions.get(s, 1) for s in self.joint_stems]
             f = client.submit(
                 _identify_joint_task,
                 [self.measurements[s] for s in self.joint_stems],
                 self.task_config,
+                dirs if any(d != 1 for d in dirs) else None,
+                self.spread_joint,
                 key=f"vbisi-joint-{tag}",
                 priority=10,
                 pure=False,
@@ -658,6 +684,17 @@ class _Batch:
         else:
             record = _write_run(self.out / stem, stem, path, result, self.config, self.hashes[stem])
         return dataclasses.replace(record, cpu_s=cpu_s)
+
+
+def _direction(path: Path) -> int:
+    """The run's direction from the ``crossing.json`` beside it (1 when none says)."""
+    from vbisi.io.sidecars import read_crossing_sidecar
+
+    meta = read_crossing_sidecar(path.parent, None)
+    d = meta.get("direction", 1)
+    if isinstance(d, bool) or d not in (1, -1):
+        raise InputError(f"must be 1 or -1, got {d!r}", source=meta.get("_source"), field="direction")
+    return int(d)
 
 
 def _read_run(path: Path, config: IdentificationConfig | None):

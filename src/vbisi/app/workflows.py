@@ -327,7 +327,17 @@ def crossing_settings(measurement, config):
     return noise, (Nuisance(**nu) if nu else None)
 
 
-def identify_runs(runs, config, callback=None, *, start=None, optimizer=None, share_vehicle=True):
+def identify_runs(
+    runs,
+    config,
+    callback=None,
+    *,
+    start=None,
+    optimizer=None,
+    share_vehicle=True,
+    directions=None,
+    executor=None,
+):
     """Identify one run, or several runs of one bridge together, with an identification file's settings.
 
     Parameters
@@ -345,6 +355,13 @@ def identify_runs(runs, config, callback=None, *, start=None, optimizer=None, sh
         Several runs only: overrides ``[method] optimizer``.
     share_vehicle : bool
         Several runs only: one vehicle for all runs (else one per run; the bridge is shared).
+    directions : sequence of int, optional
+        Several runs only: each run's direction (``crossing.json``'s ``direction``, 1 or -1;
+        default all 1). Runs driven the other way than the first are fitted in the first's frame
+        of the bridge (their ``EI_j`` and road mirrored: ``JointObjective`` ``reverse``).
+    executor : optional
+        Several runs only: where the per-crossing Jacobian work runs
+        (:class:`vbisi.app.cluster.RunMap` of a Dask client; default here).
 
     Returns
     -------
@@ -361,28 +378,41 @@ def identify_runs(runs, config, callback=None, *, start=None, optimizer=None, sh
     own free along-track offset); the bridge, and with ``share_vehicle`` the vehicle, are shared.
     """
     if isinstance(runs, list | tuple):
-        return _identify_campaign(runs, config, callback, optimizer=optimizer, share_vehicle=share_vehicle)
+        return _identify_campaign(
+            runs,
+            config,
+            callback,
+            optimizer=optimizer,
+            share_vehicle=share_vehicle,
+            directions=directions,
+            executor=executor,
+        )
     return _identify_one(runs, config, callback, start=start)
 
 
-def _identify_campaign(measurements, config, callback, *, optimizer, share_vehicle):
+def _identify_campaign(
+    measurements, config, callback, *, optimizer, share_vehicle, directions=None, executor=None
+):
     from vbisi.inverse.identify import identify
     from vbisi.inverse.joint import JointObjective
     from vbisi.inverse.nuisance import Nuisance
 
     m = config.method
+    dirs = _directions(directions, len(measurements))
     joint = JointObjective(
         [make_objective(x, config) for x in measurements],
         share_vehicle=share_vehicle,
         road=config.joint["road"],
+        reverse=[d != dirs[0] for d in dirs] if len(set(dirs)) > 1 else None,
     )
+    joint.executor = executor
     settings = [crossing_settings(x, config) for x in measurements]
     noise = None if m["noise_rms"] is None else [s[0] for s in settings]
     nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
     kw = _method_keywords(m, **({"optimizer": optimizer} if optimizer else {}))
     # (a joint fit refuses weighting = "prewhiten" or "residual": bad input; "multistart" and
     # "differential-evolution" run as "least-squares", IdentifyOptions.for_joint)
-    return identify(
+    result = identify(
         joint,
         config.prior,
         noise_rms=noise,
@@ -391,6 +421,19 @@ def _identify_campaign(measurements, config, callback, *, optimizer, share_vehic
         frequency_measurement=_frequency_measurement(config),  # on the shared bridge
         **kw,
     )
+    if directions is not None:  # result.json's joint.runs[i].direction: the frame is run 0's
+        result.extra["directions"] = list(dirs)
+    return result
+
+
+def _directions(directions, n: int) -> list[int]:
+    """Each run's direction (1 or -1), checked; all 1 when not given."""
+    if directions is None:
+        return [1] * n
+    dirs = list(directions)
+    if len(dirs) != n or any(d not in (1, -1) or isinstance(d, bool) for d in dirs):
+        raise InputError(f"needs {n} directions, each 1 or -1 (got {dirs!r})", field="direction")
+    return [int(d) for d in dirs]
 
 
 def _frequency_measurement(config) -> tuple[float, float] | None:
@@ -502,9 +545,13 @@ def _joint_entries(result, source) -> dict[str, Any]:
     extra = getattr(result, "extra", None) or {}
     doc = extra.get("nuisance") or {}
     runs = []
+    directions = extra.get("directions")
     for i, src in enumerate(source):
         nu = {name[: -len(f"[{i}]")]: v for name, v in doc.items() if name.endswith(f"[{i}]")}
-        runs.append({"run": str(src), "nuisance": nu or None})
+        entry = {"run": str(src), "nuisance": nu or None}
+        if directions is not None:
+            entry["direction"] = int(directions[i])
+        runs.append(entry)
     out: dict[str, Any] = {"runs": runs, "road": "shared" if getattr(result, "share_road", False) else "own"}
     if extra.get("registration") is not None:
         out["registration"] = extra["registration"]

@@ -380,7 +380,8 @@ def records_from_document(
     meta = read_crossing_sidecar(folder, run_path)
     time_start = None
     if members is not None and not (meta.get("time") is not None or time is not None):
-        meta, time_start = _campaign_meta(members, folder, source)
+        fitted = _fitted_directions(doc.get("joint") or joint)
+        meta, time_start = _campaign_meta(members, folder, source, fitted)
     meta_src = meta.get("_source", source)
     if time is None:
         if "time" not in meta:
@@ -465,17 +466,34 @@ def _member_runs(doc: dict[str, Any], joint: dict[str, Any] | None) -> list[str]
     return None
 
 
-def _campaign_meta(members: list[str], folder: Path, source: str) -> tuple[dict[str, Any], dt.datetime]:
+def _fitted_directions(joint) -> list[int] | None:
+    """The runs' directions a joint fit was made with (result.json's ``joint.runs[i].direction``,
+    written where a run was driven the other way), else None."""
+    runs = (joint or {}).get("runs") if isinstance(joint, dict) else None
+    if not isinstance(runs, list) or not runs:
+        return None
+    dirs = [r.get("direction") if isinstance(r, dict) else None for r in runs]
+    return [int(d) for d in dirs] if all(d in (1, -1) and not isinstance(d, bool) for d in dirs) else None
+
+
+def _campaign_meta(
+    members: list[str], folder: Path, source: str, fitted: list[int] | None = None
+) -> tuple[dict[str, Any], dt.datetime]:
     """One campaign's metadata from its crossings' ``crossing.json`` files: ``time`` the last
     crossing's (when the joint estimate exists), the first's returned beside it; the bridge,
     vehicle, session and direction where every crossing that names one names the same;
     ``temperature`` the crossings' mean where each has one.
 
+    ``fitted``: the directions the joint fit was made with (:func:`_fitted_directions`); then
+    crossings in both directions are one campaign in the first run's frame, whose direction it
+    is, provided the sidecars say what the fit was told.
+
     Raises
     ------
     InputError
         A crossing without a sidecar or a time (naming it), or crossings that disagree on the
-        bridge or on the direction (a joint estimate has one frame of the bridge).
+        bridge, or on the direction when the fit was not told the directions (a joint estimate
+        has one frame of the bridge).
     """
     metas = []
     for run in members:
@@ -493,8 +511,19 @@ def _campaign_meta(members: list[str], folder: Path, source: str) -> tuple[dict[
     times = [check_time(parse_time(m["time"], source=m["_source"]), source=m["_source"]) for m in metas]
     last = times.index(max(times))
     out: dict[str, Any] = {"time": times[last].isoformat(), "_source": metas[last]["_source"]}
+    told = fitted is not None and len(fitted) == len(metas)
+    if told and any(m.get("direction", 1) != d for m, d in zip(metas, fitted, strict=True)):
+        raise InputError(
+            "the crossings' crossing.json directions are not those the joint fit was made with "
+            "(result.json joint.runs[i].direction): identify the campaign again",
+            source=source,
+            field="direction",
+        )
     for key in ("bridge", "vehicle", "session", "direction"):
         named = {str(m[key]) if key != "direction" else m[key] for m in metas if m.get(key) is not None}
+        if key == "direction" and told:
+            out[key] = fitted[0]  # the estimate is in the first run's frame
+            continue
         if len(named) > 1 and key in ("bridge", "direction"):
             shown = ", ".join(sorted(printable(str(v)) for v in named))
             raise InputError(
