@@ -134,30 +134,123 @@ def linear_recurrence(A: np.ndarray, w: np.ndarray, block: int = 16) -> np.ndarr
     ``A^block``, solved the same way: no loop over time steps). The powers come
     from repeated products, so the rounding is that of stepping ``A`` itself: no eigenvalues
     are computed, whose perturbations a lightly damped mode's long memory would accumulate.
+    :class:`RecurrencePlan` holds those matrices for reuse with other inputs.
     """
-    *batch, n_steps, m = w.shape
-    L = max(1, min(block, n_steps))
-    P = np.empty((*batch, L + 1, m, m))
-    P[..., 0, :, :] = np.eye(m)
-    for j in range(1, L + 1):
-        P[..., j, :, :] = A @ P[..., j - 1, :, :]
-    n_blocks = -(-n_steps // L)
-    W = np.zeros((*batch, n_blocks * L, m))
-    W[..., :n_steps, :] = w
-    W = W.reshape(*batch, n_blocks, L * m)
-    G = np.zeros((*batch, L, m, L, m))  # G[..., j, :, i, :] = A^(j - i) for i <= j
-    for d in range(L):
-        idx = np.arange(L - d)
-        G[..., idx + d, :, idx, :] = P[..., d, :, :]  # advanced indices first: (L - d, ..., m, m)
-    G = G.reshape(*batch, L * m, L * m)
-    conv = (W @ np.swapaxes(G, -1, -2)).reshape(*batch, n_blocks, L, m)
-    # the state entering each block: itself a linear recurrence, with A^L, over the blocks
-    carries = np.zeros((*batch, n_blocks, m))
-    if n_blocks > 1:
-        carries[..., 1:, :] = linear_recurrence(P[..., L, :, :], conv[..., :-1, L - 1, :], block)
-    free = P[..., 1:, :, :].reshape(*batch, L * m, m) @ np.swapaxes(carries, -1, -2)
-    s = conv + np.moveaxis(free.reshape(*batch, L, m, n_blocks), -1, -3)
-    return s.reshape(*batch, n_blocks * L, m)[..., :n_steps, :]
+    A = np.broadcast_to(A, (*w.shape[:-2], *A.shape[-2:]))
+    return RecurrencePlan(A, w.shape[-2], block)(w)
+
+
+class RecurrencePlan:
+    """The matrices of :func:`linear_recurrence` for one ``A`` and history length, for reuse.
+
+    Building them (the powers of ``A`` and the block convolution matrix, at every level of
+    the recursion over blocks) costs about as much as running the recurrence once on a short
+    history; an iteration that integrates the same system many times builds them once.
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., m, m)
+        The stack of step matrices; the inputs must have the same leading (batch) shape.
+    n_steps : int
+        Length of the histories.
+    block : int
+        Steps per block.
+    """
+
+    def __init__(self, A: np.ndarray, n_steps: int, block: int = 16):
+        *batch, m, _ = A.shape
+        L = max(1, min(block, n_steps))
+        P = np.empty((*batch, L + 1, m, m))
+        P[..., 0, :, :] = np.eye(m)
+        for j in range(1, L + 1):
+            P[..., j, :, :] = A @ P[..., j - 1, :, :]
+        self.n_steps, self.m, self.L = n_steps, m, L
+        self.n_blocks = -(-n_steps // L)
+        G = np.zeros((*batch, L, m, L, m))  # G[..., j, :, i, :] = A^(j - i) for i <= j
+        for d in range(L):
+            idx = np.arange(L - d)
+            G[..., idx + d, :, idx, :] = P[..., d, :, :]  # advanced indices first: (L - d, ..., m, m)
+        self.G = G.reshape(*batch, L * m, L * m)
+        self.powers = P[..., 1:, :, :].reshape(*batch, L * m, m)  # A^1 .. A^L stacked
+        # the state entering each block: itself a linear recurrence, with A^L, over the blocks
+        self.carry = RecurrencePlan(P[..., L, :, :], self.n_blocks - 1, block) if self.n_blocks > 1 else None
+
+    def __call__(self, w: np.ndarray) -> np.ndarray:
+        """The states ``s``, shape (..., n_steps, m), for the inputs ``w`` of that shape."""
+        *batch, n_steps, m = w.shape
+        if n_steps != self.n_steps or m != self.m:
+            raise ValueError(f"plan for {self.n_steps} steps of {self.m} states, got {w.shape}")
+        L, n_blocks = self.L, self.n_blocks
+        W = np.zeros((*batch, n_blocks * L, m))
+        W[..., :n_steps, :] = w
+        W = W.reshape(*batch, n_blocks, L * m)
+        conv = (W @ np.swapaxes(self.G, -1, -2)).reshape(*batch, n_blocks, L, m)
+        carries = np.zeros((*batch, n_blocks, m))
+        if self.carry is not None:
+            carries[..., 1:, :] = self.carry(conv[..., :-1, L - 1, :])
+        free = self.powers @ np.swapaxes(carries, -1, -2)
+        s = conv + np.moveaxis(free.reshape(*batch, L, m, n_blocks), -1, -3)
+        return s.reshape(*batch, n_blocks * L, m)[..., :n_steps, :]
+
+
+class NewmarkIntegrator:
+    """:func:`newmark` for one system and step, its matrices built once for many loads.
+
+    Parameters
+    ----------
+    M, C, K : ndarray, shape (n, n)
+        Constant system matrices.
+    dt : float
+        Time step, s.
+    gamma, beta : float
+        Newmark parameters (average acceleration by default).
+    """
+
+    def __init__(
+        self,
+        M: np.ndarray,
+        C: np.ndarray,
+        K: np.ndarray,
+        dt: float,
+        gamma: float = GAMMA,
+        beta: float = BETA,
+    ):
+        M, C, K = (np.asarray(m, dtype=float) for m in (M, C, K))
+        n = M.shape[0]
+        self.M, self.C, self.K, self.n = M, C, K, n
+        self.Minv = np.linalg.inv(M)
+        Ainv = np.linalg.inv(M + gamma * dt * C + beta * dt * dt * K)
+        unit = np.eye(4 * n)  # columns: x, v at k - 1, f_{k-1}, f_k
+        x, v, f0, f1 = unit[:n], unit[n : 2 * n], unit[2 * n : 3 * n], unit[3 * n :]
+        a0 = self.Minv @ (f0 - C @ v - K @ x)
+        xp = x + dt * v + dt * dt * (0.5 - beta) * a0
+        vp = v + dt * (1.0 - gamma) * a0
+        a1 = Ainv @ (f1 - C @ vp - K @ xp)
+        self.step = np.vstack([xp + beta * dt * dt * a1, vp + gamma * dt * a1])  # (2n, 4n)
+        self.static = bool(np.linalg.cond(K) < 1e12)
+        self._plans: dict[int, RecurrencePlan] = {}
+
+    def __call__(self, f: np.ndarray, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> Response:
+        """The response to the load ``f``, shape (n_steps, n), from ``x0``, ``v0`` (zero by default)."""
+        f = np.asarray(f, dtype=float)
+        n_steps, n = f.shape
+        x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
+        v0 = np.zeros(n) if v0 is None else np.asarray(v0, dtype=float)
+        K, step = self.K, self.step
+        # About the static equilibrium of the first load (a vehicle's weight): the recurrence's
+        # rounding then scales with the dynamic part alone, and a constant load stays exactly static.
+        x_static = np.linalg.solve(K, f[0]) if self.static else np.zeros(n)
+        df = f - K @ x_static
+        w = np.empty((n_steps, 2 * n))
+        w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
+        w[1:] = df[:-1] @ step[:, 2 * n : 3 * n].T + df[1:] @ step[:, 3 * n :].T
+        plan = self._plans.get(n_steps)
+        if plan is None:
+            plan = self._plans[n_steps] = RecurrencePlan(step[:, : 2 * n], n_steps)
+        s = plan(w)
+        xs, vs = s[:, :n] + x_static, s[:, n:]
+        xs[0], vs[0] = x0, v0
+        return Response(xs, vs, (f - vs @ self.C.T - xs @ K.T) @ self.Minv.T)
 
 
 def newmark(
@@ -176,33 +269,10 @@ def newmark(
     Parameters and returns as :func:`newmark_reference`. One step maps ``(x, v)`` at ``k - 1``
     and the loads ``f_{k-1}, f_k`` linearly to ``(x, v)`` at ``k`` (the acceleration is the
     equation of motion at each sample): that map, applied to unit inputs, gives the matrices
-    of one linear recurrence for the whole history, run by :func:`linear_recurrence`.
+    of one linear recurrence for the whole history, run by :func:`linear_recurrence`
+    (:class:`NewmarkIntegrator` keeps them for further loads).
     """
-    f = np.asarray(f, dtype=float)
-    n_steps, n = f.shape
-    x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
-    v0 = np.zeros(n) if v0 is None else np.asarray(v0, dtype=float)
-    M, C, K = (np.asarray(m, dtype=float) for m in (M, C, K))
-    Minv = np.linalg.inv(M)
-    Ainv = np.linalg.inv(M + gamma * dt * C + beta * dt * dt * K)
-    unit = np.eye(4 * n)  # columns: x, v at k - 1, f_{k-1}, f_k
-    x, v, f0, f1 = unit[:n], unit[n : 2 * n], unit[2 * n : 3 * n], unit[3 * n :]
-    a0 = Minv @ (f0 - C @ v - K @ x)
-    xp = x + dt * v + dt * dt * (0.5 - beta) * a0
-    vp = v + dt * (1.0 - gamma) * a0
-    a1 = Ainv @ (f1 - C @ vp - K @ xp)
-    step = np.vstack([xp + beta * dt * dt * a1, vp + gamma * dt * a1])  # (2n, 4n)
-    # About the static equilibrium of the first load (a vehicle's weight): the recurrence's
-    # rounding then scales with the dynamic part alone, and a constant load stays exactly static.
-    x_static = np.linalg.solve(K, f[0]) if np.linalg.cond(K) < 1e12 else np.zeros(n)
-    df = f - K @ x_static
-    w = np.empty((n_steps, 2 * n))
-    w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
-    w[1:] = df[:-1] @ step[:, 2 * n : 3 * n].T + df[1:] @ step[:, 3 * n :].T
-    s = linear_recurrence(step[:, : 2 * n], w)
-    xs, vs = s[:, :n] + x_static, s[:, n:]
-    xs[0], vs[0] = x0, v0
-    return Response(xs, vs, (f - vs @ C.T - xs @ K.T) @ Minv.T)
+    return NewmarkIntegrator(M, C, K, dt, gamma, beta)(f, x0, v0)
 
 
 def _modal_start(w2, cm, f, q0, qd0):
@@ -216,18 +286,65 @@ def _modal_start(w2, cm, f, q0, qd0):
     return f, w2, cm, q0, qd0
 
 
-def _modal_recurrence(coef, w2, cm, f, q0, qd0) -> Response:
-    """Each mode's two-state recurrence with the one-step coefficients ``coef`` (8, n_modes)."""
-    n_steps, n = f.shape
-    A = coef[:4].T.reshape(n, 2, 2)  # rows a11, a12, a21, a22
-    w = np.empty((n, n_steps, 2))
-    w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
-    w[:, 1:, 0] = (coef[4] * f[:-1] + coef[5] * f[1:]).T
-    w[:, 1:, 1] = (coef[6] * f[:-1] + coef[7] * f[1:]).T
-    s = linear_recurrence(A, w)
-    q, qd = s[..., 0].T.copy(), s[..., 1].T.copy()
-    q[0], qd[0] = q0, qd0
-    return Response(q, qd, f - cm * qd - w2 * q)  # the equation of motion at each sample
+class ModalIntegrator:
+    """Decoupled unit-mass modes ``q'' + cm q' + w2 q = f``: one-step coefficients built once.
+
+    :func:`exact_modal` and :func:`newmark_modal` for one set of modes and step, for many
+    loads (a coupled iteration integrates the same bridge once per iteration).
+
+    Parameters
+    ----------
+    w2 : ndarray, shape (n_modes,)
+        Squared circular frequencies, rad^2/s^2.
+    cm : ndarray, shape (n_modes,)
+        Modal damping ``alpha + beta w2``, 1/s.
+    dt : float
+        Time step, s.
+    method : {"exact", "newmark"}
+        The exact one-step recurrence for a load linear between samples
+        (:func:`exact_coefficients`) or Newmark-beta (:func:`newmark_coefficients`).
+    gamma, beta : float
+        Newmark's parameters (average acceleration by default; only for "newmark").
+    """
+
+    def __init__(
+        self,
+        w2: np.ndarray,
+        cm: np.ndarray,
+        dt: float,
+        method: str = "exact",
+        gamma: float = GAMMA,
+        beta: float = BETA,
+    ):
+        self.w2 = np.asarray(w2, dtype=float)
+        self.cm = np.asarray(cm, dtype=float)
+        if method == "exact":
+            self.coef = exact_coefficients(self.w2, self.cm, float(dt))
+        elif method == "newmark":
+            self.coef = newmark_coefficients(self.w2, self.cm, float(dt), gamma, beta)
+        else:
+            raise ValueError(f"method must be one of {MODAL_METHODS}, got {method!r}")
+        self.A = self.coef[:4].T.reshape(self.w2.size, 2, 2)  # rows a11, a12, a21, a22
+        self._plans: dict[int, RecurrencePlan] = {}
+
+    def __call__(
+        self, f: np.ndarray, q0: np.ndarray | None = None, qd0: np.ndarray | None = None
+    ) -> Response:
+        """The modal response to the forces ``f``, shape (n_steps, n_modes), from ``q0``, ``qd0``."""
+        f, w2, cm, q0, qd0 = _modal_start(self.w2, self.cm, f, q0, qd0)
+        coef = self.coef
+        n_steps, n = f.shape
+        w = np.empty((n, n_steps, 2))
+        w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
+        w[:, 1:, 0] = (coef[4] * f[:-1] + coef[5] * f[1:]).T
+        w[:, 1:, 1] = (coef[6] * f[:-1] + coef[7] * f[1:]).T
+        plan = self._plans.get(n_steps)
+        if plan is None:
+            plan = self._plans[n_steps] = RecurrencePlan(self.A, n_steps)
+        s = plan(w)
+        q, qd = s[..., 0].T.copy(), s[..., 1].T.copy()
+        q[0], qd[0] = q0, qd0
+        return Response(q, qd, f - cm * qd - w2 * q)  # the equation of motion at each sample
 
 
 def newmark_modal(
@@ -262,9 +379,7 @@ def newmark_modal(
     -------
     Response
     """
-    f, w2, cm, q0, qd0 = _modal_start(w2, cm, f, q0, qd0)
-    coef = newmark_coefficients(w2, cm, float(dt), gamma, beta)
-    return _modal_recurrence(coef, w2, cm, f, q0, qd0)
+    return ModalIntegrator(w2, cm, dt, "newmark", gamma, beta)(f, q0, qd0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -375,8 +490,7 @@ def exact_modal(
     -------
     Response
     """
-    f, w2, cm, q0, qd0 = _modal_start(w2, cm, f, q0, qd0)
-    return _modal_recurrence(exact_coefficients(w2, cm, float(dt)), w2, cm, f, q0, qd0)
+    return ModalIntegrator(w2, cm, dt)(f, q0, qd0)
 
 
 def modal_response(
@@ -389,11 +503,7 @@ def modal_response(
     qd0: np.ndarray | None = None,
 ) -> Response:
     """Decoupled modes by :func:`exact_modal` (``method="exact"``) or :func:`newmark_modal`."""
-    if method == "exact":
-        return exact_modal(w2, cm, f, dt, q0, qd0)
-    if method == "newmark":
-        return newmark_modal(w2, cm, f, dt, q0, qd0)
-    raise ValueError(f"method must be one of {MODAL_METHODS}, got {method!r}")
+    return ModalIntegrator(w2, cm, dt, method)(f, q0, qd0)
 
 
 def integrate_acceleration(

@@ -23,7 +23,7 @@ import numpy as np
 from vbisi.base.blas import single_threaded
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.model.bridge import ModalBasis, modal_basis
-from vbisi.model.integration import MODAL_METHODS, Response, modal_response, newmark
+from vbisi.model.integration import MODAL_METHODS, ModalIntegrator, NewmarkIntegrator, Response
 from vbisi.model.params import GRAVITY, Beam
 
 if TYPE_CHECKING:
@@ -339,10 +339,13 @@ def bridge_modal_response(
     """
     if phi is None:
         phi = modes.at(x_axles)
-    f = np.einsum("kim,ki->km", phi, forces)
-    q = modal_response(modes.w2, modes.cm, f, dt, method)
-    profile = np.einsum("kim,km->ki", phi, q.x)
-    return q, profile
+    return _bridge_pass(ModalIntegrator(modes.w2, modes.cm, dt, method), phi, forces)
+
+
+def _bridge_pass(bridge: ModalIntegrator, phi: np.ndarray, forces: np.ndarray):
+    """:func:`bridge_modal_response` with the modes' integrator and shapes under the loads."""
+    q = bridge(np.einsum("kim,ki->km", phi, forces))
+    return q, np.einsum("kim,km->ki", phi, q.x)
 
 
 @single_threaded
@@ -426,12 +429,14 @@ def simulate(
         phi, dphi = modes.at(x_axles), None
 
     rate_map = np.linalg.solve(vehicle.M, vehicle.Cu) if vehicle.has_input_rate else None
+    # the same vehicle and bridge are integrated once per iteration: their matrices built once
+    newmark = NewmarkIntegrator(vehicle.M, vehicle.C, vehicle.K, dt)
+    bridge = ModalIntegrator(modes.w2, modes.cm, dt, bridge_integration)
 
     def vehicle_pass(u, ud):
         z0 = vehicle.static_displacement(u[0])
         if rate_map is None:
-            load = u @ vehicle.Ku.T
-            return newmark(vehicle.M, vehicle.C, vehicle.K, load, dt, z0, np.zeros(vehicle.n_dof))
+            return newmark(u @ vehicle.Ku.T, z0, np.zeros(vehicle.n_dof))
         # A damper to the road ("exact" rate): its load's step integral is Cu (u_k - u_{k-1})
         # exactly, whatever u' does between samples (on a road of linear segments it jumps at
         # every knot). Newmark's state depends on the load only through f_{k-1} + f_k, so the rate
@@ -440,7 +445,7 @@ def simulate(
         # u'_k). "backward" keeps VBI-2D's scheme: Newmark on the backward-difference rate.
         ue = _increment_rate(u, ud[0], dt) if road_rate == "exact" else ud
         load = u @ vehicle.Ku.T + ue @ vehicle.Cu.T
-        resp = newmark(vehicle.M, vehicle.C, vehicle.K, load, dt, z0, np.zeros(vehicle.n_dof))
+        resp = newmark(load, z0, np.zeros(vehicle.n_dof))
         return Response(resp.x, resp.v, resp.a + (ud - ue) @ rate_map.T)
 
     u, ud = r, rd
@@ -448,7 +453,7 @@ def simulate(
     residuals: list[float] = []
     for it in range(1, max_iter + 1):
         V = vehicle.contact_forces(resp.a)
-        q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi, method=bridge_integration)
+        q, profile = _bridge_pass(bridge, phi, V)
         u = r + profile
         if vehicle.has_input_rate:
             ud = rd + np.einsum("kim,km->ki", phi, q.v)
@@ -468,7 +473,7 @@ def simulate(
             f"(last relative change {residuals[-1]:.3g} > tol {tol:g})"
         )
     V = vehicle.contact_forces(resp.a)
-    q, profile = bridge_modal_response(modes, x_axles, V, dt, phi=phi, method=bridge_integration)
+    q, profile = _bridge_pass(bridge, phi, V)
     y_mid = q.x @ modes.at(np.array([beam.midspan]))[0]
     return SimulationResult(
         t=path.t,
