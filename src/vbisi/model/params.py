@@ -187,8 +187,58 @@ class QuarterCar:
         _check_positive(self, ("ms", "mu", "ks", "cs", "ku", "cu"), allow_zero=("cs", "cu"))
 
 
+class SupportedSpan:
+    """The supports of a bridge: what :class:`Beam` and :class:`Known` derive from their fields.
+
+    A base of dataclasses with the fields ``length`` (m), ``n_elements``, ``supports`` (m, or
+    None: both ends) and ``support_stiffness`` (N/m, or None: all rigid), validated by
+    ``_check_supports``.
+    """
+
+    length: float
+    n_elements: int
+    supports: tuple[float, ...] | None
+    support_stiffness: tuple[float, ...] | None
+
+    @property
+    def support_positions(self) -> tuple[float, ...]:
+        """The supports' positions, m (``(0, length)`` where ``supports`` is None)."""
+        return (0.0, float(self.length)) if self.supports is None else self.supports
+
+    @property
+    def simply_supported(self) -> bool:
+        """Whether the bridge is the default: rigid supports at both ends only."""
+        return self.supports is None and self.support_stiffness is None
+
+    @property
+    def midspan(self) -> float:
+        """Middle of the span nearest the bridge's middle, m (``length / 2`` when simply supported).
+
+        The point whose deflection a run reports as mid-span (``y_mid``); the first such span on
+        a tie (two equal spans: the middle of the first).
+        """
+        return _midspan(self.support_positions, self.length)
+
+    @property
+    def support_nodes(self) -> tuple[int, ...]:
+        """Node index of each support (nodes ``j = 0..n_elements`` at ``j length / n_elements``)."""
+        return tuple(round(x * self.n_elements / self.length) for x in self.support_positions)
+
+    @property
+    def rigid_nodes(self) -> tuple[int, ...]:
+        """Nodes whose deflection a rigid support holds at zero."""
+        k = self.support_stiffness or (math.inf,) * len(self.support_positions)
+        return tuple(j for j, kj in zip(self.support_nodes, k, strict=True) if math.isinf(kj))
+
+    @property
+    def springs(self) -> tuple[tuple[int, float], ...]:
+        """``(node, stiffness N/m)`` of each elastic support."""
+        k = self.support_stiffness or (math.inf,) * len(self.support_positions)
+        return tuple((j, kj) for j, kj in zip(self.support_nodes, k, strict=True) if not math.isinf(kj))
+
+
 @dataclass(frozen=True)
-class Beam:
+class Beam(SupportedSpan):
     """Simply supported Euler-Bernoulli beam (paper Eqs. 8-20).
 
     Attributes
@@ -249,42 +299,6 @@ class Beam:
         sup, kst = _check_supports(self.supports, self.support_stiffness, self.length, self.n_elements)
         object.__setattr__(self, "supports", sup)
         object.__setattr__(self, "support_stiffness", kst)
-
-    @property
-    def support_positions(self) -> tuple[float, ...]:
-        """The supports' positions, m (``(0, length)`` where ``supports`` is None)."""
-        return (0.0, float(self.length)) if self.supports is None else self.supports
-
-    @property
-    def simply_supported(self) -> bool:
-        """Whether the beam is the default: rigid supports at both ends only."""
-        return self.supports is None and self.support_stiffness is None
-
-    @property
-    def midspan(self) -> float:
-        """Middle of the span nearest the bridge's middle, m (``length / 2`` when simply supported).
-
-        The point whose deflection a run reports as mid-span (``y_mid``); the first such span on
-        a tie (two equal spans: the middle of the first).
-        """
-        return _midspan(self.support_positions, self.length)
-
-    @property
-    def support_nodes(self) -> tuple[int, ...]:
-        """Node index of each support (nodes ``j = 0..n_elements`` at ``j length / n_elements``)."""
-        return tuple(round(x * self.n_elements / self.length) for x in self.support_positions)
-
-    @property
-    def rigid_nodes(self) -> tuple[int, ...]:
-        """Nodes whose deflection a rigid support holds at zero."""
-        k = self.support_stiffness or (math.inf,) * len(self.support_positions)
-        return tuple(j for j, kj in zip(self.support_nodes, k, strict=True) if math.isinf(kj))
-
-    @property
-    def springs(self) -> tuple[tuple[int, float], ...]:
-        """``(node, stiffness N/m)`` of each elastic support."""
-        k = self.support_stiffness or (math.inf,) * len(self.support_positions)
-        return tuple((j, kj) for j, kj in zip(self.support_nodes, k, strict=True) if not math.isinf(kj))
 
     def to_dict(self) -> dict[str, object]:
         """Fields as plain Python values (EI as a list; the supports only where not the default)."""
@@ -421,7 +435,7 @@ TYRE_UNKNOWNS = ("cu1", "cu2")
 
 
 @dataclass(frozen=True)
-class Known:
+class Known(SupportedSpan):
     """What identification takes as known (paper Sec. 4.5.2).
 
     Attributes
@@ -441,7 +455,8 @@ class Known:
         Not used when ``cu_identified``.
     supports, support_stiffness : tuple of float or None
         The bridge's supports (m) and their stiffness (N/m), as :class:`Beam`'s (None: rigid
-        supports at both ends).
+        supports at both ends); :class:`SupportedSpan` derives the same positions, nodes and
+        mid-span from them.
     cu_identified : bool
         Whether the tyre damping is identified (default False): ``theta`` then ends with
         ``cu1, cu2`` (:data:`TYRE_UNKNOWNS`), 14 + Ne values instead of 12 + Ne.
@@ -476,28 +491,6 @@ class Known:
         sup, kst = _check_supports(self.supports, self.support_stiffness, self.length, self.n_elements)
         object.__setattr__(self, "supports", sup)
         object.__setattr__(self, "support_stiffness", kst)
-
-    @property
-    def support_positions(self) -> tuple[float, ...]:
-        """As :attr:`Beam.support_positions`, m."""
-        return (0.0, float(self.length)) if self.supports is None else self.supports
-
-    @property
-    def simply_supported(self) -> bool:
-        """Whether the bridge is the default: rigid supports at both ends only."""
-        return self.supports is None and self.support_stiffness is None
-
-    @property
-    def midspan(self) -> float:
-        """As :attr:`Beam.midspan`, m."""
-        return _midspan(self.support_positions, self.length)
-
-    @property
-    def rigid_nodes(self) -> tuple[int, ...]:
-        """As :attr:`Beam.rigid_nodes`."""
-        nodes = [round(x * self.n_elements / self.length) for x in self.support_positions]
-        k = self.support_stiffness or (math.inf,) * len(nodes)
-        return tuple(j for j, kj in zip(nodes, k, strict=True) if math.isinf(kj))
 
     @classmethod
     def from_truth(cls, vehicle: HalfCar, beam: Beam, *, cu_identified: bool = False) -> Known:
