@@ -17,16 +17,13 @@ import numpy as np
 import pytest
 import scipy.integrate
 
+from _tyre_cases import BEAM, CU, DAMPED, LEAD, identification, independent_crossing
 from vbisi.cli.commands import main
 from vbisi.inverse.kalman import extended_model
 from vbisi.inverse.objective import Measurement, Objective
 from vbisi.io.config import parse_identification
-from vbisi.model.params import TRUCK_VEHICLE, Beam, Known, pack
+from vbisi.model.params import TRUCK_VEHICLE, Known, pack
 from vbisi.model.vehicle import direct_input, half_car, tyre_lag
-
-CU = 1.0e4
-DAMPED = dataclasses.replace(TRUCK_VEHICLE, cu1=CU, cu2=1.5 * CU)
-
 
 # ---------------------------------------------------------------------------------------------
 # The model
@@ -129,17 +126,12 @@ def test_kalman_observation_is_the_equation_of_motion_with_the_input_rate():
 @pytest.fixture(scope="module")
 def independent_run():
     """A tyre-damped truck over a 20 m bridge, made by the independent full-FE generator."""
-    from vbisi.model.road import iso8608_profile
-    from vbisi.synth.independent import simulate_crossing
     from vbisi.synth.independent_raw import exact_run
 
-    beam = Beam(length=20.0, n_elements=5, EI=2.8e10, rhoA=1.2e4, alpha=0.5, beta=5e-4)
-    road = iso8608_profile("A", -60.0, 90.0, np.random.default_rng(11))
-    res = simulate_crossing(DAMPED, beam, road, 10.0, x_start=-25.0, x_after=15.0)
-    cols = exact_run(res, beam.length, lead=10.0)
+    cols = exact_run(independent_crossing(), BEAM.length, lead=LEAD)
     acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
     meas = Measurement(cols["t"], np.column_stack([cols["x1"], cols["x2"]]), acc)
-    return meas, beam
+    return meas, BEAM
 
 
 def test_objective_with_known_tyre_damping_fits_the_independent_generator(independent_run):
@@ -222,39 +214,11 @@ def test_kalman_objective_uses_the_tyre_damping(independent_run):
 # Configuration and the command line
 
 
-def _identification(extra_known: str = "") -> dict:
-    import tomllib
-
-    text = f"""
-[known]
-M = 13700
-D = 4.85
-length = 30
-elements = 7
-{extra_known}
-[prior]
-d1 = 2.18
-cs1 = 2e4
-cs2 = 2.5e4
-ks1 = 6e5
-ks2 = 5e5
-mu1 = 650
-mu2 = 650
-ku1 = 3e6
-ku2 = 3e6
-rhoA = 1.8e4
-alpha = 0.7
-beta = 0.005
-EI = 5.5e10
-"""
-    return tomllib.loads(text)
-
-
 def test_known_tyre_damping_is_read_and_written_only_when_given():
-    cfg = parse_identification(_identification("cu1 = 1e4\ncu2 = 8e3"))
+    cfg = parse_identification(identification("cu1 = 1e4\ncu2 = 8e3"))
     assert (cfg.known.cu1, cfg.known.cu2) == (1e4, 8e3)
     assert cfg.to_dict()["known"]["cu1"] == 1e4
-    plain = parse_identification(_identification())
+    plain = parse_identification(identification())
     assert (plain.known.cu1, plain.known.cu2) == (0.0, 0.0)
     assert set(plain.to_dict()["known"]) == {"M", "D", "length", "elements"}
     assert len(plain.to_dict()["prior"]) == 19

@@ -17,6 +17,8 @@ import tomllib
 import numpy as np
 import pytest
 
+from _tyre_cases import BEAM, DAMPED, IDENTIFICATION, LEAD, independent_crossing
+from _tyre_cases import identification as _ident
 from vbisi.cli.commands import main
 from vbisi.errors import InputError
 from vbisi.inverse.prior import DEFAULT_PRIOR, LogPrior, PriorWidths
@@ -31,38 +33,6 @@ from vbisi.model.params import (
     parameter_names,
     unpack,
 )
-
-DAMPED = dataclasses.replace(TRUCK_VEHICLE, cu1=1.0e4, cu2=1.5e4)
-BEAM = Beam(length=20.0, n_elements=5, EI=2.8e10, rhoA=1.2e4, alpha=0.5, beta=5e-4)
-
-IDENTIFICATION = """
-[known]
-M = 13700
-D = 4.85
-length = 30
-elements = 7
-{known}
-[prior]
-d1 = 2.18
-cs1 = 2e4
-cs2 = 2.5e4
-ks1 = 6e5
-ks2 = 5e5
-mu1 = 650
-mu2 = 650
-ku1 = 3e6
-ku2 = 3e6
-rhoA = 1.8e4
-alpha = 0.7
-beta = 0.005
-EI = 5.5e10
-{prior}
-"""
-
-
-def _ident(known: str = "", prior: str = "") -> dict:
-    return tomllib.loads(IDENTIFICATION.format(known=known, prior=prior))
-
 
 # ---------------------------------------------------------------------------------------------
 # The layout
@@ -209,18 +179,15 @@ def independent_files(tmp_path_factory):
     """A tyre-damped truck over a 20 m bridge by the independent full-FE generator, written as a
     run CSV (exact, and with white noise on the accelerations), and its true f1."""
     from vbisi.io.files import write_csv
-    from vbisi.model.road import iso8608_profile
-    from vbisi.synth.independent import simulate_crossing
     from vbisi.synth.independent_raw import exact_run
 
-    road = iso8608_profile("A", -60.0, 90.0, np.random.default_rng(11))
-    res = simulate_crossing(DAMPED, BEAM, road, 10.0, x_start=-25.0, x_after=15.0)
+    res = independent_crossing()
     out = tmp_path_factory.mktemp("independent")
-    write_csv(out / "exact.csv", exact_run(res, BEAM.length, lead=10.0))
+    write_csv(out / "exact.csv", exact_run(res, BEAM.length, lead=LEAD))
     noise = (0.02, 0.02, 0.05, 0.05)
     write_csv(
         out / "noise.csv",
-        exact_run(res, BEAM.length, lead=10.0, noise_rms=noise, rng=np.random.default_rng(5)),
+        exact_run(res, BEAM.length, lead=LEAD, noise_rms=noise, rng=np.random.default_rng(5)),
     )
     return out, float(res.truth["bridge_frequencies_hz"][0])
 
