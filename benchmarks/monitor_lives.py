@@ -44,14 +44,13 @@ import argparse
 import dataclasses
 import json
 import time
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from vbisi.app.life import MONTH_DAYS, LifeSpec, identification_text, plan_life, simulate_life_crossing
-from vbisi.io.config import parse_identification, parse_scenario
+from _pools import base_scenario, identified_crossings, prior_error  # noqa: F401 (monitor_campaigns.py)
+from _pools import build_pools as _build_pools
+from vbisi.app.life import MONTH_DAYS, LifeSpec
 from vbisi.monitor.change import Estimates, detect_change, element_series, scan_change, stiffness_projection
 
 N_EL = 7
@@ -73,36 +72,13 @@ index and every element's combination c_j; ``mid``: c_2..c_6 only. Location as `
 index's check)."""
 
 
-def base_scenario():
-    text = resources.files("vbisi").joinpath("presets", "paper.toml").read_text("utf-8")
-    return parse_scenario(tomllib.loads(text), "preset:paper")
-
-
-def prior_error(n: int) -> np.ndarray:
-    rng = np.random.default_rng(2024)
-    f = np.ones(n)
-    f[:9] = rng.uniform(0.8, 1.2, 9)  # vehicle
-    f[9:] = rng.uniform(0.9, 1.1, n - 9)  # bridge: rhoA, alpha, beta, EI_j
-    return f
-
-
 def identify_pool(base, damage, noise, n, seed, *, season=False, months=(0, 1), generator="fast"):
     """Identify the crossings of months ``months`` (per_month ``n``) of one life plan."""
-    from vbisi.app.workflows import identify_runs
-    from vbisi.inverse.objective import Measurement
-
     m0, m1 = months
     spec = LifeSpec(months_healthy=m0, months_damaged=m1 - m0, per_month=n, damage=damage,
                     noise_fraction=noise, seed=seed, seasonal_f1=0.03 if season else 0.0)  # fmt: skip
-    rows, err = [], None
-    for c in (c for c in plan_life(base, spec) if c.day >= m0 * MONTH_DAYS):
-        cr = simulate_life_crossing(c, generator)
-        res_t = cr.result.t if generator == "fast" else cr.t
-        res_x = cr.result.x_axles if generator == "fast" else cr.x_axles
-        cfg = parse_identification(tomllib.loads(identification_text(base, c)))
-        err = prior_error(cfg.prior.size) if err is None else err
-        cfg = dataclasses.replace(cfg, prior=cfg.prior * err)
-        res = identify_runs(Measurement(res_t, res_x, cr.acc), cfg)
+    rows = []
+    for c, cfg, res in identified_crossings(base, spec, generator, first_day=m0 * MONTH_DAYS):
         u = res.uncertainty or {}
         up, ud = u.get("parameters", {}), u.get("derived", {})
         names = list(res.params)
@@ -167,19 +143,8 @@ def pool_specs() -> list[tuple[str, dict]]:
 
 
 def build_pools(cache: Path, only=None) -> None:
-    base = base_scenario()
-    cache.mkdir(parents=True, exist_ok=True)
-    for key, kw in pool_specs():
-        path = cache / f"{key}.json"
-        if path.is_file() or (only is not None and key not in only):
-            continue
-        t0 = time.process_time()
-        rows = identify_pool(base, **kw)
-        path.write_text(json.dumps(rows))
-        print(
-            f"  pool {key}: {len(rows)} crossings identified in {time.process_time() - t0:.0f} CPU s",
-            flush=True,
-        )
+    """Identify and cache the pools of :func:`pool_specs` not cached yet (``_pools.build_pools``)."""
+    _build_pools(cache, pool_specs(), identify_pool, only)
 
 
 def load(cache: Path, prefix: str):

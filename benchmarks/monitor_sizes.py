@@ -22,33 +22,17 @@ Each row keeps, per quantity, the posterior value and log-sd, the prior's value 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import time
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from vbisi.app.life import LifeSpec, identification_text, plan_life, simulate_life_crossing
-from vbisi.io.config import parse_identification, parse_scenario
+from _pools import build_pools as _build_pools
+from _pools import identified_crossings
+from vbisi.app.life import LifeSpec
 
 N_EL = 7
 QUANTITIES = ("f1_hz", *(f"EI_{j + 1}" for j in range(N_EL)))
-
-
-def base_scenario():
-    text = resources.files("vbisi").joinpath("presets", "paper.toml").read_text("utf-8")
-    return parse_scenario(tomllib.loads(text), "preset:paper")
-
-
-def prior_error(n: int) -> np.ndarray:
-    rng = np.random.default_rng(2024)
-    f = np.ones(n)
-    f[:9] = rng.uniform(0.8, 1.2, 9)  # vehicle
-    f[9:] = rng.uniform(0.9, 1.1, n - 9)  # bridge: rhoA, alpha, beta, EI_j
-    return f
 
 
 def true_f1(beam) -> float:
@@ -58,22 +42,13 @@ def true_f1(beam) -> float:
 
 
 def identify_pool(base, damage, n, seed, generator="fast", noise=0.05):
-    from vbisi.app.workflows import identify_runs
     from vbisi.inverse.identifiability import log_modal
-    from vbisi.inverse.objective import Measurement
     from vbisi.model.params import parameter_names
 
     spec = LifeSpec(months_healthy=0, months_damaged=1, per_month=n, damage=damage, noise_fraction=noise,
                     seed=seed)  # fmt: skip
-    rows, err = [], None
-    for c in plan_life(base, spec):
-        cr = simulate_life_crossing(c, generator)
-        t = cr.result.t if generator == "fast" else cr.t
-        x = cr.result.x_axles if generator == "fast" else cr.x_axles
-        cfg = parse_identification(tomllib.loads(identification_text(base, c)))
-        err = prior_error(cfg.prior.size) if err is None else err
-        cfg = dataclasses.replace(cfg, prior=cfg.prior * err)
-        res = identify_runs(Measurement(t, x, cr.acc), cfg)
+    rows = []
+    for c, cfg, res in identified_crossings(base, spec, generator):
         u = res.uncertainty or {}
         prior = dict(zip(parameter_names(cfg.known.n_elements), cfg.prior.tolist(), strict=True))
         prior["f1_hz"] = float(np.exp(log_modal(cfg.prior, cfg.known)[0]))
@@ -110,16 +85,8 @@ def pool_specs():
 
 
 def build_pools(cache: Path, only=None) -> None:
-    base = base_scenario()
-    cache.mkdir(parents=True, exist_ok=True)
-    for key, kw in pool_specs():
-        path = cache / f"{key}.json"
-        if path.is_file() or (only is not None and key not in only):
-            continue
-        t0 = time.process_time()
-        rows = identify_pool(base, **kw)
-        path.write_text(json.dumps(rows))
-        print(f"  pool {key}: {len(rows)} crossings in {time.process_time() - t0:.0f} CPU s", flush=True)
+    """Identify and cache the pools of :func:`pool_specs` not cached yet (``_pools.build_pools``)."""
+    _build_pools(cache, pool_specs(), identify_pool, only)
 
 
 def load(cache: Path, key: str):
