@@ -1,14 +1,22 @@
 """Benchmark of the coupled forward simulation (``vbisi.model.simulation.simulate``).
 
-Run ``python benchmarks/bench_simulate.py`` (``--repeats N``, ``--no-fresh``). For each case it
-prints the median wall time of ``simulate`` over the repeats (after one warm-up call, timed on
-its own), the coupling iterations, the peak traced memory (tracemalloc, one extra call) and the
-same for a plain reference written here: the same vehicle <-> bridge iteration with
-``newmark_reference`` for the vehicle and for the *full* FE bridge (no modal decoupling). The
-speed-up is reference / vbisi; simulate's Newmark bridge option and the reference must agree
-to 1e-9 (the default, the exact modal recurrence, has no period error, so differs from both by
-Newmark's ~1e-5). Then, from fresh processes: the import, the first call, and the whole
-``vbisi simulate --preset paper`` command (targets: 20 ms and 1 s).
+Run ``python benchmarks/bench_simulate.py`` (``--repeats N``, ``--fresh N``, ``--no-fresh``,
+``--blas-threads N``, ``--baseline SRC``). For each case it prints the median wall time of
+``simulate`` over the repeats (after one warm-up call, timed on its own), the coupling
+iterations, the peak traced memory (tracemalloc, one extra call) and the same for a plain
+reference written here: the same vehicle <-> bridge iteration with ``newmark_reference`` for the
+vehicle and for the *full* FE bridge (no modal decoupling). The speed-up is reference / vbisi;
+simulate's Newmark bridge option and the reference must agree to 1e-9 (the default, the exact
+modal recurrence, has no period error, so differs from both by Newmark's ~1e-5). Then, from
+``--fresh`` fresh processes (median and minimum): the import, the first call (wall and CPU
+time; the paper case) and the whole ``vbisi simulate --preset paper`` command (targets: 20 ms
+and 1 s), and whether the first call built threadpoolctl's controller (its scan of every loaded
+library costs ~15-20 ms; :mod:`vbisi.base.blas` skips it where the environment pins BLAS to one
+thread).
+
+``--baseline SRC`` (e.g. another checkout's ``src``) times that tree too, in the same run:
+its warm calls in a child process and its fresh processes interleaved with this tree's, so that
+both see the same load (on a shared machine compare only numbers of one run).
 
 BLAS threads: on a small or busy machine, OpenBLAS's threads make the eigen-decomposition of a
 few-dozen-DOF beam (a millisecond of work) take 100+ ms, so the table is printed twice: with the
@@ -17,7 +25,8 @@ environment as it is, and from a child process with ``OPENBLAS_NUM_THREADS`` /
 
 Cases: (a) the paper's case (preset ``paper``: Table 2 vehicle, 7 elements, 8.1 m/s, ~5 s at
 1 kHz, ISO 8608 class A road, seed 1) and (b) the same with 40 elements.
-Targets (issue): (a) <= 20 ms, (b) <= 100 ms.
+Targets (issue 27): (a) <= 20 ms warm and for the first call of a fresh process, (b) <= 100 ms;
+the whole command <= 1 s.
 """
 
 from __future__ import annotations
@@ -136,53 +145,137 @@ def _blas_threads() -> str:
     return "default" if values == {None} else ",".join(sorted(v or "-" for v in values))
 
 
-_FRESH_SNIPPET = """
-import time
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# Run in a fresh interpreter with the tree under test first on the path. It defines the case
+# itself (the same as make_case(7)) so that a baseline tree needs no copy of this script.
+_CASE_SNIPPET = """
+import sys, time
 t0 = time.perf_counter()
-from benchmarks.bench_simulate import make_case
-from vbisi.model.simulation import simulate
-case = make_case(7)
-t1 = time.perf_counter()
-simulate(*case)
-t2 = time.perf_counter()
-print(f"{t1 - t0:.4f} {t2 - t1:.4f}")
+import numpy as np
+from vbisi.model.params import PAPER_BEAM, PAPER_VEHICLE
+from vbisi.model.road import iso8608_profile
+from vbisi.model.simulation import constant_speed_path, simulate
+from vbisi.model.vehicle import half_car
+def make_case(n_elements):
+    from dataclasses import replace
+    D = PAPER_VEHICLE.wheelbase
+    path = constant_speed_path(8.1, 1e-3, -3.0, 33.0, D)
+    road = iso8608_profile("A", -3.0 - D - 1.0, float(path.x[-1]) + 1.0, np.random.default_rng(1))
+    beam = replace(PAPER_BEAM, n_elements=n_elements, EI=PAPER_BEAM.EI[0])
+    return half_car(PAPER_VEHICLE), beam, road, path
 """
 
+_FRESH_SNIPPET = (
+    _CASE_SNIPPET
+    + """
+case = make_case(7)
+t1, c1 = time.perf_counter(), time.process_time()
+simulate(*case)
+t2, c2 = time.perf_counter(), time.process_time()
+print(f"{t1 - t0:.5f} {t2 - t1:.5f} {c2 - c1:.5f} {int('threadpoolctl' in sys.modules)}")
+"""
+)
 
-def fresh_process_seconds(repeats: int = 3) -> tuple[float, float, float] | None:
-    """Median over fresh processes: import, first ``simulate`` call (the paper case), command.
+_WARM_SNIPPET = (
+    _CASE_SNIPPET
+    + """
+import statistics
+out = []
+for ne in (7, 40):
+    case = make_case(ne)
+    simulate(*case)
+    w = []
+    for _ in range(int(sys.argv[1])):
+        t0 = time.perf_counter()
+        simulate(*case)
+        w.append(time.perf_counter() - t0)
+    out += [statistics.median(w), min(w)]
+print(" ".join(f"{v:.6f}" for v in out))
+"""
+)
+
+
+def _env_for(src: str) -> dict[str, str]:
+    return dict(os.environ, PYTHONPATH=src + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
+def warm_seconds(src: str, repeats: int) -> tuple[float, float, float, float] | None:
+    """Median and minimum warm ``simulate`` call of the paper case and of 40 elements, for ``src``."""
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", _WARM_SNIPPET, str(repeats)],
+            capture_output=True, text=True, env=_env_for(src), cwd=ROOT, timeout=600, check=True,
+        )  # fmt: skip
+        return tuple(float(v) for v in out.stdout.split()[-4:])  # type: ignore[return-value]
+    except (subprocess.SubprocessError, OSError, ValueError):
+        return None
+
+
+def _fresh_once(src: str) -> tuple[float, float, float, float, float]:
+    out = subprocess.run(
+        [sys.executable, "-c", _FRESH_SNIPPET],
+        capture_output=True, text=True, env=_env_for(src), cwd=ROOT, timeout=600, check=True,
+    )  # fmt: skip
+    imp, first, first_cpu, scanned = (float(v) for v in out.stdout.split()[-4:])
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", tmp],
+            capture_output=True, env=_env_for(src), cwd=ROOT, timeout=600, check=True,
+        )  # fmt: skip
+        command = time.perf_counter() - t0
+    return imp, first, first_cpu, command, scanned
+
+
+def fresh_process_seconds(srcs: list[str], repeats: int = 5) -> dict[str, list[tuple]] | None:
+    """Fresh processes for each tree of ``srcs``, interleaved: per tree one tuple a repeat of the
+    import, the first ``simulate`` call (wall, CPU), the whole command (s) and whether the first
+    call loaded threadpoolctl (1/0).
 
     The command is the whole ``vbisi simulate --preset paper`` (``python -m vbisi``) into a
     temporary folder: interpreter start, imports, the simulation and its files.
     """
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    env = dict(os.environ, PYTHONPATH=os.path.join(root, "src") + os.pathsep + root)
-    imports, firsts, commands = [], [], []
+    rows: dict[str, list[tuple]] = {src: [] for src in srcs}
     try:
         for _ in range(repeats):
-            out = subprocess.run(
-                [sys.executable, "-c", _FRESH_SNIPPET],
-                capture_output=True, text=True, env=env, cwd=root, timeout=600, check=True,
-            )  # fmt: skip
-            a, b = (float(v) for v in out.stdout.split()[-2:])
-            imports.append(a)
-            firsts.append(b)
-            with tempfile.TemporaryDirectory() as tmp:
-                t0 = time.perf_counter()
-                subprocess.run(
-                    [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", tmp],
-                    capture_output=True, env=env, cwd=root, timeout=600, check=True,
-                )  # fmt: skip
-                commands.append(time.perf_counter() - t0)
+            for src in srcs:
+                rows[src].append(_fresh_once(src))
     except (subprocess.SubprocessError, OSError, ValueError):
         return None
-    return statistics.median(imports), statistics.median(firsts), statistics.median(commands)
+    return rows
+
+
+def _print_fresh(rows: dict[str, list[tuple]], labels: dict[str, str]) -> None:
+    n = len(next(iter(rows.values())))
+    target = TARGETS_MS["paper (7 elements)"]
+    print(f"fresh processes (median / min of {n}, interleaved), paper case:")
+    head = (
+        f"{'tree':<10}{'import ms':>11}{'1st call ms':>13}{'min':>7}{'cpu ms':>8}{'target':>8}"
+        f"{'command s':>11}{'min':>7}{'target':>8}  threadpoolctl"
+    )
+    print(head)
+    print("-" * len(head))
+    for src, r in rows.items():
+        imp, first, cpu, cmd, scanned = (list(c) for c in zip(*r, strict=True))
+        med = statistics.median(first)
+        ok = "ok" if med * 1e3 <= target else "MISS"
+        ok_cmd = "ok" if statistics.median(cmd) <= COMMAND_TARGET_S else "MISS"
+        print(
+            f"{labels[src]:<10}{statistics.median(imp) * 1e3:>11.0f}{med * 1e3:>13.1f}"
+            f"{min(first) * 1e3:>7.1f}"
+            f"{statistics.median(cpu) * 1e3:>8.1f}{target:>6.0f} {ok:<2}{statistics.median(cmd):>11.2f}"
+            f"{min(cmd):>7.2f}{COMMAND_TARGET_S:>6.0f} {ok_cmd:<2}  "
+            f"{'loaded' if max(scanned) else 'not loaded'}"
+        )
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7, help="timed repeats after a warm-up (>= 5)")
     parser.add_argument("--no-fresh", action="store_true", help="skip the fresh-process timings")
+    parser.add_argument("--fresh", type=int, default=5, help="fresh processes per tree (default 5)")
+    parser.add_argument("--baseline", help="another tree's src folder, timed alongside (e.g. main's)")
     parser.add_argument(
         "--blas-threads",
         type=int,
@@ -246,20 +339,29 @@ def main(argv=None) -> int:
         )
         if it != it_ref:
             print(f"  note: reference took {it_ref} iterations")
+    src = os.path.join(ROOT, "src")
+    labels = {src: "this"}
+    if args.baseline:
+        base = os.path.abspath(args.baseline)
+        labels[base] = "baseline"
+        warm = warm_seconds(base, repeats)
+        if warm is None:
+            print(f"baseline {base}: unavailable")
+        else:
+            print(
+                f"baseline {base} (child process): paper case {warm[0] * 1e3:.1f} ms median "
+                f"({warm[1] * 1e3:.1f} min), 40 elements {warm[2] * 1e3:.1f} ms ({warm[3] * 1e3:.1f} min)"
+            )
     if not args.no_fresh:
-        fresh = fresh_process_seconds()
+        fresh = fresh_process_seconds(list(labels), max(1, args.fresh))
         if fresh is None:
             print("fresh process: unavailable")
         else:
-            print(
-                f"fresh process (median of 3), paper case: import {fresh[0] * 1e3:.0f} ms, first simulate "
-                f"call {fresh[1] * 1e3:.1f} ms (target {TARGETS_MS['paper (7 elements)']:.0f}); whole "
-                f"`vbisi simulate --preset paper` {fresh[2]:.2f} s (target {COMMAND_TARGET_S:.0f} s)"
-            )
+            _print_fresh(fresh, labels)
     if args.blas_threads is None:
         print()
         sys.stdout.flush()
-        cmd = [sys.executable, os.path.abspath(__file__), "--repeats", str(repeats), "--no-fresh"]
+        cmd = [sys.executable, os.path.abspath(__file__), *(sys.argv[1:] if argv is None else argv)]
         subprocess.run([*cmd, "--blas-threads", "1"], check=False)
     return 0
 
