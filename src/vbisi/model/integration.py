@@ -294,10 +294,9 @@ class ModalIntegrator:
 
     Parameters
     ----------
-    w2 : ndarray, shape (n_modes,)
-        Squared circular frequencies, rad^2/s^2.
-    cm : ndarray, shape (n_modes,)
-        Modal damping ``alpha + beta w2``, 1/s.
+    w2, cm : ndarray, shape (n_modes,)
+        The modes' squared circular frequencies (rad^2/s^2) and damping ``alpha + beta w2``
+        (1/s), as :func:`exact_modal`'s.
     dt : float
         Time step, s.
     method : {"exact", "newmark"}
