@@ -16,6 +16,17 @@ SRC = str(Path(__file__).resolve().parents[1] / "src")
 ALL_VARIABLES = sorted({v for names in THREAD_VARIABLES.values() for v in names})
 
 
+def _build_families() -> list[str | None]:
+    """The BLAS families NumPy and SciPy were built against (their ``show_config``)."""
+    import numpy
+    import scipy
+
+    return [
+        blas_family(str(m.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]))
+        for m in (numpy, scipy)
+    ]
+
+
 def _run(code: str, **env_vars: str) -> dict:
     """``code``'s last printed JSON line, run in a fresh interpreter with only ``env_vars`` set
     of the BLAS thread variables."""
@@ -107,13 +118,7 @@ print(json.dumps({"needed": limiting_needed(), "iterations": res.iterations,
 def test_simulate_skips_the_library_scan_where_the_environment_pins_blas(variable):
     """threadpoolctl's controller scans every loaded library (~15-20 ms, a whole simulation):
     with the BLAS pinned to one thread by the environment, simulate never imports it."""
-    import numpy
-    import scipy
-
-    families = [
-        blas_family(str(m.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]))
-        for m in (numpy, scipy)
-    ]
+    families = _build_families()
     if not pinned_by_environment(families, {variable: "1"}):
         pytest.skip(f"{variable} does not pin this build's BLAS ({families})")
     out = _run(_SIMULATE, **{variable: "1"})
@@ -124,3 +129,19 @@ def test_simulate_skips_the_library_scan_where_the_environment_pins_blas(variabl
     out = _run(_SIMULATE)
     assert out["needed"] is True
     assert out["threadpoolctl"] is True
+
+
+def test_simulate_command_skips_the_library_scan_where_the_environment_pins_blas(tmp_path):
+    """The whole `vbisi simulate --preset paper` with ``OMP_NUM_THREADS=1``: no threadpoolctl."""
+    families = _build_families()
+    if not pinned_by_environment(families, {"OMP_NUM_THREADS": "1"}):
+        pytest.skip(f"OMP_NUM_THREADS does not pin this build's BLAS ({families})")
+    code = (
+        "import contextlib, io, json, runpy, sys\n"
+        f"sys.argv = ['vbisi', 'simulate', '--preset', 'paper', '--out', {str(tmp_path / 's')!r}]\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    runpy.run_module('vbisi', run_name='__main__')\n"
+        "print(json.dumps({'threadpoolctl': 'threadpoolctl' in sys.modules}))"
+    )
+    assert _run(code, OMP_NUM_THREADS="1") == {"threadpoolctl": False}
+    assert (tmp_path / "s" / "run.csv").is_file()
