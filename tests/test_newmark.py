@@ -8,7 +8,17 @@ import numpy as np
 import pytest
 
 from vbisi.model.bridge import beam_matrices, modal_basis, shape_matrix
-from vbisi.model.integration import integrate_acceleration, newmark, newmark_modal, newmark_reference
+from vbisi.model.integration import (
+    ModalIntegrator,
+    NewmarkIntegrator,
+    RecurrencePlan,
+    exact_modal,
+    integrate_acceleration,
+    linear_recurrence,
+    newmark,
+    newmark_modal,
+    newmark_reference,
+)
 from vbisi.model.params import Beam
 
 
@@ -125,6 +135,45 @@ def test_modal_kernel_equals_reference_per_mode():
 # ---------------------------------------------------------------------------------------------
 # the reference against closed forms
 # ---------------------------------------------------------------------------------------------
+
+
+def test_integrators_reused_for_other_loads_equal_a_fresh_integration():
+    """simulate builds the vehicle's and the bridge's integrators once and calls them each
+    coupling iteration: a call must not depend on the calls before it (no state carried over),
+    and must be the plain Newmark loop's result."""
+    rng = np.random.default_rng(8)
+    M, C, K = _random_system(rng, 3)
+    dt = 2e-3
+    nm = NewmarkIntegrator(M, C, K, dt)
+    w2, cm = rng.uniform(10.0, 1e4, 5), rng.uniform(0.0, 3.0, 5)
+    modal = {m: ModalIntegrator(w2, cm, dt, m) for m in ("exact", "newmark")}
+    for n_steps in (700, 333, 700):  # another length in between: its own plan
+        f = rng.standard_normal((n_steps, 3)) * 1e3
+        x0, v0 = rng.standard_normal(3) * 1e-3, rng.standard_normal(3) * 1e-2
+        _assert_same(nm(f, x0, v0), newmark(M, C, K, f, dt, x0, v0), 0.0)
+        _assert_same(nm(f, x0, v0), newmark_reference(M, C, K, f, dt, x0, v0), 1e-12)
+        fm = rng.standard_normal((n_steps, 5))
+        _assert_same(modal["newmark"](fm), newmark_modal(w2, cm, fm, dt), 0.0)
+        plain = newmark_reference(np.eye(5), np.diag(cm), np.diag(w2), fm, dt)
+        _assert_same(modal["newmark"](fm), plain, 1e-12)
+        _assert_same(modal["exact"](fm), exact_modal(w2, cm, fm, dt), 0.0)
+
+
+def test_recurrence_plan_equals_stepping_and_checks_its_inputs():
+    rng = np.random.default_rng(9)
+    A = 0.4 * rng.standard_normal((3, 2, 2))
+    plan = RecurrencePlan(A, 100, block=8)
+    for _ in range(2):
+        w = rng.standard_normal((3, 100, 2))
+        s, want = plan(w), np.empty_like(w)
+        state = np.zeros((3, 2))
+        for k in range(100):  # the definition: s_k = A s_{k-1} + w_k
+            state = np.einsum("bij,bj->bi", A, state) + w[:, k]
+            want[:, k] = state
+        np.testing.assert_allclose(s, want, rtol=0, atol=1e-12 * np.abs(want).max())
+        np.testing.assert_array_equal(s, linear_recurrence(A, w, block=8))
+    with pytest.raises(ValueError, match="100 steps"):
+        plan(np.zeros((3, 99, 2)))
 
 
 def test_equation_of_motion_holds_at_every_step():
