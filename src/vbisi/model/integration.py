@@ -111,7 +111,9 @@ def newmark_reference(
 # whole time history is one linear recurrence s_k = A s_{k-1} + w_k, run in blocked matrix
 # products (:func:`linear_recurrence`), a stack of 2 x 2 systems for the decoupled modes. No numba
 # here: a fresh process pays numba's ~0.2 s start-up on its first compiled call, ten times a
-# whole simulation of the paper's case.
+# whole simulation of the paper's case. The matrices of a recurrence depend only on the system and
+# the step: :class:`NewmarkIntegrator` and :class:`ModalIntegrator` build them once
+# (:class:`RecurrencePlan`) for the loads of every coupling iteration.
 
 
 def linear_recurrence(A: np.ndarray, w: np.ndarray, block: int = 16) -> np.ndarray:
