@@ -145,3 +145,34 @@ def test_simulate_command_skips_the_library_scan_where_the_environment_pins_blas
     )
     assert _run(code, OMP_NUM_THREADS="1") == {"threadpoolctl": False}
     assert (tmp_path / "s" / "run.csv").is_file()
+
+
+def _command_code(out_dir) -> str:
+    return (
+        "import contextlib, io, json, os, runpy, sys\n"
+        f"sys.argv = ['vbisi', 'simulate', '--preset', 'paper', '--out', {str(out_dir)!r}]\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    runpy.run_module('vbisi', run_name='__main__')\n"
+        "print(json.dumps({'threadpoolctl': 'threadpoolctl' in sys.modules,\n"
+        "                  'openblas': os.environ.get('OPENBLAS_NUM_THREADS')}))"
+    )
+
+
+def test_the_command_pins_blas_itself_unless_the_user_set_a_thread_count(tmp_path):
+    """A fresh `vbisi` process with no thread variable set runs its BLAS on one thread from the
+    start (so no library scan); a user's own setting is left as it is (and then limited at run time)."""
+    families = _build_families()
+    if not pinned_by_environment(families, {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}):
+        pytest.skip(f"the command's pin does not cover this build's BLAS ({families})")
+    assert _run(_command_code(tmp_path / "a")) == {"threadpoolctl": False, "openblas": "1"}
+    assert _run(_command_code(tmp_path / "b"), OPENBLAS_NUM_THREADS="2") == {
+        "threadpoolctl": True,
+        "openblas": "2",
+    }
+    assert (tmp_path / "a" / "run.csv").is_file() and (tmp_path / "b" / "run.csv").is_file()
+
+
+def test_the_pin_covers_every_variable_a_blas_reads():
+    from vbisi.cli.commands import BLAS_THREAD_VARIABLES
+
+    assert set(BLAS_THREAD_VARIABLES) == set(ALL_VARIABLES)
