@@ -67,7 +67,8 @@ def crossings(bridge: str, campaign: int, n: int, cache: Path, noise: float = 1.
     speeds = rng.uniform(7.0, 10.0, n)
     runs, f1 = [], None
     for k in range(n):
-        path = cache / f"{bridge}-c{campaign}-{k}-n{noise:g}.pkl"
+        # (keyed by n too: the speeds are drawn after the n biases, so crossing k depends on n)
+        path = cache / f"{bridge}-c{campaign}-N{n}-{k}-n{noise:g}.pkl"
         if path.exists():
             cols, f1 = pickle.loads(path.read_bytes())
         else:

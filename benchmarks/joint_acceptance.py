@@ -1,0 +1,414 @@
+"""Issue 25's acceptance over many campaigns: field-like sessions, a shared road, the joint f1.
+
+Campaigns from the independent generator (:mod:`vbisi.synth.independent`, a monolithic full-FE
+model that is not vbisi's simulator; raw logs by :mod:`vbisi.synth.independent_raw`): on a
+bridge of :mod:`vbisi.experiments.robustness` (``L30-3.05Hz``, ``L20-6.0Hz``, ``L30.9-18.6Hz``),
+``--crossings`` crossings (default 12) by the stiff truck over one ISO 8608 class A road per
+campaign, of one of two kinds (as ``benchmarks/track_speed.py``): ``short-wave`` (0.01-4
+cycles/m) or ``smooth`` (0.01-1 cycles/m). Each crossing is a raw session (tilted tri-axial
+sensors, engine lines, 10 Hz GPS with its own along-track bias ``b``, ``|b|`` ~ U(0.2, 0.6) m with
+a random sign, a random walk and a latency), at its own speed (U(7, 10) m/s, speeding up before
+the bridge and braking on it), put through :func:`vbisi.field.preprocess` (``axle_delay`` on, the
+default) and identified the way ``vbisi batch --joint`` runs a campaign with ``[joint] road =
+"shared"`` (:func:`vbisi.app.workflows.identify_runs`, the default ``[method]`` and
+``[nuisance]``; prior the truth x U(0.8, 1.2) per parameter, seeded per campaign).
+
+Per campaign:
+
+- relative offsets: RMS of (estimate - mean) - (truth - mean), from the registration alone and
+  after the joint fit; a crossing's true offset is the mean over its run of the true front-axle
+  position less the preprocessed one (the GPS bias, walk and latency as preprocessing left them);
+- the absolute offset (the runs' mean offset): its error, and whether ``mean +- 1.96 s`` holds the
+  truth, ``s`` the median run's offset std (the runs are registered to millimetres, so a run's
+  std is the common offset's);
+- the shared road's RMS error over the true road's RMS in 0.15-2 cycles/m, where the estimated
+  offsets put it (``benchmarks/joint_shared_road.py``'s ``road_error``), and at the true absolute
+  position (its shape);
+- f1's error and whether its 95 % interval holds the truth.
+
+Per session: the preprocessed track speed's RMS error against the generator's speed on the run's
+clock (m/s), ``axle_delay`` on and off; on ``smooth`` sessions of the first ``--singles``
+crossings of a campaign (default 4), single-crossing f1 (``vbisi identify``'s
+``identify_runs``) with ``axle_delay`` on and off.
+
+    nice -n 5 python benchmarks/joint_acceptance.py --out /tmp/jacc \\
+        --bridges L30-3.05Hz L20-6.0Hz --roads short-wave smooth --campaigns 3
+
+Sessions are cached under OUT/sessions (a crossing depends on its bridge, road kind, campaign and
+index only, so a campaign's first N crossings are the same for every N), fits under OUT/fits
+keyed by bridge, road kind, campaign, N and variant; a rerun only computes what is missing.
+Prints a Markdown table per campaign and a summary against each target (fractions with a
+Clopper-Pearson 95 % interval); writes OUT/joint_acceptance.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import joint_shared_road as S
+from vbisi.experiments import robustness as R
+
+ROADS = {"short-wave": 4.0, "smooth": 1.0}
+"""Road kinds: the profile's top wavenumber, cycles/m (``benchmarks/track_speed.py``'s)."""
+BRIDGES = ("L30-3.05Hz", "L20-6.0Hz", "L30.9-18.6Hz")
+F1_BRIDGES = ("L30-3.05Hz", "L20-6.0Hz")
+"""The bridges whose joint f1 target is 1 %."""
+VEHICLE = "stiff"
+SEED = 8_100_000
+"""Offset of this benchmark's seeds."""
+
+
+def _seed(bridge: str, road: str, campaign: int) -> list[int]:
+    return [SEED, list(R.BRIDGES).index(bridge), list(ROADS).index(road), campaign]
+
+
+def road_profile(bridge: str, road: str, campaign: int):
+    """The campaign's road (one ISO 8608 class A profile under every crossing)."""
+    from vbisi.model.road import iso8608_profile
+
+    beam = R.BRIDGES[bridge]
+    rng = np.random.default_rng([*_seed(bridge, road, campaign), 0])
+    return iso8608_profile("A", -60.0, beam.length + 80.0, rng, band=(0.01, ROADS[road]))
+
+
+def _track(run, truth: dict) -> dict[str, float]:
+    """A preprocessed run's speed error (RMS, largest; m/s) and its true offset (m)."""
+    from vbisi.synth.independent import SpeedProfile
+
+    path = truth["path"]
+    prof = SpeedProfile(
+        path["x0"], path["v0"], tuple(tuple(c) for c in path["changes"]), x_end=path["x0"] + 500
+    )
+    x, v, _ = prof.kinematics(run.t_start + run.t - truth["timeline"]["t_move"])
+    ev, ex = run.speed - v, x - run.x[:, 0]
+    return {
+        "speed_rms": float(np.sqrt(np.mean(ev**2))),
+        "speed_max": float(np.max(np.abs(ev))),
+        "offset_m": float(np.mean(ex)),
+        "offset_sd_m": float(np.std(ex)),
+    }
+
+
+def session(root: Path, bridge: str, road: str, campaign: int, k: int) -> dict[str, Any]:
+    """Crossing ``k`` of a campaign (cached): its folder, truth and track errors."""
+    from vbisi.field import preprocess
+    from vbisi.io.files import write_json
+    from vbisi.io.sessions import read_session, write_preprocess, write_session
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import synthesize_session
+
+    folder = root / "sessions" / f"{bridge}-{road}-c{campaign}-k{k}"
+    done = folder / "metrics.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    folder.mkdir(parents=True, exist_ok=True)
+    veh, beam = R.VEHICLES[VEHICLE], R.BRIDGES[bridge]
+    rng = np.random.default_rng([*_seed(bridge, road, campaign), k + 1])
+    v0 = float(rng.uniform(7.0, 10.0))
+    bias = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 0.6))
+    changes = (
+        (-35.0, -15.0, float(rng.uniform(0.05, 0.15))),
+        (0.0, beam.length, -float(rng.uniform(0.1, 0.25))),
+    )
+    t0 = time.perf_counter()
+    res = simulate_crossing(
+        veh,
+        beam,
+        road_profile(bridge, road, campaign),
+        v0,
+        changes=changes,
+        x_start=-40.0,
+        x_after=R.LEAD + 15.0,
+    )
+    raw, truth = synthesize_session(res, veh, beam, rng, engine=True, gps_bias=bias)
+    write_session(folder, raw)
+    raw = read_session(folder / "session.toml")
+    out: dict[str, Any] = {"folder": str(folder), "v0": v0, "gps_bias": bias, "changes": changes}
+    out["f1_true"] = float(truth["bridge_frequencies_hz"][0])
+    for tag, flag in (("on", True), ("off", False)):
+        pre = preprocess(raw, dataclasses.replace(raw.options, axle_delay=flag))
+        write_preprocess(folder / f"pre-{tag}", pre, raw)
+        out[tag] = {**_track(pre.runs[0], truth), "delays": int(pre.gps.get("axle_delays", 0))}
+        out[f"run_{tag}"] = str(folder / f"pre-{tag}" / "crossing_01" / "run.csv")
+    out["generate_s"] = time.perf_counter() - t0
+    write_json(folder / "truth.json", truth)
+    write_json(done, out)  # last: marks a complete session
+    return out
+
+
+def _prior(bridge: str, road: str, campaign: int) -> np.ndarray:
+    from vbisi.model.params import pack
+
+    theta = pack(R.VEHICLES[VEHICLE], R.BRIDGES[bridge])
+    return theta * np.random.default_rng([*_seed(bridge, road, campaign), 99]).uniform(0.8, 1.2, theta.size)
+
+
+def config(bridge: str, road: str, campaign: int, shared: bool):
+    """The identification file a user would write for the campaign (``[joint] road``)."""
+    veh, beam = R.VEHICLES[VEHICLE], R.BRIDGES[bridge]
+    cfg = R._config(veh, beam, _prior(bridge, road, campaign), None)
+    return dataclasses.replace(cfg, joint={**cfg.joint, "road": "shared"}) if shared else cfg
+
+
+def _f1_scores(doc: dict, f1_true: float) -> dict[str, Any]:
+    f1 = float(doc["bridge_frequencies_hz"][0])
+    unc = (doc.get("uncertainty") or {}).get("f1_hz") or {}
+    ci = unc.get("ci95")
+    return {
+        "f1": f1,
+        "f1_err_pct": 100 * (f1 / f1_true - 1),
+        "f1_std_pct": None if unc.get("std") is None else 100 * unc["std"] / f1_true,
+        "f1_covered": None if ci is None else bool(ci[0] <= f1_true <= ci[1]),
+    }
+
+
+def _cached(path: Path, make) -> dict[str, Any]:
+    if path.exists():
+        return json.loads(path.read_text())
+    row = make()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(row, indent=1, default=float))
+    return row
+
+
+def single_fit(root: Path, bridge: str, road: str, campaign: int, k: int, tag: str, s: dict) -> dict:
+    """Crossing ``k`` identified alone from its ``axle_delay`` on/off preprocessing (cached)."""
+    from vbisi.app.workflows import identify_runs, read_measurement, result_document
+
+    def make():
+        t0 = time.perf_counter()
+        res = identify_runs(read_measurement(s[f"run_{tag}"]), config(bridge, road, campaign, False))
+        doc = result_document(res)
+        det = ((doc.get("uncertainty") or {}).get("f1_hz") or {}).get("determined")
+        return {**_f1_scores(doc, s["f1_true"]), "determined": det, "wall_s": time.perf_counter() - t0}
+
+    return _cached(root / "fits" / f"{bridge}-{road}-c{campaign}-k{k}-single-{tag}.json", make)
+
+
+def _offsets(doc: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
+    runs = doc["joint"]["runs"]
+    est = np.array([r["nuisance"]["offset_m"]["value"] for r in runs], dtype=float)
+    std = np.array([r["nuisance"]["offset_m"].get("std") or np.nan for r in runs], dtype=float)
+    return est, std
+
+
+def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, sessions: list[dict]) -> dict:
+    """The campaign's shared-road joint fit, scored against the truth (cached by every key)."""
+    from vbisi.app.workflows import identify_runs, read_measurement, result_document
+
+    def make():
+        measurements = [read_measurement(s["run_on"]) for s in sessions]
+        t0 = time.perf_counter()
+        res = identify_runs(measurements, config(bridge, road, campaign, True))
+        wall = time.perf_counter() - t0
+        doc = result_document(res)
+        true = np.array([s["on"]["offset_m"] for s in sessions])
+        est, std = _offsets(doc, n)
+        row: dict[str, Any] = {**_f1_scores(doc, sessions[0]["f1_true"]), "wall_s": wall}
+        row["message"] = res.message
+        fq = doc.get("fit_quality")
+        row["fit_quality"] = fq if fq is None or isinstance(fq, str) else f"misfit {fq['ratio']:.3g}x"
+        row["true_offsets_m"] = true.tolist()
+        row["offsets_m"] = est.tolist()
+        row["rel_rms_m"] = float(np.sqrt(np.mean(((est - est.mean()) - (true - true.mean())) ** 2)))
+        s_abs = float(np.nanmedian(std))
+        row["abs_err_m"] = float(est.mean() - true.mean())
+        row["abs_std_m"] = s_abs
+        row["abs_covered"] = bool(abs(row["abs_err_m"]) <= 1.96 * s_abs)
+        reg = res.extra["registration"]
+        rel = np.array([np.nan if v is None else v for v in reg["relative_m"]], dtype=float)
+        row["reg_registered"] = int(sum(reg["registered"]))
+        row["reg_rel_rms_m"] = float(np.sqrt(np.nanmean((rel - (true - true.mean())) ** 2)))
+        a = reg["absolute_m"]
+        row["reg_abs_err_m"] = float(a["value"] - true.mean())
+        row["reg_abs_covered"] = bool(a["ci95"][0] <= true.mean() <= a["ci95"][1])
+        sr = res.extra["shared_road"]
+        rp = road_profile(bridge, road, campaign)
+        row["road_err"] = S.road_error(sr.x, sr.r, rp)
+        row["road_err_shape"] = S.road_error(sr.x - row["abs_err_m"], sr.r, rp)
+        return row
+
+    return _cached(root / "fits" / f"{bridge}-{road}-c{campaign}-n{n}-joint-shared.json", make)
+
+
+def campaign(root: Path, bridge: str, road: str, c: int, n: int, singles: int) -> dict[str, Any]:
+    """One campaign: its sessions, its joint fit and its single fits (each cached)."""
+    sessions = [session(root, bridge, road, c, k) for k in range(n)]
+    out: dict[str, Any] = {"bridge": bridge, "road": road, "campaign": c, "n": n}
+    out["sessions"] = [{k: s[k] for k in ("v0", "gps_bias", "on", "off", "generate_s")} for s in sessions]
+    if road == "smooth":
+        out["singles"] = [
+            {tag: single_fit(root, bridge, road, c, k, tag, sessions[k]) for tag in ("on", "off")}
+            for k in range(min(singles, n))
+        ]
+    out["joint"] = joint_fit(root, bridge, road, c, n, sessions)
+    return out
+
+
+def _mm(v: float) -> str:
+    return f"{1000 * v:.2f} mm" if abs(v) < 0.1 else f"{v:.3f} m"
+
+
+def campaign_table(rows: list[dict[str, Any]]) -> str:
+    head = (
+        "| campaign | f1 error (in 95 %) | f1 sd | relative offsets: joint (registration) "
+        "| absolute offset error / sd (in 95 %) | road error (shape) | speed RMS on, max / off, max "
+        "| single f1 on / off (smooth) | joint s | fit_quality |\n" + "|---" * 10 + "|\n"
+    )
+    lines = [head]
+    for r in rows:
+        j = r["joint"]
+        sp_on = max(s["on"]["speed_rms"] for s in r["sessions"])
+        sp_off = max(s["off"]["speed_rms"] for s in r["sessions"])
+        sing = "–"
+        if r.get("singles"):
+            pairs = [f"{p['on']['f1_err_pct']:+.2f}/{p['off']['f1_err_pct']:+.2f}" for p in r["singles"]]
+            sing = ", ".join(pairs)
+        cov = {True: "yes", False: "no", None: "–"}[j["f1_covered"]]
+        sd = "–" if j["f1_std_pct"] is None else f"{j['f1_std_pct']:.2f} %"
+        lines.append(
+            f"| {r['bridge']} {r['road']} c{r['campaign']} | {j['f1_err_pct']:+.2f} % ({cov}) | {sd} "
+            f"| {_mm(j['rel_rms_m'])} ({_mm(j['reg_rel_rms_m'])}, {j['reg_registered']}/{r['n']}) "
+            f"| {j['abs_err_m']:+.3f} / {j['abs_std_m']:.3f} m ({'yes' if j['abs_covered'] else 'no'}) "
+            f"| {j['road_err']:.2f} ({j['road_err_shape']:.2f}) | {sp_on:.3f} / {sp_off:.3f} "
+            f"| {sing} | {j['wall_s']:.0f} | {j['fit_quality']} |\n"
+        )
+    return "".join(lines)
+
+
+def binomial(k: int, n: int) -> str:
+    """``k/n (fraction, Clopper-Pearson 95 % interval)``."""
+    if n == 0:
+        return "0/0"
+    lo = 0.0 if k == 0 else float(scipy.stats.beta.ppf(0.025, k, n - k + 1))
+    hi = 1.0 if k == n else float(scipy.stats.beta.ppf(0.975, k + 1, n - k))
+    return f"{k}/{n} ({100 * k / n:.0f} %, {100 * lo:.0f}–{100 * hi:.0f} %)"
+
+
+def summary(rows: list[dict[str, Any]]) -> str:
+    """Each acceptance target: what it asks, what the campaigns measured."""
+    js = [r["joint"] for r in rows]
+    f1r = [r["joint"] for r in rows if r["bridge"] in F1_BRIDGES]
+    sess = [s for r in rows for s in r["sessions"]]
+    pairs = [p for r in rows for p in r.get("singles", [])]
+    rel = [j["rel_rms_m"] for j in js]
+    lines = ["| target | measured |\n|---|---|\n"]
+    if js:
+        lines.append(
+            f"| relative offsets <= 3 cm RMS | {binomial(sum(v <= 0.03 for v in rel), len(rel))}; "
+            f"largest {_mm(max(rel))} (registration alone: largest "
+            f"{_mm(max(j['reg_rel_rms_m'] for j in js))}) |\n"
+        )
+        lines.append(
+            f"| absolute offset's interval covers at 90–99 % | "
+            f"{binomial(sum(j['abs_covered'] for j in js), len(js))} (registration's σ/√n interval: "
+            f"{binomial(sum(j['reg_abs_covered'] for j in js), len(js))}) |\n"
+        )
+        re_ = [j["road_err"] for j in js]
+        lines.append(
+            "| shared road RMS error <= 0.3 (0.15–2 cycles/m) | "
+            f"{binomial(sum(v <= 0.3 for v in re_), len(re_))}; "
+            f"median {np.median(re_):.2f}, largest {max(re_):.2f} (shape: largest "
+            f"{max(j['road_err_shape'] for j in js):.2f}) |\n"
+        )
+    if f1r:
+        e = np.array([j["f1_err_pct"] for j in f1r])
+        cov = [j["f1_covered"] for j in f1r if j["f1_covered"] is not None]
+        lines.append(
+            f"| joint f1 within 1 % on L30/L20 in >= 90 % | {binomial(int(np.sum(np.abs(e) <= 1)), e.size)}; "
+            f"RMS {np.sqrt(np.mean(e**2)):.2f} %, largest {np.max(np.abs(e)):.2f} % |\n"
+        )
+        lines.append(f"| joint f1 interval covers at 90–99 % (L30/L20) | {binomial(sum(cov), len(cov))} |\n")
+    others = [r["joint"] for r in rows if r["bridge"] not in F1_BRIDGES]
+    if others:
+        e = np.array([j["f1_err_pct"] for j in others])
+        cov = [j["f1_covered"] for j in others if j["f1_covered"] is not None]
+        lines.append(
+            f"| (18.6 Hz bridge: joint f1, no target) | RMS {np.sqrt(np.mean(e**2)):.2f} %, "
+            f"interval covers {binomial(sum(cov), len(cov))} |\n"
+        )
+    if sess:
+        on = [s["on"]["speed_rms"] for s in sess]
+        off = [s["off"]["speed_rms"] for s in sess]
+        lines.append(
+            f"| track speed RMS error <= 0.05 m/s on every session | axle_delay on: "
+            f"{binomial(sum(v <= 0.05 for v in on), len(on))}, largest {max(on):.3f} m/s; off: "
+            f"largest {max(off):.3f} m/s |\n"
+        )
+    if pairs:
+        a_on = np.abs([p["on"]["f1_err_pct"] for p in pairs])
+        a_off = np.abs([p["off"]["f1_err_pct"] for p in pairs])
+        lines.append(
+            "| single f1 on smooth roads no worse with axle_delay on | "
+            f"RMS {np.sqrt(np.mean(a_on**2)):.2f} % on, "
+            f"{np.sqrt(np.mean(a_off**2)):.2f} % off; median |err| {np.median(a_on):.2f} / "
+            f"{np.median(a_off):.2f} %; on within 0.1 % of off or better in "
+            f"{binomial(int(np.sum(a_on <= a_off + 0.1)), a_on.size)} |\n"
+        )
+    return "".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", type=Path, default=Path("/tmp/joint-acceptance"))
+    p.add_argument("--bridges", nargs="+", default=list(F1_BRIDGES), choices=list(BRIDGES))
+    p.add_argument("--roads", nargs="+", default=list(ROADS), choices=list(ROADS))
+    p.add_argument("--campaigns", type=int, default=1, help="campaigns per (bridge, road)")
+    p.add_argument("--first", type=int, default=0, help="the first campaign's number")
+    p.add_argument("--crossings", type=int, default=12)
+    p.add_argument("--singles", type=int, default=4, help="smooth roads: crossings also fitted alone")
+    p.add_argument("--workers", type=int, default=1, help="campaigns fitted at once (processes)")
+    p.add_argument("--report", action="store_true", help="only tabulate the cached fits")
+    a = p.parse_args(argv)
+    jobs = [
+        (b, r, c)
+        for c in range(a.first, a.first + a.campaigns)
+        for b in a.bridges
+        for r in a.roads
+    ]  # fmt: skip
+    rows = []
+    if a.report:
+        for b, r, c in jobs:
+            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-joint-shared.json"
+            if f.exists():
+                rows.append(campaign(a.out, b, r, c, a.crossings, a.singles))
+    elif a.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(a.workers) as ex:
+            futs = [ex.submit(campaign, a.out, b, r, c, a.crossings, a.singles) for b, r, c in jobs]
+            rows = [f.result() for f in futs]
+    else:
+        for b, r, c in jobs:
+            t0 = time.perf_counter()
+            rows.append(campaign(a.out, b, r, c, a.crossings, a.singles))
+            j = rows[-1]["joint"]
+            print(
+                f"{b} {r} c{c}: f1 {j['f1_err_pct']:+.2f} % ({j['f1_covered']}), "
+                f"abs {j['abs_err_m']:+.3f} m, "
+                f"road {j['road_err']:.2f}, {time.perf_counter() - t0:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+    text = campaign_table(rows) + "\n" + summary(rows)
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "joint_acceptance.json").write_text(
+        json.dumps({"commit": R._commit(), "rows": rows, "markdown": text}, indent=1, default=float)
+    )
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
