@@ -186,6 +186,10 @@ def single_fit(root: Path, bridge: str, road: str, campaign: int, k: int, tag: s
     """Crossing ``k`` identified alone from its ``axle_delay`` on/off preprocessing (cached)."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
+    if tag == "off" and Path(s["run_off"]).read_bytes() == Path(s["run_on"]).read_bytes():
+        # preprocessing kept no axle delay: the same run, the same fit
+        return {**single_fit(root, bridge, road, campaign, k, "on", s), "same_run": True}
+
     def make():
         t0 = time.perf_counter()
         res = identify_runs(read_measurement(s[f"run_{tag}"]), config(bridge, road, campaign, False))
@@ -354,7 +358,8 @@ def summary(rows: list[dict[str, Any]]) -> str:
             f"RMS {np.sqrt(np.mean(a_on**2)):.2f} % on, "
             f"{np.sqrt(np.mean(a_off**2)):.2f} % off; median |err| {np.median(a_on):.2f} / "
             f"{np.median(a_off):.2f} %; on within 0.1 % of off or better in "
-            f"{binomial(int(np.sum(a_on <= a_off + 0.1)), a_on.size)} |\n"
+            f"{binomial(int(np.sum(a_on <= a_off + 0.1)), a_on.size)}; the same run (no axle delay "
+            f"kept) in {sum(bool(p['off'].get('same_run')) for p in pairs)} |\n"
         )
     return "".join(lines)
 
