@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -58,6 +59,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import joint_shared_road as S
 from vbisi.experiments import robustness as R
+from vbisi.inverse import identify as identify_mod
 
 ROADS = {"short-wave": 4.0, "smooth": 1.0}
 """Road kinds: the profile's top wavenumber, cycles/m (``benchmarks/track_speed.py``'s)."""
@@ -211,16 +213,32 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
     """The campaign's shared-road joint fit, scored against the truth (cached by every key)."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
+    variant = "joint-shared" if identify_mod.COMMON_OFFSET_PROFILE else "joint-shared-noprofile"
+    stem = root / "fits" / f"{bridge}-{road}-c{campaign}-n{n}-{variant}"
+
     def make():
-        measurements = [read_measurement(s["run_on"]) for s in sessions]
-        t0 = time.perf_counter()
-        res = identify_runs(measurements, config(bridge, road, campaign, True))
-        wall = time.perf_counter() - t0
-        doc = result_document(res)
+        raw = stem.with_suffix(".pkl")  # the fit itself, apart from its scores
+        if raw.exists():
+            res, wall = pickle.loads(raw.read_bytes())
+        else:
+            measurements = [read_measurement(s["run_on"]) for s in sessions]
+            t0 = time.perf_counter()
+            res = identify_runs(measurements, config(bridge, road, campaign, True))
+            wall = time.perf_counter() - t0
+            raw.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                raw.write_bytes(pickle.dumps((res, wall)))
+            except (pickle.PicklingError, TypeError, AttributeError) as e:  # scores only
+                print(f"{raw.name}: not cached ({e})", file=sys.stderr)
+        doc = result_document(res, source=[s["run_on"] for s in sessions])
         true = np.array([s["on"]["offset_m"] for s in sessions])
         est, std = _offsets(doc, n)
         row: dict[str, Any] = {**_f1_scores(doc, sessions[0]["f1_true"]), "wall_s": wall}
         row["message"] = res.message
+        co = res.extra.get("common_offset")
+        if co is not None:  # the identify pipeline's common-offset profile (its f1 before it)
+            row["common_offset"] = co
+            row["f1_err_pct_before_profile"] = 100 * (co["f1_hz"][0] / sessions[0]["f1_true"] - 1)
         fq = doc.get("fit_quality")
         row["fit_quality"] = fq if fq is None or isinstance(fq, str) else f"misfit {fq['ratio']:.3g}x"
         row["true_offsets_m"] = true.tolist()
@@ -243,7 +261,7 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
         row["road_err_shape"] = S.road_error(sr.x - row["abs_err_m"], sr.r, rp)
         return row
 
-    return _cached(root / "fits" / f"{bridge}-{road}-c{campaign}-n{n}-joint-shared.json", make)
+    return _cached(stem.with_suffix(".json"), make)
 
 
 def campaign(root: Path, bridge: str, road: str, c: int, n: int, singles: int) -> dict[str, Any]:
@@ -375,7 +393,11 @@ def main(argv=None) -> int:
     p.add_argument("--singles", type=int, default=4, help="smooth roads: crossings also fitted alone")
     p.add_argument("--workers", type=int, default=1, help="campaigns fitted at once (processes)")
     p.add_argument("--report", action="store_true", help="only tabulate the cached fits")
+    p.add_argument(
+        "--no-profile", action="store_true", help="joint fits without the common-offset profile (identify's)"
+    )
     a = p.parse_args(argv)
+    identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
     jobs = [
         (b, r, c)
         for c in range(a.first, a.first + a.campaigns)
@@ -385,7 +407,8 @@ def main(argv=None) -> int:
     rows = []
     if a.report:
         for b, r, c in jobs:
-            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-joint-shared.json"
+            variant = "joint-shared" if not a.no_profile else "joint-shared-noprofile"
+            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-{variant}.json"
             if f.exists():
                 rows.append(campaign(a.out, b, r, c, a.crossings, a.singles))
     elif a.workers > 1:
