@@ -396,6 +396,7 @@ def main(argv=None) -> int:
     p.add_argument(
         "--no-profile", action="store_true", help="joint fits without the common-offset profile (identify's)"
     )
+    p.add_argument("--sessions-only", action="store_true", help="only generate the sessions (cached)")
     a = p.parse_args(argv)
     identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
     jobs = [
@@ -405,6 +406,11 @@ def main(argv=None) -> int:
         for r in a.roads
     ]  # fmt: skip
     rows = []
+    if a.sessions_only:
+        for b, r, c in jobs:
+            for k in range(a.crossings):
+                session(a.out, b, r, c, k)
+        return 0
     if a.report:
         for b, r, c in jobs:
             variant = "joint-shared" if not a.no_profile else "joint-shared-noprofile"

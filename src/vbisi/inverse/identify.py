@@ -57,6 +57,7 @@ from vbisi.inverse._optimizers import (
     draw_start,
     frequency_row,
     least_squares,
+    map_cost,
     never_worse_than_seen,
     run_strategy,
 )
@@ -522,6 +523,10 @@ def _identify_many(
     )  # fmt: skip
     if freq is None:  # (the best J seen ignores the measured frequency's row)
         theta_x, fun = never_worse_than_seen(counter, theta_x, fun, log_prior_x, s2)
+    if COMMON_OFFSET_PROFILE and joint.share_road and s2 > 0:  # the offset the road cannot see
+        (theta_x, fun, nit, ok, msg), extra["common_offset"] = common_offset_profile(
+            counter, prior_x, (theta_x, fun, nit, ok, msg), kw
+        )
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if note is not None:
         msg = f"{msg}; {note}"
@@ -532,6 +537,97 @@ def _identify_many(
     return _joint_result(
         problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq, log_prior
     )
+
+
+COMMON_OFFSET_PROFILE = True
+"""Whether a shared-road joint fit ends with :func:`common_offset_profile` (benchmarks compare)."""
+COMMON_OFFSET_STEP = 0.05
+"""m: the first shifts of :func:`common_offset_profile`, each side of the fit's common offset."""
+COMMON_OFFSET_LIMIT = 0.3
+"""m: the profile's largest shift (about the GPS biases' own range)."""
+COMMON_OFFSET_JACOBIANS = 4
+"""Jacobians of each brief refit of :func:`common_offset_profile` (the polish gets twice as many)."""
+
+
+def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw: dict) -> tuple[tuple, dict]:
+    """A one-dimensional search of a shared-road joint fit over the runs' common offset.
+
+    The shared road's block is blind to a common shift of every run's offset by construction;
+    only the runs' bridge responses and the offsets' prior see it, a narrow curved valley in
+    which a least-squares fit can stop short of the optimum, with f1 coupled to the common
+    offset (docs/robustness.md, "Error against the number of crossings"). From the fit, every
+    run's offset is shifted together by ``-+ COMMON_OFFSET_STEP`` and the rest refitted briefly
+    (:data:`COMMON_OFFSET_JACOBIANS` Jacobians of least squares, everything free); a parabola
+    through the three MAP costs against the runs' mean offset gives a third shift (within
+    ``+- COMMON_OFFSET_LIMIT``), refitted alike; the least MAP cost is polished and kept. The fit
+    is kept where nothing beats its MAP cost, so a fit at the optimum is returned unchanged.
+
+    Parameters
+    ----------
+    counter : Counter
+        Of the :class:`~vbisi.inverse.joint.JointProblem` fitted.
+    prior_x : ndarray
+        The problem's reference vector (theta's prior, 1 for each free nuisance).
+    fit : tuple
+        ``(x, J, nit, success, message)`` of the fit.
+    kw : dict
+        ``log_prior``, ``s2``, ``freq``: the fit's MAP terms (as the strategies take them).
+
+    Returns
+    -------
+    (fit, info)
+        The fit kept, and ``info`` (``shifts_m``: each refit's common-offset shift from the fit's,
+        ``map_costs`` and ``f1_hz`` of the fit and of each refit, ``moved_m``: the shift kept, 0
+        where the fit is kept; None without two free offsets).
+    """
+    problem = counter.objective
+    idx = [k for k, name in enumerate(problem.names) if name.startswith("offset_m[")]
+    if len(idx) < 2:
+        return fit, None
+    known = problem.known
+    x0 = np.asarray(fit[0], dtype=float)
+    base = float(np.mean(np.log(x0[idx])))  # x = exp(u - u0): the mean of the runs' u - u0
+
+    def cost(x) -> float:
+        return float(map_cost({}, counter, x, prior_x, kw["log_prior"], kw["s2"], kw["freq"], known))
+
+    def refit(x, shift: float, jacobians: int):
+        s0 = np.array(x, dtype=float)
+        s0[idx] *= np.exp(shift)
+        th, j, nit, ok, msg, _ = least_squares(counter, prior_x, s0, known, jacobians * (x0.size + 1), **kw)
+        return cost(th), float(np.mean(np.log(th[idx]))) - base, (th, j, nit, ok, msg)
+
+    points = [(cost(x0), 0.0, tuple(fit))]
+    points += [refit(x0, d, COMMON_OFFSET_JACOBIANS) for d in (-COMMON_OFFSET_STEP, COMMON_OFFSET_STEP)]
+    s = np.array([p[1] for p in points])
+    c = np.array([p[0] for p in points])
+    if np.all(np.isfinite(c)) and np.ptp(s) > 0 and len(set(np.round(s, 9))) == 3:
+        a, b, _ = np.polyfit(s, c, 2)
+        step = -b / (2 * a) if a > 0 else s[np.argmin(c)] + np.sign(s[np.argmin(c)]) * COMMON_OFFSET_STEP
+        step = float(np.clip(step, -COMMON_OFFSET_LIMIT, COMMON_OFFSET_LIMIT))
+        if np.min(np.abs(s - step)) > 0.1 * COMMON_OFFSET_STEP:
+            points.append(refit(x0, step, COMMON_OFFSET_JACOBIANS))
+    best = min(points, key=lambda p: p[0])
+    if best[1] != 0.0 and best[0] < points[0][0]:
+        points.append(refit(best[2][0], 0.0, 2 * COMMON_OFFSET_JACOBIANS))  # the polish
+        best = min(points, key=lambda p: p[0])
+
+    def f1(x) -> float:
+        beam = unpack(problem.joint.split(x[: problem.n_theta])[0], known)[1]
+        return float(natural_frequencies(beam, 1)[0])
+
+    info = {
+        "shifts_m": [p[1] for p in points[1:]],
+        "map_costs": [p[0] for p in points],
+        "f1_hz": [f1(p[2][0]) for p in points],
+        "moved_m": 0.0,
+    }
+    if best[0] >= points[0][0]:
+        return tuple(fit), info
+    th, j, nit, ok, _ = best[2]
+    info["moved_m"] = best[1]
+    note = f"{fit[4]}; the common-offset profile moved the runs' mean offset by {best[1]:+.3f} m"
+    return (th, j, fit[2] + nit, ok, note), info
 
 
 def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, noise_rms, nuisance):
