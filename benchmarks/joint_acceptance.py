@@ -170,7 +170,7 @@ def _f1_scores(doc: dict, f1_true: float) -> dict[str, Any]:
     return {
         "f1": f1,
         "f1_err_pct": 100 * (f1 / f1_true - 1),
-        "f1_std_pct": None if unc.get("std") is None else 100 * unc["std"] / f1_true,
+        "f1_std_pct": None if unc.get("rel_std") is None else 100 * unc["rel_std"] * f1 / f1_true,
         "f1_covered": None if ci is None else bool(ci[0] <= f1_true <= ci[1]),
     }
 
@@ -210,7 +210,7 @@ def _offsets(doc: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, sessions: list[dict]) -> dict:
-    """The campaign's shared-road joint fit, scored against the truth (cached by every key)."""
+    """The campaign's shared-road joint fit (cached by every key), scored against the truth."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
     variant = "joint-shared" if identify_mod.COMMON_OFFSET_PROFILE else "joint-shared-noprofile"
@@ -261,7 +261,9 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
         row["road_err_shape"] = S.road_error(sr.x - row["abs_err_m"], sr.r, rp)
         return row
 
-    return _cached(stem.with_suffix(".json"), make)
+    row = make()  # (the scores from the cached fit each time)
+    stem.with_suffix(".json").write_text(json.dumps(row, indent=1, default=float))
+    return row
 
 
 def campaign(root: Path, bridge: str, road: str, c: int, n: int, singles: int) -> dict[str, Any]:
@@ -414,7 +416,7 @@ def main(argv=None) -> int:
     if a.report:
         for b, r, c in jobs:
             variant = "joint-shared" if not a.no_profile else "joint-shared-noprofile"
-            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-{variant}.json"
+            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-{variant}.pkl"
             if f.exists():
                 rows.append(campaign(a.out, b, r, c, a.crossings, a.singles))
     elif a.workers > 1:

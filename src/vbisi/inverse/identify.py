@@ -542,25 +542,47 @@ def _identify_many(
 COMMON_OFFSET_PROFILE = True
 """Whether a shared-road joint fit ends with :func:`common_offset_profile` (benchmarks compare)."""
 COMMON_OFFSET_STEP = 0.05
-"""m: the first shifts of :func:`common_offset_profile`, each side of the fit's common offset."""
+"""m: the profile's first shifts, each side of the fit's common offset."""
 COMMON_OFFSET_LIMIT = 0.3
 """m: the profile's largest shift (about the GPS biases' own range)."""
 COMMON_OFFSET_JACOBIANS = 4
 """Jacobians of each brief refit of :func:`common_offset_profile` (the polish gets twice as many)."""
+COMMON_OFFSET_GAIN = 1.0
+"""The least fall of the MAP cost (chi-square units) for which the profile replaces the fit."""
+COMMON_OFFSET_PIN = 1e-3
+"""m: the width of the row that holds the runs' mean offset at its shift during a refit."""
+
+
+class _PinnedMean:
+    """A :class:`~vbisi.inverse.prior.LogPrior`'s rows and one more, ``(mean(p[idx]) - target) / width``:
+    the refits of :func:`common_offset_profile` with the runs' mean offset held."""
+
+    def __init__(self, base, n: int, idx: list[int], target: float, width: float):
+        self.base, self.n, self.idx, self.target, self.width = base, n, idx, target, width
+
+    def rows(self, p: np.ndarray) -> np.ndarray:
+        own = np.zeros(0) if self.base is None else self.base.rows(p)
+        return np.append(own, (np.mean(p[self.idx]) - self.target) / self.width)
+
+    def cost(self, p: np.ndarray) -> float:
+        r = self.rows(p)
+        return float(r @ r)
 
 
 def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw: dict) -> tuple[tuple, dict]:
-    """A one-dimensional search of a shared-road joint fit over the runs' common offset.
+    """A one-dimensional profile of a shared-road joint fit over the runs' common offset.
 
     The shared road's block is blind to a common shift of every run's offset by construction;
     only the runs' bridge responses and the offsets' prior see it, a narrow curved valley in
     which a least-squares fit can stop short of the optimum, with f1 coupled to the common
     offset (docs/robustness.md, "Error against the number of crossings"). From the fit, every
     run's offset is shifted together by ``-+ COMMON_OFFSET_STEP`` and the rest refitted briefly
-    (:data:`COMMON_OFFSET_JACOBIANS` Jacobians of least squares, everything free); a parabola
-    through the three MAP costs against the runs' mean offset gives a third shift (within
-    ``+- COMMON_OFFSET_LIMIT``), refitted alike; the least MAP cost is polished and kept. The fit
-    is kept where nothing beats its MAP cost, so a fit at the optimum is returned unchanged.
+    with the runs' mean offset held there (:data:`COMMON_OFFSET_JACOBIANS` Jacobians of least
+    squares, one more row pinning the mean to :data:`COMMON_OFFSET_PIN`); a parabola through
+    the three MAP costs gives a third shift (within ``+- COMMON_OFFSET_LIMIT``), refitted alike.
+    Where a shift lowers the MAP cost by more than :data:`COMMON_OFFSET_GAIN`, the best is
+    polished with everything free and the least MAP cost kept; otherwise the fit is returned
+    as it came (a fit at the optimum is not changed).
 
     Parameters
     ----------
@@ -576,9 +598,9 @@ def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw:
     Returns
     -------
     (fit, info)
-        The fit kept, and ``info`` (``shifts_m``: each refit's common-offset shift from the fit's,
-        ``map_costs`` and ``f1_hz`` of the fit and of each refit, ``moved_m``: the shift kept, 0
-        where the fit is kept; None without two free offsets).
+        The fit kept, and ``info``: ``shifts_m`` (each refit's common offset less the fit's, m),
+        ``map_costs`` and ``f1_hz`` of the fit and of each refit, ``moved_m`` (the shift kept, 0
+        where the fit is kept); None without two free offsets.
     """
     problem = counter.objective
     idx = [k for k, name in enumerate(problem.names) if name.startswith("offset_m[")]
@@ -586,30 +608,33 @@ def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw:
         return fit, None
     known = problem.known
     x0 = np.asarray(fit[0], dtype=float)
-    base = float(np.mean(np.log(x0[idx])))  # x = exp(u - u0): the mean of the runs' u - u0
+    base = float(np.mean(np.log(x0[idx] / prior_x[idx])))  # p = u - u0 of each offset
 
     def cost(x) -> float:
         return float(map_cost({}, counter, x, prior_x, kw["log_prior"], kw["s2"], kw["freq"], known))
 
-    def refit(x, shift: float, jacobians: int):
+    def refit(x, shift: float | None, jacobians: int):
         s0 = np.array(x, dtype=float)
-        s0[idx] *= np.exp(shift)
-        th, j, nit, ok, msg, _ = least_squares(counter, prior_x, s0, known, jacobians * (x0.size + 1), **kw)
-        return cost(th), float(np.mean(np.log(th[idx]))) - base, (th, j, nit, ok, msg)
+        args = dict(kw)
+        if shift is not None:  # held at base + shift
+            s0[idx] *= np.exp(shift)
+            args["log_prior"] = _PinnedMean(kw["log_prior"], x0.size, idx, base + shift, COMMON_OFFSET_PIN)
+        th, j, nit, ok, msg, _ = least_squares(counter, prior_x, s0, known, jacobians * (x0.size + 1), **args)
+        return cost(th), float(np.mean(np.log(th[idx] / prior_x[idx]))) - base, (th, j, nit, ok, msg)
 
+    h = COMMON_OFFSET_STEP
     points = [(cost(x0), 0.0, tuple(fit))]
-    points += [refit(x0, d, COMMON_OFFSET_JACOBIANS) for d in (-COMMON_OFFSET_STEP, COMMON_OFFSET_STEP)]
-    s = np.array([p[1] for p in points])
-    c = np.array([p[0] for p in points])
-    if np.all(np.isfinite(c)) and np.ptp(s) > 0 and len(set(np.round(s, 9))) == 3:
-        a, b, _ = np.polyfit(s, c, 2)
-        step = -b / (2 * a) if a > 0 else s[np.argmin(c)] + np.sign(s[np.argmin(c)]) * COMMON_OFFSET_STEP
+    points += [refit(x0, d, COMMON_OFFSET_JACOBIANS) for d in (-h, h)]
+    c0, cm, cp = (p[0] for p in points)
+    if np.isfinite(c0 + cm + cp):
+        curv = (cp + cm - 2 * c0) / (2 * h**2)
+        step = -(cp - cm) / (2 * h) / (2 * curv) if curv > 0 else (-2 * h if cm < cp else 2 * h)
         step = float(np.clip(step, -COMMON_OFFSET_LIMIT, COMMON_OFFSET_LIMIT))
-        if np.min(np.abs(s - step)) > 0.1 * COMMON_OFFSET_STEP:
+        if min(abs(step), abs(step - h), abs(step + h)) > 0.1 * h:
             points.append(refit(x0, step, COMMON_OFFSET_JACOBIANS))
     best = min(points, key=lambda p: p[0])
-    if best[1] != 0.0 and best[0] < points[0][0]:
-        points.append(refit(best[2][0], 0.0, 2 * COMMON_OFFSET_JACOBIANS))  # the polish
+    if best[0] < c0 - COMMON_OFFSET_GAIN:
+        points.append(refit(best[2][0], None, 2 * COMMON_OFFSET_JACOBIANS))  # the polish
         best = min(points, key=lambda p: p[0])
 
     def f1(x) -> float:
@@ -622,7 +647,7 @@ def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw:
         "f1_hz": [f1(p[2][0]) for p in points],
         "moved_m": 0.0,
     }
-    if best[0] >= points[0][0]:
+    if not best[0] < c0 - COMMON_OFFSET_GAIN:
         return tuple(fit), info
     th, j, nit, ok, _ = best[2]
     info["moved_m"] = best[1]
