@@ -28,7 +28,7 @@ Per campaign:
 
 Per session: the preprocessed track speed's RMS error against the generator's speed on the run's
 clock (m/s), ``axle_delay`` on and off; on ``smooth`` sessions of the first ``--singles``
-crossings of a campaign (default 4), single-crossing f1 (``vbisi identify``'s
+crossings of a campaign (default 12) whose run differs with and without it, single-crossing f1 (``vbisi identify``'s
 ``identify_runs``) with ``axle_delay`` on and off.
 
     nice -n 5 python benchmarks/joint_acceptance.py --out /tmp/jacc \\
@@ -188,9 +188,8 @@ def single_fit(root: Path, bridge: str, road: str, campaign: int, k: int, tag: s
     """Crossing ``k`` identified alone from its ``axle_delay`` on/off preprocessing (cached)."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
-    if tag == "off" and Path(s["run_off"]).read_bytes() == Path(s["run_on"]).read_bytes():
-        # preprocessing kept no axle delay: the same run, the same fit
-        return {**single_fit(root, bridge, road, campaign, k, "on", s), "same_run": True}
+    if Path(s["run_off"]).read_bytes() == Path(s["run_on"]).read_bytes():
+        return {"same_run": True}  # preprocessing kept no axle delay: the same run, the same fit
 
     def make():
         t0 = time.perf_counter()
@@ -297,7 +296,12 @@ def campaign_table(rows: list[dict[str, Any]]) -> str:
         sp_off = max(s["off"]["speed_rms"] for s in r["sessions"])
         sing = "–"
         if r.get("singles"):
-            pairs = [f"{p['on']['f1_err_pct']:+.2f}/{p['off']['f1_err_pct']:+.2f}" for p in r["singles"]]
+            pairs = [
+                "same run"
+                if p["on"].get("same_run")
+                else f"{p['on']['f1_err_pct']:+.2f}/{p['off']['f1_err_pct']:+.2f}"
+                for p in r["singles"]
+            ]
             sing = ", ".join(pairs)
         cov = {True: "yes", False: "no", None: "–"}[j["f1_covered"]]
         sd = "–" if j["f1_std_pct"] is None else f"{j['f1_std_pct']:.2f} %"
@@ -325,7 +329,8 @@ def summary(rows: list[dict[str, Any]]) -> str:
     js = [r["joint"] for r in rows]
     f1r = [r["joint"] for r in rows if r["bridge"] in F1_BRIDGES]
     sess = [s for r in rows for s in r["sessions"]]
-    pairs = [p for r in rows for p in r.get("singles", [])]
+    pairs = [p for r in rows for p in r.get("singles", []) if not p["on"].get("same_run")]
+    same = sum(bool(p["on"].get("same_run")) for r in rows for p in r.get("singles", []))
     rel = [j["rel_rms_m"] for j in js]
     lines = ["| target | measured |\n|---|---|\n"]
     if js:
@@ -378,8 +383,12 @@ def summary(rows: list[dict[str, Any]]) -> str:
             f"RMS {np.sqrt(np.mean(a_on**2)):.2f} % on, "
             f"{np.sqrt(np.mean(a_off**2)):.2f} % off; median |err| {np.median(a_on):.2f} / "
             f"{np.median(a_off):.2f} %; on within 0.1 % of off or better in "
-            f"{binomial(int(np.sum(a_on <= a_off + 0.1)), a_on.size)}; the same run (no axle delay "
-            f"kept) in {sum(bool(p['off'].get('same_run')) for p in pairs)} |\n"
+            f"{binomial(int(np.sum(a_on <= a_off + 0.1)), a_on.size)} |\n"
+        )
+    if same:
+        lines.append(
+            f"| (smooth roads: sessions whose preprocessing kept no axle delay, on = off exactly) "
+            f"| {same} of {same + len(pairs)} |\n"
         )
     return "".join(lines)
 
@@ -392,7 +401,7 @@ def main(argv=None) -> int:
     p.add_argument("--campaigns", type=int, default=1, help="campaigns per (bridge, road)")
     p.add_argument("--first", type=int, default=0, help="the first campaign's number")
     p.add_argument("--crossings", type=int, default=12)
-    p.add_argument("--singles", type=int, default=4, help="smooth roads: crossings also fitted alone")
+    p.add_argument("--singles", type=int, default=12, help="smooth roads: crossings also fitted alone")
     p.add_argument("--workers", type=int, default=1, help="campaigns fitted at once (processes)")
     p.add_argument("--report", action="store_true", help="only tabulate the cached fits")
     p.add_argument(
