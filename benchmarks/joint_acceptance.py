@@ -28,8 +28,8 @@ Per campaign:
 
 Per session: the preprocessed track speed's RMS error against the generator's speed on the run's
 clock (m/s), ``axle_delay`` on and off; on ``smooth`` sessions of the first ``--singles``
-crossings of a campaign (default 12) whose run differs with and without it, single-crossing f1 (``vbisi identify``'s
-``identify_runs``) with ``axle_delay`` on and off.
+crossings of a campaign (default 12) whose run differs with and without it, single-crossing f1
+(``vbisi identify``'s ``identify_runs``) with ``axle_delay`` on and off.
 
     nice -n 5 python benchmarks/joint_acceptance.py --out /tmp/jacc \\
         --bridges L30-3.05Hz L20-6.0Hz --roads short-wave smooth --campaigns 3
@@ -69,6 +69,8 @@ F1_BRIDGES = ("L30-3.05Hz", "L20-6.0Hz")
 VEHICLE = "stiff"
 SEED = 8_100_000
 """Offset of this benchmark's seeds."""
+SUFFIX = ""
+"""The fits' cache variant beyond the profile's (``-trimcore``: :func:`trim_registration_core`)."""
 
 
 def _seed(bridge: str, road: str, campaign: int) -> list[int]:
@@ -212,8 +214,7 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
     """The campaign's shared-road joint fit (cached by every key), scored against the truth."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
-    variant = "joint-shared" if identify_mod.COMMON_OFFSET_PROFILE else "joint-shared-noprofile"
-    stem = root / "fits" / f"{bridge}-{road}-c{campaign}-n{n}-{variant}"
+    stem = root / "fits" / f"{bridge}-{road}-c{campaign}-n{n}-{_variant()}"
 
     def make():
         raw = stem.with_suffix(".pkl")  # the fit itself, apart from its scores
@@ -265,6 +266,35 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
     return row
 
 
+def trim_registration_core() -> None:
+    """Work around an index overrun in :mod:`vbisi.inverse.registration` (``--trim-registration-core``).
+
+    A pair's core ends at ``min(xb[-1], xa[-1] - max_offset)`` while its lags reach
+    ``K = ceil(max_offset / step)`` samples on a grid of ``floor((hi - lo) / step) + 1`` points:
+    the core's last sample plus ``K`` can be one past the grid's end (``IndexError`` in
+    ``blocks_peak``; at the start the same rounding reads ``a[-1]`` silently). Here the core is
+    trimmed to the samples whose every lag is on the grid.
+    """
+    from vbisi.inverse import registration as reg
+
+    init = reg._Pair.__init__
+
+    def trimmed(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        i = np.arange(self.a.size)
+        self.core &= (i >= self.K) & (i < self.a.size - self.K)
+        self.idx = np.flatnonzero(self.core)
+
+    reg._Pair.__init__ = trimmed
+    global SUFFIX
+    SUFFIX = "-trimcore"
+
+
+def _variant() -> str:
+    base = "joint-shared" if identify_mod.COMMON_OFFSET_PROFILE else "joint-shared-noprofile"
+    return base + SUFFIX
+
+
 def campaign(root: Path, bridge: str, road: str, c: int, n: int, singles: int) -> dict[str, Any]:
     """One campaign: its sessions, its joint fit and its single fits (each cached)."""
     sessions = [session(root, bridge, road, c, k) for k in range(n)]
@@ -275,7 +305,12 @@ def campaign(root: Path, bridge: str, road: str, c: int, n: int, singles: int) -
             {tag: single_fit(root, bridge, road, c, k, tag, sessions[k]) for tag in ("on", "off")}
             for k in range(min(singles, n))
         ]
-    out["joint"] = joint_fit(root, bridge, road, c, n, sessions)
+    try:
+        out["joint"] = joint_fit(root, bridge, road, c, n, sessions)
+    except Exception as e:  # a failed fit is a result (the table says why)
+        out["joint"] = {"error": f"{type(e).__name__}: {e}"}
+        print(f"{bridge} {road} c{c}: {out['joint']['error']}", file=sys.stderr, flush=True)
+    out["variant"] = _variant()
     return out
 
 
@@ -292,6 +327,11 @@ def campaign_table(rows: list[dict[str, Any]]) -> str:
     lines = [head]
     for r in rows:
         j = r["joint"]
+        if "error" in j:
+            lines.append(
+                f"| {r['bridge']} {r['road']} c{r['campaign']} | failed: {j['error']} |" + " |" * 8 + "\n"
+            )
+            continue
         sp_on = max(s["on"]["speed_rms"] for s in r["sessions"])
         sp_off = max(s["off"]["speed_rms"] for s in r["sessions"])
         sing = "–"
@@ -326,8 +366,9 @@ def binomial(k: int, n: int) -> str:
 
 def summary(rows: list[dict[str, Any]]) -> str:
     """Each acceptance target: what it asks, what the campaigns measured."""
-    js = [r["joint"] for r in rows]
-    f1r = [r["joint"] for r in rows if r["bridge"] in F1_BRIDGES]
+    failed = [r for r in rows if "error" in r["joint"]]
+    js = [r["joint"] for r in rows if "error" not in r["joint"]]
+    f1r = [r["joint"] for r in rows if r["bridge"] in F1_BRIDGES and "error" not in r["joint"]]
     sess = [s for r in rows for s in r["sessions"]]
     pairs = [p for r in rows for p in r.get("singles", []) if not p["on"].get("same_run")]
     same = sum(bool(p["on"].get("same_run")) for r in rows for p in r.get("singles", []))
@@ -359,7 +400,7 @@ def summary(rows: list[dict[str, Any]]) -> str:
             f"RMS {np.sqrt(np.mean(e**2)):.2f} %, largest {np.max(np.abs(e)):.2f} % |\n"
         )
         lines.append(f"| joint f1 interval covers at 90–99 % (L30/L20) | {binomial(sum(cov), len(cov))} |\n")
-    others = [r["joint"] for r in rows if r["bridge"] not in F1_BRIDGES]
+    others = [r["joint"] for r in rows if r["bridge"] not in F1_BRIDGES and "error" not in r["joint"]]
     if others:
         e = np.array([j["f1_err_pct"] for j in others])
         cov = [j["f1_covered"] for j in others if j["f1_covered"] is not None]
@@ -385,6 +426,9 @@ def summary(rows: list[dict[str, Any]]) -> str:
             f"{np.median(a_off):.2f} %; on within 0.1 % of off or better in "
             f"{binomial(int(np.sum(a_on <= a_off + 0.1)), a_on.size)} |\n"
         )
+    if failed:
+        names = ", ".join(f"{r['bridge']} {r['road']} c{r['campaign']}" for r in failed)
+        lines.append(f"| (joint fits that failed, not counted above) | {len(failed)}: {names} |\n")
     if same:
         lines.append(
             f"| (smooth roads: sessions whose preprocessing kept no axle delay, on = off exactly) "
@@ -407,9 +451,14 @@ def main(argv=None) -> int:
     p.add_argument(
         "--no-profile", action="store_true", help="joint fits without the common-offset profile (identify's)"
     )
+    p.add_argument(
+        "--trim-registration-core", action="store_true", help="work around registration's index overrun"
+    )
     p.add_argument("--sessions-only", action="store_true", help="only generate the sessions (cached)")
     a = p.parse_args(argv)
     identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
+    if a.trim_registration_core:
+        trim_registration_core()
     jobs = [
         (b, r, c)
         for c in range(a.first, a.first + a.campaigns)
@@ -424,8 +473,7 @@ def main(argv=None) -> int:
         return 0
     if a.report:
         for b, r, c in jobs:
-            variant = "joint-shared" if not a.no_profile else "joint-shared-noprofile"
-            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-{variant}.pkl"
+            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-{_variant()}.pkl"
             if f.exists():
                 rows.append(campaign(a.out, b, r, c, a.crossings, a.singles))
     elif a.workers > 1:
