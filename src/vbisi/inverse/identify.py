@@ -547,6 +547,8 @@ COMMON_OFFSET_LIMIT = 0.3
 """m: the profile's largest shift (about the GPS biases' own range)."""
 COMMON_OFFSET_JACOBIANS = 4
 """Jacobians of each brief refit of :func:`common_offset_profile` (the polish gets twice as many)."""
+COMMON_OFFSET_STEPS = 3
+"""The profile's parabolic steps at most (each one brief refit)."""
 COMMON_OFFSET_GAIN = 1.0
 """The least fall of the MAP cost (chi-square units) for which the profile replaces the fit."""
 COMMON_OFFSET_PIN = 1e-3
@@ -579,7 +581,8 @@ def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw:
     run's offset is shifted together by ``-+ COMMON_OFFSET_STEP`` and the rest refitted briefly
     with the runs' mean offset held there (:data:`COMMON_OFFSET_JACOBIANS` Jacobians of least
     squares, one more row pinning the mean to :data:`COMMON_OFFSET_PIN`); a parabola through
-    the three MAP costs gives a third shift (within ``+- COMMON_OFFSET_LIMIT``), refitted alike.
+    the three least MAP costs gives the next shift (within ``+- COMMON_OFFSET_LIMIT``), refitted
+    alike, up to :data:`COMMON_OFFSET_STEPS` times.
     Where a shift lowers the MAP cost by more than :data:`COMMON_OFFSET_GAIN`, the best is
     polished with everything free and the least MAP cost kept; otherwise the fit is returned
     as it came (a fit at the optimum is not changed).
@@ -625,13 +628,18 @@ def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw:
     h = COMMON_OFFSET_STEP
     points = [(cost(x0), 0.0, tuple(fit))]
     points += [refit(x0, d, COMMON_OFFSET_JACOBIANS) for d in (-h, h)]
-    c0, cm, cp = (p[0] for p in points)
-    if np.isfinite(c0 + cm + cp):
-        curv = (cp + cm - 2 * c0) / (2 * h**2)
-        step = -(cp - cm) / (2 * h) / (2 * curv) if curv > 0 else (-2 * h if cm < cp else 2 * h)
+    c0 = points[0][0]
+    for _ in range(COMMON_OFFSET_STEPS):  # parabolas through the three least costs
+        three = sorted(points, key=lambda p: p[0])[:3]
+        s, c = np.array([p[1] for p in three]), np.array([p[0] for p in three])
+        if not np.all(np.isfinite(c)) or np.ptp(s) < 0.1 * h:
+            break
+        curv, slope, _ = np.polyfit(s, c, 2)
+        step = -slope / (2 * curv) if curv > 0 else s[0] + 2 * h * np.sign(s[0] - np.mean(s))
         step = float(np.clip(step, -COMMON_OFFSET_LIMIT, COMMON_OFFSET_LIMIT))
-        if min(abs(step), abs(step - h), abs(step + h)) > 0.1 * h:
-            points.append(refit(x0, step, COMMON_OFFSET_JACOBIANS))
+        if min(abs(p[1] - step) for p in points) < 0.1 * h:
+            break
+        points.append(refit(x0, step, COMMON_OFFSET_JACOBIANS))
     best = min(points, key=lambda p: p[0])
     if best[0] < c0 - COMMON_OFFSET_GAIN:
         points.append(refit(best[2][0], None, 2 * COMMON_OFFSET_JACOBIANS))  # the polish
