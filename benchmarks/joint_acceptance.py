@@ -217,7 +217,7 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
     stem = root / "fits" / f"{bridge}-{road}-c{campaign}-n{n}-{_variant()}"
 
     def make():
-        raw = stem.with_suffix(".pkl")  # the fit itself, apart from its scores
+        raw = Path(f"{stem}.pkl")  # the fit itself, apart from its scores
         if raw.exists():
             res, wall = pickle.loads(raw.read_bytes())
         else:
@@ -262,7 +262,7 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
         return row
 
     row = make()  # (the scores from the cached fit each time)
-    stem.with_suffix(".json").write_text(json.dumps(row, indent=1, default=float))
+    Path(f"{stem}.json").write_text(json.dumps(row, indent=1, default=float))
     return row
 
 
@@ -487,6 +487,8 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             rows.append(campaign(a.out, b, r, c, a.crossings, a.singles))
             j = rows[-1]["joint"]
+            if "error" in j:
+                continue
             print(
                 f"{b} {r} c{c}: f1 {j['f1_err_pct']:+.2f} % ({j['f1_covered']}), "
                 f"abs {j['abs_err_m']:+.3f} m, "
