@@ -218,6 +218,8 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
 
     def make():
         raw = Path(f"{stem}.pkl")  # the fit itself, apart from its scores
+        if not raw.exists() and Path(f"{stem}.json").exists():  # scored before fits were kept
+            return json.loads(Path(f"{stem}.json").read_text())
         if raw.exists():
             res, wall = pickle.loads(raw.read_bytes())
         else:
