@@ -307,11 +307,16 @@ def campaign(root: Path, bridge: str, road: str, c: int, n: int, singles: int) -
             {tag: single_fit(root, bridge, road, c, k, tag, sessions[k]) for tag in ("on", "off")}
             for k in range(min(singles, n))
         ]
+    failed = root / "fits" / f"{bridge}-{road}-c{c}-n{n}-{_variant()}.error"
     try:
+        if failed.exists():
+            raise RuntimeError(failed.read_text())
         out["joint"] = joint_fit(root, bridge, road, c, n, sessions)
     except Exception as e:  # a failed fit is a result (the table says why)
-        out["joint"] = {"error": f"{type(e).__name__}: {e}"}
-        print(f"{bridge} {road} c{c}: {out['joint']['error']}", file=sys.stderr, flush=True)
+        msg = str(e) if failed.exists() else f"{type(e).__name__}: {e}"
+        out["joint"] = {"error": msg}
+        failed.write_text(msg)
+        print(f"{bridge} {road} c{c}: {msg}", file=sys.stderr, flush=True)
     out["variant"] = _variant()
     return out
 
@@ -338,13 +343,10 @@ def campaign_table(rows: list[dict[str, Any]]) -> str:
         sp_off = max(s["off"]["speed_rms"] for s in r["sessions"])
         sing = "–"
         if r.get("singles"):
-            pairs = [
-                "same run"
-                if p["on"].get("same_run")
-                else f"{p['on']['f1_err_pct']:+.2f}/{p['off']['f1_err_pct']:+.2f}"
-                for p in r["singles"]
-            ]
-            sing = ", ".join(pairs)
+            fitted = [p for p in r["singles"] if not p["on"].get("same_run")]
+            pairs = [f"{p['on']['f1_err_pct']:+.2f}/{p['off']['f1_err_pct']:+.2f}" for p in fitted]
+            same = len(r["singles"]) - len(fitted)
+            sing = ", ".join(pairs + ([f"{same} same run{'s' * (same > 1)}"] if same else []))
         cov = {True: "yes", False: "no", None: "–"}[j["f1_covered"]]
         sd = "–" if j["f1_std_pct"] is None else f"{j['f1_std_pct']:.2f} %"
         lines.append(
@@ -475,8 +477,8 @@ def main(argv=None) -> int:
         return 0
     if a.report:
         for b, r, c in jobs:
-            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-{_variant()}.pkl"
-            if f.exists():
+            f = a.out / "fits" / f"{b}-{r}-c{c}-n{a.crossings}-{_variant()}"
+            if any(Path(f"{f}.{e}").exists() for e in ("pkl", "json", "error")):
                 rows.append(campaign(a.out, b, r, c, a.crossings, a.singles))
     elif a.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
