@@ -268,6 +268,29 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
     return row
 
 
+def own_fit(root: Path, bridge: str, road: str, campaign: int, n: int, sessions: list[dict]) -> dict:
+    """The same campaign with ``[joint] road = "own"`` (each crossing its own road; cached)."""
+    from vbisi.app.workflows import identify_runs, read_measurement, result_document
+
+    def make():
+        measurements = [read_measurement(s["run_on"]) for s in sessions]
+        t0 = time.perf_counter()
+        res = identify_runs(measurements, config(bridge, road, campaign, False))
+        wall = time.perf_counter() - t0
+        doc = result_document(res, source=[s["run_on"] for s in sessions])
+        true = np.array([s["on"]["offset_m"] for s in sessions])
+        est, std = _offsets(doc, n)
+        row: dict[str, Any] = {**_f1_scores(doc, sessions[0]["f1_true"]), "wall_s": wall}
+        fq = doc.get("fit_quality")
+        row["fit_quality"] = fq if fq is None or isinstance(fq, str) else f"misfit {fq['ratio']:.3g}x"
+        row["rel_rms_m"] = float(np.sqrt(np.mean(((est - est.mean()) - (true - true.mean())) ** 2)))
+        row["abs_err_m"] = float(est.mean() - true.mean())
+        row["abs_std_m"] = float(np.nanmedian(std))
+        return row
+
+    return _cached(root / "fits" / f"{bridge}-{road}-c{campaign}-n{n}-joint-own.json", make)
+
+
 def trim_registration_core() -> None:
     """Work around an index overrun in :mod:`vbisi.inverse.registration` (``--trim-registration-core``).
 
@@ -310,7 +333,7 @@ def campaign(root: Path, bridge: str, road: str, c: int, n: int, singles: int) -
     failed = root / "fits" / f"{bridge}-{road}-c{c}-n{n}-{_variant()}.error"
     try:
         if failed.exists():
-            raise RuntimeError(failed.read_text())
+            raise RuntimeError(failed.read_text().strip())
         out["joint"] = joint_fit(root, bridge, road, c, n, sessions)
     except Exception as e:  # a failed fit is a result (the table says why)
         msg = str(e) if failed.exists() else f"{type(e).__name__}: {e}"
@@ -458,6 +481,7 @@ def main(argv=None) -> int:
     p.add_argument(
         "--trim-registration-core", action="store_true", help="work around registration's index overrun"
     )
+    p.add_argument("--own", action="store_true", help="only the joint fits with each crossing's own road")
     p.add_argument("--sessions-only", action="store_true", help="only generate the sessions (cached)")
     a = p.parse_args(argv)
     identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
@@ -474,6 +498,13 @@ def main(argv=None) -> int:
         for b, r, c in jobs:
             for k in range(a.crossings):
                 session(a.out, b, r, c, k)
+        return 0
+    if a.own:
+        for b, r, c in jobs:
+            own = own_fit(
+                a.out, b, r, c, a.crossings, [session(a.out, b, r, c, k) for k in range(a.crossings)]
+            )
+            print(f"| {b} {r} c{c} | own road | " + " | ".join(f"{k} {v}" for k, v in own.items()) + " |")
         return 0
     if a.report:
         for b, r, c in jobs:
