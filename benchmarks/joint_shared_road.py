@@ -129,6 +129,10 @@ def one(bridge: str, campaign: int, n: int, cache: Path, modes=("own", "shared")
             "abs_z": float((est.mean() - offsets.mean()) / np.nanmedian(std)),
             "wall_s_per_crossing": wall / n,
         }
+        co = res.extra.get("common_offset")
+        if co is not None:  # identify's common-offset profile: its costs, f1 and shifts
+            row["common_offset"] = co
+            row["f1_err_pct_before_profile"] = 100 * (co["f1_hz"][0] / f1 - 1)
         reg = res.extra.get("registration")
         if reg is not None:
             rel = np.array([np.nan if v is None else v for v in reg["relative_m"]])
