@@ -391,6 +391,12 @@ def binomial(k: int, n: int) -> str:
     return f"{k}/{n} ({100 * k / n:.0f} %, {100 * lo:.0f}–{100 * hi:.0f} %)"
 
 
+def _f1_errors(joints: list[dict]) -> tuple[np.ndarray, list[bool]]:
+    """The joint fits' f1 errors (%) and whether each interval held the truth (where it has one)."""
+    e = np.array([j["f1_err_pct"] for j in joints])
+    return e, [j["f1_covered"] for j in joints if j["f1_covered"] is not None]
+
+
 def summary(rows: list[dict[str, Any]]) -> str:
     """Each acceptance target: what it asks, what the campaigns measured."""
     failed = [r for r in rows if "error" in r["joint"]]
@@ -420,8 +426,7 @@ def summary(rows: list[dict[str, Any]]) -> str:
             f"{max(j['road_err_shape'] for j in js):.2f}) |\n"
         )
     if f1r:
-        e = np.array([j["f1_err_pct"] for j in f1r])
-        cov = [j["f1_covered"] for j in f1r if j["f1_covered"] is not None]
+        e, cov = _f1_errors(f1r)
         lines.append(
             f"| joint f1 within 1 % on L30/L20 in >= 90 % | {binomial(int(np.sum(np.abs(e) <= 1)), e.size)}; "
             f"RMS {np.sqrt(np.mean(e**2)):.2f} %, largest {np.max(np.abs(e)):.2f} % |\n"
@@ -429,10 +434,9 @@ def summary(rows: list[dict[str, Any]]) -> str:
         lines.append(f"| joint f1 interval covers at 90–99 % (L30/L20) | {binomial(sum(cov), len(cov))} |\n")
     others = [r["joint"] for r in rows if r["bridge"] not in F1_BRIDGES and "error" not in r["joint"]]
     if others:
-        e = np.array([j["f1_err_pct"] for j in others])
-        cov = [j["f1_covered"] for j in others if j["f1_covered"] is not None]
+        e, cov = _f1_errors(others)
         lines.append(
-            f"| (18.6 Hz bridge: joint f1, no target) | RMS {np.sqrt(np.mean(e**2)):.2f} %, "
+            f"| (18.6 Hz bridge: joint f1, no target) | errors {', '.join(f'{v:+.2f}' for v in e)} %, "
             f"interval covers {binomial(sum(cov), len(cov))} |\n"
         )
     if sess:
