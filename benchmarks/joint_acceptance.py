@@ -431,6 +431,14 @@ def summary(rows: list[dict[str, Any]]) -> str:
             f"| joint f1 within 1 % on L30/L20 in >= 90 % | {binomial(int(np.sum(np.abs(e) <= 1)), e.size)}; "
             f"RMS {np.sqrt(np.mean(e**2)):.2f} %, largest {np.max(np.abs(e)):.2f} % |\n"
         )
+        for kind in ROADS:
+            by = [r["joint"] for r in rows if r["road"] == kind and r["joint"] in f1r]
+            if by and len(by) < len(f1r):
+                e_k, _ = _f1_errors(by)
+                lines.append(
+                    f"| (of them on {kind} roads) | {binomial(int(np.sum(np.abs(e_k) <= 1)), e_k.size)}; "
+                    f"errors {', '.join(f'{v:+.2f}' for v in e_k)} % |\n"
+                )
         lines.append(f"| joint f1 interval covers at 90–99 % (L30/L20) | {binomial(sum(cov), len(cov))} |\n")
     others = [r["joint"] for r in rows if r["bridge"] not in F1_BRIDGES and "error" not in r["joint"]]
     if others:
