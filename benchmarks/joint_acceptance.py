@@ -223,7 +223,10 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
         if raw.exists():
             res, wall = pickle.loads(raw.read_bytes())
         else:
-            measurements = [read_measurement(s["run_on"]) for s in sessions]
+            if SUFFIX.endswith("-driftfree"):
+                measurements = [drift_free(s) for s in sessions]
+            else:
+                measurements = [read_measurement(s["run_on"]) for s in sessions]
             t0 = time.perf_counter()
             res = identify_runs(measurements, config(bridge, road, campaign, True))
             wall = time.perf_counter() - t0
@@ -266,6 +269,29 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
     row = make()  # (the scores from the cached fit each time)
     Path(f"{stem}.json").write_text(json.dumps(row, indent=1, default=float))
     return row
+
+
+def drift_free(s: dict):
+    """A session's preprocessed run with its positions replaced by the true ones less the run's
+    mean position error: the same offset, no drift within the run (``--drift-free``)."""
+    from vbisi.app.workflows import read_measurement
+    from vbisi.field import preprocess
+    from vbisi.io.sessions import read_session
+    from vbisi.synth.independent import SpeedProfile
+
+    folder = Path(s["folder"])
+    truth = json.loads((folder / "truth.json").read_text())
+    raw = read_session(folder / "session.toml")
+    run = preprocess(raw, dataclasses.replace(raw.options, axle_delay=True)).runs[0]
+    m = read_measurement(s["run_on"])
+    path = truth["path"]
+    prof = SpeedProfile(
+        path["x0"], path["v0"], tuple(tuple(c) for c in path["changes"]), x_end=path["x0"] + 500
+    )
+    x, _, _ = prof.kinematics(run.t_start + np.asarray(m.t) - truth["timeline"]["t_move"])
+    gap = float(np.mean(m.x[:, 0] - m.x[:, 1]))  # the wheelbase as the run has it
+    true = np.column_stack([x, x - gap]) - s["on"]["offset_m"]
+    return dataclasses.replace(m, x=true)
 
 
 def own_fit(root: Path, bridge: str, road: str, campaign: int, n: int, sessions: list[dict]) -> dict:
@@ -494,11 +520,17 @@ def main(argv=None) -> int:
         "--trim-registration-core", action="store_true", help="work around registration's index overrun"
     )
     p.add_argument("--own", action="store_true", help="only the joint fits with each crossing's own road")
+    p.add_argument(
+        "--drift-free", action="store_true", help="true positions less each run's mean error (a diagnosis)"
+    )
     p.add_argument("--sessions-only", action="store_true", help="only generate the sessions (cached)")
     a = p.parse_args(argv)
     identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
     if a.trim_registration_core:
         trim_registration_core()
+    if a.drift_free:
+        global SUFFIX
+        SUFFIX += "-driftfree"
     jobs = [
         (b, r, c)
         for c in range(a.first, a.first + a.campaigns)
