@@ -67,7 +67,8 @@ def crossings(bridge: str, campaign: int, n: int, cache: Path, noise: float = 1.
     speeds = rng.uniform(7.0, 10.0, n)
     runs, f1 = [], None
     for k in range(n):
-        path = cache / f"{bridge}-c{campaign}-{k}-n{noise:g}.pkl"
+        # (keyed by n too: the speeds are drawn after the n biases, so crossing k depends on n)
+        path = cache / f"{bridge}-c{campaign}-N{n}-{k}-n{noise:g}.pkl"
         if path.exists():
             cols, f1 = pickle.loads(path.read_bytes())
         else:
@@ -128,6 +129,10 @@ def one(bridge: str, campaign: int, n: int, cache: Path, modes=("own", "shared")
             "abs_z": float((est.mean() - offsets.mean()) / np.nanmedian(std)),
             "wall_s_per_crossing": wall / n,
         }
+        co = res.extra.get("common_offset")
+        if co is not None:  # identify's common-offset profile: its costs, f1 and shifts
+            row["common_offset"] = co
+            row["f1_err_pct_before_profile"] = 100 * (co["f1_hz"][0] / f1 - 1)
         reg = res.extra.get("registration")
         if reg is not None:
             rel = np.array([np.nan if v is None else v for v in reg["relative_m"]])

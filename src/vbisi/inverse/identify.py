@@ -57,6 +57,7 @@ from vbisi.inverse._optimizers import (
     draw_start,
     frequency_row,
     least_squares,
+    map_cost,
     never_worse_than_seen,
     run_strategy,
 )
@@ -522,6 +523,10 @@ def _identify_many(
     )  # fmt: skip
     if freq is None:  # (the best J seen ignores the measured frequency's row)
         theta_x, fun = never_worse_than_seen(counter, theta_x, fun, log_prior_x, s2)
+    if COMMON_OFFSET_PROFILE and joint.share_road and s2 > 0:  # the offset the road cannot see
+        (theta_x, fun, nit, ok, msg), extra["common_offset"] = common_offset_profile(
+            counter, prior_x, (theta_x, fun, nit, ok, msg), kw
+        )
     extra = {k: v for k, v in extra.items() if k not in ("jac", "p")}
     if note is not None:
         msg = f"{msg}; {note}"
@@ -532,6 +537,130 @@ def _identify_many(
     return _joint_result(
         problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq, log_prior
     )
+
+
+COMMON_OFFSET_PROFILE = True
+"""Whether a shared-road joint fit ends with :func:`common_offset_profile` (benchmarks compare)."""
+COMMON_OFFSET_STEP = 0.05
+"""m: the profile's first shifts, each side of the fit's common offset."""
+COMMON_OFFSET_LIMIT = 0.3
+"""m: the profile's largest shift (about the GPS biases' own range)."""
+COMMON_OFFSET_JACOBIANS = 4
+"""Jacobians of each brief refit of :func:`common_offset_profile` (the polish gets twice as many)."""
+COMMON_OFFSET_STEPS = 3
+"""The profile's parabolic steps at most (each one brief refit)."""
+COMMON_OFFSET_GAIN = 1.0
+"""The least fall of the MAP cost (chi-square units) for which the profile replaces the fit."""
+COMMON_OFFSET_PIN = 1e-3
+"""m: the width of the row that holds the runs' mean offset at its shift during a refit."""
+
+
+class _PinnedMean:
+    """A :class:`~vbisi.inverse.prior.LogPrior`'s rows and one more, ``(mean(p[idx]) - target) / width``:
+    the refits of :func:`common_offset_profile` with the runs' mean offset held."""
+
+    def __init__(self, base, n: int, idx: list[int], target: float, width: float):
+        self.base, self.n, self.idx, self.target, self.width = base, n, idx, target, width
+
+    def rows(self, p: np.ndarray) -> np.ndarray:
+        own = np.zeros(0) if self.base is None else self.base.rows(p)
+        return np.append(own, (np.mean(p[self.idx]) - self.target) / self.width)
+
+    def cost(self, p: np.ndarray) -> float:
+        r = self.rows(p)
+        return float(r @ r)
+
+
+def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw: dict) -> tuple[tuple, dict]:
+    """A one-dimensional profile of a shared-road joint fit over the runs' common offset.
+
+    The shared road's block is blind to a common shift of every run's offset by construction;
+    only the runs' bridge responses and the offsets' prior see it, a narrow curved valley in
+    which a least-squares fit can stop short of the optimum, with f1 coupled to the common
+    offset (docs/robustness.md, "Error against the number of crossings"). From the fit, every
+    run's offset is shifted together by ``-+ COMMON_OFFSET_STEP`` and the rest refitted briefly
+    with the runs' mean offset held there (:data:`COMMON_OFFSET_JACOBIANS` Jacobians of least
+    squares, one more row pinning the mean to :data:`COMMON_OFFSET_PIN`); a parabola through
+    the three least MAP costs gives the next shift (within ``+- COMMON_OFFSET_LIMIT``), refitted
+    alike, up to :data:`COMMON_OFFSET_STEPS` times.
+    Where a shift lowers the MAP cost by more than :data:`COMMON_OFFSET_GAIN`, the best is
+    polished with everything free and the least MAP cost kept; otherwise the fit is returned
+    as it came (a fit at the optimum is not changed).
+
+    Parameters
+    ----------
+    counter : Counter
+        Of the :class:`~vbisi.inverse.joint.JointProblem` fitted.
+    prior_x : ndarray
+        The problem's reference vector (theta's prior, 1 for each free nuisance).
+    fit : tuple
+        ``(x, J, nit, success, message)`` of the fit.
+    kw : dict
+        ``log_prior``, ``s2``, ``freq``: the fit's MAP terms (as the strategies take them).
+
+    Returns
+    -------
+    (fit, info)
+        The fit kept, and ``info``: ``shifts_m`` (each refit's common offset less the fit's, m),
+        ``map_costs`` and ``f1_hz`` of the fit and of each refit, ``moved_m`` (the shift kept, 0
+        where the fit is kept); None without two free offsets.
+    """
+    problem = counter.objective
+    idx = [k for k, name in enumerate(problem.names) if name.startswith("offset_m[")]
+    if len(idx) < 2:
+        return fit, None
+    known = problem.known
+    x0 = np.asarray(fit[0], dtype=float)
+    base = float(np.mean(np.log(x0[idx] / prior_x[idx])))  # p = u - u0 of each offset
+
+    def cost(x) -> float:
+        return float(map_cost({}, counter, x, prior_x, kw["log_prior"], kw["s2"], kw["freq"], known))
+
+    def refit(x, shift: float | None, jacobians: int):
+        s0 = np.array(x, dtype=float)
+        args = dict(kw)
+        if shift is not None:  # held at base + shift
+            s0[idx] *= np.exp(shift)
+            args["log_prior"] = _PinnedMean(kw["log_prior"], x0.size, idx, base + shift, COMMON_OFFSET_PIN)
+        th, j, nit, ok, msg, _ = least_squares(counter, prior_x, s0, known, jacobians * (x0.size + 1), **args)
+        return cost(th), float(np.mean(np.log(th[idx] / prior_x[idx]))) - base, (th, j, nit, ok, msg)
+
+    h = COMMON_OFFSET_STEP
+    points = [(cost(x0), 0.0, tuple(fit))]
+    points += [refit(x0, d, COMMON_OFFSET_JACOBIANS) for d in (-h, h)]
+    c0 = points[0][0]
+    for _ in range(COMMON_OFFSET_STEPS):  # parabolas through the three least costs
+        three = sorted(points, key=lambda p: p[0])[:3]
+        s, c = np.array([p[1] for p in three]), np.array([p[0] for p in three])
+        if not np.all(np.isfinite(c)) or np.ptp(s) < 0.1 * h:
+            break
+        curv, slope, _ = np.polyfit(s, c, 2)
+        step = -slope / (2 * curv) if curv > 0 else s[0] + 2 * h * np.sign(s[0] - np.mean(s))
+        step = float(np.clip(step, -COMMON_OFFSET_LIMIT, COMMON_OFFSET_LIMIT))
+        if min(abs(p[1] - step) for p in points) < 0.1 * h:
+            break
+        points.append(refit(x0, step, COMMON_OFFSET_JACOBIANS))
+    best = min(points, key=lambda p: p[0])
+    if best[0] < c0 - COMMON_OFFSET_GAIN:
+        points.append(refit(best[2][0], None, 2 * COMMON_OFFSET_JACOBIANS))  # the polish
+        best = min(points, key=lambda p: p[0])
+
+    def f1(x) -> float:
+        beam = unpack(problem.joint.split(x[: problem.n_theta])[0], known)[1]
+        return float(natural_frequencies(beam, 1)[0])
+
+    info = {
+        "shifts_m": [p[1] for p in points[1:]],
+        "map_costs": [p[0] for p in points],
+        "f1_hz": [f1(p[2][0]) for p in points],
+        "moved_m": 0.0,
+    }
+    if not best[0] < c0 - COMMON_OFFSET_GAIN:
+        return tuple(fit), info
+    th, j, nit, ok, _ = best[2]
+    info["moved_m"] = best[1]
+    note = f"{fit[4]}; the common-offset profile moved the runs' mean offset by {best[1]:+.3f} m"
+    return (th, j, fit[2] + nit, ok, note), info
 
 
 def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, noise_rms, nuisance):
