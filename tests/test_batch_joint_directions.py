@@ -133,5 +133,10 @@ def test_a_named_cluster_takes_the_joint_fits_per_crossing_work(both_ways, tmp_p
         spread = run_batch(paths, cfg, tmp_path / "spread", joint=True, scheduler=cluster.scheduler_address)
     assert spread.joint.status != "failed", spread.joint
     _, there = _joint_doc(tmp_path / "spread")
-    for name, p in here["parameters"].items():
-        assert there["parameters"][name] == pytest.approx(p, rel=1e-9), name
+    # the same fit; its last digits follow the processes' BLAS rounding, so within 1e-3 of each
+    # parameter's posterior sd (the fit stops at xtol, not at a bit pattern)
+    unc = here["uncertainty"]["parameters"]
+    assert unc, "the joint result has intervals"
+    for name, u in unc.items():
+        p = here["parameters"][name]
+        assert abs(np.log(there["parameters"][name] / p)) < 1e-3 * u["std_log"], name
