@@ -327,6 +327,36 @@ def test_validate_robustness_quick(tmp_path, capsys):
     assert (out / "sessions" / exact["session"] / "truth.json").stat().st_mtime_ns == stamp
 
 
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--bridges", "L99"], "unknown bridge 'L99': one of L30-3.05Hz, L20-6.0Hz, L30.9-18.6Hz, 2x20m"),
+        (["--bridges", "2x20m", "--quick"], "quick is its own handful"),
+        (["--grid-seed", "-1"], "--grid-seed: must be >= 0"),
+    ],
+)
+def test_validate_robustness_refuses_bad_grid_choices(tmp_path, capsys, extra, message):
+    """An unknown bridge, a bridge with --quick, or a negative seed: exit 2, one line, no folder."""
+    from vbisi.cli.commands import main
+
+    out = tmp_path / "rb"
+    assert main(["validate", "--robustness", "--out", str(out), "--quiet", *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_validate_robustness_grid_of_support_bridges_and_another_seed():
+    """The command's grid is the module's for the bridges and seed given: 4 vehicles x 4 sets on
+    each named bridge, its supports carried (the sessions' seeds those of the module's draw)."""
+    from vbisi.experiments import robustness as R
+
+    grid = R.sessions(False, 2, ["2x20m", "L30-bearings"])
+    assert len(grid) == 32 and {s.bridge for s in grid} == {"2x20m", "L30-bearings"}
+    assert all(s.seed >= 2000 for s in grid)
+    assert R.bridge("2x20m").supports == (0.0, 20.0, 40.0)
+
+
 @pytest.mark.parametrize("alpha", [0.0, -0.05])
 def test_energy_of_a_parked_vehicle_on_an_undamped_beam(alpha):
     """A half-car parked on an undamped beam, gravity applied at t = 0: the mechanical energy

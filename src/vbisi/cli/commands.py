@@ -358,8 +358,13 @@ def _robustness(args) -> int:
 
     if args.workers < 1:
         raise InputError("must be >= 1", field="--workers")
+    if args.grid_seed < 0:
+        raise InputError("must be >= 0", field="--grid-seed")
+    try:  # names checked before the output folder is made
+        grid = R.sessions(args.quick, args.grid_seed, args.bridges)
+    except ValueError as exc:
+        raise InputError(str(exc), field="--bridges") from None
     out = prepare_out_dir(args.out)
-    grid = R.sessions(args.quick)
     bar = _progress(args, len(grid), "robustness", "session")
 
     def callback(row):
@@ -369,7 +374,7 @@ def _robustness(args) -> int:
     budget = None if args.max_evaluations == 20000 else args.max_evaluations
     doc = R.run(
         out, quick=args.quick, workers=args.workers, max_evaluations=budget, callback=callback,
-        prior_draw=args.prior_draw,
+        prior_draw=args.prior_draw, seed=args.grid_seed, bridges=args.bridges,
     )  # fmt: skip
     if bar is not None:
         bar.close()
@@ -854,6 +859,21 @@ def _add_validate(sub) -> None:
         help="with --robustness: each session's prior within +-20 %% of the truth (default), or 20-30 %% "
         "off it (every parameter but the stiffnesses by 1 +- U(0.2, 0.3), the EIs by a common such "
         "factor times U(0.95, 1.05))",
+    )
+    p.add_argument(
+        "--bridges",
+        nargs="+",
+        metavar="NAME",
+        help="with --robustness: these bridges instead of the grid's three (L30-3.05Hz, L20-6.0Hz, "
+        "L30.9-18.6Hz), or bridges on other supports: 2x20m (two continuous 20 m spans), "
+        "L30-bearings (1e10 N/m end bearings), L30-bearings1e9 (docs/robustness.md)",
+    )
+    p.add_argument(
+        "--grid-seed",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --robustness: another draw of the grid's sessions (roads, noise, priors; default 0)",
     )
     p.add_argument("--quick", action="store_true", help="with --robustness: 3 sessions (< 1 minute)")
     p.add_argument("--workers", type=int, default=1, help="with --robustness: processes (default 1)")
