@@ -184,7 +184,13 @@ def test_moved_positions_move_the_joints_alike_on_both_paths():
     # the compiled profiles under the axles (joint fits take them) are the plain path's
     from vbisi.inverse.compiled import axle_profiles
 
-    prof, ok = axle_profiles(fast.fast, theta[None])
-    ref = plain.bridge(theta).profile
-    assert ok[0]
-    np.testing.assert_allclose(prof[0].T, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    # rows 1 and 2 share row 0's beam (only alpha, beta differ, as a Jacobian's steps do) and
+    # take its modes: their damping must cover every free DOF's mode (2 Ne + 2 on bearings)
+    rows = np.stack([theta, theta, theta])
+    rows[1, 10] *= 1.3
+    rows[2, 11] *= 1.3
+    prof, ok = axle_profiles(fast.fast, rows)
+    assert ok.all()
+    for r in range(3):
+        ref = plain.bridge(rows[r]).profile
+        np.testing.assert_allclose(prof[r].T, ref, rtol=0, atol=1e-12 * np.abs(ref).max())

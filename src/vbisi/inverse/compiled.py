@@ -886,6 +886,21 @@ def _same_beam(theta, other):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, fastmath=False)
+def _row_modes(thetas, r, last, c, w2, phi, info):  # pragma: no cover - compiled
+    """The modes of row ``thetas[r]``: the eigenproblem's, or, where its beam equals the row
+    ``last`` that solved it (:func:`_same_beam`), that row's modes with this row's damping.
+
+    The damping covers every free DOF's mode (``c[31].size``, the supports' constraints and
+    bearings included). Returns ``w2, cm, phi, info`` and the row whose eigenproblem they are.
+    """
+    theta = thetas[r]
+    if last >= 0 and _same_beam(theta, thetas[last]):
+        return w2, _damping(theta[10], theta[11], w2, c[31].size), phi, info, last
+    w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[31])
+    return w2, cm, phi, info, r
+
+
+@numba.njit(cache=True, fastmath=False)
 def _bridge_groups(thetas, columns, total_mass, wheelbase):  # pragma: no cover - compiled
     """Feasible rows with equal bridge-relevant columns share one bridge part.
 
@@ -936,9 +951,8 @@ def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi, width):  # pragma: no cove
     the same bits, one LAPACK call fewer per such row (the ``d1, mu1, mu2, alpha, beta``
     columns of a Jacobian share the base row's).
     """
-    n = c[31].size
     w2 = np.zeros(c[6])
-    phi = np.zeros((n + 1, c[6]))
+    phi = np.zeros((c[31].size + 1, c[6]))
     info = -1  # no modes yet
     last = -1
     for i in range(lo, hi):
@@ -946,12 +960,7 @@ def _bridge_rows(thetas, rows, c, bridge, ok, lo, hi, width):  # pragma: no cove
         if not _feasible(theta, c[0], c[1]):
             ok[i] = False
             continue
-        same = last >= 0 and _same_beam(theta, thetas[last])
-        if same:
-            cm = _damping(theta[10], theta[11], w2, n)
-        else:
-            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[31])
-            last = rows[i]
+        w2, cm, phi, info, last = _row_modes(thetas, rows[i], last, c, w2, phi, info)
         if info != 0:  # M not positive definite in floating point (e.g. a subnormal rhoA)
             ok[i] = False
             continue
@@ -1623,9 +1632,8 @@ def _profile_rows(thetas, c, width, out, ok):  # pragma: no cover - compiled
     A row whose beam stiffness and mass equal the last row that solved the eigenproblem takes
     its modes (the same bits, as :func:`_bridge_rows`).
     """
-    n = 2 * c[5]
     w2 = np.zeros(c[6])
-    phi = np.zeros((n + 1, c[6]))
+    phi = np.zeros((c[31].size + 1, c[6]))
     info = -1
     last = -1
     for r in range(thetas.shape[0]):
@@ -1633,12 +1641,7 @@ def _profile_rows(thetas, c, width, out, ok):  # pragma: no cover - compiled
         if not _feasible(theta, c[0], c[1]):
             ok[r] = False
             continue
-        same = last >= 0 and _same_beam(theta, thetas[last])
-        if same:
-            cm = _damping(theta[10], theta[11], w2, n)
-        else:
-            w2, cm, phi, info = _modes(theta, c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[31])
-            last = r
+        w2, cm, phi, info, last = _row_modes(thetas, r, last, c, w2, phi, info)
         if info != 0:
             ok[r] = False
             continue
