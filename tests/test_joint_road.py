@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 import vbisi.cli.commands
-from vbisi.app.workflows import build_road, make_objective
+from _paper_campaign import simulated_runs
+from vbisi.app.workflows import make_objective
 from vbisi.errors import InputError
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance, register_runs
 from vbisi.inverse.nuisance import Nuisance
@@ -32,8 +33,6 @@ from vbisi.io.config import parse_identification, parse_scenario
 from vbisi.io.files import write_csv
 from vbisi.io.templates import identification_template
 from vbisi.model.params import Known, pack
-from vbisi.model.simulation import add_noise, constant_speed_path, simulate
-from vbisi.model.vehicle import half_car
 
 BIASES = (0.35, -0.28, 0.5)
 """m added to the true positions of each crossing (its GPS bias): true offsets are minus these."""
@@ -42,17 +41,7 @@ SPEEDS = (8.1, 10.0, 9.0)
 
 @pytest.fixture(scope="module")
 def shifted():
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
-    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
-    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
-    road = build_road(scenario.road, -20.0, 50.0)
-    objs = []
-    for k, (b, v) in enumerate(zip(BIASES, SPEEDS, strict=True)):
-        path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
-        res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
-        acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
-        objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))
-    return objs, pack(scenario.vehicle, scenario.beam), config
+    return simulated_runs(BIASES, SPEEDS)
 
 
 def test_the_block_reads_each_road_at_its_offset(shifted):

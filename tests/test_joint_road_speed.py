@@ -16,22 +16,14 @@ the definition) and once from :func:`vbisi.inverse.joint.road_rows`' compiled br
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 
 import numpy as np
 import pytest
 
-import vbisi.cli.commands
-from vbisi.app.workflows import build_road, make_objective
+from _paper_campaign import simulated_runs
 from vbisi.inverse.compiled import axle_profiles
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance, interp_columns, road_rows
 from vbisi.inverse.nuisance import Nuisance
-from vbisi.inverse.objective import Measurement
-from vbisi.io.config import parse_identification, parse_scenario
-from vbisi.io.templates import identification_template
-from vbisi.model.params import Known, pack
-from vbisi.model.simulation import add_noise, constant_speed_path, simulate
-from vbisi.model.vehicle import half_car
 
 BIASES = (0.35, -0.28, 0.5)
 SPEEDS = (8.1, 10.0, 9.0)
@@ -39,23 +31,7 @@ SPEEDS = (8.1, 10.0, 9.0)
 
 @pytest.fixture(scope="module")
 def runs():
-    return simulated_runs(BIASES, SPEEDS)
-
-
-def simulated_runs(biases, speeds):
-    """Crossings of the paper's bridge over one road at ``speeds`` (m/s), positions shifted by
-    ``biases`` (m): their objectives (noise 0.002 m/s^2, seeded per crossing) and the truth."""
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
-    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
-    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
-    road = build_road(scenario.road, -20.0, 50.0)
-    objs = []
-    for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):
-        path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
-        res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
-        acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
-        objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))
-    return objs, pack(scenario.vehicle, scenario.beam)
+    return simulated_runs(BIASES, SPEEDS)[:2]
 
 
 def _both(joint):

@@ -20,7 +20,7 @@ import pytest
 import scipy.optimize
 
 import vbisi.inverse.joint as joint_module
-from test_joint_road_speed import simulated_runs
+from _paper_campaign import simulated_runs
 from vbisi.inverse._optimizers import trf_blocks
 from vbisi.inverse.identify import identify
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance
@@ -33,7 +33,7 @@ SPEEDS = (8.1, 10.0, 9.0, 7.4)
 
 @pytest.fixture(scope="module")
 def campaign():
-    return simulated_runs(BIASES, SPEEDS)
+    return simulated_runs(BIASES, SPEEDS)[:2]
 
 
 @pytest.mark.parametrize("road", ["shared", "own"])

@@ -12,7 +12,7 @@ import cloudpickle
 import numpy as np
 import pytest
 
-from test_joint_road_speed import simulated_runs
+from _paper_campaign import simulated_runs
 from vbisi.app.cluster import RunMap
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance
 from vbisi.inverse.nuisance import Nuisance
@@ -25,7 +25,7 @@ SPEEDS = (8.1, 10.0, 9.0)
 
 @pytest.fixture(scope="module")
 def problem():
-    objs, truth = simulated_runs(BIASES, SPEEDS)
+    objs, truth, _ = simulated_runs(BIASES, SPEEDS)
     joint = JointObjective(objs, road="shared").reweighted([0.8, 1.0, 1.2])
     runs = [RunNuisance(o, Nuisance(offset="free", offset_sigma=0.5)) for o in objs]
     return joint, runs, np.concatenate([truth * 1.03, np.exp(-np.array(BIASES) + 0.01)])

@@ -1,0 +1,35 @@
+"""Crossings of the paper's bridge over one road by vbisi's own simulator (a campaign for the
+joint-fit tests: their mechanics, not their accuracy on data vbisi did not make)."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+
+import numpy as np
+
+import vbisi.cli.commands
+from vbisi.app.workflows import build_road, make_objective
+from vbisi.inverse.objective import Measurement
+from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.templates import identification_template
+from vbisi.model.params import Known, pack
+from vbisi.model.simulation import add_noise, constant_speed_path, simulate
+from vbisi.model.vehicle import half_car
+
+
+def simulated_runs(biases, speeds):
+    """Crossings of the paper's bridge over one road at ``speeds`` (m/s), positions shifted by
+    ``biases`` (m): their objectives (noise 0.002 m/s^2, seeded per crossing), the truth and the
+    identification config (the knowns the truth's)."""
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
+    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
+    road = build_road(scenario.road, -20.0, 50.0)
+    objs = []
+    for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):
+        path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
+        res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
+        acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
+        objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))
+    return objs, pack(scenario.vehicle, scenario.beam), config
