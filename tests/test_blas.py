@@ -172,7 +172,13 @@ def test_the_command_pins_blas_itself_unless_the_user_set_a_thread_count(tmp_pat
     assert (tmp_path / "a" / "run.csv").is_file() and (tmp_path / "b" / "run.csv").is_file()
 
 
-def test_the_pin_covers_every_variable_a_blas_reads():
-    from vbisi.cli.commands import BLAS_THREAD_VARIABLES
+def test_the_pin_covers_every_blas_family_and_keeps_a_users_setting():
+    from vbisi.base.blas import pin_one_thread
 
-    assert set(BLAS_THREAD_VARIABLES) == set(ALL_VARIABLES)
+    env: dict[str, str] = {}
+    assert not pin_one_thread(env) and env == {}  # NumPy is loaded here: too late to pin
+    assert pin_one_thread(env, modules={})  # as in a fresh process, before NumPy loads
+    assert pinned_by_environment(list(THREAD_VARIABLES), env)
+    assert set(env) <= set(ALL_VARIABLES)
+    mine = {"OMP_NUM_THREADS": "4"}
+    assert not pin_one_thread(mine, modules={}) and mine == {"OMP_NUM_THREADS": "4"}

@@ -36,6 +36,27 @@ THREAD_VARIABLES: dict[str, tuple[str, ...]] = {
 """The environment variables each BLAS family reads for its thread count, most specific first."""
 
 
+def pin_one_thread(environ: dict[str, str], modules: Mapping[str, Any] | None = None) -> bool:
+    """Give every BLAS family one thread through ``environ`` before NumPy loads, unless the
+    user set a thread count.
+
+    Sets each family's most specific variable of :data:`THREAD_VARIABLES` to ``1`` (so that
+    :func:`pinned_by_environment` holds and :func:`single_threaded` need not scan libraries),
+    only where NumPy is not imported yet (the variables are read when its BLAS loads) and none
+    of the variables is set (``modules``: the process's imported modules, default
+    ``sys.modules``). Returns whether it did.
+    """
+    import sys
+
+    loaded = sys.modules if modules is None else modules
+    names = {v for variables in THREAD_VARIABLES.values() for v in variables}
+    if "numpy" in loaded or any(k in environ for k in names):
+        return False
+    for variables in THREAD_VARIABLES.values():
+        environ[variables[0]] = "1"
+    return True
+
+
 def blas_family(name: str) -> str | None:
     """The family of a BLAS build name as NumPy's and SciPy's ``show_config`` report it.
 

@@ -986,33 +986,6 @@ def _check_output(args) -> None:
         check_writable(out, is_file=is_file, field=field)
 
 
-BLAS_THREAD_VARIABLES = (
-    "OPENBLAS_NUM_THREADS",
-    "GOTO_NUM_THREADS",
-    "OMP_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "BLIS_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-)
-"""The variables a BLAS reads its thread count from (:data:`vbisi.base.blas.THREAD_VARIABLES`)."""
-
-
-def _pin_blas_threads(environ) -> bool:
-    """Give the command's BLAS one thread unless the user set a thread count (docs/speed.md).
-
-    vbisi's matrices are small and its parallelism is across runs and starts (processes), so a
-    threaded BLAS only adds synchronisation; pinned before NumPy loads, the hot paths need not
-    limit it at run time (:func:`vbisi.base.blas.single_threaded` skips threadpoolctl's library
-    scan, ~10-25 ms of a first ``simulate``). Only where NumPy is not loaded yet (a fresh
-    ``vbisi`` process) and none of :data:`BLAS_THREAD_VARIABLES` is set; returns whether it did.
-    """
-    if "numpy" in sys.modules or any(k in environ for k in BLAS_THREAD_VARIABLES):
-        return False
-    for key in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS"):
-        environ[key] = "1"
-    return True
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``vbisi`` command; returns the exit status.
 
@@ -1033,7 +1006,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except SystemExit as exc:  # --help and --version: 0
         return int(exc.code or 0)
-    _pin_blas_threads(os.environ)
+    from vbisi.base.blas import pin_one_thread  # (stdlib only: the command stays light)
+
+    # vbisi's parallelism is across runs and starts: a fresh command's BLAS gets one thread
+    # unless the user set a count (docs/speed.md), so no run-time limit need scan libraries
+    pin_one_thread(os.environ)
     start = time.perf_counter()
     try:
         # No RuntimeWarning (overflow, invalid value) reaches the terminal: bad data are
