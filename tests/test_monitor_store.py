@@ -163,6 +163,14 @@ def test_reverse_crossings_are_stored_in_the_bridges_frame(tmp_path):
     assert [q[f"EI_{j + 1}"] for j in range(7)] == ei[::-1]
 
 
+@pytest.mark.parametrize("bad", [True, 0, 2, "1"])
+def test_a_direction_that_is_not_1_or_minus_1_is_refused(tmp_path, bad):
+    """JSON ``true`` equals 1 in Python, but a crossing.json saying ``"direction": true`` is bad
+    input, as ``vbisi batch --joint`` already says (app.batch)."""
+    with pytest.raises(InputError, match="direction"):
+        records_from_path(write_result(tmp_path / "r", direction=bad, bridge="B"))
+
+
 def test_a_failed_write_leaves_nothing(tmp_path, store_url):
     good = records_from_path(write_result(tmp_path / "a", bridge="B"))
     bad = records_from_path(write_result(tmp_path / "b", bridge="B", seed=1))

@@ -418,7 +418,7 @@ def records_from_document(
         else:
             temperature = _run_temperature(run_path)
     direction = meta.get("direction", 1)
-    if direction not in (1, -1):
+    if isinstance(direction, bool) or direction not in (1, -1):  # JSON true == 1 is not a direction
         raise InputError(f"must be 1 or -1, got {direction!r}", source=meta_src, field="direction")
     known, n_el = _knowns(doc, source)
     M, D = known.get("M", math.nan), known.get("D", math.nan)
