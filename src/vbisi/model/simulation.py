@@ -25,6 +25,16 @@ from vbisi.errors import ConvergenceError, InputError
 from vbisi.model.bridge import ModalBasis, modal_basis
 from vbisi.model.integration import MODAL_METHODS, ModalIntegrator, NewmarkIntegrator, Response
 from vbisi.model.params import GRAVITY, Beam
+from vbisi.model.steps import (
+    Crossing,
+    PlanCache,
+    VehicleSteps,
+    deck_end_crossings,
+    free_ends,
+    joint_kicks,
+    run_modal,
+    run_newmark,
+)
 
 if TYPE_CHECKING:
     from vbisi.model.road import RoadProfile
@@ -432,11 +442,21 @@ def simulate(
     # the same vehicle and bridge are integrated once per iteration: their matrices built once
     newmark = NewmarkIntegrator(vehicle.M, vehicle.C, vehicle.K, dt)
     bridge = ModalIntegrator(modes.w2, modes.cm, dt, bridge_integration)
+    joints = _Joints.at(
+        vehicle, beam, modes, x_axles, phi, dt, newmark, bridge, road_rate, bridge_integration
+    )
 
-    def vehicle_pass(u, ud):
+    def vehicle_pass(u, ud, kicks=None):
         z0 = vehicle.static_displacement(u[0])
+        v0 = np.zeros(vehicle.n_dof)
+
+        def run(load):
+            if joints is None:
+                return newmark(load, z0, v0)
+            return run_newmark(newmark, load, z0, v0, kicks or {}, joints.vehicle_plans)
+
         if rate_map is None:
-            return newmark(u @ vehicle.Ku.T, z0, np.zeros(vehicle.n_dof))
+            return run(u @ vehicle.Ku.T)
         # A damper to the road ("exact" rate): its load's step integral is Cu (u_k - u_{k-1})
         # exactly, whatever u' does between samples (on a road of linear segments it jumps at
         # every knot). Newmark's state depends on the load only through f_{k-1} + f_k, so the rate
@@ -444,21 +464,29 @@ def simulate(
         # then put back on the true rate at each sample (the equation of motion holds there with
         # u'_k). "backward" keeps VBI-2D's scheme: Newmark on the backward-difference rate.
         ue = _increment_rate(u, ud[0], dt) if road_rate == "exact" else ud
-        load = u @ vehicle.Ku.T + ue @ vehicle.Cu.T
-        resp = newmark(load, z0, np.zeros(vehicle.n_dof))
+        resp = run(u @ vehicle.Ku.T + ue @ vehicle.Cu.T)
         return Response(resp.x, resp.v, resp.a + (ud - ue) @ rate_map.T)
+
+    def bridge_pass(V):
+        if joints is None:
+            return _bridge_pass(bridge, phi, V)
+        q = run_modal(bridge, np.einsum("kim,ki->km", phi, V), joints.bridge_kicks(V), joints.bridge_plans)
+        return q, np.einsum("kim,km->ki", phi, q.x)
 
     u, ud = r, rd
     resp = vehicle_pass(u, ud)
     residuals: list[float] = []
     for it in range(1, max_iter + 1):
         V = vehicle.contact_forces(resp.a)
-        q, profile = _bridge_pass(bridge, phi, V)
+        q, profile = bridge_pass(V)
         u = r + profile
         if vehicle.has_input_rate:
             ud = rd + np.einsum("kim,km->ki", phi, q.v)
             ud = ud + speed * np.einsum("kim,km->ki", dphi, q.x)
-        new = vehicle_pass(u, ud)
+        kicks = None
+        if joints is not None:  # the steps at the deck's free ends, from the bridge's new profile
+            kicks = joints.steps.kicks(profile, ud - rd if vehicle.has_input_rate else None)
+        new = vehicle_pass(u, ud, kicks)
         norm = np.linalg.norm(new.x)
         eps = float(np.linalg.norm(new.x - resp.x) / norm) if norm > 0 else 0.0
         resp = new
@@ -473,7 +501,7 @@ def simulate(
             f"(last relative change {residuals[-1]:.3g} > tol {tol:g})"
         )
     V = vehicle.contact_forces(resp.a)
-    q, profile = _bridge_pass(bridge, phi, V)
+    q, profile = bridge_pass(V)
     y_mid = q.x @ modes.at(np.array([beam.midspan]))[0]
     return SimulationResult(
         t=path.t,
@@ -493,6 +521,62 @@ def simulate(
         wall_s=time.perf_counter() - t0,
         speed=np.asarray(path.speed, dtype=float),
     )
+
+
+@dataclass(frozen=True)
+class _Joints:
+    """The wheels' steps at the deck's free ends (:mod:`vbisi.model.steps`) of one simulation.
+
+    Attributes
+    ----------
+    steps : VehicleSteps
+        The vehicle's state changes after each crossing.
+    crossings : tuple of Crossing
+    bridge_unit : tuple of (int, int, int, ndarray, ndarray)
+        Per crossing: the sample after it, the sample its axle is on the deck, the axle, and the bridge's
+        modal state change per newton there (:func:`vbisi.model.steps.joint_kicks`).
+    vehicle_plans, bridge_plans
+        The two recurrences' plans, built once.
+    """
+
+    steps: VehicleSteps
+    crossings: tuple[Crossing, ...]
+    bridge_unit: tuple[tuple[int, int, int, np.ndarray, np.ndarray], ...]
+    vehicle_plans: PlanCache
+    bridge_plans: PlanCache
+
+    @classmethod
+    def at(cls, vehicle, beam, modes, x_axles, phi, dt, newmark, bridge, road_rate, method) -> _Joints | None:
+        """The joints of a crossing, or None where no axle passes a free deck end (every rigid
+        support's beam: the simulation then is the plain one, bit for bit)."""
+        ends = free_ends(beam.n_elements, beam.rigid_nodes)
+        crossings = deck_end_crossings(x_axles, beam.length, beam.n_elements, ends) if ends else ()
+        if not crossings:
+            return None
+        steps = VehicleSteps(
+            vehicle.M, vehicle.C, vehicle.K, vehicle.Ku, vehicle.Cu, crossings, dt, road_rate
+        )
+        unit = []
+        for c in crossings:
+            on = c.step + 1 if c.entering else c.step
+            if c.step + 1 >= x_axles.shape[0]:
+                continue
+            end = modes.at(np.array([0.0 if c.node == 0 else beam.length]))[0]
+            dq, dv = joint_kicks(
+                modes.w2, modes.cm, dt, method == "exact", c.fraction, c.entering, phi[on, c.axle], end
+            )
+            unit.append((c.step + 1, on, c.axle, dq, dv))
+        return cls(
+            steps, crossings, tuple(unit), PlanCache(newmark.step[:, : 2 * newmark.n]), PlanCache(bridge.A)
+        )
+
+    def bridge_kicks(self, V: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """The bridge's modal state changes for the contact forces ``V`` (n_steps, n_axles), N."""
+        out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for k, on, axle, dq, dv in self.bridge_unit:
+            gq, gv = out.get(k, (0.0, 0.0))
+            out[k] = (gq + dq * V[on, axle], gv + dv * V[on, axle])
+        return out
 
 
 def _increment_rate(u: np.ndarray, ud0: np.ndarray, dt: float) -> np.ndarray:
