@@ -15,6 +15,7 @@ import scipy.sparse
 
 from vbisi.errors import InputError
 from vbisi.model.integration import integrate_acceleration
+from vbisi.model.steps import Crossing, deck_end_crossings, free_ends  # the simulator's too
 
 __all__ = [
     "Crossing",
@@ -303,82 +304,6 @@ def project_lag_modes(residual: np.ndarray, modes: np.ndarray) -> np.ndarray:
         return residual
     Q, _ = np.linalg.qr(modes[:, keep])
     return residual - (residual @ Q) @ Q.T
-
-
-@dataclass(frozen=True)
-class Crossing:
-    """An axle passing one of the deck's ends between two samples.
-
-    Attributes
-    ----------
-    axle : int
-        0 front, 1 rear.
-    step : int
-        ``k``: the axle is at the end at ``t_k + fraction dt``, between samples ``k`` and ``k + 1``.
-    fraction : float
-        ``(t_c - t_k) / dt`` in ``[0, 1]``, the crossing time ``t_c`` from the positions linear
-        between samples.
-    entering : bool
-        True where the axle comes onto the deck (off at sample ``k``, on at ``k + 1``), False
-        where it leaves (on at ``k``, off at ``k + 1``).
-    node : int
-        The end's node, ``0`` (at ``x = 0``) or ``n_elements`` (at ``x = length``).
-    """
-
-    axle: int
-    step: int
-    fraction: float
-    entering: bool
-    node: int
-
-
-def free_ends(n_elements: int, rigid_nodes: tuple[int, ...]) -> tuple[int, ...]:
-    """The deck's end nodes (``0``, ``n_elements``) that no rigid support holds: ends on
-    elastic bearings (or overhanging), whose deflection is a step in the road under a tyre."""
-    return tuple(j for j in (0, n_elements) if j not in rigid_nodes)
-
-
-def deck_end_crossings(
-    x: np.ndarray, length: float, n_elements: int, nodes: tuple[int, ...]
-) -> tuple[Crossing, ...]:
-    """Where each axle crosses the deck's end nodes ``nodes`` between two samples.
-
-    An axle is on the deck where ``0 <= x <= length`` (as :func:`vbisi.model.bridge.shape_values`
-    has it): it enters between samples ``k`` and ``k + 1`` where ``x_k < 0 <= x_{k+1}`` and leaves
-    where ``x_k <= length < x_{k+1}``; the crossing time is that of the positions linear between
-    the samples.
-
-    Parameters
-    ----------
-    x : ndarray, shape (n_steps, 2)
-        Front and rear axle positions, m, increasing in time.
-    length : float
-        m.
-    n_elements : int
-    nodes : tuple of int
-        The end nodes to report, among ``0`` and ``n_elements`` (the ends whose deflection is free:
-        a deck end on an elastic bearing).
-
-    Returns
-    -------
-    tuple of Crossing
-        Sorted by step (then axle).
-    """
-    x = np.asarray(x, dtype=float)
-    out = []
-    for axle in range(x.shape[1]):
-        xa = x[:, axle]
-        for node in nodes:
-            if node == 0:
-                steps, end = np.flatnonzero((xa[:-1] < 0.0) & (xa[1:] >= 0.0)), 0.0
-            elif node == n_elements:
-                steps, end = np.flatnonzero((xa[:-1] <= length) & (xa[1:] > length)), float(length)
-            else:
-                raise ValueError(f"node {node} is not an end of a beam of {n_elements} elements")
-            for k in steps:
-                frac = float(np.clip((end - xa[k]) / (xa[k + 1] - xa[k]), 0.0, 1.0))
-                out.append(Crossing(axle, int(k), frac, node == 0, int(node)))
-    return tuple(sorted(out, key=lambda c: (c.step, c.axle)))
 
 
 def integrate_across_jumps(
