@@ -10,9 +10,10 @@ in GNU Octave, tyre-damped two-axle trucks on a smooth road. Nothing here comes 
 
 Acceptance (issue 27): bridge frequencies within 0.01 %, displacements and contact forces within
 0.1 % of peak, accelerations within 1 % RMS of the converged reference. Met on the continuous
-beams; on the bearings met but for the axle accelerations at 1 ms (3.2-4.3 % RMS, the 1 ms
-sampling of the joints' steps; met at VBI-2D's own step), after two of VBI-2D's conventions are
-taken (its Rayleigh rule, no damper impulse at a joint: :func:`test_elastic_end_bearings_match_vbi2d`).
+beams and, at 1 ms, on the bearings (axle accelerations 0.21-0.24 % RMS: the simulator places
+the wheels' steps at the deck's ends between samples, :mod:`vbisi.model.steps`), after two of
+VBI-2D's conventions are taken (its Rayleigh rule, no damper impulse at a joint:
+:func:`test_elastic_end_bearings_match_vbi2d`).
 """
 
 from __future__ import annotations
@@ -205,27 +206,30 @@ def test_elastic_end_bearings_match_vbi2d(runs):
       sees only ``N(x) . y' + x' N'(x) . y`` (its ``B49_Coup_solver.m``), as does vbisi's
       ``road_rate="backward"`` on a smooth road; vbisi's default ``"exact"`` adds the step's
       impulse ``cu * step`` (a different model: against the converged run displacements 1.4 %
-      of peak, body accelerations 13-14 % and axles 18-30 % RMS off).
+      of peak, body accelerations 13-14 % and axles 18-31 % RMS off).
 
-    Measured against the converged run at 1 ms: displacements <= 6.8e-4 of peak, forces
-    <= 2.3e-4, y_mid 8.6e-4, body accelerations 0.59-0.75 % RMS: met. Axle accelerations 3.2 %
-    and 4.3 % RMS: the 1 % target is **not met** at 1 ms, because 1 ms samples cannot place the
-    joints' steps (VBI-2D's own 1 ms run is 5.2 % and 4.1 % off its full 20,000 steps/s record
-    there, its body accelerations 0.4-0.7 %; at VBI-2D's step vbisi matches it to 1e-4:
-    :func:`test_elastic_end_bearings_at_vbi2d_step`). Against the 1 ms run: displacements
-    <= 2.2e-4, forces <= 7.4e-5, y_mid 5.7e-4, body accelerations 0.17-0.36 %, axles 3.5-3.9 %."""
+    Measured against the converged run at 1 ms: displacements <= 6.3e-5 of peak, forces
+    <= 8.3e-6, y_mid 3.6e-5, body accelerations 0.062-0.072 % and axles 0.21-0.24 % RMS: met (with
+    the wheels' steps at the joints put on the samples, as the simulator did before: 6.8e-4,
+    2.3e-4, 8.6e-4, 0.59-0.75 % and 3.2-4.3 %). What is left is mostly the reference's own: at
+    its 50 us step VBI-2D too switches a wheel at a sample (:func:`test_elastic_end_bearings_at_vbi2d_step`).
+    Against VBI-2D's 1 ms run, which is itself 4.1e-4 of peak (displacements), 0.4-0.7 % (body)
+    and 4.1-5.2 % RMS (axles) off its converged run: displacements <= 4.6e-4, forces <= 1.9e-4,
+    y_mid 8.9e-4, body accelerations 0.48-0.80 %, axles 4.1-5.3 %."""
     fine, coarse = runs["bearings30", "20k_every20"], runs["bearings30", "1k"]
     err = _errors(_simulate("bearings30", fine, road_rate="backward"), fine)
     for name in ("zs1", "zs2", "zu1", "zu2"):
-        assert err[f"{name}_m"] < 1e-3, (name, err)
-    assert max(err["zs1_acc"], err["zs2_acc"]) < 1e-2, err
-    assert max(err["F1"], err["F2"], err["w_mid"]) < 1e-3, err
-    assert max(err["zu1_acc"], err["zu2_acc"]) < 6e-2, err  # VBI-2D's own 1 ms error's size
+        assert err[f"{name}_m"] < 2e-4, (name, err)
+    assert max(err["zs1_acc"], err["zs2_acc"]) < 2e-3, err
+    assert max(err["zu1_acc"], err["zu2_acc"]) < 5e-3, err  # acceptance: 1e-2
+    assert max(err["F1"], err["F2"], err["w_mid"]) < 1e-4, err
+    # the 1 ms run: within its own error (above) of vbisi's
     err1 = _errors(_simulate("bearings30", coarse, road_rate="backward"), coarse)
     for name in ("zs1", "zs2", "zu1", "zu2"):
-        assert err1[f"{name}_m"] < 5e-4, (name, err1)
-    assert max(err1["zs1_acc"], err1["zs2_acc"]) < 1e-2, err1
-    assert max(err1["F1"], err1["F2"], err1["w_mid"]) < 1e-3, err1
+        assert err1[f"{name}_m"] < 1e-3, (name, err1)
+    assert max(err1["zs1_acc"], err1["zs2_acc"]) < 1.5e-2, err1
+    assert max(err1["zu1_acc"], err1["zu2_acc"]) < 8e-2, err1
+    assert max(err1["F1"], err1["F2"], err1["w_mid"]) < 2e-3, err1
     # the reference's damping is modes 3 and 4's, not modes 1 and 2's
     usual = _errors(
         _simulate("bearings30", coarse, _case_beam("bearings30", (0, 1)), road_rate="backward"), coarse
@@ -234,11 +238,19 @@ def test_elastic_end_bearings_match_vbi2d(runs):
 
 
 @pytest.mark.slow
-def test_elastic_end_bearings_at_vbi2d_step(runs):
+def test_elastic_end_bearings_at_vbi2d_step(runs, monkeypatch):
     """vbisi at VBI-2D's own step (50 us, 81,668 steps) against its converged run, every 20th
-    sample: the same model to rounding (about 7 s of CPU, 25 s on a loaded machine). Measured:
-    displacements <= 4.1e-7 of peak, forces 3.2e-6, y_mid 1.3e-6, accelerations 0.5e-5 .. 1.0e-4
-    RMS."""
+    sample (about 5 s of CPU a run, 25 s on a loaded machine).
+
+    - With the wheels switched onto and off the deck at a sample, as VBI-2D does (the
+      simulator's plain path): the same model to rounding. Measured: displacements <= 4.1e-7
+      of peak, forces 2.9e-7, y_mid 1.3e-6, accelerations 0.5e-5 .. 1.0e-4 RMS.
+    - With the steps at their crossing times (the simulator's default): VBI-2D's own placement
+      of the steps on its 50 us samples is what differs (axle accelerations 0.19-0.20 % RMS,
+      displacements <= 3.5e-5), while vbisi's 1 ms run is within 0.06-0.10 % RMS (axles) and
+      4.3e-5 of peak (displacements) of its 50 us run."""
+    from vbisi.model import simulation
+
     fine = runs["bearings30", "20k_every20"]
     n = fine["t_s"].size
     dt = (fine["t_s"][-1] - fine["t_s"][0]) / (20 * (n - 1))
@@ -246,10 +258,34 @@ def test_elastic_end_bearings_at_vbi2d_step(runs):
     x1 = fine["x1_front_m"][0] + TYRE_SPEED * t
     np.testing.assert_allclose(x1[::20], fine["x1_front_m"], atol=1e-6)
     path = Trajectory(t, x1, np.full(t.size, TYRE_SPEED))
-    sim = simulate(half_car(TYRE_TRUCK, G), _case_beam("bearings30"), smooth_road(-30.0, 80.0), path,
-                   road_rate="backward")  # fmt: skip
-    every = dataclasses.replace(sim, z=sim.z[::20], zdd=sim.zdd[::20], V=sim.V[::20], y_mid=sim.y_mid[::20])
-    err = _errors(every, fine)
+
+    def every_20th():
+        sim = simulate(half_car(TYRE_TRUCK, G), _case_beam("bearings30"), smooth_road(-30.0, 80.0), path,
+                       road_rate="backward")  # fmt: skip
+        return dataclasses.replace(
+            sim, z=sim.z[::20], zdd=sim.zdd[::20], V=sim.V[::20], y_mid=sim.y_mid[::20]
+        )
+
+    placed = every_20th()
+    err = _errors(placed, fine)
+    for name in ("zs1", "zs2", "zu1", "zu2"):
+        assert err[f"{name}_m"] < 1e-4, (name, err)
+        assert err[f"{name}_acc"] < 5e-3, (name, err)
+    assert max(err["F1"], err["F2"], err["w_mid"]) < 1e-4, err
+    # vbisi's 1 ms run against its 50 us run, in the columns of a run file
+    ref = {"t_s": fine["t_s"], "w_mid_m": np.where(fine["w_mid_m"] != 0, placed.y_mid, 0.0)}
+    for i, name in enumerate(("zs1", "zs2", "zu1", "zu2")):
+        ref[f"{name}_m"], ref[f"{name}_acc_m_s2"] = placed.z[:, i], placed.zdd[:, i]
+    for i in range(2):
+        ref[f"F{i + 1}_N"] = np.where(np.isfinite(fine[f"F{i + 1}_N"]), placed.V[:, i], np.nan)
+    own = _errors(_simulate("bearings30", fine, road_rate="backward"), ref)
+    for name in ("zs1", "zs2", "zu1", "zu2"):
+        assert own[f"{name}_m"] < 1e-4, (name, own)
+        assert own[f"{name}_acc"] < 2e-3, (name, own)
+    assert max(own["F1"], own["F2"], own["w_mid"]) < 1e-5, own
+    # VBI-2D's scheme: the wheel switched at a sample
+    monkeypatch.setattr(simulation._Joints, "at", classmethod(lambda cls, *args: None))
+    err = _errors(every_20th(), fine)
     for name in ("zs1", "zs2", "zu1", "zu2"):
         assert err[f"{name}_m"] < 1e-5, (name, err)
         assert err[f"{name}_acc"] < 1e-3, (name, err)
