@@ -18,8 +18,14 @@ so its data carry a timing error of the joint's step of up to half an internal s
 quarter of the first ``--substeps``'), on the same road grid: the floor "before" falls ~16x
 (a sampling effect).
 
+``--simulator vbisi`` takes the data from vbisi's own simulator instead (the same truck, bridge,
+road and cut, 1 ms, :func:`vbisi.model.simulation.simulate`; ``--substeps`` is then ignored):
+it places each wheel's step at the joint at its crossing time (:mod:`vbisi.model.steps`); run
+it with another checkout's ``src`` first on ``PYTHONPATH`` to see a simulator that did not.
+
 Run: ``PYTHONPATH=src python benchmarks/bench_bearings.py [--stiffness rigid 1e10 1e9 1e8]
-[--substeps 4 16 64] [--sampling] [--no-identify]``. Prints a Markdown table.
+[--substeps 4 16 64] [--sampling] [--no-identify] [--simulator independent|vbisi]``. Prints a
+Markdown table (with each row's wall and CPU time).
 """
 
 from __future__ import annotations
@@ -36,23 +42,33 @@ from vbisi.inverse.objective import Measurement, Objective
 from vbisi.model.bridge import natural_frequencies
 from vbisi.model.params import PAPER_VEHICLE, Beam, Known, pack
 from vbisi.model.road import iso8608_profile
+from vbisi.model.simulation import constant_speed_path, simulate
+from vbisi.model.vehicle import half_car
 from vbisi.synth.independent import simulate_crossing
 
 EI, RHOA, ALPHA, BETA = 5.5e10, 1.8e4, 0.7024, 0.0052
 LENGTH, ELEMENTS, SPEED, LEAD = 30.0, 7, 10.0, 10.0
 
 
-def crossing(stiffness: float, substeps: int, dt: float = 1e-3) -> tuple[Beam, Measurement]:
-    """The fixture's bridge on bearings ``stiffness`` (N/m; inf: rigid) and its exact run."""
+def crossing(
+    stiffness: float, substeps: int, dt: float = 1e-3, simulator: str = "independent"
+) -> tuple[Beam, Measurement]:
+    """The fixture's bridge on bearings ``stiffness`` (N/m; inf: rigid) and its exact run, from
+    the independent generator (at ``substeps`` internal steps a sample) or vbisi's simulator."""
     springs = None if math.isinf(stiffness) else [stiffness, stiffness]
     beam = Beam(LENGTH, ELEMENTS, EI, RHOA, ALPHA, BETA, support_stiffness=springs)
     road = iso8608_profile("A", -60.0, 120.0, np.random.default_rng(3))
-    res = simulate_crossing(
-        PAPER_VEHICLE, beam, road, SPEED, x_start=-25.0, x_after=15.0, dt=dt, substeps=substeps
-    )
-    x = res.x_axles
+    if simulator == "vbisi":
+        path = constant_speed_path(SPEED, dt, -25.0, LENGTH + 15.0, PAPER_VEHICLE.wheelbase)
+        res = simulate(half_car(PAPER_VEHICLE), beam, road, path)
+        t, x, acc = res.t, res.x_axles, res.zdd
+    else:
+        res = simulate_crossing(
+            PAPER_VEHICLE, beam, road, SPEED, x_start=-25.0, x_after=15.0, dt=dt, substeps=substeps
+        )
+        t, x, acc = res.t, res.x_axles, res.zdd
     keep = np.flatnonzero((x[:, 0] >= -LEAD) & (x[:, 1] <= LENGTH + LEAD))
-    return beam, Measurement(res.t[keep] - res.t[keep[0]], x[keep], res.zdd[keep])
+    return beam, Measurement(t[keep] - t[keep[0]], x[keep], acc[keep])
 
 
 def as_before(objective: Objective) -> Objective:
@@ -80,7 +96,14 @@ def main() -> None:
     ap.add_argument("--substeps", nargs="+", type=int, default=[4, 16, 64])
     ap.add_argument("--sampling", action="store_true", help="also the objective on 0.25 ms samples")
     ap.add_argument("--no-identify", action="store_true")
+    ap.add_argument(
+        "--simulator",
+        choices=("independent", "vbisi"),
+        default="independent",
+        help="the data's source: the independent generator or vbisi's simulator (1 ms)",
+    )
     args = ap.parse_args()
+    vbisi_data = args.simulator == "vbisi"
     ident = not args.no_identify
     head = "| bearings N/m | generator step | J(truth) before | J(truth) after |"
     if ident:
@@ -89,20 +112,24 @@ def main() -> None:
     print("|" + "---|" * (head.count("|") - 1))
     for text in args.stiffness:
         k = math.inf if text == "rigid" else float(text)
-        for sub in args.substeps:
-            t0 = time.perf_counter()
-            beam, meas = crossing(k, sub)
+        for sub in [1] if vbisi_data else args.substeps:
+            t0, c0 = time.perf_counter(), time.process_time()
+            beam, meas = crossing(k, sub, simulator=args.simulator)
             known = Known.from_truth(PAPER_VEHICLE, beam)
             truth = pack(PAPER_VEHICLE, beam)
             new = Objective(meas, known)
             old = as_before(new)
-            row = f"| {text} | {1.0 / sub:.4g} ms | {old(truth):.2e} | {new(truth):.2e} |"
+            step = "vbisi, 1 ms" if vbisi_data else f"{1.0 / sub:.4g} ms"
+            row = f"| {text} | {step} | {old(truth):.2e} | {new(truth):.2e} |"
             if ident:
                 fb, mb, _ = fit(old, beam)
                 fa, ma, xa = fit(new, beam)
                 row += f" {fb:+.3f} | {mb:.2f} | {fa:+.3f} | {ma:.2f} | {xa:.1f} |"
-            print(row + f"  ({time.perf_counter() - t0:.0f} s)", flush=True)
-            if args.sampling and sub == args.substeps[0]:
+            print(
+                row + f"  ({time.perf_counter() - t0:.0f} s, {time.process_time() - c0:.0f} CPU s)",
+                flush=True,
+            )
+            if args.sampling and not vbisi_data and sub == args.substeps[0]:
                 g = new.grid
                 spec = (float(g[0]), float(g[-1]), float(g[1] - g[0]))
                 _, fine = crossing(k, sub, dt=2.5e-4)
