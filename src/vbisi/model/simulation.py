@@ -7,7 +7,10 @@ change of the vehicle displacement history (Eq. 54) is at most ``tol``. The brid
 the exact one-step recurrence for contact forces linear between samples
 (:func:`vbisi.model.integration.exact_modal`, the identification model's; no period error), or with
 ``bridge_integration="newmark"`` modal Newmark, whose fixed point is the monolithic Newmark
-solution of the coupled equations.
+solution of the coupled equations. Where a deck end stands on a bearing (no rigid support), the
+input under a tyre steps by the end's deflection as the wheel enters or leaves the deck, between
+two samples: both integrations get the exact difference over that interval as a change of state
+at the sample after (:mod:`vbisi.model.steps`); on rigid supports nothing changes.
 """
 
 from __future__ import annotations
@@ -412,6 +415,15 @@ def simulate(
     Initial state (docs/interface.md): the vehicle at rest in static equilibrium on the input under
     its axles at ``t = 0``, ``K z0 = Ku u0``; the bridge at rest and undeformed. Off the bridge
     the shape functions vanish, so an axle there loads nothing and sees no bridge profile.
+
+    A wheel enters or leaves the deck at its crossing time between samples (positions linear
+    between them). At a deck end on a bearing its input steps there by the end's deflection:
+    the vehicle's Newmark gets the exact response to the step (in ``Ku u``, the bridge's rate
+    in ``Cu u'`` and, with ``road_rate="exact"``, the damper's impulse ``Cu * step``) less that
+    to the load linear between the samples, and the bridge's recurrence the exact response to
+    the axle's load switched at that time, each as a change of state at the sample after
+    (:class:`vbisi.model.steps.VehicleSteps`, :func:`vbisi.model.steps.joint_kicks`). A beam
+    whose ends are both rigid supports has no step and takes the plain integrations.
     """
     t0 = time.perf_counter()
     if not tol > 0:
