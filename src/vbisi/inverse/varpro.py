@@ -17,6 +17,14 @@ give the vehicle in closed form (``mu_i``, ``ku_i = mu_i / c_i0``, ``cs_i = c_i1
 ``f != 1`` adds ``(f - 1) (s1 s2 / ms) (a_s1 - a_s2)`` to V1 (and its negative to V2); that term
 is held at the prior's value, so the projection is then approximate (it only screens starts).
 
+With damped tyres (docs/method.md, "Tyre damping") the direct input is each tyre's lag of
+``z_ui + tau_i v_ui + c_i . (a_ui, v_ui - v_si, z_ui - z_si)``, ``tau_i = cu_i / ku_i``: for fixed
+time constants still affine in the same coefficients, over the lagged basis, with the lags' free
+responses fitted out of every column as the residual fits them out. The projection holds
+``tau`` fixed (:meth:`VehicleProjection.set_lag`); :func:`screen_lags` picks the time constants
+at the prior's bridge, since the data fix their ratio to a few percent and a prior's ratio 20 %
+off left the projected J tens of chi-square units above the fit's (then no side start ran).
+
 :func:`screen_bridge` evaluates the projected residual on a grid of the bridge's stiffness
 scale and mass scale around the prior and returns the best full parameter vector: a start
 from which the MAP least squares of :mod:`vbisi.inverse.identify` converges to the global optimum in
@@ -67,12 +75,58 @@ class VehicleProjection:
             (zero, g + acc[:, 3]),
             (p * (acc[:, 0] - acc[:, 1]), -p * (acc[:, 0] - acc[:, 1])),
         ]
-        ut0, ut1 = objective.filtered_input_basis
-        # The objective's prewhitening (if any) is the residual's last, linear stage: applied
-        # to the basis here; the compiled bridge columns come whitened.
-        white = getattr(objective, "whitening", None)
-        self._r0 = ar_whiten(ut0[:, 0] - ut1[:, 0], white)
-        self._av = ar_whiten(np.column_stack([ut0[:, 1:], -ut1[:, 1:]]).T, white).T  # (m, 6): c1, -c2
+        self._white = getattr(objective, "whitening", None)
+        self.damped = bool(vehicle.tyre_damped)
+        """Whether the tyres are damped (the basis then goes through their lags, :meth:`set_lag`)."""
+        self.set_lag(vehicle)
+
+    def set_lag(self, vehicle) -> None:
+        """The vehicle basis at ``vehicle``'s tyre time constants ``cu/ku`` (nothing else of it
+        is used; undamped tyres: the objective's pre-filtered basis)."""
+        self._lag_q = None
+        if self.damped:
+            ut0, ut1 = self._lagged_basis(vehicle)
+        else:
+            ut0, ut1 = self.objective.filtered_input_basis
+        # The objective's prewhitening (if any) is the residual's last, linear stage (after the
+        # lags' free responses are fitted out): applied to the basis here and to the bridge columns.
+        self._r0 = ar_whiten(self._project(ut0[:, 0] - ut1[:, 0]), self._white)
+        av = np.column_stack([ut0[:, 1:], -ut1[:, 1:]])  # (m, 6): c1, -c2
+        self._av = ar_whiten(self._project(av.T), self._white).T
+
+    def _lagged_basis(self, vehicle) -> list[np.ndarray]:
+        """Each axle's filtered input basis through its tyre's lag, at the prior's ``tau = cu/ku``.
+
+        With damped tyres the direct input is ``lag_tau(B c + tau v_u)`` (docs/method.md, "Tyre
+        damping"): for a fixed ``tau`` it is linear in the same coefficients ``c = (1, mu/ku,
+        cs/ku, ks/ku)``, over the lagged basis, the constant column also carrying ``tau v_u``.
+        The screen holds ``tau`` at the prior's (``ku`` moves it: the projection is then
+        approximate, as it is for a pitch-inertia factor); the lags' free responses at that
+        ``tau`` are fitted out of every column (:meth:`_project`), as the residual's are.
+        Each lagged column is :meth:`~vbisi.inverse.objective.Objective.axle_input` of a unit
+        coefficient less that of none (the lag is linear).
+        """
+        obj = self.objective
+        out = []
+        lag = np.zeros((obj.grid.size, 2))
+        for i, (cu, ku) in enumerate(((vehicle.cu1, vehicle.ku1), (vehicle.cu2, vehicle.ku2))):
+            u0 = obj.axle_input(i, 0.0, 0.0, 0.0, ku, cu)  # lag(z_u + tau v_u)
+            cols = [u0]
+            for unit in ((ku, 0.0, 0.0), (0.0, ku, 0.0), (0.0, 0.0, ku)):  # mu/ku, cs/ku, ks/ku = 1
+                cols.append(obj.axle_input(i, *unit, ku, cu) - u0)
+            out.append(obj.filter(obj.interpolation[i] @ np.column_stack(cols)))
+        h = obj.lag_modes(vehicle)
+        for i in range(2):
+            lag[:, i] = obj.filter(obj.interpolation[i] @ h[:, i])
+        keep = np.any(lag != 0, axis=0)
+        if keep.any():
+            self._lag_q = np.linalg.qr(lag[:, keep])[0]
+        return out
+
+    def _project(self, x: np.ndarray) -> np.ndarray:
+        """``x`` (rows of grid values) less its fit by the lags' free responses (none undamped)."""
+        q = self._lag_q
+        return x if q is None else x - (x @ q) @ q.T
 
     def bridge_columns(self, beam) -> np.ndarray:
         """Filtered bridge-profile difference under each unit force signal, shape (m, 5).
@@ -83,7 +137,22 @@ class VehicleProjection:
         as the objective integrates its bridge (``bridge_integration``).
         """
         obj = self.objective
+        if self.damped:  # the lags' free responses fitted out before the whitening
+            return self.finish_columns(self.raw_bridge_columns(beam))
         if getattr(obj, "backend", None) == "numba":
+            return self._bridge_columns_fast(beam)
+        return ar_whiten(self.raw_bridge_columns(beam).T, self._white).T
+
+    def finish_columns(self, raw: np.ndarray) -> np.ndarray:
+        """:meth:`raw_bridge_columns` as the residual sees them at the current lags: less their
+        fit by the lags' free responses, then prewhitened."""
+        return ar_whiten(self._project(raw.T), self._white).T
+
+    def raw_bridge_columns(self, beam) -> np.ndarray:
+        """:meth:`bridge_columns` before the lags' free responses are fitted out and before the
+        objective's prewhitening (compiled where it has none, else the plain modal path)."""
+        obj = self.objective
+        if getattr(obj, "backend", None) == "numba" and self._white is None:
             return self._bridge_columns_fast(beam)
         modes = modal_basis(beam)
         phi = [S @ modes.Phi for S in obj._S]
@@ -102,7 +171,7 @@ class VehicleProjection:
             p0 = np.einsum("km,km->k", phi[0], qj)
             p1 = np.einsum("km,km->k", phi[1], qj)
             cols[:, j] = obj.interpolation[0] @ p0 - obj.interpolation[1] @ p1
-        return ar_whiten(obj.filter(cols).T, getattr(obj, "whitening", None)).T
+        return obj.filter(cols)
 
     def _bridge_columns_fast(self, beam) -> np.ndarray:
         fast = self.objective.fast
@@ -149,7 +218,10 @@ class VehicleProjection:
         J : float
             The projected objective (sum of squares of the residual at those coefficients).
         """
-        B = self.bridge_columns(beam)
+        return self.solve_columns(self.bridge_columns(beam))
+
+    def solve_columns(self, B: np.ndarray) -> tuple[np.ndarray, float]:
+        """:meth:`solve` from a beam's :meth:`bridge_columns` ``B``."""
         M = self.known.M
         # Residual = r0 + Av c + sum_k z_k B_k (forces enter with a minus sign twice), with
         # mu2 = M - s1 - mu1 - s2 eliminated.
@@ -187,10 +259,59 @@ def repair_vehicle(vehicle: np.ndarray, prior: np.ndarray, known: Known, limit: 
     return out
 
 
+LAG_RATIOS = np.geomspace(1 / 1.8, 1.8, 17)
+"""Damped tyres: the screen's factors on the ratio of the two tyres' time constants ``cu/ku``
+to the prior's (:func:`screen_lags`; steps of 7.6 %: the data fix the ratio to a few percent)."""
+LAG_SCALES = np.geomspace(0.5, 2.0, 9)
+"""Damped tyres: the screen's factors on both time constants together (the data fix their common
+scale far less than their ratio)."""
+
 SCREEN_STIFFNESS = np.geomspace(0.6, 1.6, 9)
 """The bridge screen's factors on every EI_j (:func:`screen_bridge`)."""
 SCREEN_MASS = np.geomspace(0.7, 1.4, 5)
 """The bridge screen's factors on rhoA."""
+
+
+def screen_lags(proj: VehicleProjection, prior: np.ndarray) -> tuple[float, float]:
+    """The tyres' time constants ``cu/ku`` the screen holds, as factors on the prior's.
+
+    The projected J at the prior's bridge over :data:`LAG_RATIOS` (both constants' ratio, their
+    product at the prior's), then :data:`LAG_SCALES` (their common scale) at the best ratio, then
+    the ratio again on a grid a step either side: a screen at the prior's time constants is no
+    screen where the prior's ratio is some 20 % off (docs/method.md: the projected J at the
+    truth's bridge rises by tens of chi-square units). Leaves ``proj`` at the factors found.
+
+    Parameters
+    ----------
+    proj : VehicleProjection
+        Of a tyre-damped objective (:attr:`VehicleProjection.damped`).
+    prior : ndarray
+        Its prior theta (the bridge the search is made at, the time constants it scales).
+
+    Returns
+    -------
+    (float, float)
+        The front and rear tyre's factor.
+    """
+    vehicle, beam0 = unpack(prior, proj.known)
+    raw = proj.raw_bridge_columns(beam0)
+    seen: dict[tuple[float, float], float] = {}
+
+    def cost(f: tuple[float, float]) -> float:
+        if f not in seen:
+            proj.set_lag(dataclasses.replace(vehicle, cu1=vehicle.cu1 * f[0], cu2=vehicle.cu2 * f[1]))
+            seen[f] = proj.solve_columns(proj.finish_columns(raw))[1]
+        return seen[f]
+
+    def best(cands) -> tuple[float, float]:
+        return min(cands, key=cost)
+
+    f = best([(float(np.sqrt(r)), float(1 / np.sqrt(r))) for r in LAG_RATIOS])
+    f = best([(f[0] * c, f[1] * c) for c in LAG_SCALES])
+    step = float(LAG_RATIOS[1] / LAG_RATIOS[0])
+    f = best([(f[0] * r**0.5, f[1] / r**0.5) for r in np.geomspace(1 / step, step, 5)])
+    proj.set_lag(dataclasses.replace(vehicle, cu1=vehicle.cu1 * f[0], cu2=vehicle.cu2 * f[1]))
+    return f
 
 
 def screen_bridge(
@@ -216,14 +337,18 @@ def screen_bridge(
     theta : ndarray, shape (12 + Ne,)
         The grid point with the least projected J, its vehicle from the projection (values
         the data do not fix, or implausible ones, left at the prior) or the prior's vehicle,
-        whichever gives the smaller J there.
+        whichever gives the smaller J there. With damped tyres the projection holds their time
+        constants at :func:`screen_lags`'s, and an identified ``cu`` starts at that time
+        constant times the start's ``ku``.
     info : dict
-        ``grid`` (the J of every point, stiffness x mass), ``best`` (its factors), ``J``.
+        ``grid`` (the J of every point, stiffness x mass), ``best`` (its factors), ``J``; with
+        damped tyres ``lag`` (:func:`screen_lags`'s factors).
     """
     stiffness = SCREEN_STIFFNESS if stiffness is None else np.asarray(stiffness, float)
     mass = SCREEN_MASS if mass is None else np.asarray(mass, float)
     known = objective.known
     proj = VehicleProjection(objective, prior)
+    lag = screen_lags(proj, prior) if proj.damped else None
     _, beam0 = unpack(prior, known)
     grid = np.full((stiffness.size, mass.size), np.inf)
     best = (np.inf, None, None)
@@ -242,6 +367,14 @@ def screen_bridge(
     # (values the projection had to repair can leave it worse than the prior's vehicle).
     projected = theta.copy()
     projected[:9] = repair_vehicle(veh, prior, known)
+    if lag is not None and known.cu_identified:  # the screen's time constants cu/ku kept
+        ne = known.n_elements
+        tau = prior[12 + ne : 14 + ne] / prior[7:9] * np.asarray(lag)
+        for th in (theta, projected):
+            th[12 + ne : 14 + ne] = tau * th[7:9]
     if is_feasible(projected, known) and objective(projected) <= objective(theta):
         theta = projected
-    return theta, {"grid": grid.tolist(), "best": [ks, ms], "J": J}
+    info = {"grid": grid.tolist(), "best": [ks, ms], "J": J}
+    if lag is not None:
+        info["lag"] = [float(lag[0]), float(lag[1])]
+    return theta, info
