@@ -590,11 +590,16 @@ SIDE_GAP = 0.05
 
 
 def side_starts(objective, prior, info, theta, fun, s2, known) -> list[tuple[str, np.ndarray]]:
-    """Starts from the bridge screen's best grid point below and above ``theta``'s f1.
+    """Starts from the bridge screen's best grid point below and above ``theta``'s f1, and on
+    each side from the best point beyond that one's f1 (``screen-lower-far``,
+    ``screen-upper-far``).
 
     ``info`` is :func:`vbisi.inverse.varpro.screen_bridge`'s (its ``grid`` over the default
     stiffness and mass factors); a side start's vehicle is projected there as the screen's
     is. None where the screen's J on that side exceeds ``fun`` by more than :data:`SIDE_COST`.
+    (The far start: on a flat screen the best point of a side can lie in the estimate's own
+    basin; the vbi2d truck's noisy 30 m session had optima at f1 -27 %, -13 %, -4 % and +7 %
+    within 2.1 of each other in MAP cost, and only the far start reached the upper ones.)
     """
     from vbisi.inverse.varpro import SCREEN_MASS, SCREEN_STIFFNESS, screen_bridge
 
@@ -604,18 +609,23 @@ def side_starts(objective, prior, info, theta, fun, s2, known) -> list[tuple[str
     f_ratio = np.exp(log_modal(theta, known)[0] - log_modal(prior, known)[0])
     factor = np.sqrt(SCREEN_STIFFNESS[:, None] / SCREEN_MASS[None, :])
     out = []
-    for label, side in (("screen-lower", factor < f_ratio / (1 + SIDE_GAP)),
-                        ("screen-upper", factor > f_ratio * (1 + SIDE_GAP))):  # fmt: skip
-        J = np.where(side & np.isfinite(grid), grid, np.inf)
-        i, j = np.unravel_index(int(np.argmin(J)), J.shape)
-        if not np.isfinite(J[i, j]) or (J[i, j] - fun) / s2 > SIDE_COST:
-            continue
-        try:
-            start, _ = screen_bridge(objective, prior, stiffness=SCREEN_STIFFNESS[[i]], mass=SCREEN_MASS[[j]])
-        except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
-            continue
-        if is_feasible(start, known):
-            out.append((label, start))
+    for label, sign in (("screen-lower", -1.0), ("screen-upper", 1.0)):
+        bound = f_ratio
+        for tag in ("", "-far"):
+            side = sign * np.log(factor / bound) > np.log1p(SIDE_GAP)
+            J = np.where(side & np.isfinite(grid), grid, np.inf)
+            i, j = np.unravel_index(int(np.argmin(J)), J.shape)
+            if not np.isfinite(J[i, j]) or (J[i, j] - fun) / s2 > SIDE_COST:
+                break
+            bound = factor[i, j]
+            try:
+                start, _ = screen_bridge(
+                    objective, prior, stiffness=SCREEN_STIFFNESS[[i]], mass=SCREEN_MASS[[j]]
+                )
+            except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a degenerate record
+                continue
+            if is_feasible(start, known):
+                out.append((label + tag, start))
     return out
 
 
