@@ -1,4 +1,5 @@
-"""The tyre-damping suites' shared cases (tests/test_tyre.py, tests/test_tyre_identified.py).
+"""The tyre-damping suites' shared cases (tests/test_tyre.py, tests/test_tyre_identified.py,
+tests/test_tyre_screen.py).
 
 A tyre-damped truck, a 20 m bridge, its crossing by the independent full-FE generator
 (:mod:`vbisi.synth.independent`, not vbisi's simulator; computed once per process), and the
@@ -10,10 +11,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import tomllib
+from pathlib import Path
 
 import numpy as np
 
-from vbisi.model.params import TRUCK_VEHICLE, Beam
+from vbisi.model.params import TRUCK_VEHICLE, Beam, HalfCar, pack, parameter_names
 
 CU = 1.0e4
 """The front tyre's damping, N s/m (the rear's is 1.5 times it)."""
@@ -70,3 +72,55 @@ EI = 5.5e10
 def identification(known: str = "", prior: str = "") -> dict:
     """:data:`IDENTIFICATION` with ``known`` and ``prior`` lines added, parsed as TOML."""
     return tomllib.loads(IDENTIFICATION.format(known=known, prior=prior))
+
+
+VBI2D = HalfCar(10000.0, 2.0, 2.0, 1000.0, 1000.0, 1e4, 1e4, 1e6, 1e6, 1e6, 1e6,
+                inertia=20000.0, cu1=CU, cu2=CU)  # fmt: skip
+"""VBI-2D's shipped two-axle truck (``A01_VBI_input_and_run.m``, Vehicle_2): cu = 1e4 N s/m a
+tyre, tyre time constant 10 ms (``benchmarks/bench_tyre.py``'s ``vbi2d``)."""
+
+
+def vbi2d_noisy_session(folder: Path) -> tuple[Path, dict]:
+    """``benchmarks/bench_tyre.py``'s ``vbi2d`` truck, 30 m bridge, ``noise`` session (seed 10):
+    the independent generator's crossing at 8.1 m/s, white noise 0.02 / 0.05 m/s^2 on body /
+    axles, written to ``folder/run.csv``; and the identification file of that benchmark's prior
+    (truth x U(0.8, 1.2), seed 17; cu identified).
+
+    Returns
+    -------
+    (Path, dict)
+        The run CSV and the generator's truth (``bridge_frequencies_hz`` from its fine mesh).
+    """
+    from vbisi.experiments.robustness import BRIDGES, LEAD, NOISE, SPEED
+    from vbisi.io.files import write_csv
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import exact_run
+
+    beam = BRIDGES["L30-3.05Hz"]
+    road = iso8608_profile("A", -60.0, beam.length + VBI2D.wheelbase + 60.0, np.random.default_rng(10))
+    res = simulate_crossing(VBI2D, beam, road, SPEED, x_start=-40.0, x_after=LEAD + 15.0)
+    run = folder / "run.csv"
+    write_csv(
+        run, exact_run(res, beam.length, lead=LEAD, noise_rms=NOISE, rng=np.random.default_rng(500_010))
+    )
+    return run, dict(res.truth)
+
+
+def vbi2d_identification() -> str:
+    """The identification file (TOML) of :func:`vbi2d_noisy_session`'s prior, cu identified."""
+    from vbisi.experiments.robustness import BRIDGES
+
+    beam = BRIDGES["L30-3.05Hz"]
+    names = parameter_names(beam.n_elements, tyre_damping=True)
+    truth = pack(VBI2D, beam, tyre_damping=True)
+    factors = np.random.default_rng(17 + 900_000).uniform(0.8, 1.2, truth.size)
+    prior = dict(zip(names, truth * factors, strict=True))
+    inertia = VBI2D.pitch_inertia / (VBI2D.ms * VBI2D.d1 * VBI2D.d2)
+    lines = ["[known]", f"M = {VBI2D.total_mass}", f"D = {VBI2D.wheelbase}", f"length = {beam.length}",
+             f"elements = {beam.n_elements}", f"inertia_factor = {inertia!r}", "[prior]"]  # fmt: skip
+    lines += [f"{k} = {float(v)!r}" for k, v in prior.items() if not k.startswith("EI_")]
+    lines.append(
+        "EI = [" + ", ".join(repr(float(prior[f"EI_{j + 1}"])) for j in range(beam.n_elements)) + "]"
+    )
+    return "\n".join(lines)

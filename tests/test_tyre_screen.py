@@ -96,3 +96,31 @@ def test_undamped_projection_is_unchanged(measurement):
     assert not proj.damped
     _, info = screen_bridge(obj, pack(undamped, BEAM))
     assert "lag" not in info
+
+
+@pytest.mark.slow
+def test_vbi2d_truck_noisy_30m_session_says_f1_is_not_determined(tmp_path):
+    """The session ``benchmarks/bench_tyre.py`` found f1 -27 % off with a "determined" f1 whose
+    interval missed the truth (VBI-2D's truck, 30 m bridge, white noise; the independent
+    generator's data). Its MAP cost has optima at f1 -27 %, -13 %, -4 % and +7 % within 2.1
+    of each other (the data's: at the truth J / s2 = 20.2, at the -27 % optimum 12.1, the
+    expected 22.3). With the screen through the tyre lags the side starts run, the far one
+    reaches the +7 % optimum, and the joined interval holds the truth: f1 is reported
+    ``ambiguous`` and not determined (before: ``ambiguous``, the interval [2.07, 2.85] Hz
+    against the truth's 3.05 Hz, prior share 0.20, "determined")."""
+    import tomllib
+
+    from _tyre_cases import vbi2d_identification, vbi2d_noisy_session
+    from vbisi.app.workflows import identify_runs, read_measurement, result_document
+    from vbisi.io.config import parse_identification
+
+    run, truth = vbi2d_noisy_session(tmp_path)
+    config = parse_identification(tomllib.loads(vbi2d_identification()), "<test>")
+    result = identify_runs(read_measurement(run), config)
+    doc = result_document(result, config, str(run))
+    f1_true = float(truth["bridge_frequencies_hz"][0])
+    f1 = doc["uncertainty"]["f1_hz"]
+    assert doc["fit_quality"]["status"] == "ambiguous"
+    assert any(m["f1_hz"] > f1_true for m in doc["fit_quality"]["modes"])  # an optimum above the truth
+    assert f1["ci95"][0] <= f1_true <= f1["ci95"][1], (f1["ci95"], f1_true)
+    assert not f1["determined"], f1["prior_share"]
