@@ -252,23 +252,25 @@ def speed(repeats: int = 20) -> None:
 
 
 def summary(rows: list[dict]) -> str:
-    """The acceptance's rates per vehicle and set, and per vehicle over the field-like sets
-    (``gps``, ``all``), of the rows :func:`main` wrote (Markdown)."""
+    """The acceptance's rates of the rows :func:`main` wrote (Markdown): per vehicle, per bridge
+    and over both, per set and over the field-like sets (``gps``, ``all``)."""
     lines = [
-        "| vehicle | sets | n | consistent | others | median abs f1 err % | f1 covered | "
-        "cu determined | of them within 10 % | of them covered | cu covered (all) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| vehicle | bridge | sets | n | consistent | others | median abs f1 err % | f1 covered "
+        "| f1 determined (covered) | cu determined | of them within 10 % | of them covered "
+        "| cu covered (all) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     groups = []
     for v in dict.fromkeys(r["vehicle"] for r in rows):
+        bridges = list(dict.fromkeys(r["bridge"] for r in rows if r["vehicle"] == v))
         sets = list(dict.fromkeys(r["set"] for r in rows if r["vehicle"] == v))
-        groups += [(v, (st,)) for st in sets]
+        set_groups = [(st,) for st in sets]
         if {"gps", "all"} <= set(sets):
-            groups.append((v, ("gps", "all")))
-        if len(sets) > 1:
-            groups.append((v, tuple(sets)))
-    for v, sets in groups:
-        g = [r for r in rows if r["vehicle"] == v and r["set"] in sets]
+            set_groups.append(("gps", "all"))
+        for b in [*bridges, None] if len(bridges) > 1 else bridges:
+            groups += [(v, b, sg) for sg in set_groups]
+    for v, b, sets in groups:
+        g = [r for r in rows if r["vehicle"] == v and r["set"] in sets and b in (None, r["bridge"])]
         n = len(g)
         verdicts: dict[str, int] = {}
         for r in g:
@@ -277,6 +279,7 @@ def summary(rows: list[dict]) -> str:
         others = ", ".join(f"{k} {c}" for k, c in sorted(verdicts.items())) or "—"
         f1 = np.median([abs(r["f1_err"]) for r in g])
         cov = sum(r["f1_covered"] for r in g)
+        f1_det = [r for r in g if r["f1_determined"]]
         cus = [c for r in g for c in r["cu"].values()]
         if cus:
             det = [c for c in cus if c["determined"]]
@@ -289,8 +292,8 @@ def summary(rows: list[dict]) -> str:
         else:
             cu_text = "— | — | — | —"
         lines.append(
-            f"| {v} | {' + '.join(sets)} | {n} | {cons}/{n} | {others} | {100 * f1:.2f} | {cov}/{n} "
-            f"| {cu_text} |"
+            f"| {v} | {b or 'both'} | {' + '.join(sets)} | {n} | {cons}/{n} | {others} | {100 * f1:.2f} "
+            f"| {cov}/{n} | {len(f1_det)} ({sum(r['f1_covered'] for r in f1_det)}) | {cu_text} |"
         )
     return "\n".join(lines)
 
