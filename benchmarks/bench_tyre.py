@@ -170,7 +170,9 @@ def _identify(
     x = np.asarray(result.x)
     rel = np.abs(x[:n19] - truth[:n19]) / truth[:n19]
     fq = doc.get("fit_quality")
-    label = fq if isinstance(fq, str) else f"{fq.get('status')} {float(fq.get('ratio', np.nan)):.3g}x"
+    label = fq if isinstance(fq, str) else str(fq.get("status"))
+    if isinstance(fq, dict) and fq.get("ratio") is not None:
+        label += f" {float(fq['ratio']):.3g}x"
     unc = doc["uncertainty"]
     lo, hi = unc["f1_hz"]["ci95"]
     out = {
