@@ -4,7 +4,7 @@ Where a deck end stands on a bearing it deflects under the traffic, so the road 
 steps by the end's deflection as the axle passes the joint. The objective models the step at
 its exact (sub-sample) crossing time: the axle's acceleration jumps there
 (:func:`vbisi.inverse.signals.integrate_across_jumps`) and the bridge's load switches there
-(:func:`vbisi.inverse.objective.joint_kicks`). Reference values come from closed forms (the
+(:func:`vbisi.model.steps.joint_kicks`). Reference values come from closed forms (the
 exact integrals of a jump, crossing times of axles at constant speed), from SciPy's adaptive
 ODE solver (a mode under a load switched between samples) and from the independent generator
 (:mod:`vbisi.synth.independent`), whose rigid-support floor on the same road bounds the one on
@@ -19,10 +19,11 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from vbisi.inverse.objective import Measurement, Objective, joint_kicks
+from vbisi.inverse.objective import Measurement, Objective
 from vbisi.inverse.signals import deck_end_crossings, free_ends, integrate_across_jumps
 from vbisi.model.integration import integrate_acceleration, modal_coefficients
 from vbisi.model.params import PAPER_VEHICLE, Beam, Known, pack
+from vbisi.model.steps import joint_kicks
 
 EI, RHOA, ALPHA, BETA = 5.5e10, 1.8e4, 0.7024, 0.0052
 

@@ -6,7 +6,7 @@ Newmark and the bridge's modal recurrence the exact difference over that interva
 of state at the sample after (:mod:`vbisi.model.steps`). References: SciPy's adaptive ODE
 solver (the vehicle's exact response to the step against the load linear between samples),
 the same crossing at an 8 times finer step, and the identification's own copy of the bridge's
-kick (:func:`vbisi.inverse.objective.joint_kicks`); the comparison with VBI-2D's converged run is
+kick (:func:`vbisi.model.steps.joint_kicks`); the comparison with VBI-2D's converged run is
 in tests/test_vbi2d_supports.py.
 """
 
@@ -144,18 +144,11 @@ def test_recurrences_without_changes_are_the_integrators():
         np.testing.assert_allclose(kicked.x[40:] - ref.x[40:], free.x, atol=1e-10 * np.abs(free.x).max())
 
 
-def test_the_identification_takes_the_models_crossings_and_the_same_bridge_kick():
-    """The deck-end crossings are one definition (model/, imported by inverse/), and the
-    bridge's kick is the identification's :func:`vbisi.inverse.objective.joint_kicks`."""
+def test_the_identification_takes_the_models_crossings_and_bridge_kick():
+    """The deck-end crossings and the bridge's kick are one definition each (model/, imported by
+    inverse/): the simulator's and the identification's steps cannot drift apart."""
     assert signals.deck_end_crossings is steps.deck_end_crossings and signals.Crossing is steps.Crossing
-    modes = modal_basis(Beam(30.0, 10, 5.5e10, 1.8e4, 0.5, 1e-3, support_stiffness=[1e9, 1e9]))
-    rng = np.random.default_rng(2)
-    pa, pe = rng.standard_normal((2, modes.w2.size))
-    for exact in (True, False):
-        for entering in (True, False):
-            args = (modes.w2, modes.cm, 1e-3, exact, 0.37, entering, pa, pe)
-            for a, b in zip(steps.joint_kicks(*args), objective.joint_kicks(*args), strict=True):
-                np.testing.assert_array_equal(a, b)
+    assert objective.joint_kicks is steps.joint_kicks
 
 
 def _crossing(beam: Beam, dt: float, road_rate: str):

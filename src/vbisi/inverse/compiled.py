@@ -27,7 +27,7 @@ The vehicle never enters the bridge's recursion before its front axle reaches th
 the bridge is at rest there and the recursion starts one step before; after both axles have
 left, the profile under them is zero. Both shortcuts are exact. Where a deck end stands on a
 bearing, an axle's load switches on or off between two samples: the modal state changes by
-:func:`vbisi.inverse.objective.joint_kicks` at the sample after (:func:`_joint_kicks`,
+:func:`vbisi.model.steps.joint_kicks` at the sample after (:func:`_joint_kicks`,
 :func:`_joint_profile_steps`; a specialisation of its own, the loop without crossings unchanged).
 
 ``residuals`` evaluates several theta per call in parallel (threads running the compiled code),
@@ -648,7 +648,7 @@ def _sub_coefficients(w2, cm, h, exact):  # pragma: no cover - compiled
 def _joint_kicks(phi, w2, cm, dt, exact, coef, ev, frac, elem0, N0, elem1, N1, dof_table):  # pragma: no cover
     """Per newton of contact force, each deck-end crossing's modal state change (GX, GV), (n_ev, n).
 
-    :func:`vbisi.inverse.objective.joint_kicks` for every row of ``ev`` (``step, axle, entering,
+    :func:`vbisi.model.steps.joint_kicks` for every row of ``ev`` (``step, axle, entering,
     end_dof``) with its ``frac``: the mode shapes under the axle at the sample it is on the deck
     and at the end's free deflection DOF, the sub-steps' coefficients from :func:`modal_coefficients`.
     """

@@ -10,7 +10,7 @@ For trial parameters theta (the 19 unknowns of :func:`vbisi.model.params.paramet
    stands on a bearing its deflection is a step in the road under the tyre, taken at its
    exact crossing time between samples (:attr:`Objective.crossings`): the axle's
    acceleration jumps there (:func:`vbisi.inverse.signals.integrate_across_jumps`) and the
-   axle's load on the bridge switches there (:func:`joint_kicks`);
+   axle's load on the bridge switches there (:func:`vbisi.model.steps.joint_kicks`);
 4. road under each axle r_i = u_i - N(x_i) . y, resampled onto one x grid over the stretch both
    axles covered;
 5. J = sum(W F(R1 - R2)^2), with F the linear :class:`~vbisi.inverse.signals.ResidualFilter` and W an
@@ -56,6 +56,7 @@ from vbisi.model.integration import (
 )
 from vbisi.model.params import CHANNELS, GRAVITY, Known, is_feasible, unpack
 from vbisi.model.simulation import MIN_SPEED
+from vbisi.model.steps import joint_kicks
 from vbisi.model.vehicle import half_car, tyre_lag
 
 INPUT_METHODS = ("direct", "kalman")
@@ -342,72 +343,6 @@ def bridge_positions(
         xbar = x.mean(axis=1, keepdims=True)
         x = mid + float(speed_scale) * (xbar - mid) + (x - xbar)
     return x + float(offset)
-
-
-def joint_kicks(
-    w2: np.ndarray,
-    cm: np.ndarray,
-    dt: float,
-    exact: bool,
-    fraction: float,
-    entering: bool,
-    phi_axle: np.ndarray,
-    phi_end: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The modal state change, per newton of an axle's load, of its crossing a deck end between samples.
-
-    The bridge's recurrence (:func:`vbisi.model.integration.modal_coefficients`) takes each modal
-    load linear between samples ``k`` and ``k + 1``. An axle that **enters** at
-    ``t_c = t_k + fraction dt`` loads the deck from ``t_c`` on, from the end's mode shapes
-    ``phi_end`` to those under it at ``t_{k+1}``, ``phi_axle`` (linear between), where the
-    recurrence ramps its load from zero at ``t_k``; one that **leaves** loads it from
-    ``phi_axle`` (at ``t_k``) to ``phi_end`` until ``t_c`` and not after, where the recurrence
-    ramps from ``phi_axle`` down to zero at ``t_{k+1}``. The exact responses of both loads over
-    the interval are the same recurrence over its sub-steps ``fraction dt`` and
-    ``(1 - fraction) dt``: the returned ``(dq, dv)`` at ``t_{k+1}`` is the true one less the
-    recurrence's (times the axle's contact force at the sample it is on the deck, ``k + 1``
-    entering and ``k`` leaving). At a rigid support ``phi_end = 0`` and the load grows from zero
-    as the axle comes on: the ramp is the recurrence's own approximation there (not corrected).
-
-    Parameters
-    ----------
-    w2, cm : ndarray, shape (n,)
-        The modes' squared circular frequencies (rad^2/s^2) and damping (1/s).
-    dt : float
-        s.
-    exact : bool
-        The exact recurrence (True) or Newmark's (the objective's ``bridge_integration``).
-    fraction : float
-        ``(t_c - t_k) / dt`` in ``[0, 1]``.
-    entering : bool
-    phi_axle, phi_end : ndarray, shape (n,)
-        Mass-normalised mode shapes at the axle's on-deck sample and at the end.
-
-    Returns
-    -------
-    dq, dv : ndarray, shape (n,)
-        Per newton of the contact force: m / N and m / (s N) per unit modal mass.
-    """
-
-    def coefficients(h):
-        if h <= 0.0:  # no time: the state unchanged, no load's work
-            out = np.zeros((8, np.size(w2)))
-            out[0] = out[3] = 1.0
-            return out
-        return modal_coefficients(w2, cm, h, exact)
-
-    full = coefficients(dt)
-    after = coefficients((1.0 - fraction) * dt)
-    if entering:
-        dq = after[4] * phi_end + (after[5] - full[5]) * phi_axle
-        dv = after[6] * phi_end + (after[7] - full[7]) * phi_axle
-        return dq, dv
-    before = coefficients(fraction * dt)
-    qc = before[4] * phi_axle + before[5] * phi_end
-    vc = before[6] * phi_axle + before[7] * phi_end
-    dq = after[0] * qc + after[1] * vc - full[4] * phi_axle
-    dv = after[2] * qc + after[3] * vc - full[6] * phi_axle
-    return dq, dv
 
 
 @dataclass
@@ -715,7 +650,7 @@ class Objective:
 
     def joint_response(self, modes, V: np.ndarray, phi: list | None = None) -> Response:
         """The bridge's modal response to switching each axle's load at its deck-end crossing's
-        exact time (:attr:`crossings`, :func:`joint_kicks`); zero without crossings.
+        exact time (:attr:`crossings`, :func:`vbisi.model.steps.joint_kicks`); zero without crossings.
 
         The recurrence takes each modal load linear between samples, so an axle that comes onto
         the deck at ``t_c`` between samples loads it from the sample before, along a ramp; at a
