@@ -129,10 +129,15 @@ def test_register_runs_frees_each_offset_at_its_registered_value(shifted):
 def test_the_identification_file_has_a_joint_road(shifted, tmp_path):
     scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
     text = identification_template(scenario.vehicle, scenario.beam)
-    assert parse_identification(tomllib.loads(text)).joint == {"road": "own"}
+    assert parse_identification(tomllib.loads(text)).joint == {"road": "own", "speed_scale": "auto"}
     cfg = parse_identification(tomllib.loads(text + '\n[joint]\nroad = "shared"\n'))
-    assert cfg.joint == {"road": "shared"}
-    assert cfg.to_dict()["joint"] == {"road": "shared"}
+    assert cfg.joint == {"road": "shared", "speed_scale": "auto"}
+    assert cfg.to_dict()["joint"] == {"road": "shared", "speed_scale": "auto"}
+    fixed = parse_identification(tomllib.loads(text + '\n[joint]\nroad = "shared"\nspeed_scale = "fixed"\n'))
+    assert fixed.joint["speed_scale"] == "fixed"
+    with pytest.raises(InputError, match="'auto' or 'fixed'") as err:
+        parse_identification(tomllib.loads(text + '\n[joint]\nspeed_scale = "free"\n'))
+    assert err.value.field == "joint.speed_scale"
     assert "joint" not in parse_identification(tomllib.loads(text)).to_dict()
     bad = tmp_path / "id.toml"
     bad.write_text(text + '\n[joint]\nroad = "mine"\n')

@@ -409,6 +409,8 @@ def _identify_campaign(
     settings = [crossing_settings(x, config) for x in measurements]
     noise = None if m["noise_rms"] is None else [s[0] for s in settings]
     nuisance = [Nuisance() if s[1] is None else s[1] for s in settings]
+    if config.joint["road"] == "shared" and config.joint.get("speed_scale", "auto") == "auto":
+        nuisance = [drift_nuisance(n, read_sidecar(x)) for n, x in zip(nuisance, measurements, strict=True)]
     kw = _method_keywords(m, **({"optimizer": optimizer} if optimizer else {}))
     # (a joint fit refuses weighting = "prewhiten" or "residual": bad input; "multistart" and
     # "differential-evolution" run as "least-squares", IdentifyOptions.for_joint)
@@ -424,6 +426,24 @@ def _identify_campaign(
     if directions is not None:  # result.json's joint.runs[i].direction: the frame is run 0's
         result.extra["directions"] = list(dirs)
     return result
+
+
+def drift_nuisance(nuisance, side: dict | None):
+    """A crossing's :class:`~vbisi.inverse.nuisance.Nuisance` with its speed scale freed where its
+    positions can drift within the run (:func:`vbisi.field.track.drift_scale_sigma` of its
+    ``run.json``, ``side``), for a shared-road joint fit (``[joint] speed_scale = "auto"``);
+    unchanged where they cannot, or where ``[nuisance]`` frees or moves the speed scale or the
+    latency."""
+    import dataclasses
+
+    from vbisi.field.track import drift_scale_sigma
+
+    sigma = drift_scale_sigma(side)
+    if sigma is None or isinstance(nuisance.speed_scale, str) or isinstance(nuisance.latency, str):
+        return nuisance
+    if nuisance.speed_scale != 1.0 or nuisance.latency != 0.0:
+        return nuisance
+    return dataclasses.replace(nuisance, speed_scale="free", speed_scale_sigma=sigma)
 
 
 def _directions(directions, n: int) -> list[int]:

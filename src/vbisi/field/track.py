@@ -861,3 +861,47 @@ def gps_latency(
             s2 = c1 / max(tg.size - 2 - extra - int(drift), 1)
             sigma = math.sqrt(2 * s2 / curv)
     return Latency(float(tau), sigma, int(tg.size), math.sqrt(float(cost[i]) / tg.size))
+
+
+# ---------------------------------------------------------------------------------------------
+# Positions that can drift within a run
+# ---------------------------------------------------------------------------------------------
+
+DRIFT_SCALE_SIGMA = 3e-3
+"""The least prior sd of a free speed scale for positions that no axle delay registered
+(:func:`drift_scale_sigma`)."""
+
+
+def drift_scale_sigma(sidecar: dict | None) -> float | None:
+    """The prior sd of a crossing's speed scale when its positions can drift within the run, else None.
+
+    A preprocessed crossing's positions come from the GPS track (``run.json``'s
+    ``positions_from``, :func:`vbisi.io.sessions.run_sidecar`); where the crossing's axle delays
+    were kept (``", axle delays"``) they register the axles to the road every window and the
+    positions hold to millimetres, but where none was kept (``axle_delay_test`` refused them, or
+    the test was not run) the positions between the fixes are the track's integral of its speed,
+    which drifts through the run: on the independent generator's smooth-road sessions the
+    position error's standard deviation within a run is 15-25 mm at a campaign's median against
+    2-3 mm with delays. A per-run speed scale about mid-span takes the linear part of that
+    drift (a joint fit with a shared road: ``[joint] speed_scale = "auto"``).
+
+    Parameters
+    ----------
+    sidecar : dict or None
+        The crossing's ``run.json`` document (None: none, e.g. a simulated run).
+
+    Returns
+    -------
+    float or None
+        The larger of the sidecar's ``speed_scale_sigma`` (the mean speed's standard error) and
+        :data:`DRIFT_SCALE_SIGMA`; None where the positions are not GPS positions or their axle
+        delays were kept.
+    """
+    if not isinstance(sidecar, dict):
+        return None
+    source = sidecar.get("positions_from")
+    if not isinstance(source, str) or not source.startswith("GPS") or "axle delays" in source:
+        return None
+    stated = sidecar.get("speed_scale_sigma")
+    ok = isinstance(stated, (int, float)) and not isinstance(stated, bool) and math.isfinite(stated) and stated > 0
+    return max(float(stated), DRIFT_SCALE_SIGMA) if ok else DRIFT_SCALE_SIGMA

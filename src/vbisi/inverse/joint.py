@@ -33,7 +33,7 @@ from vbisi.errors import InputError
 from vbisi.inverse._optimizers import draw_start
 from vbisi.inverse.noise import estimate_noise_rms, propagated_noise
 from vbisi.inverse.nuisance import NUISANCE_NAMES, NUISANCE_STEPS, OFFSET_STEP, Nuisance, nuisance_objective
-from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate
+from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate, bridge_positions
 from vbisi.inverse.result import JointResult
 from vbisi.inverse.signals import ResidualFilter, uniform_grid
 from vbisi.inverse.statistics import run_statistics
@@ -448,6 +448,40 @@ crossing, the crossings registered on it (``"shared"``; ``[joint] road`` of the 
 ROAD_MARGIN = 1.0
 """m: the shared road's grid stops this far inside the runs' common stretch (room for offsets)."""
 
+SCALE_SLOPES = 2
+"""``slopes`` of :meth:`_SharedRoad.run_parts` for the offsets' slope and the speed scales' terms."""
+
+
+def speed_scale_of(obj) -> float:
+    """A crossing's speed scale in a joint fit (1 unless :func:`scaled_objective` built it)."""
+    return float(getattr(obj, "speed_scale", 1.0))
+
+
+def scaled_objective(measured: Objective, values) -> Objective:
+    """A crossing's objective at its nuisance ``values`` (offset m, latency 0, speed scale) for a
+    shared-road fit: only the bridge sees the corrected positions.
+
+    The bridge sees :func:`vbisi.inverse.objective.bridge_positions` of the measured positions
+    (:meth:`Objective.with_bridge_positions`, the compiled residual kept), the road stays on the
+    measured grid and the shared-road block reads it where the scale and offset put the common
+    grid (:meth:`_SharedRoad.where`): the objective carries ``offset`` and ``speed_scale`` for
+    it. Rebuilding the whole objective on the corrected positions
+    (:func:`vbisi.inverse.nuisance.nuisance_objective` with ``road``) would differ only in the
+    two axles' roads' registration against each other, by ``D (s - 1)`` (a wheelbase of 5 m and
+    a scale 0.5 % off: 2.5 mm), at ~0.1 s a build and on a shorter grid. With the scale at 1
+    this is exactly the offset's objective (:meth:`Objective.with_nuisance`).
+    """
+    d, tau, s = (float(v) for v in values)
+    if tau != 0.0:
+        raise InputError("a scaled objective takes no latency", field="nuisance.latency")
+    if s == 1.0:
+        return measured.with_nuisance(d)
+    m = measured.measurement
+    new = measured.with_bridge_positions(bridge_positions(m.t, m.x, measured.known.length, d, 0.0, s))
+    new.offset = d
+    new.speed_scale = s
+    return new
+
 
 @dataclasses.dataclass(frozen=True)
 class SharedRoadEstimate:
@@ -545,13 +579,17 @@ class RoadJacobian:
     """The shared-road block's Jacobian by runs (:meth:`_SharedRoad.jacobian_parts`).
 
     Row block i (the grid's ``m`` rows of run i) is ``c_i (Z_i - Zbar)``, ``Zbar`` the runs'
-    mean of ``Z_k``, with ``Z_i = FA_i E_i + Fs_i w_i'``: ``FA_i`` (m, len(index[i])) the filtered
-    derivatives of run i's road in its own log-parameters, placed at ``index[i]`` by ``E_i``;
-    ``Fs_i`` its filtered slope (signed by the direction its road is read in); ``w_i`` over the
-    columns of the free offsets, ``1/N`` each less 1 at run i's own, each signed by that run's
-    direction (an offset along a reversed run's way moves it back in run 0's positions).
-    Everything the optimizers need (the dense matrix, ``J'J``, ``J'f``) is formed from these
-    in O(N m) work per column group, never the (N m, n_x) matrix unless asked.
+    mean of ``Z_k``, with ``Z_i = FA_i E_i + Fs_i w_i' + Ga_i a_i' + Gb_i b_i'``: ``FA_i`` (m,
+    len(index[i])) the filtered derivatives of run i's road in its own log-parameters, placed at
+    ``index[i]`` by ``E_i``; ``Fs_i`` its filtered slope (signed by the direction its road is
+    read in, over its speed scale); ``w_i`` over the columns of the free offsets, ``1/N`` each
+    less 1 at run i's own, each signed by that run's direction (an offset along a reversed run's
+    way moves it back in run 0's positions). With free speed scales (:class:`_SharedRoad`,
+    "Notes"), ``Ga_i`` and ``Gb_i`` are its filtered, signed slope times ``(g - L/2) / s_i`` and
+    ``(u_i - L/2) / s_i`` (``g`` the grid, ``u_i`` where run i reads it), over the columns of
+    the free scales by ``a_i`` (``1/N`` each) and ``b_i`` (-1 at run i's own). Everything the
+    optimizers need (the dense matrix, ``J'J``, ``J'f``) is formed from these in O(N m) work per
+    column group, never the (N m, n_x) matrix unless asked.
 
     Parameters
     ----------
@@ -569,9 +607,13 @@ class RoadJacobian:
         Each run's row weight.
     signs : ndarray, shape (N,), optional
         Each run's direction (1, or -1 reversed: :class:`JointObjective` ``reverse``).
+    gs : ndarray, shape (m, N, 2), optional
+        Each run's ``Ga_i`` and ``Gb_i`` (needed with free scales).
+    scale_cols : list of int or None, optional
+        Each run's free speed-scale column (default none).
     """
 
-    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None):
+    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None, gs=None, scale_cols=None):
         self.n_x, self.index, self.fa, self.fs = int(n_x), index, fa, np.asarray(fs, dtype=float)
         self.offset_cols, self.c = offset_cols, np.asarray(c, dtype=float)
         self.n = len(fa)
@@ -585,6 +627,18 @@ class RoadJacobian:
         if signs is not None:
             W *= np.asarray(signs, dtype=float)[self._free][None, :]
         self._W = W
+        scale_cols = [None] * self.n if scale_cols is None else list(scale_cols)
+        sfree = [k for k, col in enumerate(scale_cols) if col is not None]
+        self._scols = np.array([scale_cols[k] for k in sfree], dtype=int)
+        # The scale terms: (vectors (m, N), weights (N, free scales)) of Ga (1/N) and Gb (-1 own).
+        self._terms: list[tuple[np.ndarray, np.ndarray]] = []
+        if self._scols.size:
+            g = np.asarray(gs, dtype=float)
+            if g.shape != (self.m, self.n, 2):
+                raise InputError(f"needs the scale terms of shape {(self.m, self.n, 2)}", field="gs")
+            Wb = np.zeros((self.n, self._scols.size))
+            Wb[np.array(sfree, dtype=int), np.arange(self._scols.size)] = -1.0
+            self._terms = [(g[:, :, 0], np.full((self.n, self._scols.size), 1.0 / self.n)), (g[:, :, 1], Wb)]
 
     def _zbar(self, weights=None) -> np.ndarray:
         """``sum_k weights_k Z_k`` (default the mean), shape (m, n_x)."""
@@ -594,6 +648,8 @@ class RoadJacobian:
             out[:, self.index[k]] += a[k] * self.fa[k]
         if self._cols.size:
             out[:, self._cols] += (self.fs * a[None, :]) @ self._W
+        for V, W in self._terms:
+            out[:, self._scols] += (V * a[None, :]) @ W
         return out
 
     def _z(self, i: int) -> np.ndarray:
@@ -601,6 +657,8 @@ class RoadJacobian:
         out[:, self.index[i]] += self.fa[i]
         if self._cols.size:
             out[:, self._cols] += np.outer(self.fs[:, i], self._W[i])
+        for V, W in self._terms:
+            out[:, self._scols] += np.outer(V[:, i], W[i])
         return out
 
     def dense(self) -> np.ndarray:
@@ -628,6 +686,19 @@ class RoadJacobian:
                 out[np.ix_(idx, self._cols)] += cross
                 out[np.ix_(self._cols, idx)] += cross.T
                 out[np.ix_(self._cols, self._cols)] += G[k, k] * np.outer(w, w)
+            if self._terms:  # the speed scales' terms: S_i maps [Ga_i, Gb_i] onto their columns
+                V = np.column_stack([t[0][:, i] for t in self._terms])
+                S = np.vstack([t[1][i] for t in self._terms])
+                G12, G22 = c2[i] * (B.T @ V), c2[i] * (V.T @ V)
+                cs = self._scols
+                cross = G12[:k] @ S
+                out[np.ix_(idx, cs)] += cross
+                out[np.ix_(cs, idx)] += cross.T
+                out[np.ix_(cs, cs)] += S.T @ G22 @ S
+                if self._cols.size:
+                    oc = np.outer(self._W[i], G12[k] @ S)
+                    out[np.ix_(self._cols, cs)] += oc
+                    out[np.ix_(cs, self._cols)] += oc.T
         zbar, K = self._zbar(), self._zbar(c2)
         ZK = zbar.T @ K
         return out - ZK - ZK.T + c2.sum() * (zbar.T @ zbar)
@@ -641,6 +712,8 @@ class RoadJacobian:
             out[self.index[i]] += self.fa[i].T @ cf[i]
         if self._cols.size:
             out[self._cols] += self._W.T @ np.einsum("mi,im->i", self.fs, cf)
+        for V, W in self._terms:
+            out[self._scols] += W.T @ np.einsum("mi,im->i", V, cf)
         return out - self._zbar().T @ cf.sum(axis=0)
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
@@ -648,8 +721,11 @@ class RoadJacobian:
         v = np.asarray(v, dtype=float)
         zv = np.empty((self.n, self.m))
         u = self._W @ v[self._cols] if self._cols.size else np.zeros(self.n)
+        us = [W @ v[self._scols] for _, W in self._terms]
         for i in range(self.n):
             zv[i] = self.fa[i] @ v[self.index[i]] + self.fs[:, i] * u[i]
+            for (V, _), ui in zip(self._terms, us, strict=True):
+                zv[i] += V[:, i] * ui[i]
         return (self.c[:, None] * (zv - zv.mean(axis=0))).ravel()
 
 
@@ -662,6 +738,18 @@ class _SharedRoad:
     so the block adds only what differs between runs. Scaled by ``2 sqrt(N / (N - 1))`` so that
     independent axle noise of equal level has the per-sample variance of the runs' own blocks
     (``var(R1 - R2) = 2 s^2``, ``var(Rbar_i - mean) = (1 - 1/N) s^2 / 2``).
+
+    Notes
+    -----
+    A run may also carry a speed scale ``s_i`` (:func:`scaled_objective`: its true positions
+    ``L/2 + s_i (x - L/2) + d_i`` from its measured ``x``; positions that drift within the run,
+    a distance travelled a little off). The grid point ``g`` is then the true position
+    ``L/2 + sbar (g - L/2) + mean(d)`` (``sbar`` the runs' mean scale: the block does not change
+    when every scale moves together, as for the offsets), which run i reads at its measured
+    ``u_i = L/2 + (sbar (g - L/2) + mean(d) - d_i) / s_i`` (:meth:`where`), so that
+    ``d u_i / d s_k = (g - L/2) / (N s_i) - [i == k] (u_i - L/2) / s_i``: the road's slope
+    times the distance from mid-span (:class:`RoadJacobian`). With every scale 1 it is the
+    offsets' reading exactly.
     """
 
     def __init__(self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0):
@@ -715,34 +803,44 @@ class _SharedRoad:
         return road_rows(obj, thetas, acc, trends=hit[1:])
 
     def run_roads(self, thetas, objectives=None) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Each run's axle-mean road at the grid through its offset, shape (m, N), and the
-        roads on the runs' own grids."""
+        """Each run's axle-mean road at the grid through its offset (and speed scale), shape
+        (m, N), and the roads on the runs' own grids."""
         objectives = self._objectives if objectives is None else objectives
-        shifts = self.shifts(objectives)
+        reads = self.readings(objectives)
         cols, own = [], []
-        for i, (obj, t, d) in enumerate(zip(objectives, thetas, shifts, strict=True)):
+        for i, (obj, t, rd) in enumerate(zip(objectives, thetas, reads, strict=True)):
             rbar = self._road_rows(obj, np.asarray(t, dtype=float)[None, :])[:, 0]
             if not np.all(np.isfinite(rbar)):
                 raise InputError("infeasible parameter vector", field="theta")
             own.append(rbar)
-            cols.append(np.interp(self.where(i, d), obj.grid, rbar))
+            cols.append(np.interp(self.where(i, *rd, speed_scale_of(obj)), obj.grid, rbar))
         return np.column_stack(cols), own
 
     def noise_roads(self, thetas, objectives, draws) -> list[np.ndarray]:
         """Each run's road of noise-only accelerations (no gravity) at the grid, per draw:
         a list over runs of (m, K) arrays (``draws[i]`` of shape (K, n_steps, 4))."""
-        shifts = self.shifts(objectives)
+        reads = self.readings(objectives)
         out = []
-        for i, (obj, t, d, D) in enumerate(zip(objectives, thetas, shifts, draws, strict=True)):
+        for i, (obj, t, rd, D) in enumerate(zip(objectives, thetas, reads, draws, strict=True)):
             t2 = np.asarray(t, dtype=float)[None, :]
             rows = np.column_stack([self._road_rows(obj, t2, acc)[:, 0] for acc in D])
-            out.append(interp_columns(self.where(i, d), obj.grid, rows))
+            out.append(interp_columns(self.where(i, *rd, speed_scale_of(obj)), obj.grid, rows))
         return out
 
-    def where(self, i: int, shift: float) -> np.ndarray:
+    def where(self, i: int, shift: float, mean_scale: float = 1.0, scale: float = 1.0) -> np.ndarray:
         """Run i's measured positions of the grid at its ``shift`` (:meth:`shifts`): ``grid +
-        shift``, or from the other end ``length - (grid + shift)`` for a reversed run."""
-        x = self.grid + shift
+        shift``, or from the other end ``length - (grid + shift)`` for a reversed run.
+
+        With speed scales (:func:`speed_scale_of`: the run's own ``scale``, the runs' mean
+        ``mean_scale``): ``L/2 + (mean_scale (grid - L/2) + shift) / scale``, the measured
+        position of the true ``L/2 + mean_scale (grid - L/2) + mean(d)`` (see Notes of
+        :class:`_SharedRoad`), mirrored alike for a reversed run.
+        """
+        if scale == 1.0 and mean_scale == 1.0:
+            x = self.grid + shift
+        else:
+            mid = 0.5 * self.length
+            x = mid + (mean_scale * (self.grid - mid) + shift) / scale
         return self.length - x if self.reverse[i] else x
 
     def shifts(self, objectives) -> np.ndarray:
@@ -760,6 +858,12 @@ class _SharedRoad:
         d = self.signs * np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
         return d.mean() - d
 
+    def readings(self, objectives) -> list[tuple[float, float]]:
+        """Each run's ``(shift, mean scale)`` for :meth:`where`: its :meth:`shifts` and the runs'
+        mean speed scale (:func:`speed_scale_of`; 1 where none is scaled)."""
+        mean_scale = float(np.mean([speed_scale_of(o) for o in objectives]))
+        return [(float(v), mean_scale) for v in self.shifts(objectives)]
+
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
         R, _ = self.run_roads(thetas, objectives)
         return self.block(R, sqrt_w)
@@ -770,48 +874,71 @@ class _SharedRoad:
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
         return (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
 
-    def jacobian(self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale):
+    def jacobian(
+        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None
+    ):
         """The block's Jacobian in the optimizers' log-parameters, shape (size, n_x).
 
         Each run's road by forward differences in its own log-parameters (``index[i]`` its
-        columns), its offset's column analytic (minus the road's slope); a run's road does not
-        depend on another run's parameters, the mean couples them. The dense form of
-        :meth:`jacobian_parts` (:meth:`RoadJacobian.dense`).
+        columns), its offset's and its speed scale's columns analytic (the road's slope times
+        the position's derivative); a run's road does not depend on another run's parameters,
+        the means couple them. The dense form of :meth:`jacobian_parts` (:meth:`RoadJacobian.dense`).
         """
         parts = self.jacobian_parts(
-            objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+            objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols
         )
         return parts.dense()
 
     def jacobian_parts(
-        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None
     ) -> RoadJacobian:
         """The block's Jacobian as per-run parts (:class:`RoadJacobian`), without the dense matrix.
 
         Run i's road ``R_i`` at the grid depends on its own log-parameters (forward differences,
         ``A_i``) and on the offsets through ``grid + mean(d) - d_i``: ``d R_i / d d_k = s_i (1/N -
-        [i == k])`` with ``s_i`` its slope. The block is ``c_i F(R_i - mean_k R_k)`` with the
-        linear filter ``F``, so its Jacobian is ``c_i (Z_i - mean_k Z_k)`` with ``Z_i`` the
-        filtered ``[A_i, s_i]`` mapped onto the columns: O(N m) numbers instead of O(N^2 m).
+        [i == k])`` with ``s_i`` its slope (over its speed scale, and the scales' columns of
+        :class:`RoadJacobian` where ``scale_cols`` has free ones). The block is ``c_i F(R_i -
+        mean_k R_k)`` with the linear filter ``F``, so its Jacobian is ``c_i (Z_i - mean_k Z_k)``
+        with ``Z_i`` the filtered ``[A_i, s_i]`` mapped onto the columns: O(N m) numbers instead of
+        O(N^2 m).
         """
         n = len(objectives)
-        shifts = self.shifts(objectives)
-        slopes = any(c is not None for c in offset_cols)
-        fa, fs = [], np.zeros((self.grid.size, n))
+        reads = self.readings(objectives)
+        scales = scale_cols is not None and any(c is not None for c in scale_cols)
+        slopes = SCALE_SLOPES if scales else int(any(c is not None for c in offset_cols))
+        fa, fs = [], []
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
-            fa_i, fs[:, i] = self.run_parts(i, obj, t, pr, p_runs[i], len(index[i]), float(shifts[i]), slopes)
+            fa_i, fs_i = self.run_parts(i, obj, t, pr, p_runs[i], len(index[i]), reads[i], slopes)
             fa.append(fa_i)
-        return self.assemble(n_x, index, fa, fs, offset_cols, sqrt_w, scale)
+            fs.append(fs_i)
+        return self.assemble(n_x, index, fa, np.column_stack(fs), offset_cols, sqrt_w, scale, scale_cols)
 
-    def assemble(self, n_x, index, fa, fs, offset_cols, sqrt_w, scale) -> RoadJacobian:
-        """The :class:`RoadJacobian` of the runs' parts (:meth:`run_parts`)."""
+    def assemble(self, n_x, index, fa, fs, offset_cols, sqrt_w, scale, scale_cols=None) -> RoadJacobian:
+        """The :class:`RoadJacobian` of the runs' parts (:meth:`run_parts`): ``fs`` their slopes,
+        shape (m, N), or with the speed scales' terms (m, 3 N), run after run."""
         c = scale * self.scale * np.asarray(sqrt_w, dtype=float)
-        return RoadJacobian(n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs)
+        n = len(fa)
+        fs = np.asarray(fs, dtype=float)
+        gs = None
+        if fs.ndim == 2 and fs.shape[1] == 3 * n:  # each run's [slope, Ga, Gb] (SCALE_SLOPES)
+            fs3 = fs.reshape(fs.shape[0], n, 3)
+            fs, gs = fs3[:, :, 0], fs3[:, :, 1:]
+        return RoadJacobian(
+            n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs, gs, scale_cols
+        )
 
     def run_parts(self, i, obj, t, pr, p_i, n_idx, shift, slopes) -> tuple[np.ndarray, np.ndarray]:
         """Run i's part of the block's Jacobian: its road's filtered forward differences in its
         first ``n_idx`` log-parameters ``p_i`` (shape (m, n_idx)) and its filtered, signed slope
-        (shape (m,); zeros unless ``slopes``), read at its ``shift`` (:meth:`shifts`)."""
+        (shape (m,); zeros unless ``slopes``), read at its ``shift`` (:meth:`shifts`; or its
+        ``(shift, mean scale)``, :meth:`readings`).
+
+        ``slopes``: 0 (False) none, 1 (True) the offsets' slope, :data:`SCALE_SLOPES` also the
+        speed scales' two terms (:class:`RoadJacobian` ``gs``): then the second value has shape
+        (m, 3), ``[slope, Ga, Gb]``.
+        """
+        shift, mean_scale = (float(shift), 1.0) if np.ndim(shift) == 0 else (float(v) for v in shift)
+        s_i = speed_scale_of(obj)
         p_i = np.asarray(p_i, dtype=float)
         # One call for the road at t (the offsets' slope), at p_i and at each forward step.
         hs = np.array([1e-6 * max(1.0, abs(v)) for v in p_i[:n_idx]])
@@ -819,15 +946,27 @@ class _SharedRoad:
         Q[1 + np.arange(n_idx), np.arange(n_idx)] += hs
         rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
         own = self._road_rows(obj, rows)
-        x = self.where(i, shift)
+        x = self.where(i, shift, mean_scale, s_i)
         F = interp_columns(x, obj.grid, own[:, 1:])
         fa = self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :]))
         fs = np.zeros(self.grid.size)
         if slopes:
-            # d x / d d_k = signs_i signs_k (1/N - [i == k]): the slope signed by the reading
+            # d x / d d_k = signs_i signs_k (1/N - [i == k]) / s_i: the slope signed by the reading
             # direction here, by the offset's in RoadJacobian's w
             slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
-            fs = self.signs[i] * self.filter(slope)
+            if s_i == 1.0 and mean_scale == 1.0:
+                fs = self.signs[i] * self.filter(slope)
+            else:
+                fs = self.filter(self.signs[i] * slope / s_i)
+            if slopes == SCALE_SLOPES:
+                # d u_i / d s_k = (g - L/2) / (N s_i) - [i == k] (u_i - L/2) / s_i, u_i the
+                # reading in run 0's positions
+                mid = 0.5 * self.length
+                u = self.length - x if self.reverse[i] else x
+                signed = self.signs[i] * slope / s_i
+                ga = self.filter(signed * (self.grid - mid))
+                gb = self.filter(signed * (u - mid))
+                fs = np.column_stack([fs, ga, gb])
         return fa, fs
 
     def __getstate__(self):
@@ -841,12 +980,18 @@ class _SharedRoad:
         objectives = self._objectives if objectives is None else objectives
         R, _ = self.run_roads(thetas, objectives)
         x0 = float(getattr(objectives[0], "offset", 0.0)) + float(self.shifts(objectives)[0])
+        mean_scale = self.readings(objectives)[0][1]
+        if mean_scale == 1.0:
+            x = self.grid + x0
+        else:  # where the grid is (where)
+            mid = 0.5 * self.length
+            x = mid + mean_scale * (self.grid - mid) + x0
         t = self.grid - self.grid.mean()
         R = R - np.outer(np.ones(t.size), R.mean(axis=0)) - np.outer(t, (t @ R) / (t @ t))
         r = R.mean(axis=1)
         n = R.shape[1]
         std = R.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(r.size, np.nan)
-        return SharedRoadEstimate(self.grid + x0, r, std, R)
+        return SharedRoadEstimate(x, r, std, R)
 
 
 _BRIDGE_COLUMNS = np.array([0, 5, 6, 9, 10, 11])
@@ -996,7 +1141,7 @@ def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.
     """
     from vbisi.inverse.registration import register
 
-    runs = list(runs)
+    runs = [scaled(r) for r in runs]
     thetas = joint.split(prior)
     xs, roads, mus, sigmas = [], [], [], []
     for r, t in zip(runs, thetas, strict=True):
@@ -1022,6 +1167,19 @@ def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.
         out.append(new)
     joint.registration = reg
     return out, reg
+
+
+def scaled(run: RunNuisance) -> RunNuisance:
+    """``run`` built by :func:`scaled_objective` where its speed scale is free or fixed away from
+    1 and its latency fixed at 0 (a shared-road fit; else ``run`` itself): the bridge sees the
+    scaled positions, the shared-road block reads the run's road at them."""
+    if len(run.names) < 3 or 1 in run.free or run.base[1] != 0.0 or not (2 in run.free or run.base[2] != 1.0):
+        return run
+    new = copy.copy(run)
+    measured = run.measured
+    new._build = lambda v: scaled_objective(measured, v)
+    new.road = False
+    return new
 
 
 STIFFNESS_LADDER = (0.64, 1.5625)
@@ -1220,6 +1378,15 @@ class JointProblem:
             a += len(r.free)
         return out
 
+    def _scale_columns(self) -> list[int | None]:
+        """For each run, the column of its free speed scale in the problem's vector (None: fixed)."""
+        out, a = [], self.n_theta
+        for r in self.runs:
+            free = 2 in r.free and len(r.names) > 2 and r.names[2] == "speed_scale"
+            out.append(a + r.free.index(2) if free else None)
+            a += len(r.free)
+        return out
+
     def columns(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple:
         """The free nuisances as :func:`vbisi.inverse._intervals.laplace_uncertainty`'s columns of the
         stacked residual (with the shared-road block's part where the runs share one road)."""
@@ -1233,7 +1400,7 @@ class JointProblem:
             zero = [np.zeros_like(t) for t in thetas]
             road = j._road.jacobian(
                 objs, thetas, zero, thetas, [np.zeros(0, dtype=int)] * j.n_runs, n_x,
-                self._offset_columns(), j.sqrt_weights, 1.0,
+                self._offset_columns(), j.sqrt_weights, 1.0, self._scale_columns(),
             )  # fmt: skip
         out, c = [], self.n_theta
         for i, (r, v, t) in enumerate(zip(self.runs, values, j.split(theta), strict=True)):
@@ -1323,13 +1490,15 @@ class JointProblem:
             if objs is not None:
                 pri = j.split(prior[: self.n_theta])
                 thetas = j.split(theta)
-                offset_cols = self._offset_columns()
+                offset_cols, scale_cols = self._offset_columns(), self._scale_columns()
                 road = j._road
-                shifts = road.shifts(objs) if road is not None else np.zeros(j.n_runs)
+                shifts = road.readings(objs) if road is not None else np.zeros(j.n_runs)
                 slopes = any(c is not None for c in offset_cols)
+                if any(c is not None for c in scale_cols):
+                    slopes = SCALE_SLOPES
                 tasks = [
                     (i, values[i], thetas[i], pri[i], lo[self._index[i]], hi[self._index[i]], diff_step,
-                     scale * j.sqrt_weights[i], fill, fill_v, float(shifts[i]), slopes)
+                     scale * j.sqrt_weights[i], fill, fill_v, shifts[i], slopes)
                     for i in range(j.n_runs)
                 ]  # fmt: skip
                 if j.executor is None:
@@ -1346,7 +1515,8 @@ class JointProblem:
                 if road is not None:  # the shared-road block couples the runs through the mean
                     fs = np.column_stack([q[3] for q in parts])
                     out.road = road.assemble(
-                        n_x, self._index, [q[2] for q in parts], fs, offset_cols, j.sqrt_weights, scale
+                        n_x, self._index, [q[2] for q in parts], fs, offset_cols, j.sqrt_weights, scale,
+                        scale_cols,
                     )
                 self.nfev += n_x + 1
             if extra is not None:

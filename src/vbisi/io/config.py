@@ -669,12 +669,17 @@ track the axle delays already register, freeing it did not improve f1; docs/robu
 ``"auto"`` estimates it when the sidecar states its uncertainty (``latency_sigma_s``) and fixes it at 0
 otherwise; ``latency_sigma`` defaults to that, else 0.2 s. ``speed_scale`` (default 1, fixed) can be
 ``"free"`` with ``speed_scale_sigma`` (default the sidecar's ``speed_scale_sigma``, else 0.02)."""
-JOINT_DEFAULTS: dict[str, Any] = {"road": "own"}
+JOINT_DEFAULTS: dict[str, Any] = {"road": "own", "speed_scale": "auto"}
 """``[joint]`` defaults (``vbisi batch --joint``): ``road = "own"`` identifies each crossing's road on its
 own; ``road = "shared"`` puts one road under every crossing of the campaign: the crossings are
 registered on it (road-to-road correlation, :mod:`vbisi.inverse.registration`) and each crossing's
 along-track offset is estimated in the joint fit with the registration as its prior
-(:class:`vbisi.inverse.joint.JointObjective`, docs/interface.md)."""
+(:class:`vbisi.inverse.joint.JointObjective`, docs/interface.md). ``speed_scale = "auto"`` (with
+``road = "shared"`` only) also frees the speed scale of each crossing whose GPS positions no axle
+delay registered (its ``run.json``, :func:`vbisi.field.track.drift_scale_sigma`: positions that
+can drift within the run), unless ``[nuisance]`` sets it; ``"fixed"`` leaves it to ``[nuisance]``."""
+JOINT_SPEED_SCALES = ("auto", "fixed")
+"""The values of ``[joint] speed_scale``."""
 METHOD_DEFAULTS: dict[str, Any] = {
     "input": "direct",
     "optimizer": "robust",
@@ -716,8 +721,8 @@ class IdentificationConfig:
         ``[bridge_measurement]``: ``f1_hz`` and ``std_hz`` (Hz), the bridge's first frequency
         measured on the bridge (``file``: where they were read from, or None).
     joint : dict
-        ``[joint]``: ``road`` ("own" or "shared"), used by joint identification only
-        (:data:`JOINT_DEFAULTS`).
+        ``[joint]``: ``road`` ("own" or "shared") and ``speed_scale`` ("auto" or "fixed"), used
+        by joint identification only (:data:`JOINT_DEFAULTS`).
     """
 
     known: Any
@@ -944,6 +949,15 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
                     field=jt.field("road"),
                 )
             joint["road"] = value
+        if "speed_scale" in jt.data:
+            value = jt.data["speed_scale"]
+            if value not in JOINT_SPEED_SCALES:
+                raise InputError(
+                    f"must be 'auto' or 'fixed', got {excerpt(repr(value))}",
+                    source=jt.source,
+                    field=jt.field("speed_scale"),
+                )
+            joint["speed_scale"] = value
     config = IdentificationConfig(
         known, prior_arr, method, kalman, gravity, source, nuisance=nuisance, bridge_measurement=bridge,
         joint=joint,
