@@ -903,5 +903,6 @@ def drift_scale_sigma(sidecar: dict | None) -> float | None:
     if not isinstance(source, str) or not source.startswith("GPS") or "axle delays" in source:
         return None
     stated = sidecar.get("speed_scale_sigma")
-    ok = isinstance(stated, (int, float)) and not isinstance(stated, bool) and math.isfinite(stated) and stated > 0
+    ok = isinstance(stated, (int, float)) and not isinstance(stated, bool)
+    ok = ok and math.isfinite(stated) and stated > 0
     return max(float(stated), DRIFT_SCALE_SIGMA) if ok else DRIFT_SCALE_SIGMA

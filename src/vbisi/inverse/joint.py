@@ -902,7 +902,6 @@ class _SharedRoad:
         with ``Z_i`` the filtered ``[A_i, s_i]`` mapped onto the columns: O(N m) numbers instead of
         O(N^2 m).
         """
-        n = len(objectives)
         reads = self.readings(objectives)
         scales = scale_cols is not None and any(c is not None for c in scale_cols)
         slopes = SCALE_SLOPES if scales else int(any(c is not None for c in offset_cols))
@@ -1515,7 +1514,13 @@ class JointProblem:
                 if road is not None:  # the shared-road block couples the runs through the mean
                     fs = np.column_stack([q[3] for q in parts])
                     out.road = road.assemble(
-                        n_x, self._index, [q[2] for q in parts], fs, offset_cols, j.sqrt_weights, scale,
+                        n_x,
+                        self._index,
+                        [q[2] for q in parts],
+                        fs,
+                        offset_cols,
+                        j.sqrt_weights,
+                        scale,
                         scale_cols,
                     )
                 self.nfev += n_x + 1

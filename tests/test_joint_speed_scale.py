@@ -1,0 +1,206 @@
+"""A speed scale per crossing in a shared-road joint fit: positions that drift within a run (issue 25).
+
+- the shared-road block reads a run's road at its scaled positions: runs whose positions carry a
+  known distance scale error give a block at the true scales far below the block at 1, and the
+  block's scale columns (analytic: the road's slope times the distance from mid-span) agree with
+  central differences of the residual;
+- with every scale at 1 the block and its offset columns are the offsets' own, bit for bit, and a
+  crossing whose axle delays were kept (its ``run.json``) keeps its scale fixed
+  (``drift_nuisance``, ``[joint] speed_scale = "auto"``);
+- (slow) crossings from the independent generator with known speed scale errors (1 +- 0.5 %):
+  the joint fit recovers each scale within its interval, and f1 and the fit's misfit are better
+  than with the scales fixed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+
+import numpy as np
+import pytest
+
+import vbisi.cli.commands
+from _paper_campaign import simulated_runs
+from vbisi.app.workflows import drift_nuisance, make_objective
+from vbisi.field.track import DRIFT_SCALE_SIGMA, drift_scale_sigma
+from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance, scaled, scaled_objective
+from vbisi.inverse.nuisance import Nuisance
+from vbisi.inverse.objective import Measurement
+from vbisi.io.config import parse_identification, parse_scenario
+from vbisi.io.templates import identification_template
+from vbisi.model.params import Known, pack
+
+BIASES = (0.35, -0.28, 0.5)
+SPEEDS = (8.1, 10.0, 9.0)
+SCALES = (1.005, 0.995, 1.003)
+"""True speed scales: the true positions are ``L/2 + s (x - L/2) + d`` of the measured ``x``."""
+
+
+def _measured(obj, s: float):
+    """``obj`` with positions whose distance travelled is off by ``1 / s`` about mid-span."""
+    m = obj.measurement
+    mid = 0.5 * obj.known.length
+    xbar = m.x.mean(axis=1, keepdims=True)
+    x = mid + (xbar - mid) / s + (m.x - xbar)
+    return dataclasses.replace(m, x=x)
+
+
+@pytest.fixture(scope="module")
+def drifting():
+    """The paper campaign's crossings with their positions scaled by 1 / SCALES (and biased)."""
+    objs, truth, config = simulated_runs(BIASES, SPEEDS)
+    out = [make_objective(_measured(o, s), config) for o, s in zip(objs, SCALES, strict=True)]
+    return out, truth
+
+
+def _problem(objs, scale_free=True):
+    nu = Nuisance(offset="free", speed_scale="free" if scale_free else 1.0, speed_scale_sigma=0.005)
+    runs = [scaled(RunNuisance(o, nu)) for o in objs]
+    return JointProblem(JointObjective(objs, road="shared"), runs)
+
+
+def _x(truth, offsets, scales):
+    """The problem's vector: theta, then each run's (offset, scale) as ``exp(u - u0)``."""
+    u = np.column_stack([offsets, np.asarray(scales) - 1.0]).ravel()
+    return np.concatenate([truth, np.exp(u)])
+
+
+def test_the_block_reads_each_road_at_its_scaled_positions(drifting):
+    objs, truth = drifting
+    problem = _problem(objs)
+    n = problem.joint.size - problem.joint._road.size
+    mid = 0.5 * objs[0].known.length
+    d = -np.array(BIASES)  # mid + s (x - mid) of the scaled positions is the biased ones
+    at_one = np.linalg.norm(problem.residual(_x(truth, d, np.ones(3)))[n:])
+    at_truth = np.linalg.norm(problem.residual(_x(truth, d, SCALES))[n:])
+    assert at_truth < 0.25 * at_one
+    # the objective the problem builds: the bridge sees the scaled positions, the road stays
+    obj = scaled_objective(objs[0], (d[0], 0.0, SCALES[0]))
+    xbar = objs[0].measurement.x.mean(axis=1)
+    np.testing.assert_allclose(obj.bridge_x.mean(axis=1), mid + SCALES[0] * (xbar - mid) + d[0])
+    assert obj.grid is objs[0].grid or np.array_equal(obj.grid, objs[0].grid)
+    assert obj.speed_scale == SCALES[0] and obj.offset == d[0]
+
+
+def test_the_scale_columns_match_differences_of_the_residual(drifting):
+    objs, truth = drifting
+    problem = _problem(objs)
+    j = problem.joint
+    d = -np.array(BIASES)
+    x = _x(truth, d + 0.01, np.array(SCALES) + 0.001)  # 1 cm and 0.1 % off the truth
+    prior = x.copy()
+    lo, hi = np.full(x.size, -5.0), np.full(x.size, 5.0)
+    parts = problem.structured_jac(prior, (lo, hi))(np.zeros(x.size))
+    jac = parts.dense()
+    f = np.random.default_rng(0).standard_normal(jac.shape[0])
+    np.testing.assert_allclose(parts.gram(), jac.T @ jac, rtol=1e-9, atol=1e-12 * np.abs(jac.T @ jac).max())
+    np.testing.assert_allclose(parts.rmatvec(f), jac.T @ f, rtol=1e-9, atol=1e-12 * np.abs(jac.T @ f).max())
+    rows = slice(j.size - j._road.size, j.size)
+    n0 = truth.size
+    for k in range(n0, x.size):  # each offset and each scale
+        h = 1e-4
+        up, dn = np.zeros(x.size), np.zeros(x.size)
+        up[k], dn[k] = h, -h
+        num = (problem.residual(prior * np.exp(up)) - problem.residual(prior * np.exp(dn))) / (2 * h)
+        for sl in (rows, slice(0, rows.start)):  # the road block; the runs' own residuals
+            scale = np.linalg.norm(num[sl])
+            assert scale > 0
+            assert np.linalg.norm(jac[sl, k] - num[sl]) < 0.05 * scale, (problem.names[k], sl)
+    cols = problem.columns(truth, problem.split(x)[1])
+    for c, k in zip(cols, range(n0, x.size), strict=True):
+        np.testing.assert_allclose(
+            c[2][rows], jac[rows, k], rtol=1e-6, atol=1e-9 * np.abs(jac[rows, k]).max()
+        )
+
+
+def test_at_scale_one_the_block_is_the_offsets_own(drifting):
+    """A free scale at 1 reads every road where the offsets alone read it, bit for bit: crossings
+    whose scales stay fixed get the fit they had before scales existed."""
+    objs, truth = drifting
+    free, fixed = _problem(objs, True), _problem(objs, False)
+    off = np.array([0.1, -0.2, 0.05])
+    x_free = _x(truth, off, np.ones(3))
+    x_fixed = np.concatenate([truth, np.exp(off)])
+    np.testing.assert_array_equal(free.residual(x_free), fixed.residual(x_fixed))
+    lo = np.full(x_free.size, -5.0)
+    jf = free.structured_jac(x_free, (lo, -lo))(np.zeros(x_free.size)).dense()
+    lo = np.full(x_fixed.size, -5.0)
+    jx = fixed.structured_jac(x_fixed, (lo, -lo))(np.zeros(x_fixed.size)).dense()
+    keep = [k for k, name in enumerate(free.names) if not name.startswith("speed_scale")]
+    np.testing.assert_array_equal(jf[:, keep], jx)
+    # a fixed scale builds the runs as before (scaled() leaves them)
+    run = RunNuisance(objs[0], Nuisance(offset="free"))
+    assert scaled(run) is run
+
+
+def test_only_positions_without_axle_delays_get_a_free_scale():
+    side = {"positions_from": "GPS, longitudinal axis", "speed_scale_sigma": 0.0012}
+    assert drift_scale_sigma(side) == DRIFT_SCALE_SIGMA
+    assert drift_scale_sigma({**side, "speed_scale_sigma": 0.01}) == 0.01
+    assert drift_scale_sigma({**side, "positions_from": "GPS, longitudinal axis, axle delays"}) is None
+    assert drift_scale_sigma(None) is None and drift_scale_sigma({}) is None
+    nu = Nuisance(offset="free", offset_sigma=0.3)
+    out = drift_nuisance(nu, side)
+    assert out.speed_scale == "free" and out.speed_scale_sigma == DRIFT_SCALE_SIGMA
+    assert out.offset == "free" and out.offset_sigma == 0.3
+    delays = {**side, "positions_from": "GPS, longitudinal axis, axle delays"}
+    assert drift_nuisance(nu, delays) is nu  # trustworthy delays: the scale stays fixed
+    assert drift_nuisance(nu, None) is nu  # no sidecar (a simulated run): exact positions
+    user = Nuisance(offset="free", speed_scale=1.01)
+    assert drift_nuisance(user, side) is user  # [nuisance] set it
+    lat = Nuisance(offset="free", latency="free")
+    assert drift_nuisance(lat, side) is lat
+
+
+@pytest.mark.slow
+def test_a_campaign_with_speed_errors_recovers_its_scales():
+    """Four crossings of the 20 m bridge (vbisi.synth.independent, not vbisi's simulator), each
+    with positions off by a known speed scale and GPS bias: the joint fit with the scales free
+    holds every true scale in its interval and gets f1 and the fit's misfit better than with the
+    scales fixed at 1."""
+    from vbisi.experiments import robustness as R
+    from vbisi.inverse.identify import identify
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import exact_run
+
+    veh, beam = R.VEHICLES["stiff"], R.BRIDGES["L20-6.0Hz"]
+    road = iso8608_profile("A", -40.0, beam.length + 60.0, np.random.default_rng(11), band=(0.01, 1.0))
+    known = Known.from_truth(veh, beam)
+    biases, speeds, scales = (0.42, -0.31, 0.22, -0.55), (8.1, 9.6, 7.4, 8.8), (1.005, 0.995, 1.004, 0.996)
+    noise = 0.5 * np.array(R.NOISE)
+    objs, f1 = [], None
+    for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):
+        res = simulate_crossing(veh, beam, road, v, x_start=-20.0, x_after=12.0)
+        f1 = float(res.truth["bridge_frequencies_hz"][0])
+        cols = exact_run(res, beam.length, lead=8.0, noise_rms=noise, rng=np.random.default_rng(40 + k))
+        x = np.column_stack([cols["x1"], cols["x2"]]) + b
+        acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
+        obj = make_objective(Measurement(cols["t"], x, acc, source=f"c{k}"), _config(known))
+        objs.append(make_objective(_measured(obj, scales[k]), _config(known)))
+    truth = pack(veh, beam)
+    prior = truth * np.random.default_rng(3).uniform(0.8, 1.2, truth.size)
+    fits = {}
+    for free in (True, False):
+        nu = Nuisance(
+            offset="free", offset_sigma=0.5, speed_scale="free" if free else 1.0, speed_scale_sigma=0.005
+        )
+        fits[free] = identify(JointObjective(objs, road="shared"), prior, rng=0, noise_rms=noise, nuisance=nu)
+    out = fits[True]
+    for i, s in enumerate(scales):
+        est = out.extra["nuisance"][f"speed_scale[{i}]"]
+        assert est["ci95"][0] < s < est["ci95"][1], (i, est)
+        assert abs(est["value"] - s) < 0.5 * abs(s - 1), (i, est)
+    err = {k: abs(float(v.frequencies_hz[0]) / f1 - 1) for k, v in fits.items()}
+    assert err[True] < err[False], err
+    ratio = {k: v.extra["fit_quality"]["ratio"] for k, v in fits.items()}
+    assert ratio[True] < ratio[False], ratio
+    lo, hi = out.uncertainty["f1_hz"]["ci95"]
+    assert lo < f1 < hi
+
+
+def _config(known):
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
+    return dataclasses.replace(config, known=known)
