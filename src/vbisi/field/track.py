@@ -867,9 +867,12 @@ def gps_latency(
 # Positions that can drift within a run
 # ---------------------------------------------------------------------------------------------
 
-DRIFT_SCALE_SIGMA = 3e-3
+DRIFT_SCALE_SIGMA = 1.5e-3
 """The least prior sd of a free speed scale for positions that no axle delay registered
-(:func:`drift_scale_sigma`)."""
+(:func:`drift_scale_sigma`): the RMS of the linear part of the position error about mid-span
+(its slope) over the independent generator's 132 smooth-road sessions of the 30 m and 20 m
+bridges at 7-10 m/s was 1.5e-3 (largest 5.7e-3), 1.13 times their ``run.json``'s
+``speed_scale_sigma`` in RMS (median 1.4e-3)."""
 
 
 def drift_scale_sigma(sidecar: dict | None) -> float | None:
@@ -883,7 +886,8 @@ def drift_scale_sigma(sidecar: dict | None) -> float | None:
     which drifts through the run: on the independent generator's smooth-road sessions the
     position error's standard deviation within a run is 15-25 mm at a campaign's median against
     2-3 mm with delays. A per-run speed scale about mid-span takes the linear part of that
-    drift (a joint fit with a shared road: ``[joint] speed_scale = "auto"``).
+    drift (a joint fit with a shared road: ``[joint] speed_scale = "auto"``): 57-71 % of its
+    variance within the run there (a quadratic would take 80-89 %).
 
     Parameters
     ----------
