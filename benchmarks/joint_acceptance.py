@@ -294,6 +294,62 @@ def drift_free(s: dict):
     return dataclasses.replace(m, x=true)
 
 
+def position_error(s: dict) -> tuple[np.ndarray, np.ndarray]:
+    """A session's preprocessed front-axle positions and their error (true less preprocessed), m,
+    over the run (``axle_delay`` on, as the joint fits use it)."""
+    from vbisi.field import preprocess
+    from vbisi.io.sessions import read_session
+    from vbisi.synth.independent import SpeedProfile
+
+    folder = Path(s["folder"])
+    truth = json.loads((folder / "truth.json").read_text())
+    raw = read_session(folder / "session.toml")
+    run = preprocess(raw, dataclasses.replace(raw.options, axle_delay=True)).runs[0]
+    path = truth["path"]
+    prof = SpeedProfile(
+        path["x0"], path["v0"], tuple(tuple(c) for c in path["changes"]), x_end=path["x0"] + 500
+    )
+    x, _, _ = prof.kinematics(run.t_start + run.t - truth["timeline"]["t_move"])
+    return run.x[:, 0], x - run.x[:, 0]
+
+
+def drift_shape(root: Path, jobs, n: int) -> str:
+    """``--drift-shape``: how much of each run's position error within the run (on the bridge
+    +- 10 m, about its mean) a per-run linear term about mid-span (a speed scale) and a quadratic
+    remove; a Markdown table per (bridge, road), medians over the sessions."""
+    lines = [
+        "| bridges, road | sessions | error sd about the mean | after linear (variance removed) "
+        "| after quadratic | after cubic | slope: median abs, RMS, largest | run.json speed_scale_sigma "
+        "(median) |\n" + "|---" * 8 + "|\n"
+    ]
+    groups: dict[tuple, list] = {}
+    for b, r, c in jobs:
+        L = R.BRIDGES[b].length
+        for k in range(n):
+            s = session(root, b, r, c, k)
+            xm, e = position_error(s)
+            keep = (xm >= -10.0) & (xm <= L + 10.0)
+            u, e = xm[keep] - L / 2, e[keep]
+            sd = [float(np.std(e - np.polyval(np.polyfit(u, e, deg), u))) for deg in (0, 1, 2, 3)]
+            slope = float(np.polyfit(u, e, 1)[0])
+            side = json.loads((Path(s["run_on"]).parent / "run.json").read_text())
+            groups.setdefault((b, r), []).append((*sd, slope, side.get("speed_scale_sigma", np.nan)))
+    for (b, r), rows in groups.items():
+        a = np.array(rows, dtype=float)
+        v = a[:, :4] ** 2
+        kept = [
+            f"{1000 * np.median(a[:, j]):.1f} mm ({100 * np.median(1 - v[:, j] / v[:, 0]):.0f} %)"
+            for j in (1, 2, 3)
+        ]
+        lines.append(
+            f"| {b} {r} | {len(a)} | {1000 * np.median(a[:, 0]):.1f} mm (largest {1000 * a[:, 0].max():.1f}) "
+            f"| {' | '.join(kept)} | {1e3 * np.median(np.abs(a[:, 4])):.2f}e-3, "
+            f"{1e3 * np.sqrt(np.mean(a[:, 4] ** 2)):.2f}e-3, {1e3 * np.abs(a[:, 4]).max():.2f}e-3 "
+            f"| {1e3 * np.nanmedian(a[:, 5]):.2f}e-3 |\n"
+        )
+    return "".join(lines)
+
+
 def own_fit(root: Path, bridge: str, road: str, campaign: int, n: int, sessions: list[dict]) -> dict:
     """The same campaign with ``[joint] road = "own"`` (each crossing its own road; cached)."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
@@ -524,6 +580,11 @@ def main(argv=None) -> int:
         "--drift-free", action="store_true", help="true positions less each run's mean error (a diagnosis)"
     )
     p.add_argument("--sessions-only", action="store_true", help="only generate the sessions (cached)")
+    p.add_argument(
+        "--drift-shape",
+        action="store_true",
+        help="only tabulate the sessions' position error within each run (linear / quadratic parts)",
+    )
     a = p.parse_args(argv)
     identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
     if a.trim_registration_core:
@@ -542,6 +603,9 @@ def main(argv=None) -> int:
         for b, r, c in jobs:
             for k in range(a.crossings):
                 session(a.out, b, r, c, k)
+        return 0
+    if a.drift_shape:
+        print(drift_shape(a.out, jobs, a.crossings))
         return 0
     if a.own:
         for b, r, c in jobs:
