@@ -1,15 +1,17 @@
-"""A speed scale per crossing in a shared-road joint fit: positions that drift within a run (issue 25).
+"""A speed scale and a drift per crossing in a shared-road joint fit: positions that drift within
+a run (issue 25).
 
-- the shared-road block reads a run's road at its scaled positions: runs whose positions carry a
-  known distance scale error give a block at the true scales far below the block at 1, and the
-  block's scale columns (analytic: the road's slope times the distance from mid-span) agree with
+- the shared-road block reads a run's road at its scaled and drifted positions: runs whose
+  positions carry a known distance scale error and quadratic drift give a block at the truth far
+  below the block with the scale alone, and that far below the block at scale 1; the block's
+  scale and drift columns (analytic: the road's slope times the position's derivative) agree with
   central differences of the residual;
-- with every scale at 1 the block and its offset columns are the offsets' own, bit for bit, and a
-  crossing whose axle delays were kept (its ``run.json``) keeps its scale fixed
+- with every scale at 1 and no drift the block and its offset columns are the offsets' own, bit
+  for bit, and a crossing whose axle delays were kept (its ``run.json``) keeps its scale fixed
   (``drift_nuisance``, ``[joint] speed_scale = "auto"``);
 - (slow) crossings from the independent generator with known speed scale errors (1 +- 0.5 %):
-  the joint fit recovers each scale within its interval, and f1 and the fit's misfit are better
-  than with the scales fixed.
+  the joint fit recovers each scale within its interval (each drift's interval holds 0), and f1
+  and the fit's misfit are better than with the scales fixed.
 """
 
 from __future__ import annotations
@@ -35,14 +37,18 @@ BIASES = (0.35, -0.28, 0.5)
 SPEEDS = (8.1, 10.0, 9.0)
 SCALES = (1.005, 0.995, 1.003)
 """True speed scales: the true positions are ``L/2 + s (x - L/2) + d`` of the measured ``x``."""
+DRIFTS = (0.015, -0.02, 0.0)
+"""m: true drifts (:func:`vbisi.inverse.joint.scaled_objective`)."""
 
 
-def _measured(obj, s: float):
-    """``obj`` with positions whose distance travelled is off by ``1 / s`` about mid-span."""
+def _measured(obj, s: float, q: float = 0.0):
+    """``obj``'s measurement with positions whose distance travelled is off by ``1 / s`` about
+    mid-span and that drift by ``-q ((x - L/2) / (L/2))^2`` (m): the true positions are
+    ``L/2 + s (x - L/2) + q ((x - L/2) / (L/2))^2`` of the measured ``x`` (to first order in q)."""
     m = obj.measurement
     mid = 0.5 * obj.known.length
     xbar = m.x.mean(axis=1, keepdims=True)
-    x = mid + (xbar - mid) / s + (m.x - xbar)
+    x = mid + (xbar - mid - q * ((xbar - mid) / mid) ** 2) / s + (m.x - xbar)
     return dataclasses.replace(m, x=x)
 
 
@@ -50,7 +56,7 @@ def _measured(obj, s: float):
 def drifting():
     """The paper campaign's crossings with their positions scaled by 1 / SCALES (and biased)."""
     objs, truth, config = simulated_runs(BIASES, SPEEDS)
-    out = [make_objective(_measured(o, s), config) for o, s in zip(objs, SCALES, strict=True)]
+    out = [make_objective(_measured(o, s, q), config) for o, s, q in zip(objs, SCALES, DRIFTS, strict=True)]
     return out, truth
 
 
@@ -60,9 +66,9 @@ def _problem(objs, scale_free=True):
     return JointProblem(JointObjective(objs, road="shared"), runs)
 
 
-def _x(truth, offsets, scales):
-    """The problem's vector: theta, then each run's (offset, scale) as ``exp(u - u0)``."""
-    u = np.column_stack([offsets, np.asarray(scales) - 1.0]).ravel()
+def _x(truth, offsets, scales, drifts=(0.0, 0.0, 0.0)):
+    """The problem's vector: theta, then each run's (offset, scale, drift) as ``exp(u - u0)``."""
+    u = np.column_stack([offsets, np.asarray(scales) - 1.0, drifts]).ravel()
     return np.concatenate([truth, np.exp(u)])
 
 
@@ -73,14 +79,16 @@ def test_the_block_reads_each_road_at_its_scaled_positions(drifting):
     mid = 0.5 * objs[0].known.length
     d = -np.array(BIASES)  # mid + s (x - mid) of the scaled positions is the biased ones
     at_one = np.linalg.norm(problem.residual(_x(truth, d, np.ones(3)))[n:])
-    at_truth = np.linalg.norm(problem.residual(_x(truth, d, SCALES))[n:])
-    assert at_truth < 0.25 * at_one
+    scale_only = np.linalg.norm(problem.residual(_x(truth, d, SCALES))[n:])
+    at_truth = np.linalg.norm(problem.residual(_x(truth, d, SCALES, DRIFTS))[n:])
+    assert at_truth < 0.5 * scale_only and scale_only < 0.5 * at_one
     # the objective the problem builds: the bridge sees the scaled positions, the road stays
-    obj = scaled_objective(objs[0], (d[0], 0.0, SCALES[0]))
+    obj = scaled_objective(objs[0], (d[0], 0.0, SCALES[0], DRIFTS[0]))
     xbar = objs[0].measurement.x.mean(axis=1)
-    np.testing.assert_allclose(obj.bridge_x.mean(axis=1), mid + SCALES[0] * (xbar - mid) + d[0])
-    assert obj.grid is objs[0].grid or np.array_equal(obj.grid, objs[0].grid)
-    assert obj.speed_scale == SCALES[0] and obj.offset == d[0]
+    want = mid + SCALES[0] * (xbar - mid) + DRIFTS[0] * ((xbar - mid) / mid) ** 2 + d[0]
+    np.testing.assert_allclose(obj.bridge_x.mean(axis=1), want)
+    assert np.array_equal(obj.grid, objs[0].grid)
+    assert (obj.speed_scale, obj.drift, obj.offset) == (SCALES[0], DRIFTS[0], d[0])
 
 
 def test_the_scale_columns_match_differences_of_the_residual(drifting):
@@ -88,7 +96,7 @@ def test_the_scale_columns_match_differences_of_the_residual(drifting):
     problem = _problem(objs)
     j = problem.joint
     d = -np.array(BIASES)
-    x = _x(truth, d + 0.01, np.array(SCALES) + 0.001)  # 1 cm and 0.1 % off the truth
+    x = _x(truth, d + 0.01, np.array(SCALES) + 0.001, np.array(DRIFTS) + 0.005)  # 1 cm, 0.1 %, 5 mm off
     prior = x.copy()
     lo, hi = np.full(x.size, -5.0), np.full(x.size, 5.0)
     parts = problem.structured_jac(prior, (lo, hi))(np.zeros(x.size))
@@ -98,7 +106,7 @@ def test_the_scale_columns_match_differences_of_the_residual(drifting):
     np.testing.assert_allclose(parts.rmatvec(f), jac.T @ f, rtol=1e-9, atol=1e-12 * np.abs(jac.T @ f).max())
     rows = slice(j.size - j._road.size, j.size)
     n0 = truth.size
-    for k in range(n0, x.size):  # each offset and each scale
+    for k in range(n0, x.size):  # each offset, scale and drift
         h = 1e-4
         up, dn = np.zeros(x.size), np.zeros(x.size)
         up[k], dn[k] = h, -h
@@ -127,7 +135,7 @@ def test_at_scale_one_the_block_is_the_offsets_own(drifting):
     jf = free.structured_jac(x_free, (lo, -lo))(np.zeros(x_free.size)).dense()
     lo = np.full(x_fixed.size, -5.0)
     jx = fixed.structured_jac(x_fixed, (lo, -lo))(np.zeros(x_fixed.size)).dense()
-    keep = [k for k, name in enumerate(free.names) if not name.startswith("speed_scale")]
+    keep = [k for k, name in enumerate(free.names) if not name.startswith(("speed_scale", "drift_m"))]
     np.testing.assert_array_equal(jf[:, keep], jx)
     # a fixed scale builds the runs as before (scaled() leaves them)
     run = RunNuisance(objs[0], Nuisance(offset="free"))
@@ -192,6 +200,8 @@ def test_a_campaign_with_speed_errors_recovers_its_scales():
         est = out.extra["nuisance"][f"speed_scale[{i}]"]
         assert est["ci95"][0] < s < est["ci95"][1], (i, est)
         assert abs(est["value"] - s) < 0.5 * abs(s - 1), (i, est)
+        drift = out.extra["nuisance"][f"drift_m[{i}]"]  # none made: its interval holds 0
+        assert drift["ci95"][0] < 0.0 < drift["ci95"][1], (i, drift)
     err = {k: abs(float(v.frequencies_hz[0]) / f1 - 1) for k, v in fits.items()}
     assert err[True] < err[False], err
     ratio = {k: v.extra["fit_quality"]["ratio"] for k, v in fits.items()}

@@ -452,34 +452,63 @@ SCALE_SLOPES = 2
 """``slopes`` of :meth:`_SharedRoad.run_parts` for the offsets' slope and the speed scales' terms."""
 
 
+DRIFT_FREE = True
+"""Whether a crossing whose speed scale is free in a shared-road fit also has a free quadratic
+drift (:func:`scaled`; benchmarks compare)."""
+
+DRIFT_SIGMA = 0.01
+"""m: prior sd of a free drift (the quadratic part of the position error, its value at the
+bridge's ends relative to mid-span): the RMS of that coefficient over the independent
+generator's smooth-road sessions without axle delays was 8.8 mm (largest 29 mm;
+``benchmarks/joint_acceptance.py --drift-shape``)."""
+
+DRIFT_STEP = 1e-3
+"""m: central-difference step of the residual's derivative in the drift."""
+
+
 def speed_scale_of(obj) -> float:
     """A crossing's speed scale in a joint fit (1 unless :func:`scaled_objective` built it)."""
     return float(getattr(obj, "speed_scale", 1.0))
 
 
-def scaled_objective(measured: Objective, values) -> Objective:
-    """A crossing's objective at its nuisance ``values`` (offset m, latency 0, speed scale) for a
-    shared-road fit: only the bridge sees the corrected positions.
+def drift_of(obj) -> float:
+    """A crossing's drift in a joint fit, m, in its own direction (0 unless :func:`scaled_objective`
+    built it)."""
+    return float(getattr(obj, "drift", 0.0))
 
-    The bridge sees :func:`vbisi.inverse.objective.bridge_positions` of the measured positions
-    (:meth:`Objective.with_bridge_positions`, the compiled residual kept), the road stays on the
-    measured grid and the shared-road block reads it where the scale and offset put the common
-    grid (:meth:`_SharedRoad.where`): the objective carries ``offset`` and ``speed_scale`` for
-    it. Rebuilding the whole objective on the corrected positions
+
+def scaled_objective(measured: Objective, values) -> Objective:
+    """A crossing's objective at its nuisance ``values`` (offset m, latency 0, speed scale; and a
+    drift, m, where given) for a shared-road fit: only the bridge sees the corrected positions.
+
+    The bridge sees the measured positions corrected as
+    :func:`vbisi.inverse.objective.bridge_positions` corrects them, the axles' mean ``xbar``
+    moved to ``L/2 + s (xbar - L/2) + q ((xbar - L/2) / h)^2 + d`` (``q`` the drift, ``h = L/2``)
+    (:meth:`Objective.with_bridge_positions`, the compiled residual kept); the road stays on
+    the measured grid and the shared-road block reads it where the corrections put the common
+    grid (:meth:`_SharedRoad.where`): the objective carries ``offset``, ``speed_scale`` and
+    ``drift`` for it. Rebuilding the whole objective on the corrected positions
     (:func:`vbisi.inverse.nuisance.nuisance_objective` with ``road``) would differ only in the
     two axles' roads' registration against each other, by ``D (s - 1)`` (a wheelbase of 5 m and
     a scale 0.5 % off: 2.5 mm), at ~0.1 s a build and on a shorter grid. With the scale at 1
-    this is exactly the offset's objective (:meth:`Objective.with_nuisance`).
+    and no drift this is exactly the offset's objective (:meth:`Objective.with_nuisance`).
     """
-    d, tau, s = (float(v) for v in values)
+    d, tau, s = (float(v) for v in values[:3])
+    q = float(values[3]) if len(values) > 3 else 0.0
     if tau != 0.0:
         raise InputError("a scaled objective takes no latency", field="nuisance.latency")
-    if s == 1.0:
+    if s == 1.0 and q == 0.0:
         return measured.with_nuisance(d)
     m = measured.measurement
-    new = measured.with_bridge_positions(bridge_positions(m.t, m.x, measured.known.length, d, 0.0, s))
+    L = measured.known.length
+    x = bridge_positions(m.t, m.x, L, d, 0.0, s)
+    if q != 0.0:
+        w = (m.x.mean(axis=1, keepdims=True) - 0.5 * L) / (0.5 * L)
+        x = x + q * w**2
+    new = measured.with_bridge_positions(x)
     new.offset = d
     new.speed_scale = s
+    new.drift = q
     return new
 
 
@@ -587,7 +616,9 @@ class RoadJacobian:
     way moves it back in run 0's positions). With free speed scales (:class:`_SharedRoad`,
     "Notes"), ``Ga_i`` and ``Gb_i`` are its filtered, signed slope times ``(g - L/2) / s_i`` and
     ``(u_i - L/2) / s_i`` (``g`` the grid, ``u_i`` where run i reads it), over the columns of
-    the free scales by ``a_i`` (``1/N`` each) and ``b_i`` (-1 at run i's own). Everything the
+    the free scales by ``a_i`` (``1/N`` each) and ``b_i`` (-1 at run i's own); with free drifts
+    alike ``Qa_i``, ``Qb_i`` with ``((g - L/2) / h)^2`` and ``((u_i - L/2) / h)^2`` (``h = L/2``)
+    over the drifts' columns (``signs_k / N`` each, ``-signs_i`` at its own). Everything the
     optimizers need (the dense matrix, ``J'J``, ``J'f``) is formed from these in O(N m) work per
     column group, never the (N m, n_x) matrix unless asked.
 
@@ -607,10 +638,10 @@ class RoadJacobian:
         Each run's row weight.
     signs : ndarray, shape (N,), optional
         Each run's direction (1, or -1 reversed: :class:`JointObjective` ``reverse``).
-    gs : ndarray, shape (m, N, 2), optional
-        Each run's ``Ga_i`` and ``Gb_i`` (needed with free scales).
-    scale_cols : list of int or None, optional
-        Each run's free speed-scale column (default none).
+    gs : ndarray, shape (m, N, 4), optional
+        Each run's ``Ga_i``, ``Gb_i``, ``Qa_i``, ``Qb_i`` (needed with free scales or drifts).
+    scale_cols : list of (int or None, int or None), optional
+        Each run's free speed-scale and drift columns (default none).
     """
 
     def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None, gs=None, scale_cols=None):
@@ -627,18 +658,25 @@ class RoadJacobian:
         if signs is not None:
             W *= np.asarray(signs, dtype=float)[self._free][None, :]
         self._W = W
-        scale_cols = [None] * self.n if scale_cols is None else list(scale_cols)
-        sfree = [k for k, col in enumerate(scale_cols) if col is not None]
-        self._scols = np.array([scale_cols[k] for k in sfree], dtype=int)
-        # The scale terms: (vectors (m, N), weights (N, free scales)) of Ga (1/N) and Gb (-1 own).
-        self._terms: list[tuple[np.ndarray, np.ndarray]] = []
-        if self._scols.size:
+        pairs = [(None, None)] * self.n if scale_cols is None else [tuple(c) for c in scale_cols]
+        # The scale and drift terms: (vectors (m, N), weights (N, k), their k columns).
+        self._terms: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        sg = np.ones(self.n) if signs is None else np.asarray(signs, dtype=float)
+        for q in range(2):  # 0: the scales (Ga, Gb), 1: the drifts (Qa, Qb)
+            free_q = [k for k, c in enumerate(pairs) if c[q] is not None]
+            if not free_q:
+                continue
             g = np.asarray(gs, dtype=float)
-            if g.shape != (self.m, self.n, 2):
-                raise InputError(f"needs the scale terms of shape {(self.m, self.n, 2)}", field="gs")
-            Wb = np.zeros((self.n, self._scols.size))
-            Wb[np.array(sfree, dtype=int), np.arange(self._scols.size)] = -1.0
-            self._terms = [(g[:, :, 0], np.full((self.n, self._scols.size), 1.0 / self.n)), (g[:, :, 1], Wb)]
+            if g.shape != (self.m, self.n, 4):
+                raise InputError(f"needs the scale terms of shape {(self.m, self.n, 4)}", field="gs")
+            cols = np.array([pairs[k][q] for k in free_q], dtype=int)
+            Wa = np.full((self.n, cols.size), 1.0 / self.n)
+            Wb = np.zeros((self.n, cols.size))
+            Wb[np.array(free_q, dtype=int), np.arange(cols.size)] = -1.0
+            if q == 1:  # a drift along a reversed run's way moves it back in run 0's positions
+                Wa *= sg[np.array(free_q, dtype=int)][None, :]
+                Wb *= sg[:, None]
+            self._terms += [(g[:, :, 2 * q], Wa, cols), (g[:, :, 2 * q + 1], Wb, cols)]
 
     def _zbar(self, weights=None) -> np.ndarray:
         """``sum_k weights_k Z_k`` (default the mean), shape (m, n_x)."""
@@ -648,8 +686,8 @@ class RoadJacobian:
             out[:, self.index[k]] += a[k] * self.fa[k]
         if self._cols.size:
             out[:, self._cols] += (self.fs * a[None, :]) @ self._W
-        for V, W in self._terms:
-            out[:, self._scols] += (V * a[None, :]) @ W
+        for V, W, cols in self._terms:
+            out[:, cols] += (V * a[None, :]) @ W
         return out
 
     def _z(self, i: int) -> np.ndarray:
@@ -657,8 +695,8 @@ class RoadJacobian:
         out[:, self.index[i]] += self.fa[i]
         if self._cols.size:
             out[:, self._cols] += np.outer(self.fs[:, i], self._W[i])
-        for V, W in self._terms:
-            out[:, self._scols] += np.outer(V[:, i], W[i])
+        for V, W, cols in self._terms:
+            out[:, cols] += np.outer(V[:, i], W[i])
         return out
 
     def dense(self) -> np.ndarray:
@@ -686,19 +724,21 @@ class RoadJacobian:
                 out[np.ix_(idx, self._cols)] += cross
                 out[np.ix_(self._cols, idx)] += cross.T
                 out[np.ix_(self._cols, self._cols)] += G[k, k] * np.outer(w, w)
-            if self._terms:  # the speed scales' terms: S_i maps [Ga_i, Gb_i] onto their columns
+            if self._terms:  # the scales' and drifts' terms: M maps [Ga_i, Gb_i, ...] onto columns
                 V = np.column_stack([t[0][:, i] for t in self._terms])
-                S = np.vstack([t[1][i] for t in self._terms])
+                M = np.zeros((len(self._terms), self.n_x))
+                for r, (_, W, cols) in enumerate(self._terms):
+                    M[r, cols] += W[i]
                 G12, G22 = c2[i] * (B.T @ V), c2[i] * (V.T @ V)
-                cs = self._scols
-                cross = G12[:k] @ S
-                out[np.ix_(idx, cs)] += cross
-                out[np.ix_(cs, idx)] += cross.T
-                out[np.ix_(cs, cs)] += S.T @ G22 @ S
+                cross = G12[:k] @ M
+                out[idx, :] += cross
+                out[:, idx] += cross.T
+                out += M.T @ G22 @ M
                 if self._cols.size:
-                    oc = np.outer(self._W[i], G12[k] @ S)
-                    out[np.ix_(self._cols, cs)] += oc
-                    out[np.ix_(cs, self._cols)] += oc.T
+                    w = np.zeros(self.n_x)
+                    w[self._cols] = self._W[i]
+                    oc = np.outer(w, G12[k] @ M)
+                    out += oc + oc.T
         zbar, K = self._zbar(), self._zbar(c2)
         ZK = zbar.T @ K
         return out - ZK - ZK.T + c2.sum() * (zbar.T @ zbar)
@@ -712,8 +752,8 @@ class RoadJacobian:
             out[self.index[i]] += self.fa[i].T @ cf[i]
         if self._cols.size:
             out[self._cols] += self._W.T @ np.einsum("mi,im->i", self.fs, cf)
-        for V, W in self._terms:
-            out[self._scols] += W.T @ np.einsum("mi,im->i", V, cf)
+        for V, W, cols in self._terms:
+            out[cols] += W.T @ np.einsum("mi,im->i", V, cf)
         return out - self._zbar().T @ cf.sum(axis=0)
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
@@ -721,10 +761,10 @@ class RoadJacobian:
         v = np.asarray(v, dtype=float)
         zv = np.empty((self.n, self.m))
         u = self._W @ v[self._cols] if self._cols.size else np.zeros(self.n)
-        us = [W @ v[self._scols] for _, W in self._terms]
+        us = [W @ v[cols] for _, W, cols in self._terms]
         for i in range(self.n):
             zv[i] = self.fa[i] @ v[self.index[i]] + self.fs[:, i] * u[i]
-            for (V, _), ui in zip(self._terms, us, strict=True):
+            for (V, _, _), ui in zip(self._terms, us, strict=True):
                 zv[i] += V[:, i] * ui[i]
         return (self.c[:, None] * (zv - zv.mean(axis=0))).ravel()
 
@@ -813,7 +853,7 @@ class _SharedRoad:
             if not np.all(np.isfinite(rbar)):
                 raise InputError("infeasible parameter vector", field="theta")
             own.append(rbar)
-            cols.append(np.interp(self.where(i, *rd, speed_scale_of(obj)), obj.grid, rbar))
+            cols.append(np.interp(self.reading_at(i, rd, obj), obj.grid, rbar))
         return np.column_stack(cols), own
 
     def noise_roads(self, thetas, objectives, draws) -> list[np.ndarray]:
@@ -824,24 +864,48 @@ class _SharedRoad:
         for i, (obj, t, rd, D) in enumerate(zip(objectives, thetas, reads, draws, strict=True)):
             t2 = np.asarray(t, dtype=float)[None, :]
             rows = np.column_stack([self._road_rows(obj, t2, acc)[:, 0] for acc in D])
-            out.append(interp_columns(self.where(i, *rd, speed_scale_of(obj)), obj.grid, rows))
+            out.append(interp_columns(self.reading_at(i, rd, obj), obj.grid, rows))
         return out
 
-    def where(self, i: int, shift: float, mean_scale: float = 1.0, scale: float = 1.0) -> np.ndarray:
+    def where(
+        self,
+        i: int,
+        shift: float,
+        mean_scale: float = 1.0,
+        scale: float = 1.0,
+        mean_drift: float = 0.0,
+        drift: float = 0.0,
+    ) -> np.ndarray:
         """Run i's measured positions of the grid at its ``shift`` (:meth:`shifts`): ``grid +
         shift``, or from the other end ``length - (grid + shift)`` for a reversed run.
 
         With speed scales (:func:`speed_scale_of`: the run's own ``scale``, the runs' mean
-        ``mean_scale``): ``L/2 + (mean_scale (grid - L/2) + shift) / scale``, the measured
-        position of the true ``L/2 + mean_scale (grid - L/2) + mean(d)`` (see Notes of
-        :class:`_SharedRoad`), mirrored alike for a reversed run.
+        ``mean_scale``) and drifts (:func:`drift_of`, here in run 0's direction: the run's own
+        ``drift``, the runs' mean ``mean_drift``): the measured ``u = L/2 + v`` of the true
+        ``L/2 + mean_scale G + mean_drift (G/h)^2 + mean(d)`` (``G = grid - L/2``, ``h = L/2``;
+        see Notes of :class:`_SharedRoad`), ``scale v + drift (v/h)^2 = mean_scale G +
+        mean_drift (G/h)^2 + shift`` solved to first order in the drift, mirrored alike for a
+        reversed run.
         """
-        if scale == 1.0 and mean_scale == 1.0:
+        if scale == 1.0 and mean_scale == 1.0 and drift == 0.0 and mean_drift == 0.0:
             x = self.grid + shift
-        else:
+        elif drift == 0.0 and mean_drift == 0.0:
             mid = 0.5 * self.length
             x = mid + (mean_scale * (self.grid - mid) + shift) / scale
+        else:
+            mid = 0.5 * self.length
+            G = self.grid - mid
+            A = mean_scale * G + mean_drift * (G / mid) ** 2 + shift
+            v = A / scale
+            x = mid + (A - drift * (v / mid) ** 2) / scale
         return self.length - x if self.reverse[i] else x
+
+    def reading_at(self, i: int, reading, obj) -> np.ndarray:
+        """:meth:`where` of run i (objective ``obj``) at its ``reading`` (:meth:`readings`)."""
+        shift, mean_scale, mean_drift = reading
+        return self.where(
+            i, shift, mean_scale, speed_scale_of(obj), mean_drift, self.signs[i] * drift_of(obj)
+        )
 
     def shifts(self, objectives) -> np.ndarray:
         """Where each run's road is read: at its measured positions ``grid + mean(d) - d_i``.
@@ -858,11 +922,13 @@ class _SharedRoad:
         d = self.signs * np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
         return d.mean() - d
 
-    def readings(self, objectives) -> list[tuple[float, float]]:
-        """Each run's ``(shift, mean scale)`` for :meth:`where`: its :meth:`shifts` and the runs'
-        mean speed scale (:func:`speed_scale_of`; 1 where none is scaled)."""
+    def readings(self, objectives) -> list[tuple[float, float, float]]:
+        """Each run's ``(shift, mean scale, mean drift)`` for :meth:`where`: its :meth:`shifts`,
+        the runs' mean speed scale (:func:`speed_scale_of`; 1 where none is scaled) and their
+        mean drift in run 0's direction (:func:`drift_of`; 0 where none drifts)."""
         mean_scale = float(np.mean([speed_scale_of(o) for o in objectives]))
-        return [(float(v), mean_scale) for v in self.shifts(objectives)]
+        mean_drift = float(np.mean(self.signs * np.array([drift_of(o) for o in objectives])))
+        return [(float(v), mean_scale, mean_drift) for v in self.shifts(objectives)]
 
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
         R, _ = self.run_roads(thetas, objectives)
@@ -903,7 +969,7 @@ class _SharedRoad:
         O(N^2 m).
         """
         reads = self.readings(objectives)
-        scales = scale_cols is not None and any(c is not None for c in scale_cols)
+        scales = scale_cols is not None and any(tuple(c) != (None, None) for c in scale_cols)
         slopes = SCALE_SLOPES if scales else int(any(c is not None for c in offset_cols))
         fa, fs = [], []
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
@@ -914,14 +980,14 @@ class _SharedRoad:
 
     def assemble(self, n_x, index, fa, fs, offset_cols, sqrt_w, scale, scale_cols=None) -> RoadJacobian:
         """The :class:`RoadJacobian` of the runs' parts (:meth:`run_parts`): ``fs`` their slopes,
-        shape (m, N), or with the speed scales' terms (m, 3 N), run after run."""
+        shape (m, N), or with the speed scales' and drifts' terms (m, 5 N), run after run."""
         c = scale * self.scale * np.asarray(sqrt_w, dtype=float)
         n = len(fa)
         fs = np.asarray(fs, dtype=float)
         gs = None
-        if fs.ndim == 2 and fs.shape[1] == 3 * n:  # each run's [slope, Ga, Gb] (SCALE_SLOPES)
-            fs3 = fs.reshape(fs.shape[0], n, 3)
-            fs, gs = fs3[:, :, 0], fs3[:, :, 1:]
+        if fs.ndim == 2 and fs.shape[1] == 5 * n:  # each run's [slope, Ga, Gb, Qa, Qb] (SCALE_SLOPES)
+            fs5 = fs.reshape(fs.shape[0], n, 5)
+            fs, gs = fs5[:, :, 0], fs5[:, :, 1:]
         return RoadJacobian(
             n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs, gs, scale_cols
         )
@@ -930,13 +996,13 @@ class _SharedRoad:
         """Run i's part of the block's Jacobian: its road's filtered forward differences in its
         first ``n_idx`` log-parameters ``p_i`` (shape (m, n_idx)) and its filtered, signed slope
         (shape (m,); zeros unless ``slopes``), read at its ``shift`` (:meth:`shifts`; or its
-        ``(shift, mean scale)``, :meth:`readings`).
+        ``(shift, mean scale, mean drift)``, :meth:`readings`).
 
         ``slopes``: 0 (False) none, 1 (True) the offsets' slope, :data:`SCALE_SLOPES` also the
-        speed scales' two terms (:class:`RoadJacobian` ``gs``): then the second value has shape
-        (m, 3), ``[slope, Ga, Gb]``.
+        speed scales' and drifts' terms (:class:`RoadJacobian` ``gs``): then the second value has
+        shape (m, 5), ``[slope, Ga, Gb, Qa, Qb]``.
         """
-        shift, mean_scale = (float(shift), 1.0) if np.ndim(shift) == 0 else (float(v) for v in shift)
+        reading = (float(shift), 1.0, 0.0) if np.ndim(shift) == 0 else tuple(float(v) for v in shift)
         s_i = speed_scale_of(obj)
         p_i = np.asarray(p_i, dtype=float)
         # One call for the road at t (the offsets' slope), at p_i and at each forward step.
@@ -945,7 +1011,7 @@ class _SharedRoad:
         Q[1 + np.arange(n_idx), np.arange(n_idx)] += hs
         rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
         own = self._road_rows(obj, rows)
-        x = self.where(i, shift, mean_scale, s_i)
+        x = self.reading_at(i, reading, obj)
         F = interp_columns(x, obj.grid, own[:, 1:])
         fa = self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :]))
         fs = np.zeros(self.grid.size)
@@ -953,19 +1019,19 @@ class _SharedRoad:
             # d x / d d_k = signs_i signs_k (1/N - [i == k]) / s_i: the slope signed by the reading
             # direction here, by the offset's in RoadJacobian's w
             slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
-            if s_i == 1.0 and mean_scale == 1.0:
+            if s_i == 1.0 and reading[1:] == (1.0, 0.0) and drift_of(obj) == 0.0:
                 fs = self.signs[i] * self.filter(slope)
             else:
                 fs = self.filter(self.signs[i] * slope / s_i)
             if slopes == SCALE_SLOPES:
                 # d u_i / d s_k = (g - L/2) / (N s_i) - [i == k] (u_i - L/2) / s_i, u_i the
-                # reading in run 0's positions
+                # reading in run 0's positions; a drift's alike with ((. - L/2) / h)^2
                 mid = 0.5 * self.length
                 u = self.length - x if self.reverse[i] else x
                 signed = self.signs[i] * slope / s_i
-                ga = self.filter(signed * (self.grid - mid))
-                gb = self.filter(signed * (u - mid))
-                fs = np.column_stack([fs, ga, gb])
+                G, v = self.grid - mid, u - mid
+                terms = [signed * G, signed * v, signed * (G / mid) ** 2, signed * (v / mid) ** 2]
+                fs = np.column_stack([fs, *(self.filter(q) for q in terms)])
         return fa, fs
 
     def __getstate__(self):
@@ -979,12 +1045,13 @@ class _SharedRoad:
         objectives = self._objectives if objectives is None else objectives
         R, _ = self.run_roads(thetas, objectives)
         x0 = float(getattr(objectives[0], "offset", 0.0)) + float(self.shifts(objectives)[0])
-        mean_scale = self.readings(objectives)[0][1]
-        if mean_scale == 1.0:
+        _, mean_scale, mean_drift = self.readings(objectives)[0]
+        if mean_scale == 1.0 and mean_drift == 0.0:
             x = self.grid + x0
         else:  # where the grid is (where)
             mid = 0.5 * self.length
-            x = mid + mean_scale * (self.grid - mid) + x0
+            G = self.grid - mid
+            x = mid + mean_scale * G + mean_drift * (G / mid) ** 2 + x0
         t = self.grid - self.grid.mean()
         R = R - np.outer(np.ones(t.size), R.mean(axis=0)) - np.outer(t, (t @ R) / (t @ t))
         r = R.mean(axis=1)
@@ -1171,13 +1238,20 @@ def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.
 def scaled(run: RunNuisance) -> RunNuisance:
     """``run`` built by :func:`scaled_objective` where its speed scale is free or fixed away from
     1 and its latency fixed at 0 (a shared-road fit; else ``run`` itself): the bridge sees the
-    scaled positions, the shared-road block reads the run's road at them."""
+    scaled positions, the shared-road block reads the run's road at them. A free scale brings a
+    free drift ``drift_m`` (prior N(0, :data:`DRIFT_SIGMA`^2)) where :data:`DRIFT_FREE`."""
     if len(run.names) < 3 or 1 in run.free or run.base[1] != 0.0 or not (2 in run.free or run.base[2] != 1.0):
         return run
     new = copy.copy(run)
     measured = run.measured
     new._build = lambda v: scaled_objective(measured, v)
     new.road = False
+    if DRIFT_FREE and 2 in run.free:  # a free quadratic drift beside the scale
+        new.names = (*run.names, "drift_m")
+        new.steps = np.append(run.steps, DRIFT_STEP)
+        new.free = [*run.free, len(run.names)]
+        new.base, new.mean = np.append(run.base, 0.0), np.append(run.mean, 0.0)
+        new.sigma = np.append(run.sigma, DRIFT_SIGMA)
     return new
 
 
@@ -1377,12 +1451,16 @@ class JointProblem:
             a += len(r.free)
         return out
 
-    def _scale_columns(self) -> list[int | None]:
-        """For each run, the column of its free speed scale in the problem's vector (None: fixed)."""
+    def _scale_columns(self) -> list[tuple[int | None, int | None]]:
+        """For each run, the columns of its free speed scale and drift in the problem's vector
+        (None: fixed)."""
         out, a = [], self.n_theta
         for r in self.runs:
-            free = 2 in r.free and len(r.names) > 2 and r.names[2] == "speed_scale"
-            out.append(a + r.free.index(2) if free else None)
+            cols = []
+            for k, name in ((2, "speed_scale"), (3, "drift_m")):
+                free = k in r.free and len(r.names) > k and r.names[k] == name
+                cols.append(a + r.free.index(k) if free else None)
+            out.append((cols[0], cols[1]))
             a += len(r.free)
         return out
 
@@ -1493,7 +1571,7 @@ class JointProblem:
                 road = j._road
                 shifts = road.readings(objs) if road is not None else np.zeros(j.n_runs)
                 slopes = any(c is not None for c in offset_cols)
-                if any(c is not None for c in scale_cols):
+                if any(c != (None, None) for c in scale_cols):
                     slopes = SCALE_SLOPES
                 tasks = [
                     (i, values[i], thetas[i], pri[i], lo[self._index[i]], hi[self._index[i]], diff_step,
