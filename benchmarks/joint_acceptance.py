@@ -24,7 +24,10 @@ Per campaign:
 - the shared road's RMS error over the true road's RMS in 0.15-2 cycles/m, where the estimated
   offsets put it (``benchmarks/joint_shared_road.py``'s ``road_error``), and at the true absolute
   position (its shape);
-- f1's error and whether its 95 % interval holds the truth.
+- f1's error and whether its 95 % interval holds the truth;
+- where the fit freed them (``[joint] speed_scale = "auto"``: crossings whose preprocessing kept
+  no axle delay), each crossing's speed scale and drift against the linear and quadratic parts
+  of its true position error (``--drift-shape`` tabulates those parts alone).
 
 Per session: the preprocessed track speed's RMS error against the generator's speed on the run's
 clock (m/s), ``axle_delay`` on and off; on ``smooth`` sessions of the first ``--singles``
@@ -70,7 +73,10 @@ VEHICLE = "stiff"
 SEED = 8_100_000
 """Offset of this benchmark's seeds."""
 SUFFIX = ""
-"""The fits' cache variant beyond the profile's (``-trimcore``: :func:`trim_registration_core`)."""
+"""The fits' cache variant beyond the profile's (``-trimcore``: :func:`trim_registration_core`;
+``-nodrift``, ``-scalefixed``: ``--no-drift``, ``--scale-fixed``)."""
+SCALE = "auto"
+"""``[joint] speed_scale`` of the shared-road fits (``--scale-fixed``: "fixed")."""
 
 
 def _seed(bridge: str, road: str, campaign: int) -> list[int]:
@@ -162,7 +168,8 @@ def config(bridge: str, road: str, campaign: int, shared: bool):
     """The identification file a user would write for the campaign (``[joint] road``)."""
     veh, beam = R.VEHICLES[VEHICLE], R.BRIDGES[bridge]
     cfg = R._config(veh, beam, _prior(bridge, road, campaign), None)
-    return dataclasses.replace(cfg, joint={**cfg.joint, "road": "shared"}) if shared else cfg
+    joint = {**cfg.joint, "road": "shared", "speed_scale": SCALE}
+    return dataclasses.replace(cfg, joint=joint) if shared else cfg
 
 
 def _f1_scores(doc: dict, f1_true: float) -> dict[str, Any]:
@@ -260,6 +267,7 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
         a = reg["absolute_m"]
         row["reg_abs_err_m"] = float(a["value"] - true.mean())
         row["reg_abs_covered"] = bool(a["ci95"][0] <= true.mean() <= a["ci95"][1])
+        row.update(scale_scores(doc, sessions, bridge))
         sr = res.extra["shared_road"]
         rp = road_profile(bridge, road, campaign)
         row["road_err"] = S.road_error(sr.x, sr.r, rp)
@@ -311,6 +319,52 @@ def position_error(s: dict) -> tuple[np.ndarray, np.ndarray]:
     )
     x, _, _ = prof.kinematics(run.t_start + run.t - truth["timeline"]["t_move"])
     return run.x[:, 0], x - run.x[:, 0]
+
+
+def scale_scores(doc: dict, sessions: list[dict], bridge: str) -> dict[str, Any]:
+    """The fit's speed scales and drifts (where it freed them) against the linear and quadratic
+    parts of each run's true position error on the bridge +- 10 m: ``e = d + (s - 1) u + q (u /
+    h)^2``, ``u = x - L/2``, ``h = L/2``. Empty where no scale was freed."""
+    nus = [r.get("nuisance") or {} for r in doc["joint"]["runs"]]
+    if not any("speed_scale" in n for n in nus):
+        return {}
+    L = R.BRIDGES[bridge].length
+    h = L / 2
+    est, std, true, cov, q_est, q_true = [], [], [], [], [], []
+    for n, s in zip(nus, sessions, strict=True):
+        if "speed_scale" not in n:
+            continue
+        xm, e = position_error(s)
+        keep = (xm >= -10.0) & (xm <= L + 10.0)
+        u = xm[keep] - h
+        c2, c1, _ = np.polyfit(u / h, e[keep], 2) if "drift_m" in n else (0.0, *np.polyfit(u / h, e[keep], 1))
+        sc = n["speed_scale"]
+        est.append(sc["value"])
+        std.append(sc.get("std") or np.nan)
+        true.append(1.0 + c1 / h)
+        ci = sc.get("ci95")
+        cov.append(None if ci is None else bool(ci[0] <= true[-1] <= ci[1]))
+        if "drift_m" in n:
+            q_est.append(n["drift_m"]["value"])
+            q_true.append(c2)
+    est_a, true_a = np.array(est), np.array(true)
+    out: dict[str, Any] = {
+        "scales": est,
+        "scale_std": std,
+        "true_scales": true,
+        "scale_err_rms": float(np.sqrt(np.mean((est_a - true_a) ** 2))),
+        "scale_true_rms": float(np.sqrt(np.mean((true_a - 1) ** 2))),
+        "scale_covered": [c for c in cov if c is not None],
+    }
+    if q_est:
+        qe, qt = np.array(q_est), np.array(q_true)
+        out.update(
+            drifts_m=q_est,
+            true_drifts_m=q_true,
+            drift_err_rms_m=float(np.sqrt(np.mean((qe - qt) ** 2))),
+            drift_true_rms_m=float(np.sqrt(np.mean(qt**2))),
+        )
+    return out
 
 
 def drift_shape(root: Path, jobs, n: int) -> str:
@@ -434,14 +488,15 @@ def campaign_table(rows: list[dict[str, Any]]) -> str:
     head = (
         "| campaign | f1 error (in 95 %) | f1 sd | relative offsets: joint (registration) "
         "| absolute offset error / sd (in 95 %) | road error (shape) | speed RMS on, max / off, max "
-        "| single f1 on / off (smooth) | joint s | fit_quality |\n" + "|---" * 10 + "|\n"
+        "| single f1 on / off (smooth) | joint s | fit_quality | speed scale error RMS / truth's (in 95 %) "
+        "| drift error RMS / truth's |\n" + "|---" * 12 + "|\n"
     )
     lines = [head]
     for r in rows:
         j = r["joint"]
         if "error" in j:
             lines.append(
-                f"| {r['bridge']} {r['road']} c{r['campaign']} | failed: {j['error']} |" + " |" * 8 + "\n"
+                f"| {r['bridge']} {r['road']} c{r['campaign']} | failed: {j['error']} |" + " |" * 10 + "\n"
             )
             continue
         sp_on = max(s["on"]["speed_rms"] for s in r["sessions"])
@@ -459,9 +514,20 @@ def campaign_table(rows: list[dict[str, Any]]) -> str:
             f"| {_mm(j['rel_rms_m'])} ({_mm(j['reg_rel_rms_m'])}, {j['reg_registered']}/{r['n']}) "
             f"| {j['abs_err_m']:+.3f} / {j['abs_std_m']:.3f} m ({'yes' if j['abs_covered'] else 'no'}) "
             f"| {j['road_err']:.2f} ({j['road_err_shape']:.2f}) | {sp_on:.3f} / {sp_off:.3f} "
-            f"| {sing} | {j['wall_s']:.0f} | {j['fit_quality']} |\n"
+            f"| {sing} | {j['wall_s']:.0f} | {j['fit_quality']} | {_scales(j)} |\n"
         )
     return "".join(lines)
+
+
+def _scales(j: dict) -> str:
+    """The table's speed-scale and drift cells ("–" where none was freed)."""
+    if "scale_err_rms" not in j:
+        return "– | –"
+    c = j["scale_covered"]
+    out = f"{1e3 * j['scale_err_rms']:.2f}e-3 / {1e3 * j['scale_true_rms']:.2f}e-3 ({sum(c)}/{len(c)})"
+    if "drift_err_rms_m" not in j:
+        return out + " | –"
+    return out + f" | {_mm(j['drift_err_rms_m'])} / {_mm(j['drift_true_rms_m'])}"
 
 
 def binomial(k: int, n: int) -> str:
@@ -581,6 +647,16 @@ def main(argv=None) -> int:
     )
     p.add_argument("--sessions-only", action="store_true", help="only generate the sessions (cached)")
     p.add_argument(
+        "--no-drift",
+        action="store_true",
+        help="free speed scales without the quadratic drift (joint.DRIFT_FREE)",
+    )
+    p.add_argument(
+        "--scale-fixed",
+        action="store_true",
+        help='[joint] speed_scale = "fixed": no speed scale freed (the fit before issue 25\'s drift work)',
+    )
+    p.add_argument(
         "--drift-shape",
         action="store_true",
         help="only tabulate the sessions' position error within each run (linear / quadratic parts)",
@@ -589,9 +665,18 @@ def main(argv=None) -> int:
     identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
     if a.trim_registration_core:
         trim_registration_core()
+    global SUFFIX
     if a.drift_free:
-        global SUFFIX
         SUFFIX += "-driftfree"
+    if a.no_drift:
+        from vbisi.inverse import joint as joint_mod
+
+        joint_mod.DRIFT_FREE = False
+        SUFFIX += "-nodrift"
+    if a.scale_fixed:
+        global SCALE
+        SCALE = "fixed"
+        SUFFIX += "-scalefixed"
     jobs = [
         (b, r, c)
         for c in range(a.first, a.first + a.campaigns)
