@@ -779,7 +779,10 @@ def _write_joint(
 
 
 def _run_nuisance(result, i: int) -> dict[str, Any] | None:
-    """Run i's nuisance parameters of a joint result (``offset_m``: value, std, ci95), or None."""
+    """Run i's nuisance parameters of a joint result, or None: each free one's value, std and ci95
+    (``offset_m``; in a shared-road fit of crossings whose preprocessing kept no axle delay also
+    ``speed_scale`` and ``drift_m``, ``[joint] speed_scale = "auto"``), a fixed one moved off its
+    neutral value with ``fixed``."""
     doc = (result.extra or {}).get("nuisance") or {}
     out = {name[: -len(f"[{i}]")]: v for name, v in doc.items() if name.endswith(f"[{i}]")}
     return out or None
