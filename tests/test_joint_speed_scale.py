@@ -24,7 +24,7 @@ import pytest
 
 import vbisi.cli.commands
 from _paper_campaign import simulated_runs
-from vbisi.app.workflows import drift_nuisance, make_objective
+from vbisi.app.workflows import drift_nuisance, make_objective, result_document
 from vbisi.field.track import DRIFT_SCALE_SIGMA, drift_scale_sigma
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance, scaled, scaled_objective
 from vbisi.inverse.nuisance import Nuisance
@@ -208,6 +208,14 @@ def test_a_campaign_with_speed_errors_recovers_its_scales():
     assert ratio[True] < ratio[False], ratio
     lo, hi = out.uncertainty["f1_hz"]["ci95"]
     assert lo < f1 < hi
+    # result.json's joint entries: each run's speed scale and drift beside its offset
+    doc = result_document(out, source=[f"c{k}.csv" for k in range(4)])
+    for i, entry in enumerate(doc["joint"]["runs"]):
+        for name in ("offset_m", "speed_scale", "drift_m"):
+            assert set(entry["nuisance"][name]) >= {"value", "std", "ci95"}, (i, name)
+        assert (
+            entry["nuisance"]["speed_scale"]["value"] == out.extra["nuisance"][f"speed_scale[{i}]"]["value"]
+        )
 
 
 def _config(known):
