@@ -245,7 +245,10 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
         doc = result_document(res, source=[s["run_on"] for s in sessions])
         true = np.array([s["on"]["offset_m"] for s in sessions])
         est, std = _offsets(doc, n)
-        row: dict[str, Any] = {**_f1_scores(doc, sessions[0]["f1_true"]), "wall_s": wall}
+        scales = scale_scores(doc, sessions, bridge)
+        if "drift_mean_m" in scales:  # offset_m is then at mid-span: the run's mean correction
+            est = est + np.array(scales["drift_mean_m"])
+        row: dict[str, Any] = {**_f1_scores(doc, sessions[0]["f1_true"]), "wall_s": wall, **scales}
         row["message"] = res.message
         co = res.extra.get("common_offset")
         if co is not None:  # the identify pipeline's common-offset profile (its f1 before it)
@@ -267,7 +270,6 @@ def joint_fit(root: Path, bridge: str, road: str, campaign: int, n: int, session
         a = reg["absolute_m"]
         row["reg_abs_err_m"] = float(a["value"] - true.mean())
         row["reg_abs_covered"] = bool(a["ci95"][0] <= true.mean() <= a["ci95"][1])
-        row.update(scale_scores(doc, sessions, bridge))
         sr = res.extra["shared_road"]
         rp = road_profile(bridge, road, campaign)
         row["road_err"] = S.road_error(sr.x, sr.r, rp)
@@ -324,13 +326,16 @@ def position_error(s: dict) -> tuple[np.ndarray, np.ndarray]:
 def scale_scores(doc: dict, sessions: list[dict], bridge: str) -> dict[str, Any]:
     """The fit's speed scales and drifts (where it freed them) against the linear and quadratic
     parts of each run's true position error on the bridge +- 10 m: ``e = d + (s - 1) u + q (u /
-    h)^2``, ``u = x - L/2``, ``h = L/2``. Empty where no scale was freed."""
+    h)^2``, ``u = x - L/2``, ``h = L/2``. Empty where no scale was freed. With drifts also
+    ``drift_mean_m``: each run's drift times the mean of ``(u / h)^2`` over its run, what its
+    ``offset_m`` (the offset at mid-span) lacks of the run's mean correction (the true offset's
+    definition, :func:`_track`)."""
     nus = [r.get("nuisance") or {} for r in doc["joint"]["runs"]]
     if not any("speed_scale" in n for n in nus):
         return {}
     L = R.BRIDGES[bridge].length
     h = L / 2
-    est, std, true, cov, q_est, q_true = [], [], [], [], [], []
+    est, std, true, cov, q_est, q_true, q_mean = [], [], [], [], [], [], []
     for n, s in zip(nus, sessions, strict=True):
         if "speed_scale" not in n:
             continue
@@ -347,6 +352,7 @@ def scale_scores(doc: dict, sessions: list[dict], bridge: str) -> dict[str, Any]
         if "drift_m" in n:
             q_est.append(n["drift_m"]["value"])
             q_true.append(c2)
+            q_mean.append(q_est[-1] * float(np.mean(((xm - h) / h) ** 2)))
     est_a, true_a = np.array(est), np.array(true)
     out: dict[str, Any] = {
         "scales": est,
@@ -364,6 +370,8 @@ def scale_scores(doc: dict, sessions: list[dict], bridge: str) -> dict[str, Any]
             drift_err_rms_m=float(np.sqrt(np.mean((qe - qt) ** 2))),
             drift_true_rms_m=float(np.sqrt(np.mean(qt**2))),
         )
+        if len(q_mean) == len(nus):
+            out["drift_mean_m"] = q_mean
     return out
 
 
