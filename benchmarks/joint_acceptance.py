@@ -304,9 +304,25 @@ def drift_free(s: dict):
     return dataclasses.replace(m, x=true)
 
 
+ERRORS: Path | None = None
+"""Where :func:`position_error` caches its arrays (OUT/position_errors; None: not cached)."""
+
+
 def position_error(s: dict) -> tuple[np.ndarray, np.ndarray]:
     """A session's preprocessed front-axle positions and their error (true less preprocessed), m,
-    over the run (``axle_delay`` on, as the joint fits use it)."""
+    over the run (``axle_delay`` on, as the joint fits use it; cached under :data:`ERRORS`)."""
+    cache = None if ERRORS is None else ERRORS / f"{Path(s['folder']).name}.npz"
+    if cache is not None and cache.exists():
+        with np.load(cache) as z:
+            return z["x"], z["e"]
+    x, e = _position_error(s)
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(cache, x=x, e=e)
+    return x, e
+
+
+def _position_error(s: dict) -> tuple[np.ndarray, np.ndarray]:
     from vbisi.field import preprocess
     from vbisi.io.sessions import read_session
     from vbisi.synth.independent import SpeedProfile
@@ -670,6 +686,8 @@ def main(argv=None) -> int:
         help="only tabulate the sessions' position error within each run (linear / quadratic parts)",
     )
     a = p.parse_args(argv)
+    global ERRORS
+    ERRORS = a.out / "position_errors"
     identify_mod.COMMON_OFFSET_PROFILE = not a.no_profile
     if a.trim_registration_core:
         trim_registration_core()
