@@ -33,7 +33,7 @@ from vbisi.errors import InputError
 from vbisi.inverse._optimizers import draw_start
 from vbisi.inverse.noise import estimate_noise_rms, propagated_noise
 from vbisi.inverse.nuisance import NUISANCE_NAMES, NUISANCE_STEPS, OFFSET_STEP, Nuisance, nuisance_objective
-from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate
+from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate, bridge_positions
 from vbisi.inverse.result import JointResult
 from vbisi.inverse.signals import ResidualFilter, uniform_grid
 from vbisi.inverse.statistics import run_statistics
@@ -448,6 +448,69 @@ crossing, the crossings registered on it (``"shared"``; ``[joint] road`` of the 
 ROAD_MARGIN = 1.0
 """m: the shared road's grid stops this far inside the runs' common stretch (room for offsets)."""
 
+SCALE_SLOPES = 2
+"""``slopes`` of :meth:`_SharedRoad.run_parts` for the offsets' slope and the speed scales' terms."""
+
+
+DRIFT_FREE = True
+"""Whether a crossing whose speed scale is free in a shared-road fit also has a free quadratic
+drift (:func:`scaled`; benchmarks compare)."""
+
+DRIFT_SIGMA = 0.01
+"""m: prior sd of a free drift (the quadratic part of the position error, its value at the
+bridge's ends relative to mid-span): the RMS of that coefficient over the independent
+generator's smooth-road sessions without axle delays was 8.8 mm (largest 29 mm;
+``benchmarks/joint_acceptance.py --drift-shape``)."""
+
+DRIFT_STEP = 1e-3
+"""m: central-difference step of the residual's derivative in the drift."""
+
+
+def speed_scale_of(obj) -> float:
+    """A crossing's speed scale in a joint fit (1 unless :func:`scaled_objective` built it)."""
+    return float(getattr(obj, "speed_scale", 1.0))
+
+
+def drift_of(obj) -> float:
+    """A crossing's drift in a joint fit, m, in its own direction (0 unless :func:`scaled_objective`
+    built it)."""
+    return float(getattr(obj, "drift", 0.0))
+
+
+def scaled_objective(measured: Objective, values) -> Objective:
+    """A crossing's objective at its nuisance ``values`` (offset m, latency 0, speed scale; and a
+    drift, m, where given) for a shared-road fit: only the bridge sees the corrected positions.
+
+    The bridge sees the measured positions corrected as
+    :func:`vbisi.inverse.objective.bridge_positions` corrects them, the axles' mean ``xbar``
+    moved to ``L/2 + s (xbar - L/2) + q ((xbar - L/2) / h)^2 + d`` (``q`` the drift, ``h = L/2``)
+    (:meth:`Objective.with_bridge_positions`, the compiled residual kept); the road stays on
+    the measured grid and the shared-road block reads it where the corrections put the common
+    grid (:meth:`_SharedRoad.where`): the objective carries ``offset``, ``speed_scale`` and
+    ``drift`` for it. Rebuilding the whole objective on the corrected positions
+    (:func:`vbisi.inverse.nuisance.nuisance_objective` with ``road``) would differ only in the
+    two axles' roads' registration against each other, by ``D (s - 1)`` (a wheelbase of 5 m and
+    a scale 0.5 % off: 2.5 mm), at ~0.1 s a build and on a shorter grid. With the scale at 1
+    and no drift this is exactly the offset's objective (:meth:`Objective.with_nuisance`).
+    """
+    d, tau, s = (float(v) for v in values[:3])
+    q = float(values[3]) if len(values) > 3 else 0.0
+    if tau != 0.0:
+        raise InputError("a scaled objective takes no latency", field="nuisance.latency")
+    if s == 1.0 and q == 0.0:
+        return measured.with_nuisance(d)
+    m = measured.measurement
+    L = measured.known.length
+    x = bridge_positions(m.t, m.x, L, d, 0.0, s)
+    if q != 0.0:
+        w = (m.x.mean(axis=1, keepdims=True) - 0.5 * L) / (0.5 * L)
+        x = x + q * w**2
+    new = measured.with_bridge_positions(x)
+    new.offset = d
+    new.speed_scale = s
+    new.drift = q
+    return new
+
 
 @dataclasses.dataclass(frozen=True)
 class SharedRoadEstimate:
@@ -545,13 +608,19 @@ class RoadJacobian:
     """The shared-road block's Jacobian by runs (:meth:`_SharedRoad.jacobian_parts`).
 
     Row block i (the grid's ``m`` rows of run i) is ``c_i (Z_i - Zbar)``, ``Zbar`` the runs'
-    mean of ``Z_k``, with ``Z_i = FA_i E_i + Fs_i w_i'``: ``FA_i`` (m, len(index[i])) the filtered
-    derivatives of run i's road in its own log-parameters, placed at ``index[i]`` by ``E_i``;
-    ``Fs_i`` its filtered slope (signed by the direction its road is read in); ``w_i`` over the
-    columns of the free offsets, ``1/N`` each less 1 at run i's own, each signed by that run's
-    direction (an offset along a reversed run's way moves it back in run 0's positions).
-    Everything the optimizers need (the dense matrix, ``J'J``, ``J'f``) is formed from these
-    in O(N m) work per column group, never the (N m, n_x) matrix unless asked.
+    mean of ``Z_k``, with ``Z_i = FA_i E_i + Fs_i w_i' + Ga_i a_i' + Gb_i b_i'``: ``FA_i`` (m,
+    len(index[i])) the filtered derivatives of run i's road in its own log-parameters, placed at
+    ``index[i]`` by ``E_i``; ``Fs_i`` its filtered slope (signed by the direction its road is
+    read in, over its speed scale); ``w_i`` over the columns of the free offsets, ``1/N`` each
+    less 1 at run i's own, each signed by that run's direction (an offset along a reversed run's
+    way moves it back in run 0's positions). With free speed scales (:class:`_SharedRoad`,
+    "Notes"), ``Ga_i`` and ``Gb_i`` are its filtered, signed slope times ``(g - L/2) / s_i`` and
+    ``(u_i - L/2) / s_i`` (``g`` the grid, ``u_i`` where run i reads it), over the columns of
+    the free scales by ``a_i`` (``1/N`` each) and ``b_i`` (-1 at run i's own); with free drifts
+    alike ``Qa_i``, ``Qb_i`` with ``((g - L/2) / h)^2`` and ``((u_i - L/2) / h)^2`` (``h = L/2``)
+    over the drifts' columns (``signs_k / N`` each, ``-signs_i`` at its own). Everything the
+    optimizers need (the dense matrix, ``J'J``, ``J'f``) is formed from these in O(N m) work per
+    column group, never the (N m, n_x) matrix unless asked.
 
     Parameters
     ----------
@@ -569,9 +638,13 @@ class RoadJacobian:
         Each run's row weight.
     signs : ndarray, shape (N,), optional
         Each run's direction (1, or -1 reversed: :class:`JointObjective` ``reverse``).
+    gs : ndarray, shape (m, N, 4), optional
+        Each run's ``Ga_i``, ``Gb_i``, ``Qa_i``, ``Qb_i`` (needed with free scales or drifts).
+    scale_cols : list of (int or None, int or None), optional
+        Each run's free speed-scale and drift columns (default none).
     """
 
-    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None):
+    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None, gs=None, scale_cols=None):
         self.n_x, self.index, self.fa, self.fs = int(n_x), index, fa, np.asarray(fs, dtype=float)
         self.offset_cols, self.c = offset_cols, np.asarray(c, dtype=float)
         self.n = len(fa)
@@ -585,6 +658,25 @@ class RoadJacobian:
         if signs is not None:
             W *= np.asarray(signs, dtype=float)[self._free][None, :]
         self._W = W
+        pairs = [(None, None)] * self.n if scale_cols is None else [tuple(c) for c in scale_cols]
+        # The scale and drift terms: (vectors (m, N), weights (N, k), their k columns).
+        self._terms: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        sg = np.ones(self.n) if signs is None else np.asarray(signs, dtype=float)
+        for q in range(2):  # 0: the scales (Ga, Gb), 1: the drifts (Qa, Qb)
+            free_q = [k for k, c in enumerate(pairs) if c[q] is not None]
+            if not free_q:
+                continue
+            g = np.asarray(gs, dtype=float)
+            if g.shape != (self.m, self.n, 4):
+                raise InputError(f"needs the scale terms of shape {(self.m, self.n, 4)}", field="gs")
+            cols = np.array([pairs[k][q] for k in free_q], dtype=int)
+            Wa = np.full((self.n, cols.size), 1.0 / self.n)
+            Wb = np.zeros((self.n, cols.size))
+            Wb[np.array(free_q, dtype=int), np.arange(cols.size)] = -1.0
+            if q == 1:  # a drift along a reversed run's way moves it back in run 0's positions
+                Wa *= sg[np.array(free_q, dtype=int)][None, :]
+                Wb *= sg[:, None]
+            self._terms += [(g[:, :, 2 * q], Wa, cols), (g[:, :, 2 * q + 1], Wb, cols)]
 
     def _zbar(self, weights=None) -> np.ndarray:
         """``sum_k weights_k Z_k`` (default the mean), shape (m, n_x)."""
@@ -594,6 +686,8 @@ class RoadJacobian:
             out[:, self.index[k]] += a[k] * self.fa[k]
         if self._cols.size:
             out[:, self._cols] += (self.fs * a[None, :]) @ self._W
+        for V, W, cols in self._terms:
+            out[:, cols] += (V * a[None, :]) @ W
         return out
 
     def _z(self, i: int) -> np.ndarray:
@@ -601,6 +695,8 @@ class RoadJacobian:
         out[:, self.index[i]] += self.fa[i]
         if self._cols.size:
             out[:, self._cols] += np.outer(self.fs[:, i], self._W[i])
+        for V, W, cols in self._terms:
+            out[:, cols] += np.outer(V[:, i], W[i])
         return out
 
     def dense(self) -> np.ndarray:
@@ -628,6 +724,21 @@ class RoadJacobian:
                 out[np.ix_(idx, self._cols)] += cross
                 out[np.ix_(self._cols, idx)] += cross.T
                 out[np.ix_(self._cols, self._cols)] += G[k, k] * np.outer(w, w)
+            if self._terms:  # the scales' and drifts' terms: M maps [Ga_i, Gb_i, ...] onto columns
+                V = np.column_stack([t[0][:, i] for t in self._terms])
+                M = np.zeros((len(self._terms), self.n_x))
+                for r, (_, W, cols) in enumerate(self._terms):
+                    M[r, cols] += W[i]
+                G12, G22 = c2[i] * (B.T @ V), c2[i] * (V.T @ V)
+                cross = G12[:k] @ M
+                out[idx, :] += cross
+                out[:, idx] += cross.T
+                out += M.T @ G22 @ M
+                if self._cols.size:
+                    w = np.zeros(self.n_x)
+                    w[self._cols] = self._W[i]
+                    oc = np.outer(w, G12[k] @ M)
+                    out += oc + oc.T
         zbar, K = self._zbar(), self._zbar(c2)
         ZK = zbar.T @ K
         return out - ZK - ZK.T + c2.sum() * (zbar.T @ zbar)
@@ -641,6 +752,8 @@ class RoadJacobian:
             out[self.index[i]] += self.fa[i].T @ cf[i]
         if self._cols.size:
             out[self._cols] += self._W.T @ np.einsum("mi,im->i", self.fs, cf)
+        for V, W, cols in self._terms:
+            out[cols] += W.T @ np.einsum("mi,im->i", V, cf)
         return out - self._zbar().T @ cf.sum(axis=0)
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
@@ -648,8 +761,11 @@ class RoadJacobian:
         v = np.asarray(v, dtype=float)
         zv = np.empty((self.n, self.m))
         u = self._W @ v[self._cols] if self._cols.size else np.zeros(self.n)
+        us = [W @ v[cols] for _, W, cols in self._terms]
         for i in range(self.n):
             zv[i] = self.fa[i] @ v[self.index[i]] + self.fs[:, i] * u[i]
+            for (V, _, _), ui in zip(self._terms, us, strict=True):
+                zv[i] += V[:, i] * ui[i]
         return (self.c[:, None] * (zv - zv.mean(axis=0))).ravel()
 
 
@@ -662,6 +778,18 @@ class _SharedRoad:
     so the block adds only what differs between runs. Scaled by ``2 sqrt(N / (N - 1))`` so that
     independent axle noise of equal level has the per-sample variance of the runs' own blocks
     (``var(R1 - R2) = 2 s^2``, ``var(Rbar_i - mean) = (1 - 1/N) s^2 / 2``).
+
+    Notes
+    -----
+    A run may also carry a speed scale ``s_i`` (:func:`scaled_objective`: its true positions
+    ``L/2 + s_i (x - L/2) + d_i`` from its measured ``x``; positions that drift within the run,
+    a distance travelled a little off). The grid point ``g`` is then the true position
+    ``L/2 + sbar (g - L/2) + mean(d)`` (``sbar`` the runs' mean scale: the block does not change
+    when every scale moves together, as for the offsets), which run i reads at its measured
+    ``u_i = L/2 + (sbar (g - L/2) + mean(d) - d_i) / s_i`` (:meth:`where`), so that
+    ``d u_i / d s_k = (g - L/2) / (N s_i) - [i == k] (u_i - L/2) / s_i``: the road's slope
+    times the distance from mid-span (:class:`RoadJacobian`). With every scale 1 it is the
+    offsets' reading exactly.
     """
 
     def __init__(self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0):
@@ -715,35 +843,69 @@ class _SharedRoad:
         return road_rows(obj, thetas, acc, trends=hit[1:])
 
     def run_roads(self, thetas, objectives=None) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Each run's axle-mean road at the grid through its offset, shape (m, N), and the
-        roads on the runs' own grids."""
+        """Each run's axle-mean road at the grid through its offset (and speed scale), shape
+        (m, N), and the roads on the runs' own grids."""
         objectives = self._objectives if objectives is None else objectives
-        shifts = self.shifts(objectives)
+        reads = self.readings(objectives)
         cols, own = [], []
-        for i, (obj, t, d) in enumerate(zip(objectives, thetas, shifts, strict=True)):
+        for i, (obj, t, rd) in enumerate(zip(objectives, thetas, reads, strict=True)):
             rbar = self._road_rows(obj, np.asarray(t, dtype=float)[None, :])[:, 0]
             if not np.all(np.isfinite(rbar)):
                 raise InputError("infeasible parameter vector", field="theta")
             own.append(rbar)
-            cols.append(np.interp(self.where(i, d), obj.grid, rbar))
+            cols.append(np.interp(self.reading_at(i, rd, obj), obj.grid, rbar))
         return np.column_stack(cols), own
 
     def noise_roads(self, thetas, objectives, draws) -> list[np.ndarray]:
         """Each run's road of noise-only accelerations (no gravity) at the grid, per draw:
         a list over runs of (m, K) arrays (``draws[i]`` of shape (K, n_steps, 4))."""
-        shifts = self.shifts(objectives)
+        reads = self.readings(objectives)
         out = []
-        for i, (obj, t, d, D) in enumerate(zip(objectives, thetas, shifts, draws, strict=True)):
+        for i, (obj, t, rd, D) in enumerate(zip(objectives, thetas, reads, draws, strict=True)):
             t2 = np.asarray(t, dtype=float)[None, :]
             rows = np.column_stack([self._road_rows(obj, t2, acc)[:, 0] for acc in D])
-            out.append(interp_columns(self.where(i, d), obj.grid, rows))
+            out.append(interp_columns(self.reading_at(i, rd, obj), obj.grid, rows))
         return out
 
-    def where(self, i: int, shift: float) -> np.ndarray:
+    def where(
+        self,
+        i: int,
+        shift: float,
+        mean_scale: float = 1.0,
+        scale: float = 1.0,
+        mean_drift: float = 0.0,
+        drift: float = 0.0,
+    ) -> np.ndarray:
         """Run i's measured positions of the grid at its ``shift`` (:meth:`shifts`): ``grid +
-        shift``, or from the other end ``length - (grid + shift)`` for a reversed run."""
-        x = self.grid + shift
+        shift``, or from the other end ``length - (grid + shift)`` for a reversed run.
+
+        With speed scales (:func:`speed_scale_of`: the run's own ``scale``, the runs' mean
+        ``mean_scale``) and drifts (:func:`drift_of`, here in run 0's direction: the run's own
+        ``drift``, the runs' mean ``mean_drift``): the measured ``u = L/2 + v`` of the true
+        ``L/2 + mean_scale G + mean_drift (G/h)^2 + mean(d)`` (``G = grid - L/2``, ``h = L/2``;
+        see Notes of :class:`_SharedRoad`), ``scale v + drift (v/h)^2 = mean_scale G +
+        mean_drift (G/h)^2 + shift`` solved to first order in the drift, mirrored alike for a
+        reversed run.
+        """
+        if scale == 1.0 and mean_scale == 1.0 and drift == 0.0 and mean_drift == 0.0:
+            x = self.grid + shift
+        elif drift == 0.0 and mean_drift == 0.0:
+            mid = 0.5 * self.length
+            x = mid + (mean_scale * (self.grid - mid) + shift) / scale
+        else:
+            mid = 0.5 * self.length
+            G = self.grid - mid
+            A = mean_scale * G + mean_drift * (G / mid) ** 2 + shift
+            v = A / scale
+            x = mid + (A - drift * (v / mid) ** 2) / scale
         return self.length - x if self.reverse[i] else x
+
+    def reading_at(self, i: int, reading, obj) -> np.ndarray:
+        """:meth:`where` of run i (objective ``obj``) at its ``reading`` (:meth:`readings`)."""
+        shift, mean_scale, mean_drift = reading
+        return self.where(
+            i, shift, mean_scale, speed_scale_of(obj), mean_drift, self.signs[i] * drift_of(obj)
+        )
 
     def shifts(self, objectives) -> np.ndarray:
         """Where each run's road is read: at its measured positions ``grid + mean(d) - d_i``.
@@ -760,6 +922,14 @@ class _SharedRoad:
         d = self.signs * np.array([float(getattr(o, "offset", 0.0)) for o in objectives])
         return d.mean() - d
 
+    def readings(self, objectives) -> list[tuple[float, float, float]]:
+        """Each run's ``(shift, mean scale, mean drift)`` for :meth:`where`: its :meth:`shifts`,
+        the runs' mean speed scale (:func:`speed_scale_of`; 1 where none is scaled) and their
+        mean drift in run 0's direction (:func:`drift_of`; 0 where none drifts)."""
+        mean_scale = float(np.mean([speed_scale_of(o) for o in objectives]))
+        mean_drift = float(np.mean(self.signs * np.array([drift_of(o) for o in objectives])))
+        return [(float(v), mean_scale, mean_drift) for v in self.shifts(objectives)]
+
     def residual(self, thetas: list[np.ndarray], sqrt_w: np.ndarray, objectives=None) -> np.ndarray:
         R, _ = self.run_roads(thetas, objectives)
         return self.block(R, sqrt_w)
@@ -770,48 +940,70 @@ class _SharedRoad:
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
         return (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
 
-    def jacobian(self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale):
+    def jacobian(
+        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None
+    ):
         """The block's Jacobian in the optimizers' log-parameters, shape (size, n_x).
 
         Each run's road by forward differences in its own log-parameters (``index[i]`` its
-        columns), its offset's column analytic (minus the road's slope); a run's road does not
-        depend on another run's parameters, the mean couples them. The dense form of
-        :meth:`jacobian_parts` (:meth:`RoadJacobian.dense`).
+        columns), its offset's and its speed scale's columns analytic (the road's slope times
+        the position's derivative); a run's road does not depend on another run's parameters,
+        the means couple them. The dense form of :meth:`jacobian_parts` (:meth:`RoadJacobian.dense`).
         """
         parts = self.jacobian_parts(
-            objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+            objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols
         )
         return parts.dense()
 
     def jacobian_parts(
-        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale
+        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None
     ) -> RoadJacobian:
         """The block's Jacobian as per-run parts (:class:`RoadJacobian`), without the dense matrix.
 
         Run i's road ``R_i`` at the grid depends on its own log-parameters (forward differences,
         ``A_i``) and on the offsets through ``grid + mean(d) - d_i``: ``d R_i / d d_k = s_i (1/N -
-        [i == k])`` with ``s_i`` its slope. The block is ``c_i F(R_i - mean_k R_k)`` with the
-        linear filter ``F``, so its Jacobian is ``c_i (Z_i - mean_k Z_k)`` with ``Z_i`` the
-        filtered ``[A_i, s_i]`` mapped onto the columns: O(N m) numbers instead of O(N^2 m).
+        [i == k])`` with ``s_i`` its slope (over its speed scale, and the scales' columns of
+        :class:`RoadJacobian` where ``scale_cols`` has free ones). The block is ``c_i F(R_i -
+        mean_k R_k)`` with the linear filter ``F``, so its Jacobian is ``c_i (Z_i - mean_k Z_k)``
+        with ``Z_i`` the filtered ``[A_i, s_i]`` mapped onto the columns: O(N m) numbers instead of
+        O(N^2 m).
         """
-        n = len(objectives)
-        shifts = self.shifts(objectives)
-        slopes = any(c is not None for c in offset_cols)
-        fa, fs = [], np.zeros((self.grid.size, n))
+        reads = self.readings(objectives)
+        scales = scale_cols is not None and any(tuple(c) != (None, None) for c in scale_cols)
+        slopes = SCALE_SLOPES if scales else int(any(c is not None for c in offset_cols))
+        fa, fs = [], []
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
-            fa_i, fs[:, i] = self.run_parts(i, obj, t, pr, p_runs[i], len(index[i]), float(shifts[i]), slopes)
+            fa_i, fs_i = self.run_parts(i, obj, t, pr, p_runs[i], len(index[i]), reads[i], slopes)
             fa.append(fa_i)
-        return self.assemble(n_x, index, fa, fs, offset_cols, sqrt_w, scale)
+            fs.append(fs_i)
+        return self.assemble(n_x, index, fa, np.column_stack(fs), offset_cols, sqrt_w, scale, scale_cols)
 
-    def assemble(self, n_x, index, fa, fs, offset_cols, sqrt_w, scale) -> RoadJacobian:
-        """The :class:`RoadJacobian` of the runs' parts (:meth:`run_parts`)."""
+    def assemble(self, n_x, index, fa, fs, offset_cols, sqrt_w, scale, scale_cols=None) -> RoadJacobian:
+        """The :class:`RoadJacobian` of the runs' parts (:meth:`run_parts`): ``fs`` their slopes,
+        shape (m, N), or with the speed scales' and drifts' terms (m, 5 N), run after run."""
         c = scale * self.scale * np.asarray(sqrt_w, dtype=float)
-        return RoadJacobian(n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs)
+        n = len(fa)
+        fs = np.asarray(fs, dtype=float)
+        gs = None
+        if fs.ndim == 2 and fs.shape[1] == 5 * n:  # each run's [slope, Ga, Gb, Qa, Qb] (SCALE_SLOPES)
+            fs5 = fs.reshape(fs.shape[0], n, 5)
+            fs, gs = fs5[:, :, 0], fs5[:, :, 1:]
+        return RoadJacobian(
+            n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs, gs, scale_cols
+        )
 
     def run_parts(self, i, obj, t, pr, p_i, n_idx, shift, slopes) -> tuple[np.ndarray, np.ndarray]:
         """Run i's part of the block's Jacobian: its road's filtered forward differences in its
         first ``n_idx`` log-parameters ``p_i`` (shape (m, n_idx)) and its filtered, signed slope
-        (shape (m,); zeros unless ``slopes``), read at its ``shift`` (:meth:`shifts`)."""
+        (shape (m,); zeros unless ``slopes``), read at its ``shift`` (:meth:`shifts`; or its
+        ``(shift, mean scale, mean drift)``, :meth:`readings`).
+
+        ``slopes``: 0 (False) none, 1 (True) the offsets' slope, :data:`SCALE_SLOPES` also the
+        speed scales' and drifts' terms (:class:`RoadJacobian` ``gs``): then the second value has
+        shape (m, 5), ``[slope, Ga, Gb, Qa, Qb]``.
+        """
+        reading = (float(shift), 1.0, 0.0) if np.ndim(shift) == 0 else tuple(float(v) for v in shift)
+        s_i = speed_scale_of(obj)
         p_i = np.asarray(p_i, dtype=float)
         # One call for the road at t (the offsets' slope), at p_i and at each forward step.
         hs = np.array([1e-6 * max(1.0, abs(v)) for v in p_i[:n_idx]])
@@ -819,15 +1011,27 @@ class _SharedRoad:
         Q[1 + np.arange(n_idx), np.arange(n_idx)] += hs
         rows = np.vstack([np.asarray(t, dtype=float)[None, :], pr * np.exp(Q)])
         own = self._road_rows(obj, rows)
-        x = self.where(i, shift)
+        x = self.reading_at(i, reading, obj)
         F = interp_columns(x, obj.grid, own[:, 1:])
         fa = self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :]))
         fs = np.zeros(self.grid.size)
         if slopes:
-            # d x / d d_k = signs_i signs_k (1/N - [i == k]): the slope signed by the reading
+            # d x / d d_k = signs_i signs_k (1/N - [i == k]) / s_i: the slope signed by the reading
             # direction here, by the offset's in RoadJacobian's w
             slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
-            fs = self.signs[i] * self.filter(slope)
+            if s_i == 1.0 and reading[1:] == (1.0, 0.0) and drift_of(obj) == 0.0:
+                fs = self.signs[i] * self.filter(slope)
+            else:
+                fs = self.filter(self.signs[i] * slope / s_i)
+            if slopes == SCALE_SLOPES:
+                # d u_i / d s_k = (g - L/2) / (N s_i) - [i == k] (u_i - L/2) / s_i, u_i the
+                # reading in run 0's positions; a drift's alike with ((. - L/2) / h)^2
+                mid = 0.5 * self.length
+                u = self.length - x if self.reverse[i] else x
+                signed = self.signs[i] * slope / s_i
+                G, v = self.grid - mid, u - mid
+                terms = [signed * G, signed * v, signed * (G / mid) ** 2, signed * (v / mid) ** 2]
+                fs = np.column_stack([fs, *(self.filter(q) for q in terms)])
         return fa, fs
 
     def __getstate__(self):
@@ -841,12 +1045,19 @@ class _SharedRoad:
         objectives = self._objectives if objectives is None else objectives
         R, _ = self.run_roads(thetas, objectives)
         x0 = float(getattr(objectives[0], "offset", 0.0)) + float(self.shifts(objectives)[0])
+        _, mean_scale, mean_drift = self.readings(objectives)[0]
+        if mean_scale == 1.0 and mean_drift == 0.0:
+            x = self.grid + x0
+        else:  # where the grid is (where)
+            mid = 0.5 * self.length
+            G = self.grid - mid
+            x = mid + mean_scale * G + mean_drift * (G / mid) ** 2 + x0
         t = self.grid - self.grid.mean()
         R = R - np.outer(np.ones(t.size), R.mean(axis=0)) - np.outer(t, (t @ R) / (t @ t))
         r = R.mean(axis=1)
         n = R.shape[1]
         std = R.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.full(r.size, np.nan)
-        return SharedRoadEstimate(self.grid + x0, r, std, R)
+        return SharedRoadEstimate(x, r, std, R)
 
 
 _BRIDGE_COLUMNS = np.array([0, 5, 6, 9, 10, 11])
@@ -996,7 +1207,7 @@ def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.
     """
     from vbisi.inverse.registration import register
 
-    runs = list(runs)
+    runs = [scaled(r) for r in runs]
     thetas = joint.split(prior)
     xs, roads, mus, sigmas = [], [], [], []
     for r, t in zip(runs, thetas, strict=True):
@@ -1022,6 +1233,26 @@ def register_runs(joint: JointObjective, runs: Sequence[RunNuisance], prior: np.
         out.append(new)
     joint.registration = reg
     return out, reg
+
+
+def scaled(run: RunNuisance) -> RunNuisance:
+    """``run`` built by :func:`scaled_objective` where its speed scale is free or fixed away from
+    1 and its latency fixed at 0 (a shared-road fit; else ``run`` itself): the bridge sees the
+    scaled positions, the shared-road block reads the run's road at them. A free scale brings a
+    free drift ``drift_m`` (prior N(0, :data:`DRIFT_SIGMA`^2)) where :data:`DRIFT_FREE`."""
+    if len(run.names) < 3 or 1 in run.free or run.base[1] != 0.0 or not (2 in run.free or run.base[2] != 1.0):
+        return run
+    new = copy.copy(run)
+    measured = run.measured
+    new._build = lambda v: scaled_objective(measured, v)
+    new.road = False
+    if DRIFT_FREE and 2 in run.free:  # a free quadratic drift beside the scale
+        new.names = (*run.names, "drift_m")
+        new.steps = np.append(run.steps, DRIFT_STEP)
+        new.free = [*run.free, len(run.names)]
+        new.base, new.mean = np.append(run.base, 0.0), np.append(run.mean, 0.0)
+        new.sigma = np.append(run.sigma, DRIFT_SIGMA)
+    return new
 
 
 STIFFNESS_LADDER = (0.64, 1.5625)
@@ -1220,6 +1451,19 @@ class JointProblem:
             a += len(r.free)
         return out
 
+    def _scale_columns(self) -> list[tuple[int | None, int | None]]:
+        """For each run, the columns of its free speed scale and drift in the problem's vector
+        (None: fixed)."""
+        out, a = [], self.n_theta
+        for r in self.runs:
+            cols = []
+            for k, name in ((2, "speed_scale"), (3, "drift_m")):
+                free = k in r.free and len(r.names) > k and r.names[k] == name
+                cols.append(a + r.free.index(k) if free else None)
+            out.append((cols[0], cols[1]))
+            a += len(r.free)
+        return out
+
     def columns(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple:
         """The free nuisances as :func:`vbisi.inverse._intervals.laplace_uncertainty`'s columns of the
         stacked residual (with the shared-road block's part where the runs share one road)."""
@@ -1233,7 +1477,7 @@ class JointProblem:
             zero = [np.zeros_like(t) for t in thetas]
             road = j._road.jacobian(
                 objs, thetas, zero, thetas, [np.zeros(0, dtype=int)] * j.n_runs, n_x,
-                self._offset_columns(), j.sqrt_weights, 1.0,
+                self._offset_columns(), j.sqrt_weights, 1.0, self._scale_columns(),
             )  # fmt: skip
         out, c = [], self.n_theta
         for i, (r, v, t) in enumerate(zip(self.runs, values, j.split(theta), strict=True)):
@@ -1323,13 +1567,15 @@ class JointProblem:
             if objs is not None:
                 pri = j.split(prior[: self.n_theta])
                 thetas = j.split(theta)
-                offset_cols = self._offset_columns()
+                offset_cols, scale_cols = self._offset_columns(), self._scale_columns()
                 road = j._road
-                shifts = road.shifts(objs) if road is not None else np.zeros(j.n_runs)
+                shifts = road.readings(objs) if road is not None else np.zeros(j.n_runs)
                 slopes = any(c is not None for c in offset_cols)
+                if any(c != (None, None) for c in scale_cols):
+                    slopes = SCALE_SLOPES
                 tasks = [
                     (i, values[i], thetas[i], pri[i], lo[self._index[i]], hi[self._index[i]], diff_step,
-                     scale * j.sqrt_weights[i], fill, fill_v, float(shifts[i]), slopes)
+                     scale * j.sqrt_weights[i], fill, fill_v, shifts[i], slopes)
                     for i in range(j.n_runs)
                 ]  # fmt: skip
                 if j.executor is None:
@@ -1346,7 +1592,14 @@ class JointProblem:
                 if road is not None:  # the shared-road block couples the runs through the mean
                     fs = np.column_stack([q[3] for q in parts])
                     out.road = road.assemble(
-                        n_x, self._index, [q[2] for q in parts], fs, offset_cols, j.sqrt_weights, scale
+                        n_x,
+                        self._index,
+                        [q[2] for q in parts],
+                        fs,
+                        offset_cols,
+                        j.sqrt_weights,
+                        scale,
+                        scale_cols,
                     )
                 self.nfev += n_x + 1
             if extra is not None:
