@@ -22,6 +22,9 @@ load between samples. It is the identification model's bridge integration (:func
 
 from __future__ import annotations
 
+import math
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -169,11 +172,12 @@ class RecurrencePlan:
         self.n_steps, self.m, self.L = n_steps, m, L
         self.n_blocks = -(-n_steps // L)
         G = np.zeros((*batch, L, m, L, m))  # G[..., j, :, i, :] = A^(j - i) for i <= j
-        for d in range(L):
-            idx = np.arange(L - d)
-            G[..., idx + d, :, idx, :] = P[..., d, :, :]  # advanced indices first: (L - d, ..., m, m)
+        row, col = np.tril_indices(L)
+        # advanced indices first: the values as (L (L + 1) / 2, ..., m, m)
+        G[..., row, :, col, :] = np.moveaxis(P[..., row - col, :, :], -3, 0)
         self.G = G.reshape(*batch, L * m, L * m)
         self.powers = P[..., 1:, :, :].reshape(*batch, L * m, m)  # A^1 .. A^L stacked
+        self._powers_t = np.ascontiguousarray(np.swapaxes(self.powers, -1, -2))
         # the state entering each block: itself a linear recurrence, with A^L, over the blocks
         self.carry = RecurrencePlan(P[..., L, :, :], self.n_blocks - 1, block) if self.n_blocks > 1 else None
 
@@ -193,6 +197,75 @@ class RecurrencePlan:
         free = self.powers @ np.swapaxes(carries, -1, -2)
         s = conv + np.moveaxis(free.reshape(*batch, L, m, n_blocks), -1, -3)
         return s.reshape(*batch, n_blocks * L, m)[..., :n_steps, :]
+
+    def run_in_place(self, W: np.ndarray, work: np.ndarray) -> None:
+        """:meth:`__call__` on inputs laid out in blocks, the states written over them.
+
+        For the integrators, which run the same plan once per coupling iteration: no array
+        the size of the history is allocated here (the inputs' buffer receives the states and
+        ``work`` holds the block convolution), so a run touches no fresh memory.
+
+        Parameters
+        ----------
+        W : ndarray, shape (..., n_blocks, block * m), C-contiguous
+            The inputs ``w`` (zero past ``n_steps``), replaced by the states ``s``.
+        work : ndarray, the shape of ``W``
+            Scratch, overwritten.
+        """
+        L, m, n_blocks = self.L, self.m, self.n_blocks
+        np.matmul(W, np.swapaxes(self.G, -1, -2), out=work)
+        if self.carry is None:
+            np.copyto(W, work)
+            return
+        batch = W.shape[:-2]
+        carries = np.zeros((*batch, n_blocks, m))
+        carries[..., 1:, :] = self.carry(work.reshape(*batch, n_blocks, L, m)[..., :-1, L - 1, :])
+        np.matmul(carries, self._powers_t, out=W)  # the carried-in state's free response
+        np.add(W, work, out=W)
+
+
+class _Workspace:
+    """A plan and its two history-sized buffers, reused by every call of one integrator.
+
+    A coupled simulation integrates the same vehicle and bridge once per iteration: with the
+    buffers kept, the recurrence's inputs and states (and the scratch of the outputs) occupy
+    the same memory on every call, so only a first call touches fresh pages (the first call of
+    a process spends more on those page faults than on the arithmetic). One length is kept
+    (the last one asked for). The buffers are lent to one call at a time: a concurrent call
+    (another thread) gets its own, so integrators stay safe to share.
+    """
+
+    def __init__(self, A: np.ndarray):
+        self.A = A
+        self._plans: dict[int, RecurrencePlan] = {}
+        self._n_steps = -1
+        self._buffers: tuple[np.ndarray, np.ndarray] | None = None
+        self._lock = threading.Lock()
+
+    def plan(self, n_steps: int) -> RecurrencePlan:
+        """The plan for histories of ``n_steps`` (built once per length)."""
+        plan = self._plans.get(n_steps)
+        if plan is None:
+            plan = self._plans[n_steps] = RecurrencePlan(self.A, n_steps)
+        return plan
+
+    @contextmanager
+    def buffers(self, n_steps: int, scratch: int = 0):
+        """The plan, the states' buffer ``(..., n_blocks, block * m)`` and a flat scratch buffer
+        of at least that many elements and ``scratch`` (contents undefined)."""
+        plan = self.plan(n_steps)
+        shape = (*self.A.shape[:-2], plan.n_blocks, plan.L * plan.m)
+        size = max(math.prod(shape), scratch)
+        if not self._lock.acquire(blocking=False):  # in use by another thread: its own buffers
+            yield plan, np.empty(shape), np.empty(size)
+            return
+        try:
+            if self._buffers is None or self._n_steps != n_steps or self._buffers[1].size < size:
+                self._buffers = (np.empty(shape), np.empty(size))
+                self._n_steps = n_steps
+            yield (plan, *self._buffers)
+        finally:
+            self._lock.release()
 
 
 class NewmarkIntegrator:
@@ -230,7 +303,7 @@ class NewmarkIntegrator:
         a1 = Ainv @ (f1 - C @ vp - K @ xp)
         self.step = np.vstack([xp + beta * dt * dt * a1, vp + gamma * dt * a1])  # (2n, 4n)
         self.static = bool(np.linalg.cond(K) < 1e12)
-        self._plans: dict[int, RecurrencePlan] = {}
+        self._work = _Workspace(self.step[:, : 2 * n])
 
     def __call__(self, f: np.ndarray, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> Response:
         """The response to the load ``f``, shape (n_steps, n), from ``x0``, ``v0`` (zero by default)."""
@@ -242,17 +315,23 @@ class NewmarkIntegrator:
         # About the static equilibrium of the first load (a vehicle's weight): the recurrence's
         # rounding then scales with the dynamic part alone, and a constant load stays exactly static.
         x_static = np.linalg.solve(K, f[0]) if self.static else np.zeros(n)
-        df = f - K @ x_static
-        w = np.empty((n_steps, 2 * n))
-        w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
-        w[1:] = df[:-1] @ step[:, 2 * n : 3 * n].T + df[1:] @ step[:, 3 * n :].T
-        plan = self._plans.get(n_steps)
-        if plan is None:
-            plan = self._plans[n_steps] = RecurrencePlan(step[:, : 2 * n], n_steps)
-        s = plan(w)
-        xs, vs = s[:, :n] + x_static, s[:, n:]
-        xs[0], vs[0] = x0, v0
-        return Response(xs, vs, (f - vs @ self.C.T - xs @ K.T) @ self.Minv.T)
+        with self._work.buffers(n_steps, 3 * n_steps * n) as (plan, W, work):
+            w = W.reshape(-1, 2 * n)  # time-major; the rows past n_steps pad the last block
+            df = np.subtract(f, K @ x_static, out=work[: n_steps * n].reshape(n_steps, n))
+            tmp = work[n_steps * n : (3 * n_steps - 2) * n].reshape(n_steps - 1, 2 * n)
+            w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
+            np.matmul(df[:-1], step[:, 2 * n : 3 * n].T, out=w[1:n_steps])
+            w[1:n_steps] += np.matmul(df[1:], step[:, 3 * n :].T, out=tmp)
+            w[n_steps:] = 0.0
+            plan.run_in_place(W, work[: W.size].reshape(W.shape))
+            xs = np.add(w[:n_steps, :n], x_static)
+            vs = w[:n_steps, n:].copy()
+            xs[0], vs[0] = x0, v0
+            # the equation of motion at each sample, (f - C v - K x) M^-1 (its terms in scratch)
+            a = np.matmul(vs, self.C.T, out=work[: n_steps * n].reshape(n_steps, n))
+            np.subtract(f, a, out=a)
+            a -= np.matmul(xs, K.T, out=work[n_steps * n : 2 * n_steps * n].reshape(n_steps, n))
+            return Response(xs, vs, a @ self.Minv.T)
 
 
 def newmark(
@@ -326,7 +405,7 @@ class ModalIntegrator:
         else:
             raise ValueError(f"method must be one of {MODAL_METHODS}, got {method!r}")
         self.A = self.coef[:4].T.reshape(self.w2.size, 2, 2)  # rows a11, a12, a21, a22
-        self._plans: dict[int, RecurrencePlan] = {}
+        self._work = _Workspace(self.A)
 
     def __call__(
         self, f: np.ndarray, q0: np.ndarray | None = None, qd0: np.ndarray | None = None
@@ -335,17 +414,24 @@ class ModalIntegrator:
         f, w2, cm, q0, qd0 = _modal_start(self.w2, self.cm, f, q0, qd0)
         coef = self.coef
         n_steps, n = f.shape
-        w = np.empty((n, n_steps, 2))
-        w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
-        w[:, 1:, 0] = (coef[4] * f[:-1] + coef[5] * f[1:]).T
-        w[:, 1:, 1] = (coef[6] * f[:-1] + coef[7] * f[1:]).T
-        plan = self._plans.get(n_steps)
-        if plan is None:
-            plan = self._plans[n_steps] = RecurrencePlan(self.A, n_steps)
-        s = plan(w)
-        q, qd = s[..., 0].T.copy(), s[..., 1].T.copy()
-        q[0], qd[0] = q0, qd0
-        return Response(q, qd, f - cm * qd - w2 * q)  # the equation of motion at each sample
+        q, qd = np.empty((n_steps, n)), np.empty((n_steps, n))
+        with self._work.buffers(n_steps) as (plan, W, work):
+            w = W.reshape(n, -1, 2)  # mode by mode; the steps past n_steps pad the last block
+            t1 = work[: (n_steps - 1) * n].reshape(n_steps - 1, n)  # scratch
+            t2 = work[(n_steps - 1) * n : 2 * (n_steps - 1) * n].reshape(n_steps - 1, n)
+            w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
+            for row, state in ((4, 0), (6, 1)):
+                np.multiply(coef[row], f[:-1], out=t1)
+                np.add(t1, np.multiply(coef[row + 1], f[1:], out=t2), out=w[:, 1:n_steps, state].T)
+            w[:, n_steps:] = 0.0
+            plan.run_in_place(W, work[: W.size].reshape(W.shape))
+            q[...], qd[...] = w[:, :n_steps, 0].T, w[:, :n_steps, 1].T
+            q[0], qd[0] = q0, qd0
+            # the equation of motion at each sample, f - cm q' - w2 q (a term in scratch)
+            a = np.multiply(cm, qd)
+            np.subtract(f, a, out=a)
+            a -= np.multiply(w2, q, out=work[: n_steps * n].reshape(n_steps, n))
+        return Response(q, qd, a)
 
 
 def newmark_modal(
