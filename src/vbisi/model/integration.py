@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections import OrderedDict
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -224,6 +225,37 @@ class RecurrencePlan:
         np.add(W, work, out=W)
 
 
+_PLANS: OrderedDict[tuple, RecurrencePlan] = OrderedDict()
+_PLANS_LOCK = threading.Lock()
+PLAN_CACHE_SIZE = 16
+"""Most plans :func:`shared_plan` keeps (the least recently used goes first)."""
+
+
+def shared_plan(A: np.ndarray, n_steps: int, block: int = 16) -> RecurrencePlan:
+    """The :class:`RecurrencePlan` of ``A`` for ``n_steps``, kept for later calls with equal ``A``.
+
+    Each coupled simulation builds a vehicle's and a bridge's integrators again, with the same
+    step matrices when it simulates the same system and step (a campaign of crossings, a
+    parameter study, repeated runs): their plans (a few hundred kB, a fraction of a
+    millisecond each to build) are kept here, keyed by the matrices' values, the length and the
+    block size, for :data:`PLAN_CACHE_SIZE` recent ones. A plan is read-only once built, so one
+    is shared by every caller and thread.
+    """
+    A = np.ascontiguousarray(A, dtype=float)
+    key = (A.shape, A.tobytes(), int(n_steps), int(block))
+    with _PLANS_LOCK:
+        plan = _PLANS.get(key)
+        if plan is not None:
+            _PLANS.move_to_end(key)
+            return plan
+    plan = RecurrencePlan(A, n_steps, block)
+    with _PLANS_LOCK:
+        _PLANS[key] = plan
+        while len(_PLANS) > PLAN_CACHE_SIZE:
+            _PLANS.popitem(last=False)
+    return plan
+
+
 class _Workspace:
     """A plan and its two history-sized buffers, reused by every call of one integrator.
 
@@ -243,10 +275,10 @@ class _Workspace:
         self._lock = threading.Lock()
 
     def plan(self, n_steps: int) -> RecurrencePlan:
-        """The plan for histories of ``n_steps`` (built once per length)."""
+        """The plan for histories of ``n_steps`` (built once per length, :func:`shared_plan`)."""
         plan = self._plans.get(n_steps)
         if plan is None:
-            plan = self._plans[n_steps] = RecurrencePlan(self.A, n_steps)
+            plan = self._plans[n_steps] = shared_plan(self.A, n_steps)
         return plan
 
     @contextmanager
