@@ -202,27 +202,37 @@ class RecurrencePlan:
     def run_in_place(self, W: np.ndarray, work: np.ndarray) -> None:
         """:meth:`__call__` on inputs laid out in blocks, the states written over them.
 
-        For the integrators, which run the same plan once per coupling iteration: no array
-        the size of the history is allocated here (the inputs' buffer receives the states and
-        ``work`` holds the block convolution), so a run touches no fresh memory.
+        For the integrators, which run the same plan once per coupling iteration: nothing the
+        size of the history is allocated here. The states entering the blocks come first (the
+        block-end states of the inputs alone, :attr:`carry` over them), then each chunk of
+        blocks is convolved into ``work`` and added to its carried-in state's free response,
+        written over its inputs.
 
         Parameters
         ----------
         W : ndarray, shape (..., n_blocks, block * m), C-contiguous
             The inputs ``w`` (zero past ``n_steps``), replaced by the states ``s``.
-        work : ndarray, the shape of ``W``
-            Scratch, overwritten.
+        work : ndarray, shape (..., chunk, block * m)
+            Scratch (any ``chunk`` >= 1 blocks; overwritten).
         """
-        L, m, n_blocks = self.L, self.m, self.n_blocks
-        np.matmul(W, np.swapaxes(self.G, -1, -2), out=work)
+        m, n_blocks = self.m, self.n_blocks
+        g_t = np.swapaxes(self.G, -1, -2)
+        chunk = work.shape[-2]
         if self.carry is None:
-            np.copyto(W, work)
+            for c0 in range(0, n_blocks, chunk):
+                c1 = min(c0 + chunk, n_blocks)
+                conv = np.matmul(W[..., c0:c1, :], g_t, out=work[..., : c1 - c0, :])
+                W[..., c0:c1, :] = conv
             return
-        batch = W.shape[:-2]
-        carries = np.zeros((*batch, n_blocks, m))
-        carries[..., 1:, :] = self.carry(work.reshape(*batch, n_blocks, L, m)[..., :-1, L - 1, :])
-        np.matmul(carries, self._powers_t, out=W)  # the carried-in state's free response
-        np.add(W, work, out=W)
+        carries = np.zeros((*W.shape[:-2], n_blocks, m))
+        # the state at each block's end from its own inputs: the last rows of the convolution
+        carries[..., 1:, :] = self.carry(np.matmul(W[..., :-1, :], g_t[..., -m:]))
+        for c0 in range(0, n_blocks, chunk):
+            c1 = min(c0 + chunk, n_blocks)
+            conv = np.matmul(W[..., c0:c1, :], g_t, out=work[..., : c1 - c0, :])
+            block = W[..., c0:c1, :]
+            np.matmul(carries[..., c0:c1, :], self._powers_t, out=block)  # the carried-in state's
+            np.add(block, conv, out=block)  # free response, plus the block's own
 
 
 _PLANS: OrderedDict[tuple, RecurrencePlan] = OrderedDict()
@@ -256,15 +266,20 @@ def shared_plan(A: np.ndarray, n_steps: int, block: int = 16) -> RecurrencePlan:
     return plan
 
 
+CHUNK_BLOCKS = 32
+"""Blocks per chunk of :meth:`RecurrencePlan.run_in_place` in the integrators (its scratch)."""
+
+
 class _Workspace:
-    """A plan and its two history-sized buffers, reused by every call of one integrator.
+    """A plan and its buffers, reused by every call of one integrator.
 
     A coupled simulation integrates the same vehicle and bridge once per iteration: with the
-    buffers kept, the recurrence's inputs and states (and the scratch of the outputs) occupy
-    the same memory on every call, so only a first call touches fresh pages (the first call of
-    a process spends more on those page faults than on the arithmetic). One length is kept
-    (the last one asked for). The buffers are lent to one call at a time: a concurrent call
-    (another thread) gets its own, so integrators stay safe to share.
+    buffers kept, the recurrence's inputs and states occupy the same memory on every call, and
+    the rest of a call works in chunks and in its own outputs, so that a call touches little
+    memory beyond its outputs (the first call of a process spends more on page faults, the
+    kernel's first touch of each fresh page, than on the arithmetic). One length is kept (the
+    last one asked for). The buffers are lent to one call at a time: a concurrent call (another
+    thread) gets its own, so integrators stay safe to share.
     """
 
     def __init__(self, A: np.ndarray):
@@ -281,19 +296,22 @@ class _Workspace:
             plan = self._plans[n_steps] = shared_plan(self.A, n_steps)
         return plan
 
+    def _new_buffers(self, plan: RecurrencePlan) -> tuple[np.ndarray, np.ndarray]:
+        batch = self.A.shape[:-2]
+        W = np.empty((*batch, plan.n_blocks, plan.L * plan.m))
+        return W, np.empty((*batch, min(CHUNK_BLOCKS, plan.n_blocks), plan.L * plan.m))
+
     @contextmanager
-    def buffers(self, n_steps: int, scratch: int = 0):
-        """The plan, the states' buffer ``(..., n_blocks, block * m)`` and a flat scratch buffer
-        of at least that many elements and ``scratch`` (contents undefined)."""
+    def buffers(self, n_steps: int):
+        """The plan, the states' buffer ``(..., n_blocks, block * m)`` and the chunk scratch of
+        :meth:`RecurrencePlan.run_in_place` (contents undefined)."""
         plan = self.plan(n_steps)
-        shape = (*self.A.shape[:-2], plan.n_blocks, plan.L * plan.m)
-        size = max(math.prod(shape), scratch)
         if not self._lock.acquire(blocking=False):  # in use by another thread: its own buffers
-            yield plan, np.empty(shape), np.empty(size)
+            yield (plan, *self._new_buffers(plan))
             return
         try:
-            if self._buffers is None or self._n_steps != n_steps or self._buffers[1].size < size:
-                self._buffers = (np.empty(shape), np.empty(size))
+            if self._buffers is None or self._n_steps != n_steps:
+                self._buffers = self._new_buffers(plan)
                 self._n_steps = n_steps
             yield (plan, *self._buffers)
         finally:
@@ -347,23 +365,29 @@ class NewmarkIntegrator:
         # About the static equilibrium of the first load (a vehicle's weight): the recurrence's
         # rounding then scales with the dynamic part alone, and a constant load stays exactly static.
         x_static = np.linalg.solve(K, f[0]) if self.static else np.zeros(n)
-        with self._work.buffers(n_steps, 3 * n_steps * n) as (plan, W, work):
+        out = np.empty((3, n_steps, n))  # x, v, a: one block (freed and reused as one)
+        xs, vs, a = out
+        with self._work.buffers(n_steps) as (plan, W, work):
             w = W.reshape(-1, 2 * n)  # time-major; the rows past n_steps pad the last block
-            df = np.subtract(f, K @ x_static, out=work[: n_steps * n].reshape(n_steps, n))
-            tmp = work[n_steps * n : (3 * n_steps - 2) * n].reshape(n_steps - 1, 2 * n)
+            # the inputs' terms in the outputs' memory (written over below)
+            df = np.subtract(f, K @ x_static, out=a)
+            tmp = out[:2].reshape(-1)[: (n_steps - 1) * 2 * n].reshape(n_steps - 1, 2 * n)
             w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
             np.matmul(df[:-1], step[:, 2 * n : 3 * n].T, out=w[1:n_steps])
             w[1:n_steps] += np.matmul(df[1:], step[:, 3 * n :].T, out=tmp)
             w[n_steps:] = 0.0
-            plan.run_in_place(W, work[: W.size].reshape(W.shape))
-            xs = np.add(w[:n_steps, :n], x_static)
-            vs = w[:n_steps, n:].copy()
+            plan.run_in_place(W, work)
+            np.add(w[:n_steps, :n], x_static, out=xs)
+            vs[...] = w[:n_steps, n:]
             xs[0], vs[0] = x0, v0
-            # the equation of motion at each sample, (f - C v - K x) M^-1 (its terms in scratch)
-            a = np.matmul(vs, self.C.T, out=work[: n_steps * n].reshape(n_steps, n))
-            np.subtract(f, a, out=a)
-            a -= np.matmul(xs, K.T, out=work[n_steps * n : 2 * n_steps * n].reshape(n_steps, n))
-            return Response(xs, vs, a @ self.Minv.T)
+            # the equation of motion at each sample, (f - C v - K x) M^-1 (its terms in w)
+            t1 = W.reshape(-1)[: n_steps * n].reshape(n_steps, n)
+            t2 = W.reshape(-1)[n_steps * n : 2 * n_steps * n].reshape(n_steps, n)
+            np.matmul(vs, self.C.T, out=t1)
+            np.subtract(f, t1, out=t1)
+            t1 -= np.matmul(xs, K.T, out=t2)
+            np.matmul(t1, self.Minv.T, out=a)
+        return Response(xs, vs, a)
 
 
 def newmark(
@@ -446,23 +470,22 @@ class ModalIntegrator:
         f, w2, cm, q0, qd0 = _modal_start(self.w2, self.cm, f, q0, qd0)
         coef = self.coef
         n_steps, n = f.shape
-        q, qd = np.empty((n_steps, n)), np.empty((n_steps, n))
+        out = np.empty((3, n_steps, n))  # q, q', q'': one block (freed and reused as one)
+        q, qd, a = out
         with self._work.buffers(n_steps) as (plan, W, work):
             w = W.reshape(n, -1, 2)  # mode by mode; the steps past n_steps pad the last block
-            t1 = work[: (n_steps - 1) * n].reshape(n_steps - 1, n)  # scratch
-            t2 = work[(n_steps - 1) * n : 2 * (n_steps - 1) * n].reshape(n_steps - 1, n)
             w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
-            for row, state in ((4, 0), (6, 1)):
-                np.multiply(coef[row], f[:-1], out=t1)
-                np.add(t1, np.multiply(coef[row + 1], f[1:], out=t2), out=w[:, 1:n_steps, state].T)
+            for row, state, tmp in ((4, 0, q[1:]), (6, 1, qd[1:])):  # (terms in the outputs)
+                term = np.multiply(coef[row], f[:-1], out=a[1:])
+                np.add(term, np.multiply(coef[row + 1], f[1:], out=tmp), out=w[:, 1:n_steps, state].T)
             w[:, n_steps:] = 0.0
-            plan.run_in_place(W, work[: W.size].reshape(W.shape))
+            plan.run_in_place(W, work)
             q[...], qd[...] = w[:, :n_steps, 0].T, w[:, :n_steps, 1].T
             q[0], qd[0] = q0, qd0
-            # the equation of motion at each sample, f - cm q' - w2 q (a term in scratch)
-            a = np.multiply(cm, qd)
+            # the equation of motion at each sample, f - cm q' - w2 q (a term in w)
+            np.multiply(cm, qd, out=a)
             np.subtract(f, a, out=a)
-            a -= np.multiply(w2, q, out=work[: n_steps * n].reshape(n_steps, n))
+            a -= np.multiply(w2, q, out=W.reshape(-1)[: n_steps * n].reshape(n_steps, n))
         return Response(q, qd, a)
 
 
