@@ -22,7 +22,6 @@ load between samples. It is the identification model's bridge integration (:func
 
 from __future__ import annotations
 
-import math
 import threading
 from collections import OrderedDict
 from contextlib import contextmanager
@@ -217,16 +216,26 @@ class RecurrencePlan:
         """
         m, n_blocks = self.m, self.n_blocks
         g_t = np.swapaxes(self.G, -1, -2)
-        chunk = work.shape[-2]
+        batch, chunk = W.shape[:-2], work.shape[-2]
         if self.carry is None:
             for c0 in range(0, n_blocks, chunk):
                 c1 = min(c0 + chunk, n_blocks)
                 conv = np.matmul(W[..., c0:c1, :], g_t, out=work[..., : c1 - c0, :])
                 W[..., c0:c1, :] = conv
             return
-        carries = np.zeros((*W.shape[:-2], n_blocks, m))
-        # the state at each block's end from its own inputs: the last rows of the convolution
-        carries[..., 1:, :] = self.carry(np.matmul(W[..., :-1, :], g_t[..., -m:]))
+        # The states entering the blocks, carries[b] (zero for the first): the recurrence with
+        # A^L over the states each block's inputs alone leave at its end (the convolution's
+        # last rows), run the same way in place, in blocks of the carry's plan.
+        carry = self.carry
+        carries = np.zeros((*batch, 1 + carry.n_blocks * carry.L, m))
+        np.matmul(W[..., :-1, :], g_t[..., -m:], out=carries[..., 1:n_blocks, :])
+        inner = carries[..., 1:, :]
+        inner.shape = (*batch, carry.n_blocks, carry.L * m)  # a view (raises rather than copy)
+        size = carry.L * m
+        k = max(1, min(carry.n_blocks, chunk * work.shape[-1] // size))
+        scratch = work.reshape(*batch, -1)[..., : k * size]
+        scratch.shape = (*batch, k, size)
+        carry.run_in_place(inner, scratch)
         for c0 in range(0, n_blocks, chunk):
             c1 = min(c0 + chunk, n_blocks)
             conv = np.matmul(W[..., c0:c1, :], g_t, out=work[..., : c1 - c0, :])
