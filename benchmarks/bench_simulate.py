@@ -9,8 +9,9 @@ vehicle and for the *full* FE bridge (no modal decoupling). The speed-up is refe
 simulate's Newmark bridge option and the reference must agree to 1e-9 (the default, the exact
 modal recurrence, has no period error, so differs from both by Newmark's ~1e-5). Then, from
 ``--fresh`` fresh processes (median and minimum): the import, the first call (wall and CPU
-time; the paper case) and the whole ``vbisi simulate --preset paper`` command (targets: 20 ms
-and 1 s), and whether the first call built threadpoolctl's controller (its scan of every loaded
+time, its system time and minor page faults; the paper case) and the whole ``vbisi simulate
+--preset paper`` command (wall and CPU time; targets: 20 ms and 1 s), with the load average, and
+whether the first call built threadpoolctl's controller (its scan of every loaded
 library costs ~15-20 ms; :mod:`vbisi.base.blas` skips it where the environment pins BLAS to one
 thread).
 
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -169,11 +171,15 @@ def make_case(n_elements):
 _FRESH_SNIPPET = (
     _CASE_SNIPPET
     + """
+import resource
 case = make_case(7)
+r1 = resource.getrusage(resource.RUSAGE_SELF)
 t1, c1 = time.perf_counter(), time.process_time()
 simulate(*case)
 t2, c2 = time.perf_counter(), time.process_time()
-print(f"{t1 - t0:.5f} {t2 - t1:.5f} {c2 - c1:.5f} {int('threadpoolctl' in sys.modules)}")
+r2 = resource.getrusage(resource.RUSAGE_SELF)
+print(f"{t1 - t0:.5f} {t2 - t1:.5f} {c2 - c1:.5f} {r2.ru_stime - r1.ru_stime:.5f} "
+      f"{r2.ru_minflt - r1.ru_minflt} {int('threadpoolctl' in sys.modules)}")
 """
 )
 
@@ -212,26 +218,29 @@ def warm_seconds(src: str, repeats: int) -> tuple[float, float, float, float] | 
         return None
 
 
-def _fresh_once(src: str) -> tuple[float, float, float, float, float]:
+def _fresh_once(src: str) -> tuple[float, ...]:
     out = subprocess.run(
         [sys.executable, "-c", _FRESH_SNIPPET],
         capture_output=True, text=True, env=_env_for(src), cwd=ROOT, timeout=600, check=True,
     )  # fmt: skip
-    imp, first, first_cpu, scanned = (float(v) for v in out.stdout.split()[-4:])
+    imp, first, first_cpu, first_sys, faults, scanned = (float(v) for v in out.stdout.split()[-6:])
     with tempfile.TemporaryDirectory() as tmp:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run(
             [sys.executable, "-m", "vbisi", "simulate", "--preset", "paper", "--out", tmp],
             capture_output=True, env=_env_for(src), cwd=ROOT, timeout=600, check=True,
         )  # fmt: skip
         command = time.perf_counter() - t0
-    return imp, first, first_cpu, command, scanned
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    command_cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return imp, first, first_cpu, first_sys, faults, command, command_cpu, scanned
 
 
 def fresh_process_seconds(srcs: list[str], repeats: int = 5) -> dict[str, list[tuple]] | None:
     """Fresh processes for each tree of ``srcs``, interleaved: per tree one tuple a repeat of the
-    import, the first ``simulate`` call (wall, CPU), the whole command (s) and whether the first
-    call loaded threadpoolctl (1/0).
+    import, the first ``simulate`` call (wall, CPU, system time, s; minor page faults), the
+    whole command (wall, CPU, s) and whether the first call loaded threadpoolctl (1/0).
 
     The command is the whole ``vbisi simulate --preset paper`` (``python -m vbisi``) into a
     temporary folder: interpreter start, imports, the simulation and its files.
@@ -246,28 +255,37 @@ def fresh_process_seconds(srcs: list[str], repeats: int = 5) -> dict[str, list[t
     return rows
 
 
-def _print_fresh(rows: dict[str, list[tuple]], labels: dict[str, str]) -> None:
+def _print_fresh(rows: dict[str, list[tuple]], labels: dict[str, str], load: tuple) -> None:
     n = len(next(iter(rows.values())))
     target = TARGETS_MS["paper (7 elements)"]
-    print(f"fresh processes (median / min of {n}, interleaved), paper case:")
+    print(
+        f"fresh processes (median / min of {n}, interleaved), paper case; load average "
+        f"{load[0]:.2f} before, {load[1]:.2f} after (1 min, {os.cpu_count()} CPUs):"
+    )
     head = (
-        f"{'tree':<10}{'import ms':>11}{'1st call ms':>13}{'min':>7}{'cpu ms':>8}{'target':>8}"
-        f"{'command s':>11}{'min':>7}{'target':>8}  threadpoolctl"
+        f"{'tree':<10}{'import ms':>11}{'1st call ms':>13}{'min':>7}{'cpu ms':>8}{'sys ms':>8}"
+        f"{'faults':>8}{'target':>8}{'command s':>11}{'min':>7}{'cpu s':>7}{'target':>8}  threadpoolctl"
     )
     print(head)
     print("-" * len(head))
     for src, r in rows.items():
-        imp, first, cpu, cmd, scanned = (list(c) for c in zip(*r, strict=True))
+        imp, first, cpu, sys_s, faults, cmd, cmd_cpu, scanned = (list(c) for c in zip(*r, strict=True))
         med = statistics.median(first)
         ok = "ok" if med * 1e3 <= target else "MISS"
         ok_cmd = "ok" if statistics.median(cmd) <= COMMAND_TARGET_S else "MISS"
         print(
             f"{labels[src]:<10}{statistics.median(imp) * 1e3:>11.0f}{med * 1e3:>13.1f}"
-            f"{min(first) * 1e3:>7.1f}"
-            f"{statistics.median(cpu) * 1e3:>8.1f}{target:>6.0f} {ok:<2}{statistics.median(cmd):>11.2f}"
-            f"{min(cmd):>7.2f}{COMMAND_TARGET_S:>6.0f} {ok_cmd:<2}  "
+            f"{min(first) * 1e3:>7.1f}{statistics.median(cpu) * 1e3:>8.1f}"
+            f"{statistics.median(sys_s) * 1e3:>8.1f}{statistics.median(faults):>8.0f}"
+            f"{target:>6.0f} {ok:<2}{statistics.median(cmd):>11.2f}{min(cmd):>7.2f}"
+            f"{statistics.median(cmd_cpu):>7.2f}{COMMAND_TARGET_S:>6.0f} {ok_cmd:<2}  "
             f"{'loaded' if max(scanned) else 'not loaded'}"
         )
+    print(
+        "(cpu: the process's CPU time, user + system; sys and faults: the kernel's share and the "
+        "minor page faults, its first touch of fresh pages; on a shared machine the wall times "
+        "rise with the load, the CPU times and faults much less)"
+    )
 
 
 def main(argv=None) -> int:
@@ -353,11 +371,12 @@ def main(argv=None) -> int:
                 f"({warm[1] * 1e3:.1f} min), 40 elements {warm[2] * 1e3:.1f} ms ({warm[3] * 1e3:.1f} min)"
             )
     if not args.no_fresh:
+        load0 = os.getloadavg()[0]
         fresh = fresh_process_seconds(list(labels), max(1, args.fresh))
         if fresh is None:
             print("fresh process: unavailable")
         else:
-            _print_fresh(fresh, labels)
+            _print_fresh(fresh, labels, (load0, os.getloadavg()[0]))
     if args.blas_threads is None:
         print()
         sys.stdout.flush()
