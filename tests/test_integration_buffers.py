@@ -1,4 +1,5 @@
-"""The integrators' memory (vbisi.model.integration): reused buffers, chunked runs, shared plans.
+"""The integrators' memory (vbisi.model.integration): reused buffers, chunked runs, shared plans;
+and :func:`vbisi.base.heap.reserve_heap`.
 
 The integrators keep their recurrence's buffers between calls and run it in chunks, and plans
 are shared between integrators of equal matrices. None of that may change a result: each
@@ -10,12 +11,18 @@ bytes, not time.
 
 from __future__ import annotations
 
+import os
+import platform
+import subprocess
+import sys
 import threading
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from vbisi.base import heap
 from vbisi.model import integration as integ
 from vbisi.model.integration import (
     ModalIntegrator,
@@ -187,3 +194,52 @@ def test_a_repeated_call_allocates_little_beyond_its_outputs():
         # the outputs, plus less than one more history-sized array (NumPy's iteration buffers
         # of 64 KiB, the block carries): the plain recurrence allocated six to eight of them
         assert peak <= outputs + n_steps * n * 8 + 256 * 1024, (n, peak, outputs)
+
+
+_HEAP_SCRIPT = """
+import resource, sys
+import numpy as np
+from vbisi.base.heap import reserve_heap
+if sys.argv[1] == "1":
+    reserve_heap(8 << 20)
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for mb in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5):  # each larger than the last (below NumPy's 4 MiB
+    a = np.empty(int(mb * 2**20) // 8)  # huge-page advice)
+    a.fill(1.0)
+    del a
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+"""
+
+
+@pytest.mark.skipif(platform.system() != "Linux" or platform.libc_ver()[0] != "glibc", reason="glibc")
+def test_reserve_heap_keeps_freed_arrays_pages():
+    """Fresh processes writing arrays of growing size (0.5-3.5 MiB, 14 MiB in all): without the
+    reservation each is a fresh mmap (a page fault per 4 KiB page, ~3,600), with it they come from
+    the heap, which keeps their pages (~the largest one's, ~900)."""
+    faults = []
+    for reserve in ("0", "1"):
+        out = subprocess.run(
+            [sys.executable, "-c", _HEAP_SCRIPT, reserve],
+            capture_output=True, text=True, check=True, env=_child_env(),
+        )  # fmt: skip
+        faults.append(int(out.stdout.split()[-1]))
+    without, with_reserve = faults
+    assert without >= 0.8 * 14 * 256  # every page of every array faulted
+    assert with_reserve <= 0.5 * without
+
+
+def test_reserve_heap_once_per_size():
+    before = heap._reserved[0]
+    try:
+        heap._reserved[0] = 0
+        assert heap.reserve_heap(1 << 20) == 1 << 20
+        assert heap.reserve_heap(1 << 20) == 0  # not larger: nothing to do
+        assert heap.reserve_heap(1 << 19) == 0
+        assert heap.reserve_heap(1 << 40) == heap.MAX_RESERVE  # capped at glibc's largest
+    finally:
+        heap._reserved[0] = max(before, heap._reserved[0])
+
+
+def _child_env() -> dict[str, str]:
+    src = str(Path(integ.__file__).resolve().parents[2])
+    return dict(os.environ, PYTHONPATH=src + os.pathsep + os.environ.get("PYTHONPATH", ""))
