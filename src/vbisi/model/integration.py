@@ -275,7 +275,7 @@ def shared_plan(A: np.ndarray, n_steps: int, block: int = 16) -> RecurrencePlan:
     return plan
 
 
-CHUNK_BLOCKS = 32
+CHUNK_BLOCKS = 64
 """Blocks per chunk of :meth:`RecurrencePlan.run_in_place` in the integrators (its scratch)."""
 
 
