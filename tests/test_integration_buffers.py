@@ -165,11 +165,21 @@ def test_shared_plan_is_reused_only_for_equal_matrices_and_length():
     np.testing.assert_array_equal(p(w), RecurrencePlan(A, 500)(w))
 
 
-def test_shared_plan_keeps_a_bounded_number():
+def test_shared_plan_keeps_a_bounded_number_and_memory():
     rng = np.random.default_rng(7)
     for k in range(integ.PLAN_CACHE_SIZE + 5):
         shared_plan(rng.standard_normal((2, 2)) * 0.1, 50 + k)
     assert len(integ._PLANS) <= integ.PLAN_CACHE_SIZE
+    big = shared_plan(0.1 * rng.standard_normal((80, 2, 2)), 5045)  # a 40-element beam's modes
+    g = big
+    want = 0
+    while g is not None:  # the plan's own matrices at every level
+        want += g.G.nbytes + g.powers.nbytes + g._powers_t.nbytes
+        g = g.carry
+    assert big.nbytes == want > 1_000_000
+    for _ in range(3 * integ.PLAN_CACHE_BYTES // want):
+        shared_plan(0.1 * rng.standard_normal((80, 2, 2)), 5045)
+    assert sum(p.nbytes for p in integ._PLANS.values()) <= integ.PLAN_CACHE_BYTES
 
 
 def test_a_repeated_call_allocates_little_beyond_its_outputs():

@@ -181,6 +181,12 @@ class RecurrencePlan:
         # the state entering each block: itself a linear recurrence, with A^L, over the blocks
         self.carry = RecurrencePlan(P[..., L, :, :], self.n_blocks - 1, block) if self.n_blocks > 1 else None
 
+    @property
+    def nbytes(self) -> int:
+        """Memory of the plan's matrices, at every level of the recursion, bytes."""
+        own = self.G.nbytes + self.powers.nbytes + self._powers_t.nbytes
+        return own + (self.carry.nbytes if self.carry is not None else 0)
+
     def __call__(self, w: np.ndarray) -> np.ndarray:
         """The states ``s``, shape (..., n_steps, m), for the inputs ``w`` of that shape."""
         *batch, n_steps, m = w.shape
@@ -249,6 +255,9 @@ _PLANS_LOCK = threading.Lock()
 PLAN_CACHE_SIZE = 16
 """Most plans :func:`shared_plan` keeps (the least recently used goes first)."""
 
+PLAN_CACHE_BYTES = 32 * 2**20
+"""Most memory the kept plans may hold together (a 40-element beam's plan: ~2 MB)."""
+
 
 def shared_plan(A: np.ndarray, n_steps: int, block: int = 16) -> RecurrencePlan:
     """The :class:`RecurrencePlan` of ``A`` for ``n_steps``, kept for later calls with equal ``A``.
@@ -270,7 +279,9 @@ def shared_plan(A: np.ndarray, n_steps: int, block: int = 16) -> RecurrencePlan:
     plan = RecurrencePlan(A, n_steps, block)
     with _PLANS_LOCK:
         _PLANS[key] = plan
-        while len(_PLANS) > PLAN_CACHE_SIZE:
+        while len(_PLANS) > 1 and (
+            len(_PLANS) > PLAN_CACHE_SIZE or sum(p.nbytes for p in _PLANS.values()) > PLAN_CACHE_BYTES
+        ):
             _PLANS.popitem(last=False)
     return plan
 
