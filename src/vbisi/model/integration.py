@@ -385,7 +385,7 @@ class NewmarkIntegrator:
         # About the static equilibrium of the first load (a vehicle's weight): the recurrence's
         # rounding then scales with the dynamic part alone, and a constant load stays exactly static.
         x_static = np.linalg.solve(K, f[0]) if self.static else np.zeros(n)
-        out = np.empty((3, n_steps, n))  # x, v, a: one block (freed and reused as one)
+        out = np.empty((3, n_steps, n))  # x, v, a: one block (a vehicle's history is kept whole)
         xs, vs, a = out
         with self._work.buffers(n_steps) as (plan, W, work):
             w = W.reshape(-1, 2 * n)  # time-major; the rows past n_steps pad the last block
@@ -490,8 +490,8 @@ class ModalIntegrator:
         f, w2, cm, q0, qd0 = _modal_start(self.w2, self.cm, f, q0, qd0)
         coef = self.coef
         n_steps, n = f.shape
-        out = np.empty((3, n_steps, n))  # q, q', q'': one block (freed and reused as one)
-        q, qd, a = out
+        # three arrays (a result that keeps only q, as SimulationResult does, keeps no more)
+        q, qd, a = np.empty((n_steps, n)), np.empty((n_steps, n)), np.empty((n_steps, n))
         with self._work.buffers(n_steps) as (plan, W, work):
             w = W.reshape(n, -1, 2)  # mode by mode; the steps past n_steps pad the last block
             w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
