@@ -286,8 +286,13 @@ def shared_plan(A: np.ndarray, n_steps: int, block: int = 16) -> RecurrencePlan:
     return plan
 
 
-CHUNK_BLOCKS = 64
-"""Blocks per chunk of :meth:`RecurrencePlan.run_in_place` in the integrators (its scratch)."""
+CHUNK_BLOCKS = 512
+"""Blocks per chunk of :meth:`RecurrencePlan.run_in_place` in the integrators (its scratch).
+
+Histories of up to 8,192 steps (the paper's crossing: 5,045) run as one product per stage:
+each further chunk costs a BLAS call per system and packing (callgrind, paper case: chunks of
+64 blocks 150 M instructions a first call and 142 M a repeated one, one chunk 138 M and
+128 M) and saves only its scratch's first touch (~290 page faults in a fresh process)."""
 
 
 class _Workspace:
