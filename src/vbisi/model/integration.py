@@ -22,6 +22,9 @@ load between samples. It is the identification model's bridge integration (:func
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -169,13 +172,20 @@ class RecurrencePlan:
         self.n_steps, self.m, self.L = n_steps, m, L
         self.n_blocks = -(-n_steps // L)
         G = np.zeros((*batch, L, m, L, m))  # G[..., j, :, i, :] = A^(j - i) for i <= j
-        for d in range(L):
-            idx = np.arange(L - d)
-            G[..., idx + d, :, idx, :] = P[..., d, :, :]  # advanced indices first: (L - d, ..., m, m)
+        row, col = np.tril_indices(L)
+        # advanced indices first: the values as (L (L + 1) / 2, ..., m, m)
+        G[..., row, :, col, :] = np.moveaxis(P[..., row - col, :, :], -3, 0)
         self.G = G.reshape(*batch, L * m, L * m)
         self.powers = P[..., 1:, :, :].reshape(*batch, L * m, m)  # A^1 .. A^L stacked
+        self._powers_t = np.ascontiguousarray(np.swapaxes(self.powers, -1, -2))
         # the state entering each block: itself a linear recurrence, with A^L, over the blocks
         self.carry = RecurrencePlan(P[..., L, :, :], self.n_blocks - 1, block) if self.n_blocks > 1 else None
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the plan's matrices, at every level of the recursion, bytes."""
+        own = self.G.nbytes + self.powers.nbytes + self._powers_t.nbytes
+        return own + (self.carry.nbytes if self.carry is not None else 0)
 
     def __call__(self, w: np.ndarray) -> np.ndarray:
         """The states ``s``, shape (..., n_steps, m), for the inputs ``w`` of that shape."""
@@ -193,6 +203,144 @@ class RecurrencePlan:
         free = self.powers @ np.swapaxes(carries, -1, -2)
         s = conv + np.moveaxis(free.reshape(*batch, L, m, n_blocks), -1, -3)
         return s.reshape(*batch, n_blocks * L, m)[..., :n_steps, :]
+
+    def run_in_place(self, W: np.ndarray, work: np.ndarray) -> None:
+        """:meth:`__call__` on inputs laid out in blocks, the states written over them.
+
+        For the integrators, which run the same plan once per coupling iteration: nothing the
+        size of the history is allocated here. The states entering the blocks come first (the
+        block-end states of the inputs alone, :attr:`carry` over them), then each chunk of
+        blocks is convolved into ``work`` and added to its carried-in state's free response,
+        written over its inputs.
+
+        Parameters
+        ----------
+        W : ndarray, shape (..., n_blocks, block * m), C-contiguous
+            The inputs ``w`` (zero past ``n_steps``), replaced by the states ``s``.
+        work : ndarray, shape (..., chunk, block * m)
+            Scratch (any ``chunk`` >= 1 blocks; overwritten).
+        """
+        m, n_blocks = self.m, self.n_blocks
+        g_t = np.swapaxes(self.G, -1, -2)
+        batch, chunk = W.shape[:-2], work.shape[-2]
+        if self.carry is None:
+            for c0 in range(0, n_blocks, chunk):
+                c1 = min(c0 + chunk, n_blocks)
+                conv = np.matmul(W[..., c0:c1, :], g_t, out=work[..., : c1 - c0, :])
+                W[..., c0:c1, :] = conv
+            return
+        # The states entering the blocks, carries[b] (zero for the first): the recurrence with
+        # A^L over the states each block's inputs alone leave at its end (the convolution's
+        # last rows), run the same way in place, in blocks of the carry's plan.
+        carry = self.carry
+        carries = np.zeros((*batch, 1 + carry.n_blocks * carry.L, m))
+        np.matmul(W[..., :-1, :], g_t[..., -m:], out=carries[..., 1:n_blocks, :])
+        inner = carries[..., 1:, :]
+        inner.shape = (*batch, carry.n_blocks, carry.L * m)  # a view (raises rather than copy)
+        size = carry.L * m
+        k = max(1, min(carry.n_blocks, chunk * work.shape[-1] // size))
+        scratch = work.reshape(*batch, -1)[..., : k * size]
+        scratch.shape = (*batch, k, size)
+        carry.run_in_place(inner, scratch)
+        for c0 in range(0, n_blocks, chunk):
+            c1 = min(c0 + chunk, n_blocks)
+            conv = np.matmul(W[..., c0:c1, :], g_t, out=work[..., : c1 - c0, :])
+            block = W[..., c0:c1, :]
+            np.matmul(carries[..., c0:c1, :], self._powers_t, out=block)  # the carried-in state's
+            np.add(block, conv, out=block)  # free response, plus the block's own
+
+
+_PLANS: OrderedDict[tuple, RecurrencePlan] = OrderedDict()
+_PLANS_LOCK = threading.Lock()
+PLAN_CACHE_SIZE = 16
+"""Most plans :func:`shared_plan` keeps (the least recently used goes first)."""
+
+PLAN_CACHE_BYTES = 32 * 2**20
+"""Most memory the kept plans may hold together (a 40-element beam's plan: ~2 MB)."""
+
+
+def shared_plan(A: np.ndarray, n_steps: int, block: int = 16) -> RecurrencePlan:
+    """The :class:`RecurrencePlan` of ``A`` for ``n_steps``, kept for later calls with equal ``A``.
+
+    Each coupled simulation builds a vehicle's and a bridge's integrators again, with the same
+    step matrices when it simulates the same system and step (a campaign of crossings, a
+    parameter study, repeated runs): their plans (a few hundred kB, a fraction of a
+    millisecond each to build) are kept here, keyed by the matrices' values, the length and the
+    block size, for :data:`PLAN_CACHE_SIZE` recent ones. A plan is read-only once built, so one
+    is shared by every caller and thread.
+    """
+    A = np.ascontiguousarray(A, dtype=float)
+    key = (A.shape, A.tobytes(), int(n_steps), int(block))
+    with _PLANS_LOCK:
+        plan = _PLANS.get(key)
+        if plan is not None:
+            _PLANS.move_to_end(key)
+            return plan
+    plan = RecurrencePlan(A, n_steps, block)
+    with _PLANS_LOCK:
+        _PLANS[key] = plan
+        while len(_PLANS) > 1 and (
+            len(_PLANS) > PLAN_CACHE_SIZE or sum(p.nbytes for p in _PLANS.values()) > PLAN_CACHE_BYTES
+        ):
+            _PLANS.popitem(last=False)
+    return plan
+
+
+CHUNK_BLOCKS = 512
+"""Blocks per chunk of :meth:`RecurrencePlan.run_in_place` in the integrators (its scratch).
+
+Histories of up to 8,192 steps (the paper's crossing: 5,045) run as one product per stage:
+each further chunk costs a BLAS call per system and packing (callgrind, paper case: chunks of
+64 blocks 150 M instructions a first call and 142 M a repeated one, one chunk 138 M and
+128 M) and saves only its scratch's first touch (~290 page faults in a fresh process)."""
+
+
+class _Workspace:
+    """A plan and its buffers, reused by every call of one integrator.
+
+    A coupled simulation integrates the same vehicle and bridge once per iteration: with the
+    buffers kept, the recurrence's inputs and states occupy the same memory on every call, and
+    the rest of a call works in chunks and in its own outputs, so that a call touches little
+    memory beyond its outputs (the first call of a process spends more on page faults, the
+    kernel's first touch of each fresh page, than on the arithmetic). One length is kept (the
+    last one asked for). The buffers are lent to one call at a time: a concurrent call (another
+    thread) gets its own, so integrators stay safe to share.
+    """
+
+    def __init__(self, A: np.ndarray):
+        self.A = A
+        self._plans: dict[int, RecurrencePlan] = {}
+        self._n_steps = -1
+        self._buffers: tuple[np.ndarray, np.ndarray] | None = None
+        self._lock = threading.Lock()
+
+    def plan(self, n_steps: int) -> RecurrencePlan:
+        """The plan for histories of ``n_steps`` (built once per length, :func:`shared_plan`)."""
+        plan = self._plans.get(n_steps)
+        if plan is None:
+            plan = self._plans[n_steps] = shared_plan(self.A, n_steps)
+        return plan
+
+    def _new_buffers(self, plan: RecurrencePlan) -> tuple[np.ndarray, np.ndarray]:
+        batch = self.A.shape[:-2]
+        W = np.empty((*batch, plan.n_blocks, plan.L * plan.m))
+        return W, np.empty((*batch, min(CHUNK_BLOCKS, plan.n_blocks), plan.L * plan.m))
+
+    @contextmanager
+    def buffers(self, n_steps: int):
+        """The plan, the states' buffer ``(..., n_blocks, block * m)`` and the chunk scratch of
+        :meth:`RecurrencePlan.run_in_place` (contents undefined)."""
+        plan = self.plan(n_steps)
+        if not self._lock.acquire(blocking=False):  # in use by another thread: its own buffers
+            yield (plan, *self._new_buffers(plan))
+            return
+        try:
+            if self._buffers is None or self._n_steps != n_steps:
+                self._buffers = self._new_buffers(plan)
+                self._n_steps = n_steps
+            yield (plan, *self._buffers)
+        finally:
+            self._lock.release()
 
 
 class NewmarkIntegrator:
@@ -230,7 +378,7 @@ class NewmarkIntegrator:
         a1 = Ainv @ (f1 - C @ vp - K @ xp)
         self.step = np.vstack([xp + beta * dt * dt * a1, vp + gamma * dt * a1])  # (2n, 4n)
         self.static = bool(np.linalg.cond(K) < 1e12)
-        self._plans: dict[int, RecurrencePlan] = {}
+        self._work = _Workspace(self.step[:, : 2 * n])
 
     def __call__(self, f: np.ndarray, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> Response:
         """The response to the load ``f``, shape (n_steps, n), from ``x0``, ``v0`` (zero by default)."""
@@ -242,17 +390,29 @@ class NewmarkIntegrator:
         # About the static equilibrium of the first load (a vehicle's weight): the recurrence's
         # rounding then scales with the dynamic part alone, and a constant load stays exactly static.
         x_static = np.linalg.solve(K, f[0]) if self.static else np.zeros(n)
-        df = f - K @ x_static
-        w = np.empty((n_steps, 2 * n))
-        w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
-        w[1:] = df[:-1] @ step[:, 2 * n : 3 * n].T + df[1:] @ step[:, 3 * n :].T
-        plan = self._plans.get(n_steps)
-        if plan is None:
-            plan = self._plans[n_steps] = RecurrencePlan(step[:, : 2 * n], n_steps)
-        s = plan(w)
-        xs, vs = s[:, :n] + x_static, s[:, n:]
-        xs[0], vs[0] = x0, v0
-        return Response(xs, vs, (f - vs @ self.C.T - xs @ K.T) @ self.Minv.T)
+        out = np.empty((3, n_steps, n))  # x, v, a: one block (a vehicle's history is kept whole)
+        xs, vs, a = out
+        with self._work.buffers(n_steps) as (plan, W, work):
+            w = W.reshape(-1, 2 * n)  # time-major; the rows past n_steps pad the last block
+            # the inputs' terms in the outputs' memory (written over below)
+            df = np.subtract(f, K @ x_static, out=a)
+            tmp = out[:2].reshape(-1)[: (n_steps - 1) * 2 * n].reshape(n_steps - 1, 2 * n)
+            w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
+            np.matmul(df[:-1], step[:, 2 * n : 3 * n].T, out=w[1:n_steps])
+            w[1:n_steps] += np.matmul(df[1:], step[:, 3 * n :].T, out=tmp)
+            w[n_steps:] = 0.0
+            plan.run_in_place(W, work)
+            np.add(w[:n_steps, :n], x_static, out=xs)
+            vs[...] = w[:n_steps, n:]
+            xs[0], vs[0] = x0, v0
+            # the equation of motion at each sample, (f - C v - K x) M^-1 (its terms in w)
+            t1 = W.reshape(-1)[: n_steps * n].reshape(n_steps, n)
+            t2 = W.reshape(-1)[n_steps * n : 2 * n_steps * n].reshape(n_steps, n)
+            np.matmul(vs, self.C.T, out=t1)
+            np.subtract(f, t1, out=t1)
+            t1 -= np.matmul(xs, K.T, out=t2)
+            np.matmul(t1, self.Minv.T, out=a)
+        return Response(xs, vs, a)
 
 
 def newmark(
@@ -326,7 +486,7 @@ class ModalIntegrator:
         else:
             raise ValueError(f"method must be one of {MODAL_METHODS}, got {method!r}")
         self.A = self.coef[:4].T.reshape(self.w2.size, 2, 2)  # rows a11, a12, a21, a22
-        self._plans: dict[int, RecurrencePlan] = {}
+        self._work = _Workspace(self.A)
 
     def __call__(
         self, f: np.ndarray, q0: np.ndarray | None = None, qd0: np.ndarray | None = None
@@ -335,17 +495,23 @@ class ModalIntegrator:
         f, w2, cm, q0, qd0 = _modal_start(self.w2, self.cm, f, q0, qd0)
         coef = self.coef
         n_steps, n = f.shape
-        w = np.empty((n, n_steps, 2))
-        w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
-        w[:, 1:, 0] = (coef[4] * f[:-1] + coef[5] * f[1:]).T
-        w[:, 1:, 1] = (coef[6] * f[:-1] + coef[7] * f[1:]).T
-        plan = self._plans.get(n_steps)
-        if plan is None:
-            plan = self._plans[n_steps] = RecurrencePlan(self.A, n_steps)
-        s = plan(w)
-        q, qd = s[..., 0].T.copy(), s[..., 1].T.copy()
-        q[0], qd[0] = q0, qd0
-        return Response(q, qd, f - cm * qd - w2 * q)  # the equation of motion at each sample
+        # three arrays (a result that keeps only q, as SimulationResult does, keeps no more)
+        q, qd, a = np.empty((n_steps, n)), np.empty((n_steps, n)), np.empty((n_steps, n))
+        with self._work.buffers(n_steps) as (plan, W, work):
+            w = W.reshape(n, -1, 2)  # mode by mode; the steps past n_steps pad the last block
+            w[:, 0, 0], w[:, 0, 1] = q0, qd0  # the initial state as the first "input" (s_{-1} = 0)
+            for row, state, tmp in ((4, 0, q[1:]), (6, 1, qd[1:])):  # (terms in the outputs)
+                term = np.multiply(coef[row], f[:-1], out=a[1:])
+                np.add(term, np.multiply(coef[row + 1], f[1:], out=tmp), out=w[:, 1:n_steps, state].T)
+            w[:, n_steps:] = 0.0
+            plan.run_in_place(W, work)
+            q[...], qd[...] = w[:, :n_steps, 0].T, w[:, :n_steps, 1].T
+            q[0], qd[0] = q0, qd0
+            # the equation of motion at each sample, f - cm q' - w2 q (a term in w)
+            np.multiply(cm, qd, out=a)
+            np.subtract(f, a, out=a)
+            a -= np.multiply(w2, q, out=W.reshape(-1)[: n_steps * n].reshape(n_steps, n))
+        return Response(q, qd, a)
 
 
 def newmark_modal(
