@@ -263,11 +263,25 @@ class ModalBasis:
         dofs, N, dN = shape_values(x, self.length, self.n_elements, self.rigid_nodes)
         # Rigid support DOFs (-1) read the zero row: their deflection is held at zero.
         Phi_ext = np.vstack([self.Phi, np.zeros((1, self.Phi.shape[1]))])
-        rows = Phi_ext[dofs]  # (..., 4, n_modes)
-        phi = np.einsum("...k,...km->...m", N, rows)
+        phi = _shape_sum(N, dofs, Phi_ext)
         if not derivative:
             return phi
-        return phi, np.einsum("...k,...km->...m", dN, rows)
+        return phi, _shape_sum(dN, dofs, Phi_ext)
+
+
+def _shape_sum(N: np.ndarray, dofs: np.ndarray, Phi_ext: np.ndarray) -> np.ndarray:
+    """``sum_k N[..., k] Phi_ext[dofs[..., k]]``, without the ``(..., 4, n_modes)`` gather.
+
+    ``mode="wrap"`` reads the index -1 as the last (zero) row of ``Phi_ext``, as indexing does.
+    """
+    out = np.take(Phi_ext, dofs[..., 0], axis=0, mode="wrap")
+    out *= N[..., 0, None]
+    term = np.empty_like(out)
+    for k in range(1, dofs.shape[-1]):
+        np.take(Phi_ext, dofs[..., k], axis=0, out=term, mode="wrap")
+        term *= N[..., k, None]
+        out += term
+    return out
 
 
 @single_threaded

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vbisi.base.blas import single_threaded
+from vbisi.base.heap import reserve_heap
 from vbisi.errors import ConvergenceError, InputError
 from vbisi.model.bridge import ModalBasis, modal_basis
 from vbisi.model.integration import MODAL_METHODS, ModalIntegrator, NewmarkIntegrator, Response
@@ -429,6 +430,8 @@ def simulate(
     if not tol > 0:
         raise InputError(f"must be > 0, got {tol!r}", field="tol")
     dt = path.dt
+    # the iteration's history-sized arrays from the allocator's heap, whose freed pages are reused
+    reserve_heap(12 * path.t.size * (2 * beam.n_elements + 2) * 8)
     x_axles = path.x[:, None] - vehicle.axle_offsets[None, :]
     speed = path.speed[:, None] * np.ones_like(x_axles)
     r = road.elevation_at(x_axles)
@@ -490,6 +493,7 @@ def simulate(
     residuals: list[float] = []
     for it in range(1, max_iter + 1):
         V = vehicle.contact_forces(resp.a)
+        q = profile = None  # the last pass's bridge response, freed before the next is made
         q, profile = bridge_pass(V)
         u = r + profile
         if vehicle.has_input_rate:
