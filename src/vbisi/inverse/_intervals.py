@@ -23,7 +23,15 @@ FIT_SAMPLES = 32
 
 
 def laplace_uncertainty(
-    objective: Objective, theta, prior, log_prior, noise, freq=None, fit_seed=0, nuisance_cols=()
+    objective: Objective,
+    theta,
+    prior,
+    log_prior,
+    noise,
+    freq=None,
+    fit_seed=0,
+    nuisance_cols=(),
+    nuisance_jac=None,
 ):
     """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
 
@@ -34,6 +42,15 @@ def laplace_uncertainty(
     Every parameter's and derived quantity's ``prior_std_log`` is ``sqrt(g' Sigma g)`` of its
     log-gradient ``g`` under the full prior (correlations included), the denominator of its
     ``prior_share``; the prior is also written (``uncertainty["prior"]``).
+
+    The free nuisances' columns come either as vectors (``nuisance_cols``' third entries) or,
+    for a joint fit of many crossings, by blocks: ``nuisance_jac`` (e.g.
+    :meth:`vbisi.inverse.joint.JointProblem.column_blocks`' :class:`~vbisi.inverse.joint.JointJacobian`,
+    its ``gram``, ``rmatvec`` and ``matvec`` over the columns ``[theta, nuisances]``, theta's
+    zero), the third entries then None. The same algebra (:class:`_StackedJacobian`): ``J'J``
+    from the blocks and the fit check's projection of the noise samples from products with
+    ``J`` and ``J'`` (:func:`projected_noise`), without the dense (rows, p + k) matrix: its
+    memory is O(N^2 m) with N crossings of m samples, the blocks' O(N m).
 
     The residual at the estimate is then tested against the null distribution of the fit
     (:func:`vbisi.inverse.noise.fit_check`: :data:`FIT_SAMPLES` noise realisations propagated at the
@@ -60,10 +77,13 @@ def laplace_uncertainty(
     # Free nuisance parameters (a position offset, ...): their columns beside theta's, their
     # Gaussian priors beside theta's, so that theta's intervals carry their uncertainty.
     if nuisance_cols:
-        jac = np.column_stack([jac, *[c[2] for c in nuisance_cols]])
+        if nuisance_jac is not None:
+            jac = _StackedJacobian(jac, nuisance_jac, len(nuisance_cols))
+        else:
+            jac = np.column_stack([jac, *[c[2] for c in nuisance_cols]])
         lam_n = [1.0 / c[3] ** 2 for c in nuisance_cols]
         prior_info = scipy.linalg.block_diag(prior_info, np.diag(lam_n))
-    data_info = jac.T @ jac
+    data_info = jac.gram() if isinstance(jac, _StackedJacobian) else jac.T @ jac
     if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
         g = np.zeros(prior_info.shape[0])
         g[:n] = derived["f1_hz"][1] / (freq[1] / freq[0])
@@ -77,7 +97,11 @@ def laplace_uncertainty(
         # the estimate and projected by the fit's hat matrix (noise.fit_check).
         step = float(objective.grid[1] - objective.grid[0])
         info = prior_info if np.any(prior_info != 0) else None
-        fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
+        if isinstance(jac, _StackedJacobian):  # the same projection by products (projected_noise)
+            P = projected_noise(jac, data_info, E, noise.s2, info, fit_seed)
+            fit = fit_check(res, P, step, None, noise.s2, None, rng=fit_seed)
+        else:
+            fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
         if fit.inflation > 1.0:
             cov = np.linalg.pinv(
                 data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
@@ -141,6 +165,67 @@ def laplace_uncertainty(
         out["prior"] = log_prior.to_json()
     mark_determined(out)
     return out, fit
+
+
+class _StackedJacobian:
+    """``[J_theta, J_nuisance]`` with theta's columns dense and the nuisances' by blocks.
+
+    ``blocks`` has ``gram``, ``rmatvec`` and ``matvec`` over all ``p + k`` columns (theta's
+    zero in it, e.g. a :class:`vbisi.inverse.joint.JointJacobian`); its rows are ``dense``'s.
+    """
+
+    def __init__(self, dense: np.ndarray, blocks, k: int):
+        self.dense, self.blocks = dense, blocks
+        self.p = dense.shape[1]
+        self.shape = (dense.shape[0], self.p + int(k))
+
+    def gram(self) -> np.ndarray:
+        """``J'J``, shape (p + k, p + k)."""
+        p, D = self.p, self.dense
+        G = np.array(self.blocks.gram(), dtype=float)
+        G[:p, :p] += D.T @ D
+        cross = np.array([self.blocks.rmatvec(D[:, c])[p:] for c in range(p)]).reshape(p, -1)
+        G[:p, p:] += cross
+        G[p:, :p] += cross.T
+        return G
+
+    def rmatvec(self, F: np.ndarray) -> np.ndarray:
+        """``J' F`` for F of shape (rows,) or (rows, K)."""
+        F = np.asarray(F, dtype=float)
+        if F.ndim == 1:
+            out = self.blocks.rmatvec(F)
+            out[: self.p] += self.dense.T @ F
+            return out
+        return np.column_stack([self.rmatvec(F[:, i]) for i in range(F.shape[1])])
+
+    def matvec(self, V: np.ndarray) -> np.ndarray:
+        """``J V`` for V of shape (p + k,) or (p + k, K)."""
+        V = np.asarray(V, dtype=float)
+        if V.ndim == 1:
+            return self.dense @ V[: self.p] + self.blocks.matvec(V)
+        return np.column_stack([self.matvec(V[:, i]) for i in range(V.shape[1])])
+
+
+def projected_noise(jac, data_info, E, s2, prior_info, seed) -> np.ndarray:
+    """:func:`vbisi.inverse.noise.fit_check`'s null samples of the residual at a MAP optimum from a
+    Jacobian given by products (``jac.rmatvec``, ``jac.matvec``; ``data_info = J'J``).
+
+    ``P = E - (J A^-1 J' E') / s2 - J A^-1 Lambda^(1/2) z`` with ``A = J'J / s2 + Lambda`` and
+    the prior errors ``z`` drawn as fit_check draws them (the same generator and order), so that
+    ``fit_check(residual, P, step, None)`` is ``fit_check(residual, E, step, J, s2, Lambda)``.
+    """
+    E = np.asarray(E, dtype=float)
+    p = data_info.shape[0]
+    lam = np.zeros((p, p)) if prior_info is None else np.asarray(prior_info, dtype=float)
+    lam = np.diag(lam) if lam.ndim == 1 else lam
+    Ainv = np.linalg.pinv(data_info / s2 + lam, rcond=1e-12, hermitian=True)
+    P = E - jac.matvec(Ainv @ jac.rmatvec(E.T)).T / s2
+    if prior_info is not None:
+        rng = np.random.default_rng(seed)
+        w, V = np.linalg.eigh(lam)
+        z = rng.standard_normal((p, E.shape[0]))
+        P = P - jac.matvec(Ainv @ ((V * np.sqrt(np.clip(w, 0, None))) @ z)).T
+    return P
 
 
 def _prior_std(log_prior, g) -> float | None:

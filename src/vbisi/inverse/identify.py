@@ -720,7 +720,10 @@ def _joint_result(
     joint = problem.joint
     theta, values = problem.split(theta_x)
     joint_d = problem.at(values)
-    cols = problem.columns(theta, values)
+    if problem.structured:  # the nuisances' columns by blocks (O(N m) memory, not O(N^2 m))
+        cols, col_blocks = problem.column_blocks(theta, values)
+    else:
+        cols, col_blocks = problem.columns(theta, values), None
     nuisance_doc: dict[str, Any] = {}
     for i, (r, v) in enumerate(zip(runs, values, strict=True)):
         for j, name in enumerate(r.names):
@@ -731,7 +734,7 @@ def _joint_result(
     unc, check = None, None
     if o.uncertainty and joint.share_vehicle and s2 > 0:
         unc, check = laplace_uncertainty(
-            joint_d, theta, prior, log_prior, model, freq, int(rng.integers(2**32)), cols
+            joint_d, theta, prior, log_prior, model, freq, int(rng.integers(2**32)), cols, col_blocks
         )  # type: ignore[arg-type]
         if unc is not None:
             optima = other_optima(extra.get("runs"), lambda th: problem.split(th)[0])

@@ -1491,6 +1491,36 @@ class JointProblem:
                 c += 1
         return tuple(out)
 
+    def column_blocks(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple[tuple, JointJacobian]:
+        """:meth:`columns` by blocks: ``(entries, blocks)``, the entries without their vectors (None)
+        and the columns as a :class:`JointJacobian` over ``[theta, nuisances]`` (theta's columns
+        zero): each run's own rows in its nuisances' columns and the shared-road block by runs
+        (:class:`RoadJacobian`), O(N m) numbers instead of :meth:`columns`' O(N^2 m). For
+        :func:`vbisi.inverse._intervals.laplace_uncertainty`'s ``nuisance_jac``."""
+        j = self.joint
+        slices = j.run_slices()
+        n_x = self.n_theta + self.n_nuisance
+        out = JointJacobian(n_x, j.size)
+        thetas = j.split(theta)
+        if j._road is not None:
+            objs = [self._run(i, v) for i, v in enumerate(values)]
+            zero = [np.zeros_like(t) for t in thetas]
+            out.road = j._road.jacobian_parts(
+                objs, thetas, zero, thetas, [np.zeros(0, dtype=int)] * j.n_runs, n_x,
+                self._offset_columns(), j.sqrt_weights, 1.0, self._scale_columns(),
+            )  # fmt: skip
+        entries, c = [], self.n_theta
+        for i, (r, v, t) in enumerate(zip(self.runs, values, thetas, strict=True)):
+            k = len(r.free)
+            if k:
+                block = j.sqrt_weights[i] * self._nuisance_block(i, t, v)
+                out.add_run(slices[i], np.zeros(0, dtype=int), np.zeros((block.shape[0], 0)),
+                            np.arange(c, c + k), block)  # fmt: skip
+            for kk in r.free:
+                entries.append((f"{r.names[kk]}[{i}]", float(v[kk]), None, float(r.sigma[kk])))
+            c += k
+        return tuple(entries), out
+
     def feasible(self, x: np.ndarray) -> bool:
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_theta + self.n_nuisance,) or not np.all(np.isfinite(x)) or np.any(x <= 0):
