@@ -101,9 +101,13 @@ def test_calibration_table_pools_rows():
 
 @pytest.mark.slow
 def test_field_like_session_on_two_continuous_spans_holds_f1(tmp_path):
-    """Measured: f1 true 5.9986 Hz, estimate 6.141 Hz (+2.4 %), 95 % interval [5.837, 6.462]
-    Hz, determined (prior share 0.02); f2 9.37 Hz. About 30-60 s (generation, preprocessing and
-    identification)."""
+    """Measured: f1 true 5.9986 Hz, estimate 6.141 Hz (+2.4 %); f2 9.37 Hz. The robust strategy's
+    far upper start (``screen-upper-far``) finds a second optimum at f1 7.98 Hz, 2.52 above the
+    best in MAP cost (within ``MODE_COST``), so the 95 % interval joins it: [5.837, 8.400] Hz,
+    f1 not determined (prior share 0.26); before that start existed, [5.837, 6.462] Hz
+    "determined" (share 0.02), one optimum unseen. The interval must still hold the truth and
+    stay between the one-span f1 and the continuous beam's f2. About 30-60 s (generation,
+    preprocessing and identification)."""
     cell = next(s for s in R.sessions(bridges=["2x20m"], vehicles=["stiff"]) if s.set == "all")
     row = R.identify_session(cell, tmp_path)
     assert "error" not in row, row.get("error")
@@ -117,5 +121,5 @@ def test_field_like_session_on_two_continuous_spans_holds_f1(tmp_path):
     assert row["f1_true"] == pytest.approx(f1_true)
     lo, hi = row["f1_ci_lo"], row["f1_ci_hi"]
     assert lo <= f1_true <= hi, (lo, f1_true, hi)
-    assert hi < 0.5 * (f1_true + f2), "the interval reaches the continuous beam's second mode"
+    assert hi < f2, "the interval reaches the continuous beam's second mode"
     assert lo > 2 * f_one_span, "the interval reaches the simply supported 40 m span's f1"
