@@ -340,7 +340,10 @@ def test_excerpt_is_short_and_printable(text, limit):
     assert len(out) <= 10 * limit + 1  # an escaped character is at most 10 characters
     if len(text) <= limit and text.isprintable():
         assert out == text
-    assert out.endswith("…") == (len(text) > limit)
+    if len(text) > limit:  # cut: said so
+        assert out.endswith("…")
+    elif not text.endswith("…"):  # not cut: no mark added (a text of its own ending in … keeps it)
+        assert not out.endswith("…")
 
 
 @settings(max_examples=100, deadline=None)
