@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from vbisi.app.workflows import simulate_scenario
@@ -332,6 +332,7 @@ def test_profiler_header_echo_is_short(work, capsys):
 
 @settings(max_examples=150, deadline=None)
 @given(st.text(max_size=300), st.integers(1, 120))
+@example("…", 1)  # a text that ends in the mark itself
 def test_excerpt_is_short_and_printable(text, limit):
     from vbisi.io.files import excerpt
 
