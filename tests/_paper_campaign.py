@@ -18,13 +18,20 @@ from vbisi.model.simulation import add_noise, constant_speed_path, simulate
 from vbisi.model.vehicle import half_car
 
 
+def identification_config(known: Known | None = None):
+    """The identification file the paper preset's template writes, with ``known`` (default: the
+    preset's truth) as its knowns."""
+    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
+    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
+    return dataclasses.replace(config, known=known or Known.from_truth(scenario.vehicle, scenario.beam))
+
+
 def simulated_runs(biases, speeds):
     """Crossings of the paper's bridge over one road at ``speeds`` (m/s), positions shifted by
     ``biases`` (m): their objectives (noise 0.002 m/s^2, seeded per crossing), the truth and the
     identification config (the knowns the truth's)."""
     scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
-    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
-    config = dataclasses.replace(config, known=Known.from_truth(scenario.vehicle, scenario.beam))
+    config = identification_config()
     road = build_road(scenario.road, -20.0, 50.0)
     objs = []
     for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):

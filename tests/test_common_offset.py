@@ -13,21 +13,15 @@ not vbisi's simulator), positions shifted by known GPS biases, white noise:
 
 from __future__ import annotations
 
-import dataclasses
-import tomllib
-
 import numpy as np
 import pytest
 
-import vbisi.cli.commands
 import vbisi.inverse.identify as identify_mod
+from _generator_campaign import generator_crossings
+from _paper_campaign import identification_config
 from vbisi.app.workflows import make_objective
 from vbisi.inverse.joint import JointObjective
 from vbisi.inverse.nuisance import Nuisance
-from vbisi.inverse.objective import Measurement
-from vbisi.io.config import parse_identification, parse_scenario
-from vbisi.io.templates import identification_template
-from vbisi.model.params import Known, pack
 
 BIASES = (0.42, -0.31, 0.55)
 SPEEDS = (8.1, 9.6, 7.4)
@@ -38,25 +32,11 @@ SHIFT = 0.25
 @pytest.fixture(scope="module")
 def campaign():
     from vbisi.experiments import robustness as R
-    from vbisi.model.road import iso8608_profile
-    from vbisi.synth.independent import simulate_crossing
-    from vbisi.synth.independent_raw import exact_run
 
-    veh, beam = R.VEHICLES["stiff"], R.BRIDGES["L20-6.0Hz"]
-    road = iso8608_profile("A", -40.0, beam.length + 60.0, np.random.default_rng(11))
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
-    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
-    config = dataclasses.replace(config, known=Known.from_truth(veh, beam))
     noise = 0.5 * np.array(R.NOISE)
-    runs, f1 = [], None
-    for k, (b, v) in enumerate(zip(BIASES, SPEEDS, strict=True)):
-        res = simulate_crossing(veh, beam, road, v, x_start=-20.0, x_after=12.0)
-        f1 = float(res.truth["bridge_frequencies_hz"][0])
-        cols = exact_run(res, beam.length, lead=8.0, noise_rms=noise, rng=np.random.default_rng(40 + k))
-        x = np.column_stack([cols["x1"], cols["x2"]]) + b
-        acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
-        runs.append(make_objective(Measurement(cols["t"], x, acc, source=f"c{k}"), config))
-    truth = pack(veh, beam)
+    measured, truth, f1, known = generator_crossings(BIASES, SPEEDS, noise, road_seed=11, noise_seed=40)
+    config = identification_config(known)
+    runs = [make_objective(m, config) for m in measured]
     prior = truth * np.random.default_rng(3).uniform(0.8, 1.2, truth.size)
     return runs, prior, noise, f1
 

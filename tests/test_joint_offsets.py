@@ -16,11 +16,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from _generator_campaign import generator_crossings
 from vbisi.experiments import robustness as R
 from vbisi.inverse.identify import Nuisance, identify
 from vbisi.inverse.joint import JointObjective
-from vbisi.inverse.objective import Measurement, Objective
-from vbisi.model.params import Known, pack
+from vbisi.inverse.objective import Objective
 
 SHIFTS = (0.30, -0.25, 0.15)
 """m added to the true axle positions of each crossing (its GPS bias)."""
@@ -31,22 +31,10 @@ SIGMA = 0.5
 
 @pytest.fixture(scope="module")
 def crossings():
-    from vbisi.model.road import iso8608_profile
-    from vbisi.synth.independent import simulate_crossing
-    from vbisi.synth.independent_raw import exact_run
-
-    veh, beam = R.VEHICLES["stiff"], R.BRIDGES["L20-6.0Hz"]
-    road = iso8608_profile("A", -40.0, beam.length + 60.0, np.random.default_rng(7))
-    known = Known.from_truth(veh, beam)
-    objs, f1 = [], None
-    for k, (shift, v) in enumerate(zip(SHIFTS, SPEEDS, strict=True)):
-        res = simulate_crossing(veh, beam, road, v, x_start=-20.0, x_after=12.0)
-        f1 = float(res.truth["bridge_frequencies_hz"][0])
-        cols = exact_run(res, beam.length, lead=8.0, noise_rms=NOISE, rng=np.random.default_rng(100 + k))
-        x = np.column_stack([cols["x1"], cols["x2"]]) + shift
-        acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
-        objs.append(Objective(Measurement(cols["t"], x, acc, source=f"crossing{k}"), known))
-    truth = pack(veh, beam)
+    measured, truth, f1, known = generator_crossings(
+        SHIFTS, SPEEDS, NOISE, road_seed=7, noise_seed=100, source="crossing"
+    )
+    objs = [Objective(m, known) for m in measured]
     prior = truth * np.random.default_rng(5).uniform(0.8, 1.2, truth.size)
     return objs, prior, f1
 

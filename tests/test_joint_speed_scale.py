@@ -17,21 +17,16 @@ a run (issue 25).
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 
 import numpy as np
 import pytest
 
-import vbisi.cli.commands
-from _paper_campaign import simulated_runs
+from _generator_campaign import generator_crossings
+from _paper_campaign import identification_config, simulated_runs
 from vbisi.app.workflows import drift_nuisance, make_objective, result_document
 from vbisi.field.track import DRIFT_SCALE_SIGMA, drift_scale_sigma
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance, scaled, scaled_objective
 from vbisi.inverse.nuisance import Nuisance
-from vbisi.inverse.objective import Measurement
-from vbisi.io.config import parse_identification, parse_scenario
-from vbisi.io.templates import identification_template
-from vbisi.model.params import Known, pack
 
 BIASES = (0.35, -0.28, 0.5)
 SPEEDS = (8.1, 10.0, 9.0)
@@ -169,25 +164,17 @@ def test_a_campaign_with_speed_errors_recovers_its_scales():
     scales fixed at 1."""
     from vbisi.experiments import robustness as R
     from vbisi.inverse.identify import identify
-    from vbisi.model.road import iso8608_profile
-    from vbisi.synth.independent import simulate_crossing
-    from vbisi.synth.independent_raw import exact_run
 
-    veh, beam = R.VEHICLES["stiff"], R.BRIDGES["L20-6.0Hz"]
-    road = iso8608_profile("A", -40.0, beam.length + 60.0, np.random.default_rng(11), band=(0.01, 1.0))
-    known = Known.from_truth(veh, beam)
     biases, speeds, scales = (0.42, -0.31, 0.22, -0.55), (8.1, 9.6, 7.4, 8.8), (1.005, 0.995, 1.004, 0.996)
     noise = 0.5 * np.array(R.NOISE)
-    objs, f1 = [], None
-    for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):
-        res = simulate_crossing(veh, beam, road, v, x_start=-20.0, x_after=12.0)
-        f1 = float(res.truth["bridge_frequencies_hz"][0])
-        cols = exact_run(res, beam.length, lead=8.0, noise_rms=noise, rng=np.random.default_rng(40 + k))
-        x = np.column_stack([cols["x1"], cols["x2"]]) + b
-        acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
-        obj = make_objective(Measurement(cols["t"], x, acc, source=f"c{k}"), _config(known))
-        objs.append(make_objective(_measured(obj, scales[k]), _config(known)))
-    truth = pack(veh, beam)
+    measured, truth, f1, known = generator_crossings(
+        biases, speeds, noise, road_seed=11, noise_seed=40, band=(0.01, 1.0)
+    )
+    config = identification_config(known)
+    objs = [
+        make_objective(_measured(make_objective(m, config), s), config)
+        for m, s in zip(measured, scales, strict=True)
+    ]
     prior = truth * np.random.default_rng(3).uniform(0.8, 1.2, truth.size)
     fits = {}
     for free in (True, False):
@@ -216,9 +203,3 @@ def test_a_campaign_with_speed_errors_recovers_its_scales():
         assert (
             entry["nuisance"]["speed_scale"]["value"] == out.extra["nuisance"][f"speed_scale[{i}]"]["value"]
         )
-
-
-def _config(known):
-    scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
-    config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
-    return dataclasses.replace(config, known=known)
