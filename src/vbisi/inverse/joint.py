@@ -452,6 +452,14 @@ SCALE_SLOPES = 2
 """``slopes`` of :meth:`_SharedRoad.run_parts` for the offsets' slope and the speed scales' terms."""
 
 
+def slope_terms(offset_cols, scale_cols=None) -> int:
+    """``slopes`` of :meth:`_SharedRoad.run_parts` for these free columns: :data:`SCALE_SLOPES`
+    with any free speed scale or drift, 1 with a free offset only, else 0."""
+    if scale_cols is not None and any(tuple(c) != (None, None) for c in scale_cols):
+        return SCALE_SLOPES
+    return int(any(c is not None for c in offset_cols))
+
+
 DRIFT_FREE = True
 """Whether a crossing whose speed scale is free in a shared-road fit also has a free quadratic
 drift (:func:`scaled`; benchmarks compare)."""
@@ -889,9 +897,6 @@ class _SharedRoad:
         """
         if scale == 1.0 and mean_scale == 1.0 and drift == 0.0 and mean_drift == 0.0:
             x = self.grid + shift
-        elif drift == 0.0 and mean_drift == 0.0:
-            mid = 0.5 * self.length
-            x = mid + (mean_scale * (self.grid - mid) + shift) / scale
         else:
             mid = 0.5 * self.length
             G = self.grid - mid
@@ -940,21 +945,6 @@ class _SharedRoad:
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
         return (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
 
-    def jacobian(
-        self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None
-    ):
-        """The block's Jacobian in the optimizers' log-parameters, shape (size, n_x).
-
-        Each run's road by forward differences in its own log-parameters (``index[i]`` its
-        columns), its offset's and its speed scale's columns analytic (the road's slope times
-        the position's derivative); a run's road does not depend on another run's parameters,
-        the means couple them. The dense form of :meth:`jacobian_parts` (:meth:`RoadJacobian.dense`).
-        """
-        parts = self.jacobian_parts(
-            objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols
-        )
-        return parts.dense()
-
     def jacobian_parts(
         self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None
     ) -> RoadJacobian:
@@ -969,8 +959,7 @@ class _SharedRoad:
         O(N^2 m).
         """
         reads = self.readings(objectives)
-        scales = scale_cols is not None and any(tuple(c) != (None, None) for c in scale_cols)
-        slopes = SCALE_SLOPES if scales else int(any(c is not None for c in offset_cols))
+        slopes = slope_terms(offset_cols, scale_cols)
         fa, fs = [], []
         for i, (obj, t, pr) in enumerate(zip(objectives, thetas, prior_runs, strict=True)):
             fa_i, fs_i = self.run_parts(i, obj, t, pr, p_runs[i], len(index[i]), reads[i], slopes)
@@ -1464,21 +1453,27 @@ class JointProblem:
             a += len(r.free)
         return out
 
+    def _nuisance_road(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> RoadJacobian | None:
+        """The shared-road block's Jacobian in the free nuisances' columns alone (theta's
+        parameters not differenced), by runs; None without a shared road."""
+        j = self.joint
+        if j._road is None:
+            return None
+        objs = [self._run(i, v) for i, v in enumerate(values)]
+        thetas = j.split(theta)
+        zero = [np.zeros_like(t) for t in thetas]
+        return j._road.jacobian_parts(
+            objs, thetas, zero, thetas, [np.zeros(0, dtype=int)] * j.n_runs, self.n_theta + self.n_nuisance,
+            self._offset_columns(), j.sqrt_weights, 1.0, self._scale_columns(),
+        )  # fmt: skip
+
     def columns(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> tuple:
         """The free nuisances as :func:`vbisi.inverse._intervals.laplace_uncertainty`'s columns of the
         stacked residual (with the shared-road block's part where the runs share one road)."""
         j = self.joint
         slices = j.run_slices()
-        road = None
-        if j._road is not None:
-            objs = [self._run(i, v) for i, v in enumerate(values)]
-            thetas = j.split(theta)
-            n_x = self.n_theta + self.n_nuisance
-            zero = [np.zeros_like(t) for t in thetas]
-            road = j._road.jacobian(
-                objs, thetas, zero, thetas, [np.zeros(0, dtype=int)] * j.n_runs, n_x,
-                self._offset_columns(), j.sqrt_weights, 1.0, self._scale_columns(),
-            )  # fmt: skip
+        parts = self._nuisance_road(theta, values)
+        road = None if parts is None else parts.dense()
         out, c = [], self.n_theta
         for i, (r, v, t) in enumerate(zip(self.runs, values, j.split(theta), strict=True)):
             block = self._nuisance_block(i, t, v)
@@ -1499,16 +1494,9 @@ class JointProblem:
         :func:`vbisi.inverse._intervals.laplace_uncertainty`'s ``nuisance_jac``."""
         j = self.joint
         slices = j.run_slices()
-        n_x = self.n_theta + self.n_nuisance
-        out = JointJacobian(n_x, j.size)
+        out = JointJacobian(self.n_theta + self.n_nuisance, j.size)
         thetas = j.split(theta)
-        if j._road is not None:
-            objs = [self._run(i, v) for i, v in enumerate(values)]
-            zero = [np.zeros_like(t) for t in thetas]
-            out.road = j._road.jacobian_parts(
-                objs, thetas, zero, thetas, [np.zeros(0, dtype=int)] * j.n_runs, n_x,
-                self._offset_columns(), j.sqrt_weights, 1.0, self._scale_columns(),
-            )  # fmt: skip
+        out.road = self._nuisance_road(theta, values)
         entries, c = [], self.n_theta
         for i, (r, v, t) in enumerate(zip(self.runs, values, thetas, strict=True)):
             k = len(r.free)
@@ -1600,9 +1588,7 @@ class JointProblem:
                 offset_cols, scale_cols = self._offset_columns(), self._scale_columns()
                 road = j._road
                 shifts = road.readings(objs) if road is not None else np.zeros(j.n_runs)
-                slopes = any(c is not None for c in offset_cols)
-                if any(c != (None, None) for c in scale_cols):
-                    slopes = SCALE_SLOPES
+                slopes = slope_terms(offset_cols, scale_cols)
                 tasks = [
                     (i, values[i], thetas[i], pri[i], lo[self._index[i]], hi[self._index[i]], diff_step,
                      scale * j.sqrt_weights[i], fill, fill_v, shifts[i], slopes)
