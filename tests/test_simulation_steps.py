@@ -118,30 +118,32 @@ def test_vehicle_step_is_the_exact_response_less_the_load_linear_between_samples
     assert np.abs(want[n_dof:]).max() > 0
 
 
-def test_recurrences_without_changes_are_the_integrators():
-    """:func:`run_newmark` and :func:`run_modal` without state changes reproduce the
-    integrators' own calls (the same recurrence), and a change at a sample adds the free
-    response from it (the integrators from that sample with the change as initial state)."""
+def test_a_kick_adds_the_free_response_from_its_sample():
+    """The integrators' ``kicks`` (a state change at a sample): the kicked response less the
+    plain one is, from that sample on, the free response that starts there with the change as
+    its initial state (the same recurrence, linear in its inputs)."""
     veh = half_car(TRUCK, 9.81)
     rng = np.random.default_rng(1)
     dt, n = 1e-3, 300
     nm = NewmarkIntegrator(veh.M, veh.C, veh.K, dt)
     f = rng.standard_normal((n, veh.n_dof)) * 1e3 + veh.K @ np.ones(veh.n_dof)
     x0, v0 = rng.standard_normal(veh.n_dof) * 1e-3, np.zeros(veh.n_dof)
-    ref, got = nm(f, x0, v0), steps.run_newmark(nm, f, x0, v0, {})
-    for a, b in zip((ref.x, ref.v, ref.a), (got.x, got.v, got.a), strict=True):
-        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.abs(a).max())
+    ref = nm(f, x0, v0)
+    ds = rng.standard_normal(2 * veh.n_dof) * 1e-3
+    kicked = nm(f, x0, v0, {40: ds})
+    free = nm(np.zeros((n - 40, veh.n_dof)), ds[: veh.n_dof], ds[veh.n_dof :])
+    np.testing.assert_allclose(kicked.x[40:] - ref.x[40:], free.x, atol=1e-10 * np.abs(free.x).max())
+    np.testing.assert_array_equal(kicked.x[:40], ref.x[:40])
     modes = modal_basis(Beam(30.0, 10, 5.5e10, 1.8e4, 0.5, 1e-3, support_stiffness=[1e9, 1e9]))
     for method in ("exact", "newmark"):
         mi = ModalIntegrator(modes.w2, modes.cm, dt, method)
         fm = rng.standard_normal((n, modes.w2.size))
-        ref, got = mi(fm), steps.run_modal(mi, fm, {})
-        for a, b in zip((ref.x, ref.v, ref.a), (got.x, got.v, got.a), strict=True):
-            np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.abs(a).max())
+        ref = mi(fm)
         dq, dv = rng.standard_normal(modes.w2.size), rng.standard_normal(modes.w2.size)
-        kicked = steps.run_modal(mi, fm, {40: (dq, dv)})
+        kicked = mi(fm, kicks={40: (dq, dv)})
         free = mi(np.zeros((n - 40, modes.w2.size)), dq, dv)
         np.testing.assert_allclose(kicked.x[40:] - ref.x[40:], free.x, atol=1e-10 * np.abs(free.x).max())
+        np.testing.assert_array_equal(kicked.x[:40], ref.x[:40])
 
 
 def test_the_identification_takes_the_models_crossings_and_bridge_kick():

@@ -380,8 +380,16 @@ class NewmarkIntegrator:
         self.static = bool(np.linalg.cond(K) < 1e12)
         self._work = _Workspace(self.step[:, : 2 * n])
 
-    def __call__(self, f: np.ndarray, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> Response:
-        """The response to the load ``f``, shape (n_steps, n), from ``x0``, ``v0`` (zero by default)."""
+    def __call__(
+        self, f: np.ndarray, x0: np.ndarray | None = None, v0: np.ndarray | None = None, kicks=None
+    ) -> Response:
+        """The response to the load ``f``, shape (n_steps, n), from ``x0``, ``v0`` (zero by default).
+
+        ``kicks``: state changes ``{sample: [dx, dv]}`` (shape (2 n,)) added to the state at those
+        samples, entering the recurrence as inputs (a load the samples cannot place, e.g. a
+        wheel's step between two: :mod:`vbisi.model.steps`); the accelerations are the equation
+        of motion at each sample.
+        """
         f = np.asarray(f, dtype=float)
         n_steps, n = f.shape
         x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
@@ -400,6 +408,8 @@ class NewmarkIntegrator:
             w[0, :n], w[0, n:] = x0 - x_static, v0  # the initial state as the first "input" (s_{-1} = 0)
             np.matmul(df[:-1], step[:, 2 * n : 3 * n].T, out=w[1:n_steps])
             w[1:n_steps] += np.matmul(df[1:], step[:, 3 * n :].T, out=tmp)
+            for k, ds in (kicks or {}).items():
+                w[k] += ds
             w[n_steps:] = 0.0
             plan.run_in_place(W, work)
             np.add(w[:n_steps, :n], x_static, out=xs)
@@ -489,9 +499,12 @@ class ModalIntegrator:
         self._work = _Workspace(self.A)
 
     def __call__(
-        self, f: np.ndarray, q0: np.ndarray | None = None, qd0: np.ndarray | None = None
+        self, f: np.ndarray, q0: np.ndarray | None = None, qd0: np.ndarray | None = None, kicks=None
     ) -> Response:
-        """The modal response to the forces ``f``, shape (n_steps, n_modes), from ``q0``, ``qd0``."""
+        """The modal response to the forces ``f``, shape (n_steps, n_modes), from ``q0``, ``qd0``.
+
+        ``kicks``: modal state changes ``{sample: (dq, dv)}`` added at those samples, entering the
+        recurrence as inputs (as :class:`NewmarkIntegrator`'s)."""
         f, w2, cm, q0, qd0 = _modal_start(self.w2, self.cm, f, q0, qd0)
         coef = self.coef
         n_steps, n = f.shape
@@ -503,6 +516,9 @@ class ModalIntegrator:
             for row, state, tmp in ((4, 0, q[1:]), (6, 1, qd[1:])):  # (terms in the outputs)
                 term = np.multiply(coef[row], f[:-1], out=a[1:])
                 np.add(term, np.multiply(coef[row + 1], f[1:], out=tmp), out=w[:, 1:n_steps, state].T)
+            for k, (dq, dv) in (kicks or {}).items():
+                w[:, k, 0] += dq
+                w[:, k, 1] += dv
             w[:, n_steps:] = 0.0
             plan.run_in_place(W, work)
             q[...], qd[...] = w[:, :n_steps, 0].T, w[:, :n_steps, 1].T

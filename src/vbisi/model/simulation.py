@@ -31,13 +31,10 @@ from vbisi.model.integration import MODAL_METHODS, ModalIntegrator, NewmarkInteg
 from vbisi.model.params import GRAVITY, Beam
 from vbisi.model.steps import (
     Crossing,
-    PlanCache,
     VehicleSteps,
     deck_end_crossings,
     free_ends,
     joint_kicks,
-    run_modal,
-    run_newmark,
 )
 
 if TYPE_CHECKING:
@@ -457,21 +454,13 @@ def simulate(
     # the same vehicle and bridge are integrated once per iteration: their matrices built once
     newmark = NewmarkIntegrator(vehicle.M, vehicle.C, vehicle.K, dt)
     bridge = ModalIntegrator(modes.w2, modes.cm, dt, bridge_integration)
-    joints = _Joints.at(
-        vehicle, beam, modes, x_axles, phi, dt, newmark, bridge, road_rate, bridge_integration
-    )
+    joints = _Joints.at(vehicle, beam, modes, x_axles, phi, dt, road_rate, bridge_integration)
 
     def vehicle_pass(u, ud, kicks=None):
         z0 = vehicle.static_displacement(u[0])
         v0 = np.zeros(vehicle.n_dof)
-
-        def run(load):
-            if joints is None:
-                return newmark(load, z0, v0)
-            return run_newmark(newmark, load, z0, v0, kicks or {}, joints.vehicle_plans)
-
         if rate_map is None:
-            return run(u @ vehicle.Ku.T)
+            return newmark(u @ vehicle.Ku.T, z0, v0, kicks)
         # A damper to the road ("exact" rate): its load's step integral is Cu (u_k - u_{k-1})
         # exactly, whatever u' does between samples (on a road of linear segments it jumps at
         # every knot). Newmark's state depends on the load only through f_{k-1} + f_k, so the rate
@@ -479,13 +468,13 @@ def simulate(
         # then put back on the true rate at each sample (the equation of motion holds there with
         # u'_k). "backward" keeps VBI-2D's scheme: Newmark on the backward-difference rate.
         ue = _increment_rate(u, ud[0], dt) if road_rate == "exact" else ud
-        resp = run(u @ vehicle.Ku.T + ue @ vehicle.Cu.T)
+        resp = newmark(u @ vehicle.Ku.T + ue @ vehicle.Cu.T, z0, v0, kicks)
         return Response(resp.x, resp.v, resp.a + (ud - ue) @ rate_map.T)
 
     def bridge_pass(V):
         if joints is None:
             return _bridge_pass(bridge, phi, V)
-        q = run_modal(bridge, np.einsum("kim,ki->km", phi, V), joints.bridge_kicks(V), joints.bridge_plans)
+        q = bridge(np.einsum("kim,ki->km", phi, V), kicks=joints.bridge_kicks(V))
         return q, np.einsum("kim,km->ki", phi, q.x)
 
     u, ud = r, rd
@@ -551,18 +540,14 @@ class _Joints:
     bridge_unit : tuple of (int, int, int, ndarray, ndarray)
         Per crossing: the sample after it, the sample its axle is on the deck, the axle, and the bridge's
         modal state change per newton there (:func:`vbisi.model.steps.joint_kicks`).
-    vehicle_plans, bridge_plans
-        The two recurrences' plans, built once.
     """
 
     steps: VehicleSteps
     crossings: tuple[Crossing, ...]
     bridge_unit: tuple[tuple[int, int, int, np.ndarray, np.ndarray], ...]
-    vehicle_plans: PlanCache
-    bridge_plans: PlanCache
 
     @classmethod
-    def at(cls, vehicle, beam, modes, x_axles, phi, dt, newmark, bridge, road_rate, method) -> _Joints | None:
+    def at(cls, vehicle, beam, modes, x_axles, phi, dt, road_rate, method) -> _Joints | None:
         """The joints of a crossing, or None where no axle passes a free deck end (every rigid
         support's beam: the simulation then is the plain one, bit for bit)."""
         ends = free_ends(beam.n_elements, beam.rigid_nodes)
@@ -582,9 +567,7 @@ class _Joints:
                 modes.w2, modes.cm, dt, method == "exact", c.fraction, c.entering, phi[on, c.axle], end
             )
             unit.append((c.step + 1, on, c.axle, dq, dv))
-        return cls(
-            steps, crossings, tuple(unit), PlanCache(newmark.step[:, : 2 * newmark.n]), PlanCache(bridge.A)
-        )
+        return cls(steps, crossings, tuple(unit))
 
     def bridge_kicks(self, V: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """The bridge's modal state changes for the contact forces ``V`` (n_steps, n_axles), N."""

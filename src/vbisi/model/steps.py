@@ -16,9 +16,8 @@ interval as a change of state at the sample after, ``t_{k+1}``:
 - the bridge (:func:`joint_kicks`): the modal response to the axle's load switched on (or off)
   at ``t_e`` less the recurrence's ramp, per newton of the contact force.
 
-:func:`run_newmark` and :func:`run_modal` are the integrators' recurrences
-(:class:`vbisi.model.integration.NewmarkIntegrator`, :class:`~vbisi.model.integration.ModalIntegrator`)
-with those state changes added; without any they give the integrators' own results.
+The integrators take those state changes as their ``kicks``
+(:class:`vbisi.model.integration.NewmarkIntegrator`, :class:`~vbisi.model.integration.ModalIntegrator`).
 Pure numerics: arrays in, arrays out.
 """
 
@@ -30,23 +29,16 @@ import numpy as np
 from scipy.linalg import expm
 
 from vbisi.model.integration import (
-    ModalIntegrator,
-    NewmarkIntegrator,
-    RecurrencePlan,
-    Response,
     modal_coefficients,
 )
 
 __all__ = [
     "Crossing",
-    "PlanCache",
     "VehicleSteps",
     "deck_end_crossings",
     "free_ends",
     "joint_kicks",
     "phi_functions",
-    "run_modal",
-    "run_newmark",
 ]
 
 
@@ -342,79 +334,3 @@ class VehicleSteps:
 
 # ---------------------------------------------------------------------------------------------
 # The integrators' recurrences with state changes
-
-
-class PlanCache:
-    """:class:`~vbisi.model.integration.RecurrencePlan` of one step matrix ``A``, one per history
-    length, built on first use (a coupled simulation runs the same recurrence every iteration)."""
-
-    def __init__(self, A: np.ndarray):
-        self.A = A
-        self.plans: dict[int, RecurrencePlan] = {}
-
-    def __call__(self, w: np.ndarray) -> np.ndarray:
-        n_steps = w.shape[-2]
-        plan = self.plans.get(n_steps)
-        if plan is None:
-            plan = self.plans[n_steps] = RecurrencePlan(self.A, n_steps)
-        return plan(w)
-
-
-def run_newmark(
-    integrator: NewmarkIntegrator,
-    f: np.ndarray,
-    x0: np.ndarray,
-    v0: np.ndarray,
-    kicks: dict[int, np.ndarray],
-    plans: PlanCache | None = None,
-) -> Response:
-    """``integrator(f, x0, v0)`` with the state changes ``kicks`` (sample -> ``[dx, dv]``) added.
-
-    The same recurrence as :class:`~vbisi.model.integration.NewmarkIntegrator` (its step matrix,
-    about the first load's static equilibrium), the changes entering as inputs at their samples;
-    the accelerations are the equation of motion at each sample.
-    """
-    f = np.asarray(f, dtype=float)
-    n_steps, n = f.shape
-    K, step = integrator.K, integrator.step
-    x_static = np.linalg.solve(K, f[0]) if integrator.static else np.zeros(n)
-    df = f - K @ x_static
-    w = np.empty((n_steps, 2 * n))
-    w[0, :n], w[0, n:] = x0 - x_static, v0
-    w[1:] = df[:-1] @ step[:, 2 * n : 3 * n].T + df[1:] @ step[:, 3 * n :].T
-    for k, ds in kicks.items():
-        w[k] += ds
-    plans = PlanCache(step[:, : 2 * n]) if plans is None else plans
-    s = plans(w)
-    xs, vs = s[:, :n] + x_static, s[:, n:]
-    xs[0], vs[0] = x0, v0
-    return Response(xs, vs, (f - vs @ integrator.C.T - xs @ K.T) @ integrator.Minv.T)
-
-
-def run_modal(
-    integrator: ModalIntegrator,
-    f: np.ndarray,
-    kicks: dict[int, tuple[np.ndarray, np.ndarray]],
-    plans: PlanCache | None = None,
-) -> Response:
-    """``integrator(f)`` from rest with the modal state changes ``kicks`` (sample -> ``(dq, dv)``).
-
-    The recurrence of :class:`~vbisi.model.integration.ModalIntegrator` (its coefficients), the
-    changes entering as inputs at their samples; the accelerations are the equation of motion
-    at each sample.
-    """
-    f = np.asarray(f, dtype=float)
-    coef = integrator.coef
-    n_steps, n = f.shape
-    w = np.empty((n, n_steps, 2))
-    w[:, 0, :] = 0.0
-    w[:, 1:, 0] = (coef[4] * f[:-1] + coef[5] * f[1:]).T
-    w[:, 1:, 1] = (coef[6] * f[:-1] + coef[7] * f[1:]).T
-    for k, (dq, dv) in kicks.items():
-        w[:, k, 0] += dq
-        w[:, k, 1] += dv
-    plans = PlanCache(integrator.A) if plans is None else plans
-    s = plans(w)
-    q, qd = s[..., 0].T.copy(), s[..., 1].T.copy()
-    q[0], qd[0] = 0.0, 0.0
-    return Response(q, qd, f - integrator.cm * qd - integrator.w2 * q)
