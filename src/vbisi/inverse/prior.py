@@ -30,7 +30,14 @@ import numpy as np
 from vbisi.errors import InputError
 from vbisi.model.params import TYRE_UNKNOWNS, VEHICLE_UNKNOWNS, parameter_names
 
-__all__ = ["DEFAULT_PRIOR", "PRIOR_GROUPS", "LogPrior", "PriorWidths"]
+__all__ = [
+    "DEFAULT_PRIOR",
+    "PRIOR_GROUPS",
+    "LogPrior",
+    "PriorWidths",
+    "common_update",
+    "spread_common_variance",
+]
 
 PRIOR_GROUPS = ("vehicle", "mass", "damping", "stiffness", "element", "tyre_damping")
 """The groups of :class:`PriorWidths` (``[method] prior_sigma = {vehicle = ..., ...}``)."""
@@ -273,6 +280,97 @@ class LogPrior:
         if not self.is_diagonal:
             out["covariance_log"] = self.covariance.tolist()
         return out
+
+
+def spread_common_variance(values, sigma, level: float = 0.95) -> float:
+    """The common variance ``c`` that the spread of several runs' estimates says their mean has.
+
+    Runs' speed scales are independent draws ``s_i ~ N(1, sigma_s^2)`` with ``sigma_s`` unknown;
+    their prior ``N(1, sigma_i^2)`` states a width per run. A joint fit with a shared road sees the
+    scales' differences (to a few 1e-4) but not their mean (the road block follows the runs' mean
+    scale; the bridge adds nothing measurable: docs/robustness.md), so the mean's interval is its
+    prior's, ``sqrt(sum sigma_i^2) / N``, however far the runs spread. With ``sigma_s``
+    estimated from the runs' own spread ``S^2`` (``N - 1`` degrees of freedom), ``(mean - 1) /
+    (S / sqrt(N))`` is Student-t, so the Gaussian interval of the mean at ``level`` holds it when
+    its variance is ``tau^2 S^2 / N``, ``tau = t_{N-1} / z`` at ``level`` (1.123 for 12 runs at 95
+    %). ``c`` is what that lacks of the prior's ``sum sigma_i^2 / N^2``: added to every pair of
+    the runs' prior covariance (``D + c 11'``, :func:`common_update`) it gives the mean that
+    variance and leaves the differences as they were.
+
+    Parameters
+    ----------
+    values : array_like, shape (N,)
+        The runs' estimates (dimensionless speed scales, or any quantity in the units of ``sigma``).
+    sigma : array_like, shape (N,)
+        Their prior standard deviations, same units.
+    level : float
+        The intervals' level.
+
+    Returns
+    -------
+    float
+        ``max(0, tau^2 S^2 / N - sum sigma_i^2 / N^2)``, units of ``sigma`` squared; 0 for fewer
+        than three runs (a spread of two says too little) or a spread within the prior's.
+    """
+    import scipy.stats  # (scipy.stats is slow to import: only here)
+
+    v = np.ravel(np.asarray(values, dtype=float))
+    s = np.ravel(np.asarray(sigma, dtype=float))
+    n = v.size
+    if n < 3 or s.size != n:
+        return 0.0
+    q = 0.5 + 0.5 * level
+    tau = float(scipy.stats.t.ppf(q, n - 1) / scipy.stats.norm.ppf(q))
+    c = tau**2 * float(np.var(v, ddof=1)) / n - float(np.sum(s**2)) / n**2
+    return max(c, 0.0)
+
+
+def common_update(
+    mean: np.ndarray | None, cov: np.ndarray, idx, sigma, c: float, center: float = 1.0
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """A Gaussian posterior recomputed for a common component added to some parameters' prior.
+
+    The posterior ``N(mean, cov)`` was obtained with the prior of the parameters ``idx``
+    independent, ``N(center, diag(sigma^2))``; this is the posterior, exactly (a Gaussian
+    likelihood, as the Laplace approximation's), under the prior ``N(center, D + c 11')`` on them
+    instead, every other prior term unchanged. With ``g = D^-1 1`` (zero off ``idx``),
+    ``(D + c 11')^-1 = D^-1 - gamma g g'``, ``gamma = c / (1 + c 1'D^-1 1)``, so the posterior
+    precision loses ``gamma g g'`` (Sherman-Morrison):
+
+    ``cov' = cov + gamma (cov g)(cov g)' / (1 - gamma g' cov g)``,
+    ``mean' = mean + gamma g'(mean - center) cov' g``.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (m,), or None
+        Posterior mean (the MAP estimate); None: the covariance only.
+    cov : ndarray, shape (m, m)
+        Its covariance.
+    idx : sequence of int
+        The parameters that share the common component (at least one).
+    sigma : array_like, shape (len(idx),)
+        Their independent prior standard deviations (the units of ``mean``).
+    c : float
+        The common component's variance (>= 0; :func:`spread_common_variance`).
+    center : float
+        Their prior mean.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``mean'`` (None with ``mean`` None) and ``cov'``; the inputs themselves where ``c`` is 0.
+    """
+    if not c > 0:
+        return mean, cov
+    idx = np.asarray(idx, dtype=int)
+    g = np.zeros(cov.shape[0])
+    g[idx] = 1.0 / np.asarray(sigma, dtype=float) ** 2
+    gamma = c / (1.0 + c * g.sum())
+    cg = cov @ g
+    new_cov = cov + gamma * np.outer(cg, cg) / (1.0 - gamma * (g @ cg))
+    if mean is None:
+        return None, new_cov
+    return mean + gamma * float(g[idx] @ (mean[idx] - center)) * (new_cov @ g), new_cov
 
 
 def _single_names(names: Sequence[str]) -> tuple[str, ...]:
