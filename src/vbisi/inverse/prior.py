@@ -295,7 +295,7 @@ def spread_common_variance(values, sigma, level: float = 0.95) -> float:
     its variance is ``tau^2 S^2 / N``, ``tau = t_{N-1} / z`` at ``level`` (1.123 for 12 runs at 95
     %). ``c`` is what that lacks of the prior's ``sum sigma_i^2 / N^2``: added to every pair of
     the runs' prior covariance (``D + c 11'``, :func:`common_update`) it gives the mean that
-    variance and leaves the differences as they were.
+    variance and leaves the differences' prior as it was (exactly where the widths are equal).
 
     Parameters
     ----------
