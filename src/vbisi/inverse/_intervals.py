@@ -16,6 +16,7 @@ from vbisi.inverse._optimizers import Counter, map_cost
 from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
 from vbisi.inverse.noise import fit_check
 from vbisi.inverse.objective import Objective
+from vbisi.inverse.prior import common_update, spread_common_variance
 from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG
 
 FIT_SAMPLES = 32
@@ -106,6 +107,7 @@ def laplace_uncertainty(
             cov = np.linalg.pinv(
                 data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
             )
+    cov = _common_scales(cov, n, nuisance_cols)
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
     sd_all = np.sqrt(np.clip(np.diag(cov), 0, None))
@@ -165,6 +167,25 @@ def laplace_uncertainty(
         out["prior"] = log_prior.to_json()
     mark_determined(out)
     return out, fit
+
+
+def _common_scales(cov: np.ndarray, n: int, nuisance_cols) -> np.ndarray:
+    """The covariance with the runs' speed scales' common component that their spread implies.
+
+    A shared road sees the runs' scales' differences but not their mean, which the scales'
+    independent priors alone then fix at ``sqrt(sum sigma_i^2) / N`` however far the runs spread
+    (docs/robustness.md). With three or more free scales, their prior is taken as ``D + c 11'``,
+    ``c`` from their spread (:func:`vbisi.inverse.prior.spread_common_variance`), and the
+    posterior covariance recomputed exactly for it (:func:`vbisi.inverse.prior.common_update`);
+    ``c = 0`` (a spread within the prior's) returns ``cov`` itself. The estimate is the fit's.
+    """
+    idx = [i for i, col in enumerate(nuisance_cols) if col[0].startswith("speed_scale[")]
+    if len(idx) < 3:
+        return cov
+    values = [nuisance_cols[i][1] for i in idx]
+    sigma = [nuisance_cols[i][3] for i in idx]
+    _, cov = common_update(None, cov, [n + i for i in idx], sigma, spread_common_variance(values, sigma))
+    return cov
 
 
 class _StackedJacobian:
