@@ -92,6 +92,7 @@ from vbisi.inverse.nuisance import (
 from vbisi.inverse.objective import Objective
 from vbisi.inverse.options import DEFAULT_WEIGHTING, JOINT_OPTIMIZERS, WEIGHTINGS, IdentifyOptions
 from vbisi.inverse.prior import DEFAULT_PRIOR, LogPrior, PriorWidths
+from vbisi.inverse.profile import profile_f1
 from vbisi.inverse.result import IdentificationResult, JointResult
 from vbisi.inverse.signals import ar_whiten
 from vbisi.model.bridge import natural_frequencies
@@ -424,7 +425,8 @@ def _one_result(state, fit, extra, start, prior, rng, o, freq, whitening, passes
         unc, check = laplace_uncertainty(
             objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
         )
-        if unc is not None:
+        if unc is not None:  # the headline's interval checked by the MAP cost's profile in f1
+            profile_f1(unc, objective, theta, prior, state["log_prior"], s2, freq)
             unc, check = join_modes(unc, check, other_optima(extra.get("runs")), known)
         if unc is not None and passes and unc_none is not None:
             hull_intervals(unc, unc_none)
