@@ -32,7 +32,10 @@ PROFILE_JACOBIANS = 4
 PROFILE_STEPS = 3
 """Secant steps at most, each side, where an end is moved (each one brief refit)."""
 PROFILE_TOL = 0.25
-"""A moved end is accepted where its rise is within this of :data:`PROFILE_LEVEL` (chi-square units)."""
+"""Chi-square units: an end is moved where its rise is below :data:`PROFILE_LEVEL` by more than
+this, and a moved end is accepted where its rise is within this of it (the held f1 falls short
+of its target by a little, ``PROFILE_PIN`` against the data's pull: a quadratic valley's end
+rises by a hair less than the level)."""
 PROFILE_GROW = 4.0
 """A step moves an end at most this many times its distance from the estimate (in log f1)."""
 PROFILE_REACH = 3.0
@@ -112,7 +115,8 @@ def profile_f1(
     the rest is refitted briefly (:data:`PROFILE_JACOBIANS` Jacobians of least squares) with
     log f1 held by :class:`PinnedF1`, and the rise of :func:`posterior_cost` (data weighted by
     ``1 / (s2 * inflation)``, the fit check's inflation, as the Laplace covariance is) over the
-    estimate's is taken. An end whose rise is below ``level`` is moved out by secant steps in
+    estimate's is taken. An end whose rise is below ``level`` (by more than
+    :data:`PROFILE_TOL`) is moved out by secant steps in
     ``sqrt(rise)`` (at most ``steps``, each at most :data:`PROFILE_GROW` times the distance,
     within :data:`PROFILE_REACH` prior log-sds) to where the rise reaches ``level`` (within
     :data:`PROFILE_TOL`; between two tried points, interpolated). Then every parameter's and
@@ -201,7 +205,7 @@ def profile_f1(
             d = [abs(p[0]) for p in pts]
             z = [np.sqrt(max(p[1] - ref, 0.0)) for p in pts]
             rises = [p[1] - ref for p in pts]
-            if rises[0] >= level or any(abs(r - level) <= PROFILE_TOL for r in rises):
+            if rises[0] >= level - PROFILE_TOL or any(abs(r - level) <= PROFILE_TOL for r in rises):
                 break
             above = [k for k, r in enumerate(rises) if r >= level]
             if above:  # bracketed: the secant in sqrt(rise) between the last below and the first above
@@ -234,7 +238,7 @@ def profile_f1(
             "moved": False,
             "reached": bool(max(rises) >= level - PROFILE_TOL),
         }
-        if rises[0] < level:
+        if rises[0] < level - PROFILE_TOL:
             lt, th_end = end
             info["moved"] = True
             info["f1_hz"] = float(np.exp(lf0 + lt))
