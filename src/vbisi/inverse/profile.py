@@ -256,17 +256,25 @@ def profile_f1(
 
 def _end(pts, rises, level):
     """(log f1 shift, theta) of an end: interpolated in sqrt(rise) between the last point below
-    ``level`` and the first at or above it, else the farthest point tried."""
+    ``level`` and the first at or above it; else extrapolated so through the two farthest,
+    where the farthest is within :data:`PROFILE_TOL` below ``level``; else the farthest point
+    tried (an end that stopped short)."""
+    z = [np.sqrt(max(r, 0.0)) for r in rises]
     for k in range(1, len(pts)):
         if rises[k] >= level > rises[k - 1]:
-            z0, z1 = np.sqrt(max(rises[k - 1], 0.0)), np.sqrt(rises[k])
-            w = (np.sqrt(level) - z0) / (z1 - z0)
-            d = (1 - w) * pts[k - 1][0] + w * pts[k][0]
-            th = np.exp((1 - w) * np.log(pts[k - 1][2]) + w * np.log(pts[k][2]))
-            return d, th
+            w = (np.sqrt(level) - z[k - 1]) / (z[k] - z[k - 1])
+            return _between(pts[k - 1], pts[k], w)
     if rises[0] >= level:  # the first point already reaches it: the Laplace end's own
         return pts[0][0], pts[0][2]
+    if len(pts) > 1 and rises[-1] >= level - PROFILE_TOL and z[-1] > z[-2]:
+        return _between(pts[-2], pts[-1], (np.sqrt(level) - z[-2]) / (z[-1] - z[-2]))
     return pts[-1][0], pts[-1][2]
+
+
+def _between(a, b, w: float):
+    """(log f1 shift, theta) at ``w`` of the way from profile point ``a`` to ``b`` (in log)."""
+    d = (1 - w) * a[0] + w * b[0]
+    return d, np.exp((1 - w) * np.log(a[2]) + w * np.log(b[2]))
 
 
 def _widen(unc: dict, theta_end: np.ndarray, f1_end: float, known) -> None:
