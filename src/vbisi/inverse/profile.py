@@ -34,15 +34,17 @@ PROFILE_STEPS = 3
 PROFILE_TOL = 0.25
 """Chi-square units: an end is moved where its rise is below :data:`PROFILE_LEVEL` by more than
 this, and a moved end is accepted where its rise is within this of it (the held f1 falls short
-of its target by a little, ``PROFILE_PIN`` against the data's pull: a quadratic valley's end
+of its target by a little, :data:`PROFILE_PIN` against the data's pull: a quadratic valley's end
 rises by a hair less than the level)."""
 PROFILE_GROW = 4.0
 """A step moves an end at most this many times its distance from the estimate (in log f1)."""
 PROFILE_REACH = 3.0
 """The farthest an end is moved: this many of f1's prior log-sds from the estimate (1 in log
 without a prior); an end that does not reach :data:`PROFILE_LEVEL` there stops there."""
-PROFILE_PIN = 1e-3
-"""The log-width of the row that holds log f1 at its target during a refit."""
+PROFILE_PIN = 0.01
+"""The width of the row that holds log f1 at its target during a refit, as a fraction of f1's
+Laplace log-sd: the pin carries 10^4 times the information the data and the prior have on
+log f1, so the held f1 falls short of its target by about 10^-4 of the distance."""
 
 
 class PinnedF1:
@@ -60,10 +62,10 @@ class PinnedF1:
     target : float
         log f1 (Hz) to hold.
     width : float
-        The row's log-width (:data:`PROFILE_PIN`).
+        The row's width in log f1 (:func:`profile_f1`: :data:`PROFILE_PIN` times f1's Laplace log-sd).
     """
 
-    def __init__(self, base, prior: np.ndarray, known, target: float, width: float = PROFILE_PIN):
+    def __init__(self, base, prior: np.ndarray, known, target: float, width: float):
         self.base, self.prior, self.known = base, np.asarray(prior, dtype=float), known
         self.target, self.width = float(target), float(width)
         self.n = self.prior.size
@@ -185,7 +187,7 @@ def profile_f1(
     def point(d: float):
         """(log f1 - lf0, cost, theta) of the brief refit with log f1 held at lf0 + d."""
         start = theta * np.exp(direction * d)
-        pin = PinnedF1(log_prior, prior, known, lf0 + d)
+        pin = PinnedF1(log_prior, prior, known, lf0 + d, PROFILE_PIN * np.sqrt(var))
         th = least_squares(counter, prior, start, known, jacobians * (theta.size + 1), log_prior=pin, s2=s2i,
                            freq=freq)[0]  # fmt: skip
         cost = posterior_cost(counter.value(th), th, prior, log_prior, s2i, known, freq)
@@ -238,8 +240,9 @@ def profile_f1(
             "moved": False,
             "reached": bool(max(rises) >= level - PROFILE_TOL),
         }
-        if rises[0] < level - PROFILE_TOL:
-            lt, th_end = end
+        lt, th_end = end
+        edge = float(np.log(lo if side == "lower" else hi) - lf0)
+        if rises[0] < level - PROFILE_TOL and abs(lt) > abs(edge):  # the end lies beyond Laplace's
             info["moved"] = True
             info["f1_hz"] = float(np.exp(lf0 + lt))
             _widen(unc, th_end, float(np.exp(lf0 + lt)), known)
