@@ -425,9 +425,10 @@ def _one_result(state, fit, extra, start, prior, rng, o, freq, whitening, passes
         unc, check = laplace_uncertainty(
             objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
         )
-        if unc is not None:  # the headline's interval checked by the MAP cost's profile in f1
-            profile_f1(unc, objective, theta, prior, state["log_prior"], s2, freq)
+        if unc is not None:
             unc, check = join_modes(unc, check, other_optima(extra.get("runs")), known)
+            # the headline's interval checked by the MAP cost's profile in f1 (only widens)
+            profile_f1(unc, objective, theta, prior, state["log_prior"], s2, freq)
         if unc is not None and passes and unc_none is not None:
             hull_intervals(unc, unc_none)
         if unc is not None and "nuisance" in unc:

@@ -112,7 +112,9 @@ def profile_f1(
 ) -> dict:
     """Check f1's 95 % interval by the profile of the MAP cost at its ends; widen it where short.
 
-    Where ``unc["f1_hz"]`` is ``determined``, each end of its ``ci95`` is tried: from the
+    Where ``unc["f1_hz"]`` is ``determined``, each end of its ``ci95`` (the Laplace interval,
+    joined over other optima by :func:`~vbisi.inverse._intervals.join_modes` where it was: the
+    check comes after it, so an interval is never narrower than without it) is tried: from the
     estimate moved there along the Laplace posterior's regression on log f1 (``C g / g'C g``),
     the rest is refitted briefly (:data:`PROFILE_JACOBIANS` Jacobians of least squares) with
     log f1 held by :class:`PinnedF1`, and the rise of :func:`posterior_cost` (data weighted by
