@@ -217,7 +217,7 @@ def profile_f1(
                 w = (np.sqrt(level) - z[k - 1]) / (z[k] - z[k - 1])
                 dn = d[k - 1] + w * (d[k] - d[k - 1])
             else:  # beyond the farthest: the secant through it and the one before (the estimate first)
-                if d[-1] >= reach:
+                if d[-1] >= reach * (1 - 1e-3):  # (a held f1 falls a hair short of the reach)
                     break
                 d1, z1 = (0.0, 0.0) if len(pts) < 2 else (d[-2], z[-2])
                 slope = (z[-1] - z1) / (d[-1] - d1) if d[-1] > d1 else 0.0
