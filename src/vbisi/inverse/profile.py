@@ -7,8 +7,9 @@ wrong f1 reads as ``determined``. :func:`profile_f1` holds f1 at each end of its
 by one more residual row (:class:`PinnedF1`), refits the rest briefly, and where the MAP cost
 rose by less than the chi-square(1) 95 % point :data:`PROFILE_LEVEL` it moves that end out to
 where the profile reaches it (a few secant steps, bounded) and widens the intervals to hold the
-quantities' values there. Where both ends rise by at least that, the intervals are left as
-they are (bit for bit).
+quantities' values there. Where both ends rise by at least that (less :data:`PROFILE_TOL`),
+the intervals are left as they are (bit for bit). It runs after the modes' join, so it only
+widens.
 
 One crossing only (:func:`vbisi.inverse.identify.identify`); a joint fit is not profiled yet.
 """
