@@ -92,6 +92,7 @@ from vbisi.inverse.nuisance import (
 from vbisi.inverse.objective import Objective
 from vbisi.inverse.options import DEFAULT_WEIGHTING, JOINT_OPTIMIZERS, WEIGHTINGS, IdentifyOptions
 from vbisi.inverse.prior import DEFAULT_PRIOR, LogPrior, PriorWidths
+from vbisi.inverse.profile import profile_f1
 from vbisi.inverse.result import IdentificationResult, JointResult
 from vbisi.inverse.signals import ar_whiten
 from vbisi.model.bridge import natural_frequencies
@@ -426,6 +427,8 @@ def _one_result(state, fit, extra, start, prior, rng, o, freq, whitening, passes
         )
         if unc is not None:
             unc, check = join_modes(unc, check, other_optima(extra.get("runs")), known)
+            # the headline's interval checked by the MAP cost's profile in f1 (only widens)
+            profile_f1(unc, objective, theta, prior, state["log_prior"], s2, freq)
         if unc is not None and passes and unc_none is not None:
             hull_intervals(unc, unc_none)
         if unc is not None and "nuisance" in unc:
