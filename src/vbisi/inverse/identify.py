@@ -383,9 +383,12 @@ def _residual_refit(state: dict, fit, extra, prior, rng, o: IdentifyOptions, fre
     extra["nfev_unweighted"] = nfev
     unc_none = None
     if o.uncertainty and noise.n_eff > 0 and RESIDUAL_INTERVALS == "hull":
-        unc_none, _ = laplace_uncertainty(
+        unc_none, check_none = laplace_uncertainty(
             objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
         )
+        if unc_none is not None:  # the unweighted fit's intervals as a plain fit reports them
+            unc_none, _ = join_modes(unc_none, check_none, other_optima(extra.get("runs")), objective.known)
+            profile_f1(unc_none, objective, theta, prior, state["log_prior"], noise.s2, freq)
     passes, whitening = 0, None
     for passes in range(1, RESIDUAL_PASSES + 1):
         # The AR filter of what the model does not explain at the current optimum.
