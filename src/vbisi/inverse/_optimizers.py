@@ -525,6 +525,10 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
     from vbisi.inverse.varpro import screen_bridge
 
     kw = {"log_prior": log_prior, "s2": s2, "freq": freq}
+    subset = getattr(counter.objective, "start_subset", None)  # a joint problem of many crossings
+    plan = subset(prior, start, log_prior) if subset is not None else None
+    if plan is not None:
+        return robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw)
     theta, fun, nit, ok, msg, extra = least_squares(counter, prior, start, known, budget, **kw)
     cost0 = map_cost(extra, counter, theta, prior, log_prior, s2, freq, known)
     runs = [{"start": "given", "fun": fun, "map_cost": cost0, "theta": np.array(theta, float)}]
@@ -575,6 +579,82 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
     extra = dict(extra)
     extra["runs"] = runs
     return theta, fun, nit, ok, f"robust ({len(runs)} run{'s' * (len(runs) > 1)}): {msg}", extra
+
+
+def robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw):
+    """:func:`robust` of a joint problem of many crossings, its starts run on a subset of them.
+
+    The starts of :func:`robust` exist to find the basin of the bridge's stiffness-to-mass
+    ratio (a least-squares fit from the wrong side of it stops in a local minimum 17 % off) and
+    to report second optima (``extra["runs"]``, for :func:`vbisi.inverse._intervals.join_modes`).
+    Both are properties of the shared bridge and vehicle, which a subset of the crossings spread
+    over the campaign already sees; each full start costs O(N) per Jacobian and its iterations
+    grow with N. So: every start on the subset (``plan``, the problem's ``start_subset``), then
+    one full least-squares run from the subset's best (its shared parameters and its crossings'
+    nuisances, the other crossings' at their prior means); each other optimum of the subset is
+    rescored on the full problem (its MAP cost at the embedded point, the other crossings'
+    nuisances the best full run's: an upper bound of that mode's cost, not refitted; at their
+    prior means instead, the registered offsets, the bound was ~1e8 at N = 25, useless) and
+    refitted fully from there where that bound lies within
+    :data:`vbisi.inverse._intervals.MODE_COST` of the best full run's cost and its f1 differs
+    from the subset's best's by more than :data:`SUBSET_SAME_MODE` (another mode that the
+    intervals might join). The subset's evaluations count in ``counter.nfev`` (each is of a
+    smaller problem).
+
+    ``plan``: ``(problem, prior, start, log_prior, embed, info)``, the subset's problem, reference
+    vector, start and prior, ``embed`` mapping the subset's vector into the full one, and
+    ``info`` (a dict: which crossings, of how many) for ``extra["start_subset"]``.
+    """
+    from vbisi.inverse._intervals import MODE_COST
+
+    problem, sub_prior, sub_start, sub_log_prior, embed, info = plan
+    base, callback = counter.nfev, counter.callback
+    report = None if callback is None else (lambda n, best: callback(base + n, counter.best))
+    sub = Counter(problem, report)
+    sub_kw = {**kw, "log_prior": sub_log_prior}
+    *_, sub_extra = robust(sub, sub_prior, sub_start, known, budget, spread, rng, noise, **sub_kw)
+    counter.nfev += sub.nfev
+    found = sorted(sub_extra["runs"], key=lambda r: r["map_cost"])
+    n_theta = getattr(counter.objective, "n_theta", prior.size)
+
+    def f1_log(x) -> float:
+        return float(log_modal(np.asarray(x, dtype=float)[:n_theta], known)[0])
+
+    runs: list[dict] = []
+    best: tuple | None = None
+
+    def refit(r, base=None) -> None:
+        nonlocal best
+        left = budget_left(budget, counter.nfev, prior.size)
+        th, fu, ni, o, m, ex = least_squares(counter, prior, embed(r["theta"], base), known, left, **kw)
+        cost = map_cost(ex, counter, th, prior, kw["log_prior"], kw["s2"], kw["freq"], known)
+        runs.append({**r, "fun": fu, "map_cost": cost, "theta": np.array(th, float),
+                     "subset_map_cost": r["map_cost"], "refit": True})  # fmt: skip
+        if best is None or cost < best[0]:
+            best = (cost, th, fu, ni, o, m, ex)
+
+    refit(found[0])
+    f1_best = f1_log(found[0]["theta"])
+    for r in found[1:]:
+        assert best is not None
+        x = embed(r["theta"], best[1])
+        cost = map_cost({}, counter, x, prior, kw["log_prior"], kw["s2"], kw["freq"], known)
+        if cost - best[0] <= MODE_COST and abs(f1_log(r["theta"]) - f1_best) > np.log1p(SUBSET_SAME_MODE):
+            refit(r, best[1])
+        else:
+            runs.append({**r, "map_cost": cost, "theta": x, "subset_map_cost": r["map_cost"], "refit": False})
+    assert best is not None
+    _, theta, fun, nit, ok, msg, extra = best
+    extra = dict(extra)
+    extra["runs"] = runs
+    extra["start_subset"] = info
+    label = f"robust ({len(runs)} runs; the starts on {len(info['runs'])} of {info['of']} crossings)"
+    return theta, fun, nit, ok, f"{label}: {msg}", extra
+
+
+SUBSET_SAME_MODE = 1e-3
+"""A subset's optimum whose f1 lies within this fraction of the subset's best's is that mode
+(as :func:`vbisi.inverse._intervals.rescored_runs` takes it): rescored, not refitted."""
 
 
 SIDE_COST = 25.0

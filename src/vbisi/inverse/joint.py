@@ -34,6 +34,7 @@ from vbisi.inverse._optimizers import draw_start
 from vbisi.inverse.noise import estimate_noise_rms, propagated_noise
 from vbisi.inverse.nuisance import NUISANCE_NAMES, NUISANCE_STEPS, OFFSET_STEP, Nuisance, nuisance_objective
 from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate, bridge_positions
+from vbisi.inverse.prior import LogPrior
 from vbisi.inverse.result import JointResult
 from vbisi.inverse.signals import ResidualFilter, uniform_grid
 from vbisi.inverse.statistics import run_statistics
@@ -1291,6 +1292,13 @@ class RunNuisance:
         return self._build(np.asarray(values, dtype=float)) if self.moves else self.measured
 
 
+START_SUBSET_ABOVE = 16
+"""Above this many crossings the joint ``"robust"`` strategy runs its starts on a subset
+(:meth:`JointProblem.start_subset`); at or below it, on all of them."""
+START_SUBSET = 12
+"""The crossings of that subset (spread evenly over the campaign, run 0 first)."""
+
+
 STRUCTURED_RUNS = 8
 """From this many crossings a joint fit's least squares takes its Jacobian by blocks and steps
 from its normal equations (:func:`vbisi.inverse._optimizers.trf_blocks`, scipy's TRF from
@@ -1623,6 +1631,53 @@ class JointProblem:
             return out
 
         return jac
+
+    def start_subset(self, prior_x: np.ndarray, start_x: np.ndarray, log_prior) -> tuple | None:
+        """The ``"robust"`` strategy's starts on :data:`START_SUBSET` of the crossings, spread over
+        the campaign (:func:`vbisi.inverse._optimizers.robust_by_subset`); None from
+        :data:`START_SUBSET_ABOVE` crossings down, or with a vehicle per crossing.
+
+        Returns ``(problem, prior, start, log_prior, embed, info)``: the subset's problem (its
+        crossings with their weights, nuisances and registered positions; run 0 among them, so
+        that its frame is the problem's), its reference vector, start and prior (the full
+        prior's marginal: the nuisances are independent of theta and of each other), ``embed``
+        (the subset's vector into the full one, every other crossing's nuisances at their prior
+        means: their registered values) and ``info`` (``runs``: the subset's crossings, ``of``:
+        how many in all).
+        """
+        j = self.joint
+        if j.n_runs <= START_SUBSET_ABOVE or not j.share_vehicle:
+            return None
+        idx = np.unique(np.round(np.linspace(0, j.n_runs - 1, START_SUBSET)).astype(int))
+        sub_joint = JointObjective(
+            [j.objectives[i] for i in idx], share_vehicle=True, road=j.road_mode, weights=j.weights[idx],
+            reverse=j.reverse[idx],
+        )  # fmt: skip
+        sub_joint.noise_rms = None if j.noise_rms is None else j.noise_rms[idx]
+        sub_joint.executor, sub_joint.registration = j.executor, j.registration
+        problem = JointProblem(sub_joint, [self.runs[i] for i in idx])
+        cols, a = [np.arange(self.n_theta)], self.n_theta
+        for i, r in enumerate(self.runs):
+            if i in idx:
+                cols.append(np.arange(a, a + len(r.free)))
+            a += len(r.free)
+        keep = np.concatenate(cols)
+        size = self.n_theta + self.n_nuisance
+        sub_prior = log_prior
+        if log_prior is not None and log_prior.n == size:
+            sub_prior = LogPrior(
+                tuple(log_prior.names[k] for k in keep), log_prior.covariance[np.ix_(keep, keep)]
+            )
+
+        def embed(x_sub: np.ndarray) -> np.ndarray:
+            x = np.ones(size)
+            x[: self.n_theta] = np.asarray(x_sub, dtype=float)[: self.n_theta]
+            x[keep] = x_sub
+            return x
+
+        prior_x, start_x = np.asarray(prior_x, dtype=float), np.asarray(start_x, dtype=float)
+        info = {"runs": [int(i) for i in idx], "of": j.n_runs}
+        return problem, prior_x[keep], start_x[keep], sub_prior, embed, info
 
     def screen_starts(self, prior_x: np.ndarray) -> tuple[list[tuple[str, np.ndarray]], dict]:
         """The further starts of the ``"robust"`` strategy for a joint problem.
