@@ -20,10 +20,12 @@ import pytest
 
 import vbisi.inverse.joint as joint_module
 from _paper_campaign import simulated_runs
+from vbisi.inverse.compiled import _axle_shapes
 from vbisi.inverse.identify import identify
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance
 from vbisi.inverse.nuisance import Nuisance
 from vbisi.inverse.prior import LogPrior
+from vbisi.model.bridge import shape_values
 
 BIASES = (0.35, -0.28, 0.5, -0.41)
 """m added to the true positions of each crossing (its GPS bias)."""
@@ -117,3 +119,44 @@ def test_a_fit_by_subset_reaches_the_full_fit(campaign, monkeypatch):
     best = [min(r["map_cost"] for r in f.extra["runs"]) for f in (a, b)]
     assert best[1] == pytest.approx(best[0], abs=0.05)
     assert all(np.isfinite(r["map_cost"]) and np.isfinite(r["subset_map_cost"]) for r in runs)
+
+
+def test_the_shape_functions_interpolate_a_cubic_and_its_slope():
+    # Hermite shape functions reproduce any cubic on an element from its nodal values and slopes.
+    length, ne = 20.0, 7
+    l = length / ne
+    x = np.r_[np.linspace(-1.0, 21.0, 301), 0.0, length, 3 * l]
+    dofs, N, dN = shape_values(x, length, ne, rigid_nodes=())  # no support: every DOF free
+    assert dofs.min() >= 0
+    c = np.array([0.3, -1.2, 0.45, -0.02])
+    y = np.polynomial.polynomial.polyval(np.arange(ne + 1) * l, c)
+    dy = np.polynomial.polynomial.polyval(np.arange(ne + 1) * l, np.polynomial.polynomial.polyder(c))
+    nodal = np.column_stack([y, dy]).ravel()
+    on = (x >= 0) & (x <= length)
+    P = np.polynomial.polynomial
+    np.testing.assert_allclose(np.sum(N * nodal[dofs], axis=1)[on], P.polyval(x[on], c), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.sum(dN * nodal[dofs], axis=1)[on],
+                               np.polynomial.polynomial.polyval(x[on], np.polynomial.polynomial.polyder(c)),
+                               rtol=0, atol=1e-12)  # fmt: skip
+    assert np.all(N[~on] == 0.0) and np.all(dN[~on] == 0.0)
+    d2, N2, none = shape_values(x, length, ne, rigid_nodes=(), derivatives=False)
+    assert none is None
+    np.testing.assert_array_equal(d2, dofs)
+    np.testing.assert_array_equal(N2, N)
+
+
+def test_the_axles_shapes_are_each_axles_shape_values(campaign):
+    # Both axles in one call: each axle's elements and values as shape_values gives them alone.
+    objs, _ = campaign
+    known = objs[0].known
+    x = objs[0].measurement.x + 0.123
+    shapes, k_start, k_stop = _axle_shapes(x, known, objs[0].fast._consts[17])
+    for i in range(2):
+        dofs, N, _ = shape_values(x[:, i], known.length, known.n_elements, known.rigid_nodes)
+        np.testing.assert_array_equal(shapes[2 * i + 1], N)
+        e = shapes[2 * i]
+        ref = shape_values((e + 0.5) * known.length / known.n_elements, known.length, known.n_elements,
+                           known.rigid_nodes)[0]  # fmt: skip
+        np.testing.assert_array_equal(ref, dofs)  # the same element
+    on = np.flatnonzero(np.any(shapes[1] != 0, axis=1) | np.any(shapes[3] != 0, axis=1))
+    assert (k_start, k_stop) == (on[0] - 1, on[-1] + 1)

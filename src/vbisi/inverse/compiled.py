@@ -1047,17 +1047,19 @@ def _axle_shapes(x: np.ndarray, known, dof_table: np.ndarray) -> tuple[list, int
     ``([elem1, N1, elem2, N2], k_start, k_stop)``.
     """
     ne = known.n_elements
+    # Both axles in one call (a moved crossing rebuilds them at every offset a joint fit tries).
+    _, N, _ = shape_values(x, known.length, ne, known.rigid_nodes, derivatives=False)
+    # Element index as shape_values locates it (equal elements); zero N off-span. The element
+    # table checked once, at each element's middle (shape_values' DOFs depend on the element).
+    l = known.length / ne
+    elem = np.clip(np.floor(x / l), 0, ne - 1).astype(np.int64)
+    mid = shape_values((np.arange(ne) + 0.5) * l, known.length, ne, known.rigid_nodes, False)[0]
+    if np.any((dof_table != mid) & (mid >= 0)):  # pragma: no cover - a bug guard
+        raise AssertionError("shape-function DOFs disagree with the element table")
     shapes = []
-    on_any = np.zeros(x.shape[0], dtype=bool)
     for i in range(2):
-        dofs, N, _ = shape_values(x[:, i], known.length, ne, known.rigid_nodes)
-        # Element index as shape_values locates it (equal elements); zero N off-span.
-        elem = np.clip(np.floor(x[:, i] / (known.length / ne)), 0, ne - 1).astype(np.int64)
-        keep = dofs >= 0
-        if np.any(dof_table[elem][keep] != dofs[keep]):  # pragma: no cover - a bug guard
-            raise AssertionError("shape-function DOFs disagree with the element table")
-        shapes += [np.ascontiguousarray(elem), np.ascontiguousarray(N, dtype=float)]
-        on_any |= np.any(N != 0.0, axis=1)
+        shapes += [np.ascontiguousarray(elem[:, i]), np.ascontiguousarray(N[:, i], dtype=float)]
+    on_any = np.any(N != 0.0, axis=(1, 2))
     on_idx = np.flatnonzero(on_any)
     if on_idx.size:
         # The bridge is at rest until the first axle arrives (zero force, zero state): start

@@ -1642,8 +1642,8 @@ class JointProblem:
         that its frame is the problem's), its reference vector, start and prior (the full
         prior's marginal: the nuisances are independent of theta and of each other), ``embed``
         (the subset's vector into the full one, every other crossing's nuisances at their prior
-        means: their registered values) and ``info`` (``runs``: the subset's crossings, ``of``:
-        how many in all).
+        means: their registered values, or ``base``'s, a full vector, where given) and ``info``
+        (``runs``: the subset's crossings, ``of``: how many in all).
         """
         j = self.joint
         if j.n_runs <= START_SUBSET_ABOVE or not j.share_vehicle:
@@ -1669,9 +1669,8 @@ class JointProblem:
                 tuple(log_prior.names[k] for k in keep), log_prior.covariance[np.ix_(keep, keep)]
             )
 
-        def embed(x_sub: np.ndarray) -> np.ndarray:
-            x = np.ones(size)
-            x[: self.n_theta] = np.asarray(x_sub, dtype=float)[: self.n_theta]
+        def embed(x_sub: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+            x = np.ones(size) if base is None else np.array(base, dtype=float)
             x[keep] = x_sub
             return x
 

@@ -141,7 +141,13 @@ def _locate(x: np.ndarray, length: float, n_elements: int):
     return e, xi, on, l
 
 
-def shape_values(x: np.ndarray, length: float, n_elements: int, rigid_nodes: tuple[int, ...] | None = None):
+def shape_values(
+    x: np.ndarray,
+    length: float,
+    n_elements: int,
+    rigid_nodes: tuple[int, ...] | None = None,
+    derivatives: bool = True,
+):
     """Hermite shape functions at positions ``x`` (Eqs. 12-13), zero off the bridge.
 
     Parameters
@@ -153,6 +159,8 @@ def shape_values(x: np.ndarray, length: float, n_elements: int, rigid_nodes: tup
     n_elements : int
     rigid_nodes : tuple of int or None
         Nodes of the rigid supports (:attr:`vbisi.model.params.Beam.rigid_nodes`); None: both ends.
+    derivatives : bool
+        False: ``dN`` is not computed (None; a moved crossing's axles need ``N`` alone).
 
     Returns
     -------
@@ -160,23 +168,32 @@ def shape_values(x: np.ndarray, length: float, n_elements: int, rigid_nodes: tup
         Indices into the free DOFs of the element's four DOFs; ``-1`` for a support DOF.
     N : ndarray, shape (..., 4)
         Shape function values (deflection per unit DOF).
-    dN : ndarray, shape (..., 4)
+    dN : ndarray, shape (..., 4), or None
         Their derivatives d/dx, 1/m.
     """
     e, xi, on, l = _locate(x, length, n_elements)
-    xi2, xi3 = xi * xi, xi * xi * xi
-    N = np.stack(
-        [1 - 3 * xi2 + 2 * xi3, l * (xi - 2 * xi2 + xi3), 3 * xi2 - 2 * xi3, l * (xi3 - xi2)],
-        axis=-1,
-    )
-    dN = np.stack(
-        [(-6 * xi + 6 * xi2) / l, 1 - 4 * xi + 3 * xi2, (6 * xi - 6 * xi2) / l, 3 * xi2 - 2 * xi],
-        axis=-1,
-    )
-    N = np.where(on[..., None], N, 0.0)
-    dN = np.where(on[..., None], dN, 0.0)
-    # Global DOF g = 2e..2e+3 -> free index (-1: a rigid support's deflection).
-    dofs = dof_index(n_elements, rigid_nodes)[2 * e[..., None] + np.arange(4)]
+    xi2 = xi * xi
+    xi3 = xi2 * xi
+    off = ~on
+    # Filled in place (the same expressions, so the same bits as stacking them): a moved
+    # crossing rebuilds its axles' shapes at every offset a joint fit tries.
+    N = np.empty((*xi.shape, 4))
+    N[..., 0] = 1 - 3 * xi2 + 2 * xi3
+    N[..., 1] = l * (xi - 2 * xi2 + xi3)
+    N[..., 2] = 3 * xi2 - 2 * xi3
+    N[..., 3] = l * (xi3 - xi2)
+    N[off] = 0.0
+    dN = None
+    if derivatives:
+        dN = np.empty_like(N)
+        dN[..., 0] = (-6 * xi + 6 * xi2) / l
+        dN[..., 1] = 1 - 4 * xi + 3 * xi2
+        dN[..., 2] = (6 * xi - 6 * xi2) / l
+        dN[..., 3] = 3 * xi2 - 2 * xi
+        dN[off] = 0.0
+    # Global DOF g = 2e..2e+3 -> free index (-1: a rigid support's deflection), by element.
+    table = dof_index(n_elements, rigid_nodes)[2 * np.arange(n_elements)[:, None] + np.arange(4)]
+    dofs = table[e]
     return dofs, N, dN
 
 
