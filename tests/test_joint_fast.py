@@ -101,7 +101,8 @@ def test_a_fit_by_subset_reaches_the_full_fit(campaign, monkeypatch):
     a, b = fits["full"], fits["subset"]
     assert a.success and b.success
     assert "start_subset" not in a.extra
-    assert b.extra["start_subset"] == {"runs": [0, 3], "of": 4}
+    assert {k: b.extra["start_subset"][k] for k in ("runs", "of")} == {"runs": [0, 3], "of": 4}
+    assert 0 < b.extra["start_subset"]["nfev"] < b.nfev
     # Both reach the one optimum: the estimate and the offsets within 0.1 posterior sd (the
     # TRF stops where the forward differences' noise stops it, from another start).
     ua, ub = a.uncertainty, b.uncertainty

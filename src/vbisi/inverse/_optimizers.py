@@ -592,10 +592,12 @@ def robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw
     grow with N. So: every start on the subset (``plan``, the problem's ``start_subset``), then
     one full least-squares run from the subset's best (its shared parameters and its crossings'
     nuisances, the other crossings' at their prior means); each other optimum of the subset is
-    rescored on the full problem (its MAP cost at the embedded point, the other crossings'
-    nuisances the best full run's: an upper bound of that mode's cost, not refitted; at their
-    prior means instead, the registered offsets, the bound was ~1e8 at N = 25, useless) and
-    refitted fully from there where that bound lies within
+    rescored on the full problem (its MAP cost at the best full run moved by the optimum's
+    difference from the subset's best, in the log-parameters of the shared parameters and the
+    subset's nuisances: an upper bound of that mode's cost, not refitted; the subset's values
+    put into the full run instead, or with the other crossings' nuisances at their registered
+    values, the bound was ~8e4 or ~8e7 above the best at N = 25 for the same mode, useless) and
+    refitted fully from there where that bound lies :data:`SUBSET_GAIN` below the best's, or within
     :data:`vbisi.inverse._intervals.MODE_COST` of the best full run's cost and its f1 differs
     from the subset's best's by more than :data:`SUBSET_SAME_MODE` (another mode that the
     intervals might join). The subset's evaluations count in ``counter.nfev`` (each is of a
@@ -603,7 +605,8 @@ def robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw
 
     ``plan``: ``(problem, prior, start, log_prior, embed, info)``, the subset's problem, reference
     vector, start and prior, ``embed`` mapping the subset's vector into the full one, and
-    ``info`` (a dict: which crossings, of how many) for ``extra["start_subset"]``.
+    ``info`` (a dict: which crossings, of how many) for ``extra["start_subset"]`` (with the
+    subset's evaluations, ``nfev``).
     """
     from vbisi.inverse._intervals import MODE_COST
 
@@ -623,35 +626,46 @@ def robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw
     runs: list[dict] = []
     best: tuple | None = None
 
-    def refit(r, base=None) -> None:
+    def refit(r, start) -> None:
         nonlocal best
         left = budget_left(budget, counter.nfev, prior.size)
-        th, fu, ni, o, m, ex = least_squares(counter, prior, embed(r["theta"], base), known, left, **kw)
+        th, fu, ni, o, m, ex = least_squares(counter, prior, start, known, left, **kw)
         cost = map_cost(ex, counter, th, prior, kw["log_prior"], kw["s2"], kw["freq"], known)
         runs.append({**r, "fun": fu, "map_cost": cost, "theta": np.array(th, float),
                      "subset_map_cost": r["map_cost"], "refit": True})  # fmt: skip
         if best is None or cost < best[0]:
             best = (cost, th, fu, ni, o, m, ex)
 
-    refit(found[0])
-    f1_best = f1_log(found[0]["theta"])
+    refit(found[0], embed(found[0]["theta"]))
+    assert best is not None
+    full_best, sub_best = np.array(best[1], dtype=float), np.asarray(found[0]["theta"], dtype=float)
+    f1_best = f1_log(sub_best)
     for r in found[1:]:
-        assert best is not None
-        x = embed(r["theta"], best[1])
+        # The other optimum carried over as its difference from the subset's best, applied to
+        # the best full run (the crossings' offsets share a common shift that only the bridge
+        # sees, which differs between the subset's and the full fit: the subset's own values
+        # put into the full fit cost ~8e4 more at N = 25, for the same mode).
+        ratio = np.asarray(r["theta"], dtype=float) / sub_best
+        x = full_best * embed(ratio, np.ones(full_best.size))
         cost = map_cost({}, counter, x, prior, kw["log_prior"], kw["s2"], kw["freq"], known)
-        if cost - best[0] <= MODE_COST and abs(f1_log(r["theta"]) - f1_best) > np.log1p(SUBSET_SAME_MODE):
-            refit(r, best[1])
+        other = abs(f1_log(r["theta"]) - f1_best) > np.log1p(SUBSET_SAME_MODE)
+        if cost < best[0] - SUBSET_GAIN or (other and cost - best[0] <= MODE_COST):
+            refit(r, x)
         else:
             runs.append({**r, "map_cost": cost, "theta": x, "subset_map_cost": r["map_cost"], "refit": False})
     assert best is not None
     _, theta, fun, nit, ok, msg, extra = best
     extra = dict(extra)
     extra["runs"] = runs
-    extra["start_subset"] = info
+    extra["start_subset"] = {**info, "nfev": sub.nfev}
     label = f"robust ({len(runs)} runs; the starts on {len(info['runs'])} of {info['of']} crossings)"
     return theta, fun, nit, ok, f"{label}: {msg}", extra
 
 
+SUBSET_GAIN = 1.0
+"""A subset's optimum carried over to the full problem is refitted where its MAP cost there lies
+at least this (chi-square units) below the best full run's (a lower point than the fit's, by
+more than a least-squares stop's scatter of ~0.1 between starts of one mode)."""
 SUBSET_SAME_MODE = 1e-3
 """A subset's optimum whose f1 lies within this fraction of the subset's best's is that mode
 (as :func:`vbisi.inverse._intervals.rescored_runs` takes it): rescored, not refitted."""
