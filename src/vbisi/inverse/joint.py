@@ -1003,34 +1003,25 @@ class _SharedRoad:
         own = self._road_rows(obj, rows)
         x = self.reading_at(i, reading, obj)
         F = interp_columns(x, obj.grid, own[:, 1:])
-        cols = [np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :])]
-        plain = False
+        fa = self.filter(np.nan_to_num((F[:, 1:] - F[:, :1]) / hs[None, :]))
+        fs = np.zeros(self.grid.size)
         if slopes:
             # d x / d d_k = signs_i signs_k (1/N - [i == k]) / s_i: the slope signed by the reading
             # direction here, by the offset's in RoadJacobian's w
             slope = np.interp(x, obj.grid, np.gradient(own[:, 0], obj.grid))
-            plain = s_i == 1.0 and reading[1:] == (1.0, 0.0) and drift_of(obj) == 0.0
-            signed = self.signs[i] * slope / s_i
-            cols.append(slope[:, None] if plain else signed[:, None])
+            if s_i == 1.0 and reading[1:] == (1.0, 0.0) and drift_of(obj) == 0.0:
+                fs = self.signs[i] * self.filter(slope)
+            else:
+                fs = self.filter(self.signs[i] * slope / s_i)
             if slopes == SCALE_SLOPES:
                 # d u_i / d s_k = (g - L/2) / (N s_i) - [i == k] (u_i - L/2) / s_i, u_i the
                 # reading in run 0's positions; a drift's alike with ((. - L/2) / h)^2
                 mid = 0.5 * self.length
                 u = self.length - x if self.reverse[i] else x
+                signed = self.signs[i] * slope / s_i
                 G, v = self.grid - mid, u - mid
-                cols.append(
-                    np.column_stack(
-                        [signed * G, signed * v, signed * (G / mid) ** 2, signed * (v / mid) ** 2]
-                    )
-                )
-        # One filter call for all the run's columns (the filter is column by column).
-        out = self.filter(np.hstack(cols)) if len(cols) > 1 else self.filter(cols[0])
-        fa = out[:, :n_idx]
-        if not slopes:
-            return fa, np.zeros(self.grid.size)
-        fs = self.signs[i] * out[:, n_idx] if plain else out[:, n_idx]
-        if slopes == SCALE_SLOPES:
-            fs = np.column_stack([fs, out[:, n_idx + 1 :]])
+                terms = [signed * G, signed * v, signed * (G / mid) ** 2, signed * (v / mid) ** 2]
+                fs = np.column_stack([fs, *(self.filter(q) for q in terms)])
         return fa, fs
 
     def __getstate__(self):
