@@ -51,6 +51,28 @@ iterations as the offsets grow in number (77, 88, 108, 121 Jacobians' worth of e
 the four starts of ``"robust"``), and the intervals (the Laplace step) still stack one dense
 column per offset (O(N^2 m) memory: most of the 4 GB at N = 100). The target of 3 min for 100
 crossings is not met (300 s CPU).
+
+Measured 2026-12-25 00:08 UTC on the same shared machine, one thread, load average 7.2-9.0
+(8-11 other jobs on the two cores), commit d66f8e9 (branch h-S): above
+:data:`vbisi.inverse.joint.START_SUBSET_ABOVE` (16) crossings the ``"robust"`` starts run on 12
+of them (:meth:`vbisi.inverse.joint.JointProblem.start_subset`,
+:func:`vbisi.inverse._optimizers.robust_by_subset`), then one full run from the subset's best;
+a moved crossing's axle shapes in one call (and a run's road columns filtered in one call, since
+reverted, f92bc1f: a few % of a Jacobian):
+
+    | N   | CPU s | wall s (load) | CPU s per crossing | nfev  | RSS MB |
+    |-----|-------|---------------|--------------------|-------|--------|
+    | 12  | 41.1  | 211 (8.5)     | 3.42               | 2937  | 753    |
+    | 25  | 58.8  | 272 (9.0)     | 2.35               | 3868  | 940    |
+    | 50  | 83.2  | 326 (8.0)     | 1.66               | 5213  | 1550   |
+    | 100 | 130   | 309 (7.2)     | 1.30               | 4976  | 2835   |
+
+b (CPU) 0.54 over 12-100: the starts' cost is now that of 12 crossings at every N, and the one
+full run from the subset's best takes fewer Jacobians than a start from the prior. The serial
+merged tree before (cc92b76) took 362 s CPU at N = 100 (load 1), 80.6 s at N = 25 (load 0.9).
+100 crossings in 3 min: met in CPU seconds (130 s), not in wall time under a load of 7 (309 s);
+to be re-measured on a quiet machine. (The nfev count the subset's evaluations, each of a
+12-crossing problem.)
 """
 
 from __future__ import annotations
