@@ -1294,7 +1294,13 @@ class RunNuisance:
 
 START_SUBSET_ABOVE = 16
 """Above this many crossings the joint ``"robust"`` strategy runs its starts on a subset
-(:meth:`JointProblem.start_subset`); at or below it, on all of them."""
+(:meth:`JointProblem.start_subset`); at or below it, on all of them. Measured
+(``benchmarks/joint_scale.py``, one thread, 2026-12-25, load 7-9): the four full starts were
+49 s of a 25-crossing fit's 80.6 s CPU (cProfile, load 0.9) and most of 362 s at N = 100; with
+the starts on 12 crossings N = 25 took 58.8 s and N = 100 130 s CPU, the N = 25 estimate within
+0.072 posterior sd of the full starts' in every parameter and offset, its 95 % intervals' widths
+within 3.1 %. (16 and 12 are not tuned: a 12-crossing fit is ~40 s CPU, and the starts' subset
+should see the bridge at several speeds.)"""
 START_SUBSET = 12
 """The crossings of that subset (spread evenly over the campaign, run 0 first)."""
 
