@@ -67,11 +67,13 @@ reverted, f92bc1f: a few % of a Jacobian):
     | 50  | 83.2  | 326 (8.0)     | 1.66               | 5213  | 1550   |
     | 100 | 130   | 309 (7.2)     | 1.30               | 4976  | 2835   |
 
-b (CPU) 0.54 over 12-100: the starts' cost is now that of 12 crossings at every N, and the one
-full run from the subset's best takes fewer Jacobians than a start from the prior. The serial
+b (CPU) 0.54 over 12-100: the starts' cost is now that of 12 crossings at every N; the one full
+run from the subset's best, the common-offset profile and the intervals grow with N. The serial
 merged tree before (cc92b76) took 362 s CPU at N = 100 (load 1), 80.6 s at N = 25 (load 0.9).
-100 crossings in 3 min: met in CPU seconds (130 s), not in wall time under a load of 7 (309 s);
-to be re-measured on a quiet machine. (The nfev count the subset's evaluations, each of a
+On f92bc1f (the filter change reverted; later commits are docstrings; 00:19 UTC, load 5.4-7.3)
+``--n 100``: 128 s CPU, 274 s wall, 5076 evaluations, 3021 MB. 100 crossings in 3 min: met in
+CPU seconds (128-130 s on one thread), not in wall time under a load of 5-7 (274-309 s); to be
+re-measured on a quiet machine. (The nfev count the subset's evaluations, each of a
 12-crossing problem.)
 """
 
