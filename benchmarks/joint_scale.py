@@ -73,7 +73,9 @@ merged tree before (cc92b76) took 362 s CPU at N = 100 (load 1), 80.6 s at N = 2
 On f92bc1f (the filter change reverted; later commits are docstrings; 00:19 UTC, load 5.4-7.3)
 ``--n 100``: 128 s CPU, 274 s wall, 5076 evaluations, 3021 MB. 100 crossings in 3 min: met in
 CPU seconds (128-130 s on one thread), not in wall time under a load of 5-7 (274-309 s); to be
-re-measured on a quiet machine. (The nfev count the subset's evaluations, each of a
+re-measured on a quiet machine. main (0321c12) on the same machine right after (00:30-00:40 UTC,
+load 4.8-6.6) ``--n 100``: 403 s CPU, 567 s wall, 16191 evaluations, 2837 MB (the same offsets'
+error, 1.11e-5 m). (The nfev count the subset's evaluations, each of a
 12-crossing problem.)
 """
 
