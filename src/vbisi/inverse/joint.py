@@ -1061,7 +1061,8 @@ def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, tr
     Parameters
     ----------
     obj : Objective
-    thetas : ndarray, shape (k, 12 + Ne)
+    thetas : ndarray, shape (k, 12 + Ne), or (k, 14 + Ne) where the tyre damping is identified
+        (``Known.cu_identified``: ``cu1, cu2`` last)
     acc : ndarray, shape (n_steps, 4), optional
         Noise-only accelerations (no gravity) instead of the record's: the road they add
         (:meth:`Objective.with_accelerations` with ``gravity=0``).
@@ -1093,9 +1094,10 @@ def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, tr
         return out
     from vbisi.inverse.compiled import axle_profiles
 
+    k = obj.known
     # Rows equal in the contact forces and the beam (d1, mu1, mu2, rhoA, alpha, beta, EI; e.g. a
-    # Jacobian's cs, ks, ku steps) share one bridge profile.
-    cols = np.r_[_BRIDGE_COLUMNS, 12 : thetas.shape[1]]
+    # Jacobian's cs, ks, ku or identified cu steps) share one bridge profile.
+    cols = np.r_[_BRIDGE_COLUMNS, 12 : 12 + k.n_elements]
     uniq, inverse = np.unique(thetas[:, cols], axis=0, return_inverse=True)
     first = np.array([np.flatnonzero(inverse.ravel() == g)[0] for g in range(uniq.shape[0])])
     profiles, ok = axle_profiles(obj.fast, thetas[first], acc, None if acc is None else 0.0)
@@ -1103,13 +1105,15 @@ def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, tr
     keep = np.flatnonzero(ok[group] & _feasible_rows(thetas, obj.known))
     if not keep.size:
         return out
-    k = obj.known
-    # The direct input of each row (Objective.direct_input of its vehicle, without building it).
+    # The direct input of each row (Objective.direct_input of its vehicle, without building it);
+    # an identified tyre damping is the row's own (vbisi.model.params.unpack).
+    ne = k.n_elements
     u = np.empty((obj.measurement.n_steps, 2, keep.size))
     for a, r in enumerate(keep):
         t = thetas[r]
-        u[:, 0, a] = src.axle_input(0, t[5], t[1], t[3], t[7], k.cu1)
-        u[:, 1, a] = src.axle_input(1, t[6], t[2], t[4], t[8], k.cu2)
+        cu1, cu2 = (t[12 + ne], t[13 + ne]) if k.cu_identified else (k.cu1, k.cu2)
+        u[:, 0, a] = src.axle_input(0, t[5], t[1], t[3], t[7], cu1)
+        u[:, 1, a] = src.axle_input(1, t[6], t[2], t[4], t[8], cu2)
     roads = u - np.transpose(profiles[group[keep]], (2, 1, 0))
     Qs = trends if trends is not None else (obj.road_trend_basis(0), obj.road_trend_basis(1))
     R = 0.0
@@ -1121,9 +1125,10 @@ def road_rows(obj: Objective, thetas: np.ndarray, acc=None, *, compiled=True, tr
 
 
 def _feasible_rows(thetas: np.ndarray, known) -> np.ndarray:
-    """:func:`vbisi.model.params.is_feasible` of every row, shape (k,)."""
+    """:func:`vbisi.model.params.is_feasible` of every row, shape (k,) (an identified tyre
+    damping, the last two values, strictly positive like the EIs before it)."""
     t = np.asarray(thetas, dtype=float)
-    if t.ndim != 2 or t.shape[1] != 12 + known.n_elements:
+    if t.ndim != 2 or t.shape[1] != known.n_unknowns:
         return np.zeros(t.shape[0], dtype=bool)
     positive = np.concatenate([t[:, [0, 3, 4, 5, 6, 7, 8, 9]], t[:, 12:]], axis=1)
     with np.errstate(invalid="ignore"):
