@@ -151,13 +151,24 @@ def _config(vehicle: HalfCar, beam, prior: np.ndarray, mode: str):
 
 
 def _identify(
-    run: Path, vehicle: HalfCar, beam, f1_true: float, seed: int, mode: str, cu_prior: float | None = None
+    run: Path,
+    vehicle: HalfCar,
+    beam,
+    f1_true: float,
+    seed: int,
+    mode: str,
+    cu_prior: float | None = None,
+    prior: np.ndarray | None = None,
 ) -> dict:
+    """Identify one run (``mode``: :data:`MODES`) and score it against the truth; ``prior`` (21
+    values) replaces the seeded one (``benchmarks/tyre_campaigns.py``: a campaign's)."""
     from vbisi.app.workflows import identify_runs, read_measurement, result_document
 
     truth = pack(vehicle, beam, tyre_damping=True)
-    # The first 19 draws are those of the 19-value prior (the same seed gives the same prior).
-    prior = truth * np.random.default_rng(seed + 900_000).uniform(0.8, 1.2, truth.size)
+    if prior is None:
+        # The first 19 draws are those of the 19-value prior (the same seed gives the same prior).
+        prior = truth * np.random.default_rng(seed + 900_000).uniform(0.8, 1.2, truth.size)
+    prior = np.array(prior, dtype=float)
     if cu_prior is not None:  # the tyre damping's prior this factor off the truth
         prior[-2:] = truth[-2:] * cu_prior
     config = _config(vehicle, beam, prior, mode)
@@ -165,10 +176,19 @@ def _identify(
     result = identify_runs(read_measurement(run), config)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     doc = result_document(result, config, str(run))
-    f1 = float(result.frequencies_hz[0])
+    return {**scores(doc, vehicle, beam, f1_true, prior, mode), "wall_s": wall, "cpu_s": cpu}
+
+
+def scores(doc: dict, vehicle: HalfCar, beam, f1_true: float, prior: np.ndarray, mode: str) -> dict:
+    """A result document's scores against the truth: fit quality, f1 (error, interval), the 19
+    unknowns' median error and, where ``mode`` is ``identified``, each ``cu``'s error, interval
+    half width, coverage and ``determined`` (a single run's or a joint fit's shared vehicle)."""
+    truth = pack(vehicle, beam, tyre_damping=True)
+    names = parameter_names(beam.n_elements, tyre_damping=True)
+    f1 = float(doc["bridge_frequencies_hz"][0])
     n19 = 12 + beam.n_elements
-    x = np.asarray(result.x)
-    rel = np.abs(x[:n19] - truth[:n19]) / truth[:n19]
+    x = np.array([doc["parameters"][k] for k in names[:n19]], dtype=float)
+    rel = np.abs(x - truth[:n19]) / truth[:n19]
     fq = doc.get("fit_quality")
     label = fq if isinstance(fq, str) else str(fq.get("status"))
     if isinstance(fq, dict) and fq.get("ratio") is not None:
@@ -187,8 +207,6 @@ def _identify(
         "f1_determined": bool(unc["f1_hz"].get("determined")),
         "f1_prior_share": float(unc["f1_hz"].get("prior_share", np.nan)),
         "modes": unc.get("modes", []),
-        "wall_s": wall,
-        "cpu_s": cpu,
         "x": x.tolist(),
         "cu": {},
     }
@@ -197,7 +215,7 @@ def _identify(
             e = unc["parameters"][key]
             true = truth[n19 + i]
             out["cu"][key] = {
-                "err": float(x[n19 + i] / true - 1.0),
+                "err": float(doc["parameters"][key] / true - 1.0),
                 "prior_err": float(prior[n19 + i] / true - 1.0),
                 "rel_std": float(e["rel_std"]),
                 "covered": bool(e["ci95"][0] <= true <= e["ci95"][1]),

@@ -70,6 +70,11 @@ BRIDGES = ("L30-3.05Hz", "L20-6.0Hz", "L30.9-18.6Hz")
 F1_BRIDGES = ("L30-3.05Hz", "L20-6.0Hz")
 """The bridges whose joint f1 target is 1 %."""
 VEHICLE = "stiff"
+"""The campaigns' vehicle (a key of :data:`VEHICLES`)."""
+VEHICLES = dict(R.VEHICLES)
+"""The vehicles a campaign can be driven by: the robustness grid's; a caller may add its own
+(``benchmarks/tyre_campaigns.py``: tyre-damped trucks). A crossing's road, speed and GPS depend on
+its bridge, road kind, campaign and index only, so every vehicle meets the same ones."""
 SEED = 8_100_000
 """Offset of this benchmark's seeds."""
 SUFFIX = ""
@@ -123,7 +128,7 @@ def session(root: Path, bridge: str, road: str, campaign: int, k: int) -> dict[s
     if done.exists():
         return json.loads(done.read_text())
     folder.mkdir(parents=True, exist_ok=True)
-    veh, beam = R.VEHICLES[VEHICLE], R.BRIDGES[bridge]
+    veh, beam = VEHICLES[VEHICLE], R.BRIDGES[bridge]
     rng = np.random.default_rng([*_seed(bridge, road, campaign), k + 1])
     v0 = float(rng.uniform(7.0, 10.0))
     bias = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 0.6))
@@ -160,13 +165,13 @@ def session(root: Path, bridge: str, road: str, campaign: int, k: int) -> dict[s
 def _prior(bridge: str, road: str, campaign: int) -> np.ndarray:
     from vbisi.model.params import pack
 
-    theta = pack(R.VEHICLES[VEHICLE], R.BRIDGES[bridge])
+    theta = pack(VEHICLES[VEHICLE], R.BRIDGES[bridge])
     return theta * np.random.default_rng([*_seed(bridge, road, campaign), 99]).uniform(0.8, 1.2, theta.size)
 
 
 def config(bridge: str, road: str, campaign: int, shared: bool):
     """The identification file a user would write for the campaign (``[joint] road``)."""
-    veh, beam = R.VEHICLES[VEHICLE], R.BRIDGES[bridge]
+    veh, beam = VEHICLES[VEHICLE], R.BRIDGES[bridge]
     cfg = R._config(veh, beam, _prior(bridge, road, campaign), None)
     joint = {**cfg.joint, "road": "shared", "speed_scale": SCALE}
     return dataclasses.replace(cfg, joint=joint) if shared else cfg
