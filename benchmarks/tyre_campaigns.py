@@ -23,6 +23,10 @@ prior), so the singles and the joint start from the same knowledge.
         --bridges L30-3.05Hz L20-6.0Hz --roads short-wave --campaigns 2 --n 4 8 12
     python benchmarks/tyre_campaigns.py --out /tmp/h12/T-out ... --report
 
+The ``identified`` joint needs the shared road's compiled path to take each row's identified
+``cu`` (:func:`vbisi.inverse.joint.road_rows`; before that fix every such fit stopped at its
+first evaluation, ``InputError: theta: infeasible parameter vector``, and the table says so).
+
 Sessions are cached under ``OUT/VEHICLE/sessions`` (:func:`joint_acceptance.session`), fits under
 ``OUT/VEHICLE/fits`` by bridge, road, campaign, N and mode; a rerun computes only what is missing
 (``--report``: nothing, the tables of what is there). Prints a Markdown table per N: per campaign
@@ -190,8 +194,9 @@ def main(argv: list[str] | None = None) -> int:
             for c in range(a.first, a.first + a.campaigns):
                 for b in a.bridges:
                     for road in a.roads:
-                        if a.report and not (root / "sessions" / f"{b}-{road}-c{c}-k{n - 1}").exists():
-                            continue
+                        fits = [root / "fits" / f"{b}-{road}-c{c}-n{n}-joint-{m}.json" for m in a.modes]
+                        if a.report and not any(f.exists() for f in fits):
+                            continue  # (a row only where a joint fit of these N crossings is done)
                         ss = [J.session(root, b, road, c, k) for k in range(n)]
                         row: dict[str, Any] = {"vehicle": name, "bridge": b, "road": road, "campaign": c}
                         row.update(n=n, joint={}, singles=[])
