@@ -1,0 +1,123 @@
+"""A campaign of a tyre-damped truck: the joint fit identifies the shared tyre damping (issue 27).
+
+Four crossings of the 20 m bridge of the robustness grid by a 13.7 t truck with tyre dampers
+(``cu = 1e4 N s/m`` per axle, ``benchmarks/bench_tyre.py``'s ``truck``) over one ISO 8608 class A
+road, each at its own speed, made by the independent generator (:mod:`vbisi.synth.independent`:
+a monolithic full-FE model with the dampers' convective term, not vbisi's simulator), cut as
+preprocessing cuts a run, white noise 0.02 / 0.05 m/s^2 on body / axles, the positions of each
+shifted by a GPS-like bias. Identified as ``vbisi batch --joint`` does with ``[joint] road =
+"shared"`` (:func:`vbisi.app.workflows.identify_runs`), the prior the truth x U(0.8, 1.2) per
+value (cu's included), once with ``[prior] cu1, cu2`` and once with the tyres as pure springs
+(the model before issue 27). Single crossings of this kind do not determine ``cu``
+(``docs/method.md``); the campaign's joint fit is held to: not a misfit, f1's and each cu's
+intervals holding the truth, a determined cu within 10 %; and the pure-spring joint on the same
+data worse (a misfit, or f1 further off), so the test fails on a wrong tyre model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from vbisi.experiments.robustness import BRIDGES, LEAD, NOISE
+from vbisi.inverse.objective import Measurement
+from vbisi.model.params import TRUCK_VEHICLE, pack, parameter_names
+
+pytestmark = pytest.mark.slow
+
+CU = 1.0e4
+"""Tyre damping per axle, N s/m."""
+TRUCK = dataclasses.replace(TRUCK_VEHICLE, cu1=CU, cu2=CU)
+BRIDGE = "L20-6.0Hz"
+SPEEDS = (7.4, 8.3, 9.1, 10.0)
+"""The crossings' speeds, m/s."""
+BIASES = (0.31, -0.22, 0.45, -0.4)
+"""The crossings' position errors, m (a GPS bias each)."""
+
+
+@functools.cache
+def campaign() -> tuple[list[Measurement], float]:
+    """The crossings' measurements and the generator's fine-mesh f1 (Hz)."""
+    from vbisi.model.road import iso8608_profile
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import exact_run
+
+    beam = BRIDGES[BRIDGE]
+    road = iso8608_profile("A", -60.0, beam.length + 60.0, np.random.default_rng(27), band=(0.01, 4.0))
+    out, f1 = [], 0.0
+    for k, (v, b) in enumerate(zip(SPEEDS, BIASES, strict=True)):
+        res = simulate_crossing(TRUCK, beam, road, v, x_start=-25.0, x_after=LEAD + 5.0)
+        f1 = float(res.truth["bridge_frequencies_hz"][0])
+        cols = exact_run(res, beam.length, lead=LEAD, noise_rms=NOISE, rng=np.random.default_rng(270 + k))
+        x = np.column_stack([cols["x1"], cols["x2"]]) + b
+        acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
+        out.append(Measurement(cols["t"], x, acc, source=f"crossing-{k}"))
+    return out, f1
+
+
+def config(identified: bool):
+    """The identification file a user would write (TOML text), cu in ``[prior]`` or not at all."""
+    from vbisi.io.config import parse_identification
+
+    beam = BRIDGES[BRIDGE]
+    truth = pack(TRUCK, beam, tyre_damping=True)
+    prior = truth * np.random.default_rng(2700).uniform(0.8, 1.2, truth.size)
+    p = dict(zip(parameter_names(beam.n_elements, tyre_damping=True), prior.tolist(), strict=True))
+    if not identified:
+        del p["cu1"], p["cu2"]
+    known = {"M": TRUCK.total_mass, "D": TRUCK.wheelbase, "length": beam.length, "elements": beam.n_elements}
+    factor = TRUCK.pitch_inertia / (TRUCK.ms * TRUCK.d1 * TRUCK.d2)
+    if abs(factor - 1.0) > 1e-12:
+        known["inertia_factor"] = factor
+    tab = {k: v for k, v in p.items() if not k.startswith("EI_")}
+    tab["EI"] = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
+    tables = {"known": known, "prior": tab, "joint": {"road": "shared"}}
+    text = "\n".join(
+        f"[{sec}]\n" + "\n".join(f"{k} = {json.dumps(v)}" for k, v in d.items()) for sec, d in tables.items()
+    )
+    return parse_identification(tomllib.loads(text), "<test_tyre_campaign>")
+
+
+@functools.cache
+def fit(identified: bool) -> dict:
+    from vbisi.app.workflows import identify_runs, result_document
+
+    runs, _ = campaign()
+    cfg = config(identified)
+    return result_document(identify_runs(runs, cfg), cfg, source=[r.source for r in runs])
+
+
+def _status(doc: dict) -> str:
+    fq = doc["fit_quality"]
+    return fq if isinstance(fq, str) else str(fq["status"])
+
+
+def test_the_joint_fit_identifies_the_shared_tyre_damping():
+    _, f1_true = campaign()
+    doc = fit(True)
+    print(json.dumps({k: doc[k] for k in ("fit_quality", "bridge_frequencies_hz")}, default=str))
+    assert _status(doc) != "misfit"
+    lo, hi = doc["uncertainty"]["f1_hz"]["ci95"]
+    assert lo <= f1_true <= hi
+    for key in ("cu1", "cu2"):
+        e = doc["uncertainty"]["parameters"][key]
+        print(key, doc["parameters"][key] / CU - 1, e["rel_std"], e["determined"])
+        assert e["ci95"][0] <= CU <= e["ci95"][1]
+        if e["determined"]:
+            assert abs(doc["parameters"][key] / CU - 1) <= 0.1
+
+
+def test_pure_spring_tyres_fit_the_same_campaign_worse():
+    _, f1_true = campaign()
+    damped, springs = fit(True), fit(False)
+    print(json.dumps({k: springs[k] for k in ("fit_quality", "bridge_frequencies_hz")}, default=str))
+
+    def err(doc):
+        return abs(doc["bridge_frequencies_hz"][0] / f1_true - 1)
+
+    assert _status(springs) == "misfit" or err(springs) > err(damped)
