@@ -17,7 +17,7 @@ from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
 from vbisi.inverse.noise import fit_check
 from vbisi.inverse.objective import Objective
 from vbisi.inverse.prior import common_update, spread_common_variance
-from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG
+from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG, MODE_COST
 
 FIT_SAMPLES = 32
 """Noise realisations propagated at the estimate for the fit check (~0.1 s on one core)."""
@@ -283,14 +283,6 @@ def mark_determined(unc: dict) -> None:
             share = prior_share(float(entry["std_log"]), entry.get("prior_std_log"))
             entry["prior_share"] = share
             entry["determined"] = bool(share <= DETERMINED_SHARE and entry["std_log"] < DETERMINED_STD_LOG)
-
-
-MODE_COST = 6.0
-"""Another optimum of the strategy's starts whose MAP cost (chi-square units, divided by the fit
-check's inflation) is within this of the best's, i.e. a posterior density at least e^-3 of the
-estimate's, and whose f1 lies outside the estimate's interval, is reported in ``fit_quality``
-(``"ambiguous"``) and the intervals are joined over both: the Laplace interval describes one
-mode only."""
 
 
 def rescored_runs(runs, objective, theta, prior, log_prior, s2, freq, known):

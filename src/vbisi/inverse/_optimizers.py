@@ -24,6 +24,7 @@ import scipy.optimize
 from vbisi.errors import InputError
 from vbisi.inverse.identifiability import log_modal
 from vbisi.inverse.objective import Objective
+from vbisi.inverse.result import MODE_COST
 from vbisi.model.params import VEHICLE_UNKNOWNS, Known, is_feasible
 
 OPTIMIZERS = ("robust", "least-squares", "nelder-mead", "multistart", "differential-evolution")
@@ -598,7 +599,7 @@ def robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw
     put into the full run instead, or with the other crossings' nuisances at their registered
     values, the bound was ~8e4 or ~8e7 above the best at N = 25 for the same mode, useless) and
     refitted fully from there where that bound lies :data:`SUBSET_GAIN` below the best's, or within
-    :data:`vbisi.inverse._intervals.MODE_COST` of the best full run's cost and its f1 differs
+    :data:`vbisi.inverse.result.MODE_COST` of the best full run's cost and its f1 differs
     from the subset's best's by more than :data:`SUBSET_SAME_MODE` (another mode that the
     intervals might join). The subset's evaluations count in ``counter.nfev`` (each is of a
     smaller problem).
@@ -608,7 +609,6 @@ def robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw
     ``info`` (a dict: which crossings, of how many) for ``extra["start_subset"]`` (with the
     subset's evaluations, ``nfev``).
     """
-    from vbisi.inverse._intervals import MODE_COST
 
     problem, sub_prior, sub_start, sub_log_prior, embed, info = plan
     base, callback = counter.nfev, counter.callback

@@ -25,6 +25,14 @@ DETERMINED_STD_LOG = 1.0
 standard deviation): the capped log-sd 10 of a direction the data leave free is not."""
 
 
+MODE_COST = 6.0
+"""Another optimum of the strategy's starts whose MAP cost (chi-square units, divided by the fit
+check's inflation) is within this of the best's, i.e. a posterior density at least e^-3 of the
+estimate's, and whose f1 lies outside the estimate's interval, is reported in ``fit_quality``
+(``"ambiguous"``) and the intervals are joined over both: the Laplace interval describes one
+mode only."""
+
+
 @dataclass(frozen=True)
 class IdentificationResult:
     """The outcome of :func:`vbisi.inverse.identify.identify` (SciPy's result vocabulary).
