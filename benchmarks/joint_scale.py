@@ -77,6 +77,21 @@ re-measured on a quiet machine. main (0321c12) on the same machine right after (
 load 4.8-6.6) ``--n 100``: 403 s CPU, 567 s wall, 16191 evaluations, 2837 MB (the same offsets'
 error, 1.11e-5 m). (The nfev count the subset's evaluations, each of a
 12-crossing problem.)
+
+Re-measured on a quiet machine, 2026-12-25 00:56-01:00 UTC, load average 1.0-1.5 (nothing else
+running), the merged tree (73d111c), ``python benchmarks/joint_scale.py --n 12 25 50 100``:
+
+    | N   | CPU s | wall s | CPU s per crossing | nfev  | RSS MB | load |
+    |-----|-------|--------|--------------------|-------|--------|------|
+    | 12  | 24.6  | 24.6   | 2.05               | 2971  | 535    | 1.35 |
+    | 25  | 43.8  | 43.8   | 1.75               | 4231  | 911    | 1.17 |
+    | 50  | 77.3  | 77.4   | 1.55               | 5571  | 1560   | 1.04 |
+    | 100 | 117   | 117    | 1.17               | 5076  | 2836   | 1.03 |
+
+b = 0.74 (CPU and wall) over 12-100. **100 crossings in 117 s on one of the two cores: the
+target (<= 3 min, no worse than linear) is met.** ``--n 20 --scheduler local:2`` (the subset
+path with the per-crossing work on two Dask workers): 58.8 s wall, 24.9 s CPU in the fit
+process + 60 s in the workers, the same offsets' error class (1.4e-5 m).
 """
 
 from __future__ import annotations
