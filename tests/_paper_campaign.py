@@ -40,3 +40,25 @@ def simulated_runs(biases, speeds):
         acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
         objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))
     return objs, pack(scenario.vehicle, scenario.beam), config
+
+
+def joint_fits(objs, prior, monkeypatch, variants: dict[str, dict[str, object]]) -> dict:
+    """One shared-road joint fit of ``objs`` per variant (offsets free under N(0, 0.5^2), the
+    known noise 0.002 m/s^2), each with the :mod:`vbisi.inverse.joint` attributes it names set:
+    two paths of one fit compared on the same campaign."""
+    import vbisi.inverse.joint as joint_module
+    from vbisi.inverse.identify import identify
+    from vbisi.inverse.nuisance import Nuisance
+
+    fits = {}
+    for label, settings in variants.items():
+        for name, value in settings.items():
+            monkeypatch.setattr(joint_module, name, value)
+        fits[label] = identify(
+            joint_module.JointObjective(objs, road="shared"),
+            prior,
+            rng=0,
+            noise_rms=np.full(4, 0.002),
+            nuisance=Nuisance(offset="free", offset_sigma=0.5),
+        )
+    return fits

@@ -19,9 +19,8 @@ import numpy as np
 import pytest
 
 import vbisi.inverse.joint as joint_module
-from _paper_campaign import simulated_runs
+from _paper_campaign import joint_fits, simulated_runs
 from vbisi.inverse.compiled import _axle_shapes
-from vbisi.inverse.identify import identify
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance
 from vbisi.inverse.nuisance import Nuisance
 from vbisi.inverse.prior import LogPrior
@@ -87,17 +86,15 @@ def test_the_subset_is_the_full_problems_part(campaign, monkeypatch):
 def test_a_fit_by_subset_reaches_the_full_fit(campaign, monkeypatch):
     objs, truth = campaign
     prior = truth * np.random.default_rng(5).uniform(0.9, 1.1, truth.size)
-    fits = {}
-    for label, above in (("full", 10**6), ("subset", 3)):
-        monkeypatch.setattr(joint_module, "START_SUBSET_ABOVE", above)
-        monkeypatch.setattr(joint_module, "START_SUBSET", 2)
-        fits[label] = identify(
-            JointObjective(objs, road="shared"),
-            prior,
-            rng=0,
-            noise_rms=np.full(4, 0.002),
-            nuisance=Nuisance(offset="free", offset_sigma=0.5),
-        )
+    fits = joint_fits(
+        objs,
+        prior,
+        monkeypatch,
+        {
+            "full": {"START_SUBSET_ABOVE": 10**6, "START_SUBSET": 2},
+            "subset": {"START_SUBSET_ABOVE": 3, "START_SUBSET": 2},
+        },
+    )
     a, b = fits["full"], fits["subset"]
     assert a.success and b.success
     assert "start_subset" not in a.extra

@@ -19,10 +19,8 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-import vbisi.inverse.joint as joint_module
-from _paper_campaign import simulated_runs
+from _paper_campaign import joint_fits, simulated_runs
 from vbisi.inverse._optimizers import trf_blocks
-from vbisi.inverse.identify import identify
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance
 from vbisi.inverse.nuisance import Nuisance
 
@@ -118,16 +116,9 @@ def test_trf_blocks_takes_scipys_trf_steps():
 def test_a_campaign_fits_the_same_by_blocks_as_dense(campaign, monkeypatch):
     objs, truth = campaign
     prior = truth * np.random.default_rng(5).uniform(0.9, 1.1, truth.size)
-    fits = {}
-    for label, threshold in (("dense", 10**6), ("blocks", 2)):
-        monkeypatch.setattr(joint_module, "STRUCTURED_RUNS", threshold)
-        fits[label] = identify(
-            JointObjective(objs, road="shared"),
-            prior,
-            rng=0,
-            noise_rms=np.full(4, 0.002),
-            nuisance=Nuisance(offset="free", offset_sigma=0.5),
-        )
+    fits = joint_fits(
+        objs, prior, monkeypatch, {"dense": {"STRUCTURED_RUNS": 10**6}, "blocks": {"STRUCTURED_RUNS": 2}}
+    )
     a, b = fits["dense"], fits["blocks"]
     assert a.success and b.success
     # The two paths take the same TRF steps but for rounding (J'J instead of J's SVD); at
