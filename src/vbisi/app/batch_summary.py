@@ -160,7 +160,8 @@ def verdict(doc: Mapping[str, Any] | None) -> tuple[str, list[str]]:
         ``"ok"``, or ``"misfit"``, ``"ambiguous"`` or ``"misfit, ambiguous"`` when the fit
         check says the residual is not noise or another optimum is as probable (the optimizer's
         convergence is not the answer's quality); ``"not converged"`` when the optimizer
-        stopped early. The phrases: ``"misfit 3.1x the noise"``, ``"another optimum at f1
+        stopped early. The phrases: ``"misfit 3.1x the noise"`` (with ``" (worst 0.1-0.2 cycles/m,
+        5.5x)"`` where the document names its worst band), ``"another optimum at f1
         2.943 Hz"``, ``"fit consistent with the noise"``, ``"f1 not determined by the data
         (prior share 0.91)"``.
     """
@@ -171,8 +172,17 @@ def verdict(doc: Mapping[str, Any] | None) -> tuple[str, list[str]]:
     if isinstance(fq, Mapping):
         if fq.get("status") == "misfit":
             words.append("misfit")
-            ratio = fq.get("ratio")
-            parts.append(f"misfit {ratio:.3g}x the noise" if _finite(ratio) else "misfit")
+            ratio, band, band_ratio = fq.get("ratio"), fq.get("band"), fq.get("band_ratio")
+            phrase = f"misfit {ratio:.3g}x the noise" if _finite(ratio) else "misfit"
+            if (
+                _finite(band_ratio)
+                and isinstance(band, Sequence)
+                and len(band) == 2
+                and all(map(_finite, band))
+            ):
+                # A band can fail where the whole does not (a ratio near 1): name the worst one.
+                phrase += f" (worst {band[0]:.3g}-{band[1]:.3g} cycles/m, {band_ratio:.3g}x)"
+            parts.append(phrase)
         else:  # "ambiguous": consistent with the noise, with another optimum
             parts.append("fit consistent with the noise")
         modes = [m for m in fq.get("modes") or [] if isinstance(m, Mapping)]
