@@ -1451,25 +1451,32 @@ class JointProblem:
         """d (run i's residual) / d (its free nuisances), central differences, shape (m_i, k_i)."""
         return self._work[i].nuisance_block(theta_i, values)
 
-    def _offset_columns(self) -> list[int | None]:
-        """For each run, the column of its free offset in the problem's vector (None: fixed)."""
+    def _free_columns(self) -> list[np.ndarray]:
+        """For each run, the columns of its free nuisances in the problem's vector (in ``r.free``'s
+        order, after theta's; :meth:`split`'s layout)."""
         out, a = [], self.n_theta
         for r in self.runs:
-            out.append(a + r.free.index(0) if 0 in r.free and r.names[0] == "offset_m" else None)
+            out.append(np.arange(a, a + len(r.free)))
             a += len(r.free)
         return out
+
+    def _offset_columns(self) -> list[int | None]:
+        """For each run, the column of its free offset in the problem's vector (None: fixed)."""
+        return [
+            int(c[r.free.index(0)]) if 0 in r.free and r.names[0] == "offset_m" else None
+            for r, c in zip(self.runs, self._free_columns(), strict=True)
+        ]
 
     def _scale_columns(self) -> list[tuple[int | None, int | None]]:
         """For each run, the columns of its free speed scale and drift in the problem's vector
         (None: fixed)."""
-        out, a = [], self.n_theta
-        for r in self.runs:
+        out = []
+        for r, c in zip(self.runs, self._free_columns(), strict=True):
             cols = []
             for k, name in ((2, "speed_scale"), (3, "drift_m")):
                 free = k in r.free and len(r.names) > k and r.names[k] == name
-                cols.append(a + r.free.index(k) if free else None)
+                cols.append(int(c[r.free.index(k)]) if free else None)
             out.append((cols[0], cols[1]))
-            a += len(r.free)
         return out
 
     def _nuisance_road(self, theta: np.ndarray, values: Sequence[np.ndarray]) -> RoadJacobian | None:
@@ -1516,16 +1523,13 @@ class JointProblem:
         out = JointJacobian(self.n_theta + self.n_nuisance, j.size)
         thetas = j.split(theta)
         out.road = self._nuisance_road(theta, values)
-        entries, c = [], self.n_theta
-        for i, (r, v, t) in enumerate(zip(self.runs, values, thetas, strict=True)):
-            k = len(r.free)
-            if k:
+        entries, free = [], self._free_columns()
+        for i, (r, v, t, cols) in enumerate(zip(self.runs, values, thetas, free, strict=True)):
+            if cols.size:
                 block = j.sqrt_weights[i] * self._nuisance_block(i, t, v)
-                out.add_run(slices[i], np.zeros(0, dtype=int), np.zeros((block.shape[0], 0)),
-                            np.arange(c, c + k), block)  # fmt: skip
+                out.add_run(slices[i], np.zeros(0, dtype=int), np.zeros((block.shape[0], 0)), cols, block)
             for kk in r.free:
                 entries.append((f"{r.names[kk]}[{i}]", float(v[kk]), None, float(r.sigma[kk])))
-            c += k
         return tuple(entries), out
 
     def feasible(self, x: np.ndarray) -> bool:
@@ -1667,12 +1671,8 @@ class JointProblem:
         sub_joint.noise_rms = None if j.noise_rms is None else j.noise_rms[idx]
         sub_joint.executor, sub_joint.registration = j.executor, j.registration
         problem = JointProblem(sub_joint, [self.runs[i] for i in idx])
-        cols, a = [np.arange(self.n_theta)], self.n_theta
-        for i, r in enumerate(self.runs):
-            if i in idx:
-                cols.append(np.arange(a, a + len(r.free)))
-            a += len(r.free)
-        keep = np.concatenate(cols)
+        free = self._free_columns()
+        keep = np.concatenate([np.arange(self.n_theta), *(free[i] for i in idx)])
         size = self.n_theta + self.n_nuisance
         sub_prior = log_prior
         if log_prior is not None and log_prior.n == size:
