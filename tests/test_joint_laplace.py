@@ -5,7 +5,7 @@ free offsets' columns by blocks (:meth:`vbisi.inverse.joint.JointProblem.column_
 crossing's own rows and the shared-road block by runs) instead of one dense column of the whole
 stacked residual per offset (:meth:`~vbisi.inverse.joint.JointProblem.columns`): the same
 ``J'J``, and the fit check's projection of its noise samples from products with ``J`` and ``J'``
-(:func:`vbisi.inverse._intervals.projected_noise`). The peer is the dense path itself, at the
+(:func:`vbisi.inverse.noise.projected_noise`). The peer is the dense path itself, at the
 same point of a simulated four-crossing campaign over one road with GPS-biased positions.
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from _paper_campaign import simulated_runs
-from vbisi.inverse._intervals import laplace_uncertainty, projected_noise
+from vbisi.inverse._intervals import laplace_uncertainty
 from vbisi.inverse.joint import JointObjective, JointProblem, RunNuisance, noise_weighted, scaled
-from vbisi.inverse.noise import NoiseModel, fit_check
+from vbisi.inverse.noise import NoiseModel, fit_check, projected_noise
 from vbisi.inverse.nuisance import Nuisance
 from vbisi.inverse.options import IdentifyOptions
 

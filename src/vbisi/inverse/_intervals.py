@@ -14,7 +14,7 @@ import scipy.linalg
 
 from vbisi.inverse._optimizers import Counter, map_cost
 from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
-from vbisi.inverse.noise import fit_check
+from vbisi.inverse.noise import fit_check, projected_noise
 from vbisi.inverse.objective import Objective
 from vbisi.inverse.prior import common_update, spread_common_variance
 from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG, MODE_COST
@@ -50,8 +50,8 @@ def laplace_uncertainty(
     its ``gram``, ``rmatvec`` and ``matvec`` over the columns ``[theta, nuisances]``, theta's
     zero), the third entries then None. The same algebra (:class:`_StackedJacobian`): ``J'J``
     from the blocks and the fit check's projection of the noise samples from products with
-    ``J`` and ``J'`` (:func:`projected_noise`), without the dense (rows, p + k) matrix: its
-    memory is O(N^2 m) with N crossings of m samples, the blocks' O(N m).
+    ``J`` and ``J'`` (:func:`vbisi.inverse.noise.projected_noise`), without the dense (rows,
+    p + k) matrix: its memory is O(N^2 m) with N crossings of m samples, the blocks' O(N m).
 
     The residual at the estimate is then tested against the null distribution of the fit
     (:func:`vbisi.inverse.noise.fit_check`: :data:`FIT_SAMPLES` noise realisations propagated at the
@@ -227,28 +227,6 @@ class _StackedJacobian:
         return np.column_stack([self.matvec(V[:, i]) for i in range(V.shape[1])])
 
 
-def projected_noise(jac, data_info, E, s2, prior_info, seed) -> np.ndarray:
-    """:func:`vbisi.inverse.noise.fit_check`'s null samples of the residual at a MAP optimum from a
-    Jacobian given by products (``jac.rmatvec``, ``jac.matvec``; ``data_info = J'J``).
-
-    ``P = E - (J A^-1 J' E') / s2 - J A^-1 Lambda^(1/2) z`` with ``A = J'J / s2 + Lambda`` and
-    the prior errors ``z`` drawn as fit_check draws them (the same generator and order), so that
-    ``fit_check(residual, P, step, None)`` is ``fit_check(residual, E, step, J, s2, Lambda)``.
-    """
-    E = np.asarray(E, dtype=float)
-    p = data_info.shape[0]
-    lam = np.zeros((p, p)) if prior_info is None else np.asarray(prior_info, dtype=float)
-    lam = np.diag(lam) if lam.ndim == 1 else lam
-    Ainv = np.linalg.pinv(data_info / s2 + lam, rcond=1e-12, hermitian=True)
-    P = E - jac.matvec(Ainv @ jac.rmatvec(E.T)).T / s2
-    if prior_info is not None:
-        rng = np.random.default_rng(seed)
-        w, V = np.linalg.eigh(lam)
-        z = rng.standard_normal((p, E.shape[0]))
-        P = P - jac.matvec(Ainv @ ((V * np.sqrt(np.clip(w, 0, None))) @ z)).T
-    return P
-
-
 def _prior_std(log_prior, g) -> float | None:
     """``sqrt(g' Sigma g)`` under the prior, or None without a prior or where it is not finite."""
     if log_prior is None:
@@ -363,11 +341,7 @@ def hull_intervals(unc: dict, other: dict) -> None:
             o = other.get(group, {}).get(name)
             if o is None:
                 continue
-            lo, hi = min(entry["ci95"][0], o["ci95"][0]), max(entry["ci95"][1], o["ci95"][1])
-            entry["ci95"] = [float(lo), float(hi)]
-            if lo > 0:
-                entry["std_log"] = max(float(entry["std_log"]), float(np.log(hi / lo)) / (2 * 1.96))
-                entry["rel_std"] = float(np.expm1(entry["std_log"]))
+            widen_entry(entry, o["ci95"][0], o["ci95"][1])
     unc["f1_hz"] = unc["derived"]["f1_hz"]
     unc["intervals"] = "hull of the residual-weighted and the unweighted fit's"
     mark_determined(unc)
@@ -376,11 +350,17 @@ def hull_intervals(unc: dict, other: dict) -> None:
 def _span(entry: dict, value: float) -> None:
     """Widen ``entry``'s ci95 to hold ``value`` with the entry's own log-width (in place)."""
     s = float(entry["std_log"])
-    lo, hi = entry["ci95"]
-    lo, hi = min(lo, value * float(np.exp(-1.96 * s))), max(hi, value * float(np.exp(1.96 * s)))
-    entry["ci95"] = [lo, hi]
-    entry["std_log"] = max(s, float(np.log(hi / lo)) / (2 * 1.96))
-    entry["rel_std"] = float(np.expm1(entry["std_log"]))
+    widen_entry(entry, value * float(np.exp(-1.96 * s)), value * float(np.exp(1.96 * s)))
+
+
+def widen_entry(entry: dict, lo: float, hi: float) -> None:
+    """Widen an interval entry's ``ci95`` to hold ``[lo, hi]``, its ``std_log`` (and ``rel_std``)
+    at least the new half-width in log / 1.96 (in place; a positive quantity's entry)."""
+    lo, hi = min(entry["ci95"][0], lo), max(entry["ci95"][1], hi)
+    entry["ci95"] = [float(lo), float(hi)]
+    if lo > 0:
+        entry["std_log"] = max(float(entry["std_log"]), float(np.log(hi / lo)) / (2 * 1.96))
+        entry["rel_std"] = float(np.expm1(entry["std_log"]))
 
 
 def fit_noise_samples(objective, theta, noise, seed) -> np.ndarray | None:

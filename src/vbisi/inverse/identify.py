@@ -91,7 +91,7 @@ from vbisi.inverse.nuisance import (
 )
 from vbisi.inverse.objective import Objective
 from vbisi.inverse.options import DEFAULT_WEIGHTING, JOINT_OPTIMIZERS, WEIGHTINGS, IdentifyOptions
-from vbisi.inverse.prior import DEFAULT_PRIOR, LogPrior, PriorWidths
+from vbisi.inverse.prior import DEFAULT_PRIOR, LogPrior, PinnedPrior, PriorWidths
 from vbisi.inverse.profile import profile_f1
 from vbisi.inverse.result import IdentificationResult, JointResult
 from vbisi.inverse.signals import ar_whiten
@@ -387,8 +387,9 @@ def _residual_refit(state: dict, fit, extra, prior, rng, o: IdentifyOptions, fre
             objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
         )
         if unc_none is not None:  # the unweighted fit's intervals as a plain fit reports them
-            unc_none, _ = join_modes(unc_none, check_none, other_optima(extra.get("runs")), objective.known)
-            profile_f1(unc_none, objective, theta, prior, state["log_prior"], noise.s2, freq)
+            unc_none, _ = _checked_intervals(
+                unc_none, check_none, extra, objective, theta, prior, state["log_prior"], noise.s2, freq
+            )
     passes, whitening = 0, None
     for passes in range(1, RESIDUAL_PASSES + 1):
         # The AR filter of what the model does not explain at the current optimum.
@@ -415,6 +416,15 @@ def _residual_refit(state: dict, fit, extra, prior, rng, o: IdentifyOptions, fre
     return (theta, fun, nit, ok, msg), passes, unc_none, whitening
 
 
+def _checked_intervals(unc, check, extra, objective, theta, prior, log_prior, s2, freq):
+    """One crossing's Laplace intervals as reported: joined over the strategy's other optima as
+    probable (:func:`join_modes`), then f1's checked by the MAP cost's profile (only widens;
+    :func:`vbisi.inverse.profile.profile_f1`). Returns ``(unc, check)``."""
+    unc, check = join_modes(unc, check, other_optima(extra.get("runs")), objective.known)
+    profile_f1(unc, objective, theta, prior, log_prior, s2, freq)
+    return unc, check
+
+
 def _one_result(state, fit, extra, start, prior, rng, o, freq, whitening, passes, unc_none, fixed, t0):
     """The intervals, the fit check and the :class:`IdentificationResult` of one crossing."""
     objective, noise, counter = state["objective"], state["noise"], state["counter"]
@@ -429,9 +439,9 @@ def _one_result(state, fit, extra, start, prior, rng, o, freq, whitening, passes
             objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
         )
         if unc is not None:
-            unc, check = join_modes(unc, check, other_optima(extra.get("runs")), known)
-            # the headline's interval checked by the MAP cost's profile in f1 (only widens)
-            profile_f1(unc, objective, theta, prior, state["log_prior"], s2, freq)
+            unc, check = _checked_intervals(
+                unc, check, extra, objective, theta, prior, state["log_prior"], s2, freq
+            )
         if unc is not None and passes and unc_none is not None:
             hull_intervals(unc, unc_none)
         if unc is not None and "nuisance" in unc:
@@ -561,22 +571,6 @@ COMMON_OFFSET_PIN = 1e-3
 """m: the width of the row that holds the runs' mean offset at its shift during a refit."""
 
 
-class _PinnedMean:
-    """A :class:`~vbisi.inverse.prior.LogPrior`'s rows and one more, ``(mean(p[idx]) - target) / width``:
-    the refits of :func:`common_offset_profile` with the runs' mean offset held."""
-
-    def __init__(self, base, n: int, idx: list[int], target: float, width: float):
-        self.base, self.n, self.idx, self.target, self.width = base, n, idx, target, width
-
-    def rows(self, p: np.ndarray) -> np.ndarray:
-        own = np.zeros(0) if self.base is None else self.base.rows(p)
-        return np.append(own, (np.mean(p[self.idx]) - self.target) / self.width)
-
-    def cost(self, p: np.ndarray) -> float:
-        r = self.rows(p)
-        return float(r @ r)
-
-
 def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw: dict) -> tuple[tuple, dict]:
     """A one-dimensional profile of a shared-road joint fit over the runs' common offset.
 
@@ -622,12 +616,16 @@ def common_offset_profile(counter: Counter, prior_x: np.ndarray, fit: tuple, kw:
     def cost(x) -> float:
         return float(map_cost({}, counter, x, prior_x, kw["log_prior"], kw["s2"], kw["freq"], known))
 
+    def mean_offset(p: np.ndarray) -> float:
+        return np.mean(p[idx])
+
     def refit(x, shift: float | None, jacobians: int):
         s0 = np.array(x, dtype=float)
         args = dict(kw)
         if shift is not None:  # held at base + shift
             s0[idx] *= np.exp(shift)
-            args["log_prior"] = _PinnedMean(kw["log_prior"], x0.size, idx, base + shift, COMMON_OFFSET_PIN)
+            pin = PinnedPrior(kw["log_prior"], x0.size, mean_offset, base + shift, COMMON_OFFSET_PIN)
+            args["log_prior"] = pin
         th, j, nit, ok, msg, _ = least_squares(counter, prior_x, s0, known, jacobians * (x0.size + 1), **args)
         return cost(th), float(np.mean(np.log(th[idx] / prior_x[idx]))) - base, (th, j, nit, ok, msg)
 

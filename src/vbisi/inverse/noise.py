@@ -414,6 +414,35 @@ def _scaled_chi2(samples: np.ndarray, weights: np.ndarray | None = None) -> tupl
     return t1, max(t1**2 / t2, 1.0) if t1 > 0 else 1.0
 
 
+def projected_noise(jac, data_info, E, s2, prior_info, seed) -> np.ndarray:
+    """:func:`fit_check`'s null samples of the residual at a MAP optimum.
+
+    ``P = E - (J A^-1 J' E') / s2 - J A^-1 Lambda^(1/2) z`` with ``A = J'J / s2 + Lambda``: the
+    fit absorbs the part of the noise samples ``E`` (rows) its Jacobian can follow, and the prior
+    pulls by its own error, ``Lambda (theta_0 - prior) ~ N(0, Lambda)``, drawn as ``V sqrt(w) z``
+    (``Lambda = V w V'``, ``z`` from ``numpy.random.default_rng(seed)``). ``jac`` is the
+    Jacobian as an array, or given by products (``jac.matvec``, ``jac.rmatvec``: a joint fit's
+    blocks, :mod:`vbisi.inverse._intervals`), with ``data_info = J'J`` either way; the two give
+    the same samples.
+    """
+    E = np.asarray(E, dtype=float)
+    if isinstance(jac, np.ndarray):
+        matvec, rmatvec = jac.__matmul__, jac.T.__matmul__
+    else:
+        matvec, rmatvec = jac.matvec, jac.rmatvec
+    p = data_info.shape[0]
+    lam = np.zeros((p, p)) if prior_info is None else np.asarray(prior_info, dtype=float)
+    lam = np.diag(lam) if lam.ndim == 1 else lam
+    Ainv = np.linalg.pinv(data_info / s2 + lam, rcond=1e-12, hermitian=True)
+    P = E - matvec(Ainv @ rmatvec(E.T)).T / s2
+    if prior_info is not None:
+        rng = np.random.default_rng(seed)
+        w, V = np.linalg.eigh(lam)
+        z = rng.standard_normal((p, E.shape[0]))
+        P = P - matvec(Ainv @ ((V * np.sqrt(np.clip(w, 0, None))) @ z)).T
+    return P
+
+
 def fit_check(
     residual: np.ndarray,
     noise_samples: np.ndarray,
@@ -468,18 +497,7 @@ def fit_check(
         raise InputError("the noise samples do not match this residual (K >= 8 rows)", field="noise")
     if jac is not None:
         jac = np.asarray(jac, dtype=float)
-        p = jac.shape[1]
-        lam = np.zeros((p, p)) if prior_info is None else np.asarray(prior_info, dtype=float)
-        lam = np.diag(lam) if lam.ndim == 1 else lam
-        A = jac.T @ jac / s2 + lam
-        Ainv = np.linalg.pinv(A, rcond=1e-12, hermitian=True)
-        P = E - (jac @ (Ainv @ (jac.T @ E.T))).T / s2
-        if prior_info is not None:
-            rng = np.random.default_rng(rng)
-            # Lambda (theta_0 - prior) ~ N(0, Lambda): drawn as V sqrt(w) z (Lambda = V w V').
-            w, V = np.linalg.eigh(lam)
-            z = rng.standard_normal((p, E.shape[0]))
-            P = P - (jac @ (Ainv @ ((V * np.sqrt(np.clip(w, 0, None))) @ z))).T
+        P = projected_noise(jac, jac.T @ jac, E, s2, prior_info, rng)
     else:
         P = E
     m = r.size

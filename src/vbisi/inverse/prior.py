@@ -34,6 +34,7 @@ __all__ = [
     "DEFAULT_PRIOR",
     "PRIOR_GROUPS",
     "LogPrior",
+    "PinnedPrior",
     "PriorWidths",
     "common_update",
     "spread_common_variance",
@@ -280,6 +281,42 @@ class LogPrior:
         if not self.is_diagonal:
             out["covariance_log"] = self.covariance.tolist()
         return out
+
+
+class PinnedPrior:
+    """A :class:`LogPrior`'s rows (or none) and one more, ``(value(p) - target) / width``: the
+    prior of a brief refit with one function of the log-parameters held near ``target`` (a
+    profile's point: :func:`vbisi.inverse.profile.profile_f1`,
+    :func:`vbisi.inverse.identify.common_offset_profile`).
+
+    Parameters
+    ----------
+    base : LogPrior or None
+        The fit's prior (its rows ``base.rows(p)``).
+    n : int
+        The number of log-parameters ``p``.
+    value : callable
+        ``value(p) -> float``, the held quantity (e.g. log f1, or the runs' mean log-offset).
+    target : float
+        The value to hold, in ``value``'s units.
+    width : float
+        The row's width in those units (narrow: the pin carries far more information than the
+        data and the prior on that quantity).
+    """
+
+    def __init__(self, base, n: int, value, target: float, width: float):
+        self.base, self.n, self.value = base, int(n), value
+        self.target, self.width = float(target), float(width)
+
+    def rows(self, p: np.ndarray) -> np.ndarray:
+        """The prior's rows and the pin's, at ``p = log(theta / prior)``."""
+        own = np.zeros(0) if self.base is None else self.base.rows(p)
+        return np.append(own, (self.value(p) - self.target) / self.width)
+
+    def cost(self, p: np.ndarray) -> float:
+        """The rows' sum of squares."""
+        r = self.rows(p)
+        return float(r @ r)
 
 
 def spread_common_variance(values, sigma, level: float = 0.95) -> float:

@@ -4,12 +4,12 @@ The Laplace interval (:func:`vbisi.inverse._intervals.laplace_uncertainty`) is t
 the MAP cost at the optimum, by Gauss-Newton (``J'J``). In a valley that is not quadratic, or
 where the residual is large enough that ``J'J`` overstates the curvature, it is too narrow and a
 wrong f1 reads as ``determined``. :func:`profile_f1` holds f1 at each end of its 95 % interval
-by one more residual row (:class:`PinnedF1`), refits the rest briefly, and where the MAP cost
-rose by less than the chi-square(1) 95 % point :data:`PROFILE_LEVEL` it moves that end out to
-where the profile reaches it (a few secant steps, bounded) and widens the intervals to hold the
-quantities' values there. Where both ends rise by at least that (less :data:`PROFILE_TOL`),
-the intervals are left as they are (bit for bit). It runs after the modes' join, so it only
-widens.
+by one more residual row (:class:`~vbisi.inverse.prior.PinnedPrior`), refits the rest briefly,
+and where the MAP cost rose by less than the chi-square(1) 95 % point :data:`PROFILE_LEVEL` it
+moves that end out to where the profile reaches it (a few secant steps, bounded) and widens the
+intervals to hold the quantities' values there. Where both ends rise by at least that (less
+:data:`PROFILE_TOL`), the intervals are left as they are (bit for bit). It runs after the modes'
+join, so it only widens.
 
 One crossing only (:func:`vbisi.inverse.identify.identify`); a joint fit is not profiled yet.
 """
@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from vbisi.inverse._intervals import mark_determined
-from vbisi.inverse._optimizers import Counter, frequency_row, least_squares
+from vbisi.inverse._intervals import mark_determined, widen_entry
+from vbisi.inverse._optimizers import Counter, least_squares, penalty
 from vbisi.inverse.identifiability import derived_log_gradients, log_modal
+from vbisi.inverse.prior import PinnedPrior
 
 PROFILE_LEVEL = 3.841458820694124
 """The chi-square(1) distribution's 95 % point: the rise of the (inflated) MAP cost at the ends
@@ -48,41 +49,6 @@ Laplace log-sd: the pin carries 10^4 times the information the data and the prio
 log f1, so the held f1 falls short of its target by about 10^-4 of the distance."""
 
 
-class PinnedF1:
-    """A :class:`~vbisi.inverse.prior.LogPrior`'s rows (or none) and one more,
-    ``(log f1(theta) - target) / width``: the refits of :func:`profile_f1` with f1 held.
-
-    Parameters
-    ----------
-    base : LogPrior or None
-        The fit's prior (its rows ``base.rows(p)``).
-    prior : ndarray
-        The reference vector: ``theta = prior * exp(p)``.
-    known : Known
-        The fixed quantities (for f1).
-    target : float
-        log f1 (Hz) to hold.
-    width : float
-        The row's width in log f1 (:func:`profile_f1`: :data:`PROFILE_PIN` times f1's Laplace log-sd).
-    """
-
-    def __init__(self, base, prior: np.ndarray, known, target: float, width: float):
-        self.base, self.prior, self.known = base, np.asarray(prior, dtype=float), known
-        self.target, self.width = float(target), float(width)
-        self.n = self.prior.size
-
-    def rows(self, p: np.ndarray) -> np.ndarray:
-        """The prior's rows and the pin's, at ``p = log(theta / prior)``."""
-        own = np.zeros(0) if self.base is None else self.base.rows(p)
-        lf = log_modal(self.prior * np.exp(p), self.known)[0]
-        return np.append(own, (lf - self.target) / self.width)
-
-    def cost(self, p: np.ndarray) -> float:
-        """The rows' sum of squares."""
-        r = self.rows(p)
-        return float(r @ r)
-
-
 def posterior_cost(j: float, theta, prior, log_prior, s2: float, known, freq=None) -> float:
     """The MAP cost of ``theta`` whose objective value is ``j``, the data term weighted by
     ``1 / s2``: ``j / s2 + p' Sigma^-1 p`` (+ the measured frequency's row squared),
@@ -93,9 +59,9 @@ def posterior_cost(j: float, theta, prior, log_prior, s2: float, known, freq=Non
     """
     if not np.isfinite(j):
         return np.inf
-    pen = 0.0 if log_prior is None else float(log_prior.cost(np.log(theta / prior)))
-    pen += float(np.sum(frequency_row(theta, known, freq) ** 2))
-    return float(j) / s2 + pen
+    # (penalty's prior term at unit data scale: it is 0 without a prior and a frequency, where
+    # penalty would also return the data term unscaled; here it is always weighted by 1 / s2)
+    return float(j) / s2 + float(penalty(prior, theta, log_prior, 1.0, freq, known)[1])
 
 
 def profile_f1(
@@ -117,19 +83,20 @@ def profile_f1(
     joined over other optima by :func:`~vbisi.inverse._intervals.join_modes` where it was: the
     check comes after it, so an interval is never narrower than without it) is tried: from the
     estimate moved there along the Laplace posterior's regression on log f1 (``C g / g'C g``),
-    the rest is refitted briefly (:data:`PROFILE_JACOBIANS` Jacobians of least squares) with
-    log f1 held by :class:`PinnedF1`, and the rise of :func:`posterior_cost` (data weighted by
-    ``1 / (s2 * inflation)``, the fit check's inflation, as the Laplace covariance is) over the
-    estimate's is taken. An end whose rise is below ``level`` (by more than
-    :data:`PROFILE_TOL`) is moved out by secant steps in
+    the rest is refitted briefly (:data:`PROFILE_JACOBIANS` Jacobians of least squares) with log
+    f1 held by a :class:`~vbisi.inverse.prior.PinnedPrior`, and the rise of
+    :func:`posterior_cost` (data weighted by ``1 / (s2 * inflation)``, the fit check's
+    inflation, as the Laplace covariance is) over the estimate's is taken. An end whose rise is
+    below ``level`` (by more than :data:`PROFILE_TOL`) is moved out by secant steps in
     ``sqrt(rise)`` (at most ``steps``, each at most :data:`PROFILE_GROW` times the distance,
     within :data:`PROFILE_REACH` prior log-sds) to where the rise reaches ``level`` (within
     :data:`PROFILE_TOL`; between two tried points, interpolated). Then every parameter's and
     derived quantity's ``ci95`` is widened to hold its value at that end (f1's end is the
     profile's), its ``std_log`` at least the new half-width in log / 1.96, and
-    :func:`mark_determined` is applied again. A refit that finds a lower cost than the estimate's
-    makes that the reference of every rise. The free nuisances are held at their values (their
-    own columns are in the Laplace interval, not in the profile). In place; returns ``unc``.
+    :func:`mark_determined` is applied again. A refit that finds a lower cost than the
+    estimate's makes that the reference of every rise. The free nuisances are held at their
+    values (their own columns are in the Laplace interval, not in the profile). In place;
+    returns ``unc``.
 
     Parameters
     ----------
@@ -173,12 +140,7 @@ def profile_f1(
     counter = Counter(objective)
     lf0 = log_modal(theta, known)[0]
     cov = np.asarray(unc["covariance_log"], dtype=float)
-    g = np.zeros(theta.size)
-    h = 1e-5
-    for j in range(9, theta.size):  # (as derived_log_gradients: only the bridge moves f1)
-        e = np.zeros(theta.size)
-        e[j] = h
-        g[j] = (log_modal(theta * np.exp(e), known)[0] - lf0) / h
+    g = derived_log_gradients(theta, known)["f1_hz"][1]
     var = float(g @ cov @ g)
     if not np.isfinite(var) or var <= 0:
         return unc
@@ -187,10 +149,15 @@ def profile_f1(
     prior_sd = f1.get("prior_std_log")
     reach = PROFILE_REACH * prior_sd if prior_sd else 1.0
 
+    reference = np.asarray(prior, dtype=float)
+
+    def log_f1(p: np.ndarray) -> float:
+        return log_modal(reference * np.exp(p), known)[0]
+
     def point(d: float):
         """(log f1 - lf0, cost, theta) of the brief refit with log f1 held at lf0 + d."""
         start = theta * np.exp(direction * d)
-        pin = PinnedF1(log_prior, prior, known, lf0 + d, PROFILE_PIN * np.sqrt(var))
+        pin = PinnedPrior(log_prior, theta.size, log_f1, lf0 + d, PROFILE_PIN * np.sqrt(var))
         th = least_squares(counter, prior, start, known, jacobians * (theta.size + 1), log_prior=pin, s2=s2i,
                            freq=freq)[0]  # fmt: skip
         cost = posterior_cost(counter.value(th), th, prior, log_prior, s2i, known, freq)
@@ -294,8 +261,4 @@ def _widen(unc: dict, theta_end: np.ndarray, f1_end: float, known) -> None:
             entry = unc[group].get(name)
             if entry is None or not np.isfinite(v) or v <= 0:
                 continue
-            lo, hi = min(entry["ci95"][0], float(v)), max(entry["ci95"][1], float(v))
-            entry["ci95"] = [float(lo), float(hi)]
-            if lo > 0:
-                entry["std_log"] = max(float(entry["std_log"]), float(np.log(hi / lo)) / (2 * 1.96))
-                entry["rel_std"] = float(np.expm1(entry["std_log"]))
+            widen_entry(entry, float(v), float(v))
