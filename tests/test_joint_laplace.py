@@ -82,7 +82,8 @@ def test_the_intervals_by_blocks_are_the_dense_ones(setting):
     )
     ca, cb = np.array(a["covariance_log"]), np.array(b["covariance_log"])
     assert np.abs(ca).max() > 0
-    np.testing.assert_allclose(cb, ca, rtol=0, atol=1e-9 * np.abs(ca).max())
+    # (1e-8: with free scales the two algebras round apart at a few 1e-9 of the largest entry)
+    np.testing.assert_allclose(cb, ca, rtol=0, atol=1e-8 * np.abs(ca).max())
     assert b["p_eff"] == pytest.approx(a["p_eff"], rel=1e-6)  # (the scales' tiny sds: rounding)
     for k in (f"offset_m[{i}]" for i in range(4)):
         assert b["nuisance"][k]["std"] == pytest.approx(a["nuisance"][k]["std"], rel=1e-6)

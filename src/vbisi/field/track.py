@@ -875,19 +875,32 @@ bridges at 7-10 m/s was 1.5e-3 (largest 5.7e-3), 1.13 times their ``run.json``'s
 ``speed_scale_sigma`` in RMS (median 1.4e-3)."""
 
 
+DELAY_SCALE_SIGMA = 1e-3
+"""The prior sd of a free speed scale for positions that axle delays registered
+(:func:`drift_scale_sigma`). The delays tie the distance travelled to the wheelbase, but in the
+delay band the two axles respond to the road with different phases (their masses, tyres and
+dampers differ), so each delay's distance is off by a few millimetres the same way in every
+window, and the positions are stretched: on the independent generator's short-wave roads the
+13.7 t tyre-damped truck's 12 crossings of the 30 m bridge (7-10 m/s) were stretched by -3.9 to
+-5.4e-4 (RMS 4.9e-4; 6-8 mm standard deviation within a run, 0.5-0.8 mm of it left about a
+line), the stiff truck's by -1.5 to -2.1e-4 under braking. Twice the largest seen."""
+
+
 def drift_scale_sigma(sidecar: dict | None) -> float | None:
     """The prior sd of a crossing's speed scale when its positions can drift within the run, else None.
 
     A preprocessed crossing's positions come from the GPS track (``run.json``'s
-    ``positions_from``, :func:`vbisi.io.sessions.run_sidecar`); where the crossing's axle delays
-    were kept (``", axle delays"``) they register the axles to the road every window and the
-    positions hold to millimetres, but where none was kept (``axle_delay_test`` refused them, or
-    the test was not run) the positions between the fixes are the track's integral of its speed,
-    which drifts through the run: on the independent generator's smooth-road sessions the
-    position error's standard deviation within a run is 15-25 mm at a campaign's median against
-    2-3 mm with delays. A per-run speed scale about mid-span takes the linear part of that
-    drift (a joint fit with a shared road: ``[joint] speed_scale = "auto"``): 57-71 % of its
-    variance within the run there (a quadratic would take 80-89 %).
+    ``positions_from``, :func:`vbisi.io.sessions.run_sidecar`). Where none of the crossing's
+    axle delays was kept (``axle_delay_test`` refused them, or the test was not run) the
+    positions between the fixes are the track's integral of its speed, which drifts through the
+    run: on the independent generator's smooth-road sessions the position error's standard
+    deviation within a run is 15-25 mm at a campaign's median. Where the delays were kept
+    (``", axle delays"``) they register the axles to the road every window and what is left is
+    mostly a stretch, from the axles' differing dynamics in the delay band
+    (:data:`DELAY_SCALE_SIGMA`): 6-8 mm on short-wave roads, 2-3 mm on smooth ones. A per-run
+    speed scale about mid-span (and a drift beside it) takes the linear part of either (a joint
+    fit with a shared road: ``[joint] speed_scale = "auto"``): 57-71 % of the variance without
+    delays (a quadratic would take 80-89 %), over 98 % with them.
 
     Parameters
     ----------
@@ -897,15 +910,17 @@ def drift_scale_sigma(sidecar: dict | None) -> float | None:
     Returns
     -------
     float or None
-        The larger of the sidecar's ``speed_scale_sigma`` (the mean speed's standard error) and
-        :data:`DRIFT_SCALE_SIGMA`; None where the positions are not GPS positions or their axle
-        delays were kept.
+        With axle delays :data:`DELAY_SCALE_SIGMA`; without, the larger of the sidecar's
+        ``speed_scale_sigma`` (the mean speed's standard error) and :data:`DRIFT_SCALE_SIGMA`;
+        None where the positions are not GPS positions.
     """
     if not isinstance(sidecar, dict):
         return None
     source = sidecar.get("positions_from")
-    if not isinstance(source, str) or not source.startswith("GPS") or "axle delays" in source:
+    if not isinstance(source, str) or not source.startswith("GPS"):
         return None
+    if "axle delays" in source:
+        return DELAY_SCALE_SIGMA
     stated = sidecar.get("speed_scale_sigma")
     ok = isinstance(stated, (int, float)) and not isinstance(stated, bool)
     ok = ok and math.isfinite(stated) and stated > 0

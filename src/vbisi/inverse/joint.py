@@ -486,21 +486,24 @@ def drift_of(obj) -> float:
     return float(getattr(obj, "drift", 0.0))
 
 
-def scaled_objective(measured: Objective, values) -> Objective:
+def scaled_objective(measured: Objective, values, cache: dict | None = None) -> Objective:
     """A crossing's objective at its nuisance ``values`` (offset m, latency 0, speed scale; and a
-    drift, m, where given) for a shared-road fit: only the bridge sees the corrected positions.
+    drift, m, where given) for a shared-road fit.
 
     The bridge sees the measured positions corrected as
     :func:`vbisi.inverse.objective.bridge_positions` corrects them, the axles' mean ``xbar``
-    moved to ``L/2 + s (xbar - L/2) + q ((xbar - L/2) / h)^2 + d`` (``q`` the drift, ``h = L/2``)
-    (:meth:`Objective.with_bridge_positions`, the compiled residual kept); the road stays on
-    the measured grid and the shared-road block reads it where the corrections put the common
+    moved to ``y(xbar) = L/2 + s (xbar - L/2) + q ((xbar - L/2) / h)^2 + d`` (``q`` the drift,
+    ``h = L/2``) with the wheelbase kept (:meth:`Objective.with_bridge_positions`). The road stays
+    on the measured grid and the shared-road block reads it where the corrections put the common
     grid (:meth:`_SharedRoad.where`): the objective carries ``offset``, ``speed_scale`` and
-    ``drift`` for it. Rebuilding the whole objective on the corrected positions
-    (:func:`vbisi.inverse.nuisance.nuisance_objective` with ``road``) would differ only in the
-    two axles' roads' registration against each other, by ``D (s - 1)`` (a wheelbase of 5 m and
-    a scale 0.5 % off: 2.5 mm), at ~0.1 s a build and on a shorter grid. With the scale at 1
-    and no drift this is exactly the offset's objective (:meth:`Objective.with_nuisance`).
+    ``drift`` for it. The two axles' roads are registered against each other on that grid
+    (:func:`registered_roads`): under a local scale ``y'`` a wheelbase ``D`` spans ``D / y'`` of
+    the measured positions, so the front and the rear axle's roads are read ``D (1 - 1/y') / 2``
+    behind and ahead of their measured positions (a scale 5e-4 off on a 4.85 m wheelbase moves
+    them 2.4 mm against each other, which on a road with short waves is a misfit the fit check
+    sees). ``cache`` (a dict, optional) keeps the registered roads per ``(s, q)``: the offset
+    moves only the bridge. With the scale at 1 and no drift this is exactly the offset's
+    objective (:meth:`Objective.with_nuisance`).
     """
     d, tau, s = (float(v) for v in values[:3])
     q = float(values[3]) if len(values) > 3 else 0.0
@@ -514,11 +517,63 @@ def scaled_objective(measured: Objective, values) -> Objective:
     if q != 0.0:
         w = (m.x.mean(axis=1, keepdims=True) - 0.5 * L) / (0.5 * L)
         x = x + q * w**2
-    new = measured.with_bridge_positions(x)
+    key = (s, q)
+    roads = None if cache is None else cache.get(key)
+    if roads is None:
+        roads = registered_roads(measured, s, q)
+        if cache is not None:
+            if len(cache) >= REGISTERED_CACHE:
+                cache.pop(next(iter(cache)))
+            cache[key] = roads
+    new = roads.with_bridge_positions(x)
     new.offset = d
     new.speed_scale = s
     new.drift = q
     return new
+
+
+REGISTERED_CACHE = 4
+"""Registered roads (:func:`registered_roads`) kept per crossing: the estimate's scale and a
+Jacobian's two central differences in it."""
+
+
+def registered_roads(measured: Objective, s: float, q: float = 0.0) -> Objective:
+    """``measured`` with its two axles' roads registered against each other under a speed scale
+    ``s`` and drift ``q`` (m) about mid-span (:func:`scaled_objective`), on its own grid.
+
+    The true mean position is ``y(xbar)``, the axles ``D/2`` ahead of and behind it; in the
+    measured positions they sit ``D / (2 y'(xbar))`` from ``xbar`` (``y' = s + 2 q (xbar -
+    L/2) / h^2``, ``h = L/2``), so each axle's samples are moved by ``+-(D/2)(1/y' - 1)`` along
+    the grid (``D`` the measured spacing). Within :data:`REGISTER_TAPER` of the grid's ends the
+    move of the axle whose samples bound the grid there (the front's first, the rear's last) is
+    tapered to 0 where it would uncover the grid's end, so that the grid stays covered (nothing is extrapolated; those metres lie off
+    the bridge). Everything is rebuilt on the moved positions
+    (:meth:`Objective.with_positions`, ~0.03 s); the bridge still sees the measured positions.
+    """
+    m = measured.measurement
+    L = measured.known.length
+    xbar = m.x.mean(axis=1)
+    half = 0.5 * (m.x[:, 0] - m.x[:, 1])
+    slope = s + 2.0 * q * (xbar - 0.5 * L) / (0.5 * L) ** 2
+    if not np.all(slope > 0.5):
+        raise InputError("the speed scale and drift fold the positions back", field="nuisance.speed_scale")
+    move = half * (1.0 / slope - 1.0)
+    x = m.x.copy()
+    for i, sign in enumerate((1.0, -1.0)):
+        xi, other = m.x[:, i], m.x[:, 1 - i]
+        taper = np.ones(xi.size)
+        if xi[0] >= other[0] and sign * move[0] > 0:  # it would uncover the grid's first point
+            taper = np.minimum(taper, (xi - xi[0]) / REGISTER_TAPER)
+        if xi[-1] <= other[-1] and sign * move[-1] < 0:  # or its last
+            taper = np.minimum(taper, (xi[-1] - xi) / REGISTER_TAPER)
+        x[:, i] = xi + sign * move * np.clip(taper, 0.0, 1.0)
+    return measured.with_positions(x)
+
+
+REGISTER_TAPER = 0.25
+"""m: the stretch at each end of an axle's record over which :func:`registered_roads` tapers its
+move to 0 (a move of 1-3 cm, a 0.5 % scale on a 5 m wheelbase, then changes the samples' spacing
+by at most 12 %)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1239,7 +1294,8 @@ def scaled(run: RunNuisance) -> RunNuisance:
         return run
     new = copy.copy(run)
     measured = run.measured
-    new._build = lambda v: scaled_objective(measured, v)
+    cache: dict = {}
+    new._build = lambda v: scaled_objective(measured, v, cache)
     new.road = False
     if DRIFT_FREE and 2 in run.free:  # a free quadratic drift beside the scale
         new.names = (*run.names, "drift_m")
