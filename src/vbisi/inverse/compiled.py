@@ -60,7 +60,7 @@ from vbisi.base.blas import single_threaded
 from vbisi.base.numba_cache import drop_stale_kernels, ensure_writable_cache
 from vbisi.base.stack import stack_empty
 from vbisi.errors import InputError
-from vbisi.inverse.signals import ar_whiten
+from vbisi.inverse.signals import ar_whiten, lag_basis
 from vbisi.model.bridge import free_dofs, shape_values
 from vbisi.model.integration import BETA, GAMMA
 
@@ -1409,8 +1409,7 @@ class FastResidual:
             for i, ku in enumerate((ku1, ku2)):
                 if cu[i]:
                     modes[:, i] = self._axle_part(i, ("h", ku, cu[i]), self._lag_mode, cu[i] / ku)
-            keep = np.any(modes != 0, axis=0)
-            self._parts[key] = np.linalg.qr(modes[:, keep])[0] if keep.any() else np.zeros((self.size, 0))
+            self._parts[key] = lag_basis(modes)
         return self._parts[key]
 
     def _lag_mode(self, tau: float) -> np.ndarray:

@@ -10,6 +10,7 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 import scipy.signal
 import scipy.sparse
 
@@ -29,6 +30,7 @@ __all__ = [
     "integrate_acceleration",
     "integrate_across_jumps",
     "interpolation_matrix",
+    "lag_basis",
     "project_lag_modes",
     "trend_basis",
     "uniform_grid",
@@ -287,8 +289,39 @@ def trend_basis(m: int, degree: int, extra: np.ndarray | None = None, rtol: floa
     return out
 
 
+LAG_MODE_RTOL = 1e-8
+"""A lag mode whose part independent of the larger ones is below this fraction of the largest
+mode's norm is not fitted out (:func:`lag_basis`)."""
+
+
+def lag_basis(modes: np.ndarray) -> np.ndarray:
+    """Orthonormal columns spanning the lag modes that are there, shape (m, r), r <= 2.
+
+    A rear tyre's lag has decayed by ``exp(-D / (v tau))`` (``e^-50`` for a 4 m wheelbase at 8
+    m/s and ``tau = 0.01 s``) before the rear axle reaches the grid the road is compared on: its
+    mode there is ~1e-18 of the front's and, filtered, nearly parallel to it. Orthonormalised it
+    would still be a unit column, a direction of rounding-level differences between the two that
+    turns with every change of ``tau`` and took its own, erratic part of the residual away
+    (a Jacobian's tyre columns' information 10^3-10^4 times too large, the finite differences
+    growing as the step shrinks). So the modes are orthonormalised largest first (QR with column pivoting)
+    and a column kept only where its independent part ``|R_kk|`` is at least
+    :data:`LAG_MODE_RTOL` of the largest mode's norm.
+
+    Parameters
+    ----------
+    modes : ndarray, shape (m, k)
+        The filtered lag modes (zero columns: none there).
+    """
+    modes = np.asarray(modes, dtype=float)
+    if modes.size == 0 or not np.any(modes):
+        return np.zeros((modes.shape[0], 0))
+    Q, R, _ = scipy.linalg.qr(modes, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    return Q[:, d >= LAG_MODE_RTOL * d[0]]
+
+
 def project_lag_modes(residual: np.ndarray, modes: np.ndarray) -> np.ndarray:
-    """``residual`` less its least-squares fit by the columns of ``modes`` (zero columns skipped).
+    """``residual`` less its least-squares fit by the lag modes there (:func:`lag_basis`).
 
     The unknown initial states of the damped tyres' lags
     (:meth:`vbisi.inverse.objective.Objective.lag_modes`, filtered like the residual) are fitted
@@ -299,10 +332,9 @@ def project_lag_modes(residual: np.ndarray, modes: np.ndarray) -> np.ndarray:
     residual : ndarray, shape (m,) or (k, m)
     modes : ndarray, shape (m, 2)
     """
-    keep = np.any(modes != 0, axis=0)
-    if not keep.any():
+    Q = lag_basis(modes)
+    if Q.shape[1] == 0:
         return residual
-    Q, _ = np.linalg.qr(modes[:, keep])
     return residual - (residual @ Q) @ Q.T
 
 

@@ -37,7 +37,7 @@ import dataclasses
 
 import numpy as np
 
-from vbisi.inverse.signals import ar_whiten
+from vbisi.inverse.signals import ar_whiten, lag_basis
 from vbisi.model.bridge import modal_basis
 from vbisi.model.integration import modal_response
 from vbisi.model.params import Known, is_feasible, unpack
@@ -118,9 +118,9 @@ class VehicleProjection:
         h = obj.lag_modes(vehicle)
         for i in range(2):
             lag[:, i] = obj.filter(obj.interpolation[i] @ h[:, i])
-        keep = np.any(lag != 0, axis=0)
-        if keep.any():
-            self._lag_q = np.linalg.qr(lag[:, keep])[0]
+        q = lag_basis(lag)
+        if q.shape[1]:
+            self._lag_q = q
         return out
 
     def _project(self, x: np.ndarray) -> np.ndarray:
