@@ -182,13 +182,22 @@ def test_laplace_covariance_and_prior_shares_use_the_full_prior_covariance():
     assert fit is None
     C = np.linalg.inv(A.T @ A / s2 + np.linalg.inv(lp.covariance))
     np.testing.assert_allclose(np.array(unc["covariance_log"]), C, rtol=1e-6, atol=1e-12)
+    F = A.T @ A / s2  # the data's information; C = C F C + C P C, the prior's part the second
+
+    def part(g):
+        return 1.0 - (g @ C @ F @ C @ g) / (g @ C @ g)
+
     for i, name in enumerate(NAMES):
         e = unc["parameters"][name]
+        g = np.eye(len(NAMES))[i]
         assert e["prior_std_log"] == pytest.approx(math.sqrt(lp.covariance[i, i]))
-        assert e["prior_share"] == pytest.approx(min(1.0, C[i, i] / lp.covariance[i, i]), rel=1e-5)
+        assert e["prior_part"] == pytest.approx(part(g), rel=1e-5, abs=1e-9)
+        ratio = min(1.0, C[i, i] / lp.covariance[i, i])
+        assert e["prior_share"] == pytest.approx(max(ratio, part(g)), rel=1e-5)
     g = derived_log_gradients(theta, known)["f1_hz"][1]
     f1 = unc["derived"]["f1_hz"]
     assert f1["prior_std_log"] == pytest.approx(math.sqrt(g @ lp.covariance @ g), rel=1e-9)
-    assert f1["prior_share"] == pytest.approx((g @ C @ g) / (g @ lp.covariance @ g), rel=1e-5)
+    ratio = (g @ C @ g) / (g @ lp.covariance @ g)
+    assert f1["prior_share"] == pytest.approx(max(ratio, part(g)), rel=1e-5)
     # a diagonal prior would call f1 far better known beforehand (its EIs' errors averaging out)
     assert f1["prior_std_log"] > 2 * math.sqrt(g @ LogPrior.independent(NAMES, 0.12).covariance @ g)

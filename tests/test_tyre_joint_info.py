@@ -121,6 +121,8 @@ def information() -> dict:
         "singles": singles,
         "prior": LogPrior.structured(names, DEFAULT_PRIOR).precision,
         "road_rows": road.size,
+        "joint": weighted,
+        "s2": s2,
     }
 
 
@@ -157,7 +159,6 @@ def test_the_data_do_not_see_an_axles_common_scale_and_cu_is_held_by_the_vehicle
         (c,) = _index(names, [f"cu{axle}"])
         along, own = g @ F @ g, F[c, c]
         sd = float(np.sqrt(cov[c, c]))
-        print(f"axle {axle}: g'Fg {along:.3g}, F_cucu {own:.4g}, g'Pg {g @ P @ g:.4g}, sd(log cu) {sd:.4f}")
         np.testing.assert_allclose(g @ P @ g, floor_info, rtol=1e-12)
         # the direct input is blind to the scale: its data information is a trace of cu's own
         assert along < 1e-2 * own
@@ -168,3 +169,71 @@ def test_the_data_do_not_see_an_axles_common_scale_and_cu_is_held_by_the_vehicle
         (m,) = _index(names, [f"mu{axle}"])
         P_mu[m, m] = 1 / 0.02**2
         assert np.sqrt(np.linalg.inv(F + P_mu)[c, c]) < 0.5 * sd
+
+
+def test_prior_part_is_the_variance_ratio_alone_and_one_where_priors_hold_a_difference():
+    from vbisi.inverse._intervals import prior_part, prior_share
+
+    f, p = 30.0, 4.0  # one parameter: the data's and the prior's information
+    cov = np.array([[1 / (f + p)]])
+    assert prior_part(cov, np.array([[f]]), np.ones(1)) == pytest.approx(
+        prior_share(np.sqrt(cov[0, 0]), 1 / np.sqrt(p)), rel=1e-12
+    )
+    # data that fix x - y alone (information lam along (1, -1)); x's prior wide, y's narrow:
+    # x's posterior is y's prior (variance sx^2 sy^2 / (sx^2 + sy^2)), small against x's own prior
+    sx, sy, lam = 0.7, 0.25, 1e8
+    F = lam * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    cov = np.linalg.inv(F + np.diag([1 / sx**2, 1 / sy**2]))
+    var_x = sx**2 * sy**2 / (sx**2 + sy**2)
+    assert cov[0, 0] == pytest.approx(var_x, rel=1e-6)
+    assert prior_share(np.sqrt(cov[0, 0]), sx) == pytest.approx(sy**2 / (sx**2 + sy**2), rel=1e-6)
+    assert prior_part(cov, F, np.array([1.0, 0.0])) > 1 - 1e-6
+    assert prior_part(cov, F, np.array([1.0, -1.0])) < 1e-6  # the difference is the data's
+    assert prior_part(cov, F, np.zeros(2)) == 0.0
+
+
+def test_cu_held_by_the_axle_priors_is_not_determined_while_f1_is():
+    from vbisi.inverse._intervals import laplace_uncertainty
+    from vbisi.inverse.noise import NoiseModel
+
+    info = information()
+    joint, s2 = info["joint"], info["s2"]
+    model = NoiseModel(np.full(4, np.nan), s2 * 1e4, 1e4, 0)  # no fit check: s2 as given
+    theta = joint.combine(truth())
+    unc, _ = laplace_uncertainty(joint, theta, theta, LogPrior.structured(joint.names, DEFAULT_PRIOR), model)
+    for key in ("cu1", "cu2"):
+        e = unc["parameters"][key]
+        assert (e["std_log"] / e["prior_std_log"]) ** 2 < 0.25  # determined by its own width alone
+        assert e["prior_part"] > 0.5 and not e["determined"]
+    f1 = unc["f1_hz"]
+    print("f1", f1["std_log"], f1["prior_part"], f1["prior_share"], f1["determined"])
+    assert f1["prior_part"] < 0.25 and f1["determined"]
+    for axle in ("1", "2"):  # what the data fix instead: each tyre's lag cu/ku (s)
+        tau = unc["derived"][f"cu{axle}/ku{axle}"]
+        assert tau["value"] == pytest.approx(CU / 1e6, rel=1e-12)
+        assert tau["determined"] and tau["std_log"] < 0.25 * unc["parameters"][f"cu{axle}"]["std_log"]
+
+
+def test_a_vanished_rear_lag_mode_is_not_fitted_out():
+    from vbisi.inverse.signals import lag_basis, project_lag_modes
+
+    t = np.arange(400) * 1e-3
+    front = np.exp(-t / 0.01)
+    # the rear tyre's lag on the same grid: decayed by e^-40 before it, nearly the front's shape
+    rear = np.exp(-40.0) * np.exp(-t / 0.01003)
+    r = np.sin(t * 50.0) + 0.3 * np.cos(t * 7.0)
+    q = front / np.linalg.norm(front)
+    # only the front's mode is fitted out (before: a unit column of the rounding-level
+    # difference between the two as well, which took its own part of the residual away)
+    np.testing.assert_allclose(
+        project_lag_modes(r, np.column_stack([front, rear])), r - (r @ q) * q, atol=1e-12
+    )
+    Q = lag_basis(np.column_stack([front, rear]))
+    assert Q.shape == (400, 1)
+    # both there (two tau far apart): the plane of both, whatever their order
+    other = np.exp(-t / 0.03)
+    for modes in (np.column_stack([front, other]), np.column_stack([other, front])):
+        P = lag_basis(modes)
+        assert P.shape == (400, 2)
+        np.testing.assert_allclose(P @ (P.T @ modes), modes, atol=1e-12)
+    np.testing.assert_allclose(project_lag_modes(r, np.zeros((400, 2))), r)

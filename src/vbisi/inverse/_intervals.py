@@ -85,10 +85,12 @@ def laplace_uncertainty(
         lam_n = [1.0 / c[3] ** 2 for c in nuisance_cols]
         prior_info = scipy.linalg.block_diag(prior_info, np.diag(lam_n))
     data_info = jac.gram() if isinstance(jac, _StackedJacobian) else jac.T @ jac
+    freq_info = np.zeros_like(prior_info)
     if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
         g = np.zeros(prior_info.shape[0])
         g[:n] = derived["f1_hz"][1] / (freq[1] / freq[0])
-        prior_info = prior_info + np.outer(g, g)
+        freq_info = np.outer(g, g)  # (a measurement: the data's part, not the prior's)
+        prior_info = prior_info + freq_info
     cov = np.linalg.pinv(data_info / noise.s2 + prior_info, rcond=1e-14, hermitian=True)
     p_eff = float(np.trace(data_info @ cov) / noise.s2)
     fit = None
@@ -108,6 +110,8 @@ def laplace_uncertainty(
                 data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
             )
     cov = _common_scales(cov, n, nuisance_cols)
+    inflation = fit.inflation if fit is not None and fit.inflation > 1.0 else 1.0
+    data_eff = data_info / (noise.s2 * inflation) + freq_info  # the data's information in cov
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
     sd_all = np.sqrt(np.clip(np.diag(cov), 0, None))
@@ -130,6 +134,11 @@ def laplace_uncertainty(
         if corr:
             entry["correlation"] = corr
         nuis[name] = entry
+    cov_full = cov
+
+    def part(g: np.ndarray) -> float:  # the prior's part of a log-quantity's variance (theta's g)
+        return prior_part(cov_full, data_eff, np.concatenate([g, np.zeros(cov_full.shape[0] - n)]))
+
     cov = cov[:n, :n]
     sd = np.minimum(sd_all[:n], 10.0)
     out: dict[str, Any] = {"method": "laplace", "n_eff": noise.n_eff, "s2": noise.s2, "p_eff": p_eff}
@@ -148,6 +157,7 @@ def laplace_uncertainty(
             "rel_std": float(np.expm1(s)),
             "ci95": [float(value * np.exp(-1.96 * s)), float(value * np.exp(1.96 * s))],
             "prior_std_log": _prior_std(log_prior, np.eye(n)[i]),
+            "prior_part": part(np.eye(n)[i]),
         }
     out["parameters"] = params
     # Derived quantities the data determine best (docs/method.md), by the delta method in log space.
@@ -160,6 +170,7 @@ def laplace_uncertainty(
             "rel_std": float(np.expm1(s_q)),
             "ci95": [value * float(np.exp(-1.96 * s_q)), value * float(np.exp(1.96 * s_q))],
             "prior_std_log": _prior_std(log_prior, g),
+            "prior_part": part(g),
         }
     out["f1_hz"] = out["derived"]["f1_hz"]
     out["covariance_log"] = cov.tolist()
@@ -236,6 +247,35 @@ def _prior_std(log_prior, g) -> float | None:
     return float(np.sqrt(v)) if np.isfinite(v) and v >= 0 else None
 
 
+def prior_part(cov: np.ndarray, data_info: np.ndarray, g: np.ndarray) -> float:
+    """The prior's part of the posterior variance of the log-quantity ``g'p``, in [0, 1].
+
+    With ``cov = (F + P)^-1`` (``F`` the data's information, ``P`` the prior's, every prior
+    term and nuisance included) ``cov = cov F cov + cov P cov``: ``g' cov F cov g`` is the
+    variance the data's noise gives the estimate, ``g' cov P cov g`` the variance its prior
+    mean gives it (how far the estimate follows the prior's guess). This returns the second's
+    share, ``1 - g' cov F cov g / g' cov g``. Where a quantity's own prior is wide but it is
+    tied to parameters whose priors are narrow (a tyre's damping to its axle's mass, spring and
+    stiffness along the scale the data do not see: docs/robustness.md), this is near 1 while
+    its posterior over its own prior variance is small; for a quantity whose prior is
+    independent of every other's it equals that ratio. 0 without a prior or for ``g = 0``.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (m, m)
+        The posterior covariance of the log-parameters (and nuisances).
+    data_info : ndarray, shape (m, m)
+        The data's information in it (``J'J / s2``, as weighted where ``cov`` was formed).
+    g : ndarray, shape (m,)
+        The quantity's log-gradient.
+    """
+    cg = cov @ g
+    var = float(g @ cg)
+    if not var > 0 or not np.isfinite(var):
+        return 0.0
+    return float(np.clip(1.0 - float(cg @ data_info @ cg) / var, 0.0, 1.0))
+
+
 def prior_share(std_log: float, prior_std_log: float | None) -> float:
     """How much of a quantity's uncertainty is the prior's: posterior over prior variance, in [0, 1].
 
@@ -253,12 +293,17 @@ def mark_determined(unc: dict) -> None:
     """Give every parameter and derived quantity of ``unc`` its ``prior_share`` and ``determined``.
 
     In place; called again after anything widens an interval (:func:`join_modes`,
-    :func:`hull_intervals`). ``determined``: ``prior_share <= DETERMINED_SHARE`` and ``std_log <
+    :func:`hull_intervals`). ``prior_share`` is the larger of the posterior over the prior
+    variance (:func:`prior_share`: a widened interval counts as less learnt) and the prior's part
+    of the Laplace posterior's variance (:func:`prior_part`, ``entry["prior_part"]`` where the
+    Laplace approximation wrote it: a narrow interval that is the other parameters' priors
+    counts as not learnt). ``determined``: ``prior_share <= DETERMINED_SHARE`` and ``std_log <
     DETERMINED_STD_LOG``.
     """
     for group in ("parameters", "derived"):
         for entry in unc.get(group, {}).values():
             share = prior_share(float(entry["std_log"]), entry.get("prior_std_log"))
+            share = max(share, float(entry.get("prior_part", 0.0)))
             entry["prior_share"] = share
             entry["determined"] = bool(share <= DETERMINED_SHARE and entry["std_log"] < DETERMINED_STD_LOG)
 

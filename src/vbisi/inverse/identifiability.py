@@ -151,4 +151,10 @@ def derived_log_gradients(theta: np.ndarray, known: Known) -> dict[str, tuple[fl
             g = np.zeros(n)
             g[idx[num + axle]], g[idx["ku" + axle]] = 1.0, -1.0
             out[f"{num}{axle}/ku{axle}"] = (float(theta[idx[num + axle]] / theta[idx["ku" + axle]]), g)
+    if known.cu_identified:  # each tyre's lag tau = cu/ku, s: what the data fix (not cu itself)
+        for a, axle in enumerate(("1", "2")):
+            c = n - 2 + a  # (cu1, cu2 follow the element stiffnesses)
+            g = np.zeros(n)
+            g[c], g[idx["ku" + axle]] = 1.0, -1.0
+            out[f"cu{axle}/ku{axle}"] = (float(theta[c] / theta[idx["ku" + axle]]), g)
     return out
