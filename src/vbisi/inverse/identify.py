@@ -551,10 +551,14 @@ def _identify_many(
         extra["noise"] = {"runs": noise_info, "s2": s2}
     fit = (theta_x, fun, nit, ok, msg)
     return _joint_result(
-        problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq, log_prior
-    )
+        problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq, log_prior,
+        log_prior_x=log_prior_x,
+    )  # fmt: skip
 
 
+JOINT_PROFILE = True
+"""Whether a joint fit's f1 interval is checked by the profile of the MAP cost
+(:func:`vbisi.inverse.profile.profile_f1` over the joint vector; benchmarks compare)."""
 COMMON_OFFSET_PROFILE = True
 """Whether a shared-road joint fit ends with :func:`common_offset_profile` (benchmarks compare)."""
 COMMON_OFFSET_STEP = 0.05
@@ -718,8 +722,16 @@ def _joint_result(
     t0,
     freq=None,
     log_prior=None,
+    *,
+    log_prior_x=None,
 ) -> JointResult:
-    """The intervals, the fit check and the :class:`JointResult` of a joint fit."""
+    """The intervals, the fit check and the :class:`JointResult` of a joint fit.
+
+    A shared vehicle's intervals are the Laplace approximation's, joined over the strategy's
+    other optima (:func:`join_modes`), then f1's checked by the profile of the MAP cost over the
+    joint vector, theta and the free nuisances (``log_prior_x``: the fit's prior with the
+    nuisances' rows; :func:`vbisi.inverse.profile.profile_f1` with ``n_theta``, only widens).
+    """
     theta_x, fun, nit, ok, msg = fit
     joint = problem.joint
     theta, values = problem.split(theta_x)
@@ -743,6 +755,10 @@ def _joint_result(
         if unc is not None:
             optima = other_optima(extra.get("runs"), lambda th: problem.split(th)[0])
             unc, check = join_modes(unc, check, optima, joint.known)
+            if JOINT_PROFILE:
+                prior_x = np.concatenate([prior, np.ones(problem.n_nuisance)])
+                lp_x = log_prior if log_prior_x is None else log_prior_x
+                profile_f1(unc, problem, theta_x, prior_x, lp_x, s2, freq, n_theta=problem.n_theta)
         if unc is not None and "nuisance" in unc:
             nuisance_doc.update(unc["nuisance"])
     if nuisance_doc:

@@ -11,7 +11,9 @@ intervals to hold the quantities' values there. Where both ends rise by at least
 :data:`PROFILE_TOL`), the intervals are left as they are (bit for bit). It runs after the modes'
 join, so it only widens.
 
-One crossing only (:func:`vbisi.inverse.identify.identify`); a joint fit is not profiled yet.
+One crossing (:func:`vbisi.inverse.identify.identify`), or a joint fit of several crossings with
+a shared vehicle (``n_theta``: the vector refitted is the joint theta and each crossing's free
+nuisances, :class:`~vbisi.inverse.joint.JointProblem`'s; the pin acts on f1 of the shared theta).
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ def profile_f1(
     s2: float,
     freq=None,
     *,
+    n_theta: int | None = None,
     level: float = PROFILE_LEVEL,
     jacobians: int = PROFILE_JACOBIANS,
     steps: int = PROFILE_STEPS,
@@ -94,27 +97,32 @@ def profile_f1(
     derived quantity's ``ci95`` is widened to hold its value at that end (f1's end is the
     profile's), its ``std_log`` at least the new half-width in log / 1.96, and
     :func:`mark_determined` is applied again. A refit that finds a lower cost than the
-    estimate's makes that the reference of every rise. The free nuisances are held at their
-    values (their own columns are in the Laplace interval, not in the profile). In place;
-    returns ``unc``.
+    estimate's makes that the reference of every rise. One crossing's free nuisances are held
+    at their values (their own columns are in the Laplace interval, not in the profile); a
+    joint fit's (``n_theta``) are refitted with the rest. In place; returns ``unc``.
 
     Parameters
     ----------
     unc : dict
         :func:`~vbisi.inverse._intervals.laplace_uncertainty`'s intervals (``covariance_log``,
         ``inflation``, ``parameters``, ``derived``).
-    objective : Objective
-        The objective the intervals are of (whitened, nuisances applied, as fitted).
+    objective : Objective or JointProblem
+        The objective of the vector refitted: the intervals' own (whitened, nuisances applied,
+        as fitted), or a joint fit's problem (with ``n_theta``).
     theta : ndarray
-        The estimate.
+        The estimate (a joint problem's vector: the joint theta, then the free nuisances).
     prior : ndarray
-        The prior guess (the fit's reference vector).
+        The prior guess (the fit's reference vector; 1 for each of a joint problem's nuisances).
     log_prior : LogPrior or None
-        The fit's prior.
+        The fit's prior (a joint problem's: with the nuisances' rows).
     s2 : float
         The noise level of the data term (before the inflation).
     freq : tuple, optional
         A measured bridge frequency (:func:`vbisi.inverse._optimizers.frequency_row`).
+    n_theta : int, optional
+        The first ``n_theta`` values of ``theta`` are those of ``unc`` (its parameters and
+        ``covariance_log``), the rest nuisances refitted at each point (a joint problem's
+        ``n_theta``); None: all of them (one crossing).
     level : float
         The rise that ends a 95 % interval (:data:`PROFILE_LEVEL`).
     jacobians, steps : int
@@ -134,17 +142,20 @@ def profile_f1(
         return unc
     t0 = time.process_time()
     theta = np.asarray(theta, dtype=float)
+    n = theta.size if n_theta is None else int(n_theta)
     known = objective.known
     infl = max(1.0, float(unc.get("inflation") or 1.0))
     s2i = s2 * infl
     counter = Counter(objective)
-    lf0 = log_modal(theta, known)[0]
+    lf0 = log_modal(theta[:n], known)[0]
     cov = np.asarray(unc["covariance_log"], dtype=float)
-    g = derived_log_gradients(theta, known)["f1_hz"][1]
+    g = derived_log_gradients(theta[:n], known)["f1_hz"][1]
     var = float(g @ cov @ g)
     if not np.isfinite(var) or var <= 0:
         return unc
     direction = cov @ g / var  # d log(theta) per d log f1 under the Laplace posterior
+    if n < theta.size:  # a joint problem's nuisances start each refit at their values
+        direction = np.concatenate([direction, np.zeros(theta.size - n)])
     c0 = posterior_cost(counter.value(theta), theta, prior, log_prior, s2i, known, freq)
     prior_sd = f1.get("prior_std_log")
     reach = PROFILE_REACH * prior_sd if prior_sd else 1.0
@@ -152,7 +163,7 @@ def profile_f1(
     reference = np.asarray(prior, dtype=float)
 
     def log_f1(p: np.ndarray) -> float:
-        return log_modal(reference * np.exp(p), known)[0]
+        return log_modal((reference * np.exp(p))[:n], known)[0]
 
     def point(d: float):
         """(log f1 - lf0, cost, theta) of the brief refit with log f1 held at lf0 + d."""
@@ -161,7 +172,7 @@ def profile_f1(
         th = least_squares(counter, prior, start, known, jacobians * (theta.size + 1), log_prior=pin, s2=s2i,
                            freq=freq)[0]  # fmt: skip
         cost = posterior_cost(counter.value(th), th, prior, log_prior, s2i, known, freq)
-        return log_modal(th, known)[0] - lf0, cost, th
+        return log_modal(th[:n], known)[0] - lf0, cost, th
 
     ends: dict[str, list] = {}
     for side, edge in (("lower", f1["ci95"][0]), ("upper", f1["ci95"][1])):
@@ -215,7 +226,7 @@ def profile_f1(
         if rises[0] < level - PROFILE_TOL and abs(lt) > abs(edge):  # the end lies beyond Laplace's
             info["moved"] = True
             info["f1_hz"] = float(np.exp(lf0 + lt))
-            _widen(unc, th_end, float(np.exp(lf0 + lt)), known)
+            _widen(unc, th_end[:n], float(np.exp(lf0 + lt)), known)
             out["widened"] = True
         out["ends"][side] = info
     out["refits"] = sum(len(p) for p in ends.values())
