@@ -170,3 +170,39 @@ def test_a_joint_valley_flatter_below_is_widened_to_the_profile_end():
     assert np.log(lo) - LF0 == pytest.approx(u_exact, abs=0.02 * abs(u_exact))
     assert hi == upper_before and lo <= truth <= hi
     assert unc["f1_hz"]["determined"]  # re-marked: the data still carry most of f1
+
+
+@pytest.mark.slow
+def test_a_joint_fit_is_profiled_after_its_modes(monkeypatch):
+    # The call's wiring (vbisi's own simulator here makes a campaign for the mechanics, not a
+    # truth): the same joint fit with and without the check. The record's Laplace ends are the
+    # unchecked fit's interval, and the check only widens: where it moved no end, every other
+    # entry is the unchecked one's bit for bit; where it moved one, every interval holds the
+    # unchecked one's.
+    import vbisi.inverse.identify as identify_module
+    from _paper_campaign import simulated_runs
+    from vbisi.inverse.joint import JointObjective
+    from vbisi.inverse.nuisance import Nuisance
+
+    objs, truth, _ = simulated_runs((0.35, -0.28), (8.1, 10.0))
+    prior = truth * np.random.default_rng(5).uniform(0.85, 1.15, truth.size)
+    fits = {}
+    for on in (False, True):
+        monkeypatch.setattr(identify_module, "JOINT_PROFILE", on)
+        fits[on] = identify_module.identify(
+            JointObjective(objs, road="shared"), prior, rng=0, noise_rms=np.full(4, 0.002),
+            nuisance=Nuisance(offset="free", offset_sigma=0.5),
+        )  # fmt: skip
+    before, after = fits[False].uncertainty, copy.deepcopy(fits[True].uncertainty)
+    np.testing.assert_array_equal(fits[False].x, fits[True].x)
+    assert "profile" not in before and before["f1_hz"]["determined"]
+    info = after.pop("profile")
+    assert [e["laplace_f1_hz"] for e in info["ends"].values()] == before["f1_hz"]["ci95"]
+    assert info["nfev"] > 0 and info["refits"] >= 2
+    if not info["widened"]:
+        assert after == before
+    else:
+        for group in ("parameters", "derived"):
+            for name, entry in before[group].items():
+                lo, hi = after[group][name]["ci95"]
+                assert lo <= entry["ci95"][0] and entry["ci95"][1] <= hi

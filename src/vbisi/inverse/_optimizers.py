@@ -530,12 +530,15 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
     plan = subset(prior, start, log_prior) if subset is not None else None
     if plan is not None:
         return robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw)
-    theta, fun, nit, ok, msg, extra = least_squares(counter, prior, start, known, budget, **kw)
+    own = getattr(counter.objective, "screen_starts", None)  # a joint problem's (vbisi.inverse.joint)
+    # A joint problem's runs each within JOINT_RUN_JACOBIANS Jacobians: one that stalls in a
+    # flat valley does not take the budget of the starts after it (one crossing: no cap).
+    cap = budget if own is None else min(budget, JOINT_RUN_JACOBIANS * (prior.size + 1))
+    theta, fun, nit, ok, msg, extra = least_squares(counter, prior, start, known, cap, **kw)
     cost0 = map_cost(extra, counter, theta, prior, log_prior, s2, freq, known)
     runs = [{"start": "given", "fun": fun, "map_cost": cost0, "theta": np.array(theta, float)}]
     best = (runs[0]["map_cost"], theta, fun, nit, ok, msg, extra)
     starts = []
-    own = getattr(counter.objective, "screen_starts", None)  # a joint problem's (vbisi.inverse.joint)
     try:
         if own is not None:
             more, info = own(prior)
@@ -552,7 +555,7 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
         left = budget - counter.nfev  # the evaluation budget is the whole strategy's
         if left < 2 * (prior.size + 1):
             return False
-        th, fu, ni, o, m, ex = least_squares(counter, prior, s0, known, left, **kw)
+        th, fu, ni, o, m, ex = least_squares(counter, prior, s0, known, min(left, cap), **kw)
         cost = map_cost(ex, counter, th, prior, log_prior, s2, freq, known)
         runs.append({"start": label, "fun": fu, "map_cost": cost, "theta": np.array(th, float)})
         if cost < best[0]:
@@ -721,6 +724,23 @@ def side_starts(objective, prior, info, theta, fun, s2, known) -> list[tuple[str
             if is_feasible(start, known):
                 out.append((label + tag, start))
     return out
+
+
+JOINT_RUN_JACOBIANS = 300
+"""Jacobians at most of each least-squares run of a joint problem's ``"robust"`` strategy
+(:func:`robust`; its starts: the given, the joint screen and the stiffness ladder's). On
+VBI-2D's 4-crossing campaign on the 20 m bridge (benchmarks/tyre_campaigns.py, c0) the given
+start's run converged in 38 Jacobians, and the screen's stalled in a flat valley (its trust
+region at 6e-6, its MAP cost 120.035 alike after 730 and 1235 function evaluations) and took
+the whole budget of the starts after it (docs/robustness.md)."""
+
+
+def joint_budget(max_evaluations: int, n: int, runs: int) -> int:
+    """A joint fit's evaluation budget where ``max_evaluations`` is the default: each of its
+    ``runs`` least-squares runs :data:`JOINT_RUN_JACOBIANS` Jacobians of ``n + 1`` evaluations
+    (``n`` the joint problem's parameters: the joint theta and every crossing's free nuisances),
+    never less than ``max_evaluations``."""
+    return max(int(max_evaluations), int(runs) * JOINT_RUN_JACOBIANS * (int(n) + 1))
 
 
 def budget_left(total: int, spent: int, n: int) -> int:

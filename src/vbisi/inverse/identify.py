@@ -56,12 +56,14 @@ from vbisi.inverse._optimizers import (
     check_frequency_measurement,
     draw_start,
     frequency_row,
+    joint_budget,
     least_squares,
     map_cost,
     never_worse_than_seen,
     run_strategy,
 )
 from vbisi.inverse.joint import (
+    STIFFNESS_LADDER,
     JointObjective,
     JointProblem,
     RunNuisance,
@@ -533,8 +535,11 @@ def _identify_many(
     model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, o.noise_samples if s2 > 0 else 0)
     counter = Counter(problem, callback)  # type: ignore[arg-type]
     kw = {"log_prior": log_prior_x, "s2": s2, "freq": freq}
+    budget = o.max_evaluations
+    if _is_default("max_evaluations", budget):  # the default follows the problem's size
+        budget = joint_budget(budget, prior_x.size, JOINT_RUNS)
     theta_x, fun, nit, ok, msg, extra = run_strategy(
-        o.optimizer, counter, prior_x, start_x, joint.known, o.max_evaluations, o.start_spread, rng, model,
+        o.optimizer, counter, prior_x, start_x, joint.known, budget, o.start_spread, rng, model,
         o.starts, o.workers, kw,
     )  # fmt: skip
     if freq is None:  # (the best J seen ignores the measured frequency's row)
@@ -556,6 +561,10 @@ def _identify_many(
     )  # fmt: skip
 
 
+JOINT_RUNS = 2 + len(STIFFNESS_LADDER)
+"""The least-squares runs of a joint fit's ``"robust"`` strategy (the given start, the joint
+screen's and the stiffness ladder's): the default budget is that many runs of
+:data:`vbisi.inverse._optimizers.JOINT_RUN_JACOBIANS` Jacobians (:func:`joint_budget`)."""
 JOINT_PROFILE = True
 """Whether a joint fit's f1 interval is checked by the profile of the MAP cost
 (:func:`vbisi.inverse.profile.profile_f1` over the joint vector; benchmarks compare)."""
