@@ -730,7 +730,7 @@ JOINT_RUN_JACOBIANS = 300
 """Jacobians at most of each least-squares run of a joint problem's ``"robust"`` strategy
 (:func:`robust`; its starts: the given, the joint screen and the stiffness ladder's). On
 VBI-2D's 4-crossing campaign on the 20 m bridge (benchmarks/tyre_campaigns.py, c0) the given
-start's run converged in 38 Jacobians, and the screen's stalled in a flat valley (its trust
+start's run converged in 36 Jacobians, and the screen's stalled in a flat valley (its trust
 region at 6e-6, its MAP cost 120.035 alike after 730 and 1235 function evaluations) and took
 the whole budget of the starts after it (docs/robustness.md)."""
 
