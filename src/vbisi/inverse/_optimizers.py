@@ -732,7 +732,9 @@ JOINT_RUN_JACOBIANS = 300
 VBI-2D's 4-crossing campaign on the 20 m bridge (benchmarks/tyre_campaigns.py, c0) the given
 start's run converged in 36 Jacobians, and the screen's stalled in a flat valley (its trust
 region at 6e-6, its MAP cost 120.035 alike after 730 and 1235 function evaluations) and took
-the whole budget of the starts after it (docs/robustness.md)."""
+the whole budget of the starts after it; at 12 crossings the given start's run took it all
+(docs/robustness.md). Runs that converged there took 10-115 Jacobians (4-8 crossings); the
+12-crossing campaign's four runs each reach the cap (their MAP costs within 0.01)."""
 
 
 def joint_budget(max_evaluations: int, n: int, runs: int) -> int:
