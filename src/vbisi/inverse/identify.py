@@ -511,7 +511,9 @@ def _identify_many(
     propagated noise (:func:`vbisi.inverse.joint.noise_weighted`); the intervals are the same
     Laplace approximation with the nuisances as columns, and the fit check on the stacked
     residual. A measured bridge frequency (``frequency_measurement``) is one more row, as for one
-    crossing, on the shared bridge; a residual weighting is not available yet.
+    crossing, on the shared bridge; a residual weighting is not available yet. The default
+    ``max_evaluations`` follows the problem's size (:func:`joint_budget`, :data:`JOINT_RUNS`); a
+    budget given otherwise is kept.
     """
     t0 = time.perf_counter()
     o, note = o.for_joint()
