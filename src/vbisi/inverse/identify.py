@@ -56,12 +56,14 @@ from vbisi.inverse._optimizers import (
     check_frequency_measurement,
     draw_start,
     frequency_row,
+    joint_budget,
     least_squares,
     map_cost,
     never_worse_than_seen,
     run_strategy,
 )
 from vbisi.inverse.joint import (
+    STIFFNESS_LADDER,
     JointObjective,
     JointProblem,
     RunNuisance,
@@ -509,7 +511,9 @@ def _identify_many(
     propagated noise (:func:`vbisi.inverse.joint.noise_weighted`); the intervals are the same
     Laplace approximation with the nuisances as columns, and the fit check on the stacked
     residual. A measured bridge frequency (``frequency_measurement``) is one more row, as for one
-    crossing, on the shared bridge; a residual weighting is not available yet.
+    crossing, on the shared bridge; a residual weighting is not available yet. The default
+    ``max_evaluations`` follows the problem's size (:func:`joint_budget`, :data:`JOINT_RUNS`); a
+    budget given otherwise is kept.
     """
     t0 = time.perf_counter()
     o, note = o.for_joint()
@@ -533,8 +537,11 @@ def _identify_many(
     model = NoiseModel(np.full(4, np.nan), s2 * n_eff, n_eff, o.noise_samples if s2 > 0 else 0)
     counter = Counter(problem, callback)  # type: ignore[arg-type]
     kw = {"log_prior": log_prior_x, "s2": s2, "freq": freq}
+    budget = o.max_evaluations
+    if _is_default("max_evaluations", budget):  # the default follows the problem's size
+        budget = joint_budget(budget, prior_x.size, JOINT_RUNS)
     theta_x, fun, nit, ok, msg, extra = run_strategy(
-        o.optimizer, counter, prior_x, start_x, joint.known, o.max_evaluations, o.start_spread, rng, model,
+        o.optimizer, counter, prior_x, start_x, joint.known, budget, o.start_spread, rng, model,
         o.starts, o.workers, kw,
     )  # fmt: skip
     if freq is None:  # (the best J seen ignores the measured frequency's row)
@@ -551,10 +558,18 @@ def _identify_many(
         extra["noise"] = {"runs": noise_info, "s2": s2}
     fit = (theta_x, fun, nit, ok, msg)
     return _joint_result(
-        problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq, log_prior
-    )
+        problem, runs, counter, fit, extra, prior, start, rng, o, model, s2, t0, freq, log_prior,
+        log_prior_x=log_prior_x,
+    )  # fmt: skip
 
 
+JOINT_RUNS = 2 + len(STIFFNESS_LADDER)
+"""The least-squares runs of a joint fit's ``"robust"`` strategy (the given start, the joint
+screen's and the stiffness ladder's): the default budget is that many runs of
+:data:`vbisi.inverse._optimizers.JOINT_RUN_JACOBIANS` Jacobians (:func:`joint_budget`)."""
+JOINT_PROFILE = True
+"""Whether a joint fit's f1 interval is checked by the profile of the MAP cost
+(:func:`vbisi.inverse.profile.profile_f1` over the joint vector; benchmarks compare)."""
 COMMON_OFFSET_PROFILE = True
 """Whether a shared-road joint fit ends with :func:`common_offset_profile` (benchmarks compare)."""
 COMMON_OFFSET_STEP = 0.05
@@ -718,8 +733,16 @@ def _joint_result(
     t0,
     freq=None,
     log_prior=None,
+    *,
+    log_prior_x=None,
 ) -> JointResult:
-    """The intervals, the fit check and the :class:`JointResult` of a joint fit."""
+    """The intervals, the fit check and the :class:`JointResult` of a joint fit.
+
+    A shared vehicle's intervals are the Laplace approximation's, joined over the strategy's
+    other optima (:func:`join_modes`), then f1's checked by the profile of the MAP cost over the
+    joint vector, theta and the free nuisances (``log_prior_x``: the fit's prior with the
+    nuisances' rows; :func:`vbisi.inverse.profile.profile_f1` with ``n_theta``, only widens).
+    """
     theta_x, fun, nit, ok, msg = fit
     joint = problem.joint
     theta, values = problem.split(theta_x)
@@ -743,6 +766,10 @@ def _joint_result(
         if unc is not None:
             optima = other_optima(extra.get("runs"), lambda th: problem.split(th)[0])
             unc, check = join_modes(unc, check, optima, joint.known)
+            if JOINT_PROFILE:
+                prior_x = np.concatenate([prior, np.ones(problem.n_nuisance)])
+                lp_x = log_prior if log_prior_x is None else log_prior_x
+                profile_f1(unc, problem, theta_x, prior_x, lp_x, s2, freq, n_theta=problem.n_theta)
         if unc is not None and "nuisance" in unc:
             nuisance_doc.update(unc["nuisance"])
     if nuisance_doc:
