@@ -726,15 +726,17 @@ def side_starts(objective, prior, info, theta, fun, s2, known) -> list[tuple[str
     return out
 
 
-JOINT_RUN_JACOBIANS = 300
+JOINT_RUN_JACOBIANS = 150
 """Jacobians at most of each least-squares run of a joint problem's ``"robust"`` strategy
 (:func:`robust`; its starts: the given, the joint screen and the stiffness ladder's). On
 VBI-2D's 4-crossing campaign on the 20 m bridge (benchmarks/tyre_campaigns.py, c0) the given
 start's run converged in 36 Jacobians, and the screen's stalled in a flat valley (its trust
 region at 6e-6, its MAP cost 120.035 alike after 730 and 1235 function evaluations) and took
 the whole budget of the starts after it; at 12 crossings the given start's run took it all
-(docs/robustness.md). Runs that converged there took 10-115 Jacobians (4-8 crossings); the
-12-crossing campaign's four runs each reach the cap (their MAP costs within 0.01)."""
+(docs/robustness.md). Runs that converged there took 10-115 Jacobians (4-8 crossings): 150
+leaves the slowest a third more. At a cap of 300 the 12-crossing campaign's four runs each
+reached it (their MAP costs within 0.01 of each other) at 2.3 times the CPU of the fit without
+a cap, for the same estimate."""
 
 
 def joint_budget(max_evaluations: int, n: int, runs: int) -> int:

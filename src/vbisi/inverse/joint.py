@@ -546,9 +546,10 @@ def registered_roads(measured: Objective, s: float, q: float = 0.0) -> Objective
     L/2) / h^2``, ``h = L/2``), so each axle's samples are moved by ``+-(D/2)(1/y' - 1)`` along
     the grid (``D`` the measured spacing). Within :data:`REGISTER_TAPER` of the grid's ends the
     move of the axle whose samples bound the grid there (the front's first, the rear's last) is
-    tapered to 0 where it would uncover the grid's end, so that the grid stays covered (nothing is extrapolated; those metres lie off
-    the bridge). Everything is rebuilt on the moved positions
-    (:meth:`Objective.with_positions`, ~0.03 s); the bridge still sees the measured positions.
+    tapered to 0 where it would uncover the grid's end, so that the grid stays covered (nothing
+    is extrapolated; those metres lie off the bridge). Everything is rebuilt on the moved
+    positions (:meth:`Objective.with_positions`, ~0.03 s); the bridge still sees the measured
+    positions.
     """
     m = measured.measurement
     L = measured.known.length
