@@ -86,6 +86,11 @@ def laplace_uncertainty(
         prior_info = scipy.linalg.block_diag(prior_info, np.diag(lam_n))
     data_info = jac.gram() if isinstance(jac, _StackedJacobian) else jac.T @ jac
     freq_info = np.zeros_like(prior_info)
+    # The nuisances' priors are measurements (the GPS's offset and speed), not the user's
+    # [prior]: prior_part counts them with the data.
+    measured_info = prior_info.copy()
+    measured_info[:n, :] = 0.0
+    measured_info[:, :n] = 0.0
     if freq is not None:  # the measured frequency's row: gradient of log f1 over its log-std
         g = np.zeros(prior_info.shape[0])
         g[:n] = derived["f1_hz"][1] / (freq[1] / freq[0])
@@ -111,7 +116,8 @@ def laplace_uncertainty(
             )
     cov = _common_scales(cov, n, nuisance_cols)
     inflation = fit.inflation if fit is not None and fit.inflation > 1.0 else 1.0
-    data_eff = data_info / (noise.s2 * inflation) + freq_info  # the data's information in cov
+    # the data's information in cov: the residual's, a measured frequency's, the nuisances' priors
+    data_eff = data_info / (noise.s2 * inflation) + freq_info + measured_info
     # A direction the data and the prior leave free has a huge variance: cap the log-sd at 10
     # (a factor e^10 either way), which reads as "not determined" without overflowing.
     sd_all = np.sqrt(np.clip(np.diag(cov), 0, None))
@@ -250,8 +256,8 @@ def _prior_std(log_prior, g) -> float | None:
 def prior_part(cov: np.ndarray, data_info: np.ndarray, g: np.ndarray) -> float:
     """The prior's part of the posterior variance of the log-quantity ``g'p``, in [0, 1].
 
-    With ``cov = (F + P)^-1`` (``F`` the data's information, ``P`` the prior's, every prior
-    term and nuisance included) ``cov = cov F cov + cov P cov``: ``g' cov F cov g`` is the
+    With ``cov = (F + P)^-1`` (``F`` the data's information, measurements that enter as priors
+    included: a measured frequency, the nuisances' GPS priors; ``P`` the ``[prior]``'s) ``cov = cov F cov + cov P cov``: ``g' cov F cov g`` is the
     variance the data's noise gives the estimate, ``g' cov P cov g`` the variance its prior
     mean gives it (how far the estimate follows the prior's guess). This returns the second's
     share, ``1 - g' cov F cov g / g' cov g``. Where a quantity's own prior is wide but it is
