@@ -474,12 +474,10 @@ class Objective:
             lowpass_per_m=self.lowpass_per_m,
             trend=self._time_trend((0, 1)),
         )
-        # Shape functions at the axles, fixed for the run: (n_steps, n_free) per axle.
-        # Sparse (4 entries a row): a dense BLAS product here is slow and thread-contended.
+        # Shape functions at the axles (:attr:`axle_shapes`), built on first use: the compiled
+        # path builds its own, and a moved copy (with_bridge_positions) replaces them.
         rigid = k.rigid_nodes  # the supports' held deflections
-        self._S = [
-            scipy.sparse.csr_matrix(shape_matrix(xa, k.length, k.n_elements, rigid)) for xa in (x1, x2)
-        ]
+        self._S = None
         self._S_mid = shape_matrix(np.array([k.midspan]), k.length, k.n_elements, rigid)[0]
         # The deck's ends whose deflection is free (on elastic bearings): a step in the road
         # under the tyre where an axle passes one ("Supports" in docs/method.md).
@@ -705,8 +703,15 @@ class Objective:
         (:meth:`with_offset`, :meth:`with_bridge_positions`, :meth:`with_nuisance`)."""
         return self.measurement.x + self.offset if self._xb is None else self._xb
 
+    @property
+    def axle_shapes(self) -> list:
+        """Sparse shape-function matrices at the axles as the bridge sees them (:attr:`bridge_x`),
+        (n_steps, n_free) each (4 entries a row), axle 1 first (the objective's own: do not modify)."""
+        return self._shapes()
+
     def _shapes(self) -> list:
-        """Sparse shape-function matrices at the axles as the bridge sees them (:attr:`bridge_x`)."""
+        """:attr:`axle_shapes`, built on first use (sparse: a dense BLAS product here is slow
+        and thread-contended)."""
         if self._S is None:
             k, x = self.known, self.bridge_x
             self._S = [

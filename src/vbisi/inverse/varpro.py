@@ -155,7 +155,7 @@ class VehicleProjection:
         if getattr(obj, "backend", None) == "numba" and self._white is None:
             return self._bridge_columns_fast(beam)
         modes = modal_basis(beam)
-        phi = [S @ modes.Phi for S in obj._S]
+        phi = [S @ modes.Phi for S in obj.axle_shapes]
         nm = modes.w2.size
         k = len(self._signals)
         force = np.empty((phi[0].shape[0], k * nm))
