@@ -23,10 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from vbisi.inverse._intervals import mark_determined, widen_entry
+from vbisi.inverse._intervals import mark_determined, prior_share, widen_entry
 from vbisi.inverse._optimizers import Counter, least_squares, penalty
 from vbisi.inverse.identifiability import derived_log_gradients, log_modal
 from vbisi.inverse.prior import PinnedPrior
+from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG
 
 PROFILE_LEVEL = 3.841458820694124
 """The chi-square(1) distribution's 95 % point: the rise of the (inflated) MAP cost at the ends
@@ -66,6 +67,16 @@ def posterior_cost(j: float, theta, prior, log_prior, s2: float, known, freq=Non
     return float(j) / s2 + float(penalty(prior, theta, log_prior, 1.0, freq, known)[1])
 
 
+def narrow(entry: dict) -> bool:
+    """Whether a quantity's interval makes a claim the profile check tries: its posterior
+    variance at most :data:`~vbisi.inverse.result.DETERMINED_SHARE` of its prior's and its
+    log-sd below :data:`~vbisi.inverse.result.DETERMINED_STD_LOG` (what ``determined`` was
+    before ``prior_part``). Not ``determined`` itself: an interval that the other parameters'
+    priors make narrow (``prior_part`` near 1) is a promise all the same."""
+    share = prior_share(float(entry["std_log"]), entry.get("prior_std_log"))
+    return bool(share <= DETERMINED_SHARE and entry["std_log"] < DETERMINED_STD_LOG)
+
+
 def profile_f1(
     unc: dict,
     objective,
@@ -82,7 +93,7 @@ def profile_f1(
 ) -> dict:
     """Check f1's 95 % interval by the profile of the MAP cost at its ends; widen it where short.
 
-    Where ``unc["f1_hz"]`` is ``determined``, each end of its ``ci95`` (the Laplace interval,
+    Where ``unc["f1_hz"]``'s interval is :func:`narrow`, each end of its ``ci95`` (the Laplace interval,
     joined over other optima by :func:`~vbisi.inverse._intervals.join_modes` where it was: the
     check comes after it, so an interval is never narrower than without it) is tried: from the
     estimate moved there along the Laplace posterior's regression on log f1 (``C g / g'C g``),
@@ -135,10 +146,10 @@ def profile_f1(
         ``refits``, ``nfev``, ``cpu_s`` (this process's CPU seconds) and per end (``ends``:
         ``lower``, ``upper``) the Laplace end (Hz) and its ``laplace_rise``, the profile's points
         (``f1_hz``, ``rise``), the end kept ``f1_hz`` and whether ``reached`` (the level found)
-        and ``moved``. No ``"profile"`` where f1 is not determined or has no finite interval.
+        and ``moved``. No ``"profile"`` where f1's interval is not narrow or not finite.
     """
     f1 = unc.get("f1_hz")
-    if f1 is None or not f1.get("determined") or s2 <= 0:
+    if f1 is None or not narrow(f1) or s2 <= 0:
         return unc
     t0 = time.process_time()
     theta = np.asarray(theta, dtype=float)
