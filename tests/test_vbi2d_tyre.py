@@ -14,7 +14,9 @@ accelerations within 1 % RMS of the converged reference, bridge frequencies with
   at every knot and VBI-2D's backward difference is itself 1.4 % RMS off the exact rate in the
   axle accelerations even at 20,000 steps/s, so its converged run is no reference for the exact
   rate there; at VBI-2D's convention the two simulators must agree as closely as on the
-  smooth road.
+  smooth road. (This file's road is rebuilt from the heights VBI-2D sampled under the wheels,
+  which at 1 ms are all the backward rate sees; the exact rate needs VBI-2D's own 1 cm profile,
+  and the converged reference for vbisi's default on that road is tests/test_vbi2d_road.py's.)
 """
 
 from __future__ import annotations
