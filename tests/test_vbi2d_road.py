@@ -294,7 +294,8 @@ def test_wrong_rate_models_fail(reference, monkeypatch):
 def test_reference_agrees_with_the_independent_generator(reference):
     """The second route: the independent generator (no code shared with VBI-2D or the
     simulator) at 640 internal steps per 1 ms step, whose own step error is below 2e-6 (against
-    1280). Measured: ."""
+    1280). Measured: accelerations 1.6e-6 .. 4.1e-6 RMS, displacements <= 6.3e-7 of peak,
+    contact forces 5.0e-7, mid-span deflection 1.6e-7."""
     profile, ref, _ = reference
     err = measure(independent(ref, profile, 640), ref, compared(ref, profile))
     for key, value in err.items():
