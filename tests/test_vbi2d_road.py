@@ -2,9 +2,9 @@
 
 Independent truth: VBI-2D runs (tests/data/vbi2d_runs, README "A tyre-damped truck on the 30 m
 beam: converged on the class A road") of VBI-2D's shipped tyre-damped two-axle truck on the
-paper's 30 m beam over the class A road of ``tyre30_isoA_1k.csv.gz`` at 10, 20 and 40 solver
-steps per step of that file's 1 ms grid (about 10,000 to 40,000 steps/s), every 10th, 20th,
-40th sample kept (the 1 ms grid exactly), and the road itself (VBI-2D's 1 cm knots, linear
+paper's 30 m beam over the class A road of ``tyre30_isoA_1k.csv.gz`` at 10, 20, 40 and 80
+solver steps per step of that file's 1 ms grid (about 10,000 to 80,000 steps/s), every 10th ..
+80th sample kept (the 1 ms grid exactly), and the road itself (VBI-2D's 1 cm knots, linear
 between them). Data vbisi did not make.
 
 VBI-2D's damper sees the road's rate as the backward difference of the heights it samples,
@@ -15,8 +15,8 @@ sampled axle accelerations converge only as ``h^(1/2)`` in RMS (1.1 % RMS off at
 cannot be extrapolated sample by sample. Its accelerations and contact forces at a sample
 follow from its equation of motion there, where the road's rate enters only through the
 tyre dampers (``c_u`` on the axle rows and in the tyre force): putting that rate on the exact
-one (:func:`on_exact_rate`) leaves an error that is smooth in ``h``. Those three runs converge
-at first order and are Richardson-extrapolated (:func:`converged`). The correction and the
+one (:func:`on_exact_rate`) leaves an error that is smooth in ``h``. The runs then converge
+at first order, and the two finest are Richardson-extrapolated (:func:`converged`). The correction and the
 extrapolation are checked against the independent generator (monolithic FE, HHT-alpha, exact
 ``r' v`` in the damper; it shares no code with the simulator) at a fine internal step.
 
@@ -59,6 +59,7 @@ RUNS = {
     10: "tyre30_isoA_10k_every10.csv.gz",
     20: "tyre30_isoA_20k_every20.csv.gz",
     40: "tyre30_isoA_40k_every40.csv.gz",
+    80: "tyre30_isoA_80k_every80.csv.gz",
 }
 """VBI-2D's runs by solver steps per 1 ms step (README)."""
 BODY = ("zs1", "zs2")
@@ -125,7 +126,8 @@ CHANNELS = (
 
 
 def observed_orders(runs: dict[int, dict[str, np.ndarray]]) -> dict[str, float]:
-    """Per channel, ``log2`` of the ratio of successive runs' RMS differences (finite samples)."""
+    """Per channel, ``log2`` of the ratio of three successive runs' RMS differences (finite
+    samples); ``runs`` holds three runs, each with twice the steps of the one before."""
     a, b, c = (runs[n] for n in sorted(runs))
     out = {}
     for key in CHANNELS:
@@ -229,22 +231,40 @@ def reference():
 
 
 def test_fine_runs_converge_at_first_order_on_the_exact_rate():
-    """On the exact rate every channel converges at first order (measured: orders 0.998-1.03);
-    as VBI-2D wrote them the axle accelerations converge at order 1/2 (0.53, 0.44)."""
+    """On the exact rate every channel converges at first order (measured: orders 0.99-1.03
+    over 10k-20k-40k and 20k-40k-80k); as VBI-2D wrote them the axle accelerations converge at
+    order 1/2 (0.44-0.74)."""
     profile = road()
     raw = {n: load_run(name) for n, name in RUNS.items()}
     exact = {n: on_exact_rate(run, profile, n) for n, run in raw.items()}
-    p_exact, p_raw = observed_orders(exact), observed_orders(raw)
+    ns = sorted(RUNS)
+    for triple in (ns[:3], ns[1:]):
+        p_exact = observed_orders({n: exact[n] for n in triple})
+        p_raw = observed_orders({n: raw[n] for n in triple})
+        for key in CHANNELS:
+            assert 0.9 < p_exact[key] < 1.1, (triple, key, p_exact)
+        for name in AXLES:
+            assert p_raw[f"{name}_acc_m_s2"] < 0.8, (triple, p_raw)
+
+
+def test_extrapolation_predicts_the_finest_run():
+    """Held out: extrapolated from the 20k and 40k runs alone, the reference puts the 80k run
+    at half the 40k run's distance, as a first-order error must be (measured: equal to two
+    digits in every channel, e.g. axle accelerations 1.3e-4 RMS)."""
+    profile = road()
+    runs = {n: on_exact_rate(load_run(RUNS[n]), profile, n) for n in (20, 40, 80)}
+    ref = {**runs[40], **{k: 2.0 * runs[40][k] - runs[20][k] for k in CHANNELS}}
+    every = np.ones(ref["t_s"].size, dtype=bool)
+    far, near = measure(runs[40], ref, every), measure(runs[80], ref, every)
     for key in CHANNELS:
-        assert 0.9 < p_exact[key] < 1.1, (key, p_exact)
-    for name in AXLES:
-        assert p_raw[f"{name}_acc_m_s2"] < 0.7, p_raw
+        assert near[key] == pytest.approx(far[key] / 2, rel=0.1), (key, near, far)
 
 
 def test_reference_is_converged(reference):
     """The finest run's first-order error estimate (its distance to the extrapolation) is a
-    tenth of the acceptance or less (measured: accelerations 0.9e-4 .. 2.6e-4 RMS, the rest
-    <= 3.4e-5 of peak); the extrapolation's remainder is far smaller (the slow test below)."""
+    tenth of the acceptance or less (measured: accelerations 0.5e-4 .. 1.3e-4 RMS, the rest
+    <= 1.7e-5 of peak); the extrapolation's remainder is far smaller (the extrapolations from
+    20k-40k and 40k-80k differ by <= 2.6e-6 RMS; the slow test below)."""
     _, _, estimate = reference
     for key, value in estimate.items():
         assert value < (1e-3 if "_acc_" in key else 1e-4), (key, estimate)
@@ -294,8 +314,8 @@ def test_wrong_rate_models_fail(reference, monkeypatch):
 def test_reference_agrees_with_the_independent_generator(reference):
     """The second route: the independent generator (no code shared with VBI-2D or the
     simulator) at 640 internal steps per 1 ms step, whose own step error is below 2e-6 (against
-    1280). Measured: accelerations 1.6e-6 .. 4.1e-6 RMS, displacements <= 6.3e-7 of peak,
-    contact forces 5.0e-7, mid-span deflection 1.6e-7."""
+    1280). Measured: accelerations 1.6e-6 .. 2.9e-6 RMS, displacements <= 1.1e-6 of peak,
+    contact forces 2.2e-7, mid-span deflection 9.7e-8."""
     profile, ref, _ = reference
     err = measure(independent(ref, profile, 640), ref, compared(ref, profile))
     for key, value in err.items():

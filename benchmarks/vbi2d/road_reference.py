@@ -48,9 +48,11 @@ def main(argv: list[str] | None = None) -> None:
     exact = {n: ref_road.on_exact_rate(run, profile, n) for n, run in raw.items()}
     print("Observed order (log2 of successive RMS differences)\n")
     print(_header("runs"))
-    print(_row("as VBI-2D wrote them", ref_road.observed_orders(raw)))
-    print(_row("on the exact rate", ref_road.observed_orders(exact)))
     ns = sorted(exact)
+    for triple in (ns[i : i + 3] for i in range(len(ns) - 2)):
+        tag = "-".join(f"{n}k" for n in triple)
+        print(_row(f"{tag} as VBI-2D wrote them", ref_road.observed_orders({n: raw[n] for n in triple})))
+        print(_row(f"{tag} on the exact rate", ref_road.observed_orders({n: exact[n] for n in triple})))
     print("\nSuccessive runs (max diff / peak, RMS diff / RMS; the second's measure)\n")
     print(_header("runs"))
     every = np.ones(raw[ns[0]]["t_s"].size, dtype=bool)

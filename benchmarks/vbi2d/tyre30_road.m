@@ -8,7 +8,7 @@
 % team's fields.m and round.m, default /work/shared/tools/vbi2d; OUTDIR default pwd):
 %   for n in 1 20 40 80; do NSUB=$n VBI2D=DIR octave-cli --no-gui -q tyre30_road.m; done
 % Writes OUTDIR/tyre30_isoA_nsubN.csv (columns as run_case.m's) and OUTDIR/tyre30_isoA_profile.csv.
-% Cost on one shared core: NSUB = 20 about 12 min, 40 about 25 min, 80 about 50 min.
+% Cost (CPU time of one core): NSUB = 10 131 s, 20 264 s, 40 633 s, 80 1704 s (3.5 GB resident).
 VBI_ROOT = getenv('VBI2D');
 SHIM = getenv('SHIM'); if isempty(SHIM), SHIM = '/work/shared/tools/vbi2d'; end
 OUTDIR = getenv('OUTDIR'); if isempty(OUTDIR), OUTDIR = pwd(); end
