@@ -257,8 +257,9 @@ def prior_part(cov: np.ndarray, data_info: np.ndarray, g: np.ndarray) -> float:
     """The prior's part of the posterior variance of the log-quantity ``g'p``, in [0, 1].
 
     With ``cov = (F + P)^-1`` (``F`` the data's information, measurements that enter as priors
-    included: a measured frequency, the nuisances' GPS priors; ``P`` the ``[prior]``'s) ``cov = cov F cov + cov P cov``: ``g' cov F cov g`` is the
-    variance the data's noise gives the estimate, ``g' cov P cov g`` the variance its prior
+    included: a measured frequency, the nuisances' GPS priors; ``P`` the ``[prior]``'s),
+    ``cov = cov F cov + cov P cov``: ``g' cov F cov g`` is the variance the data's noise gives
+    the estimate, ``g' cov P cov g`` the variance its prior
     mean gives it (how far the estimate follows the prior's guess). This returns the second's
     share, ``1 - g' cov F cov g / g' cov g``. Where a quantity's own prior is wide but it is
     tied to parameters whose priors are narrow (a tyre's damping to its axle's mass, spring and

@@ -544,12 +544,14 @@ def registered_roads(measured: Objective, s: float, q: float = 0.0) -> Objective
     The true mean position is ``y(xbar)``, the axles ``D/2`` ahead of and behind it; in the
     measured positions they sit ``D / (2 y'(xbar))`` from ``xbar`` (``y' = s + 2 q (xbar -
     L/2) / h^2``, ``h = L/2``), so each axle's samples are moved by ``+-(D/2)(1/y' - 1)`` along
-    the grid (``D`` the measured spacing). Within :data:`REGISTER_TAPER` of the grid's ends the
-    move of the axle whose samples bound the grid there (the front's first, the rear's last) is
-    tapered to 0 where it would uncover the grid's end, so that the grid stays covered (nothing
-    is extrapolated; those metres lie off the bridge). Everything is rebuilt on the moved
-    positions (:meth:`Objective.with_positions`, ~0.03 s); the bridge still sees the measured
-    positions.
+    the grid (``D`` the measured spacing). Where that uncovers an end of the grid (the front's
+    first sample moved ahead, the rear's last moved back), the grid point or two beyond it are
+    extrapolated linearly from the axle's two end samples (:attr:`Objective.grid_reach`): the
+    move is a centimetre at most for a 0.5 % scale, about a sample step. (Tapering the move to
+    0 near the ends instead distorted the road read there, and the residual's filters carried
+    that metres in: 3-4e-4 RMS over the first and last 5 m of an independent-generator
+    crossing at a 0.5 % scale for a 0.25 m taper.) Everything is rebuilt on the moved positions
+    (:meth:`Objective.with_positions`, ~25 ms); the bridge still sees the measured positions.
     """
     m = measured.measurement
     L = measured.known.length
@@ -559,22 +561,8 @@ def registered_roads(measured: Objective, s: float, q: float = 0.0) -> Objective
     if not np.all(slope > 0.5):
         raise InputError("the speed scale and drift fold the positions back", field="nuisance.speed_scale")
     move = half * (1.0 / slope - 1.0)
-    x = m.x.copy()
-    for i, sign in enumerate((1.0, -1.0)):
-        xi, other = m.x[:, i], m.x[:, 1 - i]
-        taper = np.ones(xi.size)
-        if xi[0] >= other[0] and sign * move[0] > 0:  # it would uncover the grid's first point
-            taper = np.minimum(taper, (xi - xi[0]) / REGISTER_TAPER)
-        if xi[-1] <= other[-1] and sign * move[-1] < 0:  # or its last
-            taper = np.minimum(taper, (xi[-1] - xi) / REGISTER_TAPER)
-        x[:, i] = xi + sign * move * np.clip(taper, 0.0, 1.0)
-    return measured.with_positions(x)
-
-
-REGISTER_TAPER = 0.25
-"""m: the stretch at each end of an axle's record over which :func:`registered_roads` tapers its
-move to 0 (a move of 1-3 cm, a 0.5 % scale on a 5 m wheelbase, then changes the samples' spacing
-by at most 12 %)."""
+    x = np.column_stack([m.x[:, 0] + move, m.x[:, 1] - move])
+    return measured.with_positions(x, reach=float(np.max(np.abs(move))) * (1.0 + 1e-9))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -387,6 +387,11 @@ class Objective:
         ``(first, last, step)`` of the road grid, m (default: the axles' common road at the
         front axle's median step); the positions must cover it. :meth:`with_positions` keeps
         one grid across corrected positions.
+    grid_reach : float
+        m: how far the given grid's ends may lie beyond an axle's positions, extrapolated linearly
+        from its two end samples (default 0). A joint fit's speed scale registers the two axles'
+        roads against each other by moving each by a few millimetres
+        (:func:`vbisi.inverse.joint.registered_roads`), which can uncover a grid end by that much.
     bridge_integration : {"exact", "newmark"}
         How the bridge's modes are integrated between samples: ``"exact"`` (default) by the
         exact one-step recurrence of each damped mode for a load linear between samples
@@ -411,6 +416,7 @@ class Objective:
     backend: str = "numba"
     whitening: np.ndarray | None = field(default=None, compare=False, repr=False)
     grid_spec: tuple[float, float, float] | None = None
+    grid_reach: float = 0.0
     bridge_integration: str = "exact"
     nfev: int = field(default=0, init=False)
 
@@ -455,7 +461,7 @@ class Objective:
         step = float(np.median(np.diff(x1)))
         if self.grid_spec is not None:
             g0, g1, step = (float(v) for v in self.grid_spec)
-            tol = 1e-9 * max(1.0, abs(g0), abs(g1))
+            tol = 1e-9 * max(1.0, abs(g0), abs(g1)) + max(self.grid_reach, 0.0)
             if g0 < lo - tol or g1 > hi + tol or not step > 0:
                 raise InputError(
                     f"the axles' common road {lo:.6g}..{hi:.6g} m does not cover the grid "
@@ -465,7 +471,11 @@ class Objective:
                 )
             lo, hi = g0, g1
         self.grid = uniform_grid(lo, hi, step)
-        self._interp = [interpolation_matrix(x1, self.grid), interpolation_matrix(x2, self.grid)]
+        reach = max(self.grid_reach, 0.0) if self.grid_spec is not None else 0.0
+        self._interp = [
+            interpolation_matrix(x1, self.grid, reach=reach),
+            interpolation_matrix(x2, self.grid, reach=reach),
+        ]
         speed = float(np.mean(np.diff(x1)) / self.dt)
         self.filter = ResidualFilter(
             step=step,
@@ -833,8 +843,11 @@ class Objective:
         new.nfev = 0
         return new
 
-    def with_positions(self, x: np.ndarray, grid_spec: tuple[float, float, float] | None = None) -> Objective:
-        """The objective of axle positions ``x`` on a given road grid (default this one's).
+    def with_positions(
+        self, x: np.ndarray, grid_spec: tuple[float, float, float] | None = None, reach: float = 0.0
+    ) -> Objective:
+        """The objective of axle positions ``x`` on a given road grid (default this one's), whose
+        ends may lie up to ``reach`` (m) beyond the positions (:attr:`grid_reach`).
 
         Unlike :meth:`with_offset` everything is rebuilt (grid interpolation, filter, vehicle
         basis, compiled residual: ~0.1 s): a position error that is not the same at every
@@ -845,7 +858,7 @@ class Objective:
         if grid_spec is None:
             grid_spec = (float(self.grid[0]), float(self.grid[-1]), float(self.grid[1] - self.grid[0]))
         m = dataclasses.replace(self.measurement, x=np.asarray(x, dtype=float))
-        return dataclasses.replace(self, measurement=m, grid_spec=grid_spec)
+        return dataclasses.replace(self, measurement=m, grid_spec=grid_spec, grid_reach=float(reach))
 
     def nuisance_grid(self, margin: float = 3.0) -> tuple[float, float, float]:
         """This grid less ``margin`` metres at each end (on its nodes): a grid that positions

@@ -61,7 +61,9 @@ def uniform_grid(start: float, stop: float, step: float) -> np.ndarray:
     return start + step * np.arange(n)
 
 
-def interpolation_matrix(xs: np.ndarray, grid: np.ndarray, points: int = 6) -> scipy.sparse.csr_matrix:
+def interpolation_matrix(
+    xs: np.ndarray, grid: np.ndarray, points: int = 6, reach: float = 0.0
+) -> scipy.sparse.csr_matrix:
     """Sparse Lagrange interpolation from samples at ``xs`` onto ``grid``.
 
     ``f(grid) ~= A @ f(xs)``, using the ``points`` samples around each grid point: exact for
@@ -77,6 +79,9 @@ def interpolation_matrix(xs: np.ndarray, grid: np.ndarray, points: int = 6) -> s
         Target positions inside ``[xs[0], xs[-1]]``.
     points : int
         Even number of interpolation points (2: linear, 4: cubic, 6: quintic, ...).
+    reach : float
+        How far (in the units of ``xs``) a grid point may lie outside ``[xs[0], xs[-1]]``; it is
+        extrapolated linearly from the two end samples (keep it within a sample step or two).
 
     Returns
     -------
@@ -90,7 +95,7 @@ def interpolation_matrix(xs: np.ndarray, grid: np.ndarray, points: int = 6) -> s
         raise InputError(f"needs at least {points} samples to interpolate", field="x")
     if np.any(np.diff(xs) <= 0):
         raise InputError("axle positions must increase strictly (the vehicle must move forward)", field="x")
-    tol = 1e-9 * max(1.0, abs(xs[-1]))
+    tol = 1e-9 * max(1.0, abs(xs[-1])) + max(float(reach), 0.0)
     if grid.size and (grid[0] < xs[0] - tol or grid[-1] > xs[-1] + tol):
         raise InputError("grid outside the sampled range", field="x")
     half = points // 2
@@ -102,6 +107,14 @@ def interpolation_matrix(xs: np.ndarray, grid: np.ndarray, points: int = 6) -> s
         for b in range(points):
             if a != b:
                 w[:, a] *= (grid - nodes[:, b]) / (nodes[:, a] - nodes[:, b])
+    for out, ends in ((grid < xs[0], (0, 1)), (grid > xs[-1], (xs.size - 2, xs.size - 1))):
+        if out.any():  # (reach: beyond the samples, the line through the two end samples)
+            a, b = ends
+            t = (grid[out] - xs[a]) / (xs[b] - xs[a])
+            w[out] = 0.0
+            idx[out] = idx[out][:, :1]  # every weight's index valid; only two are nonzero
+            idx[out, 0], idx[out, 1] = a, b
+            w[out, 0], w[out, 1] = 1.0 - t, t
     rows = np.repeat(np.arange(grid.size), points)
     return scipy.sparse.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(grid.size, xs.size))
 
