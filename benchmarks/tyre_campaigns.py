@@ -19,9 +19,9 @@ alone (``identified``). One prior per campaign: the truth (19 unknowns and ``cu1
 U(0.8, 1.2) per value, seeded as :func:`joint_acceptance._prior` (its first 19 values are that
 prior), so the singles and the joint start from the same knowledge.
 
-    nice -n 5 python benchmarks/tyre_campaigns.py --out /tmp/h12/T-out --vehicles truck vbi2d \\
+    nice -n 5 python benchmarks/tyre_campaigns.py --out OUT --vehicles truck vbi2d \\
         --bridges L30-3.05Hz L20-6.0Hz --roads short-wave --campaigns 2 --n 4 8 12
-    python benchmarks/tyre_campaigns.py --out /tmp/h12/T-out ... --report
+    python benchmarks/tyre_campaigns.py --out OUT ... --report
 
 The ``identified`` joint needs the shared road's compiled path to take each row's identified
 ``cu`` (:func:`vbisi.inverse.joint.road_rows`; before that fix every such fit stopped at its

@@ -5,12 +5,13 @@
 % different NSUB can be Richardson-extrapolated sample by sample) and VBI-2D's 1 cm road profile.
 %
 % Run (from anywhere; VBI2D = a VBI-2D checkout of commit 1d36c83, SHIM = the folder with the
-% team's fields.m and round.m, default /work/shared/tools/vbi2d; OUTDIR default pwd):
+% team's fields.m and round.m (Octave stand-ins for MATLAB's fields and round(x, n)), default
+% this script's folder; OUTDIR default pwd):
 %   for n in 1 20 40 80; do NSUB=$n VBI2D=DIR octave-cli --no-gui -q tyre30_road.m; done
 % Writes OUTDIR/tyre30_isoA_nsubN.csv (columns as run_case.m's) and OUTDIR/tyre30_isoA_profile.csv.
 % Cost (CPU time of one core): NSUB = 10 131 s, 20 264 s, 40 633 s, 80 1704 s (3.5 GB resident).
 VBI_ROOT = getenv('VBI2D');
-SHIM = getenv('SHIM'); if isempty(SHIM), SHIM = '/work/shared/tools/vbi2d'; end
+SHIM = getenv('SHIM'); if isempty(SHIM), SHIM = fileparts(mfilename('fullpath')); end
 OUTDIR = getenv('OUTDIR'); if isempty(OUTDIR), OUTDIR = pwd(); end
 NSUB = str2double(getenv('NSUB')); if isnan(NSUB), NSUB = 1; end
 RSEED = 7; LB = 30; RHO = 1.8e4; EE = 5.5e10; DAMP = 2;
