@@ -19,14 +19,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import tomllib
 
 import numpy as np
 import pytest
 
+from _tyre_config import shared_road_config
 from vbisi.experiments.robustness import BRIDGES, LEAD, NOISE
 from vbisi.inverse.objective import Measurement
-from vbisi.model.params import TRUCK_VEHICLE, pack, parameter_names
+from vbisi.model.params import TRUCK_VEHICLE, pack
 
 pytestmark = pytest.mark.slow
 
@@ -62,25 +62,10 @@ def campaign() -> tuple[list[Measurement], float]:
 
 def config(identified: bool):
     """The identification file a user would write (TOML text), cu in ``[prior]`` or not at all."""
-    from vbisi.io.config import parse_identification
-
     beam = BRIDGES[BRIDGE]
     truth = pack(TRUCK, beam, tyre_damping=True)
     prior = truth * np.random.default_rng(2700).uniform(0.8, 1.2, truth.size)
-    p = dict(zip(parameter_names(beam.n_elements, tyre_damping=True), prior.tolist(), strict=True))
-    if not identified:
-        del p["cu1"], p["cu2"]
-    known = {"M": TRUCK.total_mass, "D": TRUCK.wheelbase, "length": beam.length, "elements": beam.n_elements}
-    factor = TRUCK.pitch_inertia / (TRUCK.ms * TRUCK.d1 * TRUCK.d2)
-    if abs(factor - 1.0) > 1e-12:
-        known["inertia_factor"] = factor
-    tab = {k: v for k, v in p.items() if not k.startswith("EI_")}
-    tab["EI"] = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
-    tables = {"known": known, "prior": tab, "joint": {"road": "shared"}}
-    text = "\n".join(
-        f"[{sec}]\n" + "\n".join(f"{k} = {json.dumps(v)}" for k, v in d.items()) for sec, d in tables.items()
-    )
-    return parse_identification(tomllib.loads(text), "<test_tyre_campaign>")
+    return shared_road_config(TRUCK, beam, prior, identified=identified, source="<test_tyre_campaign>")
 
 
 @functools.cache

@@ -20,16 +20,15 @@ generator (:mod:`vbisi.synth.independent`: a monolithic full-FE model, not vbisi
 from __future__ import annotations
 
 import functools
-import json
-import tomllib
 
 import numpy as np
 import pytest
 
+from _tyre_config import shared_road_config
 from vbisi.experiments.robustness import BRIDGES, LEAD, NOISE
 from vbisi.inverse.objective import Measurement
 from vbisi.inverse.prior import DEFAULT_PRIOR, LogPrior
-from vbisi.model.params import HalfCar, pack, parameter_names
+from vbisi.model.params import HalfCar, pack
 
 pytestmark = pytest.mark.slow
 
@@ -76,19 +75,8 @@ def truth() -> np.ndarray:
 def config():
     """The identification file of the campaigns (cu in ``[prior]``, the shared road), the prior
     at the truth (the information does not depend on the prior's means)."""
-    from vbisi.io.config import parse_identification
-
-    beam = BRIDGES[BRIDGE]
-    p = dict(zip(parameter_names(beam.n_elements, tyre_damping=True), truth().tolist(), strict=True))
-    known = {"M": VBI2D.total_mass, "D": VBI2D.wheelbase, "length": beam.length, "elements": beam.n_elements}
-    known["inertia_factor"] = VBI2D.pitch_inertia / (VBI2D.ms * VBI2D.d1 * VBI2D.d2)
-    tab = {k: v for k, v in p.items() if not k.startswith("EI_")}
-    tab["EI"] = [p[f"EI_{j + 1}"] for j in range(beam.n_elements)]
-    tables = {"known": known, "prior": tab, "joint": {"road": "shared"}}
-    text = "\n".join(
-        f"[{sec}]\n" + "\n".join(f"{k} = {json.dumps(v)}" for k, v in d.items()) for sec, d in tables.items()
-    )
-    return parse_identification(tomllib.loads(text), "<test_tyre_joint_info>")
+    source = "<test_tyre_joint_info>"
+    return shared_road_config(VBI2D, BRIDGES[BRIDGE], truth(), identified=True, source=source)
 
 
 @functools.cache

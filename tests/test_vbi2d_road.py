@@ -32,29 +32,17 @@ definition and the simulator's vehicle at rest already feels its dampers at the 
 
 from __future__ import annotations
 
-import csv
-import gzip
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from _vbi2d_runs import SPEED, TRUCK, G, beam, load_run
 from vbisi.model import simulation
 from vbisi.model.bridge import modal_basis
-from vbisi.model.params import Beam, HalfCar
 from vbisi.model.road import RoadProfile
 from vbisi.model.simulation import Trajectory, simulate
 from vbisi.model.vehicle import half_car
 from vbisi.synth.independent import SpeedProfile, half_car_model, simulate_coupled
 
-DATA = Path(__file__).parent / "data" / "vbi2d_runs"
-G = 9.81
-SPEED = 12.0
-# VBI-2D's Vehicle_2 of A01_VBI_input_and_run.m (README): dj = [-2, 2], so d1 = d2 = 2 m.
-TRUCK = HalfCar(
-    ms=10000.0, d1=2.0, d2=2.0, mu1=1000.0, mu2=1000.0, cs1=1e4, cs2=1e4, ks1=1e6, ks2=1e6,
-    ku1=1e6, ku2=1e6, inertia=20000.0, cu1=1e4, cu2=1e4,
-)  # fmt: skip
 RUNS = {
     10: "tyre30_isoA_10k_every10.csv.gz",
     20: "tyre30_isoA_20k_every20.csv.gz",
@@ -66,21 +54,6 @@ BODY = ("zs1", "zs2")
 AXLES = ("zu1", "zu2")
 ON_KNOT = 1e-6
 """An axle this close to a knot (m) stands on it: its rate there is a convention."""
-
-
-def beam() -> Beam:
-    """The paper's beam, 40 elements, Rayleigh damping 2 % on modes 1 and 2 (VBI-2D's rule)."""
-    plain = Beam(length=30.0, n_elements=40, EI=5.5e10, rhoA=1.8e4)
-    w1, w2 = np.sqrt(modal_basis(plain).w2[:2])
-    return Beam(30.0, 40, 5.5e10, 1.8e4, alpha=2 * 0.02 * w1 * w2 / (w1 + w2), beta=2 * 0.02 / (w1 + w2))
-
-
-def load_run(name: str) -> dict[str, np.ndarray]:
-    """A run file's columns by name."""
-    with gzip.open(DATA / name, "rt") as fh:
-        rows = list(csv.reader(fh))
-    data = np.array(rows[1:], dtype=float)
-    return {key: data[:, j] for j, key in enumerate(rows[0])}
 
 
 def road() -> RoadProfile:
@@ -177,6 +150,18 @@ def compared(ref: dict[str, np.ndarray], profile: RoadProfile) -> np.ndarray:
     return keep
 
 
+def named(y_mid, z, zdd, forces) -> dict[str, np.ndarray]:
+    """A simulation's mid-span deflection, vehicle displacements and accelerations (body front,
+    rear, axle front, rear) and contact forces, under VBI-2D's column names."""
+    got = {"w_mid_m": y_mid}
+    for i, name in enumerate(BODY + AXLES):
+        got[f"{name}_m"] = z[:, i]
+        got[f"{name}_acc_m_s2"] = zdd[:, i]
+    for i in range(2):
+        got[f"F{i + 1}_N"] = forces[:, i]
+    return got
+
+
 def simulator(
     ref: dict[str, np.ndarray], profile: RoadProfile, road_rate: str = "exact"
 ) -> dict[str, np.ndarray]:
@@ -185,13 +170,7 @@ def simulator(
     path = Trajectory(t, ref["x1_front_m"], np.full(t.size, SPEED))
     sim = simulate(half_car(TRUCK, G), beam(), profile, path, road_rate=road_rate)
     np.testing.assert_allclose(sim.x_axles[:, 1], ref["x2_rear_m"], atol=1e-8)
-    got = {"w_mid_m": sim.y_mid}
-    for i, name in enumerate(BODY + AXLES):
-        got[f"{name}_m"] = sim.z[:, i]
-        got[f"{name}_acc_m_s2"] = sim.zdd[:, i]
-    for i in range(2):
-        got[f"F{i + 1}_N"] = sim.V[:, i]
-    return got
+    return named(sim.y_mid, sim.z, sim.zdd, sim.V)
 
 
 def independent(ref: dict[str, np.ndarray], profile, substeps: int) -> dict[str, np.ndarray]:
@@ -200,13 +179,7 @@ def independent(ref: dict[str, np.ndarray], profile, substeps: int) -> dict[str,
     dt = (ref["t_s"][-1] - ref["t_s"][0]) / (n - 1)
     path = SpeedProfile(float(ref["x1_front_m"][0]), SPEED, (), x_end=40.0)
     res = simulate_coupled(half_car_model(TRUCK, G), beam(), profile, path, n, dt, substeps=substeps)
-    got = {"w_mid_m": res.y_mid}
-    for i, name in enumerate(BODY + AXLES):
-        got[f"{name}_m"] = res.z[:, i]
-        got[f"{name}_acc_m_s2"] = res.zdd[:, i]
-    for i in range(2):
-        got[f"F{i + 1}_N"] = res.contact_force[:, i]
-    return got
+    return named(res.y_mid, res.z, res.zdd, res.contact_force)
 
 
 def within_acceptance(err: dict[str, float]) -> bool:

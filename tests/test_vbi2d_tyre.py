@@ -21,44 +21,20 @@ accelerations within 1 % RMS of the converged reference, bridge frequencies with
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import gzip
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _vbi2d_runs import SPEED, TRUCK, G, beam, load_run
 from vbisi.model.bridge import modal_basis
-from vbisi.model.params import Beam, HalfCar
+from vbisi.model.params import HalfCar
 from vbisi.model.road import RoadProfile, smooth_road
 from vbisi.model.simulation import Trajectory, simulate
 from vbisi.model.vehicle import half_car
 
-DATA = Path(__file__).parent / "data" / "vbi2d_runs"
-G = 9.81
-SPEED = 12.0
-# VBI-2D's Vehicle_2 of A01_VBI_input_and_run.m (README): dj = [-2, 2], so d1 = d2 = 2 m.
-TRUCK = HalfCar(
-    ms=10000.0, d1=2.0, d2=2.0, mu1=1000.0, mu2=1000.0, cs1=1e4, cs2=1e4, ks1=1e6, ks2=1e6,
-    ku1=1e6, ku2=1e6, inertia=20000.0, cu1=1e4, cu2=1e4,
-)  # fmt: skip
 VBI2D_BEAM_HZ = (3.050861, 12.20345, 27.45781)
 """VBI-2D's beam frequencies of these runs (its log; 7 digits)."""
-
-
-def _beam() -> Beam:
-    """The paper's beam, 40 elements, Rayleigh damping 2 % on modes 1 and 2 (VBI-2D's rule)."""
-    plain = Beam(length=30.0, n_elements=40, EI=5.5e10, rhoA=1.8e4)
-    w1, w2 = np.sqrt(modal_basis(plain).w2[:2])
-    return Beam(30.0, 40, 5.5e10, 1.8e4, alpha=2 * 0.02 * w1 * w2 / (w1 + w2), beta=2 * 0.02 / (w1 + w2))
-
-
-def _load(name: str) -> dict[str, np.ndarray]:
-    with gzip.open(DATA / name, "rt") as fh:
-        rows = list(csv.reader(fh))
-    data = np.array(rows[1:], dtype=float)
-    return {key: data[:, j] for j, key in enumerate(rows[0])}
 
 
 def _errors(run: dict[str, np.ndarray], road, road_rate: str, truck: HalfCar = TRUCK) -> dict[str, float]:
@@ -66,7 +42,7 @@ def _errors(run: dict[str, np.ndarray], road, road_rate: str, truck: HalfCar = T
     contact forces, RMS error / RMS of accelerations."""
     t = run["t_s"] - run["t_s"][0]
     path = Trajectory(t, run["x1_front_m"], np.full(t.size, SPEED))
-    sim = simulate(half_car(truck, G), _beam(), road, path, road_rate=road_rate)
+    sim = simulate(half_car(truck, G), beam(), road, path, road_rate=road_rate)
     np.testing.assert_allclose(sim.x_axles[:, 1], run["x2_rear_m"], atol=1e-8)
     err = {}
     for i, name in enumerate(("zs1", "zs2", "zu1", "zu2")):
@@ -83,7 +59,7 @@ def _errors(run: dict[str, np.ndarray], road, road_rate: str, truck: HalfCar = T
 
 
 def test_beam_frequencies_match_vbi2d():
-    got = np.sqrt(modal_basis(_beam()).w2[:3]) / (2 * np.pi)
+    got = np.sqrt(modal_basis(beam()).w2[:3]) / (2 * np.pi)
     np.testing.assert_allclose(got, VBI2D_BEAM_HZ, rtol=1e-4)  # acceptance: 0.01 %
 
 
@@ -91,7 +67,7 @@ def test_smooth_road_matches_converged_vbi2d():
     """Measured: accelerations 5.1e-5 .. 1.9e-4 RMS, displacements <= 4.8e-6 of the peak,
     contact forces <= 1.3e-7, mid-span deflection 1.5e-6 (VBI-2D's own 1 ms run: accelerations
     4.3e-4 .. 2.9e-3 RMS off its converged run)."""
-    run = _load("tyre30_smooth_20k_every20.csv.gz")
+    run = load_run("tyre30_smooth_20k_every20.csv.gz")
     err = _errors(run, smooth_road(-30.0, 40.0), "exact")
     for key, value in err.items():
         limit = 1e-3 if key.endswith("acc") else 1e-4  # acceptance: 1e-2 and 1e-3
@@ -100,7 +76,7 @@ def test_smooth_road_matches_converged_vbi2d():
 
 @pytest.fixture(scope="module")
 def rough():
-    run = _load("tyre30_isoA_1k.csv.gz")
+    run = load_run("tyre30_isoA_1k.csv.gz")
     # The road VBI-2D put under the wheels, both axles' samples together (its 1 cm linear profile).
     x = np.r_[run["x1_front_m"], run["x2_rear_m"]]
     h = np.r_[run["h1_m"], run["h2_m"]]
