@@ -312,7 +312,14 @@ def mark_determined(unc: dict) -> None:
             share = prior_share(float(entry["std_log"]), entry.get("prior_std_log"))
             share = max(share, float(entry.get("prior_part", 0.0)))
             entry["prior_share"] = share
-            entry["determined"] = bool(share <= DETERMINED_SHARE and entry["std_log"] < DETERMINED_STD_LOG)
+            entry["determined"] = within_shares(share, float(entry["std_log"]))
+
+
+def within_shares(share: float, std_log: float) -> bool:
+    """``share <= DETERMINED_SHARE`` and ``std_log < DETERMINED_STD_LOG``: the test of
+    :func:`mark_determined` (with its ``prior_share``) and of the profile check's trigger
+    (:func:`vbisi.inverse.profile.narrow`, with the variance ratio alone)."""
+    return bool(share <= DETERMINED_SHARE and std_log < DETERMINED_STD_LOG)
 
 
 def rescored_runs(runs, objective, theta, prior, log_prior, s2, freq, known):

@@ -533,8 +533,9 @@ def scaled_objective(measured: Objective, values, cache: dict | None = None) -> 
 
 
 REGISTERED_CACHE = 4
-"""Registered roads (:func:`registered_roads`) kept per crossing: the estimate's scale and a
-Jacobian's two central differences in it."""
+"""Registered roads (:func:`registered_roads`) kept per crossing, by ``(scale, drift)``: the
+offset's columns of a Jacobian reuse the estimate's (an offset moves only the bridge); the scale's
+and the drift's central differences each build their own."""
 
 
 def registered_roads(measured: Objective, s: float, q: float = 0.0) -> Objective:

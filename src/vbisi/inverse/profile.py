@@ -23,11 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from vbisi.inverse._intervals import mark_determined, prior_share, widen_entry
+from vbisi.inverse._intervals import mark_determined, prior_share, widen_entry, within_shares
 from vbisi.inverse._optimizers import Counter, least_squares, penalty
 from vbisi.inverse.identifiability import derived_log_gradients, log_modal
 from vbisi.inverse.prior import PinnedPrior
-from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG
 
 PROFILE_LEVEL = 3.841458820694124
 """The chi-square(1) distribution's 95 % point: the rise of the (inflated) MAP cost at the ends
@@ -73,8 +72,8 @@ def narrow(entry: dict) -> bool:
     log-sd below :data:`~vbisi.inverse.result.DETERMINED_STD_LOG` (what ``determined`` was
     before ``prior_part``). Not ``determined`` itself: an interval that the other parameters'
     priors make narrow (``prior_part`` near 1) is a promise all the same."""
-    share = prior_share(float(entry["std_log"]), entry.get("prior_std_log"))
-    return bool(share <= DETERMINED_SHARE and entry["std_log"] < DETERMINED_STD_LOG)
+    std_log = float(entry["std_log"])
+    return within_shares(prior_share(std_log, entry.get("prior_std_log")), std_log)
 
 
 def profile_f1(

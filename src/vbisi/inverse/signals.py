@@ -111,9 +111,8 @@ def interpolation_matrix(
         if out.any():  # (reach: beyond the samples, the line through the two end samples)
             a, b = ends
             t = (grid[out] - xs[a]) / (xs[b] - xs[a])
-            w[out] = 0.0
-            idx[out] = idx[out][:, :1]  # every weight's index valid; only two are nonzero
-            idx[out, 0], idx[out, 1] = a, b
+            idx[out], w[out] = a, 0.0  # (the row's other weights 0 on a valid index)
+            idx[out, 1] = b
             w[out, 0], w[out, 1] = 1.0 - t, t
     rows = np.repeat(np.arange(grid.size), points)
     return scipy.sparse.csr_matrix((w.ravel(), (rows, idx.ravel())), shape=(grid.size, xs.size))
