@@ -26,16 +26,18 @@ def identification_config(known: Known | None = None):
     return dataclasses.replace(config, known=known or Known.from_truth(scenario.vehicle, scenario.beam))
 
 
-def simulated_runs(biases, speeds):
+def simulated_runs(biases, speeds, cut_measured: bool = False):
     """Crossings of the paper's bridge over one road at ``speeds`` (m/s), positions shifted by
     ``biases`` (m): their objectives (noise 0.002 m/s^2, seeded per crossing), the truth and the
-    identification config (the knowns the truth's)."""
+    identification config (the knowns the truth's). Each run covers true positions -8..38 m,
+    or with ``cut_measured`` measured ones (as field runs, cut where their GPS says)."""
     scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
     config = identification_config()
     road = build_road(scenario.road, -20.0, 50.0)
     objs = []
     for k, (b, v) in enumerate(zip(biases, speeds, strict=True)):
-        path = constant_speed_path(v, scenario.run.dt, -8.0, 38.0, scenario.vehicle.wheelbase)
+        lead = float(b) if cut_measured else 0.0
+        path = constant_speed_path(v, scenario.run.dt, -8.0 - lead, 38.0 - lead, scenario.vehicle.wheelbase)
         res = simulate(half_car(scenario.vehicle), scenario.beam, road, path)
         acc = add_noise(res.zdd, np.full(4, 0.002), np.random.default_rng(k))
         objs.append(make_objective(Measurement(res.t, res.x_axles + b, acc, source=f"c{k}"), config))

@@ -69,6 +69,42 @@ def test_the_block_reads_each_road_at_its_offset(shifted):
         JointObjective(objs, road="both")
 
 
+WIDE = (1.3, -0.9, 0.2)
+"""Biases spread 2.2 m, wider than twice :data:`vbisi.inverse.joint.ROAD_MARGIN` (field GPS)."""
+
+
+def test_a_road_read_at_offsets_wider_than_the_margin_stays_on_its_runs():
+    """Runs cut at the same measured positions (as field runs are) but with biases spread
+    2.2 m: posed at its registered offsets (``like(..., regrid=True)``), the block's grid lies
+    ``ROAD_MARGIN`` inside every run's road at its shift, so no run is read past its road's end.
+    At the true offsets the block is then at the noise floor of biases spread 0.8 m (the same
+    roads, noise and speeds); on the grid of offsets 0 one run is read 0.1 m past its end
+    (``np.interp`` holds the end value there) and the block is ~36x that floor, a step a fit
+    can only charge to the vehicle (a field-like campaign's joint: misfit 2.7x, tyre damping
+    -70 %, before the grid followed the registration)."""
+    import vbisi.inverse.joint as joint_module
+
+    narrow_objs, truth, _ = simulated_runs(BIASES, SPEEDS, cut_measured=True)
+    wide_objs, _, _ = simulated_runs(WIDE, SPEEDS, cut_measured=True)
+    narrow = JointObjective(narrow_objs, road="shared").with_offsets(-np.array(BIASES))
+    kept = JointObjective(wide_objs, road="shared").with_offsets(-np.array(WIDE))  # grid of offsets 0
+    wide = kept.like(kept.objectives, regrid=True)
+    road = wide._road
+    for i, (obj, rd) in enumerate(zip(wide.objectives, road.readings(wide.objectives), strict=True)):
+        x = road.reading_at(i, rd, obj)
+        assert x[0] >= obj.grid[0] + joint_module.ROAD_MARGIN - 1e-9
+        assert x[-1] <= obj.grid[-1] - joint_module.ROAD_MARGIN + 1e-9
+    assert wide.like(wide.objectives)._road.grid is road.grid  # kept while a fit moves offsets
+
+    def rms(joint):
+        n = joint.size - joint._road.size
+        return float(np.sqrt(np.mean(joint.residual(truth)[n:] ** 2)))
+
+    floor = rms(narrow)
+    assert rms(wide) < 1.3 * floor
+    assert rms(kept) > 10.0 * floor
+
+
 def test_the_blocks_jacobian_matches_differences_of_the_residual(shifted):
     objs, truth, _ = shifted
     joint = JointObjective(objs, road="shared")

@@ -706,10 +706,12 @@ def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, n
         RunNuisance(obj, n)
         for obj, n in zip(joint.objectives, run_nuisances(nuisance, joint.n_runs), strict=True)
     ]
-    if joint.share_road and joint.n_runs > 1:  # registered on the road first (register_runs)
+    registered = joint.share_road and joint.n_runs > 1
+    if registered:  # registered on the road first (register_runs)
         runs, _ = register_runs(joint, runs, prior)
     if any(r.moves for r in runs):  # fixed values applied; the free ones start at their prior means
-        joint = joint.like([r.objective(r.values()) for r in runs])
+        # (the shared road's grid set where the registration put the runs: _SharedRoad)
+        joint = joint.like([r.objective(r.values()) for r in runs], regrid=registered)
     s2, n_eff = 0.0, 0.0
     noise_info: list[dict[str, Any]] = []
     if noise_rms is not None:

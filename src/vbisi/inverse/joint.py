@@ -84,6 +84,9 @@ class JointObjective:
         mirrored in the shared-road block; their offsets (:attr:`offsets`) are along their own
         direction of travel, as :func:`vbisi.inverse.registration.register` states them. Flags
         are taken relative to run 0 (all True is all False). ``theta_joint`` is in run 0's frame.
+    road_grid : ndarray, optional
+        The shared road's grid, m in run 0's positions (default: the runs' common stretch at
+        their offsets, :data:`ROAD_MARGIN` inside every run's own; :meth:`like` passes it on).
 
     Attributes
     ----------
@@ -137,6 +140,7 @@ class JointObjective:
         weights: Sequence[float] | None = None,
         share_road: bool | None = None,
         reverse: Sequence[bool] | None = None,
+        road_grid: np.ndarray | None = None,
     ):
         if share_road is not None:
             warnings.warn(
@@ -227,7 +231,9 @@ class JointObjective:
         inputs = {obj.input for obj in objectives}
         self.input = inputs.pop() if len(inputs) == 1 else "mixed"
         self._road = (
-            _SharedRoad(objectives, self.reverse, k0.length) if road == "shared" and self.n_runs > 1 else None
+            _SharedRoad(objectives, self.reverse, k0.length, road_grid)
+            if road == "shared" and self.n_runs > 1
+            else None
         )
         grids = [obj.grid for obj in objectives]
         if self._road is not None:
@@ -253,15 +259,23 @@ class JointObjective:
         """The same runs with other weights (nothing is recomputed per run)."""
         return self.like(self.objectives, weights)
 
-    def like(self, objectives, weights=None) -> JointObjective:
+    def like(self, objectives, weights=None, *, regrid: bool = False) -> JointObjective:
         """A joint objective of other ``objectives`` (the same crossings with corrected positions,
-        say) posed as this one (sharing, weights unless ``weights`` is given, noise levels)."""
+        say) posed as this one (sharing, weights unless ``weights`` is given, noise levels, the
+        shared road's grid).
+
+        ``regrid``: the shared road's grid set again where ``objectives`` are (their offsets:
+        :class:`_SharedRoad`), as after the runs' registration; otherwise kept, so that the
+        stacked residual keeps its rows while a fit moves the offsets.
+        """
+        keep = self._road is not None and not regrid
         new = JointObjective(
             objectives,
             share_vehicle=self.share_vehicle,
             road=self.road_mode,
             weights=self.weights if weights is None else weights,
             reverse=self.reverse,
+            road_grid=self._road.grid if keep else None,
         )
         new.noise_rms = self.noise_rms
         new.executor = self.executor
@@ -447,7 +461,9 @@ ROAD_MODES = ("own", "shared")
 crossing, the crossings registered on it (``"shared"``; ``[joint] road`` of the identification file)."""
 
 ROAD_MARGIN = 1.0
-"""m: the shared road's grid stops this far inside the runs' common stretch (room for offsets)."""
+"""m: the shared road's grid stops this far inside the runs' common stretch at their offsets
+(room for the offsets to move in the fit: the grid is set where the runs are registered,
+:meth:`JointObjective.like` with ``regrid``)."""
 
 SCALE_SLOPES = 2
 """``slopes`` of :meth:`_SharedRoad.run_parts` for the offsets' slope and the speed scales' terms."""
@@ -846,27 +862,37 @@ class _SharedRoad:
     offsets' reading exactly.
     """
 
-    def __init__(self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0):
+    def __init__(
+        self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0, grid=None
+    ):
         n = len(objectives)
         self.reverse = np.zeros(n, dtype=bool) if reverse is None else np.asarray(reverse, dtype=bool)
         self.length = float(length)
         self.signs = np.where(self.reverse, -1.0, 1.0)
-        ends = [
-            (self.length - float(o.grid[-1]), self.length - float(o.grid[0]))
-            if r
-            else (float(o.grid[0]), float(o.grid[-1]))
-            for o, r in zip(objectives, self.reverse, strict=True)
-        ]  # each run's stretch in run 0's positions
-        lo = max(e[0] for e in ends) + ROAD_MARGIN
-        hi = min(e[1] for e in ends) - ROAD_MARGIN
-        if hi - lo < 1.0:
-            raise InputError(
-                f"the runs' roads overlap on less than 1 m ({lo:.3g}..{hi:.3g} m): a shared road "
-                "needs runs over the same stretch",
-                field="joint.road",
-            )
         step = max(obj.filter.step for obj in objectives)
-        self.grid = uniform_grid(lo, hi, step)
+        if grid is not None:  # a joint posed again at other nuisance values keeps its rows
+            self.grid = np.asarray(grid, dtype=float)
+        else:
+            # Run i reads the grid at grid + shift_i (its offset against the runs' mean): the
+            # grid is where every run's reading lies ROAD_MARGIN inside its own stretch, so
+            # that no reading runs off a road's end (np.interp would hold the end value there,
+            # a step the block then charges to the vehicle) at offsets spread wider than that.
+            shifts = self.shifts(objectives)
+            ends = [
+                (self.length - float(o.grid[-1]) - d, self.length - float(o.grid[0]) - d)
+                if r
+                else (float(o.grid[0]) - d, float(o.grid[-1]) - d)
+                for o, r, d in zip(objectives, self.reverse, shifts, strict=True)
+            ]  # each run's stretch in run 0's positions, less its shift
+            lo = max(e[0] for e in ends) + ROAD_MARGIN
+            hi = min(e[1] for e in ends) - ROAD_MARGIN
+            if hi - lo < 1.0:
+                raise InputError(
+                    f"the runs' roads overlap on less than 1 m ({lo:.3g}..{hi:.3g} m): a shared "
+                    "road needs runs over the same stretch",
+                    field="joint.road",
+                )
+            self.grid = uniform_grid(lo, hi, step)
         cutoffs = [obj.filter.highpass_per_m for obj in objectives]
         f0 = objectives[0].filter
         self.filter = ResidualFilter(
