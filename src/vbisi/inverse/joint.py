@@ -862,9 +862,7 @@ class _SharedRoad:
     offsets' reading exactly.
     """
 
-    def __init__(
-        self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0, grid=None
-    ):
+    def __init__(self, objectives: tuple[Objective, ...], reverse=None, length: float = 0.0, grid=None):
         n = len(objectives)
         self.reverse = np.zeros(n, dtype=bool) if reverse is None else np.asarray(reverse, dtype=bool)
         self.length = float(length)
