@@ -531,9 +531,9 @@ def robust(counter, prior, start, known, budget, spread, rng, noise, *, log_prio
     if plan is not None:
         return robust_by_subset(counter, plan, prior, known, budget, spread, rng, noise, kw)
     own = getattr(counter.objective, "screen_starts", None)  # a joint problem's (vbisi.inverse.joint)
-    # A joint problem's runs each within JOINT_RUN_JACOBIANS Jacobians: one that stalls in a
-    # flat valley does not take the budget of the starts after it (one crossing: no cap).
-    cap = budget if own is None else min(budget, JOINT_RUN_JACOBIANS * (prior.size + 1))
+    # Each run within RUN_JACOBIANS Jacobians: one that stalls in a flat valley does not take
+    # the budget of the starts after it.
+    cap = min(budget, RUN_JACOBIANS * (prior.size + 1))
     theta, fun, nit, ok, msg, extra = least_squares(counter, prior, start, known, cap, **kw)
     cost0 = map_cost(extra, counter, theta, prior, log_prior, s2, freq, known)
     runs = [{"start": "given", "fun": fun, "map_cost": cost0, "theta": np.array(theta, float)}]
@@ -726,10 +726,17 @@ def side_starts(objective, prior, info, theta, fun, s2, known) -> list[tuple[str
     return out
 
 
-JOINT_RUN_JACOBIANS = 150
-"""Jacobians at most of each least-squares run of a joint problem's ``"robust"`` strategy
-(:func:`robust`; its starts: the given, the joint screen and the stiffness ladder's). On
-VBI-2D's 4-crossing campaign on the 20 m bridge (benchmarks/tyre_campaigns.py, c0) the given
+RUN_JACOBIANS = 150
+"""Jacobians at most of each least-squares run of the ``"robust"`` strategy (:func:`robust`;
+its starts: the given and the screen's, a joint problem's stiffness ladder, the side starts).
+
+One crossing: on the robustness grid's field-like stiff-L30 session with priors 20-30 % off
+(``vbisi validate --robustness --quick --prior-draw off20-30``) the given start's run stalled
+for 1013 Jacobians, the whole default budget, at f1 +19.9 % (MAP cost 37.9), so the screen's
+start never ran; a run from the truth reached MAP cost 30.3 at f1 -2.8 %. The converged runs of
+that command's six fits (both prior draws) took 1-78 Jacobians.
+
+A joint problem: on VBI-2D's 4-crossing campaign on the 20 m bridge (benchmarks/tyre_campaigns.py, c0) the given
 start's run converged in 36 Jacobians, and the screen's stalled in a flat valley (its trust
 region at 6e-6, its MAP cost 120.035 alike after 730 and 1235 function evaluations) and took
 the whole budget of the starts after it; at 12 crossings the given start's run took it all
@@ -741,10 +748,10 @@ a cap, for the same estimate."""
 
 def joint_budget(max_evaluations: int, n: int, runs: int) -> int:
     """A joint fit's evaluation budget where ``max_evaluations`` is the default: each of its
-    ``runs`` least-squares runs :data:`JOINT_RUN_JACOBIANS` Jacobians of ``n + 1`` evaluations
+    ``runs`` least-squares runs :data:`RUN_JACOBIANS` Jacobians of ``n + 1`` evaluations
     (``n`` the joint problem's parameters: the joint theta and every crossing's free nuisances),
     never less than ``max_evaluations``."""
-    return max(int(max_evaluations), int(runs) * JOINT_RUN_JACOBIANS * (int(n) + 1))
+    return max(int(max_evaluations), int(runs) * RUN_JACOBIANS * (int(n) + 1))
 
 
 def budget_left(total: int, spent: int, n: int) -> int:

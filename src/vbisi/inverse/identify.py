@@ -566,7 +566,7 @@ def _identify_many(
 JOINT_RUNS = 2 + len(STIFFNESS_LADDER)
 """The least-squares runs of a joint fit's ``"robust"`` strategy (the given start, the joint
 screen's and the stiffness ladder's): the default budget is that many runs of
-:data:`vbisi.inverse._optimizers.JOINT_RUN_JACOBIANS` Jacobians (:func:`joint_budget`)."""
+:data:`vbisi.inverse._optimizers.RUN_JACOBIANS` Jacobians (:func:`joint_budget`)."""
 JOINT_PROFILE = True
 """Whether a joint fit's f1 interval is checked by the profile of the MAP cost
 (:func:`vbisi.inverse.profile.profile_f1` over the joint vector; benchmarks compare)."""
