@@ -736,14 +736,14 @@ for 1013 Jacobians, the whole default budget, at f1 +19.9 % (MAP cost 37.9), so 
 start never ran; a run from the truth reached MAP cost 30.3 at f1 -2.8 %. The converged runs of
 that command's six fits (both prior draws) took 1-78 Jacobians.
 
-A joint problem: on VBI-2D's 4-crossing campaign on the 20 m bridge (benchmarks/tyre_campaigns.py, c0) the given
-start's run converged in 36 Jacobians, and the screen's stalled in a flat valley (its trust
-region at 6e-6, its MAP cost 120.035 alike after 730 and 1235 function evaluations) and took
-the whole budget of the starts after it; at 12 crossings the given start's run took it all
-(docs/robustness.md). Runs that converged there took 10-115 Jacobians (4-8 crossings): 150
-leaves the slowest a third more. At a cap of 300 the 12-crossing campaign's four runs each
-reached it (their MAP costs within 0.01 of each other) at 2.3 times the CPU of the fit without
-a cap, for the same estimate."""
+A joint problem: on VBI-2D's 4-crossing campaign on the 20 m bridge
+(benchmarks/tyre_campaigns.py, c0) the given start's run converged in 36 Jacobians, and the
+screen's stalled in a flat valley (its trust region at 6e-6, its MAP cost 120.035 alike after
+730 and 1235 function evaluations) and took the whole budget of the starts after it; at 12
+crossings the given start's run took it all (docs/robustness.md). Runs that converged there took
+10-115 Jacobians (4-8 crossings): 150 leaves the slowest a third more. At a cap of 300 the
+12-crossing campaign's four runs each reached it (their MAP costs within 0.01 of each other) at
+2.3 times the CPU of the fit without a cap, for the same estimate."""
 
 
 def joint_budget(max_evaluations: int, n: int, runs: int) -> int:
