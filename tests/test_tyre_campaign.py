@@ -40,23 +40,34 @@ BIASES = (0.31, -0.22, 0.45, -0.4)
 """The crossings' position errors, m (a GPS bias each)."""
 
 
+WIDE_BIASES = (1.2, -0.9, 0.35, -0.5)
+"""Position errors spread 2.1 m (field GPS biases), for runs cut where their GPS says."""
+
+
 @functools.cache
-def campaign() -> tuple[list[Measurement], float]:
-    """The crossings' measurements and the generator's fine-mesh f1 (Hz)."""
+def campaign(cut_measured: bool = False) -> tuple[list[Measurement], float]:
+    """The crossings' measurements and the generator's fine-mesh f1 (Hz): each run cut at true
+    positions and then biased by :data:`BIASES`, or (``cut_measured``) biased by
+    :data:`WIDE_BIASES` and cut at its measured positions, as preprocessing cuts field runs."""
     from vbisi.model.road import iso8608_profile
     from vbisi.synth.independent import simulate_crossing
     from vbisi.synth.independent_raw import exact_run
 
     beam = BRIDGES[BRIDGE]
     road = iso8608_profile("A", -60.0, beam.length + 60.0, np.random.default_rng(27), band=(0.01, 4.0))
+    room = 2.0 if cut_measured else 0.0
     out, f1 = [], 0.0
-    for k, (v, b) in enumerate(zip(SPEEDS, BIASES, strict=True)):
-        res = simulate_crossing(TRUCK, beam, road, v, x_start=-25.0, x_after=LEAD + 5.0)
+    for k, (v, b) in enumerate(zip(SPEEDS, WIDE_BIASES if cut_measured else BIASES, strict=True)):
+        res = simulate_crossing(TRUCK, beam, road, v, x_start=-25.0 - room, x_after=LEAD + 5.0 + room)
         f1 = float(res.truth["bridge_frequencies_hz"][0])
-        cols = exact_run(res, beam.length, lead=LEAD, noise_rms=NOISE, rng=np.random.default_rng(270 + k))
+        cols = exact_run(
+            res, beam.length, lead=LEAD + room, noise_rms=NOISE, rng=np.random.default_rng(270 + k)
+        )
         x = np.column_stack([cols["x1"], cols["x2"]]) + b
+        keep = (x[:, 0] >= -LEAD) & (x[:, 1] <= beam.length + LEAD) if cut_measured else slice(None)
         acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
-        out.append(Measurement(cols["t"], x, acc, source=f"crossing-{k}"))
+        t = cols["t"][keep] - cols["t"][keep][0]
+        out.append(Measurement(t, x[keep], acc[keep], source=f"crossing-{k}"))
     return out, f1
 
 
@@ -69,10 +80,10 @@ def config(identified: bool):
 
 
 @functools.cache
-def fit(identified: bool) -> dict:
+def fit(identified: bool, cut_measured: bool = False) -> dict:
     from vbisi.app.workflows import identify_runs, result_document
 
-    runs, _ = campaign()
+    runs, _ = campaign(cut_measured)
     cfg = config(identified)
     return result_document(identify_runs(runs, cfg), cfg, source=[r.source for r in runs])
 
@@ -106,3 +117,18 @@ def test_pure_spring_tyres_fit_the_same_campaign_worse():
         return abs(doc["bridge_frequencies_hz"][0] / f1_true - 1)
 
     assert _status(springs) == "misfit" or err(springs) > err(damped)
+
+
+def test_runs_cut_where_their_gps_says_share_their_road():
+    """Runs cut at the same measured positions with biases spread 2.1 m, wider than the shared
+    road's margin: the block's grid follows the registered offsets, so no run's road is read
+    past its end (before, such a field-like campaign's joint was misfit 2.69x with cu -70 %)."""
+    _, f1_true = campaign(True)
+    doc = fit(True, True)
+    print(json.dumps({k: doc[k] for k in ("fit_quality", "bridge_frequencies_hz")}, default=str))
+    assert _status(doc) != "misfit"
+    lo, hi = doc["uncertainty"]["f1_hz"]["ci95"]
+    assert lo <= f1_true <= hi
+    for key in ("cu1", "cu2"):
+        e = doc["uncertainty"]["parameters"][key]
+        assert e["ci95"][0] <= CU <= e["ci95"][1]
