@@ -122,19 +122,29 @@ def test_a_campaign_fits_the_same_by_blocks_as_dense(campaign, monkeypatch):
     a, b = fits["dense"], fits["blocks"]
     assert a.success and b.success
     # The two paths take the same TRF steps but for rounding (J'J instead of J's SVD); at
-    # xtol = 1e-15 the fit ends where the forward-difference Jacobian's own noise stops it, so
-    # the estimates agree to that level: 1e-3 of each posterior standard deviation (seen:
-    # ~3e-5), far inside any interval; the MAP cost (chi-square units) to 1e-4: posterior
-    # densities within 0.005 % of each other (seen: ~3e-6).
+    # xtol = 1e-15 a run ends where the forward-difference Jacobian's own noise stops it. The
+    # run from the given start: the same estimate to 1e-3 of each posterior standard deviation
+    # (seen: 5e-4) and the same MAP cost (chi-square units) to 1e-4 (seen: 1.4e-6).
     ua, ub = a.uncertainty, b.uncertainty
     sd = np.array([ua["parameters"][k]["std_log"] for k in a.names])
-    assert np.max(np.abs(np.log(b.x / a.x)) / sd) < 1e-3
+    ga, gb = a.extra["runs"][0], b.extra["runs"][0]
+    assert ga["start"] == gb["start"] == "given"
+    n = sd.size
+    assert np.max(np.abs(np.log(gb["theta"][:n] / ga["theta"][:n])) / sd) < 1e-3
+    assert gb["map_cost"] == pytest.approx(ga["map_cost"], abs=1e-4)
+    # The fits: the least MAP cost of four starts whose optima lie in a valley flat to 2.2e-3
+    # (seen, since the shared road's grid follows the registration), where rounding lets one
+    # start's run stop 1e-3 lower on one path than on the other: the estimates agree to 1e-2
+    # of each posterior sd (seen: 2.9e-3), far inside any interval, their MAP costs within the
+    # valley's spread of the runs on one path.
+    assert np.max(np.abs(np.log(b.x / a.x)) / sd) < 1e-2
     oa, ob = np.array(a.run_offsets), np.array(b.run_offsets)
     osd = np.array([a.extra["nuisance"][f"offset_m[{i}]"]["std"] for i in range(len(objs))])
-    assert np.max(np.abs(oa - ob) / osd) < 1e-3
+    assert np.max(np.abs(oa - ob) / osd) < 1e-2
     np.testing.assert_allclose(oa, -np.array(BIASES), atol=0.01)  # and both are right
     costs = [min(r["map_cost"] for r in f.extra["runs"]) for f in (a, b)]
-    assert costs[1] == pytest.approx(costs[0], abs=1e-4)
+    spread = np.ptp([r["map_cost"] for r in a.extra["runs"]])
+    assert abs(costs[1] - costs[0]) <= spread
     # The intervals: the same Laplace covariance (the same columns at nearly the same point).
     sdb = np.array([ub["parameters"][k]["std_log"] for k in b.names])
     np.testing.assert_allclose(sdb, sd, rtol=1e-3)

@@ -11,7 +11,9 @@ value (cu's included), once with ``[prior] cu1, cu2`` and once with the tyres as
 (the model before issue 27). Single crossings of this kind do not determine ``cu``
 (``docs/method.md``); the campaign's joint fit is held to: not a misfit, f1's and each cu's
 intervals holding the truth, a determined cu within 10 %; and the pure-spring joint on the same
-data worse (a misfit, or f1 further off), so the test fails on a wrong tyre model.
+data worse (a misfit, or f1 further off), so the test fails on a wrong tyre model. The same
+campaign cut where its GPS says, with biases spread wider than the shared road's margin, is held
+to the same (the shared road's grid at the registered offsets).
 """
 
 from __future__ import annotations
@@ -93,9 +95,8 @@ def _status(doc: dict) -> str:
     return fq if isinstance(fq, str) else str(fq["status"])
 
 
-def test_the_joint_fit_identifies_the_shared_tyre_damping():
-    _, f1_true = campaign()
-    doc = fit(True)
+def _holds_the_truth(doc: dict, f1_true: float) -> None:
+    """Not a misfit; f1's and each cu's intervals hold the truth; a determined cu within 10 %."""
     print(json.dumps({k: doc[k] for k in ("fit_quality", "bridge_frequencies_hz")}, default=str))
     assert _status(doc) != "misfit"
     lo, hi = doc["uncertainty"]["f1_hz"]["ci95"]
@@ -106,6 +107,11 @@ def test_the_joint_fit_identifies_the_shared_tyre_damping():
         assert e["ci95"][0] <= CU <= e["ci95"][1]
         if e["determined"]:
             assert abs(doc["parameters"][key] / CU - 1) <= 0.1
+
+
+def test_the_joint_fit_identifies_the_shared_tyre_damping():
+    _, f1_true = campaign()
+    _holds_the_truth(fit(True), f1_true)
 
 
 def test_pure_spring_tyres_fit_the_same_campaign_worse():
@@ -124,11 +130,4 @@ def test_runs_cut_where_their_gps_says_share_their_road():
     road's margin: the block's grid follows the registered offsets, so no run's road is read
     past its end (before, such a field-like campaign's joint was misfit 2.69x with cu -70 %)."""
     _, f1_true = campaign(True)
-    doc = fit(True, True)
-    print(json.dumps({k: doc[k] for k in ("fit_quality", "bridge_frequencies_hz")}, default=str))
-    assert _status(doc) != "misfit"
-    lo, hi = doc["uncertainty"]["f1_hz"]["ci95"]
-    assert lo <= f1_true <= hi
-    for key in ("cu1", "cu2"):
-        e = doc["uncertainty"]["parameters"][key]
-        assert e["ci95"][0] <= CU <= e["ci95"][1]
+    _holds_the_truth(fit(True, True), f1_true)
