@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.optimize
+import scipy.signal
 
 
 @dataclass(frozen=True)
@@ -135,12 +136,38 @@ def fit_lines(
     coef = np.stack([c[:k].T, c[k:].T], axis=-1)  # (m, k, 2) -> below (k, m, 2)
     coef = np.transpose(coef, (1, 0, 2))
     noise = np.sqrt(np.mean(resid**2, axis=0))
-    # Cramer-Rao: var(w) = 12 sigma^2 / (A^2 n T^2) per series, combined over the series
     T = float(t[-1] - t[0])
     amp2 = np.hypot(coef[..., 0], coef[..., 1]) ** 2  # (k, m)
-    info = np.sum(amp2 / np.maximum(noise**2, 1e-300), axis=1) * n * T**2 / 12.0
+    # Cramer-Rao bound of a real sinusoid's angular frequency in white noise of one-sided
+    # density N0: var(w) = 12 N0 / (A^2 T^3) per series (24 sigma^2 / (A^2 n T^2) with sigma^2
+    # = N0 fs / 2 per sample), combined over the series. N0 is read at the line from the
+    # residual's spectrum, not from its variance: a series resampled from a slower sensor has
+    # its noise in a narrower band, denser there than its variance over n samples says.
+    density = _density_at(resid, fs, hz_arr)  # (k, m)
+    info = np.sum(amp2 / np.maximum(density, 1e-300), axis=1) * T**3 / 12.0
     sigma = 1.0 / (2 * np.pi * np.sqrt(np.maximum(info, 1e-300)))
     return Lines(hz_arr, sigma, coef, t_ref, noise)
+
+
+DENSITY_BAND_HZ = 2.0
+"""Half-width of the band about a line in which :func:`fit_lines` reads the noise density."""
+
+
+def _density_at(resid: np.ndarray, fs: float, hz: np.ndarray) -> np.ndarray:
+    """One-sided noise density (units^2 / Hz) of each series of ``resid`` about each line,
+    shape (len(hz), m): the mean Welch level within :data:`DENSITY_BAND_HZ` of the line, the
+    line's own bins (a Hann window's main lobe) left out."""
+    n = resid.shape[0]
+    nperseg = int(min(n, max(256, 2 ** int(np.floor(np.log2(n / 4))))))
+    f, P = scipy.signal.welch(resid, fs=fs, nperseg=nperseg, axis=0)
+    width = 2.0 * fs / nperseg  # a Hann window's main lobe, either side
+    out = np.empty((hz.size, resid.shape[1]))
+    for k, f0 in enumerate(hz):
+        sel = (np.abs(f - f0) <= DENSITY_BAND_HZ) & (np.abs(f - f0) > width)
+        if sel.sum() < 3:  # pragma: no cover - a segment shorter than a few windows
+            sel = np.abs(f - f0) <= max(DENSITY_BAND_HZ, 4 * width)
+        out[k] = np.mean(P[sel], axis=0)
+    return out
 
 
 def _refine(tc, y, hz, bin_hz):
