@@ -710,7 +710,7 @@ def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, n
     if registered:  # registered on the road first (register_runs)
         runs, _ = register_runs(joint, runs, prior)
     if any(r.moves for r in runs):  # fixed values applied; the free ones start at their prior means
-        # (the shared road's grid set where the registration put the runs: _SharedRoad)
+        # (the shared road's grid set where the registration put the runs: JointObjective.like)
         joint = joint.like([r.objective(r.values()) for r in runs], regrid=registered)
     s2, n_eff = 0.0, 0.0
     noise_info: list[dict[str, Any]] = []
