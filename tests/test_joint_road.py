@@ -95,6 +95,10 @@ def test_a_road_read_at_offsets_wider_than_the_margin_stays_on_its_runs():
         assert x[0] >= obj.grid[0] + joint_module.ROAD_MARGIN - 1e-9
         assert x[-1] <= obj.grid[-1] - joint_module.ROAD_MARGIN + 1e-9
     assert wide.like(wide.objectives)._road.grid is road.grid  # kept while a fit moves offsets
+    np.testing.assert_array_equal(wide.road_overrun(), 0.0)
+    over = kept.road_overrun()  # the grid of offsets 0: the 1.1 m shifts pass the 1 m margin
+    assert over.max() == pytest.approx(0.1, abs=0.01)
+    np.testing.assert_array_equal(JointObjective(narrow_objs, road="own").road_overrun(), 0.0)
 
     def rms(joint):
         n = joint.size - joint._road.size
@@ -103,6 +107,22 @@ def test_a_road_read_at_offsets_wider_than_the_margin_stays_on_its_runs():
     floor = rms(narrow)
     assert rms(wide) < 1.3 * floor
     assert rms(kept) > 10.0 * floor
+
+
+def test_a_fit_that_reads_past_a_road_says_so(shifted, monkeypatch):
+    """A grid set past the runs' roads (a negative margin stands in for offsets that moved
+    further than the margin in the fit): the joint fit warns, naming how far and which run."""
+    import vbisi.inverse.joint as joint_module
+    from vbisi.inverse.identify import identify
+
+    objs, truth, _ = shifted
+    monkeypatch.setattr(joint_module, "ROAD_MARGIN", -0.5)
+    joint = JointObjective(objs[:2], road="shared")
+    with pytest.warns(RuntimeWarning, match=r"read 0\.[45]\d* m past the end of run"):
+        identify(
+            joint, truth, optimizer="least-squares", max_evaluations=60, noise_rms=np.full(4, 0.002),
+            nuisance=Nuisance(offset="free", offset_sigma=0.5), uncertainty=False,
+        )  # fmt: skip
 
 
 def test_the_blocks_jacobian_matches_differences_of_the_residual(shifted):

@@ -31,6 +31,7 @@ one :class:`~vbisi.inverse.joint.JointProblem` through the same strategies and i
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -749,6 +750,16 @@ def _joint_result(
     joint = problem.joint
     theta, values = problem.split(theta_x)
     joint_d = problem.at(values)
+    over = joint_d.road_overrun()
+    if over.max() > 0.0:  # an offset moved further than the grid's margin (JointObjective.like)
+        i = int(np.argmax(over))
+        warnings.warn(
+            f"the shared road is read {over[i]:.3g} m past the end of run {i}'s road at the fitted "
+            "offsets (its grid was set at the registered ones): the road block holds that run's "
+            "road at its end value there, and the fit may be biased; check the runs' offsets",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     if problem.structured:  # the nuisances' columns by blocks (O(N m) memory, not O(N^2 m))
         cols, col_blocks = problem.column_blocks(theta, values)
     else:

@@ -282,6 +282,23 @@ class JointObjective:
         new.registration = self.registration
         return new
 
+    def road_overrun(self) -> np.ndarray:
+        """How far (m) each run reads the shared road's grid past its own road's ends, shape (N,).
+
+        0 where the reading lies inside the run's grid (and for every run without a shared
+        road). The grid is set ``ROAD_MARGIN`` inside every run's road at the offsets it was
+        set at (:meth:`like` with ``regrid``); a fit that moves an offset further reads past the
+        end, where the road is held at its end value.
+        """
+        if self._road is None:
+            return np.zeros(self.n_runs)
+        road = self._road
+        out = np.zeros(self.n_runs)
+        for i, (obj, rd) in enumerate(zip(self.objectives, road.readings(self.objectives), strict=True)):
+            x = road.reading_at(i, rd, obj)
+            out[i] = max(0.0, float(obj.grid[0] - x.min()), float(x.max() - obj.grid[-1]))
+        return out
+
     @property
     def offsets(self) -> np.ndarray:
         """Each run's along-track position offset, m (:meth:`Objective.with_offset`), shape (N,)."""
