@@ -1,10 +1,11 @@
-"""The VBI-2D runs of tests/data/vbi2d_runs with the tyre-damped truck: the truck, the beam and
-the run files as VBI-2D ran them (README there), for the tests that compare the simulator with
-them (test_vbi2d_tyre.py, test_vbi2d_road.py)."""
+"""The VBI-2D runs of tests/data/vbi2d_runs: the run files' reader and VBI-2D's Rayleigh rule
+(README there), with the tyre-damped truck and the beam of test_vbi2d_tyre.py and
+test_vbi2d_road.py (test_vbi2d_supports.py has trucks and beams of its own)."""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import gzip
 from pathlib import Path
 
@@ -23,11 +24,15 @@ TRUCK = HalfCar(
 )  # fmt: skip
 
 
+def rayleigh(plain: Beam, modes: tuple[int, int] = (0, 1)) -> Beam:
+    """``plain`` with VBI-2D's Rayleigh damping: 2 % on its modes ``modes`` (0-based)."""
+    w1, w2 = np.sqrt(modal_basis(plain).w2[list(modes)])
+    return dataclasses.replace(plain, alpha=2 * 0.02 * w1 * w2 / (w1 + w2), beta=2 * 0.02 / (w1 + w2))
+
+
 def beam() -> Beam:
     """The paper's beam, 40 elements, Rayleigh damping 2 % on modes 1 and 2 (VBI-2D's rule)."""
-    plain = Beam(length=30.0, n_elements=40, EI=5.5e10, rhoA=1.8e4)
-    w1, w2 = np.sqrt(modal_basis(plain).w2[:2])
-    return Beam(30.0, 40, 5.5e10, 1.8e4, alpha=2 * 0.02 * w1 * w2 / (w1 + w2), beta=2 * 0.02 / (w1 + w2))
+    return rayleigh(Beam(length=30.0, n_elements=40, EI=5.5e10, rhoA=1.8e4))
 
 
 def load_run(name: str) -> dict[str, np.ndarray]:

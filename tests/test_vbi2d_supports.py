@@ -18,22 +18,18 @@ VBI-2D's conventions are taken (its Rayleigh rule, no damper impulse at a joint:
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import gzip
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _vbi2d_runs import G, load_run, rayleigh
 from vbisi.model.bridge import modal_basis
 from vbisi.model.params import Beam, HalfCar
 from vbisi.model.road import smooth_road
 from vbisi.model.simulation import Trajectory, simulate
 from vbisi.model.vehicle import half_car
 
-DATA = Path(__file__).parent / "data" / "vbi2d_runs"
-G = 9.81
 SPEED = 10.0
 # VBI-2D's Vehicle_2 with the README's properties: dj = [-2.2, 2.3], so d1 = 2.2 m, d2 = 2.3 m.
 TRUCK = HalfCar(
@@ -47,17 +43,7 @@ SUPPORTS = {"supports": [0.0, 25.0, 50.0], "support_stiffness": [np.inf, 5e8, np
 
 def _beam() -> Beam:
     """50 m, 40 elements, Rayleigh damping 2 % on modes 1 and 2 of the supported beam (VBI-2D's rule)."""
-    plain = Beam(50.0, 40, 4.0e10, 2.0e4, **SUPPORTS)
-    w1, w2 = np.sqrt(modal_basis(plain).w2[:2])
-    return Beam(50.0, 40, 4.0e10, 2.0e4, 2 * 0.02 * w1 * w2 / (w1 + w2), 2 * 0.02 / (w1 + w2), **SUPPORTS)
-
-
-def _load(name: str) -> dict[str, np.ndarray]:
-    """A run file's columns by name."""
-    with gzip.open(DATA / name, "rt") as fh:
-        rows = list(csv.reader(fh))
-    data = np.array(rows[1:], dtype=float)
-    return {key: data[:, j] for j, key in enumerate(rows[0])}
+    return rayleigh(Beam(50.0, 40, 4.0e10, 2.0e4, **SUPPORTS))
 
 
 def _peak_error(got: np.ndarray, ref: np.ndarray) -> float:
@@ -86,7 +72,7 @@ def _errors(sim, run: dict[str, np.ndarray]) -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def run() -> dict[str, np.ndarray]:
-    return _load("twospan_smooth_1k.csv.gz")
+    return load_run("twospan_smooth_1k.csv.gz")
 
 
 def test_beam_frequencies_match_vbi2d():
@@ -144,15 +130,13 @@ def _case_beam(case: str, damping_modes: tuple[int, int] | None = None) -> Beam:
         stiff = spec.get("support_stiffness", [np.inf] * len(spec.get("supports", [0, 1])))
         n_rigid = max(0, 2 - sum(1 for k in stiff if np.isinf(k)))
         damping_modes = (n_rigid, n_rigid + 1)
-    w1, w2 = np.sqrt(modal_basis(plain).w2[list(damping_modes)])
-    alpha, beta = 2 * 0.02 * w1 * w2 / (w1 + w2), 2 * 0.02 / (w1 + w2)
-    return Beam(spec["length"], 40, 5.5e10, 1.8e4, alpha, beta, **kw)
+    return rayleigh(plain, damping_modes)
 
 
 @pytest.fixture(scope="module")
 def runs() -> dict[tuple[str, str], dict[str, np.ndarray]]:
     return {
-        (case, step): _load(f"{case}_smooth_{step}.csv.gz")
+        (case, step): load_run(f"{case}_smooth_{step}.csv.gz")
         for case in CASES
         for step in ("1k", "20k_every20")
     }
