@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from vbisi.app.workflows import identify_runs, read_measurement, read_sidecar, simulate_scenario
+from vbisi.errors import InputError
 from vbisi.field import preprocess
 from vbisi.io.config import parse_identification, parse_scenario
 from vbisi.io.presets import preset_text
@@ -97,3 +98,34 @@ def test_auto_offset_is_fixed_for_a_run_without_gps_sidecar(preprocessed, tmp_pa
     cfg.method["optimizer"] = "least-squares"
     r = identify_runs(m, cfg)
     assert r.extra.get("nuisance") is None  # fixed at 0: nothing to report
+
+
+def test_sidecar_lists_the_engine_lines_whose_residue_identify_removes(preprocessed, tmp_path):
+    """run.json names the lines preprocessing subtracted (summary.json's, the synthesis' 13 Hz
+    one among them); ``[method] engine_lines = "auto"`` gives the objective those, false none, a
+    list its own; a sidecar whose list is not one of frequencies is bad input naming it."""
+    import shutil
+
+    from vbisi.app.workflows import make_objective
+    from vbisi.io.templates import identification_template
+
+    out, crossing = preprocessed
+    doc = json.loads((out / "crossing_01" / "run.json").read_text())
+    lines = json.loads((out / "summary.json").read_text())["engine_lines"]
+    assert doc["engine_lines_hz"] == [line["hz"] for line in lines]
+    assert any(abs(f - 13.0) < 0.01 for f in doc["engine_lines_hz"])
+    m = read_measurement(out / "crossing_01" / "run.csv")
+    sc = crossing.scenario
+    cfg = parse_identification(tomllib.loads(identification_template(sc.vehicle, sc.beam)))
+    assert cfg.method["engine_lines"] == "auto"
+    assert make_objective(m, cfg).lines_hz == tuple(doc["engine_lines_hz"])
+    cfg.method["engine_lines"] = False
+    assert make_objective(m, cfg).lines_hz == ()
+    cfg.method["engine_lines"] = [12.5]
+    assert make_objective(m, cfg).lines_hz == (12.5,)
+    cfg.method["engine_lines"] = "auto"
+    shutil.copy(out / "crossing_01" / "run.csv", tmp_path / "run.csv")
+    (tmp_path / "run.json").write_text(json.dumps({**doc, "engine_lines_hz": "13 Hz"}))
+    with pytest.raises(InputError) as err:
+        make_objective(read_measurement(tmp_path / "run.csv"), cfg)
+    assert err.value.field == "engine_lines_hz" and "run.json" in str(err.value)

@@ -15,7 +15,7 @@ import numpy as np
 from vbisi.errors import InputError
 from vbisi.io.config import RoadSpec, Scenario
 from vbisi.io.files import write_csv, write_json
-from vbisi.io.sidecars import read_run_sidecar, sidecar_noise
+from vbisi.io.sidecars import read_run_sidecar, sidecar_lines, sidecar_noise
 from vbisi.model.params import CHANNELS
 
 if TYPE_CHECKING:
@@ -231,6 +231,13 @@ def make_objective(measurement, config):
         (a dead, saturated or non-finite channel, accelerations in g:
         :func:`vbisi.model.plausibility.check_run_content`) or its sampling is too slow for
         the ``[method]`` band (:func:`vbisi.model.plausibility.check_filter_band`).
+
+    Notes
+    -----
+    ``[method] engine_lines = "auto"`` (default) takes the engine lines that ``vbisi preprocess``
+    subtracted from the crossing (its ``run.json``'s ``engine_lines_hz``; none without one) and
+    removes what is left of them with the residual's trend
+    (:attr:`vbisi.inverse.objective.Objective.lines_hz`); a list of Hz names them; false: none.
     """
     from vbisi.inverse.objective import Objective
     from vbisi.model.plausibility import check_filter_band, check_run_content
@@ -251,7 +258,17 @@ def make_objective(measurement, config):
         lowpass_per_m=m["lowpass_per_m"],
         detrend_degree=m["detrend_degree"],
         gravity=config.gravity,
+        lines_hz=engine_lines(measurement, config),
     )
+
+
+def engine_lines(measurement, config) -> tuple[float, ...]:
+    """The line frequencies (Hz) whose residue an identification file's ``[method] engine_lines``
+    removes from a crossing (:func:`make_objective`)."""
+    value = config.method.get("engine_lines", "auto")
+    if value == "auto":
+        return sidecar_lines(read_sidecar(measurement))
+    return tuple(float(f) for f in value) if value else ()
 
 
 # The run.json reader lives in vbisi.io.sidecars; these names stay for make_objective's

@@ -1268,6 +1268,9 @@ class FastResidual:
         return new
 
     def _w(self, r: np.ndarray) -> np.ndarray:
+        """The last stages of every output: the filter's lines fitted out (grid on the last
+        axis; :meth:`vbisi.inverse.signals.ResidualFilter.remove_lines`), then the whitening."""
+        r = self.objective.filter.remove_lines(r)
         return r if self._white is None else ar_whiten(r, self._white)
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
@@ -1409,7 +1412,9 @@ class FastResidual:
             for i, ku in enumerate((ku1, ku2)):
                 if cu[i]:
                     modes[:, i] = self._axle_part(i, ("h", ku, cu[i]), self._lag_mode, cu[i] / ku)
-            self._parts[key] = lag_basis(modes)
+            # (filtered as the plain path's, its lines fitted out: the lag basis is then
+            # orthogonal to them, and the two projections are the one of their union's span)
+            self._parts[key] = lag_basis(self.objective.filter.remove_lines(modes.T).T)
         return self._parts[key]
 
     def _lag_mode(self, tau: float) -> np.ndarray:

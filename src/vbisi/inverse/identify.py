@@ -463,6 +463,7 @@ def _one_result(state, fit, extra, start, prior, rng, o, freq, whitening, passes
         "expected_J": noise.expected_J,
         "n_eff": noise.n_eff,
         "s2": s2,
+        "engine_lines_hz": list(getattr(objective, "lines_hz", ())),
     }
     extra["weighting"] = {"method": o.weighting if whitening is not None else "none"}
     if whitening is not None:
@@ -718,6 +719,8 @@ def _joint_setup(joint: JointObjective, prior, o: IdentifyOptions, start, rng, n
     if noise_rms is not None:
         joint, s2, noise_info = noise_weighted(joint, prior, noise_rms, rng, o.noise_samples)
         n_eff = float(sum(r["n_eff"] for r in noise_info))
+        for info, obj in zip(noise_info, joint.objectives, strict=True):
+            info["engine_lines_hz"] = list(getattr(obj, "lines_hz", ()))
     return prior, start, rng, joint, runs, s2, noise_info, n_eff
 
 

@@ -398,6 +398,15 @@ class Objective:
         (:func:`vbisi.model.integration.exact_modal`: no period error at any frequency), ``"newmark"`` by
         average-acceleration Newmark (:func:`vbisi.model.integration.newmark_modal`; its period error
         ``(w dt)^2 / 12``, 1.1e-3 at 18.6 Hz and 1 ms, goes into the identified stiffness).
+    lines_hz : tuple of float
+        Frequencies (Hz) of narrow lines whose residue the accelerations may still carry (engine
+        lines subtracted by ``vbisi preprocess``, extrapolated from where the vehicle stood:
+        ``run.json``'s ``engine_lines_hz``). A line of any amplitude and phase in any channel
+        adds ``a cos(w t_i(x)) + b sin(w t_i(x))`` to axle ``i``'s road, ``t_i(x)`` the time at
+        which it is at ``x`` (the vehicle's inverse is linear and time-invariant), so
+        :attr:`filter` fits these columns (2 per line at constant speed, where the rear axle's
+        are the front's shifted; up to 4), filtered, out of ``R1 - R2`` after its band-pass
+        (:class:`vbisi.inverse.signals.ResidualFilter`'s ``lines``). Empty (default): none.
 
     Notes
     -----
@@ -418,6 +427,7 @@ class Objective:
     grid_spec: tuple[float, float, float] | None = None
     grid_reach: float = 0.0
     bridge_integration: str = "exact"
+    lines_hz: tuple[float, ...] = ()
     nfev: int = field(default=0, init=False)
 
     @single_threaded
@@ -436,6 +446,7 @@ class Objective:
                 f"must be one of {', '.join(MODAL_METHODS)}, got {self.bridge_integration!r}",
                 field="bridge_integration",
             )
+        self.lines_hz = self._checked_lines(self.lines_hz)
         self._fast = None
         self._base_fast = None
         self.offset = 0.0
@@ -483,6 +494,7 @@ class Objective:
             highpass_per_m=None if self.highpass_hz is None else self.highpass_hz / speed,
             lowpass_per_m=self.lowpass_per_m,
             trend=self._time_trend((0, 1)),
+            lines=self._line_trend((0, 1)),
         )
         # Shape functions at the axles (:attr:`axle_shapes`), built on first use: the compiled
         # path builds its own, and a moved copy (with_bridge_positions) replaces them.
@@ -509,6 +521,41 @@ class Objective:
         t = self.measurement.t
         tau = (t - 0.5 * (t[0] + t[-1])) / (0.5 * (t[-1] - t[0]))
         cols = [self._interp[i] @ tau**k for i in axles for k in range(1, self.detrend_degree + 1)]
+        return np.column_stack(cols)
+
+    def _checked_lines(self, lines) -> tuple[float, ...]:
+        """:attr:`lines_hz` as floats, each finite, positive and below the record's Nyquist."""
+        try:
+            hz = tuple(float(f) for f in np.atleast_1d(np.asarray(lines, dtype=float)))
+        except (TypeError, ValueError):
+            raise InputError(
+                f"must be a list of frequencies in Hz, got {lines!r}", field="method.engine_lines"
+            ) from None
+        nyquist = 0.5 / float(self.measurement.dt)
+        for f in hz:
+            if not (np.isfinite(f) and 0.0 < f < nyquist):
+                raise InputError(
+                    f"a line at {f:g} Hz: each must be > 0 and below the record's Nyquist "
+                    f"frequency {nyquist:g} Hz",
+                    source=self.measurement.source or None,
+                    field="method.engine_lines",
+                )
+        return hz
+
+    def _line_trend(self, axles: tuple[int, ...]) -> np.ndarray | None:
+        """``cos`` and ``sin`` of each line at each axle's time, on the grid, (m, 2 k len(axles)).
+
+        Sampled in time and interpolated onto the grid by the axle's own operator, like
+        :meth:`_time_trend`: at any speed, a line's residue in an axle's road lies in their span.
+        """
+        if not self.lines_hz:
+            return None
+        t = self.measurement.t - self.measurement.t[0]
+        cols = []
+        for i in axles:
+            for f in self.lines_hz:
+                w = 2.0 * np.pi * f * t
+                cols += [self._interp[i] @ np.cos(w), self._interp[i] @ np.sin(w)]
         return np.column_stack(cols)
 
     def _prepare_data(self, acc: np.ndarray) -> None:

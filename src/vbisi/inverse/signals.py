@@ -32,6 +32,7 @@ __all__ = [
     "interpolation_matrix",
     "lag_basis",
     "project_lag_modes",
+    "span_basis",
     "trend_basis",
     "uniform_grid",
 ]
@@ -147,6 +148,11 @@ class ResidualFilter:
     trend : ndarray, shape (m, k), optional
         Further trend signals on the grid removed with the polynomials (only when
         ``detrend_degree`` is not None); the filter then applies to signals of length m only.
+    lines : ndarray, shape (m, j), optional
+        Signals on the grid (narrow lines: :attr:`vbisi.inverse.objective.Objective.lines_hz`)
+        whose span, through the trend removal and the band-pass, is fitted out last
+        (:attr:`line_basis`). Not before the band-pass: a sinusoid's least-squares fit to the
+        unfiltered residual would take its amplitude from the drift below the high-pass.
     """
 
     step: float
@@ -154,6 +160,7 @@ class ResidualFilter:
     highpass_per_m: float | None = None
     lowpass_per_m: float | None = None
     trend: np.ndarray | None = field(default=None, compare=False, repr=False)
+    lines: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         # Designed once: the filter is applied at every objective evaluation.
@@ -165,6 +172,11 @@ class ResidualFilter:
                 raise ValueError("trend must have shape (m, k)")
             basis = trend_basis(trend.shape[0], self.detrend_degree, trend)
         object.__setattr__(self, "_basis", basis)
+        q = None
+        if self.lines is not None and np.asarray(self.lines).shape[1]:
+            q = span_basis(self._band(np.asarray(self.lines, dtype=float)), LINE_RTOL)
+            q.flags.writeable = False
+        object.__setattr__(self, "_line_q", q if q is not None and q.shape[1] else None)
 
     def trend_basis(self, m: int) -> np.ndarray:
         """Orthonormal columns (m, k) of the trend removed from a signal of length m.
@@ -195,14 +207,31 @@ class ResidualFilter:
         """Second-order sections of the zero-phase filter (None: trend removal only)."""
         return self._sos
 
-    def __call__(self, r: np.ndarray) -> np.ndarray:
-        """Apply to ``r`` of shape (m,) or (m, k) (grid on axis 0)."""
+    @property
+    def line_basis(self) -> np.ndarray | None:
+        """Orthonormal columns (m, j) of the filtered ``lines``, fitted out last (None: none)."""
+        return self._line_q
+
+    def remove_lines(self, r: np.ndarray) -> np.ndarray:
+        """``r`` (grid on its last axis) less its fit by :attr:`line_basis`."""
+        q = self._line_q
+        return r if q is None else r - (r @ q) @ q.T
+
+    def _band(self, r: np.ndarray) -> np.ndarray:
+        """The trend removal and the band-pass: the filter before its lines are fitted out."""
         out = np.asarray(r, dtype=float)
         if self.detrend_degree is not None:
             Q = self.trend_basis(out.shape[0])
             out = out - Q @ (Q.T @ out)
         if self._sos is not None:
             out = scipy.signal.sosfiltfilt(self._sos, out, axis=0)
+        return out
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """Apply to ``r`` of shape (m,) or (m, k) (grid on axis 0)."""
+        out = self._band(r)
+        if self._line_q is not None:
+            out = self.remove_lines(out.T).T
         return out
 
 
@@ -301,6 +330,11 @@ def trend_basis(m: int, degree: int, extra: np.ndarray | None = None, rtol: floa
     return out
 
 
+LINE_RTOL = 1e-8
+"""A line column whose filtered part independent of the others is below this fraction of the
+largest one's norm is not fitted out (:class:`ResidualFilter`'s ``lines``)."""
+
+
 LAG_MODE_RTOL = 1e-8
 """A lag mode whose part independent of the larger ones is below this fraction of the largest
 mode's norm is not fitted out (:func:`lag_basis`)."""
@@ -324,12 +358,19 @@ def lag_basis(modes: np.ndarray) -> np.ndarray:
     modes : ndarray, shape (m, k)
         The filtered lag modes (zero columns: none there).
     """
-    modes = np.asarray(modes, dtype=float)
-    if modes.size == 0 or not np.any(modes):
-        return np.zeros((modes.shape[0], 0))
-    Q, R, _ = scipy.linalg.qr(modes, mode="economic", pivoting=True)
+    return span_basis(modes, LAG_MODE_RTOL)
+
+
+def span_basis(columns: np.ndarray, rtol: float) -> np.ndarray:
+    """Orthonormal columns (m, r) spanning ``columns`` (m, k), largest first (QR with column
+    pivoting), a column kept only where its independent part is at least ``rtol`` of the
+    largest column's norm; (m, 0) for none or all zero."""
+    columns = np.asarray(columns, dtype=float)
+    if columns.size == 0 or not np.any(columns):
+        return np.zeros((columns.shape[0], 0))
+    Q, R, _ = scipy.linalg.qr(columns, mode="economic", pivoting=True)
     d = np.abs(np.diag(R))
-    return Q[:, d >= LAG_MODE_RTOL * d[0]]
+    return Q[:, d >= rtol * d[0]]
 
 
 def project_lag_modes(residual: np.ndarray, modes: np.ndarray) -> np.ndarray:

@@ -694,6 +694,7 @@ METHOD_DEFAULTS: dict[str, Any] = {
     "prior_sigma": DEFAULT_PRIOR.to_dict(),
     "noise_rms": "auto",
     "weighting": "none",
+    "engine_lines": "auto",
 }
 
 
@@ -710,7 +711,8 @@ class IdentificationConfig:
     method : dict
         ``input``, ``optimizer``, ``max_evaluations``, ``start_spread``, ``seed``, ``starts``,
         ``workers``, ``highpass_hz``, ``lowpass_per_m``, ``detrend_degree``, ``prior_sigma``,
-        ``noise_rms``, ``weighting``.
+        ``noise_rms``, ``weighting``, ``engine_lines`` (``"auto"``, False or a list of Hz:
+        :func:`vbisi.app.workflows.make_objective`).
     kalman : KalmanOptions
     gravity : float
     source : str
@@ -894,6 +896,18 @@ def parse_identification(data: dict[str, Any], source: str = "<identification>")
                 method["noise_rms"] = None
             else:
                 method["noise_rms"] = list(m.numbers("noise_rms", 4, nonnegative=True))
+        if "engine_lines" in m.data:
+            value = m.data["engine_lines"]
+            if value == "auto" or value is False or value == []:
+                method["engine_lines"] = "auto" if value == "auto" else False
+            elif isinstance(value, str) or value is True:
+                raise InputError(
+                    f'must be "auto", false or a list of frequencies in Hz, got {value!r}',
+                    source=source,
+                    field="method.engine_lines",
+                )
+            else:
+                method["engine_lines"] = list(m.numbers("engine_lines", positive=True))
 
     kalman = KalmanOptions()
     if "kalman" in s:

@@ -513,11 +513,14 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
     error of what is left: its measurement's (when applied) or the measured value and that
     combined (when not), at least :data:`LATENCY_SIGMA_FLOOR`. ``speed_scale_sigma``, when the
     GPS speed was fitted: ``sigma_speed / (mean speed sqrt(fixes))``, at least
-    :data:`SPEED_SCALE_SIGMA_FLOOR`. ``latency_z``: the measured latency over its standard
-    error. ``positions_from`` (:func:`vbisi.field.crossings.position_checks`), ``axle_delay_test``
-    (the crossing's significance test of its axle delays, :class:`vbisi.field.track.DelayTest`,
-    None with ``axle_delay = false``); ``longitudinal_used``: whether the accelerometers'
-    longitudinal axis carried the track's speed between the fixes.
+    :data:`SPEED_SCALE_SIGMA_FLOOR`. ``engine_lines_hz``: the frequencies of the engine lines
+    subtracted (``[preprocess] engine_lines``; empty when none), whose residue ``vbisi identify``
+    fits out of the crossing's residual (``[method] engine_lines``). ``latency_z``: the measured
+    latency over its standard error. ``positions_from``
+    (:func:`vbisi.field.crossings.position_checks`), ``axle_delay_test`` (the crossing's
+    significance test of its axle delays, :class:`vbisi.field.track.DelayTest`, None with
+    ``axle_delay = false``); ``longitudinal_used``: whether the accelerometers' longitudinal
+    axis carried the track's speed between the fixes.
     """
     from vbisi.field.logs import ROLES
     from vbisi.model.params import CHANNELS
@@ -541,6 +544,7 @@ def run_sidecar(result: PreprocessResult, run) -> dict[str, Any]:
         "gps_fixes": n,
         "position_sigma_m": max(fix / math.sqrt(n), POSITION_SIGMA_FLOOR),
         "stationary": list(result.stationary),
+        "engine_lines_hz": [float(line["hz"]) for line in result.engine_lines],
     }
     lat = result.gps.get("latency") or {}
     doc["latency_s"] = float(lat.get("s", 0.0))

@@ -31,6 +31,7 @@ __all__ = [
     "read_crossing_sidecar",
     "read_run_sidecar",
     "session_crossing_times",
+    "sidecar_lines",
     "sidecar_noise",
     "sidecar_span",
 ]
@@ -62,6 +63,25 @@ def read_run_sidecar(measurement) -> dict | None:
         raise InputError("must hold a JSON object", source=str(path))
     doc["_path"] = str(path)
     return doc
+
+
+def sidecar_lines(doc: dict | None) -> tuple[float, ...]:
+    """The engine lines' frequencies (Hz) a ``run.json`` lists as subtracted (``engine_lines_hz``;
+    none without a sidecar or the key). A value that is not a list of positive numbers is bad
+    input naming the file."""
+    if not doc or "engine_lines_hz" not in doc:
+        return ()
+    hz = doc["engine_lines_hz"]
+    ok = isinstance(hz, list) and all(
+        isinstance(f, (int, float)) and not isinstance(f, bool) and np.isfinite(f) and f > 0 for f in hz
+    )
+    if not ok:
+        raise InputError(
+            f"must be a list of frequencies in Hz, got {hz!r}",
+            source=doc.get("_path"),
+            field="engine_lines_hz",
+        )
+    return tuple(float(f) for f in hz)
 
 
 def sidecar_noise(doc: dict) -> np.ndarray | None:

@@ -89,6 +89,8 @@ highpass_hz = 2.0            # residual band: high-pass (Hz at the mean speed) .
 lowpass_per_m = 3.0          # ... and low-pass (cycles/m); "none" disables either
 weighting = "none"           # or "prewhiten": AR-prewhitened residual (generalised least squares), or
                              # "residual": AR filter of the residual at the unweighted optimum (feasible GLS)
+engine_lines = "auto"        # engine lines whose residue is fitted out of each crossing's residual: "auto"
+                             # (those `vbisi preprocess` subtracted: run.json's engine_lines_hz), false, or Hz
 
 [nuisance]           # every key optional (docs/identification.md)
 offset = "auto"              # m, common along-track offset of both axles (GPS bias): "free" estimates it,
