@@ -125,8 +125,10 @@ def test_a_fit_that_reads_past_a_road_says_so(shifted, monkeypatch):
         )  # fmt: skip
 
 
-def test_the_blocks_jacobian_matches_differences_of_the_residual(shifted):
+@pytest.mark.parametrize("lines", [(), (13.0, 7.4)])
+def test_the_blocks_jacobian_matches_differences_of_the_residual(shifted, lines):
     objs, truth, _ = shifted
+    objs = [dataclasses.replace(o, lines_hz=lines) for o in objs]
     joint = JointObjective(objs, road="shared")
     runs = [RunNuisance(o, Nuisance(offset="free", offset_sigma=0.5)) for o in objs]
     problem = JointProblem(joint, runs)
@@ -150,10 +152,12 @@ def test_the_blocks_jacobian_matches_differences_of_the_residual(shifted):
         )
 
 
-def test_noise_samples_reach_the_road_block_as_the_residual_does(shifted):
+@pytest.mark.parametrize("lines", [(), (13.0, 7.4)])
+def test_noise_samples_reach_the_road_block_as_the_residual_does(shifted, lines):
     """The fit check's noise draws: the road block of a noise draw is the block of the runs'
     roads made from the noise accelerations alone (the block is linear in the accelerations)."""
     objs, truth, _ = shifted
+    objs = [dataclasses.replace(o, lines_hz=lines) for o in objs]
     joint = JointObjective(objs, road="shared").with_offsets(-np.array(BIASES))
     joint.noise_rms = np.full((3, 4), 0.01)
     E = joint.noise_samples(truth, 3, 7)
@@ -277,3 +281,36 @@ def _config(known):
     scenario = parse_scenario(tomllib.loads(vbisi.cli.commands._preset_text("paper")), "preset:paper")
     config = parse_identification(tomllib.loads(identification_template(scenario.vehicle, scenario.beam)))
     return dataclasses.replace(config, known=known)
+
+
+def test_an_engine_lines_residue_leaves_the_runs_and_the_shared_road(shifted):
+    """Each run's accelerations carry a residue of two engine lines (amplitudes and phases of its
+    own): given their frequencies, it is fitted out of every run's residual and of the shared
+    road's block (the runs' residues fitted out of the deviations together: a run's also from
+    the mean's share in the others' rows). Measured: 0.2 % of it left in each part, the bridge's
+    response to the residue's contact forces (tests/test_objective_lines.py)."""
+    objs, truth, _ = shifted
+    rng = np.random.default_rng(3)
+    residues = []
+    for o in objs:
+        t = o.measurement.t
+        r = np.zeros_like(o.measurement.acc)
+        for f in (13.0, 7.4):
+            phase = rng.uniform(0, 2 * np.pi, 4)
+            r += rng.uniform(0.005, 0.03, 4) * np.cos(2 * np.pi * f * t[:, None] + phase)
+        residues.append(r)
+    moved = {}
+    for lines in ((), (13.0, 7.4)):
+        clean = [dataclasses.replace(o, lines_hz=lines) for o in objs]
+        joint = JointObjective(clean, road="shared").with_offsets(-np.array(BIASES))
+        dirty = joint.like(
+            [
+                o.with_accelerations(o.measurement.acc + r)
+                for o, r in zip(joint.objectives, residues, strict=True)
+            ]
+        )
+        n = joint.size - joint._road.size
+        d = dirty.residual(truth) - joint.residual(truth)
+        moved[lines] = (np.linalg.norm(d[:n]), np.linalg.norm(d[n:]))
+    before, after = moved[()], moved[(13.0, 7.4)]
+    assert after[0] < 1e-2 * before[0] and after[1] < 1e-2 * before[1], moved

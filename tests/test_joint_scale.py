@@ -15,6 +15,8 @@ by runs: :class:`~vbisi.inverse.joint.RoadJacobian`) and steps by scipy's TRF fr
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.optimize
@@ -34,10 +36,15 @@ def campaign():
     return simulated_runs(BIASES, SPEEDS)[:2]
 
 
-@pytest.mark.parametrize("road", ["shared", "own"])
-def test_the_blocks_products_are_the_dense_jacobians(campaign, road):
+@pytest.mark.parametrize(("road", "lines"), [("shared", ()), ("own", ()), ("shared", (13.0, 7.4))])
+def test_the_blocks_products_are_the_dense_jacobians(campaign, road, lines):
+    """(With engine lines, their residue fitted out of each run's residual and of the shared
+    road's block: the blocks' products with ``(I - QQ')`` as the dense Jacobian's.)"""
     objs, truth = campaign
+    objs = [dataclasses.replace(o, lines_hz=lines) for o in objs]
     joint = JointObjective(objs[:3], road=road)
+    road_lines = joint._road is not None and joint._road.stacked_lines(joint.sqrt_weights) is not None
+    assert road_lines == bool(lines)
     joint = joint.reweighted([0.7, 1.0, 1.3])  # unequal weights: the road block's c_i differ
     runs = [RunNuisance(o, Nuisance(offset="free", offset_sigma=0.5)) for o in joint.objectives]
     runs[1] = RunNuisance(joint.objectives[1], Nuisance(offset=-0.28))  # one offset fixed

@@ -36,7 +36,7 @@ from vbisi.inverse.nuisance import NUISANCE_NAMES, NUISANCE_STEPS, OFFSET_STEP, 
 from vbisi.inverse.objective import BridgeEstimate, Objective, RoadEstimate, bridge_positions
 from vbisi.inverse.prior import LogPrior
 from vbisi.inverse.result import JointResult
-from vbisi.inverse.signals import ResidualFilter, uniform_grid
+from vbisi.inverse.signals import LINE_RTOL, ResidualFilter, span_basis, uniform_grid
 from vbisi.inverse.statistics import run_statistics
 from vbisi.model.params import BRIDGE_UNKNOWNS, VEHICLE_UNKNOWNS, is_feasible, unpack
 
@@ -729,10 +729,14 @@ class RoadJacobian:
         Each run's ``Ga_i``, ``Gb_i``, ``Qa_i``, ``Qb_i`` (needed with free scales or drifts).
     scale_cols : list of (int or None, int or None), optional
         Each run's free speed-scale and drift columns (default none).
+    lines : ndarray, shape (N m, j), optional
+        Orthonormal columns fitted out of the block last (the runs' engine lines' residue,
+        :meth:`_SharedRoad.stacked_lines`): the Jacobian is then ``(I - Q Q') J``.
     """
 
-    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None, gs=None, scale_cols=None):
+    def __init__(self, n_x, index, fa, fs, offset_cols, c, signs=None, gs=None, scale_cols=None, lines=None):
         self.n_x, self.index, self.fa, self.fs = int(n_x), index, fa, np.asarray(fs, dtype=float)
+        self.lines = lines
         self.offset_cols, self.c = offset_cols, np.asarray(c, dtype=float)
         self.n = len(fa)
         self.m = self.fs.shape[0]
@@ -786,13 +790,18 @@ class RoadJacobian:
             out[:, cols] += np.outer(V[:, i], W[i])
         return out
 
+    def _project(self, rows: np.ndarray) -> np.ndarray:
+        """``rows`` (the block's N m on axis 0) less their fit by :attr:`lines` (none: themselves)."""
+        q = self.lines
+        return rows if q is None else rows - q @ (q.T @ rows)
+
     def dense(self) -> np.ndarray:
         """The block's Jacobian, shape (N m, n_x)."""
         zbar = self._zbar()
         out = np.empty((self.size, self.n_x))
         for i in range(self.n):
             out[i * self.m : (i + 1) * self.m] = self.c[i] * (self._z(i) - zbar)
-        return out
+        return self._project(out)
 
     def gram(self) -> np.ndarray:
         """``J'J`` of the block, shape (n_x, n_x): ``sum_i c_i^2 Z_i'Z_i - Zbar'K - K'Zbar +
@@ -828,11 +837,17 @@ class RoadJacobian:
                     out += oc + oc.T
         zbar, K = self._zbar(), self._zbar(c2)
         ZK = zbar.T @ K
-        return out - ZK - ZK.T + c2.sum() * (zbar.T @ zbar)
+        out = out - ZK - ZK.T + c2.sum() * (zbar.T @ zbar)
+        if self.lines is not None:  # less what the lines take: J'(I - QQ')J = J'J - U'U, U = Q'J
+            u = np.zeros((self.lines.shape[1], self.n_x))
+            for i in range(self.n):
+                u += self.lines[i * self.m : (i + 1) * self.m].T @ (self.c[i] * (self._z(i) - zbar))
+            out -= u.T @ u
+        return out
 
     def rmatvec(self, f: np.ndarray) -> np.ndarray:
         """``J' f`` of the block for ``f`` of shape (N m,)."""
-        F = np.asarray(f, dtype=float).reshape(self.n, self.m)  # run after run
+        F = self._project(np.asarray(f, dtype=float)).reshape(self.n, self.m)  # run after run
         out = np.zeros(self.n_x)
         cf = self.c[:, None] * F
         for i in range(self.n):
@@ -853,7 +868,7 @@ class RoadJacobian:
             zv[i] = self.fa[i] @ v[self.index[i]] + self.fs[:, i] * u[i]
             for (V, _, _), ui in zip(self._terms, us, strict=True):
                 zv[i] += V[:, i] * ui[i]
-        return (self.c[:, None] * (zv - zv.mean(axis=0))).ravel()
+        return self._project((self.c[:, None] * (zv - zv.mean(axis=0))).ravel())
 
 
 class _SharedRoad:
@@ -923,6 +938,58 @@ class _SharedRoad:
         """Whether runs on the compiled backend compute their roads by :func:`road_rows`'s
         compiled path (False: :meth:`Objective.road`, the plain path it is held equal to)."""
         self._trends: dict[int, tuple] = {}
+        self.line_bases = self._line_bases(objectives)
+        """Each run's orthonormal columns (m, j) of its engine lines' residue in its road as the
+        block reads it (None without lines): :meth:`stacked_lines`."""
+        self._stacked: tuple[bytes, np.ndarray | None] | None = None
+
+    def _line_bases(self, objectives) -> list[np.ndarray | None]:
+        """What a residue of each run's lines (:attr:`Objective.lines_hz`) adds to its road (the
+        axles' mean, each less its trend as :func:`road_rows` takes it) where the block reads
+        it, filtered and orthonormalised; set where the runs are now (the offsets move the
+        readings by centimetres in a fit: a sinusoid's span barely turns)."""
+        reads = self.readings(objectives)
+        out: list[np.ndarray | None] = []
+        for i, (obj, rd) in enumerate(zip(objectives, reads, strict=True)):
+            cols = [obj.line_columns((a,)) for a in (0, 1)]
+            if cols[0] is None:
+                out.append(None)
+                continue
+            parts = []
+            for a, c in enumerate(cols):
+                Q = obj.road_trend_basis(a)
+                parts.append(c - Q @ (Q.T @ c))
+            own = np.column_stack(parts)
+            read = self.filter(interp_columns(self.reading_at(i, rd, obj), obj.grid, own))
+            q = span_basis(read, LINE_RTOL)
+            out.append(q if q.shape[1] else None)
+        return out
+
+    def stacked_lines(self, sqrt_w: np.ndarray) -> np.ndarray | None:
+        """Orthonormal columns (N m, j) of what the runs' lines' residue adds to the block at
+        run weights ``sqrt_w`` (None without lines), fitted out of it last (:meth:`block`).
+
+        A residue ``Q_k a`` in run k's road adds ``c_i ([i == k] - 1/N) Q_k a`` to run i's
+        deviation from the runs' mean (``c_i`` the row weight): fitted out together over the
+        runs, a run's residue goes from the mean's share in every other run's rows too. A road
+        does not lie in that span (it is the same under every run, so the deviations lose it).
+        """
+        key = np.asarray(sqrt_w, dtype=float).tobytes()
+        if self._stacked is not None and self._stacked[0] == key:
+            return self._stacked[1]
+        n, m = len(self.line_bases), self.grid.size
+        c = np.asarray(sqrt_w, dtype=float)
+        cols = []
+        for k, q in enumerate(self.line_bases):
+            if q is None:
+                continue
+            block = np.zeros((n * m, q.shape[1]))
+            for i in range(n):
+                block[i * m : (i + 1) * m] = c[i] * (float(i == k) - 1.0 / n) * q
+            cols.append(block)
+        out = span_basis(np.column_stack(cols), LINE_RTOL) if cols else None
+        self._stacked = (key, out if out is None or out.shape[1] else None)
+        return self._stacked[1]
 
     def _road_rows(self, obj, thetas, acc=None) -> np.ndarray:
         """``road_rows`` with this block's cache of trend bases (the plain path if not compiled)."""
@@ -1030,7 +1097,9 @@ class _SharedRoad:
         """The block of the runs' roads ``R`` (m, N) at the grid: their deviations from the
         mean, filtered and weighted, run after run."""
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
-        return (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
+        out = (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
+        q = self.stacked_lines(sqrt_w)  # the runs' lines' residue: not road
+        return out if q is None else out - q @ (q.T @ out)
 
     def jacobian_parts(
         self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None
@@ -1065,7 +1134,16 @@ class _SharedRoad:
             fs5 = fs.reshape(fs.shape[0], n, 5)
             fs, gs = fs5[:, :, 0], fs5[:, :, 1:]
         return RoadJacobian(
-            n_x, [np.asarray(v) for v in index], fa, fs, list(offset_cols), c, self.signs, gs, scale_cols
+            n_x,
+            [np.asarray(v) for v in index],
+            fa,
+            fs,
+            list(offset_cols),
+            c,
+            self.signs,
+            gs,
+            scale_cols,
+            self.stacked_lines(sqrt_w),
         )
 
     def run_parts(self, i, obj, t, pr, p_i, n_idx, shift, slopes) -> tuple[np.ndarray, np.ndarray]:

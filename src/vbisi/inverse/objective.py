@@ -494,7 +494,7 @@ class Objective:
             highpass_per_m=None if self.highpass_hz is None else self.highpass_hz / speed,
             lowpass_per_m=self.lowpass_per_m,
             trend=self._time_trend((0, 1)),
-            lines=self._line_trend((0, 1)),
+            lines=self.line_columns((0, 1)),
         )
         # Shape functions at the axles (:attr:`axle_shapes`), built on first use: the compiled
         # path builds its own, and a moved copy (with_bridge_positions) replaces them.
@@ -542,11 +542,12 @@ class Objective:
                 )
         return hz
 
-    def _line_trend(self, axles: tuple[int, ...]) -> np.ndarray | None:
-        """``cos`` and ``sin`` of each line at each axle's time, on the grid, (m, 2 k len(axles)).
+    def line_columns(self, axles: tuple[int, ...] = (0, 1)) -> np.ndarray | None:
+        """``cos`` and ``sin`` of each of :attr:`lines_hz` at each axle's time on the grid, shape
+        (m, 2 len(lines_hz) len(axles)); None without lines.
 
-        Sampled in time and interpolated onto the grid by the axle's own operator, like
-        :meth:`_time_trend`: at any speed, a line's residue in an axle's road lies in their span.
+        Sampled in time and interpolated onto the grid by the axle's own operator, like the
+        time trend: at any speed, a line's residue in an axle's road lies in their span.
         """
         if not self.lines_hz:
             return None
