@@ -18,7 +18,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from _tyre_cases import BEAM, DAMPED, LEAD, independent_crossing
+from _tyre_cases import BEAM, DAMPED, LEAD, identification, independent_crossing
 from vbisi.errors import InputError
 from vbisi.inverse.objective import Measurement, Objective
 from vbisi.io.config import parse_identification
@@ -130,29 +130,6 @@ def test_a_line_that_cannot_be_in_the_record_is_refused(crossing, bad):
     assert err.value.field == "method.engine_lines"
 
 
-IDENT = """
-[known]
-M = 13700
-D = 4.85
-length = 30
-elements = 7
-[prior]
-d1 = 2.18
-cs1 = 2e4
-cs2 = 2.5e4
-ks1 = 6e5
-ks2 = 5e5
-mu1 = 650
-mu2 = 650
-ku1 = 3e6
-ku2 = 3e6
-rhoA = 1.8e4
-alpha = 0.7
-beta = 0.005
-EI = 5.5e10
-"""
-
-
 @pytest.mark.parametrize(
     ("line", "want"),
     [("", "auto"), ('engine_lines = "auto"', "auto"), ("engine_lines = false", False),
@@ -160,7 +137,7 @@ EI = 5.5e10
      ("engine_lines = 13", [13.0])],
 )  # fmt: skip
 def test_method_engine_lines_reads(line, want):
-    cfg = parse_identification(tomllib.loads(IDENT + "[method]\n" + line + "\n"))
+    cfg = parse_identification({**identification(), "method": tomllib.loads(line)})
     assert cfg.method["engine_lines"] == want
     assert cfg.to_dict()["method"]["engine_lines"] == want  # written beside the results
 
@@ -168,5 +145,5 @@ def test_method_engine_lines_reads(line, want):
 @pytest.mark.parametrize("value", ['"yes"', "true", "[13, -1]", "[0]", '["13"]'])
 def test_method_engine_lines_bad_value_names_the_key(value):
     with pytest.raises(InputError) as err:
-        parse_identification(tomllib.loads(IDENT + f"[method]\nengine_lines = {value}\n"))
+        parse_identification({**identification(), "method": tomllib.loads(f"engine_lines = {value}")})
     assert err.value.field == "method.engine_lines"
