@@ -768,8 +768,9 @@ def _add_identify(sub) -> None:
         "from a run CSV (t, x1, x2, acc_s1, acc_s2, acc_u1, acc_u2) and an identification TOML "
         "([known], [prior]; optional [method], [nuisance], [kalman], [physics], "
         "[bridge_measurement]; `vbisi scenario --identification` prints one to edit). Units: s, m, "
-        "m/s^2. A run.json beside the run (from `vbisi preprocess`) gives its noise levels and GPS "
-        "uncertainty. Writes DIR/result.json, DIR/road.csv and DIR/bridge.csv.",
+        "m/s^2. A run.json beside the run (from `vbisi preprocess`) gives its noise levels, GPS "
+        "uncertainty and the engine lines whose residue is fitted out ([method] engine_lines). "
+        "Writes DIR/result.json, DIR/road.csv and DIR/bridge.csv.",
     )
     p.add_argument("run", type=Path, help="run CSV (as written by `vbisi simulate` or `vbisi preprocess`)")
     p.add_argument("--config", required=True, type=Path, help="identification TOML file (units: SI)")

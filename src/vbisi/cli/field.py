@@ -479,7 +479,7 @@ def add_commands(subparsers) -> None:
         "DIR/crossing_NN/run.csv (t, x1, x2, acc_s1, acc_s2, acc_u1, acc_u2, speed) with its "
         "run.json (noise levels, GPS errors, what the positions come from and the axle delays' "
         "significance: a delay whose correlation peak is not significant at 1 % false alarm is "
-        "dropped) and crossing.json (direction: 1 driven from "
+        "dropped; the engine lines subtracted) and crossing.json (direction: 1 driven from "
         "[bridge] start, -1 from end; time with [session] clock_epoch, the UTC date-time of "
         "the GPS clock's t = 0; names from [bridge] name, [vehicle] name, [session] name: what "
         "`vbisi monitor add` and `vbisi batch --store` read), and DIR/summary.json (crossings, "
