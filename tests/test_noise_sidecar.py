@@ -71,6 +71,8 @@ def test_identify_auto_takes_the_sidecar_noise(preprocessed):
     r = identify_runs(m, cfg)
     expect = [side["noise_rms"][c]["record_rate_value"] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")]
     assert r.extra["noise"]["noise_rms"] == pytest.approx(expect, rel=1e-12)
+    # engine_lines = "auto" (the template's default): the lines preprocessing subtracted
+    assert r.extra["noise"]["engine_lines_hz"] == side["engine_lines_hz"] != []
     # offset = "auto" (the template's default): GPS positions, so the offset is estimated.
     off = r.extra["nuisance"]["offset_m"]
     assert not off.get("fixed") and off["std"] > 0
