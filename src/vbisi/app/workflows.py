@@ -236,7 +236,7 @@ def make_objective(measurement, config):
     -----
     ``[method] engine_lines = "auto"`` (default) takes the engine lines that ``vbisi preprocess``
     subtracted from the crossing (its ``run.json``'s ``engine_lines_hz``; none without one) and
-    removes what is left of them with the residual's trend
+    fits what is left of them out of the residual after its band-pass
     (:attr:`vbisi.inverse.objective.Objective.lines_hz`); a list of Hz names them; false: none.
     """
     from vbisi.inverse.objective import Objective

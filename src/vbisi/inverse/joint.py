@@ -955,11 +955,9 @@ class _SharedRoad:
             if cols[0] is None:
                 out.append(None)
                 continue
-            parts = []
-            for a, c in enumerate(cols):
-                Q = obj.road_trend_basis(a)
-                parts.append(c - Q @ (Q.T @ c))
-            own = np.column_stack(parts)
+            own = np.column_stack(
+                [c - Q @ (Q.T @ c) for c, Q in zip(cols, self._trend_bases(obj), strict=True)]
+            )
             read = self.filter(interp_columns(self.reading_at(i, rd, obj), obj.grid, own))
             q = span_basis(read, LINE_RTOL)
             out.append(q if q.shape[1] else None)
@@ -995,6 +993,10 @@ class _SharedRoad:
         """``road_rows`` with this block's cache of trend bases (the plain path if not compiled)."""
         if not self.compiled:
             return road_rows(obj, thetas, acc, compiled=False)
+        return road_rows(obj, thetas, acc, trends=self._trend_bases(obj))
+
+    def _trend_bases(self, obj) -> tuple[np.ndarray, np.ndarray]:
+        """``obj``'s :meth:`Objective.road_trend_basis` of each axle, cached by its grid operators."""
         key = id(obj.interpolation)
         hit = self._trends.get(key)
         if hit is None or hit[0] is not obj.interpolation:
@@ -1002,7 +1004,7 @@ class _SharedRoad:
                 self._trends.clear()
             hit = (obj.interpolation, obj.road_trend_basis(0), obj.road_trend_basis(1))
             self._trends[key] = hit
-        return road_rows(obj, thetas, acc, trends=hit[1:])
+        return hit[1:]
 
     def run_roads(self, thetas, objectives=None) -> tuple[np.ndarray, list[np.ndarray]]:
         """Each run's axle-mean road at the grid through its offset (and speed scale), shape
