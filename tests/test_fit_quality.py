@@ -103,6 +103,39 @@ def test_fit_check_is_calibrated_on_an_exact_linear_gaussian_null():
     assert detected / trials > 0.9
 
 
+def test_misfit_names_the_band_the_tests_reject_not_the_largest_ratio():
+    # White noise (exact null: 64 white samples, nothing fitted). The residual's lowest band (two
+    # frequencies, ~4 degrees of freedom) is 3.5x the noise, as chance gives it now and then
+    # (p ~ 0.007, above the Bonferroni threshold 0.01 / 11); the 0.125-0.25 band (256 frequencies) is
+    # 1.6x, which no chance gives. The verdict has to name the second, with its p-value.
+    import scipy.stats
+
+    from vbisi.inverse.noise import FIT_LEVEL, fit_check
+
+    rng = np.random.default_rng(11)
+    m = 2048
+    E = rng.standard_normal((64, m))
+    R = np.fft.rfft(rng.standard_normal(m))
+    k = np.fft.rfftfreq(m)
+    R[1:3] = np.sqrt(3.5 * m) * np.exp(1j * rng.uniform(0, 2 * np.pi, 2))  # noise: E|R_k|^2 = m
+    loud = (k > 0.125) & (k <= 0.25)
+    R[loud] *= np.sqrt(1.6)
+    fq = fit_check(np.fft.irfft(R, m), E, 1.0)
+    assert not fq.consistent
+    threshold = FIT_LEVEL / (1 + len(fq.bands))
+    by_ratio = max(fq.bands, key=lambda b: b["ratio"])
+    assert by_ratio["band"][1] <= 2 / m and by_ratio["p_value"] > threshold  # chance, not rejected
+    assert fq.band == (0.125, 0.25)
+    assert fq.band_ratio == pytest.approx(1.6, rel=0.15)
+    assert fq.band_p_value < threshold
+    b = next(b for b in fq.bands if b["band"] == [0.125, 0.25])
+    assert (
+        fq.band_p_value == b["p_value"] == pytest.approx(scipy.stats.chi2.sf(b["ratio"] * b["dof"], b["dof"]))
+    )
+    assert fq.to_json()["band_p_value"] == fq.band_p_value
+    assert f"0.125-0.25 cycles/m, {fq.band_ratio:.3g}x, p {fq.band_p_value:.2g}" in fq.summary()
+
+
 def test_a_gross_misfit_asks_about_units_a_moderate_one_does_not():
     from vbisi.inverse.noise import UNITS_HINT_RATIO, FitQuality
 

@@ -407,6 +407,10 @@ def test_report_states_the_fit_check_and_the_position_offset(identified, tmp_pat
     text = build_report(out)
     assert "misfit</span> 6.26× what the noise explains, worst in 1–2 cycles/m" in text
     assert "intervals widened by 2.5" in text
+    out = _copy_result(
+        identified["out"], tmp_path / "misfit-p", fit_quality={**misfit, "band_p_value": 2.4e-6}
+    )
+    assert "worst in 1–2 cycles/m (p 2.4e-06); intervals widened" in build_report(out)
     assert "Position offset</th><td>-0.375 m &plusmn; 0.020" in text  # its 95 % half-width
     assert "GPS latency" not in text and "Speed scale" not in text  # not estimated: not listed
     nuis = {

@@ -161,9 +161,9 @@ def verdict(doc: Mapping[str, Any] | None) -> tuple[str, list[str]]:
         check says the residual is not noise or another optimum is as probable (the optimizer's
         convergence is not the answer's quality); ``"not converged"`` when the optimizer
         stopped early. The phrases: ``"misfit 3.1x the noise"`` (with ``" (worst 0.1-0.2 cycles/m,
-        5.5x)"`` where the document names its worst band), ``"another optimum at f1
-        2.943 Hz"``, ``"fit consistent with the noise"``, ``"f1 not determined by the data
-        (prior share 0.91)"``.
+        5.5x, p 3e-06)"`` where the document names its worst band, the p-value where it states
+        one), ``"another optimum at f1 2.943 Hz"``, ``"fit consistent with the noise"``, ``"f1
+        not determined by the data (prior share 0.91)"``.
     """
     if not doc:
         return "–", []
@@ -180,8 +180,11 @@ def verdict(doc: Mapping[str, Any] | None) -> tuple[str, list[str]]:
                 and len(band) == 2
                 and all(map(_finite, band))
             ):
-                # A band can fail where the whole does not (a ratio near 1): name the worst one.
-                phrase += f" (worst {band[0]:.3g}-{band[1]:.3g} cycles/m, {band_ratio:.3g}x)"
+                # A band can fail where the whole does not (a ratio near 1): name the worst one,
+                # with its significance where the document states it (band_p_value).
+                bp = fq.get("band_p_value")
+                sig = f", p {bp:.2g}" if _finite(bp) else ""
+                phrase += f" (worst {band[0]:.3g}-{band[1]:.3g} cycles/m, {band_ratio:.3g}x{sig})"
             parts.append(phrase)
         else:  # "ambiguous": consistent with the noise, with another optimum
             parts.append("fit consistent with the noise")

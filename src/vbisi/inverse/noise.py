@@ -323,9 +323,15 @@ class FitQuality:
         Birge ratio: the misfit ``J`` over its expectation under the null (the projected noise
         samples' mean, :func:`fit_check`; about 1 when the noise explains the misfit).
     band : tuple of float
-        Wavenumber band (cycles/m, one octave) with the largest misfit ratio.
+        Wavenumber band (cycles/m, one octave) whose misfit is the most significant: the least
+        p-value of the bands' tests (the largest ratio among equal ones). Not the largest
+        ratio: a band of two degrees of freedom reaches 2x by chance (p 0.14), so it would name
+        a band the test did not reject and hide the one it did.
     band_ratio : float
         Residual energy over the noise's expectation in that band.
+    band_p_value : float
+        That band's upper-tail probability (compare with :data:`FIT_LEVEL` over the number of
+        tests, the Bonferroni threshold).
     dof : float
         ``nu``, the Satterthwaite degrees of freedom of the null distribution of ``J``.
     p_value : float
@@ -346,6 +352,7 @@ class FitQuality:
     p_value: float
     bands: list
     modes: tuple = ()
+    band_p_value: float = float("nan")
 
     @property
     def inflation(self) -> float:
@@ -361,6 +368,7 @@ class FitQuality:
             "ratio": self.ratio,
             "band": list(self.band),
             "band_ratio": self.band_ratio,
+            "band_p_value": self.band_p_value,
             "dof": self.dof,
             "p_value": self.p_value,
             "level": FIT_LEVEL,
@@ -377,7 +385,8 @@ class FitQuality:
         else:
             line = (
                 f"misfit {self.ratio:.3g}x the noise (worst {self.band[0]:.3g}-{self.band[1]:.3g} cycles/m,"
-                f" {self.band_ratio:.3g}x): intervals widened by {np.sqrt(self.inflation):.3g}"
+                f" {self.band_ratio:.3g}x, p {self.band_p_value:.2g}): intervals widened by"
+                f" {np.sqrt(self.inflation):.3g}"
             )
             if self.ratio > UNITS_HINT_RATIO:
                 # Field-like data reach a few times the noise; far more is often a units slip.
@@ -532,7 +541,12 @@ def fit_check(
                       "p_value": float(scipy.stats.chi2.sf(ratio * nu_b, nu_b))})  # fmt: skip
     n_tests = 1 + len(bands)
     rejected = p_all < level / n_tests or any(bd["p_value"] < level / n_tests for bd in bands)
-    worst = max(bands, key=lambda bd: bd["ratio"]) if bands else {"band": [0.0, hi], "ratio": J / t1}
+    # the band the tests reject first (a large ratio on few degrees of freedom is chance)
+    worst = (
+        min(bands, key=lambda bd: (bd["p_value"], -bd["ratio"]))
+        if bands
+        else {"band": [0.0, hi], "ratio": J / t1, "p_value": p_all}
+    )
     return FitQuality(
         consistent=not rejected,
         ratio=float(J / t1),
@@ -541,4 +555,5 @@ def fit_check(
         dof=float(nu),
         p_value=p_all,
         bands=bands,
+        band_p_value=float(worst["p_value"]),
     )

@@ -190,6 +190,9 @@ def _fit_text(d: Mapping[str, Any]) -> str:
             if isinstance(band, list) and len(band) == 2 and all(isinstance(b, int | float) for b in band)
             else ""
         )
+        bp = fit.get("band_p_value")
+        if where and isinstance(bp, int | float) and math.isfinite(bp):
+            where += f" (p {bp:.2g})"
         widened = fit.get("intervals_widened_by")
         wtext = f"; intervals widened by {widened:.3g}" if isinstance(widened, int | float) else ""
         return (
