@@ -132,6 +132,8 @@ def test_the_verdict_never_says_ok_for_a_misfit_or_another_optimum():
     assert verdict(doc) == ("misfit", ["misfit 0.94x the noise (worst 2.1-4.2 cycles/m, 5.5x)"])
     doc["fit_quality"]["band_p_value"] = 2.4e-6  # with its significance where the document has it
     assert verdict(doc) == ("misfit", ["misfit 0.94x the noise (worst 2.1-4.2 cycles/m, 5.5x, p 2.4e-06)"])
+    doc["fit_quality"]["prior_conflict"] = [{"group": "element", "band_ratio": 1.2}]
+    assert verdict(doc)[1][1] == "the prior's element widths disagree with the data"
     doc = {"fit_quality": {"status": "ambiguous", "modes": [{"f1_hz": 2.943}]}, "converged": True}
     assert verdict(doc) == ("ambiguous", ["fit consistent with the noise", "another optimum at f1 2.943 Hz"])
     doc = {"fit_quality": {"status": "misfit", "ratio": 2.0, "modes": [{"f1_hz": 3.0}]}, "converged": False}

@@ -411,6 +411,14 @@ def test_report_states_the_fit_check_and_the_position_offset(identified, tmp_pat
         identified["out"], tmp_path / "misfit-p", fit_quality={**misfit, "band_p_value": 2.4e-6}
     )
     assert "worst in 1–2 cycles/m (p 2.4e-06); intervals widened" in build_report(out)
+    conflict = {"group": "element", "factor": 2.0, "band": [1.0, 2.0], "band_ratio": 1.24, "refit": True}
+    out = _copy_result(
+        identified["out"], tmp_path / "misfit-prior", fit_quality={**misfit, "prior_conflict": [conflict]}
+    )
+    assert (
+        "the prior disagrees with these data; refitted with the [method] prior_sigma <code>element</code> "
+        "widths 2× as wide, the fit is consistent (1.24× there)"
+    ) in build_report(out)
     assert "Position offset</th><td>-0.375 m &plusmn; 0.020" in text  # its 95 % half-width
     assert "GPS latency" not in text and "Speed scale" not in text  # not estimated: not listed
     nuis = {

@@ -162,7 +162,8 @@ def verdict(doc: Mapping[str, Any] | None) -> tuple[str, list[str]]:
         convergence is not the answer's quality); ``"not converged"`` when the optimizer
         stopped early. The phrases: ``"misfit 3.1x the noise"`` (with ``" (worst 0.1-0.2 cycles/m,
         5.5x, p 3e-06)"`` where the document names its worst band, the p-value where it states
-        one), ``"another optimum at f1 2.943 Hz"``, ``"fit consistent with the noise"``, ``"f1
+        one), ``"another optimum at f1 2.943 Hz"``, ``"fit consistent with the noise"``, ``"the
+        prior's element widths disagree with the data"`` (a misfit's ``prior_conflict``), ``"f1
         not determined by the data (prior share 0.91)"``.
     """
     if not doc:
@@ -186,6 +187,9 @@ def verdict(doc: Mapping[str, Any] | None) -> tuple[str, list[str]]:
                 sig = f", p {bp:.2g}" if _finite(bp) else ""
                 phrase += f" (worst {band[0]:.3g}-{band[1]:.3g} cycles/m, {band_ratio:.3g}x{sig})"
             parts.append(phrase)
+            groups = [c.get("group") for c in fq.get("prior_conflict") or [] if isinstance(c, Mapping)]
+            if groups and all(isinstance(g, str) for g in groups):
+                parts.append(f"the prior's {' or '.join(groups)} widths disagree with the data")
         else:  # "ambiguous": consistent with the noise, with another optimum
             parts.append("fit consistent with the noise")
         modes = [m for m in fq.get("modes") or [] if isinstance(m, Mapping)]

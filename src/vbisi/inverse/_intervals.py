@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from vbisi.inverse._optimizers import Counter, map_cost
+from vbisi.inverse._optimizers import Counter, least_squares, map_cost
 from vbisi.inverse.identifiability import derived_log_gradients, log_jacobian
 from vbisi.inverse.noise import fit_check, projected_noise
 from vbisi.inverse.objective import Objective
-from vbisi.inverse.prior import common_update, spread_common_variance
+from vbisi.inverse.prior import RELAX_FACTOR, common_update, spread_common_variance
 from vbisi.inverse.result import DETERMINED_SHARE, DETERMINED_STD_LOG, MODE_COST
 
 FIT_SAMPLES = 32
@@ -110,6 +110,12 @@ def laplace_uncertainty(
             fit = fit_check(res, P, step, None, noise.s2, None, rng=fit_seed)
         else:
             fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
+        if not fit.consistent and log_prior is not None:
+            conflicts = prior_conflicts(
+                res, jac, data_info, E, step, noise.s2, prior_info, log_prior, theta, prior, fit,
+                fit_seed, objective=objective, freq=freq,
+            )  # fmt: skip
+            fit = dataclasses.replace(fit, conflicts=conflicts)
         if fit.inflation > 1.0:
             cov = np.linalg.pinv(
                 data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
@@ -184,6 +190,132 @@ def laplace_uncertainty(
         out["prior"] = log_prior.to_json()
     mark_determined(out)
     return out, fit
+
+
+CONFLICT_REFITS = 2
+"""Prior groups refitted at most when a fit is rejected (:func:`prior_conflicts`): those whose
+linearised relaxing gains the data term the most."""
+CONFLICT_MIN_GAIN = 0.25
+"""Chi-square units: the least linearised gain of the data term for a group to be refitted."""
+CONFLICT_JACOBIANS = 4
+"""Jacobians of each refit with a group's prior relaxed."""
+
+
+def prior_conflicts(
+    res, jac, data_info, E, step, s2, prior_info, log_prior, theta, prior, fit, seed,
+    objective=None, freq=None,
+) -> tuple:  # fmt: skip
+    """The prior groups a misfit is the prior's doing: those whose relaxing makes the fit consistent.
+
+    At the MAP estimate (log-parameters ``p``, ``d = log(theta / prior)``) the data term's
+    gradient balances the prior's, ``J'r / s2 = -Lambda d``. With one group's widths
+    :data:`~vbisi.inverse.prior.RELAX_FACTOR` times wider (``Lambda'``,
+    :meth:`~vbisi.inverse.prior.LogPrior.relaxed_groups`) the Gauss-Newton step of the new MAP
+    cost is ``delta = -(J'J / s2 + Lambda')^-1 (Lambda' - Lambda) d``, the residual
+    ``r + J delta``, and the data term's gain ``(|r|^2 - |r + J delta|^2) / s2``. That screens
+    the groups. With ``objective`` the :data:`CONFLICT_REFITS` that gain the most (at least
+    :data:`CONFLICT_MIN_GAIN`) are then refitted from there (:data:`CONFLICT_JACOBIANS`
+    Jacobians of the relaxed MAP least squares over theta, the nuisances held), since one step
+    falls short where the residual bends (on the 13.7 t truck's field-like joint it predicts a
+    third of the gain the refit finds: docs/robustness.md); without, the step is the answer
+    (exact for a linear residual). :func:`vbisi.inverse.noise.fit_check` of the new residual
+    against the same noise samples, projected with ``Lambda'``, says whether the fit is then
+    consistent. A prior that holds the estimate where the data see a misfit (a stiffness
+    pattern off by more than its stated width) shows as a group that makes it fit; a model
+    error as none.
+
+    Parameters
+    ----------
+    res : ndarray, shape (m,)
+        The residual at the estimate.
+    jac : ndarray or _StackedJacobian
+        Its Jacobian over ``[log theta, nuisances]`` (``d res / d log theta``).
+    data_info : ndarray, shape (P, P)
+        ``J'J``.
+    E : ndarray, shape (K, m)
+        Noise samples propagated at the estimate (unprojected).
+    step : float
+        The residual's grid step, m.
+    s2 : float
+        The data scale.
+    prior_info : ndarray, shape (P, P)
+        The fit's prior information (theta's prior first, then the nuisances', a measured
+        frequency's row included).
+    log_prior : LogPrior
+        Theta's prior (``n`` names).
+    theta, prior : ndarray, shape (n,)
+        The estimate and the prior's centre.
+    fit : FitQuality
+        The misfit.
+    seed : int
+        For the prior-error draws of the projection (the fit check's).
+    objective : optional
+        The residual's objective over theta (``residual``, ``known``): refit the screened groups.
+    freq : tuple, optional
+        A measured bridge frequency (:func:`vbisi.inverse._optimizers.frequency_row`).
+
+    Returns
+    -------
+    tuple of dict
+        :attr:`vbisi.inverse.noise.FitQuality.conflicts`: the groups that make the fit
+        consistent, the least ratio in the rejected band first.
+    """
+    theta, prior = np.asarray(theta, dtype=float), np.asarray(prior, dtype=float)
+    n = log_prior.n
+    dd = np.zeros(prior_info.shape[0])
+    dd[:n] = np.log(theta / prior)
+    stacked = isinstance(jac, _StackedJacobian)
+    matvec = jac.matvec if stacked else jac.__matmul__
+    base_j = float(res @ res) / s2
+
+    def verdict(r, info):
+        if stacked:
+            P = projected_noise(jac, data_info, E, s2, info, seed)
+            return fit_check(r, P, step, None, s2, None, rng=seed)
+        return fit_check(r, E, step, jac, s2, info, rng=seed)
+
+    screened = []
+    for group, relaxed in log_prior.relaxed_groups().items():
+        info = np.array(prior_info, dtype=float)
+        info[:n, :n] += relaxed.precision - log_prior.precision
+        A = data_info / s2 + info
+        delta = -np.linalg.pinv(A, rcond=1e-12, hermitian=True) @ ((info - prior_info) @ dd)
+        r = res + matvec(delta)
+        screened.append((base_j - float(r @ r) / s2, group, relaxed, info, r, delta[:n]))
+    if objective is not None:
+        screened = sorted([c for c in screened if c[0] >= CONFLICT_MIN_GAIN], key=lambda c: -c[0])[
+            :CONFLICT_REFITS
+        ]
+    out = []
+    for gain, group, relaxed, info, r, delta in screened:
+        refit = objective is not None
+        if refit:
+            start = theta * np.exp(delta)
+            budget = CONFLICT_JACOBIANS * (n + 1)
+            try:
+                th = least_squares(Counter(objective), prior, start, objective.known, budget,
+                                   log_prior=relaxed, s2=s2, freq=freq)[0]  # fmt: skip
+            except (ValueError, np.linalg.LinAlgError):  # a diagnostic: that group stays unknown
+                continue
+            r = np.asarray(objective.residual(th), dtype=float)
+            if not np.all(np.isfinite(r)):
+                continue
+            gain = base_j - float(r @ r) / s2
+        check = verdict(r, info)
+        if not check.consistent:
+            continue
+        same = [b for b in check.bands if tuple(b["band"]) == fit.band]  # the band rejected before
+        ratio, p = (same[0]["ratio"], same[0]["p_value"]) if same else (check.band_ratio, check.band_p_value)
+        out.append({
+            "group": group,
+            "factor": RELAX_FACTOR,
+            "band": list(fit.band),
+            "band_ratio": float(ratio),
+            "band_p_value": float(p),
+            "data_gain": float(gain),
+            "refit": refit,
+        })  # fmt: skip
+    return tuple(sorted(out, key=lambda c: c["band_ratio"]))
 
 
 def _common_scales(cov: np.ndarray, n: int, nuisance_cols) -> np.ndarray:

@@ -332,6 +332,14 @@ class FitQuality:
     band_p_value : float
         That band's upper-tail probability (compare with :data:`FIT_LEVEL` over the number of
         tests, the Bonferroni threshold).
+    conflicts : tuple of dict
+        A misfit's prior groups that the data disagree with
+        (:func:`vbisi.inverse._intervals.prior_conflicts`): each group whose widths, taken
+        :data:`~vbisi.inverse.prior.RELAX_FACTOR` times wider, would make the (linearised) fit
+        consistent: ``{"group", "factor", "band", "band_ratio", "band_p_value", "data_gain",
+        "refit"}`` (the rejected band's ratio and p-value then; ``data_gain``: how much the data
+        term falls, chi-square units; ``refit``: found by a refit, not by one linearised step).
+        Empty: none does, or not looked at.
     dof : float
         ``nu``, the Satterthwaite degrees of freedom of the null distribution of ``J``.
     p_value : float
@@ -353,6 +361,7 @@ class FitQuality:
     bands: list
     modes: tuple = ()
     band_p_value: float = float("nan")
+    conflicts: tuple = ()
 
     @property
     def inflation(self) -> float:
@@ -376,6 +385,8 @@ class FitQuality:
         }
         if self.modes:
             doc["modes"] = list(self.modes)
+        if self.conflicts:
+            doc["prior_conflict"] = list(self.conflicts)
         return doc
 
     def summary(self) -> str:
@@ -391,6 +402,14 @@ class FitQuality:
             if self.ratio > UNITS_HINT_RATIO:
                 # Field-like data reach a few times the noise; far more is often a units slip.
                 line += " (if unexpected: accelerations in m/s^2, not g? positions in m? [known] M in kg?)"
+            if self.conflicts:
+                c = self.conflicts[0]
+                names = " or ".join(f"'{x['group']}'" for x in self.conflicts)
+                line += (
+                    f"; the prior disagrees with the data: with [method] prior_sigma {names}"
+                    f" {c['factor']:g}x wider the fit would be consistent"
+                    f" ({c['band'][0]:.3g}-{c['band'][1]:.3g} cycles/m {c['band_ratio']:.3g}x)"
+                )
         if self.modes:
             other = ", ".join(
                 f"{m['f1_hz']:.4g} Hz (MAP cost +{m['map_cost_above_best']:.2g})" for m in self.modes

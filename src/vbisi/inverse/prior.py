@@ -43,6 +43,10 @@ __all__ = [
 PRIOR_GROUPS = ("vehicle", "mass", "damping", "stiffness", "element", "tyre_damping")
 """The groups of :class:`PriorWidths` (``[method] prior_sigma = {vehicle = ..., ...}``)."""
 
+RELAX_FACTOR = 2.0
+"""How much wider a group's prior is taken when the fit check asks whether the prior is what the
+data disagree with (:meth:`LogPrior.relaxed_groups`, :func:`vbisi.inverse._intervals.prior_conflicts`)."""
+
 
 @dataclass(frozen=True)
 class PriorWidths:
@@ -273,6 +277,73 @@ class LogPrior:
         """The prior variance ``g' Sigma g`` of a linearised log-quantity with gradient ``g``."""
         g = np.asarray(g, dtype=float)
         return float(g @ self.covariance @ g)
+
+    def relaxed_groups(self, factor: float = RELAX_FACTOR) -> dict[str, LogPrior]:
+        """This prior with one group's widths ``factor`` times wider, for each group it has.
+
+        The groups are :data:`PRIOR_GROUPS`' (``[method] prior_sigma``'s keys), read from the
+        names: ``vehicle`` (d1, cs, ks, mu, ku of every run), ``mass`` (rhoA), ``damping``
+        (alpha, beta), ``tyre_damping`` (cu). A stiffness block of the structured form
+        ``c 11' + e^2 I`` (:meth:`structured`) gives two, ``stiffness`` (its common ``c``) and
+        ``element`` (``e^2``), each scaled by ``factor^2`` alone; any other stiffness block is
+        one group, ``stiffness``. A group's rows and columns are scaled by ``factor``
+        (``D Sigma D``), its correlations with the rest kept.
+
+        Parameters
+        ----------
+        factor : float
+            > 1.
+
+        Returns
+        -------
+        dict
+            ``{group: LogPrior}`` in :data:`PRIOR_GROUPS` order, the groups this prior has.
+        """
+        f = float(factor)
+        if not f > 1.0:
+            raise InputError("must be > 1", field="factor")
+        base = [_base(n) for n in self.names]
+        members = {
+            "vehicle": [i for i, b in enumerate(base) if b in VEHICLE_UNKNOWNS],
+            "mass": [i for i, b in enumerate(base) if b == "rhoA"],
+            "damping": [i for i, b in enumerate(base) if b in ("alpha", "beta")],
+            "tyre_damping": [i for i, b in enumerate(base) if b in TYRE_UNKNOWNS],
+        }
+        ei = np.array([i for i, b in enumerate(base) if b.startswith("EI_")], dtype=int)
+        cov = self.covariance
+        out: dict[str, LogPrior] = {}
+
+        def scaled(idx) -> LogPrior:
+            d = np.ones(self.n)
+            d[idx] = f
+            return LogPrior(self.names, d[:, None] * cov * d[None, :])
+
+        blocks: dict[str, LogPrior] = {}
+        if ei.size:
+            B = cov[np.ix_(ei, ei)]
+            off = B[~np.eye(ei.size, dtype=bool)]
+            c = float(off[0]) if off.size else 0.0
+            e2 = float(np.diag(B)[0]) - c
+            structured = (
+                ei.size > 1
+                and c > 0
+                and e2 > 0
+                and np.allclose(off, c, rtol=1e-9, atol=0.0)
+                and np.allclose(np.diag(B), c + e2, rtol=1e-9, atol=0.0)
+            )
+            if structured:
+                for name, add in (("stiffness", np.full(B.shape, c)), ("element", e2 * np.eye(ei.size))):
+                    new = cov.copy()
+                    new[np.ix_(ei, ei)] += (f * f - 1.0) * add
+                    blocks[name] = LogPrior(self.names, new)
+            else:
+                blocks["stiffness"] = scaled(ei)
+        for group in PRIOR_GROUPS:
+            if group in blocks:
+                out[group] = blocks[group]
+            elif members.get(group):
+                out[group] = scaled(members[group])
+        return out
 
     def to_json(self) -> dict:
         """The prior as written in ``result.json`` (``uncertainty.prior``): each parameter's own

@@ -195,6 +195,20 @@ def _fit_text(d: Mapping[str, Any]) -> str:
             where += f" (p {bp:.2g})"
         widened = fit.get("intervals_widened_by")
         wtext = f"; intervals widened by {widened:.3g}" if isinstance(widened, int | float) else ""
+        conflicts = [c for c in fit.get("prior_conflict") or [] if isinstance(c, Mapping)]
+        if conflicts and all(isinstance(c.get("group"), str) for c in conflicts):
+            c = conflicts[0]
+            names = " or ".join(f"<code>{escape(x['group'])}</code>" for x in conflicts)
+            ratio, factor = c.get("band_ratio"), c.get("factor")
+            rtext = f" ({ratio:.3g}× there)" if isinstance(ratio, int | float) else ""
+            ftext = f"{factor:g}×" if isinstance(factor, int | float) else "more"
+            how = "refitted" if c.get("refit") else "by a linearised step"
+            return (
+                f'<span class="badge no">misfit</span> {fit["ratio"]:.3g}× what the noise explains'
+                f"{escape(where)}{escape(wtext)}: the prior disagrees with these data; {how} with"
+                f" the [method] prior_sigma {names} widths {escape(ftext)} as wide, the fit is"
+                f" consistent{escape(rtext)}"
+            )
         return (
             f'<span class="badge no">misfit</span> {fit["ratio"]:.3g}× what the noise explains'
             f"{escape(where)}{escape(wtext)}: the model does not fully fit these data"
