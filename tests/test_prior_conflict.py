@@ -34,8 +34,9 @@ def _red(rng, k):
     return np.fft.irfft(w / (1.0 + (f / K0) ** 2), M, axis=1)
 
 
-@pytest.fixture(scope="module")
-def problem():
+def _problem(dev: float = 4.0, bump: float = 0.0):
+    """The linear problem with EI_2 ``dev`` element widths off the prior's pattern and a bump of
+    ``bump`` (in units of sqrt(s2 / M)) at 0.31 cycles per sample, which no column follows."""
     rng = np.random.default_rng(3)
     x = np.arange(M)
     lp = LogPrior.structured(NAMES, PriorWidths())
@@ -46,13 +47,18 @@ def problem():
     s2 = float(np.mean(np.sum(E**2, axis=1))) / 40.0
     J[:, EI_2] *= np.sqrt(s2 / (J[:, EI_2] @ J[:, EI_2]) * 3 / 0.1**2)  # data info 3x the element prior's
     truth = lp.std * rng.standard_normal(len(NAMES)) * 0.5
-    truth[EI_2] = 4 * 0.1  # 4 element widths off the prior's pattern
-    y = J @ truth + _red(rng, 1)[0]
+    truth[EI_2] = dev * 0.1
+    y = J @ truth + _red(rng, 1)[0] + bump * np.sqrt(s2 / M) * np.cos(2 * np.pi * 0.31 * x)
     Lam = np.array(lp.precision)
     p = np.linalg.solve(J.T @ J / s2 + Lam, J.T @ y / s2)
     r = y - J @ p
-    fit = fit_check(r, E, 1.0, J, s2, Lam, rng=0)
+    fit = fit_check(r, E, 1.0, -J, s2, Lam, rng=0)
     return {"J": J, "E": E, "s2": s2, "Lam": Lam, "lp": lp, "y": y, "p": p, "r": r, "fit": fit}
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return _problem()
 
 
 def test_a_misfit_of_the_element_prior_names_it(problem):
@@ -124,6 +130,23 @@ def test_a_misfit_no_prior_explains_names_none(problem):
     assert not fit.consistent and fit.band[0] < 0.31 <= fit.band[1], fit.summary()
     ones = np.ones(len(NAMES))
     assert prior_conflicts(r, -J, J.T @ J, P["E"], 1.0, s2, Lam, P["lp"], np.exp(p), ones, fit, 0) == ()
+
+
+def test_a_conflict_relaxing_explains_less_than_half_of_is_not_named(monkeypatch):
+    # 3 element widths off: rejected (0.125-0.25 at 1.41x); with the element widths doubled the
+    # fit is consistent but that band keeps 1.22x, more than half the excess: not named (the
+    # rule that keeps a misfit at its threshold, nudged under it, from being called the
+    # prior's). Without the rule it would be.
+    import vbisi.inverse._intervals as I
+
+    P = _problem(dev=3.0)
+    fit, J = P["fit"], P["J"]
+    assert not fit.consistent and fit.band == (0.125, 0.25), fit.summary()
+    args = (P["r"], -J, J.T @ J, P["E"], 1.0, P["s2"], P["Lam"], P["lp"], np.exp(P["p"]), np.ones(len(NAMES)))
+    assert prior_conflicts(*args, fit, 0) == ()
+    monkeypatch.setattr(I, "CONFLICT_EXPLAINED", 1.0)
+    (c,) = prior_conflicts(*args, fit, 0)
+    assert c["group"] == "element" and 0.5 * (fit.band_ratio - 1) < c["band_ratio"] - 1 < fit.band_ratio - 1
 
 
 def test_relaxed_groups_scale_one_group_each():

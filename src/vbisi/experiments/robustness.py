@@ -455,6 +455,10 @@ def identify_session(
             ratio = fq.get("ratio")
             label = str(fq.get("status", "flagged"))
             row["fit_quality"] = label if ratio is None else f"{label} {float(ratio):.3g}x"
+            groups = [c["group"] for c in fq.get("prior_conflict") or []]
+            if groups:  # the prior groups whose relaxing makes it fit (fit_quality.prior_conflict)
+                row["prior_conflict"] = groups
+                row["fit_quality"] += f" (prior: {', '.join(groups)})"
         else:
             row["fit_quality"] = str(fq)
     for k in ("gps", "timeline"):

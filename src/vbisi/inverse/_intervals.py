@@ -199,6 +199,10 @@ CONFLICT_MIN_GAIN = 0.25
 """Chi-square units: the least linearised gain of the data term for a group to be refitted."""
 CONFLICT_JACOBIANS = 4
 """Jacobians of each refit with a group's prior relaxed."""
+CONFLICT_EXPLAINED = 0.5
+"""The most of the rejecting test's excess (its ratio - 1) a group's relaxing may leave for the
+misfit to count as the prior's: consistent alone is not enough where a misfit at the threshold
+is nudged under it (on the robustness grid a 1.8x misfit the vehicle's relaxing took 5 % of)."""
 
 
 def prior_conflicts(
@@ -220,7 +224,9 @@ def prior_conflicts(
     third of the gain the refit finds: docs/robustness.md); without, the step is the answer
     (exact for a linear residual). :func:`vbisi.inverse.noise.fit_check` of the new residual
     against the same noise samples, projected with ``Lambda'``, says whether the fit is then
-    consistent. A prior that holds the estimate where the data see a misfit (a stiffness
+    consistent, and whether the test that rejected (the worst band's, or the whole's when it
+    rejected first) has lost at least half its excess (:data:`CONFLICT_EXPLAINED`). A prior that
+    holds the estimate where the data see a misfit (a stiffness
     pattern off by more than its stated width) shows as a group that makes it fit; a model
     error as none.
 
@@ -302,10 +308,14 @@ def prior_conflicts(
                 continue
             gain = base_j - float(r @ r) / s2
         check = verdict(r, info)
-        if not check.consistent:
-            continue
         same = [b for b in check.bands if tuple(b["band"]) == fit.band]  # the band rejected before
         ratio, p = (same[0]["ratio"], same[0]["p_value"]) if same else (check.band_ratio, check.band_p_value)
+        # the excess of the test that rejected first (the worst band's, or the whole's)
+        by_band = fit.band_p_value <= fit.p_value
+        before = (fit.band_ratio if by_band else fit.ratio) - 1.0
+        after = (ratio if by_band else check.ratio) - 1.0
+        if not check.consistent or after > CONFLICT_EXPLAINED * before:
+            continue  # (a misfit nudged under the threshold is not explained by the prior)
         out.append({
             "group": group,
             "factor": RELAX_FACTOR,
