@@ -29,22 +29,34 @@ LINE_BAND = (1.0, 2.0)
 
 
 @functools.cache
+def _road():
+    from vbisi.model.road import iso8608_profile
+
+    return iso8608_profile("A", -60.0, BEAM.length + 80.0, np.random.default_rng(5), band=(0.01, 4.0))
+
+
+def raw_session(seed: int, k: int):
+    """Crossing ``k`` of the series ``seed``: 7-10 m/s, a run-up, braking on the bridge; the raw
+    session and the synthesis' truth (every draw from ``numpy.random.default_rng([seed, k])``)."""
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import synthesize_session
+
+    rng = np.random.default_rng([seed, k])
+    v0 = float(rng.uniform(7.0, 10.0))
+    changes = ((-35.0, -15.0, 0.1), (0.0, BEAM.length, -float(rng.uniform(0.1, 0.25))))
+    res = simulate_crossing(DAMPED, BEAM, _road(), v0, changes=changes, x_start=-40.0, x_after=25.0)
+    return synthesize_session(res, DAMPED, BEAM, rng, engine=True)
+
+
+@functools.cache
 def crossings(n: int = 4):
     """``n`` crossings: per crossing the preprocessed run with the lines subtracted (``on``), the
     run without (``off``), the lines' frequencies found, the synthesis' truth."""
     from vbisi.field import preprocess
-    from vbisi.model.road import iso8608_profile
-    from vbisi.synth.independent import simulate_crossing
-    from vbisi.synth.independent_raw import synthesize_session
 
-    road = iso8608_profile("A", -60.0, BEAM.length + 80.0, np.random.default_rng(5), band=(0.01, 4.0))
     out = []
     for k in range(n):
-        rng = np.random.default_rng([27, k])
-        v0 = float(rng.uniform(7.0, 10.0))
-        changes = ((-35.0, -15.0, 0.1), (0.0, BEAM.length, -float(rng.uniform(0.1, 0.25))))
-        res = simulate_crossing(DAMPED, BEAM, road, v0, changes=changes, x_start=-40.0, x_after=25.0)
-        raw, truth = synthesize_session(res, DAMPED, BEAM, rng, engine=True)
+        raw, truth = raw_session(27, k)
         on = preprocess(raw, dataclasses.replace(raw.options, axle_delay=False))
         off = preprocess(raw, dataclasses.replace(raw.options, axle_delay=False, engine_lines=False))
         hz = tuple(line["hz"] for line in on.engine_lines)

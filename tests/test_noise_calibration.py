@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 
 from _tyre_cases import BEAM, DAMPED
-from test_engine_line_residue import _true_positions
+from test_engine_line_residue import _true_positions, raw_session
 from vbisi.field.logs import ROLES
 from vbisi.inverse.objective import Measurement, Objective
 from vbisi.model.params import CHANNELS, Known, pack
@@ -44,19 +44,11 @@ def _band_energies(r: np.ndarray, step: float) -> np.ndarray:
 def test_field_like_residual_at_the_truth_is_the_propagated_noise():
     from vbisi.field import preprocess
     from vbisi.io.sessions import run_sidecar
-    from vbisi.model.road import iso8608_profile
-    from vbisi.synth.independent import simulate_crossing
-    from vbisi.synth.independent_raw import synthesize_session
 
     known, theta = Known.from_truth(DAMPED, BEAM), pack(DAMPED, BEAM)
-    road = iso8608_profile("A", -60.0, BEAM.length + 80.0, np.random.default_rng(5), band=(0.01, 4.0))
     data, draws = 0.0, 0.0
     for k in range(CROSSINGS):
-        rng = np.random.default_rng([28, k])
-        v0 = float(rng.uniform(7.0, 10.0))
-        changes = ((-35.0, -15.0, 0.1), (0.0, BEAM.length, -float(rng.uniform(0.1, 0.25))))
-        res = simulate_crossing(DAMPED, BEAM, road, v0, changes=changes, x_start=-40.0, x_after=25.0)
-        raw, truth = synthesize_session(res, DAMPED, BEAM, rng, engine=True)
+        raw, truth = raw_session(28, k)  # (test_engine_line_residue's crossings are series 27)
         pre = preprocess(raw, dataclasses.replace(raw.options, axle_delay=False))
         run = pre.runs[0]
         side = run_sidecar(pre, run)
