@@ -74,11 +74,25 @@ def prior(name: str, bridge: str, road: str, campaign: int) -> np.ndarray:
     return truth * rng.uniform(0.8, 1.2, truth.size)
 
 
+PRIOR_SIGMA: dict[str, float] = {}
+"""``--prior-sigma``: the ``[method] prior_sigma`` groups set otherwise than the default."""
+
+
 def _joint_config(name: str, bridge: str, prior_: np.ndarray, mode: str):
     import dataclasses
 
     cfg = T._config(T.VEHICLES[name], R.BRIDGES[bridge], prior_, mode)
-    return dataclasses.replace(cfg, joint={**cfg.joint, "road": "shared", "speed_scale": J.SCALE})
+    cfg = dataclasses.replace(cfg, joint={**cfg.joint, "road": "shared", "speed_scale": J.SCALE})
+    if PRIOR_SIGMA:
+        cfg = dataclasses.replace(
+            cfg, method={**cfg.method, "prior_sigma": {**cfg.method["prior_sigma"], **PRIOR_SIGMA}}
+        )
+    return cfg
+
+
+def _widths_tag() -> str:
+    """The fits' file-name tag of ``--prior-sigma`` (empty for the default widths)."""
+    return "".join(f"-{k}{v:g}" for k, v in sorted(PRIOR_SIGMA.items()))
 
 
 def joint(
@@ -103,7 +117,7 @@ def joint(
         doc = result_document(res, cfg, source=runs)
         return {**T.scores(doc, vehicle, beam, sessions[0]["f1_true"], p, mode), "wall_s": wall, "cpu_s": cpu}
 
-    return J._cached(root / "fits" / f"{bridge}-{road}-c{c}-n{n}-joint-{mode}.json", make)
+    return J._cached(root / "fits" / f"{bridge}-{road}-c{c}-n{n}-joint-{mode}{_widths_tag()}.json", make)
 
 
 def single(root: Path, name: str, bridge: str, road: str, c: int, k: int, s: dict) -> dict[str, Any]:
@@ -185,7 +199,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--modes", nargs="+", choices=JOINT_MODES, default=list(JOINT_MODES))
     ap.add_argument("--no-singles", action="store_true", help="no single-crossing fits")
     ap.add_argument("--report", action="store_true", help="only tabulate what is cached")
+    ap.add_argument(
+        "--prior-sigma",
+        nargs="+",
+        default=[],
+        metavar="GROUP=WIDTH",
+        help="joint fits with these [method] prior_sigma groups instead (e.g. element=0.2; cached apart)",
+    )
     a = ap.parse_args(argv)
+    from vbisi.inverse.prior import PRIOR_GROUPS
+
+    for item in a.prior_sigma:
+        group, _, width = item.partition("=")
+        try:
+            value = float(width)
+        except ValueError:
+            value = float("nan")
+        if group not in PRIOR_GROUPS or not value > 0:
+            groups = ", ".join(PRIOR_GROUPS)
+            ap.error(f"--prior-sigma {item!r}: needs GROUP=WIDTH, GROUP one of {groups}, WIDTH > 0")
+        PRIOR_SIGMA[group] = value
     rows = []
     for n in a.n:
         for name in a.vehicles:
@@ -194,14 +227,15 @@ def main(argv: list[str] | None = None) -> int:
             for c in range(a.first, a.first + a.campaigns):
                 for b in a.bridges:
                     for road in a.roads:
-                        fits = [root / "fits" / f"{b}-{road}-c{c}-n{n}-joint-{m}.json" for m in a.modes]
+                        tag = _widths_tag()
+                        fits = [root / "fits" / f"{b}-{road}-c{c}-n{n}-joint-{m}{tag}.json" for m in a.modes]
                         if a.report and not any(f.exists() for f in fits):
                             continue  # (a row only where a joint fit of these N crossings is done)
                         ss = [J.session(root, b, road, c, k) for k in range(n)]
                         row: dict[str, Any] = {"vehicle": name, "bridge": b, "road": road, "campaign": c}
                         row.update(n=n, joint={}, singles=[])
                         for mode in a.modes:
-                            f = root / "fits" / f"{b}-{road}-c{c}-n{n}-joint-{mode}.json"
+                            f = root / "fits" / f"{b}-{road}-c{c}-n{n}-joint-{mode}{tag}.json"
                             if not a.report or f.exists():
                                 row["joint"][mode] = joint(root, name, b, road, c, n, mode, ss)
                         if not a.no_singles:
