@@ -124,3 +124,35 @@ def vbi2d_identification() -> str:
         "EI = [" + ", ".join(repr(float(prior[f"EI_{j + 1}"])) for j in range(beam.n_elements)) + "]"
     )
     return "\n".join(lines)
+
+
+@functools.cache
+def _road():
+    from vbisi.model.road import iso8608_profile
+
+    return iso8608_profile("A", -60.0, BEAM.length + 80.0, np.random.default_rng(5), band=(0.01, 4.0))
+
+
+def raw_session(seed: int, k: int):
+    """Crossing ``k`` of the series ``seed``: 7-10 m/s, a run-up, braking on the bridge; the raw
+    session and the synthesis' truth (every draw from ``numpy.random.default_rng([seed, k])``)."""
+    from vbisi.synth.independent import simulate_crossing
+    from vbisi.synth.independent_raw import synthesize_session
+
+    rng = np.random.default_rng([seed, k])
+    v0 = float(rng.uniform(7.0, 10.0))
+    changes = ((-35.0, -15.0, 0.1), (0.0, BEAM.length, -float(rng.uniform(0.1, 0.25))))
+    res = simulate_crossing(DAMPED, BEAM, _road(), v0, changes=changes, x_start=-40.0, x_after=25.0)
+    return synthesize_session(res, DAMPED, BEAM, rng, engine=True)
+
+
+def true_positions(run, truth) -> np.ndarray:
+    """Both axles' true along-track positions on a preprocessed run of :func:`raw_session` (m),
+    from the synthesis' speed profile and the run's own axle spacing."""
+    from vbisi.synth.independent import SpeedProfile
+
+    path = truth["path"]
+    changes = tuple(tuple(c) for c in path["changes"])
+    prof = SpeedProfile(path["x0"], path["v0"], changes, x_end=path["x0"] + 500)
+    x, _, _ = prof.kinematics(run.t_start + run.t - truth["timeline"]["t_move"])
+    return np.column_stack([x, x - (run.x[:, 0] - run.x[:, 1])])

@@ -18,7 +18,7 @@ import functools
 
 import numpy as np
 
-from _tyre_cases import BEAM, DAMPED
+from _tyre_cases import BEAM, DAMPED, raw_session, true_positions
 from vbisi.inverse.objective import Measurement, Objective
 from vbisi.model.params import Known, pack
 
@@ -26,26 +26,6 @@ ROLES = ("body_front", "body_rear", "axle_front", "axle_rear")
 
 LINE_BAND = (1.0, 2.0)
 """cycles/m: 7-10 Hz (the axle-hop line, 9.3 Hz here) to 13 Hz (the engine's) at 7-10 m/s."""
-
-
-@functools.cache
-def _road():
-    from vbisi.model.road import iso8608_profile
-
-    return iso8608_profile("A", -60.0, BEAM.length + 80.0, np.random.default_rng(5), band=(0.01, 4.0))
-
-
-def raw_session(seed: int, k: int):
-    """Crossing ``k`` of the series ``seed``: 7-10 m/s, a run-up, braking on the bridge; the raw
-    session and the synthesis' truth (every draw from ``numpy.random.default_rng([seed, k])``)."""
-    from vbisi.synth.independent import simulate_crossing
-    from vbisi.synth.independent_raw import synthesize_session
-
-    rng = np.random.default_rng([seed, k])
-    v0 = float(rng.uniform(7.0, 10.0))
-    changes = ((-35.0, -15.0, 0.1), (0.0, BEAM.length, -float(rng.uniform(0.1, 0.25))))
-    res = simulate_crossing(DAMPED, BEAM, _road(), v0, changes=changes, x_start=-40.0, x_after=25.0)
-    return synthesize_session(res, DAMPED, BEAM, rng, engine=True)
 
 
 @functools.cache
@@ -62,16 +42,6 @@ def crossings(n: int = 4):
         hz = tuple(line["hz"] for line in on.engine_lines)
         out.append((on.runs[0], off.runs[0], hz, truth))
     return out
-
-
-def _true_positions(run, truth) -> np.ndarray:
-    from vbisi.synth.independent import SpeedProfile
-
-    path = truth["path"]
-    changes = tuple(tuple(c) for c in path["changes"])
-    prof = SpeedProfile(path["x0"], path["v0"], changes, x_end=path["x0"] + 500)
-    x, _, _ = prof.kinematics(run.t_start + run.t - truth["timeline"]["t_move"])
-    return np.column_stack([x, x - (run.x[:, 0] - run.x[:, 1])])
 
 
 def _true_lines(run, truth) -> np.ndarray:
@@ -95,7 +65,7 @@ def test_identify_removes_what_preprocessing_leaves_of_the_engine_lines():
     pooled = {"fitted": [0.0, 0.0], "fitted out": [0.0, 0.0], "true lines": [0.0, 0.0]}
     for on, off, hz, truth in crossings():
         assert len(hz) == 2 and min(abs(f - 13.0) for f in hz) < 0.01  # both lines found
-        x = _true_positions(on, truth)
+        x = true_positions(on, truth)
         sensors = [truth["sensors"][r] for r in ROLES]
         rates = [s["rate_hz"] for s in sensors]
         sigma = [s["noise_rms"] for s in sensors]

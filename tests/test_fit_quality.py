@@ -145,6 +145,9 @@ def test_a_gross_misfit_asks_about_units_a_moderate_one_does_not():
     assert "m/s^2, not g" in fq(2 * UNITS_HINT_RATIO).summary()
     assert "not g" not in fq(0.5 * UNITS_HINT_RATIO).summary()
     assert "intervals widened by" in fq(2 * UNITS_HINT_RATIO).summary()
+    # an underflowed p-value reads as a bound, not as "p 0"
+    gross = dataclasses.replace(fq(2 * UNITS_HINT_RATIO), band_p_value=0.0)
+    assert "x, p < 1e-300)" in gross.summary() and "p 0)" not in gross.summary()
 
 
 def _unc(values, s, f1, s_f1):

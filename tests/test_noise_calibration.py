@@ -11,7 +11,7 @@ in the stationary segment), propagated through the same objective. In every octa
 where the band-pass leaves noise, the residual's energy pooled over the crossings has to be what
 the draws give, within the draws' own scatter of one pooled realisation. A wrong level (the
 sensor-rate value without its rate factor: 1.9-2.3x here), noise that preprocessing colours, or
-lines left in the record are each far outside it. (About 10 s.)
+lines left in the record are each far outside it. (10-25 s.)
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from _tyre_cases import BEAM, DAMPED
-from test_engine_line_residue import _true_positions, raw_session
+from _tyre_cases import BEAM, DAMPED, raw_session, true_positions
 from vbisi.field.logs import ROLES
 from vbisi.inverse.objective import Measurement, Objective
 from vbisi.model.params import CHANNELS, Known, pack
@@ -56,7 +55,7 @@ def test_field_like_residual_at_the_truth_is_the_propagated_noise():
         read = np.array([side["noise_rms"][ch]["value"] for ch in CHANNELS])
         made = np.array([truth["sensors"][role]["noise_rms"] for role in ROLES])
         assert np.all(np.abs(read / made - 1.0) < 0.1), (read, made)  # the stationary segment's reading
-        obj = Objective(Measurement(run.t, _true_positions(run, truth), run.acc), known,
+        obj = Objective(Measurement(run.t, true_positions(run, truth), run.acc), known,
                         lines_hz=tuple(side["engine_lines_hz"]))  # fmt: skip
         step = obj.grid[1] - obj.grid[0]
         white = np.random.default_rng([29, k]).standard_normal((DRAWS, *run.acc.shape)) * rms

@@ -168,3 +168,42 @@ def test_relaxed_groups_scale_one_group_each():
     np.testing.assert_allclose(other["stiffness"].covariance[np.ix_(ei, ei)], 4 * cov[np.ix_(ei, ei)])
     with pytest.raises(Exception, match="> 1"):
         lp.relaxed_groups(1.0)
+
+
+def test_a_rejected_identification_asks_and_reports_it(paper_case, monkeypatch):
+    # The wiring: a misfit through identify() calls prior_conflicts with the fit's own residual,
+    # Jacobian, prior and objective, and what it returns reaches FitQuality, result.json and the
+    # line. (Positions 0.36 m off: a model error, for which the real diagnostic names none.)
+    import dataclasses
+
+    import vbisi.inverse._intervals as I
+    from vbisi.app.workflows import result_document
+    from vbisi.inverse.identify import identify
+    from vbisi.inverse.objective import Measurement, Objective
+
+    c = paper_case
+    rng = np.random.default_rng(7)
+    std = 0.05 * c.measurement.acc.std(axis=0)
+    acc = c.measurement.acc + rng.standard_normal(c.measurement.acc.shape) * std
+    prior = c.truth * np.random.default_rng(3).uniform(0.9, 1.1, c.truth.size)
+    m = dataclasses.replace(c.measurement, acc=acc)
+    obj = Objective(Measurement(m.t, m.x + 0.36, acc), c.known, highpass_hz=2.0, lowpass_per_m=3.0)
+    real, seen = I.prior_conflicts, []
+
+    def spy(res, jac, data_info, E, step, s2, prior_info, log_prior, theta, prior_c, fit, seed, **kw):
+        out = real(res, jac, data_info, E, step, s2, prior_info, log_prior, theta, prior_c, fit, seed, **kw)
+        seen.append((res.size, jac.shape, theta.size, prior_c.size, log_prior.n, kw["objective"], out))
+        entry = {"group": "element", "factor": 2.0, "band": list(fit.band), "band_ratio": 1.1,
+                 "band_p_value": 0.2, "data_gain": 3.0, "refit": True}  # fmt: skip
+        return (entry,)
+
+    monkeypatch.setattr(I, "prior_conflicts", spy)
+    r = identify(obj, prior, rng=0, prior_sigma=0.12, noise_rms=std * 0.05)
+    fit = r.extra["fit"]
+    assert not fit.consistent and len(seen) == 1
+    m_rows, shape, n_theta, n_prior, n_log, objective, out = seen[0]
+    assert shape[0] == m_rows and n_theta == n_prior == n_log == c.truth.size and objective is not None
+    assert out == ()  # the real diagnostic: a model error is nobody's prior
+    assert fit.conflicts[0]["group"] == "element"
+    assert result_document(r)["fit_quality"]["prior_conflict"] == list(fit.conflicts)
+    assert "with [method] prior_sigma 'element' 2x wider the fit would be consistent" in fit.summary()

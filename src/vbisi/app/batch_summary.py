@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from vbisi.inverse.noise import p_text
 from vbisi.inverse.result import DETERMINED_SHARE
 
 __all__ = ["COMBINED_NOTE", "combined_estimate", "verdict"]
@@ -184,7 +185,7 @@ def verdict(doc: Mapping[str, Any] | None) -> tuple[str, list[str]]:
                 # A band can fail where the whole does not (a ratio near 1): name the worst one,
                 # with its significance where the document states it (band_p_value).
                 bp = fq.get("band_p_value")
-                sig = f", p {bp:.2g}" if _finite(bp) else ""
+                sig = f", {p_text(bp)}" if _finite(bp) else ""
                 phrase += f" (worst {band[0]:.3g}-{band[1]:.3g} cycles/m, {band_ratio:.3g}x{sig})"
             parts.append(phrase)
             groups = [c.get("group") for c in fq.get("prior_conflict") or [] if isinstance(c, Mapping)]

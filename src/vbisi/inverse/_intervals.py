@@ -33,6 +33,7 @@ def laplace_uncertainty(
     fit_seed=0,
     nuisance_cols=(),
     nuisance_jac=None,
+    conflicts=True,
 ):
     """Laplace approximation of the posterior of log(theta) at the estimate, and the fit check.
 
@@ -60,7 +61,9 @@ def laplace_uncertainty(
     not noise: the data term's weight ``1 / s2`` was too large by the Birge ratio (``J`` over
     its null mean), and the posterior is
     recomputed with ``s2`` scaled by it (the prior's weight unchanged); the intervals widen
-    where the data determined the parameters, not where the prior did.
+    where the data determined the parameters, not where the prior did. A rejected fit with a
+    prior is also asked which prior group it is the doing of (:func:`prior_conflicts`; its
+    ``FitQuality.conflicts``) unless ``conflicts`` is false (a fit whose verdict is not reported).
 
     Returns
     -------
@@ -110,7 +113,7 @@ def laplace_uncertainty(
             fit = fit_check(res, P, step, None, noise.s2, None, rng=fit_seed)
         else:
             fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
-        if not fit.consistent and log_prior is not None:
+        if conflicts and not fit.consistent and log_prior is not None:
             conflicts = prior_conflicts(
                 res, jac, data_info, E, step, noise.s2, prior_info, log_prior, theta, prior, fit,
                 fit_seed, objective=objective, freq=freq,
@@ -263,8 +266,9 @@ def prior_conflicts(
     Returns
     -------
     tuple of dict
-        :attr:`vbisi.inverse.noise.FitQuality.conflicts`: the groups that make the fit
-        consistent, the least ratio in the rejected band first.
+        :attr:`vbisi.inverse.noise.FitQuality.conflicts`: the groups after whose relaxing the fit
+        is consistent and the rejecting test has lost at least :data:`CONFLICT_EXPLAINED` of its
+        excess, the least ratio in the rejected band first.
     """
     theta, prior = np.asarray(theta, dtype=float), np.asarray(prior, dtype=float)
     n = log_prior.n
@@ -285,7 +289,10 @@ def prior_conflicts(
         info = np.array(prior_info, dtype=float)
         info[:n, :n] += relaxed.precision - log_prior.precision
         A = data_info / s2 + info
-        delta = -np.linalg.pinv(A, rcond=1e-12, hermitian=True) @ ((info - prior_info) @ dd)
+        try:
+            delta = -np.linalg.pinv(A, rcond=1e-12, hermitian=True) @ ((info - prior_info) @ dd)
+        except np.linalg.LinAlgError:  # a diagnostic: that group stays unknown
+            continue
         r = res + matvec(delta)
         screened.append((base_j - float(r @ r) / s2, group, relaxed, info, r, delta[:n]))
     if objective is not None:
@@ -307,7 +314,10 @@ def prior_conflicts(
             if not np.all(np.isfinite(r)):
                 continue
             gain = base_j - float(r @ r) / s2
-        check = verdict(r, info)
+        try:
+            check = verdict(r, info)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
         same = [b for b in check.bands if tuple(b["band"]) == fit.band]  # the band rejected before
         ratio, p = (same[0]["ratio"], same[0]["p_value"]) if same else (check.band_ratio, check.band_p_value)
         # the excess of the test that rejected first (the worst band's, or the whole's)

@@ -387,8 +387,9 @@ def _residual_refit(state: dict, fit, extra, prior, rng, o: IdentifyOptions, fre
     unc_none = None
     if o.uncertainty and noise.n_eff > 0 and RESIDUAL_INTERVALS == "hull":
         unc_none, check_none = laplace_uncertainty(
-            objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"]
-        )
+            objective, theta, prior, state["log_prior"], noise, freq, int(rng.integers(2**32)), state["cols"],
+            conflicts=False,  # (this fit's verdict is not reported)
+        )  # fmt: skip
         if unc_none is not None:  # the unweighted fit's intervals as a plain fit reports them
             unc_none, _ = _checked_intervals(
                 unc_none, check_none, extra, objective, theta, prior, state["log_prior"], noise.s2, freq

@@ -45,6 +45,11 @@ gravity, masses in tonnes, positions in mm: docs/interface.md, "Plausibility bou
 divided by g without its offset gives ~1e6x on clean data (the paper's case: 1.4e6x)."""
 
 
+def p_text(p: float) -> str:
+    """A p-value as the lines print it: ``"p 2.4e-06"``, ``"p < 1e-300"`` where it underflowed."""
+    return f"p {p:.2g}" if p > 0 else "p < 1e-300"
+
+
 def band_edge(f: np.ndarray, P: np.ndarray, fs: float) -> float | None:
     """The frequency above which a channel's PSD falls by more than :data:`BAND_EDGE_DROP`.
 
@@ -335,10 +340,11 @@ class FitQuality:
     conflicts : tuple of dict
         A misfit's prior groups that the data disagree with
         (:func:`vbisi.inverse._intervals.prior_conflicts`): each group whose widths, taken
-        :data:`~vbisi.inverse.prior.RELAX_FACTOR` times wider, would make the (linearised) fit
-        consistent: ``{"group", "factor", "band", "band_ratio", "band_p_value", "data_gain",
-        "refit"}`` (the rejected band's ratio and p-value then; ``data_gain``: how much the data
-        term falls, chi-square units; ``refit``: found by a refit, not by one linearised step).
+        :data:`~vbisi.inverse.prior.RELAX_FACTOR` times wider, made the refitted fit consistent
+        and took at least half the rejecting test's excess: ``{"group", "factor", "band",
+        "band_ratio", "band_p_value", "data_gain", "refit"}`` (the rejected band's ratio and
+        p-value then; ``data_gain``: how much the data term falls, chi-square units; ``refit``:
+        found by a refit, not by one linearised step).
         Empty: none does, or not looked at.
     dof : float
         ``nu``, the Satterthwaite degrees of freedom of the null distribution of ``J``.
@@ -396,7 +402,7 @@ class FitQuality:
         else:
             line = (
                 f"misfit {self.ratio:.3g}x the noise (worst {self.band[0]:.3g}-{self.band[1]:.3g} cycles/m,"
-                f" {self.band_ratio:.3g}x, p {self.band_p_value:.2g}): intervals widened by"
+                f" {self.band_ratio:.3g}x, {p_text(self.band_p_value)}): intervals widened by"
                 f" {np.sqrt(self.inflation):.3g}"
             )
             if self.ratio > UNITS_HINT_RATIO:

@@ -27,6 +27,7 @@ import numpy as np
 
 from vbisi.errors import InputError
 from vbisi.inverse.messages import SCIPY_REASONS, in_words
+from vbisi.inverse.noise import p_text
 from vbisi.inverse.result import DETERMINED_SHARE
 from vbisi.model.vehicle import match_vehicle_modes, vehicle_mode_labels
 from vbisi.present.batch_page import build_batch_report, is_batch_dir
@@ -192,7 +193,7 @@ def _fit_text(d: Mapping[str, Any]) -> str:
         )
         bp = fit.get("band_p_value")
         if where and isinstance(bp, int | float) and math.isfinite(bp):
-            where += f" (p {bp:.2g})"
+            where += f" ({p_text(bp)})"
         widened = fit.get("intervals_widened_by")
         wtext = f"; intervals widened by {widened:.3g}" if isinstance(widened, int | float) else ""
         conflicts = [c for c in fit.get("prior_conflict") or [] if isinstance(c, Mapping)]
@@ -201,12 +202,12 @@ def _fit_text(d: Mapping[str, Any]) -> str:
             names = " or ".join(f"<code>{escape(x['group'])}</code>" for x in conflicts)
             ratio, factor = c.get("band_ratio"), c.get("factor")
             rtext = f" ({ratio:.3g}× there)" if isinstance(ratio, int | float) else ""
-            ftext = f"{factor:g}×" if isinstance(factor, int | float) else "more"
+            ftext = f"{factor:g}× as wide" if isinstance(factor, int | float) else "wider"
             how = "refitted" if c.get("refit") else "by a linearised step"
             return (
                 f'<span class="badge no">misfit</span> {fit["ratio"]:.3g}× what the noise explains'
                 f"{escape(where)}{escape(wtext)}: the prior disagrees with these data; {how} with"
-                f" the [method] prior_sigma {names} widths {escape(ftext)} as wide, the fit is"
+                f" the [method] prior_sigma {names} widths {escape(ftext)}, the fit is"
                 f" consistent{escape(rtext)}"
             )
         return (
