@@ -156,3 +156,33 @@ def true_positions(run, truth) -> np.ndarray:
     prof = SpeedProfile(path["x0"], path["v0"], changes, x_end=path["x0"] + 500)
     x, _, _ = prof.kinematics(run.t_start + run.t - truth["timeline"]["t_move"])
     return np.column_stack([x, x - (run.x[:, 0] - run.x[:, 1])])
+
+
+@functools.cache
+def exact_measurement():
+    """:func:`independent_crossing` as a run's measurement (exact data, ``LEAD`` m each side)."""
+    from vbisi.inverse.objective import Measurement
+    from vbisi.synth.independent_raw import exact_run
+
+    cols = exact_run(independent_crossing(), BEAM.length, lead=LEAD)
+    acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
+    return Measurement(cols["t"], np.column_stack([cols["x1"], cols["x2"]]), acc)
+
+
+def assert_compiled_equals_plain(plain, fast, thetas) -> np.ndarray:
+    """The compiled objective ``fast``'s batch and each residual at ``thetas`` equal the plain
+    NumPy ``plain``'s (1e-9 of the largest); returns the plain residuals, (len(thetas), m)."""
+    ref = np.array([plain.residual(t) for t in thetas])
+    scale = np.abs(ref).max()
+    np.testing.assert_allclose(fast.residuals(thetas), ref, atol=1e-9 * scale)
+    for t, r in zip(thetas, ref, strict=True):
+        np.testing.assert_allclose(fast.residual(t), r, atol=1e-9 * scale)
+    return ref
+
+
+def assert_noise_equals_plain(plain, fast, theta, noise) -> None:
+    """The compiled noise propagation at ``theta`` equals the plain path's, realisation by
+    realisation (``noise``: (K, n_steps, 4), m/s^2)."""
+    got = fast.noise_residuals(theta, noise)
+    want = np.array([plain.with_accelerations(n, gravity=0.0).residual(theta) for n in noise])
+    np.testing.assert_allclose(got, want, atol=1e-9 * np.abs(want).max())

@@ -18,9 +18,16 @@ import tomllib
 import numpy as np
 import pytest
 
-from _tyre_cases import BEAM, DAMPED, LEAD, identification, independent_crossing
+from _tyre_cases import (
+    BEAM,
+    DAMPED,
+    assert_compiled_equals_plain,
+    assert_noise_equals_plain,
+    exact_measurement,
+    identification,
+)
 from vbisi.errors import InputError
-from vbisi.inverse.objective import Measurement, Objective
+from vbisi.inverse.objective import Objective
 from vbisi.io.config import parse_identification
 from vbisi.model.params import Known, pack
 
@@ -32,11 +39,8 @@ LINES_HZ = (13.0, 9.3)
 def crossing():
     """The tyre-damped truck over the 20 m bridge (exact data), its truth, and a residue of both
     lines in every channel (amplitudes 0.005-0.03 m/s^2, phases of their own)."""
-    from vbisi.synth.independent_raw import exact_run
-
-    cols = exact_run(independent_crossing(), BEAM.length, lead=LEAD)
-    acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
-    meas = Measurement(cols["t"], np.column_stack([cols["x1"], cols["x2"]]), acc)
+    meas = exact_measurement()
+    acc = meas.acc
     rng = np.random.default_rng(7)
     t = meas.t + 2031.4  # the record's own clock: a line's phase there is arbitrary
     residue = np.zeros_like(acc)
@@ -109,17 +113,11 @@ def test_compiled_and_plain_paths_agree_with_lines(crossing, cu_identified):
     fast = Objective(meas, known, lines_hz=LINES_HZ)
     rng = np.random.default_rng(3)
     thetas = np.stack([truth, truth * rng.uniform(0.9, 1.1, truth.size)])
-    ref = np.array([plain.residual(t) for t in thetas])
-    scale = np.abs(ref).max()
-    np.testing.assert_allclose(fast.residuals(thetas), ref, atol=1e-9 * scale)
-    np.testing.assert_allclose(fast.residual(thetas[1]), ref[1], atol=1e-9 * scale)
+    assert_compiled_equals_plain(plain, fast, thetas)
     jac_fast = fast.fast.jacobian(thetas[1])
     jac_plain = log_jacobian(plain, thetas[1])
     np.testing.assert_allclose(jac_fast, jac_plain, atol=1e-4 * np.abs(jac_plain).max())  # forward vs central
-    noise = rng.normal(size=(2, *meas.acc.shape)) * 0.05
-    got = fast.noise_residuals(thetas[1], noise)
-    want = np.array([plain.with_accelerations(n, gravity=0.0).residual(thetas[1]) for n in noise])
-    np.testing.assert_allclose(got, want, atol=1e-9 * np.abs(want).max())
+    assert_noise_equals_plain(plain, fast, thetas[1], rng.normal(size=(2, *meas.acc.shape)) * 0.05)
 
 
 @pytest.mark.parametrize("bad", [(-13.0,), (0.0,), (float("nan"),), (600.0,), ("13 Hz",)])

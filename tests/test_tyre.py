@@ -17,7 +17,15 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from _tyre_cases import BEAM, CU, DAMPED, LEAD, identification, independent_crossing
+from _tyre_cases import (
+    BEAM,
+    CU,
+    DAMPED,
+    assert_compiled_equals_plain,
+    assert_noise_equals_plain,
+    exact_measurement,
+    identification,
+)
 from vbisi.cli.commands import main
 from vbisi.inverse.kalman import extended_model
 from vbisi.inverse.objective import Measurement, Objective
@@ -126,12 +134,7 @@ def test_kalman_observation_is_the_equation_of_motion_with_the_input_rate():
 @pytest.fixture(scope="module")
 def independent_run():
     """A tyre-damped truck over a 20 m bridge, made by the independent full-FE generator."""
-    from vbisi.synth.independent_raw import exact_run
-
-    cols = exact_run(independent_crossing(), BEAM.length, lead=LEAD)
-    acc = np.column_stack([cols[c] for c in ("acc_s1", "acc_s2", "acc_u1", "acc_u2")])
-    meas = Measurement(cols["t"], np.column_stack([cols["x1"], cols["x2"]]), acc)
-    return meas, BEAM
+    return exact_measurement(), BEAM
 
 
 def test_objective_with_known_tyre_damping_fits_the_independent_generator(independent_run):
@@ -159,16 +162,9 @@ def test_compiled_and_plain_objective_agree_with_tyre_damping(independent_run):
     fast = Objective(meas, known)
     rng = np.random.default_rng(2)
     thetas = np.stack([truth, truth * 1.01, truth * rng.uniform(0.9, 1.1, truth.size)])
-    ref = np.array([plain.residual(t) for t in thetas])
-    scale = np.abs(ref).max()
-    np.testing.assert_allclose(fast.residuals(thetas), ref, atol=1e-9 * scale)
-    for t, r in zip(thetas, ref, strict=True):
-        np.testing.assert_allclose(fast.residual(t), r, atol=1e-9 * scale)
+    assert_compiled_equals_plain(plain, fast, thetas)
     # noise propagation: the compiled batch equals the plain path, realisation by realisation
-    noise = rng.normal(size=(2, *meas.acc.shape)) * 0.05
-    got = fast.noise_residuals(thetas[1], noise)
-    want = np.array([plain.with_accelerations(n, gravity=0.0).residual(thetas[1]) for n in noise])
-    np.testing.assert_allclose(got, want, atol=1e-9 * np.abs(want).max())
+    assert_noise_equals_plain(plain, fast, thetas[1], rng.normal(size=(2, *meas.acc.shape)) * 0.05)
 
 
 def test_compiled_path_with_identified_tyre_damping_equals_the_plain_one(independent_run):
@@ -184,10 +180,7 @@ def test_compiled_path_with_identified_tyre_damping_equals_the_plain_one(indepen
     fast = Objective(meas, known)
     rng = np.random.default_rng(4)
     thetas = np.stack([truth, truth * rng.uniform(0.9, 1.1, truth.size)])
-    ref = np.array([plain.residual(t) for t in thetas])
-    scale = np.abs(ref).max()
-    np.testing.assert_allclose(fast.residuals(thetas), ref, atol=1e-9 * scale)
-    np.testing.assert_allclose(fast.residual(thetas[1]), ref[1], atol=1e-9 * scale)
+    ref = assert_compiled_equals_plain(plain, fast, thetas)
     assert plain(truth) == pytest.approx(
         Objective(meas, Known.from_truth(DAMPED, beam), backend="numpy")(truth[:-2])
     )

@@ -108,17 +108,13 @@ def laplace_uncertainty(
         # the estimate and projected by the fit's hat matrix (noise.fit_check).
         step = float(objective.grid[1] - objective.grid[0])
         info = prior_info if np.any(prior_info != 0) else None
-        if isinstance(jac, _StackedJacobian):  # the same projection by products (projected_noise)
-            P = projected_noise(jac, data_info, E, noise.s2, info, fit_seed)
-            fit = fit_check(res, P, step, None, noise.s2, None, rng=fit_seed)
-        else:
-            fit = fit_check(res, E, step, jac, noise.s2, info, rng=fit_seed)
+        fit = checked_fit(res, jac, data_info, E, step, noise.s2, info, fit_seed)
         if conflicts and not fit.consistent and log_prior is not None:
-            conflicts = prior_conflicts(
+            found = prior_conflicts(
                 res, jac, data_info, E, step, noise.s2, prior_info, log_prior, theta, prior, fit,
                 fit_seed, objective=objective, freq=freq,
             )  # fmt: skip
-            fit = dataclasses.replace(fit, conflicts=conflicts)
+            fit = dataclasses.replace(fit, conflicts=found)
         if fit.inflation > 1.0:
             cov = np.linalg.pinv(
                 data_info / (noise.s2 * fit.inflation) + prior_info, rcond=1e-14, hermitian=True
@@ -193,6 +189,17 @@ def laplace_uncertainty(
         out["prior"] = log_prior.to_json()
     mark_determined(out)
     return out, fit
+
+
+def checked_fit(res, jac, data_info, E, step, s2, info, seed):
+    """:func:`vbisi.inverse.noise.fit_check` of ``res`` against the noise samples ``E`` projected
+    by the MAP fit of Jacobian ``jac`` (``data_info = J'J``) and prior information ``info``
+    (None: no prior): by products for a :class:`_StackedJacobian`
+    (:func:`vbisi.inverse.noise.projected_noise`), inside ``fit_check`` for an array."""
+    if isinstance(jac, _StackedJacobian):
+        P = projected_noise(jac, data_info, E, s2, info, seed)
+        return fit_check(res, P, step, None, s2, None, rng=seed)
+    return fit_check(res, E, step, jac, s2, info, rng=seed)
 
 
 CONFLICT_REFITS = 2
@@ -274,16 +281,11 @@ def prior_conflicts(
     n = log_prior.n
     dd = np.zeros(prior_info.shape[0])
     dd[:n] = np.log(theta / prior)
-    stacked = isinstance(jac, _StackedJacobian)
-    matvec = jac.matvec if stacked else jac.__matmul__
+    matvec = jac.matvec if isinstance(jac, _StackedJacobian) else jac.__matmul__
     base_j = float(res @ res) / s2
-
-    def verdict(r, info):
-        if stacked:
-            P = projected_noise(jac, data_info, E, s2, info, seed)
-            return fit_check(r, P, step, None, s2, None, rng=seed)
-        return fit_check(r, E, step, jac, s2, info, rng=seed)
-
+    # the excess of the test that rejected first (the worst band's, or the whole's)
+    by_band = fit.band_p_value <= fit.p_value
+    before = (fit.band_ratio if by_band else fit.ratio) - 1.0
     screened = []
     for group, relaxed in log_prior.relaxed_groups().items():
         info = np.array(prior_info, dtype=float)
@@ -315,14 +317,11 @@ def prior_conflicts(
                 continue
             gain = base_j - float(r @ r) / s2
         try:
-            check = verdict(r, info)
+            check = checked_fit(r, jac, data_info, E, step, s2, info, seed)
         except (ValueError, np.linalg.LinAlgError):
             continue
         same = [b for b in check.bands if tuple(b["band"]) == fit.band]  # the band rejected before
         ratio, p = (same[0]["ratio"], same[0]["p_value"]) if same else (check.band_ratio, check.band_p_value)
-        # the excess of the test that rejected first (the worst band's, or the whole's)
-        by_band = fit.band_p_value <= fit.p_value
-        before = (fit.band_ratio if by_band else fit.ratio) - 1.0
         after = (ratio if by_band else check.ratio) - 1.0
         if not check.consistent or after > CONFLICT_EXPLAINED * before:
             continue  # (a misfit nudged under the threshold is not explained by the prior)

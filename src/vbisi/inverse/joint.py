@@ -691,6 +691,13 @@ class JointJacobian:
         return out
 
 
+def fitted_out(rows: np.ndarray, q: np.ndarray | None) -> np.ndarray:
+    """``rows`` (on axis 0) less their least-squares fit by the orthonormal columns ``q`` (None:
+    ``rows`` themselves): the shared-road block's lines removed (:meth:`_SharedRoad.block`,
+    :class:`RoadJacobian`)."""
+    return rows if q is None else rows - q @ (q.T @ rows)
+
+
 class RoadJacobian:
     """The shared-road block's Jacobian by runs (:meth:`_SharedRoad.jacobian_parts`).
 
@@ -792,8 +799,7 @@ class RoadJacobian:
 
     def _project(self, rows: np.ndarray) -> np.ndarray:
         """``rows`` (the block's N m on axis 0) less their fit by :attr:`lines` (none: themselves)."""
-        q = self.lines
-        return rows if q is None else rows - q @ (q.T @ rows)
+        return fitted_out(rows, self.lines)
 
     def dense(self) -> np.ndarray:
         """The block's Jacobian, shape (N m, n_x)."""
@@ -1100,8 +1106,7 @@ class _SharedRoad:
         mean, filtered and weighted, run after run."""
         dev = self.filter(R - R.mean(axis=1, keepdims=True))
         out = (dev * (self.scale * sqrt_w)[None, :]).ravel(order="F")
-        q = self.stacked_lines(sqrt_w)  # the runs' lines' residue: not road
-        return out if q is None else out - q @ (q.T @ out)
+        return fitted_out(out, self.stacked_lines(sqrt_w))  # the runs' lines' residue: not road
 
     def jacobian_parts(
         self, objectives, thetas, p_runs, prior_runs, index, n_x, offset_cols, sqrt_w, scale, scale_cols=None

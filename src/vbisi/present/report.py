@@ -196,6 +196,10 @@ def _fit_text(d: Mapping[str, Any]) -> str:
             where += f" ({p_text(bp)})"
         widened = fit.get("intervals_widened_by")
         wtext = f"; intervals widened by {widened:.3g}" if isinstance(widened, int | float) else ""
+        head = (
+            f'<span class="badge no">misfit</span> {fit["ratio"]:.3g}× what the noise explains'
+            f"{escape(where)}{escape(wtext)}"
+        )
         conflicts = [c for c in fit.get("prior_conflict") or [] if isinstance(c, Mapping)]
         if conflicts and all(isinstance(c.get("group"), str) for c in conflicts):
             c = conflicts[0]
@@ -205,15 +209,10 @@ def _fit_text(d: Mapping[str, Any]) -> str:
             ftext = f"{factor:g}× as wide" if isinstance(factor, int | float) else "wider"
             how = "refitted" if c.get("refit") else "by a linearised step"
             return (
-                f'<span class="badge no">misfit</span> {fit["ratio"]:.3g}× what the noise explains'
-                f"{escape(where)}{escape(wtext)}: the prior disagrees with these data; {how} with"
-                f" the [method] prior_sigma {names} widths {escape(ftext)}, the fit is"
-                f" consistent{escape(rtext)}"
+                f"{head}: the prior disagrees with these data; {how} with the [method] prior_sigma"
+                f" {names} widths {escape(ftext)}, the fit is consistent{escape(rtext)}"
             )
-        return (
-            f'<span class="badge no">misfit</span> {fit["ratio"]:.3g}× what the noise explains'
-            f"{escape(where)}{escape(wtext)}: the model does not fully fit these data"
-        )
+        return f"{head}: the model does not fully fit these data"
     return escape(str(fit))
 
 
